@@ -1,0 +1,141 @@
+//! Pipeline configuration.
+
+use crate::error::{Error, Result};
+use crate::grid::{GridSpec, MAX_GRID_DIM};
+use glam::Vec3;
+
+/// Largest RSM resolution per face accepted (texels per side).
+pub const MAX_RSM_RESOLUTION: u32 = 4096;
+/// Largest number of propagation steps accepted.
+pub const MAX_STEPS: u32 = 4096;
+
+/// Where the grid goes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GridPlacement {
+    /// Fitted to the scene bounds: cubic cells, `cells` along the longest axis, one
+    /// cell of padding on each side ([`GridSpec::fit`]).
+    FitScene {
+        /// Cells along the longest axis (3..=256).
+        cells: u32,
+    },
+    /// Fitted to the given bounds instead of the scene's.
+    FitBounds {
+        /// Minimum corner.
+        min: Vec3,
+        /// Maximum corner.
+        max: Vec3,
+        /// Cells along the longest axis (3..=256).
+        cells: u32,
+    },
+    /// Exactly this grid.
+    Fixed(GridSpec),
+}
+
+/// What propagation does with negative 2-band intensity towards a face
+/// (`../shared/reference/lpv-notes.md` §4, "energy trap").
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EnergyPolicy {
+    /// The library's policy: negative face fluxes are clamped to 0 and each source
+    /// cell's positive face fluxes are scaled so they sum to the flux its 2-band
+    /// intensity carries (`2√π·c0`), so no step creates energy; the output grid is
+    /// limited per cell to `|c₁| ≤ (√3/2)·c0`, the cone on which irradiance is
+    /// non-negative for every normal (flux, i.e. `c0`, is left unchanged).
+    ClampRescale,
+    /// Clamp negative face fluxes to 0 and nothing else, as most implementations do;
+    /// gains 13.8 % per step for a single VPL. For comparison only.
+    Clamp,
+    /// Propagate signed values; conserves flux but transports negative light.
+    /// For comparison only.
+    Signed,
+}
+
+impl EnergyPolicy {
+    /// The integer the kernels receive.
+    pub(crate) fn id(self) -> i32 {
+        match self {
+            EnergyPolicy::Signed => 0,
+            EnergyPolicy::Clamp => 1,
+            EnergyPolicy::ClampRescale => 2,
+        }
+    }
+}
+
+/// Which implementation computes the frame.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Device {
+    /// OpenCL if a device exists, otherwise the CPU twin with a warning on stderr.
+    Auto,
+    /// OpenCL only; an error when no device exists.
+    OpenCl,
+    /// The rayon CPU twin.
+    Cpu,
+}
+
+/// All settings of a frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Config {
+    /// Grid placement (default: fitted, 32 cells).
+    pub grid: GridPlacement,
+    /// RSM resolution per light face, texels per side (default 512).
+    pub rsm_resolution: u32,
+    /// Propagation steps (default 8).
+    pub steps: u32,
+    /// Geometry-volume occlusion during propagation (default on).
+    pub occlusion: bool,
+    /// Apply occlusion on the first step too (default off: the first step leaves the
+    /// VPLs' own surfaces, which would otherwise shadow themselves).
+    pub occlusion_first_step: bool,
+    /// Negative-lobe policy (default [`EnergyPolicy::ClampRescale`]).
+    pub energy_policy: EnergyPolicy,
+    /// Implementation (default [`Device::Auto`]).
+    pub device: Device,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            grid: GridPlacement::FitScene { cells: 32 },
+            rsm_resolution: 512,
+            steps: 8,
+            occlusion: true,
+            occlusion_first_step: false,
+            energy_policy: EnergyPolicy::ClampRescale,
+            device: Device::Auto,
+        }
+    }
+}
+
+impl Config {
+    /// Checks every value against its limit.
+    pub fn validate(&self) -> Result<()> {
+        if !(1..=MAX_RSM_RESOLUTION).contains(&self.rsm_resolution) {
+            return Err(Error::Config(format!(
+                "RSM resolution {}: must be 1..={MAX_RSM_RESOLUTION}",
+                self.rsm_resolution
+            )));
+        }
+        if self.steps > MAX_STEPS {
+            return Err(Error::Config(format!("steps {}: must be 0..={MAX_STEPS}", self.steps)));
+        }
+        match self.grid {
+            GridPlacement::FitScene { cells } | GridPlacement::FitBounds { cells, .. } => {
+                if !(3..=MAX_GRID_DIM).contains(&cells) {
+                    return Err(Error::Config(format!("grid size {cells}: must be 3..={MAX_GRID_DIM}")));
+                }
+            }
+            GridPlacement::Fixed(g) => {
+                GridSpec::new(g.dims, g.origin, g.cell_size)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The grid for a scene with bounds `[lo, hi]`.
+    pub fn grid_spec(&self, lo: Vec3, hi: Vec3) -> Result<GridSpec> {
+        match self.grid {
+            GridPlacement::FitScene { cells } => GridSpec::fit(lo, hi, cells),
+            GridPlacement::FitBounds { min, max, cells } => GridSpec::fit(min, max, cells),
+            GridPlacement::Fixed(g) => GridSpec::new(g.dims, g.origin, g.cell_size),
+        }
+    }
+}

@@ -1,0 +1,189 @@
+//! Grid placement ([`GridSpec`]), the output SH grid ([`ShGrid`]) and its [`Stats`].
+
+use crate::error::{Error, Result};
+use crate::sh;
+use glam::Vec3;
+
+/// Largest grid dimension accepted (cells per axis).
+pub const MAX_GRID_DIM: u32 = 256;
+
+/// Placement of a regular grid of cubic cells.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridSpec {
+    /// Cells along x, y, z.
+    pub dims: [u32; 3],
+    /// World position of the grid's minimum corner (scene units).
+    pub origin: Vec3,
+    /// Edge length of a cubic cell (scene units).
+    pub cell_size: f32,
+}
+
+impl GridSpec {
+    /// Fits a grid to the box `[lo, hi]`: cubic cells, `n` cells along the longest
+    /// axis of which one on each side is padding, the box centred on every axis.
+    pub fn fit(lo: Vec3, hi: Vec3, n: u32) -> Result<GridSpec> {
+        if !(lo.is_finite() && hi.is_finite()) || lo.cmpgt(hi).any() {
+            return Err(Error::Config(format!("grid bounds [{lo}, {hi}] are not a finite box")));
+        }
+        if !(3..=MAX_GRID_DIM).contains(&n) {
+            return Err(Error::Config(format!(
+                "grid size {n}: must be 3..={MAX_GRID_DIM} (one padding cell on each side)"
+            )));
+        }
+        let ext = hi - lo;
+        let longest = ext.max_element();
+        if longest <= 0.0 {
+            return Err(Error::Config("grid bounds have zero extent".into()));
+        }
+        let cell = longest / (n - 2) as f32;
+        let mut dims = [0u32; 3];
+        let mut origin = Vec3::ZERO;
+        for a in 0..3 {
+            let inner = ((ext[a] / cell).ceil() as u32).clamp(1, n - 2);
+            dims[a] = inner + 2;
+            let centre = 0.5 * (lo[a] + hi[a]);
+            origin[a] = centre - 0.5 * dims[a] as f32 * cell;
+        }
+        GridSpec::new(dims, origin, cell)
+    }
+
+    /// A grid with explicit placement; validates the values.
+    pub fn new(dims: [u32; 3], origin: Vec3, cell_size: f32) -> Result<GridSpec> {
+        if dims.iter().any(|&d| d == 0 || d > MAX_GRID_DIM) {
+            return Err(Error::Config(format!("grid dims {dims:?}: each must be 1..={MAX_GRID_DIM}")));
+        }
+        if !(cell_size.is_finite() && cell_size > 0.0) || !origin.is_finite() {
+            return Err(Error::Config(format!("grid cell size {cell_size} / origin {origin} invalid")));
+        }
+        Ok(GridSpec { dims, origin, cell_size })
+    }
+
+    /// Number of cells.
+    pub fn cell_count(&self) -> usize {
+        self.dims.iter().map(|&d| d as usize).product()
+    }
+
+    /// Linear index of cell `(x, y, z)`: `(z·ny + y)·nx + x`.
+    pub fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        (z * self.dims[1] as usize + y) * self.dims[0] as usize + x
+    }
+
+    /// World position of the centre of cell `(x, y, z)`.
+    pub fn cell_centre(&self, x: usize, y: usize, z: usize) -> Vec3 {
+        self.origin + (Vec3::new(x as f32, y as f32, z as f32) + 0.5) * self.cell_size
+    }
+
+    /// World position of the grid's maximum corner.
+    pub fn max_corner(&self) -> Vec3 {
+        self.origin + Vec3::new(self.dims[0] as f32, self.dims[1] as f32, self.dims[2] as f32) * self.cell_size
+    }
+}
+
+/// Per-frame statistics. Flux is in watts per colour channel.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Stats {
+    /// RSM texels that hold a VPL (lit geometry inside the light's cone).
+    pub vpl_count: u64,
+    /// VPLs whose injection cell lies outside the grid (counted, not injected).
+    pub vpls_outside: u64,
+    /// Flux of all VPLs, inside the grid or not (W).
+    pub rsm_flux: [f64; 3],
+    /// Flux injected into the grid, i.e. of the VPLs inside it (W).
+    pub injected_flux: [f64; 3],
+    /// Flux carried by the grid after each propagation step (entry k: after step k+1), W.
+    pub flux_per_step: Vec<[f64; 3]>,
+    /// Milliseconds per stage, in pipeline order.
+    pub timings_ms: Vec<(String, f64)>,
+    /// Wall-clock milliseconds of the whole frame.
+    pub total_ms: f64,
+}
+
+/// The output: SH of radiance (W/m²/sr) at cell centres, 4 coefficients × RGB per cell.
+///
+/// `data[12·i + 4·c + k]` is coefficient `k` (basis of [`crate::sh`]) of colour channel `c`
+/// (0 = R, 1 = G, 2 = B) of cell `i` = [`GridSpec::index`]. Radiance is the accumulated
+/// cell intensity divided by `cell_size²` (notes §5).
+#[derive(Clone, Debug, PartialEq)]
+pub struct ShGrid {
+    /// Grid placement.
+    pub spec: GridSpec,
+    /// Coefficients, 12 per cell (see the type docs).
+    pub data: Vec<f32>,
+    /// Statistics of the frame that produced it.
+    pub stats: Stats,
+}
+
+impl ShGrid {
+    /// A zero grid.
+    pub fn zeros(spec: GridSpec) -> ShGrid {
+        ShGrid { spec, data: vec![0.0; spec.cell_count() * 12], stats: Stats::default() }
+    }
+
+    /// Coefficients `[channel][k]` of cell `(x, y, z)`.
+    pub fn coeffs(&self, x: usize, y: usize, z: usize) -> [[f32; 4]; 3] {
+        let i = self.spec.index(x, y, z) * 12;
+        let d = &self.data[i..i + 12];
+        [[d[0], d[1], d[2], d[3]], [d[4], d[5], d[6], d[7]], [d[8], d[9], d[10], d[11]]]
+    }
+
+    /// Radiance SH `[channel][k]` at world point `p`, trilinearly interpolated between cell
+    /// centres (clamped to the outermost centres).
+    pub fn radiance_at(&self, p: Vec3) -> [[f32; 4]; 3] {
+        let s = &self.spec;
+        let u = (p - s.origin) / s.cell_size - 0.5;
+        let mut i0 = [0usize; 3];
+        let mut f = [0f32; 3];
+        for a in 0..3 {
+            let hi = (s.dims[a] - 1) as f32;
+            let ua = u[a].clamp(0.0, hi);
+            let fl = ua.floor().min((s.dims[a] as f32 - 2.0).max(0.0));
+            i0[a] = fl as usize;
+            f[a] = ua - fl;
+        }
+        let mut out = [[0f32; 4]; 3];
+        for corner in 0..8 {
+            let o = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
+            let mut w = 1.0;
+            let mut idx = [0usize; 3];
+            for a in 0..3 {
+                w *= if o[a] == 1 { f[a] } else { 1.0 - f[a] };
+                idx[a] = (i0[a] + o[a]).min(s.dims[a] as usize - 1);
+            }
+            if w == 0.0 {
+                continue;
+            }
+            let c = self.coeffs(idx[0], idx[1], idx[2]);
+            for ch in 0..3 {
+                for k in 0..4 {
+                    out[ch][k] += w * c[ch][k];
+                }
+            }
+        }
+        out
+    }
+
+    /// Irradiance (W/m², RGB) at world point `p` on a surface with unit normal `n`:
+    /// `E = ∫ L(ω) ⟨−n, ω⟩₊ dω`, the dot product of the interpolated radiance SH with the
+    /// cosine lobe around `−n` (notes §5). `ω` is the direction light travels.
+    pub fn irradiance(&self, p: Vec3, n: Vec3) -> Vec3 {
+        let l = self.radiance_at(p);
+        let lobe = sh::cosine_lobe(-n);
+        let mut e = Vec3::ZERO;
+        for ch in 0..3 {
+            e[ch] = (0..4).map(|k| l[ch][k] * lobe[k]).sum();
+        }
+        e
+    }
+
+    /// Total flux (W, RGB) carried by the grid's intensity, `Σ 2√π·c0·s²` over cells.
+    pub fn flux(&self) -> [f64; 3] {
+        let s2 = (self.spec.cell_size as f64).powi(2);
+        let mut f = [0f64; 3];
+        for cell in self.data.chunks_exact(12) {
+            for (ch, fc) in f.iter_mut().enumerate() {
+                *fc += cell[4 * ch] as f64 * sh::FLUX_FROM_C0 as f64 * s2;
+            }
+        }
+        f
+    }
+}

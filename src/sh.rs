@@ -1,0 +1,187 @@
+//! 2-band real spherical harmonics, the clamped-cosine lobe, and the propagation
+//! geometry (face directions and their exact solid angles).
+//!
+//! Conventions (`../shared/reference/lpv-notes.md` §2): basis
+//! `S0 = 1/(2√π)`, `S1 = −√3/(2√π)·y`, `S2 = √3/(2√π)·z`, `S3 = −√3/(2√π)·x`,
+//! coefficients stored in the order `[c0, c1, c2, c3]` per colour channel.
+//! These are the single source of truth: the OpenCL kernels receive them through
+//! [`cl_header`], generated from the constants below.
+
+use glam::Vec3;
+use std::f64::consts::PI;
+
+/// `1/(2√π)`: the constant band-0 basis function.
+pub const SH_C0: f32 = 0.282_094_791_773_878_14;
+/// `√3/(2√π)`: the band-1 normalisation.
+pub const SH_C1: f32 = 0.488_602_511_902_919_9;
+/// `√π/2`: band-0 coefficient of the clamped-cosine lobe (notes §2).
+pub const LOBE_C0: f32 = 0.886_226_925_452_758;
+/// `√(π/3)`: band-1 magnitude of the clamped-cosine lobe.
+pub const LOBE_C1: f32 = 1.023_326_707_946_488_5;
+/// `2√π`: ∫ S0 dω, so the flux (W) of an intensity SH `c` is `FLUX_FROM_C0 · c0`.
+pub const FLUX_FROM_C0: f32 = 3.544_907_701_811_032;
+
+/// Exact solid angle (sr) of the far face of a neighbour cell seen from the source
+/// centre: `4·atan(√11/33)`.
+pub const FAR_FACE_SOLID_ANGLE: f32 = 0.400_669_684_6;
+/// Exact solid angle (sr) of a side face: `2·atan(3√11/11) − π/3`.
+pub const SIDE_FACE_SOLID_ANGLE: f32 = 0.423_431_354_4;
+
+/// Closed form of [`FAR_FACE_SOLID_ANGLE`] in f64.
+pub fn far_face_solid_angle_f64() -> f64 {
+    4.0 * (11f64.sqrt() / 33.0).atan()
+}
+
+/// Closed form of [`SIDE_FACE_SOLID_ANGLE`] in f64.
+pub fn side_face_solid_angle_f64() -> f64 {
+    2.0 * (3.0 * 11f64.sqrt() / 11.0).atan() - PI / 3.0
+}
+
+/// SH basis `[S0..S3]` evaluated at unit direction `w`.
+pub fn basis(w: Vec3) -> [f32; 4] {
+    [SH_C0, -SH_C1 * w.y, SH_C1 * w.z, -SH_C1 * w.x]
+}
+
+/// SH coefficients of the clamped-cosine lobe `⟨n, ω⟩₊` around unit `n`.
+pub fn cosine_lobe(n: Vec3) -> [f32; 4] {
+    [LOBE_C0, -LOBE_C1 * n.y, LOBE_C1 * n.z, -LOBE_C1 * n.x]
+}
+
+/// Evaluates a 2-band SH function at unit direction `w`.
+pub fn eval(c: &[f32; 4], w: Vec3) -> f32 {
+    let b = basis(w);
+    c[0] * b[0] + c[1] * b[1] + c[2] * b[2] + c[3] * b[3]
+}
+
+/// The six axis directions, in the order the kernels use: +x, −x, +y, −y, +z, −z.
+pub const AXES: [[i32; 3]; 6] = [[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]];
+
+/// One of the 30 (neighbour direction, face) pairs of the propagation gather.
+#[derive(Clone, Copy, Debug)]
+pub struct Face {
+    /// Direction `d` from source centre to destination centre (axis index into [`AXES`]).
+    pub dir: usize,
+    /// Central direction `ω_c` from the source centre to the face centre (unit).
+    pub central: Vec3,
+    /// Solid angle of the face seen from the source centre (sr).
+    pub solid_angle: f32,
+    /// Outward normal of the face (re-emission direction).
+    pub normal: Vec3,
+}
+
+fn axis(i: usize) -> Vec3 {
+    let a = AXES[i];
+    Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32)
+}
+
+/// The 30 faces: for each direction `d` (6), the far face (normal `d`) then the
+/// four side faces (normal `e`, `e ⊥ d`, in [`AXES`] order).
+pub fn faces() -> Vec<Face> {
+    let mut out = Vec::with_capacity(30);
+    for di in 0..6 {
+        let d = axis(di);
+        out.push(Face { dir: di, central: d, solid_angle: FAR_FACE_SOLID_ANGLE, normal: d });
+        for ei in 0..6 {
+            let e = axis(ei);
+            if e.dot(d).abs() > 0.5 {
+                continue;
+            }
+            out.push(Face {
+                dir: di,
+                central: (2.0 * d + e).normalize(),
+                solid_angle: SIDE_FACE_SOLID_ANGLE,
+                normal: e,
+            });
+        }
+    }
+    out
+}
+
+fn fmt_f32(x: f32) -> String {
+    // `{:e}` prints the shortest representation that round-trips.
+    format!("{:e}f", x)
+}
+
+fn fmt_table(name: &str, rows: &[[f32; 4]]) -> String {
+    let body: Vec<String> = rows
+        .iter()
+        .map(|r| format!("({}, {}, {}, {})", fmt_f32(r[0]), fmt_f32(r[1]), fmt_f32(r[2]), fmt_f32(r[3])))
+        .map(|s| format!("(float4){s}"))
+        .collect();
+    format!("__constant float4 {name}[{}] = {{\n  {}\n}};\n", rows.len(), body.join(",\n  "))
+}
+
+/// Per-face tables the propagation uses, shared by the CPU twin and the kernels.
+pub struct FaceTables {
+    /// `basis(ω_c)`: evaluates the source intensity towards the face.
+    pub eval: Vec<[f32; 4]>,
+    /// `basis(−ω_c)`: evaluates the geometry volume for light arriving along `ω_c`.
+    pub eval_occ: Vec<[f32; 4]>,
+    /// `cosine_lobe(normal) / π`: reprojection per watt of face flux.
+    pub repr: Vec<[f32; 4]>,
+    /// Solid angle `Δω` (sr) per face.
+    pub weight: Vec<f32>,
+}
+
+/// Builds the 30-entry tables (ordered as [`faces`]).
+pub fn face_tables() -> FaceTables {
+    let f = faces();
+    let inv_pi = (1.0 / PI) as f32;
+    FaceTables {
+        eval: f.iter().map(|f| basis(f.central)).collect(),
+        eval_occ: f.iter().map(|f| basis(-f.central)).collect(),
+        repr: f.iter().map(|f| cosine_lobe(f.normal).map(|c| c * inv_pi)).collect(),
+        weight: f.iter().map(|f| f.solid_angle).collect(),
+    }
+}
+
+/// OpenCL C text that defines every shared constant and table; prepended to each
+/// kernel source so the kernels and the CPU twin cannot drift apart.
+pub fn cl_header() -> String {
+    let t = face_tables();
+    let mut s = String::new();
+    s.push_str("#pragma OPENCL FP_CONTRACT OFF\n");
+    for (n, v) in [
+        ("SH_C0", SH_C0),
+        ("SH_C1", SH_C1),
+        ("LOBE_C0", LOBE_C0),
+        ("LOBE_C1", LOBE_C1),
+        ("FLUX_FROM_C0", FLUX_FROM_C0),
+        ("INV_PI", (1.0 / PI) as f32),
+        ("FAR_FACE_SOLID_ANGLE", FAR_FACE_SOLID_ANGLE),
+        ("SIDE_FACE_SOLID_ANGLE", SIDE_FACE_SOLID_ANGLE),
+    ] {
+        s.push_str(&format!("#define {n} {}\n", fmt_f32(v)));
+    }
+    s.push_str(&fmt_table("FACE_EVAL", &t.eval));
+    s.push_str(&fmt_table("FACE_EVAL_OCC", &t.eval_occ));
+    s.push_str(&fmt_table("FACE_REPR", &t.repr));
+    let w: Vec<String> = t.weight.iter().map(|w| fmt_f32(*w)).collect();
+    s.push_str(&format!("__constant float FACE_WEIGHT[30] = {{ {} }};\n", w.join(", ")));
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn constants_match_closed_forms() {
+        let pi = PI;
+        assert!((SH_C0 as f64 - 1.0 / (2.0 * pi.sqrt())).abs() < 1e-8);
+        assert!((SH_C1 as f64 - 3f64.sqrt() / (2.0 * pi.sqrt())).abs() < 1e-8);
+        assert!((LOBE_C0 as f64 - pi.sqrt() / 2.0).abs() < 1e-7);
+        assert!((LOBE_C1 as f64 - (pi / 3.0).sqrt()).abs() < 1e-7);
+        assert!((FLUX_FROM_C0 as f64 - 2.0 * pi.sqrt()).abs() < 1e-6);
+        assert!((FAR_FACE_SOLID_ANGLE as f64 - far_face_solid_angle_f64()).abs() < 1e-7);
+        assert!((SIDE_FACE_SOLID_ANGLE as f64 - side_face_solid_angle_f64()).abs() < 1e-7);
+    }
+
+    #[test]
+    fn thirty_faces_cover_the_sphere() {
+        let f = faces();
+        assert_eq!(f.len(), 30);
+        let total: f64 = f.iter().map(|f| f.solid_angle as f64).sum();
+        assert!((total - 4.0 * PI).abs() < 1e-5, "faces sum to {total} sr, expected 4π");
+    }
+}
