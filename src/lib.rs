@@ -18,28 +18,58 @@
 
 #![warn(missing_docs)]
 
+mod cl;
 pub mod config;
+pub mod cpu;
 pub mod error;
+mod frame;
 pub mod grid;
+pub mod inject;
+pub mod propagate;
+pub mod rsm;
 pub mod scene;
 pub mod sh;
 
 pub use config::{Config, Device, EnergyPolicy, GridPlacement};
 pub use error::{Error, Result};
+pub use frame::ClPipeline;
 pub use grid::{GridSpec, ShGrid, Stats};
+pub use propagate::PropagateParams;
 pub use scene::{Camera, Light, LoadReport, Scene, Triangle};
+
+use std::time::Instant;
+
+enum Backend {
+    OpenCl(Box<ClPipeline>),
+    Cpu,
+}
 
 /// The pipeline: built once (OpenCL programs compiled, buffers reused), then
 /// [`Lpv::compute`] once per frame.
 pub struct Lpv {
     config: Config,
+    backend: Backend,
 }
 
 impl Lpv {
-    /// Creates the pipeline for `config` (validated); picks the device.
+    /// Creates the pipeline for `config` (validated) on the device it names. With
+    /// [`Device::Auto`] and no OpenCL device, falls back to the CPU twin and says so on
+    /// stderr; every other OpenCL failure (e.g. a kernel build error) is returned.
     pub fn new(config: Config) -> Result<Lpv> {
         config.validate()?;
-        Ok(Lpv { config })
+        let backend = match config.device {
+            Device::Cpu => Backend::Cpu,
+            Device::OpenCl => Backend::OpenCl(Box::new(ClPipeline::new()?)),
+            Device::Auto => match ClPipeline::new() {
+                Ok(p) => Backend::OpenCl(Box::new(p)),
+                Err(Error::NoDevice(why)) => {
+                    eprintln!("warning: no OpenCL device ({why}); computing on the CPU twin (rayon)");
+                    Backend::Cpu
+                }
+                Err(e) => return Err(e),
+            },
+        };
+        Ok(Lpv { config, backend })
     }
 
     /// The configuration in use.
@@ -47,16 +77,76 @@ impl Lpv {
         &self.config
     }
 
-    /// Human-readable name of the device computing frames ("cpu (rayon, N threads)" or
-    /// the OpenCL device name).
+    /// Human-readable name of the device computing frames.
     pub fn device_name(&self) -> String {
-        todo!("device selection: being written")
+        match &self.backend {
+            Backend::OpenCl(p) => format!("OpenCL: {}", p.device_name()),
+            Backend::Cpu => format!("CPU twin (rayon, {} threads)", rayon::current_num_threads()),
+        }
     }
 
     /// Computes one frame: RSMs of all lights → VPL and GV injection → propagation →
     /// the accumulated radiance SH grid with its [`Stats`].
     pub fn compute(&mut self, scene: &Scene) -> Result<ShGrid> {
-        let _ = scene;
-        todo!("pipeline: being written")
+        let t0 = Instant::now();
+        let c = self.config;
+        let bounds = scene.bounds();
+        let spec = c.grid_spec(bounds.0, bounds.1)?;
+        let views = rsm::views_for_lights(&scene.lights, bounds);
+        let res = c.rsm_resolution as usize;
+        let params = PropagateParams::from_config(&c);
+        let (data, counts, partials, timings_ms) = match &mut self.backend {
+            Backend::OpenCl(p) => {
+                let f = p.frame(&scene.triangles, &views, res, &spec, &params)?;
+                (f.out, f.counts, f.stats, f.timings)
+            }
+            Backend::Cpu => {
+                let mut t = Vec::new();
+                let mut lap = Instant::now();
+                let mut stage = |name: &str, lap: &mut Instant| {
+                    t.push((name.to_string(), lap.elapsed().as_secs_f64() * 1e3));
+                    *lap = Instant::now();
+                };
+                let texels = cpu::rsm::render(&scene.triangles, &views, res);
+                stage("rsm", &mut lap);
+                let inj = cpu::inject::inject(&texels, &spec, &propagate::Padded::new(&spec));
+                stage("inject", &mut lap);
+                let prop = cpu::propagate::run(&spec, &inj, &params);
+                stage("propagate", &mut lap);
+                (prop.out, inj.counts, prop.stats, t)
+            }
+        };
+        let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
+        let per_grid = partial_sums(&partials, c.steps as usize + 1);
+        Ok(ShGrid {
+            spec,
+            data,
+            stats: Stats {
+                vpl_count,
+                vpls_outside,
+                rsm_flux,
+                injected_flux,
+                flux_per_step: per_grid[1..].to_vec(),
+                timings_ms,
+                total_ms: t0.elapsed().as_secs_f64() * 1e3,
+            },
+        })
     }
+}
+
+/// Sums the kernels' per-work-item flux partials (3 per work-item) of each of `grids`
+/// grids, in work-item order, in f64.
+fn partial_sums(partials: &[f32], grids: usize) -> Vec<[f64; 3]> {
+    let per = partials.len() / grids.max(1);
+    (0..grids)
+        .map(|g| {
+            let mut f = [0f64; 3];
+            for p in partials[g * per..(g + 1) * per].chunks_exact(3) {
+                for ch in 0..3 {
+                    f[ch] += p[ch] as f64;
+                }
+            }
+            f
+        })
+        .collect()
 }

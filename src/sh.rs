@@ -18,6 +18,14 @@ pub const SH_C1: f32 = 0.488_602_511_902_919_9;
 pub const LOBE_C0: f32 = 0.886_226_925_452_758;
 /// `√(π/3)`: band-1 magnitude of the clamped-cosine lobe.
 pub const LOBE_C1: f32 = 1.023_326_707_946_488_5;
+/// `1/π`.
+pub const INV_PI: f32 = std::f32::consts::FRAC_1_PI;
+/// `√π`: band-0 coefficient of a saturated (`min(1, k·cos⁺)`, `k → ∞`) blocking lobe.
+pub const SQRT_PI: f32 = 1.772_453_850_905_516;
+/// `√(3π)`: band-1 scale of the saturated blocking lobe.
+pub const SQRT_3PI: f32 = 3.069_980_123_839_465_5;
+/// `√3/2`: band-1 limit `|c₁| ≤ (√3/2)·c0` under which irradiance is non-negative.
+pub const IRRADIANCE_CONE: f32 = 0.866_025_403_784_438_6;
 /// `2√π`: ∫ S0 dω, so the flux (W) of an intensity SH `c` is `FLUX_FROM_C0 · c0`.
 pub const FLUX_FROM_C0: f32 = 3.544_907_701_811_032;
 
@@ -126,11 +134,10 @@ pub struct FaceTables {
 /// Builds the 30-entry tables (ordered as [`faces`]).
 pub fn face_tables() -> FaceTables {
     let f = faces();
-    let inv_pi = (1.0 / PI) as f32;
     FaceTables {
         eval: f.iter().map(|f| basis(f.central)).collect(),
         eval_occ: f.iter().map(|f| basis(-f.central)).collect(),
-        repr: f.iter().map(|f| cosine_lobe(f.normal).map(|c| c * inv_pi)).collect(),
+        repr: f.iter().map(|f| cosine_lobe(f.normal).map(|c| c * INV_PI)).collect(),
         weight: f.iter().map(|f| f.solid_angle).collect(),
     }
 }
@@ -147,12 +154,17 @@ pub fn cl_header() -> String {
         ("LOBE_C0", LOBE_C0),
         ("LOBE_C1", LOBE_C1),
         ("FLUX_FROM_C0", FLUX_FROM_C0),
-        ("INV_PI", (1.0 / PI) as f32),
+        ("INV_PI", INV_PI),
+        ("SQRT_PI", SQRT_PI),
+        ("SQRT_3PI", SQRT_3PI),
+        ("IRRADIANCE_CONE", IRRADIANCE_CONE),
         ("FAR_FACE_SOLID_ANGLE", FAR_FACE_SOLID_ANGLE),
         ("SIDE_FACE_SOLID_ANGLE", SIDE_FACE_SOLID_ANGLE),
     ] {
         s.push_str(&format!("#define {n} {}\n", fmt_f32(v)));
     }
+    let axes: Vec<String> = AXES.iter().map(|a| format!("(int4)({}, {}, {}, 0)", a[0], a[1], a[2])).collect();
+    s.push_str(&format!("__constant int4 AXES[6] = {{ {} }};\n", axes.join(", ")));
     s.push_str(&fmt_table("FACE_EVAL", &t.eval));
     s.push_str(&fmt_table("FACE_EVAL_OCC", &t.eval_occ));
     s.push_str(&fmt_table("FACE_REPR", &t.repr));
@@ -168,11 +180,15 @@ mod tests {
     #[test]
     fn constants_match_closed_forms() {
         let pi = PI;
-        assert!((SH_C0 as f64 - 1.0 / (2.0 * pi.sqrt())).abs() < 1e-8);
-        assert!((SH_C1 as f64 - 3f64.sqrt() / (2.0 * pi.sqrt())).abs() < 1e-8);
+        // f32 constants: within half an ulp (relative 6e-8) of the exact values.
+        assert!((SH_C0 as f64 - 1.0 / (2.0 * pi.sqrt())).abs() < 6e-8 * 0.29);
+        assert!((SH_C1 as f64 - 3f64.sqrt() / (2.0 * pi.sqrt())).abs() < 6e-8 * 0.49);
         assert!((LOBE_C0 as f64 - pi.sqrt() / 2.0).abs() < 1e-7);
         assert!((LOBE_C1 as f64 - (pi / 3.0).sqrt()).abs() < 1e-7);
         assert!((FLUX_FROM_C0 as f64 - 2.0 * pi.sqrt()).abs() < 1e-6);
+        assert!((SQRT_PI as f64 - pi.sqrt()).abs() < 1e-7);
+        assert!((SQRT_3PI as f64 - (3.0 * pi).sqrt()).abs() < 1e-6);
+        assert!((IRRADIANCE_CONE as f64 - 3f64.sqrt() / 2.0).abs() < 6e-8);
         assert!((FAR_FACE_SOLID_ANGLE as f64 - far_face_solid_angle_f64()).abs() < 1e-7);
         assert!((SIDE_FACE_SOLID_ANGLE as f64 - side_face_solid_angle_f64()).abs() < 1e-7);
     }

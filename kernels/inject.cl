@@ -1,0 +1,126 @@
+// Injection: RSM texels -> VPL radiant-intensity SH grid and geometry volume (GV).
+//
+// Deterministic privatised scatter (../shared/reference/pocl-limits.md §3e): INJECT_GRIDS
+// work-items (local size 1) each own a private light grid and GV grid and loop over a
+// fixed contiguous texel range with plain +=; reduce kernels then sum the private grids
+// in a fixed order. Float sums, bit-identical across runs and thread counts.
+
+// Exact 2-band projection of the one-sided blocking function min(1, k <n,w>+) with
+// k = A / s^2 (surfel area over cell face area), as coefficients along n.
+inline float2 blocking_lobe(float k) {
+  if (k <= 1.0f) return (float2)(k * LOBE_C0, k * LOBE_C1);
+  return (float2)(SQRT_PI * (1.0f - 0.5f / k), SQRT_3PI * (0.5f - 1.0f / (6.0f * k * k)));
+}
+
+// Kahan-compensated accumulation (deterministic; FP_CONTRACT is off).
+inline void kahan_add(float* sum, float* comp, float v) {
+  float y = v - *comp;
+  float t = *sum + y;
+  *comp = (t - *sum) - y;
+  *sum = t;
+}
+
+__kernel void inject(__global const float4* pos_area, __global const float4* nrm_flag,
+                     __global const float4* flux, uint ntex, uint per, float ox, float oy,
+                     float oz, float cell, int nx, int ny, int nz, __global float* lgrids,
+                     __global float* gvgrids, __global uint* counters, __global float* sums) {
+  uint g = get_global_id(0);
+  size_t ncell = (size_t)nx * ny * nz, ngv = (size_t)(nx + 1) * (ny + 1) * (nz + 1);
+  __global float* lg = lgrids + g * ncell * 12;
+  __global float* gv = gvgrids + g * ngv * 4;
+  uint vpls = 0, outside = 0, gv_outside = 0;
+  float s[6] = {0, 0, 0, 0, 0, 0}, c[6] = {0, 0, 0, 0, 0, 0};
+  float s2 = cell * cell, half = 0.5f * cell;
+  uint end = min(ntex, (g + 1) * per);
+  for (uint t = g * per; t < end; t++) {
+    float4 nf = nrm_flag[t];
+    if (nf.w < 0.0f) continue;
+    float4 pa = pos_area[t];
+    // Geometry volume: cell centres at the light grid's corners.
+    int gx = (int)floor((pa.x - ox) / cell + 0.5f), gy = (int)floor((pa.y - oy) / cell + 0.5f),
+        gz = (int)floor((pa.z - oz) / cell + 0.5f);
+    if (gx >= 0 && gy >= 0 && gz >= 0 && gx <= nx && gy <= ny && gz <= nz) {
+      float2 b = blocking_lobe(pa.w / s2);
+      __global float* o = gv + (((size_t)gz * (ny + 1) + gy) * (nx + 1) + gx) * 4;
+      o[0] += b.x;
+      o[1] += -b.y * nf.y;
+      o[2] += b.y * nf.z;
+      o[3] += -b.y * nf.x;
+    } else {
+      gv_outside++;
+    }
+    if (nf.w <= 0.0f) continue;
+    // VPL into the cell containing p + s/2 n.
+    float4 f = flux[t];
+    vpls++;
+    kahan_add(&s[0], &c[0], f.x);
+    kahan_add(&s[1], &c[1], f.y);
+    kahan_add(&s[2], &c[2], f.z);
+    int cx = (int)floor((pa.x + nf.x * half - ox) / cell), cy = (int)floor((pa.y + nf.y * half - oy) / cell),
+        cz = (int)floor((pa.z + nf.z * half - oz) / cell);
+    if (cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz) {
+      outside++;
+      continue;
+    }
+    kahan_add(&s[3], &c[3], f.x);
+    kahan_add(&s[4], &c[4], f.y);
+    kahan_add(&s[5], &c[5], f.z);
+    float l0 = LOBE_C0, l1 = -LOBE_C1 * nf.y, l2 = LOBE_C1 * nf.z, l3 = -LOBE_C1 * nf.x;
+    __global float* o = lg + (((size_t)cz * ny + cy) * nx + cx) * 12;
+    float phi[3] = {f.x, f.y, f.z};
+    for (int ch = 0; ch < 3; ch++) {
+      float a = phi[ch] * INV_PI;
+      o[4 * ch + 0] += a * l0;
+      o[4 * ch + 1] += a * l1;
+      o[4 * ch + 2] += a * l2;
+      o[4 * ch + 3] += a * l3;
+    }
+  }
+  counters[g * 4 + 0] = vpls;
+  counters[g * 4 + 1] = outside;
+  counters[g * 4 + 2] = gv_outside;
+  counters[g * 4 + 3] = 0;
+  for (int k = 0; k < 6; k++) sums[g * 8 + k] = s[k];
+  sums[g * 8 + 6] = 0.0f;
+  sums[g * 8 + 7] = 0.0f;
+}
+
+// Sums the private light grids (fixed order) into the padded SoA propagation layout:
+// planes 0..11 of `cur` and of `acc`, the rescale factors in planes 12..14 of `cur`,
+// and this work-item's flux partial (16 cells, lanes in order) into stats[0..].
+__kernel void reduce_light(__global const float* lgrids, uint ngrids, int nx, int ny, int nz,
+                           int px, int py, uint pc, __global float* cur, __global float* acc,
+                           __global float* stats) {
+  int gx = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+  size_t ncell = (size_t)nx * ny * nz;
+  float part[3] = {0.0f, 0.0f, 0.0f};
+  for (int l = 0; l < 16; l++) {
+    int x = gx * 16 + l;
+    if (x >= nx) break;
+    size_t cellidx = ((size_t)z * ny + y) * nx + x;
+    size_t pidx = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
+    float v[12];
+    for (int k = 0; k < 12; k++) {
+      float sum = 0.0f;
+      for (uint g = 0; g < ngrids; g++) sum += lgrids[g * ncell * 12 + cellidx * 12 + k];
+      v[k] = sum;
+      cur[k * pc + pidx] = sum;
+      acc[k * pc + pidx] = sum;
+    }
+    for (int ch = 0; ch < 3; ch++) {
+      cur[(12 + ch) * pc + pidx] = rescale1(v[4 * ch], v[4 * ch + 1], v[4 * ch + 2], v[4 * ch + 3]);
+      part[ch] += FLUX_FROM_C0 * v[4 * ch];
+    }
+  }
+  size_t wi = ((size_t)z * ny + y) * get_global_size(0) + gx;
+  for (int ch = 0; ch < 3; ch++) stats[wi * 3 + ch] = part[ch];
+}
+
+// Sums the private GV grids (fixed order): gv[cell*4 + k].
+__kernel void reduce_gv(__global const float* gvgrids, uint ngrids, uint ngv, __global float* gv) {
+  size_t j = get_global_id(0);
+  if (j >= (size_t)ngv * 4) return;
+  float sum = 0.0f;
+  for (uint g = 0; g < ngrids; g++) sum += gvgrids[g * (size_t)ngv * 4 + j];
+  gv[j] = sum;
+}

@@ -1,0 +1,205 @@
+// Reflective shadow maps: watertight, deterministic software rasterization.
+//
+// rsm_raster: one work-item per (triangle, row slice). Clips the triangle against the
+//   view's near plane and a guard band, snaps it to 8-bit sub-pixel fixed point and
+//   scans its rows with integer edge functions (top-left style tie rule: shared edges
+//   neither crack nor double-cover). The depth test is a 64-bit atomic min of
+//   (depth bits << 32 | triangle id): the winner is independent of execution order.
+// rsm_resolve: one work-item per texel; turns the winning triangle into a surfel:
+//   position (ray/plane), normal facing the light, reflected flux, true area.
+// View layout (VIEW_FLOATS floats, see src/rsm.rs View::to_floats):
+//   [0..2] origin, [3] kind (0 perspective, 1 orthographic)
+//   [4..6] right, [7] sx (tan of half-angle, or half-width)
+//   [8..10] up, [11] sy, [12..14] forward, [15] near
+//   [16..18] intensity W/sr (or irradiance W/m^2), [19] cos cutoff (-2: none)
+#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
+
+#define VIEW_FLOATS 24
+#define TRI_FLOATS 12
+#define GUARD 2.0f
+#define SUBPIX 256.0f
+#define NO_HIT 0xFFFFFFFFFFFFFFFFUL
+
+inline float dot3(float3 a, float3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+inline float3 cross3(float3 a, float3 b) {
+  return (float3)(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x);
+}
+inline float3 load3(__global const float* p) { return (float3)(p[0], p[1], p[2]); }
+
+// Signed distance of view-space point v to clip plane k (>= 0 inside).
+inline float clip_dist(int k, float3 v, float sx, float sy, float near, int ortho) {
+  float gx = ortho ? GUARD * sx : GUARD * sx * v.z;
+  float gy = ortho ? GUARD * sy : GUARD * sy * v.z;
+  switch (k) {
+    case 0: return v.z - near;
+    case 1: return gx - v.x;
+    case 2: return gx + v.x;
+    case 3: return gy - v.y;
+    default: return gy + v.y;
+  }
+}
+
+inline int owner(long dx, long dy) { return dy > 0 || (dy == 0 && dx < 0); }
+
+void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2, long y2,
+                float d2, int ortho, uint tri, int res, int slice, int slices,
+                __global ulong* depth) {
+  long area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
+  if (area == 0) return;
+  if (area < 0) {
+    long tx = x1, ty = y1; float td = d1;
+    x1 = x2; y1 = y2; d1 = d2;
+    x2 = tx; y2 = ty; d2 = td;
+    area = -area;
+  }
+  // Edge k is opposite vertex k: e0 = v1->v2, e1 = v2->v0, e2 = v0->v1.
+  long ax[3] = {x1, x2, x0}, ay[3] = {y1, y2, y0};
+  long dx[3] = {x2 - x1, x0 - x2, x1 - x0}, dy[3] = {y2 - y1, y0 - y2, y1 - y0};
+  long bias[3];
+  for (int k = 0; k < 3; k++) bias[k] = owner(dx[k], dy[k]) ? 0 : -1;
+  long minx = min(x0, min(x1, x2)), maxx = max(x0, max(x1, x2));
+  long miny = min(y0, min(y1, y2)), maxy = max(y0, max(y1, y2));
+  int i0 = (int)max((long)0, (minx - 128) >> 8), i1 = (int)min((long)(res - 1), (maxx - 128) >> 8);
+  int j0 = (int)max((long)0, (miny - 128) >> 8), j1 = (int)min((long)(res - 1), (maxy - 128) >> 8);
+  float farea = (float)area;
+  for (int j = j0 + slice; j <= j1; j += slices) {
+    long py = (long)j * 256 + 128, px = (long)i0 * 256 + 128;
+    long e[3];
+    for (int k = 0; k < 3; k++) e[k] = dx[k] * (py - ay[k]) - dy[k] * (px - ax[k]) + bias[k];
+    for (int i = i0; i <= i1; i++) {
+      if (e[0] >= 0 && e[1] >= 0 && e[2] >= 0) {
+        float w0 = (float)(e[0] - bias[0]), w1 = (float)(e[1] - bias[1]), w2 = (float)(e[2] - bias[2]);
+        float d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
+        uint hi = ortho ? as_uint(fmax(d, 0.0f)) : 0xFFFFFFFFu - as_uint(fmax(d, 0.0f));
+        ulong key = ((ulong)hi << 32) | (ulong)tri;
+        __global ulong* t = depth + (size_t)j * res + i;
+        if (key < *t) atom_min(t, key);
+      }
+      for (int k = 0; k < 3; k++) e[k] -= dy[k] * 256;
+    }
+  }
+}
+
+__kernel void rsm_raster(__global const float* tris, uint ntri, __global const float* views,
+                         uint view, int res, int slices, __global ulong* depth) {
+  uint tri = get_global_id(0);
+  int slice = (int)get_global_id(1);
+  if (tri >= ntri) return;
+  __global const float* vw = views + view * VIEW_FLOATS;
+  float3 org = load3(vw), right = load3(vw + 4), up = load3(vw + 8), fwd = load3(vw + 12);
+  int ortho = vw[3] > 0.5f;
+  float sx = vw[7], sy = vw[11], near = vw[15];
+  __global const float* t = tris + (size_t)tri * TRI_FLOATS;
+  float3 poly[9], tmp[9];
+  for (int k = 0; k < 3; k++) {
+    float3 d = load3(t + 3 * k) - org;
+    poly[k] = (float3)(dot3(d, right), dot3(d, up), dot3(d, fwd));
+  }
+  int n = 3;
+  for (int pl = 0; pl < 5; pl++) {
+    int m = 0;
+    for (int i = 0; i < n; i++) {
+      float3 p = poly[i], q = poly[i + 1 == n ? 0 : i + 1];
+      float dp = clip_dist(pl, p, sx, sy, near, ortho), dq = clip_dist(pl, q, sx, sy, near, ortho);
+      if (dp >= 0.0f) tmp[m++] = p;
+      if ((dp >= 0.0f) != (dq >= 0.0f)) {
+        float3 vi = dp >= 0.0f ? p : q, vo = dp >= 0.0f ? q : p;
+        float di = dp >= 0.0f ? dp : dq, dout = dp >= 0.0f ? dq : dp;
+        float s = di / (di - dout);
+        tmp[m++] = (float3)(vi.x + (vo.x - vi.x) * s, vi.y + (vo.y - vi.y) * s, vi.z + (vo.z - vi.z) * s);
+      }
+    }
+    n = m;
+    if (n < 3) return;
+    for (int i = 0; i < n; i++) poly[i] = tmp[i];
+  }
+  float half = 0.5f * (float)res;
+  long fx[9], fy[9];
+  float fd[9];
+  for (int i = 0; i < n; i++) {
+    float3 v = poly[i];
+    float u = ortho ? v.x / sx : v.x / (v.z * sx);
+    float w = ortho ? v.y / sy : v.y / (v.z * sy);
+    fx[i] = (long)round((u + 1.0f) * half * SUBPIX);
+    fy[i] = (long)round((w + 1.0f) * half * SUBPIX);
+    fd[i] = ortho ? v.z : 1.0f / v.z;
+  }
+  for (int k = 1; k + 1 < n; k++)
+    raster_tri(fx[0], fy[0], fd[0], fx[k], fy[k], fd[k], fx[k + 1], fy[k + 1], fd[k + 1], ortho,
+               tri, res, slice, slices, depth);
+}
+
+// Solid angle of the spherical triangle (a, b, c) whose edge vectors b-a, c-a span
+// du*dv on the image plane z = 1 (Van Oosterom & Strackee; no cancellation).
+inline float tri_solid_angle(float3 a, float3 b, float3 c, float num) {
+  float la = sqrt(dot3(a, a)), lb = sqrt(dot3(b, b)), lc = sqrt(dot3(c, c));
+  float den = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
+  return 2.0f * atan(num / den);
+}
+
+__kernel void rsm_resolve(__global const float* tris, __global const float* views, uint view,
+                          int res, __global const ulong* depth, __global float4* pos_area,
+                          __global float4* nrm_flag, __global float4* flux) {
+  int i = get_global_id(0), j = get_global_id(1);
+  size_t o = (size_t)view * res * res + (size_t)j * res + i;
+  ulong key = depth[(size_t)j * res + i];
+  if (key == NO_HIT) {
+    pos_area[o] = (float4)(0.0f);
+    nrm_flag[o] = (float4)(0.0f, 0.0f, 0.0f, -1.0f);
+    flux[o] = (float4)(0.0f);
+    return;
+  }
+  __global const float* vw = views + view * VIEW_FLOATS;
+  float3 org = load3(vw), right = load3(vw + 4), up = load3(vw + 8), fwd = load3(vw + 12);
+  int ortho = vw[3] > 0.5f;
+  float sx = vw[7], sy = vw[11];
+  float3 rad = load3(vw + 16);
+  float cos_cut = vw[19];
+  float fres = (float)res;
+  float u = (float)(2 * i + 1) / fres - 1.0f, v = (float)(2 * j + 1) / fres - 1.0f;
+  float3 ro, dir;
+  if (ortho) {
+    ro = org + right * (u * sx) + up * (v * sy);
+    dir = fwd;
+  } else {
+    float3 d = fwd + right * (u * sx) + up * (v * sy);
+    ro = org;
+    dir = d / sqrt(dot3(d, d));
+  }
+  uint tri = (uint)(key & 0xFFFFFFFFUL);
+  __global const float* t = tris + (size_t)tri * TRI_FLOATS;
+  float3 v0 = load3(t), v1 = load3(t + 3), v2 = load3(t + 6), albedo = load3(t + 9);
+  float3 nrm = cross3(v1 - v0, v2 - v0);
+  nrm = nrm / sqrt(dot3(nrm, nrm));
+  float denom = dot3(nrm, dir);
+  float dist = dot3(nrm, v0 - ro) / denom;
+  if (!isfinite(dist) || fabs(denom) < 1e-8f) {
+    // Edge-on: fall back to the rasterized depth.
+    float d = as_float(ortho ? (uint)(key >> 32) : 0xFFFFFFFFu - (uint)(key >> 32));
+    dist = ortho ? d : (1.0f / d) / dot3(dir, fwd);
+  }
+  float3 p = ro + dir * dist;
+  if (denom > 0.0f) nrm = -nrm;
+  float cosi = fmax(-dot3(nrm, dir), 1e-6f);
+  float inside = 1.0f;
+  float3 phi;
+  float area;
+  if (ortho) {
+    float aperp = (2.0f * sx / fres) * (2.0f * sy / fres);
+    phi = albedo * rad * aperp;
+    area = aperp / cosi;
+  } else {
+    float u0 = ((float)(2 * i) / fres - 1.0f) * sx, u1 = ((float)(2 * i + 2) / fres - 1.0f) * sx;
+    float w0 = ((float)(2 * j) / fres - 1.0f) * sy, w1 = ((float)(2 * j + 2) / fres - 1.0f) * sy;
+    float num = (u1 - u0) * (w1 - w0);
+    float3 a = (float3)(u0, w0, 1.0f), b = (float3)(u1, w0, 1.0f), c = (float3)(u1, w1, 1.0f),
+           e = (float3)(u0, w1, 1.0f);
+    float omega = tri_solid_angle(a, b, c, num) + tri_solid_angle(a, c, e, num);
+    if (cos_cut > -1.5f && dot3(dir, fwd) < cos_cut) inside = 0.0f;
+    phi = albedo * rad * (omega * inside);
+    area = dist * dist * omega / cosi;
+  }
+  pos_area[o] = (float4)(p, area);
+  nrm_flag[o] = (float4)(nrm, inside);
+  flux[o] = (float4)(phi, 0.0f);
+}

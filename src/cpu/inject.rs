@@ -1,0 +1,172 @@
+//! CPU twin of `kernels/inject.cl`, bit-exact: the same private grids, texel ranges,
+//! operation order and reduction order.
+
+use crate::grid::GridSpec;
+use crate::inject::{gv_cells, texels_per_grid, InjectCounts, INJECT_GRIDS};
+use crate::propagate::Padded;
+use crate::rsm::RsmTexels;
+use crate::sh::{FLUX_FROM_C0, INV_PI, LOBE_C0, LOBE_C1, SQRT_3PI, SQRT_PI};
+use rayon::prelude::*;
+
+/// Mirrors `blocking_lobe`.
+pub fn blocking_lobe(k: f32) -> (f32, f32) {
+    if k <= 1.0 {
+        (k * LOBE_C0, k * LOBE_C1)
+    } else {
+        (SQRT_PI * (1.0 - 0.5 / k), SQRT_3PI * (0.5 - 1.0 / (6.0 * k * k)))
+    }
+}
+
+fn kahan_add(sum: &mut f32, comp: &mut f32, v: f32) {
+    let y = v - *comp;
+    let t = *sum + y;
+    *comp = (t - *sum) - y;
+    *sum = t;
+}
+
+/// One private grid's result.
+struct Private {
+    light: Vec<f32>,
+    gv: Vec<f32>,
+    counters: [u32; 4],
+    sums: [f32; 8],
+}
+
+/// Mirrors the `inject` kernel's work-item `g`.
+fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
+    let [nx, ny, nz] = spec.dims.map(|d| d as i32);
+    let (ox, oy, oz) = (spec.origin.x, spec.origin.y, spec.origin.z);
+    let cell = spec.cell_size;
+    let mut p = Private {
+        light: vec![0.0; spec.cell_count() * 12],
+        gv: vec![0.0; gv_cells(spec) * 4],
+        counters: [0; 4],
+        sums: [0.0; 8],
+    };
+    let (mut s, mut c) = ([0f32; 6], [0f32; 6]);
+    let s2 = cell * cell;
+    let half = 0.5 * cell;
+    let ntex = rsm.nrm_flag.len();
+    let per = texels_per_grid(ntex);
+    let end = ntex.min((g + 1) * per);
+    for t in (g * per).min(end)..end {
+        let nf = rsm.nrm_flag[t];
+        if nf[3] < 0.0 {
+            continue;
+        }
+        let pa = rsm.pos_area[t];
+        let gx = ((pa[0] - ox) / cell + 0.5).floor() as i32;
+        let gy = ((pa[1] - oy) / cell + 0.5).floor() as i32;
+        let gz = ((pa[2] - oz) / cell + 0.5).floor() as i32;
+        if gx >= 0 && gy >= 0 && gz >= 0 && gx <= nx && gy <= ny && gz <= nz {
+            let (b0, b1) = blocking_lobe(pa[3] / s2);
+            let o = (((gz * (ny + 1) + gy) * (nx + 1) + gx) * 4) as usize;
+            p.gv[o] += b0;
+            p.gv[o + 1] += -b1 * nf[1];
+            p.gv[o + 2] += b1 * nf[2];
+            p.gv[o + 3] += -b1 * nf[0];
+        } else {
+            p.counters[2] += 1;
+        }
+        if nf[3] <= 0.0 {
+            continue;
+        }
+        let f = rsm.flux[t];
+        p.counters[0] += 1;
+        for ch in 0..3 {
+            kahan_add(&mut s[ch], &mut c[ch], f[ch]);
+        }
+        let cx = ((pa[0] + nf[0] * half - ox) / cell).floor() as i32;
+        let cy = ((pa[1] + nf[1] * half - oy) / cell).floor() as i32;
+        let cz = ((pa[2] + nf[2] * half - oz) / cell).floor() as i32;
+        if cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz {
+            p.counters[1] += 1;
+            continue;
+        }
+        for ch in 0..3 {
+            kahan_add(&mut s[3 + ch], &mut c[3 + ch], f[ch]);
+        }
+        let l = [LOBE_C0, -LOBE_C1 * nf[1], LOBE_C1 * nf[2], -LOBE_C1 * nf[0]];
+        let o = (((cz * ny + cy) * nx + cx) * 12) as usize;
+        for ch in 0..3 {
+            let a = f[ch] * INV_PI;
+            for k in 0..4 {
+                p.light[o + 4 * ch + k] += a * l[k];
+            }
+        }
+    }
+    p.sums[..6].copy_from_slice(&s);
+    p
+}
+
+/// The injected grid in the propagation layout, plus everything the frame reports.
+pub struct Injected {
+    /// Planes 0..11 intensity SH, 12..14 rescale factors (padded SoA, see [`Padded`]).
+    pub cur: Vec<f32>,
+    /// Planes 0..11: the accumulation buffer, initialised with the injected grid.
+    pub acc: Vec<f32>,
+    /// Geometry volume, 4 coefficients per GV cell (`(nx+1)(ny+1)(nz+1)` cells).
+    pub gv: Vec<f32>,
+    /// Flux partials of the injected grid, 3 per propagation work-item.
+    pub stats: Vec<f32>,
+    /// Counters and sums per private grid.
+    pub counts: InjectCounts,
+}
+
+/// Runs the inject + reduce kernels' twins.
+pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
+    let grids: Vec<Private> = (0..INJECT_GRIDS).into_par_iter().map(|g| inject_one(rsm, spec, g)).collect();
+    let mut cur = vec![0f32; pad.pc * 15];
+    let mut acc = vec![0f32; pad.pc * 12];
+    let mut stats = vec![0f32; pad.work_items() * 3];
+    // reduce_light, per work-item of 16 x cells.
+    for z in 0..pad.nz {
+        for y in 0..pad.ny {
+            for gx in 0..pad.nvx {
+                let mut part = [0f32; 3];
+                for l in 0..16 {
+                    let x = gx * 16 + l;
+                    if x >= pad.nx {
+                        break;
+                    }
+                    let cell = spec.index(x, y, z);
+                    let pidx = pad.index(x, y, z);
+                    let mut v = [0f32; 12];
+                    for (k, vk) in v.iter_mut().enumerate() {
+                        let mut sum = 0f32;
+                        for g in &grids {
+                            sum += g.light[cell * 12 + k];
+                        }
+                        *vk = sum;
+                        cur[k * pad.pc + pidx] = sum;
+                        acc[k * pad.pc + pidx] = sum;
+                    }
+                    for ch in 0..3 {
+                        let r = super::propagate::rescale(v[4 * ch], v[4 * ch + 1], v[4 * ch + 2], v[4 * ch + 3]);
+                        cur[(12 + ch) * pad.pc + pidx] = r;
+                        part[ch] += FLUX_FROM_C0 * v[4 * ch];
+                    }
+                }
+                let wi = (z * pad.ny + y) * pad.nvx + gx;
+                stats[wi * 3..wi * 3 + 3].copy_from_slice(&part);
+            }
+        }
+    }
+    // reduce_gv
+    let ngv4 = gv_cells(spec) * 4;
+    let gv: Vec<f32> = (0..ngv4)
+        .map(|j| {
+            let mut sum = 0f32;
+            for g in &grids {
+                sum += g.gv[j];
+            }
+            sum
+        })
+        .collect();
+    let mut counts = InjectCounts::default();
+    for g in &grids {
+        counts.counters.extend_from_slice(&g.counters);
+        counts.sums.extend_from_slice(&g.sums);
+    }
+    Injected { cur, acc, gv, stats, counts }
+}

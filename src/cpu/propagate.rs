@@ -1,0 +1,220 @@
+//! CPU twin of `kernels/propagate.cl` and `kernels/sh.cl`: the same padded SoA layout,
+//! tables and operation order, one cell at a time instead of 16 lanes.
+
+use crate::grid::GridSpec;
+use crate::propagate::Padded;
+use crate::sh::{face_tables, FaceTables, AXES, FLUX_FROM_C0, IRRADIANCE_CONE};
+use rayon::prelude::*;
+use std::sync::OnceLock;
+
+const POLICY_SIGNED: i32 = 0;
+const POLICY_RESCALE: i32 = 2;
+
+fn tables() -> &'static FaceTables {
+    static T: OnceLock<FaceTables> = OnceLock::new();
+    T.get_or_init(face_tables)
+}
+
+/// Mirrors `rescale1`: the factor in [0, 1] that makes a cell's clamped face fluxes
+/// sum to its 2-band flux `2√π·c0`.
+pub fn rescale(c0: f32, c1: f32, c2: f32, c3: f32) -> f32 {
+    let t = tables();
+    let mut p = 0f32;
+    for f in 0..30 {
+        let e = t.eval[f];
+        let i = c0 * e[0] + c1 * e[1] + c2 * e[2] + c3 * e[3];
+        p += t.weight[f] * i.max(0.0);
+    }
+    let s = FLUX_FROM_C0 * c0;
+    let r = (s / p).min(1.0).max(0.0);
+    if p > 0.0 {
+        r
+    } else {
+        0.0
+    }
+}
+
+/// Mirrors `gv_faces`: face-averaged geometry volume, 12 planes.
+pub fn gv_faces(gv: &[f32], pad: &Padded) -> Vec<f32> {
+    let (nx, ny, nz) = (pad.nx, pad.ny, pad.nz);
+    let (gnx, gny) = (nx + 1, ny + 1);
+    let g = |x: usize, y: usize, z: usize, k: usize| gv[((z * gny + y) * gnx + x) * 4 + k];
+    let mut out = vec![0f32; pad.pc * 12];
+    for z in 0..=nz {
+        for y in 0..=ny {
+            for x in 0..=nx {
+                let p = pad.index(x, y, z);
+                for k in 0..4 {
+                    if y < ny && z < nz {
+                        out[k * pad.pc + p] =
+                            (((g(x, y, z, k) + g(x, y + 1, z, k)) + g(x, y, z + 1, k)) + g(x, y + 1, z + 1, k)) * 0.25;
+                    }
+                    if x < nx && z < nz {
+                        out[(4 + k) * pad.pc + p] =
+                            (((g(x, y, z, k) + g(x + 1, y, z, k)) + g(x, y, z + 1, k)) + g(x + 1, y, z + 1, k)) * 0.25;
+                    }
+                    if x < nx && y < ny {
+                        out[(8 + k) * pad.pc + p] =
+                            (((g(x, y, z, k) + g(x + 1, y, z, k)) + g(x, y + 1, z, k)) + g(x + 1, y + 1, z, k)) * 0.25;
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Mirrors one lane of `propagate`: the new 12 coefficients of cell at plane offset `c`.
+fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, policy: i32) -> [f32; 12] {
+    let t = tables();
+    let pc = pad.pc;
+    let mut a = [0f32; 12];
+    for (d, ax) in AXES.iter().enumerate() {
+        let off = ax[0] as isize + ax[1] as isize * pad.px as isize + ax[2] as isize * (pad.px * pad.py) as isize;
+        let q = (c as isize - off) as usize;
+        let s: [f32; 12] = std::array::from_fn(|k| src[k * pc + q]);
+        let r: [f32; 3] = std::array::from_fn(|ch| if policy == POLICY_RESCALE { src[(12 + ch) * pc + q] } else { 1.0 });
+        let mut g = [0f32; 4];
+        if occlude {
+            let axis = d >> 1;
+            let step = [1, pad.px, pad.px * pad.py][axis];
+            let f = c + if d & 1 == 1 { step } else { 0 };
+            g = std::array::from_fn(|k| gvf[(4 * axis + k) * pc + f]);
+        }
+        for fi in 0..5 {
+            let idx = d * 5 + fi;
+            let (e, rp, w) = (t.eval[idx], t.repr[idx], t.weight[idx]);
+            let mut trans = 1.0f32;
+            if occlude {
+                let eo = t.eval_occ[idx];
+                let b = g[0] * eo[0] + g[1] * eo[1] + g[2] * eo[2] + g[3] * eo[3];
+                trans = (1.0 - b).clamp(0.0, 1.0);
+            }
+            for ch in 0..3 {
+                let i = s[4 * ch] * e[0] + s[4 * ch + 1] * e[1] + s[4 * ch + 2] * e[2] + s[4 * ch + 3] * e[3];
+                let mut fl = if policy == POLICY_SIGNED { w * i } else { w * i.max(0.0) };
+                if policy == POLICY_RESCALE {
+                    fl *= r[ch];
+                }
+                if occlude {
+                    fl *= trans;
+                }
+                for k in 0..4 {
+                    a[4 * ch + k] += fl * rp[k];
+                }
+            }
+        }
+    }
+    a
+}
+
+/// Mirrors one `propagate` launch: reads `src` (15 planes), writes `dst` (15 planes),
+/// adds to `acc` (12 planes) and returns the flux partials (3 per work-item).
+pub fn propagate_step(
+    src: &[f32],
+    dst: &mut [f32],
+    acc: &mut [f32],
+    gvf: &[f32],
+    pad: &Padded,
+    occlude: bool,
+    policy: i32,
+) -> Vec<f32> {
+    // Each row (y, z) of work-items is independent: compute rows in parallel, then scatter.
+    let rows: Vec<(usize, usize, Vec<[f32; 12]>)> = (0..pad.ny * pad.nz)
+        .into_par_iter()
+        .map(|row| {
+            let (y, z) = (row % pad.ny, row / pad.ny);
+            let cells = (0..pad.nx).map(|x| gather(src, gvf, pad, pad.index(x, y, z), occlude, policy)).collect();
+            (y, z, cells)
+        })
+        .collect();
+    let pc = pad.pc;
+    let mut stats = vec![0f32; pad.work_items() * 3];
+    for (y, z, cells) in rows {
+        for gx in 0..pad.nvx {
+            let mut part = [0f32; 3];
+            for l in 0..16 {
+                let x = gx * 16 + l;
+                let a = if x < pad.nx { cells[x] } else { [0.0; 12] };
+                if x < pad.nx {
+                    let c = pad.index(x, y, z);
+                    for ch in 0..3 {
+                        dst[(12 + ch) * pc + c] = rescale(a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3]);
+                    }
+                    for k in 0..12 {
+                        dst[k * pc + c] = a[k];
+                        acc[k * pc + c] += a[k];
+                    }
+                }
+                for ch in 0..3 {
+                    part[ch] += FLUX_FROM_C0 * a[4 * ch];
+                }
+            }
+            let wi = (z * pad.ny + y) * pad.nvx + gx;
+            stats[wi * 3..wi * 3 + 3].copy_from_slice(&part);
+        }
+    }
+    stats
+}
+
+/// Mirrors `finalize`: radiance SH (accumulated intensity / s²), 12 per cell, with the
+/// band-1 limiter under the rescale policy.
+pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, policy: i32) -> Vec<f32> {
+    let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
+    let mut out = vec![0f32; spec.cell_count() * 12];
+    for z in 0..pad.nz {
+        for y in 0..pad.ny {
+            for x in 0..pad.nx {
+                let p = pad.index(x, y, z);
+                let o = spec.index(x, y, z) * 12;
+                for ch in 0..3 {
+                    let mut v: [f32; 4] = std::array::from_fn(|k| acc[(4 * ch + k) * pad.pc + p] * inv_s2);
+                    if policy == POLICY_RESCALE {
+                        let m = (v[1] * v[1] + v[2] * v[2] + v[3] * v[3]).sqrt();
+                        let lim = IRRADIANCE_CONE * v[0].max(0.0);
+                        if m > lim {
+                            let sc = lim / m;
+                            v[1] *= sc;
+                            v[2] *= sc;
+                            v[3] *= sc;
+                        }
+                        v[0] = v[0].max(0.0);
+                    }
+                    out[o + 4 * ch..o + 4 * ch + 4].copy_from_slice(&v);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The result of a propagation run: the last step's grid, the accumulation, the
+/// finalized output and the flux partials of every grid (slot 0 = injected).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Propagated {
+    /// Last grid (15 planes, padded SoA); the injected grid after 0 steps.
+    pub last: Vec<f32>,
+    /// Accumulated intensity (12 planes, padded SoA).
+    pub acc: Vec<f32>,
+    /// Radiance SH, 12 per cell ([`crate::ShGrid::data`] layout).
+    pub out: Vec<f32>,
+    /// Flux partials, `(steps + 1) × work_items × 3`.
+    pub stats: Vec<f32>,
+}
+
+/// The CPU twin of `ClPropagate::enqueue`: GV faces, `steps` steps, finalize.
+pub fn run(spec: &GridSpec, inj: &super::inject::Injected, p: &crate::propagate::PropagateParams) -> Propagated {
+    let pad = Padded::new(spec);
+    let gvf = if p.occlusion { gv_faces(&inj.gv, &pad) } else { vec![0f32; pad.pc * 12] };
+    let mut cur = inj.cur.clone();
+    let mut nxt = vec![0f32; pad.pc * 15];
+    let mut acc = inj.acc.clone();
+    let mut stats = inj.stats.clone();
+    for step in 1..=p.steps {
+        let occ = crate::propagate::occludes(step, p.occlusion, p.occlusion_first_step);
+        stats.extend(propagate_step(&cur, &mut nxt, &mut acc, &gvf, &pad, occ, p.policy));
+        std::mem::swap(&mut cur, &mut nxt);
+    }
+    let out = finalize(&acc, spec, &pad, p.policy);
+    Propagated { last: cur, acc, out, stats }
+}

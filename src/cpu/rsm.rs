@@ -1,0 +1,232 @@
+//! CPU twin of `kernels/rsm.cl`, function for function, same operation order
+//! (the kernels compile with `FP_CONTRACT OFF` and correctly rounded `/` and `sqrt`).
+
+use crate::rsm::{RsmTexels, View};
+use crate::scene::Triangle;
+use glam::Vec3;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+const GUARD: f32 = 2.0;
+const SUBPIX: f32 = 256.0;
+const NO_HIT: u64 = u64::MAX;
+
+fn dot3(a: Vec3, b: Vec3) -> f32 {
+    a.x * b.x + a.y * b.y + a.z * b.z
+}
+
+fn cross3(a: Vec3, b: Vec3) -> Vec3 {
+    Vec3::new(a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x)
+}
+
+fn clip_dist(k: usize, v: Vec3, sx: f32, sy: f32, near: f32, ortho: bool) -> f32 {
+    let gx = if ortho { GUARD * sx } else { GUARD * sx * v.z };
+    let gy = if ortho { GUARD * sy } else { GUARD * sy * v.z };
+    match k {
+        0 => v.z - near,
+        1 => gx - v.x,
+        2 => gx + v.x,
+        3 => gy - v.y,
+        _ => gy + v.y,
+    }
+}
+
+fn owner(dx: i64, dy: i64) -> bool {
+    dy > 0 || (dy == 0 && dx < 0)
+}
+
+/// Mirrors `raster_tri` for all row slices at once.
+#[allow(clippy::too_many_arguments)]
+fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, depth: &[AtomicU64]) {
+    let [(x0, y0, d0), (mut x1, mut y1, mut d1), (mut x2, mut y2, mut d2)] = p;
+    let mut area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
+    if area == 0 {
+        return;
+    }
+    if area < 0 {
+        std::mem::swap(&mut x1, &mut x2);
+        std::mem::swap(&mut y1, &mut y2);
+        std::mem::swap(&mut d1, &mut d2);
+        area = -area;
+    }
+    let ax = [x1, x2, x0];
+    let ay = [y1, y2, y0];
+    let dx = [x2 - x1, x0 - x2, x1 - x0];
+    let dy = [y2 - y1, y0 - y2, y1 - y0];
+    let bias: [i64; 3] = std::array::from_fn(|k| if owner(dx[k], dy[k]) { 0 } else { -1 });
+    let minx = x0.min(x1.min(x2));
+    let maxx = x0.max(x1.max(x2));
+    let miny = y0.min(y1.min(y2));
+    let maxy = y0.max(y1.max(y2));
+    let i0 = 0.max((minx - 128) >> 8) as i32;
+    let i1 = ((res - 1) as i64).min((maxx - 128) >> 8) as i32;
+    let j0 = 0.max((miny - 128) >> 8) as i32;
+    let j1 = ((res - 1) as i64).min((maxy - 128) >> 8) as i32;
+    let farea = area as f32;
+    for j in j0..=j1 {
+        let py = j as i64 * 256 + 128;
+        let px = i0 as i64 * 256 + 128;
+        let mut e: [i64; 3] = std::array::from_fn(|k| dx[k] * (py - ay[k]) - dy[k] * (px - ax[k]) + bias[k]);
+        for i in i0..=i1 {
+            if e[0] >= 0 && e[1] >= 0 && e[2] >= 0 {
+                let w0 = (e[0] - bias[0]) as f32;
+                let w1 = (e[1] - bias[1]) as f32;
+                let w2 = (e[2] - bias[2]) as f32;
+                let d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
+                let hi = if ortho { d.max(0.0).to_bits() } else { 0xFFFF_FFFFu32 - d.max(0.0).to_bits() };
+                let key = ((hi as u64) << 32) | tri as u64;
+                depth[j as usize * res as usize + i as usize].fetch_min(key, Ordering::Relaxed);
+            }
+            for k in 0..3 {
+                e[k] -= dy[k] * 256;
+            }
+        }
+    }
+}
+
+/// Mirrors `rsm_raster` (all slices of one triangle).
+fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, depth: &[AtomicU64]) {
+    let ortho = view.ortho;
+    let (sx, sy, near) = (view.sx, view.sy, view.near);
+    let mut poly = [Vec3::ZERO; 9];
+    let mut tmp = [Vec3::ZERO; 9];
+    for k in 0..3 {
+        let d = t.v[k] - view.origin;
+        poly[k] = Vec3::new(dot3(d, view.right), dot3(d, view.up), dot3(d, view.forward));
+    }
+    let mut n = 3;
+    for pl in 0..5 {
+        let mut m = 0;
+        for i in 0..n {
+            let p = poly[i];
+            let q = poly[if i + 1 == n { 0 } else { i + 1 }];
+            let dp = clip_dist(pl, p, sx, sy, near, ortho);
+            let dq = clip_dist(pl, q, sx, sy, near, ortho);
+            if dp >= 0.0 {
+                tmp[m] = p;
+                m += 1;
+            }
+            if (dp >= 0.0) != (dq >= 0.0) {
+                let (vi, vo) = if dp >= 0.0 { (p, q) } else { (q, p) };
+                let (di, dout) = if dp >= 0.0 { (dp, dq) } else { (dq, dp) };
+                let s = di / (di - dout);
+                tmp[m] = Vec3::new(vi.x + (vo.x - vi.x) * s, vi.y + (vo.y - vi.y) * s, vi.z + (vo.z - vi.z) * s);
+                m += 1;
+            }
+        }
+        n = m;
+        if n < 3 {
+            return;
+        }
+        poly[..n].copy_from_slice(&tmp[..n]);
+    }
+    let half = 0.5 * res as f32;
+    let mut pts = [(0i64, 0i64, 0f32); 9];
+    for i in 0..n {
+        let v = poly[i];
+        let u = if ortho { v.x / sx } else { v.x / (v.z * sx) };
+        let w = if ortho { v.y / sy } else { v.y / (v.z * sy) };
+        pts[i] = (
+            ((u + 1.0) * half * SUBPIX).round() as i64,
+            ((w + 1.0) * half * SUBPIX).round() as i64,
+            if ortho { v.z } else { 1.0 / v.z },
+        );
+    }
+    for k in 1..n - 1 {
+        raster_tri([pts[0], pts[k], pts[k + 1]], ortho, tri, res, depth);
+    }
+}
+
+fn tri_solid_angle(a: Vec3, b: Vec3, c: Vec3, num: f32) -> f32 {
+    let la = dot3(a, a).sqrt();
+    let lb = dot3(b, b).sqrt();
+    let lc = dot3(c, c).sqrt();
+    let den = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
+    2.0 * (num / den).atan()
+}
+
+/// Mirrors `rsm_resolve` for texel `(i, j)`; returns `(pos_area, nrm_flag, flux)`.
+fn rsm_resolve(tris: &[Triangle], view: &View, res: i32, i: i32, j: i32, key: u64) -> [[f32; 4]; 3] {
+    if key == NO_HIT {
+        return [[0.0; 4], [0.0, 0.0, 0.0, -1.0], [0.0; 4]];
+    }
+    let ortho = view.ortho;
+    let (sx, sy) = (view.sx, view.sy);
+    let fres = res as f32;
+    let u = (2 * i + 1) as f32 / fres - 1.0;
+    let v = (2 * j + 1) as f32 / fres - 1.0;
+    let (ro, dir) = if ortho {
+        (view.origin + view.right * (u * sx) + view.up * (v * sy), view.forward)
+    } else {
+        let d = view.forward + view.right * (u * sx) + view.up * (v * sy);
+        (view.origin, d / dot3(d, d).sqrt())
+    };
+    let t = &tris[(key & 0xFFFF_FFFF) as usize];
+    let [v0, v1, v2] = t.v;
+    let mut nrm = cross3(v1 - v0, v2 - v0);
+    nrm = nrm / dot3(nrm, nrm).sqrt();
+    let denom = dot3(nrm, dir);
+    let mut dist = dot3(nrm, v0 - ro) / denom;
+    if !dist.is_finite() || denom.abs() < 1e-8 {
+        let hi = (key >> 32) as u32;
+        let d = f32::from_bits(if ortho { hi } else { 0xFFFF_FFFF - hi });
+        dist = if ortho { d } else { (1.0 / d) / dot3(dir, view.forward) };
+    }
+    let p = ro + dir * dist;
+    if denom > 0.0 {
+        nrm = -nrm;
+    }
+    let cosi = (-dot3(nrm, dir)).max(1e-6);
+    let mut inside = 1.0f32;
+    let (phi, area);
+    if ortho {
+        let aperp = (2.0 * sx / fres) * (2.0 * sy / fres);
+        phi = t.albedo * view.radiometry * aperp;
+        area = aperp / cosi;
+    } else {
+        let u0 = ((2 * i) as f32 / fres - 1.0) * sx;
+        let u1 = ((2 * i + 2) as f32 / fres - 1.0) * sx;
+        let w0 = ((2 * j) as f32 / fres - 1.0) * sy;
+        let w1 = ((2 * j + 2) as f32 / fres - 1.0) * sy;
+        let num = (u1 - u0) * (w1 - w0);
+        let a = Vec3::new(u0, w0, 1.0);
+        let b = Vec3::new(u1, w0, 1.0);
+        let c = Vec3::new(u1, w1, 1.0);
+        let e = Vec3::new(u0, w1, 1.0);
+        let omega = tri_solid_angle(a, b, c, num) + tri_solid_angle(a, c, e, num);
+        if view.cos_cutoff > -1.5 && dot3(dir, view.forward) < view.cos_cutoff {
+            inside = 0.0;
+        }
+        phi = t.albedo * view.radiometry * (omega * inside);
+        area = dist * dist * omega / cosi;
+    }
+    [[p.x, p.y, p.z, area], [nrm.x, nrm.y, nrm.z, inside], [phi.x, phi.y, phi.z, 0.0]]
+}
+
+/// Rasterizes and resolves every view: the CPU twin of `ClRsm::enqueue`.
+pub fn render(tris: &[Triangle], views: &[View], res: usize) -> RsmTexels {
+    let n = res * res;
+    let mut out = RsmTexels {
+        pos_area: Vec::with_capacity(views.len() * n),
+        nrm_flag: Vec::with_capacity(views.len() * n),
+        flux: Vec::with_capacity(views.len() * n),
+    };
+    let depth: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(NO_HIT)).collect();
+    for view in views {
+        depth.par_iter().for_each(|d| d.store(NO_HIT, Ordering::Relaxed));
+        tris.par_iter().enumerate().for_each(|(k, t)| rsm_raster(t, k as u32, view, res as i32, &depth));
+        let texels: Vec<[[f32; 4]; 3]> = (0..n)
+            .into_par_iter()
+            .map(|o| {
+                let (i, j) = ((o % res) as i32, (o / res) as i32);
+                rsm_resolve(tris, view, res as i32, i, j, depth[o].load(Ordering::Relaxed))
+            })
+            .collect();
+        for t in texels {
+            out.pos_area.push(t[0]);
+            out.nrm_flag.push(t[1]);
+            out.flux.push(t[2]);
+        }
+    }
+    out
+}

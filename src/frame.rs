@@ -1,0 +1,182 @@
+//! The OpenCL pipeline: programs built once, buffers kept between frames, one in-order
+//! queue with every kernel of a frame enqueued back to back and results read once.
+//! Also runs single stages on given inputs (for tools and the CPU-vs-OpenCL tests).
+
+use crate::cl::{Cl, StageEvents};
+use crate::cpu::inject::Injected;
+use crate::cpu::propagate::Propagated;
+use crate::error::{Error, Result};
+use crate::grid::GridSpec;
+use crate::inject::{ClInject, InjectBuffers, INJECT_GRIDS};
+use crate::propagate::{ClPropagate, Padded, PropagateBuffers, PropagateParams};
+use crate::rsm::{triangle_table, ClRsm, RsmBuffers, RsmTexels, View, VIEW_FLOATS};
+use crate::scene::Triangle;
+use ocl::Buffer;
+
+/// Buffers sized for one (scene, grid, settings) shape; rebuilt when the shape changes.
+struct FrameBuffers {
+    shape: (usize, usize, usize, [u32; 3], u32),
+    tris: Buffer<f32>,
+    views: Buffer<f32>,
+    rsm: RsmBuffers,
+    inject: InjectBuffers,
+    prop: PropagateBuffers,
+}
+
+/// Runs the pipeline's kernels on one OpenCL device.
+pub struct ClPipeline {
+    cl: Cl,
+    rsm: ClRsm,
+    inject: ClInject,
+    prop: ClPropagate,
+    bufs: Option<FrameBuffers>,
+}
+
+/// The raw results of one OpenCL frame, before they become an [`ShGrid`].
+pub(crate) struct FrameOutput {
+    pub out: Vec<f32>,
+    pub counts: crate::inject::InjectCounts,
+    pub stats: Vec<f32>,
+    pub timings: Vec<(String, f64)>,
+}
+
+impl ClPipeline {
+    /// Opens the first OpenCL device and builds the three stage programs.
+    pub fn new() -> Result<ClPipeline> {
+        let cl = Cl::new()?;
+        Ok(ClPipeline {
+            rsm: ClRsm::new(&cl)?,
+            inject: ClInject::new(&cl)?,
+            prop: ClPropagate::new(&cl)?,
+            cl,
+            bufs: None,
+        })
+    }
+
+    /// The device's name.
+    pub fn device_name(&self) -> &str {
+        &self.cl.name
+    }
+
+    fn buffers(&mut self, ntri: usize, nviews: usize, res: usize, spec: &GridSpec, steps: u32) -> Result<&FrameBuffers> {
+        let shape = (ntri, nviews, res, spec.dims, steps);
+        if self.bufs.as_ref().map(|b| b.shape) != Some(shape) {
+            let cl = &self.cl;
+            self.bufs = Some(FrameBuffers {
+                shape,
+                tris: cl.buffer(ntri * crate::rsm::TRI_FLOATS)?,
+                views: cl.buffer(nviews * VIEW_FLOATS)?,
+                rsm: RsmBuffers::new(cl, nviews * res * res, res)?,
+                inject: InjectBuffers::new(cl, spec)?,
+                prop: PropagateBuffers::new(cl, spec, steps)?,
+            });
+        }
+        Ok(self.bufs.as_ref().expect("buffers were just created"))
+    }
+
+    /// One frame: RSM → inject → propagate → finalize, then one read of the results.
+    pub(crate) fn frame(
+        &mut self,
+        tris: &[Triangle],
+        views: &[View],
+        res: usize,
+        spec: &GridSpec,
+        p: &PropagateParams,
+    ) -> Result<FrameOutput> {
+        check_sizes(tris.len(), views.len(), res, spec)?;
+        self.buffers(tris.len(), views.len(), res, spec, p.steps)?;
+        let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
+        let pad = Padded::new(spec);
+        cl.upload(&b.tris, &triangle_table(tris))?;
+        cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
+        let mut ev = StageEvents::default();
+        self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views.len(), res, &b.rsm, &mut ev)?;
+        self.inject.enqueue(cl, &b.rsm, spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
+        self.prop.enqueue(cl, spec, &b.inject.gv, &b.prop, p, &mut ev)?;
+        cl.finish()?;
+        Ok(FrameOutput {
+            out: cl.download(&b.prop.out, spec.cell_count() * 12)?,
+            counts: b.inject.download_counts(cl)?,
+            stats: cl.download(&b.prop.stats, (p.steps as usize + 1) * pad.work_items() * 3)?,
+            timings: ev.millis()?,
+        })
+    }
+
+    /// Runs only the RSM stage and reads its texels back.
+    pub fn rsm(&mut self, tris: &[Triangle], views: &[View], res: usize) -> Result<RsmTexels> {
+        let spec = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0)?;
+        check_sizes(tris.len(), views.len(), res, &spec)?;
+        self.buffers(tris.len(), views.len(), res, &spec, 0)?;
+        let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
+        cl.upload(&b.tris, &triangle_table(tris))?;
+        cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
+        let mut ev = StageEvents::default();
+        self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views.len(), res, &b.rsm, &mut ev)?;
+        cl.finish()?;
+        b.rsm.download(cl)
+    }
+
+    /// Runs only the injection stage on given texels.
+    pub fn inject(&mut self, rsm: &RsmTexels, spec: &GridSpec) -> Result<Injected> {
+        let texels = rsm.nrm_flag.len();
+        self.bufs = None;
+        let cl = &self.cl;
+        let pad = Padded::new(spec);
+        let rb = RsmBuffers::new(cl, texels, 1)?;
+        let flat = |v: &[[f32; 4]]| v.iter().flatten().copied().collect::<Vec<f32>>();
+        cl.upload(&rb.pos_area, &flat(&rsm.pos_area))?;
+        cl.upload(&rb.nrm_flag, &flat(&rsm.nrm_flag))?;
+        cl.upload(&rb.flux, &flat(&rsm.flux))?;
+        let ib = InjectBuffers::new(cl, spec)?;
+        let pb = PropagateBuffers::new(cl, spec, 0)?;
+        let mut ev = StageEvents::default();
+        self.inject.enqueue(cl, &rb, spec, &pad, &ib, &pb.grids[0], &pb.acc, &pb.stats, &mut ev)?;
+        cl.finish()?;
+        Ok(Injected {
+            cur: cl.download(&pb.grids[0], pad.pc * 15)?,
+            acc: cl.download(&pb.acc, pad.pc * 12)?,
+            gv: cl.download(&ib.gv, crate::inject::gv_cells(spec) * 4)?,
+            stats: cl.download(&pb.stats, pad.work_items() * 3)?,
+            counts: ib.download_counts(cl)?,
+        })
+    }
+
+    /// Runs only the propagation stage (and finalize) on a given injected grid.
+    pub fn propagate(&mut self, spec: &GridSpec, inj: &Injected, p: &PropagateParams) -> Result<Propagated> {
+        self.bufs = None;
+        let cl = &self.cl;
+        let pad = Padded::new(spec);
+        let pb = PropagateBuffers::new(cl, spec, p.steps)?;
+        let gv = cl.buffer::<f32>(inj.gv.len())?;
+        cl.upload(&gv, &inj.gv)?;
+        cl.upload(&pb.grids[0], &inj.cur)?;
+        cl.upload(&pb.acc, &inj.acc)?;
+        let mut ev = StageEvents::default();
+        self.prop.enqueue(cl, spec, &gv, &pb, p, &mut ev)?;
+        cl.finish()?;
+        let mut stats = cl.download(&pb.stats, (p.steps as usize + 1) * pad.work_items() * 3)?;
+        stats[..inj.stats.len()].copy_from_slice(&inj.stats);
+        Ok(Propagated {
+            last: cl.download(&pb.grids[p.steps as usize % 2], pad.pc * 15)?,
+            acc: cl.download(&pb.acc, pad.pc * 12)?,
+            out: cl.download(&pb.out, spec.cell_count() * 12)?,
+            stats,
+        })
+    }
+}
+
+/// Device limits the kernels' 32-bit indices imply.
+fn check_sizes(ntri: usize, nviews: usize, res: usize, spec: &GridSpec) -> Result<()> {
+    let texels = nviews * res * res;
+    if ntri >= u32::MAX as usize {
+        return Err(Error::Config(format!("{ntri} triangles: at most {} fit the RSM's 32-bit triangle ids", u32::MAX - 1)));
+    }
+    if texels * 4 >= u32::MAX as usize {
+        return Err(Error::Config(format!("{texels} RSM texels ({nviews} views of {res}²): too many for one frame")));
+    }
+    let pad = Padded::new(spec);
+    if pad.pc * 15 >= u32::MAX as usize || INJECT_GRIDS * spec.cell_count() * 12 >= u32::MAX as usize {
+        return Err(Error::Config(format!("grid {:?} is too large for 32-bit plane offsets", spec.dims)));
+    }
+    Ok(())
+}

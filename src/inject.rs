@@ -1,0 +1,184 @@
+//! Stage 2 — injection of VPLs and of the geometry volume (`kernels/inject.cl`; CPU twin
+//! `src/cpu/inject.rs`).
+//!
+//! Each RSM texel that holds a VPL adds `(Φ/π)·lobe(n)` per colour to the light-grid
+//! cell containing `p + s/2·n`; every texel that sees geometry adds the exact 2-band
+//! projection of its blocking function `min(1, A⟨n,ω⟩₊/s²)` to the geometry-volume cell
+//! (offset by half a cell) containing `p`. Deterministic by privatisation: a fixed
+//! number [`INJECT_GRIDS`] of private grids, each filled sequentially from a fixed texel
+//! range, then summed in a fixed order — measured 1.45 ms per 262k VPLs on PoCL against
+//! 9–21 ms for any atomic scatter (`../shared/reference/pocl-limits.md` §3).
+
+use crate::cl::{launch, Arg, Cl, StageEvents};
+use crate::error::Result;
+use crate::grid::GridSpec;
+use crate::propagate::Padded;
+use crate::rsm::RsmBuffers;
+use ocl::{Buffer, Kernel};
+
+/// Number of private grids (and injecting work-items). Fixed, not the thread count, so
+/// the float sums — and the grid — are the same on every machine and thread count.
+pub const INJECT_GRIDS: usize = 2;
+
+/// Per-grid counters and flux sums the inject kernel reports.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct InjectCounts {
+    /// Per private grid: `[vpls, vpls_outside, gv_texels_outside, 0]`.
+    pub counters: Vec<u32>,
+    /// Per private grid: `[rsm flux rgb, injected flux rgb, 0, 0]` (Kahan sums, W).
+    pub sums: Vec<f32>,
+}
+
+impl InjectCounts {
+    /// `(vpl_count, vpls_outside, rsm_flux, injected_flux)` summed over grids in order.
+    pub fn totals(&self) -> (u64, u64, [f64; 3], [f64; 3]) {
+        let mut v = (0u64, 0u64, [0f64; 3], [0f64; 3]);
+        for c in self.counters.chunks_exact(4) {
+            v.0 += c[0] as u64;
+            v.1 += c[1] as u64;
+        }
+        for s in self.sums.chunks_exact(8) {
+            for ch in 0..3 {
+                v.2[ch] += s[ch] as f64;
+                v.3[ch] += s[3 + ch] as f64;
+            }
+        }
+        v
+    }
+}
+
+/// Texels per private grid.
+pub fn texels_per_grid(texels: usize) -> usize {
+    texels.div_ceil(INJECT_GRIDS).max(1)
+}
+
+/// Device side of the injection stage.
+pub(crate) struct ClInject {
+    inject: Kernel,
+    reduce_light: Kernel,
+    reduce_gv: Kernel,
+}
+
+/// Device buffers of the injection stage.
+pub(crate) struct InjectBuffers {
+    lgrids: Buffer<f32>,
+    gvgrids: Buffer<f32>,
+    pub counters: Buffer<u32>,
+    pub sums: Buffer<f32>,
+    /// The summed geometry volume, 4 coefficients per GV cell.
+    pub gv: Buffer<f32>,
+}
+
+impl InjectBuffers {
+    pub fn new(cl: &Cl, spec: &GridSpec) -> Result<InjectBuffers> {
+        let ngv = gv_cells(spec);
+        Ok(InjectBuffers {
+            lgrids: cl.buffer(INJECT_GRIDS * spec.cell_count() * 12)?,
+            gvgrids: cl.buffer(INJECT_GRIDS * ngv * 4)?,
+            counters: cl.buffer(INJECT_GRIDS * 4)?,
+            sums: cl.buffer(INJECT_GRIDS * 8)?,
+            gv: cl.buffer(ngv * 4)?,
+        })
+    }
+
+    pub fn download_counts(&self, cl: &Cl) -> Result<InjectCounts> {
+        Ok(InjectCounts {
+            counters: cl.download(&self.counters, INJECT_GRIDS * 4)?,
+            sums: cl.download(&self.sums, INJECT_GRIDS * 8)?,
+        })
+    }
+}
+
+/// Cells of the geometry volume: `(nx+1)(ny+1)(nz+1)`, centred at the light grid's corners.
+pub fn gv_cells(spec: &GridSpec) -> usize {
+    spec.dims.iter().map(|&d| d as usize + 1).product()
+}
+
+impl ClInject {
+    pub fn new(cl: &Cl) -> Result<ClInject> {
+        let p = cl.program("inject", include_str!("../kernels/inject.cl"))?;
+        Ok(ClInject {
+            inject: cl.kernel(&p, "inject")?,
+            reduce_light: cl.kernel(&p, "reduce_light")?,
+            reduce_gv: cl.kernel(&p, "reduce_gv")?,
+        })
+    }
+
+    /// Enqueues clear → inject → reduce: the injected grid lands in planes 0..14 of
+    /// `cur` (with rescale factors) and 0..11 of `acc`, its flux partials in `stats`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn enqueue(
+        &self,
+        cl: &Cl,
+        rsm: &RsmBuffers,
+        spec: &GridSpec,
+        pad: &Padded,
+        bufs: &InjectBuffers,
+        cur: &Buffer<f32>,
+        acc: &Buffer<f32>,
+        stats: &Buffer<f32>,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        cl.zero(&bufs.lgrids)?;
+        cl.zero(&bufs.gvgrids)?;
+        let [nx, ny, nz] = spec.dims.map(|d| d as i32);
+        let o = spec.origin;
+        launch(
+            cl,
+            &self.inject,
+            &[INJECT_GRIDS],
+            Some(&[1]),
+            &[
+                Arg::F(&rsm.pos_area),
+                Arg::F(&rsm.nrm_flag),
+                Arg::F(&rsm.flux),
+                Arg::U32(rsm.texels as u32),
+                Arg::U32(texels_per_grid(rsm.texels) as u32),
+                Arg::F32(o.x),
+                Arg::F32(o.y),
+                Arg::F32(o.z),
+                Arg::F32(spec.cell_size),
+                Arg::I32(nx),
+                Arg::I32(ny),
+                Arg::I32(nz),
+                Arg::F(&bufs.lgrids),
+                Arg::F(&bufs.gvgrids),
+                Arg::U(&bufs.counters),
+                Arg::F(&bufs.sums),
+            ],
+            "inject",
+            ev,
+        )?;
+        launch(
+            cl,
+            &self.reduce_light,
+            &[pad.nvx, pad.ny, pad.nz],
+            None,
+            &[
+                Arg::F(&bufs.lgrids),
+                Arg::U32(INJECT_GRIDS as u32),
+                Arg::I32(nx),
+                Arg::I32(ny),
+                Arg::I32(nz),
+                Arg::I32(pad.px as i32),
+                Arg::I32(pad.py as i32),
+                Arg::U32(pad.pc as u32),
+                Arg::F(cur),
+                Arg::F(acc),
+                Arg::F(stats),
+            ],
+            "inject",
+            ev,
+        )?;
+        let ngv = gv_cells(spec);
+        launch(
+            cl,
+            &self.reduce_gv,
+            &[(ngv * 4).div_ceil(64) * 64],
+            Some(&[64]),
+            &[Arg::F(&bufs.gvgrids), Arg::U32(INJECT_GRIDS as u32), Arg::U32(ngv as u32), Arg::F(&bufs.gv)],
+            "inject",
+            ev,
+        )
+    }
+}

@@ -1,0 +1,203 @@
+//! Stage 3 — propagation (`kernels/propagate.cl`; CPU twin `src/cpu/propagate.rs`).
+//!
+//! Each step gathers, for every destination cell, from its 6 neighbours through the 5
+//! faces of the destination seen from each source centre: face flux
+//! `Φ_f = Δω·I_src(ω_c)` (exact solid angles, no 1/(4π)), times the geometry volume's
+//! transmittance `1 − B(−ω_c)` at the shared face when occlusion is on, re-emitted as
+//! `(Φ_f/π)·lobe(face normal)`. Negative 2-band intensities follow the
+//! [`crate::EnergyPolicy`]. Ping-pong buffers; the output accumulates the injected grid
+//! and every step.
+
+use crate::cl::{launch, Arg, Cl, StageEvents};
+use crate::error::Result;
+use crate::grid::GridSpec;
+use ocl::{Buffer, Kernel};
+
+/// Padded structure-of-arrays layout of the propagation buffers: plane `k` holds
+/// `px·py·pz` floats, cell `(x, y, z)` at `((z+1)·py + (y+1))·px + (x+1)`, with a zero
+/// halo; `px` leaves room for whole 16-cell rows (`nvx` work-items per row).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Padded {
+    /// Grid cells along x, y, z.
+    pub nx: usize,
+    /// See `nx`.
+    pub ny: usize,
+    /// See `nx`.
+    pub nz: usize,
+    /// Work-items per row (16 cells each).
+    pub nvx: usize,
+    /// Padded row length.
+    pub px: usize,
+    /// Padded rows per slice.
+    pub py: usize,
+    /// Padded slices.
+    pub pz: usize,
+    /// Floats per plane.
+    pub pc: usize,
+}
+
+impl Padded {
+    /// The layout for `spec`.
+    pub fn new(spec: &GridSpec) -> Padded {
+        let [nx, ny, nz] = spec.dims.map(|d| d as usize);
+        let nvx = nx.div_ceil(16);
+        let (px, py, pz) = (nvx * 16 + 2, ny + 2, nz + 2);
+        Padded { nx, ny, nz, nvx, px, py, pz, pc: px * py * pz }
+    }
+
+    /// Offset of cell `(x, y, z)` within a plane (`x` may be `nx`, `y` may be `ny`…).
+    pub fn index(&self, x: usize, y: usize, z: usize) -> usize {
+        ((z + 1) * self.py + (y + 1)) * self.px + (x + 1)
+    }
+
+    /// Propagation work-items per step.
+    pub fn work_items(&self) -> usize {
+        self.nvx * self.ny * self.nz
+    }
+}
+
+/// Whether step `step` (1-based) applies occlusion.
+pub fn occludes(step: u32, occlusion: bool, first_step: bool) -> bool {
+    occlusion && (step > 1 || first_step)
+}
+
+/// Device side of the propagation stage.
+pub(crate) struct ClPropagate {
+    gv_faces: Kernel,
+    propagate: Kernel,
+    finalize: Kernel,
+}
+
+/// Device buffers of the propagation stage.
+pub(crate) struct PropagateBuffers {
+    /// Ping-pong grids, 15 planes each (12 SH + 3 rescale factors).
+    pub grids: [Buffer<f32>; 2],
+    /// Accumulated intensity, 12 planes.
+    pub acc: Buffer<f32>,
+    /// Face-averaged geometry volume, 12 planes.
+    pub gvf: Buffer<f32>,
+    /// Flux partials: `(steps + 1) × work_items × 3`.
+    pub stats: Buffer<f32>,
+    /// Output radiance SH, 12 floats per cell.
+    pub out: Buffer<f32>,
+}
+
+impl PropagateBuffers {
+    pub fn new(cl: &Cl, spec: &GridSpec, steps: u32) -> Result<PropagateBuffers> {
+        let pad = Padded::new(spec);
+        Ok(PropagateBuffers {
+            grids: [cl.buffer(pad.pc * 15)?, cl.buffer(pad.pc * 15)?],
+            acc: cl.buffer(pad.pc * 12)?,
+            gvf: cl.buffer(pad.pc * 12)?,
+            stats: cl.buffer((steps as usize + 1) * pad.work_items() * 3)?,
+            out: cl.buffer(spec.cell_count() * 12)?,
+        })
+    }
+}
+
+/// What one frame's propagation needs to know.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct PropagateParams {
+    /// Propagation steps.
+    pub steps: u32,
+    /// Geometry-volume occlusion on.
+    pub occlusion: bool,
+    /// Occlusion on the first step too.
+    pub occlusion_first_step: bool,
+    /// [`crate::EnergyPolicy`] as the kernels' integer.
+    pub policy: i32,
+}
+
+impl PropagateParams {
+    /// The parameters `config` implies.
+    pub fn from_config(c: &crate::Config) -> PropagateParams {
+        PropagateParams {
+            steps: c.steps,
+            occlusion: c.occlusion,
+            occlusion_first_step: c.occlusion_first_step,
+            policy: c.energy_policy.id(),
+        }
+    }
+}
+
+impl ClPropagate {
+    pub fn new(cl: &Cl) -> Result<ClPropagate> {
+        let p = cl.program("propagate", include_str!("../kernels/propagate.cl"))?;
+        Ok(ClPropagate {
+            gv_faces: cl.kernel(&p, "gv_faces")?,
+            propagate: cl.kernel(&p, "propagate")?,
+            finalize: cl.kernel(&p, "finalize")?,
+        })
+    }
+
+    /// Enqueues GV faces → `steps` ping-pong steps → finalize. Expects the injected grid
+    /// in `bufs.grids[0]` and `bufs.acc`, the geometry volume in `gv`.
+    pub fn enqueue(
+        &self,
+        cl: &Cl,
+        spec: &GridSpec,
+        gv: &Buffer<f32>,
+        bufs: &PropagateBuffers,
+        p: &PropagateParams,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        let pad = Padded::new(spec);
+        let [nx, ny, nz] = [pad.nx as i32, pad.ny as i32, pad.nz as i32];
+        let (px, py, pc) = (pad.px as i32, pad.py as i32, pad.pc as u32);
+        if p.occlusion {
+            launch(
+                cl,
+                &self.gv_faces,
+                &[pad.nx + 1, pad.ny + 1, pad.nz + 1],
+                None,
+                &[Arg::F(gv), Arg::I32(nx), Arg::I32(ny), Arg::I32(nz), Arg::I32(px), Arg::I32(py), Arg::U32(pc), Arg::F(&bufs.gvf)],
+                "propagate",
+                ev,
+            )?;
+        }
+        for step in 1..=p.steps {
+            let (src, dst) = (&bufs.grids[(step as usize + 1) % 2], &bufs.grids[step as usize % 2]);
+            launch(
+                cl,
+                &self.propagate,
+                &[pad.nvx, pad.ny, pad.nz],
+                None,
+                &[
+                    Arg::F(src),
+                    Arg::F(dst),
+                    Arg::F(&bufs.acc),
+                    Arg::F(&bufs.gvf),
+                    Arg::I32(nx),
+                    Arg::I32(px),
+                    Arg::I32(py),
+                    Arg::U32(pc),
+                    Arg::I32(occludes(step, p.occlusion, p.occlusion_first_step) as i32),
+                    Arg::I32(p.policy),
+                    Arg::F(&bufs.stats),
+                    Arg::U32((step as usize * pad.work_items() * 3) as u32),
+                ],
+                "propagate",
+                ev,
+            )?;
+        }
+        launch(
+            cl,
+            &self.finalize,
+            &[pad.nx, pad.ny, pad.nz],
+            None,
+            &[
+                Arg::F(&bufs.acc),
+                Arg::I32(nx),
+                Arg::I32(ny),
+                Arg::I32(px),
+                Arg::I32(py),
+                Arg::U32(pc),
+                Arg::F32(spec.cell_size),
+                Arg::I32(p.policy),
+                Arg::F(&bufs.out),
+            ],
+            "finalize",
+            ev,
+        )
+    }
+}
