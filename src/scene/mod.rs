@@ -5,14 +5,27 @@
 //! Every constructor validates: non-finite data is an error naming where it is,
 //! zero-area triangles are skipped and counted in [`LoadReport`].
 
+mod obj;
+
 use crate::error::{Error, Result};
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Albedo used for triangles without a material (FORMAT.md).
 pub const DEFAULT_ALBEDO: Vec3 = Vec3::splat(0.5);
 
+/// Relative area below which a triangle counts as degenerate and is skipped.
+///
+/// A triangle is skipped when its area (computed in f64) is `<= DEGENERATE_AREA_REL * L²`,
+/// where `L` is the diagonal of the axis-aligned bounds of all input triangles (scene
+/// units), so the test does not depend on the scene's unit. An exactly zero cross
+/// product (collinear or repeated vertices) is always degenerate. For the Cornell box
+/// (L ≈ 3.5) the threshold is ≈ 1.2e-11 square units.
+pub const DEGENERATE_AREA_REL: f64 = 1e-12;
+
+/// Largest accepted camera image width or height, pixels.
+pub const MAX_IMAGE_SIZE: u32 = 16384;
 /// One triangle with its Lambertian albedo (linear RGB, 0..1).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Triangle {
@@ -95,26 +108,171 @@ pub struct Scene {
     pub report: LoadReport,
 }
 
+impl Light {
+    /// Checks this light; `index` is only used in the error.
+    ///
+    /// Rejects (as [`Error::InvalidLight`]) non-finite values, a negative intensity or
+    /// irradiance component, a zero (or non-normalisable) direction, and a spot cutoff
+    /// outside the open interval (0°, 90°): a spot's reflective shadow map is a single
+    /// perspective map of half-angle `cutoff_deg`, which cannot cover 90° or more.
+    /// A zero intensity is allowed (it yields a zero grid).
+    pub fn validate(&self, index: usize) -> Result<()> {
+        let err = |msg: String| Err(Error::InvalidLight { index, msg });
+        let (kind, position, direction, power) = match *self {
+            Light::Spot { position, direction, intensity, .. } => {
+                ("spot", Some(position), Some(direction), ("intensity", intensity))
+            }
+            Light::Point { position, intensity } => {
+                ("point", Some(position), None, ("intensity", intensity))
+            }
+            Light::Directional { direction, irradiance } => {
+                ("directional", None, Some(direction), ("irradiance", irradiance))
+            }
+        };
+        if let Some(p) = position {
+            if !p.is_finite() {
+                return err(format!("{kind} light position {} is not finite", fmt_v3(p)));
+            }
+        }
+        if let Some(d) = direction {
+            if !d.is_finite() {
+                return err(format!("{kind} light direction {} is not finite", fmt_v3(d)));
+            }
+            if d.normalize_or_zero() == Vec3::ZERO {
+                return err(format!(
+                    "{kind} light direction {} is zero (cannot be normalised)",
+                    fmt_v3(d)
+                ));
+            }
+        }
+        let (what, v) = power;
+        if !v.is_finite() {
+            return err(format!("{kind} light {what} {} is not finite", fmt_v3(v)));
+        }
+        if v.min_element() < 0.0 {
+            return err(format!(
+                "{kind} light {what} {} has a negative component (must be >= 0)",
+                fmt_v3(v)
+            ));
+        }
+        if let Light::Spot { cutoff_deg, .. } = *self {
+            if !(cutoff_deg > 0.0 && cutoff_deg < 90.0) {
+                return err(format!(
+                    "spot light cutoff_deg {cutoff_deg} must be in (0, 90) degrees exclusive: \
+                     a spot's reflective shadow map is a single perspective map of \
+                     half-angle cutoff_deg"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Camera {
+    /// Checks the camera; the message says what is wrong.
+    fn check(&self) -> std::result::Result<(), String> {
+        for (name, v) in [("position", self.position), ("look_at", self.look_at), ("up", self.up)] {
+            if !v.is_finite() {
+                return Err(format!("camera {name} {} is not finite", fmt_v3(v)));
+            }
+        }
+        if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
+            return Err(format!(
+                "camera fov_y_deg {} must be in (0, 180) degrees exclusive",
+                self.fov_y_deg
+            ));
+        }
+        for (name, n) in [("width", self.width), ("height", self.height)] {
+            if n == 0 || n > MAX_IMAGE_SIZE {
+                return Err(format!("camera {name} {n} must be in 1..={MAX_IMAGE_SIZE} pixels"));
+            }
+        }
+        let dir = (self.look_at - self.position).normalize_or_zero();
+        if dir == Vec3::ZERO {
+            return Err(format!(
+                "camera position and look_at are the same point {}",
+                fmt_v3(self.position)
+            ));
+        }
+        if self.up.cross(dir).normalize_or_zero() == Vec3::ZERO {
+            return Err(format!(
+                "camera up {} is zero or parallel to the view direction",
+                fmt_v3(self.up)
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The scene JSON file (FORMAT.md).
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    /// OBJ path, relative to the JSON file's directory.
+    mesh: PathBuf,
+    lights: Vec<Light>,
+    #[serde(default)]
+    camera: Option<Camera>,
+}
+
 impl Scene {
     /// Builds a scene from triangles and lights, validating both: a non-finite vertex
-    /// or albedo is [`Error::InvalidTriangle`] (with its index), a bad light is
-    /// [`Error::InvalidLight`], zero-area triangles are skipped and counted, and a scene
-    /// with no triangle left is [`Error::EmptyScene`].
+    /// or albedo, or an albedo component outside [0, 1], is [`Error::InvalidTriangle`]
+    /// (with its index), a bad light is [`Error::InvalidLight`] (see [`Light::validate`]),
+    /// zero-area triangles (see [`DEGENERATE_AREA_REL`]) are skipped and counted in
+    /// [`LoadReport::degenerate_skipped`], and a scene with no triangle left is
+    /// [`Error::EmptyScene`]. `camera` is `None`.
     pub fn new(triangles: Vec<Triangle>, lights: Vec<Light>) -> Result<Scene> {
-        let _ = (triangles, lights);
-        todo!("scene validation: being written")
+        build(triangles, lights, "the given triangles", &|_| String::new())
     }
 
-    /// Loads an OBJ (+ its MTL, `Kd` as albedo, [`DEFAULT_ALBEDO`] without material).
+    /// Loads an OBJ (+ its MTL, `Kd` as albedo, [`DEFAULT_ALBEDO`] without material or
+    /// without `Kd`) and validates it like [`Scene::new`]; triangle indices in errors are
+    /// in file order (after triangulating polygons as a fan).
+    ///
+    /// Errors: unreadable OBJ → [`Error::Io`]; a malformed `v` line (unparsable or
+    /// non-finite coordinate), a face index that is 0 or out of range, or a line that is
+    /// not UTF-8 → [`Error::Parse`] with the 1-based line; anything else tobj rejects →
+    /// [`Error::Obj`]. Loading is `tobj::load_obj_buf` on the pre-scanned bytes with the
+    /// options of `tobj::load_obj` (`triangulate`, `single_index`) and our own MTL reader
+    /// (for precise warnings and to avoid a tobj panic on short `Kd` lines).
+    /// A missing or unloadable MTL is not an error: it is a warning in
+    /// [`LoadReport::warnings`] (also printed to stderr) and the default albedo is used.
     pub fn from_obj(path: &Path, lights: Vec<Light>) -> Result<Scene> {
-        let _ = (path, lights);
-        todo!("OBJ loading: being written")
+        let obj::ObjMesh { triangles, material, material_names, warnings } = obj::load(path)?;
+        let origin = |i: usize| match material.get(i).copied().flatten() {
+            Some(m) => format!(" (material '{}' of {})", material_names[m], path.display()),
+            None => format!(" (of {})", path.display()),
+        };
+        let what = path.display().to_string();
+        let mut scene = build(triangles, lights, &what, &origin)?;
+        scene.report.warnings = warnings;
+        Ok(scene)
     }
 
-    /// Loads a scene JSON (FORMAT.md): mesh path relative to the JSON file, lights, camera.
+    /// Loads a scene JSON (FORMAT.md): mesh path relative to the JSON file, lights,
+    /// optional camera.
+    ///
+    /// Errors: unreadable JSON → [`Error::Io`]; malformed JSON, unknown fields or light
+    /// types, or an invalid camera (non-finite, `fov_y_deg` outside (0, 180), width or
+    /// height outside 1..=[`MAX_IMAGE_SIZE`], `position == look_at`, `up` parallel to the
+    /// view) → [`Error::SceneJson`]; bad lights → [`Error::InvalidLight`]; then
+    /// everything [`Scene::from_obj`] reports for the mesh.
     pub fn from_json(path: &Path) -> Result<Scene> {
-        let _ = path;
-        todo!("scene JSON loading: being written")
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| Error::Io { path: path.to_owned(), source })?;
+        let json_err = |msg: String| Error::SceneJson { path: path.to_owned(), msg };
+        let file: SceneFile = serde_json::from_str(&text).map_err(|e| json_err(e.to_string()))?;
+        if let Some(camera) = &file.camera {
+            camera.check().map_err(json_err)?;
+        }
+        for (i, light) in file.lights.iter().enumerate() {
+            light.validate(i)?;
+        }
+        let dir = path.parent().unwrap_or(Path::new(""));
+        let mut scene = Scene::from_obj(&dir.join(&file.mesh), file.lights)?;
+        scene.camera = file.camera;
+        Ok(scene)
     }
 
     /// Axis-aligned bounds `(min, max)` of all triangles.
@@ -131,3 +289,70 @@ impl Scene {
     }
 }
 
+/// Validates triangles and lights and builds the scene (shared by all constructors).
+/// `what` names the input in an [`Error::EmptyScene`]; `origin(i)` is appended to a
+/// triangle error (e.g. the material it came from).
+fn build(
+    triangles: Vec<Triangle>,
+    lights: Vec<Light>,
+    what: &str,
+    origin: &dyn Fn(usize) -> String,
+) -> Result<Scene> {
+    let tri_err = |index: usize, msg: String| Error::InvalidTriangle {
+        index,
+        msg: format!("{msg}{}", origin(index)),
+    };
+    let mut lo = glam::DVec3::splat(f64::INFINITY);
+    let mut hi = glam::DVec3::splat(f64::NEG_INFINITY);
+    for (i, t) in triangles.iter().enumerate() {
+        for (k, v) in t.v.iter().enumerate() {
+            if !v.is_finite() {
+                return Err(tri_err(i, format!("vertex {k} {} is not finite", fmt_v3(*v))));
+            }
+            lo = lo.min(v.as_dvec3());
+            hi = hi.max(v.as_dvec3());
+        }
+        if !t.albedo.is_finite() {
+            return Err(tri_err(i, format!("albedo {} is not finite", fmt_v3(t.albedo))));
+        }
+        if t.albedo.min_element() < 0.0 || t.albedo.max_element() > 1.0 {
+            return Err(tri_err(
+                i,
+                format!("albedo {} is outside [0, 1] (Lambertian albedo)", fmt_v3(t.albedo)),
+            ));
+        }
+    }
+    for (i, light) in lights.iter().enumerate() {
+        light.validate(i)?;
+    }
+    let total = triangles.len();
+    let diag2 = if total == 0 { 0.0 } else { (hi - lo).length_squared() };
+    let min_area = DEGENERATE_AREA_REL * diag2;
+    let kept: Vec<Triangle> = triangles
+        .into_iter()
+        .filter(|t| {
+            let [a, b, c] = t.v.map(|v| v.as_dvec3());
+            let cross = (b - a).cross(c - a);
+            cross != glam::DVec3::ZERO && 0.5 * cross.length() > min_area
+        })
+        .collect();
+    let skipped = total - kept.len();
+    if kept.is_empty() {
+        return Err(Error::EmptyScene(if total == 0 {
+            format!("{what}: no triangles")
+        } else {
+            format!("{what}: all {total} triangles have zero area and were skipped")
+        }));
+    }
+    Ok(Scene {
+        triangles: kept,
+        lights,
+        camera: None,
+        report: LoadReport { degenerate_skipped: skipped, warnings: Vec::new() },
+    })
+}
+
+/// Formats a vector as `[x, y, z]` for messages.
+fn fmt_v3(v: Vec3) -> String {
+    format!("[{}, {}, {}]", v.x, v.y, v.z)
+}
