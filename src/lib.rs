@@ -21,6 +21,7 @@
 pub mod config;
 pub mod error;
 pub mod grid;
+pub mod output;
 pub mod scene;
 pub mod sh;
 

@@ -1,0 +1,226 @@
+//! Writing the output grid: `grid.exr` (the SH coefficients) and `grid.json` (placement,
+//! units and [`Stats`]).
+//!
+//! **EXR layout.** One image of width `nx` and height `ny·nz`: slice `z` occupies rows
+//! `z·ny … z·ny+ny−1`, the row within a slice is `y`, the column is `x` (row 0 is the first
+//! line of the file, data window at (0, 0)). The file has one part with twelve `f32`
+//! channels named `sh0.R sh0.G sh0.B … sh3.R sh3.G sh3.B` — the OpenEXR layer convention
+//! `layer.channel`, so layer `shk` holds SH coefficient `k` and its channels `R, G, B` the
+//! colours. Compression is ZIP (lossless). The header attributes [`ATTR_DIMS`] (`v3i`),
+//! [`ATTR_ORIGIN`] (`v3f`) and [`ATTR_CELL_SIZE`] (`float`) repeat the grid placement. Pixel `(x, z·ny + y)` of channel `shk.C` is
+//! `grid.data[12·i + 4·c + k]`, `i = (z·ny + y)·nx + x`, `c` = 0, 1, 2 for R, G, B.
+
+use crate::error::{Error, Result};
+use crate::grid::{ShGrid, Stats};
+use exr::prelude::{
+    AnyChannel, AnyChannels, AttributeValue, Encoding, FlatSamples, Image, Layer, LayerAttributes, ReadChannels,
+    ReadLayers, SmallVec, Text, Vec2, WritableImage,
+};
+use serde::ser::{Serialize, SerializeMap, Serializer};
+use std::path::{Path, PathBuf};
+
+/// File name of the coefficient image inside an output directory.
+pub const EXR_FILE: &str = "grid.exr";
+/// File name of the metadata inside an output directory.
+pub const JSON_FILE: &str = "grid.json";
+
+/// Names of the EXR layers, one per SH coefficient.
+pub const LAYERS: [&str; 4] = ["sh0", "sh1", "sh2", "sh3"];
+/// Names of the channels of every layer, one per colour.
+pub const CHANNELS: [&str; 3] = ["R", "G", "B"];
+
+/// EXR header attribute (`v3i`) holding the grid dims `[nx, ny, nz]`.
+pub const ATTR_DIMS: &str = "lpvDims";
+/// EXR header attribute (`v3f`) holding the grid origin (minimum corner, scene units).
+pub const ATTR_ORIGIN: &str = "lpvOrigin";
+/// EXR header attribute (`float`) holding the cell edge length (scene units).
+pub const ATTR_CELL_SIZE: &str = "lpvCellSize";
+
+/// The `units` string of `grid.json`.
+pub const UNITS: &str = "SH coefficients of radiance, W/m^2/sr, at cell centres; 2-band real SH basis \
+S0=1/(2 sqrt(pi)), S1=-sqrt(3)/(2 sqrt(pi)) y, S2=sqrt(3)/(2 sqrt(pi)) z, S3=-sqrt(3)/(2 sqrt(pi)) x";
+
+/// The `layout` string of `grid.json`.
+pub const LAYOUT: &str = "grid.exr: width nx, height ny*nz; slice z occupies rows z*ny..z*ny+ny-1, \
+row within a slice = y, column = x (row 0 = first line, data window at 0,0); one part with f32 \
+channels sh0.R sh0.G sh0.B ... sh3.B (OpenEXR layer convention: layer shk = SH coefficient k, \
+channels R,G,B = colour), ZIP (lossless); pixel (x, z*ny+y) of shk.C = data[12*i + 4*c + k] with \
+cell i = (z*ny+y)*nx+x and c = 0,1,2 for R,G,B; header attributes lpvDims (v3i), lpvOrigin (v3f), \
+lpvCellSize (float) repeat the grid placement";
+
+/// Full EXR channel name of coefficient `k`, colour `c`: `"sh{k}.{R|G|B}"`.
+pub fn channel_name(k: usize, c: usize) -> String {
+    format!("{}.{}", LAYERS[k], CHANNELS[c])
+}
+
+fn exr_err(path: &Path, e: exr::error::Error) -> Error {
+    match e {
+        exr::error::Error::Io(source) => Error::Io { path: path.to_path_buf(), source },
+        other => Error::Exr { path: path.to_path_buf(), msg: other.to_string() },
+    }
+}
+
+fn image_size(dims: [u32; 3]) -> (usize, usize) {
+    (dims[0] as usize, dims[1] as usize * dims[2] as usize)
+}
+
+/// Writes the coefficients of `grid` as an EXR (see the module docs for the layout).
+pub fn write_grid_exr(grid: &ShGrid, path: &Path) -> Result<()> {
+    let cells = grid.spec.cell_count();
+    if grid.data.len() != cells * 12 {
+        return Err(Error::Exr {
+            path: path.to_path_buf(),
+            msg: format!("grid has {} values, expected 12 × {cells} cells", grid.data.len()),
+        });
+    }
+    let (width, height) = image_size(grid.spec.dims);
+    // Pixel (x, row) with row = z·ny + y is cell i = row·nx + x: the EXR's row-major pixel
+    // index equals the cell index.
+    let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = SmallVec::new();
+    for k in 0..4 {
+        for c in 0..3 {
+            let samples: Vec<f32> = grid.data.chunks_exact(12).map(|cell| cell[4 * c + k]).collect();
+            channels.push(AnyChannel::new(channel_name(k, c).as_str(), FlatSamples::F32(samples)));
+        }
+    }
+    let mut attributes = LayerAttributes::default();
+    let [nx, ny, nz] = grid.spec.dims;
+    let o = grid.spec.origin;
+    let other = &mut attributes.other;
+    other.insert(Text::from(ATTR_DIMS), AttributeValue::IntVec3((nx as i32, ny as i32, nz as i32)));
+    other.insert(Text::from(ATTR_ORIGIN), AttributeValue::FloatVec3((o.x, o.y, o.z)));
+    other.insert(Text::from(ATTR_CELL_SIZE), AttributeValue::F32(grid.spec.cell_size));
+    let layer = Layer::new(
+        Vec2(width, height),
+        attributes,
+        Encoding::SMALL_LOSSLESS,
+        AnyChannels::sort(channels),
+    );
+    Image::from_layer(layer).write().to_file(path).map_err(|e| exr_err(path, e))
+}
+
+/// Reads a grid EXR written by [`write_grid_exr`] back into the 12-per-cell layout of
+/// [`ShGrid::data`]. `dims` are the grid's cells per axis (`grid.json`'s `dims`); the
+/// image must be `nx` × `ny·nz` and hold the twelve `f32` channels `shk.R|G|B`.
+pub fn read_grid_exr(path: &Path, dims: [u32; 3]) -> Result<Vec<f32>> {
+    let fail = |msg: String| Error::Exr { path: path.to_path_buf(), msg };
+    let image = exr::prelude::read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .map_err(|e| exr_err(path, e))?;
+    let (width, height) = image_size(dims);
+    let layer = image
+        .layer_data
+        .iter()
+        .find(|l| l.channel_data.list.iter().any(|ch| ch.name.to_string() == channel_name(0, 0)))
+        .ok_or_else(|| fail(format!("no channel {} (not a grid EXR)", channel_name(0, 0))))?;
+    if let Some(AttributeValue::IntVec3((x, y, z))) = layer.attributes.other.get(&Text::from(ATTR_DIMS)) {
+        if [*x as i64, *y as i64, *z as i64] != dims.map(i64::from) {
+            return Err(fail(format!("file holds a grid of dims [{x}, {y}, {z}], expected {dims:?}")));
+        }
+    }
+    if layer.size != Vec2(width, height) {
+        return Err(fail(format!(
+            "image is {}×{}, grid dims {dims:?} need {width}×{height}",
+            layer.size.0, layer.size.1
+        )));
+    }
+    let mut data = vec![0f32; width * height * 12];
+    for k in 0..4 {
+        for c in 0..3 {
+            let name = channel_name(k, c);
+            let channel = layer
+                .channel_data
+                .list
+                .iter()
+                .find(|ch| ch.name.to_string() == name)
+                .ok_or_else(|| fail(format!("channel {name} missing")))?;
+            let FlatSamples::F32(samples) = &channel.sample_data else {
+                return Err(fail(format!("channel {name} is not f32")));
+            };
+            for (cell, &v) in data.chunks_exact_mut(12).zip(samples) {
+                cell[4 * c + k] = v;
+            }
+        }
+    }
+    Ok(data)
+}
+
+/// Per-stage timings serialized as a JSON object in pipeline order, `total` last.
+struct Timings<'a>(&'a Stats);
+
+impl Serialize for Timings<'_> {
+    fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(self.0.timings_ms.len() + 1))?;
+        for (stage, ms) in &self.0.timings_ms {
+            map.serialize_entry(stage, ms)?;
+        }
+        map.serialize_entry("total", &self.0.total_ms)?;
+        map.end()
+    }
+}
+
+#[derive(serde::Serialize)]
+struct JsonStats<'a> {
+    vpl_count: u64,
+    vpls_outside: u64,
+    rsm_flux: [f64; 3],
+    injected_flux: [f64; 3],
+    flux_per_step: &'a [[f64; 3]],
+    timings_ms: Timings<'a>,
+}
+
+#[derive(serde::Serialize)]
+struct JsonGrid<'a> {
+    dims: [u32; 3],
+    origin: [f32; 3],
+    cell_size: f32,
+    units: &'static str,
+    exr: &'static str,
+    layout: &'static str,
+    stats: JsonStats<'a>,
+}
+
+/// The `grid.json` text of `grid` (pretty-printed).
+pub fn grid_json(grid: &ShGrid) -> String {
+    let st = &grid.stats;
+    let doc = JsonGrid {
+        dims: grid.spec.dims,
+        origin: grid.spec.origin.to_array(),
+        cell_size: grid.spec.cell_size,
+        units: UNITS,
+        exr: EXR_FILE,
+        layout: LAYOUT,
+        stats: JsonStats {
+            vpl_count: st.vpl_count,
+            vpls_outside: st.vpls_outside,
+            rsm_flux: st.rsm_flux,
+            injected_flux: st.injected_flux,
+            flux_per_step: &st.flux_per_step,
+            timings_ms: Timings(st),
+        },
+    };
+    // Serializing plain numbers, strings and arrays into a String cannot fail.
+    serde_json::to_string_pretty(&doc).expect("grid.json serialization") + "\n"
+}
+
+/// Writes `grid.json` (placement, units, EXR layout and statistics) to `path`.
+pub fn write_grid_json(grid: &ShGrid, path: &Path) -> Result<()> {
+    std::fs::write(path, grid_json(grid)).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+}
+
+/// Creates `dir` (and its parents) and writes `dir/grid.exr` and `dir/grid.json`.
+pub fn write_grid(grid: &ShGrid, dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
+    write_grid_exr(grid, &dir.join(EXR_FILE))?;
+    write_grid_json(grid, &dir.join(JSON_FILE))
+}
+
+/// Paths of the two files [`write_grid`] writes into `dir`: `(grid.exr, grid.json)`.
+pub fn output_paths(dir: &Path) -> (PathBuf, PathBuf) {
+    (dir.join(EXR_FILE), dir.join(JSON_FILE))
+}

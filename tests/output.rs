@@ -1,0 +1,254 @@
+//! `grid.exr` / `grid.json`: layout, lossless round trip, independent read with the exr
+//! crate's generic reader, JSON keys and values, error paths.
+
+use glam::Vec3;
+use lpv::output::{self, read_grid_exr, write_grid, write_grid_exr, write_grid_json};
+use lpv::{Error, GridSpec, ShGrid, Stats};
+use serde_json::Value;
+use std::path::PathBuf;
+
+const DIMS: [u32; 3] = [3, 4, 5];
+
+/// A distinct, exactly representable value for coefficient `k` of colour `c` of cell
+/// `(x, y, z)`, negative for odd `x + y + z`.
+fn encode(x: usize, y: usize, z: usize, c: usize, k: usize) -> f32 {
+    let v = (x + 10 * y + 100 * z + 1000 * c + 10000 * k) as f32 + 0.25;
+    if (x + y + z) % 2 == 1 {
+        -v
+    } else {
+        v
+    }
+}
+
+fn stats() -> Stats {
+    Stats {
+        vpl_count: 262_144,
+        vpls_outside: 17,
+        rsm_flux: [1.5, 2.25, 3.125],
+        injected_flux: [1.25, 2.0, 3.0],
+        flux_per_step: vec![[1.0, 2.0, 3.0], [0.5, 0.75, 0.875]],
+        timings_ms: vec![("rsm".into(), 1.5), ("inject".into(), 0.25), ("propagate".into(), 3.0)],
+        total_ms: 5.5,
+    }
+}
+
+fn test_grid() -> ShGrid {
+    let spec = GridSpec::new(DIMS, Vec3::new(-1.5, 0.25, 2.0), 0.125).unwrap();
+    let mut grid = ShGrid::zeros(spec);
+    for z in 0..DIMS[2] as usize {
+        for y in 0..DIMS[1] as usize {
+            for x in 0..DIMS[0] as usize {
+                let i = spec.index(x, y, z);
+                for c in 0..3 {
+                    for k in 0..4 {
+                        grid.data[12 * i + 4 * c + k] = encode(x, y, z, c, k);
+                    }
+                }
+            }
+        }
+    }
+    grid.stats = stats();
+    grid
+}
+
+fn tmp_dir(name: &str) -> PathBuf {
+    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("output-{name}"));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+#[test]
+fn exr_round_trip_with_own_reader() {
+    let grid = test_grid();
+    let dir = tmp_dir("own");
+    write_grid(&grid, &dir).unwrap();
+    let data = read_grid_exr(&dir.join("grid.exr"), DIMS).unwrap();
+    assert_eq!(data.len(), grid.data.len());
+    for (a, b) in data.iter().zip(&grid.data) {
+        assert_eq!(a.to_bits(), b.to_bits());
+    }
+}
+
+#[test]
+fn exr_is_lossless_for_any_f32() {
+    let spec = GridSpec::new([7, 3, 2], Vec3::ZERO, 1.0).unwrap();
+    let mut grid = ShGrid::zeros(spec);
+    let special = [f32::MAX, f32::MIN_POSITIVE, 1e-42, -0.0, f32::INFINITY, f32::NEG_INFINITY, 1.0 / 3.0];
+    let mut s = 0x1234_5678u32;
+    for (j, v) in grid.data.iter_mut().enumerate() {
+        s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        *v = if j % 5 == 0 { special[j / 5 % special.len()] } else { f32::from_bits(s & 0xbfff_ffff) };
+    }
+    let path = tmp_dir("lossless").with_extension("exr");
+    write_grid_exr(&grid, &path).unwrap();
+    let data = read_grid_exr(&path, spec.dims).unwrap();
+    for (a, b) in data.iter().zip(&grid.data) {
+        assert_eq!(a.to_bits(), b.to_bits());
+    }
+}
+
+/// Reads the file with the exr crate's generic reader, independently of `read_grid_exr`.
+#[test]
+fn exr_layout_with_generic_reader() {
+    use exr::prelude::*;
+    let grid = test_grid();
+    let dir = tmp_dir("generic");
+    write_grid(&grid, &dir).unwrap();
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(dir.join("grid.exr"))
+        .unwrap();
+    assert_eq!(image.layer_data.len(), 1, "one part");
+    let layer = &image.layer_data[0];
+    assert_eq!(layer.size, Vec2(3, 20));
+    assert_eq!(layer.attributes.layer_position, Vec2(0, 0));
+    let attr = |name: &str| layer.attributes.other.get(&Text::from(name)).cloned();
+    assert_eq!(attr("lpvDims"), Some(AttributeValue::IntVec3((3, 4, 5))));
+    assert_eq!(attr("lpvOrigin"), Some(AttributeValue::FloatVec3((-1.5, 0.25, 2.0))));
+    assert_eq!(attr("lpvCellSize"), Some(AttributeValue::F32(0.125)));
+
+    // Group the channels by layer, OpenEXR convention `layer.channel`.
+    let mut layers: Vec<(String, Vec<String>)> = Vec::new();
+    for ch in &layer.channel_data.list {
+        let full = ch.name.to_string();
+        let (l, c) = full.rsplit_once('.').expect("layer.channel name");
+        match layers.iter_mut().find(|(n, _)| n == l) {
+            Some((_, cs)) => cs.push(c.to_string()),
+            None => layers.push((l.to_string(), vec![c.to_string()])),
+        }
+        assert!(matches!(ch.sample_data, FlatSamples::F32(_)), "{full} is not f32");
+    }
+    layers.sort();
+    for (_, cs) in &mut layers {
+        cs.sort();
+    }
+    let rgb = vec!["B".to_string(), "G".into(), "R".into()];
+    let expect: Vec<(String, Vec<String>)> = (0..4).map(|k| (format!("sh{k}"), rgb.clone())).collect();
+    assert_eq!(layers, expect);
+
+    let (nx, ny) = (DIMS[0] as usize, DIMS[1] as usize);
+    for k in 0..4 {
+        for (c, cname) in ["R", "G", "B"].iter().enumerate() {
+            let name = format!("sh{k}.{cname}");
+            let ch = layer.channel_data.list.iter().find(|ch| ch.name.to_string() == name).unwrap();
+            let FlatSamples::F32(s) = &ch.sample_data else { panic!("{name} not f32") };
+            for z in 0..DIMS[2] as usize {
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let row = z * ny + y;
+                        assert_eq!(s[row * nx + x], encode(x, y, z, c, k), "{name} col {x} row {row}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn json_keys_and_values() {
+    let grid = test_grid();
+    let dir = tmp_dir("json");
+    write_grid(&grid, &dir).unwrap();
+    let text = std::fs::read_to_string(dir.join("grid.json")).unwrap();
+    let v: Value = serde_json::from_str(&text).unwrap();
+    let obj = v.as_object().unwrap();
+    let mut keys: Vec<&str> = obj.keys().map(|k| k.as_str()).collect();
+    keys.sort();
+    assert_eq!(keys, ["cell_size", "dims", "exr", "layout", "origin", "stats", "units"]);
+    assert_eq!(v["dims"], serde_json::json!([3, 4, 5]));
+    assert_eq!(v["origin"], serde_json::json!([-1.5, 0.25, 2.0]));
+    assert_eq!(v["cell_size"], 0.125);
+    assert_eq!(v["units"], output::UNITS);
+    assert!(output::UNITS.starts_with("SH coefficients of radiance, W/m^2/sr, at cell centres"));
+    assert_eq!(v["exr"], "grid.exr");
+    assert_eq!(v["layout"], output::LAYOUT);
+
+    let st = v["stats"].as_object().unwrap();
+    let mut skeys: Vec<&str> = st.keys().map(|k| k.as_str()).collect();
+    skeys.sort();
+    assert_eq!(skeys, ["flux_per_step", "injected_flux", "rsm_flux", "timings_ms", "vpl_count", "vpls_outside"]);
+    assert_eq!(st["vpl_count"], 262_144);
+    assert_eq!(st["vpls_outside"], 17);
+    assert_eq!(st["rsm_flux"], serde_json::json!([1.5, 2.25, 3.125]));
+    assert_eq!(st["injected_flux"], serde_json::json!([1.25, 2.0, 3.0]));
+    assert_eq!(st["flux_per_step"], serde_json::json!([[1.0, 2.0, 3.0], [0.5, 0.75, 0.875]]));
+    assert_eq!(
+        st["timings_ms"],
+        serde_json::json!({"rsm": 1.5, "inject": 0.25, "propagate": 3.0, "total": 5.5})
+    );
+    // Stage order in the file is pipeline order, `total` last.
+    let pos = |k: &str| text.find(&format!("\"{k}\":")).unwrap();
+    assert!(pos("rsm") < pos("inject") && pos("inject") < pos("propagate") && pos("propagate") < pos("total"));
+}
+
+#[test]
+fn json_without_timings_has_total_only() {
+    let mut grid = test_grid();
+    grid.stats = Stats::default();
+    let path = tmp_dir("json-empty").with_extension("json");
+    write_grid_json(&grid, &path).unwrap();
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(v["stats"]["timings_ms"], serde_json::json!({"total": 0.0}));
+    assert_eq!(v["stats"]["flux_per_step"], serde_json::json!([]));
+}
+
+#[test]
+fn write_below_a_file_is_an_error_naming_the_path() {
+    let dir = tmp_dir("err");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("not-a-dir");
+    std::fs::write(&file, b"x").unwrap();
+    let grid = test_grid();
+
+    let out = file.join("out");
+    let e = write_grid(&grid, &out).unwrap_err();
+    assert!(matches!(e, Error::Io { .. }), "{e:?}");
+    assert!(e.to_string().contains(&*out.to_string_lossy()), "{e}");
+
+    let exr = file.join("grid.exr");
+    let e = write_grid_exr(&grid, &exr).unwrap_err();
+    assert!(matches!(e, Error::Io { .. } | Error::Exr { .. }), "{e:?}");
+    assert!(e.to_string().contains(&*exr.to_string_lossy()), "{e}");
+
+    let json = file.join("grid.json");
+    let e = write_grid_json(&grid, &json).unwrap_err();
+    assert!(matches!(e, Error::Io { .. }), "{e:?}");
+    assert!(e.to_string().contains(&*json.to_string_lossy()), "{e}");
+}
+
+#[test]
+fn read_errors() {
+    let dir = tmp_dir("read-err");
+    let grid = test_grid();
+    write_grid(&grid, &dir).unwrap();
+    let exr = dir.join("grid.exr");
+
+    let e = read_grid_exr(&exr, [3, 5, 4]).unwrap_err();
+    assert!(matches!(e, Error::Exr { .. }), "{e:?}");
+    assert!(e.to_string().contains(&*exr.to_string_lossy()) && e.to_string().contains("[3, 4, 5]"), "{e}");
+    let e = read_grid_exr(&exr, [3, 4, 6]).unwrap_err();
+    assert!(matches!(e, Error::Exr { .. }), "{e:?}");
+
+    let missing = dir.join("missing.exr");
+    let e = read_grid_exr(&missing, DIMS).unwrap_err();
+    assert!(matches!(e, Error::Io { .. } | Error::Exr { .. }), "{e:?}");
+    assert!(e.to_string().contains(&*missing.to_string_lossy()), "{e}");
+
+    let json = dir.join("grid.json");
+    let e = read_grid_exr(&json, DIMS).unwrap_err();
+    assert!(matches!(e, Error::Exr { .. } | Error::Io { .. }), "{e:?}");
+    assert!(e.to_string().contains(&*json.to_string_lossy()), "{e}");
+}
+
+#[test]
+fn data_length_mismatch_is_an_error() {
+    let mut grid = test_grid();
+    grid.data.pop();
+    let path = tmp_dir("short").with_extension("exr");
+    let e = write_grid_exr(&grid, &path).unwrap_err();
+    assert!(matches!(e, Error::Exr { .. }), "{e:?}");
+}
