@@ -1,0 +1,184 @@
+//! `lpv` command line: computes a Light Propagation Volume for a scene and writes
+//! `grid.exr` + `grid.json`.
+
+use clap::{Parser, Subcommand, ValueEnum};
+use lpv::{output, Config, Device, GridPlacement, Lpv, Result, Scene, ShGrid, Stats};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "lpv", version, about = "Light Propagation Volumes on OpenCL (with a CPU twin)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Computes one frame for a scene and writes DIR/grid.exr and DIR/grid.json.
+    ///
+    /// With --repeat N the frame is computed N more times after the first (cold) one; the
+    /// printed table and grid.json's `timings_ms` then hold the median per-stage and total
+    /// milliseconds of those N warm runs, and the grid written is the last one computed.
+    Grid(GridArgs),
+}
+
+#[derive(clap::Args)]
+struct GridArgs {
+    /// Scene JSON (mesh path relative to it, lights, optional camera).
+    #[arg(value_name = "SCENE.json")]
+    scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Grid cells along the scene's longest axis (one padding cell each side).
+    #[arg(long = "grid", value_name = "N", default_value_t = 32)]
+    cells: u32,
+    /// RSM resolution per light face, texels per side.
+    #[arg(long = "rsm", value_name = "R", default_value_t = 512)]
+    rsm_resolution: u32,
+    /// Propagation steps.
+    #[arg(long, value_name = "K", default_value_t = 8)]
+    steps: u32,
+    /// Disable geometry-volume occlusion during propagation.
+    #[arg(long)]
+    no_occlusion: bool,
+    /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    device: Option<DeviceArg>,
+    /// Warm runs after the first frame; reports (and writes) their median timings.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    repeat: u32,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum DeviceArg {
+    /// OpenCL only (an error when no device exists).
+    Opencl,
+    /// The rayon CPU twin.
+    Cpu,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Grid(args) => run_grid(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+fn config(args: &GridArgs) -> Config {
+    Config {
+        grid: GridPlacement::FitScene { cells: args.cells },
+        rsm_resolution: args.rsm_resolution,
+        steps: args.steps,
+        occlusion: !args.no_occlusion,
+        device: match args.device {
+            None => Device::Auto,
+            Some(DeviceArg::Opencl) => Device::OpenCl,
+            Some(DeviceArg::Cpu) => Device::Cpu,
+        },
+        ..Config::default()
+    }
+}
+
+fn run_grid(args: &GridArgs) -> Result<()> {
+    let scene = Scene::from_json(&args.scene)?;
+    if scene.report.degenerate_skipped > 0 {
+        println!("skipped {} degenerate triangles", scene.report.degenerate_skipped);
+    }
+    let mut lpv = Lpv::new(config(args))?;
+    println!("device: {}", lpv.device_name());
+    let mut grid = lpv.compute(&scene)?;
+    let cold = grid.stats.clone();
+    if args.repeat > 0 {
+        let mut warm = Vec::with_capacity(args.repeat as usize);
+        for _ in 0..args.repeat {
+            grid = lpv.compute(&scene)?;
+            warm.push(grid.stats.clone());
+        }
+        let (stages, total) = median_timings(&warm);
+        grid.stats.timings_ms = stages;
+        grid.stats.total_ms = total;
+    }
+    print_summary(&grid, &cold, args.repeat);
+    output::write_grid(&grid, &args.out)?;
+    let (exr, json) = output::output_paths(&args.out);
+    println!("wrote {} and {}", exr.display(), json.display());
+    Ok(())
+}
+
+/// Median of `v` (mean of the two middle values for an even count); `None` when empty.
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+}
+
+/// Median per-stage milliseconds (stages in the order they first appear) and median total.
+fn median_timings(runs: &[Stats]) -> (Vec<(String, f64)>, f64) {
+    let mut names: Vec<&str> = Vec::new();
+    for (name, _) in runs.iter().flat_map(|s| &s.timings_ms) {
+        if !names.contains(&name.as_str()) {
+            names.push(name);
+        }
+    }
+    let stages = names
+        .iter()
+        .filter_map(|&name| {
+            let ms = runs.iter().flat_map(|s| &s.timings_ms).filter(|(n, _)| n == name).map(|(_, ms)| *ms);
+            median(ms.collect()).map(|m| (name.to_string(), m))
+        })
+        .collect();
+    let total = median(runs.iter().map(|s| s.total_ms).collect()).unwrap_or(0.0);
+    (stages, total)
+}
+
+fn rgb(v: [f64; 3]) -> String {
+    format!("[{:.6e}, {:.6e}, {:.6e}] W", v[0], v[1], v[2])
+}
+
+fn print_summary(grid: &ShGrid, cold: &Stats, repeat: u32) {
+    let (s, st) = (&grid.spec, &grid.stats);
+    println!("grid: {}×{}×{} cells of {} (origin {})", s.dims[0], s.dims[1], s.dims[2], s.cell_size, s.origin);
+    println!("VPLs: {} ({} outside the grid)", st.vpl_count, st.vpls_outside);
+    println!("RSM flux:      {}", rgb(st.rsm_flux));
+    println!("injected flux: {}", rgb(st.injected_flux));
+    if let Some(last) = st.flux_per_step.last() {
+        println!("flux after {} steps: {}", st.flux_per_step.len(), rgb(*last));
+    }
+    print_timings(cold, (repeat > 0).then_some((st, repeat)));
+}
+
+fn print_timings(cold: &Stats, warm: Option<(&Stats, u32)>) {
+    let width = cold.timings_ms.iter().map(|(n, _)| n.len()).max().unwrap_or(0).max(5);
+    match warm {
+        None => println!("{:<width$}  {:>10}", "stage", "ms"),
+        Some((_, n)) => println!("{:<width$}  {:>10}  {:>14}", "stage", "first ms", format!("median of {n}")),
+    }
+    let mut rows: Vec<(&str, f64)> = cold.timings_ms.iter().map(|(n, ms)| (n.as_str(), *ms)).collect();
+    rows.push(("total", cold.total_ms));
+    for (name, ms) in rows {
+        match warm {
+            None => println!("{name:<width$}  {ms:>10.3}"),
+            Some((w, _)) => {
+                let m = if name == "total" {
+                    Some(w.total_ms)
+                } else {
+                    w.timings_ms.iter().find(|(n, _)| n == name).map(|(_, ms)| *ms)
+                };
+                let m = m.map_or("-".to_string(), |m| format!("{m:.3}"));
+                println!("{name:<width$}  {ms:>10.3}  {m:>14}");
+            }
+        }
+    }
+}
