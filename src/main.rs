@@ -182,3 +182,43 @@ fn print_timings(cold: &Stats, warm: Option<(&Stats, u32)>) {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> GridArgs {
+        match Cli::try_parse_from(args).unwrap().command {
+            Command::Grid(a) => a,
+        }
+    }
+
+    #[test]
+    fn defaults_and_flags_map_to_config() {
+        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o"]));
+        assert_eq!(c, Config::default());
+        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--grid", "16", "--rsm", "64", "--steps", "3"]));
+        assert_eq!((c.grid, c.rsm_resolution, c.steps), (GridPlacement::FitScene { cells: 16 }, 64, 3));
+        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--no-occlusion", "--device", "cpu"]));
+        assert_eq!((c.device, c.occlusion), (Device::Cpu, false));
+        assert_eq!(config(&parse(&["lpv", "grid", "s", "--out", "o", "--device", "opencl"])).device, Device::OpenCl);
+        assert!(Cli::try_parse_from(["lpv", "grid", "s", "--out", "o", "--device", "gpu"]).is_err());
+    }
+
+    #[test]
+    fn median_timings_per_stage() {
+        let run = |t: &[(&str, f64)], total| Stats {
+            timings_ms: t.iter().map(|(n, ms)| (n.to_string(), *ms)).collect(),
+            total_ms: total,
+            ..Stats::default()
+        };
+        let runs = [run(&[("rsm", 3.0), ("inject", 1.0)], 9.0), run(&[("rsm", 1.0), ("inject", 2.0)], 5.0)];
+        let (stages, total) = median_timings(&runs);
+        assert_eq!(stages, vec![("rsm".to_string(), 2.0), ("inject".to_string(), 1.5)]);
+        assert_eq!(total, 7.0);
+        let runs = [run(&[("a", 5.0)], 1.0), run(&[("a", 1.0), ("b", 4.0)], 3.0), run(&[("a", 2.0)], 2.0)];
+        let (stages, total) = median_timings(&runs);
+        assert_eq!(stages, vec![("a".to_string(), 2.0), ("b".to_string(), 4.0)]);
+        assert_eq!(total, 2.0);
+    }
+}
