@@ -1,0 +1,6 @@
+#!/usr/bin/env bash
+# Runs the test suite (installing PoCL first when missing); extra arguments go to cargo test.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+cargo test --release "$@"
