@@ -25,6 +25,7 @@ pub mod error;
 mod frame;
 pub mod grid;
 pub mod inject;
+pub mod output;
 pub mod propagate;
 pub mod rsm;
 pub mod scene;
