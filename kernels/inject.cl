@@ -30,7 +30,7 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
   __global float* gv = gvgrids + g * ngv * 4;
   uint vpls = 0, outside = 0, gv_outside = 0;
   float s[6] = {0, 0, 0, 0, 0, 0}, c[6] = {0, 0, 0, 0, 0, 0};
-  float s2 = cell * cell, half = 0.5f * cell;
+  float s2 = cell * cell, halfcell = 0.5f * cell;
   uint end = min(ntex, (g + 1) * per);
   for (uint t = g * per; t < end; t++) {
     float4 nf = nrm_flag[t];
@@ -56,8 +56,8 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
     kahan_add(&s[0], &c[0], f.x);
     kahan_add(&s[1], &c[1], f.y);
     kahan_add(&s[2], &c[2], f.z);
-    int cx = (int)floor((pa.x + nf.x * half - ox) / cell), cy = (int)floor((pa.y + nf.y * half - oy) / cell),
-        cz = (int)floor((pa.z + nf.z * half - oz) / cell);
+    int cx = (int)floor((pa.x + nf.x * halfcell - ox) / cell), cy = (int)floor((pa.y + nf.y * halfcell - oy) / cell),
+        cz = (int)floor((pa.z + nf.z * halfcell - oz) / cell);
     if (cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz) {
       outside++;
       continue;

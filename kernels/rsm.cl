@@ -113,15 +113,15 @@ __kernel void rsm_raster(__global const float* tris, uint ntri, __global const f
     if (n < 3) return;
     for (int i = 0; i < n; i++) poly[i] = tmp[i];
   }
-  float half = 0.5f * (float)res;
+  float hres = 0.5f * (float)res;
   long fx[9], fy[9];
   float fd[9];
   for (int i = 0; i < n; i++) {
     float3 v = poly[i];
     float u = ortho ? v.x / sx : v.x / (v.z * sx);
     float w = ortho ? v.y / sy : v.y / (v.z * sy);
-    fx[i] = (long)round((u + 1.0f) * half * SUBPIX);
-    fy[i] = (long)round((w + 1.0f) * half * SUBPIX);
+    fx[i] = (long)round((u + 1.0f) * hres * SUBPIX);
+    fy[i] = (long)round((w + 1.0f) * hres * SUBPIX);
     fd[i] = ortho ? v.z : 1.0f / v.z;
   }
   for (int k = 1; k + 1 < n; k++)

@@ -4,7 +4,13 @@
 use crate::error::{Error, Result};
 use ocl::core::ArgVal;
 use ocl::enums::{ProfilingInfo, ProfilingInfoResult};
-use ocl::{Buffer, Context, Device, Event, Kernel, OclPrm, Platform, Program, Queue};
+use ocl::{Buffer, Context, Device, Event, OclPrm, Platform, Program, Queue};
+
+/// A kernel whose arguments are set at each launch.
+pub(crate) struct Kernel {
+    k: ocl::core::Kernel,
+    name: &'static str,
+}
 
 /// Compiler options for every program: correctly rounded `/` and `sqrt` so the kernels
 /// and the CPU twin agree to the last bit wherever the arithmetic is the same
@@ -72,13 +78,10 @@ impl Cl {
     }
 
     /// One kernel of a built program.
-    pub fn kernel(&self, program: &Program, name: &str) -> Result<Kernel> {
-        Kernel::builder()
-            .program(program)
-            .name(name)
-            .queue(self.queue.clone())
-            .build()
-            .map_err(|e| Error::cl(format!("creating kernel {name}"), e))
+    pub fn kernel(&self, program: &Program, name: &'static str) -> Result<Kernel> {
+        let k = ocl::core::create_kernel(program.as_core(), name)
+            .map_err(|e| Error::cl(format!("creating kernel {name}"), e))?;
+        Ok(Kernel { k, name })
     }
 
     /// A device buffer of `len` elements (at least 1), zero-filled.
@@ -172,8 +175,7 @@ pub(crate) fn launch(
     stage: &'static str,
     events: &mut StageEvents,
 ) -> Result<()> {
-    let k = kernel.as_core();
-    let name = kernel.name().unwrap_or_default();
+    let (k, name) = (&kernel.k, kernel.name);
     for (i, a) in args.iter().enumerate() {
         let i = i as u32;
         let r = match a {

@@ -51,7 +51,7 @@ pub enum EnergyPolicy {
 
 impl EnergyPolicy {
     /// The integer the kernels receive.
-    pub(crate) fn id(self) -> i32 {
+    pub fn id(self) -> i32 {
         match self {
             EnergyPolicy::Signed => 0,
             EnergyPolicy::Clamp => 1,

@@ -9,12 +9,12 @@
 //! range, then summed in a fixed order — measured 1.45 ms per 262k VPLs on PoCL against
 //! 9–21 ms for any atomic scatter (`../shared/reference/pocl-limits.md` §3).
 
-use crate::cl::{launch, Arg, Cl, StageEvents};
+use crate::cl::{launch, Arg, Cl, Kernel, StageEvents};
 use crate::error::Result;
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use crate::rsm::RsmBuffers;
-use ocl::{Buffer, Kernel};
+use ocl::Buffer;
 
 /// Number of private grids (and injecting work-items). Fixed, not the thread count, so
 /// the float sums — and the grid — are the same on every machine and thread count.

@@ -8,10 +8,10 @@
 //! [`crate::EnergyPolicy`]. Ping-pong buffers; the output accumulates the injected grid
 //! and every step.
 
-use crate::cl::{launch, Arg, Cl, StageEvents};
+use crate::cl::{launch, Arg, Cl, Kernel, StageEvents};
 use crate::error::Result;
 use crate::grid::GridSpec;
-use ocl::{Buffer, Kernel};
+use ocl::Buffer;
 
 /// Padded structure-of-arrays layout of the propagation buffers: plane `k` holds
 /// `px·py·pz` floats, cell `(x, y, z)` at `((z+1)·py + (y+1))·px + (x+1)`, with a zero

@@ -7,11 +7,11 @@
 //! `Φ = albedo·I·ω_t` (exact texel solid angle; 0 outside a spot's cone) or
 //! `Φ = albedo·E⊥·A⊥` (orthographic), and true area `A` (notes §1).
 
-use crate::cl::{launch, Arg, Cl, StageEvents};
+use crate::cl::{launch, Arg, Cl, Kernel, StageEvents};
 use crate::error::Result;
 use crate::scene::{Light, Triangle};
 use glam::Vec3;
-use ocl::{Buffer, Kernel};
+use ocl::Buffer;
 
 /// Floats per view in the kernels' view table.
 pub const VIEW_FLOATS: usize = 24;

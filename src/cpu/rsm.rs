@@ -35,9 +35,8 @@ fn owner(dx: i64, dy: i64) -> bool {
     dy > 0 || (dy == 0 && dx < 0)
 }
 
-/// Mirrors `raster_tri` for all row slices at once.
-#[allow(clippy::too_many_arguments)]
-fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, depth: &[AtomicU64]) {
+/// Mirrors `raster_tri` for all row slices at once; `write(texel, key)` is the depth test.
+fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, write: &mut impl FnMut(usize, u64)) {
     let [(x0, y0, d0), (mut x1, mut y1, mut d1), (mut x2, mut y2, mut d2)] = p;
     let mut area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
     if area == 0 {
@@ -75,7 +74,7 @@ fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, depth: &
                 let d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
                 let hi = if ortho { d.max(0.0).to_bits() } else { 0xFFFF_FFFFu32 - d.max(0.0).to_bits() };
                 let key = ((hi as u64) << 32) | tri as u64;
-                depth[j as usize * res as usize + i as usize].fetch_min(key, Ordering::Relaxed);
+                write(j as usize * res as usize + i as usize, key);
             }
             for k in 0..3 {
                 e[k] -= dy[k] * 256;
@@ -84,8 +83,8 @@ fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, depth: &
     }
 }
 
-/// Mirrors `rsm_raster` (all slices of one triangle).
-fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, depth: &[AtomicU64]) {
+/// Mirrors `rsm_raster` (all slices of one triangle): clip, snap, fan, rasterize.
+fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, write: &mut impl FnMut(usize, u64)) {
     let ortho = view.ortho;
     let (sx, sy, near) = (view.sx, view.sy, view.near);
     let mut poly = [Vec3::ZERO; 9];
@@ -133,7 +132,7 @@ fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, depth: &[AtomicU64]
         );
     }
     for k in 1..n - 1 {
-        raster_tri([pts[0], pts[k], pts[k + 1]], ortho, tri, res, depth);
+        raster_tri([pts[0], pts[k], pts[k + 1]], ortho, tri, res, write);
     }
 }
 
@@ -214,7 +213,11 @@ pub fn render(tris: &[Triangle], views: &[View], res: usize) -> RsmTexels {
     let depth: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(NO_HIT)).collect();
     for view in views {
         depth.par_iter().for_each(|d| d.store(NO_HIT, Ordering::Relaxed));
-        tris.par_iter().enumerate().for_each(|(k, t)| rsm_raster(t, k as u32, view, res as i32, &depth));
+        tris.par_iter().enumerate().for_each(|(k, t)| {
+            rsm_raster(t, k as u32, view, res as i32, &mut |o, key| {
+                depth[o].fetch_min(key, Ordering::Relaxed);
+            })
+        });
         let texels: Vec<[[f32; 4]; 3]> = (0..n)
             .into_par_iter()
             .map(|o| {
@@ -229,4 +232,14 @@ pub fn render(tris: &[Triangle], views: &[View], res: usize) -> RsmTexels {
         }
     }
     out
+}
+
+/// How many times each texel of `view` is covered by `tris` (no depth test): the
+/// rasterizer's watertightness, tested on meshes whose triangles share edges.
+pub fn coverage(tris: &[Triangle], view: &View, res: usize) -> Vec<u32> {
+    let mut count = vec![0u32; res * res];
+    for (k, t) in tris.iter().enumerate() {
+        rsm_raster(t, k as u32, view, res as i32, &mut |o, _| count[o] += 1);
+    }
+    count
 }

@@ -2,3 +2,92 @@
 #![allow(dead_code)]
 
 pub mod reference_flux;
+pub mod tolerances;
+
+use glam::Vec3;
+use lpv::{ClPipeline, Error, Light, Scene, Triangle};
+
+/// The OpenCL pipeline, or `None` (with a note) when this machine has no OpenCL device.
+/// With `CI` set a missing device fails the test: CI must run the OpenCL tests.
+pub fn opencl() -> Option<ClPipeline> {
+    match ClPipeline::new() {
+        Ok(p) => Some(p),
+        Err(Error::NoDevice(why)) if std::env::var_os("CI").is_none() => {
+            eprintln!("SKIPPED: no OpenCL device ({why}); install PoCL (scripts/setup.sh) to run this test");
+            None
+        }
+        Err(e) => panic!("OpenCL pipeline unavailable (CI is set or the error is not 'no device'): {e}"),
+    }
+}
+
+/// The repository's Cornell box scene (`scenes/cornell_spot.json`).
+pub fn cornell() -> Scene {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_spot.json");
+    Scene::from_json(&p).expect("scenes/cornell_spot.json loads")
+}
+
+/// Two triangles spanning the axis-aligned rectangle `[a, b]` in the plane `axis = c`.
+pub fn quad(axis: usize, c: f32, a: [f32; 2], b: [f32; 2], albedo: Vec3) -> [Triangle; 2] {
+    let p = |u: f32, v: f32| {
+        let mut w = [0f32; 3];
+        w[axis] = c;
+        w[(axis + 1) % 3] = u;
+        w[(axis + 2) % 3] = v;
+        Vec3::from_array(w)
+    };
+    let (p00, p10, p11, p01) = (p(a[0], a[1]), p(b[0], a[1]), p(b[0], b[1]), p(a[0], b[1]));
+    [Triangle { v: [p00, p10, p11], albedo }, Triangle { v: [p00, p11, p01], albedo }]
+}
+
+/// Closed axis-aligned box `[lo, hi]` as 12 triangles.
+pub fn closed_box(lo: Vec3, hi: Vec3, albedo: Vec3) -> Vec<Triangle> {
+    let mut t = Vec::new();
+    for axis in 0..3 {
+        let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+        for c in [lo[axis], hi[axis]] {
+            t.extend(quad(axis, c, [lo[u], lo[v]], [hi[u], hi[v]], albedo));
+        }
+    }
+    t
+}
+
+/// Tiny deterministic generator (64-bit LCG) for seeded random scenes.
+pub struct Lcg(pub u64);
+
+impl Lcg {
+    /// Uniform in [0, 1).
+    pub fn next(&mut self) -> f32 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        ((self.0 >> 40) as f32) / (1u64 << 24) as f32
+    }
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.next()
+    }
+}
+
+/// `n` random triangles in the unit cube (seeded), random albedo, lit by a point and
+/// a spot light and a directional light.
+pub fn random_scene(seed: u64, n: usize) -> Scene {
+    let mut r = Lcg(seed);
+    let mut tris = Vec::new();
+    for _ in 0..n {
+        let c = Vec3::new(r.next(), r.next(), r.next());
+        let mut v = [c; 3];
+        for p in v.iter_mut() {
+            *p = c + Vec3::new(r.range(-0.2, 0.2), r.range(-0.2, 0.2), r.range(-0.2, 0.2));
+        }
+        tris.push(Triangle { v, albedo: Vec3::new(r.next(), r.next(), r.next()) });
+    }
+    let lights = vec![
+        Light::Point { position: Vec3::new(0.5, 0.55, 0.45), intensity: Vec3::new(1.0, 2.0, 3.0) },
+        Light::Spot {
+            position: Vec3::new(0.5, 1.4, 0.5),
+            direction: Vec3::new(0.1, -1.0, 0.05),
+            cutoff_deg: 35.0,
+            intensity: Vec3::splat(4.0),
+        },
+        Light::Directional { direction: Vec3::new(0.3, -1.0, 0.2), irradiance: Vec3::new(2.0, 1.0, 0.5) },
+    ];
+    Scene::new(tris, lights).expect("random scene is valid")
+}
