@@ -206,3 +206,10 @@ pub(crate) fn launch(
     events.events.push((stage, ev));
     Ok(())
 }
+
+/// The largest divisor of `n` that is at most `max`: a local size PoCL accepts (it has no
+/// non-uniform work-groups) that keeps work-groups small. Left to itself PoCL may pick
+/// thousands of work-items per group, whose private arrays then overflow its thread stack.
+pub(crate) fn local_size(n: usize, max: usize) -> usize {
+    (1..=max.min(n).max(1)).rev().find(|d| n % d == 0).unwrap_or(1)
+}

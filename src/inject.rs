@@ -9,7 +9,7 @@
 //! range, then summed in a fixed order — measured 1.45 ms per 262k VPLs on PoCL against
 //! 9–21 ms for any atomic scatter (`../shared/reference/pocl-limits.md` §3).
 
-use crate::cl::{launch, Arg, Cl, Kernel, StageEvents};
+use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
 use crate::error::Result;
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
@@ -153,7 +153,7 @@ impl ClInject {
             cl,
             &self.reduce_light,
             &[pad.nvx, pad.ny, pad.nz],
-            None,
+            Some(&[pad.nvx, local_size(pad.ny, 4), 1]),
             &[
                 Arg::F(&bufs.lgrids),
                 Arg::U32(INJECT_GRIDS as u32),

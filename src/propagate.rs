@@ -8,7 +8,7 @@
 //! [`crate::EnergyPolicy`]. Ping-pong buffers; the output accumulates the injected grid
 //! and every step.
 
-use crate::cl::{launch, Arg, Cl, Kernel, StageEvents};
+use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
 use crate::error::Result;
 use crate::grid::GridSpec;
 use ocl::Buffer;
@@ -149,7 +149,7 @@ impl ClPropagate {
                 cl,
                 &self.gv_faces,
                 &[pad.nx + 1, pad.ny + 1, pad.nz + 1],
-                None,
+                Some(&[local_size(pad.nx + 1, 64), 1, 1]),
                 &[Arg::F(gv), Arg::I32(nx), Arg::I32(ny), Arg::I32(nz), Arg::I32(px), Arg::I32(py), Arg::U32(pc), Arg::F(&bufs.gvf)],
                 "propagate",
                 ev,
@@ -161,7 +161,8 @@ impl ClPropagate {
                 cl,
                 &self.propagate,
                 &[pad.nvx, pad.ny, pad.nz],
-                None,
+                // (N/16, 4, 1): the shape pocl-limits.md §7 measured fastest.
+                Some(&[pad.nvx, local_size(pad.ny, 4), 1]),
                 &[
                     Arg::F(src),
                     Arg::F(dst),
@@ -184,7 +185,7 @@ impl ClPropagate {
             cl,
             &self.finalize,
             &[pad.nx, pad.ny, pad.nz],
-            None,
+            Some(&[local_size(pad.nx, 64), 1, 1]),
             &[
                 Arg::F(&bufs.acc),
                 Arg::I32(nx),

@@ -7,7 +7,7 @@
 //! `Φ = albedo·I·ω_t` (exact texel solid angle; 0 outside a spot's cone) or
 //! `Φ = albedo·E⊥·A⊥` (orthographic), and true area `A` (notes §1).
 
-use crate::cl::{launch, Arg, Cl, Kernel, StageEvents};
+use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
 use crate::error::Result;
 use crate::scene::{Light, Triangle};
 use glam::Vec3;
@@ -259,7 +259,7 @@ impl ClRsm {
                 cl,
                 &self.resolve,
                 &[res, res],
-                None,
+                Some(&[local_size(res, 64), 1]),
                 &[
                     Arg::F(tris),
                     Arg::F(views),

@@ -1,0 +1,217 @@
+//! Invariants: flux conservation per step, the energy policy, mirror symmetry, no light.
+
+mod common;
+
+use glam::Vec3;
+use lpv::cpu::propagate::Propagated;
+use lpv::propagate::Padded;
+use lpv::rsm::RsmTexels;
+use lpv::{cpu, Config, Device, EnergyPolicy, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, Triangle};
+
+/// Flux (W, RGB) of each grid in `p.stats` (slot 0 = injected).
+fn flux_per_grid(p: &Propagated, pad: &Padded) -> Vec<[f64; 3]> {
+    p.stats
+        .chunks_exact(pad.work_items() * 3)
+        .map(|s| {
+            let mut f = [0f64; 3];
+            for w in s.chunks_exact(3) {
+                for c in 0..3 {
+                    f[c] += w[c] as f64;
+                }
+            }
+            f
+        })
+        .collect()
+}
+
+/// One VPL at the centre of a 48³ grid of unit cells, normal `n`, flux (1, 2, 3) W.
+fn one_vpl(n: Vec3) -> (GridSpec, RsmTexels) {
+    let spec = GridSpec::new([48, 48, 48], Vec3::splat(-24.0), 1.0).unwrap();
+    let n = n.normalize();
+    let p = Vec3::new(0.3, -0.2, 0.1) - 0.5 * n; // injected at p + n/2, in the centre cell
+    let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
+    (spec, rsm)
+}
+
+fn run_both(spec: &GridSpec, rsm: &RsmTexels, p: &PropagateParams) -> Vec<(&'static str, Propagated)> {
+    let inj = cpu::inject::inject(rsm, spec, &Padded::new(spec));
+    let mut out = vec![("cpu", cpu::propagate::run(spec, &inj, p))];
+    if let Some(mut cl) = common::opencl() {
+        out.push(("opencl", cl.propagate(spec, &inj, p).unwrap()));
+    }
+    out
+}
+
+#[test]
+fn flux_is_conserved_per_step_without_occlusion() {
+    for n in [Vec3::Z, Vec3::new(1.0, -2.0, 0.5), Vec3::NEG_Y] {
+        let (spec, rsm) = one_vpl(n);
+        let pad = Padded::new(&spec);
+        for policy in [EnergyPolicy::ClampRescale, EnergyPolicy::Signed] {
+            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id() };
+            for (dev, r) in run_both(&spec, &rsm, &p) {
+                let f = flux_per_grid(&r, &pad);
+                assert!((f[0][1] - 2.0).abs() < 1e-6, "{dev}: injected flux {:?}, expected (1, 2, 3)", f[0]);
+                for k in 1..f.len() {
+                    for c in 0..3 {
+                        let gain = f[k][c] / f[k - 1][c];
+                        assert!((gain - 1.0).abs() <= 1e-6, "{dev} {policy:?} n={n}: step {k} channel {c} gain {gain}");
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn clamping_alone_gains_13_8_percent_per_step_and_the_policy_does_not() {
+    let (spec, rsm) = one_vpl(Vec3::Z);
+    let pad = Padded::new(&spec);
+    let p = |policy: EnergyPolicy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: policy.id() };
+    for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::Clamp)) {
+        let f = flux_per_grid(&r, &pad);
+        let gain = f[1][0] / f[0][0];
+        assert!((gain - 1.1382).abs() < 1e-3, "{dev}: clamp-only gain {gain}, expected 1.1382");
+    }
+    for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::ClampRescale)) {
+        let f = flux_per_grid(&r, &pad);
+        assert!((f[1][0] / f[0][0] - 1.0).abs() < 1e-6, "{dev}: policy gain {}", f[1][0] / f[0][0]);
+        // Clamped and rescaled: no face carries negative flux, so no cell of the first
+        // step holds a negative c0.
+        let last = &r.last;
+        assert!(last[..pad.pc].iter().all(|&c0| c0 >= 0.0), "{dev}: negative c0 after one step");
+    }
+}
+
+/// Irradiance directions: the 26 neighbours' directions.
+fn normals() -> Vec<Vec3> {
+    let mut v = Vec::new();
+    for x in -1..=1 {
+        for y in -1..=1 {
+            for z in -1..=1 {
+                if (x, y, z) != (0, 0, 0) {
+                    v.push(Vec3::new(x as f32, y as f32, z as f32).normalize());
+                }
+            }
+        }
+    }
+    v
+}
+
+fn cornell_config(policy: EnergyPolicy, occlusion: bool) -> Config {
+    Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 12, occlusion, energy_policy: policy, device: Device::Cpu, ..Config::default() }
+}
+
+#[test]
+fn with_occlusion_no_step_gains_energy_and_irradiance_is_never_negative() {
+    let scene = common::cornell();
+    for device in [Device::Cpu, Device::OpenCl] {
+        if device == Device::OpenCl && common::opencl().is_none() {
+            continue;
+        }
+        let mut lpv = Lpv::new(Config { device, ..cornell_config(EnergyPolicy::ClampRescale, true) }).unwrap();
+        let g = lpv.compute(&scene).unwrap();
+        let mut prev = g.stats.injected_flux;
+        for (k, f) in g.stats.flux_per_step.iter().enumerate() {
+            for c in 0..3 {
+                assert!(f[c] <= prev[c] * (1.0 + 1e-6), "{device:?}: step {} gained energy: {} → {}", k + 1, prev[c], f[c]);
+            }
+            prev = *f;
+        }
+        let [nx, ny, nz] = g.spec.dims.map(|d| d as usize);
+        let mut peak = 0f32;
+        let mut lowest = 0f32;
+        for z in 0..nz {
+            for y in 0..ny {
+                for x in 0..nx {
+                    let p = g.spec.cell_centre(x, y, z);
+                    for n in normals() {
+                        let e = g.irradiance(p, n);
+                        peak = peak.max(e.max_element());
+                        lowest = lowest.min(e.min_element());
+                    }
+                }
+            }
+        }
+        assert!(peak > 0.0, "{device:?}: the grid must hold light");
+        assert!(lowest >= -1e-6 * peak, "{device:?}: negative irradiance {lowest} (peak {peak})");
+    }
+}
+
+#[test]
+fn without_the_policy_irradiance_goes_negative() {
+    // The check above can fail: the raw 2-band grid does have negative irradiance.
+    let scene = common::cornell();
+    let g = Lpv::new(cornell_config(EnergyPolicy::Signed, true)).unwrap().compute(&scene).unwrap();
+    let mut lowest = 0f32;
+    for z in 0..g.spec.dims[2] as usize {
+        for y in 0..g.spec.dims[1] as usize {
+            for x in 0..g.spec.dims[0] as usize {
+                for n in normals() {
+                    lowest = lowest.min(g.irradiance(g.spec.cell_centre(x, y, z), n).min_element());
+                }
+            }
+        }
+    }
+    assert!(lowest < 0.0, "signed propagation should produce negative irradiance somewhere");
+}
+
+fn mirror_x(t: Triangle) -> Triangle {
+    let m = |v: Vec3| Vec3::new(-v.x, v.y, v.z);
+    Triangle { v: [m(t.v[0]), m(t.v[2]), m(t.v[1])], albedo: t.albedo }
+}
+
+#[test]
+fn a_mirrored_scene_gives_the_mirrored_grid() {
+    let scene = common::cornell();
+    let mirrored = Scene::new(scene.triangles.iter().copied().map(mirror_x).collect(), scene.lights.clone()).unwrap();
+    // The light sits at x = 0; a grid symmetric about x = 0.
+    let s = 2.2 / 20.0;
+    let spec = GridSpec::new([20, 20, 20], Vec3::new(-1.1, -0.1, -1.15), s).unwrap();
+    for device in [Device::Cpu, Device::OpenCl] {
+        if device == Device::OpenCl && common::opencl().is_none() {
+            continue;
+        }
+        let cfg = Config { grid: GridPlacement::Fixed(spec), rsm_resolution: 256, steps: 8, device, ..Config::default() };
+        let a = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+        let b = Lpv::new(cfg).unwrap().compute(&mirrored).unwrap();
+        let peak = a.data.iter().fold(0f32, |m, v| m.max(v.abs()));
+        let mut worst = 0f32;
+        for z in 0..20 {
+            for y in 0..20 {
+                for x in 0..20 {
+                    let (ca, cb) = (a.coeffs(x, y, z), b.coeffs(19 - x, y, z));
+                    for c in 0..3 {
+                        // Mirroring x flips the sign of the x basis function (S3).
+                        let want = [cb[c][0], cb[c][1], cb[c][2], -cb[c][3]];
+                        for k in 0..4 {
+                            worst = worst.max((ca[c][k] - want[k]).abs());
+                        }
+                    }
+                }
+            }
+        }
+        // Not bit-exact: texel centres and fixed-point snapping are not mirror-symmetric in
+        // floating point, and the edge tie rule picks the other side of a mirrored edge.
+        assert!(worst <= 2e-3 * peak, "{device:?}: mirrored grid differs by {worst} (peak {peak})");
+        eprintln!("{device:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
+    }
+}
+
+#[test]
+fn no_light_or_zero_light_gives_a_zero_grid() {
+    let scene = common::cornell();
+    let dark = Scene::new(scene.triangles.clone(), vec![]).unwrap();
+    let zero = Scene::new(scene.triangles.clone(), vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ZERO }]).unwrap();
+    for device in [Device::Cpu, Device::OpenCl] {
+        if device == Device::OpenCl && common::opencl().is_none() {
+            continue;
+        }
+        let mut lpv = Lpv::new(Config { device, rsm_resolution: 64, grid: GridPlacement::FitScene { cells: 12 }, ..Config::default() }).unwrap();
+        for (what, s) in [("no light", &dark), ("zero intensity", &zero)] {
+            let g = lpv.compute(s).unwrap();
+            assert!(g.data.iter().all(|&v| v == 0.0), "{device:?} {what}: non-zero coefficient");
+            assert_eq!(g.stats.injected_flux, [0.0; 3], "{device:?} {what}");
+        }
+    }
+}
