@@ -447,6 +447,9 @@ fn cl_header_round_trips() {
         ("LOBE_C1", LOBE_C1),
         ("FLUX_FROM_C0", FLUX_FROM_C0),
         ("INV_PI", (1.0 / PI) as f32),
+        ("SQRT_PI", lpv::sh::SQRT_PI),
+        ("SQRT_3PI", lpv::sh::SQRT_3PI),
+        ("IRRADIANCE_CONE", lpv::sh::IRRADIANCE_CONE),
         ("FAR_FACE_SOLID_ANGLE", FAR_FACE_SOLID_ANGLE),
         ("SIDE_FACE_SOLID_ANGLE", SIDE_FACE_SOLID_ANGLE),
     ];

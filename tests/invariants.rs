@@ -193,7 +193,7 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
         }
         // Not bit-exact: texel centres and fixed-point snapping are not mirror-symmetric in
         // floating point, and the edge tie rule picks the other side of a mirrored edge.
-        assert!(worst <= 2e-3 * peak, "{device:?}: mirrored grid differs by {worst} (peak {peak})");
+        assert!(worst <= 2e-5 * peak, "{device:?}: mirrored grid differs by {worst} (peak {peak})");
         eprintln!("{device:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
     }
 }

@@ -1,0 +1,92 @@
+//! `lpv grid` end to end, as a user runs it, plus determinism across runs, PoCL thread
+//! counts and rayon thread counts (each in its own process: the thread counts are read
+//! when the runtime starts).
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lpv-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn scene() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_spot.json")
+}
+
+/// Runs `lpv grid` with `args` and `env`, asserts success, returns the grid data.
+fn grid(name: &str, args: &[&str], env: &[(&str, &str)]) -> (Vec<f32>, serde_json::Value) {
+    let out = scratch(name);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_lpv"));
+    cmd.arg("grid").arg(scene()).arg("--out").arg(&out).args(args);
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let o = cmd.output().expect("lpv runs");
+    assert!(o.status.success(), "lpv grid {args:?} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
+    let dims: Vec<u32> = json["dims"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+    let data = lpv::output::read_grid_exr(&out.join("grid.exr"), [dims[0], dims[1], dims[2]]).unwrap();
+    (data, json)
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn cornell_grid_injects_the_independently_estimated_flux() {
+    let device = if common::opencl().is_some() { "opencl" } else { "cpu" };
+    let (data, json) = grid("cornell", &["--device", device, "--repeat", "1"], &[]);
+    let st = &json["stats"];
+    assert_eq!(json["dims"], serde_json::json!([32, 32, 32]));
+    assert_eq!(st["vpls_outside"], 0);
+    assert!(st["vpl_count"].as_u64().unwrap() > 100_000);
+    assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 8);
+    for k in ["rsm", "inject", "propagate", "total"] {
+        assert!(st["timings_ms"][k].as_f64().is_some(), "timings_ms.{k} missing: {}", st["timings_ms"]);
+    }
+    let s = lpv::Scene::from_json(&scene()).unwrap();
+    let want = common::reference_flux::reflected_flux(&s.triangles, &s.lights[0], 400_000);
+    for c in 0..3 {
+        let got = st["injected_flux"][c].as_f64().unwrap();
+        let rel = (got - want[c]).abs() / want[c];
+        assert!(rel < 5e-3, "channel {c}: injected {got} W, independent ray-cast estimate {} W (rel {rel:.2e})", want[c]);
+    }
+    assert!(data.iter().all(|v| v.is_finite()) && data.iter().any(|&v| v > 0.0));
+}
+
+#[test]
+fn grids_are_bit_identical_across_runs_and_thread_counts() {
+    let small = ["--grid", "16", "--rsm", "128", "--steps", "6"];
+    if common::opencl().is_some() {
+        let run = |name: &str, env: &[(&str, &str)]| grid(name, &[&small[..], &["--device", "opencl"]].concat(), env).0;
+        let a = run("cl-a", &[]);
+        let b = run("cl-b", &[]);
+        let one = run("cl-1", &[("POCL_MAX_PTHREAD_COUNT", "1")]);
+        let two = run("cl-2", &[("POCL_MAX_PTHREAD_COUNT", "2")]);
+        assert_eq!(bits(&a), bits(&b), "two OpenCL runs differ");
+        assert_eq!(bits(&one), bits(&two), "POCL_MAX_PTHREAD_COUNT=1 vs 2 differ");
+        assert_eq!(bits(&a), bits(&one), "default vs 1 PoCL thread differ");
+    }
+    let run = |name: &str, env: &[(&str, &str)]| grid(name, &[&small[..], &["--device", "cpu"]].concat(), env).0;
+    let one = run("cpu-1", &[("RAYON_NUM_THREADS", "1")]);
+    let two = run("cpu-2", &[("RAYON_NUM_THREADS", "2")]);
+    assert_eq!(bits(&one), bits(&two), "CPU twin: RAYON_NUM_THREADS=1 vs 2 differ");
+}
+
+#[test]
+fn errors_go_to_stderr_with_a_nonzero_exit() {
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "no/such/scene.json", "--out"]).arg(scratch("err")).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("error:") && err.contains("no/such/scene.json"), "stderr: {err}");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "x.json", "--out", "d", "--grid", "zero"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "a usage error exits 2");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("g1")).args(["--grid", "1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("grid size 1"), "{}", String::from_utf8_lossy(&o.stderr));
+}
