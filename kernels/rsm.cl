@@ -64,18 +64,30 @@ void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2,
   float farea = (float)area;
   for (int j = j0 + slice; j <= j1; j += slices) {
     long py = (long)j * 256 + 128, px = (long)i0 * 256 + 128;
+    // e_k(i) = e_k(i0) - 256*dy_k*(i - i0): solve e_k(i) >= 0 for the covered span.
     long e[3];
-    for (int k = 0; k < 3; k++) e[k] = dx[k] * (py - ay[k]) - dy[k] * (px - ax[k]) + bias[k];
-    for (int i = i0; i <= i1; i++) {
-      if (e[0] >= 0 && e[1] >= 0 && e[2] >= 0) {
-        float w0 = (float)(e[0] - bias[0]), w1 = (float)(e[1] - bias[1]), w2 = (float)(e[2] - bias[2]);
-        float d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
-        uint hi = ortho ? as_uint(fmax(d, 0.0f)) : 0xFFFFFFFFu - as_uint(fmax(d, 0.0f));
-        ulong key = ((ulong)hi << 32) | (ulong)tri;
-        __global ulong* t = depth + (size_t)j * res + i;
-        if (key < *t) atom_min(t, key);
+    int lo = i0, hi = i1;
+    for (int k = 0; k < 3; k++) {
+      e[k] = dx[k] * (py - ay[k]) - dy[k] * (px - ax[k]) + bias[k];
+      long st = dy[k] * 256;
+      if (st == 0) {
+        if (e[k] < 0) hi = lo - 1;
+      } else if (st > 0) {
+        if (e[k] < 0) hi = lo - 1;
+        else hi = (int)min((long)hi, i0 + e[k] / st);
+      } else {
+        if (e[k] < 0) lo = (int)max((long)lo, i0 + (-e[k] + (-st) - 1) / (-st));
       }
-      for (int k = 0; k < 3; k++) e[k] -= dy[k] * 256;
+    }
+    for (int i = lo; i <= hi; i++) {
+      long di = (long)(i - i0) * 256;
+      float w0 = (float)(e[0] - dy[0] * di - bias[0]), w1 = (float)(e[1] - dy[1] * di - bias[1]),
+            w2 = (float)(e[2] - dy[2] * di - bias[2]);
+      float d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
+      uint hi32 = ortho ? as_uint(fmax(d, 0.0f)) : 0xFFFFFFFFu - as_uint(fmax(d, 0.0f));
+      ulong key = ((ulong)hi32 << 32) | (ulong)tri;
+      __global ulong* t = depth + (size_t)j * res + i;
+      if (key < *t) atom_min(t, key);
     }
   }
 }
@@ -97,6 +109,10 @@ __kernel void rsm_raster(__global const float* tris, uint ntri, __global const f
   }
   int n = 3;
   for (int pl = 0; pl < 5; pl++) {
+    // Clipping a polygon that lies inside a plane returns it unchanged: skip such planes.
+    if (n == 3 && clip_dist(pl, poly[0], sx, sy, near, ortho) >= 0.0f &&
+        clip_dist(pl, poly[1], sx, sy, near, ortho) >= 0.0f && clip_dist(pl, poly[2], sx, sy, near, ortho) >= 0.0f)
+      continue;
     int m = 0;
     for (int i = 0; i < n; i++) {
       float3 p = poly[i], q = poly[i + 1 == n ? 0 : i + 1];

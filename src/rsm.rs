@@ -251,7 +251,7 @@ impl ClRsm {
                         Arg::I32(slices as i32),
                         Arg::L(&out.depth),
                     ],
-                    "rsm",
+                    "rsm_raster",
                     ev,
                 )?;
             }

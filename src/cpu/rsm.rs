@@ -65,20 +65,33 @@ fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, write: &
     for j in j0..=j1 {
         let py = j as i64 * 256 + 128;
         let px = i0 as i64 * 256 + 128;
-        let mut e: [i64; 3] = std::array::from_fn(|k| dx[k] * (py - ay[k]) - dy[k] * (px - ax[k]) + bias[k]);
-        for i in i0..=i1 {
-            if e[0] >= 0 && e[1] >= 0 && e[2] >= 0 {
-                let w0 = (e[0] - bias[0]) as f32;
-                let w1 = (e[1] - bias[1]) as f32;
-                let w2 = (e[2] - bias[2]) as f32;
-                let d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
-                let hi = if ortho { d.max(0.0).to_bits() } else { 0xFFFF_FFFFu32 - d.max(0.0).to_bits() };
-                let key = ((hi as u64) << 32) | tri as u64;
-                write(j as usize * res as usize + i as usize, key);
+        // e_k(i) = e_k(i0) − 256·dy_k·(i − i0): solve e_k(i) ≥ 0 for the covered span.
+        let e: [i64; 3] = std::array::from_fn(|k| dx[k] * (py - ay[k]) - dy[k] * (px - ax[k]) + bias[k]);
+        let (mut lo, mut hi) = (i0, i1);
+        for k in 0..3 {
+            let st = dy[k] * 256;
+            if st == 0 {
+                if e[k] < 0 {
+                    hi = lo - 1;
+                }
+            } else if st > 0 {
+                if e[k] < 0 {
+                    hi = lo - 1;
+                } else {
+                    hi = (hi as i64).min(i0 as i64 + e[k] / st) as i32;
+                }
+            } else if e[k] < 0 {
+                lo = (lo as i64).max(i0 as i64 + (-e[k] + (-st) - 1) / (-st)) as i32;
             }
-            for k in 0..3 {
-                e[k] -= dy[k] * 256;
-            }
+        }
+        for i in lo..=hi {
+            let di = (i - i0) as i64 * 256;
+            let w0 = (e[0] - dy[0] * di - bias[0]) as f32;
+            let w1 = (e[1] - dy[1] * di - bias[1]) as f32;
+            let w2 = (e[2] - dy[2] * di - bias[2]) as f32;
+            let d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
+            let hi32 = if ortho { d.max(0.0).to_bits() } else { 0xFFFF_FFFFu32 - d.max(0.0).to_bits() };
+            write(j as usize * res as usize + i as usize, ((hi32 as u64) << 32) | tri as u64);
         }
     }
 }
@@ -95,6 +108,10 @@ fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, write: &mut impl Fn
     }
     let mut n = 3;
     for pl in 0..5 {
+        // Mirrors the kernel's skip of planes every vertex is inside of.
+        if n == 3 && (0..3).all(|k| clip_dist(pl, poly[k], sx, sy, near, ortho) >= 0.0) {
+            continue;
+        }
         let mut m = 0;
         for i in 0..n {
             let p = poly[i];
