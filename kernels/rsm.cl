@@ -147,10 +147,18 @@ __kernel void rsm_raster(__global const float* tris, uint ntri, __global const f
 
 // Solid angle of the spherical triangle (a, b, c) whose edge vectors b-a, c-a span
 // du*dv on the image plane z = 1 (Van Oosterom & Strackee; no cancellation).
+// atan for the tiny arguments of texel solid angles: z(1 - z^2(1/3 - z^2/5)) is exact to
+// f32 for z < 0.01 (truncation z^6/7 < 2e-13 relative), far cheaper than PoCL's atan, and
+// the same bits on every device; larger z (coarse maps, wide spots) use atan.
+inline float texel_atan(float z) {
+  float z2 = z * z;
+  return z < 0.01f ? z * (1.0f - z2 * (0.33333334f - z2 * 0.2f)) : atan(z);
+}
+
 inline float tri_solid_angle(float3 a, float3 b, float3 c, float num) {
   float la = sqrt(dot3(a, a)), lb = sqrt(dot3(b, b)), lc = sqrt(dot3(c, c));
   float den = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
-  return 2.0f * atan(num / den);
+  return 2.0f * texel_atan(num / den);
 }
 
 __kernel void rsm_resolve(__global const float* tris, __global const float* views, uint view,

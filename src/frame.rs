@@ -64,7 +64,7 @@ impl ClPipeline {
             let cl = &self.cl;
             self.bufs = Some(FrameBuffers {
                 shape,
-                tris: cl.buffer(ntri * crate::rsm::TRI_FLOATS)?,
+                tris: cl.buffer(ntri.max(1) * crate::rsm::TRI_FLOATS)?,
                 views: cl.buffer(nviews * VIEW_FLOATS)?,
                 rsm: RsmBuffers::new(cl, nviews * res * res, res)?,
                 inject: InjectBuffers::new(cl, spec)?,

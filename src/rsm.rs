@@ -251,7 +251,7 @@ impl ClRsm {
                         Arg::I32(slices as i32),
                         Arg::L(&out.depth),
                     ],
-                    "rsm_raster",
+                    "rsm",
                     ev,
                 )?;
             }
@@ -259,7 +259,7 @@ impl ClRsm {
                 cl,
                 &self.resolve,
                 &[res, res],
-                Some(&[local_size(res, 64), 1]),
+                Some(&[local_size(res, 16), 1]),
                 &[
                     Arg::F(tris),
                     Arg::F(views),

@@ -153,12 +153,22 @@ fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, write: &mut impl Fn
     }
 }
 
+/// Mirrors `texel_atan`: a short series for z < 0.01 (exact to f32), `atan` above.
+fn texel_atan(z: f32) -> f32 {
+    let z2 = z * z;
+    if z < 0.01 {
+        z * (1.0 - z2 * (0.333_333_34 - z2 * 0.2))
+    } else {
+        z.atan()
+    }
+}
+
 fn tri_solid_angle(a: Vec3, b: Vec3, c: Vec3, num: f32) -> f32 {
     let la = dot3(a, a).sqrt();
     let lb = dot3(b, b).sqrt();
     let lc = dot3(c, c).sqrt();
     let den = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
-    2.0 * (num / den).atan()
+    2.0 * texel_atan(num / den)
 }
 
 /// Mirrors `rsm_resolve` for texel `(i, j)`; returns `(pos_area, nrm_flag, flux)`.
