@@ -215,3 +215,55 @@ fn no_light_or_zero_light_gives_a_zero_grid() {
         }
     }
 }
+
+/// A VPL facing +x and a wall of geometry-only surfels across the grid at x = 3 (a
+/// light-grid face plane), with normal `wall_normal`.
+fn vpl_and_wall(wall_normal: Vec3) -> (GridSpec, RsmTexels) {
+    let spec = GridSpec::new([24, 24, 24], Vec3::splat(-12.0), 1.0).unwrap();
+    let mut rsm = RsmTexels { pos_area: vec![[0.0, 0.3, 0.2, 0.0]], nrm_flag: vec![[1.0, 0.0, 0.0, 1.0]], flux: vec![[1.0, 1.0, 1.0, 0.0]] };
+    for y in -12..=12 {
+        for z in -12..=12 {
+            // One surfel of area s² per geometry-volume cell of the wall: k = A/s² = 1.
+            rsm.pos_area.push([3.0, y as f32, z as f32, 1.0]);
+            rsm.nrm_flag.push([wall_normal.x, wall_normal.y, wall_normal.z, 0.0]);
+            rsm.flux.push([0.0; 4]);
+        }
+    }
+    (spec, rsm)
+}
+
+/// Red flux (c0 sum) of the output cells with x ≥ 15, i.e. behind the wall.
+fn behind_the_wall(out: &[f32], spec: &GridSpec) -> f64 {
+    let mut f = 0.0;
+    for z in 0..24 {
+        for y in 0..24 {
+            for x in 15..24 {
+                f += out[spec.index(x, y, z) * 12] as f64;
+            }
+        }
+    }
+    f
+}
+
+#[test]
+fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
+    // Front (normal towards the VPL): the far face sees B = 0.75 (the 2-band cosine peak).
+    // Back: B(−ω_c) < 0 → clamped, nothing blocked crossing the wall; what is lost is light
+    // running parallel to the wall through faces that touch its GV cells, which the
+    // band-0 term of the 2-band blocking lobe (0.25·k in every direction) attenuates.
+    // Measured here: front 0.21, back 0.83 transmitted.
+    for (normal, lo, hi) in [(Vec3::NEG_X, 0.0, 0.3), (Vec3::X, 0.75, 1.0 + 1e-6)] {
+        let (spec, rsm) = vpl_and_wall(normal);
+        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale.id() };
+        let open = run_both(&spec, &rsm, &p(false));
+        let blocked = run_both(&spec, &rsm, &p(true));
+        for ((dev, a), (_, b)) in open.iter().zip(&blocked) {
+            let ratio = behind_the_wall(&b.out, &spec) / behind_the_wall(&a.out, &spec);
+            assert!(
+                (lo..=hi).contains(&ratio),
+                "{dev}: wall normal {normal}: light behind the wall with/without occlusion = {ratio}, expected in [{lo}, {hi}]"
+            );
+            eprintln!("{dev}: wall normal {normal}: transmitted fraction {ratio:.3}");
+        }
+    }
+}
