@@ -17,6 +17,8 @@
 //! ```
 
 #![warn(missing_docs)]
+// The CPU twin indexes arrays the way the kernels do, to stay mirror images of them.
+#![allow(clippy::needless_range_loop)]
 
 mod cl;
 pub mod config;

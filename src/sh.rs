@@ -7,6 +7,8 @@
 //! These are the single source of truth: the OpenCL kernels receive them through
 //! [`cl_header`], generated from the constants below.
 
+#![allow(clippy::excessive_precision)] // constants are given to f64 digits; the f32 rounding is intended
+
 use glam::Vec3;
 use std::f64::consts::PI;
 

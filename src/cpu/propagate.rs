@@ -26,6 +26,8 @@ pub fn rescale(c0: f32, c1: f32, c2: f32, c3: f32) -> f32 {
         p += t.weight[f] * i.max(0.0);
     }
     let s = FLUX_FROM_C0 * c0;
+    // min/max rather than clamp: NaN (p = 0) must become 1, as OpenCL's fmin/fmax do.
+    #[allow(clippy::manual_clamp)]
     let r = (s / p).min(1.0).max(0.0);
     if p > 0.0 {
         r
