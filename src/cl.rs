@@ -31,6 +31,10 @@ pub(crate) struct Cl {
 impl Cl {
     /// The first OpenCL device of the first platform that has one.
     pub fn new() -> Result<Cl> {
+        // The ICD loader and PoCL initialise on first use; two threads doing that at once
+        // were seen to get "platform has no device". One opener at a time.
+        static OPEN: std::sync::Mutex<()> = std::sync::Mutex::new(());
+        let _one = OPEN.lock().unwrap_or_else(|e| e.into_inner());
         let platforms = std::panic::catch_unwind(Platform::list)
             .map_err(|_| Error::NoDevice("the OpenCL ICD loader found no platform".into()))?;
         let mut last = String::from("no OpenCL platform is installed (install pocl-opencl-icd)");
