@@ -30,17 +30,20 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
   __global float* gv = gvgrids + g * ngv * 4;
   uint vpls = 0, outside = 0, gv_outside = 0;
   float s[6] = {0, 0, 0, 0, 0, 0}, c[6] = {0, 0, 0, 0, 0, 0};
-  float s2 = cell * cell, halfcell = 0.5f * cell;
+  float inv_cell = 1.0f / cell, inv_s2 = 1.0f / (cell * cell), halfcell = 0.5f * cell;
   uint end = min(ntex, (g + 1) * per);
   for (uint t = g * per; t < end; t++) {
     float4 nf = nrm_flag[t];
     if (nf.w < 0.0f) continue;
     float4 pa = pos_area[t];
     // Geometry volume: cell centres at the light grid's corners.
-    int gx = (int)floor((pa.x - ox) / cell + 0.5f), gy = (int)floor((pa.y - oy) / cell + 0.5f),
-        gz = (int)floor((pa.z - oz) / cell + 0.5f);
-    if (gx >= 0 && gy >= 0 && gz >= 0 && gx <= nx && gy <= ny && gz <= nz) {
-      float2 b = blocking_lobe(pa.w / s2);
+    // Cell tests in float, before any conversion, so far-away points are "outside"
+    // rather than an out-of-range int conversion.
+    float fgx = floor((pa.x - ox) * inv_cell + 0.5f), fgy = floor((pa.y - oy) * inv_cell + 0.5f),
+          fgz = floor((pa.z - oz) * inv_cell + 0.5f);
+    if (fgx >= 0.0f && fgy >= 0.0f && fgz >= 0.0f && fgx <= (float)nx && fgy <= (float)ny && fgz <= (float)nz) {
+      int gx = (int)fgx, gy = (int)fgy, gz = (int)fgz;
+      float2 b = blocking_lobe(pa.w * inv_s2);
       __global float* o = gv + (((size_t)gz * (ny + 1) + gy) * (nx + 1) + gx) * 4;
       o[0] += b.x;
       o[1] += -b.y * nf.y;
@@ -56,12 +59,13 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
     kahan_add(&s[0], &c[0], f.x);
     kahan_add(&s[1], &c[1], f.y);
     kahan_add(&s[2], &c[2], f.z);
-    int cx = (int)floor((pa.x + nf.x * halfcell - ox) / cell), cy = (int)floor((pa.y + nf.y * halfcell - oy) / cell),
-        cz = (int)floor((pa.z + nf.z * halfcell - oz) / cell);
-    if (cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz) {
+    float fcx = floor((pa.x + nf.x * halfcell - ox) * inv_cell), fcy = floor((pa.y + nf.y * halfcell - oy) * inv_cell),
+          fcz = floor((pa.z + nf.z * halfcell - oz) * inv_cell);
+    if (!(fcx >= 0.0f && fcy >= 0.0f && fcz >= 0.0f && fcx < (float)nx && fcy < (float)ny && fcz < (float)nz)) {
       outside++;
       continue;
     }
+    int cx = (int)fcx, cy = (int)fcy, cz = (int)fcz;
     kahan_add(&s[3], &c[3], f.x);
     kahan_add(&s[4], &c[4], f.y);
     kahan_add(&s[5], &c[5], f.z);

@@ -61,7 +61,8 @@ void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2,
   long miny = min(y0, min(y1, y2)), maxy = max(y0, max(y1, y2));
   int i0 = (int)max((long)0, (minx - 128) >> 8), i1 = (int)min((long)(res - 1), (maxx - 128) >> 8);
   int j0 = (int)max((long)0, (miny - 128) >> 8), j1 = (int)min((long)(res - 1), (maxy - 128) >> 8);
-  float farea = (float)area;
+  float inv_area = 1.0f / (float)area;
+  float db = -256.0f * (((float)dy[0] * d0 + (float)dy[1] * d1) + (float)dy[2] * d2) * inv_area;
   for (int j = j0 + slice; j <= j1; j += slices) {
     long py = (long)j * 256 + 128, px = (long)i0 * 256 + 128;
     // e_k(i) = e_k(i0) - 256*dy_k*(i - i0): solve e_k(i) >= 0 for the covered span.
@@ -79,11 +80,10 @@ void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2,
         if (e[k] < 0) lo = (int)max((long)lo, i0 + (-e[k] + (-st) - 1) / (-st));
       }
     }
+    // Depth is affine along the row: d(i) = da + db * (i - i0).
+    float da = ((float)(e[0] - bias[0]) * d0 + (float)(e[1] - bias[1]) * d1 + (float)(e[2] - bias[2]) * d2) * inv_area;
     for (int i = lo; i <= hi; i++) {
-      long di = (long)(i - i0) * 256;
-      float w0 = (float)(e[0] - dy[0] * di - bias[0]), w1 = (float)(e[1] - dy[1] * di - bias[1]),
-            w2 = (float)(e[2] - dy[2] * di - bias[2]);
-      float d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
+      float d = da + db * (float)(i - i0);
       uint hi32 = ortho ? as_uint(fmax(d, 0.0f)) : 0xFFFFFFFFu - as_uint(fmax(d, 0.0f));
       ulong key = ((ulong)hi32 << 32) | (ulong)tri;
       __global ulong* t = depth + (size_t)j * res + i;

@@ -145,14 +145,24 @@ pub(crate) enum Arg<'a> {
 /// Kernel events per pipeline stage, turned into milliseconds after the queue finishes.
 #[derive(Default)]
 pub(crate) struct StageEvents {
-    events: Vec<(&'static str, Event)>,
+    events: Vec<(&'static str, &'static str, Event)>,
 }
 
 impl StageEvents {
     /// Sums device time per stage (ms), stages in first-seen order.
     pub fn millis(&self) -> Result<Vec<(String, f64)>> {
+        self.sum_by(|stage, _| stage)
+    }
+
+    /// Sums device time per kernel (ms), kernels in first-seen order.
+    pub fn millis_by_kernel(&self) -> Result<Vec<(String, f64)>> {
+        self.sum_by(|_, kernel| kernel)
+    }
+
+    fn sum_by(&self, key: impl Fn(&'static str, &'static str) -> &'static str) -> Result<Vec<(String, f64)>> {
         let mut out: Vec<(String, f64)> = Vec::new();
-        for (stage, ev) in &self.events {
+        for (stage, kernel, ev) in &self.events {
+            let stage = key(stage, kernel);
             let t = |i| match ev.profiling_info(i) {
                 Ok(ProfilingInfoResult::Start(t)) | Ok(ProfilingInfoResult::End(t)) => Ok(t),
                 Ok(other) => Err(Error::cl("reading profiling info", format!("{other:?}"))),
@@ -207,7 +217,7 @@ pub(crate) fn launch(
         ocl::core::enqueue_kernel(cl.queue.as_core(), k, dims, None, &g, l, None::<Event>, Some(&mut ev))
             .map_err(|e| Error::cl(format!("enqueueing {name} over {global:?}"), e))?;
     }
-    events.events.push((stage, ev));
+    events.events.push((stage, name, ev));
     Ok(())
 }
 

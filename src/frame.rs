@@ -94,6 +94,11 @@ impl ClPipeline {
         self.inject.enqueue(cl, &b.rsm, spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
         self.prop.enqueue(cl, spec, &b.inject.gv, &b.prop, p, &mut ev)?;
         cl.finish()?;
+        if std::env::var_os("LPV_PROFILE").is_some() {
+            for (k, ms) in ev.millis_by_kernel()? {
+                eprintln!("profile: {k:<14} {ms:8.3} ms");
+            }
+        }
         Ok(FrameOutput {
             out: cl.download(&b.prop.out, spec.cell_count() * 12)?,
             counts: b.inject.download_counts(cl)?,

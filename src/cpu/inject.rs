@@ -44,7 +44,8 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
         sums: [0.0; 8],
     };
     let (mut s, mut c) = ([0f32; 6], [0f32; 6]);
-    let s2 = cell * cell;
+    let inv_cell = 1.0 / cell;
+    let inv_s2 = 1.0 / (cell * cell);
     let half = 0.5 * cell;
     let ntex = rsm.nrm_flag.len();
     let per = texels_per_grid(ntex);
@@ -55,11 +56,12 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
             continue;
         }
         let pa = rsm.pos_area[t];
-        let gx = ((pa[0] - ox) / cell + 0.5).floor() as i32;
-        let gy = ((pa[1] - oy) / cell + 0.5).floor() as i32;
-        let gz = ((pa[2] - oz) / cell + 0.5).floor() as i32;
-        if gx >= 0 && gy >= 0 && gz >= 0 && gx <= nx && gy <= ny && gz <= nz {
-            let (b0, b1) = blocking_lobe(pa[3] / s2);
+        let fgx = ((pa[0] - ox) * inv_cell + 0.5).floor();
+        let fgy = ((pa[1] - oy) * inv_cell + 0.5).floor();
+        let fgz = ((pa[2] - oz) * inv_cell + 0.5).floor();
+        if fgx >= 0.0 && fgy >= 0.0 && fgz >= 0.0 && fgx <= nx as f32 && fgy <= ny as f32 && fgz <= nz as f32 {
+            let (gx, gy, gz) = (fgx as i32, fgy as i32, fgz as i32);
+            let (b0, b1) = blocking_lobe(pa[3] * inv_s2);
             let o = (((gz * (ny + 1) + gy) * (nx + 1) + gx) * 4) as usize;
             p.gv[o] += b0;
             p.gv[o + 1] += -b1 * nf[1];
@@ -76,13 +78,15 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
         for ch in 0..3 {
             kahan_add(&mut s[ch], &mut c[ch], f[ch]);
         }
-        let cx = ((pa[0] + nf[0] * half - ox) / cell).floor() as i32;
-        let cy = ((pa[1] + nf[1] * half - oy) / cell).floor() as i32;
-        let cz = ((pa[2] + nf[2] * half - oz) / cell).floor() as i32;
-        if cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz {
+        let fcx = ((pa[0] + nf[0] * half - ox) * inv_cell).floor();
+        let fcy = ((pa[1] + nf[1] * half - oy) * inv_cell).floor();
+        let fcz = ((pa[2] + nf[2] * half - oz) * inv_cell).floor();
+        let inside = fcx >= 0.0 && fcy >= 0.0 && fcz >= 0.0 && fcx < nx as f32 && fcy < ny as f32 && fcz < nz as f32;
+        if !inside {
             p.counters[1] += 1;
             continue;
         }
+        let (cx, cy, cz) = (fcx as i32, fcy as i32, fcz as i32);
         for ch in 0..3 {
             kahan_add(&mut s[3 + ch], &mut c[3 + ch], f[ch]);
         }

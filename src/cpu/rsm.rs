@@ -61,7 +61,8 @@ fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, write: &
     let i1 = ((res - 1) as i64).min((maxx - 128) >> 8) as i32;
     let j0 = 0.max((miny - 128) >> 8) as i32;
     let j1 = ((res - 1) as i64).min((maxy - 128) >> 8) as i32;
-    let farea = area as f32;
+    let inv_area = 1.0 / area as f32;
+    let db = -256.0 * ((dy[0] as f32 * d0 + dy[1] as f32 * d1) + dy[2] as f32 * d2) * inv_area;
     for j in j0..=j1 {
         let py = j as i64 * 256 + 128;
         let px = i0 as i64 * 256 + 128;
@@ -84,12 +85,10 @@ fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, write: &
                 lo = (lo as i64).max(i0 as i64 + (-e[k] + (-st) - 1) / (-st)) as i32;
             }
         }
+        // Depth is affine along the row: d(i) = da + db·(i − i0).
+        let da = ((e[0] - bias[0]) as f32 * d0 + (e[1] - bias[1]) as f32 * d1 + (e[2] - bias[2]) as f32 * d2) * inv_area;
         for i in lo..=hi {
-            let di = (i - i0) as i64 * 256;
-            let w0 = (e[0] - dy[0] * di - bias[0]) as f32;
-            let w1 = (e[1] - dy[1] * di - bias[1]) as f32;
-            let w2 = (e[2] - dy[2] * di - bias[2]) as f32;
-            let d = (w0 * d0 + w1 * d1 + w2 * d2) / farea;
+            let d = da + db * (i - i0) as f32;
             let hi32 = if ortho { d.max(0.0).to_bits() } else { 0xFFFF_FFFFu32 - d.max(0.0).to_bits() };
             write(j as usize * res as usize + i as usize, ((hi32 as u64) << 32) | tri as u64);
         }
