@@ -1,10 +1,12 @@
 // Reflective shadow maps: watertight, deterministic software rasterization.
 //
-// rsm_raster: one work-item per (triangle, row slice). Clips the triangle against the
-//   view's near plane and a guard band, snaps it to 8-bit sub-pixel fixed point and
-//   scans its rows with integer edge functions (top-left style tie rule: shared edges
-//   neither crack nor double-cover). The depth test is a 64-bit atomic min of
-//   (depth bits << 32 | triangle id): the winner is independent of execution order.
+// rsm_bin_* + rsm_raster: triangles are binned into bands of rows; one work-item per band
+//   clips each of its triangles against the view's near plane and a guard band, snaps it
+//   to 8-bit sub-pixel fixed point and scans the band's rows with integer edge functions
+//   (strict tie rule: shared edges neither crack nor double-cover). The depth test keeps
+//   the minimum of (depth bits << 32 | triangle id): the winner of a texel does not depend
+//   on the order triangles arrive in, and a band's rows belong to one work-item, so no
+//   atomics are needed (measured: atomics were half of the raster time).
 // rsm_resolve: one work-item per texel; turns the winning triangle into a surfel:
 //   position (ray/plane), normal facing the light, reflected flux, true area.
 // View layout (VIEW_FLOATS floats, see src/rsm.rs View::to_floats):
@@ -12,13 +14,13 @@
 //   [4..6] right, [7] sx (tan of half-angle, or half-width)
 //   [8..10] up, [11] sy, [12..14] forward, [15] near
 //   [16..18] intensity W/sr (or irradiance W/m^2), [19] cos cutoff (-2: none)
-#pragma OPENCL EXTENSION cl_khr_int64_extended_atomics : enable
 
 #define VIEW_FLOATS 24
 #define TRI_FLOATS 12
 #define GUARD 2.0f
 #define SUBPIX 256.0f
 #define NO_HIT 0xFFFFFFFFFFFFFFFFUL
+#define BAND_ROWS 8
 
 inline float dot3(float3 a, float3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 inline float3 cross3(float3 a, float3 b) {
@@ -41,9 +43,10 @@ inline float clip_dist(int k, float3 v, float sx, float sy, float near, int orth
 
 inline int owner(long dx, long dy) { return dy > 0 || (dy == 0 && dx < 0); }
 
+// Rasterizes one (fan) triangle in fixed point into rows [jlo, jhi], which the calling
+// work-item owns: a plain compare-and-store keeps the minimum key.
 void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2, long y2,
-                float d2, int ortho, uint tri, int res, int slice, int slices,
-                __global ulong* depth) {
+                float d2, int ortho, uint tri, int res, int jlo, int jhi, __global ulong* depth) {
   long area = (x1 - x0) * (y2 - y0) - (y1 - y0) * (x2 - x0);
   if (area == 0) return;
   if (area < 0) {
@@ -60,10 +63,10 @@ void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2,
   long minx = min(x0, min(x1, x2)), maxx = max(x0, max(x1, x2));
   long miny = min(y0, min(y1, y2)), maxy = max(y0, max(y1, y2));
   int i0 = (int)max((long)0, (minx - 128) >> 8), i1 = (int)min((long)(res - 1), (maxx - 128) >> 8);
-  int j0 = (int)max((long)0, (miny - 128) >> 8), j1 = (int)min((long)(res - 1), (maxy - 128) >> 8);
+  int j0 = (int)max((long)jlo, (miny - 128) >> 8), j1 = (int)min((long)jhi, (maxy - 128) >> 8);
   float inv_area = 1.0f / (float)area;
   float db = -256.0f * (((float)dy[0] * d0 + (float)dy[1] * d1) + (float)dy[2] * d2) * inv_area;
-  for (int j = j0 + slice; j <= j1; j += slices) {
+  for (int j = j0; j <= j1; j++) {
     long py = (long)j * 256 + 128, px = (long)i0 * 256 + 128;
     // e_k(i) = e_k(i0) - 256*dy_k*(i - i0): solve e_k(i) >= 0 for the covered span.
     long e[3];
@@ -82,22 +85,20 @@ void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2,
     }
     // Depth is affine along the row: d(i) = da + db * (i - i0).
     float da = ((float)(e[0] - bias[0]) * d0 + (float)(e[1] - bias[1]) * d1 + (float)(e[2] - bias[2]) * d2) * inv_area;
+    __global ulong* row = depth + (size_t)j * res;
     for (int i = lo; i <= hi; i++) {
       float d = da + db * (float)(i - i0);
       uint hi32 = ortho ? as_uint(fmax(d, 0.0f)) : 0xFFFFFFFFu - as_uint(fmax(d, 0.0f));
       ulong key = ((ulong)hi32 << 32) | (ulong)tri;
-      __global ulong* t = depth + (size_t)j * res + i;
-      if (key < *t) atom_min(t, key);
+      if (key < row[i]) row[i] = key;
     }
   }
 }
 
-__kernel void rsm_raster(__global const float* tris, uint ntri, __global const float* views,
-                         uint view, int res, int slices, __global ulong* depth) {
-  uint tri = get_global_id(0);
-  int slice = (int)get_global_id(1);
-  if (tri >= ntri) return;
-  __global const float* vw = views + view * VIEW_FLOATS;
+// Clips triangle `tri` against the view's near plane and guard band and snaps the polygon
+// to fixed point; returns its vertex count (< 3: nothing to draw).
+int setup_tri(__global const float* tris, uint tri, __global const float* vw, int res,
+              long* fx, long* fy, float* fd) {
   float3 org = load3(vw), right = load3(vw + 4), up = load3(vw + 8), fwd = load3(vw + 12);
   int ortho = vw[3] > 0.5f;
   float sx = vw[7], sy = vw[11], near = vw[15];
@@ -126,12 +127,10 @@ __kernel void rsm_raster(__global const float* tris, uint ntri, __global const f
       }
     }
     n = m;
-    if (n < 3) return;
+    if (n < 3) return 0;
     for (int i = 0; i < n; i++) poly[i] = tmp[i];
   }
   float hres = 0.5f * (float)res;
-  long fx[9], fy[9];
-  float fd[9];
   for (int i = 0; i < n; i++) {
     float3 v = poly[i];
     float u = ortho ? v.x / sx : v.x / (v.z * sx);
@@ -140,9 +139,81 @@ __kernel void rsm_raster(__global const float* tris, uint ntri, __global const f
     fy[i] = (long)round((w + 1.0f) * hres * SUBPIX);
     fd[i] = ortho ? v.z : 1.0f / v.z;
   }
-  for (int k = 1; k + 1 < n; k++)
-    raster_tri(fx[0], fy[0], fd[0], fx[k], fy[k], fd[k], fx[k + 1], fy[k + 1], fd[k + 1], ortho,
-               tri, res, slice, slices, depth);
+  return n;
+}
+
+// Binning. Bands of BAND_ROWS rows; a triangle goes to every band its clipped bounding box
+// touches. Pass 1 counts per band and records each triangle's band range.
+__kernel void rsm_bin_count(__global const float* tris, uint ntri, __global const float* views,
+                            uint view, int res, __global uint2* ranges, __global uint* counts) {
+  uint tri = get_global_id(0);
+  if (tri >= ntri) return;
+  long fx[9], fy[9];
+  float fd[9];
+  int n = setup_tri(tris, tri, views + view * VIEW_FLOATS, res, fx, fy, fd);
+  long minx = LONG_MAX, maxx = LONG_MIN, miny = LONG_MAX, maxy = LONG_MIN;
+  for (int i = 0; i < n; i++) {
+    minx = min(minx, fx[i]); maxx = max(maxx, fx[i]);
+    miny = min(miny, fy[i]); maxy = max(maxy, fy[i]);
+  }
+  long j0 = max((long)0, (miny - 128) >> 8), j1 = min((long)(res - 1), (maxy - 128) >> 8);
+  long i0 = max((long)0, (minx - 128) >> 8), i1 = min((long)(res - 1), (maxx - 128) >> 8);
+  if (n < 3 || j0 > j1 || i0 > i1) {
+    ranges[tri] = (uint2)(1, 0);
+    return;
+  }
+  uint b0 = (uint)(j0 / BAND_ROWS), b1 = (uint)(j1 / BAND_ROWS);
+  ranges[tri] = (uint2)(b0, b1);
+  for (uint b = b0; b <= b1; b++) atomic_inc(counts + b);
+}
+
+// Pass 2 (one work-item): exclusive prefix sum of the counts into offsets and cursors;
+// overflow[0] keeps the largest total seen, so the host can grow the list if it exceeds
+// the capacity.
+__kernel void rsm_bin_scan(__global const uint* counts, uint nbands, uint capacity,
+                           __global uint* offsets, __global uint* cursors, __global uint* overflow) {
+  uint sum = 0;
+  for (uint b = 0; b < nbands; b++) {
+    offsets[b] = sum;
+    cursors[b] = sum;
+    sum += counts[b];
+  }
+  if (sum > capacity && sum > overflow[0]) overflow[0] = sum;
+}
+
+// Pass 3: each triangle appends its index to the lists of its bands (in any order: the
+// depth test keeps the minimum, whatever the order).
+__kernel void rsm_bin_fill(__global const uint2* ranges, uint ntri, uint capacity,
+                           __global uint* cursors, __global uint* list) {
+  uint tri = get_global_id(0);
+  if (tri >= ntri) return;
+  uint2 r = ranges[tri];
+  for (uint b = r.x; b <= r.y; b++) {
+    uint k = atomic_inc(cursors + b);
+    if (k < capacity) list[k] = tri;
+  }
+}
+
+// Pass 4: one work-item per band rasterizes its triangles into the band's rows, which it
+// alone owns: a plain compare-and-store depth test, no atomics.
+__kernel void rsm_raster(__global const float* tris, __global const float* views, uint view,
+                         int res, __global const uint* offsets, __global const uint* counts,
+                         uint capacity, __global const uint* list, __global ulong* depth) {
+  int band = get_global_id(0);
+  int jlo = band * BAND_ROWS, jhi = min(res - 1, jlo + BAND_ROWS - 1);
+  if (jlo >= res) return;
+  __global const float* vw = views + view * VIEW_FLOATS;
+  int ortho = vw[3] > 0.5f;
+  uint end = min(capacity, offsets[band] + counts[band]);
+  long fx[9], fy[9];
+  float fd[9];
+  for (uint k = offsets[band]; k < end; k++) {
+    uint tri = list[k];
+    int n = setup_tri(tris, tri, vw, res, fx, fy, fd);
+    for (int f = 1; f + 1 < n; f++)
+      raster_tri(fx[0], fy[0], fd[0], fx[f], fy[f], fd[f], fx[f + 1], fy[f + 1], fd[f + 1], ortho,
+                 tri, res, jlo, jhi, depth);
+  }
 }
 
 // Solid angle of the spherical triangle (a, b, c) whose edge vectors b-a, c-a span
@@ -155,15 +226,32 @@ inline float texel_atan(float z) {
   return z < 0.01f ? z * (1.0f - z2 * (0.33333334f - z2 * 0.2f)) : atan(z);
 }
 
-inline float tri_solid_angle(float3 a, float3 b, float3 c, float num) {
-  float la = sqrt(dot3(a, a)), lb = sqrt(dot3(b, b)), lc = sqrt(dot3(c, c));
-  float den = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
-  return 2.0f * texel_atan(num / den);
+// Exact solid angle of texel (i, j) of a perspective map with half-angle tangents sx, sy:
+// two spherical triangles (Van Oosterom & Strackee) whose edge vectors span du*dv on the
+// image plane z = 1, so there is no cancellation.
+inline float texel_solid_angle(int i, int j, int res, float sx, float sy) {
+  float fres = (float)res;
+  float u0 = ((float)(2 * i) / fres - 1.0f) * sx, u1 = ((float)(2 * i + 2) / fres - 1.0f) * sx;
+  float w0 = ((float)(2 * j) / fres - 1.0f) * sy, w1 = ((float)(2 * j + 2) / fres - 1.0f) * sy;
+  float num = (u1 - u0) * (w1 - w0);
+  float3 a = (float3)(u0, w0, 1.0f), b = (float3)(u1, w0, 1.0f), c = (float3)(u1, w1, 1.0f),
+         e = (float3)(u0, w1, 1.0f);
+  float la = sqrt(dot3(a, a)), lb = sqrt(dot3(b, b)), lc = sqrt(dot3(c, c)), le = sqrt(dot3(e, e));
+  float den1 = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
+  float den2 = la * lc * le + dot3(a, c) * le + dot3(a, e) * lc + dot3(c, e) * la;
+  return 2.0f * texel_atan(num / den1) + 2.0f * texel_atan(num / den2);
+}
+
+// The per-texel solid angles of one (res, sx, sy): they do not depend on the scene or on
+// where the light is, so the host computes each table once and keeps it.
+__kernel void rsm_omega(int res, float sx, float sy, __global float* omega) {
+  int i = get_global_id(0), j = get_global_id(1);
+  omega[(size_t)j * res + i] = texel_solid_angle(i, j, res, sx, sy);
 }
 
 __kernel void rsm_resolve(__global const float* tris, __global const float* views, uint view,
-                          int res, __global const ulong* depth, __global float4* pos_area,
-                          __global float4* nrm_flag, __global float4* flux) {
+                          int res, __global const ulong* depth, __global const float* omega_table,
+                          __global float4* pos_area, __global float4* nrm_flag, __global float4* flux) {
   int i = get_global_id(0), j = get_global_id(1);
   size_t o = (size_t)view * res * res + (size_t)j * res + i;
   ulong key = depth[(size_t)j * res + i];
@@ -213,12 +301,7 @@ __kernel void rsm_resolve(__global const float* tris, __global const float* view
     phi = albedo * rad * aperp;
     area = aperp / cosi;
   } else {
-    float u0 = ((float)(2 * i) / fres - 1.0f) * sx, u1 = ((float)(2 * i + 2) / fres - 1.0f) * sx;
-    float w0 = ((float)(2 * j) / fres - 1.0f) * sy, w1 = ((float)(2 * j + 2) / fres - 1.0f) * sy;
-    float num = (u1 - u0) * (w1 - w0);
-    float3 a = (float3)(u0, w0, 1.0f), b = (float3)(u1, w0, 1.0f), c = (float3)(u1, w1, 1.0f),
-           e = (float3)(u0, w1, 1.0f);
-    float omega = tri_solid_angle(a, b, c, num) + tri_solid_angle(a, c, e, num);
+    float omega = omega_table[(size_t)j * res + i];
     if (cos_cut > -1.5f && dot3(dir, fwd) < cos_cut) inside = 0.0f;
     phi = albedo * rad * (omega * inside);
     area = dist * dist * omega / cosi;

@@ -50,16 +50,6 @@ impl Cl {
 
     fn with_device(platform: Platform, device: Device) -> Result<Cl> {
         let name = device.name().map_err(|e| Error::cl("querying the device name", e))?;
-        let ext = device
-            .info(ocl::enums::DeviceInfo::Extensions)
-            .map_err(|e| Error::cl("querying device extensions", e))?
-            .to_string();
-        if !ext.contains("cl_khr_int64_extended_atomics") {
-            return Err(Error::UnsupportedDevice {
-                device: name,
-                msg: "cl_khr_int64_extended_atomics is required (64-bit atomic min for the RSM depth test)".into(),
-            });
-        }
         let context = Context::builder()
             .platform(platform)
             .devices(device)

@@ -30,6 +30,8 @@ pub struct ClPipeline {
     inject: ClInject,
     prop: ClPropagate,
     bufs: Option<FrameBuffers>,
+    /// Bin-list capacity learned from earlier frames (grown when a frame overflows it).
+    bin_capacity: usize,
 }
 
 /// The raw results of one OpenCL frame, before they become an [`ShGrid`].
@@ -50,6 +52,7 @@ impl ClPipeline {
             prop: ClPropagate::new(&cl)?,
             cl,
             bufs: None,
+            bin_capacity: 0,
         })
     }
 
@@ -60,13 +63,14 @@ impl ClPipeline {
 
     fn buffers(&mut self, ntri: usize, nviews: usize, res: usize, spec: &GridSpec, steps: u32) -> Result<&FrameBuffers> {
         let shape = (ntri, nviews, res, spec.dims, steps);
-        if self.bufs.as_ref().map(|b| b.shape) != Some(shape) {
+        let capacity = self.bin_capacity.max(RsmBuffers::initial_capacity(ntri, res));
+        if self.bufs.as_ref().map(|b| (b.shape, b.rsm.capacity)) != Some((shape, capacity)) {
             let cl = &self.cl;
             self.bufs = Some(FrameBuffers {
                 shape,
                 tris: cl.buffer(ntri.max(1) * crate::rsm::TRI_FLOATS)?,
                 views: cl.buffer(nviews * VIEW_FLOATS)?,
-                rsm: RsmBuffers::new(cl, nviews * res * res, res)?,
+                rsm: RsmBuffers::new(cl, nviews * res * res, res, ntri, capacity)?,
                 inject: InjectBuffers::new(cl, spec)?,
                 prop: PropagateBuffers::new(cl, spec, steps)?,
             });
@@ -90,10 +94,15 @@ impl ClPipeline {
         cl.upload(&b.tris, &triangle_table(tris))?;
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
         let mut ev = StageEvents::default();
-        self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views.len(), res, &b.rsm, &mut ev)?;
+        self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views, res, &b.rsm, &mut ev)?;
         self.inject.enqueue(cl, &b.rsm, spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
         self.prop.enqueue(cl, spec, &b.inject.gv, &b.prop, p, &mut ev)?;
         cl.finish()?;
+        if self.grow_bins()? {
+            return self.frame(tris, views, res, spec, p);
+        }
+        let b = self.bufs.as_ref().expect("allocated above");
+        let cl = &self.cl;
         if std::env::var_os("LPV_PROFILE").is_some() {
             for (k, ms) in ev.millis_by_kernel()? {
                 eprintln!("profile: {k:<14} {ms:8.3} ms");
@@ -107,6 +116,20 @@ impl ClPipeline {
         })
     }
 
+    /// After a frame: whether the RSM bin lists overflowed (then their capacity has grown,
+    /// the buffers are dropped and the frame must be computed again). Rare: the capacity
+    /// is kept for later frames.
+    fn grow_bins(&mut self) -> Result<bool> {
+        let b = self.bufs.as_ref().expect("a frame ran");
+        let needed = self.cl.download(&b.rsm.overflow, 1)?[0] as usize;
+        if needed <= b.rsm.capacity {
+            return Ok(false);
+        }
+        self.bin_capacity = needed + needed / 4;
+        self.bufs = None;
+        Ok(true)
+    }
+
     /// Runs only the RSM stage and reads its texels back.
     pub fn rsm(&mut self, tris: &[Triangle], views: &[View], res: usize) -> Result<RsmTexels> {
         let spec = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0)?;
@@ -116,9 +139,13 @@ impl ClPipeline {
         cl.upload(&b.tris, &triangle_table(tris))?;
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
         let mut ev = StageEvents::default();
-        self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views.len(), res, &b.rsm, &mut ev)?;
+        self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views, res, &b.rsm, &mut ev)?;
         cl.finish()?;
-        b.rsm.download(cl)
+        if self.grow_bins()? {
+            return self.rsm(tris, views, res);
+        }
+        let b = self.bufs.as_ref().expect("allocated above");
+        b.rsm.download(&self.cl)
     }
 
     /// Runs only the injection stage on given texels.
@@ -127,7 +154,7 @@ impl ClPipeline {
         self.bufs = None;
         let cl = &self.cl;
         let pad = Padded::new(spec);
-        let rb = RsmBuffers::new(cl, texels, 1)?;
+        let rb = RsmBuffers::new(cl, texels, 1, 0, 1)?;
         let flat = |v: &[[f32; 4]]| v.iter().flatten().copied().collect::<Vec<f32>>();
         cl.upload(&rb.pos_area, &flat(&rsm.pos_area))?;
         cl.upload(&rb.nrm_flag, &flat(&rsm.nrm_flag))?;

@@ -17,8 +17,10 @@ use ocl::Buffer;
 pub const VIEW_FLOATS: usize = 24;
 /// Floats per triangle in the kernels' triangle table (3 vertices, albedo).
 pub const TRI_FLOATS: usize = 12;
-/// Local size of `rsm_raster` along triangles.
-const RASTER_LOCAL: usize = 64;
+/// Local size of the per-triangle binning kernels.
+const BIN_LOCAL: usize = 64;
+/// Rows per raster band (`BAND_ROWS` in `kernels/rsm.cl`).
+pub const BAND_ROWS: usize = 8;
 
 /// One rasterization view of a light.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -160,12 +162,6 @@ pub fn triangle_table(tris: &[Triangle]) -> Vec<f32> {
     t
 }
 
-/// Row slices per triangle in `rsm_raster`: many for few (large) triangles so both
-/// cores share a wall that covers the whole map, one for many (small) triangles.
-pub fn raster_slices(ntri: usize) -> u32 {
-    (2048 / ntri.max(1)).clamp(1, 64) as u32
-}
-
 /// Texels of all views: `[view][row][column]`, each field 4 floats per texel.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RsmTexels {
@@ -178,10 +174,16 @@ pub struct RsmTexels {
     pub flux: Vec<[f32; 4]>,
 }
 
-/// Device buffers of the RSM stage.
+/// Device side of the RSM stage.
 pub(crate) struct ClRsm {
+    bin_count: Kernel,
+    bin_scan: Kernel,
+    bin_fill: Kernel,
     raster: Kernel,
     resolve: Kernel,
+    omega: Kernel,
+    /// Texel solid-angle tables by `(res, sx bits, sy bits)`, computed once each.
+    omega_tables: Vec<((usize, u32, u32), Buffer<f32>)>,
 }
 
 /// Device-side RSM texels (float4 arrays) for all views.
@@ -191,17 +193,41 @@ pub(crate) struct RsmBuffers {
     pub flux: Buffer<f32>,
     pub depth: Buffer<u64>,
     pub texels: usize,
+    /// Binning: band range per triangle (2 per triangle), per-band counts, offsets and
+    /// cursors, the triangle lists, and the largest list total seen past `capacity`.
+    ranges: Buffer<u32>,
+    counts: Buffer<u32>,
+    offsets: Buffer<u32>,
+    cursors: Buffer<u32>,
+    list: Buffer<u32>,
+    pub capacity: usize,
+    pub overflow: Buffer<u32>,
 }
 
 impl RsmBuffers {
-    pub fn new(cl: &Cl, texels: usize, res: usize) -> Result<RsmBuffers> {
+    /// Buffers for `texels` texels of `res`² views of `ntri` triangles, with room for
+    /// `capacity` (triangle, band) pairs in the bin lists.
+    pub fn new(cl: &Cl, texels: usize, res: usize, ntri: usize, capacity: usize) -> Result<RsmBuffers> {
+        let nbands = res.div_ceil(BAND_ROWS);
         Ok(RsmBuffers {
             pos_area: cl.buffer(texels * 4)?,
             nrm_flag: cl.buffer(texels * 4)?,
             flux: cl.buffer(texels * 4)?,
             depth: cl.buffer(res * res)?,
             texels,
+            ranges: cl.buffer(2 * ntri)?,
+            counts: cl.buffer(nbands)?,
+            offsets: cl.buffer(nbands)?,
+            cursors: cl.buffer(nbands)?,
+            list: cl.buffer(capacity)?,
+            capacity,
+            overflow: cl.buffer(1)?,
         })
+    }
+
+    /// A first guess at the bin list capacity: most triangles touch one or two bands.
+    pub fn initial_capacity(ntri: usize, res: usize) -> usize {
+        2 * ntri + 8 * res.div_ceil(BAND_ROWS)
     }
 
     /// Reads all texels back (tests, debugging).
@@ -216,39 +242,117 @@ impl RsmBuffers {
 impl ClRsm {
     pub fn new(cl: &Cl) -> Result<ClRsm> {
         let p = cl.program("rsm", include_str!("../kernels/rsm.cl"))?;
-        Ok(ClRsm { raster: cl.kernel(&p, "rsm_raster")?, resolve: cl.kernel(&p, "rsm_resolve")? })
+        Ok(ClRsm {
+            bin_count: cl.kernel(&p, "rsm_bin_count")?,
+            bin_scan: cl.kernel(&p, "rsm_bin_scan")?,
+            bin_fill: cl.kernel(&p, "rsm_bin_fill")?,
+            raster: cl.kernel(&p, "rsm_raster")?,
+            resolve: cl.kernel(&p, "rsm_resolve")?,
+            omega: cl.kernel(&p, "rsm_omega")?,
+            omega_tables: Vec::new(),
+        })
+    }
+
+    /// Index of the solid-angle table of `view` at `res` in `omega_tables`, enqueueing its
+    /// computation the first time (orthographic views use any table: they do not read it).
+    fn omega_table(&mut self, cl: &Cl, view: &View, res: usize, ev: &mut StageEvents) -> Result<usize> {
+        let key = if view.ortho { (res, 0, 0) } else { (res, view.sx.to_bits(), view.sy.to_bits()) };
+        if let Some(i) = self.omega_tables.iter().position(|(k, _)| *k == key) {
+            return Ok(i);
+        }
+        if view.ortho {
+            if let Some(i) = self.omega_tables.iter().position(|((r, _, _), _)| *r == res) {
+                return Ok(i);
+            }
+        }
+        // A handful of distinct tables at most per scene; drop them all past that bound.
+        if self.omega_tables.len() >= 16 {
+            self.omega_tables.clear();
+        }
+        let buf = cl.buffer::<f32>(res * res)?;
+        launch(
+            cl,
+            &self.omega,
+            &[res, res],
+            Some(&[local_size(res, 64), 1]),
+            &[Arg::I32(res as i32), Arg::F32(view.sx), Arg::F32(view.sy), Arg::F(&buf)],
+            "rsm",
+            ev,
+        )?;
+        self.omega_tables.push((key, buf));
+        Ok(self.omega_tables.len() - 1)
     }
 
     /// Enqueues clear → raster → resolve for every view.
     #[allow(clippy::too_many_arguments)]
     pub fn enqueue(
-        &self,
+        &mut self,
         cl: &Cl,
         tris: &Buffer<f32>,
         ntri: usize,
         views: &Buffer<f32>,
-        nviews: usize,
+        view_list: &[View],
         res: usize,
         out: &RsmBuffers,
         ev: &mut StageEvents,
     ) -> Result<()> {
-        let slices = raster_slices(ntri);
-        let gtri = ntri.div_ceil(RASTER_LOCAL) * RASTER_LOCAL;
-        for v in 0..nviews {
+        let gtri = ntri.div_ceil(BIN_LOCAL) * BIN_LOCAL;
+        let nbands = res.div_ceil(BAND_ROWS);
+        for (v, view) in view_list.iter().enumerate() {
+            let table = self.omega_table(cl, view, res, ev)?;
             out.depth.cmd().fill(u64::MAX, None).enq().map_err(|e| crate::Error::cl("clearing the RSM depth", e))?;
             if ntri > 0 {
+                cl.zero(&out.counts)?;
                 launch(
                     cl,
-                    &self.raster,
-                    &[gtri, slices as usize],
-                    Some(&[RASTER_LOCAL, 1]),
+                    &self.bin_count,
+                    &[gtri],
+                    Some(&[BIN_LOCAL]),
                     &[
                         Arg::F(tris),
                         Arg::U32(ntri as u32),
                         Arg::F(views),
                         Arg::U32(v as u32),
                         Arg::I32(res as i32),
-                        Arg::I32(slices as i32),
+                        Arg::U(&out.ranges),
+                        Arg::U(&out.counts),
+                    ],
+                    "rsm",
+                    ev,
+                )?;
+                let cap = out.capacity as u32;
+                launch(
+                    cl,
+                    &self.bin_scan,
+                    &[1],
+                    Some(&[1]),
+                    &[Arg::U(&out.counts), Arg::U32(nbands as u32), Arg::U32(cap), Arg::U(&out.offsets), Arg::U(&out.cursors), Arg::U(&out.overflow)],
+                    "rsm",
+                    ev,
+                )?;
+                launch(
+                    cl,
+                    &self.bin_fill,
+                    &[gtri],
+                    Some(&[BIN_LOCAL]),
+                    &[Arg::U(&out.ranges), Arg::U32(ntri as u32), Arg::U32(cap), Arg::U(&out.cursors), Arg::U(&out.list)],
+                    "rsm",
+                    ev,
+                )?;
+                launch(
+                    cl,
+                    &self.raster,
+                    &[nbands],
+                    Some(&[1]),
+                    &[
+                        Arg::F(tris),
+                        Arg::F(views),
+                        Arg::U32(v as u32),
+                        Arg::I32(res as i32),
+                        Arg::U(&out.offsets),
+                        Arg::U(&out.counts),
+                        Arg::U32(cap),
+                        Arg::U(&out.list),
                         Arg::L(&out.depth),
                     ],
                     "rsm",
@@ -266,6 +370,7 @@ impl ClRsm {
                     Arg::U32(v as u32),
                     Arg::I32(res as i32),
                     Arg::L(&out.depth),
+                    Arg::F(&self.omega_tables[table].1),
                     Arg::F(&out.pos_area),
                     Arg::F(&out.nrm_flag),
                     Arg::F(&out.flux),

@@ -162,12 +162,23 @@ fn texel_atan(z: f32) -> f32 {
     }
 }
 
-fn tri_solid_angle(a: Vec3, b: Vec3, c: Vec3, num: f32) -> f32 {
-    let la = dot3(a, a).sqrt();
-    let lb = dot3(b, b).sqrt();
-    let lc = dot3(c, c).sqrt();
-    let den = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
-    2.0 * texel_atan(num / den)
+/// Mirrors `texel_solid_angle`: the exact solid angle (sr) of texel `(i, j)` of a
+/// perspective map with half-angle tangents `sx`, `sy`.
+pub fn texel_solid_angle(i: i32, j: i32, res: i32, sx: f32, sy: f32) -> f32 {
+    let fres = res as f32;
+    let u0 = ((2 * i) as f32 / fres - 1.0) * sx;
+    let u1 = ((2 * i + 2) as f32 / fres - 1.0) * sx;
+    let w0 = ((2 * j) as f32 / fres - 1.0) * sy;
+    let w1 = ((2 * j + 2) as f32 / fres - 1.0) * sy;
+    let num = (u1 - u0) * (w1 - w0);
+    let a = Vec3::new(u0, w0, 1.0);
+    let b = Vec3::new(u1, w0, 1.0);
+    let c = Vec3::new(u1, w1, 1.0);
+    let e = Vec3::new(u0, w1, 1.0);
+    let (la, lb, lc, le) = (dot3(a, a).sqrt(), dot3(b, b).sqrt(), dot3(c, c).sqrt(), dot3(e, e).sqrt());
+    let den1 = la * lb * lc + dot3(a, b) * lc + dot3(a, c) * lb + dot3(b, c) * la;
+    let den2 = la * lc * le + dot3(a, c) * le + dot3(a, e) * lc + dot3(c, e) * la;
+    2.0 * texel_atan(num / den1) + 2.0 * texel_atan(num / den2)
 }
 
 /// Mirrors `rsm_resolve` for texel `(i, j)`; returns `(pos_area, nrm_flag, flux)`.
@@ -209,16 +220,7 @@ fn rsm_resolve(tris: &[Triangle], view: &View, res: i32, i: i32, j: i32, key: u6
         phi = t.albedo * view.radiometry * aperp;
         area = aperp / cosi;
     } else {
-        let u0 = ((2 * i) as f32 / fres - 1.0) * sx;
-        let u1 = ((2 * i + 2) as f32 / fres - 1.0) * sx;
-        let w0 = ((2 * j) as f32 / fres - 1.0) * sy;
-        let w1 = ((2 * j + 2) as f32 / fres - 1.0) * sy;
-        let num = (u1 - u0) * (w1 - w0);
-        let a = Vec3::new(u0, w0, 1.0);
-        let b = Vec3::new(u1, w0, 1.0);
-        let c = Vec3::new(u1, w1, 1.0);
-        let e = Vec3::new(u0, w1, 1.0);
-        let omega = tri_solid_angle(a, b, c, num) + tri_solid_angle(a, c, e, num);
+        let omega = texel_solid_angle(i, j, res, sx, sy);
         if view.cos_cutoff > -1.5 && dot3(dir, view.forward) < view.cos_cutoff {
             inside = 0.0;
         }
