@@ -108,12 +108,18 @@ int setup_tri(__global const float* tris, uint tri, __global const float* vw, in
     float3 d = load3(t + 3 * k) - org;
     poly[k] = (float3)(dot3(d, right), dot3(d, up), dot3(d, fwd));
   }
+  // Outcodes: trivially reject a triangle outside one plane, skip clipping when inside all.
+  int out_all = 31, out_any = 0;
+  for (int k = 0; k < 3; k++) {
+    int code = 0;
+    for (int pl = 0; pl < 5; pl++) code |= (clip_dist(pl, poly[k], sx, sy, near, ortho) < 0.0f) << pl;
+    out_all &= code;
+    out_any |= code;
+  }
+  if (out_all) return 0;
   int n = 3;
-  for (int pl = 0; pl < 5; pl++) {
-    // Clipping a polygon that lies inside a plane returns it unchanged: skip such planes.
-    if (n == 3 && clip_dist(pl, poly[0], sx, sy, near, ortho) >= 0.0f &&
-        clip_dist(pl, poly[1], sx, sy, near, ortho) >= 0.0f && clip_dist(pl, poly[2], sx, sy, near, ortho) >= 0.0f)
-      continue;
+  for (int pl = 0; pl < 5 && out_any; pl++) {
+    if (!((out_any >> pl) & 1)) continue;
     int m = 0;
     for (int i = 0; i < n; i++) {
       float3 p = poly[i], q = poly[i + 1 == n ? 0 : i + 1];
@@ -135,8 +141,8 @@ int setup_tri(__global const float* tris, uint tri, __global const float* vw, in
     float3 v = poly[i];
     float u = ortho ? v.x / sx : v.x / (v.z * sx);
     float w = ortho ? v.y / sy : v.y / (v.z * sy);
-    fx[i] = (long)round((u + 1.0f) * hres * SUBPIX);
-    fy[i] = (long)round((w + 1.0f) * hres * SUBPIX);
+    fx[i] = (long)floor((u + 1.0f) * hres * SUBPIX + 0.5f);
+    fy[i] = (long)floor((w + 1.0f) * hres * SUBPIX + 0.5f);
     fd[i] = ortho ? v.z : 1.0f / v.z;
   }
   return n;

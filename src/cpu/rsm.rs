@@ -105,10 +105,19 @@ fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, write: &mut impl Fn
         let d = t.v[k] - view.origin;
         poly[k] = Vec3::new(dot3(d, view.right), dot3(d, view.up), dot3(d, view.forward));
     }
+    // Outcodes: trivially reject a triangle outside one plane, skip clipping when inside all.
+    let (mut out_all, mut out_any) = (31u32, 0u32);
+    for v in &poly[..3] {
+        let code = (0..5).fold(0u32, |c, pl| c | ((clip_dist(pl, *v, sx, sy, near, ortho) < 0.0) as u32) << pl);
+        out_all &= code;
+        out_any |= code;
+    }
+    if out_all != 0 {
+        return;
+    }
     let mut n = 3;
     for pl in 0..5 {
-        // Mirrors the kernel's skip of planes every vertex is inside of.
-        if n == 3 && (0..3).all(|k| clip_dist(pl, poly[k], sx, sy, near, ortho) >= 0.0) {
+        if (out_any >> pl) & 1 == 0 {
             continue;
         }
         let mut m = 0;
@@ -142,8 +151,8 @@ fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, write: &mut impl Fn
         let u = if ortho { v.x / sx } else { v.x / (v.z * sx) };
         let w = if ortho { v.y / sy } else { v.y / (v.z * sy) };
         pts[i] = (
-            ((u + 1.0) * half * SUBPIX).round() as i64,
-            ((w + 1.0) * half * SUBPIX).round() as i64,
+            ((u + 1.0) * half * SUBPIX + 0.5).floor() as i64,
+            ((w + 1.0) * half * SUBPIX + 0.5).floor() as i64,
             if ortho { v.z } else { 1.0 / v.z },
         );
     }
