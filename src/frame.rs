@@ -2,7 +2,7 @@
 //! queue with every kernel of a frame enqueued back to back and results read once.
 //! Also runs single stages on given inputs (for tools and the CPU-vs-OpenCL tests).
 
-use crate::cl::{Cl, StageEvents};
+use crate::cl::{launch, Arg, Cl, StageEvents};
 use crate::cpu::inject::Injected;
 use crate::cpu::propagate::Propagated;
 use crate::error::{Error, Result};
@@ -23,6 +23,28 @@ struct FrameBuffers {
     prop: PropagateBuffers,
 }
 
+/// A stage [`ClPipeline::run_stage`] re-runs on the buffers [`ClPipeline::prepare`] filled.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stage {
+    /// RSM rasterization of every view.
+    Rsm,
+    /// VPL and geometry-volume injection.
+    Inject,
+    /// All propagation steps and the finalize pass.
+    Propagate,
+    /// The whole frame.
+    Frame,
+}
+
+/// What [`ClPipeline::prepare`] set up.
+struct Prepared {
+    tris: usize,
+    views: Vec<View>,
+    res: usize,
+    spec: GridSpec,
+    params: PropagateParams,
+}
+
 /// Runs the pipeline's kernels on one OpenCL device.
 pub struct ClPipeline {
     cl: Cl,
@@ -32,6 +54,7 @@ pub struct ClPipeline {
     bufs: Option<FrameBuffers>,
     /// Bin-list capacity learned from earlier frames (grown when a frame overflows it).
     bin_capacity: usize,
+    prepared: Option<Prepared>,
 }
 
 /// The raw results of one OpenCL frame, before they become an [`ShGrid`].
@@ -53,6 +76,7 @@ impl ClPipeline {
             cl,
             bufs: None,
             bin_capacity: 0,
+            prepared: None,
         })
     }
 
@@ -128,6 +152,60 @@ impl ClPipeline {
         self.bin_capacity = needed + needed / 4;
         self.bufs = None;
         Ok(true)
+    }
+
+    /// Uploads a scene and computes one frame, keeping every intermediate buffer, so that
+    /// [`ClPipeline::run_stage`] can time one stage on realistic inputs (benchmarks).
+    pub fn prepare(&mut self, tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &PropagateParams) -> Result<()> {
+        self.frame(tris, views, res, spec, p)?;
+        self.prepared = Some(Prepared { tris: tris.len(), views: views.to_vec(), res, spec: *spec, params: *p });
+        Ok(())
+    }
+
+    /// Enqueues one stage on the prepared buffers and waits for it; returns device
+    /// milliseconds per kernel. Re-running propagation keeps adding to the accumulation
+    /// buffer (the values grow, the work does not change).
+    pub fn run_stage(&mut self, stage: Stage) -> Result<Vec<(String, f64)>> {
+        let pr = self.prepared.as_ref().ok_or_else(|| Error::Config("run_stage before prepare".into()))?;
+        let b = self.bufs.as_ref().ok_or_else(|| Error::Config("run_stage: buffers were dropped".into()))?;
+        let (cl, pad) = (&self.cl, Padded::new(&pr.spec));
+        let mut ev = StageEvents::default();
+        if matches!(stage, Stage::Rsm | Stage::Frame) {
+            self.rsm.enqueue(cl, &b.tris, pr.tris, &b.views, &pr.views, pr.res, &b.rsm, &mut ev)?;
+        }
+        if matches!(stage, Stage::Inject | Stage::Frame) {
+            self.inject.enqueue(cl, &b.rsm, &pr.spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
+        }
+        if matches!(stage, Stage::Propagate | Stage::Frame) {
+            self.prop.enqueue(cl, &pr.spec, &b.inject.gv, &b.prop, &pr.params, &mut ev)?;
+        }
+        cl.finish()?;
+        ev.millis_by_kernel()
+    }
+
+    /// This device's ceilings: `(GB/s of a float16 triad over 3 × 12 MiB, GFLOP/s of
+    /// float16 FMA chains)`, each the best of 5 runs.
+    pub fn peak(&mut self) -> Result<(f64, f64)> {
+        let cl = &self.cl;
+        let p = cl.program("peak", include_str!("../kernels/peak.cl"))?;
+        let (triad, fma) = (cl.kernel(&p, "peak_triad")?, cl.kernel(&p, "peak_fma")?);
+        let n16 = 12 * 1024 * 1024 / 64; // float16 elements per 12 MiB array
+        let (a, bb, c) = (cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?);
+        let lanes = 8192usize;
+        let iters = 4000i32;
+        let out = cl.buffer::<f32>(lanes * 16)?;
+        let (mut gbs, mut gflops) = (0f64, 0f64);
+        for _ in 0..6 {
+            let mut ev = StageEvents::default();
+            launch(cl, &triad, &[n16], Some(&[64]), &[Arg::F(&a), Arg::F(&bb), Arg::F(&c), Arg::F32(1.5)], "triad", &mut ev)?;
+            launch(cl, &fma, &[lanes], Some(&[4]), &[Arg::F(&out), Arg::F32(0.999), Arg::F32(1e-3), Arg::I32(iters)], "fma", &mut ev)?;
+            cl.finish()?;
+            let ms = ev.millis()?;
+            let t = |k: &str| ms.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(f64::NAN);
+            gbs = gbs.max(3.0 * (n16 * 64) as f64 / (t("triad") * 1e-3) / 1e9);
+            gflops = gflops.max(2.0 * 16.0 * 8.0 * iters as f64 * lanes as f64 / (t("fma") * 1e-3) / 1e9);
+        }
+        Ok((gbs, gflops))
     }
 
     /// Runs only the RSM stage and reads its texels back.

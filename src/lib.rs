@@ -20,6 +20,7 @@
 // The CPU twin indexes arrays the way the kernels do, to stay mirror images of them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod bench;
 mod cl;
 pub mod config;
 pub mod cpu;
@@ -35,7 +36,7 @@ pub mod sh;
 
 pub use config::{Config, Device, EnergyPolicy, GridPlacement};
 pub use error::{Error, Result};
-pub use frame::ClPipeline;
+pub use frame::{ClPipeline, Stage};
 pub use grid::{GridSpec, ShGrid, Stats};
 pub use propagate::PropagateParams;
 pub use scene::{Camera, Light, LoadReport, Scene, Triangle};

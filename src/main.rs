@@ -21,6 +21,17 @@ enum Command {
     /// printed table and grid.json's `timings_ms` then hold the median per-stage and total
     /// milliseconds of those N warm runs, and the grid written is the last one computed.
     Grid(GridArgs),
+    /// Benchmarks every stage on OpenCL and on the CPU twin: ms, achieved GB/s and GFLOP/s
+    /// against this machine's peak measured in the same run, and how the cost scales.
+    Bench(BenchArgs),
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Scene JSON files [default: the repository's Cornell box and bunny, ../shared's
+    /// Sponza and conference room; missing ones are skipped with a note].
+    #[arg(value_name = "SCENE.json")]
+    scenes: Vec<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -63,6 +74,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Grid(args) => run_grid(args),
+        Command::Bench(args) => {
+            lpv::bench::run(&if args.scenes.is_empty() { lpv::bench::default_scenes() } else { args.scenes.clone() })
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

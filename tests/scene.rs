@@ -561,3 +561,16 @@ fn fuzz_obj_mtl_and_json_never_panic() {
     let (ok, err) = fuzz(0x05ee_d150, &dir, "s.json", json.as_bytes(), 300, &from_json);
     assert!(ok > 0 && err > 0, "JSON mutations: {ok} ok, {err} err");
 }
+
+#[test]
+fn small_well_shaped_triangles_in_a_large_scene_are_kept() {
+    // The degenerate test is per triangle: a 1e-3-unit triangle next to a 3000-unit one
+    // (the conference room's scale) is real geometry.
+    let big = Triangle { v: [Vec3::ZERO, Vec3::new(3000.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 3000.0)], albedo: Vec3::splat(0.5) };
+    let p = Vec3::new(1619.0, 0.5, -1000.0);
+    let small = Triangle { v: [p, p + Vec3::new(1e-3, 0.0, 0.0), p + Vec3::new(0.0, 1e-3, 0.0)], albedo: Vec3::splat(0.5) };
+    let sliver = Triangle { v: [p, p + Vec3::new(1.0, 0.0, 0.0), p + Vec3::new(2.0, 0.0, 0.0)], albedo: Vec3::splat(0.5) };
+    let s = Scene::new(vec![big, small, sliver], vec![]).unwrap();
+    assert_eq!(s.triangles.len(), 2, "the small triangle is kept, the collinear one skipped");
+    assert_eq!(s.report.degenerate_skipped, 1);
+}

@@ -15,14 +15,15 @@ use std::path::{Path, PathBuf};
 /// Albedo used for triangles without a material (FORMAT.md).
 pub const DEFAULT_ALBEDO: Vec3 = Vec3::splat(0.5);
 
-/// Relative area below which a triangle counts as degenerate and is skipped.
+/// Shape threshold below which a triangle counts as degenerate and is skipped.
 ///
-/// A triangle is skipped when its area (computed in f64) is `<= DEGENERATE_AREA_REL * L²`,
-/// where `L` is the diagonal of the axis-aligned bounds of all input triangles (scene
-/// units), so the test does not depend on the scene's unit. An exactly zero cross
-/// product (collinear or repeated vertices) is always degenerate. For the Cornell box
-/// (L ≈ 3.5) the threshold is ≈ 1.2e-11 square units.
-pub const DEGENERATE_AREA_REL: f64 = 1e-12;
+/// A triangle is skipped when `|e1 × e2| <= DEGENERATE_AREA_REL · e_max²` (computed in
+/// f64; `e_max` its longest edge), i.e. when it is collinear to far below f32 precision
+/// (smallest angle under ~1e-10 rad), and always when the cross product is exactly zero.
+/// The test is per triangle and unit-free: small but well-shaped triangles are kept
+/// however large the scene (a threshold relative to the scene's size dropped 68617 of
+/// the conference room's 331179 real triangles).
+pub const DEGENERATE_AREA_REL: f64 = 1e-10;
 
 /// Largest accepted camera image width or height, pixels.
 pub const MAX_IMAGE_SIZE: u32 = 16384;
@@ -326,14 +327,13 @@ fn build(
         light.validate(i)?;
     }
     let total = triangles.len();
-    let diag2 = if total == 0 { 0.0 } else { (hi - lo).length_squared() };
-    let min_area = DEGENERATE_AREA_REL * diag2;
     let kept: Vec<Triangle> = triangles
         .into_iter()
         .filter(|t| {
             let [a, b, c] = t.v.map(|v| v.as_dvec3());
             let cross = (b - a).cross(c - a);
-            cross != glam::DVec3::ZERO && 0.5 * cross.length() > min_area
+            let e2 = (b - a).length_squared().max((c - b).length_squared()).max((a - c).length_squared());
+            cross != glam::DVec3::ZERO && cross.length() > DEGENERATE_AREA_REL * e2
         })
         .collect();
     let skipped = total - kept.len();

@@ -1,0 +1,18 @@
+// This machine's ceilings, measured in the same run as the benchmarks (`lpv bench`):
+// a float16 STREAM triad and independent float16 FMA chains (pocl-limits.md §1–2: only
+// explicit float16 reaches the AVX-512 peak on PoCL 3.1).
+
+__kernel void peak_triad(__global const float16* a, __global const float16* b, __global float16* c, float s) {
+  size_t i = get_global_id(0);
+  c[i] = a[i] + s * b[i];
+}
+
+__kernel void peak_fma(__global float16* out, float a, float b, int iters) {
+  float16 x0 = (float16)(get_global_id(0) * 1e-9f), x1 = x0 + 1.0f, x2 = x0 + 2.0f, x3 = x0 + 3.0f;
+  float16 x4 = x0 + 4.0f, x5 = x0 + 5.0f, x6 = x0 + 6.0f, x7 = x0 + 7.0f;
+  for (int k = 0; k < iters; k++) {
+    x0 = fma(x0, a, b); x1 = fma(x1, a, b); x2 = fma(x2, a, b); x3 = fma(x3, a, b);
+    x4 = fma(x4, a, b); x5 = fma(x5, a, b); x6 = fma(x6, a, b); x7 = fma(x7, a, b);
+  }
+  out[get_global_id(0)] = ((x0 + x1) + (x2 + x3)) + ((x4 + x5) + (x6 + x7));
+}
