@@ -38,6 +38,9 @@ pub enum Stage {
 
 /// What [`ClPipeline::prepare`] set up.
 struct Prepared {
+    /// The injected grid (15 planes) and accumulation (12 planes), restored before each
+    /// propagation run so every run starts from the same light.
+    injected: (Buffer<f32>, Buffer<f32>),
     tris: usize,
     views: Vec<View>,
     res: usize,
@@ -158,7 +161,16 @@ impl ClPipeline {
     /// [`ClPipeline::run_stage`] can time one stage on realistic inputs (benchmarks).
     pub fn prepare(&mut self, tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &PropagateParams) -> Result<()> {
         self.frame(tris, views, res, spec, p)?;
-        self.prepared = Some(Prepared { tris: tris.len(), views: views.to_vec(), res, spec: *spec, params: *p });
+        let pad = Padded::new(spec);
+        let (cl, b) = (&self.cl, self.bufs.as_ref().expect("a frame ran"));
+        let injected = (cl.buffer::<f32>(pad.pc * 15)?, cl.buffer::<f32>(pad.pc * 12)?);
+        // Re-run injection so grids[0] and acc hold the injected grid, then keep a copy.
+        let mut ev = StageEvents::default();
+        self.inject.enqueue(cl, &b.rsm, spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
+        copy(&b.prop.grids[0], &injected.0)?;
+        copy(&b.prop.acc, &injected.1)?;
+        cl.finish()?;
+        self.prepared = Some(Prepared { injected, tris: tris.len(), views: views.to_vec(), res, spec: *spec, params: *p });
         Ok(())
     }
 
@@ -175,6 +187,12 @@ impl ClPipeline {
         }
         if matches!(stage, Stage::Inject | Stage::Frame) {
             self.inject.enqueue(cl, &b.rsm, &pr.spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
+        }
+        if stage == Stage::Propagate {
+            // Start from the injected grid, not from where the last run stopped (which,
+            // run after run, decays into slow denormals).
+            copy(&pr.injected.0, &b.prop.grids[0])?;
+            copy(&pr.injected.1, &b.prop.acc)?;
         }
         if matches!(stage, Stage::Propagate | Stage::Frame) {
             self.prop.enqueue(cl, &pr.spec, &b.inject.gv, &b.prop, &pr.params, &mut ev)?;
@@ -273,6 +291,11 @@ impl ClPipeline {
             stats,
         })
     }
+}
+
+/// Enqueues a device-side copy of all of `src` into `dst`.
+fn copy(src: &Buffer<f32>, dst: &Buffer<f32>) -> Result<()> {
+    src.copy(dst, None, None).enq().map_err(|e| Error::cl("copying a buffer", e))
 }
 
 /// Device limits the kernels' 32-bit indices imply.

@@ -204,6 +204,7 @@ mod tests {
     fn parse(args: &[&str]) -> GridArgs {
         match Cli::try_parse_from(args).unwrap().command {
             Command::Grid(a) => a,
+            _ => panic!("not a grid command: {args:?}"),
         }
     }
 
