@@ -37,11 +37,11 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
     if (nf.w < 0.0f) continue;
     float4 pa = pos_area[t];
     // Geometry volume: cell centres at the light grid's corners.
-    // Cell tests in float, before any conversion, so far-away points are "outside"
-    // rather than an out-of-range int conversion.
-    float fgx = floor((pa.x - ox) * inv_cell + 0.5f), fgy = floor((pa.y - oy) * inv_cell + 0.5f),
-          fgz = floor((pa.z - oz) * inv_cell + 0.5f);
-    if (fgx >= 0.0f && fgy >= 0.0f && fgz >= 0.0f && fgx <= (float)nx && fgy <= (float)ny && fgz <= (float)nz) {
+    // Cell tests in float before any conversion (far-away points are simply outside);
+    // inside the range, truncation is floor.
+    float fgx = (pa.x - ox) * inv_cell + 0.5f, fgy = (pa.y - oy) * inv_cell + 0.5f,
+          fgz = (pa.z - oz) * inv_cell + 0.5f;
+    if (fgx >= 0.0f && fgy >= 0.0f && fgz >= 0.0f && fgx < (float)(nx + 1) && fgy < (float)(ny + 1) && fgz < (float)(nz + 1)) {
       int gx = (int)fgx, gy = (int)fgy, gz = (int)fgz;
       float2 b = blocking_lobe(pa.w * inv_s2);
       __global float* o = gv + (((size_t)gz * (ny + 1) + gy) * (nx + 1) + gx) * 4;
@@ -59,8 +59,8 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
     kahan_add(&s[0], &c[0], f.x);
     kahan_add(&s[1], &c[1], f.y);
     kahan_add(&s[2], &c[2], f.z);
-    float fcx = floor((pa.x + nf.x * halfcell - ox) * inv_cell), fcy = floor((pa.y + nf.y * halfcell - oy) * inv_cell),
-          fcz = floor((pa.z + nf.z * halfcell - oz) * inv_cell);
+    float fcx = (pa.x + nf.x * halfcell - ox) * inv_cell, fcy = (pa.y + nf.y * halfcell - oy) * inv_cell,
+          fcz = (pa.z + nf.z * halfcell - oz) * inv_cell;
     if (!(fcx >= 0.0f && fcy >= 0.0f && fcz >= 0.0f && fcx < (float)nx && fcy < (float)ny && fcz < (float)nz)) {
       outside++;
       continue;

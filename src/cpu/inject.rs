@@ -56,10 +56,12 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
             continue;
         }
         let pa = rsm.pos_area[t];
-        let fgx = ((pa[0] - ox) * inv_cell + 0.5).floor();
-        let fgy = ((pa[1] - oy) * inv_cell + 0.5).floor();
-        let fgz = ((pa[2] - oz) * inv_cell + 0.5).floor();
-        if fgx >= 0.0 && fgy >= 0.0 && fgz >= 0.0 && fgx <= nx as f32 && fgy <= ny as f32 && fgz <= nz as f32 {
+        // Range tests in float before converting; inside the range truncation is floor.
+        let fgx = (pa[0] - ox) * inv_cell + 0.5;
+        let fgy = (pa[1] - oy) * inv_cell + 0.5;
+        let fgz = (pa[2] - oz) * inv_cell + 0.5;
+        let gv_in = fgx >= 0.0 && fgy >= 0.0 && fgz >= 0.0;
+        if gv_in && fgx < (nx + 1) as f32 && fgy < (ny + 1) as f32 && fgz < (nz + 1) as f32 {
             let (gx, gy, gz) = (fgx as i32, fgy as i32, fgz as i32);
             let (b0, b1) = blocking_lobe(pa[3] * inv_s2);
             let o = (((gz * (ny + 1) + gy) * (nx + 1) + gx) * 4) as usize;
@@ -78,9 +80,9 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
         for ch in 0..3 {
             kahan_add(&mut s[ch], &mut c[ch], f[ch]);
         }
-        let fcx = ((pa[0] + nf[0] * half - ox) * inv_cell).floor();
-        let fcy = ((pa[1] + nf[1] * half - oy) * inv_cell).floor();
-        let fcz = ((pa[2] + nf[2] * half - oz) * inv_cell).floor();
+        let fcx = (pa[0] + nf[0] * half - ox) * inv_cell;
+        let fcy = (pa[1] + nf[1] * half - oy) * inv_cell;
+        let fcz = (pa[2] + nf[2] * half - oz) * inv_cell;
         let inside = fcx >= 0.0 && fcy >= 0.0 && fcz >= 0.0 && fcx < nx as f32 && fcy < ny as f32 && fcz < nz as f32;
         if !inside {
             p.counters[1] += 1;
