@@ -108,11 +108,14 @@ int setup_tri(__global const float* tris, uint tri, __global const float* vw, in
     float3 d = load3(t + 3 * k) - org;
     poly[k] = (float3)(dot3(d, right), dot3(d, up), dot3(d, fwd));
   }
-  // Outcodes: trivially reject a triangle outside one plane, skip clipping when inside all.
+  // Outcodes (the five clip_dist values, straight-line): trivially reject a triangle
+  // outside one plane, skip clipping when it is inside all.
   int out_all = 31, out_any = 0;
   for (int k = 0; k < 3; k++) {
-    int code = 0;
-    for (int pl = 0; pl < 5; pl++) code |= (clip_dist(pl, poly[k], sx, sy, near, ortho) < 0.0f) << pl;
+    float3 v = poly[k];
+    float gx = ortho ? GUARD * sx : GUARD * sx * v.z, gy = ortho ? GUARD * sy : GUARD * sy * v.z;
+    int code = (v.z - near < 0.0f) | ((gx - v.x < 0.0f) << 1) | ((gx + v.x < 0.0f) << 2) |
+               ((gy - v.y < 0.0f) << 3) | ((gy + v.y < 0.0f) << 4);
     out_all &= code;
     out_any |= code;
   }
@@ -136,14 +139,15 @@ int setup_tri(__global const float* tris, uint tri, __global const float* vw, in
     if (n < 3) return 0;
     for (int i = 0; i < n; i++) poly[i] = tmp[i];
   }
-  float hres = 0.5f * (float)res;
+  float hres = 0.5f * (float)res, inv_sx = 1.0f / sx, inv_sy = 1.0f / sy;
   for (int i = 0; i < n; i++) {
     float3 v = poly[i];
-    float u = ortho ? v.x / sx : v.x / (v.z * sx);
-    float w = ortho ? v.y / sy : v.y / (v.z * sy);
+    float iz = 1.0f / v.z;
+    float u = ortho ? v.x * inv_sx : (v.x * iz) * inv_sx;
+    float w = ortho ? v.y * inv_sy : (v.y * iz) * inv_sy;
     fx[i] = (long)floor((u + 1.0f) * hres * SUBPIX + 0.5f);
     fy[i] = (long)floor((w + 1.0f) * hres * SUBPIX + 0.5f);
-    fd[i] = ortho ? v.z : 1.0f / v.z;
+    fd[i] = ortho ? v.z : iz;
   }
   return n;
 }

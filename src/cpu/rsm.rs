@@ -145,15 +145,17 @@ fn rsm_raster(t: &Triangle, tri: u32, view: &View, res: i32, write: &mut impl Fn
         poly[..n].copy_from_slice(&tmp[..n]);
     }
     let half = 0.5 * res as f32;
+    let (inv_sx, inv_sy) = (1.0 / sx, 1.0 / sy);
     let mut pts = [(0i64, 0i64, 0f32); 9];
     for i in 0..n {
         let v = poly[i];
-        let u = if ortho { v.x / sx } else { v.x / (v.z * sx) };
-        let w = if ortho { v.y / sy } else { v.y / (v.z * sy) };
+        let iz = 1.0 / v.z;
+        let u = if ortho { v.x * inv_sx } else { (v.x * iz) * inv_sx };
+        let w = if ortho { v.y * inv_sy } else { (v.y * iz) * inv_sy };
         pts[i] = (
             ((u + 1.0) * half * SUBPIX + 0.5).floor() as i64,
             ((w + 1.0) * half * SUBPIX + 0.5).floor() as i64,
-            if ortho { v.z } else { 1.0 / v.z },
+            if ortho { v.z } else { iz },
         );
     }
     for k in 1..n - 1 {
