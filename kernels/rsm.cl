@@ -43,6 +43,12 @@ inline float clip_dist(int k, float3 v, float sx, float sy, float near, int orth
 
 inline int owner(long dx, long dy) { return dy > 0 || (dy == 0 && dx < 0); }
 
+// floor(a / b) for b > 0.
+inline long floor_div(long a, long b) {
+  long q = a / b;
+  return (a % b != 0 && a < 0) ? q - 1 : q;
+}
+
 // Rasterizes one (fan) triangle in fixed point into rows [jlo, jhi], which the calling
 // work-item owns: a plain compare-and-store keeps the minimum key.
 void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2, long y2,
@@ -64,33 +70,58 @@ void raster_tri(long x0, long y0, float d0, long x1, long y1, float d1, long x2,
   long miny = min(y0, min(y1, y2)), maxy = max(y0, max(y1, y2));
   int i0 = (int)max((long)0, (minx - 128) >> 8), i1 = (int)min((long)(res - 1), (maxx - 128) >> 8);
   int j0 = (int)max((long)jlo, (miny - 128) >> 8), j1 = (int)min((long)jhi, (maxy - 128) >> 8);
+  if (i0 > i1 || j0 > j1) return;
   float inv_area = 1.0f / (float)area;
   float db = -256.0f * (((float)dy[0] * d0 + (float)dy[1] * d1) + (float)dy[2] * d2) * inv_area;
-  for (int j = j0; j <= j1; j++) {
-    long py = (long)j * 256 + 128, px = (long)i0 * 256 + 128;
-    // e_k(i) = e_k(i0) - 256*dy_k*(i - i0): solve e_k(i) >= 0 for the covered span.
-    long e[3];
-    int lo = i0, hi = i1;
+  // Per edge, e_k(i, j) = e_k(i0, j) - 256*dy_k*(i - i0) and e_k(i0, j+1) = e_k(i0, j) +
+  // 256*dx_k. The covered span of a row needs q_k = floor(e_k(i0, j) / (256*|dy_k|)):
+  // carried from row to row as quotient and remainder (exact integer DDA), so there is
+  // no division per row.
+  long e[3], q[3], r[3], qd[3], rd[3], ss[3];
+  {
+    long py = (long)j0 * 256 + 128, px = (long)i0 * 256 + 128;
     for (int k = 0; k < 3; k++) {
       e[k] = dx[k] * (py - ay[k]) - dy[k] * (px - ax[k]) + bias[k];
-      long st = dy[k] * 256;
-      if (st == 0) {
-        if (e[k] < 0) hi = lo - 1;
-      } else if (st > 0) {
-        if (e[k] < 0) hi = lo - 1;
-        else hi = (int)min((long)hi, i0 + e[k] / st);
-      } else {
-        if (e[k] < 0) lo = (int)max((long)lo, i0 + (-e[k] + (-st) - 1) / (-st));
+      ss[k] = (dy[k] < 0 ? -dy[k] : dy[k]) * 256;
+      q[k] = r[k] = qd[k] = rd[k] = 0;
+      if (ss[k] > 0) {
+        q[k] = floor_div(e[k], ss[k]);
+        r[k] = e[k] - q[k] * ss[k];
+        qd[k] = floor_div(dx[k] * 256, ss[k]);
+        rd[k] = dx[k] * 256 - qd[k] * ss[k];
       }
     }
+  }
+  for (int j = j0; j <= j1; j++) {
+    long lo = i0, hi = i1;
+    for (int k = 0; k < 3; k++) {
+      if (dy[k] == 0) {
+        if (e[k] < 0) hi = i0 - 1;
+      } else if (dy[k] > 0) {
+        if (q[k] < 0) hi = i0 - 1;
+        else hi = min(hi, (long)i0 + q[k]);
+      } else if (q[k] < 0) {
+        lo = max(lo, (long)i0 - q[k]);
+      }
+    }
+    lo = min(lo, (long)i1 + 1);
     // Depth is affine along the row: d(i) = da + db * (i - i0).
     float da = ((float)(e[0] - bias[0]) * d0 + (float)(e[1] - bias[1]) * d1 + (float)(e[2] - bias[2]) * d2) * inv_area;
     __global ulong* row = depth + (size_t)j * res;
-    for (int i = lo; i <= hi; i++) {
+    for (int i = (int)lo; i <= (int)hi; i++) {
       float d = da + db * (float)(i - i0);
       uint hi32 = ortho ? as_uint(fmax(d, 0.0f)) : 0xFFFFFFFFu - as_uint(fmax(d, 0.0f));
       ulong key = ((ulong)hi32 << 32) | (ulong)tri;
       if (key < row[i]) row[i] = key;
+    }
+    for (int k = 0; k < 3; k++) {
+      e[k] += dx[k] * 256;
+      q[k] += qd[k];
+      r[k] += rd[k];
+      if (ss[k] > 0 && r[k] >= ss[k]) {
+        r[k] -= ss[k];
+        q[k] += 1;
+      }
     }
   }
 }

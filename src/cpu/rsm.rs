@@ -61,30 +61,36 @@ fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, write: &
     let i1 = ((res - 1) as i64).min((maxx - 128) >> 8) as i32;
     let j0 = 0.max((miny - 128) >> 8) as i32;
     let j1 = ((res - 1) as i64).min((maxy - 128) >> 8) as i32;
+    if i0 > i1 || j0 > j1 {
+        return;
+    }
     let inv_area = 1.0 / area as f32;
     let db = -256.0 * ((dy[0] as f32 * d0 + dy[1] as f32 * d1) + dy[2] as f32 * d2) * inv_area;
     for j in j0..=j1 {
         let py = j as i64 * 256 + 128;
         let px = i0 as i64 * 256 + 128;
-        // e_k(i) = e_k(i0) − 256·dy_k·(i − i0): solve e_k(i) ≥ 0 for the covered span.
+        // e_k(i) = e_k(i0) − 256·dy_k·(i − i0): solve e_k(i) ≥ 0 for the covered span (one
+        // division per edge and row here; the kernel carries the same quotients from row
+        // to row, which gives the same integers).
         let e: [i64; 3] = std::array::from_fn(|k| dx[k] * (py - ay[k]) - dy[k] * (px - ax[k]) + bias[k]);
-        let (mut lo, mut hi) = (i0, i1);
+        let (mut lo, mut hi) = (i0 as i64, i1 as i64);
         for k in 0..3 {
             let st = dy[k] * 256;
             if st == 0 {
                 if e[k] < 0 {
-                    hi = lo - 1;
+                    hi = i0 as i64 - 1;
                 }
             } else if st > 0 {
                 if e[k] < 0 {
-                    hi = lo - 1;
+                    hi = i0 as i64 - 1;
                 } else {
-                    hi = (hi as i64).min(i0 as i64 + e[k] / st) as i32;
+                    hi = hi.min(i0 as i64 + e[k] / st);
                 }
             } else if e[k] < 0 {
-                lo = (lo as i64).max(i0 as i64 + (-e[k] + (-st) - 1) / (-st)) as i32;
+                lo = lo.max(i0 as i64 + (-e[k] + (-st) - 1) / (-st));
             }
         }
+        let (lo, hi) = (lo.min(i1 as i64 + 1) as i32, hi as i32);
         // Depth is affine along the row: d(i) = da + db·(i − i0).
         let da = ((e[0] - bias[0]) as f32 * d0 + (e[1] - bias[1]) as f32 * d1 + (e[2] - bias[2]) as f32 * d2) * inv_area;
         for i in lo..=hi {
