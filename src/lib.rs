@@ -32,6 +32,7 @@ pub mod propagate;
 pub mod rsm;
 pub mod scene;
 pub mod sh;
+pub mod stability;
 
 pub use config::{Config, Device, EnergyPolicy, GridPlacement};
 pub use error::{Error, Result};

@@ -21,6 +21,23 @@ enum Command {
     /// printed table and grid.json's `timings_ms` then hold the median per-stage and total
     /// milliseconds of those N warm runs, and the grid written is the last one computed.
     Grid(GridArgs),
+    /// Measures where LPV fails (flux gain per step, 1000-step divergence, light leaking
+    /// through a thin wall with mitigations, determinism); writes DIR/stability.json and
+    /// prints a table.
+    Stability(StabilityArgs),
+}
+
+#[derive(clap::Args)]
+struct StabilityArgs {
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// The occluded scene (Cornell box).
+    #[arg(long, value_name = "SCENE.json", default_value = "scenes/cornell_spot.json")]
+    scene: PathBuf,
+    /// Implementation [default: OpenCL when a device exists, else the CPU twin].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    device: Option<DeviceArg>,
 }
 
 #[derive(clap::Args)]
@@ -63,6 +80,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Grid(args) => run_grid(args),
+        Command::Stability(args) => run_stability(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -73,17 +91,33 @@ fn main() -> ExitCode {
     }
 }
 
+fn device(arg: Option<DeviceArg>) -> Device {
+    match arg {
+        None => Device::Auto,
+        Some(DeviceArg::Opencl) => Device::OpenCl,
+        Some(DeviceArg::Cpu) => Device::Cpu,
+    }
+}
+
+fn run_stability(args: &StabilityArgs) -> Result<()> {
+    let scene = Scene::from_json(&args.scene)?;
+    let report = lpv::stability::run(&scene, device(args.device))?;
+    print!("{}", report.table());
+    std::fs::create_dir_all(&args.out).map_err(|source| lpv::Error::Io { path: args.out.clone(), source })?;
+    let path = args.out.join("stability.json");
+    let text = serde_json::to_string_pretty(&report.to_json()).expect("JSON of plain values");
+    std::fs::write(&path, text + "\n").map_err(|source| lpv::Error::Io { path: path.clone(), source })?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
+
 fn config(args: &GridArgs) -> Config {
     Config {
         grid: GridPlacement::FitScene { cells: args.cells },
         rsm_resolution: args.rsm_resolution,
         steps: args.steps,
         occlusion: !args.no_occlusion,
-        device: match args.device {
-            None => Device::Auto,
-            Some(DeviceArg::Opencl) => Device::OpenCl,
-            Some(DeviceArg::Cpu) => Device::Cpu,
-        },
+        device: device(args.device),
         ..Config::default()
     }
 }
@@ -190,6 +224,7 @@ mod tests {
     fn parse(args: &[&str]) -> GridArgs {
         match Cli::try_parse_from(args).unwrap().command {
             Command::Grid(a) => a,
+            Command::Stability(_) => panic!("not a grid command"),
         }
     }
 
