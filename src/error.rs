@@ -62,6 +62,12 @@ pub enum Error {
     /// A configuration value is out of range.
     #[error("invalid configuration: {0}")]
     Config(String),
+    /// A frame would overflow f32: the lights' flux bound, or a computed value, is too large.
+    #[error("f32 overflow: {0}")]
+    Overflow(String),
+    /// A frame needs more memory than the device (or, for the CPU twin, the host) has.
+    #[error("out of memory: {0}")]
+    OutOfMemory(String),
     /// No OpenCL platform or device was found.
     #[error("no OpenCL device found: {0}")]
     NoDevice(String),

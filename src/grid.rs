@@ -6,6 +6,14 @@ use glam::Vec3;
 
 /// Largest grid dimension accepted (cells per axis).
 pub const MAX_GRID_DIM: u32 = 256;
+/// Largest |coordinate| of a grid corner (and, in [`crate::Lpv::compute`], of a vertex or
+/// light position). Measured: the Cornell box scaled by 1e18 computes correctly, by 1e19
+/// the RSM finds no texel at all (light silently lost), so the limit keeps 1000× margin.
+pub const MAX_COORD: f32 = 1e15;
+/// Smallest cell edge accepted: radiance is intensity / s², and s² must stay a normal f32
+/// with room to spare (the Cornell box scaled by 1e-12, cell ≈ 1e-13, gave non-finite
+/// radiance and lost every VPL).
+pub const MIN_CELL_SIZE: f32 = 1e-9;
 
 /// Placement of a regular grid of cubic cells.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -31,6 +39,9 @@ impl GridSpec {
             )));
         }
         let ext = hi - lo;
+        if !ext.is_finite() {
+            return Err(Error::Config(format!("grid bounds [{lo}, {hi}]: the extent overflows f32")));
+        }
         let longest = ext.max_element();
         if longest <= 0.0 {
             return Err(Error::Config("grid bounds have zero extent".into()));
@@ -55,7 +66,20 @@ impl GridSpec {
         if !(cell_size.is_finite() && cell_size > 0.0) || !origin.is_finite() {
             return Err(Error::Config(format!("grid cell size {cell_size} / origin {origin} invalid")));
         }
-        Ok(GridSpec { dims, origin, cell_size })
+        if !(MIN_CELL_SIZE..=MAX_COORD).contains(&cell_size) {
+            return Err(Error::Config(format!(
+                "grid cell size {cell_size}: must be in [{MIN_CELL_SIZE:e}, {MAX_COORD:e}] scene units"
+            )));
+        }
+        let g = GridSpec { dims, origin, cell_size };
+        let far = origin.abs().max(g.max_corner().abs()).max_element();
+        if !(far <= MAX_COORD) {
+            return Err(Error::Config(format!(
+                "grid [{origin}, {}]: a corner coordinate exceeds {MAX_COORD:e} in magnitude",
+                g.max_corner()
+            )));
+        }
+        Ok(g)
     }
 
     /// Number of cells.

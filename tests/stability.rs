@@ -1,0 +1,220 @@
+//! Stability where LPV fails (issue 5): energy and divergence, light leaking through a wall
+//! thinner than a cell (GV off/on and mitigations), determinism, and `lpv stability`.
+//! The bounds are the measured figures (README "Known limits") with a margin.
+
+mod common;
+
+use lpv::stability::{self, Leak, LeakScene, Lookup, LEAK_WALL};
+use lpv::{Config, Device, GridPlacement, Lpv, Scene};
+use std::process::Command;
+
+/// The devices to test: the CPU twin, and OpenCL when a device exists.
+fn devices() -> Vec<Device> {
+    let mut d = vec![Device::Cpu];
+    if common::opencl().is_some() {
+        d.push(Device::OpenCl);
+    }
+    d
+}
+
+#[test]
+fn one_vpl_gains_1_within_1e_6_per_step_in_an_empty_grid() {
+    // The same single-VPL set-up as tests/invariants.rs, through the function `lpv stability` uses.
+    for device in devices() {
+        let g = stability::single_vpl_gain(device, stability::FREE_STEPS).unwrap();
+        assert_eq!(g.steps, stability::FREE_STEPS as usize);
+        assert!(g.max_abs_deviation <= 1e-6, "{device:?}: gain range [{}, {}]", g.min, g.max);
+    }
+}
+
+#[test]
+fn with_occlusion_no_step_gains_energy_in_random_scenes() {
+    // Cornell box: tests/invariants.rs. Here: seeded random scenes, occlusion from step 1 or 2.
+    for device in devices() {
+        for seed in [3u64, 17, 91] {
+            let scene = common::random_scene(seed, 60);
+            for first in [false, true] {
+                let cfg = Config { grid: GridPlacement::FitScene { cells: 14 }, rsm_resolution: 64, steps: 24, occlusion_first_step: first, device, ..Config::default() };
+                let g = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+                let gains = stability::frame_gains(&g);
+                assert!(gains.max <= 1.0 + 1e-6, "{device:?} seed {seed} first-step occlusion {first}: max gain {}", gains.max);
+                // Occlusion really removes light somewhere along the way.
+                assert!(gains.min < 0.999, "{device:?} seed {seed}: min gain {}", gains.min);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_thousand_steps_stay_finite_and_bounded() {
+    let cornell = common::cornell();
+    let random = common::random_scene(5, 60);
+    for device in devices() {
+        for (name, scene, occlusion) in [("cornell", &cornell, true), ("cornell", &cornell, false), ("random", &random, true)] {
+            let r = stability::long_run(scene, device, 12, 64, 1000, occlusion).unwrap();
+            assert!(r.finite, "{device:?} {name} occlusion {occlusion}: non-finite value after 1000 steps");
+            assert!(r.bounded(), "{device:?} {name} occlusion {occlusion}: {r:?}");
+            eprintln!("{device:?} {name} occlusion {occlusion}: {r:?}");
+        }
+    }
+}
+
+fn leak(scene: &LeakScene, cfg: Config, lookup: Lookup) -> Leak {
+    let g = Lpv::new(cfg).unwrap().compute(&scene.scene).unwrap();
+    stability::measure_leak(&g, scene, lookup)
+}
+
+#[test]
+fn the_leak_scene_has_a_lit_and_a_dark_room_and_a_sub_cell_wall() {
+    let s = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let spec = stability::leak_grid(true).unwrap();
+    assert!(s.wall < 0.25 * spec.cell_size, "wall {} vs cell {}", s.wall, spec.cell_size);
+    // The wall's centre (x = 0) is in the middle of a cell.
+    let u = (0.0 - spec.origin.x) / spec.cell_size;
+    assert!((u.fract() - 0.5).abs() < 1e-4, "wall at cell coordinate {u}");
+    // No direct light reaches the dark room: every VPL is in the lit room.
+    let cfg = stability::leak_config(Device::Cpu, true, true).unwrap();
+    let texels = lpv::cpu::rsm::render(&s.scene.triangles, &lpv::rsm::views_for_lights(&s.scene.lights, s.scene.bounds()), 256);
+    let mut lit = 0;
+    for (p, nf) in texels.pos_area.iter().zip(&texels.nrm_flag) {
+        if nf[3] > 0.0 {
+            assert!(p[0] <= -0.5 * LEAK_WALL + 1e-5, "VPL at x = {} outside the lit room", p[0]);
+            lit += 1;
+        }
+    }
+    assert!(lit > 1000, "{lit} VPLs");
+    let g = Lpv::new(cfg).unwrap().compute(&s.scene).unwrap();
+    assert!(g.stats.vpls_outside == 0 && g.stats.injected_flux[0] > 0.0);
+}
+
+#[test]
+fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
+    let s = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let g = Lpv::new(stability::leak_config(Device::Cpu, true, true).unwrap()).unwrap().compute(&s.scene).unwrap();
+    let h = 0.5 * g.spec.cell_size;
+    for (p, n) in s.dark.surface_samples(3).into_iter().chain(s.lit.surface_samples(3)) {
+        assert_eq!(stability::irradiance_lookup(&g, p, n, Lookup::default()), g.irradiance(p + h * n, n));
+        let damped = stability::irradiance_lookup(&g, p, n, Lookup { derivative_damping: true, ..Lookup::default() });
+        let plain = g.irradiance(p + h * n, n);
+        for c in 0..3 {
+            assert!(damped[c] <= plain[c] && damped[c] >= plain[c].min(0.0), "damping must only scale down: {damped} vs {plain}");
+        }
+    }
+}
+
+#[test]
+fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
+    // Measured on PoCL and the twin (identical): GV off 0.1215, GV on 0.0762; wall on a cell
+    // face 0.1209 / 0.0554; lookup at 1 cell 0.0473, 1.5 cells 0.0363; derivative damping
+    // 0.0542; first-step occlusion 0.0720; dark-room GV view 0.0507; directional GV view
+    // 0.0767; all combined 0.0213.
+    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let plain = Lookup::default();
+    let cfg = |occ| stability::leak_config(Device::Cpu, true, occ).unwrap();
+    let off = leak(&base, cfg(false), plain).ratio();
+    let on = leak(&base, cfg(true), plain).ratio();
+    assert!((0.08..=0.16).contains(&off), "GV off leak {off}");
+    assert!(on <= 0.75 * off, "GV on {on} vs off {off}");
+    let face_on = leak(&base, stability::leak_config(Device::Cpu, false, true).unwrap(), plain).ratio();
+    assert!(face_on <= 0.85 * on, "wall on a cell face {face_on} vs mid-cell {on}");
+
+    let g_on = Lpv::new(cfg(true)).unwrap().compute(&base.scene).unwrap();
+    let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
+    assert!(at(1.0, false) <= 0.7 * on && at(1.5, false) <= at(1.0, false), "lookup offsets {} {} vs {on}", at(1.0, false), at(1.5, false));
+    assert!(at(0.25, false) > on, "a smaller offset leaks more: {}", at(0.25, false));
+    assert!(at(0.5, true) <= 0.8 * on, "derivative damping {} vs {on}", at(0.5, true));
+    // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
+    let lit_damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).lit;
+    let lit_plain = stability::measure_leak(&g_on, &base, plain).lit;
+    assert!(lit_damped >= 0.95 * lit_plain, "damping darkened the lit room: {lit_damped} vs {lit_plain}");
+
+    let first = leak(&base, Config { occlusion_first_step: true, ..cfg(true) }, plain).ratio();
+    assert!(first < on, "first-step occlusion {first} vs {on}");
+
+    let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
+    let gv_pt = leak(&pt, cfg(true), plain).ratio();
+    assert!(gv_pt <= 0.75 * on, "dark-room GV view {gv_pt} vs {on}");
+    // A directional view of closed rooms sees only their roofs: no real help (±10 %).
+    let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
+    let gv_dir = leak(&dir, cfg(true), plain).ratio();
+    assert!((gv_dir - on).abs() <= 0.1 * on, "directional GV view {gv_dir} vs {on}");
+
+    let best = leak(&pt, Config { occlusion_first_step: true, ..cfg(true) }, Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
+    assert!(best <= 0.03 && best <= 0.35 * on, "combined mitigations {best} (GV on {on})");
+    eprintln!("leak: off {off:.4} on {on:.4} face {face_on:.4} offset1 {:.4} damp {:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}", at(1.0, false), at(0.5, true));
+}
+
+#[test]
+fn a_zero_power_light_adds_only_geometry_volume() {
+    // Through Lpv::compute: the same injected flux, a different (more occluded) grid.
+    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
+    for device in devices() {
+        let cfg = stability::leak_config(device, true, true).unwrap();
+        let a = Lpv::new(cfg).unwrap().compute(&base.scene).unwrap();
+        let b = Lpv::new(cfg).unwrap().compute(&pt.scene).unwrap();
+        // Equal up to summation order: the zero texels shift the split between the 2 private grids.
+        let close = |x: [f64; 3], y: [f64; 3]| (0..3).all(|c| (x[c] - y[c]).abs() <= 1e-6 * x[c].abs());
+        assert!(close(a.stats.injected_flux, b.stats.injected_flux), "{device:?}: {:?} vs {:?}", a.stats.injected_flux, b.stats.injected_flux);
+        assert!(close(a.stats.flux_per_step[0], b.stats.flux_per_step[0]), "{device:?}: step 1 is not occluded");
+        assert!(b.stats.flux_per_step.last().unwrap()[0] < a.stats.flux_per_step.last().unwrap()[0], "{device:?}: the extra GV blocks nothing");
+        assert!(b.stats.vpl_count > a.stats.vpl_count, "{device:?}: the zero light's texels are counted as VPLs of zero flux");
+        // Alone, a zero light gives a zero grid (tests/invariants.rs) — GV without light.
+        let dark = Scene::new(pt.scene.triangles.clone(), vec![stability::gv_point_in_dark_room()]).unwrap();
+        let z = Lpv::new(cfg).unwrap().compute(&dark).unwrap();
+        assert!(z.data.iter().all(|&v| v == 0.0));
+    }
+}
+
+#[test]
+fn leak_ratios_are_the_same_on_the_twin_and_opencl() {
+    if common::opencl().is_none() {
+        return;
+    }
+    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let cpu = leak(&base, stability::leak_config(Device::Cpu, true, true).unwrap(), Lookup::default());
+    let cl = leak(&base, stability::leak_config(Device::OpenCl, true, true).unwrap(), Lookup::default());
+    assert_eq!(cpu, cl);
+}
+
+#[test]
+fn frames_are_deterministic_and_the_twin_equals_opencl() {
+    let cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() };
+    let d = stability::determinism(&common::cornell(), cfg, Device::Auto).unwrap();
+    assert!(d.ok(), "{d:?}");
+    assert!(d.cpu_runs_identical);
+    if common::opencl().is_some() {
+        // Measured on PoCL 3.1: bit-identical (the README promises the propagation tolerance).
+        assert_eq!(d.opencl_runs_identical, Some(true));
+        assert!(d.cpu_vs_opencl_worst_ratio_to_tolerance.unwrap() <= 1.0);
+    }
+}
+
+#[test]
+fn lpv_stability_writes_the_figures() {
+    let out = std::env::temp_dir().join(format!("lpv-stability-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["stability", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}\n{}", stdout, String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("leak_ratio_gv_on") && stdout.contains("flux_gain_per_step"), "{stdout}");
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("stability.json")).unwrap()).unwrap();
+    let g = &j["flux_gain_per_step"];
+    assert!(g["max_abs_deviation"].as_f64().unwrap() <= 1e-6, "{g}");
+    assert!(g["min"].as_f64().unwrap() <= g["max"].as_f64().unwrap());
+    assert!(j["flux_gain_per_step_occluded_max"].as_f64().unwrap() <= 1.0 + 1e-6);
+    assert_eq!(j["finite_after_1000_steps"], serde_json::json!(true));
+    assert_eq!(j["deterministic"], serde_json::json!(true));
+    let (off, on) = (j["leak_ratio_gv_off"].as_f64().unwrap(), j["leak_ratio_gv_on"].as_f64().unwrap());
+    assert!(on < off, "{on} {off}");
+    for k in ["leak_ratio_gv_on_derivative_damping", "leak_ratio_gv_on_lookup_offset_1_cell", "leak_ratio_gv_on_extra_gv_point_view_dark_room", "leak_ratio_gv_on_occlusion_first_step", "leak_ratio_gv_on_combined"] {
+        assert!(j[k].as_f64().unwrap() < on, "{k}: {} vs {on}", j[k]);
+    }
+    // Not measured here: they need the path tracer and the camera renderer.
+    assert!(j.get("leak_ratio_reference").is_none() && j.get("flicker_ratio").is_none());
+}
