@@ -73,7 +73,7 @@ impl GridSpec {
         }
         let g = GridSpec { dims, origin, cell_size };
         let far = origin.abs().max(g.max_corner().abs()).max_element();
-        if !(far <= MAX_COORD) {
+        if far.is_nan() || far > MAX_COORD {
             return Err(Error::Config(format!(
                 "grid [{origin}, {}]: a corner coordinate exceeds {MAX_COORD:e} in magnitude",
                 g.max_corner()

@@ -112,15 +112,15 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
     MemoryEstimate { rsm_texels: texels, largest_buffer: bufs.iter().copied().max().unwrap_or(0), total: bufs.iter().sum() }
 }
 
-/// Memory a backend may use: `(total, largest single allocation)` in bytes.
-fn memory_limits(backend: &Backend) -> Option<(u64, u64)> {
+/// Memory a backend may use: `(total, largest single allocation, whose)` in bytes.
+fn memory_limits(backend: &Backend) -> Option<(u64, u64, &'static str)> {
     match backend {
-        Backend::OpenCl(_) => opencl_memory_limits(),
+        Backend::OpenCl(_) => opencl_memory_limits().map(|(g, a)| (g, a, "the OpenCL device has")),
         Backend::Cpu => {
             // The host's physical memory (MemTotal); no per-allocation limit.
             let text = std::fs::read_to_string("/proc/meminfo").ok()?;
             let kb: u64 = text.lines().find(|l| l.starts_with("MemTotal:"))?.split_whitespace().nth(1)?.parse().ok()?;
-            Some((kb * 1024, kb * 1024))
+            Some((kb * 1024, kb * 1024, "this host has (MemTotal, for the CPU twin)"))
         }
     }
 }
@@ -129,8 +129,9 @@ fn memory_limits(backend: &Backend) -> Option<(u64, u64)> {
 /// opens (the first device of the first platform that has one, as `ClPipeline::new`).
 fn opencl_memory_limits() -> Option<(u64, u64)> {
     use ocl::enums::{DeviceInfo, DeviceInfoResult};
-    let platforms = std::panic::catch_unwind(ocl::Platform::list).ok()?;
-    for p in platforms {
+    // ocl::core::get_platform_ids returns an error where Platform::list panics.
+    let platforms = ocl::core::get_platform_ids().ok()?;
+    for p in platforms.into_iter().map(ocl::Platform::new) {
         if let Ok(devs) = ocl::Device::list_all(p) {
             if let Some(d) = devs.first() {
                 let global = match d.info(DeviceInfo::GlobalMemSize).ok()? {
@@ -158,7 +159,7 @@ fn gib(b: u64) -> String {
 fn check_coords(scene: &Scene) -> Result<()> {
     for (i, t) in scene.triangles.iter().enumerate() {
         for (k, v) in t.v.iter().enumerate() {
-            if !(v.abs().max_element() <= grid::MAX_COORD) {
+            if !v.is_finite() || v.abs().max_element() > grid::MAX_COORD {
                 return Err(Error::InvalidTriangle {
                     index: i,
                     msg: format!("vertex {k} {v} has a coordinate beyond ±{:e}, the pipeline's f32 range", grid::MAX_COORD),
@@ -168,7 +169,7 @@ fn check_coords(scene: &Scene) -> Result<()> {
     }
     for (i, l) in scene.lights.iter().enumerate() {
         if let Light::Spot { position, .. } | Light::Point { position, .. } = *l {
-            if !(position.abs().max_element() <= grid::MAX_COORD) {
+            if !position.is_finite() || position.abs().max_element() > grid::MAX_COORD {
                 return Err(Error::InvalidLight {
                     index: i,
                     msg: format!("position {position} has a coordinate beyond ±{:e}", grid::MAX_COORD),
@@ -180,7 +181,7 @@ fn check_coords(scene: &Scene) -> Result<()> {
 }
 
 /// See [`check_coords`]; the flux bound and the memory estimate.
-fn check_frame(scene: &Scene, spec: &GridSpec, c: &Config, limits: Option<(u64, u64)>) -> Result<()> {
+fn check_frame(scene: &Scene, spec: &GridSpec, c: &Config, limits: Option<(u64, u64, &str)>) -> Result<()> {
     let (lo, hi) = scene.bounds();
     let diag = (hi - lo).as_dvec3().length();
     let s2 = (spec.cell_size as f64).powi(2);
@@ -202,11 +203,11 @@ fn check_frame(scene: &Scene, spec: &GridSpec, c: &Config, limits: Option<(u64, 
         )));
     }
     let est = memory_estimate(c, scene, spec);
-    if let Some((global, alloc)) = limits {
+    if let Some((global, alloc, whose)) = limits {
         if est.total > global || est.largest_buffer > alloc {
             return Err(Error::OutOfMemory(format!(
                 "the frame needs {} in all ({} RSM texels, largest buffer {}) for grid {:?} and RSM {}²; \
-                 the device has {} ({} per allocation)",
+                 {whose} {} ({} per allocation)",
                 gib(est.total),
                 est.rsm_texels,
                 gib(est.largest_buffer),
@@ -245,8 +246,8 @@ fn check_finite(data: &[f32], spec: &GridSpec, per_step: &[[f64; 3]]) -> Result<
 pub struct Lpv {
     config: Config,
     backend: Backend,
-    /// `(total, per allocation)` bytes the backend may use, when known.
-    limits: Option<(u64, u64)>,
+    /// `(total, per allocation, whose)` bytes the backend may use, when known.
+    limits: Option<(u64, u64, &'static str)>,
 }
 
 impl Lpv {

@@ -530,7 +530,7 @@ impl Report {
         let mut s = String::new();
         let g = &self.gain_free;
         let _ = writeln!(s, "device: {}", self.device);
-        let _ = writeln!(s, "{:<52} {}", "figure", "value");
+        let _ = writeln!(s, "{:<52} value", "figure");
         let _ = writeln!(s, "{:<52} [{:.9}, {:.9}] (max |gain-1| {:.2e}, {} steps)", "flux_gain_per_step (single VPL, no occlusion)", g.min, g.max, g.max_abs_deviation, g.steps);
         let _ = writeln!(s, "{:<52} {:.9}", "flux_gain_per_step_occluded_max (Cornell)", self.gain_occluded.max);
         for (d, r) in &self.long_runs {
@@ -540,8 +540,8 @@ impl Report {
             let _ = writeln!(s, "{:<52} {:.4}  (lit {:.4e}, dark {:.4e} W/m²)", v.key, v.leak.ratio(), v.leak.lit, v.leak.dark);
         }
         let _ = writeln!(s, "{:<52} {}", "deterministic", self.determinism.ok());
-        let _ = writeln!(s, "{:<52} {}", "leak_ratio_reference", "not measured (needs the path tracer)");
-        let _ = writeln!(s, "{:<52} {}", "flicker_ratio", "not measured (needs the camera renderer)");
+        let _ = writeln!(s, "{:<52} not measured (needs the path tracer)", "leak_ratio_reference");
+        let _ = writeln!(s, "{:<52} not measured (needs the camera renderer)", "flicker_ratio");
         s
     }
 }

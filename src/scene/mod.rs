@@ -111,7 +111,8 @@ pub struct Scene {
 impl Light {
     /// Checks this light; `index` is only used in the error.
     ///
-    /// Rejects (as [`Error::InvalidLight`]) non-finite values, a negative intensity or
+    /// Rejects (as [`Error::InvalidLight`]) non-finite values, a position beyond
+    /// ±[`crate::grid::MAX_COORD`], a negative intensity or
     /// irradiance component, a zero (or non-normalisable) direction, and a spot cutoff
     /// outside the open interval (0°, 90°): a spot's reflective shadow map is a single
     /// perspective map of half-angle `cutoff_deg`, which cannot cover 90° or more.
@@ -132,6 +133,13 @@ impl Light {
         if let Some(p) = position {
             if !p.is_finite() {
                 return err(format!("{kind} light position {} is not finite", fmt_v3(p)));
+            }
+            if p.abs().max_element() > crate::grid::MAX_COORD {
+                return err(format!(
+                    "{kind} light position {} has a coordinate beyond ±{:e}, the pipeline's f32 range",
+                    fmt_v3(p),
+                    crate::grid::MAX_COORD
+                ));
             }
         }
         if let Some(d) = direction {
@@ -216,7 +224,8 @@ struct SceneFile {
 }
 
 impl Scene {
-    /// Builds a scene from triangles and lights, validating both: a non-finite vertex
+    /// Builds a scene from triangles and lights, validating both: a non-finite vertex, a
+    /// vertex coordinate beyond ±[`crate::grid::MAX_COORD`]
     /// or albedo, or an albedo component outside [0, 1], is [`Error::InvalidTriangle`]
     /// (with its index), a bad light is [`Error::InvalidLight`] (see [`Light::validate`]),
     /// zero-area triangles (see [`DEGENERATE_AREA_REL`]) are skipped and counted in
@@ -308,6 +317,18 @@ fn build(
         for (k, v) in t.v.iter().enumerate() {
             if !v.is_finite() {
                 return Err(tri_err(i, format!("vertex {k} {} is not finite", fmt_v3(*v))));
+            }
+            if v.abs().max_element() > crate::grid::MAX_COORD {
+                // Also keeps one huge triangle from making every other one "degenerate"
+                // (the area threshold is relative to the scene's diagonal).
+                return Err(tri_err(
+                    i,
+                    format!(
+                        "vertex {k} {} has a coordinate beyond ±{:e}, the pipeline's f32 range",
+                        fmt_v3(*v),
+                        crate::grid::MAX_COORD
+                    ),
+                ));
             }
             lo = lo.min(v.as_dvec3());
             hi = hi.max(v.as_dvec3());
