@@ -81,7 +81,7 @@ fn opencl_for(device: Device) -> Result<Option<ClPipeline>> {
 
 /// Flux gain per step of one VPL (normal (1, −2, 0.5), flux (1, 2, 3) W) at the centre of a
 /// 48³ grid of unit cells, no occlusion, [`crate::EnergyPolicy::ClampRescale`], `steps`
-/// steps (the light reaches the border after 23).
+/// steps (the wavefront reaches the border after 23, carrying a negligible part of the flux).
 pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let spec = GridSpec::new([48, 48, 48], Vec3::splat(-24.0), 1.0)?;
     let n = Vec3::new(1.0, -2.0, 0.5).normalize();
