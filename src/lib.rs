@@ -48,6 +48,33 @@ enum Backend {
     Cpu,
 }
 
+/// [`Error::NoDevice`] at once when the OpenCL ICD loader reports no platform.
+///
+/// `ClPipeline::new` lists platforms with `ocl::Platform::list`, which retries
+/// `CL_PLATFORM_NOT_FOUND_KHR` for 10 s (ocl-core: 5 × 2 s, against an ICD wake-up race)
+/// and then panics (caught): measured, `Device::Auto` took 10.2 s to fall back with no
+/// platform installed. This asks `clGetPlatformIDs` directly, up to 5 times 100 ms apart
+/// (serialised), and only answers "no platform" when every answer was.
+fn no_platform_fast() -> Result<()> {
+    static PROBE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _one = PROBE.lock().unwrap_or_else(|e| e.into_inner());
+    for attempt in 0..5 {
+        let mut n: ocl::core::ffi::cl_uint = 0;
+        // SAFETY: the count-only form of clGetPlatformIDs: no output array, one valid out-pointer.
+        let err = unsafe { ocl::core::ffi::clGetPlatformIDs(0, std::ptr::null_mut(), &mut n) };
+        if err == ocl::core::ffi::CL_SUCCESS && n > 0 {
+            return Ok(());
+        }
+        if err != ocl::core::ffi::CL_PLATFORM_NOT_FOUND_KHR && err != ocl::core::ffi::CL_SUCCESS {
+            return Ok(()); // another failure: let ClPipeline::new report it
+        }
+        if attempt < 4 {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+    }
+    Err(Error::NoDevice("the OpenCL ICD loader found no platform".into()))
+}
+
 /// Largest value any grid coefficient may reach in a frame. Finalize computes
 /// `|c₁|² = c₁² + c₂² + c₃²` of the accumulated radiance; above ~1e19 that square is
 /// `inf` and the band-1 coefficients silently become 0 (measured: a 1e30 W/sr spot on the
@@ -258,8 +285,11 @@ impl Lpv {
         config.validate()?;
         let backend = match config.device {
             Device::Cpu => Backend::Cpu,
-            Device::OpenCl => Backend::OpenCl(Box::new(ClPipeline::new()?)),
-            Device::Auto => match ClPipeline::new() {
+            Device::OpenCl => {
+                no_platform_fast()?;
+                Backend::OpenCl(Box::new(ClPipeline::new()?))
+            }
+            Device::Auto => match no_platform_fast().and_then(|()| ClPipeline::new()) {
                 Ok(p) => Backend::OpenCl(Box::new(p)),
                 Err(Error::NoDevice(why)) => {
                     eprintln!("warning: no OpenCL device ({why}); computing on the CPU twin (rayon)");

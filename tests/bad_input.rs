@@ -309,7 +309,10 @@ fn without_an_opencl_platform_auto_falls_back_and_opencl_is_a_clear_error() {
             .output()
             .unwrap()
     };
+    let t = std::time::Instant::now();
     let auto = run(&[]);
+    // Measured before lpv probed clGetPlatformIDs itself: 10.2 s (ocl's retry loop).
+    assert!(t.elapsed().as_secs_f64() < 5.0, "fallback took {:?}", t.elapsed());
     let err = String::from_utf8_lossy(&auto.stderr);
     assert!(auto.status.success(), "{err}");
     assert!(err.contains("warning: no OpenCL device") && err.contains("CPU twin"), "{err}");
@@ -317,7 +320,7 @@ fn without_an_opencl_platform_auto_falls_back_and_opencl_is_a_clear_error() {
     let cl = run(&["--device", "opencl"]);
     let err = String::from_utf8_lossy(&cl.stderr);
     assert_eq!(cl.status.code(), Some(1), "{err}");
-    // (ocl's Platform::list also prints a caught panic message first; see the report.)
-    assert!(err.contains("error: no OpenCL device found"), "{err}");
+    assert!(err.starts_with("error: no OpenCL device found"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
     assert!(run(&["--device", "cpu"]).status.success());
 }
