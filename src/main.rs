@@ -241,6 +241,22 @@ mod tests {
     }
 
     #[test]
+    fn stability_flags() {
+        match Cli::try_parse_from(["lpv", "stability", "--out", "o"]).unwrap().command {
+            Command::Stability(a) => {
+                assert_eq!((a.out, a.scene), (PathBuf::from("o"), PathBuf::from("scenes/cornell_spot.json")));
+                assert_eq!(device(a.device), Device::Auto);
+            }
+            Command::Grid(_) => panic!("not a stability command"),
+        }
+        match Cli::try_parse_from(["lpv", "stability", "--out", "o", "--device", "cpu", "--scene", "s.json"]).unwrap().command {
+            Command::Stability(a) => assert_eq!((device(a.device), a.scene), (Device::Cpu, PathBuf::from("s.json"))),
+            Command::Grid(_) => panic!("not a stability command"),
+        }
+        assert!(Cli::try_parse_from(["lpv", "stability"]).is_err(), "--out is required");
+    }
+
+    #[test]
     fn median_timings_per_stage() {
         let run = |t: &[(&str, f64)], total| Stats {
             timings_ms: t.iter().map(|(n, ms)| (n.to_string(), *ms)).collect(),
