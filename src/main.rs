@@ -24,6 +24,23 @@ enum Command {
     /// Benchmarks every stage on OpenCL and on the CPU twin: ms, achieved GB/s and GFLOP/s
     /// against this machine's peak measured in the same run, and how the cost scales.
     Bench(BenchArgs),
+    /// Measures where LPV fails (flux gain per step, 1000-step divergence, light leaking
+    /// through a thin wall with mitigations, determinism); writes DIR/stability.json and
+    /// prints a table.
+    Stability(StabilityArgs),
+}
+
+#[derive(clap::Args)]
+struct StabilityArgs {
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// The occluded scene (Cornell box).
+    #[arg(long, value_name = "SCENE.json", default_value = "scenes/cornell_spot.json")]
+    scene: PathBuf,
+    /// Implementation [default: OpenCL when a device exists, else the CPU twin].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    device: Option<DeviceArg>,
 }
 
 #[derive(clap::Args)]
@@ -77,6 +94,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => {
             lpv::bench::run(&if args.scenes.is_empty() { lpv::bench::default_scenes() } else { args.scenes.clone() })
         }
+        Command::Stability(args) => run_stability(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -87,17 +105,33 @@ fn main() -> ExitCode {
     }
 }
 
+fn device(arg: Option<DeviceArg>) -> Device {
+    match arg {
+        None => Device::Auto,
+        Some(DeviceArg::Opencl) => Device::OpenCl,
+        Some(DeviceArg::Cpu) => Device::Cpu,
+    }
+}
+
+fn run_stability(args: &StabilityArgs) -> Result<()> {
+    let scene = Scene::from_json(&args.scene)?;
+    let report = lpv::stability::run(&scene, device(args.device))?;
+    print!("{}", report.table());
+    std::fs::create_dir_all(&args.out).map_err(|source| lpv::Error::Io { path: args.out.clone(), source })?;
+    let path = args.out.join("stability.json");
+    let text = serde_json::to_string_pretty(&report.to_json()).expect("JSON of plain values");
+    std::fs::write(&path, text + "\n").map_err(|source| lpv::Error::Io { path: path.clone(), source })?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
+
 fn config(args: &GridArgs) -> Config {
     Config {
         grid: GridPlacement::FitScene { cells: args.cells },
         rsm_resolution: args.rsm_resolution,
         steps: args.steps,
         occlusion: !args.no_occlusion,
-        device: match args.device {
-            None => Device::Auto,
-            Some(DeviceArg::Opencl) => Device::OpenCl,
-            Some(DeviceArg::Cpu) => Device::Cpu,
-        },
+        device: device(args.device),
         ..Config::default()
     }
 }
@@ -218,6 +252,22 @@ mod tests {
         assert_eq!((c.device, c.occlusion), (Device::Cpu, false));
         assert_eq!(config(&parse(&["lpv", "grid", "s", "--out", "o", "--device", "opencl"])).device, Device::OpenCl);
         assert!(Cli::try_parse_from(["lpv", "grid", "s", "--out", "o", "--device", "gpu"]).is_err());
+    }
+
+    #[test]
+    fn stability_flags() {
+        match Cli::try_parse_from(["lpv", "stability", "--out", "o"]).unwrap().command {
+            Command::Stability(a) => {
+                assert_eq!((a.out, a.scene), (PathBuf::from("o"), PathBuf::from("scenes/cornell_spot.json")));
+                assert_eq!(device(a.device), Device::Auto);
+            }
+            Command::Grid(_) => panic!("not a stability command"),
+        }
+        match Cli::try_parse_from(["lpv", "stability", "--out", "o", "--device", "cpu", "--scene", "s.json"]).unwrap().command {
+            Command::Stability(a) => assert_eq!((device(a.device), a.scene), (Device::Cpu, PathBuf::from("s.json"))),
+            Command::Grid(_) => panic!("not a stability command"),
+        }
+        assert!(Cli::try_parse_from(["lpv", "stability"]).is_err(), "--out is required");
     }
 
     #[test]
