@@ -35,10 +35,10 @@ impl Cl {
         // were seen to get "platform has no device". One opener at a time.
         static OPEN: std::sync::Mutex<()> = std::sync::Mutex::new(());
         let _one = OPEN.lock().unwrap_or_else(|e| e.into_inner());
-        let platforms = std::panic::catch_unwind(Platform::list)
-            .map_err(|_| Error::NoDevice("the OpenCL ICD loader found no platform".into()))?;
+        platforms_exist()?;
+        let platforms = ocl::core::get_platform_ids().map_err(|e| Error::NoDevice(e.to_string()))?;
         let mut last = String::from("no OpenCL platform is installed (install pocl-opencl-icd)");
-        for p in platforms {
+        for p in platforms.into_iter().map(Platform::new) {
             match Device::list_all(p) {
                 Ok(devs) if !devs.is_empty() => return Cl::with_device(p, devs[0]),
                 Ok(_) => last = format!("platform '{}' has no device", p.name().unwrap_or_default()),
@@ -120,6 +120,26 @@ impl Cl {
     pub fn finish(&self) -> Result<()> {
         self.queue.finish().map_err(|e| Error::cl("waiting for the queue", e))
     }
+}
+
+/// [`Error::NoDevice`] at once when the ICD loader reports no platform. ocl's platform
+/// listing retries `CL_PLATFORM_NOT_FOUND_KHR` for 10 s (and `Platform::list` then
+/// panics): measured, falling back to the CPU twin took 10.2 s with no platform installed.
+/// This asks `clGetPlatformIDs` for the count directly, 5 times 100 ms apart.
+fn platforms_exist() -> Result<()> {
+    use ocl::core::ffi::{clGetPlatformIDs, cl_uint, CL_PLATFORM_NOT_FOUND_KHR, CL_SUCCESS};
+    for attempt in 0..5 {
+        let mut n: cl_uint = 0;
+        // SAFETY: the count-only form of clGetPlatformIDs: no output array, one valid out-pointer.
+        let err = unsafe { clGetPlatformIDs(0, std::ptr::null_mut(), &mut n) };
+        if (err == CL_SUCCESS && n > 0) || (err != CL_SUCCESS && err != CL_PLATFORM_NOT_FOUND_KHR) {
+            return Ok(()); // platforms, or another failure the full listing will report
+        }
+        if attempt < 4 {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
+    }
+    Err(Error::NoDevice("the OpenCL ICD loader found no platform".into()))
 }
 
 /// One kernel argument.

@@ -71,14 +71,6 @@ pub enum Error {
     /// No OpenCL platform or device was found.
     #[error("no OpenCL device found: {0}")]
     NoDevice(String),
-    /// The device lacks a capability the kernels need.
-    #[error("OpenCL device '{device}' is unsupported: {msg}")]
-    UnsupportedDevice {
-        /// Device name.
-        device: String,
-        /// What is missing.
-        msg: String,
-    },
     /// An OpenCL kernel program failed to build; carries the build log.
     #[error("OpenCL build of kernels/{kernel}.cl failed:\n{log}")]
     KernelBuild {

@@ -261,11 +261,11 @@ mod tests {
                 assert_eq!((a.out, a.scene), (PathBuf::from("o"), PathBuf::from("scenes/cornell_spot.json")));
                 assert_eq!(device(a.device), Device::Auto);
             }
-            Command::Grid(_) => panic!("not a stability command"),
+            _ => panic!("not a stability command"),
         }
         match Cli::try_parse_from(["lpv", "stability", "--out", "o", "--device", "cpu", "--scene", "s.json"]).unwrap().command {
             Command::Stability(a) => assert_eq!((device(a.device), a.scene), (Device::Cpu, PathBuf::from("s.json"))),
-            Command::Grid(_) => panic!("not a stability command"),
+            _ => panic!("not a stability command"),
         }
         assert!(Cli::try_parse_from(["lpv", "stability"]).is_err(), "--out is required");
     }

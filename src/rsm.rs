@@ -174,6 +174,12 @@ pub struct RsmTexels {
     pub flux: Vec<[f32; 4]>,
 }
 
+/// First capacity of the RSM bin lists, (triangle, band) pairs: most triangles touch one
+/// or two bands of [`BAND_ROWS`] rows; a frame that needs more grows the lists.
+pub fn initial_bin_capacity(ntri: usize, res: usize) -> usize {
+    2 * ntri + 8 * res.div_ceil(BAND_ROWS)
+}
+
 /// Device side of the RSM stage.
 pub(crate) struct ClRsm {
     bin_count: Kernel,
@@ -225,9 +231,9 @@ impl RsmBuffers {
         })
     }
 
-    /// A first guess at the bin list capacity: most triangles touch one or two bands.
+    /// A first guess at the bin list capacity: see [`initial_bin_capacity`].
     pub fn initial_capacity(ntri: usize, res: usize) -> usize {
-        2 * ntri + 8 * res.div_ceil(BAND_ROWS)
+        initial_bin_capacity(ntri, res)
     }
 
     /// Reads all texels back (tests, debugging).
