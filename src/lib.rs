@@ -20,15 +20,18 @@
 // The CPU twin indexes arrays the way the kernels do, to stay mirror images of them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod bvh;
 mod cl;
 pub mod config;
 pub mod cpu;
 pub mod error;
 mod frame;
 pub mod grid;
+pub mod image;
 pub mod inject;
 pub mod output;
 pub mod propagate;
+pub mod reference;
 pub mod rsm;
 pub mod scene;
 pub mod sh;

@@ -21,6 +21,25 @@ enum Command {
     /// printed table and grid.json's `timings_ms` then hold the median per-stage and total
     /// milliseconds of those N warm runs, and the grid written is the last one computed.
     Grid(GridArgs),
+    /// Path-traces the one-bounce indirect image of the scene's camera (ground truth):
+    /// writes DIR/reference.exr (RGB f32, W/m²/sr) and DIR/reference.json.
+    Reference(ReferenceArgs),
+}
+
+#[derive(clap::Args)]
+struct ReferenceArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    scene: PathBuf,
+    /// Samples per pixel.
+    #[arg(long, value_name = "N", default_value_t = 256)]
+    spp: u32,
+    /// Random seed.
+    #[arg(long, default_value_t = lpv::reference::DEFAULT_SEED)]
+    seed: u64,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -63,6 +82,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Grid(args) => run_grid(args),
+        Command::Reference(a) => run_reference(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -111,6 +131,21 @@ fn run_grid(args: &GridArgs) -> Result<()> {
     output::write_grid(&grid, &args.out)?;
     let (exr, json) = output::output_paths(&args.out);
     println!("wrote {} and {}", exr.display(), json.display());
+    Ok(())
+}
+
+fn run_reference(a: &ReferenceArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let r = lpv::reference::render_reference(&scene, a.spp, a.seed)?;
+    lpv::reference::write_reference(&r, a.seed, &a.out)?;
+    let se = &r.std_error;
+    println!(
+        "{}×{} at {} spp in {:.2} s ({} threads): mean {:.4e} W/m²/sr, std error per pixel {:.3e}, \
+         of the image mean {:.3e}, relative L2 noise {:.4}",
+        r.width, r.height, r.spp, r.seconds, rayon::current_num_threads(), se.mean_value, se.mean_pixel,
+        se.image_mean, se.relative_l2
+    );
+    println!("wrote {}", a.out.join(lpv::reference::EXR_FILE).display());
     Ok(())
 }
 
@@ -190,6 +225,7 @@ mod tests {
     fn parse(args: &[&str]) -> GridArgs {
         match Cli::try_parse_from(args).unwrap().command {
             Command::Grid(a) => a,
+            _ => panic!("not grid"),
         }
     }
 
