@@ -22,6 +22,7 @@
 
 pub mod bvh;
 mod cl;
+pub mod compare;
 pub mod config;
 pub mod cpu;
 pub mod error;
@@ -32,6 +33,7 @@ pub mod inject;
 pub mod output;
 pub mod propagate;
 pub mod reference;
+pub mod render;
 pub mod rsm;
 pub mod scene;
 pub mod sh;

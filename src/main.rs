@@ -24,6 +24,53 @@ enum Command {
     /// Path-traces the one-bounce indirect image of the scene's camera (ground truth):
     /// writes DIR/reference.exr (RGB f32, W/m²/sr) and DIR/reference.json.
     Reference(ReferenceArgs),
+    /// Computes the grid and shades the scene camera's view from it: writes
+    /// DIR/indirect.exr (RGB f32, W/m²/sr), DIR/indirect.png (preview) and DIR/render.json.
+    Render(RenderArgs),
+    /// Compares estimate A with reference B: relative L2, energy ratio, percentiles of the
+    /// per-pixel relative error.
+    Compare(CompareArgs),
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Grid cells along the scene's longest axis (one padding cell each side).
+    #[arg(long = "grid", value_name = "N", default_value_t = 32)]
+    cells: u32,
+    /// RSM resolution per light face, texels per side.
+    #[arg(long = "rsm", value_name = "R", default_value_t = 512)]
+    rsm_resolution: u32,
+    /// Propagation steps.
+    #[arg(long, value_name = "K", default_value_t = 8)]
+    steps: u32,
+    /// Disable geometry-volume occlusion during propagation.
+    #[arg(long)]
+    no_occlusion: bool,
+    /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    device: Option<DeviceArg>,
+    /// Grid lookup offset along the normal, in cells.
+    #[arg(long, value_name = "CELLS", default_value_t = lpv::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
+    offset: f32,
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    /// The estimate (EXR with R, G, B).
+    #[arg(value_name = "A.exr")]
+    a: PathBuf,
+    /// The reference (EXR with R, G, B).
+    #[arg(value_name = "B.exr")]
+    b: PathBuf,
+    /// Print the metrics as JSON.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -83,6 +130,8 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Grid(args) => run_grid(args),
         Command::Reference(a) => run_reference(a),
+        Command::Render(a) => run_render(a),
+        Command::Compare(a) => run_compare(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -94,12 +143,16 @@ fn main() -> ExitCode {
 }
 
 fn config(args: &GridArgs) -> Config {
+    make_config(args.cells, args.rsm_resolution, args.steps, args.no_occlusion, args.device)
+}
+
+fn make_config(cells: u32, rsm_resolution: u32, steps: u32, no_occlusion: bool, device: Option<DeviceArg>) -> Config {
     Config {
-        grid: GridPlacement::FitScene { cells: args.cells },
-        rsm_resolution: args.rsm_resolution,
-        steps: args.steps,
-        occlusion: !args.no_occlusion,
-        device: match args.device {
+        grid: GridPlacement::FitScene { cells },
+        rsm_resolution,
+        steps,
+        occlusion: !no_occlusion,
+        device: match device {
             None => Device::Auto,
             Some(DeviceArg::Opencl) => Device::OpenCl,
             Some(DeviceArg::Cpu) => Device::Cpu,
@@ -146,6 +199,39 @@ fn run_reference(a: &ReferenceArgs) -> Result<()> {
         se.image_mean, se.relative_l2
     );
     println!("wrote {}", a.out.join(lpv::reference::EXR_FILE).display());
+    Ok(())
+}
+
+fn run_render(a: &RenderArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let settings = lpv::render::RenderSettings {
+        config: make_config(a.cells, a.rsm_resolution, a.steps, a.no_occlusion, a.device),
+        offset_cells: a.offset,
+    };
+    let r = lpv::render::render(&scene, &settings)?;
+    lpv::render::write_render(&r, &settings, &a.out)?;
+    let d = r.grid.spec.dims;
+    println!("device: {}; G-buffer: {:?}; grid {}×{}×{}", r.device, r.gbuffer, d[0], d[1], d[2]);
+    for (stage, ms) in &r.timings_ms {
+        println!("{stage:<14} {ms:>10.3} ms");
+    }
+    println!("{:<14} {:>10.3} ms", "total", r.total_ms);
+    println!("wrote {}", a.out.join(lpv::render::EXR_FILE).display());
+    Ok(())
+}
+
+fn run_compare(a: &CompareArgs) -> Result<()> {
+    let m = lpv::compare::compare(&lpv::image::read_rgb_exr(&a.a)?, &lpv::image::read_rgb_exr(&a.b)?)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&m).expect("JSON"));
+    } else {
+        println!("relative L2    {:.5}", m.relative_l2);
+        println!("energy ratio   {:.5}", m.energy_ratio);
+        println!(
+            "per-pixel relative error (pixels > 1 % of the reference mean: {} of {}): p50 {:.4}  p90 {:.4}  p99 {:.4}",
+            m.masked_pixels, m.pixels, m.p50, m.p90, m.p99
+        );
+    }
     Ok(())
 }
 

@@ -1,0 +1,108 @@
+//! `lpv render` / `lpv compare`: the camera G-buffer rasterized with the RSM raster agrees
+//! with ray-cast primary hits, and the CLIs write what they document.
+
+use lpv::render::{gbuffer, gbuffer_raycast, raster_size, GbufferSource};
+use lpv::{Camera, Scene};
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn cornell(w: u32, h: u32) -> Scene {
+    let mut s = Scene::from_json(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell_spot.json").as_ref()).unwrap();
+    s.camera = Some(Camera { width: w, height: h, ..s.camera.unwrap() });
+    s
+}
+
+#[test]
+fn raster_gbuffer_matches_ray_cast() {
+    for (w, h) in [(48, 48), (64, 40), (40, 64)] {
+        let scene = cornell(w, h);
+        assert!(raster_size(scene.camera.as_ref().unwrap()).is_some());
+        let r = gbuffer(&scene, None).unwrap();
+        assert_eq!(r.source, GbufferSource::RsmCpuTwin);
+        let c = gbuffer_raycast(&scene);
+        let mut agree = 0;
+        let n = r.px.len();
+        for (a, b) in r.px.iter().zip(&c.px) {
+            match (a, b) {
+                (Some((pa, na, aa)), Some((pb, nb, ab))) => {
+                    if (*pa - *pb).length() < 1e-3 && na.dot(*nb) > 0.9999 && (*aa - *ab).abs().max_element() < 1e-4 {
+                        agree += 1;
+                    }
+                }
+                (None, None) => agree += 1,
+                _ => {}
+            }
+        }
+        // Pixels on silhouettes may pick the other triangle; nearly all must agree.
+        assert!(agree as f64 >= 0.97 * n as f64, "{w}×{h}: {agree} of {n} pixels agree");
+    }
+    // Width and height of different parity: no centred square window, ray-cast instead.
+    let scene = cornell(33, 32);
+    assert_eq!(gbuffer(&scene, None).unwrap().source, GbufferSource::RayCast);
+}
+
+#[test]
+fn shading_is_albedo_over_pi_times_grid_irradiance() {
+    let scene = cornell(32, 32);
+    let g = gbuffer(&scene, None).unwrap();
+    let cfg = lpv::Config { device: lpv::Device::Cpu, rsm_resolution: 64, ..Default::default() };
+    let grid = lpv::Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+    let img = lpv::render::shade(&g, &grid, 0.5);
+    let k = 16 * 32 + 16;
+    let (p, n, a) = g.px[k].unwrap();
+    let want = a / std::f32::consts::PI * grid.irradiance(p + n * 0.5 * grid.spec.cell_size, n);
+    assert_eq!(img[k], want.to_array());
+    assert!(img.iter().any(|p| p[1] > 0.0));
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lpv-render-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn lpv(args: &[&OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_lpv")).args(args).output().unwrap()
+}
+
+fn s(x: &str) -> &OsStr {
+    OsStr::new(x)
+}
+
+#[test]
+fn render_reference_and_compare_clis() {
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_spot.json");
+    let out = scratch("cli");
+    let (r, f) = (out.join("render"), out.join("ref"));
+    let o = lpv(&[s("render"), scene.as_os_str(), s("--out"), r.as_os_str(), s("--device"), s("cpu"), s("--rsm"), s("128")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for file in ["indirect.exr", "indirect.png", "render.json"] {
+        assert!(r.join(file).is_file(), "{file} missing");
+    }
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r.join("render.json")).unwrap()).unwrap();
+    assert_eq!(json["gbuffer"], "rsm_cpu_twin");
+    assert_eq!(json["settings"]["rsm"], 128);
+    for k in ["rsm", "propagate", "gbuffer", "shade", "total"] {
+        assert!(json["timings_ms"][k].is_number(), "timings_ms.{k}: {json}");
+    }
+    let o = lpv(&[s("reference"), scene.as_os_str(), s("--spp"), s("2"), s("--out"), f.as_os_str()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(f.join("reference.json")).unwrap()).unwrap();
+    assert_eq!((json["spp"].as_u64(), json["width"].as_u64(), json["height"].as_u64()), (Some(2), Some(256), Some(256)));
+    assert!(json["std_error"]["mean_pixel"].as_f64().unwrap() > 0.0 && json["seconds"].is_number());
+    let (ea, eb) = (r.join("indirect.exr"), f.join("reference.exr"));
+    let o = lpv(&[s("compare"), ea.as_os_str(), eb.as_os_str(), s("--json")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(m["relative_l2"].as_f64().unwrap() > 0.0 && m["energy_ratio"].as_f64().unwrap() > 0.0);
+    let o = lpv(&[s("compare"), ea.as_os_str(), ea.as_os_str()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("relative L2    0.00000"));
+    // Bad input: a missing file is a clear error naming it; so is a bad spp.
+    let o = lpv(&[s("compare"), out.join("nope.exr").as_os_str(), eb.as_os_str()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope.exr"));
+    let o = lpv(&[s("reference"), scene.as_os_str(), s("--spp"), s("0"), s("--out"), f.as_os_str()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("spp"));
+}
