@@ -1,6 +1,8 @@
 //! `lpv render` / `lpv compare`: the camera G-buffer rasterized with the RSM raster agrees
 //! with ray-cast primary hits, and the CLIs write what they document.
 
+mod common;
+
 use lpv::render::{gbuffer, gbuffer_raycast, raster_size, GbufferSource};
 use lpv::{Camera, Scene};
 use std::ffi::OsStr;
@@ -54,6 +56,29 @@ fn shading_is_albedo_over_pi_times_grid_irradiance() {
     let want = a / std::f32::consts::PI * grid.irradiance(p + n * 0.5 * grid.spec.cell_size, n);
     assert_eq!(img[k], want.to_array());
     assert!(img.iter().any(|p| p[1] > 0.0));
+}
+
+/// The G-buffer from `kernels/rsm.cl` equals the CPU twin's, and so do the renders.
+#[test]
+fn opencl_and_cpu_renders_are_identical() {
+    let Some(mut cl) = common::opencl() else { return };
+    let scene = cornell(64, 48);
+    let a = gbuffer(&scene, Some(&mut cl)).unwrap();
+    assert_eq!(a.source, GbufferSource::RsmKernel);
+    let b = gbuffer(&scene, None).unwrap();
+    assert_eq!(a.px, b.px);
+    drop(cl);
+    let render = |device| {
+        let settings = lpv::render::RenderSettings {
+            config: lpv::Config { device, rsm_resolution: 128, steps: 4, ..Default::default() },
+            ..Default::default()
+        };
+        lpv::render::render(&scene, &settings).unwrap()
+    };
+    let (a, b) = (render(lpv::Device::OpenCl), render(lpv::Device::Cpu));
+    assert_eq!(a.gbuffer, GbufferSource::RsmKernel);
+    assert_eq!(b.gbuffer, GbufferSource::RsmCpuTwin);
+    assert_eq!(a.rgb, b.rgb);
 }
 
 fn scratch(name: &str) -> PathBuf {
