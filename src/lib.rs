@@ -37,6 +37,7 @@ pub mod render;
 pub mod rsm;
 pub mod scene;
 pub mod sh;
+pub mod sweep;
 
 pub use config::{Config, Device, EnergyPolicy, GridPlacement};
 pub use error::{Error, Result};

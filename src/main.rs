@@ -30,6 +30,59 @@ enum Command {
     /// Compares estimate A with reference B: relative L2, energy ratio, percentiles of the
     /// per-pixel relative error.
     Compare(CompareArgs),
+    /// Times every configuration of a grid × steps × RSM × occlusion sweep and compares its
+    /// camera image with a cached path-traced reference: writes DIR/sweep.csv,
+    /// DIR/pareto.svg and DIR/pareto.png (reference cached in DIR/reference/).
+    Sweep(SweepArgs),
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Grid sizes.
+    #[arg(long, value_delimiter = ',', default_values_t = [8, 16, 32, 64])]
+    grids: Vec<u32>,
+    /// Propagation step counts.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 2, 4, 8, 16, 32, 64])]
+    steps: Vec<u32>,
+    /// RSM resolutions.
+    #[arg(long, value_delimiter = ',', default_values_t = [64, 128, 256, 512, 1024])]
+    rsms: Vec<u32>,
+    /// Occlusion settings (on, off).
+    #[arg(long, value_delimiter = ',', default_values_t = [OnOff::On, OnOff::Off])]
+    occlusion: Vec<OnOff>,
+    /// Warm frames timed per configuration (median; at least 5).
+    #[arg(long, default_value_t = 5)]
+    repeats: u32,
+    /// Samples per pixel of the cached reference.
+    #[arg(long, default_value_t = 4096)]
+    ref_spp: u32,
+    /// Samples per pixel of the path tracer's own curve.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 4, 16, 64, 256])]
+    pt_spp: Vec<u32>,
+    /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    device: Option<DeviceArg>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum OnOff {
+    On,
+    Off,
+}
+
+impl std::fmt::Display for OnOff {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if *self == OnOff::On { "on" } else { "off" })
+    }
 }
 
 #[derive(clap::Args)]
@@ -132,6 +185,7 @@ fn main() -> ExitCode {
         Command::Reference(a) => run_reference(a),
         Command::Render(a) => run_render(a),
         Command::Compare(a) => run_compare(a),
+        Command::Sweep(a) => run_sweep(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -232,6 +286,37 @@ fn run_compare(a: &CompareArgs) -> Result<()> {
             m.masked_pixels, m.pixels, m.p50, m.p90, m.p99
         );
     }
+    Ok(())
+}
+
+fn run_sweep(a: &SweepArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let spec = lpv::sweep::SweepSpec {
+        grids: a.grids.clone(),
+        steps: a.steps.clone(),
+        rsms: a.rsms.clone(),
+        occlusion: a.occlusion.iter().map(|o| *o == OnOff::On).collect(),
+        repeats: a.repeats,
+        ref_spp: a.ref_spp,
+        pt_spp: a.pt_spp.clone(),
+        device: make_config(32, 512, 8, false, a.device).device,
+        ..Default::default()
+    };
+    let r = lpv::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
+    println!("device: {}; camera G-buffer {:.1} ms (not in the frame times)", r.device, r.gbuffer_ms);
+    println!("Pareto front (median warm frame ms, relative L2, energy ratio):");
+    let mut front: Vec<_> = r.rows.iter().filter(|r| r.pareto).collect();
+    front.sort_by(|x, y| x.ms.total_cmp(&y.ms));
+    for f in front {
+        println!(
+            "  grid {:>3} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}",
+            f.grid, f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2, f.metrics.energy_ratio
+        );
+    }
+    for p in &r.pt {
+        println!("  path tracer {:>5} spp {:>10.1} ms  rel L2 {:.4}", p.spp, p.ms, p.metrics.relative_l2);
+    }
+    println!("wrote {}{}", a.out.join(lpv::sweep::CSV_FILE).display(), if r.charts { " and the charts" } else { "" });
     Ok(())
 }
 

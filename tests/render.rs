@@ -131,3 +131,40 @@ fn render_reference_and_compare_clis() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("spp"));
 }
+
+/// A tiny sweep: CSV rows for every configuration and path-tracer point, a Pareto front,
+/// the reference cached and reused.
+#[test]
+fn sweep_writes_csv_front_and_caches_the_reference() {
+    let scene = cornell(32, 32);
+    let spec = lpv::sweep::SweepSpec {
+        grids: vec![8, 16],
+        steps: vec![2],
+        rsms: vec![64],
+        occlusion: vec![true, false],
+        ref_spp: 16,
+        pt_spp: vec![1, 4],
+        device: lpv::Device::Cpu,
+        ..Default::default()
+    };
+    let dir = scratch("sweep");
+    let r = lpv::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
+    assert_eq!((r.rows.len(), r.pt.len()), (4, 2));
+    assert!(r.rows.iter().any(|r| r.pareto));
+    assert!(r.rows.iter().all(|r| r.ms > 0.0 && r.metrics.relative_l2 > 0.0));
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().next().unwrap(), lpv::sweep::CSV_HEADER);
+    assert_eq!(csv.lines().count(), 1 + 4 + 2);
+    if r.charts {
+        assert!(dir.join("pareto.svg").is_file() && dir.join("pareto.png").is_file());
+    }
+    let cached = std::fs::metadata(dir.join("reference/reference.exr")).unwrap().modified().unwrap();
+    let again = lpv::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
+    assert_eq!(std::fs::metadata(dir.join("reference/reference.exr")).unwrap().modified().unwrap(), cached);
+    // Everything but the timings is deterministic.
+    let errs = |x: &lpv::sweep::SweepResult| {
+        x.rows.iter().map(|r| r.metrics).chain(x.pt.iter().map(|p| p.metrics)).collect::<Vec<_>>()
+    };
+    assert_eq!(errs(&again), errs(&r));
+    assert!(lpv::sweep::run_sweep(&scene, &lpv::sweep::SweepSpec { repeats: 2, ..spec }, &dir, false).is_err());
+}
