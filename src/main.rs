@@ -111,6 +111,24 @@ struct RenderArgs {
     /// Grid lookup offset along the normal, in cells.
     #[arg(long, value_name = "CELLS", default_value_t = lpv::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
     offset: f32,
+    /// Pick grid, steps, RSM and occlusion from this scene's measured sweep.csv (with
+    /// --quality or --max-error), overriding those options.
+    #[arg(long, value_name = "SWEEP.csv")]
+    sweep: Option<PathBuf>,
+    /// With --sweep: fast (fastest measured), balanced (fastest within 10 % of the best
+    /// relative L2), accurate (lowest relative L2).
+    #[arg(long, value_enum, requires = "sweep", conflicts_with = "max_error")]
+    quality: Option<QualityArg>,
+    /// With --sweep: the fastest measured configuration with relative L2 ≤ E.
+    #[arg(long, value_name = "E", requires = "sweep")]
+    max_error: Option<f64>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum QualityArg {
+    Fast,
+    Balanced,
+    Accurate,
 }
 
 #[derive(clap::Args)]
@@ -258,10 +276,27 @@ fn run_reference(a: &ReferenceArgs) -> Result<()> {
 
 fn run_render(a: &RenderArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
-    let settings = lpv::render::RenderSettings {
-        config: make_config(a.cells, a.rsm_resolution, a.steps, a.no_occlusion, a.device),
-        offset_cells: a.offset,
-    };
+    let mut config = make_config(a.cells, a.rsm_resolution, a.steps, a.no_occlusion, a.device);
+    if let Some(csv) = &a.sweep {
+        use lpv::sweep::Choice;
+        let how = match (a.quality, a.max_error) {
+            (_, Some(e)) => Choice::MaxError(e),
+            (Some(QualityArg::Fast), _) => Choice::Fast,
+            (Some(QualityArg::Accurate), _) => Choice::Accurate,
+            (Some(QualityArg::Balanced), None) | (None, None) => Choice::Balanced,
+        };
+        let rows = lpv::sweep::read_csv(csv)?;
+        let best = rows.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
+        let r = lpv::sweep::choose(&rows, how).ok_or_else(|| {
+            lpv::Error::Config(format!("no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}", csv.display()))
+        })?;
+        println!(
+            "chosen from {} ({how:?}): grid {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
+            csv.display(), r.grid, r.steps, r.rsm, r.occlusion, r.ms, r.metrics.relative_l2
+        );
+        config = make_config(r.grid, r.rsm, r.steps, !r.occlusion, a.device);
+    }
+    let settings = lpv::render::RenderSettings { config, offset_cells: a.offset };
     let r = lpv::render::render(&scene, &settings)?;
     lpv::render::write_render(&r, &settings, &a.out)?;
     let d = r.grid.spec.dims;

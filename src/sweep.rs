@@ -378,6 +378,76 @@ where
     Ok(())
 }
 
+/// How to pick a configuration from a measured sweep ([`choose`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Choice {
+    /// The fastest configuration measured.
+    Fast,
+    /// The fastest configuration whose relative L2 is within 10 % of the best measured.
+    Balanced,
+    /// The configuration with the lowest relative L2.
+    Accurate,
+    /// The fastest configuration with relative L2 ≤ the value.
+    MaxError(f64),
+}
+
+/// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`].
+pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
+    let text = std::fs::read_to_string(path).map_err(io_err(path))?;
+    let bad = |line: usize, msg: &str| Error::Parse { path: path.to_owned(), line, msg: msg.to_string() };
+    let mut lines = text.lines().enumerate();
+    match lines.next() {
+        Some((_, h)) if h == CSV_HEADER => {}
+        _ => return Err(bad(1, "not a sweep.csv: the header differs")),
+    }
+    let mut rows = Vec::new();
+    for (i, line) in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != 14 {
+            return Err(bad(i + 1, "expected 14 fields"));
+        }
+        if f[0] != "lpv" {
+            continue;
+        }
+        let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad(i + 1, &format!("field {} is not a number", k + 1)));
+        let metrics = Metrics {
+            relative_l2: num(8)?,
+            energy_ratio: num(9)?,
+            p50: num(10)?,
+            p90: num(11)?,
+            p99: num(12)?,
+            masked_pixels: 0,
+            pixels: 0,
+        };
+        rows.push(SweepRow {
+            grid: num(2)? as u32,
+            steps: num(3)? as u32,
+            rsm: num(4)? as u32,
+            occlusion: f[5] == "on",
+            ms: num(7)?,
+            metrics,
+            pareto: f[13] == "true",
+        });
+    }
+    Ok(rows)
+}
+
+/// Picks a configuration from measured rows (see [`Choice`]); `None` when no row qualifies.
+/// The cost of choosing is the sweep that measured the rows (minutes per scene; see the
+/// README), choosing itself is a scan.
+pub fn choose(rows: &[SweepRow], how: Choice) -> Option<&SweepRow> {
+    let fastest = |limit: f64| {
+        rows.iter().filter(|r| r.metrics.relative_l2 <= limit).min_by(|a, b| a.ms.total_cmp(&b.ms))
+    };
+    let best = rows.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
+    match how {
+        Choice::Fast => fastest(f64::INFINITY),
+        Choice::Balanced => fastest(best * 1.1),
+        Choice::Accurate => rows.iter().min_by(|a, b| a.metrics.relative_l2.total_cmp(&b.metrics.relative_l2)),
+        Choice::MaxError(e) => fastest(e),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -394,5 +464,26 @@ mod tests {
         mark_pareto(&mut r);
         let front: Vec<bool> = r.iter().map(|r| r.pareto).collect();
         assert_eq!(front, vec![true, false, true, true, false]);
+        assert_eq!(choose(&r, Choice::Fast).unwrap().ms, 0.5);
+        assert_eq!(choose(&r, Choice::Accurate).unwrap().ms, 3.0);
+        assert_eq!(choose(&r, Choice::Balanced).unwrap().ms, 3.0);
+        assert_eq!(choose(&r, Choice::MaxError(0.92)).unwrap().ms, 1.0);
+        assert!(choose(&r, Choice::MaxError(0.1)).is_none());
+    }
+
+    #[test]
+    fn csv_round_trip() {
+        let dir = std::env::temp_dir().join(format!("lpv-sweep-csv-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut r = vec![row(1.0, 0.9), row(0.5, 1.2)];
+        r[1].occlusion = false;
+        mark_pareto(&mut r);
+        let p = dir.join("sweep.csv");
+        write_csv(&r, &[], &p).unwrap();
+        let back = read_csv(&p).unwrap();
+        assert_eq!(back.len(), 2);
+        assert_eq!((back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto), (1.0, 0.9, false, true));
+        std::fs::write(&p, "a,b\n").unwrap();
+        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 1, .. })));
     }
 }
