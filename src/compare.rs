@@ -59,7 +59,7 @@ pub fn compare_pixels(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<Metrics> {
             sb += y;
         }
     }
-    if !(sb.is_finite() && sb != 0.0 && b2 > 0.0) || !(sa.is_finite() && d2.is_finite()) {
+    if !(sb.is_finite() && sb != 0.0 && b2 > 0.0 && sa.is_finite() && d2.is_finite()) {
         return Err(Error::Config(format!(
             "reference sum {sb} (must be finite and non-zero), estimate sum {sa}"
         )));

@@ -125,10 +125,10 @@ impl<'a> Tracer<'a> {
         let mut e = Vec3::ZERO;
         for light in &self.scene.lights {
             match *light {
-                Light::Point { position, intensity } => e += self.from_point(s, o, position, intensity, None),
+                Light::Point { position, intensity } => e += self.point_light(s, o, position, intensity, None),
                 Light::Spot { position, direction, cutoff_deg, intensity } => {
                     let cone = (direction.normalize(), cutoff_deg.to_radians().cos());
-                    e += self.from_point(s, o, position, intensity, Some(cone));
+                    e += self.point_light(s, o, position, intensity, Some(cone));
                 }
                 Light::Directional { direction, irradiance } => {
                     let l = -direction.normalize();
@@ -142,7 +142,7 @@ impl<'a> Tracer<'a> {
         e
     }
 
-    fn from_point(&self, s: &SurfacePoint, o: Vec3, pos: Vec3, i: Vec3, cone: Option<(Vec3, f32)>) -> Vec3 {
+    fn point_light(&self, s: &SurfacePoint, o: Vec3, pos: Vec3, i: Vec3, cone: Option<(Vec3, f32)>) -> Vec3 {
         let d = pos - s.p;
         let r2 = d.length_squared();
         let l = d / r2.sqrt();

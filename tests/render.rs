@@ -27,10 +27,10 @@ fn raster_gbuffer_matches_ray_cast() {
         let n = r.px.len();
         for (a, b) in r.px.iter().zip(&c.px) {
             match (a, b) {
-                (Some((pa, na, aa)), Some((pb, nb, ab))) => {
-                    if (*pa - *pb).length() < 1e-3 && na.dot(*nb) > 0.9999 && (*aa - *ab).abs().max_element() < 1e-4 {
-                        agree += 1;
-                    }
+                (Some((pa, na, aa)), Some((pb, nb, ab)))
+                    if (*pa - *pb).length() < 1e-3 && na.dot(*nb) > 0.9999 && (*aa - *ab).abs().max_element() < 1e-4 =>
+                {
+                    agree += 1
                 }
                 (None, None) => agree += 1,
                 _ => {}
