@@ -28,6 +28,19 @@ enum Command {
     /// through a thin wall with mitigations, determinism); writes DIR/stability.json and
     /// prints a table.
     Stability(StabilityArgs),
+    /// Path-traces the one-bounce indirect image of the scene's camera (ground truth):
+    /// writes DIR/reference.exr (RGB f32, W/m²/sr) and DIR/reference.json.
+    Reference(ReferenceArgs),
+    /// Computes the grid and shades the scene camera's view from it: writes
+    /// DIR/indirect.exr (RGB f32, W/m²/sr), DIR/indirect.png (preview) and DIR/render.json.
+    Render(RenderArgs),
+    /// Compares estimate A with reference B: relative L2, energy ratio, percentiles of the
+    /// per-pixel relative error.
+    Compare(CompareArgs),
+    /// Times every configuration of a grid × steps × RSM × occlusion sweep and compares its
+    /// camera image with a cached path-traced reference: writes DIR/sweep.csv,
+    /// DIR/pareto.svg and DIR/pareto.png (reference cached in DIR/reference/).
+    Sweep(SweepArgs),
 }
 
 #[derive(clap::Args)]
@@ -49,6 +62,130 @@ struct BenchArgs {
     /// Sponza and conference room; missing ones are skipped with a note].
     #[arg(value_name = "SCENE.json")]
     scenes: Vec<PathBuf>,
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Grid sizes.
+    #[arg(long, value_delimiter = ',', default_values_t = [8, 16, 32, 64])]
+    grids: Vec<u32>,
+    /// Propagation step counts.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 2, 4, 8, 16, 32, 64])]
+    steps: Vec<u32>,
+    /// RSM resolutions.
+    #[arg(long, value_delimiter = ',', default_values_t = [64, 128, 256, 512, 1024])]
+    rsms: Vec<u32>,
+    /// Occlusion settings (on, off).
+    #[arg(long, value_delimiter = ',', default_values_t = [OnOff::On, OnOff::Off])]
+    occlusion: Vec<OnOff>,
+    /// Warm frames timed per configuration (median; at least 5).
+    #[arg(long, default_value_t = 5)]
+    repeats: u32,
+    /// Samples per pixel of the cached reference.
+    #[arg(long, default_value_t = 4096)]
+    ref_spp: u32,
+    /// Samples per pixel of the path tracer's own curve.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 4, 16, 64, 256])]
+    pt_spp: Vec<u32>,
+    /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    device: Option<DeviceArg>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum OnOff {
+    On,
+    Off,
+}
+
+impl std::fmt::Display for OnOff {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if *self == OnOff::On { "on" } else { "off" })
+    }
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Grid cells along the scene's longest axis (one padding cell each side).
+    #[arg(long = "grid", value_name = "N", default_value_t = 32)]
+    cells: u32,
+    /// RSM resolution per light face, texels per side.
+    #[arg(long = "rsm", value_name = "R", default_value_t = 512)]
+    rsm_resolution: u32,
+    /// Propagation steps.
+    #[arg(long, value_name = "K", default_value_t = 8)]
+    steps: u32,
+    /// Disable geometry-volume occlusion during propagation.
+    #[arg(long)]
+    no_occlusion: bool,
+    /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    device: Option<DeviceArg>,
+    /// Grid lookup offset along the normal, in cells.
+    #[arg(long, value_name = "CELLS", default_value_t = lpv::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
+    offset: f32,
+    /// Pick grid, steps, RSM and occlusion from this scene's measured sweep.csv (with
+    /// --quality or --max-error), overriding those options.
+    #[arg(long, value_name = "SWEEP.csv")]
+    sweep: Option<PathBuf>,
+    /// With --sweep: fast (fastest measured), balanced (fastest within 10 % of the best
+    /// relative L2), accurate (lowest relative L2).
+    #[arg(long, value_enum, requires = "sweep", conflicts_with = "max_error")]
+    quality: Option<QualityArg>,
+    /// With --sweep: the fastest measured configuration with relative L2 ≤ E.
+    #[arg(long, value_name = "E", requires = "sweep")]
+    max_error: Option<f64>,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum QualityArg {
+    Fast,
+    Balanced,
+    Accurate,
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    /// The estimate (EXR with R, G, B).
+    #[arg(value_name = "A.exr")]
+    a: PathBuf,
+    /// The reference (EXR with R, G, B).
+    #[arg(value_name = "B.exr")]
+    b: PathBuf,
+    /// Print the metrics as JSON.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct ReferenceArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    scene: PathBuf,
+    /// Samples per pixel.
+    #[arg(long, value_name = "N", default_value_t = 256)]
+    spp: u32,
+    /// Random seed.
+    #[arg(long, default_value_t = lpv::reference::DEFAULT_SEED)]
+    seed: u64,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -95,6 +232,10 @@ fn main() -> ExitCode {
             lpv::bench::run(&if args.scenes.is_empty() { lpv::bench::default_scenes() } else { args.scenes.clone() })
         }
         Command::Stability(args) => run_stability(args),
+        Command::Reference(a) => run_reference(a),
+        Command::Render(a) => run_render(a),
+        Command::Compare(a) => run_compare(a),
+        Command::Sweep(a) => run_sweep(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -126,12 +267,16 @@ fn run_stability(args: &StabilityArgs) -> Result<()> {
 }
 
 fn config(args: &GridArgs) -> Config {
+    make_config(args.cells, args.rsm_resolution, args.steps, args.no_occlusion, args.device)
+}
+
+fn make_config(cells: u32, rsm_resolution: u32, steps: u32, no_occlusion: bool, device: Option<DeviceArg>) -> Config {
     Config {
-        grid: GridPlacement::FitScene { cells: args.cells },
-        rsm_resolution: args.rsm_resolution,
-        steps: args.steps,
-        occlusion: !args.no_occlusion,
-        device: device(args.device),
+        grid: GridPlacement::FitScene { cells },
+        rsm_resolution,
+        steps,
+        occlusion: !no_occlusion,
+        device: crate::device(device),
         ..Config::default()
     }
 }
@@ -159,6 +304,102 @@ fn run_grid(args: &GridArgs) -> Result<()> {
     output::write_grid(&grid, &args.out)?;
     let (exr, json) = output::output_paths(&args.out);
     println!("wrote {} and {}", exr.display(), json.display());
+    Ok(())
+}
+
+fn run_reference(a: &ReferenceArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let r = lpv::reference::render_reference(&scene, a.spp, a.seed)?;
+    lpv::reference::write_reference(&r, a.seed, &a.out)?;
+    let se = &r.std_error;
+    println!(
+        "{}×{} at {} spp in {:.2} s ({} threads): mean {:.4e} W/m²/sr, std error per pixel {:.3e}, \
+         of the image mean {:.3e}, relative L2 noise {:.4}",
+        r.width, r.height, r.spp, r.seconds, rayon::current_num_threads(), se.mean_value, se.mean_pixel,
+        se.image_mean, se.relative_l2
+    );
+    println!("wrote {}", a.out.join(lpv::reference::EXR_FILE).display());
+    Ok(())
+}
+
+fn run_render(a: &RenderArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let mut config = make_config(a.cells, a.rsm_resolution, a.steps, a.no_occlusion, a.device);
+    if let Some(csv) = &a.sweep {
+        use lpv::sweep::Choice;
+        let how = match (a.quality, a.max_error) {
+            (_, Some(e)) => Choice::MaxError(e),
+            (Some(QualityArg::Fast), _) => Choice::Fast,
+            (Some(QualityArg::Accurate), _) => Choice::Accurate,
+            (Some(QualityArg::Balanced), None) | (None, None) => Choice::Balanced,
+        };
+        let rows = lpv::sweep::read_csv(csv)?;
+        let best = rows.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
+        let r = lpv::sweep::choose(&rows, how).ok_or_else(|| {
+            lpv::Error::Config(format!("no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}", csv.display()))
+        })?;
+        println!(
+            "chosen from {} ({how:?}): grid {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
+            csv.display(), r.grid, r.steps, r.rsm, r.occlusion, r.ms, r.metrics.relative_l2
+        );
+        config = make_config(r.grid, r.rsm, r.steps, !r.occlusion, a.device);
+    }
+    let settings = lpv::render::RenderSettings { config, offset_cells: a.offset };
+    let r = lpv::render::render(&scene, &settings)?;
+    lpv::render::write_render(&r, &settings, &a.out)?;
+    let d = r.grid.spec.dims;
+    println!("device: {}; G-buffer: {:?}; grid {}×{}×{}", r.device, r.gbuffer, d[0], d[1], d[2]);
+    for (stage, ms) in &r.timings_ms {
+        println!("{stage:<14} {ms:>10.3} ms");
+    }
+    println!("{:<14} {:>10.3} ms", "total", r.total_ms);
+    println!("wrote {}", a.out.join(lpv::render::EXR_FILE).display());
+    Ok(())
+}
+
+fn run_compare(a: &CompareArgs) -> Result<()> {
+    let m = lpv::compare::compare(&lpv::image::read_rgb_exr(&a.a)?, &lpv::image::read_rgb_exr(&a.b)?)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&m).expect("JSON"));
+    } else {
+        println!("relative L2    {:.5}", m.relative_l2);
+        println!("energy ratio   {:.5}", m.energy_ratio);
+        println!(
+            "per-pixel relative error (pixels > 1 % of the reference mean: {} of {}): p50 {:.4}  p90 {:.4}  p99 {:.4}",
+            m.masked_pixels, m.pixels, m.p50, m.p90, m.p99
+        );
+    }
+    Ok(())
+}
+
+fn run_sweep(a: &SweepArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let spec = lpv::sweep::SweepSpec {
+        grids: a.grids.clone(),
+        steps: a.steps.clone(),
+        rsms: a.rsms.clone(),
+        occlusion: a.occlusion.iter().map(|o| *o == OnOff::On).collect(),
+        repeats: a.repeats,
+        ref_spp: a.ref_spp,
+        pt_spp: a.pt_spp.clone(),
+        device: make_config(32, 512, 8, false, a.device).device,
+        ..Default::default()
+    };
+    let r = lpv::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
+    println!("device: {}; camera G-buffer {:.1} ms (not in the frame times)", r.device, r.gbuffer_ms);
+    println!("Pareto front (median warm frame ms, relative L2, energy ratio):");
+    let mut front: Vec<_> = r.rows.iter().filter(|r| r.pareto).collect();
+    front.sort_by(|x, y| x.ms.total_cmp(&y.ms));
+    for f in front {
+        println!(
+            "  grid {:>3} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}",
+            f.grid, f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2, f.metrics.energy_ratio
+        );
+    }
+    for p in &r.pt {
+        println!("  path tracer {:>5} spp {:>10.1} ms  rel L2 {:.4}", p.spp, p.ms, p.metrics.relative_l2);
+    }
+    println!("wrote {}{}", a.out.join(lpv::sweep::CSV_FILE).display(), if r.charts { " and the charts" } else { "" });
     Ok(())
 }
 
