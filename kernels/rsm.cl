@@ -20,7 +20,7 @@
 #define GUARD 2.0f
 #define SUBPIX 256.0f
 #define NO_HIT 0xFFFFFFFFFFFFFFFFUL
-#define BAND_ROWS 8
+#define BAND_ROWS 16
 
 inline float dot3(float3 a, float3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 inline float3 cross3(float3 a, float3 b) {

@@ -20,7 +20,7 @@ pub const TRI_FLOATS: usize = 12;
 /// Local size of the per-triangle binning kernels.
 const BIN_LOCAL: usize = 64;
 /// Rows per raster band (`BAND_ROWS` in `kernels/rsm.cl`).
-pub const BAND_ROWS: usize = 8;
+pub const BAND_ROWS: usize = 16;
 
 /// One rasterization view of a light.
 #[derive(Clone, Copy, Debug, PartialEq)]
