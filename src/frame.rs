@@ -17,6 +17,8 @@ use ocl::Buffer;
 struct FrameBuffers {
     shape: (usize, usize, usize, [u32; 3], u32),
     tris: Buffer<f32>,
+    /// The triangles now in `tris`: a frame of the same scene skips the upload.
+    uploaded: Vec<Triangle>,
     views: Buffer<f32>,
     rsm: RsmBuffers,
     inject: InjectBuffers,
@@ -96,6 +98,7 @@ impl ClPipeline {
             self.bufs = Some(FrameBuffers {
                 shape,
                 tris: cl.buffer(ntri.max(1) * crate::rsm::TRI_FLOATS)?,
+                uploaded: Vec::new(),
                 views: cl.buffer(nviews * VIEW_FLOATS)?,
                 rsm: RsmBuffers::new(cl, nviews * res * res, res, ntri, capacity)?,
                 inject: InjectBuffers::new(cl, spec)?,
@@ -116,9 +119,9 @@ impl ClPipeline {
     ) -> Result<FrameOutput> {
         check_sizes(tris.len(), views.len(), res, spec)?;
         self.buffers(tris.len(), views.len(), res, spec, p.steps)?;
+        self.upload_triangles(tris)?;
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
         let pad = Padded::new(spec);
-        cl.upload(&b.tris, &triangle_table(tris))?;
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
         let mut ev = StageEvents::default();
         self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views, res, &b.rsm, &mut ev)?;
@@ -141,6 +144,18 @@ impl ClPipeline {
             stats: cl.download(&b.prop.stats, (p.steps as usize + 1) * pad.work_items() * 3)?,
             timings: ev.millis()?,
         })
+    }
+
+    /// Uploads the triangle table unless the device already holds these triangles (a
+    /// comparison of the host copy costs far less than rebuilding and copying the table:
+    /// measured on the conference room's 331k triangles).
+    fn upload_triangles(&mut self, tris: &[Triangle]) -> Result<()> {
+        let b = self.bufs.as_mut().expect("buffers allocated");
+        if b.uploaded.as_slice() != tris {
+            self.cl.upload(&b.tris, &triangle_table(tris))?;
+            b.uploaded = tris.to_vec();
+        }
+        Ok(())
     }
 
     /// After a frame: whether the RSM bin lists overflowed (then their capacity has grown,
@@ -231,8 +246,8 @@ impl ClPipeline {
         let spec = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0)?;
         check_sizes(tris.len(), views.len(), res, &spec)?;
         self.buffers(tris.len(), views.len(), res, &spec, 0)?;
+        self.upload_triangles(tris)?;
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
-        cl.upload(&b.tris, &triangle_table(tris))?;
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
         let mut ev = StageEvents::default();
         self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views, res, &b.rsm, &mut ev)?;

@@ -115,9 +115,9 @@ impl Lpv {
         let t0 = Instant::now();
         let c = self.config;
         let bounds = scene.bounds();
-        limits::check_coords(scene)?;
+        limits::check_coords(scene, bounds)?;
         let spec = c.grid_spec(bounds.0, bounds.1)?;
-        limits::check_frame(scene, &spec, &c, self.limits)?;
+        limits::check_frame(scene, bounds, &spec, &c, self.limits)?;
         let views = rsm::views_for_lights(&scene.lights, bounds);
         let res = c.rsm_resolution as usize;
         let params = PropagateParams::from_config(&c);

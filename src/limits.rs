@@ -119,8 +119,13 @@ fn gib(b: u64) -> String {
 /// Checks what the stages cannot handle, before any of them runs: coordinates beyond
 /// [`grid::MAX_COORD`], a flux bound that would overflow f32 ([`MAX_GRID_VALUE`]), and a
 /// frame larger than the memory `limits` allow.
-pub(crate) fn check_coords(scene: &Scene) -> Result<()> {
-    for (i, t) in scene.triangles.iter().enumerate() {
+/// `bounds` are the scene's (`Scene::bounds`): when they are finite and within range, so is
+/// every vertex, and only the lights are looked at (one pass over the triangles per frame
+/// is the bounds computation itself).
+pub(crate) fn check_coords(scene: &Scene, bounds: (glam::Vec3, glam::Vec3)) -> Result<()> {
+    let inside = |v: glam::Vec3| v.is_finite() && v.abs().max_element() <= grid::MAX_COORD;
+    let vertices_ok = inside(bounds.0) && inside(bounds.1); // NaN bounds when a vertex is NaN
+    for (i, t) in scene.triangles.iter().enumerate().filter(|_| !vertices_ok) {
         for (k, v) in t.v.iter().enumerate() {
             if !v.is_finite() || v.abs().max_element() > grid::MAX_COORD {
                 return Err(Error::InvalidTriangle {
@@ -144,8 +149,14 @@ pub(crate) fn check_coords(scene: &Scene) -> Result<()> {
 }
 
 /// See [`check_coords`]; the flux bound and the memory estimate.
-pub(crate) fn check_frame(scene: &Scene, spec: &GridSpec, c: &Config, limits: Option<MemoryLimits>) -> Result<()> {
-    let (lo, hi) = scene.bounds();
+pub(crate) fn check_frame(
+    scene: &Scene,
+    bounds: (glam::Vec3, glam::Vec3),
+    spec: &GridSpec,
+    c: &Config,
+    limits: Option<MemoryLimits>,
+) -> Result<()> {
+    let (lo, hi) = bounds;
     let diag = (hi - lo).as_dvec3().length();
     let s2 = (spec.cell_size as f64).powi(2);
     let grow = (c.steps as f64 + 1.0) / s2;

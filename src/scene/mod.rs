@@ -285,15 +285,21 @@ impl Scene {
         Ok(scene)
     }
 
-    /// Axis-aligned bounds `(min, max)` of all triangles.
+    /// Axis-aligned bounds `(min, max)` of all triangles; NaN in both when a vertex is NaN
+    /// (possible only in a scene built by hand, bypassing validation).
     pub fn bounds(&self) -> (Vec3, Vec3) {
         let mut lo = Vec3::splat(f32::INFINITY);
         let mut hi = Vec3::splat(f32::NEG_INFINITY);
+        let mut nan = false;
         for t in &self.triangles {
             for v in t.v {
                 lo = lo.min(v);
                 hi = hi.max(v);
+                nan |= v.is_nan();
             }
+        }
+        if nan {
+            return (Vec3::NAN, Vec3::NAN);
         }
         (lo, hi)
     }
