@@ -185,13 +185,28 @@ int setup_tri(__global const float* tris, uint tri, __global const float* vw, in
 
 // Binning. Bands of BAND_ROWS rows; a triangle goes to every band its clipped bounding box
 // touches. Pass 1 counts per band and records each triangle's band range.
+// A triangle that stays a triangle after clipping (nearly all) also leaves its snapped
+// vertices in `snapped` (SNAP_INTS per triangle: x0 y0 x1 y1 x2 y2, depth bits d0 d1 d2,
+// and 1), so the raster pass does not repeat the setup; the guard band keeps the fixed-point
+// coordinates within +-1.6e6, well inside int.
+#define SNAP_INTS 10
 __kernel void rsm_bin_count(__global const float* tris, uint ntri, __global const float* views,
-                            uint view, int res, __global uint2* ranges, __global uint* counts) {
+                            uint view, int res, __global uint2* ranges, __global uint* counts,
+                            __global int* snapped) {
   uint tri = get_global_id(0);
   if (tri >= ntri) return;
   long fx[9], fy[9];
   float fd[9];
   int n = setup_tri(tris, tri, views + view * VIEW_FLOATS, res, fx, fy, fd);
+  __global int* sn = snapped + (size_t)tri * SNAP_INTS;
+  sn[9] = n == 3;
+  if (n == 3) {
+    for (int k = 0; k < 3; k++) {
+      sn[2 * k] = (int)fx[k];
+      sn[2 * k + 1] = (int)fy[k];
+      sn[6 + k] = as_int(fd[k]);
+    }
+  }
   long minx = LONG_MAX, maxx = LONG_MIN, miny = LONG_MAX, maxy = LONG_MIN;
   for (int i = 0; i < n; i++) {
     minx = min(minx, fx[i]); maxx = max(maxx, fx[i]);
@@ -239,7 +254,8 @@ __kernel void rsm_bin_fill(__global const uint2* ranges, uint ntri, uint capacit
 // alone owns: a plain compare-and-store depth test, no atomics.
 __kernel void rsm_raster(__global const float* tris, __global const float* views, uint view,
                          int res, __global const uint* offsets, __global const uint* counts,
-                         uint capacity, __global const uint* list, __global ulong* depth) {
+                         uint capacity, __global const uint* list, __global const int* snapped,
+                         __global ulong* depth) {
   int band = get_global_id(0);
   int jlo = band * BAND_ROWS, jhi = min(res - 1, jlo + BAND_ROWS - 1);
   if (jlo >= res) return;
@@ -250,6 +266,12 @@ __kernel void rsm_raster(__global const float* tris, __global const float* views
   float fd[9];
   for (uint k = offsets[band]; k < end; k++) {
     uint tri = list[k];
+    __global const int* sn = snapped + (size_t)tri * SNAP_INTS;
+    if (sn[9]) {
+      raster_tri(sn[0], sn[1], as_float(sn[6]), sn[2], sn[3], as_float(sn[7]), sn[4], sn[5], as_float(sn[8]),
+                 ortho, tri, res, jlo, jhi, depth);
+      continue;
+    }
     int n = setup_tri(tris, tri, vw, res, fx, fy, fd);
     for (int f = 1; f + 1 < n; f++)
       raster_tri(fx[0], fy[0], fd[0], fx[f], fy[f], fd[f], fx[f + 1], fy[f + 1], fd[f + 1], ortho,

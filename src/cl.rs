@@ -146,6 +146,7 @@ fn platforms_exist() -> Result<()> {
 pub(crate) enum Arg<'a> {
     F(&'a Buffer<f32>),
     U(&'a Buffer<u32>),
+    I(&'a Buffer<i32>),
     L(&'a Buffer<u64>),
     U32(u32),
     I32(i32),
@@ -205,6 +206,7 @@ pub(crate) fn launch(
         let r = match a {
             Arg::F(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
             Arg::U(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
+            Arg::I(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
             Arg::L(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
             Arg::U32(v) => ocl::core::set_kernel_arg(k, i, ArgVal::scalar(v)),
             Arg::I32(v) => ocl::core::set_kernel_arg(k, i, ArgVal::scalar(v)),

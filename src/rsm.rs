@@ -19,6 +19,8 @@ pub const VIEW_FLOATS: usize = 24;
 pub const TRI_FLOATS: usize = 12;
 /// Local size of the per-triangle binning kernels.
 const BIN_LOCAL: usize = 64;
+/// Ints per triangle of the snapped-vertex cache (`SNAP_INTS` in `kernels/rsm.cl`).
+pub const SNAP_INTS: usize = 10;
 /// Rows per raster band (`BAND_ROWS` in `kernels/rsm.cl`).
 pub const BAND_ROWS: usize = 16;
 
@@ -202,6 +204,7 @@ pub(crate) struct RsmBuffers {
     /// Binning: band range per triangle (2 per triangle), per-band counts, offsets and
     /// cursors, the triangle lists, and the largest list total seen past `capacity`.
     ranges: Buffer<u32>,
+    snapped: Buffer<i32>,
     counts: Buffer<u32>,
     offsets: Buffer<u32>,
     cursors: Buffer<u32>,
@@ -222,6 +225,7 @@ impl RsmBuffers {
             depth: cl.buffer(res * res)?,
             texels,
             ranges: cl.buffer(2 * ntri)?,
+            snapped: cl.buffer(SNAP_INTS * ntri)?,
             counts: cl.buffer(nbands)?,
             offsets: cl.buffer(nbands)?,
             cursors: cl.buffer(nbands)?,
@@ -322,6 +326,7 @@ impl ClRsm {
                         Arg::I32(res as i32),
                         Arg::U(&out.ranges),
                         Arg::U(&out.counts),
+                        Arg::I(&out.snapped),
                     ],
                     "rsm",
                     ev,
@@ -359,6 +364,7 @@ impl ClRsm {
                         Arg::U(&out.counts),
                         Arg::U32(cap),
                         Arg::U(&out.list),
+                        Arg::I(&out.snapped),
                         Arg::L(&out.depth),
                     ],
                     "rsm",
