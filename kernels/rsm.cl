@@ -190,11 +190,9 @@ int setup_tri(__global const float* tris, uint tri, __global const float* vw, in
 // and 1), so the raster pass does not repeat the setup; the guard band keeps the fixed-point
 // coordinates within +-1.6e6, well inside int.
 #define SNAP_INTS 10
-__kernel void rsm_bin_count(__global const float* tris, uint ntri, __global const float* views,
-                            uint view, int res, __global uint2* ranges, __global uint* counts,
-                            __global int* snapped) {
-  uint tri = get_global_id(0);
-  if (tri >= ntri) return;
+// Setup of one triangle for binning: its band range, its snapped vertices, its counts.
+void bin_one(__global const float* tris, uint tri, __global const float* views, uint view, int res,
+             __global uint2* ranges, __global int* snapped, __local uint* hist) {
   long fx[9], fy[9];
   float fd[9];
   int n = setup_tri(tris, tri, views + view * VIEW_FLOATS, res, fx, fy, fd);
@@ -220,7 +218,23 @@ __kernel void rsm_bin_count(__global const float* tris, uint ntri, __global cons
   }
   uint b0 = (uint)(j0 / BAND_ROWS), b1 = (uint)(j1 / BAND_ROWS);
   ranges[tri] = (uint2)(b0, b1);
-  for (uint b = b0; b <= b1; b++) atomic_inc(counts + b);
+  for (uint b = b0; b <= b1; b++) atomic_inc(hist + b);
+}
+
+
+__kernel void rsm_bin_count(__global const float* tris, uint ntri, __global const float* views,
+                            uint view, int res, __global uint2* ranges, __global uint* counts,
+                            __global int* snapped, uint nbands, __local uint* hist) {
+  // Counts go to a per-work-group histogram first: many small triangles fall into the same
+  // band (the conference room has 135k in one patch), and one global counter hit by every
+  // triangle from both cores was the most expensive part of this pass.
+  uint tri = get_global_id(0), lid = get_local_id(0), lsz = get_local_size(0);
+  for (uint b = lid; b < nbands; b += lsz) hist[b] = 0;
+  barrier(CLK_LOCAL_MEM_FENCE);
+  if (tri < ntri) bin_one(tris, tri, views, view, res, ranges, snapped, hist);
+  barrier(CLK_LOCAL_MEM_FENCE);
+  for (uint b = lid; b < nbands; b += lsz)
+    if (hist[b]) atomic_add(counts + b, hist[b]);
 }
 
 // Pass 2 (one work-item): exclusive prefix sum of the counts into offsets and cursors;

@@ -147,6 +147,8 @@ pub(crate) enum Arg<'a> {
     F(&'a Buffer<f32>),
     U(&'a Buffer<u32>),
     I(&'a Buffer<i32>),
+    /// `__local uint` array of this many elements.
+    LocalU32(usize),
     L(&'a Buffer<u64>),
     U32(u32),
     I32(i32),
@@ -207,6 +209,7 @@ pub(crate) fn launch(
             Arg::F(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
             Arg::U(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
             Arg::I(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
+            Arg::LocalU32(n) => ocl::core::set_kernel_arg(k, i, ArgVal::local::<u32>(n)),
             Arg::L(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
             Arg::U32(v) => ocl::core::set_kernel_arg(k, i, ArgVal::scalar(v)),
             Arg::I32(v) => ocl::core::set_kernel_arg(k, i, ArgVal::scalar(v)),

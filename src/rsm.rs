@@ -327,6 +327,8 @@ impl ClRsm {
                         Arg::U(&out.ranges),
                         Arg::U(&out.counts),
                         Arg::I(&out.snapped),
+                        Arg::U32(nbands as u32),
+                        Arg::LocalU32(nbands),
                     ],
                     "rsm",
                     ev,
