@@ -121,21 +121,8 @@ struct RenderArgs {
     /// Output directory (created if missing).
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// Grid cells along the scene's longest axis (one padding cell each side).
-    #[arg(long = "grid", value_name = "N", default_value_t = 32)]
-    cells: u32,
-    /// RSM resolution per light face, texels per side.
-    #[arg(long = "rsm", value_name = "R", default_value_t = 512)]
-    rsm_resolution: u32,
-    /// Propagation steps.
-    #[arg(long, value_name = "K", default_value_t = 8)]
-    steps: u32,
-    /// Disable geometry-volume occlusion during propagation.
-    #[arg(long)]
-    no_occlusion: bool,
-    /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
-    #[arg(long, value_enum, value_name = "DEVICE")]
-    device: Option<DeviceArg>,
+    #[command(flatten)]
+    frame: FrameArgs,
     /// Grid lookup offset along the normal, in cells.
     #[arg(long, value_name = "CELLS", default_value_t = lpv::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
     offset: f32,
@@ -188,14 +175,9 @@ struct ReferenceArgs {
     out: PathBuf,
 }
 
+/// The frame options `lpv grid` and `lpv render` share.
 #[derive(clap::Args)]
-struct GridArgs {
-    /// Scene JSON (mesh path relative to it, lights, optional camera).
-    #[arg(value_name = "SCENE.json")]
-    scene: PathBuf,
-    /// Output directory (created if missing).
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
+struct FrameArgs {
     /// Grid cells along the scene's longest axis (one padding cell each side).
     #[arg(long = "grid", value_name = "N", default_value_t = 32)]
     cells: u32,
@@ -211,6 +193,18 @@ struct GridArgs {
     /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
     #[arg(long, value_enum, value_name = "DEVICE")]
     device: Option<DeviceArg>,
+}
+
+#[derive(clap::Args)]
+struct GridArgs {
+    /// Scene JSON (mesh path relative to it, lights, optional camera).
+    #[arg(value_name = "SCENE.json")]
+    scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    #[command(flatten)]
+    frame: FrameArgs,
     /// Warm runs after the first frame; reports (and writes) their median timings.
     #[arg(long, value_name = "N", default_value_t = 0)]
     repeat: u32,
@@ -267,10 +261,14 @@ fn run_stability(args: &StabilityArgs) -> Result<()> {
 }
 
 fn config(args: &GridArgs) -> Config {
-    make_config(args.cells, args.rsm_resolution, args.steps, args.no_occlusion, args.device)
+    make_config(&args.frame)
 }
 
-fn make_config(cells: u32, rsm_resolution: u32, steps: u32, no_occlusion: bool, device: Option<DeviceArg>) -> Config {
+fn make_config(f: &FrameArgs) -> Config {
+    frame_config(f.cells, f.rsm_resolution, f.steps, f.no_occlusion, f.device)
+}
+
+fn frame_config(cells: u32, rsm_resolution: u32, steps: u32, no_occlusion: bool, device: Option<DeviceArg>) -> Config {
     Config {
         grid: GridPlacement::FitScene { cells },
         rsm_resolution,
@@ -324,7 +322,7 @@ fn run_reference(a: &ReferenceArgs) -> Result<()> {
 
 fn run_render(a: &RenderArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
-    let mut config = make_config(a.cells, a.rsm_resolution, a.steps, a.no_occlusion, a.device);
+    let mut config = make_config(&a.frame);
     if let Some(csv) = &a.sweep {
         use lpv::sweep::Choice;
         let how = match (a.quality, a.max_error) {
@@ -342,7 +340,7 @@ fn run_render(a: &RenderArgs) -> Result<()> {
             "chosen from {} ({how:?}): grid {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
             csv.display(), r.grid, r.steps, r.rsm, r.occlusion, r.ms, r.metrics.relative_l2
         );
-        config = make_config(r.grid, r.rsm, r.steps, !r.occlusion, a.device);
+        config = frame_config(r.grid, r.rsm, r.steps, !r.occlusion, a.frame.device);
     }
     let settings = lpv::render::RenderSettings { config, offset_cells: a.offset };
     let r = lpv::render::render(&scene, &settings)?;
@@ -382,7 +380,7 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
         repeats: a.repeats,
         ref_spp: a.ref_spp,
         pt_spp: a.pt_spp.clone(),
-        device: make_config(32, 512, 8, false, a.device).device,
+        device: crate::device(a.device),
         ..Default::default()
     };
     let r = lpv::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
