@@ -196,7 +196,7 @@ pub struct LeakScene {
 }
 
 /// Two triangles covering the rectangle `[a, b]` in the plane `axis = c`.
-fn quad(axis: usize, c: f32, a: [f32; 2], b: [f32; 2], albedo: Vec3) -> [Triangle; 2] {
+pub fn quad(axis: usize, c: f32, a: [f32; 2], b: [f32; 2], albedo: Vec3) -> [Triangle; 2] {
     let p = |u: f32, v: f32| {
         let mut w = [0f32; 3];
         w[axis] = c;

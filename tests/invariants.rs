@@ -10,18 +10,7 @@ use lpv::{cpu, Config, Device, EnergyPolicy, GridPlacement, GridSpec, Light, Lpv
 
 /// Flux (W, RGB) of each grid in `p.stats` (slot 0 = injected).
 fn flux_per_grid(p: &Propagated, pad: &Padded) -> Vec<[f64; 3]> {
-    p.stats
-        .chunks_exact(pad.work_items() * 3)
-        .map(|s| {
-            let mut f = [0f64; 3];
-            for w in s.chunks_exact(3) {
-                for c in 0..3 {
-                    f[c] += w[c] as f64;
-                }
-            }
-            f
-        })
-        .collect()
+    lpv::stability::flux_per_grid(&p.stats, pad)
 }
 
 /// One VPL at the centre of a 48³ grid of unit cells, normal `n`, flux (1, 2, 3) W.
