@@ -54,6 +54,9 @@ struct StabilityArgs {
     /// Implementation [default: OpenCL when a device exists, else the CPU twin].
     #[arg(long, value_enum, value_name = "DEVICE")]
     device: Option<DeviceArg>,
+    /// Frames of the flicker sequences (the light moves 1/100 cell per frame; at least 2).
+    #[arg(long, value_name = "N", default_value_t = 100)]
+    flicker_frames: usize,
 }
 
 #[derive(clap::Args)]
@@ -256,7 +259,11 @@ fn device(arg: Option<DeviceArg>) -> Device {
 
 fn run_stability(args: &StabilityArgs) -> Result<()> {
     let scene = Scene::from_json(&args.scene)?;
-    let report = lpv::stability::run(&scene, device(args.device))?;
+    if args.flicker_frames < 2 {
+        return Err(lpv::Error::Config(format!("--flicker-frames {}: at least 2", args.flicker_frames)));
+    }
+    let flicker = lpv::stability::FlickerSettings { frames: args.flicker_frames, ..Default::default() };
+    let report = lpv::stability::run(&scene, device(args.device), flicker)?;
     print!("{}", report.table());
     std::fs::create_dir_all(&args.out).map_err(|source| lpv::Error::Io { path: args.out.clone(), source })?;
     let path = args.out.join("stability.json");

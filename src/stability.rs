@@ -7,15 +7,19 @@
 //! ([`Config::occlusion_first_step`], extra zero-power lights that only add geometry-volume
 //! texels) or happen at lookup ([`irradiance_lookup`]).
 //!
-//! Not measured here (they need a camera renderer and a path tracer): the reference leak
-//! ratio and the flicker ratio.
+//! The path-traced leak ratio ([`measure_leak_reference`]) and the flicker of a slowly
+//! moving light ([`flicker`]) use the camera renderer ([`crate::render`]) and the path
+//! tracer ([`crate::reference`]).
 
 use crate::cpu;
 use crate::error::{Error, Result};
 use crate::propagate::Padded;
+use crate::reference::{SurfacePoint, Tracer};
+use crate::scene::Camera;
 use crate::rsm::RsmTexels;
 use crate::{ClPipeline, Config, Device, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, ShGrid, Triangle};
 use glam::Vec3;
+use rayon::prelude::*;
 use serde_json::{json, Value};
 
 /// Min, max and largest deviation from 1 of per-step flux gains (over steps and channels).
@@ -391,6 +395,238 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     Ok(out)
 }
 
+/// The surface point of a sample `(p, n)` of a [`Room`] as the tracer sees it (triangle,
+/// albedo, normal facing into the room): a ray from `p + 1e-3·n` back along `−n`.
+fn surface_at(tracer: &Tracer, p: Vec3, n: Vec3) -> Option<SurfacePoint> {
+    tracer.hit(p + 1e-3 * n, -n, u32::MAX).map(|s| SurfacePoint { p, ..s })
+}
+
+/// Seed of the path-traced measurements here (leak and flicker).
+pub const REFERENCE_SEED: u64 = crate::reference::DEFAULT_SEED;
+
+/// The leak ratio of [`measure_leak`] with the path tracer: the one-bounce indirect
+/// irradiance ([`Tracer::indirect_irradiance`], `spp` cosine samples, each with a shadow
+/// ray to the light at the bounce point) at the same `per_side²` samples per face
+/// (position, inward normal), mean of RGB, averaged per room. Sample `i` of the lit room
+/// is stream `i`, of the dark room stream `2³² + i` under `seed`: deterministic.
+pub fn measure_leak_reference(rooms: &LeakScene, per_side: usize, spp: u32, seed: u64) -> Leak {
+    let tracer = Tracer::new(&rooms.scene);
+    let mean = |room: &Room, stream0: u64| {
+        let pts = room.surface_samples(per_side);
+        let per: Vec<f64> = pts
+            .par_iter()
+            .enumerate()
+            .map(|(i, &(p, n))| match surface_at(&tracer, p, n) {
+                Some(s) => {
+                    let (e, _) = tracer.indirect_irradiance(&s, spp, seed, stream0 + i as u64);
+                    (e.x as f64 + e.y as f64 + e.z as f64) / 3.0
+                }
+                None => 0.0,
+            })
+            .collect();
+        per.iter().sum::<f64>() / pts.len() as f64
+    };
+    Leak { lit: mean(&rooms.lit, 0), dark: mean(&rooms.dark, 1 << 32) }
+}
+
+/// Samples per reference leak sample point in `lpv stability`.
+pub const LEAK_REFERENCE_SPP: u32 = 256;
+
+/// Settings of the flicker measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FlickerSettings {
+    /// Frames (the light moves `1/100` cell between consecutive frames).
+    pub frames: usize,
+    /// Camera image side in pixels (square; the scene camera otherwise).
+    pub image: u32,
+    /// Fitted grid cells along the longest axis.
+    pub cells: u32,
+    /// RSM resolution.
+    pub rsm: u32,
+    /// Propagation steps.
+    pub steps: u32,
+    /// Path-traced samples per pixel of every reference frame (the same seed every frame).
+    pub spp: u32,
+}
+
+impl Default for FlickerSettings {
+    /// 100 frames, 64² image, 32 cells, 256² RSM, 8 steps, 32 spp.
+    fn default() -> Self {
+        FlickerSettings { frames: 100, image: 64, cells: 32, rsm: 256, steps: 8, spp: 32 }
+    }
+}
+
+/// Fraction of a cell the light moves per frame.
+pub const FLICKER_STEP_CELLS: f32 = 0.01;
+
+/// Mean frame-to-frame relative L1 change of an image sequence:
+/// `mean_k ‖img_k − img_{k−1}‖₁ / ‖img_{k−1}‖₁` over all pixels and channels (`k ≥ 1`).
+pub fn mean_relative_change(frames: &[Vec<[f32; 3]>]) -> f64 {
+    let mut sum = 0f64;
+    for k in 1..frames.len() {
+        let (mut d, mut n) = (0f64, 0f64);
+        for (a, b) in frames[k].iter().zip(&frames[k - 1]) {
+            for c in 0..3 {
+                d += (a[c] as f64 - b[c] as f64).abs();
+                n += (b[c] as f64).abs();
+            }
+        }
+        sum += if n > 0.0 { d / n } else { 0.0 };
+    }
+    sum / (frames.len().saturating_sub(1)).max(1) as f64
+}
+
+/// One flicker variant: the LPV sequence's mean relative change over the reference's.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlickerVariant {
+    /// Key in `stability.json`.
+    pub key: String,
+    /// What was done.
+    pub what: String,
+    /// Mean relative change of the LPV image per frame.
+    pub lpv_change: f64,
+    /// Mean relative change of the path-traced image per frame (same light motion).
+    pub reference_change: f64,
+    /// Frames whose LPV grid was computed (the others repeat the previous frame exactly).
+    pub distinct_lpv_frames: usize,
+}
+
+impl FlickerVariant {
+    /// `lpv_change / reference_change`.
+    pub fn ratio(&self) -> f64 {
+        self.lpv_change / self.reference_change
+    }
+}
+
+/// Target of the flicker ratio (issue 5).
+pub const FLICKER_TARGET: f64 = 1.5;
+
+/// `scene` seen by `cam`, its lights replaced by `light`.
+fn with_light(scene: &Scene, cam: Camera, light: Light) -> Scene {
+    Scene { lights: vec![light], camera: Some(cam), ..scene.clone() }
+}
+
+/// Rotation of `d` about +y by `a` radians.
+fn yaw(d: Vec3, a: f32) -> Vec3 {
+    let (s, c) = a.sin_cos();
+    Vec3::new(c * d.x + s * d.z, d.y, -s * d.x + c * d.z)
+}
+
+/// Initial travel direction of the directional light of the flicker measurement: through
+/// the Cornell box's open front (+z side), downward and toward +x.
+pub fn flicker_directional() -> Vec3 {
+    Vec3::new(0.5, -0.5, -1.0).normalize()
+}
+
+/// The flicker measurement on `scene` (the Cornell box, whose first light must be a spot):
+/// the light moves by [`FLICKER_STEP_CELLS`] of the fitted grid's cell per frame.
+///
+/// * Spot: its position moves along +x by `0.01·s` per frame (`s` the fitted cell).
+/// * Directional ([`flicker_directional`], irradiance 5 W/m²): its direction rotates about
+///   +y by `0.01·s/D` rad per frame, `D` the scene's depth along z, so the lit pattern on
+///   the back wall moves by about `0.01·s` per frame.
+///
+/// Per frame the LPV image is [`crate::render::shade`] of the scene camera's G-buffer
+/// (`image²` pixels, the camera does not move) with the default offset; the reference is
+/// [`crate::reference::render_reference`] with [`REFERENCE_SEED`] every frame (correlated
+/// sampling: the sample directions are the same every frame, so the differences are those
+/// of the light, not of Monte Carlo noise). Variants (keys `flicker_ratio_…`):
+/// fitted grid (static, so already snapped: the headline `flicker_ratio` is the spot's);
+/// a grid that follows the spot (the fitted grid translated by the spot's displacement),
+/// unsnapped and snapped to whole cells; RSM texel snapping, approximated by quantising
+/// the light (spot position to the RSM texel footprint on the floor, directional yaw to
+/// one RSM texel over `D`) — the RSM views themselves cannot be changed here.
+/// Grids are computed on the CPU twin (bit-identical to OpenCL, see [`determinism`]).
+pub fn flicker(scene: &Scene, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
+    let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
+        return Err(Error::Config("the flicker scene's first light must be a spot".into()));
+    };
+    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
+    let cam = Camera { width: s.image, height: s.image, ..cam0 };
+    let (lo, hi) = scene.bounds();
+    let cfg = Config { grid: GridPlacement::FitScene { cells: s.cells }, rsm_resolution: s.rsm, steps: s.steps, device: Device::Cpu, ..Config::default() };
+    let cell = cfg.grid_spec(lo, hi)?.cell_size;
+    let dx = FLICKER_STEP_CELLS * cell;
+    let depth = hi.z - lo.z;
+    let g = crate::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
+    let spot = |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
+    let dir = |a: f32| Light::Directional { direction: yaw(flicker_directional(), a), irradiance: Vec3::splat(5.0) };
+    let lpv_frame = |light: Light, grid: GridPlacement| -> Result<Vec<[f32; 3]>> {
+        let sc = with_light(scene, cam, light);
+        let grid = Lpv::new(Config { grid, ..cfg })?.compute(&sc)?;
+        Ok(crate::render::shade(&g, &grid, crate::render::DEFAULT_OFFSET_CELLS))
+    };
+    // A sequence of (light, grid) per frame; an unchanged pair repeats the previous image.
+    let lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<(f64, usize)> {
+        let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
+        let mut distinct = 0;
+        for (k, &(l, gp)) in pairs.iter().enumerate() {
+            if k > 0 && pairs[k - 1] == (l, gp) {
+                let prev = imgs[k - 1].clone();
+                imgs.push(prev);
+            } else {
+                imgs.push(lpv_frame(l, gp)?);
+                distinct += 1;
+            }
+        }
+        Ok((mean_relative_change(&imgs), distinct))
+    };
+    let ref_seq = |lights: Vec<Light>| -> Result<f64> {
+        let imgs = lights
+            .into_iter()
+            .map(|l| crate::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(mean_relative_change(&imgs))
+    };
+    let ks: Vec<usize> = (0..s.frames).collect();
+    let fitted = cfg.grid;
+    let mut out = Vec::new();
+    let mut push = |key: &str, what: String, (lpv_change, distinct): (f64, usize), reference_change: f64| {
+        out.push(FlickerVariant { key: key.into(), what, lpv_change, reference_change, distinct_lpv_frames: distinct })
+    };
+
+    // Spot.
+    let xs: Vec<f32> = ks.iter().map(|&k| position.x + k as f32 * dx).collect();
+    let spot_ref = ref_seq(xs.iter().map(|&x| spot(x)).collect())?;
+    push("flicker_ratio", "spot moving along x, fitted (static) grid".into(), lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect())?, spot_ref);
+    let follow = |shift: f32| GridPlacement::FitBounds { min: lo + Vec3::X * shift, max: hi + Vec3::X * shift, cells: s.cells };
+    push(
+        "flicker_ratio_spot_grid_follows_light_unsnapped",
+        "spot; grid translated with the spot (unsnapped)".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(x - position.x))).collect())?,
+        spot_ref,
+    );
+    push(
+        "flicker_ratio_spot_grid_follows_light_snapped",
+        "spot; grid translated with the spot, snapped to whole cells".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(((x - position.x) / cell).round() * cell))).collect())?,
+        spot_ref,
+    );
+    // Texel footprint on the floor (y = lo.y) of the spot's RSM.
+    let texel = 2.0 * cutoff_deg.to_radians().tan() * (position.y - lo.y) / s.rsm as f32;
+    push(
+        "flicker_ratio_spot_rsm_texel_snapped",
+        format!("spot; fitted grid; light x quantised to the RSM texel footprint on the floor ({texel:.5})"),
+        lpv_seq(xs.iter().map(|&x| (spot(position.x + ((x - position.x) / texel).round() * texel), fitted)).collect())?,
+        spot_ref,
+    );
+
+    // Directional.
+    let da = dx / depth;
+    let angles: Vec<f32> = ks.iter().map(|&k| k as f32 * da).collect();
+    let dir_ref = ref_seq(angles.iter().map(|&a| dir(a)).collect())?;
+    push("flicker_ratio_directional", "directional light rotating about y, fitted grid".into(), lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect())?, dir_ref);
+    let view = crate::rsm::views_for_lights(&[dir(0.0)], (lo, hi))[0];
+    let tex_a = 2.0 * view.sx / s.rsm as f32 / depth;
+    push(
+        "flicker_ratio_directional_rsm_texel_snapped",
+        format!("directional; fitted grid; yaw quantised to one RSM texel over the depth ({tex_a:.6} rad)"),
+        lpv_seq(angles.iter().map(|&a| (dir((a / tex_a).round() * tex_a), fitted)).collect())?,
+        dir_ref,
+    );
+    Ok(out)
+}
+
 /// Bit patterns of a grid's data.
 fn bits(g: &ShGrid) -> Vec<u32> {
     g.data.iter().map(|v| v.to_bits()).collect()
@@ -457,13 +693,21 @@ pub struct Report {
     pub leaks: Vec<LeakVariant>,
     /// Determinism on the Cornell box.
     pub determinism: Determinism,
+    /// The path-traced leak of the base leak scene ([`LEAK_SAMPLES`]² per face,
+    /// [`LEAK_REFERENCE_SPP`] samples each).
+    pub leak_reference: Leak,
+    /// Flicker settings and variants.
+    pub flicker_settings: FlickerSettings,
+    /// Flicker variants (the first is the headline `flicker_ratio`).
+    pub flicker: Vec<FlickerVariant>,
 }
 
 /// Steps of the free single-VPL gain measurement.
 pub const FREE_STEPS: u32 = 40;
 
-/// Runs every measurement. `cornell` is the occluded scene (`scenes/cornell_spot.json`).
-pub fn run(cornell: &Scene, device: Device) -> Result<Report> {
+/// Runs every measurement. `cornell` is the occluded scene (`scenes/cornell_spot.json`,
+/// also the flicker scene: its first light must be a spot, it needs a camera).
+pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -> Result<Report> {
     let have_cl = opencl_for(device)?.is_some();
     let main_device = if have_cl { Device::OpenCl } else { Device::Cpu };
     let device_name = Lpv::new(Config { device: main_device, ..Config::default() })?.device_name();
@@ -477,7 +721,9 @@ pub fn run(cornell: &Scene, device: Device) -> Result<Report> {
     let leaks = leak_variants(main_device)?;
     let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() };
     let determinism = determinism(cornell, det_cfg, if have_cl { Device::OpenCl } else { Device::Cpu })?;
-    Ok(Report { device: device_name, gain_free, gain_occluded, long_runs, leaks, determinism })
+    let leak_reference = measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
+    let flicker = flicker(cornell, flicker_settings)?;
+    Ok(Report { device: device_name, gain_free, gain_occluded, long_runs, leaks, determinism, leak_reference, flicker_settings, flicker })
 }
 
 fn gain_json(g: &GainRange) -> Value {
@@ -485,8 +731,7 @@ fn gain_json(g: &GainRange) -> Value {
 }
 
 impl Report {
-    /// The `stability.json` object. `flicker_ratio` and `leak_ratio_reference` are absent:
-    /// they need the camera renderer and the path tracer.
+    /// The `stability.json` object.
     pub fn to_json(&self) -> Value {
         let mut m = serde_json::Map::new();
         m.insert("device".into(), json!(self.device));
@@ -521,6 +766,30 @@ impl Report {
                 "cpu_vs_opencl_worst_ratio_to_tolerance": d.cpu_vs_opencl_worst_ratio_to_tolerance,
             }),
         );
+        let r = &self.leak_reference;
+        m.insert("leak_ratio_reference".into(), json!(r.ratio()));
+        m.insert(
+            "leak_reference_detail".into(),
+            json!({ "what": "path-traced one-bounce indirect irradiance (Tracer::indirect_irradiance) at the same surface samples as measure_leak; no grid", "samples_per_point": LEAK_REFERENCE_SPP, "seed": REFERENCE_SEED, "lit_mean_irradiance": r.lit, "dark_mean_irradiance": r.dark }),
+        );
+        let f = &self.flicker_settings;
+        m.insert("flicker_frames".into(), json!(f.frames));
+        m.insert(
+            "flicker_settings".into(),
+            json!({ "frames": f.frames, "image": [f.image, f.image], "cells": f.cells, "rsm": f.rsm, "steps": f.steps, "reference_spp": f.spp, "reference_seed": REFERENCE_SEED, "step_cells_per_frame": FLICKER_STEP_CELLS, "device": "CPU twin", "target": FLICKER_TARGET }),
+        );
+        let mut fd = serde_json::Map::new();
+        for v in &self.flicker {
+            m.insert(v.key.clone(), json!(v.ratio()));
+            fd.insert(
+                v.key.clone(),
+                json!({ "what": v.what, "lpv_mean_relative_change": v.lpv_change, "reference_mean_relative_change": v.reference_change, "distinct_lpv_frames": v.distinct_lpv_frames, "target_met": v.ratio() <= FLICKER_TARGET }),
+            );
+        }
+        m.insert("flicker_detail".into(), Value::Object(fd));
+        if let Some(h) = self.flicker.first() {
+            m.insert("flicker_target_met".into(), json!(h.ratio() <= FLICKER_TARGET));
+        }
         Value::Object(m)
     }
 
@@ -540,8 +809,20 @@ impl Report {
             let _ = writeln!(s, "{:<52} {:.4}  (lit {:.4e}, dark {:.4e} W/m²)", v.key, v.leak.ratio(), v.leak.lit, v.leak.dark);
         }
         let _ = writeln!(s, "{:<52} {}", "deterministic", self.determinism.ok());
-        let _ = writeln!(s, "{:<52} not measured (needs the path tracer)", "leak_ratio_reference");
-        let _ = writeln!(s, "{:<52} not measured (needs the camera renderer)", "flicker_ratio");
+        let r = &self.leak_reference;
+        let _ = writeln!(s, "{:<52} {:.4e}  (lit {:.4e}, dark {:.4e} W/m², path-traced, {} spp)", "leak_ratio_reference", r.ratio(), r.lit, r.dark, LEAK_REFERENCE_SPP);
+        for v in &self.flicker {
+            let _ = writeln!(
+                s,
+                "{:<52} {:.3}  (LPV {:.3e}, reference {:.3e} per frame, {} frames, target ≤ {FLICKER_TARGET}: {})",
+                v.key,
+                v.ratio(),
+                v.lpv_change,
+                v.reference_change,
+                self.flicker_settings.frames,
+                if v.ratio() <= FLICKER_TARGET { "met" } else { "not met" }
+            );
+        }
         s
     }
 }

@@ -216,5 +216,28 @@ fn lpv_stability_writes_the_figures() {
         assert!(j[k].as_f64().unwrap() < on, "{k}: {} vs {on}", j[k]);
     }
     // Not measured here: they need the path tracer and the camera renderer.
-    assert!(j.get("leak_ratio_reference").is_none() && j.get("flicker_ratio").is_none());
+    // TODO
+}
+
+#[test]
+fn the_path_traced_leak_is_zero() {
+    // The wall is opaque and both rooms are closed: every shadow ray from a bounce point in
+    // the dark room to the spot is blocked, so the dark room's estimate is exactly 0.
+    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let r = stability::measure_leak_reference(&base, 4, 32, stability::REFERENCE_SEED);
+    eprintln!("reference leak: lit {} dark {}", r.lit, r.dark);
+    assert!(r.lit > 0.1, "lit room {}", r.lit);
+    assert_eq!(r.dark, 0.0);
+    assert_eq!(r.ratio(), 0.0);
+}
+
+#[test]
+fn flicker_of_a_slowly_moving_light() {
+    let t = std::time::Instant::now();
+    let s = stability::FlickerSettings { frames: 20, image: 32, cells: 32, rsm: 256, steps: 8, spp: 16 };
+    let v = stability::flicker(&common::cornell(), s).unwrap();
+    for f in &v {
+        eprintln!("{:<50} ratio {:.3} lpv {:.3e} ref {:.3e} distinct {}", f.key, f.ratio(), f.lpv_change, f.reference_change, f.distinct_lpv_frames);
+    }
+    eprintln!("{:.1} s", t.elapsed().as_secs_f64());
 }
