@@ -536,28 +536,40 @@ pub fn flicker_directional() -> Vec3 {
 /// unsnapped and snapped to whole cells; RSM texel snapping, approximated by quantising
 /// the light (spot position to the RSM texel footprint on the floor, directional yaw to
 /// one RSM texel over `D`) — the RSM views themselves cannot be changed here.
-/// Grids are computed on the CPU twin (bit-identical to OpenCL, see [`determinism`]).
-pub fn flicker(scene: &Scene, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
+/// Grids are computed on `device` (the twin is bit-identical to OpenCL, see [`determinism`]).
+pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
     let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
         return Err(Error::Config("the flicker scene's first light must be a spot".into()));
     };
     let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
     let cam = Camera { width: s.image, height: s.image, ..cam0 };
     let (lo, hi) = scene.bounds();
-    let cfg = Config { grid: GridPlacement::FitScene { cells: s.cells }, rsm_resolution: s.rsm, steps: s.steps, device: Device::Cpu, ..Config::default() };
+    let cfg = Config { grid: GridPlacement::FitScene { cells: s.cells }, rsm_resolution: s.rsm, steps: s.steps, device, ..Config::default() };
     let cell = cfg.grid_spec(lo, hi)?.cell_size;
     let dx = FLICKER_STEP_CELLS * cell;
     let depth = hi.z - lo.z;
     let g = crate::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
     let spot = |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
     let dir = |a: f32| Light::Directional { direction: yaw(flicker_directional(), a), irradiance: Vec3::splat(5.0) };
-    let lpv_frame = |light: Light, grid: GridPlacement| -> Result<Vec<[f32; 3]>> {
+    // One pipeline per grid placement in use (OpenCL programs are built once per pipeline).
+    let mut pipes: Vec<(GridPlacement, Lpv)> = Vec::new();
+    let mut lpv_frame = |light: Light, grid: GridPlacement| -> Result<Vec<[f32; 3]>> {
         let sc = with_light(scene, cam, light);
-        let grid = Lpv::new(Config { grid, ..cfg })?.compute(&sc)?;
+        let i = match pipes.iter().position(|(gp, _)| *gp == grid) {
+            Some(i) => i,
+            None => {
+                if pipes.len() >= 4 {
+                    pipes.remove(0);
+                }
+                pipes.push((grid, Lpv::new(Config { grid, ..cfg })?));
+                pipes.len() - 1
+            }
+        };
+        let grid = pipes[i].1.compute(&sc)?;
         Ok(crate::render::shade(&g, &grid, crate::render::DEFAULT_OFFSET_CELLS))
     };
     // A sequence of (light, grid) per frame; an unchanged pair repeats the previous image.
-    let lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<(f64, usize)> {
+    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<(f64, usize)> {
         let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
         let mut distinct = 0;
         for (k, &(l, gp)) in pairs.iter().enumerate() {
@@ -722,7 +734,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
     let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() };
     let determinism = determinism(cornell, det_cfg, if have_cl { Device::OpenCl } else { Device::Cpu })?;
     let leak_reference = measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
-    let flicker = flicker(cornell, flicker_settings)?;
+    let flicker = flicker(cornell, main_device, flicker_settings)?;
     Ok(Report { device: device_name, gain_free, gain_occluded, long_runs, leaks, determinism, leak_reference, flicker_settings, flicker })
 }
 
@@ -776,7 +788,7 @@ impl Report {
         m.insert("flicker_frames".into(), json!(f.frames));
         m.insert(
             "flicker_settings".into(),
-            json!({ "frames": f.frames, "image": [f.image, f.image], "cells": f.cells, "rsm": f.rsm, "steps": f.steps, "reference_spp": f.spp, "reference_seed": REFERENCE_SEED, "step_cells_per_frame": FLICKER_STEP_CELLS, "device": "CPU twin", "target": FLICKER_TARGET }),
+            json!({ "frames": f.frames, "image": [f.image, f.image], "cells": f.cells, "rsm": f.rsm, "steps": f.steps, "reference_spp": f.spp, "reference_seed": REFERENCE_SEED, "step_cells_per_frame": FLICKER_STEP_CELLS, "device": self.device, "target": FLICKER_TARGET }),
         );
         let mut fd = serde_json::Map::new();
         for v in &self.flicker {

@@ -235,7 +235,7 @@ fn the_path_traced_leak_is_zero() {
 fn flicker_of_a_slowly_moving_light() {
     let t = std::time::Instant::now();
     let s = stability::FlickerSettings { frames: 20, image: 32, cells: 32, rsm: 256, steps: 8, spp: 16 };
-    let v = stability::flicker(&common::cornell(), s).unwrap();
+    let v = stability::flicker(&common::cornell(), Device::Cpu, s).unwrap();
     for f in &v {
         eprintln!("{:<50} ratio {:.3} lpv {:.3e} ref {:.3e} distinct {}", f.key, f.ratio(), f.lpv_change, f.reference_change, f.distinct_lpv_frames);
     }
