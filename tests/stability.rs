@@ -196,7 +196,7 @@ fn lpv_stability_writes_the_figures() {
     let _ = std::fs::remove_dir_all(&out);
     let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["stability", "--out"])
+        .args(["stability", "--flicker-frames", "4", "--out"])
         .arg(&out)
         .output()
         .unwrap();
@@ -216,7 +216,15 @@ fn lpv_stability_writes_the_figures() {
         assert!(j[k].as_f64().unwrap() < on, "{k}: {} vs {on}", j[k]);
     }
     // Not measured here: they need the path tracer and the camera renderer.
-    // TODO
+    // The path-traced leak is exactly 0 (opaque wall, closed rooms).
+    assert_eq!(j["leak_ratio_reference"].as_f64().unwrap(), 0.0);
+    assert!(j["leak_reference_detail"]["lit_mean_irradiance"].as_f64().unwrap() > 0.1);
+    assert_eq!(j["flicker_frames"], serde_json::json!(4));
+    for k in ["flicker_ratio", "flicker_ratio_spot_grid_follows_light_unsnapped", "flicker_ratio_spot_grid_follows_light_snapped", "flicker_ratio_spot_rsm_texel_snapped", "flicker_ratio_directional", "flicker_ratio_directional_rsm_texel_snapped"] {
+        let d = &j["flicker_detail"][k];
+        assert!(j[k].as_f64().unwrap().is_finite() && d["reference_mean_relative_change"].as_f64().unwrap() > 0.0, "{k}: {d}");
+    }
+    assert!(j["flicker_ratio"].as_f64().unwrap() > 1.5 && j["flicker_target_met"] == serde_json::json!(false));
 }
 
 #[test]
@@ -225,6 +233,7 @@ fn the_path_traced_leak_is_zero() {
     // the dark room to the spot is blocked, so the dark room's estimate is exactly 0.
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
     let r = stability::measure_leak_reference(&base, 4, 32, stability::REFERENCE_SEED);
+    // (`lpv stability`: 8×8 samples per face at 256 spp, lit 2.4816 W/m², dark exactly 0.)
     eprintln!("reference leak: lit {} dark {}", r.lit, r.dark);
     assert!(r.lit > 0.1, "lit room {}", r.lit);
     assert_eq!(r.dark, 0.0);
@@ -233,11 +242,52 @@ fn the_path_traced_leak_is_zero() {
 
 #[test]
 fn flicker_of_a_slowly_moving_light() {
-    let t = std::time::Instant::now();
+    // Small version of `lpv stability`'s measurement (20 frames, 32² image, 16 spp; the
+    // full one is 100 frames, 64², 32 spp). Measured here (CPU twin = OpenCL): spot fitted
+    // grid 8.81, grid following the spot 5.83, snapped grid 8.81 (no whole-cell jump in
+    // 20 frames), spot quantised to RSM texels 0.95; directional 5.40, quantised 1.80.
     let s = stability::FlickerSettings { frames: 20, image: 32, cells: 32, rsm: 256, steps: 8, spp: 16 };
     let v = stability::flicker(&common::cornell(), Device::Cpu, s).unwrap();
     for f in &v {
         eprintln!("{:<50} ratio {:.3} lpv {:.3e} ref {:.3e} distinct {}", f.key, f.ratio(), f.lpv_change, f.reference_change, f.distinct_lpv_frames);
     }
-    eprintln!("{:.1} s", t.elapsed().as_secs_f64());
+    let r = |k: &str| v.iter().find(|f| f.key == k).unwrap_or_else(|| panic!("no {k}"));
+    let keys = ["flicker_ratio", "flicker_ratio_spot_grid_follows_light_unsnapped", "flicker_ratio_spot_grid_follows_light_snapped", "flicker_ratio_spot_rsm_texel_snapped", "flicker_ratio_directional", "flicker_ratio_directional_rsm_texel_snapped"];
+    assert_eq!(v.iter().map(|f| f.key.as_str()).collect::<Vec<_>>(), keys);
+    for f in &v {
+        assert!(f.reference_change > 1e-4 && f.lpv_change.is_finite(), "{f:?}");
+    }
+    let fitted = r("flicker_ratio").ratio();
+    // The plain LPV flickers far more than the path-traced image: the target 1.5 is not met.
+    assert!((4.0..=15.0).contains(&fitted), "spot, fitted grid: {fitted}");
+    assert!(fitted > stability::FLICKER_TARGET);
+    let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
+    assert!(follow < 0.85 * fitted && follow > stability::FLICKER_TARGET, "grid following the spot: {follow} vs {fitted}");
+    // 20 frames move the spot 0.2 cell: the snapped grid never jumps, i.e. it is the fitted grid.
+    assert_eq!(r("flicker_ratio_spot_grid_follows_light_snapped").ratio(), fitted);
+    let texel = r("flicker_ratio_spot_rsm_texel_snapped");
+    assert!(texel.ratio() <= 1.3, "spot quantised to RSM texels: {}", texel.ratio());
+    assert!(texel.distinct_lpv_frames >= 2 && texel.distinct_lpv_frames < s.frames, "{texel:?}");
+    let dir = r("flicker_ratio_directional").ratio();
+    assert!((2.5..=12.0).contains(&dir), "directional: {dir}");
+    let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
+    assert!(dir_q <= 0.5 * dir && dir_q > 1.0, "directional quantised: {dir_q} vs {dir}");
+}
+
+#[test]
+fn the_path_traced_change_is_not_monte_carlo_noise() {
+    // Correlated sampling (the same seed every frame): the reference's frame-to-frame change
+    // hardly depends on spp (measured at 30 frames, 64²: spot 1.097e-3 / 1.148e-3 / 1.115e-3
+    // at 8 / 32 / 128 spp), and an unmoving light changes nothing.
+    let mut sc = common::cornell();
+    sc.camera = Some(lpv::Camera { width: 24, height: 24, ..sc.camera.unwrap() });
+    let a = lpv::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
+    let b = lpv::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
+    assert_eq!(stability::mean_relative_change(&[a.rgb.clone(), b.rgb]), 0.0);
+    let c = |spp| {
+        let s = stability::FlickerSettings { frames: 6, image: 24, cells: 16, rsm: 64, steps: 4, spp };
+        stability::flicker(&sc, Device::Cpu, s).unwrap()[0].reference_change
+    };
+    let (lo, hi) = (c(8), c(64));
+    assert!(lo > 0.0 && (lo / hi - 1.0).abs() <= 0.35, "reference change {lo} at 8 spp vs {hi} at 64");
 }
