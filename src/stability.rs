@@ -459,21 +459,38 @@ impl Default for FlickerSettings {
 /// Fraction of a cell the light moves per frame.
 pub const FLICKER_STEP_CELLS: f32 = 0.01;
 
-/// Mean frame-to-frame relative L1 change of an image sequence:
-/// `mean_k ‖img_k − img_{k−1}‖₁ / ‖img_{k−1}‖₁` over all pixels and channels (`k ≥ 1`).
-pub fn mean_relative_change(frames: &[Vec<[f32; 3]>]) -> f64 {
-    let mut sum = 0f64;
-    for k in 1..frames.len() {
-        let (mut d, mut n) = (0f64, 0f64);
-        for (a, b) in frames[k].iter().zip(&frames[k - 1]) {
-            for c in 0..3 {
-                d += (a[c] as f64 - b[c] as f64).abs();
-                n += (b[c] as f64).abs();
+/// Relative L1 change of each frame from the previous one:
+/// `‖img_k − img_{k−1}‖₁ / ‖img_{k−1}‖₁` over all pixels and channels (`k ≥ 1`; 0 when the
+/// previous frame is black).
+pub fn relative_changes(frames: &[Vec<[f32; 3]>]) -> Vec<f64> {
+    (1..frames.len())
+        .map(|k| {
+            let (mut d, mut n) = (0f64, 0f64);
+            for (a, b) in frames[k].iter().zip(&frames[k - 1]) {
+                for c in 0..3 {
+                    d += (a[c] as f64 - b[c] as f64).abs();
+                    n += (b[c] as f64).abs();
+                }
             }
-        }
-        sum += if n > 0.0 { d / n } else { 0.0 };
-    }
-    sum / (frames.len().saturating_sub(1)).max(1) as f64
+            if n > 0.0 {
+                d / n
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Mean of [`relative_changes`] (0 for fewer than 2 frames).
+pub fn mean_relative_change(frames: &[Vec<[f32; 3]>]) -> f64 {
+    let c = relative_changes(frames);
+    c.iter().sum::<f64>() / c.len().max(1) as f64
+}
+
+/// Mean and largest relative change per frame.
+fn change_stats(frames: &[Vec<[f32; 3]>]) -> (f64, f64) {
+    let c = relative_changes(frames);
+    (c.iter().sum::<f64>() / c.len().max(1) as f64, c.iter().cloned().fold(0.0, f64::max))
 }
 
 /// One flicker variant: the LPV sequence's mean relative change over the reference's.
@@ -489,6 +506,10 @@ pub struct FlickerVariant {
     pub reference_change: f64,
     /// Frames whose LPV grid was computed (the others repeat the previous frame exactly).
     pub distinct_lpv_frames: usize,
+    /// Largest relative change of one LPV frame (a snapped sequence changes in jumps).
+    pub lpv_max_change: f64,
+    /// Largest relative change of one reference frame.
+    pub reference_max_change: f64,
 }
 
 impl FlickerVariant {
@@ -569,7 +590,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         Ok(crate::render::shade(&g, &grid, crate::render::DEFAULT_OFFSET_CELLS))
     };
     // A sequence of (light, grid) per frame; an unchanged pair repeats the previous image.
-    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<(f64, usize)> {
+    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<((f64, f64), usize)> {
         let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
         let mut distinct = 0;
         for (k, &(l, gp)) in pairs.iter().enumerate() {
@@ -581,20 +602,20 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
                 distinct += 1;
             }
         }
-        Ok((mean_relative_change(&imgs), distinct))
+        Ok((change_stats(&imgs), distinct))
     };
-    let ref_seq = |lights: Vec<Light>| -> Result<f64> {
+    let ref_seq = |lights: Vec<Light>| -> Result<(f64, f64)> {
         let imgs = lights
             .into_iter()
             .map(|l| crate::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb))
             .collect::<Result<Vec<_>>>()?;
-        Ok(mean_relative_change(&imgs))
+        Ok(change_stats(&imgs))
     };
     let ks: Vec<usize> = (0..s.frames).collect();
     let fitted = cfg.grid;
     let mut out = Vec::new();
-    let mut push = |key: &str, what: String, (lpv_change, distinct): (f64, usize), reference_change: f64| {
-        out.push(FlickerVariant { key: key.into(), what, lpv_change, reference_change, distinct_lpv_frames: distinct })
+    let mut push = |key: &str, what: String, ((lpv_change, lpv_max_change), distinct): ((f64, f64), usize), (reference_change, reference_max_change): (f64, f64)| {
+        out.push(FlickerVariant { key: key.into(), what, lpv_change, reference_change, distinct_lpv_frames: distinct, lpv_max_change, reference_max_change })
     };
 
     // Spot.
@@ -795,7 +816,7 @@ impl Report {
             m.insert(v.key.clone(), json!(v.ratio()));
             fd.insert(
                 v.key.clone(),
-                json!({ "what": v.what, "lpv_mean_relative_change": v.lpv_change, "reference_mean_relative_change": v.reference_change, "distinct_lpv_frames": v.distinct_lpv_frames, "target_met": v.ratio() <= FLICKER_TARGET }),
+                json!({ "what": v.what, "lpv_mean_relative_change": v.lpv_change, "reference_mean_relative_change": v.reference_change, "distinct_lpv_frames": v.distinct_lpv_frames, "lpv_max_relative_change": v.lpv_max_change, "reference_max_relative_change": v.reference_max_change, "target_met": v.ratio() <= FLICKER_TARGET }),
             );
         }
         m.insert("flicker_detail".into(), Value::Object(fd));
@@ -826,11 +847,13 @@ impl Report {
         for v in &self.flicker {
             let _ = writeln!(
                 s,
-                "{:<52} {:.3}  (LPV {:.3e}, reference {:.3e} per frame, {} frames, target ≤ {FLICKER_TARGET}: {})",
+                "{:<52} {:.3}  (LPV {:.3e}, reference {:.3e} per frame, max {:.3e} / {:.3e}, {} frames, target ≤ {FLICKER_TARGET}: {})",
                 v.key,
                 v.ratio(),
                 v.lpv_change,
                 v.reference_change,
+                v.lpv_max_change,
+                v.reference_max_change,
                 self.flicker_settings.frames,
                 if v.ratio() <= FLICKER_TARGET { "met" } else { "not met" }
             );

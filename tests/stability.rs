@@ -268,6 +268,9 @@ fn flicker_of_a_slowly_moving_light() {
     let texel = r("flicker_ratio_spot_rsm_texel_snapped");
     assert!(texel.ratio() <= 1.3, "spot quantised to RSM texels: {}", texel.ratio());
     assert!(texel.distinct_lpv_frames >= 2 && texel.distinct_lpv_frames < s.frames, "{texel:?}");
+    // …but it changes in jumps: the held light pops by far more than the reference ever
+    // changes in one frame (`lpv stability`: 1.9e-2 vs at most 2.0e-3).
+    assert!(texel.lpv_max_change > 5.0 * texel.reference_max_change, "{texel:?}");
     let dir = r("flicker_ratio_directional").ratio();
     assert!((2.5..=12.0).contains(&dir), "directional: {dir}");
     let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
