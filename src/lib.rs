@@ -88,6 +88,15 @@ impl Lpv {
         Ok(Lpv { config, backend, limits })
     }
 
+    /// The OpenCL pipeline computing the frames, when there is one: tools that run single
+    /// stages (e.g. the camera G-buffer of `lpv render`) reuse its context and programs.
+    pub fn opencl_pipeline(&mut self) -> Option<&mut ClPipeline> {
+        match &mut self.backend {
+            Backend::OpenCl(p) => Some(p),
+            Backend::Cpu => None,
+        }
+    }
+
     /// The configuration in use.
     pub fn config(&self) -> &Config {
         &self.config

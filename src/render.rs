@@ -179,8 +179,8 @@ pub struct Rendered {
     pub device: String,
     /// How the G-buffer was produced.
     pub gbuffer: GbufferSource,
-    /// Milliseconds per stage: the grid's stages, then `gbuffer_setup` (OpenCL pipeline
-    /// creation for the G-buffer raster, OpenCL only), `gbuffer`, `shade`.
+    /// Milliseconds per stage: the grid's stages, then `gbuffer` (rasterized on the
+    /// frame's own OpenCL pipeline, or on the CPU twin), `shade`.
     pub timings_ms: Vec<(String, f64)>,
     /// Wall-clock milliseconds of everything (pipeline creation included).
     pub total_ms: f64,
@@ -199,18 +199,9 @@ pub fn render(scene: &Scene, s: &RenderSettings) -> Result<Rendered> {
     let device = lpv.device_name();
     let grid = lpv.compute(scene)?;
     let mut timings = grid.stats.timings_ms.clone();
+    let rasterizable = scene.camera.as_ref().and_then(raster_size).is_some();
     let lap = Instant::now();
-    let opencl = device.starts_with("OpenCL");
-    drop(lpv);
-    let mut cl = if opencl && raster_size(scene.camera.as_ref().unwrap()).is_some() {
-        let p = ClPipeline::new()?;
-        timings.push(("gbuffer_setup".into(), lap.elapsed().as_secs_f64() * 1e3));
-        Some(p)
-    } else {
-        None
-    };
-    let lap = Instant::now();
-    let g = gbuffer(scene, cl.as_mut())?;
+    let g = gbuffer(scene, lpv.opencl_pipeline().filter(|_| rasterizable))?;
     timings.push(("gbuffer".into(), lap.elapsed().as_secs_f64() * 1e3));
     let lap = Instant::now();
     let rgb = shade(&g, &grid, s.offset_cells);
