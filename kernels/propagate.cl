@@ -31,7 +31,7 @@ __kernel void gv_faces(__global const float* gv, int nx, int ny, int nz, int px,
 
 __kernel void propagate(__global const float* src, __global float* dst, __global float* acc,
                         __global const float* gvf, int nx, int px, int py, uint pc,
-                        int occlude, int policy, __global float* stats, uint stat_off) {
+                        int occlude, int policy, float face_scale, __global float* stats, uint stat_off) {
   int gx = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   int x = gx * 16;
   size_t c = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
@@ -59,7 +59,7 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
     for (int fi = 0; fi < 5; fi++) {
       int idx = d * 5 + fi;
       float4 e = FACE_EVAL[idx], rp = FACE_REPR[idx];
-      float w = FACE_WEIGHT[idx];
+      float w = FACE_WEIGHT[idx] * face_scale;
       float16 trans = (float16)(1.0f);
       if (occlude) {
         float4 eo = FACE_EVAL_OCC[idx];
@@ -103,14 +103,14 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
 // POLICY_RESCALE each channel is limited to |c1| <= (sqrt(3)/2) c0 (non-negative
 // irradiance for every normal; c0, the flux, unchanged).
 __kernel void finalize(__global const float* acc, int nx, int ny, int px, int py, uint pc,
-                       float cell, int policy, __global float* out) {
+                       float cell, int policy, float out_scale, __global float* out) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   size_t pidx = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
   size_t o = (((size_t)z * ny + y) * nx + x) * 12;
   float inv_s2 = 1.0f / (cell * cell);
   for (int ch = 0; ch < 3; ch++) {
     float v[4];
-    for (int k = 0; k < 4; k++) v[k] = acc[(4 * ch + k) * pc + pidx] * inv_s2;
+    for (int k = 0; k < 4; k++) v[k] = acc[(4 * ch + k) * pc + pidx] * inv_s2 * out_scale;
     if (policy == POLICY_RESCALE) {
       float m = sqrt(v[1] * v[1] + v[2] * v[2] + v[3] * v[3]);
       float lim = IRRADIANCE_CONE * fmax(v[0], 0.0f);

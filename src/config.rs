@@ -60,6 +60,36 @@ impl EnergyPolicy {
     }
 }
 
+/// The radiometric chain (`../shared/reference/lpv-notes.md`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Formulation {
+    /// The notes' chain: `I = Φ/π ⟨n,ω⟩₊`, face flux `Δω·I(ω_c)`, the energy policy.
+    Corrected,
+    /// Crytek 2009 as published, for comparison only: no `1/π` at injection, face flux
+    /// `Δω/(4π)·I(ω_c)`, negative face fluxes clamped and nothing else (the energy policy
+    /// setting is ignored). By linearity the kernels run the corrected injection and scale
+    /// the output by `π`; [`crate::Stats`] flux figures stay those of the corrected units.
+    Crytek2009,
+}
+
+impl Formulation {
+    /// Factor on every face's solid angle in propagation.
+    pub(crate) fn face_scale(self) -> f32 {
+        match self {
+            Formulation::Corrected => 1.0,
+            Formulation::Crytek2009 => (0.25 / std::f64::consts::PI) as f32,
+        }
+    }
+
+    /// Factor on the output radiance (the `1/π` injection does not apply).
+    pub(crate) fn out_scale(self) -> f32 {
+        match self {
+            Formulation::Corrected => 1.0,
+            Formulation::Crytek2009 => std::f32::consts::PI,
+        }
+    }
+}
+
 /// Which implementation computes the frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Device {
@@ -87,6 +117,8 @@ pub struct Config {
     pub occlusion_first_step: bool,
     /// Negative-lobe policy (default [`EnergyPolicy::ClampRescale`]).
     pub energy_policy: EnergyPolicy,
+    /// Radiometric chain (default [`Formulation::Corrected`]).
+    pub formulation: Formulation,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
 }
@@ -100,6 +132,7 @@ impl Default for Config {
             occlusion: true,
             occlusion_first_step: false,
             energy_policy: EnergyPolicy::ClampRescale,
+            formulation: Formulation::Corrected,
             device: Device::Auto,
         }
     }

@@ -106,6 +106,8 @@ pub struct PropagateParams {
     pub occlusion_first_step: bool,
     /// [`crate::EnergyPolicy`] as the kernels' integer.
     pub policy: i32,
+    /// Radiometric chain.
+    pub formulation: crate::config::Formulation,
 }
 
 impl PropagateParams {
@@ -115,7 +117,11 @@ impl PropagateParams {
             steps: c.steps,
             occlusion: c.occlusion,
             occlusion_first_step: c.occlusion_first_step,
-            policy: c.energy_policy.id(),
+            policy: match c.formulation {
+                crate::config::Formulation::Corrected => c.energy_policy.id(),
+                crate::config::Formulation::Crytek2009 => crate::EnergyPolicy::Clamp.id(),
+            },
+            formulation: c.formulation,
         }
     }
 }
@@ -174,6 +180,7 @@ impl ClPropagate {
                     Arg::U32(pc),
                     Arg::I32(occludes(step, p.occlusion, p.occlusion_first_step) as i32),
                     Arg::I32(p.policy),
+                    Arg::F32(p.formulation.face_scale()),
                     Arg::F(&bufs.stats),
                     Arg::U32((step as usize * pad.work_items() * 3) as u32),
                 ],
@@ -195,6 +202,7 @@ impl ClPropagate {
                 Arg::U32(pc),
                 Arg::F32(spec.cell_size),
                 Arg::I32(p.policy),
+                Arg::F32(p.formulation.out_scale()),
                 Arg::F(&bufs.out),
             ],
             "finalize",

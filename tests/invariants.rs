@@ -37,7 +37,7 @@ fn flux_is_conserved_per_step_without_occlusion() {
         let (spec, rsm) = one_vpl(n);
         let pad = Padded::new(&spec);
         for policy in [EnergyPolicy::ClampRescale, EnergyPolicy::Signed] {
-            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id() };
+            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation: lpv::Formulation::Corrected };
             for (dev, r) in run_both(&spec, &rsm, &p) {
                 let f = flux_per_grid(&r, &pad);
                 assert!((f[0][1] - 2.0).abs() < 1e-6, "{dev}: injected flux {:?}, expected (1, 2, 3)", f[0]);
@@ -56,7 +56,7 @@ fn flux_is_conserved_per_step_without_occlusion() {
 fn clamping_alone_gains_13_8_percent_per_step_and_the_policy_does_not() {
     let (spec, rsm) = one_vpl(Vec3::Z);
     let pad = Padded::new(&spec);
-    let p = |policy: EnergyPolicy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: policy.id() };
+    let p = |policy: EnergyPolicy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation: lpv::Formulation::Corrected };
     for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::Clamp)) {
         let f = flux_per_grid(&r, &pad);
         let gain = f[1][0] / f[0][0];
@@ -243,7 +243,7 @@ fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
     // Measured here: front 0.21, back 0.83 transmitted.
     for (normal, lo, hi) in [(Vec3::NEG_X, 0.0, 0.3), (Vec3::X, 0.75, 1.0 + 1e-6)] {
         let (spec, rsm) = vpl_and_wall(normal);
-        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale.id() };
+        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale.id(), formulation: lpv::Formulation::Corrected };
         let open = run_both(&spec, &rsm, &p(false));
         let blocked = run_both(&spec, &rsm, &p(true));
         for ((dev, a), (_, b)) in open.iter().zip(&blocked) {
@@ -253,6 +253,34 @@ fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
                 "{dev}: wall normal {normal}: light behind the wall with/without occlusion = {ratio}, expected in [{lo}, {hi}]"
             );
             eprintln!("{dev}: wall normal {normal}: transmitted fraction {ratio:.3}");
+        }
+    }
+}
+
+#[test]
+fn the_crytek_2009_formulation_is_the_corrected_chain_scaled() {
+    // Crytek 2009: no 1/π at injection (output ×π) and Δω/(4π) per face. With clamping only
+    // and no occlusion, one step of it equals one corrected clamp step scaled by π/(4π).
+    let (spec, rsm) = one_vpl(Vec3::new(0.3, 1.0, -0.2));
+    let p = |steps, formulation| PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::Clamp.id(), formulation };
+    for (dev, (a, b)) in run_both(&spec, &rsm, &p(0, lpv::Formulation::Crytek2009))
+        .into_iter()
+        .zip(run_both(&spec, &rsm, &p(0, lpv::Formulation::Corrected)))
+        .map(|((d, a), (_, b))| (d, (a, b)))
+    {
+        for (x, y) in a.out.iter().zip(&b.out) {
+            assert!((x - std::f32::consts::PI * y).abs() <= 1e-6 * y.abs().max(1e-30), "{dev}: injected grid {x} vs π·{y}");
+        }
+    }
+    for (dev, (a, b)) in run_both(&spec, &rsm, &p(1, lpv::Formulation::Crytek2009))
+        .into_iter()
+        .zip(run_both(&spec, &rsm, &p(1, lpv::Formulation::Corrected)))
+        .map(|((d, a), (_, b))| (d, (a, b)))
+    {
+        // Step 1's grid alone: the Crytek grid is the corrected one × 1/(4π), and the output
+        // adds the injected grid, both × π.
+        for (x, y) in a.last.iter().zip(&b.last).take(Padded::new(&spec).pc * 12) {
+            assert!((x * 4.0 * std::f32::consts::PI - y).abs() <= 1e-5 * y.abs() + 1e-12, "{dev}: step grid {x}·4π vs {y}");
         }
     }
 }

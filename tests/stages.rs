@@ -83,9 +83,14 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
         let rsm = cpu::rsm::render(&scene.triangles, &views, res);
         let spec = grid_for(&scene);
         let inj = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec));
-        for policy in [EnergyPolicy::ClampRescale, EnergyPolicy::Signed] {
+        let cases = [
+            (EnergyPolicy::ClampRescale, lpv::Formulation::Corrected),
+            (EnergyPolicy::Signed, lpv::Formulation::Corrected),
+            (EnergyPolicy::Clamp, lpv::Formulation::Crytek2009),
+        ];
+        for (policy, formulation) in cases {
             for steps in [1, 2, 8, 64] {
-                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy: policy.id() };
+                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy: policy.id(), formulation };
                 let a = cl.propagate(&spec, &inj, &p).unwrap();
                 let b = cpu::propagate::run(&spec, &inj, &p);
                 for (what, x, y) in [("last grid", &a.last, &b.last), ("output", &a.out, &b.out)] {
@@ -95,7 +100,7 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
                         worst = worst.max(d / (PROPAGATE_ABS + PROPAGATE_REL * v.abs()));
                         assert!(
                             d <= PROPAGATE_ABS + PROPAGATE_REL * v.abs(),
-                            "{name} {policy:?} {steps} steps: {what}[{i}] OpenCL {u} vs CPU {v}"
+                            "{name} {policy:?} {formulation:?} {steps} steps: {what}[{i}] OpenCL {u} vs CPU {v}"
                         );
                     }
                     eprintln!("{name} {policy:?} {steps} steps {what}: worst {worst:.3} of the tolerance");

@@ -67,7 +67,7 @@ pub fn gv_faces(gv: &[f32], pad: &Padded) -> Vec<f32> {
 }
 
 /// Mirrors one lane of `propagate`: the new 12 coefficients of cell at plane offset `c`.
-fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, policy: i32) -> [f32; 12] {
+fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, policy: i32, face_scale: f32) -> [f32; 12] {
     let t = tables();
     let pc = pad.pc;
     let mut a = [0f32; 12];
@@ -85,7 +85,7 @@ fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, polic
         }
         for fi in 0..5 {
             let idx = d * 5 + fi;
-            let (e, rp, w) = (t.eval[idx], t.repr[idx], t.weight[idx]);
+            let (e, rp, w) = (t.eval[idx], t.repr[idx], t.weight[idx] * face_scale);
             let mut trans = 1.0f32;
             if occlude {
                 let eo = t.eval_occ[idx];
@@ -120,13 +120,14 @@ pub fn propagate_step(
     pad: &Padded,
     occlude: bool,
     policy: i32,
+    face_scale: f32,
 ) -> Vec<f32> {
     // Each row (y, z) of work-items is independent: compute rows in parallel, then scatter.
     let rows: Vec<(usize, usize, Vec<[f32; 12]>)> = (0..pad.ny * pad.nz)
         .into_par_iter()
         .map(|row| {
             let (y, z) = (row % pad.ny, row / pad.ny);
-            let cells = (0..pad.nx).map(|x| gather(src, gvf, pad, pad.index(x, y, z), occlude, policy)).collect();
+            let cells = (0..pad.nx).map(|x| gather(src, gvf, pad, pad.index(x, y, z), occlude, policy, face_scale)).collect();
             (y, z, cells)
         })
         .collect();
@@ -161,7 +162,7 @@ pub fn propagate_step(
 
 /// Mirrors `finalize`: radiance SH (accumulated intensity / s²), 12 per cell, with the
 /// band-1 limiter under the rescale policy.
-pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, policy: i32) -> Vec<f32> {
+pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, policy: i32, out_scale: f32) -> Vec<f32> {
     let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
     let mut out = vec![0f32; spec.cell_count() * 12];
     for z in 0..pad.nz {
@@ -170,7 +171,7 @@ pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, policy: i32) -> Vec<
                 let p = pad.index(x, y, z);
                 let o = spec.index(x, y, z) * 12;
                 for ch in 0..3 {
-                    let mut v: [f32; 4] = std::array::from_fn(|k| acc[(4 * ch + k) * pad.pc + p] * inv_s2);
+                    let mut v: [f32; 4] = std::array::from_fn(|k| acc[(4 * ch + k) * pad.pc + p] * inv_s2 * out_scale);
                     if policy == POLICY_RESCALE {
                         let m = (v[1] * v[1] + v[2] * v[2] + v[3] * v[3]).sqrt();
                         let lim = IRRADIANCE_CONE * v[0].max(0.0);
@@ -214,9 +215,9 @@ pub fn run(spec: &GridSpec, inj: &super::inject::Injected, p: &crate::propagate:
     let mut stats = inj.stats.clone();
     for step in 1..=p.steps {
         let occ = crate::propagate::occludes(step, p.occlusion, p.occlusion_first_step);
-        stats.extend(propagate_step(&cur, &mut nxt, &mut acc, &gvf, &pad, occ, p.policy));
+        stats.extend(propagate_step(&cur, &mut nxt, &mut acc, &gvf, &pad, occ, p.policy, p.formulation.face_scale()));
         std::mem::swap(&mut cur, &mut nxt);
     }
-    let out = finalize(&acc, spec, &pad, p.policy);
+    let out = finalize(&acc, spec, &pad, p.policy, p.formulation.out_scale());
     Propagated { last: cur, acc, out, stats }
 }
