@@ -87,6 +87,9 @@ struct SweepArgs {
     /// Occlusion settings (on, off).
     #[arg(long, value_delimiter = ',', default_values_t = [OnOff::On, OnOff::Off])]
     occlusion: Vec<OnOff>,
+    /// Formulations: corrected, and crytek2009 (uncorrected, for comparison).
+    #[arg(long, value_delimiter = ',', default_values_t = [FormulationArg::Corrected, FormulationArg::Crytek2009])]
+    formulations: Vec<FormulationArg>,
     /// Warm frames timed per configuration (median; at least 5).
     #[arg(long, default_value_t = 5)]
     repeats: u32,
@@ -102,6 +105,18 @@ struct SweepArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+enum FormulationArg {
+    Corrected,
+    Crytek2009,
+}
+
+impl std::fmt::Display for FormulationArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(if *self == FormulationArg::Corrected { "corrected" } else { "crytek2009" })
+    }
 }
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
@@ -384,6 +399,14 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
         steps: a.steps.clone(),
         rsms: a.rsms.clone(),
         occlusion: a.occlusion.iter().map(|o| *o == OnOff::On).collect(),
+        formulations: a
+            .formulations
+            .iter()
+            .map(|f| match f {
+                FormulationArg::Corrected => lpv::Formulation::Corrected,
+                FormulationArg::Crytek2009 => lpv::Formulation::Crytek2009,
+            })
+            .collect(),
         repeats: a.repeats,
         ref_spp: a.ref_spp,
         pt_spp: a.pt_spp.clone(),

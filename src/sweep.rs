@@ -15,8 +15,9 @@
 //! - **Pareto front**: the LPV configurations no other is both faster than and at most as
 //!   wrong as (sorted by time, each with a lower relative L2 than every faster one).
 //!
-//! Only the corrected formulation is swept: the uncorrected Crytek-2009 formulation would need
-//! a switch in the kernels, which this module does not have.
+//! Both formulations are swept by default: the corrected one and the uncorrected Crytek-2009
+//! one ([`Formulation::Crytek2009`], for comparison only); the presets choose among the
+//! corrected configurations only.
 //!
 //! Writes `DIR/sweep.csv` and, when a TrueType font is found (`LPV_FONT`, else DejaVu Sans /
 //! Liberation Sans in the usual system folders), `DIR/pareto.svg` and `DIR/pareto.png`:
@@ -24,7 +25,7 @@
 //! line, the path tracer's curve on the same axes.
 
 use crate::compare::{compare_pixels, Metrics};
-use crate::config::{Config, Device, GridPlacement};
+use crate::config::{Config, Device, Formulation, GridPlacement};
 use crate::error::{Error, Result};
 use crate::reference::{render_reference, write_reference};
 use crate::render::{gbuffer, shade, DEFAULT_OFFSET_CELLS};
@@ -45,6 +46,8 @@ pub struct SweepSpec {
     pub rsms: Vec<u32>,
     /// Occlusion settings.
     pub occlusion: Vec<bool>,
+    /// Formulations.
+    pub formulations: Vec<Formulation>,
     /// Warm frames timed per configuration (median), at least 5.
     pub repeats: u32,
     /// Samples per pixel of the cached reference.
@@ -65,6 +68,7 @@ impl Default for SweepSpec {
             steps: vec![1, 2, 4, 8, 16, 32, 64],
             rsms: vec![64, 128, 256, 512, 1024],
             occlusion: vec![true, false],
+            formulations: vec![Formulation::Corrected, Formulation::Crytek2009],
             repeats: 5,
             ref_spp: 4096,
             seed: crate::reference::DEFAULT_SEED,
@@ -85,6 +89,8 @@ pub struct SweepRow {
     pub rsm: u32,
     /// Occlusion on.
     pub occlusion: bool,
+    /// Formulation.
+    pub formulation: Formulation,
     /// Median warm frame time, ms.
     pub ms: f64,
     /// Error against the reference.
@@ -170,7 +176,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     if spec.repeats < 5 {
         return Err(Error::Config(format!("repeats {}: at least 5 warm frames are timed", spec.repeats)));
     }
-    if [spec.grids.len(), spec.steps.len(), spec.rsms.len(), spec.occlusion.len()].contains(&0) {
+    if [spec.grids.len(), spec.steps.len(), spec.rsms.len(), spec.occlusion.len(), spec.formulations.len()].contains(&0) {
         return Err(Error::Config("every swept list needs at least one value".into()));
     }
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
@@ -181,13 +187,16 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         .flat_map(|&g| {
             spec.steps.iter().flat_map(move |&k| {
                 spec.rsms.iter().flat_map(move |&r| {
-                    spec.occlusion.iter().map(move |&o| Config {
-                        grid: GridPlacement::FitScene { cells: g },
-                        rsm_resolution: r,
-                        steps: k,
-                        occlusion: o,
-                        device: spec.device,
-                        ..Config::default()
+                    spec.occlusion.iter().flat_map(move |&o| {
+                        spec.formulations.iter().map(move |&f| Config {
+                            grid: GridPlacement::FitScene { cells: g },
+                            rsm_resolution: r,
+                            steps: k,
+                            occlusion: o,
+                            formulation: f,
+                            device: spec.device,
+                            ..Config::default()
+                        })
                     })
                 })
             })
@@ -235,6 +244,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             steps: c.steps,
             rsm: c.rsm_resolution,
             occlusion: c.occlusion,
+            formulation: c.formulation,
             ms: median(ms),
             metrics,
             pareto: false,
@@ -283,13 +293,22 @@ pub const PNG_FILE: &str = "pareto.png";
 pub const CSV_HEADER: &str =
     "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,pareto";
 
+/// The `formulation` field of `sweep.csv`.
+pub fn formulation_name(f: Formulation) -> &'static str {
+    match f {
+        Formulation::Corrected => "corrected",
+        Formulation::Crytek2009 => "crytek2009",
+    }
+}
+
 fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let mut s = String::from(CSV_HEADER);
     s.push('\n');
     let m = |m: &Metrics| format!("{},{},{},{},{}", m.relative_l2, m.energy_ratio, m.p50, m.p90, m.p99);
     for r in rows {
         s += &format!(
-            "lpv,corrected,{},{},{},{},,{},{},{}\n",
+            "lpv,{},{},{},{},{},,{},{},{}\n",
+            formulation_name(r.formulation),
             r.grid,
             r.steps,
             r.rsm,
@@ -349,16 +368,33 @@ where
     c.configure_mesh().x_desc("time per frame, ms (log)").y_desc("relative L2 vs reference").draw().map_err(e)?;
     let on = RGBColor(40, 90, 200);
     let off = RGBColor(230, 140, 30);
-    for (occl, colour, label) in [(true, on, "LPV corrected, occlusion on"), (false, off, "LPV corrected, occlusion off")] {
-        let pts: Vec<(f64, f64)> =
-            rows.iter().filter(|r| r.occlusion == occl).map(|r| (r.ms, r.metrics.relative_l2)).collect();
+    let series = [
+        (Formulation::Corrected, true, on, "LPV corrected, occlusion on"),
+        (Formulation::Corrected, false, off, "LPV corrected, occlusion off"),
+        (Formulation::Crytek2009, true, on, "LPV Crytek 2009 (uncorrected), occlusion on"),
+        (Formulation::Crytek2009, false, off, "LPV Crytek 2009 (uncorrected), occlusion off"),
+    ];
+    for (form, occl, colour, label) in series {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.occlusion == occl && r.formulation == form)
+            .map(|r| (r.ms, r.metrics.relative_l2))
+            .collect();
         if pts.is_empty() {
             continue;
         }
-        c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
-            .map_err(e)?
-            .label(label)
-            .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+        // Corrected: filled circles; uncorrected: crosses.
+        if form == Formulation::Corrected {
+            c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
+                .map_err(e)?
+                .label(label)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+        } else {
+            c.draw_series(pts.iter().map(|&p| Cross::new(p, 4, colour.stroke_width(1))))
+                .map_err(e)?
+                .label(label)
+                .legend(move |(x, y)| Cross::new((x + 10, y), 4, colour.stroke_width(1)));
+        }
     }
     let mut front: Vec<(f64, f64)> = rows.iter().filter(|r| r.pareto).map(|r| (r.ms, r.metrics.relative_l2)).collect();
     front.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -409,6 +445,11 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
         if f[0] != "lpv" {
             continue;
         }
+        let formulation = match f[1] {
+            "corrected" => Formulation::Corrected,
+            "crytek2009" => Formulation::Crytek2009,
+            _ => return Err(bad(i + 1, "field 2: formulation must be corrected or crytek2009")),
+        };
         let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad(i + 1, &format!("field {} is not a number", k + 1)));
         let metrics = Metrics {
             relative_l2: num(8)?,
@@ -424,6 +465,7 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
             steps: num(3)? as u32,
             rsm: num(4)? as u32,
             occlusion: f[5] == "on",
+            formulation,
             ms: num(7)?,
             metrics,
             pareto: f[13] == "true",
@@ -436,14 +478,17 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
 /// The cost of choosing is the sweep that measured the rows (minutes per scene; see the
 /// README), choosing itself is a scan.
 pub fn choose(rows: &[SweepRow], how: Choice) -> Option<&SweepRow> {
+    // The uncorrected formulation is measured for comparison, never chosen.
+    let rows: Vec<&SweepRow> = rows.iter().filter(|r| r.formulation == Formulation::Corrected).collect();
+    let rows = rows.into_iter();
     let fastest = |limit: f64| {
-        rows.iter().filter(|r| r.metrics.relative_l2 <= limit).min_by(|a, b| a.ms.total_cmp(&b.ms))
+        rows.clone().filter(|r| r.metrics.relative_l2 <= limit).min_by(|a, b| a.ms.total_cmp(&b.ms))
     };
-    let best = rows.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
+    let best = rows.clone().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
     match how {
         Choice::Fast => fastest(f64::INFINITY),
         Choice::Balanced => fastest(best * 1.1),
-        Choice::Accurate => rows.iter().min_by(|a, b| a.metrics.relative_l2.total_cmp(&b.metrics.relative_l2)),
+        Choice::Accurate => rows.clone().min_by(|a, b| a.metrics.relative_l2.total_cmp(&b.metrics.relative_l2)),
         Choice::MaxError(e) => fastest(e),
     }
 }
@@ -455,7 +500,7 @@ mod tests {
     fn row(ms: f64, err: f64) -> SweepRow {
         let metrics =
             Metrics { relative_l2: err, energy_ratio: 1.0, p50: 0.0, p90: 0.0, p99: 0.0, masked_pixels: 1, pixels: 1 };
-        SweepRow { grid: 8, steps: 1, rsm: 64, occlusion: true, ms, metrics, pareto: false }
+        SweepRow { grid: 8, steps: 1, rsm: 64, occlusion: true, formulation: Formulation::Corrected, ms, metrics, pareto: false }
     }
 
     #[test]
