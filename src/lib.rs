@@ -130,27 +130,11 @@ impl Lpv {
         let views = rsm::views_for_lights(&scene.lights, bounds);
         let res = c.rsm_resolution as usize;
         let params = PropagateParams::from_config(&c);
-        let (data, counts, partials, timings_ms) = match &mut self.backend {
-            Backend::OpenCl(p) => {
-                let f = p.frame(&scene.triangles, &views, res, &spec, &params)?;
-                (f.out, f.counts, f.stats, f.timings)
-            }
-            Backend::Cpu => {
-                let mut t = Vec::new();
-                let mut lap = Instant::now();
-                let mut stage = |name: &str, lap: &mut Instant| {
-                    t.push((name.to_string(), lap.elapsed().as_secs_f64() * 1e3));
-                    *lap = Instant::now();
-                };
-                let texels = cpu::rsm::render(&scene.triangles, &views, res);
-                stage("rsm", &mut lap);
-                let inj = cpu::inject::inject(&texels, &spec, &propagate::Padded::new(&spec));
-                stage("inject", &mut lap);
-                let prop = cpu::propagate::run(&spec, &inj, &params);
-                stage("propagate", &mut lap);
-                (prop.out, inj.counts, prop.stats, t)
-            }
+        let f = match &mut self.backend {
+            Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &spec, &params)?,
+            Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &spec, &params),
         };
+        let (data, counts, partials, timings_ms) = (f.out, f.counts, f.stats, f.timings);
         let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
         let per_grid = partial_sums(&partials, c.steps as usize + 1);
         limits::check_finite(&data, &spec, &per_grid)?;

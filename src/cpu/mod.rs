@@ -4,3 +4,28 @@
 pub mod inject;
 pub mod propagate;
 pub mod rsm;
+
+use crate::frame::FrameOutput;
+use crate::grid::GridSpec;
+use crate::propagate::{Padded, PropagateParams};
+use crate::rsm::View;
+use crate::scene::Triangle;
+use std::time::Instant;
+
+/// One frame on the CPU twin, stage by stage like `ClPipeline::frame`, with wall-clock
+/// milliseconds per stage.
+pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &PropagateParams) -> FrameOutput {
+    let mut timings = Vec::new();
+    let mut lap = Instant::now();
+    let mut stage = |name: &str| {
+        timings.push((name.to_string(), lap.elapsed().as_secs_f64() * 1e3));
+        lap = Instant::now();
+    };
+    let texels = rsm::render(tris, views, res);
+    stage("rsm");
+    let inj = inject::inject(&texels, spec, &Padded::new(spec));
+    stage("inject");
+    let prop = propagate::run(spec, &inj, p);
+    stage("propagate");
+    FrameOutput { out: prop.out, counts: inj.counts, stats: prop.stats, timings }
+}
