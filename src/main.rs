@@ -237,6 +237,13 @@ enum DeviceArg {
 }
 
 fn main() -> ExitCode {
+    // Die quietly on a closed pipe (`lpv grid … | head`), as command-line tools do, rather
+    // than panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Grid(args) => run_grid(args),
