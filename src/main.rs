@@ -85,10 +85,10 @@ struct SweepArgs {
     #[arg(long, value_delimiter = ',', default_values_t = [64, 128, 256, 512, 1024])]
     rsms: Vec<u32>,
     /// Occlusion settings (on, off).
-    #[arg(long, value_delimiter = ',', default_values_t = [OnOff::On, OnOff::Off])]
+    #[arg(long, value_delimiter = ',', default_values = ["on", "off"])]
     occlusion: Vec<OnOff>,
     /// Formulations: corrected, and crytek2009 (uncorrected, for comparison).
-    #[arg(long, value_delimiter = ',', default_values_t = [FormulationArg::Corrected, FormulationArg::Crytek2009])]
+    #[arg(long, value_delimiter = ',', default_values = ["corrected", "crytek2009"])]
     formulations: Vec<FormulationArg>,
     /// Warm frames timed per configuration (median; at least 5).
     #[arg(long, default_value_t = 5)]
@@ -113,11 +113,6 @@ enum FormulationArg {
     Crytek2009,
 }
 
-impl std::fmt::Display for FormulationArg {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(if *self == FormulationArg::Corrected { "corrected" } else { "crytek2009" })
-    }
-}
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
 enum OnOff {
@@ -125,11 +120,6 @@ enum OnOff {
     Off,
 }
 
-impl std::fmt::Display for OnOff {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(if *self == OnOff::On { "on" } else { "off" })
-    }
-}
 
 #[derive(clap::Args)]
 struct RenderArgs {

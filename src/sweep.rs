@@ -30,7 +30,7 @@ use crate::error::{Error, Result};
 use crate::reference::{render_reference, write_reference};
 use crate::render::{gbuffer, shade, DEFAULT_OFFSET_CELLS};
 use crate::scene::Scene;
-use crate::{ClPipeline, Lpv};
+use crate::Lpv;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -230,13 +230,13 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             grid = lpv.compute(scene)?;
             ms.push(grid.stats.total_ms);
         }
-        drop(lpv);
         if gb.is_none() {
+            // The camera G-buffer once, on this configuration's own pipeline.
             let t = Instant::now();
-            let mut cl = if device.starts_with("OpenCL") { Some(ClPipeline::new()?) } else { None };
-            gb = Some(gbuffer(scene, cl.as_mut())?);
+            gb = Some(gbuffer(scene, lpv.opencl_pipeline())?);
             gbuffer_ms = t.elapsed().as_secs_f64() * 1e3;
         }
+        drop(lpv);
         let img = shade(gb.as_ref().expect("set above"), &grid, DEFAULT_OFFSET_CELLS);
         let metrics = compare_pixels(&img, &reference)?;
         rows.push(SweepRow {
