@@ -90,8 +90,9 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
 }
 
 // Sums the private light grids (fixed order) into the padded SoA propagation layout:
-// planes 0..11 of `cur` and of `acc`, the rescale factors in planes 12..14 of `cur`,
-// and this work-item's flux partial (16 cells, lanes in order) into stats[0..].
+// planes 0..11 of `cur` and of `acc`, zeros in planes 12..14 of `cur` (propagation's
+// rescale_init fills them for its transport), and this work-item's flux partial
+// (16 cells, lanes in order) into stats[0..].
 __kernel void reduce_light(__global const float* lgrids, uint ngrids, int nx, int ny, int nz,
                            int px, int py, uint pc, __global float* cur, __global float* acc,
                            __global float* stats) {
@@ -112,7 +113,7 @@ __kernel void reduce_light(__global const float* lgrids, uint ngrids, int nx, in
       acc[k * pc + pidx] = sum;
     }
     for (int ch = 0; ch < 3; ch++) {
-      cur[(12 + ch) * pc + pidx] = rescale1(v[4 * ch], v[4 * ch + 1], v[4 * ch + 2], v[4 * ch + 3]);
+      cur[(12 + ch) * pc + pidx] = 0.0f;
       part[ch] += FLUX_FROM_C0 * v[4 * ch];
     }
   }

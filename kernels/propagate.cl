@@ -29,9 +29,34 @@ __kernel void gv_faces(__global const float* gv, int nx, int ny, int nz, int px,
 #undef GV
 }
 
-__kernel void propagate(__global const float* src, __global float* dst, __global float* acc,
-                        __global const float* gvf, int nx, int px, int py, uint pc,
-                        int occlude, int policy, float face_scale, __global float* stats, uint stat_off) {
+// Rescale factors of the injected grid: per channel in planes 12..14 (the notes'
+// transport), or of the channel sum in plane 12 (directional transport).
+__kernel void rescale_init(__global float* g, int nx, int px, int py, uint pc) {
+  int gx = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+  size_t c = ((size_t)(z + 1) * py + (y + 1)) * px + (gx * 16 + 1);
+  for (int ch = 0; ch < 3; ch++) {
+    float16 rr = rescale16(vload16(0, g + (4 * ch) * pc + c), vload16(0, g + (4 * ch + 1) * pc + c),
+                           vload16(0, g + (4 * ch + 2) * pc + c), vload16(0, g + (4 * ch + 3) * pc + c), FACE_EVAL);
+    vstore16(rr, 0, g + (12 + ch) * pc + c);
+  }
+}
+__kernel void rescale_init_dir(__global float* g, int nx, int px, int py, uint pc) {
+  int gx = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+  size_t c = ((size_t)(z + 1) * py + (y + 1)) * px + (gx * 16 + 1);
+  float16 v[4];
+  for (int k = 0; k < 4; k++)
+    v[k] = (vload16(0, g + k * pc + c) + vload16(0, g + (4 + k) * pc + c)) + vload16(0, g + (8 + k) * pc + c);
+  vstore16(rescale16(v[0], v[1], v[2], v[3], FACE_EVAL_DIR), 0, g + 12 * pc + c);
+}
+
+// One step; `feval`/`frepr` are the transport's evaluation and reprojection tables and
+// `dir` selects the directional transport, whose face fluxes follow the angular
+// distribution of the channel sum: channel ch gets fl_sum * c0_ch / c0_sum (literal
+// arguments at both call sites, so the unrolled loop folds them).
+inline void propagate_body(__global const float* src, __global float* dst, __global float* acc,
+                           __global const float* gvf, int nx, int px, int py, uint pc,
+                           int occlude, int policy, float face_scale, __global float* stats, uint stat_off,
+                           __constant float4* feval, __constant float4* frepr, const int dir) {
   int gx = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   int x = gx * 16;
   size_t c = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
@@ -45,8 +70,15 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
     float16 s[12];
     for (int k = 0; k < 12; k++) s[k] = vload16(0, src + k * pc + q);
     float16 r[3];
-    for (int ch = 0; ch < 3; ch++)
+    for (int ch = 0; ch < (dir ? 1 : 3); ch++)
       r[ch] = policy == POLICY_RESCALE ? vload16(0, src + (12 + ch) * pc + q) : (float16)(1.0f);
+    // Directional: the channel sum and each channel's share of its flux.
+    float16 sy[4], frac[3];
+    if (dir) {
+      for (int k = 0; k < 4; k++) sy[k] = (s[k] + s[4 + k]) + s[8 + k];
+      float16 inv = select((float16)(0.0f), (float16)(1.0f) / sy[0], sy[0] != 0.0f);
+      for (int ch = 0; ch < 3; ch++) frac[ch] = s[4 * ch] * inv;
+    }
     float16 g[4];
     if (occlude) {
       // Shared face: the lower face of dst for +d, the lower face of dst+|d| for -d.
@@ -58,7 +90,7 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
 #pragma unroll
     for (int fi = 0; fi < 5; fi++) {
       int idx = d * 5 + fi;
-      float4 e = FACE_EVAL[idx], rp = FACE_REPR[idx];
+      float4 e = feval[idx], rp = frepr[idx];
       float w = FACE_WEIGHT[idx] * face_scale;
       float16 trans = (float16)(1.0f);
       if (occlude) {
@@ -66,11 +98,23 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
         float16 b = g[0] * eo.x + g[1] * eo.y + g[2] * eo.z + g[3] * eo.w;
         trans = clamp((float16)(1.0f) - b, 0.0f, 1.0f);
       }
+      float16 fy;
+      if (dir) {
+        float16 i = sy[0] * e.x + sy[1] * e.y + sy[2] * e.z + sy[3] * e.w;
+        fy = policy == POLICY_SIGNED ? w * i : w * fmax(i, 0.0f);
+        if (policy == POLICY_RESCALE) fy = fy * r[0];
+        if (occlude) fy = fy * trans;
+      }
       for (int ch = 0; ch < 3; ch++) {
-        float16 i = s[4 * ch] * e.x + s[4 * ch + 1] * e.y + s[4 * ch + 2] * e.z + s[4 * ch + 3] * e.w;
-        float16 fl = policy == POLICY_SIGNED ? w * i : w * fmax(i, 0.0f);
-        if (policy == POLICY_RESCALE) fl = fl * r[ch];
-        if (occlude) fl = fl * trans;
+        float16 fl;
+        if (dir) {
+          fl = fy * frac[ch];
+        } else {
+          float16 i = s[4 * ch] * e.x + s[4 * ch + 1] * e.y + s[4 * ch + 2] * e.z + s[4 * ch + 3] * e.w;
+          fl = policy == POLICY_SIGNED ? w * i : w * fmax(i, 0.0f);
+          if (policy == POLICY_RESCALE) fl = fl * r[ch];
+          if (occlude) fl = fl * trans;
+        }
         a[4 * ch + 0] += fl * rp.x;
         a[4 * ch + 1] += fl * rp.y;
         a[4 * ch + 2] += fl * rp.z;
@@ -84,12 +128,16 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
   float part[3];
   for (int ch = 0; ch < 3; ch++) {
     for (int k = 0; k < 4; k++) a[4 * ch + k] = select((float16)(0.0f), a[4 * ch + k], live);
-    float16 rr = rescale16(a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3]);
-    vstore16(rr, 0, dst + (12 + ch) * pc + c);
+    if (!dir) vstore16(rescale16(a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3], feval), 0, dst + (12 + ch) * pc + c);
     float16 fx = FLUX_FROM_C0 * a[4 * ch];
     float sum = 0.0f;
     for (int l = 0; l < 16; l++) sum += ((float*)&fx)[l];
     part[ch] = sum;
+  }
+  if (dir) {
+    float16 v[4];
+    for (int k = 0; k < 4; k++) v[k] = (a[k] + a[4 + k]) + a[8 + k];
+    vstore16(rescale16(v[0], v[1], v[2], v[3], feval), 0, dst + 12 * pc + c);
   }
   for (int k = 0; k < 12; k++) {
     vstore16(a[k], 0, dst + k * pc + c);
@@ -97,6 +145,24 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
   }
   size_t wi = ((size_t)z * get_global_size(1) + y) * get_global_size(0) + gx;
   for (int ch = 0; ch < 3; ch++) stats[stat_off + wi * 3 + ch] = part[ch];
+}
+
+// The notes' transport: evaluation at the central direction, cosine-lobe reprojection
+// towards the face normal (Formulation::Corrected, Crytek2009).
+__kernel void propagate(__global const float* src, __global float* dst, __global float* acc,
+                        __global const float* gvf, int nx, int px, int py, uint pc,
+                        int occlude, int policy, float face_scale, __global float* stats, uint stat_off) {
+  propagate_body(src, dst, acc, gvf, nx, px, py, pc, occlude, policy, face_scale, stats, stat_off,
+                 FACE_EVAL, FACE_REPR, 0);
+}
+
+// Directional transport (Formulation::Directional): the channel sum's sharpened
+// evaluation distributes every channel, reprojection along the central direction.
+__kernel void propagate_dir(__global const float* src, __global float* dst, __global float* acc,
+                            __global const float* gvf, int nx, int px, int py, uint pc,
+                            int occlude, int policy, float face_scale, __global float* stats, uint stat_off) {
+  propagate_body(src, dst, acc, gvf, nx, px, py, pc, occlude, policy, face_scale, stats, stat_off,
+                 FACE_EVAL_DIR, FACE_REPR_DIR, 1);
 }
 
 // Output: accumulated intensity / s^2 = radiance SH, cell-major (12 per cell); under

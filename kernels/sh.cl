@@ -7,12 +7,13 @@
 #define POLICY_RESCALE 2
 
 // Scale factor r in [0,1] that makes a source cell's clamped face fluxes
-// sum(w_f * max(I(w_c),0)) * r equal its 2-band flux 2*sqrt(pi)*c0.
+// sum(w_f * max(I(w_c),0)) * r equal its 2-band flux 2*sqrt(pi)*c0; I is evaluated
+// with the transport's table `ev` (FACE_EVAL or FACE_EVAL_DIR).
 #define DEFINE_RESCALE(T, NAME)                                                   \
-  inline T NAME(T c0, T c1, T c2, T c3) {                                         \
+  inline T NAME(T c0, T c1, T c2, T c3, __constant float4* ev) {                  \
     T p = (T)(0.0f);                                                              \
     for (int f = 0; f < 30; f++) {                                                \
-      float4 e = FACE_EVAL[f];                                                    \
+      float4 e = ev[f];                                                           \
       T i = c0 * e.x + c1 * e.y + c2 * e.z + c3 * e.w;                            \
       p = p + FACE_WEIGHT[f] * fmax(i, (T)(0.0f));                                \
     }                                                                             \

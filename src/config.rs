@@ -63,7 +63,19 @@ impl EnergyPolicy {
 /// The radiometric chain (`../shared/reference/lpv-notes.md`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Formulation {
-    /// The notes' chain: `I = Φ/π ⟨n,ω⟩₊`, face flux `Δω·I(ω_c)`, the energy policy.
+    /// The default: the notes' radiometry (`I = Φ/π ⟨n,ω⟩₊`, face flux `Δω·I(ω_c)`, the
+    /// energy policy) with a directional transport. Each face's flux is re-emitted along
+    /// the direction it travels (the face's central direction `ω_c`, projected exactly:
+    /// `Φ_f·basis(ω_c)`) instead of as a cosine lobe towards the face normal, and a cell's
+    /// intensity towards a face is evaluated with band 1 sharpened by
+    /// [`crate::sh::TRANSPORT_SHARPENING`]. The stored and returned grid is unchanged in
+    /// meaning (the exact 2-band projection of the light in transit). Measured on the
+    /// Cornell box at 32³, 64 steps: relative L2 0.41 against 1.28 for `Corrected`
+    /// (README "Accuracy"): the notes' transport turns light sideways and back at every
+    /// step, so it diffuses instead of travelling, and lit surfaces relight themselves.
+    Directional,
+    /// The notes' chain exactly (§4): `I = Φ/π ⟨n,ω⟩₊`, face flux `Δω·I(ω_c)`,
+    /// reprojection `(Φ_f/π)·lobe(face normal)`, the energy policy.
     Corrected,
     /// Crytek 2009 as published, for comparison only: no `1/π` at injection, face flux
     /// `Δω/(4π)·I(ω_c)`, negative face fluxes clamped and nothing else (the energy policy
@@ -76,7 +88,7 @@ impl Formulation {
     /// Factor on every face's solid angle in propagation.
     pub(crate) fn face_scale(self) -> f32 {
         match self {
-            Formulation::Corrected => 1.0,
+            Formulation::Directional | Formulation::Corrected => 1.0,
             Formulation::Crytek2009 => (0.25 / std::f64::consts::PI) as f32,
         }
     }
@@ -84,9 +96,14 @@ impl Formulation {
     /// Factor on the output radiance (the `1/π` injection does not apply).
     pub(crate) fn out_scale(self) -> f32 {
         match self {
-            Formulation::Corrected => 1.0,
+            Formulation::Directional | Formulation::Corrected => 1.0,
             Formulation::Crytek2009 => std::f32::consts::PI,
         }
+    }
+
+    /// Whether the propagation uses the directional transport tables.
+    pub(crate) fn directional(self) -> bool {
+        self == Formulation::Directional
     }
 }
 
@@ -117,7 +134,7 @@ pub struct Config {
     pub occlusion_first_step: bool,
     /// Negative-lobe policy (default [`EnergyPolicy::ClampRescale`]).
     pub energy_policy: EnergyPolicy,
-    /// Radiometric chain (default [`Formulation::Corrected`]).
+    /// Radiometric chain and transport (default [`Formulation::Directional`]).
     pub formulation: Formulation,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
@@ -132,7 +149,7 @@ impl Default for Config {
             occlusion: true,
             occlusion_first_step: false,
             energy_policy: EnergyPolicy::ClampRescale,
-            formulation: Formulation::Corrected,
+            formulation: Formulation::Directional,
             device: Device::Auto,
         }
     }
@@ -149,6 +166,13 @@ impl Config {
         }
         if self.steps > MAX_STEPS {
             return Err(Error::Config(format!("steps {}: must be 0..={MAX_STEPS}", self.steps)));
+        }
+        if self.formulation == Formulation::Directional && self.energy_policy == EnergyPolicy::Signed {
+            return Err(Error::Config(
+                "energy policy Signed with the directional transport: its sharpened evaluation grows band 1 \
+                 without bound when negative face fluxes propagate; use Formulation::Corrected for Signed"
+                    .into(),
+            ));
         }
         match self.grid {
             GridPlacement::FitScene { cells } | GridPlacement::FitBounds { cells, .. } => {

@@ -87,8 +87,9 @@ struct SweepArgs {
     /// Occlusion settings (on, off).
     #[arg(long, value_delimiter = ',', default_values = ["on", "off"])]
     occlusion: Vec<OnOff>,
-    /// Formulations: corrected, and crytek2009 (uncorrected, for comparison).
-    #[arg(long, value_delimiter = ',', default_values = ["corrected", "crytek2009"])]
+    /// Formulations: directional (the default transport), corrected (the notes' transport),
+    /// crytek2009 (uncorrected, for comparison).
+    #[arg(long, value_delimiter = ',', default_values = ["directional", "corrected", "crytek2009"])]
     formulations: Vec<FormulationArg>,
     /// Warm frames timed per configuration (median; at least 5).
     #[arg(long, default_value_t = 5)]
@@ -109,6 +110,7 @@ struct SweepArgs {
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
 enum FormulationArg {
+    Directional,
     Corrected,
     Crytek2009,
 }
@@ -400,6 +402,7 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
             .formulations
             .iter()
             .map(|f| match f {
+                FormulationArg::Directional => lpv::Formulation::Directional,
                 FormulationArg::Corrected => lpv::Formulation::Corrected,
                 FormulationArg::Crytek2009 => lpv::Formulation::Crytek2009,
             })

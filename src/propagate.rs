@@ -64,7 +64,10 @@ pub fn occludes(step: u32, occlusion: bool, first_step: bool) -> bool {
 /// Device side of the propagation stage.
 pub(crate) struct ClPropagate {
     gv_faces: Kernel,
-    propagate: Kernel,
+    /// `[notes' transport, directional transport]`, indexed by `Formulation::directional`.
+    rescale_init: [Kernel; 2],
+    /// See `rescale_init`.
+    propagate: [Kernel; 2],
     finalize: Kernel,
 }
 
@@ -118,7 +121,7 @@ impl PropagateParams {
             occlusion: c.occlusion,
             occlusion_first_step: c.occlusion_first_step,
             policy: match c.formulation {
-                crate::config::Formulation::Corrected => c.energy_policy.id(),
+                crate::config::Formulation::Directional | crate::config::Formulation::Corrected => c.energy_policy.id(),
                 crate::config::Formulation::Crytek2009 => crate::EnergyPolicy::Clamp.id(),
             },
             formulation: c.formulation,
@@ -131,7 +134,8 @@ impl ClPropagate {
         let p = cl.program("propagate", include_str!("../kernels/propagate.cl"))?;
         Ok(ClPropagate {
             gv_faces: cl.kernel(&p, "gv_faces")?,
-            propagate: cl.kernel(&p, "propagate")?,
+            rescale_init: [cl.kernel(&p, "rescale_init")?, cl.kernel(&p, "rescale_init_dir")?],
+            propagate: [cl.kernel(&p, "propagate")?, cl.kernel(&p, "propagate_dir")?],
             finalize: cl.kernel(&p, "finalize")?,
         })
     }
@@ -161,11 +165,23 @@ impl ClPropagate {
                 ev,
             )?;
         }
+        let dir = p.formulation.directional() as usize;
+        if p.policy == crate::EnergyPolicy::ClampRescale.id() {
+            launch(
+                cl,
+                &self.rescale_init[dir],
+                &[pad.nvx, pad.ny, pad.nz],
+                Some(&[pad.nvx, local_size(pad.ny, 4), 1]),
+                &[Arg::F(&bufs.grids[0]), Arg::I32(nx), Arg::I32(px), Arg::I32(py), Arg::U32(pc)],
+                "propagate",
+                ev,
+            )?;
+        }
         for step in 1..=p.steps {
             let (src, dst) = (&bufs.grids[(step as usize + 1) % 2], &bufs.grids[step as usize % 2]);
             launch(
                 cl,
-                &self.propagate,
+                &self.propagate[dir],
                 &[pad.nvx, pad.ny, pad.nz],
                 // (N/16, 4, 1): the shape pocl-limits.md §7 measured fastest.
                 Some(&[pad.nvx, local_size(pad.ny, 4), 1]),

@@ -37,6 +37,17 @@ pub const FAR_FACE_SOLID_ANGLE: f32 = 0.400_669_684_6;
 /// Exact solid angle (sr) of a side face: `2·atan(3√11/11) − π/3`.
 pub const SIDE_FACE_SOLID_ANGLE: f32 = 0.423_431_354_4;
 
+/// Band-1 gain of the directional transport's face evaluation
+/// ([`crate::Formulation::Directional`]): a cell's intensity towards a face is evaluated
+/// as `c0·S0 + k·(c1·S1 + c2·S2 + c3·S3)` with `k = 8`, so face fluxes follow the
+/// light's direction (as `k → ∞`, a clamped cosine around the cell's mean flux direction)
+/// instead of the 2-band lobe's broad tail (a third of its peak at 90°). The stored grid
+/// stays the exact SH projection; only this evaluation is sharpened, and the energy policy
+/// rescales the clamped face fluxes to the cell's flux as before. A power of two, so the
+/// scaling is exact. Chosen by measurement (README "Accuracy": `k` = 1…1000 on the
+/// Cornell box; 8 and above are equal within 1 %).
+pub const TRANSPORT_SHARPENING: f32 = 8.0;
+
 /// Closed form of [`FAR_FACE_SOLID_ANGLE`] in f64.
 pub fn far_face_solid_angle_f64() -> f64 {
     4.0 * (11f64.sqrt() / 33.0).atan()
@@ -125,10 +136,16 @@ fn fmt_table(name: &str, rows: &[[f32; 4]]) -> String {
 pub struct FaceTables {
     /// `basis(ω_c)`: evaluates the source intensity towards the face.
     pub eval: Vec<[f32; 4]>,
+    /// `basis(ω_c)` with band 1 times [`TRANSPORT_SHARPENING`]: the directional
+    /// transport's evaluation.
+    pub eval_dir: Vec<[f32; 4]>,
     /// `basis(−ω_c)`: evaluates the geometry volume for light arriving along `ω_c`.
     pub eval_occ: Vec<[f32; 4]>,
-    /// `cosine_lobe(normal) / π`: reprojection per watt of face flux.
+    /// `cosine_lobe(normal) / π`: reprojection per watt of face flux (notes §4).
     pub repr: Vec<[f32; 4]>,
+    /// `basis(ω_c)`: the directional transport's reprojection per watt, the exact SH
+    /// projection of flux travelling along the face's central direction.
+    pub repr_dir: Vec<[f32; 4]>,
     /// Solid angle `Δω` (sr) per face.
     pub weight: Vec<f32>,
 }
@@ -138,8 +155,16 @@ pub fn face_tables() -> FaceTables {
     let f = faces();
     FaceTables {
         eval: f.iter().map(|f| basis(f.central)).collect(),
+        eval_dir: f
+            .iter()
+            .map(|f| {
+                let b = basis(f.central);
+                [b[0], b[1] * TRANSPORT_SHARPENING, b[2] * TRANSPORT_SHARPENING, b[3] * TRANSPORT_SHARPENING]
+            })
+            .collect(),
         eval_occ: f.iter().map(|f| basis(-f.central)).collect(),
         repr: f.iter().map(|f| cosine_lobe(f.normal).map(|c| c * INV_PI)).collect(),
+        repr_dir: f.iter().map(|f| basis(f.central)).collect(),
         weight: f.iter().map(|f| f.solid_angle).collect(),
     }
 }
@@ -168,8 +193,10 @@ pub fn cl_header() -> String {
     let axes: Vec<String> = AXES.iter().map(|a| format!("(int4)({}, {}, {}, 0)", a[0], a[1], a[2])).collect();
     s.push_str(&format!("__constant int4 AXES[6] = {{ {} }};\n", axes.join(", ")));
     s.push_str(&fmt_table("FACE_EVAL", &t.eval));
+    s.push_str(&fmt_table("FACE_EVAL_DIR", &t.eval_dir));
     s.push_str(&fmt_table("FACE_EVAL_OCC", &t.eval_occ));
     s.push_str(&fmt_table("FACE_REPR", &t.repr));
+    s.push_str(&fmt_table("FACE_REPR_DIR", &t.repr_dir));
     let w: Vec<String> = t.weight.iter().map(|w| fmt_f32(*w)).collect();
     s.push_str(&format!("__constant float FACE_WEIGHT[30] = {{ {} }};\n", w.join(", ")));
     s

@@ -15,9 +15,10 @@
 //! - **Pareto front**: the LPV configurations no other is both faster than and at most as
 //!   wrong as (sorted by time, each with a lower relative L2 than every faster one).
 //!
-//! Both formulations are swept by default: the corrected one and the uncorrected Crytek-2009
-//! one ([`Formulation::Crytek2009`], for comparison only); the presets choose among the
-//! corrected configurations only.
+//! All three formulations are swept by default: the directional transport (the default of
+//! [`Config`]), the notes' corrected chain, and the uncorrected Crytek-2009 one
+//! ([`Formulation::Crytek2009`], for comparison only); the presets choose among the
+//! corrected ones (directional and corrected) only.
 //!
 //! Writes `DIR/sweep.csv` and, when a TrueType font is found (`LPV_FONT`, else DejaVu Sans /
 //! Liberation Sans in the usual system folders), `DIR/pareto.svg` and `DIR/pareto.png`:
@@ -68,7 +69,7 @@ impl Default for SweepSpec {
             steps: vec![1, 2, 4, 8, 16, 32, 64],
             rsms: vec![64, 128, 256, 512, 1024],
             occlusion: vec![true, false],
-            formulations: vec![Formulation::Corrected, Formulation::Crytek2009],
+            formulations: vec![Formulation::Directional, Formulation::Corrected, Formulation::Crytek2009],
             repeats: 5,
             ref_spp: 4096,
             seed: crate::reference::DEFAULT_SEED,
@@ -296,6 +297,7 @@ pub const CSV_HEADER: &str =
 /// The `formulation` field of `sweep.csv`.
 pub fn formulation_name(f: Formulation) -> &'static str {
     match f {
+        Formulation::Directional => "directional",
         Formulation::Corrected => "corrected",
         Formulation::Crytek2009 => "crytek2009",
     }
@@ -369,8 +371,10 @@ where
     let on = RGBColor(40, 90, 200);
     let off = RGBColor(230, 140, 30);
     let series = [
-        (Formulation::Corrected, true, on, "LPV corrected, occlusion on"),
-        (Formulation::Corrected, false, off, "LPV corrected, occlusion off"),
+        (Formulation::Directional, true, on, "LPV directional (default), occlusion on"),
+        (Formulation::Directional, false, off, "LPV directional (default), occlusion off"),
+        (Formulation::Corrected, true, on, "LPV corrected (notes' transport), occlusion on"),
+        (Formulation::Corrected, false, off, "LPV corrected (notes' transport), occlusion off"),
         (Formulation::Crytek2009, true, on, "LPV Crytek 2009 (uncorrected), occlusion on"),
         (Formulation::Crytek2009, false, off, "LPV Crytek 2009 (uncorrected), occlusion off"),
     ];
@@ -383,12 +387,17 @@ where
         if pts.is_empty() {
             continue;
         }
-        // Corrected: filled circles; uncorrected: crosses.
-        if form == Formulation::Corrected {
+        // Directional: filled circles; corrected: open circles; uncorrected: crosses.
+        if form == Formulation::Directional {
             c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
                 .map_err(e)?
                 .label(label)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
+        } else if form == Formulation::Corrected {
+            c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.stroke_width(1))))
+                .map_err(e)?
+                .label(label)
+                .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.stroke_width(1)));
         } else {
             c.draw_series(pts.iter().map(|&p| Cross::new(p, 4, colour.stroke_width(1))))
                 .map_err(e)?
@@ -446,9 +455,10 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
             continue;
         }
         let formulation = match f[1] {
+            "directional" => Formulation::Directional,
             "corrected" => Formulation::Corrected,
             "crytek2009" => Formulation::Crytek2009,
-            _ => return Err(bad(i + 1, "field 2: formulation must be corrected or crytek2009")),
+            _ => return Err(bad(i + 1, "field 2: formulation must be directional, corrected or crytek2009")),
         };
         let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad(i + 1, &format!("field {} is not a number", k + 1)));
         let metrics = Metrics {
@@ -479,7 +489,7 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
 /// README), choosing itself is a scan.
 pub fn choose(rows: &[SweepRow], how: Choice) -> Option<&SweepRow> {
     // The uncorrected formulation is measured for comparison, never chosen.
-    let rows: Vec<&SweepRow> = rows.iter().filter(|r| r.formulation == Formulation::Corrected).collect();
+    let rows: Vec<&SweepRow> = rows.iter().filter(|r| r.formulation != Formulation::Crytek2009).collect();
     let rows = rows.into_iter();
     let fastest = |limit: f64| {
         rows.clone().filter(|r| r.metrics.relative_l2 <= limit).min_by(|a, b| a.ms.total_cmp(&b.ms))

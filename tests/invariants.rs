@@ -36,15 +36,21 @@ fn flux_is_conserved_per_step_without_occlusion() {
     for n in [Vec3::Z, Vec3::new(1.0, -2.0, 0.5), Vec3::NEG_Y] {
         let (spec, rsm) = one_vpl(n);
         let pad = Padded::new(&spec);
-        for policy in [EnergyPolicy::ClampRescale, EnergyPolicy::Signed] {
-            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation: lpv::Formulation::Corrected };
+        // (Signed under the directional transport is refused by Config::validate.)
+        let cases = [
+            (EnergyPolicy::ClampRescale, lpv::Formulation::Directional),
+            (EnergyPolicy::ClampRescale, lpv::Formulation::Corrected),
+            (EnergyPolicy::Signed, lpv::Formulation::Corrected),
+        ];
+        for (policy, formulation) in cases {
+            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation };
             for (dev, r) in run_both(&spec, &rsm, &p) {
                 let f = flux_per_grid(&r, &pad);
                 assert!((f[0][1] - 2.0).abs() < 1e-6, "{dev}: injected flux {:?}, expected (1, 2, 3)", f[0]);
                 for k in 1..f.len() {
                     for c in 0..3 {
                         let gain = f[k][c] / f[k - 1][c];
-                        assert!((gain - 1.0).abs() <= 1e-6, "{dev} {policy:?} n={n}: step {k} channel {c} gain {gain}");
+                        assert!((gain - 1.0).abs() <= 1e-6, "{dev} {policy:?} {formulation:?} n={n}: step {k} channel {c} gain {gain}");
                     }
                 }
             }
@@ -131,7 +137,11 @@ fn with_occlusion_no_step_gains_energy_and_irradiance_is_never_negative() {
 fn without_the_policy_irradiance_goes_negative() {
     // The check above can fail: the raw 2-band grid does have negative irradiance.
     let scene = common::cornell();
-    let g = Lpv::new(cornell_config(EnergyPolicy::Signed, true)).unwrap().compute(&scene).unwrap();
+    // Signed runs under the notes' transport only; the directional one refuses it.
+    let err = Lpv::new(cornell_config(EnergyPolicy::Signed, true)).and_then(|mut l| l.compute(&scene)).unwrap_err();
+    assert!(err.to_string().contains("Signed"), "{err}");
+    let signed = Config { formulation: lpv::Formulation::Corrected, ..cornell_config(EnergyPolicy::Signed, true) };
+    let g = Lpv::new(signed).unwrap().compute(&scene).unwrap();
     let mut lowest = 0f32;
     for z in 0..g.spec.dims[2] as usize {
         for y in 0..g.spec.dims[1] as usize {

@@ -84,6 +84,8 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
         let spec = grid_for(&scene);
         let inj = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec));
         let cases = [
+            (EnergyPolicy::ClampRescale, lpv::Formulation::Directional),
+            (EnergyPolicy::Clamp, lpv::Formulation::Directional),
             (EnergyPolicy::ClampRescale, lpv::Formulation::Corrected),
             (EnergyPolicy::Signed, lpv::Formulation::Corrected),
             (EnergyPolicy::Clamp, lpv::Formulation::Crytek2009),

@@ -107,7 +107,8 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
 
 /// The injected grid in the propagation layout, plus everything the frame reports.
 pub struct Injected {
-    /// Planes 0..11 intensity SH, 12..14 rescale factors (padded SoA, see [`Padded`]).
+    /// Planes 0..11 intensity SH, 12..14 zero (the rescale factors propagation fills; padded
+    /// SoA, see [`Padded`]).
     pub cur: Vec<f32>,
     /// Planes 0..11: the accumulation buffer, initialised with the injected grid.
     pub acc: Vec<f32>,
@@ -147,9 +148,8 @@ pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
                         cur[k * pad.pc + pidx] = sum;
                         acc[k * pad.pc + pidx] = sum;
                     }
+                    // Planes 12..14 stay zero: propagation's rescale_init fills them.
                     for ch in 0..3 {
-                        let r = super::propagate::rescale(v[4 * ch], v[4 * ch + 1], v[4 * ch + 2], v[4 * ch + 3]);
-                        cur[(12 + ch) * pad.pc + pidx] = r;
                         part[ch] += FLUX_FROM_C0 * v[4 * ch];
                     }
                 }

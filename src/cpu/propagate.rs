@@ -15,13 +15,25 @@ fn tables() -> &'static FaceTables {
     T.get_or_init(face_tables)
 }
 
-/// Mirrors `rescale1`: the factor in [0, 1] that makes a cell's clamped face fluxes
-/// sum to its 2-band flux `2√π·c0`.
-pub fn rescale(c0: f32, c1: f32, c2: f32, c3: f32) -> f32 {
+/// The transport's (evaluation, reprojection) tables: `FACE_EVAL`/`FACE_REPR`, or the
+/// directional `FACE_EVAL_DIR`/`FACE_REPR_DIR`.
+fn transport(directional: bool) -> (&'static [[f32; 4]], &'static [[f32; 4]]) {
     let t = tables();
+    if directional {
+        (&t.eval_dir, &t.repr_dir)
+    } else {
+        (&t.eval, &t.repr)
+    }
+}
+
+/// Mirrors `rescale1`: the factor in [0, 1] that makes a cell's clamped face fluxes
+/// (evaluated with the transport's table) sum to its 2-band flux `2√π·c0`.
+pub fn rescale(c0: f32, c1: f32, c2: f32, c3: f32, directional: bool) -> f32 {
+    let t = tables();
+    let (eval, _) = transport(directional);
     let mut p = 0f32;
     for f in 0..30 {
-        let e = t.eval[f];
+        let e = eval[f];
         let i = c0 * e[0] + c1 * e[1] + c2 * e[2] + c3 * e[3];
         p += t.weight[f] * i.max(0.0);
     }
@@ -66,16 +78,55 @@ pub fn gv_faces(gv: &[f32], pad: &Padded) -> Vec<f32> {
     out
 }
 
-/// Mirrors one lane of `propagate`: the new 12 coefficients of cell at plane offset `c`.
-fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, policy: i32, face_scale: f32) -> [f32; 12] {
+/// The channel sum `(c_r + c_g) + c_b` of 12 coefficients, in the kernels' order.
+fn channel_sum(a: &[f32; 12]) -> [f32; 4] {
+    std::array::from_fn(|k| (a[k] + a[4 + k]) + a[8 + k])
+}
+
+/// Mirrors `rescale_init` (`rescale_init_dir` when `directional`): the rescale factors
+/// of the injected grid, per channel in planes 12..14, or of the channel sum in plane 12.
+pub fn rescale_init(grid: &mut [f32], pad: &Padded, directional: bool) {
+    let pc = pad.pc;
+    for z in 0..pad.nz {
+        for y in 0..pad.ny {
+            for x in 0..pad.nx {
+                let c = pad.index(x, y, z);
+                let a: [f32; 12] = std::array::from_fn(|k| grid[k * pc + c]);
+                for (plane, v) in rescale_sources(&a, directional) {
+                    grid[plane * pc + c] = rescale(v[0], v[1], v[2], v[3], directional);
+                }
+            }
+        }
+    }
+}
+
+/// The (plane, SH) pairs whose rescale factors a cell stores.
+fn rescale_sources(a: &[f32; 12], directional: bool) -> Vec<(usize, [f32; 4])> {
+    if directional {
+        vec![(12, channel_sum(a))]
+    } else {
+        (0..3).map(|ch| (12 + ch, [a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3]])).collect()
+    }
+}
+
+/// Mirrors one lane of `propagate` (`propagate_dir` when `directional`): the new 12
+/// coefficients of cell at plane offset `c`.
+#[allow(clippy::too_many_arguments)]
+fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, policy: i32, face_scale: f32, directional: bool) -> [f32; 12] {
     let t = tables();
+    let (eval, repr) = transport(directional);
     let pc = pad.pc;
     let mut a = [0f32; 12];
     for (d, ax) in AXES.iter().enumerate() {
         let off = ax[0] as isize + ax[1] as isize * pad.px as isize + ax[2] as isize * (pad.px * pad.py) as isize;
         let q = (c as isize - off) as usize;
         let s: [f32; 12] = std::array::from_fn(|k| src[k * pc + q]);
-        let r: [f32; 3] = std::array::from_fn(|ch| if policy == POLICY_RESCALE { src[(12 + ch) * pc + q] } else { 1.0 });
+        let nr = if directional { 1 } else { 3 };
+        let r: [f32; 3] = std::array::from_fn(|ch| if policy == POLICY_RESCALE && ch < nr { src[(12 + ch) * pc + q] } else { 1.0 });
+        // Directional: the channel sum and each channel's share of its flux.
+        let sy = channel_sum(&s);
+        let inv = if sy[0] != 0.0 { 1.0 / sy[0] } else { 0.0 };
+        let frac: [f32; 3] = std::array::from_fn(|ch| s[4 * ch] * inv);
         let mut g = [0f32; 4];
         if occlude {
             let axis = d >> 1;
@@ -85,22 +136,30 @@ fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, polic
         }
         for fi in 0..5 {
             let idx = d * 5 + fi;
-            let (e, rp, w) = (t.eval[idx], t.repr[idx], t.weight[idx] * face_scale);
+            let (e, rp, w) = (eval[idx], repr[idx], t.weight[idx] * face_scale);
             let mut trans = 1.0f32;
             if occlude {
                 let eo = t.eval_occ[idx];
                 let b = g[0] * eo[0] + g[1] * eo[1] + g[2] * eo[2] + g[3] * eo[3];
                 trans = (1.0 - b).clamp(0.0, 1.0);
             }
-            for ch in 0..3 {
-                let i = s[4 * ch] * e[0] + s[4 * ch + 1] * e[1] + s[4 * ch + 2] * e[2] + s[4 * ch + 3] * e[3];
+            let clamped = |i: f32, r: f32| {
                 let mut fl = if policy == POLICY_SIGNED { w * i } else { w * i.max(0.0) };
                 if policy == POLICY_RESCALE {
-                    fl *= r[ch];
+                    fl *= r;
                 }
                 if occlude {
                     fl *= trans;
                 }
+                fl
+            };
+            let fy = clamped(sy[0] * e[0] + sy[1] * e[1] + sy[2] * e[2] + sy[3] * e[3], r[0]);
+            for ch in 0..3 {
+                let fl = if directional {
+                    fy * frac[ch]
+                } else {
+                    clamped(s[4 * ch] * e[0] + s[4 * ch + 1] * e[1] + s[4 * ch + 2] * e[2] + s[4 * ch + 3] * e[3], r[ch])
+                };
                 for k in 0..4 {
                     a[4 * ch + k] += fl * rp[k];
                 }
@@ -121,13 +180,14 @@ pub fn propagate_step(
     occlude: bool,
     policy: i32,
     face_scale: f32,
+    directional: bool,
 ) -> Vec<f32> {
     // Each row (y, z) of work-items is independent: compute rows in parallel, then scatter.
     let rows: Vec<(usize, usize, Vec<[f32; 12]>)> = (0..pad.ny * pad.nz)
         .into_par_iter()
         .map(|row| {
             let (y, z) = (row % pad.ny, row / pad.ny);
-            let cells = (0..pad.nx).map(|x| gather(src, gvf, pad, pad.index(x, y, z), occlude, policy, face_scale)).collect();
+            let cells = (0..pad.nx).map(|x| gather(src, gvf, pad, pad.index(x, y, z), occlude, policy, face_scale, directional)).collect();
             (y, z, cells)
         })
         .collect();
@@ -141,8 +201,8 @@ pub fn propagate_step(
                 let a = if x < pad.nx { cells[x] } else { [0.0; 12] };
                 if x < pad.nx {
                     let c = pad.index(x, y, z);
-                    for ch in 0..3 {
-                        dst[(12 + ch) * pc + c] = rescale(a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3]);
+                    for (plane, v) in rescale_sources(&a, directional) {
+                        dst[plane * pc + c] = rescale(v[0], v[1], v[2], v[3], directional);
                     }
                     for k in 0..12 {
                         dst[k * pc + c] = a[k];
@@ -210,12 +270,16 @@ pub fn run(spec: &GridSpec, inj: &super::inject::Injected, p: &crate::propagate:
     let pad = Padded::new(spec);
     let gvf = if p.occlusion { gv_faces(&inj.gv, &pad) } else { vec![0f32; pad.pc * 12] };
     let mut cur = inj.cur.clone();
+    let dir = p.formulation.directional();
+    if p.policy == POLICY_RESCALE {
+        rescale_init(&mut cur, &pad, dir);
+    }
     let mut nxt = vec![0f32; pad.pc * 15];
     let mut acc = inj.acc.clone();
     let mut stats = inj.stats.clone();
     for step in 1..=p.steps {
         let occ = crate::propagate::occludes(step, p.occlusion, p.occlusion_first_step);
-        stats.extend(propagate_step(&cur, &mut nxt, &mut acc, &gvf, &pad, occ, p.policy, p.formulation.face_scale()));
+        stats.extend(propagate_step(&cur, &mut nxt, &mut acc, &gvf, &pad, occ, p.policy, p.formulation.face_scale(), dir));
         std::mem::swap(&mut cur, &mut nxt);
     }
     let out = finalize(&acc, spec, &pad, p.policy, p.formulation.out_scale());
