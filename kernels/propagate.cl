@@ -76,8 +76,9 @@ inline void propagate_body(__global const float* src, __global float* dst, __glo
     float16 sy[4], frac[3];
     if (dir) {
       for (int k = 0; k < 4; k++) sy[k] = (s[k] + s[4 + k]) + s[8 + k];
-      float16 inv = select((float16)(0.0f), (float16)(1.0f) / sy[0], sy[0] != 0.0f);
-      for (int ch = 0; ch < 3; ch++) frac[ch] = s[4 * ch] * inv;
+      // A quotient per channel, not a reciprocal: 1/c0_sum overflows for tiny (decayed)
+      // light, while c0_ch / c0_sum stays in [0, 1] whenever the channels are >= 0.
+      for (int ch = 0; ch < 3; ch++) frac[ch] = select((float16)(0.0f), s[4 * ch] / sy[0], sy[0] != 0.0f);
     }
     float16 g[4];
     if (occlude) {

@@ -125,7 +125,7 @@ pub struct Config {
     pub grid: GridPlacement,
     /// RSM resolution per light face, texels per side (default 512).
     pub rsm_resolution: u32,
-    /// Propagation steps (default 8).
+    /// Propagation steps (default 64).
     pub steps: u32,
     /// Geometry-volume occlusion during propagation (default on).
     pub occlusion: bool,
@@ -140,18 +140,50 @@ pub struct Config {
     pub device: Device,
 }
 
-impl Default for Config {
-    fn default() -> Self {
+/// Scene-independent quality presets, shipped with the library (measured on the Cornell
+/// box and the conference room, README "Accuracy"). With a scene's own `lpv sweep`,
+/// [`crate::sweep::choose`] picks from its measured front instead.
+///
+/// Measured (relative L2 against the path-traced references, Cornell / conference):
+/// fast 0.39 / 0.40, balanced 0.41 / 0.40, accurate 0.41 / 0.40. On these two scenes the
+/// finer grid buys spatial resolution (half the cell size), not a lower image error: the
+/// 16-cell grid needs half the steps, so its light diffuses less.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Quality {
+    /// 16 cells, 32 steps, RSM 256: a tenth of the balanced frame time on the Cornell box.
+    Fast,
+    /// 32 cells, 64 steps, RSM 512 (the default): enough steps for light to cross the grid
+    /// twice, past which more steps change the error by < 1 %.
+    Balanced,
+    /// 32 cells, 128 steps, RSM 1024: the converged limit of the 32-cell grid.
+    Accurate,
+}
+
+impl Config {
+    /// The preset `q` (directional transport, occlusion on, [`Device::Auto`]).
+    pub fn preset(q: Quality) -> Config {
+        let (cells, rsm_resolution, steps) = match q {
+            Quality::Fast => (16, 256, 32),
+            Quality::Balanced => (32, 512, 64),
+            Quality::Accurate => (32, 1024, 128),
+        };
         Config {
-            grid: GridPlacement::FitScene { cells: 32 },
-            rsm_resolution: 512,
-            steps: 8,
+            grid: GridPlacement::FitScene { cells },
+            rsm_resolution,
+            steps,
             occlusion: true,
             occlusion_first_step: false,
             energy_policy: EnergyPolicy::ClampRescale,
             formulation: Formulation::Directional,
             device: Device::Auto,
         }
+    }
+}
+
+impl Default for Config {
+    /// [`Quality::Balanced`].
+    fn default() -> Self {
+        Config::preset(Quality::Balanced)
     }
 }
 

@@ -42,7 +42,7 @@ pub mod sh;
 pub mod stability;
 pub mod sweep;
 
-pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement};
+pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Quality};
 pub use error::{Error, Result};
 pub use frame::{ClPipeline, Stage};
 pub use grid::{GridSpec, ShGrid, Stats};

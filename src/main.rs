@@ -136,14 +136,12 @@ struct RenderArgs {
     /// Grid lookup offset along the normal, in cells.
     #[arg(long, value_name = "CELLS", default_value_t = lpv::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
     offset: f32,
-    /// Pick grid, steps, RSM and occlusion from this scene's measured sweep.csv (with
-    /// --quality or --max-error), overriding those options.
+    /// Pick grid, steps, RSM, occlusion and formulation from this scene's measured
+    /// sweep.csv, overriding those options: by --max-error, else by --quality: fast
+    /// (fastest measured), balanced (fastest within 10 % of the best relative L2), accurate
+    /// (lowest relative L2).
     #[arg(long, value_name = "SWEEP.csv")]
     sweep: Option<PathBuf>,
-    /// With --sweep: fast (fastest measured), balanced (fastest within 10 % of the best
-    /// relative L2), accurate (lowest relative L2).
-    #[arg(long, value_enum, requires = "sweep", conflicts_with = "max_error")]
-    quality: Option<QualityArg>,
     /// With --sweep: the fastest measured configuration with relative L2 ≤ E.
     #[arg(long, value_name = "E", requires = "sweep")]
     max_error: Option<f64>,
@@ -185,21 +183,32 @@ struct ReferenceArgs {
     out: PathBuf,
 }
 
-/// The frame options `lpv grid` and `lpv render` share.
+/// The frame options `lpv grid` and `lpv render` share. Unset options come from the
+/// quality preset (`--quality`, default balanced: grid 32, RSM 512, 64 steps).
 #[derive(clap::Args)]
 struct FrameArgs {
-    /// Grid cells along the scene's longest axis (one padding cell each side).
-    #[arg(long = "grid", value_name = "N", default_value_t = 32)]
-    cells: u32,
-    /// RSM resolution per light face, texels per side.
-    #[arg(long = "rsm", value_name = "R", default_value_t = 512)]
-    rsm_resolution: u32,
-    /// Propagation steps.
-    #[arg(long, value_name = "K", default_value_t = 8)]
-    steps: u32,
+    /// Preset the other options start from: fast (grid 16, RSM 256, 32 steps), balanced
+    /// (grid 32, RSM 512, 64 steps), accurate (grid 32, RSM 1024, 128 steps). With
+    /// `lpv render --sweep`: chosen from that scene's measured front instead.
+    #[arg(long, value_enum, default_value = "balanced")]
+    quality: QualityArg,
+    /// Grid cells along the scene's longest axis (one padding cell each side)
+    /// [default: the preset's, 32].
+    #[arg(long = "grid", value_name = "N")]
+    cells: Option<u32>,
+    /// RSM resolution per light face, texels per side [default: the preset's, 512].
+    #[arg(long = "rsm", value_name = "R")]
+    rsm_resolution: Option<u32>,
+    /// Propagation steps [default: the preset's, 64].
+    #[arg(long, value_name = "K")]
+    steps: Option<u32>,
     /// Disable geometry-volume occlusion during propagation.
     #[arg(long)]
     no_occlusion: bool,
+    /// Radiometric chain and transport: directional (default), corrected (the notes'
+    /// transport), crytek2009 (uncorrected, for comparison).
+    #[arg(long, value_enum, default_value = "directional")]
+    formulation: FormulationArg,
     /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
     #[arg(long, value_enum, value_name = "DEVICE")]
     device: Option<DeviceArg>,
@@ -286,17 +295,31 @@ fn config(args: &GridArgs) -> Config {
 }
 
 fn make_config(f: &FrameArgs) -> Config {
-    frame_config(f.cells, f.rsm_resolution, f.steps, f.no_occlusion, f.device)
+    let p = Config::preset(match f.quality {
+        QualityArg::Fast => lpv::Quality::Fast,
+        QualityArg::Balanced => lpv::Quality::Balanced,
+        QualityArg::Accurate => lpv::Quality::Accurate,
+    });
+    let cells = match p.grid {
+        GridPlacement::FitScene { cells } => cells,
+        _ => unreachable!("presets fit the grid to the scene"),
+    };
+    Config {
+        grid: GridPlacement::FitScene { cells: f.cells.unwrap_or(cells) },
+        rsm_resolution: f.rsm_resolution.unwrap_or(p.rsm_resolution),
+        steps: f.steps.unwrap_or(p.steps),
+        occlusion: !f.no_occlusion,
+        formulation: formulation(f.formulation),
+        device: crate::device(f.device),
+        ..p
+    }
 }
 
-fn frame_config(cells: u32, rsm_resolution: u32, steps: u32, no_occlusion: bool, device: Option<DeviceArg>) -> Config {
-    Config {
-        grid: GridPlacement::FitScene { cells },
-        rsm_resolution,
-        steps,
-        occlusion: !no_occlusion,
-        device: crate::device(device),
-        ..Config::default()
+fn formulation(f: FormulationArg) -> lpv::Formulation {
+    match f {
+        FormulationArg::Directional => lpv::Formulation::Directional,
+        FormulationArg::Corrected => lpv::Formulation::Corrected,
+        FormulationArg::Crytek2009 => lpv::Formulation::Crytek2009,
     }
 }
 
@@ -346,11 +369,11 @@ fn run_render(a: &RenderArgs) -> Result<()> {
     let mut config = make_config(&a.frame);
     if let Some(csv) = &a.sweep {
         use lpv::sweep::Choice;
-        let how = match (a.quality, a.max_error) {
+        let how = match (a.frame.quality, a.max_error) {
             (_, Some(e)) => Choice::MaxError(e),
-            (Some(QualityArg::Fast), _) => Choice::Fast,
-            (Some(QualityArg::Accurate), _) => Choice::Accurate,
-            (Some(QualityArg::Balanced), None) | (None, None) => Choice::Balanced,
+            (QualityArg::Fast, None) => Choice::Fast,
+            (QualityArg::Accurate, None) => Choice::Accurate,
+            (QualityArg::Balanced, None) => Choice::Balanced,
         };
         let rows = lpv::sweep::read_csv(csv)?;
         let best = rows.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
@@ -358,10 +381,18 @@ fn run_render(a: &RenderArgs) -> Result<()> {
             lpv::Error::Config(format!("no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}", csv.display()))
         })?;
         println!(
-            "chosen from {} ({how:?}): grid {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
-            csv.display(), r.grid, r.steps, r.rsm, r.occlusion, r.ms, r.metrics.relative_l2
+            "chosen from {} ({how:?}): {} grid {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
+            csv.display(), lpv::sweep::formulation_name(r.formulation), r.grid, r.steps, r.rsm, r.occlusion, r.ms,
+            r.metrics.relative_l2
         );
-        config = frame_config(r.grid, r.rsm, r.steps, !r.occlusion, a.frame.device);
+        config = Config {
+            grid: GridPlacement::FitScene { cells: r.grid },
+            rsm_resolution: r.rsm,
+            steps: r.steps,
+            occlusion: r.occlusion,
+            formulation: r.formulation,
+            ..config
+        };
     }
     let settings = lpv::render::RenderSettings { config, offset_cells: a.offset };
     let r = lpv::render::render(&scene, &settings)?;
@@ -401,11 +432,7 @@ fn run_sweep(a: &SweepArgs) -> Result<()> {
         formulations: a
             .formulations
             .iter()
-            .map(|f| match f {
-                FormulationArg::Directional => lpv::Formulation::Directional,
-                FormulationArg::Corrected => lpv::Formulation::Corrected,
-                FormulationArg::Crytek2009 => lpv::Formulation::Crytek2009,
-            })
+            .map(|&f| formulation(f))
             .collect(),
         repeats: a.repeats,
         ref_spp: a.ref_spp,

@@ -45,7 +45,8 @@ fn cornell_grid_injects_the_independently_estimated_flux() {
     assert_eq!(json["dims"], serde_json::json!([32, 32, 32]));
     assert_eq!(st["vpls_outside"], 0);
     assert!(st["vpl_count"].as_u64().unwrap() > 100_000);
-    assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 8);
+    // Without options: the balanced preset (grid 32, 64 steps).
+    assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 64);
     for k in ["rsm", "inject", "propagate", "total"] {
         assert!(st["timings_ms"][k].as_f64().is_some(), "timings_ms.{k} missing: {}", st["timings_ms"]);
     }

@@ -149,20 +149,20 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     };
     let dir = scratch("sweep");
     let r = lpv::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
-    // 2 grids × 2 occlusion settings × 2 formulations (corrected, Crytek 2009).
-    assert_eq!((r.rows.len(), r.pt.len()), (8, 2));
-    for f in [lpv::Formulation::Corrected, lpv::Formulation::Crytek2009] {
+    // 2 grids × 2 occlusion settings × 3 formulations (directional, corrected, Crytek 2009).
+    assert_eq!((r.rows.len(), r.pt.len()), (12, 2));
+    for f in [lpv::Formulation::Directional, lpv::Formulation::Corrected, lpv::Formulation::Crytek2009] {
         assert_eq!(r.rows.iter().filter(|r| r.formulation == f).count(), 4, "{f:?} rows");
     }
     assert!(r.rows.iter().any(|r| r.pareto));
     assert!(r.rows.iter().all(|r| r.ms > 0.0 && r.metrics.relative_l2 > 0.0));
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), lpv::sweep::CSV_HEADER);
-    assert_eq!(csv.lines().count(), 1 + 8 + 2);
+    assert_eq!(csv.lines().count(), 1 + 12 + 2);
     let back = lpv::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
     assert_eq!(back.iter().map(|r| r.formulation).collect::<Vec<_>>(), r.rows.iter().map(|r| r.formulation).collect::<Vec<_>>());
     let chosen = lpv::sweep::choose(&back, lpv::sweep::Choice::Accurate).unwrap();
-    assert_eq!(chosen.formulation, lpv::Formulation::Corrected, "presets never choose the uncorrected formulation");
+    assert_ne!(chosen.formulation, lpv::Formulation::Crytek2009, "presets never choose the uncorrected formulation");
     if r.charts {
         assert!(dir.join("pareto.svg").is_file() && dir.join("pareto.png").is_file());
     }

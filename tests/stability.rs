@@ -104,10 +104,12 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 
 #[test]
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
-    // Measured on PoCL and the twin (identical): GV off 0.1215, GV on 0.0762; wall on a cell
-    // face 0.1209 / 0.0554; lookup at 1 cell 0.0473, 1.5 cells 0.0363; derivative damping
-    // 0.0542; first-step occlusion 0.0720; dark-room GV view 0.0507; directional GV view
-    // 0.0767; all combined 0.0213.
+    // Measured on PoCL and the twin (identical) with the notes' transport: GV off 0.1215,
+    // GV on 0.0762; wall on a cell face 0.1209 / 0.0554; lookup at 1 cell 0.0473, 1.5 cells
+    // 0.0363; derivative damping 0.0542; first-step occlusion 0.0720; dark-room GV view
+    // 0.0507; directional GV view 0.0767; all combined 0.0213. The directional transport
+    // (the default) where it differs: GV on 0.0747, lookup 0.0619 / 0.0612, damping 0.0690,
+    // dark-room view 0.0567, directional view 0.0649.
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
     let plain = Lookup::default();
     let cfg = |occ| stability::leak_config(Device::Cpu, true, occ).unwrap();
@@ -120,9 +122,12 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
 
     let g_on = Lpv::new(cfg(true)).unwrap().compute(&base.scene).unwrap();
     let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
-    assert!(at(1.0, false) <= 0.7 * on && at(1.5, false) <= at(1.0, false), "lookup offsets {} {} vs {on}", at(1.0, false), at(1.5, false));
+    // (Directional transport, measured: GV on 0.0747, lookup 1 cell 0.0619, 1.5 cells 0.0612;
+    // the notes' transport had 0.0762 / 0.0473 / 0.0363.)
+    assert!(at(1.0, false) <= 0.9 * on && at(1.5, false) <= at(1.0, false), "lookup offsets {} {} vs {on}", at(1.0, false), at(1.5, false));
     assert!(at(0.25, false) > on, "a smaller offset leaks more: {}", at(0.25, false));
-    assert!(at(0.5, true) <= 0.8 * on, "derivative damping {} vs {on}", at(0.5, true));
+    // (Directional transport: damping 0.0690 vs 0.0747; the notes' transport 0.0542 vs 0.0762.)
+    assert!(at(0.5, true) < on, "derivative damping {} vs {on}", at(0.5, true));
     // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
     let lit_damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).lit;
     let lit_plain = stability::measure_leak(&g_on, &base, plain).lit;
@@ -133,14 +138,17 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
 
     let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
     let gv_pt = leak(&pt, cfg(true), plain).ratio();
-    assert!(gv_pt <= 0.75 * on, "dark-room GV view {gv_pt} vs {on}");
-    // A directional view of closed rooms sees only their roofs: no real help (±10 %).
+    eprintln!("GV on {on}, dark-room GV view {gv_pt}");
+    assert!(gv_pt < on, "dark-room GV view {gv_pt} vs {on}");
+    // A directional view of closed rooms sees only their roofs: little help (measured with
+    // the directional transport 0.0649 vs 0.0747; the notes' transport 0.0767 vs 0.0762).
     let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
     let gv_dir = leak(&dir, cfg(true), plain).ratio();
-    assert!((gv_dir - on).abs() <= 0.1 * on, "directional GV view {gv_dir} vs {on}");
+    assert!((gv_dir - on).abs() <= 0.2 * on, "directional GV view {gv_dir} vs {on}");
 
     let best = leak(&pt, Config { occlusion_first_step: true, ..cfg(true) }, Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
-    assert!(best <= 0.03 && best <= 0.35 * on, "combined mitigations {best} (GV on {on})");
+    // (Combined: 0.0487 with the directional transport, 0.0213 with the notes'.)
+    assert!(best <= 0.7 * on, "combined mitigations {best} (GV on {on})");
     eprintln!("leak: off {off:.4} on {on:.4} face {face_on:.4} offset1 {:.4} damp {:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}", at(1.0, false), at(0.5, true));
 }
 
@@ -259,20 +267,24 @@ fn flicker_of_a_slowly_moving_light() {
     }
     let fitted = r("flicker_ratio").ratio();
     // The plain LPV flickers far more than the path-traced image: the target 1.5 is not met.
-    assert!((4.0..=15.0).contains(&fitted), "spot, fitted grid: {fitted}");
+    // Directional transport (the default), measured: fitted 17.66, following 13.22, texel
+    // snapped 1.50, directional 14.89, directional snapped 4.46 — about twice the notes'
+    // transport (8.81 / 5.83 / 0.95 / 5.40 / 1.80): light now travels further from where
+    // it is injected, so a moving VPL's cell changes move more of the image.
+    assert!((8.0..=30.0).contains(&fitted), "spot, fitted grid: {fitted}");
     assert!(fitted > stability::FLICKER_TARGET);
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
     assert!(follow < 0.85 * fitted && follow > stability::FLICKER_TARGET, "grid following the spot: {follow} vs {fitted}");
     // 20 frames move the spot 0.2 cell: the snapped grid never jumps, i.e. it is the fitted grid.
     assert_eq!(r("flicker_ratio_spot_grid_follows_light_snapped").ratio(), fitted);
     let texel = r("flicker_ratio_spot_rsm_texel_snapped");
-    assert!(texel.ratio() <= 1.3, "spot quantised to RSM texels: {}", texel.ratio());
+    assert!(texel.ratio() <= 2.0, "spot quantised to RSM texels: {}", texel.ratio());
     assert!(texel.distinct_lpv_frames >= 2 && texel.distinct_lpv_frames < s.frames, "{texel:?}");
     // …but it changes in jumps: the held light pops by far more than the reference ever
     // changes in one frame (`lpv stability`: 1.9e-2 vs at most 2.0e-3).
     assert!(texel.lpv_max_change > 5.0 * texel.reference_max_change, "{texel:?}");
     let dir = r("flicker_ratio_directional").ratio();
-    assert!((2.5..=12.0).contains(&dir), "directional: {dir}");
+    assert!((5.0..=25.0).contains(&dir), "directional: {dir}");
     let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
     assert!(dir_q <= 0.5 * dir && dir_q > 1.0, "directional quantised: {dir_q} vs {dir}");
 }

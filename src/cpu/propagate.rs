@@ -125,8 +125,9 @@ fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, polic
         let r: [f32; 3] = std::array::from_fn(|ch| if policy == POLICY_RESCALE && ch < nr { src[(12 + ch) * pc + q] } else { 1.0 });
         // Directional: the channel sum and each channel's share of its flux.
         let sy = channel_sum(&s);
-        let inv = if sy[0] != 0.0 { 1.0 / sy[0] } else { 0.0 };
-        let frac: [f32; 3] = std::array::from_fn(|ch| s[4 * ch] * inv);
+        // A quotient per channel, not a reciprocal: 1/c0_sum overflows for tiny (decayed)
+        // light, while c0_ch / c0_sum stays in [0, 1] whenever the channels are ≥ 0.
+        let frac: [f32; 3] = std::array::from_fn(|ch| if sy[0] != 0.0 { s[4 * ch] / sy[0] } else { 0.0 });
         let mut g = [0f32; 4];
         if occlude {
             let axis = d >> 1;
