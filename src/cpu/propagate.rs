@@ -172,6 +172,7 @@ fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, polic
 
 /// Mirrors one `propagate` launch: reads `src` (15 planes), writes `dst` (15 planes),
 /// adds to `acc` (12 planes) and returns the flux partials (3 per work-item).
+#[allow(clippy::too_many_arguments)]
 pub fn propagate_step(
     src: &[f32],
     dst: &mut [f32],
