@@ -53,7 +53,7 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
       gv_outside++;
     }
     if (nf.w <= 0.0f) continue;
-    // VPL into the cell containing p + s/2 n.
+    // VPL at p + s/2 n (flux counted if that point is inside the grid).
     float4 f = flux[t];
     vpls++;
     kahan_add(&s[0], &c[0], f.x);
@@ -65,19 +65,39 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
       outside++;
       continue;
     }
-    int cx = (int)fcx, cy = (int)fcy, cz = (int)fcz;
     kahan_add(&s[3], &c[3], f.x);
     kahan_add(&s[4], &c[4], f.y);
     kahan_add(&s[5], &c[5], f.z);
     float l0 = LOBE_C0, l1 = -LOBE_C1 * nf.y, l2 = LOBE_C1 * nf.z, l3 = -LOBE_C1 * nf.x;
-    __global float* o = lg + (((size_t)cz * ny + cy) * nx + cx) * 12;
     float phi[3] = {f.x, f.y, f.z};
-    for (int ch = 0; ch < 3; ch++) {
-      float a = phi[ch] * INV_PI;
-      o[4 * ch + 0] += a * l0;
-      o[4 * ch + 1] += a * l1;
-      o[4 * ch + 2] += a * l2;
-      o[4 * ch + 3] += a * l3;
+    // Along the normal's dominant axis: the cell containing p + s/2 n (never behind the
+    // surface). Along the other two (a < b): linear between the nearest cell centres,
+    // indices clamped to the grid, so a VPL moving across a cell boundary moves its light
+    // smoothly. Cells in the order (0,0), (1,0), (0,1), (1,1) of (a, b).
+    float ax = fabs(nf.x), ay = fabs(nf.y), az = fabs(nf.z);
+    int dom = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2);
+    int ia = dom == 0 ? 1 : 0, ib = dom == 2 ? 1 : 2;
+    float fc[3] = {fcx, fcy, fcz};
+    int dims[3] = {nx, ny, nz};
+    size_t stride[3] = {1, (size_t)nx, (size_t)nx * ny};
+    float ua = fc[ia] - 0.5f, ub = fc[ib] - 0.5f;
+    float fa = floor(ua), fb = floor(ub);
+    float ta = ua - fa, tb = ub - fb;
+    int ba = (int)fa, bb = (int)fb;
+    size_t od = (size_t)(int)fc[dom] * stride[dom];
+    size_t oa[2] = {(size_t)clamp(ba, 0, dims[ia] - 1) * stride[ia], (size_t)clamp(ba + 1, 0, dims[ia] - 1) * stride[ia]};
+    size_t ob[2] = {(size_t)clamp(bb, 0, dims[ib] - 1) * stride[ib], (size_t)clamp(bb + 1, 0, dims[ib] - 1) * stride[ib]};
+    float wa[2] = {1.0f - ta, ta}, wb[2] = {1.0f - tb, tb};
+    float ip[3] = {phi[0] * INV_PI, phi[1] * INV_PI, phi[2] * INV_PI};
+    for (int k = 0; k < 4; k++) {
+      int da = k & 1, db = k >> 1;
+      float w = wa[da] * wb[db];
+      if (w == 0.0f) continue;
+      __global float4* o = (__global float4*)(lg + (od + oa[da] + ob[db]) * 12);
+      for (int ch = 0; ch < 3; ch++) {
+        float a = ip[ch] * w;
+        o[ch] += (float4)(a * l0, a * l1, a * l2, a * l3);
+      }
     }
   }
   counters[g * 4 + 0] = vpls;

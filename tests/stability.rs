@@ -107,9 +107,10 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     // Measured on PoCL and the twin (identical) with the notes' transport: GV off 0.1215,
     // GV on 0.0762; wall on a cell face 0.1209 / 0.0554; lookup at 1 cell 0.0473, 1.5 cells
     // 0.0363; derivative damping 0.0542; first-step occlusion 0.0720; dark-room GV view
-    // 0.0507; directional GV view 0.0767; all combined 0.0213. The directional transport
-    // (the default) where it differs: GV on 0.0747, lookup 0.0619 / 0.0612, damping 0.0690,
-    // dark-room view 0.0567, directional view 0.0649.
+    // 0.0507; directional GV view 0.0767; all combined 0.0213. The default (directional
+    // transport, VPLs spread along the surface): GV off 0.1075, on 0.0775; wall on a cell
+    // face 0.0597; lookup 1 cell 0.0637; damping 0.0716; first-step occlusion 0.0762;
+    // dark-room view 0.0588; directional view 0.0673; combined 0.0502.
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
     let plain = Lookup::default();
     let cfg = |occ| stability::leak_config(Device::Cpu, true, occ).unwrap();
@@ -122,11 +123,8 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
 
     let g_on = Lpv::new(cfg(true)).unwrap().compute(&base.scene).unwrap();
     let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
-    // (Directional transport, measured: GV on 0.0747, lookup 1 cell 0.0619, 1.5 cells 0.0612;
-    // the notes' transport had 0.0762 / 0.0473 / 0.0363.)
     assert!(at(1.0, false) <= 0.9 * on && at(1.5, false) <= at(1.0, false), "lookup offsets {} {} vs {on}", at(1.0, false), at(1.5, false));
     assert!(at(0.25, false) > on, "a smaller offset leaks more: {}", at(0.25, false));
-    // (Directional transport: damping 0.0690 vs 0.0747; the notes' transport 0.0542 vs 0.0762.)
     assert!(at(0.5, true) < on, "derivative damping {} vs {on}", at(0.5, true));
     // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
     let lit_damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).lit;
@@ -140,14 +138,12 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let gv_pt = leak(&pt, cfg(true), plain).ratio();
     eprintln!("GV on {on}, dark-room GV view {gv_pt}");
     assert!(gv_pt < on, "dark-room GV view {gv_pt} vs {on}");
-    // A directional view of closed rooms sees only their roofs: little help (measured with
-    // the directional transport 0.0649 vs 0.0747; the notes' transport 0.0767 vs 0.0762).
+    // A directional view of closed rooms sees only their roofs: little help.
     let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
     let gv_dir = leak(&dir, cfg(true), plain).ratio();
     assert!((gv_dir - on).abs() <= 0.2 * on, "directional GV view {gv_dir} vs {on}");
 
     let best = leak(&pt, Config { occlusion_first_step: true, ..cfg(true) }, Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
-    // (Combined: 0.0487 with the directional transport, 0.0213 with the notes'.)
     assert!(best <= 0.7 * on, "combined mitigations {best} (GV on {on})");
     eprintln!("leak: off {off:.4} on {on:.4} face {face_on:.4} offset1 {:.4} damp {:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}", at(1.0, false), at(0.5, true));
 }
@@ -251,9 +247,8 @@ fn the_path_traced_leak_is_zero() {
 #[test]
 fn flicker_of_a_slowly_moving_light() {
     // Small version of `lpv stability`'s measurement (20 frames, 32² image, 16 spp; the
-    // full one is 100 frames, 64², 32 spp). Measured here (CPU twin = OpenCL): spot fitted
-    // grid 8.81, grid following the spot 5.83, snapped grid 8.81 (no whole-cell jump in
-    // 20 frames), spot quantised to RSM texels 0.95; directional 5.40, quantised 1.80.
+    // full one is 100 frames, 64², 32 spp); CPU twin = OpenCL. The snapped grid makes no
+    // whole-cell jump in 20 frames, so it equals the fitted grid. Figures below.
     let s = stability::FlickerSettings { frames: 20, image: 32, cells: 32, rsm: 256, steps: 8, spp: 16 };
     let v = stability::flicker(&common::cornell(), Device::Cpu, s).unwrap();
     for f in &v {
@@ -267,24 +262,27 @@ fn flicker_of_a_slowly_moving_light() {
     }
     let fitted = r("flicker_ratio").ratio();
     // The plain LPV flickers far more than the path-traced image: the target 1.5 is not met.
-    // Directional transport (the default), measured: fitted 17.66, following 13.22, texel
-    // snapped 1.50, directional 14.89, directional snapped 4.46 — about twice the notes'
-    // transport (8.81 / 5.83 / 0.95 / 5.40 / 1.80): light now travels further from where
-    // it is injected, so a moving VPL's cell changes move more of the image.
-    assert!((8.0..=30.0).contains(&fitted), "spot, fitted grid: {fitted}");
+    // Measured with the default (directional transport, VPLs spread linearly along the
+    // surface): fitted 8.04, following 8.43, texel snapped 1.23, directional 5.97,
+    // directional snapped 2.39. Directional transport with nearest-cell VPLs: 17.66 /
+    // 13.22 / 1.50 / 14.89 / 4.46; the notes' transport, nearest cell: 8.81 / 5.83 / 0.95 /
+    // 5.40 / 1.80.
+    assert!((4.0..=15.0).contains(&fitted), "spot, fitted grid: {fitted}");
     assert!(fitted > stability::FLICKER_TARGET);
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
-    assert!(follow < 0.85 * fitted && follow > stability::FLICKER_TARGET, "grid following the spot: {follow} vs {fitted}");
+    // With VPLs spread along the surface, moving the grid no longer helps: it only adds the
+    // grid's own resampling to the light's motion.
+    assert!((0.8 * fitted..=1.3 * fitted).contains(&follow) && follow > stability::FLICKER_TARGET, "grid following the spot: {follow} vs {fitted}");
     // 20 frames move the spot 0.2 cell: the snapped grid never jumps, i.e. it is the fitted grid.
     assert_eq!(r("flicker_ratio_spot_grid_follows_light_snapped").ratio(), fitted);
     let texel = r("flicker_ratio_spot_rsm_texel_snapped");
-    assert!(texel.ratio() <= 2.0, "spot quantised to RSM texels: {}", texel.ratio());
+    assert!(texel.ratio() <= 1.5, "spot quantised to RSM texels: {}", texel.ratio());
     assert!(texel.distinct_lpv_frames >= 2 && texel.distinct_lpv_frames < s.frames, "{texel:?}");
     // …but it changes in jumps: the held light pops by far more than the reference ever
     // changes in one frame (`lpv stability`: 1.9e-2 vs at most 2.0e-3).
     assert!(texel.lpv_max_change > 5.0 * texel.reference_max_change, "{texel:?}");
     let dir = r("flicker_ratio_directional").ratio();
-    assert!((5.0..=25.0).contains(&dir), "directional: {dir}");
+    assert!((2.5..=12.0).contains(&dir), "directional: {dir}");
     let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
     assert!(dir_q <= 0.5 * dir && dir_q > 1.0, "directional quantised: {dir_q} vs {dir}");
 }

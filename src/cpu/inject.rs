@@ -33,6 +33,44 @@ struct Private {
 }
 
 /// Mirrors the `inject` kernel's work-item `g`.
+/// Mirrors `inject`'s VPL spread: (light-grid offset, weight) of the cells a VPL at cell
+/// coordinates `fc` (its `p + s/2·n`, inside the grid) with normal `n` adds to, in the
+/// kernel's order. Along the normal's dominant axis the cell containing `fc`; along the
+/// other two, linear between the nearest cell centres, indices clamped to the grid.
+fn spread(fc: [f32; 3], n: [f32; 3], dims: [i32; 3]) -> Vec<(usize, f32)> {
+    let an = n.map(f32::abs);
+    let dom = if an[0] >= an[1] && an[0] >= an[2] {
+        0
+    } else if an[1] >= an[2] {
+        1
+    } else {
+        2
+    };
+    let mut base = [0i32; 3];
+    let mut tt = [0f32; 3];
+    for a in 0..3 {
+        if a == dom {
+            base[a] = fc[a] as i32;
+        } else {
+            let b = (fc[a] - 0.5).floor();
+            base[a] = b as i32;
+            tt[a] = (fc[a] - 0.5) - b;
+        }
+    }
+    let mut out = Vec::with_capacity(4);
+    for k in 0..8 {
+        let d = [k & 1, (k >> 1) & 1, k >> 2];
+        let f = |a: usize| if d[a] == 1 { tt[a] } else { 1.0 - tt[a] };
+        let w = (f(0) * f(1)) * f(2);
+        if w == 0.0 {
+            continue;
+        }
+        let ci: [i32; 3] = std::array::from_fn(|a| (base[a] + d[a] as i32).clamp(0, dims[a] - 1));
+        out.push(((((ci[2] * dims[1] + ci[1]) * dims[0] + ci[0]) * 12) as usize, w));
+    }
+    out
+}
+
 fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
     let [nx, ny, nz] = spec.dims.map(|d| d as i32);
     let (ox, oy, oz) = (spec.origin.x, spec.origin.y, spec.origin.z);
@@ -88,16 +126,16 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
             p.counters[1] += 1;
             continue;
         }
-        let (cx, cy, cz) = (fcx as i32, fcy as i32, fcz as i32);
         for ch in 0..3 {
             kahan_add(&mut s[3 + ch], &mut c[3 + ch], f[ch]);
         }
         let l = [LOBE_C0, -LOBE_C1 * nf[1], LOBE_C1 * nf[2], -LOBE_C1 * nf[0]];
-        let o = (((cz * ny + cy) * nx + cx) * 12) as usize;
-        for ch in 0..3 {
-            let a = f[ch] * INV_PI;
-            for k in 0..4 {
-                p.light[o + 4 * ch + k] += a * l[k];
+        for (o, w) in spread([fcx, fcy, fcz], [nf[0], nf[1], nf[2]], [nx, ny, nz]) {
+            for ch in 0..3 {
+                let a = (f[ch] * INV_PI) * w;
+                for k in 0..4 {
+                    p.light[o + 4 * ch + k] += a * l[k];
+                }
             }
         }
     }
