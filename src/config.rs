@@ -145,7 +145,7 @@ pub struct Config {
 /// [`crate::sweep::choose`] picks from its measured front instead.
 ///
 /// Measured (relative L2 against the path-traced references, Cornell / conference):
-/// fast 0.39 / 0.40, balanced 0.41 / 0.40, accurate 0.41 / 0.40. On these two scenes the
+/// fast 0.38 / 0.34, balanced 0.41 / 0.39, accurate 0.41 / 0.39. On these two scenes the
 /// finer grid buys spatial resolution (half the cell size), not a lower image error: the
 /// 16-cell grid needs half the steps, so its light diffuses less.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
