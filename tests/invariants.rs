@@ -294,3 +294,75 @@ fn the_crytek_2009_formulation_is_the_corrected_chain_scaled() {
         }
     }
 }
+
+/// Flux-weighted mean x (cells) of channel 0 of a padded grid, relative to cell `x0`.
+fn centroid_x(grid: &[f32], spec: &GridSpec, x0: usize) -> f64 {
+    let pad = Padded::new(spec);
+    let (mut m, mut w) = (0f64, 0f64);
+    for z in 0..pad.nz {
+        for y in 0..pad.ny {
+            for x in 0..pad.nx {
+                let c0 = grid[pad.index(x, y, z)] as f64;
+                m += c0 * (x as f64 - x0 as f64);
+                w += c0;
+            }
+        }
+    }
+    m / w
+}
+
+#[test]
+fn the_directional_transport_carries_light_along_its_direction() {
+    // One VPL facing +x: a beam would carry its light in transit 1 cell per step along +x;
+    // a diffusing transport leaves it near the VPL. Measured after 12 steps (twin =
+    // OpenCL): the centroid of the step's grid at +3.19 cells with the directional
+    // transport, +0.70 with the notes' transport (4.6× further; still far from a beam: the
+    // 2-band cells spread light sideways at every step).
+    let (spec, rsm) = one_vpl(Vec3::X);
+    let p = |formulation| PropagateParams { steps: 12, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation };
+    for ((dev, d), (_, c)) in run_both(&spec, &rsm, &p(lpv::Formulation::Directional))
+        .into_iter()
+        .zip(run_both(&spec, &rsm, &p(lpv::Formulation::Corrected)))
+    {
+        let (xd, xc) = (centroid_x(&d.last, &spec, 24), centroid_x(&c.last, &spec, 24));
+        eprintln!("{dev}: centroid after 12 steps: directional {xd:.3}, corrected {xc:.3}");
+        assert!(xd > 2.5 && xd > 3.0 * xc, "{dev}: directional {xd} vs corrected {xc} cells");
+    }
+}
+
+#[test]
+fn the_directional_transport_sends_every_channel_the_same_way() {
+    // A red VPL facing +x and a green one facing +z in one cell. The directional transport
+    // distributes each cell's light by the channel sum, so after one step every neighbour
+    // holds red and green in the same ratio (no colour blotches); the notes' transport sends
+    // red along +x and green along +z.
+    let spec = GridSpec::new([9, 9, 9], Vec3::splat(-4.5), 1.0).unwrap();
+    let texel = |n: Vec3, f: [f32; 4]| {
+        let p = Vec3::splat(0.0) - 0.5 * n;
+        ([p.x, p.y, p.z, 0.01], [n.x, n.y, n.z, 1.0], f)
+    };
+    let (a, b) = (texel(Vec3::X, [1.0, 0.0, 0.0, 0.0]), texel(Vec3::Z, [0.0, 1.0, 0.0, 0.0]));
+    let rsm = RsmTexels { pos_area: vec![a.0, b.0], nrm_flag: vec![a.1, b.1], flux: vec![a.2, b.2] };
+    let pad = Padded::new(&spec);
+    let ratios = |r: &Propagated| -> Vec<f32> {
+        let mut v = Vec::new();
+        for (x, y, z) in [(5, 4, 4), (3, 4, 4), (4, 5, 4), (4, 3, 4), (4, 4, 5), (4, 4, 3)] {
+            let i = pad.index(x, y, z);
+            let (red, green) = (r.last[i], r.last[4 * pad.pc + i]);
+            if red + green > 0.0 {
+                v.push(green / (red + green));
+            }
+        }
+        v
+    };
+    let p = |formulation| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation };
+    for (dev, r) in run_both(&spec, &rsm, &p(lpv::Formulation::Directional)) {
+        let v = ratios(&r);
+        assert!(v.len() >= 4 && v.iter().all(|g| (g - 0.5).abs() < 1e-5), "{dev}: green share per neighbour {v:?}");
+    }
+    for (dev, r) in run_both(&spec, &rsm, &p(lpv::Formulation::Corrected)) {
+        let v = ratios(&r);
+        let spread = v.iter().cloned().fold(0f32, f32::max) - v.iter().cloned().fold(1f32, f32::min);
+        assert!(spread > 0.3, "{dev}: the notes' transport should separate the colours: {v:?}");
+    }
+}
