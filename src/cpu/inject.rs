@@ -36,7 +36,8 @@ struct Private {
 /// Mirrors `inject`'s VPL spread: (light-grid offset, weight) of the cells a VPL at cell
 /// coordinates `fc` (its `p + s/2·n`, inside the grid) with normal `n` adds to, in the
 /// kernel's order. Along the normal's dominant axis the cell containing `fc`; along the
-/// other two, linear between the nearest cell centres, indices clamped to the grid.
+/// other two (`a < b`), linear between the nearest cell centres, indices clamped to the
+/// grid; cells in the order (0,0), (1,0), (0,1), (1,1) of (a, b), zero weights skipped.
 fn spread(fc: [f32; 3], n: [f32; 3], dims: [i32; 3]) -> Vec<(usize, f32)> {
     let an = n.map(f32::abs);
     let dom = if an[0] >= an[1] && an[0] >= an[2] {
@@ -46,27 +47,24 @@ fn spread(fc: [f32; 3], n: [f32; 3], dims: [i32; 3]) -> Vec<(usize, f32)> {
     } else {
         2
     };
-    let mut base = [0i32; 3];
-    let mut tt = [0f32; 3];
-    for a in 0..3 {
-        if a == dom {
-            base[a] = fc[a] as i32;
-        } else {
-            let b = (fc[a] - 0.5).floor();
-            base[a] = b as i32;
-            tt[a] = (fc[a] - 0.5) - b;
-        }
-    }
+    let (ia, ib) = (if dom == 0 { 1 } else { 0 }, if dom == 2 { 1 } else { 2 });
+    let stride = [1, dims[0] as usize, (dims[0] * dims[1]) as usize];
+    let (ua, ub) = (fc[ia] - 0.5, fc[ib] - 0.5);
+    let (fa, fb) = (ua.floor(), ub.floor());
+    let (ta, tb) = (ua - fa, ub - fb);
+    let (ba, bb) = (fa as i32, fb as i32);
+    let od = fc[dom] as i32 as usize * stride[dom];
+    let oa = [ba, ba + 1].map(|i| i.clamp(0, dims[ia] - 1) as usize * stride[ia]);
+    let ob = [bb, bb + 1].map(|i| i.clamp(0, dims[ib] - 1) as usize * stride[ib]);
+    let (wa, wb) = ([1.0 - ta, ta], [1.0 - tb, tb]);
     let mut out = Vec::with_capacity(4);
-    for k in 0..8 {
-        let d = [k & 1, (k >> 1) & 1, k >> 2];
-        let f = |a: usize| if d[a] == 1 { tt[a] } else { 1.0 - tt[a] };
-        let w = (f(0) * f(1)) * f(2);
+    for k in 0..4 {
+        let (da, db) = (k & 1, k >> 1);
+        let w = wa[da] * wb[db];
         if w == 0.0 {
             continue;
         }
-        let ci: [i32; 3] = std::array::from_fn(|a| (base[a] + d[a] as i32).clamp(0, dims[a] - 1));
-        out.push(((((ci[2] * dims[1] + ci[1]) * dims[0] + ci[0]) * 12) as usize, w));
+        out.push(((od + oa[da] + ob[db]) * 12, w));
     }
     out
 }

@@ -1,0 +1,231 @@
+//! Flicker of a slowly moving light: LPV frame-to-frame change against the path tracer's.
+
+use super::*;
+
+/// Settings of the flicker measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FlickerSettings {
+    /// Frames (the light moves `1/100` cell between consecutive frames).
+    pub frames: usize,
+    /// Camera image side in pixels (square; the scene camera otherwise).
+    pub image: u32,
+    /// Fitted grid cells along the longest axis.
+    pub cells: u32,
+    /// RSM resolution.
+    pub rsm: u32,
+    /// Propagation steps.
+    pub steps: u32,
+    /// Path-traced samples per pixel of every reference frame (the same seed every frame).
+    pub spp: u32,
+}
+
+impl Default for FlickerSettings {
+    /// 100 frames, 64² image, 32 cells, 256² RSM, 8 steps, 32 spp.
+    fn default() -> Self {
+        FlickerSettings { frames: 100, image: 64, cells: 32, rsm: 256, steps: 8, spp: 32 }
+    }
+}
+
+/// Fraction of a cell the light moves per frame.
+pub const FLICKER_STEP_CELLS: f32 = 0.01;
+
+/// Relative L1 change of each frame from the previous one:
+/// `‖img_k − img_{k−1}‖₁ / ‖img_{k−1}‖₁` over all pixels and channels (`k ≥ 1`; 0 when the
+/// previous frame is black).
+pub fn relative_changes(frames: &[Vec<[f32; 3]>]) -> Vec<f64> {
+    (1..frames.len())
+        .map(|k| {
+            let (mut d, mut n) = (0f64, 0f64);
+            for (a, b) in frames[k].iter().zip(&frames[k - 1]) {
+                for c in 0..3 {
+                    d += (a[c] as f64 - b[c] as f64).abs();
+                    n += (b[c] as f64).abs();
+                }
+            }
+            if n > 0.0 {
+                d / n
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Mean of [`relative_changes`] (0 for fewer than 2 frames).
+pub fn mean_relative_change(frames: &[Vec<[f32; 3]>]) -> f64 {
+    let c = relative_changes(frames);
+    c.iter().sum::<f64>() / c.len().max(1) as f64
+}
+
+/// Mean and largest relative change per frame.
+fn change_stats(frames: &[Vec<[f32; 3]>]) -> (f64, f64) {
+    let c = relative_changes(frames);
+    (c.iter().sum::<f64>() / c.len().max(1) as f64, c.iter().cloned().fold(0.0, f64::max))
+}
+
+/// One flicker variant: the LPV sequence's mean relative change over the reference's.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlickerVariant {
+    /// Key in `stability.json`.
+    pub key: String,
+    /// What was done.
+    pub what: String,
+    /// Mean relative change of the LPV image per frame.
+    pub lpv_change: f64,
+    /// Mean relative change of the path-traced image per frame (same light motion).
+    pub reference_change: f64,
+    /// Frames whose LPV grid was computed (the others repeat the previous frame exactly).
+    pub distinct_lpv_frames: usize,
+    /// Largest relative change of one LPV frame (a snapped sequence changes in jumps).
+    pub lpv_max_change: f64,
+    /// Largest relative change of one reference frame.
+    pub reference_max_change: f64,
+}
+
+impl FlickerVariant {
+    /// `lpv_change / reference_change`.
+    pub fn ratio(&self) -> f64 {
+        self.lpv_change / self.reference_change
+    }
+}
+
+/// Target of the flicker ratio (issue 5).
+pub const FLICKER_TARGET: f64 = 1.5;
+
+/// `scene` seen by `cam`, its lights replaced by `light`.
+fn with_light(scene: &Scene, cam: Camera, light: Light) -> Scene {
+    Scene { lights: vec![light], camera: Some(cam), ..scene.clone() }
+}
+
+/// Rotation of `d` about +y by `a` radians.
+fn yaw(d: Vec3, a: f32) -> Vec3 {
+    let (s, c) = a.sin_cos();
+    Vec3::new(c * d.x + s * d.z, d.y, -s * d.x + c * d.z)
+}
+
+/// Initial travel direction of the directional light of the flicker measurement: through
+/// the Cornell box's open front (+z side), downward and toward +x.
+pub fn flicker_directional() -> Vec3 {
+    Vec3::new(0.5, -0.5, -1.0).normalize()
+}
+
+/// The flicker measurement on `scene` (the Cornell box, whose first light must be a spot):
+/// the light moves by [`FLICKER_STEP_CELLS`] of the fitted grid's cell per frame.
+///
+/// * Spot: its position moves along +x by `0.01·s` per frame (`s` the fitted cell).
+/// * Directional ([`flicker_directional`], irradiance 5 W/m²): its direction rotates about
+///   +y by `0.01·s/D` rad per frame, `D` the scene's depth along z, so the lit pattern on
+///   the back wall moves by about `0.01·s` per frame.
+///
+/// Per frame the LPV image is [`crate::render::shade`] of the scene camera's G-buffer
+/// (`image²` pixels, the camera does not move) with the default offset; the reference is
+/// [`crate::reference::render_reference`] with [`REFERENCE_SEED`] every frame (correlated
+/// sampling: the sample directions are the same every frame, so the differences are those
+/// of the light, not of Monte Carlo noise). Variants (keys `flicker_ratio_…`):
+/// fitted grid (static, so already snapped: the headline `flicker_ratio` is the spot's);
+/// a grid that follows the spot (the fitted grid translated by the spot's displacement),
+/// unsnapped and snapped to whole cells; RSM texel snapping, approximated by quantising
+/// the light (spot position to the RSM texel footprint on the floor, directional yaw to
+/// one RSM texel over `D`) — the RSM views themselves cannot be changed here.
+/// Grids are computed on `device` (the twin is bit-identical to OpenCL, see [`determinism`]).
+pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
+    let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
+        return Err(Error::Config("the flicker scene's first light must be a spot".into()));
+    };
+    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
+    let cam = Camera { width: s.image, height: s.image, ..cam0 };
+    let (lo, hi) = scene.bounds();
+    let cfg = Config { grid: GridPlacement::FitScene { cells: s.cells }, rsm_resolution: s.rsm, steps: s.steps, device, ..Config::default() };
+    let cell = cfg.grid_spec(lo, hi)?.cell_size;
+    let dx = FLICKER_STEP_CELLS * cell;
+    let depth = hi.z - lo.z;
+    let g = crate::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
+    let spot = |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
+    let dir = |a: f32| Light::Directional { direction: yaw(flicker_directional(), a), irradiance: Vec3::splat(5.0) };
+    // One pipeline per grid placement in use (OpenCL programs are built once per pipeline).
+    let mut pipes: Vec<(GridPlacement, Lpv)> = Vec::new();
+    let mut lpv_frame = |light: Light, grid: GridPlacement| -> Result<Vec<[f32; 3]>> {
+        let sc = with_light(scene, cam, light);
+        let i = match pipes.iter().position(|(gp, _)| *gp == grid) {
+            Some(i) => i,
+            None => {
+                if pipes.len() >= 4 {
+                    pipes.remove(0);
+                }
+                pipes.push((grid, Lpv::new(Config { grid, ..cfg })?));
+                pipes.len() - 1
+            }
+        };
+        let grid = pipes[i].1.compute(&sc)?;
+        Ok(crate::render::shade(&g, &grid, crate::render::DEFAULT_OFFSET_CELLS))
+    };
+    // A sequence of (light, grid) per frame; an unchanged pair repeats the previous image.
+    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<((f64, f64), usize)> {
+        let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
+        let mut distinct = 0;
+        for (k, &(l, gp)) in pairs.iter().enumerate() {
+            if k > 0 && pairs[k - 1] == (l, gp) {
+                let prev = imgs[k - 1].clone();
+                imgs.push(prev);
+            } else {
+                imgs.push(lpv_frame(l, gp)?);
+                distinct += 1;
+            }
+        }
+        Ok((change_stats(&imgs), distinct))
+    };
+    let ref_seq = |lights: Vec<Light>| -> Result<(f64, f64)> {
+        let imgs = lights
+            .into_iter()
+            .map(|l| crate::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(change_stats(&imgs))
+    };
+    let ks: Vec<usize> = (0..s.frames).collect();
+    let fitted = cfg.grid;
+    let mut out = Vec::new();
+    let mut push = |key: &str, what: String, ((lpv_change, lpv_max_change), distinct): ((f64, f64), usize), (reference_change, reference_max_change): (f64, f64)| {
+        out.push(FlickerVariant { key: key.into(), what, lpv_change, reference_change, distinct_lpv_frames: distinct, lpv_max_change, reference_max_change })
+    };
+
+    // Spot.
+    let xs: Vec<f32> = ks.iter().map(|&k| position.x + k as f32 * dx).collect();
+    let spot_ref = ref_seq(xs.iter().map(|&x| spot(x)).collect())?;
+    push("flicker_ratio", "spot moving along x, fitted (static) grid".into(), lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect())?, spot_ref);
+    let follow = |shift: f32| GridPlacement::FitBounds { min: lo + Vec3::X * shift, max: hi + Vec3::X * shift, cells: s.cells };
+    push(
+        "flicker_ratio_spot_grid_follows_light_unsnapped",
+        "spot; grid translated with the spot (unsnapped)".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(x - position.x))).collect())?,
+        spot_ref,
+    );
+    push(
+        "flicker_ratio_spot_grid_follows_light_snapped",
+        "spot; grid translated with the spot, snapped to whole cells".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(((x - position.x) / cell).round() * cell))).collect())?,
+        spot_ref,
+    );
+    // Texel footprint on the floor (y = lo.y) of the spot's RSM.
+    let texel = 2.0 * cutoff_deg.to_radians().tan() * (position.y - lo.y) / s.rsm as f32;
+    push(
+        "flicker_ratio_spot_rsm_texel_snapped",
+        format!("spot; fitted grid; light x quantised to the RSM texel footprint on the floor ({texel:.5})"),
+        lpv_seq(xs.iter().map(|&x| (spot(position.x + ((x - position.x) / texel).round() * texel), fitted)).collect())?,
+        spot_ref,
+    );
+
+    // Directional.
+    let da = dx / depth;
+    let angles: Vec<f32> = ks.iter().map(|&k| k as f32 * da).collect();
+    let dir_ref = ref_seq(angles.iter().map(|&a| dir(a)).collect())?;
+    push("flicker_ratio_directional", "directional light rotating about y, fitted grid".into(), lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect())?, dir_ref);
+    let view = crate::rsm::views_for_lights(&[dir(0.0)], (lo, hi))[0];
+    let tex_a = 2.0 * view.sx / s.rsm as f32 / depth;
+    push(
+        "flicker_ratio_directional_rsm_texel_snapped",
+        format!("directional; fitted grid; yaw quantised to one RSM texel over the depth ({tex_a:.6} rad)"),
+        lpv_seq(angles.iter().map(|&a| (dir((a / tex_a).round() * tex_a), fitted)).collect())?,
+        dir_ref,
+    );
+    Ok(out)
+}
