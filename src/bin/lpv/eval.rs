@@ -1,0 +1,217 @@
+//! `lpv reference`, `lpv render`, `lpv compare` and `lpv sweep`: accuracy against the path
+//! tracer.
+
+use crate::frame::{formulation, make_config, FormulationArg, FrameArgs, QualityArg};
+use crate::DeviceArg;
+use clap::ValueEnum;
+use lpv::{Config, GridPlacement, Result, Scene};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub(crate) struct ReferenceArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    pub(crate) scene: PathBuf,
+    /// Samples per pixel.
+    #[arg(long, value_name = "N", default_value_t = 256)]
+    pub(crate) spp: u32,
+    /// Random seed.
+    #[arg(long, default_value_t = lpv::reference::DEFAULT_SEED)]
+    pub(crate) seed: u64,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) out: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct RenderArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    pub(crate) scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) out: PathBuf,
+    #[command(flatten)]
+    pub(crate) frame: FrameArgs,
+    /// Grid lookup offset along the normal, in cells.
+    #[arg(long, value_name = "CELLS", default_value_t = lpv::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
+    pub(crate) offset: f32,
+    /// Pick grid, steps, RSM, occlusion and formulation from this scene's measured
+    /// sweep.csv, overriding those options: by --max-error, else by --quality: fast
+    /// (fastest measured), balanced (fastest within 10 % of the best relative L2), accurate
+    /// (lowest relative L2).
+    #[arg(long, value_name = "SWEEP.csv")]
+    pub(crate) sweep: Option<PathBuf>,
+    /// With --sweep: the fastest measured configuration with relative L2 ≤ E.
+    #[arg(long, value_name = "E", requires = "sweep")]
+    pub(crate) max_error: Option<f64>,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct CompareArgs {
+    /// The estimate (EXR with R, G, B).
+    #[arg(value_name = "A.exr")]
+    pub(crate) a: PathBuf,
+    /// The reference (EXR with R, G, B).
+    #[arg(value_name = "B.exr")]
+    pub(crate) b: PathBuf,
+    /// Print the metrics as JSON.
+    #[arg(long)]
+    pub(crate) json: bool,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct SweepArgs {
+    /// Scene JSON with a camera.
+    #[arg(value_name = "SCENE.json")]
+    pub(crate) scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) out: PathBuf,
+    /// Grid sizes.
+    #[arg(long, value_delimiter = ',', default_values_t = [8, 16, 32, 64])]
+    pub(crate) grids: Vec<u32>,
+    /// Propagation step counts.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 2, 4, 8, 16, 32, 64])]
+    pub(crate) steps: Vec<u32>,
+    /// RSM resolutions.
+    #[arg(long, value_delimiter = ',', default_values_t = [64, 128, 256, 512, 1024])]
+    pub(crate) rsms: Vec<u32>,
+    /// Occlusion settings (on, off).
+    #[arg(long, value_delimiter = ',', default_values = ["on", "off"])]
+    pub(crate) occlusion: Vec<OnOff>,
+    /// Formulations: directional (the default transport), corrected (the notes' transport),
+    /// crytek2009 (uncorrected, for comparison).
+    #[arg(long, value_delimiter = ',', default_values = ["directional", "corrected", "crytek2009"])]
+    pub(crate) formulations: Vec<FormulationArg>,
+    /// Warm frames timed per configuration (median; at least 5).
+    #[arg(long, default_value_t = 5)]
+    pub(crate) repeats: u32,
+    /// Samples per pixel of the cached reference.
+    #[arg(long, default_value_t = 4096)]
+    pub(crate) ref_spp: u32,
+    /// Samples per pixel of the path tracer's own curve.
+    #[arg(long, value_delimiter = ',', default_values_t = [1, 4, 16, 64, 256])]
+    pub(crate) pt_spp: Vec<u32>,
+    /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    pub(crate) device: Option<DeviceArg>,
+    /// No progress bar.
+    #[arg(long)]
+    pub(crate) quiet: bool,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+pub(crate) enum OnOff {
+    On,
+    Off,
+}
+
+pub(crate) fn run_reference(a: &ReferenceArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let r = lpv::reference::render_reference(&scene, a.spp, a.seed)?;
+    lpv::reference::write_reference(&r, a.seed, &a.out)?;
+    let se = &r.std_error;
+    println!(
+        "{}×{} at {} spp in {:.2} s ({} threads): mean {:.4e} W/m²/sr, std error per pixel {:.3e}, \
+         of the image mean {:.3e}, relative L2 noise {:.4}",
+        r.width, r.height, r.spp, r.seconds, rayon::current_num_threads(), se.mean_value, se.mean_pixel,
+        se.image_mean, se.relative_l2
+    );
+    println!("wrote {}", a.out.join(lpv::reference::EXR_FILE).display());
+    Ok(())
+}
+
+pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let mut config = make_config(&a.frame);
+    if let Some(csv) = &a.sweep {
+        use lpv::sweep::Choice;
+        let how = match (a.frame.quality, a.max_error) {
+            (_, Some(e)) => Choice::MaxError(e),
+            (QualityArg::Fast, None) => Choice::Fast,
+            (QualityArg::Accurate, None) => Choice::Accurate,
+            (QualityArg::Balanced, None) => Choice::Balanced,
+        };
+        let rows = lpv::sweep::read_csv(csv)?;
+        let best = rows.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
+        let r = lpv::sweep::choose(&rows, how).ok_or_else(|| {
+            lpv::Error::Config(format!("no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}", csv.display()))
+        })?;
+        println!(
+            "chosen from {} ({how:?}): {} grid {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
+            csv.display(), lpv::sweep::formulation_name(r.formulation), r.grid, r.steps, r.rsm, r.occlusion, r.ms,
+            r.metrics.relative_l2
+        );
+        config = Config {
+            grid: GridPlacement::FitScene { cells: r.grid },
+            rsm_resolution: r.rsm,
+            steps: r.steps,
+            occlusion: r.occlusion,
+            formulation: r.formulation,
+            ..config
+        };
+    }
+    let settings = lpv::render::RenderSettings { config, offset_cells: a.offset };
+    let r = lpv::render::render(&scene, &settings)?;
+    lpv::render::write_render(&r, &settings, &a.out)?;
+    let d = r.grid.spec.dims;
+    println!("device: {}; G-buffer: {:?}; grid {}×{}×{}", r.device, r.gbuffer, d[0], d[1], d[2]);
+    for (stage, ms) in &r.timings_ms {
+        println!("{stage:<14} {ms:>10.3} ms");
+    }
+    println!("{:<14} {:>10.3} ms", "total", r.total_ms);
+    println!("wrote {}", a.out.join(lpv::render::EXR_FILE).display());
+    Ok(())
+}
+
+pub(crate) fn run_compare(a: &CompareArgs) -> Result<()> {
+    let m = lpv::compare::compare(&lpv::image::read_rgb_exr(&a.a)?, &lpv::image::read_rgb_exr(&a.b)?)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&m).expect("JSON"));
+    } else {
+        println!("relative L2    {:.5}", m.relative_l2);
+        println!("energy ratio   {:.5}", m.energy_ratio);
+        println!(
+            "per-pixel relative error (pixels > 1 % of the reference mean: {} of {}): p50 {:.4}  p90 {:.4}  p99 {:.4}",
+            m.masked_pixels, m.pixels, m.p50, m.p90, m.p99
+        );
+    }
+    Ok(())
+}
+
+pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
+    let scene = Scene::from_json(&a.scene)?;
+    let spec = lpv::sweep::SweepSpec {
+        grids: a.grids.clone(),
+        steps: a.steps.clone(),
+        rsms: a.rsms.clone(),
+        occlusion: a.occlusion.iter().map(|o| *o == OnOff::On).collect(),
+        formulations: a
+            .formulations
+            .iter()
+            .map(|&f| formulation(f))
+            .collect(),
+        repeats: a.repeats,
+        ref_spp: a.ref_spp,
+        pt_spp: a.pt_spp.clone(),
+        device: crate::device(a.device),
+        ..Default::default()
+    };
+    let r = lpv::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
+    println!("device: {}; camera G-buffer {:.1} ms (not in the frame times)", r.device, r.gbuffer_ms);
+    println!("Pareto front (median warm frame ms, relative L2, energy ratio):");
+    let mut front: Vec<_> = r.rows.iter().filter(|r| r.pareto).collect();
+    front.sort_by(|x, y| x.ms.total_cmp(&y.ms));
+    for f in front {
+        println!(
+            "  grid {:>3} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}",
+            f.grid, f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2, f.metrics.energy_ratio
+        );
+    }
+    for p in &r.pt {
+        println!("  path tracer {:>5} spp {:>10.1} ms  rel L2 {:.4}", p.spp, p.ms, p.metrics.relative_l2);
+    }
+    println!("wrote {}{}", a.out.join(lpv::sweep::CSV_FILE).display(), if r.charts { " and the charts" } else { "" });
+    Ok(())
+}

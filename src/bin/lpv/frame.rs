@@ -1,0 +1,238 @@
+//! `lpv grid` and the frame options it shares with `lpv render`.
+
+use crate::DeviceArg;
+use clap::ValueEnum;
+use lpv::{output, Config, GridPlacement, Lpv, Result, Scene, ShGrid, Stats};
+use std::path::PathBuf;
+
+/// The frame options `lpv grid` and `lpv render` share. Unset options come from the
+/// quality preset (`--quality`, default balanced: grid 32, RSM 512, 64 steps).
+#[derive(clap::Args)]
+pub(crate) struct FrameArgs {
+    /// Preset the other options start from: fast (grid 16, RSM 256, 32 steps), balanced
+    /// (grid 32, RSM 512, 64 steps), accurate (grid 32, RSM 1024, 128 steps). With
+    /// `lpv render --sweep`: chosen from that scene's measured front instead.
+    #[arg(long, value_enum, default_value = "balanced")]
+    pub(crate) quality: QualityArg,
+    /// Grid cells along the scene's longest axis (one padding cell each side)
+    /// [default: the preset's, 32].
+    #[arg(long = "grid", value_name = "N")]
+    pub(crate) cells: Option<u32>,
+    /// RSM resolution per light face, texels per side [default: the preset's, 512].
+    #[arg(long = "rsm", value_name = "R")]
+    pub(crate) rsm_resolution: Option<u32>,
+    /// Propagation steps [default: the preset's, 64].
+    #[arg(long, value_name = "K")]
+    pub(crate) steps: Option<u32>,
+    /// Disable geometry-volume occlusion during propagation.
+    #[arg(long)]
+    pub(crate) no_occlusion: bool,
+    /// Radiometric chain and transport: directional (default), corrected (the notes'
+    /// transport), crytek2009 (uncorrected, for comparison).
+    #[arg(long, value_enum, default_value = "directional")]
+    pub(crate) formulation: FormulationArg,
+    /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    pub(crate) device: Option<DeviceArg>,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct GridArgs {
+    /// Scene JSON (mesh path relative to it, lights, optional camera).
+    #[arg(value_name = "SCENE.json")]
+    pub(crate) scene: PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) out: PathBuf,
+    #[command(flatten)]
+    pub(crate) frame: FrameArgs,
+    /// Warm runs after the first frame; reports (and writes) their median timings.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub(crate) repeat: u32,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+pub(crate) enum QualityArg {
+    Fast,
+    Balanced,
+    Accurate,
+}
+
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+pub(crate) enum FormulationArg {
+    Directional,
+    Corrected,
+    Crytek2009,
+}
+
+pub(crate) fn config(args: &GridArgs) -> Config {
+    make_config(&args.frame)
+}
+
+pub(crate) fn make_config(f: &FrameArgs) -> Config {
+    let p = Config::preset(match f.quality {
+        QualityArg::Fast => lpv::Quality::Fast,
+        QualityArg::Balanced => lpv::Quality::Balanced,
+        QualityArg::Accurate => lpv::Quality::Accurate,
+    });
+    let cells = match p.grid {
+        GridPlacement::FitScene { cells } => cells,
+        _ => unreachable!("presets fit the grid to the scene"),
+    };
+    Config {
+        grid: GridPlacement::FitScene { cells: f.cells.unwrap_or(cells) },
+        rsm_resolution: f.rsm_resolution.unwrap_or(p.rsm_resolution),
+        steps: f.steps.unwrap_or(p.steps),
+        occlusion: !f.no_occlusion,
+        formulation: formulation(f.formulation),
+        device: crate::device(f.device),
+        ..p
+    }
+}
+
+pub(crate) fn formulation(f: FormulationArg) -> lpv::Formulation {
+    match f {
+        FormulationArg::Directional => lpv::Formulation::Directional,
+        FormulationArg::Corrected => lpv::Formulation::Corrected,
+        FormulationArg::Crytek2009 => lpv::Formulation::Crytek2009,
+    }
+}
+
+pub(crate) fn run_grid(args: &GridArgs) -> Result<()> {
+    let scene = Scene::from_json(&args.scene)?;
+    if scene.report.degenerate_skipped > 0 {
+        println!("skipped {} degenerate triangles", scene.report.degenerate_skipped);
+    }
+    let mut lpv = Lpv::new(config(args))?;
+    println!("device: {}", lpv.device_name());
+    let mut grid = lpv.compute(&scene)?;
+    let cold = grid.stats.clone();
+    if args.repeat > 0 {
+        let mut warm = Vec::with_capacity(args.repeat as usize);
+        for _ in 0..args.repeat {
+            grid = lpv.compute(&scene)?;
+            warm.push(grid.stats.clone());
+        }
+        let (stages, total) = median_timings(&warm);
+        grid.stats.timings_ms = stages;
+        grid.stats.total_ms = total;
+    }
+    print_summary(&grid, &cold, args.repeat);
+    output::write_grid(&grid, &args.out)?;
+    let (exr, json) = output::output_paths(&args.out);
+    println!("wrote {} and {}", exr.display(), json.display());
+    Ok(())
+}
+
+/// Median of `v` (mean of the two middle values for an even count); `None` when empty.
+pub(crate) fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    Some(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+}
+
+/// Median per-stage milliseconds (stages in the order they first appear) and median total.
+pub(crate) fn median_timings(runs: &[Stats]) -> (Vec<(String, f64)>, f64) {
+    let mut names: Vec<&str> = Vec::new();
+    for (name, _) in runs.iter().flat_map(|s| &s.timings_ms) {
+        if !names.contains(&name.as_str()) {
+            names.push(name);
+        }
+    }
+    let stages = names
+        .iter()
+        .filter_map(|&name| {
+            let ms = runs.iter().flat_map(|s| &s.timings_ms).filter(|(n, _)| n == name).map(|(_, ms)| *ms);
+            median(ms.collect()).map(|m| (name.to_string(), m))
+        })
+        .collect();
+    let total = median(runs.iter().map(|s| s.total_ms).collect()).unwrap_or(0.0);
+    (stages, total)
+}
+
+pub(crate) fn rgb(v: [f64; 3]) -> String {
+    format!("[{:.6e}, {:.6e}, {:.6e}] W", v[0], v[1], v[2])
+}
+
+pub(crate) fn print_summary(grid: &ShGrid, cold: &Stats, repeat: u32) {
+    let (s, st) = (&grid.spec, &grid.stats);
+    println!("grid: {}×{}×{} cells of {} (origin {})", s.dims[0], s.dims[1], s.dims[2], s.cell_size, s.origin);
+    println!("VPLs: {} ({} outside the grid)", st.vpl_count, st.vpls_outside);
+    println!("RSM flux:      {}", rgb(st.rsm_flux));
+    println!("injected flux: {}", rgb(st.injected_flux));
+    if let Some(last) = st.flux_per_step.last() {
+        println!("flux after {} steps: {}", st.flux_per_step.len(), rgb(*last));
+    }
+    print_timings(cold, (repeat > 0).then_some((st, repeat)));
+}
+
+pub(crate) fn print_timings(cold: &Stats, warm: Option<(&Stats, u32)>) {
+    let width = cold.timings_ms.iter().map(|(n, _)| n.len()).max().unwrap_or(0).max(5);
+    match warm {
+        None => println!("{:<width$}  {:>10}", "stage", "ms"),
+        Some((_, n)) => println!("{:<width$}  {:>10}  {:>14}", "stage", "first ms", format!("median of {n}")),
+    }
+    let mut rows: Vec<(&str, f64)> = cold.timings_ms.iter().map(|(n, ms)| (n.as_str(), *ms)).collect();
+    rows.push(("total", cold.total_ms));
+    for (name, ms) in rows {
+        match warm {
+            None => println!("{name:<width$}  {ms:>10.3}"),
+            Some((w, _)) => {
+                let m = if name == "total" {
+                    Some(w.total_ms)
+                } else {
+                    w.timings_ms.iter().find(|(n, _)| n == name).map(|(_, ms)| *ms)
+                };
+                let m = m.map_or("-".to_string(), |m| format!("{m:.3}"));
+                println!("{name:<width$}  {ms:>10.3}  {m:>14}");
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Cli, Command};
+    use clap::Parser;
+    use lpv::Device;
+
+    fn parse(args: &[&str]) -> GridArgs {
+        match Cli::try_parse_from(args).unwrap().command {
+            Command::Grid(a) => a,
+            _ => panic!("not a grid command: {args:?}"),
+        }
+    }
+
+    #[test]
+    fn defaults_and_flags_map_to_config() {
+        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o"]));
+        assert_eq!(c, Config::default());
+        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--grid", "16", "--rsm", "64", "--steps", "3"]));
+        assert_eq!((c.grid, c.rsm_resolution, c.steps), (GridPlacement::FitScene { cells: 16 }, 64, 3));
+        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--no-occlusion", "--device", "cpu"]));
+        assert_eq!((c.device, c.occlusion), (Device::Cpu, false));
+        assert_eq!(config(&parse(&["lpv", "grid", "s", "--out", "o", "--device", "opencl"])).device, Device::OpenCl);
+        assert!(Cli::try_parse_from(["lpv", "grid", "s", "--out", "o", "--device", "gpu"]).is_err());
+    }
+
+    #[test]
+    fn median_timings_per_stage() {
+        let run = |t: &[(&str, f64)], total| Stats {
+            timings_ms: t.iter().map(|(n, ms)| (n.to_string(), *ms)).collect(),
+            total_ms: total,
+            ..Stats::default()
+        };
+        let runs = [run(&[("rsm", 3.0), ("inject", 1.0)], 9.0), run(&[("rsm", 1.0), ("inject", 2.0)], 5.0)];
+        let (stages, total) = median_timings(&runs);
+        assert_eq!(stages, vec![("rsm".to_string(), 2.0), ("inject".to_string(), 1.5)]);
+        assert_eq!(total, 7.0);
+        let runs = [run(&[("a", 5.0)], 1.0), run(&[("a", 1.0), ("b", 4.0)], 3.0), run(&[("a", 2.0)], 2.0)];
+        let (stages, total) = median_timings(&runs);
+        assert_eq!(stages, vec![("a".to_string(), 2.0), ("b".to_string(), 4.0)]);
+        assert_eq!(total, 2.0);
+    }
+}

@@ -1,0 +1,96 @@
+//! `lpv` command line: computes a Light Propagation Volume for a scene and writes
+//! `grid.exr` + `grid.json`; one module per group of subcommands.
+
+mod eval;
+mod frame;
+mod stability;
+
+use clap::{Parser, Subcommand, ValueEnum};
+use lpv::Device;
+use std::process::ExitCode;
+
+use eval::{CompareArgs, ReferenceArgs, RenderArgs, SweepArgs};
+use frame::GridArgs;
+use stability::{BenchArgs, StabilityArgs};
+
+#[derive(Parser)]
+#[command(name = "lpv", version, about = "Light Propagation Volumes on OpenCL (with a CPU twin)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Computes one frame for a scene and writes DIR/grid.exr and DIR/grid.json.
+    ///
+    /// With --repeat N the frame is computed N more times after the first (cold) one; the
+    /// printed table and grid.json's `timings_ms` then hold the median per-stage and total
+    /// milliseconds of those N warm runs, and the grid written is the last one computed.
+    Grid(GridArgs),
+    /// Benchmarks every stage on OpenCL and on the CPU twin: ms, achieved GB/s and GFLOP/s
+    /// against this machine's peak measured in the same run, and how the cost scales.
+    Bench(BenchArgs),
+    /// Measures where LPV fails (flux gain per step, 1000-step divergence, light leaking
+    /// through a thin wall with mitigations, determinism); writes DIR/stability.json and
+    /// prints a table.
+    Stability(StabilityArgs),
+    /// Path-traces the one-bounce indirect image of the scene's camera (ground truth):
+    /// writes DIR/reference.exr (RGB f32, W/m²/sr) and DIR/reference.json.
+    Reference(ReferenceArgs),
+    /// Computes the grid and shades the scene camera's view from it: writes
+    /// DIR/indirect.exr (RGB f32, W/m²/sr), DIR/indirect.png (preview) and DIR/render.json.
+    Render(RenderArgs),
+    /// Compares estimate A with reference B: relative L2, energy ratio, percentiles of the
+    /// per-pixel relative error.
+    Compare(CompareArgs),
+    /// Times every configuration of a grid × steps × RSM × occlusion sweep and compares its
+    /// camera image with a cached path-traced reference: writes DIR/sweep.csv,
+    /// DIR/pareto.svg and DIR/pareto.png (reference cached in DIR/reference/).
+    Sweep(SweepArgs),
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum DeviceArg {
+    /// OpenCL only (an error when no device exists).
+    Opencl,
+    /// The rayon CPU twin.
+    Cpu,
+}
+
+fn main() -> ExitCode {
+    // Die quietly on a closed pipe (`lpv grid … | head`), as command-line tools do, rather
+    // than panic in println!.
+    #[cfg(unix)]
+    // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Grid(args) => frame::run_grid(args),
+        Command::Bench(args) => {
+            lpv::bench::run(&if args.scenes.is_empty() { lpv::bench::default_scenes() } else { args.scenes.clone() })
+        }
+        Command::Stability(args) => stability::run_stability(args),
+        Command::Reference(a) => eval::run_reference(a),
+        Command::Render(a) => eval::run_render(a),
+        Command::Compare(a) => eval::run_compare(a),
+        Command::Sweep(a) => eval::run_sweep(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+pub(crate) fn device(arg: Option<DeviceArg>) -> Device {
+    match arg {
+        None => Device::Auto,
+        Some(DeviceArg::Opencl) => Device::OpenCl,
+        Some(DeviceArg::Cpu) => Device::Cpu,
+    }
+}

@@ -1,0 +1,69 @@
+//! `lpv stability` and `lpv bench`.
+
+use crate::{device, DeviceArg};
+use lpv::{Result, Scene};
+use std::path::PathBuf;
+
+#[derive(clap::Args)]
+pub(crate) struct StabilityArgs {
+    /// Output directory (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub(crate) out: PathBuf,
+    /// The occluded scene (Cornell box).
+    #[arg(long, value_name = "SCENE.json", default_value = "scenes/cornell_spot.json")]
+    pub(crate) scene: PathBuf,
+    /// Implementation [default: OpenCL when a device exists, else the CPU twin].
+    #[arg(long, value_enum, value_name = "DEVICE")]
+    pub(crate) device: Option<DeviceArg>,
+    /// Frames of the flicker sequences (the light moves 1/100 cell per frame; at least 2).
+    #[arg(long, value_name = "N", default_value_t = 100)]
+    pub(crate) flicker_frames: usize,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct BenchArgs {
+    /// Scene JSON files [default: the repository's Cornell box and bunny, ../shared's
+    /// Sponza and conference room; missing ones are skipped with a note].
+    #[arg(value_name = "SCENE.json")]
+    pub(crate) scenes: Vec<PathBuf>,
+}
+
+pub(crate) fn run_stability(args: &StabilityArgs) -> Result<()> {
+    let scene = Scene::from_json(&args.scene)?;
+    if args.flicker_frames < 2 {
+        return Err(lpv::Error::Config(format!("--flicker-frames {}: at least 2", args.flicker_frames)));
+    }
+    let flicker = lpv::stability::FlickerSettings { frames: args.flicker_frames, ..Default::default() };
+    let report = lpv::stability::run(&scene, device(args.device), flicker)?;
+    print!("{}", report.table());
+    std::fs::create_dir_all(&args.out).map_err(|source| lpv::Error::Io { path: args.out.clone(), source })?;
+    let path = args.out.join("stability.json");
+    let text = serde_json::to_string_pretty(&report.to_json()).expect("JSON of plain values");
+    std::fs::write(&path, text + "\n").map_err(|source| lpv::Error::Io { path: path.clone(), source })?;
+    println!("wrote {}", path.display());
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Cli, Command};
+    use clap::Parser;
+    use lpv::Device;
+
+    #[test]
+    fn stability_flags() {
+        match Cli::try_parse_from(["lpv", "stability", "--out", "o"]).unwrap().command {
+            Command::Stability(a) => {
+                assert_eq!((a.out, a.scene), (PathBuf::from("o"), PathBuf::from("scenes/cornell_spot.json")));
+                assert_eq!(device(a.device), Device::Auto);
+            }
+            _ => panic!("not a stability command"),
+        }
+        match Cli::try_parse_from(["lpv", "stability", "--out", "o", "--device", "cpu", "--scene", "s.json"]).unwrap().command {
+            Command::Stability(a) => assert_eq!((device(a.device), a.scene), (Device::Cpu, PathBuf::from("s.json"))),
+            _ => panic!("not a stability command"),
+        }
+        assert!(Cli::try_parse_from(["lpv", "stability"]).is_err(), "--out is required");
+    }
+}
