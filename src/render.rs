@@ -248,6 +248,7 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
             "rsm": c.rsm_resolution,
             "steps": c.steps,
             "occlusion": c.occlusion,
+            "formulation": crate::sweep::formulation_name(c.formulation),
             "device": format!("{:?}", c.device),
             "offset_cells": s.offset_cells,
         },

@@ -108,6 +108,9 @@ fn render_reference_and_compare_clis() {
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r.join("render.json")).unwrap()).unwrap();
     assert_eq!(json["gbuffer"], "rsm_cpu_twin");
     assert_eq!(json["settings"]["rsm"], 128);
+    // Unset options come from the balanced preset.
+    assert_eq!((json["settings"]["grid"].clone(), json["settings"]["steps"].clone()), (32.into(), 64.into()), "{json}");
+    assert_eq!(json["settings"]["formulation"], "directional");
     for k in ["rsm", "propagate", "gbuffer", "shade", "total"] {
         assert!(json["timings_ms"][k].is_number(), "timings_ms.{k}: {json}");
     }
