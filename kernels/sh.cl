@@ -21,5 +21,4 @@
     T r = fmax(fmin(s / p, (T)(1.0f)), (T)(0.0f));                                \
     return select((T)(0.0f), r, p > (T)(0.0f));                                   \
   }
-DEFINE_RESCALE(float, rescale1)
 DEFINE_RESCALE(float16, rescale16)

@@ -73,7 +73,8 @@ pub(crate) struct ClPropagate {
 
 /// Device buffers of the propagation stage.
 pub(crate) struct PropagateBuffers {
-    /// Ping-pong grids, 15 planes each (12 SH + 3 rescale factors).
+    /// Ping-pong grids, 15 planes each (12 SH + 3 rescale factors; the directional
+    /// transport uses plane 12 only, for the channel sum, and leaves 13..14 as they were).
     pub grids: [Buffer<f32>; 2],
     /// Accumulated intensity, 12 planes.
     pub acc: Buffer<f32>,

@@ -44,8 +44,8 @@ pub const SIDE_FACE_SOLID_ANGLE: f32 = 0.423_431_354_4;
 /// instead of the 2-band lobe's broad tail (a third of its peak at 90°). The stored grid
 /// stays the exact SH projection; only this evaluation is sharpened, and the energy policy
 /// rescales the clamped face fluxes to the cell's flux as before. A power of two, so the
-/// scaling is exact. Chosen by measurement (README "Accuracy": `k` = 1…1000 on the
-/// Cornell box; 8 and above are equal within 1 %).
+/// scaling is exact. Chosen by measurement on the Cornell box (README "Accuracy"):
+/// relative L2 0.67 / 0.54 / 0.47 / 0.41 / 0.41 / 0.45 for `k` = 1 / 2 / 5 / 8 / 12 / 1000.
 pub const TRANSPORT_SHARPENING: f32 = 8.0;
 
 /// Closed form of [`FAR_FACE_SOLID_ANGLE`] in f64.

@@ -26,7 +26,7 @@ fn transport(directional: bool) -> (&'static [[f32; 4]], &'static [[f32; 4]]) {
     }
 }
 
-/// Mirrors `rescale1`: the factor in [0, 1] that makes a cell's clamped face fluxes
+/// Mirrors one lane of `rescale16`: the factor in [0, 1] that makes a cell's clamped face fluxes
 /// (evaluated with the transport's table) sum to its 2-band flux `2√π·c0`.
 pub fn rescale(c0: f32, c1: f32, c2: f32, c3: f32, directional: bool) -> f32 {
     let t = tables();
@@ -100,13 +100,12 @@ pub fn rescale_init(grid: &mut [f32], pad: &Padded, directional: bool) {
     }
 }
 
-/// The (plane, SH) pairs whose rescale factors a cell stores.
-fn rescale_sources(a: &[f32; 12], directional: bool) -> Vec<(usize, [f32; 4])> {
-    if directional {
-        vec![(12, channel_sum(a))]
-    } else {
-        (0..3).map(|ch| (12 + ch, [a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3]])).collect()
-    }
+/// The (plane, SH) pairs whose rescale factors a cell stores: one (the channel sum, plane
+/// 12; planes 13..14 unused) under the directional transport, one per channel otherwise.
+fn rescale_sources(a: &[f32; 12], directional: bool) -> impl Iterator<Item = (usize, [f32; 4])> + '_ {
+    let sum = directional.then(|| (12, channel_sum(a)));
+    let per_channel = (0..3).filter(move |_| !directional).map(move |ch| (12 + ch, [a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3]]));
+    sum.into_iter().chain(per_channel)
 }
 
 /// Mirrors one lane of `propagate` (`propagate_dir` when `directional`): the new 12
