@@ -89,15 +89,16 @@ fn opencl_for(device: Device) -> Result<Option<ClPipeline>> {
 }
 
 /// Flux gain per step of one VPL (normal (1, −2, 0.5), flux (1, 2, 3) W) at the centre of a
-/// 48³ grid of unit cells, no occlusion, [`crate::EnergyPolicy::ClampRescale`], `steps`
-/// steps (the wavefront reaches the border after 23, carrying a negligible part of the flux).
+/// 48³ grid of unit cells, no occlusion, [`crate::EnergyPolicy::ClampRescale`], the default
+/// transport ([`Config::default`]'s formulation), `steps` steps (the wavefront reaches the
+/// border after 23 steps; see [`FREE_STEPS`]).
 pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let spec = GridSpec::new([48, 48, 48], Vec3::splat(-24.0), 1.0)?;
     let n = Vec3::new(1.0, -2.0, 0.5).normalize();
     let p = Vec3::new(0.3, -0.2, 0.1) - 0.5 * n;
     let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
     let pad = Padded::new(&spec);
-    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: crate::config::Formulation::Corrected };
+    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: Config::default().formulation };
     let inj = cpu::inject::inject(&rsm, &spec, &pad);
     let prop = match opencl_for(device)? {
         Some(mut cl) => cl.propagate(&spec, &inj, &params)?,
@@ -231,8 +232,10 @@ pub struct Report {
     pub flicker: Vec<FlickerVariant>,
 }
 
-/// Steps of the free single-VPL gain measurement.
-pub const FREE_STEPS: u32 = 40;
+/// Steps of the free single-VPL gain measurement: 20, so that no light reaches the 48³
+/// grid's border (1 cell per step at most; the directional transport carries a large part
+/// of the flux at the front, so after 23 steps flux leaves the grid and the gain drops).
+pub const FREE_STEPS: u32 = 20;
 
 /// Runs every measurement. `cornell` is the occluded scene (`scenes/cornell_spot.json`,
 /// also the flicker scene: its first light must be a spot, it needs a camera).
