@@ -38,7 +38,7 @@ struct Private {
 /// kernel's order. Along the normal's dominant axis the cell containing `fc`; along the
 /// other two (`a < b`), linear between the nearest cell centres, indices clamped to the
 /// grid; cells in the order (0,0), (1,0), (0,1), (1,1) of (a, b), zero weights skipped.
-fn spread(fc: [f32; 3], n: [f32; 3], dims: [i32; 3]) -> Vec<(usize, f32)> {
+fn spread(fc: [f32; 3], n: [f32; 3], dims: [i32; 3]) -> impl Iterator<Item = (usize, f32)> {
     let an = n.map(f32::abs);
     let dom = if an[0] >= an[1] && an[0] >= an[2] {
         0
@@ -57,16 +57,7 @@ fn spread(fc: [f32; 3], n: [f32; 3], dims: [i32; 3]) -> Vec<(usize, f32)> {
     let oa = [ba, ba + 1].map(|i| i.clamp(0, dims[ia] - 1) as usize * stride[ia]);
     let ob = [bb, bb + 1].map(|i| i.clamp(0, dims[ib] - 1) as usize * stride[ib]);
     let (wa, wb) = ([1.0 - ta, ta], [1.0 - tb, tb]);
-    let mut out = Vec::with_capacity(4);
-    for k in 0..4 {
-        let (da, db) = (k & 1, k >> 1);
-        let w = wa[da] * wb[db];
-        if w == 0.0 {
-            continue;
-        }
-        out.push(((od + oa[da] + ob[db]) * 12, w));
-    }
-    out
+    (0..4).map(move |k| ((od + oa[k & 1] + ob[k >> 1]) * 12, wa[k & 1] * wb[k >> 1])).filter(|&(_, w)| w != 0.0)
 }
 
 fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {

@@ -122,11 +122,17 @@ fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, polic
         let s: [f32; 12] = std::array::from_fn(|k| src[k * pc + q]);
         let nr = if directional { 1 } else { 3 };
         let r: [f32; 3] = std::array::from_fn(|ch| if policy == POLICY_RESCALE && ch < nr { src[(12 + ch) * pc + q] } else { 1.0 });
-        // Directional: the channel sum and each channel's share of its flux.
-        let sy = channel_sum(&s);
-        // A quotient per channel, not a reciprocal: 1/c0_sum overflows for tiny (decayed)
-        // light, while c0_ch / c0_sum stays in [0, 1] whenever the channels are ≥ 0.
-        let frac: [f32; 3] = std::array::from_fn(|ch| if sy[0] != 0.0 { s[4 * ch] / sy[0] } else { 0.0 });
+        // Directional: the channel sum and each channel's share of its flux (only computed
+        // for that transport, as in the kernel).
+        let (sy, frac) = if directional {
+            let sy = channel_sum(&s);
+            // A quotient per channel, not a reciprocal: 1/c0_sum overflows for tiny (decayed)
+            // light, while c0_ch / c0_sum stays in [0, 1] whenever the channels are ≥ 0.
+            let frac: [f32; 3] = std::array::from_fn(|ch| if sy[0] != 0.0 { s[4 * ch] / sy[0] } else { 0.0 });
+            (sy, frac)
+        } else {
+            ([0.0; 4], [0.0; 3])
+        };
         let mut g = [0f32; 4];
         if occlude {
             let axis = d >> 1;
@@ -153,7 +159,7 @@ fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, polic
                 }
                 fl
             };
-            let fy = clamped(sy[0] * e[0] + sy[1] * e[1] + sy[2] * e[2] + sy[3] * e[3], r[0]);
+            let fy = if directional { clamped(sy[0] * e[0] + sy[1] * e[1] + sy[2] * e[2] + sy[3] * e[3], r[0]) } else { 0.0 };
             for ch in 0..3 {
                 let fl = if directional {
                     fy * frac[ch]
