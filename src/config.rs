@@ -85,6 +85,15 @@ pub enum Formulation {
 }
 
 impl Formulation {
+    /// The name the CLI (`--formulation`), `sweep.csv` and `render.json` use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Formulation::Directional => "directional",
+            Formulation::Corrected => "corrected",
+            Formulation::Crytek2009 => "crytek2009",
+        }
+    }
+
     /// Factor on every face's solid angle in propagation.
     pub(crate) fn face_scale(self) -> f32 {
         match self {
@@ -142,7 +151,7 @@ pub struct Config {
 
 /// Scene-independent quality presets, shipped with the library (measured on the Cornell
 /// box and the conference room, README "Accuracy"). With a scene's own `lpv sweep`,
-/// [`crate::sweep::choose`] picks from its measured front instead.
+/// [`crate::eval::sweep::choose`] picks from its measured front instead.
 ///
 /// Measured (relative L2 against the path-traced references, Cornell / conference):
 /// fast 0.38 / 0.34, balanced 0.41 / 0.39, accurate 0.41 / 0.39. On these two scenes the

@@ -3,12 +3,10 @@
 //! Also runs single stages on given inputs (for tools and the CPU-vs-OpenCL tests).
 
 use crate::cl::{launch, Arg, Cl, StageEvents};
-use crate::cpu::inject::Injected;
-use crate::cpu::propagate::Propagated;
 use crate::error::{Error, Result};
 use crate::grid::GridSpec;
-use crate::inject::{ClInject, InjectBuffers, INJECT_GRIDS};
-use crate::propagate::{ClPropagate, Padded, PropagateBuffers, PropagateParams};
+use crate::inject::{ClInject, InjectBuffers, Injected, INJECT_GRIDS};
+use crate::propagate::{ClPropagate, Padded, PropagateBuffers, PropagateParams, Propagated};
 use crate::rsm::{triangle_table, ClRsm, RsmBuffers, RsmTexels, View, VIEW_FLOATS};
 use crate::scene::Triangle;
 use ocl::Buffer;

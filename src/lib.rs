@@ -20,27 +20,20 @@
 // The CPU twin indexes arrays the way the kernels do, to stay mirror images of them.
 #![allow(clippy::needless_range_loop)]
 
-pub mod bench;
-pub mod bvh;
 mod cl;
-pub mod compare;
 pub mod config;
 pub mod cpu;
 pub mod error;
+pub mod eval;
 mod frame;
 pub mod grid;
-pub mod image;
 pub mod inject;
 pub mod limits;
 pub mod output;
 pub mod propagate;
-pub mod reference;
-pub mod render;
 pub mod rsm;
 pub mod scene;
 pub mod sh;
-pub mod stability;
-pub mod sweep;
 
 pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Quality};
 pub use error::{Error, Result};

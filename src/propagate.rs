@@ -227,3 +227,17 @@ impl ClPropagate {
         )
     }
 }
+
+/// The result of a propagation run: the last step's grid, the accumulation, the
+/// finalized output and the flux partials of every grid (slot 0 = injected).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Propagated {
+    /// Last grid (15 planes, padded SoA); the injected grid after 0 steps.
+    pub last: Vec<f32>,
+    /// Accumulated intensity (12 planes, padded SoA).
+    pub acc: Vec<f32>,
+    /// Radiance SH, 12 per cell ([`crate::ShGrid::data`] layout).
+    pub out: Vec<f32>,
+    /// Flux partials, `(steps + 1) × work_items × 3`.
+    pub stats: Vec<f32>,
+}

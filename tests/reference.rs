@@ -3,7 +3,7 @@
 //! quadrature over the wall), and convergence as 1/√spp.
 
 use glam::Vec3;
-use lpv::reference::{render_reference, Tracer};
+use lpv::eval::reference::{render_reference, Tracer};
 use lpv::{Camera, Light, Scene, Triangle};
 
 fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3, albedo: Vec3) -> [Triangle; 2] {

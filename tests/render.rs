@@ -3,7 +3,7 @@
 
 mod common;
 
-use lpv::render::{gbuffer, gbuffer_raycast, raster_size, GbufferSource};
+use lpv::eval::render::{gbuffer, gbuffer_raycast, raster_size, GbufferSource};
 use lpv::{Camera, Scene};
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -50,7 +50,7 @@ fn shading_is_albedo_over_pi_times_grid_irradiance() {
     let g = gbuffer(&scene, None).unwrap();
     let cfg = lpv::Config { device: lpv::Device::Cpu, rsm_resolution: 64, ..Default::default() };
     let grid = lpv::Lpv::new(cfg).unwrap().compute(&scene).unwrap();
-    let img = lpv::render::shade(&g, &grid, 0.5);
+    let img = lpv::eval::render::shade(&g, &grid, 0.5);
     let k = 16 * 32 + 16;
     let (p, n, a) = g.px[k].unwrap();
     let want = a / std::f32::consts::PI * grid.irradiance(p + n * 0.5 * grid.spec.cell_size, n);
@@ -69,11 +69,11 @@ fn opencl_and_cpu_renders_are_identical() {
     assert_eq!(a.px, b.px);
     drop(cl);
     let render = |device| {
-        let settings = lpv::render::RenderSettings {
+        let settings = lpv::eval::render::RenderSettings {
             config: lpv::Config { device, rsm_resolution: 128, steps: 4, ..Default::default() },
             ..Default::default()
         };
-        lpv::render::render(&scene, &settings).unwrap()
+        lpv::eval::render::render(&scene, &settings).unwrap()
     };
     let (a, b) = (render(lpv::Device::OpenCl), render(lpv::Device::Cpu));
     assert_eq!(a.gbuffer, GbufferSource::RsmKernel);
@@ -140,7 +140,7 @@ fn render_reference_and_compare_clis() {
 #[test]
 fn sweep_writes_csv_front_and_caches_the_reference() {
     let scene = cornell(32, 32);
-    let spec = lpv::sweep::SweepSpec {
+    let spec = lpv::eval::sweep::SweepSpec {
         grids: vec![8, 16],
         steps: vec![2],
         rsms: vec![64],
@@ -151,7 +151,7 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
         ..Default::default()
     };
     let dir = scratch("sweep");
-    let r = lpv::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
+    let r = lpv::eval::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
     // 2 grids × 2 occlusion settings × 3 formulations (directional, corrected, Crytek 2009).
     assert_eq!((r.rows.len(), r.pt.len()), (12, 2));
     for f in [lpv::Formulation::Directional, lpv::Formulation::Corrected, lpv::Formulation::Crytek2009] {
@@ -160,22 +160,22 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     assert!(r.rows.iter().any(|r| r.pareto));
     assert!(r.rows.iter().all(|r| r.ms > 0.0 && r.metrics.relative_l2 > 0.0));
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
-    assert_eq!(csv.lines().next().unwrap(), lpv::sweep::CSV_HEADER);
+    assert_eq!(csv.lines().next().unwrap(), lpv::eval::sweep::CSV_HEADER);
     assert_eq!(csv.lines().count(), 1 + 12 + 2);
-    let back = lpv::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
+    let back = lpv::eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
     assert_eq!(back.iter().map(|r| r.formulation).collect::<Vec<_>>(), r.rows.iter().map(|r| r.formulation).collect::<Vec<_>>());
-    let chosen = lpv::sweep::choose(&back, lpv::sweep::Choice::Accurate).unwrap();
+    let chosen = lpv::eval::sweep::choose(&back, lpv::eval::sweep::Choice::Accurate).unwrap();
     assert_ne!(chosen.formulation, lpv::Formulation::Crytek2009, "presets never choose the uncorrected formulation");
     if r.charts {
         assert!(dir.join("pareto.svg").is_file() && dir.join("pareto.png").is_file());
     }
     let cached = std::fs::metadata(dir.join("reference/reference.exr")).unwrap().modified().unwrap();
-    let again = lpv::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
+    let again = lpv::eval::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
     assert_eq!(std::fs::metadata(dir.join("reference/reference.exr")).unwrap().modified().unwrap(), cached);
     // Everything but the timings is deterministic.
-    let errs = |x: &lpv::sweep::SweepResult| {
+    let errs = |x: &lpv::eval::sweep::SweepResult| {
         x.rows.iter().map(|r| r.metrics).chain(x.pt.iter().map(|p| p.metrics)).collect::<Vec<_>>()
     };
     assert_eq!(errs(&again), errs(&r));
-    assert!(lpv::sweep::run_sweep(&scene, &lpv::sweep::SweepSpec { repeats: 2, ..spec }, &dir, false).is_err());
+    assert!(lpv::eval::sweep::run_sweep(&scene, &lpv::eval::sweep::SweepSpec { repeats: 2, ..spec }, &dir, false).is_err());
 }

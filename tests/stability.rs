@@ -4,7 +4,7 @@
 
 mod common;
 
-use lpv::stability::{self, Leak, LeakScene, Lookup, LEAK_WALL};
+use lpv::eval::stability::{self, Leak, LeakScene, Lookup, LEAK_WALL};
 use lpv::{Config, Device, GridPlacement, Lpv, Scene};
 use std::process::Command;
 
@@ -294,8 +294,8 @@ fn the_path_traced_change_is_not_monte_carlo_noise() {
     // at 8 / 32 / 128 spp), and an unmoving light changes nothing.
     let mut sc = common::cornell();
     sc.camera = Some(lpv::Camera { width: 24, height: 24, ..sc.camera.unwrap() });
-    let a = lpv::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
-    let b = lpv::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
+    let a = lpv::eval::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
+    let b = lpv::eval::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
     assert_eq!(stability::mean_relative_change(&[a.rgb.clone(), b.rgb]), 0.0);
     let c = |spp| {
         let s = stability::FlickerSettings { frames: 6, image: 24, cells: 16, rsm: 64, steps: 4, spp };

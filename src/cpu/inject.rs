@@ -2,6 +2,7 @@
 //! operation order and reduction order.
 
 use crate::grid::GridSpec;
+pub use crate::inject::Injected;
 use crate::inject::{gv_cells, texels_per_grid, InjectCounts, INJECT_GRIDS};
 use crate::propagate::Padded;
 use crate::rsm::RsmTexels;
@@ -130,21 +131,6 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
     }
     p.sums[..6].copy_from_slice(&s);
     p
-}
-
-/// The injected grid in the propagation layout, plus everything the frame reports.
-pub struct Injected {
-    /// Planes 0..11 intensity SH, 12..14 zero (the rescale factors propagation fills; padded
-    /// SoA, see [`Padded`]).
-    pub cur: Vec<f32>,
-    /// Planes 0..11: the accumulation buffer, initialised with the injected grid.
-    pub acc: Vec<f32>,
-    /// Geometry volume, 4 coefficients per GV cell (`(nx+1)(ny+1)(nz+1)` cells).
-    pub gv: Vec<f32>,
-    /// Flux partials of the injected grid, 3 per propagation work-item.
-    pub stats: Vec<f32>,
-    /// Counters and sums per private grid.
-    pub counts: InjectCounts,
 }
 
 /// Runs the inject + reduce kernels' twins.

@@ -2,6 +2,7 @@
 //! tables and operation order, one cell at a time instead of 16 lanes.
 
 use crate::grid::GridSpec;
+pub use crate::propagate::Propagated;
 use crate::propagate::Padded;
 use crate::sh::{face_tables, FaceTables, AXES, FLUX_FROM_C0, IRRADIANCE_CONE};
 use rayon::prelude::*;
@@ -256,20 +257,6 @@ pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, policy: i32, out_sca
         }
     }
     out
-}
-
-/// The result of a propagation run: the last step's grid, the accumulation, the
-/// finalized output and the flux partials of every grid (slot 0 = injected).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Propagated {
-    /// Last grid (15 planes, padded SoA); the injected grid after 0 steps.
-    pub last: Vec<f32>,
-    /// Accumulated intensity (12 planes, padded SoA).
-    pub acc: Vec<f32>,
-    /// Radiance SH, 12 per cell ([`crate::ShGrid::data`] layout).
-    pub out: Vec<f32>,
-    /// Flux partials, `(steps + 1) × work_items × 3`.
-    pub stats: Vec<f32>,
 }
 
 /// The CPU twin of `ClPropagate::enqueue`: GV faces, `steps` steps, finalize.

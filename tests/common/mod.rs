@@ -29,7 +29,7 @@ pub fn cornell() -> Scene {
 /// Two triangles spanning an axis-aligned rectangle, and a closed box of 12 (the
 /// library's own helpers, shared with `lpv stability`).
 #[allow(unused_imports)]
-pub use lpv::stability::{closed_box, quad};
+pub use lpv::eval::stability::{closed_box, quad};
 
 /// Tiny deterministic generator (64-bit LCG) for seeded random scenes.
 pub struct Lcg(pub u64);

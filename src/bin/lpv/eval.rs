@@ -16,7 +16,7 @@ pub(crate) struct ReferenceArgs {
     #[arg(long, value_name = "N", default_value_t = 256)]
     pub(crate) spp: u32,
     /// Random seed.
-    #[arg(long, default_value_t = lpv::reference::DEFAULT_SEED)]
+    #[arg(long, default_value_t = lpv::eval::reference::DEFAULT_SEED)]
     pub(crate) seed: u64,
     /// Output directory (created if missing).
     #[arg(long, value_name = "DIR")]
@@ -34,7 +34,7 @@ pub(crate) struct RenderArgs {
     #[command(flatten)]
     pub(crate) frame: FrameArgs,
     /// Grid lookup offset along the normal, in cells.
-    #[arg(long, value_name = "CELLS", default_value_t = lpv::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
+    #[arg(long, value_name = "CELLS", default_value_t = lpv::eval::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
     pub(crate) offset: f32,
     /// Pick grid, steps, RSM, occlusion and formulation from this scene's measured
     /// sweep.csv, overriding those options: by --max-error, else by --quality: fast
@@ -109,8 +109,8 @@ pub(crate) enum OnOff {
 
 pub(crate) fn run_reference(a: &ReferenceArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
-    let r = lpv::reference::render_reference(&scene, a.spp, a.seed)?;
-    lpv::reference::write_reference(&r, a.seed, &a.out)?;
+    let r = lpv::eval::reference::render_reference(&scene, a.spp, a.seed)?;
+    lpv::eval::reference::write_reference(&r, a.seed, &a.out)?;
     let se = &r.std_error;
     println!(
         "{}×{} at {} spp in {:.2} s ({} threads): mean {:.4e} W/m²/sr, std error per pixel {:.3e}, \
@@ -118,7 +118,7 @@ pub(crate) fn run_reference(a: &ReferenceArgs) -> Result<()> {
         r.width, r.height, r.spp, r.seconds, rayon::current_num_threads(), se.mean_value, se.mean_pixel,
         se.image_mean, se.relative_l2
     );
-    println!("wrote {}", a.out.join(lpv::reference::EXR_FILE).display());
+    println!("wrote {}", a.out.join(lpv::eval::reference::EXR_FILE).display());
     Ok(())
 }
 
@@ -126,21 +126,21 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
     let mut config = make_config(&a.frame);
     if let Some(csv) = &a.sweep {
-        use lpv::sweep::Choice;
+        use lpv::eval::sweep::Choice;
         let how = match (a.frame.quality, a.max_error) {
             (_, Some(e)) => Choice::MaxError(e),
             (QualityArg::Fast, None) => Choice::Fast,
             (QualityArg::Accurate, None) => Choice::Accurate,
             (QualityArg::Balanced, None) => Choice::Balanced,
         };
-        let rows = lpv::sweep::read_csv(csv)?;
+        let rows = lpv::eval::sweep::read_csv(csv)?;
         let best = rows.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
-        let r = lpv::sweep::choose(&rows, how).ok_or_else(|| {
+        let r = lpv::eval::sweep::choose(&rows, how).ok_or_else(|| {
             lpv::Error::Config(format!("no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}", csv.display()))
         })?;
         println!(
             "chosen from {} ({how:?}): {} grid {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
-            csv.display(), lpv::sweep::formulation_name(r.formulation), r.grid, r.steps, r.rsm, r.occlusion, r.ms,
+            csv.display(), r.formulation.name(), r.grid, r.steps, r.rsm, r.occlusion, r.ms,
             r.metrics.relative_l2
         );
         config = Config {
@@ -152,21 +152,21 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             ..config
         };
     }
-    let settings = lpv::render::RenderSettings { config, offset_cells: a.offset };
-    let r = lpv::render::render(&scene, &settings)?;
-    lpv::render::write_render(&r, &settings, &a.out)?;
+    let settings = lpv::eval::render::RenderSettings { config, offset_cells: a.offset };
+    let r = lpv::eval::render::render(&scene, &settings)?;
+    lpv::eval::render::write_render(&r, &settings, &a.out)?;
     let d = r.grid.spec.dims;
     println!("device: {}; G-buffer: {:?}; grid {}×{}×{}", r.device, r.gbuffer, d[0], d[1], d[2]);
     for (stage, ms) in &r.timings_ms {
         println!("{stage:<14} {ms:>10.3} ms");
     }
     println!("{:<14} {:>10.3} ms", "total", r.total_ms);
-    println!("wrote {}", a.out.join(lpv::render::EXR_FILE).display());
+    println!("wrote {}", a.out.join(lpv::eval::render::EXR_FILE).display());
     Ok(())
 }
 
 pub(crate) fn run_compare(a: &CompareArgs) -> Result<()> {
-    let m = lpv::compare::compare(&lpv::image::read_rgb_exr(&a.a)?, &lpv::image::read_rgb_exr(&a.b)?)?;
+    let m = lpv::eval::compare::compare(&lpv::eval::image::read_rgb_exr(&a.a)?, &lpv::eval::image::read_rgb_exr(&a.b)?)?;
     if a.json {
         println!("{}", serde_json::to_string_pretty(&m).expect("JSON"));
     } else {
@@ -182,7 +182,7 @@ pub(crate) fn run_compare(a: &CompareArgs) -> Result<()> {
 
 pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
-    let spec = lpv::sweep::SweepSpec {
+    let spec = lpv::eval::sweep::SweepSpec {
         grids: a.grids.clone(),
         steps: a.steps.clone(),
         rsms: a.rsms.clone(),
@@ -198,7 +198,7 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
         device: crate::device(a.device),
         ..Default::default()
     };
-    let r = lpv::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
+    let r = lpv::eval::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
     println!("device: {}; camera G-buffer {:.1} ms (not in the frame times)", r.device, r.gbuffer_ms);
     println!("Pareto front (median warm frame ms, relative L2, energy ratio):");
     let mut front: Vec<_> = r.rows.iter().filter(|r| r.pareto).collect();
@@ -212,6 +212,6 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
     for p in &r.pt {
         println!("  path tracer {:>5} spp {:>10.1} ms  rel L2 {:.4}", p.spp, p.ms, p.metrics.relative_l2);
     }
-    println!("wrote {}{}", a.out.join(lpv::sweep::CSV_FILE).display(), if r.charts { " and the charts" } else { "" });
+    println!("wrote {}{}", a.out.join(lpv::eval::sweep::CSV_FILE).display(), if r.charts { " and the charts" } else { "" });
     Ok(())
 }

@@ -70,7 +70,7 @@ fn main() -> ExitCode {
     let result = match &cli.command {
         Command::Grid(args) => frame::run_grid(args),
         Command::Bench(args) => {
-            lpv::bench::run(&if args.scenes.is_empty() { lpv::bench::default_scenes() } else { args.scenes.clone() })
+            lpv::eval::bench::run(&if args.scenes.is_empty() { lpv::eval::bench::default_scenes() } else { args.scenes.clone() })
         }
         Command::Stability(args) => stability::run_stability(args),
         Command::Reference(a) => eval::run_reference(a),

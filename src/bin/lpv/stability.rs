@@ -33,8 +33,8 @@ pub(crate) fn run_stability(args: &StabilityArgs) -> Result<()> {
     if args.flicker_frames < 2 {
         return Err(lpv::Error::Config(format!("--flicker-frames {}: at least 2", args.flicker_frames)));
     }
-    let flicker = lpv::stability::FlickerSettings { frames: args.flicker_frames, ..Default::default() };
-    let report = lpv::stability::run(&scene, device(args.device), flicker)?;
+    let flicker = lpv::eval::stability::FlickerSettings { frames: args.flicker_frames, ..Default::default() };
+    let report = lpv::eval::stability::run(&scene, device(args.device), flicker)?;
     print!("{}", report.table());
     std::fs::create_dir_all(&args.out).map_err(|source| lpv::Error::Io { path: args.out.clone(), source })?;
     let path = args.out.join("stability.json");

@@ -8,7 +8,7 @@
 //!   `(R+G+B)/3` exceeds 1 % of the reference's mean over all pixels and channels.
 
 use crate::error::{Error, Result};
-use crate::image::RgbImage;
+use crate::eval::image::RgbImage;
 
 /// Threshold of the per-pixel statistics, as a fraction of the reference image mean.
 pub const MASK_FRACTION: f64 = 0.01;
@@ -76,7 +76,7 @@ pub fn compare_pixels(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<Metrics> {
         })
         .collect();
     rel.sort_by(f32::total_cmp);
-    let pct = |q: f64| crate::image::percentile(&rel, q) as f64;
+    let pct = |q: f64| crate::eval::image::percentile(&rel, q) as f64;
     Ok(Metrics {
         relative_l2: (d2 / b2).sqrt(),
         energy_ratio: sa / sb,

@@ -14,7 +14,7 @@
 //! only, rows are computed in parallel with rayon and written in place, so the image does
 //! not depend on the thread count. Accumulation is in f64.
 
-use crate::bvh::Bvh;
+use crate::eval::bvh::Bvh;
 use crate::error::{Error, Result};
 use crate::scene::{Camera, Light, Scene};
 use glam::Vec3;
@@ -204,7 +204,7 @@ pub struct StdError {
     /// Standard error of the image mean over all pixels and channels (W/m²/sr).
     pub image_mean: f64,
     /// Expected relative L2 distance of the image from the exact one,
-    /// `√(Σ se²)/‖image‖₂` (dimensionless): the noise floor of [`crate::compare`] against it.
+    /// `√(Σ se²)/‖image‖₂` (dimensionless): the noise floor of [`crate::eval::compare`] against it.
     pub relative_l2: f64,
     /// Image mean over all pixels and channels (W/m²/sr), for scale.
     pub mean_value: f64,
@@ -279,7 +279,7 @@ pub fn render_reference(scene: &Scene, spp: u32, seed: u64) -> Result<Reference>
 
 /// File name of the reference image in an output directory.
 pub const EXR_FILE: &str = "reference.exr";
-/// File name of the reference's tonemapped preview ([`crate::image`] exposure).
+/// File name of the reference's tonemapped preview ([`crate::eval::image`] exposure).
 pub const PNG_FILE: &str = "reference.png";
 /// File name of the reference metadata in an output directory.
 pub const JSON_FILE: &str = "reference.json";
@@ -288,8 +288,8 @@ pub const JSON_FILE: &str = "reference.json";
 /// `seconds`, `std_error`, `width`, `height`, `seed`, `units`).
 pub fn write_reference(r: &Reference, seed: u64, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_owned(), source })?;
-    crate::image::write_rgb_exr(&dir.join(EXR_FILE), r.width, r.height, &r.rgb)?;
-    crate::image::write_preview_png(&dir.join(PNG_FILE), r.width, r.height, &r.rgb)?;
+    crate::eval::image::write_rgb_exr(&dir.join(EXR_FILE), r.width, r.height, &r.rgb)?;
+    crate::eval::image::write_preview_png(&dir.join(PNG_FILE), r.width, r.height, &r.rgb)?;
     let json = serde_json::json!({
         "spp": r.spp,
         "seconds": r.seconds,

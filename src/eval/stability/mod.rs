@@ -8,13 +8,13 @@
 //! texels) or happen at lookup ([`irradiance_lookup`]).
 //!
 //! The path-traced leak ratio ([`measure_leak_reference`]) and the flicker of a slowly
-//! moving light ([`flicker`]) use the camera renderer ([`crate::render`]) and the path
-//! tracer ([`crate::reference`]).
+//! moving light ([`flicker`]) use the camera renderer ([`crate::eval::render`]) and the path
+//! tracer ([`crate::eval::reference`]).
 
 use crate::cpu;
 use crate::error::{Error, Result};
 use crate::propagate::Padded;
-use crate::reference::{SurfacePoint, Tracer};
+use crate::eval::reference::{SurfacePoint, Tracer};
 use crate::scene::Camera;
 use crate::rsm::RsmTexels;
 use crate::{ClPipeline, Config, Device, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, ShGrid, Triangle};

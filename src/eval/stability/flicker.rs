@@ -117,9 +117,9 @@ pub fn flicker_directional() -> Vec3 {
 ///   +y by `0.01·s/D` rad per frame, `D` the scene's depth along z, so the lit pattern on
 ///   the back wall moves by about `0.01·s` per frame.
 ///
-/// Per frame the LPV image is [`crate::render::shade`] of the scene camera's G-buffer
+/// Per frame the LPV image is [`crate::eval::render::shade`] of the scene camera's G-buffer
 /// (`image²` pixels, the camera does not move) with the default offset; the reference is
-/// [`crate::reference::render_reference`] with [`REFERENCE_SEED`] every frame (correlated
+/// [`crate::eval::reference::render_reference`] with [`REFERENCE_SEED`] every frame (correlated
 /// sampling: the sample directions are the same every frame, so the differences are those
 /// of the light, not of Monte Carlo noise). Variants (keys `flicker_ratio_…`):
 /// fitted grid (static, so already snapped: the headline `flicker_ratio` is the spot's);
@@ -139,7 +139,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let cell = cfg.grid_spec(lo, hi)?.cell_size;
     let dx = FLICKER_STEP_CELLS * cell;
     let depth = hi.z - lo.z;
-    let g = crate::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
+    let g = crate::eval::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
     let spot = |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
     let dir = |a: f32| Light::Directional { direction: yaw(flicker_directional(), a), irradiance: Vec3::splat(5.0) };
     // One pipeline per grid placement in use (OpenCL programs are built once per pipeline).
@@ -157,7 +157,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
             }
         };
         let grid = pipes[i].1.compute(&sc)?;
-        Ok(crate::render::shade(&g, &grid, crate::render::DEFAULT_OFFSET_CELLS))
+        Ok(crate::eval::render::shade(&g, &grid, crate::eval::render::DEFAULT_OFFSET_CELLS))
     };
     // A sequence of (light, grid) per frame; an unchanged pair repeats the previous image.
     let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<((f64, f64), usize)> {
@@ -177,7 +177,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let ref_seq = |lights: Vec<Light>| -> Result<(f64, f64)> {
         let imgs = lights
             .into_iter()
-            .map(|l| crate::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb))
+            .map(|l| crate::eval::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb))
             .collect::<Result<Vec<_>>>()?;
         Ok(change_stats(&imgs))
     };

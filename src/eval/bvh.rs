@@ -1,5 +1,5 @@
 //! A bounding volume hierarchy over the scene's triangles for ray casting (the path-traced
-//! reference of [`crate::reference`] and the camera's primary visibility).
+//! reference of [`crate::eval::reference`] and the camera's primary visibility).
 //!
 //! Binned SAH build (16 bins per axis, leaves of ≤ 4 triangles), flattened depth-first
 //! (left child follows its parent), f32 throughout; rays are traversed near child first

@@ -8,7 +8,7 @@
 //!   ([`crate::Lpv::compute`], after one cold frame), on the device of `device`. The camera
 //!   G-buffer (the same for every configuration) and the shading are not included; they are
 //!   timed once and printed.
-//! - **Error**: [`crate::compare::compare`] of the shaded image ([`crate::render::shade`],
+//! - **Error**: [`crate::eval::compare::compare`] of the shaded image ([`crate::eval::render::shade`],
 //!   half-cell offset) against the reference.
 //! - **Path tracer curve**: the reference renderer at each of `pt_spp` (another seed), its
 //!   wall-clock time against its relative L2 to the cached reference.
@@ -25,11 +25,11 @@
 //! time in ms (log x) against relative L2, occlusion on/off in two colours, the front as a
 //! line, the path tracer's curve on the same axes.
 
-use crate::compare::{compare_pixels, Metrics};
+use crate::eval::compare::{compare_pixels, Metrics};
 use crate::config::{Config, Device, Formulation, GridPlacement};
 use crate::error::{Error, Result};
-use crate::reference::{render_reference, write_reference};
-use crate::render::{gbuffer, shade, DEFAULT_OFFSET_CELLS};
+use crate::eval::reference::{render_reference, write_reference};
+use crate::eval::render::{gbuffer, shade, DEFAULT_OFFSET_CELLS};
 use crate::scene::Scene;
 use crate::Lpv;
 use std::io::Write;
@@ -72,7 +72,7 @@ impl Default for SweepSpec {
             formulations: vec![Formulation::Directional, Formulation::Corrected, Formulation::Crytek2009],
             repeats: 5,
             ref_spp: 4096,
-            seed: crate::reference::DEFAULT_SEED,
+            seed: crate::eval::reference::DEFAULT_SEED,
             pt_spp: vec![1, 4, 16, 64, 256],
             device: Device::Auto,
         }
@@ -134,11 +134,11 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
 fn cached_reference(scene: &Scene, spp: u32, seed: u64, dir: &Path) -> Result<Vec<[f32; 3]>> {
     let rdir = dir.join("reference");
     let cam = scene.camera.ok_or_else(|| Error::Config("the scene has no camera to sweep".into()))?;
-    if let Ok(text) = std::fs::read_to_string(rdir.join(crate::reference::JSON_FILE)) {
+    if let Ok(text) = std::fs::read_to_string(rdir.join(crate::eval::reference::JSON_FILE)) {
         if let Ok(j) = serde_json::from_str::<serde_json::Value>(&text) {
             let same = j["spp"] == spp && j["seed"] == seed && j["width"] == cam.width && j["height"] == cam.height;
             if same {
-                let img = crate::image::read_rgb_exr(&rdir.join(crate::reference::EXR_FILE))?;
+                let img = crate::eval::image::read_rgb_exr(&rdir.join(crate::eval::reference::EXR_FILE))?;
                 if (img.width, img.height) == (cam.width, cam.height) {
                     return Ok(img.rgb);
                 }
@@ -294,15 +294,6 @@ pub const PNG_FILE: &str = "pareto.png";
 pub const CSV_HEADER: &str =
     "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,pareto";
 
-/// The `formulation` field of `sweep.csv`.
-pub fn formulation_name(f: Formulation) -> &'static str {
-    match f {
-        Formulation::Directional => "directional",
-        Formulation::Corrected => "corrected",
-        Formulation::Crytek2009 => "crytek2009",
-    }
-}
-
 fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let mut s = String::from(CSV_HEADER);
     s.push('\n');
@@ -310,7 +301,7 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     for r in rows {
         s += &format!(
             "lpv,{},{},{},{},{},,{},{},{}\n",
-            formulation_name(r.formulation),
+            r.formulation.name(),
             r.grid,
             r.steps,
             r.rsm,

@@ -254,7 +254,7 @@ fn surface_at(tracer: &Tracer, p: Vec3, n: Vec3) -> Option<SurfacePoint> {
 }
 
 /// Seed of the path-traced measurements here (leak and flicker).
-pub const REFERENCE_SEED: u64 = crate::reference::DEFAULT_SEED;
+pub const REFERENCE_SEED: u64 = crate::eval::reference::DEFAULT_SEED;
 
 /// The leak ratio of [`measure_leak`] with the path tracer: the one-bounce indirect
 /// irradiance ([`Tracer::indirect_irradiance`], `spp` cosine samples, each with a shadow

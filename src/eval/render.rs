@@ -1,5 +1,5 @@
 //! The camera-view indirect image from the LPV grid (`lpv render`): the same quantity as
-//! [`crate::reference`], `albedo(x)/π · E(x + δ·n, n)` per pixel, `E` from
+//! [`crate::eval::reference`], `albedo(x)/π · E(x + δ·n, n)` per pixel, `E` from
 //! [`ShGrid::irradiance`] (trilinear radiance SH · cosine lobe), `δ` = `offset_cells` ×
 //! cell size along the normal facing the camera (default half a cell).
 //!
@@ -13,11 +13,11 @@
 //! recovered from the resolve's flux and area, `albedo = Φ·d²/(A·cos θ)` (unit intensity).
 //! When no such `R` exists (W and H of different parity) or `R` exceeds
 //! [`crate::config::MAX_RSM_RESOLUTION`], the primary hits are ray-cast with
-//! [`crate::bvh::Bvh`] instead ([`GbufferSource::RayCast`]).
+//! [`crate::eval::bvh::Bvh`] instead ([`GbufferSource::RayCast`]).
 
 use crate::config::{Config, MAX_RSM_RESOLUTION};
 use crate::error::{Error, Result};
-use crate::reference::{camera_basis, camera_ray, Tracer};
+use crate::eval::reference::{camera_basis, camera_ray, Tracer};
 use crate::rsm::View;
 use crate::scene::{Camera, Scene};
 use crate::{ClPipeline, Lpv, ShGrid};
@@ -226,12 +226,12 @@ pub const PNG_FILE: &str = "indirect.png";
 pub const JSON_FILE: &str = "render.json";
 
 /// Writes `DIR/indirect.exr` (RGB f32, W/m²/sr), `DIR/indirect.png` (preview, exposure of
-/// [`crate::image`]) and `DIR/render.json` (settings, grid placement, device, G-buffer
+/// [`crate::eval::image`]) and `DIR/render.json` (settings, grid placement, device, G-buffer
 /// source, per-stage ms, preview exposure).
 pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_owned(), source })?;
-    crate::image::write_rgb_exr(&dir.join(EXR_FILE), r.width, r.height, &r.rgb)?;
-    let exposure = crate::image::write_preview_png(&dir.join(PNG_FILE), r.width, r.height, &r.rgb)?;
+    crate::eval::image::write_rgb_exr(&dir.join(EXR_FILE), r.width, r.height, &r.rgb)?;
+    let exposure = crate::eval::image::write_preview_png(&dir.join(PNG_FILE), r.width, r.height, &r.rgb)?;
     let c = &s.config;
     let mut timings = serde_json::Map::new();
     for (k, v) in &r.timings_ms {
@@ -248,7 +248,7 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
             "rsm": c.rsm_resolution,
             "steps": c.steps,
             "occlusion": c.occlusion,
-            "formulation": crate::sweep::formulation_name(c.formulation),
+            "formulation": c.formulation.name(),
             "device": format!("{:?}", c.device),
             "offset_cells": s.offset_cells,
         },

@@ -1,0 +1,20 @@
+//! The tools that evaluate the pipeline, apart from it: nothing in the pipeline imports
+//! this module.
+//!
+//! - [`reference`]: the seeded path tracer of the compared quantity (one-bounce indirect
+//!   radiance seen by the camera, W/m²/sr) on its own [`bvh`];
+//! - [`render`]: shading the camera's view from a grid (`lpv render`), [`image`]: RGB f32
+//!   images (EXR and PNG preview);
+//! - [`compare`]: image metrics (relative L2, energy ratio, percentiles);
+//! - [`sweep`]: speed against accuracy over configurations, the Pareto front and presets;
+//! - [`stability`]: energy gain, leaking, flicker and determinism (`lpv stability`);
+//! - [`bench`]: per-stage timings against this machine's measured peaks (`lpv bench`).
+
+pub mod bench;
+pub mod bvh;
+pub mod compare;
+pub mod image;
+pub mod reference;
+pub mod render;
+pub mod stability;
+pub mod sweep;
