@@ -87,6 +87,14 @@ pub enum Error {
         /// The OpenCL error text.
         msg: String,
     },
+    /// A `grid.json` (or another metadata file) could not be parsed or lacks a key.
+    #[error("{path}: {msg}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong (serde's message carries line and column).
+        msg: String,
+    },
     /// An EXR file could not be written or read.
     #[error("{path}: EXR: {msg}")]
     Exr {

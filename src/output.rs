@@ -220,6 +220,29 @@ pub fn write_grid(grid: &ShGrid, dir: &Path) -> Result<()> {
     write_grid_json(grid, &dir.join(JSON_FILE))
 }
 
+/// The placement keys of a `grid.json` ([`read_grid`] ignores every other key).
+#[derive(serde::Deserialize)]
+struct JsonPlacement {
+    dims: [u32; 3],
+    origin: [f32; 3],
+    cell_size: f32,
+}
+
+/// Reads a grid written by [`write_grid`] (or any tool writing the same layout) from
+/// `dir`: the placement (`dims`, `origin`, `cell_size`) from `dir/grid.json`, the
+/// coefficients from `dir/grid.exr` ([`read_grid_exr`]). The returned grid's [`Stats`] are
+/// empty: `grid.json`'s statistics describe the frame that wrote it, not a read.
+pub fn read_grid(dir: &Path) -> Result<ShGrid> {
+    let (exr, json) = output_paths(dir);
+    let text = std::fs::read_to_string(&json).map_err(|source| Error::Io { path: json.clone(), source })?;
+    let p: JsonPlacement =
+        serde_json::from_str(&text).map_err(|e| Error::Json { path: json.clone(), msg: format!("not a grid.json: {e}") })?;
+    let spec = crate::grid::GridSpec::new(p.dims, glam::Vec3::from_array(p.origin), p.cell_size)
+        .map_err(|e| Error::Json { path: json.clone(), msg: format!("invalid placement: {e}") })?;
+    let data = read_grid_exr(&exr, p.dims)?;
+    Ok(ShGrid { spec, data, stats: Stats::default() })
+}
+
 /// Paths of the two files [`write_grid`] writes into `dir`: `(grid.exr, grid.json)`.
 pub fn output_paths(dir: &Path) -> (PathBuf, PathBuf) {
     (dir.join(EXR_FILE), dir.join(JSON_FILE))

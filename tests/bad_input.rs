@@ -295,7 +295,7 @@ fn a_kernel_build_error_carries_the_build_log() {
 #[test]
 fn without_an_opencl_platform_auto_falls_back_and_opencl_is_a_clear_error() {
     let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_spot.json");
-    let out = std::env::temp_dir().join(format!("lpv-noocl-{}", std::process::id()));
+    let out = common::Scratch::new("noocl");
     let run = |extra: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_lpv"))
             .env("OCL_ICD_VENDORS", "/nonexistent")

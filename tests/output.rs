@@ -51,22 +51,39 @@ fn test_grid() -> ShGrid {
     grid
 }
 
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("output-{name}"));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A path inside a fresh temp directory that is removed when the returned guard drops.
+fn tmp_dir(name: &str) -> (tempfile::TempDir, PathBuf) {
+    let d = tempfile::Builder::new().prefix(&format!("lpv-output-{name}-")).tempdir().unwrap();
+    let p = d.path().join(name);
+    (d, p)
 }
 
 #[test]
 fn exr_round_trip_with_own_reader() {
     let grid = test_grid();
-    let dir = tmp_dir("own");
+    let (_guard, dir) = tmp_dir("own");
     write_grid(&grid, &dir).unwrap();
     let data = read_grid_exr(&dir.join("grid.exr"), DIMS).unwrap();
     assert_eq!(data.len(), grid.data.len());
     for (a, b) in data.iter().zip(&grid.data) {
         assert_eq!(a.to_bits(), b.to_bits());
     }
+}
+
+#[test]
+fn read_grid_restores_placement_and_data_and_names_a_bad_json() {
+    let grid = test_grid();
+    let (_guard, dir) = tmp_dir("read-grid");
+    write_grid(&grid, &dir).unwrap();
+    let back = lpv::output::read_grid(&dir).unwrap();
+    assert_eq!(back.spec, grid.spec);
+    assert_eq!(back.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), grid.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    std::fs::write(dir.join("grid.json"), r#"{"dims": [4, 3, 2], "origin": [0, 0, 0]}"#).unwrap();
+    let e = lpv::output::read_grid(&dir).unwrap_err().to_string();
+    assert!(e.contains("grid.json") && e.contains("cell_size"), "{e}");
+    std::fs::write(dir.join("grid.json"), r#"{"dims": [5, 3, 2], "origin": [0, 0, 0], "cell_size": 1}"#).unwrap();
+    let e = lpv::output::read_grid(&dir).unwrap_err().to_string();
+    assert!(e.contains("grid.exr"), "{e}");
 }
 
 #[test]
@@ -79,7 +96,7 @@ fn exr_is_lossless_for_any_f32() {
         s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
         *v = if j % 5 == 0 { special[j / 5 % special.len()] } else { f32::from_bits(s & 0xbfff_ffff) };
     }
-    let path = tmp_dir("lossless").with_extension("exr");
+    let (_guard, path) = tmp_dir("lossless.exr");
     write_grid_exr(&grid, &path).unwrap();
     let data = read_grid_exr(&path, spec.dims).unwrap();
     for (a, b) in data.iter().zip(&grid.data) {
@@ -92,7 +109,7 @@ fn exr_is_lossless_for_any_f32() {
 fn exr_layout_with_generic_reader() {
     use exr::prelude::*;
     let grid = test_grid();
-    let dir = tmp_dir("generic");
+    let (_guard, dir) = tmp_dir("generic");
     write_grid(&grid, &dir).unwrap();
     let image = read()
         .no_deep_data()
@@ -151,7 +168,7 @@ fn exr_layout_with_generic_reader() {
 #[test]
 fn json_keys_and_values() {
     let grid = test_grid();
-    let dir = tmp_dir("json");
+    let (_guard, dir) = tmp_dir("json");
     write_grid(&grid, &dir).unwrap();
     let text = std::fs::read_to_string(dir.join("grid.json")).unwrap();
     let v: Value = serde_json::from_str(&text).unwrap();
@@ -189,7 +206,7 @@ fn json_keys_and_values() {
 fn json_without_timings_has_total_only() {
     let mut grid = test_grid();
     grid.stats = Stats::default();
-    let path = tmp_dir("json-empty").with_extension("json");
+    let (_guard, path) = tmp_dir("json-empty.json");
     write_grid_json(&grid, &path).unwrap();
     let v: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     assert_eq!(v["stats"]["timings_ms"], serde_json::json!({"total": 0.0}));
@@ -198,7 +215,7 @@ fn json_without_timings_has_total_only() {
 
 #[test]
 fn write_below_a_file_is_an_error_naming_the_path() {
-    let dir = tmp_dir("err");
+    let (_guard, dir) = tmp_dir("err");
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("not-a-dir");
     std::fs::write(&file, b"x").unwrap();
@@ -222,7 +239,7 @@ fn write_below_a_file_is_an_error_naming_the_path() {
 
 #[test]
 fn read_errors() {
-    let dir = tmp_dir("read-err");
+    let (_guard, dir) = tmp_dir("read-err");
     let grid = test_grid();
     write_grid(&grid, &dir).unwrap();
     let exr = dir.join("grid.exr");
@@ -248,7 +265,7 @@ fn read_errors() {
 fn data_length_mismatch_is_an_error() {
     let mut grid = test_grid();
     grid.data.pop();
-    let path = tmp_dir("short").with_extension("exr");
+    let (_guard, path) = tmp_dir("short.exr");
     let e = write_grid_exr(&grid, &path).unwrap_err();
     assert!(matches!(e, Error::Exr { .. }), "{e:?}");
 }

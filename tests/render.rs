@@ -6,7 +6,7 @@ mod common;
 use lpv::eval::render::{gbuffer, gbuffer_raycast, raster_size, GbufferSource};
 use lpv::{Camera, Scene};
 use std::ffi::OsStr;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 
 fn cornell(w: u32, h: u32) -> Scene {
@@ -81,10 +81,8 @@ fn opencl_and_cpu_renders_are_identical() {
     assert_eq!(a.rgb, b.rgb);
 }
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lpv-render-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn scratch(name: &str) -> common::Scratch {
+    common::Scratch::new(&format!("render-{name}"))
 }
 
 fn lpv(args: &[&OsStr]) -> std::process::Output {

@@ -1,6 +1,8 @@
 //! Scene loading and validation: the Cornell box, malformed OBJ/MTL/JSON inputs, and a
 //! seeded mutation ("fuzz-ish") test that no input makes the loaders panic.
 
+mod common;
+
 use approx::assert_abs_diff_eq;
 use glam::Vec3;
 use lpv::scene::DEFAULT_ALBEDO;
@@ -15,19 +17,18 @@ fn cornell_obj() -> PathBuf {
     repo("scenes/cornell_box/CornellBox-Original.obj")
 }
 
-/// A fresh, empty temp directory unique to this process and `name`.
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("lpv-scene-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh, empty temp directory, removed when the value drops.
+fn tmp_dir(name: &str) -> common::Scratch {
+    common::Scratch::new(&format!("scene-{name}"))
 }
 
-/// Writes `text` to `file` in a fresh temp directory `dir` and returns its path.
-fn write_tmp(dir: &str, file: &str, text: &str) -> PathBuf {
-    let p = tmp_dir(dir).join(file);
+/// Writes `text` to `file` in a fresh temp directory `dir`; returns the directory (keep
+/// it alive while the file is used) and the file's path.
+fn write_tmp(dir: &str, file: &str, text: &str) -> (common::Scratch, PathBuf) {
+    let d = tmp_dir(dir);
+    let p = d.join(file);
     std::fs::write(&p, text).unwrap();
-    p
+    (d, p)
 }
 
 fn spot(cutoff_deg: f32, intensity: Vec3) -> Light {
@@ -92,25 +93,25 @@ fn expect_parse(path: &Path, want_line: usize, want_text: &str) {
 
 #[test]
 fn nan_vertex_is_parse_error_with_line() {
-    let p = write_tmp("nan", "nan.obj", "# c\nv 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n");
+    let (_dir, p) = write_tmp("nan", "nan.obj", "# c\nv 0 0 0\nv 1 0 0\nv 0 nan 0\nf 1 2 3\n");
     expect_parse(&p, 4, "'nan'");
 }
 
 #[test]
 fn inf_vertex_is_parse_error_with_line() {
-    let p = write_tmp("inf", "inf.obj", "v 0 0 0\nv 1 0 0\nv 0 1 -inf\nf 1 2 3\n");
+    let (_dir, p) = write_tmp("inf", "inf.obj", "v 0 0 0\nv 1 0 0\nv 0 1 -inf\nf 1 2 3\n");
     expect_parse(&p, 3, "'-inf'");
     // Overflows f32 to infinity.
-    let p = write_tmp("inf2", "big.obj", "v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n");
+    let (_dir, p) = write_tmp("inf2", "big.obj", "v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n");
     expect_parse(&p, 2, "'1e39'");
     // Not a number at all.
-    let p = write_tmp("inf3", "junk.obj", "v 0 0 0\nv 1 0 0\nv 0 x1 0\nf 1 2 3\n");
+    let (_dir, p) = write_tmp("inf3", "junk.obj", "v 0 0 0\nv 1 0 0\nv 0 x1 0\nf 1 2 3\n");
     expect_parse(&p, 3, "'x1'");
 }
 
 #[test]
 fn texcoord_and_normal_lines_are_not_vertex_lines() {
-    let p = write_tmp("vtvn", "vtvn.obj", &format!("vt nan 0\nvn 0 0 1\n{ONE_TRI}"));
+    let (_dir, p) = write_tmp("vtvn", "vtvn.obj", &format!("vt nan 0\nvn 0 0 1\n{ONE_TRI}"));
     let s = Scene::from_obj(&p, vec![]).unwrap();
     assert_eq!(s.triangles.len(), 1);
 }
@@ -118,7 +119,7 @@ fn texcoord_and_normal_lines_are_not_vertex_lines() {
 #[test]
 fn degenerate_triangle_is_skipped_and_counted() {
     let text = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 2 0 0\nf 1 2 3\nf 1 2 4\nf 1 1 2\n";
-    let p = write_tmp("degen", "degen.obj", text);
+    let (_dir, p) = write_tmp("degen", "degen.obj", text);
     let s = Scene::from_obj(&p, vec![]).unwrap();
     assert_eq!(s.triangles.len(), 1);
     assert_eq!(s.report.degenerate_skipped, 2);
@@ -140,9 +141,9 @@ fn degenerate_triangle_is_skipped_and_counted() {
 
 #[test]
 fn empty_obj_is_empty_scene() {
-    let p = write_tmp("empty", "empty.obj", "");
+    let (_dir, p) = write_tmp("empty", "empty.obj", "");
     assert!(matches!(Scene::from_obj(&p, vec![]), Err(Error::EmptyScene(_))));
-    let p = write_tmp("allflat", "flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 3 2 1\n");
+    let (_dir, p) = write_tmp("allflat", "flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\nf 3 2 1\n");
     match Scene::from_obj(&p, vec![]) {
         Err(e @ Error::EmptyScene(_)) => assert!(e.to_string().contains("all 2 triangles"), "{e}"),
         other => panic!("expected EmptyScene, got {other:?}"),
@@ -153,7 +154,7 @@ fn empty_obj_is_empty_scene() {
 #[test]
 fn missing_mtl_warns_and_uses_default_albedo() {
     let text = format!("mtllib nothere.mtl\nusemtl red\n{ONE_TRI}");
-    let p = write_tmp("nomtl", "nomtl.obj", &text);
+    let (_dir, p) = write_tmp("nomtl", "nomtl.obj", &text);
     let s = Scene::from_obj(&p, vec![]).unwrap();
     assert_eq!(s.triangles[0].albedo, DEFAULT_ALBEDO);
     assert_eq!(s.report.warnings.len(), 1, "{:?}", s.report.warnings);
@@ -162,7 +163,7 @@ fn missing_mtl_warns_and_uses_default_albedo() {
 
 #[test]
 fn obj_without_mtllib_uses_default_albedo() {
-    let p = write_tmp("nomtllib", "plain.obj", ONE_TRI);
+    let (_dir, p) = write_tmp("nomtllib", "plain.obj", ONE_TRI);
     let s = Scene::from_obj(&p, vec![]).unwrap();
     assert_eq!(s.triangles[0].albedo, Vec3::splat(0.5));
     assert!(s.report.warnings.is_empty());
@@ -217,7 +218,7 @@ fn albedo_from_mtl_out_of_range_is_invalid_triangle() {
 
 #[test]
 fn malformed_json_is_scene_json_error_with_line() {
-    let p = write_tmp("badjson", "bad.json", "{\n  \"mesh\": \"x.obj\",\n  \"lights\": [,]\n}\n");
+    let (_dir, p) = write_tmp("badjson", "bad.json", "{\n  \"mesh\": \"x.obj\",\n  \"lights\": [,]\n}\n");
     match Scene::from_json(&p) {
         Err(e @ Error::SceneJson { .. }) => {
             let msg = e.to_string();
@@ -231,7 +232,7 @@ fn malformed_json_is_scene_json_error_with_line() {
 #[test]
 fn unknown_light_type_is_error_listing_known_types() {
     let text = r#"{"mesh": "x.obj", "lights": [{"type": "area", "position": [0,0,0]}]}"#;
-    let p = write_tmp("arealight", "area.json", text);
+    let (_dir, p) = write_tmp("arealight", "area.json", text);
     match Scene::from_json(&p) {
         Err(e @ Error::SceneJson { .. }) => {
             let msg = e.to_string();
@@ -249,7 +250,7 @@ fn unknown_fields_are_rejected() {
         r#"{"mesh": "x.obj", "lights": [], "extra": 1}"#,
         r#"{"mesh": "x.obj", "lights": [{"type": "point", "position": [0,0,0], "intensity": [1,1,1], "radius": 2}]}"#,
     ] {
-        let p = write_tmp("unknownfield", "u.json", text);
+        let (_dir, p) = write_tmp("unknownfield", "u.json", text);
         assert!(matches!(Scene::from_json(&p), Err(Error::SceneJson { .. })), "{text}");
     }
 }
@@ -272,7 +273,7 @@ fn spot_cutoff_must_be_inside_0_90() {
             "direction": [0,-1,0], "cutoff_deg": 90.0, "intensity": [1,1,1]}}]}}"#,
         cornell_obj()
     );
-    let p = write_tmp("cutoffjson", "c.json", &text);
+    let (_dir, p) = write_tmp("cutoffjson", "c.json", &text);
     assert!(matches!(Scene::from_json(&p), Err(Error::InvalidLight { index: 0, .. })));
 }
 
@@ -311,7 +312,7 @@ fn camera_is_validated() {
         format!(r#"{{"mesh": {:?}, "lights": [], "camera": {{{fields}}}}}"#, cornell_obj())
     };
     let good = r#""position": [0,1,3.9], "look_at": [0,1,0], "up": [0,1,0], "fov_y_deg": 40.0, "width": 64, "height": 32"#;
-    let p = write_tmp("camgood", "c.json", &cam(good));
+    let (_dir, p) = write_tmp("camgood", "c.json", &cam(good));
     assert_eq!(Scene::from_json(&p).unwrap().camera.unwrap().height, 32);
     for (bad, word) in [
         (good.replace("40.0", "180.0"), "fov_y_deg"),
@@ -321,7 +322,7 @@ fn camera_is_validated() {
         (good.replace("[0,1,3.9]", "[0,1,0]"), "look_at"),
         (good.replace("\"up\": [0,1,0]", "\"up\": [0,0,2]"), "parallel"),
     ] {
-        let p = write_tmp("cambad", "c.json", &cam(&bad));
+        let (_dir, p) = write_tmp("cambad", "c.json", &cam(&bad));
         match Scene::from_json(&p) {
             Err(e @ Error::SceneJson { .. }) => assert!(e.to_string().contains(word), "{e}"),
             other => panic!("{bad}: expected SceneJson, got {other:?}"),
@@ -332,7 +333,7 @@ fn camera_is_validated() {
 #[test]
 fn missing_mesh_is_io_error_naming_path() {
     let text = r#"{"mesh": "no_such_dir/missing.obj", "lights": []}"#;
-    let p = write_tmp("nomesh", "m.json", text);
+    let (_dir, p) = write_tmp("nomesh", "m.json", text);
     match Scene::from_json(&p) {
         Err(e @ Error::Io { .. }) => {
             let Error::Io { path, .. } = &e else { unreachable!() };
@@ -366,7 +367,7 @@ fn out_of_range_face_index_is_error_not_panic() {
     ];
     for f in cases {
         let text = format!("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\n{f}\nvn 0 0 1\n");
-        let p = write_tmp("faceidx", "f.obj", &text);
+        let (_dir, p) = write_tmp("faceidx", "f.obj", &text);
         let r = std::panic::catch_unwind(|| Scene::from_obj(&p, vec![]));
         match r {
             Ok(Err(Error::Parse { line: 5, .. })) => {}

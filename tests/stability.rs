@@ -196,8 +196,7 @@ fn frames_are_deterministic_and_the_twin_equals_opencl() {
 
 #[test]
 fn lpv_stability_writes_the_figures() {
-    let out = std::env::temp_dir().join(format!("lpv-stability-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = common::Scratch::new("stability");
     let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .args(["stability", "--flicker-frames", "4", "--out"])

@@ -116,8 +116,8 @@ mod tests {
 
     #[test]
     fn exr_round_trip_and_bad_sizes() {
-        let dir = std::env::temp_dir().join(format!("lpv-image-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         let p = dir.join("a.exr");
         let rgb: Vec<[f32; 3]> = (0..6).map(|i| [i as f32, 0.5 * i as f32, -1.0]).collect();
         write_rgb_exr(&p, 3, 2, &rgb).unwrap();

@@ -519,8 +519,8 @@ mod tests {
 
     #[test]
     fn csv_round_trip() {
-        let dir = std::env::temp_dir().join(format!("lpv-sweep-csv-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let tmp = tempfile::tempdir().unwrap();
+        let dir = tmp.path();
         let mut r = vec![row(1.0, 0.9), row(0.5, 1.2)];
         r[1].occlusion = false;
         mark_pareto(&mut r);

@@ -71,3 +71,34 @@ pub fn random_scene(seed: u64, n: usize) -> Scene {
     ];
     Scene::new(tris, lights).expect("random scene is valid")
 }
+
+/// A fresh, empty directory in the system temp folder (name prefix `lpv-NAME-`), removed
+/// with everything in it when the value drops: at the end of the test, passed or failed
+/// (a failing assertion unwinds through the drop). Derefs to its [`std::path::Path`].
+pub struct Scratch(tempfile::TempDir);
+
+impl Scratch {
+    /// Creates the directory.
+    pub fn new(name: &str) -> Scratch {
+        Scratch(tempfile::Builder::new().prefix(&format!("lpv-{name}-")).tempdir().expect("temp dir"))
+    }
+}
+
+impl std::ops::Deref for Scratch {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<std::path::Path> for Scratch {
+    fn as_ref(&self) -> &std::path::Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<std::ffi::OsStr> for Scratch {
+    fn as_ref(&self) -> &std::ffi::OsStr {
+        self.0.path().as_os_str()
+    }
+}
