@@ -54,58 +54,188 @@ fn time_frames(lpv: &mut Lpv, scene: &Scene, warm: usize) -> Result<(ShGrid, Vec
     Ok((g, stages, total))
 }
 
+/// The configuration benchmarked: the default preset (what `lpv grid` computes without
+/// options) with grid `cells` and RSM `res`.
 fn config(device: Device, cells: u32, res: u32) -> Config {
-    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: res, steps: 8, occlusion: true, device, ..Config::default() }
+    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: res, device, ..Config::default() }
 }
 
 fn ms_of(stages: &[(String, f64)], name: &str) -> f64 {
     stages.iter().filter(|(n, _)| n == name).map(|(_, v)| v).sum()
 }
 
-/// Runs the benchmark and prints its tables to stdout.
-pub fn run(scenes: &[PathBuf]) -> Result<()> {
+/// One stage of one scene: OpenCL and CPU-twin milliseconds and the achieved rates.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct StageRow {
+    /// Scene file stem.
+    pub scene: String,
+    /// Triangles of the scene.
+    pub triangles: usize,
+    /// `rsm`, `inject`, `propagate` (incl. finalize) or `frame` (the whole frame).
+    pub stage: String,
+    /// OpenCL milliseconds (median of the warm frames).
+    pub cl_ms: f64,
+    /// CPU-twin milliseconds (median of the warm frames).
+    pub cpu_ms: f64,
+    /// `cpu_ms / cl_ms`.
+    pub cpu_over_cl: f64,
+    /// Achieved GB/s of the stage's byte model, where it has one.
+    pub gbs: Option<f64>,
+    /// `gbs` as a percentage of the measured triad bandwidth.
+    pub pct_bandwidth: Option<f64>,
+    /// Achieved GFLOP/s of the stage's flop model, where it has one.
+    pub gflops: Option<f64>,
+    /// `gflops` as a percentage of the measured FMA peak.
+    pub pct_flops: Option<f64>,
+}
+
+/// RSM and injection cost against RSM texels.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct RsmScaling {
+    /// RSM resolution per face (texels per side).
+    pub resolution: u32,
+    /// Texels of all faces.
+    pub texels: f64,
+    /// RSM milliseconds.
+    pub rsm_ms: f64,
+    /// Injection milliseconds.
+    pub inject_ms: f64,
+    /// `(rsm + inject)` nanoseconds per texel.
+    pub ns_per_texel: f64,
+}
+
+/// Propagation cost against grid cells.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct GridScaling {
+    /// Cells along the longest axis.
+    pub grid: u32,
+    /// Cells of the grid.
+    pub cells: f64,
+    /// Milliseconds per propagation step.
+    pub ms_per_step: f64,
+    /// Nanoseconds per cell and step.
+    pub ns_per_cell_step: f64,
+}
+
+/// RSM cost against triangles (one row per scene).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct TriangleScaling {
+    /// Scene file stem.
+    pub scene: String,
+    /// Triangles.
+    pub triangles: usize,
+    /// RSM milliseconds.
+    pub rsm_ms: f64,
+    /// RSM nanoseconds per triangle.
+    pub ns_per_triangle: f64,
+}
+
+/// Everything `lpv bench` measures (and `lpv bench --json FILE` writes).
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct BenchReport {
+    /// The OpenCL device.
+    pub device: String,
+    /// The host processor (`/proc/cpuinfo` model name, where readable).
+    pub host_cpu: String,
+    /// Hardware threads of the host.
+    pub host_threads: usize,
+    /// UTC date of the run (`YYYY-MM-DD`).
+    pub date: String,
+    /// Peak triad bandwidth measured in the same run (GB/s, float16, 3×12 MiB).
+    pub peak_gbs: f64,
+    /// Peak FMA rate measured in the same run (GFLOP/s, float16).
+    pub peak_gflops: f64,
+    /// Grid cells along the longest axis, RSM resolution, steps, occlusion, formulation.
+    pub config: serde_json::Value,
+    /// OpenCL warm frames per median.
+    pub cl_frames: usize,
+    /// CPU-twin warm frames per median.
+    pub cpu_frames: usize,
+    /// One row per scene and stage.
+    pub rows: Vec<StageRow>,
+    /// Scenes that could not be loaded, with the reason (skipped aloud).
+    pub skipped: Vec<(String, String)>,
+    /// RSM + injection against texels (on the largest scene up to 100k triangles).
+    pub rsm_scaling: Vec<RsmScaling>,
+    /// Propagation against cells (same scene).
+    pub grid_scaling: Vec<GridScaling>,
+    /// RSM against triangles (every scene).
+    pub triangle_scaling: Vec<TriangleScaling>,
+    /// The scene of `rsm_scaling` and `grid_scaling`.
+    pub scaling_scene: Option<String>,
+}
+
+/// OpenCL warm frames per median.
+const CL_FRAMES: usize = 5;
+/// CPU-twin warm frames per median.
+const CPU_FRAMES: usize = 2;
+/// Warm frames per median of the scaling runs.
+const SCALING_FRAMES: usize = 3;
+
+/// Runs the benchmark on `scenes` (missing or invalid ones are listed in
+/// [`BenchReport::skipped`]) and returns its figures; [`BenchReport::table`] prints them.
+pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
     let mut cl = ClPipeline::new()?;
     let (peak_gbs, peak_gflops) = cl.peak()?;
-    println!("device: {} — peak measured now: {peak_gbs:.1} GB/s (float16 triad, 3×12 MiB), {peak_gflops:.0} GFLOP/s (float16 FMA)", cl.device_name());
-    println!("config: grid 32 along the longest axis, RSM 512² per face, 8 steps, occlusion on; OpenCL: median of 5 warm frames, CPU twin: median of 2\n");
-    println!("{:<22} {:>7} {:<10} {:>9} {:>9} {:>7} {:>8} {:>6} {:>9} {:>6}", "scene", "tris", "stage", "CL ms", "CPU ms", "CPU/CL", "GB/s", "%BW", "GFLOP/s", "%FLOP");
+    let base = config(Device::OpenCl, 32, 512);
+    let mut report = BenchReport {
+        device: cl.device_name().to_string(),
+        host_cpu: host_cpu(),
+        host_threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        date: utc_date(),
+        peak_gbs,
+        peak_gflops,
+        config: serde_json::json!({
+            "grid": 32, "rsm": base.rsm_resolution, "steps": base.steps, "occlusion": base.occlusion,
+            "formulation": base.formulation.name(),
+        }),
+        cl_frames: CL_FRAMES,
+        cpu_frames: CPU_FRAMES,
+        rows: Vec::new(),
+        skipped: Vec::new(),
+        rsm_scaling: Vec::new(),
+        grid_scaling: Vec::new(),
+        triangle_scaling: Vec::new(),
+        scaling_scene: None,
+    };
+    let steps = base.steps as f64;
     let mut loaded = Vec::new();
     for path in scenes {
         let scene = match Scene::from_json(path) {
             Ok(s) => s,
             Err(e) => {
-                println!("{:<22} skipped: {e}", short(path));
+                report.skipped.push((short(path), e.to_string()));
                 continue;
             }
         };
         let mut lcl = Lpv::new(config(Device::OpenCl, 32, 512))?;
-        let (g, st, total) = time_frames(&mut lcl, &scene, 5)?;
+        let (g, st, total) = time_frames(&mut lcl, &scene, CL_FRAMES)?;
         let mut lcpu = Lpv::new(config(Device::Cpu, 32, 512))?;
-        let (_, sc, total_cpu) = time_frames(&mut lcpu, &scene, 2)?;
+        let (_, sc, total_cpu) = time_frames(&mut lcpu, &scene, CPU_FRAMES)?;
         let cells = g.spec.cell_count() as f64;
         let texels = crate::rsm::views_for_lights(&scene.lights, scene.bounds()).len() as f64 * 512.0 * 512.0;
         let vpls = g.stats.vpl_count as f64;
-        let name = short(path);
-        let ntri = scene.triangles.len();
-        let row = |stage: &str, cl_ms: f64, cpu_ms: f64, bytes: Option<f64>, flops: Option<f64>| {
+        let mut row = |stage: &str, cl_ms: f64, cpu_ms: f64, bytes: Option<f64>, flops: Option<f64>| {
             let gbs = bytes.map(|b| b / (cl_ms * 1e-3) / 1e9);
-            let gfl = flops.map(|f| f / (cl_ms * 1e-3) / 1e9);
-            let f = |v: Option<f64>, w: usize, p: usize| v.map_or(format!("{:>w$}", "—"), |x| format!("{x:>w$.p$}"));
-            println!(
-                "{name:<22} {ntri:>7} {stage:<10} {cl_ms:>9.3} {cpu_ms:>9.3} {:>7.1} {} {} {} {}",
-                cpu_ms / cl_ms,
-                f(gbs, 8, 1),
-                f(gbs.map(|g| 100.0 * g / peak_gbs), 6, 0),
-                f(gfl, 9, 1),
-                f(gfl.map(|g| 100.0 * g / peak_gflops), 6, 0)
-            );
+            let gflops = flops.map(|f| f / (cl_ms * 1e-3) / 1e9);
+            report.rows.push(StageRow {
+                scene: short(path),
+                triangles: scene.triangles.len(),
+                stage: stage.to_string(),
+                cl_ms,
+                cpu_ms,
+                cpu_over_cl: cpu_ms / cl_ms,
+                gbs,
+                pct_bandwidth: gbs.map(|g| 100.0 * g / peak_gbs),
+                gflops,
+                pct_flops: gflops.map(|g| 100.0 * g / peak_gflops),
+            });
         };
         // Models: RSM resolve writes 48 B and reads 8 B per texel; injection reads 48 B per
         // texel and read-modify-writes 12 floats per VPL and 4 per surfel, then reduces.
         row("rsm", ms_of(&st, "rsm"), ms_of(&sc, "rsm"), Some(texels * 56.0), None);
         let inject_bytes = texels * 48.0 + vpls * 96.0 + texels * 32.0 + 4.0 * cells * 48.0;
         row("inject", ms_of(&st, "inject"), ms_of(&sc, "inject"), Some(inject_bytes), None);
-        let steps = 8.0;
         row(
             "propagate",
             ms_of(&st, "propagate") + ms_of(&st, "finalize"),
@@ -116,7 +246,8 @@ pub fn run(scenes: &[PathBuf]) -> Result<()> {
         row("frame", total, total_cpu, None, None);
         loaded.push((path.clone(), scene));
     }
-    scaling(&loaded)
+    scaling(&loaded, steps, &mut report)?;
+    Ok(report)
 }
 
 fn short(p: &Path) -> String {
@@ -124,29 +255,109 @@ fn short(p: &Path) -> String {
 }
 
 /// How the OpenCL cost grows: RSM and injection against texels, propagation against cells.
-fn scaling(scenes: &[(PathBuf, Scene)]) -> Result<()> {
+fn scaling(scenes: &[(PathBuf, Scene)], steps: f64, report: &mut BenchReport) -> Result<()> {
     let Some((path, scene)) = scenes.iter().max_by_key(|(_, s)| s.triangles.len().min(100_000)) else { return Ok(()) };
-    println!("\nscaling on {} ({} triangles); OpenCL median of 3 warm frames", short(path), scene.triangles.len());
-    println!("{:<14} {:>10} {:>10} {:>10} {:>12}", "RSM per face", "texels", "rsm ms", "inject ms", "ns / texel");
+    report.scaling_scene = Some(short(path));
     for res in [256u32, 512, 1024] {
-        let (g, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, 32, res))?, scene, 3)?;
+        let (_, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, 32, res))?, scene, SCALING_FRAMES)?;
         let texels = crate::rsm::views_for_lights(&scene.lights, scene.bounds()).len() as f64 * (res * res) as f64;
         let (r, i) = (ms_of(&st, "rsm"), ms_of(&st, "inject"));
-        let _ = g;
-        println!("{:<14} {texels:>10} {r:>10.3} {i:>10.3} {:>12.2}", format!("{res}²"), (r + i) * 1e6 / texels);
+        report.rsm_scaling.push(RsmScaling { resolution: res, texels, rsm_ms: r, inject_ms: i, ns_per_texel: (r + i) * 1e6 / texels });
     }
-    println!("{:<14} {:>10} {:>14} {:>14}", "grid N", "cells", "ms / step", "ns / cell·step");
     for n in [16u32, 32, 64] {
-        let (g, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, n, 512))?, scene, 3)?;
-        let per_step = (ms_of(&st, "propagate")) / 8.0;
+        let (g, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, n, 512))?, scene, SCALING_FRAMES)?;
+        let per_step = ms_of(&st, "propagate") / steps;
         let cells = g.spec.cell_count() as f64;
-        println!("{:<14} {cells:>10} {per_step:>14.4} {:>14.2}", n, per_step * 1e6 / cells);
+        report.grid_scaling.push(GridScaling { grid: n, cells, ms_per_step: per_step, ns_per_cell_step: per_step * 1e6 / cells });
     }
-    println!("{:<22} {:>10} {:>10} {:>14}", "triangles (scene)", "tris", "rsm ms", "ns / triangle");
     for (path, scene) in scenes {
-        let (_, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, 32, 512))?, scene, 3)?;
+        let (_, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, 32, 512))?, scene, SCALING_FRAMES)?;
         let r = ms_of(&st, "rsm");
-        println!("{:<22} {:>10} {r:>10.3} {:>14.1}", short(path), scene.triangles.len(), r * 1e6 / scene.triangles.len() as f64);
+        let triangles = scene.triangles.len();
+        report.triangle_scaling.push(TriangleScaling { scene: short(path), triangles, rsm_ms: r, ns_per_triangle: r * 1e6 / triangles as f64 });
     }
     Ok(())
+}
+
+impl BenchReport {
+    /// The per-stage table as Markdown (what `docs/PERFORMANCE.md` shows).
+    pub fn stage_table_markdown(&self) -> String {
+        let mut s = String::from("| scene | tris | stage | OpenCL ms | CPU twin ms | CPU/CL | GB/s | % BW | GFLOP/s | % FLOP |\n");
+        s += "|---|---|---|---|---|---|---|---|---|---|\n";
+        let f = |v: Option<f64>, p: usize| v.map_or("—".to_string(), |x| format!("{x:.p$}"));
+        for r in &self.rows {
+            s += &format!(
+                "| {} | {} | {} | {:.3} | {:.3} | {:.1} | {} | {} | {} | {} |\n",
+                r.scene, r.triangles, r.stage, r.cl_ms, r.cpu_ms, r.cpu_over_cl,
+                f(r.gbs, 1), f(r.pct_bandwidth, 0), f(r.gflops, 1), f(r.pct_flops, 0)
+            );
+        }
+        s
+    }
+
+    /// The whole report as the text tables `lpv bench` prints.
+    pub fn table(&self) -> String {
+        use std::fmt::Write;
+        let mut s = String::new();
+        let c = &self.config;
+        let _ = writeln!(s, "device: {} — peak measured now: {:.1} GB/s (float16 triad, 3×12 MiB), {:.0} GFLOP/s (float16 FMA)", self.device, self.peak_gbs, self.peak_gflops);
+        let _ = writeln!(s, "host: {} ({} threads), {}", self.host_cpu, self.host_threads, self.date);
+        let _ = writeln!(
+            s,
+            "config: the default preset — grid {} along the longest axis, RSM {}² per face, {} steps, occlusion {}, {}; OpenCL: median of {} warm frames, CPU twin: median of {}\n",
+            c["grid"], c["rsm"], c["steps"], c["occlusion"], c["formulation"].as_str().unwrap_or("?"), self.cl_frames, self.cpu_frames
+        );
+        let _ = writeln!(s, "{:<22} {:>7} {:<10} {:>9} {:>9} {:>7} {:>8} {:>6} {:>9} {:>6}", "scene", "tris", "stage", "CL ms", "CPU ms", "CPU/CL", "GB/s", "%BW", "GFLOP/s", "%FLOP");
+        for (scene, why) in &self.skipped {
+            let _ = writeln!(s, "{scene:<22} skipped: {why}");
+        }
+        let f = |v: Option<f64>, w: usize, p: usize| v.map_or(format!("{:>w$}", "—"), |x| format!("{x:>w$.p$}"));
+        for r in &self.rows {
+            let _ = writeln!(
+                s,
+                "{:<22} {:>7} {:<10} {:>9.3} {:>9.3} {:>7.1} {} {} {} {}",
+                r.scene, r.triangles, r.stage, r.cl_ms, r.cpu_ms, r.cpu_over_cl,
+                f(r.gbs, 8, 1), f(r.pct_bandwidth, 6, 0), f(r.gflops, 9, 1), f(r.pct_flops, 6, 0)
+            );
+        }
+        if let Some(scene) = &self.scaling_scene {
+            let _ = writeln!(s, "\nscaling on {scene}; OpenCL median of {SCALING_FRAMES} warm frames");
+            let _ = writeln!(s, "{:<14} {:>10} {:>10} {:>10} {:>12}", "RSM per face", "texels", "rsm ms", "inject ms", "ns / texel");
+            for r in &self.rsm_scaling {
+                let _ = writeln!(s, "{:<14} {:>10} {:>10.3} {:>10.3} {:>12.2}", format!("{}²", r.resolution), r.texels, r.rsm_ms, r.inject_ms, r.ns_per_texel);
+            }
+            let _ = writeln!(s, "{:<14} {:>10} {:>14} {:>14}", "grid N", "cells", "ms / step", "ns / cell·step");
+            for r in &self.grid_scaling {
+                let _ = writeln!(s, "{:<14} {:>10} {:>14.4} {:>14.2}", r.grid, r.cells, r.ms_per_step, r.ns_per_cell_step);
+            }
+            let _ = writeln!(s, "{:<22} {:>10} {:>10} {:>14}", "triangles (scene)", "tris", "rsm ms", "ns / triangle");
+            for r in &self.triangle_scaling {
+                let _ = writeln!(s, "{:<22} {:>10} {:>10.3} {:>14.1}", r.scene, r.triangles, r.rsm_ms, r.ns_per_triangle);
+            }
+        }
+        s
+    }
+}
+
+/// The host processor's model name from `/proc/cpuinfo` ("unknown" where unreadable).
+pub fn host_cpu() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|m| m.trim().to_string()))
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Today's UTC date as `YYYY-MM-DD` (civil-from-days, Howard Hinnant's algorithm).
+pub fn utc_date() -> String {
+    let secs = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_secs());
+    let z = (secs / 86_400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!("{y:04}-{m:02}-{d:02}")
 }

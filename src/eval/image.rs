@@ -76,7 +76,8 @@ pub fn percentile(v: &[f32], q: f64) -> f32 {
     s[k]
 }
 
-fn srgb(c: f32) -> u8 {
+/// A linear value (already exposed) as an 8-bit sRGB code value, clamped to [0, 1].
+pub fn srgb(c: f32) -> u8 {
     let c = c.clamp(0.0, 1.0);
     let v = if c <= 0.003_130_8 { 12.92 * c } else { 1.055 * c.powf(1.0 / 2.4) - 0.055 };
     (v * 255.0 + 0.5) as u8
@@ -98,16 +99,23 @@ pub fn preview_exposure(rgb: &[[f32; 3]]) -> f32 {
 pub fn write_preview_png(path: &Path, width: u32, height: u32, rgb: &[[f32; 3]]) -> Result<f32> {
     let k = preview_exposure(rgb);
     let bytes: Vec<u8> = rgb.iter().flat_map(|p| p.map(|c| srgb(c * k))).collect();
+    write_png_rgb8(path, width, height, &bytes)?;
+    Ok(k)
+}
+
+/// Writes 8-bit RGB `bytes` (row-major, 3 per pixel) as a PNG.
+pub fn write_png_rgb8(path: &Path, width: u32, height: u32, bytes: &[u8]) -> Result<()> {
     let io = |source| Error::Io { path: path.to_path_buf(), source };
     let file = std::fs::File::create(path).map_err(io)?;
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width, height);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
+    enc.set_compression(png::Compression::Best);
+    enc.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
     let png_err = |e: png::EncodingError| Error::Exr { path: path.to_path_buf(), msg: format!("PNG: {e}") };
     let mut w = enc.write_header().map_err(png_err)?;
-    w.write_image_data(&bytes).map_err(png_err)?;
-    w.finish().map_err(png_err)?;
-    Ok(k)
+    w.write_image_data(bytes).map_err(png_err)?;
+    w.finish().map_err(png_err)
 }
 
 #[cfg(test)]

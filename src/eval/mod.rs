@@ -8,6 +8,7 @@
 //! - [`compare`]: image metrics (relative L2, energy ratio, percentiles);
 //! - [`sweep`]: speed against accuracy over configurations, the Pareto front and presets;
 //! - [`stability`]: energy gain, leaking, flicker and determinism (`lpv stability`);
+//! - [`report`]: the documentation's figures from what `scripts/report.sh` measured;
 //! - [`bench`]: per-stage timings against this machine's measured peaks (`lpv bench`).
 
 pub mod bench;
@@ -16,5 +17,6 @@ pub mod compare;
 pub mod image;
 pub mod reference;
 pub mod render;
+pub mod report;
 pub mod stability;
 pub mod sweep;

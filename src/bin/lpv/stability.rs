@@ -1,4 +1,4 @@
-//! `lpv stability` and `lpv bench`.
+//! `lpv stability`, `lpv bench` and `lpv report`.
 
 use crate::{device, DeviceArg};
 use lpv::{Result, Scene};
@@ -26,6 +26,40 @@ pub(crate) struct BenchArgs {
     /// Sponza and conference room; missing ones are skipped with a note].
     #[arg(value_name = "SCENE.json")]
     pub(crate) scenes: Vec<PathBuf>,
+    /// Also write every figure of the tables as JSON to FILE (for a benchmark history and
+    /// `scripts/report.sh`).
+    #[arg(long, value_name = "FILE")]
+    pub(crate) json: Option<PathBuf>,
+}
+
+#[derive(clap::Args)]
+pub(crate) struct ReportArgs {
+    /// The directory scripts/report.sh measured into.
+    #[arg(value_name = "DIR")]
+    pub(crate) dir: PathBuf,
+    /// The repository root whose README.md and docs/ are rewritten.
+    #[arg(long, value_name = "REPO", default_value = ".")]
+    pub(crate) repo: PathBuf,
+}
+
+pub(crate) fn run_report(args: &ReportArgs) -> Result<()> {
+    for line in lpv::eval::report::run(&args.dir, &args.repo)? {
+        println!("report: {line}");
+    }
+    Ok(())
+}
+
+pub(crate) fn run_bench(args: &BenchArgs) -> Result<()> {
+    use lpv::eval::bench;
+    let scenes = if args.scenes.is_empty() { bench::default_scenes() } else { args.scenes.clone() };
+    let report = bench::run(&scenes)?;
+    print!("{}", report.table());
+    if let Some(path) = &args.json {
+        let text = serde_json::to_string_pretty(&report).expect("JSON of plain values");
+        std::fs::write(path, text + "\n").map_err(|source| lpv::Error::Io { path: path.clone(), source })?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
 }
 
 pub(crate) fn run_stability(args: &StabilityArgs) -> Result<()> {

@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Regenerates the documentation's figures from the CLI: measures into out/report/ (not
+# committed), then `lpv report` writes docs/img/cornell_compare.png and the tables between
+# the report:begin/end markers of README.md and docs/*.md, and the sweep's chart is copied
+# to docs/img/pareto_cornell.svg. Every table says the machine and date it comes from.
+#
+# Run time on the 2-core development machine (PoCL): about 12 minutes with the conference
+# room present in ../shared/scenes (about 7 without it); REPORT_QUICK=1 cuts the reference
+# samples and the sweep to a smoke test of a few minutes (figures then noisier).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+scripts/setup.sh
+cargo build --release --bin lpv
+LPV=target/release/lpv
+OUT=out/report
+QUICK=${REPORT_QUICK:-0}
+mkdir -p "$OUT" docs/img
+start=$(date +%s)
+
+if [ "$QUICK" = 1 ]; then CORNELL_SPP=256; CONF_SPP=64; else CORNELL_SPP=4096; CONF_SPP=1024; fi
+
+# One scene: a cached reference, then one lpv render + lpv compare per configuration.
+# Arguments: NAME SCENE SPP, then "LABEL|ARGS" rows (the first is the default).
+measure_scene() {
+    local name=$1 scene=$2 spp=$3; shift 3
+    local dir="$OUT/$name"
+    mkdir -p "$dir"
+    if ! grep -qs "\"spp\": $spp," "$dir/reference/reference.json"; then
+        "$LPV" reference "$scene" --spp "$spp" --out "$dir/reference"
+    fi
+    rm -rf "$dir/renders"
+    local i=0 row label args rdir
+    for row in "$@"; do
+        label=${row%%|*}; args=${row#*|}
+        rdir=$(printf '%s/renders/%02d-%s' "$dir" "$i" "$(echo "$label" | tr -c 'a-zA-Z0-9' '_' | cut -c1-40)")
+        # shellcheck disable=SC2086
+        mkdir -p "$rdir"
+        "$LPV" render "$scene" --out "$rdir" $args > "$rdir/render.log"
+        "$LPV" compare "$rdir/indirect.exr" "$dir/reference/reference.exr" --json > "$rdir/compare.json"
+        echo "$label" > "$rdir/label.txt"
+        echo "report: $name / $label: $(tr -d '\n ' < "$rdir/compare.json" | cut -c1-80)"
+        i=$((i + 1))
+    done
+}
+
+ROWS=(
+    "default (balanced: 32³, RSM 512, 64 steps)|"
+    "\`--quality fast\` (16³, RSM 256, 32 steps)|--quality fast"
+    "\`--grid 16\`|--grid 16"
+    "\`--grid 64\`|--grid 64"
+    "\`--formulation corrected\` (the notes' transport)|--formulation corrected"
+    "no occlusion|--no-occlusion"
+)
+measure_scene cornell scenes/cornell_spot.json "$CORNELL_SPP" "${ROWS[@]}"
+if [ -f ../shared/scenes/conference_spot.json ]; then
+    measure_scene conference ../shared/scenes/conference_spot.json "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}"
+else
+    echo "report: ../shared/scenes/conference_spot.json absent: conference room skipped"
+fi
+
+"$LPV" bench --json "$OUT/bench.json" > "$OUT/bench.txt"
+"$LPV" stability --out "$OUT/stability" > "$OUT/stability.txt"
+
+if [ "$QUICK" = 1 ]; then SWEEP=(--grids 8,16 --steps 8,32 --rsms 256 --repeats 5 --ref-spp "$CORNELL_SPP" --pt-spp 1,16);
+else SWEEP=(--grids 8,16,32,64 --steps 8,16,32,64,128 --rsms 256,512 --formulations directional,corrected --ref-spp "$CORNELL_SPP"); fi
+# The sweep caches its reference in DIR/reference: reuse the one measured above.
+mkdir -p "$OUT/sweep"
+rm -rf "$OUT/sweep/reference" && cp -r "$OUT/cornell/reference" "$OUT/sweep/reference"
+"$LPV" sweep scenes/cornell_spot.json --out "$OUT/sweep" --quiet "${SWEEP[@]}" > "$OUT/sweep.txt"
+cp "$OUT/sweep/pareto.svg" docs/img/pareto_cornell.svg
+
+"$LPV" report "$OUT"
+for f in docs/img/*; do
+    size=$(stat -c %s "$f")
+    [ "$size" -le 204800 ] || echo "report: warning: $f is $size bytes (over 200 KB)"
+done
+echo "report: done in $(( $(date +%s) - start )) s; review 'git diff README.md docs/' before committing"
