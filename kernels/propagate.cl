@@ -170,7 +170,7 @@ __kernel void propagate_dir(__global const float* src, __global float* dst, __gl
 // POLICY_RESCALE each channel is limited to |c1| <= (sqrt(3)/2) c0 (non-negative
 // irradiance for every normal; c0, the flux, unchanged).
 __kernel void finalize(__global const float* acc, int nx, int ny, int px, int py, uint pc,
-                       float cell, int policy, float out_scale, __global float* out) {
+                       float cell, int limit, float out_scale, __global float* out) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   size_t pidx = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
   size_t o = (((size_t)z * ny + y) * nx + x) * 12;
@@ -178,7 +178,7 @@ __kernel void finalize(__global const float* acc, int nx, int ny, int px, int py
   for (int ch = 0; ch < 3; ch++) {
     float v[4];
     for (int k = 0; k < 4; k++) v[k] = acc[(4 * ch + k) * pc + pidx] * inv_s2 * out_scale;
-    if (policy == POLICY_RESCALE) {
+    if (limit) {
       float m = sqrt(v[1] * v[1] + v[2] * v[2] + v[3] * v[3]);
       float lim = IRRADIANCE_CONE * fmax(v[0], 0.0f);
       if (m > lim) {

@@ -145,6 +145,11 @@ pub struct Config {
     pub energy_policy: EnergyPolicy,
     /// Radiometric chain and transport (default [`Formulation::Directional`]).
     pub formulation: Formulation,
+    /// Limit each output channel's band 1 to `|c1| ≤ (√3/2)·c0` (under
+    /// [`EnergyPolicy::ClampRescale`]), so that even the linear read is never negative.
+    /// `false` returns the unmodified 2-band projection of the light in transit, which
+    /// [`crate::ShGrid::irradiance`] reads without going negative ([`crate::read`]).
+    pub limit_output: bool,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
 }
@@ -184,6 +189,7 @@ impl Config {
             occlusion_first_step: false,
             energy_policy: EnergyPolicy::ClampRescale,
             formulation: Formulation::Directional,
+            limit_output: true,
             device: Device::Auto,
         }
     }

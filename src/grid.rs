@@ -1,6 +1,7 @@
 //! Grid placement ([`GridSpec`]), the output SH grid ([`ShGrid`]) and its [`Stats`].
 
 use crate::error::{Error, Result};
+use crate::read::Read;
 use crate::sh;
 use glam::Vec3;
 
@@ -187,16 +188,18 @@ impl ShGrid {
     }
 
     /// Irradiance (W/m², RGB) at world point `p` on a surface with unit normal `n`:
-    /// `E = ∫ L(ω) ⟨−n, ω⟩₊ dω`, the dot product of the interpolated radiance SH with the
-    /// cosine lobe around `−n` (notes §5). `ω` is the direction light travels.
+    /// `E = ∫ L(ω) ⟨−n, ω⟩₊ dω` (notes §5; `ω` is the direction light travels) from the
+    /// trilinearly interpolated radiance SH, read with the default [`Read`] — never
+    /// negative ([`crate::read`]).
     pub fn irradiance(&self, p: Vec3, n: Vec3) -> Vec3 {
+        self.irradiance_with(p, n, Read::default())
+    }
+
+    /// [`ShGrid::irradiance`] with the reconstruction `read` ([`Read::Linear`] is the plain
+    /// dot product with the cosine lobe around `−n`, which can be negative).
+    pub fn irradiance_with(&self, p: Vec3, n: Vec3, read: Read) -> Vec3 {
         let l = self.radiance_at(p);
-        let lobe = sh::cosine_lobe(-n);
-        let mut e = Vec3::ZERO;
-        for ch in 0..3 {
-            e[ch] = (0..4).map(|k| l[ch][k] * lobe[k]).sum();
-        }
-        e
+        Vec3::from_array(std::array::from_fn(|ch| crate::read::irradiance(&l[ch], n, read)))
     }
 
     /// Total flux (W, RGB) carried by the grid's intensity, `Σ 2√π·c0·s²` over cells.

@@ -112,9 +112,19 @@ pub struct PropagateParams {
     pub policy: i32,
     /// Radiometric chain.
     pub formulation: crate::config::Formulation,
+    /// Finalize limits each channel's band 1 to `|c1| ≤ (√3/2)·c0` (under the
+    /// [`crate::EnergyPolicy::ClampRescale`] policy only), so that the linear read is never
+    /// negative; `false` outputs the unmodified projection ([`crate::Config::limit_output`]).
+    pub limit_output: bool,
 }
 
 impl PropagateParams {
+    /// Whether finalize limits band 1: [`PropagateParams::limit_output`] under the rescale
+    /// policy.
+    pub fn output_limited(&self) -> bool {
+        self.limit_output && self.policy == crate::EnergyPolicy::ClampRescale.id()
+    }
+
     /// The parameters `config` implies.
     pub fn from_config(c: &crate::Config) -> PropagateParams {
         PropagateParams {
@@ -126,6 +136,7 @@ impl PropagateParams {
                 crate::config::Formulation::Crytek2009 => crate::EnergyPolicy::Clamp.id(),
             },
             formulation: c.formulation,
+            limit_output: c.limit_output,
         }
     }
 }
@@ -218,7 +229,7 @@ impl ClPropagate {
                 Arg::I32(py),
                 Arg::U32(pc),
                 Arg::F32(spec.cell_size),
-                Arg::I32(p.policy),
+                Arg::I32(p.output_limited() as i32),
                 Arg::F32(p.formulation.out_scale()),
                 Arg::F(&bufs.out),
             ],

@@ -43,7 +43,7 @@ fn flux_is_conserved_per_step_without_occlusion() {
             (EnergyPolicy::Signed, lpv::Formulation::Corrected),
         ];
         for (policy, formulation) in cases {
-            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation };
+            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation, limit_output: true };
             for (dev, r) in run_both(&spec, &rsm, &p) {
                 let f = flux_per_grid(&r, &pad);
                 assert!((f[0][1] - 2.0).abs() < 1e-6, "{dev}: injected flux {:?}, expected (1, 2, 3)", f[0]);
@@ -62,7 +62,7 @@ fn flux_is_conserved_per_step_without_occlusion() {
 fn clamping_alone_gains_13_8_percent_per_step_and_the_policy_does_not() {
     let (spec, rsm) = one_vpl(Vec3::Z);
     let pad = Padded::new(&spec);
-    let p = |policy: EnergyPolicy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation: lpv::Formulation::Corrected };
+    let p = |policy: EnergyPolicy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation: lpv::Formulation::Corrected, limit_output: true };
     for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::Clamp)) {
         let f = flux_per_grid(&r, &pad);
         let gain = f[1][0] / f[0][0];
@@ -121,7 +121,9 @@ fn with_occlusion_no_step_gains_energy_and_irradiance_is_never_negative() {
                 for x in 0..nx {
                     let p = g.spec.cell_centre(x, y, z);
                     for n in normals() {
-                        let e = g.irradiance(p, n);
+                        // The linear read: the output limiter alone must keep it ≥ 0 (the
+                        // default read clamps, which would hide a failing limiter).
+                        let e = g.irradiance_with(p, n, lpv::Read::Linear);
                         peak = peak.max(e.max_element());
                         lowest = lowest.min(e.min_element());
                     }
@@ -147,7 +149,10 @@ fn without_the_policy_irradiance_goes_negative() {
         for y in 0..g.spec.dims[1] as usize {
             for x in 0..g.spec.dims[0] as usize {
                 for n in normals() {
-                    lowest = lowest.min(g.irradiance(g.spec.cell_centre(x, y, z), n).min_element());
+                    let c = g.spec.cell_centre(x, y, z);
+                    lowest = lowest.min(g.irradiance_with(c, n, lpv::Read::Linear).min_element());
+                    // The default read never goes negative, whatever the grid holds.
+                    assert!(g.irradiance(c, n).min_element() >= 0.0);
                 }
             }
         }
@@ -253,7 +258,7 @@ fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
     // Measured here: front 0.21, back 0.83 transmitted.
     for (normal, lo, hi) in [(Vec3::NEG_X, 0.0, 0.3), (Vec3::X, 0.75, 1.0 + 1e-6)] {
         let (spec, rsm) = vpl_and_wall(normal);
-        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale.id(), formulation: lpv::Formulation::Corrected };
+        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale.id(), formulation: lpv::Formulation::Corrected, limit_output: true };
         let open = run_both(&spec, &rsm, &p(false));
         let blocked = run_both(&spec, &rsm, &p(true));
         for ((dev, a), (_, b)) in open.iter().zip(&blocked) {
@@ -272,7 +277,7 @@ fn the_crytek_2009_formulation_is_the_corrected_chain_scaled() {
     // Crytek 2009: no 1/π at injection (output ×π) and Δω/(4π) per face. With clamping only
     // and no occlusion, one step of it equals one corrected clamp step scaled by π/(4π).
     let (spec, rsm) = one_vpl(Vec3::new(0.3, 1.0, -0.2));
-    let p = |steps, formulation| PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::Clamp.id(), formulation };
+    let p = |steps, formulation| PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::Clamp.id(), formulation, limit_output: true };
     for (dev, (a, b)) in run_both(&spec, &rsm, &p(0, lpv::Formulation::Crytek2009))
         .into_iter()
         .zip(run_both(&spec, &rsm, &p(0, lpv::Formulation::Corrected)))
@@ -319,7 +324,7 @@ fn the_directional_transport_carries_light_along_its_direction() {
     // transport, +0.70 with the notes' transport (4.6× further; still far from a beam: the
     // 2-band cells spread light sideways at every step).
     let (spec, rsm) = one_vpl(Vec3::X);
-    let p = |formulation| PropagateParams { steps: 12, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation };
+    let p = |formulation| PropagateParams { steps: 12, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation, limit_output: true };
     for ((dev, d), (_, c)) in run_both(&spec, &rsm, &p(lpv::Formulation::Directional))
         .into_iter()
         .zip(run_both(&spec, &rsm, &p(lpv::Formulation::Corrected)))
@@ -355,7 +360,7 @@ fn the_directional_transport_sends_every_channel_the_same_way() {
         }
         v
     };
-    let p = |formulation| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation };
+    let p = |formulation| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation, limit_output: true };
     for (dev, r) in run_both(&spec, &rsm, &p(lpv::Formulation::Directional)) {
         let v = ratios(&r);
         assert!(v.len() >= 4 && v.iter().all(|g| (g - 0.5).abs() < 1e-5), "{dev}: green share per neighbour {v:?}");

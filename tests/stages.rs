@@ -92,7 +92,7 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
         ];
         for (policy, formulation) in cases {
             for steps in [1, 2, 8, 64] {
-                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy: policy.id(), formulation };
+                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy: policy.id(), formulation, limit_output: true };
                 let a = cl.propagate(&spec, &inj, &p).unwrap();
                 let b = cpu::propagate::run(&spec, &inj, &p);
                 for (what, x, y) in [("last grid", &a.last, &b.last), ("output", &a.out, &b.out)] {

@@ -230,7 +230,7 @@ pub fn propagate_step(
 
 /// Mirrors `finalize`: radiance SH (accumulated intensity / s²), 12 per cell, with the
 /// band-1 limiter under the rescale policy.
-pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, policy: i32, out_scale: f32) -> Vec<f32> {
+pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, limit: bool, out_scale: f32) -> Vec<f32> {
     let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
     let mut out = vec![0f32; spec.cell_count() * 12];
     for z in 0..pad.nz {
@@ -240,7 +240,7 @@ pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, policy: i32, out_sca
                 let o = spec.index(x, y, z) * 12;
                 for ch in 0..3 {
                     let mut v: [f32; 4] = std::array::from_fn(|k| acc[(4 * ch + k) * pad.pc + p] * inv_s2 * out_scale);
-                    if policy == POLICY_RESCALE {
+                    if limit {
                         let m = (v[1] * v[1] + v[2] * v[2] + v[3] * v[3]).sqrt();
                         let lim = IRRADIANCE_CONE * v[0].max(0.0);
                         if m > lim {
@@ -276,6 +276,6 @@ pub fn run(spec: &GridSpec, inj: &super::inject::Injected, p: &crate::propagate:
         stats.extend(propagate_step(&cur, &mut nxt, &mut acc, &gvf, &pad, occ, p.policy, p.formulation.face_scale(), dir));
         std::mem::swap(&mut cur, &mut nxt);
     }
-    let out = finalize(&acc, spec, &pad, p.policy, p.formulation.out_scale());
+    let out = finalize(&acc, spec, &pad, p.output_limited(), p.formulation.out_scale());
     Propagated { last: cur, acc, out, stats }
 }

@@ -98,7 +98,7 @@ pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let p = Vec3::new(0.3, -0.2, 0.1) - 0.5 * n;
     let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
     let pad = Padded::new(&spec);
-    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: Config::default().formulation };
+    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: Config::default().formulation, limit_output: true };
     let inj = cpu::inject::inject(&rsm, &spec, &pad);
     let prop = match opencl_for(device)? {
         Some(mut cl) => cl.propagate(&spec, &inj, &params)?,

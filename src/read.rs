@@ -1,0 +1,169 @@
+//! Reading irradiance from 2-band radiance SH, never negative.
+//!
+//! The grid holds the unmodified 2-band projection of radiance (notes §5). Its linear
+//! irradiance `E(n) = E0 + d·n` — `E0 = (√π/2)·c0`, `d = √(π/3)·(c3, c1, −c2)` from the
+//! basis signs of [`crate::sh`] — goes negative wherever `|d| > E0`, which the exact field
+//! does a lot (a cell beside a lit wall sees light from one side only). How a read turns
+//! the coefficients into a non-negative `E` is a [`Read`]:
+//!
+//! - [`Read::Linear`]: `E0 + d·n` as is (can be negative; for comparison);
+//! - [`Read::Clamped`]: `max(0, E0 + d·n)`;
+//! - [`Read::Hazel`]: the non-linear L1 reconstruction of Geomerics/Enlighten (G. Hazel):
+//!   `E = E0·(a + (1−a)(p+1)·q^p)`, `q = (1 + n·d̂)/2`, with `p = 1 + 2r`,
+//!   `a = (1−r)/(1+r)`. For every `r ∈ [0, 1]` it is non-negative and its mean over the
+//!   sphere is exactly `E0` (band 0 kept). Geomerics set `r = |d|/(2·E0)`, which keeps
+//!   band 1 only approximately; here `r` solves the band-1 condition
+//!   `mean(E·n) = d/3` exactly (a quadratic in `r`, [`hazel_r`]), which is possible while
+//!   `ρ = |d|/E0 ≤ 9/5` (`r ≤ 1`). Above that (contrast no 2-band model of a non-negative
+//!   irradiance holds exactly: a single distant light has `ρ = 2`) `r = 1` keeps band 0
+//!   and as much of band 1 as a non-negative member of the family can.
+
+use glam::Vec3;
+
+/// How [`crate::ShGrid::irradiance_with`] reads irradiance from radiance SH.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Read {
+    /// `E0 + d·n`, unclamped (negative where the 2-band function is).
+    Linear,
+    /// `max(0, E0 + d·n)`: the default, the most accurate of the three on the measured
+    /// LPV grids (Cornell box, 32³, 4096-spp reference: 0.415 relative L2 with the output
+    /// limiter, 0.448 without; Hazel 0.465 / 0.566; docs/ACCURACY.md).
+    #[default]
+    Clamped,
+    /// The non-linear L1 reconstruction (module docs): non-negative, band 0 exact, band 1
+    /// exact while `|d|/E0 ≤ 9/5`.
+    Hazel,
+}
+
+impl Read {
+    /// The name the CLI (`--read`) and `render.json` use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Read::Linear => "linear",
+            Read::Clamped => "clamped",
+            Read::Hazel => "hazel",
+        }
+    }
+}
+
+/// Largest `|d|/E0` whose band 1 [`Read::Hazel`] keeps exactly (at `r = 1`: `3·0.6`).
+pub const HAZEL_EXACT_CONTRAST: f64 = 1.8;
+
+/// `(E0, d)` of 2-band radiance coefficients `c` (basis of [`crate::sh`]): the linear
+/// irradiance is `E(n) = E0 + d·n` (W/m² for radiance in W/m²/sr).
+pub fn linear_irradiance(c: &[f32; 4]) -> (f32, Vec3) {
+    // lobe(−n) = (√π/2, +√(π/3)·n_y, −√(π/3)·n_z, +√(π/3)·n_x) = (LOBE_C0, LOBE_C1·…).
+    (crate::sh::LOBE_C0 * c[0], crate::sh::LOBE_C1 * Vec3::new(c[3], c[1], -c[2]))
+}
+
+/// The `r` of the Hazel family whose band-1 moment is `ρ/3` (`ρ = |d|/E0`): the positive
+/// root of `(4 − 2t)r² + (2 − 5t)r − 3t = 0`, `t = ρ/3`, which is
+/// `mean(f·μ) = 2r(1+2r)/((1+r)(3+2r)) = t` solved for `r`; clamped to `[0, 1]`.
+pub fn hazel_r(rho: f64) -> f64 {
+    let t = (rho / 3.0).max(0.0);
+    if t >= HAZEL_EXACT_CONTRAST / 3.0 {
+        return 1.0;
+    }
+    let (a, b, c) = (4.0 - 2.0 * t, 2.0 - 5.0 * t, -3.0 * t);
+    ((-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a)).clamp(0.0, 1.0)
+}
+
+/// Irradiance (W/m²) towards unit normal `n` of one channel's radiance coefficients `c`,
+/// read as `read` says.
+pub fn irradiance(c: &[f32; 4], n: Vec3, read: Read) -> f32 {
+    let (e0, d) = linear_irradiance(c);
+    match read {
+        Read::Linear => e0 + d.dot(n),
+        Read::Clamped => (e0 + d.dot(n)).max(0.0),
+        Read::Hazel => {
+            if e0 <= 0.0 {
+                return 0.0;
+            }
+            let len = d.length();
+            if len <= 1e-6 * e0 {
+                return e0;
+            }
+            let r = hazel_r((len / e0) as f64);
+            let (a, p) = ((1.0 - r) / (1.0 + r), 1.0 + 2.0 * r);
+            let q = (0.5 * (1.0 + d.dot(n) as f64 / len as f64)).clamp(0.0, 1.0);
+            (e0 as f64 * (a + (1.0 - a) * (p + 1.0) * q.powf(p))) as f32
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `n` quasi-uniform unit vectors (Fibonacci sphere): equal-weight quadrature nodes.
+    fn sphere(n: usize) -> Vec<Vec3> {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        (0..n)
+            .map(|i| {
+                let z = 1.0 - (2.0 * i as f64 + 1.0) / n as f64;
+                let r = (1.0 - z * z).sqrt();
+                let phi = golden * i as f64;
+                Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32)
+            })
+            .collect()
+    }
+
+    /// Coefficients whose linear irradiance is `E0 = e0`, `d = rho·e0·dir`.
+    fn coeffs(e0: f32, rho: f32, dir: Vec3) -> [f32; 4] {
+        let d = rho * e0 * dir.normalize();
+        let k = crate::sh::LOBE_C1;
+        [e0 / crate::sh::LOBE_C0, d.y / k, -d.z / k, d.x / k]
+    }
+
+    #[test]
+    fn linear_read_is_the_cosine_lobe_dot_product() {
+        let c = [0.7, -0.2, 0.35, 0.1];
+        for n in sphere(50) {
+            let lobe = crate::sh::cosine_lobe(-n);
+            let dot: f32 = (0..4).map(|k| c[k] * lobe[k]).sum();
+            assert!((irradiance(&c, n, Read::Linear) - dot).abs() < 1e-6, "n = {n}");
+        }
+    }
+
+    #[test]
+    fn hazel_keeps_band_0_and_band_1_exactly_up_to_its_contrast_limit() {
+        let nodes = sphere(200_000);
+        for (rho, dir) in [(0.0, Vec3::X), (0.3, Vec3::new(1.0, 2.0, -0.5)), (1.0, Vec3::NEG_Y), (1.5, Vec3::Z), (1.8, Vec3::new(-1.0, 1.0, 1.0))] {
+            let c = coeffs(2.0, rho, dir);
+            let (e0, d) = linear_irradiance(&c);
+            let (mut mean, mut first) = (0f64, [0f64; 3]);
+            for &n in &nodes {
+                let e = irradiance(&c, n, Read::Hazel) as f64;
+                assert!(e >= 0.0, "negative at rho {rho}, n {n}");
+                mean += e;
+                for a in 0..3 {
+                    first[a] += e * n[a] as f64;
+                }
+            }
+            let m = nodes.len() as f64;
+            assert!((mean / m - e0 as f64).abs() < 2e-4 * e0 as f64, "rho {rho}: band 0 {} vs {e0}", mean / m);
+            for a in 0..3 {
+                // mean((E0 + d·n)·n) = d/3: the band-1 part of the linear read.
+                let want = d[a] as f64 / 3.0;
+                assert!((first[a] / m - want).abs() < 2e-4 * e0 as f64, "rho {rho}, axis {a}: band 1 {} vs {want}", first[a] / m);
+            }
+        }
+    }
+
+    #[test]
+    fn every_read_but_linear_is_never_negative() {
+        let nodes = sphere(2000);
+        for (e0, rho) in [(1.0, 0.5), (1.0, 2.5), (1.0, 100.0), (-1.0, 0.5), (0.0, 0.0)] {
+            let c = coeffs(e0, rho, Vec3::new(0.3, -1.0, 0.2));
+            for &n in &nodes {
+                for read in [Read::Clamped, Read::Hazel] {
+                    let e = irradiance(&c, n, read);
+                    assert!(e >= 0.0 && e.is_finite(), "{read:?} gives {e} at e0 {e0}, rho {rho}, n {n}");
+                }
+            }
+        }
+        // The contrast above which band 1 can no longer be kept: r saturates at 1.
+        assert_eq!(hazel_r(HAZEL_EXACT_CONTRAST), 1.0);
+        assert!(hazel_r(1.0) < 1.0 && hazel_r(0.0) == 0.0);
+    }
+}
