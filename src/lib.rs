@@ -31,16 +31,19 @@ pub mod inject;
 pub mod limits;
 pub mod output;
 pub mod propagate;
+pub mod read;
 pub mod rsm;
 pub mod scene;
 pub mod sh;
 
 pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Quality};
 pub use error::{Error, Result};
+pub use eval::oracle;
 pub use frame::{ClPipeline, Stage};
 pub use grid::{GridSpec, ShGrid, Stats};
 pub use limits::{memory_estimate, MemoryEstimate, MAX_GRID_VALUE};
 pub use propagate::PropagateParams;
+pub use read::Read;
 pub use scene::{Camera, Light, LoadReport, Scene, Triangle};
 
 use std::time::Instant;

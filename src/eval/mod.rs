@@ -14,7 +14,9 @@
 pub mod bench;
 pub mod bvh;
 pub mod compare;
+pub mod grid_compare;
 pub mod image;
+pub mod oracle;
 pub mod reference;
 pub mod render;
 pub mod report;

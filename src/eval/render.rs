@@ -24,7 +24,7 @@ use crate::{ClPipeline, Lpv, ShGrid};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Default normal offset of the grid lookup, in cells (the usual half cell).
@@ -184,10 +184,23 @@ pub struct Rendered {
     pub timings_ms: Vec<(String, f64)>,
     /// Wall-clock milliseconds of everything (pipeline creation included).
     pub total_ms: f64,
+    /// The directory the grid was read from ([`render_from_grid`]); `None` when computed.
+    pub from_grid: Option<PathBuf>,
 }
 
 /// Computes the grid of `scene` and shades its camera view.
 pub fn render(scene: &Scene, s: &RenderSettings) -> Result<Rendered> {
+    render_with(scene, s, None)
+}
+
+/// Shades `scene`'s camera view from the grid written in `dir` (`grid.exr` + `grid.json`,
+/// read with [`crate::output::read_grid`]) instead of computing one; the G-buffer as in
+/// [`render`] (on `s.config`'s device). Timings: `read_grid`, `gbuffer`, `shade`.
+pub fn render_from_grid(scene: &Scene, s: &RenderSettings, dir: &Path) -> Result<Rendered> {
+    render_with(scene, s, Some(dir))
+}
+
+fn render_with(scene: &Scene, s: &RenderSettings, from: Option<&Path>) -> Result<Rendered> {
     let t0 = Instant::now();
     if scene.camera.is_none() {
         return Err(Error::Config("the scene has no camera to render".into()));
@@ -197,8 +210,18 @@ pub fn render(scene: &Scene, s: &RenderSettings) -> Result<Rendered> {
     }
     let mut lpv = Lpv::new(s.config)?;
     let device = lpv.device_name();
-    let grid = lpv.compute(scene)?;
-    let mut timings = grid.stats.timings_ms.clone();
+    let (grid, mut timings) = match from {
+        None => {
+            let grid = lpv.compute(scene)?;
+            let timings = grid.stats.timings_ms.clone();
+            (grid, timings)
+        }
+        Some(dir) => {
+            let lap = Instant::now();
+            let grid = crate::output::read_grid(dir)?;
+            (grid, vec![("read_grid".to_string(), lap.elapsed().as_secs_f64() * 1e3)])
+        }
+    };
     let rasterizable = scene.camera.as_ref().and_then(raster_size).is_some();
     let lap = Instant::now();
     let g = gbuffer(scene, lpv.opencl_pipeline().filter(|_| rasterizable))?;
@@ -215,6 +238,7 @@ pub fn render(scene: &Scene, s: &RenderSettings) -> Result<Rendered> {
         gbuffer: g.source,
         timings_ms: timings,
         total_ms: t0.elapsed().as_secs_f64() * 1e3,
+        from_grid: from.map(Path::to_path_buf),
     })
 }
 
@@ -227,7 +251,9 @@ pub const JSON_FILE: &str = "render.json";
 
 /// Writes `DIR/indirect.exr` (RGB f32, W/m²/sr), `DIR/indirect.png` (preview, exposure of
 /// [`crate::eval::image`]) and `DIR/render.json` (settings, grid placement, device, G-buffer
-/// source, per-stage ms, preview exposure).
+/// source, per-stage ms, preview exposure, and where the grid came from: `grid_source`
+/// `"computed"` or `"from_grid"` with `from_grid` the directory, else null). With a grid
+/// read from a directory the `settings` grid options are those given, not the grid's.
 pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_owned(), source })?;
     crate::eval::image::write_rgb_exr(&dir.join(EXR_FILE), r.width, r.height, &r.rgb)?;
@@ -262,6 +288,8 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
         "preview_exposure": exposure,
         "units": "one-bounce indirect outgoing radiance, W/m^2/sr, linear RGB",
         "exr": EXR_FILE,
+        "grid_source": if r.from_grid.is_some() { "from_grid" } else { "computed" },
+        "from_grid": r.from_grid.as_ref().map(|p| p.display().to_string()),
     });
     let path = dir.join(JSON_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON"))

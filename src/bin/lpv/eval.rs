@@ -45,6 +45,10 @@ pub(crate) struct RenderArgs {
     /// With --sweep: the fastest measured configuration with relative L2 ≤ E.
     #[arg(long, value_name = "E", requires = "sweep")]
     pub(crate) max_error: Option<f64>,
+    /// Shade the grid written in this directory (grid.exr + grid.json of `lpv grid` or
+    /// `lpv oracle`) instead of computing one; the grid options then only name the device.
+    #[arg(long, value_name = "GRID_DIR", conflicts_with = "sweep")]
+    pub(crate) from_grid: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -153,10 +157,14 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         };
     }
     let settings = lpv::eval::render::RenderSettings { config, offset_cells: a.offset };
-    let r = lpv::eval::render::render(&scene, &settings)?;
+    let r = match &a.from_grid {
+        Some(dir) => lpv::eval::render::render_from_grid(&scene, &settings, dir)?,
+        None => lpv::eval::render::render(&scene, &settings)?,
+    };
     lpv::eval::render::write_render(&r, &settings, &a.out)?;
     let d = r.grid.spec.dims;
-    println!("device: {}; G-buffer: {:?}; grid {}×{}×{}", r.device, r.gbuffer, d[0], d[1], d[2]);
+    let from = r.from_grid.as_ref().map_or(String::new(), |p| format!(" read from {}", p.display()));
+    println!("device: {}; G-buffer: {:?}; grid {}×{}×{}{from}", r.device, r.gbuffer, d[0], d[1], d[2]);
     for (stage, ms) in &r.timings_ms {
         println!("{stage:<14} {ms:>10.3} ms");
     }

@@ -3,6 +3,7 @@
 
 mod eval;
 mod frame;
+mod grids;
 mod stability;
 
 use clap::{Parser, Subcommand, ValueEnum};
@@ -11,6 +12,7 @@ use std::process::ExitCode;
 
 use eval::{CompareArgs, ReferenceArgs, RenderArgs, SweepArgs};
 use frame::GridArgs;
+use grids::{CompareGridsArgs, OracleArgs};
 use stability::{BenchArgs, StabilityArgs};
 
 #[derive(Parser)]
@@ -48,6 +50,19 @@ enum Command {
     /// camera image with a cached path-traced reference: writes DIR/sweep.csv,
     /// DIR/pareto.svg and DIR/pareto.png (reference cached in DIR/reference/).
     Sweep(SweepArgs),
+    /// Ray-casts the oracle grid: at every cell centre of `lpv grid`'s placement, the exact
+    /// 2-band SH projection of the incident one-bounce radiance (W/m²/sr); writes
+    /// DIR/grid.exr and DIR/grid.json (with `source`, `rays_per_cell`, `seed`, `seconds`,
+    /// `noise`).
+    Oracle(OracleArgs),
+    /// Compares grid A (estimate) with grid B (reference, same placement) in grid space:
+    /// band-0 / band-1 relative L2, band-0 energy ratio, both by distance to the surfaces
+    /// (--scene) or the grid boundary; writes a slice PNG (A | B | A − B).
+    CompareGrids(CompareGridsArgs),
+    /// Regenerates the documentation's figures (docs/img/cornell_compare.png and the tables
+    /// between `<!-- report:begin NAME -->` markers in README.md and docs/) from the
+    /// measurements scripts/report.sh wrote into DIR; measures nothing itself.
+    Report(stability::ReportArgs),
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -69,14 +84,15 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         Command::Grid(args) => frame::run_grid(args),
-        Command::Bench(args) => {
-            lpv::eval::bench::run(&if args.scenes.is_empty() { lpv::eval::bench::default_scenes() } else { args.scenes.clone() })
-        }
+        Command::Bench(args) => stability::run_bench(args),
+        Command::Report(args) => stability::run_report(args),
         Command::Stability(args) => stability::run_stability(args),
         Command::Reference(a) => eval::run_reference(a),
         Command::Render(a) => eval::run_render(a),
         Command::Compare(a) => eval::run_compare(a),
         Command::Sweep(a) => eval::run_sweep(a),
+        Command::Oracle(a) => grids::run_oracle(a),
+        Command::CompareGrids(a) => grids::run_compare_grids(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,322 @@
+//! Grid-space error metrics between two SH grids of the same placement
+//! (`lpv compare-grids A B`): `A` is the estimate, `B` the reference (e.g. the
+//! [`crate::eval::oracle`] grid).
+//!
+//! - relative L2 `‖a − b‖₂ / ‖b‖₂` over all cells and channels: of coefficient 0 (band 0),
+//!   of coefficients 1–3 (band 1), and of all 12;
+//! - band-0 energy ratio `Σa₀ / Σb₀` per channel and over all channels;
+//! - the same by distance to the nearest surface, in cells ([`surface_distance`], the
+//!   Chebyshev distance to a cell a triangle passes through) or, without a scene, to the
+//!   grid boundary ([`boundary_distance`]): rows 0, 1, …, 5 and ≥ 6;
+//! - [`write_slices_png`]: band-0 slices of A, B and A − B side by side.
+
+use crate::error::{Error, Result};
+use crate::grid::{GridSpec, ShGrid};
+use crate::scene::Triangle;
+use glam::Vec3;
+use std::collections::VecDeque;
+use std::path::Path;
+
+/// Distance rows of [`GridMetrics::by_distance`]: 0..LAST_ROW exact, then ≥ LAST_ROW.
+pub const LAST_ROW: u32 = 6;
+
+/// One distance row of [`GridMetrics::by_distance`].
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct DistanceRow {
+    /// `"0"` … `"5"`, `">=6"`.
+    pub distance: String,
+    /// Cells in the row.
+    pub cells: usize,
+    /// `Σ a₀` over the row's cells and channels (W/m²/sr).
+    pub a0_sum: f64,
+    /// `Σ b₀` over the row's cells and channels (W/m²/sr).
+    pub b0_sum: f64,
+    /// `‖a − b‖₂ / ‖b‖₂` over the row's cells, channels and 12 coefficients; `None` when
+    /// `B` is zero there.
+    pub relative_l2: Option<f64>,
+}
+
+/// The metrics of [`compare_grids`]; all dimensionless unless stated.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct GridMetrics {
+    /// Cells per axis of both grids.
+    pub dims: [u32; 3],
+    /// Relative L2 of coefficient 0.
+    pub relative_l2_band0: f64,
+    /// Relative L2 of coefficients 1–3; `None` when B's band 1 is zero.
+    pub relative_l2_band1: Option<f64>,
+    /// Relative L2 of all 12 coefficients.
+    pub relative_l2: f64,
+    /// `Σa₀ / Σb₀` per channel (R, G, B); `None` where `Σb₀ = 0`.
+    pub energy_ratio_rgb: [Option<f64>; 3],
+    /// `Σa₀ / Σb₀` over all channels: the flux-weighted mean of the channels' ratios.
+    pub energy_ratio: f64,
+    /// What the rows' distance is measured to: `"surface"` or `"boundary"`.
+    pub distance_to: &'static str,
+    /// Rows by distance in cells (0 … 5, ≥ 6).
+    pub by_distance: Vec<DistanceRow>,
+}
+
+fn placement_matches(a: &GridSpec, b: &GridSpec) -> bool {
+    let tol = 1e-5 * b.cell_size.max(a.cell_size);
+    a.dims == b.dims && (a.cell_size - b.cell_size).abs() <= tol && (a.origin - b.origin).abs().max_element() <= tol
+}
+
+fn spec_text(s: &GridSpec) -> String {
+    format!("dims {:?} origin {} cell {}", s.dims, s.origin, s.cell_size)
+}
+
+fn ratio(num: f64, den: f64) -> Option<f64> {
+    (den != 0.0).then(|| (num / den).sqrt())
+}
+
+/// Compares estimate `a` with reference `b`. `surface_distance` gives each cell's
+/// distance in cells ([`surface_distance`]); `None` uses [`boundary_distance`].
+/// Errors ([`Error::Config`]): different placements (within 1e-5 cell), a
+/// `surface_distance` of the wrong length, a reference that is zero in band 0.
+pub fn compare_grids(a: &ShGrid, b: &ShGrid, surface_distance: Option<&[u32]>) -> Result<GridMetrics> {
+    if !placement_matches(&a.spec, &b.spec) || a.data.len() != b.data.len() {
+        return Err(Error::Config(format!(
+            "grid placements differ: A has {}, B has {}",
+            spec_text(&a.spec),
+            spec_text(&b.spec)
+        )));
+    }
+    let cells = b.spec.cell_count();
+    let own;
+    let (dist, distance_to) = match surface_distance {
+        Some(d) if d.len() != cells => {
+            return Err(Error::Config(format!("{} surface distances for {cells} cells", d.len())));
+        }
+        Some(d) => (d, "surface"),
+        None => {
+            own = boundary_distance(&b.spec);
+            (&own[..], "boundary")
+        }
+    };
+    let rows = LAST_ROW as usize + 1;
+    // Per row: Σ(a−b)², Σb², Σa₀, Σb₀, cells.
+    let mut row = vec![[0f64; 5]; rows];
+    let (mut d0, mut b0, mut d1, mut b1) = (0f64, 0f64, 0f64, 0f64);
+    let (mut sa, mut sb) = ([0f64; 3], [0f64; 3]);
+    for (i, (ca, cb)) in a.data.chunks_exact(12).zip(b.data.chunks_exact(12)).enumerate() {
+        let r = &mut row[dist[i].min(LAST_ROW) as usize];
+        r[4] += 1.0;
+        for j in 0..12 {
+            let (x, y) = (ca[j] as f64, cb[j] as f64);
+            let (dd, yy) = ((x - y).powi(2), y * y);
+            r[0] += dd;
+            r[1] += yy;
+            if j % 4 == 0 {
+                (d0, b0) = (d0 + dd, b0 + yy);
+                sa[j / 4] += x;
+                sb[j / 4] += y;
+                r[2] += x;
+                r[3] += y;
+            } else {
+                (d1, b1) = (d1 + dd, b1 + yy);
+            }
+        }
+    }
+    if b0 == 0.0 || sb.iter().sum::<f64>() == 0.0 {
+        return Err(Error::Config("the reference grid B is zero in band 0".into()));
+    }
+    let by_distance = row
+        .iter()
+        .enumerate()
+        .map(|(k, r)| DistanceRow {
+            distance: if k as u32 == LAST_ROW { format!(">={LAST_ROW}") } else { k.to_string() },
+            cells: r[4] as usize,
+            a0_sum: r[2],
+            b0_sum: r[3],
+            relative_l2: ratio(r[0], r[1]),
+        })
+        .collect();
+    Ok(GridMetrics {
+        dims: b.spec.dims,
+        relative_l2_band0: (d0 / b0).sqrt(),
+        relative_l2_band1: ratio(d1, b1),
+        relative_l2: ((d0 + d1) / (b0 + b1)).sqrt(),
+        energy_ratio_rgb: [0, 1, 2].map(|c| (sb[c] != 0.0).then(|| sa[c] / sb[c])),
+        energy_ratio: sa.iter().sum::<f64>() / sb.iter().sum::<f64>(),
+        distance_to,
+        by_distance,
+    })
+}
+
+/// Chebyshev distance (cells) of every cell to the grid boundary: 0 for the outermost
+/// layer, `min` over axes of `min(i, n−1−i)`.
+pub fn boundary_distance(spec: &GridSpec) -> Vec<u32> {
+    let [nx, ny, nz] = spec.dims;
+    let mut d = Vec::with_capacity(spec.cell_count());
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                d.push([(x, nx), (y, ny), (z, nz)].iter().map(|&(i, n)| i.min(n - 1 - i)).min().unwrap_or(0));
+            }
+        }
+    }
+    d
+}
+
+/// Conservative triangle–box overlap (separating-axis test of Akenine-Möller: the box
+/// axes, the triangle normal and the nine edge cross products); touching counts.
+fn tri_box_overlap(centre: Vec3, half: Vec3, tri: &[Vec3; 3]) -> bool {
+    let v = tri.map(|p| p - centre);
+    let e = [v[1] - v[0], v[2] - v[1], v[0] - v[2]];
+    let separated = |axis: Vec3| {
+        let p = v.map(|q| q.dot(axis));
+        let r = half.dot(axis.abs());
+        p.iter().cloned().fold(f32::INFINITY, f32::min) > r || p.iter().cloned().fold(f32::NEG_INFINITY, f32::max) < -r
+    };
+    let mut axes = vec![Vec3::X, Vec3::Y, Vec3::Z, e[0].cross(e[1])];
+    for edge in e {
+        for a in [Vec3::X, Vec3::Y, Vec3::Z] {
+            axes.push(a.cross(edge));
+        }
+    }
+    !axes.into_iter().any(separated)
+}
+
+/// Chebyshev distance (cells, 26-neighbour BFS) of every cell of `spec` to the nearest
+/// "surface" cell, one a triangle passes through (conservative triangle–box overlap, the
+/// cell box grown by 1e-4 cell; a triangle on a cell face marks both cells).
+/// `u32::MAX` everywhere when no triangle touches the grid.
+pub fn surface_distance(triangles: &[Triangle], spec: &GridSpec) -> Vec<u32> {
+    let n = spec.dims.map(|d| d as i64);
+    let s = spec.cell_size;
+    let mut dist = vec![u32::MAX; spec.cell_count()];
+    let mut queue = VecDeque::new();
+    let half = Vec3::splat(0.5 * s * (1.0 + 1e-4));
+    for t in triangles {
+        let lo = t.v[0].min(t.v[1]).min(t.v[2]);
+        let hi = t.v[0].max(t.v[1]).max(t.v[2]);
+        let cell = |p: Vec3, a: usize| ((p[a] - spec.origin[a]) / s).floor() as i64;
+        let (a0, a1) =
+            ([0, 1, 2].map(|a| (cell(lo, a) - 1).max(0)), [0, 1, 2].map(|a| (cell(hi, a) + 1).min(n[a] - 1)));
+        for z in a0[2]..=a1[2] {
+            for y in a0[1]..=a1[1] {
+                for x in a0[0]..=a1[0] {
+                    let i = spec.index(x as usize, y as usize, z as usize);
+                    if dist[i] != 0 && tri_box_overlap(spec.cell_centre(x as usize, y as usize, z as usize), half, &t.v)
+                    {
+                        dist[i] = 0;
+                        queue.push_back([x, y, z]);
+                    }
+                }
+            }
+        }
+    }
+    while let Some(c) = queue.pop_front() {
+        let d = dist[spec.index(c[0] as usize, c[1] as usize, c[2] as usize)];
+        for k in 0..27 {
+            let q = [c[0] + k % 3 - 1, c[1] + (k / 3) % 3 - 1, c[2] + k / 9 - 1];
+            if (0..3).all(|a| (0..n[a]).contains(&q[a])) {
+                let j = spec.index(q[0] as usize, q[1] as usize, q[2] as usize);
+                if dist[j] == u32::MAX {
+                    dist[j] = d + 1;
+                    queue.push_back(q);
+                }
+            }
+        }
+    }
+    dist
+}
+
+/// The value scales of [`write_slices_png`] (band 0 summed over colours, W/m²/sr).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct SliceScales {
+    /// The value drawn white in the A and B panels.
+    pub white: f32,
+    /// The `|A − B|` drawn fully saturated in the difference panel.
+    pub diff: f32,
+}
+
+/// Band 0 summed over the colours, `Σ_c data[12·i + 4·c]`, per cell.
+fn band0(g: &ShGrid) -> Vec<f32> {
+    g.data.chunks_exact(12).map(|c| c[0] + c[4] + c[8]).collect()
+}
+
+/// Writes a PNG of the middle slice along z, y and x (one row each: z-slice with x right and
+/// y up, y-slice with x right and z up, x-slice with z right and y up), three panels per
+/// row: A | B | A − B, of band 0 summed over the colours. A and B are grey (sRGB-encoded)
+/// with one shared exposure (white = the 99th percentile of both grids' shown values), the
+/// difference in false colour (red: A > B, blue: A < B, white: equal) saturating at the
+/// 99th percentile of the shown `|A − B|`. Each cell is drawn as a square of pixels so that
+/// the longest axis spans at least 128. Grids must share `dims` ([`Error::Config`]).
+pub fn write_slices_png(a: &ShGrid, b: &ShGrid, path: &Path) -> Result<SliceScales> {
+    if a.spec.dims != b.spec.dims {
+        return Err(Error::Config(format!("slice PNG: dims {:?} vs {:?}", a.spec.dims, b.spec.dims)));
+    }
+    let [nx, ny, nz] = a.spec.dims.map(|d| d as usize);
+    let (va, vb) = (band0(a), band0(b));
+    let idx = |x: usize, y: usize, z: usize| (z * ny + y) * nx + x;
+    // (width, height, cell of panel pixel (col, row-from-bottom)).
+    type Slice<'a> = (usize, usize, Box<dyn Fn(usize, usize) -> usize + 'a>);
+    let slices: [Slice; 3] = [
+        (nx, ny, Box::new(move |u, v| idx(u, v, nz / 2))),
+        (nx, nz, Box::new(move |u, v| idx(u, ny / 2, v))),
+        (nz, ny, Box::new(move |u, v| idx(nx / 2, v, u))),
+    ];
+    let (mut shown, mut diffs) = (Vec::new(), Vec::new());
+    for (w, h, f) in &slices {
+        for v in 0..*h {
+            for u in 0..*w {
+                let i = f(u, v);
+                shown.extend([va[i].abs(), vb[i].abs()]);
+                diffs.push((va[i] - vb[i]).abs());
+            }
+        }
+    }
+    let scale_of = |v: &[f32]| {
+        let p = crate::eval::image::percentile(v, 0.99);
+        if p > 0.0 && p.is_finite() {
+            p
+        } else {
+            1.0
+        }
+    };
+    let (white, dscale) = (scale_of(&shown), scale_of(&diffs));
+    let scale = 128usize.div_ceil(nx.max(ny).max(nz)).max(1);
+    let gap = 4usize;
+    let (pw, ph) = (nx.max(nz) * scale, ny.max(nz) * scale);
+    let (width, height) = (3 * pw + 2 * gap, 3 * ph + 2 * gap);
+    let mut img = vec![40u8; width * height * 3];
+    let grey = |x: f32| {
+        let g = (x / white).clamp(0.0, 1.0);
+        let g = if g <= 0.003_130_8 { 12.92 * g } else { 1.055 * g.powf(1.0 / 2.4) - 0.055 };
+        [(g * 255.0 + 0.5) as u8; 3]
+    };
+    let diverging = |d: f32| {
+        let t = (d / dscale).clamp(-1.0, 1.0);
+        let f = ((1.0 - t.abs()) * 255.0 + 0.5) as u8;
+        if t >= 0.0 {
+            [255, f, f]
+        } else {
+            [f, f, 255]
+        }
+    };
+    for (r, (w, h, f)) in slices.iter().enumerate() {
+        for v in 0..h * scale {
+            for u in 0..w * scale {
+                let i = f(u / scale, v / scale);
+                let cols = [grey(va[i]), grey(vb[i]), diverging(va[i] - vb[i])];
+                let row = r * (ph + gap) + (h * scale - 1 - v);
+                for (p, c) in cols.iter().enumerate() {
+                    let col = p * (pw + gap) + u;
+                    img[(row * width + col) * 3..][..3].copy_from_slice(c);
+                }
+            }
+        }
+    }
+    let io = |source| Error::Io { path: path.to_path_buf(), source };
+    let file = std::fs::File::create(path).map_err(io)?;
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), width as u32, height as u32);
+    enc.set_color(png::ColorType::Rgb);
+    enc.set_depth(png::BitDepth::Eight);
+    let png_err = |e: png::EncodingError| Error::Exr { path: path.to_path_buf(), msg: format!("PNG: {e}") };
+    let mut wr = enc.write_header().map_err(png_err)?;
+    wr.write_image_data(&img).map_err(png_err)?;
+    wr.finish().map_err(png_err)?;
+    Ok(SliceScales { white, diff: dscale })
+}
