@@ -23,11 +23,13 @@ inline void kahan_add(float* sum, float* comp, float v) {
 __kernel void inject(__global const float4* pos_area, __global const float4* nrm_flag,
                      __global const float4* flux, uint ntex, uint per, float ox, float oy,
                      float oz, float cell, int nx, int ny, int nz, __global float* lgrids,
-                     __global float* gvgrids, __global uint* counters, __global float* sums) {
+                     __global float* gvgrids, __global float* occgrids, __global uint* counters,
+                     __global float* sums) {
   uint g = get_global_id(0);
   size_t ncell = (size_t)nx * ny * nz, ngv = (size_t)(nx + 1) * (ny + 1) * (nz + 1);
   __global float* lg = lgrids + g * ncell * 12;
   __global float* gv = gvgrids + g * ngv * 4;
+  __global float* oc = occgrids + g * ncell * 6;
   uint vpls = 0, outside = 0, gv_outside = 0;
   float s[6] = {0, 0, 0, 0, 0, 0}, c[6] = {0, 0, 0, 0, 0, 0};
   float inv_cell = 1.0f / cell, inv_s2 = 1.0f / (cell * cell), halfcell = 0.5f * cell;
@@ -51,6 +53,18 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
       o[3] += -b.y * nf.x;
     } else {
       gv_outside++;
+    }
+    // Two-sided opacity tensor (A/s²)·n nᵀ of the light cell containing p (the gather's).
+    float fox = (pa.x - ox) * inv_cell, foy = (pa.y - oy) * inv_cell, foz = (pa.z - oz) * inv_cell;
+    if (fox >= 0.0f && foy >= 0.0f && foz >= 0.0f && fox < (float)nx && foy < (float)ny && foz < (float)nz) {
+      float k = pa.w * inv_s2;
+      __global float* o = oc + (((size_t)(int)foz * ny + (int)foy) * nx + (int)fox) * 6;
+      o[0] += k * (nf.x * nf.x);
+      o[1] += k * (nf.y * nf.y);
+      o[2] += k * (nf.z * nf.z);
+      o[3] += k * (nf.x * nf.y);
+      o[4] += k * (nf.x * nf.z);
+      o[5] += k * (nf.y * nf.z);
     }
     if (nf.w <= 0.0f) continue;
     // VPL at p + s/2 n (flux counted if that point is inside the grid).
@@ -139,6 +153,15 @@ __kernel void reduce_light(__global const float* lgrids, uint ngrids, int nx, in
   }
   size_t wi = ((size_t)z * ny + y) * get_global_size(0) + gx;
   for (int ch = 0; ch < 3; ch++) stats[wi * 3 + ch] = part[ch];
+}
+
+// Sums the private opacity grids (fixed order): occ[cell*6 + j].
+__kernel void reduce_occ(__global const float* occgrids, uint ngrids, uint n, __global float* occ) {
+  size_t j = get_global_id(0);
+  if (j >= (size_t)n) return;
+  float sum = 0.0f;
+  for (uint g = 0; g < ngrids; g++) sum += occgrids[g * (size_t)n + j];
+  occ[j] = sum;
 }
 
 // Sums the private GV grids (fixed order): gv[cell*4 + k].

@@ -8,6 +8,10 @@ use glam::Vec3;
 pub const MAX_RSM_RESOLUTION: u32 = 4096;
 /// Largest number of propagation steps accepted.
 pub const MAX_STEPS: u32 = 4096;
+/// Largest [`Config::gather_directions`].
+pub const MAX_GATHER_DIRECTIONS: u32 = 4096;
+/// Largest [`Config::gather_levels`].
+pub const MAX_GATHER_LEVELS: u32 = 4;
 
 /// Where the grid goes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -82,6 +86,13 @@ pub enum Formulation {
     /// setting is ignored). By linearity the kernels run the corrected injection and scale
     /// the output by `π`; [`crate::Stats`] flux figures stay those of the corrected units.
     Crytek2009,
+    /// No propagation: every cell gathers the light arriving at its centre along
+    /// [`Config::gather_directions`] fixed directions, marched cell by cell through the
+    /// injected VPL grid and a two-sided opacity grid of the RSM surfels (`kernels/gather.cl`,
+    /// `src/gather.rs`). The emission of a cell is read as the mixture of an isotropic and
+    /// a clamped-cosine lobe that keeps its two bands, which a single surface's VPLs give
+    /// exactly. It converges to the oracle where the propagation does not (docs/ACCURACY.md).
+    Gather,
 }
 
 impl Formulation {
@@ -91,13 +102,14 @@ impl Formulation {
             Formulation::Directional => "directional",
             Formulation::Corrected => "corrected",
             Formulation::Crytek2009 => "crytek2009",
+            Formulation::Gather => "gather",
         }
     }
 
     /// Factor on every face's solid angle in propagation.
     pub(crate) fn face_scale(self) -> f32 {
         match self {
-            Formulation::Directional | Formulation::Corrected => 1.0,
+            Formulation::Directional | Formulation::Corrected | Formulation::Gather => 1.0,
             Formulation::Crytek2009 => (0.25 / std::f64::consts::PI) as f32,
         }
     }
@@ -105,8 +117,18 @@ impl Formulation {
     /// Factor on the output radiance (the `1/π` injection does not apply).
     pub(crate) fn out_scale(self) -> f32 {
         match self {
-            Formulation::Directional | Formulation::Corrected => 1.0,
+            Formulation::Directional | Formulation::Corrected | Formulation::Gather => 1.0,
             Formulation::Crytek2009 => std::f32::consts::PI,
+        }
+    }
+
+    /// The lookup offset along the normal (cells) that reads this formulation's grid best,
+    /// measured on the Cornell box against the path tracer (docs/ACCURACY.md): 1 cell for
+    /// the gather, 0.5 for the propagating transports.
+    pub fn default_offset_cells(self) -> f32 {
+        match self {
+            Formulation::Gather => 1.0,
+            _ => 0.5,
         }
     }
 
@@ -114,6 +136,21 @@ impl Formulation {
     pub(crate) fn directional(self) -> bool {
         self == Formulation::Directional
     }
+}
+
+/// What the gather needs besides the grids.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GatherParams {
+    /// Directions per cell ([`crate::Config::gather_directions`]).
+    pub directions: u32,
+    /// Levels of the record pyramid, 1 = the grid alone ([`crate::Config::gather_levels`]).
+    pub levels: u32,
+    /// Distance (level-0 cells) from which a ray may move to level 1; `2^l` times it to
+    /// level `l + 1` ([`crate::Config::gather_switch_cells`]).
+    pub switch_cells: u32,
+    /// The opacity grid stops light ([`crate::Config::occlusion`]); without it every ray
+    /// sees through all geometry.
+    pub occlusion: bool,
 }
 
 /// Which implementation computes the frame.
@@ -150,6 +187,19 @@ pub struct Config {
     /// `false` returns the unmodified 2-band projection of the light in transit, which
     /// [`crate::ShGrid::irradiance`] reads without going negative ([`crate::read`]).
     pub limit_output: bool,
+    /// Directions each cell gathers along with [`Formulation::Gather`] (equal-area, mirrored
+    /// into the 8 octants: a multiple of 8 up to [`MAX_GATHER_DIRECTIONS`]), or 0 (the presets' default): 4 per cell along the
+    /// grid's longest axis ([`Config::directions_for`]: 64 at 16 cells, 128 at 32, 256 at
+    /// 64), so a finer grid gets the angular resolution its smaller cells need. Cost grows
+    /// linearly with it; ignored by the other formulations.
+    pub gather_directions: u32,
+    /// Levels of the gather's record pyramid (`1..=`[`MAX_GATHER_LEVELS`]; 1 = march the
+    /// grid alone): past [`Config::gather_switch_cells`] cells a ray marches cells twice
+    /// the size, past twice that four times, so far light is sampled as coarsely as the
+    /// directions resolve it (cone-like) and costs fewer steps.
+    pub gather_levels: u32,
+    /// Distance in cells from which a gather ray may move to the next coarser level.
+    pub gather_switch_cells: u32,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
 }
@@ -176,10 +226,11 @@ pub enum Quality {
 impl Config {
     /// The preset `q` (directional transport, occlusion on, [`Device::Auto`]).
     pub fn preset(q: Quality) -> Config {
-        let (cells, rsm_resolution, steps) = match q {
-            Quality::Fast => (16, 256, 32),
-            Quality::Balanced => (32, 512, 64),
-            Quality::Accurate => (32, 1024, 128),
+        // (cells, RSM, propagation steps, gather levels, gather directions (0 = auto)).
+        let (cells, rsm_resolution, steps, gather_levels, gather_directions) = match q {
+            Quality::Fast => (16, 256, 32, 2, 0),
+            Quality::Balanced => (32, 512, 64, 3, 0),
+            Quality::Accurate => (32, 1024, 128, 3, 256),
         };
         Config {
             grid: GridPlacement::FitScene { cells },
@@ -188,9 +239,22 @@ impl Config {
             occlusion: true,
             occlusion_first_step: false,
             energy_policy: EnergyPolicy::ClampRescale,
-            formulation: Formulation::Directional,
+            formulation: Formulation::Gather,
             limit_output: true,
+            gather_directions,
+            gather_levels,
+            gather_switch_cells: 6,
             device: Device::Auto,
+        }
+    }
+
+    /// The gather directions this configuration uses for grid `spec`:
+    /// [`Config::gather_directions`], or 4 per cell along the longest axis when that is 0
+    /// (clamped to `16..=`[`MAX_GATHER_DIRECTIONS`]).
+    pub fn directions_for(&self, spec: &GridSpec) -> u32 {
+        match self.gather_directions {
+            0 => (4 * spec.dims.iter().copied().max().unwrap_or(1)).clamp(16, MAX_GATHER_DIRECTIONS).next_multiple_of(8),
+            d => d,
         }
     }
 }
@@ -210,6 +274,20 @@ impl Config {
                 "RSM resolution {}: must be 1..={MAX_RSM_RESOLUTION}",
                 self.rsm_resolution
             )));
+        }
+        if self.gather_directions != 0
+            && (!(8..=MAX_GATHER_DIRECTIONS).contains(&self.gather_directions) || self.gather_directions % 8 != 0)
+        {
+            return Err(Error::Config(format!(
+                "gather directions {}: must be 0 (auto) or a multiple of 8 in 8..={MAX_GATHER_DIRECTIONS}",
+                self.gather_directions
+            )));
+        }
+        if !(1..=MAX_GATHER_LEVELS).contains(&self.gather_levels) {
+            return Err(Error::Config(format!("gather levels {}: must be 1..={MAX_GATHER_LEVELS}", self.gather_levels)));
+        }
+        if self.gather_switch_cells == 0 {
+            return Err(Error::Config("gather switch distance 0: must be at least 1 cell".into()));
         }
         if self.steps > MAX_STEPS {
             return Err(Error::Config(format!("steps {}: must be 0..={MAX_STEPS}", self.steps)));

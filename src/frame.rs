@@ -4,6 +4,7 @@
 
 use crate::cl::{launch, Arg, Cl, StageEvents};
 use crate::error::{Error, Result};
+use crate::gather::ClGather;
 use crate::grid::GridSpec;
 use crate::inject::{ClInject, InjectBuffers, Injected, INJECT_GRIDS};
 use crate::propagate::{ClPropagate, Padded, PropagateBuffers, PropagateParams, Propagated};
@@ -21,6 +22,9 @@ struct FrameBuffers {
     rsm: RsmBuffers,
     inject: InjectBuffers,
     prop: PropagateBuffers,
+    /// The gather's record pyramid and level tables with their level count, allocated by
+    /// the first gathering frame.
+    gather_rec: Option<(u32, Buffer<f32>, crate::gather::LevelTables)>,
 }
 
 /// A stage [`ClPipeline::run_stage`] re-runs on the buffers [`ClPipeline::prepare`] filled.
@@ -30,7 +34,8 @@ pub enum Stage {
     Rsm,
     /// VPL and geometry-volume injection.
     Inject,
-    /// All propagation steps and the finalize pass.
+    /// All propagation steps and the finalize pass (the gather, for
+    /// [`crate::Formulation::Gather`]).
     Propagate,
     /// The whole frame.
     Frame,
@@ -54,6 +59,9 @@ pub struct ClPipeline {
     rsm: ClRsm,
     inject: ClInject,
     prop: ClPropagate,
+    gather: ClGather,
+    /// The gather's direction table on the device, with its direction count.
+    dirs: Option<(u32, Buffer<f32>)>,
     bufs: Option<FrameBuffers>,
     /// Bin-list capacity learned from earlier frames (grown when a frame overflows it).
     bin_capacity: usize,
@@ -76,6 +84,8 @@ impl ClPipeline {
             rsm: ClRsm::new(&cl)?,
             inject: ClInject::new(&cl)?,
             prop: ClPropagate::new(&cl)?,
+            gather: ClGather::new(&cl)?,
+            dirs: None,
             cl,
             bufs: None,
             bin_capacity: 0,
@@ -101,6 +111,7 @@ impl ClPipeline {
                 rsm: RsmBuffers::new(cl, nviews * res * res, res, ntri, capacity)?,
                 inject: InjectBuffers::new(cl, spec)?,
                 prop: PropagateBuffers::new(cl, spec, steps)?,
+                gather_rec: None,
             });
         }
         Ok(self.bufs.as_ref().expect("buffers were just created"))
@@ -118,13 +129,21 @@ impl ClPipeline {
         check_sizes(tris.len(), views.len(), res, spec)?;
         self.buffers(tris.len(), views.len(), res, spec, p.steps)?;
         self.upload_triangles(tris)?;
+        self.upload_directions(p)?;
+        if p.formulation == crate::Formulation::Gather {
+            let b = self.bufs.as_mut().expect("allocated above");
+            if b.gather_rec.as_ref().map(|r| r.0) != Some(p.gather.levels) {
+                let (rec, tables) = ClGather::buffers(&self.cl, spec.dims, p.gather.levels)?;
+                b.gather_rec = Some((p.gather.levels, rec, tables));
+            }
+        }
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
         let pad = Padded::new(spec);
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
         let mut ev = StageEvents::default();
         self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views, res, &b.rsm, &mut ev)?;
         self.inject.enqueue(cl, &b.rsm, spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
-        self.prop.enqueue(cl, spec, &b.inject.gv, &b.prop, p, &mut ev)?;
+        self.transport(spec, p, &mut ev)?;
         cl.finish()?;
         if self.grow_bins()? {
             return self.frame(tris, views, res, spec, p);
@@ -147,6 +166,31 @@ impl ClPipeline {
     /// Uploads the triangle table unless the device already holds these triangles (a
     /// comparison of the host copy costs far less than rebuilding and copying the table:
     /// measured on the conference room's 331k triangles).
+    /// Enqueues the transport of `p.formulation` on the frame buffers: the gather, or the
+    /// propagation steps and finalize.
+    fn transport(&self, spec: &GridSpec, p: &PropagateParams, ev: &mut StageEvents) -> Result<()> {
+        let b = self.bufs.as_ref().ok_or_else(|| Error::Config("transport: no frame buffers".into()))?;
+        if p.formulation == crate::Formulation::Gather {
+            let (_, dirs) = self.dirs.as_ref().ok_or_else(|| Error::Config("gather: no direction table".into()))?;
+            let (_, rec, tables) = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
+            self.gather.enqueue(&self.cl, spec, &b.prop.grids[0], &b.inject.occ, rec, tables, dirs, &p.gather, &b.prop.out, ev)
+        } else {
+            self.prop.enqueue(&self.cl, spec, &b.inject.gv, &b.prop, p, ev)
+        }
+    }
+
+    /// Uploads the gather's direction table when `p` gathers with another count.
+    fn upload_directions(&mut self, p: &PropagateParams) -> Result<()> {
+        if p.formulation != crate::Formulation::Gather || self.dirs.as_ref().is_some_and(|(n, _)| *n == p.gather.directions) {
+            return Ok(());
+        }
+        let table = crate::gather::directions(p.gather.directions);
+        let buf = self.cl.buffer::<f32>(table.len())?;
+        self.cl.upload(&buf, &table)?;
+        self.dirs = Some((p.gather.directions, buf));
+        Ok(())
+    }
+
     fn upload_triangles(&mut self, tris: &[Triangle]) -> Result<()> {
         let b = self.bufs.as_mut().expect("buffers allocated");
         if b.uploaded.as_slice() != tris {
@@ -208,7 +252,8 @@ impl ClPipeline {
             copy(&pr.injected.1, &b.prop.acc)?;
         }
         if matches!(stage, Stage::Propagate | Stage::Frame) {
-            self.prop.enqueue(cl, &pr.spec, &b.inject.gv, &b.prop, &pr.params, &mut ev)?;
+            let (spec, params) = (pr.spec, pr.params);
+            self.transport(&spec, &params, &mut ev)?;
         }
         cl.finish()?;
         ev.millis_by_kernel()
@@ -277,6 +322,7 @@ impl ClPipeline {
             cur: cl.download(&pb.grids[0], pad.pc * 15)?,
             acc: cl.download(&pb.acc, pad.pc * 12)?,
             gv: cl.download(&ib.gv, crate::inject::gv_cells(spec) * 4)?,
+            occ: cl.download(&ib.occ, spec.cell_count() * 6)?,
             stats: cl.download(&pb.stats, pad.work_items() * 3)?,
             counts: ib.download_counts(cl)?,
         })
@@ -303,6 +349,27 @@ impl ClPipeline {
             out: cl.download(&pb.out, spec.cell_count() * 12)?,
             stats,
         })
+    }
+
+    /// Runs only the gather stage on a given injected grid with settings `g`; returns the
+    /// radiance SH (12 per cell).
+    pub fn gather(&mut self, spec: &GridSpec, inj: &Injected, g: &crate::gather::GatherParams) -> Result<Vec<f32>> {
+        self.bufs = None;
+        let cl = &self.cl;
+        let pad = Padded::new(spec);
+        let cur = cl.buffer::<f32>(pad.pc * 15)?;
+        cl.upload(&cur, &inj.cur)?;
+        let occ = cl.buffer::<f32>(inj.occ.len().max(1))?;
+        cl.upload(&occ, &inj.occ)?;
+        let table = crate::gather::directions(g.directions);
+        let dirs = cl.buffer::<f32>(table.len())?;
+        cl.upload(&dirs, &table)?;
+        let out = cl.buffer::<f32>(spec.cell_count() * 12)?;
+        let (rec, tables) = ClGather::buffers(cl, spec.dims, g.levels)?;
+        let mut ev = StageEvents::default();
+        self.gather.enqueue(cl, spec, &cur, &occ, &rec, &tables, &dirs, g, &out, &mut ev)?;
+        cl.finish()?;
+        cl.download(&out, spec.cell_count() * 12)
     }
 }
 

@@ -57,16 +57,20 @@ pub(crate) struct ClInject {
     inject: Kernel,
     reduce_light: Kernel,
     reduce_gv: Kernel,
+    reduce_occ: Kernel,
 }
 
 /// Device buffers of the injection stage.
 pub(crate) struct InjectBuffers {
     lgrids: Buffer<f32>,
     gvgrids: Buffer<f32>,
+    occgrids: Buffer<f32>,
     pub counters: Buffer<u32>,
     pub sums: Buffer<f32>,
     /// The summed geometry volume, 4 coefficients per GV cell.
     pub gv: Buffer<f32>,
+    /// The summed opacity tensors, 6 per light cell ([`Injected::occ`]).
+    pub occ: Buffer<f32>,
 }
 
 impl InjectBuffers {
@@ -75,9 +79,11 @@ impl InjectBuffers {
         Ok(InjectBuffers {
             lgrids: cl.buffer(INJECT_GRIDS * spec.cell_count() * 12)?,
             gvgrids: cl.buffer(INJECT_GRIDS * ngv * 4)?,
+            occgrids: cl.buffer(INJECT_GRIDS * spec.cell_count() * 6)?,
             counters: cl.buffer(INJECT_GRIDS * 4)?,
             sums: cl.buffer(INJECT_GRIDS * 8)?,
             gv: cl.buffer(ngv * 4)?,
+            occ: cl.buffer(spec.cell_count() * 6)?,
         })
     }
 
@@ -101,6 +107,7 @@ impl ClInject {
             inject: cl.kernel(&p, "inject")?,
             reduce_light: cl.kernel(&p, "reduce_light")?,
             reduce_gv: cl.kernel(&p, "reduce_gv")?,
+            reduce_occ: cl.kernel(&p, "reduce_occ")?,
         })
     }
 
@@ -121,6 +128,7 @@ impl ClInject {
     ) -> Result<()> {
         cl.zero(&bufs.lgrids)?;
         cl.zero(&bufs.gvgrids)?;
+        cl.zero(&bufs.occgrids)?;
         let [nx, ny, nz] = spec.dims.map(|d| d as i32);
         let o = spec.origin;
         launch(
@@ -143,6 +151,7 @@ impl ClInject {
                 Arg::I32(nz),
                 Arg::F(&bufs.lgrids),
                 Arg::F(&bufs.gvgrids),
+                Arg::F(&bufs.occgrids),
                 Arg::U(&bufs.counters),
                 Arg::F(&bufs.sums),
             ],
@@ -179,6 +188,16 @@ impl ClInject {
             &[Arg::F(&bufs.gvgrids), Arg::U32(INJECT_GRIDS as u32), Arg::U32(ngv as u32), Arg::F(&bufs.gv)],
             "inject",
             ev,
+        )?;
+        let nocc = spec.cell_count() * 6;
+        launch(
+            cl,
+            &self.reduce_occ,
+            &[nocc.div_ceil(64) * 64],
+            Some(&[64]),
+            &[Arg::F(&bufs.occgrids), Arg::U32(INJECT_GRIDS as u32), Arg::U32(nocc as u32), Arg::F(&bufs.occ)],
+            "inject",
+            ev,
         )
     }
 }
@@ -192,6 +211,9 @@ pub struct Injected {
     pub acc: Vec<f32>,
     /// Geometry volume, 4 coefficients per GV cell (`(nx+1)(ny+1)(nz+1)` cells).
     pub gv: Vec<f32>,
+    /// Two-sided opacity tensor `Σ (A/s²)·n nᵀ` of the surfels in each light cell, 6 per
+    /// cell (`xx yy zz xy xz yz`, [`crate::GridSpec::index`] order); read by the gather.
+    pub occ: Vec<f32>,
     /// Flux partials of the injected grid, 3 per propagation work-item.
     pub stats: Vec<f32>,
     /// Counters and sums per private grid.

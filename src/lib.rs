@@ -26,6 +26,7 @@ pub mod cpu;
 pub mod error;
 pub mod eval;
 mod frame;
+pub mod gather;
 pub mod grid;
 pub mod inject;
 pub mod limits;
@@ -125,14 +126,14 @@ impl Lpv {
         limits::check_frame(scene, bounds, &spec, &c, self.limits)?;
         let views = rsm::views_for_lights(&scene.lights, bounds);
         let res = c.rsm_resolution as usize;
-        let params = PropagateParams::from_config(&c);
+        let params = PropagateParams::from_config(&c, &spec);
         let f = match &mut self.backend {
             Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &spec, &params)?,
             Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &spec, &params),
         };
         let (data, counts, partials, timings_ms) = (f.out, f.counts, f.stats, f.timings);
         let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
-        let per_grid = partial_sums(&partials, c.steps as usize + 1);
+        let per_grid = partial_sums(&partials, params.steps as usize + 1);
         limits::check_finite(&data, &spec, &per_grid)?;
         Ok(ShGrid {
             spec,

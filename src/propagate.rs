@@ -116,6 +116,8 @@ pub struct PropagateParams {
     /// [`crate::EnergyPolicy::ClampRescale`] policy only), so that the linear read is never
     /// negative; `false` outputs the unmodified projection ([`crate::Config::limit_output`]).
     pub limit_output: bool,
+    /// The gather's settings (used by [`crate::Formulation::Gather`] only).
+    pub gather: crate::config::GatherParams,
 }
 
 impl PropagateParams {
@@ -125,18 +127,29 @@ impl PropagateParams {
         self.limit_output && self.policy == crate::EnergyPolicy::ClampRescale.id()
     }
 
-    /// The parameters `config` implies.
-    pub fn from_config(c: &crate::Config) -> PropagateParams {
+    /// The parameters `config` implies for grid `spec` (which resolves
+    /// [`crate::Config::directions_for`]).
+    pub fn from_config(c: &crate::Config, spec: &GridSpec) -> PropagateParams {
+        let gather = c.formulation == crate::config::Formulation::Gather;
         PropagateParams {
-            steps: c.steps,
+            // The gather has no propagation steps: only the injected grid's flux is reported.
+            steps: if gather { 0 } else { c.steps },
             occlusion: c.occlusion,
             occlusion_first_step: c.occlusion_first_step,
             policy: match c.formulation {
-                crate::config::Formulation::Directional | crate::config::Formulation::Corrected => c.energy_policy.id(),
+                crate::config::Formulation::Directional
+                | crate::config::Formulation::Corrected
+                | crate::config::Formulation::Gather => c.energy_policy.id(),
                 crate::config::Formulation::Crytek2009 => crate::EnergyPolicy::Clamp.id(),
             },
             formulation: c.formulation,
             limit_output: c.limit_output,
+            gather: crate::config::GatherParams {
+                directions: c.directions_for(spec),
+                levels: c.gather_levels,
+                switch_cells: c.gather_switch_cells,
+                occlusion: c.occlusion,
+            },
         }
     }
 }

@@ -48,6 +48,13 @@ pub const SIDE_FACE_SOLID_ANGLE: f32 = 0.423_431_354_4;
 /// relative L2 0.67 / 0.54 / 0.47 / 0.41 / 0.41 / 0.45 for `k` = 1 / 2 / 5 / 8 / 12 / 1000.
 pub const TRANSPORT_SHARPENING: f32 = 8.0;
 
+/// `2/√π`: with `c0` the band 0 of a clamped-cosine intensity lobe, its peak is
+/// `c0·2/√π` (`Φ/π` with `Φ = 2√π·c0`); the gather's emission model (`kernels/gather.cl`).
+pub const TWO_OVER_SQRT_PI: f32 = std::f32::consts::FRAC_2_SQRT_PI;
+/// Transmittance below which a gather ray stops marching (`kernels/gather.cl`): at most
+/// 0.1 % of what lies behind is dropped.
+pub const GATHER_MIN_T: f32 = 1e-3;
+
 /// Closed form of [`FAR_FACE_SOLID_ANGLE`] in f64.
 pub fn far_face_solid_angle_f64() -> f64 {
     4.0 * (11f64.sqrt() / 33.0).atan()
@@ -187,6 +194,8 @@ pub fn cl_header() -> String {
         ("IRRADIANCE_CONE", IRRADIANCE_CONE),
         ("FAR_FACE_SOLID_ANGLE", FAR_FACE_SOLID_ANGLE),
         ("SIDE_FACE_SOLID_ANGLE", SIDE_FACE_SOLID_ANGLE),
+        ("TWO_OVER_SQRT_PI", TWO_OVER_SQRT_PI),
+        ("GATHER_MIN_T", GATHER_MIN_T),
     ] {
         s.push_str(&format!("#define {n} {}\n", fmt_f32(v)));
     }
@@ -220,6 +229,7 @@ mod tests {
         assert!((IRRADIANCE_CONE as f64 - 3f64.sqrt() / 2.0).abs() < 6e-8);
         assert!((FAR_FACE_SOLID_ANGLE as f64 - far_face_solid_angle_f64()).abs() < 1e-7);
         assert!((SIDE_FACE_SOLID_ANGLE as f64 - side_face_solid_angle_f64()).abs() < 1e-7);
+        assert!((TWO_OVER_SQRT_PI as f64 - 2.0 / pi.sqrt()).abs() < 1e-7);
     }
 
     #[test]

@@ -452,6 +452,8 @@ fn cl_header_round_trips() {
         ("IRRADIANCE_CONE", lpv::sh::IRRADIANCE_CONE),
         ("FAR_FACE_SOLID_ANGLE", FAR_FACE_SOLID_ANGLE),
         ("SIDE_FACE_SOLID_ANGLE", SIDE_FACE_SOLID_ANGLE),
+        ("TWO_OVER_SQRT_PI", lpv::sh::TWO_OVER_SQRT_PI),
+        ("GATHER_MIN_T", lpv::sh::GATHER_MIN_T),
     ];
     let mut parsed = std::collections::HashMap::new();
     for line in h.lines().filter(|l| l.starts_with("#define ")) {

@@ -43,8 +43,9 @@ fn cornell_grid_injects_the_independently_estimated_flux() {
     assert_eq!(json["dims"], serde_json::json!([32, 32, 32]));
     assert_eq!(st["vpls_outside"], 0);
     assert!(st["vpl_count"].as_u64().unwrap() > 100_000);
-    // Without options: the balanced preset (grid 32, 64 steps).
-    assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 64);
+    // Without options: the balanced preset (grid 32) with the gather transport, which has
+    // no propagation steps (with `--formulation directional` its 64 steps are listed).
+    assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 0);
     for k in ["rsm", "inject", "propagate", "total"] {
         assert!(st["timings_ms"][k].as_f64().is_some(), "timings_ms.{k} missing: {}", st["timings_ms"]);
     }

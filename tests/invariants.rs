@@ -43,7 +43,7 @@ fn flux_is_conserved_per_step_without_occlusion() {
             (EnergyPolicy::Signed, lpv::Formulation::Corrected),
         ];
         for (policy, formulation) in cases {
-            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation, limit_output: true };
+            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation, limit_output: true, gather: Default::default() };
             for (dev, r) in run_both(&spec, &rsm, &p) {
                 let f = flux_per_grid(&r, &pad);
                 assert!((f[0][1] - 2.0).abs() < 1e-6, "{dev}: injected flux {:?}, expected (1, 2, 3)", f[0]);
@@ -62,7 +62,7 @@ fn flux_is_conserved_per_step_without_occlusion() {
 fn clamping_alone_gains_13_8_percent_per_step_and_the_policy_does_not() {
     let (spec, rsm) = one_vpl(Vec3::Z);
     let pad = Padded::new(&spec);
-    let p = |policy: EnergyPolicy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation: lpv::Formulation::Corrected, limit_output: true };
+    let p = |policy: EnergyPolicy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation: lpv::Formulation::Corrected, limit_output: true, gather: Default::default() };
     for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::Clamp)) {
         let f = flux_per_grid(&r, &pad);
         let gain = f[1][0] / f[0][0];
@@ -93,8 +93,19 @@ fn normals() -> Vec<Vec3> {
     v
 }
 
+/// The propagating transport (directional) on a small Cornell grid: these tests are about
+/// propagation steps, their energy policy and the output limiter.
 fn cornell_config(policy: EnergyPolicy, occlusion: bool) -> Config {
-    Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 12, occlusion, energy_policy: policy, device: Device::Cpu, ..Config::default() }
+    Config {
+        grid: GridPlacement::FitScene { cells: 16 },
+        rsm_resolution: 128,
+        steps: 12,
+        occlusion,
+        energy_policy: policy,
+        formulation: lpv::Formulation::Directional,
+        device: Device::Cpu,
+        ..Config::default()
+    }
 }
 
 #[test]
@@ -176,7 +187,8 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
         if device == Device::OpenCl && common::opencl().is_none() {
             continue;
         }
-        let cfg = Config { grid: GridPlacement::Fixed(spec), rsm_resolution: 256, steps: 8, device, ..Config::default() };
+        for (formulation, tolerance) in [(lpv::Formulation::Directional, 2e-5), (lpv::Formulation::Gather, 1e-4)] {
+        let cfg = Config { grid: GridPlacement::Fixed(spec), rsm_resolution: 256, steps: 8, formulation, device, ..Config::default() };
         let a = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
         let b = Lpv::new(cfg).unwrap().compute(&mirrored).unwrap();
         let peak = a.data.iter().fold(0f32, |m, v| m.max(v.abs()));
@@ -197,8 +209,12 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
         }
         // Not bit-exact: texel centres and fixed-point snapping are not mirror-symmetric in
         // floating point, and the edge tie rule picks the other side of a mirrored edge.
-        assert!(worst <= 2e-5 * peak, "{device:?}: mirrored grid differs by {worst} (peak {peak})");
-        eprintln!("{device:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
+        // The gather's directions are mirrored into every octant, but a ray's cell-boundary
+        // crossings are rounded differently on the mirrored side (a ray grazing a cell
+        // corner may take the other cell), so its tolerance is 5× larger.
+        assert!(worst <= tolerance * peak, "{device:?} {formulation:?}: mirrored grid differs by {worst} (peak {peak})");
+        eprintln!("{device:?} {formulation:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
+        }
     }
 }
 
@@ -258,7 +274,7 @@ fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
     // Measured here: front 0.21, back 0.83 transmitted.
     for (normal, lo, hi) in [(Vec3::NEG_X, 0.0, 0.3), (Vec3::X, 0.75, 1.0 + 1e-6)] {
         let (spec, rsm) = vpl_and_wall(normal);
-        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale.id(), formulation: lpv::Formulation::Corrected, limit_output: true };
+        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale.id(), formulation: lpv::Formulation::Corrected, limit_output: true, gather: Default::default() };
         let open = run_both(&spec, &rsm, &p(false));
         let blocked = run_both(&spec, &rsm, &p(true));
         for ((dev, a), (_, b)) in open.iter().zip(&blocked) {
@@ -277,7 +293,7 @@ fn the_crytek_2009_formulation_is_the_corrected_chain_scaled() {
     // Crytek 2009: no 1/π at injection (output ×π) and Δω/(4π) per face. With clamping only
     // and no occlusion, one step of it equals one corrected clamp step scaled by π/(4π).
     let (spec, rsm) = one_vpl(Vec3::new(0.3, 1.0, -0.2));
-    let p = |steps, formulation| PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::Clamp.id(), formulation, limit_output: true };
+    let p = |steps, formulation| PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::Clamp.id(), formulation, limit_output: true, gather: Default::default() };
     for (dev, (a, b)) in run_both(&spec, &rsm, &p(0, lpv::Formulation::Crytek2009))
         .into_iter()
         .zip(run_both(&spec, &rsm, &p(0, lpv::Formulation::Corrected)))
@@ -324,7 +340,7 @@ fn the_directional_transport_carries_light_along_its_direction() {
     // transport, +0.70 with the notes' transport (4.6× further; still far from a beam: the
     // 2-band cells spread light sideways at every step).
     let (spec, rsm) = one_vpl(Vec3::X);
-    let p = |formulation| PropagateParams { steps: 12, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation, limit_output: true };
+    let p = |formulation| PropagateParams { steps: 12, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation, limit_output: true, gather: Default::default() };
     for ((dev, d), (_, c)) in run_both(&spec, &rsm, &p(lpv::Formulation::Directional))
         .into_iter()
         .zip(run_both(&spec, &rsm, &p(lpv::Formulation::Corrected)))
@@ -360,7 +376,7 @@ fn the_directional_transport_sends_every_channel_the_same_way() {
         }
         v
     };
-    let p = |formulation| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation, limit_output: true };
+    let p = |formulation| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation, limit_output: true, gather: Default::default() };
     for (dev, r) in run_both(&spec, &rsm, &p(lpv::Formulation::Directional)) {
         let v = ratios(&r);
         assert!(v.len() >= 4 && v.iter().all(|g| (g - 0.5).abs() < 1e-5), "{dev}: green share per neighbour {v:?}");

@@ -108,7 +108,9 @@ fn render_reference_and_compare_clis() {
     assert_eq!(json["settings"]["rsm"], 128);
     // Unset options come from the balanced preset.
     assert_eq!((json["settings"]["grid"].clone(), json["settings"]["steps"].clone()), (32.into(), 64.into()), "{json}");
-    assert_eq!(json["settings"]["formulation"], "directional");
+    assert_eq!(json["settings"]["formulation"], "gather");
+    // The gather's measured best lookup offset is the default.
+    assert_eq!(json["settings"]["offset_cells"], 1.0);
     for k in ["rsm", "propagate", "gbuffer", "shade", "total"] {
         assert!(json["timings_ms"][k].is_number(), "timings_ms.{k}: {json}");
     }
@@ -134,7 +136,7 @@ fn render_reference_and_compare_clis() {
 }
 
 /// A tiny sweep: CSV rows for every configuration and path-tracer point, a Pareto front,
-/// the reference cached and reused.
+/// the reference and the oracle grids cached and reused, the grid-space error present.
 #[test]
 fn sweep_writes_csv_front_and_caches_the_reference() {
     let scene = cornell(32, 32);
@@ -146,34 +148,66 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
         ref_spp: 16,
         pt_spp: vec![1, 4],
         device: lpv::Device::Cpu,
+        oracle_rays: 64,
         ..Default::default()
     };
     let dir = scratch("sweep");
     let r = lpv::eval::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
-    // 2 grids × 2 occlusion settings × 3 formulations (directional, corrected, Crytek 2009).
-    assert_eq!((r.rows.len(), r.pt.len()), (12, 2));
-    for f in [lpv::Formulation::Directional, lpv::Formulation::Corrected, lpv::Formulation::Crytek2009] {
+    // 2 grids × 2 occlusion settings × 4 formulations (gather, directional, corrected,
+    // Crytek 2009).
+    assert_eq!((r.rows.len(), r.pt.len()), (16, 2));
+    for f in [lpv::Formulation::Gather, lpv::Formulation::Directional, lpv::Formulation::Corrected, lpv::Formulation::Crytek2009] {
         assert_eq!(r.rows.iter().filter(|r| r.formulation == f).count(), 4, "{f:?} rows");
     }
     assert!(r.rows.iter().any(|r| r.pareto));
     assert!(r.rows.iter().all(|r| r.ms > 0.0 && r.metrics.relative_l2 > 0.0));
+    for row in &r.rows {
+        let (l2, e) = (row.grid_relative_l2.unwrap(), row.grid_energy_ratio.unwrap());
+        assert!(l2.is_finite() && l2 > 0.0 && e.is_finite() && e > 0.0, "grid {} {:?}: {l2} {e}", row.grid, row.formulation);
+    }
+    assert_eq!(r.oracles.iter().map(|o| (o.cells, o.rays, o.cached)).collect::<Vec<_>>(), [(8, 64, false), (16, 64, false)]);
+    for n in [8, 16] {
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(format!("oracle_{n}/grid.json"))).unwrap()).unwrap();
+        assert_eq!((json["rays_per_cell"].as_u64(), json["source"].as_str()), (Some(64), Some("oracle")));
+    }
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), lpv::eval::sweep::CSV_HEADER);
-    assert_eq!(csv.lines().count(), 1 + 12 + 2);
+    assert!(csv.lines().next().unwrap().ends_with(",pareto,grid_relative_l2,grid_energy_ratio"));
+    assert_eq!(csv.lines().count(), 1 + 16 + 2);
+    assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.ends_with(",,,")), "{csv}");
     let back = lpv::eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
     assert_eq!(back.iter().map(|r| r.formulation).collect::<Vec<_>>(), r.rows.iter().map(|r| r.formulation).collect::<Vec<_>>());
+    let grid_errs = |rows: &[lpv::eval::sweep::SweepRow]| {
+        rows.iter().map(|r| (r.grid_relative_l2, r.grid_energy_ratio)).collect::<Vec<_>>()
+    };
+    assert_eq!(grid_errs(&back), grid_errs(&r.rows));
     let chosen = lpv::eval::sweep::choose(&back, lpv::eval::sweep::Choice::Accurate).unwrap();
     assert_ne!(chosen.formulation, lpv::Formulation::Crytek2009, "presets never choose the uncorrected formulation");
     if r.charts {
-        assert!(dir.join("pareto.svg").is_file() && dir.join("pareto.png").is_file());
+        for f in ["pareto.svg", "pareto.png", "pareto_grid.svg", "pareto_grid.png"] {
+            assert!(dir.join(f).is_file(), "{f} missing");
+        }
     }
-    let cached = std::fs::metadata(dir.join("reference/reference.exr")).unwrap().modified().unwrap();
+    let modified = |f: &str| std::fs::metadata(dir.join(f)).unwrap().modified().unwrap();
+    let cached = [modified("reference/reference.exr"), modified("oracle_8/grid.exr"), modified("oracle_16/grid.exr")];
     let again = lpv::eval::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
-    assert_eq!(std::fs::metadata(dir.join("reference/reference.exr")).unwrap().modified().unwrap(), cached);
+    assert_eq!([modified("reference/reference.exr"), modified("oracle_8/grid.exr"), modified("oracle_16/grid.exr")], cached);
+    assert!(again.oracles.iter().all(|o| o.cached));
+    // The cached oracle gives the same grid-space error as the computed one.
+    assert_eq!(grid_errs(&again.rows), grid_errs(&r.rows));
     // Everything but the timings is deterministic.
     let errs = |x: &lpv::eval::sweep::SweepResult| {
         x.rows.iter().map(|r| r.metrics).chain(x.pt.iter().map(|p| p.metrics)).collect::<Vec<_>>()
     };
     assert_eq!(errs(&again), errs(&r));
-    assert!(lpv::eval::sweep::run_sweep(&scene, &lpv::eval::sweep::SweepSpec { repeats: 2, ..spec }, &dir, false).is_err());
+    assert!(lpv::eval::sweep::run_sweep(&scene, &lpv::eval::sweep::SweepSpec { repeats: 2, ..spec.clone() }, &dir, false).is_err());
+    assert!(lpv::eval::sweep::run_sweep(&scene, &lpv::eval::sweep::SweepSpec { oracle_rays: 1, ..spec.clone() }, &dir, false).is_err());
+    // Without an oracle the columns are empty and the grid-space chart is gone.
+    let none = lpv::eval::sweep::SweepSpec { grids: vec![8], occlusion: vec![true], oracle_rays: 0, ..spec };
+    let r = lpv::eval::sweep::run_sweep(&scene, &none, &dir, false).unwrap();
+    assert!(r.oracles.is_empty() && r.rows.iter().all(|r| r.grid_relative_l2.is_none() && r.grid_energy_ratio.is_none()));
+    assert!(!dir.join("pareto_grid.svg").exists() && !dir.join("pareto_grid.png").exists());
+    let back = lpv::eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
+    assert_eq!((back.len(), back[0].grid_relative_l2), (4, None));
 }

@@ -34,7 +34,15 @@ fn with_occlusion_no_step_gains_energy_in_random_scenes() {
         for seed in [3u64, 17, 91] {
             let scene = common::random_scene(seed, 60);
             for first in [false, true] {
-                let cfg = Config { grid: GridPlacement::FitScene { cells: 14 }, rsm_resolution: 64, steps: 24, occlusion_first_step: first, device, ..Config::default() };
+                let cfg = Config {
+                    grid: GridPlacement::FitScene { cells: 14 },
+                    rsm_resolution: 64,
+                    steps: 24,
+                    occlusion_first_step: first,
+                    device,
+                    formulation: stability::MEASURED_FORMULATION,
+                    ..Config::default()
+                };
                 let g = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
                 let gains = stability::frame_gains(&g);
                 assert!(gains.max <= 1.0 + 1e-6, "{device:?} seed {seed} first-step occlusion {first}: max gain {}", gains.max);

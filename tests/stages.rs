@@ -68,6 +68,7 @@ fn injection_cpu_matches_opencl_bit_for_bit() {
         assert_bits(name, "light grid", &a.cur, &b.cur, INJECT_ULPS);
         assert_bits(name, "accumulation", &a.acc, &b.acc, INJECT_ULPS);
         assert_bits(name, "geometry volume", &a.gv, &b.gv, INJECT_ULPS);
+        assert_bits(name, "opacity tensors", &a.occ, &b.occ, INJECT_ULPS);
         assert_bits(name, "flux partials", &a.stats, &b.stats, INJECT_ULPS);
         assert_bits(name, "flux sums", &a.counts.sums, &b.counts.sums, INJECT_ULPS);
         assert_eq!(a.counts.counters, b.counts.counters, "{name}: counters");
@@ -92,7 +93,7 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
         ];
         for (policy, formulation) in cases {
             for steps in [1, 2, 8, 64] {
-                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy: policy.id(), formulation, limit_output: true };
+                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy: policy.id(), formulation, limit_output: true, gather: Default::default() };
                 let a = cl.propagate(&spec, &inj, &p).unwrap();
                 let b = cpu::propagate::run(&spec, &inj, &p);
                 for (what, x, y) in [("last grid", &a.last, &b.last), ("output", &a.out, &b.out)] {
@@ -108,6 +109,25 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
                     eprintln!("{name} {policy:?} {steps} steps {what}: worst {worst:.3} of the tolerance");
                 }
             }
+        }
+    }
+}
+
+#[test]
+fn gather_cpu_matches_opencl_bit_for_bit() {
+    use common::tolerances::GATHER_ULPS;
+    let Some(mut cl) = common::opencl() else { return };
+    for (name, scene, res) in scenes() {
+        let spec = grid_for(&scene);
+        let texels = cpu::rsm::render(&scene.triangles, &views_for_lights(&scene.lights, scene.bounds()), res);
+        let inj = cpu::inject::inject(&texels, &spec, &Padded::new(&spec));
+        assert!(inj.occ.iter().any(|&v| v > 0.0), "{name}: the test must see occluders");
+        for levels in [1, 3] {
+            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true };
+            let a = cl.gather(&spec, &inj, &g).unwrap();
+            let b = cpu::gather::gather(&spec, &inj.cur, &inj.occ, &g);
+            assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
+            assert_bits(name, &format!("gather (levels {levels})"), &a, &b, GATHER_ULPS);
         }
     }
 }

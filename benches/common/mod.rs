@@ -51,5 +51,5 @@ pub fn setup(scene: &Scene, cells: u32, res: u32) -> (GridSpec, Vec<View>, Propa
     let spec = GridSpec::fit(lo, hi, cells).unwrap();
     let views = views_for_lights(&scene.lights, (lo, hi));
     let cfg = Config { rsm_resolution: res, steps: 8, occlusion: true, energy_policy: EnergyPolicy::ClampRescale, ..Config::default() };
-    (spec, views, PropagateParams::from_config(&cfg), Padded::new(&spec))
+    (spec, views, PropagateParams::from_config(&cfg, &spec), Padded::new(&spec))
 }

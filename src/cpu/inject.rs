@@ -29,6 +29,7 @@ fn kahan_add(sum: &mut f32, comp: &mut f32, v: f32) {
 struct Private {
     light: Vec<f32>,
     gv: Vec<f32>,
+    occ: Vec<f32>,
     counters: [u32; 4],
     sums: [f32; 8],
 }
@@ -68,6 +69,7 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
     let mut p = Private {
         light: vec![0.0; spec.cell_count() * 12],
         gv: vec![0.0; gv_cells(spec) * 4],
+        occ: vec![0.0; spec.cell_count() * 6],
         counters: [0; 4],
         sums: [0.0; 8],
     };
@@ -99,6 +101,17 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
             p.gv[o + 3] += -b1 * nf[0];
         } else {
             p.counters[2] += 1;
+        }
+        let (fox, foy, foz) = ((pa[0] - ox) * inv_cell, (pa[1] - oy) * inv_cell, (pa[2] - oz) * inv_cell);
+        if fox >= 0.0 && foy >= 0.0 && foz >= 0.0 && fox < nx as f32 && foy < ny as f32 && foz < nz as f32 {
+            let k = pa[3] * inv_s2;
+            let o = (((foz as i32 * ny + foy as i32) * nx + fox as i32) * 6) as usize;
+            p.occ[o] += k * (nf[0] * nf[0]);
+            p.occ[o + 1] += k * (nf[1] * nf[1]);
+            p.occ[o + 2] += k * (nf[2] * nf[2]);
+            p.occ[o + 3] += k * (nf[0] * nf[1]);
+            p.occ[o + 4] += k * (nf[0] * nf[2]);
+            p.occ[o + 5] += k * (nf[1] * nf[2]);
         }
         if nf[3] <= 0.0 {
             continue;
@@ -182,10 +195,20 @@ pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
             sum
         })
         .collect();
+    // reduce_occ
+    let occ: Vec<f32> = (0..spec.cell_count() * 6)
+        .map(|j| {
+            let mut sum = 0f32;
+            for g in &grids {
+                sum += g.occ[j];
+            }
+            sum
+        })
+        .collect();
     let mut counts = InjectCounts::default();
     for g in &grids {
         counts.counters.extend_from_slice(&g.counters);
         counts.sums.extend_from_slice(&g.sums);
     }
-    Injected { cur, acc, gv, stats, counts }
+    Injected { cur, acc, gv, occ, stats, counts }
 }

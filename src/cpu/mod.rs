@@ -1,6 +1,7 @@
 //! The CPU twin: every kernel mirrored function for function with rayon. Backs the tests
 //! (CPU vs OpenCL per stage), `--device cpu`, and the fallback when no OpenCL device exists.
 
+pub mod gather;
 pub mod inject;
 pub mod propagate;
 pub mod rsm;
@@ -25,6 +26,12 @@ pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, spec: &GridSp
     stage("rsm");
     let inj = inject::inject(&texels, spec, &Padded::new(spec));
     stage("inject");
+    if p.formulation == crate::Formulation::Gather {
+        let out = gather::gather(spec, &inj.cur, &inj.occ, &p.gather);
+        // The transport stage keeps grid.json's `propagate` timing key.
+        stage("propagate");
+        return FrameOutput { out, counts: inj.counts, stats: inj.stats, timings };
+    }
     let prop = propagate::run(spec, &inj, p);
     stage("propagate");
     FrameOutput { out: prop.out, counts: inj.counts, stats: prop.stats, timings }

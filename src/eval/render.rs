@@ -27,7 +27,8 @@ use std::f32::consts::PI;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Default normal offset of the grid lookup, in cells (the usual half cell).
+/// Normal offset of the grid lookup (cells) of the propagating transports (the usual half
+/// cell); each formulation's own default is [`crate::Formulation::default_offset_cells`].
 pub const DEFAULT_OFFSET_CELLS: f32 = 0.5;
 
 /// How the G-buffer was produced.
@@ -160,7 +161,8 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { config: Config::default(), offset_cells: DEFAULT_OFFSET_CELLS }
+        let config = Config::default();
+        RenderSettings { config, offset_cells: config.formulation.default_offset_cells() }
     }
 }
 

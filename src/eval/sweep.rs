@@ -12,8 +12,20 @@
 //!   half-cell offset) against the reference.
 //! - **Path tracer curve**: the reference renderer at each of `pt_spp` (another seed), its
 //!   wall-clock time against its relative L2 to the cached reference.
+//! - **Grid-space error** (`oracle_rays > 0`): for every grid size, the oracle grid
+//!   ([`crate::eval::oracle::compute`], `oracle_rays` directions per cell, its
+//!   [`DEFAULT_SEED`](crate::eval::oracle::DEFAULT_SEED)) at the frames' own placement
+//!   (`FitScene` on the scene bounds), computed once and cached in `DIR/oracle_{cells}/`
+//!   (`grid.exr` + the `grid.json` of `lpv oracle`); reused when that JSON has the same
+//!   `rays_per_cell`, `seed` and placement. Each LPV grid is compared with it
+//!   ([`crate::eval::grid_compare::compare_grids`], boundary distance): relative L2 over all
+//!   12 coefficients and the band-0 energy ratio. Cost: `rays · cells³` rays, about 25 s for
+//!   32³ and 200 s for 64³ on two cores at the default 5184 rays; 1024 rays cost a fifth
+//!   with a stated noise of 0.057 instead of 0.018. `oracle_rays = 0`: no oracle, the
+//!   columns are empty.
 //! - **Pareto front**: the LPV configurations no other is both faster than and at most as
-//!   wrong as (sorted by time, each with a lower relative L2 than every faster one).
+//!   wrong as (sorted by time, each with a lower relative L2 than every faster one), by the
+//!   image error.
 //!
 //! All three formulations are swept by default: the directional transport (the default of
 //! [`Config`]), the notes' corrected chain, and the uncorrected Crytek-2009 one
@@ -23,13 +35,18 @@
 //! Writes `DIR/sweep.csv` and, when a TrueType font is found (`LPV_FONT`, else DejaVu Sans /
 //! Liberation Sans in the usual system folders), `DIR/pareto.svg` and `DIR/pareto.png`:
 //! time in ms (log x) against relative L2, occlusion on/off in two colours, the front as a
-//! line, the path tracer's curve on the same axes.
+//! line, the path tracer's curve on the same axes. With an oracle also `DIR/pareto_grid.svg`
+//! and `DIR/pareto_grid.png`, a second chart in the same style: time against the grid-space
+//! relative L2, with that error's own front and no path tracer (it has no grid); a sweep
+//! without an oracle removes stale ones.
 
 use crate::eval::compare::{compare_pixels, Metrics};
 use crate::config::{Config, Device, Formulation, GridPlacement};
 use crate::error::{Error, Result};
+use crate::eval::grid_compare::compare_grids;
 use crate::eval::reference::{render_reference, write_reference};
-use crate::eval::render::{gbuffer, shade, DEFAULT_OFFSET_CELLS};
+use crate::eval::render::{gbuffer, shade};
+use crate::grid::{GridSpec, ShGrid};
 use crate::scene::Scene;
 use crate::Lpv;
 use std::io::Write;
@@ -59,6 +76,9 @@ pub struct SweepSpec {
     pub pt_spp: Vec<u32>,
     /// Device of the LPV frames.
     pub device: Device,
+    /// Directions per cell of the oracle grids (module docs); 0: no oracle, no grid-space
+    /// error. Else `2..=`[`MAX_RAYS`](crate::eval::oracle::MAX_RAYS).
+    pub oracle_rays: u32,
 }
 
 impl Default for SweepSpec {
@@ -69,12 +89,13 @@ impl Default for SweepSpec {
             steps: vec![1, 2, 4, 8, 16, 32, 64],
             rsms: vec![64, 128, 256, 512, 1024],
             occlusion: vec![true, false],
-            formulations: vec![Formulation::Directional, Formulation::Corrected, Formulation::Crytek2009],
+            formulations: vec![Formulation::Gather, Formulation::Directional, Formulation::Corrected, Formulation::Crytek2009],
             repeats: 5,
             ref_spp: 4096,
             seed: crate::eval::reference::DEFAULT_SEED,
             pt_spp: vec![1, 4, 16, 64, 256],
             device: Device::Auto,
+            oracle_rays: crate::eval::oracle::DEFAULT_RAYS,
         }
     }
 }
@@ -98,6 +119,12 @@ pub struct SweepRow {
     pub metrics: Metrics,
     /// On the Pareto front.
     pub pareto: bool,
+    /// Grid-space relative L2 against the oracle grid, all 12 coefficients
+    /// (dimensionless); `None` without an oracle.
+    pub grid_relative_l2: Option<f64>,
+    /// Band-0 energy ratio `Σa₀ / Σb₀` against the oracle grid (dimensionless); `None`
+    /// without an oracle.
+    pub grid_energy_ratio: Option<f64>,
 }
 
 /// One point of the path tracer's curve.
@@ -109,6 +136,21 @@ pub struct PtRow {
     pub ms: f64,
     /// Error against the cached reference.
     pub metrics: Metrics,
+}
+
+/// One oracle grid of a sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OracleRun {
+    /// Grid cells along the longest axis.
+    pub cells: u32,
+    /// Directions per cell.
+    pub rays: u32,
+    /// Wall-clock seconds of its computation (of the cached run when reused).
+    pub seconds: f64,
+    /// Its stated noise, [`crate::eval::oracle::Noise::relative_l2`] (dimensionless).
+    pub noise_relative_l2: f64,
+    /// Read from `DIR/oracle_{cells}/` rather than computed.
+    pub cached: bool,
 }
 
 /// Everything a sweep measured.
@@ -124,6 +166,8 @@ pub struct SweepResult {
     pub gbuffer_ms: f64,
     /// Whether the charts were written (a font was found).
     pub charts: bool,
+    /// The oracle grids, one per distinct grid size; empty when `oracle_rays = 0`.
+    pub oracles: Vec<OracleRun>,
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
@@ -148,6 +192,34 @@ fn cached_reference(scene: &Scene, spp: u32, seed: u64, dir: &Path) -> Result<Ve
     let r = render_reference(scene, spp, seed)?;
     write_reference(&r, seed, &rdir)?;
     Ok(r.rgb)
+}
+
+/// The oracle of `dir/oracle_{cells}` if its rays, seed and placement match `spec`, else
+/// computed and cached there.
+fn cached_oracle(scene: &Scene, spec: &GridSpec, cells: u32, rays: u32, dir: &Path) -> Result<(ShGrid, OracleRun)> {
+    use crate::eval::oracle;
+    let odir = dir.join(format!("oracle_{cells}"));
+    let seed = oracle::DEFAULT_SEED;
+    let json = crate::output::output_paths(&odir).1;
+    if let Some(j) = std::fs::read_to_string(json).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) {
+        if j["rays_per_cell"] == rays && j["seed"] == seed {
+            if let Ok(g) = crate::output::read_grid(&odir) {
+                let tol = 1e-6 * spec.cell_size;
+                let same = g.spec.dims == spec.dims
+                    && (g.spec.cell_size - spec.cell_size).abs() <= tol
+                    && (g.spec.origin - spec.origin).abs().max_element() <= tol;
+                if same {
+                    let f = |k: &serde_json::Value| k.as_f64().unwrap_or(f64::NAN);
+                    let (seconds, noise_relative_l2) = (f(&j["seconds"]), f(&j["noise"]["relative_l2"]));
+                    return Ok((g, OracleRun { cells, rays, seconds, noise_relative_l2, cached: true }));
+                }
+            }
+        }
+    }
+    let o = oracle::compute(scene, spec, rays, seed)?;
+    oracle::write_oracle(&o, &odir)?;
+    let run = OracleRun { cells, rays, seconds: o.seconds, noise_relative_l2: o.noise.relative_l2, cached: false };
+    Ok((o.grid, run))
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -180,6 +252,10 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     if [spec.grids.len(), spec.steps.len(), spec.rsms.len(), spec.occlusion.len(), spec.formulations.len()].contains(&0) {
         return Err(Error::Config("every swept list needs at least one value".into()));
     }
+    let max_rays = crate::eval::oracle::MAX_RAYS;
+    if spec.oracle_rays != 0 && !(2..=max_rays).contains(&spec.oracle_rays) {
+        return Err(Error::Config(format!("oracle rays {}: must be 0 (no oracle) or 2..={max_rays}", spec.oracle_rays)));
+    }
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let reference = cached_reference(scene, spec.ref_spp, spec.seed, dir)?;
     let configs: Vec<Config> = spec
@@ -206,8 +282,14 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     for c in &configs {
         c.validate()?;
     }
+    let mut sizes = spec.grids.clone();
+    sizes.sort_unstable();
+    sizes.dedup();
+    if spec.oracle_rays == 0 {
+        sizes.clear();
+    }
     let bar = if progress {
-        indicatif::ProgressBar::new((configs.len() + spec.pt_spp.len()) as u64)
+        indicatif::ProgressBar::new((sizes.len() + configs.len() + spec.pt_spp.len()) as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };
@@ -215,6 +297,17 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} configurations, {elapsed} elapsed, ETA {eta} {msg}")
             .expect("progress template"),
     );
+    // The oracles first (all cores), so that they do not disturb the timings.
+    let (lo, hi) = scene.bounds();
+    let (mut oracle_grids, mut oracles) = (Vec::new(), Vec::new());
+    for &cells in &sizes {
+        bar.set_message(format!("oracle grid {cells} ({} rays per cell)", spec.oracle_rays));
+        let gspec = Config { grid: GridPlacement::FitScene { cells }, ..Config::default() }.grid_spec(lo, hi)?;
+        let (g, run) = cached_oracle(scene, &gspec, cells, spec.oracle_rays, dir)?;
+        oracle_grids.push(g);
+        oracles.push(run);
+        bar.inc(1);
+    }
     // One Lpv per configuration (each owns its OpenCL pipeline); the G-buffer once.
     let mut rows = Vec::with_capacity(configs.len());
     let mut device = String::new();
@@ -238,8 +331,12 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             gbuffer_ms = t.elapsed().as_secs_f64() * 1e3;
         }
         drop(lpv);
-        let img = shade(gb.as_ref().expect("set above"), &grid, DEFAULT_OFFSET_CELLS);
+        let img = shade(gb.as_ref().expect("set above"), &grid, c.formulation.default_offset_cells());
         let metrics = compare_pixels(&img, &reference)?;
+        let gm = match sizes.iter().position(|&n| n == cells) {
+            Some(k) => Some(compare_grids(&grid, &oracle_grids[k], None)?),
+            None => None,
+        };
         rows.push(SweepRow {
             grid: cells,
             steps: c.steps,
@@ -249,6 +346,8 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             ms: median(ms),
             metrics,
             pareto: false,
+            grid_relative_l2: gm.as_ref().map(|m| m.relative_l2),
+            grid_energy_ratio: gm.as_ref().map(|m| m.energy_ratio),
         });
         bar.inc(1);
     }
@@ -262,15 +361,28 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     }
     bar.finish_and_clear();
     write_csv(&rows, &pt, &dir.join(CSV_FILE))?;
+    let with_grid = rows.iter().any(|r| r.grid_relative_l2.is_some());
+    if !with_grid {
+        for f in [GRID_SVG_FILE, GRID_PNG_FILE] {
+            let _ = std::fs::remove_file(dir.join(f));
+        }
+    }
     let charts = match load_font() {
         Some(font) => {
             plotters::style::register_font("sans-serif", plotters::style::FontStyle::Normal, font)
                 .map_err(|_| Error::Config("the chart font is not a usable TrueType font".into()))?;
             let title = format!("{} configurations on {device}", rows.len());
-            chart(plotters::backend::SVGBackend::new(&dir.join(SVG_FILE), (960, 640)), &rows, &pt, &title)
-                .map_err(|e| Error::Config(format!("{}: chart: {e}", dir.join(SVG_FILE).display())))?;
-            chart(plotters::backend::BitMapBackend::new(&dir.join(PNG_FILE), (960, 640)), &rows, &pt, &title)
-                .map_err(|e| Error::Config(format!("{}: chart: {e}", dir.join(PNG_FILE).display())))?;
+            let mut panels = vec![(Panel::Image, SVG_FILE, PNG_FILE)];
+            if with_grid {
+                panels.push((Panel::Grid, GRID_SVG_FILE, GRID_PNG_FILE));
+            }
+            for (panel, svg, png) in panels {
+                let err = |f: &'static str| move |e| Error::Config(format!("{}: chart: {e}", dir.join(f).display()));
+                chart(plotters::backend::SVGBackend::new(&dir.join(svg), (960, 640)), &rows, &pt, &title, panel)
+                    .map_err(err(svg))?;
+                chart(plotters::backend::BitMapBackend::new(&dir.join(png), (960, 640)), &rows, &pt, &title, panel)
+                    .map_err(err(png))?;
+            }
             true
         }
         None => {
@@ -278,7 +390,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             false
         }
     };
-    Ok(SweepResult { rows, pt, device, gbuffer_ms, charts })
+    Ok(SweepResult { rows, pt, device, gbuffer_ms, charts, oracles })
 }
 
 /// CSV file name.
@@ -287,20 +399,30 @@ pub const CSV_FILE: &str = "sweep.csv";
 pub const SVG_FILE: &str = "pareto.svg";
 /// PNG chart file name.
 pub const PNG_FILE: &str = "pareto.png";
+/// SVG file name of the grid-space chart (written with an oracle).
+pub const GRID_SVG_FILE: &str = "pareto_grid.svg";
+/// PNG file name of the grid-space chart (written with an oracle).
+pub const GRID_PNG_FILE: &str = "pareto_grid.png";
 
 /// Header of `sweep.csv`: one row per LPV configuration (`kind = lpv`) and per path-tracer
 /// point (`kind = path_tracer`); `ms` is the median warm frame (LPV) or wall-clock (path
-/// tracer) time; empty fields do not apply.
-pub const CSV_HEADER: &str =
+/// tracer) time; empty fields do not apply. The last two columns, the grid-space error
+/// against the oracle, are empty without one and for the path tracer; they were appended to
+/// [`CSV_HEADER_V1`], which [`read_csv`] still reads.
+pub const CSV_HEADER: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
+     pareto,grid_relative_l2,grid_energy_ratio";
+/// The 14-column header of sweeps before the grid-space columns.
+pub const CSV_HEADER_V1: &str =
     "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,pareto";
 
 fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let mut s = String::from(CSV_HEADER);
     s.push('\n');
     let m = |m: &Metrics| format!("{},{},{},{},{}", m.relative_l2, m.energy_ratio, m.p50, m.p90, m.p99);
+    let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
     for r in rows {
         s += &format!(
-            "lpv,{},{},{},{},{},,{},{},{}\n",
+            "lpv,{},{},{},{},{},,{},{},{},{},{}\n",
             r.formulation.name(),
             r.grid,
             r.steps,
@@ -308,11 +430,13 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
             if r.occlusion { "on" } else { "off" },
             r.ms,
             m(&r.metrics),
-            r.pareto
+            r.pareto,
+            opt(r.grid_relative_l2),
+            opt(r.grid_energy_ratio)
         );
     }
     for p in pt {
-        s += &format!("path_tracer,,,,,,{},{},{},\n", p.spp, p.ms, m(&p.metrics));
+        s += &format!("path_tracer,,,,,,{},{},{},,,\n", p.spp, p.ms, m(&p.metrics));
     }
     let mut f = std::fs::File::create(path).map_err(io_err(path))?;
     f.write_all(s.as_bytes()).map_err(io_err(path))
@@ -333,11 +457,30 @@ fn load_font() -> Option<&'static [u8]> {
     paths.iter().find_map(|p| std::fs::read(p).ok()).map(|b| &*Box::leak(b.into_boxed_slice()))
 }
 
+/// Which error a chart plots against time.
+#[derive(Clone, Copy, PartialEq)]
+enum Panel {
+    /// The image's relative L2 against the reference, with the path tracer (`pareto.svg`).
+    Image,
+    /// The grid-space relative L2 against the oracle (`pareto_grid.svg`).
+    Grid,
+}
+
+impl Panel {
+    fn error(self, r: &SweepRow) -> Option<f64> {
+        match self {
+            Panel::Image => Some(r.metrics.relative_l2),
+            Panel::Grid => r.grid_relative_l2,
+        }
+    }
+}
+
 fn chart<DB: plotters::prelude::DrawingBackend>(
     backend: DB,
     rows: &[SweepRow],
     pt: &[PtRow],
     title: &str,
+    panel: Panel,
 ) -> std::result::Result<(), String>
 where
     DB::ErrorType: 'static,
@@ -346,24 +489,38 @@ where
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     let root = backend.into_drawing_area();
     root.fill(&WHITE).map_err(e)?;
+    let pt = if panel == Panel::Image { pt } else { &[] };
     let all_ms: Vec<f64> = rows.iter().map(|r| r.ms).chain(pt.iter().map(|p| p.ms)).filter(|m| *m > 0.0).collect();
-    let all_err: Vec<f64> = rows.iter().map(|r| r.metrics.relative_l2).chain(pt.iter().map(|p| p.metrics.relative_l2)).collect();
+    let all_err: Vec<f64> =
+        rows.iter().filter_map(|r| panel.error(r)).chain(pt.iter().map(|p| p.metrics.relative_l2)).collect();
     let xmin = all_ms.iter().cloned().fold(f64::INFINITY, f64::min).max(1e-3) * 0.7;
     let xmax = all_ms.iter().cloned().fold(0.0, f64::max).max(xmin * 2.0) * 1.4;
     let ymax = all_err.iter().cloned().fold(0.0, f64::max).max(0.1) * 1.05;
     let mut c = ChartBuilder::on(&root)
-        .caption(format!("time vs relative L2 — {title}"), ("sans-serif", 20))
+        .caption(
+            match panel {
+                Panel::Image => format!("time vs relative L2 — {title}"),
+                Panel::Grid => format!("time vs grid L2 — {title}"),
+            },
+            ("sans-serif", 20),
+        )
         .margin(12)
         .x_label_area_size(44)
         .y_label_area_size(60)
         .build_cartesian_2d((xmin..xmax).log_scale(), 0.0..ymax)
         .map_err(e)?;
-    c.configure_mesh().x_desc("time per frame, ms (log)").y_desc("relative L2 vs reference").draw().map_err(e)?;
+    let y_desc = match panel {
+        Panel::Image => "relative L2 vs reference",
+        Panel::Grid => "grid relative L2 vs oracle (12 coefficients)",
+    };
+    c.configure_mesh().x_desc("time per frame, ms (log)").y_desc(y_desc).draw().map_err(e)?;
     let on = RGBColor(40, 90, 200);
     let off = RGBColor(230, 140, 30);
     let series = [
-        (Formulation::Directional, true, on, "LPV directional (default), occlusion on"),
-        (Formulation::Directional, false, off, "LPV directional (default), occlusion off"),
+        (Formulation::Gather, true, on, "LPV gather (default), occlusion on"),
+        (Formulation::Gather, false, off, "LPV gather (default), occlusion off"),
+        (Formulation::Directional, true, on, "LPV directional, occlusion on"),
+        (Formulation::Directional, false, off, "LPV directional, occlusion off"),
         (Formulation::Corrected, true, on, "LPV corrected (notes' transport), occlusion on"),
         (Formulation::Corrected, false, off, "LPV corrected (notes' transport), occlusion off"),
         (Formulation::Crytek2009, true, on, "LPV Crytek 2009 (uncorrected), occlusion on"),
@@ -373,13 +530,19 @@ where
         let pts: Vec<(f64, f64)> = rows
             .iter()
             .filter(|r| r.occlusion == occl && r.formulation == form)
-            .map(|r| (r.ms, r.metrics.relative_l2))
+            .filter_map(|r| Some((r.ms, panel.error(r)?)))
             .collect();
         if pts.is_empty() {
             continue;
         }
-        // Directional: filled circles; corrected: open circles; uncorrected: crosses.
-        if form == Formulation::Directional {
+        // Gather: filled triangles; directional: filled circles; corrected: open circles;
+        // uncorrected: crosses.
+        if form == Formulation::Gather {
+            c.draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 4, colour.filled())))
+                .map_err(e)?
+                .label(label)
+                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.filled()));
+        } else if form == Formulation::Directional {
             c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
                 .map_err(e)?
                 .label(label)
@@ -396,19 +559,29 @@ where
                 .legend(move |(x, y)| Cross::new((x + 10, y), 4, colour.stroke_width(1)));
         }
     }
-    let mut front: Vec<(f64, f64)> = rows.iter().filter(|r| r.pareto).map(|r| (r.ms, r.metrics.relative_l2)).collect();
-    front.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // The front of this panel's error: sorted by time, each below every faster one.
+    let mut pts: Vec<(f64, f64)> = rows.iter().filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    let (mut front, mut best) = (Vec::new(), f64::INFINITY);
+    for p in pts {
+        if p.1 < best {
+            best = p.1;
+            front.push(p);
+        }
+    }
     c.draw_series(LineSeries::new(front, BLACK.stroke_width(2)))
         .map_err(e)?
-        .label("Pareto front (LPV)")
+        .label(if panel == Panel::Image { "Pareto front (LPV)" } else { "Pareto front (LPV, grid-space error)" })
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
-    let red = RGBColor(200, 30, 30);
-    let curve: Vec<(f64, f64)> = pt.iter().map(|p| (p.ms, p.metrics.relative_l2)).collect();
-    c.draw_series(LineSeries::new(curve.clone(), red.stroke_width(2)))
-        .map_err(e)?
-        .label("path tracer (spp sweep)")
-        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
-    c.draw_series(curve.iter().map(|&p| TriangleMarker::new(p, 5, red.filled()))).map_err(e)?;
+    if !pt.is_empty() {
+        let red = RGBColor(200, 30, 30);
+        let curve: Vec<(f64, f64)> = pt.iter().map(|p| (p.ms, p.metrics.relative_l2)).collect();
+        c.draw_series(LineSeries::new(curve.clone(), red.stroke_width(2)))
+            .map_err(e)?
+            .label("path tracer (spp sweep)")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
+        c.draw_series(curve.iter().map(|&p| TriangleMarker::new(p, 5, red.filled()))).map_err(e)?;
+    }
     c.configure_series_labels().background_style(WHITE.mix(0.85)).border_style(BLACK).draw().map_err(e)?;
     root.present().map_err(e)?;
     Ok(())
@@ -427,20 +600,22 @@ pub enum Choice {
     MaxError(f64),
 }
 
-/// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`].
+/// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`]: [`CSV_HEADER`], or the
+/// older [`CSV_HEADER_V1`] without the grid-space columns (their fields then `None`).
 pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let bad = |line: usize, msg: &str| Error::Parse { path: path.to_owned(), line, msg: msg.to_string() };
     let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, h)) if h == CSV_HEADER => {}
+    let fields = match lines.next() {
+        Some((_, h)) if h == CSV_HEADER => 16,
+        Some((_, h)) if h == CSV_HEADER_V1 => 14,
         _ => return Err(bad(1, "not a sweep.csv: the header differs")),
-    }
+    };
     let mut rows = Vec::new();
     for (i, line) in lines {
         let f: Vec<&str> = line.split(',').collect();
-        if f.len() != 14 {
-            return Err(bad(i + 1, "expected 14 fields"));
+        if f.len() != fields {
+            return Err(bad(i + 1, &format!("expected {fields} fields")));
         }
         if f[0] != "lpv" {
             continue;
@@ -449,9 +624,15 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
             "directional" => Formulation::Directional,
             "corrected" => Formulation::Corrected,
             "crytek2009" => Formulation::Crytek2009,
-            _ => return Err(bad(i + 1, "field 2: formulation must be directional, corrected or crytek2009")),
+            "gather" => Formulation::Gather,
+            _ => return Err(bad(i + 1, "field 2: formulation must be directional, corrected, crytek2009 or gather")),
         };
         let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad(i + 1, &format!("field {} is not a number", k + 1)));
+        // An absent (old file) or empty grid-space field: no oracle.
+        let opt = |k: usize| match f.get(k) {
+            None | Some(&"") => Ok(None),
+            Some(_) => num(k).map(Some),
+        };
         let metrics = Metrics {
             relative_l2: num(8)?,
             energy_ratio: num(9)?,
@@ -470,6 +651,8 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
             ms: num(7)?,
             metrics,
             pareto: f[13] == "true",
+            grid_relative_l2: opt(14)?,
+            grid_energy_ratio: opt(15)?,
         });
     }
     Ok(rows)
@@ -501,7 +684,18 @@ mod tests {
     fn row(ms: f64, err: f64) -> SweepRow {
         let metrics =
             Metrics { relative_l2: err, energy_ratio: 1.0, p50: 0.0, p90: 0.0, p99: 0.0, masked_pixels: 1, pixels: 1 };
-        SweepRow { grid: 8, steps: 1, rsm: 64, occlusion: true, formulation: Formulation::Corrected, ms, metrics, pareto: false }
+        SweepRow {
+            grid: 8,
+            steps: 1,
+            rsm: 64,
+            occlusion: true,
+            formulation: Formulation::Corrected,
+            ms,
+            metrics,
+            pareto: false,
+            grid_relative_l2: None,
+            grid_energy_ratio: None,
+        }
     }
 
     #[test]
@@ -523,13 +717,59 @@ mod tests {
         let dir = tmp.path();
         let mut r = vec![row(1.0, 0.9), row(0.5, 1.2)];
         r[1].occlusion = false;
+        (r[0].grid_relative_l2, r[0].grid_energy_ratio) = (Some(0.123_456_789_012_345_6), Some(0.75));
         mark_pareto(&mut r);
         let p = dir.join("sweep.csv");
-        write_csv(&r, &[], &p).unwrap();
+        let pt = PtRow { spp: 4, ms: 12.5, metrics: r[0].metrics };
+        write_csv(&r, &[pt], &p).unwrap();
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(text.starts_with(&format!("{CSV_HEADER}\n")));
+        assert!(CSV_HEADER.starts_with(CSV_HEADER_V1) && CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio"));
+        // The path tracer's grid-space fields, and those of a row without an oracle, are empty.
+        assert!(text.lines().all(|l| l.split(',').count() == 16));
+        assert!(text.lines().last().unwrap().ends_with(",,,"));
         let back = read_csv(&p).unwrap();
-        assert_eq!(back.len(), 2);
+        assert_eq!(back, r.iter().map(|r| SweepRow { metrics: Metrics { masked_pixels: 0, pixels: 0, ..r.metrics }, ..r.clone() }).collect::<Vec<_>>());
         assert_eq!((back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto), (1.0, 0.9, false, true));
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(matches!(read_csv(&p), Err(Error::Parse { line: 1, .. })));
+        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true\n")).unwrap();
+        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 16-column header");
+    }
+
+    #[test]
+    fn reads_the_old_14_column_csv() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = tmp.path().join("sweep.csv");
+        let old = format!(
+            "{CSV_HEADER_V1}\nlpv,directional,16,8,256,off,,2.5,0.4,0.9,0.1,0.2,0.3,true\npath_tracer,,,,,,1,30,0.8,1,0.5,0.9,1.2,\n"
+        );
+        std::fs::write(&p, old).unwrap();
+        let back = read_csv(&p).unwrap();
+        assert_eq!(back.len(), 1);
+        let r = &back[0];
+        assert_eq!((r.formulation, r.grid, r.steps, r.rsm, r.occlusion, r.ms), (Formulation::Directional, 16, 8, 256, false, 2.5));
+        assert_eq!((r.metrics.relative_l2, r.metrics.p99, r.pareto), (0.4, 0.3, true));
+        assert_eq!((r.grid_relative_l2, r.grid_energy_ratio), (None, None));
+        std::fs::write(&p, format!("{CSV_HEADER_V1}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true,0.5,1\n")).unwrap();
+        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "16 fields under the old header");
+    }
+
+    #[test]
+    fn oracle_is_cached_and_recomputed_when_rays_differ() {
+        let tmp = tempfile::tempdir().unwrap();
+        let scene = Scene::from_json(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell_spot.json").as_ref()).unwrap();
+        let (lo, hi) = scene.bounds();
+        let spec = GridSpec::fit(lo, hi, 6).unwrap();
+        let (a, ra) = cached_oracle(&scene, &spec, 6, 8, tmp.path()).unwrap();
+        assert!(!ra.cached && tmp.path().join("oracle_6/grid.exr").is_file());
+        let (b, rb) = cached_oracle(&scene, &spec, 6, 8, tmp.path()).unwrap();
+        assert!(rb.cached && rb.noise_relative_l2 == ra.noise_relative_l2);
+        assert_eq!((a.spec, &a.data), (b.spec, &b.data), "the cache is lossless");
+        let (_, rc) = cached_oracle(&scene, &spec, 6, 16, tmp.path()).unwrap();
+        assert!(!rc.cached);
+        // Another placement under the same name (e.g. another scene's bounds): recomputed.
+        let moved = GridSpec::fit(lo, hi + glam::Vec3::X, 6).unwrap();
+        assert!(!cached_oracle(&scene, &moved, 6, 16, tmp.path()).unwrap().1.cached);
     }
 }

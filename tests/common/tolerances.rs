@@ -34,3 +34,7 @@ pub fn ulps(a: f32, b: f32) -> u32 {
     };
     (key(a) as i64 - key(b) as i64).unsigned_abs().min(u32::MAX as u64) as u32
 }
+
+/// Gather: the same records, direction table, march and operation order in the kernel
+/// and the twin (+ − × / √ only): bit-exact.
+pub const GATHER_ULPS: u32 = 0;

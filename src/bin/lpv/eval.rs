@@ -33,9 +33,10 @@ pub(crate) struct RenderArgs {
     pub(crate) out: PathBuf,
     #[command(flatten)]
     pub(crate) frame: FrameArgs,
-    /// Grid lookup offset along the normal, in cells.
-    #[arg(long, value_name = "CELLS", default_value_t = lpv::eval::render::DEFAULT_OFFSET_CELLS, allow_hyphen_values = true)]
-    pub(crate) offset: f32,
+    /// Grid lookup offset along the normal, in cells [default: the formulation's measured
+    /// best: 1 for gather, 0.5 for the propagating transports].
+    #[arg(long, value_name = "CELLS", allow_hyphen_values = true)]
+    pub(crate) offset: Option<f32>,
     /// Pick grid, steps, RSM, occlusion and formulation from this scene's measured
     /// sweep.csv, overriding those options: by --max-error, else by --quality: fast
     /// (fastest measured), balanced (fastest within 10 % of the best relative L2), accurate
@@ -84,9 +85,9 @@ pub(crate) struct SweepArgs {
     /// Occlusion settings (on, off).
     #[arg(long, value_delimiter = ',', default_values = ["on", "off"])]
     pub(crate) occlusion: Vec<OnOff>,
-    /// Formulations: directional (the default transport), corrected (the notes' transport),
-    /// crytek2009 (uncorrected, for comparison).
-    #[arg(long, value_delimiter = ',', default_values = ["directional", "corrected", "crytek2009"])]
+    /// Formulations: gather (the default transport), directional (the propagating one),
+    /// corrected (the notes' transport), crytek2009 (uncorrected, for comparison).
+    #[arg(long, value_delimiter = ',', default_values = ["gather", "directional", "corrected", "crytek2009"])]
     pub(crate) formulations: Vec<FormulationArg>,
     /// Warm frames timed per configuration (median; at least 5).
     #[arg(long, default_value_t = 5)]
@@ -100,6 +101,12 @@ pub(crate) struct SweepArgs {
     /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
     #[arg(long, value_enum, value_name = "DEVICE")]
     pub(crate) device: Option<DeviceArg>,
+    /// Directions per cell of the oracle grid (`lpv oracle`) each configuration's grid is
+    /// compared with (columns grid_relative_l2, grid_energy_ratio); 0: none. Computed once
+    /// per grid size and cached in DIR/oracle_CELLS/. At the default, 32³ takes ~25 s and
+    /// 64³ ~200 s on 2 cores; with 64 in --grids, 1024 (noise 0.057 instead of 0.018) may do.
+    #[arg(long, value_name = "R", default_value_t = lpv::eval::oracle::DEFAULT_RAYS)]
+    pub(crate) oracle_rays: u32,
     /// No progress bar.
     #[arg(long)]
     pub(crate) quiet: bool,
@@ -156,7 +163,8 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             ..config
         };
     }
-    let settings = lpv::eval::render::RenderSettings { config, offset_cells: a.offset };
+    let offset_cells = a.offset.unwrap_or(config.formulation.default_offset_cells());
+    let settings = lpv::eval::render::RenderSettings { config, offset_cells };
     let r = match &a.from_grid {
         Some(dir) => lpv::eval::render::render_from_grid(&scene, &settings, dir)?,
         None => lpv::eval::render::render(&scene, &settings)?,
@@ -204,18 +212,24 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
         ref_spp: a.ref_spp,
         pt_spp: a.pt_spp.clone(),
         device: crate::device(a.device),
+        oracle_rays: a.oracle_rays,
         ..Default::default()
     };
     let r = lpv::eval::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
     println!("device: {}; camera G-buffer {:.1} ms (not in the frame times)", r.device, r.gbuffer_ms);
-    println!("Pareto front (median warm frame ms, relative L2, energy ratio):");
+    println!("Pareto front (median warm frame ms, relative L2, energy ratio, grid relative L2 vs oracle):");
     let mut front: Vec<_> = r.rows.iter().filter(|r| r.pareto).collect();
     front.sort_by(|x, y| x.ms.total_cmp(&y.ms));
     for f in front {
+        let g = f.grid_relative_l2.map_or(String::new(), |x| format!("  grid L2 {x:.4}"));
         println!(
-            "  grid {:>3} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}",
-            f.grid, f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2, f.metrics.energy_ratio
+            "  {:<11} grid {:>3} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}{g}",
+            f.formulation.name(), f.grid, f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2,
+            f.metrics.energy_ratio
         );
+    }
+    for o in &r.oracles {
+        println!("  oracle {}³: {} rays, noise {:.3}{}", o.cells, o.rays, o.noise_relative_l2, if o.cached { " (cached)" } else { "" });
     }
     for p in &r.pt {
         println!("  path tracer {:>5} spp {:>10.1} ms  rel L2 {:.4}", p.spp, p.ms, p.metrics.relative_l2);

@@ -27,10 +27,18 @@ pub(crate) struct FrameArgs {
     /// Disable geometry-volume occlusion during propagation.
     #[arg(long)]
     pub(crate) no_occlusion: bool,
-    /// Radiometric chain and transport: directional (default), corrected (the notes'
-    /// transport), crytek2009 (uncorrected, for comparison).
-    #[arg(long, value_enum, default_value = "directional")]
+    /// Radiometric chain and transport: gather (default: every cell gathers the light
+    /// arriving along --directions rays), directional (propagation with the directional
+    /// transport), corrected (the notes' transport), crytek2009 (uncorrected, for
+    /// comparison).
+    #[arg(long, value_enum, default_value = "gather")]
     pub(crate) formulation: FormulationArg,
+    /// Directions per cell of the gather transport [default: the preset's, 128].
+    #[arg(long, value_name = "D")]
+    pub(crate) directions: Option<u32>,
+    /// Levels of the gather's cell pyramid (1 = the grid alone) [default: the preset's].
+    #[arg(long, value_name = "L")]
+    pub(crate) levels: Option<u32>,
     /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
     #[arg(long, value_enum, value_name = "DEVICE")]
     pub(crate) device: Option<DeviceArg>,
@@ -63,6 +71,7 @@ pub(crate) enum FormulationArg {
     Directional,
     Corrected,
     Crytek2009,
+    Gather,
 }
 
 pub(crate) fn config(args: &GridArgs) -> Config {
@@ -85,6 +94,8 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         steps: f.steps.unwrap_or(p.steps),
         occlusion: !f.no_occlusion,
         formulation: formulation(f.formulation),
+        gather_directions: f.directions.unwrap_or(p.gather_directions),
+        gather_levels: f.levels.unwrap_or(p.gather_levels),
         device: crate::device(f.device),
         ..p
     }
@@ -95,6 +106,7 @@ pub(crate) fn formulation(f: FormulationArg) -> lpv::Formulation {
         FormulationArg::Directional => lpv::Formulation::Directional,
         FormulationArg::Corrected => lpv::Formulation::Corrected,
         FormulationArg::Crytek2009 => lpv::Formulation::Crytek2009,
+        FormulationArg::Gather => lpv::Formulation::Gather,
     }
 }
 

@@ -58,6 +58,8 @@ pub(crate) fn run_oracle(a: &OracleArgs) -> Result<()> {
         steps: None,
         no_occlusion: false,
         formulation: FormulationArg::Directional,
+        directions: None,
+        levels: None,
         device: None,
     };
     let (lo, hi) = scene.bounds();

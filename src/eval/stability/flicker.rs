@@ -135,7 +135,14 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
     let cam = Camera { width: s.image, height: s.image, ..cam0 };
     let (lo, hi) = scene.bounds();
-    let cfg = Config { grid: GridPlacement::FitScene { cells: s.cells }, rsm_resolution: s.rsm, steps: s.steps, device, ..Config::default() };
+    let cfg = Config {
+        grid: GridPlacement::FitScene { cells: s.cells },
+        rsm_resolution: s.rsm,
+        steps: s.steps,
+        device,
+        formulation: super::MEASURED_FORMULATION,
+        ..Config::default()
+    };
     let cell = cfg.grid_spec(lo, hi)?.cell_size;
     let dx = FLICKER_STEP_CELLS * cell;
     let depth = hi.z - lo.z;
@@ -157,7 +164,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
             }
         };
         let grid = pipes[i].1.compute(&sc)?;
-        Ok(crate::eval::render::shade(&g, &grid, crate::eval::render::DEFAULT_OFFSET_CELLS))
+        Ok(crate::eval::render::shade(&g, &grid, cfg.formulation.default_offset_cells()))
     };
     // A sequence of (light, grid) per frame; an unchanged pair repeats the previous image.
     let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<((f64, f64), usize)> {

@@ -178,7 +178,15 @@ pub fn measure_leak(grid: &ShGrid, rooms: &LeakScene, lookup: Lookup) -> Leak {
 
 /// The leak experiment's frame settings: 256² RSM, 16 steps (two room widths).
 pub fn leak_config(device: Device, wall_mid_cell: bool, occlusion: bool) -> Result<Config> {
-    Ok(Config { grid: GridPlacement::Fixed(leak_grid(wall_mid_cell)?), rsm_resolution: 256, steps: 16, occlusion, device, ..Config::default() })
+    Ok(Config {
+        grid: GridPlacement::Fixed(leak_grid(wall_mid_cell)?),
+        rsm_resolution: 256,
+        steps: 16,
+        occlusion,
+        device,
+        formulation: super::MEASURED_FORMULATION,
+        ..Config::default()
+    })
 }
 
 /// One leak variant: its JSON key, what it is, and the measurement.

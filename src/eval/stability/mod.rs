@@ -22,6 +22,13 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
+/// The transport every `lpv stability` figure is measured with: the propagating,
+/// directional one. Energy gain per step and the leak and flicker mitigations are
+/// properties of propagation; the default gather's leak and flicker, measured with the
+/// same scenes, are in docs/STABILITY.md (moving this report to the gather, with its own
+/// mitigations, is the temporal-stability issue's work).
+pub const MEASURED_FORMULATION: crate::Formulation = crate::Formulation::Directional;
+
 mod flicker;
 mod leak;
 pub use flicker::*;
@@ -98,7 +105,7 @@ pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let p = Vec3::new(0.3, -0.2, 0.1) - 0.5 * n;
     let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
     let pad = Padded::new(&spec);
-    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: Config::default().formulation, limit_output: true };
+    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: MEASURED_FORMULATION, limit_output: true, gather: Default::default() };
     let inj = cpu::inject::inject(&rsm, &spec, &pad);
     let prop = match opencl_for(device)? {
         Some(mut cl) => cl.propagate(&spec, &inj, &params)?,
@@ -134,7 +141,7 @@ impl LongRun {
 
 /// Runs `scene` for `steps` steps on `cells`³ (fitted) and checks the output.
 pub fn long_run(scene: &Scene, device: Device, cells: u32, rsm: u32, steps: u32, occlusion: bool) -> Result<LongRun> {
-    let cfg = Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: rsm, steps, occlusion, device, ..Config::default() };
+    let cfg = Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: rsm, steps, occlusion, device, formulation: MEASURED_FORMULATION, ..Config::default() };
     let g = Lpv::new(cfg)?.compute(scene)?;
     let inj = g.stats.injected_flux;
     let mut finite = g.data.iter().all(|v| v.is_finite());
@@ -244,14 +251,23 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
     let main_device = if have_cl { Device::OpenCl } else { Device::Cpu };
     let device_name = Lpv::new(Config { device: main_device, ..Config::default() })?.device_name();
     let gain_free = single_vpl_gain(main_device, FREE_STEPS)?;
-    let occ_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 24, device: main_device, ..Config::default() };
+    // Gain per step is a property of the propagating transports: measured on the directional
+    // one (the default gather has no steps).
+    let occ_cfg = Config {
+        grid: GridPlacement::FitScene { cells: 16 },
+        rsm_resolution: 128,
+        steps: 24,
+        device: main_device,
+        formulation: MEASURED_FORMULATION,
+        ..Config::default()
+    };
     let gain_occluded = frame_gains(&Lpv::new(occ_cfg)?.compute(cornell)?);
     let mut long_runs = vec![("cpu".to_string(), long_run(cornell, Device::Cpu, 12, 64, 1000, true)?)];
     if have_cl {
         long_runs.push(("opencl".to_string(), long_run(cornell, Device::OpenCl, 12, 64, 1000, true)?));
     }
     let leaks = leak_variants(main_device)?;
-    let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() };
+    let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, formulation: MEASURED_FORMULATION, ..Config::default() };
     let determinism = determinism(cornell, det_cfg, if have_cl { Device::OpenCl } else { Device::Cpu })?;
     let leak_reference = measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
     let flicker = flicker(cornell, main_device, flicker_settings)?;

@@ -1,0 +1,224 @@
+//! CPU twin of `kernels/gather.cl`, bit-exact: the same records, direction table, march
+//! and operation order, one rayon task per cell.
+
+use crate::gather::{level_dims, level_offsets, DIRECTION_FLOATS, RECORD_FLOATS};
+use crate::grid::GridSpec;
+use crate::propagate::Padded;
+use crate::sh::{GATHER_MIN_T, IRRADIANCE_CONE, SH_C0, TWO_OVER_SQRT_PI};
+use rayon::prelude::*;
+
+/// Mirrors `gather_prep`: the per-cell records ([`RECORD_FLOATS`] floats: emission `a`,
+/// `b` per channel in radiance units, unit direction `d`, opacity tensor, padding) from the
+/// injected grid `cur` (padded planes 0..11) and the opacity tensors `occ`.
+pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], occlusion: bool) -> Vec<f32> {
+    let pad = Padded::new(spec);
+    let [nx, ny, _] = spec.dims.map(|d| d as usize);
+    let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
+    let mut rec = vec![0f32; spec.cell_count() * RECORD_FLOATS];
+    rec.par_chunks_mut(RECORD_FLOATS).enumerate().for_each(|(i, r)| {
+        let (x, y, z) = (i % nx, (i / nx) % ny, i / (nx * ny));
+        let pidx = pad.index(x, y, z);
+        let c: [f32; 12] = std::array::from_fn(|k| cur[k * pad.pc + pidx]);
+        let (mut dx, mut dy, mut dz) = (-(c[3] + c[7] + c[11]), -(c[1] + c[5] + c[9]), c[2] + c[6] + c[10]);
+        let dl = (dx * dx + dy * dy + dz * dz).sqrt();
+        if dl > 0.0 {
+            dx /= dl;
+            dy /= dl;
+            dz /= dl;
+        }
+        for ch in 0..3 {
+            let (c0, c1, c2, c3) = (c[4 * ch], c[4 * ch + 1], c[4 * ch + 2], c[4 * ch + 3]);
+            let (mut a, mut b) = (0f32, 0f32);
+            if c0 > 0.0 {
+                let len = (c1 * c1 + c2 * c2 + c3 * c3).sqrt();
+                let beta = if dl > 0.0 { (len / c0 * IRRADIANCE_CONE).min(1.0) } else { 0.0 };
+                a = c0 * (1.0 - beta) * SH_C0 * inv_s2;
+                b = c0 * beta * TWO_OVER_SQRT_PI * inv_s2;
+            }
+            r[ch] = a;
+            r[3 + ch] = b;
+        }
+        r[6..9].copy_from_slice(&[dx, dy, dz]);
+        if occlusion {
+            r[9..15].copy_from_slice(&occ[i * 6..i * 6 + 6]);
+        } else {
+            r[9..15].fill(0.0);
+        }
+        r[15] = 0.0;
+    });
+    rec
+}
+
+/// Mirrors `gather_down`: the records of level `l` (≥ 1) from level `l − 1`, in place in
+/// the pyramid `rec`. Emission sums the 8 children (fewer at the grid's far edges) and
+/// divides by 4 (radiance of a cell whose face is 4 children's faces); the lobe
+/// direction is the children's b-weighted mean, its length ρ ∈ [0, 1] keeps `ρ·b` as the
+/// lobe and moves `(1−ρ)·b/4` into the isotropic part (band 0 kept); the opacity tensor
+/// sums and divides by 4 (projected area over the coarse face).
+pub fn down(dims: [u32; 3], l: u32, off: &[usize], rec: &mut [f32]) {
+    let (fd, cd) = (level_dims(dims, l - 1), level_dims(dims, l));
+    let (fine_all, coarse_all) = rec.split_at_mut(off[l as usize] * RECORD_FLOATS);
+    let fine = &fine_all[off[l as usize - 1] * RECORD_FLOATS..];
+    let n = (cd[0] * cd[1] * cd[2]) as usize;
+    coarse_all[..n * RECORD_FLOATS].par_chunks_mut(RECORD_FLOATS).enumerate().for_each(|(i, r)| {
+        let (x, y, z) = ((i as i32) % cd[0], (i as i32 / cd[0]) % cd[1], i as i32 / (cd[0] * cd[1]));
+        let mut s = [0f32; 15];
+        let (mut wx, mut wy, mut wz) = (0f32, 0f32, 0f32);
+        for k in 0..8 {
+            let (fx, fy, fz) = (2 * x + (k & 1), 2 * y + ((k >> 1) & 1), 2 * z + (k >> 2));
+            if fx >= fd[0] || fy >= fd[1] || fz >= fd[2] {
+                continue;
+            }
+            let c = &fine[(((fz * fd[1] + fy) * fd[0] + fx) as usize) * RECORD_FLOATS..];
+            for j in 0..6 {
+                s[j] += c[j];
+            }
+            for j in 9..15 {
+                s[j] += c[j];
+            }
+            let b = c[3] + c[4] + c[5];
+            wx += b * c[6];
+            wy += b * c[7];
+            wz += b * c[8];
+        }
+        let bsum = s[3] + s[4] + s[5];
+        let wl = (wx * wx + wy * wy + wz * wz).sqrt();
+        let mut rho = 0f32;
+        if bsum > 0.0 && wl > 0.0 {
+            rho = (wl / bsum).min(1.0);
+            r[6] = wx / wl;
+            r[7] = wy / wl;
+            r[8] = wz / wl;
+        } else {
+            r[6] = 0.0;
+            r[7] = 0.0;
+            r[8] = 0.0;
+        }
+        for ch in 0..3 {
+            r[ch] = (s[ch] + (1.0 - rho) * s[3 + ch] * 0.25) * 0.25;
+            r[3 + ch] = rho * s[3 + ch] * 0.25;
+        }
+        for j in 9..15 {
+            r[j] = s[j] * 0.25;
+        }
+        r[15] = 0.0;
+    });
+}
+
+/// Mirrors the `gather` kernel: radiance SH (12 per cell, W/m²/sr) of every cell from the
+/// record pyramid `rec` (`levels` levels at `off`, [`prep`] and [`down`]) and the direction
+/// table `dirs` ([`crate::gather::directions`]). A ray marches level 0 cell by cell and
+/// moves to level `l + 1` where it crosses a boundary of a level-`l+1` cell at a distance
+/// of at least `switch·2^l` cells (so every region is counted once, at one level).
+pub fn gather_records(spec: &GridSpec, rec: &[f32], off: &[usize], switch: f32, dirs: &[f32]) -> Vec<f32> {
+    let levels = off.len() as u32;
+    let d0 = level_dims(spec.dims, 0);
+    let mut out = vec![0f32; spec.cell_count() * 12];
+    out.par_chunks_mut(12).enumerate().for_each(|(i, o)| {
+        let (x, y, z) = ((i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1]));
+        let (ox, oy, oz) = (x as f32 + 0.5, y as f32 + 0.5, z as f32 + 0.5);
+        let mut acc = [0f32; 12];
+        for dd in dirs.chunks_exact(DIRECTION_FLOATS) {
+            let (ux, uy, uz) = (dd[0], dd[1], dd[2]);
+            let sgn = |v: f32| if v > 0.0 { 1 } else { -1 };
+            let (sx, sy, sz) = (sgn(ux), sgn(uy), sgn(uz));
+            let (ix, iy, iz) = (1.0 / ux.abs().max(1e-12), 1.0 / uy.abs().max(1e-12), 1.0 / uz.abs().max(1e-12));
+            let (mut cx, mut cy, mut cz) = (x, y, z);
+            let (mut tx, mut ty, mut tz) = (0.5 * ix, 0.5 * iy, 0.5 * iz);
+            let (mut dtx, mut dty, mut dtz) = (ix, iy, iz);
+            let mut lvl = 0u32;
+            let mut dims = d0;
+            let mut reach = switch;
+            let mut t = 1f32;
+            let (mut l0, mut l1, mut l2) = (0f32, 0f32, 0f32);
+            let mut first = true;
+            loop {
+                let ro = (off[lvl as usize] + ((cz * dims[1] + cy) * dims[0] + cx) as usize) * RECORD_FLOATS;
+                let r = &rec[ro..ro + RECORD_FLOATS];
+                let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
+                l0 += t * (r[0] + r[3] * cosv);
+                l1 += t * (r[1] + r[4] * cosv);
+                l2 += t * (r[2] + r[5] * cosv);
+                if !first {
+                    let q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] + 2.0 * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
+                    let alpha = q.max(0.0).sqrt().min(1.0);
+                    t *= 1.0 - alpha;
+                    if t < GATHER_MIN_T {
+                        break;
+                    }
+                }
+                first = false;
+                // Amanatides–Woo step, ties as the kernel breaks them; `te` = where the ray
+                // enters the next cell (level-0 cell units from the centre), `a` its axis.
+                let (a, te) = if tx < ty {
+                    if tx < tz {
+                        (0, tx)
+                    } else {
+                        (2, tz)
+                    }
+                } else if ty < tz {
+                    (1, ty)
+                } else {
+                    (2, tz)
+                };
+                let (c, sa) = match a {
+                    0 => (&mut cx, sx),
+                    1 => (&mut cy, sy),
+                    _ => (&mut cz, sz),
+                };
+                *c += sa;
+                let entered = *c;
+                match a {
+                    0 => tx += dtx,
+                    1 => ty += dty,
+                    _ => tz += dtz,
+                }
+                if entered < 0 || entered >= dims[a] {
+                    break;
+                }
+                // Crossed a boundary of the next level's cells, far enough: go coarser.
+                let coarse_boundary = if sa > 0 { entered & 1 == 0 } else { (entered + 1) & 1 == 0 };
+                if lvl + 1 < levels && te >= reach && coarse_boundary {
+                    lvl += 1;
+                    reach *= 2.0;
+                    dims = level_dims(spec.dims, lvl);
+                    cx >>= 1;
+                    cy >>= 1;
+                    cz >>= 1;
+                    let size = (1u32 << lvl) as f32;
+                    let next = |c: i32, s: i32, o: f32, inv: f32| {
+                        let b = if s > 0 { (c + 1) as f32 * size } else { c as f32 * size };
+                        (b - o).abs() * inv
+                    };
+                    tx = next(cx, sx, ox, ix);
+                    ty = next(cy, sy, oy, iy);
+                    tz = next(cz, sz, oz, iz);
+                    dtx = size * ix;
+                    dty = size * iy;
+                    dtz = size * iz;
+                }
+            }
+            for k in 0..4 {
+                let w = dd[4 + k];
+                acc[k] += l0 * w;
+                acc[4 + k] += l1 * w;
+                acc[8 + k] += l2 * w;
+            }
+        }
+        o.copy_from_slice(&acc);
+    });
+    out
+}
+
+/// The twin of the whole gather stage (`ClGather::enqueue`): [`prep`], [`down`] for
+/// every level past 0, then [`gather_records`] with `g`'s directions.
+pub fn gather(spec: &GridSpec, cur: &[f32], occ: &[f32], g: &crate::config::GatherParams) -> Vec<f32> {
+    let (levels, switch) = (g.levels, g.switch_cells as f32);
+    let (off, total) = level_offsets(spec.dims, levels);
+    let mut rec = prep(spec, cur, occ, g.occlusion);
+    rec.resize(total * RECORD_FLOATS, 0.0);
+    for l in 1..levels {
+        down(spec.dims, l, &off, &mut rec);
+    }
+    gather_records(spec, &rec, &off, switch, &crate::gather::directions(g.directions))
+}
