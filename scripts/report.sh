@@ -44,16 +44,19 @@ measure_scene() {
 }
 
 ROWS=(
-    "default (balanced: 32³, RSM 512, 64 steps)|"
-    "\`--quality fast\` (16³, RSM 256, 32 steps)|--quality fast"
-    "\`--grid 16\`|--grid 16"
-    "\`--grid 64\`|--grid 64"
-    "\`--formulation corrected\` (the notes' transport)|--formulation corrected"
+    "default (balanced: gather, 32³, RSM 512, 128 directions, 3 levels)|"
+    "\`--quality fast\` (gather, 16³, RSM 256, 64 directions, 2 levels)|--quality fast"
+    "\`--quality accurate\` (gather, 32³, RSM 1024, 256 directions)|--quality accurate"
+    "\`--grid 16\` (64 directions)|--grid 16"
+    "\`--grid 64\` (256 directions)|--grid 64"
+    "\`--levels 1\` (no coarse levels)|--levels 1"
+    "\`--formulation directional\` (propagation, 64 steps: the default before the gather)|--formulation directional"
+    "\`--formulation corrected\` (the notes' transport, 64 steps)|--formulation corrected"
     "no occlusion|--no-occlusion"
 )
 measure_scene cornell scenes/cornell_spot.json "$CORNELL_SPP" "${ROWS[@]}"
 if [ -f ../shared/scenes/conference_spot.json ]; then
-    measure_scene conference ../shared/scenes/conference_spot.json "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}"
+    measure_scene conference ../shared/scenes/conference_spot.json "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}" "${ROWS[6]}"
 else
     echo "report: ../shared/scenes/conference_spot.json absent: conference room skipped"
 fi
@@ -61,13 +64,14 @@ fi
 "$LPV" bench --json "$OUT/bench.json" > "$OUT/bench.txt"
 "$LPV" stability --out "$OUT/stability" > "$OUT/stability.txt"
 
-if [ "$QUICK" = 1 ]; then SWEEP=(--grids 8,16 --steps 8,32 --rsms 256 --repeats 5 --ref-spp "$CORNELL_SPP" --pt-spp 1,16);
-else SWEEP=(--grids 8,16,32,64 --steps 8,16,32,64,128 --rsms 256,512 --formulations directional,corrected --ref-spp "$CORNELL_SPP"); fi
+if [ "$QUICK" = 1 ]; then SWEEP=(--grids 8,16 --steps 8,32 --rsms 256 --repeats 5 --ref-spp "$CORNELL_SPP" --pt-spp 1,16 --oracle-rays 256);
+else SWEEP=(--grids 8,16,32 --steps 8,32,64 --rsms 256,512 --formulations gather,directional,corrected --ref-spp "$CORNELL_SPP" --oracle-rays 1024); fi
 # The sweep caches its reference in DIR/reference: reuse the one measured above.
 mkdir -p "$OUT/sweep"
 rm -rf "$OUT/sweep/reference" && cp -r "$OUT/cornell/reference" "$OUT/sweep/reference"
 "$LPV" sweep scenes/cornell_spot.json --out "$OUT/sweep" --quiet "${SWEEP[@]}" > "$OUT/sweep.txt"
 cp "$OUT/sweep/pareto.svg" docs/img/pareto_cornell.svg
+[ -f "$OUT/sweep/pareto_grid.svg" ] && cp "$OUT/sweep/pareto_grid.svg" docs/img/pareto_grid_cornell.svg
 
 "$LPV" report "$OUT"
 for f in docs/img/*; do

@@ -123,11 +123,13 @@ impl Formulation {
     }
 
     /// The lookup offset along the normal (cells) that reads this formulation's grid best,
-    /// measured on the Cornell box against the path tracer (docs/ACCURACY.md): 1 cell for
-    /// the gather, 0.5 for the propagating transports.
+    /// measured against the path tracer (docs/ACCURACY.md): 0.75 cell for the gather (mean
+    /// relative L2 over the spot, point and directional Cornell boxes and the conference
+    /// room 0.239, the same as at 1 cell, and the only offset measured with every scene
+    /// within its target), 0.5 for the propagating transports.
     pub fn default_offset_cells(self) -> f32 {
         match self {
-            Formulation::Gather => 1.0,
+            Formulation::Gather => 0.75,
             _ => 0.5,
         }
     }
@@ -208,23 +210,24 @@ pub struct Config {
 /// box and the conference room, README "Accuracy"). With a scene's own `lpv sweep`,
 /// [`crate::eval::sweep::choose`] picks from its measured front instead.
 ///
-/// Measured (relative L2 against the path-traced references, Cornell / conference):
-/// fast 0.38 / 0.34, balanced 0.41 / 0.39, accurate 0.41 / 0.39. On these two scenes the
-/// finer grid buys spatial resolution (half the cell size), not a lower image error: the
-/// 16-cell grid needs half the steps, so its light diffuses less.
+/// All three use the gather transport ([`Formulation::Gather`], 4 directions per cell
+/// along the longest axis unless stated); the step counts apply when a propagating
+/// formulation is chosen instead. Measured on the Cornell box against a 4096-spp path
+/// tracer (relative L2 / energy ratio, docs/ACCURACY.md): fast 0.27 / 1.03, balanced
+/// 0.19 / 1.00, accurate 0.17 / 1.02 (the directional propagation at 32³: 0.41 / 1.06).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {
-    /// 16 cells, 32 steps, RSM 256: a tenth of the balanced frame time on the Cornell box.
+    /// 16 cells, RSM 256, 2 gather levels (64 directions; 32 steps if propagating).
     Fast,
-    /// 32 cells, 64 steps, RSM 512 (the default): enough steps for light to cross the grid
-    /// twice, past which more steps change the error by < 1 %.
+    /// 32 cells, RSM 512, 3 gather levels (128 directions; 64 steps if propagating): the
+    /// default.
     Balanced,
-    /// 32 cells, 128 steps, RSM 1024: the converged limit of the 32-cell grid.
+    /// 32 cells, RSM 1024, 3 gather levels, 256 directions (128 steps if propagating).
     Accurate,
 }
 
 impl Config {
-    /// The preset `q` (directional transport, occlusion on, [`Device::Auto`]).
+    /// The preset `q` (gather transport, occlusion on, [`Device::Auto`]).
     pub fn preset(q: Quality) -> Config {
         // (cells, RSM, propagation steps, gather levels, gather directions (0 = auto)).
         let (cells, rsm_resolution, steps, gather_levels, gather_directions) = match q {

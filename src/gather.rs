@@ -184,3 +184,46 @@ impl ClGather {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn directions_are_unit_mirrored_and_project_a_constant_exactly() {
+        for d in [8u32, 64, 128, 256] {
+            let t = directions(d);
+            assert_eq!(t.len(), d as usize * DIRECTION_FLOATS);
+            let (mut w0, mut w1) = (0f64, [0f64; 3]);
+            for e in t.chunks_exact(DIRECTION_FLOATS) {
+                let len = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+                assert!((len - 1.0).abs() < 1e-6, "d {d}: |u| = {len}");
+                w0 += e[4] as f64;
+                for k in 0..3 {
+                    w1[k] += e[5 + k] as f64;
+                }
+            }
+            // A constant radiance L projects onto c0 = 2√π·L and nothing else.
+            assert!((w0 - 2.0 * std::f64::consts::PI.sqrt()).abs() < 1e-5, "d {d}: Σ yw0 = {w0}");
+            assert!(w1.iter().all(|v| v.abs() < 1e-5), "d {d}: band 1 of a constant {w1:?}");
+            // Octant o holds the mirror images of octant 0.
+            let k = d as usize / 8;
+            for o in 1..8 {
+                for i in 0..k {
+                    let (a, b) = (&t[i * 8..i * 8 + 3], &t[(o * k + i) * 8..(o * k + i) * 8 + 3]);
+                    for ax in 0..3 {
+                        assert_eq!(b[ax].abs(), a[ax].abs(), "d {d}, octant {o}, entry {i}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn level_tables_cover_every_cell_once() {
+        let (off, total) = level_offsets([33, 10, 22], 3);
+        assert_eq!(off, vec![0, 33 * 10 * 22, 33 * 10 * 22 + 17 * 5 * 11]);
+        assert_eq!(total, 33 * 10 * 22 + 17 * 5 * 11 + 9 * 3 * 6);
+        assert_eq!(level_dims([1, 1, 1], 2), [1, 1, 1]);
+    }
+}
