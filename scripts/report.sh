@@ -4,9 +4,9 @@
 # the report:begin/end markers of README.md and docs/*.md, and the sweep's chart is copied
 # to docs/img/pareto_cornell.svg. Every table says the machine and date it comes from.
 #
-# Run time on the 2-core development machine (PoCL): about 12 minutes with the conference
-# room present in ../shared/scenes (about 7 without it); REPORT_QUICK=1 cuts the reference
-# samples and the sweep to a smoke test of a few minutes (figures then noisier).
+# Run time on the 2-core development machine (PoCL), measured 2026-12-15: 3 min 0 s with
+# the conference room present in ../shared/scenes and no cached reference; REPORT_QUICK=1
+# cuts the reference samples and the sweep to a 1-minute smoke test (figures noisier).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh

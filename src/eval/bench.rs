@@ -111,7 +111,7 @@ pub struct GridScaling {
     pub grid: u32,
     /// Cells of the grid.
     pub cells: f64,
-    /// Milliseconds per propagation step.
+    /// Milliseconds per propagation step (with the gather: of the whole transport).
     pub ms_per_step: f64,
     /// Nanoseconds per cell and step.
     pub ns_per_cell_step: f64,
@@ -198,7 +198,10 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         triangle_scaling: Vec::new(),
         scaling_scene: None,
     };
-    let steps = base.steps as f64;
+    // The byte and flop models are the propagation kernel's; the gather has neither a model
+    // nor steps (its transport row and scaling are plain milliseconds).
+    let gather = base.formulation == crate::Formulation::Gather;
+    let steps = if gather { 1.0 } else { base.steps as f64 };
     let mut loaded = Vec::new();
     for path in scenes {
         let scene = match Scene::from_json(path) {
@@ -240,8 +243,8 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
             "propagate",
             ms_of(&st, "propagate") + ms_of(&st, "finalize"),
             ms_of(&sc, "propagate"),
-            Some(cells * steps * PROPAGATE_BYTES_PER_CELL),
-            Some(cells * steps * PROPAGATE_FLOPS_PER_CELL),
+            (!gather).then(|| cells * steps * PROPAGATE_BYTES_PER_CELL),
+            (!gather).then(|| cells * steps * PROPAGATE_FLOPS_PER_CELL),
         );
         row("frame", total, total_cpu, None, None);
         loaded.push((path.clone(), scene));
@@ -304,8 +307,8 @@ impl BenchReport {
         let _ = writeln!(s, "host: {} ({} threads), {}", self.host_cpu, self.host_threads, self.date);
         let _ = writeln!(
             s,
-            "config: the default preset — grid {} along the longest axis, RSM {}² per face, {} steps, occlusion {}, {}; OpenCL: median of {} warm frames, CPU twin: median of {}\n",
-            c["grid"], c["rsm"], c["steps"], c["occlusion"], c["formulation"].as_str().unwrap_or("?"), self.cl_frames, self.cpu_frames
+            "config: the default preset — grid {} along the longest axis, RSM {}² per face, {} transport ({} steps if propagating), occlusion {}; OpenCL: median of {} warm frames, CPU twin: median of {}\n",
+            c["grid"], c["rsm"], c["formulation"].as_str().unwrap_or("?"), c["steps"], c["occlusion"], self.cl_frames, self.cpu_frames
         );
         let _ = writeln!(s, "{:<22} {:>7} {:<10} {:>9} {:>9} {:>7} {:>8} {:>6} {:>9} {:>6}", "scene", "tris", "stage", "CL ms", "CPU ms", "CPU/CL", "GB/s", "%BW", "GFLOP/s", "%FLOP");
         for (scene, why) in &self.skipped {
@@ -326,7 +329,8 @@ impl BenchReport {
             for r in &self.rsm_scaling {
                 let _ = writeln!(s, "{:<14} {:>10} {:>10.3} {:>10.3} {:>12.2}", format!("{}²", r.resolution), r.texels, r.rsm_ms, r.inject_ms, r.ns_per_texel);
             }
-            let _ = writeln!(s, "{:<14} {:>10} {:>14} {:>14}", "grid N", "cells", "ms / step", "ns / cell·step");
+            let step = if c["formulation"] == "gather" { "transport" } else { "step" };
+            let _ = writeln!(s, "{:<14} {:>10} {:>14} {:>14}", "grid N", "cells", format!("ms / {step}"), format!("ns / cell·{step}"));
             for r in &self.grid_scaling {
                 let _ = writeln!(s, "{:<14} {:>10} {:>14.4} {:>14.2}", r.grid, r.cells, r.ms_per_step, r.ns_per_cell_step);
             }

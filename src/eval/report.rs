@@ -72,13 +72,13 @@ fn provenance(bench: Option<&Value>) -> String {
 }
 
 fn accuracy_table(rows: &[Row]) -> String {
-    let mut s = String::from("| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | ms (total) |\n|---|---|---|---|---|---|---|---|\n");
+    let mut s = String::from("| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | ms (`lpv render` total, cold) |\n|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let (c, st) = (&r.compare, &r.render["settings"]);
         let dims = r.render["grid_dims"].as_array().map_or("—".into(), |d| d.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("×"));
         s += &format!(
             "| {} | {dims} | {} | {} | {} | {} | {} | {} |\n",
-            r.label, st["steps"], num(&c["relative_l2"], 3), num(&c["energy_ratio"], 3), num(&c["p50"], 2), num(&c["p90"], 2),
+            r.label, if st["formulation"] == "gather" { "—".to_string() } else { st["steps"].to_string() }, num(&c["relative_l2"], 3), num(&c["energy_ratio"], 3), num(&c["p50"], 2), num(&c["p90"], 2),
             num(&r.render["timings_ms"]["total"], 1)
         );
     }
