@@ -184,8 +184,9 @@ pub struct Config {
     pub energy_policy: EnergyPolicy,
     /// Radiometric chain and transport (default [`Formulation::Directional`]).
     pub formulation: Formulation,
-    /// Limit each output channel's band 1 to `|c1| ≤ (√3/2)·c0` (under
-    /// [`EnergyPolicy::ClampRescale`]), so that even the linear read is never negative.
+    /// Limit each output channel's band 1 to `|c1| ≤ (√3/2)·c0` (propagating formulations,
+    /// under [`EnergyPolicy::ClampRescale`]), so that even the linear read is never negative;
+    /// the gather always returns its unmodified projection.
     /// `false` returns the unmodified 2-band projection of the light in transit, which
     /// [`crate::ShGrid::irradiance`] reads without going negative ([`crate::read`]).
     pub limit_output: bool,

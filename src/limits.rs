@@ -68,6 +68,14 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
         pc * 12 * f, // gv faces
         (config.steps as u64 + 1) * wi * 3 * f,
         cells * 12 * f, // out
+        inject::INJECT_GRIDS as u64 * cells * 6 * f, // private opacity tensors
+        cells * 6 * f,                              // opacity tensors
+        // The gather's record pyramid (with Formulation::Gather only).
+        if config.formulation == crate::Formulation::Gather {
+            crate::gather::level_offsets(spec.dims, config.gather_levels).1 as u64 * crate::gather::RECORD_FLOATS as u64 * f
+        } else {
+            0
+        },
     ];
     MemoryEstimate { rsm_texels: texels, largest_buffer: bufs.iter().copied().max().unwrap_or(0), total: bufs.iter().sum() }
 }
