@@ -13,9 +13,12 @@ fn main() -> lpv::Result<()> {
     let scene = Scene::from_json(scene_path.as_ref())?;
     let mut lpv = Lpv::new(Config::default())?;
     let grid = lpv.compute(&scene)?;
-    let e = grid.irradiance(glam::Vec3::new(0.0, 0.01, 0.0), glam::Vec3::Y);
+    // The ceiling's centre, read 0.75 cell below it (a surface's own cell holds its emission).
+    let (_, hi) = scene.bounds();
+    let p = glam::Vec3::new(0.0, hi.y - 0.75 * grid.spec.cell_size, 0.0);
+    let e = grid.irradiance(p, glam::Vec3::NEG_Y);
     println!("device: {}", lpv.device_name());
-    println!("floor irradiance {e} W/m², {} VPLs", grid.stats.vpl_count);
+    println!("ceiling irradiance {e} W/m², {} VPLs", grid.stats.vpl_count);
     lpv::output::write_grid(&grid, out.as_ref())?; // grid.exr + grid.json
     println!("wrote {out}/grid.exr and {out}/grid.json");
     Ok(())

@@ -1,7 +1,8 @@
 //! Computes a grid and shades a few surface points from it: the irradiance `E` (W/m²) a
 //! surface with normal `n` receives at `p`, and the outgoing one-bounce radiance
 //! `albedo/π · E` (W/m²/sr) a Lambertian surface of that albedo sends to a camera — what
-//! `lpv render` does per pixel, with the lookup pushed half a cell along the normal.
+//! `lpv render` does per pixel, with the lookup pushed along the normal by the default
+//! transport's offset (0.75 cell for the gather).
 //!
 //! `cargo run --release --example shade_points [SCENE.json]` (default the Cornell box).
 
@@ -15,7 +16,7 @@ fn main() -> lpv::Result<()> {
     let grid = Lpv::new(Config::default())?.compute(&scene)?;
     let (lo, hi) = scene.bounds();
     let mid = 0.5 * (lo + hi);
-    let offset = 0.5 * grid.spec.cell_size;
+    let offset = Config::default().formulation.default_offset_cells() * grid.spec.cell_size;
 
     // (what, point on the surface, normal facing into the room)
     let points = [

@@ -11,8 +11,11 @@
 //! let scene = Scene::from_json("scenes/cornell_spot.json".as_ref())?;
 //! let mut lpv = Lpv::new(Config::default())?;
 //! let grid = lpv.compute(&scene)?;
-//! let e = grid.irradiance(glam::Vec3::new(0.0, 0.01, 0.0), glam::Vec3::Y);
-//! println!("floor irradiance {e} W/m², {} VPLs", grid.stats.vpl_count);
+//! // The ceiling's centre, read 0.75 cell below it (a surface's own cell holds its emission).
+//! let (_, hi) = scene.bounds();
+//! let p = glam::Vec3::new(0.0, hi.y - 0.75 * grid.spec.cell_size, 0.0);
+//! let e = grid.irradiance(p, glam::Vec3::NEG_Y);
+//! println!("ceiling irradiance {e} W/m², {} VPLs", grid.stats.vpl_count);
 //! # Ok::<(), lpv::Error>(())
 //! ```
 
