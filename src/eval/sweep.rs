@@ -278,6 +278,8 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
                 })
             })
         })
+        // The gather has no steps: one row per grid × RSM × occlusion (the first step count).
+        .filter(|c: &Config| c.formulation != Formulation::Gather || c.steps == spec.steps[0])
         .collect();
     for c in &configs {
         c.validate()?;
