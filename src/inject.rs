@@ -4,7 +4,9 @@
 //! Each RSM texel that holds a VPL adds `(Φ/π)·lobe(n)` per colour to the light-grid
 //! cell containing `p + s/2·n`; every texel that sees geometry adds the exact 2-band
 //! projection of its blocking function `min(1, A⟨n,ω⟩₊/s²)` to the geometry-volume cell
-//! (offset by half a cell) containing `p`. Deterministic by privatisation: a fixed
+//! (offset by half a cell) containing `p`, and its two-sided opacity tensor
+//! `(A/s²)·n nᵀ` to the light cell containing `p` (the gather's occluders,
+//! [`Injected::occ`]). Deterministic by privatisation: a fixed
 //! number [`INJECT_GRIDS`] of private grids, each filled sequentially from a fixed texel
 //! range, then summed in a fixed order — measured 1.45 ms per 262k VPLs on PoCL against
 //! 9–21 ms for any atomic scatter (`../shared/reference/pocl-limits.md` §3).

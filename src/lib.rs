@@ -2,9 +2,13 @@
 //!
 //! One-bounce diffuse indirect illumination stored as 2-band spherical-harmonics grids:
 //! reflective shadow maps are rasterized for every light, their texels injected as
-//! virtual point lights (VPLs) and as a geometry volume (GV), and the light is propagated
-//! cell to cell with occlusion. Every stage is an OpenCL kernel (`kernels/<stage>.cl`)
+//! virtual point lights (VPLs) and as occluders, and the light is transported to every
+//! cell: by default gathered along fixed directions through the injected grid
+//! ([`Formulation::Gather`], [`gather`]), or propagated cell to cell with occlusion as in
+//! classic LPV ([`propagate`]). Every stage is an OpenCL kernel (`kernels/<stage>.cl`)
 //! with a host module (`src/<stage>.rs`) and a rayon CPU twin (`src/cpu/<stage>.rs`).
+//! The tools that measure it (path tracer, oracle, comparisons, sweep, stability, bench)
+//! are [`eval`].
 //!
 //! ```no_run
 //! use lpv::{Config, Lpv, Scene};

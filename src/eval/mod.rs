@@ -1,15 +1,18 @@
 //! The tools that evaluate the pipeline, apart from it: nothing in the pipeline imports
 //! this module.
 //!
-//! - [`reference`]: the seeded path tracer of the compared quantity (one-bounce indirect
+//! - [`reference`](mod@reference): the seeded path tracer of the compared quantity (one-bounce indirect
 //!   radiance seen by the camera, W/m²/sr) on its own [`bvh`];
 //! - [`render`]: shading the camera's view from a grid (`lpv render`), [`image`]: RGB f32
 //!   images (EXR and PNG preview);
-//! - [`compare`]: image metrics (relative L2, energy ratio, percentiles);
+//! - [`oracle`]: the exact 2-band projection of the incident one-bounce radiance at every
+//!   cell centre (`lpv oracle`), the grid a perfect transport would hold;
+//! - [`compare`]: image metrics (relative L2, energy ratio, percentiles), [`grid_compare`]:
+//!   grid-space metrics against the oracle (`lpv compare-grids`);
 //! - [`sweep`]: speed against accuracy over configurations, the Pareto front and presets;
 //! - [`stability`]: energy gain, leaking, flicker and determinism (`lpv stability`);
 //! - [`report`]: the documentation's figures from what `scripts/report.sh` measured;
-//! - [`bench`]: per-stage timings against this machine's measured peaks (`lpv bench`).
+//! - [`bench`](mod@bench): per-stage timings against this machine's measured peaks (`lpv bench`).
 
 pub mod bench;
 pub mod bvh;
