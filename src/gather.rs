@@ -46,8 +46,9 @@ pub fn level_offsets(dims: [u32; 3], levels: u32) -> (Vec<usize>, usize) {
 /// mirrored directions (the grid mirrors, up to float summation order). Computed in f64
 /// and rounded once; shared by the kernel and the twin.
 pub fn directions(d: u32) -> Vec<f32> {
-    let k = (d / 8).max(1);
-    let w = 4.0 * std::f64::consts::PI / (8 * k) as f64;
+    // `d` not a multiple of 8 (refused by Config::validate) rounds down; 0 gives no table.
+    let k = d / 8;
+    let w = 4.0 * std::f64::consts::PI / (8 * k.max(1)) as f64;
     let (c0, c1) = (0.5 / std::f64::consts::PI.sqrt(), 0.5 * (3.0 / std::f64::consts::PI).sqrt());
     let conj = (5f64.sqrt() - 1.0) / 2.0;
     let mut t = Vec::with_capacity(8 * k as usize * DIRECTION_FLOATS);
@@ -176,7 +177,8 @@ impl ClGather {
                 Arg::U32(g.levels),
                 Arg::F32(g.switch_cells as f32),
                 Arg::F(dirs),
-                Arg::U32(g.directions),
+                // The table's own length: `directions` rounds `g.directions` down to 8s.
+                Arg::U32(g.directions / 8 * 8),
                 Arg::F(out),
             ],
             "propagate",
