@@ -11,8 +11,11 @@
 //   α_j: two-sided opacity sqrt(uᵀ M_j u) clamped to 1, M_j = Σ (A/s²)·n nᵀ of the RSM
 //        surfels in cell j (occ, 6 per cell: xx yy zz xy xz yz);
 // the start cell adds its emission but does not occlude (its surfaces lie on either side of
-// the centre). The march stops when T < GATHER_MIN_T (generated header, src/sh.rs) or the ray leaves the grid. The
-// radiance is projected with the direction table's weights yw = Y(−u)·4π/D.
+// the centre). The march stops when T < GATHER_MIN_T (generated header, src/sh.rs) or the
+// ray leaves the grid; far from the centre it continues on the coarser levels that
+// gather_down builds (see gather). The radiance is projected with the direction table's
+// weights yw = Y(−u)·4π/D. Kernels: gather_prep (records) → gather_down (per level) →
+// gather.
 //
 // Float operations are written out in the order src/cpu/gather.rs repeats them
 // (FP_CONTRACT off), so the twin is bit-identical.
