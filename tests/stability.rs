@@ -236,6 +236,13 @@ fn lpv_stability_writes_the_figures() {
         assert!(j[k].as_f64().unwrap().is_finite() && d["reference_mean_relative_change"].as_f64().unwrap() > 0.0, "{k}: {d}");
     }
     assert!(j["flicker_ratio"].as_f64().unwrap() > 1.5 && j["flicker_target_met"] == serde_json::json!(false));
+    // Pop-aware: the largest frame change over the reference's largest, headline and per
+    // variant (the detail's two maxima divided).
+    let d = &j["flicker_detail"]["flicker_ratio"];
+    let want = d["lpv_max_relative_change"].as_f64().unwrap() / d["reference_max_relative_change"].as_f64().unwrap();
+    assert!((j["flicker_max_change_ratio"].as_f64().unwrap() - want).abs() <= 1e-12 * want, "{}", j["flicker_max_change_ratio"]);
+    assert_eq!(d["max_change_ratio"], j["flicker_max_change_ratio"]);
+    assert!(want > 0.0);
 }
 
 #[test]

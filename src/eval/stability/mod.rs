@@ -29,6 +29,17 @@ use serde_json::{json, Value};
 /// mitigations, is the temporal-stability issue's work).
 pub const MEASURED_FORMULATION: crate::Formulation = crate::Formulation::Directional;
 
+/// The LPV image's largest per-frame change over the path-traced reference's largest in
+/// the same sequence (`flicker_max_change_ratio`): a sequence can have a low mean change
+/// and still pop; 0 when the reference never changes.
+fn max_change_ratio(v: &FlickerVariant) -> f64 {
+    if v.reference_max_change > 0.0 {
+        v.lpv_max_change / v.reference_max_change
+    } else {
+        0.0
+    }
+}
+
 mod flicker;
 mod leak;
 pub use flicker::*;
@@ -331,12 +342,14 @@ impl Report {
             m.insert(v.key.clone(), json!(v.ratio()));
             fd.insert(
                 v.key.clone(),
-                json!({ "what": v.what, "lpv_mean_relative_change": v.lpv_change, "reference_mean_relative_change": v.reference_change, "distinct_lpv_frames": v.distinct_lpv_frames, "lpv_max_relative_change": v.lpv_max_change, "reference_max_relative_change": v.reference_max_change, "target_met": v.ratio() <= FLICKER_TARGET }),
+                json!({ "what": v.what, "lpv_mean_relative_change": v.lpv_change, "reference_mean_relative_change": v.reference_change, "distinct_lpv_frames": v.distinct_lpv_frames, "lpv_max_relative_change": v.lpv_max_change, "reference_max_relative_change": v.reference_max_change, "max_change_ratio": max_change_ratio(v), "target_met": v.ratio() <= FLICKER_TARGET }),
             );
         }
         m.insert("flicker_detail".into(), Value::Object(fd));
         if let Some(h) = self.flicker.first() {
             m.insert("flicker_target_met".into(), json!(h.ratio() <= FLICKER_TARGET));
+            // Pop-aware: the largest single frame change against the reference's largest.
+            m.insert("flicker_max_change_ratio".into(), json!(max_change_ratio(h)));
         }
         Value::Object(m)
     }
