@@ -231,7 +231,7 @@ fn lpv_stability_writes_the_figures() {
     assert_eq!(j["leak_ratio_reference"].as_f64().unwrap(), 0.0);
     assert!(j["leak_reference_detail"]["lit_mean_irradiance"].as_f64().unwrap() > 0.1);
     assert_eq!(j["flicker_frames"], serde_json::json!(4));
-    for k in ["flicker_ratio", "flicker_ratio_spot_grid_follows_light_unsnapped", "flicker_ratio_spot_grid_follows_light_snapped", "flicker_ratio_spot_rsm_texel_snapped", "flicker_ratio_directional", "flicker_ratio_directional_rsm_texel_snapped"] {
+    for k in ["flicker_ratio", "flicker_ratio_spot_grid_follows_light_unsnapped", "flicker_ratio_spot_grid_follows_light_snapped", "flicker_ratio_spot_rsm_texel_snapped", "flicker_ratio_directional", "flicker_ratio_directional_rsm_texel_snapped", "flicker_ratio_spot_rotating"] {
         let d = &j["flicker_detail"][k];
         assert!(j[k].as_f64().unwrap().is_finite() && d["reference_mean_relative_change"].as_f64().unwrap() > 0.0, "{k}: {d}");
     }
@@ -269,7 +269,7 @@ fn flicker_of_a_slowly_moving_light() {
         eprintln!("{:<50} ratio {:.3} lpv {:.3e} ref {:.3e} distinct {}", f.key, f.ratio(), f.lpv_change, f.reference_change, f.distinct_lpv_frames);
     }
     let r = |k: &str| v.iter().find(|f| f.key == k).unwrap_or_else(|| panic!("no {k}"));
-    let keys = ["flicker_ratio", "flicker_ratio_spot_grid_follows_light_unsnapped", "flicker_ratio_spot_grid_follows_light_snapped", "flicker_ratio_spot_rsm_texel_snapped", "flicker_ratio_directional", "flicker_ratio_directional_rsm_texel_snapped"];
+    let keys = ["flicker_ratio", "flicker_ratio_spot_grid_follows_light_unsnapped", "flicker_ratio_spot_grid_follows_light_snapped", "flicker_ratio_spot_rsm_texel_snapped", "flicker_ratio_directional", "flicker_ratio_directional_rsm_texel_snapped", "flicker_ratio_spot_rotating"];
     assert_eq!(v.iter().map(|f| f.key.as_str()).collect::<Vec<_>>(), keys);
     for f in &v {
         assert!(f.reference_change > 1e-4 && f.lpv_change.is_finite(), "{f:?}");
@@ -299,6 +299,10 @@ fn flicker_of_a_slowly_moving_light() {
     assert!((2.5..=12.0).contains(&dir), "directional: {dir}");
     let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
     assert!(dir_q <= 0.5 * dir && dir_q > 1.0, "directional quantised: {dir_q} vs {dir}");
+    // A spot rotating by 0.05° per frame: measured 16.6 here (20 frames), 14.6 in `lpv
+    // stability` (100 frames): the worst sequence, far from the 1.5 target.
+    let rot = r("flicker_ratio_spot_rotating").ratio();
+    assert!((8.0..=30.0).contains(&rot) && rot > stability::FLICKER_TARGET, "rotating spot: {rot}");
 }
 
 #[test]

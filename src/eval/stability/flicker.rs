@@ -89,6 +89,9 @@ impl FlickerVariant {
     }
 }
 
+/// Rotation of the rotating-spot flicker sequence, degrees per frame.
+pub const SPOT_ROTATION_DEG: f32 = 0.05;
+
 /// Target of the flicker ratio (issue 5).
 pub const FLICKER_TARGET: f64 = 1.5;
 
@@ -233,6 +236,21 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         format!("directional; fitted grid; yaw quantised to one RSM texel over the depth ({tex_a:.6} rad)"),
         lpv_seq(angles.iter().map(|&a| (dir((a / tex_a).round() * tex_a), fitted)).collect())?,
         dir_ref,
+    );
+
+    // Rotating spot: its axis tilts toward +x by SPOT_ROTATION_DEG per frame (about z).
+    let tilts: Vec<f32> = ks.iter().map(|&k| (k as f32 * SPOT_ROTATION_DEG).to_radians()).collect();
+    let tilt = |a: f32| {
+        let (sn, cs) = a.sin_cos();
+        let d = Vec3::new(cs * direction.x - sn * direction.y, sn * direction.x + cs * direction.y, direction.z);
+        Light::Spot { position, direction: d, cutoff_deg, intensity }
+    };
+    let rot_ref = ref_seq(tilts.iter().map(|&a| tilt(a)).collect())?;
+    push(
+        "flicker_ratio_spot_rotating",
+        format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid"),
+        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect())?,
+        rot_ref,
     );
     Ok(out)
 }
