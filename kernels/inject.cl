@@ -155,20 +155,12 @@ __kernel void reduce_light(__global const float* lgrids, uint ngrids, int nx, in
   for (int ch = 0; ch < 3; ch++) stats[wi * 3 + ch] = part[ch];
 }
 
-// Sums the private opacity grids (fixed order): occ[cell*6 + j].
-__kernel void reduce_occ(__global const float* occgrids, uint ngrids, uint n, __global float* occ) {
+// Sums ngrids private grids of n floats each, in grid order: dst[j] = Σ_g src[g·n + j].
+// Reduces the GV grids (n = GV cells · 4) and the opacity tensors (n = cells · 6).
+__kernel void reduce_private(__global const float* src, uint ngrids, uint n, __global float* dst) {
   size_t j = get_global_id(0);
   if (j >= (size_t)n) return;
   float sum = 0.0f;
-  for (uint g = 0; g < ngrids; g++) sum += occgrids[g * (size_t)n + j];
-  occ[j] = sum;
-}
-
-// Sums the private GV grids (fixed order): gv[cell*4 + k].
-__kernel void reduce_gv(__global const float* gvgrids, uint ngrids, uint ngv, __global float* gv) {
-  size_t j = get_global_id(0);
-  if (j >= (size_t)ngv * 4) return;
-  float sum = 0.0f;
-  for (uint g = 0; g < ngrids; g++) sum += gvgrids[g * (size_t)ngv * 4 + j];
-  gv[j] = sum;
+  for (uint g = 0; g < ngrids; g++) sum += src[g * (size_t)n + j];
+  dst[j] = sum;
 }

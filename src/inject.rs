@@ -58,8 +58,7 @@ pub fn texels_per_grid(texels: usize) -> usize {
 pub(crate) struct ClInject {
     inject: Kernel,
     reduce_light: Kernel,
-    reduce_gv: Kernel,
-    reduce_occ: Kernel,
+    reduce_private: Kernel,
 }
 
 /// Device buffers of the injection stage.
@@ -108,8 +107,7 @@ impl ClInject {
         Ok(ClInject {
             inject: cl.kernel(&p, "inject")?,
             reduce_light: cl.kernel(&p, "reduce_light")?,
-            reduce_gv: cl.kernel(&p, "reduce_gv")?,
-            reduce_occ: cl.kernel(&p, "reduce_occ")?,
+            reduce_private: cl.kernel(&p, "reduce_private")?,
         })
     }
 
@@ -181,26 +179,19 @@ impl ClInject {
             "inject",
             ev,
         )?;
-        let ngv = gv_cells(spec);
-        launch(
-            cl,
-            &self.reduce_gv,
-            &[(ngv * 4).div_ceil(64) * 64],
-            Some(&[64]),
-            &[Arg::F(&bufs.gvgrids), Arg::U32(INJECT_GRIDS as u32), Arg::U32(ngv as u32), Arg::F(&bufs.gv)],
-            "inject",
-            ev,
-        )?;
-        let nocc = spec.cell_count() * 6;
-        launch(
-            cl,
-            &self.reduce_occ,
-            &[nocc.div_ceil(64) * 64],
-            Some(&[64]),
-            &[Arg::F(&bufs.occgrids), Arg::U32(INJECT_GRIDS as u32), Arg::U32(nocc as u32), Arg::F(&bufs.occ)],
-            "inject",
-            ev,
-        )
+        let mut reduce = |src: &Buffer<f32>, n: usize, dst: &Buffer<f32>| {
+            launch(
+                cl,
+                &self.reduce_private,
+                &[n.div_ceil(64) * 64],
+                Some(&[64]),
+                &[Arg::F(src), Arg::U32(INJECT_GRIDS as u32), Arg::U32(n as u32), Arg::F(dst)],
+                "inject",
+                ev,
+            )
+        };
+        reduce(&bufs.gvgrids, gv_cells(spec) * 4, &bufs.gv)?;
+        reduce(&bufs.occgrids, spec.cell_count() * 6, &bufs.occ)
     }
 }
 

@@ -146,6 +146,20 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
     p
 }
 
+/// Mirrors `reduce_private`: element `j` of the `n`-float grids `field` picks, summed over
+/// the private grids in order.
+fn reduce_private(grids: &[Private], n: usize, field: impl Fn(&Private) -> &[f32]) -> Vec<f32> {
+    (0..n)
+        .map(|j| {
+            let mut sum = 0f32;
+            for g in grids {
+                sum += field(g)[j];
+            }
+            sum
+        })
+        .collect()
+}
+
 /// Runs the inject + reduce kernels' twins.
 pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
     let grids: Vec<Private> = (0..INJECT_GRIDS).into_par_iter().map(|g| inject_one(rsm, spec, g)).collect();
@@ -184,27 +198,8 @@ pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
             }
         }
     }
-    // reduce_gv
-    let ngv4 = gv_cells(spec) * 4;
-    let gv: Vec<f32> = (0..ngv4)
-        .map(|j| {
-            let mut sum = 0f32;
-            for g in &grids {
-                sum += g.gv[j];
-            }
-            sum
-        })
-        .collect();
-    // reduce_occ
-    let occ: Vec<f32> = (0..spec.cell_count() * 6)
-        .map(|j| {
-            let mut sum = 0f32;
-            for g in &grids {
-                sum += g.occ[j];
-            }
-            sum
-        })
-        .collect();
+    let gv = reduce_private(&grids, gv_cells(spec) * 4, |g| &g.gv);
+    let occ = reduce_private(&grids, spec.cell_count() * 6, |g| &g.occ);
     let mut counts = InjectCounts::default();
     for g in &grids {
         counts.counters.extend_from_slice(&g.counters);
