@@ -112,28 +112,31 @@ pub fn down(dims: [u32; 3], l: u32, off: &[usize], rec: &mut [f32]) {
 /// of at least `switch·2^l` cells (so every region is counted once, at one level).
 pub fn gather_records(spec: &GridSpec, rec: &[f32], off: &[usize], switch: f32, dirs: &[f32]) -> Vec<f32> {
     let levels = off.len() as u32;
-    let d0 = level_dims(spec.dims, 0);
+    // The kernel's `ldims` table.
+    let ldims: Vec<[i32; 3]> = (0..levels).map(|l| level_dims(spec.dims, l)).collect();
+    let d0 = ldims[0];
     let mut out = vec![0f32; spec.cell_count() * 12];
     out.par_chunks_mut(12).enumerate().for_each(|(i, o)| {
-        let (x, y, z) = ((i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1]));
-        let (ox, oy, oz) = (x as f32 + 0.5, y as f32 + 0.5, z as f32 + 0.5);
+        let cell0 = [(i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1])];
+        let origin = cell0.map(|c| c as f32 + 0.5);
         let mut acc = [0f32; 12];
         for dd in dirs.chunks_exact(DIRECTION_FLOATS) {
             let (ux, uy, uz) = (dd[0], dd[1], dd[2]);
-            let sgn = |v: f32| if v > 0.0 { 1 } else { -1 };
-            let (sx, sy, sz) = (sgn(ux), sgn(uy), sgn(uz));
-            let (ix, iy, iz) = (1.0 / ux.abs().max(1e-12), 1.0 / uy.abs().max(1e-12), 1.0 / uz.abs().max(1e-12));
-            let (mut cx, mut cy, mut cz) = (x, y, z);
-            let (mut tx, mut ty, mut tz) = (0.5 * ix, 0.5 * iy, 0.5 * iz);
-            let (mut dtx, mut dty, mut dtz) = (ix, iy, iz);
-            let mut lvl = 0u32;
-            let mut dims = d0;
+            // Per axis (x, y, z), as the kernel's scalars: step sign, 1/|u|, cell, distance
+            // to the next boundary, distance between boundaries (level-0 cell units).
+            let step = [ux, uy, uz].map(|v| if v > 0.0 { 1 } else { -1 });
+            let inv = [ux, uy, uz].map(|v| 1.0 / v.abs().max(1e-12));
+            let mut c = cell0;
+            let mut tn = inv.map(|v| 0.5 * v);
+            let mut dt = inv;
+            let mut lvl = 0usize;
             let mut reach = switch;
             let mut t = 1f32;
             let (mut l0, mut l1, mut l2) = (0f32, 0f32, 0f32);
             let mut first = true;
             loop {
-                let ro = (off[lvl as usize] + ((cz * dims[1] + cy) * dims[0] + cx) as usize) * RECORD_FLOATS;
+                let dims = ldims[lvl];
+                let ro = (off[lvl] + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * RECORD_FLOATS;
                 let r = &rec[ro..ro + RECORD_FLOATS];
                 let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
                 l0 += t * (r[0] + r[3] * cosv);
@@ -148,54 +151,37 @@ pub fn gather_records(spec: &GridSpec, rec: &[f32], off: &[usize], switch: f32, 
                     }
                 }
                 first = false;
-                // Amanatides–Woo step, ties as the kernel breaks them; `te` = where the ray
-                // enters the next cell (level-0 cell units from the centre), `a` its axis.
-                let (a, te) = if tx < ty {
-                    if tx < tz {
-                        (0, tx)
+                // Amanatides–Woo step, ties broken as the kernel breaks them; `te` = where
+                // the ray enters the next cell (level-0 cell units from the centre).
+                let a = if tn[0] < tn[1] {
+                    if tn[0] < tn[2] {
+                        0
                     } else {
-                        (2, tz)
+                        2
                     }
-                } else if ty < tz {
-                    (1, ty)
+                } else if tn[1] < tn[2] {
+                    1
                 } else {
-                    (2, tz)
+                    2
                 };
-                let (c, sa) = match a {
-                    0 => (&mut cx, sx),
-                    1 => (&mut cy, sy),
-                    _ => (&mut cz, sz),
-                };
-                *c += sa;
-                let entered = *c;
-                match a {
-                    0 => tx += dtx,
-                    1 => ty += dty,
-                    _ => tz += dtz,
-                }
-                if entered < 0 || entered >= dims[a] {
+                let te = tn[a];
+                c[a] += step[a];
+                tn[a] += dt[a];
+                if c[a] < 0 || c[a] >= dims[a] {
                     break;
                 }
                 // Crossed a boundary of the next level's cells, far enough: go coarser.
-                let coarse_boundary = if sa > 0 { entered & 1 == 0 } else { (entered + 1) & 1 == 0 };
-                if lvl + 1 < levels && te >= reach && coarse_boundary {
+                let coarse_boundary = if step[a] > 0 { c[a] & 1 == 0 } else { (c[a] + 1) & 1 == 0 };
+                if lvl + 1 < levels as usize && te >= reach && coarse_boundary {
                     lvl += 1;
                     reach *= 2.0;
-                    dims = level_dims(spec.dims, lvl);
-                    cx >>= 1;
-                    cy >>= 1;
-                    cz >>= 1;
+                    c = c.map(|v| v >> 1);
                     let size = (1u32 << lvl) as f32;
-                    let next = |c: i32, s: i32, o: f32, inv: f32| {
-                        let b = if s > 0 { (c + 1) as f32 * size } else { c as f32 * size };
-                        (b - o).abs() * inv
-                    };
-                    tx = next(cx, sx, ox, ix);
-                    ty = next(cy, sy, oy, iy);
-                    tz = next(cz, sz, oz, iz);
-                    dtx = size * ix;
-                    dty = size * iy;
-                    dtz = size * iz;
+                    for ax in 0..3 {
+                        let b = if step[ax] > 0 { (c[ax] + 1) as f32 * size } else { c[ax] as f32 * size };
+                        tn[ax] = (b - origin[ax]).abs() * inv[ax];
+                        dt[ax] = size * inv[ax];
+                    }
                 }
             }
             for k in 0..4 {
