@@ -138,7 +138,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
     let mut config = make_config(&a.frame);
     if let Some(csv) = &a.sweep {
         use lpv::eval::sweep::Choice;
-        let how = match (a.frame.quality, a.max_error) {
+        let how = match (a.frame.placement.quality, a.max_error) {
             (_, Some(e)) => Choice::MaxError(e),
             (QualityArg::Fast, None) => Choice::Fast,
             (QualityArg::Accurate, None) => Choice::Accurate,

@@ -5,26 +5,51 @@ use clap::ValueEnum;
 use lpv::{output, Config, GridPlacement, Lpv, Result, Scene, ShGrid, Stats};
 use std::path::PathBuf;
 
-/// The frame options `lpv grid` and `lpv render` share. Unset options come from the
-/// quality preset (`--quality`, default balanced: grid 32, RSM 512, 64 steps).
+/// The grid placement options: the preset and the grid size. Part of [`FrameArgs`], and
+/// all that `lpv oracle` takes (it must place its grid as `lpv grid` does).
 #[derive(clap::Args)]
-pub(crate) struct FrameArgs {
-    /// Preset the other options start from: fast (grid 16, RSM 256, 32 steps), balanced
-    /// (grid 32, RSM 512, 64 steps), accurate (grid 32, RSM 1024, 128 steps). With
-    /// `lpv render --sweep`: chosen from that scene's measured front instead.
+pub(crate) struct PlacementArgs {
+    /// Preset the other options start from: fast (grid 16, RSM 256, 2 gather levels),
+    /// balanced (grid 32, RSM 512, 3 levels), accurate (grid 32, RSM 1024, 3 levels, 256
+    /// directions); all gather (steps 32 / 64 / 128 if propagating). With `lpv render
+    /// --sweep`: chosen from that scene's measured front instead.
     #[arg(long, value_enum, default_value = "balanced")]
     pub(crate) quality: QualityArg,
     /// Grid cells along the scene's longest axis (one padding cell each side)
     /// [default: the preset's, 32].
     #[arg(long = "grid", value_name = "N")]
     pub(crate) cells: Option<u32>,
+}
+
+impl PlacementArgs {
+    /// The preset `--quality` names, with `--grid` applied.
+    pub(crate) fn config(&self) -> Config {
+        let p = Config::preset(match self.quality {
+            QualityArg::Fast => lpv::Quality::Fast,
+            QualityArg::Balanced => lpv::Quality::Balanced,
+            QualityArg::Accurate => lpv::Quality::Accurate,
+        });
+        let cells = match p.grid {
+            GridPlacement::FitScene { cells } => cells,
+            _ => unreachable!("presets fit the grid to the scene"),
+        };
+        Config { grid: GridPlacement::FitScene { cells: self.cells.unwrap_or(cells) }, ..p }
+    }
+}
+
+/// The frame options `lpv grid` and `lpv render` share. Unset options come from the
+/// quality preset (`--quality`, default balanced: grid 32, RSM 512, the gather).
+#[derive(clap::Args)]
+pub(crate) struct FrameArgs {
+    #[command(flatten)]
+    pub(crate) placement: PlacementArgs,
     /// RSM resolution per light face, texels per side [default: the preset's, 512].
     #[arg(long = "rsm", value_name = "R")]
     pub(crate) rsm_resolution: Option<u32>,
-    /// Propagation steps [default: the preset's, 64].
+    /// Propagation steps of the propagating formulations [default: the preset's, 64].
     #[arg(long, value_name = "K")]
     pub(crate) steps: Option<u32>,
-    /// Disable geometry-volume occlusion during propagation.
+    /// Disable occlusion (the gather's rays and propagation see through geometry).
     #[arg(long)]
     pub(crate) no_occlusion: bool,
     /// Radiometric chain and transport: gather (default: every cell gathers the light
@@ -79,17 +104,8 @@ pub(crate) fn config(args: &GridArgs) -> Config {
 }
 
 pub(crate) fn make_config(f: &FrameArgs) -> Config {
-    let p = Config::preset(match f.quality {
-        QualityArg::Fast => lpv::Quality::Fast,
-        QualityArg::Balanced => lpv::Quality::Balanced,
-        QualityArg::Accurate => lpv::Quality::Accurate,
-    });
-    let cells = match p.grid {
-        GridPlacement::FitScene { cells } => cells,
-        _ => unreachable!("presets fit the grid to the scene"),
-    };
+    let p = f.placement.config();
     Config {
-        grid: GridPlacement::FitScene { cells: f.cells.unwrap_or(cells) },
         rsm_resolution: f.rsm_resolution.unwrap_or(p.rsm_resolution),
         steps: f.steps.unwrap_or(p.steps),
         occlusion: !f.no_occlusion,

@@ -1,6 +1,6 @@
 //! `lpv oracle` (the ray-cast reference grid) and `lpv compare-grids` (grid-space error).
 
-use crate::frame::{make_config, FormulationArg, FrameArgs, QualityArg};
+use crate::frame::PlacementArgs;
 use lpv::eval::grid_compare::{self, GridMetrics};
 use lpv::{oracle, output, Error, Result, Scene};
 use std::path::PathBuf;
@@ -14,12 +14,9 @@ pub(crate) struct OracleArgs {
     /// Output directory (created if missing): grid.exr and grid.json as `lpv grid` writes.
     #[arg(long, value_name = "DIR")]
     pub(crate) out: PathBuf,
-    /// Preset giving the grid size, as in `lpv grid` (fast 16, balanced and accurate 32).
-    #[arg(long, value_enum, default_value = "balanced")]
-    pub(crate) quality: QualityArg,
-    /// Grid cells along the scene's longest axis, as in `lpv grid` [default: the preset's].
-    #[arg(long = "grid", value_name = "N")]
-    pub(crate) cells: Option<u32>,
+    /// `--quality` and `--grid`, exactly as `lpv grid` takes them.
+    #[command(flatten)]
+    pub(crate) placement: PlacementArgs,
     /// Stratified directions per cell.
     #[arg(long, value_name = "R", default_value_t = oracle::DEFAULT_RAYS)]
     pub(crate) rays: u32,
@@ -50,20 +47,9 @@ pub(crate) struct CompareGridsArgs {
 
 pub(crate) fn run_oracle(a: &OracleArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
-    // The placement of `lpv grid` with the same --quality/--grid: the same Config.
-    let frame = FrameArgs {
-        quality: a.quality,
-        cells: a.cells,
-        rsm_resolution: None,
-        steps: None,
-        no_occlusion: false,
-        formulation: FormulationArg::Directional,
-        directions: None,
-        levels: None,
-        device: None,
-    };
+    // The placement of `lpv grid` with the same --quality/--grid.
     let (lo, hi) = scene.bounds();
-    let spec = make_config(&frame).grid_spec(lo, hi)?;
+    let spec = a.placement.config().grid_spec(lo, hi)?;
     let o = oracle::compute(&scene, &spec, a.rays, a.seed)?;
     oracle::write_oracle(&o, &a.out)?;
     let (s, n) = (&o.grid.spec, &o.noise);
