@@ -13,7 +13,8 @@
 // the start cell adds its emission but does not occlude (its surfaces lie on either side of
 // the centre). The march stops when T < GATHER_MIN_T (generated header, src/sh.rs) or the
 // ray leaves the grid; far from the centre it continues on the coarser levels that
-// gather_down builds (see gather). The radiance is projected with the direction table's
+// gather_down builds (see gather); a finer cascade's records replace, downsampled, the
+// next coarser one's over its footprint. The radiance is projected with the direction table's
 // weights yw = Y(−u)·4π/D. Kernels: gather_prep (records) → gather_down (per level) →
 // gather.
 //
@@ -30,7 +31,7 @@
 //      clamped-cosine mixture Φ·((1−β)/(4π) + β·cos⁺/π), Φ = 2√π·c0, that has the cell's
 //      band 0 and, where the channels share a direction, its band 1.
 __kernel void gather_prep(__global const float* cur, __global const float* occ, int occlusion, int nx, int ny, int nz,
-                          int px, int py, uint pc, float cell, __global float* rec) {
+                          int px, int py, uint pc, float cell, uint roff, __global float* rec) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= nx || y >= ny || z >= nz) return;
   size_t pidx = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
@@ -41,7 +42,7 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
   float dx = -(c[3] + c[7] + c[11]), dy = -(c[1] + c[5] + c[9]), dz = c[2] + c[6] + c[10];
   float dl = sqrt(dx * dx + dy * dy + dz * dz);
   if (dl > 0.0f) { dx = dx / dl; dy = dy / dl; dz = dz / dl; }
-  __global float* r = rec + i * 16;
+  __global float* r = rec + (roff + i) * 16;
   for (int ch = 0; ch < 3; ch++) {
     float c0 = c[4 * ch], c1 = c[4 * ch + 1], c2 = c[4 * ch + 2], c3 = c[4 * ch + 3];
     float a = 0.0f, b = 0.0f;
@@ -61,14 +62,16 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
   r[15] = 0.0f;
 }
 
-// Level l of the record pyramid from level l − 1 (both inside `rec`, at cell offsets
-// foff and coff; dims fd and cd): emission summed over the (up to 8) children and divided by
-// 4, the lobe direction the children's b-weighted mean whose length rho keeps rho·b as
-// lobe and moves (1 − rho)·b/4 into the isotropic part, the opacity tensor summed / 4.
+// Coarse records from fine ones (both inside `rec`, at cell offsets foff and coff; dims fd
+// and cd): emission summed over the (up to 8) children and divided by 4, the lobe direction
+// the children's b-weighted mean whose length rho keeps rho·b as lobe and moves
+// (1 − rho)·b/4 into the isotropic part, the opacity tensor summed / 4. Writes the region
+// of rd coarse cells from coarse cell co: a pyramid level (co 0, rd = cd) or the footprint
+// of a finer cascade inside the next coarser one (co its corner in coarse cells).
 __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int fdz, uint coff, int cdx,
-                          int cdy, int cdz) {
+                          int cdy, int cdz, int cox, int coy, int coz, int rdx, int rdy, int rdz) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
-  if (x >= cdx || y >= cdy || z >= cdz) return;
+  if (x >= rdx || y >= rdy || z >= rdz) return;
   float s[15];
   for (int j = 0; j < 15; j++) s[j] = 0.0f;
   float wx = 0.0f, wy = 0.0f, wz = 0.0f;
@@ -83,7 +86,7 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
     wy += b * c[7];
     wz += b * c[8];
   }
-  __global float* r = rec + (coff + ((size_t)(z * cdy + y) * cdx + x)) * 16;
+  __global float* r = rec + (coff + ((size_t)((z + coz) * cdy + y + coy) * cdx + x + cox)) * 16;
   float bsum = s[3] + s[4] + s[5];
   float wl = sqrt(wx * wx + wy * wy + wz * wz);
   float rho = 0.0f;
@@ -106,11 +109,15 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
 }
 
 // The march: level 0 cell by cell from the cell centre; where the ray crosses a boundary of
-// the next level's cells at a distance te >= reach (switch·2^l level-0 cells), it continues
-// on level l + 1 (cells twice the size), so every region is counted once, at one level.
-// lofs: cell offset of each level in rec; ldims: dims of each level (int4 xyz).
-__kernel void gather(__global const float* rec, __constant uint* lofs, __constant int4* ldims, uint levels,
-                     float sw, __global const float* dirs, uint ndir, __global float* out) {
+// the next level's cells at a distance te >= reach (switch·2^l level-0 cells), or leaves
+// level l where level l + 1 extends further (a coarser cascade around a finer one), it
+// continues on level l + 1 (cells twice the size), so every region is counted once, at one
+// level. lofs: cell offset of each level in rec; ldims: dims of each level (int4 xyz);
+// lorg: each level's minimum corner in level-0 cells from level 0's (int4 xyz; 0 for the
+// pyramid of one grid; for cascades a multiple of 2^(l+1), so level l's cells nest in level
+// l + 1's: src/gather.rs RecordLayout).
+__kernel void gather(__global const float* rec, __constant uint* lofs, __constant int4* ldims, __constant int4* lorg,
+                     uint levels, float sw, __global const float* dirs, uint ndir, __global float* out) {
   int4 d0 = ldims[0];
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= d0.x || y >= d0.y || z >= d0.z) return;
@@ -155,19 +162,26 @@ __kernel void gather(__global const float* rec, __constant uint* lofs, __constan
       if (a == 0) { cx += sx; entered = cx; sa = sx; bound = dims.x; tx += dtx; }
       else if (a == 1) { cy += sy; entered = cy; sa = sy; bound = dims.y; ty += dty; }
       else { cz += sz; entered = cz; sa = sz; bound = dims.z; tz += dtz; }
-      if (entered < 0 || entered >= bound) break;
       int coarse_boundary = sa > 0 ? ((entered & 1) == 0) : (((entered + 1) & 1) == 0);
-      if (lvl + 1 < levels && te >= reach && coarse_boundary) {
+      int coarser = lvl + 1 < levels && coarse_boundary;
+      int outside = entered < 0 || entered >= bound;
+      if (outside && !coarser) break;
+      if (coarser && (outside || te >= reach)) {
+        int4 o0 = lorg[lvl], o1 = lorg[lvl + 1];
+        // This level's cell in the next level's frame (the offset is even: nested cells).
+        int qx = cx + ((o0.x - o1.x) >> lvl), qy = cy + ((o0.y - o1.y) >> lvl), qz = cz + ((o0.z - o1.z) >> lvl);
+        if (qx < 0 || qy < 0 || qz < 0) break;
         lvl += 1;
         reach *= 2.0f;
         dims = ldims[lvl];
-        cx >>= 1;
-        cy >>= 1;
-        cz >>= 1;
+        cx = qx >> 1;
+        cy = qy >> 1;
+        cz = qz >> 1;
+        if (cx >= dims.x || cy >= dims.y || cz >= dims.z) break;
         float size = (float)(1u << lvl);
-        float bx = sx > 0 ? (float)(cx + 1) * size : (float)cx * size;
-        float by = sy > 0 ? (float)(cy + 1) * size : (float)cy * size;
-        float bz = sz > 0 ? (float)(cz + 1) * size : (float)cz * size;
+        float bx = (float)o1.x + (sx > 0 ? (float)(cx + 1) * size : (float)cx * size);
+        float by = (float)o1.y + (sy > 0 ? (float)(cy + 1) * size : (float)cy * size);
+        float bz = (float)o1.z + (sz > 0 ? (float)(cz + 1) * size : (float)cz * size);
         tx = fabs(bx - ox) * ix;
         ty = fabs(by - oy) * iy;
         tz = fabs(bz - oz) * iz;

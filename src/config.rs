@@ -203,6 +203,14 @@ pub struct Config {
     pub gather_levels: u32,
     /// Distance in cells from which a gather ray may move to the next coarser level.
     pub gather_switch_cells: u32,
+    /// Cascades ([`crate::cascade`]): 1 = the single fitted grid; `K` > 1 = `K` nested
+    /// grids of [`GridPlacement`]'s cell count around the camera, cell size doubling
+    /// outward, the outermost being the fitted grid (gather transport only, up to
+    /// [`crate::cascade::MAX_CASCADES`]).
+    pub cascades: u32,
+    /// How far the inner cascades' centre lies ahead of the camera along its view
+    /// direction, as a fraction of each cascade's extent (0 = on the camera).
+    pub cascade_push: f32,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
 }
@@ -248,6 +256,8 @@ impl Config {
             gather_directions,
             gather_levels,
             gather_switch_cells: 6,
+            cascades: 1,
+            cascade_push: 0.25,
             device: Device::Auto,
         }
     }
@@ -293,6 +303,23 @@ impl Config {
         if self.gather_switch_cells == 0 {
             return Err(Error::Config("gather switch distance 0: must be at least 1 cell".into()));
         }
+        if !(1..=crate::cascade::MAX_CASCADES).contains(&self.cascades) {
+            return Err(Error::Config(format!("cascades {}: must be 1..={}", self.cascades, crate::cascade::MAX_CASCADES)));
+        }
+        if self.cascades > 1 && self.formulation != Formulation::Gather {
+            return Err(Error::Config(format!(
+                "{} cascades with --formulation {}: only the gather carries light from coarser cascades into \
+                 finer ones (a propagating cascade would miss every VPL outside it); use the gather or 1 cascade",
+                self.cascades,
+                self.formulation.name()
+            )));
+        }
+        if !(self.cascade_push.is_finite() && (-1.0..=1.0).contains(&self.cascade_push)) {
+            return Err(Error::Config(format!("cascade push {}: must be in [-1, 1] (fraction of a cascade's extent)", self.cascade_push)));
+        }
+        if matches!(self.grid, GridPlacement::Fixed(_)) && self.cascades > 1 {
+            return Err(Error::Config("cascades with a fixed grid placement: cascades are placed around a fitted grid".into()));
+        }
         if self.steps > MAX_STEPS {
             return Err(Error::Config(format!("steps {}: must be 0..={MAX_STEPS}", self.steps)));
         }
@@ -314,6 +341,14 @@ impl Config {
             }
         }
         Ok(())
+    }
+
+    /// Cells along the longest axis of the fitted grid (`None` for a fixed grid).
+    pub fn cells(&self) -> Option<u32> {
+        match self.grid {
+            GridPlacement::FitScene { cells } | GridPlacement::FitBounds { cells, .. } => Some(cells),
+            GridPlacement::Fixed(_) => None,
+        }
     }
 
     /// The grid for a scene with bounds `[lo, hi]`.

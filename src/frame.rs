@@ -12,19 +12,33 @@ use crate::rsm::{triangle_table, ClRsm, RsmBuffers, RsmTexels, View, VIEW_FLOATS
 use crate::scene::Triangle;
 use ocl::Buffer;
 
-/// Buffers sized for one (scene, grid, settings) shape; rebuilt when the shape changes.
+/// One cascade's (or the single grid's) injection and transport buffers.
+struct CascadeBuffers {
+    inject: InjectBuffers,
+    prop: PropagateBuffers,
+}
+
+/// The gather's record buffer and every cascade's march tables, for one set of cascade
+/// placements and pyramid levels.
+struct GatherRecords {
+    key: (u32, Vec<GridSpec>),
+    rec: Buffer<f32>,
+    tables: Vec<crate::gather::LevelTables>,
+}
+
+/// Buffers sized for one (scene, grids, settings) shape; rebuilt when the shape changes.
 struct FrameBuffers {
-    shape: (usize, usize, usize, [u32; 3], u32),
+    shape: (usize, usize, usize, Vec<[u32; 3]>, u32),
     tris: Buffer<f32>,
     /// The triangles now in `tris`: a frame of the same scene skips the upload.
     uploaded: Vec<Triangle>,
     views: Buffer<f32>,
     rsm: RsmBuffers,
-    inject: InjectBuffers,
-    prop: PropagateBuffers,
-    /// The gather's record pyramid and level tables with their level count, allocated by
-    /// the first gathering frame.
-    gather_rec: Option<(u32, Buffer<f32>, crate::gather::LevelTables)>,
+    /// Per cascade, finest first (one for a single grid).
+    cascades: Vec<CascadeBuffers>,
+    /// The gather's records, allocated by the first gathering frame and rebuilt when the
+    /// cascades move.
+    gather_rec: Option<GatherRecords>,
 }
 
 /// A stage [`ClPipeline::run_stage`] re-runs on the buffers [`ClPipeline::prepare`] filled.
@@ -68,11 +82,13 @@ pub struct ClPipeline {
     prepared: Option<Prepared>,
 }
 
-/// The raw results of one OpenCL frame, before they become an [`ShGrid`].
+/// The raw results of one frame, before they become an [`crate::ShGrid`]: per cascade
+/// (finest first; one for a single grid) the radiance SH, the injection counters and the
+/// per-work-item flux partials; the stage timings of the whole frame.
 pub(crate) struct FrameOutput {
-    pub out: Vec<f32>,
-    pub counts: crate::inject::InjectCounts,
-    pub stats: Vec<f32>,
+    pub out: Vec<Vec<f32>>,
+    pub counts: Vec<crate::inject::InjectCounts>,
+    pub stats: Vec<Vec<f32>>,
     pub timings: Vec<(String, f64)>,
 }
 
@@ -98,55 +114,64 @@ impl ClPipeline {
         &self.cl.name
     }
 
-    fn buffers(&mut self, ntri: usize, nviews: usize, res: usize, spec: &GridSpec, steps: u32) -> Result<&FrameBuffers> {
-        let shape = (ntri, nviews, res, spec.dims, steps);
+    fn buffers(&mut self, ntri: usize, nviews: usize, res: usize, specs: &[GridSpec], steps: u32) -> Result<&FrameBuffers> {
+        let shape = (ntri, nviews, res, specs.iter().map(|s| s.dims).collect::<Vec<_>>(), steps);
         let capacity = self.bin_capacity.max(RsmBuffers::initial_capacity(ntri, res));
-        if self.bufs.as_ref().map(|b| (b.shape, b.rsm.capacity)) != Some((shape, capacity)) {
+        if self.bufs.as_ref().map(|b| (&b.shape, b.rsm.capacity)) != Some((&shape, capacity)) {
             let cl = &self.cl;
+            let cascades = specs
+                .iter()
+                .map(|spec| Ok(CascadeBuffers { inject: InjectBuffers::new(cl, spec)?, prop: PropagateBuffers::new(cl, spec, steps)? }))
+                .collect::<Result<Vec<_>>>()?;
             self.bufs = Some(FrameBuffers {
                 shape,
                 tris: cl.buffer(ntri.max(1) * crate::rsm::TRI_FLOATS)?,
                 uploaded: Vec::new(),
                 views: cl.buffer(nviews * VIEW_FLOATS)?,
                 rsm: RsmBuffers::new(cl, nviews * res * res, res, ntri, capacity)?,
-                inject: InjectBuffers::new(cl, spec)?,
-                prop: PropagateBuffers::new(cl, spec, steps)?,
+                cascades,
                 gather_rec: None,
             });
         }
         Ok(self.bufs.as_ref().expect("buffers were just created"))
     }
 
-    /// One frame: RSM → inject → propagate → finalize, then one read of the results.
+    /// One frame: RSM → inject (into every cascade) → transport → finalize, then one read
+    /// of the results. `specs` are the cascades, finest first (one for a single grid).
     pub(crate) fn frame(
         &mut self,
         tris: &[Triangle],
         views: &[View],
         res: usize,
-        spec: &GridSpec,
+        specs: &[GridSpec],
         p: &PropagateParams,
     ) -> Result<FrameOutput> {
-        check_sizes(tris.len(), views.len(), res, spec)?;
-        self.buffers(tris.len(), views.len(), res, spec, p.steps)?;
+        for spec in specs {
+            check_sizes(tris.len(), views.len(), res, spec)?;
+        }
+        self.buffers(tris.len(), views.len(), res, specs, p.steps)?;
         self.upload_triangles(tris)?;
         self.upload_directions(p)?;
         if p.formulation == crate::Formulation::Gather {
+            let key = (p.gather.levels, specs.to_vec());
             let b = self.bufs.as_mut().expect("allocated above");
-            if b.gather_rec.as_ref().map(|r| r.0) != Some(p.gather.levels) {
-                let (rec, tables) = ClGather::buffers(&self.cl, spec.dims, p.gather.levels)?;
-                b.gather_rec = Some((p.gather.levels, rec, tables));
+            if b.gather_rec.as_ref().map(|r| &r.key) != Some(&key) {
+                let (rec, tables) = ClGather::buffers(&self.cl, specs, p.gather.levels)?;
+                b.gather_rec = Some(GatherRecords { key, rec, tables });
             }
         }
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
-        let pad = Padded::new(spec);
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
         let mut ev = StageEvents::default();
         self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views, res, &b.rsm, &mut ev)?;
-        self.inject.enqueue(cl, &b.rsm, spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
-        self.transport(spec, p, &mut ev)?;
+        for (spec, c) in specs.iter().zip(&b.cascades) {
+            let pad = Padded::new(spec);
+            self.inject.enqueue(cl, &b.rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, &mut ev)?;
+        }
+        self.transport(specs, p, &mut ev)?;
         cl.finish()?;
         if self.grow_bins()? {
-            return self.frame(tris, views, res, spec, p);
+            return self.frame(tris, views, res, specs, p);
         }
         let b = self.bufs.as_ref().expect("allocated above");
         let cl = &self.cl;
@@ -155,27 +180,33 @@ impl ClPipeline {
                 eprintln!("profile: {k:<14} {ms:8.3} ms");
             }
         }
-        Ok(FrameOutput {
-            out: cl.download(&b.prop.out, spec.cell_count() * 12)?,
-            counts: b.inject.download_counts(cl)?,
-            stats: cl.download(&b.prop.stats, (p.steps as usize + 1) * pad.work_items() * 3)?,
-            timings: ev.millis()?,
-        })
+        let mut out = FrameOutput { out: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings: ev.millis()? };
+        for (spec, c) in specs.iter().zip(&b.cascades) {
+            out.out.push(cl.download(&c.prop.out, spec.cell_count() * 12)?);
+            out.counts.push(c.inject.download_counts(cl)?);
+            out.stats.push(cl.download(&c.prop.stats, (p.steps as usize + 1) * Padded::new(spec).work_items() * 3)?);
+        }
+        Ok(out)
     }
 
-    /// Uploads the triangle table unless the device already holds these triangles (a
-    /// comparison of the host copy costs far less than rebuilding and copying the table:
-    /// measured on the conference room's 331k triangles).
-    /// Enqueues the transport of `p.formulation` on the frame buffers: the gather, or the
-    /// propagation steps and finalize.
-    fn transport(&self, spec: &GridSpec, p: &PropagateParams, ev: &mut StageEvents) -> Result<()> {
+    /// Enqueues the transport of `p.formulation` on the frame buffers of cascades `specs`:
+    /// the gather (all cascades, coarser ones feeding the finer ones' far field), or the
+    /// propagation steps and finalize (one grid: `Config::validate` refuses cascades for
+    /// the propagating formulations).
+    fn transport(&self, specs: &[GridSpec], p: &PropagateParams, ev: &mut StageEvents) -> Result<()> {
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("transport: no frame buffers".into()))?;
         if p.formulation == crate::Formulation::Gather {
             let (_, dirs) = self.dirs.as_ref().ok_or_else(|| Error::Config("gather: no direction table".into()))?;
-            let (_, rec, tables) = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
-            self.gather.enqueue(&self.cl, spec, &b.prop.grids[0], &b.inject.occ, rec, tables, dirs, &p.gather, &b.prop.out, ev)
+            let g = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
+            let inputs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ)).collect();
+            let outs: Vec<_> = b.cascades.iter().map(|c| &c.prop.out).collect();
+            self.gather.enqueue(&self.cl, specs, &inputs, &g.rec, &g.tables, dirs, &p.gather, &outs, ev)
         } else {
-            self.prop.enqueue(&self.cl, spec, &b.inject.gv, &b.prop, p, ev)
+            let [spec] = specs else {
+                return Err(Error::Config(format!("{} cascades with a propagating formulation", specs.len())));
+            };
+            let c = &b.cascades[0];
+            self.prop.enqueue(&self.cl, spec, &c.inject.gv, &c.prop, p, ev)
         }
     }
 
@@ -191,6 +222,9 @@ impl ClPipeline {
         Ok(())
     }
 
+    /// Uploads the triangle table unless the device already holds these triangles (a
+    /// comparison of the host copy costs far less than rebuilding and copying the table:
+    /// measured on the conference room's 331k triangles).
     fn upload_triangles(&mut self, tris: &[Triangle]) -> Result<()> {
         let b = self.bufs.as_mut().expect("buffers allocated");
         if b.uploaded.as_slice() != tris {
@@ -217,15 +251,16 @@ impl ClPipeline {
     /// Uploads a scene and computes one frame, keeping every intermediate buffer, so that
     /// [`ClPipeline::run_stage`] can time one stage on realistic inputs (benchmarks).
     pub fn prepare(&mut self, tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &PropagateParams) -> Result<()> {
-        self.frame(tris, views, res, spec, p)?;
+        self.frame(tris, views, res, std::slice::from_ref(spec), p)?;
         let pad = Padded::new(spec);
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("a frame ran"));
+        let c = &b.cascades[0];
         let injected = (cl.buffer::<f32>(pad.pc * 15)?, cl.buffer::<f32>(pad.pc * 12)?);
         // Re-run injection so grids[0] and acc hold the injected grid, then keep a copy.
         let mut ev = StageEvents::default();
-        self.inject.enqueue(cl, &b.rsm, spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
-        copy(&b.prop.grids[0], &injected.0)?;
-        copy(&b.prop.acc, &injected.1)?;
+        self.inject.enqueue(cl, &b.rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, &mut ev)?;
+        copy(&c.prop.grids[0], &injected.0)?;
+        copy(&c.prop.acc, &injected.1)?;
         cl.finish()?;
         self.prepared = Some(Prepared { injected, tris: tris.len(), views: views.to_vec(), res, spec: *spec, params: *p });
         Ok(())
@@ -238,22 +273,23 @@ impl ClPipeline {
         let pr = self.prepared.as_ref().ok_or_else(|| Error::Config("run_stage before prepare".into()))?;
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("run_stage: buffers were dropped".into()))?;
         let (cl, pad) = (&self.cl, Padded::new(&pr.spec));
+        let c = &b.cascades[0];
         let mut ev = StageEvents::default();
         if matches!(stage, Stage::Rsm | Stage::Frame) {
             self.rsm.enqueue(cl, &b.tris, pr.tris, &b.views, &pr.views, pr.res, &b.rsm, &mut ev)?;
         }
         if matches!(stage, Stage::Inject | Stage::Frame) {
-            self.inject.enqueue(cl, &b.rsm, &pr.spec, &pad, &b.inject, &b.prop.grids[0], &b.prop.acc, &b.prop.stats, &mut ev)?;
+            self.inject.enqueue(cl, &b.rsm, &pr.spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, &mut ev)?;
         }
         if stage == Stage::Propagate {
             // Start from the injected grid, not from where the last run stopped (which,
             // run after run, decays into slow denormals).
-            copy(&pr.injected.0, &b.prop.grids[0])?;
-            copy(&pr.injected.1, &b.prop.acc)?;
+            copy(&pr.injected.0, &c.prop.grids[0])?;
+            copy(&pr.injected.1, &c.prop.acc)?;
         }
         if matches!(stage, Stage::Propagate | Stage::Frame) {
             let (spec, params) = (pr.spec, pr.params);
-            self.transport(&spec, &params, &mut ev)?;
+            self.transport(&[spec], &params, &mut ev)?;
         }
         cl.finish()?;
         ev.millis_by_kernel()
@@ -288,7 +324,7 @@ impl ClPipeline {
     pub fn rsm(&mut self, tris: &[Triangle], views: &[View], res: usize) -> Result<RsmTexels> {
         let spec = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0)?;
         check_sizes(tris.len(), views.len(), res, &spec)?;
-        self.buffers(tris.len(), views.len(), res, &spec, 0)?;
+        self.buffers(tris.len(), views.len(), res, &[spec], 0)?;
         self.upload_triangles(tris)?;
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
@@ -365,9 +401,10 @@ impl ClPipeline {
         let dirs = cl.buffer::<f32>(table.len())?;
         cl.upload(&dirs, &table)?;
         let out = cl.buffer::<f32>(spec.cell_count() * 12)?;
-        let (rec, tables) = ClGather::buffers(cl, spec.dims, g.levels)?;
+        let specs = std::slice::from_ref(spec);
+        let (rec, tables) = ClGather::buffers(cl, specs, g.levels)?;
         let mut ev = StageEvents::default();
-        self.gather.enqueue(cl, spec, &cur, &occ, &rec, &tables, &dirs, g, &out, &mut ev)?;
+        self.gather.enqueue(cl, specs, &[(&cur, &occ)], &rec, &tables, &dirs, g, &[&out], &mut ev)?;
         cl.finish()?;
         cl.download(&out, spec.cell_count() * 12)
     }

@@ -28,7 +28,8 @@ pub fn level_dims(dims: [u32; 3], l: u32) -> [i32; 3] {
     dims.map(|d| d.div_ceil(1 << l) as i32)
 }
 
-/// Offset (in cells) of each of `levels` levels in the record pyramid, and the total.
+/// Offset (in cells) of each of `levels` levels in the record pyramid of one grid, and the
+/// total.
 pub fn level_offsets(dims: [u32; 3], levels: u32) -> (Vec<usize>, usize) {
     let mut off = Vec::with_capacity(levels as usize);
     let mut total = 0usize;
@@ -38,6 +39,113 @@ pub fn level_offsets(dims: [u32; 3], levels: u32) -> (Vec<usize>, usize) {
         total += (d[0] * d[1] * d[2]) as usize;
     }
     (off, total)
+}
+
+/// One level of a gather's march: where its records start in the record buffer (cells),
+/// its dims, and its minimum corner in cells of the level the march starts on (level 0),
+/// from level 0's corner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Level {
+    /// Cell offset of the level's first record.
+    pub off: usize,
+    /// Cells along x, y, z.
+    pub dims: [i32; 3],
+    /// Minimum corner, level-0 cells from level 0's minimum corner.
+    pub org: [i32; 3],
+}
+
+/// Where every record lives in the gather's one record buffer for a set of cascades
+/// (finest first; a single grid is one cascade): each cascade's level-0 records, then the
+/// outermost cascade's coarser pyramid levels `1..levels`. A cascade's march
+/// ([`RecordLayout::march`]) runs on its own cells, then on each coarser cascade, then on
+/// the outermost one's pyramid: every level has cells twice the size of the one before.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RecordLayout {
+    /// Cell offset of each cascade's records.
+    pub cascade_off: Vec<usize>,
+    /// The outermost cascade's level 0 (corner 0: its own frame).
+    pub outer: Level,
+    /// The outermost cascade's pyramid levels past 0, in its own frame.
+    pub pyramid: Vec<Level>,
+    /// Records in all.
+    pub total: usize,
+}
+
+impl RecordLayout {
+    /// The layout for cascades `specs` with `levels` pyramid levels on the outermost. Each
+    /// cascade must have half the cell size of the next, an even cell count per axis, and
+    /// lie inside the next one with its corner on that one's cell boundaries (so its cells
+    /// pair up into the next one's).
+    pub fn new(specs: &[GridSpec], levels: u32) -> Result<RecordLayout> {
+        let outer = specs.last().ok_or_else(|| crate::Error::Config("gather: no grid".into()))?;
+        for w in specs.windows(2) {
+            let (f, c) = (&w[0], &w[1]);
+            let corner = (f.origin - c.origin) / c.cell_size;
+            let org = corner_in(f, c);
+            let fits = (0..3).all(|a| {
+                (corner[a] - org[a] as f32).abs() < 1e-3
+                    && org[a] >= 0
+                    && f.dims[a] % 2 == 0
+                    && org[a] + f.dims[a] as i32 / 2 <= c.dims[a] as i32
+            });
+            if (c.cell_size - 2.0 * f.cell_size).abs() > 1e-5 * c.cell_size || !fits {
+                return Err(crate::Error::Config(format!(
+                    "cascades: grid {:?} at {} (cell {}) does not nest in {:?} at {} (cell {})",
+                    f.dims, f.origin, f.cell_size, c.dims, c.origin, c.cell_size
+                )));
+            }
+        }
+        let mut cascade_off = Vec::with_capacity(specs.len());
+        let mut total = 0usize;
+        for s in specs {
+            cascade_off.push(total);
+            total += s.cell_count();
+        }
+        let outer = Level { off: *cascade_off.last().expect("one cascade"), dims: outer.dims.map(|d| d as i32), org: [0; 3] };
+        let mut pyramid = Vec::new();
+        for l in 1..levels {
+            let dims = level_dims(outer.dims.map(|d| d as u32), l);
+            pyramid.push(Level { off: total, dims, org: [0; 3] });
+            total += (dims[0] * dims[1] * dims[2]) as usize;
+        }
+        Ok(RecordLayout { cascade_off, outer, pyramid, total })
+    }
+
+    /// The levels cascade `k`'s march visits, with corners in cascade `k`'s cells.
+    pub fn march(&self, specs: &[GridSpec], k: usize) -> Vec<Level> {
+        let base = &specs[k];
+        let mut v: Vec<Level> = (k..specs.len())
+            .map(|j| Level { off: self.cascade_off[j], dims: specs[j].dims.map(|d| d as i32), org: corner_in(&specs[j], base) })
+            .collect();
+        let outer_org = v.last().expect("k < specs.len()").org;
+        v.extend(self.pyramid.iter().map(|l| Level { org: outer_org, ..*l }));
+        v
+    }
+
+    /// The `gather_down` passes after every cascade's own records, in order, as `(finer,
+    /// coarser, corner)`: each cascade's records downsampled over its footprint in the
+    /// next coarser cascade (corner: its minimum corner in that one's cells), finest first,
+    /// so that far light is read from the same records a single fine grid's pyramid would
+    /// hold wherever a finer cascade saw it (a coarse cascade's own injection places the
+    /// VPLs half a coarse cell off their surfaces: measured worse, docs/ACCURACY.md); then
+    /// the outermost cascade's pyramid levels (corner 0).
+    pub fn down_steps(&self, specs: &[GridSpec]) -> Vec<(Level, Level, [i32; 3])> {
+        let level = |k: usize| Level { off: self.cascade_off[k], dims: specs[k].dims.map(|d| d as i32), org: [0; 3] };
+        let mut steps: Vec<_> = (0..specs.len() - 1).map(|k| (level(k), level(k + 1), corner_in(&specs[k], &specs[k + 1]))).collect();
+        let mut prev = self.outer;
+        for l in &self.pyramid {
+            steps.push((prev, *l, [0; 3]));
+            prev = *l;
+        }
+        steps
+    }
+}
+
+/// Grid `a`'s minimum corner in cells of grid `b`, from `b`'s corner (rounded: cascades
+/// are placed on whole cells).
+fn corner_in(a: &GridSpec, b: &GridSpec) -> [i32; 3] {
+    let d = (a.origin - b.origin) / b.cell_size;
+    [d.x.round() as i32, d.y.round() as i32, d.z.round() as i32]
 }
 
 /// The direction table of `d` directions (a multiple of 8): `d/8` equal-area directions
@@ -69,9 +177,14 @@ pub fn directions(d: u32) -> Vec<f32> {
     t
 }
 
-/// The record pyramid's level tables on the device: cell offsets (`uint`) and dims
-/// (`int4`) per level.
-pub(crate) type LevelTables = (Buffer<u32>, Buffer<i32>);
+/// One march's level tables on the device: cell offsets (`uint`), dims (`int4`) and
+/// corners (`int4`) per level ([`Level`]), with the level count.
+pub(crate) struct LevelTables {
+    offs: Buffer<u32>,
+    dims: Buffer<i32>,
+    orgs: Buffer<i32>,
+    count: u32,
+}
 
 /// Device side of the gather stage.
 pub(crate) struct ClGather {
@@ -86,104 +199,124 @@ impl ClGather {
         Ok(ClGather { prep: cl.kernel(&p, "gather_prep")?, down: cl.kernel(&p, "gather_down")?, gather: cl.kernel(&p, "gather")? })
     }
 
-    /// The record pyramid (floats) and the level tables (offsets, dims as int4) of a grid
-    /// of `dims` with `levels` levels, on the device.
-    pub fn buffers(cl: &Cl, dims: [u32; 3], levels: u32) -> Result<(Buffer<f32>, LevelTables)> {
-        let (off, total) = level_offsets(dims, levels);
-        let rec = cl.buffer::<f32>(total * RECORD_FLOATS)?;
-        let offs = cl.buffer::<u32>(off.len())?;
-        cl.upload(&offs, &off.iter().map(|&o| o as u32).collect::<Vec<_>>())?;
-        let dims4: Vec<i32> = (0..levels).flat_map(|l| { let d = level_dims(dims, l); [d[0], d[1], d[2], 0] }).collect();
-        let ld = cl.buffer::<i32>(dims4.len())?;
-        cl.upload(&ld, &dims4)?;
-        Ok((rec, (offs, ld)))
+    /// The record buffer (floats) of cascades `specs` with `levels` pyramid levels
+    /// ([`RecordLayout`]) and every cascade's march tables, on the device.
+    pub fn buffers(cl: &Cl, specs: &[GridSpec], levels: u32) -> Result<(Buffer<f32>, Vec<LevelTables>)> {
+        let layout = RecordLayout::new(specs, levels)?;
+        let rec = cl.buffer::<f32>(layout.total * RECORD_FLOATS)?;
+        let mut tables = Vec::with_capacity(specs.len());
+        for k in 0..specs.len() {
+            let lv = layout.march(specs, k);
+            let offs = cl.buffer::<u32>(lv.len())?;
+            cl.upload(&offs, &lv.iter().map(|l| l.off as u32).collect::<Vec<_>>())?;
+            let int4 = |f: &dyn Fn(&Level) -> [i32; 3]| lv.iter().flat_map(|l| { let v = f(l); [v[0], v[1], v[2], 0] }).collect::<Vec<i32>>();
+            let (d4, o4) = (int4(&|l| l.dims), int4(&|l| l.org));
+            let (dims, orgs) = (cl.buffer::<i32>(d4.len())?, cl.buffer::<i32>(o4.len())?);
+            cl.upload(&dims, &d4)?;
+            cl.upload(&orgs, &o4)?;
+            tables.push(LevelTables { offs, dims, orgs, count: lv.len() as u32 });
+        }
+        Ok((rec, tables))
     }
 
-    /// Enqueues the per-cell records (level 0 of the pyramid `rec`, [`RECORD_FLOATS`] per
-    /// cell, [`level_offsets`]) from the injected grid `cur` (planes 0..11, padded SoA) and
-    /// `occ`, the coarser levels, then the gather of every cell, which writes radiance SH
-    /// into `out` (12 floats per cell). `tables` holds the levels' offsets and dims
-    /// ([`ClGather::tables`]).
+    /// Enqueues, for cascades `specs` (finest first; one grid is one cascade) with their
+    /// injected grids `inputs` (`cur` planes 0..11 padded SoA, opacity tensors `occ`): every
+    /// cascade's records into `rec` ([`RECORD_FLOATS`] per cell, [`RecordLayout`]), the
+    /// outermost cascade's coarser pyramid levels, then every cascade's gather, which
+    /// writes radiance SH into its `outs` buffer (12 floats per cell). `tables` are
+    /// [`ClGather::buffers`]'s. All on the one in-order queue, no host round trip.
     #[allow(clippy::too_many_arguments)]
     pub fn enqueue(
         &self,
         cl: &Cl,
-        spec: &GridSpec,
-        cur: &Buffer<f32>,
-        occ: &Buffer<f32>,
+        specs: &[GridSpec],
+        inputs: &[(&Buffer<f32>, &Buffer<f32>)],
         rec: &Buffer<f32>,
-        tables: &LevelTables,
+        tables: &[LevelTables],
         dirs: &Buffer<f32>,
         g: &GatherParams,
-        out: &Buffer<f32>,
+        outs: &[&Buffer<f32>],
         ev: &mut StageEvents,
     ) -> Result<()> {
-        let pad = Padded::new(spec);
-        let [nx, ny, nz] = spec.dims.map(|d| d as usize);
-        let local = [local_size(nx, 64), 1, 1];
-        launch(
-            cl,
-            &self.prep,
-            &[nx, ny, nz],
-            Some(&local),
-            &[
-                Arg::F(cur),
-                Arg::F(occ),
-                Arg::I32(g.occlusion as i32),
-                Arg::I32(nx as i32),
-                Arg::I32(ny as i32),
-                Arg::I32(nz as i32),
-                Arg::I32(pad.px as i32),
-                Arg::I32(pad.py as i32),
-                Arg::U32(pad.pc as u32),
-                Arg::F32(spec.cell_size),
-                Arg::F(rec),
-            ],
-            "propagate",
-            ev,
-        )?;
-        let (off, _) = level_offsets(spec.dims, g.levels);
-        for l in 1..g.levels {
-            let (fd, cd) = (level_dims(spec.dims, l - 1), level_dims(spec.dims, l));
+        let layout = RecordLayout::new(specs, g.levels)?;
+        for (k, (spec, (cur, occ))) in specs.iter().zip(inputs).enumerate() {
+            let pad = Padded::new(spec);
+            let [nx, ny, nz] = spec.dims.map(|d| d as usize);
             launch(
                 cl,
-                &self.down,
-                &cd.map(|d| d as usize),
-                None,
+                &self.prep,
+                &[nx, ny, nz],
+                Some(&[local_size(nx, 64), 1, 1]),
                 &[
+                    Arg::F(cur),
+                    Arg::F(occ),
+                    Arg::I32(g.occlusion as i32),
+                    Arg::I32(nx as i32),
+                    Arg::I32(ny as i32),
+                    Arg::I32(nz as i32),
+                    Arg::I32(pad.px as i32),
+                    Arg::I32(pad.py as i32),
+                    Arg::U32(pad.pc as u32),
+                    Arg::F32(spec.cell_size),
+                    Arg::U32(layout.cascade_off[k] as u32),
                     Arg::F(rec),
-                    Arg::U32(off[l as usize - 1] as u32),
-                    Arg::I32(fd[0]),
-                    Arg::I32(fd[1]),
-                    Arg::I32(fd[2]),
-                    Arg::U32(off[l as usize] as u32),
-                    Arg::I32(cd[0]),
-                    Arg::I32(cd[1]),
-                    Arg::I32(cd[2]),
                 ],
                 "propagate",
                 ev,
             )?;
         }
-        launch(
-            cl,
-            &self.gather,
-            &[nx, ny, nz],
-            Some(&local),
-            &[
-                Arg::F(rec),
-                Arg::U(&tables.0),
-                Arg::I(&tables.1),
-                Arg::U32(g.levels),
-                Arg::F32(g.switch_cells as f32),
-                Arg::F(dirs),
-                // The table's own length: `directions` rounds `g.directions` down to 8s.
-                Arg::U32(g.directions / 8 * 8),
-                Arg::F(out),
-            ],
-            "propagate",
-            ev,
-        )
+        for (f, c, co) in layout.down_steps(specs) {
+            let rd = f.dims.map(|d| (d + 1) / 2);
+            launch(
+                cl,
+                &self.down,
+                &rd.map(|d| d as usize),
+                None,
+                &[
+                    Arg::F(rec),
+                    Arg::U32(f.off as u32),
+                    Arg::I32(f.dims[0]),
+                    Arg::I32(f.dims[1]),
+                    Arg::I32(f.dims[2]),
+                    Arg::U32(c.off as u32),
+                    Arg::I32(c.dims[0]),
+                    Arg::I32(c.dims[1]),
+                    Arg::I32(c.dims[2]),
+                    Arg::I32(co[0]),
+                    Arg::I32(co[1]),
+                    Arg::I32(co[2]),
+                    Arg::I32(rd[0]),
+                    Arg::I32(rd[1]),
+                    Arg::I32(rd[2]),
+                ],
+                "propagate",
+                ev,
+            )?;
+        }
+        for ((spec, t), out) in specs.iter().zip(tables).zip(outs) {
+            let [nx, ny, nz] = spec.dims.map(|d| d as usize);
+            launch(
+                cl,
+                &self.gather,
+                &[nx, ny, nz],
+                Some(&[local_size(nx, 64), 1, 1]),
+                &[
+                    Arg::F(rec),
+                    Arg::U(&t.offs),
+                    Arg::I(&t.dims),
+                    Arg::I(&t.orgs),
+                    Arg::U32(t.count),
+                    Arg::F32(g.switch_cells as f32),
+                    Arg::F(dirs),
+                    // The table's own length: `directions` rounds `g.directions` down to 8s.
+                    Arg::U32(g.directions / 8 * 8),
+                    Arg::F(out),
+                ],
+                "propagate",
+                ev,
+            )?;
+        }
+        Ok(())
     }
 }
 

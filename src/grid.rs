@@ -128,21 +128,37 @@ pub struct Stats {
 /// `data[12·i + 4·c + k]` is coefficient `k` (basis of [`crate::sh`]) of colour channel `c`
 /// (0 = R, 1 = G, 2 = B) of cell `i` = [`GridSpec::index`]. Radiance is the accumulated
 /// cell intensity divided by `cell_size²` (notes §5).
+///
+/// With cascades ([`crate::Config::cascades`] > 1, [`crate::cascade`]) `spec` and `data`
+/// are the finest cascade (cascade 0) and [`ShGrid::coarser`] holds cascades 1… (cell size
+/// doubling, the last one the fitted grid); [`ShGrid::irradiance_at_surface`] reads them
+/// all, blended.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ShGrid {
     /// Grid placement.
     pub spec: GridSpec,
     /// Coefficients, 12 per cell (see the type docs).
     pub data: Vec<f32>,
-    /// Statistics of the frame that produced it.
+    /// Statistics of the frame that produced it (with cascades: the flux figures are this
+    /// cascade's, the timings the whole frame's).
     pub stats: Stats,
+    /// The coarser cascades, from the next one out to the fitted grid, each with its own
+    /// flux statistics; empty for a single grid.
+    pub coarser: Vec<ShGrid>,
 }
 
 impl ShGrid {
     /// A zero grid.
     pub fn zeros(spec: GridSpec) -> ShGrid {
-        ShGrid { spec, data: vec![0.0; spec.cell_count() * 12], stats: Stats::default() }
+        ShGrid { spec, data: vec![0.0; spec.cell_count() * 12], stats: Stats::default(), coarser: Vec::new() }
     }
+
+    /// The cascades, finest first: this grid (its `spec`, `data`, `stats`), then
+    /// [`ShGrid::coarser`]. One entry for a single grid.
+    pub fn cascades(&self) -> Vec<&ShGrid> {
+        std::iter::once(self).chain(self.coarser.iter()).collect()
+    }
+
 
     /// Coefficients `[channel][k]` of cell `(x, y, z)`.
     pub fn coeffs(&self, x: usize, y: usize, z: usize) -> [[f32; 4]; 3] {

@@ -27,6 +27,7 @@
 // The CPU twin indexes arrays the way the kernels do, to stay mirror images of them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod cascade;
 mod cl;
 pub mod config;
 pub mod cpu;
@@ -68,6 +69,8 @@ pub struct Lpv {
     backend: Backend,
     /// `(total, per allocation, whose)` bytes the backend may use, when known.
     limits: Option<limits::MemoryLimits>,
+    /// Where the cascades last snapped (hysteresis between frames).
+    anchors: cascade::Anchors,
 }
 
 impl Lpv {
@@ -89,7 +92,7 @@ impl Lpv {
             },
         };
         let limits = limits::memory_limits(matches!(backend, Backend::Cpu));
-        Ok(Lpv { config, backend, limits })
+        Ok(Lpv { config, backend, limits, anchors: cascade::Anchors::default() })
     }
 
     /// The OpenCL pipeline computing the frames, when there is one: tools that run single
@@ -129,32 +132,42 @@ impl Lpv {
         let c = self.config;
         let bounds = scene.bounds();
         limits::check_coords(scene, bounds)?;
-        let spec = c.grid_spec(bounds.0, bounds.1)?;
-        limits::check_frame(scene, bounds, &spec, &c, self.limits)?;
+        let specs = self.cascade_specs(scene, bounds)?;
+        for spec in &specs {
+            limits::check_frame(scene, bounds, spec, &c, self.limits)?;
+        }
         let views = rsm::views_for_lights(&scene.lights, bounds);
         let res = c.rsm_resolution as usize;
-        let params = PropagateParams::from_config(&c, &spec);
+        let params = PropagateParams::from_config(&c, specs.last().expect("one grid at least"));
         let f = match &mut self.backend {
-            Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &spec, &params)?,
-            Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &spec, &params),
+            Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &specs, &params)?,
+            Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params)?,
         };
-        let (data, counts, partials, timings_ms) = (f.out, f.counts, f.stats, f.timings);
-        let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
-        let per_grid = partial_sums(&partials, params.steps as usize + 1);
-        limits::check_finite(&data, &spec, &per_grid)?;
-        Ok(ShGrid {
-            spec,
-            data,
-            stats: Stats {
-                vpl_count,
-                vpls_outside,
-                rsm_flux,
-                injected_flux,
-                flux_per_step: per_grid[1..].to_vec(),
-                timings_ms,
-                total_ms: t0.elapsed().as_secs_f64() * 1e3,
-            },
-        })
+        let mut grids = Vec::with_capacity(specs.len());
+        for (((spec, data), counts), partials) in specs.iter().zip(f.out).zip(&f.counts).zip(&f.stats) {
+            let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
+            let per_grid = partial_sums(partials, params.steps as usize + 1);
+            limits::check_finite(&data, spec, &per_grid)?;
+            let stats = Stats { vpl_count, vpls_outside, rsm_flux, injected_flux, flux_per_step: per_grid[1..].to_vec(), ..Stats::default() };
+            grids.push(ShGrid { spec: *spec, data, stats, coarser: Vec::new() });
+        }
+        let mut grid = grids.remove(0);
+        grid.coarser = grids;
+        grid.stats.timings_ms = f.timings;
+        grid.stats.total_ms = t0.elapsed().as_secs_f64() * 1e3;
+        Ok(grid)
+    }
+
+    /// The grids of this frame, finest first: the fitted grid alone, or
+    /// [`Config::cascades`] cascades around it placed by [`cascade::place`] with this
+    /// pipeline's hysteresis anchors.
+    fn cascade_specs(&mut self, scene: &Scene, bounds: (glam::Vec3, glam::Vec3)) -> Result<Vec<GridSpec>> {
+        let c = self.config;
+        let outer = c.grid_spec(bounds.0, bounds.1)?;
+        match c.cells() {
+            Some(cells) if c.cascades > 1 => cascade::place(&outer, cells, c.cascades, scene.camera.as_ref(), c.cascade_push, &mut self.anchors),
+            _ => Ok(vec![outer]),
+        }
     }
 }
 

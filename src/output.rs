@@ -174,6 +174,22 @@ struct JsonStats<'a> {
     timings_ms: Timings<'a>,
 }
 
+/// One entry of `grid.json`'s `cascades`.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct JsonCascade {
+    dims: [u32; 3],
+    origin: [f32; 3],
+    cell_size: f32,
+    /// Transport steps of this cascade (0: the gather has none).
+    steps: usize,
+    /// The file holding this cascade's coefficients in `grid.exr`'s layout.
+    exr: String,
+    #[serde(default)]
+    injected_flux: [f64; 3],
+    #[serde(default)]
+    vpls_outside: u64,
+}
+
 #[derive(serde::Serialize)]
 struct JsonGrid<'a> {
     dims: [u32; 3],
@@ -183,6 +199,24 @@ struct JsonGrid<'a> {
     exr: &'static str,
     layout: &'static str,
     stats: JsonStats<'a>,
+    cascades: Vec<JsonCascade>,
+}
+
+/// File name of cascade `k`'s coefficients when a grid has more than one cascade
+/// (`grid_c{k}.exr`; cascade 0 is also written as [`EXR_FILE`]).
+pub fn cascade_exr_file(k: usize) -> String {
+    format!("grid_c{k}.exr")
+}
+
+/// The file each cascade of `grid` is written to: [`EXR_FILE`] for a single grid,
+/// [`cascade_exr_file`] otherwise.
+fn cascade_files(grid: &ShGrid) -> Vec<String> {
+    let n = grid.coarser.len() + 1;
+    if n == 1 {
+        vec![EXR_FILE.to_string()]
+    } else {
+        (0..n).map(cascade_exr_file).collect()
+    }
 }
 
 /// The `grid.json` text of `grid` (pretty-printed).
@@ -203,6 +237,20 @@ pub fn grid_json(grid: &ShGrid) -> String {
             flux_per_step: &st.flux_per_step,
             timings_ms: Timings(st),
         },
+        cascades: grid
+            .cascades()
+            .into_iter()
+            .zip(cascade_files(grid))
+            .map(|(g, exr)| JsonCascade {
+                dims: g.spec.dims,
+                origin: g.spec.origin.to_array(),
+                cell_size: g.spec.cell_size,
+                steps: g.stats.flux_per_step.len(),
+                exr,
+                injected_flux: g.stats.injected_flux,
+                vpls_outside: g.stats.vpls_outside,
+            })
+            .collect(),
     };
     // Serializing plain numbers, strings and arrays into a String cannot fail.
     serde_json::to_string_pretty(&doc).expect("grid.json serialization") + "\n"
@@ -213,10 +261,17 @@ pub fn write_grid_json(grid: &ShGrid, path: &Path) -> Result<()> {
     std::fs::write(path, grid_json(grid)).map_err(|source| Error::Io { path: path.to_path_buf(), source })
 }
 
-/// Creates `dir` (and its parents) and writes `dir/grid.exr` and `dir/grid.json`.
+/// Creates `dir` (and its parents) and writes `dir/grid.exr` and `dir/grid.json`; with
+/// cascades also every cascade as `dir/grid_c{k}.exr` (cascade 0 is `grid.exr` too, so
+/// single-grid readers keep working).
 pub fn write_grid(grid: &ShGrid, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
     write_grid_exr(grid, &dir.join(EXR_FILE))?;
+    if !grid.coarser.is_empty() {
+        for (g, file) in grid.cascades().into_iter().zip(cascade_files(grid)) {
+            write_grid_exr(g, &dir.join(file))?;
+        }
+    }
     write_grid_json(grid, &dir.join(JSON_FILE))
 }
 
@@ -226,21 +281,43 @@ struct JsonPlacement {
     dims: [u32; 3],
     origin: [f32; 3],
     cell_size: f32,
+    /// Absent in files written before cascades (one grid).
+    #[serde(default)]
+    cascades: Vec<JsonCascade>,
 }
 
 /// Reads a grid written by [`write_grid`] (or any tool writing the same layout) from
 /// `dir`: the placement (`dims`, `origin`, `cell_size`) from `dir/grid.json`, the
-/// coefficients from `dir/grid.exr` ([`read_grid_exr`]). The returned grid's [`Stats`] are
-/// empty: `grid.json`'s statistics describe the frame that wrote it, not a read.
+/// coefficients from `dir/grid.exr` ([`read_grid_exr`]); with more than one entry in
+/// `grid.json`'s `cascades`, every cascade from its own file into [`ShGrid::coarser`].
+/// The returned grid's [`Stats`] are empty: `grid.json`'s statistics describe the frame
+/// that wrote it, not a read.
 pub fn read_grid(dir: &Path) -> Result<ShGrid> {
     let (exr, json) = output_paths(dir);
     let text = std::fs::read_to_string(&json).map_err(|source| Error::Io { path: json.clone(), source })?;
     let p: JsonPlacement =
         serde_json::from_str(&text).map_err(|e| Error::Json { path: json.clone(), msg: format!("not a grid.json: {e}") })?;
-    let spec = crate::grid::GridSpec::new(p.dims, glam::Vec3::from_array(p.origin), p.cell_size)
-        .map_err(|e| Error::Json { path: json.clone(), msg: format!("invalid placement: {e}") })?;
+    let placement = |dims: [u32; 3], origin: [f32; 3], cell: f32| {
+        crate::grid::GridSpec::new(dims, glam::Vec3::from_array(origin), cell)
+            .map_err(|e| Error::Json { path: json.clone(), msg: format!("invalid placement: {e}") })
+    };
+    if p.cascades.len() > 1 {
+        let mut grids = p
+            .cascades
+            .iter()
+            .map(|c| {
+                let spec = placement(c.dims, c.origin, c.cell_size)?;
+                let data = read_grid_exr(&dir.join(&c.exr), c.dims)?;
+                Ok(ShGrid { spec, data, stats: Stats::default(), coarser: Vec::new() })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let mut grid = grids.remove(0);
+        grid.coarser = grids;
+        return Ok(grid);
+    }
+    let spec = placement(p.dims, p.origin, p.cell_size)?;
     let data = read_grid_exr(&exr, p.dims)?;
-    Ok(ShGrid { spec, data, stats: Stats::default() })
+    Ok(ShGrid { spec, data, stats: Stats::default(), coarser: Vec::new() })
 }
 
 /// Paths of the two files [`write_grid`] writes into `dir`: `(grid.exr, grid.json)`.

@@ -175,7 +175,13 @@ fn json_keys_and_values() {
     let obj = v.as_object().unwrap();
     let mut keys: Vec<&str> = obj.keys().map(|k| k.as_str()).collect();
     keys.sort();
-    assert_eq!(keys, ["cell_size", "dims", "exr", "layout", "origin", "stats", "units"]);
+    // `cascades` was added by the cascades issue (an extension: every earlier key is kept).
+    assert_eq!(keys, ["cascades", "cell_size", "dims", "exr", "layout", "origin", "stats", "units"]);
+    assert_eq!(
+        v["cascades"],
+        serde_json::json!([{"dims": [3, 4, 5], "origin": [-1.5, 0.25, 2.0], "cell_size": 0.125, "steps": 2,
+                            "exr": "grid.exr", "injected_flux": [1.25, 2.0, 3.0], "vpls_outside": 17}])
+    );
     assert_eq!(v["dims"], serde_json::json!([3, 4, 5]));
     assert_eq!(v["origin"], serde_json::json!([-1.5, 0.25, 2.0]));
     assert_eq!(v["cell_size"], 0.125);

@@ -125,7 +125,7 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         for levels in [1, 3] {
             let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true };
             let a = cl.gather(&spec, &inj, &g).unwrap();
-            let b = cpu::gather::gather(&spec, &inj.cur, &inj.occ, &g);
+            let b = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ)], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
             assert_bits(name, &format!("gather (levels {levels})"), &a, &b, GATHER_ULPS);
         }

@@ -1,7 +1,7 @@
 //! CPU twin of `kernels/gather.cl`, bit-exact: the same records, direction table, march
 //! and operation order, one rayon task per cell.
 
-use crate::gather::{level_dims, level_offsets, DIRECTION_FLOATS, RECORD_FLOATS};
+use crate::gather::{Level, RecordLayout, DIRECTION_FLOATS, RECORD_FLOATS};
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use crate::sh::{GATHER_MIN_T, IRRADIANCE_CONE, SH_C0, TWO_OVER_SQRT_PI};
@@ -49,19 +49,27 @@ pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], occlusion: bool) -> Vec<f
     rec
 }
 
-/// Mirrors `gather_down`: the records of level `l` (≥ 1) from level `l − 1`, in place in
-/// the pyramid `rec`. Emission sums the 8 children (fewer at the grid's far edges) and
+/// Mirrors `gather_down`: the records of the coarser level `coarse` from those of `fine`
+/// (its next finer level, or the next finer cascade, whose footprint starts at coarse cell
+/// `corner`: [`RecordLayout::down_steps`]), in place in the record buffer `rec`, over
+/// the `ceil(fine.dims / 2)` coarse cells from coarse cell `corner`. Emission sums the 8 children (fewer at the grid's far edges) and
 /// divides by 4 (radiance of a cell whose face is 4 children's faces); the lobe
 /// direction is the children's b-weighted mean, its length ρ ∈ [0, 1] keeps `ρ·b` as the
 /// lobe and moves `(1−ρ)·b/4` into the isotropic part (band 0 kept); the opacity tensor
 /// sums and divides by 4 (projected area over the coarse face).
-pub fn down(dims: [u32; 3], l: u32, off: &[usize], rec: &mut [f32]) {
-    let (fd, cd) = (level_dims(dims, l - 1), level_dims(dims, l));
-    let (fine_all, coarse_all) = rec.split_at_mut(off[l as usize] * RECORD_FLOATS);
-    let fine = &fine_all[off[l as usize - 1] * RECORD_FLOATS..];
+pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
+    let (fd, cd) = (fine.dims, coarse.dims);
+    let rd = fd.map(|d| (d + 1) / 2);
+    let (fine_all, coarse_all) = rec.split_at_mut(coarse.off * RECORD_FLOATS);
+    let fine = &fine_all[fine.off * RECORD_FLOATS..];
     let n = (cd[0] * cd[1] * cd[2]) as usize;
+    // Every coarse cell of the level, those outside the region left as they are.
     coarse_all[..n * RECORD_FLOATS].par_chunks_mut(RECORD_FLOATS).enumerate().for_each(|(i, r)| {
-        let (x, y, z) = ((i as i32) % cd[0], (i as i32 / cd[0]) % cd[1], i as i32 / (cd[0] * cd[1]));
+        let (cx, cy, cz) = ((i as i32) % cd[0], (i as i32 / cd[0]) % cd[1], i as i32 / (cd[0] * cd[1]));
+        let (x, y, z) = (cx - corner[0], cy - corner[1], cz - corner[2]);
+        if x < 0 || y < 0 || z < 0 || x >= rd[0] || y >= rd[1] || z >= rd[2] {
+            return;
+        }
         let mut s = [0f32; 15];
         let (mut wx, mut wy, mut wz) = (0f32, 0f32, 0f32);
         for k in 0..8 {
@@ -105,17 +113,17 @@ pub fn down(dims: [u32; 3], l: u32, off: &[usize], rec: &mut [f32]) {
     });
 }
 
-/// Mirrors the `gather` kernel: radiance SH (12 per cell, W/m²/sr) of every cell from the
-/// record pyramid `rec` (`levels` levels at `off`, [`prep`] and [`down`]) and the direction
-/// table `dirs` ([`crate::gather::directions`]). A ray marches level 0 cell by cell and
-/// moves to level `l + 1` where it crosses a boundary of a level-`l+1` cell at a distance
-/// of at least `switch·2^l` cells (so every region is counted once, at one level).
-pub fn gather_records(spec: &GridSpec, rec: &[f32], off: &[usize], switch: f32, dirs: &[f32]) -> Vec<f32> {
-    let levels = off.len() as u32;
-    // The kernel's `ldims` table.
-    let ldims: Vec<[i32; 3]> = (0..levels).map(|l| level_dims(spec.dims, l)).collect();
-    let d0 = ldims[0];
-    let mut out = vec![0f32; spec.cell_count() * 12];
+/// Mirrors the `gather` kernel: radiance SH (12 per cell, W/m²/sr) of every cell of level
+/// 0 of `levels` ([`crate::gather::RecordLayout::march`]) from the records `rec` ([`prep`]
+/// and [`down`]) and the direction table `dirs` ([`crate::gather::directions`]). A ray
+/// marches level 0 cell by cell and moves to level `l + 1` where it crosses a boundary of
+/// a level-`l+1` cell at a distance of at least `switch·2^l` cells, or leaves level `l`
+/// where level `l + 1` extends further (a coarser cascade), so every region is counted
+/// once, at one level.
+pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32]) -> Vec<f32> {
+    let nlev = levels.len();
+    let d0 = levels[0].dims;
+    let mut out = vec![0f32; (d0[0] * d0[1] * d0[2]) as usize * 12];
     out.par_chunks_mut(12).enumerate().for_each(|(i, o)| {
         let cell0 = [(i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1])];
         let origin = cell0.map(|c| c as f32 + 0.5);
@@ -135,8 +143,8 @@ pub fn gather_records(spec: &GridSpec, rec: &[f32], off: &[usize], switch: f32, 
             let (mut l0, mut l1, mut l2) = (0f32, 0f32, 0f32);
             let mut first = true;
             loop {
-                let dims = ldims[lvl];
-                let ro = (off[lvl] + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * RECORD_FLOATS;
+                let dims = levels[lvl].dims;
+                let ro = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * RECORD_FLOATS;
                 let r = &rec[ro..ro + RECORD_FLOATS];
                 let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
                 l0 += t * (r[0] + r[3] * cosv);
@@ -167,18 +175,30 @@ pub fn gather_records(spec: &GridSpec, rec: &[f32], off: &[usize], switch: f32, 
                 let te = tn[a];
                 c[a] += step[a];
                 tn[a] += dt[a];
-                if c[a] < 0 || c[a] >= dims[a] {
+                // Crossed a boundary of the next level's cells: go coarser when far enough,
+                // or when leaving this level inside a coarser one.
+                let coarse_boundary = if step[a] > 0 { c[a] & 1 == 0 } else { (c[a] + 1) & 1 == 0 };
+                let coarser = lvl + 1 < nlev && coarse_boundary;
+                let outside = c[a] < 0 || c[a] >= dims[a];
+                if outside && !coarser {
                     break;
                 }
-                // Crossed a boundary of the next level's cells, far enough: go coarser.
-                let coarse_boundary = if step[a] > 0 { c[a] & 1 == 0 } else { (c[a] + 1) & 1 == 0 };
-                if lvl + 1 < levels as usize && te >= reach && coarse_boundary {
+                if coarser && (outside || te >= reach) {
+                    let (o0, o1) = (levels[lvl].org, levels[lvl + 1].org);
+                    let q: [i32; 3] = std::array::from_fn(|ax| c[ax] + ((o0[ax] - o1[ax]) >> lvl));
+                    if q.iter().any(|&v| v < 0) {
+                        break;
+                    }
                     lvl += 1;
                     reach *= 2.0;
-                    c = c.map(|v| v >> 1);
+                    c = q.map(|v| v >> 1);
+                    let dims = levels[lvl].dims;
+                    if (0..3).any(|ax| c[ax] >= dims[ax]) {
+                        break;
+                    }
                     let size = (1u32 << lvl) as f32;
                     for ax in 0..3 {
-                        let b = if step[ax] > 0 { (c[ax] + 1) as f32 * size } else { c[ax] as f32 * size };
+                        let b = o1[ax] as f32 + if step[ax] > 0 { (c[ax] + 1) as f32 * size } else { c[ax] as f32 * size };
                         tn[ax] = (b - origin[ax]).abs() * inv[ax];
                         dt[ax] = size * inv[ax];
                     }
@@ -196,15 +216,23 @@ pub fn gather_records(spec: &GridSpec, rec: &[f32], off: &[usize], switch: f32, 
     out
 }
 
-/// The twin of the whole gather stage (`ClGather::enqueue`): [`prep`], [`down`] for
-/// every level past 0, then [`gather_records`] with `g`'s directions.
-pub fn gather(spec: &GridSpec, cur: &[f32], occ: &[f32], g: &crate::config::GatherParams) -> Vec<f32> {
-    let (levels, switch) = (g.levels, g.switch_cells as f32);
-    let (off, total) = level_offsets(spec.dims, levels);
-    let mut rec = prep(spec, cur, occ, g.occlusion);
-    rec.resize(total * RECORD_FLOATS, 0.0);
-    for l in 1..levels {
-        down(spec.dims, l, &off, &mut rec);
+/// The twin of the whole gather stage (`ClGather::enqueue`) for the cascades `specs`
+/// (finest first; one grid is one cascade) with their injected grids `inputs` (`cur`
+/// padded planes 0..11, opacity tensors): [`prep`] of every cascade into one record
+/// buffer ([`RecordLayout`]), [`down`] for the outermost cascade's pyramid levels past 0,
+/// then [`gather_records`] of every cascade with `g`'s directions. One radiance SH grid
+/// per cascade.
+pub fn gather(specs: &[GridSpec], inputs: &[(&[f32], &[f32])], g: &crate::config::GatherParams) -> crate::error::Result<Vec<Vec<f32>>> {
+    let layout = RecordLayout::new(specs, g.levels)?;
+    let mut rec = vec![0f32; layout.total * RECORD_FLOATS];
+    for (k, (spec, (cur, occ))) in specs.iter().zip(inputs).enumerate() {
+        let r = prep(spec, cur, occ, g.occlusion);
+        let o = layout.cascade_off[k] * RECORD_FLOATS;
+        rec[o..o + r.len()].copy_from_slice(&r);
     }
-    gather_records(spec, &rec, &off, switch, &crate::gather::directions(g.directions))
+    for (fine, coarse, corner) in layout.down_steps(specs) {
+        down(&fine, &coarse, corner, &mut rec);
+    }
+    let dirs = crate::gather::directions(g.directions);
+    Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs)).collect())
 }

@@ -13,9 +13,9 @@ use crate::rsm::View;
 use crate::scene::Triangle;
 use std::time::Instant;
 
-/// One frame on the CPU twin, stage by stage like `ClPipeline::frame`, with wall-clock
-/// milliseconds per stage.
-pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &PropagateParams) -> FrameOutput {
+/// One frame on the CPU twin, stage by stage like `ClPipeline::frame` (cascades `specs`,
+/// finest first), with wall-clock milliseconds per stage.
+pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[GridSpec], p: &PropagateParams) -> crate::Result<FrameOutput> {
     let mut timings = Vec::new();
     let mut lap = Instant::now();
     let mut stage = |name: &str| {
@@ -24,15 +24,20 @@ pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, spec: &GridSp
     };
     let texels = rsm::render(tris, views, res);
     stage("rsm");
-    let inj = inject::inject(&texels, spec, &Padded::new(spec));
+    let inj: Vec<_> = specs.iter().map(|spec| inject::inject(&texels, spec, &Padded::new(spec))).collect();
     stage("inject");
     if p.formulation == crate::Formulation::Gather {
-        let out = gather::gather(spec, &inj.cur, &inj.occ, &p.gather);
+        let inputs: Vec<_> = inj.iter().map(|i| (i.cur.as_slice(), i.occ.as_slice())).collect();
+        let out = gather::gather(specs, &inputs, &p.gather)?;
         // The transport stage keeps grid.json's `propagate` timing key.
         stage("propagate");
-        return FrameOutput { out, counts: inj.counts, stats: inj.stats, timings };
+        let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
+        return Ok(FrameOutput { out, counts, stats, timings });
     }
-    let prop = propagate::run(spec, &inj, p);
+    let ([spec], [inj]) = (specs, inj.as_slice()) else {
+        return Err(crate::Error::Config(format!("{} cascades with a propagating formulation", specs.len())));
+    };
+    let prop = propagate::run(spec, inj, p);
     stage("propagate");
-    FrameOutput { out: prop.out, counts: inj.counts, stats: prop.stats, timings }
+    Ok(FrameOutput { out: vec![prop.out], counts: vec![inj.counts.clone()], stats: vec![prop.stats], timings })
 }

@@ -175,6 +175,24 @@ pub fn compute(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64) -> Result<O
     Ok(Oracle { grid, se, rays_per_cell: rays, seed, seconds, noise })
 }
 
+/// [`compute`] for every cascade of `specs` (finest first, [`crate::cascade`]): the
+/// oracle grid with the coarser cascades in [`ShGrid::coarser`], `se` concatenated in
+/// cascade order, the noise over all cascades' values.
+pub fn compute_cascades(scene: &Scene, specs: &[GridSpec], rays: u32, seed: u64) -> Result<Oracle> {
+    let mut all = specs.iter().map(|s| compute(scene, s, rays, seed)).collect::<Result<Vec<_>>>()?;
+    let mut first = all.remove(0);
+    for o in all {
+        first.seconds += o.seconds;
+        first.se.extend(o.se);
+        first.grid.coarser.push(o.grid);
+    }
+    let data: Vec<f32> = first.grid.cascades().iter().flat_map(|g| g.data.iter().copied()).collect();
+    first.noise = noise(&data, &first.se);
+    first.grid.stats.timings_ms = vec![("oracle".into(), first.seconds * 1e3)];
+    first.grid.stats.total_ms = first.seconds * 1e3;
+    Ok(first)
+}
+
 /// The [`Noise`] of `data` with standard errors `se` (same layout).
 pub fn noise(data: &[f32], se: &[f32]) -> Noise {
     let (mut d2, mut e2, mut d2_0, mut e2_0, mut esum) = (0f64, 0f64, 0f64, 0f64, 0f64);
@@ -214,12 +232,12 @@ pub fn oracle_json(o: &Oracle) -> String {
     s + "\n}\n"
 }
 
-/// Creates `dir` and writes `dir/grid.exr` ([`crate::output::write_grid_exr`], the layout
-/// of `lpv grid`) and `dir/grid.json` ([`oracle_json`]).
+/// Creates `dir` and writes `dir/grid.exr` (and with cascades `dir/grid_c{k}.exr`) as
+/// [`crate::output::write_grid`] does, the layout of `lpv grid`, and `dir/grid.json`
+/// ([`oracle_json`]).
 pub fn write_oracle(o: &Oracle, dir: &Path) -> Result<()> {
-    let (exr, json) = crate::output::output_paths(dir);
-    std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_path_buf(), source })?;
-    crate::output::write_grid_exr(&o.grid, &exr)?;
+    let (_, json) = crate::output::output_paths(dir);
+    crate::output::write_grid(&o.grid, dir)?;
     std::fs::write(&json, oracle_json(o)).map_err(|source| Error::Io { path: json.clone(), source })
 }
 

@@ -139,12 +139,12 @@ pub fn gbuffer_raycast(scene: &Scene) -> Gbuffer {
     Gbuffer { width: cam.width, height: cam.height, px, source: GbufferSource::RayCast }
 }
 
-/// Shades the G-buffer from `grid`: `albedo/π · E(p + offset_cells·s·n, n)` (W/m²/sr).
+/// Shades the G-buffer from `grid`: `albedo/π · E(p + offset_cells·s·n, n)` (W/m²/sr),
+/// each cascade read in its own cells and blended ([`ShGrid::irradiance_at_surface`]).
 pub fn shade(g: &Gbuffer, grid: &ShGrid, offset_cells: f32) -> Vec<[f32; 3]> {
-    let delta = offset_cells * grid.spec.cell_size;
     g.px.par_iter()
         .map(|px| match px {
-            Some((p, n, a)) => (*a / PI * grid.irradiance(*p + *n * delta, *n)).to_array(),
+            Some((p, n, a)) => (*a / PI * grid.irradiance_at_surface(*p, *n, offset_cells, crate::Read::default())).to_array(),
             None => [0.0; 3],
         })
         .collect()

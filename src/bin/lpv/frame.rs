@@ -19,6 +19,14 @@ pub(crate) struct PlacementArgs {
     /// [default: the preset's, 32].
     #[arg(long = "grid", value_name = "N")]
     pub(crate) cells: Option<u32>,
+    /// Cascades: 1 = the single fitted grid; K > 1 = K nested N³ grids around the scene
+    /// camera, cell size doubling outward, the outermost the fitted grid (gather only).
+    #[arg(long, value_name = "K")]
+    pub(crate) cascades: Option<u32>,
+    /// How far ahead of the camera (fraction of each cascade's extent, along the view
+    /// direction) the inner cascades are centred [default: 0.25].
+    #[arg(long, value_name = "F")]
+    pub(crate) cascade_push: Option<f32>,
 }
 
 impl PlacementArgs {
@@ -33,7 +41,12 @@ impl PlacementArgs {
             GridPlacement::FitScene { cells } => cells,
             _ => unreachable!("presets fit the grid to the scene"),
         };
-        Config { grid: GridPlacement::FitScene { cells: self.cells.unwrap_or(cells) }, ..p }
+        Config {
+            grid: GridPlacement::FitScene { cells: self.cells.unwrap_or(cells) },
+            cascades: self.cascades.unwrap_or(p.cascades),
+            cascade_push: self.cascade_push.unwrap_or(p.cascade_push),
+            ..p
+        }
     }
 }
 

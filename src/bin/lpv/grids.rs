@@ -14,7 +14,8 @@ pub(crate) struct OracleArgs {
     /// Output directory (created if missing): grid.exr and grid.json as `lpv grid` writes.
     #[arg(long, value_name = "DIR")]
     pub(crate) out: PathBuf,
-    /// `--quality` and `--grid`, exactly as `lpv grid` takes them.
+    /// `--quality`, `--grid`, `--cascades` and `--cascade-push`, exactly as `lpv grid`
+    /// takes them.
     #[command(flatten)]
     pub(crate) placement: PlacementArgs,
     /// Stratified directions per cell.
@@ -48,12 +49,14 @@ pub(crate) struct CompareGridsArgs {
 pub(crate) fn run_oracle(a: &OracleArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
     // The placement of `lpv grid` with the same --quality/--grid.
-    let (lo, hi) = scene.bounds();
-    let spec = a.placement.config().grid_spec(lo, hi)?;
-    let o = oracle::compute(&scene, &spec, a.rays, a.seed)?;
+    let specs = lpv::cascade::specs_for(&a.placement.config(), &scene)?;
+    let o = oracle::compute_cascades(&scene, &specs, a.rays, a.seed)?;
     oracle::write_oracle(&o, &a.out)?;
-    let (s, n) = (&o.grid.spec, &o.noise);
-    println!("grid: {}×{}×{} cells of {} (origin {})", s.dims[0], s.dims[1], s.dims[2], s.cell_size, s.origin);
+    let n = &o.noise;
+    for (k, s) in specs.iter().enumerate() {
+        let c = if specs.len() > 1 { format!(" (cascade {k})") } else { String::new() };
+        println!("grid{c}: {}×{}×{} cells of {} (origin {})", s.dims[0], s.dims[1], s.dims[2], s.cell_size, s.origin);
+    }
     println!(
         "{} rays per cell in {:.2} s ({} threads); noise: relative L2 {:.5} (band 0 {:.5}), mean std error {:.3e} W/m²/sr",
         o.rays_per_cell, o.seconds, rayon::current_num_threads(), n.relative_l2, n.relative_l2_band0, n.mean_se

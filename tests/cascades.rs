@@ -1,0 +1,235 @@
+//! Cascaded grids (`Config::cascades`, `src/cascade.rs`): placement and snapping, the
+//! gather across cascades (twin against OpenCL), the blended read and the output files.
+
+mod common;
+
+use glam::Vec3;
+use lpv::cascade::{self, Anchors, BLEND_CELLS};
+use lpv::{output, Config, Device, Formulation, GridPlacement, GridSpec, Lpv, Read, Scene, ShGrid};
+
+/// The Cornell box with the camera inside it, looking at the back wall: the inner cascades
+/// are centred ahead of it.
+fn cornell_inside() -> Scene {
+    let mut s = common::cornell();
+    let cam = s.camera.as_mut().expect("the Cornell scene has a camera");
+    cam.position = Vec3::new(0.1, 0.9, 0.6);
+    cam.look_at = Vec3::new(-0.2, 0.8, -1.0);
+    s
+}
+
+fn config(cells: u32, cascades: u32, device: Device) -> Config {
+    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 128, gather_directions: 32, cascades, device, ..Config::default() }
+}
+
+fn outer(scene: &Scene, cells: u32) -> GridSpec {
+    let (lo, hi) = scene.bounds();
+    GridSpec::fit(lo, hi, cells).unwrap()
+}
+
+#[test]
+fn cascades_nest_with_doubling_cells_on_the_next_ones_lattice() {
+    let scene = cornell_inside();
+    let o = outer(&scene, 16);
+    let specs = cascade::place(&o, 16, 3, scene.camera.as_ref(), 0.25, &mut Anchors::default()).unwrap();
+    assert_eq!(specs.len(), 3);
+    assert_eq!(specs[2], o, "the outermost cascade is the fitted grid");
+    for k in 0..2 {
+        let (f, c) = (&specs[k], &specs[k + 1]);
+        assert!((c.cell_size / f.cell_size - 2.0).abs() < 1e-6, "cascade {k}: cell {} vs {}", f.cell_size, c.cell_size);
+        assert!(f.dims.iter().all(|&d| d % 2 == 0 && d <= 16), "cascade {k} dims {:?}", f.dims);
+        let corner = (f.origin - c.origin) / c.cell_size;
+        assert!((corner - corner.round()).abs().max_element() < 1e-4, "cascade {k} corner {corner} not on the lattice");
+        assert!(f.origin.cmpge(c.origin - 1e-5).all() && f.max_corner().cmple(c.max_corner() + 1e-5).all(), "cascade {k} outside {}", k + 1);
+    }
+    // The finest cascade is centred near the camera pushed ahead (within a cell pair).
+    let ext = specs[0].max_corner() - specs[0].origin;
+    let want = cascade::target(scene.camera.as_ref(), 0.25, ext.max_element(), Vec3::ZERO);
+    let centre = specs[0].origin + 0.5 * ext;
+    let clamped = (want - centre).abs().max_element() > 2.0 * specs[0].cell_size;
+    assert!(!clamped || !o.origin.cmplt(specs[0].origin).all(), "cascade 0 centre {centre} far from {want} without being clamped");
+}
+
+#[test]
+fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
+    let mut scene = cornell_inside();
+    let o = outer(&scene, 16);
+    let c = config(16, 3, Device::Cpu);
+    let fine = o.cell_size / 4.0;
+    let mut lpv = Lpv::new(c).unwrap();
+    let first = lpv.compute(&scene).unwrap();
+    let mut anchors = Anchors::default();
+    let start = cascade::place(&o, 16, 3, scene.camera.as_ref(), c.cascade_push, &mut anchors).unwrap();
+    let step = Vec3::new(0.6, 0.3, -0.7).normalize() * (fine / 100.0);
+    for _ in 0..99 {
+        let cam = scene.camera.as_mut().unwrap();
+        cam.position += step;
+        cam.look_at += step;
+        let now = cascade::place(&o, 16, 3, scene.camera.as_ref(), c.cascade_push, &mut anchors).unwrap();
+        assert_eq!(now, start, "a cascade moved after less than one cell of camera motion");
+    }
+    // The frame after 99 such moves (0.99 of the finest cell) is the first one, bit for bit.
+    let last = lpv.compute(&scene).unwrap();
+    assert_eq!(last.spec, first.spec);
+    for (a, b) in first.cascades().iter().zip(last.cascades()) {
+        assert!(a.data.iter().zip(&b.data).all(|(x, y)| x.to_bits() == y.to_bits()), "cascade at {} changed", a.spec.origin);
+    }
+    // Moving on past the hysteresis moves the finest cascade (by whole cells of the next).
+    for _ in 0..400 {
+        let cam = scene.camera.as_mut().unwrap();
+        cam.position += step * 2.0;
+        cam.look_at += step * 2.0;
+    }
+    let moved = cascade::place(&o, 16, 3, scene.camera.as_ref(), c.cascade_push, &mut anchors).unwrap();
+    assert_ne!(moved[0].origin, start[0].origin, "the finest cascade never follows the camera");
+    let shift = (moved[0].origin - start[0].origin) / (2.0 * fine);
+    assert!((shift - shift.round()).abs().max_element() < 1e-3, "moved by {shift} of the next cascade's cells");
+}
+
+#[test]
+fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
+    let Some(_) = common::opencl() else { return };
+    let scene = cornell_inside();
+    let a = Lpv::new(config(12, 3, Device::OpenCl)).unwrap().compute(&scene).unwrap();
+    let b = Lpv::new(config(12, 3, Device::Cpu)).unwrap().compute(&scene).unwrap();
+    assert_eq!(a.cascades().len(), 3);
+    for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
+        assert_eq!(x.spec, y.spec, "cascade {k}");
+        assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "cascade {k} injected flux");
+        let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();
+        assert_eq!(diff, 0, "cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
+        assert!(x.data.iter().any(|&v| v > 0.0), "cascade {k} holds no light");
+    }
+}
+
+#[test]
+fn one_cascade_is_the_single_grid_and_propagation_refuses_cascades() {
+    let scene = common::cornell();
+    let one = Lpv::new(config(12, 1, Device::Cpu)).unwrap().compute(&scene).unwrap();
+    assert!(one.coarser.is_empty());
+    assert_eq!(one.spec, outer(&scene, 12));
+    let bad = Config { formulation: Formulation::Directional, ..config(12, 2, Device::Cpu) };
+    let e = Lpv::new(bad).err().expect("directional propagation with 2 cascades must be refused").to_string();
+    assert!(e.contains("cascades") && e.contains("directional"), "{e}");
+    let e = Lpv::new(config(12, cascade::MAX_CASCADES + 1, Device::Cpu)).err().expect("too many cascades").to_string();
+    assert!(e.contains("cascades"), "{e}");
+}
+
+#[test]
+fn every_cascade_sees_the_light_inside_it_and_the_far_field_reaches_the_finest() {
+    let scene = cornell_inside();
+    let g = Lpv::new(config(12, 3, Device::Cpu)).unwrap().compute(&scene).unwrap();
+    let all = g.cascades();
+    // The outermost holds every VPL; each inner one counts those outside it.
+    assert_eq!(all[2].stats.vpls_outside, 0);
+    assert!(all[0].stats.vpls_outside > 0, "the finest cascade should not contain the whole box");
+    for w in all.windows(2) {
+        assert!(w[0].stats.injected_flux[1] <= w[1].stats.injected_flux[1] * (1.0 + 1e-6), "finer cascade holds more flux");
+    }
+    // The far field: the finest cascade's mean radiance is within 2× the outer grid's read at
+    // the same points (it would be a small fraction if light outside it were lost).
+    let (mut fine, mut coarse) = (0f64, 0f64);
+    let s = &all[0].spec;
+    for z in 0..s.dims[2] as usize {
+        for y in 0..s.dims[1] as usize {
+            for x in 0..s.dims[0] as usize {
+                let p = s.cell_centre(x, y, z);
+                fine += all[0].coeffs(x, y, z)[1][0] as f64;
+                coarse += all[2].radiance_at(p)[1][0] as f64;
+            }
+        }
+    }
+    let r = fine / coarse;
+    eprintln!("finest cascade band 0 over the outer grid's at its centres: {r:.3}");
+    assert!((0.5..=2.0).contains(&r), "ratio {r}");
+}
+
+#[test]
+fn the_blended_read_is_continuous_across_a_cascade_border() {
+    let scene = cornell_inside();
+    let g = Lpv::new(config(12, 2, Device::Cpu)).unwrap().compute(&scene).unwrap();
+    let (inner, next) = (&g.spec, &g.coarser[0].spec);
+    // Walk along x through the inner cascade's border (where it lies inside the outer grid),
+    // on a plane facing +y; the read must change by no more than the interior changes.
+    let low_side = inner.origin.x > next.origin.x + 1e-4;
+    let (start, end) = if low_side {
+        (inner.origin.x - 2.0 * inner.cell_size, inner.origin.x + (BLEND_CELLS + 2.0) * inner.cell_size)
+    } else {
+        (inner.max_corner().x - (BLEND_CELLS + 2.0) * inner.cell_size, inner.max_corner().x + 2.0 * inner.cell_size)
+    };
+    let (y, z) = (0.5 * (inner.origin.y + inner.max_corner().y), 0.5 * (inner.origin.z + inner.max_corner().z));
+    let n = 400;
+    let e: Vec<f32> = (0..=n)
+        .map(|i| {
+            let x = start + (end - start) * i as f32 / n as f32;
+            g.irradiance_at_surface(Vec3::new(x, y, z), Vec3::Y, 0.75, Read::default()).y
+        })
+        .collect();
+    let steps: Vec<f32> = e.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+    let mut sorted = steps.clone();
+    sorted.sort_by(f32::total_cmp);
+    let (worst, typical) = (sorted[n - 1], sorted[n * 9 / 10]);
+    let scale = e.iter().copied().fold(0f32, f32::max);
+    eprintln!("read along x across the border: largest step {worst:.3e}, 90th percentile {typical:.3e}, max {scale:.3e}");
+    // The seam criterion of the issue: no step more than 2× the walk's typical (90th
+    // percentile) step. Measured: 1.1× blended; 3.4× with BLEND_CELLS = 0.01 (no blend).
+    assert!(worst <= 2.0 * typical, "a jump of {worst} (typical step {typical}, max {scale}) at the cascade border");
+    // Reading without blending would jump: the weight is 0 at the border, 1 inside.
+    let inside = if low_side { inner.origin.x + (BLEND_CELLS + 1.0) * inner.cell_size } else { inner.max_corner().x - (BLEND_CELLS + 1.0) * inner.cell_size };
+    assert_eq!(cascade::blend_weight(inner, next, Vec3::new(inside, y, z)), 1.0);
+    let border = if low_side { inner.origin.x + 0.5 * inner.cell_size } else { inner.max_corner().x - 0.5 * inner.cell_size };
+    assert_eq!(cascade::blend_weight(inner, next, Vec3::new(border, y, z)), 0.0);
+}
+
+#[test]
+fn cascades_are_written_and_read_back_exactly() {
+    let scene = cornell_inside();
+    let g = Lpv::new(config(10, 3, Device::Cpu)).unwrap().compute(&scene).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    output::write_grid(&g, dir.path()).unwrap();
+    for k in 0..3 {
+        assert!(dir.path().join(output::cascade_exr_file(k)).exists(), "grid_c{k}.exr missing");
+    }
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("grid.json")).unwrap()).unwrap();
+    let cs = json["cascades"].as_array().expect("grid.json has cascades");
+    assert_eq!(cs.len(), 3);
+    for (c, grid) in cs.iter().zip(g.cascades()) {
+        assert_eq!(c["dims"], serde_json::json!(grid.spec.dims));
+        assert_eq!(c["cell_size"].as_f64().unwrap() as f32, grid.spec.cell_size);
+        assert_eq!(c["steps"], 0);
+        for key in ["origin", "exr", "injected_flux", "vpls_outside"] {
+            assert!(c.get(key).is_some(), "cascade entry lacks {key}");
+        }
+    }
+    // grid.exr is cascade 0, so single-grid readers keep working.
+    let single = output::read_grid_exr(&dir.path().join("grid.exr"), g.spec.dims).unwrap();
+    assert_eq!(single, g.data);
+    let back: ShGrid = output::read_grid(dir.path()).unwrap();
+    assert_eq!(back.cascades().len(), 3);
+    for (a, b) in back.cascades().iter().zip(g.cascades()) {
+        assert_eq!(a.spec, b.spec);
+        assert_eq!(a.data, b.data);
+    }
+    // A single grid's grid.json has one cascade entry naming grid.exr, and no grid_c files.
+    let one = Lpv::new(config(10, 1, Device::Cpu)).unwrap().compute(&scene).unwrap();
+    let d1 = tempfile::tempdir().unwrap();
+    output::write_grid(&one, d1.path()).unwrap();
+    let j1: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d1.path().join("grid.json")).unwrap()).unwrap();
+    assert_eq!(j1["cascades"][0]["exr"], "grid.exr");
+    assert!(!d1.path().join("grid_c0.exr").exists());
+}
+
+#[test]
+fn cascades_that_do_not_nest_are_refused_by_the_gather() {
+    let o = GridSpec::new([8, 8, 8], Vec3::ZERO, 1.0).unwrap();
+    // Off the coarse lattice by half a coarse cell.
+    let off = GridSpec::new([8, 8, 8], Vec3::splat(0.5), 0.5).unwrap();
+    assert!(lpv::gather::RecordLayout::new(&[off, o], 3).is_err());
+    // Odd dims.
+    let odd = GridSpec::new([7, 8, 8], Vec3::ZERO, 0.5).unwrap();
+    assert!(lpv::gather::RecordLayout::new(&[odd, o], 3).is_err());
+    // Sticking out.
+    let out = GridSpec::new([8, 8, 8], Vec3::new(5.0, 0.0, 0.0), 0.5).unwrap();
+    assert!(lpv::gather::RecordLayout::new(&[out, o], 3).is_err());
+    let ok = GridSpec::new([8, 8, 8], Vec3::new(2.0, 1.0, 0.0), 0.5).unwrap();
+    assert!(lpv::gather::RecordLayout::new(&[ok, o], 3).is_ok());
+}
