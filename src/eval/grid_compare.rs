@@ -53,8 +53,11 @@ pub struct GridMetrics {
     pub energy_ratio: f64,
     /// What the rows' distance is measured to: `"surface"` or `"boundary"`.
     pub distance_to: &'static str,
-    /// Rows by distance in cells (0 … 5, ≥ 6).
+    /// Rows by distance in cells (0 … 5, ≥ 6), over all cascades (each in its own cells).
     pub by_distance: Vec<DistanceRow>,
+    /// Relative L2 of all coefficients per cascade, finest first (one entry for a single
+    /// grid); `None` where B is zero. The headline figures pool every cascade's cells.
+    pub cascade_relative_l2: Vec<Option<f64>>,
 }
 
 fn placement_matches(a: &GridSpec, b: &GridSpec) -> bool {
@@ -75,14 +78,21 @@ fn ratio(num: f64, den: f64) -> Option<f64> {
 /// Errors ([`Error::Config`]): different placements (within 1e-5 cell), a
 /// `surface_distance` of the wrong length, a reference that is zero in band 0.
 pub fn compare_grids(a: &ShGrid, b: &ShGrid, surface_distance: Option<&[u32]>) -> Result<GridMetrics> {
-    if !placement_matches(&a.spec, &b.spec) || a.data.len() != b.data.len() {
-        return Err(Error::Config(format!(
-            "grid placements differ: A has {}, B has {}",
-            spec_text(&a.spec),
-            spec_text(&b.spec)
-        )));
+    let (ca, cb) = (a.cascades(), b.cascades());
+    if ca.len() != cb.len() {
+        return Err(Error::Config(format!("A has {} cascades, B has {}", ca.len(), cb.len())));
     }
-    let cells = b.spec.cell_count();
+    for (k, (x, y)) in ca.iter().zip(&cb).enumerate() {
+        if !placement_matches(&x.spec, &y.spec) || x.data.len() != y.data.len() {
+            let c = if ca.len() > 1 { format!(" (cascade {k})") } else { String::new() };
+            return Err(Error::Config(format!(
+                "grid placements differ{c}: A has {}, B has {}",
+                spec_text(&x.spec),
+                spec_text(&y.spec)
+            )));
+        }
+    }
+    let cells: usize = cb.iter().map(|g| g.spec.cell_count()).sum();
     let own;
     let (dist, distance_to) = match surface_distance {
         Some(d) if d.len() != cells => {
@@ -90,7 +100,7 @@ pub fn compare_grids(a: &ShGrid, b: &ShGrid, surface_distance: Option<&[u32]>) -
         }
         Some(d) => (d, "surface"),
         None => {
-            own = boundary_distance(&b.spec);
+            own = cb.iter().flat_map(|g| boundary_distance(&g.spec)).collect::<Vec<_>>();
             (&own[..], "boundary")
         }
     };
@@ -99,24 +109,33 @@ pub fn compare_grids(a: &ShGrid, b: &ShGrid, surface_distance: Option<&[u32]>) -
     let mut row = vec![[0f64; 5]; rows];
     let (mut d0, mut b0, mut d1, mut b1) = (0f64, 0f64, 0f64, 0f64);
     let (mut sa, mut sb) = ([0f64; 3], [0f64; 3]);
-    for (i, (ca, cb)) in a.data.chunks_exact(12).zip(b.data.chunks_exact(12)).enumerate() {
-        let r = &mut row[dist[i].min(LAST_ROW) as usize];
-        r[4] += 1.0;
-        for j in 0..12 {
-            let (x, y) = (ca[j] as f64, cb[j] as f64);
-            let (dd, yy) = ((x - y).powi(2), y * y);
-            r[0] += dd;
-            r[1] += yy;
-            if j % 4 == 0 {
-                (d0, b0) = (d0 + dd, b0 + yy);
-                sa[j / 4] += x;
-                sb[j / 4] += y;
-                r[2] += x;
-                r[3] += y;
-            } else {
-                (d1, b1) = (d1 + dd, b1 + yy);
+    let mut per_cascade = Vec::with_capacity(ca.len());
+    let mut i = 0;
+    for (ga, gb) in ca.iter().zip(&cb) {
+        let (mut num, mut den) = (0f64, 0f64);
+        for (xa, xb) in ga.data.chunks_exact(12).zip(gb.data.chunks_exact(12)) {
+            let r = &mut row[dist[i].min(LAST_ROW) as usize];
+            i += 1;
+            r[4] += 1.0;
+            for j in 0..12 {
+                let (x, y) = (xa[j] as f64, xb[j] as f64);
+                let (dd, yy) = ((x - y).powi(2), y * y);
+                r[0] += dd;
+                r[1] += yy;
+                num += dd;
+                den += yy;
+                if j % 4 == 0 {
+                    (d0, b0) = (d0 + dd, b0 + yy);
+                    sa[j / 4] += x;
+                    sb[j / 4] += y;
+                    r[2] += x;
+                    r[3] += y;
+                } else {
+                    (d1, b1) = (d1 + dd, b1 + yy);
+                }
             }
         }
+        per_cascade.push(ratio(num, den));
     }
     if b0 == 0.0 || sb.iter().sum::<f64>() == 0.0 {
         return Err(Error::Config("the reference grid B is zero in band 0".into()));
@@ -141,7 +160,14 @@ pub fn compare_grids(a: &ShGrid, b: &ShGrid, surface_distance: Option<&[u32]>) -
         energy_ratio: sa.iter().sum::<f64>() / sb.iter().sum::<f64>(),
         distance_to,
         by_distance,
+        cascade_relative_l2: per_cascade,
     })
+}
+
+/// [`surface_distance`] of every cascade of `grid`, concatenated in cascade order (the
+/// layout [`compare_grids`] takes).
+pub fn cascade_surface_distance(tris: &[crate::Triangle], grid: &ShGrid) -> Vec<u32> {
+    grid.cascades().iter().flat_map(|g| surface_distance(tris, &g.spec)).collect()
 }
 
 /// Chebyshev distance (cells) of every cell to the grid boundary: 0 for the outermost

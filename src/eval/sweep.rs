@@ -66,6 +66,9 @@ pub struct SweepSpec {
     pub occlusion: Vec<bool>,
     /// Formulations.
     pub formulations: Vec<Formulation>,
+    /// Cascade counts ([`crate::Config::cascades`]); counts above 1 apply to the gather
+    /// only (the propagating formulations refuse cascades and are swept with one).
+    pub cascades: Vec<u32>,
     /// Warm frames timed per configuration (median), at least 5.
     pub repeats: u32,
     /// Samples per pixel of the cached reference.
@@ -90,6 +93,7 @@ impl Default for SweepSpec {
             rsms: vec![64, 128, 256, 512, 1024],
             occlusion: vec![true, false],
             formulations: vec![Formulation::Gather, Formulation::Directional, Formulation::Corrected, Formulation::Crytek2009],
+            cascades: vec![1],
             repeats: 5,
             ref_spp: 4096,
             seed: crate::eval::reference::DEFAULT_SEED,
@@ -113,6 +117,8 @@ pub struct SweepRow {
     pub occlusion: bool,
     /// Formulation.
     pub formulation: Formulation,
+    /// Cascades (1 = the single fitted grid).
+    pub cascades: u32,
     /// Median warm frame time, ms.
     pub ms: f64,
     /// Error against the reference.
@@ -143,13 +149,16 @@ pub struct PtRow {
 pub struct OracleRun {
     /// Grid cells along the longest axis.
     pub cells: u32,
+    /// Cascades of its placement (1 = the single fitted grid).
+    pub cascades: u32,
     /// Directions per cell.
     pub rays: u32,
     /// Wall-clock seconds of its computation (of the cached run when reused).
     pub seconds: f64,
     /// Its stated noise, [`crate::eval::oracle::Noise::relative_l2`] (dimensionless).
     pub noise_relative_l2: f64,
-    /// Read from `DIR/oracle_{cells}/` rather than computed.
+    /// Read from `DIR/oracle_{cells}/` (`oracle_{cells}_c{cascades}/` with cascades)
+    /// rather than computed.
     pub cached: bool,
 }
 
@@ -196,29 +205,32 @@ fn cached_reference(scene: &Scene, spp: u32, seed: u64, dir: &Path) -> Result<Ve
 
 /// The oracle of `dir/oracle_{cells}` if its rays, seed and placement match `spec`, else
 /// computed and cached there.
-fn cached_oracle(scene: &Scene, spec: &GridSpec, cells: u32, rays: u32, dir: &Path) -> Result<(ShGrid, OracleRun)> {
+fn cached_oracle(scene: &Scene, specs: &[GridSpec], cells: u32, rays: u32, dir: &Path) -> Result<(ShGrid, OracleRun)> {
     use crate::eval::oracle;
-    let odir = dir.join(format!("oracle_{cells}"));
+    let cascades = specs.len() as u32;
+    let name = if cascades > 1 { format!("oracle_{cells}_c{cascades}") } else { format!("oracle_{cells}") };
+    let odir = dir.join(name);
     let seed = oracle::DEFAULT_SEED;
     let json = crate::output::output_paths(&odir).1;
     if let Some(j) = std::fs::read_to_string(json).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) {
         if j["rays_per_cell"] == rays && j["seed"] == seed {
             if let Ok(g) = crate::output::read_grid(&odir) {
-                let tol = 1e-6 * spec.cell_size;
-                let same = g.spec.dims == spec.dims
-                    && (g.spec.cell_size - spec.cell_size).abs() <= tol
-                    && (g.spec.origin - spec.origin).abs().max_element() <= tol;
-                if same {
+                let same = |a: &GridSpec, b: &GridSpec| {
+                    let tol = 1e-6 * b.cell_size;
+                    a.dims == b.dims && (a.cell_size - b.cell_size).abs() <= tol && (a.origin - b.origin).abs().max_element() <= tol
+                };
+                let all = g.cascades();
+                if all.len() == specs.len() && all.iter().zip(specs).all(|(a, b)| same(&a.spec, b)) {
                     let f = |k: &serde_json::Value| k.as_f64().unwrap_or(f64::NAN);
                     let (seconds, noise_relative_l2) = (f(&j["seconds"]), f(&j["noise"]["relative_l2"]));
-                    return Ok((g, OracleRun { cells, rays, seconds, noise_relative_l2, cached: true }));
+                    return Ok((g, OracleRun { cells, cascades, rays, seconds, noise_relative_l2, cached: true }));
                 }
             }
         }
     }
-    let o = oracle::compute(scene, spec, rays, seed)?;
+    let o = oracle::compute_cascades(scene, specs, rays, seed)?;
     oracle::write_oracle(&o, &odir)?;
-    let run = OracleRun { cells, rays, seconds: o.seconds, noise_relative_l2: o.noise.relative_l2, cached: false };
+    let run = OracleRun { cells, cascades, rays, seconds: o.seconds, noise_relative_l2: o.noise.relative_l2, cached: false };
     Ok((o.grid, run))
 }
 
@@ -249,7 +261,9 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     if spec.repeats < 5 {
         return Err(Error::Config(format!("repeats {}: at least 5 warm frames are timed", spec.repeats)));
     }
-    if [spec.grids.len(), spec.steps.len(), spec.rsms.len(), spec.occlusion.len(), spec.formulations.len()].contains(&0) {
+    if [spec.grids.len(), spec.steps.len(), spec.rsms.len(), spec.occlusion.len(), spec.formulations.len(), spec.cascades.len()]
+        .contains(&0)
+    {
         return Err(Error::Config("every swept list needs at least one value".into()));
     }
     let max_rays = crate::eval::oracle::MAX_RAYS;
@@ -265,14 +279,17 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             spec.steps.iter().flat_map(move |&k| {
                 spec.rsms.iter().flat_map(move |&r| {
                     spec.occlusion.iter().flat_map(move |&o| {
-                        spec.formulations.iter().map(move |&f| Config {
-                            grid: GridPlacement::FitScene { cells: g },
-                            rsm_resolution: r,
-                            steps: k,
-                            occlusion: o,
-                            formulation: f,
-                            device: spec.device,
-                            ..Config::default()
+                        spec.formulations.iter().flat_map(move |&f| {
+                            spec.cascades.iter().map(move |&cascades| Config {
+                                grid: GridPlacement::FitScene { cells: g },
+                                rsm_resolution: r,
+                                steps: k,
+                                occlusion: o,
+                                formulation: f,
+                                cascades,
+                                device: spec.device,
+                                ..Config::default()
+                            })
                         })
                     })
                 })
@@ -280,11 +297,17 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         })
         // The gather has no steps: one row per grid × RSM × occlusion (the first step count).
         .filter(|c: &Config| c.formulation != Formulation::Gather || c.steps == spec.steps[0])
+        // Cascades are a gather feature (Config::validate refuses them otherwise).
+        .filter(|c: &Config| c.formulation == Formulation::Gather || c.cascades == 1)
         .collect();
     for c in &configs {
         c.validate()?;
     }
-    let mut sizes = spec.grids.clone();
+    // One oracle per (grid size, cascade count) that a configuration uses.
+    let mut sizes: Vec<(u32, u32)> = configs
+        .iter()
+        .map(|c| (c.cells().expect("sweep grids are fitted"), c.cascades))
+        .collect();
     sizes.sort_unstable();
     sizes.dedup();
     if spec.oracle_rays == 0 {
@@ -300,12 +323,11 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             .expect("progress template"),
     );
     // The oracles first (all cores), so that they do not disturb the timings.
-    let (lo, hi) = scene.bounds();
     let (mut oracle_grids, mut oracles) = (Vec::new(), Vec::new());
-    for &cells in &sizes {
-        bar.set_message(format!("oracle grid {cells} ({} rays per cell)", spec.oracle_rays));
-        let gspec = Config { grid: GridPlacement::FitScene { cells }, ..Config::default() }.grid_spec(lo, hi)?;
-        let (g, run) = cached_oracle(scene, &gspec, cells, spec.oracle_rays, dir)?;
+    for &(cells, cascades) in &sizes {
+        bar.set_message(format!("oracle grid {cells}, {cascades} cascade(s) ({} rays per cell)", spec.oracle_rays));
+        let specs = crate::cascade::specs_for(&Config { grid: GridPlacement::FitScene { cells }, cascades, ..Config::default() }, scene)?;
+        let (g, run) = cached_oracle(scene, &specs, cells, spec.oracle_rays, dir)?;
         oracle_grids.push(g);
         oracles.push(run);
         bar.inc(1);
@@ -335,7 +357,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         drop(lpv);
         let img = shade(gb.as_ref().expect("set above"), &grid, c.formulation.default_offset_cells());
         let metrics = compare_pixels(&img, &reference)?;
-        let gm = match sizes.iter().position(|&n| n == cells) {
+        let gm = match sizes.iter().position(|&n| n == (cells, c.cascades)) {
             Some(k) => Some(compare_grids(&grid, &oracle_grids[k], None)?),
             None => None,
         };
@@ -345,6 +367,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             rsm: c.rsm_resolution,
             occlusion: c.occlusion,
             formulation: c.formulation,
+            cascades: c.cascades,
             ms: median(ms),
             metrics,
             pareto: false,
@@ -408,10 +431,14 @@ pub const GRID_PNG_FILE: &str = "pareto_grid.png";
 
 /// Header of `sweep.csv`: one row per LPV configuration (`kind = lpv`) and per path-tracer
 /// point (`kind = path_tracer`); `ms` is the median warm frame (LPV) or wall-clock (path
-/// tracer) time; empty fields do not apply. The last two columns, the grid-space error
-/// against the oracle, are empty without one and for the path tracer; they were appended to
-/// [`CSV_HEADER_V1`], which [`read_csv`] still reads.
+/// tracer) time; empty fields do not apply. The grid-space error against the oracle
+/// (`grid_relative_l2`, `grid_energy_ratio`) is empty without one and for the path tracer;
+/// those two columns were appended to [`CSV_HEADER_V1`] ([`CSV_HEADER_V2`]), then the
+/// cascade count (`cascades`, empty for the path tracer); [`read_csv`] reads all three.
 pub const CSV_HEADER: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
+     pareto,grid_relative_l2,grid_energy_ratio,cascades";
+/// The 16-column header of sweeps before the cascades column.
+pub const CSV_HEADER_V2: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
      pareto,grid_relative_l2,grid_energy_ratio";
 /// The 14-column header of sweeps before the grid-space columns.
 pub const CSV_HEADER_V1: &str =
@@ -424,7 +451,7 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
     for r in rows {
         s += &format!(
-            "lpv,{},{},{},{},{},,{},{},{},{},{}\n",
+            "lpv,{},{},{},{},{},,{},{},{},{},{},{}\n",
             r.formulation.name(),
             r.grid,
             r.steps,
@@ -434,11 +461,12 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
             m(&r.metrics),
             r.pareto,
             opt(r.grid_relative_l2),
-            opt(r.grid_energy_ratio)
+            opt(r.grid_energy_ratio),
+            r.cascades
         );
     }
     for p in pt {
-        s += &format!("path_tracer,,,,,,{},{},{},,,\n", p.spp, p.ms, m(&p.metrics));
+        s += &format!("path_tracer,,,,,,{},{},{},,,,\n", p.spp, p.ms, m(&p.metrics));
     }
     let mut f = std::fs::File::create(path).map_err(io_err(path))?;
     f.write_all(s.as_bytes()).map_err(io_err(path))
@@ -528,10 +556,25 @@ where
         (Formulation::Crytek2009, true, on, "LPV Crytek 2009 (uncorrected), occlusion on"),
         (Formulation::Crytek2009, false, off, "LPV Crytek 2009 (uncorrected), occlusion off"),
     ];
+    // Cascaded gathers: green filled triangles, one series per cascade count.
+    let mut counts: Vec<u32> = rows.iter().map(|r| r.cascades).filter(|&k| k > 1).collect();
+    counts.sort_unstable();
+    counts.dedup();
+    for k in counts {
+        let colour = RGBColor(20, 150, 90);
+        let pts: Vec<(f64, f64)> =
+            rows.iter().filter(|r| r.cascades == k).filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
+        if !pts.is_empty() {
+            c.draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 5, colour.filled())))
+                .map_err(e)?
+                .label(format!("LPV gather, {k} cascades"))
+                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.filled()));
+        }
+    }
     for (form, occl, colour, label) in series {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.occlusion == occl && r.formulation == form)
+            .filter(|r| r.occlusion == occl && r.formulation == form && r.cascades == 1)
             .filter_map(|r| Some((r.ms, panel.error(r)?)))
             .collect();
         if pts.is_empty() {
@@ -603,13 +646,15 @@ pub enum Choice {
 }
 
 /// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`]: [`CSV_HEADER`], or the
-/// older [`CSV_HEADER_V1`] without the grid-space columns (their fields then `None`).
+/// older [`CSV_HEADER_V2`] without the cascades column (1 cascade) or [`CSV_HEADER_V1`]
+/// also without the grid-space columns (their fields then `None`).
 pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let bad = |line: usize, msg: &str| Error::Parse { path: path.to_owned(), line, msg: msg.to_string() };
     let mut lines = text.lines().enumerate();
     let fields = match lines.next() {
-        Some((_, h)) if h == CSV_HEADER => 16,
+        Some((_, h)) if h == CSV_HEADER => 17,
+        Some((_, h)) if h == CSV_HEADER_V2 => 16,
         Some((_, h)) if h == CSV_HEADER_V1 => 14,
         _ => return Err(bad(1, "not a sweep.csv: the header differs")),
     };
@@ -650,6 +695,10 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
             rsm: num(4)? as u32,
             occlusion: f[5] == "on",
             formulation,
+            cascades: match f.get(16) {
+                None => 1,
+                Some(v) => v.parse().map_err(|_| bad(i + 1, "field 17: cascades is not a whole number"))?,
+            },
             ms: num(7)?,
             metrics,
             pareto: f[13] == "true",
@@ -692,6 +741,7 @@ mod tests {
             rsm: 64,
             occlusion: true,
             formulation: Formulation::Corrected,
+            cascades: 1,
             ms,
             metrics,
             pareto: false,
@@ -719,6 +769,7 @@ mod tests {
         let dir = tmp.path();
         let mut r = vec![row(1.0, 0.9), row(0.5, 1.2)];
         r[1].occlusion = false;
+        r[1].cascades = 3;
         (r[0].grid_relative_l2, r[0].grid_energy_ratio) = (Some(0.123_456_789_012_345_6), Some(0.75));
         mark_pareto(&mut r);
         let p = dir.join("sweep.csv");
@@ -726,17 +777,21 @@ mod tests {
         write_csv(&r, &[pt], &p).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with(&format!("{CSV_HEADER}\n")));
-        assert!(CSV_HEADER.starts_with(CSV_HEADER_V1) && CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio"));
+        assert!(CSV_HEADER.starts_with(CSV_HEADER_V1) && CSV_HEADER.starts_with(CSV_HEADER_V2));
+        assert!(CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades"));
         // The path tracer's grid-space fields, and those of a row without an oracle, are empty.
-        assert!(text.lines().all(|l| l.split(',').count() == 16));
-        assert!(text.lines().last().unwrap().ends_with(",,,"));
+        assert!(text.lines().all(|l| l.split(',').count() == 17));
+        assert!(text.lines().last().unwrap().ends_with(",,,,"));
         let back = read_csv(&p).unwrap();
         assert_eq!(back, r.iter().map(|r| SweepRow { metrics: Metrics { masked_pixels: 0, pixels: 0, ..r.metrics }, ..r.clone() }).collect::<Vec<_>>());
         assert_eq!((back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto), (1.0, 0.9, false, true));
+        // A 16-column sweep (before the cascades column) reads as one cascade.
+        std::fs::write(&p, format!("{CSV_HEADER_V2}\nlpv,gather,8,1,64,on,,1,0.9,1,0,0,0,true,0.5,1\n")).unwrap();
+        assert_eq!(read_csv(&p).unwrap()[0].cascades, 1);
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(matches!(read_csv(&p), Err(Error::Parse { line: 1, .. })));
         std::fs::write(&p, format!("{CSV_HEADER}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true\n")).unwrap();
-        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 16-column header");
+        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 17-column header");
     }
 
     #[test]
@@ -763,15 +818,23 @@ mod tests {
         let scene = Scene::from_json(concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/cornell_spot.json").as_ref()).unwrap();
         let (lo, hi) = scene.bounds();
         let spec = GridSpec::fit(lo, hi, 6).unwrap();
-        let (a, ra) = cached_oracle(&scene, &spec, 6, 8, tmp.path()).unwrap();
+        let (a, ra) = cached_oracle(&scene, &[spec], 6, 8, tmp.path()).unwrap();
         assert!(!ra.cached && tmp.path().join("oracle_6/grid.exr").is_file());
-        let (b, rb) = cached_oracle(&scene, &spec, 6, 8, tmp.path()).unwrap();
+        let (b, rb) = cached_oracle(&scene, &[spec], 6, 8, tmp.path()).unwrap();
         assert!(rb.cached && rb.noise_relative_l2 == ra.noise_relative_l2);
         assert_eq!((a.spec, &a.data), (b.spec, &b.data), "the cache is lossless");
-        let (_, rc) = cached_oracle(&scene, &spec, 6, 16, tmp.path()).unwrap();
+        let (_, rc) = cached_oracle(&scene, &[spec], 6, 16, tmp.path()).unwrap();
         assert!(!rc.cached);
         // Another placement under the same name (e.g. another scene's bounds): recomputed.
         let moved = GridSpec::fit(lo, hi + glam::Vec3::X, 6).unwrap();
-        assert!(!cached_oracle(&scene, &moved, 6, 16, tmp.path()).unwrap().1.cached);
+        assert!(!cached_oracle(&scene, &[moved], 6, 16, tmp.path()).unwrap().1.cached);
+        // Cascades are cached under their own name and compared cascade by cascade.
+        let mut scene = scene;
+        scene.camera.as_mut().unwrap().position = glam::Vec3::new(0.0, 1.0, 0.5);
+        let specs = crate::cascade::specs_for(&Config { grid: GridPlacement::FitScene { cells: 6 }, cascades: 2, ..Config::default() }, &scene).unwrap();
+        let (c, rc) = cached_oracle(&scene, &specs, 6, 8, tmp.path()).unwrap();
+        assert!(!rc.cached && rc.cascades == 2 && tmp.path().join("oracle_6_c2/grid_c1.exr").is_file());
+        assert_eq!(c.cascades().len(), 2);
+        assert!(cached_oracle(&scene, &specs, 6, 8, tmp.path()).unwrap().1.cached);
     }
 }

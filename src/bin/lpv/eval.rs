@@ -89,6 +89,10 @@ pub(crate) struct SweepArgs {
     /// corrected (the notes' transport), crytek2009 (uncorrected, for comparison).
     #[arg(long, value_delimiter = ',', default_values = ["gather", "directional", "corrected", "crytek2009"])]
     pub(crate) formulations: Vec<FormulationArg>,
+    /// Cascade counts (`lpv grid --cascades`), swept with the gather only (column
+    /// `cascades`; the propagating formulations are swept with 1).
+    #[arg(long, value_delimiter = ',', default_values_t = [1])]
+    pub(crate) cascades: Vec<u32>,
     /// Warm frames timed per configuration (median; at least 5).
     #[arg(long, default_value_t = 5)]
     pub(crate) repeats: u32,
@@ -150,8 +154,8 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             lpv::Error::Config(format!("no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}", csv.display()))
         })?;
         println!(
-            "chosen from {} ({how:?}): {} grid {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
-            csv.display(), r.formulation.name(), r.grid, r.steps, r.rsm, r.occlusion, r.ms,
+            "chosen from {} ({how:?}): {} grid {} cascades {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
+            csv.display(), r.formulation.name(), r.grid, r.cascades, r.steps, r.rsm, r.occlusion, r.ms,
             r.metrics.relative_l2
         );
         config = Config {
@@ -160,6 +164,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             steps: r.steps,
             occlusion: r.occlusion,
             formulation: r.formulation,
+            cascades: r.cascades,
             ..config
         };
     }
@@ -208,6 +213,7 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
             .iter()
             .map(|&f| formulation(f))
             .collect(),
+        cascades: a.cascades.clone(),
         repeats: a.repeats,
         ref_spp: a.ref_spp,
         pt_spp: a.pt_spp.clone(),
@@ -223,13 +229,15 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
     for f in front {
         let g = f.grid_relative_l2.map_or(String::new(), |x| format!("  grid L2 {x:.4}"));
         println!(
-            "  {:<11} grid {:>3} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}{g}",
-            f.formulation.name(), f.grid, f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2,
+            "  {:<11} grid {:>3}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}{g}",
+            f.formulation.name(), f.grid, if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
+            f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2,
             f.metrics.energy_ratio
         );
     }
     for o in &r.oracles {
-        println!("  oracle {}³: {} rays, noise {:.3}{}", o.cells, o.rays, o.noise_relative_l2, if o.cached { " (cached)" } else { "" });
+        let k = if o.cascades > 1 { format!(" ×{} cascades", o.cascades) } else { String::new() };
+        println!("  oracle {}³{k}: {} rays, noise {:.3}{}", o.cells, o.rays, o.noise_relative_l2, if o.cached { " (cached)" } else { "" });
     }
     for p in &r.pt {
         println!("  path tracer {:>5} spp {:>10.1} ms  rel L2 {:.4}", p.spp, p.ms, p.metrics.relative_l2);

@@ -79,6 +79,10 @@ fn print_metrics(m: &GridMetrics) {
     );
     let e = m.energy_ratio_rgb.map(opt);
     println!("energy ratio   Σa0/Σb0 {:.5}  (R {}  G {}  B {})", m.energy_ratio, e[0], e[1], e[2]);
+    if m.cascade_relative_l2.len() > 1 {
+        let per: Vec<String> = m.cascade_relative_l2.iter().enumerate().map(|(k, v)| format!("c{k} {}", opt(*v))).collect();
+        println!("per cascade    relative L2 {}", per.join("  "));
+    }
     println!("by distance to the {} (cells):", m.distance_to);
     println!("  {:>5} {:>8} {:>14} {:>14} {:>9}", "dist", "cells", "Σa0", "Σb0", "rel L2");
     for r in &m.by_distance {
@@ -98,7 +102,7 @@ pub(crate) fn run_compare_grids(a: &CompareGridsArgs) -> Result<()> {
     let ga = output::read_grid(&a.a)?;
     let gb = output::read_grid(&a.b)?;
     let dist = match &a.scene {
-        Some(p) => Some(grid_compare::surface_distance(&Scene::from_json(p)?.triangles, &gb.spec)),
+        Some(p) => Some(grid_compare::cascade_surface_distance(&Scene::from_json(p)?.triangles, &gb)),
         None => None,
     };
     let m = grid_compare::compare_grids(&ga, &gb, dist.as_deref()).map_err(|e| match e {
