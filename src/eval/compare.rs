@@ -138,3 +138,88 @@ mod tests {
         assert!(compare(&img(2, 2, |_| [f32::NAN; 3]), &b).is_err());
     }
 }
+
+/// The error of an image region: the pixels with one label (e.g. the cascade that shaded
+/// them, [`crate::ShGrid::cascade_at`]).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct RegionMetrics {
+    /// The label (cascade index).
+    pub label: u8,
+    /// Pixels with it.
+    pub pixels: usize,
+    /// `‖a − b‖₂ / ‖b‖₂` over them; `None` where the reference is zero there.
+    pub relative_l2: Option<f64>,
+    /// `Σa / Σb` over them; `None` where the reference sums to zero.
+    pub energy_ratio: Option<f64>,
+}
+
+/// [`RegionMetrics`] of every label present in `labels` (one per pixel of `a` and `b`;
+/// [`NO_LABEL`] pixels are left out), in label order.
+pub fn by_label(labels: &[u8], a: &[[f32; 3]], b: &[[f32; 3]]) -> Vec<RegionMetrics> {
+    let mut acc = std::collections::BTreeMap::<u8, [f64; 5]>::new();
+    for ((&l, p), q) in labels.iter().zip(a).zip(b) {
+        if l == NO_LABEL {
+            continue;
+        }
+        let e = acc.entry(l).or_default();
+        e[4] += 1.0;
+        for c in 0..3 {
+            let (x, y) = (p[c] as f64, q[c] as f64);
+            e[0] += (x - y) * (x - y);
+            e[1] += y * y;
+            e[2] += x;
+            e[3] += y;
+        }
+    }
+    acc.into_iter()
+        .map(|(label, e)| RegionMetrics {
+            label,
+            pixels: e[4] as usize,
+            relative_l2: (e[1] > 0.0).then(|| (e[0] / e[1]).sqrt()),
+            energy_ratio: (e[3] > 0.0).then(|| e[2] / e[3]),
+        })
+        .collect()
+}
+
+/// The label of a pixel that belongs to no region (no surface).
+pub const NO_LABEL: u8 = u8::MAX;
+
+/// The image gradient across the boundaries between labels (cascade seams): over every
+/// pair of horizontally or vertically adjacent pixels with different labels (neither
+/// [`NO_LABEL`]), the mean absolute luminance difference of the estimate and of the
+/// reference at the same pairs (W/m²/sr), and their ratio (1 = the seam is as visible as
+/// the scene's own variation there; `None` without pairs or with a flat reference).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Seam {
+    /// Adjacent pixel pairs across a label boundary.
+    pub pairs: usize,
+    /// Mean |Δ luminance| of the estimate over them.
+    pub estimate_gradient: f64,
+    /// Mean |Δ luminance| of the reference over them.
+    pub reference_gradient: f64,
+    /// `estimate_gradient / reference_gradient`.
+    pub ratio: Option<f64>,
+}
+
+/// [`Seam`] of estimate `a` against reference `b`, row-major images `width` pixels wide.
+pub fn seam(labels: &[u8], width: usize, a: &[[f32; 3]], b: &[[f32; 3]]) -> Seam {
+    let lum = crate::eval::image::luminance;
+    let (mut n, mut ga, mut gb) = (0usize, 0f64, 0f64);
+    let mut pair = |i: usize, j: usize| {
+        if labels[i] != labels[j] && labels[i] != NO_LABEL && labels[j] != NO_LABEL {
+            n += 1;
+            ga += (lum(a[i]) - lum(a[j])).abs() as f64;
+            gb += (lum(b[i]) - lum(b[j])).abs() as f64;
+        }
+    };
+    for i in 0..labels.len().min(a.len()).min(b.len()) {
+        if (i + 1) % width != 0 && i + 1 < labels.len() {
+            pair(i, i + 1);
+        }
+        if i + width < labels.len() {
+            pair(i, i + width);
+        }
+    }
+    let (ea, eb) = if n > 0 { (ga / n as f64, gb / n as f64) } else { (0.0, 0.0) };
+    Seam { pairs: n, estimate_gradient: ea, reference_gradient: eb, ratio: (n > 0 && eb > 0.0).then(|| ea / eb) }
+}

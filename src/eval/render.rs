@@ -188,6 +188,9 @@ pub struct Rendered {
     pub total_ms: f64,
     /// The directory the grid was read from ([`render_from_grid`]); `None` when computed.
     pub from_grid: Option<PathBuf>,
+    /// Per pixel, the cascade that shaded it ([`ShGrid::cascade_at`]; 0 for a single grid),
+    /// [`crate::eval::compare::NO_LABEL`] where no surface is seen.
+    pub cascade: Vec<u8>,
 }
 
 /// Computes the grid of `scene` and shades its camera view.
@@ -231,6 +234,11 @@ fn render_with(scene: &Scene, s: &RenderSettings, from: Option<&Path>) -> Result
     let lap = Instant::now();
     let rgb = shade(&g, &grid, s.offset_cells);
     timings.push(("shade".into(), lap.elapsed().as_secs_f64() * 1e3));
+    let cascade = g
+        .px
+        .iter()
+        .map(|px| px.map_or(crate::eval::compare::NO_LABEL, |(p, n, _)| grid.cascade_at(p, n, s.offset_cells) as u8))
+        .collect();
     Ok(Rendered {
         width: g.width,
         height: g.height,
@@ -241,6 +249,7 @@ fn render_with(scene: &Scene, s: &RenderSettings, from: Option<&Path>) -> Result
         timings_ms: timings,
         total_ms: t0.elapsed().as_secs_f64() * 1e3,
         from_grid: from.map(Path::to_path_buf),
+        cascade,
     })
 }
 
@@ -291,9 +300,39 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
         "units": "one-bounce indirect outgoing radiance, W/m^2/sr, linear RGB",
         "exr": EXR_FILE,
         "grid_source": if r.from_grid.is_some() { "from_grid" } else { "computed" },
+        "cascades": r.grid.cascades().len(),
+        "cascade_pixels": (0..r.grid.cascades().len()).map(|k| r.cascade.iter().filter(|&&c| c as usize == k).count()).collect::<Vec<_>>(),
         "from_grid": r.from_grid.as_ref().map(|p| p.display().to_string()),
     });
     let path = dir.join(JSON_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON"))
         .map_err(|source| Error::Io { path, source })
+}
+
+/// How a render compares with a path-traced reference of the same camera: the image
+/// metrics, the metrics per cascade region ([`Rendered::cascade`]), and the cascade seam.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct AgainstReference {
+    /// Over the whole image ([`crate::eval::compare::compare_pixels`]).
+    pub metrics: crate::eval::compare::Metrics,
+    /// Per cascade that shaded the pixels, finest first.
+    pub by_cascade: Vec<crate::eval::compare::RegionMetrics>,
+    /// The image gradient across cascade boundaries against the reference's there.
+    pub seam: crate::eval::compare::Seam,
+}
+
+/// Compares `r` with `reference` (same size). Errors as [`crate::eval::compare::compare`].
+pub fn against_reference(r: &Rendered, reference: &crate::eval::image::RgbImage) -> Result<AgainstReference> {
+    use crate::eval::compare;
+    if (reference.width, reference.height) != (r.width, r.height) {
+        return Err(Error::Config(format!(
+            "reference is {}×{}, the render {}×{}",
+            reference.width, reference.height, r.width, r.height
+        )));
+    }
+    Ok(AgainstReference {
+        metrics: compare::compare_pixels(&r.rgb, &reference.rgb)?,
+        by_cascade: compare::by_label(&r.cascade, &r.rgb, &reference.rgb),
+        seam: compare::seam(&r.cascade, r.width as usize, &r.rgb, &reference.rgb),
+    })
 }

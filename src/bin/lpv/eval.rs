@@ -50,6 +50,12 @@ pub(crate) struct RenderArgs {
     /// `lpv oracle`) instead of computing one; the grid options then only name the device.
     #[arg(long, value_name = "GRID_DIR", conflicts_with = "sweep")]
     pub(crate) from_grid: Option<PathBuf>,
+    /// Compare with this path-traced reference (`lpv reference`'s EXR): prints the image
+    /// metrics, the metrics per cascade region and the cascade seam (image gradient across
+    /// cascade boundaries over the reference's), and adds them to render.json as
+    /// `reference`.
+    #[arg(long, value_name = "REF.exr")]
+    pub(crate) reference: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -182,6 +188,26 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         println!("{stage:<14} {ms:>10.3} ms");
     }
     println!("{:<14} {:>10.3} ms", "total", r.total_ms);
+    if let Some(refp) = &a.reference {
+        let cmp = lpv::eval::render::against_reference(&r, &lpv::eval::image::read_rgb_exr(refp)?)?;
+        println!("against {}: relative L2 {:.5}, energy ratio {:.5}", refp.display(), cmp.metrics.relative_l2, cmp.metrics.energy_ratio);
+        let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
+        for c in &cmp.by_cascade {
+            println!("  cascade {}: {:>6} pixels, relative L2 {}, energy ratio {}", c.label, c.pixels, f(c.relative_l2), f(c.energy_ratio));
+        }
+        let sm = &cmp.seam;
+        println!(
+            "  seam: {} pixel pairs across cascade boundaries, |Δ luminance| {:.4e} against the reference's {:.4e}: ratio {}",
+            sm.pairs, sm.estimate_gradient, sm.reference_gradient, f(sm.ratio)
+        );
+        let path = a.out.join(lpv::eval::render::JSON_FILE);
+        let io = |source| lpv::Error::Io { path: path.clone(), source };
+        let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).map_err(io)?).expect("render.json was just written");
+        let mut v = serde_json::to_value(&cmp).expect("serializable");
+        v["exr"] = refp.display().to_string().into();
+        json["reference"] = v;
+        std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON")).map_err(io)?;
+    }
     println!("wrote {}", a.out.join(lpv::eval::render::EXR_FILE).display());
     Ok(())
 }
