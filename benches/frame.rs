@@ -1,8 +1,10 @@
-//! A whole frame through `Lpv::compute` (grid 32, RSM 512², 8 steps, occlusion):
-//! OpenCL vs the CPU twin.
+//! A whole frame through `Lpv::compute` at the default preset (gather, grid 32, RSM 512²,
+//! occlusion): OpenCL vs the CPU twin; then, per scene with a camera, OpenCL frames per
+//! cascade count (`Config::cascades` 1, 2, 3 at 32 cells) beside the single 64³ grid they
+//! are meant to replace (issue 11's cost criterion: 3 cascades ≤ 1/3 of the 64³ frame).
 mod common;
 use criterion::{criterion_group, criterion_main, Criterion};
-use lpv::{Config, Device, Lpv};
+use lpv::{Config, Device, GridPlacement, Lpv};
 
 fn frame(c: &mut Criterion) {
     for (name, path) in common::SCENES {
@@ -21,5 +23,28 @@ fn frame(c: &mut Criterion) {
     }
 }
 
-criterion_group! { name = benches; config = common::criterion(); targets = frame }
+fn cascades(c: &mut Criterion) {
+    for (name, path) in common::SCENES {
+        let Some(scene) = common::load(name, path) else { continue };
+        if scene.camera.is_none() {
+            eprintln!("SKIPPED frame_cascades/{name}: no camera to centre cascades on");
+            continue;
+        }
+        let mut g = c.benchmark_group(format!("frame_cascades/{name}"));
+        let configs = [("32_x1", 32, 1), ("32_x2", 32, 2), ("32_x3", 32, 3), ("64_x1", 64, 1)];
+        for (label, cells, cascades) in configs {
+            let config = Config { grid: GridPlacement::FitScene { cells }, cascades, device: Device::OpenCl, ..Config::default() };
+            match Lpv::new(config) {
+                Ok(mut lpv) => {
+                    lpv.compute(&scene).unwrap();
+                    g.bench_function(label, |b| b.iter(|| lpv.compute(&scene).unwrap()));
+                }
+                Err(e) => eprintln!("SKIPPED frame_cascades/{name}/{label}: {e}"),
+            }
+        }
+        g.finish();
+    }
+}
+
+criterion_group! { name = benches; config = common::criterion(); targets = frame, cascades }
 criterion_main!(benches);
