@@ -211,6 +211,13 @@ pub struct Config {
     /// How far the inner cascades' centre lies ahead of the camera along its view
     /// direction, as a fraction of each cascade's extent (0 = on the camera).
     pub cascade_push: f32,
+    /// Reuse what the previous frame of the same [`crate::Lpv`] computed when its inputs
+    /// did not change (OpenCL pipeline): the RSM when neither the triangles nor the lights
+    /// changed, a cascade's injection when its placement did not either, the gathered grids
+    /// when nothing changed; the result is bit-identical to a full frame (tested). Off by
+    /// default, so that repeated frames (`lpv grid --repeat`, benchmarks) time the whole
+    /// pipeline; the CPU twin always computes everything.
+    pub reuse: bool,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
 }
@@ -258,6 +265,7 @@ impl Config {
             gather_switch_cells: 6,
             cascades: 1,
             cascade_push: 0.25,
+            reuse: false,
             device: Device::Auto,
         }
     }

@@ -80,6 +80,19 @@ pub struct ClPipeline {
     /// Bin-list capacity learned from earlier frames (grown when a frame overflows it).
     bin_capacity: usize,
     prepared: Option<Prepared>,
+    /// What the frame buffers hold a complete result of (set by [`ClPipeline::frame`],
+    /// cleared whenever anything else writes them): what a frame with
+    /// [`crate::Config::reuse`] may skip.
+    held: Option<Held>,
+}
+
+/// The inputs of the frame the buffers hold.
+#[derive(Clone, Debug, PartialEq)]
+struct Held {
+    views: Vec<View>,
+    res: usize,
+    specs: Vec<GridSpec>,
+    params: PropagateParams,
 }
 
 /// The raw results of one frame, before they become an [`crate::ShGrid`]: per cascade
@@ -106,6 +119,7 @@ impl ClPipeline {
             bufs: None,
             bin_capacity: 0,
             prepared: None,
+            held: None,
         })
     }
 
@@ -145,13 +159,22 @@ impl ClPipeline {
         res: usize,
         specs: &[GridSpec],
         p: &PropagateParams,
+        reuse: bool,
     ) -> Result<FrameOutput> {
         for spec in specs {
             check_sizes(tris.len(), views.len(), res, spec)?;
         }
         self.buffers(tris.len(), views.len(), res, specs, p.steps)?;
-        self.upload_triangles(tris)?;
+        let new_triangles = self.upload_triangles(tris)?;
         self.upload_directions(p)?;
+        // What the buffers already hold of this frame (with `reuse`): the RSM when neither
+        // the triangles nor the views changed; a cascade's injection when, besides, its
+        // placement did not (the gather does not write the injected grids; propagation
+        // does); the gathered grids when nothing changed.
+        let held = self.held.take().filter(|h| reuse && !new_triangles && h.views == views && h.res == res);
+        let gather = p.formulation == crate::Formulation::Gather;
+        let keep_inject: Vec<bool> = (0..specs.len()).map(|k| gather && held.as_ref().is_some_and(|h| h.specs.get(k) == Some(&specs[k]))).collect();
+        let keep_all = gather && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
         if p.formulation == crate::Formulation::Gather {
             let key = (p.gather.levels, specs.to_vec());
             let b = self.bufs.as_mut().expect("allocated above");
@@ -163,15 +186,21 @@ impl ClPipeline {
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
         let mut ev = StageEvents::default();
-        self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views, res, &b.rsm, &mut ev)?;
-        for (spec, c) in specs.iter().zip(&b.cascades) {
-            let pad = Padded::new(spec);
-            self.inject.enqueue(cl, &b.rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, &mut ev)?;
+        if held.is_none() {
+            self.rsm.enqueue(cl, &b.tris, tris.len(), &b.views, views, res, &b.rsm, &mut ev)?;
         }
-        self.transport(specs, p, &mut ev)?;
+        for ((spec, c), keep) in specs.iter().zip(&b.cascades).zip(&keep_inject) {
+            if !keep {
+                let pad = Padded::new(spec);
+                self.inject.enqueue(cl, &b.rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, &mut ev)?;
+            }
+        }
+        if !keep_all {
+            self.transport(specs, p, &mut ev)?;
+        }
         cl.finish()?;
         if self.grow_bins()? {
-            return self.frame(tris, views, res, specs, p);
+            return self.frame(tris, views, res, specs, p, reuse);
         }
         let b = self.bufs.as_ref().expect("allocated above");
         let cl = &self.cl;
@@ -180,12 +209,20 @@ impl ClPipeline {
                 eprintln!("profile: {k:<14} {ms:8.3} ms");
             }
         }
-        let mut out = FrameOutput { out: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings: ev.millis()? };
+        // Stages skipped by reuse report 0 ms, so every frame has the same timing keys.
+        let mut timings = ev.millis()?;
+        for (i, stage) in ["rsm", "inject", "propagate"].into_iter().enumerate() {
+            if !timings.iter().any(|(k, _)| k == stage) {
+                timings.insert(i.min(timings.len()), (stage.to_string(), 0.0));
+            }
+        }
+        let mut out = FrameOutput { out: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings };
         for (spec, c) in specs.iter().zip(&b.cascades) {
             out.out.push(cl.download(&c.prop.out, spec.cell_count() * 12)?);
             out.counts.push(c.inject.download_counts(cl)?);
             out.stats.push(cl.download(&c.prop.stats, (p.steps as usize + 1) * Padded::new(spec).work_items() * 3)?);
         }
+        self.held = Some(Held { views: views.to_vec(), res, specs: specs.to_vec(), params: *p });
         Ok(out)
     }
 
@@ -225,13 +262,15 @@ impl ClPipeline {
     /// Uploads the triangle table unless the device already holds these triangles (a
     /// comparison of the host copy costs far less than rebuilding and copying the table:
     /// measured on the conference room's 331k triangles).
-    fn upload_triangles(&mut self, tris: &[Triangle]) -> Result<()> {
+    /// Whether they were uploaded (new or changed triangles).
+    fn upload_triangles(&mut self, tris: &[Triangle]) -> Result<bool> {
         let b = self.bufs.as_mut().expect("buffers allocated");
         if b.uploaded.as_slice() != tris {
             self.cl.upload(&b.tris, &triangle_table(tris))?;
             b.uploaded = tris.to_vec();
+            return Ok(true);
         }
-        Ok(())
+        Ok(false)
     }
 
     /// After a frame: whether the RSM bin lists overflowed (then their capacity has grown,
@@ -251,7 +290,7 @@ impl ClPipeline {
     /// Uploads a scene and computes one frame, keeping every intermediate buffer, so that
     /// [`ClPipeline::run_stage`] can time one stage on realistic inputs (benchmarks).
     pub fn prepare(&mut self, tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &PropagateParams) -> Result<()> {
-        self.frame(tris, views, res, std::slice::from_ref(spec), p)?;
+        self.frame(tris, views, res, std::slice::from_ref(spec), p, false)?;
         let pad = Padded::new(spec);
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("a frame ran"));
         let c = &b.cascades[0];
@@ -263,6 +302,7 @@ impl ClPipeline {
         copy(&c.prop.acc, &injected.1)?;
         cl.finish()?;
         self.prepared = Some(Prepared { injected, tris: tris.len(), views: views.to_vec(), res, spec: *spec, params: *p });
+        self.held = None;
         Ok(())
     }
 
@@ -270,6 +310,7 @@ impl ClPipeline {
     /// milliseconds per kernel. Re-running propagation keeps adding to the accumulation
     /// buffer (the values grow, the work does not change).
     pub fn run_stage(&mut self, stage: Stage) -> Result<Vec<(String, f64)>> {
+        self.held = None;
         let pr = self.prepared.as_ref().ok_or_else(|| Error::Config("run_stage before prepare".into()))?;
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("run_stage: buffers were dropped".into()))?;
         let (cl, pad) = (&self.cl, Padded::new(&pr.spec));

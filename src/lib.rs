@@ -140,7 +140,7 @@ impl Lpv {
         let res = c.rsm_resolution as usize;
         let params = PropagateParams::from_config(&c, specs.last().expect("one grid at least"));
         let f = match &mut self.backend {
-            Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &specs, &params)?,
+            Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &specs, &params, c.reuse)?,
             Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params)?,
         };
         let mut grids = Vec::with_capacity(specs.len());

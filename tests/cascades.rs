@@ -233,3 +233,40 @@ fn cascades_that_do_not_nest_are_refused_by_the_gather() {
     let ok = GridSpec::new([8, 8, 8], Vec3::new(2.0, 1.0, 0.0), 0.5).unwrap();
     assert!(lpv::gather::RecordLayout::new(&[ok, o], 3).is_ok());
 }
+
+#[test]
+fn reusing_unchanged_stages_gives_the_full_frames_bits() {
+    let Some(_) = common::opencl() else { return };
+    let mut scene = cornell_inside();
+    let reuse = Config { reuse: true, ..config(12, 3, Device::OpenCl) };
+    let mut lpv = Lpv::new(reuse).unwrap();
+    let same = |a: &ShGrid, b: &ShGrid| {
+        a.cascades().len() == b.cascades().len()
+            && a.cascades().iter().zip(b.cascades()).all(|(x, y)| x.spec == y.spec && x.data.iter().zip(&y.data).all(|(u, v)| u.to_bits() == v.to_bits()))
+    };
+    let full = |s: &Scene| Lpv::new(config(12, 3, Device::OpenCl)).unwrap().compute(s).unwrap();
+    let first = lpv.compute(&scene).unwrap();
+    // Nothing changed: every stage skipped, the same bits.
+    let again = lpv.compute(&scene).unwrap();
+    assert!(same(&again, &first));
+    let t = |g: &ShGrid, k: &str| g.stats.timings_ms.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap();
+    assert_eq!((t(&again, "rsm"), t(&again, "inject"), t(&again, "propagate")), (0.0, 0.0, 0.0), "{:?}", again.stats.timings_ms);
+    // The camera moves far enough to move the cascades: the RSM is reused, the cascades
+    // re-injected; the grid is a fresh pipeline's.
+    let cam = scene.camera.as_mut().unwrap();
+    cam.position += Vec3::new(0.35, 0.0, 0.0);
+    cam.look_at += Vec3::new(0.35, 0.0, 0.0);
+    let moved = lpv.compute(&scene).unwrap();
+    assert_ne!(moved.spec.origin, first.spec.origin, "the test must move the finest cascade");
+    assert_eq!(t(&moved, "rsm"), 0.0);
+    assert!(same(&moved, &full(&scene)), "reused RSM + new cascades differ from a full frame");
+    // A light changes: everything is recomputed.
+    if let lpv::Light::Spot { intensity, .. } = &mut scene.lights[0] {
+        *intensity *= 0.5;
+    } else {
+        panic!("the Cornell scene's light is a spot");
+    }
+    let dimmer = lpv.compute(&scene).unwrap();
+    assert!(t(&dimmer, "rsm") > 0.0);
+    assert!(same(&dimmer, &full(&scene)), "a changed light must recompute the frame");
+}

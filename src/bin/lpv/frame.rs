@@ -80,6 +80,10 @@ pub(crate) struct FrameArgs {
     /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
     #[arg(long, value_enum, value_name = "DEVICE")]
     pub(crate) device: Option<DeviceArg>,
+    /// Reuse the previous frame's RSM, injection and grids where their inputs did not
+    /// change (OpenCL; what `--repeat` of a static scene then times).
+    #[arg(long)]
+    pub(crate) reuse: bool,
 }
 
 #[derive(clap::Args)]
@@ -126,6 +130,7 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         gather_directions: f.directions.unwrap_or(p.gather_directions),
         gather_levels: f.levels.unwrap_or(p.gather_levels),
         device: crate::device(f.device),
+        reuse: f.reuse,
         ..p
     }
 }
