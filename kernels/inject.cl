@@ -164,3 +164,188 @@ __kernel void reduce_private(__global const float* src, uint ngrids, uint n, __g
   for (uint g = 0; g < ngrids; g++) sum += src[g * (size_t)n + j];
   dst[j] = sum;
 }
+
+// ---- Atomic scatter injection (Config::injection = Atomic, src/inject.rs): one work-item per
+// texel, every contribution of `inject` added with atom_add as int64 fixed point. Integer
+// addition is associative, so the sums, and the grid, are the same bits for any schedule and
+// any device (and the twin's). Fixed-point scales: inject_bounds / inject_scale, per frame,
+// on the device (no host round trip): a power of two 2^e per quantity with
+// ntex · bound · 2^e < 2^62, bound ≥ the magnitude of any one contribution, so no partial sum
+// can overflow in any order; each contribution is rounded to the nearest multiple of 2^-e.
+#pragma OPENCL EXTENSION cl_khr_int64_base_atomics : enable
+
+// Per work-item: the largest |flux channel| of the VPL texels and the largest A/s² of the
+// surfel texels in the strided range t = g, g + n, ... (part[2g], part[2g + 1]).
+__kernel void inject_bounds(__global const float4* pos_area, __global const float4* nrm_flag,
+                            __global const float4* flux, uint ntex, float inv_s2, __global float* part) {
+  uint g = get_global_id(0), n = get_global_size(0);
+  float mf = 0.0f, mk = 0.0f;
+  for (uint t = g; t < ntex; t += n) {
+    float4 nf = nrm_flag[t];
+    if (nf.w < 0.0f) continue;
+    mk = fmax(mk, pos_area[t].w * inv_s2);
+    if (nf.w > 0.0f) {
+      float4 f = flux[t];
+      mf = fmax(mf, fmax(fabs(f.x), fmax(fabs(f.y), fabs(f.z))));
+    }
+  }
+  part[2 * g] = mf;
+  part[2 * g + 1] = mk;
+}
+
+// 2^(62 − e) where count·bound < 2^e (x clamped to ≥ 2^-60, so the exponent stays in range).
+inline float fixed_scale(float count, float bound) {
+  float x = fmax(count * bound, 0x1p-60f);
+  int e;
+  frexp(x, &e);
+  return ldexp(1.0f, 62 - e);
+}
+
+// One work-item: scales[0] light grid and flux sums (bound: the largest flux channel, which
+// bounds Φ/π·w·|lobe|), scales[1] GV (bound 2 > √π), scales[2] opacity (bound: the largest
+// A/s²), from the nparts partials of inject_bounds. A non-finite bound sets the overflow flag.
+__kernel void inject_scale(__global const float* part, uint nparts, uint ntex, __global float* scales,
+                           __global uint* counters) {
+  float mf = 0.0f, mk = 0.0f;
+  for (uint g = 0; g < nparts; g++) {
+    mf = fmax(mf, part[2 * g]);
+    mk = fmax(mk, part[2 * g + 1]);
+  }
+  float n = (float)ntex;
+  if (!isfinite(n * mf) || !isfinite(n * mk)) counters[3] = 1u;
+  scales[0] = fixed_scale(n, mf);
+  scales[1] = fixed_scale(n, 2.0f);
+  scales[2] = fixed_scale(n, mk);
+}
+
+// p += round(v·scale) as int64 (two's complement in a ulong); a wrap sets *ovf (never happens
+// within the scale's bound; reported, not wrapped silently).
+inline void fx_add(volatile __global ulong* p, float v, float scale, volatile __global uint* ovf) {
+  long q = convert_long_rte(v * scale);
+  ulong old = atom_add(p, (ulong)q);
+  ulong s = old + (ulong)q;
+  if ((((old ^ s) & ((ulong)q ^ s)) >> 63) != 0) atomic_or(ovf, 1u);
+}
+
+__kernel void inject_atomic(__global const float4* pos_area, __global const float4* nrm_flag,
+                            __global const float4* flux, uint ntex, float ox, float oy, float oz, float cell,
+                            int nx, int ny, int nz, __global const float* scales, volatile __global ulong* lfix,
+                            volatile __global ulong* gvfix, volatile __global ulong* occfix,
+                            volatile __global ulong* sumfix, volatile __global uint* counters) {
+  uint t = get_global_id(0);
+  if (t >= ntex) return;
+  float4 nf = nrm_flag[t];
+  if (nf.w < 0.0f) return;
+  float sl = scales[0], sg = scales[1], so = scales[2];
+  volatile __global uint* ovf = counters + 3;
+  float inv_cell = 1.0f / cell, inv_s2 = 1.0f / (cell * cell), halfcell = 0.5f * cell;
+  float4 pa = pos_area[t];
+  float fgx = (pa.x - ox) * inv_cell + 0.5f, fgy = (pa.y - oy) * inv_cell + 0.5f, fgz = (pa.z - oz) * inv_cell + 0.5f;
+  if (fgx >= 0.0f && fgy >= 0.0f && fgz >= 0.0f && fgx < (float)(nx + 1) && fgy < (float)(ny + 1) && fgz < (float)(nz + 1)) {
+    int gx = (int)fgx, gy = (int)fgy, gz = (int)fgz;
+    float2 b = blocking_lobe(pa.w * inv_s2);
+    volatile __global ulong* o = gvfix + (((size_t)gz * (ny + 1) + gy) * (nx + 1) + gx) * 4;
+    fx_add(o, b.x, sg, ovf);
+    fx_add(o + 1, -b.y * nf.y, sg, ovf);
+    fx_add(o + 2, b.y * nf.z, sg, ovf);
+    fx_add(o + 3, -b.y * nf.x, sg, ovf);
+  } else {
+    atomic_inc(counters + 2);
+  }
+  float fox = (pa.x - ox) * inv_cell, foy = (pa.y - oy) * inv_cell, foz = (pa.z - oz) * inv_cell;
+  if (fox >= 0.0f && foy >= 0.0f && foz >= 0.0f && fox < (float)nx && foy < (float)ny && foz < (float)nz) {
+    float k = pa.w * inv_s2;
+    volatile __global ulong* o = occfix + (((size_t)(int)foz * ny + (int)foy) * nx + (int)fox) * 6;
+    fx_add(o, k * (nf.x * nf.x), so, ovf);
+    fx_add(o + 1, k * (nf.y * nf.y), so, ovf);
+    fx_add(o + 2, k * (nf.z * nf.z), so, ovf);
+    fx_add(o + 3, k * (nf.x * nf.y), so, ovf);
+    fx_add(o + 4, k * (nf.x * nf.z), so, ovf);
+    fx_add(o + 5, k * (nf.y * nf.z), so, ovf);
+  }
+  if (nf.w <= 0.0f) return;
+  float4 f = flux[t];
+  atomic_inc(counters);
+  fx_add(sumfix, f.x, sl, ovf);
+  fx_add(sumfix + 1, f.y, sl, ovf);
+  fx_add(sumfix + 2, f.z, sl, ovf);
+  float fcx = (pa.x + nf.x * halfcell - ox) * inv_cell, fcy = (pa.y + nf.y * halfcell - oy) * inv_cell,
+        fcz = (pa.z + nf.z * halfcell - oz) * inv_cell;
+  if (!(fcx >= 0.0f && fcy >= 0.0f && fcz >= 0.0f && fcx < (float)nx && fcy < (float)ny && fcz < (float)nz)) {
+    atomic_inc(counters + 1);
+    return;
+  }
+  fx_add(sumfix + 3, f.x, sl, ovf);
+  fx_add(sumfix + 4, f.y, sl, ovf);
+  fx_add(sumfix + 5, f.z, sl, ovf);
+  float l[4] = {LOBE_C0, -LOBE_C1 * nf.y, LOBE_C1 * nf.z, -LOBE_C1 * nf.x};
+  float phi[3] = {f.x, f.y, f.z};
+  // The spread of `inject`, cell for cell and weight for weight.
+  float ax = fabs(nf.x), ay = fabs(nf.y), az = fabs(nf.z);
+  int dom = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2);
+  int ia = dom == 0 ? 1 : 0, ib = dom == 2 ? 1 : 2;
+  float fc[3] = {fcx, fcy, fcz};
+  int dims[3] = {nx, ny, nz};
+  size_t stride[3] = {1, (size_t)nx, (size_t)nx * ny};
+  float ua = fc[ia] - 0.5f, ub = fc[ib] - 0.5f;
+  float fa = floor(ua), fb = floor(ub);
+  float ta = ua - fa, tb = ub - fb;
+  int ba = (int)fa, bb = (int)fb;
+  size_t od = (size_t)(int)fc[dom] * stride[dom];
+  size_t oa[2] = {(size_t)clamp(ba, 0, dims[ia] - 1) * stride[ia], (size_t)clamp(ba + 1, 0, dims[ia] - 1) * stride[ia]};
+  size_t ob[2] = {(size_t)clamp(bb, 0, dims[ib] - 1) * stride[ib], (size_t)clamp(bb + 1, 0, dims[ib] - 1) * stride[ib]};
+  float wa[2] = {1.0f - ta, ta}, wb[2] = {1.0f - tb, tb};
+  for (int q = 0; q < 4; q++) {
+    int da = q & 1, db = q >> 1;
+    float w = wa[da] * wb[db];
+    if (w == 0.0f) continue;
+    volatile __global ulong* o = lfix + (od + oa[da] + ob[db]) * 12;
+    for (int ch = 0; ch < 3; ch++) {
+      float a = (phi[ch] * INV_PI) * w;
+      for (int j = 0; j < 4; j++) fx_add(o + 4 * ch + j, a * l[j], sl, ovf);
+    }
+  }
+}
+
+// The fixed-point light grid as floats into the padded SoA layout, exactly as reduce_light
+// lays out the privatised one (planes 0..11 of cur and acc, zeros in 12..14, flux partials).
+__kernel void resolve_light(__global const ulong* lfix, __global const float* scales, int nx, int ny, int nz,
+                            int px, int py, uint pc, __global float* cur, __global float* acc, __global float* stats) {
+  int gx = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+  float inv = 1.0f / scales[0];
+  float part[3] = {0.0f, 0.0f, 0.0f};
+  for (int l = 0; l < 16; l++) {
+    int x = gx * 16 + l;
+    if (x >= nx) break;
+    size_t cellidx = ((size_t)z * ny + y) * nx + x;
+    size_t pidx = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
+    float v[12];
+    for (int k = 0; k < 12; k++) {
+      v[k] = convert_float_rte((long)lfix[cellidx * 12 + k]) * inv;
+      cur[k * pc + pidx] = v[k];
+      acc[k * pc + pidx] = v[k];
+    }
+    for (int ch = 0; ch < 3; ch++) {
+      cur[(12 + ch) * pc + pidx] = 0.0f;
+      part[ch] += FLUX_FROM_C0 * v[4 * ch];
+    }
+  }
+  size_t wi = ((size_t)z * ny + y) * get_global_size(0) + gx;
+  for (int ch = 0; ch < 3; ch++) stats[wi * 3 + ch] = part[ch];
+}
+
+// dst[j] = src[j] as float (n values, scale scales[which]).
+__kernel void resolve_fixed(__global const ulong* src, uint n, __global const float* scales, uint which,
+                            __global float* dst) {
+  size_t j = get_global_id(0);
+  if (j >= (size_t)n) return;
+  dst[j] = convert_float_rte((long)src[j]) * (1.0f / scales[which]);
+}
+
+// The flux sums as the privatised kernel's sums[0..7] of grid 0 (one work-item).
+__kernel void resolve_sums(__global const ulong* sumfix, __global const float* scales, __global float* sums) {
+  float inv = 1.0f / scales[0];
+  for (int k = 0; k < 6; k++) sums[k] = convert_float_rte((long)sumfix[k]) * inv;
+  sums[6] = 0.0f;
+  sums[7] = 0.0f;
+}

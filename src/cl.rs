@@ -48,6 +48,16 @@ impl Cl {
         Err(Error::NoDevice(last))
     }
 
+    /// Whether the device is a CPU (`CL_DEVICE_TYPE_CPU`, e.g. PoCL).
+    pub fn is_cpu(&self) -> bool {
+        matches!(self.device.info(ocl::enums::DeviceInfo::Type), Ok(ocl::enums::DeviceInfoResult::Type(t)) if t.contains(ocl::flags::DEVICE_TYPE_CPU))
+    }
+
+    /// Whether the device reports the extension `name`.
+    pub fn has_extension(&self, name: &str) -> bool {
+        matches!(self.device.info(ocl::enums::DeviceInfo::Extensions), Ok(ocl::enums::DeviceInfoResult::Extensions(e)) if e.split_whitespace().any(|x| x == name))
+    }
+
     fn with_device(platform: Platform, device: Device) -> Result<Cl> {
         let name = device.name().map_err(|e| Error::cl("querying the device name", e))?;
         let context = Context::builder()

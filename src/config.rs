@@ -155,6 +155,22 @@ pub struct GatherParams {
     pub occlusion: bool,
 }
 
+/// How VPLs and occluders are scattered into the grids (both deterministic).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Injection {
+    /// [`crate::inject::INJECT_GRIDS`] work-items each fill a private grid from a fixed texel
+    /// range, summed in a fixed order: float sums, fastest on CPU devices (PoCL).
+    Privatised,
+    /// One work-item per texel, `atom_add` of int64 fixed point (needs
+    /// `cl_khr_int64_base_atomics`; refused with an error where the device lacks it): the
+    /// GPU path. Differs from the privatised sums by at most the fixed-point rounding
+    /// ([`crate::inject::FIXED_POINT_BITS`]) plus the float rounding of those sums.
+    Atomic,
+    /// [`Injection::Privatised`] on CPU devices (measured faster on PoCL,
+    /// docs/PERFORMANCE.md), [`Injection::Atomic`] on every other device type.
+    Auto,
+}
+
 /// Which implementation computes the frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Device {
@@ -218,6 +234,9 @@ pub struct Config {
     /// default, so that repeated frames (`lpv grid --repeat`, benchmarks) time the whole
     /// pipeline; the CPU twin always computes everything.
     pub reuse: bool,
+    /// Scatter of the injection stage (default [`Injection::Auto`]); the CPU twin mirrors
+    /// the one chosen.
+    pub injection: Injection,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
 }
@@ -266,6 +285,7 @@ impl Config {
             cascades: 1,
             cascade_push: 0.25,
             reuse: false,
+            injection: Injection::Auto,
             device: Device::Auto,
         }
     }

@@ -28,7 +28,7 @@ struct GatherRecords {
 
 /// Buffers sized for one (scene, grids, settings) shape; rebuilt when the shape changes.
 struct FrameBuffers {
-    shape: (usize, usize, usize, Vec<[u32; 3]>, u32),
+    shape: (usize, usize, usize, Vec<[u32; 3]>, u32, bool),
     tris: Buffer<f32>,
     /// The triangles now in `tris`: a frame of the same scene skips the upload.
     uploaded: Vec<Triangle>,
@@ -84,6 +84,8 @@ pub struct ClPipeline {
     /// cleared whenever anything else writes them): what a frame with
     /// [`crate::Config::reuse`] may skip.
     held: Option<Held>,
+    /// The injection scatters atomically ([`crate::Injection::Atomic`]).
+    atomic: bool,
 }
 
 /// The inputs of the frame the buffers hold.
@@ -120,7 +122,35 @@ impl ClPipeline {
             bin_capacity: 0,
             prepared: None,
             held: None,
+            atomic: false,
         })
+    }
+
+    /// Chooses the injection scatter: `Atomic`, `Privatised`, or by device type for `Auto`
+    /// (privatised on CPU devices). Errors: `Atomic` on a device without
+    /// `cl_khr_int64_base_atomics`.
+    pub fn set_injection(&mut self, injection: crate::Injection) -> Result<()> {
+        let atomic = match injection {
+            crate::Injection::Atomic => true,
+            crate::Injection::Privatised => false,
+            crate::Injection::Auto => !self.cl.is_cpu(),
+        };
+        if atomic && !self.cl.has_extension("cl_khr_int64_base_atomics") {
+            return Err(Error::Config(format!(
+                "the atomic injection needs cl_khr_int64_base_atomics, which {} lacks (use Injection::Privatised)",
+                self.cl.name
+            )));
+        }
+        if atomic != self.atomic {
+            self.atomic = atomic;
+            self.bufs = None;
+        }
+        Ok(())
+    }
+
+    /// Whether frames inject atomically.
+    pub fn injection_is_atomic(&self) -> bool {
+        self.atomic
     }
 
     /// The device's name.
@@ -129,13 +159,14 @@ impl ClPipeline {
     }
 
     fn buffers(&mut self, ntri: usize, nviews: usize, res: usize, specs: &[GridSpec], steps: u32) -> Result<&FrameBuffers> {
-        let shape = (ntri, nviews, res, specs.iter().map(|s| s.dims).collect::<Vec<_>>(), steps);
+        let shape = (ntri, nviews, res, specs.iter().map(|s| s.dims).collect::<Vec<_>>(), steps, self.atomic);
+        let atomic = self.atomic;
         let capacity = self.bin_capacity.max(RsmBuffers::initial_capacity(ntri, res));
         if self.bufs.as_ref().map(|b| (&b.shape, b.rsm.capacity)) != Some((&shape, capacity)) {
             let cl = &self.cl;
             let cascades = specs
                 .iter()
-                .map(|spec| Ok(CascadeBuffers { inject: InjectBuffers::new(cl, spec)?, prop: PropagateBuffers::new(cl, spec, steps)? }))
+                .map(|spec| Ok(CascadeBuffers { inject: InjectBuffers::new(cl, spec, atomic)?, prop: PropagateBuffers::new(cl, spec, steps)? }))
                 .collect::<Result<Vec<_>>>()?;
             self.bufs = Some(FrameBuffers {
                 shape,
@@ -191,8 +222,7 @@ impl ClPipeline {
         }
         for ((spec, c), keep) in specs.iter().zip(&b.cascades).zip(&keep_inject) {
             if !keep {
-                let pad = Padded::new(spec);
-                self.inject.enqueue(cl, &b.rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, &mut ev)?;
+                self.inject_into(spec, c, &b.rsm, &mut ev)?;
             }
         }
         if !keep_all {
@@ -224,6 +254,17 @@ impl ClPipeline {
         }
         self.held = Some(Held { views: views.to_vec(), res, specs: specs.to_vec(), params: *p });
         Ok(out)
+    }
+
+    /// Enqueues the injection (privatised or atomic, [`ClPipeline::set_injection`]) of the
+    /// RSM texels into cascade buffers `c` of grid `spec`.
+    fn inject_into(&self, spec: &GridSpec, c: &CascadeBuffers, rsm: &RsmBuffers, ev: &mut StageEvents) -> Result<()> {
+        let pad = Padded::new(spec);
+        if self.atomic {
+            self.inject.enqueue_atomic(&self.cl, rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, ev)
+        } else {
+            self.inject.enqueue(&self.cl, rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, ev)
+        }
     }
 
     /// Enqueues the transport of `p.formulation` on the frame buffers of cascades `specs`:
@@ -297,7 +338,7 @@ impl ClPipeline {
         let injected = (cl.buffer::<f32>(pad.pc * 15)?, cl.buffer::<f32>(pad.pc * 12)?);
         // Re-run injection so grids[0] and acc hold the injected grid, then keep a copy.
         let mut ev = StageEvents::default();
-        self.inject.enqueue(cl, &b.rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, &mut ev)?;
+        self.inject_into(spec, c, &b.rsm, &mut ev)?;
         copy(&c.prop.grids[0], &injected.0)?;
         copy(&c.prop.acc, &injected.1)?;
         cl.finish()?;
@@ -313,14 +354,14 @@ impl ClPipeline {
         self.held = None;
         let pr = self.prepared.as_ref().ok_or_else(|| Error::Config("run_stage before prepare".into()))?;
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("run_stage: buffers were dropped".into()))?;
-        let (cl, pad) = (&self.cl, Padded::new(&pr.spec));
+        let cl = &self.cl;
         let c = &b.cascades[0];
         let mut ev = StageEvents::default();
         if matches!(stage, Stage::Rsm | Stage::Frame) {
             self.rsm.enqueue(cl, &b.tris, pr.tris, &b.views, &pr.views, pr.res, &b.rsm, &mut ev)?;
         }
         if matches!(stage, Stage::Inject | Stage::Frame) {
-            self.inject.enqueue(cl, &b.rsm, &pr.spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, &mut ev)?;
+            self.inject_into(&pr.spec, c, &b.rsm, &mut ev)?;
         }
         if stage == Stage::Propagate {
             // Start from the injected grid, not from where the last run stopped (which,
@@ -390,10 +431,14 @@ impl ClPipeline {
         cl.upload(&rb.pos_area, &flat(&rsm.pos_area))?;
         cl.upload(&rb.nrm_flag, &flat(&rsm.nrm_flag))?;
         cl.upload(&rb.flux, &flat(&rsm.flux))?;
-        let ib = InjectBuffers::new(cl, spec)?;
+        let ib = InjectBuffers::new(cl, spec, self.atomic)?;
         let pb = PropagateBuffers::new(cl, spec, 0)?;
         let mut ev = StageEvents::default();
-        self.inject.enqueue(cl, &rb, spec, &pad, &ib, &pb.grids[0], &pb.acc, &pb.stats, &mut ev)?;
+        if self.atomic {
+            self.inject.enqueue_atomic(cl, &rb, spec, &pad, &ib, &pb.grids[0], &pb.acc, &pb.stats, &mut ev)?;
+        } else {
+            self.inject.enqueue(cl, &rb, spec, &pad, &ib, &pb.grids[0], &pb.acc, &pb.stats, &mut ev)?;
+        }
         cl.finish()?;
         Ok(Injected {
             cur: cl.download(&pb.grids[0], pad.pc * 15)?,

@@ -10,6 +10,14 @@
 //! number [`INJECT_GRIDS`] of private grids, each filled sequentially from a fixed texel
 //! range, then summed in a fixed order — measured 1.45 ms per 262k VPLs on PoCL against
 //! 9–21 ms for any atomic scatter (`../shared/reference/pocl-limits.md` §3).
+//!
+//! The other injection, [`crate::Injection::Atomic`] (for GPUs, where 2 work-items would
+//! carry every VPL): one work-item per texel adds every contribution with `atom_add` as
+//! int64 fixed point (`inject_atomic`), at scales chosen per frame on the device from the
+//! brightest VPL and the largest surfel ([`fixed_scale`]), then `resolve_*` converts the
+//! sums to floats in the same layout. Integer sums are associative, so it is
+//! deterministic for any schedule; it differs from the privatised float sums by the
+//! rounding of each contribution to its scale ([`FIXED_POINT_BITS`]).
 
 use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
 use crate::error::Result;
@@ -18,6 +26,28 @@ use crate::propagate::Padded;
 use crate::rsm::RsmBuffers;
 use ocl::Buffer;
 
+/// `inject_bounds` work-items (partial maxima) of the atomic injection.
+pub const BOUND_PARTS: usize = 64;
+
+/// The atomic injection's fixed point: a quantity whose every contribution is at most `B`
+/// in magnitude, over `n` texels, is summed in units of `2^-e` with `n·B·2^e < 2^62`
+/// ([`fixed_scale`]), so no partial sum can reach `2^62` whatever the order (overflow is
+/// still checked and reported as [`crate::Error::Overflow`]); each contribution is rounded
+/// to the nearest unit, an absolute error ≤ `2^-(e+1)`, i.e. a relative error ≤ `n/2^63`
+/// of the largest contribution (3·10⁻¹⁴ for 262 144 texels).
+pub const FIXED_POINT_BITS: u32 = 62;
+
+/// The fixed-point scale `2^(62 − e)` for `count` contributions of magnitude ≤ `bound`,
+/// `count·bound < 2^e` (`count·bound` clamped to ≥ 2⁻⁶⁰); mirrors the kernel's
+/// `fixed_scale` (`frexp`/`ldexp`, exact powers of two).
+pub fn fixed_scale(count: f32, bound: f32) -> f32 {
+    let x = (count * bound).max(f32::from_bits((127 - 60) << 23));
+    // frexp: x = m·2^e, m ∈ [0.5, 1); x is normal here.
+    let e = ((x.to_bits() >> 23) & 0xff) as i32 - 126;
+    let k = FIXED_POINT_BITS as i32 - e;
+    f32::from_bits(((k + 127) as u32) << 23)
+}
+
 /// Number of private grids (and injecting work-items). Fixed, not the thread count, so
 /// the float sums — and the grid — are the same on every machine and thread count.
 pub const INJECT_GRIDS: usize = 2;
@@ -25,13 +55,20 @@ pub const INJECT_GRIDS: usize = 2;
 /// Per-grid counters and flux sums the inject kernel reports.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct InjectCounts {
-    /// Per private grid: `[vpls, vpls_outside, gv_texels_outside, 0]`.
+    /// Per private grid: `[vpls, vpls_outside, gv_texels_outside, overflow flag]` (the
+    /// atomic injection fills grid 0's and sets the flag when a fixed-point sum wrapped).
     pub counters: Vec<u32>,
     /// Per private grid: `[rsm flux rgb, injected flux rgb, 0, 0]` (Kahan sums, W).
     pub sums: Vec<f32>,
 }
 
 impl InjectCounts {
+    /// Whether the atomic injection's fixed-point sums overflowed (its flag in the first
+    /// grid's `counters[3]`; always 0 for the privatised injection).
+    pub fn overflowed(&self) -> bool {
+        self.counters.get(3).is_some_and(|&c| c != 0)
+    }
+
     /// `(vpl_count, vpls_outside, rsm_flux, injected_flux)` summed over grids in order.
     pub fn totals(&self) -> (u64, u64, [f64; 3], [f64; 3]) {
         let mut v = (0u64, 0u64, [0f64; 3], [0f64; 3]);
@@ -59,6 +96,22 @@ pub(crate) struct ClInject {
     inject: Kernel,
     reduce_light: Kernel,
     reduce_private: Kernel,
+    bounds: Kernel,
+    scale: Kernel,
+    atomic: Kernel,
+    resolve_light: Kernel,
+    resolve_fixed: Kernel,
+    resolve_sums: Kernel,
+}
+
+/// The atomic injection's int64 accumulators and scales.
+struct FixedBuffers {
+    light: Buffer<u64>,
+    gv: Buffer<u64>,
+    occ: Buffer<u64>,
+    sums: Buffer<u64>,
+    parts: Buffer<f32>,
+    scales: Buffer<f32>,
 }
 
 /// Device buffers of the injection stage.
@@ -72,11 +125,27 @@ pub(crate) struct InjectBuffers {
     pub gv: Buffer<f32>,
     /// The summed opacity tensors, 6 per light cell ([`Injected::occ`]).
     pub occ: Buffer<f32>,
+    /// The atomic injection's accumulators, allocated by its first frame.
+    fixed: Option<FixedBuffers>,
 }
 
 impl InjectBuffers {
-    pub fn new(cl: &Cl, spec: &GridSpec) -> Result<InjectBuffers> {
-        let ngv = gv_cells(spec);
+    /// The buffers of `spec`'s injection; with `atomic` also the fixed-point accumulators
+    /// of [`ClInject::enqueue_atomic`].
+    pub fn new(cl: &Cl, spec: &GridSpec, atomic: bool) -> Result<InjectBuffers> {
+        let (cells, ngv) = (spec.cell_count(), gv_cells(spec));
+        let fixed = if atomic {
+            Some(FixedBuffers {
+                light: cl.buffer(cells * 12)?,
+                gv: cl.buffer(ngv * 4)?,
+                occ: cl.buffer(cells * 6)?,
+                sums: cl.buffer(8)?,
+                parts: cl.buffer(BOUND_PARTS * 2)?,
+                scales: cl.buffer(4)?,
+            })
+        } else {
+            None
+        };
         Ok(InjectBuffers {
             lgrids: cl.buffer(INJECT_GRIDS * spec.cell_count() * 12)?,
             gvgrids: cl.buffer(INJECT_GRIDS * ngv * 4)?,
@@ -85,6 +154,7 @@ impl InjectBuffers {
             sums: cl.buffer(INJECT_GRIDS * 8)?,
             gv: cl.buffer(ngv * 4)?,
             occ: cl.buffer(spec.cell_count() * 6)?,
+            fixed,
         })
     }
 
@@ -108,6 +178,12 @@ impl ClInject {
             inject: cl.kernel(&p, "inject")?,
             reduce_light: cl.kernel(&p, "reduce_light")?,
             reduce_private: cl.kernel(&p, "reduce_private")?,
+            bounds: cl.kernel(&p, "inject_bounds")?,
+            scale: cl.kernel(&p, "inject_scale")?,
+            atomic: cl.kernel(&p, "inject_atomic")?,
+            resolve_light: cl.kernel(&p, "resolve_light")?,
+            resolve_fixed: cl.kernel(&p, "resolve_fixed")?,
+            resolve_sums: cl.kernel(&p, "resolve_sums")?,
         })
     }
 
@@ -192,6 +268,89 @@ impl ClInject {
         };
         reduce(&bufs.gvgrids, gv_cells(spec) * 4, &bufs.gv)?;
         reduce(&bufs.occgrids, spec.cell_count() * 6, &bufs.occ)
+    }
+
+    /// [`ClInject::enqueue`] with the atomic scatter ([`crate::Injection::Atomic`]): the same
+    /// outputs in the same buffers (counters and sums in private grid 0's slots, the
+    /// overflow flag in `counters[3]`), from int64 fixed-point sums.
+    #[allow(clippy::too_many_arguments)]
+    pub fn enqueue_atomic(
+        &self,
+        cl: &Cl,
+        rsm: &RsmBuffers,
+        spec: &GridSpec,
+        pad: &Padded,
+        bufs: &InjectBuffers,
+        cur: &Buffer<f32>,
+        acc: &Buffer<f32>,
+        stats: &Buffer<f32>,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        let (cells, ngv) = (spec.cell_count(), gv_cells(spec));
+        let fx = bufs.fixed.as_ref().ok_or_else(|| crate::Error::Config("atomic injection: buffers allocated without it".into()))?;
+        for b in [&fx.light, &fx.gv, &fx.occ, &fx.sums] {
+            cl.zero(b)?;
+        }
+        cl.zero(&bufs.counters)?;
+        cl.zero(&bufs.sums)?;
+        let [nx, ny, nz] = spec.dims.map(|d| d as i32);
+        let o = spec.origin;
+        let ntex = rsm.texels as u32;
+        let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
+        launch(cl, &self.bounds, &[BOUND_PARTS], Some(&[1]), &[Arg::F(&rsm.pos_area), Arg::F(&rsm.nrm_flag), Arg::F(&rsm.flux), Arg::U32(ntex), Arg::F32(inv_s2), Arg::F(&fx.parts)], "inject", ev)?;
+        launch(cl, &self.scale, &[1], Some(&[1]), &[Arg::F(&fx.parts), Arg::U32(BOUND_PARTS as u32), Arg::U32(ntex), Arg::F(&fx.scales), Arg::U(&bufs.counters)], "inject", ev)?;
+        launch(
+            cl,
+            &self.atomic,
+            &[(rsm.texels.max(1)).div_ceil(64) * 64],
+            Some(&[64]),
+            &[
+                Arg::F(&rsm.pos_area),
+                Arg::F(&rsm.nrm_flag),
+                Arg::F(&rsm.flux),
+                Arg::U32(ntex),
+                Arg::F32(o.x),
+                Arg::F32(o.y),
+                Arg::F32(o.z),
+                Arg::F32(spec.cell_size),
+                Arg::I32(nx),
+                Arg::I32(ny),
+                Arg::I32(nz),
+                Arg::F(&fx.scales),
+                Arg::L(&fx.light),
+                Arg::L(&fx.gv),
+                Arg::L(&fx.occ),
+                Arg::L(&fx.sums),
+                Arg::U(&bufs.counters),
+            ],
+            "inject",
+            ev,
+        )?;
+        launch(
+            cl,
+            &self.resolve_light,
+            &[pad.nvx, pad.ny, pad.nz],
+            Some(&[pad.nvx, local_size(pad.ny, 4), 1]),
+            &[
+                Arg::L(&fx.light),
+                Arg::F(&fx.scales),
+                Arg::I32(nx),
+                Arg::I32(ny),
+                Arg::I32(nz),
+                Arg::I32(pad.px as i32),
+                Arg::I32(pad.py as i32),
+                Arg::U32(pad.pc as u32),
+                Arg::F(cur),
+                Arg::F(acc),
+                Arg::F(stats),
+            ],
+            "inject",
+            ev,
+        )?;
+        for (src, n, which, dst) in [(&fx.gv, ngv * 4, 1u32, &bufs.gv), (&fx.occ, cells * 6, 2, &bufs.occ)] {
+            launch(cl, &self.resolve_fixed, &[n.div_ceil(64) * 64], Some(&[64]), &[Arg::L(src), Arg::U32(n as u32), Arg::F(&fx.scales), Arg::U32(which), Arg::F(dst)], "inject", ev)?;
+        }
+        launch(cl, &self.resolve_sums, &[1], Some(&[1]), &[Arg::L(&fx.sums), Arg::F(&fx.scales), Arg::F(&bufs.sums)], "inject", ev)
     }
 }
 

@@ -45,7 +45,7 @@ pub mod rsm;
 pub mod scene;
 pub mod sh;
 
-pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Quality};
+pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Injection, Quality};
 pub use error::{Error, Result};
 pub use eval::oracle;
 pub use frame::{ClPipeline, Stage};
@@ -91,6 +91,10 @@ impl Lpv {
                 Err(e) => return Err(e),
             },
         };
+        let mut backend = backend;
+        if let Backend::OpenCl(p) = &mut backend {
+            p.set_injection(config.injection)?;
+        }
         let limits = limits::memory_limits(matches!(backend, Backend::Cpu));
         Ok(Lpv { config, backend, limits, anchors: cascade::Anchors::default() })
     }
@@ -141,10 +145,18 @@ impl Lpv {
         let params = PropagateParams::from_config(&c, specs.last().expect("one grid at least"));
         let f = match &mut self.backend {
             Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &specs, &params, c.reuse)?,
-            Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params)?,
+            // The twin mirrors the scatter the OpenCL pipeline would choose (`Auto`: the
+            // privatised one, as on the CPU device it would run on).
+            Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params, c.injection == Injection::Atomic)?,
         };
         let mut grids = Vec::with_capacity(specs.len());
         for (((spec, data), counts), partials) in specs.iter().zip(f.out).zip(&f.counts).zip(&f.stats) {
+            if counts.overflowed() {
+                return Err(Error::Overflow(format!(
+                    "the atomic injection's int64 fixed-point sums overflowed in grid {:?} (a non-finite VPL flux or surfel area)",
+                    spec.dims
+                )));
+            }
             let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
             let per_grid = partial_sums(partials, params.steps as usize + 1);
             limits::check_finite(&data, spec, &per_grid)?;

@@ -77,6 +77,59 @@ fn injection_cpu_matches_opencl_bit_for_bit() {
 }
 
 #[test]
+fn atomic_injection_matches_its_twin_bit_for_bit_and_the_privatised_one_within_its_bound() {
+    use common::tolerances::{INJECT_ATOMIC_REL_OF_MAX, INJECT_ATOMIC_ULPS};
+    let Some(mut cl) = common::opencl() else { return };
+    cl.set_injection(lpv::Injection::Atomic).unwrap();
+    assert!(cl.injection_is_atomic());
+    for (name, scene, res) in scenes() {
+        let views = views_for_lights(&scene.lights, scene.bounds());
+        let rsm = cpu::rsm::render(&scene.triangles, &views, res);
+        let spec = grid_for(&scene);
+        let a = cl.inject(&rsm, &spec).unwrap();
+        let b = cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec));
+        for (what, x, y) in [("light grid", &a.cur, &b.cur), ("geometry volume", &a.gv, &b.gv), ("opacity tensors", &a.occ, &b.occ), ("flux partials", &a.stats, &b.stats), ("flux sums", &a.counts.sums, &b.counts.sums)] {
+            assert_bits(name, &format!("atomic {what}"), x, y, INJECT_ATOMIC_ULPS);
+        }
+        assert_eq!(a.counts.counters, b.counts.counters, "{name}: counters");
+        assert!(!a.counts.overflowed(), "{name}: overflow flagged");
+        let p = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec));
+        for (what, x, y) in [("light grid", &a.cur, &p.cur), ("geometry volume", &a.gv, &p.gv), ("opacity tensors", &a.occ, &p.occ)] {
+            let max = y.iter().fold(0f32, |m, v| m.max(v.abs()));
+            let worst = x.iter().zip(y.iter()).map(|(u, v)| (u - v).abs()).fold(0f32, f32::max);
+            eprintln!("{name} {what}: atomic vs privatised worst |Δ| {worst:.3e} of max {max:.3e}");
+            assert!(worst <= INJECT_ATOMIC_REL_OF_MAX * max, "{name} {what}: |Δ| {worst} > bound of max {max}");
+            assert!(worst > 0.0 || max == 0.0 || what != "light grid", "{name}: suspiciously identical sums");
+        }
+        let (pv, pn, _, pf) = p.counts.totals();
+        let (av, an, _, af) = a.counts.totals();
+        assert_eq!((av, an), (pv, pn), "{name}: VPL counts");
+        assert!((af[1] - pf[1]).abs() <= 1e-5 * pf[1], "{name}: injected flux {af:?} vs {pf:?}");
+    }
+}
+
+#[test]
+fn the_atomic_injection_reports_overflow_instead_of_wrapping() {
+    // A texel whose flux overflows the fixed-point bound (n·Φ not finite).
+    let Some(mut cl) = common::opencl() else { return };
+    cl.set_injection(lpv::Injection::Atomic).unwrap();
+    let scene = common::cornell();
+    let views = views_for_lights(&scene.lights, scene.bounds());
+    let mut rsm = cpu::rsm::render(&scene.triangles, &views, 64);
+    let t = rsm.nrm_flag.iter().position(|nf| nf[3] > 0.0).expect("a VPL");
+    rsm.flux[t] = [f32::MAX, 1.0, 1.0, 0.0];
+    let spec = grid_for(&scene);
+    assert!(cl.inject(&rsm, &spec).unwrap().counts.overflowed(), "OpenCL did not flag the overflow");
+    assert!(cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec)).counts.overflowed(), "the twin did not flag it");
+    // The fixed-point scale keeps n·bound·scale below 2^62 and above 2^61.
+    for (n, b) in [(262_144f32, 3.7f32), (1.0, 1e-20), (5e6, 12345.0), (7.0, 0.5)] {
+        let s = lpv::inject::fixed_scale(n, b) as f64;
+        let x = (n * b).max(2f32.powi(-60)) as f64 * s;
+        assert!(x < 2f64.powi(62) && x >= 2f64.powi(61), "n {n} bound {b}: scaled {x:e}");
+    }
+}
+
+#[test]
 fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
     let Some(mut cl) = common::opencl() else { return };
     for (name, scene, res) in scenes() {
@@ -130,4 +183,15 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
             assert_bits(name, &format!("gather (levels {levels})"), &a, &b, GATHER_ULPS);
         }
     }
+}
+
+#[test]
+fn an_atomic_frame_is_the_twins_bit_for_bit() {
+    let Some(_) = common::opencl() else { return };
+    let scene = common::cornell();
+    let c = |device| lpv::Config { grid: lpv::GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, gather_directions: 32, injection: lpv::Injection::Atomic, device, ..lpv::Config::default() };
+    let a = lpv::Lpv::new(c(lpv::Device::OpenCl)).unwrap().compute(&scene).unwrap();
+    let b = lpv::Lpv::new(c(lpv::Device::Cpu)).unwrap().compute(&scene).unwrap();
+    assert_bits("cornell", "atomic frame", &a.data, &b.data, 0);
+    assert_eq!(a.stats.injected_flux, b.stats.injected_flux);
 }

@@ -207,3 +207,149 @@ pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
     }
     Injected { cur, acc, gv, occ, stats, counts }
 }
+
+/// Mirrors `v·scale` rounded to the nearest integer, ties to even (`convert_long_rte`).
+fn fixed(v: f32, scale: f32) -> i64 {
+    (v * scale).round_ties_even() as i64
+}
+
+/// Mirrors the atomic injection (`inject_bounds`, `inject_scale`, `inject_atomic`, then
+/// `resolve_light`, `resolve_fixed`, `resolve_sums`): the same contributions, as int64
+/// fixed point at the same per-frame scales, summed in texel order — integer sums, so the
+/// order is irrelevant and the result the kernels' bit for bit.
+pub fn inject_atomic(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
+    use crate::inject::fixed_scale;
+    let [nx, ny, nz] = spec.dims.map(|d| d as i32);
+    let (ox, oy, oz) = (spec.origin.x, spec.origin.y, spec.origin.z);
+    let cell = spec.cell_size;
+    let (inv_cell, inv_s2, half) = (1.0 / cell, 1.0 / (cell * cell), 0.5 * cell);
+    let ntex = rsm.nrm_flag.len();
+    // inject_bounds + inject_scale: one scan instead of BOUND_PARTS strided ones (a max is
+    // order-independent).
+    let (mut mf, mut mk) = (0f32, 0f32);
+    for t in 0..ntex {
+        let nf = rsm.nrm_flag[t];
+        if nf[3] < 0.0 {
+            continue;
+        }
+        mk = mk.max(rsm.pos_area[t][3] * inv_s2);
+        if nf[3] > 0.0 {
+            let f = rsm.flux[t];
+            mf = mf.max(f[0].abs().max(f[1].abs().max(f[2].abs())));
+        }
+    }
+    let n = ntex as f32;
+    let mut counters = [0u32; 4];
+    if !(n * mf).is_finite() || !(n * mk).is_finite() {
+        counters[3] = 1;
+    }
+    let (sl, sg, so) = (fixed_scale(n, mf), fixed_scale(n, 2.0), fixed_scale(n, mk));
+    let mut light = vec![0i64; spec.cell_count() * 12];
+    let mut gv = vec![0i64; gv_cells(spec) * 4];
+    let mut occ = vec![0i64; spec.cell_count() * 6];
+    let mut sums = [0i64; 6];
+    let add = |acc: &mut i64, v: f32, scale: f32, ovf: &mut u32| {
+        let (s, o) = acc.overflowing_add(fixed(v, scale));
+        *acc = s;
+        if o {
+            *ovf = 1;
+        }
+    };
+    let mut ovf = 0u32;
+    for t in 0..ntex {
+        let nf = rsm.nrm_flag[t];
+        if nf[3] < 0.0 {
+            continue;
+        }
+        let pa = rsm.pos_area[t];
+        let (fgx, fgy, fgz) = ((pa[0] - ox) * inv_cell + 0.5, (pa[1] - oy) * inv_cell + 0.5, (pa[2] - oz) * inv_cell + 0.5);
+        if fgx >= 0.0 && fgy >= 0.0 && fgz >= 0.0 && fgx < (nx + 1) as f32 && fgy < (ny + 1) as f32 && fgz < (nz + 1) as f32 {
+            let (gx, gy, gz) = (fgx as i32, fgy as i32, fgz as i32);
+            let (b0, b1) = blocking_lobe(pa[3] * inv_s2);
+            let o = (((gz * (ny + 1) + gy) * (nx + 1) + gx) * 4) as usize;
+            for (j, v) in [b0, -b1 * nf[1], b1 * nf[2], -b1 * nf[0]].into_iter().enumerate() {
+                add(&mut gv[o + j], v, sg, &mut ovf);
+            }
+        } else {
+            counters[2] += 1;
+        }
+        let (fox, foy, foz) = ((pa[0] - ox) * inv_cell, (pa[1] - oy) * inv_cell, (pa[2] - oz) * inv_cell);
+        if fox >= 0.0 && foy >= 0.0 && foz >= 0.0 && fox < nx as f32 && foy < ny as f32 && foz < nz as f32 {
+            let k = pa[3] * inv_s2;
+            let o = (((foz as i32 * ny + foy as i32) * nx + fox as i32) * 6) as usize;
+            let m = [nf[0] * nf[0], nf[1] * nf[1], nf[2] * nf[2], nf[0] * nf[1], nf[0] * nf[2], nf[1] * nf[2]];
+            for j in 0..6 {
+                add(&mut occ[o + j], k * m[j], so, &mut ovf);
+            }
+        }
+        if nf[3] <= 0.0 {
+            continue;
+        }
+        let f = rsm.flux[t];
+        counters[0] += 1;
+        for ch in 0..3 {
+            add(&mut sums[ch], f[ch], sl, &mut ovf);
+        }
+        let fc = [(pa[0] + nf[0] * half - ox) * inv_cell, (pa[1] + nf[1] * half - oy) * inv_cell, (pa[2] + nf[2] * half - oz) * inv_cell];
+        if !(fc[0] >= 0.0 && fc[1] >= 0.0 && fc[2] >= 0.0 && fc[0] < nx as f32 && fc[1] < ny as f32 && fc[2] < nz as f32) {
+            counters[1] += 1;
+            continue;
+        }
+        for ch in 0..3 {
+            add(&mut sums[3 + ch], f[ch], sl, &mut ovf);
+        }
+        let l = [LOBE_C0, -LOBE_C1 * nf[1], LOBE_C1 * nf[2], -LOBE_C1 * nf[0]];
+        for (o, w) in spread(fc, [nf[0], nf[1], nf[2]], [nx, ny, nz]) {
+            for ch in 0..3 {
+                let a = (f[ch] * INV_PI) * w;
+                for k in 0..4 {
+                    add(&mut light[o + 4 * ch + k], a * l[k], sl, &mut ovf);
+                }
+            }
+        }
+    }
+    counters[3] |= ovf;
+    // resolve_light / resolve_fixed / resolve_sums.
+    let as_f = |q: i64, scale: f32| (q as f32) * (1.0 / scale);
+    let mut cur = vec![0f32; pad.pc * 15];
+    let mut acc = vec![0f32; pad.pc * 12];
+    let mut stats = vec![0f32; pad.work_items() * 3];
+    for z in 0..pad.nz {
+        for y in 0..pad.ny {
+            for gx in 0..pad.nvx {
+                let mut part = [0f32; 3];
+                for lane in 0..16 {
+                    let x = gx * 16 + lane;
+                    if x >= pad.nx {
+                        break;
+                    }
+                    let (c, pidx) = (spec.index(x, y, z), pad.index(x, y, z));
+                    let mut v = [0f32; 12];
+                    for k in 0..12 {
+                        v[k] = as_f(light[c * 12 + k], sl);
+                        cur[k * pad.pc + pidx] = v[k];
+                        acc[k * pad.pc + pidx] = v[k];
+                    }
+                    for ch in 0..3 {
+                        part[ch] += FLUX_FROM_C0 * v[4 * ch];
+                    }
+                }
+                let wi = (z * pad.ny + y) * pad.nvx + gx;
+                stats[wi * 3..wi * 3 + 3].copy_from_slice(&part);
+            }
+        }
+    }
+    let mut counts = InjectCounts { counters: vec![0; INJECT_GRIDS * 4], sums: vec![0.0; INJECT_GRIDS * 8] };
+    counts.counters[..4].copy_from_slice(&counters);
+    for k in 0..6 {
+        counts.sums[k] = as_f(sums[k], sl);
+    }
+    Injected {
+        cur,
+        acc,
+        gv: gv.iter().map(|&q| as_f(q, sg)).collect(),
+        occ: occ.iter().map(|&q| as_f(q, so)).collect(),
+        stats,
+        counts,
+    }
+}

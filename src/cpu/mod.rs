@@ -14,8 +14,9 @@ use crate::scene::Triangle;
 use std::time::Instant;
 
 /// One frame on the CPU twin, stage by stage like `ClPipeline::frame` (cascades `specs`,
-/// finest first), with wall-clock milliseconds per stage.
-pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[GridSpec], p: &PropagateParams) -> crate::Result<FrameOutput> {
+/// finest first; the atomic injection's twin with `atomic`), with wall-clock milliseconds
+/// per stage.
+pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[GridSpec], p: &PropagateParams, atomic: bool) -> crate::Result<FrameOutput> {
     let mut timings = Vec::new();
     let mut lap = Instant::now();
     let mut stage = |name: &str| {
@@ -24,7 +25,10 @@ pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[Grid
     };
     let texels = rsm::render(tris, views, res);
     stage("rsm");
-    let inj: Vec<_> = specs.iter().map(|spec| inject::inject(&texels, spec, &Padded::new(spec))).collect();
+    let inj: Vec<_> = specs
+        .iter()
+        .map(|spec| if atomic { inject::inject_atomic(&texels, spec, &Padded::new(spec)) } else { inject::inject(&texels, spec, &Padded::new(spec)) })
+        .collect();
     stage("inject");
     if p.formulation == crate::Formulation::Gather {
         let inputs: Vec<_> = inj.iter().map(|i| (i.cur.as_slice(), i.occ.as_slice())).collect();

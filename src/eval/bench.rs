@@ -239,6 +239,11 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         row("rsm", ms_of(&st, "rsm"), ms_of(&sc, "rsm"), Some(texels * 56.0), None);
         let inject_bytes = texels * 48.0 + vpls * 96.0 + texels * 32.0 + 4.0 * cells * 48.0;
         row("inject", ms_of(&st, "inject"), ms_of(&sc, "inject"), Some(inject_bytes), None);
+        // The atomic scatter (Injection::Atomic, the GPU path) on the same device and twin.
+        let atomic = |d| Config { injection: crate::Injection::Atomic, ..config(d, 32, 512) };
+        let (_, sa, _) = time_frames(&mut Lpv::new(atomic(Device::OpenCl))?, &scene, CL_FRAMES)?;
+        let (_, sac, _) = time_frames(&mut Lpv::new(atomic(Device::Cpu))?, &scene, CPU_FRAMES)?;
+        row("inject_atomic", ms_of(&sa, "inject"), ms_of(&sac, "inject"), Some(inject_bytes), None);
         row(
             "propagate",
             ms_of(&st, "propagate") + ms_of(&st, "finalize"),

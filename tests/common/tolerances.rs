@@ -38,3 +38,16 @@ pub fn ulps(a: f32, b: f32) -> u32 {
 /// Gather: the same records, direction table, march and operation order in the kernel
 /// and the twin (+ − × / √ only): bit-exact.
 pub const GATHER_ULPS: u32 = 0;
+
+/// Atomic injection against its twin: the same contributions as int64 fixed point at the
+/// same scales, integer sums (associative), the same conversions to float: bit-exact.
+pub const INJECT_ATOMIC_ULPS: u32 = 0;
+
+/// Atomic against privatised injection (different sums of the same contributions): the
+/// privatised float sums round each addition (relative ≤ 2⁻²⁴ of the running sum; a
+/// geometry-volume cell of the test scenes sums thousands of surfels, so their error
+/// reaches ~10⁻⁵ of the largest value: measured 4.1·10⁻⁶ on the Cornell box at 20³), the
+/// fixed point rounds each contribution to its scale (≤ n/2⁶³ of the largest, negligible)
+/// and the float result once. Bound per value: |atomic − privatised| ≤ 2⁻¹⁴·max|value|
+/// over the quantity.
+pub const INJECT_ATOMIC_REL_OF_MAX: f32 = 1.0 / (1u32 << 14) as f32;
