@@ -126,9 +126,9 @@ impl RecordLayout {
     /// coarser, corner)`: each cascade's records downsampled over its footprint in the
     /// next coarser cascade (corner: its minimum corner in that one's cells), finest first,
     /// so that far light is read from the same records a single fine grid's pyramid would
-    /// hold wherever a finer cascade saw it (a coarse cascade's own injection places the
-    /// VPLs half a coarse cell off their surfaces: measured worse, docs/ACCURACY.md); then
-    /// the outermost cascade's pyramid levels (corner 0).
+    /// hold wherever a finer cascade saw it, consistent across cascades (measured against
+    /// each cascade's own injection: within 0.003 relative L2 on three scenes,
+    /// docs/ACCURACY.md); then the outermost cascade's pyramid levels (corner 0).
     pub fn down_steps(&self, specs: &[GridSpec]) -> Vec<(Level, Level, [i32; 3])> {
         let level = |k: usize| Level { off: self.cascade_off[k], dims: specs[k].dims.map(|d| d as i32), org: [0; 3] };
         let mut steps: Vec<_> = (0..specs.len() - 1).map(|k| (level(k), level(k + 1), corner_in(&specs[k], &specs[k + 1]))).collect();
