@@ -173,7 +173,8 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     }
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), lpv::eval::sweep::CSV_HEADER);
-    assert!(csv.lines().next().unwrap().ends_with(",pareto,grid_relative_l2,grid_energy_ratio"));
+    // The cascades column was appended after the grid-space ones (an extension).
+    assert!(csv.lines().next().unwrap().ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades"));
     assert_eq!(csv.lines().count(), 1 + 16 + 2);
     assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.ends_with(",,,")), "{csv}");
     let back = lpv::eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();

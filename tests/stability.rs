@@ -40,7 +40,7 @@ fn with_occlusion_no_step_gains_energy_in_random_scenes() {
                     steps: 24,
                     occlusion_first_step: first,
                     device,
-                    formulation: stability::MEASURED_FORMULATION,
+                    formulation: stability::PROPAGATION_FORMULATION,
                     ..Config::default()
                 };
                 let g = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
@@ -112,57 +112,77 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 
 #[test]
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
-    // Measured on PoCL and the twin (identical) with the notes' transport: GV off 0.1215,
-    // GV on 0.0762; wall on a cell face 0.1209 / 0.0554; lookup at 1 cell 0.0473, 1.5 cells
-    // 0.0363; derivative damping 0.0542; first-step occlusion 0.0720; dark-room GV view
-    // 0.0507; directional GV view 0.0767; all combined 0.0213. The default (directional
-    // transport, VPLs spread along the surface): GV off 0.1075, on 0.0775; wall on a cell
-    // face 0.0597; lookup 1 cell 0.0637; damping 0.0716; first-step occlusion 0.0762;
-    // dark-room view 0.0588; directional view 0.0673; combined 0.0502.
+    // The default transport (the gather), read at its default offset (0.75 cell), measured
+    // on PoCL and the twin (identical): GV off 0.1658, GV on 0.0783 (the target
+    // 0.05 is not met); wall on a cell face 0.1872 / 0.0901 (the gather leaks *more* with
+    // the wall on a face); lookup at 0.25 / 1 / 1.5 cells 0.0945 / 0.0751 / 0.0713;
+    // derivative damping 0.0759 (GV off 0.1634); dark-room GV view 0.0218; directional GV
+    // view 0.0615; all combined 0.0198. Directional propagation (half-cell lookup): GV off
+    // 0.1075, on 0.0775, first-step occlusion 0.0762 (the notes' transport: 0.1215 /
+    // 0.0762 / 0.0720).
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
-    let plain = Lookup::default();
+    let plain = Lookup::for_formulation(stability::measured_formulation());
+    assert_eq!(plain.offset_cells, 0.75);
     let cfg = |occ| stability::leak_config(Device::Cpu, true, occ).unwrap();
     let off = leak(&base, cfg(false), plain).ratio();
     let on = leak(&base, cfg(true), plain).ratio();
-    assert!((0.08..=0.16).contains(&off), "GV off leak {off}");
-    assert!(on <= 0.75 * off, "GV on {on} vs off {off}");
-    let face_on = leak(&base, stability::leak_config(Device::Cpu, false, true).unwrap(), plain).ratio();
-    assert!(face_on <= 0.85 * on, "wall on a cell face {face_on} vs mid-cell {on}");
+    assert!((0.13..=0.20).contains(&off), "GV off leak {off}");
+    assert!((0.06..=0.10).contains(&on) && on <= 0.6 * off, "GV on {on} vs off {off}");
+    let face = |occ| leak(&base, stability::leak_config(Device::Cpu, false, occ).unwrap(), plain).ratio();
+    let (face_off, face_on) = (face(false), face(true));
+    assert!((0.15..=0.23).contains(&face_off) && (0.07..=0.11).contains(&face_on), "wall on a cell face: off {face_off} on {face_on}");
 
     let g_on = Lpv::new(cfg(true)).unwrap().compute(&base.scene).unwrap();
     let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
-    assert!(at(1.0, false) <= 0.9 * on && at(1.5, false) <= at(1.0, false), "lookup offsets {} {} vs {on}", at(1.0, false), at(1.5, false));
-    assert!(at(0.25, false) > on, "a smaller offset leaks more: {}", at(0.25, false));
-    assert!(at(0.5, true) < on, "derivative damping {} vs {on}", at(0.5, true));
+    assert!(at(1.0, false) < on && at(1.5, false) < at(1.0, false) && at(1.5, false) >= 0.8 * on, "lookup offsets {} {} vs {on}", at(1.0, false), at(1.5, false));
+    assert!(at(0.25, false) > on && at(0.25, false) <= 1.4 * on, "a smaller offset leaks more: {}", at(0.25, false));
+    let damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).ratio();
+    assert!(damped < on && damped >= 0.9 * on, "derivative damping {damped} vs {on}");
     // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
     let lit_damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).lit;
     let lit_plain = stability::measure_leak(&g_on, &base, plain).lit;
     assert!(lit_damped >= 0.95 * lit_plain, "damping darkened the lit room: {lit_damped} vs {lit_plain}");
 
-    let first = leak(&base, Config { occlusion_first_step: true, ..cfg(true) }, plain).ratio();
-    assert!(first < on, "first-step occlusion {first} vs {on}");
+    // First-step occlusion only exists for propagation: measured on the directional one.
+    let prop = stability::PROPAGATION_FORMULATION;
+    let pcfg = |occ| stability::leak_config_with(Device::Cpu, true, occ, prop).unwrap();
+    let pplain = Lookup::for_formulation(prop);
+    let d_off = leak(&base, pcfg(false), pplain).ratio();
+    let d_on = leak(&base, pcfg(true), pplain).ratio();
+    assert!((0.08..=0.14).contains(&d_off) && (0.06..=0.10).contains(&d_on) && d_on < d_off, "directional: off {d_off} on {d_on}");
+    let first = leak(&base, Config { occlusion_first_step: true, ..pcfg(true) }, pplain).ratio();
+    assert!(first < d_on && first >= 0.9 * d_on, "first-step occlusion {first} vs {d_on}");
+    // …and is a no-op for the gather.
+    assert_eq!(leak(&base, Config { occlusion_first_step: true, ..cfg(true) }, plain).ratio(), on);
 
     let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
     let gv_pt = leak(&pt, cfg(true), plain).ratio();
     eprintln!("GV on {on}, dark-room GV view {gv_pt}");
-    assert!(gv_pt < on, "dark-room GV view {gv_pt} vs {on}");
+    assert!(gv_pt <= 0.4 * on, "dark-room GV view {gv_pt} vs {on}");
     // A directional view of closed rooms sees only their roofs: little help.
     let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
     let gv_dir = leak(&dir, cfg(true), plain).ratio();
-    assert!((gv_dir - on).abs() <= 0.2 * on, "directional GV view {gv_dir} vs {on}");
+    assert!(gv_dir < on && gv_dir >= 0.6 * on, "directional GV view {gv_dir} vs {on}");
 
     let best = leak(&pt, Config { occlusion_first_step: true, ..cfg(true) }, Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
-    assert!(best <= 0.7 * on, "combined mitigations {best} (GV on {on})");
-    eprintln!("leak: off {off:.4} on {on:.4} face {face_on:.4} offset1 {:.4} damp {:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}", at(1.0, false), at(0.5, true));
+    assert!(best <= 0.35 * on && best <= 0.03, "combined mitigations {best} (GV on {on})");
+    eprintln!(
+        "leak: off {off:.4} on {on:.4} face {face_off:.4}/{face_on:.4} offset0.25 {:.4} offset1 {:.4} offset1.5 {:.4} damp {damped:.4} directional {d_off:.4}/{d_on:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}",
+        at(0.25, false),
+        at(1.0, false),
+        at(1.5, false)
+    );
 }
 
 #[test]
 fn a_zero_power_light_adds_only_geometry_volume() {
-    // Through Lpv::compute: the same injected flux, a different (more occluded) grid.
+    // Through Lpv::compute: the same injected flux, a different (more occluded) grid. On the
+    // directional propagation, whose per-step flux shows where the extra GV blocks light;
+    // with the gather the extra view lowers the dark room's leak (the test above).
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
     let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
     for device in devices() {
-        let cfg = stability::leak_config(device, true, true).unwrap();
+        let cfg = stability::leak_config_with(device, true, true, stability::PROPAGATION_FORMULATION).unwrap();
         let a = Lpv::new(cfg).unwrap().compute(&base.scene).unwrap();
         let b = Lpv::new(cfg).unwrap().compute(&pt.scene).unwrap();
         // Equal up to summation order: the zero texels shift the split between the 2 private grids.
@@ -207,7 +227,7 @@ fn lpv_stability_writes_the_figures() {
     let out = common::Scratch::new("stability");
     let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .args(["stability", "--flicker-frames", "4", "--out"])
+        .args(["stability", "--flicker-frames", "4", "--flicker-cells", "16", "--out"])
         .arg(&out)
         .output()
         .unwrap();
@@ -223,19 +243,42 @@ fn lpv_stability_writes_the_figures() {
     assert_eq!(j["deterministic"], serde_json::json!(true));
     let (off, on) = (j["leak_ratio_gv_off"].as_f64().unwrap(), j["leak_ratio_gv_on"].as_f64().unwrap());
     assert!(on < off, "{on} {off}");
-    for k in ["leak_ratio_gv_on_derivative_damping", "leak_ratio_gv_on_lookup_offset_1_cell", "leak_ratio_gv_on_extra_gv_point_view_dark_room", "leak_ratio_gv_on_occlusion_first_step", "leak_ratio_gv_on_combined"] {
+    for k in ["leak_ratio_gv_on_derivative_damping", "leak_ratio_gv_on_lookup_offset_1_cell", "leak_ratio_gv_on_extra_gv_point_view_dark_room", "leak_ratio_gv_on_combined"] {
         assert!(j[k].as_f64().unwrap() < on, "{k}: {} vs {on}", j[k]);
     }
+    // Which transport measured what: propagation-only figures on the directional one, the
+    // rest on the default gather (the first-step occlusion against its own GV-on figure).
+    let t = &j["transport"];
+    assert_eq!((t["default"].as_str(), t["leak"].as_str(), t["flicker"].as_str()), (Some("gather"), Some("gather"), Some("gather")), "{t}");
+    for k in ["flux_gain_per_step", "flux_gain_per_step_occluded_max", "finite_after_1000_steps"] {
+        assert_eq!(t[k].as_str(), Some("directional"), "{k}: {t}");
+    }
+    assert_eq!(t["leak_variants"]["leak_ratio_gv_on"].as_str(), Some("gather"));
+    assert_eq!(j["leak_detail"]["leak_ratio_gv_on"]["lookup_offset_cells"].as_f64(), Some(0.75));
+    for k in ["leak_ratio_gv_on_occlusion_first_step", "leak_ratio_gv_on_directional", "leak_ratio_gv_off_directional"] {
+        assert_eq!(t["leak_variants"][k].as_str(), Some("directional"), "{k}: {t}");
+        assert_eq!(j["leak_detail"][k]["transport"].as_str(), Some("directional"), "{k}");
+    }
+    let d_on = j["leak_ratio_gv_on_directional"].as_f64().unwrap();
+    assert!(j["leak_ratio_gv_on_occlusion_first_step"].as_f64().unwrap() < d_on && d_on < j["leak_ratio_gv_off_directional"].as_f64().unwrap());
     // Not measured here: they need the path tracer and the camera renderer.
     // The path-traced leak is exactly 0 (opaque wall, closed rooms).
     assert_eq!(j["leak_ratio_reference"].as_f64().unwrap(), 0.0);
     assert!(j["leak_reference_detail"]["lit_mean_irradiance"].as_f64().unwrap() > 0.1);
     assert_eq!(j["flicker_frames"], serde_json::json!(4));
-    for k in ["flicker_ratio", "flicker_ratio_spot_grid_follows_light_unsnapped", "flicker_ratio_spot_grid_follows_light_snapped", "flicker_ratio_spot_rsm_texel_snapped", "flicker_ratio_directional", "flicker_ratio_directional_rsm_texel_snapped", "flicker_ratio_spot_rotating"] {
+    for k in FLICKER_KEYS {
         let d = &j["flicker_detail"][k];
         assert!(j[k].as_f64().unwrap().is_finite() && d["reference_mean_relative_change"].as_f64().unwrap() > 0.0, "{k}: {d}");
+        assert_eq!(d["transport"].as_str(), Some("gather"), "{k}");
+        assert!(d["max_change_ratio"].as_f64().unwrap().is_finite() && d["distinct_lpv_frames"].as_u64().unwrap() >= 1, "{k}: {d}");
     }
-    assert!(j["flicker_ratio"].as_f64().unwrap() > 1.5 && j["flicker_target_met"] == serde_json::json!(false));
+    let cam = &j["flicker_detail"]["flicker_ratio_camera_moving"];
+    assert_eq!(cam["cascade_moves"].as_array().unwrap().len(), 3, "{cam}");
+    assert_eq!(cam["distinct_lpv_frames"].as_u64().unwrap(), cam["grid_moves"].as_u64().unwrap() + 1, "{cam}");
+    assert_eq!(j["flicker_detail"]["flicker_ratio_camera_moving_fitted_grid"]["grid_moves"], serde_json::json!(0));
+    assert_eq!(j["flicker_settings"]["camera_cascades"], serde_json::json!(3));
+    let fr = j["flicker_ratio"].as_f64().unwrap();
+    assert_eq!(j["flicker_target_met"], serde_json::json!(fr <= 1.5), "{fr}");
     // Pop-aware: the largest frame change over the reference's largest, headline and per
     // variant (the detail's two maxima divided).
     let d = &j["flicker_detail"]["flicker_ratio"];
@@ -244,6 +287,19 @@ fn lpv_stability_writes_the_figures() {
     assert_eq!(d["max_change_ratio"], j["flicker_max_change_ratio"]);
     assert!(want > 0.0);
 }
+
+/// Every flicker sequence, in the order `stability::flicker` returns them.
+const FLICKER_KEYS: [&str; 9] = [
+    "flicker_ratio",
+    "flicker_ratio_spot_grid_follows_light_unsnapped",
+    "flicker_ratio_spot_grid_follows_light_snapped",
+    "flicker_ratio_spot_rsm_texel_snapped",
+    "flicker_ratio_directional",
+    "flicker_ratio_directional_rsm_texel_snapped",
+    "flicker_ratio_spot_rotating",
+    "flicker_ratio_camera_moving",
+    "flicker_ratio_camera_moving_fitted_grid",
+];
 
 #[test]
 fn the_path_traced_leak_is_zero() {
@@ -260,49 +316,108 @@ fn the_path_traced_leak_is_zero() {
 
 #[test]
 fn flicker_of_a_slowly_moving_light() {
-    // Small version of `lpv stability`'s measurement (20 frames, 32² image, 16 spp; the
-    // full one is 100 frames, 64², 32 spp); CPU twin = OpenCL. The snapped grid makes no
-    // whole-cell jump in 20 frames, so it equals the fitted grid. Figures below.
-    let s = stability::FlickerSettings { frames: 20, image: 32, cells: 32, rsm: 256, steps: 8, spp: 16 };
+    // Small version of `lpv stability`'s measurement on the default transport (the gather):
+    // 20 frames, 32² image, 16 cells, 16 spp; the camera moves 0.2 of the finest cascade's
+    // cell per frame (4 cells in all), its reference at 64 spp (the full one: 100 frames,
+    // 64², 32 cells, 32 spp, 0.05 cell, 512 spp). CPU twin = OpenCL. The snapped grid makes
+    // no whole-cell jump in 20 frames, so it equals the fitted grid. Figures below.
+    let s = stability::FlickerSettings { frames: 20, image: 32, cells: 16, rsm: 256, steps: 8, spp: 16, camera_step_cells: 0.2, camera_spp: 64 };
     let v = stability::flicker(&common::cornell(), Device::Cpu, s).unwrap();
     for f in &v {
-        eprintln!("{:<50} ratio {:.3} lpv {:.3e} ref {:.3e} distinct {}", f.key, f.ratio(), f.lpv_change, f.reference_change, f.distinct_lpv_frames);
+        eprintln!(
+            "{:<50} ratio {:.3} max-change ratio {:.3} lpv {:.3e} ref {:.3e} distinct {} moves {} {:?} max at moves {:.3e} max {:.3e}",
+            f.key,
+            f.ratio(),
+            stability::max_change_ratio(f),
+            f.lpv_change,
+            f.reference_change,
+            f.distinct_lpv_frames,
+            f.grid_moves,
+            f.cascade_moves,
+            f.lpv_max_change_at_grid_moves,
+            f.lpv_max_change
+        );
     }
     let r = |k: &str| v.iter().find(|f| f.key == k).unwrap_or_else(|| panic!("no {k}"));
-    let keys = ["flicker_ratio", "flicker_ratio_spot_grid_follows_light_unsnapped", "flicker_ratio_spot_grid_follows_light_snapped", "flicker_ratio_spot_rsm_texel_snapped", "flicker_ratio_directional", "flicker_ratio_directional_rsm_texel_snapped", "flicker_ratio_spot_rotating"];
-    assert_eq!(v.iter().map(|f| f.key.as_str()).collect::<Vec<_>>(), keys);
+    assert_eq!(v.iter().map(|f| f.key.as_str()).collect::<Vec<_>>(), FLICKER_KEYS);
     for f in &v {
         assert!(f.reference_change > 1e-4 && f.lpv_change.is_finite(), "{f:?}");
+        assert_eq!(f.transport, lpv::Formulation::Gather);
     }
+    let mcr = |k: &str| stability::max_change_ratio(r(k));
+    // Measured here (ratio / max-change ratio): spot 1.357 / 0.907, grid following the
+    // spot 1.488 / 1.054, spot texel-snapped 0.699 / 3.53, directional 3.607 / 5.88,
+    // directional snapped 2.042 / 9.65, rotating spot 3.474 / 1.365, camera moving with
+    // cascades 0.652 / 0.809, camera moving with the fitted grid 0.603 / 0.759. The full
+    // `lpv stability` (32 cells, 100 frames) flickers more: spot 2.53, directional 4.64,
+    // rotating 3.73 (docs/STABILITY.md). The directional propagation at 32 cells gave 8.04
+    // / 8.43 / 1.23 / 5.97 / 2.39 / 16.6 for the first six and the rotating spot.
     let fitted = r("flicker_ratio").ratio();
-    // The plain LPV flickers far more than the path-traced image: the target 1.5 is not met.
-    // Measured with the default (directional transport, VPLs spread linearly along the
-    // surface): fitted 8.04, following 8.43, texel snapped 1.23, directional 5.97,
-    // directional snapped 2.39. Directional transport with nearest-cell VPLs: 17.66 /
-    // 13.22 / 1.50 / 14.89 / 4.46; the notes' transport, nearest cell: 8.81 / 5.83 / 0.95 /
-    // 5.40 / 1.80.
-    assert!((4.0..=15.0).contains(&fitted), "spot, fitted grid: {fitted}");
-    assert!(fitted > stability::FLICKER_TARGET);
+    assert!((1.0..=2.0).contains(&fitted) && (0.6..=1.5).contains(&mcr("flicker_ratio")), "spot, fitted grid: {fitted} (max-change ratio {})", mcr("flicker_ratio"));
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
-    // With VPLs spread along the surface, moving the grid no longer helps: it only adds the
-    // grid's own resampling to the light's motion.
-    assert!((0.8 * fitted..=1.3 * fitted).contains(&follow) && follow > stability::FLICKER_TARGET, "grid following the spot: {follow} vs {fitted}");
-    // 20 frames move the spot 0.2 cell: the snapped grid never jumps, i.e. it is the fitted grid.
+    // Moving the grid does not help: it only adds the grid's own resampling to the light's motion.
+    assert!((fitted..=1.3 * fitted).contains(&follow), "grid following the spot: {follow} vs {fitted}");
+    // 20 frames move the spot 0.19 cell: the snapped grid never jumps, i.e. it is the fitted grid.
     assert_eq!(r("flicker_ratio_spot_grid_follows_light_snapped").ratio(), fitted);
     let texel = r("flicker_ratio_spot_rsm_texel_snapped");
-    assert!(texel.ratio() <= 1.5, "spot quantised to RSM texels: {}", texel.ratio());
+    assert!((0.4..=1.0).contains(&texel.ratio()), "spot quantised to RSM texels: {}", texel.ratio());
     assert!(texel.distinct_lpv_frames >= 2 && texel.distinct_lpv_frames < s.frames, "{texel:?}");
-    // …but it changes in jumps: the held light pops by far more than the reference ever
-    // changes in one frame (`lpv stability`: 1.9e-2 vs at most 2.0e-3).
-    assert!(texel.lpv_max_change > 5.0 * texel.reference_max_change, "{texel:?}");
+    // …but it changes in jumps: the held light pops by more than the reference ever
+    // changes in one frame (`lpv stability`: 8.7×).
+    assert!(texel.lpv_max_change > 2.0 * texel.reference_max_change, "{texel:?}");
     let dir = r("flicker_ratio_directional").ratio();
-    assert!((2.5..=12.0).contains(&dir), "directional: {dir}");
+    assert!((2.5..=5.0).contains(&dir) && (4.0..=8.0).contains(&mcr("flicker_ratio_directional")), "directional: {dir} (max-change ratio {})", mcr("flicker_ratio_directional"));
     let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
-    assert!(dir_q <= 0.5 * dir && dir_q > 1.0, "directional quantised: {dir_q} vs {dir}");
-    // A spot rotating by 0.05° per frame: measured 16.6 here (20 frames), 14.6 in `lpv
-    // stability` (100 frames): the worst sequence, far from the 1.5 target.
+    assert!(dir_q <= 0.7 * dir && dir_q > 1.0, "directional quantised: {dir_q} vs {dir}");
+    assert!(mcr("flicker_ratio_directional_rsm_texel_snapped") > mcr("flicker_ratio_directional"), "the quantised light pops");
     let rot = r("flicker_ratio_spot_rotating").ratio();
-    assert!((8.0..=30.0).contains(&rot) && rot > stability::FLICKER_TARGET, "rotating spot: {rot}");
+    assert!((2.5..=5.0).contains(&rot) && (1.0..=2.0).contains(&mcr("flicker_ratio_spot_rotating")), "rotating spot: {rot} (max-change ratio {})", mcr("flicker_ratio_spot_rotating"));
+
+    // The camera moving: the fitted grid never moves (one grid for all frames), the
+    // cascades move only after the camera moved more than one of their cells (hysteresis),
+    // the outermost (the fitted grid) never.
+    let fit = r("flicker_ratio_camera_moving_fitted_grid");
+    assert_eq!((fit.grid_moves, fit.distinct_lpv_frames), (0, 1), "{fit:?}");
+    let cas = r("flicker_ratio_camera_moving");
+    assert_eq!(cas.cascade_moves.len(), 3);
+    assert_eq!(cas.distinct_lpv_frames, cas.grid_moves + 1);
+    assert!(cas.cascade_moves[0] >= 2 && cas.cascade_moves[0] <= 4, "finest cascade: {:?} over 4 of its cells", cas.cascade_moves);
+    assert!(cas.cascade_moves[1] <= 2 && cas.cascade_moves[2] == 0, "{:?}", cas.cascade_moves);
+    // Both see the same camera path, so the same reference.
+    assert_eq!((cas.reference_change, cas.reference_max_change), (fit.reference_change, fit.reference_max_change));
+    // The camera's own motion dominates (measured: ratio 0.652 / 0.603, max-change ratio
+    // 0.809 / 0.759, the reference's change biased up by Monte Carlo noise since a moving
+    // camera decorrelates the paths); the cascades add 8 % to the LPV image's change.
+    for (f, lo, hi) in [(cas, 0.4, 0.9), (fit, 0.35, 0.85)] {
+        assert!((lo..=hi).contains(&f.ratio()) && (0.5..=1.2).contains(&stability::max_change_ratio(f)), "{f:?}");
+    }
+    let extra = cas.lpv_change / fit.lpv_change;
+    assert!((1.0..=1.2).contains(&extra), "cascades vs fitted grid, camera moving: {extra}");
+    // A cascade move changes its frame by more than the fitted grid's frame changes.
+    let pop = stability::pop_over(cas, fit);
+    eprintln!("camera moving: cascades / fitted change {extra:.3}, at cascade moves up to {pop:.3}");
+    // Measured 1.106 (the mean over all frames 1.081): the moves hardly stand out.
+    assert!(pop > 1.0 && pop <= 1.5, "pop {pop}");
+    assert_eq!(stability::pop_over(fit, cas), 0.0);
+}
+
+#[test]
+fn the_fitted_grid_does_not_move_with_the_camera() {
+    // Through Lpv::compute: the camera path of the camera-moving flicker, first and last frame.
+    let sc = common::cornell();
+    let (lo, hi) = sc.bounds();
+    let cfg = Config { grid: GridPlacement::FitScene { cells: 8 }, rsm_resolution: 32, device: Device::Cpu, ..Config::default() };
+    let c0 = stability::flicker_camera(lo, hi, sc.camera.unwrap(), 16);
+    let mut lpv = Lpv::new(cfg).unwrap();
+    let mut specs = Vec::new();
+    for k in [0.0f32, 0.5, 5.0] {
+        let d = stability::flicker_camera_direction() * k;
+        let cam = lpv::Camera { position: c0.position + d, look_at: c0.look_at + d, ..c0 };
+        let g = lpv.compute(&Scene { camera: Some(cam), ..sc.clone() }).unwrap();
+        assert!(g.coarser.is_empty());
+        specs.push(g.spec);
+    }
+    assert!(specs.iter().all(|s| *s == specs[0]), "{specs:?}");
 }
 
 #[test]
@@ -316,9 +431,10 @@ fn the_path_traced_change_is_not_monte_carlo_noise() {
     let b = lpv::eval::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
     assert_eq!(stability::mean_relative_change(&[a.rgb.clone(), b.rgb]), 0.0);
     let c = |spp| {
-        let s = stability::FlickerSettings { frames: 6, image: 24, cells: 16, rsm: 64, steps: 4, spp };
+        let s = stability::FlickerSettings { frames: 6, image: 24, cells: 8, rsm: 64, steps: 4, spp, camera_step_cells: 0.05, camera_spp: spp };
         stability::flicker(&sc, Device::Cpu, s).unwrap()[0].reference_change
     };
     let (lo, hi) = (c(8), c(64));
     assert!(lo > 0.0 && (lo / hi - 1.0).abs() <= 0.35, "reference change {lo} at 8 spp vs {hi} at 64");
 }
+

@@ -18,6 +18,10 @@ pub(crate) struct StabilityArgs {
     /// Frames of the flicker sequences (the light moves 1/100 cell per frame; at least 2).
     #[arg(long, value_name = "N", default_value_t = 100)]
     pub(crate) flicker_frames: usize,
+    /// Fitted grid cells (longest axis) of the flicker sequences (3..=256; the gather's
+    /// cost grows with the fourth power).
+    #[arg(long, value_name = "N", default_value_t = 32)]
+    pub(crate) flicker_cells: u32,
 }
 
 #[derive(clap::Args)]
@@ -67,7 +71,7 @@ pub(crate) fn run_stability(args: &StabilityArgs) -> Result<()> {
     if args.flicker_frames < 2 {
         return Err(lpv::Error::Config(format!("--flicker-frames {}: at least 2", args.flicker_frames)));
     }
-    let flicker = lpv::eval::stability::FlickerSettings { frames: args.flicker_frames, ..Default::default() };
+    let flicker = lpv::eval::stability::FlickerSettings { frames: args.flicker_frames, cells: args.flicker_cells, ..Default::default() };
     let report = lpv::eval::stability::run(&scene, device(args.device), flicker)?;
     print!("{}", report.table());
     std::fs::create_dir_all(&args.out).map_err(|source| lpv::Error::Io { path: args.out.clone(), source })?;
@@ -89,6 +93,7 @@ mod tests {
     fn stability_flags() {
         match Cli::try_parse_from(["lpv", "stability", "--out", "o"]).unwrap().command {
             Command::Stability(a) => {
+                assert_eq!((a.flicker_frames, a.flicker_cells), (100, 32));
                 assert_eq!((a.out, a.scene), (PathBuf::from("o"), PathBuf::from("scenes/cornell_spot.json")));
                 assert_eq!(device(a.device), Device::Auto);
             }

@@ -17,13 +17,46 @@ pub struct FlickerSettings {
     pub steps: u32,
     /// Path-traced samples per pixel of every reference frame (the same seed every frame).
     pub spp: u32,
+    /// Camera motion per frame of the camera-moving sequences, in cells of the finest of
+    /// [`CAMERA_CASCADES`] cascades.
+    pub camera_step_cells: f32,
+    /// Path-traced samples per pixel of the camera-moving sequences' reference frames: more
+    /// than `spp`, since a moving camera decorrelates the paths (each frame's primary hits
+    /// move), so the reference's frame-to-frame change carries Monte Carlo noise that only
+    /// falls slowly with the samples (docs/STABILITY.md).
+    pub camera_spp: u32,
 }
 
 impl Default for FlickerSettings {
-    /// 100 frames, 64² image, 32 cells, 256² RSM, 8 steps, 32 spp.
+    /// 100 frames, 64² image, 32 cells, 256² RSM, 8 steps (unused by the gather), 32 spp,
+    /// camera [`CAMERA_STEP_CELLS`] of the finest cascade's cell per frame, 512 spp for the
+    /// camera-moving references.
     fn default() -> Self {
-        FlickerSettings { frames: 100, image: 64, cells: 32, rsm: 256, steps: 8, spp: 32 }
+        FlickerSettings { frames: 100, image: 64, cells: 32, rsm: 256, steps: 8, spp: 32, camera_step_cells: CAMERA_STEP_CELLS, camera_spp: 512 }
     }
+}
+
+/// Cascades of the camera-moving flicker sequence.
+pub const CAMERA_CASCADES: u32 = 3;
+
+/// Default camera motion per frame, in cells of the finest cascade: 1/20, so that 100
+/// frames move the camera by 5 finest cells and the hysteresis (a cascade moves after its
+/// target moved more than one of its cells) has to move the cascades a few times (at 1/100
+/// of a cell, 100 frames would move it less than one cell and never change the grid).
+pub const CAMERA_STEP_CELLS: f32 = 0.05;
+
+/// Direction the camera (and its look-at point) moves in the camera-moving sequences:
+/// right and into the room.
+pub fn flicker_camera_direction() -> Vec3 {
+    Vec3::new(1.0, 0.0, -1.0).normalize()
+}
+
+/// The camera of the camera-moving sequences: inside the Cornell box (bounds `[lo, hi]`),
+/// on the centre line 45 % of the depth in front of the centre, looking at the middle of
+/// the back wall, with `like`'s field of view and up vector on an `image²` raster.
+pub fn flicker_camera(lo: Vec3, hi: Vec3, like: Camera, image: u32) -> Camera {
+    let c = 0.5 * (lo + hi);
+    Camera { position: Vec3::new(c.x, c.y, c.z + 0.45 * (hi.z - lo.z)), look_at: Vec3::new(c.x, c.y, lo.z), width: image, height: image, ..like }
 }
 
 /// Fraction of a cell the light moves per frame.
@@ -63,6 +96,12 @@ fn change_stats(frames: &[Vec<[f32; 3]>]) -> (f64, f64) {
     (c.iter().sum::<f64>() / c.len().max(1) as f64, c.iter().cloned().fold(0.0, f64::max))
 }
 
+/// The largest of [`relative_changes`] at frames `ks` (each `k ≥ 1`; 0 when empty).
+fn max_change_at(frames: &[Vec<[f32; 3]>], ks: &[usize]) -> f64 {
+    let c = relative_changes(frames);
+    ks.iter().map(|&k| c[k - 1]).fold(0.0, f64::max)
+}
+
 /// One flicker variant: the LPV sequence's mean relative change over the reference's.
 #[derive(Clone, Debug, PartialEq)]
 pub struct FlickerVariant {
@@ -80,6 +119,19 @@ pub struct FlickerVariant {
     pub lpv_max_change: f64,
     /// Largest relative change of one reference frame.
     pub reference_max_change: f64,
+    /// Frames `k ≥ 1` whose grid placement differs from frame `k − 1`'s (any cascade).
+    pub grid_moves: usize,
+    /// With cascades: moves per cascade (finest first); empty otherwise.
+    pub cascade_moves: Vec<usize>,
+    /// Largest relative change of the LPV image over the frames whose grid moved (0 when
+    /// none did): the pops of the grid placement itself.
+    pub lpv_max_change_at_grid_moves: f64,
+    /// The LPV image's relative change of every frame `k ≥ 1` ([`relative_changes`]).
+    pub lpv_changes: Vec<f64>,
+    /// The frames `k ≥ 1` whose grid placement differs from frame `k − 1`'s.
+    pub grid_move_frames: Vec<usize>,
+    /// The transport of the LPV frames.
+    pub transport: crate::Formulation,
 }
 
 impl FlickerVariant {
@@ -89,11 +141,25 @@ impl FlickerVariant {
     }
 }
 
+/// One measured LPV sequence of [`flicker`]: (mean, largest) relative change per frame,
+/// frames computed, the frames where the grid moved, the largest change at those frames and
+/// every frame's change.
+struct LpvSeq {
+    change: (f64, f64),
+    distinct: usize,
+    moved: Vec<usize>,
+    at_moves: f64,
+    changes: Vec<f64>,
+}
+
 /// Rotation of the rotating-spot flicker sequence, degrees per frame.
 pub const SPOT_ROTATION_DEG: f32 = 0.05;
 
 /// Target of the flicker ratio (issue 5).
 pub const FLICKER_TARGET: f64 = 1.5;
+
+/// Target of the largest per-frame change over the reference's largest (issue 12).
+pub const FLICKER_MAX_CHANGE_TARGET: f64 = 3.0;
 
 /// `scene` seen by `cam`, its lights replaced by `light`.
 fn with_light(scene: &Scene, cam: Camera, light: Light) -> Scene {
@@ -121,7 +187,7 @@ pub fn flicker_directional() -> Vec3 {
 ///   the back wall moves by about `0.01·s` per frame.
 ///
 /// Per frame the LPV image is [`crate::eval::render::shade`] of the scene camera's G-buffer
-/// (`image²` pixels, the camera does not move) with the default offset; the reference is
+/// (`image²` pixels, the camera does not move) with the transport's default offset; the reference is
 /// [`crate::eval::reference::render_reference`] with [`REFERENCE_SEED`] every frame (correlated
 /// sampling: the sample directions are the same every frame, so the differences are those
 /// of the light, not of Monte Carlo noise). Variants (keys `flicker_ratio_…`):
@@ -129,7 +195,10 @@ pub fn flicker_directional() -> Vec3 {
 /// a grid that follows the spot (the fitted grid translated by the spot's displacement),
 /// unsnapped and snapped to whole cells; RSM texel snapping, approximated by quantising
 /// the light (spot position to the RSM texel footprint on the floor, directional yaw to
-/// one RSM texel over `D`) — the RSM views themselves cannot be changed here.
+/// one RSM texel over `D`) — the RSM views themselves cannot be changed here; a spot
+/// rotating by [`SPOT_ROTATION_DEG`] per frame; then the camera-moving sequences
+/// ([`flicker_camera_moving`]). Every LPV frame uses the default transport
+/// ([`super::measured_formulation`], the gather) read at its default offset.
 /// Grids are computed on `device` (the twin is bit-identical to OpenCL, see [`determinism`]).
 pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
     let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
@@ -143,7 +212,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         rsm_resolution: s.rsm,
         steps: s.steps,
         device,
-        formulation: super::MEASURED_FORMULATION,
+        formulation: super::measured_formulation(),
         ..Config::default()
     };
     let cell = cfg.grid_spec(lo, hi)?.cell_size;
@@ -170,9 +239,10 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         Ok(crate::eval::render::shade(&g, &grid, cfg.formulation.default_offset_cells()))
     };
     // A sequence of (light, grid) per frame; an unchanged pair repeats the previous image.
-    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<((f64, f64), usize)> {
+    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<LpvSeq> {
         let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
         let mut distinct = 0;
+        let moved: Vec<usize> = (1..pairs.len()).filter(|&k| pairs[k].1 != pairs[k - 1].1).collect();
         for (k, &(l, gp)) in pairs.iter().enumerate() {
             if k > 0 && pairs[k - 1] == (l, gp) {
                 let prev = imgs[k - 1].clone();
@@ -182,7 +252,8 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
                 distinct += 1;
             }
         }
-        Ok((change_stats(&imgs), distinct))
+        let at_moves = max_change_at(&imgs, &moved);
+        Ok(LpvSeq { change: change_stats(&imgs), distinct, moved, at_moves, changes: relative_changes(&imgs) })
     };
     let ref_seq = |lights: Vec<Light>| -> Result<(f64, f64)> {
         let imgs = lights
@@ -194,8 +265,23 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let ks: Vec<usize> = (0..s.frames).collect();
     let fitted = cfg.grid;
     let mut out = Vec::new();
-    let mut push = |key: &str, what: String, ((lpv_change, lpv_max_change), distinct): ((f64, f64), usize), (reference_change, reference_max_change): (f64, f64)| {
-        out.push(FlickerVariant { key: key.into(), what, lpv_change, reference_change, distinct_lpv_frames: distinct, lpv_max_change, reference_max_change })
+    let transport = cfg.formulation;
+    let mut push = |key: &str, what: String, q: LpvSeq, (reference_change, reference_max_change): (f64, f64)| {
+        out.push(FlickerVariant {
+            key: key.into(),
+            what,
+            lpv_change: q.change.0,
+            reference_change,
+            distinct_lpv_frames: q.distinct,
+            lpv_max_change: q.change.1,
+            reference_max_change,
+            grid_moves: q.moved.len(),
+            cascade_moves: Vec::new(),
+            lpv_max_change_at_grid_moves: q.at_moves,
+            lpv_changes: q.changes,
+            grid_move_frames: q.moved,
+            transport,
+        })
     };
 
     // Spot.
@@ -252,5 +338,128 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect())?,
         rot_ref,
     );
+    out.extend(flicker_camera_moving(scene, cfg, s)?);
+    Ok(out)
+}
+
+/// The pops of a grid that moves against one that does not, over the same frames: the
+/// largest `moving.lpv_changes[k] / still.lpv_changes[k]` over the frames `k` where
+/// `moving`'s grid moved (0 when it never moved). 1 = a move changes the image no more
+/// than the frame's own motion does.
+pub fn pop_over(moving: &FlickerVariant, still: &FlickerVariant) -> f64 {
+    moving
+        .grid_move_frames
+        .iter()
+        .map(|&k| {
+            let b = still.lpv_changes[k - 1];
+            if b > 0.0 {
+                moving.lpv_changes[k - 1] / b
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The camera-moving flicker sequences on `scene` (the Cornell box, its first light fixed):
+/// [`flicker_camera`] and its look-at point move along [`flicker_camera_direction`] by
+/// `s.camera_step_cells` of the finest cascade's cell per frame (the finest of
+/// [`CAMERA_CASCADES`] around `cfg`'s fitted grid, whose cell is `1/2^(K−1)` of it). Per
+/// frame the LPV image is [`crate::eval::render::shade`] of that frame's G-buffer (a new
+/// one per frame, from the moving camera) and the reference
+/// [`crate::eval::reference::render_reference`] from the same camera with [`REFERENCE_SEED`]
+/// at `s.camera_spp` samples per pixel.
+/// Variants: `flicker_ratio_camera_moving` (`K` cascades around the camera, with the
+/// library's hysteresis) and `flicker_ratio_camera_moving_fitted_grid` (the single fitted
+/// grid, which depends only on the scene and never moves). Nothing but the cascade
+/// placement depends on the camera, so a grid is computed only when the placement changes
+/// (predicted with [`crate::cascade::place`] and the same hysteresis, and checked against
+/// the computed grid's cascades); the other frames reuse it, with a new G-buffer.
+pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
+    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
+    let light = *scene.lights.first().ok_or_else(|| Error::Config("the flicker scene needs a light".into()))?;
+    let (lo, hi) = scene.bounds();
+    let outer = cfg.grid_spec(lo, hi)?;
+    let finest = outer.cell_size / (1u32 << (CAMERA_CASCADES - 1)) as f32;
+    let step = flicker_camera_direction() * (s.camera_step_cells * finest);
+    let c0 = flicker_camera(lo, hi, cam0, s.image);
+    let scenes: Vec<Scene> = (0..s.frames)
+        .map(|k| {
+            let d = step * k as f32;
+            with_light(scene, Camera { position: c0.position + d, look_at: c0.look_at + d, ..c0 }, light)
+        })
+        .collect();
+    let gbufs = scenes.iter().map(|sc| crate::eval::render::gbuffer(sc, None)).collect::<Result<Vec<_>>>()?;
+    let refs = scenes.iter().map(|sc| crate::eval::reference::render_reference(sc, s.camera_spp, REFERENCE_SEED).map(|r| r.rgb)).collect::<Result<Vec<_>>>()?;
+    let (reference_change, reference_max_change) = change_stats(&refs);
+    let offset = cfg.formulation.default_offset_cells();
+    let mut out = Vec::new();
+    for (key, what, cascades) in [
+        (
+            "flicker_ratio_camera_moving",
+            format!(
+                "camera moving {} finest cell per frame, light fixed, {CAMERA_CASCADES} cascades around the camera (hysteresis)",
+                s.camera_step_cells
+            ),
+            CAMERA_CASCADES,
+        ),
+        ("flicker_ratio_camera_moving_fitted_grid", format!("camera moving {} finest cell per frame, light fixed, the single fitted grid", s.camera_step_cells), 1),
+    ] {
+        let c = Config { cascades, ..cfg };
+        let mut lpv = Lpv::new(c)?;
+        let mut anchors = crate::cascade::Anchors::default();
+        let (mut imgs, mut distinct, mut moved) = (Vec::with_capacity(s.frames), 0, Vec::new());
+        let mut per = vec![0usize; if cascades > 1 { cascades as usize } else { 0 }];
+        let mut prev: Option<(Vec<GridSpec>, ShGrid)> = None;
+        for (sc, g) in scenes.iter().zip(&gbufs) {
+            let specs = if cascades > 1 {
+                crate::cascade::place(&outer, s.cells, cascades, sc.camera.as_ref(), c.cascade_push, &mut anchors)?
+            } else {
+                vec![c.grid_spec(lo, hi)?]
+            };
+            let changed = match &prev {
+                None => true,
+                Some((p, _)) => {
+                    for (k, (a, b)) in p.iter().zip(&specs).enumerate() {
+                        if a != b && k < per.len() {
+                            per[k] += 1;
+                        }
+                    }
+                    let ch = *p != specs;
+                    if ch {
+                        moved.push(imgs.len());
+                    }
+                    ch
+                }
+            };
+            if changed {
+                let grid = lpv.compute(sc)?;
+                let got: Vec<GridSpec> = grid.cascades().iter().map(|g| g.spec).collect();
+                if got != specs {
+                    return Err(Error::Config(format!("camera-moving flicker: the frame's cascades {got:?} differ from the predicted placement {specs:?}")));
+                }
+                distinct += 1;
+                prev = Some((specs, grid));
+            }
+            let grid = &prev.as_ref().expect("computed on the first frame").1;
+            imgs.push(crate::eval::render::shade(g, grid, offset));
+        }
+        let (lpv_change, lpv_max_change) = change_stats(&imgs);
+        out.push(FlickerVariant {
+            key: key.into(),
+            what,
+            lpv_change,
+            reference_change,
+            distinct_lpv_frames: distinct,
+            lpv_max_change,
+            reference_max_change,
+            grid_moves: moved.len(),
+            cascade_moves: per,
+            lpv_max_change_at_grid_moves: max_change_at(&imgs, &moved),
+            lpv_changes: relative_changes(&imgs),
+            grid_move_frames: moved,
+            transport: c.formulation,
+        });
+    }
     Ok(out)
 }

@@ -176,17 +176,32 @@ pub fn measure_leak(grid: &ShGrid, rooms: &LeakScene, lookup: Lookup) -> Leak {
     Leak { lit: mean(&rooms.lit), dark: mean(&rooms.dark) }
 }
 
-/// The leak experiment's frame settings: 256² RSM, 16 steps (two room widths).
+/// The leak experiment's frame settings: 256² RSM, 16 steps (two room widths; the gather
+/// has no steps), the default transport ([`super::measured_formulation`]).
 pub fn leak_config(device: Device, wall_mid_cell: bool, occlusion: bool) -> Result<Config> {
+    leak_config_with(device, wall_mid_cell, occlusion, super::measured_formulation())
+}
+
+/// [`leak_config`] with the transport `formulation`.
+pub fn leak_config_with(device: Device, wall_mid_cell: bool, occlusion: bool, formulation: crate::Formulation) -> Result<Config> {
     Ok(Config {
         grid: GridPlacement::Fixed(leak_grid(wall_mid_cell)?),
         rsm_resolution: 256,
         steps: 16,
         occlusion,
         device,
-        formulation: super::MEASURED_FORMULATION,
+        formulation,
         ..Config::default()
     })
+}
+
+impl Lookup {
+    /// The plain lookup `formulation`'s renderer uses: its default offset
+    /// ([`crate::Formulation::default_offset_cells`]: 0.75 cell for the gather, 0.5 for the
+    /// propagating transports), no damping.
+    pub fn for_formulation(formulation: crate::Formulation) -> Lookup {
+        Lookup { offset_cells: formulation.default_offset_cells(), derivative_damping: false }
+    }
 }
 
 /// One leak variant: its JSON key, what it is, and the measurement.
@@ -198,6 +213,10 @@ pub struct LeakVariant {
     pub what: String,
     /// The measurement.
     pub leak: Leak,
+    /// The transport of the grid it was read from.
+    pub transport: crate::Formulation,
+    /// How the grid was read.
+    pub lookup: Lookup,
 }
 
 /// Zero-power lights that only add geometry-volume texels: a point light at the dark
@@ -212,45 +231,64 @@ pub fn gv_directional_from_above() -> Light {
 }
 
 /// Every leak variant on `device`: GV off/on for the wall mid-cell (the headline) and on a
-/// cell face, and the mitigations.
+/// cell face, and the mitigations, with the default transport (the gather) read at its own
+/// default offset ([`Lookup::for_formulation`]); the first-step occlusion, which only
+/// exists for propagation (the gather never occludes a ray's start cell anyway), on the
+/// directional propagation ([`super::PROPAGATION_FORMULATION`]) with its plain lookup,
+/// next to the directional GV off/on for comparison (`…_directional`). The combined
+/// variant is measured on the gather, where its first-step occlusion is a no-op.
 pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     let base = LeakScene::new(LEAK_WALL, &[])?;
+    let tr = super::measured_formulation();
+    let prop = super::PROPAGATION_FORMULATION;
     let mut out = Vec::new();
-    let mut push = |key: &str, what: &str, leak: Leak| out.push(LeakVariant { key: key.into(), what: what.into(), leak });
-    let plain = Lookup::default();
+    let mut push = |key: &str, what: &str, leak: Leak, transport: crate::Formulation, lookup: Lookup| out.push(LeakVariant { key: key.into(), what: what.into(), leak, transport, lookup });
+    let plain = Lookup::for_formulation(tr);
     let frame = |scene: &Scene, cfg: Config| -> Result<ShGrid> { Lpv::new(cfg)?.compute(scene) };
 
     let off = frame(&base.scene, leak_config(device, true, false)?)?;
-    push("leak_ratio_gv_off", "no occlusion, wall mid-cell", measure_leak(&off, &base, plain));
+    push("leak_ratio_gv_off", "no occlusion, wall mid-cell", measure_leak(&off, &base, plain), tr, plain);
     let on = frame(&base.scene, leak_config(device, true, true)?)?;
-    push("leak_ratio_gv_on", "GV occlusion (default config), wall mid-cell", measure_leak(&on, &base, plain));
+    push("leak_ratio_gv_on", "GV occlusion (default config), wall mid-cell", measure_leak(&on, &base, plain), tr, plain);
     let off_face = frame(&base.scene, leak_config(device, false, false)?)?;
-    push("leak_ratio_gv_off_wall_on_cell_face", "no occlusion, wall on a cell face", measure_leak(&off_face, &base, plain));
+    push("leak_ratio_gv_off_wall_on_cell_face", "no occlusion, wall on a cell face", measure_leak(&off_face, &base, plain), tr, plain);
     let on_face = frame(&base.scene, leak_config(device, false, true)?)?;
-    push("leak_ratio_gv_on_wall_on_cell_face", "GV occlusion, wall on a cell face", measure_leak(&on_face, &base, plain));
+    push("leak_ratio_gv_on_wall_on_cell_face", "GV occlusion, wall on a cell face", measure_leak(&on_face, &base, plain), tr, plain);
 
     for (key, d) in [("leak_ratio_gv_on_lookup_offset_0_25_cell", 0.25), ("leak_ratio_gv_on_lookup_offset_1_cell", 1.0), ("leak_ratio_gv_on_lookup_offset_1_5_cell", 1.5)] {
-        push(key, &format!("GV on, lookup at p + {d}·s·n"), measure_leak(&on, &base, Lookup { offset_cells: d, derivative_damping: false }));
+        let l = Lookup { offset_cells: d, derivative_damping: false };
+        push(key, &format!("GV on, lookup at p + {d}·s·n"), measure_leak(&on, &base, l), tr, l);
     }
-    let damp = Lookup { offset_cells: 0.5, derivative_damping: true };
-    push("leak_ratio_gv_on_derivative_damping", "GV on, directional-derivative damping at lookup", measure_leak(&on, &base, damp));
-    push("leak_ratio_gv_off_derivative_damping", "GV off, directional-derivative damping at lookup", measure_leak(&off, &base, damp));
+    let damp = Lookup { derivative_damping: true, ..plain };
+    push("leak_ratio_gv_on_derivative_damping", "GV on, directional-derivative damping at lookup", measure_leak(&on, &base, damp), tr, damp);
+    push("leak_ratio_gv_off_derivative_damping", "GV off, directional-derivative damping at lookup", measure_leak(&off, &base, damp), tr, damp);
 
-    let first = frame(&base.scene, Config { occlusion_first_step: true, ..leak_config(device, true, true)? })?;
-    push("leak_ratio_gv_on_occlusion_first_step", "GV on, occlusion on the first step too", measure_leak(&first, &base, plain));
+    // Propagation only: the directional transport, its own plain lookup (half a cell).
+    let pplain = Lookup::for_formulation(prop);
+    let d_off = frame(&base.scene, leak_config_with(device, true, false, prop)?)?;
+    push("leak_ratio_gv_off_directional", "directional propagation, no occlusion, wall mid-cell", measure_leak(&d_off, &base, pplain), prop, pplain);
+    let d_on = frame(&base.scene, leak_config_with(device, true, true, prop)?)?;
+    push("leak_ratio_gv_on_directional", "directional propagation, GV occlusion, wall mid-cell", measure_leak(&d_on, &base, pplain), prop, pplain);
+    let first = frame(&base.scene, Config { occlusion_first_step: true, ..leak_config_with(device, true, true, prop)? })?;
+    push("leak_ratio_gv_on_occlusion_first_step", "directional propagation, GV on, occlusion on the first step too", measure_leak(&first, &base, pplain), prop, pplain);
 
     let pt = LeakScene::new(LEAK_WALL, &[gv_point_in_dark_room()])?;
     let gv_pt = frame(&pt.scene, leak_config(device, true, true)?)?;
-    push("leak_ratio_gv_on_extra_gv_point_view_dark_room", "GV on, + zero-intensity point light in the dark room (GV from its 6 faces)", measure_leak(&gv_pt, &pt, plain));
+    push("leak_ratio_gv_on_extra_gv_point_view_dark_room", "GV on, + zero-intensity point light in the dark room (GV from its 6 faces)", measure_leak(&gv_pt, &pt, plain), tr, plain);
     let dir = LeakScene::new(LEAK_WALL, &[gv_directional_from_above()])?;
     let gv_dir = frame(&dir.scene, leak_config(device, true, true)?)?;
-    push("leak_ratio_gv_on_extra_gv_directional_view", "GV on, + zero-irradiance directional light from above (sees the roofs only)", measure_leak(&gv_dir, &dir, plain));
+    push("leak_ratio_gv_on_extra_gv_directional_view", "GV on, + zero-irradiance directional light from above (sees the roofs only)", measure_leak(&gv_dir, &dir, plain), tr, plain);
 
+    // First-step occlusion is a no-op for the gather; kept in the configuration so that the
+    // variant is the same set of settings on every transport.
     let both = frame(&pt.scene, Config { occlusion_first_step: true, ..leak_config(device, true, true)? })?;
+    let comb = Lookup { offset_cells: 1.0, derivative_damping: true };
     push(
         "leak_ratio_gv_on_combined",
-        "GV on + dark-room GV view + first-step occlusion + derivative damping + lookup at 1 cell",
-        measure_leak(&both, &pt, Lookup { offset_cells: 1.0, derivative_damping: true }),
+        "GV on + dark-room GV view + first-step occlusion (no-op for the gather) + derivative damping + lookup at 1 cell",
+        measure_leak(&both, &pt, comb),
+        tr,
+        comb,
     );
     Ok(out)
 }

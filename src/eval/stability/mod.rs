@@ -8,8 +8,13 @@
 //! texels) or happen at lookup ([`irradiance_lookup`]).
 //!
 //! The path-traced leak ratio ([`measure_leak_reference`]) and the flicker of a slowly
-//! moving light ([`flicker`]) use the camera renderer ([`crate::eval::render`]) and the path
-//! tracer ([`crate::eval::reference`]).
+//! moving light or camera ([`flicker`]) use the camera renderer ([`crate::eval::render`])
+//! and the path tracer ([`crate::eval::reference`]).
+//!
+//! Transports: leak, flicker and determinism are measured with the default transport
+//! ([`measured_formulation`], the gather); the propagation-only figures (gain per step,
+//! occluded gain, 1000-step runs, first-step occlusion) with the directional propagation
+//! ([`PROPAGATION_FORMULATION`]). `stability.json`'s `transport` object says which.
 
 use crate::cpu;
 use crate::error::{Error, Result};
@@ -22,17 +27,22 @@ use glam::Vec3;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
-/// The transport every `lpv stability` figure is measured with: the propagating,
-/// directional one. Energy gain per step and the leak and flicker mitigations are
-/// properties of propagation; the default gather's leak and flicker, measured with the
-/// same scenes, are in docs/STABILITY.md (moving this report to the gather, with its own
-/// mitigations, is the temporal-stability issue's work).
-pub const MEASURED_FORMULATION: crate::Formulation = crate::Formulation::Directional;
+/// The transport of `lpv stability`'s propagation-only figures (flux gain per step, the
+/// occluded gain, the 1000-step runs, and the first-step-occlusion leak variant): the
+/// propagating, directional one. They have no meaning for the default gather, which has no
+/// steps.
+pub const PROPAGATION_FORMULATION: crate::Formulation = crate::Formulation::Directional;
+
+/// The transport of every other `lpv stability` figure (leak, flicker, determinism): the
+/// default one ([`Config::default`]'s formulation, the gather).
+pub fn measured_formulation() -> crate::Formulation {
+    Config::default().formulation
+}
 
 /// The LPV image's largest per-frame change over the path-traced reference's largest in
 /// the same sequence (`flicker_max_change_ratio`): a sequence can have a low mean change
 /// and still pop; 0 when the reference never changes.
-fn max_change_ratio(v: &FlickerVariant) -> f64 {
+pub fn max_change_ratio(v: &FlickerVariant) -> f64 {
     if v.reference_max_change > 0.0 {
         v.lpv_max_change / v.reference_max_change
     } else {
@@ -108,7 +118,7 @@ fn opencl_for(device: Device) -> Result<Option<ClPipeline>> {
 
 /// Flux gain per step of one VPL (normal (1, −2, 0.5), flux (1, 2, 3) W) at the centre of a
 /// 48³ grid of unit cells, no occlusion, [`crate::EnergyPolicy::ClampRescale`], the default
-/// transport ([`Config::default`]'s formulation), `steps` steps (the wavefront reaches the
+/// propagating transport ([`PROPAGATION_FORMULATION`]), `steps` steps (the wavefront reaches the
 /// border after 23 steps; see [`FREE_STEPS`]).
 pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let spec = GridSpec::new([48, 48, 48], Vec3::splat(-24.0), 1.0)?;
@@ -116,7 +126,7 @@ pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let p = Vec3::new(0.3, -0.2, 0.1) - 0.5 * n;
     let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
     let pad = Padded::new(&spec);
-    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: MEASURED_FORMULATION, limit_output: true, gather: Default::default() };
+    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: PROPAGATION_FORMULATION, limit_output: true, gather: Default::default() };
     let inj = cpu::inject::inject(&rsm, &spec, &pad);
     let prop = match opencl_for(device)? {
         Some(mut cl) => cl.propagate(&spec, &inj, &params)?,
@@ -152,7 +162,7 @@ impl LongRun {
 
 /// Runs `scene` for `steps` steps on `cells`³ (fitted) and checks the output.
 pub fn long_run(scene: &Scene, device: Device, cells: u32, rsm: u32, steps: u32, occlusion: bool) -> Result<LongRun> {
-    let cfg = Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: rsm, steps, occlusion, device, formulation: MEASURED_FORMULATION, ..Config::default() };
+    let cfg = Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: rsm, steps, occlusion, device, formulation: PROPAGATION_FORMULATION, ..Config::default() };
     let g = Lpv::new(cfg)?.compute(scene)?;
     let inj = g.stats.injected_flux;
     let mut finite = g.data.iter().all(|v| v.is_finite());
@@ -231,11 +241,11 @@ pub fn determinism(scene: &Scene, base: Config, device: Device) -> Result<Determ
 pub struct Report {
     /// What computed the frames.
     pub device: String,
-    /// Single VPL, 48³ empty grid, no occlusion, 40 steps.
+    /// Single VPL, 48³ empty grid, no occlusion, [`FREE_STEPS`] steps (directional propagation).
     pub gain_free: GainRange,
-    /// Cornell box with occlusion, 16-cell grid, 24 steps.
+    /// Cornell box with occlusion, 16-cell grid, 24 steps (directional propagation).
     pub gain_occluded: GainRange,
-    /// 1000 steps on 12³ (Cornell box, occlusion on), per device run.
+    /// 1000 steps on 12³ (Cornell box, occlusion on, directional propagation), per device run.
     pub long_runs: Vec<(String, LongRun)>,
     /// Leak variants.
     pub leaks: Vec<LeakVariant>,
@@ -269,7 +279,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
         rsm_resolution: 128,
         steps: 24,
         device: main_device,
-        formulation: MEASURED_FORMULATION,
+        formulation: PROPAGATION_FORMULATION,
         ..Config::default()
     };
     let gain_occluded = frame_gains(&Lpv::new(occ_cfg)?.compute(cornell)?);
@@ -278,7 +288,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
         long_runs.push(("opencl".to_string(), long_run(cornell, Device::OpenCl, 12, 64, 1000, true)?));
     }
     let leaks = leak_variants(main_device)?;
-    let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, formulation: MEASURED_FORMULATION, ..Config::default() };
+    let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, formulation: measured_formulation(), ..Config::default() };
     let determinism = determinism(cornell, det_cfg, if have_cl { Device::OpenCl } else { Device::Cpu })?;
     let leak_reference = measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
     let flicker = flicker(cornell, main_device, flicker_settings)?;
@@ -311,7 +321,10 @@ impl Report {
         let mut detail = serde_json::Map::new();
         for v in &self.leaks {
             m.insert(v.key.clone(), json!(v.leak.ratio()));
-            detail.insert(v.key.clone(), json!({ "what": v.what, "lit_mean_irradiance": v.leak.lit, "dark_mean_irradiance": v.leak.dark }));
+            detail.insert(
+                v.key.clone(),
+                json!({ "what": v.what, "lit_mean_irradiance": v.leak.lit, "dark_mean_irradiance": v.leak.dark, "transport": v.transport.name(), "lookup_offset_cells": v.lookup.offset_cells, "derivative_damping": v.lookup.derivative_damping }),
+            );
         }
         m.insert("leak_detail".into(), Value::Object(detail));
         m.insert("deterministic".into(), json!(self.determinism.ok()));
@@ -335,15 +348,25 @@ impl Report {
         m.insert("flicker_frames".into(), json!(f.frames));
         m.insert(
             "flicker_settings".into(),
-            json!({ "frames": f.frames, "image": [f.image, f.image], "cells": f.cells, "rsm": f.rsm, "steps": f.steps, "reference_spp": f.spp, "reference_seed": REFERENCE_SEED, "step_cells_per_frame": FLICKER_STEP_CELLS, "device": self.device, "target": FLICKER_TARGET }),
+            json!({ "frames": f.frames, "image": [f.image, f.image], "cells": f.cells, "rsm": f.rsm, "steps": f.steps, "reference_spp": f.spp, "reference_seed": REFERENCE_SEED, "step_cells_per_frame": FLICKER_STEP_CELLS, "device": self.device, "target": FLICKER_TARGET, "max_change_target": FLICKER_MAX_CHANGE_TARGET, "transport": measured_formulation().name(), "camera_cascades": CAMERA_CASCADES, "camera_step_finest_cells_per_frame": f.camera_step_cells, "camera_reference_spp": f.camera_spp }),
         );
         let mut fd = serde_json::Map::new();
         for v in &self.flicker {
             m.insert(v.key.clone(), json!(v.ratio()));
             fd.insert(
                 v.key.clone(),
-                json!({ "what": v.what, "lpv_mean_relative_change": v.lpv_change, "reference_mean_relative_change": v.reference_change, "distinct_lpv_frames": v.distinct_lpv_frames, "lpv_max_relative_change": v.lpv_max_change, "reference_max_relative_change": v.reference_max_change, "max_change_ratio": max_change_ratio(v), "target_met": v.ratio() <= FLICKER_TARGET }),
+                json!({ "what": v.what, "lpv_mean_relative_change": v.lpv_change, "reference_mean_relative_change": v.reference_change, "distinct_lpv_frames": v.distinct_lpv_frames, "lpv_max_relative_change": v.lpv_max_change, "reference_max_relative_change": v.reference_max_change, "max_change_ratio": max_change_ratio(v), "target_met": v.ratio() <= FLICKER_TARGET, "max_change_target_met": max_change_ratio(v) <= FLICKER_MAX_CHANGE_TARGET, "grid_moves": v.grid_moves, "cascade_moves": v.cascade_moves, "lpv_max_relative_change_at_grid_moves": v.lpv_max_change_at_grid_moves, "transport": v.transport.name() }),
             );
+        }
+        // The cascades' pops with the camera moving: the largest change of a frame where a
+        // cascade moved over the fitted grid's change in that frame.
+        let find = |k: &str| self.flicker.iter().find(|v| v.key == k);
+        if let (Some(c), Some(f)) = (find("flicker_ratio_camera_moving"), find("flicker_ratio_camera_moving_fitted_grid")) {
+            if let Some(Value::Object(d)) = fd.get_mut(&c.key) {
+                d.insert("grid_move_frames".into(), json!(c.grid_move_frames));
+                d.insert("max_change_over_fitted_grid_at_grid_moves".into(), json!(pop_over(c, f)));
+                d.insert("mean_change_over_fitted_grid".into(), json!(c.lpv_change / f.lpv_change));
+            }
         }
         m.insert("flicker_detail".into(), Value::Object(fd));
         if let Some(h) = self.flicker.first() {
@@ -351,6 +374,23 @@ impl Report {
             // Pop-aware: the largest single frame change against the reference's largest.
             m.insert("flicker_max_change_ratio".into(), json!(max_change_ratio(h)));
         }
+        // Which transport measured each group of figures.
+        let (prop, meas) = (PROPAGATION_FORMULATION.name(), measured_formulation().name());
+        let leak_tr: serde_json::Map<String, Value> = self.leaks.iter().map(|v| (v.key.clone(), json!(v.transport.name()))).collect();
+        m.insert(
+            "transport".into(),
+            json!({
+                "default": crate::Config::default().formulation.name(),
+                "flux_gain_per_step": prop,
+                "flux_gain_per_step_occluded_max": prop,
+                "finite_after_1000_steps": prop,
+                "deterministic": meas,
+                "leak": meas,
+                "leak_variants": leak_tr,
+                "leak_ratio_reference": "path tracer",
+                "flicker": meas,
+            }),
+        );
         Value::Object(m)
     }
 
@@ -375,14 +415,18 @@ impl Report {
         for v in &self.flicker {
             let _ = writeln!(
                 s,
-                "{:<52} {:.3}  (LPV {:.3e}, reference {:.3e} per frame, max {:.3e} / {:.3e}, {} frames, target ≤ {FLICKER_TARGET}: {})",
+                "{:<52} {:.3}  (LPV {:.3e}, reference {:.3e} per frame, max {:.3e} / {:.3e} = {:.2}, {} frames, {} grids, {} moves {:?}, target ≤ {FLICKER_TARGET}: {})",
                 v.key,
                 v.ratio(),
                 v.lpv_change,
                 v.reference_change,
                 v.lpv_max_change,
                 v.reference_max_change,
+                max_change_ratio(v),
                 self.flicker_settings.frames,
+                v.distinct_lpv_frames,
+                v.grid_moves,
+                v.cascade_moves,
                 if v.ratio() <= FLICKER_TARGET { "met" } else { "not met" }
             );
         }
