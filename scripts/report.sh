@@ -4,7 +4,7 @@
 # the report:begin/end markers of README.md and docs/*.md, and the sweep's chart is copied
 # to docs/img/pareto_cornell.svg. Every table says the machine and date it comes from.
 #
-# Run time on the 2-core development machine (PoCL), measured 2026-12-15: 3 min 0 s with
+# Run time on the 2-core development machine (PoCL), measured 2026-12-15: 6 min 8 s with
 # the conference room present in ../shared/scenes and no cached reference; REPORT_QUICK=1
 # cuts the reference samples and the sweep to a 1-minute smoke test (figures noisier).
 set -euo pipefail
