@@ -5,7 +5,8 @@
 # to docs/img/pareto_cornell.svg. Every table says the machine and date it comes from.
 #
 # Run time on the 2-core development machine (PoCL), measured 2026-12-15: 6 min 8 s with
-# the conference room present in ../shared/scenes and no cached reference; REPORT_QUICK=1
+# the conference room present in ../shared/scenes and its references cached (computing them
+# adds ~1 min); REPORT_QUICK=1
 # cuts the reference samples and the sweep to a 1-minute smoke test (figures noisier).
 set -euo pipefail
 cd "$(dirname "$0")/.."
