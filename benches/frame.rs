@@ -1,6 +1,6 @@
 //! A whole frame through `Lpv::compute` at the default preset (gather, grid 32, RSM 512²,
-//! occlusion): OpenCL vs the CPU twin; then, per scene with a camera, OpenCL frames per
-//! cascade count (`Config::cascades` 1, 2, 3 at 32 cells) beside the single 64³ grid they
+//! occlusion): OpenCL vs the CPU twin; then, per scene with a camera, frames per cascade
+//! count (`Config::cascades` 1, 2, 3 at 32 cells) beside the single 64³ grid they
 //! are meant to replace (issue 11's cost criterion: 3 cascades ≤ 1/3 of the 64³ frame).
 mod common;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -31,9 +31,16 @@ fn cascades(c: &mut Criterion) {
             continue;
         }
         let mut g = c.benchmark_group(format!("frame_cascades/{name}"));
-        let configs = [("32_x1", 32, 1), ("32_x2", 32, 2), ("32_x3", 32, 3), ("64_x1", 64, 1)];
-        for (label, cells, cascades) in configs {
-            let config = Config { grid: GridPlacement::FitScene { cells }, cascades, device: Device::OpenCl, ..Config::default() };
+        // OpenCL for every configuration, the CPU twin beside the 3-cascade one.
+        let configs = [
+            ("32_x1", 32, 1, Device::OpenCl),
+            ("32_x2", 32, 2, Device::OpenCl),
+            ("32_x3", 32, 3, Device::OpenCl),
+            ("32_x3_cpu", 32, 3, Device::Cpu),
+            ("64_x1", 64, 1, Device::OpenCl),
+        ];
+        for (label, cells, cascades, device) in configs {
+            let config = Config { grid: GridPlacement::FitScene { cells }, cascades, device, ..Config::default() };
             match Lpv::new(config) {
                 Ok(mut lpv) => {
                     lpv.compute(&scene).unwrap();
