@@ -404,6 +404,8 @@ impl ClPipeline {
 
     /// Runs only the RSM stage and reads its texels back.
     pub fn rsm(&mut self, tris: &[Triangle], views: &[View], res: usize) -> Result<RsmTexels> {
+        // It writes the frame buffers' RSM: a reusing frame must not trust them afterwards.
+        self.held = None;
         let spec = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0)?;
         check_sizes(tris.len(), views.len(), res, &spec)?;
         self.buffers(tris.len(), views.len(), res, &[spec], 0)?;
