@@ -62,10 +62,91 @@ fn spread(fc: [f32; 3], n: [f32; 3], dims: [i32; 3]) -> impl Iterator<Item = (us
     (0..4).map(move |k| ((od + oa[k & 1] + ob[k >> 1]) * 12, wa[k & 1] * wb[k >> 1])).filter(|&(_, w)| w != 0.0)
 }
 
-fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
+/// Where one contribution of a texel goes ([`texel`]).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Sink {
+    /// Geometry volume, float index.
+    Gv,
+    /// Opacity tensors, float index.
+    Occ,
+    /// Light grid, float index.
+    Light,
+    /// Flux sums: 0..3 RSM flux, 3..6 injected flux.
+    Sum,
+}
+
+/// Mirrors the per-texel body the two injection kernels share (`inject`, `inject_atomic`):
+/// calls `add(sink, index, value)` for every contribution of texel `t` in the kernels'
+/// order, and counts VPLs, VPLs outside and surfels outside the GV into `counters[0..3]`.
+fn texel(rsm: &RsmTexels, spec: &GridSpec, t: usize, counters: &mut [u32; 4], mut add: impl FnMut(Sink, usize, f32)) {
     let [nx, ny, nz] = spec.dims.map(|d| d as i32);
     let (ox, oy, oz) = (spec.origin.x, spec.origin.y, spec.origin.z);
     let cell = spec.cell_size;
+    let inv_cell = 1.0 / cell;
+    let inv_s2 = 1.0 / (cell * cell);
+    let half = 0.5 * cell;
+    let nf = rsm.nrm_flag[t];
+    if nf[3] < 0.0 {
+        return;
+    }
+    let pa = rsm.pos_area[t];
+    // Range tests in float before converting; inside the range truncation is floor.
+    let fgx = (pa[0] - ox) * inv_cell + 0.5;
+    let fgy = (pa[1] - oy) * inv_cell + 0.5;
+    let fgz = (pa[2] - oz) * inv_cell + 0.5;
+    let gv_in = fgx >= 0.0 && fgy >= 0.0 && fgz >= 0.0;
+    if gv_in && fgx < (nx + 1) as f32 && fgy < (ny + 1) as f32 && fgz < (nz + 1) as f32 {
+        let (gx, gy, gz) = (fgx as i32, fgy as i32, fgz as i32);
+        let (b0, b1) = blocking_lobe(pa[3] * inv_s2);
+        let o = (((gz * (ny + 1) + gy) * (nx + 1) + gx) * 4) as usize;
+        for (j, v) in [b0, -b1 * nf[1], b1 * nf[2], -b1 * nf[0]].into_iter().enumerate() {
+            add(Sink::Gv, o + j, v);
+        }
+    } else {
+        counters[2] += 1;
+    }
+    let (fox, foy, foz) = ((pa[0] - ox) * inv_cell, (pa[1] - oy) * inv_cell, (pa[2] - oz) * inv_cell);
+    if fox >= 0.0 && foy >= 0.0 && foz >= 0.0 && fox < nx as f32 && foy < ny as f32 && foz < nz as f32 {
+        let k = pa[3] * inv_s2;
+        let o = (((foz as i32 * ny + foy as i32) * nx + fox as i32) * 6) as usize;
+        let m = [nf[0] * nf[0], nf[1] * nf[1], nf[2] * nf[2], nf[0] * nf[1], nf[0] * nf[2], nf[1] * nf[2]];
+        for j in 0..6 {
+            add(Sink::Occ, o + j, k * m[j]);
+        }
+    }
+    if nf[3] <= 0.0 {
+        return;
+    }
+    let f = rsm.flux[t];
+    counters[0] += 1;
+    for ch in 0..3 {
+        add(Sink::Sum, ch, f[ch]);
+    }
+    let fcx = (pa[0] + nf[0] * half - ox) * inv_cell;
+    let fcy = (pa[1] + nf[1] * half - oy) * inv_cell;
+    let fcz = (pa[2] + nf[2] * half - oz) * inv_cell;
+    let inside = fcx >= 0.0 && fcy >= 0.0 && fcz >= 0.0 && fcx < nx as f32 && fcy < ny as f32 && fcz < nz as f32;
+    if !inside {
+        counters[1] += 1;
+        return;
+    }
+    for ch in 0..3 {
+        add(Sink::Sum, 3 + ch, f[ch]);
+    }
+    let l = [LOBE_C0, -LOBE_C1 * nf[1], LOBE_C1 * nf[2], -LOBE_C1 * nf[0]];
+    for (o, w) in spread([fcx, fcy, fcz], [nf[0], nf[1], nf[2]], [nx, ny, nz]) {
+        for ch in 0..3 {
+            let a = (f[ch] * INV_PI) * w;
+            for k in 0..4 {
+                add(Sink::Light, o + 4 * ch + k, a * l[k]);
+            }
+        }
+    }
+}
+
+/// Mirrors the `inject` kernel's work-item `g`: [`texel`] over its texel range, with plain
+/// float `+=` into its private grids and Kahan sums of the flux.
+fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
     let mut p = Private {
         light: vec![0.0; spec.cell_count() * 12],
         gv: vec![0.0; gv_cells(spec) * 4],
@@ -74,76 +155,57 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
         sums: [0.0; 8],
     };
     let (mut s, mut c) = ([0f32; 6], [0f32; 6]);
-    let inv_cell = 1.0 / cell;
-    let inv_s2 = 1.0 / (cell * cell);
-    let half = 0.5 * cell;
     let ntex = rsm.nrm_flag.len();
     let per = texels_per_grid(ntex);
     let end = ntex.min((g + 1) * per);
+    let mut counters = [0u32; 4];
     for t in (g * per).min(end)..end {
-        let nf = rsm.nrm_flag[t];
-        if nf[3] < 0.0 {
-            continue;
-        }
-        let pa = rsm.pos_area[t];
-        // Range tests in float before converting; inside the range truncation is floor.
-        let fgx = (pa[0] - ox) * inv_cell + 0.5;
-        let fgy = (pa[1] - oy) * inv_cell + 0.5;
-        let fgz = (pa[2] - oz) * inv_cell + 0.5;
-        let gv_in = fgx >= 0.0 && fgy >= 0.0 && fgz >= 0.0;
-        if gv_in && fgx < (nx + 1) as f32 && fgy < (ny + 1) as f32 && fgz < (nz + 1) as f32 {
-            let (gx, gy, gz) = (fgx as i32, fgy as i32, fgz as i32);
-            let (b0, b1) = blocking_lobe(pa[3] * inv_s2);
-            let o = (((gz * (ny + 1) + gy) * (nx + 1) + gx) * 4) as usize;
-            p.gv[o] += b0;
-            p.gv[o + 1] += -b1 * nf[1];
-            p.gv[o + 2] += b1 * nf[2];
-            p.gv[o + 3] += -b1 * nf[0];
-        } else {
-            p.counters[2] += 1;
-        }
-        let (fox, foy, foz) = ((pa[0] - ox) * inv_cell, (pa[1] - oy) * inv_cell, (pa[2] - oz) * inv_cell);
-        if fox >= 0.0 && foy >= 0.0 && foz >= 0.0 && fox < nx as f32 && foy < ny as f32 && foz < nz as f32 {
-            let k = pa[3] * inv_s2;
-            let o = (((foz as i32 * ny + foy as i32) * nx + fox as i32) * 6) as usize;
-            p.occ[o] += k * (nf[0] * nf[0]);
-            p.occ[o + 1] += k * (nf[1] * nf[1]);
-            p.occ[o + 2] += k * (nf[2] * nf[2]);
-            p.occ[o + 3] += k * (nf[0] * nf[1]);
-            p.occ[o + 4] += k * (nf[0] * nf[2]);
-            p.occ[o + 5] += k * (nf[1] * nf[2]);
-        }
-        if nf[3] <= 0.0 {
-            continue;
-        }
-        let f = rsm.flux[t];
-        p.counters[0] += 1;
-        for ch in 0..3 {
-            kahan_add(&mut s[ch], &mut c[ch], f[ch]);
-        }
-        let fcx = (pa[0] + nf[0] * half - ox) * inv_cell;
-        let fcy = (pa[1] + nf[1] * half - oy) * inv_cell;
-        let fcz = (pa[2] + nf[2] * half - oz) * inv_cell;
-        let inside = fcx >= 0.0 && fcy >= 0.0 && fcz >= 0.0 && fcx < nx as f32 && fcy < ny as f32 && fcz < nz as f32;
-        if !inside {
-            p.counters[1] += 1;
-            continue;
-        }
-        for ch in 0..3 {
-            kahan_add(&mut s[3 + ch], &mut c[3 + ch], f[ch]);
-        }
-        let l = [LOBE_C0, -LOBE_C1 * nf[1], LOBE_C1 * nf[2], -LOBE_C1 * nf[0]];
-        for (o, w) in spread([fcx, fcy, fcz], [nf[0], nf[1], nf[2]], [nx, ny, nz]) {
-            for ch in 0..3 {
-                let a = (f[ch] * INV_PI) * w;
-                for k in 0..4 {
-                    p.light[o + 4 * ch + k] += a * l[k];
+        texel(rsm, spec, t, &mut counters, |sink, i, v| match sink {
+            Sink::Gv => p.gv[i] += v,
+            Sink::Occ => p.occ[i] += v,
+            Sink::Light => p.light[i] += v,
+            Sink::Sum => kahan_add(&mut s[i], &mut c[i], v),
+        });
+    }
+    p.counters = counters;
+    p.sums[..6].copy_from_slice(&s);
+    p
+}
+
+/// Mirrors the light-grid layout of `reduce_light` and `resolve_light`: coefficient
+/// `value(cell, k)` of every cell into planes 0..11 of `cur` and `acc` (planes 12..14 of
+/// `cur` zero: propagation's `rescale_init` fills them), and each 16-cell work-item's flux
+/// partial `Σ FLUX_FROM_C0·c0` in lane order. Returns `(cur, acc, stats)`.
+fn padded_light(spec: &GridSpec, pad: &Padded, value: impl Fn(usize, usize) -> f32) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    let mut cur = vec![0f32; pad.pc * 15];
+    let mut acc = vec![0f32; pad.pc * 12];
+    let mut stats = vec![0f32; pad.work_items() * 3];
+    for z in 0..pad.nz {
+        for y in 0..pad.ny {
+            for gx in 0..pad.nvx {
+                let mut part = [0f32; 3];
+                for lane in 0..16 {
+                    let x = gx * 16 + lane;
+                    if x >= pad.nx {
+                        break;
+                    }
+                    let (cell, pidx) = (spec.index(x, y, z), pad.index(x, y, z));
+                    let mut v = [0f32; 12];
+                    for (k, vk) in v.iter_mut().enumerate() {
+                        *vk = value(cell, k);
+                        cur[k * pad.pc + pidx] = *vk;
+                        acc[k * pad.pc + pidx] = *vk;
+                    }
+                    for ch in 0..3 {
+                        part[ch] += FLUX_FROM_C0 * v[4 * ch];
+                    }
                 }
+                let wi = (z * pad.ny + y) * pad.nvx + gx;
+                stats[wi * 3..wi * 3 + 3].copy_from_slice(&part);
             }
         }
     }
-    p.sums[..6].copy_from_slice(&s);
-    p
+    (cur, acc, stats)
 }
 
 /// Mirrors `reduce_private`: element `j` of the `n`-float grids `field` picks, summed over
@@ -163,41 +225,14 @@ fn reduce_private(grids: &[Private], n: usize, field: impl Fn(&Private) -> &[f32
 /// Runs the inject + reduce kernels' twins.
 pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
     let grids: Vec<Private> = (0..INJECT_GRIDS).into_par_iter().map(|g| inject_one(rsm, spec, g)).collect();
-    let mut cur = vec![0f32; pad.pc * 15];
-    let mut acc = vec![0f32; pad.pc * 12];
-    let mut stats = vec![0f32; pad.work_items() * 3];
-    // reduce_light, per work-item of 16 x cells.
-    for z in 0..pad.nz {
-        for y in 0..pad.ny {
-            for gx in 0..pad.nvx {
-                let mut part = [0f32; 3];
-                for l in 0..16 {
-                    let x = gx * 16 + l;
-                    if x >= pad.nx {
-                        break;
-                    }
-                    let cell = spec.index(x, y, z);
-                    let pidx = pad.index(x, y, z);
-                    let mut v = [0f32; 12];
-                    for (k, vk) in v.iter_mut().enumerate() {
-                        let mut sum = 0f32;
-                        for g in &grids {
-                            sum += g.light[cell * 12 + k];
-                        }
-                        *vk = sum;
-                        cur[k * pad.pc + pidx] = sum;
-                        acc[k * pad.pc + pidx] = sum;
-                    }
-                    // Planes 12..14 stay zero: propagation's rescale_init fills them.
-                    for ch in 0..3 {
-                        part[ch] += FLUX_FROM_C0 * v[4 * ch];
-                    }
-                }
-                let wi = (z * pad.ny + y) * pad.nvx + gx;
-                stats[wi * 3..wi * 3 + 3].copy_from_slice(&part);
-            }
+    // reduce_light: the private grids summed in grid order.
+    let (cur, acc, stats) = padded_light(spec, pad, |cell, k| {
+        let mut sum = 0f32;
+        for g in &grids {
+            sum += g.light[cell * 12 + k];
         }
-    }
+        sum
+    });
     let gv = reduce_private(&grids, gv_cells(spec) * 4, |g| &g.gv);
     let occ = reduce_private(&grids, spec.cell_count() * 6, |g| &g.occ);
     let mut counts = InjectCounts::default();
@@ -219,10 +254,7 @@ fn fixed(v: f32, scale: f32) -> i64 {
 /// order is irrelevant and the result the kernels' bit for bit.
 pub fn inject_atomic(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
     use crate::inject::fixed_scale;
-    let [nx, ny, nz] = spec.dims.map(|d| d as i32);
-    let (ox, oy, oz) = (spec.origin.x, spec.origin.y, spec.origin.z);
-    let cell = spec.cell_size;
-    let (inv_cell, inv_s2, half) = (1.0 / cell, 1.0 / (cell * cell), 0.5 * cell);
+    let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
     let ntex = rsm.nrm_flag.len();
     // inject_bounds + inject_scale: one scan instead of BOUND_PARTS strided ones (a max is
     // order-independent).
@@ -257,88 +289,17 @@ pub fn inject_atomic(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected
     };
     let mut ovf = 0u32;
     for t in 0..ntex {
-        let nf = rsm.nrm_flag[t];
-        if nf[3] < 0.0 {
-            continue;
-        }
-        let pa = rsm.pos_area[t];
-        let (fgx, fgy, fgz) = ((pa[0] - ox) * inv_cell + 0.5, (pa[1] - oy) * inv_cell + 0.5, (pa[2] - oz) * inv_cell + 0.5);
-        if fgx >= 0.0 && fgy >= 0.0 && fgz >= 0.0 && fgx < (nx + 1) as f32 && fgy < (ny + 1) as f32 && fgz < (nz + 1) as f32 {
-            let (gx, gy, gz) = (fgx as i32, fgy as i32, fgz as i32);
-            let (b0, b1) = blocking_lobe(pa[3] * inv_s2);
-            let o = (((gz * (ny + 1) + gy) * (nx + 1) + gx) * 4) as usize;
-            for (j, v) in [b0, -b1 * nf[1], b1 * nf[2], -b1 * nf[0]].into_iter().enumerate() {
-                add(&mut gv[o + j], v, sg, &mut ovf);
-            }
-        } else {
-            counters[2] += 1;
-        }
-        let (fox, foy, foz) = ((pa[0] - ox) * inv_cell, (pa[1] - oy) * inv_cell, (pa[2] - oz) * inv_cell);
-        if fox >= 0.0 && foy >= 0.0 && foz >= 0.0 && fox < nx as f32 && foy < ny as f32 && foz < nz as f32 {
-            let k = pa[3] * inv_s2;
-            let o = (((foz as i32 * ny + foy as i32) * nx + fox as i32) * 6) as usize;
-            let m = [nf[0] * nf[0], nf[1] * nf[1], nf[2] * nf[2], nf[0] * nf[1], nf[0] * nf[2], nf[1] * nf[2]];
-            for j in 0..6 {
-                add(&mut occ[o + j], k * m[j], so, &mut ovf);
-            }
-        }
-        if nf[3] <= 0.0 {
-            continue;
-        }
-        let f = rsm.flux[t];
-        counters[0] += 1;
-        for ch in 0..3 {
-            add(&mut sums[ch], f[ch], sl, &mut ovf);
-        }
-        let fc = [(pa[0] + nf[0] * half - ox) * inv_cell, (pa[1] + nf[1] * half - oy) * inv_cell, (pa[2] + nf[2] * half - oz) * inv_cell];
-        if !(fc[0] >= 0.0 && fc[1] >= 0.0 && fc[2] >= 0.0 && fc[0] < nx as f32 && fc[1] < ny as f32 && fc[2] < nz as f32) {
-            counters[1] += 1;
-            continue;
-        }
-        for ch in 0..3 {
-            add(&mut sums[3 + ch], f[ch], sl, &mut ovf);
-        }
-        let l = [LOBE_C0, -LOBE_C1 * nf[1], LOBE_C1 * nf[2], -LOBE_C1 * nf[0]];
-        for (o, w) in spread(fc, [nf[0], nf[1], nf[2]], [nx, ny, nz]) {
-            for ch in 0..3 {
-                let a = (f[ch] * INV_PI) * w;
-                for k in 0..4 {
-                    add(&mut light[o + 4 * ch + k], a * l[k], sl, &mut ovf);
-                }
-            }
-        }
+        texel(rsm, spec, t, &mut counters, |sink, i, v| match sink {
+            Sink::Gv => add(&mut gv[i], v, sg, &mut ovf),
+            Sink::Occ => add(&mut occ[i], v, so, &mut ovf),
+            Sink::Light => add(&mut light[i], v, sl, &mut ovf),
+            Sink::Sum => add(&mut sums[i], v, sl, &mut ovf),
+        });
     }
     counters[3] |= ovf;
     // resolve_light / resolve_fixed / resolve_sums.
     let as_f = |q: i64, scale: f32| (q as f32) * (1.0 / scale);
-    let mut cur = vec![0f32; pad.pc * 15];
-    let mut acc = vec![0f32; pad.pc * 12];
-    let mut stats = vec![0f32; pad.work_items() * 3];
-    for z in 0..pad.nz {
-        for y in 0..pad.ny {
-            for gx in 0..pad.nvx {
-                let mut part = [0f32; 3];
-                for lane in 0..16 {
-                    let x = gx * 16 + lane;
-                    if x >= pad.nx {
-                        break;
-                    }
-                    let (c, pidx) = (spec.index(x, y, z), pad.index(x, y, z));
-                    let mut v = [0f32; 12];
-                    for k in 0..12 {
-                        v[k] = as_f(light[c * 12 + k], sl);
-                        cur[k * pad.pc + pidx] = v[k];
-                        acc[k * pad.pc + pidx] = v[k];
-                    }
-                    for ch in 0..3 {
-                        part[ch] += FLUX_FROM_C0 * v[4 * ch];
-                    }
-                }
-                let wi = (z * pad.ny + y) * pad.nvx + gx;
-                stats[wi * 3..wi * 3 + 3].copy_from_slice(&part);
-            }
-        }
-    }
+    let (cur, acc, stats) = padded_light(spec, pad, |cell, k| as_f(light[cell * 12 + k], sl));
     let mut counts = InjectCounts { counters: vec![0; INJECT_GRIDS * 4], sums: vec![0.0; INJECT_GRIDS * 8] };
     counts.counters[..4].copy_from_slice(&counters);
     for k in 0..6 {
