@@ -20,6 +20,35 @@ inline void kahan_add(float* sum, float* comp, float v) {
   *sum = t;
 }
 
+// The VPL spread of `inject` and `inject_atomic` for a VPL at cell coordinates fc (its
+// p + s/2 n, inside the grid) with normal nf: along the normal's dominant axis the cell
+// containing fc (never behind the surface); along the other two (a < b), linear between the
+// nearest cell centres, indices clamped to the grid, so a VPL moving across a cell boundary
+// moves its light smoothly. Writes the 4 cells (light-grid cell indices) in the order
+// (0,0), (1,0), (0,1), (1,1) of (a, b) and their weights (zero weights are skipped by the
+// callers). Mirrored by `spread` in src/cpu/inject.rs.
+inline void vpl_spread(float fcx, float fcy, float fcz, float4 nf, int nx, int ny, int nz, size_t* cells, float* wts) {
+  float ax = fabs(nf.x), ay = fabs(nf.y), az = fabs(nf.z);
+  int dom = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2);
+  int ia = dom == 0 ? 1 : 0, ib = dom == 2 ? 1 : 2;
+  float fc[3] = {fcx, fcy, fcz};
+  int dims[3] = {nx, ny, nz};
+  size_t stride[3] = {1, (size_t)nx, (size_t)nx * ny};
+  float ua = fc[ia] - 0.5f, ub = fc[ib] - 0.5f;
+  float fa = floor(ua), fb = floor(ub);
+  float ta = ua - fa, tb = ub - fb;
+  int ba = (int)fa, bb = (int)fb;
+  size_t od = (size_t)(int)fc[dom] * stride[dom];
+  size_t oa[2] = {(size_t)clamp(ba, 0, dims[ia] - 1) * stride[ia], (size_t)clamp(ba + 1, 0, dims[ia] - 1) * stride[ia]};
+  size_t ob[2] = {(size_t)clamp(bb, 0, dims[ib] - 1) * stride[ib], (size_t)clamp(bb + 1, 0, dims[ib] - 1) * stride[ib]};
+  float wa[2] = {1.0f - ta, ta}, wb[2] = {1.0f - tb, tb};
+  for (int k = 0; k < 4; k++) {
+    int da = k & 1, db = k >> 1;
+    cells[k] = od + oa[da] + ob[db];
+    wts[k] = wa[da] * wb[db];
+  }
+}
+
 __kernel void inject(__global const float4* pos_area, __global const float4* nrm_flag,
                      __global const float4* flux, uint ntex, uint per, float ox, float oy,
                      float oz, float cell, int nx, int ny, int nz, __global float* lgrids,
@@ -84,30 +113,14 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
     kahan_add(&s[5], &c[5], f.z);
     float l0 = LOBE_C0, l1 = -LOBE_C1 * nf.y, l2 = LOBE_C1 * nf.z, l3 = -LOBE_C1 * nf.x;
     float phi[3] = {f.x, f.y, f.z};
-    // Along the normal's dominant axis: the cell containing p + s/2 n (never behind the
-    // surface). Along the other two (a < b): linear between the nearest cell centres,
-    // indices clamped to the grid, so a VPL moving across a cell boundary moves its light
-    // smoothly. Cells in the order (0,0), (1,0), (0,1), (1,1) of (a, b).
-    float ax = fabs(nf.x), ay = fabs(nf.y), az = fabs(nf.z);
-    int dom = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2);
-    int ia = dom == 0 ? 1 : 0, ib = dom == 2 ? 1 : 2;
-    float fc[3] = {fcx, fcy, fcz};
-    int dims[3] = {nx, ny, nz};
-    size_t stride[3] = {1, (size_t)nx, (size_t)nx * ny};
-    float ua = fc[ia] - 0.5f, ub = fc[ib] - 0.5f;
-    float fa = floor(ua), fb = floor(ub);
-    float ta = ua - fa, tb = ub - fb;
-    int ba = (int)fa, bb = (int)fb;
-    size_t od = (size_t)(int)fc[dom] * stride[dom];
-    size_t oa[2] = {(size_t)clamp(ba, 0, dims[ia] - 1) * stride[ia], (size_t)clamp(ba + 1, 0, dims[ia] - 1) * stride[ia]};
-    size_t ob[2] = {(size_t)clamp(bb, 0, dims[ib] - 1) * stride[ib], (size_t)clamp(bb + 1, 0, dims[ib] - 1) * stride[ib]};
-    float wa[2] = {1.0f - ta, ta}, wb[2] = {1.0f - tb, tb};
+    size_t cells[4];
+    float wts[4];
+    vpl_spread(fcx, fcy, fcz, nf, nx, ny, nz, cells, wts);
     float ip[3] = {phi[0] * INV_PI, phi[1] * INV_PI, phi[2] * INV_PI};
     for (int k = 0; k < 4; k++) {
-      int da = k & 1, db = k >> 1;
-      float w = wa[da] * wb[db];
+      float w = wts[k];
       if (w == 0.0f) continue;
-      __global float4* o = (__global float4*)(lg + (od + oa[da] + ob[db]) * 12);
+      __global float4* o = (__global float4*)(lg + cells[k] * 12);
       for (int ch = 0; ch < 3; ch++) {
         float a = ip[ch] * w;
         o[ch] += (float4)(a * l0, a * l1, a * l2, a * l3);
@@ -280,26 +293,13 @@ __kernel void inject_atomic(__global const float4* pos_area, __global const floa
   fx_add(sumfix + 5, f.z, sl, ovf);
   float l[4] = {LOBE_C0, -LOBE_C1 * nf.y, LOBE_C1 * nf.z, -LOBE_C1 * nf.x};
   float phi[3] = {f.x, f.y, f.z};
-  // The spread of `inject`, cell for cell and weight for weight.
-  float ax = fabs(nf.x), ay = fabs(nf.y), az = fabs(nf.z);
-  int dom = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2);
-  int ia = dom == 0 ? 1 : 0, ib = dom == 2 ? 1 : 2;
-  float fc[3] = {fcx, fcy, fcz};
-  int dims[3] = {nx, ny, nz};
-  size_t stride[3] = {1, (size_t)nx, (size_t)nx * ny};
-  float ua = fc[ia] - 0.5f, ub = fc[ib] - 0.5f;
-  float fa = floor(ua), fb = floor(ub);
-  float ta = ua - fa, tb = ub - fb;
-  int ba = (int)fa, bb = (int)fb;
-  size_t od = (size_t)(int)fc[dom] * stride[dom];
-  size_t oa[2] = {(size_t)clamp(ba, 0, dims[ia] - 1) * stride[ia], (size_t)clamp(ba + 1, 0, dims[ia] - 1) * stride[ia]};
-  size_t ob[2] = {(size_t)clamp(bb, 0, dims[ib] - 1) * stride[ib], (size_t)clamp(bb + 1, 0, dims[ib] - 1) * stride[ib]};
-  float wa[2] = {1.0f - ta, ta}, wb[2] = {1.0f - tb, tb};
+  size_t cells[4];
+  float wts[4];
+  vpl_spread(fcx, fcy, fcz, nf, nx, ny, nz, cells, wts);
   for (int q = 0; q < 4; q++) {
-    int da = q & 1, db = q >> 1;
-    float w = wa[da] * wb[db];
+    float w = wts[q];
     if (w == 0.0f) continue;
-    volatile __global ulong* o = lfix + (od + oa[da] + ob[db]) * 12;
+    volatile __global ulong* o = lfix + cells[q] * 12;
     for (int ch = 0; ch < 3; ch++) {
       float a = (phi[ch] * INV_PI) * w;
       for (int j = 0; j < 4; j++) fx_add(o + 4 * ch + j, a * l[j], sl, ovf);
