@@ -107,18 +107,22 @@ pub fn place(outer: &GridSpec, cells: u32, count: u32, camera: Option<&Camera>, 
     Ok(specs)
 }
 
-/// The grids a fresh [`crate::Lpv`] with `config` computes for `scene` on its first frame,
-/// finest first (the fitted grid alone for one cascade): what tools that must match `lpv
-/// grid`'s placement (`lpv oracle`) use.
-pub fn specs_for(config: &crate::Config, scene: &crate::Scene) -> Result<Vec<GridSpec>> {
-    let (lo, hi) = scene.bounds();
+/// The grids of a frame of `config` for a scene with bounds `[lo, hi]` and `camera`, finest
+/// first: the fitted grid alone, or [`crate::Config::cascades`] cascades around it
+/// ([`place`] with `anchors`, the previous frames' placements).
+pub fn specs(config: &crate::Config, (lo, hi): (Vec3, Vec3), camera: Option<&Camera>, anchors: &mut Anchors) -> Result<Vec<GridSpec>> {
     let outer = config.grid_spec(lo, hi)?;
     match config.cells() {
-        Some(cells) if config.cascades > 1 => {
-            place(&outer, cells, config.cascades, scene.camera.as_ref(), config.cascade_push, &mut Anchors::default())
-        }
+        Some(cells) if config.cascades > 1 => place(&outer, cells, config.cascades, camera, config.cascade_push, anchors),
         _ => Ok(vec![outer]),
     }
+}
+
+/// The grids a fresh [`crate::Lpv`] with `config` computes for `scene` on its first frame
+/// ([`specs`] without history): what tools that must match `lpv grid`'s placement (`lpv
+/// oracle`) use.
+pub fn specs_for(config: &crate::Config, scene: &crate::Scene) -> Result<Vec<GridSpec>> {
+    specs(config, scene.bounds(), scene.camera.as_ref(), &mut Anchors::default())
 }
 
 /// Whether `inner` lies inside `outer` (within a thousandth of a cell).

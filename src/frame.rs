@@ -433,15 +433,11 @@ impl ClPipeline {
         cl.upload(&rb.pos_area, &flat(&rsm.pos_area))?;
         cl.upload(&rb.nrm_flag, &flat(&rsm.nrm_flag))?;
         cl.upload(&rb.flux, &flat(&rsm.flux))?;
-        let ib = InjectBuffers::new(cl, spec, self.atomic)?;
-        let pb = PropagateBuffers::new(cl, spec, 0)?;
+        let c = CascadeBuffers { inject: InjectBuffers::new(cl, spec, self.atomic)?, prop: PropagateBuffers::new(cl, spec, 0)? };
         let mut ev = StageEvents::default();
-        if self.atomic {
-            self.inject.enqueue_atomic(cl, &rb, spec, &pad, &ib, &pb.grids[0], &pb.acc, &pb.stats, &mut ev)?;
-        } else {
-            self.inject.enqueue(cl, &rb, spec, &pad, &ib, &pb.grids[0], &pb.acc, &pb.stats, &mut ev)?;
-        }
+        self.inject_into(spec, &c, &rb, &mut ev)?;
         cl.finish()?;
+        let (ib, pb) = (&c.inject, &c.prop);
         Ok(Injected {
             cur: cl.download(&pb.grids[0], pad.pc * 15)?,
             acc: cl.download(&pb.acc, pad.pc * 12)?,

@@ -136,7 +136,7 @@ impl Lpv {
         let c = self.config;
         let bounds = scene.bounds();
         limits::check_coords(scene, bounds)?;
-        let specs = self.cascade_specs(scene, bounds)?;
+        let specs = cascade::specs(&c, bounds, scene.camera.as_ref(), &mut self.anchors)?;
         for spec in &specs {
             limits::check_frame(scene, bounds, spec, &c, self.limits)?;
         }
@@ -168,18 +168,6 @@ impl Lpv {
         grid.stats.timings_ms = f.timings;
         grid.stats.total_ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok(grid)
-    }
-
-    /// The grids of this frame, finest first: the fitted grid alone, or
-    /// [`Config::cascades`] cascades around it placed by [`cascade::place`] with this
-    /// pipeline's hysteresis anchors.
-    fn cascade_specs(&mut self, scene: &Scene, bounds: (glam::Vec3, glam::Vec3)) -> Result<Vec<GridSpec>> {
-        let c = self.config;
-        let outer = c.grid_spec(bounds.0, bounds.1)?;
-        match c.cells() {
-            Some(cells) if c.cascades > 1 => cascade::place(&outer, cells, c.cascades, scene.camera.as_ref(), c.cascade_push, &mut self.anchors),
-            _ => Ok(vec![outer]),
-        }
     }
 }
 
