@@ -412,11 +412,7 @@ pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> 
         let mut per = vec![0usize; if cascades > 1 { cascades as usize } else { 0 }];
         let mut prev: Option<(Vec<GridSpec>, ShGrid)> = None;
         for (sc, g) in scenes.iter().zip(&gbufs) {
-            let specs = if cascades > 1 {
-                crate::cascade::place(&outer, s.cells, cascades, sc.camera.as_ref(), c.cascade_push, &mut anchors)?
-            } else {
-                vec![c.grid_spec(lo, hi)?]
-            };
+            let specs = crate::cascade::specs(&c, (lo, hi), sc.camera.as_ref(), &mut anchors)?;
             let changed = match &prev {
                 None => true,
                 Some((p, _)) => {
