@@ -15,7 +15,7 @@ fn inject(c: &mut Criterion) {
                 cl.prepare(&scene.triangles, &views, res as usize, &spec, &params).unwrap();
                 g.bench_function("opencl", |b| b.iter(|| cl.run_stage(Stage::Inject).unwrap()));
             }
-            g.bench_function("cpu", |b| b.iter(|| lpv::cpu::inject::inject(&texels, &spec, &pad)));
+            g.bench_function("cpu", |b| b.iter(|| lpv::cpu::inject::inject(&texels, &spec, &pad, lpv::inject::vpl_offset(params.formulation))));
             g.finish();
         }
     }

@@ -10,7 +10,7 @@ fn propagate(c: &mut Criterion) {
     for cells in [16u32, 32, 64] {
         let (spec, views, params, pad) = common::setup(&scene, cells, 512);
         let texels = lpv::cpu::rsm::render(&scene.triangles, &views, 512);
-        let inj = lpv::cpu::inject::inject(&texels, &spec, &pad);
+        let inj = lpv::cpu::inject::inject(&texels, &spec, &pad, lpv::inject::vpl_offset(params.formulation));
         let mut g = c.benchmark_group(format!("propagate/{name}/{cells}"));
         if let Some(cl) = cl.as_mut() {
             cl.prepare(&scene.triangles, &views, 512, &spec, &params).unwrap();

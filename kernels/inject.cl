@@ -21,7 +21,7 @@ inline void kahan_add(float* sum, float* comp, float v) {
 }
 
 // The VPL spread of `inject` and `inject_atomic` for a VPL at cell coordinates fc (its
-// p + s/2 n, inside the grid) with normal nf: along the normal's dominant axis the cell
+// p + voff·s·n, inside the grid) with normal nf: along the normal's dominant axis the cell
 // containing fc (never behind the surface); along the other two (a < b), linear between the
 // nearest cell centres, indices clamped to the grid, so a VPL moving across a cell boundary
 // moves its light smoothly. Writes the 4 cells (light-grid cell indices) in the order
@@ -49,19 +49,38 @@ inline void vpl_spread(float fcx, float fcy, float fcz, float4 nf, int nx, int n
   }
 }
 
+// One surfel's occluder contribution (OCC_FLOATS values) at cell coordinates fo (inside
+// the grid), k = A/s²: the tensor k·n nᵀ (xx yy zz xy xz yz), then k·h·n with h the signed
+// distance of fo from its cell centre along n (cells). Mirrored by `occluder` in
+// src/cpu/inject.rs.
+inline void occluder(float fox, float foy, float foz, float k, float4 nf, float* v) {
+  float h = (fox - ((float)(int)fox + 0.5f)) * nf.x + (foy - ((float)(int)foy + 0.5f)) * nf.y +
+            (foz - ((float)(int)foz + 0.5f)) * nf.z;
+  float kh = k * h;
+  v[0] = k * (nf.x * nf.x);
+  v[1] = k * (nf.y * nf.y);
+  v[2] = k * (nf.z * nf.z);
+  v[3] = k * (nf.x * nf.y);
+  v[4] = k * (nf.x * nf.z);
+  v[5] = k * (nf.y * nf.z);
+  v[6] = kh * nf.x;
+  v[7] = kh * nf.y;
+  v[8] = kh * nf.z;
+}
+
 __kernel void inject(__global const float4* pos_area, __global const float4* nrm_flag,
                      __global const float4* flux, uint ntex, uint per, float ox, float oy,
-                     float oz, float cell, int nx, int ny, int nz, __global float* lgrids,
+                     float oz, float cell, float voff, int nx, int ny, int nz, __global float* lgrids,
                      __global float* gvgrids, __global float* occgrids, __global uint* counters,
                      __global float* sums) {
   uint g = get_global_id(0);
   size_t ncell = (size_t)nx * ny * nz, ngv = (size_t)(nx + 1) * (ny + 1) * (nz + 1);
   __global float* lg = lgrids + g * ncell * 12;
   __global float* gv = gvgrids + g * ngv * 4;
-  __global float* oc = occgrids + g * ncell * 6;
+  __global float* oc = occgrids + g * ncell * OCC_FLOATS;
   uint vpls = 0, outside = 0, gv_outside = 0;
   float s[6] = {0, 0, 0, 0, 0, 0}, c[6] = {0, 0, 0, 0, 0, 0};
-  float inv_cell = 1.0f / cell, inv_s2 = 1.0f / (cell * cell), halfcell = 0.5f * cell;
+  float inv_cell = 1.0f / cell, inv_s2 = 1.0f / (cell * cell), vo = voff * cell;
   uint end = min(ntex, (g + 1) * per);
   for (uint t = g * per; t < end; t++) {
     float4 nf = nrm_flag[t];
@@ -83,27 +102,25 @@ __kernel void inject(__global const float4* pos_area, __global const float4* nrm
     } else {
       gv_outside++;
     }
-    // Two-sided opacity tensor (A/s²)·n nᵀ of the light cell containing p (the gather's).
+    // Occluder of the light cell containing p (the gather's, OCC_FLOATS per cell): the
+    // two-sided opacity tensor (A/s²)·n nᵀ, then (A/s²)·h·n, h = p's signed distance from
+    // the cell centre along n (cells; h·n does not depend on the side n points to).
     float fox = (pa.x - ox) * inv_cell, foy = (pa.y - oy) * inv_cell, foz = (pa.z - oz) * inv_cell;
     if (fox >= 0.0f && foy >= 0.0f && foz >= 0.0f && fox < (float)nx && foy < (float)ny && foz < (float)nz) {
-      float k = pa.w * inv_s2;
-      __global float* o = oc + (((size_t)(int)foz * ny + (int)foy) * nx + (int)fox) * 6;
-      o[0] += k * (nf.x * nf.x);
-      o[1] += k * (nf.y * nf.y);
-      o[2] += k * (nf.z * nf.z);
-      o[3] += k * (nf.x * nf.y);
-      o[4] += k * (nf.x * nf.z);
-      o[5] += k * (nf.y * nf.z);
+      float v[OCC_FLOATS];
+      occluder(fox, foy, foz, pa.w * inv_s2, nf, v);
+      __global float* o = oc + (((size_t)(int)foz * ny + (int)foy) * nx + (int)fox) * OCC_FLOATS;
+      for (int j = 0; j < OCC_FLOATS; j++) o[j] += v[j];
     }
     if (nf.w <= 0.0f) continue;
-    // VPL at p + s/2 n (flux counted if that point is inside the grid).
+    // VPL at p + voff·s·n (flux counted if that point is inside the grid).
     float4 f = flux[t];
     vpls++;
     kahan_add(&s[0], &c[0], f.x);
     kahan_add(&s[1], &c[1], f.y);
     kahan_add(&s[2], &c[2], f.z);
-    float fcx = (pa.x + nf.x * halfcell - ox) * inv_cell, fcy = (pa.y + nf.y * halfcell - oy) * inv_cell,
-          fcz = (pa.z + nf.z * halfcell - oz) * inv_cell;
+    float fcx = (pa.x + nf.x * vo - ox) * inv_cell, fcy = (pa.y + nf.y * vo - oy) * inv_cell,
+          fcz = (pa.z + nf.z * vo - oz) * inv_cell;
     if (!(fcx >= 0.0f && fcy >= 0.0f && fcz >= 0.0f && fcx < (float)nx && fcy < (float)ny && fcz < (float)nz)) {
       outside++;
       continue;
@@ -169,7 +186,7 @@ __kernel void reduce_light(__global const float* lgrids, uint ngrids, int nx, in
 }
 
 // Sums ngrids private grids of n floats each, in grid order: dst[j] = Σ_g src[g·n + j].
-// Reduces the GV grids (n = GV cells · 4) and the opacity tensors (n = cells · 6).
+// Reduces the GV grids (n = GV cells · 4) and the opacity tensors (n = cells · OCC_FLOATS).
 __kernel void reduce_private(__global const float* src, uint ngrids, uint n, __global float* dst) {
   size_t j = get_global_id(0);
   if (j >= (size_t)n) return;
@@ -242,7 +259,7 @@ inline void fx_add(volatile __global ulong* p, float v, float scale, volatile __
 
 __kernel void inject_atomic(__global const float4* pos_area, __global const float4* nrm_flag,
                             __global const float4* flux, uint ntex, float ox, float oy, float oz, float cell,
-                            int nx, int ny, int nz, __global const float* scales, volatile __global ulong* lfix,
+                            float voff, int nx, int ny, int nz, __global const float* scales, volatile __global ulong* lfix,
                             volatile __global ulong* gvfix, volatile __global ulong* occfix,
                             volatile __global ulong* sumfix, volatile __global uint* counters) {
   uint t = get_global_id(0);
@@ -251,7 +268,7 @@ __kernel void inject_atomic(__global const float4* pos_area, __global const floa
   if (nf.w < 0.0f) return;
   float sl = scales[0], sg = scales[1], so = scales[2];
   volatile __global uint* ovf = counters + 3;
-  float inv_cell = 1.0f / cell, inv_s2 = 1.0f / (cell * cell), halfcell = 0.5f * cell;
+  float inv_cell = 1.0f / cell, inv_s2 = 1.0f / (cell * cell), vo = voff * cell;
   float4 pa = pos_area[t];
   float fgx = (pa.x - ox) * inv_cell + 0.5f, fgy = (pa.y - oy) * inv_cell + 0.5f, fgz = (pa.z - oz) * inv_cell + 0.5f;
   if (fgx >= 0.0f && fgy >= 0.0f && fgz >= 0.0f && fgx < (float)(nx + 1) && fgy < (float)(ny + 1) && fgz < (float)(nz + 1)) {
@@ -267,14 +284,10 @@ __kernel void inject_atomic(__global const float4* pos_area, __global const floa
   }
   float fox = (pa.x - ox) * inv_cell, foy = (pa.y - oy) * inv_cell, foz = (pa.z - oz) * inv_cell;
   if (fox >= 0.0f && foy >= 0.0f && foz >= 0.0f && fox < (float)nx && foy < (float)ny && foz < (float)nz) {
-    float k = pa.w * inv_s2;
-    volatile __global ulong* o = occfix + (((size_t)(int)foz * ny + (int)foy) * nx + (int)fox) * 6;
-    fx_add(o, k * (nf.x * nf.x), so, ovf);
-    fx_add(o + 1, k * (nf.y * nf.y), so, ovf);
-    fx_add(o + 2, k * (nf.z * nf.z), so, ovf);
-    fx_add(o + 3, k * (nf.x * nf.y), so, ovf);
-    fx_add(o + 4, k * (nf.x * nf.z), so, ovf);
-    fx_add(o + 5, k * (nf.y * nf.z), so, ovf);
+    float v[OCC_FLOATS];
+    occluder(fox, foy, foz, pa.w * inv_s2, nf, v);
+    volatile __global ulong* o = occfix + (((size_t)(int)foz * ny + (int)foy) * nx + (int)fox) * OCC_FLOATS;
+    for (int j = 0; j < OCC_FLOATS; j++) fx_add(o + j, v[j], so, ovf);
   }
   if (nf.w <= 0.0f) return;
   float4 f = flux[t];
@@ -282,8 +295,8 @@ __kernel void inject_atomic(__global const float4* pos_area, __global const floa
   fx_add(sumfix, f.x, sl, ovf);
   fx_add(sumfix + 1, f.y, sl, ovf);
   fx_add(sumfix + 2, f.z, sl, ovf);
-  float fcx = (pa.x + nf.x * halfcell - ox) * inv_cell, fcy = (pa.y + nf.y * halfcell - oy) * inv_cell,
-        fcz = (pa.z + nf.z * halfcell - oz) * inv_cell;
+  float fcx = (pa.x + nf.x * vo - ox) * inv_cell, fcy = (pa.y + nf.y * vo - oy) * inv_cell,
+        fcz = (pa.z + nf.z * vo - oz) * inv_cell;
   if (!(fcx >= 0.0f && fcy >= 0.0f && fcz >= 0.0f && fcx < (float)nx && fcy < (float)ny && fcz < (float)nz)) {
     atomic_inc(counters + 1);
     return;

@@ -123,13 +123,14 @@ impl Formulation {
     }
 
     /// The lookup offset along the normal (cells) that reads this formulation's grid best,
-    /// measured against the path tracer (docs/ACCURACY.md): 0.75 cell for the gather (mean
+    /// measured against the path tracer (docs/ACCURACY.md): 1 cell for the gather (mean
     /// relative L2 over the spot, point and directional Cornell boxes and the conference
-    /// room 0.239, the same as at 1 cell, and the only offset measured with every scene
-    /// within its target), 0.5 for the propagating transports.
+    /// room 0.236 against 0.226 at 0.75 cell, but the only offset measured with every scene
+    /// within its target: at 0.75 the Cornell box's energy is 0.936, at 1 0.954, the
+    /// oracle's own 0.946 and 0.960), 0.5 for the propagating transports.
     pub fn default_offset_cells(self) -> f32 {
         match self {
-            Formulation::Gather => 0.75,
+            Formulation::Gather => 1.0,
             _ => 0.5,
         }
     }
@@ -141,7 +142,7 @@ impl Formulation {
 }
 
 /// What the gather needs besides the grids.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct GatherParams {
     /// Directions per cell ([`crate::Config::gather_directions`]).
     pub directions: u32,
@@ -153,6 +154,12 @@ pub struct GatherParams {
     /// The opacity grid stops light ([`crate::Config::occlusion`]); without it every ray
     /// sees through all geometry.
     pub occlusion: bool,
+    /// Planarity from which a cell's occluders act as one plane
+    /// ([`crate::sh::GATHER_PLANAR`]; above 1 never: [`crate::Config::gather_planes`]).
+    pub planar: f32,
+    /// Cells without RSM surfels occlude with the scene triangles' occluders
+    /// ([`crate::voxel`]; [`crate::Config::gather_scene_occluders`]).
+    pub scene_occluders: bool,
 }
 
 /// How VPLs and occluders are scattered into the grids (both deterministic).
@@ -219,6 +226,15 @@ pub struct Config {
     pub gather_levels: u32,
     /// Distance in cells from which a gather ray may move to the next coarser level.
     pub gather_switch_cells: u32,
+    /// Surface planes in the gather's occluders: a cell whose RSM surfels are nearly one
+    /// plane ([`crate::sh::GATHER_PLANAR`]) occludes only where a ray crosses that plane,
+    /// fully for a wall that covers the cell, the ray's start cell included (so a cell
+    /// centre behind a wall sees nothing through it); other cells occlude as a two-sided
+    /// volume, the start cell not at all. Off: every cell occludes as a volume.
+    pub gather_planes: bool,
+    /// Where a cell holds no RSM surfel, the gather's occluders come from the scene's
+    /// triangles ([`crate::voxel`]): unlit geometry stops light too.
+    pub gather_scene_occluders: bool,
     /// Cascades ([`crate::cascade`]): 1 = the single fitted grid; `K` > 1 = `K` nested
     /// grids of [`GridPlacement`]'s cell count around the camera, cell size doubling
     /// outward, the outermost being the fitted grid (gather transport only, up to
@@ -282,6 +298,8 @@ impl Config {
             gather_directions,
             gather_levels,
             gather_switch_cells: 6,
+            gather_planes: true,
+            gather_scene_occluders: true,
             cascades: 1,
             cascade_push: 0.25,
             reuse: false,

@@ -16,6 +16,10 @@ use ocl::Buffer;
 struct CascadeBuffers {
     inject: InjectBuffers,
     prop: PropagateBuffers,
+    /// The scene triangles' occluders ([`crate::voxel::occluders`]) and the placement
+    /// they were computed for (none yet, or stale after new triangles).
+    scene_occ: Buffer<f32>,
+    scene_occ_for: Option<GridSpec>,
 }
 
 /// The gather's record buffer and every cascade's march tables, for one set of cascade
@@ -166,7 +170,14 @@ impl ClPipeline {
             let cl = &self.cl;
             let cascades = specs
                 .iter()
-                .map(|spec| Ok(CascadeBuffers { inject: InjectBuffers::new(cl, spec, atomic)?, prop: PropagateBuffers::new(cl, spec, steps)? }))
+                .map(|spec| {
+                    Ok(CascadeBuffers {
+                        inject: InjectBuffers::new(cl, spec, atomic)?,
+                        prop: PropagateBuffers::new(cl, spec, steps)?,
+                        scene_occ: cl.buffer(spec.cell_count() * crate::sh::OCC_FLOATS)?,
+                        scene_occ_for: None,
+                    })
+                })
                 .collect::<Result<Vec<_>>>()?;
             self.bufs = Some(FrameBuffers {
                 shape,
@@ -209,6 +220,14 @@ impl ClPipeline {
         if p.formulation == crate::Formulation::Gather {
             let key = (p.gather.levels, specs.to_vec());
             let b = self.bufs.as_mut().expect("allocated above");
+            if p.gather.scene_occluders {
+                for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {
+                    if new_triangles || c.scene_occ_for != Some(*spec) {
+                        self.cl.upload(&c.scene_occ, &crate::voxel::occluders(tris, spec))?;
+                        c.scene_occ_for = Some(*spec);
+                    }
+                }
+            }
             if b.gather_rec.as_ref().map(|r| &r.key) != Some(&key) {
                 let (rec, tables) = ClGather::buffers(&self.cl, specs, p.gather.levels)?;
                 b.gather_rec = Some(GatherRecords { key, rec, tables });
@@ -222,7 +241,7 @@ impl ClPipeline {
         }
         for ((spec, c), keep) in specs.iter().zip(&b.cascades).zip(&keep_inject) {
             if !keep {
-                self.inject_into(spec, c, &b.rsm, &mut ev)?;
+                self.inject_into(spec, c, &b.rsm, crate::inject::vpl_offset(p.formulation), &mut ev)?;
             }
         }
         if !keep_all {
@@ -258,12 +277,12 @@ impl ClPipeline {
 
     /// Enqueues the injection (privatised or atomic, [`ClPipeline::set_injection`]) of the
     /// RSM texels into cascade buffers `c` of grid `spec`.
-    fn inject_into(&self, spec: &GridSpec, c: &CascadeBuffers, rsm: &RsmBuffers, ev: &mut StageEvents) -> Result<()> {
+    fn inject_into(&self, spec: &GridSpec, c: &CascadeBuffers, rsm: &RsmBuffers, voff: f32, ev: &mut StageEvents) -> Result<()> {
         let pad = Padded::new(spec);
         if self.atomic {
-            self.inject.enqueue_atomic(&self.cl, rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, ev)
+            self.inject.enqueue_atomic(&self.cl, rsm, spec, &pad, voff, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, ev)
         } else {
-            self.inject.enqueue(&self.cl, rsm, spec, &pad, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, ev)
+            self.inject.enqueue(&self.cl, rsm, spec, &pad, voff, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, ev)
         }
     }
 
@@ -276,7 +295,7 @@ impl ClPipeline {
         if p.formulation == crate::Formulation::Gather {
             let (_, dirs) = self.dirs.as_ref().ok_or_else(|| Error::Config("gather: no direction table".into()))?;
             let g = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
-            let inputs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ)).collect();
+            let inputs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ, p.gather.scene_occluders.then_some(&c.scene_occ))).collect();
             let outs: Vec<_> = b.cascades.iter().map(|c| &c.prop.out).collect();
             self.gather.enqueue(&self.cl, specs, &inputs, &g.rec, &g.tables, dirs, &p.gather, &outs, ev)
         } else {
@@ -338,7 +357,7 @@ impl ClPipeline {
         let injected = (cl.buffer::<f32>(pad.pc * 15)?, cl.buffer::<f32>(pad.pc * 12)?);
         // Re-run injection so grids[0] and acc hold the injected grid, then keep a copy.
         let mut ev = StageEvents::default();
-        self.inject_into(spec, c, &b.rsm, &mut ev)?;
+        self.inject_into(spec, c, &b.rsm, crate::inject::vpl_offset(p.formulation), &mut ev)?;
         copy(&c.prop.grids[0], &injected.0)?;
         copy(&c.prop.acc, &injected.1)?;
         cl.finish()?;
@@ -361,7 +380,7 @@ impl ClPipeline {
             self.rsm.enqueue(cl, &b.tris, pr.tris, &b.views, &pr.views, pr.res, &b.rsm, &mut ev)?;
         }
         if matches!(stage, Stage::Inject | Stage::Frame) {
-            self.inject_into(&pr.spec, c, &b.rsm, &mut ev)?;
+            self.inject_into(&pr.spec, c, &b.rsm, crate::inject::vpl_offset(pr.params.formulation), &mut ev)?;
         }
         if stage == Stage::Propagate {
             // Start from the injected grid, not from where the last run stopped (which,
@@ -422,8 +441,9 @@ impl ClPipeline {
         b.rsm.download(&self.cl)
     }
 
-    /// Runs only the injection stage on given texels.
-    pub fn inject(&mut self, rsm: &RsmTexels, spec: &GridSpec) -> Result<Injected> {
+    /// Runs only the injection stage on given texels, VPLs `voff` cells along their normals
+    /// ([`crate::inject::vpl_offset`]).
+    pub fn inject(&mut self, rsm: &RsmTexels, spec: &GridSpec, voff: f32) -> Result<Injected> {
         let texels = rsm.nrm_flag.len();
         self.bufs = None;
         let cl = &self.cl;
@@ -433,16 +453,21 @@ impl ClPipeline {
         cl.upload(&rb.pos_area, &flat(&rsm.pos_area))?;
         cl.upload(&rb.nrm_flag, &flat(&rsm.nrm_flag))?;
         cl.upload(&rb.flux, &flat(&rsm.flux))?;
-        let c = CascadeBuffers { inject: InjectBuffers::new(cl, spec, self.atomic)?, prop: PropagateBuffers::new(cl, spec, 0)? };
+        let c = CascadeBuffers {
+            inject: InjectBuffers::new(cl, spec, self.atomic)?,
+            prop: PropagateBuffers::new(cl, spec, 0)?,
+            scene_occ: cl.buffer(1)?,
+            scene_occ_for: None,
+        };
         let mut ev = StageEvents::default();
-        self.inject_into(spec, &c, &rb, &mut ev)?;
+        self.inject_into(spec, &c, &rb, voff, &mut ev)?;
         cl.finish()?;
         let (ib, pb) = (&c.inject, &c.prop);
         Ok(Injected {
             cur: cl.download(&pb.grids[0], pad.pc * 15)?,
             acc: cl.download(&pb.acc, pad.pc * 12)?,
             gv: cl.download(&ib.gv, crate::inject::gv_cells(spec) * 4)?,
-            occ: cl.download(&ib.occ, spec.cell_count() * 6)?,
+            occ: cl.download(&ib.occ, spec.cell_count() * crate::sh::OCC_FLOATS)?,
             stats: cl.download(&pb.stats, pad.work_items() * 3)?,
             counts: ib.download_counts(cl)?,
         })
@@ -471,9 +496,10 @@ impl ClPipeline {
         })
     }
 
-    /// Runs only the gather stage on a given injected grid with settings `g`; returns the
-    /// radiance SH (12 per cell).
-    pub fn gather(&mut self, spec: &GridSpec, inj: &Injected, g: &crate::gather::GatherParams) -> Result<Vec<f32>> {
+    /// Runs only the gather stage on a given injected grid (and, with
+    /// `g.scene_occluders`, the scene occluders `scene_occ`, [`crate::voxel::occluders`])
+    /// with settings `g`; returns the radiance SH (12 per cell).
+    pub fn gather(&mut self, spec: &GridSpec, inj: &Injected, scene_occ: &[f32], g: &crate::gather::GatherParams) -> Result<Vec<f32>> {
         self.bufs = None;
         let cl = &self.cl;
         let pad = Padded::new(spec);
@@ -481,6 +507,10 @@ impl ClPipeline {
         cl.upload(&cur, &inj.cur)?;
         let occ = cl.buffer::<f32>(inj.occ.len().max(1))?;
         cl.upload(&occ, &inj.occ)?;
+        let sop = cl.buffer::<f32>(scene_occ.len().max(1))?;
+        if !scene_occ.is_empty() {
+            cl.upload(&sop, scene_occ)?;
+        }
         let table = crate::gather::directions(g.directions);
         let dirs = cl.buffer::<f32>(table.len())?;
         cl.upload(&dirs, &table)?;
@@ -488,7 +518,8 @@ impl ClPipeline {
         let specs = std::slice::from_ref(spec);
         let (rec, tables) = ClGather::buffers(cl, specs, g.levels)?;
         let mut ev = StageEvents::default();
-        self.gather.enqueue(cl, specs, &[(&cur, &occ)], &rec, &tables, &dirs, g, &[&out], &mut ev)?;
+        let sop = (g.scene_occluders && !scene_occ.is_empty()).then_some(&sop);
+        self.gather.enqueue(cl, specs, &[(&cur, &occ, sop)], &rec, &tables, &dirs, g, &[&out], &mut ev)?;
         cl.finish()?;
         cl.download(&out, spec.cell_count() * 12)
     }

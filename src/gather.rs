@@ -19,9 +19,7 @@ use ocl::Buffer;
 /// Floats per entry of the direction table: `u` (xyz, the way the ray looks), 0, then
 /// `Y_k(−u)·4π/D` for k = 0..3 (the projection weights of light travelling `−u`).
 pub const DIRECTION_FLOATS: usize = 8;
-/// Floats per cell of the gather's per-cell record (`gather_prep`): emission `a`, `b` (RGB),
-/// direction `d`, opacity tensor (6), padding.
-pub const RECORD_FLOATS: usize = 16;
+pub use crate::sh::RECORD_FLOATS;
 
 /// Dims of mip level `l` of a grid of `dims` cells: `ceil(d / 2^l)` per axis.
 pub fn level_dims(dims: [u32; 3], l: u32) -> [i32; 3] {
@@ -177,6 +175,10 @@ pub fn directions(d: u32) -> Vec<f32> {
     t
 }
 
+/// One cascade's gather input on the device: its injected grid `cur`, its RSM occluders
+/// and, where used, the scene triangles' occluders ([`crate::voxel::occluders`]).
+pub(crate) type ClInput<'a> = (&'a Buffer<f32>, &'a Buffer<f32>, Option<&'a Buffer<f32>>);
+
 /// One march's level tables on the device: cell offsets (`uint`), dims (`int4`) and
 /// corners (`int4`) per level ([`Level`]), with the level count.
 pub(crate) struct LevelTables {
@@ -220,7 +222,8 @@ impl ClGather {
     }
 
     /// Enqueues, for cascades `specs` (finest first; one grid is one cascade) with their
-    /// injected grids `inputs` (`cur` planes 0..11 padded SoA, opacity tensors `occ`): every
+    /// injected grids `inputs` (`cur` planes 0..11 padded SoA, RSM occluders `occ`, scene
+    /// occluders): every
     /// cascade's records into `rec` ([`RECORD_FLOATS`] per cell, [`RecordLayout`]), the
     /// outermost cascade's coarser pyramid levels, then every cascade's gather, which
     /// writes radiance SH into its `outs` buffer (12 floats per cell). `tables` are
@@ -230,7 +233,7 @@ impl ClGather {
         &self,
         cl: &Cl,
         specs: &[GridSpec],
-        inputs: &[(&Buffer<f32>, &Buffer<f32>)],
+        inputs: &[ClInput],
         rec: &Buffer<f32>,
         tables: &[LevelTables],
         dirs: &Buffer<f32>,
@@ -239,7 +242,7 @@ impl ClGather {
         ev: &mut StageEvents,
     ) -> Result<()> {
         let layout = RecordLayout::new(specs, g.levels)?;
-        for (k, (spec, (cur, occ))) in specs.iter().zip(inputs).enumerate() {
+        for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
             let pad = Padded::new(spec);
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
             launch(
@@ -250,7 +253,11 @@ impl ClGather {
                 &[
                     Arg::F(cur),
                     Arg::F(occ),
+                    Arg::F(scene_occ.unwrap_or(occ)),
+                    Arg::I32(scene_occ.is_some() as i32),
+                    Arg::F32(crate::voxel::SCENE_OCCLUDER_WEIGHT),
                     Arg::I32(g.occlusion as i32),
+                    Arg::F32(g.planar),
                     Arg::I32(nx as i32),
                     Arg::I32(ny as i32),
                     Arg::I32(nz as i32),

@@ -5,8 +5,8 @@
 //! cell containing `p + s/2·n`; every texel that sees geometry adds the exact 2-band
 //! projection of its blocking function `min(1, A⟨n,ω⟩₊/s²)` to the geometry-volume cell
 //! (offset by half a cell) containing `p`, and its two-sided opacity tensor
-//! `(A/s²)·n nᵀ` to the light cell containing `p` (the gather's occluders,
-//! [`Injected::occ`]). Deterministic by privatisation: a fixed
+//! `(A/s²)·n nᵀ` with its offset moment `(A/s²)·h·n` to the light cell containing `p`
+//! (the gather's occluders, [`Injected::occ`]). Deterministic by privatisation: a fixed
 //! number [`INJECT_GRIDS`] of private grids, each filled sequentially from a fixed texel
 //! range, then summed in a fixed order — measured 1.45 ms per 262k VPLs on PoCL against
 //! 9–21 ms for any atomic scatter (`../shared/reference/pocl-limits.md` §3).
@@ -24,6 +24,26 @@ use crate::error::Result;
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use crate::rsm::RsmBuffers;
+pub use crate::sh::OCC_FLOATS;
+
+/// How far along its normal a VPL is placed (cells) for the propagating formulations: half
+/// a cell, so that its light starts propagating from in front of its surface.
+pub const VPL_OFFSET_PROPAGATION: f32 = 0.5;
+/// How far along its normal a VPL is placed (cells) for the gather: its own surface's cell
+/// (the 0.02 keeps a surface on a cell face from landing behind itself by rounding), where
+/// the gather's plane of that cell emits it (`kernels/gather.cl`). Half a cell put a
+/// surface's light a cell in front of its occluder whenever the surface lay in the upper
+/// half of its cell, which grazing rays from behind then saw (docs/ACCURACY.md "Grid
+/// alignment").
+pub const VPL_OFFSET_GATHER: f32 = 0.02;
+
+/// The VPL offset (cells along the normal) that `formulation` injects with.
+pub fn vpl_offset(formulation: crate::Formulation) -> f32 {
+    match formulation {
+        crate::Formulation::Gather => VPL_OFFSET_GATHER,
+        _ => VPL_OFFSET_PROPAGATION,
+    }
+}
 use ocl::Buffer;
 
 /// `inject_bounds` work-items (partial maxima) of the atomic injection.
@@ -123,7 +143,7 @@ pub(crate) struct InjectBuffers {
     pub sums: Buffer<f32>,
     /// The summed geometry volume, 4 coefficients per GV cell.
     pub gv: Buffer<f32>,
-    /// The summed opacity tensors, 6 per light cell ([`Injected::occ`]).
+    /// The summed occluders, [`OCC_FLOATS`] per light cell ([`Injected::occ`]).
     pub occ: Buffer<f32>,
     /// The atomic injection's accumulators, allocated by its first frame.
     fixed: Option<FixedBuffers>,
@@ -138,7 +158,7 @@ impl InjectBuffers {
             Some(FixedBuffers {
                 light: cl.buffer(cells * 12)?,
                 gv: cl.buffer(ngv * 4)?,
-                occ: cl.buffer(cells * 6)?,
+                occ: cl.buffer(cells * OCC_FLOATS)?,
                 sums: cl.buffer(8)?,
                 parts: cl.buffer(BOUND_PARTS * 2)?,
                 scales: cl.buffer(4)?,
@@ -149,11 +169,11 @@ impl InjectBuffers {
         Ok(InjectBuffers {
             lgrids: cl.buffer(INJECT_GRIDS * spec.cell_count() * 12)?,
             gvgrids: cl.buffer(INJECT_GRIDS * ngv * 4)?,
-            occgrids: cl.buffer(INJECT_GRIDS * spec.cell_count() * 6)?,
+            occgrids: cl.buffer(INJECT_GRIDS * spec.cell_count() * OCC_FLOATS)?,
             counters: cl.buffer(INJECT_GRIDS * 4)?,
             sums: cl.buffer(INJECT_GRIDS * 8)?,
             gv: cl.buffer(ngv * 4)?,
-            occ: cl.buffer(spec.cell_count() * 6)?,
+            occ: cl.buffer(spec.cell_count() * OCC_FLOATS)?,
             fixed,
         })
     }
@@ -187,8 +207,9 @@ impl ClInject {
         })
     }
 
-    /// Enqueues clear → inject → reduce: the injected grid lands in planes 0..14 of
-    /// `cur` (with rescale factors) and 0..11 of `acc`, its flux partials in `stats`.
+    /// Enqueues clear → inject → reduce, VPLs placed `voff` cells along their normals
+    /// ([`vpl_offset`]): the injected grid lands in planes 0..14 of `cur` (with rescale
+    /// factors) and 0..11 of `acc`, its flux partials in `stats`.
     #[allow(clippy::too_many_arguments)]
     pub fn enqueue(
         &self,
@@ -196,6 +217,7 @@ impl ClInject {
         rsm: &RsmBuffers,
         spec: &GridSpec,
         pad: &Padded,
+        voff: f32,
         bufs: &InjectBuffers,
         cur: &Buffer<f32>,
         acc: &Buffer<f32>,
@@ -222,6 +244,7 @@ impl ClInject {
                 Arg::F32(o.y),
                 Arg::F32(o.z),
                 Arg::F32(spec.cell_size),
+                Arg::F32(voff),
                 Arg::I32(nx),
                 Arg::I32(ny),
                 Arg::I32(nz),
@@ -267,7 +290,7 @@ impl ClInject {
             )
         };
         reduce(&bufs.gvgrids, gv_cells(spec) * 4, &bufs.gv)?;
-        reduce(&bufs.occgrids, spec.cell_count() * 6, &bufs.occ)
+        reduce(&bufs.occgrids, spec.cell_count() * OCC_FLOATS, &bufs.occ)
     }
 
     /// [`ClInject::enqueue`] with the atomic scatter ([`crate::Injection::Atomic`]): the same
@@ -280,6 +303,7 @@ impl ClInject {
         rsm: &RsmBuffers,
         spec: &GridSpec,
         pad: &Padded,
+        voff: f32,
         bufs: &InjectBuffers,
         cur: &Buffer<f32>,
         acc: &Buffer<f32>,
@@ -313,6 +337,7 @@ impl ClInject {
                 Arg::F32(o.y),
                 Arg::F32(o.z),
                 Arg::F32(spec.cell_size),
+                Arg::F32(voff),
                 Arg::I32(nx),
                 Arg::I32(ny),
                 Arg::I32(nz),
@@ -347,7 +372,7 @@ impl ClInject {
             "inject",
             ev,
         )?;
-        for (src, n, which, dst) in [(&fx.gv, ngv * 4, 1u32, &bufs.gv), (&fx.occ, cells * 6, 2, &bufs.occ)] {
+        for (src, n, which, dst) in [(&fx.gv, ngv * 4, 1u32, &bufs.gv), (&fx.occ, cells * OCC_FLOATS, 2, &bufs.occ)] {
             launch(cl, &self.resolve_fixed, &[n.div_ceil(64) * 64], Some(&[64]), &[Arg::L(src), Arg::U32(n as u32), Arg::F(&fx.scales), Arg::U32(which), Arg::F(dst)], "inject", ev)?;
         }
         launch(cl, &self.resolve_sums, &[1], Some(&[1]), &[Arg::L(&fx.sums), Arg::F(&fx.scales), Arg::F(&bufs.sums)], "inject", ev)
@@ -363,8 +388,10 @@ pub struct Injected {
     pub acc: Vec<f32>,
     /// Geometry volume, 4 coefficients per GV cell (`(nx+1)(ny+1)(nz+1)` cells).
     pub gv: Vec<f32>,
-    /// Two-sided opacity tensor `Σ (A/s²)·n nᵀ` of the surfels in each light cell, 6 per
-    /// cell (`xx yy zz xy xz yz`, [`crate::GridSpec::index`] order); read by the gather.
+    /// Occluders of each light cell, [`OCC_FLOATS`] per cell ([`crate::GridSpec::index`]
+    /// order): the two-sided opacity tensor `Σ (A/s²)·n nᵀ` of its surfels (`xx yy zz xy xz
+    /// yz`), then `Σ (A/s²)·h·n` (`h`: the surfel's signed distance from the cell centre
+    /// along `n`, cells); read by the gather.
     pub occ: Vec<f32>,
     /// Flux partials of the injected grid, 3 per propagation work-item.
     pub stats: Vec<f32>,

@@ -44,6 +44,7 @@ pub mod read;
 pub mod rsm;
 pub mod scene;
 pub mod sh;
+pub mod voxel;
 
 pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Injection, Quality};
 pub use error::{Error, Result};

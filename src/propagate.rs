@@ -100,7 +100,7 @@ impl PropagateBuffers {
 }
 
 /// What one frame's propagation needs to know.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PropagateParams {
     /// Propagation steps.
     pub steps: u32,
@@ -149,6 +149,8 @@ impl PropagateParams {
                 levels: c.gather_levels,
                 switch_cells: c.gather_switch_cells,
                 occlusion: c.occlusion,
+                planar: if c.gather_planes { crate::sh::GATHER_PLANAR } else { 2.0 },
+                scene_occluders: c.gather_scene_occluders,
             },
         }
     }

@@ -54,6 +54,21 @@ pub const TWO_OVER_SQRT_PI: f32 = std::f32::consts::FRAC_2_SQRT_PI;
 /// Transmittance below which a gather ray stops marching (`kernels/gather.cl`): at most
 /// 0.1 % of what lies behind is dropped.
 pub const GATHER_MIN_T: f32 = 1e-3;
+/// Floats per light cell of the occluder grid ([`crate::inject::Injected::occ`]): the
+/// two-sided opacity tensor `Σ (A/s²)·n nᵀ` (xx yy zz xy xz yz), then `Σ (A/s²)·h·n`, `h`
+/// each surfel's signed distance from the cell centre along `n` (cells), from which the
+/// gather places the cell's surface plane (`kernels/gather.cl`).
+pub const OCC_FLOATS: usize = 9;
+/// Floats per cell of the gather's record (`kernels/gather.cl` `gather_prep`): emission `a`,
+/// `b` (RGB), lobe direction `d`, opacity tensor (6), plane offset, plane normal (3, zero
+/// where the cell occludes as a volume), padding.
+pub const RECORD_FLOATS: usize = 20;
+/// Planarity `λ_max / tr M` of a cell's opacity tensor from which the gather treats its
+/// occluders as one plane through their area-weighted mean offset (`kernels/gather.cl`,
+/// passed as the `planar` argument: [`crate::Config::gather_planes`]). Measured: 0.45, 0.6
+/// and 0.8 give the same Cornell grid (0.119 at full scene-occluder weight) and conference
+/// grids 0.172 / 0.176 / 0.180 (docs/ACCURACY.md).
+pub const GATHER_PLANAR: f32 = 0.6;
 
 /// Closed form of [`FAR_FACE_SOLID_ANGLE`] in f64.
 pub fn far_face_solid_angle_f64() -> f64 {
@@ -198,6 +213,9 @@ pub fn cl_header() -> String {
         ("GATHER_MIN_T", GATHER_MIN_T),
     ] {
         s.push_str(&format!("#define {n} {}\n", fmt_f32(v)));
+    }
+    for (n, v) in [("OCC_FLOATS", OCC_FLOATS), ("RECORD_FLOATS", RECORD_FLOATS)] {
+        s.push_str(&format!("#define {n} {v}\n"));
     }
     let axes: Vec<String> = AXES.iter().map(|a| format!("(int4)({}, {}, {}, 0)", a[0], a[1], a[2])).collect();
     s.push_str(&format!("__constant int4 AXES[6] = {{ {} }};\n", axes.join(", ")));

@@ -455,13 +455,22 @@ fn cl_header_round_trips() {
         ("TWO_OVER_SQRT_PI", lpv::sh::TWO_OVER_SQRT_PI),
         ("GATHER_MIN_T", lpv::sh::GATHER_MIN_T),
     ];
+    // Integer layout constants (floats per cell of the shared buffers).
+    let ints = [("OCC_FLOATS", lpv::sh::OCC_FLOATS), ("RECORD_FLOATS", lpv::sh::RECORD_FLOATS)];
     let mut parsed = std::collections::HashMap::new();
     for line in h.lines().filter(|l| l.starts_with("#define ")) {
         let mut it = line.split_whitespace().skip(1);
         let name = it.next().unwrap_or_else(|| panic!("bad define line {line:?}"));
         let val = it.next().unwrap_or_else(|| panic!("define {name} without value"));
         assert!(it.next().is_none(), "define line {line:?} has trailing tokens");
+        if let Some((_, want)) = ints.iter().find(|(n, _)| *n == name) {
+            assert_eq!(val.parse::<usize>().ok(), Some(*want), "#define {name} {val}");
+            continue;
+        }
         parsed.insert(name.to_string(), parse_f32_literal(val));
+    }
+    for (name, _) in ints {
+        assert!(h.contains(&format!("#define {name} ")), "header lacks #define {name}");
     }
     for (name, want) in defines {
         let got = *parsed.get(name).unwrap_or_else(|| panic!("header lacks #define {name}\n{h}"));

@@ -23,7 +23,7 @@ fn one_vpl(n: Vec3) -> (GridSpec, RsmTexels) {
 }
 
 fn run_both(spec: &GridSpec, rsm: &RsmTexels, p: &PropagateParams) -> Vec<(&'static str, Propagated)> {
-    let inj = cpu::inject::inject(rsm, spec, &Padded::new(spec));
+    let inj = cpu::inject::inject(rsm, spec, &Padded::new(spec), lpv::inject::vpl_offset(p.formulation));
     let mut out = vec![("cpu", cpu::propagate::run(spec, &inj, p))];
     if let Some(mut cl) = common::opencl() {
         out.push(("opencl", cl.propagate(spec, &inj, p).unwrap()));

@@ -110,7 +110,7 @@ fn render_reference_and_compare_clis() {
     assert_eq!((json["settings"]["grid"].clone(), json["settings"]["steps"].clone()), (32.into(), 64.into()), "{json}");
     assert_eq!(json["settings"]["formulation"], "gather");
     // The gather's measured best lookup offset is the default.
-    assert_eq!(json["settings"]["offset_cells"], 0.75);
+    assert_eq!(json["settings"]["offset_cells"], 1.0);
     for k in ["rsm", "propagate", "gbuffer", "shade", "total"] {
         assert!(json["timings_ms"][k].is_number(), "timings_ms.{k}: {json}");
     }

@@ -112,30 +112,33 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 
 #[test]
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
-    // The default transport (the gather), read at its default offset (0.75 cell), measured
-    // on PoCL and the twin (identical): GV off 0.1658, GV on 0.0783 (the target
-    // 0.05 is not met); wall on a cell face 0.1872 / 0.0901 (the gather leaks *more* with
-    // the wall on a face); lookup at 0.25 / 1 / 1.5 cells 0.0945 / 0.0751 / 0.0713;
-    // derivative damping 0.0759 (GV off 0.1634); dark-room GV view 0.0218; directional GV
-    // view 0.0615; all combined 0.0198. Directional propagation (half-cell lookup): GV off
-    // 0.1075, on 0.0775, first-step occlusion 0.0762 (the notes' transport: 0.1215 /
+    // The default transport (the gather with surface planes and scene occluders), read at
+    // its default offset (1 cell), measured on PoCL and the twin (identical): GV off
+    // 0.1690, GV on 0.0387 (the target 0.05: met); wall on a cell face 0.1868 /
+    // 0.0334; lookup at 0.25 / 1.5 cells 0.0690 / 0.0353; derivative damping 0.0361 (GV
+    // off 0.1664); dark-room GV view 0.0342; directional GV view 0.0440; all combined
+    // 0.0312. (The gather before the planes, at 0.75 cell: GV on 0.0783, face 0.0901,
+    // dark-room view 0.0218, combined 0.0198.) Directional propagation (half-cell lookup):
+    // GV off 0.1075, on 0.0775, first-step occlusion 0.0762 (the notes' transport: 0.1215 /
     // 0.0762 / 0.0720).
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
     let plain = Lookup::for_formulation(stability::measured_formulation());
-    assert_eq!(plain.offset_cells, 0.75);
+    assert_eq!(plain.offset_cells, 1.0);
     let cfg = |occ| stability::leak_config(Device::Cpu, true, occ).unwrap();
     let off = leak(&base, cfg(false), plain).ratio();
     let on = leak(&base, cfg(true), plain).ratio();
     assert!((0.13..=0.20).contains(&off), "GV off leak {off}");
-    assert!((0.06..=0.10).contains(&on) && on <= 0.6 * off, "GV on {on} vs off {off}");
+    assert!((0.03..=0.05).contains(&on) && on <= 0.3 * off, "GV on {on} vs off {off}");
     let face = |occ| leak(&base, stability::leak_config(Device::Cpu, false, occ).unwrap(), plain).ratio();
     let (face_off, face_on) = (face(false), face(true));
-    assert!((0.15..=0.23).contains(&face_off) && (0.07..=0.11).contains(&face_on), "wall on a cell face: off {face_off} on {face_on}");
+    assert!((0.15..=0.23).contains(&face_off) && (0.025..=0.045).contains(&face_on), "wall on a cell face: off {face_off} on {face_on}");
 
     let g_on = Lpv::new(cfg(true)).unwrap().compute(&base.scene).unwrap();
     let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
-    assert!(at(1.0, false) < on && at(1.5, false) < at(1.0, false) && at(1.5, false) >= 0.8 * on, "lookup offsets {} {} vs {on}", at(1.0, false), at(1.5, false));
-    assert!(at(0.25, false) > on && at(0.25, false) <= 1.4 * on, "a smaller offset leaks more: {}", at(0.25, false));
+    // The default lookup is 1 cell: the same figure.
+    assert_eq!(at(1.0, false), on);
+    assert!(at(1.5, false) < on && at(1.5, false) >= 0.8 * on, "lookup offset 1.5: {} vs {on}", at(1.5, false));
+    assert!(at(0.25, false) > on && at(0.25, false) <= 2.2 * on, "a smaller offset leaks more: {}", at(0.25, false));
     let damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).ratio();
     assert!(damped < on && damped >= 0.9 * on, "derivative damping {damped} vs {on}");
     // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
@@ -158,14 +161,17 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
     let gv_pt = leak(&pt, cfg(true), plain).ratio();
     eprintln!("GV on {on}, dark-room GV view {gv_pt}");
-    assert!(gv_pt <= 0.4 * on, "dark-room GV view {gv_pt} vs {on}");
-    // A directional view of closed rooms sees only their roofs: little help.
+    // The surface planes already stop what the extra view's surfels used to (it halved the
+    // leak of the volume model): little help now.
+    assert!(gv_pt < on && gv_pt >= 0.7 * on, "dark-room GV view {gv_pt} vs {on}");
+    // A directional view of closed rooms sees only their roofs, whose RSM surfels then
+    // replace the scene triangles' occluders there: slightly more leak.
     let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
     let gv_dir = leak(&dir, cfg(true), plain).ratio();
-    assert!(gv_dir < on && gv_dir >= 0.6 * on, "directional GV view {gv_dir} vs {on}");
+    assert!(gv_dir >= on && gv_dir <= 1.3 * on, "directional GV view {gv_dir} vs {on}");
 
     let best = leak(&pt, Config { occlusion_first_step: true, ..cfg(true) }, Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
-    assert!(best <= 0.35 * on && best <= 0.03, "combined mitigations {best} (GV on {on})");
+    assert!(best < on && best <= 0.035, "combined mitigations {best} (GV on {on})");
     eprintln!(
         "leak: off {off:.4} on {on:.4} face {face_off:.4}/{face_on:.4} offset0.25 {:.4} offset1 {:.4} offset1.5 {:.4} damp {damped:.4} directional {d_off:.4}/{d_on:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}",
         at(0.25, false),
@@ -243,9 +249,11 @@ fn lpv_stability_writes_the_figures() {
     assert_eq!(j["deterministic"], serde_json::json!(true));
     let (off, on) = (j["leak_ratio_gv_off"].as_f64().unwrap(), j["leak_ratio_gv_on"].as_f64().unwrap());
     assert!(on < off, "{on} {off}");
-    for k in ["leak_ratio_gv_on_derivative_damping", "leak_ratio_gv_on_lookup_offset_1_cell", "leak_ratio_gv_on_extra_gv_point_view_dark_room", "leak_ratio_gv_on_combined"] {
+    for k in ["leak_ratio_gv_on_derivative_damping", "leak_ratio_gv_on_extra_gv_point_view_dark_room", "leak_ratio_gv_on_combined"] {
         assert!(j[k].as_f64().unwrap() < on, "{k}: {} vs {on}", j[k]);
     }
+    // One cell is the default lookup offset: the same figure.
+    assert_eq!(j["leak_ratio_gv_on_lookup_offset_1_cell"].as_f64(), Some(on));
     // Which transport measured what: propagation-only figures on the directional one, the
     // rest on the default gather (the first-step occlusion against its own GV-on figure).
     let t = &j["transport"];
@@ -254,7 +262,7 @@ fn lpv_stability_writes_the_figures() {
         assert_eq!(t[k].as_str(), Some("directional"), "{k}: {t}");
     }
     assert_eq!(t["leak_variants"]["leak_ratio_gv_on"].as_str(), Some("gather"));
-    assert_eq!(j["leak_detail"]["leak_ratio_gv_on"]["lookup_offset_cells"].as_f64(), Some(0.75));
+    assert_eq!(j["leak_detail"]["leak_ratio_gv_on"]["lookup_offset_cells"].as_f64(), Some(1.0));
     for k in ["leak_ratio_gv_on_occlusion_first_step", "leak_ratio_gv_on_directional", "leak_ratio_gv_off_directional"] {
         assert_eq!(t["leak_variants"][k].as_str(), Some("directional"), "{k}: {t}");
         assert_eq!(j["leak_detail"][k]["transport"].as_str(), Some("directional"), "{k}");
@@ -345,15 +353,17 @@ fn flicker_of_a_slowly_moving_light() {
         assert_eq!(f.transport, lpv::Formulation::Gather);
     }
     let mcr = |k: &str| stability::max_change_ratio(r(k));
-    // Measured here (ratio / max-change ratio): spot 1.357 / 0.907, grid following the
-    // spot 1.488 / 1.054, spot texel-snapped 0.699 / 3.53, directional 3.607 / 5.88,
-    // directional snapped 2.042 / 9.65, rotating spot 3.474 / 1.365, camera moving with
-    // cascades 0.652 / 0.809, camera moving with the fitted grid 0.603 / 0.759. The full
-    // `lpv stability` (32 cells, 100 frames) flickers more: spot 2.53, directional 4.64,
-    // rotating 3.73 (docs/STABILITY.md). The directional propagation at 32 cells gave 8.04
-    // / 8.43 / 1.23 / 5.97 / 2.39 / 16.6 for the first six and the rotating spot.
+    // Measured here (ratio / max-change ratio), with the gather's surface planes: spot
+    // 2.233 / 1.637, grid following the spot 2.818 / 1.815, spot texel-snapped 0.748 /
+    // 3.78, directional 4.935 / 6.87, directional snapped 2.506 / 13.7, rotating spot 5.898
+    // / 2.682, camera moving with cascades 0.642 / 0.827, camera moving with the fitted
+    // grid 0.606 / 0.777 (before the planes: 1.357 / 0.907, 1.488, 0.699, 3.607 / 5.88,
+    // 2.042, 3.474 / 1.365, 0.652, 0.603: the planes' sharper surfaces flicker more). The
+    // full `lpv stability` (32 cells, 100 frames): spot 2.94, directional 5.31, rotating
+    // 4.16 (docs/STABILITY.md). The directional propagation at 32 cells gave 8.04 / 8.43 /
+    // 1.23 / 5.97 / 2.39 / 16.6 for the first six and the rotating spot.
     let fitted = r("flicker_ratio").ratio();
-    assert!((1.0..=2.0).contains(&fitted) && (0.6..=1.5).contains(&mcr("flicker_ratio")), "spot, fitted grid: {fitted} (max-change ratio {})", mcr("flicker_ratio"));
+    assert!((1.5..=3.0).contains(&fitted) && (1.0..=2.2).contains(&mcr("flicker_ratio")), "spot, fitted grid: {fitted} (max-change ratio {})", mcr("flicker_ratio"));
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
     // Moving the grid does not help: it only adds the grid's own resampling to the light's motion.
     assert!((fitted..=1.3 * fitted).contains(&follow), "grid following the spot: {follow} vs {fitted}");
@@ -371,7 +381,7 @@ fn flicker_of_a_slowly_moving_light() {
     assert!(dir_q <= 0.7 * dir && dir_q > 1.0, "directional quantised: {dir_q} vs {dir}");
     assert!(mcr("flicker_ratio_directional_rsm_texel_snapped") > mcr("flicker_ratio_directional"), "the quantised light pops");
     let rot = r("flicker_ratio_spot_rotating").ratio();
-    assert!((2.5..=5.0).contains(&rot) && (1.0..=2.0).contains(&mcr("flicker_ratio_spot_rotating")), "rotating spot: {rot} (max-change ratio {})", mcr("flicker_ratio_spot_rotating"));
+    assert!((4.0..=7.5).contains(&rot) && (1.8..=3.5).contains(&mcr("flicker_ratio_spot_rotating")), "rotating spot: {rot} (max-change ratio {})", mcr("flicker_ratio_spot_rotating"));
 
     // The camera moving: the fitted grid never moves (one grid for all frames), the
     // cascades move only after the camera moved more than one of their cells (hysteresis),

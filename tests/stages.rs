@@ -63,15 +63,18 @@ fn injection_cpu_matches_opencl_bit_for_bit() {
         let views = views_for_lights(&scene.lights, scene.bounds());
         let rsm = cpu::rsm::render(&scene.triangles, &views, res);
         let spec = grid_for(&scene);
-        let a = cl.inject(&rsm, &spec).unwrap();
-        let b = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec));
-        assert_bits(name, "light grid", &a.cur, &b.cur, INJECT_ULPS);
-        assert_bits(name, "accumulation", &a.acc, &b.acc, INJECT_ULPS);
-        assert_bits(name, "geometry volume", &a.gv, &b.gv, INJECT_ULPS);
-        assert_bits(name, "opacity tensors", &a.occ, &b.occ, INJECT_ULPS);
-        assert_bits(name, "flux partials", &a.stats, &b.stats, INJECT_ULPS);
-        assert_bits(name, "flux sums", &a.counts.sums, &b.counts.sums, INJECT_ULPS);
-        assert_eq!(a.counts.counters, b.counts.counters, "{name}: counters");
+        for voff in [lpv::inject::VPL_OFFSET_GATHER, lpv::inject::VPL_OFFSET_PROPAGATION] {
+            let a = cl.inject(&rsm, &spec, voff).unwrap();
+            let b = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec), voff);
+            assert_bits(name, "light grid", &a.cur, &b.cur, INJECT_ULPS);
+            assert_bits(name, "accumulation", &a.acc, &b.acc, INJECT_ULPS);
+            assert_bits(name, "geometry volume", &a.gv, &b.gv, INJECT_ULPS);
+            assert_bits(name, "opacity tensors", &a.occ, &b.occ, INJECT_ULPS);
+            assert_bits(name, "flux partials", &a.stats, &b.stats, INJECT_ULPS);
+            assert_bits(name, "flux sums", &a.counts.sums, &b.counts.sums, INJECT_ULPS);
+            assert_eq!(a.counts.counters, b.counts.counters, "{name}: counters");
+        }
+        let b = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
         assert!(b.gv.iter().any(|&g| g != 0.0) && b.cur.iter().any(|&g| g != 0.0), "{name}: non-trivial input");
     }
 }
@@ -86,14 +89,14 @@ fn atomic_injection_matches_its_twin_bit_for_bit_and_the_privatised_one_within_i
         let views = views_for_lights(&scene.lights, scene.bounds());
         let rsm = cpu::rsm::render(&scene.triangles, &views, res);
         let spec = grid_for(&scene);
-        let a = cl.inject(&rsm, &spec).unwrap();
-        let b = cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec));
+        let a = cl.inject(&rsm, &spec, lpv::inject::VPL_OFFSET_GATHER).unwrap();
+        let b = cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
         for (what, x, y) in [("light grid", &a.cur, &b.cur), ("geometry volume", &a.gv, &b.gv), ("opacity tensors", &a.occ, &b.occ), ("flux partials", &a.stats, &b.stats), ("flux sums", &a.counts.sums, &b.counts.sums)] {
             assert_bits(name, &format!("atomic {what}"), x, y, INJECT_ATOMIC_ULPS);
         }
         assert_eq!(a.counts.counters, b.counts.counters, "{name}: counters");
         assert!(!a.counts.overflowed(), "{name}: overflow flagged");
-        let p = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec));
+        let p = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
         for (what, x, y) in [("light grid", &a.cur, &p.cur), ("geometry volume", &a.gv, &p.gv), ("opacity tensors", &a.occ, &p.occ)] {
             let max = y.iter().fold(0f32, |m, v| m.max(v.abs()));
             let worst = x.iter().zip(y.iter()).map(|(u, v)| (u - v).abs()).fold(0f32, f32::max);
@@ -119,8 +122,8 @@ fn the_atomic_injection_reports_overflow_instead_of_wrapping() {
     let t = rsm.nrm_flag.iter().position(|nf| nf[3] > 0.0).expect("a VPL");
     rsm.flux[t] = [f32::MAX, 1.0, 1.0, 0.0];
     let spec = grid_for(&scene);
-    assert!(cl.inject(&rsm, &spec).unwrap().counts.overflowed(), "OpenCL did not flag the overflow");
-    assert!(cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec)).counts.overflowed(), "the twin did not flag it");
+    assert!(cl.inject(&rsm, &spec, lpv::inject::VPL_OFFSET_GATHER).unwrap().counts.overflowed(), "OpenCL did not flag the overflow");
+    assert!(cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER).counts.overflowed(), "the twin did not flag it");
     // The fixed-point scale keeps n·bound·scale below 2^62 and above 2^61.
     for (n, b) in [(262_144f32, 3.7f32), (1.0, 1e-20), (5e6, 12345.0), (7.0, 0.5)] {
         let s = lpv::inject::fixed_scale(n, b) as f64;
@@ -136,7 +139,7 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
         let views = views_for_lights(&scene.lights, scene.bounds());
         let rsm = cpu::rsm::render(&scene.triangles, &views, res);
         let spec = grid_for(&scene);
-        let inj = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec));
+        let inj = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_PROPAGATION);
         let cases = [
             (EnergyPolicy::ClampRescale, lpv::Formulation::Directional),
             (EnergyPolicy::Clamp, lpv::Formulation::Directional),
@@ -173,12 +176,13 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
     for (name, scene, res) in scenes() {
         let spec = grid_for(&scene);
         let texels = cpu::rsm::render(&scene.triangles, &views_for_lights(&scene.lights, scene.bounds()), res);
-        let inj = cpu::inject::inject(&texels, &spec, &Padded::new(&spec));
+        let inj = cpu::inject::inject(&texels, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
         assert!(inj.occ.iter().any(|&v| v > 0.0), "{name}: the test must see occluders");
+        let scene_occ = lpv::voxel::occluders(&scene.triangles, &spec);
         for levels in [1, 3] {
-            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true };
-            let a = cl.gather(&spec, &inj, &g).unwrap();
-            let b = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ)], &g).unwrap().remove(0);
+            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true };
+            let a = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
+            let b = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
             assert_bits(name, &format!("gather (levels {levels})"), &a, &b, GATHER_ULPS);
         }

@@ -4,13 +4,16 @@
 use crate::gather::{Level, RecordLayout, DIRECTION_FLOATS, RECORD_FLOATS};
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
-use crate::sh::{GATHER_MIN_T, IRRADIANCE_CONE, SH_C0, TWO_OVER_SQRT_PI};
+use crate::sh::{GATHER_MIN_T, IRRADIANCE_CONE, OCC_FLOATS, SH_C0, TWO_OVER_SQRT_PI};
 use rayon::prelude::*;
 
 /// Mirrors `gather_prep`: the per-cell records ([`RECORD_FLOATS`] floats: emission `a`,
-/// `b` per channel in radiance units, unit direction `d`, opacity tensor, padding) from the
-/// injected grid `cur` (padded planes 0..11) and the opacity tensors `occ`.
-pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], occlusion: bool) -> Vec<f32> {
+/// `b` per channel in radiance units, unit direction `d`, opacity tensor, plane offset and
+/// normal ([`plane`]), padding) from the injected grid `cur` (padded planes 0..11) and the
+/// occluders `occ` ([`OCC_FLOATS`] per cell).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // as the kernel: a NaN sum counts as no surfel
+pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], scene_occ: Option<&[f32]>, occlusion: bool, planar: f32) -> Vec<f32> {
+    let sow = crate::voxel::SCENE_OCCLUDER_WEIGHT;
     let pad = Padded::new(spec);
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
     let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
@@ -39,14 +42,73 @@ pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], occlusion: bool) -> Vec<f
             r[3 + ch] = b;
         }
         r[6..9].copy_from_slice(&[dx, dy, dz]);
+        let orsm = &occ[i * OCC_FLOATS..(i + 1) * OCC_FLOATS];
+        let o: [f32; OCC_FLOATS] = match scene_occ {
+            Some(so) if !(orsm[0] + orsm[1] + orsm[2] > 0.0) => std::array::from_fn(|j| sow * so[i * OCC_FLOATS + j]),
+            _ => std::array::from_fn(|j| orsm[j]),
+        };
         if occlusion {
-            r[9..15].copy_from_slice(&occ[i * 6..i * 6 + 6]);
+            r[9..15].copy_from_slice(&o[..6]);
         } else {
             r[9..15].fill(0.0);
         }
-        r[15] = 0.0;
+        r[15..].fill(0.0);
+        if occlusion {
+            if let Some((h, n)) = plane(&o, planar) {
+                r[15] = h;
+                r[16..19].copy_from_slice(&n);
+            }
+        }
     });
     rec
+}
+
+/// One cascade's gather input: its injected grid `cur` (padded planes 0..11), its RSM
+/// occluders ([`OCC_FLOATS`] per cell) and, where used, the scene triangles' occluders
+/// ([`crate::voxel::occluders`]).
+pub type Input<'a> = (&'a [f32], &'a [f32], Option<&'a [f32]>);
+
+/// Power-iteration steps of [`plane`] (`PLANE_ITERATIONS` in the kernel).
+const PLANE_ITERATIONS: usize = 4;
+/// Mirrors `PLANE_SLACK`: how far (level-0 cells) a plane crossing may lie outside its cell
+/// and still count (a wall on a cell face counts in both cells, not by rounding in neither).
+const PLANE_SLACK: f32 = 1e-3;
+
+/// Mirrors `gather_prep`'s plane: for a cell's occluders `o` ([`OCC_FLOATS`]) whose tensor
+/// `M` is planar, `λ_max ≥ planar·tr M` (`planar > 1`: never), the offset `h = H·N / tr M`
+/// (cells) and the unit normal `N`, `M`'s principal eigenvector by power iteration from
+/// its longest column (the first on ties).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // as the kernel: NaN never makes a plane
+pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
+    let tr = o[0] + o[1] + o[2];
+    if !(tr > 0.0) || planar > 1.0 {
+        return None;
+    }
+    let m = [[o[0], o[3], o[4]], [o[3], o[1], o[5]], [o[4], o[5], o[2]]];
+    let (mut best, mut bl) = (0usize, -1f32);
+    for (c, col) in m.iter().enumerate() {
+        let l = col[0] * col[0] + col[1] * col[1] + col[2] * col[2];
+        if l > bl {
+            bl = l;
+            best = c;
+        }
+    }
+    let mul = |e: [f32; 3]| m.map(|row| row[0] * e[0] + row[1] * e[1] + row[2] * e[2]);
+    let mut e = m[best];
+    for _ in 0..PLANE_ITERATIONS {
+        let w = mul(e);
+        let l = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+        if !(l > 0.0) {
+            return None;
+        }
+        e = w.map(|v| v / l);
+    }
+    let me = mul(e);
+    let lam = e[0] * me[0] + e[1] * me[1] + e[2] * me[2];
+    if !(lam >= planar * tr) {
+        return None;
+    }
+    Some(((o[6] * e[0] + o[7] * e[1] + o[8] * e[2]) / tr, e))
 }
 
 /// Mirrors `gather_down`: the records of the coarser level `coarse` from those of `fine`
@@ -109,7 +171,7 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
         for j in 9..15 {
             r[j] = s[j] * 0.25;
         }
-        r[15] = 0.0;
+        r[15..].fill(0.0);
     });
 }
 
@@ -142,16 +204,47 @@ pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32]) 
             let mut t = 1f32;
             let (mut l0, mut l1, mut l2) = (0f32, 0f32, 0f32);
             let mut first = true;
+            let mut tin = 0f32;
             loop {
                 let dims = levels[lvl].dims;
                 let ro = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * RECORD_FLOATS;
                 let r = &rec[ro..ro + RECORD_FLOATS];
                 let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
-                l0 += t * (r[0] + r[3] * cosv);
-                l1 += t * (r[1] + r[4] * cosv);
-                l2 += t * (r[2] + r[5] * cosv);
-                if !first {
-                    let q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] + 2.0 * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
+                let pn = [r[16], r[17], r[18]];
+                let pc = pn[0] != 0.0 || pn[1] != 0.0 || pn[2] != 0.0;
+                if pc {
+                    l0 += t * r[0];
+                    l1 += t * r[1];
+                    l2 += t * r[2];
+                } else {
+                    l0 += t * (r[0] + r[3] * cosv);
+                    l1 += t * (r[1] + r[4] * cosv);
+                    l2 += t * (r[2] + r[5] * cosv);
+                }
+                let q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] + 2.0 * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
+                if pc {
+                    // A planar cell (the start cell too) occludes where the ray crosses its
+                    // plane between entering it (`tin`) and leaving it.
+                    let un = ux * pn[0] + uy * pn[1] + uz * pn[2];
+                    if un.abs() > 1e-6 {
+                        let og = levels[lvl].org;
+                        let size = (1u32 << lvl) as f32;
+                        let cc: [f32; 3] = std::array::from_fn(|ax| og[ax] as f32 + (c[ax] as f32 + 0.5) * size - origin[ax]);
+                        let tc = (r[15] * size + (cc[0] * pn[0] + cc[1] * pn[1] + cc[2] * pn[2])) / un;
+                        if tc >= tin - PLANE_SLACK && tc < tn[0].min(tn[1]).min(tn[2]) + PLANE_SLACK {
+                            if cosv > 0.0 {
+                                l0 += t * r[3];
+                                l1 += t * r[4];
+                                l2 += t * r[5];
+                            }
+                            let alpha = (q.max(0.0).sqrt() / un.abs()).min(1.0);
+                            t *= 1.0 - alpha;
+                            if t < GATHER_MIN_T {
+                                break;
+                            }
+                        }
+                    }
+                } else if !first {
                     let alpha = q.max(0.0).sqrt().min(1.0);
                     t *= 1.0 - alpha;
                     if t < GATHER_MIN_T {
@@ -173,6 +266,7 @@ pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32]) 
                     2
                 };
                 let te = tn[a];
+                tin = te;
                 c[a] += step[a];
                 tn[a] += dt[a];
                 // Crossed a boundary of the next level's cells: go coarser when far enough,
@@ -217,16 +311,16 @@ pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32]) 
 }
 
 /// The twin of the whole gather stage (`ClGather::enqueue`) for the cascades `specs`
-/// (finest first; one grid is one cascade) with their injected grids `inputs` (`cur`
-/// padded planes 0..11, opacity tensors): [`prep`] of every cascade into one record
+/// (finest first; one grid is one cascade) with their inputs ([`Input`]): [`prep`] of
+/// every cascade into one record
 /// buffer ([`RecordLayout`]), [`down`] for the outermost cascade's pyramid levels past 0,
 /// then [`gather_records`] of every cascade with `g`'s directions. One radiance SH grid
 /// per cascade.
-pub fn gather(specs: &[GridSpec], inputs: &[(&[f32], &[f32])], g: &crate::config::GatherParams) -> crate::error::Result<Vec<Vec<f32>>> {
+pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<Vec<f32>>> {
     let layout = RecordLayout::new(specs, g.levels)?;
     let mut rec = vec![0f32; layout.total * RECORD_FLOATS];
-    for (k, (spec, (cur, occ))) in specs.iter().zip(inputs).enumerate() {
-        let r = prep(spec, cur, occ, g.occlusion);
+    for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
+        let r = prep(spec, cur, occ, *scene_occ, g.occlusion, g.planar);
         let o = layout.cascade_off[k] * RECORD_FLOATS;
         rec[o..o + r.len()].copy_from_slice(&r);
     }
@@ -235,4 +329,42 @@ pub fn gather(specs: &[GridSpec], inputs: &[(&[f32], &[f32])], g: &crate::config
     }
     let dirs = crate::gather::directions(g.directions);
     Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs)).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Occluders of area `k` (cells²) of planes with normals `ns` at offsets `hs` (cells).
+    fn occ(ns: &[[f32; 3]], hs: &[f32], k: f32) -> [f32; OCC_FLOATS] {
+        let mut o = [0f32; OCC_FLOATS];
+        for (n, h) in ns.iter().zip(hs) {
+            let m = [n[0] * n[0], n[1] * n[1], n[2] * n[2], n[0] * n[1], n[0] * n[2], n[1] * n[2]];
+            for j in 0..6 {
+                o[j] += k * m[j];
+            }
+            for j in 0..3 {
+                o[6 + j] += k * h * n[j];
+            }
+        }
+        o
+    }
+
+    #[test]
+    fn one_plane_is_found_with_its_offset_and_a_corner_is_not_a_plane() {
+        let n = [0.6f32, 0.0, 0.8];
+        for sign in [1.0f32, -1.0] {
+            let ns = [n.map(|v| v * sign)];
+            let (h, e) = plane(&occ(&ns, &[0.3 * sign], 0.7), GATHER_PLANAR_FOR_TESTS).expect("a plane");
+            let dot = e[0] * n[0] + e[1] * n[1] + e[2] * n[2];
+            assert!((dot.abs() - 1.0).abs() < 1e-6, "normal {e:?}");
+            assert!((h * dot - 0.3).abs() < 1e-6, "offset {h} along {e:?}");
+        }
+        // Two perpendicular walls of equal area: λ_max / tr = 1/2 < 0.6.
+        assert!(plane(&occ(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[0.1, -0.2], 0.5), GATHER_PLANAR_FOR_TESTS).is_none());
+        assert!(plane(&occ(&[n], &[0.0], 1.0), 2.0).is_none(), "planar > 1 turns planes off");
+        assert!(plane(&[0.0; OCC_FLOATS], GATHER_PLANAR_FOR_TESTS).is_none(), "no occluder, no plane");
+    }
+
+    const GATHER_PLANAR_FOR_TESTS: f32 = crate::sh::GATHER_PLANAR;
 }

@@ -3,7 +3,7 @@
 
 use crate::grid::GridSpec;
 pub use crate::inject::Injected;
-use crate::inject::{gv_cells, texels_per_grid, InjectCounts, INJECT_GRIDS};
+use crate::inject::{gv_cells, texels_per_grid, InjectCounts, INJECT_GRIDS, OCC_FLOATS};
 use crate::propagate::Padded;
 use crate::rsm::RsmTexels;
 use crate::sh::{FLUX_FROM_C0, INV_PI, LOBE_C0, LOBE_C1, SQRT_3PI, SQRT_PI};
@@ -62,6 +62,26 @@ fn spread(fc: [f32; 3], n: [f32; 3], dims: [i32; 3]) -> impl Iterator<Item = (us
     (0..4).map(move |k| ((od + oa[k & 1] + ob[k >> 1]) * 12, wa[k & 1] * wb[k >> 1])).filter(|&(_, w)| w != 0.0)
 }
 
+/// Mirrors `occluder`: one surfel's [`OCC_FLOATS`] occluder values at cell coordinates
+/// `fo` (inside the grid) with `k = A/s²` and normal `nf`: `k·n nᵀ` (xx yy zz xy xz yz),
+/// then `k·h·n`, `h` the signed distance of `fo` from its cell centre along `n` (cells).
+fn occluder(fo: [f32; 3], k: f32, nf: [f32; 4]) -> [f32; OCC_FLOATS] {
+    let c = fo.map(|f| f as i32 as f32 + 0.5);
+    let h = (fo[0] - c[0]) * nf[0] + (fo[1] - c[1]) * nf[1] + (fo[2] - c[2]) * nf[2];
+    let kh = k * h;
+    [
+        k * (nf[0] * nf[0]),
+        k * (nf[1] * nf[1]),
+        k * (nf[2] * nf[2]),
+        k * (nf[0] * nf[1]),
+        k * (nf[0] * nf[2]),
+        k * (nf[1] * nf[2]),
+        kh * nf[0],
+        kh * nf[1],
+        kh * nf[2],
+    ]
+}
+
 /// Where one contribution of a texel goes ([`texel`]).
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Sink {
@@ -78,13 +98,13 @@ enum Sink {
 /// Mirrors the per-texel body the two injection kernels share (`inject`, `inject_atomic`):
 /// calls `add(sink, index, value)` for every contribution of texel `t` in the kernels'
 /// order, and counts VPLs, VPLs outside and surfels outside the GV into `counters[0..3]`.
-fn texel(rsm: &RsmTexels, spec: &GridSpec, t: usize, counters: &mut [u32; 4], mut add: impl FnMut(Sink, usize, f32)) {
+fn texel(rsm: &RsmTexels, spec: &GridSpec, voff: f32, t: usize, counters: &mut [u32; 4], mut add: impl FnMut(Sink, usize, f32)) {
     let [nx, ny, nz] = spec.dims.map(|d| d as i32);
     let (ox, oy, oz) = (spec.origin.x, spec.origin.y, spec.origin.z);
     let cell = spec.cell_size;
     let inv_cell = 1.0 / cell;
     let inv_s2 = 1.0 / (cell * cell);
-    let half = 0.5 * cell;
+    let half = voff * cell;
     let nf = rsm.nrm_flag[t];
     if nf[3] < 0.0 {
         return;
@@ -107,11 +127,9 @@ fn texel(rsm: &RsmTexels, spec: &GridSpec, t: usize, counters: &mut [u32; 4], mu
     }
     let (fox, foy, foz) = ((pa[0] - ox) * inv_cell, (pa[1] - oy) * inv_cell, (pa[2] - oz) * inv_cell);
     if fox >= 0.0 && foy >= 0.0 && foz >= 0.0 && fox < nx as f32 && foy < ny as f32 && foz < nz as f32 {
-        let k = pa[3] * inv_s2;
-        let o = (((foz as i32 * ny + foy as i32) * nx + fox as i32) * 6) as usize;
-        let m = [nf[0] * nf[0], nf[1] * nf[1], nf[2] * nf[2], nf[0] * nf[1], nf[0] * nf[2], nf[1] * nf[2]];
-        for j in 0..6 {
-            add(Sink::Occ, o + j, k * m[j]);
+        let o = ((foz as i32 * ny + foy as i32) * nx + fox as i32) as usize * OCC_FLOATS;
+        for (j, v) in occluder([fox, foy, foz], pa[3] * inv_s2, nf).into_iter().enumerate() {
+            add(Sink::Occ, o + j, v);
         }
     }
     if nf[3] <= 0.0 {
@@ -146,11 +164,11 @@ fn texel(rsm: &RsmTexels, spec: &GridSpec, t: usize, counters: &mut [u32; 4], mu
 
 /// Mirrors the `inject` kernel's work-item `g`: [`texel`] over its texel range, with plain
 /// float `+=` into its private grids and Kahan sums of the flux.
-fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
+fn inject_one(rsm: &RsmTexels, spec: &GridSpec, voff: f32, g: usize) -> Private {
     let mut p = Private {
         light: vec![0.0; spec.cell_count() * 12],
         gv: vec![0.0; gv_cells(spec) * 4],
-        occ: vec![0.0; spec.cell_count() * 6],
+        occ: vec![0.0; spec.cell_count() * OCC_FLOATS],
         counters: [0; 4],
         sums: [0.0; 8],
     };
@@ -160,7 +178,7 @@ fn inject_one(rsm: &RsmTexels, spec: &GridSpec, g: usize) -> Private {
     let end = ntex.min((g + 1) * per);
     let mut counters = [0u32; 4];
     for t in (g * per).min(end)..end {
-        texel(rsm, spec, t, &mut counters, |sink, i, v| match sink {
+        texel(rsm, spec, voff, t, &mut counters, |sink, i, v| match sink {
             Sink::Gv => p.gv[i] += v,
             Sink::Occ => p.occ[i] += v,
             Sink::Light => p.light[i] += v,
@@ -222,9 +240,10 @@ fn reduce_private(grids: &[Private], n: usize, field: impl Fn(&Private) -> &[f32
         .collect()
 }
 
-/// Runs the inject + reduce kernels' twins.
-pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
-    let grids: Vec<Private> = (0..INJECT_GRIDS).into_par_iter().map(|g| inject_one(rsm, spec, g)).collect();
+/// Runs the inject + reduce kernels' twins, VPLs `voff` cells along their normals
+/// ([`crate::inject::vpl_offset`]).
+pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded, voff: f32) -> Injected {
+    let grids: Vec<Private> = (0..INJECT_GRIDS).into_par_iter().map(|g| inject_one(rsm, spec, voff, g)).collect();
     // reduce_light: the private grids summed in grid order.
     let (cur, acc, stats) = padded_light(spec, pad, |cell, k| {
         let mut sum = 0f32;
@@ -234,7 +253,7 @@ pub fn inject(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
         sum
     });
     let gv = reduce_private(&grids, gv_cells(spec) * 4, |g| &g.gv);
-    let occ = reduce_private(&grids, spec.cell_count() * 6, |g| &g.occ);
+    let occ = reduce_private(&grids, spec.cell_count() * OCC_FLOATS, |g| &g.occ);
     let mut counts = InjectCounts::default();
     for g in &grids {
         counts.counters.extend_from_slice(&g.counters);
@@ -252,7 +271,7 @@ fn fixed(v: f32, scale: f32) -> i64 {
 /// `resolve_light`, `resolve_fixed`, `resolve_sums`): the same contributions, as int64
 /// fixed point at the same per-frame scales, summed in texel order — integer sums, so the
 /// order is irrelevant and the result the kernels' bit for bit.
-pub fn inject_atomic(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected {
+pub fn inject_atomic(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded, voff: f32) -> Injected {
     use crate::inject::fixed_scale;
     let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
     let ntex = rsm.nrm_flag.len();
@@ -278,7 +297,7 @@ pub fn inject_atomic(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected
     let (sl, sg, so) = (fixed_scale(n, mf), fixed_scale(n, 2.0), fixed_scale(n, mk));
     let mut light = vec![0i64; spec.cell_count() * 12];
     let mut gv = vec![0i64; gv_cells(spec) * 4];
-    let mut occ = vec![0i64; spec.cell_count() * 6];
+    let mut occ = vec![0i64; spec.cell_count() * OCC_FLOATS];
     let mut sums = [0i64; 6];
     let add = |acc: &mut i64, v: f32, scale: f32, ovf: &mut u32| {
         let (s, o) = acc.overflowing_add(fixed(v, scale));
@@ -289,7 +308,7 @@ pub fn inject_atomic(rsm: &RsmTexels, spec: &GridSpec, pad: &Padded) -> Injected
     };
     let mut ovf = 0u32;
     for t in 0..ntex {
-        texel(rsm, spec, t, &mut counters, |sink, i, v| match sink {
+        texel(rsm, spec, voff, t, &mut counters, |sink, i, v| match sink {
             Sink::Gv => add(&mut gv[i], v, sg, &mut ovf),
             Sink::Occ => add(&mut occ[i], v, so, &mut ovf),
             Sink::Light => add(&mut light[i], v, sl, &mut ovf),

@@ -27,11 +27,20 @@ pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[Grid
     stage("rsm");
     let inj: Vec<_> = specs
         .iter()
-        .map(|spec| if atomic { inject::inject_atomic(&texels, spec, &Padded::new(spec)) } else { inject::inject(&texels, spec, &Padded::new(spec)) })
+        .map(|spec| {
+            let voff = crate::inject::vpl_offset(p.formulation);
+            if atomic {
+                inject::inject_atomic(&texels, spec, &Padded::new(spec), voff)
+            } else {
+                inject::inject(&texels, spec, &Padded::new(spec), voff)
+            }
+        })
         .collect();
+    let scene_occ: Vec<Vec<f32>> =
+        if p.formulation == crate::Formulation::Gather && p.gather.scene_occluders { specs.iter().map(|s| crate::voxel::occluders(tris, s)).collect() } else { Vec::new() };
     stage("inject");
     if p.formulation == crate::Formulation::Gather {
-        let inputs: Vec<_> = inj.iter().map(|i| (i.cur.as_slice(), i.occ.as_slice())).collect();
+        let inputs: Vec<_> = inj.iter().enumerate().map(|(k, i)| (i.cur.as_slice(), i.occ.as_slice(), scene_occ.get(k).map(Vec::as_slice))).collect();
         let out = gather::gather(specs, &inputs, &p.gather)?;
         // The transport stage keeps grid.json's `propagate` timing key.
         stage("propagate");

@@ -34,7 +34,7 @@ pub(crate) struct RenderArgs {
     #[command(flatten)]
     pub(crate) frame: FrameArgs,
     /// Grid lookup offset along the normal, in cells [default: the formulation's measured
-    /// best: 0.75 for gather, 0.5 for the propagating transports].
+    /// best: 1 for gather, 0.5 for the propagating transports].
     #[arg(long, value_name = "CELLS", allow_hyphen_values = true)]
     pub(crate) offset: Option<f32>,
     /// Pick grid, steps, RSM, occlusion and formulation from this scene's measured

@@ -197,7 +197,7 @@ pub fn leak_config_with(device: Device, wall_mid_cell: bool, occlusion: bool, fo
 
 impl Lookup {
     /// The plain lookup `formulation`'s renderer uses: its default offset
-    /// ([`crate::Formulation::default_offset_cells`]: 0.75 cell for the gather, 0.5 for the
+    /// ([`crate::Formulation::default_offset_cells`]: 1 cell for the gather, 0.5 for the
     /// propagating transports), no damping.
     pub fn for_formulation(formulation: crate::Formulation) -> Lookup {
         Lookup { offset_cells: formulation.default_offset_cells(), derivative_damping: false }

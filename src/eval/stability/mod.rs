@@ -127,7 +127,7 @@ pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
     let pad = Padded::new(&spec);
     let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: crate::EnergyPolicy::ClampRescale.id(), formulation: PROPAGATION_FORMULATION, limit_output: true, gather: Default::default() };
-    let inj = cpu::inject::inject(&rsm, &spec, &pad);
+    let inj = cpu::inject::inject(&rsm, &spec, &pad, crate::inject::VPL_OFFSET_PROPAGATION);
     let prop = match opencl_for(device)? {
         Some(mut cl) => cl.propagate(&spec, &inj, &params)?,
         None => cpu::propagate::run(&spec, &inj, &params),

@@ -1,0 +1,118 @@
+//! The scene triangles' own occluders per light cell, for the gather
+//! ([`crate::Formulation::Gather`]): the RSM surfels ([`crate::inject::Injected::occ`]) only
+//! hold the geometry the lights see, so unlit walls, the unlit sides of objects and the
+//! backs of lit ones would not stop light. Where a cell holds no RSM surfel, the gather
+//! uses these instead (`kernels/gather.cl` `gather_prep`, weighted by
+//! [`SCENE_OCCLUDER_WEIGHT`]).
+//!
+//! Computed on the host in f64, in triangle order, rounded once: deterministic and shared
+//! by the kernels and the CPU twin (like the direction table). The frame caches it per
+//! placement while the triangles do not change.
+
+use crate::grid::GridSpec;
+use crate::scene::Triangle;
+use crate::sh::OCC_FLOATS;
+
+/// Weight of the scene triangles' occluders in cells without RSM surfels (their coverage of
+/// the cell, and so their opacity, is scaled by it). Measured (docs/ACCURACY.md): at 1 the
+/// grid is closest to the oracle (Cornell 0.119, conference 0.176) but the 2-band image
+/// loses energy (0.89–0.91 on the Cornell box, where the oracle's own image has 0.95–0.96);
+/// 0.25 keeps the grids within 0.15 / 0.21 and the image within 5 % of the path tracer.
+pub const SCENE_OCCLUDER_WEIGHT: f32 = 0.25;
+
+/// The occluders of `tris` per cell of `spec`, in [`crate::inject::Injected::occ`]'s layout
+/// ([`OCC_FLOATS`] per cell): each triangle is sampled at the centroids of its regular
+/// subdivision into `m²` pieces (`m = ⌈longest edge / (s/4)⌉`); a piece of area `a` and
+/// normal `n` whose centroid lies in cell `j` adds `k·n nᵀ` and `k·h·n` (`k = a/s²`, `h` its
+/// signed distance from the cell centre along `n`, cells) to cell `j`, exactly as an RSM
+/// surfel would. A centroid on a cell face (within 1e-5 cell) counts half on either side,
+/// so that rounding cannot break a mirror symmetry. Degenerate triangles add nothing.
+pub fn occluders(tris: &[Triangle], spec: &GridSpec) -> Vec<f32> {
+    let nc = spec.cell_count();
+    let mut acc = vec![0f64; nc * OCC_FLOATS];
+    let s = spec.cell_size as f64;
+    let o = spec.origin.to_array().map(|v| v as f64);
+    let dims = spec.dims.map(|d| d as i64);
+    let len = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    for t in tris {
+        let v = t.v.map(|p| p.to_array().map(|c| c as f64));
+        let e1: [f64; 3] = std::array::from_fn(|k| v[1][k] - v[0][k]);
+        let e2: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[0][k]);
+        let e3: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[1][k]);
+        let cr = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+        let cl = len(cr);
+        if cl.is_nan() || cl <= 0.0 || !cl.is_finite() {
+            continue;
+        }
+        let n = cr.map(|c| c / cl);
+        let m = ((len(e1).max(len(e2)).max(len(e3)) / (0.25 * s)).ceil() as usize).clamp(1, 1024);
+        let k = 0.5 * cl / (m * m) as f64 / (s * s);
+        let tv = [n[0] * n[0], n[1] * n[1], n[2] * n[2], n[0] * n[1], n[0] * n[2], n[1] * n[2]];
+        let mut sample = |a: f64, b: f64| {
+            let f: [f64; 3] = std::array::from_fn(|q| (v[0][q] + a * e1[q] + b * e2[q] - o[q]) / s);
+            let cells = f.map(|x| {
+                let r = x.round();
+                if (x - r).abs() < 1e-5 {
+                    [(r as i64 - 1, 0.5), (r as i64, 0.5)]
+                } else {
+                    [(x.floor() as i64, 1.0), (0, 0.0)]
+                }
+            });
+            for (cx, wx) in cells[0] {
+                for (cy, wy) in cells[1] {
+                    for (cz, wz) in cells[2] {
+                        let w = wx * wy * wz;
+                        let c = [cx, cy, cz];
+                        if w == 0.0 || (0..3).any(|q| c[q] < 0 || c[q] >= dims[q]) {
+                            continue;
+                        }
+                        let r = &mut acc[((cz * dims[1] + cy) * dims[0] + cx) as usize * OCC_FLOATS..][..OCC_FLOATS];
+                        for q in 0..6 {
+                            r[q] += w * k * tv[q];
+                        }
+                        let h: f64 = (0..3).map(|q| (f[q] - (c[q] as f64 + 0.5)) * n[q]).sum();
+                        for q in 0..3 {
+                            r[6 + q] += w * k * h * n[q];
+                        }
+                    }
+                }
+            }
+        };
+        let mf = m as f64;
+        for i in 0..m {
+            for j in 0..m - i {
+                sample((i as f64 + 1.0 / 3.0) / mf, (j as f64 + 1.0 / 3.0) / mf);
+                if i + j + 1 < m {
+                    sample((i as f64 + 2.0 / 3.0) / mf, (j as f64 + 2.0 / 3.0) / mf);
+                }
+            }
+        }
+    }
+    acc.iter().map(|&x| x as f32).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    #[test]
+    fn a_square_across_a_cell_gives_its_full_coverage_and_offset() {
+        // Two triangles covering the plane z = 2.75 across cell (1, 1, 2) of unit cells
+        // exactly: tensor zz = 1 (coverage 1), offset moment h·n = +0.25 along z (from the
+        // centre 2.5), whichever way the triangles wind; neighbours untouched.
+        let spec = GridSpec::new([3, 3, 4], Vec3::ZERO, 1.0).unwrap();
+        let (a, b, c, d) = (Vec3::new(1.0, 1.0, 2.75), Vec3::new(2.0, 1.0, 2.75), Vec3::new(2.0, 2.0, 2.75), Vec3::new(1.0, 2.0, 2.75));
+        let albedo = Vec3::splat(0.5);
+        for tris in [[Triangle { v: [a, b, c], albedo }, Triangle { v: [a, c, d], albedo }], [Triangle { v: [a, c, b], albedo }, Triangle { v: [a, d, c], albedo }]] {
+            let o = occluders(&tris, &spec);
+            let i = spec.index(1, 1, 2) * OCC_FLOATS;
+            let want = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25];
+            for (k, w) in want.iter().enumerate() {
+                assert!((o[i + k] - w).abs() < 1e-6, "float {k}: {} vs {w}", o[i + k]);
+            }
+            let others: f32 = o.iter().enumerate().filter(|(j, _)| j / OCC_FLOATS != i / OCC_FLOATS).map(|(_, v)| v.abs()).sum();
+            assert_eq!(others, 0.0, "other cells");
+        }
+    }
+}
