@@ -68,8 +68,10 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
         pc * 12 * f, // gv faces
         (config.steps as u64 + 1) * wi * 3 * f,
         cells * 12 * f, // out
-        inject::INJECT_GRIDS as u64 * cells * 6 * f, // private opacity tensors
-        cells * 6 * f,                              // opacity tensors
+        inject::INJECT_GRIDS as u64 * cells * inject::OCC_FLOATS as u64 * f, // private occluders
+        cells * inject::OCC_FLOATS as u64 * f,                              // occluders
+        // The scene triangles' occluders (the gather with them only).
+        if config.formulation == crate::Formulation::Gather && config.gather_scene_occluders { cells * inject::OCC_FLOATS as u64 * f } else { 0 },
         // The gather's record pyramid (with Formulation::Gather only).
         if config.formulation == crate::Formulation::Gather {
             crate::gather::level_offsets(spec.dims, config.gather_levels).1 as u64 * crate::gather::RECORD_FLOATS as u64 * f
