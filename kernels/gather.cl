@@ -177,16 +177,20 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
 // lorg: each level's minimum corner in level-0 cells from level 0's (int4 xyz; 0 for the
 // pyramid of one grid; for cascades a multiple of 2^(l+1), so level l's cells nest in level
 // l + 1's: src/gather.rs RecordLayout).
+// bands = 3 also projects onto band 2 (coefficients 4..8, direction table floats 8..12)
+// into out2 (15 floats per cell: channel-major, [ch·5 + k − 4]).
 __kernel void gather(__global const float* rec, __constant uint* lofs, __constant int4* ldims, __constant int4* lorg,
-                     uint levels, float sw, __global const float* dirs, uint ndir, __global float* out) {
+                     uint levels, float sw, __global const float* dirs, uint ndir, __global float* out, int bands,
+                     __global float* out2) {
   int4 d0 = ldims[0];
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= d0.x || y >= d0.y || z >= d0.z) return;
   float ox = (float)x + 0.5f, oy = (float)y + 0.5f, oz = (float)z + 0.5f;
-  float acc[12];
+  float acc[12], acc2[15];
   for (int k = 0; k < 12; k++) acc[k] = 0.0f;
+  for (int k = 0; k < 15; k++) acc2[k] = 0.0f;
   for (uint d = 0; d < ndir; d++) {
-    __global const float* dd = dirs + d * 8;
+    __global const float* dd = dirs + d * DIRECTION_FLOATS;
     float ux = dd[0], uy = dd[1], uz = dd[2];
     int sx = ux > 0.0f ? 1 : -1, sy = uy > 0.0f ? 1 : -1, sz = uz > 0.0f ? 1 : -1;
     float ix = 1.0f / fmax(fabs(ux), 1e-12f), iy = 1.0f / fmax(fabs(uy), 1e-12f), iz = 1.0f / fmax(fabs(uz), 1e-12f);
@@ -288,7 +292,18 @@ __kernel void gather(__global const float* rec, __constant uint* lofs, __constan
       acc[4 + k] += l1 * w;
       acc[8 + k] += l2 * w;
     }
+    if (bands == 3) {
+      for (int k = 0; k < 5; k++) {
+        float w = dd[8 + k];
+        acc2[k] += l0 * w;
+        acc2[5 + k] += l1 * w;
+        acc2[10 + k] += l2 * w;
+      }
+    }
   }
-  size_t o = (((size_t)z * d0.y + y) * d0.x + x) * 12;
-  for (int k = 0; k < 12; k++) out[o + k] = acc[k];
+  size_t cell = ((size_t)z * d0.y + y) * d0.x + x;
+  for (int k = 0; k < 12; k++) out[cell * 12 + k] = acc[k];
+  if (bands == 3) {
+    for (int k = 0; k < 15; k++) out2[cell * 15 + k] = acc2[k];
+  }
 }

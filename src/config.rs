@@ -160,6 +160,8 @@ pub struct GatherParams {
     /// Cells without RSM surfels occlude with the scene triangles' occluders
     /// ([`crate::voxel`]; [`crate::Config::gather_scene_occluders`]).
     pub scene_occluders: bool,
+    /// SH bands of the output: 2, or 3 to project band 2 too ([`crate::Config::bands`]).
+    pub bands: u32,
 }
 
 /// How VPLs and occluders are scattered into the grids (both deterministic).
@@ -235,6 +237,11 @@ pub struct Config {
     /// Where a cell holds no RSM surfel, the gather's occluders come from the scene's
     /// triangles ([`crate::voxel`]): unlit geometry stops light too.
     pub gather_scene_occluders: bool,
+    /// SH bands of the grid: 2 (the default, [`crate::ShGrid::data`] alone) or 3 (the gather
+    /// only): [`crate::ShGrid::band2`] holds band 2 (coefficients 4..8) too, the read uses
+    /// it ([`crate::read::irradiance_3`]) and `grid.exr` gains the layers `sh4`…`sh8`.
+    /// The march is the same; the projection and the output grow by 9/4.
+    pub bands: u32,
     /// Cascades ([`crate::cascade`]): 1 = the single fitted grid; `K` > 1 = `K` nested
     /// grids of [`GridPlacement`]'s cell count around the camera, cell size doubling
     /// outward, the outermost being the fitted grid (gather transport only, up to
@@ -300,6 +307,7 @@ impl Config {
             gather_switch_cells: 6,
             gather_planes: true,
             gather_scene_occluders: true,
+            bands: 2,
             cascades: 1,
             cascade_push: 0.25,
             reuse: false,
@@ -348,6 +356,15 @@ impl Config {
         }
         if self.gather_switch_cells == 0 {
             return Err(Error::Config("gather switch distance 0: must be at least 1 cell".into()));
+        }
+        if !(2..=3).contains(&self.bands) {
+            return Err(Error::Config(format!("bands {}: must be 2 or 3", self.bands)));
+        }
+        if self.bands == 3 && self.formulation != Formulation::Gather {
+            return Err(Error::Config(format!(
+                "bands 3 with --formulation {}: only the gather projects band 2 (propagation carries 2 bands)",
+                self.formulation.name()
+            )));
         }
         if !(1..=crate::cascade::MAX_CASCADES).contains(&self.cascades) {
             return Err(Error::Config(format!("cascades {}: must be 1..={}", self.cascades, crate::cascade::MAX_CASCADES)));

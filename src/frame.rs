@@ -20,6 +20,8 @@ struct CascadeBuffers {
     /// they were computed for (none yet, or stale after new triangles).
     scene_occ: Buffer<f32>,
     scene_occ_for: Option<GridSpec>,
+    /// The gather's band-2 output (15 per cell) when the frame has 3 bands.
+    band2: Option<Buffer<f32>>,
 }
 
 /// The gather's record buffer and every cascade's march tables, for one set of cascade
@@ -32,7 +34,7 @@ struct GatherRecords {
 
 /// Buffers sized for one (scene, grids, settings) shape; rebuilt when the shape changes.
 struct FrameBuffers {
-    shape: (usize, usize, usize, Vec<[u32; 3]>, u32, bool),
+    shape: (usize, usize, usize, Vec<[u32; 3]>, u32, bool, u32),
     tris: Buffer<f32>,
     /// The triangles now in `tris`: a frame of the same scene skips the upload.
     uploaded: Vec<Triangle>,
@@ -106,6 +108,8 @@ struct Held {
 /// per-work-item flux partials; the stage timings of the whole frame.
 pub(crate) struct FrameOutput {
     pub out: Vec<Vec<f32>>,
+    /// Band 2 per cascade (15 per cell) with `bands` 3, else empty vectors.
+    pub band2: Vec<Vec<f32>>,
     pub counts: Vec<crate::inject::InjectCounts>,
     pub stats: Vec<Vec<f32>>,
     pub timings: Vec<(String, f64)>,
@@ -162,8 +166,8 @@ impl ClPipeline {
         &self.cl.name
     }
 
-    fn buffers(&mut self, ntri: usize, nviews: usize, res: usize, specs: &[GridSpec], steps: u32) -> Result<&FrameBuffers> {
-        let shape = (ntri, nviews, res, specs.iter().map(|s| s.dims).collect::<Vec<_>>(), steps, self.atomic);
+    fn buffers(&mut self, ntri: usize, nviews: usize, res: usize, specs: &[GridSpec], steps: u32, bands: u32) -> Result<&FrameBuffers> {
+        let shape = (ntri, nviews, res, specs.iter().map(|s| s.dims).collect::<Vec<_>>(), steps, self.atomic, bands);
         let atomic = self.atomic;
         let capacity = self.bin_capacity.max(RsmBuffers::initial_capacity(ntri, res));
         if self.bufs.as_ref().map(|b| (&b.shape, b.rsm.capacity)) != Some((&shape, capacity)) {
@@ -176,6 +180,7 @@ impl ClPipeline {
                         prop: PropagateBuffers::new(cl, spec, steps)?,
                         scene_occ: cl.buffer(spec.cell_count() * crate::sh::OCC_FLOATS)?,
                         scene_occ_for: None,
+                        band2: if bands == 3 { Some(cl.buffer(spec.cell_count() * 15)?) } else { None },
                     })
                 })
                 .collect::<Result<Vec<_>>>()?;
@@ -206,7 +211,8 @@ impl ClPipeline {
         for spec in specs {
             check_sizes(tris.len(), views.len(), res, spec)?;
         }
-        self.buffers(tris.len(), views.len(), res, specs, p.steps)?;
+        let bands = if p.formulation == crate::Formulation::Gather { p.gather.bands } else { 2 };
+        self.buffers(tris.len(), views.len(), res, specs, p.steps, bands)?;
         let new_triangles = self.upload_triangles(tris)?;
         self.upload_directions(p)?;
         // What the buffers already hold of this frame (with `reuse`): the RSM when neither
@@ -265,9 +271,13 @@ impl ClPipeline {
                 timings.insert(i.min(timings.len()), (stage.to_string(), 0.0));
             }
         }
-        let mut out = FrameOutput { out: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings };
+        let mut out = FrameOutput { out: Vec::new(), band2: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings };
         for (spec, c) in specs.iter().zip(&b.cascades) {
             out.out.push(cl.download(&c.prop.out, spec.cell_count() * 12)?);
+            out.band2.push(match &c.band2 {
+                Some(b2) => cl.download(b2, spec.cell_count() * 15)?,
+                None => Vec::new(),
+            });
             out.counts.push(c.inject.download_counts(cl)?);
             out.stats.push(cl.download(&c.prop.stats, (p.steps as usize + 1) * Padded::new(spec).work_items() * 3)?);
         }
@@ -296,7 +306,7 @@ impl ClPipeline {
             let (_, dirs) = self.dirs.as_ref().ok_or_else(|| Error::Config("gather: no direction table".into()))?;
             let g = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
             let inputs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ, p.gather.scene_occluders.then_some(&c.scene_occ))).collect();
-            let outs: Vec<_> = b.cascades.iter().map(|c| &c.prop.out).collect();
+            let outs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.out, c.band2.as_ref())).collect();
             self.gather.enqueue(&self.cl, specs, &inputs, &g.rec, &g.tables, dirs, &p.gather, &outs, ev)
         } else {
             let [spec] = specs else {
@@ -427,7 +437,7 @@ impl ClPipeline {
         self.held = None;
         let spec = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0)?;
         check_sizes(tris.len(), views.len(), res, &spec)?;
-        self.buffers(tris.len(), views.len(), res, &[spec], 0)?;
+        self.buffers(tris.len(), views.len(), res, &[spec], 0, 2)?;
         self.upload_triangles(tris)?;
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
@@ -458,6 +468,7 @@ impl ClPipeline {
             prop: PropagateBuffers::new(cl, spec, 0)?,
             scene_occ: cl.buffer(1)?,
             scene_occ_for: None,
+            band2: None,
         };
         let mut ev = StageEvents::default();
         self.inject_into(spec, &c, &rb, voff, &mut ev)?;
@@ -498,8 +509,9 @@ impl ClPipeline {
 
     /// Runs only the gather stage on a given injected grid (and, with
     /// `g.scene_occluders`, the scene occluders `scene_occ`, [`crate::voxel::occluders`])
-    /// with settings `g`; returns the radiance SH (12 per cell).
-    pub fn gather(&mut self, spec: &GridSpec, inj: &Injected, scene_occ: &[f32], g: &crate::gather::GatherParams) -> Result<Vec<f32>> {
+    /// with settings `g`; returns the radiance SH (12 per cell) and, with `g.bands` 3, band 2
+    /// (15 per cell; else empty).
+    pub fn gather(&mut self, spec: &GridSpec, inj: &Injected, scene_occ: &[f32], g: &crate::gather::GatherParams) -> Result<(Vec<f32>, Vec<f32>)> {
         self.bufs = None;
         let cl = &self.cl;
         let pad = Padded::new(spec);
@@ -519,9 +531,14 @@ impl ClPipeline {
         let (rec, tables) = ClGather::buffers(cl, specs, g.levels)?;
         let mut ev = StageEvents::default();
         let sop = (g.scene_occluders && !scene_occ.is_empty()).then_some(&sop);
-        self.gather.enqueue(cl, specs, &[(&cur, &occ, sop)], &rec, &tables, &dirs, g, &[&out], &mut ev)?;
+        let out2 = if g.bands == 3 { Some(cl.buffer::<f32>(spec.cell_count() * 15)?) } else { None };
+        self.gather.enqueue(cl, specs, &[(&cur, &occ, sop)], &rec, &tables, &dirs, g, &[(&out, out2.as_ref())], &mut ev)?;
         cl.finish()?;
-        cl.download(&out, spec.cell_count() * 12)
+        let band2 = match &out2 {
+            Some(b) => cl.download(b, spec.cell_count() * 15)?,
+            None => Vec::new(),
+        };
+        Ok((cl.download(&out, spec.cell_count() * 12)?, band2))
     }
 }
 

@@ -17,8 +17,9 @@ use crate::propagate::Padded;
 use ocl::Buffer;
 
 /// Floats per entry of the direction table: `u` (xyz, the way the ray looks), 0, then
-/// `Y_k(−u)·4π/D` for k = 0..3 (the projection weights of light travelling `−u`).
-pub const DIRECTION_FLOATS: usize = 8;
+/// `Y_k(−u)·4π/D` for k = 0..8 (the projection weights of light travelling `−u`; 4..8 are
+/// band 2, read by 3-band grids only), padding.
+pub use crate::sh::DIRECTION_FLOATS;
 pub use crate::sh::RECORD_FLOATS;
 
 /// Dims of mip level `l` of a grid of `dims` cells: `ceil(d / 2^l)` per axis.
@@ -170,6 +171,8 @@ pub fn directions(d: u32) -> Vec<f32> {
             let yw = [c0 * w, -c1 * oy * w, c1 * oz * w, -c1 * ox * w];
             t.extend([x as f32, y as f32, z as f32, 0.0]);
             t.extend(yw.map(|v| v as f32));
+            t.extend(crate::sh::basis_band2([ox, oy, oz]).map(|v| (v * w) as f32));
+            t.extend([0.0; 3]);
         }
     }
     t
@@ -226,7 +229,8 @@ impl ClGather {
     /// occluders): every
     /// cascade's records into `rec` ([`RECORD_FLOATS`] per cell, [`RecordLayout`]), the
     /// outermost cascade's coarser pyramid levels, then every cascade's gather, which
-    /// writes radiance SH into its `outs` buffer (12 floats per cell). `tables` are
+    /// writes radiance SH into its `outs` buffer (12 floats per cell; with `g.bands` 3 band 2
+    /// into the second buffer, 15 per cell). `tables` are
     /// [`ClGather::buffers`]'s. All on the one in-order queue, no host round trip.
     #[allow(clippy::too_many_arguments)]
     pub fn enqueue(
@@ -238,7 +242,7 @@ impl ClGather {
         tables: &[LevelTables],
         dirs: &Buffer<f32>,
         g: &GatherParams,
-        outs: &[&Buffer<f32>],
+        outs: &[(&Buffer<f32>, Option<&Buffer<f32>>)],
         ev: &mut StageEvents,
     ) -> Result<()> {
         let layout = RecordLayout::new(specs, g.levels)?;
@@ -300,7 +304,8 @@ impl ClGather {
                 ev,
             )?;
         }
-        for ((spec, t), out) in specs.iter().zip(tables).zip(outs) {
+        for ((spec, t), (out, out2)) in specs.iter().zip(tables).zip(outs) {
+            let bands = if g.bands == 3 && out2.is_some() { 3 } else { 2 };
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
             launch(
                 cl,
@@ -318,6 +323,8 @@ impl ClGather {
                     // The table's own length: `directions` rounds `g.directions` down to 8s.
                     Arg::U32(g.directions / 8 * 8),
                     Arg::F(out),
+                    Arg::I32(bands),
+                    Arg::F(out2.unwrap_or(out)),
                 ],
                 "propagate",
                 ev,
@@ -333,7 +340,7 @@ mod tests {
 
     #[test]
     fn directions_are_unit_mirrored_and_project_a_constant_exactly() {
-        for d in [8u32, 64, 128, 256] {
+        for d in [8u32, 64, 128, 256, 512] {
             let t = directions(d);
             assert_eq!(t.len(), d as usize * DIRECTION_FLOATS);
             let (mut w0, mut w1) = (0f64, [0f64; 3]);
@@ -348,11 +355,23 @@ mod tests {
             // A constant radiance L projects onto c0 = 2√π·L and nothing else.
             assert!((w0 - 2.0 * std::f64::consts::PI.sqrt()).abs() < 1e-5, "d {d}: Σ yw0 = {w0}");
             assert!(w1.iter().all(|v| v.abs() < 1e-5), "d {d}: band 1 of a constant {w1:?}");
+            // Band 2 of a constant: zero for the cross terms (4, 5, 7: odd under the
+            // mirrors); 6 (3z² − 1) only the z midpoints' small error; 8 (x² − y²) carries
+            // the golden-ratio azimuths' quadrature error (measured 0.40, −0.17, −0.23, 0.07 at
+            // 64, 128, 256, 512 directions against Σ yw0 = 3.54), one reason 3-band grids need
+            // many directions (docs/ACCURACY.md).
+            let w2: Vec<f64> = (0..5).map(|j| t.chunks_exact(DIRECTION_FLOATS).map(|e| e[8 + j] as f64).sum()).collect();
+            assert!([0, 1, 3].iter().all(|&j| w2[j].abs() < 1e-5), "d {d}: band 2 cross terms {w2:?}");
+            if d >= 64 {
+                assert!(w2[2].abs() < 0.02 && w2[4].abs() < 0.45, "d {d}: band 2 of a constant {w2:?}");
+            }
+            eprintln!("d {d}: band-2 weights of a constant {w2:?}");
             // Octant o holds the mirror images of octant 0.
             let k = d as usize / 8;
             for o in 1..8 {
                 for i in 0..k {
-                    let (a, b) = (&t[i * 8..i * 8 + 3], &t[(o * k + i) * 8..(o * k + i) * 8 + 3]);
+                    let (f, j) = (DIRECTION_FLOATS, o * k + i);
+                    let (a, b) = (&t[i * f..i * f + 3], &t[j * f..j * f + 3]);
                     for ax in 0..3 {
                         assert_eq!(b[ax].abs(), a[ax].abs(), "d {d}, octant {o}, entry {i}");
                     }

@@ -139,6 +139,10 @@ pub struct ShGrid {
     pub spec: GridSpec,
     /// Coefficients, 12 per cell (see the type docs).
     pub data: Vec<f32>,
+    /// Band 2 (coefficients 4..8, [`crate::sh::basis_band2`]) of a 3-band grid
+    /// ([`crate::Config::bands`]): `band2[15·i + 5·c + (k − 4)]`; empty for 2 bands, the
+    /// default.
+    pub band2: Vec<f32>,
     /// Statistics of the frame that produced it (with cascades: the flux figures are this
     /// cascade's, the timings the whole frame's).
     pub stats: Stats,
@@ -150,7 +154,7 @@ pub struct ShGrid {
 impl ShGrid {
     /// A zero grid.
     pub fn zeros(spec: GridSpec) -> ShGrid {
-        ShGrid { spec, data: vec![0.0; spec.cell_count() * 12], stats: Stats::default(), coarser: Vec::new() }
+        ShGrid { spec, data: vec![0.0; spec.cell_count() * 12], band2: Vec::new(), stats: Stats::default(), coarser: Vec::new() }
     }
 
     /// The cascades, finest first: this grid (its `spec`, `data`, `stats`), then
@@ -170,6 +174,39 @@ impl ShGrid {
     /// Radiance SH `[channel][k]` at world point `p`, trilinearly interpolated between cell
     /// centres (clamped to the outermost centres).
     pub fn radiance_at(&self, p: Vec3) -> [[f32; 4]; 3] {
+        let mut out = [[0f32; 4]; 3];
+        self.trilinear(p, |w, i| {
+            let c = &self.data[i * 12..i * 12 + 12];
+            for ch in 0..3 {
+                for k in 0..4 {
+                    out[ch][k] += w * c[4 * ch + k];
+                }
+            }
+        });
+        out
+    }
+
+    /// Band 2 `[channel][k − 4]` at `p`, interpolated as [`ShGrid::radiance_at`]; zero
+    /// for a 2-band grid.
+    pub fn band2_at(&self, p: Vec3) -> [[f32; 5]; 3] {
+        let mut out = [[0f32; 5]; 3];
+        if self.band2.is_empty() {
+            return out;
+        }
+        self.trilinear(p, |w, i| {
+            let c = &self.band2[i * 15..i * 15 + 15];
+            for ch in 0..3 {
+                for k in 0..5 {
+                    out[ch][k] += w * c[5 * ch + k];
+                }
+            }
+        });
+        out
+    }
+
+    /// Calls `add(weight, cell index)` for the (up to 8) cells whose centres surround `p`,
+    /// trilinear weights, clamped to the outermost centres; zero weights skipped.
+    fn trilinear(&self, p: Vec3, mut add: impl FnMut(f32, usize)) {
         let s = &self.spec;
         let u = (p - s.origin) / s.cell_size - 0.5;
         let mut i0 = [0usize; 3];
@@ -181,7 +218,6 @@ impl ShGrid {
             i0[a] = fl as usize;
             f[a] = ua - fl;
         }
-        let mut out = [[0f32; 4]; 3];
         for corner in 0..8 {
             let o = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
             let mut w = 1.0;
@@ -193,14 +229,8 @@ impl ShGrid {
             if w == 0.0 {
                 continue;
             }
-            let c = self.coeffs(idx[0], idx[1], idx[2]);
-            for ch in 0..3 {
-                for k in 0..4 {
-                    out[ch][k] += w * c[ch][k];
-                }
-            }
+            add(w, s.index(idx[0], idx[1], idx[2]));
         }
-        out
     }
 
     /// Irradiance (W/m², RGB) at world point `p` on a surface with unit normal `n`:
@@ -212,10 +242,16 @@ impl ShGrid {
     }
 
     /// [`ShGrid::irradiance`] with the reconstruction `read` ([`Read::Linear`] is the plain
-    /// dot product with the cosine lobe around `−n`, which can be negative).
+    /// dot product with the cosine lobe around `−n`, which can be negative). A 3-band grid
+    /// adds its band 2 ([`crate::read::irradiance_3`], weighted by
+    /// [`crate::read::BAND2_READ_WEIGHT`]).
     pub fn irradiance_with(&self, p: Vec3, n: Vec3, read: Read) -> Vec3 {
         let l = self.radiance_at(p);
-        Vec3::from_array(std::array::from_fn(|ch| crate::read::irradiance(&l[ch], n, read)))
+        if self.band2.is_empty() {
+            return Vec3::from_array(std::array::from_fn(|ch| crate::read::irradiance(&l[ch], n, read)));
+        }
+        let l2 = self.band2_at(p);
+        Vec3::from_array(std::array::from_fn(|ch| crate::read::irradiance_3(&l[ch], &l2[ch], n, read, crate::read::BAND2_READ_WEIGHT)))
     }
 
     /// Total flux (W, RGB) carried by the grid's intensity, `Σ 2√π·c0·s²` over cells.

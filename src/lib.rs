@@ -151,7 +151,7 @@ impl Lpv {
             Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params, c.injection == Injection::Atomic)?,
         };
         let mut grids = Vec::with_capacity(specs.len());
-        for (((spec, data), counts), partials) in specs.iter().zip(f.out).zip(&f.counts).zip(&f.stats) {
+        for ((((spec, data), band2), counts), partials) in specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats) {
             if counts.overflowed() {
                 return Err(Error::Overflow(format!(
                     "the atomic injection's int64 fixed-point sums overflowed in grid {:?} (a non-finite VPL flux or surfel area)",
@@ -161,8 +161,9 @@ impl Lpv {
             let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
             let per_grid = partial_sums(partials, params.steps as usize + 1);
             limits::check_finite(&data, spec, &per_grid)?;
+            limits::check_finite_band2(&band2, spec)?;
             let stats = Stats { vpl_count, vpls_outside, rsm_flux, injected_flux, flux_per_step: per_grid[1..].to_vec(), ..Stats::default() };
-            grids.push(ShGrid { spec: *spec, data, stats, coarser: Vec::new() });
+            grids.push(ShGrid { spec: *spec, data, band2, stats, coarser: Vec::new() });
         }
         let mut grid = grids.remove(0);
         grid.coarser = grids;

@@ -225,3 +225,21 @@ pub(crate) fn check_finite(data: &[f32], spec: &GridSpec, per_step: &[[f64; 3]])
     Ok(())
 }
 
+/// [`check_finite`] for a grid's band 2 (15 values per cell, [`crate::ShGrid::band2`]).
+pub(crate) fn check_finite_band2(band2: &[f32], spec: &GridSpec) -> Result<()> {
+    if let Some(i) = band2.iter().position(|v| !v.is_finite()) {
+        let cell = i / 15;
+        let (nx, ny) = (spec.dims[0] as usize, spec.dims[1] as usize);
+        return Err(Error::Overflow(format!(
+            "non-finite value {} in the output grid's band 2 at cell ({}, {}, {}), coefficient {} of channel {}",
+            band2[i],
+            cell % nx,
+            (cell / nx) % ny,
+            cell / (nx * ny),
+            4 + (i % 15) % 5,
+            (i % 15) / 5
+        )));
+    }
+    Ok(())
+}
+

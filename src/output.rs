@@ -48,9 +48,15 @@ channels R,G,B = colour), ZIP (lossless); pixel (x, z*ny+y) of shk.C = data[12*i
 cell i = (z*ny+y)*nx+x and c = 0,1,2 for R,G,B; header attributes lpvDims (v3i), lpvOrigin (v3f), \
 lpvCellSize (float) repeat the grid placement";
 
-/// Full EXR channel name of coefficient `k`, colour `c`: `"sh{k}.{R|G|B}"`.
+/// Names of the band-2 layers a 3-band grid adds ([`crate::Config::bands`]).
+pub const BAND2_LAYERS: [&str; 5] = ["sh4", "sh5", "sh6", "sh7", "sh8"];
+
+/// `grid.json`'s `band2` string (3-band grids only).
+pub const BAND2: &str = "3 bands: grid.exr adds layers sh4..sh8 (channels R,G,B) holding band 2 of the radiance, basis S4=sqrt(15/pi)/2 xy, S5=-sqrt(15/pi)/2 yz, S6=sqrt(5/pi)/4 (3z^2-1), S7=-sqrt(15/pi)/2 xz, S8=sqrt(15/pi)/4 (x^2-y^2); irradiance adds (pi/4) sum_k L_k S_k(n)";
+
+/// Full EXR channel name of coefficient `k` (0..=8), colour `c`: `"sh{k}.{R|G|B}"`.
 pub fn channel_name(k: usize, c: usize) -> String {
-    format!("{}.{}", LAYERS[k], CHANNELS[c])
+    format!("sh{k}.{}", CHANNELS[c])
 }
 
 fn exr_err(path: &Path, e: exr::error::Error) -> Error {
@@ -76,11 +82,25 @@ pub fn write_grid_exr(grid: &ShGrid, path: &Path) -> Result<()> {
     let (width, height) = image_size(grid.spec.dims);
     // Pixel (x, row) with row = z·ny + y is cell i = row·nx + x: the EXR's row-major pixel
     // index equals the cell index.
+    if !grid.band2.is_empty() && grid.band2.len() != cells * 15 {
+        return Err(Error::Exr {
+            path: path.to_path_buf(),
+            msg: format!("grid has {} band-2 values, expected 15 × {cells} cells", grid.band2.len()),
+        });
+    }
     let mut channels: SmallVec<[AnyChannel<FlatSamples>; 4]> = SmallVec::new();
     for k in 0..4 {
         for c in 0..3 {
             let samples: Vec<f32> = grid.data.chunks_exact(12).map(|cell| cell[4 * c + k]).collect();
             channels.push(AnyChannel::new(channel_name(k, c).as_str(), FlatSamples::F32(samples)));
+        }
+    }
+    if !grid.band2.is_empty() {
+        for k in 0..5 {
+            for c in 0..3 {
+                let samples: Vec<f32> = grid.band2.chunks_exact(15).map(|cell| cell[5 * c + k]).collect();
+                channels.push(AnyChannel::new(channel_name(4 + k, c).as_str(), FlatSamples::F32(samples)));
+            }
         }
     }
     let mut attributes = LayerAttributes::default();
@@ -103,6 +123,12 @@ pub fn write_grid_exr(grid: &ShGrid, path: &Path) -> Result<()> {
 /// [`ShGrid::data`]. `dims` are the grid's cells per axis (`grid.json`'s `dims`); the
 /// image must be `nx` × `ny·nz` and hold the twelve `f32` channels `shk.R|G|B`.
 pub fn read_grid_exr(path: &Path, dims: [u32; 3]) -> Result<Vec<f32>> {
+    Ok(read_grid_exr_bands(path, dims)?.0)
+}
+
+/// [`read_grid_exr`] and, where the file holds the layers `sh4`…`sh8` (a 3-band grid),
+/// band 2 in [`ShGrid::band2`]'s layout (else empty).
+pub fn read_grid_exr_bands(path: &Path, dims: [u32; 3]) -> Result<(Vec<f32>, Vec<f32>)> {
     let fail = |msg: String| Error::Exr { path: path.to_path_buf(), msg };
     let image = exr::prelude::read()
         .no_deep_data()
@@ -147,7 +173,29 @@ pub fn read_grid_exr(path: &Path, dims: [u32; 3]) -> Result<Vec<f32>> {
             }
         }
     }
-    Ok(data)
+    let has = |name: &str| layer.channel_data.list.iter().any(|ch| ch.name.to_string() == name);
+    if !has(&channel_name(4, 0)) {
+        return Ok((data, Vec::new()));
+    }
+    let mut band2 = vec![0f32; width * height * 15];
+    for k in 0..5 {
+        for c in 0..3 {
+            let name = channel_name(4 + k, c);
+            let channel = layer
+                .channel_data
+                .list
+                .iter()
+                .find(|ch| ch.name.to_string() == name)
+                .ok_or_else(|| fail(format!("channel {name} missing (a 3-band grid holds sh4..sh8)")))?;
+            let FlatSamples::F32(samples) = &channel.sample_data else {
+                return Err(fail(format!("channel {name} is not f32")));
+            };
+            for (cell, &v) in band2.chunks_exact_mut(15).zip(samples) {
+                cell[5 * c + k] = v;
+            }
+        }
+    }
+    Ok((data, band2))
 }
 
 /// Per-stage timings serialized as a JSON object in pipeline order, `total` last.
@@ -200,6 +248,11 @@ struct JsonGrid<'a> {
     layout: &'static str,
     stats: JsonStats<'a>,
     cascades: Vec<JsonCascade>,
+    /// 3 for a 3-band grid (absent for 2 bands, whose grid.json is as before).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bands: Option<u32>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    band2: Option<&'static str>,
 }
 
 /// File name of cascade `k`'s coefficients when a grid has more than one cascade
@@ -251,6 +304,8 @@ pub fn grid_json(grid: &ShGrid) -> String {
                 vpls_outside: g.stats.vpls_outside,
             })
             .collect(),
+        bands: (!grid.band2.is_empty()).then_some(3),
+        band2: (!grid.band2.is_empty()).then_some(BAND2),
     };
     // Serializing plain numbers, strings and arrays into a String cannot fail.
     serde_json::to_string_pretty(&doc).expect("grid.json serialization") + "\n"
@@ -307,8 +362,8 @@ pub fn read_grid(dir: &Path) -> Result<ShGrid> {
             .iter()
             .map(|c| {
                 let spec = placement(c.dims, c.origin, c.cell_size)?;
-                let data = read_grid_exr(&dir.join(&c.exr), c.dims)?;
-                Ok(ShGrid { spec, data, stats: Stats::default(), coarser: Vec::new() })
+                let (data, band2) = read_grid_exr_bands(&dir.join(&c.exr), c.dims)?;
+                Ok(ShGrid { spec, data, band2, stats: Stats::default(), coarser: Vec::new() })
             })
             .collect::<Result<Vec<_>>>()?;
         let mut grid = grids.remove(0);
@@ -316,8 +371,8 @@ pub fn read_grid(dir: &Path) -> Result<ShGrid> {
         return Ok(grid);
     }
     let spec = placement(p.dims, p.origin, p.cell_size)?;
-    let data = read_grid_exr(&exr, p.dims)?;
-    Ok(ShGrid { spec, data, stats: Stats::default(), coarser: Vec::new() })
+    let (data, band2) = read_grid_exr_bands(&exr, p.dims)?;
+    Ok(ShGrid { spec, data, band2, stats: Stats::default(), coarser: Vec::new() })
 }
 
 /// Paths of the two files [`write_grid`] writes into `dir`: `(grid.exr, grid.json)`.

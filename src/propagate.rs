@@ -151,6 +151,7 @@ impl PropagateParams {
                 occlusion: c.occlusion,
                 planar: if c.gather_planes { crate::sh::GATHER_PLANAR } else { 2.0 },
                 scene_occluders: c.gather_scene_occluders,
+                bands: c.bands,
             },
         }
     }

@@ -91,9 +91,61 @@ pub fn irradiance(c: &[f32; 4], n: Vec3, read: Read) -> f32 {
     }
 }
 
+/// The weight [`crate::ShGrid::irradiance_with`] reads band 2 of a 3-band grid with (a
+/// deringing window on the truncated series; the grid keeps the unmodified projection).
+/// Measured on the Cornell box (32³, 4096-spp reference, docs/ACCURACY.md): the 3-band
+/// oracle grid gives 0.141 / 0.124 / 0.125 relative L2 at weights 1 / 0.75 / 0.5, the
+/// gather's 3-band grid (512 directions) 0.150 / 0.134 / 0.133.
+pub const BAND2_READ_WEIGHT: f32 = 0.75;
+
+/// [`irradiance`] of 3-band radiance: bands 0–1 `c` as [`irradiance`] reads them with
+/// [`Read::Linear`] or [`Read::Hazel`], plus band 2 `b` (coefficients 4..8) convolved with
+/// the clamped cosine and weighted, `w·Σ (π/4)·b_k·S_k(−n)` (`S_k(−n) = S_k(n)`: band 2 is
+/// even); with [`Read::Clamped`] and [`Read::Hazel`] the sum is clamped at 0. With `w = 1`
+/// and [`Read::Linear`] exact for the l ≤ 2 part of the radiance (Ramamoorthi & Hanrahan:
+/// the irradiance's own bands 0–2); `w = 0` is the 2-band read.
+pub fn irradiance_3(c: &[f32; 4], b: &[f32; 5], n: Vec3, read: Read, w: f32) -> f32 {
+    let y = crate::sh::basis_band2([n.x as f64, n.y as f64, n.z as f64]);
+    let e2: f32 = (0..5).map(|k| b[k] * y[k] as f32).sum::<f32>() * crate::sh::COSINE_A2 * w;
+    match read {
+        Read::Linear => irradiance(c, n, Read::Linear) + e2,
+        Read::Clamped => (irradiance(c, n, Read::Linear) + e2).max(0.0),
+        Read::Hazel => (irradiance(c, n, Read::Hazel) + e2).max(0.0),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_3_band_read_is_exact_for_band_2_radiance_and_weight_0_is_the_2_band_read() {
+        // L(ω) = 1 + 2(ω·a)², a unit: bands 0 and 2 only, so its 3-band projection is
+        // exact and so is the irradiance read from it with weight 1 (against quadrature of
+        // E(n) = ∫ L(ω)⟨−n, ω⟩₊ dω on the same 20 000 points).
+        let a = Vec3::new(0.3, -0.5, 0.8).normalize();
+        let pts = sphere(20000);
+        let w4 = 4.0 * std::f64::consts::PI / pts.len() as f64;
+        let l = |w: Vec3| 1.0 + 2.0 * (w.dot(a) as f64).powi(2);
+        let (mut c, mut b) = ([0f64; 4], [0f64; 5]);
+        for &w in &pts {
+            let y1 = crate::sh::basis(w);
+            let y2 = crate::sh::basis_band2([w.x as f64, w.y as f64, w.z as f64]);
+            for k in 0..4 {
+                c[k] += w4 * l(w) * y1[k] as f64;
+            }
+            for k in 0..5 {
+                b[k] += w4 * l(w) * y2[k];
+            }
+        }
+        let (c, b) = (c.map(|v| v as f32), b.map(|v| v as f32));
+        for n in sphere(50) {
+            let exact: f64 = pts.iter().map(|&w| l(w) * (-(w.dot(n)) as f64).max(0.0) * w4).sum();
+            let got = irradiance_3(&c, &b, n, Read::Linear, 1.0) as f64;
+            assert!((got - exact).abs() <= 2e-3 * exact, "n {n}: 3-band read {got} vs {exact}");
+            assert_eq!(irradiance_3(&c, &b, n, Read::Clamped, 0.0), irradiance(&c, n, Read::Clamped));
+        }
+    }
 
     /// `n` quasi-uniform unit vectors (Fibonacci sphere): equal-weight quadrature nodes.
     fn sphere(n: usize) -> Vec<Vec3> {

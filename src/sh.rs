@@ -63,6 +63,10 @@ pub const OCC_FLOATS: usize = 9;
 /// `b` (RGB), lobe direction `d`, opacity tensor (6), plane offset, plane normal (3, zero
 /// where the cell occludes as a volume), padding.
 pub const RECORD_FLOATS: usize = 20;
+/// Floats per entry of the gather's direction table (`crate::gather::directions`): `u`
+/// (xyz), 0, the projection weights `S_k(−u)·4π/D` of coefficients 0..3, then of 4..8
+/// (band 2, read only by 3-band grids), 3 floats of padding.
+pub const DIRECTION_FLOATS: usize = 16;
 /// Planarity `λ_max / tr M` of a cell's opacity tensor from which the gather treats its
 /// occluders as one plane through their area-weighted mean offset (`kernels/gather.cl`,
 /// passed as the `planar` argument: [`crate::Config::gather_planes`]). Measured: 0.45, 0.6
@@ -84,6 +88,21 @@ pub fn side_face_solid_angle_f64() -> f64 {
 pub fn basis(w: Vec3) -> [f32; 4] {
     [SH_C0, -SH_C1 * w.y, SH_C1 * w.z, -SH_C1 * w.x]
 }
+
+/// The band-2 real SH basis `[S4..S8]` at unit `w`, in f64 (the 3-band grids'
+/// coefficients 4..8, [`crate::Config::bands`]): `S4 = √(15/π)/2·xy`, `S5 = −√(15/π)/2·yz`,
+/// `S6 = √(5/π)/4·(3z² − 1)`, `S7 = −√(15/π)/2·xz`, `S8 = √(15/π)/4·(x² − y²)` (the
+/// Condon–Shortley signs of bands 0 and 1, as in Sloan's "Stupid SH tricks").
+pub fn basis_band2(w: [f64; 3]) -> [f64; 5] {
+    let pi = std::f64::consts::PI;
+    let (a, b, c) = ((15.0 / pi).sqrt() / 2.0, (5.0 / pi).sqrt() / 4.0, (15.0 / pi).sqrt() / 4.0);
+    let [x, y, z] = w;
+    [a * x * y, -a * y * z, b * (3.0 * z * z - 1.0), -a * x * z, c * (x * x - y * y)]
+}
+
+/// `π/4`: the clamped cosine's band-2 convolution factor (Ramamoorthi & Hanrahan's `Â₂`):
+/// the irradiance of band-2 radiance `L₂ₘ` towards `n` is `Σ (π/4)·L₂ₘ·S₂ₘ(−n)`.
+pub const COSINE_A2: f32 = std::f32::consts::FRAC_PI_4;
 
 /// SH coefficients of the clamped-cosine lobe `⟨n, ω⟩₊` around unit `n`.
 pub fn cosine_lobe(n: Vec3) -> [f32; 4] {
@@ -214,7 +233,7 @@ pub fn cl_header() -> String {
     ] {
         s.push_str(&format!("#define {n} {}\n", fmt_f32(v)));
     }
-    for (n, v) in [("OCC_FLOATS", OCC_FLOATS), ("RECORD_FLOATS", RECORD_FLOATS)] {
+    for (n, v) in [("OCC_FLOATS", OCC_FLOATS), ("RECORD_FLOATS", RECORD_FLOATS), ("DIRECTION_FLOATS", DIRECTION_FLOATS)] {
         s.push_str(&format!("#define {n} {v}\n"));
     }
     let axes: Vec<String> = AXES.iter().map(|a| format!("(int4)({}, {}, {}, 0)", a[0], a[1], a[2])).collect();

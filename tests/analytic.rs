@@ -456,7 +456,7 @@ fn cl_header_round_trips() {
         ("GATHER_MIN_T", lpv::sh::GATHER_MIN_T),
     ];
     // Integer layout constants (floats per cell of the shared buffers).
-    let ints = [("OCC_FLOATS", lpv::sh::OCC_FLOATS), ("RECORD_FLOATS", lpv::sh::RECORD_FLOATS)];
+    let ints = [("OCC_FLOATS", lpv::sh::OCC_FLOATS), ("RECORD_FLOATS", lpv::sh::RECORD_FLOATS), ("DIRECTION_FLOATS", lpv::sh::DIRECTION_FLOATS)];
     let mut parsed = std::collections::HashMap::new();
     for line in h.lines().filter(|l| l.starts_with("#define ")) {
         let mut it = line.split_whitespace().skip(1);

@@ -30,6 +30,21 @@ fn the_gather_is_closer_to_the_oracle_than_propagation() {
 }
 
 #[test]
+fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
+    // Band 2 is only an extra projection of the same march: bands 0–1 are bit-identical.
+    let scene = common::cornell();
+    let two = Lpv::new(config(12, Formulation::Gather)).unwrap().compute(&scene).unwrap();
+    let three = Lpv::new(Config { bands: 3, ..config(12, Formulation::Gather) }).unwrap().compute(&scene).unwrap();
+    assert_eq!(two.data, three.data);
+    assert!(two.band2.is_empty() && three.band2.len() == three.spec.cell_count() * 15);
+    assert!(three.band2.iter().any(|&v| v != 0.0));
+    // …and the read adds band 2: the irradiance somewhere differs.
+    let (lo, hi) = scene.bounds();
+    let p = (lo + hi) * 0.5;
+    assert_ne!(two.irradiance(p, glam::Vec3::Y), three.irradiance(p, glam::Vec3::Y));
+}
+
+#[test]
 fn the_gathered_band_0_is_never_negative_and_no_light_gives_a_zero_grid() {
     for (name, scene) in [("cornell", common::cornell()), ("random", common::random_scene(5, 200))] {
         let g = Lpv::new(config(12, Formulation::Gather)).unwrap().compute(&scene).unwrap();
@@ -55,6 +70,10 @@ fn occlusion_and_levels_change_the_gather_and_the_settings_are_checked() {
     for bad in [Config { gather_directions: 12, ..Config::default() }, Config { gather_levels: 0, ..Config::default() }, Config { gather_switch_cells: 0, ..Config::default() }] {
         let e = Lpv::new(bad).err().expect("invalid gather settings are refused").to_string();
         assert!(e.contains("gather"), "{e}");
+    }
+    for (bad, words) in [(Config { bands: 4, ..Config::default() }, "bands 4"), (Config { bands: 3, formulation: Formulation::Directional, ..Config::default() }, "only the gather")] {
+        let e = Lpv::new(bad).err().expect("invalid bands are refused").to_string();
+        assert!(e.contains(words), "{e}");
     }
 }
 
@@ -84,8 +103,8 @@ fn walls(ws: &[(f32, f32, Option<f32>)], planes: bool) -> (lpv::GridSpec, Vec<f3
     let rsm = RsmTexels { pos_area, nrm_flag, flux };
     let inj = lpv::cpu::inject::inject(&rsm, &spec, &lpv::propagate::Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
     let planar = if planes { lpv::sh::GATHER_PLANAR } else { 2.0 };
-    let g = lpv::gather::GatherParams { directions: 256, levels: 1, switch_cells: 6, occlusion: true, planar, scene_occluders: false };
-    let out = lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, None)], &g).unwrap().remove(0);
+    let g = lpv::gather::GatherParams { directions: 256, levels: 1, switch_cells: 6, occlusion: true, planar, scene_occluders: false, bands: 2 };
+    let (out, _) = lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, None)], &g).unwrap().remove(0);
     (spec, out)
 }
 

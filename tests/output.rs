@@ -275,3 +275,24 @@ fn data_length_mismatch_is_an_error() {
     let e = write_grid_exr(&grid, &path).unwrap_err();
     assert!(matches!(e, Error::Exr { .. }), "{e:?}");
 }
+
+#[test]
+fn a_3_band_grid_adds_layers_sh4_to_sh8_and_reads_back_exactly() {
+    let mut grid = test_grid();
+    grid.band2 = (0..grid.spec.cell_count() * 15).map(|j| (j as f32 * 0.37).sin() * 1e3).collect();
+    let (_guard, dir) = tmp_dir("bands3");
+    write_grid(&grid, &dir).unwrap();
+    let back = lpv::output::read_grid(&dir).unwrap();
+    assert_eq!(back.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), grid.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    assert_eq!(back.band2.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), grid.band2.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("grid.json")).unwrap()).unwrap();
+    assert_eq!(json["bands"], 3);
+    assert!(json["band2"].as_str().unwrap().contains("sh4..sh8"));
+    // The 2-band reader still reads its twelve channels from the 3-band file.
+    let data = read_grid_exr(&dir.join("grid.exr"), DIMS).unwrap();
+    assert_eq!(data, grid.data);
+    // A band 2 of the wrong length is refused, naming the file.
+    grid.band2.pop();
+    let e = write_grid(&grid, &dir).unwrap_err().to_string();
+    assert!(e.contains("band-2") && e.contains("grid.exr"), "{e}");
+}

@@ -179,12 +179,17 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         let inj = cpu::inject::inject(&texels, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
         assert!(inj.occ.iter().any(|&v| v > 0.0), "{name}: the test must see occluders");
         let scene_occ = lpv::voxel::occluders(&scene.triangles, &spec);
-        for levels in [1, 3] {
-            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true };
-            let a = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
-            let b = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
+        for (levels, bands) in [(1, 2), (3, 2), (3, 3)] {
+            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true, bands };
+            let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
+            let (b, b2) = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
             assert_bits(name, &format!("gather (levels {levels})"), &a, &b, GATHER_ULPS);
+            assert_eq!((a2.len(), b2.len()), if bands == 3 { (spec.cell_count() * 15, spec.cell_count() * 15) } else { (0, 0) });
+            if bands == 3 {
+                assert!(b2.iter().any(|&v| v != 0.0), "{name}: band 2 must see the light's direction");
+                assert_bits(name, "gather band 2", &a2, &b2, GATHER_ULPS);
+            }
         }
     }
 }

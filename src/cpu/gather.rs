@@ -181,15 +181,21 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
 /// marches level 0 cell by cell and moves to level `l + 1` where it crosses a boundary of
 /// a level-`l+1` cell at a distance of at least `switch·2^l` cells, or leaves level `l`
 /// where level `l + 1` extends further (a coarser cascade), so every region is counted
-/// once, at one level.
-pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32]) -> Vec<f32> {
+/// once, at one level. With `bands` 3 also band 2 (15 per cell, `[ch·5 + k − 4]`; empty
+/// otherwise).
+pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>) {
     let nlev = levels.len();
     let d0 = levels[0].dims;
-    let mut out = vec![0f32; (d0[0] * d0[1] * d0[2]) as usize * 12];
-    out.par_chunks_mut(12).enumerate().for_each(|(i, o)| {
+    let cells = (d0[0] * d0[1] * d0[2]) as usize;
+    let mut out = vec![0f32; cells * 12];
+    let mut out2 = vec![0f32; if bands == 3 { cells * 15 } else { 0 }];
+    // With 2 bands the band-2 chunks are empty: give every cell an empty slice.
+    let chunks2: Vec<&mut [f32]> = if bands == 3 { out2.chunks_mut(15).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
+    out.par_chunks_mut(12).zip(chunks2.into_par_iter()).enumerate().for_each(|(i, (o, o2))| {
         let cell0 = [(i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1])];
         let origin = cell0.map(|c| c as f32 + 0.5);
         let mut acc = [0f32; 12];
+        let mut acc2 = [0f32; 15];
         for dd in dirs.chunks_exact(DIRECTION_FLOATS) {
             let (ux, uy, uz) = (dd[0], dd[1], dd[2]);
             // Per axis (x, y, z), as the kernel's scalars: step sign, 1/|u|, cell, distance
@@ -304,19 +310,31 @@ pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32]) 
                 acc[4 + k] += l1 * w;
                 acc[8 + k] += l2 * w;
             }
+            if bands == 3 {
+                for k in 0..5 {
+                    let w = dd[8 + k];
+                    acc2[k] += l0 * w;
+                    acc2[5 + k] += l1 * w;
+                    acc2[10 + k] += l2 * w;
+                }
+            }
         }
         o.copy_from_slice(&acc);
+        if bands == 3 {
+            o2.copy_from_slice(&acc2);
+        }
     });
-    out
+    (out, out2)
 }
 
 /// The twin of the whole gather stage (`ClGather::enqueue`) for the cascades `specs`
 /// (finest first; one grid is one cascade) with their inputs ([`Input`]): [`prep`] of
 /// every cascade into one record
 /// buffer ([`RecordLayout`]), [`down`] for the outermost cascade's pyramid levels past 0,
-/// then [`gather_records`] of every cascade with `g`'s directions. One radiance SH grid
-/// per cascade.
-pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<Vec<f32>>> {
+/// then [`gather_records`] of every cascade with `g`'s directions. Per cascade the
+/// radiance SH grid (12 per cell) and, with `g.bands` 3, its band 2 (15 per cell; empty
+/// otherwise).
+pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
     let layout = RecordLayout::new(specs, g.levels)?;
     let mut rec = vec![0f32; layout.total * RECORD_FLOATS];
     for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
@@ -328,7 +346,7 @@ pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherPar
         down(&fine, &coarse, corner, &mut rec);
     }
     let dirs = crate::gather::directions(g.directions);
-    Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs)).collect())
+    Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs, g.bands)).collect())
 }
 
 #[cfg(test)]

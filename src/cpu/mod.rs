@@ -41,16 +41,16 @@ pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[Grid
     stage("inject");
     if p.formulation == crate::Formulation::Gather {
         let inputs: Vec<_> = inj.iter().enumerate().map(|(k, i)| (i.cur.as_slice(), i.occ.as_slice(), scene_occ.get(k).map(Vec::as_slice))).collect();
-        let out = gather::gather(specs, &inputs, &p.gather)?;
+        let (out, band2) = gather::gather(specs, &inputs, &p.gather)?.into_iter().unzip();
         // The transport stage keeps grid.json's `propagate` timing key.
         stage("propagate");
         let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
-        return Ok(FrameOutput { out, counts, stats, timings });
+        return Ok(FrameOutput { out, band2, counts, stats, timings });
     }
     let ([spec], [inj]) = (specs, inj.as_slice()) else {
         return Err(crate::Error::Config(format!("{} cascades with a propagating formulation", specs.len())));
     };
     let prop = propagate::run(spec, inj, p);
     stage("propagate");
-    Ok(FrameOutput { out: vec![prop.out], counts: vec![inj.counts.clone()], stats: vec![prop.stats], timings })
+    Ok(FrameOutput { out: vec![prop.out], band2: vec![Vec::new()], counts: vec![inj.counts.clone()], stats: vec![prop.stats], timings })
 }

@@ -82,6 +82,8 @@ pub struct Projection {
     pub mean: [f64; 12],
     /// Their standard errors.
     pub se: [f64; 12],
+    /// Band 2 (coefficients 4..8, `[5·ch + k − 4]`, [`crate::sh::basis_band2`]).
+    pub band2: [f64; 15],
 }
 
 /// Direction (unit) of stratum `s` of `rays` from uniforms `(u1, u2)` ∈ [0, 1)² (module
@@ -111,12 +113,19 @@ fn basis(w: DVec3) -> [f64; 4] {
 pub fn project(rays: u32, seed: u64, stream: u64, mut radiance: impl FnMut(Vec3) -> Vec3) -> Projection {
     let (mut sum, mut pair) = ([0f64; 12], [0f64; 12]);
     let mut first = [0f64; 12];
+    let mut sum2 = [0f64; 15];
     let w = 4.0 * PI;
     for s in 0..rays {
         let (u1, u2) = uniforms(seed, stream, s as u64);
         let u = stratified_direction(s, rays, u1, u2);
         let l = radiance(u).as_dvec3();
         let b = basis(-u.as_dvec3());
+        let b2 = crate::sh::basis_band2((-u.as_dvec3()).to_array());
+        for ch in 0..3 {
+            for k in 0..5 {
+                sum2[5 * ch + k] += w * l[ch] * b2[k];
+            }
+        }
         let mut v = [0f64; 12];
         for ch in 0..3 {
             for k in 0..4 {
@@ -138,6 +147,7 @@ pub fn project(rays: u32, seed: u64, stream: u64, mut radiance: impl FnMut(Vec3)
         mean: sum.map(|x| x / n),
         // Σ over pairs of (v_a − v_b)² / R², scaled by R/(2P) for an odd R.
         se: pair.map(|p| (p * n / (2.0 * pairs)).sqrt() / n),
+        band2: sum2.map(|x| x / n),
     }
 }
 
@@ -149,6 +159,12 @@ pub fn grid(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64) -> Result<ShGr
 /// [`grid`] with the standard errors, noise summary and timing.
 /// Errors: `rays` outside `2..=MAX_RAYS` ([`Error::Config`]).
 pub fn compute(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64) -> Result<Oracle> {
+    compute_bands(scene, spec, rays, seed, 2)
+}
+
+/// [`compute`] with `bands` 2 or 3 (3: the grid's [`ShGrid::band2`] holds the exact
+/// projection's band 2 too; the noise figures stay those of bands 0–1).
+pub fn compute_bands(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64, bands: u32) -> Result<Oracle> {
     if !(2..=MAX_RAYS).contains(&rays) {
         return Err(Error::Config(format!("oracle rays per cell {rays}: must be 2..={MAX_RAYS}")));
     }
@@ -157,7 +173,8 @@ pub fn compute(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64) -> Result<O
     let mut grid = ShGrid::zeros(*spec);
     let mut se = vec![0f32; grid.data.len()];
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
-    grid.data.par_chunks_mut(12).zip(se.par_chunks_mut(12)).enumerate().for_each(|(i, (out, err))| {
+    let mut band2 = vec![0f32; spec.cell_count() * 15];
+    grid.data.par_chunks_mut(12).zip(se.par_chunks_mut(12)).zip(band2.par_chunks_mut(15)).enumerate().for_each(|(i, ((out, err), b2))| {
         let c = spec.cell_centre(i % nx, (i / nx) % ny, i / (nx * ny));
         let p = project(rays, seed, i as u64, |u| match tracer.hit(c, u, u32::MAX) {
             Some(y) => y.albedo / std::f32::consts::PI * tracer.direct_irradiance(&y),
@@ -167,7 +184,13 @@ pub fn compute(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64) -> Result<O
             out[j] = p.mean[j] as f32;
             err[j] = p.se[j] as f32;
         }
+        for j in 0..15 {
+            b2[j] = p.band2[j] as f32;
+        }
     });
+    if bands == 3 {
+        grid.band2 = band2;
+    }
     let seconds = t0.elapsed().as_secs_f64();
     grid.stats.timings_ms = vec![("oracle".into(), seconds * 1e3)];
     grid.stats.total_ms = seconds * 1e3;
@@ -178,8 +201,8 @@ pub fn compute(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64) -> Result<O
 /// [`compute`] for every cascade of `specs` (finest first, [`crate::cascade`]): the
 /// oracle grid with the coarser cascades in [`ShGrid::coarser`], `se` concatenated in
 /// cascade order, the noise over all cascades' values.
-pub fn compute_cascades(scene: &Scene, specs: &[GridSpec], rays: u32, seed: u64) -> Result<Oracle> {
-    let mut all = specs.iter().map(|s| compute(scene, s, rays, seed)).collect::<Result<Vec<_>>>()?;
+pub fn compute_cascades(scene: &Scene, specs: &[GridSpec], rays: u32, seed: u64, bands: u32) -> Result<Oracle> {
+    let mut all = specs.iter().map(|s| compute_bands(scene, s, rays, seed, bands)).collect::<Result<Vec<_>>>()?;
     let mut first = all.remove(0);
     for o in all {
         first.seconds += o.seconds;

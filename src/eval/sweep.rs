@@ -228,7 +228,7 @@ fn cached_oracle(scene: &Scene, specs: &[GridSpec], cells: u32, rays: u32, dir: 
             }
         }
     }
-    let o = oracle::compute_cascades(scene, specs, rays, seed)?;
+    let o = oracle::compute_cascades(scene, specs, rays, seed, 2)?;
     oracle::write_oracle(&o, &odir)?;
     let run = OracleRun { cells, cascades, rays, seconds: o.seconds, noise_relative_l2: o.noise.relative_l2, cached: false };
     Ok((o.grid, run))

@@ -77,6 +77,10 @@ pub(crate) struct FrameArgs {
     /// Levels of the gather's cell pyramid (1 = the grid alone) [default: the preset's].
     #[arg(long, value_name = "L")]
     pub(crate) levels: Option<u32>,
+    /// SH bands of the grid: 2, or 3 (gather only: band 2 in grid.exr layers sh4..sh8, read
+    /// by `lpv render`) [default: 2].
+    #[arg(long, value_name = "B", default_value_t = 2)]
+    pub(crate) bands: u32,
     /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
     #[arg(long, value_enum, value_name = "DEVICE")]
     pub(crate) device: Option<DeviceArg>,
@@ -129,6 +133,7 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         formulation: formulation(f.formulation),
         gather_directions: f.directions.unwrap_or(p.gather_directions),
         gather_levels: f.levels.unwrap_or(p.gather_levels),
+        bands: f.bands,
         device: crate::device(f.device),
         reuse: f.reuse,
         ..p

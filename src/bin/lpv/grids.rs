@@ -21,6 +21,9 @@ pub(crate) struct OracleArgs {
     /// Stratified directions per cell.
     #[arg(long, value_name = "R", default_value_t = oracle::DEFAULT_RAYS)]
     pub(crate) rays: u32,
+    /// SH bands: 2, or 3 (band 2 too, in grid.exr layers sh4..sh8).
+    #[arg(long, value_name = "B", default_value_t = 2)]
+    pub(crate) bands: u32,
     /// Random seed of the directions.
     #[arg(long, value_name = "S", default_value_t = oracle::DEFAULT_SEED)]
     pub(crate) seed: u64,
@@ -50,7 +53,10 @@ pub(crate) fn run_oracle(a: &OracleArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
     // The placement of `lpv grid` with the same --quality/--grid.
     let specs = lpv::cascade::specs_for(&a.placement.config(), &scene)?;
-    let o = oracle::compute_cascades(&scene, &specs, a.rays, a.seed)?;
+    if !(2..=3).contains(&a.bands) {
+        return Err(lpv::Error::Config(format!("--bands {}: must be 2 or 3", a.bands)));
+    }
+    let o = oracle::compute_cascades(&scene, &specs, a.rays, a.seed, a.bands)?;
     oracle::write_oracle(&o, &a.out)?;
     let n = &o.noise;
     for (k, s) in specs.iter().enumerate() {
