@@ -72,6 +72,8 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
         cells * inject::OCC_FLOATS as u64 * f,                              // occluders
         // The scene triangles' occluders (the gather with them only).
         if config.formulation == crate::Formulation::Gather && config.gather_scene_occluders { cells * inject::OCC_FLOATS as u64 * f } else { 0 },
+        // Band 2 of a 3-band grid.
+        if config.bands == 3 { cells * 15 * f } else { 0 },
         // The gather's record pyramid (with Formulation::Gather only).
         if config.formulation == crate::Formulation::Gather {
             crate::gather::level_offsets(spec.dims, config.gather_levels).1 as u64 * crate::gather::RECORD_FLOATS as u64 * f
