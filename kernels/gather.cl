@@ -119,7 +119,19 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
   for (int j = 0; j < OCC_FLOATS; j++) o[j] = scene ? sow * sop[i * OCC_FLOATS + j] : orsm[j];
   for (int j = 0; j < 6; j++) r[9 + j] = occlusion ? o[j] : 0.0f;
   for (int j = 15; j < RECORD_FLOATS; j++) r[j] = 0.0f;
-  if (occlusion) set_plane(r, o, planar);
+  // The plane: where the scene triangles give the cell one, theirs (static geometry, so a
+  // moving light's re-sampled surfels move only the coverage, not the surface), else the
+  // occluders' own.
+  if (occlusion) {
+    if (use_sop && !scene) {
+      float so[OCC_FLOATS];
+      for (int j = 0; j < OCC_FLOATS; j++) so[j] = sop[i * OCC_FLOATS + j];
+      set_plane(r, so, planar);
+      if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f) set_plane(r, o, planar);
+    } else {
+      set_plane(r, o, planar);
+    }
+  }
 }
 
 // Coarse records from fine ones (both inside `rec`, at cell offsets foff and coff; dims fd

@@ -112,13 +112,14 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 
 #[test]
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
-    // The default transport (the gather with surface planes and scene occluders), read at
-    // its default offset (1 cell), measured on PoCL and the twin (identical): GV off
-    // 0.1690, GV on 0.0387 (the target 0.05: met); wall on a cell face 0.1868 /
-    // 0.0334; lookup at 0.25 / 1.5 cells 0.0690 / 0.0353; derivative damping 0.0361 (GV
-    // off 0.1664); dark-room GV view 0.0342; directional GV view 0.0440; all combined
-    // 0.0312. (The gather before the planes, at 0.75 cell: GV on 0.0783, face 0.0901,
-    // dark-room view 0.0218, combined 0.0198.) Directional propagation (half-cell lookup):
+    // The default transport (the gather with surface planes, placed by the scene's
+    // triangles, and scene occluders), read at its default offset (1 cell), measured on
+    // PoCL and the twin (identical): GV off 0.1690, GV on 0.0467 (the target 0.05:
+    // met); wall on a cell face 0.1868 / 0.0343; lookup at 0.25 / 1.5 cells 0.2075 /
+    // 0.0478; derivative damping 0.0456 (GV off 0.1664); dark-room GV view 0.0238;
+    // directional GV view 0.0452; all combined 0.0226. (Planes from the RSM surfels alone:
+    // GV on 0.0387, 0.25 cell 0.0690. The gather before the planes, at 0.75 cell: GV on
+    // 0.0783, face 0.0901, dark-room view 0.0218, combined 0.0198.) Directional propagation (half-cell lookup):
     // GV off 0.1075, on 0.0775, first-step occlusion 0.0762 (the notes' transport: 0.1215 /
     // 0.0762 / 0.0720).
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
@@ -137,8 +138,10 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
     // The default lookup is 1 cell: the same figure.
     assert_eq!(at(1.0, false), on);
-    assert!(at(1.5, false) < on && at(1.5, false) >= 0.8 * on, "lookup offset 1.5: {} vs {on}", at(1.5, false));
-    assert!(at(0.25, false) > on && at(0.25, false) <= 2.2 * on, "a smaller offset leaks more: {}", at(0.25, false));
+    // Past a cell the offset hardly matters; closer, the read reaches the cells the wall's
+    // planes split, and leaks far more.
+    assert!((0.9 * on..=1.15 * on).contains(&at(1.5, false)), "lookup offset 1.5: {} vs {on}", at(1.5, false));
+    assert!(at(0.25, false) > 2.0 * on && at(0.25, false) <= 6.0 * on, "a smaller offset leaks more: {}", at(0.25, false));
     let damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).ratio();
     assert!(damped < on && damped >= 0.9 * on, "derivative damping {damped} vs {on}");
     // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
@@ -161,17 +164,15 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
     let gv_pt = leak(&pt, cfg(true), plain).ratio();
     eprintln!("GV on {on}, dark-room GV view {gv_pt}");
-    // The surface planes already stop what the extra view's surfels used to (it halved the
-    // leak of the volume model): little help now.
-    assert!(gv_pt < on && gv_pt >= 0.7 * on, "dark-room GV view {gv_pt} vs {on}");
-    // A directional view of closed rooms sees only their roofs, whose RSM surfels then
-    // replace the scene triangles' occluders there: slightly more leak.
+    // The extra view's surfels cover the wall's dark side: they halve the leak.
+    assert!(gv_pt <= 0.6 * on, "dark-room GV view {gv_pt} vs {on}");
+    // A directional view of closed rooms sees only their roofs: little help.
     let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
     let gv_dir = leak(&dir, cfg(true), plain).ratio();
-    assert!(gv_dir >= on && gv_dir <= 1.3 * on, "directional GV view {gv_dir} vs {on}");
+    assert!(gv_dir < on && gv_dir >= 0.9 * on, "directional GV view {gv_dir} vs {on}");
 
     let best = leak(&pt, Config { occlusion_first_step: true, ..cfg(true) }, Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
-    assert!(best < on && best <= 0.035, "combined mitigations {best} (GV on {on})");
+    assert!(best <= 0.6 * on && best <= 0.03, "combined mitigations {best} (GV on {on})");
     eprintln!(
         "leak: off {off:.4} on {on:.4} face {face_off:.4}/{face_on:.4} offset0.25 {:.4} offset1 {:.4} offset1.5 {:.4} damp {damped:.4} directional {d_off:.4}/{d_on:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}",
         at(0.25, false),
@@ -353,20 +354,21 @@ fn flicker_of_a_slowly_moving_light() {
         assert_eq!(f.transport, lpv::Formulation::Gather);
     }
     let mcr = |k: &str| stability::max_change_ratio(r(k));
-    // Measured here (ratio / max-change ratio), with the gather's surface planes: spot
-    // 2.233 / 1.637, grid following the spot 2.818 / 1.815, spot texel-snapped 0.748 /
-    // 3.78, directional 4.935 / 6.87, directional snapped 2.506 / 13.7, rotating spot 5.898
-    // / 2.682, camera moving with cascades 0.642 / 0.827, camera moving with the fitted
-    // grid 0.606 / 0.777 (before the planes: 1.357 / 0.907, 1.488, 0.699, 3.607 / 5.88,
-    // 2.042, 3.474 / 1.365, 0.652, 0.603: the planes' sharper surfaces flicker more). The
-    // full `lpv stability` (32 cells, 100 frames): spot 2.94, directional 5.31, rotating
-    // 4.16 (docs/STABILITY.md). The directional propagation at 32 cells gave 8.04 / 8.43 /
-    // 1.23 / 5.97 / 2.39 / 16.6 for the first six and the rotating spot.
+    // Measured here (ratio / max-change ratio), with the gather's surface planes placed by
+    // the scene's triangles: spot 1.758 / 1.311, grid following the spot 2.988 / 2.260,
+    // spot texel-snapped 0.707 / 3.58, directional 3.923 / 5.12, directional snapped 2.138
+    // / 11.6, rotating spot 4.618 / 2.191, camera moving with cascades 0.643 / 0.830, with
+    // the fitted grid 0.630 / 0.802 (planes from the RSM surfels alone: 2.233 / 1.637,
+    // 2.818, 0.748, 4.935 / 6.87, 2.506, 5.898 / 2.682; before the planes: 1.357 / 0.907,
+    // 1.488, 0.699, 3.607 / 5.88, 2.042, 3.474 / 1.365). The full `lpv stability` (32
+    // cells, 100 frames): spot 2.52, directional 4.49, rotating 3.69 (docs/STABILITY.md).
+    // The directional propagation at 32 cells gave 8.04 / 8.43 / 1.23 / 5.97 / 2.39 / 16.6
+    // for the first six and the rotating spot.
     let fitted = r("flicker_ratio").ratio();
     assert!((1.5..=3.0).contains(&fitted) && (1.0..=2.2).contains(&mcr("flicker_ratio")), "spot, fitted grid: {fitted} (max-change ratio {})", mcr("flicker_ratio"));
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
     // Moving the grid does not help: it only adds the grid's own resampling to the light's motion.
-    assert!((fitted..=1.3 * fitted).contains(&follow), "grid following the spot: {follow} vs {fitted}");
+    assert!((fitted..=2.0 * fitted).contains(&follow), "grid following the spot: {follow} vs {fitted}");
     // 20 frames move the spot 0.19 cell: the snapped grid never jumps, i.e. it is the fitted grid.
     assert_eq!(r("flicker_ratio_spot_grid_follows_light_snapped").ratio(), fitted);
     let texel = r("flicker_ratio_spot_rsm_texel_snapped");

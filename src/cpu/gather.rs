@@ -54,7 +54,13 @@ pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], scene_occ: Option<&[f32]>
         }
         r[15..].fill(0.0);
         if occlusion {
-            if let Some((h, n)) = plane(&o, planar) {
+            // The scene triangles' plane where they give one (static geometry: a moving
+            // light's re-sampled surfels then move only the coverage), else the occluders'.
+            let scene = match scene_occ {
+                Some(so) if orsm[0] + orsm[1] + orsm[2] > 0.0 => plane(&so[i * OCC_FLOATS..(i + 1) * OCC_FLOATS], planar),
+                _ => None,
+            };
+            if let Some((h, n)) = scene.or_else(|| plane(&o, planar)) {
                 r[15] = h;
                 r[16..19].copy_from_slice(&n);
             }
