@@ -6,7 +6,9 @@
 #
 # Run time on the 2-core development machine (PoCL), measured 2026-12-15: 6 min 8 s with
 # the conference room present in ../shared/scenes and its references cached (computing them
-# adds ~1 min); REPORT_QUICK=1
+# adds ~1 min); 10 min 32 s on 2026-12-20 on a fresh 2-core AMD EPYC machine with no
+# cached references and a cold PoCL kernel cache (the `ms` columns of the accuracy tables are
+# then cold: they include the kernel builds); REPORT_QUICK=1
 # cuts the reference samples and the sweep to a 1-minute smoke test (figures noisier).
 set -euo pipefail
 cd "$(dirname "$0")/.."
