@@ -83,7 +83,7 @@ inline void set_plane(__global float* r, const float* o, float planar) {
 }
 
 __kernel void gather_prep(__global const float* cur, __global const float* occ, __global const float* sop, int use_sop,
-                          float sow, int occlusion, float planar, int nx, int ny, int nz, int px, int py, uint pc,
+                          float sow, float sog, int occlusion, float planar, int nx, int ny, int nz, int px, int py, uint pc,
                           float cell, uint roff, __global float* rec) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= nx || y >= ny || z >= nz) return;
@@ -111,21 +111,29 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
   r[6] = dx;
   r[7] = dy;
   r[8] = dz;
-  // The RSM surfels' occluders, or where there are none (use_sop) the scene triangles'
-  // (src/voxel.rs) times sow.
+  // The RSM surfels' occluders plus (use_sop) the scene triangles' (src/voxel.rs) times
+  // sow·max(0, 1 − sog·c), c the share of the triangles' area the surfels cover (area-
+  // weighted traces): all the scene's where no surfel is, the surfels' alone where they
+  // cover 1/sog of it, continuous in between (a moving light's surfels entering a cell must
+  // not switch its occluders).
   __global const float* orsm = occ + i * OCC_FLOATS;
-  int scene = use_sop && !(orsm[0] + orsm[1] + orsm[2] > 0.0f);
+  __global const float* sc = sop + i * OCC_FLOATS;
+  float ks = 0.0f;
+  if (use_sop) {
+    float trs = sc[0] + sc[1] + sc[2];
+    if (trs > 0.0f) ks = sow * fmax(0.0f, 1.0f - sog * ((orsm[0] + orsm[1] + orsm[2]) / trs));
+  }
   float o[OCC_FLOATS];
-  for (int j = 0; j < OCC_FLOATS; j++) o[j] = scene ? sow * sop[i * OCC_FLOATS + j] : orsm[j];
+  for (int j = 0; j < OCC_FLOATS; j++) o[j] = use_sop ? orsm[j] + ks * sc[j] : orsm[j];
   for (int j = 0; j < 6; j++) r[9 + j] = occlusion ? o[j] : 0.0f;
   for (int j = 15; j < RECORD_FLOATS; j++) r[j] = 0.0f;
   // The plane: where the scene triangles give the cell one, theirs (static geometry, so a
   // moving light's re-sampled surfels move only the coverage, not the surface), else the
   // occluders' own.
   if (occlusion) {
-    if (use_sop && !scene) {
+    if (use_sop) {
       float so[OCC_FLOATS];
-      for (int j = 0; j < OCC_FLOATS; j++) so[j] = sop[i * OCC_FLOATS + j];
+      for (int j = 0; j < OCC_FLOATS; j++) so[j] = sc[j];
       set_plane(r, so, planar);
       if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f) set_plane(r, o, planar);
     } else {

@@ -260,6 +260,7 @@ impl ClGather {
                     Arg::F(scene_occ.unwrap_or(occ)),
                     Arg::I32(scene_occ.is_some() as i32),
                     Arg::F32(crate::voxel::SCENE_OCCLUDER_WEIGHT),
+                    Arg::F32(crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN),
                     Arg::I32(g.occlusion as i32),
                     Arg::F32(g.planar),
                     Arg::I32(nx as i32),

@@ -20,6 +20,12 @@ use crate::sh::OCC_FLOATS;
 /// 0.25 keeps the grids within 0.15 / 0.21 and the image within 5 % of the path tracer.
 pub const SCENE_OCCLUDER_WEIGHT: f32 = 0.25;
 
+/// Coverage gain of the scene triangles' occluders: in a cell whose RSM surfels cover a
+/// share `c` of its triangles' area, the scene's occluders are added with weight
+/// [`SCENE_OCCLUDER_WEIGHT`]`·max(0, 1 − gain·c)`, so that they fade out continuously as
+/// the lit surfels come in.
+pub const SCENE_OCCLUDER_COVERAGE_GAIN: f32 = 4.0;
+
 /// The occluders of `tris` per cell of `spec`, in [`crate::inject::Injected::occ`]'s layout
 /// ([`OCC_FLOATS`] per cell): each triangle is sampled at the centroids of its regular
 /// subdivision into `m²` pieces (`m = ⌈longest edge / (s/4)⌉`); a piece of area `a` and

@@ -160,3 +160,40 @@ fn a_cell_centre_behind_a_wall_in_its_own_cell_sees_nothing_through_it() {
     }
     assert!(c0(&vol, 4) > 0.3 * c0(&out, 5), "the volume model was expected to leak into cell 4: {}", c0(&vol, 4));
 }
+
+#[test]
+fn scene_occluders_fade_out_continuously_as_rsm_surfels_cover_a_cell() {
+    // One cell whose scene-triangle occluders are S; its RSM surfels cover a share t of
+    // them (occluders t·S). The record's opacity tensor is t·S + w·max(0, 1 − g·t)·S
+    // (w = SCENE_OCCLUDER_WEIGHT, g = SCENE_OCCLUDER_COVERAGE_GAIN): w·S with no surfel,
+    // the surfels' alone from t = 1/g on, and no jump anywhere (a moving light's surfels
+    // entering a cell used to switch it from w·S to t·S at once: a flicker pop).
+    use lpv::sh::{OCC_FLOATS, RECORD_FLOATS};
+    let spec = lpv::GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0).unwrap();
+    let pad = lpv::propagate::Padded::new(&spec);
+    let cur = vec![0f32; 15 * pad.pc];
+    let s: [f32; OCC_FLOATS] = [0.5, 0.25, 0.125, 0.1, 0.05, 0.02, 0.0, 0.0, 0.0];
+    let (w, g) = (lpv::voxel::SCENE_OCCLUDER_WEIGHT, lpv::voxel::SCENE_OCCLUDER_COVERAGE_GAIN);
+    let mut prev: Option<f32> = None;
+    for k in 0..=400 {
+        let t = k as f32 / 400.0;
+        let occ: Vec<f32> = s.iter().map(|v| v * t).collect();
+        let r = lpv::cpu::gather::prep(&spec, &cur, &occ, Some(&s), true, 2.0);
+        assert_eq!(r.len(), RECORD_FLOATS);
+        let want = t + w * (1.0 - g * t).max(0.0);
+        for j in 0..6 {
+            assert!((r[9 + j] - want * s[j]).abs() <= 1e-6, "t = {t}: tensor[{j}] {} against {}", r[9 + j], want * s[j]);
+        }
+        let xx = r[9];
+        if let Some(p) = prev {
+            assert!((xx - p).abs() <= s[0] * (1.0 + w * g) / 400.0 + 1e-6, "t = {t}: jump {p} → {xx}");
+        }
+        prev = Some(xx);
+        if t == 0.0 {
+            assert_eq!(xx, w * s[0], "no surfel: the scene's occluders times w");
+        }
+        if t >= 1.0 / g + 1e-3 {
+            assert_eq!(xx, occ[0], "t = {t}: covered, the surfels' alone");
+        }
+    }
+}

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 /// occluders `occ` ([`OCC_FLOATS`] per cell).
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // as the kernel: a NaN sum counts as no surfel
 pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], scene_occ: Option<&[f32]>, occlusion: bool, planar: f32) -> Vec<f32> {
-    let sow = crate::voxel::SCENE_OCCLUDER_WEIGHT;
+    let (sow, sog) = (crate::voxel::SCENE_OCCLUDER_WEIGHT, crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN);
     let pad = Padded::new(spec);
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
     let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
@@ -43,9 +43,14 @@ pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], scene_occ: Option<&[f32]>
         }
         r[6..9].copy_from_slice(&[dx, dy, dz]);
         let orsm = &occ[i * OCC_FLOATS..(i + 1) * OCC_FLOATS];
-        let o: [f32; OCC_FLOATS] = match scene_occ {
-            Some(so) if !(orsm[0] + orsm[1] + orsm[2] > 0.0) => std::array::from_fn(|j| sow * so[i * OCC_FLOATS + j]),
-            _ => std::array::from_fn(|j| orsm[j]),
+        let sc = scene_occ.map(|so| &so[i * OCC_FLOATS..(i + 1) * OCC_FLOATS]);
+        let o: [f32; OCC_FLOATS] = match sc {
+            Some(sc) => {
+                let trs = sc[0] + sc[1] + sc[2];
+                let ks = if trs > 0.0 { sow * (1.0 - sog * ((orsm[0] + orsm[1] + orsm[2]) / trs)).max(0.0) } else { 0.0 };
+                std::array::from_fn(|j| orsm[j] + ks * sc[j])
+            }
+            None => std::array::from_fn(|j| orsm[j]),
         };
         if occlusion {
             r[9..15].copy_from_slice(&o[..6]);
@@ -56,10 +61,7 @@ pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], scene_occ: Option<&[f32]>
         if occlusion {
             // The scene triangles' plane where they give one (static geometry: a moving
             // light's re-sampled surfels then move only the coverage), else the occluders'.
-            let scene = match scene_occ {
-                Some(so) if orsm[0] + orsm[1] + orsm[2] > 0.0 => plane(&so[i * OCC_FLOATS..(i + 1) * OCC_FLOATS], planar),
-                _ => None,
-            };
+            let scene = sc.and_then(|sc| plane(sc, planar));
             if let Some((h, n)) = scene.or_else(|| plane(&o, planar)) {
                 r[15] = h;
                 r[16..19].copy_from_slice(&n);
