@@ -14,6 +14,8 @@
 //   [4..6] right, [7] sx (tan of half-angle, or half-width)
 //   [8..10] up, [11] sy, [12..14] forward, [15] near
 //   [16..18] intensity W/sr (or irradiance W/m^2), [19] cos cutoff (-2: none)
+//   [20] weight: the view's share of its light (scales flux and area)
+//   [21..23] cone axis (unit; the forward axis for a light's own view)
 
 #define VIEW_FLOATS 24
 #define TRI_FLOATS 12
@@ -379,11 +381,12 @@ __kernel void rsm_resolve(__global const float* tris, __global const float* view
     area = aperp / cosi;
   } else {
     float omega = omega_table[(size_t)j * res + i];
-    if (cos_cut > -1.5f && dot3(dir, fwd) < cos_cut) inside = 0.0f;
+    if (cos_cut > -1.5f && dot3(dir, load3(vw + 21)) < cos_cut) inside = 0.0f;
     phi = albedo * rad * (omega * inside);
     area = dist * dist * omega / cosi;
   }
-  pos_area[o] = (float4)(p, area);
+  float wt = vw[20];
+  pos_area[o] = (float4)(p, area * wt);
   nrm_flag[o] = (float4)(nrm, inside);
-  flux[o] = (float4)(phi, 0.0f);
+  flux[o] = (float4)(phi * wt, 0.0f);
 }

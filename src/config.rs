@@ -237,6 +237,14 @@ pub struct Config {
     /// Where a cell holds no RSM surfel, the gather's occluders come from the scene's
     /// triangles ([`crate::voxel`]): unlit geometry stops light too.
     pub gather_scene_occluders: bool,
+    /// Lattice blend of the RSM views ([`crate::rsm::blended_views`], issue 12, default on): a
+    /// spot's view direction and position and a directional light's direction snap to
+    /// lattices fixed in the light's own space, and the light is rendered from the (up to 4)
+    /// lattice nodes around it with bilinear weights that sum to 1, so that a moving light
+    /// re-weights fixed samplings of the scene instead of re-sampling it (flicker ratios
+    /// 2.5–4.5 → 1.0–1.2, docs/STABILITY.md). Costs up to 4 RSM views and injections per
+    /// spot or directional light; point lights are not blended.
+    pub rsm_blend: bool,
     /// SH bands of the grid: 2 (the default, [`crate::ShGrid::data`] alone) or 3 (the gather
     /// only): [`crate::ShGrid::band2`] holds band 2 (coefficients 4..8) too, the read uses
     /// it ([`crate::read::irradiance_3`]) and `grid.exr` gains the layers `sh4`…`sh8`.
@@ -307,6 +315,7 @@ impl Config {
             gather_switch_cells: 6,
             gather_planes: true,
             gather_scene_occluders: true,
+            rsm_blend: true,
             bands: 2,
             cascades: 1,
             cascade_push: 0.25,

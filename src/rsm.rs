@@ -47,6 +47,14 @@ pub struct View {
     pub radiometry: Vec3,
     /// Cosine of a spot's cutoff; `-2` when there is none.
     pub cos_cutoff: f32,
+    /// Axis of a spot's cone (unit): `forward` for a light's own view; the lattice blend's
+    /// nodes ([`blended_views`]) look along a snapped direction and cut the cone around
+    /// the spot's true axis.
+    pub axis: Vec3,
+    /// Share of its light this view carries (1 for a light's own view; the lattice blend's
+    /// nodes, [`blended_views`], carry weights that sum to 1 over a light): scales every
+    /// texel's flux *and* surfel area, so that the nodes' occluders add up to one light's.
+    pub weight: f32,
 }
 
 impl View {
@@ -63,6 +71,8 @@ impl View {
         f[15] = self.near;
         f[16..19].copy_from_slice(&self.radiometry.to_array());
         f[19] = self.cos_cutoff;
+        f[20] = self.weight;
+        f[21..24].copy_from_slice(&self.axis.to_array());
         f
     }
 }
@@ -98,6 +108,8 @@ pub fn views_for_lights(lights: &[Light], bounds: (Vec3, Vec3)) -> Vec<View> {
                     near,
                     radiometry: intensity,
                     cos_cutoff: cutoff_deg.to_radians().cos(),
+                    weight: 1.0,
+                    axis: fwd,
                 });
             }
             Light::Point { position, intensity } => {
@@ -114,6 +126,8 @@ pub fn views_for_lights(lights: &[Light], bounds: (Vec3, Vec3)) -> Vec<View> {
                         near,
                         radiometry: intensity,
                         cos_cutoff: -2.0,
+                        weight: 1.0,
+                        axis: fwd,
                     });
                 }
             }
@@ -145,8 +159,145 @@ pub fn views_for_lights(lights: &[Light], bounds: (Vec3, Vec3)) -> Vec<View> {
                     near: 0.0,
                     radiometry: irradiance,
                     cos_cutoff: -2.0,
+                    weight: 1.0,
+                    axis: fwd,
                 });
             }
+        }
+    }
+    out
+}
+
+/// Pitch of [`blended_views`]' spot lattice in RSM texels (before its rounding to a power
+/// of 2).
+pub const SPOT_PITCH_TEXELS: f32 = 0.5;
+
+/// Pitch of [`blended_views`]' directional lattice in RSM texels over the bounds' diagonal
+/// (before its rounding to a power of 2).
+pub const DIRECTIONAL_PITCH_TEXELS: f32 = 8.0;
+
+/// Lattice of a blended spot's view direction ([`blended_views`]): the view looks along the
+/// spot's direction rounded to multiples of `1/SPOT_VIEW_SNAP` per component (then
+/// normalised), so that a rotating spot keeps its texel lattice while its cone turns
+/// within it; 0 = the view follows the spot's direction.
+pub const SPOT_VIEW_SNAP: f32 = 32.0;
+
+/// Distance from `p` along unit `d` to where the ray leaves the box `[lo, hi]`; `None`
+/// when it never is inside it ahead of `p`.
+fn exit_distance(p: Vec3, d: Vec3, lo: Vec3, hi: Vec3) -> Option<f32> {
+    let (mut t0, mut t1) = (0f32, f32::INFINITY);
+    for a in 0..3 {
+        if d[a].abs() < 1e-12 {
+            if p[a] < lo[a] || p[a] > hi[a] {
+                return None;
+            }
+        } else {
+            let (ta, tb) = ((lo[a] - p[a]) / d[a], (hi[a] - p[a]) / d[a]);
+            t0 = t0.max(ta.min(tb));
+            t1 = t1.min(ta.max(tb));
+        }
+    }
+    (t1 > t0 && t1.is_finite()).then_some(t1)
+}
+
+/// `2^round(log2 x)` for a positive finite `x`: the lattice pitch changes only in octave
+/// jumps, never continuously (a continuously changing pitch would move every node).
+fn octave(x: f32) -> f32 {
+    x.log2().round().exp2()
+}
+
+/// The bilinear nodes around lattice coordinates `(a, b)` (pitch 1): `(i, j, weight)` with
+/// the weight-0 nodes left out (weights sum to 1).
+fn bilinear_nodes(a: f32, b: f32) -> Vec<(f32, f32, f32)> {
+    let (fa, fb) = (a.floor(), b.floor());
+    let (wa, wb) = (a - fa, b - fb);
+    let mut out = Vec::with_capacity(4);
+    for (i, ua) in [(fa, 1.0 - wa), (fa + 1.0, wa)] {
+        for (j, ub) in [(fb, 1.0 - wb), (fb + 1.0, wb)] {
+            if ua * ub > 0.0 {
+                out.push((i, j, ua * ub));
+            }
+        }
+    }
+    out
+}
+
+/// The lights' RSM views with the lattice blend ([`crate::Config::rsm_blend`], issue 12):
+/// each light's view is replaced by the views of up to 4 nodes of a lattice fixed in the
+/// light's own space, with bilinear weights ([`View::weight`]) that sum to 1, so that a
+/// slowly moving light changes the weights slowly instead of re-sampling the scene (each
+/// node's texels stay where they are while the light moves between the nodes).
+///
+/// * Spot: the view looks along the spot's direction snapped to the lattice of
+///   [`SPOT_VIEW_SNAP`] (its frustum widened to hold the cone, which is cut around the true
+///   axis, [`View::axis`]), so that a rotating spot turns its cone over a fixed texel
+///   lattice; the position's coordinates along that view's `right` and `up` axes snap to a
+///   lattice of pitch `q` = [`SPOT_PITCH_TEXELS`] × the texel footprint at the distance `D`
+///   where the view axis leaves the scene bounds (the bounds' diagonal when it does not),
+///   rounded to a power of 2. Measured (docs/STABILITY.md): the bilinear position blend
+///   alone removes the spot's re-sampling flicker; the direction snap the rotating spot's.
+/// * Directional: the direction's azimuth about +y and its elevation snap to a lattice of
+///   pitch [`DIRECTIONAL_PITCH_TEXELS`] × one texel of the fitted orthographic view over
+///   the bounds' diagonal (radians, rounded to a power of 2); within 0.1° of ±y it is not
+///   blended.
+/// * Point lights are not blended (one view per cube face, weight 1).
+///
+/// A light exactly on a node gives one view. `res` is the RSM resolution. Deterministic
+/// (f32 arithmetic in a fixed order).
+pub fn blended_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32) -> Vec<View> {
+    let (lo, hi) = bounds;
+    let diag = (hi - lo).length().max(1e-30);
+    let fres = res.max(1) as f32;
+    let mut out = Vec::new();
+    for light in lights {
+        let base = views_for_lights(std::slice::from_ref(light), bounds);
+        match *light {
+            Light::Spot { position, cutoff_deg, .. } => {
+                let mut v = base[0];
+                let k = SPOT_VIEW_SNAP;
+                if k > 0.0 {
+                    // The view looks along the direction snapped to the lattice (1/k per
+                    // component), widened to hold the cone around the true axis anywhere
+                    // in its lattice cell; the cone is cut around the true axis (`axis`).
+                    let e = 0.5 * 3f32.sqrt() / k;
+                    let half = cutoff_deg.to_radians() + e / (1.0 - e);
+                    let fs = (v.forward * k).round() / k;
+                    if half < 89.5f32.to_radians() && fs.length() > 0.5 {
+                        let fs = fs.normalize();
+                        let (right, up) = basis(fs);
+                        let t = half.tan();
+                        v = View { right, up, forward: fs, sx: t, sy: t, ..v };
+                    }
+                }
+                let d = exit_distance(position, v.forward, lo, hi).unwrap_or(diag).max(1e-6 * diag);
+                let q = octave(SPOT_PITCH_TEXELS * 2.0 * v.sx * d / fres);
+                let (a, b) = (position.dot(v.right) / q, position.dot(v.up) / q);
+                if !(a.is_finite() && b.is_finite()) {
+                    out.push(v);
+                    continue;
+                }
+                for (i, j, w) in bilinear_nodes(a, b) {
+                    let origin = position + v.right * (i * q - position.dot(v.right)) + v.up * (j * q - position.dot(v.up));
+                    out.push(View { origin, weight: w, ..v });
+                }
+            }
+            Light::Directional { direction, irradiance } => {
+                let dn = direction.normalize();
+                let v = base[0];
+                if dn.y.abs() > (0.1f32).to_radians().cos() || !dn.is_finite() {
+                    out.push(v);
+                    continue;
+                }
+                let step = octave(DIRECTIONAL_PITCH_TEXELS * 2.0 * v.sx / fres / diag);
+                let (az, el) = (dn.x.atan2(dn.z), dn.y.asin());
+                for (i, j, w) in bilinear_nodes(az / step, el / step) {
+                    let (a, e) = (i * step, j * step);
+                    let nd = Vec3::new(e.cos() * a.sin(), e.sin(), e.cos() * a.cos());
+                    let nv = views_for_lights(&[Light::Directional { direction: nd, irradiance }], bounds)[0];
+                    out.push(View { weight: w, ..nv });
+                }
+            }
+            Light::Point { .. } => out.extend(base),
         }
     }
     out

@@ -187,7 +187,7 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
         if device == Device::OpenCl && common::opencl().is_none() {
             continue;
         }
-        for (formulation, tolerance) in [(lpv::Formulation::Directional, 2e-5), (lpv::Formulation::Gather, 1e-4)] {
+        for (formulation, tolerance) in [(lpv::Formulation::Directional, 2e-5), (lpv::Formulation::Gather, 1.5e-4)] {
         let cfg = Config { grid: GridPlacement::Fixed(spec), rsm_resolution: 256, steps: 8, formulation, device, ..Config::default() };
         let a = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
         let b = Lpv::new(cfg).unwrap().compute(&mirrored).unwrap();
@@ -211,7 +211,10 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
         // floating point, and the edge tie rule picks the other side of a mirrored edge.
         // The gather's directions are mirrored into every octant, but a ray's cell-boundary
         // crossings are rounded differently on the mirrored side (a ray grazing a cell
-        // corner may take the other cell), so its tolerance is 5× larger.
+        // corner may take the other cell), and the scene occluders fade with the surfels'
+        // coverage (`voxel::SCENE_OCCLUDER_COVERAGE_GAIN` = 4 amplifies a texel's rounding), so
+        // its tolerance is 7.5× larger: measured 1.02e-4 of the peak with the RSM lattice
+        // blend's widened spot frustum, 0.51e-4 without it.
         assert!(worst <= tolerance * peak, "{device:?} {formulation:?}: mirrored grid differs by {worst} (peak {peak})");
         eprintln!("{device:?} {formulation:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
         }

@@ -298,7 +298,7 @@ fn lpv_stability_writes_the_figures() {
 }
 
 /// Every flicker sequence, in the order `stability::flicker` returns them.
-const FLICKER_KEYS: [&str; 9] = [
+const FLICKER_KEYS: [&str; 12] = [
     "flicker_ratio",
     "flicker_ratio_spot_grid_follows_light_unsnapped",
     "flicker_ratio_spot_grid_follows_light_snapped",
@@ -306,6 +306,9 @@ const FLICKER_KEYS: [&str; 9] = [
     "flicker_ratio_directional",
     "flicker_ratio_directional_rsm_texel_snapped",
     "flicker_ratio_spot_rotating",
+    "flicker_ratio_rsm_blend_off",
+    "flicker_ratio_directional_rsm_blend_off",
+    "flicker_ratio_spot_rotating_rsm_blend_off",
     "flicker_ratio_camera_moving",
     "flicker_ratio_camera_moving_fitted_grid",
 ];
@@ -354,36 +357,45 @@ fn flicker_of_a_slowly_moving_light() {
         assert_eq!(f.transport, lpv::Formulation::Gather);
     }
     let mcr = |k: &str| stability::max_change_ratio(r(k));
-    // Measured here (ratio / max-change ratio), with the gather's surface planes placed by
-    // the scene's triangles: spot 1.758 / 1.311, grid following the spot 2.988 / 2.260,
-    // spot texel-snapped 0.707 / 3.58, directional 3.923 / 5.12, directional snapped 2.138
-    // / 11.6, rotating spot 4.618 / 2.191, camera moving with cascades 0.643 / 0.830, with
-    // the fitted grid 0.630 / 0.802 (planes from the RSM surfels alone: 2.233 / 1.637,
-    // 2.818, 0.748, 4.935 / 6.87, 2.506, 5.898 / 2.682; before the planes: 1.357 / 0.907,
-    // 1.488, 0.699, 3.607 / 5.88, 2.042, 3.474 / 1.365). The full `lpv stability` (32
-    // cells, 100 frames): spot 2.52, directional 4.49, rotating 3.69 (docs/STABILITY.md).
-    // The directional propagation at 32 cells gave 8.04 / 8.43 / 1.23 / 5.97 / 2.39 / 16.6
-    // for the first six and the rotating spot.
+    // Measured here (ratio / max-change ratio), with the RSM lattice blend (the default)
+    // and the scene occluders fading out with the surfels' coverage: spot 1.084 / 1.143,
+    // grid following the spot 2.652 / 1.935, spot texel-snapped 0.779 / 3.94, directional
+    // 1.499 / 2.33, directional snapped 1.379 / 5.25, rotating spot 1.335 / 2.55; blend off
+    // 1.725 / 1.290, 3.916 / 5.13, 4.525 / 2.16; camera moving with cascades 0.648 / 0.835,
+    // with the fitted grid 0.634 / 0.808. Before the blend and the fading occluders (the
+    // gather's planes placed by the scene's triangles): spot 1.758 / 1.311, following 2.988,
+    // texel-snapped 0.707 / 3.58, directional 3.923 / 5.12, directional snapped 2.138 /
+    // 11.6, rotating 4.618 / 2.191. The full `lpv stability` (32 cells, 100 frames):
+    // docs/STABILITY.md. The directional propagation at 32 cells gave 8.04 / 8.43 / 1.23 /
+    // 5.97 / 2.39 / 16.6 for the first six and the rotating spot.
     let fitted = r("flicker_ratio").ratio();
-    assert!((1.5..=3.0).contains(&fitted) && (1.0..=2.2).contains(&mcr("flicker_ratio")), "spot, fitted grid: {fitted} (max-change ratio {})", mcr("flicker_ratio"));
+    assert!((0.7..=1.4).contains(&fitted) && mcr("flicker_ratio") <= 2.0, "spot, fitted grid: {fitted} (max-change ratio {})", mcr("flicker_ratio"));
+    let off = r("flicker_ratio_rsm_blend_off").ratio();
+    assert!((1.4..=2.2).contains(&off) && fitted <= 0.8 * off, "spot without the blend: {off} (with: {fitted})");
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
-    // Moving the grid does not help: it only adds the grid's own resampling to the light's motion.
-    assert!((fitted..=2.0 * fitted).contains(&follow), "grid following the spot: {follow} vs {fitted}");
+    // Moving the grid does not help: it adds the grid's own resampling to the light's
+    // motion (and moves the grid against the blend's lattice, which is fixed in space).
+    assert!((fitted..=3.5 * fitted).contains(&follow), "grid following the spot: {follow} vs {fitted}");
     // 20 frames move the spot 0.19 cell: the snapped grid never jumps, i.e. it is the fitted grid.
     assert_eq!(r("flicker_ratio_spot_grid_follows_light_snapped").ratio(), fitted);
     let texel = r("flicker_ratio_spot_rsm_texel_snapped");
     assert!((0.4..=1.0).contains(&texel.ratio()), "spot quantised to RSM texels: {}", texel.ratio());
     assert!(texel.distinct_lpv_frames >= 2 && texel.distinct_lpv_frames < s.frames, "{texel:?}");
     // …but it changes in jumps: the held light pops by more than the reference ever
-    // changes in one frame (`lpv stability`: 8.7×).
+    // changes in one frame, which the blend does not.
     assert!(texel.lpv_max_change > 2.0 * texel.reference_max_change, "{texel:?}");
+    assert!(mcr("flicker_ratio_spot_rsm_texel_snapped") > 2.0 * mcr("flicker_ratio"), "the quantised spot pops, the blended one does not");
     let dir = r("flicker_ratio_directional").ratio();
-    assert!((2.5..=5.0).contains(&dir) && (4.0..=8.0).contains(&mcr("flicker_ratio_directional")), "directional: {dir} (max-change ratio {})", mcr("flicker_ratio_directional"));
+    assert!((1.0..=1.8).contains(&dir) && (1.5..=3.0).contains(&mcr("flicker_ratio_directional")), "directional: {dir} (max-change ratio {})", mcr("flicker_ratio_directional"));
+    let dir_off = r("flicker_ratio_directional_rsm_blend_off").ratio();
+    assert!((3.0..=5.0).contains(&dir_off) && (4.0..=8.0).contains(&mcr("flicker_ratio_directional_rsm_blend_off")), "directional without the blend: {dir_off}");
     let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
-    assert!(dir_q <= 0.7 * dir && dir_q > 1.0, "directional quantised: {dir_q} vs {dir}");
+    assert!(dir_q > 1.0 && dir_q < dir_off, "directional quantised: {dir_q} vs {dir_off} unblended");
     assert!(mcr("flicker_ratio_directional_rsm_texel_snapped") > mcr("flicker_ratio_directional"), "the quantised light pops");
     let rot = r("flicker_ratio_spot_rotating").ratio();
-    assert!((4.0..=7.5).contains(&rot) && (1.8..=3.5).contains(&mcr("flicker_ratio_spot_rotating")), "rotating spot: {rot} (max-change ratio {})", mcr("flicker_ratio_spot_rotating"));
+    assert!((1.0..=1.8).contains(&rot) && (1.5..=3.0).contains(&mcr("flicker_ratio_spot_rotating")), "rotating spot: {rot} (max-change ratio {})", mcr("flicker_ratio_spot_rotating"));
+    let rot_off = r("flicker_ratio_spot_rotating_rsm_blend_off").ratio();
+    assert!((4.0..=7.5).contains(&rot_off) && rot <= 0.5 * rot_off, "rotating spot without the blend: {rot_off} (with: {rot})");
 
     // The camera moving: the fitted grid never moves (one grid for all frames), the
     // cascades move only after the camera moved more than one of their cells (hysteresis),

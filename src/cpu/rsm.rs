@@ -238,12 +238,13 @@ fn rsm_resolve(tris: &[Triangle], view: &View, res: i32, i: i32, j: i32, key: u6
         area = aperp / cosi;
     } else {
         let omega = texel_solid_angle(i, j, res, sx, sy);
-        if view.cos_cutoff > -1.5 && dot3(dir, view.forward) < view.cos_cutoff {
+        if view.cos_cutoff > -1.5 && dot3(dir, view.axis) < view.cos_cutoff {
             inside = 0.0;
         }
         phi = t.albedo * view.radiometry * (omega * inside);
         area = dist * dist * omega / cosi;
     }
+    let (area, phi) = (area * view.weight, phi * view.weight);
     [[p.x, p.y, p.z, area], [nrm.x, nrm.y, nrm.z, inside], [phi.x, phi.y, phi.z, 0.0]]
 }
 

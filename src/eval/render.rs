@@ -80,6 +80,8 @@ pub fn camera_view(cam: &Camera, r: u32, scene_diag: f32) -> View {
         near: 1e-5 * scene_diag.max(1e-30),
         radiometry: Vec3::ONE,
         cos_cutoff: -2.0,
+        weight: 1.0,
+        axis: f,
     }
 }
 

@@ -88,6 +88,18 @@ pub(crate) struct FrameArgs {
     /// change (OpenCL; what `--repeat` of a static scene then times).
     #[arg(long)]
     pub(crate) reuse: bool,
+    /// Lattice blend of the RSM views (a spot's position and a directional light's
+    /// direction snap to a lattice in the light's space, rendered from up to 4 nodes with
+    /// weights summing to 1: slowly moving lights change slowly) [default: the preset's].
+    #[arg(long, value_enum, value_name = "on|off")]
+    pub(crate) rsm_blend: Option<OnOff>,
+}
+
+/// A switch given as `on` or `off`.
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+pub(crate) enum OnOff {
+    On,
+    Off,
 }
 
 #[derive(clap::Args)]
@@ -136,6 +148,7 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         bands: f.bands,
         device: crate::device(f.device),
         reuse: f.reuse,
+        rsm_blend: f.rsm_blend.map_or(p.rsm_blend, |b| b == OnOff::On),
         ..p
     }
 }

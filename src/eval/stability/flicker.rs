@@ -196,9 +196,13 @@ pub fn flicker_directional() -> Vec3 {
 /// unsnapped and snapped to whole cells; RSM texel snapping, approximated by quantising
 /// the light (spot position to the RSM texel footprint on the floor, directional yaw to
 /// one RSM texel over `D`) — the RSM views themselves cannot be changed here; a spot
-/// rotating by [`SPOT_ROTATION_DEG`] per frame; then the camera-moving sequences
+/// rotating by [`SPOT_ROTATION_DEG`] per frame; the spot, directional and rotating
+/// sequences again with the RSM lattice blend off (`…_rsm_blend_off`, the default before
+/// [`crate::Config::rsm_blend`]); then the camera-moving sequences
 /// ([`flicker_camera_moving`]). Every LPV frame uses the default transport
-/// ([`super::measured_formulation`], the gather) read at its default offset.
+/// ([`super::measured_formulation`], the gather) read at its default offset, and, but for
+/// the `…_rsm_blend_off` variants, the default RSM lattice blend (also for the quantised
+/// lights, which the blend then places between their nodes).
 /// Grids are computed on `device` (the twin is bit-identical to OpenCL, see [`determinism`]).
 pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
     let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
@@ -216,30 +220,33 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         ..Config::default()
     };
     let cell = cfg.grid_spec(lo, hi)?.cell_size;
+    // The default's RSM lattice blend; the `…_rsm_blend_off` variants measure without it.
+    let on = cfg.rsm_blend;
     let dx = FLICKER_STEP_CELLS * cell;
     let depth = hi.z - lo.z;
     let g = crate::eval::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
     let spot = |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
     let dir = |a: f32| Light::Directional { direction: yaw(flicker_directional(), a), irradiance: Vec3::splat(5.0) };
     // One pipeline per grid placement in use (OpenCL programs are built once per pipeline).
-    let mut pipes: Vec<(GridPlacement, Lpv)> = Vec::new();
-    let mut lpv_frame = |light: Light, grid: GridPlacement| -> Result<Vec<[f32; 3]>> {
+    let mut pipes: Vec<((GridPlacement, bool), Lpv)> = Vec::new();
+    let mut lpv_frame = |light: Light, grid: GridPlacement, blend: bool| -> Result<Vec<[f32; 3]>> {
         let sc = with_light(scene, cam, light);
-        let i = match pipes.iter().position(|(gp, _)| *gp == grid) {
+        let i = match pipes.iter().position(|(k, _)| *k == (grid, blend)) {
             Some(i) => i,
             None => {
                 if pipes.len() >= 4 {
                     pipes.remove(0);
                 }
-                pipes.push((grid, Lpv::new(Config { grid, ..cfg })?));
+                pipes.push(((grid, blend), Lpv::new(Config { grid, rsm_blend: blend, ..cfg })?));
                 pipes.len() - 1
             }
         };
         let grid = pipes[i].1.compute(&sc)?;
         Ok(crate::eval::render::shade(&g, &grid, cfg.formulation.default_offset_cells()))
     };
-    // A sequence of (light, grid) per frame; an unchanged pair repeats the previous image.
-    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>| -> Result<LpvSeq> {
+    // A sequence of (light, grid) per frame (`blend`: Config::rsm_blend); an unchanged
+    // pair repeats the previous image.
+    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>, blend: bool| -> Result<LpvSeq> {
         let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
         let mut distinct = 0;
         let moved: Vec<usize> = (1..pairs.len()).filter(|&k| pairs[k].1 != pairs[k - 1].1).collect();
@@ -248,7 +255,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
                 let prev = imgs[k - 1].clone();
                 imgs.push(prev);
             } else {
-                imgs.push(lpv_frame(l, gp)?);
+                imgs.push(lpv_frame(l, gp, blend)?);
                 distinct += 1;
             }
         }
@@ -287,18 +294,18 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     // Spot.
     let xs: Vec<f32> = ks.iter().map(|&k| position.x + k as f32 * dx).collect();
     let spot_ref = ref_seq(xs.iter().map(|&x| spot(x)).collect())?;
-    push("flicker_ratio", "spot moving along x, fitted (static) grid".into(), lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect())?, spot_ref);
+    push("flicker_ratio", "spot moving along x, fitted (static) grid".into(), lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), on)?, spot_ref);
     let follow = |shift: f32| GridPlacement::FitBounds { min: lo + Vec3::X * shift, max: hi + Vec3::X * shift, cells: s.cells };
     push(
         "flicker_ratio_spot_grid_follows_light_unsnapped",
         "spot; grid translated with the spot (unsnapped)".into(),
-        lpv_seq(xs.iter().map(|&x| (spot(x), follow(x - position.x))).collect())?,
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(x - position.x))).collect(), on)?,
         spot_ref,
     );
     push(
         "flicker_ratio_spot_grid_follows_light_snapped",
         "spot; grid translated with the spot, snapped to whole cells".into(),
-        lpv_seq(xs.iter().map(|&x| (spot(x), follow(((x - position.x) / cell).round() * cell))).collect())?,
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(((x - position.x) / cell).round() * cell))).collect(), on)?,
         spot_ref,
     );
     // Texel footprint on the floor (y = lo.y) of the spot's RSM.
@@ -306,7 +313,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     push(
         "flicker_ratio_spot_rsm_texel_snapped",
         format!("spot; fitted grid; light x quantised to the RSM texel footprint on the floor ({texel:.5})"),
-        lpv_seq(xs.iter().map(|&x| (spot(position.x + ((x - position.x) / texel).round() * texel), fitted)).collect())?,
+        lpv_seq(xs.iter().map(|&x| (spot(position.x + ((x - position.x) / texel).round() * texel), fitted)).collect(), on)?,
         spot_ref,
     );
 
@@ -314,13 +321,13 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let da = dx / depth;
     let angles: Vec<f32> = ks.iter().map(|&k| k as f32 * da).collect();
     let dir_ref = ref_seq(angles.iter().map(|&a| dir(a)).collect())?;
-    push("flicker_ratio_directional", "directional light rotating about y, fitted grid".into(), lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect())?, dir_ref);
+    push("flicker_ratio_directional", "directional light rotating about y, fitted grid".into(), lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), on)?, dir_ref);
     let view = crate::rsm::views_for_lights(&[dir(0.0)], (lo, hi))[0];
     let tex_a = 2.0 * view.sx / s.rsm as f32 / depth;
     push(
         "flicker_ratio_directional_rsm_texel_snapped",
         format!("directional; fitted grid; yaw quantised to one RSM texel over the depth ({tex_a:.6} rad)"),
-        lpv_seq(angles.iter().map(|&a| (dir((a / tex_a).round() * tex_a), fitted)).collect())?,
+        lpv_seq(angles.iter().map(|&a| (dir((a / tex_a).round() * tex_a), fitted)).collect(), on)?,
         dir_ref,
     );
 
@@ -335,7 +342,26 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     push(
         "flicker_ratio_spot_rotating",
         format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid"),
-        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect())?,
+        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), on)?,
+        rot_ref,
+    );
+    // The three headline sequences without the RSM lattice blend (the default before it).
+    push(
+        "flicker_ratio_rsm_blend_off",
+        "spot moving along x, fitted grid, RSM lattice blend off".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), false)?,
+        spot_ref,
+    );
+    push(
+        "flicker_ratio_directional_rsm_blend_off",
+        "directional light rotating about y, fitted grid, RSM lattice blend off".into(),
+        lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), false)?,
+        dir_ref,
+    );
+    push(
+        "flicker_ratio_spot_rotating_rsm_blend_off",
+        format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, RSM lattice blend off"),
+        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), false)?,
         rot_ref,
     );
     out.extend(flicker_camera_moving(scene, cfg, s)?);
