@@ -141,11 +141,7 @@ impl Lpv {
         for spec in &specs {
             limits::check_frame(scene, bounds, spec, &c, self.limits)?;
         }
-        let views = if c.rsm_blend {
-            rsm::blended_views(&scene.lights, bounds, c.rsm_resolution)
-        } else {
-            rsm::views_for_lights(&scene.lights, bounds)
-        };
+        let views = rsm::frame_views(&scene.lights, bounds, &c);
         let res = c.rsm_resolution as usize;
         let params = PropagateParams::from_config(&c, specs.last().expect("one grid at least"));
         let f = match &mut self.backend {

@@ -41,9 +41,7 @@ pub struct MemoryEstimate {
 /// a 64-bit depth per texel of one face), injection (2 private grids and the geometry
 /// volume), propagation (2 ping-pong grids of 15 planes, accumulation, GV faces, output).
 pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> MemoryEstimate {
-    // A blended light may need up to 4 lattice nodes (`rsm::blended_views`).
-    let per = if config.rsm_blend { 4 } else { 1 };
-    let views: u64 = scene.lights.iter().map(|l| if matches!(l, Light::Point { .. }) { 6 } else { per }).sum();
+    let views = crate::rsm::frame_views(&scene.lights, scene.bounds(), config).len() as u64;
     let res = config.rsm_resolution as u64;
     let texels = views * res * res;
     let cells = spec.cell_count() as u64;

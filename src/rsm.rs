@@ -303,6 +303,17 @@ pub fn blended_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32) -> Vec<Vi
     out
 }
 
+/// The views a frame with `config` renders for `lights`: [`blended_views`] with
+/// [`crate::Config::rsm_blend`], else [`views_for_lights`]. The one place that decides
+/// (the frame, the memory estimate and `lpv bench`'s per-texel figures use it).
+pub fn frame_views(lights: &[Light], bounds: (Vec3, Vec3), config: &crate::Config) -> Vec<View> {
+    if config.rsm_blend {
+        blended_views(lights, bounds, config.rsm_resolution)
+    } else {
+        views_for_lights(lights, bounds)
+    }
+}
+
 /// The kernels' triangle table: per triangle `v0, v1, v2, albedo` (12 floats).
 pub fn triangle_table(tris: &[Triangle]) -> Vec<f32> {
     let mut t = Vec::with_capacity(tris.len() * TRI_FLOATS);

@@ -216,7 +216,7 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         let mut lcpu = Lpv::new(config(Device::Cpu, 32, 512))?;
         let (_, sc, total_cpu) = time_frames(&mut lcpu, &scene, CPU_FRAMES)?;
         let cells = g.spec.cell_count() as f64;
-        let texels = crate::rsm::views_for_lights(&scene.lights, scene.bounds()).len() as f64 * 512.0 * 512.0;
+        let texels = crate::rsm::frame_views(&scene.lights, scene.bounds(), lcl.config()).len() as f64 * 512.0 * 512.0;
         let vpls = g.stats.vpl_count as f64;
         let mut row = |stage: &str, cl_ms: f64, cpu_ms: f64, bytes: Option<f64>, flops: Option<f64>| {
             let gbs = bytes.map(|b| b / (cl_ms * 1e-3) / 1e9);
@@ -267,8 +267,9 @@ fn scaling(scenes: &[(PathBuf, Scene)], steps: f64, report: &mut BenchReport) ->
     let Some((path, scene)) = scenes.iter().max_by_key(|(_, s)| s.triangles.len().min(100_000)) else { return Ok(()) };
     report.scaling_scene = Some(short(path));
     for res in [256u32, 512, 1024] {
-        let (_, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, 32, res))?, scene, SCALING_FRAMES)?;
-        let texels = crate::rsm::views_for_lights(&scene.lights, scene.bounds()).len() as f64 * (res * res) as f64;
+        let mut l = Lpv::new(config(Device::OpenCl, 32, res))?;
+        let (_, st, _) = time_frames(&mut l, scene, SCALING_FRAMES)?;
+        let texels = crate::rsm::frame_views(&scene.lights, scene.bounds(), l.config()).len() as f64 * (res * res) as f64;
         let (r, i) = (ms_of(&st, "rsm"), ms_of(&st, "inject"));
         report.rsm_scaling.push(RsmScaling { resolution: res, texels, rsm_ms: r, inject_ms: i, ns_per_texel: (r + i) * 1e6 / texels });
     }
