@@ -234,8 +234,9 @@ pub struct Config {
     /// centre behind a wall sees nothing through it); other cells occlude as a two-sided
     /// volume, the start cell not at all. Off: every cell occludes as a volume.
     pub gather_planes: bool,
-    /// Where a cell holds no RSM surfel, the gather's occluders come from the scene's
-    /// triangles ([`crate::voxel`]): unlit geometry stops light too.
+    /// The gather's occluders include the scene's triangles ([`crate::voxel`]) where the RSM
+    /// surfels do not cover a cell's surfaces (fading out as they do): unlit geometry stops
+    /// light too.
     pub gather_scene_occluders: bool,
     /// Lattice blend of the RSM views ([`crate::rsm::blended_views`], issue 12, default on): a
     /// spot's view direction and position and a directional light's direction snap to

@@ -1,9 +1,10 @@
 //! The scene triangles' own occluders per light cell, for the gather
 //! ([`crate::Formulation::Gather`]): the RSM surfels ([`crate::inject::Injected::occ`]) only
 //! hold the geometry the lights see, so unlit walls, the unlit sides of objects and the
-//! backs of lit ones would not stop light. Where a cell holds no RSM surfel, the gather
-//! uses these instead (`kernels/gather.cl` `gather_prep`, weighted by
-//! [`SCENE_OCCLUDER_WEIGHT`]).
+//! backs of lit ones would not stop light. The gather adds these to the surfels' own
+//! (`kernels/gather.cl` `gather_prep`), weighted by [`SCENE_OCCLUDER_WEIGHT`] where a cell
+//! holds no surfel and fading out as the surfels cover its triangles
+//! ([`SCENE_OCCLUDER_COVERAGE_GAIN`]).
 //!
 //! Computed on the host in f64, in triangle order, rounded once: deterministic and shared
 //! by the kernels and the CPU twin (like the direction table). The frame caches it per

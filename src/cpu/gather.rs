@@ -11,7 +11,6 @@ use rayon::prelude::*;
 /// `b` per channel in radiance units, unit direction `d`, opacity tensor, plane offset and
 /// normal ([`plane`]), padding) from the injected grid `cur` (padded planes 0..11) and the
 /// occluders `occ` ([`OCC_FLOATS`] per cell).
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // as the kernel: a NaN sum counts as no surfel
 pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], scene_occ: Option<&[f32]>, occlusion: bool, planar: f32) -> Vec<f32> {
     let (sow, sog) = (crate::voxel::SCENE_OCCLUDER_WEIGHT, crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN);
     let pad = Padded::new(spec);

@@ -193,9 +193,9 @@ pub fn flicker_directional() -> Vec3 {
 /// of the light, not of Monte Carlo noise). Variants (keys `flicker_ratio_…`):
 /// fitted grid (static, so already snapped: the headline `flicker_ratio` is the spot's);
 /// a grid that follows the spot (the fitted grid translated by the spot's displacement),
-/// unsnapped and snapped to whole cells; RSM texel snapping, approximated by quantising
-/// the light (spot position to the RSM texel footprint on the floor, directional yaw to
-/// one RSM texel over `D`) — the RSM views themselves cannot be changed here; a spot
+/// unsnapped and snapped to whole cells; the light quantised to RSM texels (spot position
+/// to the RSM texel footprint on the floor, directional yaw to one RSM texel over `D`: a
+/// comparison that holds the image and then jumps, where the lattice blend interpolates); a spot
 /// rotating by [`SPOT_ROTATION_DEG`] per frame; the spot, directional and rotating
 /// sequences again with the RSM lattice blend off (`…_rsm_blend_off`, the default before
 /// [`crate::Config::rsm_blend`]); then the camera-moving sequences
