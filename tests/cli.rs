@@ -90,3 +90,40 @@ fn errors_go_to_stderr_with_a_nonzero_exit() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("grid size 1"), "{}", String::from_utf8_lossy(&o.stderr));
 }
+
+#[test]
+fn rsm_blend_is_a_frame_option_and_a_blended_frame_is_deterministic() {
+    // The Cornell spot moved off the lattice, so that the blend renders it from 4 nodes.
+    let dir = scratch("blend-scene");
+    let mesh = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_box/CornellBox-Original.obj");
+    let json = format!(
+        r#"{{"mesh": {:?}, "lights": [{{"type": "spot", "position": [0.0123, 1.9, 0.0371], "direction": [0, -1, 0], "cutoff_deg": 40.0, "intensity": [10, 10, 10]}}]}}"#,
+        mesh.to_str().unwrap()
+    );
+    let scene = dir.join("moved_spot.json");
+    std::fs::write(&scene, json).unwrap();
+    let run = |name: &str, blend: &str, threads: &str| {
+        let out = scratch(name);
+        let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+            .arg("grid")
+            .arg(&scene)
+            .arg("--out")
+            .arg(&out)
+            .args(["--grid", "16", "--rsm", "128", "--device", "cpu", "--rsm-blend", blend])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .expect("lpv runs");
+        assert!(o.status.success(), "lpv grid --rsm-blend {blend} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
+        let data = lpv::output::read_grid_exr(&out.join("grid.exr"), [16, 16, 16]).unwrap();
+        (data, json["stats"]["vpl_count"].as_u64().unwrap())
+    };
+    let (on1, n_on) = run("blend-on-1", "on", "1");
+    let (on2, _) = run("blend-on-2", "on", "2");
+    let (off, n_off) = run("blend-off", "off", "2");
+    assert_eq!(bits(&on1), bits(&on2), "a blended frame differs between 1 and 2 rayon threads");
+    assert!(n_on > 3 * n_off, "4 nodes render about 4× the VPLs: {n_on} against {n_off}");
+    assert_ne!(bits(&on1), bits(&off), "--rsm-blend off must change the frame");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(&scene).arg("--out").arg(&*dir).args(["--rsm-blend", "maybe"]).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("rsm-blend"), "a bad --rsm-blend value is an error naming the flag");
+}
