@@ -239,12 +239,12 @@ pub struct Config {
     /// light too.
     pub gather_scene_occluders: bool,
     /// Lattice blend of the RSM views ([`crate::rsm::blended_views`], issue 12, default on): a
-    /// spot's view direction and position and a directional light's direction snap to
-    /// lattices fixed in the light's own space, and the light is rendered from the (up to 4)
-    /// lattice nodes around it with bilinear weights that sum to 1, so that a moving light
-    /// re-weights fixed samplings of the scene instead of re-sampling it (flicker ratios
-    /// 2.5–4.5 → 1.0–1.2, docs/STABILITY.md). Costs up to 4 RSM views and injections per
-    /// spot or directional light; point lights are not blended.
+    /// spot's view direction and position, a directional light's direction and each cube
+    /// face's origin of a point light snap to lattices fixed in the light's own space, and
+    /// the light (face) is rendered from the (up to 4) lattice nodes around it with bilinear
+    /// weights that sum to 1, so that a moving light re-weights fixed samplings of the scene
+    /// instead of re-sampling it (flicker ratios 2.0–4.5 → 0.9–1.2, docs/STABILITY.md). Costs
+    /// up to 4× the RSM views and injection of a light.
     pub rsm_blend: bool,
     /// SH bands of the grid: 2 (the default, [`crate::ShGrid::data`] alone) or 3 (the gather
     /// only): [`crate::ShGrid::band2`] holds band 2 (coefficients 4..8) too, the read uses

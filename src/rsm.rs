@@ -176,6 +176,10 @@ pub const SPOT_PITCH_TEXELS: f32 = 0.5;
 /// (before its rounding to a power of 2).
 pub const DIRECTIONAL_PITCH_TEXELS: f32 = 8.0;
 
+/// Pitch of [`blended_views`]' point-light lattice (per cube face) in RSM texels (before its
+/// rounding to a power of 2).
+pub const POINT_PITCH_TEXELS: f32 = 1.0;
+
 /// Lattice of a blended spot's view direction ([`blended_views`]): the view looks along the
 /// spot's direction rounded to multiples of `1/SPOT_VIEW_SNAP` per component (then
 /// normalised), so that a rotating spot keeps its texel lattice while its cone turns
@@ -240,7 +244,11 @@ fn bilinear_nodes(a: f32, b: f32) -> Vec<(f32, f32, f32)> {
 ///   pitch [`DIRECTIONAL_PITCH_TEXELS`] × one texel of the fitted orthographic view over
 ///   the bounds' diagonal (radians, rounded to a power of 2); within 0.1° of ±y it is not
 ///   blended.
-/// * Point lights are not blended (one view per cube face, weight 1).
+/// * Point: each of the six cube faces keeps its fixed orientation (a lattice fixed in
+///   direction space already) and its origin snaps, in the face's image plane, to a lattice
+///   of pitch [`POINT_PITCH_TEXELS`] × the texel footprint where the face's axis leaves the
+///   bounds (rounded to a power of 2); each face's nodes render that face only (up to 24
+///   views). Motion along a face's axis is not blended for that face.
 ///
 /// A light exactly on a node gives one view. `res` is the RSM resolution. Deterministic
 /// (f32 arithmetic in a fixed order).
@@ -297,7 +305,22 @@ pub fn blended_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32) -> Vec<Vi
                     out.push(View { weight: w, ..nv });
                 }
             }
-            Light::Point { .. } => out.extend(base),
+            Light::Point { position, .. } => {
+                // Each cube face in its own image plane (its nodes render that face only).
+                for v in base {
+                    let d = exit_distance(position, v.forward, lo, hi).unwrap_or(diag).max(1e-6 * diag);
+                    let q = octave(POINT_PITCH_TEXELS * 2.0 * v.sx * d / fres);
+                    let (a, b) = (position.dot(v.right) / q, position.dot(v.up) / q);
+                    if !(a.is_finite() && b.is_finite()) {
+                        out.push(v);
+                        continue;
+                    }
+                    for (i, j, w) in bilinear_nodes(a, b) {
+                        let origin = position + v.right * (i * q - position.dot(v.right)) + v.up * (j * q - position.dot(v.up));
+                        out.push(View { origin, weight: w, ..v });
+                    }
+                }
+            }
         }
     }
     out

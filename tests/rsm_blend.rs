@@ -1,8 +1,9 @@
 //! The RSM lattice blend (`Config::rsm_blend`, `rsm::blended_views`, issue 12): the nodes'
-//! weights are a partition of unity that reproduces the light (bilinear interpolation is
-//! exact for linear functions), a view's weight scales its texels' flux and area and
-//! nothing else, the kernels and the twin agree on weighted views, and a blended frame of a
-//! light standing on a lattice node is the unblended frame.
+//! weights (per light, per cube face of a point light) are a partition of unity that
+//! reproduces the light (bilinear interpolation is exact for linear functions), a rotating
+//! spot keeps its view lattice, a view's weight scales its texels' flux and area and nothing
+//! else, the kernels and the twin agree on weighted views, and a blended frame differs from
+//! the unblended one only as much as the light's displacement to its nodes.
 
 mod common;
 
@@ -109,10 +110,27 @@ impl Dir for Light {
 }
 
 #[test]
-fn point_lights_are_not_blended() {
+fn point_light_faces_are_blended_each_in_its_own_image_plane() {
     let bounds = common::cornell().bounds();
-    let l = Light::Point { position: Vec3::new(0.31, 0.47, 0.22), intensity: Vec3::ONE };
-    assert_eq!(blended_views(&[l], bounds, RES), views_for_lights(&[l], bounds));
+    for k in 0..20 {
+        let p = Vec3::new(0.31 + 0.0013 * k as f32, 0.47 + 0.0007 * k as f32, 0.22 - 0.0011 * k as f32);
+        let l = Light::Point { position: p, intensity: Vec3::ONE };
+        let base = views_for_lights(&[l], bounds);
+        let v = blended_views(&[l], bounds, RES);
+        assert!(v.len() >= 6 && v.len() <= 24, "step {k}: {} views", v.len());
+        for face in &base {
+            let nodes: Vec<&View> = v.iter().filter(|n| n.forward == face.forward).collect();
+            assert!((1..=4).contains(&nodes.len()), "step {k}: {} nodes for face {}", nodes.len(), face.forward);
+            let sum: f32 = nodes.iter().map(|n| n.weight).sum();
+            assert!((sum - 1.0).abs() < 1e-6, "step {k}: face {} weights sum to {sum}", face.forward);
+            let mean: Vec3 = nodes.iter().map(|n| n.origin * n.weight).sum();
+            assert!((mean - p).length() < 1e-5, "step {k}: face {} weighted origin {mean} against {p}", face.forward);
+            for n in nodes {
+                assert!((n.origin - p).dot(face.forward).abs() < 1e-6, "step {k}: a face's nodes lie in its image plane");
+                assert_eq!(View { origin: face.origin, weight: 1.0, ..*n }, *face, "step {k}: a node keeps its face's frustum");
+            }
+        }
+    }
 }
 
 #[test]

@@ -298,7 +298,7 @@ fn lpv_stability_writes_the_figures() {
 }
 
 /// Every flicker sequence, in the order `stability::flicker` returns them.
-const FLICKER_KEYS: [&str; 12] = [
+const FLICKER_KEYS: [&str; 14] = [
     "flicker_ratio",
     "flicker_ratio_spot_grid_follows_light_unsnapped",
     "flicker_ratio_spot_grid_follows_light_snapped",
@@ -306,6 +306,8 @@ const FLICKER_KEYS: [&str; 12] = [
     "flicker_ratio_directional",
     "flicker_ratio_directional_rsm_texel_snapped",
     "flicker_ratio_spot_rotating",
+    "flicker_ratio_point",
+    "flicker_ratio_point_rsm_blend_off",
     "flicker_ratio_rsm_blend_off",
     "flicker_ratio_directional_rsm_blend_off",
     "flicker_ratio_spot_rotating_rsm_blend_off",
@@ -360,8 +362,9 @@ fn flicker_of_a_slowly_moving_light() {
     // Measured here (ratio / max-change ratio), with the RSM lattice blend (the default)
     // and the scene occluders fading out with the surfels' coverage: spot 1.084 / 1.143,
     // grid following the spot 2.652 / 1.935, spot texel-snapped 0.779 / 3.94, directional
-    // 1.499 / 2.33, directional snapped 1.379 / 5.25, rotating spot 1.335 / 2.55; blend off
-    // 1.725 / 1.290, 3.916 / 5.13, 4.525 / 2.16; camera moving with cascades 0.648 / 0.835,
+    // 1.499 / 2.33, directional snapped 1.379 / 5.25, rotating spot 1.335 / 2.55, point light
+    // 0.896 / 1.172; blend off 1.725 / 1.290, 3.916 / 5.13, 4.525 / 2.16, point 2.031 /
+    // 3.118; camera moving with cascades 0.648 / 0.835,
     // with the fitted grid 0.634 / 0.808. Before the blend and the fading occluders (the
     // gather's planes placed by the scene's triangles): spot 1.758 / 1.311, following 2.988,
     // texel-snapped 0.707 / 3.58, directional 3.923 / 5.12, directional snapped 2.138 /
@@ -394,6 +397,10 @@ fn flicker_of_a_slowly_moving_light() {
     assert!(mcr("flicker_ratio_directional_rsm_texel_snapped") > mcr("flicker_ratio_directional"), "the quantised light pops");
     let rot = r("flicker_ratio_spot_rotating").ratio();
     assert!((1.0..=1.8).contains(&rot) && (1.5..=3.0).contains(&mcr("flicker_ratio_spot_rotating")), "rotating spot: {rot} (max-change ratio {})", mcr("flicker_ratio_spot_rotating"));
+    let point = r("flicker_ratio_point").ratio();
+    let point_off = r("flicker_ratio_point_rsm_blend_off").ratio();
+    assert!((0.6..=1.3).contains(&point) && mcr("flicker_ratio_point") <= 2.0, "point light: {point} (max-change ratio {})", mcr("flicker_ratio_point"));
+    assert!((1.5..=2.6).contains(&point_off) && point <= 0.6 * point_off, "point light without the blend: {point_off} (with: {point})");
     let rot_off = r("flicker_ratio_spot_rotating_rsm_blend_off").ratio();
     assert!((4.0..=7.5).contains(&rot_off) && rot <= 0.5 * rot_off, "rotating spot without the blend: {rot_off} (with: {rot})");
 

@@ -88,10 +88,10 @@ pub(crate) struct FrameArgs {
     /// change (OpenCL; what `--repeat` of a static scene then times).
     #[arg(long)]
     pub(crate) reuse: bool,
-    /// Lattice blend of the RSM views (a spot's view direction and position and a
-    /// directional light's direction snap to lattices in the light's space, rendered from up
-    /// to 4 nodes with weights summing to 1: slowly moving lights change slowly) [default:
-    /// on].
+    /// Lattice blend of the RSM views (a spot's view direction and position, a directional
+    /// light's direction and a point light's cube-face origins snap to lattices in the
+    /// light's space, rendered from up to 4 nodes with weights summing to 1: slowly moving
+    /// lights change slowly) [default: on].
     #[arg(long, value_enum, value_name = "on|off")]
     pub(crate) rsm_blend: Option<OnOff>,
 }

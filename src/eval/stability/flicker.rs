@@ -152,6 +152,13 @@ struct LpvSeq {
     changes: Vec<f64>,
 }
 
+/// Position of the point light of the point flicker sequence relative to the scene's spot
+/// (on the Cornell box: `scenes/cornell_point.json`'s light).
+pub const POINT_OFFSET: Vec3 = Vec3::new(0.3, -0.4, 0.2);
+
+/// Radiant intensity of the point flicker sequence's light, W/sr (each channel).
+pub const POINT_INTENSITY: f32 = 3.0;
+
 /// Rotation of the rotating-spot flicker sequence, degrees per frame.
 pub const SPOT_ROTATION_DEG: f32 = 0.05;
 
@@ -196,7 +203,9 @@ pub fn flicker_directional() -> Vec3 {
 /// unsnapped and snapped to whole cells; the light quantised to RSM texels (spot position
 /// to the RSM texel footprint on the floor, directional yaw to one RSM texel over `D`: a
 /// comparison that holds the image and then jumps, where the lattice blend interpolates); a spot
-/// rotating by [`SPOT_ROTATION_DEG`] per frame; the spot, directional and rotating
+/// rotating by [`SPOT_ROTATION_DEG`] per frame; a point light ([`POINT_OFFSET`] from the
+/// spot, [`POINT_INTENSITY`]) moving along +x as the spot does, with and without the
+/// blend; the spot, directional and rotating
 /// sequences again with the RSM lattice blend off (`…_rsm_blend_off`, the default before
 /// [`crate::Config::rsm_blend`]); then the camera-moving sequences
 /// ([`flicker_camera_moving`]). Every LPV frame uses the default transport
@@ -344,6 +353,17 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid"),
         lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), on)?,
         rot_ref,
+    );
+    // Point light (the Cornell point scene's: the spot's position + (0.3, −0.4, 0.2), 3 W/sr)
+    // moving along +x like the spot, with and without the blend.
+    let pnt = |x: f32| Light::Point { position: Vec3::new(x + POINT_OFFSET.x, position.y + POINT_OFFSET.y, position.z + POINT_OFFSET.z), intensity: Vec3::splat(POINT_INTENSITY) };
+    let point_ref = ref_seq(xs.iter().map(|&x| pnt(x)).collect())?;
+    push("flicker_ratio_point", "point light moving along x, fitted grid".into(), lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), on)?, point_ref);
+    push(
+        "flicker_ratio_point_rsm_blend_off",
+        "point light moving along x, fitted grid, RSM lattice blend off".into(),
+        lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), false)?,
+        point_ref,
     );
     // The three headline sequences without the RSM lattice blend (the default before it).
     push(
