@@ -241,9 +241,10 @@ fn bilinear_nodes(a: f32, b: f32) -> Vec<(f32, f32, f32)> {
 ///   rounded to a power of 2. Measured (docs/STABILITY.md): the bilinear position blend
 ///   alone removes the spot's re-sampling flicker; the direction snap the rotating spot's.
 /// * Directional: the direction's azimuth about +y and its elevation snap to a lattice of
-///   pitch [`DIRECTIONAL_PITCH_TEXELS`] × one texel of the fitted orthographic view over
-///   the bounds' diagonal (radians, rounded to a power of 2); within 0.1° of ±y it is not
-///   blended.
+///   pitch π/m ≈ [`DIRECTIONAL_PITCH_TEXELS`] × one texel of the fitted orthographic view
+///   over the bounds' diagonal (radians; `m` even, so that the azimuth lattice closes
+///   around the circle and ±y are nodes: no seam, and a light passing over a pole stays
+///   continuous).
 /// * Point: each of the six cube faces keeps its fixed orientation (a lattice fixed in
 ///   direction space already) and its origin snaps, in the face's image plane, to a lattice
 ///   of pitch [`POINT_PITCH_TEXELS`] × the texel footprint where the face's axis leaves the
@@ -292,15 +293,27 @@ pub fn blended_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32) -> Vec<Vi
             Light::Directional { direction, irradiance } => {
                 let dn = direction.normalize();
                 let v = base[0];
-                if dn.y.abs() > (0.1f32).to_radians().cos() || !dn.is_finite() {
+                if !dn.is_finite() {
                     out.push(v);
                     continue;
                 }
-                let step = octave(DIRECTIONAL_PITCH_TEXELS * 2.0 * v.sx / fres / diag);
-                let (az, el) = (dn.x.atan2(dn.z), dn.y.asin());
+                // step = π/m, m even: the azimuth lattice closes around the circle (no seam
+                // at ±π) and the poles are nodes (a light passing over a pole moves
+                // continuously onto the pole's node, whatever its azimuth).
+                // (the raw pitch rounded to a power of 2 first, so that m changes only in
+                // octave jumps as the fitted view's extent varies with the direction)
+                let raw = octave(DIRECTIONAL_PITCH_TEXELS * 2.0 * v.sx / fres / diag);
+                let m = 2.0 * (std::f32::consts::FRAC_PI_2 / raw).round().max(1.0);
+                let step = std::f32::consts::PI / m;
+                let (az, el) = (dn.x.atan2(dn.z), dn.y.clamp(-1.0, 1.0).asin());
+                let pole = (m / 2.0) as i64;
                 for (i, j, w) in bilinear_nodes(az / step, el / step) {
                     let (a, e) = (i * step, j * step);
-                    let nd = Vec3::new(e.cos() * a.sin(), e.sin(), e.cos() * a.cos());
+                    let nd = if (j as i64).abs() >= pole {
+                        Vec3::new(0.0, if j > 0.0 { 1.0 } else { -1.0 }, 0.0)
+                    } else {
+                        Vec3::new(e.cos() * a.sin(), e.sin(), e.cos() * a.cos())
+                    };
                     let nv = views_for_lights(&[Light::Directional { direction: nd, irradiance }], bounds)[0];
                     out.push(View { weight: w, ..nv });
                 }

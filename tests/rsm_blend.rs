@@ -196,3 +196,45 @@ fn blending_changes_the_grid_by_no_more_than_the_light_moves_it() {
         assert!((fa - fb).abs() <= 1e-2 * fa, "reflected flux[{c}] {fb} blended against {fa}");
     }
 }
+
+/// The blended views of a directional light as (direction, weight), weights of equal
+/// directions merged, sorted.
+fn dir_nodes(l: Light) -> Vec<([i64; 3], f32)> {
+    let bounds = common::cornell().bounds();
+    let mut v: Vec<([i64; 3], f32)> = Vec::new();
+    for n in blended_views(&[l], bounds, 512) {
+        let key = n.forward.to_array().map(|c| (c * 1e5).round() as i64);
+        match v.iter_mut().find(|(k, _)| *k == key) {
+            Some(e) => e.1 += n.weight,
+            None => v.push((key, n.weight)),
+        }
+    }
+    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v
+}
+
+#[test]
+fn a_directional_light_crossing_the_azimuth_seam_or_a_pole_keeps_its_nodes() {
+    // Either side of azimuth ±π (a light travelling along −z) and either side of the pole
+    // (straight down), the node directions are the same and their weights nearly so.
+    let close = |a: &[([i64; 3], f32)], b: &[([i64; 3], f32)], what: &str| {
+        let dirs = |v: &[([i64; 3], f32)]| v.iter().filter(|n| n.1 > 1e-3).map(|n| n.0).collect::<Vec<_>>();
+        assert_eq!(dirs(a), dirs(b), "{what}: node directions differ");
+        for (x, y) in a.iter().zip(b) {
+            if x.0 == y.0 {
+                assert!((x.1 - y.1).abs() < 1e-3, "{what}: weights {} and {}", x.1, y.1);
+            }
+        }
+    };
+    let (el, e) = (-0.6f32, 1e-5f32);
+    let at = |az: f32, el: f32| directional(az, el);
+    close(&dir_nodes(at(std::f32::consts::PI - e, el)), &dir_nodes(at(-std::f32::consts::PI + e, el)), "azimuth seam");
+    // Over the pole: a light tilting through straight down from azimuth 0.3 to 0.3 + π.
+    let below = |t: f32, az: f32| at(az, -std::f32::consts::FRAC_PI_2 + t);
+    let a = dir_nodes(below(e, 0.3));
+    let b = dir_nodes(below(e, 0.3 + std::f32::consts::PI));
+    let pole = |v: &[([i64; 3], f32)]| v.iter().filter(|n| n.0 == [0, -100000, 0]).map(|n| n.1).sum::<f32>();
+    assert!(pole(&a) > 0.99 && pole(&b) > 0.99, "next to the pole its node carries the light: {a:?} {b:?}");
+    let straight = dir_nodes(Light::Directional { direction: Vec3::NEG_Y, irradiance: Vec3::ONE });
+    assert_eq!(straight.len(), 1, "straight down is one node: {straight:?}");
+}
