@@ -209,7 +209,7 @@ fn dir_nodes(l: Light) -> Vec<([i64; 3], f32)> {
             None => v.push((key, n.weight)),
         }
     }
-    v.sort_by(|a, b| a.0.cmp(&b.0));
+    v.sort_by_key(|a| a.0);
     v
 }
 
