@@ -243,7 +243,8 @@ pub struct Config {
     /// face's origin of a point light snap to lattices fixed in the light's own space, and
     /// the light (face) is rendered from the (up to 4) lattice nodes around it with bilinear
     /// weights that sum to 1, so that a moving light re-weights fixed samplings of the scene
-    /// instead of re-sampling it (flicker ratios 2.0–4.5 → 0.9–1.2, docs/STABILITY.md). Costs
+    /// instead of re-sampling it (flicker ratios 2.5–4.5 → 1.0–1.2, a point light 2.5 → 1.4,
+    /// docs/STABILITY.md). Costs
     /// up to 4× the RSM views and injection of a light.
     pub rsm_blend: bool,
     /// SH bands of the grid: 2 (the default, [`crate::ShGrid::data`] alone) or 3 (the gather
