@@ -226,6 +226,29 @@ fn bilinear_nodes(a: f32, b: f32) -> Vec<(f32, f32, f32)> {
     out
 }
 
+/// The bilinear lattice nodes of perspective view `v` (a spot's, or one cube face of a point
+/// light) in its own image plane: its origin's coordinates along `right` and `up` snap to a
+/// lattice of pitch `pitch_texels` × the texel footprint (`fres` texels across) where the
+/// view axis leaves `bounds` (their diagonal when it does not), rounded to a power of 2;
+/// pushes one view per node of non-zero weight (`v` itself where the coordinates are not
+/// finite).
+fn image_plane_nodes(v: View, pitch_texels: f32, bounds: (Vec3, Vec3), fres: f32, out: &mut Vec<View>) {
+    let (lo, hi) = bounds;
+    let diag = (hi - lo).length().max(1e-30);
+    let p = v.origin;
+    let d = exit_distance(p, v.forward, lo, hi).unwrap_or(diag).max(1e-6 * diag);
+    let q = octave(pitch_texels * 2.0 * v.sx * d / fres);
+    let (a, b) = (p.dot(v.right) / q, p.dot(v.up) / q);
+    if !(a.is_finite() && b.is_finite()) {
+        out.push(v);
+        return;
+    }
+    for (i, j, w) in bilinear_nodes(a, b) {
+        let origin = p + v.right * (i * q - p.dot(v.right)) + v.up * (j * q - p.dot(v.up));
+        out.push(View { origin, weight: w, ..v });
+    }
+}
+
 /// The lights' RSM views with the lattice blend ([`crate::Config::rsm_blend`], issue 12):
 /// each light's view is replaced by the views of up to 4 nodes of a lattice fixed in the
 /// light's own space, with bilinear weights ([`View::weight`]) that sum to 1, so that a
@@ -261,7 +284,7 @@ pub fn blended_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32) -> Vec<Vi
     for light in lights {
         let base = views_for_lights(std::slice::from_ref(light), bounds);
         match *light {
-            Light::Spot { position, cutoff_deg, .. } => {
+            Light::Spot { cutoff_deg, .. } => {
                 let mut v = base[0];
                 let k = SPOT_VIEW_SNAP;
                 if k > 0.0 {
@@ -278,17 +301,7 @@ pub fn blended_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32) -> Vec<Vi
                         v = View { right, up, forward: fs, sx: t, sy: t, ..v };
                     }
                 }
-                let d = exit_distance(position, v.forward, lo, hi).unwrap_or(diag).max(1e-6 * diag);
-                let q = octave(SPOT_PITCH_TEXELS * 2.0 * v.sx * d / fres);
-                let (a, b) = (position.dot(v.right) / q, position.dot(v.up) / q);
-                if !(a.is_finite() && b.is_finite()) {
-                    out.push(v);
-                    continue;
-                }
-                for (i, j, w) in bilinear_nodes(a, b) {
-                    let origin = position + v.right * (i * q - position.dot(v.right)) + v.up * (j * q - position.dot(v.up));
-                    out.push(View { origin, weight: w, ..v });
-                }
+                image_plane_nodes(v, SPOT_PITCH_TEXELS, bounds, fres, &mut out);
             }
             Light::Directional { direction, irradiance } => {
                 let dn = direction.normalize();
@@ -318,20 +331,10 @@ pub fn blended_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32) -> Vec<Vi
                     out.push(View { weight: w, ..nv });
                 }
             }
-            Light::Point { position, .. } => {
+            Light::Point { .. } => {
                 // Each cube face in its own image plane (its nodes render that face only).
                 for v in base {
-                    let d = exit_distance(position, v.forward, lo, hi).unwrap_or(diag).max(1e-6 * diag);
-                    let q = octave(POINT_PITCH_TEXELS * 2.0 * v.sx * d / fres);
-                    let (a, b) = (position.dot(v.right) / q, position.dot(v.up) / q);
-                    if !(a.is_finite() && b.is_finite()) {
-                        out.push(v);
-                        continue;
-                    }
-                    for (i, j, w) in bilinear_nodes(a, b) {
-                        let origin = position + v.right * (i * q - position.dot(v.right)) + v.up * (j * q - position.dot(v.up));
-                        out.push(View { origin, weight: w, ..v });
-                    }
+                    image_plane_nodes(v, POINT_PITCH_TEXELS, bounds, fres, &mut out);
                 }
             }
         }
