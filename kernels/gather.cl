@@ -22,7 +22,8 @@
 // (volumes only; see gather); a finer cascade's records replace, downsampled, the next
 // coarser one's over its footprint. The radiance is projected with the direction table's
 // weights yw = Y(−u)·4π/D. Kernels: gather_prep (records) → gather_down (per level) →
-// gather.
+// gather (one work-item per cell: GPUs) or gather16 (the same march, 16 cells of a row per
+// work-item in float16 lanes: CPU devices; src/config.rs GatherMarch).
 //
 // Float operations are written out in the order src/cpu/gather.rs repeats them
 // (FP_CONTRACT off), so the twin is bit-identical.
@@ -325,5 +326,176 @@ __kernel void gather(__global const float* rec, __constant uint* lofs, __constan
   for (int k = 0; k < 12; k++) out[cell * 12 + k] = acc[k];
   if (bands == 3) {
     for (int k = 0; k < 15; k++) out2[cell * 15 + k] = acc2[k];
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// gather16: the same march as `gather`, 16 rays at once — the cells x0..x0+15 of one row,
+// one direction — in float16/int16 lanes (PoCL vectorises only explicit vectors,
+// pocl-limits.md §2). Every lane does exactly the scalar march's float operations in the
+// same order (selects instead of branches; a lane stops where the scalar ray breaks), so
+// the result is the same bit for bit; only lanes past the row's end idle.
+inline float16 g16(__global const float* p, int16 i) {
+  return (float16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
+                   p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
+}
+__kernel void gather16(__global const float* rec, __constant uint* lofs, __constant int4* ldims, __constant int4* lorg,
+                       uint levels, float sw, __global const float* dirs, uint ndir, __global float* out, int bands,
+                       __global float* out2) {
+  int4 d0 = ldims[0];
+  int x0 = get_global_id(0) * 16, y = get_global_id(1), z = get_global_id(2);
+  if (x0 >= d0.x || y >= d0.y || z >= d0.z) return;
+  const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  int16 xs = (int16)(x0) + lane;
+  int16 valid = xs < (int16)(d0.x);
+  float16 ox = convert_float16(xs) + 0.5f;
+  float oy = (float)y + 0.5f, oz = (float)z + 0.5f;
+  float16 acc[12], acc2[15];
+  for (int k = 0; k < 12; k++) acc[k] = (float16)(0.0f);
+  for (int k = 0; k < 15; k++) acc2[k] = (float16)(0.0f);
+  for (uint d = 0; d < ndir; d++) {
+    __global const float* dd = dirs + d * DIRECTION_FLOATS;
+    float ux = dd[0], uy = dd[1], uz = dd[2];
+    int sx = ux > 0.0f ? 1 : -1, sy = uy > 0.0f ? 1 : -1, sz = uz > 0.0f ? 1 : -1;
+    float ix = 1.0f / fmax(fabs(ux), 1e-12f), iy = 1.0f / fmax(fabs(uy), 1e-12f), iz = 1.0f / fmax(fabs(uz), 1e-12f);
+    float uxx = ux * ux, uyy = uy * uy, uzz = uz * uz, uxy = ux * uy, uxz = ux * uz, uyz = uy * uz;
+    int16 cx = xs, cy = (int16)(y), cz = (int16)(z);
+    float16 tx = (float16)(0.5f * ix), ty = (float16)(0.5f * iy), tz = (float16)(0.5f * iz);
+    float16 dtx = (float16)(ix), dty = (float16)(iy), dtz = (float16)(iz);
+    int16 lvl = (int16)(0);
+    int16 dx = (int16)(d0.x), dy = (int16)(d0.y), dz = (int16)(d0.z);
+    int16 loff = (int16)((int)lofs[0]);
+    float16 reach = (float16)(sw);
+    float16 t = (float16)(1.0f);
+    float16 l0 = (float16)(0.0f), l1 = (float16)(0.0f), l2 = (float16)(0.0f);
+    int16 first = (int16)(-1);
+    float16 tin = (float16)(0.0f);
+    int16 act = valid;
+    while (any(act)) {
+      int16 idx = select((int16)(0), (loff + (cz * dy + cy) * dx + cx) * RECORD_FLOATS, act);
+      float16 r0 = g16(rec, idx), r1 = g16(rec, idx + 1), r2 = g16(rec, idx + 2);
+      float16 r3 = g16(rec, idx + 3), r4 = g16(rec, idx + 4), r5 = g16(rec, idx + 5);
+      float16 r6 = g16(rec, idx + 6), r7 = g16(rec, idx + 7), r8 = g16(rec, idx + 8);
+      float16 pnx = g16(rec, idx + 16), pny = g16(rec, idx + 17), pnz = g16(rec, idx + 18);
+      float16 cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);
+      int16 pc = pnx != 0.0f || pny != 0.0f || pnz != 0.0f;
+      l0 = select(l0, l0 + t * select(r0 + r3 * cosv, r0, pc), act);
+      l1 = select(l1, l1 + t * select(r1 + r4 * cosv, r1, pc), act);
+      l2 = select(l2, l2 + t * select(r2 + r5 * cosv, r2, pc), act);
+      float16 q = uxx * g16(rec, idx + 9) + uyy * g16(rec, idx + 10) + uzz * g16(rec, idx + 11) +
+                  2.0f * (uxy * g16(rec, idx + 12) + uxz * g16(rec, idx + 13) + uyz * g16(rec, idx + 14));
+      float16 sq = sqrt(fmax(q, 0.0f));
+      int16 att;
+      if (any(pc & act)) {
+        float16 un = ux * pnx + uy * pny + uz * pnz;
+        float16 size = convert_float16((int16)(1) << lvl);
+        float16 ogx = (float16)(0.0f), ogy = (float16)(0.0f), ogz = (float16)(0.0f);
+        for (uint v = 0; v < levels; v++) {
+          int4 o = lorg[v];
+          int16 m = lvl == (int16)((int)v);
+          ogx = select(ogx, (float16)((float)o.x), m);
+          ogy = select(ogy, (float16)((float)o.y), m);
+          ogz = select(ogz, (float16)((float)o.z), m);
+        }
+        float16 ccx = ogx + (convert_float16(cx) + 0.5f) * size - ox, ccy = ogy + (convert_float16(cy) + 0.5f) * size - oy,
+                ccz = ogz + (convert_float16(cz) + 0.5f) * size - oz;
+        float16 tc = (g16(rec, idx + 15) * size + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
+        int16 hit = act & pc & (fabs(un) > 1e-6f) & (tc >= tin - PLANE_SLACK) & (tc < fmin(fmin(tx, ty), tz) + PLANE_SLACK);
+        int16 em = hit & (cosv > 0.0f);
+        l0 = select(l0, l0 + t * r3, em);
+        l1 = select(l1, l1 + t * r4, em);
+        l2 = select(l2, l2 + t * r5, em);
+        float16 ap = fmin(sq / fabs(un), 1.0f);
+        t = select(t, t * (1.0f - ap), hit);
+        att = hit;
+      } else {
+        att = (int16)(0);
+      }
+      int16 av = act & ~pc & ~first;
+      t = select(t, t * (1.0f - fmin(sq, 1.0f)), av);
+      att |= av;
+      act &= ~(att & (t < GATHER_MIN_T));
+      first = (int16)(0);
+      // The DDA step, ties broken as in `gather`.
+      int16 xy = tx < ty, xz = tx < tz, yz = ty < tz;
+      int16 a0 = xy & xz, a1 = ~xy & yz, a2 = ~a0 & ~a1;
+      float16 te = select(select(tz, ty, a1), tx, a0);
+      tin = select(tin, te, act);
+      cx = select(cx, cx + sx, act & a0);
+      cy = select(cy, cy + sy, act & a1);
+      cz = select(cz, cz + sz, act & a2);
+      tx = select(tx, tx + dtx, act & a0);
+      ty = select(ty, ty + dty, act & a1);
+      tz = select(tz, tz + dtz, act & a2);
+      int16 entered = select(select(cz, cy, a1), cx, a0);
+      int16 sa = select(select((int16)(sz), (int16)(sy), a1), (int16)(sx), a0);
+      int16 bound = select(select(dz, dy, a1), dx, a0);
+      int16 coarse_boundary = select(((entered + 1) & 1) == 0, (entered & 1) == 0, sa > 0);
+      int16 coarser = (lvl + 1 < (int16)((int)levels)) & coarse_boundary;
+      int16 outside = (entered < 0) | (entered >= bound);
+      act &= ~(outside & ~coarser);
+      int16 sw_m = act & coarser & (outside | (te >= reach));
+      if (any(sw_m)) {
+        // Per-lane level tables: the level each switching lane leaves (o0) and enters (o1).
+        int16 o0x = (int16)(0), o0y = (int16)(0), o0z = (int16)(0), o1x = (int16)(0), o1y = (int16)(0), o1z = (int16)(0);
+        int16 ndx = dx, ndy = dy, ndz = dz, noff = loff;
+        for (uint v = 0; v + 1 < levels; v++) {
+          int16 m = lvl == (int16)((int)v);
+          int4 a = lorg[v], b = lorg[v + 1], e = ldims[v + 1];
+          o0x = select(o0x, (int16)(a.x), m); o0y = select(o0y, (int16)(a.y), m); o0z = select(o0z, (int16)(a.z), m);
+          o1x = select(o1x, (int16)(b.x), m); o1y = select(o1y, (int16)(b.y), m); o1z = select(o1z, (int16)(b.z), m);
+          ndx = select(ndx, (int16)(e.x), m); ndy = select(ndy, (int16)(e.y), m); ndz = select(ndz, (int16)(e.z), m);
+          noff = select(noff, (int16)((int)lofs[v + 1]), m);
+        }
+        int16 qx = cx + ((o0x - o1x) >> lvl), qy = cy + ((o0y - o1y) >> lvl), qz = cz + ((o0z - o1z) >> lvl);
+        act &= ~(sw_m & ((qx < 0) | (qy < 0) | (qz < 0)));
+        sw_m &= act;
+        lvl = select(lvl, lvl + 1, sw_m);
+        reach = select(reach, reach * 2.0f, sw_m);
+        dx = select(dx, ndx, sw_m); dy = select(dy, ndy, sw_m); dz = select(dz, ndz, sw_m);
+        loff = select(loff, noff, sw_m);
+        cx = select(cx, qx >> 1, sw_m); cy = select(cy, qy >> 1, sw_m); cz = select(cz, qz >> 1, sw_m);
+        act &= ~(sw_m & ((cx >= dx) | (cy >= dy) | (cz >= dz)));
+        sw_m &= act;
+        float16 size = convert_float16((int16)(1) << lvl);
+        float16 fx = convert_float16(o1x), fy = convert_float16(o1y), fz = convert_float16(o1z);
+        float16 bx = fx + (sx > 0 ? convert_float16(cx + 1) * size : convert_float16(cx) * size);
+        float16 by = fy + (sy > 0 ? convert_float16(cy + 1) * size : convert_float16(cy) * size);
+        float16 bz = fz + (sz > 0 ? convert_float16(cz + 1) * size : convert_float16(cz) * size);
+        tx = select(tx, fabs(bx - ox) * ix, sw_m);
+        ty = select(ty, fabs(by - oy) * iy, sw_m);
+        tz = select(tz, fabs(bz - oz) * iz, sw_m);
+        dtx = select(dtx, size * ix, sw_m);
+        dty = select(dty, size * iy, sw_m);
+        dtz = select(dtz, size * iz, sw_m);
+      }
+    }
+    for (int k = 0; k < 4; k++) {
+      float w = dd[4 + k];
+      acc[k] += l0 * w;
+      acc[4 + k] += l1 * w;
+      acc[8 + k] += l2 * w;
+    }
+    if (bands == 3) {
+      for (int k = 0; k < 5; k++) {
+        float w = dd[8 + k];
+        acc2[k] += l0 * w;
+        acc2[5 + k] += l1 * w;
+        acc2[10 + k] += l2 * w;
+      }
+    }
+  }
+  size_t row = ((size_t)z * d0.y + y) * d0.x + x0;
+  int n = min(16, d0.x - x0);
+  float tmp[16];
+  for (int k = 0; k < 12; k++) {
+    vstore16(acc[k], 0, tmp);
+    for (int i = 0; i < n; i++) out[(row + i) * 12 + k] = tmp[i];
+  }
+  if (bands == 3) {
+    for (int k = 0; k < 15; k++) {
+      vstore16(acc2[k], 0, tmp);
+      for (int i = 0; i < n; i++) out2[(row + i) * 15 + k] = tmp[i];
+    }
   }
 }

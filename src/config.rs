@@ -180,6 +180,23 @@ pub enum Injection {
     Auto,
 }
 
+/// How the gather kernel maps its rays onto work-items (`kernels/gather.cl`). Both give
+/// the CPU twin's grid bit for bit (tested on PoCL); they differ in speed only.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GatherMarch {
+    /// One work-item per cell marching its rays one after another (kernel `gather`): the
+    /// layout for GPUs, where neighbouring work-items are the SIMD lanes.
+    Scalar,
+    /// One work-item per 16 cells of a row marching their rays of one direction together
+    /// in `float16`/`int16` lanes (kernel `gather16`): the layout for CPU devices, where
+    /// PoCL vectorises only explicit vectors (1.6–1.9× faster than [`GatherMarch::Scalar`]
+    /// on PoCL, docs/PERFORMANCE.md).
+    Lanes16,
+    /// [`GatherMarch::Lanes16`] on CPU devices, [`GatherMarch::Scalar`] on every other
+    /// device type.
+    Auto,
+}
+
 /// Which implementation computes the frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Device {
@@ -270,6 +287,9 @@ pub struct Config {
     /// Scatter of the injection stage (default [`Injection::Auto`]); the CPU twin mirrors
     /// the one chosen.
     pub injection: Injection,
+    /// Work-item layout of the gather's march (default [`GatherMarch::Auto`]); the result
+    /// does not depend on it.
+    pub gather_march: GatherMarch,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
 }
@@ -323,6 +343,7 @@ impl Config {
             cascade_push: 0.25,
             reuse: false,
             injection: Injection::Auto,
+            gather_march: GatherMarch::Auto,
             device: Device::Auto,
         }
     }

@@ -156,6 +156,22 @@ impl ClPipeline {
         Ok(())
     }
 
+    /// Chooses the gather kernel's work-item layout: `Scalar`, `Lanes16`, or by device
+    /// type for `Auto` (`Lanes16` on CPU devices). Every choice gives the same grid.
+    pub fn set_gather_march(&mut self, march: crate::GatherMarch) {
+        let lanes = match march {
+            crate::GatherMarch::Scalar => false,
+            crate::GatherMarch::Lanes16 => true,
+            crate::GatherMarch::Auto => self.cl.is_cpu(),
+        };
+        self.gather.set_lanes(lanes);
+    }
+
+    /// Whether the gather marches 16 cells per work-item ([`crate::GatherMarch::Lanes16`]).
+    pub fn gather_is_lanes16(&self) -> bool {
+        self.gather.lanes()
+    }
+
     /// Whether frames inject atomically.
     pub fn injection_is_atomic(&self) -> bool {
         self.atomic

@@ -196,12 +196,29 @@ pub(crate) struct ClGather {
     prep: Kernel,
     down: Kernel,
     gather: Kernel,
+    gather16: Kernel,
+    /// March with `gather16` ([`crate::GatherMarch::Lanes16`]) instead of `gather`.
+    lanes: bool,
 }
 
 impl ClGather {
     pub fn new(cl: &Cl) -> Result<ClGather> {
         let p = cl.program("gather", include_str!("../kernels/gather.cl"))?;
-        Ok(ClGather { prep: cl.kernel(&p, "gather_prep")?, down: cl.kernel(&p, "gather_down")?, gather: cl.kernel(&p, "gather")? })
+        Ok(ClGather { prep: cl.kernel(&p, "gather_prep")?, down: cl.kernel(&p, "gather_down")?, gather: cl.kernel(&p, "gather")?,
+            gather16: cl.kernel(&p, "gather16")?,
+            lanes: cl.is_cpu(),
+        })
+    }
+
+    /// Marches with `gather16` (16 cells of a row per work-item) when `lanes`, else with
+    /// `gather` (one cell per work-item); same results.
+    pub fn set_lanes(&mut self, lanes: bool) {
+        self.lanes = lanes;
+    }
+
+    /// Whether the march runs `gather16`.
+    pub fn lanes(&self) -> bool {
+        self.lanes
     }
 
     /// The record buffer (floats) of cascades `specs` with `levels` pyramid levels
@@ -308,11 +325,14 @@ impl ClGather {
         for ((spec, t), (out, out2)) in specs.iter().zip(tables).zip(outs) {
             let bands = if g.bands == 3 && out2.is_some() { 3 } else { 2 };
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
+            // gather16: one work-item per 16 cells of a row (PoCL picks the work-group).
+            let (kern, gx) = if self.lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
+            let ls = [local_size(nx, 64), 1, 1];
             launch(
                 cl,
-                &self.gather,
-                &[nx, ny, nz],
-                Some(&[local_size(nx, 64), 1, 1]),
+                kern,
+                &[gx, ny, nz],
+                if self.lanes { None } else { Some(&ls) },
                 &[
                     Arg::F(rec),
                     Arg::U(&t.offs),

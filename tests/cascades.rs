@@ -89,15 +89,18 @@ fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
 fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
     let Some(_) = common::opencl() else { return };
     let scene = cornell_inside();
-    let a = Lpv::new(config(12, 3, Device::OpenCl)).unwrap().compute(&scene).unwrap();
     let b = Lpv::new(config(12, 3, Device::Cpu)).unwrap().compute(&scene).unwrap();
-    assert_eq!(a.cascades().len(), 3);
-    for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
-        assert_eq!(x.spec, y.spec, "cascade {k}");
-        assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "cascade {k} injected flux");
-        let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();
-        assert_eq!(diff, 0, "cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
-        assert!(x.data.iter().any(|&v| v > 0.0), "cascade {k} holds no light");
+    // Both work-item layouts of the march (the cascades' level corners are not 0 here).
+    for march in [lpv::GatherMarch::Scalar, lpv::GatherMarch::Lanes16] {
+        let a = Lpv::new(Config { gather_march: march, ..config(12, 3, Device::OpenCl) }).unwrap().compute(&scene).unwrap();
+        assert_eq!(a.cascades().len(), 3);
+        for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
+            assert_eq!(x.spec, y.spec, "cascade {k}");
+            assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "cascade {k} injected flux");
+            let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();
+            assert_eq!(diff, 0, "{march:?} cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
+            assert!(x.data.iter().any(|&v| v > 0.0), "cascade {k} holds no light");
+        }
     }
 }
 

@@ -179,16 +179,24 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         let inj = cpu::inject::inject(&texels, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
         assert!(inj.occ.iter().any(|&v| v > 0.0), "{name}: the test must see occluders");
         let scene_occ = lpv::voxel::occluders(&scene.triangles, &spec);
+        // 20 cells along x: gather16 marches one full row of 16 lanes and one of 4.
+        assert_eq!(spec.dims[0] % 16, 4, "{name}: the test needs a partial row of lanes");
         for (levels, bands) in [(1, 2), (3, 2), (3, 3)] {
             let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true, bands };
-            let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
             let (b, b2) = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
-            assert_bits(name, &format!("gather (levels {levels})"), &a, &b, GATHER_ULPS);
-            assert_eq!((a2.len(), b2.len()), if bands == 3 { (spec.cell_count() * 15, spec.cell_count() * 15) } else { (0, 0) });
-            if bands == 3 {
-                assert!(b2.iter().any(|&v| v != 0.0), "{name}: band 2 must see the light's direction");
-                assert_bits(name, "gather band 2", &a2, &b2, GATHER_ULPS);
+            // Both work-item layouts of the march (the GPU one too: tested on PoCL so it
+            // never rots).
+            for (march, lanes) in [(lpv::GatherMarch::Scalar, false), (lpv::GatherMarch::Lanes16, true)] {
+                cl.set_gather_march(march);
+                assert_eq!(cl.gather_is_lanes16(), lanes);
+                let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
+                assert_bits(name, &format!("gather {march:?} (levels {levels})"), &a, &b, GATHER_ULPS);
+                assert_eq!((a2.len(), b2.len()), if bands == 3 { (spec.cell_count() * 15, spec.cell_count() * 15) } else { (0, 0) });
+                if bands == 3 {
+                    assert!(b2.iter().any(|&v| v != 0.0), "{name}: band 2 must see the light's direction");
+                    assert_bits(name, &format!("gather {march:?} band 2"), &a2, &b2, GATHER_ULPS);
+                }
             }
         }
     }

@@ -251,6 +251,13 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
             (!gather).then(|| cells * steps * PROPAGATE_BYTES_PER_CELL),
             (!gather).then(|| cells * steps * PROPAGATE_FLOPS_PER_CELL),
         );
+        if gather {
+            // The GPU layout of the march (GatherMarch::Scalar) on the same device, beside the
+            // default's (Lanes16 on CPU devices); same grid, same twin.
+            let scalar = Config { gather_march: crate::GatherMarch::Scalar, ..config(Device::OpenCl, 32, 512) };
+            let (_, ss, _) = time_frames(&mut Lpv::new(scalar)?, &scene, CL_FRAMES)?;
+            row("propagate_scalar", ms_of(&ss, "propagate") + ms_of(&ss, "finalize"), ms_of(&sc, "propagate"), None, None);
+        }
         row("frame", total, total_cpu, None, None);
         loaded.push((path.clone(), scene));
     }

@@ -94,6 +94,19 @@ pub(crate) struct FrameArgs {
     /// lights change slowly) [default: on].
     #[arg(long, value_enum, value_name = "on|off")]
     pub(crate) rsm_blend: Option<OnOff>,
+    /// Work-item layout of the gather's march: scalar (one cell per work-item, for GPUs),
+    /// lanes16 (16 cells of a row per work-item in float16 lanes, for CPU devices) or auto
+    /// (by device type); the grid is the same bit for bit [default: auto].
+    #[arg(long, value_enum, value_name = "MARCH")]
+    pub(crate) gather_march: Option<GatherMarchArg>,
+}
+
+/// `--gather-march` values ([`lpv::GatherMarch`]).
+#[derive(Clone, Copy, PartialEq, ValueEnum)]
+pub(crate) enum GatherMarchArg {
+    Scalar,
+    Lanes16,
+    Auto,
 }
 
 /// A switch given as `on` or `off`.
@@ -150,6 +163,12 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         device: crate::device(f.device),
         reuse: f.reuse,
         rsm_blend: f.rsm_blend.map_or(p.rsm_blend, |b| b == OnOff::On),
+        gather_march: match f.gather_march {
+            None => p.gather_march,
+            Some(GatherMarchArg::Scalar) => lpv::GatherMarch::Scalar,
+            Some(GatherMarchArg::Lanes16) => lpv::GatherMarch::Lanes16,
+            Some(GatherMarchArg::Auto) => lpv::GatherMarch::Auto,
+        },
         ..p
     }
 }
