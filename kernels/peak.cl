@@ -16,3 +16,24 @@ __kernel void peak_fma(__global float16* out, float a, float b, int iters) {
   }
   out[get_global_id(0)] = ((x0 + x1) + (x2 + x3)) + ((x4 + x5) + (x6 + x7));
 }
+
+// Gathered loads: 4 independent float16 gathers per iteration from an L1-resident table
+// (mask + 1 floats, a power of 2), the ceiling of the gather march's per-field record
+// loads (kernels/gather.cl gather16).
+inline float16 gather16_peak(__global const float* p, uint16 i) {
+  return (float16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
+                   p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
+}
+__kernel void peak_gather(__global const float* t, uint mask, __global float16* out, int iters) {
+  const uint16 lane = (uint16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  uint16 base = lane * 97u + (uint)get_global_id(0) * 31u;
+  float16 a0 = (float16)(0.0f), a1 = a0, a2 = a0, a3 = a0;
+  for (int k = 0; k < iters; k++) {
+    uint16 o = base + (uint)k * 1031u;
+    a0 += gather16_peak(t, o & mask);
+    a1 += gather16_peak(t, (o + 211u) & mask);
+    a2 += gather16_peak(t, (o + 433u) & mask);
+    a3 += gather16_peak(t, (o + 659u) & mask);
+  }
+  out[get_global_id(0)] = (a0 + a1) + (a2 + a3);
+}

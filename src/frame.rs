@@ -423,28 +423,40 @@ impl ClPipeline {
     }
 
     /// This device's ceilings: `(GB/s of a float16 triad over 3 × 12 MiB, GFLOP/s of
-    /// float16 FMA chains)`, each the best of 5 runs.
+    /// float16 FMA chains)`, each the best of 6 runs.
     pub fn peak(&mut self) -> Result<(f64, f64)> {
+        let (gbs, gflops, _) = self.peaks()?;
+        Ok((gbs, gflops))
+    }
+
+    /// [`ClPipeline::peak`] and the gathered-load ceiling: G floats per second that float16
+    /// gathers (16 scalar-indexed loads each) read from an L1-resident 16 KiB table, best of
+    /// 6 — the bound of the gather march's per-field record loads.
+    pub fn peaks(&mut self) -> Result<(f64, f64, f64)> {
         let cl = &self.cl;
         let p = cl.program("peak", include_str!("../kernels/peak.cl"))?;
-        let (triad, fma) = (cl.kernel(&p, "peak_triad")?, cl.kernel(&p, "peak_fma")?);
+        let (triad, fma, gather) = (cl.kernel(&p, "peak_triad")?, cl.kernel(&p, "peak_fma")?, cl.kernel(&p, "peak_gather")?);
         let n16 = 12 * 1024 * 1024 / 64; // float16 elements per 12 MiB array
         let (a, bb, c) = (cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?);
         let lanes = 8192usize;
         let iters = 4000i32;
         let out = cl.buffer::<f32>(lanes * 16)?;
-        let (mut gbs, mut gflops) = (0f64, 0f64);
+        let table = cl.buffer::<f32>(4096)?;
+        let (glanes, giters) = (256usize, 2000i32);
+        let (mut gbs, mut gflops, mut gfloats) = (0f64, 0f64, 0f64);
         for _ in 0..6 {
             let mut ev = StageEvents::default();
             launch(cl, &triad, &[n16], Some(&[64]), &[Arg::F(&a), Arg::F(&bb), Arg::F(&c), Arg::F32(1.5)], "triad", &mut ev)?;
             launch(cl, &fma, &[lanes], Some(&[4]), &[Arg::F(&out), Arg::F32(0.999), Arg::F32(1e-3), Arg::I32(iters)], "fma", &mut ev)?;
+            launch(cl, &gather, &[glanes], Some(&[4]), &[Arg::F(&table), Arg::U32(4095), Arg::F(&out), Arg::I32(giters)], "gather", &mut ev)?;
             cl.finish()?;
             let ms = ev.millis()?;
             let t = |k: &str| ms.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(f64::NAN);
             gbs = gbs.max(3.0 * (n16 * 64) as f64 / (t("triad") * 1e-3) / 1e9);
             gflops = gflops.max(2.0 * 16.0 * 8.0 * iters as f64 * lanes as f64 / (t("fma") * 1e-3) / 1e9);
+            gfloats = gfloats.max(4.0 * 16.0 * giters as f64 * glanes as f64 / (t("gather") * 1e-3) / 1e9);
         }
-        Ok((gbs, gflops))
+        Ok((gbs, gflops, gfloats))
     }
 
     /// Runs only the RSM stage and reads its texels back.

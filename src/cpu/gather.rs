@@ -191,6 +191,13 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
 /// once, at one level. With `bands` 3 also band 2 (15 per cell, `[ch·5 + k − 4]`; empty
 /// otherwise).
 pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>) {
+    let (out, out2, _) = march_records(levels, rec, switch, dirs, bands);
+    (out, out2)
+}
+
+/// [`gather_records`] with the number of cell visits of all its marches (every visit reads
+/// one record): the gather's work, for `lpv bench`'s load model.
+fn march_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>, u64) {
     let nlev = levels.len();
     let d0 = levels[0].dims;
     let cells = (d0[0] * d0[1] * d0[2]) as usize;
@@ -198,11 +205,12 @@ pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], 
     let mut out2 = vec![0f32; if bands == 3 { cells * 15 } else { 0 }];
     // With 2 bands the band-2 chunks are empty: give every cell an empty slice.
     let chunks2: Vec<&mut [f32]> = if bands == 3 { out2.chunks_mut(15).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
-    out.par_chunks_mut(12).zip(chunks2.into_par_iter()).enumerate().for_each(|(i, (o, o2))| {
+    let visits = out.par_chunks_mut(12).zip(chunks2.into_par_iter()).enumerate().map(|(i, (o, o2))| {
         let cell0 = [(i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1])];
         let origin = cell0.map(|c| c as f32 + 0.5);
         let mut acc = [0f32; 12];
         let mut acc2 = [0f32; 15];
+        let mut visits = 0u64;
         for dd in dirs.chunks_exact(DIRECTION_FLOATS) {
             let (ux, uy, uz) = (dd[0], dd[1], dd[2]);
             // Per axis (x, y, z), as the kernel's scalars: step sign, 1/|u|, cell, distance
@@ -222,6 +230,7 @@ pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], 
                 let dims = levels[lvl].dims;
                 let ro = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * RECORD_FLOATS;
                 let r = &rec[ro..ro + RECORD_FLOATS];
+                visits += 1;
                 let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
                 let pn = [r[16], r[17], r[18]];
                 let pc = pn[0] != 0.0 || pn[1] != 0.0 || pn[2] != 0.0;
@@ -330,8 +339,9 @@ pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], 
         if bands == 3 {
             o2.copy_from_slice(&acc2);
         }
-    });
-    (out, out2)
+        visits
+    }).sum();
+    (out, out2, visits)
 }
 
 /// The twin of the whole gather stage (`ClGather::enqueue`) for the cascades `specs`
@@ -342,6 +352,22 @@ pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], 
 /// radiance SH grid (12 per cell) and, with `g.bands` 3, its band 2 (15 per cell; empty
 /// otherwise).
 pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
+    let (layout, rec) = records(specs, inputs, g)?;
+    let dirs = crate::gather::directions(g.directions);
+    Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs, g.bands)).collect())
+}
+
+/// The cells [`gather`] visits in all (every cascade, cell and direction; each visit reads
+/// one record of [`RECORD_FLOATS`] floats, of which the march uses 19): the work behind
+/// `lpv bench`'s byte and flop model of the gather.
+pub fn visits(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<u64> {
+    let (layout, rec) = records(specs, inputs, g)?;
+    let dirs = crate::gather::directions(g.directions);
+    Ok((0..specs.len()).map(|k| march_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs, g.bands).2).sum())
+}
+
+/// Every cascade's records and the outermost one's pyramid in one buffer ([`RecordLayout`]).
+fn records(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<(RecordLayout, Vec<f32>)> {
     let layout = RecordLayout::new(specs, g.levels)?;
     let mut rec = vec![0f32; layout.total * RECORD_FLOATS];
     for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
@@ -352,8 +378,7 @@ pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherPar
     for (fine, coarse, corner) in layout.down_steps(specs) {
         down(&fine, &coarse, corner, &mut rec);
     }
-    let dirs = crate::gather::directions(g.directions);
-    Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs, g.bands)).collect())
+    Ok((layout, rec))
 }
 
 #[cfg(test)]
@@ -389,6 +414,39 @@ mod tests {
         assert!(plane(&occ(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[0.1, -0.2], 0.5), GATHER_PLANAR_FOR_TESTS).is_none());
         assert!(plane(&occ(&[n], &[0.0], 1.0), 2.0).is_none(), "planar > 1 turns planes off");
         assert!(plane(&[0.0; OCC_FLOATS], GATHER_PLANAR_FOR_TESTS).is_none(), "no occluder, no plane");
+    }
+
+    #[test]
+    fn visits_of_an_empty_grid_are_its_cells_crossed_until_the_edge() {
+        let spec = GridSpec::new([3, 4, 2], glam::Vec3::ZERO, 1.0).unwrap();
+        let pad = Padded::new(&spec);
+        let (cur, occ) = (vec![0f32; 15 * pad.pc], vec![0f32; spec.cell_count() * OCC_FLOATS]);
+        let g = crate::config::GatherParams { directions: 64, levels: 1, switch_cells: 6, occlusion: true, planar: GATHER_PLANAR_FOR_TESTS, scene_occluders: false, bands: 2 };
+        let n = visits(&[spec], &[(&cur, &occ, None)], &g).unwrap();
+        // Independently: a ray from a cell centre visits its cell and one more per cell
+        // boundary it crosses before it reaches the grid's edge (nothing stops it).
+        let dirs = crate::gather::directions(64);
+        let mut expect = 0u64;
+        for z in 0..2 {
+            for y in 0..4 {
+                for x in 0..3 {
+                    let c = [x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5];
+                    for d in dirs.chunks_exact(DIRECTION_FLOATS) {
+                        let u = [d[0] as f64, d[1] as f64, d[2] as f64];
+                        let edge = |a: usize| if u[a] > 0.0 { (spec.dims[a] as f64 - c[a]) / u[a] } else { c[a] / -u[a] };
+                        let exit = edge(0).min(edge(1)).min(edge(2));
+                        let crossed = |a: usize| (0..).take_while(|&k| (0.5 + k as f64) / u[a].abs() < exit - 1e-9).count() as u64;
+                        expect += 1 + crossed(0) + crossed(1) + crossed(2);
+                    }
+                }
+            }
+        }
+        assert_eq!(n, expect, "visits of the empty 3×4×2 grid");
+        // One cell: every ray visits only its own.
+        let one = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0).unwrap();
+        let p1 = Padded::new(&one);
+        let (c1, o1) = (vec![0f32; 15 * p1.pc], vec![0f32; OCC_FLOATS]);
+        assert_eq!(visits(&[one], &[(&c1, &o1, None)], &g).unwrap(), 64);
     }
 
     const GATHER_PLANAR_FOR_TESTS: f32 = crate::sh::GATHER_PLANAR;

@@ -3,7 +3,8 @@
 //! the cost grows with triangles, RSM texels and grid cells.
 //!
 //! The byte and flop counts are models of what each stage must move or compute (listed
-//! with [`PROPAGATE_FLOPS_PER_CELL`] and the functions below), not hardware counters.
+//! with [`PROPAGATE_FLOPS_PER_CELL`], [`GATHER_BYTES_PER_VISIT`] and the functions below),
+//! not hardware counters.
 
 use crate::error::Result;
 use crate::{ClPipeline, Config, Device, GridPlacement, Lpv, Scene, ShGrid};
@@ -17,6 +18,15 @@ pub const PROPAGATE_FLOPS_PER_CELL: f64 = 2935.0;
 /// Bytes per cell and step that propagation must move at least: read 15 + write 15
 /// planes of the grid, read + write 12 of the accumulation, read 12 of the GV faces.
 pub const PROPAGATE_BYTES_PER_CELL: f64 = 4.0 * (15.0 + 15.0 + 24.0 + 12.0);
+/// Bytes per cell visit of the gather's march (`kernels/gather.cl`): the 19 record floats
+/// it reads (emission 6, lobe direction 3, opacity tensor 6, plane 4), each a separate
+/// gathered load in `gather16`.
+pub const GATHER_BYTES_PER_VISIT: f64 = 4.0 * 19.0;
+/// Flops per cell visit of a volume cell: the lobe cosine 7, the emission 3 × 4, the
+/// opacity quadratic form 12 with the direction's products hoisted, transmittance 5
+/// (sqrt, max, min, sub, mul), the DDA step 4 (three compares, one add); a planar cell
+/// adds ~25.
+pub const GATHER_FLOPS_PER_VISIT: f64 = 40.0;
 
 /// The default scenes: the repository's Cornell box and bunny, and `../shared`'s Sponza
 /// and conference room (skipped, with a note, where absent).
@@ -52,6 +62,18 @@ fn time_frames(lpv: &mut Lpv, scene: &Scene, warm: usize) -> Result<(ShGrid, Vec
         .collect();
     let total = median(runs.iter().map(|s| s.total_ms).collect());
     Ok((g, stages, total))
+}
+
+/// Cell visits of the gather of `scene` on grid `spec` with configuration `c` (one view
+/// set, no cascades), from the CPU twin's stages: the work its byte and flop model counts.
+fn gather_visits(scene: &Scene, spec: &crate::GridSpec, c: &Config) -> Result<u64> {
+    let views = crate::rsm::frame_views(&scene.lights, scene.bounds(), c);
+    let texels = crate::cpu::rsm::render(&scene.triangles, &views, c.rsm_resolution as usize);
+    let pad = crate::propagate::Padded::new(spec);
+    let inj = crate::cpu::inject::inject(&texels, spec, &pad, crate::inject::vpl_offset(c.formulation));
+    let p = crate::PropagateParams::from_config(c, spec);
+    let scene_occ = p.gather.scene_occluders.then(|| crate::voxel::occluders(&scene.triangles, spec));
+    crate::cpu::gather::visits(&[*spec], &[(&inj.cur, &inj.occ, scene_occ.as_deref())], &p.gather)
 }
 
 /// The configuration benchmarked: the default preset (what `lpv grid` computes without
@@ -145,6 +167,10 @@ pub struct BenchReport {
     pub peak_gbs: f64,
     /// Peak FMA rate measured in the same run (GFLOP/s, float16).
     pub peak_gflops: f64,
+    /// Peak gathered-load rate measured in the same run (G floats/s: float16 gathers from
+    /// an L1-resident table), the ceiling of the gather march's record loads; its
+    /// `propagate` row's GB/s is 4 bytes per such load.
+    pub peak_gather_gfloats: f64,
     /// Grid cells along the longest axis, RSM resolution, steps, occlusion, formulation.
     pub config: serde_json::Value,
     /// OpenCL warm frames per median.
@@ -176,7 +202,7 @@ const SCALING_FRAMES: usize = 3;
 /// [`BenchReport::skipped`]) and returns its figures; [`BenchReport::table`] prints them.
 pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
     let mut cl = ClPipeline::new()?;
-    let (peak_gbs, peak_gflops) = cl.peak()?;
+    let (peak_gbs, peak_gflops, peak_gather_gfloats) = cl.peaks()?;
     let base = config(Device::OpenCl, 32, 512);
     let mut report = BenchReport {
         device: cl.device_name().to_string(),
@@ -185,6 +211,7 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         date: utc_date(),
         peak_gbs,
         peak_gflops,
+        peak_gather_gfloats,
         config: serde_json::json!({
             "grid": 32, "rsm": base.rsm_resolution, "steps": base.steps, "occlusion": base.occlusion,
             "formulation": base.formulation.name(),
@@ -198,8 +225,8 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         triangle_scaling: Vec::new(),
         scaling_scene: None,
     };
-    // The byte and flop models are the propagation kernel's; the gather has neither a model
-    // nor steps (its transport row and scaling are plain milliseconds).
+    // Propagation's byte and flop models count cells × steps; the gather's count its cell
+    // visits (GATHER_BYTES_PER_VISIT); it has no steps (its scaling rows are plain ms).
     let gather = base.formulation == crate::Formulation::Gather;
     let steps = if gather { 1.0 } else { base.steps as f64 };
     let mut loaded = Vec::new();
@@ -244,19 +271,19 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         let (_, sa, _) = time_frames(&mut Lpv::new(atomic(Device::OpenCl))?, &scene, CL_FRAMES)?;
         let (_, sac, _) = time_frames(&mut Lpv::new(atomic(Device::Cpu))?, &scene, CPU_FRAMES)?;
         row("inject_atomic", ms_of(&sa, "inject"), ms_of(&sac, "inject"), Some(inject_bytes), None);
-        row(
-            "propagate",
-            ms_of(&st, "propagate") + ms_of(&st, "finalize"),
-            ms_of(&sc, "propagate"),
-            (!gather).then(|| cells * steps * PROPAGATE_BYTES_PER_CELL),
-            (!gather).then(|| cells * steps * PROPAGATE_FLOPS_PER_CELL),
-        );
+        // The gather's model counts its cell visits (the twin's march on the twin's inputs).
+        let visits = if gather { Some(gather_visits(&scene, &g.spec, lcl.config())? as f64) } else { None };
+        let (prop_bytes, prop_flops) = match visits {
+            Some(v) => (v * GATHER_BYTES_PER_VISIT, v * GATHER_FLOPS_PER_VISIT),
+            None => (cells * steps * PROPAGATE_BYTES_PER_CELL, cells * steps * PROPAGATE_FLOPS_PER_CELL),
+        };
+        row("propagate", ms_of(&st, "propagate") + ms_of(&st, "finalize"), ms_of(&sc, "propagate"), Some(prop_bytes), Some(prop_flops));
         if gather {
             // The GPU layout of the march (GatherMarch::Scalar) on the same device, beside the
             // default's (Lanes16 on CPU devices); same grid, same twin.
             let scalar = Config { gather_march: crate::GatherMarch::Scalar, ..config(Device::OpenCl, 32, 512) };
             let (_, ss, _) = time_frames(&mut Lpv::new(scalar)?, &scene, CL_FRAMES)?;
-            row("propagate_scalar", ms_of(&ss, "propagate") + ms_of(&ss, "finalize"), ms_of(&sc, "propagate"), None, None);
+            row("propagate_scalar", ms_of(&ss, "propagate") + ms_of(&ss, "finalize"), ms_of(&sc, "propagate"), Some(prop_bytes), Some(prop_flops));
         }
         row("frame", total, total_cpu, None, None);
         loaded.push((path.clone(), scene));
@@ -316,7 +343,11 @@ impl BenchReport {
         use std::fmt::Write;
         let mut s = String::new();
         let c = &self.config;
-        let _ = writeln!(s, "device: {} — peak measured now: {:.1} GB/s (float16 triad, 3×12 MiB), {:.0} GFLOP/s (float16 FMA)", self.device, self.peak_gbs, self.peak_gflops);
+        let _ = writeln!(
+            s,
+            "device: {} — peak measured now: {:.1} GB/s (float16 triad, 3×12 MiB), {:.0} GFLOP/s (float16 FMA), {:.1} G gathered floats/s ({:.1} GB/s; float16 gathers, L1)",
+            self.device, self.peak_gbs, self.peak_gflops, self.peak_gather_gfloats, 4.0 * self.peak_gather_gfloats
+        );
         let _ = writeln!(s, "host: {} ({} threads), {}", self.host_cpu, self.host_threads, self.date);
         let _ = writeln!(
             s,
