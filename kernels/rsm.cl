@@ -390,3 +390,102 @@ __kernel void rsm_resolve(__global const float* tris, __global const float* view
   nrm_flag[o] = (float4)(nrm, inside);
   flux[o] = (float4)(phi * wt, 0.0f);
 }
+
+// rsm_bin_count16: rsm_bin_count for 16 triangles per work-item, the setup in float16 /
+// int16 lanes (PoCL vectorises only explicit vectors). Triangles inside every clip plane
+// (nearly all) are transformed, snapped and binned in the lanes with the float operations
+// of setup_tri in the same order (the same snapped vertices bit for bit); the few that
+// need clipping, or lie outside a plane, take bin_one, once per frame and view.
+inline float16 tri16(__global const float* p, int16 i) {
+  return (float16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
+                   p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
+}
+__kernel void rsm_bin_count16(__global const float* tris, uint ntri, __global const float* views,
+                              uint view, int res, __global uint2* ranges, __global uint* counts,
+                              __global int* snapped, uint nbands, __local uint* hist) {
+  uint lid = get_local_id(0), lsz = get_local_size(0);
+  for (uint b = lid; b < nbands; b += lsz) hist[b] = 0;
+  barrier(CLK_LOCAL_MEM_FENCE);
+  uint t0 = get_global_id(0) * 16;
+  if (t0 < ntri) {
+    __global const float* vw = views + view * VIEW_FLOATS;
+    float ox = vw[0], oy = vw[1], oz = vw[2], rx = vw[4], ry = vw[5], rz = vw[6], ux = vw[8], uy = vw[9], uz = vw[10];
+    float fx = vw[12], fy = vw[13], fz = vw[14];
+    int ortho = vw[3] > 0.5f;
+    float sx = vw[7], sy = vw[11], near = vw[15];
+    const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    int16 tri = (int16)((int)t0) + lane;
+    int16 valid = tri < (int16)((int)ntri);
+    int16 base = select((int16)(0), tri * TRI_FLOATS, valid);
+    float16 vx[3], vy[3], vz[3];
+    int16 out_all = (int16)(31), out_any = (int16)(0);
+    for (int k = 0; k < 3; k++) {
+      float16 dx = tri16(tris, base + 3 * k) - ox, dy = tri16(tris, base + 3 * k + 1) - oy,
+              dz = tri16(tris, base + 3 * k + 2) - oz;
+      vx[k] = dx * rx + dy * ry + dz * rz;
+      vy[k] = dx * ux + dy * uy + dz * uz;
+      vz[k] = dx * fx + dy * fy + dz * fz;
+      float16 gx = ortho ? (float16)(GUARD * sx) : GUARD * sx * vz[k];
+      float16 gy = ortho ? (float16)(GUARD * sy) : GUARD * sy * vz[k];
+      int16 code = (vz[k] - near < 0.0f ? (int16)(1) : (int16)(0)) | (gx - vx[k] < 0.0f ? (int16)(2) : (int16)(0)) |
+                   (gx + vx[k] < 0.0f ? (int16)(4) : (int16)(0)) | (gy - vy[k] < 0.0f ? (int16)(8) : (int16)(0)) |
+                   (gy + vy[k] < 0.0f ? (int16)(16) : (int16)(0));
+      out_all &= code;
+      out_any |= code;
+    }
+    int16 fast = valid & (out_any == (int16)(0));
+    float hres = 0.5f * (float)res, inv_sx = 1.0f / sx, inv_sy = 1.0f / sy;
+    int16 px[3], py[3];
+    float16 pd[3];
+    for (int k = 0; k < 3; k++) {
+      float16 iz = 1.0f / vz[k];
+      float16 u = ortho ? vx[k] * inv_sx : (vx[k] * iz) * inv_sx;
+      float16 w = ortho ? vy[k] * inv_sy : (vy[k] * iz) * inv_sy;
+      // Inside the guard band |u|, |w| <= 2, so the snapped coordinates fit an int.
+      px[k] = select((int16)(0), convert_int16(floor((u + 1.0f) * hres * SUBPIX + 0.5f)), fast);
+      py[k] = select((int16)(0), convert_int16(floor((w + 1.0f) * hres * SUBPIX + 0.5f)), fast);
+      pd[k] = ortho ? vz[k] : iz;
+    }
+    int16 minx = min(px[0], min(px[1], px[2])), maxx = max(px[0], max(px[1], px[2]));
+    int16 miny = min(py[0], min(py[1], py[2])), maxy = max(py[0], max(py[1], py[2]));
+    int16 j0 = max((int16)(0), (miny - 128) >> 8), j1 = min((int16)(res - 1), (maxy - 128) >> 8);
+    int16 i0 = max((int16)(0), (minx - 128) >> 8), i1 = min((int16)(res - 1), (maxx - 128) >> 8);
+    int vfast[16], vvalid[16], a0[16], a1[16], b0[16], b1[16], xs[3][16], ys[3][16], ds[3][16];
+    vstore16(fast, 0, vfast);
+    vstore16(valid, 0, vvalid);
+    vstore16(i0, 0, a0);
+    vstore16(i1, 0, a1);
+    vstore16(j0, 0, b0);
+    vstore16(j1, 0, b1);
+    for (int k = 0; k < 3; k++) {
+      vstore16(px[k], 0, xs[k]);
+      vstore16(py[k], 0, ys[k]);
+      vstore16(as_int16(pd[k]), 0, ds[k]);
+    }
+    for (int l = 0; l < 16; l++) {
+      if (!vvalid[l]) continue;
+      uint t = t0 + (uint)l;
+      if (!vfast[l]) {
+        bin_one(tris, t, views, view, res, ranges, snapped, hist);
+        continue;
+      }
+      __global int* sn = snapped + (size_t)t * SNAP_INTS;
+      for (int k = 0; k < 3; k++) {
+        sn[2 * k] = xs[k][l];
+        sn[2 * k + 1] = ys[k][l];
+        sn[6 + k] = ds[k][l];
+      }
+      sn[9] = 1;
+      if (b0[l] > b1[l] || a0[l] > a1[l]) {
+        ranges[t] = (uint2)(1, 0);
+        continue;
+      }
+      uint c0 = (uint)(b0[l] / BAND_ROWS), c1 = (uint)(b1[l] / BAND_ROWS);
+      ranges[t] = (uint2)(c0, c1);
+      for (uint b = c0; b <= c1; b++) atomic_inc(hist + b);
+    }
+  }
+  barrier(CLK_LOCAL_MEM_FENCE);
+  for (uint b = lid; b < nbands; b += lsz)
+    if (hist[b]) atomic_add(counts + b, hist[b]);
+}

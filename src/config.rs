@@ -180,19 +180,22 @@ pub enum Injection {
     Auto,
 }
 
-/// How the gather kernel maps its rays onto work-items (`kernels/gather.cl`). Both give
-/// the CPU twin's grid bit for bit (tested on PoCL); they differ in speed only.
+/// How the data-parallel kernels map their work onto work-items: the gather's march
+/// (`kernels/gather.cl`) and the RSM's triangle setup and binning (`kernels/rsm.cl`). Every
+/// layout gives the CPU twin's result bit for bit (tested on PoCL); they differ in speed only.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum GatherMarch {
-    /// One work-item per cell marching its rays one after another (kernel `gather`): the
-    /// layout for GPUs, where neighbouring work-items are the SIMD lanes.
+pub enum KernelLayout {
+    /// One work-item per item — a cell's rays one after another (`gather`), one triangle's
+    /// setup (`rsm_bin_count`): the layout for GPUs, where neighbouring work-items are the
+    /// SIMD lanes.
     Scalar,
-    /// One work-item per 16 cells of a row marching their rays of one direction together
-    /// in `float16`/`int16` lanes (kernel `gather16`): the layout for CPU devices, where
-    /// PoCL vectorises only explicit vectors (1.6–1.9× faster than [`GatherMarch::Scalar`]
-    /// on PoCL, docs/PERFORMANCE.md).
+    /// One work-item per 16 items in `float16`/`int16` lanes — 16 cells of a row marching
+    /// their rays of one direction together (`gather16`), 16 triangles' setup
+    /// (`rsm_bin_count16`): the layout for CPU devices, where PoCL vectorises only explicit
+    /// vectors (on PoCL the gather 1.5–2.2× and the binning 2–5× faster than
+    /// [`KernelLayout::Scalar`], docs/PERFORMANCE.md).
     Lanes16,
-    /// [`GatherMarch::Lanes16`] on CPU devices, [`GatherMarch::Scalar`] on every other
+    /// [`KernelLayout::Lanes16`] on CPU devices, [`KernelLayout::Scalar`] on every other
     /// device type.
     Auto,
 }
@@ -287,9 +290,9 @@ pub struct Config {
     /// Scatter of the injection stage (default [`Injection::Auto`]); the CPU twin mirrors
     /// the one chosen.
     pub injection: Injection,
-    /// Work-item layout of the gather's march (default [`GatherMarch::Auto`]); the result
-    /// does not depend on it.
-    pub gather_march: GatherMarch,
+    /// Work-item layout of the gather's march and the RSM binning (default
+    /// [`KernelLayout::Auto`]); the result does not depend on it.
+    pub kernel_layout: KernelLayout,
     /// Implementation (default [`Device::Auto`]).
     pub device: Device,
 }
@@ -343,7 +346,7 @@ impl Config {
             cascade_push: 0.25,
             reuse: false,
             injection: Injection::Auto,
-            gather_march: GatherMarch::Auto,
+            kernel_layout: KernelLayout::Auto,
             device: Device::Auto,
         }
     }

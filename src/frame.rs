@@ -156,20 +156,22 @@ impl ClPipeline {
         Ok(())
     }
 
-    /// Chooses the gather kernel's work-item layout: `Scalar`, `Lanes16`, or by device
-    /// type for `Auto` (`Lanes16` on CPU devices). Every choice gives the same grid.
-    pub fn set_gather_march(&mut self, march: crate::GatherMarch) {
-        let lanes = match march {
-            crate::GatherMarch::Scalar => false,
-            crate::GatherMarch::Lanes16 => true,
-            crate::GatherMarch::Auto => self.cl.is_cpu(),
+    /// Chooses the work-item layout of the gather's march and the RSM binning: `Scalar`,
+    /// `Lanes16`, or by device type for `Auto` (`Lanes16` on CPU devices). Every choice
+    /// gives the same grid.
+    pub fn set_kernel_layout(&mut self, layout: crate::KernelLayout) {
+        let lanes = match layout {
+            crate::KernelLayout::Scalar => false,
+            crate::KernelLayout::Lanes16 => true,
+            crate::KernelLayout::Auto => self.cl.is_cpu(),
         };
         self.gather.set_lanes(lanes);
+        self.rsm.lanes = lanes;
     }
 
-    /// Whether the gather marches 16 cells per work-item ([`crate::GatherMarch::Lanes16`]).
-    pub fn gather_is_lanes16(&self) -> bool {
-        self.gather.lanes()
+    /// Whether the kernels run 16 items per work-item ([`crate::KernelLayout::Lanes16`]).
+    pub fn is_lanes16(&self) -> bool {
+        self.gather.lanes() && self.rsm.lanes
     }
 
     /// Whether frames inject atomically.

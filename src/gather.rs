@@ -197,7 +197,7 @@ pub(crate) struct ClGather {
     down: Kernel,
     gather: Kernel,
     gather16: Kernel,
-    /// March with `gather16` ([`crate::GatherMarch::Lanes16`]) instead of `gather`.
+    /// March with `gather16` ([`crate::KernelLayout::Lanes16`]) instead of `gather`.
     lanes: bool,
 }
 

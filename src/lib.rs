@@ -46,7 +46,7 @@ pub mod scene;
 pub mod sh;
 pub mod voxel;
 
-pub use config::{Config, Device, EnergyPolicy, Formulation, GatherMarch, GridPlacement, Injection, Quality};
+pub use config::{Config, Device, EnergyPolicy, Formulation, KernelLayout, GridPlacement, Injection, Quality};
 pub use error::{Error, Result};
 pub use eval::oracle;
 pub use frame::{ClPipeline, Stage};
@@ -95,7 +95,7 @@ impl Lpv {
         let mut backend = backend;
         if let Backend::OpenCl(p) = &mut backend {
             p.set_injection(config.injection)?;
-            p.set_gather_march(config.gather_march);
+            p.set_kernel_layout(config.kernel_layout);
         }
         let limits = limits::memory_limits(matches!(backend, Backend::Cpu));
         Ok(Lpv { config, backend, limits, anchors: cascade::Anchors::default() })

@@ -386,6 +386,10 @@ pub fn initial_bin_capacity(ntri: usize, res: usize) -> usize {
 /// Device side of the RSM stage.
 pub(crate) struct ClRsm {
     bin_count: Kernel,
+    bin_count16: Kernel,
+    /// Bin with `rsm_bin_count16` (16 triangles per work-item in float16 lanes) instead of
+    /// `rsm_bin_count` (one per work-item); same bins, same snapped vertices.
+    pub lanes: bool,
     bin_scan: Kernel,
     bin_fill: Kernel,
     raster: Kernel,
@@ -455,6 +459,8 @@ impl ClRsm {
         let p = cl.program("rsm", include_str!("../kernels/rsm.cl"))?;
         Ok(ClRsm {
             bin_count: cl.kernel(&p, "rsm_bin_count")?,
+            bin_count16: cl.kernel(&p, "rsm_bin_count16")?,
+            lanes: cl.is_cpu(),
             bin_scan: cl.kernel(&p, "rsm_bin_scan")?,
             bin_fill: cl.kernel(&p, "rsm_bin_fill")?,
             raster: cl.kernel(&p, "rsm_raster")?,
@@ -514,10 +520,11 @@ impl ClRsm {
             out.depth.cmd().fill(u64::MAX, None).enq().map_err(|e| crate::Error::cl("clearing the RSM depth", e))?;
             if ntri > 0 {
                 cl.zero(&out.counts)?;
+                let (count, gcount) = if self.lanes { (&self.bin_count16, ntri.div_ceil(16).div_ceil(BIN_LOCAL) * BIN_LOCAL) } else { (&self.bin_count, gtri) };
                 launch(
                     cl,
-                    &self.bin_count,
-                    &[gtri],
+                    count,
+                    &[gcount],
                     Some(&[BIN_LOCAL]),
                     &[
                         Arg::F(tris),

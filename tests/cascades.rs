@@ -91,8 +91,8 @@ fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
     let scene = cornell_inside();
     let b = Lpv::new(config(12, 3, Device::Cpu)).unwrap().compute(&scene).unwrap();
     // Both work-item layouts of the march (the cascades' level corners are not 0 here).
-    for march in [lpv::GatherMarch::Scalar, lpv::GatherMarch::Lanes16] {
-        let a = Lpv::new(Config { gather_march: march, ..config(12, 3, Device::OpenCl) }).unwrap().compute(&scene).unwrap();
+    for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
+        let a = Lpv::new(Config { kernel_layout: march, ..config(12, 3, Device::OpenCl) }).unwrap().compute(&scene).unwrap();
         assert_eq!(a.cascades().len(), 3);
         for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
             assert_eq!(x.spec, y.spec, "cascade {k}");

@@ -49,10 +49,17 @@ fn rsm_cpu_matches_opencl() {
     let Some(mut cl) = common::opencl() else { return };
     for (name, scene, res) in scenes() {
         let views = views_for_lights(&scene.lights, scene.bounds());
-        let a = cl.rsm(&scene.triangles, &views, res).unwrap();
         let b = cpu::rsm::render(&scene.triangles, &views, res);
         assert!(b.nrm_flag.iter().filter(|f| f[3] > 0.0).count() > 1000, "{name}: the test must see VPLs");
-        compare_rsm(name, &a, &b);
+        // Both binning layouts (16 triangles per work-item in lanes, one per work-item: the
+        // GPU one, tested here so it never rots); the triangle counts (36, 300) leave a
+        // partial group of lanes.
+        for (layout, lanes) in [(lpv::KernelLayout::Lanes16, true), (lpv::KernelLayout::Scalar, false)] {
+            cl.set_kernel_layout(layout);
+            assert_eq!(cl.is_lanes16(), lanes);
+            let a = cl.rsm(&scene.triangles, &views, res).unwrap();
+            compare_rsm(&format!("{name} {layout:?}"), &a, &b);
+        }
     }
 }
 
@@ -187,9 +194,9 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
             // Both work-item layouts of the march (the GPU one too: tested on PoCL so it
             // never rots).
-            for (march, lanes) in [(lpv::GatherMarch::Scalar, false), (lpv::GatherMarch::Lanes16, true)] {
-                cl.set_gather_march(march);
-                assert_eq!(cl.gather_is_lanes16(), lanes);
+            for (march, lanes) in [(lpv::KernelLayout::Scalar, false), (lpv::KernelLayout::Lanes16, true)] {
+                cl.set_kernel_layout(march);
+                assert_eq!(cl.is_lanes16(), lanes);
                 let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
                 assert_bits(name, &format!("gather {march:?} (levels {levels})"), &a, &b, GATHER_ULPS);
                 assert_eq!((a2.len(), b2.len()), if bands == 3 { (spec.cell_count() * 15, spec.cell_count() * 15) } else { (0, 0) });

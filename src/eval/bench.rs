@@ -264,6 +264,11 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         // Models: RSM resolve writes 48 B and reads 8 B per texel; injection reads 48 B per
         // texel and read-modify-writes 12 floats per VPL and 4 per surfel, then reduces.
         row("rsm", ms_of(&st, "rsm"), ms_of(&sc, "rsm"), Some(texels * 56.0), None);
+        // The GPU layout (KernelLayout::Scalar: one triangle, one cell per work-item) on the
+        // same device, beside the default's (Lanes16 on CPU devices); same grid, same twin.
+        let scalar = Config { kernel_layout: crate::KernelLayout::Scalar, ..config(Device::OpenCl, 32, 512) };
+        let (_, ss, _) = time_frames(&mut Lpv::new(scalar)?, &scene, CL_FRAMES)?;
+        row("rsm_scalar", ms_of(&ss, "rsm"), ms_of(&sc, "rsm"), Some(texels * 56.0), None);
         let inject_bytes = texels * 48.0 + vpls * 96.0 + texels * 32.0 + 4.0 * cells * 48.0;
         row("inject", ms_of(&st, "inject"), ms_of(&sc, "inject"), Some(inject_bytes), None);
         // The atomic scatter (Injection::Atomic, the GPU path) on the same device and twin.
@@ -279,10 +284,6 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         };
         row("propagate", ms_of(&st, "propagate") + ms_of(&st, "finalize"), ms_of(&sc, "propagate"), Some(prop_bytes), Some(prop_flops));
         if gather {
-            // The GPU layout of the march (GatherMarch::Scalar) on the same device, beside the
-            // default's (Lanes16 on CPU devices); same grid, same twin.
-            let scalar = Config { gather_march: crate::GatherMarch::Scalar, ..config(Device::OpenCl, 32, 512) };
-            let (_, ss, _) = time_frames(&mut Lpv::new(scalar)?, &scene, CL_FRAMES)?;
             row("propagate_scalar", ms_of(&ss, "propagate") + ms_of(&ss, "finalize"), ms_of(&sc, "propagate"), Some(prop_bytes), Some(prop_flops));
         }
         row("frame", total, total_cpu, None, None);

@@ -94,16 +94,16 @@ pub(crate) struct FrameArgs {
     /// lights change slowly) [default: on].
     #[arg(long, value_enum, value_name = "on|off")]
     pub(crate) rsm_blend: Option<OnOff>,
-    /// Work-item layout of the gather's march: scalar (one cell per work-item, for GPUs),
-    /// lanes16 (16 cells of a row per work-item in float16 lanes, for CPU devices) or auto
-    /// (by device type); the grid is the same bit for bit [default: auto].
-    #[arg(long, value_enum, value_name = "MARCH")]
-    pub(crate) gather_march: Option<GatherMarchArg>,
+    /// Work-item layout of the gather's march and the RSM binning: scalar (one cell or
+    /// triangle per work-item, for GPUs), lanes16 (16 per work-item in float16 lanes, for CPU
+    /// devices) or auto (by device type); the grid is the same bit for bit [default: auto].
+    #[arg(long, value_enum, value_name = "LAYOUT")]
+    pub(crate) kernel_layout: Option<KernelLayoutArg>,
 }
 
-/// `--gather-march` values ([`lpv::GatherMarch`]).
+/// `--kernel-layout` values ([`lpv::KernelLayout`]).
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
-pub(crate) enum GatherMarchArg {
+pub(crate) enum KernelLayoutArg {
     Scalar,
     Lanes16,
     Auto,
@@ -163,11 +163,11 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         device: crate::device(f.device),
         reuse: f.reuse,
         rsm_blend: f.rsm_blend.map_or(p.rsm_blend, |b| b == OnOff::On),
-        gather_march: match f.gather_march {
-            None => p.gather_march,
-            Some(GatherMarchArg::Scalar) => lpv::GatherMarch::Scalar,
-            Some(GatherMarchArg::Lanes16) => lpv::GatherMarch::Lanes16,
-            Some(GatherMarchArg::Auto) => lpv::GatherMarch::Auto,
+        kernel_layout: match f.kernel_layout {
+            None => p.kernel_layout,
+            Some(KernelLayoutArg::Scalar) => lpv::KernelLayout::Scalar,
+            Some(KernelLayoutArg::Lanes16) => lpv::KernelLayout::Lanes16,
+            Some(KernelLayoutArg::Auto) => lpv::KernelLayout::Auto,
         },
         ..p
     }
