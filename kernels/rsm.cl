@@ -1,8 +1,8 @@
 // Reflective shadow maps: watertight, deterministic software rasterization.
 //
-// rsm_bin_* + rsm_raster: triangles are binned into bands of rows; one work-item per band
-//   clips each of its triangles against the view's near plane and a guard band, snaps it
-//   to 8-bit sub-pixel fixed point and scans the band's rows with integer edge functions
+// rsm_bin_* + rsm_raster: triangles are clipped once against the view's near plane and a
+//   guard band and snapped to 8-bit sub-pixel fixed point while they are binned into bands
+//   of rows; one work-item per band scans the band's rows with integer edge functions
 //   (strict tie rule: shared edges neither crack nor double-cover). The depth test keeps
 //   the minimum of (depth bits << 32 | triangle id): the winner of a texel does not depend
 //   on the order triangles arrive in, and a band's rows belong to one work-item, so no
@@ -192,9 +192,16 @@ int setup_tri(__global const float* tris, uint tri, __global const float* vw, in
 // and 1), so the raster pass does not repeat the setup; the guard band keeps the fixed-point
 // coordinates within +-1.6e6, well inside int.
 #define SNAP_INTS 10
+// A triangle that clipping turned into a polygon (4..9 vertices) is clipped once, here: its
+// snapped polygon goes to a slot of `clipped` (CLIP_INTS ints: n, then x y depth-bits per
+// vertex; slots taken with atomic_inc on nclip, so their order varies but not what they
+// hold) and sn[9] = -1 - slot. Past clip_cap slots sn[9] stays 0 and the raster clips the
+// triangle again in each band (same result, slower).
+#define CLIP_INTS 28
 // Setup of one triangle for binning: its band range, its snapped vertices, its counts.
 void bin_one(__global const float* tris, uint tri, __global const float* views, uint view, int res,
-             __global uint2* ranges, __global int* snapped, __local uint* hist) {
+             __global uint2* ranges, __global int* snapped, __global int* clipped, __global uint* nclip,
+             uint clip_cap, __local uint* hist) {
   long fx[9], fy[9];
   float fd[9];
   int n = setup_tri(tris, tri, views + view * VIEW_FLOATS, res, fx, fy, fd);
@@ -205,6 +212,18 @@ void bin_one(__global const float* tris, uint tri, __global const float* views, 
       sn[2 * k] = (int)fx[k];
       sn[2 * k + 1] = (int)fy[k];
       sn[6 + k] = as_int(fd[k]);
+    }
+  } else if (n > 3) {
+    uint slot = atomic_inc(nclip);
+    if (slot < clip_cap) {
+      __global int* c = clipped + (size_t)slot * CLIP_INTS;
+      c[0] = n;
+      for (int i = 0; i < n; i++) {
+        c[1 + 3 * i] = (int)fx[i];
+        c[2 + 3 * i] = (int)fy[i];
+        c[3 + 3 * i] = as_int(fd[i]);
+      }
+      sn[9] = -1 - (int)slot;
     }
   }
   long minx = LONG_MAX, maxx = LONG_MIN, miny = LONG_MAX, maxy = LONG_MIN;
@@ -226,14 +245,15 @@ void bin_one(__global const float* tris, uint tri, __global const float* views, 
 
 __kernel void rsm_bin_count(__global const float* tris, uint ntri, __global const float* views,
                             uint view, int res, __global uint2* ranges, __global uint* counts,
-                            __global int* snapped, uint nbands, __local uint* hist) {
+                            __global int* snapped, __global int* clipped, __global uint* nclip, uint clip_cap,
+                            uint nbands, __local uint* hist) {
   // Counts go to a per-work-group histogram first: many small triangles fall into the same
   // band (the conference room has 135k in one patch), and one global counter hit by every
   // triangle from both cores was the most expensive part of this pass.
   uint tri = get_global_id(0), lid = get_local_id(0), lsz = get_local_size(0);
   for (uint b = lid; b < nbands; b += lsz) hist[b] = 0;
   barrier(CLK_LOCAL_MEM_FENCE);
-  if (tri < ntri) bin_one(tris, tri, views, view, res, ranges, snapped, hist);
+  if (tri < ntri) bin_one(tris, tri, views, view, res, ranges, snapped, clipped, nclip, clip_cap, hist);
   barrier(CLK_LOCAL_MEM_FENCE);
   for (uint b = lid; b < nbands; b += lsz)
     if (hist[b]) atomic_add(counts + b, hist[b]);
@@ -271,7 +291,7 @@ __kernel void rsm_bin_fill(__global const uint2* ranges, uint ntri, uint capacit
 __kernel void rsm_raster(__global const float* tris, __global const float* views, uint view,
                          int res, __global const uint* offsets, __global const uint* counts,
                          uint capacity, __global const uint* list, __global const int* snapped,
-                         __global ulong* depth) {
+                         __global const int* clipped, __global ulong* depth) {
   int band = get_global_id(0);
   int jlo = band * BAND_ROWS, jhi = min(res - 1, jlo + BAND_ROWS - 1);
   if (jlo >= res) return;
@@ -283,9 +303,18 @@ __kernel void rsm_raster(__global const float* tris, __global const float* views
   for (uint k = offsets[band]; k < end; k++) {
     uint tri = list[k];
     __global const int* sn = snapped + (size_t)tri * SNAP_INTS;
-    if (sn[9]) {
+    if (sn[9] > 0) {
       raster_tri(sn[0], sn[1], as_float(sn[6]), sn[2], sn[3], as_float(sn[7]), sn[4], sn[5], as_float(sn[8]),
                  ortho, tri, res, jlo, jhi, depth);
+      continue;
+    }
+    if (sn[9] < 0) {
+      // Clipped once by the binning: the polygon's fan from its slot.
+      __global const int* c = clipped + (size_t)(-1 - sn[9]) * CLIP_INTS;
+      int n = c[0];
+      for (int f = 1; f + 1 < n; f++)
+        raster_tri(c[1], c[2], as_float(c[3]), c[1 + 3 * f], c[2 + 3 * f], as_float(c[3 + 3 * f]), c[4 + 3 * f],
+                   c[5 + 3 * f], as_float(c[6 + 3 * f]), ortho, tri, res, jlo, jhi, depth);
       continue;
     }
     int n = setup_tri(tris, tri, vw, res, fx, fy, fd);
@@ -402,7 +431,8 @@ inline float16 tri16(__global const float* p, int16 i) {
 }
 __kernel void rsm_bin_count16(__global const float* tris, uint ntri, __global const float* views,
                               uint view, int res, __global uint2* ranges, __global uint* counts,
-                              __global int* snapped, uint nbands, __local uint* hist) {
+                              __global int* snapped, __global int* clipped, __global uint* nclip,
+                              uint clip_cap, uint nbands, __local uint* hist) {
   uint lid = get_local_id(0), lsz = get_local_size(0);
   for (uint b = lid; b < nbands; b += lsz) hist[b] = 0;
   barrier(CLK_LOCAL_MEM_FENCE);
@@ -466,7 +496,7 @@ __kernel void rsm_bin_count16(__global const float* tris, uint ntri, __global co
       if (!vvalid[l]) continue;
       uint t = t0 + (uint)l;
       if (!vfast[l]) {
-        bin_one(tris, t, views, view, res, ranges, snapped, hist);
+        bin_one(tris, t, views, view, res, ranges, snapped, clipped, nclip, clip_cap, hist);
         continue;
       }
       __global int* sn = snapped + (size_t)t * SNAP_INTS;

@@ -58,6 +58,7 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
         res * res * 8,  // depth
         // RSM bins: band range per triangle and the lists' first capacity
         scene.triangles.len() as u64 * (2 + rsm::SNAP_INTS as u64) * f,
+        (rsm::clip_slots(scene.triangles.len()) * rsm::CLIP_INTS) as u64 * f, // clipped polygons
         rsm::initial_bin_capacity(scene.triangles.len(), res as usize) as u64 * f,
         inject::INJECT_GRIDS as u64 * cells * 12 * f,
         inject::INJECT_GRIDS as u64 * gv * 4 * f,

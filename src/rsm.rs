@@ -21,6 +21,13 @@ pub const TRI_FLOATS: usize = 12;
 const BIN_LOCAL: usize = 64;
 /// Ints per triangle of the snapped-vertex cache (`SNAP_INTS` in `kernels/rsm.cl`).
 pub const SNAP_INTS: usize = 10;
+/// Ints per slot of the clipped-polygon cache (`CLIP_INTS` in `kernels/rsm.cl`): the vertex
+/// count, then x, y and depth bits of up to 9 vertices.
+pub const CLIP_INTS: usize = 28;
+/// Slots of the clipped-polygon cache: triangles that clipping turns into polygons are
+/// clipped once per view by the binning and kept here; past this many the raster clips the
+/// rest again in each band they touch (same texels, slower).
+pub const CLIP_SLOTS: usize = 16384;
 /// Rows per raster band (`BAND_ROWS` in `kernels/rsm.cl`).
 pub const BAND_ROWS: usize = 16;
 
@@ -383,6 +390,12 @@ pub fn initial_bin_capacity(ntri: usize, res: usize) -> usize {
     2 * ntri + 8 * res.div_ceil(BAND_ROWS)
 }
 
+/// Slots of the clipped-polygon cache for `ntri` triangles: one per triangle up to
+/// [`CLIP_SLOTS`].
+pub fn clip_slots(ntri: usize) -> usize {
+    ntri.clamp(1, CLIP_SLOTS)
+}
+
 /// Device side of the RSM stage.
 pub(crate) struct ClRsm {
     bin_count: Kernel,
@@ -410,6 +423,10 @@ pub(crate) struct RsmBuffers {
     /// cursors, the triangle lists, and the largest list total seen past `capacity`.
     ranges: Buffer<u32>,
     snapped: Buffer<i32>,
+    /// Clipped polygons ([`CLIP_INTS`] per slot, `clip_slots` slots) and the slot counter.
+    clipped: Buffer<i32>,
+    nclip: Buffer<u32>,
+    clip_slots: usize,
     counts: Buffer<u32>,
     offsets: Buffer<u32>,
     cursors: Buffer<u32>,
@@ -431,6 +448,9 @@ impl RsmBuffers {
             texels,
             ranges: cl.buffer(2 * ntri)?,
             snapped: cl.buffer(SNAP_INTS * ntri)?,
+            clipped: cl.buffer(CLIP_INTS * clip_slots(ntri))?,
+            nclip: cl.buffer(1)?,
+            clip_slots: clip_slots(ntri),
             counts: cl.buffer(nbands)?,
             offsets: cl.buffer(nbands)?,
             cursors: cl.buffer(nbands)?,
@@ -520,6 +540,7 @@ impl ClRsm {
             out.depth.cmd().fill(u64::MAX, None).enq().map_err(|e| crate::Error::cl("clearing the RSM depth", e))?;
             if ntri > 0 {
                 cl.zero(&out.counts)?;
+                cl.zero(&out.nclip)?;
                 let (count, gcount) = if self.lanes { (&self.bin_count16, ntri.div_ceil(16).div_ceil(BIN_LOCAL) * BIN_LOCAL) } else { (&self.bin_count, gtri) };
                 launch(
                     cl,
@@ -535,6 +556,9 @@ impl ClRsm {
                         Arg::U(&out.ranges),
                         Arg::U(&out.counts),
                         Arg::I(&out.snapped),
+                        Arg::I(&out.clipped),
+                        Arg::U(&out.nclip),
+                        Arg::U32(out.clip_slots as u32),
                         Arg::U32(nbands as u32),
                         Arg::LocalU32(nbands),
                     ],
@@ -575,6 +599,7 @@ impl ClRsm {
                         Arg::U32(cap),
                         Arg::U(&out.list),
                         Arg::I(&out.snapped),
+                        Arg::I(&out.clipped),
                         Arg::L(&out.depth),
                     ],
                     "rsm",
