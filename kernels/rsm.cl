@@ -274,14 +274,26 @@ __kernel void rsm_bin_scan(__global const uint* counts, uint nbands, uint capaci
 }
 
 // Pass 3: each triangle appends its index to the lists of its bands (in any order: the
-// depth test keeps the minimum, whatever the order).
+// depth test keeps the minimum, whatever the order). A work-group first counts its
+// triangles per band in local memory, reserves each band's share of the list with one
+// global atomic_add, then hands out the slots with local atomics: the global cursors, hit by
+// both cores, see one atomic per band and work-group instead of one per (triangle, band).
 __kernel void rsm_bin_fill(__global const uint2* ranges, uint ntri, uint capacity,
-                           __global uint* cursors, __global uint* list) {
-  uint tri = get_global_id(0);
-  if (tri >= ntri) return;
-  uint2 r = ranges[tri];
+                           __global uint* cursors, __global uint* list, uint nbands,
+                           __local uint* lcount, __local uint* lbase) {
+  uint tri = get_global_id(0), lid = get_local_id(0), lsz = get_local_size(0);
+  for (uint b = lid; b < nbands; b += lsz) lcount[b] = 0;
+  barrier(CLK_LOCAL_MEM_FENCE);
+  uint2 r = tri < ntri ? ranges[tri] : (uint2)(1, 0);
+  for (uint b = r.x; b <= r.y; b++) atomic_inc(lcount + b);
+  barrier(CLK_LOCAL_MEM_FENCE);
+  for (uint b = lid; b < nbands; b += lsz) {
+    lbase[b] = lcount[b] ? atomic_add(cursors + b, lcount[b]) : 0;
+    lcount[b] = 0;
+  }
+  barrier(CLK_LOCAL_MEM_FENCE);
   for (uint b = r.x; b <= r.y; b++) {
-    uint k = atomic_inc(cursors + b);
+    uint k = lbase[b] + atomic_inc(lcount + b);
     if (k < capacity) list[k] = tri;
   }
 }

@@ -19,6 +19,9 @@ pub const VIEW_FLOATS: usize = 24;
 pub const TRI_FLOATS: usize = 12;
 /// Local size of the per-triangle binning kernels.
 const BIN_LOCAL: usize = 64;
+/// Local size of the bin fill: a larger work-group reserves list slots for more triangles
+/// per global atomic.
+const FILL_LOCAL: usize = 256;
 /// Ints per triangle of the snapped-vertex cache (`SNAP_INTS` in `kernels/rsm.cl`).
 pub const SNAP_INTS: usize = 10;
 /// Ints per slot of the clipped-polygon cache (`CLIP_INTS` in `kernels/rsm.cl`): the vertex
@@ -578,9 +581,18 @@ impl ClRsm {
                 launch(
                     cl,
                     &self.bin_fill,
-                    &[gtri],
-                    Some(&[BIN_LOCAL]),
-                    &[Arg::U(&out.ranges), Arg::U32(ntri as u32), Arg::U32(cap), Arg::U(&out.cursors), Arg::U(&out.list)],
+                    &[ntri.div_ceil(FILL_LOCAL) * FILL_LOCAL],
+                    Some(&[FILL_LOCAL]),
+                    &[
+                        Arg::U(&out.ranges),
+                        Arg::U32(ntri as u32),
+                        Arg::U32(cap),
+                        Arg::U(&out.cursors),
+                        Arg::U(&out.list),
+                        Arg::U32(nbands as u32),
+                        Arg::LocalU32(nbands),
+                        Arg::LocalU32(nbands),
+                    ],
                     "rsm",
                     ev,
                 )?;
