@@ -17,12 +17,9 @@
 //   [20] weight: the view's share of its light (scales flux and area)
 //   [21..23] cone axis (unit; the forward axis for a light's own view)
 
-#define VIEW_FLOATS 24
-#define TRI_FLOATS 12
-#define GUARD 2.0f
-#define SUBPIX 256.0f
+// VIEW_FLOATS, TRI_FLOATS, SNAP_INTS, CLIP_INTS, BAND_ROWS, GUARD and SUBPIX come from the
+// generated header (src/sh.rs, shared with the host and the twin).
 #define NO_HIT 0xFFFFFFFFFFFFFFFFUL
-#define BAND_ROWS 16
 
 inline float dot3(float3 a, float3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 inline float3 cross3(float3 a, float3 b) {
@@ -191,13 +188,11 @@ int setup_tri(__global const float* tris, uint tri, __global const float* vw, in
 // vertices in `snapped` (SNAP_INTS per triangle: x0 y0 x1 y1 x2 y2, depth bits d0 d1 d2,
 // and 1), so the raster pass does not repeat the setup; the guard band keeps the fixed-point
 // coordinates within +-1.6e6, well inside int.
-#define SNAP_INTS 10
 // A triangle that clipping turned into a polygon (4..9 vertices) is clipped once, here: its
 // snapped polygon goes to a slot of `clipped` (CLIP_INTS ints: n, then x y depth-bits per
 // vertex; slots taken with atomic_inc on nclip, so their order varies but not what they
 // hold) and sn[9] = -1 - slot. Past clip_cap slots sn[9] stays 0 and the raster clips the
 // triangle again in each band (same result, slower).
-#define CLIP_INTS 28
 // Setup of one triangle for binning: its band range, its snapped vertices, its counts.
 void bin_one(__global const float* tris, uint tri, __global const float* views, uint view, int res,
              __global uint2* ranges, __global int* snapped, __global int* clipped, __global uint* nclip,

@@ -13,26 +13,18 @@ use crate::scene::{Light, Triangle};
 use glam::Vec3;
 use ocl::Buffer;
 
-/// Floats per view in the kernels' view table.
-pub const VIEW_FLOATS: usize = 24;
-/// Floats per triangle in the kernels' triangle table (3 vertices, albedo).
-pub const TRI_FLOATS: usize = 12;
+/// The RSM kernels' layout constants, defined once in [`crate::sh`] (which writes them into
+/// the kernels' generated header).
+pub use crate::sh::{BAND_ROWS, CLIP_INTS, SNAP_INTS, TRI_FLOATS, VIEW_FLOATS};
 /// Local size of the per-triangle binning kernels.
 const BIN_LOCAL: usize = 64;
 /// Local size of the bin fill: a larger work-group reserves list slots for more triangles
 /// per global atomic.
 const FILL_LOCAL: usize = 256;
-/// Ints per triangle of the snapped-vertex cache (`SNAP_INTS` in `kernels/rsm.cl`).
-pub const SNAP_INTS: usize = 10;
-/// Ints per slot of the clipped-polygon cache (`CLIP_INTS` in `kernels/rsm.cl`): the vertex
-/// count, then x, y and depth bits of up to 9 vertices.
-pub const CLIP_INTS: usize = 28;
 /// Slots of the clipped-polygon cache: triangles that clipping turns into polygons are
 /// clipped once per view by the binning and kept here; past this many the raster clips the
 /// rest again in each band they touch (same texels, slower).
 pub const CLIP_SLOTS: usize = 16384;
-/// Rows per raster band (`BAND_ROWS` in `kernels/rsm.cl`).
-pub const BAND_ROWS: usize = 16;
 
 /// One rasterization view of a light.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -63,6 +63,24 @@ pub const OCC_FLOATS: usize = 9;
 /// `b` (RGB), lobe direction `d`, opacity tensor (6), plane offset, plane normal (3, zero
 /// where the cell occludes as a volume), padding.
 pub const RECORD_FLOATS: usize = 20;
+/// Floats per view in the RSM kernels' view table (`crate::rsm::View::to_floats`).
+pub const VIEW_FLOATS: usize = 24;
+/// Floats per triangle in the RSM kernels' triangle table (3 vertices, albedo).
+pub const TRI_FLOATS: usize = 12;
+/// Ints per triangle of the RSM binning's snapped-vertex cache (`kernels/rsm.cl`): x, y of
+/// 3 vertices in fixed point, their depth bits, and a tag (1 = snapped triangle, −1 − slot =
+/// a clipped polygon's slot, 0 = clip again).
+pub const SNAP_INTS: usize = 10;
+/// Ints per slot of the RSM's clipped-polygon cache: the vertex count, then x, y and depth
+/// bits of up to 9 vertices.
+pub const CLIP_INTS: usize = 28;
+/// Rows per raster band of the RSM rasterizer (one work-item per band).
+pub const BAND_ROWS: usize = 16;
+/// The RSM clip guard band, in view extents: triangles are clipped against 2× the view
+/// (so snapped coordinates fit an int), not against the view itself.
+pub const RSM_GUARD: f32 = 2.0;
+/// Sub-pixel steps per RSM texel of the snapped fixed-point vertices (8 bits).
+pub const RSM_SUBPIX: f32 = 256.0;
 /// Floats per entry of the gather's direction table (`crate::gather::directions`): `u`
 /// (xyz), 0, the projection weights `S_k(−u)·4π/D` of coefficients 0..3, then of 4..8
 /// (band 2, read only by 3-band grids), 3 floats of padding.
@@ -230,10 +248,21 @@ pub fn cl_header() -> String {
         ("SIDE_FACE_SOLID_ANGLE", SIDE_FACE_SOLID_ANGLE),
         ("TWO_OVER_SQRT_PI", TWO_OVER_SQRT_PI),
         ("GATHER_MIN_T", GATHER_MIN_T),
+        ("GUARD", RSM_GUARD),
+        ("SUBPIX", RSM_SUBPIX),
     ] {
         s.push_str(&format!("#define {n} {}\n", fmt_f32(v)));
     }
-    for (n, v) in [("OCC_FLOATS", OCC_FLOATS), ("RECORD_FLOATS", RECORD_FLOATS), ("DIRECTION_FLOATS", DIRECTION_FLOATS)] {
+    for (n, v) in [
+        ("OCC_FLOATS", OCC_FLOATS),
+        ("RECORD_FLOATS", RECORD_FLOATS),
+        ("DIRECTION_FLOATS", DIRECTION_FLOATS),
+        ("VIEW_FLOATS", VIEW_FLOATS),
+        ("TRI_FLOATS", TRI_FLOATS),
+        ("SNAP_INTS", SNAP_INTS),
+        ("CLIP_INTS", CLIP_INTS),
+        ("BAND_ROWS", BAND_ROWS),
+    ] {
         s.push_str(&format!("#define {n} {v}\n"));
     }
     let axes: Vec<String> = AXES.iter().map(|a| format!("(int4)({}, {}, {}, 0)", a[0], a[1], a[2])).collect();

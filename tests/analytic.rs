@@ -454,9 +454,20 @@ fn cl_header_round_trips() {
         ("SIDE_FACE_SOLID_ANGLE", SIDE_FACE_SOLID_ANGLE),
         ("TWO_OVER_SQRT_PI", lpv::sh::TWO_OVER_SQRT_PI),
         ("GATHER_MIN_T", lpv::sh::GATHER_MIN_T),
+        ("GUARD", lpv::sh::RSM_GUARD),
+        ("SUBPIX", lpv::sh::RSM_SUBPIX),
     ];
     // Integer layout constants (floats per cell of the shared buffers).
-    let ints = [("OCC_FLOATS", lpv::sh::OCC_FLOATS), ("RECORD_FLOATS", lpv::sh::RECORD_FLOATS), ("DIRECTION_FLOATS", lpv::sh::DIRECTION_FLOATS)];
+    let ints = [
+        ("OCC_FLOATS", lpv::sh::OCC_FLOATS),
+        ("RECORD_FLOATS", lpv::sh::RECORD_FLOATS),
+        ("DIRECTION_FLOATS", lpv::sh::DIRECTION_FLOATS),
+        ("VIEW_FLOATS", lpv::sh::VIEW_FLOATS),
+        ("TRI_FLOATS", lpv::sh::TRI_FLOATS),
+        ("SNAP_INTS", lpv::sh::SNAP_INTS),
+        ("CLIP_INTS", lpv::sh::CLIP_INTS),
+        ("BAND_ROWS", lpv::sh::BAND_ROWS),
+    ];
     let mut parsed = std::collections::HashMap::new();
     for line in h.lines().filter(|l| l.starts_with("#define ")) {
         let mut it = line.split_whitespace().skip(1);

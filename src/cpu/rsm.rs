@@ -7,8 +7,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-const GUARD: f32 = 2.0;
-const SUBPIX: f32 = 256.0;
+use crate::sh::{RSM_GUARD as GUARD, RSM_SUBPIX as SUBPIX};
 const NO_HIT: u64 = u64::MAX;
 
 fn dot3(a: Vec3, b: Vec3) -> f32 {
