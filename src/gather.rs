@@ -204,7 +204,10 @@ pub(crate) struct ClGather {
 impl ClGather {
     pub fn new(cl: &Cl) -> Result<ClGather> {
         let p = cl.program("gather", include_str!("../kernels/gather.cl"))?;
-        Ok(ClGather { prep: cl.kernel(&p, "gather_prep")?, down: cl.kernel(&p, "gather_down")?, gather: cl.kernel(&p, "gather")?,
+        Ok(ClGather {
+            prep: cl.kernel(&p, "gather_prep")?,
+            down: cl.kernel(&p, "gather_down")?,
+            gather: cl.kernel(&p, "gather")?,
             gather16: cl.kernel(&p, "gather16")?,
             lanes: cl.is_cpu(),
         })
@@ -325,14 +328,17 @@ impl ClGather {
         for ((spec, t), (out, out2)) in specs.iter().zip(tables).zip(outs) {
             let bands = if g.bands == 3 && out2.is_some() { 3 } else { 2 };
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
-            // gather16: one work-item per 16 cells of a row (PoCL picks the work-group).
-            let (kern, gx) = if self.lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
+            // gather16: one work-item per 16 cells of a row (PoCL picks the work-group); its
+            // record indices are int lanes, so a record buffer past i32 floats (never within
+            // the grid and cascade limits) would take the scalar kernel.
+            let lanes = self.lanes && layout.total * RECORD_FLOATS <= i32::MAX as usize;
+            let (kern, gx) = if lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
             let ls = [local_size(nx, 64), 1, 1];
             launch(
                 cl,
                 kern,
                 &[gx, ny, nz],
-                if self.lanes { None } else { Some(&ls) },
+                if lanes { None } else { Some(&ls) },
                 &[
                     Arg::F(rec),
                     Arg::U(&t.offs),

@@ -46,7 +46,7 @@ pub mod scene;
 pub mod sh;
 pub mod voxel;
 
-pub use config::{Config, Device, EnergyPolicy, Formulation, KernelLayout, GridPlacement, Injection, Quality};
+pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Injection, KernelLayout, Quality};
 pub use error::{Error, Result};
 pub use eval::oracle;
 pub use frame::{ClPipeline, Stage};
