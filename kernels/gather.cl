@@ -190,6 +190,31 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
   for (int j = 15; j < RECORD_FLOATS; j++) r[j] = 0.0f;
 }
 
+// The march reads packed copies of the records (MARCH_WORDS 32-bit words per cell,
+// gather_pack): words 0..5 the emission a, b as f32; words 6..9 the lobe direction and
+// opacity tensor (record floats 6..13) as bf16 pairs (lo = even float), word 10 float 14
+// (lo) and the plane flag (hi: bf16 1.0 where the cell has a plane); words 11..14 the plane
+// offset and normal as f32. bf16 = the float's top 16 bits rounded to nearest even
+// (relative error <= 2^-8; same exponent range, so no overflow). A visit gathers 11 words
+// instead of 19 floats, the plane's 4 only where a cell is planar (docs/PERFORMANCE.md:
+// 8-14 % faster; the emission stays f32 because bf16 emission showed in the flicker).
+inline uint bf16_bits(float x) {
+  uint u = as_uint(x);
+  return (u + 0x7FFFu + ((u >> 16) & 1u)) >> 16;
+}
+inline uint pack2(float lo, float hi) { return bf16_bits(lo) | (bf16_bits(hi) << 16); }
+__kernel void gather_pack(__global float* rec, uint n, uint moff) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  __global const float* r = rec + (size_t)i * RECORD_FLOATS;
+  __global uint* m = (__global uint*)(rec + moff) + (size_t)i * MARCH_WORDS;
+  int planar = r[16] != 0.0f || r[17] != 0.0f || r[18] != 0.0f;
+  for (int k = 0; k < 6; k++) m[k] = as_uint(r[k]);
+  for (int k = 0; k < 4; k++) m[6 + k] = pack2(r[6 + 2 * k], r[7 + 2 * k]);
+  m[10] = bf16_bits(r[14]) | (planar ? 0x3F800000u : 0u);
+  for (int k = 0; k < 4; k++) m[11 + k] = as_uint(r[15 + k]);
+}
+
 // The march: level 0 cell by cell from the cell centre; where the ray crosses a boundary of
 // the next level's cells at a distance te >= reach (switch·2^l level-0 cells), or leaves
 // level l where level l + 1 extends further (a coarser cascade around a finer one), it
@@ -200,9 +225,10 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
 // l + 1's: src/gather.rs RecordLayout).
 // bands = 3 also projects onto band 2 (coefficients 4..8, direction table floats 8..12)
 // into out2 (15 floats per cell: channel-major, [ch·5 + k − 4]).
-__kernel void gather(__global const float* rec, __constant uint* lofs, __constant int4* ldims, __constant int4* lorg,
-                     uint levels, float sw, __global const float* dirs, uint ndir, __global float* out, int bands,
-                     __global float* out2) {
+__kernel void gather(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
+                     __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
+                     __global float* out, int bands, __global float* out2) {
+  __global const uint* mw = (__global const uint*)(rec + moff);
   int4 d0 = ldims[0];
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= d0.x || y >= d0.y || z >= d0.z) return;
@@ -226,11 +252,26 @@ __kernel void gather(__global const float* rec, __constant uint* lofs, __constan
     int first = 1;
     float tin = 0.0f;
     for (;;) {
-      __global const float* r = rec + (lofs[lvl] + ((size_t)(cz * dims.y + cy) * dims.x + cx)) * RECORD_FLOATS;
+      __global const uint* w = mw + (lofs[lvl] + ((size_t)(cz * dims.y + cy) * dims.x + cx)) * MARCH_WORDS;
+      float r[15];
+      for (int k = 0; k < 6; k++) r[k] = as_float(w[k]);
+      for (int k = 0; k < 4; k++) {
+        uint v = w[6 + k];
+        r[6 + 2 * k] = as_float(v << 16);
+        r[7 + 2 * k] = as_float(v & 0xFFFF0000u);
+      }
+      uint w7 = w[10];
+      r[14] = as_float(w7 << 16);
       // Light travels om = −u: cos = d·om = −(d·u).
       float cosv = fmax(-(r[6] * ux + r[7] * uy + r[8] * uz), 0.0f);
-      float pnx = r[16], pny = r[17], pnz = r[18];
-      int pc = pnx != 0.0f || pny != 0.0f || pnz != 0.0f;
+      int pc = (w7 >> 16) != 0u;
+      float pnx = 0.0f, pny = 0.0f, pnz = 0.0f, ph = 0.0f;
+      if (pc) {
+        ph = as_float(w[11]);
+        pnx = as_float(w[12]);
+        pny = as_float(w[13]);
+        pnz = as_float(w[14]);
+      }
       if (pc) {
         l0 += t * r[0];
         l1 += t * r[1];
@@ -251,7 +292,7 @@ __kernel void gather(__global const float* rec, __constant uint* lofs, __constan
           float size = (float)(1u << lvl);
           float ccx = (float)og.x + ((float)cx + 0.5f) * size - ox, ccy = (float)og.y + ((float)cy + 0.5f) * size - oy,
                 ccz = (float)og.z + ((float)cz + 0.5f) * size - oz;
-          float tc = (r[15] * size + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
+          float tc = (ph * size + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
           if (tc >= tin - PLANE_SLACK && tc < fmin(fmin(tx, ty), tz) + PLANE_SLACK) {
             if (cosv > 0.0f) {
               l0 += t * r[3];
@@ -335,13 +376,14 @@ __kernel void gather(__global const float* rec, __constant uint* lofs, __constan
 // pocl-limits.md §2). Every lane does exactly the scalar march's float operations in the
 // same order (selects instead of branches; a lane stops where the scalar ray breaks), so
 // the result is the same bit for bit; only lanes past the row's end idle.
-inline float16 g16(__global const float* p, int16 i) {
-  return (float16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
-                   p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
+inline uint16 gw16(__global const uint* p, int16 i) {
+  return (uint16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
+                  p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
 }
-__kernel void gather16(__global const float* rec, __constant uint* lofs, __constant int4* ldims, __constant int4* lorg,
-                       uint levels, float sw, __global const float* dirs, uint ndir, __global float* out, int bands,
-                       __global float* out2) {
+__kernel void gather16(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
+                       __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
+                       __global float* out, int bands, __global float* out2) {
+  __global const uint* mw = (__global const uint*)(rec + moff);
   int4 d0 = ldims[0];
   int x0 = get_global_id(0) * 16, y = get_global_id(1), z = get_global_id(2);
   if (x0 >= d0.x || y >= d0.y || z >= d0.z) return;
@@ -372,21 +414,25 @@ __kernel void gather16(__global const float* rec, __constant uint* lofs, __const
     float16 tin = (float16)(0.0f);
     int16 act = valid;
     while (any(act)) {
-      int16 idx = select((int16)(0), (loff + (cz * dy + cy) * dx + cx) * RECORD_FLOATS, act);
-      float16 r0 = g16(rec, idx), r1 = g16(rec, idx + 1), r2 = g16(rec, idx + 2);
-      float16 r3 = g16(rec, idx + 3), r4 = g16(rec, idx + 4), r5 = g16(rec, idx + 5);
-      float16 r6 = g16(rec, idx + 6), r7 = g16(rec, idx + 7), r8 = g16(rec, idx + 8);
-      float16 pnx = g16(rec, idx + 16), pny = g16(rec, idx + 17), pnz = g16(rec, idx + 18);
+      int16 idx = select((int16)(0), (loff + (cz * dy + cy) * dx + cx) * MARCH_WORDS, act);
+      float16 r0 = as_float16(gw16(mw, idx)), r1 = as_float16(gw16(mw, idx + 1)), r2 = as_float16(gw16(mw, idx + 2));
+      float16 r3 = as_float16(gw16(mw, idx + 3)), r4 = as_float16(gw16(mw, idx + 4)), r5 = as_float16(gw16(mw, idx + 5));
+      uint16 w3 = gw16(mw, idx + 6), w4 = gw16(mw, idx + 7), w5 = gw16(mw, idx + 8), w6 = gw16(mw, idx + 9);
+      uint16 w7 = gw16(mw, idx + 10);
+      const uint16 hi_mask = (uint16)(0xFFFF0000u);
+      float16 r6 = as_float16(w3 << 16), r7 = as_float16(w3 & hi_mask), r8 = as_float16(w4 << 16);
+      float16 m0 = as_float16(w4 & hi_mask), m1 = as_float16(w5 << 16), m2 = as_float16(w5 & hi_mask);
+      float16 m3 = as_float16(w6 << 16), m4 = as_float16(w6 & hi_mask), m5 = as_float16(w7 << 16);
       float16 cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);
-      int16 pc = pnx != 0.0f || pny != 0.0f || pnz != 0.0f;
+      int16 pc = as_int16(w7 >> 16) != (int16)(0);
       l0 = select(l0, l0 + t * select(r0 + r3 * cosv, r0, pc), act);
       l1 = select(l1, l1 + t * select(r1 + r4 * cosv, r1, pc), act);
       l2 = select(l2, l2 + t * select(r2 + r5 * cosv, r2, pc), act);
-      float16 q = uxx * g16(rec, idx + 9) + uyy * g16(rec, idx + 10) + uzz * g16(rec, idx + 11) +
-                  2.0f * (uxy * g16(rec, idx + 12) + uxz * g16(rec, idx + 13) + uyz * g16(rec, idx + 14));
+      float16 q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);
       float16 sq = sqrt(fmax(q, 0.0f));
       int16 att;
       if (any(pc & act)) {
+        float16 pnx = as_float16(gw16(mw, idx + 12)), pny = as_float16(gw16(mw, idx + 13)), pnz = as_float16(gw16(mw, idx + 14));
         float16 un = ux * pnx + uy * pny + uz * pnz;
         float16 size = convert_float16((int16)(1) << lvl);
         float16 ogx = (float16)(0.0f), ogy = (float16)(0.0f), ogz = (float16)(0.0f);
@@ -399,7 +445,7 @@ __kernel void gather16(__global const float* rec, __constant uint* lofs, __const
         }
         float16 ccx = ogx + (convert_float16(cx) + 0.5f) * size - ox, ccy = ogy + (convert_float16(cy) + 0.5f) * size - oy,
                 ccz = ogz + (convert_float16(cz) + 0.5f) * size - oz;
-        float16 tc = (g16(rec, idx + 15) * size + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
+        float16 tc = (as_float16(gw16(mw, idx + 11)) * size + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
         int16 hit = act & pc & (fabs(un) > 1e-6f) & (tc >= tin - PLANE_SLACK) & (tc < fmin(fmin(tx, ty), tz) + PLANE_SLACK);
         int16 em = hit & (cosv > 0.0f);
         l0 = select(l0, l0 + t * r3, em);

@@ -20,7 +20,7 @@ use ocl::Buffer;
 /// `Y_k(−u)·4π/D` for k = 0..8 (the projection weights of light travelling `−u`; 4..8 are
 /// band 2, read by 3-band grids only), padding.
 pub use crate::sh::DIRECTION_FLOATS;
-pub use crate::sh::RECORD_FLOATS;
+pub use crate::sh::{MARCH_WORDS, RECORD_FLOATS};
 
 /// Dims of mip level `l` of a grid of `dims` cells: `ceil(d / 2^l)` per axis.
 pub fn level_dims(dims: [u32; 3], l: u32) -> [i32; 3] {
@@ -195,6 +195,7 @@ pub(crate) struct LevelTables {
 pub(crate) struct ClGather {
     prep: Kernel,
     down: Kernel,
+    pack: Kernel,
     gather: Kernel,
     gather16: Kernel,
     /// March with `gather16` ([`crate::KernelLayout::Lanes16`]) instead of `gather`.
@@ -207,6 +208,7 @@ impl ClGather {
         Ok(ClGather {
             prep: cl.kernel(&p, "gather_prep")?,
             down: cl.kernel(&p, "gather_down")?,
+            pack: cl.kernel(&p, "gather_pack")?,
             gather: cl.kernel(&p, "gather")?,
             gather16: cl.kernel(&p, "gather16")?,
             lanes: cl.is_cpu(),
@@ -228,7 +230,8 @@ impl ClGather {
     /// ([`RecordLayout`]) and every cascade's march tables, on the device.
     pub fn buffers(cl: &Cl, specs: &[GridSpec], levels: u32) -> Result<(Buffer<f32>, Vec<LevelTables>)> {
         let layout = RecordLayout::new(specs, levels)?;
-        let rec = cl.buffer::<f32>(layout.total * RECORD_FLOATS)?;
+        // The f32 records, then their packed copies for the march (MARCH_WORDS each).
+        let rec = cl.buffer::<f32>(layout.total * (RECORD_FLOATS + MARCH_WORDS))?;
         let mut tables = Vec::with_capacity(specs.len());
         for k in 0..specs.len() {
             let lv = layout.march(specs, k);
@@ -325,13 +328,16 @@ impl ClGather {
                 ev,
             )?;
         }
+        // The march's packed copies of every record (after the pyramid is complete).
+        let moff = layout.total * RECORD_FLOATS;
+        launch(cl, &self.pack, &[layout.total], None, &[Arg::F(rec), Arg::U32(layout.total as u32), Arg::U32(moff as u32)], "propagate", ev)?;
         for ((spec, t), (out, out2)) in specs.iter().zip(tables).zip(outs) {
             let bands = if g.bands == 3 && out2.is_some() { 3 } else { 2 };
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
             // gather16: one work-item per 16 cells of a row (PoCL picks the work-group); its
             // record indices are int lanes, so a record buffer past i32 floats (never within
             // the grid and cascade limits) would take the scalar kernel.
-            let lanes = self.lanes && layout.total * RECORD_FLOATS <= i32::MAX as usize;
+            let lanes = self.lanes && layout.total * (RECORD_FLOATS + MARCH_WORDS) <= i32::MAX as usize;
             let (kern, gx) = if lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
             let ls = [local_size(nx, 64), 1, 1];
             launch(
@@ -341,6 +347,7 @@ impl ClGather {
                 if lanes { None } else { Some(&ls) },
                 &[
                     Arg::F(rec),
+                    Arg::U32(moff as u32),
                     Arg::U(&t.offs),
                     Arg::I(&t.dims),
                     Arg::I(&t.orgs),

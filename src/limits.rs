@@ -77,7 +77,7 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
         if config.bands == 3 { cells * 15 * f } else { 0 },
         // The gather's record pyramid (with Formulation::Gather only).
         if config.formulation == crate::Formulation::Gather {
-            crate::gather::level_offsets(spec.dims, config.gather_levels).1 as u64 * crate::gather::RECORD_FLOATS as u64 * f
+            crate::gather::level_offsets(spec.dims, config.gather_levels).1 as u64 * (crate::gather::RECORD_FLOATS + crate::gather::MARCH_WORDS) as u64 * f
         } else {
             0
         },

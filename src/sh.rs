@@ -63,6 +63,11 @@ pub const OCC_FLOATS: usize = 9;
 /// `b` (RGB), lobe direction `d`, opacity tensor (6), plane offset, plane normal (3, zero
 /// where the cell occludes as a volume), padding.
 pub const RECORD_FLOATS: usize = 20;
+/// 32-bit words per cell of the gather march's packed records (`kernels/gather.cl`
+/// `gather_pack`, twin `cpu::gather::pack`): the emission as f32 (words 0..5), the lobe
+/// direction and opacity tensor as bf16 pairs (words 6..9, and word 10 with the plane flag in
+/// its high half), the plane offset and normal as f32 (words 11..14).
+pub const MARCH_WORDS: usize = 15;
 /// Floats per view in the RSM kernels' view table (`crate::rsm::View::to_floats`).
 pub const VIEW_FLOATS: usize = 24;
 /// Floats per triangle in the RSM kernels' triangle table (3 vertices, albedo).
@@ -256,6 +261,7 @@ pub fn cl_header() -> String {
     for (n, v) in [
         ("OCC_FLOATS", OCC_FLOATS),
         ("RECORD_FLOATS", RECORD_FLOATS),
+        ("MARCH_WORDS", MARCH_WORDS),
         ("DIRECTION_FLOATS", DIRECTION_FLOATS),
         ("VIEW_FLOATS", VIEW_FLOATS),
         ("TRI_FLOATS", TRI_FLOATS),

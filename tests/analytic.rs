@@ -461,6 +461,7 @@ fn cl_header_round_trips() {
     let ints = [
         ("OCC_FLOATS", lpv::sh::OCC_FLOATS),
         ("RECORD_FLOATS", lpv::sh::RECORD_FLOATS),
+        ("MARCH_WORDS", lpv::sh::MARCH_WORDS),
         ("DIRECTION_FLOATS", lpv::sh::DIRECTION_FLOATS),
         ("VIEW_FLOATS", lpv::sh::VIEW_FLOATS),
         ("TRI_FLOATS", lpv::sh::TRI_FLOATS),

@@ -1,7 +1,7 @@
 //! CPU twin of `kernels/gather.cl`, bit-exact: the same records, direction table, march
 //! and operation order, one rayon task per cell.
 
-use crate::gather::{Level, RecordLayout, DIRECTION_FLOATS, RECORD_FLOATS};
+use crate::gather::{Level, RecordLayout, DIRECTION_FLOATS, MARCH_WORDS, RECORD_FLOATS};
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use crate::sh::{GATHER_MIN_T, IRRADIANCE_CONE, OCC_FLOATS, SH_C0, TWO_OVER_SQRT_PI};
@@ -182,22 +182,52 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
     });
 }
 
+/// bf16 bits of a finite `x`, rounded to nearest even (`bf16_bits` in the kernel).
+fn bf16_bits(x: f32) -> u32 {
+    let u = x.to_bits();
+    u.wrapping_add(0x7FFF + ((u >> 16) & 1)) >> 16
+}
+
+/// Mirrors `gather_pack`: the march's packed copy of records `rec` ([`prep`], [`down`]),
+/// [`MARCH_WORDS`] per cell: the emission (floats 0..5) as f32 bits, the lobe direction and
+/// the opacity tensor (floats 6..13) as bf16 pairs (the even float in the low half), float
+/// 14 and the plane flag (bf16 1.0 in the high half where the normal is not zero), then the
+/// plane offset and normal as f32 bits.
+pub fn pack(rec: &[f32]) -> Vec<u32> {
+    let mut m = vec![0u32; rec.len() / RECORD_FLOATS * MARCH_WORDS];
+    m.par_chunks_mut(MARCH_WORDS).zip(rec.par_chunks(RECORD_FLOATS)).for_each(|(m, r)| {
+        let planar = r[16] != 0.0 || r[17] != 0.0 || r[18] != 0.0;
+        for k in 0..6 {
+            m[k] = r[k].to_bits();
+        }
+        for k in 0..4 {
+            m[6 + k] = bf16_bits(r[6 + 2 * k]) | (bf16_bits(r[7 + 2 * k]) << 16);
+        }
+        m[10] = bf16_bits(r[14]) | if planar { 0x3F80_0000 } else { 0 };
+        for k in 0..4 {
+            m[11 + k] = r[15 + k].to_bits();
+        }
+    });
+    m
+}
+
 /// Mirrors the `gather` kernel: radiance SH (12 per cell, W/m²/sr) of every cell of level
-/// 0 of `levels` ([`crate::gather::RecordLayout::march`]) from the records `rec` ([`prep`]
-/// and [`down`]) and the direction table `dirs` ([`crate::gather::directions`]). A ray
+/// 0 of `levels` ([`crate::gather::RecordLayout::march`]) from the packed records `words`
+/// ([`pack`] of [`prep`] and [`down`]) and the direction table `dirs`
+/// ([`crate::gather::directions`]). A ray
 /// marches level 0 cell by cell and moves to level `l + 1` where it crosses a boundary of
 /// a level-`l+1` cell at a distance of at least `switch·2^l` cells, or leaves level `l`
 /// where level `l + 1` extends further (a coarser cascade), so every region is counted
 /// once, at one level. With `bands` 3 also band 2 (15 per cell, `[ch·5 + k − 4]`; empty
 /// otherwise).
-pub fn gather_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>) {
-    let (out, out2, _) = march_records(levels, rec, switch, dirs, bands);
+pub fn gather_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>) {
+    let (out, out2, _) = march_records(levels, words, switch, dirs, bands);
     (out, out2)
 }
 
 /// [`gather_records`] with the number of cell visits of all its marches (every visit reads
 /// one record): the gather's work, for `lpv bench`'s load model.
-fn march_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>, u64) {
+fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>, u64) {
     let nlev = levels.len();
     let d0 = levels[0].dims;
     let cells = (d0[0] * d0[1] * d0[2]) as usize;
@@ -228,12 +258,21 @@ fn march_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], bands
             let mut tin = 0f32;
             loop {
                 let dims = levels[lvl].dims;
-                let ro = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * RECORD_FLOATS;
-                let r = &rec[ro..ro + RECORD_FLOATS];
+                let wo = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * MARCH_WORDS;
+                let w = &words[wo..wo + MARCH_WORDS];
+                let mut r = [0f32; 15];
+                for k in 0..6 {
+                    r[k] = f32::from_bits(w[k]);
+                }
+                for k in 0..4 {
+                    r[6 + 2 * k] = f32::from_bits(w[6 + k] << 16);
+                    r[7 + 2 * k] = f32::from_bits(w[6 + k] & 0xFFFF_0000);
+                }
+                r[14] = f32::from_bits(w[10] << 16);
                 visits += 1;
                 let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
-                let pn = [r[16], r[17], r[18]];
-                let pc = pn[0] != 0.0 || pn[1] != 0.0 || pn[2] != 0.0;
+                let pc = (w[10] >> 16) != 0;
+                let (ph, pn) = if pc { (f32::from_bits(w[11]), [f32::from_bits(w[12]), f32::from_bits(w[13]), f32::from_bits(w[14])]) } else { (0.0, [0.0; 3]) };
                 if pc {
                     l0 += t * r[0];
                     l1 += t * r[1];
@@ -252,7 +291,7 @@ fn march_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], bands
                         let og = levels[lvl].org;
                         let size = (1u32 << lvl) as f32;
                         let cc: [f32; 3] = std::array::from_fn(|ax| og[ax] as f32 + (c[ax] as f32 + 0.5) * size - origin[ax]);
-                        let tc = (r[15] * size + (cc[0] * pn[0] + cc[1] * pn[1] + cc[2] * pn[2])) / un;
+                        let tc = (ph * size + (cc[0] * pn[0] + cc[1] * pn[1] + cc[2] * pn[2])) / un;
                         if tc >= tin - PLANE_SLACK && tc < tn[0].min(tn[1]).min(tn[2]) + PLANE_SLACK {
                             if cosv > 0.0 {
                                 l0 += t * r[3];
@@ -354,7 +393,8 @@ fn march_records(levels: &[Level], rec: &[f32], switch: f32, dirs: &[f32], bands
 pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
     let (layout, rec) = records(specs, inputs, g)?;
     let dirs = crate::gather::directions(g.directions);
-    Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs, g.bands)).collect())
+    let words = pack(&rec);
+    Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &words, g.switch_cells as f32, &dirs, g.bands)).collect())
 }
 
 /// The cells [`gather`] visits in all (every cascade, cell and direction; each visit reads
@@ -363,7 +403,8 @@ pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherPar
 pub fn visits(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<u64> {
     let (layout, rec) = records(specs, inputs, g)?;
     let dirs = crate::gather::directions(g.directions);
-    Ok((0..specs.len()).map(|k| march_records(&layout.march(specs, k), &rec, g.switch_cells as f32, &dirs, g.bands).2).sum())
+    let words = pack(&rec);
+    Ok((0..specs.len()).map(|k| march_records(&layout.march(specs, k), &words, g.switch_cells as f32, &dirs, g.bands).2).sum())
 }
 
 /// Every cascade's records and the outermost one's pyramid in one buffer ([`RecordLayout`]).
@@ -447,6 +488,40 @@ mod tests {
         let p1 = Padded::new(&one);
         let (c1, o1) = (vec![0f32; 15 * p1.pc], vec![0f32; OCC_FLOATS]);
         assert_eq!(visits(&[one], &[(&c1, &o1, None)], &g).unwrap(), 64);
+    }
+
+    #[test]
+    fn packed_records_keep_emission_and_plane_exact_and_round_the_rest_to_nearest_even_bf16() {
+        let bf = |w: u32, hi: bool| f32::from_bits(if hi { w & 0xFFFF_0000 } else { w << 16 });
+        let mut r = [0f32; RECORD_FLOATS];
+        for (k, v) in r.iter_mut().enumerate().take(6) {
+            *v = 0.1 + k as f32 * 1e-7; // emission: exact
+        }
+        // Ties go to the even mantissa: 1 + 2^-8 -> 1, 1 + 3·2^-8 -> 1 + 2^-6.
+        r[6] = 1.0 + 2f32.powi(-8);
+        r[7] = 1.0 + 3.0 * 2f32.powi(-8);
+        r[8] = -0.3;
+        r[9] = 1e-30;
+        r[12] = 123456.7;
+        r[14] = 2.5;
+        (r[15], r[16], r[17], r[18]) = (0.123_456_79, 0.6, 0.0, -0.8);
+        let m = pack(&r);
+        assert_eq!(m.len(), MARCH_WORDS);
+        for k in 0..6 {
+            assert_eq!(f32::from_bits(m[k]), r[k], "emission float {k}");
+        }
+        assert_eq!(bf(m[6], false), 1.0);
+        assert_eq!(bf(m[6], true), 1.0 + 2f32.powi(-6));
+        for k in [8usize, 9, 12] {
+            let got = bf(m[6 + (k - 6) / 2], k % 2 == 1);
+            assert!(((got - r[k]) / r[k]).abs() <= 2f32.powi(-8), "float {k}: {} packed as {got}", r[k]);
+        }
+        assert_eq!(bf(m[10], false), 2.5);
+        assert_eq!(bf(m[10], true), 1.0, "the plane flag");
+        assert_eq!(m[11..15].iter().map(|&w| f32::from_bits(w)).collect::<Vec<_>>(), vec![0.123_456_79, 0.6, 0.0, -0.8], "the plane, exact");
+        // No plane: flag 0.
+        r[16..19].fill(0.0);
+        assert_eq!(pack(&r)[10] >> 16, 0);
     }
 
     const GATHER_PLANAR_FOR_TESTS: f32 = crate::sh::GATHER_PLANAR;

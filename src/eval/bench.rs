@@ -18,10 +18,11 @@ pub const PROPAGATE_FLOPS_PER_CELL: f64 = 2935.0;
 /// Bytes per cell and step that propagation must move at least: read 15 + write 15
 /// planes of the grid, read + write 12 of the accumulation, read 12 of the GV faces.
 pub const PROPAGATE_BYTES_PER_CELL: f64 = 4.0 * (15.0 + 15.0 + 24.0 + 12.0);
-/// Bytes per cell visit of the gather's march (`kernels/gather.cl`): the 19 record floats
-/// it reads (emission 6, lobe direction 3, opacity tensor 6, plane 4), each a separate
-/// gathered load in `gather16`.
-pub const GATHER_BYTES_PER_VISIT: f64 = 4.0 * 19.0;
+/// Bytes per cell visit of the gather's march (`kernels/gather.cl`): the 15 packed words of
+/// a record it may read (emission 6 f32, lobe direction and opacity tensor 9 bf16 in 5
+/// words, plane 4 f32 — the plane only where a cell is planar, counted always), each a
+/// separate gathered load in `gather16`.
+pub const GATHER_BYTES_PER_VISIT: f64 = 4.0 * crate::sh::MARCH_WORDS as f64;
 /// Flops per cell visit of a volume cell: the lobe cosine 7, the emission 3 × 4, the
 /// opacity quadratic form 12 with the direction's products hoisted, transmittance 5
 /// (sqrt, max, min, sub, mul), the DDA step 4 (three compares, one add); a planar cell
