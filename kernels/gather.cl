@@ -260,7 +260,7 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
         r[6 + 2 * k] = as_float(v << 16);
         r[7 + 2 * k] = as_float(v & 0xFFFF0000u);
       }
-      uint w7 = w[10];
+      uint w7 = w[10];  // float 14 and the plane flag
       r[14] = as_float(w7 << 16);
       // Light travels om = −u: cos = d·om = −(d·u).
       float cosv = fmax(-(r[6] * ux + r[7] * uy + r[8] * uz), 0.0f);
@@ -417,6 +417,7 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       int16 idx = select((int16)(0), (loff + (cz * dy + cy) * dx + cx) * MARCH_WORDS, act);
       float16 r0 = as_float16(gw16(mw, idx)), r1 = as_float16(gw16(mw, idx + 1)), r2 = as_float16(gw16(mw, idx + 2));
       float16 r3 = as_float16(gw16(mw, idx + 3)), r4 = as_float16(gw16(mw, idx + 4)), r5 = as_float16(gw16(mw, idx + 5));
+      // w3..w7: words 6..10, the bf16 pairs of record floats 6..14 (w7 high: the plane flag).
       uint16 w3 = gw16(mw, idx + 6), w4 = gw16(mw, idx + 7), w5 = gw16(mw, idx + 8), w6 = gw16(mw, idx + 9);
       uint16 w7 = gw16(mw, idx + 10);
       const uint16 hi_mask = (uint16)(0xFFFF0000u);
