@@ -192,7 +192,7 @@ pub enum KernelLayout {
     /// One work-item per 16 items in `float16`/`int16` lanes — 16 cells of a row marching
     /// their rays of one direction together (`gather16`), 16 triangles' setup
     /// (`rsm_bin_count16`): the layout for CPU devices, where PoCL vectorises only explicit
-    /// vectors (on PoCL the gather 1.5–2.2× and the binning 2–5× faster than
+    /// vectors (on PoCL the gather 1.5–2.6× and the binning 2–5× faster than
     /// [`KernelLayout::Scalar`], docs/PERFORMANCE.md).
     Lanes16,
     /// [`KernelLayout::Lanes16`] on CPU devices, [`KernelLayout::Scalar`] on every other
