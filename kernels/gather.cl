@@ -215,6 +215,27 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
   for (int k = 0; k < 4; k++) m[11 + k] = as_uint(r[15 + k]);
 }
 
+// Adds a ray's radiance l0..l2 (per channel; float for `gather`, float16 lanes for
+// `gather16`) times the direction entry dd's projection weights to the SH accumulators:
+// band 0..1 into acc (12), band 2 into acc2 (15) when bands == 3.
+#define PROJECT_RAY(acc, acc2, l0, l1, l2, dd, bands) \
+  do {                                                \
+    for (int k = 0; k < 4; k++) {                     \
+      float w = (dd)[4 + k];                          \
+      (acc)[k] += (l0) * w;                           \
+      (acc)[4 + k] += (l1) * w;                       \
+      (acc)[8 + k] += (l2) * w;                       \
+    }                                                 \
+    if ((bands) == 3) {                               \
+      for (int k = 0; k < 5; k++) {                   \
+        float w = (dd)[8 + k];                        \
+        (acc2)[k] += (l0) * w;                        \
+        (acc2)[5 + k] += (l1) * w;                    \
+        (acc2)[10 + k] += (l2) * w;                   \
+      }                                               \
+    }                                                 \
+  } while (0)
+
 // The march: level 0 cell by cell from the cell centre; where the ray crosses a boundary of
 // the next level's cells at a distance te >= reach (switch·2^l level-0 cells), or leaves
 // level l where level l + 1 extends further (a coarser cascade around a finer one), it
@@ -348,20 +369,7 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
         dtz = size * iz;
       }
     }
-    for (int k = 0; k < 4; k++) {
-      float w = dd[4 + k];
-      acc[k] += l0 * w;
-      acc[4 + k] += l1 * w;
-      acc[8 + k] += l2 * w;
-    }
-    if (bands == 3) {
-      for (int k = 0; k < 5; k++) {
-        float w = dd[8 + k];
-        acc2[k] += l0 * w;
-        acc2[5 + k] += l1 * w;
-        acc2[10 + k] += l2 * w;
-      }
-    }
+    PROJECT_RAY(acc, acc2, l0, l1, l2, dd, bands);
   }
   size_t cell = ((size_t)z * d0.y + y) * d0.x + x;
   for (int k = 0; k < 12; k++) out[cell * 12 + k] = acc[k];
@@ -517,20 +525,7 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
         dtz = select(dtz, size * iz, sw_m);
       }
     }
-    for (int k = 0; k < 4; k++) {
-      float w = dd[4 + k];
-      acc[k] += l0 * w;
-      acc[4 + k] += l1 * w;
-      acc[8 + k] += l2 * w;
-    }
-    if (bands == 3) {
-      for (int k = 0; k < 5; k++) {
-        float w = dd[8 + k];
-        acc2[k] += l0 * w;
-        acc2[5 + k] += l1 * w;
-        acc2[10 + k] += l2 * w;
-      }
-    }
+    PROJECT_RAY(acc, acc2, l0, l1, l2, dd, bands);
   }
   size_t row = ((size_t)z * d0.y + y) * d0.x + x0;
   int n = min(16, d0.x - x0);

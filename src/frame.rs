@@ -119,7 +119,7 @@ impl ClPipeline {
     /// Opens the first OpenCL device and builds the three stage programs.
     pub fn new() -> Result<ClPipeline> {
         let cl = Cl::new()?;
-        Ok(ClPipeline {
+        let mut p = ClPipeline {
             rsm: ClRsm::new(&cl)?,
             inject: ClInject::new(&cl)?,
             prop: ClPropagate::new(&cl)?,
@@ -131,7 +131,9 @@ impl ClPipeline {
             prepared: None,
             held: None,
             atomic: false,
-        })
+        };
+        p.set_kernel_layout(crate::KernelLayout::Auto);
+        Ok(p)
     }
 
     /// Chooses the injection scatter: `Atomic`, `Privatised`, or by device type for `Auto`
@@ -165,13 +167,13 @@ impl ClPipeline {
             crate::KernelLayout::Lanes16 => true,
             crate::KernelLayout::Auto => self.cl.is_cpu(),
         };
-        self.gather.set_lanes(lanes);
+        self.gather.lanes = lanes;
         self.rsm.lanes = lanes;
     }
 
     /// Whether the kernels run 16 items per work-item ([`crate::KernelLayout::Lanes16`]).
     pub fn is_lanes16(&self) -> bool {
-        self.gather.lanes() && self.rsm.lanes
+        self.gather.lanes && self.rsm.lanes
     }
 
     /// Whether frames inject atomically.

@@ -198,8 +198,10 @@ pub(crate) struct ClGather {
     pack: Kernel,
     gather: Kernel,
     gather16: Kernel,
-    /// March with `gather16` ([`crate::KernelLayout::Lanes16`]) instead of `gather`.
-    lanes: bool,
+    /// March with `gather16` (16 cells of a row per work-item,
+    /// [`crate::KernelLayout::Lanes16`]) instead of `gather` (one cell); same results. Set by
+    /// `ClPipeline::set_kernel_layout`.
+    pub lanes: bool,
 }
 
 impl ClGather {
@@ -211,19 +213,8 @@ impl ClGather {
             pack: cl.kernel(&p, "gather_pack")?,
             gather: cl.kernel(&p, "gather")?,
             gather16: cl.kernel(&p, "gather16")?,
-            lanes: cl.is_cpu(),
+            lanes: false,
         })
-    }
-
-    /// Marches with `gather16` (16 cells of a row per work-item) when `lanes`, else with
-    /// `gather` (one cell per work-item); same results.
-    pub fn set_lanes(&mut self, lanes: bool) {
-        self.lanes = lanes;
-    }
-
-    /// Whether the march runs `gather16`.
-    pub fn lanes(&self) -> bool {
-        self.lanes
     }
 
     /// The record buffer (floats) of cascades `specs` with `levels` pyramid levels

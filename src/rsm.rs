@@ -396,7 +396,8 @@ pub(crate) struct ClRsm {
     bin_count: Kernel,
     bin_count16: Kernel,
     /// Bin with `rsm_bin_count16` (16 triangles per work-item in float16 lanes) instead of
-    /// `rsm_bin_count` (one per work-item); same bins, same snapped vertices.
+    /// `rsm_bin_count` (one per work-item); same bins, same snapped vertices. Set by
+    /// `ClPipeline::set_kernel_layout`.
     pub lanes: bool,
     bin_scan: Kernel,
     bin_fill: Kernel,
@@ -475,7 +476,7 @@ impl ClRsm {
         Ok(ClRsm {
             bin_count: cl.kernel(&p, "rsm_bin_count")?,
             bin_count16: cl.kernel(&p, "rsm_bin_count16")?,
-            lanes: cl.is_cpu(),
+            lanes: false,
             bin_scan: cl.kernel(&p, "rsm_bin_scan")?,
             bin_fill: cl.kernel(&p, "rsm_bin_fill")?,
             raster: cl.kernel(&p, "rsm_raster")?,

@@ -398,8 +398,8 @@ pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherPar
 }
 
 /// The cells [`gather`] visits in all (every cascade, cell and direction; each visit reads
-/// one record of [`RECORD_FLOATS`] floats, of which the march uses 19): the work behind
-/// `lpv bench`'s byte and flop model of the gather.
+/// one packed record, [`MARCH_WORDS`] words of which the plane's 4 only where the cell is
+/// planar): the work behind `lpv bench`'s byte and flop model of the gather.
 pub fn visits(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<u64> {
     let (layout, rec) = records(specs, inputs, g)?;
     let dirs = crate::gather::directions(g.directions);
