@@ -346,17 +346,26 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
       int outside = entered < 0 || entered >= bound;
       if (outside && !coarser) break;
       if (coarser && (outside || te >= reach)) {
-        int4 o0 = lorg[lvl], o1 = lorg[lvl + 1];
-        // This level's cell in the next level's frame (the offset is even: nested cells).
-        int qx = cx + ((o0.x - o1.x) >> lvl), qy = cy + ((o0.y - o1.y) >> lvl), qz = cz + ((o0.z - o1.z) >> lvl);
-        if (qx < 0 || qy < 0 || qz < 0) break;
-        lvl += 1;
-        reach *= 2.0f;
-        dims = ldims[lvl];
-        cx = qx >> 1;
-        cy = qy >> 1;
-        cz = qz >> 1;
-        if (cx >= dims.x || cy >= dims.y || cz >= dims.z) break;
+        // Up one level, or as many as the ray has left at once: nested cascades may share a
+        // face inside a coarser one (a border of level l + 1 lies on level l + 2's cell
+        // boundaries), where stopping would lose the light beyond.
+        int gone = 0;
+        for (;;) {
+          int4 o0 = lorg[lvl], o1 = lorg[lvl + 1];
+          // This level's cell in the next level's frame (the offset is even: nested cells).
+          cx = (cx + ((o0.x - o1.x) >> lvl)) >> 1;
+          cy = (cy + ((o0.y - o1.y) >> lvl)) >> 1;
+          cz = (cz + ((o0.z - o1.z) >> lvl)) >> 1;
+          lvl += 1;
+          reach *= 2.0f;
+          dims = ldims[lvl];
+          if (cx >= 0 && cy >= 0 && cz >= 0 && cx < dims.x && cy < dims.y && cz < dims.z) break;
+          int e = a == 0 ? cx : (a == 1 ? cy : cz);
+          int on_next = sa > 0 ? ((e & 1) == 0) : (((e + 1) & 1) == 0);
+          if (lvl + 1 >= levels || !on_next) { gone = 1; break; }
+        }
+        if (gone) break;
+        int4 o1 = lorg[lvl];
         float size = (float)(1u << lvl);
         float bx = (float)o1.x + (sx > 0 ? (float)(cx + 1) * size : (float)cx * size);
         float by = (float)o1.y + (sy > 0 ? (float)(cy + 1) * size : (float)cy * size);
@@ -490,7 +499,8 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       int16 outside = (entered < 0) | (entered >= bound);
       act &= ~(outside & ~coarser);
       int16 sw_m = act & coarser & (outside | (te >= reach));
-      if (any(sw_m)) {
+      // Up one level, or as many as a lane has left at once (as in `gather`).
+      while (any(sw_m)) {
         // Per-lane level tables: the level each switching lane leaves (o0) and enters (o1).
         int16 o0x = (int16)(0), o0y = (int16)(0), o0z = (int16)(0), o1x = (int16)(0), o1y = (int16)(0), o1z = (int16)(0);
         int16 ndx = dx, ndy = dy, ndz = dz, noff = loff;
@@ -503,15 +513,17 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
           noff = select(noff, (int16)((int)lofs[v + 1]), m);
         }
         int16 qx = cx + ((o0x - o1x) >> lvl), qy = cy + ((o0y - o1y) >> lvl), qz = cz + ((o0z - o1z) >> lvl);
-        act &= ~(sw_m & ((qx < 0) | (qy < 0) | (qz < 0)));
-        sw_m &= act;
         lvl = select(lvl, lvl + 1, sw_m);
         reach = select(reach, reach * 2.0f, sw_m);
         dx = select(dx, ndx, sw_m); dy = select(dy, ndy, sw_m); dz = select(dz, ndz, sw_m);
         loff = select(loff, noff, sw_m);
         cx = select(cx, qx >> 1, sw_m); cy = select(cy, qy >> 1, sw_m); cz = select(cz, qz >> 1, sw_m);
-        act &= ~(sw_m & ((cx >= dx) | (cy >= dy) | (cz >= dz)));
-        sw_m &= act;
+        int16 out_m = sw_m & ((cx < 0) | (cy < 0) | (cz < 0) | (cx >= dx) | (cy >= dy) | (cz >= dz));
+        int16 e = select(select(cz, cy, a1), cx, a0);
+        int16 on_next = select(((e + 1) & 1) == 0, (e & 1) == 0, sa > 0);
+        int16 again = out_m & (lvl + 1 < (int16)((int)levels)) & on_next;
+        act &= ~(out_m & ~again);
+        sw_m &= act & ~out_m;
         float16 size = convert_float16((int16)(1) << lvl);
         float16 fx = convert_float16(o1x), fy = convert_float16(o1y), fz = convert_float16(o1z);
         float16 bx = fx + (sx > 0 ? convert_float16(cx + 1) * size : convert_float16(cx) * size);
@@ -523,6 +535,7 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
         dtx = select(dtx, size * ix, sw_m);
         dty = select(dty, size * iy, sw_m);
         dtz = select(dtz, size * iz, sw_m);
+        sw_m = again;
       }
     }
     PROJECT_RAY(acc, acc2, l0, l1, l2, dd, bands);

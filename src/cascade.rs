@@ -18,7 +18,7 @@
 //!
 //! Reading: [`crate::ShGrid::irradiance_at_surface`] reads the finest cascade containing the
 //! lookup point and blends into the next coarser one over [`BLEND_CELLS`] cells of its
-//! border, where that border lies inside the coarser cascade.
+//! border, where that border lies inside the outermost cascade (not on the scene's edge).
 
 use crate::error::{Error, Result};
 use crate::grid::{GridSpec, ShGrid};
@@ -133,18 +133,20 @@ fn nests(inner: &GridSpec, outer: &GridSpec) -> bool {
 
 /// Blend weight of an inner cascade `g` at point `q` (scene units): 1 deeper than
 /// [`BLEND_CELLS`] cells inside the band between its outermost cell centres, falling
-/// linearly to 0 at them; sides that lie on `next`'s border (where the coarser cascade is
-/// no better) do not blend.
-pub fn blend_weight(g: &GridSpec, next: &GridSpec, q: Vec3) -> f32 {
+/// linearly to 0 at them (0 outside); sides that lie on the border of `outer`, the
+/// outermost cascade (the scene's edge, where no coarser cascade is better), do not blend.
+/// A side shared with the next cascade inside the outermost one blends like any other (the
+/// next cascade blends out there too, into the one around it).
+pub fn blend_weight(g: &GridSpec, outer: &GridSpec, q: Vec3) -> f32 {
     let s = g.cell_size;
     let (lo, hi) = (g.origin + 0.5 * s, g.max_corner() - 0.5 * s);
-    let e = 1e-3 * next.cell_size;
+    let e = 1e-3 * outer.cell_size;
     let mut d = f32::INFINITY;
     for a in 0..3 {
-        if g.origin[a] > next.origin[a] + e {
+        if g.origin[a] > outer.origin[a] + e {
             d = d.min(q[a] - lo[a]);
         }
-        if g.max_corner()[a] < next.max_corner()[a] - e {
+        if g.max_corner()[a] < outer.max_corner()[a] - e {
             d = d.min(hi[a] - q[a]);
         }
     }
@@ -159,15 +161,13 @@ impl ShGrid {
     /// [`ShGrid::irradiance_with`] at `p + offset_cells·cell_size·n`.
     pub fn irradiance_at_surface(&self, p: Vec3, n: Vec3, offset_cells: f32, read: Read) -> Vec3 {
         let all = self.cascades();
+        let outer = &all[all.len() - 1].spec;
         let mut e = Vec3::ZERO;
         let mut rest = 1f32;
         for (k, g) in all.iter().enumerate() {
             let delta = offset_cells * g.spec.cell_size;
             let q = p + n * delta;
-            let w = match all.get(k + 1) {
-                Some(next) => blend_weight(&g.spec, &next.spec, q),
-                None => 1.0,
-            };
+            let w = if k + 1 < all.len() { blend_weight(&g.spec, outer, q) } else { 1.0 };
             if w > 0.0 {
                 e += g.irradiance_with(q, n, read) * (rest * w);
                 rest *= 1.0 - w;
@@ -184,9 +184,10 @@ impl ShGrid {
     /// neighbouring pixels lies a cascade seam).
     pub fn cascade_at(&self, p: Vec3, n: Vec3, offset_cells: f32) -> usize {
         let all = self.cascades();
+        let outer = &all[all.len() - 1].spec;
         for k in 0..all.len() - 1 {
             let q = p + n * (offset_cells * all[k].spec.cell_size);
-            if blend_weight(&all[k].spec, &all[k + 1].spec, q) >= 0.5 {
+            if blend_weight(&all[k].spec, outer, q) >= 0.5 {
                 return k;
             }
         }

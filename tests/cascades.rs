@@ -146,6 +146,58 @@ fn every_cascade_sees_the_light_inside_it_and_the_far_field_reaches_the_finest()
     assert!((0.5..=2.0).contains(&r), "ratio {r}");
 }
 
+/// The long room (`scenes/long_room_spot.json`) with the inner cascades pushed far ahead of
+/// the camera: both inner cascades then start at the same plane inside the outer one, and
+/// the lit floor under the spot lies behind that plane, in the outer cascade only.
+fn long_room() -> Scene {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/long_room_spot.json");
+    Scene::from_json(&p).expect("scenes/long_room_spot.json loads")
+}
+
+#[test]
+fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one() {
+    let scene = long_room();
+    let c = Config { cascade_push: 0.75, ..config(16, 3, Device::Cpu) };
+    let g = Lpv::new(c).unwrap().compute(&scene).unwrap();
+    let all = g.cascades();
+    let (f, m) = (&all[0].spec, &all[1].spec);
+    assert!((f.origin.x - m.origin.x).abs() < 1e-4 && m.origin.x > all[2].spec.origin.x + 1e-3, "the placement this test needs: cascades 0 and 1 share their min-x face inside cascade 2 ({} {} {})", f.origin, m.origin, all[2].spec.origin);
+    // Light from beyond the shared face reaches the finest cascade as it reaches the outer
+    // one: the finest cascade's band 0 summed over its cells is close to the outer grid's
+    // read at the same centres (it was 0.3× when such rays stopped at the face).
+    let (mut fine, mut coarse) = (0f64, 0f64);
+    for z in 0..f.dims[2] as usize {
+        for y in 0..f.dims[1] as usize {
+            for x in 0..f.dims[0] as usize {
+                fine += all[0].coeffs(x, y, z)[1][0] as f64;
+                coarse += all[2].radiance_at(f.cell_centre(x, y, z))[1][0] as f64;
+            }
+        }
+    }
+    let r = fine / coarse;
+    eprintln!("finest cascade band 0 over the outer grid's at its centres: {r:.3}");
+    assert!((0.7..=1.4).contains(&r), "ratio {r}");
+    // The read: a floor point a cell beyond the shared face is read from the outer cascade
+    // (not from the finest one's border cells), one two cells inside it from the finest.
+    let outer = &all[2].spec;
+    let (y, z) = (0.5 * (f.origin.y + f.max_corner().y), 0.5 * (f.origin.z + f.max_corner().z));
+    let beyond = Vec3::new(f.origin.x - f.cell_size, y, z);
+    assert_eq!(cascade::blend_weight(f, outer, beyond), 0.0);
+    assert_eq!(cascade::blend_weight(m, outer, beyond), 0.0);
+    assert_eq!(g.cascade_at(beyond, Vec3::Y, 0.0), 2);
+    let inside = Vec3::new(f.origin.x + (BLEND_CELLS + 1.0) * f.cell_size, y, z);
+    assert_eq!(g.cascade_at(inside, Vec3::Y, 0.0), 0);
+    if common::opencl().is_some() {
+        for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
+            let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..c }).unwrap().compute(&scene).unwrap();
+            for (k, (x, y)) in a.cascades().iter().zip(all.iter()).enumerate() {
+                let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();
+                assert_eq!(diff, 0, "{march:?} cascade {k}: {diff} values differ between OpenCL and the twin");
+            }
+        }
+    }
+}
+
 #[test]
 fn the_blended_read_is_continuous_across_a_cascade_border() {
     let scene = cornell_inside();

@@ -256,7 +256,7 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
             let (mut l0, mut l1, mut l2) = (0f32, 0f32, 0f32);
             let mut first = true;
             let mut tin = 0f32;
-            loop {
+            'ray: loop {
                 let dims = levels[lvl].dims;
                 let wo = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * MARCH_WORDS;
                 let w = &words[wo..wo + MARCH_WORDS];
@@ -339,18 +339,25 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
                     break;
                 }
                 if coarser && (outside || te >= reach) {
-                    let (o0, o1) = (levels[lvl].org, levels[lvl + 1].org);
-                    let q: [i32; 3] = std::array::from_fn(|ax| c[ax] + ((o0[ax] - o1[ax]) >> lvl));
-                    if q.iter().any(|&v| v < 0) {
-                        break;
+                    // Up one level, or as many as the ray has left at once: nested cascades
+                    // may share a face inside a coarser one (a border of level l + 1 lies on
+                    // level l + 2's cell boundaries), where stopping would lose the light
+                    // beyond.
+                    loop {
+                        let (o0, o1) = (levels[lvl].org, levels[lvl + 1].org);
+                        c = std::array::from_fn(|ax| (c[ax] + ((o0[ax] - o1[ax]) >> lvl)) >> 1);
+                        lvl += 1;
+                        reach *= 2.0;
+                        let dims = levels[lvl].dims;
+                        if (0..3).all(|ax| c[ax] >= 0 && c[ax] < dims[ax]) {
+                            break;
+                        }
+                        let on_next = if step[a] > 0 { c[a] & 1 == 0 } else { (c[a] + 1) & 1 == 0 };
+                        if lvl + 1 >= nlev || !on_next {
+                            break 'ray;
+                        }
                     }
-                    lvl += 1;
-                    reach *= 2.0;
-                    c = q.map(|v| v >> 1);
-                    let dims = levels[lvl].dims;
-                    if (0..3).any(|ax| c[ax] >= dims[ax]) {
-                        break;
-                    }
+                    let o1 = levels[lvl].org;
                     let size = (1u32 << lvl) as f32;
                     for ax in 0..3 {
                         let b = o1[ax] as f32 + if step[ax] > 0 { (c[ax] + 1) as f32 * size } else { c[ax] as f32 * size };
