@@ -278,7 +278,10 @@ pub struct Config {
     /// [`crate::cascade::MAX_CASCADES`]).
     pub cascades: u32,
     /// How far the inner cascades' centre lies ahead of the camera along its view
-    /// direction, as a fraction of each cascade's extent (0 = on the camera).
+    /// direction, as a fraction of each cascade's extent (0 = on the camera; the default
+    /// 0.5 puts the camera at the cascade's back, so that it covers what the camera sees:
+    /// measured better than 0.25 on Sponza, the conference room and the long room,
+    /// docs/ACCURACY.md "Cascades").
     pub cascade_push: f32,
     /// Reuse what the previous frame of the same [`crate::Lpv`] computed when its inputs
     /// did not change (OpenCL pipeline): the RSM when neither the triangles nor the lights
@@ -343,7 +346,7 @@ impl Config {
             rsm_blend: true,
             bands: 2,
             cascades: 1,
-            cascade_push: 0.25,
+            cascade_push: 0.5,
             reuse: false,
             injection: Injection::Auto,
             kernel_layout: KernelLayout::Auto,

@@ -217,7 +217,8 @@ pub fn pack(rec: &[f32]) -> Vec<u32> {
 /// ([`crate::gather::directions`]). A ray
 /// marches level 0 cell by cell and moves to level `l + 1` where it crosses a boundary of
 /// a level-`l+1` cell at a distance of at least `switch·2^l` cells, or leaves level `l`
-/// where level `l + 1` extends further (a coarser cascade), so every region is counted
+/// where level `l + 1` extends further (a coarser cascade; up as many levels as it leaves
+/// at once), so every region is counted
 /// once, at one level. With `bands` 3 also band 2 (15 per cell, `[ch·5 + k − 4]`; empty
 /// otherwise).
 pub fn gather_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>) {

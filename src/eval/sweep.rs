@@ -556,12 +556,13 @@ where
         (Formulation::Crytek2009, true, on, "LPV Crytek 2009 (uncorrected), occlusion on"),
         (Formulation::Crytek2009, false, off, "LPV Crytek 2009 (uncorrected), occlusion off"),
     ];
-    // Cascaded gathers: green filled triangles, one series per cascade count.
+    // Cascaded gathers: filled triangles, one series and shade of green per cascade count.
     let mut counts: Vec<u32> = rows.iter().map(|r| r.cascades).filter(|&k| k > 1).collect();
     counts.sort_unstable();
     counts.dedup();
     for k in counts {
-        let colour = RGBColor(20, 150, 90);
+        let shades = [RGBColor(20, 150, 90), RGBColor(120, 200, 40), RGBColor(0, 100, 60)];
+        let colour = shades[(k as usize - 2) % shades.len()];
         let pts: Vec<(f64, f64)> =
             rows.iter().filter(|r| r.cascades == k).filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
         if !pts.is_empty() {

@@ -24,7 +24,7 @@ pub(crate) struct PlacementArgs {
     #[arg(long, value_name = "K")]
     pub(crate) cascades: Option<u32>,
     /// How far ahead of the camera (fraction of each cascade's extent, along the view
-    /// direction) the inner cascades are centred [default: 0.25].
+    /// direction) the inner cascades are centred [default: 0.5].
     #[arg(long, value_name = "F")]
     pub(crate) cascade_push: Option<f32>,
 }
