@@ -2,7 +2,8 @@
 # Issue 11's acceptance measurement: a 3-cascade 32³ configuration (`--grid 32 --cascades 3`)
 # against the single fitted 64³ grid (`--grid 64`) on Sponza, the conference room (both from
 # ../shared/scenes, skipped with a message when absent) and this project's long room
-# (scenes/long_room_spot.json, a camera inside a 40 m hall).
+# (scenes/long_room_spot.json, a camera inside a 40 m hall); SCENES=yard adds this project's
+# yard (scenes/yard_spot.json: a 2 m booth in a 48 m walled yard, what cascades are for).
 #
 # Per scene and configuration:
 #   - image space: `lpv render` + `lpv compare` against a path-traced reference (2048 spp,
@@ -21,7 +22,7 @@
 #
 # Environment: LPV (binary, default target/release/lpv; not built by this script),
 # SPP (reference samples, default 2048), RAYS (oracle rays per cell, default 1024),
-# SCENES (space-separated subset of: sponza conference long_room).
+# SCENES (space-separated subset of: sponza conference long_room yard; default the first three).
 # Needs jq and python3 (not installed by scripts/setup.sh; CI does not run this script).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -43,6 +44,7 @@ scene_path() {
         sponza) echo ../shared/scenes/dabrovic_sponza_spot.json ;;
         conference) echo ../shared/scenes/conference_spot.json ;;
         long_room) echo scenes/long_room_spot.json ;;
+        yard) echo scenes/yard_spot.json ;;
         *) echo "measure_cascades: unknown scene $1" >&2; return 1 ;;
     esac
 }
