@@ -1,7 +1,8 @@
 //! A whole frame through `Lpv::compute` at the default preset (gather, grid 32, RSM 512²,
-//! occlusion): OpenCL vs the CPU twin; then, per scene with a camera, frames per cascade
-//! count (`Config::cascades` 1, 2, 3 at 32 cells) beside the single 64³ grid they
-//! are meant to replace (issue 11's cost criterion: 3 cascades ≤ 1/3 of the 64³ frame).
+//! occlusion): OpenCL vs the CPU twin; then, per scene with a camera (the bench scenes and
+//! the cascades' own: the long room and the yard), frames per cascade count
+//! (`Config::cascades` 1, 2, 3 at 32 cells, 4 at 16) beside the single 64³ grid they are
+//! meant to replace (issue 11's cost criterion: 3 cascades ≤ 1/3 of the 64³ frame).
 mod common;
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpv::{Config, Device, GridPlacement, Lpv};
@@ -23,8 +24,12 @@ fn frame(c: &mut Criterion) {
     }
 }
 
+/// The scenes of the cascades group: the bench scenes, then issue 11's long room and the
+/// yard (a small view in a large scene, where cascades win: docs/ACCURACY.md).
+const CASCADE_SCENES: [(&str, &str); 2] = [("long_room", "scenes/long_room_spot.json"), ("yard", "scenes/yard_spot.json")];
+
 fn cascades(c: &mut Criterion) {
-    for (name, path) in common::SCENES {
+    for (name, path) in common::SCENES.into_iter().chain(CASCADE_SCENES) {
         let Some(scene) = common::load(name, path) else { continue };
         if scene.camera.is_none() {
             eprintln!("SKIPPED frame_cascades/{name}: no camera to centre cascades on");
@@ -37,6 +42,7 @@ fn cascades(c: &mut Criterion) {
             ("32_x2", 32, 2, Device::OpenCl),
             ("32_x3", 32, 3, Device::OpenCl),
             ("32_x3_cpu", 32, 3, Device::Cpu),
+            ("16_x4", 16, 4, Device::OpenCl),
             ("64_x1", 64, 1, Device::OpenCl),
         ];
         for (label, cells, cascades, device) in configs {
