@@ -164,7 +164,7 @@ fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one()
     assert!((f.origin.x - m.origin.x).abs() < 1e-4 && m.origin.x > all[2].spec.origin.x + 1e-3, "the placement this test needs: cascades 0 and 1 share their min-x face inside cascade 2 ({} {} {})", f.origin, m.origin, all[2].spec.origin);
     // Light from beyond the shared face reaches the finest cascade as it reaches the outer
     // one: the finest cascade's band 0 summed over its cells is close to the outer grid's
-    // read at the same centres (it was 0.3× when such rays stopped at the face).
+    // read at the same centres (0.56× when such rays stopped at the face, 0.76× since).
     let (mut fine, mut coarse) = (0f64, 0f64);
     for z in 0..f.dims[2] as usize {
         for y in 0..f.dims[1] as usize {
@@ -178,7 +178,8 @@ fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one()
     eprintln!("finest cascade band 0 over the outer grid's at its centres: {r:.3}");
     assert!((0.7..=1.4).contains(&r), "ratio {r}");
     // The read: a floor point a cell beyond the shared face is read from the outer cascade
-    // (not from the finest one's border cells), one two cells inside it from the finest.
+    // (not from the finest one's border cells), a point past the blend band inside the
+    // finest cascade from the finest.
     let outer = &all[2].spec;
     let (y, z) = (0.5 * (f.origin.y + f.max_corner().y), 0.5 * (f.origin.z + f.max_corner().z));
     let beyond = Vec3::new(f.origin.x - f.cell_size, y, z);
