@@ -155,3 +155,14 @@ fn kernel_layout_is_a_frame_option_and_changes_no_bit() {
     let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(&scene).arg("--out").arg(scratch("march-bad")).args(["--kernel-layout", "simd"]).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("kernel-layout"), "a bad --kernel-layout value is an error naming the flag");
 }
+
+#[test]
+fn a_negative_cascade_push_is_a_value_and_one_out_of_range_is_an_error_naming_it() {
+    // Behind the camera (in the documented [-1, 1]): accepted as a value, not as a flag.
+    let (data, json) = grid("push-neg", &["--grid", "8", "--cascades", "2", "--cascade-push", "-0.5", "--rsm", "64", "--directions", "16", "--device", "cpu"], &[]);
+    assert_eq!(json["cascades"].as_array().map(Vec::len), Some(2));
+    assert!(data.iter().any(|&v| v > 0.0), "the frame must hold light");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("push-bad")).args(["--cascades", "2", "--cascade-push", "-2"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("cascade push -2"), "an out-of-range push is an error naming it: {err}");
+}

@@ -24,8 +24,9 @@ pub(crate) struct PlacementArgs {
     #[arg(long, value_name = "K")]
     pub(crate) cascades: Option<u32>,
     /// How far ahead of the camera (fraction of each cascade's extent, along the view
-    /// direction) the inner cascades are centred [default: 0.5].
-    #[arg(long, value_name = "F")]
+    /// direction) the inner cascades are centred, in [-1, 1] (negative: behind the camera)
+    /// [default: 0.5].
+    #[arg(long, value_name = "F", allow_hyphen_values = true)]
     pub(crate) cascade_push: Option<f32>,
 }
 
