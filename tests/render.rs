@@ -212,3 +212,20 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     let back = lpv::eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
     assert_eq!((back.len(), back[0].grid_relative_l2), (4, None));
 }
+
+#[test]
+fn view_depth_is_the_distance_to_what_the_pixels_see() {
+    // The Cornell camera at z = 3.9 looks at the box (back wall at z = -1.04, 4.94 away on
+    // the axis): every hit lies between the front opening (2.9 away) and the back corners
+    // (about 5.2 away), and most pixels see the back wall or the floor and ceiling near it.
+    let scene = cornell(64, 64);
+    let g = gbuffer_raycast(&scene);
+    let eye = scene.camera.as_ref().unwrap().position;
+    let (lo, hi) = scene.bounds();
+    let v = lpv::eval::render::view_depth(&g, eye, (hi - lo).max_element()).expect("the camera sees the box");
+    assert!((2.9..=5.3).contains(&v.p50) && (4.5..=5.3).contains(&v.p90) && v.p50 <= v.p90, "{v:?}");
+    assert!((v.extent - 2.03).abs() < 0.02 && (v.extent_over_p90 - v.extent / v.p90).abs() < 1e-6, "{v:?}");
+    // A G-buffer that sees nothing has no view depth.
+    let empty = lpv::eval::render::Gbuffer { px: vec![None; g.px.len()], ..g };
+    assert!(lpv::eval::render::view_depth(&empty, eye, 1.0).is_none());
+}

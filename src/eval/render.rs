@@ -193,6 +193,37 @@ pub struct Rendered {
     /// Per pixel, the cascade that shaded it ([`ShGrid::cascade_at`]; 0 for a single grid),
     /// [`crate::eval::compare::NO_LABEL`] where no surface is seen.
     pub cascade: Vec<u8>,
+    /// How far the camera sees ([`view_depth`]; `None` where no pixel sees a surface).
+    pub view_depth: Option<ViewDepth>,
+}
+
+/// How far a camera sees, against the scene's size: the measure of the cascades' rule
+/// (README "Cascades": cascades paid only where `extent_over_p90` exceeded about 4,
+/// docs/ACCURACY.md "The preset rule").
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ViewDepth {
+    /// Median distance from the camera to the surfaces its pixels see (scene units).
+    pub p50: f32,
+    /// 90th percentile of those distances (scene units).
+    pub p90: f32,
+    /// The scene's longest extent (its bounds' longest side, scene units).
+    pub extent: f32,
+    /// `extent / p90`.
+    pub extent_over_p90: f32,
+}
+
+/// [`ViewDepth`] of G-buffer `g` seen from `eye` in a scene whose bounds' longest side is
+/// `extent`: percentiles of the hit distances (nearest rank on the sorted distances), `None`
+/// without hits.
+pub fn view_depth(g: &Gbuffer, eye: Vec3, extent: f32) -> Option<ViewDepth> {
+    let mut d: Vec<f32> = g.px.iter().flatten().map(|(p, _, _)| (*p - eye).length()).collect();
+    if d.is_empty() {
+        return None;
+    }
+    d.sort_by(f32::total_cmp);
+    let at = |q: f64| d[((d.len() - 1) as f64 * q).round() as usize];
+    let (p50, p90) = (at(0.5), at(0.9));
+    Some(ViewDepth { p50, p90, extent, extent_over_p90: extent / p90 })
 }
 
 /// Computes the grid of `scene` and shades its camera view.
@@ -241,6 +272,9 @@ fn render_with(scene: &Scene, s: &RenderSettings, from: Option<&Path>) -> Result
         .iter()
         .map(|px| px.map_or(crate::eval::compare::NO_LABEL, |(p, n, _)| grid.cascade_at(p, n, s.offset_cells) as u8))
         .collect();
+    let (lo, hi) = scene.bounds();
+    let eye = scene.camera.as_ref().expect("checked above").position;
+    let view_depth = view_depth(&g, eye, (hi - lo).max_element());
     Ok(Rendered {
         width: g.width,
         height: g.height,
@@ -252,6 +286,7 @@ fn render_with(scene: &Scene, s: &RenderSettings, from: Option<&Path>) -> Result
         total_ms: t0.elapsed().as_secs_f64() * 1e3,
         from_grid: from.map(Path::to_path_buf),
         cascade,
+        view_depth,
     })
 }
 
@@ -264,8 +299,9 @@ pub const JSON_FILE: &str = "render.json";
 
 /// Writes `DIR/indirect.exr` (RGB f32, W/m²/sr), `DIR/indirect.png` (preview, exposure of
 /// [`crate::eval::image`]) and `DIR/render.json` (settings, grid placement, device, G-buffer
-/// source, per-stage ms, preview exposure, and where the grid came from: `grid_source`
-/// `"computed"` or `"from_grid"` with `from_grid` the directory, else null). With a grid
+/// source, per-stage ms, preview exposure, where the grid came from: `grid_source`
+/// `"computed"` or `"from_grid"` with `from_grid` the directory, else null; `view_depth`:
+/// [`ViewDepth`]'s fields or null). With a grid
 /// read from a directory the `settings` grid options are those given, not the grid's.
 pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_owned(), source })?;
@@ -305,6 +341,7 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
         "cascades": r.grid.cascades().len(),
         "cascade_pixels": (0..r.grid.cascades().len()).map(|k| r.cascade.iter().filter(|&&c| c as usize == k).count()).collect::<Vec<_>>(),
         "from_grid": r.from_grid.as_ref().map(|p| p.display().to_string()),
+        "view_depth": r.view_depth,
     });
     let path = dir.join(JSON_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON"))

@@ -188,6 +188,12 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         println!("{stage:<14} {ms:>10.3} ms");
     }
     println!("{:<14} {:>10.3} ms", "total", r.total_ms);
+    if let Some(v) = &r.view_depth {
+        println!(
+            "view depth: median {:.4}, 90th percentile {:.4}; scene extent {:.4} = {:.1}× the 90th percentile (cascades paid off only above about 4: README \"Cascades\")",
+            v.p50, v.p90, v.extent, v.extent_over_p90
+        );
+    }
     if let Some(refp) = &a.reference {
         let cmp = lpv::eval::render::against_reference(&r, &lpv::eval::image::read_rgb_exr(refp)?)?;
         println!("against {}: relative L2 {:.5}, energy ratio {:.5}", refp.display(), cmp.metrics.relative_l2, cmp.metrics.energy_ratio);
