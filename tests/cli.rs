@@ -131,28 +131,13 @@ fn rsm_blend_is_a_frame_option_and_a_blended_frame_is_deterministic() {
 #[test]
 fn kernel_layout_is_a_frame_option_and_changes_no_bit() {
     let Some(_) = common::opencl() else { return };
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_spot.json");
-    let run = |march: &str| {
-        let out = scratch(&format!("march-{march}"));
-        let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
-            .arg("grid")
-            .arg(&scene)
-            .arg("--out")
-            .arg(&out)
-            .args(["--grid", "12", "--rsm", "128", "--device", "opencl", "--kernel-layout", march])
-            .output()
-            .expect("lpv runs");
-        assert!(o.status.success(), "lpv grid --kernel-layout {march} failed:\n{}", String::from_utf8_lossy(&o.stderr));
-        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
-        let dims: Vec<u32> = json["dims"].as_array().expect("grid.json dims").iter().map(|v| v.as_u64().unwrap() as u32).collect();
-        lpv::output::read_grid_exr(&out.join("grid.exr"), [dims[0], dims[1], dims[2]]).unwrap()
-    };
+    let run = |march: &str| grid(&format!("march-{march}"), &["--grid", "12", "--rsm", "128", "--device", "opencl", "--kernel-layout", march], &[]).0;
     let scalar = run("scalar");
     assert!(scalar.iter().any(|&v| v > 0.0), "the frame must hold light");
     for march in ["lanes16", "auto"] {
         assert_eq!(bits(&run(march)), bits(&scalar), "--kernel-layout {march} changed the grid");
     }
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(&scene).arg("--out").arg(scratch("march-bad")).args(["--kernel-layout", "simd"]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("march-bad")).args(["--kernel-layout", "simd"]).output().unwrap();
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("kernel-layout"), "a bad --kernel-layout value is an error naming the flag");
 }
 
