@@ -236,6 +236,21 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
     }                                                 \
   } while (0)
 
+// One visit's light into the near sum, or the far sum once the ray is past the switch
+// (merged far field).
+#define ADD3(c0, c1, c2)   \
+  do {                     \
+    if (farm) {            \
+      f0 += (c0);          \
+      f1 += (c1);          \
+      f2 += (c2);          \
+    } else {               \
+      l0 += (c0);          \
+      l1 += (c1);          \
+      l2 += (c2);          \
+    }                      \
+  } while (0)
+
 // The march: level 0 cell by cell from the cell centre; where the ray crosses a boundary of
 // the next level's cells at a distance te >= reach (switch·2^l level-0 cells), or leaves
 // level l where level l + 1 extends further (a coarser cascade around a finer one), it
@@ -246,14 +261,22 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
 // l + 1's: src/gather.rs RecordLayout).
 // bands = 3 also projects onto band 2 (coefficients 4..8, direction table floats 8..12)
 // into out2 (15 floats per cell: channel-major, [ch·5 + k − 4]).
+// merged (the merged far field of cascades, src/cpu/gather.rs FarField): from the first
+// cell the ray enters at te >= sw it sums the far part f with its own transmittance
+// (restarted at 1) and adds t1·f at the end; has_fin: at te >= 2·sw it adds the coarser
+// cascade's far field fin (gather_far, [(cell·ndir + d)·3 + ch]) times its far
+// transmittance and stops; need_far: writes f to fout (same layout) and a ray dead before
+// the switch marches on to sum it. All 0: the plain march.
 __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
                      __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
-                     __global float* out, int bands, __global float* out2) {
+                     __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
+                     int has_fin, int need_far, __global float* fout) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 d0 = ldims[0];
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= d0.x || y >= d0.y || z >= d0.z) return;
   float ox = (float)x + 0.5f, oy = (float)y + 0.5f, oz = (float)z + 0.5f;
+  size_t cell = ((size_t)z * d0.y + y) * d0.x + x;
   float acc[12], acc2[15];
   for (int k = 0; k < 12; k++) acc[k] = 0.0f;
   for (int k = 0; k < 15; k++) acc2[k] = 0.0f;
@@ -269,7 +292,9 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
     int4 dims = d0;
     float reach = sw;
     float t = 1.0f;
-    float l0 = 0.0f, l1 = 0.0f, l2 = 0.0f;
+    // Near part (l), far part (f, merged) and the near transmittance where f starts (t1).
+    float l0 = 0.0f, l1 = 0.0f, l2 = 0.0f, f0 = 0.0f, f1 = 0.0f, f2 = 0.0f, t1 = 0.0f;
+    int farm = 0;
     int first = 1;
     float tin = 0.0f;
     for (;;) {
@@ -294,13 +319,9 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
         pnz = as_float(w[14]);
       }
       if (pc) {
-        l0 += t * r[0];
-        l1 += t * r[1];
-        l2 += t * r[2];
+        ADD3(t * r[0], t * r[1], t * r[2]);
       } else {
-        l0 += t * (r[0] + r[3] * cosv);
-        l1 += t * (r[1] + r[4] * cosv);
-        l2 += t * (r[2] + r[5] * cosv);
+        ADD3(t * (r[0] + r[3] * cosv), t * (r[1] + r[4] * cosv), t * (r[2] + r[5] * cosv));
       }
       float q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] +
                 2.0f * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
@@ -315,20 +336,16 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
                 ccz = (float)og.z + ((float)cz + 0.5f) * size - oz;
           float tc = (ph * size + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
           if (tc >= tin - PLANE_SLACK && tc < fmin(fmin(tx, ty), tz) + PLANE_SLACK) {
-            if (cosv > 0.0f) {
-              l0 += t * r[3];
-              l1 += t * r[4];
-              l2 += t * r[5];
-            }
+            if (cosv > 0.0f) ADD3(t * r[3], t * r[4], t * r[5]);
             float alpha = fmin(sqrt(fmax(q, 0.0f)) / fabs(un), 1.0f);
             t = t * (1.0f - alpha);
-            if (t < GATHER_MIN_T) break;
+            if (t < GATHER_MIN_T && (farm || !need_far)) break;
           }
         }
       } else if (!first) {
         float alpha = fmin(sqrt(fmax(q, 0.0f)), 1.0f);
         t = t * (1.0f - alpha);
-        if (t < GATHER_MIN_T) break;
+        if (t < GATHER_MIN_T && (farm || !need_far)) break;
       }
       first = 0;
       int a;
@@ -337,6 +354,18 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
         if (tx < tz) { a = 0; te = tx; } else { a = 2; te = tz; }
       } else if (ty < tz) { a = 1; te = ty; } else { a = 2; te = tz; }
       tin = te;
+      if (merged && !farm && te >= sw) {
+        farm = 1;
+        t1 = t < GATHER_MIN_T ? 0.0f : t;
+        t = 1.0f;
+      }
+      if (has_fin && te >= 2.0f * sw) {
+        __global const float* fc = fin + (cell * ndir + d) * 3;
+        f0 += t * fc[0];
+        f1 += t * fc[1];
+        f2 += t * fc[2];
+        break;
+      }
       int entered, sa, bound;
       if (a == 0) { cx += sx; entered = cx; sa = sx; bound = dims.x; tx += dtx; }
       else if (a == 1) { cy += sy; entered = cy; sa = sy; bound = dims.y; ty += dty; }
@@ -378,9 +407,19 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
         dtz = size * iz;
       }
     }
+    if (need_far) {
+      __global float* fo = fout + (cell * ndir + d) * 3;
+      fo[0] = f0;
+      fo[1] = f1;
+      fo[2] = f2;
+    }
+    if (farm) {
+      l0 += t1 * f0;
+      l1 += t1 * f1;
+      l2 += t1 * f2;
+    }
     PROJECT_RAY(acc, acc2, l0, l1, l2, dd, bands);
   }
-  size_t cell = ((size_t)z * d0.y + y) * d0.x + x;
   for (int k = 0; k < 12; k++) out[cell * 12 + k] = acc[k];
   if (bands == 3) {
     for (int k = 0; k < 15; k++) out2[cell * 15 + k] = acc2[k];
@@ -399,7 +438,8 @@ inline uint16 gw16(__global const uint* p, int16 i) {
 }
 __kernel void gather16(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
                        __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
-                       __global float* out, int bands, __global float* out2) {
+                       __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
+                       int has_fin, int need_far, __global float* fout) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 d0 = ldims[0];
   int x0 = get_global_id(0) * 16, y = get_global_id(1), z = get_global_id(2);
@@ -409,6 +449,13 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
   int16 valid = xs < (int16)(d0.x);
   float16 ox = convert_float16(xs) + 0.5f;
   float oy = (float)y + 0.5f, oz = (float)z + 0.5f;
+  size_t row = ((size_t)z * d0.y + y) * d0.x + x0;
+  int n = min(16, d0.x - x0);
+  // Cell indices of the lanes (int: the host keeps the far fields' indices within int).
+  int16 cellv = (int16)((int)row) + lane;
+  // A dead ray stops (all lanes), unless it marches on to its far part (need_far, lanes
+  // before the switch).
+  int16 dead_stops = (int16)(need_far ? 0 : -1);
   float16 acc[12], acc2[15];
   for (int k = 0; k < 12; k++) acc[k] = (float16)(0.0f);
   for (int k = 0; k < 15; k++) acc2[k] = (float16)(0.0f);
@@ -427,6 +474,8 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
     float16 reach = (float16)(sw);
     float16 t = (float16)(1.0f);
     float16 l0 = (float16)(0.0f), l1 = (float16)(0.0f), l2 = (float16)(0.0f);
+    float16 f0 = (float16)(0.0f), f1 = (float16)(0.0f), f2 = (float16)(0.0f), t1 = (float16)(0.0f);
+    int16 farm = (int16)(0);
     int16 first = (int16)(-1);
     float16 tin = (float16)(0.0f);
     int16 act = valid;
@@ -443,9 +492,15 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       float16 m3 = as_float16(w6 << 16), m4 = as_float16(w6 & hi_mask), m5 = as_float16(w7 << 16);
       float16 cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);
       int16 pc = as_int16(w7 >> 16) != (int16)(0);
-      l0 = select(l0, l0 + t * select(r0 + r3 * cosv, r0, pc), act);
-      l1 = select(l1, l1 + t * select(r1 + r4 * cosv, r1, pc), act);
-      l2 = select(l2, l2 + t * select(r2 + r5 * cosv, r2, pc), act);
+      float16 c0 = t * select(r0 + r3 * cosv, r0, pc), c1 = t * select(r1 + r4 * cosv, r1, pc),
+              c2 = t * select(r2 + r5 * cosv, r2, pc);
+      int16 an = act & ~farm, af = act & farm;
+      l0 = select(l0, l0 + c0, an);
+      l1 = select(l1, l1 + c1, an);
+      l2 = select(l2, l2 + c2, an);
+      f0 = select(f0, f0 + c0, af);
+      f1 = select(f1, f1 + c1, af);
+      f2 = select(f2, f2 + c2, af);
       float16 q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);
       float16 sq = sqrt(fmax(q, 0.0f));
       int16 att;
@@ -466,9 +521,14 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
         float16 tc = (as_float16(gw16(mw, idx + 11)) * size + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
         int16 hit = act & pc & (fabs(un) > 1e-6f) & (tc >= tin - PLANE_SLACK) & (tc < fmin(fmin(tx, ty), tz) + PLANE_SLACK);
         int16 em = hit & (cosv > 0.0f);
-        l0 = select(l0, l0 + t * r3, em);
-        l1 = select(l1, l1 + t * r4, em);
-        l2 = select(l2, l2 + t * r5, em);
+        float16 e0 = t * r3, e1 = t * r4, e2 = t * r5;
+        int16 en = em & ~farm, ef = em & farm;
+        l0 = select(l0, l0 + e0, en);
+        l1 = select(l1, l1 + e1, en);
+        l2 = select(l2, l2 + e2, en);
+        f0 = select(f0, f0 + e0, ef);
+        f1 = select(f1, f1 + e1, ef);
+        f2 = select(f2, f2 + e2, ef);
         float16 ap = fmin(sq / fabs(un), 1.0f);
         t = select(t, t * (1.0f - ap), hit);
         att = hit;
@@ -478,13 +538,32 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       int16 av = act & ~pc & ~first;
       t = select(t, t * (1.0f - fmin(sq, 1.0f)), av);
       att |= av;
-      act &= ~(att & (t < GATHER_MIN_T));
+      act &= ~(att & (t < GATHER_MIN_T) & (farm | dead_stops));
       first = (int16)(0);
       // The DDA step, ties broken as in `gather`.
       int16 xy = tx < ty, xz = tx < tz, yz = ty < tz;
       int16 a0 = xy & xz, a1 = ~xy & yz, a2 = ~a0 & ~a1;
       float16 te = select(select(tz, ty, a1), tx, a0);
       tin = select(tin, te, act);
+      if (merged) {
+        // The far part starts (as in `gather`), and past 2·sw the coarser far field ends it.
+        int16 fs = act & ~farm & (te >= sw);
+        t1 = select(t1, select(t, (float16)(0.0f), t < GATHER_MIN_T), fs);
+        t = select(t, (float16)(1.0f), fs);
+        farm |= fs;
+        if (has_fin) {
+          int16 rd = act & (te >= 2.0f * sw);
+          if (any(rd)) {
+            __global const uint* fw = (__global const uint*)fin;
+            int16 fi = select((int16)(0), (cellv * (int)ndir + (int)d) * 3, rd);
+            float16 g0 = as_float16(gw16(fw, fi)), g1 = as_float16(gw16(fw, fi + 1)), g2 = as_float16(gw16(fw, fi + 2));
+            f0 = select(f0, f0 + t * g0, rd);
+            f1 = select(f1, f1 + t * g1, rd);
+            f2 = select(f2, f2 + t * g2, rd);
+            act &= ~rd;
+          }
+        }
+      }
       cx = select(cx, cx + sx, act & a0);
       cy = select(cy, cy + sy, act & a1);
       cz = select(cz, cz + sz, act & a2);
@@ -538,10 +617,19 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
         sw_m = again;
       }
     }
+    if (need_far) {
+      float ft[16];
+      float16 fv[3] = {f0, f1, f2};
+      for (int ch = 0; ch < 3; ch++) {
+        vstore16(fv[ch], 0, ft);
+        for (int i = 0; i < n; i++) fout[((row + i) * ndir + d) * 3 + ch] = ft[i];
+      }
+    }
+    l0 = select(l0, l0 + t1 * f0, farm);
+    l1 = select(l1, l1 + t1 * f1, farm);
+    l2 = select(l2, l2 + t1 * f2, farm);
     PROJECT_RAY(acc, acc2, l0, l1, l2, dd, bands);
   }
-  size_t row = ((size_t)z * d0.y + y) * d0.x + x0;
-  int n = min(16, d0.x - x0);
   float tmp[16];
   for (int k = 0; k < 12; k++) {
     vstore16(acc[k], 0, tmp);
@@ -552,5 +640,65 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       vstore16(acc2[k], 0, tmp);
       for (int i = 0; i < n; i++) out2[(row + i) * 15 + k] = tmp[i];
     }
+  }
+}
+
+// ---------------------------------------------------------------------------------------
+// gather_far (merged far field): the coarser cascade's far field at every cell centre of
+// this one and each of its nd directions, for `gather`'s fin (twin: src/cpu/gather.rs
+// far_in). far: the coarser cascade's fout ([(cell·ncd + j)·3 + ch] over cdx·cdy·cdz
+// cells); (ox, oy, oz): this cascade's minimum corner in the coarser one's cells;
+// trilinear over the 8 coarser cell centres around the point (clamped to that grid);
+// per direction d the mean over the coarser directions gidx[goff[d]..goff[d + 1]]
+// (src/gather.rs direction_groups). fin: [(cell·nd + d)·3 + ch].
+__kernel void gather_far(__global const float* far, int cdx, int cdy, int cdz, uint ncd, int ox, int oy, int oz,
+                         int fdx, int fdy, int fdz, uint nd, __global const uint* goff, __global const uint* gidx,
+                         __global float* fin) {
+  int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+  if (x >= fdx || y >= fdy || z >= fdz) return;
+  int c[3] = {x, y, z}, cd[3] = {cdx, cdy, cdz}, co[3] = {ox, oy, oz};
+  int j0[3];
+  float fr[3];
+  for (int a = 0; a < 3; a++) {
+    // The cell centre in the coarser grid's cell-centre units.
+    float p = clamp((float)co[a] + ((float)c[a] + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd[a] - 1));
+    j0[a] = max(min((int)floor(p), cd[a] - 2), 0);
+    fr[a] = clamp(p - (float)j0[a], 0.0f, 1.0f);
+  }
+  uint probe[8];
+  float w[8];
+  for (int k = 0; k < 8; k++) {
+    int off[3] = {k & 1, (k >> 1) & 1, k >> 2};
+    float wk = 1.0f;
+    int q[3];
+    for (int a = 0; a < 3; a++) {
+      wk *= off[a] == 1 ? fr[a] : 1.0f - fr[a];
+      q[a] = min(j0[a] + off[a], cd[a] - 1);
+    }
+    probe[k] = (uint)((q[2] * cdy + q[1]) * cdx + q[0]);
+    w[k] = wk;
+  }
+  size_t cell = ((size_t)z * fdy + y) * fdx + x;
+  for (uint d = 0; d < nd; d++) {
+    uint g0 = goff[d], g1 = goff[d + 1];
+    float e0 = 0.0f, e1 = 0.0f, e2 = 0.0f;
+    for (int k = 0; k < 8; k++) {
+      if (w[k] == 0.0f) continue;
+      float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f;
+      for (uint g = g0; g < g1; g++) {
+        __global const float* p = far + ((size_t)probe[k] * ncd + gidx[g]) * 3;
+        s0 += p[0];
+        s1 += p[1];
+        s2 += p[2];
+      }
+      e0 += w[k] * s0;
+      e1 += w[k] * s1;
+      e2 += w[k] * s2;
+    }
+    float gn = (float)(g1 - g0);
+    __global float* o = fin + (cell * nd + d) * 3;
+    o[0] = e0 / gn;
+    o[1] = e1 / gn;
+    o[2] = e2 / gn;
   }
 }

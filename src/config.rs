@@ -10,6 +10,12 @@ pub const MAX_RSM_RESOLUTION: u32 = 4096;
 pub const MAX_STEPS: u32 = 4096;
 /// Largest [`Config::gather_directions`].
 pub const MAX_GATHER_DIRECTIONS: u32 = 4096;
+/// How many times the inner cascades' directions the outermost cascade gathers along with
+/// the merged far field by default ([`Config::cascade_directions_for`]).
+pub const CASCADE_OUTER_DIRECTIONS: u32 = 4;
+// Config::cascade_directions and GatherParams::cascade_directions hold one entry per
+// cascade (a literal length: an expression there trips rustc 1.8x's MIR check).
+const _: () = assert!(crate::cascade::MAX_CASCADES == 4);
 /// Largest [`Config::gather_levels`].
 pub const MAX_GATHER_LEVELS: u32 = 4;
 
@@ -162,6 +168,28 @@ pub struct GatherParams {
     pub scene_occluders: bool,
     /// SH bands of the output: 2, or 3 to project band 2 too ([`crate::Config::bands`]).
     pub bands: u32,
+    /// Cascades exchange a merged far field ([`crate::Config::cascade_merge`]; one grid
+    /// ignores it: [`GatherParams::merged`]).
+    pub merge: bool,
+    /// Directions of each cascade, finest first; 0 = [`GatherParams::directions`]
+    /// ([`GatherParams::directions_of`], [`crate::Config::cascade_directions`]).
+    pub cascade_directions: [u32; 4],
+}
+
+impl GatherParams {
+    /// The directions cascade `k` (0 = the finest, or the single grid) gathers along.
+    pub fn directions_of(&self, k: usize) -> u32 {
+        match self.cascade_directions.get(k) {
+            Some(&d) if d != 0 => d,
+            _ => self.directions,
+        }
+    }
+
+    /// Whether `cascades` cascades march with the merged far field ([`GatherParams::merge`]
+    /// and more than one cascade).
+    pub fn merged(&self, cascades: usize) -> bool {
+        self.merge && cascades > 1
+    }
 }
 
 /// How VPLs and occluders are scattered into the grids (both deterministic).
@@ -283,6 +311,22 @@ pub struct Config {
     /// measured better than 0.25 on Sponza, the conference room and the long room,
     /// docs/ACCURACY.md "Cascades").
     pub cascade_push: f32,
+    /// Merged far field between cascades (gather, `cascades` > 1; default on): marched
+    /// outermost first, a cascade's rays stop `2·`[`Config::gather_switch_cells`] cells out
+    /// and add the next coarser cascade's far field along their direction (that cascade's
+    /// own rays past `switch` cells, interpolated trilinearly between its cell centres and
+    /// averaged over its directions nearest this one), instead of marching on to the scene's
+    /// edge. So the outermost cascade, which has the fewest cells, can afford the most
+    /// directions ([`Config::cascade_directions`]) and carry them into the finer ones. Off:
+    /// every cascade's rays march to the edge themselves. Costs 2 × 3 floats per cell and
+    /// direction of device memory per cascade; measured in docs/ACCURACY.md "Cascades".
+    pub cascade_merge: bool,
+    /// Gather directions of each cascade, finest first (`cascades` entries used, the rest 0);
+    /// 0 = automatic ([`Config::cascade_directions_for`]): [`Config::directions_for`] the
+    /// outermost grid for every cascade, the outermost itself
+    /// [`CASCADE_OUTER_DIRECTIONS`]× that with [`Config::cascade_merge`]. Each entry 0 or a
+    /// multiple of 8 in `8..=`[`MAX_GATHER_DIRECTIONS`].
+    pub cascade_directions: [u32; 4],
     /// Reuse what the previous frame of the same [`crate::Lpv`] computed when its inputs
     /// did not change (OpenCL pipeline): the RSM when neither the triangles nor the lights
     /// changed, a cascade's injection when its placement did not either, the gathered grids
@@ -347,6 +391,8 @@ impl Config {
             bands: 2,
             cascades: 1,
             cascade_push: 0.5,
+            cascade_merge: true,
+            cascade_directions: [0; 4],
             reuse: false,
             injection: Injection::Auto,
             kernel_layout: KernelLayout::Auto,
@@ -361,6 +407,22 @@ impl Config {
         match self.gather_directions {
             0 => (4 * spec.dims.iter().copied().max().unwrap_or(1)).clamp(16, MAX_GATHER_DIRECTIONS).next_multiple_of(8),
             d => d,
+        }
+    }
+
+    /// The gather directions of cascade `k` (0 = the finest) when the outermost cascade is
+    /// `outer`: [`Config::cascade_directions`]`[k]`, or when that is 0
+    /// [`Config::directions_for`]`(outer)`, times [`CASCADE_OUTER_DIRECTIONS`] (at most
+    /// [`MAX_GATHER_DIRECTIONS`]) for the outermost of several cascades with
+    /// [`Config::cascade_merge`]. One grid: [`Config::directions_for`].
+    pub fn cascade_directions_for(&self, k: usize, outer: &GridSpec) -> u32 {
+        let d = self.directions_for(outer);
+        match self.cascade_directions.get(k) {
+            Some(&given) if given != 0 && self.cascades > 1 => given,
+            _ if self.cascade_merge && self.cascades > 1 && k + 1 == self.cascades as usize => {
+                (d * CASCADE_OUTER_DIRECTIONS).min(MAX_GATHER_DIRECTIONS)
+            }
+            _ => d,
         }
     }
 }
@@ -388,6 +450,19 @@ impl Config {
                 "gather directions {}: must be 0 (auto) or a multiple of 8 in 8..={MAX_GATHER_DIRECTIONS}",
                 self.gather_directions
             )));
+        }
+        for (k, &d) in self.cascade_directions.iter().enumerate() {
+            if d != 0 && k >= self.cascades as usize {
+                return Err(Error::Config(format!(
+                    "cascade directions: {d} given for cascade {k} (the finest is 0), but there are {} cascades",
+                    self.cascades
+                )));
+            }
+            if d != 0 && (!(8..=MAX_GATHER_DIRECTIONS).contains(&d) || d % 8 != 0) {
+                return Err(Error::Config(format!(
+                    "cascade {k}'s directions {d}: must be 0 (auto) or a multiple of 8 in 8..={MAX_GATHER_DIRECTIONS}"
+                )));
+            }
         }
         if !(1..=MAX_GATHER_LEVELS).contains(&self.gather_levels) {
             return Err(Error::Config(format!("gather levels {}: must be 1..={MAX_GATHER_LEVELS}", self.gather_levels)));

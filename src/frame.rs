@@ -24,12 +24,12 @@ struct CascadeBuffers {
     band2: Option<Buffer<f32>>,
 }
 
-/// The gather's record buffer and every cascade's march tables, for one set of cascade
-/// placements and pyramid levels.
+/// The gather's buffers (records, march and direction tables, merged far field) for one
+/// set of cascade placements and gather parameters (the key: every parameter that sizes
+/// or fills a table).
 struct GatherRecords {
-    key: (u32, Vec<GridSpec>),
-    rec: Buffer<f32>,
-    tables: Vec<crate::gather::LevelTables>,
+    key: (Vec<GridSpec>, u32, Vec<u32>, bool),
+    bufs: crate::gather::GatherBuffers,
 }
 
 /// Buffers sized for one (scene, grids, settings) shape; rebuilt when the shape changes.
@@ -80,8 +80,6 @@ pub struct ClPipeline {
     inject: ClInject,
     prop: ClPropagate,
     gather: ClGather,
-    /// The gather's direction table on the device, with its direction count.
-    dirs: Option<(u32, Buffer<f32>)>,
     bufs: Option<FrameBuffers>,
     /// Bin-list capacity learned from earlier frames (grown when a frame overflows it).
     bin_capacity: usize,
@@ -124,7 +122,6 @@ impl ClPipeline {
             inject: ClInject::new(&cl)?,
             prop: ClPropagate::new(&cl)?,
             gather: ClGather::new(&cl)?,
-            dirs: None,
             cl,
             bufs: None,
             bin_capacity: 0,
@@ -234,7 +231,6 @@ impl ClPipeline {
         let bands = if p.formulation == crate::Formulation::Gather { p.gather.bands } else { 2 };
         self.buffers(tris.len(), views.len(), res, specs, p.steps, bands)?;
         let new_triangles = self.upload_triangles(tris)?;
-        self.upload_directions(p)?;
         // What the buffers already hold of this frame (with `reuse`): the RSM when neither
         // the triangles nor the views changed; a cascade's injection when, besides, its
         // placement did not (the gather does not write the injected grids; propagation
@@ -244,7 +240,8 @@ impl ClPipeline {
         let keep_inject: Vec<bool> = (0..specs.len()).map(|k| gather && held.as_ref().is_some_and(|h| h.specs.get(k) == Some(&specs[k]))).collect();
         let keep_all = gather && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
         if p.formulation == crate::Formulation::Gather {
-            let key = (p.gather.levels, specs.to_vec());
+            let n = specs.len();
+            let key = (specs.to_vec(), p.gather.levels, (0..n).map(|k| p.gather.directions_of(k)).collect(), p.gather.merged(n));
             let b = self.bufs.as_mut().expect("allocated above");
             if p.gather.scene_occluders {
                 for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {
@@ -255,8 +252,7 @@ impl ClPipeline {
                 }
             }
             if b.gather_rec.as_ref().map(|r| &r.key) != Some(&key) {
-                let (rec, tables) = ClGather::buffers(&self.cl, specs, p.gather.levels)?;
-                b.gather_rec = Some(GatherRecords { key, rec, tables });
+                b.gather_rec = Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, &p.gather)? });
             }
         }
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
@@ -323,11 +319,10 @@ impl ClPipeline {
     fn transport(&self, specs: &[GridSpec], p: &PropagateParams, ev: &mut StageEvents) -> Result<()> {
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("transport: no frame buffers".into()))?;
         if p.formulation == crate::Formulation::Gather {
-            let (_, dirs) = self.dirs.as_ref().ok_or_else(|| Error::Config("gather: no direction table".into()))?;
             let g = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
             let inputs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ, p.gather.scene_occluders.then_some(&c.scene_occ))).collect();
             let outs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.out, c.band2.as_ref())).collect();
-            self.gather.enqueue(&self.cl, specs, &inputs, &g.rec, &g.tables, dirs, &p.gather, &outs, ev)
+            self.gather.enqueue(&self.cl, specs, &inputs, &g.bufs, &p.gather, &outs, ev)
         } else {
             let [spec] = specs else {
                 return Err(Error::Config(format!("{} cascades with a propagating formulation", specs.len())));
@@ -335,18 +330,6 @@ impl ClPipeline {
             let c = &b.cascades[0];
             self.prop.enqueue(&self.cl, spec, &c.inject.gv, &c.prop, p, ev)
         }
-    }
-
-    /// Uploads the gather's direction table when `p` gathers with another count.
-    fn upload_directions(&mut self, p: &PropagateParams) -> Result<()> {
-        if p.formulation != crate::Formulation::Gather || self.dirs.as_ref().is_some_and(|(n, _)| *n == p.gather.directions) {
-            return Ok(());
-        }
-        let table = crate::gather::directions(p.gather.directions);
-        let buf = self.cl.buffer::<f32>(table.len())?;
-        self.cl.upload(&buf, &table)?;
-        self.dirs = Some((p.gather.directions, buf));
-        Ok(())
     }
 
     /// Uploads the triangle table unless the device already holds these triangles (a
@@ -555,16 +538,13 @@ impl ClPipeline {
         if !scene_occ.is_empty() {
             cl.upload(&sop, scene_occ)?;
         }
-        let table = crate::gather::directions(g.directions);
-        let dirs = cl.buffer::<f32>(table.len())?;
-        cl.upload(&dirs, &table)?;
         let out = cl.buffer::<f32>(spec.cell_count() * 12)?;
         let specs = std::slice::from_ref(spec);
-        let (rec, tables) = ClGather::buffers(cl, specs, g.levels)?;
+        let gb = ClGather::buffers(cl, specs, g)?;
         let mut ev = StageEvents::default();
         let sop = (g.scene_occluders && !scene_occ.is_empty()).then_some(&sop);
         let out2 = if g.bands == 3 { Some(cl.buffer::<f32>(spec.cell_count() * 15)?) } else { None };
-        self.gather.enqueue(cl, specs, &[(&cur, &occ, sop)], &rec, &tables, &dirs, g, &[(&out, out2.as_ref())], &mut ev)?;
+        self.gather.enqueue(cl, specs, &[(&cur, &occ, sop)], &gb, g, &[(&out, out2.as_ref())], &mut ev)?;
         cl.finish()?;
         let band2 = match &out2 {
             Some(b) => cl.download(b, spec.cell_count() * 15)?,

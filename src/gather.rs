@@ -142,7 +142,7 @@ impl RecordLayout {
 
 /// Grid `a`'s minimum corner in cells of grid `b`, from `b`'s corner (rounded: cascades
 /// are placed on whole cells).
-fn corner_in(a: &GridSpec, b: &GridSpec) -> [i32; 3] {
+pub(crate) fn corner_in(a: &GridSpec, b: &GridSpec) -> [i32; 3] {
     let d = (a.origin - b.origin) / b.cell_size;
     [d.x.round() as i32, d.y.round() as i32, d.z.round() as i32]
 }
@@ -178,6 +178,35 @@ pub fn directions(d: u32) -> Vec<f32> {
     t
 }
 
+/// How a cascade's directions `fine` (a [`directions`] table) read the next coarser
+/// cascade's far field along its directions `coarse`: every coarse direction belongs to
+/// the fine direction nearest it (largest dot product, the last on ties), and a fine
+/// direction that no coarse one chose takes its own nearest coarse one, so every fine
+/// direction reads at least one and equal counts pair one to one. As CSR: the coarse
+/// indices of fine direction `d` are `idx[off[d]..off[d + 1]]`, ascending.
+pub fn direction_groups(fine: &[f32], coarse: &[f32]) -> (Vec<u32>, Vec<u32>) {
+    let unit = |t: &[f32]| t.chunks_exact(DIRECTION_FLOATS).map(|d| [d[0], d[1], d[2]]).collect::<Vec<[f32; 3]>>();
+    let (f, c) = (unit(fine), unit(coarse));
+    let dot = |a: &[f32; 3], b: &[f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let nearest = |v: &[f32; 3], among: &[[f32; 3]]| (0..among.len()).max_by(|&a, &b| dot(&among[a], v).total_cmp(&dot(&among[b], v)));
+    let mut groups = vec![Vec::new(); f.len()];
+    for (j, cj) in c.iter().enumerate() {
+        if let Some(i) = nearest(cj, &f) {
+            groups[i].push(j as u32);
+        }
+    }
+    for (i, fi) in f.iter().enumerate() {
+        if groups[i].is_empty() {
+            groups[i].extend(nearest(fi, &c).map(|j| j as u32));
+        }
+    }
+    let mut off = vec![0u32];
+    for g in &groups {
+        off.push(off.last().copied().unwrap_or(0) + g.len() as u32);
+    }
+    (off, groups.concat())
+}
+
 /// One cascade's gather input on the device: its injected grid `cur`, its RSM occluders
 /// and, where used, the scene triangles' occluders ([`crate::voxel::occluders`]).
 pub(crate) type ClInput<'a> = (&'a Buffer<f32>, &'a Buffer<f32>, Option<&'a Buffer<f32>>);
@@ -191,6 +220,50 @@ pub(crate) struct LevelTables {
     count: u32,
 }
 
+/// One cascade's part of the merged far field on the device ([`GatherParams::merged`]).
+struct FarBuffers {
+    /// Its own far part for the next finer cascade (every cascade but the finest).
+    out: Option<Buffer<f32>>,
+    /// The next coarser cascade's far field at its cells and directions, with the CSR
+    /// direction groups (offsets, indices) it is averaged over ([`direction_groups`]);
+    /// every cascade but the outermost.
+    input: Option<(Buffer<f32>, Buffer<u32>, Buffer<u32>)>,
+}
+
+/// The gather's device buffers for one set of cascades and [`GatherParams`]
+/// ([`ClGather::buffers`]).
+pub(crate) struct GatherBuffers {
+    /// The f32 records ([`RecordLayout`]), then their packed copies for the march.
+    rec: Buffer<f32>,
+    /// Every cascade's march tables.
+    tables: Vec<LevelTables>,
+    /// Every cascade's direction table ([`directions`]) and its length in directions.
+    dirs: Vec<(Buffer<f32>, u32)>,
+    /// Every cascade's merged far field buffers; empty when the cascades do not merge.
+    far: Vec<FarBuffers>,
+}
+
+/// Checks that the merged far field of cascades `specs` with `g` fits the kernels' 32-bit
+/// (signed) indices: 3 floats per cell and direction of each cascade.
+pub fn check_far_field(specs: &[GridSpec], g: &GatherParams) -> Result<()> {
+    if !g.merged(specs.len()) {
+        return Ok(());
+    }
+    for (k, s) in specs.iter().enumerate() {
+        let floats = s.cell_count() as u64 * g.directions_of(k) as u64 * 3;
+        if floats > i32::MAX as u64 {
+            return Err(crate::Error::Config(format!(
+                "cascade {k}: {} cells × {} directions × 3 floats of merged far field exceed the kernels' {} \
+                 (fewer cells or directions, or the cascade merge off)",
+                s.cell_count(),
+                g.directions_of(k),
+                i32::MAX
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Device side of the gather stage.
 pub(crate) struct ClGather {
     prep: Kernel,
@@ -198,6 +271,7 @@ pub(crate) struct ClGather {
     pack: Kernel,
     gather: Kernel,
     gather16: Kernel,
+    far: Kernel,
     /// March with `gather16` (16 cells of a row per work-item,
     /// [`crate::KernelLayout::Lanes16`]) instead of `gather` (one cell); same results. Set by
     /// `ClPipeline::set_kernel_layout`.
@@ -213,18 +287,24 @@ impl ClGather {
             pack: cl.kernel(&p, "gather_pack")?,
             gather: cl.kernel(&p, "gather")?,
             gather16: cl.kernel(&p, "gather16")?,
+            far: cl.kernel(&p, "gather_far")?,
             lanes: false,
         })
     }
 
-    /// The record buffer (floats) of cascades `specs` with `levels` pyramid levels
-    /// ([`RecordLayout`]) and every cascade's march tables, on the device.
-    pub fn buffers(cl: &Cl, specs: &[GridSpec], levels: u32) -> Result<(Buffer<f32>, Vec<LevelTables>)> {
-        let layout = RecordLayout::new(specs, levels)?;
-        // The f32 records, then their packed copies for the march (MARCH_WORDS each).
+    /// The gather's buffers for cascades `specs` (finest first) with `g`: the record buffer
+    /// ([`RecordLayout`], `g.levels` pyramid levels), every cascade's march tables and
+    /// direction table ([`GatherParams::directions_of`]) and, with the merged far field,
+    /// its far field buffers (3 floats per cell and direction, twice for the middle
+    /// cascades).
+    pub fn buffers(cl: &Cl, specs: &[GridSpec], g: &GatherParams) -> Result<GatherBuffers> {
+        check_far_field(specs, g)?;
+        let layout = RecordLayout::new(specs, g.levels)?;
         let rec = cl.buffer::<f32>(layout.total * (RECORD_FLOATS + MARCH_WORDS))?;
-        let mut tables = Vec::with_capacity(specs.len());
-        for k in 0..specs.len() {
+        let (mut tables, mut dirs, mut far) = (Vec::new(), Vec::new(), Vec::new());
+        let n = specs.len();
+        let table = |k: usize| directions(g.directions_of(k));
+        for k in 0..n {
             let lv = layout.march(specs, k);
             let offs = cl.buffer::<u32>(lv.len())?;
             cl.upload(&offs, &lv.iter().map(|l| l.off as u32).collect::<Vec<_>>())?;
@@ -234,32 +314,52 @@ impl ClGather {
             cl.upload(&dims, &d4)?;
             cl.upload(&orgs, &o4)?;
             tables.push(LevelTables { offs, dims, orgs, count: lv.len() as u32 });
+            let t = table(k);
+            let buf = cl.buffer::<f32>(t.len().max(1))?;
+            cl.upload(&buf, &t)?;
+            let nd = t.len() / DIRECTION_FLOATS;
+            dirs.push((buf, nd as u32));
+            if g.merged(n) {
+                let floats = specs[k].cell_count() * nd * 3;
+                let out = if k > 0 { Some(cl.buffer::<f32>(floats)?) } else { None };
+                let input = if k + 1 < n {
+                    let (off, idx) = direction_groups(&t, &table(k + 1));
+                    let (bo, bi) = (cl.buffer::<u32>(off.len())?, cl.buffer::<u32>(idx.len())?);
+                    cl.upload(&bo, &off)?;
+                    cl.upload(&bi, &idx)?;
+                    Some((cl.buffer::<f32>(floats)?, bo, bi))
+                } else {
+                    None
+                };
+                far.push(FarBuffers { out, input });
+            }
         }
-        Ok((rec, tables))
+        Ok(GatherBuffers { rec, tables, dirs, far })
     }
 
     /// Enqueues, for cascades `specs` (finest first; one grid is one cascade) with their
     /// injected grids `inputs` (`cur` planes 0..11 padded SoA, RSM occluders `occ`, scene
     /// occluders): every
-    /// cascade's records into `rec` ([`RECORD_FLOATS`] per cell, [`RecordLayout`]), the
-    /// outermost cascade's coarser pyramid levels, then every cascade's gather, which
-    /// writes radiance SH into its `outs` buffer (12 floats per cell; with `g.bands` 3 band 2
-    /// into the second buffer, 15 per cell). `tables` are
-    /// [`ClGather::buffers`]'s. All on the one in-order queue, no host round trip.
+    /// cascade's records into `b`'s record buffer ([`RECORD_FLOATS`] per cell,
+    /// [`RecordLayout`]), the outermost cascade's coarser pyramid levels, then every
+    /// cascade's gather (with the merged far field outermost first, each but the outermost
+    /// after `gather_far` of the next coarser one's far part), which writes radiance SH
+    /// into its `outs` buffer (12 floats per cell; with `g.bands` 3 band 2 into the second
+    /// buffer, 15 per cell). `b` is [`ClGather::buffers`]'s for the same `specs` and `g`.
+    /// All on the one in-order queue, no host round trip.
     #[allow(clippy::too_many_arguments)]
     pub fn enqueue(
         &self,
         cl: &Cl,
         specs: &[GridSpec],
         inputs: &[ClInput],
-        rec: &Buffer<f32>,
-        tables: &[LevelTables],
-        dirs: &Buffer<f32>,
+        b: &GatherBuffers,
         g: &GatherParams,
         outs: &[(&Buffer<f32>, Option<&Buffer<f32>>)],
         ev: &mut StageEvents,
     ) -> Result<()> {
         let layout = RecordLayout::new(specs, g.levels)?;
+        let rec = &b.rec;
         for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
             let pad = Padded::new(spec);
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
@@ -322,13 +422,49 @@ impl ClGather {
         // The march's packed copies of every record (after the pyramid is complete).
         let moff = layout.total * RECORD_FLOATS;
         launch(cl, &self.pack, &[layout.total], None, &[Arg::F(rec), Arg::U32(layout.total as u32), Arg::U32(moff as u32)], "propagate", ev)?;
-        for ((spec, t), (out, out2)) in specs.iter().zip(tables).zip(outs) {
+        let n = specs.len();
+        let merged = g.merged(n);
+        // gather16's record and far field indices are int lanes: a record buffer past i32
+        // floats (never within the grid and cascade limits) takes the scalar kernel.
+        let lanes = self.lanes && layout.total * (RECORD_FLOATS + MARCH_WORDS) <= i32::MAX as usize;
+        let order: Vec<usize> = if merged { (0..n).rev().collect() } else { (0..n).collect() };
+        for k in order {
+            let (spec, t, (out, out2), (dirs, nd)) = (&specs[k], &b.tables[k], outs[k], &b.dirs[k]);
             let bands = if g.bands == 3 && out2.is_some() { 3 } else { 2 };
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
-            // gather16: one work-item per 16 cells of a row (PoCL picks the work-group); its
-            // record indices are int lanes, so a record buffer past i32 floats (never within
-            // the grid and cascade limits) would take the scalar kernel.
-            let lanes = self.lanes && layout.total * (RECORD_FLOATS + MARCH_WORDS) <= i32::MAX as usize;
+            let far = b.far.get(k);
+            if let (Some(FarBuffers { input: Some((fin, goff, gidx)), .. }), Some(coarse)) = (far, b.far.get(k + 1)) {
+                let cfar = coarse.out.as_ref().ok_or_else(|| crate::Error::Config("gather: no far field of the coarser cascade".into()))?;
+                let (cd, co) = (specs[k + 1].dims.map(|d| d as i32), corner_in(spec, &specs[k + 1]));
+                launch(
+                    cl,
+                    &self.far,
+                    &[nx, ny, nz],
+                    Some(&[local_size(nx, 64), 1, 1]),
+                    &[
+                        Arg::F(cfar),
+                        Arg::I32(cd[0]),
+                        Arg::I32(cd[1]),
+                        Arg::I32(cd[2]),
+                        Arg::U32(b.dirs[k + 1].1),
+                        Arg::I32(co[0]),
+                        Arg::I32(co[1]),
+                        Arg::I32(co[2]),
+                        Arg::I32(nx as i32),
+                        Arg::I32(ny as i32),
+                        Arg::I32(nz as i32),
+                        Arg::U32(*nd),
+                        Arg::U(goff),
+                        Arg::U(gidx),
+                        Arg::F(fin),
+                    ],
+                    "propagate",
+                    ev,
+                )?;
+            }
+            let fin = far.and_then(|f| f.input.as_ref()).map(|(f, _, _)| f);
+            let fout = far.and_then(|f| f.out.as_ref());
+            // gather16: one work-item per 16 cells of a row (PoCL picks the work-group).
             let (kern, gx) = if lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
             let ls = [local_size(nx, 64), 1, 1];
             launch(
@@ -345,11 +481,15 @@ impl ClGather {
                     Arg::U32(t.count),
                     Arg::F32(g.switch_cells as f32),
                     Arg::F(dirs),
-                    // The table's own length: `directions` rounds `g.directions` down to 8s.
-                    Arg::U32(g.directions / 8 * 8),
+                    Arg::U32(*nd),
                     Arg::F(out),
                     Arg::I32(bands),
                     Arg::F(out2.unwrap_or(out)),
+                    Arg::I32(merged as i32),
+                    Arg::F(fin.unwrap_or(out)),
+                    Arg::I32(fin.is_some() as i32),
+                    Arg::I32(fout.is_some() as i32),
+                    Arg::F(fout.unwrap_or(out)),
                 ],
                 "propagate",
                 ev,
@@ -403,6 +543,32 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn direction_groups_pair_equal_tables_and_give_every_coarse_direction_to_its_nearest() {
+        let t = directions(64);
+        let (off, idx) = direction_groups(&t, &t);
+        assert_eq!(off, (0..=64).collect::<Vec<u32>>(), "equal tables pair one to one");
+        assert_eq!(idx, (0..64).collect::<Vec<u32>>());
+        let (fine, coarse) = (directions(128), directions(512));
+        let (off, idx) = direction_groups(&fine, &coarse);
+        assert_eq!(off.len(), 129);
+        let u = |t: &[f32], i: usize| [t[i * DIRECTION_FLOATS], t[i * DIRECTION_FLOATS + 1], t[i * DIRECTION_FLOATS + 2]];
+        let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        let mut seen = vec![0u32; 512];
+        for d in 0..128 {
+            let g = &idx[off[d] as usize..off[d + 1] as usize];
+            assert!(!g.is_empty(), "fine direction {d} reads no coarse direction");
+            for &j in g {
+                seen[j as usize] += 1;
+                // No other fine direction is nearer this coarse one.
+                let best = (0..128).map(|e| dot(u(&fine, e), u(&coarse, j as usize))).fold(f32::MIN, f32::max);
+                assert_eq!(dot(u(&fine, d), u(&coarse, j as usize)), best, "coarse {j} in fine {d}'s group");
+            }
+        }
+        // 4 coarse per fine on average, each coarse direction read once.
+        assert!(seen.iter().all(|&n| n == 1), "coarse directions read {:?} times", seen.iter().filter(|&&n| n != 1).count());
     }
 
     #[test]

@@ -121,6 +121,10 @@ pub struct Stats {
     pub timings_ms: Vec<(String, f64)>,
     /// Wall-clock milliseconds of the whole frame.
     pub total_ms: f64,
+    /// Directions each cell of this grid gathered along ([`crate::Config::directions_for`],
+    /// per cascade [`crate::Config::cascade_directions_for`]); 0 for the propagating
+    /// formulations.
+    pub gather_directions: u32,
 }
 
 /// The output: SH of radiance (W/m²/sr) at cell centres, 4 coefficients × RGB per cell.

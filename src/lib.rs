@@ -152,7 +152,7 @@ impl Lpv {
             Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params, c.injection == Injection::Atomic)?,
         };
         let mut grids = Vec::with_capacity(specs.len());
-        for ((((spec, data), band2), counts), partials) in specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats) {
+        for (k, ((((spec, data), band2), counts), partials)) in specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats).enumerate() {
             if counts.overflowed() {
                 return Err(Error::Overflow(format!(
                     "the atomic injection's int64 fixed-point sums overflowed in grid {:?} (a non-finite VPL flux or surfel area)",
@@ -163,7 +163,8 @@ impl Lpv {
             let per_grid = partial_sums(partials, params.steps as usize + 1);
             limits::check_finite(&data, spec, &per_grid)?;
             limits::check_finite_band2(&band2, spec)?;
-            let stats = Stats { vpl_count, vpls_outside, rsm_flux, injected_flux, flux_per_step: per_grid[1..].to_vec(), ..Stats::default() };
+            let gather_directions = if c.formulation == Formulation::Gather { params.gather.directions_of(k) } else { 0 };
+            let stats = Stats { vpl_count, vpls_outside, rsm_flux, injected_flux, flux_per_step: per_grid[1..].to_vec(), gather_directions, ..Stats::default() };
             grids.push(ShGrid { spec: *spec, data, band2, stats, coarser: Vec::new() });
         }
         let mut grid = grids.remove(0);

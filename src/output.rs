@@ -236,6 +236,9 @@ struct JsonCascade {
     injected_flux: [f64; 3],
     #[serde(default)]
     vpls_outside: u64,
+    /// Gather directions of this cascade's cells (0: a propagating formulation).
+    #[serde(default)]
+    directions: u32,
 }
 
 #[derive(serde::Serialize)]
@@ -302,6 +305,7 @@ pub fn grid_json(grid: &ShGrid) -> String {
                 exr,
                 injected_flux: g.stats.injected_flux,
                 vpls_outside: g.stats.vpls_outside,
+                directions: g.stats.gather_directions,
             })
             .collect(),
         bands: (!grid.band2.is_empty()).then_some(3),

@@ -127,8 +127,9 @@ impl PropagateParams {
         self.limit_output && self.policy == crate::EnergyPolicy::ClampRescale.id()
     }
 
-    /// The parameters `config` implies for grid `spec` (which resolves
-    /// [`crate::Config::directions_for`]).
+    /// The parameters `config` implies for grid `spec`, the outermost cascade (which
+    /// resolves [`crate::Config::directions_for`] and
+    /// [`crate::Config::cascade_directions_for`]).
     pub fn from_config(c: &crate::Config, spec: &GridSpec) -> PropagateParams {
         let gather = c.formulation == crate::config::Formulation::Gather;
         PropagateParams {
@@ -152,6 +153,8 @@ impl PropagateParams {
                 planar: if c.gather_planes { crate::sh::GATHER_PLANAR } else { 2.0 },
                 scene_occluders: c.gather_scene_occluders,
                 bands: c.bands,
+                merge: c.cascade_merge,
+                cascade_directions: std::array::from_fn(|k| if k < c.cascades as usize { c.cascade_directions_for(k, spec) } else { 0 }),
             },
         }
     }

@@ -89,19 +89,73 @@ fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
 fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
     let Some(_) = common::opencl() else { return };
     let scene = cornell_inside();
-    let b = Lpv::new(config(12, 3, Device::Cpu)).unwrap().compute(&scene).unwrap();
-    // Both work-item layouts of the march (the cascades' level corners are not 0 here).
-    for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
-        let a = Lpv::new(Config { kernel_layout: march, ..config(12, 3, Device::OpenCl) }).unwrap().compute(&scene).unwrap();
-        assert_eq!(a.cascades().len(), 3);
-        for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
-            assert_eq!(x.spec, y.spec, "cascade {k}");
-            assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "cascade {k} injected flux");
-            let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();
-            assert_eq!(diff, 0, "{march:?} cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
-            assert!(x.data.iter().any(|&v| v > 0.0), "cascade {k} holds no light");
+    // The default merged far field (32, 32 and 128 directions here), and each cascade
+    // marching to the edge with its own direction count.
+    let plain = Config { cascade_merge: false, cascade_directions: [16, 24, 40, 0], ..config(12, 3, Device::Cpu) };
+    for cfg in [config(12, 3, Device::Cpu), plain] {
+        let b = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+        let dirs: Vec<u32> = b.cascades().iter().map(|g| g.stats.gather_directions).collect();
+        assert_eq!(dirs, if cfg.cascade_merge { vec![32, 32, 128] } else { vec![16, 24, 40] });
+        // Both work-item layouts of the march (the cascades' level corners are not 0 here).
+        for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
+            let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..cfg }).unwrap().compute(&scene).unwrap();
+            assert_eq!(a.cascades().len(), 3);
+            for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
+                let what = format!("{march:?}, merge {}, cascade {k}", cfg.cascade_merge);
+                assert_eq!(x.spec, y.spec, "{what}");
+                assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "{what}: injected flux");
+                let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();
+                assert_eq!(diff, 0, "{what}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
+                assert!(x.data.iter().any(|&v| v > 0.0), "{what} holds no light");
+            }
         }
     }
+}
+
+/// Band 0 of every cell of cascade `k`, summed.
+fn band0_sum(g: &ShGrid, k: usize) -> f64 {
+    let c = g.cascades()[k];
+    c.data.chunks_exact(12).map(|v| v[0] as f64 + v[4] as f64 + v[8] as f64).sum()
+}
+
+#[test]
+fn the_merged_far_field_brings_the_light_the_rays_would_march_to() {
+    // Same directions everywhere: merged, each finer cascade reads the coarser one's far
+    // part past 2·switch instead of marching there itself. The light its cells receive
+    // stays within the interpolation's error of the plain march's.
+    let scene = cornell_inside();
+    let same = Config { cascade_directions: [32, 32, 32, 0], ..config(12, 3, Device::Cpu) };
+    let merged = Lpv::new(same).unwrap().compute(&scene).unwrap();
+    let plain = Lpv::new(Config { cascade_merge: false, ..same }).unwrap().compute(&scene).unwrap();
+    for k in 0..3 {
+        let r = band0_sum(&merged, k) / band0_sum(&plain, k);
+        eprintln!("cascade {k}: merged over plain band 0 {r:.4}");
+        if k == 2 {
+            // The outermost reads no far field: the same rays, split and summed as t1·far.
+            assert!((r - 1.0).abs() < 1e-4, "cascade {k}: {r}");
+        } else {
+            assert!((r - 1.0).abs() < 0.1, "cascade {k}: {r}");
+        }
+    }
+    // The merged march of the outermost cascade is the plain one up to rounding.
+    let (a, b) = (&merged.cascades()[2].data, &plain.cascades()[2].data);
+    let worst = a.iter().zip(b.iter()).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max);
+    let peak = b.iter().fold(0f32, |m, v| m.max(v.abs()));
+    assert!(worst <= 1e-4 * peak, "outermost cascade: merged differs by {worst} (peak {peak})");
+}
+
+#[test]
+fn cascade_directions_and_far_field_sizes_are_checked() {
+    let e = Lpv::new(Config { cascade_directions: [32, 32, 32, 64], ..config(12, 3, Device::Cpu) }).err().expect("4 counts for 3 cascades").to_string();
+    assert!(e.contains("cascade 3") && e.contains("3 cascades"), "{e}");
+    let e = Lpv::new(Config { cascade_directions: [32, 20, 0, 0], ..config(12, 3, Device::Cpu) }).err().expect("20 directions").to_string();
+    assert!(e.contains("cascade 1's directions 20"), "{e}");
+    // 128³ cells × 4096 directions × 3 floats does not fit the kernels' int indices.
+    let big = GridSpec::new([128, 128, 128], Vec3::ZERO, 1.0).unwrap();
+    let g = lpv::gather::GatherParams { directions: 4096, merge: true, ..Default::default() };
+    let e = lpv::gather::check_far_field(&[big, big], &g).expect_err("too large a far field").to_string();
+    assert!(e.contains("cascade 0") && e.contains("4096 directions"), "{e}");
+    assert!(lpv::gather::check_far_field(&[big, big], &lpv::gather::GatherParams { merge: false, ..g }).is_ok(), "no far field without the merge");
 }
 
 #[test]

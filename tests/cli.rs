@@ -151,3 +151,23 @@ fn a_negative_cascade_push_is_a_value_and_one_out_of_range_is_an_error_naming_it
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success() && err.contains("cascade push -2"), "an out-of-range push is an error naming it: {err}");
 }
+
+#[test]
+fn cascade_directions_and_the_merge_are_flags_and_grid_json_lists_each_cascades_directions() {
+    let base = ["--grid", "8", "--cascades", "2", "--rsm", "64", "--directions", "16", "--device", "cpu"];
+    let dirs = |json: &serde_json::Value| -> Vec<u64> { json["cascades"].as_array().unwrap().iter().map(|c| c["directions"].as_u64().unwrap()).collect() };
+    // Automatic: --directions for the inner cascade, 4× for the outermost with the merge.
+    let (merged, json) = grid("cdirs-auto", &base, &[]);
+    assert_eq!(dirs(&json), [16, 64]);
+    let (given, json) = grid("cdirs-given", &[&base[..], &["--cascade-directions", "16,64", "--cascade-merge", "on"]].concat(), &[]);
+    assert_eq!(dirs(&json), [16, 64]);
+    assert_eq!(bits(&merged), bits(&given), "the automatic counts are the ones given");
+    let (plain, json) = grid("cdirs-plain", &[&base[..], &["--cascade-merge", "off"]].concat(), &[]);
+    assert_eq!(dirs(&json), [16, 16], "without the merge every cascade takes --directions");
+    assert_ne!(bits(&plain), bits(&merged));
+    for (bad, names) in [("8,16,24,32,40", "at most one per cascade"), ("16,x", "entry 2"), ("16,16,16", "cascade 2")] {
+        let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("cdirs-bad")).args(base).args(["--cascade-directions", bad]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(names), "--cascade-directions {bad}: {err}");
+    }
+}

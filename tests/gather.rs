@@ -103,7 +103,7 @@ fn walls(ws: &[(f32, f32, Option<f32>)], planes: bool) -> (lpv::GridSpec, Vec<f3
     let rsm = RsmTexels { pos_area, nrm_flag, flux };
     let inj = lpv::cpu::inject::inject(&rsm, &spec, &lpv::propagate::Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
     let planar = if planes { lpv::sh::GATHER_PLANAR } else { 2.0 };
-    let g = lpv::gather::GatherParams { directions: 256, levels: 1, switch_cells: 6, occlusion: true, planar, scene_occluders: false, bands: 2 };
+    let g = lpv::gather::GatherParams { directions: 256, levels: 1, switch_cells: 6, occlusion: true, planar, scene_occluders: false, bands: 2, ..Default::default() };
     let (out, _) = lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, None)], &g).unwrap().remove(0);
     (spec, out)
 }

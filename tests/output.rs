@@ -29,6 +29,7 @@ fn stats() -> Stats {
         flux_per_step: vec![[1.0, 2.0, 3.0], [0.5, 0.75, 0.875]],
         timings_ms: vec![("rsm".into(), 1.5), ("inject".into(), 0.25), ("propagate".into(), 3.0)],
         total_ms: 5.5,
+        gather_directions: 128,
     }
 }
 
@@ -180,7 +181,8 @@ fn json_keys_and_values() {
     assert_eq!(
         v["cascades"],
         serde_json::json!([{"dims": [3, 4, 5], "origin": [-1.5, 0.25, 2.0], "cell_size": 0.125, "steps": 2,
-                            "exr": "grid.exr", "injected_flux": [1.25, 2.0, 3.0], "vpls_outside": 17}])
+                            "exr": "grid.exr", "injected_flux": [1.25, 2.0, 3.0], "vpls_outside": 17,
+                            "directions": 128}])
     );
     assert_eq!(v["dims"], serde_json::json!([3, 4, 5]));
     assert_eq!(v["origin"], serde_json::json!([-1.5, 0.25, 2.0]));

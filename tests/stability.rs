@@ -418,12 +418,13 @@ fn flicker_of_a_slowly_moving_light() {
     assert_eq!((cas.reference_change, cas.reference_max_change), (fit.reference_change, fit.reference_max_change));
     // The camera's own motion dominates (measured: ratio 0.652 / 0.603, max-change ratio
     // 0.809 / 0.759, the reference's change biased up by Monte Carlo noise since a moving
-    // camera decorrelates the paths); the cascades add 8 % to the LPV image's change.
+    // camera decorrelates the paths); the cascades change the LPV image about as much as
+    // the fitted grid (1.075× marching to the edge, 0.98× with the merged far field).
     for (f, lo, hi) in [(cas, 0.4, 0.9), (fit, 0.35, 0.85)] {
         assert!((lo..=hi).contains(&f.ratio()) && (0.5..=1.2).contains(&stability::max_change_ratio(f)), "{f:?}");
     }
     let extra = cas.lpv_change / fit.lpv_change;
-    assert!((1.0..=1.2).contains(&extra), "cascades vs fitted grid, camera moving: {extra}");
+    assert!((0.8..=1.2).contains(&extra), "cascades vs fitted grid, camera moving: {extra}");
     // A cascade move changes its frame by more than the fitted grid's frame changes.
     let pop = stability::pop_over(cas, fit);
     eprintln!("camera moving: cascades / fitted change {extra:.3}, at cascade moves up to {pop:.3}");

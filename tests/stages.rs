@@ -189,7 +189,7 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         // 20 cells along x: gather16 marches one full row of 16 lanes and one of 4.
         assert_eq!(spec.dims[0] % 16, 4, "{name}: the test needs a partial row of lanes");
         for (levels, bands) in [(1, 2), (3, 2), (3, 3)] {
-            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true, bands };
+            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true, bands, ..Default::default() };
             let (b, b2) = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
             // Both work-item layouts of the march (the GPU one too: tested on PoCL so it

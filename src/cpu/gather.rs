@@ -222,27 +222,61 @@ pub fn pack(rec: &[f32]) -> Vec<u32> {
 /// once, at one level. With `bands` 3 also band 2 (15 per cell, `[ch·5 + k − 4]`; empty
 /// otherwise).
 pub fn gather_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>) {
-    let (out, out2, _) = march_records(levels, words, switch, dirs, bands);
-    (out, out2)
+    let m = march_records(levels, words, switch, dirs, bands, FarField::default());
+    (m.out, m.out2)
 }
 
-/// [`gather_records`] with the number of cell visits of all its marches (every visit reads
-/// one record): the gather's work, for `lpv bench`'s load model.
-fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>, u64) {
+/// How one cascade's march takes part in the merged far field
+/// ([`crate::Config::cascade_merge`]; all off: the plain march of [`gather_records`]).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct FarField<'a> {
+    /// Split every ray where it enters a cell at `switch` level-0 cells or more: the light
+    /// from there on (the far part) is summed with its own transmittance, restarted at 1,
+    /// and added times the near part's transmittance at the end.
+    pub merged: bool,
+    /// The next coarser cascade's far field at this cascade's cells and directions
+    /// ([`far_in`], 3 floats per cell and direction, `[(cell·nd + d)·3 + ch]`): a ray
+    /// stops where it enters a cell at `2·switch` or more and adds it, times its far
+    /// transmittance.
+    pub input: Option<&'a [f32]>,
+    /// Return this cascade's far part per cell and direction (for the next finer cascade);
+    /// rays dead before `switch` march on to sum it.
+    pub output: bool,
+}
+
+/// What [`march_records`] returns.
+pub struct March {
+    /// Radiance SH, 12 per cell.
+    pub out: Vec<f32>,
+    /// Band 2, 15 per cell (empty with 2 bands).
+    pub out2: Vec<f32>,
+    /// With [`FarField::output`]: the far part of every cell's rays, `[(cell·nd + d)·3 + ch]`
+    /// (W/m²/sr); empty otherwise.
+    pub far: Vec<f32>,
+    /// Cells visited by all marches (every visit reads one record): the gather's work, for
+    /// `lpv bench`'s load model.
+    pub visits: u64,
+}
+
+/// [`gather_records`] with the merged far field `ff` and the visit count.
+pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32, ff: FarField) -> March {
     let nlev = levels.len();
     let d0 = levels[0].dims;
     let cells = (d0[0] * d0[1] * d0[2]) as usize;
+    let nd = dirs.len() / DIRECTION_FLOATS;
     let mut out = vec![0f32; cells * 12];
     let mut out2 = vec![0f32; if bands == 3 { cells * 15 } else { 0 }];
-    // With 2 bands the band-2 chunks are empty: give every cell an empty slice.
+    let mut far = vec![0f32; if ff.output { cells * nd * 3 } else { 0 }];
+    // Empty chunks where a part is not computed: every cell gets a slice.
     let chunks2: Vec<&mut [f32]> = if bands == 3 { out2.chunks_mut(15).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
-    let visits = out.par_chunks_mut(12).zip(chunks2.into_par_iter()).enumerate().map(|(i, (o, o2))| {
+    let chunksf: Vec<&mut [f32]> = if ff.output { far.chunks_mut(nd * 3).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
+    let visits = out.par_chunks_mut(12).zip(chunks2.into_par_iter()).zip(chunksf.into_par_iter()).enumerate().map(|(i, ((o, o2), fo))| {
         let cell0 = [(i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1])];
         let origin = cell0.map(|c| c as f32 + 0.5);
         let mut acc = [0f32; 12];
         let mut acc2 = [0f32; 15];
         let mut visits = 0u64;
-        for dd in dirs.chunks_exact(DIRECTION_FLOATS) {
+        for (di, dd) in dirs.chunks_exact(DIRECTION_FLOATS).enumerate() {
             let (ux, uy, uz) = (dd[0], dd[1], dd[2]);
             // Per axis (x, y, z), as the kernel's scalars: step sign, 1/|u|, cell, distance
             // to the next boundary, distance between boundaries (level-0 cell units).
@@ -254,7 +288,11 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
             let mut lvl = 0usize;
             let mut reach = switch;
             let mut t = 1f32;
-            let (mut l0, mut l1, mut l2) = (0f32, 0f32, 0f32);
+            // Near part (l), far part (f, with ff.merged) and the near transmittance where
+            // the far part starts (t1).
+            let mut l = [0f32; 3];
+            let mut f = [0f32; 3];
+            let (mut farm, mut t1) = (false, 0f32);
             let mut first = true;
             let mut tin = 0f32;
             'ray: loop {
@@ -274,16 +312,13 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
                 let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
                 let pc = (w[10] >> 16) != 0;
                 let (ph, pn) = if pc { (f32::from_bits(w[11]), [f32::from_bits(w[12]), f32::from_bits(w[13]), f32::from_bits(w[14])]) } else { (0.0, [0.0; 3]) };
-                if pc {
-                    l0 += t * r[0];
-                    l1 += t * r[1];
-                    l2 += t * r[2];
-                } else {
-                    l0 += t * (r[0] + r[3] * cosv);
-                    l1 += t * (r[1] + r[4] * cosv);
-                    l2 += t * (r[2] + r[5] * cosv);
+                let sum = if farm { &mut f } else { &mut l };
+                for ch in 0..3 {
+                    sum[ch] += t * if pc { r[ch] } else { r[ch] + r[3 + ch] * cosv };
                 }
                 let q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] + 2.0 * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
+                // A dead ray stops, unless it must march on to its far part.
+                let stop = |t: f32| t < GATHER_MIN_T && (farm || !ff.output);
                 if pc {
                     // A planar cell (the start cell too) occludes where the ray crosses its
                     // plane between entering it (`tin`) and leaving it.
@@ -295,13 +330,13 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
                         let tc = (ph * size + (cc[0] * pn[0] + cc[1] * pn[1] + cc[2] * pn[2])) / un;
                         if tc >= tin - PLANE_SLACK && tc < tn[0].min(tn[1]).min(tn[2]) + PLANE_SLACK {
                             if cosv > 0.0 {
-                                l0 += t * r[3];
-                                l1 += t * r[4];
-                                l2 += t * r[5];
+                                for ch in 0..3 {
+                                    sum[ch] += t * r[3 + ch];
+                                }
                             }
                             let alpha = (q.max(0.0).sqrt() / un.abs()).min(1.0);
                             t *= 1.0 - alpha;
-                            if t < GATHER_MIN_T {
+                            if stop(t) {
                                 break;
                             }
                         }
@@ -309,7 +344,7 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
                 } else if !first {
                     let alpha = q.max(0.0).sqrt().min(1.0);
                     t *= 1.0 - alpha;
-                    if t < GATHER_MIN_T {
+                    if stop(t) {
                         break;
                     }
                 }
@@ -329,6 +364,20 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
                 };
                 let te = tn[a];
                 tin = te;
+                if ff.merged && !farm && te >= switch {
+                    farm = true;
+                    t1 = if t < GATHER_MIN_T { 0.0 } else { t };
+                    t = 1.0;
+                }
+                if let Some(fin) = ff.input {
+                    if te >= 2.0 * switch {
+                        let fc = &fin[(i * nd + di) * 3..][..3];
+                        for ch in 0..3 {
+                            f[ch] += t * fc[ch];
+                        }
+                        break;
+                    }
+                }
                 c[a] += step[a];
                 tn[a] += dt[a];
                 // Crossed a boundary of the next level's cells: go coarser when far enough,
@@ -367,6 +416,15 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
                     }
                 }
             }
+            if ff.output {
+                fo[3 * di..3 * di + 3].copy_from_slice(&f);
+            }
+            if farm {
+                for ch in 0..3 {
+                    l[ch] += t1 * f[ch];
+                }
+            }
+            let [l0, l1, l2] = l;
             for k in 0..4 {
                 let w = dd[4 + k];
                 acc[k] += l0 * w;
@@ -388,31 +446,123 @@ fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], ban
         }
         visits
     }).sum();
-    (out, out2, visits)
+    March { out, out2, far, visits }
+}
+
+/// Mirrors `gather_far`: the far field of the coarser cascade (`far`, [`March::far`] over
+/// its `coarse` dims and `ncd` directions) at every cell centre of the finer cascade
+/// (`fine` dims, its minimum corner at `corner` in the coarser one's cells) and each of
+/// its directions: trilinear over the 8 coarse cell centres around the point (clamped to
+/// the coarse grid), and per fine direction `d` the mean over the coarse directions
+/// `groups.1[groups.0[d]..groups.0[d + 1]]` ([`crate::gather::direction_groups`]).
+/// `[(cell·nd + d)·3 + ch]`, W/m²/sr.
+pub fn far_in(fine: [i32; 3], coarse: [i32; 3], corner: [i32; 3], far: &[f32], ncd: usize, groups: (&[u32], &[u32])) -> Vec<f32> {
+    let (goff, gidx) = groups;
+    let nd = goff.len() - 1;
+    let n = (fine[0] * fine[1] * fine[2]) as usize;
+    let mut v = vec![0f32; n * nd * 3];
+    v.par_chunks_mut(nd * 3).enumerate().for_each(|(i, o)| {
+        let c = [(i as i32) % fine[0], (i as i32 / fine[0]) % fine[1], i as i32 / (fine[0] * fine[1])];
+        let (probes, weights) = far_probes(c, coarse, corner);
+        for d in 0..nd {
+            let (g0, g1) = (goff[d] as usize, goff[d + 1] as usize);
+            let mut e = [0f32; 3];
+            for (p, w) in probes.iter().zip(weights) {
+                if w == 0.0 {
+                    continue;
+                }
+                let mut s = [0f32; 3];
+                for &j in &gidx[g0..g1] {
+                    let b = (*p as usize * ncd + j as usize) * 3;
+                    for ch in 0..3 {
+                        s[ch] += far[b + ch];
+                    }
+                }
+                for ch in 0..3 {
+                    e[ch] += w * s[ch];
+                }
+            }
+            let gn = (g1 - g0) as f32;
+            for ch in 0..3 {
+                o[3 * d + ch] = e[ch] / gn;
+            }
+        }
+    });
+    v
+}
+
+/// The 8 coarse cells around fine cell `c`'s centre (indices into the coarse grid) and
+/// their trilinear weights (product over x, y, z), as `gather_far` computes them.
+fn far_probes(c: [i32; 3], coarse: [i32; 3], corner: [i32; 3]) -> ([u32; 8], [f32; 8]) {
+    let mut j0 = [0i32; 3];
+    let mut fr = [0f32; 3];
+    for a in 0..3 {
+        // The fine centre in coarse cell-centre units.
+        let x = (corner[a] as f32 + (c[a] as f32 + 0.5) * 0.5 - 0.5).clamp(0.0, (coarse[a] - 1) as f32);
+        j0[a] = (x.floor() as i32).min(coarse[a] - 2).max(0);
+        fr[a] = (x - j0[a] as f32).clamp(0.0, 1.0);
+    }
+    let (mut p, mut w) = ([0u32; 8], [0f32; 8]);
+    for k in 0..8 {
+        let off = [k & 1, (k >> 1) & 1, k >> 2].map(|v| v as i32);
+        let mut wk = 1f32;
+        let mut q = [0i32; 3];
+        for a in 0..3 {
+            wk *= if off[a] == 1 { fr[a] } else { 1.0 - fr[a] };
+            q[a] = (j0[a] + off[a]).min(coarse[a] - 1);
+        }
+        p[k] = ((q[2] * coarse[1] + q[1]) * coarse[0] + q[0]) as u32;
+        w[k] = wk;
+    }
+    (p, w)
 }
 
 /// The twin of the whole gather stage (`ClGather::enqueue`) for the cascades `specs`
 /// (finest first; one grid is one cascade) with their inputs ([`Input`]): [`prep`] of
 /// every cascade into one record
 /// buffer ([`RecordLayout`]), [`down`] for the outermost cascade's pyramid levels past 0,
-/// then [`gather_records`] of every cascade with `g`'s directions. Per cascade the
-/// radiance SH grid (12 per cell) and, with `g.bands` 3, its band 2 (15 per cell; empty
+/// then every cascade's march ([`march_records`]; with the merged far field outermost
+/// first, [`far_in`] between them). Per cascade the radiance SH grid (12 per cell) and, with `g.bands` 3, its band 2 (15 per cell; empty
 /// otherwise).
 pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
-    let (layout, rec) = records(specs, inputs, g)?;
-    let dirs = crate::gather::directions(g.directions);
-    let words = pack(&rec);
-    Ok((0..specs.len()).map(|k| gather_records(&layout.march(specs, k), &words, g.switch_cells as f32, &dirs, g.bands)).collect())
+    Ok(marches(specs, inputs, g)?.into_iter().map(|m| (m.out, m.out2)).collect())
 }
 
 /// The cells [`gather`] visits in all (every cascade, cell and direction; each visit reads
 /// one packed record, [`MARCH_WORDS`] words of which the plane's 4 only where the cell is
 /// planar): the work behind `lpv bench`'s byte and flop model of the gather.
 pub fn visits(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<u64> {
+    Ok(marches(specs, inputs, g)?.iter().map(|m| m.visits).sum())
+}
+
+/// Every cascade's march ([`march_records`], finest first), each with
+/// [`crate::config::GatherParams::directions_of`] directions. With the merged far field
+/// ([`crate::config::GatherParams::merged`]) outermost first: each cascade but the
+/// outermost reads the next coarser one's far part ([`far_in`]), each but the finest
+/// returns its own.
+fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<March>> {
+    crate::gather::check_far_field(specs, g)?;
     let (layout, rec) = records(specs, inputs, g)?;
-    let dirs = crate::gather::directions(g.directions);
     let words = pack(&rec);
-    Ok((0..specs.len()).map(|k| march_records(&layout.march(specs, k), &words, g.switch_cells as f32, &dirs, g.bands).2).sum())
+    let n = specs.len();
+    let merged = g.merged(n);
+    let dirs: Vec<Vec<f32>> = (0..n).map(|k| crate::gather::directions(g.directions_of(k))).collect();
+    let mut res: Vec<Option<March>> = (0..n).map(|_| None).collect();
+    for k in (0..n).rev() {
+        let lv = layout.march(specs, k);
+        let input = match res.get_mut(k + 1) {
+            Some(Some(coarse)) if merged => {
+                let (goff, gidx) = crate::gather::direction_groups(&dirs[k], &dirs[k + 1]);
+                let corner = crate::gather::corner_in(&specs[k], &specs[k + 1]);
+                let far = std::mem::take(&mut coarse.far);
+                Some(far_in(lv[0].dims, lv[1].dims, corner, &far, dirs[k + 1].len() / DIRECTION_FLOATS, (&goff, &gidx)))
+            }
+            _ => None,
+        };
+        let ff = FarField { merged, input: input.as_deref(), output: merged && k > 0 };
+        res[k] = Some(march_records(&lv, &words, g.switch_cells as f32, &dirs[k], g.bands, ff));
+    }
+    Ok(res.into_iter().map(|m| m.expect("every cascade marched")).collect())
 }
 
 /// Every cascade's records and the outermost one's pyramid in one buffer ([`RecordLayout`]).
@@ -470,7 +620,7 @@ mod tests {
         let spec = GridSpec::new([3, 4, 2], glam::Vec3::ZERO, 1.0).unwrap();
         let pad = Padded::new(&spec);
         let (cur, occ) = (vec![0f32; 15 * pad.pc], vec![0f32; spec.cell_count() * OCC_FLOATS]);
-        let g = crate::config::GatherParams { directions: 64, levels: 1, switch_cells: 6, occlusion: true, planar: GATHER_PLANAR_FOR_TESTS, scene_occluders: false, bands: 2 };
+        let g = crate::config::GatherParams { directions: 64, levels: 1, switch_cells: 6, occlusion: true, planar: GATHER_PLANAR_FOR_TESTS, scene_occluders: false, bands: 2, ..Default::default() };
         let n = visits(&[spec], &[(&cur, &occ, None)], &g).unwrap();
         // Independently: a ray from a cell centre visits its cell and one more per cell
         // boundary it crosses before it reaches the grid's edge (nothing stops it).
@@ -530,6 +680,53 @@ mod tests {
         // No plane: flag 0.
         r[16..19].fill(0.0);
         assert_eq!(pack(&r)[10] >> 16, 0);
+    }
+
+    #[test]
+    fn the_far_field_is_read_at_the_fine_cell_centres_trilinearly_and_averaged_over_its_group() {
+        // A coarse 5×4×6 far field, linear in the coarse cell centre (j + 0.5 per axis) and
+        // different per direction and channel; a fine 6×4×8 cascade at corner (1, 1, 1).
+        let (coarse, fine, corner) = ([5, 4, 6], [6, 4, 8], [1, 1, 1]);
+        let (ncd, nd) = (4usize, 2usize);
+        let field = |p: [f32; 3], j: usize, ch: usize| 1.0 + 0.5 * p[0] - 0.25 * p[1] + 0.125 * p[2] + j as f32 + 10.0 * ch as f32;
+        let cells = (coarse[0] * coarse[1] * coarse[2]) as usize;
+        let mut far = vec![0f32; cells * ncd * 3];
+        for i in 0..cells {
+            let j3 = [i as i32 % coarse[0], (i as i32 / coarse[0]) % coarse[1], i as i32 / (coarse[0] * coarse[1])];
+            for j in 0..ncd {
+                for ch in 0..3 {
+                    far[(i * ncd + j) * 3 + ch] = field(j3.map(|v| v as f32 + 0.5), j, ch);
+                }
+            }
+        }
+        // Fine direction 0 reads coarse 0 and 2, direction 1 reads coarse 3.
+        let (goff, gidx) = (vec![0u32, 2, 3], vec![0u32, 2, 3]);
+        let v = far_in(fine, coarse, corner, &far, ncd, (&goff, &gidx));
+        assert_eq!(v.len(), (fine[0] * fine[1] * fine[2]) as usize * nd * 3);
+        for z in 0..fine[2] {
+            for y in 0..fine[1] {
+                for x in 0..fine[0] {
+                    let c = [x, y, z];
+                    // The fine centre in coarse units; inside the coarse centres' hull the
+                    // trilinear read of a linear field is the field itself.
+                    let p: [f32; 3] = std::array::from_fn(|a| corner[a] as f32 + (c[a] as f32 + 0.5) * 0.5);
+                    if (0..3).any(|a| p[a] < 0.5 || p[a] > coarse[a] as f32 - 0.5) {
+                        continue;
+                    }
+                    let i = ((z * fine[1] + y) * fine[0] + x) as usize;
+                    for ch in 0..3 {
+                        let want = [0.5 * (field(p, 0, ch) + field(p, 2, ch)), field(p, 3, ch)];
+                        for d in 0..nd {
+                            let got = v[(i * nd + d) * 3 + ch];
+                            assert!((got - want[d]).abs() < 1e-5 * want[d].abs(), "cell {c:?} direction {d} channel {ch}: {got} vs {}", want[d]);
+                        }
+                    }
+                }
+            }
+        }
+        // A constant field is read as itself everywhere, the clamped border cells too.
+        let v = far_in(fine, coarse, corner, &vec![0.75f32; cells * ncd * 3], ncd, (&goff, &gidx));
+        assert!(v.iter().all(|&x| (x - 0.75).abs() < 1e-6), "constant far field read as {:?}", v.iter().find(|&&x| (x - 0.75).abs() >= 1e-6));
     }
 
     const GATHER_PLANAR_FOR_TESTS: f32 = crate::sh::GATHER_PLANAR;

@@ -75,6 +75,17 @@ pub(crate) struct FrameArgs {
     /// Directions per cell of the gather transport [default: the preset's, 128].
     #[arg(long, value_name = "D")]
     pub(crate) directions: Option<u32>,
+    /// Gather directions of each cascade, finest first, comma-separated (0 = automatic:
+    /// --directions for every cascade, 4× that for the outermost with the cascade merge)
+    /// [default: automatic].
+    #[arg(long, value_name = "D0,D1,..", value_parser = cascade_directions)]
+    pub(crate) cascade_directions: Option<[u32; 4]>,
+    /// Merged far field between cascades: each cascade's rays stop at twice the gather's
+    /// switch distance and read the next coarser cascade's far field along their direction
+    /// (so the outermost cascade's extra directions reach the finer ones) instead of
+    /// marching on to the scene's edge [default: on].
+    #[arg(long, value_enum, value_name = "on|off")]
+    pub(crate) cascade_merge: Option<OnOff>,
     /// Levels of the gather's cell pyramid (1 = the grid alone) [default: the preset's].
     #[arg(long, value_name = "L")]
     pub(crate) levels: Option<u32>,
@@ -100,6 +111,20 @@ pub(crate) struct FrameArgs {
     /// devices) or auto (by device type); the grid is the same bit for bit [default: auto].
     #[arg(long, value_enum, value_name = "LAYOUT")]
     pub(crate) kernel_layout: Option<KernelLayoutArg>,
+}
+
+/// Parses `--cascade-directions`: up to [`lpv::cascade::MAX_CASCADES`] comma-separated
+/// counts, finest cascade first (the rest 0, automatic); `Config::validate` checks them.
+fn cascade_directions(s: &str) -> std::result::Result<[u32; 4], String> {
+    let v: Vec<&str> = s.split(',').map(str::trim).collect();
+    if v.len() > lpv::cascade::MAX_CASCADES as usize {
+        return Err(format!("{} counts: at most one per cascade, {}", v.len(), lpv::cascade::MAX_CASCADES));
+    }
+    let mut d = [0u32; 4];
+    for (k, x) in v.iter().enumerate() {
+        d[k] = x.parse().map_err(|e| format!("entry {} ({x:?}): {e}", k + 1))?;
+    }
+    Ok(d)
 }
 
 /// `--kernel-layout` values ([`lpv::KernelLayout`]).
@@ -160,6 +185,8 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         formulation: formulation(f.formulation),
         gather_directions: f.directions.unwrap_or(p.gather_directions),
         gather_levels: f.levels.unwrap_or(p.gather_levels),
+        cascade_merge: f.cascade_merge.map_or(p.cascade_merge, |m| m == OnOff::On),
+        cascade_directions: f.cascade_directions.unwrap_or(p.cascade_directions),
         bands: f.bands,
         device: crate::device(f.device),
         reuse: f.reuse,
