@@ -265,18 +265,24 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
 // cell the ray enters at te >= sw it sums the far part f with its own transmittance
 // (restarted at 1) and adds t1·f at the end; has_fin: at te >= 2·sw it adds the coarser
 // cascade's far field fin (gather_far, [(cell·ndir + d)·3 + ch]) times its far
-// transmittance and stops; need_far: writes f to fout (same layout) and a ray dead before
-// the switch marches on to sum it. All 0: the plain march.
+// transmittance and stops; need_far: adds f into the finer cascade's direction slots of
+// this direction, sidx[soff[d]..soff[d + 1]] (src/gather.rs scatter_groups), of fout
+// ([(cell·nslot + slot)·3 + ch], zeroed here first), and a ray dead before the switch
+// marches on to sum it. All 0: the plain march.
 __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
                      __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
                      __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
-                     int has_fin, int need_far, __global float* fout) {
+                     int has_fin, int need_far, __global float* fout, __global const uint* soff,
+                     __global const uint* sidx, uint nslot) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 d0 = ldims[0];
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= d0.x || y >= d0.y || z >= d0.z) return;
   float ox = (float)x + 0.5f, oy = (float)y + 0.5f, oz = (float)z + 0.5f;
   size_t cell = ((size_t)z * d0.y + y) * d0.x + x;
+  if (need_far) {
+    for (uint m = 0; m < nslot * 3; m++) fout[cell * nslot * 3 + m] = 0.0f;
+  }
   float acc[12], acc2[15];
   for (int k = 0; k < 12; k++) acc[k] = 0.0f;
   for (int k = 0; k < 15; k++) acc2[k] = 0.0f;
@@ -408,10 +414,12 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
       }
     }
     if (need_far) {
-      __global float* fo = fout + (cell * ndir + d) * 3;
-      fo[0] = f0;
-      fo[1] = f1;
-      fo[2] = f2;
+      for (uint k = soff[d]; k < soff[d + 1]; k++) {
+        __global float* fo = fout + (cell * nslot + sidx[k]) * 3;
+        fo[0] += f0;
+        fo[1] += f1;
+        fo[2] += f2;
+      }
     }
     if (farm) {
       l0 += t1 * f0;
@@ -439,7 +447,8 @@ inline uint16 gw16(__global const uint* p, int16 i) {
 __kernel void gather16(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
                        __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
                        __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
-                       int has_fin, int need_far, __global float* fout) {
+                       int has_fin, int need_far, __global float* fout, __global const uint* soff,
+                       __global const uint* sidx, uint nslot) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 d0 = ldims[0];
   int x0 = get_global_id(0) * 16, y = get_global_id(1), z = get_global_id(2);
@@ -456,6 +465,9 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
   // A dead ray stops (all lanes), unless it marches on to its far part (need_far, lanes
   // before the switch).
   int16 dead_stops = (int16)(need_far ? 0 : -1);
+  if (need_far) {
+    for (size_t m = row * nslot * 3; m < (row + n) * nslot * 3; m++) fout[m] = 0.0f;
+  }
   float16 acc[12], acc2[15];
   for (int k = 0; k < 12; k++) acc[k] = (float16)(0.0f);
   for (int k = 0; k < 15; k++) acc2[k] = (float16)(0.0f);
@@ -622,7 +634,9 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       float16 fv[3] = {f0, f1, f2};
       for (int ch = 0; ch < 3; ch++) {
         vstore16(fv[ch], 0, ft);
-        for (int i = 0; i < n; i++) fout[((row + i) * ndir + d) * 3 + ch] = ft[i];
+        for (uint k = soff[d]; k < soff[d + 1]; k++) {
+          for (int i = 0; i < n; i++) fout[((row + i) * nslot + sidx[k]) * 3 + ch] += ft[i];
+        }
       }
     }
     l0 = select(l0, l0 + t1 * f0, farm);
@@ -645,15 +659,14 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
 
 // ---------------------------------------------------------------------------------------
 // gather_far (merged far field): the coarser cascade's far field at every cell centre of
-// this one and each of its nd directions, for `gather`'s fin (twin: src/cpu/gather.rs
-// far_in). far: the coarser cascade's fout ([(cell·ncd + j)·3 + ch] over cdx·cdy·cdz
-// cells); (ox, oy, oz): this cascade's minimum corner in the coarser one's cells;
-// trilinear over the 8 coarser cell centres around the point (clamped to that grid);
-// per direction d the mean over the coarser directions gidx[goff[d]..goff[d + 1]]
-// (src/gather.rs direction_groups). fin: [(cell·nd + d)·3 + ch].
-__kernel void gather_far(__global const float* far, int cdx, int cdy, int cdz, uint ncd, int ox, int oy, int oz,
-                         int fdx, int fdy, int fdz, uint nd, __global const uint* goff, __global const uint* gidx,
-                         __global float* fin) {
+// this one, for `gather`'s fin (twin: src/cpu/gather.rs far_in). far: the coarser
+// cascade's fout, already summed into this cascade's direction slots (nf = 3·nd floats per
+// coarser cell); (ox, oy, oz): this cascade's minimum corner in the coarser one's cells;
+// trilinear over the 8 coarser cell centres around the point (clamped to that grid), then
+// divided by each slot's group size (gn3, per float). fin: [(cell·nd + d)·3 + ch]. nf is a
+// multiple of 24 (nd of 8s): float8 over the floats of a cell.
+__kernel void gather_far(__global const float* far, int cdx, int cdy, int cdz, int ox, int oy, int oz, int fdx,
+                         int fdy, int fdz, uint nf, __global const float* gn3, __global float* fin) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= fdx || y >= fdy || z >= fdz) return;
   int c[3] = {x, y, z}, cd[3] = {cdx, cdy, cdz}, co[3] = {ox, oy, oz};
@@ -665,7 +678,7 @@ __kernel void gather_far(__global const float* far, int cdx, int cdy, int cdz, u
     j0[a] = max(min((int)floor(p), cd[a] - 2), 0);
     fr[a] = clamp(p - (float)j0[a], 0.0f, 1.0f);
   }
-  uint probe[8];
+  size_t probe[8];
   float w[8];
   for (int k = 0; k < 8; k++) {
     int off[3] = {k & 1, (k >> 1) & 1, k >> 2};
@@ -675,30 +688,15 @@ __kernel void gather_far(__global const float* far, int cdx, int cdy, int cdz, u
       wk *= off[a] == 1 ? fr[a] : 1.0f - fr[a];
       q[a] = min(j0[a] + off[a], cd[a] - 1);
     }
-    probe[k] = (uint)((q[2] * cdy + q[1]) * cdx + q[0]);
+    probe[k] = (size_t)((q[2] * cdy + q[1]) * cdx + q[0]) * nf;
     w[k] = wk;
   }
   size_t cell = ((size_t)z * fdy + y) * fdx + x;
-  for (uint d = 0; d < nd; d++) {
-    uint g0 = goff[d], g1 = goff[d + 1];
-    float e0 = 0.0f, e1 = 0.0f, e2 = 0.0f;
+  for (uint v = 0; v < nf / 8; v++) {
+    float8 e = (float8)(0.0f);
     for (int k = 0; k < 8; k++) {
-      if (w[k] == 0.0f) continue;
-      float s0 = 0.0f, s1 = 0.0f, s2 = 0.0f;
-      for (uint g = g0; g < g1; g++) {
-        __global const float* p = far + ((size_t)probe[k] * ncd + gidx[g]) * 3;
-        s0 += p[0];
-        s1 += p[1];
-        s2 += p[2];
-      }
-      e0 += w[k] * s0;
-      e1 += w[k] * s1;
-      e2 += w[k] * s2;
+      if (w[k] != 0.0f) e += w[k] * vload8(v, far + probe[k]);
     }
-    float gn = (float)(g1 - g0);
-    __global float* o = fin + (cell * nd + d) * 3;
-    o[0] = e0 / gn;
-    o[1] = e1 / gn;
-    o[2] = e2 / gn;
+    vstore8(e / vload8(v, gn3), v, fin + cell * nf);
   }
 }

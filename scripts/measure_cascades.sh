@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Issue 11's acceptance measurement: a 3-cascade 32³ configuration (`--grid 32 --cascades 3`)
-# against the single fitted 64³ grid (`--grid 64`) on Sponza, the conference room (both from
+# Issue 11's acceptance measurement: a 3-cascade 32³ configuration (`--grid 32 --cascades 3`,
+# the default merged far field; also without it, `--cascade-merge off`, and with 128/256/512
+# directions, nominal size only) against the single fitted 64³ grid (`--grid 64`) on Sponza, the conference room (both from
 # ../shared/scenes, skipped with a message when absent) and this project's long room
 # (scenes/long_room_spot.json, a camera inside a 40 m hall); SCENES=yard adds this project's
 # yard (scenes/yard_spot.json: a 2 m booth in a 48 m walled yard, what cascades are for).
@@ -52,6 +53,8 @@ scene_path() {
 # Configurations: LABEL|FLAGS-WITHOUT-GRID|NOMINAL|NEIGHBOURING SIZES
 CONFIGS=(
     "c3|--cascades 3|32|30 31 32 33 34"
+    "c3p|--cascades 3 --cascade-merge off|32|30 31 32 33 34"
+    "c3w|--cascades 3 --cascade-directions 128,256,512|32|32"
     "s||64|60 62 63 64 66"
 )
 
@@ -155,12 +158,14 @@ done
 python3 - "$OUT" "$LPV" "$TIME_TRIALS" "$SPP" "$RAYS" "${measured[@]}" <<'EOF'
 import json, os, statistics, sys, datetime, platform
 out, lpv, trials_n, spp, rays, scenes = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5], sys.argv[6:]
-configs = [("c3", "`--grid N --cascades 3`", 32, [30, 31, 32, 33, 34]),
+configs = [("c3", "`--grid N --cascades 3` (merged far field, 128/128/512 directions)", 32, [30, 31, 32, 33, 34]),
+           ("c3p", "`--grid N --cascades 3 --cascade-merge off` (128 directions each)", 32, [30, 31, 32, 33, 34]),
+           ("c3w", "`--grid N --cascades 3 --cascade-directions 128,256,512`", 32, [32]),
            ("s", "`--grid N` (single)", 64, [60, 62, 63, 64, 66])]
 def load(p):
     with open(p) as f: return json.load(f)
 lines = []
-lines.append("Issue 11: 3 cascades of 32³ vs the single fitted 64³ grid (gather, other flags default). "
+lines.append("Issue 11: 3 cascades of 32³ (3 ways) vs the single fitted 64³ grid (gather, other flags default). "
              f"Binary `{lpv}`, {datetime.date.today()}, {os.cpu_count()} CPU threads ({platform.node()}). "
              f"Image: relative L2 / energy ratio of `lpv render`'s indirect.exr against the {spp}-spp path-traced "
              "reference at the nominal N; mean ± sample std dev [min, max] of the relative L2 over the neighbouring N. "
@@ -197,7 +202,7 @@ for sc in scenes:
         r["cg"] = load(cp) if os.path.exists(cp) else None
         res[label] = (r, desc, nom, sizes)
     base_ms = res["s"][0]["ms"]
-    for label in ("c3", "s"):
+    for label, _, _, _ in configs:
         r, desc, nom, sizes = res[label]
         e = r["errs"]
         nomtxt = f"{e[nom]['relative_l2']:.3f} / {e[nom]['energy_ratio']:.3f}" if nom in e else "–"
@@ -216,23 +221,25 @@ for sc in scenes:
         ratio = (f"{r['ms'] / base_ms:.2f} [{min(pairs):.2f}, {max(pairs):.2f}]"
                  if r["ms"] is not None and base_ms and pairs else "–")
         lines.append(f"| {sc} | {desc} | {nom} | {nomtxt} | {spread} | {cgtxt} | {per} | {ms} | {ratio} |")
-    c, s = res["c3"][0], res["s"][0]
-    def mean_err(r, sizes): 
+    s = res["s"][0]
+    def mean_err(r, sizes):
         v = [r["errs"][n]["relative_l2"] for n in sizes if n in r["errs"]]
-        return statistics.mean(v) if v else None
-    try:
-        a_nom = c["errs"][32]["relative_l2"] < s["errs"][64]["relative_l2"]
-    except KeyError:
-        a_nom = None
-    mc, ms_ = mean_err(c, res["c3"][3]), mean_err(s, res["s"][3])
-    a_mean = (mc < ms_) if mc is not None and ms_ is not None else None
-    a_grid = (c["cg"]["relative_l2"] < s["cg"]["relative_l2"]) if c["cg"] and s["cg"] else None
-    b = (c["ms"] <= base_ms / 3) if c["ms"] is not None and base_ms else None
-    yn = lambda x: "–" if x is None else ("yes" if x else "**no**")
-    verdicts.append(f"| {sc} | {yn(a_nom)} | {yn(a_mean)} | {yn(a_grid)} | {yn(b)} |")
+        return statistics.mean(v) if len(v) >= 2 else None
+    for label, _, _, _ in configs[:-1]:
+        c = res[label][0]
+        try:
+            a_nom = c["errs"][32]["relative_l2"] < s["errs"][64]["relative_l2"]
+        except KeyError:
+            a_nom = None
+        mc, ms_ = mean_err(c, res[label][3]), mean_err(s, res["s"][3])
+        a_mean = (mc < ms_) if mc is not None and ms_ is not None else None
+        a_grid = (c["cg"]["relative_l2"] < s["cg"]["relative_l2"]) if c["cg"] and s["cg"] else None
+        b = (c["ms"] <= base_ms / 3) if c["ms"] is not None and base_ms else None
+        yn = lambda x: "–" if x is None else ("yes" if x else "**no**")
+        verdicts.append(f"| {sc} | {label} | {yn(a_nom)} | {yn(a_mean)} | {yn(a_grid)} | {yn(b)} |")
 lines.append("")
-lines.append("| scene | (a) image, nominal: cascades lower | (a) image, mean over N: cascades lower | (a) grid space: cascades lower | (b) cascades ≤ 1/3 of 64³ ms |")
-lines.append("|---|---|---|---|---|")
+lines.append("| scene | configuration | (a) image, nominal: cascades lower | (a) image, mean over N: cascades lower | (a) grid space: cascades lower | (b) cascades ≤ 1/3 of 64³ ms |")
+lines.append("|---|---|---|---|---|---|")
 lines += verdicts
 text = "\n".join(lines) + "\n"
 with open(f"{out}/table.md", "w") as f: f.write(text)

@@ -207,6 +207,29 @@ pub fn direction_groups(fine: &[f32], coarse: &[f32]) -> (Vec<u32>, Vec<u32>) {
     (off, groups.concat())
 }
 
+/// [`direction_groups`] seen from the coarser cascade, as its march adds its far part: the
+/// finer cascade's direction slots of coarse direction `j` are `idx[off[j]..off[j + 1]]`
+/// (ascending; one, or more where a fine direction no coarse one chose took `j` as its
+/// nearest), and `gn3` holds each slot's group size, once per channel (`3·fine` floats:
+/// the divisor of the slot's sum).
+pub fn scatter_groups(fine: &[f32], coarse: &[f32]) -> (Vec<u32>, Vec<u32>, Vec<f32>) {
+    let (goff, gidx) = direction_groups(fine, coarse);
+    let nc = coarse.len() / DIRECTION_FLOATS;
+    let mut slots = vec![Vec::new(); nc];
+    let mut gn3 = Vec::with_capacity(3 * (goff.len() - 1));
+    for (d, w) in goff.windows(2).enumerate() {
+        for &j in &gidx[w[0] as usize..w[1] as usize] {
+            slots[j as usize].push(d as u32);
+        }
+        gn3.extend([(w[1] - w[0]) as f32; 3]);
+    }
+    let mut off = vec![0u32];
+    for s in &slots {
+        off.push(off.last().copied().unwrap_or(0) + s.len() as u32);
+    }
+    (off, slots.concat(), gn3)
+}
+
 /// One cascade's gather input on the device: its injected grid `cur`, its RSM occluders
 /// and, where used, the scene triangles' occluders ([`crate::voxel::occluders`]).
 pub(crate) type ClInput<'a> = (&'a Buffer<f32>, &'a Buffer<f32>, Option<&'a Buffer<f32>>);
@@ -222,12 +245,13 @@ pub(crate) struct LevelTables {
 
 /// One cascade's part of the merged far field on the device ([`GatherParams::merged`]).
 struct FarBuffers {
-    /// Its own far part for the next finer cascade (every cascade but the finest).
-    out: Option<Buffer<f32>>,
-    /// The next coarser cascade's far field at its cells and directions, with the CSR
-    /// direction groups (offsets, indices) it is averaged over ([`direction_groups`]);
-    /// every cascade but the outermost.
-    input: Option<(Buffer<f32>, Buffer<u32>, Buffer<u32>)>,
+    /// Its own far part for the next finer cascade (every cascade but the finest), summed
+    /// into that cascade's direction slots, with the CSR slots of each direction
+    /// ([`scatter_groups`]: offsets, indices) and the slot count.
+    out: Option<(Buffer<f32>, Buffer<u32>, Buffer<u32>, u32)>,
+    /// The next coarser cascade's far field at its cells and directions, with each slot's
+    /// group size per float (every cascade but the outermost).
+    input: Option<(Buffer<f32>, Buffer<f32>)>,
 }
 
 /// The gather's device buffers for one set of cascades and [`GatherParams`]
@@ -320,14 +344,21 @@ impl ClGather {
             let nd = t.len() / DIRECTION_FLOATS;
             dirs.push((buf, nd as u32));
             if g.merged(n) {
-                let floats = specs[k].cell_count() * nd * 3;
-                let out = if k > 0 { Some(cl.buffer::<f32>(floats)?) } else { None };
-                let input = if k + 1 < n {
-                    let (off, idx) = direction_groups(&t, &table(k + 1));
+                let cells = specs[k].cell_count();
+                let out = if k > 0 {
+                    let (off, idx, gn3) = scatter_groups(&table(k - 1), &t);
                     let (bo, bi) = (cl.buffer::<u32>(off.len())?, cl.buffer::<u32>(idx.len())?);
                     cl.upload(&bo, &off)?;
                     cl.upload(&bi, &idx)?;
-                    Some((cl.buffer::<f32>(floats)?, bo, bi))
+                    Some((cl.buffer::<f32>(cells * gn3.len())?, bo, bi, (gn3.len() / 3) as u32))
+                } else {
+                    None
+                };
+                let input = if k + 1 < n {
+                    let (_, _, gn3) = scatter_groups(&t, &table(k + 1));
+                    let b = cl.buffer::<f32>(gn3.len())?;
+                    cl.upload(&b, &gn3)?;
+                    Some((cl.buffer::<f32>(cells * nd * 3)?, b))
                 } else {
                     None
                 };
@@ -433,8 +464,8 @@ impl ClGather {
             let bands = if g.bands == 3 && out2.is_some() { 3 } else { 2 };
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
             let far = b.far.get(k);
-            if let (Some(FarBuffers { input: Some((fin, goff, gidx)), .. }), Some(coarse)) = (far, b.far.get(k + 1)) {
-                let cfar = coarse.out.as_ref().ok_or_else(|| crate::Error::Config("gather: no far field of the coarser cascade".into()))?;
+            if let (Some(FarBuffers { input: Some((fin, gn3)), .. }), Some(coarse)) = (far, b.far.get(k + 1)) {
+                let (cfar, ..) = coarse.out.as_ref().ok_or_else(|| crate::Error::Config("gather: no far field of the coarser cascade".into()))?;
                 let (cd, co) = (specs[k + 1].dims.map(|d| d as i32), corner_in(spec, &specs[k + 1]));
                 launch(
                     cl,
@@ -446,23 +477,21 @@ impl ClGather {
                         Arg::I32(cd[0]),
                         Arg::I32(cd[1]),
                         Arg::I32(cd[2]),
-                        Arg::U32(b.dirs[k + 1].1),
                         Arg::I32(co[0]),
                         Arg::I32(co[1]),
                         Arg::I32(co[2]),
                         Arg::I32(nx as i32),
                         Arg::I32(ny as i32),
                         Arg::I32(nz as i32),
-                        Arg::U32(*nd),
-                        Arg::U(goff),
-                        Arg::U(gidx),
+                        Arg::U32(*nd * 3),
+                        Arg::F(gn3),
                         Arg::F(fin),
                     ],
                     "propagate",
                     ev,
                 )?;
             }
-            let fin = far.and_then(|f| f.input.as_ref()).map(|(f, _, _)| f);
+            let fin = far.and_then(|f| f.input.as_ref()).map(|(f, _)| f);
             let fout = far.and_then(|f| f.out.as_ref());
             // gather16: one work-item per 16 cells of a row (PoCL picks the work-group).
             let (kern, gx) = if lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
@@ -489,7 +518,10 @@ impl ClGather {
                     Arg::F(fin.unwrap_or(out)),
                     Arg::I32(fin.is_some() as i32),
                     Arg::I32(fout.is_some() as i32),
-                    Arg::F(fout.unwrap_or(out)),
+                    Arg::F(fout.map_or(out, |f| &f.0)),
+                    Arg::U(fout.map_or(&t.offs, |f| &f.1)),
+                    Arg::U(fout.map_or(&t.offs, |f| &f.2)),
+                    Arg::U32(fout.map_or(0, |f| f.3)),
                 ],
                 "propagate",
                 ev,

@@ -39,7 +39,8 @@ pub struct MemoryEstimate {
 
 /// What a frame of `scene` on `spec` with `config` allocates: RSM (3 float4 per texel and
 /// a 64-bit depth per texel of one face), injection (2 private grids and the geometry
-/// volume), propagation (2 ping-pong grids of 15 planes, accumulation, GV faces, output).
+/// volume), propagation (2 ping-pong grids of 15 planes, accumulation, GV faces, output),
+/// the gather's records and, for merged cascades, their far field.
 pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> MemoryEstimate {
     let views = crate::rsm::frame_views(&scene.lights, scene.bounds(), config).len() as u64;
     let res = config.rsm_resolution as u64;
@@ -75,6 +76,11 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
         if config.formulation == crate::Formulation::Gather && config.gather_scene_occluders { cells * inject::OCC_FLOATS as u64 * f } else { 0 },
         // Band 2 of a 3-band grid.
         if config.bands == 3 { cells * 15 * f } else { 0 },
+        // The merged far field of cascades (Config::cascade_merge): its own far part and
+        // the coarser cascade's at its cells, 3 floats per cell and direction each (counted
+        // at the most directions any cascade takes).
+        far_field_floats(config, spec) * f,
+        far_field_floats(config, spec) * f,
         // The gather's record pyramid (with Formulation::Gather only).
         if config.formulation == crate::Formulation::Gather {
             crate::gather::level_offsets(spec.dims, config.gather_levels).1 as u64 * (crate::gather::RECORD_FLOATS + crate::gather::MARCH_WORDS) as u64 * f
@@ -83,6 +89,16 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
         },
     ];
     MemoryEstimate { rsm_texels: texels, largest_buffer: bufs.iter().copied().max().unwrap_or(0), total: bufs.iter().sum() }
+}
+
+/// Floats of one merged far-field buffer of a cascade of `spec`'s cells (0 without the
+/// merge): 3 per cell and direction, at the most directions any cascade of `config` takes.
+fn far_field_floats(config: &Config, spec: &GridSpec) -> u64 {
+    if config.formulation != crate::Formulation::Gather || !config.cascade_merge || config.cascades < 2 {
+        return 0;
+    }
+    let d = (0..config.cascades as usize).map(|k| config.cascade_directions_for(k, spec)).max().unwrap_or(0);
+    spec.cell_count() as u64 * d as u64 * 3
 }
 
 /// `(total, largest single allocation, whose)` bytes a backend may use.

@@ -239,9 +239,23 @@ pub struct FarField<'a> {
     /// stops where it enters a cell at `2·switch` or more and adds it, times its far
     /// transmittance.
     pub input: Option<&'a [f32]>,
-    /// Return this cascade's far part per cell and direction (for the next finer cascade);
-    /// rays dead before `switch` march on to sum it.
-    pub output: bool,
+    /// Return this cascade's far part (for the next finer cascade), summed per cell into
+    /// that cascade's direction slots ([`crate::gather::scatter_groups`]); rays dead before
+    /// `switch` march on to sum it.
+    pub output: Option<Scatter<'a>>,
+}
+
+/// Where a cascade's directions add their far part among the next finer cascade's `slots`
+/// directions: direction `d` into slots `idx[off[d]..off[d + 1]]`
+/// ([`crate::gather::scatter_groups`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Scatter<'a> {
+    /// CSR offsets, one per direction of this cascade and one past the last.
+    pub off: &'a [u32],
+    /// The slots (directions of the finer cascade).
+    pub idx: &'a [u32],
+    /// The finer cascade's direction count.
+    pub slots: usize,
 }
 
 /// What [`march_records`] returns.
@@ -250,8 +264,9 @@ pub struct March {
     pub out: Vec<f32>,
     /// Band 2, 15 per cell (empty with 2 bands).
     pub out2: Vec<f32>,
-    /// With [`FarField::output`]: the far part of every cell's rays, `[(cell·nd + d)·3 + ch]`
-    /// (W/m²/sr); empty otherwise.
+    /// With [`FarField::output`]: the far part of every cell's rays summed into the finer
+    /// cascade's direction slots, `[(cell·slots + slot)·3 + ch]` (W/m²/sr, the sum over the
+    /// slot's group); empty otherwise.
     pub far: Vec<f32>,
     /// Cells visited by all marches (every visit reads one record): the gather's work, for
     /// `lpv bench`'s load model.
@@ -266,10 +281,11 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
     let nd = dirs.len() / DIRECTION_FLOATS;
     let mut out = vec![0f32; cells * 12];
     let mut out2 = vec![0f32; if bands == 3 { cells * 15 } else { 0 }];
-    let mut far = vec![0f32; if ff.output { cells * nd * 3 } else { 0 }];
+    let nslot = ff.output.map_or(0, |o| o.slots);
+    let mut far = vec![0f32; cells * nslot * 3];
     // Empty chunks where a part is not computed: every cell gets a slice.
     let chunks2: Vec<&mut [f32]> = if bands == 3 { out2.chunks_mut(15).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
-    let chunksf: Vec<&mut [f32]> = if ff.output { far.chunks_mut(nd * 3).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
+    let chunksf: Vec<&mut [f32]> = if nslot > 0 { far.chunks_mut(nslot * 3).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
     let visits = out.par_chunks_mut(12).zip(chunks2.into_par_iter()).zip(chunksf.into_par_iter()).enumerate().map(|(i, ((o, o2), fo))| {
         let cell0 = [(i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1])];
         let origin = cell0.map(|c| c as f32 + 0.5);
@@ -318,7 +334,7 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
                 }
                 let q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] + 2.0 * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
                 // A dead ray stops, unless it must march on to its far part.
-                let stop = |t: f32| t < GATHER_MIN_T && (farm || !ff.output);
+                let stop = |t: f32| t < GATHER_MIN_T && (farm || ff.output.is_none());
                 if pc {
                     // A planar cell (the start cell too) occludes where the ray crosses its
                     // plane between entering it (`tin`) and leaving it.
@@ -416,8 +432,12 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
                     }
                 }
             }
-            if ff.output {
-                fo[3 * di..3 * di + 3].copy_from_slice(&f);
+            if let Some(sc) = ff.output {
+                for &slot in &sc.idx[sc.off[di] as usize..sc.off[di + 1] as usize] {
+                    for ch in 0..3 {
+                        fo[3 * slot as usize + ch] += f[ch];
+                    }
+                }
             }
             if farm {
                 for ch in 0..3 {
@@ -450,42 +470,27 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
 }
 
 /// Mirrors `gather_far`: the far field of the coarser cascade (`far`, [`March::far`] over
-/// its `coarse` dims and `ncd` directions) at every cell centre of the finer cascade
-/// (`fine` dims, its minimum corner at `corner` in the coarser one's cells) and each of
-/// its directions: trilinear over the 8 coarse cell centres around the point (clamped to
-/// the coarse grid), and per fine direction `d` the mean over the coarse directions
-/// `groups.1[groups.0[d]..groups.0[d + 1]]` ([`crate::gather::direction_groups`]).
-/// `[(cell·nd + d)·3 + ch]`, W/m²/sr.
-pub fn far_in(fine: [i32; 3], coarse: [i32; 3], corner: [i32; 3], far: &[f32], ncd: usize, groups: (&[u32], &[u32])) -> Vec<f32> {
-    let (goff, gidx) = groups;
-    let nd = goff.len() - 1;
+/// its `coarse` dims, summed into this cascade's `nf / 3` direction slots) at every cell
+/// centre of this cascade (`fine` dims, its minimum corner at `corner` in the coarser one's
+/// cells): trilinear over the 8 coarse cell centres around the point (clamped to the
+/// coarse grid), divided by each slot's group size (`gn3`, one per float:
+/// [`crate::gather::scatter_groups`]), so per direction the mean over the coarse directions
+/// of its group. `[(cell·nd + d)·3 + ch]`, W/m²/sr.
+pub fn far_in(fine: [i32; 3], coarse: [i32; 3], corner: [i32; 3], far: &[f32], gn3: &[f32]) -> Vec<f32> {
+    let nf = gn3.len();
     let n = (fine[0] * fine[1] * fine[2]) as usize;
-    let mut v = vec![0f32; n * nd * 3];
-    v.par_chunks_mut(nd * 3).enumerate().for_each(|(i, o)| {
+    let mut v = vec![0f32; n * nf];
+    v.par_chunks_mut(nf).enumerate().for_each(|(i, o)| {
         let c = [(i as i32) % fine[0], (i as i32 / fine[0]) % fine[1], i as i32 / (fine[0] * fine[1])];
         let (probes, weights) = far_probes(c, coarse, corner);
-        for d in 0..nd {
-            let (g0, g1) = (goff[d] as usize, goff[d + 1] as usize);
-            let mut e = [0f32; 3];
-            for (p, w) in probes.iter().zip(weights) {
-                if w == 0.0 {
-                    continue;
-                }
-                let mut s = [0f32; 3];
-                for &j in &gidx[g0..g1] {
-                    let b = (*p as usize * ncd + j as usize) * 3;
-                    for ch in 0..3 {
-                        s[ch] += far[b + ch];
-                    }
-                }
-                for ch in 0..3 {
-                    e[ch] += w * s[ch];
+        for (m, om) in o.iter_mut().enumerate() {
+            let mut e = 0f32;
+            for (p, &w) in probes.iter().zip(&weights) {
+                if w != 0.0 {
+                    e += w * far[*p as usize * nf + m];
                 }
             }
-            let gn = (g1 - g0) as f32;
-            for ch in 0..3 {
-                o[3 * d + ch] = e[ch] / gn;
-            }
+            *om = e / gn3[m];
         }
     });
     v
@@ -552,14 +557,17 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams
         let lv = layout.march(specs, k);
         let input = match res.get_mut(k + 1) {
             Some(Some(coarse)) if merged => {
-                let (goff, gidx) = crate::gather::direction_groups(&dirs[k], &dirs[k + 1]);
+                let (_, _, gn3) = crate::gather::scatter_groups(&dirs[k], &dirs[k + 1]);
                 let corner = crate::gather::corner_in(&specs[k], &specs[k + 1]);
                 let far = std::mem::take(&mut coarse.far);
-                Some(far_in(lv[0].dims, lv[1].dims, corner, &far, dirs[k + 1].len() / DIRECTION_FLOATS, (&goff, &gidx)))
+                Some(far_in(lv[0].dims, lv[1].dims, corner, &far, &gn3))
             }
             _ => None,
         };
-        let ff = FarField { merged, input: input.as_deref(), output: merged && k > 0 };
+        // Where this cascade's far part goes among the next finer one's directions.
+        let scatter = (merged && k > 0).then(|| crate::gather::scatter_groups(&dirs[k - 1], &dirs[k]));
+        let output = scatter.as_ref().map(|(off, idx, gn3)| Scatter { off, idx, slots: gn3.len() / 3 });
+        let ff = FarField { merged, input: input.as_deref(), output };
         res[k] = Some(march_records(&lv, &words, g.switch_cells as f32, &dirs[k], g.bands, ff));
     }
     Ok(res.into_iter().map(|m| m.expect("every cascade marched")).collect())
@@ -685,24 +693,27 @@ mod tests {
     #[test]
     fn the_far_field_is_read_at_the_fine_cell_centres_trilinearly_and_averaged_over_its_group() {
         // A coarse 5×4×6 far field, linear in the coarse cell centre (j + 0.5 per axis) and
-        // different per direction and channel; a fine 6×4×8 cascade at corner (1, 1, 1).
+        // different per coarse direction and channel; a fine 6×4×8 cascade at corner
+        // (1, 1, 1) whose direction 0 reads coarse directions 0 and 2, direction 1 coarse 3:
+        // the coarse march leaves their sums in the fine slots.
         let (coarse, fine, corner) = ([5, 4, 6], [6, 4, 8], [1, 1, 1]);
-        let (ncd, nd) = (4usize, 2usize);
+        let nd = 2usize;
         let field = |p: [f32; 3], j: usize, ch: usize| 1.0 + 0.5 * p[0] - 0.25 * p[1] + 0.125 * p[2] + j as f32 + 10.0 * ch as f32;
+        let groups: [&[usize]; 2] = [&[0, 2], &[3]];
+        let gn3 = [2.0f32, 2.0, 2.0, 1.0, 1.0, 1.0];
         let cells = (coarse[0] * coarse[1] * coarse[2]) as usize;
-        let mut far = vec![0f32; cells * ncd * 3];
+        let mut far = vec![0f32; cells * nd * 3];
         for i in 0..cells {
-            let j3 = [i as i32 % coarse[0], (i as i32 / coarse[0]) % coarse[1], i as i32 / (coarse[0] * coarse[1])];
-            for j in 0..ncd {
+            let p = [i as i32 % coarse[0], (i as i32 / coarse[0]) % coarse[1], i as i32 / (coarse[0] * coarse[1])].map(|v| v as f32 + 0.5);
+            for (d, g) in groups.iter().enumerate() {
                 for ch in 0..3 {
-                    far[(i * ncd + j) * 3 + ch] = field(j3.map(|v| v as f32 + 0.5), j, ch);
+                    far[(i * nd + d) * 3 + ch] = g.iter().map(|&j| field(p, j, ch)).sum();
                 }
             }
         }
-        // Fine direction 0 reads coarse 0 and 2, direction 1 reads coarse 3.
-        let (goff, gidx) = (vec![0u32, 2, 3], vec![0u32, 2, 3]);
-        let v = far_in(fine, coarse, corner, &far, ncd, (&goff, &gidx));
+        let v = far_in(fine, coarse, corner, &far, &gn3);
         assert_eq!(v.len(), (fine[0] * fine[1] * fine[2]) as usize * nd * 3);
+        let mut checked = 0;
         for z in 0..fine[2] {
             for y in 0..fine[1] {
                 for x in 0..fine[0] {
@@ -713,6 +724,7 @@ mod tests {
                     if (0..3).any(|a| p[a] < 0.5 || p[a] > coarse[a] as f32 - 0.5) {
                         continue;
                     }
+                    checked += 1;
                     let i = ((z * fine[1] + y) * fine[0] + x) as usize;
                     for ch in 0..3 {
                         let want = [0.5 * (field(p, 0, ch) + field(p, 2, ch)), field(p, 3, ch)];
@@ -724,9 +736,28 @@ mod tests {
                 }
             }
         }
-        // A constant field is read as itself everywhere, the clamped border cells too.
-        let v = far_in(fine, coarse, corner, &vec![0.75f32; cells * ncd * 3], ncd, (&goff, &gidx));
+        assert!(checked >= 100, "{checked} interior cells");
+        // A constant field (each slot holding its group's sum) is read as itself
+        // everywhere, the clamped border cells too.
+        let constant: Vec<f32> = (0..cells * nd * 3).map(|m| 0.75 * gn3[m % (nd * 3)]).collect();
+        let v = far_in(fine, coarse, corner, &constant, &gn3);
         assert!(v.iter().all(|&x| (x - 0.75).abs() < 1e-6), "constant far field read as {:?}", v.iter().find(|&&x| (x - 0.75).abs() >= 1e-6));
+    }
+
+    #[test]
+    fn scatter_groups_invert_the_direction_groups() {
+        let (fine, coarse) = (crate::gather::directions(64), crate::gather::directions(256));
+        let (goff, gidx) = crate::gather::direction_groups(&fine, &coarse);
+        let (off, idx, gn3) = crate::gather::scatter_groups(&fine, &coarse);
+        assert_eq!((off.len(), gn3.len()), (257, 192));
+        for d in 0..64 {
+            let g = &gidx[goff[d] as usize..goff[d + 1] as usize];
+            assert!(gn3[3 * d..3 * d + 3].iter().all(|&n| n == g.len() as f32));
+            for j in 0..256u32 {
+                let slots = &idx[off[j as usize] as usize..off[j as usize + 1] as usize];
+                assert_eq!(g.contains(&j), slots.contains(&(d as u32)), "fine {d}, coarse {j}");
+            }
+        }
     }
 
     const GATHER_PLANAR_FOR_TESTS: f32 = crate::sh::GATHER_PLANAR;
