@@ -248,10 +248,20 @@ struct FarBuffers {
     /// Its own far part for the next finer cascade (every cascade but the finest), summed
     /// into that cascade's direction slots, with the CSR slots of each direction
     /// ([`scatter_groups`]: offsets, indices) and the slot count.
-    out: Option<(Buffer<f32>, Buffer<u32>, Buffer<u32>, u32)>,
+    out: Option<FarOut>,
     /// The next coarser cascade's far field at its cells and directions, with each slot's
     /// group size per float (every cascade but the outermost).
     input: Option<(Buffer<f32>, Buffer<f32>)>,
+}
+
+/// A cascade's far part on the device, summed into the finer cascade's direction slots.
+struct FarOut {
+    far: Buffer<f32>,
+    /// [`scatter_groups`]' offsets and slot indices.
+    off: Buffer<u32>,
+    idx: Buffer<u32>,
+    /// The finer cascade's direction count.
+    slots: u32,
 }
 
 /// The gather's device buffers for one set of cascades and [`GatherParams`]
@@ -350,7 +360,7 @@ impl ClGather {
                     let (bo, bi) = (cl.buffer::<u32>(off.len())?, cl.buffer::<u32>(idx.len())?);
                     cl.upload(&bo, &off)?;
                     cl.upload(&bi, &idx)?;
-                    Some((cl.buffer::<f32>(cells * gn3.len())?, bo, bi, (gn3.len() / 3) as u32))
+                    Some(FarOut { far: cl.buffer::<f32>(cells * gn3.len())?, off: bo, idx: bi, slots: (gn3.len() / 3) as u32 })
                 } else {
                     None
                 };
@@ -465,7 +475,7 @@ impl ClGather {
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
             let far = b.far.get(k);
             if let (Some(FarBuffers { input: Some((fin, gn3)), .. }), Some(coarse)) = (far, b.far.get(k + 1)) {
-                let (cfar, ..) = coarse.out.as_ref().ok_or_else(|| crate::Error::Config("gather: no far field of the coarser cascade".into()))?;
+                let FarOut { far: cfar, .. } = coarse.out.as_ref().ok_or_else(|| crate::Error::Config("gather: no far field of the coarser cascade".into()))?;
                 let (cd, co) = (specs[k + 1].dims.map(|d| d as i32), corner_in(spec, &specs[k + 1]));
                 launch(
                     cl,
@@ -518,10 +528,10 @@ impl ClGather {
                     Arg::F(fin.unwrap_or(out)),
                     Arg::I32(fin.is_some() as i32),
                     Arg::I32(fout.is_some() as i32),
-                    Arg::F(fout.map_or(out, |f| &f.0)),
-                    Arg::U(fout.map_or(&t.offs, |f| &f.1)),
-                    Arg::U(fout.map_or(&t.offs, |f| &f.2)),
-                    Arg::U32(fout.map_or(0, |f| f.3)),
+                    Arg::F(fout.map_or(out, |f| &f.far)),
+                    Arg::U(fout.map_or(&t.offs, |f| &f.off)),
+                    Arg::U(fout.map_or(&t.offs, |f| &f.idx)),
+                    Arg::U32(fout.map_or(0, |f| f.slots)),
                 ],
                 "propagate",
                 ev,
