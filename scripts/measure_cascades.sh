@@ -50,12 +50,13 @@ scene_path() {
     esac
 }
 
-# Configurations: LABEL|FLAGS-WITHOUT-GRID|NOMINAL|NEIGHBOURING SIZES
+# Configurations: LABEL|FLAGS-WITHOUT-GRID|NOMINAL|NEIGHBOURING SIZES|ORACLE (the label
+# whose placement, and so oracle, it shares: `lpv oracle` takes the placement flags only)
 CONFIGS=(
-    "c3|--cascades 3|32|30 31 32 33 34"
-    "c3p|--cascades 3 --cascade-merge off|32|30 31 32 33 34"
-    "c3w|--cascades 3 --cascade-directions 128,256,512|32|32"
-    "s||64|60 62 63 64 66"
+    "c3|--cascades 3|32|30 31 32 33 34|c3"
+    "c3p|--cascades 3 --cascade-merge off|32|30 31 32 33 34|c3"
+    "c3w|--cascades 3 --cascade-directions 128,256,512|32|32|c3"
+    "s||64|60 62 63 64 66|s"
 )
 
 need() { [ "$FORCE" = 1 ] || [ ! -s "$1" ]; }
@@ -89,12 +90,12 @@ timed_sizes() { # NOMINAL SIZES: the sizes whose frames are timed (and whose gri
 }
 
 measure_scene() { # NAME SCENE
-    local name=$1 scene=$2 dir="$OUT/$1" row label flags nominal sizes n d t
+    local name=$1 scene=$2 dir="$OUT/$1" row label flags nominal sizes olabel n d t
     mkdir -p "$dir"
     reference "$name" "$scene"
     # image space
     for row in "${CONFIGS[@]}"; do
-        IFS='|' read -r label flags nominal sizes <<< "$row"
+        IFS='|' read -r label flags nominal sizes olabel <<< "$row"
         for n in $sizes; do
             d="$dir/render_${label}_$n"
             if need "$d/compare.json"; then
@@ -110,7 +111,7 @@ measure_scene() { # NAME SCENE
     # trial 1's grid is the one compared with the oracle below
     for t in $(seq 1 "$TIME_TRIALS"); do
         for row in "${CONFIGS[@]}"; do
-            IFS='|' read -r label flags nominal sizes <<< "$row"
+            IFS='|' read -r label flags nominal sizes olabel <<< "$row"
             for n in $(timed_sizes "$nominal" "$sizes"); do
                 d="$dir/grid_${label}_$n"; [ "$t" = 1 ] || d="${d}_t$t"
                 if need "$d/grid.json"; then
@@ -125,14 +126,16 @@ measure_scene() { # NAME SCENE
     done
     # grid space
     for row in "${CONFIGS[@]}"; do
-        IFS='|' read -r label flags nominal sizes <<< "$row"
+        IFS='|' read -r label flags nominal sizes olabel <<< "$row"
         for n in $sizes; do
             [ "$n" = "$nominal" ] || [ "$GRID_SPACE" = all ] || continue
-            d="$dir/oracle_${label}_$n"
+            d="$dir/oracle_${olabel}_$n"
             if need "$d/grid.json"; then
                 mkdir -p "$d"
+                # The configuration with the oracle's label has only placement flags.
+                oflags=$(for r in "${CONFIGS[@]}"; do IFS='|' read -r l f _ <<< "$r"; [ "$l" = "$olabel" ] && echo "$f"; done)
                 # shellcheck disable=SC2086
-                run_logged "$d/oracle.log" "$LPV" oracle "$scene" --out "$d" --grid "$n" $flags --rays "$RAYS"
+                run_logged "$d/oracle.log" "$LPV" oracle "$scene" --out "$d" --grid "$n" $oflags --rays "$RAYS"
             fi
             if need "$dir/grid_${label}_$n/compare_grids.json"; then
                 "$LPV" compare-grids "$dir/grid_${label}_$n" "$d" --json \

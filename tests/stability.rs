@@ -428,7 +428,9 @@ fn flicker_of_a_slowly_moving_light() {
     // A cascade move changes its frame by more than the fitted grid's frame changes.
     let pop = stability::pop_over(cas, fit);
     eprintln!("camera moving: cascades / fitted change {extra:.3}, at cascade moves up to {pop:.3}");
-    // Measured 1.106 (the mean over all frames 1.081): the moves hardly stand out.
+    // Measured 1.106 with every cascade marching to the edge, 1.406 with the merged far
+    // field (the default since 2026-12-20: a moved cascade also re-reads the coarser
+    // cascade's far field at its new cell centres); the mean over all frames 0.98.
     assert!(pop > 1.0 && pop <= 1.5, "pop {pop}");
     assert_eq!(stability::pop_over(fit, cas), 0.0);
 }
