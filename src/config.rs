@@ -14,7 +14,8 @@ pub const MAX_GATHER_DIRECTIONS: u32 = 4096;
 /// the merged far field by default ([`Config::cascade_directions_for`]).
 pub const CASCADE_OUTER_DIRECTIONS: u32 = 4;
 // Config::cascade_directions and GatherParams::cascade_directions hold one entry per
-// cascade (a literal length: an expression there trips rustc 1.8x's MIR check).
+// cascade (a literal length: `MAX_CASCADES as usize` there made rustc 1.95 fail with an
+// internal compiler error, "broken MIR", in closures that capture a Config).
 const _: () = assert!(crate::cascade::MAX_CASCADES == 4);
 /// Largest [`Config::gather_levels`].
 pub const MAX_GATHER_LEVELS: u32 = 4;
