@@ -503,14 +503,19 @@ impl ClGather {
             }
             let fin = far.and_then(|f| f.input.as_ref()).map(|(f, _)| f);
             let fout = far.and_then(|f| f.out.as_ref());
-            // gather16: one work-item per 16 cells of a row (PoCL picks the work-group).
+            // gather16: one work-item per 16 cells of a row.
             let (kern, gx) = if lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
-            let ls = [local_size(nx, 64), 1, 1];
+            // gather16 runs one work-item per work-group: left to PoCL, groups of up to
+            // thousands of work-items (64-cell cascades: global [4, 63, 64]) overflowed the
+            // worker thread's stack with the group's private data ("stack smashing detected"
+            // / a segfault in gather16, `--grid 64 --cascades 3`, tests/cascades.rs); one per
+            // group measured as fast (Sponza 45 against 44–67 ms, Cornell 212 against 212).
+            let ls = if lanes { [1, 1, 1] } else { [local_size(nx, 64), 1, 1] };
             launch(
                 cl,
                 kern,
                 &[gx, ny, nz],
-                if lanes { None } else { Some(&ls) },
+                Some(&ls),
                 &[
                     Arg::F(rec),
                     Arg::U32(moff as u32),

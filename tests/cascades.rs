@@ -112,6 +112,24 @@ fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
     }
 }
 
+#[test]
+fn sixty_four_cell_cascades_run_on_opencl_and_match_the_twin() {
+    // Regression: with 3 cascades of 64 cells PoCL chose work-groups of thousands of
+    // gather16 work-items and overflowed its thread stack ("stack smashing detected").
+    let Some(_) = common::opencl() else { return };
+    let scene = common::cornell();
+    let c = Config { grid: GridPlacement::FitScene { cells: 64 }, rsm_resolution: 64, gather_directions: 8, cascades: 3, ..Config::default() };
+    let b = Lpv::new(Config { device: Device::Cpu, ..c }).unwrap().compute(&scene).unwrap();
+    for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
+        let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..c }).unwrap().compute(&scene).unwrap();
+        for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
+            assert_eq!(x.spec.dims, y.spec.dims);
+            let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();
+            assert_eq!(diff, 0, "{march:?} cascade {k} ({:?}): {diff} values differ between OpenCL and the twin", x.spec.dims);
+        }
+    }
+}
+
 /// Band 0 of every cell of cascade `k`, summed.
 fn band0_sum(g: &ShGrid, k: usize) -> f64 {
     let c = g.cascades()[k];

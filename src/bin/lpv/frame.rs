@@ -272,6 +272,15 @@ pub(crate) fn rgb(v: [f64; 3]) -> String {
 pub(crate) fn print_summary(grid: &ShGrid, cold: &Stats, repeat: u32) {
     let (s, st) = (&grid.spec, &grid.stats);
     println!("grid: {}×{}×{} cells of {} (origin {})", s.dims[0], s.dims[1], s.dims[2], s.cell_size, s.origin);
+    if !grid.coarser.is_empty() {
+        for (k, c) in grid.cascades().iter().enumerate() {
+            let (d, cs) = (c.spec.dims, &c.stats);
+            println!(
+                "  cascade {k}: {}×{}×{} cells of {} (origin {}), {} gather directions, {} VPLs outside it",
+                d[0], d[1], d[2], c.spec.cell_size, c.spec.origin, cs.gather_directions, cs.vpls_outside
+            );
+        }
+    }
     println!("VPLs: {} ({} outside the grid)", st.vpl_count, st.vpls_outside);
     println!("RSM flux:      {}", rgb(st.rsm_flux));
     println!("injected flux: {}", rgb(st.injected_flux));
