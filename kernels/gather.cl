@@ -444,6 +444,18 @@ inline uint16 gw16(__global const uint* p, int16 i) {
   return (uint16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
                   p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
 }
+// ADD3 in lanes: the lanes of mask m add their light to the near sums, or to the far sums
+// where the ray is past the switch.
+#define ADD3_16(m, c0, c1, c2)                    \
+  do {                                            \
+    int16 mn_ = (m) & ~farm, mf_ = (m) & farm;    \
+    l0 = select(l0, l0 + (c0), mn_);              \
+    l1 = select(l1, l1 + (c1), mn_);              \
+    l2 = select(l2, l2 + (c2), mn_);              \
+    f0 = select(f0, f0 + (c0), mf_);              \
+    f1 = select(f1, f1 + (c1), mf_);              \
+    f2 = select(f2, f2 + (c2), mf_);              \
+  } while (0)
 __kernel void gather16(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
                        __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
                        __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
@@ -506,13 +518,7 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       int16 pc = as_int16(w7 >> 16) != (int16)(0);
       float16 c0 = t * select(r0 + r3 * cosv, r0, pc), c1 = t * select(r1 + r4 * cosv, r1, pc),
               c2 = t * select(r2 + r5 * cosv, r2, pc);
-      int16 an = act & ~farm, af = act & farm;
-      l0 = select(l0, l0 + c0, an);
-      l1 = select(l1, l1 + c1, an);
-      l2 = select(l2, l2 + c2, an);
-      f0 = select(f0, f0 + c0, af);
-      f1 = select(f1, f1 + c1, af);
-      f2 = select(f2, f2 + c2, af);
+      ADD3_16(act, c0, c1, c2);
       float16 q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);
       float16 sq = sqrt(fmax(q, 0.0f));
       int16 att;
@@ -534,13 +540,7 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
         int16 hit = act & pc & (fabs(un) > 1e-6f) & (tc >= tin - PLANE_SLACK) & (tc < fmin(fmin(tx, ty), tz) + PLANE_SLACK);
         int16 em = hit & (cosv > 0.0f);
         float16 e0 = t * r3, e1 = t * r4, e2 = t * r5;
-        int16 en = em & ~farm, ef = em & farm;
-        l0 = select(l0, l0 + e0, en);
-        l1 = select(l1, l1 + e1, en);
-        l2 = select(l2, l2 + e2, en);
-        f0 = select(f0, f0 + e0, ef);
-        f1 = select(f1, f1 + e1, ef);
-        f2 = select(f2, f2 + e2, ef);
+        ADD3_16(em, e0, e1, e2);
         float16 ap = fmin(sq / fabs(un), 1.0f);
         t = select(t, t * (1.0f - ap), hit);
         att = hit;

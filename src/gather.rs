@@ -337,7 +337,10 @@ impl ClGather {
         let rec = cl.buffer::<f32>(layout.total * (RECORD_FLOATS + MARCH_WORDS))?;
         let (mut tables, mut dirs, mut far) = (Vec::new(), Vec::new(), Vec::new());
         let n = specs.len();
-        let table = |k: usize| directions(g.directions_of(k));
+        let tables_d: Vec<Vec<f32>> = (0..n).map(|k| directions(g.directions_of(k))).collect();
+        // Per pair of neighbouring cascades (k, k + 1): how k + 1's far part maps onto k's
+        // directions, used by both (k + 1 scatters into it, k divides by its group sizes).
+        let pairs: Vec<_> = if g.merged(n) { tables_d.windows(2).map(|w| scatter_groups(&w[0], &w[1])).collect() } else { Vec::new() };
         for k in 0..n {
             let lv = layout.march(specs, k);
             let offs = cl.buffer::<u32>(lv.len())?;
@@ -348,7 +351,7 @@ impl ClGather {
             cl.upload(&dims, &d4)?;
             cl.upload(&orgs, &o4)?;
             tables.push(LevelTables { offs, dims, orgs, count: lv.len() as u32 });
-            let t = table(k);
+            let t = &tables_d[k];
             let buf = cl.buffer::<f32>(t.len().max(1))?;
             cl.upload(&buf, &t)?;
             let nd = t.len() / DIRECTION_FLOATS;
@@ -356,18 +359,18 @@ impl ClGather {
             if g.merged(n) {
                 let cells = specs[k].cell_count();
                 let out = if k > 0 {
-                    let (off, idx, gn3) = scatter_groups(&table(k - 1), &t);
+                    let (off, idx, gn3) = &pairs[k - 1];
                     let (bo, bi) = (cl.buffer::<u32>(off.len())?, cl.buffer::<u32>(idx.len())?);
-                    cl.upload(&bo, &off)?;
-                    cl.upload(&bi, &idx)?;
+                    cl.upload(&bo, off)?;
+                    cl.upload(&bi, idx)?;
                     Some(FarOut { far: cl.buffer::<f32>(cells * gn3.len())?, off: bo, idx: bi, slots: (gn3.len() / 3) as u32 })
                 } else {
                     None
                 };
                 let input = if k + 1 < n {
-                    let (_, _, gn3) = scatter_groups(&t, &table(k + 1));
+                    let (_, _, gn3) = &pairs[k];
                     let b = cl.buffer::<f32>(gn3.len())?;
-                    cl.upload(&b, &gn3)?;
+                    cl.upload(&b, gn3)?;
                     Some((cl.buffer::<f32>(cells * nd * 3)?, b))
                 } else {
                     None

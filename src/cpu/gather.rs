@@ -552,21 +552,26 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams
     let n = specs.len();
     let merged = g.merged(n);
     let dirs: Vec<Vec<f32>> = (0..n).map(|k| crate::gather::directions(g.directions_of(k))).collect();
+    // Per pair of neighbouring cascades (k, k + 1): how k + 1's far part maps onto k's
+    // directions (k + 1 scatters into it, k divides by its group sizes).
+    let pairs: Vec<_> = if merged { dirs.windows(2).map(|w| crate::gather::scatter_groups(&w[0], &w[1])).collect() } else { Vec::new() };
     let mut res: Vec<Option<March>> = (0..n).map(|_| None).collect();
     for k in (0..n).rev() {
         let lv = layout.march(specs, k);
         let input = match res.get_mut(k + 1) {
             Some(Some(coarse)) if merged => {
-                let (_, _, gn3) = crate::gather::scatter_groups(&dirs[k], &dirs[k + 1]);
+                let (_, _, gn3) = &pairs[k];
                 let corner = crate::gather::corner_in(&specs[k], &specs[k + 1]);
                 let far = std::mem::take(&mut coarse.far);
-                Some(far_in(lv[0].dims, lv[1].dims, corner, &far, &gn3))
+                Some(far_in(lv[0].dims, lv[1].dims, corner, &far, gn3))
             }
             _ => None,
         };
         // Where this cascade's far part goes among the next finer one's directions.
-        let scatter = (merged && k > 0).then(|| crate::gather::scatter_groups(&dirs[k - 1], &dirs[k]));
-        let output = scatter.as_ref().map(|(off, idx, gn3)| Scatter { off, idx, slots: gn3.len() / 3 });
+        let output = (merged && k > 0).then(|| {
+            let (off, idx, gn3) = &pairs[k - 1];
+            Scatter { off, idx, slots: gn3.len() / 3 }
+        });
         let ff = FarField { merged, input: input.as_deref(), output };
         res[k] = Some(march_records(&lv, &words, g.switch_cells as f32, &dirs[k], g.bands, ff));
     }
