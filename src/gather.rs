@@ -353,7 +353,7 @@ impl ClGather {
             tables.push(LevelTables { offs, dims, orgs, count: lv.len() as u32 });
             let t = &tables_d[k];
             let buf = cl.buffer::<f32>(t.len().max(1))?;
-            cl.upload(&buf, &t)?;
+            cl.upload(&buf, t)?;
             let nd = t.len() / DIRECTION_FLOATS;
             dirs.push((buf, nd as u32));
             if g.merged(n) {
