@@ -236,19 +236,28 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
     }                                                 \
   } while (0)
 
-// One visit's light into the near sum, or the far sum once the ray is past the switch
-// (merged far field).
-#define ADD3(c0, c1, c2)   \
-  do {                     \
-    if (farm) {            \
-      f0 += (c0);          \
-      f1 += (c1);          \
-      f2 += (c2);          \
-    } else {               \
-      l0 += (c0);          \
-      l1 += (c1);          \
-      l2 += (c2);          \
-    }                      \
+// One visit's light met at distance tw into the near sum, or, once the far part has
+// started (merged far field), split by the ramps' weights: the near part's share a1 in
+// this cascade's own ramp and the share a2 the ray keeps from the coarser far field's ramp
+// (instop); a1·a2·t1 to the near sum, (1 − a1)·a2 to the far sum (twin: src/cpu/gather.rs
+// ramp_weights, add_light).
+#define ADD3(tw, c0, c1, c2)                                                              \
+  do {                                                                                    \
+    if (farm) {                                                                           \
+      float a1_ = clamp((sw - (tw)) * mr, 0.0f, 1.0f);                                    \
+      float a2_ = instop ? clamp((2.0f * sw - (tw)) * (0.5f * mr), 0.0f, 1.0f) : 1.0f;    \
+      float wn_ = a1_ * a2_ * t1, wf_ = (1.0f - a1_) * a2_;                               \
+      l0 += wn_ * (c0);                                                                   \
+      l1 += wn_ * (c1);                                                                   \
+      l2 += wn_ * (c2);                                                                   \
+      f0 += wf_ * (c0);                                                                   \
+      f1 += wf_ * (c1);                                                                   \
+      f2 += wf_ * (c2);                                                                   \
+    } else {                                                                              \
+      l0 += (c0);                                                                         \
+      l1 += (c1);                                                                         \
+      l2 += (c2);                                                                         \
+    }                                                                                     \
   } while (0)
 
 // The march: level 0 cell by cell from the cell centre; where the ray crosses a boundary of
@@ -262,16 +271,18 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
 // bands = 3 also projects onto band 2 (coefficients 4..8, direction table floats 8..12)
 // into out2 (15 floats per cell: channel-major, [ch·5 + k − 4]).
 // merged (the merged far field of cascades, src/cpu/gather.rs FarField): from the first
-// cell the ray enters at te >= sw it sums the far part f with its own transmittance
-// (restarted at 1) and adds t1·f at the end; has_fin: at te >= 2·sw it adds the coarser
-// cascade's far field fin (gather_far, [(cell·ndir + d)·3 + ch]) times its far
-// transmittance and stops; need_far: adds f into the finer cascade's direction slots of
+// cell the ray enters at te >= ms it sums the far part f with its own transmittance
+// (restarted at 1), light met at t weighted 1 − clamp((sw − t)·mr, 0, 1) there (ADD3), and
+// adds t1·f at the end; has_fin: from the first cell entered at te >= 2·ms the light it
+// meets keeps the weight clamp((2·sw − t)·mr/2, 0, 1), it stops at te >= 2·sw (or dead,
+// or leaving the grid) and adds the coarser cascade's far field fin (gather_far,
+// [(cell·ndir + d)·3 + ch]) times its far transmittance at 2·ms (ts); need_far: adds f into the finer cascade's direction slots of
 // this direction, sidx[soff[d]..soff[d + 1]] (src/gather.rs scatter_groups), of fout
 // ([(cell·nslot + slot)·3 + ch], zeroed here first), and a ray dead before the switch
 // marches on to sum it. All 0: the plain march.
 __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
-                     __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
-                     __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
+                     __constant int4* lorg, uint levels, float sw, float ms, float mr, __global const float* dirs,
+                     uint ndir, __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
                      int has_fin, int need_far, __global float* fout, __global const uint* soff,
                      __global const uint* sidx, uint nslot) {
   __global const uint* mw = (__global const uint*)(rec + moff);
@@ -301,6 +312,9 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
     // Near part (l), far part (f, merged) and the near transmittance where f starts (t1).
     float l0 = 0.0f, l1 = 0.0f, l2 = 0.0f, f0 = 0.0f, f1 = 0.0f, f2 = 0.0f, t1 = 0.0f;
     int farm = 0;
+    // In the coarser far field's ramp (has_fin), and the far transmittance where it starts.
+    int instop = 0;
+    float ts = 0.0f;
     int first = 1;
     float tin = 0.0f;
     for (;;) {
@@ -325,9 +339,9 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
         pnz = as_float(w[14]);
       }
       if (pc) {
-        ADD3(t * r[0], t * r[1], t * r[2]);
+        ADD3(tin, t * r[0], t * r[1], t * r[2]);
       } else {
-        ADD3(t * (r[0] + r[3] * cosv), t * (r[1] + r[4] * cosv), t * (r[2] + r[5] * cosv));
+        ADD3(tin, t * (r[0] + r[3] * cosv), t * (r[1] + r[4] * cosv), t * (r[2] + r[5] * cosv));
       }
       float q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] +
                 2.0f * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
@@ -342,7 +356,7 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
                 ccz = (float)og.z + ((float)cz + 0.5f) * size - oz;
           float tc = (ph * size + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
           if (tc >= tin - PLANE_SLACK && tc < fmin(fmin(tx, ty), tz) + PLANE_SLACK) {
-            if (cosv > 0.0f) ADD3(t * r[3], t * r[4], t * r[5]);
+            if (cosv > 0.0f) ADD3(fmax(tc, tin), t * r[3], t * r[4], t * r[5]);
             float alpha = fmin(sqrt(fmax(q, 0.0f)) / fabs(un), 1.0f);
             t = t * (1.0f - alpha);
             if (t < GATHER_MIN_T && (farm || !need_far)) break;
@@ -360,17 +374,17 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
         if (tx < tz) { a = 0; te = tx; } else { a = 2; te = tz; }
       } else if (ty < tz) { a = 1; te = ty; } else { a = 2; te = tz; }
       tin = te;
-      if (merged && !farm && te >= sw) {
+      if (merged && !farm && te >= ms) {
         farm = 1;
         t1 = t < GATHER_MIN_T ? 0.0f : t;
         t = 1.0f;
       }
-      if (has_fin && te >= 2.0f * sw) {
-        __global const float* fc = fin + (cell * ndir + d) * 3;
-        f0 += t * fc[0];
-        f1 += t * fc[1];
-        f2 += t * fc[2];
-        break;
+      if (has_fin) {
+        if (!instop && te >= 2.0f * ms) {
+          instop = 1;
+          ts = t;
+        }
+        if (te >= 2.0f * sw) break;
       }
       int entered, sa, bound;
       if (a == 0) { cx += sx; entered = cx; sa = sx; bound = dims.x; tx += dtx; }
@@ -413,6 +427,12 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
         dtz = size * iz;
       }
     }
+    if (instop) {
+      __global const float* fc = fin + (cell * ndir + d) * 3;
+      f0 += ts * fc[0];
+      f1 += ts * fc[1];
+      f2 += ts * fc[2];
+    }
     if (need_far) {
       for (uint k = soff[d]; k < soff[d + 1]; k++) {
         __global float* fo = fout + (cell * nslot + sidx[k]) * 3;
@@ -444,21 +464,29 @@ inline uint16 gw16(__global const uint* p, int16 i) {
   return (uint16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
                   p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
 }
-// ADD3 in lanes: the lanes of mask m add their light to the near sums, or to the far sums
-// where the ray is past the switch.
-#define ADD3_16(m, c0, c1, c2)                    \
-  do {                                            \
-    int16 mn_ = (m) & ~farm, mf_ = (m) & farm;    \
-    l0 = select(l0, l0 + (c0), mn_);              \
-    l1 = select(l1, l1 + (c1), mn_);              \
-    l2 = select(l2, l2 + (c2), mn_);              \
-    f0 = select(f0, f0 + (c0), mf_);              \
-    f1 = select(f1, f1 + (c1), mf_);              \
-    f2 = select(f2, f2 + (c2), mf_);              \
+// ADD3 in lanes: the lanes of mask m add their light met at tw to the near sums, or,
+// where the far part has started, split by the ramps' weights as in ADD3.
+#define ADD3_16(m, tw, c0, c1, c2)                                                                            \
+  do {                                                                                                        \
+    int16 mn_ = (m) & ~farm, mf_ = (m) & farm;                                                                \
+    l0 = select(l0, l0 + (c0), mn_);                                                                          \
+    l1 = select(l1, l1 + (c1), mn_);                                                                          \
+    l2 = select(l2, l2 + (c2), mn_);                                                                          \
+    if (any(mf_)) {                                                                                           \
+      float16 a1_ = clamp((sw - (tw)) * mr, 0.0f, 1.0f);                                                      \
+      float16 a2_ = select((float16)(1.0f), clamp((2.0f * sw - (tw)) * (0.5f * mr), 0.0f, 1.0f), instop);     \
+      float16 wn_ = a1_ * a2_ * t1, wf_ = (1.0f - a1_) * a2_;                                                 \
+      l0 = select(l0, l0 + wn_ * (c0), mf_);                                                                  \
+      l1 = select(l1, l1 + wn_ * (c1), mf_);                                                                  \
+      l2 = select(l2, l2 + wn_ * (c2), mf_);                                                                  \
+      f0 = select(f0, f0 + wf_ * (c0), mf_);                                                                  \
+      f1 = select(f1, f1 + wf_ * (c1), mf_);                                                                  \
+      f2 = select(f2, f2 + wf_ * (c2), mf_);                                                                  \
+    }                                                                                                         \
   } while (0)
 __kernel void gather16(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
-                       __constant int4* lorg, uint levels, float sw, __global const float* dirs, uint ndir,
-                       __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
+                       __constant int4* lorg, uint levels, float sw, float ms, float mr, __global const float* dirs,
+                       uint ndir, __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
                        int has_fin, int need_far, __global float* fout, __global const uint* soff,
                        __global const uint* sidx, uint nslot) {
   __global const uint* mw = (__global const uint*)(rec + moff);
@@ -500,6 +528,8 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
     float16 l0 = (float16)(0.0f), l1 = (float16)(0.0f), l2 = (float16)(0.0f);
     float16 f0 = (float16)(0.0f), f1 = (float16)(0.0f), f2 = (float16)(0.0f), t1 = (float16)(0.0f);
     int16 farm = (int16)(0);
+    int16 instop = (int16)(0);
+    float16 ts = (float16)(0.0f);
     int16 first = (int16)(-1);
     float16 tin = (float16)(0.0f);
     int16 act = valid;
@@ -518,7 +548,7 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       int16 pc = as_int16(w7 >> 16) != (int16)(0);
       float16 c0 = t * select(r0 + r3 * cosv, r0, pc), c1 = t * select(r1 + r4 * cosv, r1, pc),
               c2 = t * select(r2 + r5 * cosv, r2, pc);
-      ADD3_16(act, c0, c1, c2);
+      ADD3_16(act, tin, c0, c1, c2);
       float16 q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);
       float16 sq = sqrt(fmax(q, 0.0f));
       int16 att;
@@ -540,7 +570,7 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
         int16 hit = act & pc & (fabs(un) > 1e-6f) & (tc >= tin - PLANE_SLACK) & (tc < fmin(fmin(tx, ty), tz) + PLANE_SLACK);
         int16 em = hit & (cosv > 0.0f);
         float16 e0 = t * r3, e1 = t * r4, e2 = t * r5;
-        ADD3_16(em, e0, e1, e2);
+        ADD3_16(em, fmax(tc, tin), e0, e1, e2);
         float16 ap = fmin(sq / fabs(un), 1.0f);
         t = select(t, t * (1.0f - ap), hit);
         att = hit;
@@ -558,22 +588,17 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
       float16 te = select(select(tz, ty, a1), tx, a0);
       tin = select(tin, te, act);
       if (merged) {
-        // The far part starts (as in `gather`), and past 2·sw the coarser far field ends it.
-        int16 fs = act & ~farm & (te >= sw);
+        // The far part starts (as in `gather`), the coarser far field's ramp starts, and
+        // past 2·sw the ray stops.
+        int16 fs = act & ~farm & (te >= ms);
         t1 = select(t1, select(t, (float16)(0.0f), t < GATHER_MIN_T), fs);
         t = select(t, (float16)(1.0f), fs);
         farm |= fs;
         if (has_fin) {
-          int16 rd = act & (te >= 2.0f * sw);
-          if (any(rd)) {
-            __global const uint* fw = (__global const uint*)fin;
-            int16 fi = select((int16)(0), (cellv * (int)ndir + (int)d) * 3, rd);
-            float16 g0 = as_float16(gw16(fw, fi)), g1 = as_float16(gw16(fw, fi + 1)), g2 = as_float16(gw16(fw, fi + 2));
-            f0 = select(f0, f0 + t * g0, rd);
-            f1 = select(f1, f1 + t * g1, rd);
-            f2 = select(f2, f2 + t * g2, rd);
-            act &= ~rd;
-          }
+          int16 ns = act & ~instop & (te >= 2.0f * ms);
+          ts = select(ts, t, ns);
+          instop |= ns;
+          act &= ~(te >= 2.0f * sw);
         }
       }
       cx = select(cx, cx + sx, act & a0);
@@ -628,6 +653,15 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
         dtz = select(dtz, size * iz, sw_m);
         sw_m = again;
       }
+    }
+    if (has_fin && any(instop)) {
+      // The coarser far field, times the far transmittance where its ramp started.
+      __global const uint* fw = (__global const uint*)fin;
+      int16 fi = select((int16)(0), (cellv * (int)ndir + (int)d) * 3, instop);
+      float16 g0 = as_float16(gw16(fw, fi)), g1 = as_float16(gw16(fw, fi + 1)), g2 = as_float16(gw16(fw, fi + 2));
+      f0 = select(f0, f0 + ts * g0, instop);
+      f1 = select(f1, f1 + ts * g1, instop);
+      f2 = select(f2, f2 + ts * g2, instop);
     }
     if (need_far) {
       float ft[16];

@@ -17,6 +17,17 @@ pub const CASCADE_OUTER_DIRECTIONS: u32 = 4;
 // cascade (a literal length: `MAX_CASCADES as usize` there made rustc 1.95 fail with an
 // internal compiler error, "broken MIR", in closures that capture a Config).
 const _: () = assert!(crate::cascade::MAX_CASCADES == 4);
+/// Length of the ramp over which the merged far field takes over from a cascade's own
+/// rays ([`Config::cascade_merge`]), in the coarser cascade's cells: light that the coarser
+/// cascade's rays meet between `switch − ramp` and `switch` of its cells
+/// ([`Config::gather_switch_cells`]) goes to its far part with a weight rising linearly
+/// from 0 to 1, and the finer cascade's rays take the rest of it, over the same distances
+/// (twice as many of their cells), before they stop at `2·switch`. Wider than a coarser
+/// cell's diagonal (√3), so the far field interpolated between the coarser cell centres
+/// meets the finer rays without a gap: a hard switch lost up to 1 − 0.93 of the long room's
+/// light where surfaces lay at the switch (docs/ACCURACY.md, "Cascades"). At most
+/// `switch / 2` ([`GatherParams::merge_ramp`]).
+pub const CASCADE_MERGE_RAMP: f32 = 3.0;
 /// Largest [`Config::gather_levels`].
 pub const MAX_GATHER_LEVELS: u32 = 4;
 
@@ -191,6 +202,18 @@ impl GatherParams {
     pub fn merged(&self, cascades: usize) -> bool {
         self.merge && cascades > 1
     }
+
+    /// The merged far field's ramp ([`CASCADE_MERGE_RAMP`], at most half the switch
+    /// distance) as the march uses it: `(start, 1 / length)`, in a cascade's own cells. Its
+    /// far part starts with the first cell its rays enter at `start` or later, and a ray
+    /// meeting light at distance `t` there gives the far part the weight
+    /// `1 − clamp((switch − t) / length, 0, 1)`; a finer cascade's rays start taking the
+    /// coarser far field at `2·start` of their cells and stop at `2·switch`.
+    pub fn merge_ramp(&self) -> (f32, f32) {
+        let sw = self.switch_cells as f32;
+        let len = CASCADE_MERGE_RAMP.min(0.5 * sw);
+        (sw - len, 1.0 / len)
+    }
 }
 
 /// How VPLs and occluders are scattered into the grids (both deterministic).
@@ -316,8 +339,8 @@ pub struct Config {
     /// outermost first, a cascade's rays stop `2·`[`Config::gather_switch_cells`] cells out
     /// and add the next coarser cascade's far field along their direction (that cascade's
     /// own rays past `switch` cells, interpolated trilinearly between its cell centres and
-    /// averaged over its directions nearest this one), instead of marching on to the scene's
-    /// edge. So the outermost cascade, which has the fewest cells, can afford the most
+    /// averaged over its directions nearest this one; the two meet over a ramp,
+    /// [`CASCADE_MERGE_RAMP`]), instead of marching on to the scene's edge. So the outermost cascade, which has the fewest cells, can afford the most
     /// directions ([`Config::cascade_directions`]) and carry them into the finer ones. Off:
     /// every cascade's rays march to the edge themselves. Costs 2 × 3 floats per cell and
     /// direction of device memory per cascade; measured in docs/ACCURACY.md "Cascades".

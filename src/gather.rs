@@ -506,6 +506,7 @@ impl ClGather {
             }
             let fin = far.and_then(|f| f.input.as_ref()).map(|(f, _)| f);
             let fout = far.and_then(|f| f.out.as_ref());
+            let ramp = g.merge_ramp();
             // gather16: one work-item per 16 cells of a row.
             let (kern, gx) = if lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
             // gather16 runs one work-item per work-group: left to PoCL, groups of up to
@@ -527,6 +528,8 @@ impl ClGather {
                     Arg::I(&t.orgs),
                     Arg::U32(t.count),
                     Arg::F32(g.switch_cells as f32),
+                    Arg::F32(ramp.0),
+                    Arg::F32(ramp.1),
                     Arg::F(dirs),
                     Arg::U32(*nd),
                     Arg::F(out),

@@ -398,3 +398,43 @@ fn reusing_unchanged_stages_gives_the_full_frames_bits() {
     assert!(t(&dimmer, "rsm") > 0.0);
     assert!(same(&dimmer, &full(&scene)), "a changed light must recompute the frame");
 }
+
+#[test]
+fn the_merged_far_field_keeps_the_light_of_surfaces_at_the_switch_distance() {
+    // The long room's lit floor lies about one switch distance below the cells under its
+    // ceiling. A hard switch between a finer cascade's rays and the coarser far field
+    // (interpolated between coarser cell centres up to a cell away along the ray) counted
+    // such a surface in neither part for some directions and, in others, in both, where the
+    // surface's own opacity hid the second count: light was lost. Over the ramp
+    // (config::CASCADE_MERGE_RAMP) the two parts' weights sum to 1 and the merged cascades
+    // hold the plain march's light.
+    let scene = long_room();
+    let same = Config { cascade_directions: [32, 32, 32, 0], ..config(32, 3, Device::Cpu) };
+    let merged = Lpv::new(same).unwrap().compute(&scene).unwrap();
+    let plain = Lpv::new(Config { cascade_merge: false, ..same }).unwrap().compute(&scene).unwrap();
+    let (m, p) = (merged.cascades()[0], plain.cascades()[0]);
+    // The cells of the finest cascade's top row inside the room (the ceiling is at y = 4 m).
+    let d = m.spec.dims;
+    let row = (0..d[1] as usize).rev().find(|&y| m.spec.cell_centre(0, y, 0).y < 4.0).expect("a row under the ceiling");
+    let mut sums = [[0f64; 2]; 2];
+    for z in 0..d[2] as usize {
+        for y in 0..d[1] as usize {
+            for x in 0..d[0] as usize {
+                for (s, g) in sums.iter_mut().zip([m, p]) {
+                    let c = g.coeffs(x, y, z);
+                    let v = (c[0][0] + c[1][0] + c[2][0]) as f64;
+                    s[0] += v;
+                    if y == row {
+                        s[1] += v;
+                    }
+                }
+            }
+        }
+    }
+    let all = sums[0][0] / sums[1][0];
+    let top = sums[0][1] / sums[1][1];
+    eprintln!("finest cascade, merged over plain band 0: all cells {all:.4}, row {row} under the ceiling {top:.4}");
+    // Measured: 0.990 and 1.001 (with the hard switch before the ramp: 0.965 and 0.722).
+    assert!((all - 1.0).abs() < 0.02, "all cells: {all}");
+    assert!((top - 1.0).abs() < 0.05, "row under the ceiling: {top}");
+}

@@ -230,14 +230,20 @@ pub fn gather_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32]
 /// ([`crate::Config::cascade_merge`]; all off: the plain march of [`gather_records`]).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct FarField<'a> {
-    /// Split every ray where it enters a cell at `switch` level-0 cells or more: the light
+    /// Split every ray where it enters a cell at `ramp.0` level-0 cells or more: the light
     /// from there on (the far part) is summed with its own transmittance, restarted at 1,
-    /// and added times the near part's transmittance at the end.
+    /// and added times the near part's transmittance at the end; light met at distance
+    /// `t` goes to the far part with the weight `1 − clamp((switch − t)·ramp.1, 0, 1)`, to
+    /// the near part with the rest.
     pub merged: bool,
+    /// The ramp `(start, 1 / length)` ([`crate::config::GatherParams::merge_ramp`]).
+    pub ramp: (f32, f32),
     /// The next coarser cascade's far field at this cascade's cells and directions
-    /// ([`far_in`], 3 floats per cell and direction, `[(cell·nd + d)·3 + ch]`): a ray
-    /// stops where it enters a cell at `2·switch` or more and adds it, times its far
-    /// transmittance.
+    /// ([`far_in`], 3 floats per cell and direction, `[(cell·nd + d)·3 + ch]`): from the
+    /// first cell a ray enters at `2·ramp.0` or more, the light it meets at `t` is weighted
+    /// by `clamp((2·switch − t)·ramp.1/2, 0, 1)`, the ray stops where it enters a cell at
+    /// `2·switch` or more (or earlier, dead or leaving the grid) and adds the far field
+    /// times its far transmittance at `2·ramp.0`: what the coarser rays weighted the other way.
     pub input: Option<&'a [f32]>,
     /// Return this cascade's far part (for the next finer cascade), summed per cell into
     /// that cascade's direction slots ([`crate::gather::scatter_groups`]); rays dead before
@@ -309,6 +315,8 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
             let mut l = [0f32; 3];
             let mut f = [0f32; 3];
             let (mut farm, mut t1) = (false, 0f32);
+            // In the coarser far field's ramp (ff.input), and the far transmittance there.
+            let (mut instop, mut ts) = (false, 0f32);
             let mut first = true;
             let mut tin = 0f32;
             'ray: loop {
@@ -328,10 +336,10 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
                 let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
                 let pc = (w[10] >> 16) != 0;
                 let (ph, pn) = if pc { (f32::from_bits(w[11]), [f32::from_bits(w[12]), f32::from_bits(w[13]), f32::from_bits(w[14])]) } else { (0.0, [0.0; 3]) };
-                let sum = if farm { &mut f } else { &mut l };
-                for ch in 0..3 {
-                    sum[ch] += t * if pc { r[ch] } else { r[ch] + r[3 + ch] * cosv };
-                }
+                let (farm_, instop_) = (farm, instop);
+                let weights = move |tw: f32| ramp_weights(farm_, instop_, switch, ff.ramp.1, tw);
+                let x: [f32; 3] = std::array::from_fn(|ch| t * if pc { r[ch] } else { r[ch] + r[3 + ch] * cosv });
+                add_light(&mut l, &mut f, x, farm, weights(tin), t1);
                 let q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] + 2.0 * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
                 // A dead ray stops, unless it must march on to its far part.
                 let stop = |t: f32| t < GATHER_MIN_T && (farm || ff.output.is_none());
@@ -346,9 +354,8 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
                         let tc = (ph * size + (cc[0] * pn[0] + cc[1] * pn[1] + cc[2] * pn[2])) / un;
                         if tc >= tin - PLANE_SLACK && tc < tn[0].min(tn[1]).min(tn[2]) + PLANE_SLACK {
                             if cosv > 0.0 {
-                                for ch in 0..3 {
-                                    sum[ch] += t * r[3 + ch];
-                                }
+                                let x: [f32; 3] = std::array::from_fn(|ch| t * r[3 + ch]);
+                                add_light(&mut l, &mut f, x, farm, weights(tc.max(tin)), t1);
                             }
                             let alpha = (q.max(0.0).sqrt() / un.abs()).min(1.0);
                             t *= 1.0 - alpha;
@@ -380,17 +387,17 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
                 };
                 let te = tn[a];
                 tin = te;
-                if ff.merged && !farm && te >= switch {
+                if ff.merged && !farm && te >= ff.ramp.0 {
                     farm = true;
                     t1 = if t < GATHER_MIN_T { 0.0 } else { t };
                     t = 1.0;
                 }
-                if let Some(fin) = ff.input {
+                if ff.input.is_some() {
+                    if !instop && te >= 2.0 * ff.ramp.0 {
+                        instop = true;
+                        ts = t;
+                    }
                     if te >= 2.0 * switch {
-                        let fc = &fin[(i * nd + di) * 3..][..3];
-                        for ch in 0..3 {
-                            f[ch] += t * fc[ch];
-                        }
                         break;
                     }
                 }
@@ -432,6 +439,12 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
                     }
                 }
             }
+            if let (Some(fin), true) = (ff.input, instop) {
+                let fc = &fin[(i * nd + di) * 3..][..3];
+                for ch in 0..3 {
+                    f[ch] += ts * fc[ch];
+                }
+            }
             if let Some(sc) = ff.output {
                 for &slot in &sc.idx[sc.off[di] as usize..sc.off[di + 1] as usize] {
                     for ch in 0..3 {
@@ -467,6 +480,37 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
         visits
     }).sum();
     March { out, out2, far, visits }
+}
+
+/// The merged far field's weights of light met at distance `tw` (level-0 cells) of a ray
+/// ([`FarField`]): `(a1, a2)`, the near part's share in this cascade's own ramp (1 before
+/// the far part starts, `farm`) and the share the ray keeps from the coarser far field's
+/// ramp (1 before it, `instop`); `ir` = 1 / the ramp's length. As the kernels' RAMP_W.
+#[inline]
+fn ramp_weights(farm: bool, instop: bool, switch: f32, ir: f32, tw: f32) -> (f32, f32) {
+    let a1 = if farm { ((switch - tw) * ir).clamp(0.0, 1.0) } else { 1.0 };
+    let a2 = if instop { ((2.0 * switch - tw) * (0.5 * ir)).clamp(0.0, 1.0) } else { 1.0 };
+    (a1, a2)
+}
+
+/// One visit's light `x` (times the running transmittance) into the near sum `l`, or,
+/// past the start of the far part (`farm`), split by the ramp weights `w`
+/// ([`ramp_weights`]): `a1·a2·t1·x` to the near sum (`t1`: the near transmittance where the
+/// far part starts), `(1 − a1)·a2·x` to the far sum `f`. As the kernels' ADD3.
+#[inline]
+fn add_light(l: &mut [f32; 3], f: &mut [f32; 3], x: [f32; 3], farm: bool, w: (f32, f32), t1: f32) {
+    if farm {
+        let wn = w.0 * w.1 * t1;
+        let wf = (1.0 - w.0) * w.1;
+        for ch in 0..3 {
+            l[ch] += wn * x[ch];
+            f[ch] += wf * x[ch];
+        }
+    } else {
+        for ch in 0..3 {
+            l[ch] += x[ch];
+        }
+    }
 }
 
 /// Mirrors `gather_far`: the far field of the coarser cascade (`far`, [`March::far`] over
@@ -572,7 +616,7 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams
             let (off, idx, gn3) = &pairs[k - 1];
             Scatter { off, idx, slots: gn3.len() / 3 }
         });
-        let ff = FarField { merged, input: input.as_deref(), output };
+        let ff = FarField { merged, ramp: g.merge_ramp(), input: input.as_deref(), output };
         res[k] = Some(march_records(&lv, &words, g.switch_cells as f32, &dirs[k], g.bands, ff));
     }
     Ok(res.into_iter().map(|m| m.expect("every cascade marched")).collect())
