@@ -419,7 +419,8 @@ fn flicker_of_a_slowly_moving_light() {
     // The camera's own motion dominates (measured: ratio 0.652 / 0.603, max-change ratio
     // 0.809 / 0.759, the reference's change biased up by Monte Carlo noise since a moving
     // camera decorrelates the paths); the cascades change the LPV image about as much as
-    // the fitted grid (1.075× marching to the edge, 0.98× with the merged far field).
+    // the fitted grid (1.075× marching to the edge, 0.98× with the merged far field's hard
+    // switch, 0.92× with its ramp, the default since 2026-12-20).
     for (f, lo, hi) in [(cas, 0.4, 0.9), (fit, 0.35, 0.85)] {
         assert!((lo..=hi).contains(&f.ratio()) && (0.5..=1.2).contains(&stability::max_change_ratio(f)), "{f:?}");
     }
@@ -429,8 +430,8 @@ fn flicker_of_a_slowly_moving_light() {
     let pop = stability::pop_over(cas, fit);
     eprintln!("camera moving: cascades / fitted change {extra:.3}, at cascade moves up to {pop:.3}");
     // Measured 1.106 with every cascade marching to the edge, 1.406 with the merged far
-    // field (the default since 2026-12-20: a moved cascade also re-reads the coarser
-    // cascade's far field at its new cell centres); the mean over all frames 0.98.
+    // field's hard switch (a moved cascade also re-reads the coarser cascade's far field at
+    // its new cell centres), 1.154 with its ramp (config::CASCADE_MERGE_RAMP, the default).
     assert!(pop > 1.0 && pop <= 1.5, "pop {pop}");
     assert_eq!(stability::pop_over(fit, cas), 0.0);
 }

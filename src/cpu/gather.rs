@@ -485,7 +485,7 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
 /// The merged far field's weights of light met at distance `tw` (level-0 cells) of a ray
 /// ([`FarField`]): `(a1, a2)`, the near part's share in this cascade's own ramp (1 before
 /// the far part starts, `farm`) and the share the ray keeps from the coarser far field's
-/// ramp (1 before it, `instop`); `ir` = 1 / the ramp's length. As the kernels' RAMP_W.
+/// ramp (1 before it, `instop`); `ir` = 1 / the ramp's length. As in the kernels' ADD3 / ADD3_16.
 #[inline]
 fn ramp_weights(farm: bool, instop: bool, switch: f32, ir: f32, tw: f32) -> (f32, f32) {
     let a1 = if farm { ((switch - tw) * ir).clamp(0.0, 1.0) } else { 1.0 };
