@@ -276,7 +276,9 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
 // adds t1·f at the end; has_fin: from the first cell entered at te >= 2·ms the light it
 // meets keeps the weight clamp((2·sw − t)·mr/2, 0, 1), it stops at te >= 2·sw (or dead,
 // or leaving the grid) and adds the coarser cascade's far field fin (gather_far,
-// [(cell·ndir + d)·3 + ch]) times its far transmittance at 2·ms (ts); need_far: adds f into the finer cascade's direction slots of
+// [(cell·ndir + d)·3 + ch]) times its far transmittance at 2·ms (ts); ms, mr: the ramp's
+// start and 1 / its length (src/config.rs GatherParams::merge_ramp); need_far: adds f into
+// the finer cascade's direction slots of
 // this direction, sidx[soff[d]..soff[d + 1]] (src/gather.rs scatter_groups), of fout
 // ([(cell·nslot + slot)·3 + ch], zeroed here first), and a ray dead before the switch
 // marches on to sum it. All 0: the plain march.

@@ -22,11 +22,11 @@ const _: () = assert!(crate::cascade::MAX_CASCADES == 4);
 /// cascade's rays meet between `switch − ramp` and `switch` of its cells
 /// ([`Config::gather_switch_cells`]) goes to its far part with a weight rising linearly
 /// from 0 to 1, and the finer cascade's rays take the rest of it, over the same distances
-/// (twice as many of their cells), before they stop at `2·switch`. Wider than a coarser
+/// (twice as many of their cells), before they stop at `2·switch`. Longer than a coarser
 /// cell's diagonal (√3), so the far field interpolated between the coarser cell centres
-/// meets the finer rays without a gap: a hard switch lost up to 1 − 0.93 of the long room's
-/// light where surfaces lay at the switch (docs/ACCURACY.md, "Cascades"). At most
-/// `switch / 2` ([`GatherParams::merge_ramp`]).
+/// meets the finer rays without a gap; with a hard switch, surfaces near it were lost (the
+/// long room's image kept 0.930 of the reference's energy against the plain march's 0.957;
+/// docs/ACCURACY.md, "Cascades"). At most `switch / 2` ([`GatherParams::merge_ramp`]).
 pub const CASCADE_MERGE_RAMP: f32 = 3.0;
 /// Largest [`Config::gather_levels`].
 pub const MAX_GATHER_LEVELS: u32 = 4;
@@ -338,9 +338,10 @@ pub struct Config {
     /// Merged far field between cascades (gather, `cascades` > 1; default on): marched
     /// outermost first, a cascade's rays stop `2·`[`Config::gather_switch_cells`] cells out
     /// and add the next coarser cascade's far field along their direction (that cascade's
-    /// own rays past `switch` cells, interpolated trilinearly between its cell centres and
-    /// averaged over its directions nearest this one; the two meet over a ramp,
-    /// [`CASCADE_MERGE_RAMP`]), instead of marching on to the scene's edge. So the outermost cascade, which has the fewest cells, can afford the most
+    /// own rays from `switch − `[`CASCADE_MERGE_RAMP`] of its cells on, interpolated
+    /// trilinearly between its cell centres and averaged over its directions nearest this
+    /// one; the two parts meet over that ramp), instead of marching on to the scene's edge.
+    /// So the outermost cascade, which has the fewest cells, can afford the most
     /// directions ([`Config::cascade_directions`]) and carry them into the finer ones. Off:
     /// every cascade's rays march to the edge themselves. Costs 2 × 3 floats per cell and
     /// direction of device memory per cascade; measured in docs/ACCURACY.md "Cascades".
