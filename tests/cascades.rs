@@ -89,10 +89,12 @@ fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
 fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
     let Some(_) = common::opencl() else { return };
     let scene = cornell_inside();
-    // The default merged far field (32, 32 and 128 directions here), and each cascade
-    // marching to the edge with its own direction count.
+    // The default merged far field (32, 32 and 128 directions here), each cascade marching
+    // to the edge with its own direction count, and the merge with a switch of 2 cells
+    // (its ramp clamped to half of it: GatherParams::merge_ramp).
     let plain = Config { cascade_merge: false, cascade_directions: [16, 24, 40, 0], ..config(12, 3, Device::Cpu) };
-    for cfg in [config(12, 3, Device::Cpu), plain] {
+    let short = Config { gather_switch_cells: 2, ..config(12, 3, Device::Cpu) };
+    for cfg in [config(12, 3, Device::Cpu), plain, short] {
         let b = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
         let dirs: Vec<u32> = b.cascades().iter().map(|g| g.stats.gather_directions).collect();
         assert_eq!(dirs, if cfg.cascade_merge { vec![32, 32, 128] } else { vec![16, 24, 40] });
@@ -101,7 +103,7 @@ fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
             let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..cfg }).unwrap().compute(&scene).unwrap();
             assert_eq!(a.cascades().len(), 3);
             for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
-                let what = format!("{march:?}, merge {}, cascade {k}", cfg.cascade_merge);
+                let what = format!("{march:?}, merge {}, switch {}, cascade {k}", cfg.cascade_merge, cfg.gather_switch_cells);
                 assert_eq!(x.spec, y.spec, "{what}");
                 assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "{what}: injected flux");
                 let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();

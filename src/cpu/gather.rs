@@ -794,6 +794,30 @@ mod tests {
     }
 
     #[test]
+    fn the_merge_ramps_of_neighbouring_cascades_sum_to_one_at_every_distance() {
+        // A coarser cascade's far part takes light met at t (its cells) with 1 − a1(t); the
+        // finer cascade's rays keep a2 of the same light at 2t (their cells): together 1, so
+        // where a coarser cell centre is the finer ray's origin the merge is the plain march.
+        for switch in [1u32, 2, 6, 12] {
+            let g = crate::config::GatherParams { switch_cells: switch, ..Default::default() };
+            let (start, ir) = g.merge_ramp();
+            let sw = switch as f32;
+            assert!(start >= 0.5 * sw && start < sw, "switch {switch}: ramp start {start}");
+            assert_eq!(start, sw - crate::config::CASCADE_MERGE_RAMP.min(0.5 * sw));
+            for i in 0..=40 {
+                let t = start - 1.0 + (sw - start + 2.0) * i as f32 / 40.0;
+                let (a1, _) = ramp_weights(true, false, sw, ir, t);
+                let (_, a2) = ramp_weights(true, true, sw, ir, 2.0 * t);
+                assert!(((1.0 - a1) + a2 - 1.0).abs() < 1e-6, "switch {switch}, t {t}: far {} + near {a2}", 1.0 - a1);
+                assert!((0.0..=1.0).contains(&a1) && (0.0..=1.0).contains(&a2));
+            }
+            // Before the ramp all light stays near, past it all goes far.
+            assert_eq!(ramp_weights(true, true, sw, ir, start).0, 1.0);
+            assert_eq!(ramp_weights(true, true, sw, ir, sw).0, 0.0);
+        }
+    }
+
+    #[test]
     fn scatter_groups_invert_the_direction_groups() {
         let (fine, coarse) = (crate::gather::directions(64), crate::gather::directions(256));
         let (goff, gidx) = crate::gather::direction_groups(&fine, &coarse);
