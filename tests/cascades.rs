@@ -134,8 +134,21 @@ fn sixty_four_cell_cascades_run_on_opencl_and_match_the_twin() {
 
 /// Band 0 of every cell of cascade `k`, summed.
 fn band0_sum(g: &ShGrid, k: usize) -> f64 {
+    band0_sum_rows(g, k, |_| true)
+}
+
+/// [`band0_sum`] over the cells of cascade `k` whose row (y index) passes `keep`.
+fn band0_sum_rows(g: &ShGrid, k: usize, keep: impl Fn(usize) -> bool) -> f64 {
     let c = g.cascades()[k];
-    c.data.chunks_exact(12).map(|v| v[0] as f64 + v[4] as f64 + v[8] as f64).sum()
+    let [dx, dy, _] = c.spec.dims.map(|d| d as usize);
+    c.data.chunks_exact(12).enumerate().filter(|(i, _)| keep((i / dx) % dy)).map(|(_, v)| v[0] as f64 + v[4] as f64 + v[8] as f64).sum()
+}
+
+/// The frames of `cfg` for `scene` with the merged far field and without it.
+fn merged_and_plain(scene: &Scene, cfg: Config) -> (ShGrid, ShGrid) {
+    let merged = Lpv::new(cfg).unwrap().compute(scene).unwrap();
+    let plain = Lpv::new(Config { cascade_merge: false, ..cfg }).unwrap().compute(scene).unwrap();
+    (merged, plain)
 }
 
 #[test]
@@ -145,8 +158,7 @@ fn the_merged_far_field_brings_the_light_the_rays_would_march_to() {
     // stays within the interpolation's error of the plain march's.
     let scene = cornell_inside();
     let same = Config { cascade_directions: [32, 32, 32, 0], ..config(12, 3, Device::Cpu) };
-    let merged = Lpv::new(same).unwrap().compute(&scene).unwrap();
-    let plain = Lpv::new(Config { cascade_merge: false, ..same }).unwrap().compute(&scene).unwrap();
+    let (merged, plain) = merged_and_plain(&scene, same);
     for k in 0..3 {
         let r = band0_sum(&merged, k) / band0_sum(&plain, k);
         eprintln!("cascade {k}: merged over plain band 0 {r:.4}");
@@ -412,29 +424,12 @@ fn the_merged_far_field_keeps_the_light_of_surfaces_at_the_switch_distance() {
     // hold the plain march's light.
     let scene = long_room();
     let same = Config { cascade_directions: [32, 32, 32, 0], ..config(32, 3, Device::Cpu) };
-    let merged = Lpv::new(same).unwrap().compute(&scene).unwrap();
-    let plain = Lpv::new(Config { cascade_merge: false, ..same }).unwrap().compute(&scene).unwrap();
-    let (m, p) = (merged.cascades()[0], plain.cascades()[0]);
-    // The cells of the finest cascade's top row inside the room (the ceiling is at y = 4 m).
-    let d = m.spec.dims;
-    let row = (0..d[1] as usize).rev().find(|&y| m.spec.cell_centre(0, y, 0).y < 4.0).expect("a row under the ceiling");
-    let mut sums = [[0f64; 2]; 2];
-    for z in 0..d[2] as usize {
-        for y in 0..d[1] as usize {
-            for x in 0..d[0] as usize {
-                for (s, g) in sums.iter_mut().zip([m, p]) {
-                    let c = g.coeffs(x, y, z);
-                    let v = (c[0][0] + c[1][0] + c[2][0]) as f64;
-                    s[0] += v;
-                    if y == row {
-                        s[1] += v;
-                    }
-                }
-            }
-        }
-    }
-    let all = sums[0][0] / sums[1][0];
-    let top = sums[0][1] / sums[1][1];
+    let (merged, plain) = merged_and_plain(&scene, same);
+    // The finest cascade's top row of cells inside the room (the ceiling is at y = 4 m).
+    let spec = merged.cascades()[0].spec;
+    let row = (0..spec.dims[1] as usize).rev().find(|&y| spec.cell_centre(0, y, 0).y < 4.0).expect("a row under the ceiling");
+    let all = band0_sum(&merged, 0) / band0_sum(&plain, 0);
+    let top = band0_sum_rows(&merged, 0, |y| y == row) / band0_sum_rows(&plain, 0, |y| y == row);
     eprintln!("finest cascade, merged over plain band 0: all cells {all:.4}, row {row} under the ceiling {top:.4}");
     // Measured: 0.990 and 1.001 (with the hard switch before the ramp: 0.965 and 0.722).
     assert!((all - 1.0).abs() < 0.02, "all cells: {all}");
