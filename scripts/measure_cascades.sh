@@ -12,7 +12,8 @@
 #     the image error depends strongly on the exact grid alignment
 #     (cascades: --grid 30 31 32 33 34; single: --grid 60 62 63 64 66);
 #   - grid space: `lpv oracle --rays 1024` at the same placement and flags, then
-#     `lpv compare-grids GRID ORACLE` (all cascades pooled, plus per-cascade figures),
+#     `lpv compare-grids GRID ORACLE` (all cascades pooled, plus per-cascade figures and
+#     the owned cells: each cascade's cells outside the next finer one),
 #     at the nominal sizes (SIZES in GRID_SPACE=all: at every size);
 #   - frame time: `lpv grid --repeat 3`, the median total of the 3 warm frames
 #     (grid.json stats.timings_ms.total), nominal sizes (TIME_ALL=1: every size), TIME_TRIALS
@@ -141,7 +142,7 @@ measure_scene() { # NAME SCENE
                 "$LPV" compare-grids "$dir/grid_${label}_$n" "$d" --json \
                     --png "$dir/grid_${label}_$n/compare_grids.png" > "$dir/grid_${label}_$n/compare_grids.json"
             fi
-            echo "measure_cascades: $name $label --grid $n: grid space $(jq -c '{relative_l2, energy_ratio, cascade_relative_l2}' "$dir/grid_${label}_$n/compare_grids.json")"
+            echo "measure_cascades: $name $label --grid $n: grid space $(jq -c '{relative_l2, energy_ratio, cascade_relative_l2, owned_relative_l2}' "$dir/grid_${label}_$n/compare_grids.json")"
         done
     done
 }
@@ -173,15 +174,15 @@ lines.append("Issue 11: 3 cascades of 32³ (3 ways) vs the single fitted 64³ gr
              f"Image: relative L2 / energy ratio of `lpv render`'s indirect.exr against the {spp}-spp path-traced "
              "reference at the nominal N; mean ± sample std dev [min, max] of the relative L2 over the neighbouring N. "
              f"Grid space: `lpv compare-grids` against `lpv oracle --rays {rays}` at the same placement, all cascades "
-             "pooled (per cascade, innermost first). "
+             "pooled (per cascade, innermost first; owned cells: each cascade's cells outside the next finer one, the cells a reader uses). "
              f"Frame: total of `lpv grid --repeat 3` (the median of its 3 warm frames) at the nominal N; the median of {trials_n} such runs "
              "[min, max], with the 1-minute load average before each run (the machine is shared: other jobs inflate and scatter the times); "
              "ms / 64³ ms is the ratio of those medians, with its range over the trials paired in order (trials interleave the configurations). "
              "Default directions per cell scale with N (4 per cell of the longest axis: 128 at 32, 256 at 64). "
              "Verdicts below: issue 11's (a) cascades more accurate than the 64³ grid, (b) cascades at most 1/3 of its frame time.")
 lines.append("")
-lines.append("| scene | configuration | nominal N | image rel L2 / energy (nominal) | image rel L2 over N (mean ± std [min, max]) | grid-space rel L2 / energy (pooled) | grid-space rel L2 per cascade | frame ms: median [min, max] (load) | ms / 64³ ms: ratio of medians [range of paired trials] |")
-lines.append("|---|---|---|---|---|---|---|---|---|")
+lines.append("| scene | configuration | nominal N | image rel L2 / energy (nominal) | image rel L2 over N (mean ± std [min, max]) | grid-space rel L2 / energy (pooled) | grid-space rel L2 per cascade | grid-space rel L2 / energy, owned cells | frame ms: median [min, max] (load) | ms / 64³ ms: ratio of medians [range of paired trials] |")
+lines.append("|---|---|---|---|---|---|---|---|---|---|")
 verdicts = []
 for sc in scenes:
     res = {}
@@ -217,13 +218,14 @@ for sc in scenes:
         cg = r["cg"]
         cgtxt = f"{cg['relative_l2']:.3f} / {cg['energy_ratio']:.3f}" if cg else "–"
         per = ", ".join(f"{x:.3f}" for x in cg.get("cascade_relative_l2", [])) if cg else "–"
+        own = f"{cg['owned_relative_l2']:.3f} / {cg['owned_energy_ratio']:.3f}" if cg and cg.get("owned_relative_l2") is not None else "–"
         ms = (f"{r['ms']:.1f} [{min(r['trials']):.1f}, {max(r['trials']):.1f}] (load {', '.join(r['loads']) or '?'})"
               if r["ms"] is not None else "–")
         bt = res["s"][0]["trials"]
         pairs = [a / b for a, b in zip(r["trials"], bt)]
         ratio = (f"{r['ms'] / base_ms:.2f} [{min(pairs):.2f}, {max(pairs):.2f}]"
                  if r["ms"] is not None and base_ms and pairs else "–")
-        lines.append(f"| {sc} | {desc} | {nom} | {nomtxt} | {spread} | {cgtxt} | {per} | {ms} | {ratio} |")
+        lines.append(f"| {sc} | {desc} | {nom} | {nomtxt} | {spread} | {cgtxt} | {per} | {own} | {ms} | {ratio} |")
     s = res["s"][0]
     def mean_err(r, sizes):
         v = [r["errs"][n]["relative_l2"] for n in sizes if n in r["errs"]]
@@ -237,12 +239,13 @@ for sc in scenes:
         mc, ms_ = mean_err(c, res[label][3]), mean_err(s, res["s"][3])
         a_mean = (mc < ms_) if mc is not None and ms_ is not None else None
         a_grid = (c["cg"]["relative_l2"] < s["cg"]["relative_l2"]) if c["cg"] and s["cg"] else None
+        a_own = (c["cg"]["owned_relative_l2"] < s["cg"]["owned_relative_l2"]) if c["cg"] and s["cg"] and c["cg"].get("owned_relative_l2") is not None and s["cg"].get("owned_relative_l2") is not None else None
         b = (c["ms"] <= base_ms / 3) if c["ms"] is not None and base_ms else None
         yn = lambda x: "–" if x is None else ("yes" if x else "**no**")
-        verdicts.append(f"| {sc} | {label} | {yn(a_nom)} | {yn(a_mean)} | {yn(a_grid)} | {yn(b)} |")
+        verdicts.append(f"| {sc} | {label} | {yn(a_nom)} | {yn(a_mean)} | {yn(a_grid)} | {yn(a_own)} | {yn(b)} |")
 lines.append("")
-lines.append("| scene | configuration | (a) image, nominal: cascades lower | (a) image, mean over N: cascades lower | (a) grid space: cascades lower | (b) cascades ≤ 1/3 of 64³ ms |")
-lines.append("|---|---|---|---|---|---|")
+lines.append("| scene | configuration | (a) image, nominal: cascades lower | (a) image, mean over N: cascades lower | (a) grid space, pooled: cascades lower | (a) grid space, owned cells: cascades lower | (b) cascades ≤ 1/3 of 64³ ms |")
+lines.append("|---|---|---|---|---|---|---|")
 lines += verdicts
 text = "\n".join(lines) + "\n"
 with open(f"{out}/table.md", "w") as f: f.write(text)

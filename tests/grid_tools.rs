@@ -3,7 +3,7 @@
 mod common;
 
 use glam::Vec3;
-use lpv::eval::grid_compare::{boundary_distance, compare_grids, surface_distance};
+use lpv::eval::grid_compare::{boundary_distance, compare_grids, owned_cells, surface_distance};
 use lpv::{GridSpec, ShGrid};
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
@@ -108,6 +108,53 @@ fn compare_grids_identity_scaling_and_placement() {
 }
 
 #[test]
+fn compare_grids_owned_cells_are_the_cells_a_reader_of_the_cascades_uses() {
+    // Two cascades: a 4×4×2 fine grid (cells 0.5) at (1, 1, 0), inside the 6×6×4 coarse
+    // grid (cells 1) at the origin, on its cells 1..3 × 1..3 × 0..1: 8 coarse cells under it.
+    let fine = GridSpec::new([4, 4, 2], Vec3::new(1.0, 1.0, 0.0), 0.5).unwrap();
+    let coarse = GridSpec::new([6, 6, 4], Vec3::ZERO, 1.0).unwrap();
+    let b = ShGrid { coarser: vec![random_grid(coarse, 4)], ..random_grid(fine, 3) };
+    let owned = owned_cells(&b);
+    assert_eq!(owned.len(), 32 + 144);
+    assert!(owned[..32].iter().all(|&o| o), "every cell of the finest cascade");
+    let under = |x: usize, y: usize, z: usize| (1..3).contains(&x) && (1..3).contains(&y) && z < 1;
+    for z in 0..4 {
+        for y in 0..6 {
+            for x in 0..6 {
+                assert_eq!(owned[32 + coarse.index(x, y, z)], !under(x, y, z), "coarse cell ({x}, {y}, {z})");
+            }
+        }
+    }
+    // A differs from B only in the coarse cells under the fine cascade: pooled and
+    // per-cascade errors see it, the owned cells do not.
+    let mut a = b.clone();
+    for i in (0..144).filter(|&i| !owned[32 + i]) {
+        for v in &mut a.coarser[0].data[12 * i..12 * i + 12] {
+            *v *= 3.0;
+        }
+    }
+    let m = compare_grids(&a, &b, None).unwrap();
+    assert!(m.relative_l2 > 0.1 && m.cascade_relative_l2[1].unwrap() > 0.1, "{m:?}");
+    assert_eq!((m.owned_relative_l2, m.owned_energy_ratio), (Some(0.0), Some(1.0)));
+    // Twice B in the owned coarse cells only: ‖a − b‖ over the owned cells is ‖b‖ there.
+    let mut a = b.clone();
+    for i in (0..144).filter(|&i| owned[32 + i]) {
+        for v in &mut a.coarser[0].data[12 * i..12 * i + 12] {
+            *v *= 2.0;
+        }
+    }
+    let m = compare_grids(&a, &b, None).unwrap();
+    let sq = |c: &[f32]| c.iter().map(|&v| (v as f64).powi(2)).sum::<f64>();
+    let changed: f64 = (0..144).filter(|&i| owned[32 + i]).map(|i| sq(&b.coarser[0].data[12 * i..12 * i + 12])).sum();
+    let expect = (changed / (changed + sq(&b.data))).sqrt();
+    assert!((m.owned_relative_l2.unwrap() - expect).abs() < 1e-9, "{:?} against {expect}", m.owned_relative_l2);
+    // A single grid: its cells are all owned, the owned figures the pooled ones.
+    let m = compare_grids(&scaled(&random_grid(fine, 3), 2.0), &random_grid(fine, 3), None).unwrap();
+    assert!((m.owned_relative_l2.unwrap() - m.relative_l2).abs() < 1e-12, "{m:?}");
+    assert!((m.owned_energy_ratio.unwrap() - m.energy_ratio).abs() < 1e-12, "{m:?}");
+}
+
+#[test]
 fn surface_distance_of_planes() {
     let spec = GridSpec::new([4, 8, 4], Vec3::ZERO, 1.0).unwrap();
     // A plane through the middle of layer y = 2, overhanging the grid.
@@ -151,11 +198,15 @@ fn compare_grids_cli_json_png_and_errors() {
         "energy_ratio",
         "distance_to",
         "by_distance",
+        "cascade_relative_l2",
+        "owned_relative_l2",
+        "owned_energy_ratio",
     ] {
         assert!(!j[k].is_null(), "key {k} missing: {j}");
     }
     assert!((j["relative_l2"].as_f64().unwrap() - 0.5).abs() < 1e-6);
     assert!((j["energy_ratio"].as_f64().unwrap() - 0.5).abs() < 1e-6);
+    assert!((j["owned_relative_l2"].as_f64().unwrap() - 0.5).abs() < 1e-6, "a single grid owns every cell");
     for k in ["distance", "cells", "a0_sum", "b0_sum", "relative_l2"] {
         assert!(!j["by_distance"][0][k].is_null(), "row key {k} missing");
     }

@@ -5,6 +5,8 @@
 //! - relative L2 `‖a − b‖₂ / ‖b‖₂` over all cells and channels: of coefficient 0 (band 0),
 //!   of coefficients 1–3 (band 1), and of all 12;
 //! - band-0 energy ratio `Σa₀ / Σb₀` per channel and over all channels;
+//! - with cascades: the relative L2 per cascade, and over the cells a reader uses
+//!   ([`owned_cells`]: each cascade's cells outside the next finer one);
 //! - the same by distance to the nearest surface, in cells ([`surface_distance`], the
 //!   Chebyshev distance to a cell a triangle passes through) or, without a scene, to the
 //!   grid boundary ([`boundary_distance`]): rows 0, 1, …, 5 and ≥ 6;
@@ -58,6 +60,37 @@ pub struct GridMetrics {
     /// Relative L2 of all coefficients per cascade, finest first (one entry for a single
     /// grid); `None` where B is zero. The headline figures pool every cascade's cells.
     pub cascade_relative_l2: Vec<Option<f64>>,
+    /// Relative L2 of all coefficients over the cells a reader of the cascades uses
+    /// ([`owned_cells`]: each cascade's cells outside the next finer one); `None` where B is
+    /// zero there. Equal to [`GridMetrics::relative_l2`] for a single grid.
+    pub owned_relative_l2: Option<f64>,
+    /// `Σa₀ / Σb₀` over all channels of the same cells; `None` where `Σb₀ = 0` there.
+    pub owned_energy_ratio: Option<f64>,
+}
+
+/// Per cell of every cascade of `g` (concatenated in cascade order, finest first, as
+/// [`compare_grids`] reads them): whether the cell is one a reader of the cascades uses,
+/// i.e. its centre lies outside the next finer cascade's box (every cell of the finest
+/// cascade, or of a single grid). Cascades nest on whole cells of the next coarser one
+/// ([`crate::gather::RecordLayout::new`]), so these cells partition the outermost grid's
+/// volume: the coarser cells under a finer cascade are read only in the blend band
+/// ([`crate::cascade::BLEND_CELLS`]) and, through the merged far field, from further away.
+pub fn owned_cells(g: &ShGrid) -> Vec<bool> {
+    let cs = g.cascades();
+    let mut v = Vec::with_capacity(cs.iter().map(|c| c.spec.cell_count()).sum());
+    for (k, c) in cs.iter().enumerate() {
+        let s = c.spec;
+        let finer = (k > 0).then(|| cs[k - 1].spec);
+        for z in 0..s.dims[2] as usize {
+            for y in 0..s.dims[1] as usize {
+                for x in 0..s.dims[0] as usize {
+                    let p = s.cell_centre(x, y, z);
+                    v.push(finer.map_or(true, |f| !(p.cmpgt(f.origin).all() && p.cmplt(f.max_corner()).all())));
+                }
+            }
+        }
+    }
+    v
 }
 
 fn placement_matches(a: &GridSpec, b: &GridSpec) -> bool {
@@ -110,11 +143,15 @@ pub fn compare_grids(a: &ShGrid, b: &ShGrid, surface_distance: Option<&[u32]>) -
     let (mut d0, mut b0, mut d1, mut b1) = (0f64, 0f64, 0f64, 0f64);
     let (mut sa, mut sb) = ([0f64; 3], [0f64; 3]);
     let mut per_cascade = Vec::with_capacity(ca.len());
+    let owned = owned_cells(b);
+    // Over the owned cells: Σ(a−b)², Σb², Σa₀, Σb₀.
+    let mut own = [0f64; 4];
     let mut i = 0;
     for (ga, gb) in ca.iter().zip(&cb) {
         let (mut num, mut den) = (0f64, 0f64);
         for (xa, xb) in ga.data.chunks_exact(12).zip(gb.data.chunks_exact(12)) {
             let r = &mut row[dist[i].min(LAST_ROW) as usize];
+            let o = owned[i];
             i += 1;
             r[4] += 1.0;
             for j in 0..12 {
@@ -124,6 +161,14 @@ pub fn compare_grids(a: &ShGrid, b: &ShGrid, surface_distance: Option<&[u32]>) -
                 r[1] += yy;
                 num += dd;
                 den += yy;
+                if o {
+                    own[0] += dd;
+                    own[1] += yy;
+                    if j % 4 == 0 {
+                        own[2] += x;
+                        own[3] += y;
+                    }
+                }
                 if j % 4 == 0 {
                     (d0, b0) = (d0 + dd, b0 + yy);
                     sa[j / 4] += x;
@@ -161,6 +206,8 @@ pub fn compare_grids(a: &ShGrid, b: &ShGrid, surface_distance: Option<&[u32]>) -
         distance_to,
         by_distance,
         cascade_relative_l2: per_cascade,
+        owned_relative_l2: ratio(own[0], own[1]),
+        owned_energy_ratio: (own[3] != 0.0).then(|| own[2] / own[3]),
     })
 }
 

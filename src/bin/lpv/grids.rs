@@ -88,6 +88,7 @@ fn print_metrics(m: &GridMetrics) {
     if m.cascade_relative_l2.len() > 1 {
         let per: Vec<String> = m.cascade_relative_l2.iter().enumerate().map(|(k, v)| format!("c{k} {}", opt(*v))).collect();
         println!("per cascade    relative L2 {}", per.join("  "));
+        println!("owned cells    relative L2 {}  energy ratio {}  (each cascade's cells outside the next finer one)", opt(m.owned_relative_l2), opt(m.owned_energy_ratio));
     }
     println!("by distance to the {} (cells):", m.distance_to);
     println!("  {:>5} {:>8} {:>14} {:>14} {:>9}", "dist", "cells", "Σa0", "Σb0", "rel L2");
