@@ -64,7 +64,7 @@ impl GridSpec {
         if dims.iter().any(|&d| d == 0 || d > MAX_GRID_DIM) {
             return Err(Error::Config(format!("grid dims {dims:?}: each must be 1..={MAX_GRID_DIM}")));
         }
-        if !(cell_size.is_finite() && cell_size > 0.0) || !origin.is_finite() {
+        if !(cell_size.is_finite() && cell_size > 0.0 && origin.is_finite()) {
             return Err(Error::Config(format!("grid cell size {cell_size} / origin {origin} invalid")));
         }
         if !(MIN_CELL_SIZE..=MAX_COORD).contains(&cell_size) {

@@ -349,12 +349,12 @@ fn cosine_lobe_matches_projection() {
     for n in test_normals() {
         let lobe = cosine_lobe(v32(n));
         let nf = v64(v32(n)); // the n the library saw
-        for k in 0..4 {
+        for (k, &want) in lobe.iter().enumerate() {
             let got = sphere_quad(n, 32, 64, |w| dot(nf, w).max(0.0) * basis(v32(w))[k] as f64);
             assert!(
-                (got - lobe[k] as f64).abs() < 1e-5,
+                (got - want as f64).abs() < 1e-5,
                 "n = {n:?}: ∫⟨n,ω⟩₊ S{k} dω = {got}, cosine_lobe(n)[{k}] = {}",
-                lobe[k]
+                want
             );
         }
     }
@@ -514,8 +514,8 @@ fn cl_header_round_trips() {
         assert_eq!(t.eval[k], basis(face.central), "FACE_EVAL[{k}] is not basis(central)");
         assert_eq!(t.eval_occ[k], basis(-face.central), "FACE_EVAL_OCC[{k}] is not basis(−central)");
         let lobe = cosine_lobe(face.normal);
-        for i in 0..4 {
-            let want = lobe[i] as f64 / PI;
+        for (i, &l) in lobe.iter().enumerate() {
+            let want = l as f64 / PI;
             assert!((t.repr[k][i] as f64 - want).abs() < 1e-7, "FACE_REPR[{k}][{i}] = {}, expected lobe/π = {want}", t.repr[k][i]);
         }
         assert_eq!(t.weight[k], face.solid_angle, "FACE_WEIGHT[{k}] = {}, solid_angle {}", t.weight[k], face.solid_angle);

@@ -80,13 +80,13 @@ fn grids_are_bit_identical_across_runs_and_thread_counts() {
 
 #[test]
 fn errors_go_to_stderr_with_a_nonzero_exit() {
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "no/such/scene.json", "--out"]).arg(&scratch("err")).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "no/such/scene.json", "--out"]).arg(scratch("err").as_os_str()).output().unwrap();
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("error:") && err.contains("no/such/scene.json"), "stderr: {err}");
     let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "x.json", "--out", "d", "--grid", "zero"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2), "a usage error exits 2");
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(&scratch("g1")).args(["--grid", "1"]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("g1").as_os_str()).args(["--grid", "1"]).output().unwrap();
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("grid size 1"), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -47,9 +47,9 @@ fn flux_is_conserved_per_step_without_occlusion() {
             for (dev, r) in run_both(&spec, &rsm, &p) {
                 let f = flux_per_grid(&r, &pad);
                 assert!((f[0][1] - 2.0).abs() < 1e-6, "{dev}: injected flux {:?}, expected (1, 2, 3)", f[0]);
-                for k in 1..f.len() {
-                    for c in 0..3 {
-                        let gain = f[k][c] / f[k - 1][c];
+                for (k, w) in f.windows(2).enumerate().map(|(i, w)| (i + 1, w)) {
+                    for (c, (before, after)) in w[0].iter().zip(&w[1]).enumerate() {
+                        let gain = after / before;
                         assert!((gain - 1.0).abs() <= 1e-6, "{dev} {policy:?} {formulation:?} n={n}: step {k} channel {c} gain {gain}");
                     }
                 }

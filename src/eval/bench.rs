@@ -45,8 +45,11 @@ fn median(mut v: Vec<f64>) -> f64 {
     if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
 }
 
+/// A frame's grid, its median stage milliseconds by stage name, and its median total.
+type FrameTimes = (ShGrid, Vec<(String, f64)>, f64);
+
 /// Median stage milliseconds and total of `warm` frames after one cold frame.
-fn time_frames(lpv: &mut Lpv, scene: &Scene, warm: usize) -> Result<(ShGrid, Vec<(String, f64)>, f64)> {
+fn time_frames(lpv: &mut Lpv, scene: &Scene, warm: usize) -> Result<FrameTimes> {
     let mut g = lpv.compute(scene)?;
     let mut runs = Vec::new();
     for _ in 0..warm {
