@@ -151,12 +151,17 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
 // of rd coarse cells from coarse cell co: a pyramid level (co 0, rd = cd) or the footprint
 // of a finer cascade inside the next coarser one (co its corner in coarse cells).
 __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int fdz, uint coff, int cdx,
-                          int cdy, int cdz, int cox, int coy, int coz, int rdx, int rdy, int rdz) {
+                          int cdy, int cdz, int cox, int coy, int coz, int rdx, int rdy, int rdz, float keep) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= rdx || y >= rdy || z >= rdz) return;
   float s[15];
   for (int j = 0; j < 15; j++) s[j] = 0.0f;
   float wx = 0.0f, wy = 0.0f, wz = 0.0f;
+  __global float* r = rec + (coff + ((size_t)((z + coz) * cdy + y + coy) * cdx + x + cox)) * RECORD_FLOATS;
+  // keep > 0 (the finest cascade's footprint): the coarser cell keeps its own plane where
+  // every child with a plane agrees with it (|n.N| >= keep), at least one child.
+  float oh = r[15], on0 = r[16], on1 = r[17], on2 = r[18];
+  int any = 0, agree = keep > 0.0f && (on0 != 0.0f || on1 != 0.0f || on2 != 0.0f);
   for (int k = 0; k < 8; k++) {
     int fx = 2 * x + (k & 1), fy = 2 * y + ((k >> 1) & 1), fz = 2 * z + (k >> 2);
     if (fx >= fdx || fy >= fdy || fz >= fdz) continue;
@@ -167,8 +172,11 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
     wx += b * c[6];
     wy += b * c[7];
     wz += b * c[8];
+    if (c[16] != 0.0f || c[17] != 0.0f || c[18] != 0.0f) {
+      any = 1;
+      if (fabs(c[16] * on0 + c[17] * on1 + c[18] * on2) < keep) agree = 0;
+    }
   }
-  __global float* r = rec + (coff + ((size_t)((z + coz) * cdy + y + coy) * cdx + x + cox)) * RECORD_FLOATS;
   float bsum = s[3] + s[4] + s[5];
   float wl = sqrt(wx * wx + wy * wy + wz * wz);
   float rho = 0.0f;
@@ -188,6 +196,12 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
   }
   for (int j = 9; j < 15; j++) r[j] = s[j] * 0.25f;
   for (int j = 15; j < RECORD_FLOATS; j++) r[j] = 0.0f;
+  if (any && agree) {
+    r[15] = oh;
+    r[16] = on0;
+    r[17] = on1;
+    r[18] = on2;
+  }
 }
 
 // The march reads packed copies of the records (MARCH_WORDS 32-bit words per cell,

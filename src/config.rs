@@ -28,6 +28,17 @@ const _: () = assert!(crate::cascade::MAX_CASCADES == 4);
 /// long room's image kept 0.930 of the reference's energy against the plain march's 0.957;
 /// docs/ACCURACY.md, "Cascades"). At most `switch / 2` ([`GatherParams::merge_ramp`]).
 pub const CASCADE_MERGE_RAMP: f32 = 3.0;
+/// Where the finest cascade's records are downsampled over its footprint in the next
+/// cascade ([`crate::gather::RecordLayout::down_steps`]), a coarser cell keeps the plane of
+/// its own records (its own injection and scene triangles) when every child cell with a
+/// plane has a normal within this |cos| of it (and at least one has): the finest cascade's
+/// rays read those cells from 6 to 12 of their own cells out, where a volume cell moved a
+/// wall's light and opacity to the cell's centre (the long room's floor lay on the coarser
+/// cells' faces: off the surfaces the finest cascade read 0.106 from the oracle against the
+/// 64³ grid's 0.047, 0.057 with the planes; images over the sizes 0.196 → 0.184, the other
+/// scenes within 0.001; docs/ACCURACY.md, "Cascades"). The further footprints and the
+/// outermost cascade's pyramid keep volumes (planes there cost Sponza 0.288 → 0.294).
+pub const CASCADE_FOOTPRINT_PLANE_COS: f32 = 0.99;
 /// Largest [`Config::gather_levels`].
 pub const MAX_GATHER_LEVELS: u32 = 4;
 
@@ -183,6 +194,8 @@ pub struct GatherParams {
     /// Cascades exchange a merged far field ([`crate::Config::cascade_merge`]; one grid
     /// ignores it: [`GatherParams::merged`]).
     pub merge: bool,
+    /// Planes in the finest cascade's footprint ([`crate::Config::cascade_planes`]).
+    pub footprint_planes: bool,
     /// Directions of each cascade, finest first; 0 = [`GatherParams::directions`]
     /// ([`GatherParams::directions_of`], [`crate::Config::cascade_directions`]).
     pub cascade_directions: [u32; 4],
@@ -346,6 +359,11 @@ pub struct Config {
     /// every cascade's rays march to the edge themselves. Costs 2 × 3 floats per cell and
     /// direction of device memory per cascade; measured in docs/ACCURACY.md "Cascades".
     pub cascade_merge: bool,
+    /// Planes in the finest cascade's footprint (default on; [`CASCADE_FOOTPRINT_PLANE_COS`]):
+    /// where the finest cascade's records are downsampled into the next cascade, a coarser
+    /// cell keeps its own plane where the finer cells' planes agree with it, instead of
+    /// becoming a volume. Off: volumes there, as everywhere else the records are downsampled.
+    pub cascade_planes: bool,
     /// Gather directions of each cascade, finest first (`cascades` entries used, the rest 0);
     /// 0 = automatic ([`Config::cascade_directions_for`]): [`Config::directions_for`] the
     /// outermost grid for every cascade, the outermost itself
@@ -417,6 +435,7 @@ impl Config {
             cascades: 1,
             cascade_push: 0.5,
             cascade_merge: true,
+            cascade_planes: true,
             cascade_directions: [0; 4],
             reuse: false,
             injection: Injection::Auto,

@@ -125,15 +125,22 @@ impl RecordLayout {
     /// coarser, corner)`: each cascade's records downsampled over its footprint in the
     /// next coarser cascade (corner: its minimum corner in that one's cells), finest first,
     /// so that far light is read from the same records a single fine grid's pyramid would
-    /// hold wherever a finer cascade saw it, consistent across cascades (measured against
-    /// each cascade's own injection: within 0.003 relative L2 on three scenes,
-    /// docs/ACCURACY.md); then the outermost cascade's pyramid levels (corner 0).
-    pub fn down_steps(&self, specs: &[GridSpec]) -> Vec<(Level, Level, [i32; 3])> {
+    /// hold wherever a finer cascade saw it, consistent across cascades (against each
+    /// cascade's own injection there: a better field off the surfaces, a worse image on
+    /// Sponza; docs/ACCURACY.md, "Cascades"); then the outermost cascade's pyramid levels
+    /// (corner 0). The
+    /// fourth entry is the step's plane threshold: [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]
+    /// for the finest cascade's footprint with `footprint_planes`
+    /// ([`crate::config::GatherParams::footprint_planes`]: the coarser cells there keep their
+    /// own plane where the children's planes agree with it), else 0 (no planes).
+    pub fn down_steps(&self, specs: &[GridSpec], footprint_planes: bool) -> Vec<(Level, Level, [i32; 3], f32)> {
         let level = |k: usize| Level { off: self.cascade_off[k], dims: specs[k].dims.map(|d| d as i32), org: [0; 3] };
-        let mut steps: Vec<_> = (0..specs.len() - 1).map(|k| (level(k), level(k + 1), corner_in(&specs[k], &specs[k + 1]))).collect();
+        let keep = |k: usize| if k == 0 && footprint_planes { crate::config::CASCADE_FOOTPRINT_PLANE_COS } else { 0.0 };
+        let mut steps: Vec<_> =
+            (0..specs.len() - 1).map(|k| (level(k), level(k + 1), corner_in(&specs[k], &specs[k + 1]), keep(k))).collect();
         let mut prev = self.outer;
         for l in &self.pyramid {
-            steps.push((prev, *l, [0; 3]));
+            steps.push((prev, *l, [0; 3], 0.0));
             prev = *l;
         }
         steps
@@ -435,7 +442,7 @@ impl ClGather {
                 ev,
             )?;
         }
-        for (f, c, co) in layout.down_steps(specs) {
+        for (f, c, co, keep) in layout.down_steps(specs, g.footprint_planes) {
             let rd = f.dims.map(|d| (d + 1) / 2);
             launch(
                 cl,
@@ -458,6 +465,7 @@ impl ClGather {
                     Arg::I32(rd[0]),
                     Arg::I32(rd[1]),
                     Arg::I32(rd[2]),
+                    Arg::F32(keep),
                 ],
                 "propagate",
                 ev,

@@ -154,6 +154,7 @@ impl PropagateParams {
                 scene_occluders: c.gather_scene_occluders,
                 bands: c.bands,
                 merge: c.cascade_merge,
+                footprint_planes: c.cascade_planes,
                 cascade_directions: std::array::from_fn(|k| if k < c.cascades as usize { c.cascade_directions_for(k, spec) } else { 0 }),
             },
         }

@@ -421,9 +421,14 @@ fn the_merged_far_field_keeps_the_light_of_surfaces_at_the_switch_distance() {
     // such a surface in neither part for some directions and, in others, in both, where the
     // surface's own opacity hid the second count: light was lost. Over the ramp
     // (config::CASCADE_MERGE_RAMP) the two parts' weights sum to 1 and the merged cascades
-    // hold the plain march's light.
+    // hold the plain march's light. The ramp alone: the records downsampled into volumes
+    // in the finest cascade's footprint (`cascade_planes` off) as they were when it was
+    // measured; with the planes the row under the ceiling reads 1.106 (the coarser cells
+    // there then hold the ceiling and floor as planes, so the far field interpolated from
+    // their centres is no longer the plain march's volumes' light; images:
+    // the_finest_footprints_planes_change_only_the_cascaded_grids below).
     let scene = long_room();
-    let same = Config { cascade_directions: [32, 32, 32, 0], ..config(32, 3, Device::Cpu) };
+    let same = Config { cascade_directions: [32, 32, 32, 0], cascade_planes: false, ..config(32, 3, Device::Cpu) };
     let (merged, plain) = merged_and_plain(&scene, same);
     // The finest cascade's top row of cells inside the room (the ceiling is at y = 4 m).
     let spec = merged.cascades()[0].spec;
@@ -434,4 +439,29 @@ fn the_merged_far_field_keeps_the_light_of_surfaces_at_the_switch_distance() {
     // Measured: 0.990 and 1.001 (with the hard switch before the ramp: 0.965 and 0.722).
     assert!((all - 1.0).abs() < 0.02, "all cells: {all}");
     assert!((top - 1.0).abs() < 0.05, "row under the ceiling: {top}");
+}
+
+#[test]
+fn the_finest_footprints_planes_change_only_the_cascaded_grids() {
+    // config::CASCADE_FOOTPRINT_PLANE_COS: a single grid has no footprint (the same bits
+    // on or off); with cascades the long room's coarser cells over the finest cascade keep
+    // the floor's and ceiling's planes, which changes the grids (and the twin still equals
+    // OpenCL bit for bit: the bit-exact tests above run with the default, on).
+    let scene = long_room();
+    let single = |planes: bool| Lpv::new(Config { cascade_planes: planes, ..config(16, 1, Device::Cpu) }).unwrap().compute(&scene).unwrap();
+    assert_eq!(single(true).data, single(false).data, "a single grid");
+    let cfg = Config { cascade_directions: [32, 32, 32, 0], ..config(32, 3, Device::Cpu) };
+    let on = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+    let off = Lpv::new(Config { cascade_planes: false, ..cfg }).unwrap().compute(&scene).unwrap();
+    assert_ne!(on.data, off.data, "the finest cascade reads its footprint's planes");
+    // The kernel keeps the same planes as the twin: OpenCL = twin bit for bit, every cascade.
+    let cl = Lpv::new(Config { device: Device::OpenCl, ..cfg }).unwrap().compute(&scene).unwrap();
+    for (k, (x, y)) in cl.cascades().iter().zip(on.cascades()).enumerate() {
+        let diff = x.data.iter().zip(&y.data).filter(|(u, v)| u.to_bits() != v.to_bits()).count();
+        assert_eq!(diff, 0, "cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
+    }
+    // The light the finest cascade holds moves, but stays the same to a few per cent.
+    let r = band0_sum(&on, 0) / band0_sum(&off, 0);
+    eprintln!("finest cascade band 0, footprint planes on over off: {r:.4}");
+    assert!((r - 1.0).abs() < 0.05, "{r}");
 }

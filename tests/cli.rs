@@ -165,6 +165,10 @@ fn cascade_directions_and_the_merge_are_flags_and_grid_json_lists_each_cascades_
     let (plain, json) = grid("cdirs-plain", &[&base[..], &["--cascade-merge", "off"]].concat(), &[]);
     assert_eq!(dirs(&json), [16, 16], "without the merge every cascade takes --directions");
     assert_ne!(bits(&plain), bits(&merged));
+    // The finest footprint's planes: on is the default, off runs (tests/cascades.rs measures it).
+    let (planes, _) = grid("cplanes-on", &[&base[..], &["--cascade-planes", "on"]].concat(), &[]);
+    assert_eq!(bits(&planes), bits(&merged), "--cascade-planes on is the default");
+    grid("cplanes-off", &[&base[..], &["--cascade-planes", "off"]].concat(), &[]);
     for (bad, names) in [("8,16,24,32,40", "at most one per cascade"), ("16,x", "entry 2"), ("16,16,16", "cascade 2")] {
         let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("cdirs-bad")).args(base).args(["--cascade-directions", bad]).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);

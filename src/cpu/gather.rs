@@ -125,8 +125,12 @@ pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
 /// divides by 4 (radiance of a cell whose face is 4 children's faces); the lobe
 /// direction is the children's b-weighted mean, its length ρ ∈ [0, 1] keeps `ρ·b` as the
 /// lobe and moves `(1−ρ)·b/4` into the isotropic part (band 0 kept); the opacity tensor
-/// sums and divides by 4 (projected area over the coarse face).
-pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
+/// sums and divides by 4 (projected area over the coarse face). The coarse cell has no
+/// plane, except with `keep > 0` (the finest cascade's footprint,
+/// [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]) where its own record (the coarser
+/// cascade's own, still in `rec`) has one and every child with a plane has a normal `n`
+/// with `|n·N| ≥ keep` against it (at least one child): then it keeps its own plane.
+pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, rec: &mut [f32]) {
     let (fd, cd) = (fine.dims, coarse.dims);
     let rd = fd.map(|d| (d + 1) / 2);
     let (fine_all, coarse_all) = rec.split_at_mut(coarse.off * RECORD_FLOATS);
@@ -141,6 +145,9 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
         }
         let mut s = [0f32; 15];
         let (mut wx, mut wy, mut wz) = (0f32, 0f32, 0f32);
+        // The coarser cell's own plane, and whether the children's planes agree with it.
+        let own = [r[15], r[16], r[17], r[18]];
+        let (mut any, mut agree) = (false, keep > 0.0 && (own[1] != 0.0 || own[2] != 0.0 || own[3] != 0.0));
         for k in 0..8 {
             let (fx, fy, fz) = (2 * x + (k & 1), 2 * y + ((k >> 1) & 1), 2 * z + (k >> 2));
             if fx >= fd[0] || fy >= fd[1] || fz >= fd[2] {
@@ -157,6 +164,12 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
             wx += b * c[6];
             wy += b * c[7];
             wz += b * c[8];
+            if c[16] != 0.0 || c[17] != 0.0 || c[18] != 0.0 {
+                any = true;
+                if (c[16] * own[1] + c[17] * own[2] + c[18] * own[3]).abs() < keep {
+                    agree = false;
+                }
+            }
         }
         let bsum = s[3] + s[4] + s[5];
         let wl = (wx * wx + wy * wy + wz * wz).sqrt();
@@ -179,6 +192,9 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], rec: &mut [f32]) {
             r[j] = s[j] * 0.25;
         }
         r[15..].fill(0.0);
+        if any && agree {
+            r[15..19].copy_from_slice(&own);
+        }
     });
 }
 
@@ -631,8 +647,8 @@ fn records(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams
         let o = layout.cascade_off[k] * RECORD_FLOATS;
         rec[o..o + r.len()].copy_from_slice(&r);
     }
-    for (fine, coarse, corner) in layout.down_steps(specs) {
-        down(&fine, &coarse, corner, &mut rec);
+    for (fine, coarse, corner, keep) in layout.down_steps(specs, g.footprint_planes) {
+        down(&fine, &coarse, corner, keep, &mut rec);
     }
     Ok((layout, rec))
 }
@@ -670,6 +686,46 @@ mod tests {
         assert!(plane(&occ(&[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]], &[0.1, -0.2], 0.5), GATHER_PLANAR_FOR_TESTS).is_none());
         assert!(plane(&occ(&[n], &[0.0], 1.0), 2.0).is_none(), "planar > 1 turns planes off");
         assert!(plane(&[0.0; OCC_FLOATS], GATHER_PLANAR_FOR_TESTS).is_none(), "no occluder, no plane");
+    }
+
+    #[test]
+    fn the_finest_footprint_keeps_a_coarser_plane_only_where_the_finer_planes_agree() {
+        // Fine level 2×2×2 (records 0..8), coarse level 1×1×1 (record 8) holding its own
+        // plane (normal +y, offset 0.25): down over it with or without `keep`.
+        let (fine, coarse) = (Level { off: 0, dims: [2, 2, 2], org: [0; 3] }, Level { off: 8, dims: [1, 1, 1], org: [0; 3] });
+        let run = |normals: &[Option<[f32; 3]>], keep: f32| {
+            let mut rec = vec![0f32; 9 * RECORD_FLOATS];
+            for (i, n) in normals.iter().enumerate() {
+                let r = &mut rec[i * RECORD_FLOATS..(i + 1) * RECORD_FLOATS];
+                r[0] = 1.0; // emission a of channel 0
+                r[9] = 0.5; // opacity tensor: geometry there
+                if let Some(n) = n {
+                    r[15] = 0.1;
+                    r[16..19].copy_from_slice(n);
+                }
+            }
+            let own = &mut rec[8 * RECORD_FLOATS..];
+            own[15] = 0.25;
+            own[16..19].copy_from_slice(&[0.0, 1.0, 0.0]);
+            down(&fine, &coarse, [0; 3], keep, &mut rec);
+            let r = &rec[8 * RECORD_FLOATS..];
+            assert_eq!(r[0], 8.0 * 0.25, "the emission is the children's, downsampled");
+            [r[15], r[16], r[17], r[18]]
+        };
+        let up = Some([0.0, 1.0, 0.0]);
+        let tilted = Some([0.0, 0.995f32.sqrt(), 0.005f32.sqrt()]); // cos 0.9975 to +y
+        let side = Some([1.0, 0.0, 0.0]);
+        let own = [0.25, 0.0, 1.0, 0.0];
+        let k = crate::config::CASCADE_FOOTPRINT_PLANE_COS;
+        let mut ns = vec![None; 8];
+        assert_eq!(run(&ns, k), [0.0; 4], "no child has a plane: a volume");
+        ns[3] = up;
+        ns[5] = Some([0.0, -1.0, 0.0]); // the other orientation of the same plane
+        ns[6] = tilted;
+        assert_eq!(run(&ns, k), own, "every planar child agrees: the coarser cell's own plane");
+        assert_eq!(run(&ns, 0.0), [0.0; 4], "keep 0 (every other step): no plane");
+        ns[7] = side;
+        assert_eq!(run(&ns, k), [0.0; 4], "one child's wall across it: a volume");
     }
 
     #[test]

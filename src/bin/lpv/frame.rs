@@ -86,6 +86,11 @@ pub(crate) struct FrameArgs {
     /// marching on to the scene's edge [default: on].
     #[arg(long, value_enum, value_name = "on|off")]
     pub(crate) cascade_merge: Option<OnOff>,
+    /// Planes in the finest cascade's footprint: where its records are downsampled into the
+    /// next cascade, a coarser cell keeps its own plane where the finer cells' planes agree
+    /// with it (off: a volume, as in the rest of the pyramid) [default: on].
+    #[arg(long, value_enum, value_name = "on|off")]
+    pub(crate) cascade_planes: Option<OnOff>,
     /// Levels of the gather's cell pyramid (1 = the grid alone) [default: the preset's].
     #[arg(long, value_name = "L")]
     pub(crate) levels: Option<u32>,
@@ -186,6 +191,7 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         gather_directions: f.directions.unwrap_or(p.gather_directions),
         gather_levels: f.levels.unwrap_or(p.gather_levels),
         cascade_merge: f.cascade_merge.map_or(p.cascade_merge, |m| m == OnOff::On),
+        cascade_planes: f.cascade_planes.map_or(p.cascade_planes, |m| m == OnOff::On),
         cascade_directions: f.cascade_directions.unwrap_or(p.cascade_directions),
         bands: f.bands,
         device: crate::device(f.device),
