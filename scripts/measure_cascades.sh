@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Issue 11's acceptance measurement: a 3-cascade 32³ configuration (`--grid 32 --cascades 3`,
-# the default merged far field; also without it, `--cascade-merge off`, and with 128/256/512
+# the default merged far field; also without it, `--cascade-merge off`, without the finest footprint's planes,
+# `--cascade-planes off`, and with 128/256/512
 # directions, nominal size only) against the single fitted 64³ grid (`--grid 64`) on Sponza, the conference room (both from
 # ../shared/scenes, skipped with a message when absent) and this project's long room
 # (scenes/long_room_spot.json, a camera inside a 40 m hall); SCENES=yard adds this project's
@@ -56,6 +57,7 @@ scene_path() {
 CONFIGS=(
     "c3|--cascades 3|32|30 31 32 33 34|c3"
     "c3p|--cascades 3 --cascade-merge off|32|30 31 32 33 34|c3"
+    "c3f|--cascades 3 --cascade-planes off|32|30 31 32 33 34|c3"
     "c3w|--cascades 3 --cascade-directions 128,256,512|32|32|c3"
     "s||64|60 62 63 64 66|s"
 )
@@ -164,6 +166,7 @@ import json, os, statistics, sys, datetime, platform
 out, lpv, trials_n, spp, rays, scenes = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4], sys.argv[5], sys.argv[6:]
 configs = [("c3", "`--grid N --cascades 3` (merged far field, 128/128/512 directions)", 32, [30, 31, 32, 33, 34]),
            ("c3p", "`--grid N --cascades 3 --cascade-merge off` (128 directions each)", 32, [30, 31, 32, 33, 34]),
+           ("c3f", "`--grid N --cascades 3 --cascade-planes off` (no planes in the finest footprint)", 32, [30, 31, 32, 33, 34]),
            ("c3w", "`--grid N --cascades 3 --cascade-directions 128,256,512`", 32, [32]),
            ("s", "`--grid N` (single)", 64, [60, 62, 63, 64, 66])]
 def load(p):
