@@ -62,7 +62,8 @@ pub struct GridMetrics {
     pub cascade_relative_l2: Vec<Option<f64>>,
     /// Relative L2 of all coefficients over the cells a reader of the cascades uses
     /// ([`owned_cells`]: each cascade's cells outside the next finer one); `None` where B is
-    /// zero there. Equal to [`GridMetrics::relative_l2`] for a single grid.
+    /// zero there. A single grid's owned cells are all its cells: the pooled
+    /// [`GridMetrics::relative_l2`] (to the summation order).
     pub owned_relative_l2: Option<f64>,
     /// `Σa₀ / Σb₀` over all channels of the same cells; `None` where `Σb₀ = 0` there.
     pub owned_energy_ratio: Option<f64>,
