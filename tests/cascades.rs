@@ -421,12 +421,12 @@ fn the_merged_far_field_keeps_the_light_of_surfaces_at_the_switch_distance() {
     // such a surface in neither part for some directions and, in others, in both, where the
     // surface's own opacity hid the second count: light was lost. Over the ramp
     // (config::CASCADE_MERGE_RAMP) the two parts' weights sum to 1 and the merged cascades
-    // hold the plain march's light. The ramp alone: the records downsampled into volumes
-    // in the finest cascade's footprint (`cascade_planes` off) as they were when it was
-    // measured; with the planes the row under the ceiling reads 1.106 (the coarser cells
-    // there then hold the ceiling and floor as planes, so the far field interpolated from
-    // their centres is no longer the plain march's volumes' light; images:
-    // the_finest_footprints_planes_change_only_the_cascaded_grids below).
+    // hold the plain march's light. This tests the ramp alone: with the records
+    // downsampled into volumes in the finest cascade's footprint (`cascade_planes` off), as
+    // when it was measured. With those planes (the default) merged / plain reads 1.106 in
+    // the row under the ceiling (all cells 1.003): the planes change the merged far field
+    // there more than the plain march, for a reason not isolated (their images, and the
+    // plain march's, both improve: docs/ACCURACY.md, "Cascades").
     let scene = long_room();
     let same = Config { cascade_directions: [32, 32, 32, 0], cascade_planes: false, ..config(32, 3, Device::Cpu) };
     let (merged, plain) = merged_and_plain(&scene, same);
