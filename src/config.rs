@@ -32,9 +32,9 @@ pub const CASCADE_MERGE_RAMP: f32 = 3.0;
 /// cascade ([`crate::gather::RecordLayout::down_steps`]), a coarser cell keeps the plane of
 /// its own records (its own injection and scene triangles) when every child cell with a
 /// plane has a normal within this |cos| of it (and at least one has): the finest cascade's
-/// rays read those cells from 6 to 12 of their own cells out, where a volume cell moved a
-/// wall's light and opacity to the cell's centre (the long room's floor lay on the coarser
-/// cells' faces: off the surfaces the finest cascade read 0.106 from the oracle against the
+/// rays read those cells from 6 to 12 of their own cells out, where (our reading) a volume
+/// cell moved a wall's light and opacity to the cell's centre (the long room's floor lies on
+/// the coarser cells' faces: off the surfaces the finest cascade read 0.106 from the oracle against the
 /// 64³ grid's 0.047, 0.057 with the planes; images over the sizes 0.196 → 0.184, the other
 /// scenes within 0.001; docs/ACCURACY.md, "Cascades"). The further footprints and the
 /// outermost cascade's pyramid keep volumes (planes there cost Sponza 0.288 → 0.294).
