@@ -229,6 +229,25 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
   for (int k = 0; k < 4; k++) m[11 + k] = as_uint(r[15 + k]);
 }
 
+// Offset of the rotation of cell (cx_, cy_, cz_)'s row segment in a grid of dims dims_
+// (src/gather.rs rotations: one per ROTATION_ROW_CELLS cells of a row, gather16's work-item).
+#define ROTATION_INDEX(cx_, cy_, cz_, dims_) \
+  ((((size_t)(cz_) * (dims_).y + (cy_)) * (((dims_).x + ROTATION_ROW_CELLS - 1) / ROTATION_ROW_CELLS) + (cx_) / ROTATION_ROW_CELLS) * \
+   ROTATION_FLOATS)
+
+// Direction table entry t into e, rotated by m where `rotate` (Config::gather_rotation):
+// u' = m·u and band 1's weights from u' and t[3] = c1·4π/D; in the order of src/gather.rs
+// rotated_direction (bit-identical).
+inline void load_direction(__global const float* t, __global const float* m, int rotate, float* e) {
+  for (int k = 0; k < DIRECTION_FLOATS; k++) e[k] = t[k];
+  if (rotate) {
+    for (int r = 0; r < 3; r++) e[r] = m[3 * r] * t[0] + m[3 * r + 1] * t[1] + m[3 * r + 2] * t[2];
+    e[5] = t[3] * e[1];
+    e[6] = -(t[3] * e[2]);
+    e[7] = t[3] * e[0];
+  }
+}
+
 // Adds a ray's radiance l0..l2 (per channel; float for `gather`, float16 lanes for
 // `gather16`) times the direction entry dd's projection weights to the SH accumulators:
 // band 0..1 into acc (12), band 2 into acc2 (15) when bands == 3.
@@ -300,7 +319,7 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
                      __constant int4* lorg, uint levels, float sw, float ms, float mr, __global const float* dirs,
                      uint ndir, __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
                      int has_fin, int need_far, __global float* fout, __global const uint* soff,
-                     __global const uint* sidx, uint nslot) {
+                     __global const uint* sidx, uint nslot, __global const float* rot, int rotate) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 d0 = ldims[0];
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
@@ -313,8 +332,10 @@ __kernel void gather(__global const float* rec, uint moff, __constant uint* lofs
   float acc[12], acc2[15];
   for (int k = 0; k < 12; k++) acc[k] = 0.0f;
   for (int k = 0; k < 15; k++) acc2[k] = 0.0f;
+  __global const float* rm = rotate ? rot + ROTATION_INDEX(x, y, z, d0) : rot;
   for (uint d = 0; d < ndir; d++) {
-    __global const float* dd = dirs + d * DIRECTION_FLOATS;
+    float dd[DIRECTION_FLOATS];
+    load_direction(dirs + d * DIRECTION_FLOATS, rm, rotate, dd);
     float ux = dd[0], uy = dd[1], uz = dd[2];
     int sx = ux > 0.0f ? 1 : -1, sy = uy > 0.0f ? 1 : -1, sz = uz > 0.0f ? 1 : -1;
     float ix = 1.0f / fmax(fabs(ux), 1e-12f), iy = 1.0f / fmax(fabs(uy), 1e-12f), iz = 1.0f / fmax(fabs(uz), 1e-12f);
@@ -504,7 +525,7 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
                        __constant int4* lorg, uint levels, float sw, float ms, float mr, __global const float* dirs,
                        uint ndir, __global float* out, int bands, __global float* out2, int merged, __global const float* fin,
                        int has_fin, int need_far, __global float* fout, __global const uint* soff,
-                       __global const uint* sidx, uint nslot) {
+                       __global const uint* sidx, uint nslot, __global const float* rot, int rotate) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 d0 = ldims[0];
   int x0 = get_global_id(0) * 16, y = get_global_id(1), z = get_global_id(2);
@@ -527,8 +548,10 @@ __kernel void gather16(__global const float* rec, uint moff, __constant uint* lo
   float16 acc[12], acc2[15];
   for (int k = 0; k < 12; k++) acc[k] = (float16)(0.0f);
   for (int k = 0; k < 15; k++) acc2[k] = (float16)(0.0f);
+  __global const float* rm = rotate ? rot + ROTATION_INDEX(x0, y, z, d0) : rot;
   for (uint d = 0; d < ndir; d++) {
-    __global const float* dd = dirs + d * DIRECTION_FLOATS;
+    float dd[DIRECTION_FLOATS];
+    load_direction(dirs + d * DIRECTION_FLOATS, rm, rotate, dd);
     float ux = dd[0], uy = dd[1], uz = dd[2];
     int sx = ux > 0.0f ? 1 : -1, sy = uy > 0.0f ? 1 : -1, sz = uz > 0.0f ? 1 : -1;
     float ix = 1.0f / fmax(fabs(ux), 1e-12f), iy = 1.0f / fmax(fabs(uy), 1e-12f), iz = 1.0f / fmax(fabs(uz), 1e-12f);

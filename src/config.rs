@@ -199,6 +199,8 @@ pub struct GatherParams {
     /// Directions of each cascade, finest first; 0 = [`GatherParams::directions`]
     /// ([`GatherParams::directions_of`], [`crate::Config::cascade_directions`]).
     pub cascade_directions: [u32; 4],
+    /// Rotate the direction table per row segment ([`crate::Config::gather_rotation`]).
+    pub rotation: bool,
 }
 
 impl GatherParams {
@@ -313,6 +315,18 @@ pub struct Config {
     pub gather_levels: u32,
     /// Distance in cells from which a gather ray may move to the next coarser level.
     pub gather_switch_cells: u32,
+    /// Rotate the direction table per row segment ([`crate::gather::rotations`]: a random
+    /// rotation per [`crate::sh::ROTATION_ROW_CELLS`] cells of a row, fixed per grid), so
+    /// that neighbouring cells sample different directions and the reader's interpolation
+    /// between them averages the rays' sampling error (interleaved sampling) instead of
+    /// every cell sharing one table's error. Off by default. Measured (docs/ACCURACY.md,
+    /// "Rotated directions"): at 32–64 directions about the image error of twice as many
+    /// unrotated ones (Cornell 32³ at 64: 0.238 against 0.311; at 128 unrotated 0.190),
+    /// from 128 on within the unrotated counts' spread without their swings from one
+    /// count to the next; no measurable cost. The plain march only: refused
+    /// with the merged far field of several cascades (its far field pairs directions by
+    /// index) and with 3 bands (band 2 is not rotated).
+    pub gather_rotation: bool,
     /// Surface planes in the gather's occluders: a cell whose RSM surfels are nearly one
     /// plane ([`crate::sh::GATHER_PLANAR`]) occludes only where a ray crosses that plane,
     /// fully for a wall that covers the cell, the ray's start cell included (so a cell
@@ -428,6 +442,7 @@ impl Config {
             gather_directions,
             gather_levels,
             gather_switch_cells: 6,
+            gather_rotation: false,
             gather_planes: true,
             gather_scene_occluders: true,
             rsm_blend: true,
@@ -536,6 +551,18 @@ impl Config {
         }
         if !(self.cascade_push.is_finite() && (-1.0..=1.0).contains(&self.cascade_push)) {
             return Err(Error::Config(format!("cascade push {}: must be in [-1, 1] (fraction of a cascade's extent)", self.cascade_push)));
+        }
+        if self.gather_rotation && self.cascade_merge && self.cascades > 1 {
+            return Err(Error::Config(format!(
+                "rotated directions with {} merged cascades: the merged far field pairs each cascade's directions \
+                 with the next one's by index, which per-row rotations break; use --cascade-merge off or no rotation",
+                self.cascades
+            )));
+        }
+        if self.gather_rotation && self.bands == 3 {
+            return Err(Error::Config(
+                "rotated directions with 3 bands: band 2's projection weights are not rotated; use 2 bands or no rotation".into(),
+            ));
         }
         if matches!(self.grid, GridPlacement::Fixed(_)) && self.cascades > 1 {
             return Err(Error::Config("cascades with a fixed grid placement: cascades are placed around a fitted grid".into()));

@@ -28,7 +28,7 @@ struct CascadeBuffers {
 /// set of cascade placements and gather parameters (the key: every parameter that sizes
 /// or fills a table).
 struct GatherRecords {
-    key: (Vec<GridSpec>, u32, Vec<u32>, bool),
+    key: (Vec<GridSpec>, u32, Vec<u32>, bool, bool),
     bufs: crate::gather::GatherBuffers,
 }
 
@@ -241,7 +241,7 @@ impl ClPipeline {
         let keep_all = gather && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
         if p.formulation == crate::Formulation::Gather {
             let n = specs.len();
-            let key = (specs.to_vec(), p.gather.levels, (0..n).map(|k| p.gather.directions_of(k)).collect(), p.gather.merged(n));
+            let key = (specs.to_vec(), p.gather.levels, (0..n).map(|k| p.gather.directions_of(k)).collect(), p.gather.merged(n), p.gather.rotation);
             let b = self.bufs.as_mut().expect("allocated above");
             if p.gather.scene_occluders {
                 for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {

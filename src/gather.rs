@@ -16,11 +16,12 @@ use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use ocl::Buffer;
 
-/// Floats per entry of the direction table: `u` (xyz, the way the ray looks), 0, then
-/// `Y_k(−u)·4π/D` for k = 0..8 (the projection weights of light travelling `−u`; 4..8 are
-/// band 2, read by 3-band grids only), padding.
+/// Floats per entry of the direction table: `u` (xyz, the way the ray looks), `c1·4π/D`
+/// (band 1's weight per unit of `u`, for [`rotated_direction`]), then `Y_k(−u)·4π/D` for
+/// k = 0..8 (the projection weights of light travelling `−u`; 4..8 are band 2, read by
+/// 3-band grids only), padding.
 pub use crate::sh::DIRECTION_FLOATS;
-pub use crate::sh::{MARCH_WORDS, RECORD_FLOATS};
+pub use crate::sh::{MARCH_WORDS, RECORD_FLOATS, ROTATION_FLOATS, ROTATION_ROW_CELLS};
 
 /// Dims of mip level `l` of a grid of `dims` cells: `ceil(d / 2^l)` per axis.
 pub fn level_dims(dims: [u32; 3], l: u32) -> [i32; 3] {
@@ -176,13 +177,74 @@ pub fn directions(d: u32) -> Vec<f32> {
             // Basis of ω = −u (src/sh.rs signs): S1 = −c1·ω_y, S2 = c1·ω_z, S3 = −c1·ω_x.
             let (ox, oy, oz) = (-x, -y, -z);
             let yw = [c0 * w, -c1 * oy * w, c1 * oz * w, -c1 * ox * w];
-            t.extend([x as f32, y as f32, z as f32, 0.0]);
+            t.extend([x as f32, y as f32, z as f32, (c1 * w) as f32]);
             t.extend(yw.map(|v| v as f32));
             t.extend(crate::sh::basis_band2([ox, oy, oz]).map(|v| (v * w) as f32));
             t.extend([0.0; 3]);
         }
     }
     t
+}
+
+/// The direction table's rotations for a grid of `dims` cells
+/// ([`crate::Config::gather_rotation`]): one per [`ROTATION_ROW_CELLS`] cells of every row,
+/// cell (x, y, z)'s at `((z·dy + y)·⌈dx/16⌉ + x/16)·`[`ROTATION_FLOATS`]. Each is uniformly
+/// distributed over the rotations (Shoemake's unit quaternion from three uniforms hashed
+/// from the row segment's indices (x/16, y, z) alone: the same in every frame and every
+/// grid), computed in f64 and rounded once; shared by the kernels and the twin.
+pub fn rotations(dims: [u32; 3]) -> Vec<f32> {
+    let nsx = dims[0].div_ceil(ROTATION_ROW_CELLS as u32) as u64;
+    let mut t = Vec::with_capacity((nsx * dims[1] as u64 * dims[2] as u64) as usize * ROTATION_FLOATS);
+    // splitmix64: a well-mixed u64 of a key, its top 53 bits a uniform in [0, 1).
+    let uniform = |key: u64| {
+        let mut x = key.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        x ^= x >> 31;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let tau = 2.0 * std::f64::consts::PI;
+    for z in 0..dims[2] as u64 {
+        for y in 0..dims[1] as u64 {
+            for sx in 0..nsx {
+                let key = ((z << 42) | (y << 21) | sx).wrapping_mul(3);
+                let (u1, u2, u3) = (uniform(key), uniform(key + 1), uniform(key + 2));
+                let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
+                let (qx, qy, qz, qw) = (a * (tau * u2).sin(), a * (tau * u2).cos(), b * (tau * u3).sin(), b * (tau * u3).cos());
+                let m = [
+                    1.0 - 2.0 * (qy * qy + qz * qz),
+                    2.0 * (qx * qy - qz * qw),
+                    2.0 * (qx * qz + qy * qw),
+                    2.0 * (qx * qy + qz * qw),
+                    1.0 - 2.0 * (qx * qx + qz * qz),
+                    2.0 * (qy * qz - qx * qw),
+                    2.0 * (qx * qz - qy * qw),
+                    2.0 * (qy * qz + qx * qw),
+                    1.0 - 2.0 * (qx * qx + qy * qy),
+                ];
+                t.extend(m.map(|v| v as f32));
+            }
+        }
+    }
+    t
+}
+
+/// Direction table entry `dd` ([`directions`]) rotated by `m` (one of [`rotations`]): `u' =
+/// m·u`, band 0's weight as is, band 1's from `u'` and the entry's `c1·4π/D`; band 2 is
+/// not rotated (3-band grids refuse the rotation: [`crate::Config::validate`]). In f32 in
+/// the order `kernels/gather.cl`'s `load_direction` repeats (bit-identical).
+pub fn rotated_direction(dd: &[f32], m: &[f32]) -> [f32; DIRECTION_FLOATS] {
+    let mut e = [0f32; DIRECTION_FLOATS];
+    e.copy_from_slice(&dd[..DIRECTION_FLOATS]);
+    for r in 0..3 {
+        e[r] = m[3 * r] * dd[0] + m[3 * r + 1] * dd[1] + m[3 * r + 2] * dd[2];
+    }
+    // S1 = −c1·ω_y, S2 = c1·ω_z, S3 = −c1·ω_x of ω = −u' ([`directions`]).
+    let c1w = dd[3];
+    e[5] = c1w * e[1];
+    e[6] = -(c1w * e[2]);
+    e[7] = c1w * e[0];
+    e
 }
 
 /// How a cascade's directions `fine` (a [`directions`] table) read the next coarser
@@ -282,11 +344,20 @@ pub(crate) struct GatherBuffers {
     dirs: Vec<(Buffer<f32>, u32)>,
     /// Every cascade's merged far field buffers; empty when the cascades do not merge.
     far: Vec<FarBuffers>,
+    /// Every cascade's direction rotations ([`rotations`]) with [`GatherParams::rotation`].
+    rot: Vec<Buffer<f32>>,
 }
 
 /// Checks that the merged far field of cascades `specs` with `g` fits the kernels' 32-bit
-/// (signed) indices: 3 floats per cell and direction of each cascade.
+/// (signed) indices: 3 floats per cell and direction of each cascade; and that rotated
+/// directions ([`GatherParams::rotation`]) come with neither the merged far field nor 3
+/// bands ([`crate::Config::validate`] refuses both too).
 pub fn check_far_field(specs: &[GridSpec], g: &GatherParams) -> Result<()> {
+    if g.rotation && (g.merged(specs.len()) || g.bands == 3) {
+        return Err(crate::Error::Config(
+            "rotated gather directions: the plain march with 2 bands only (not the merged far field, not band 2)".into(),
+        ));
+    }
     if !g.merged(specs.len()) {
         return Ok(());
     }
@@ -342,7 +413,7 @@ impl ClGather {
         check_far_field(specs, g)?;
         let layout = RecordLayout::new(specs, g.levels)?;
         let rec = cl.buffer::<f32>(layout.total * (RECORD_FLOATS + MARCH_WORDS))?;
-        let (mut tables, mut dirs, mut far) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut tables, mut dirs, mut far, mut rot) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let n = specs.len();
         let tables_d: Vec<Vec<f32>> = (0..n).map(|k| directions(g.directions_of(k))).collect();
         // Per pair of neighbouring cascades (k, k + 1): how k + 1's far part maps onto k's
@@ -363,6 +434,12 @@ impl ClGather {
             cl.upload(&buf, t)?;
             let nd = t.len() / DIRECTION_FLOATS;
             dirs.push((buf, nd as u32));
+            if g.rotation {
+                let r = rotations(specs[k].dims);
+                let b = cl.buffer::<f32>(r.len())?;
+                cl.upload(&b, &r)?;
+                rot.push(b);
+            }
             if g.merged(n) {
                 let cells = specs[k].cell_count();
                 let out = if k > 0 {
@@ -385,7 +462,7 @@ impl ClGather {
                 far.push(FarBuffers { out, input });
             }
         }
-        Ok(GatherBuffers { rec, tables, dirs, far })
+        Ok(GatherBuffers { rec, tables, dirs, far, rot })
     }
 
     /// Enqueues, for cascades `specs` (finest first; one grid is one cascade) with their
@@ -551,6 +628,8 @@ impl ClGather {
                     Arg::U(fout.map_or(&t.offs, |f| &f.off)),
                     Arg::U(fout.map_or(&t.offs, |f| &f.idx)),
                     Arg::U32(fout.map_or(0, |f| f.slots)),
+                    Arg::F(b.rot.get(k).unwrap_or(dirs)),
+                    Arg::I32(b.rot.get(k).is_some() as i32),
                 ],
                 "propagate",
                 ev,
@@ -603,6 +682,72 @@ mod tests {
                     }
                 }
             }
+        }
+    }
+
+    #[test]
+    fn rotations_are_orthonormal_fixed_and_one_per_sixteen_cells_of_a_row() {
+        let dims = [20, 3, 2];
+        let r = rotations(dims);
+        // ⌈20/16⌉ = 2 segments per row, 3 × 2 rows.
+        assert_eq!(r.len(), 2 * 3 * 2 * ROTATION_FLOATS);
+        assert_eq!(r, rotations(dims), "the rotations are a function of the dims alone");
+        // A segment's rotation depends on its indices (x/16, y, z) only, not on the dims.
+        let wide = rotations([40, 3, 2]);
+        assert_eq!(&wide[..2 * ROTATION_FLOATS], &r[..2 * ROTATION_FLOATS], "row (0, 0): segments 0 and 1");
+        let mats: Vec<&[f32]> = r.chunks_exact(ROTATION_FLOATS).collect();
+        for (i, m) in mats.iter().enumerate() {
+            for a in 0..3 {
+                for b in 0..3 {
+                    let d: f32 = (0..3).map(|k| m[3 * a + k] * m[3 * b + k]).sum();
+                    let want = if a == b { 1.0 } else { 0.0 };
+                    assert!((d - want).abs() < 1e-6, "rotation {i}: rows {a}·{b} = {d}");
+                }
+            }
+            let det = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) + m[2] * (m[3] * m[7] - m[4] * m[6]);
+            assert!((det - 1.0).abs() < 1e-5, "rotation {i}: det {det} (a rotation, not a reflection)");
+            for (j, n) in mats.iter().enumerate().skip(i + 1) {
+                assert_ne!(m, n, "segments {i} and {j} share a rotation");
+            }
+        }
+    }
+
+    #[test]
+    fn a_rotated_table_projects_a_constant_exactly_and_keeps_its_weights_consistent() {
+        let t = directions(128);
+        let c1 = 0.5 * (3.0 / std::f64::consts::PI).sqrt();
+        let w = 4.0 * std::f64::consts::PI / 128.0;
+        let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        for (k, e) in t.chunks_exact(DIRECTION_FLOATS).enumerate() {
+            assert_eq!(e[3], (c1 * w) as f32, "entry {k}: c1·4π/D");
+            // The identity gives the table's entry: the direction and band 0 bit for bit,
+            // band 1 within the f32 rounding of one product.
+            let r = rotated_direction(e, &identity);
+            assert_eq!(&r[..5], &e[..5], "entry {k}");
+            for j in 5..8 {
+                assert!((r[j] - e[j]).abs() <= 1e-7 * e[3].abs().max(1e-30) * 2.0, "entry {k}, weight {j}: {} against {}", r[j], e[j]);
+            }
+        }
+        for m in rotations([48, 2, 1]).chunks_exact(ROTATION_FLOATS) {
+            let (mut w0, mut w1) = (0f64, [0f64; 3]);
+            for e in t.chunks_exact(DIRECTION_FLOATS) {
+                let r = rotated_direction(e, m);
+                let u = [r[0], r[1], r[2]];
+                assert!(((u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt() - 1.0).abs() < 1e-6, "|u'| = 1");
+                // Band 1's weights are those of the rotated direction (S1 = c1·u_y, S2 =
+                // −c1·u_z, S3 = c1·u_x per unit weight: the table's signs).
+                let e1 = [r[5], r[6], r[7]];
+                let want = [e[3] * u[1], -(e[3] * u[2]), e[3] * u[0]];
+                assert_eq!(e1, want);
+                w0 += r[4] as f64;
+                for k in 0..3 {
+                    w1[k] += r[5 + k] as f64;
+                }
+            }
+            // The mirrored table stays mirrored (u and −u) under any rotation: a constant
+            // projects onto band 0 alone.
+            assert!((w0 - 2.0 * std::f64::consts::PI.sqrt()).abs() < 1e-5, "Σ yw0 = {w0}");
+            assert!(w1.iter().all(|v| v.abs() < 1e-5), "band 1 of a constant {w1:?}");
         }
     }
 

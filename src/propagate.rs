@@ -155,6 +155,7 @@ impl PropagateParams {
                 bands: c.bands,
                 merge: c.cascade_merge,
                 footprint_planes: c.cascade_planes,
+                rotation: c.gather_rotation,
                 cascade_directions: std::array::from_fn(|k| if k < c.cascades as usize { c.cascade_directions_for(k, spec) } else { 0 }),
             },
         }

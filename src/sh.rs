@@ -87,9 +87,15 @@ pub const RSM_GUARD: f32 = 2.0;
 /// Sub-pixel steps per RSM texel of the snapped fixed-point vertices (8 bits).
 pub const RSM_SUBPIX: f32 = 256.0;
 /// Floats per entry of the gather's direction table (`crate::gather::directions`): `u`
-/// (xyz), 0, the projection weights `S_k(−u)·4π/D` of coefficients 0..3, then of 4..8
+/// (xyz), `c1·4π/D` (band 1's weight per unit of `u`), the projection weights `S_k(−u)·4π/D` of coefficients 0..3, then of 4..8
 /// (band 2, read only by 3-band grids), 3 floats of padding.
 pub const DIRECTION_FLOATS: usize = 16;
+/// Cells of a row that share one rotation of the gather's direction table
+/// (`crate::gather::rotations`, [`crate::Config::gather_rotation`]): `gather16`'s cells per
+/// work-item.
+pub const ROTATION_ROW_CELLS: usize = 16;
+/// Floats per rotation of `crate::gather::rotations`: a row-major 3 × 3 matrix.
+pub const ROTATION_FLOATS: usize = 9;
 /// Planarity `λ_max / tr M` of a cell's opacity tensor from which the gather treats its
 /// occluders as one plane through their area-weighted mean offset (`kernels/gather.cl`,
 /// passed as the `planar` argument: [`crate::Config::gather_planes`]). Measured: 0.45, 0.6
@@ -263,6 +269,8 @@ pub fn cl_header() -> String {
         ("RECORD_FLOATS", RECORD_FLOATS),
         ("MARCH_WORDS", MARCH_WORDS),
         ("DIRECTION_FLOATS", DIRECTION_FLOATS),
+        ("ROTATION_ROW_CELLS", ROTATION_ROW_CELLS),
+        ("ROTATION_FLOATS", ROTATION_FLOATS),
         ("VIEW_FLOATS", VIEW_FLOATS),
         ("TRI_FLOATS", TRI_FLOATS),
         ("SNAP_INTS", SNAP_INTS),

@@ -463,6 +463,8 @@ fn cl_header_round_trips() {
         ("RECORD_FLOATS", lpv::sh::RECORD_FLOATS),
         ("MARCH_WORDS", lpv::sh::MARCH_WORDS),
         ("DIRECTION_FLOATS", lpv::sh::DIRECTION_FLOATS),
+        ("ROTATION_ROW_CELLS", lpv::sh::ROTATION_ROW_CELLS),
+        ("ROTATION_FLOATS", lpv::sh::ROTATION_FLOATS),
         ("VIEW_FLOATS", lpv::sh::VIEW_FLOATS),
         ("TRI_FLOATS", lpv::sh::TRI_FLOATS),
         ("SNAP_INTS", lpv::sh::SNAP_INTS),

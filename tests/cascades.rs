@@ -94,7 +94,9 @@ fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
     // (its ramp clamped to half of it: GatherParams::merge_ramp).
     let plain = Config { cascade_merge: false, cascade_directions: [16, 24, 40, 0], ..config(12, 3, Device::Cpu) };
     let short = Config { gather_switch_cells: 2, ..config(12, 3, Device::Cpu) };
-    for cfg in [config(12, 3, Device::Cpu), plain, short] {
+    // The plain march with rotated directions (each cascade its own rows' rotations).
+    let rotated = Config { gather_rotation: true, ..plain };
+    for cfg in [config(12, 3, Device::Cpu), plain, short, rotated] {
         let b = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
         let dirs: Vec<u32> = b.cascades().iter().map(|g| g.stats.gather_directions).collect();
         assert_eq!(dirs, if cfg.cascade_merge { vec![32, 32, 128] } else { vec![16, 24, 40] });
@@ -103,7 +105,7 @@ fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
             let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..cfg }).unwrap().compute(&scene).unwrap();
             assert_eq!(a.cascades().len(), 3);
             for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
-                let what = format!("{march:?}, merge {}, switch {}, cascade {k}", cfg.cascade_merge, cfg.gather_switch_cells);
+                let what = format!("{march:?}, merge {}, switch {}, rotation {}, cascade {k}", cfg.cascade_merge, cfg.gather_switch_cells, cfg.gather_rotation);
                 assert_eq!(x.spec, y.spec, "{what}");
                 assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "{what}: injected flux");
                 let diff = differing_bits(&x.data, &y.data);
@@ -193,6 +195,19 @@ fn cascade_directions_and_far_field_sizes_are_checked() {
     let e = lpv::gather::check_far_field(&[big, big], &g).expect_err("too large a far field").to_string();
     assert!(e.contains("cascade 0") && e.contains("4096 directions"), "{e}");
     assert!(lpv::gather::check_far_field(&[big, big], &lpv::gather::GatherParams { merge: false, ..g }).is_ok(), "no far field without the merge");
+    // Rotated directions: the plain march with 2 bands only, refused by the config and by
+    // the gather's own check.
+    let e = Lpv::new(Config { gather_rotation: true, ..config(12, 3, Device::Cpu) }).err().expect("rotation with the merge").to_string();
+    assert!(e.contains("rotated directions with 3 merged cascades") && e.contains("--cascade-merge off"), "{e}");
+    let e = Lpv::new(Config { gather_rotation: true, bands: 3, ..config(12, 1, Device::Cpu) }).err().expect("rotation with 3 bands").to_string();
+    assert!(e.contains("rotated directions with 3 bands"), "{e}");
+    assert!(Lpv::new(Config { gather_rotation: true, cascade_merge: false, ..config(12, 3, Device::Cpu) }).is_ok());
+    assert!(Lpv::new(Config { gather_rotation: true, ..config(12, 1, Device::Cpu) }).is_ok(), "one grid: no far field to merge");
+    let small = GridSpec::new([8, 8, 8], Vec3::ZERO, 1.0).unwrap();
+    let r = lpv::gather::GatherParams { directions: 32, merge: true, rotation: true, bands: 2, ..Default::default() };
+    assert!(lpv::gather::check_far_field(&[small, small], &r).is_err(), "rotation with the merged far field");
+    assert!(lpv::gather::check_far_field(&[small], &r).is_ok(), "one grid merges nothing");
+    assert!(lpv::gather::check_far_field(&[small], &lpv::gather::GatherParams { bands: 3, ..r }).is_err(), "rotation with band 2");
 }
 
 #[test]

@@ -142,6 +142,21 @@ fn kernel_layout_is_a_frame_option_and_changes_no_bit() {
 }
 
 #[test]
+fn rotated_directions_are_a_frame_option_refused_with_merged_cascades() {
+    let base = ["--grid", "8", "--rsm", "64", "--directions", "16", "--device", "cpu"];
+    let (plain, _) = grid("rot-default", &base, &[]);
+    let (off, _) = grid("rot-off", &[&base[..], &["--rotate-directions", "off"]].concat(), &[]);
+    assert_eq!(bits(&off), bits(&plain), "--rotate-directions off is the default");
+    let (on, _) = grid("rot-on", &[&base[..], &["--rotate-directions", "on"]].concat(), &[]);
+    assert_ne!(bits(&on), bits(&plain), "--rotate-directions on changed no bit");
+    assert!(on.iter().any(|&v| v > 0.0), "the rotated frame must hold light");
+    grid("rot-plain-cascades", &[&base[..], &["--rotate-directions", "on", "--cascades", "2", "--cascade-merge", "off"]].concat(), &[]);
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("rot-merged")).args(base).args(["--rotate-directions", "on", "--cascades", "2"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("rotated directions with 2 merged cascades") && err.contains("--cascade-merge off"), "{err}");
+}
+
+#[test]
 fn a_negative_cascade_push_is_a_value_and_one_out_of_range_is_an_error_naming_it() {
     // Behind the camera (in the documented [-1, 1]): accepted as a value, not as a flag.
     let (data, json) = grid("push-neg", &["--grid", "8", "--cascades", "2", "--cascade-push", "-0.5", "--rsm", "64", "--directions", "16", "--device", "cpu"], &[]);

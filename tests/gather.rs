@@ -197,3 +197,30 @@ fn scene_occluders_fade_out_continuously_as_rsm_surfels_cover_a_cell() {
         }
     }
 }
+
+#[test]
+fn rotated_directions_bring_few_directions_closer_to_the_converged_image() {
+    // Config::gather_rotation: each row segment samples its own rotation of the table, so
+    // the read's interpolation between cells averages their sampling errors instead of
+    // every cell sharing one. Cornell box, 16³ on the twin, camera image against the same
+    // gather converged (1024 directions, unrotated); measured (2026-12-21), relative L2 /
+    // energy: 16 directions plain 1.105 / 1.309, rotated 0.531 / 0.967; 32 directions
+    // 0.423 / 0.966 against 0.324 / 1.003.
+    let scene = common::cornell();
+    let frame = |directions: u32, rotation: bool| {
+        let config = Config { gather_directions: directions, gather_rotation: rotation, ..config(16, Formulation::Gather) };
+        let s = lpv::eval::render::RenderSettings { config, ..Default::default() };
+        lpv::eval::render::render(&scene, &s).unwrap().rgb
+    };
+    let converged = frame(1024, false);
+    let mut last = f64::INFINITY;
+    for (d, gain) in [(16, 0.6), (32, 0.85)] {
+        let e = |rotation| lpv::eval::compare::compare_pixels(&frame(d, rotation), &converged).unwrap();
+        let (plain, rotated) = (e(false), e(true));
+        eprintln!("{d} directions against 1024: plain {:.3} / {:.3}, rotated {:.3} / {:.3}", plain.relative_l2, plain.energy_ratio, rotated.relative_l2, rotated.energy_ratio);
+        assert!(rotated.relative_l2 <= gain * plain.relative_l2, "{d} directions: rotated {} against plain {}", rotated.relative_l2, plain.relative_l2);
+        assert!((rotated.energy_ratio - 1.0).abs() < 0.1, "{d} directions: rotated energy {}", rotated.energy_ratio);
+        assert!(rotated.relative_l2 < last, "{d} directions: the rotated error must fall with the directions");
+        last = rotated.relative_l2;
+    }
+}

@@ -188,17 +188,32 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         let scene_occ = lpv::voxel::occluders(&scene.triangles, &spec);
         // 20 cells along x: gather16 marches one full row of 16 lanes and one of 4.
         assert_eq!(spec.dims[0] % 16, 4, "{name}: the test needs a partial row of lanes");
-        for (levels, bands) in [(1, 2), (3, 2), (3, 3)] {
-            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true, bands, ..Default::default() };
+        let mut unrotated = Vec::new();
+        for (levels, bands, rotation) in [(1, 2, false), (3, 2, false), (3, 3, false), (3, 2, true)] {
+            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true, bands, rotation, ..Default::default() };
             let (b, b2) = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
+            if (levels, bands) == (3, 2) && !rotation {
+                unrotated = b.clone();
+            }
+            if rotation {
+                // The rotated directions sample the same light differently (two rotations
+                // per row here: the partial row of lanes has its own).
+                let differ = b.iter().zip(&unrotated).filter(|(x, y)| x.to_bits() != y.to_bits()).count();
+                assert!(differ > b.len() / 2, "{name}: rotation changed only {differ} of {} values", b.len());
+                let band0 = |v: &[f32]| v.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
+                let ratio = band0(&b) / band0(&unrotated);
+                // Measured 1.054 on the Cornell box (64 directions sample its light
+                // unevenly either way).
+                assert!((ratio - 1.0).abs() < 0.1, "{name}: rotated band 0 {ratio} of the unrotated");
+            }
             // Both work-item layouts of the march (the GPU one too: tested on PoCL so it
             // never rots).
             for (march, lanes) in [(lpv::KernelLayout::Scalar, false), (lpv::KernelLayout::Lanes16, true)] {
                 cl.set_kernel_layout(march);
                 assert_eq!(cl.is_lanes16(), lanes);
                 let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
-                assert_bits(name, &format!("gather {march:?} (levels {levels})"), &a, &b, GATHER_ULPS);
+                assert_bits(name, &format!("gather {march:?} (levels {levels}, rotation {rotation})"), &a, &b, GATHER_ULPS);
                 assert_eq!((a2.len(), b2.len()), if bands == 3 { (spec.cell_count() * 15, spec.cell_count() * 15) } else { (0, 0) });
                 if bands == 3 {
                     assert!(b2.iter().any(|&v| v != 0.0), "{name}: band 2 must see the light's direction");

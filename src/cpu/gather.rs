@@ -1,7 +1,7 @@
 //! CPU twin of `kernels/gather.cl`, bit-exact: the same records, direction table, march
 //! and operation order, one rayon task per cell.
 
-use crate::gather::{Level, RecordLayout, DIRECTION_FLOATS, MARCH_WORDS, RECORD_FLOATS};
+use crate::gather::{Level, RecordLayout, DIRECTION_FLOATS, MARCH_WORDS, RECORD_FLOATS, ROTATION_FLOATS, ROTATION_ROW_CELLS};
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use crate::sh::{GATHER_MIN_T, IRRADIANCE_CONE, OCC_FLOATS, SH_C0, TWO_OVER_SQRT_PI};
@@ -238,7 +238,7 @@ pub fn pack(rec: &[f32]) -> Vec<u32> {
 /// once, at one level. With `bands` 3 also band 2 (15 per cell, `[ch·5 + k − 4]`; empty
 /// otherwise).
 pub fn gather_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32) -> (Vec<f32>, Vec<f32>) {
-    let m = march_records(levels, words, switch, dirs, bands, FarField::default());
+    let m = march_records(levels, words, switch, dirs, bands, FarField::default(), None);
     (m.out, m.out2)
 }
 
@@ -295,8 +295,10 @@ pub struct March {
     pub visits: u64,
 }
 
-/// [`gather_records`] with the merged far field `ff` and the visit count.
-pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32, ff: FarField) -> March {
+/// [`gather_records`] with the merged far field `ff`, the visit count and, with `rot`
+/// ([`crate::gather::rotations`] of level 0's dims), each row segment's rotation of `dirs`
+/// ([`crate::gather::rotated_direction`]).
+pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32, ff: FarField, rot: Option<&[f32]>) -> March {
     let nlev = levels.len();
     let d0 = levels[0].dims;
     let cells = (d0[0] * d0[1] * d0[2]) as usize;
@@ -314,7 +316,11 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
         let mut acc = [0f32; 12];
         let mut acc2 = [0f32; 15];
         let mut visits = 0u64;
-        for (di, dd) in dirs.chunks_exact(DIRECTION_FLOATS).enumerate() {
+        let nsx = (d0[0] as usize).div_ceil(ROTATION_ROW_CELLS);
+        let m = rot.map(|r| &r[((cell0[2] * d0[1] + cell0[1]) as usize * nsx + cell0[0] as usize / ROTATION_ROW_CELLS) * ROTATION_FLOATS..][..ROTATION_FLOATS]);
+        for (di, dt) in dirs.chunks_exact(DIRECTION_FLOATS).enumerate() {
+            let rotated = m.map(|m| crate::gather::rotated_direction(dt, m));
+            let dd: &[f32] = rotated.as_ref().map_or(dt, |e| &e[..]);
             let (ux, uy, uz) = (dd[0], dd[1], dd[2]);
             // Per axis (x, y, z), as the kernel's scalars: step sign, 1/|u|, cell, distance
             // to the next boundary, distance between boundaries (level-0 cell units).
@@ -633,7 +639,8 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams
             Scatter { off, idx, slots: gn3.len() / 3 }
         });
         let ff = FarField { merged, ramp: g.merge_ramp(), input: input.as_deref(), output };
-        res[k] = Some(march_records(&lv, &words, g.switch_cells as f32, &dirs[k], g.bands, ff));
+        let rot = g.rotation.then(|| crate::gather::rotations(specs[k].dims));
+        res[k] = Some(march_records(&lv, &words, g.switch_cells as f32, &dirs[k], g.bands, ff, rot.as_deref()));
     }
     Ok(res.into_iter().map(|m| m.expect("every cascade marched")).collect())
 }

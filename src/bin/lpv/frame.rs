@@ -91,6 +91,12 @@ pub(crate) struct FrameArgs {
     /// with it (off: a volume, as in the rest of the pyramid) [default: on].
     #[arg(long, value_enum, value_name = "on|off")]
     pub(crate) cascade_planes: Option<OnOff>,
+    /// Rotate the gather's direction table per 16 cells of a row (a fixed random rotation
+    /// each), so neighbouring cells sample different directions and the read averages their
+    /// sampling error: about a quarter of the directions for the same image. The plain
+    /// march with 2 bands only (refused with merged cascades and with --bands 3) [default: off].
+    #[arg(long, value_enum, value_name = "on|off")]
+    pub(crate) rotate_directions: Option<OnOff>,
     /// Levels of the gather's cell pyramid (1 = the grid alone) [default: the preset's].
     #[arg(long, value_name = "L")]
     pub(crate) levels: Option<u32>,
@@ -192,6 +198,7 @@ pub(crate) fn make_config(f: &FrameArgs) -> Config {
         gather_levels: f.levels.unwrap_or(p.gather_levels),
         cascade_merge: f.cascade_merge.map_or(p.cascade_merge, |m| m == OnOff::On),
         cascade_planes: f.cascade_planes.map_or(p.cascade_planes, |m| m == OnOff::On),
+        gather_rotation: f.rotate_directions.map_or(p.gather_rotation, |m| m == OnOff::On),
         cascade_directions: f.cascade_directions.unwrap_or(p.cascade_directions),
         bands: f.bands,
         device: crate::device(f.device),
