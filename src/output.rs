@@ -116,7 +116,47 @@ pub fn write_grid_exr(grid: &ShGrid, path: &Path) -> Result<()> {
         Encoding::SMALL_LOSSLESS,
         AnyChannels::sort(channels),
     );
-    Image::from_layer(layer).write().to_file(path).map_err(|e| exr_err(path, e))
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    Image::from_layer(layer).write().to_buffered(&mut bytes).map_err(|e| exr_err(path, e))?;
+    let mut bytes = bytes.into_inner();
+    sort_header_attributes(&mut bytes).map_err(|msg| Error::Exr { path: path.to_path_buf(), msg: format!("canonical header: {msg}") })?;
+    std::fs::write(path, bytes).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+}
+
+/// Sorts the attributes of a single-part EXR file's header by name, each attribute's bytes
+/// unchanged, so that the same grid gives the same file in every run: the exr crate writes
+/// the custom attributes in its `HashMap`'s order, which differs from map to map. The
+/// header keeps its length, so the offset table after it stays valid; attribute order is
+/// free in OpenEXR.
+fn sort_header_attributes(bytes: &mut [u8]) -> std::result::Result<(), String> {
+    // Magic number and version (4 bytes each); bit 12 of the version marks a multi-part file.
+    let version = bytes.get(4..8).ok_or("shorter than the magic number and version")?;
+    if version[1] & 0x10 != 0 {
+        return Err("a multi-part file".into());
+    }
+    // Attributes: name\0 type\0 size (i32, little endian) value[size]; an empty name ends them.
+    let nul = |b: &[u8], from: usize| b.get(from..).and_then(|t| t.iter().position(|&c| c == 0)).map(|i| from + i).ok_or("an unterminated attribute name or type");
+    let (start, mut p) = (8, 8);
+    let mut attrs: Vec<(Vec<u8>, std::ops::Range<usize>)> = Vec::new();
+    loop {
+        let name_end = nul(bytes, p)?;
+        if name_end == p {
+            break;
+        }
+        let size_at = nul(bytes, name_end + 1)? + 1;
+        let size = bytes.get(size_at..size_at + 4).ok_or("a truncated attribute size")?;
+        let size = usize::try_from(i32::from_le_bytes([size[0], size[1], size[2], size[3]])).map_err(|_| "a negative attribute size")?;
+        let end = size_at + 4 + size;
+        if end > bytes.len() {
+            return Err("an attribute past the end of the file".into());
+        }
+        attrs.push((bytes[p..name_end].to_vec(), p..end));
+        p = end;
+    }
+    attrs.sort_by(|a, b| a.0.cmp(&b.0));
+    let sorted: Vec<u8> = attrs.iter().flat_map(|(_, r)| bytes[r.clone()].to_vec()).collect();
+    bytes[start..p].copy_from_slice(&sorted);
+    Ok(())
 }
 
 /// Reads a grid EXR written by [`write_grid_exr`] back into the 12-per-cell layout of

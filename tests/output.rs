@@ -298,3 +298,24 @@ fn a_3_band_grid_adds_layers_sh4_to_sh8_and_reads_back_exactly() {
     let e = write_grid(&grid, &dir).unwrap_err().to_string();
     assert!(e.contains("band-2") && e.contains("grid.exr"), "{e}");
 }
+
+#[test]
+fn the_same_grid_writes_the_same_bytes_every_time() {
+    // Determinism of the files, not only of the grids: the exr crate writes the custom
+    // header attributes (lpvDims, lpvOrigin, lpvCellSize) in its HashMap's order, which
+    // differs between maps; write_grid_exr sorts the header's attributes by name.
+    let g = test_grid();
+    let (_keep, dir) = tmp_dir("same_bytes");
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut first: Option<Vec<u8>> = None;
+    for k in 0..8 {
+        let path = dir.join(format!("grid_{k}.exr"));
+        write_grid_exr(&g, &path).unwrap();
+        let bytes = std::fs::read(&path).unwrap();
+        match &first {
+            None => first = Some(bytes),
+            Some(f) => assert!(f == &bytes, "write {k} differs from the first in its bytes"),
+        }
+        assert_eq!(read_grid_exr(&path, DIMS).unwrap(), g.data, "write {k} reads back");
+    }
+}
