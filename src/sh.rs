@@ -87,7 +87,8 @@ pub const RSM_GUARD: f32 = 2.0;
 /// Sub-pixel steps per RSM texel of the snapped fixed-point vertices (8 bits).
 pub const RSM_SUBPIX: f32 = 256.0;
 /// Floats per entry of the gather's direction table (`crate::gather::directions`): `u`
-/// (xyz), `c1·4π/D` (band 1's weight per unit of `u`), the projection weights `S_k(−u)·4π/D` of coefficients 0..3, then of 4..8
+/// (xyz), `c1·4π/D` (band 1's weight per unit of `u`), the projection weights
+/// `S_k(−u)·4π/D` of coefficients 0..3, then of 4..8
 /// (band 2, read only by 3-band grids), 3 floats of padding.
 pub const DIRECTION_FLOATS: usize = 16;
 /// Cells of a row that share one rotation of the gather's direction table

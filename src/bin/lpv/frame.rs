@@ -93,8 +93,9 @@ pub(crate) struct FrameArgs {
     pub(crate) cascade_planes: Option<OnOff>,
     /// Rotate the gather's direction table per 16 cells of a row (a fixed random rotation
     /// each), so neighbouring cells sample different directions and the read averages their
-    /// sampling error: about a quarter of the directions for the same image. The plain
-    /// march with 2 bands only (refused with merged cascades and with --bands 3) [default: off].
+    /// sampling error: at 32–64 directions about the image of twice as many, at no
+    /// measurable cost. The plain march with 2 bands only (refused with merged cascades and
+    /// with --bands 3) [default: off].
     #[arg(long, value_enum, value_name = "on|off")]
     pub(crate) rotate_directions: Option<OnOff>,
     /// Levels of the gather's cell pyramid (1 = the grid alone) [default: the preset's].
