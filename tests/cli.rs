@@ -157,6 +157,32 @@ fn rotated_directions_are_a_frame_option_refused_with_merged_cascades() {
 }
 
 #[test]
+fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
+    let dir = scratch("render-sweep");
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("sweep.csv");
+    let row = |grid: u32, ms: f64, l2: f64, dirs: u32, rot: &str| {
+        format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot}\n")
+    };
+    std::fs::write(&csv, format!("{}\n{}{}", lpv::eval::sweep::CSV_HEADER, row(8, 5.0, 0.4, 16, "on"), row(6, 9.0, 0.5, 24, "off"))).unwrap();
+    let out = dir.join("render");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("render")
+        .arg(scene())
+        .arg("--out")
+        .arg(&out)
+        .args(["--sweep", csv.to_str().unwrap(), "--quality", "accurate", "--device", "cpu"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("grid 8 cascades 1 directions 16 rotation true"), "{stdout}");
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("render.json")).unwrap()).unwrap();
+    let s = &json["settings"];
+    assert_eq!((s["grid"].as_u64(), s["directions"].as_u64(), s["rotate_directions"].as_bool(), s["cascades"].as_u64()), (Some(8), Some(16), Some(true), Some(1)));
+}
+
+#[test]
 fn a_negative_cascade_push_is_a_value_and_one_out_of_range_is_an_error_naming_it() {
     // Behind the camera (in the documented [-1, 1]): accepted as a value, not as a flag.
     let (data, json) = grid("push-neg", &["--grid", "8", "--cascades", "2", "--cascade-push", "-0.5", "--rsm", "64", "--directions", "16", "--device", "cpu"], &[]);

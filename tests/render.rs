@@ -174,7 +174,7 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), lpv::eval::sweep::CSV_HEADER);
     // The cascades column was appended after the grid-space ones (an extension).
-    assert!(csv.lines().next().unwrap().ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades"));
+    assert!(csv.lines().next().unwrap().ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation"));
     assert_eq!(csv.lines().count(), 1 + 16 + 2);
     assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.ends_with(",,,")), "{csv}");
     let back = lpv::eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
@@ -211,6 +211,54 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     assert!(!dir.join("pareto_grid.svg").exists() && !dir.join("pareto_grid.png").exists());
     let back = lpv::eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
     assert_eq!((back.len(), back[0].grid_relative_l2), (4, None));
+}
+
+#[test]
+fn the_sweep_sweeps_gather_directions_and_their_rotation_where_they_apply() {
+    let scene = cornell(32, 32);
+    let spec = lpv::eval::sweep::SweepSpec {
+        grids: vec![8],
+        steps: vec![2],
+        rsms: vec![64],
+        occlusion: vec![true],
+        formulations: vec![lpv::Formulation::Gather, lpv::Formulation::Directional],
+        cascades: vec![1, 2],
+        directions: vec![16, 32],
+        rotation: vec![false, true],
+        ref_spp: 16,
+        pt_spp: vec![1],
+        device: lpv::Device::Cpu,
+        oracle_rays: 0,
+        ..Default::default()
+    };
+    let dir = scratch("sweep-directions");
+    let r = lpv::eval::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
+    // The gather: one grid at 2 direction counts, rotated and not, then 2 merged cascades
+    // at each count, not rotated (the merge refuses it); propagation once (directions and
+    // rotation do not apply).
+    let keys: Vec<_> = r.rows.iter().map(|r| (r.formulation, r.cascades, r.directions, r.rotation)).collect();
+    let g = lpv::Formulation::Gather;
+    assert_eq!(keys, [(g, 1, 16, false), (g, 1, 16, true), (g, 1, 32, false), (g, 1, 32, true), (g, 2, 16, false), (g, 2, 32, false), (lpv::Formulation::Directional, 1, 0, false)]);
+    let m = |d, rot| r.rows.iter().find(|x| x.cascades == 1 && x.directions == d && x.rotation == rot && x.formulation == g).unwrap().metrics.relative_l2;
+    assert_ne!(m(16, false), m(16, true), "the rotation must change the image");
+    let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
+    assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.ends_with(",1,16,on")), "{csv}");
+    let back = lpv::eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
+    assert_eq!(back.iter().map(|r| (r.formulation, r.cascades, r.directions, r.rotation)).collect::<Vec<_>>(), keys);
+    // A sweep written before the two columns reads as automatic directions, unrotated.
+    let old: String = csv
+        .lines()
+        .enumerate()
+        .map(|(i, l)| if i == 0 { lpv::eval::sweep::CSV_HEADER_V3.to_string() } else { l.rsplitn(3, ',').nth(2).unwrap().to_string() })
+        .map(|l| l + "\n")
+        .collect();
+    std::fs::write(dir.join("old.csv"), old).unwrap();
+    let back = lpv::eval::sweep::read_csv(&dir.join("old.csv")).unwrap();
+    assert!(back.iter().all(|r| r.directions == 0 && !r.rotation) && back.len() == keys.len());
+    let bad = csv.replacen(",1,16,on", ",1,16,yes", 1);
+    std::fs::write(dir.join("bad.csv"), bad).unwrap();
+    let e = lpv::eval::sweep::read_csv(&dir.join("bad.csv")).unwrap_err().to_string();
+    assert!(e.contains("rotation must be on or off"), "{e}");
 }
 
 #[test]

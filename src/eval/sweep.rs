@@ -69,6 +69,15 @@ pub struct SweepSpec {
     /// Cascade counts ([`crate::Config::cascades`]); counts above 1 apply to the gather
     /// only (the propagating formulations refuse cascades and are swept with one).
     pub cascades: Vec<u32>,
+    /// Gather directions per cell ([`crate::Config::gather_directions`]; 0 = each grid's
+    /// automatic count, the default); the propagating formulations ignore them and are
+    /// swept once.
+    pub directions: Vec<u32>,
+    /// Rotated gather directions ([`crate::Config::gather_rotation`], default off only);
+    /// on applies to the gather's plain march, here its single grids (the sweep's cascades
+    /// merge their far field, which refuses the rotation): every other configuration is
+    /// swept once, unrotated.
+    pub rotation: Vec<bool>,
     /// Warm frames timed per configuration (median), at least 5.
     pub repeats: u32,
     /// Samples per pixel of the cached reference.
@@ -94,6 +103,8 @@ impl Default for SweepSpec {
             occlusion: vec![true, false],
             formulations: vec![Formulation::Gather, Formulation::Directional, Formulation::Corrected, Formulation::Crytek2009],
             cascades: vec![1],
+            directions: vec![0],
+            rotation: vec![false],
             repeats: 5,
             ref_spp: 4096,
             seed: crate::eval::reference::DEFAULT_SEED,
@@ -119,6 +130,11 @@ pub struct SweepRow {
     pub formulation: Formulation,
     /// Cascades (1 = the single fitted grid).
     pub cascades: u32,
+    /// Gather directions per cell of the (finest) grid; 0 for the propagating formulations
+    /// (and in sweeps written before the column: the grid's automatic count).
+    pub directions: u32,
+    /// Rotated gather directions ([`crate::Config::gather_rotation`]).
+    pub rotation: bool,
     /// Median warm frame time, ms.
     pub ms: f64,
     /// Error against the reference.
@@ -261,8 +277,17 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     if spec.repeats < 5 {
         return Err(Error::Config(format!("repeats {}: at least 5 warm frames are timed", spec.repeats)));
     }
-    if [spec.grids.len(), spec.steps.len(), spec.rsms.len(), spec.occlusion.len(), spec.formulations.len(), spec.cascades.len()]
-        .contains(&0)
+    if [
+        spec.grids.len(),
+        spec.steps.len(),
+        spec.rsms.len(),
+        spec.occlusion.len(),
+        spec.formulations.len(),
+        spec.cascades.len(),
+        spec.directions.len(),
+        spec.rotation.len(),
+    ]
+    .contains(&0)
     {
         return Err(Error::Config("every swept list needs at least one value".into()));
     }
@@ -272,34 +297,44 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     }
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let reference = cached_reference(scene, spec.ref_spp, spec.seed, dir)?;
-    let configs: Vec<Config> = spec
-        .grids
-        .iter()
-        .flat_map(|&g| {
-            spec.steps.iter().flat_map(move |&k| {
-                spec.rsms.iter().flat_map(move |&r| {
-                    spec.occlusion.iter().flat_map(move |&o| {
-                        spec.formulations.iter().flat_map(move |&f| {
-                            spec.cascades.iter().map(move |&cascades| Config {
-                                grid: GridPlacement::FitScene { cells: g },
-                                rsm_resolution: r,
-                                steps: k,
-                                occlusion: o,
-                                formulation: f,
-                                cascades,
-                                device: spec.device,
-                                ..Config::default()
-                            })
-                        })
-                    })
-                })
-            })
-        })
-        // The gather has no steps: one row per grid × RSM × occlusion (the first step count).
-        .filter(|c: &Config| c.formulation != Formulation::Gather || c.steps == spec.steps[0])
-        // Cascades are a gather feature (Config::validate refuses them otherwise).
-        .filter(|c: &Config| c.formulation == Formulation::Gather || c.cascades == 1)
-        .collect();
+    let mut configs: Vec<Config> = Vec::new();
+    for &g in &spec.grids {
+        for &k in &spec.steps {
+            for &r in &spec.rsms {
+                for &o in &spec.occlusion {
+                    for &f in &spec.formulations {
+                        for &cascades in &spec.cascades {
+                            for &d in &spec.directions {
+                                for &rot in &spec.rotation {
+                                    let gather = f == Formulation::Gather;
+                                    let c = Config {
+                                        grid: GridPlacement::FitScene { cells: g },
+                                        rsm_resolution: r,
+                                        // The gather has no steps: swept with the first count.
+                                        steps: if gather { spec.steps[0] } else { k },
+                                        occlusion: o,
+                                        formulation: f,
+                                        // Cascades are a gather feature (Config::validate
+                                        // refuses them otherwise).
+                                        cascades: if gather { cascades } else { 1 },
+                                        gather_directions: if gather { d } else { 0 },
+                                        // The rotation: the plain march of one grid only.
+                                        gather_rotation: rot && gather && cascades == 1,
+                                        device: spec.device,
+                                        ..Config::default()
+                                    };
+                                    // Values that do not apply fold into one configuration.
+                                    if !configs.contains(&c) {
+                                        configs.push(c);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
     for c in &configs {
         c.validate()?;
     }
@@ -368,6 +403,8 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             occlusion: c.occlusion,
             formulation: c.formulation,
             cascades: c.cascades,
+            directions: grid.stats.gather_directions,
+            rotation: c.gather_rotation,
             ms: median(ms),
             metrics,
             pareto: false,
@@ -434,8 +471,14 @@ pub const GRID_PNG_FILE: &str = "pareto_grid.png";
 /// tracer) time; empty fields do not apply. The grid-space error against the oracle
 /// (`grid_relative_l2`, `grid_energy_ratio`) is empty without one and for the path tracer;
 /// those two columns were appended to [`CSV_HEADER_V1`] ([`CSV_HEADER_V2`]), then the
-/// cascade count (`cascades`, empty for the path tracer); [`read_csv`] reads all three.
+/// cascade count (`cascades`, [`CSV_HEADER_V3`]), then the gather directions per cell of
+/// the (finest) grid (`directions`, 0 for the propagating formulations) and the rotated
+/// directions (`rotation`, on / off); the last three are empty for the path tracer.
+/// [`read_csv`] reads all four.
 pub const CSV_HEADER: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
+     pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation";
+/// The 17-column header of sweeps before the directions and rotation columns.
+pub const CSV_HEADER_V3: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
      pareto,grid_relative_l2,grid_energy_ratio,cascades";
 /// The 16-column header of sweeps before the cascades column.
 pub const CSV_HEADER_V2: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
@@ -451,7 +494,7 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
     for r in rows {
         s += &format!(
-            "lpv,{},{},{},{},{},,{},{},{},{},{},{}\n",
+            "lpv,{},{},{},{},{},,{},{},{},{},{},{},{},{}\n",
             r.formulation.name(),
             r.grid,
             r.steps,
@@ -462,11 +505,13 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
             r.pareto,
             opt(r.grid_relative_l2),
             opt(r.grid_energy_ratio),
-            r.cascades
+            r.cascades,
+            r.directions,
+            if r.rotation { "on" } else { "off" }
         );
     }
     for p in pt {
-        s += &format!("path_tracer,,,,,,{},{},{},,,,\n", p.spp, p.ms, m(&p.metrics));
+        s += &format!("path_tracer,,,,,,{},{},{},,,,,,\n", p.spp, p.ms, m(&p.metrics));
     }
     let mut f = std::fs::File::create(path).map_err(io_err(path))?;
     f.write_all(s.as_bytes()).map_err(io_err(path))
@@ -572,10 +617,21 @@ where
                 .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.filled()));
         }
     }
+    // Rotated gathers (single grids): open triangles in the occlusion's colour.
+    for (occl, colour, label) in [(true, on, "LPV gather, rotated directions, occlusion on"), (false, off, "LPV gather, rotated directions, occlusion off")] {
+        let pts: Vec<(f64, f64)> =
+            rows.iter().filter(|r| r.rotation && r.occlusion == occl).filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
+        if !pts.is_empty() {
+            c.draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 5, colour.stroke_width(1))))
+                .map_err(e)?
+                .label(label)
+                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.stroke_width(1)));
+        }
+    }
     for (form, occl, colour, label) in series {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.occlusion == occl && r.formulation == form && r.cascades == 1)
+            .filter(|r| r.occlusion == occl && r.formulation == form && r.cascades == 1 && !r.rotation)
             .filter_map(|r| Some((r.ms, panel.error(r)?)))
             .collect();
         if pts.is_empty() {
@@ -654,7 +710,8 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
     let bad = |line: usize, msg: &str| Error::Parse { path: path.to_owned(), line, msg: msg.to_string() };
     let mut lines = text.lines().enumerate();
     let fields = match lines.next() {
-        Some((_, h)) if h == CSV_HEADER => 17,
+        Some((_, h)) if h == CSV_HEADER => 19,
+        Some((_, h)) if h == CSV_HEADER_V3 => 17,
         Some((_, h)) if h == CSV_HEADER_V2 => 16,
         Some((_, h)) if h == CSV_HEADER_V1 => 14,
         _ => return Err(bad(1, "not a sweep.csv: the header differs")),
@@ -700,6 +757,15 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
                 None => 1,
                 Some(v) => v.parse().map_err(|_| bad(i + 1, "field 17: cascades is not a whole number"))?,
             },
+            directions: match f.get(17) {
+                None => 0,
+                Some(v) => v.parse().map_err(|_| bad(i + 1, "field 18: directions is not a whole number"))?,
+            },
+            rotation: match f.get(18) {
+                None | Some(&"off") => false,
+                Some(&"on") => true,
+                Some(_) => return Err(bad(i + 1, "field 19: rotation must be on or off")),
+            },
             ms: num(7)?,
             metrics,
             pareto: f[13] == "true",
@@ -743,6 +809,8 @@ mod tests {
             occlusion: true,
             formulation: Formulation::Corrected,
             cascades: 1,
+            directions: 0,
+            rotation: false,
             ms,
             metrics,
             pareto: false,
@@ -771,6 +839,7 @@ mod tests {
         let mut r = vec![row(1.0, 0.9), row(0.5, 1.2)];
         r[1].occlusion = false;
         r[1].cascades = 3;
+        (r[0].directions, r[0].rotation, r[1].directions) = (64, true, 128);
         (r[0].grid_relative_l2, r[0].grid_energy_ratio) = (Some(0.123_456_789_012_345_6), Some(0.75));
         mark_pareto(&mut r);
         let p = dir.join("sweep.csv");
@@ -778,21 +847,26 @@ mod tests {
         write_csv(&r, &[pt], &p).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with(&format!("{CSV_HEADER}\n")));
-        assert!(CSV_HEADER.starts_with(CSV_HEADER_V1) && CSV_HEADER.starts_with(CSV_HEADER_V2));
-        assert!(CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades"));
+        assert!(CSV_HEADER.starts_with(CSV_HEADER_V1) && CSV_HEADER.starts_with(CSV_HEADER_V2) && CSV_HEADER.starts_with(CSV_HEADER_V3));
+        assert!(CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation"));
         // The path tracer's grid-space fields, and those of a row without an oracle, are empty.
-        assert!(text.lines().all(|l| l.split(',').count() == 17));
-        assert!(text.lines().last().unwrap().ends_with(",,,,"));
+        assert!(text.lines().all(|l| l.split(',').count() == 19));
+        assert!(text.lines().last().unwrap().ends_with(",,,,,,"));
+        assert!(text.lines().nth(1).unwrap().ends_with(",1,64,on") && text.lines().nth(2).unwrap().ends_with(",3,128,off"), "{text}");
         let back = read_csv(&p).unwrap();
         assert_eq!(back, r.iter().map(|r| SweepRow { metrics: Metrics { masked_pixels: 0, pixels: 0, ..r.metrics }, ..r.clone() }).collect::<Vec<_>>());
         assert_eq!((back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto), (1.0, 0.9, false, true));
-        // A 16-column sweep (before the cascades column) reads as one cascade.
+        // A 16-column sweep (before the cascades column) reads as one cascade; a 17-column
+        // one (before the directions and rotation) as the automatic count, unrotated.
         std::fs::write(&p, format!("{CSV_HEADER_V2}\nlpv,gather,8,1,64,on,,1,0.9,1,0,0,0,true,0.5,1\n")).unwrap();
         assert_eq!(read_csv(&p).unwrap()[0].cascades, 1);
+        std::fs::write(&p, format!("{CSV_HEADER_V3}\nlpv,gather,8,1,64,on,,1,0.9,1,0,0,0,true,0.5,1,2\n")).unwrap();
+        let v3 = &read_csv(&p).unwrap()[0];
+        assert_eq!((v3.cascades, v3.directions, v3.rotation), (2, 0, false));
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(matches!(read_csv(&p), Err(Error::Parse { line: 1, .. })));
         std::fs::write(&p, format!("{CSV_HEADER}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true\n")).unwrap();
-        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 17-column header");
+        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 19-column header");
     }
 
     #[test]

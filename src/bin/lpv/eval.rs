@@ -99,6 +99,14 @@ pub(crate) struct SweepArgs {
     /// `cascades`; the propagating formulations are swept with 1).
     #[arg(long, value_delimiter = ',', default_values_t = [1])]
     pub(crate) cascades: Vec<u32>,
+    /// Gather directions per cell (`lpv grid --directions`; 0 = each grid's automatic
+    /// count), swept with the gather only (column `directions`).
+    #[arg(long, value_delimiter = ',', default_values_t = [0])]
+    pub(crate) directions: Vec<u32>,
+    /// Rotated gather directions (`lpv grid --rotate-directions`; on, off), swept with the
+    /// gather's single grids only (column `rotation`).
+    #[arg(long, value_delimiter = ',', default_values = ["off"])]
+    pub(crate) rotate_directions: Vec<OnOff>,
     /// Warm frames timed per configuration (median; at least 5).
     #[arg(long, default_value_t = 5)]
     pub(crate) repeats: u32,
@@ -160,8 +168,8 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             lpv::Error::Config(format!("no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}", csv.display()))
         })?;
         println!(
-            "chosen from {} ({how:?}): {} grid {} cascades {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
-            csv.display(), r.formulation.name(), r.grid, r.cascades, r.steps, r.rsm, r.occlusion, r.ms,
+            "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
+            csv.display(), r.formulation.name(), r.grid, r.cascades, r.directions, r.rotation, r.steps, r.rsm, r.occlusion, r.ms,
             r.metrics.relative_l2
         );
         config = Config {
@@ -171,6 +179,9 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             occlusion: r.occlusion,
             formulation: r.formulation,
             cascades: r.cascades,
+            // The row's count (0 in sweeps before the column, and for propagation: automatic).
+            gather_directions: r.directions,
+            gather_rotation: r.rotation,
             ..config
         };
     }
@@ -246,6 +257,8 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
             .map(|&f| formulation(f))
             .collect(),
         cascades: a.cascades.clone(),
+        directions: a.directions.clone(),
+        rotation: a.rotate_directions.iter().map(|o| *o == OnOff::On).collect(),
         repeats: a.repeats,
         ref_spp: a.ref_spp,
         pt_spp: a.pt_spp.clone(),
@@ -261,8 +274,9 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
     for f in front {
         let g = f.grid_relative_l2.map_or(String::new(), |x| format!("  grid L2 {x:.4}"));
         println!(
-            "  {:<11} grid {:>3}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}{g}",
+            "  {:<11} grid {:>3}{}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}{g}",
             f.formulation.name(), f.grid, if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
+            if f.directions > 0 { format!(" {} directions{}", f.directions, if f.rotation { " rotated" } else { "" }) } else { String::new() },
             f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2,
             f.metrics.energy_ratio
         );
