@@ -617,15 +617,16 @@ where
                 .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.filled()));
         }
     }
-    // Rotated gathers (single grids): open triangles in the occlusion's colour.
-    for (occl, colour, label) in [(true, on, "LPV gather, rotated directions, occlusion on"), (false, off, "LPV gather, rotated directions, occlusion off")] {
+    // Rotated gathers (single grids): triangles in purple shades.
+    let (rot_on, rot_off) = (RGBColor(140, 50, 190), RGBColor(205, 130, 225));
+    for (occl, colour, label) in [(true, rot_on, "LPV gather, rotated directions, occlusion on"), (false, rot_off, "LPV gather, rotated directions, occlusion off")] {
         let pts: Vec<(f64, f64)> =
             rows.iter().filter(|r| r.rotation && r.occlusion == occl).filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
         if !pts.is_empty() {
-            c.draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 5, colour.stroke_width(1))))
+            c.draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 4, colour.filled())))
                 .map_err(e)?
                 .label(label)
-                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.stroke_width(1)));
+                .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.filled()));
         }
     }
     for (form, occl, colour, label) in series {
