@@ -3,7 +3,9 @@
 //! the cascades' own: the long room and the yard), frames per cascade count
 //! (`Config::cascades` 1, 2, 3 at 32 cells — 3 also without the merged far field — 4 at
 //! 16) beside the single 64³ grid they are
-//! meant to replace (issue 11's cost criterion: 3 cascades ≤ 1/3 of the 64³ frame).
+//! meant to replace (issue 11's cost criterion: 3 cascades ≤ 1/3 of the 64³ frame); and
+//! the rotated gather directions (`Config::gather_rotation`) beside the unrotated ones at
+//! 64 and 128 directions, which cost the same by design (9 multiply-adds per ray).
 mod common;
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpv::{Config, Device, GridPlacement, Lpv};
@@ -62,5 +64,26 @@ fn cascades(c: &mut Criterion) {
     }
 }
 
-criterion_group! { name = benches; config = common::criterion(); targets = frame, cascades }
+fn rotation(c: &mut Criterion) {
+    for (name, path) in common::SCENES {
+        let Some(scene) = common::load(name, path) else { continue };
+        let mut g = c.benchmark_group(format!("frame_rotation/{name}"));
+        for directions in [64, 128] {
+            for (suffix, gather_rotation) in [("", false), ("_rotated", true)] {
+                let label = format!("32_d{directions}{suffix}");
+                let config = Config { gather_directions: directions, gather_rotation, device: Device::OpenCl, ..Config::default() };
+                match Lpv::new(config) {
+                    Ok(mut lpv) => {
+                        lpv.compute(&scene).unwrap();
+                        g.bench_function(&label, |b| b.iter(|| lpv.compute(&scene).unwrap()));
+                    }
+                    Err(e) => eprintln!("SKIPPED frame_rotation/{name}/{label}: {e}"),
+                }
+            }
+        }
+        g.finish();
+    }
+}
+
+criterion_group! { name = benches; config = common::criterion(); targets = frame, cascades, rotation }
 criterion_main!(benches);
