@@ -271,6 +271,20 @@ pub fn mark_pareto(rows: &mut [SweepRow]) {
     }
 }
 
+/// Every configuration of `configs` with each of `values` set by `set`, `configs` outermost.
+fn expand<T: Copy>(configs: &[Config], values: &[T], set: impl Fn(&mut Config, T)) -> Vec<Config> {
+    configs
+        .iter()
+        .flat_map(|c| {
+            values.iter().map(|&v| {
+                let mut c = *c;
+                set(&mut c, v);
+                c
+            })
+        })
+        .collect()
+}
+
 /// Runs the sweep of `spec` on `scene`, writing into `dir` (module docs). `progress` shows an
 /// indicatif bar on stderr.
 pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) -> Result<SweepResult> {
@@ -297,42 +311,29 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     }
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let reference = cached_reference(scene, spec.ref_spp, spec.seed, dir)?;
+    // Every combination of the lists, the first list outermost (one axis a line); then the
+    // values that do not apply fold into one configuration: the gather has no steps (the
+    // first count), cascades and directions are the gather's (Config::validate refuses
+    // cascades otherwise), the rotation its plain march of one grid.
+    let mut all = vec![Config { device: spec.device, ..Config::default() }];
+    all = expand(&all, &spec.grids, |c, cells| c.grid = GridPlacement::FitScene { cells });
+    all = expand(&all, &spec.steps, |c, k| c.steps = k);
+    all = expand(&all, &spec.rsms, |c, r| c.rsm_resolution = r);
+    all = expand(&all, &spec.occlusion, |c, o| c.occlusion = o);
+    all = expand(&all, &spec.formulations, |c, f| c.formulation = f);
+    all = expand(&all, &spec.cascades, |c, k| c.cascades = k);
+    all = expand(&all, &spec.directions, |c, d| c.gather_directions = d);
+    all = expand(&all, &spec.rotation, |c, r| c.gather_rotation = r);
     let mut configs: Vec<Config> = Vec::new();
-    for &g in &spec.grids {
-        for &k in &spec.steps {
-            for &r in &spec.rsms {
-                for &o in &spec.occlusion {
-                    for &f in &spec.formulations {
-                        for &cascades in &spec.cascades {
-                            for &d in &spec.directions {
-                                for &rot in &spec.rotation {
-                                    let gather = f == Formulation::Gather;
-                                    let c = Config {
-                                        grid: GridPlacement::FitScene { cells: g },
-                                        rsm_resolution: r,
-                                        // The gather has no steps: swept with the first count.
-                                        steps: if gather { spec.steps[0] } else { k },
-                                        occlusion: o,
-                                        formulation: f,
-                                        // Cascades are a gather feature (Config::validate
-                                        // refuses them otherwise).
-                                        cascades: if gather { cascades } else { 1 },
-                                        gather_directions: if gather { d } else { 0 },
-                                        // The rotation: the plain march of one grid only.
-                                        gather_rotation: rot && gather && cascades == 1,
-                                        device: spec.device,
-                                        ..Config::default()
-                                    };
-                                    // Values that do not apply fold into one configuration.
-                                    if !configs.contains(&c) {
-                                        configs.push(c);
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-            }
+    for mut c in all {
+        if c.formulation == Formulation::Gather {
+            c.steps = spec.steps[0];
+        } else {
+            (c.cascades, c.gather_directions) = (1, 0);
+        }
+        c.gather_rotation &= c.formulation == Formulation::Gather && c.cascades == 1;
+        if !configs.contains(&c) {
+            configs.push(c);
         }
     }
     for c in &configs {
