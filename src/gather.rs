@@ -229,6 +229,14 @@ pub fn rotations(dims: [u32; 3]) -> Vec<f32> {
     t
 }
 
+/// The rotation of cell `c` of a grid of `dims` cells in its [`rotations`] table `rot`
+/// (the layout `kernels/gather.cl`'s `ROTATION_INDEX` repeats).
+pub fn rotation_of(rot: &[f32], dims: [i32; 3], c: [i32; 3]) -> &[f32] {
+    let nsx = (dims[0] as usize).div_ceil(ROTATION_ROW_CELLS);
+    let seg = (c[2] as usize * dims[1] as usize + c[1] as usize) * nsx + c[0] as usize / ROTATION_ROW_CELLS;
+    &rot[seg * ROTATION_FLOATS..][..ROTATION_FLOATS]
+}
+
 /// Direction table entry `dd` ([`directions`]) rotated by `m` (one of [`rotations`]): `u' =
 /// m·u`, band 0's weight as is, band 1's from `u'` and the entry's `c1·4π/D`; band 2 is
 /// not rotated (3-band grids refuse the rotation: [`crate::Config::validate`]). In f32 in
@@ -696,6 +704,9 @@ mod tests {
         let wide = rotations([40, 3, 2]);
         assert_eq!(&wide[..2 * ROTATION_FLOATS], &r[..2 * ROTATION_FLOATS], "row (0, 0): segments 0 and 1");
         let mats: Vec<&[f32]> = r.chunks_exact(ROTATION_FLOATS).collect();
+        // rotation_of: cell (x, y, z) reads segment (z·3 + y)·2 + x/16.
+        assert_eq!(rotation_of(&r, [20, 3, 2], [15, 2, 1]), mats[(3 + 2) * 2]);
+        assert_eq!(rotation_of(&r, [20, 3, 2], [16, 2, 1]), mats[(3 + 2) * 2 + 1]);
         for (i, m) in mats.iter().enumerate() {
             for a in 0..3 {
                 for b in 0..3 {

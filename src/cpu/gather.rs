@@ -1,7 +1,7 @@
 //! CPU twin of `kernels/gather.cl`, bit-exact: the same records, direction table, march
 //! and operation order, one rayon task per cell.
 
-use crate::gather::{Level, RecordLayout, DIRECTION_FLOATS, MARCH_WORDS, RECORD_FLOATS, ROTATION_FLOATS, ROTATION_ROW_CELLS};
+use crate::gather::{Level, RecordLayout, DIRECTION_FLOATS, MARCH_WORDS, RECORD_FLOATS};
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use crate::sh::{GATHER_MIN_T, IRRADIANCE_CONE, OCC_FLOATS, SH_C0, TWO_OVER_SQRT_PI};
@@ -316,8 +316,7 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
         let mut acc = [0f32; 12];
         let mut acc2 = [0f32; 15];
         let mut visits = 0u64;
-        let nsx = (d0[0] as usize).div_ceil(ROTATION_ROW_CELLS);
-        let m = rot.map(|r| &r[((cell0[2] * d0[1] + cell0[1]) as usize * nsx + cell0[0] as usize / ROTATION_ROW_CELLS) * ROTATION_FLOATS..][..ROTATION_FLOATS]);
+        let m = rot.map(|r| crate::gather::rotation_of(r, d0, cell0));
         for (di, dt) in dirs.chunks_exact(DIRECTION_FLOATS).enumerate() {
             let rotated = m.map(|m| crate::gather::rotated_direction(dt, m));
             let dd: &[f32] = rotated.as_ref().map_or(dt, |e| &e[..]);
