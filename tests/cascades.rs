@@ -108,7 +108,7 @@ fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
                 let what = format!("{march:?}, merge {}, switch {}, rotation {}, cascade {k}", cfg.cascade_merge, cfg.gather_switch_cells, cfg.gather_rotation);
                 assert_eq!(x.spec, y.spec, "{what}");
                 assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "{what}: injected flux");
-                let diff = differing_bits(&x.data, &y.data);
+                let diff = common::differing_bits(&x.data, &y.data);
                 assert_eq!(diff, 0, "{what}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
                 assert!(x.data.iter().any(|&v| v > 0.0), "{what} holds no light");
             }
@@ -128,15 +128,10 @@ fn sixty_four_cell_cascades_run_on_opencl_and_match_the_twin() {
         let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..c }).unwrap().compute(&scene).unwrap();
         for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
             assert_eq!(x.spec.dims, y.spec.dims);
-            let diff = differing_bits(&x.data, &y.data);
+            let diff = common::differing_bits(&x.data, &y.data);
             assert_eq!(diff, 0, "{march:?} cascade {k} ({:?}): {diff} values differ between OpenCL and the twin", x.spec.dims);
         }
     }
-}
-
-/// How many values of `a` and `b` differ in their bits (OpenCL against the twin).
-fn differing_bits(a: &[f32], b: &[f32]) -> usize {
-    a.iter().zip(b).filter(|(u, v)| u.to_bits() != v.to_bits()).count()
 }
 
 /// Band 0 of every cell of cascade `k`, summed.
@@ -298,7 +293,7 @@ fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one()
         for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
             let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..c }).unwrap().compute(&scene).unwrap();
             for (k, (x, y)) in a.cascades().iter().zip(all.iter()).enumerate() {
-                let diff = differing_bits(&x.data, &y.data);
+                let diff = common::differing_bits(&x.data, &y.data);
                 assert_eq!(diff, 0, "{march:?} cascade {k}: {diff} values differ between OpenCL and the twin");
             }
         }
@@ -477,7 +472,7 @@ fn the_finest_footprints_planes_change_only_the_cascaded_grids() {
     // The kernel keeps the same planes as the twin: OpenCL = twin bit for bit, every cascade.
     let cl = Lpv::new(Config { device: Device::OpenCl, ..cfg }).unwrap().compute(&scene).unwrap();
     for (k, (x, y)) in cl.cascades().iter().zip(on.cascades()).enumerate() {
-        let diff = differing_bits(&x.data, &y.data);
+        let diff = common::differing_bits(&x.data, &y.data);
         assert_eq!(diff, 0, "cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
     }
     // The light the finest cascade holds moves, but stays the same to a few per cent.

@@ -199,7 +199,7 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
             if rotation {
                 // The rotated directions sample the same light differently (two rotations
                 // per row here: the partial row of lanes has its own).
-                let differ = b.iter().zip(&unrotated).filter(|(x, y)| x.to_bits() != y.to_bits()).count();
+                let differ = common::differing_bits(&b, &unrotated);
                 assert!(differ > b.len() / 2, "{name}: rotation changed only {differ} of {} values", b.len());
                 let band0 = |v: &[f32]| v.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
                 let ratio = band0(&b) / band0(&unrotated);

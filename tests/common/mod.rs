@@ -102,3 +102,9 @@ impl AsRef<std::ffi::OsStr> for Scratch {
         self.0.path().as_os_str()
     }
 }
+
+/// How many values of `a` and `b` differ in their bits (OpenCL against the twin, or two
+/// settings of one stage).
+pub fn differing_bits(a: &[f32], b: &[f32]) -> usize {
+    a.iter().zip(b).filter(|(u, v)| u.to_bits() != v.to_bits()).count()
+}
