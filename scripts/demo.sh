@@ -3,5 +3,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-cargo run --release -- grid scenes/cornell_spot.json --out out/cornell
+cargo run --release -p lpv-cli -- grid scenes/cornell_spot.json --out out/cornell
 echo "demo: wrote $(pwd)/out/cornell/grid.exr and $(pwd)/out/cornell/grid.json"

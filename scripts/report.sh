@@ -13,7 +13,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
-cargo build --release --bin lpv
+cargo build --release -p lpv-cli --bin lpv
 LPV=target/release/lpv
 OUT=out/report
 QUICK=${REPORT_QUICK:-0}

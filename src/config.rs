@@ -403,7 +403,7 @@ pub struct Config {
 
 /// Scene-independent quality presets, shipped with the library (measured on the Cornell
 /// box and the conference room, README "Accuracy"). With a scene's own `lpv sweep`,
-/// [`crate::eval::sweep::choose`] picks from its measured front instead.
+/// `lpv_eval::sweep::choose` picks from its measured front instead.
 ///
 /// All three use the gather transport ([`Formulation::Gather`], 4 directions per cell
 /// along the longest axis unless stated); the step counts apply when a propagating

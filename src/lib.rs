@@ -8,7 +8,7 @@
 //! classic LPV ([`propagate`]). Every stage is an OpenCL kernel (`kernels/<stage>.cl`)
 //! with a host module (`src/<stage>.rs`) and a rayon CPU twin (`src/cpu/<stage>.rs`).
 //! The tools that measure it (path tracer, oracle, comparisons, sweep, stability, bench)
-//! are [`eval`].
+//! are the separate crate `lpv-eval` (`crates/lpv-eval`).
 //!
 //! ```no_run
 //! use lpv::{Config, Lpv, Scene};
@@ -32,7 +32,6 @@ mod cl;
 pub mod config;
 pub mod cpu;
 pub mod error;
-pub mod eval;
 mod frame;
 pub mod gather;
 pub mod grid;
@@ -48,7 +47,6 @@ pub mod voxel;
 
 pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Injection, KernelLayout, Quality};
 pub use error::{Error, Result};
-pub use eval::oracle;
 pub use frame::{ClPipeline, Stage};
 pub use grid::{GridSpec, ShGrid, Stats};
 pub use limits::{memory_estimate, MemoryEstimate, MAX_GRID_VALUE};
@@ -160,7 +158,7 @@ impl Lpv {
                 )));
             }
             let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
-            let per_grid = partial_sums(partials, params.steps as usize + 1);
+            let per_grid = propagate::flux_per_grid(partials, &propagate::Padded::new(spec));
             limits::check_finite(&data, spec, &per_grid)?;
             limits::check_finite_band2(&band2, spec)?;
             let gather_directions = if c.formulation == Formulation::Gather { params.gather.directions_of(k) } else { 0 };
@@ -173,21 +171,4 @@ impl Lpv {
         grid.stats.total_ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok(grid)
     }
-}
-
-/// Sums the kernels' per-work-item flux partials (3 per work-item) of each of `grids`
-/// grids, in work-item order, in f64.
-fn partial_sums(partials: &[f32], grids: usize) -> Vec<[f64; 3]> {
-    let per = partials.len() / grids.max(1);
-    (0..grids)
-        .map(|g| {
-            let mut f = [0f64; 3];
-            for p in partials[g * per..(g + 1) * per].chunks_exact(3) {
-                for ch in 0..3 {
-                    f[ch] += p[ch] as f64;
-                }
-            }
-            f
-        })
-        .collect()
 }

@@ -273,3 +273,19 @@ pub struct Propagated {
     /// Flux partials, `(steps + 1) × work_items × 3`.
     pub stats: Vec<f32>,
 }
+
+/// Flux (W, RGB) of each grid in a propagation's partials (slot 0 = injected).
+pub fn flux_per_grid(stats: &[f32], pad: &Padded) -> Vec<[f64; 3]> {
+    stats
+        .chunks_exact(pad.work_items() * 3)
+        .map(|s| {
+            let mut f = [0f64; 3];
+            for w in s.chunks_exact(3) {
+                for c in 0..3 {
+                    f[c] += w[c] as f64;
+                }
+            }
+            f
+        })
+        .collect()
+}

@@ -19,7 +19,6 @@ use glam::Vec3;
 use lpv::config::MAX_RSM_RESOLUTION;
 use lpv::grid::{MAX_COORD, MAX_GRID_DIM};
 use lpv::{Config, Device, Error, GridPlacement, GridSpec, Light, Lpv, Scene, ShGrid, Triangle};
-use std::process::Command;
 
 fn devices() -> Vec<Device> {
     let mut d = vec![Device::Cpu];
@@ -292,35 +291,3 @@ fn a_kernel_build_error_carries_the_build_log() {
     assert!(m.contains("kernels/rsm.cl") && m.contains("undeclared identifier 'x'"), "{m}");
 }
 
-#[test]
-fn without_an_opencl_platform_auto_falls_back_and_opencl_is_a_clear_error() {
-    let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_spot.json");
-    let out = common::Scratch::new("noocl");
-    let run = |extra: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_lpv"))
-            .env("OCL_ICD_VENDORS", "/nonexistent")
-            .env_remove("OPENCL_VENDOR_PATH")
-            .arg("grid")
-            .arg(&scene)
-            .arg("--out")
-            .arg(&out)
-            .args(["--grid", "8", "--rsm", "32"])
-            .args(extra)
-            .output()
-            .unwrap()
-    };
-    let t = std::time::Instant::now();
-    let auto = run(&[]);
-    // Measured before lpv probed clGetPlatformIDs itself: 10.2 s (ocl's retry loop).
-    assert!(t.elapsed().as_secs_f64() < 5.0, "fallback took {:?}", t.elapsed());
-    let err = String::from_utf8_lossy(&auto.stderr);
-    assert!(auto.status.success(), "{err}");
-    assert!(err.contains("warning: no OpenCL device") && err.contains("CPU twin"), "{err}");
-    assert!(String::from_utf8_lossy(&auto.stdout).contains("device: CPU twin"));
-    let cl = run(&["--device", "opencl"]);
-    let err = String::from_utf8_lossy(&cl.stderr);
-    assert_eq!(cl.status.code(), Some(1), "{err}");
-    assert!(err.starts_with("error: no OpenCL device found"), "{err}");
-    assert!(!err.contains("panicked"), "{err}");
-    assert!(run(&["--device", "cpu"]).status.success());
-}

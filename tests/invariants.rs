@@ -10,7 +10,7 @@ use lpv::{cpu, Config, Device, EnergyPolicy, GridPlacement, GridSpec, Light, Lpv
 
 /// Flux (W, RGB) of each grid in `p.stats` (slot 0 = injected).
 fn flux_per_grid(p: &Propagated, pad: &Padded) -> Vec<[f64; 3]> {
-    lpv::eval::stability::flux_per_grid(&p.stats, pad)
+    lpv::propagate::flux_per_grid(&p.stats, pad)
 }
 
 /// One VPL at the centre of a 48³ grid of unit cells, normal `n`, flux (1, 2, 3) W.

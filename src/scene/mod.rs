@@ -6,6 +6,7 @@
 //! zero-area triangles are skipped and counted in [`LoadReport`].
 
 mod obj;
+pub mod shapes;
 
 use crate::error::{Error, Result};
 use glam::Vec3;

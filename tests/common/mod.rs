@@ -20,16 +20,23 @@ pub fn opencl() -> Option<ClPipeline> {
     }
 }
 
+/// The workspace root (the directory holding `kernels/` and `scenes/`), from whichever of
+/// its packages' tests this is compiled into.
+pub fn repo() -> std::path::PathBuf {
+    let here = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    here.ancestors().find(|a| a.join("kernels").is_dir() && a.join("scenes").is_dir()).expect("the workspace root").to_path_buf()
+}
+
 /// The repository's Cornell box scene (`scenes/cornell_spot.json`).
 pub fn cornell() -> Scene {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/cornell_spot.json");
+    let p = repo().join("scenes/cornell_spot.json");
     Scene::from_json(&p).expect("scenes/cornell_spot.json loads")
 }
 
 /// Two triangles spanning an axis-aligned rectangle, and a closed box of 12 (the
 /// library's own helpers, shared with `lpv stability`).
 #[allow(unused_imports)]
-pub use lpv::eval::stability::{closed_box, quad};
+pub use lpv::scene::shapes::{closed_box, quad};
 
 /// Tiny deterministic generator (64-bit LCG) for seeded random scenes.
 pub struct Lcg(pub u64);
@@ -107,4 +114,38 @@ impl AsRef<std::ffi::OsStr> for Scratch {
 /// settings of one stage).
 pub fn differing_bits(a: &[f32], b: &[f32]) -> usize {
     a.iter().zip(b).filter(|(u, v)| u.to_bits() != v.to_bits()).count()
+}
+
+/// Every flicker sequence of `stability.json`, in the order `lpv_eval::stability::flicker`
+/// returns them.
+pub const FLICKER_KEYS: [&str; 14] = [
+    "flicker_ratio",
+    "flicker_ratio_spot_grid_follows_light_unsnapped",
+    "flicker_ratio_spot_grid_follows_light_snapped",
+    "flicker_ratio_spot_rsm_texel_snapped",
+    "flicker_ratio_directional",
+    "flicker_ratio_directional_rsm_texel_snapped",
+    "flicker_ratio_spot_rotating",
+    "flicker_ratio_point",
+    "flicker_ratio_point_rsm_blend_off",
+    "flicker_ratio_rsm_blend_off",
+    "flicker_ratio_directional_rsm_blend_off",
+    "flicker_ratio_spot_rotating_rsm_blend_off",
+    "flicker_ratio_camera_moving",
+    "flicker_ratio_camera_moving_fitted_grid",
+];
+
+/// A grid of seeded pseudo-random coefficients (positive band 0).
+pub fn random_grid(spec: lpv::GridSpec, seed: u64) -> lpv::ShGrid {
+    let mut r = Lcg(seed);
+    let mut g = lpv::ShGrid::zeros(spec);
+    for (j, v) in g.data.iter_mut().enumerate() {
+        *v = if j % 4 == 0 { r.range(0.5, 2.0) } else { r.range(-0.5, 0.5) };
+    }
+    g
+}
+
+/// `g` with every coefficient times `k`.
+pub fn scaled(g: &lpv::ShGrid, k: f32) -> lpv::ShGrid {
+    lpv::ShGrid { data: g.data.iter().map(|v| v * k).collect(), ..g.clone() }
 }

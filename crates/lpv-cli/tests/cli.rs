@@ -1,0 +1,219 @@
+//! `lpv grid` end to end, as a user runs it, plus determinism across runs, PoCL thread
+//! counts and rayon thread counts (each in its own process: the thread counts are read
+//! when the runtime starts).
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn scratch(name: &str) -> common::Scratch {
+    common::Scratch::new(&format!("cli-{name}"))
+}
+
+fn scene() -> PathBuf {
+    common::repo().join("scenes/cornell_spot.json")
+}
+
+/// Runs `lpv grid` with `args` and `env`, asserts success, returns the grid data.
+fn grid(name: &str, args: &[&str], env: &[(&str, &str)]) -> (Vec<f32>, serde_json::Value) {
+    let out = scratch(name);
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_lpv"));
+    cmd.arg("grid").arg(scene()).arg("--out").arg(&out).args(args);
+    for (k, v) in env {
+        cmd.env(k, v);
+    }
+    let o = cmd.output().expect("lpv runs");
+    assert!(o.status.success(), "lpv grid {args:?} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
+    let dims: Vec<u32> = json["dims"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
+    let data = lpv::output::read_grid_exr(&out.join("grid.exr"), [dims[0], dims[1], dims[2]]).unwrap();
+    (data, json)
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn cornell_grid_injects_the_independently_estimated_flux() {
+    let device = if common::opencl().is_some() { "opencl" } else { "cpu" };
+    let (data, json) = grid("cornell", &["--device", device, "--repeat", "1"], &[]);
+    let st = &json["stats"];
+    assert_eq!(json["dims"], serde_json::json!([32, 32, 32]));
+    assert_eq!(st["vpls_outside"], 0);
+    assert!(st["vpl_count"].as_u64().unwrap() > 100_000);
+    // Without options: the balanced preset (grid 32) with the gather transport, which has
+    // no propagation steps (with `--formulation directional` its 64 steps are listed).
+    assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 0);
+    for k in ["rsm", "inject", "propagate", "total"] {
+        assert!(st["timings_ms"][k].as_f64().is_some(), "timings_ms.{k} missing: {}", st["timings_ms"]);
+    }
+    let s = lpv::Scene::from_json(&scene()).unwrap();
+    let want = common::reference_flux::reflected_flux(&s.triangles, &s.lights[0], 400_000);
+    for c in 0..3 {
+        let got = st["injected_flux"][c].as_f64().unwrap();
+        let rel = (got - want[c]).abs() / want[c];
+        assert!(rel < 5e-3, "channel {c}: injected {got} W, independent ray-cast estimate {} W (rel {rel:.2e})", want[c]);
+    }
+    assert!(data.iter().all(|v| v.is_finite()) && data.iter().any(|&v| v > 0.0));
+}
+
+#[test]
+fn grids_are_bit_identical_across_runs_and_thread_counts() {
+    let small = ["--grid", "16", "--rsm", "128", "--steps", "6"];
+    if common::opencl().is_some() {
+        let run = |name: &str, env: &[(&str, &str)]| grid(name, &[&small[..], &["--device", "opencl"]].concat(), env).0;
+        let a = run("cl-a", &[]);
+        let b = run("cl-b", &[]);
+        let one = run("cl-1", &[("POCL_MAX_PTHREAD_COUNT", "1")]);
+        let two = run("cl-2", &[("POCL_MAX_PTHREAD_COUNT", "2")]);
+        assert_eq!(bits(&a), bits(&b), "two OpenCL runs differ");
+        assert_eq!(bits(&one), bits(&two), "POCL_MAX_PTHREAD_COUNT=1 vs 2 differ");
+        assert_eq!(bits(&a), bits(&one), "default vs 1 PoCL thread differ");
+    }
+    let run = |name: &str, env: &[(&str, &str)]| grid(name, &[&small[..], &["--device", "cpu"]].concat(), env).0;
+    let one = run("cpu-1", &[("RAYON_NUM_THREADS", "1")]);
+    let two = run("cpu-2", &[("RAYON_NUM_THREADS", "2")]);
+    assert_eq!(bits(&one), bits(&two), "CPU twin: RAYON_NUM_THREADS=1 vs 2 differ");
+}
+
+#[test]
+fn errors_go_to_stderr_with_a_nonzero_exit() {
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "no/such/scene.json", "--out"]).arg(scratch("err").as_os_str()).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("error:") && err.contains("no/such/scene.json"), "stderr: {err}");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "x.json", "--out", "d", "--grid", "zero"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "a usage error exits 2");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("g1").as_os_str()).args(["--grid", "1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("grid size 1"), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn rsm_blend_is_a_frame_option_and_a_blended_frame_is_deterministic() {
+    // The Cornell spot moved off the lattice, so that the blend renders it from 4 nodes.
+    let dir = scratch("blend-scene");
+    let mesh = common::repo().join("scenes/cornell_box/CornellBox-Original.obj");
+    let json = format!(
+        r#"{{"mesh": {:?}, "lights": [{{"type": "spot", "position": [0.0123, 1.9, 0.0371], "direction": [0, -1, 0], "cutoff_deg": 40.0, "intensity": [10, 10, 10]}}]}}"#,
+        mesh.to_str().unwrap()
+    );
+    let scene = dir.join("moved_spot.json");
+    std::fs::write(&scene, json).unwrap();
+    let run = |name: &str, blend: &str, threads: &str| {
+        let out = scratch(name);
+        let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+            .arg("grid")
+            .arg(&scene)
+            .arg("--out")
+            .arg(&out)
+            .args(["--grid", "16", "--rsm", "128", "--device", "cpu", "--rsm-blend", blend])
+            .env("RAYON_NUM_THREADS", threads)
+            .output()
+            .expect("lpv runs");
+        assert!(o.status.success(), "lpv grid --rsm-blend {blend} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
+        let data = lpv::output::read_grid_exr(&out.join("grid.exr"), [16, 16, 16]).unwrap();
+        (data, json["stats"]["vpl_count"].as_u64().unwrap())
+    };
+    let (on1, n_on) = run("blend-on-1", "on", "1");
+    let (on2, _) = run("blend-on-2", "on", "2");
+    let (off, n_off) = run("blend-off", "off", "2");
+    assert_eq!(bits(&on1), bits(&on2), "a blended frame differs between 1 and 2 rayon threads");
+    assert!(n_on > 3 * n_off, "4 nodes render about 4× the VPLs: {n_on} against {n_off}");
+    assert_ne!(bits(&on1), bits(&off), "--rsm-blend off must change the frame");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(&scene).arg("--out").arg(&*dir).args(["--rsm-blend", "maybe"]).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("rsm-blend"), "a bad --rsm-blend value is an error naming the flag");
+}
+
+#[test]
+fn kernel_layout_is_a_frame_option_and_changes_no_bit() {
+    let Some(_) = common::opencl() else { return };
+    let run = |march: &str| grid(&format!("march-{march}"), &["--grid", "12", "--rsm", "128", "--device", "opencl", "--kernel-layout", march], &[]).0;
+    let scalar = run("scalar");
+    assert!(scalar.iter().any(|&v| v > 0.0), "the frame must hold light");
+    for march in ["lanes16", "auto"] {
+        assert_eq!(bits(&run(march)), bits(&scalar), "--kernel-layout {march} changed the grid");
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("march-bad")).args(["--kernel-layout", "simd"]).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("kernel-layout"), "a bad --kernel-layout value is an error naming the flag");
+}
+
+#[test]
+fn rotated_directions_are_a_frame_option_refused_with_merged_cascades() {
+    let base = ["--grid", "8", "--rsm", "64", "--directions", "16", "--device", "cpu"];
+    let (plain, _) = grid("rot-default", &base, &[]);
+    let (off, _) = grid("rot-off", &[&base[..], &["--rotate-directions", "off"]].concat(), &[]);
+    assert_eq!(bits(&off), bits(&plain), "--rotate-directions off is the default");
+    let (on, _) = grid("rot-on", &[&base[..], &["--rotate-directions", "on"]].concat(), &[]);
+    assert_ne!(bits(&on), bits(&plain), "--rotate-directions on changed no bit");
+    assert!(on.iter().any(|&v| v > 0.0), "the rotated frame must hold light");
+    grid("rot-plain-cascades", &[&base[..], &["--rotate-directions", "on", "--cascades", "2", "--cascade-merge", "off"]].concat(), &[]);
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("rot-merged")).args(base).args(["--rotate-directions", "on", "--cascades", "2"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("rotated directions with 2 merged cascades") && err.contains("--cascade-merge off"), "{err}");
+}
+
+#[test]
+fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
+    let dir = scratch("render-sweep");
+    std::fs::create_dir_all(&dir).unwrap();
+    let csv = dir.join("sweep.csv");
+    let row = |grid: u32, ms: f64, l2: f64, dirs: u32, rot: &str| {
+        format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot}\n")
+    };
+    std::fs::write(&csv, format!("{}\n{}{}", lpv_eval::sweep::CSV_HEADER, row(8, 5.0, 0.4, 16, "on"), row(6, 9.0, 0.5, 24, "off"))).unwrap();
+    let out = dir.join("render");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("render")
+        .arg(scene())
+        .arg("--out")
+        .arg(&out)
+        .args(["--sweep", csv.to_str().unwrap(), "--quality", "accurate", "--device", "cpu"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(stdout.contains("grid 8 cascades 1 directions 16 rotation true"), "{stdout}");
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("render.json")).unwrap()).unwrap();
+    let s = &json["settings"];
+    assert_eq!((s["grid"].as_u64(), s["directions"].as_u64(), s["rotate_directions"].as_bool(), s["cascades"].as_u64()), (Some(8), Some(16), Some(true), Some(1)));
+}
+
+#[test]
+fn a_negative_cascade_push_is_a_value_and_one_out_of_range_is_an_error_naming_it() {
+    // Behind the camera (in the documented [-1, 1]): accepted as a value, not as a flag.
+    let (data, json) = grid("push-neg", &["--grid", "8", "--cascades", "2", "--cascade-push", "-0.5", "--rsm", "64", "--directions", "16", "--device", "cpu"], &[]);
+    assert_eq!(json["cascades"].as_array().map(Vec::len), Some(2));
+    assert!(data.iter().any(|&v| v > 0.0), "the frame must hold light");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("push-bad")).args(["--cascades", "2", "--cascade-push", "-2"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("cascade push -2"), "an out-of-range push is an error naming it: {err}");
+}
+
+#[test]
+fn cascade_directions_and_the_merge_are_flags_and_grid_json_lists_each_cascades_directions() {
+    let base = ["--grid", "8", "--cascades", "2", "--rsm", "64", "--directions", "16", "--device", "cpu"];
+    let dirs = |json: &serde_json::Value| -> Vec<u64> { json["cascades"].as_array().unwrap().iter().map(|c| c["directions"].as_u64().unwrap()).collect() };
+    // Automatic: --directions for the inner cascade, 4× for the outermost with the merge.
+    let (merged, json) = grid("cdirs-auto", &base, &[]);
+    assert_eq!(dirs(&json), [16, 64]);
+    let (given, json) = grid("cdirs-given", &[&base[..], &["--cascade-directions", "16,64", "--cascade-merge", "on"]].concat(), &[]);
+    assert_eq!(dirs(&json), [16, 64]);
+    assert_eq!(bits(&merged), bits(&given), "the automatic counts are the ones given");
+    let (plain, json) = grid("cdirs-plain", &[&base[..], &["--cascade-merge", "off"]].concat(), &[]);
+    assert_eq!(dirs(&json), [16, 16], "without the merge every cascade takes --directions");
+    assert_ne!(bits(&plain), bits(&merged));
+    // The finest footprint's planes: on is the default, off runs (tests/cascades.rs measures it).
+    let (planes, _) = grid("cplanes-on", &[&base[..], &["--cascade-planes", "on"]].concat(), &[]);
+    assert_eq!(bits(&planes), bits(&merged), "--cascade-planes on is the default");
+    grid("cplanes-off", &[&base[..], &["--cascade-planes", "off"]].concat(), &[]);
+    for (bad, names) in [("8,16,24,32,40", "at most one per cascade"), ("16,x", "entry 2"), ("16,16,16", "cascade 2")] {
+        let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("cdirs-bad")).args(base).args(["--cascade-directions", bad]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(names), "--cascade-directions {bad}: {err}");
+    }
+}

@@ -1,0 +1,131 @@
+//! `lpv render --from-grid` and `lpv compare-grids` through the binary (the comparison itself: crates/lpv-eval/tests/grid_tools.rs).
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+
+use glam::Vec3;
+use lpv::GridSpec;
+use std::ffi::OsStr;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn lpv(args: &[&OsStr]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_lpv")).args(args).output().expect("lpv runs")
+}
+
+fn ok(args: &[&OsStr]) -> Output {
+    let o = lpv(args);
+    assert!(o.status.success(), "lpv {args:?} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+fn cornell() -> PathBuf {
+    common::repo().join("scenes/cornell_spot.json")
+}
+
+#[test]
+fn render_from_a_written_grid_equals_render() {
+    let (g, r1, r2) = (common::Scratch::new("fg-grid"), common::Scratch::new("fg-r1"), common::Scratch::new("fg-r2"));
+    let s = cornell();
+    let opts = ["--grid", "8", "--rsm", "64", "--steps", "4", "--device", "cpu"].map(OsStr::new);
+    ok(&[&[OsStr::new("grid"), s.as_os_str(), "--out".as_ref(), g.as_ref()][..], &opts].concat());
+    ok(&[&[OsStr::new("render"), s.as_os_str(), "--out".as_ref(), r1.as_ref()][..], &opts].concat());
+    ok(&[
+        OsStr::new("render"),
+        s.as_os_str(),
+        "--out".as_ref(),
+        r2.as_ref(),
+        "--from-grid".as_ref(),
+        g.as_ref(),
+        "--device".as_ref(),
+        "cpu".as_ref(),
+    ]);
+    let a = lpv_eval::image::read_rgb_exr(&r1.join("indirect.exr")).unwrap();
+    let b = lpv_eval::image::read_rgb_exr(&r2.join("indirect.exr")).unwrap();
+    assert!(a.rgb.iter().flatten().any(|&v| v > 0.0));
+    let bits = |i: &lpv_eval::image::RgbImage| i.rgb.iter().flatten().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&a), bits(&b), "--from-grid differs from computing the same grid");
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r2.join("render.json")).unwrap()).unwrap();
+    assert_eq!(j["grid_source"], "from_grid");
+    assert_eq!(j["from_grid"], g.display().to_string());
+    assert_eq!(j["grid_dims"], serde_json::json!([8, 8, 8]));
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r1.join("render.json")).unwrap()).unwrap();
+    assert_eq!((j["grid_source"].as_str(), j["from_grid"].is_null()), (Some("computed"), true));
+    // A directory without a grid is an error naming it.
+    let o =
+        lpv(&[OsStr::new("render"), s.as_os_str(), "--out".as_ref(), r2.as_ref(), "--from-grid".as_ref(), r1.as_ref()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("grid.json"));
+}
+
+#[test]
+fn compare_grids_cli_json_png_and_errors() {
+    let (a, b, c) = (common::Scratch::new("cg-a"), common::Scratch::new("cg-b"), common::Scratch::new("cg-c"));
+    let spec = GridSpec::new([5, 4, 3], Vec3::new(0.0, 0.0, 0.0), 0.5).unwrap();
+    let gb = common::random_grid(spec, 3);
+    lpv::output::write_grid(&common::scaled(&gb, 0.5), &a).unwrap();
+    lpv::output::write_grid(&gb, &b).unwrap();
+    let o = ok(&[OsStr::new("compare-grids"), a.as_ref(), b.as_ref(), "--json".as_ref()]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).expect("--json prints JSON");
+    for k in [
+        "dims",
+        "relative_l2_band0",
+        "relative_l2_band1",
+        "relative_l2",
+        "energy_ratio_rgb",
+        "energy_ratio",
+        "distance_to",
+        "by_distance",
+        "cascade_relative_l2",
+        "owned_relative_l2",
+        "owned_energy_ratio",
+    ] {
+        assert!(!j[k].is_null(), "key {k} missing: {j}");
+    }
+    assert!((j["relative_l2"].as_f64().unwrap() - 0.5).abs() < 1e-6);
+    assert!((j["energy_ratio"].as_f64().unwrap() - 0.5).abs() < 1e-6);
+    assert!((j["owned_relative_l2"].as_f64().unwrap() - 0.5).abs() < 1e-6, "a single grid owns every cell");
+    for k in ["distance", "cells", "a0_sum", "b0_sum", "relative_l2"] {
+        assert!(!j["by_distance"][0][k].is_null(), "row key {k} missing");
+    }
+    let png = std::fs::File::open(a.join("compare_grids.png")).expect("default PNG in A_DIR");
+    let info = png::Decoder::new(png).read_info().unwrap().info().clone();
+    assert!(info.width > 3 * 128 && info.height > 3 * 96, "{}×{}", info.width, info.height);
+    // With --scene and --png.
+    let scene = common::Scratch::new("cg-scene");
+    let obj = scene.join("plane.obj");
+    std::fs::write(&obj, "v 0 0.75 0\nv 3 0.75 0\nv 3 0.75 2\nv 0 0.75 2\nf 1 2 3 4\n").unwrap();
+    let sj = scene.join("s.json");
+    std::fs::write(
+        &sj,
+        r#"{"mesh": "plane.obj", "lights": [{"type": "point", "position": [1, 2, 1], "intensity": [1, 1, 1]}]}"#,
+    )
+    .unwrap();
+    let out_png = scene.join("slices.png");
+    let o = ok(&[
+        OsStr::new("compare-grids"),
+        a.as_ref(),
+        b.as_ref(),
+        "--json".as_ref(),
+        "--scene".as_ref(),
+        sj.as_os_str(),
+        "--png".as_ref(),
+        out_png.as_os_str(),
+    ]);
+    let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(j["distance_to"], "surface");
+    let cells: Vec<u64> = j["by_distance"].as_array().unwrap().iter().map(|r| r["cells"].as_u64().unwrap()).collect();
+    assert_eq!(cells, vec![15, 30, 15, 0, 0, 0, 0], "plane at y = 0.75 is inside layer 1 of 4");
+    assert!(out_png.exists());
+    // Mismatched placement: exit 1, both directories named.
+    lpv::output::write_grid(&common::random_grid(GridSpec::new([5, 4, 4], Vec3::ZERO, 0.5).unwrap(), 1), &c).unwrap();
+    let o = lpv(&[OsStr::new("compare-grids"), a.as_ref(), c.as_ref()]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains(&a.display().to_string())
+            && err.contains(&c.display().to_string())
+            && err.contains("placements differ"),
+        "{err}"
+    );
+}

@@ -1,0 +1,57 @@
+//! `lpv render`, `lpv reference` and `lpv compare` through the binary.
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+
+use std::ffi::OsStr;
+use std::process::Command;
+
+fn lpv(args: &[&OsStr]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_lpv")).args(args).output().unwrap()
+}
+
+fn s(x: &str) -> &OsStr {
+    OsStr::new(x)
+}
+
+#[test]
+fn render_reference_and_compare_clis() {
+    let scene = common::repo().join("scenes/cornell_spot.json");
+    let out = common::Scratch::new("render-cli");
+    let (r, f) = (out.join("render"), out.join("ref"));
+    let o = lpv(&[s("render"), scene.as_os_str(), s("--out"), r.as_os_str(), s("--device"), s("cpu"), s("--rsm"), s("128")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for file in ["indirect.exr", "indirect.png", "render.json"] {
+        assert!(r.join(file).is_file(), "{file} missing");
+    }
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r.join("render.json")).unwrap()).unwrap();
+    assert_eq!(json["gbuffer"], "rsm_cpu_twin");
+    assert_eq!(json["settings"]["rsm"], 128);
+    // Unset options come from the balanced preset.
+    assert_eq!((json["settings"]["grid"].clone(), json["settings"]["steps"].clone()), (32.into(), 64.into()), "{json}");
+    assert_eq!(json["settings"]["formulation"], "gather");
+    // The gather's measured best lookup offset is the default.
+    assert_eq!(json["settings"]["offset_cells"], 1.0);
+    for k in ["rsm", "propagate", "gbuffer", "shade", "total"] {
+        assert!(json["timings_ms"][k].is_number(), "timings_ms.{k}: {json}");
+    }
+    let o = lpv(&[s("reference"), scene.as_os_str(), s("--spp"), s("2"), s("--out"), f.as_os_str()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(f.join("reference.json")).unwrap()).unwrap();
+    assert_eq!((json["spp"].as_u64(), json["width"].as_u64(), json["height"].as_u64()), (Some(2), Some(256), Some(256)));
+    assert!(json["std_error"]["mean_pixel"].as_f64().unwrap() > 0.0 && json["seconds"].is_number());
+    let (ea, eb) = (r.join("indirect.exr"), f.join("reference.exr"));
+    let o = lpv(&[s("compare"), ea.as_os_str(), eb.as_os_str(), s("--json")]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert!(m["relative_l2"].as_f64().unwrap() > 0.0 && m["energy_ratio"].as_f64().unwrap() > 0.0);
+    let o = lpv(&[s("compare"), ea.as_os_str(), ea.as_os_str()]);
+    assert!(String::from_utf8_lossy(&o.stdout).contains("relative L2    0.00000"));
+    // Bad input: a missing file is a clear error naming it; so is a bad spp.
+    let o = lpv(&[s("compare"), out.join("nope.exr").as_os_str(), eb.as_os_str()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope.exr"));
+    let o = lpv(&[s("reference"), scene.as_os_str(), s("--spp"), s("0"), s("--out"), f.as_os_str()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("spp"));
+}

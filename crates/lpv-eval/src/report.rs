@@ -1,0 +1,226 @@
+//! `lpv report DIR`: turns what `scripts/report.sh` measured into the documentation's
+//! figures — `docs/img/cornell_compare.png` and the tables between marker comments
+//! (`<!-- report:begin NAME -->` … `<!-- report:end NAME -->`) in `README.md` and `docs/`.
+//!
+//! It measures nothing itself: it reads, under `DIR`, `bench.json` (`lpv bench --json`),
+//! `stability/stability.json` (`lpv stability`) and, per scene `S` (`cornell`,
+//! `conference`), `S/reference/reference.json` and one directory per rendered
+//! configuration `S/renders/NN-NAME/` holding `indirect.exr` and `render.json` (`lpv render`), `compare.json`
+//! (`lpv compare --json`) and `label.txt` (the table's row label); the first row (`00-…`) is the
+//! default configuration, the one the README's picture and caption show. A missing input leaves
+//! its tables as they are and says so; a missing marker is an error naming the file.
+
+use lpv::error::{Error, Result};
+use crate::image::{preview_exposure, read_rgb_exr, srgb, write_png_rgb8, RgbImage};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+/// Width in pixels of the gap between the two images of the comparison picture.
+const GAP: u32 = 4;
+
+fn read_json(path: &Path) -> Option<Value> {
+    let text = std::fs::read_to_string(path).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Replaces the lines between `<!-- report:begin NAME -->` and `<!-- report:end NAME -->`
+/// of `text` by `content` (the marker lines stay).
+pub fn replace_block(text: &str, name: &str, content: &str) -> std::result::Result<String, String> {
+    let (begin, end) = (format!("<!-- report:begin {name} -->"), format!("<!-- report:end {name} -->"));
+    let b = text.find(&begin).ok_or_else(|| format!("marker '{begin}' missing"))?;
+    let e = text[b..].find(&end).map(|e| b + e).ok_or_else(|| format!("marker '{end}' missing after its begin"))?;
+    let mut out = String::with_capacity(text.len() + content.len());
+    out.push_str(&text[..b + begin.len()]);
+    out.push('\n');
+    out.push_str(content.trim_end_matches('\n'));
+    out.push('\n');
+    out.push_str(&text[e..]);
+    Ok(out)
+}
+
+/// One rendered configuration of one scene.
+struct Row {
+    dir: PathBuf,
+    label: String,
+    render: Value,
+    compare: Value,
+}
+
+fn rows(scene_dir: &Path) -> Vec<Row> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(scene_dir.join("renders"))
+        .map(|rd| rd.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.is_dir()).collect())
+        .unwrap_or_default();
+    dirs.sort();
+    dirs.iter()
+        .filter_map(|d| {
+            let label = std::fs::read_to_string(d.join("label.txt")).ok()?.trim().to_string();
+            Some(Row { dir: d.clone(), label, render: read_json(&d.join("render.json"))?, compare: read_json(&d.join("compare.json"))? })
+        })
+        .collect()
+}
+
+fn num(v: &Value, digits: usize) -> String {
+    v.as_f64().map_or("—".into(), |x| format!("{x:.digits$}"))
+}
+
+/// "Measured on … by scripts/report.sh" line of every generated table.
+fn provenance(bench: Option<&Value>) -> String {
+    let (cpu, threads) = bench.map_or(("this machine".to_string(), String::new()), |b| {
+        (b["host_cpu"].as_str().unwrap_or("?").to_string(), format!(", {} threads", b["host_threads"]))
+    });
+    format!("*Measured {} on {cpu}{threads} (OpenCL: PoCL CPU device) by `scripts/report.sh`.*", super::bench::utc_date())
+}
+
+fn accuracy_table(rows: &[Row]) -> String {
+    let mut s = String::from("| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | ms (`lpv render` total, cold) |\n|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        let (c, st) = (&r.compare, &r.render["settings"]);
+        let dims = r.render["grid_dims"].as_array().map_or("—".into(), |d| d.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("×"));
+        s += &format!(
+            "| {} | {dims} | {} | {} | {} | {} | {} | {} |\n",
+            r.label, if st["formulation"] == "gather" { "—".to_string() } else { st["steps"].to_string() }, num(&c["relative_l2"], 3), num(&c["energy_ratio"], 3), num(&c["p50"], 2), num(&c["p90"], 2),
+            num(&r.render["timings_ms"]["total"], 1)
+        );
+    }
+    s
+}
+
+fn headline_accuracy(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
+    let mut s = String::from("| scene | reference spp (noise floor) | configuration | relative L2 | energy ratio |\n|---|---|---|---|---|\n");
+    for (name, rows, reference) in scenes {
+        let refcol = reference.as_ref().map_or("—".into(), |r| format!("{} ({})", r["spp"], num(&r["std_error"]["relative_l2"], 3)));
+        for r in rows.iter().take(2) {
+            s += &format!("| {name} | {refcol} | {} | {} | {} |\n", r.label, num(&r.compare["relative_l2"], 3), num(&r.compare["energy_ratio"], 3));
+        }
+    }
+    s
+}
+
+fn headline_speed(bench: &Value) -> String {
+    let mut s = String::from("| scene | stage | OpenCL ms | CPU twin ms |\n|---|---|---|---|\n");
+    for r in bench["rows"].as_array().into_iter().flatten() {
+        if r["stage"] == "frame" || (r["scene"] == "cornell_spot" && r["stage"] == "propagate") {
+            s += &format!("| {} | {} | {} | {} |\n", r["scene"].as_str().unwrap_or("?"), r["stage"].as_str().unwrap_or("?"), num(&r["cl_ms"], 2), num(&r["cpu_ms"], 1));
+        }
+    }
+    s
+}
+
+/// Every scalar figure of `stability.json`, with its explanation where the file has one.
+fn stability_rows(st: &Value, headline: bool) -> String {
+    let mut s = String::from("| `stability.json` key | value | what |\n|---|---|---|\n");
+    let what = |k: &str| {
+        ["leak_detail", "flicker_detail"].iter().find_map(|d| st[d][k]["what"].as_str()).unwrap_or("").to_string()
+    };
+    if let Some(g) = st.get("flux_gain_per_step") {
+        s += &format!("| `flux_gain_per_step` | [{}, {}] over {} steps | one VPL in an empty grid, no occlusion |\n", num(&g["min"], 9), num(&g["max"], 9), g["steps"]);
+    }
+    for (k, v) in st.as_object().into_iter().flatten() {
+        let keep = !headline || ["flux_gain_per_step_occluded_max", "leak_ratio_gv_on", "leak_ratio_reference", "flicker_ratio", "flicker_ratio_directional", "deterministic"].contains(&k.as_str());
+        if keep && (v.is_number() || v.is_boolean()) && k != "flicker_frames" {
+            let val = if v.is_boolean() { v.to_string() } else { num(v, 4) };
+            s += &format!("| `{k}` | {val} | {} |\n", what(k));
+        }
+    }
+    s
+}
+
+/// Reference (left) | gap | LPV (right), both at the reference's preview exposure.
+fn side_by_side(a: &RgbImage, b: &RgbImage, path: &Path) -> Result<()> {
+    if (a.width, a.height) != (b.width, b.height) {
+        return Err(Error::Config(format!("comparison picture: images differ in size ({}×{} vs {}×{})", a.width, a.height, b.width, b.height)));
+    }
+    let k = preview_exposure(&a.rgb);
+    let w = 2 * a.width + GAP;
+    let mut bytes = vec![255u8; (w * a.height * 3) as usize];
+    for y in 0..a.height {
+        for x in 0..a.width {
+            let i = (y * a.width + x) as usize;
+            for (img, x0) in [(a, 0), (b, a.width + GAP)] {
+                let o = ((y * w + x0 + x) * 3) as usize;
+                for c in 0..3 {
+                    bytes[o + c] = srgb(img.rgb[i][c] * k);
+                }
+            }
+        }
+    }
+    write_png_rgb8(path, w, a.height, &bytes)
+}
+
+/// Regenerates the figures under `repo` (the repository root) from the measurements in
+/// `dir`; returns what it did, one line per item.
+pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
+    let mut log = Vec::new();
+    let bench = read_json(&dir.join("bench.json"));
+    let stability = read_json(&dir.join("stability/stability.json"));
+    let scenes: Vec<(&str, Vec<Row>, Option<Value>)> = ["cornell", "conference"]
+        .iter()
+        .map(|&s| (s, rows(&dir.join(s)), read_json(&dir.join(s).join("reference/reference.json"))))
+        .collect();
+    let prov = provenance(bench.as_ref());
+    let mut blocks: Vec<(&str, &str, String)> = Vec::new();
+    let with_prov = |t: String| format!("{t}\n{prov}");
+    if scenes.iter().any(|(_, r, _)| !r.is_empty()) {
+        blocks.push(("README.md", "accuracy-headline", with_prov(headline_accuracy(&scenes))));
+        let mut t = String::new();
+        for (name, rows, reference) in &scenes {
+            if !rows.is_empty() {
+                let spp = reference.as_ref().map_or("?".into(), |r| r["spp"].to_string());
+                t += &format!("**{name}** (against a {spp}-spp `lpv reference`):\n\n{}\n", accuracy_table(rows));
+            }
+        }
+        blocks.push(("docs/ACCURACY.md", "accuracy-table", with_prov(t)));
+        if let Some(first) = scenes[0].1.first() {
+            let caption = format!(
+                "*Cornell box (`scenes/cornell_spot.json`), one-bounce indirect radiance: path tracer (`lpv reference`, left) beside `lpv render` with the defaults (right), same exposure; relative L2 {}, energy ratio {}.*",
+                num(&first.compare["relative_l2"], 3), num(&first.compare["energy_ratio"], 3)
+            );
+            blocks.push(("README.md", "picture-caption", caption));
+        }
+    } else {
+        log.push(format!("no renders under {}: accuracy tables left as they are", dir.display()));
+    }
+    if let Some(b) = &bench {
+        blocks.push(("README.md", "speed-headline", with_prov(headline_speed(b))));
+        let report: super::bench::BenchReport = serde_json::from_value(b.clone())
+            .map_err(|e| Error::Json { path: dir.join("bench.json"), msg: e.to_string() })?;
+        blocks.push(("docs/PERFORMANCE.md", "bench-table", with_prov(report.stage_table_markdown())));
+    } else {
+        log.push("no bench.json: speed tables left as they are".into());
+    }
+    if let Some(st) = &stability {
+        blocks.push(("README.md", "stability-headline", with_prov(stability_rows(st, true))));
+        blocks.push(("docs/STABILITY.md", "stability-table", with_prov(stability_rows(st, false))));
+    } else {
+        log.push("no stability/stability.json: stability tables left as they are".into());
+    }
+    for (file, name, content) in blocks {
+        let path = repo.join(file);
+        let text = std::fs::read_to_string(&path).map_err(|source| Error::Io { path: path.clone(), source })?;
+        let new = replace_block(&text, name, &content).map_err(|m| Error::Config(format!("{}: {m}", path.display())))?;
+        std::fs::write(&path, new).map_err(|source| Error::Io { path: path.clone(), source })?;
+        log.push(format!("{file}: {name}"));
+    }
+    let ref_exr = dir.join("cornell/reference/reference.exr");
+    if let (true, Some(first)) = (ref_exr.exists(), scenes[0].1.first()) {
+        let lpv_exr = first.dir.join("indirect.exr");
+        let img = repo.join("docs/img/cornell_compare.png");
+        std::fs::create_dir_all(img.parent().unwrap()).map_err(|source| Error::Io { path: img.clone(), source })?;
+        side_by_side(&read_rgb_exr(&ref_exr)?, &read_rgb_exr(&lpv_exr)?, &img)?;
+        log.push(format!("{}", img.display()));
+    }
+    Ok(log)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn replaces_only_between_the_markers() {
+        let t = "a\n<!-- report:begin x -->\nold\nold\n<!-- report:end x -->\nb\n";
+        assert_eq!(replace_block(t, "x", "new\n").unwrap(), "a\n<!-- report:begin x -->\nnew\n<!-- report:end x -->\nb\n");
+        assert!(replace_block(t, "y", "new").unwrap_err().contains("report:begin y"));
+        assert!(replace_block("<!-- report:begin x -->\n", "x", "new").unwrap_err().contains("report:end x"));
+    }
+}

@@ -1,0 +1,507 @@
+//! Flicker of a slowly moving light: LPV frame-to-frame change against the path tracer's.
+
+use super::*;
+
+/// Settings of the flicker measurement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FlickerSettings {
+    /// Frames (the light moves `1/100` cell between consecutive frames).
+    pub frames: usize,
+    /// Camera image side in pixels (square; the scene camera otherwise).
+    pub image: u32,
+    /// Fitted grid cells along the longest axis.
+    pub cells: u32,
+    /// RSM resolution.
+    pub rsm: u32,
+    /// Propagation steps.
+    pub steps: u32,
+    /// Path-traced samples per pixel of every reference frame (the same seed every frame).
+    pub spp: u32,
+    /// Camera motion per frame of the camera-moving sequences, in cells of the finest of
+    /// [`CAMERA_CASCADES`] cascades.
+    pub camera_step_cells: f32,
+    /// Path-traced samples per pixel of the camera-moving sequences' reference frames: more
+    /// than `spp`, since a moving camera decorrelates the paths (each frame's primary hits
+    /// move), so the reference's frame-to-frame change carries Monte Carlo noise that only
+    /// falls slowly with the samples (docs/STABILITY.md).
+    pub camera_spp: u32,
+}
+
+impl Default for FlickerSettings {
+    /// 100 frames, 64² image, 32 cells, 256² RSM, 8 steps (unused by the gather), 32 spp,
+    /// camera [`CAMERA_STEP_CELLS`] of the finest cascade's cell per frame, 512 spp for the
+    /// camera-moving references.
+    fn default() -> Self {
+        FlickerSettings { frames: 100, image: 64, cells: 32, rsm: 256, steps: 8, spp: 32, camera_step_cells: CAMERA_STEP_CELLS, camera_spp: 512 }
+    }
+}
+
+/// Cascades of the camera-moving flicker sequence.
+pub const CAMERA_CASCADES: u32 = 3;
+
+/// Default camera motion per frame, in cells of the finest cascade: 1/20, so that 100
+/// frames move the camera by 5 finest cells and the hysteresis (a cascade moves after its
+/// target moved more than one of its cells) has to move the cascades a few times (at 1/100
+/// of a cell, 100 frames would move it less than one cell and never change the grid).
+pub const CAMERA_STEP_CELLS: f32 = 0.05;
+
+/// Direction the camera (and its look-at point) moves in the camera-moving sequences:
+/// right and into the room.
+pub fn flicker_camera_direction() -> Vec3 {
+    Vec3::new(1.0, 0.0, -1.0).normalize()
+}
+
+/// The camera of the camera-moving sequences: inside the Cornell box (bounds `[lo, hi]`),
+/// on the centre line 45 % of the depth in front of the centre, looking at the middle of
+/// the back wall, with `like`'s field of view and up vector on an `image²` raster.
+pub fn flicker_camera(lo: Vec3, hi: Vec3, like: Camera, image: u32) -> Camera {
+    let c = 0.5 * (lo + hi);
+    Camera { position: Vec3::new(c.x, c.y, c.z + 0.45 * (hi.z - lo.z)), look_at: Vec3::new(c.x, c.y, lo.z), width: image, height: image, ..like }
+}
+
+/// Fraction of a cell the light moves per frame.
+pub const FLICKER_STEP_CELLS: f32 = 0.01;
+
+/// Relative L1 change of each frame from the previous one:
+/// `‖img_k − img_{k−1}‖₁ / ‖img_{k−1}‖₁` over all pixels and channels (`k ≥ 1`; 0 when the
+/// previous frame is black).
+pub fn relative_changes(frames: &[Vec<[f32; 3]>]) -> Vec<f64> {
+    (1..frames.len())
+        .map(|k| {
+            let (mut d, mut n) = (0f64, 0f64);
+            for (a, b) in frames[k].iter().zip(&frames[k - 1]) {
+                for c in 0..3 {
+                    d += (a[c] as f64 - b[c] as f64).abs();
+                    n += (b[c] as f64).abs();
+                }
+            }
+            if n > 0.0 {
+                d / n
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
+/// Mean of [`relative_changes`] (0 for fewer than 2 frames).
+pub fn mean_relative_change(frames: &[Vec<[f32; 3]>]) -> f64 {
+    let c = relative_changes(frames);
+    c.iter().sum::<f64>() / c.len().max(1) as f64
+}
+
+/// Mean and largest relative change per frame.
+fn change_stats(frames: &[Vec<[f32; 3]>]) -> (f64, f64) {
+    let c = relative_changes(frames);
+    (c.iter().sum::<f64>() / c.len().max(1) as f64, c.iter().cloned().fold(0.0, f64::max))
+}
+
+/// The largest of [`relative_changes`] at frames `ks` (each `k ≥ 1`; 0 when empty).
+fn max_change_at(frames: &[Vec<[f32; 3]>], ks: &[usize]) -> f64 {
+    let c = relative_changes(frames);
+    ks.iter().map(|&k| c[k - 1]).fold(0.0, f64::max)
+}
+
+/// One flicker variant: the LPV sequence's mean relative change over the reference's.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlickerVariant {
+    /// Key in `stability.json`.
+    pub key: String,
+    /// What was done.
+    pub what: String,
+    /// Mean relative change of the LPV image per frame.
+    pub lpv_change: f64,
+    /// Mean relative change of the path-traced image per frame (same light motion).
+    pub reference_change: f64,
+    /// Frames whose LPV grid was computed (the others repeat the previous frame exactly).
+    pub distinct_lpv_frames: usize,
+    /// Largest relative change of one LPV frame (a snapped sequence changes in jumps).
+    pub lpv_max_change: f64,
+    /// Largest relative change of one reference frame.
+    pub reference_max_change: f64,
+    /// Frames `k ≥ 1` whose grid placement differs from frame `k − 1`'s (any cascade).
+    pub grid_moves: usize,
+    /// With cascades: moves per cascade (finest first); empty otherwise.
+    pub cascade_moves: Vec<usize>,
+    /// Largest relative change of the LPV image over the frames whose grid moved (0 when
+    /// none did): the pops of the grid placement itself.
+    pub lpv_max_change_at_grid_moves: f64,
+    /// The LPV image's relative change of every frame `k ≥ 1` ([`relative_changes`]).
+    pub lpv_changes: Vec<f64>,
+    /// The frames `k ≥ 1` whose grid placement differs from frame `k − 1`'s.
+    pub grid_move_frames: Vec<usize>,
+    /// The transport of the LPV frames.
+    pub transport: lpv::Formulation,
+}
+
+impl FlickerVariant {
+    /// `lpv_change / reference_change`.
+    pub fn ratio(&self) -> f64 {
+        self.lpv_change / self.reference_change
+    }
+}
+
+/// One measured LPV sequence of [`flicker`]: (mean, largest) relative change per frame,
+/// frames computed, the frames where the grid moved, the largest change at those frames and
+/// every frame's change.
+struct LpvSeq {
+    change: (f64, f64),
+    distinct: usize,
+    moved: Vec<usize>,
+    at_moves: f64,
+    changes: Vec<f64>,
+}
+
+/// Position of the point light of the point flicker sequence relative to the scene's spot
+/// (on the Cornell box: `scenes/cornell_point.json`'s light).
+pub const POINT_OFFSET: Vec3 = Vec3::new(0.3, -0.4, 0.2);
+
+/// Radiant intensity of the point flicker sequence's light, W/sr (each channel).
+pub const POINT_INTENSITY: f32 = 3.0;
+
+/// Rotation of the rotating-spot flicker sequence, degrees per frame.
+pub const SPOT_ROTATION_DEG: f32 = 0.05;
+
+/// Target of the flicker ratio (issue 5).
+pub const FLICKER_TARGET: f64 = 1.5;
+
+/// Target of the largest per-frame change over the reference's largest (issue 12).
+pub const FLICKER_MAX_CHANGE_TARGET: f64 = 3.0;
+
+/// `scene` seen by `cam`, its lights replaced by `light`.
+fn with_light(scene: &Scene, cam: Camera, light: Light) -> Scene {
+    Scene { lights: vec![light], camera: Some(cam), ..scene.clone() }
+}
+
+/// Rotation of `d` about +y by `a` radians.
+fn yaw(d: Vec3, a: f32) -> Vec3 {
+    let (s, c) = a.sin_cos();
+    Vec3::new(c * d.x + s * d.z, d.y, -s * d.x + c * d.z)
+}
+
+/// Initial travel direction of the directional light of the flicker measurement: through
+/// the Cornell box's open front (+z side), downward and toward +x.
+pub fn flicker_directional() -> Vec3 {
+    Vec3::new(0.5, -0.5, -1.0).normalize()
+}
+
+/// The flicker measurement on `scene` (the Cornell box, whose first light must be a spot):
+/// the light moves by [`FLICKER_STEP_CELLS`] of the fitted grid's cell per frame.
+///
+/// * Spot: its position moves along +x by `0.01·s` per frame (`s` the fitted cell).
+/// * Directional ([`flicker_directional`], irradiance 5 W/m²): its direction rotates about
+///   +y by `0.01·s/D` rad per frame, `D` the scene's depth along z, so the lit pattern on
+///   the back wall moves by about `0.01·s` per frame.
+///
+/// Per frame the LPV image is [`crate::render::shade`] of the scene camera's G-buffer
+/// (`image²` pixels, the camera does not move) with the transport's default offset; the reference is
+/// [`crate::reference::render_reference`] with [`REFERENCE_SEED`] every frame (correlated
+/// sampling: the sample directions are the same every frame, so the differences are those
+/// of the light, not of Monte Carlo noise). Variants (keys `flicker_ratio_…`):
+/// fitted grid (static, so already snapped: the headline `flicker_ratio` is the spot's);
+/// a grid that follows the spot (the fitted grid translated by the spot's displacement),
+/// unsnapped and snapped to whole cells; the light quantised to RSM texels (spot position
+/// to the RSM texel footprint on the floor, directional yaw to one RSM texel over `D`: a
+/// comparison that holds the image and then jumps, where the lattice blend interpolates); a spot
+/// rotating by [`SPOT_ROTATION_DEG`] per frame; a point light ([`POINT_OFFSET`] from the
+/// spot, [`POINT_INTENSITY`]) moving along +x as the spot does, with and without the
+/// blend; the spot, directional and rotating
+/// sequences again with the RSM lattice blend off (`…_rsm_blend_off`, the default before
+/// [`lpv::Config::rsm_blend`]); then the camera-moving sequences
+/// ([`flicker_camera_moving`]). Every LPV frame uses the default transport
+/// ([`super::measured_formulation`], the gather) read at its default offset, and, but for
+/// the `…_rsm_blend_off` variants, the default RSM lattice blend (also for the quantised
+/// lights, which the blend then places between their nodes).
+/// Grids are computed on `device` (the twin is bit-identical to OpenCL, see [`determinism`]).
+pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
+    let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
+        return Err(Error::Config("the flicker scene's first light must be a spot".into()));
+    };
+    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
+    let cam = Camera { width: s.image, height: s.image, ..cam0 };
+    let (lo, hi) = scene.bounds();
+    let cfg = Config {
+        grid: GridPlacement::FitScene { cells: s.cells },
+        rsm_resolution: s.rsm,
+        steps: s.steps,
+        device,
+        formulation: super::measured_formulation(),
+        ..Config::default()
+    };
+    let cell = cfg.grid_spec(lo, hi)?.cell_size;
+    // The default's RSM lattice blend; the `…_rsm_blend_off` variants measure without it.
+    let on = cfg.rsm_blend;
+    let dx = FLICKER_STEP_CELLS * cell;
+    let depth = hi.z - lo.z;
+    let g = crate::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
+    let spot = |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
+    let dir = |a: f32| Light::Directional { direction: yaw(flicker_directional(), a), irradiance: Vec3::splat(5.0) };
+    // One pipeline per grid placement in use (OpenCL programs are built once per pipeline).
+    let mut pipes: Vec<((GridPlacement, bool), Lpv)> = Vec::new();
+    let mut lpv_frame = |light: Light, grid: GridPlacement, blend: bool| -> Result<Vec<[f32; 3]>> {
+        let sc = with_light(scene, cam, light);
+        let i = match pipes.iter().position(|(k, _)| *k == (grid, blend)) {
+            Some(i) => i,
+            None => {
+                if pipes.len() >= 4 {
+                    pipes.remove(0);
+                }
+                pipes.push(((grid, blend), Lpv::new(Config { grid, rsm_blend: blend, ..cfg })?));
+                pipes.len() - 1
+            }
+        };
+        let grid = pipes[i].1.compute(&sc)?;
+        Ok(crate::render::shade(&g, &grid, cfg.formulation.default_offset_cells()))
+    };
+    // A sequence of (light, grid) per frame (`blend`: Config::rsm_blend); an unchanged
+    // pair repeats the previous image.
+    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>, blend: bool| -> Result<LpvSeq> {
+        let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
+        let mut distinct = 0;
+        let moved: Vec<usize> = (1..pairs.len()).filter(|&k| pairs[k].1 != pairs[k - 1].1).collect();
+        for (k, &(l, gp)) in pairs.iter().enumerate() {
+            if k > 0 && pairs[k - 1] == (l, gp) {
+                let prev = imgs[k - 1].clone();
+                imgs.push(prev);
+            } else {
+                imgs.push(lpv_frame(l, gp, blend)?);
+                distinct += 1;
+            }
+        }
+        let at_moves = max_change_at(&imgs, &moved);
+        Ok(LpvSeq { change: change_stats(&imgs), distinct, moved, at_moves, changes: relative_changes(&imgs) })
+    };
+    let ref_seq = |lights: Vec<Light>| -> Result<(f64, f64)> {
+        let imgs = lights
+            .into_iter()
+            .map(|l| crate::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(change_stats(&imgs))
+    };
+    let ks: Vec<usize> = (0..s.frames).collect();
+    let fitted = cfg.grid;
+    let mut out = Vec::new();
+    let transport = cfg.formulation;
+    let mut push = |key: &str, what: String, q: LpvSeq, (reference_change, reference_max_change): (f64, f64)| {
+        out.push(FlickerVariant {
+            key: key.into(),
+            what,
+            lpv_change: q.change.0,
+            reference_change,
+            distinct_lpv_frames: q.distinct,
+            lpv_max_change: q.change.1,
+            reference_max_change,
+            grid_moves: q.moved.len(),
+            cascade_moves: Vec::new(),
+            lpv_max_change_at_grid_moves: q.at_moves,
+            lpv_changes: q.changes,
+            grid_move_frames: q.moved,
+            transport,
+        })
+    };
+
+    // Spot.
+    let xs: Vec<f32> = ks.iter().map(|&k| position.x + k as f32 * dx).collect();
+    let spot_ref = ref_seq(xs.iter().map(|&x| spot(x)).collect())?;
+    push("flicker_ratio", "spot moving along x, fitted (static) grid".into(), lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), on)?, spot_ref);
+    let follow = |shift: f32| GridPlacement::FitBounds { min: lo + Vec3::X * shift, max: hi + Vec3::X * shift, cells: s.cells };
+    push(
+        "flicker_ratio_spot_grid_follows_light_unsnapped",
+        "spot; grid translated with the spot (unsnapped)".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(x - position.x))).collect(), on)?,
+        spot_ref,
+    );
+    push(
+        "flicker_ratio_spot_grid_follows_light_snapped",
+        "spot; grid translated with the spot, snapped to whole cells".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(((x - position.x) / cell).round() * cell))).collect(), on)?,
+        spot_ref,
+    );
+    // Texel footprint on the floor (y = lo.y) of the spot's RSM.
+    let texel = 2.0 * cutoff_deg.to_radians().tan() * (position.y - lo.y) / s.rsm as f32;
+    push(
+        "flicker_ratio_spot_rsm_texel_snapped",
+        format!("spot; fitted grid; light x quantised to the RSM texel footprint on the floor ({texel:.5})"),
+        lpv_seq(xs.iter().map(|&x| (spot(position.x + ((x - position.x) / texel).round() * texel), fitted)).collect(), on)?,
+        spot_ref,
+    );
+
+    // Directional.
+    let da = dx / depth;
+    let angles: Vec<f32> = ks.iter().map(|&k| k as f32 * da).collect();
+    let dir_ref = ref_seq(angles.iter().map(|&a| dir(a)).collect())?;
+    push("flicker_ratio_directional", "directional light rotating about y, fitted grid".into(), lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), on)?, dir_ref);
+    let view = lpv::rsm::views_for_lights(&[dir(0.0)], (lo, hi))[0];
+    let tex_a = 2.0 * view.sx / s.rsm as f32 / depth;
+    push(
+        "flicker_ratio_directional_rsm_texel_snapped",
+        format!("directional; fitted grid; yaw quantised to one RSM texel over the depth ({tex_a:.6} rad)"),
+        lpv_seq(angles.iter().map(|&a| (dir((a / tex_a).round() * tex_a), fitted)).collect(), on)?,
+        dir_ref,
+    );
+
+    // Rotating spot: its axis tilts toward +x by SPOT_ROTATION_DEG per frame (about z).
+    let tilts: Vec<f32> = ks.iter().map(|&k| (k as f32 * SPOT_ROTATION_DEG).to_radians()).collect();
+    let tilt = |a: f32| {
+        let (sn, cs) = a.sin_cos();
+        let d = Vec3::new(cs * direction.x - sn * direction.y, sn * direction.x + cs * direction.y, direction.z);
+        Light::Spot { position, direction: d, cutoff_deg, intensity }
+    };
+    let rot_ref = ref_seq(tilts.iter().map(|&a| tilt(a)).collect())?;
+    push(
+        "flicker_ratio_spot_rotating",
+        format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid"),
+        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), on)?,
+        rot_ref,
+    );
+    // Point light (the Cornell point scene's: the spot's position + (0.3, −0.4, 0.2), 3 W/sr)
+    // moving along +x like the spot, with and without the blend.
+    let pnt = |x: f32| Light::Point { position: Vec3::new(x + POINT_OFFSET.x, position.y + POINT_OFFSET.y, position.z + POINT_OFFSET.z), intensity: Vec3::splat(POINT_INTENSITY) };
+    let point_ref = ref_seq(xs.iter().map(|&x| pnt(x)).collect())?;
+    push("flicker_ratio_point", "point light moving along x, fitted grid".into(), lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), on)?, point_ref);
+    push(
+        "flicker_ratio_point_rsm_blend_off",
+        "point light moving along x, fitted grid, RSM lattice blend off".into(),
+        lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), false)?,
+        point_ref,
+    );
+    // The three headline sequences without the RSM lattice blend (the default before it).
+    push(
+        "flicker_ratio_rsm_blend_off",
+        "spot moving along x, fitted grid, RSM lattice blend off".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), false)?,
+        spot_ref,
+    );
+    push(
+        "flicker_ratio_directional_rsm_blend_off",
+        "directional light rotating about y, fitted grid, RSM lattice blend off".into(),
+        lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), false)?,
+        dir_ref,
+    );
+    push(
+        "flicker_ratio_spot_rotating_rsm_blend_off",
+        format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, RSM lattice blend off"),
+        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), false)?,
+        rot_ref,
+    );
+    out.extend(flicker_camera_moving(scene, cfg, s)?);
+    Ok(out)
+}
+
+/// The pops of a grid that moves against one that does not, over the same frames: the
+/// largest `moving.lpv_changes[k] / still.lpv_changes[k]` over the frames `k` where
+/// `moving`'s grid moved (0 when it never moved). 1 = a move changes the image no more
+/// than the frame's own motion does.
+pub fn pop_over(moving: &FlickerVariant, still: &FlickerVariant) -> f64 {
+    moving
+        .grid_move_frames
+        .iter()
+        .map(|&k| {
+            let b = still.lpv_changes[k - 1];
+            if b > 0.0 {
+                moving.lpv_changes[k - 1] / b
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The camera-moving flicker sequences on `scene` (the Cornell box, its first light fixed):
+/// [`flicker_camera`] and its look-at point move along [`flicker_camera_direction`] by
+/// `s.camera_step_cells` of the finest cascade's cell per frame (the finest of
+/// [`CAMERA_CASCADES`] around `cfg`'s fitted grid, whose cell is `1/2^(K−1)` of it). Per
+/// frame the LPV image is [`crate::render::shade`] of that frame's G-buffer (a new
+/// one per frame, from the moving camera) and the reference
+/// [`crate::reference::render_reference`] from the same camera with [`REFERENCE_SEED`]
+/// at `s.camera_spp` samples per pixel.
+/// Variants: `flicker_ratio_camera_moving` (`K` cascades around the camera, with the
+/// library's hysteresis) and `flicker_ratio_camera_moving_fitted_grid` (the single fitted
+/// grid, which depends only on the scene and never moves). Nothing but the cascade
+/// placement depends on the camera, so a grid is computed only when the placement changes
+/// (predicted with [`lpv::cascade::place`] and the same hysteresis, and checked against
+/// the computed grid's cascades); the other frames reuse it, with a new G-buffer.
+pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
+    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
+    let light = *scene.lights.first().ok_or_else(|| Error::Config("the flicker scene needs a light".into()))?;
+    let (lo, hi) = scene.bounds();
+    let outer = cfg.grid_spec(lo, hi)?;
+    let finest = outer.cell_size / (1u32 << (CAMERA_CASCADES - 1)) as f32;
+    let step = flicker_camera_direction() * (s.camera_step_cells * finest);
+    let c0 = flicker_camera(lo, hi, cam0, s.image);
+    let scenes: Vec<Scene> = (0..s.frames)
+        .map(|k| {
+            let d = step * k as f32;
+            with_light(scene, Camera { position: c0.position + d, look_at: c0.look_at + d, ..c0 }, light)
+        })
+        .collect();
+    let gbufs = scenes.iter().map(|sc| crate::render::gbuffer(sc, None)).collect::<Result<Vec<_>>>()?;
+    let refs = scenes.iter().map(|sc| crate::reference::render_reference(sc, s.camera_spp, REFERENCE_SEED).map(|r| r.rgb)).collect::<Result<Vec<_>>>()?;
+    let (reference_change, reference_max_change) = change_stats(&refs);
+    let offset = cfg.formulation.default_offset_cells();
+    let mut out = Vec::new();
+    for (key, what, cascades) in [
+        (
+            "flicker_ratio_camera_moving",
+            format!(
+                "camera moving {} finest cell per frame, light fixed, {CAMERA_CASCADES} cascades around the camera (hysteresis)",
+                s.camera_step_cells
+            ),
+            CAMERA_CASCADES,
+        ),
+        ("flicker_ratio_camera_moving_fitted_grid", format!("camera moving {} finest cell per frame, light fixed, the single fitted grid", s.camera_step_cells), 1),
+    ] {
+        let c = Config { cascades, ..cfg };
+        let mut lpv = Lpv::new(c)?;
+        let mut anchors = lpv::cascade::Anchors::default();
+        let (mut imgs, mut distinct, mut moved) = (Vec::with_capacity(s.frames), 0, Vec::new());
+        let mut per = vec![0usize; if cascades > 1 { cascades as usize } else { 0 }];
+        let mut prev: Option<(Vec<GridSpec>, ShGrid)> = None;
+        for (sc, g) in scenes.iter().zip(&gbufs) {
+            let specs = lpv::cascade::specs(&c, (lo, hi), sc.camera.as_ref(), &mut anchors)?;
+            let changed = match &prev {
+                None => true,
+                Some((p, _)) => {
+                    for (k, (a, b)) in p.iter().zip(&specs).enumerate() {
+                        if a != b && k < per.len() {
+                            per[k] += 1;
+                        }
+                    }
+                    let ch = *p != specs;
+                    if ch {
+                        moved.push(imgs.len());
+                    }
+                    ch
+                }
+            };
+            if changed {
+                let grid = lpv.compute(sc)?;
+                let got: Vec<GridSpec> = grid.cascades().iter().map(|g| g.spec).collect();
+                if got != specs {
+                    return Err(Error::Config(format!("camera-moving flicker: the frame's cascades {got:?} differ from the predicted placement {specs:?}")));
+                }
+                distinct += 1;
+                prev = Some((specs, grid));
+            }
+            let grid = &prev.as_ref().expect("computed on the first frame").1;
+            imgs.push(crate::render::shade(g, grid, offset));
+        }
+        let (lpv_change, lpv_max_change) = change_stats(&imgs);
+        out.push(FlickerVariant {
+            key: key.into(),
+            what,
+            lpv_change,
+            reference_change,
+            distinct_lpv_frames: distinct,
+            lpv_max_change,
+            reference_max_change,
+            grid_moves: moved.len(),
+            cascade_moves: per,
+            lpv_max_change_at_grid_moves: max_change_at(&imgs, &moved),
+            lpv_changes: relative_changes(&imgs),
+            grid_move_frames: moved,
+            transport: c.formulation,
+        });
+    }
+    Ok(out)
+}

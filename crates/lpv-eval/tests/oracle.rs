@@ -1,0 +1,151 @@
+//! The oracle grid (`lpv::oracle`, `lpv oracle`) against closed forms, its black interior
+//! of solids, and its determinism across thread counts.
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+
+use glam::{DVec3, Vec3};
+use lpv::{GridSpec, Light, Scene, ShGrid};
+use lpv_eval::oracle;
+use std::f64::consts::PI;
+
+/// The notes' basis (§2), written out here independently of the library.
+fn basis(w: DVec3) -> [f64; 4] {
+    let c0 = 1.0 / (2.0 * PI.sqrt());
+    let c1 = 3f64.sqrt() / (2.0 * PI.sqrt());
+    [c0, -c1 * w.y, c1 * w.z, -c1 * w.x]
+}
+
+/// A point light of intensity `I` at `q` over the plane y = 0 (a square of half-size
+/// `A`, albedo ρ). The plane point `y` leaves radiance `ρ/π · I·cosθ/r²`, `r = |q − y|`,
+/// `cosθ = q.y/r`; seen from `c` (height `c.y > 0`) it arrives along the ray direction
+/// `u` (travelling `ω = −u`), so `c_k = ∫ L(u) S_k(−u) dω` over the directions with
+/// `u.y < 0` whose hit `c + (c.y/−u.y)·u` lies in the square. The integral is done with the
+/// midpoint rule in (`μ = −u.y`, `φ`), `dω = dμ dφ`, 3000 × 2000 points: within 1e-7 of
+/// `c0` of the same rule at 9000 × 6000 (measured), far below the oracle's noise.
+fn plane_coefficients(c: DVec3, q: DVec3, intensity: f64, half: f64) -> [f64; 4] {
+    let (nm, np) = (3000, 2000);
+    let mut k = [0f64; 4];
+    let dw = (1.0 / nm as f64) * (2.0 * PI / np as f64);
+    for i in 0..nm {
+        let mu = (i as f64 + 0.5) / nm as f64;
+        let s = (1.0 - mu * mu).sqrt();
+        for j in 0..np {
+            let phi = 2.0 * PI * (j as f64 + 0.5) / np as f64;
+            let u = DVec3::new(s * phi.cos(), -mu, s * phi.sin());
+            let y = c + u * (c.y / mu);
+            if y.x.abs() > half || y.z.abs() > half {
+                continue;
+            }
+            let r = (q - y).length();
+            let l = intensity * (q.y / r) / (r * r) / PI; // per unit albedo
+            let b = basis(-u);
+            for n in 0..4 {
+                k[n] += l * b[n] * dw;
+            }
+        }
+    }
+    k
+}
+
+#[test]
+fn a_point_light_over_a_plane_matches_the_quadrature() {
+    let half = 20.0f32;
+    let albedo = Vec3::new(0.5, 0.6, 0.7);
+    let tris = common::quad(1, 0.0, [-half, -half], [half, half], albedo).to_vec();
+    let q = Vec3::new(0.3, 1.0, -0.2);
+    let scene = Scene::new(tris, vec![Light::Point { position: q, intensity: Vec3::splat(4.0) }]).unwrap();
+    // Four cell centres: x ∈ {−0.35, 0.15}, heights 0.4 and 0.9, z = −0.05.
+    let spec = GridSpec::new([2, 2, 1], Vec3::new(-0.6, 0.15, -0.3), 0.5).unwrap();
+    let o = oracle::compute(&scene, &spec, 4096, 7).unwrap();
+    let lobe_up = [PI.sqrt() / 2.0, -(PI / 3.0).sqrt(), 0.0, 0.0]; // lobe(−n) for n = −Y
+    for (y, x) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+        let c = spec.cell_centre(x, y, 0);
+        let want = plane_coefficients(c.as_dvec3(), q.as_dvec3(), 4.0, half as f64);
+        let got = o.grid.coeffs(x, y, 0);
+        let i = 12 * spec.index(x, y, 0);
+        for ch in 0..3 {
+            let a = albedo[ch] as f64;
+            let mut e_want = 0.0;
+            let mut e_var = 0.0;
+            for k in 0..4 {
+                let (g, w, se) = (got[ch][k] as f64, a * want[k], o.se[i + 4 * ch + k] as f64);
+                assert!(se < 0.01 * a * want[0], "cell ({x},{y}) ch {ch} k {k}: se {se} too large to test");
+                assert!(
+                    (g - w).abs() <= 4.0 * se + 1e-5 * a * want[0],
+                    "cell ({x},{y}) ch {ch} coefficient {k}: oracle {g}, quadrature {w} (se {se})"
+                );
+                e_want += w * lobe_up[k];
+                e_var += (se * lobe_up[k]).powi(2);
+            }
+            // The irradiance of a surface at the centre facing the plane (normal −Y), read
+            // linearly from the cell (notes §5: dot product with the lobe around −n = +Y).
+            let e: f64 = (0..4).map(|k| got[ch][k] as f64 * lobe_up[k]).sum();
+            assert!(
+                (e - e_want).abs() <= 4.0 * e_var.sqrt() + 1e-5 * e_want,
+                "cell ({x},{y}) ch {ch}: irradiance {e} W/m², quadrature {e_want} (se {})",
+                e_var.sqrt()
+            );
+        }
+    }
+    assert!(o.noise.relative_l2 > 0.0 && o.noise.relative_l2 < 0.01, "{:?}", o.noise);
+}
+
+/// The projection routine itself on fields with known coefficients: a constant radiance
+/// `L` has `c0 = 4π·L·S0 = 2√π·L` and no band 1; `L(ω) = 1 + t·ω` (ω the direction light
+/// travels, `−u`) has `c0 = 2√π` and band 1 `4π/3 · (−C1·t_y, C1·t_z, −C1·t_x)`
+/// (`∫ ω_a ω_b dω = 4π/3 δ_ab`, `C1 = √3/(2√π)`), which pins the sign convention.
+#[test]
+fn projection_of_constant_and_linear_radiance() {
+    let l = Vec3::new(1.0, 2.0, 3.0);
+    let p = oracle::project(1024, 3, 11, |_| l);
+    for ch in 0..3 {
+        let c0 = 2.0 * PI.sqrt() * l[ch] as f64;
+        assert!((p.mean[4 * ch] - c0).abs() < 1e-12 * c0, "c0 {} vs {c0}", p.mean[4 * ch]);
+        assert_eq!(p.se[4 * ch], 0.0, "a constant band-0 integrand has no variance");
+        for k in 1..4 {
+            let (m, se) = (p.mean[4 * ch + k], p.se[4 * ch + k]);
+            assert!(m.abs() <= 4.0 * se && se < 0.01 * c0, "ch {ch} k {k}: {m} (se {se})");
+        }
+    }
+    let t = DVec3::new(0.3, -0.5, 0.4);
+    let p = oracle::project(4096, 5, 2, |u| Vec3::splat((1.0 - t.dot(u.as_dvec3())) as f32));
+    let c1 = 3f64.sqrt() / (2.0 * PI.sqrt());
+    let want = [2.0 * PI.sqrt(), -c1 * t.y * 4.0 * PI / 3.0, c1 * t.z * 4.0 * PI / 3.0, -c1 * t.x * 4.0 * PI / 3.0];
+    for (k, w) in want.iter().enumerate() {
+        let (m, se) = (p.mean[k], p.se[k]);
+        assert!((m - w).abs() <= 4.0 * se + 1e-6, "k {k}: {m} vs {w} (se {se})");
+        assert!(se < 1e-2, "k {k}: se {se}");
+    }
+}
+
+#[test]
+fn cell_centres_inside_a_solid_box_are_exactly_black() {
+    let (lo, hi) = (Vec3::new(-0.5, 0.2, -0.5), Vec3::new(0.5, 1.2, 0.5));
+    let mut tris = common::closed_box(lo, hi, Vec3::splat(0.8));
+    tris.extend(common::quad(1, 0.0, [-5.0, -5.0], [5.0, 5.0], Vec3::splat(0.5)));
+    let lights = vec![
+        Light::Point { position: Vec3::new(0.2, 3.0, 0.1), intensity: Vec3::splat(5.0) },
+        Light::Directional { direction: Vec3::new(0.4, -1.0, 0.3), irradiance: Vec3::splat(1.0) },
+    ];
+    let scene = Scene::new(tris, lights).unwrap();
+    // 5³ cells of 0.3 around the box centre: offsets −0.6 … 0.6; the inner 3³ are inside.
+    let spec = GridSpec::new([5, 5, 5], (lo + hi) * 0.5 - Vec3::splat(0.75), 0.3).unwrap();
+    let g: ShGrid = oracle::grid(&scene, &spec, 1024, 1).unwrap();
+    let mut lit_outside = 0;
+    for z in 0..5 {
+        for y in 0..5 {
+            for x in 0..5 {
+                let c = g.coeffs(x, y, z);
+                let inside = [x, y, z].iter().all(|&i| (1..=3).contains(&i));
+                if inside {
+                    assert!(c.iter().flatten().all(|&v| v.to_bits() == 0), "inside cell ({x},{y},{z}): {c:?}");
+                } else if c[0][0] > 0.0 {
+                    lit_outside += 1;
+                }
+            }
+        }
+    }
+    assert_eq!(lit_outside, 125 - 27, "every centre outside the box sees lit surfaces");
+}
+

@@ -1,0 +1,390 @@
+//! Stability where LPV fails (issue 5): energy and divergence, light leaking through a wall
+//! thinner than a cell (GV off/on and mitigations), determinism, and `lpv stability`.
+//! The bounds are the measured figures (README "Known limits") with a margin.
+
+#[path = "../../../tests/common/mod.rs"]
+mod common;
+
+use lpv_eval::stability::{self, Leak, LeakScene, Lookup, LEAK_WALL};
+use lpv::{Config, Device, GridPlacement, Lpv, Scene};
+
+/// The devices to test: the CPU twin, and OpenCL when a device exists.
+fn devices() -> Vec<Device> {
+    let mut d = vec![Device::Cpu];
+    if common::opencl().is_some() {
+        d.push(Device::OpenCl);
+    }
+    d
+}
+
+#[test]
+fn one_vpl_gains_1_within_1e_6_per_step_in_an_empty_grid() {
+    // The same single-VPL set-up as tests/invariants.rs, through the function `lpv stability` uses.
+    for device in devices() {
+        let g = stability::single_vpl_gain(device, stability::FREE_STEPS).unwrap();
+        assert_eq!(g.steps, stability::FREE_STEPS as usize);
+        assert!(g.max_abs_deviation <= 1e-6, "{device:?}: gain range [{}, {}]", g.min, g.max);
+    }
+}
+
+#[test]
+fn with_occlusion_no_step_gains_energy_in_random_scenes() {
+    // Cornell box: tests/invariants.rs. Here: seeded random scenes, occlusion from step 1 or 2.
+    for device in devices() {
+        for seed in [3u64, 17, 91] {
+            let scene = common::random_scene(seed, 60);
+            for first in [false, true] {
+                let cfg = Config {
+                    grid: GridPlacement::FitScene { cells: 14 },
+                    rsm_resolution: 64,
+                    steps: 24,
+                    occlusion_first_step: first,
+                    device,
+                    formulation: stability::PROPAGATION_FORMULATION,
+                    ..Config::default()
+                };
+                let g = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+                let gains = stability::frame_gains(&g);
+                assert!(gains.max <= 1.0 + 1e-6, "{device:?} seed {seed} first-step occlusion {first}: max gain {}", gains.max);
+                // Occlusion really removes light somewhere along the way.
+                assert!(gains.min < 0.999, "{device:?} seed {seed}: min gain {}", gains.min);
+            }
+        }
+    }
+}
+
+#[test]
+fn a_thousand_steps_stay_finite_and_bounded() {
+    let cornell = common::cornell();
+    let random = common::random_scene(5, 60);
+    for device in devices() {
+        for (name, scene, occlusion) in [("cornell", &cornell, true), ("cornell", &cornell, false), ("random", &random, true)] {
+            let r = stability::long_run(scene, device, 12, 64, 1000, occlusion).unwrap();
+            assert!(r.finite, "{device:?} {name} occlusion {occlusion}: non-finite value after 1000 steps");
+            assert!(r.bounded(), "{device:?} {name} occlusion {occlusion}: {r:?}");
+            eprintln!("{device:?} {name} occlusion {occlusion}: {r:?}");
+        }
+    }
+}
+
+fn leak(scene: &LeakScene, cfg: Config, lookup: Lookup) -> Leak {
+    let g = Lpv::new(cfg).unwrap().compute(&scene.scene).unwrap();
+    stability::measure_leak(&g, scene, lookup)
+}
+
+#[test]
+fn the_leak_scene_has_a_lit_and_a_dark_room_and_a_sub_cell_wall() {
+    let s = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let spec = stability::leak_grid(true).unwrap();
+    assert!(s.wall < 0.25 * spec.cell_size, "wall {} vs cell {}", s.wall, spec.cell_size);
+    // The wall's centre (x = 0) is in the middle of a cell.
+    let u = (0.0 - spec.origin.x) / spec.cell_size;
+    assert!((u.fract() - 0.5).abs() < 1e-4, "wall at cell coordinate {u}");
+    // No direct light reaches the dark room: every VPL is in the lit room.
+    let cfg = stability::leak_config(Device::Cpu, true, true).unwrap();
+    let texels = lpv::cpu::rsm::render(&s.scene.triangles, &lpv::rsm::views_for_lights(&s.scene.lights, s.scene.bounds()), 256);
+    let mut lit = 0;
+    for (p, nf) in texels.pos_area.iter().zip(&texels.nrm_flag) {
+        if nf[3] > 0.0 {
+            assert!(p[0] <= -0.5 * LEAK_WALL + 1e-5, "VPL at x = {} outside the lit room", p[0]);
+            lit += 1;
+        }
+    }
+    assert!(lit > 1000, "{lit} VPLs");
+    let g = Lpv::new(cfg).unwrap().compute(&s.scene).unwrap();
+    assert!(g.stats.vpls_outside == 0 && g.stats.injected_flux[0] > 0.0);
+}
+
+#[test]
+fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
+    let s = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let g = Lpv::new(stability::leak_config(Device::Cpu, true, true).unwrap()).unwrap().compute(&s.scene).unwrap();
+    let h = 0.5 * g.spec.cell_size;
+    for (p, n) in s.dark.surface_samples(3).into_iter().chain(s.lit.surface_samples(3)) {
+        assert_eq!(stability::irradiance_lookup(&g, p, n, Lookup::default()), g.irradiance(p + h * n, n));
+        let damped = stability::irradiance_lookup(&g, p, n, Lookup { derivative_damping: true, ..Lookup::default() });
+        let plain = g.irradiance(p + h * n, n);
+        for c in 0..3 {
+            assert!(damped[c] <= plain[c] && damped[c] >= plain[c].min(0.0), "damping must only scale down: {damped} vs {plain}");
+        }
+    }
+}
+
+#[test]
+fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
+    // The default transport (the gather with surface planes, placed by the scene's
+    // triangles, and scene occluders), read at its default offset (1 cell), measured on
+    // PoCL and the twin (identical): GV off 0.1690, GV on 0.0467 (the issue's target 0.05:
+    // met); wall on a cell face 0.1868 / 0.0343; lookup at 0.25 / 1.5 cells 0.2075 /
+    // 0.0478; derivative damping 0.0456 (GV off 0.1664); dark-room GV view 0.0238;
+    // directional GV view 0.0452; all combined 0.0226. (Planes from the RSM surfels alone:
+    // GV on 0.0387, 0.25 cell 0.0690. The gather before the planes, at 0.75 cell: GV on
+    // 0.0783, face 0.0901, dark-room view 0.0218, combined 0.0198.) Directional propagation (half-cell lookup):
+    // GV off 0.1075, on 0.0775, first-step occlusion 0.0762 (the notes' transport: 0.1215 /
+    // 0.0762 / 0.0720).
+    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let plain = Lookup::for_formulation(stability::measured_formulation());
+    assert_eq!(plain.offset_cells, 1.0);
+    let cfg = |occ| stability::leak_config(Device::Cpu, true, occ).unwrap();
+    let off = leak(&base, cfg(false), plain).ratio();
+    let on = leak(&base, cfg(true), plain).ratio();
+    assert!((0.13..=0.20).contains(&off), "GV off leak {off}");
+    assert!((0.03..=0.05).contains(&on) && on <= 0.3 * off, "GV on {on} vs off {off}");
+    let face = |occ| leak(&base, stability::leak_config(Device::Cpu, false, occ).unwrap(), plain).ratio();
+    let (face_off, face_on) = (face(false), face(true));
+    assert!((0.15..=0.23).contains(&face_off) && (0.025..=0.045).contains(&face_on), "wall on a cell face: off {face_off} on {face_on}");
+
+    let g_on = Lpv::new(cfg(true)).unwrap().compute(&base.scene).unwrap();
+    let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
+    // The default lookup is 1 cell: the same figure.
+    assert_eq!(at(1.0, false), on);
+    // Past a cell the offset hardly matters; closer, the read reaches the cells the wall's
+    // planes split, and leaks far more.
+    assert!((0.9 * on..=1.15 * on).contains(&at(1.5, false)), "lookup offset 1.5: {} vs {on}", at(1.5, false));
+    assert!(at(0.25, false) > 2.0 * on && at(0.25, false) <= 6.0 * on, "a smaller offset leaks more: {}", at(0.25, false));
+    let damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).ratio();
+    assert!(damped < on && damped >= 0.9 * on, "derivative damping {damped} vs {on}");
+    // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
+    let lit_damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).lit;
+    let lit_plain = stability::measure_leak(&g_on, &base, plain).lit;
+    assert!(lit_damped >= 0.95 * lit_plain, "damping darkened the lit room: {lit_damped} vs {lit_plain}");
+
+    // First-step occlusion only exists for propagation: measured on the directional one.
+    let prop = stability::PROPAGATION_FORMULATION;
+    let pcfg = |occ| stability::leak_config_with(Device::Cpu, true, occ, prop).unwrap();
+    let pplain = Lookup::for_formulation(prop);
+    let d_off = leak(&base, pcfg(false), pplain).ratio();
+    let d_on = leak(&base, pcfg(true), pplain).ratio();
+    assert!((0.08..=0.14).contains(&d_off) && (0.06..=0.10).contains(&d_on) && d_on < d_off, "directional: off {d_off} on {d_on}");
+    let first = leak(&base, Config { occlusion_first_step: true, ..pcfg(true) }, pplain).ratio();
+    assert!(first < d_on && first >= 0.9 * d_on, "first-step occlusion {first} vs {d_on}");
+    // …and is a no-op for the gather.
+    assert_eq!(leak(&base, Config { occlusion_first_step: true, ..cfg(true) }, plain).ratio(), on);
+
+    let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
+    let gv_pt = leak(&pt, cfg(true), plain).ratio();
+    eprintln!("GV on {on}, dark-room GV view {gv_pt}");
+    // The extra view's surfels cover the wall's dark side: they halve the leak.
+    assert!(gv_pt <= 0.6 * on, "dark-room GV view {gv_pt} vs {on}");
+    // A directional view of closed rooms sees only their roofs: little help.
+    let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
+    let gv_dir = leak(&dir, cfg(true), plain).ratio();
+    assert!(gv_dir < on && gv_dir >= 0.9 * on, "directional GV view {gv_dir} vs {on}");
+
+    let best = leak(&pt, Config { occlusion_first_step: true, ..cfg(true) }, Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
+    assert!(best <= 0.6 * on && best <= 0.03, "combined mitigations {best} (GV on {on})");
+    eprintln!(
+        "leak: off {off:.4} on {on:.4} face {face_off:.4}/{face_on:.4} offset0.25 {:.4} offset1 {:.4} offset1.5 {:.4} damp {damped:.4} directional {d_off:.4}/{d_on:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}",
+        at(0.25, false),
+        at(1.0, false),
+        at(1.5, false)
+    );
+}
+
+#[test]
+fn a_zero_power_light_adds_only_geometry_volume() {
+    // Through Lpv::compute: the same injected flux, a different (more occluded) grid. On the
+    // directional propagation, whose per-step flux shows where the extra GV blocks light;
+    // with the gather the extra view lowers the dark room's leak (the test above).
+    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
+    for device in devices() {
+        let cfg = stability::leak_config_with(device, true, true, stability::PROPAGATION_FORMULATION).unwrap();
+        let a = Lpv::new(cfg).unwrap().compute(&base.scene).unwrap();
+        let b = Lpv::new(cfg).unwrap().compute(&pt.scene).unwrap();
+        // Equal up to summation order: the zero texels shift the split between the 2 private grids.
+        let close = |x: [f64; 3], y: [f64; 3]| (0..3).all(|c| (x[c] - y[c]).abs() <= 1e-6 * x[c].abs());
+        assert!(close(a.stats.injected_flux, b.stats.injected_flux), "{device:?}: {:?} vs {:?}", a.stats.injected_flux, b.stats.injected_flux);
+        assert!(close(a.stats.flux_per_step[0], b.stats.flux_per_step[0]), "{device:?}: step 1 is not occluded");
+        assert!(b.stats.flux_per_step.last().unwrap()[0] < a.stats.flux_per_step.last().unwrap()[0], "{device:?}: the extra GV blocks nothing");
+        assert!(b.stats.vpl_count > a.stats.vpl_count, "{device:?}: the zero light's texels are counted as VPLs of zero flux");
+        // Alone, a zero light gives a zero grid (tests/invariants.rs) — GV without light.
+        let dark = Scene::new(pt.scene.triangles.clone(), vec![stability::gv_point_in_dark_room()]).unwrap();
+        let z = Lpv::new(cfg).unwrap().compute(&dark).unwrap();
+        assert!(z.data.iter().all(|&v| v == 0.0));
+    }
+}
+
+#[test]
+fn leak_ratios_are_the_same_on_the_twin_and_opencl() {
+    if common::opencl().is_none() {
+        return;
+    }
+    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let cpu = leak(&base, stability::leak_config(Device::Cpu, true, true).unwrap(), Lookup::default());
+    let cl = leak(&base, stability::leak_config(Device::OpenCl, true, true).unwrap(), Lookup::default());
+    assert_eq!(cpu, cl);
+}
+
+#[test]
+fn frames_are_deterministic_and_the_twin_equals_opencl() {
+    let cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() };
+    let d = stability::determinism(&common::cornell(), cfg, Device::Auto).unwrap();
+    assert!(d.ok(), "{d:?}");
+    assert!(d.cpu_runs_identical);
+    if common::opencl().is_some() {
+        // Measured on PoCL 3.1: bit-identical (the README promises the propagation tolerance).
+        assert_eq!(d.opencl_runs_identical, Some(true));
+        assert!(d.cpu_vs_opencl_worst_ratio_to_tolerance.unwrap() <= 1.0);
+    }
+}
+
+
+#[test]
+fn the_path_traced_leak_is_zero() {
+    // The wall is opaque and both rooms are closed: every shadow ray from a bounce point in
+    // the dark room to the spot is blocked, so the dark room's estimate is exactly 0.
+    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+    let r = stability::measure_leak_reference(&base, 4, 32, stability::REFERENCE_SEED);
+    // (`lpv stability`: 8×8 samples per face at 256 spp, lit 2.4816 W/m², dark exactly 0.)
+    eprintln!("reference leak: lit {} dark {}", r.lit, r.dark);
+    assert!(r.lit > 0.1, "lit room {}", r.lit);
+    assert_eq!(r.dark, 0.0);
+    assert_eq!(r.ratio(), 0.0);
+}
+
+#[test]
+fn flicker_of_a_slowly_moving_light() {
+    // Small version of `lpv stability`'s measurement on the default transport (the gather):
+    // 20 frames, 32² image, 16 cells, 16 spp; the camera moves 0.2 of the finest cascade's
+    // cell per frame (4 cells in all), its reference at 64 spp (the full one: 100 frames,
+    // 64², 32 cells, 32 spp, 0.05 cell, 512 spp). CPU twin = OpenCL. The snapped grid makes
+    // no whole-cell jump in 20 frames, so it equals the fitted grid. Figures below.
+    let s = stability::FlickerSettings { frames: 20, image: 32, cells: 16, rsm: 256, steps: 8, spp: 16, camera_step_cells: 0.2, camera_spp: 64 };
+    let v = stability::flicker(&common::cornell(), Device::Cpu, s).unwrap();
+    for f in &v {
+        eprintln!(
+            "{:<50} ratio {:.3} max-change ratio {:.3} lpv {:.3e} ref {:.3e} distinct {} moves {} {:?} max at moves {:.3e} max {:.3e}",
+            f.key,
+            f.ratio(),
+            stability::max_change_ratio(f),
+            f.lpv_change,
+            f.reference_change,
+            f.distinct_lpv_frames,
+            f.grid_moves,
+            f.cascade_moves,
+            f.lpv_max_change_at_grid_moves,
+            f.lpv_max_change
+        );
+    }
+    let r = |k: &str| v.iter().find(|f| f.key == k).unwrap_or_else(|| panic!("no {k}"));
+    assert_eq!(v.iter().map(|f| f.key.as_str()).collect::<Vec<_>>(), common::FLICKER_KEYS);
+    for f in &v {
+        assert!(f.reference_change > 1e-4 && f.lpv_change.is_finite(), "{f:?}");
+        assert_eq!(f.transport, lpv::Formulation::Gather);
+    }
+    let mcr = |k: &str| stability::max_change_ratio(r(k));
+    // Measured here (ratio / max-change ratio), with the RSM lattice blend (the default)
+    // and the scene occluders fading out with the surfels' coverage: spot 1.084 / 1.143,
+    // grid following the spot 2.652 / 1.935, spot texel-snapped 0.779 / 3.94, directional
+    // 1.499 / 2.33, directional snapped 1.379 / 5.25, rotating spot 1.335 / 2.55, point light
+    // 0.896 / 1.172; blend off 1.725 / 1.290, 3.916 / 5.13, 4.525 / 2.16, point 2.031 /
+    // 3.118; camera moving with cascades 0.648 / 0.835,
+    // with the fitted grid 0.634 / 0.808. Before the blend and the fading occluders (the
+    // gather's planes placed by the scene's triangles): spot 1.758 / 1.311, following 2.988,
+    // texel-snapped 0.707 / 3.58, directional 3.923 / 5.12, directional snapped 2.138 /
+    // 11.6, rotating 4.618 / 2.191. The full `lpv stability` (32 cells, 100 frames):
+    // docs/STABILITY.md. The directional propagation at 32 cells gave 8.04 / 8.43 / 1.23 /
+    // 5.97 / 2.39 / 16.6 for the first six and the rotating spot.
+    let fitted = r("flicker_ratio").ratio();
+    assert!((0.7..=1.4).contains(&fitted) && mcr("flicker_ratio") <= 2.0, "spot, fitted grid: {fitted} (max-change ratio {})", mcr("flicker_ratio"));
+    let off = r("flicker_ratio_rsm_blend_off").ratio();
+    assert!((1.4..=2.2).contains(&off) && fitted <= 0.8 * off, "spot without the blend: {off} (with: {fitted})");
+    let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
+    // Moving the grid does not help: it adds the grid's own resampling to the light's
+    // motion (and moves the grid against the blend's lattice, which is fixed in space).
+    assert!((fitted..=3.5 * fitted).contains(&follow), "grid following the spot: {follow} vs {fitted}");
+    // 20 frames move the spot 0.19 cell: the snapped grid never jumps, i.e. it is the fitted grid.
+    assert_eq!(r("flicker_ratio_spot_grid_follows_light_snapped").ratio(), fitted);
+    let texel = r("flicker_ratio_spot_rsm_texel_snapped");
+    assert!((0.4..=1.0).contains(&texel.ratio()), "spot quantised to RSM texels: {}", texel.ratio());
+    assert!(texel.distinct_lpv_frames >= 2 && texel.distinct_lpv_frames < s.frames, "{texel:?}");
+    // …but it changes in jumps: the held light pops by more than the reference ever
+    // changes in one frame, which the blend does not.
+    assert!(texel.lpv_max_change > 2.0 * texel.reference_max_change, "{texel:?}");
+    assert!(mcr("flicker_ratio_spot_rsm_texel_snapped") > 2.0 * mcr("flicker_ratio"), "the quantised spot pops, the blended one does not");
+    let dir = r("flicker_ratio_directional").ratio();
+    assert!((1.0..=1.8).contains(&dir) && (1.5..=3.0).contains(&mcr("flicker_ratio_directional")), "directional: {dir} (max-change ratio {})", mcr("flicker_ratio_directional"));
+    let dir_off = r("flicker_ratio_directional_rsm_blend_off").ratio();
+    assert!((3.0..=5.0).contains(&dir_off) && (4.0..=8.0).contains(&mcr("flicker_ratio_directional_rsm_blend_off")), "directional without the blend: {dir_off}");
+    let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
+    assert!(dir_q > 1.0 && dir_q < dir_off, "directional quantised: {dir_q} vs {dir_off} unblended");
+    assert!(mcr("flicker_ratio_directional_rsm_texel_snapped") > mcr("flicker_ratio_directional"), "the quantised light pops");
+    let rot = r("flicker_ratio_spot_rotating").ratio();
+    assert!((1.0..=1.8).contains(&rot) && (1.5..=3.0).contains(&mcr("flicker_ratio_spot_rotating")), "rotating spot: {rot} (max-change ratio {})", mcr("flicker_ratio_spot_rotating"));
+    let point = r("flicker_ratio_point").ratio();
+    let point_off = r("flicker_ratio_point_rsm_blend_off").ratio();
+    assert!((0.6..=1.3).contains(&point) && mcr("flicker_ratio_point") <= 2.0, "point light: {point} (max-change ratio {})", mcr("flicker_ratio_point"));
+    assert!((1.5..=2.6).contains(&point_off) && point <= 0.6 * point_off, "point light without the blend: {point_off} (with: {point})");
+    let rot_off = r("flicker_ratio_spot_rotating_rsm_blend_off").ratio();
+    assert!((4.0..=7.5).contains(&rot_off) && rot <= 0.5 * rot_off, "rotating spot without the blend: {rot_off} (with: {rot})");
+
+    // The camera moving: the fitted grid never moves (one grid for all frames), the
+    // cascades move only after the camera moved more than one of their cells (hysteresis),
+    // the outermost (the fitted grid) never.
+    let fit = r("flicker_ratio_camera_moving_fitted_grid");
+    assert_eq!((fit.grid_moves, fit.distinct_lpv_frames), (0, 1), "{fit:?}");
+    let cas = r("flicker_ratio_camera_moving");
+    assert_eq!(cas.cascade_moves.len(), 3);
+    assert_eq!(cas.distinct_lpv_frames, cas.grid_moves + 1);
+    assert!(cas.cascade_moves[0] >= 2 && cas.cascade_moves[0] <= 4, "finest cascade: {:?} over 4 of its cells", cas.cascade_moves);
+    assert!(cas.cascade_moves[1] <= 2 && cas.cascade_moves[2] == 0, "{:?}", cas.cascade_moves);
+    // Both see the same camera path, so the same reference.
+    assert_eq!((cas.reference_change, cas.reference_max_change), (fit.reference_change, fit.reference_max_change));
+    // The camera's own motion dominates (measured: ratio 0.652 / 0.603, max-change ratio
+    // 0.809 / 0.759, the reference's change biased up by Monte Carlo noise since a moving
+    // camera decorrelates the paths); the cascades change the LPV image about as much as
+    // the fitted grid (1.075× marching to the edge, 0.98× with the merged far field's hard
+    // switch, 0.92× with its ramp, the default since 2026-12-20).
+    for (f, lo, hi) in [(cas, 0.4, 0.9), (fit, 0.35, 0.85)] {
+        assert!((lo..=hi).contains(&f.ratio()) && (0.5..=1.2).contains(&stability::max_change_ratio(f)), "{f:?}");
+    }
+    let extra = cas.lpv_change / fit.lpv_change;
+    assert!((0.8..=1.2).contains(&extra), "cascades vs fitted grid, camera moving: {extra}");
+    // A cascade move changes its frame by more than the fitted grid's frame changes.
+    let pop = stability::pop_over(cas, fit);
+    eprintln!("camera moving: cascades / fitted change {extra:.3}, at cascade moves up to {pop:.3}");
+    // Measured 1.106 with every cascade marching to the edge, 1.406 with the merged far
+    // field's hard switch (a moved cascade also re-reads the coarser cascade's far field at
+    // its new cell centres), 1.154 with its ramp (config::CASCADE_MERGE_RAMP, the default).
+    assert!(pop > 1.0 && pop <= 1.5, "pop {pop}");
+    assert_eq!(stability::pop_over(fit, cas), 0.0);
+}
+
+#[test]
+fn the_fitted_grid_does_not_move_with_the_camera() {
+    // Through Lpv::compute: the camera path of the camera-moving flicker, first and last frame.
+    let sc = common::cornell();
+    let (lo, hi) = sc.bounds();
+    let cfg = Config { grid: GridPlacement::FitScene { cells: 8 }, rsm_resolution: 32, device: Device::Cpu, ..Config::default() };
+    let c0 = stability::flicker_camera(lo, hi, sc.camera.unwrap(), 16);
+    let mut lpv = Lpv::new(cfg).unwrap();
+    let mut specs = Vec::new();
+    for k in [0.0f32, 0.5, 5.0] {
+        let d = stability::flicker_camera_direction() * k;
+        let cam = lpv::Camera { position: c0.position + d, look_at: c0.look_at + d, ..c0 };
+        let g = lpv.compute(&Scene { camera: Some(cam), ..sc.clone() }).unwrap();
+        assert!(g.coarser.is_empty());
+        specs.push(g.spec);
+    }
+    assert!(specs.iter().all(|s| *s == specs[0]), "{specs:?}");
+}
+
+#[test]
+fn the_path_traced_change_is_not_monte_carlo_noise() {
+    // Correlated sampling (the same seed every frame): the reference's frame-to-frame change
+    // hardly depends on spp (measured at 30 frames, 64²: spot 1.097e-3 / 1.148e-3 / 1.115e-3
+    // at 8 / 32 / 128 spp), and an unmoving light changes nothing.
+    let mut sc = common::cornell();
+    sc.camera = Some(lpv::Camera { width: 24, height: 24, ..sc.camera.unwrap() });
+    let a = lpv_eval::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
+    let b = lpv_eval::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
+    assert_eq!(stability::mean_relative_change(&[a.rgb.clone(), b.rgb]), 0.0);
+    let c = |spp| {
+        let s = stability::FlickerSettings { frames: 6, image: 24, cells: 8, rsm: 64, steps: 4, spp, camera_step_cells: 0.05, camera_spp: spp };
+        stability::flicker(&sc, Device::Cpu, s).unwrap()[0].reference_change
+    };
+    let (lo, hi) = (c(8), c(64));
+    assert!(lo > 0.0 && (lo / hi - 1.0).abs() <= 0.35, "reference change {lo} at 8 spp vs {hi} at 64");
+}
+
