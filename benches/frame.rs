@@ -1,14 +1,13 @@
 //! A whole frame through `Lpv::compute` at the default preset (gather, grid 32, RSM 512²,
 //! occlusion): OpenCL vs the CPU twin; then, per scene with a camera (the bench scenes and
 //! the cascades' own: the long room and the yard), frames per cascade count
-//! (`Config::cascades` 1, 2, 3 at 32 cells — 3 also without the merged far field — 4 at
-//! 16) beside the single 64³ grid they are
-//! meant to replace (issue 11's cost criterion: 3 cascades ≤ 1/3 of the 64³ frame); and
-//! the rotated gather directions (`Config::gather_rotation`) beside the unrotated ones at
-//! 64 and 128 directions, which cost the same by design (9 multiply-adds per ray).
+//! (`Config::cascades` 1, 2, 3 at 32 cells, 4 at 16) beside the single 64³ grid they are
+//! meant to replace (decision 0013); and the rotated gather directions
+//! (`Tuning::rotate_directions`) beside the unrotated ones at 64 and 128 directions, which
+//! cost the same by design (9 multiply-adds per ray).
 mod common;
 use criterion::{criterion_group, criterion_main, Criterion};
-use lpv::{Config, Device, GridPlacement, Lpv};
+use lpv::{Config, Device, GridPlacement, Lpv, Tuning};
 
 fn frame(c: &mut Criterion) {
     for (name, path) in common::SCENES {
@@ -39,19 +38,17 @@ fn cascades(c: &mut Criterion) {
             continue;
         }
         let mut g = c.benchmark_group(format!("frame_cascades/{name}"));
-        // OpenCL for every configuration, the CPU twin beside the 3-cascade one; the
-        // cascades with the default merged far field, and 3 × 32 without it too.
+        // OpenCL for every configuration, the CPU twin beside the 3-cascade one.
         let configs = [
-            ("32_x1", 32, 1, Device::OpenCl, true),
-            ("32_x2", 32, 2, Device::OpenCl, true),
-            ("32_x3", 32, 3, Device::OpenCl, true),
-            ("32_x3_unmerged", 32, 3, Device::OpenCl, false),
-            ("32_x3_cpu", 32, 3, Device::Cpu, true),
-            ("16_x4", 16, 4, Device::OpenCl, true),
-            ("64_x1", 64, 1, Device::OpenCl, true),
+            ("32_x1", 32, 1, Device::OpenCl),
+            ("32_x2", 32, 2, Device::OpenCl),
+            ("32_x3", 32, 3, Device::OpenCl),
+            ("32_x3_cpu", 32, 3, Device::Cpu),
+            ("16_x4", 16, 4, Device::OpenCl),
+            ("64_x1", 64, 1, Device::OpenCl),
         ];
-        for (label, cells, cascades, device, cascade_merge) in configs {
-            let config = Config { grid: GridPlacement::FitScene { cells }, cascades, device, cascade_merge, ..Config::default() };
+        for (label, cells, cascades, device) in configs {
+            let config = Config { grid: GridPlacement::FitScene { cells }, cascades, device, ..Config::default() };
             match Lpv::new(config) {
                 Ok(mut lpv) => {
                     lpv.compute(&scene).unwrap();
@@ -69,10 +66,10 @@ fn rotation(c: &mut Criterion) {
         let Some(scene) = common::load(name, path) else { continue };
         let mut g = c.benchmark_group(format!("frame_rotation/{name}"));
         for directions in [64, 128] {
-            for (suffix, gather_rotation) in [("", false), ("_rotated", true)] {
+            for (suffix, rotate_directions) in [("", false), ("_rotated", true)] {
                 let label = format!("32_d{directions}{suffix}");
-                let config = Config { gather_directions: directions, gather_rotation, device: Device::OpenCl, ..Config::default() };
-                match Lpv::new(config) {
+                let config = Config { directions, device: Device::OpenCl, ..Config::default() };
+                match Lpv::with_tuning(config, Tuning { rotate_directions, ..Tuning::default() }) {
                     Ok(mut lpv) => {
                         lpv.compute(&scene).unwrap();
                         g.bench_function(&label, |b| b.iter(|| lpv.compute(&scene).unwrap()));

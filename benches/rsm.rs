@@ -8,7 +8,7 @@ fn rsm(c: &mut Criterion) {
     for (name, path) in common::SCENES {
         let Some(scene) = common::load(name, path) else { continue };
         for res in [256u32, 512, 1024] {
-            let (spec, views, params, _) = common::setup(&scene, 32, res);
+            let (spec, views, params, _) = common::setup(&scene, 32, res, lpv::Transport::Gather);
             let mut g = c.benchmark_group(format!("rsm/{name}/{res}"));
             if let Some(cl) = cl.as_mut() {
                 cl.prepare(&scene.triangles, &views, res as usize, &spec, &params).unwrap();

@@ -1,4 +1,4 @@
-// Propagation: ping-pong gather over 6 neighbours x 5 faces with exact solid angles,
+// Propagation: ping-pong, every cell pulling from its 6 neighbours x 5 faces with exact solid angles,
 // geometry-volume occlusion at the shared face, and the energy policy.
 //
 // Layout (src/propagate.rs Padded): padded SoA, plane k of (px*py*pz) floats, cell
@@ -55,7 +55,7 @@ __kernel void rescale_init_dir(__global float* g, int nx, int px, int py, uint p
 // arguments at both call sites, so the unrolled loop folds them).
 inline void propagate_body(__global const float* src, __global float* dst, __global float* acc,
                            __global const float* gvf, int nx, int px, int py, uint pc,
-                           int occlude, int policy, float face_scale, __global float* stats, uint stat_off,
+                           int occlude, int policy, __global float* stats, uint stat_off,
                            __constant float4* feval, __constant float4* frepr, const int dir) {
   int gx = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   int x = gx * 16;
@@ -92,7 +92,7 @@ inline void propagate_body(__global const float* src, __global float* dst, __glo
     for (int fi = 0; fi < 5; fi++) {
       int idx = d * 5 + fi;
       float4 e = feval[idx], rp = frepr[idx];
-      float w = FACE_WEIGHT[idx] * face_scale;
+      float w = FACE_WEIGHT[idx];
       float16 trans = (float16)(1.0f);
       if (occlude) {
         float4 eo = FACE_EVAL_OCC[idx];
@@ -152,8 +152,8 @@ inline void propagate_body(__global const float* src, __global float* dst, __glo
 // towards the face normal (Formulation::Corrected, Crytek2009).
 __kernel void propagate(__global const float* src, __global float* dst, __global float* acc,
                         __global const float* gvf, int nx, int px, int py, uint pc,
-                        int occlude, int policy, float face_scale, __global float* stats, uint stat_off) {
-  propagate_body(src, dst, acc, gvf, nx, px, py, pc, occlude, policy, face_scale, stats, stat_off,
+                        int occlude, int policy, __global float* stats, uint stat_off) {
+  propagate_body(src, dst, acc, gvf, nx, px, py, pc, occlude, policy, stats, stat_off,
                  FACE_EVAL, FACE_REPR, 0);
 }
 
@@ -161,8 +161,8 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
 // evaluation distributes every channel, reprojection along the central direction.
 __kernel void propagate_dir(__global const float* src, __global float* dst, __global float* acc,
                             __global const float* gvf, int nx, int px, int py, uint pc,
-                            int occlude, int policy, float face_scale, __global float* stats, uint stat_off) {
-  propagate_body(src, dst, acc, gvf, nx, px, py, pc, occlude, policy, face_scale, stats, stat_off,
+                            int occlude, int policy, __global float* stats, uint stat_off) {
+  propagate_body(src, dst, acc, gvf, nx, px, py, pc, occlude, policy, stats, stat_off,
                  FACE_EVAL_DIR, FACE_REPR_DIR, 1);
 }
 
@@ -170,14 +170,14 @@ __kernel void propagate_dir(__global const float* src, __global float* dst, __gl
 // POLICY_RESCALE each channel is limited to |c1| <= (sqrt(3)/2) c0 (non-negative
 // irradiance for every normal; c0, the flux, unchanged).
 __kernel void finalize(__global const float* acc, int nx, int ny, int px, int py, uint pc,
-                       float cell, int limit, float out_scale, __global float* out) {
+                       float cell, int limit, __global float* out) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   size_t pidx = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
   size_t o = (((size_t)z * ny + y) * nx + x) * 12;
   float inv_s2 = 1.0f / (cell * cell);
   for (int ch = 0; ch < 3; ch++) {
     float v[4];
-    for (int k = 0; k < 4; k++) v[k] = acc[(4 * ch + k) * pc + pidx] * inv_s2 * out_scale;
+    for (int k = 0; k < 4; k++) v[k] = acc[(4 * ch + k) * pc + pidx] * inv_s2;
     if (limit) {
       float m = sqrt(v[1] * v[1] + v[2] * v[2] + v[3] * v[3]);
       float lim = IRRADIANCE_CONE * fmax(v[0], 0.0f);

@@ -47,15 +47,15 @@ measure_scene() {
 }
 
 ROWS=(
-    "default (balanced: gather, 32³, RSM 512, 128 directions, 3 levels)|"
-    "\`--quality fast\` (gather, 16³, RSM 256, 64 directions, 2 levels)|--quality fast"
+    "default (balanced: gather, 32³, RSM 512, 128 directions)|"
+    "\`--quality fast\` (gather, 16³, RSM 256, 64 directions)|--quality fast"
     "\`--quality accurate\` (gather, 32³, RSM 1024, 256 directions)|--quality accurate"
     "\`--grid 16\` (64 directions)|--grid 16"
     "\`--grid 64\` (256 directions)|--grid 64"
-    "\`--levels 1\` (no coarse levels)|--levels 1"
+    "\`--tuning levels=1\` (no coarse levels)|--tuning levels=1"
     "\`--formulation directional\` (propagation, 64 steps: the default before the gather)|--formulation directional"
     "\`--formulation corrected\` (the notes' transport, 64 steps)|--formulation corrected"
-    "no occlusion|--no-occlusion"
+    "\`--tuning occlusion=off\` (no occlusion)|--tuning occlusion=off"
 )
 measure_scene cornell scenes/cornell_spot.json "$CORNELL_SPP" "${ROWS[@]}"
 if [ -f ../shared/scenes/conference_spot.json ]; then

@@ -5,7 +5,7 @@
 //! ([`crate::Config::grid`]); cascade `k` has `2^(K−1−k)` times smaller cells.
 //!
 //! Placement ([`place`]): every inner cascade is centred on the camera position pushed
-//! along the view direction by [`crate::Config::cascade_push`] of its own extent (the
+//! along the view direction by [`crate::config::CASCADE_PUSH`] of its own extent (the
 //! bounds' centre without a camera), its corner snapped to its *next* cascade's cell
 //! boundaries (multiples of `2·s_k` from the outer grid's corner, so its cells pair up
 //! into the next one's, which the gather needs) and clamped inside the next cascade.
@@ -14,7 +14,7 @@
 //!
 //! Transport: the gather ([`crate::gather::RecordLayout`]) marches each cascade's own cells
 //! near the cell and the coarser cascades beyond, so every cascade holds the whole field;
-//! the propagating formulations are refused with cascades (`Config::validate`).
+//! propagation is refused with cascades (`Config::validate`).
 //!
 //! Reading: [`crate::ShGrid::irradiance_at_surface`] reads the finest cascade containing the
 //! lookup point and blends into the next coarser one over [`BLEND_CELLS`] cells of its
@@ -31,8 +31,7 @@ use glam::Vec3;
 /// docs/ACCURACY.md "Cascades").
 pub const BLEND_CELLS: f32 = 2.0;
 
-/// Largest [`crate::Config::cascades`].
-pub const MAX_CASCADES: u32 = 4;
+pub use crate::config::MAX_CASCADES;
 
 /// The point cascades are centred on: the camera position pushed along its view direction
 /// by `push` times `extent` (scene units), or `fallback` (the bounds' centre) without a
@@ -113,7 +112,7 @@ pub fn place(outer: &GridSpec, cells: u32, count: u32, camera: Option<&Camera>, 
 pub fn specs(config: &crate::Config, (lo, hi): (Vec3, Vec3), camera: Option<&Camera>, anchors: &mut Anchors) -> Result<Vec<GridSpec>> {
     let outer = config.grid_spec(lo, hi)?;
     match config.cells() {
-        Some(cells) if config.cascades > 1 => place(&outer, cells, config.cascades, camera, config.cascade_push, anchors),
+        Some(cells) if config.cascades > 1 => place(&outer, cells, config.cascades, camera, crate::config::CASCADE_PUSH, anchors),
         _ => Ok(vec![outer]),
     }
 }

@@ -1,4 +1,8 @@
-//! Pipeline configuration.
+//! What a user configures ([`Config`], at most a dozen fields with presets) and what the
+//! lab tunes ([`Tuning`]: settled options that the evaluation crate still measures).
+//!
+//! Every other option that measurement settled is a constant here or in [`crate::sh`],
+//! each with a decision record in `docs/decisions/`.
 
 use crate::error::{Error, Result};
 use crate::grid::{GridSpec, MAX_GRID_DIM};
@@ -8,39 +12,44 @@ use glam::Vec3;
 pub const MAX_RSM_RESOLUTION: u32 = 4096;
 /// Largest number of propagation steps accepted.
 pub const MAX_STEPS: u32 = 4096;
-/// Largest [`Config::gather_directions`].
+/// Largest [`Config::directions`].
 pub const MAX_GATHER_DIRECTIONS: u32 = 4096;
-/// How many times the inner cascades' directions the outermost cascade gathers along with
-/// the merged far field by default ([`Config::cascade_directions_for`]).
+/// Largest [`Config::cascades`].
+pub const MAX_CASCADES: u32 = 4;
+/// Largest [`Tuning::levels`].
+pub const MAX_GATHER_LEVELS: u32 = 4;
+/// Gather directions per cell along the grid's longest axis when [`Config::directions`]
+/// is 0 (decision 0015).
+pub const DIRECTIONS_PER_CELL: u32 = 4;
+/// Distance in cells from which a gather ray moves to the next coarser level of the
+/// pyramid (`2^l` times it to level `l + 1`; decision 0004).
+pub const GATHER_SWITCH_CELLS: u32 = 6;
+/// Levels of the gather's record pyramid (the grid and two coarser levels; decision 0004);
+/// [`Tuning::levels`] overrides it for the lab.
+pub const GATHER_LEVELS: u32 = 3;
+/// How many times the inner cascades' directions the outermost of several cascades
+/// gathers along: it feeds their merged far field (decision 0013).
 pub const CASCADE_OUTER_DIRECTIONS: u32 = 4;
-// Config::cascade_directions and GatherParams::cascade_directions hold one entry per
-// cascade (a literal length: `MAX_CASCADES as usize` there made rustc 1.95 fail with an
-// internal compiler error, "broken MIR", in closures that capture a Config).
-const _: () = assert!(crate::cascade::MAX_CASCADES == 4);
+/// Where the inner cascades are centred: this fraction of each cascade's extent ahead of
+/// the camera along its view direction, so the camera sits at the cascade's back
+/// (decision 0013).
+pub const CASCADE_PUSH: f32 = 0.5;
 /// Length of the ramp over which the merged far field takes over from a cascade's own
-/// rays ([`Config::cascade_merge`]), in the coarser cascade's cells: light that the coarser
-/// cascade's rays meet between `switch − ramp` and `switch` of its cells
-/// ([`Config::gather_switch_cells`]) goes to its far part with a weight rising linearly
-/// from 0 to 1, and the finer cascade's rays take the rest of it, over the same distances
-/// (twice as many of their cells), before they stop at `2·switch`. Longer than a coarser
-/// cell's diagonal (√3), so the far field interpolated between the coarser cell centres
-/// meets the finer rays without a gap; with a hard switch, surfaces near it were lost (the
-/// long room's image kept 0.930 of the reference's energy against the plain march's 0.957;
-/// docs/ACCURACY.md, "Cascades"). At most `switch / 2` ([`GatherParams::merge_ramp`]).
+/// rays, in the coarser cascade's cells: light that the coarser cascade's rays meet
+/// between `switch − ramp` and `switch` of its cells ([`GATHER_SWITCH_CELLS`]) goes to its
+/// far part with a weight rising linearly from 0 to 1, and the finer cascade's rays take
+/// the rest of it, over the same distances (twice as many of their cells), before they
+/// stop at `2·switch`. Longer than a coarser cell's diagonal (√3), so the far field
+/// interpolated between the coarser cell centres meets the finer rays without a gap; at
+/// most `switch / 2` ([`crate::gather::GatherParams::merge_ramp`]; decision 0013).
 pub const CASCADE_MERGE_RAMP: f32 = 3.0;
 /// Where the finest cascade's records are downsampled over its footprint in the next
 /// cascade ([`crate::gather::RecordLayout::down_steps`]), a coarser cell keeps the plane of
 /// its own records (its own injection and scene triangles) when every child cell with a
 /// plane has a normal within this |cos| of it (and at least one has): the finest cascade's
-/// rays read those cells from 6 to 12 of their own cells out, where (our reading) a volume
-/// cell moved a wall's light and opacity to the cell's centre (the long room's floor lies on
-/// the coarser cells' faces: off the surfaces the finest cascade read 0.106 from the oracle against the
-/// 64³ grid's 0.047, 0.057 with the planes; images over the sizes 0.196 → 0.184, the other
-/// scenes within 0.001; docs/ACCURACY.md, "Cascades"). The further footprints and the
-/// outermost cascade's pyramid keep volumes (planes there cost Sponza 0.288 → 0.294).
+/// rays read those cells from 6 to 12 of their own cells out. The further footprints and
+/// the outermost cascade's pyramid keep volumes (decision 0013).
 pub const CASCADE_FOOTPRINT_PLANE_COS: f32 = 0.99;
-/// Largest [`Config::gather_levels`].
-pub const MAX_GATHER_LEVELS: u32 = 4;
 
 /// Where the grid goes.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -53,9 +62,9 @@ pub enum GridPlacement {
     },
     /// Fitted to the given bounds instead of the scene's.
     FitBounds {
-        /// Minimum corner.
+        /// Minimum corner (scene units).
         min: Vec3,
-        /// Maximum corner.
+        /// Maximum corner (scene units).
         max: Vec3,
         /// Cells along the longest axis (3..=256).
         cells: u32,
@@ -64,203 +73,81 @@ pub enum GridPlacement {
     Fixed(GridSpec),
 }
 
-/// What propagation does with negative 2-band intensity towards a face
-/// (`../shared/reference/lpv-notes.md` §4, "energy trap").
+/// How light gets from the injected grid to every cell (`../shared/reference/lpv-notes.md`;
+/// the choice of the default: decision 0001).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum EnergyPolicy {
-    /// The library's policy: negative face fluxes are clamped to 0 and each source
-    /// cell's positive face fluxes are scaled so they sum to the flux its 2-band
-    /// intensity carries (`2√π·c0`), so no step creates energy; the output grid is
-    /// limited per cell to `|c₁| ≤ (√3/2)·c0`, the cone on which irradiance is
-    /// non-negative for every normal (flux, i.e. `c0`, is left unchanged).
-    ClampRescale,
-    /// Clamp negative face fluxes to 0 and nothing else, as most implementations do;
-    /// gains 13.8 % per step for a single VPL. For comparison only.
-    Clamp,
-    /// Propagate signed values; conserves flux but transports negative light.
-    /// For comparison only.
-    Signed,
-}
-
-impl EnergyPolicy {
-    /// The integer the kernels receive.
-    pub fn id(self) -> i32 {
-        match self {
-            EnergyPolicy::Signed => 0,
-            EnergyPolicy::Clamp => 1,
-            EnergyPolicy::ClampRescale => 2,
-        }
-    }
-}
-
-/// The radiometric chain (`../shared/reference/lpv-notes.md`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Formulation {
-    /// The default: the notes' radiometry (`I = Φ/π ⟨n,ω⟩₊`, face flux `Δω·I(ω_c)`, the
-    /// energy policy) with a directional transport. Each face's flux is re-emitted along
-    /// the direction it travels (the face's central direction `ω_c`, projected exactly:
-    /// `Φ_f·basis(ω_c)`) instead of as a cosine lobe towards the face normal, and a cell's
-    /// intensity towards a face is evaluated with band 1 sharpened by
-    /// [`crate::sh::TRANSPORT_SHARPENING`]. The stored and returned grid is unchanged in
-    /// meaning (the exact 2-band projection of the light in transit). Measured on the
-    /// Cornell box at 32³, 64 steps: relative L2 0.41 against 1.28 for `Corrected`
-    /// (README "Accuracy"): the notes' transport turns light sideways and back at every
-    /// step, so it diffuses instead of travelling, and lit surfaces relight themselves.
-    Directional,
-    /// The notes' chain exactly (§4): `I = Φ/π ⟨n,ω⟩₊`, face flux `Δω·I(ω_c)`,
-    /// reprojection `(Φ_f/π)·lobe(face normal)`, the energy policy.
-    Corrected,
-    /// Crytek 2009 as published, for comparison only: no `1/π` at injection, face flux
-    /// `Δω/(4π)·I(ω_c)`, negative face fluxes clamped and nothing else (the energy policy
-    /// setting is ignored). By linearity the kernels run the corrected injection and scale
-    /// the output by `π`; [`crate::Stats`] flux figures stay those of the corrected units.
-    Crytek2009,
-    /// No propagation: every cell gathers the light arriving at its centre along
-    /// [`Config::gather_directions`] fixed directions, marched cell by cell through the
-    /// injected VPL grid and a two-sided opacity grid of the RSM surfels (`kernels/gather.cl`,
-    /// `src/gather.rs`). The emission of a cell is read as the mixture of an isotropic and
-    /// a clamped-cosine lobe that keeps its two bands, which a single surface's VPLs give
-    /// exactly. It converges to the oracle where the propagation does not (docs/ACCURACY.md).
+pub enum Transport {
+    /// The default: every cell gathers the light arriving at its centre along
+    /// [`Config::directions`] fixed directions, marched cell by cell through the injected
+    /// VPL grid and the cells' occluders, where a cell whose occluders are planar emits
+    /// and blocks as that plane (`kernels/gather.cl`, [`crate::gather`]). The grid holds
+    /// the first-collision radiance the oracle computes exactly.
     Gather,
+    /// Classic LPV propagation, [`Config::steps`] steps of the notes' radiometry (`I = Φ/π
+    /// ⟨n,ω⟩₊`, face flux `Δω·I(ω_c)`, clamp and rescale) with the directional transport:
+    /// each face's flux is re-emitted along the direction it travels, `Φ_f·basis(ω_c)`, and
+    /// a cell's intensity towards a face is evaluated with band 1 sharpened by
+    /// [`crate::sh::TRANSPORT_SHARPENING`] (decision 0002).
+    Directional,
+    /// Classic LPV propagation with the notes' chain exactly (§4): reprojection
+    /// `(Φ_f/π)·lobe(face normal)`.
+    Corrected,
 }
 
-impl Formulation {
+impl Transport {
     /// The name the CLI (`--formulation`), `sweep.csv` and `render.json` use.
     pub fn name(self) -> &'static str {
         match self {
-            Formulation::Directional => "directional",
-            Formulation::Corrected => "corrected",
-            Formulation::Crytek2009 => "crytek2009",
-            Formulation::Gather => "gather",
+            Transport::Gather => "gather",
+            Transport::Directional => "directional",
+            Transport::Corrected => "corrected",
         }
     }
 
-    /// Factor on every face's solid angle in propagation.
-    pub(crate) fn face_scale(self) -> f32 {
-        match self {
-            Formulation::Directional | Formulation::Corrected | Formulation::Gather => 1.0,
-            Formulation::Crytek2009 => (0.25 / std::f64::consts::PI) as f32,
-        }
+    /// The transport the name [`Transport::name`] gives, if any.
+    pub fn from_name(name: &str) -> Option<Transport> {
+        [Transport::Gather, Transport::Directional, Transport::Corrected].into_iter().find(|t| t.name() == name)
     }
 
-    /// Factor on the output radiance (the `1/π` injection does not apply).
-    pub(crate) fn out_scale(self) -> f32 {
-        match self {
-            Formulation::Directional | Formulation::Corrected | Formulation::Gather => 1.0,
-            Formulation::Crytek2009 => std::f32::consts::PI,
-        }
-    }
-
-    /// The lookup offset along the normal (cells) that reads this formulation's grid best,
-    /// measured against the path tracer (docs/ACCURACY.md): 1 cell for the gather (mean
-    /// relative L2 over the spot, point and directional Cornell boxes and the conference
-    /// room 0.236 against 0.226 at 0.75 cell, but the only offset measured with every scene
-    /// within its target: at 0.75 the Cornell box's energy is 0.936, at 1 0.954, the
-    /// oracle's own 0.946 and 0.960), 0.5 for the propagating transports.
+    /// The offset along the normal, in cells, at which surfaces read this transport's grid
+    /// (decision 0017): 1 cell for the gather, 0.5 for propagation.
     pub fn default_offset_cells(self) -> f32 {
         match self {
-            Formulation::Gather => 1.0,
+            Transport::Gather => 1.0,
             _ => 0.5,
         }
     }
-
-    /// Whether the propagation uses the directional transport tables.
-    pub(crate) fn directional(self) -> bool {
-        self == Formulation::Directional
-    }
 }
 
-/// What the gather needs besides the grids.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct GatherParams {
-    /// Directions per cell ([`crate::Config::gather_directions`]).
-    pub directions: u32,
-    /// Levels of the record pyramid, 1 = the grid alone ([`crate::Config::gather_levels`]).
-    pub levels: u32,
-    /// Distance (level-0 cells) from which a ray may move to level 1; `2^l` times it to
-    /// level `l + 1` ([`crate::Config::gather_switch_cells`]).
-    pub switch_cells: u32,
-    /// The opacity grid stops light ([`crate::Config::occlusion`]); without it every ray
-    /// sees through all geometry.
-    pub occlusion: bool,
-    /// Planarity from which a cell's occluders act as one plane
-    /// ([`crate::sh::GATHER_PLANAR`]; above 1 never: [`crate::Config::gather_planes`]).
-    pub planar: f32,
-    /// Cells without RSM surfels occlude with the scene triangles' occluders
-    /// ([`crate::voxel`]; [`crate::Config::gather_scene_occluders`]).
-    pub scene_occluders: bool,
-    /// SH bands of the output: 2, or 3 to project band 2 too ([`crate::Config::bands`]).
-    pub bands: u32,
-    /// Cascades exchange a merged far field ([`crate::Config::cascade_merge`]; one grid
-    /// ignores it: [`GatherParams::merged`]).
-    pub merge: bool,
-    /// Planes in the finest cascade's footprint ([`crate::Config::cascade_planes`]).
-    pub footprint_planes: bool,
-    /// Directions of each cascade, finest first; 0 = [`GatherParams::directions`]
-    /// ([`GatherParams::directions_of`], [`crate::Config::cascade_directions`]).
-    pub cascade_directions: [u32; 4],
-    /// Rotate the direction table per row segment ([`crate::Config::gather_rotation`]).
-    pub rotation: bool,
-}
-
-impl GatherParams {
-    /// The directions cascade `k` (0 = the finest, or the single grid) gathers along.
-    pub fn directions_of(&self, k: usize) -> u32 {
-        match self.cascade_directions.get(k) {
-            Some(&d) if d != 0 => d,
-            _ => self.directions,
-        }
-    }
-
-    /// Whether `cascades` cascades march with the merged far field ([`GatherParams::merge`]
-    /// and more than one cascade).
-    pub fn merged(&self, cascades: usize) -> bool {
-        self.merge && cascades > 1
-    }
-
-    /// The merged far field's ramp ([`CASCADE_MERGE_RAMP`], at most half the switch
-    /// distance) as the march uses it: `(start, 1 / length)`, in a cascade's own cells. Its
-    /// far part starts with the first cell its rays enter at `start` or later, and a ray
-    /// meeting light at distance `t` there gives the far part the weight
-    /// `1 − clamp((switch − t) / length, 0, 1)`; a finer cascade's rays start taking the
-    /// coarser far field at `2·start` of their cells and stop at `2·switch`.
-    pub fn merge_ramp(&self) -> (f32, f32) {
-        let sw = self.switch_cells as f32;
-        let len = CASCADE_MERGE_RAMP.min(0.5 * sw);
-        (sw - len, 1.0 / len)
-    }
-}
-
-/// How VPLs and occluders are scattered into the grids (both deterministic).
+/// How VPLs and occluders are scattered into the grids (both deterministic; decision
+/// 0007). A lab setting ([`Tuning::injection`]): frames pick by device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Injection {
     /// [`crate::inject::INJECT_GRIDS`] work-items each fill a private grid from a fixed texel
-    /// range, summed in a fixed order: float sums, fastest on CPU devices (PoCL).
+    /// range, summed in a fixed order: float sums, the CPU devices' scatter.
     Privatised,
     /// One work-item per texel, `atom_add` of int64 fixed point (needs
     /// `cl_khr_int64_base_atomics`; refused with an error where the device lacks it): the
     /// GPU path. Differs from the privatised sums by at most the fixed-point rounding
     /// ([`crate::inject::FIXED_POINT_BITS`]) plus the float rounding of those sums.
     Atomic,
-    /// [`Injection::Privatised`] on CPU devices (measured faster on PoCL,
-    /// docs/PERFORMANCE.md), [`Injection::Atomic`] on every other device type.
+    /// [`Injection::Privatised`] on CPU devices, [`Injection::Atomic`] on every other
+    /// device type.
     Auto,
 }
 
 /// How the data-parallel kernels map their work onto work-items: the gather's march
 /// (`kernels/gather.cl`) and the RSM's triangle setup and binning (`kernels/rsm.cl`). Every
-/// layout gives the CPU twin's result bit for bit (tested on PoCL); they differ in speed only.
+/// layout gives the CPU twin's result bit for bit (tested on PoCL); they differ in speed
+/// only (decision 0006). A lab setting ([`Tuning::kernel_layout`]): frames pick by device.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum KernelLayout {
-    /// One work-item per item — a cell's rays one after another (`gather`), one triangle's
-    /// setup (`rsm_bin_count`): the layout for GPUs, where neighbouring work-items are the
-    /// SIMD lanes.
+    /// One work-item per item — a cell's rays one after another, one triangle's setup:
+    /// the layout for GPUs, where neighbouring work-items are the SIMD lanes.
     Scalar,
     /// One work-item per 16 items in `float16`/`int16` lanes — 16 cells of a row marching
-    /// their rays of one direction together (`gather16`), 16 triangles' setup
-    /// (`rsm_bin_count16`): the layout for CPU devices, where PoCL vectorises only explicit
-    /// vectors (on PoCL the gather 1.5–2.6× and the binning 2–5× faster than
-    /// [`KernelLayout::Scalar`], docs/PERFORMANCE.md).
+    /// their rays of one direction together, 16 triangles' setup: the layout for CPU
+    /// devices, where PoCL vectorises only explicit vectors.
     Lanes16,
     /// [`KernelLayout::Lanes16`] on CPU devices, [`KernelLayout::Scalar`] on every other
     /// device type.
@@ -278,304 +165,175 @@ pub enum Device {
     Cpu,
 }
 
-/// All settings of a frame.
+/// Everything a user sets for a frame. Start from a preset ([`Config::preset`],
+/// [`Config::default`] = [`Quality::Balanced`]) and change what you need.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Config {
-    /// Grid placement (default: fitted, 32 cells).
+    /// Where the grid goes and how many cells it has (the presets fit it to the scene).
     pub grid: GridPlacement,
-    /// RSM resolution per light face, texels per side (default 512).
+    /// RSM resolution per light face, texels per side.
     pub rsm_resolution: u32,
-    /// Propagation steps (default 64).
+    /// How light travels from the VPLs to the cells.
+    pub transport: Transport,
+    /// Directions each cell gathers along ([`Transport::Gather`]): a multiple of 8 up to
+    /// [`MAX_GATHER_DIRECTIONS`], or 0 for [`DIRECTIONS_PER_CELL`] per cell of the grid's
+    /// longest axis ([`Config::directions_for`]). The gather's cost grows linearly with it.
+    pub directions: u32,
+    /// Propagation steps ([`Transport::Directional`], [`Transport::Corrected`]).
     pub steps: u32,
-    /// Geometry-volume occlusion during propagation (default on).
-    pub occlusion: bool,
-    /// Apply occlusion on the first step too (default off: the first step leaves the
-    /// VPLs' own surfaces, which would otherwise shadow themselves).
-    pub occlusion_first_step: bool,
-    /// Negative-lobe policy (default [`EnergyPolicy::ClampRescale`]).
-    pub energy_policy: EnergyPolicy,
-    /// Radiometric chain and transport (default [`Formulation::Directional`]).
-    pub formulation: Formulation,
-    /// Limit each output channel's band 1 to `|c1| ≤ (√3/2)·c0` (propagating formulations,
-    /// under [`EnergyPolicy::ClampRescale`]), so that even the linear read is never negative;
-    /// the gather always returns its unmodified projection.
-    /// `false` returns the unmodified 2-band projection of the light in transit, which
-    /// [`crate::ShGrid::irradiance`] reads without going negative ([`crate::read`]).
-    pub limit_output: bool,
-    /// Directions each cell gathers along with [`Formulation::Gather`] (equal-area, mirrored
-    /// into the 8 octants: a multiple of 8 up to [`MAX_GATHER_DIRECTIONS`]), or 0 (the presets' default): 4 per cell along the
-    /// grid's longest axis ([`Config::directions_for`]: 64 at 16 cells, 128 at 32, 256 at
-    /// 64), so a finer grid gets the angular resolution its smaller cells need. Cost grows
-    /// linearly with it; ignored by the other formulations.
-    pub gather_directions: u32,
-    /// Levels of the gather's record pyramid (`1..=`[`MAX_GATHER_LEVELS`]; 1 = march the
-    /// grid alone): past [`Config::gather_switch_cells`] cells a ray marches cells twice
-    /// the size, past twice that four times, so far light is sampled as coarsely as the
-    /// directions resolve it (cone-like) and costs fewer steps.
-    pub gather_levels: u32,
-    /// Distance in cells from which a gather ray may move to the next coarser level.
-    pub gather_switch_cells: u32,
-    /// Rotate the direction table per row segment ([`crate::gather::rotations`]: a random
-    /// rotation per [`crate::sh::ROTATION_ROW_CELLS`] cells of a row, fixed per grid), so
-    /// that neighbouring cells sample different directions and the reader's interpolation
-    /// between them averages the rays' sampling error (interleaved sampling) instead of
-    /// every cell sharing one table's error. Off by default. Measured (docs/ACCURACY.md,
-    /// "Rotated directions"): at 32–64 directions about the image error of twice as many
-    /// unrotated ones (Cornell 32³ at 64: 0.238 against 0.311; at 128 unrotated 0.190),
-    /// from 128 on within the unrotated counts' spread without their swings from one
-    /// count to the next; no measurable cost. The plain march only: refused
-    /// with the merged far field of several cascades (its far field pairs directions by
-    /// index) and with 3 bands (band 2 is not rotated).
-    pub gather_rotation: bool,
-    /// Surface planes in the gather's occluders: a cell whose RSM surfels are nearly one
-    /// plane ([`crate::sh::GATHER_PLANAR`]) occludes only where a ray crosses that plane,
-    /// fully for a wall that covers the cell, the ray's start cell included (so a cell
-    /// centre behind a wall sees nothing through it); other cells occlude as a two-sided
-    /// volume, the start cell not at all. Off: every cell occludes as a volume.
-    pub gather_planes: bool,
-    /// The gather's occluders include the scene's triangles ([`crate::voxel`]) where the RSM
-    /// surfels do not cover a cell's surfaces (fading out as they do): unlit geometry stops
-    /// light too.
-    pub gather_scene_occluders: bool,
-    /// Lattice blend of the RSM views ([`crate::rsm::blended_views`], issue 12, default on): a
-    /// spot's view direction and position, a directional light's direction and each cube
-    /// face's origin of a point light snap to lattices fixed in the light's own space, and
-    /// the light (face) is rendered from the (up to 4) lattice nodes around it with bilinear
-    /// weights that sum to 1, so that a moving light re-weights fixed samplings of the scene
-    /// instead of re-sampling it (flicker ratios 2.5–4.5 → 1.0–1.2, a point light 2.5 → 1.4,
-    /// docs/STABILITY.md). Costs
-    /// up to 4× the RSM views and injection of a light.
-    pub rsm_blend: bool,
-    /// SH bands of the grid: 2 (the default, [`crate::ShGrid::data`] alone) or 3 (the gather
-    /// only): [`crate::ShGrid::band2`] holds band 2 (coefficients 4..8) too, the read uses
-    /// it ([`crate::read::irradiance_3`]) and `grid.exr` gains the layers `sh4`…`sh8`.
-    /// The march is the same; the projection and the output grow by 9/4.
+    /// SH bands of the grid: 2 ([`crate::ShGrid::data`] alone) or 3 (the gather only:
+    /// [`crate::ShGrid::band2`] holds band 2 too, the read uses it and `grid.exr` gains the
+    /// layers `sh4`…`sh8`).
     pub bands: u32,
-    /// Cascades ([`crate::cascade`]): 1 = the single fitted grid; `K` > 1 = `K` nested
-    /// grids of [`GridPlacement`]'s cell count around the camera, cell size doubling
-    /// outward, the outermost being the fitted grid (gather transport only, up to
-    /// [`crate::cascade::MAX_CASCADES`]).
+    /// Cascades ([`crate::cascade`]; the gather only): 1 = the single fitted grid; `K` > 1 =
+    /// `K` nested grids of the placement's cell count around the scene's camera, cell size
+    /// doubling outward, the outermost the fitted grid, up to
+    /// [`MAX_CASCADES`]. Worth it where the camera sees a small part of a
+    /// large scene (decision 0013).
     pub cascades: u32,
-    /// How far the inner cascades' centre lies ahead of the camera along its view
-    /// direction, as a fraction of each cascade's extent (0 = on the camera; the default
-    /// 0.5 puts the camera at the cascade's back, so that it covers what the camera sees:
-    /// measured better than 0.25 on Sponza, the conference room and the long room,
-    /// docs/ACCURACY.md "Cascades").
-    pub cascade_push: f32,
-    /// Merged far field between cascades (gather, `cascades` > 1; default on): marched
-    /// outermost first, a cascade's rays stop `2·`[`Config::gather_switch_cells`] cells out
-    /// and add the next coarser cascade's far field along their direction (that cascade's
-    /// own rays from `switch − `[`CASCADE_MERGE_RAMP`] of its cells on, interpolated
-    /// trilinearly between its cell centres and averaged over its directions nearest this
-    /// one; the two parts meet over that ramp), instead of marching on to the scene's edge.
-    /// So the outermost cascade, which has the fewest cells, can afford the most
-    /// directions ([`Config::cascade_directions`]) and carry them into the finer ones. Off:
-    /// every cascade's rays march to the edge themselves. Costs 2 × 3 floats per cell and
-    /// direction of device memory per cascade; measured in docs/ACCURACY.md "Cascades".
-    pub cascade_merge: bool,
-    /// Planes in the finest cascade's footprint (default on; [`CASCADE_FOOTPRINT_PLANE_COS`]):
-    /// where the finest cascade's records are downsampled into the next cascade, a coarser
-    /// cell keeps its own plane where the finer cells' planes agree with it, instead of
-    /// becoming a volume. Off: volumes there, as everywhere else the records are downsampled.
-    pub cascade_planes: bool,
-    /// Gather directions of each cascade, finest first (`cascades` entries used, the rest 0);
-    /// 0 = automatic ([`Config::cascade_directions_for`]): [`Config::directions_for`] the
-    /// outermost grid for every cascade, the outermost itself
-    /// [`CASCADE_OUTER_DIRECTIONS`]× that with [`Config::cascade_merge`]. Each entry 0 or a
-    /// multiple of 8 in `8..=`[`MAX_GATHER_DIRECTIONS`].
-    pub cascade_directions: [u32; 4],
-    /// Reuse what the previous frame of the same [`crate::Lpv`] computed when its inputs
-    /// did not change (OpenCL pipeline): the RSM when neither the triangles nor the lights
-    /// changed, a cascade's injection when its placement did not either, the gathered grids
-    /// when nothing changed; the result is bit-identical to a full frame (tested). Off by
-    /// default, so that repeated frames (`lpv grid --repeat`, benchmarks) time the whole
-    /// pipeline; the CPU twin always computes everything.
-    pub reuse: bool,
-    /// Scatter of the injection stage (default [`Injection::Auto`]); the CPU twin mirrors
-    /// the one chosen.
-    pub injection: Injection,
-    /// Work-item layout of the gather's march and the RSM binning (default
-    /// [`KernelLayout::Auto`]); the result does not depend on it.
-    pub kernel_layout: KernelLayout,
-    /// Implementation (default [`Device::Auto`]).
+    /// Which implementation computes the frame.
     pub device: Device,
+    /// Reuse what the previous frame of the same [`crate::Lpv`] computed when its inputs
+    /// did not change (OpenCL): the RSM when neither the triangles nor the lights changed,
+    /// a cascade's injection when its placement did not either, the gathered grids when
+    /// nothing changed; the result is bit-identical to a full frame (tested). Off in the
+    /// presets, so that repeated frames time the whole pipeline; the CPU twin always
+    /// computes everything.
+    pub reuse: bool,
 }
 
-/// Scene-independent quality presets, shipped with the library (measured on the Cornell
-/// box and the conference room, README "Accuracy"). With a scene's own `lpv sweep`,
+/// The lab's settings: options that measurement settled (their defaults are the product;
+/// each has a decision record) but that the evaluation crate (`lpv-eval`: the sweep, the
+/// stability figures, the benchmarks) and the tests still vary. Pass them with
+/// [`crate::Lpv::with_tuning`]; [`crate::Lpv::new`] uses [`Tuning::default`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tuning {
+    /// Occluders stop light: the gather's rays, or propagation's geometry volume (decision
+    /// 0011). Off only to measure what occlusion does.
+    pub occlusion: bool,
+    /// Levels of the gather's record pyramid, `1..=`[`MAX_GATHER_LEVELS`] (1 = the grid
+    /// alone), or 0 for [`GATHER_LEVELS`] (decision 0004).
+    pub levels: u32,
+    /// Rotate the gather's direction table per [`crate::sh::ROTATION_ROW_CELLS`] cells of a
+    /// row ([`crate::gather::rotations`]), so that neighbouring cells sample different
+    /// directions (decision 0012). The plain march with 2 bands only: refused with several
+    /// cascades (their merged far field pairs directions by index) and with 3 bands.
+    pub rotate_directions: bool,
+    /// The RSM lattice blend ([`crate::rsm::blended_views`], decision 0010): a light's
+    /// view snaps to lattices fixed in the light's own space and is rendered from the (up
+    /// to 4) lattice nodes around it with weights summing to 1, so that a moving light
+    /// re-weights fixed samplings of the scene. Up to 4× the RSM views and injection of a
+    /// light.
+    pub rsm_blend: bool,
+    /// Propagation applies occlusion on its first step too (decision 0011; off: the first
+    /// step leaves the VPLs' own surfaces, which would otherwise shadow themselves).
+    pub occlusion_first_step: bool,
+    /// Work-item layout of the gather's march and the RSM binning.
+    pub kernel_layout: KernelLayout,
+    /// Scatter of the injection stage; the CPU twin mirrors the one chosen.
+    pub injection: Injection,
+}
+
+impl Default for Tuning {
+    /// The product's settings.
+    fn default() -> Tuning {
+        Tuning {
+            occlusion: true,
+            levels: 0,
+            rotate_directions: false,
+            rsm_blend: true,
+            occlusion_first_step: false,
+            kernel_layout: KernelLayout::Auto,
+            injection: Injection::Auto,
+        }
+    }
+}
+
+/// Scene-independent quality presets (decision 0015). All three gather; the step counts
+/// apply when a propagating transport is chosen instead. With a scene's own `lpv sweep`,
 /// `lpv_eval::sweep::choose` picks from its measured front instead.
-///
-/// All three use the gather transport ([`Formulation::Gather`], 4 directions per cell
-/// along the longest axis unless stated); the step counts apply when a propagating
-/// formulation is chosen instead. Measured on the Cornell box against a 4096-spp path
-/// tracer (relative L2 / energy ratio, docs/ACCURACY.md): fast 0.27 / 1.03, balanced
-/// 0.19 / 1.00, accurate 0.17 / 1.02 (the directional propagation at 32³: 0.41 / 1.06).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {
-    /// 16 cells, RSM 256, 2 gather levels (64 directions; 32 steps if propagating).
+    /// 16 cells, RSM 256, automatic directions (64), 32 steps if propagating.
     Fast,
-    /// 32 cells, RSM 512, 3 gather levels (128 directions; 64 steps if propagating): the
+    /// 32 cells, RSM 512, automatic directions (128), 64 steps if propagating: the
     /// default.
     Balanced,
-    /// 32 cells, RSM 1024, 3 gather levels, 256 directions (128 steps if propagating).
+    /// 32 cells, RSM 1024, 256 directions, 128 steps if propagating.
     Accurate,
 }
 
 impl Config {
-    /// The preset `q` (gather transport, occlusion on, [`Device::Auto`]).
+    /// The preset `q` (the gather, 2 bands, one grid, [`Device::Auto`]).
     pub fn preset(q: Quality) -> Config {
-        // (cells, RSM, propagation steps, gather levels, gather directions (0 = auto)).
-        let (cells, rsm_resolution, steps, gather_levels, gather_directions) = match q {
-            Quality::Fast => (16, 256, 32, 2, 0),
-            Quality::Balanced => (32, 512, 64, 3, 0),
-            Quality::Accurate => (32, 1024, 128, 3, 256),
+        // (cells, RSM, gather directions (0 = automatic), propagation steps).
+        let (cells, rsm_resolution, directions, steps) = match q {
+            Quality::Fast => (16, 256, 0, 32),
+            Quality::Balanced => (32, 512, 0, 64),
+            Quality::Accurate => (32, 1024, 256, 128),
         };
         Config {
             grid: GridPlacement::FitScene { cells },
             rsm_resolution,
+            transport: Transport::Gather,
+            directions,
             steps,
-            occlusion: true,
-            occlusion_first_step: false,
-            energy_policy: EnergyPolicy::ClampRescale,
-            formulation: Formulation::Gather,
-            limit_output: true,
-            gather_directions,
-            gather_levels,
-            gather_switch_cells: 6,
-            gather_rotation: false,
-            gather_planes: true,
-            gather_scene_occluders: true,
-            rsm_blend: true,
             bands: 2,
             cascades: 1,
-            cascade_push: 0.5,
-            cascade_merge: true,
-            cascade_planes: true,
-            cascade_directions: [0; 4],
-            reuse: false,
-            injection: Injection::Auto,
-            kernel_layout: KernelLayout::Auto,
             device: Device::Auto,
+            reuse: false,
         }
     }
 
-    /// The gather directions this configuration uses for grid `spec`:
-    /// [`Config::gather_directions`], or 4 per cell along the longest axis when that is 0
-    /// (clamped to `16..=`[`MAX_GATHER_DIRECTIONS`]).
+    /// The gather directions of a grid `spec` (one grid, or every cascade but the
+    /// outermost of several): [`Config::directions`], or [`DIRECTIONS_PER_CELL`] per cell
+    /// along its longest axis when that is 0 (clamped to `16..=`[`MAX_GATHER_DIRECTIONS`]).
     pub fn directions_for(&self, spec: &GridSpec) -> u32 {
-        match self.gather_directions {
-            0 => (4 * spec.dims.iter().copied().max().unwrap_or(1)).clamp(16, MAX_GATHER_DIRECTIONS).next_multiple_of(8),
+        match self.directions {
+            0 => (DIRECTIONS_PER_CELL * spec.dims.iter().copied().max().unwrap_or(1))
+                .clamp(16, MAX_GATHER_DIRECTIONS)
+                .next_multiple_of(8),
             d => d,
         }
     }
 
-    /// The gather directions of cascade `k` (0 = the finest) when the outermost cascade is
-    /// `outer`: [`Config::cascade_directions`]`[k]`, or when that is 0
-    /// [`Config::directions_for`]`(outer)`, times [`CASCADE_OUTER_DIRECTIONS`] (at most
-    /// [`MAX_GATHER_DIRECTIONS`]) for the outermost of several cascades with
-    /// [`Config::cascade_merge`]. One grid: [`Config::directions_for`].
-    pub fn cascade_directions_for(&self, k: usize, outer: &GridSpec) -> u32 {
-        let d = self.directions_for(outer);
-        match self.cascade_directions.get(k) {
-            Some(&given) if given != 0 && self.cascades > 1 => given,
-            _ if self.cascade_merge && self.cascades > 1 && k + 1 == self.cascades as usize => {
-                (d * CASCADE_OUTER_DIRECTIONS).min(MAX_GATHER_DIRECTIONS)
-            }
-            _ => d,
-        }
-    }
-}
-
-impl Default for Config {
-    /// [`Quality::Balanced`].
-    fn default() -> Self {
-        Config::preset(Quality::Balanced)
-    }
-}
-
-impl Config {
-    /// Checks every value against its limit.
+    /// Checks every value against its limit and the combinations only one transport has
+    /// (3 bands and cascades are the gather's).
     pub fn validate(&self) -> Result<()> {
         if !(1..=MAX_RSM_RESOLUTION).contains(&self.rsm_resolution) {
+            return Err(Error::Config(format!("RSM resolution {}: must be 1..={MAX_RSM_RESOLUTION}", self.rsm_resolution)));
+        }
+        if self.directions != 0 && (!(8..=MAX_GATHER_DIRECTIONS).contains(&self.directions) || self.directions % 8 != 0) {
             return Err(Error::Config(format!(
-                "RSM resolution {}: must be 1..={MAX_RSM_RESOLUTION}",
-                self.rsm_resolution
+                "gather directions {}: must be 0 (automatic) or a multiple of 8 in 8..={MAX_GATHER_DIRECTIONS}",
+                self.directions
             )));
-        }
-        if self.gather_directions != 0
-            && (!(8..=MAX_GATHER_DIRECTIONS).contains(&self.gather_directions) || self.gather_directions % 8 != 0)
-        {
-            return Err(Error::Config(format!(
-                "gather directions {}: must be 0 (auto) or a multiple of 8 in 8..={MAX_GATHER_DIRECTIONS}",
-                self.gather_directions
-            )));
-        }
-        for (k, &d) in self.cascade_directions.iter().enumerate() {
-            if d != 0 && k >= self.cascades as usize {
-                return Err(Error::Config(format!(
-                    "cascade directions: {d} given for cascade {k} (the finest is 0), but there are {} cascades",
-                    self.cascades
-                )));
-            }
-            if d != 0 && (!(8..=MAX_GATHER_DIRECTIONS).contains(&d) || d % 8 != 0) {
-                return Err(Error::Config(format!(
-                    "cascade {k}'s directions {d}: must be 0 (auto) or a multiple of 8 in 8..={MAX_GATHER_DIRECTIONS}"
-                )));
-            }
-        }
-        if !(1..=MAX_GATHER_LEVELS).contains(&self.gather_levels) {
-            return Err(Error::Config(format!("gather levels {}: must be 1..={MAX_GATHER_LEVELS}", self.gather_levels)));
-        }
-        if self.gather_switch_cells == 0 {
-            return Err(Error::Config("gather switch distance 0: must be at least 1 cell".into()));
         }
         if !(2..=3).contains(&self.bands) {
             return Err(Error::Config(format!("bands {}: must be 2 or 3", self.bands)));
         }
-        if self.bands == 3 && self.formulation != Formulation::Gather {
+        if self.bands == 3 && self.transport != Transport::Gather {
             return Err(Error::Config(format!(
                 "bands 3 with --formulation {}: only the gather projects band 2 (propagation carries 2 bands)",
-                self.formulation.name()
+                self.transport.name()
             )));
         }
-        if !(1..=crate::cascade::MAX_CASCADES).contains(&self.cascades) {
-            return Err(Error::Config(format!("cascades {}: must be 1..={}", self.cascades, crate::cascade::MAX_CASCADES)));
+        if !(1..=MAX_CASCADES).contains(&self.cascades) {
+            return Err(Error::Config(format!("cascades {}: must be 1..={}", self.cascades, MAX_CASCADES)));
         }
-        if self.cascades > 1 && self.formulation != Formulation::Gather {
+        if self.cascades > 1 && self.transport != Transport::Gather {
             return Err(Error::Config(format!(
                 "{} cascades with --formulation {}: only the gather carries light from coarser cascades into \
                  finer ones (a propagating cascade would miss every VPL outside it); use the gather or 1 cascade",
                 self.cascades,
-                self.formulation.name()
+                self.transport.name()
             )));
-        }
-        if !(self.cascade_push.is_finite() && (-1.0..=1.0).contains(&self.cascade_push)) {
-            return Err(Error::Config(format!("cascade push {}: must be in [-1, 1] (fraction of a cascade's extent)", self.cascade_push)));
-        }
-        if self.gather_rotation && self.cascade_merge && self.cascades > 1 {
-            return Err(Error::Config(format!(
-                "rotated directions with {} merged cascades: the merged far field pairs each cascade's directions \
-                 with the next one's by index, which per-row rotations break; use --cascade-merge off or no rotation",
-                self.cascades
-            )));
-        }
-        if self.gather_rotation && self.bands == 3 {
-            return Err(Error::Config(
-                "rotated directions with 3 bands: band 2's projection weights are not rotated; use 2 bands or no rotation".into(),
-            ));
         }
         if matches!(self.grid, GridPlacement::Fixed(_)) && self.cascades > 1 {
             return Err(Error::Config("cascades with a fixed grid placement: cascades are placed around a fitted grid".into()));
         }
         if self.steps > MAX_STEPS {
             return Err(Error::Config(format!("steps {}: must be 0..={MAX_STEPS}", self.steps)));
-        }
-        if self.formulation == Formulation::Directional && self.energy_policy == EnergyPolicy::Signed {
-            return Err(Error::Config(
-                "energy policy Signed with the directional transport: its sharpened evaluation grows band 1 \
-                 without bound when negative face fluxes propagate; use Formulation::Corrected for Signed"
-                    .into(),
-            ));
         }
         match self.grid {
             GridPlacement::FitScene { cells } | GridPlacement::FitBounds { cells, .. } => {
@@ -605,5 +363,43 @@ impl Config {
             GridPlacement::FitBounds { min, max, cells } => GridSpec::fit(min, max, cells),
             GridPlacement::Fixed(g) => GridSpec::new(g.dims, g.origin, g.cell_size),
         }
+    }
+}
+
+impl Default for Config {
+    /// [`Quality::Balanced`].
+    fn default() -> Self {
+        Config::preset(Quality::Balanced)
+    }
+}
+
+impl Tuning {
+    /// The gather's pyramid levels: [`Tuning::levels`], or [`GATHER_LEVELS`] when 0.
+    pub fn gather_levels(&self) -> u32 {
+        if self.levels == 0 {
+            GATHER_LEVELS
+        } else {
+            self.levels
+        }
+    }
+
+    /// Checks the lab's settings, alone and with `config`.
+    pub fn validate(&self, config: &Config) -> Result<()> {
+        if self.levels > MAX_GATHER_LEVELS {
+            return Err(Error::Config(format!("gather levels {}: must be 1..={MAX_GATHER_LEVELS} (0: automatic)", self.levels)));
+        }
+        if self.rotate_directions && config.cascades > 1 {
+            return Err(Error::Config(format!(
+                "rotated directions with {} cascades: their merged far field pairs each cascade's directions \
+                 with the next one's by index, which per-row rotations break; use one grid or no rotation",
+                config.cascades
+            )));
+        }
+        if self.rotate_directions && config.bands == 3 {
+            return Err(Error::Config(
+                "rotated directions with 3 bands: band 2's projection weights are not rotated; use 2 bands or no rotation".into(),
+            ));
+        }
+        Ok(())
     }
 }

@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::gather::ClGather;
 use crate::grid::GridSpec;
 use crate::inject::{ClInject, InjectBuffers, Injected, INJECT_GRIDS};
+use crate::gather::GatherParams;
 use crate::propagate::{ClPropagate, Padded, PropagateBuffers, PropagateParams, Propagated};
 use crate::rsm::{triangle_table, ClRsm, RsmBuffers, RsmTexels, View, VIEW_FLOATS};
 use crate::scene::Triangle;
@@ -47,6 +48,61 @@ struct FrameBuffers {
     gather_rec: Option<GatherRecords>,
 }
 
+/// What a frame's transport stage runs: the gather or the propagation, with its settings.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TransportParams {
+    /// [`crate::Transport::Gather`].
+    Gather(GatherParams),
+    /// [`crate::Transport::Directional`] or [`crate::Transport::Corrected`].
+    Propagate(PropagateParams),
+}
+
+impl TransportParams {
+    /// The transport of a frame of `config` with `tuning` whose outermost grid is `outer`.
+    pub fn from_config(config: &crate::Config, tuning: &crate::Tuning, outer: &GridSpec) -> TransportParams {
+        match PropagateParams::from_config(config, tuning) {
+            Some(p) => TransportParams::Propagate(p),
+            None => TransportParams::Gather(GatherParams::from_config(config, tuning, outer).expect("the gather")),
+        }
+    }
+
+    /// Propagation steps (0 for the gather): the stats hold `steps + 1` grids' partials.
+    pub fn steps(&self) -> u32 {
+        match self {
+            TransportParams::Gather(_) => 0,
+            TransportParams::Propagate(p) => p.steps,
+        }
+    }
+
+    /// Where VPLs are injected along their normals, in cells ([`crate::inject::vpl_offset`]).
+    pub fn vpl_offset(&self) -> f32 {
+        crate::inject::vpl_offset(matches!(self, TransportParams::Gather(_)))
+    }
+
+    /// The gather's settings, `None` for propagation.
+    pub fn gather(&self) -> Option<&GatherParams> {
+        match self {
+            TransportParams::Gather(g) => Some(g),
+            TransportParams::Propagate(_) => None,
+        }
+    }
+
+    /// SH bands of the output.
+    pub fn bands(&self) -> u32 {
+        self.gather().map_or(2, |g| g.bands)
+    }
+
+    /// The transport stage's key in the frame timings ([`crate::Stats::timings_ms`]) and
+    /// [`ClPipeline::run_stage`]'s per-kernel times: `gather` or `propagate` (propagation's
+    /// last pass is timed as `finalize`).
+    pub fn stage_name(&self) -> &'static str {
+        match self {
+            TransportParams::Gather(_) => "gather",
+            TransportParams::Propagate(_) => "propagate",
+        }
+    }
+}
+
 /// A stage [`ClPipeline::run_stage`] re-runs on the buffers [`ClPipeline::prepare`] filled.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Stage {
@@ -54,8 +110,10 @@ pub enum Stage {
     Rsm,
     /// VPL and geometry-volume injection.
     Inject,
-    /// All propagation steps and the finalize pass (the gather, for
-    /// [`crate::Formulation::Gather`]).
+    /// The gather (a frame prepared with [`TransportParams::Gather`]).
+    Gather,
+    /// All propagation steps and the finalize pass (a frame prepared with
+    /// [`TransportParams::Propagate`]).
     Propagate,
     /// The whole frame.
     Frame,
@@ -70,7 +128,7 @@ struct Prepared {
     views: Vec<View>,
     res: usize,
     spec: GridSpec,
-    params: PropagateParams,
+    params: TransportParams,
 }
 
 /// Runs the pipeline's kernels on one OpenCL device.
@@ -98,18 +156,22 @@ struct Held {
     views: Vec<View>,
     res: usize,
     specs: Vec<GridSpec>,
-    params: PropagateParams,
+    params: TransportParams,
 }
 
 /// The raw results of one frame, before they become an [`crate::ShGrid`]: per cascade
 /// (finest first; one for a single grid) the radiance SH, the injection counters and the
 /// per-work-item flux partials; the stage timings of the whole frame.
-pub(crate) struct FrameOutput {
+pub struct FrameOutput {
+    /// Radiance SH per cascade (12 floats per cell, [`crate::ShGrid::data`]'s layout).
     pub out: Vec<Vec<f32>>,
     /// Band 2 per cascade (15 per cell) with `bands` 3, else empty vectors.
     pub band2: Vec<Vec<f32>>,
+    /// The injection's counters per cascade.
     pub counts: Vec<crate::inject::InjectCounts>,
+    /// Flux partials per cascade, `(steps + 1) × work_items × 3` ([`crate::propagate::flux_per_grid`]).
     pub stats: Vec<Vec<f32>>,
+    /// Milliseconds per stage.
     pub timings: Vec<(String, f64)>,
 }
 
@@ -215,44 +277,44 @@ impl ClPipeline {
     }
 
     /// One frame: RSM → inject (into every cascade) → transport → finalize, then one read
-    /// of the results. `specs` are the cascades, finest first (one for a single grid).
-    pub(crate) fn frame(
+    /// of the results. `specs` are the cascades, finest first (one for a single grid);
+    /// `reuse` as [`crate::Config::reuse`]. [`crate::Lpv::compute`] calls it with the
+    /// parameters its configuration gives; tests and the lab call it with others
+    /// ([`crate::cpu::frame`] is its twin).
+    pub fn frame(
         &mut self,
         tris: &[Triangle],
         views: &[View],
         res: usize,
         specs: &[GridSpec],
-        p: &PropagateParams,
+        p: &TransportParams,
         reuse: bool,
     ) -> Result<FrameOutput> {
         for spec in specs {
             check_sizes(tris.len(), views.len(), res, spec)?;
         }
-        let bands = if p.formulation == crate::Formulation::Gather { p.gather.bands } else { 2 };
-        self.buffers(tris.len(), views.len(), res, specs, p.steps, bands)?;
+        self.buffers(tris.len(), views.len(), res, specs, p.steps(), p.bands())?;
         let new_triangles = self.upload_triangles(tris)?;
         // What the buffers already hold of this frame (with `reuse`): the RSM when neither
         // the triangles nor the views changed; a cascade's injection when, besides, its
         // placement did not (the gather does not write the injected grids; propagation
         // does); the gathered grids when nothing changed.
         let held = self.held.take().filter(|h| reuse && !new_triangles && h.views == views && h.res == res);
-        let gather = p.formulation == crate::Formulation::Gather;
+        let gather = p.gather().is_some();
         let keep_inject: Vec<bool> = (0..specs.len()).map(|k| gather && held.as_ref().is_some_and(|h| h.specs.get(k) == Some(&specs[k]))).collect();
         let keep_all = gather && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
-        if p.formulation == crate::Formulation::Gather {
+        if let Some(g) = p.gather() {
             let n = specs.len();
-            let key = (specs.to_vec(), p.gather.levels, (0..n).map(|k| p.gather.directions_of(k)).collect(), p.gather.merged(n), p.gather.rotation);
+            let key = (specs.to_vec(), g.levels, (0..n).map(|k| g.directions_of(k, n)).collect(), g.merged(n), g.rotation);
             let b = self.bufs.as_mut().expect("allocated above");
-            if p.gather.scene_occluders {
-                for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {
-                    if new_triangles || c.scene_occ_for != Some(*spec) {
-                        self.cl.upload(&c.scene_occ, &crate::voxel::occluders(tris, spec))?;
-                        c.scene_occ_for = Some(*spec);
-                    }
+            for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {
+                if new_triangles || c.scene_occ_for != Some(*spec) {
+                    self.cl.upload(&c.scene_occ, &crate::voxel::occluders(tris, spec))?;
+                    c.scene_occ_for = Some(*spec);
                 }
             }
             if b.gather_rec.as_ref().map(|r| &r.key) != Some(&key) {
-                b.gather_rec = Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, &p.gather)? });
+                b.gather_rec = Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, g)? });
             }
         }
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
@@ -263,7 +325,7 @@ impl ClPipeline {
         }
         for ((spec, c), keep) in specs.iter().zip(&b.cascades).zip(&keep_inject) {
             if !keep {
-                self.inject_into(spec, c, &b.rsm, crate::inject::vpl_offset(p.formulation), &mut ev)?;
+                self.inject_into(spec, c, &b.rsm, p.vpl_offset(), &mut ev)?;
             }
         }
         if !keep_all {
@@ -282,7 +344,7 @@ impl ClPipeline {
         }
         // Stages skipped by reuse report 0 ms, so every frame has the same timing keys.
         let mut timings = ev.millis()?;
-        for (i, stage) in ["rsm", "inject", "propagate"].into_iter().enumerate() {
+        for (i, stage) in ["rsm", "inject", p.stage_name()].into_iter().enumerate() {
             if !timings.iter().any(|(k, _)| k == stage) {
                 timings.insert(i.min(timings.len()), (stage.to_string(), 0.0));
             }
@@ -295,7 +357,7 @@ impl ClPipeline {
                 None => Vec::new(),
             });
             out.counts.push(c.inject.download_counts(cl)?);
-            out.stats.push(cl.download(&c.prop.stats, (p.steps as usize + 1) * Padded::new(spec).work_items() * 3)?);
+            out.stats.push(cl.download(&c.prop.stats, (p.steps() as usize + 1) * Padded::new(spec).work_items() * 3)?);
         }
         self.held = Some(Held { views: views.to_vec(), res, specs: specs.to_vec(), params: *p });
         Ok(out)
@@ -312,23 +374,25 @@ impl ClPipeline {
         }
     }
 
-    /// Enqueues the transport of `p.formulation` on the frame buffers of cascades `specs`:
-    /// the gather (all cascades, coarser ones feeding the finer ones' far field), or the
-    /// propagation steps and finalize (one grid: `Config::validate` refuses cascades for
-    /// the propagating formulations).
-    fn transport(&self, specs: &[GridSpec], p: &PropagateParams, ev: &mut StageEvents) -> Result<()> {
+    /// Enqueues the transport `p` on the frame buffers of cascades `specs`: the gather
+    /// (all cascades, coarser ones feeding the finer ones' far field), or the propagation
+    /// steps and finalize (one grid: `Config::validate` refuses cascades for propagation).
+    fn transport(&self, specs: &[GridSpec], p: &TransportParams, ev: &mut StageEvents) -> Result<()> {
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("transport: no frame buffers".into()))?;
-        if p.formulation == crate::Formulation::Gather {
-            let g = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
-            let inputs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ, p.gather.scene_occluders.then_some(&c.scene_occ))).collect();
-            let outs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.out, c.band2.as_ref())).collect();
-            self.gather.enqueue(&self.cl, specs, &inputs, &g.bufs, &p.gather, &outs, ev)
-        } else {
-            let [spec] = specs else {
-                return Err(Error::Config(format!("{} cascades with a propagating formulation", specs.len())));
-            };
-            let c = &b.cascades[0];
-            self.prop.enqueue(&self.cl, spec, &c.inject.gv, &c.prop, p, ev)
+        match p {
+            TransportParams::Gather(g) => {
+                let r = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
+                let inputs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ, Some(&c.scene_occ))).collect();
+                let outs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.out, c.band2.as_ref())).collect();
+                self.gather.enqueue(&self.cl, specs, &inputs, &r.bufs, g, &outs, ev)
+            }
+            TransportParams::Propagate(pp) => {
+                let [spec] = specs else {
+                    return Err(Error::Config(format!("{} cascades with propagation", specs.len())));
+                };
+                let c = &b.cascades[0];
+                self.prop.enqueue(&self.cl, spec, &c.inject.gv, &c.prop, pp, ev)
+            }
         }
     }
 
@@ -362,7 +426,7 @@ impl ClPipeline {
 
     /// Uploads a scene and computes one frame, keeping every intermediate buffer, so that
     /// [`ClPipeline::run_stage`] can time one stage on realistic inputs (benchmarks).
-    pub fn prepare(&mut self, tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &PropagateParams) -> Result<()> {
+    pub fn prepare(&mut self, tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &TransportParams) -> Result<()> {
         self.frame(tris, views, res, std::slice::from_ref(spec), p, false)?;
         let pad = Padded::new(spec);
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("a frame ran"));
@@ -370,7 +434,7 @@ impl ClPipeline {
         let injected = (cl.buffer::<f32>(pad.pc * 15)?, cl.buffer::<f32>(pad.pc * 12)?);
         // Re-run injection so grids[0] and acc hold the injected grid, then keep a copy.
         let mut ev = StageEvents::default();
-        self.inject_into(spec, c, &b.rsm, crate::inject::vpl_offset(p.formulation), &mut ev)?;
+        self.inject_into(spec, c, &b.rsm, p.vpl_offset(), &mut ev)?;
         copy(&c.prop.grids[0], &injected.0)?;
         copy(&c.prop.acc, &injected.1)?;
         cl.finish()?;
@@ -380,7 +444,8 @@ impl ClPipeline {
     }
 
     /// Enqueues one stage on the prepared buffers and waits for it; returns device
-    /// milliseconds per kernel. Re-running propagation keeps adding to the accumulation
+    /// milliseconds per kernel. [`Stage::Gather`] and [`Stage::Propagate`] must be the
+    /// prepared frame's transport. Re-running propagation keeps adding to the accumulation
     /// buffer (the values grow, the work does not change).
     pub fn run_stage(&mut self, stage: Stage) -> Result<Vec<(String, f64)>> {
         self.held = None;
@@ -393,15 +458,23 @@ impl ClPipeline {
             self.rsm.enqueue(cl, &b.tris, pr.tris, &b.views, &pr.views, pr.res, &b.rsm, &mut ev)?;
         }
         if matches!(stage, Stage::Inject | Stage::Frame) {
-            self.inject_into(&pr.spec, c, &b.rsm, crate::inject::vpl_offset(pr.params.formulation), &mut ev)?;
+            self.inject_into(&pr.spec, c, &b.rsm, pr.params.vpl_offset(), &mut ev)?;
         }
+        let transport = match (stage, &pr.params) {
+            (Stage::Gather, TransportParams::Gather(_)) | (Stage::Propagate, TransportParams::Propagate(_)) => true,
+            (Stage::Gather | Stage::Propagate, p) => {
+                return Err(Error::Config(format!("run_stage({stage:?}) on a frame prepared to {}", p.stage_name())));
+            }
+            (Stage::Frame, _) => true,
+            _ => false,
+        };
         if stage == Stage::Propagate {
             // Start from the injected grid, not from where the last run stopped (which,
             // run after run, decays into slow denormals).
             copy(&pr.injected.0, &c.prop.grids[0])?;
             copy(&pr.injected.1, &c.prop.acc)?;
         }
-        if matches!(stage, Stage::Propagate | Stage::Frame) {
+        if transport {
             let (spec, params) = (pr.spec, pr.params);
             self.transport(&[spec], &params, &mut ev)?;
         }
@@ -523,7 +596,7 @@ impl ClPipeline {
     }
 
     /// Runs only the gather stage on a given injected grid (and, with
-    /// `g.scene_occluders`, the scene occluders `scene_occ`, [`crate::voxel::occluders`])
+    /// a non-empty `scene_occ`, the scene occluders, [`crate::voxel::occluders`])
     /// with settings `g`; returns the radiance SH (12 per cell) and, with `g.bands` 3, band 2
     /// (15 per cell; else empty).
     pub fn gather(&mut self, spec: &GridSpec, inj: &Injected, scene_occ: &[f32], g: &crate::gather::GatherParams) -> Result<(Vec<f32>, Vec<f32>)> {
@@ -542,7 +615,7 @@ impl ClPipeline {
         let specs = std::slice::from_ref(spec);
         let gb = ClGather::buffers(cl, specs, g)?;
         let mut ev = StageEvents::default();
-        let sop = (g.scene_occluders && !scene_occ.is_empty()).then_some(&sop);
+        let sop = (!scene_occ.is_empty()).then_some(&sop);
         let out2 = if g.bands == 3 { Some(cl.buffer::<f32>(spec.cell_count() * 15)?) } else { None };
         self.gather.enqueue(cl, specs, &[(&cur, &occ, sop)], &gb, g, &[(&out, out2.as_ref())], &mut ev)?;
         cl.finish()?;

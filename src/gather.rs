@@ -1,4 +1,4 @@
-//! Stage 3 of [`crate::Formulation::Gather`] — the gather transport (`kernels/gather.cl`;
+//! Stage 3 of [`crate::Transport::Gather`] — the gather transport (`kernels/gather.cl`;
 //! CPU twin `src/cpu/gather.rs`), in place of propagation.
 //!
 //! Every cell gathers the radiance arriving at its centre from [`directions`]: a ray per
@@ -10,11 +10,93 @@
 //! Why it replaces propagation for the default, measured: docs/ACCURACY.md.
 
 use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
-pub use crate::config::GatherParams;
+use crate::config::{CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS};
 use crate::error::Result;
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use ocl::Buffer;
+
+/// What the gather needs besides the grids.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct GatherParams {
+    /// Directions per cell of one grid, or of every cascade but the outermost of several
+    /// ([`crate::Config::directions_for`] the outermost grid; [`GatherParams::directions_of`]).
+    pub directions: u32,
+    /// Levels of the record pyramid, 1 = the grid alone ([`crate::Tuning::gather_levels`]).
+    pub levels: u32,
+    /// The occluders stop light ([`crate::Tuning::occlusion`]); without it every ray sees
+    /// through all geometry.
+    pub occlusion: bool,
+    /// Planarity from which a cell's occluders act as one plane: [`crate::sh::GATHER_PLANAR`]
+    /// in every frame (decision 0003); above 1, never (every cell a volume).
+    pub planar: f32,
+    /// SH bands of the output: 2, or 3 to project band 2 too ([`crate::Config::bands`]).
+    pub bands: u32,
+    /// Rotate the direction table per row segment ([`crate::Tuning::rotate_directions`]).
+    pub rotation: bool,
+    /// Several cascades exchange a merged far field ([`GatherParams::merged`]): true in
+    /// every frame (decision 0013). False marches every cascade to the scene's edge itself:
+    /// the reference the merged far field is tested against.
+    pub merge: bool,
+    /// The finest cascade's footprint in the next one keeps its planes
+    /// ([`crate::config::CASCADE_FOOTPRINT_PLANE_COS`], [`RecordLayout::down_steps`]): true
+    /// in every frame (decision 0013); false downsamples it into volumes, as the rest of the
+    /// pyramid (what the merged far field's ramp is tested on).
+    pub footprint_planes: bool,
+}
+
+impl GatherParams {
+    /// The parameters of a frame of `config` with `tuning` whose outermost grid is
+    /// `outer` (`None` for the propagating transports).
+    pub fn from_config(c: &crate::Config, t: &crate::Tuning, outer: &GridSpec) -> Option<GatherParams> {
+        (c.transport == crate::Transport::Gather).then(|| GatherParams {
+            directions: c.directions_for(outer),
+            levels: t.gather_levels(),
+            occlusion: t.occlusion,
+            planar: crate::sh::GATHER_PLANAR,
+            bands: c.bands,
+            rotation: t.rotate_directions,
+            merge: true,
+            footprint_planes: true,
+        })
+    }
+
+    /// The directions cascade `k` of `n` (0 = the finest, or the single grid) gathers
+    /// along: [`GatherParams::directions`], the outermost of several cascades
+    /// [`CASCADE_OUTER_DIRECTIONS`] times that (at most [`MAX_GATHER_DIRECTIONS`]): it
+    /// feeds the finer cascades' merged far field.
+    pub fn directions_of(&self, k: usize, n: usize) -> u32 {
+        if n > 1 && k + 1 == n {
+            (self.directions * CASCADE_OUTER_DIRECTIONS).min(MAX_GATHER_DIRECTIONS)
+        } else {
+            self.directions
+        }
+    }
+
+    /// Whether `cascades` cascades march with the merged far field ([`GatherParams::merge`]
+    /// and more than one cascade).
+    pub fn merged(&self, cascades: usize) -> bool {
+        self.merge && cascades > 1
+    }
+
+    /// The merged far field's ramp at the frames' switch distance [`GATHER_SWITCH_CELLS`]
+    /// ([`merge_ramp`]).
+    pub fn merge_ramp(&self) -> (f32, f32) {
+        merge_ramp(GATHER_SWITCH_CELLS as f32)
+    }
+}
+
+/// The merged far field's ramp ([`CASCADE_MERGE_RAMP`], at most half the switch distance
+/// `switch`) as the march uses it: `(start, 1 / length)`, in a cascade's own cells. Its far
+/// part starts with the first cell its rays enter at `start` or later, and a ray meeting
+/// light at distance `t` there gives the far part the weight `1 − clamp((switch − t) /
+/// length, 0, 1)`; a finer cascade's rays start taking the coarser far field at `2·start`
+/// of their cells and stop at `2·switch`.
+pub fn merge_ramp(switch: f32) -> (f32, f32) {
+    let len = CASCADE_MERGE_RAMP.min(0.5 * switch);
+    (switch - len, 1.0 / len)
+}
+
 
 /// Floats per entry of the direction table: `u` (xyz, the way the ray looks), `c1·4π/D`
 /// (band 1's weight per unit of `u`, for [`rotated_direction`]), then `Y_k(−u)·4π/D` for
@@ -132,8 +214,8 @@ impl RecordLayout {
     /// (corner 0). The
     /// fourth entry is the step's plane threshold: [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]
     /// for the finest cascade's footprint with `footprint_planes`
-    /// ([`crate::config::GatherParams::footprint_planes`]: the coarser cells there keep their
-    /// own plane where the children's planes agree with it), else 0 (no planes).
+    /// ([`GatherParams::footprint_planes`]: the coarser cells there keep their own plane
+    /// where the children's planes agree with it), else 0 (no planes).
     pub fn down_steps(&self, specs: &[GridSpec], footprint_planes: bool) -> Vec<(Level, Level, [i32; 3], f32)> {
         let level = |k: usize| Level { off: self.cascade_off[k], dims: specs[k].dims.map(|d| d as i32), org: [0; 3] };
         let keep = |k: usize| if k == 0 && footprint_planes { crate::config::CASCADE_FOOTPRINT_PLANE_COS } else { 0.0 };
@@ -187,7 +269,7 @@ pub fn directions(d: u32) -> Vec<f32> {
 }
 
 /// The direction table's rotations for a grid of `dims` cells
-/// ([`crate::Config::gather_rotation`]): one per [`ROTATION_ROW_CELLS`] cells of every row,
+/// ([`crate::Tuning::rotate_directions`]): one per [`ROTATION_ROW_CELLS`] cells of every row,
 /// cell (x, y, z)'s at `((z·dy + y)·⌈dx/16⌉ + x/16)·`[`ROTATION_FLOATS`]. Each is uniformly
 /// distributed over the rotations (Shoemake's unit quaternion from three uniforms hashed
 /// from the row segment's indices (x/16, y, z) alone: the same in every frame and every
@@ -239,7 +321,7 @@ pub fn rotation_of(rot: &[f32], dims: [i32; 3], c: [i32; 3]) -> &[f32] {
 
 /// Direction table entry `dd` ([`directions`]) rotated by `m` (one of [`rotations`]): `u' =
 /// m·u`, band 0's weight as is, band 1's from `u'` and the entry's `c1·4π/D`; band 2 is
-/// not rotated (3-band grids refuse the rotation: [`crate::Config::validate`]). In f32 in
+/// not rotated (3-band grids refuse the rotation: [`crate::Tuning::validate`]). In f32 in
 /// the order `kernels/gather.cl`'s `load_direction` repeats (bit-identical).
 pub fn rotated_direction(dd: &[f32], m: &[f32]) -> [f32; DIRECTION_FLOATS] {
     let mut e = [0f32; DIRECTION_FLOATS];
@@ -359,7 +441,7 @@ pub(crate) struct GatherBuffers {
 /// Checks that the merged far field of cascades `specs` with `g` fits the kernels' 32-bit
 /// (signed) indices: 3 floats per cell and direction of each cascade; and that rotated
 /// directions ([`GatherParams::rotation`]) come with neither the merged far field nor 3
-/// bands ([`crate::Config::validate`] refuses both too).
+/// bands ([`crate::Tuning::validate`] refuses both too).
 pub fn check_far_field(specs: &[GridSpec], g: &GatherParams) -> Result<()> {
     if g.rotation && (g.merged(specs.len()) || g.bands == 3) {
         return Err(crate::Error::Config(
@@ -370,13 +452,13 @@ pub fn check_far_field(specs: &[GridSpec], g: &GatherParams) -> Result<()> {
         return Ok(());
     }
     for (k, s) in specs.iter().enumerate() {
-        let floats = s.cell_count() as u64 * g.directions_of(k) as u64 * 3;
+        let floats = s.cell_count() as u64 * g.directions_of(k, specs.len()) as u64 * 3;
         if floats > i32::MAX as u64 {
             return Err(crate::Error::Config(format!(
                 "cascade {k}: {} cells × {} directions × 3 floats of merged far field exceed the kernels' {} \
                  (fewer cells or directions, or the cascade merge off)",
                 s.cell_count(),
-                g.directions_of(k),
+                g.directions_of(k, specs.len()),
                 i32::MAX
             )));
         }
@@ -423,7 +505,7 @@ impl ClGather {
         let rec = cl.buffer::<f32>(layout.total * (RECORD_FLOATS + MARCH_WORDS))?;
         let (mut tables, mut dirs, mut far, mut rot) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let n = specs.len();
-        let tables_d: Vec<Vec<f32>> = (0..n).map(|k| directions(g.directions_of(k))).collect();
+        let tables_d: Vec<Vec<f32>> = (0..n).map(|k| directions(g.directions_of(k, n))).collect();
         // Per pair of neighbouring cascades (k, k + 1): how k + 1's far part maps onto k's
         // directions, used by both (k + 1 scatters into it, k divides by its group sizes).
         let pairs: Vec<_> = if g.merged(n) { tables_d.windows(2).map(|w| scatter_groups(&w[0], &w[1])).collect() } else { Vec::new() };
@@ -523,7 +605,7 @@ impl ClGather {
                     Arg::U32(layout.cascade_off[k] as u32),
                     Arg::F(rec),
                 ],
-                "propagate",
+                "gather",
                 ev,
             )?;
         }
@@ -552,13 +634,13 @@ impl ClGather {
                     Arg::I32(rd[2]),
                     Arg::F32(keep),
                 ],
-                "propagate",
+                "gather",
                 ev,
             )?;
         }
         // The march's packed copies of every record (after the pyramid is complete).
         let moff = layout.total * RECORD_FLOATS;
-        launch(cl, &self.pack, &[layout.total], None, &[Arg::F(rec), Arg::U32(layout.total as u32), Arg::U32(moff as u32)], "propagate", ev)?;
+        launch(cl, &self.pack, &[layout.total], None, &[Arg::F(rec), Arg::U32(layout.total as u32), Arg::U32(moff as u32)], "gather", ev)?;
         let n = specs.len();
         let merged = g.merged(n);
         // gather16's record and far field indices are int lanes: a record buffer past i32
@@ -593,7 +675,7 @@ impl ClGather {
                         Arg::F(gn3),
                         Arg::F(fin),
                     ],
-                    "propagate",
+                    "gather",
                     ev,
                 )?;
             }
@@ -620,7 +702,7 @@ impl ClGather {
                     Arg::I(&t.dims),
                     Arg::I(&t.orgs),
                     Arg::U32(t.count),
-                    Arg::F32(g.switch_cells as f32),
+                    Arg::F32(GATHER_SWITCH_CELLS as f32),
                     Arg::F32(ramp.0),
                     Arg::F32(ramp.1),
                     Arg::F(dirs),
@@ -639,7 +721,7 @@ impl ClGather {
                     Arg::F(b.rot.get(k).unwrap_or(dirs)),
                     Arg::I32(b.rot.get(k).is_some() as i32),
                 ],
-                "propagate",
+                "gather",
                 ev,
             )?;
         }

@@ -26,7 +26,7 @@ use crate::propagate::Padded;
 use crate::rsm::RsmBuffers;
 pub use crate::sh::OCC_FLOATS;
 
-/// How far along its normal a VPL is placed (cells) for the propagating formulations: half
+/// How far along its normal a VPL is placed (cells) for propagation: half
 /// a cell, so that its light starts propagating from in front of its surface.
 pub const VPL_OFFSET_PROPAGATION: f32 = 0.5;
 /// How far along its normal a VPL is placed (cells) for the gather: its own surface's cell
@@ -37,11 +37,13 @@ pub const VPL_OFFSET_PROPAGATION: f32 = 0.5;
 /// alignment").
 pub const VPL_OFFSET_GATHER: f32 = 0.02;
 
-/// The VPL offset (cells along the normal) that `formulation` injects with.
-pub fn vpl_offset(formulation: crate::Formulation) -> f32 {
-    match formulation {
-        crate::Formulation::Gather => VPL_OFFSET_GATHER,
-        _ => VPL_OFFSET_PROPAGATION,
+/// The VPL offset (cells along the normal) that the gather (`gather`) or propagation
+/// injects with.
+pub fn vpl_offset(gather: bool) -> f32 {
+    if gather {
+        VPL_OFFSET_GATHER
+    } else {
+        VPL_OFFSET_PROPAGATION
     }
 }
 use ocl::Buffer;

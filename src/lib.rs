@@ -4,7 +4,7 @@
 //! reflective shadow maps are rasterized for every light, their texels injected as
 //! virtual point lights (VPLs) and as occluders, and the light is transported to every
 //! cell: by default gathered along fixed directions through the injected grid
-//! ([`Formulation::Gather`], [`gather`]), or propagated cell to cell with occlusion as in
+//! ([`Transport::Gather`], [`gather`]), or propagated cell to cell with occlusion as in
 //! classic LPV ([`propagate`]). Every stage is an OpenCL kernel (`kernels/<stage>.cl`)
 //! with a host module (`src/<stage>.rs`) and a rayon CPU twin (`src/cpu/<stage>.rs`).
 //! The tools that measure it (path tracer, oracle, comparisons, sweep, stability, bench)
@@ -45,12 +45,13 @@ pub mod scene;
 pub mod sh;
 pub mod voxel;
 
-pub use config::{Config, Device, EnergyPolicy, Formulation, GridPlacement, Injection, KernelLayout, Quality};
+pub use config::{Config, Device, GridPlacement, Injection, KernelLayout, Quality, Transport, Tuning};
 pub use error::{Error, Result};
-pub use frame::{ClPipeline, Stage};
+pub use frame::{ClPipeline, FrameOutput, Stage, TransportParams};
+pub use gather::GatherParams;
 pub use grid::{GridSpec, ShGrid, Stats};
 pub use limits::{memory_estimate, MemoryEstimate, MAX_GRID_VALUE};
-pub use propagate::PropagateParams;
+pub use propagate::{EnergyPolicy, PropagateParams, Propagation};
 pub use read::Read;
 pub use scene::{Camera, Light, LoadReport, Scene, Triangle};
 
@@ -65,6 +66,7 @@ enum Backend {
 /// [`Lpv::compute`] once per frame.
 pub struct Lpv {
     config: Config,
+    tuning: Tuning,
     backend: Backend,
     /// `(total, per allocation, whose)` bytes the backend may use, when known.
     limits: Option<limits::MemoryLimits>,
@@ -77,8 +79,14 @@ impl Lpv {
     /// [`Device::Auto`] and no OpenCL device, falls back to the CPU twin and says so on
     /// stderr; every other OpenCL failure (e.g. a kernel build error) is returned.
     pub fn new(config: Config) -> Result<Lpv> {
+        Lpv::with_tuning(config, Tuning::default())
+    }
+
+    /// [`Lpv::new`] with the lab's settings `tuning` (validated with `config`).
+    pub fn with_tuning(config: Config, tuning: Tuning) -> Result<Lpv> {
         config.validate()?;
-        let backend = match config.device {
+        tuning.validate(&config)?;
+        let mut backend = match config.device {
             Device::Cpu => Backend::Cpu,
             Device::OpenCl => Backend::OpenCl(Box::new(ClPipeline::new()?)),
             Device::Auto => match ClPipeline::new() {
@@ -90,13 +98,12 @@ impl Lpv {
                 Err(e) => return Err(e),
             },
         };
-        let mut backend = backend;
         if let Backend::OpenCl(p) = &mut backend {
-            p.set_injection(config.injection)?;
-            p.set_kernel_layout(config.kernel_layout);
+            p.set_injection(tuning.injection)?;
+            p.set_kernel_layout(tuning.kernel_layout);
         }
         let limits = limits::memory_limits(matches!(backend, Backend::Cpu));
-        Ok(Lpv { config, backend, limits, anchors: cascade::Anchors::default() })
+        Ok(Lpv { config, tuning, backend, limits, anchors: cascade::Anchors::default() })
     }
 
     /// The OpenCL pipeline computing the frames, when there is one: tools that run single
@@ -113,6 +120,11 @@ impl Lpv {
         &self.config
     }
 
+    /// The lab's settings in use.
+    pub fn tuning(&self) -> &Tuning {
+        &self.tuning
+    }
+
     /// Human-readable name of the device computing frames.
     pub fn device_name(&self) -> String {
         match &self.backend {
@@ -121,35 +133,36 @@ impl Lpv {
         }
     }
 
-    /// Computes one frame: RSMs of all lights → VPL and GV injection → propagation →
-    /// the accumulated radiance SH grid with its [`Stats`].
+    /// Computes one frame: RSMs of all lights → VPL and occluder injection → the transport
+    /// (gather or propagation) → the radiance SH grid with its [`Stats`].
     ///
     /// Before any stage runs it rejects: a vertex or light position beyond
     /// ±[`grid::MAX_COORD`] ([`Error::InvalidTriangle`] / [`Error::InvalidLight`] with the
     /// index), a grid the scene bounds cannot give ([`Error::Config`]), lights bright
     /// enough to overflow f32 ([`Error::Overflow`], see [`MAX_GRID_VALUE`]) and a frame
     /// larger than the device's (or, for the CPU twin, the host's) memory
-    /// ([`Error::OutOfMemory`], see [`memory_estimate`]). A non-finite value in the result is
-    /// [`Error::Overflow`] naming the cell, never a returned grid.
+    /// ([`Error::OutOfMemory`], see [`memory_estimate`]). A non-finite value in the result
+    /// is [`Error::Overflow`] naming the cell, never a returned grid.
     pub fn compute(&mut self, scene: &Scene) -> Result<ShGrid> {
         let t0 = Instant::now();
-        let c = self.config;
+        let (c, t) = (self.config, self.tuning);
         let bounds = scene.bounds();
         limits::check_coords(scene, bounds)?;
         let specs = cascade::specs(&c, bounds, scene.camera.as_ref(), &mut self.anchors)?;
         for spec in &specs {
-            limits::check_frame(scene, bounds, spec, &c, self.limits)?;
+            limits::check_frame(scene, bounds, spec, &c, &t, self.limits)?;
         }
-        let views = rsm::frame_views(&scene.lights, bounds, &c);
+        let views = rsm::frame_views(&scene.lights, bounds, c.rsm_resolution, t.rsm_blend);
         let res = c.rsm_resolution as usize;
-        let params = PropagateParams::from_config(&c, specs.last().expect("one grid at least"));
+        let params = TransportParams::from_config(&c, &t, specs.last().expect("one grid at least"));
         let f = match &mut self.backend {
             Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &specs, &params, c.reuse)?,
             // The twin mirrors the scatter the OpenCL pipeline would choose (`Auto`: the
             // privatised one, as on the CPU device it would run on).
-            Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params, c.injection == Injection::Atomic)?,
+            Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params, t.injection == Injection::Atomic)?,
         };
         let mut grids = Vec::with_capacity(specs.len());
+        let n = specs.len();
         for (k, ((((spec, data), band2), counts), partials)) in specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats).enumerate() {
             if counts.overflowed() {
                 return Err(Error::Overflow(format!(
@@ -161,7 +174,7 @@ impl Lpv {
             let per_grid = propagate::flux_per_grid(partials, &propagate::Padded::new(spec));
             limits::check_finite(&data, spec, &per_grid)?;
             limits::check_finite_band2(&band2, spec)?;
-            let gather_directions = if c.formulation == Formulation::Gather { params.gather.directions_of(k) } else { 0 };
+            let gather_directions = params.gather().map_or(0, |g| g.directions_of(k, n));
             let stats = Stats { vpl_count, vpls_outside, rsm_flux, injected_flux, flux_per_step: per_grid[1..].to_vec(), gather_directions, ..Stats::default() };
             grids.push(ShGrid { spec: *spec, data, band2, stats, coarser: Vec::new() });
         }

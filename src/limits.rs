@@ -3,7 +3,7 @@
 
 use crate::error::{Error, Result};
 use crate::grid::{self, GridSpec};
-use crate::{inject, propagate, rsm, Config, Light, Scene};
+use crate::{inject, propagate, rsm, Config, Light, Scene, Transport, Tuning};
 
 /// Largest value any grid coefficient may reach in a frame. Finalize computes
 /// `|c₁|² = c₁² + c₂² + c₃²` of the accumulated radiance; above ~1e19 that square is
@@ -40,9 +40,15 @@ pub struct MemoryEstimate {
 /// What a frame of `scene` on `spec` with `config` allocates: RSM (3 float4 per texel and
 /// a 64-bit depth per texel of one face), injection (2 private grids and the geometry
 /// volume), propagation (2 ping-pong grids of 15 planes, accumulation, GV faces, output),
-/// the gather's records and, for merged cascades, their far field.
+/// the gather's records and, for cascades, their merged far field.
 pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> MemoryEstimate {
-    let views = crate::rsm::frame_views(&scene.lights, scene.bounds(), config).len() as u64;
+    estimate(config, &Tuning::default(), scene, spec)
+}
+
+/// [`memory_estimate`] of a frame with the lab's `tuning`.
+pub(crate) fn estimate(config: &Config, tuning: &Tuning, scene: &Scene, spec: &GridSpec) -> MemoryEstimate {
+    let views = crate::rsm::frame_views(&scene.lights, scene.bounds(), config.rsm_resolution, tuning.rsm_blend).len() as u64;
+    let gather = config.transport == Transport::Gather;
     let res = config.rsm_resolution as u64;
     let texels = views * res * res;
     let cells = spec.cell_count() as u64;
@@ -73,17 +79,17 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
         inject::INJECT_GRIDS as u64 * cells * inject::OCC_FLOATS as u64 * f, // private occluders
         cells * inject::OCC_FLOATS as u64 * f,                              // occluders
         // The scene triangles' occluders (the gather with them only).
-        if config.formulation == crate::Formulation::Gather && config.gather_scene_occluders { cells * inject::OCC_FLOATS as u64 * f } else { 0 },
+        if gather { cells * inject::OCC_FLOATS as u64 * f } else { 0 },
         // Band 2 of a 3-band grid.
         if config.bands == 3 { cells * 15 * f } else { 0 },
-        // The merged far field of cascades (Config::cascade_merge): its own far part and
+        // The merged far field of cascades: its own far part and
         // the coarser cascade's at its cells, 3 floats per cell and direction each (counted
         // at the most directions any cascade takes).
         far_field_floats(config, spec) * f,
         far_field_floats(config, spec) * f,
-        // The gather's record pyramid (with Formulation::Gather only).
-        if config.formulation == crate::Formulation::Gather {
-            crate::gather::level_offsets(spec.dims, config.gather_levels).1 as u64 * (crate::gather::RECORD_FLOATS + crate::gather::MARCH_WORDS) as u64 * f
+        // The gather's record pyramid.
+        if gather {
+            crate::gather::level_offsets(spec.dims, tuning.gather_levels()).1 as u64 * (crate::gather::RECORD_FLOATS + crate::gather::MARCH_WORDS) as u64 * f
         } else {
             0
         },
@@ -94,10 +100,10 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
 /// Floats of one merged far-field buffer of a cascade of `spec`'s cells (0 without the
 /// merge): 3 per cell and direction, at the most directions any cascade of `config` takes.
 fn far_field_floats(config: &Config, spec: &GridSpec) -> u64 {
-    if config.formulation != crate::Formulation::Gather || !config.cascade_merge || config.cascades < 2 {
+    if config.transport != Transport::Gather || config.cascades < 2 {
         return 0;
     }
-    let d = (0..config.cascades as usize).map(|k| config.cascade_directions_for(k, spec)).max().unwrap_or(0);
+    let d = (config.directions_for(spec) * crate::config::CASCADE_OUTER_DIRECTIONS).min(crate::config::MAX_GATHER_DIRECTIONS);
     spec.cell_count() as u64 * d as u64 * 3
 }
 
@@ -183,6 +189,7 @@ pub(crate) fn check_frame(
     bounds: (glam::Vec3, glam::Vec3),
     spec: &GridSpec,
     c: &Config,
+    t: &Tuning,
     limits: Option<MemoryLimits>,
 ) -> Result<()> {
     let (lo, hi) = bounds;
@@ -205,7 +212,7 @@ pub(crate) fn check_frame(
             total * grow
         )));
     }
-    let est = memory_estimate(c, scene, spec);
+    let est = estimate(c, t, scene, spec);
     if let Some((global, alloc, whose)) = limits {
         if est.total > global || est.largest_buffer > alloc {
             return Err(Error::OutOfMemory(format!(

@@ -1,11 +1,11 @@
 //! Stage 3 — propagation (`kernels/propagate.cl`; CPU twin `src/cpu/propagate.rs`).
 //!
-//! Each step gathers, for every destination cell, from its 6 neighbours through the 5
+//! Each step pulls, into every destination cell, from its 6 neighbours through the 5
 //! faces of the destination seen from each source centre: face flux
 //! `Φ_f = Δω·I_src(ω_c)` (exact solid angles, no 1/(4π)), times the geometry volume's
 //! transmittance `1 − B(−ω_c)` at the shared face when occlusion is on, re-emitted as
 //! `(Φ_f/π)·lobe(face normal)`. Negative 2-band intensities follow the
-//! [`crate::EnergyPolicy`]. Ping-pong buffers; the output accumulates the injected grid
+//! [`EnergyPolicy`]. Ping-pong buffers; the output accumulates the injected grid
 //! and every step.
 
 use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
@@ -64,7 +64,7 @@ pub fn occludes(step: u32, occlusion: bool, first_step: bool) -> bool {
 /// Device side of the propagation stage.
 pub(crate) struct ClPropagate {
     gv_faces: Kernel,
-    /// `[notes' transport, directional transport]`, indexed by `Formulation::directional`.
+    /// `[notes' transport, directional transport]`, indexed by [`Propagation::Directional`].
     rescale_init: [Kernel; 2],
     /// See `rescale_init`.
     propagate: [Kernel; 2],
@@ -99,66 +99,87 @@ impl PropagateBuffers {
     }
 }
 
+/// What propagation does with negative 2-band intensity towards a face
+/// (`../shared/reference/lpv-notes.md` §4, "energy trap"). Frames always clamp and
+/// rescale (decision 0008); the other policies exist at this stage level only, for the
+/// tests that show the trap.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EnergyPolicy {
+    /// Negative face fluxes are clamped to 0 and each source cell's positive face fluxes
+    /// are scaled so they sum to the flux its 2-band intensity carries (`2√π·c0`), so no
+    /// step creates energy; the output grid is limited per cell to `|c₁| ≤ (√3/2)·c0`, the
+    /// cone on which irradiance is non-negative for every normal (`c0` is left unchanged).
+    ClampRescale,
+    /// Clamp negative face fluxes to 0 and nothing else, as most implementations do.
+    Clamp,
+    /// Propagate signed values: conserves flux but transports negative light.
+    Signed,
+}
+
+impl EnergyPolicy {
+    /// The integer the kernels receive.
+    pub fn id(self) -> i32 {
+        match self {
+            EnergyPolicy::Signed => 0,
+            EnergyPolicy::Clamp => 1,
+            EnergyPolicy::ClampRescale => 2,
+        }
+    }
+}
+
+/// The two propagating transports ([`crate::Transport::Directional`],
+/// [`crate::Transport::Corrected`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Propagation {
+    /// Re-emission along each face's direction with a sharpened evaluation (decision 0002).
+    Directional,
+    /// The notes' reprojection as a cosine lobe towards the face normal.
+    Corrected,
+}
+
+impl Propagation {
+    /// The propagation `transport` runs, `None` for the gather.
+    pub fn of(transport: crate::Transport) -> Option<Propagation> {
+        match transport {
+            crate::Transport::Gather => None,
+            crate::Transport::Directional => Some(Propagation::Directional),
+            crate::Transport::Corrected => Some(Propagation::Corrected),
+        }
+    }
+}
+
 /// What one frame's propagation needs to know.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct PropagateParams {
     /// Propagation steps.
     pub steps: u32,
-    /// Geometry-volume occlusion on.
+    /// Geometry-volume occlusion on ([`crate::Tuning::occlusion`]).
     pub occlusion: bool,
-    /// Occlusion on the first step too.
+    /// Occlusion on the first step too ([`crate::Tuning::occlusion_first_step`]).
     pub occlusion_first_step: bool,
-    /// [`crate::EnergyPolicy`] as the kernels' integer.
-    pub policy: i32,
-    /// Radiometric chain.
-    pub formulation: crate::config::Formulation,
-    /// Finalize limits each channel's band 1 to `|c1| ≤ (√3/2)·c0` (under the
-    /// [`crate::EnergyPolicy::ClampRescale`] policy only), so that the linear read is never
-    /// negative; `false` outputs the unmodified projection ([`crate::Config::limit_output`]).
-    pub limit_output: bool,
-    /// The gather's settings (used by [`crate::Formulation::Gather`] only).
-    pub gather: crate::config::GatherParams,
+    /// Negative-lobe policy ([`EnergyPolicy::ClampRescale`] in every frame).
+    pub policy: EnergyPolicy,
+    /// The transport.
+    pub propagation: Propagation,
 }
 
 impl PropagateParams {
-    /// Whether finalize limits band 1: [`PropagateParams::limit_output`] under the rescale
-    /// policy.
+    /// Whether finalize limits each channel's band 1 to `|c1| ≤ (√3/2)·c0`, so that the
+    /// linear read is never negative: under [`EnergyPolicy::ClampRescale`] (the others
+    /// output the unmodified projection).
     pub fn output_limited(&self) -> bool {
-        self.limit_output && self.policy == crate::EnergyPolicy::ClampRescale.id()
+        self.policy == EnergyPolicy::ClampRescale
     }
 
-    /// The parameters `config` implies for grid `spec`, the outermost cascade (which
-    /// resolves [`crate::Config::directions_for`] and
-    /// [`crate::Config::cascade_directions_for`]).
-    pub fn from_config(c: &crate::Config, spec: &GridSpec) -> PropagateParams {
-        let gather = c.formulation == crate::config::Formulation::Gather;
-        PropagateParams {
-            // The gather has no propagation steps: only the injected grid's flux is reported.
-            steps: if gather { 0 } else { c.steps },
-            occlusion: c.occlusion,
-            occlusion_first_step: c.occlusion_first_step,
-            policy: match c.formulation {
-                crate::config::Formulation::Directional
-                | crate::config::Formulation::Corrected
-                | crate::config::Formulation::Gather => c.energy_policy.id(),
-                crate::config::Formulation::Crytek2009 => crate::EnergyPolicy::Clamp.id(),
-            },
-            formulation: c.formulation,
-            limit_output: c.limit_output,
-            gather: crate::config::GatherParams {
-                directions: c.directions_for(spec),
-                levels: c.gather_levels,
-                switch_cells: c.gather_switch_cells,
-                occlusion: c.occlusion,
-                planar: if c.gather_planes { crate::sh::GATHER_PLANAR } else { 2.0 },
-                scene_occluders: c.gather_scene_occluders,
-                bands: c.bands,
-                merge: c.cascade_merge,
-                footprint_planes: c.cascade_planes,
-                rotation: c.gather_rotation,
-                cascade_directions: std::array::from_fn(|k| if k < c.cascades as usize { c.cascade_directions_for(k, spec) } else { 0 }),
-            },
-        }
+    /// The parameters of a frame of `config` with `tuning` (`None` for the gather).
+    pub fn from_config(c: &crate::Config, t: &crate::Tuning) -> Option<PropagateParams> {
+        Some(PropagateParams {
+            steps: c.steps,
+            occlusion: t.occlusion,
+            occlusion_first_step: t.occlusion_first_step,
+            policy: EnergyPolicy::ClampRescale,
+            propagation: Propagation::of(c.transport)?,
+        })
     }
 }
 
@@ -198,8 +219,8 @@ impl ClPropagate {
                 ev,
             )?;
         }
-        let dir = p.formulation.directional() as usize;
-        if p.policy == crate::EnergyPolicy::ClampRescale.id() {
+        let dir = (p.propagation == Propagation::Directional) as usize;
+        if p.policy == EnergyPolicy::ClampRescale {
             launch(
                 cl,
                 &self.rescale_init[dir],
@@ -228,8 +249,7 @@ impl ClPropagate {
                     Arg::I32(py),
                     Arg::U32(pc),
                     Arg::I32(occludes(step, p.occlusion, p.occlusion_first_step) as i32),
-                    Arg::I32(p.policy),
-                    Arg::F32(p.formulation.face_scale()),
+                    Arg::I32(p.policy.id()),
                     Arg::F(&bufs.stats),
                     Arg::U32((step as usize * pad.work_items() * 3) as u32),
                 ],
@@ -251,7 +271,6 @@ impl ClPropagate {
                 Arg::U32(pc),
                 Arg::F32(spec.cell_size),
                 Arg::I32(p.output_limited() as i32),
-                Arg::F32(p.formulation.out_scale()),
                 Arg::F(&bufs.out),
             ],
             "finalize",

@@ -344,12 +344,13 @@ pub fn blended_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32) -> Vec<Vi
     out
 }
 
-/// The views a frame with `config` renders for `lights`: [`blended_views`] with
-/// [`crate::Config::rsm_blend`], else [`views_for_lights`]. The one place that decides
+/// The views a frame renders for `lights` at RSM resolution `res`: [`blended_views`] with
+/// the lattice blend (`blend`, [`crate::Tuning::rsm_blend`]), else [`views_for_lights`].
+/// The one place that decides
 /// (the frame, the memory estimate and `lpv bench`'s per-texel figures use it).
-pub fn frame_views(lights: &[Light], bounds: (Vec3, Vec3), config: &crate::Config) -> Vec<View> {
-    if config.rsm_blend {
-        blended_views(lights, bounds, config.rsm_resolution)
+pub fn frame_views(lights: &[Light], bounds: (Vec3, Vec3), res: u32, blend: bool) -> Vec<View> {
+    if blend {
+        blended_views(lights, bounds, res)
     } else {
         views_for_lights(lights, bounds)
     }

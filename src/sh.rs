@@ -38,7 +38,7 @@ pub const FAR_FACE_SOLID_ANGLE: f32 = 0.400_669_684_6;
 pub const SIDE_FACE_SOLID_ANGLE: f32 = 0.423_431_354_4;
 
 /// Band-1 gain of the directional transport's face evaluation
-/// ([`crate::Formulation::Directional`]): a cell's intensity towards a face is evaluated
+/// ([`crate::Transport::Directional`]): a cell's intensity towards a face is evaluated
 /// as `c0·S0 + k·(c1·S1 + c2·S2 + c3·S3)` with `k = 8`, so face fluxes follow the
 /// light's direction (as `k → ∞`, a clamped cosine around the cell's mean flux direction)
 /// instead of the 2-band lobe's broad tail (a third of its peak at 90°). The stored grid

@@ -1,5 +1,5 @@
 //! The scene triangles' own occluders per light cell, for the gather
-//! ([`crate::Formulation::Gather`]): the RSM surfels ([`crate::inject::Injected::occ`]) only
+//! ([`crate::Transport::Gather`]): the RSM surfels ([`crate::inject::Injected::occ`]) only
 //! hold the geometry the lights see, so unlit walls, the unlit sides of objects and the
 //! backs of lit ones would not stop light. The gather adds these to the surfels' own
 //! (`kernels/gather.cl` `gather_prep`), weighted by [`SCENE_OCCLUDER_WEIGHT`] where a cell

@@ -5,7 +5,8 @@ mod common;
 
 use glam::Vec3;
 use lpv::cascade::{self, Anchors, BLEND_CELLS};
-use lpv::{output, Config, Device, Formulation, GridPlacement, GridSpec, Lpv, Read, Scene, ShGrid};
+use lpv::config::CASCADE_PUSH;
+use lpv::{output, ClPipeline, Config, Device, GatherParams, GridPlacement, GridSpec, KernelLayout, Lpv, Read, Scene, ShGrid, Transport, TransportParams, Tuning};
 
 /// The Cornell box with the camera inside it, looking at the back wall: the inner cascades
 /// are centred ahead of it.
@@ -18,7 +19,38 @@ fn cornell_inside() -> Scene {
 }
 
 fn config(cells: u32, cascades: u32, device: Device) -> Config {
-    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 128, gather_directions: 32, cascades, device, ..Config::default() }
+    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 128, directions: 32, cascades, device, ..Config::default() }
+}
+
+/// `config` with the march's work-item layout `march` (a lab setting).
+fn with_layout(config: Config, march: KernelLayout) -> Lpv {
+    Lpv::with_tuning(config, Tuning { kernel_layout: march, ..Tuning::default() }).unwrap()
+}
+
+/// The radiance SH of every cascade of a frame of `cfg` on the cascades `specs` with the
+/// gather's stage parameters changed by `tweak` (what no configuration sets: the plain
+/// march of every cascade to the scene's edge, volumes in the finest footprint), on the
+/// CPU twin (`march` `None`) or on OpenCL with that work-item layout.
+fn frame_with(scene: &Scene, cfg: Config, specs: &[GridSpec], tweak: impl Fn(&mut GatherParams), march: Option<KernelLayout>) -> Vec<Vec<f32>> {
+    let t = Tuning::default();
+    let views = lpv::rsm::frame_views(&scene.lights, scene.bounds(), cfg.rsm_resolution, t.rsm_blend);
+    let TransportParams::Gather(mut g) = TransportParams::from_config(&cfg, &t, specs.last().unwrap()) else { panic!("the gather") };
+    tweak(&mut g);
+    let (p, res) = (TransportParams::Gather(g), cfg.rsm_resolution as usize);
+    let f = match march {
+        None => lpv::cpu::frame(&scene.triangles, &views, res, specs, &p, false).unwrap(),
+        Some(layout) => {
+            let mut cl = ClPipeline::new().unwrap();
+            cl.set_kernel_layout(layout);
+            cl.frame(&scene.triangles, &views, res, specs, &p, false).unwrap()
+        }
+    };
+    f.out
+}
+
+/// The plain march: every cascade marches to the scene's edge itself, no merged far field.
+fn plain(g: &mut GatherParams) {
+    g.merge = false;
 }
 
 fn outer(scene: &Scene, cells: u32) -> GridSpec {
@@ -58,13 +90,13 @@ fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
     let mut lpv = Lpv::new(c).unwrap();
     let first = lpv.compute(&scene).unwrap();
     let mut anchors = Anchors::default();
-    let start = cascade::place(&o, 16, 3, scene.camera.as_ref(), c.cascade_push, &mut anchors).unwrap();
+    let start = cascade::place(&o, 16, 3, scene.camera.as_ref(), CASCADE_PUSH, &mut anchors).unwrap();
     let step = Vec3::new(0.6, 0.3, -0.7).normalize() * (fine / 100.0);
     for _ in 0..99 {
         let cam = scene.camera.as_mut().unwrap();
         cam.position += step;
         cam.look_at += step;
-        let now = cascade::place(&o, 16, 3, scene.camera.as_ref(), c.cascade_push, &mut anchors).unwrap();
+        let now = cascade::place(&o, 16, 3, scene.camera.as_ref(), CASCADE_PUSH, &mut anchors).unwrap();
         assert_eq!(now, start, "a cascade moved after less than one cell of camera motion");
     }
     // The frame after 99 such moves (0.99 of the finest cell) is the first one, bit for bit.
@@ -79,7 +111,7 @@ fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
         cam.position += step * 2.0;
         cam.look_at += step * 2.0;
     }
-    let moved = cascade::place(&o, 16, 3, scene.camera.as_ref(), c.cascade_push, &mut anchors).unwrap();
+    let moved = cascade::place(&o, 16, 3, scene.camera.as_ref(), CASCADE_PUSH, &mut anchors).unwrap();
     assert_ne!(moved[0].origin, start[0].origin, "the finest cascade never follows the camera");
     let shift = (moved[0].origin - start[0].origin) / (2.0 * fine);
     assert!((shift - shift.round()).abs().max_element() < 1e-3, "moved by {shift} of the next cascade's cells");
@@ -89,28 +121,39 @@ fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
 fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
     let Some(_) = common::opencl() else { return };
     let scene = cornell_inside();
-    // The default merged far field (32, 32 and 128 directions here), each cascade marching
-    // to the edge with its own direction count, and the merge with a switch of 2 cells
-    // (its ramp clamped to half of it: GatherParams::merge_ramp).
-    let plain = Config { cascade_merge: false, cascade_directions: [16, 24, 40, 0], ..config(12, 3, Device::Cpu) };
-    let short = Config { gather_switch_cells: 2, ..config(12, 3, Device::Cpu) };
-    // The plain march with rotated directions (each cascade its own rows' rotations).
-    let rotated = Config { gather_rotation: true, ..plain };
-    for cfg in [config(12, 3, Device::Cpu), plain, short, rotated] {
-        let b = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
-        let dirs: Vec<u32> = b.cascades().iter().map(|g| g.stats.gather_directions).collect();
-        assert_eq!(dirs, if cfg.cascade_merge { vec![32, 32, 128] } else { vec![16, 24, 40] });
-        // Both work-item layouts of the march (the cascades' level corners are not 0 here).
-        for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
-            let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..cfg }).unwrap().compute(&scene).unwrap();
-            assert_eq!(a.cascades().len(), 3);
-            for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
-                let what = format!("{march:?}, merge {}, switch {}, rotation {}, cascade {k}", cfg.cascade_merge, cfg.gather_switch_cells, cfg.gather_rotation);
-                assert_eq!(x.spec, y.spec, "{what}");
-                assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "{what}: injected flux");
-                let diff = common::differing_bits(&x.data, &y.data);
-                assert_eq!(diff, 0, "{what}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
-                assert!(x.data.iter().any(|&v| v > 0.0), "{what} holds no light");
+    // The frames' merged far field (32, 32 and 128 directions here), through Lpv::compute.
+    let cfg = config(12, 3, Device::Cpu);
+    let b = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+    let dirs: Vec<u32> = b.cascades().iter().map(|g| g.stats.gather_directions).collect();
+    assert_eq!(dirs, vec![32, 32, 128]);
+    // Both work-item layouts of the march (the cascades' level corners are not 0 here).
+    for march in [KernelLayout::Scalar, KernelLayout::Lanes16] {
+        let a = with_layout(Config { device: Device::OpenCl, ..cfg }, march).compute(&scene).unwrap();
+        assert_eq!(a.cascades().len(), 3);
+        for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
+            let what = format!("{march:?}, cascade {k}");
+            assert_eq!(x.spec, y.spec, "{what}");
+            assert_eq!(x.stats.injected_flux, y.stats.injected_flux, "{what}: injected flux");
+            let diff = common::differing_bits(&x.data, &y.data);
+            assert_eq!(diff, 0, "{what}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
+            assert!(x.data.iter().any(|&v| v > 0.0), "{what} holds no light");
+        }
+    }
+    // The stage's other marches: every cascade to the scene's edge (the merged far field's
+    // reference), and that with rotated directions (each cascade its own rows' rotations).
+    let specs = cascade::specs_for(&cfg, &scene).unwrap();
+    let rotated = |g: &mut GatherParams| {
+        g.merge = false;
+        g.rotation = true;
+    };
+    for (name, tweak) in [("plain", &plain as &dyn Fn(&mut GatherParams)), ("plain, rotated", &rotated)] {
+        let twin = frame_with(&scene, cfg, &specs, tweak, None);
+        for march in [KernelLayout::Scalar, KernelLayout::Lanes16] {
+            let cl = frame_with(&scene, cfg, &specs, tweak, Some(march));
+            for (k, (x, y)) in cl.iter().zip(&twin).enumerate() {
+                let diff = common::differing_bits(x, y);
+                assert_eq!(diff, 0, "{name}, {march:?}, cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.len());
+                assert!(x.iter().any(|&v| v > 0.0), "{name}, cascade {k} holds no light");
             }
         }
     }
@@ -122,10 +165,10 @@ fn sixty_four_cell_cascades_run_on_opencl_and_match_the_twin() {
     // gather16 work-items and overflowed its thread stack ("stack smashing detected").
     let Some(_) = common::opencl() else { return };
     let scene = common::cornell();
-    let c = Config { grid: GridPlacement::FitScene { cells: 64 }, rsm_resolution: 64, gather_directions: 8, cascades: 3, ..Config::default() };
+    let c = Config { grid: GridPlacement::FitScene { cells: 64 }, rsm_resolution: 64, directions: 8, cascades: 3, ..Config::default() };
     let b = Lpv::new(Config { device: Device::Cpu, ..c }).unwrap().compute(&scene).unwrap();
-    for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
-        let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..c }).unwrap().compute(&scene).unwrap();
+    for march in [KernelLayout::Scalar, KernelLayout::Lanes16] {
+        let a = with_layout(Config { device: Device::OpenCl, ..c }, march).compute(&scene).unwrap();
         for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
             assert_eq!(x.spec.dims, y.spec.dims);
             let diff = common::differing_bits(&x.data, &y.data);
@@ -146,21 +189,39 @@ fn band0_sum_rows(g: &ShGrid, k: usize, keep: impl Fn(usize) -> bool) -> f64 {
     c.data.chunks_exact(12).enumerate().filter(|(i, _)| keep((i / dx) % dy)).map(|(_, v)| v[0] as f64 + v[4] as f64 + v[8] as f64).sum()
 }
 
-/// The frames of `cfg` for `scene` with the merged far field and without it.
-fn merged_and_plain(scene: &Scene, cfg: Config) -> (ShGrid, ShGrid) {
-    let merged = Lpv::new(cfg).unwrap().compute(scene).unwrap();
-    let plain = Lpv::new(Config { cascade_merge: false, ..cfg }).unwrap().compute(scene).unwrap();
-    (merged, plain)
+/// The cascades `specs` holding `outs` (finest first) as one grid with its coarser ones.
+fn as_grid(specs: &[GridSpec], outs: Vec<Vec<f32>>) -> ShGrid {
+    let mut all: Vec<ShGrid> = specs.iter().zip(outs).map(|(&spec, data)| ShGrid { data, ..ShGrid::zeros(spec) }).collect();
+    let mut g = all.remove(0);
+    g.coarser = all;
+    g
+}
+
+/// The twin frames of `cfg` for `scene` with the merged far field and without it, the
+/// gather's stage parameters changed by `tweak` in both.
+fn merged_and_plain(scene: &Scene, cfg: Config, tweak: impl Fn(&mut GatherParams)) -> (ShGrid, ShGrid) {
+    let specs = cascade::specs_for(&cfg, scene).unwrap();
+    let merged = frame_with(scene, cfg, &specs, &tweak, None);
+    let plain = frame_with(
+        scene,
+        cfg,
+        &specs,
+        |g| {
+            tweak(g);
+            plain(g);
+        },
+        None,
+    );
+    (as_grid(&specs, merged), as_grid(&specs, plain))
 }
 
 #[test]
 fn the_merged_far_field_brings_the_light_the_rays_would_march_to() {
-    // Same directions everywhere: merged, each finer cascade reads the coarser one's far
-    // part past 2·switch instead of marching there itself. The light its cells receive
-    // stays within the interpolation's error of the plain march's.
+    // The frames' directions (32, 32, 128): merged, each finer cascade reads the coarser
+    // one's far part past 2·switch instead of marching there itself. The light its cells
+    // receive stays within the interpolation's error of the plain march's.
     let scene = cornell_inside();
-    let same = Config { cascade_directions: [32, 32, 32, 0], ..config(12, 3, Device::Cpu) };
-    let (merged, plain) = merged_and_plain(&scene, same);
+    let (merged, plain) = merged_and_plain(&scene, config(12, 3, Device::Cpu), |_| ());
     for k in 0..3 {
         let r = band0_sum(&merged, k) / band0_sum(&plain, k);
         eprintln!("cascade {k}: merged over plain band 0 {r:.4}");
@@ -179,30 +240,27 @@ fn the_merged_far_field_brings_the_light_the_rays_would_march_to() {
 }
 
 #[test]
-fn cascade_directions_and_far_field_sizes_are_checked() {
-    let e = Lpv::new(Config { cascade_directions: [32, 32, 32, 64], ..config(12, 3, Device::Cpu) }).err().expect("4 counts for 3 cascades").to_string();
-    assert!(e.contains("cascade 3") && e.contains("3 cascades"), "{e}");
-    let e = Lpv::new(Config { cascade_directions: [32, 20, 0, 0], ..config(12, 3, Device::Cpu) }).err().expect("20 directions").to_string();
-    assert!(e.contains("cascade 1's directions 20"), "{e}");
+fn far_field_sizes_and_the_rotations_limits_are_checked() {
     // 128³ cells × 4096 directions × 3 floats does not fit the kernels' int indices.
     let big = GridSpec::new([128, 128, 128], Vec3::ZERO, 1.0).unwrap();
-    let g = lpv::gather::GatherParams { directions: 4096, merge: true, ..Default::default() };
+    let g = GatherParams { directions: 4096, merge: true, ..Default::default() };
     let e = lpv::gather::check_far_field(&[big, big], &g).expect_err("too large a far field").to_string();
     assert!(e.contains("cascade 0") && e.contains("4096 directions"), "{e}");
-    assert!(lpv::gather::check_far_field(&[big, big], &lpv::gather::GatherParams { merge: false, ..g }).is_ok(), "no far field without the merge");
-    // Rotated directions: the plain march with 2 bands only, refused by the config and by
-    // the gather's own check.
-    let e = Lpv::new(Config { gather_rotation: true, ..config(12, 3, Device::Cpu) }).err().expect("rotation with the merge").to_string();
-    assert!(e.contains("rotated directions with 3 merged cascades") && e.contains("--cascade-merge off"), "{e}");
-    let e = Lpv::new(Config { gather_rotation: true, bands: 3, ..config(12, 1, Device::Cpu) }).err().expect("rotation with 3 bands").to_string();
+    assert!(lpv::gather::check_far_field(&[big, big], &GatherParams { merge: false, ..g }).is_ok(), "no far field without the merge");
+    // Rotated directions: the plain march with 2 bands only, refused by the lab's settings
+    // and by the gather's own check.
+    let rotated = Tuning { rotate_directions: true, ..Tuning::default() };
+    let e = Lpv::with_tuning(config(12, 3, Device::Cpu), rotated).err().expect("rotation with cascades").to_string();
+    assert!(e.contains("rotated directions with 3 cascades") && e.contains("merged far field"), "{e}");
+    let e = Lpv::with_tuning(Config { bands: 3, ..config(12, 1, Device::Cpu) }, rotated).err().expect("rotation with 3 bands").to_string();
     assert!(e.contains("rotated directions with 3 bands"), "{e}");
-    assert!(Lpv::new(Config { gather_rotation: true, cascade_merge: false, ..config(12, 3, Device::Cpu) }).is_ok());
-    assert!(Lpv::new(Config { gather_rotation: true, ..config(12, 1, Device::Cpu) }).is_ok(), "one grid: no far field to merge");
+    assert!(Lpv::with_tuning(config(12, 1, Device::Cpu), rotated).is_ok(), "one grid: no far field to merge");
     let small = GridSpec::new([8, 8, 8], Vec3::ZERO, 1.0).unwrap();
-    let r = lpv::gather::GatherParams { directions: 32, merge: true, rotation: true, bands: 2, ..Default::default() };
+    let r = GatherParams { directions: 32, merge: true, rotation: true, bands: 2, ..Default::default() };
     assert!(lpv::gather::check_far_field(&[small, small], &r).is_err(), "rotation with the merged far field");
+    assert!(lpv::gather::check_far_field(&[small, small], &GatherParams { merge: false, ..r }).is_ok(), "rotation with the plain march");
     assert!(lpv::gather::check_far_field(&[small], &r).is_ok(), "one grid merges nothing");
-    assert!(lpv::gather::check_far_field(&[small], &lpv::gather::GatherParams { bands: 3, ..r }).is_err(), "rotation with band 2");
+    assert!(lpv::gather::check_far_field(&[small], &GatherParams { bands: 3, ..r }).is_err(), "rotation with band 2");
 }
 
 #[test]
@@ -211,7 +269,7 @@ fn one_cascade_is_the_single_grid_and_propagation_refuses_cascades() {
     let one = Lpv::new(config(12, 1, Device::Cpu)).unwrap().compute(&scene).unwrap();
     assert!(one.coarser.is_empty());
     assert_eq!(one.spec, outer(&scene, 12));
-    let bad = Config { formulation: Formulation::Directional, ..config(12, 2, Device::Cpu) };
+    let bad = Config { transport: Transport::Directional, ..config(12, 2, Device::Cpu) };
     let e = Lpv::new(bad).err().expect("directional propagation with 2 cascades must be refused").to_string();
     assert!(e.contains("cascades") && e.contains("directional"), "{e}");
     let e = Lpv::new(config(12, cascade::MAX_CASCADES + 1, Device::Cpu)).err().expect("too many cascades").to_string();
@@ -251,15 +309,18 @@ fn every_cascade_sees_the_light_inside_it_and_the_far_field_reaches_the_finest()
 /// the camera: both inner cascades then start at the same plane inside the outer one, and
 /// the lit floor under the spot lies behind that plane, in the outer cascade only.
 fn long_room() -> Scene {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/long_room_spot.json");
+    let p = common::repo().join("scenes/long_room_spot.json");
     Scene::from_json(&p).expect("scenes/long_room_spot.json loads")
 }
 
 #[test]
 fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one() {
     let scene = long_room();
-    let c = Config { cascade_push: 0.75, ..config(16, 3, Device::Cpu) };
-    let g = Lpv::new(c).unwrap().compute(&scene).unwrap();
+    // The inner cascades pushed further ahead of the camera than frames place them (push
+    // 0.75 of their extent, CASCADE_PUSH is 0.5): the stage runs on the given placement.
+    let c = config(16, 3, Device::Cpu);
+    let specs = cascade::place(&outer(&scene, 16), 16, 3, scene.camera.as_ref(), 0.75, &mut Anchors::default()).unwrap();
+    let g = as_grid(&specs, frame_with(&scene, c, &specs, |_| (), None));
     let all = g.cascades();
     let (f, m) = (&all[0].spec, &all[1].spec);
     assert!((f.origin.x - m.origin.x).abs() < 1e-4 && m.origin.x > all[2].spec.origin.x + 1e-3, "the placement this test needs: cascades 0 and 1 share their min-x face inside cascade 2 ({} {} {})", f.origin, m.origin, all[2].spec.origin);
@@ -290,10 +351,10 @@ fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one()
     let inside = Vec3::new(f.origin.x + (BLEND_CELLS + 1.0) * f.cell_size, y, z);
     assert_eq!(g.cascade_at(inside, Vec3::Y, 0.0), 0);
     if common::opencl().is_some() {
-        for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
-            let a = Lpv::new(Config { kernel_layout: march, device: Device::OpenCl, ..c }).unwrap().compute(&scene).unwrap();
-            for (k, (x, y)) in a.cascades().iter().zip(all.iter()).enumerate() {
-                let diff = common::differing_bits(&x.data, &y.data);
+        for march in [KernelLayout::Scalar, KernelLayout::Lanes16] {
+            let a = frame_with(&scene, c, &specs, |_| (), Some(march));
+            for (k, (x, y)) in a.iter().zip(all.iter()).enumerate() {
+                let diff = common::differing_bits(x, &y.data);
                 assert_eq!(diff, 0, "{march:?} cascade {k}: {diff} values differ between OpenCL and the twin");
             }
         }
@@ -407,7 +468,7 @@ fn reusing_unchanged_stages_gives_the_full_frames_bits() {
     let again = lpv.compute(&scene).unwrap();
     assert!(same(&again, &first));
     let t = |g: &ShGrid, k: &str| g.stats.timings_ms.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap();
-    assert_eq!((t(&again, "rsm"), t(&again, "inject"), t(&again, "propagate")), (0.0, 0.0, 0.0), "{:?}", again.stats.timings_ms);
+    assert_eq!((t(&again, "rsm"), t(&again, "inject"), t(&again, "gather")), (0.0, 0.0, 0.0), "{:?}", again.stats.timings_ms);
     // The camera moves far enough to move the cascades: the RSM is reused, the cascades
     // re-injected; the grid is a fresh pipeline's.
     let cam = scene.camera.as_mut().unwrap();
@@ -437,14 +498,13 @@ fn the_merged_far_field_keeps_the_light_of_surfaces_at_the_switch_distance() {
     // surface's own opacity hid the second count: light was lost. Over the ramp
     // (config::CASCADE_MERGE_RAMP) the two parts' weights sum to 1 and the merged cascades
     // hold the plain march's light. This tests the ramp alone: with the records
-    // downsampled into volumes in the finest cascade's footprint (`cascade_planes` off), as
-    // when it was measured. With those planes (the default) merged / plain reads 1.106 in
-    // the row under the ceiling (all cells 1.003): the planes change the merged far field
-    // there more than the plain march, for a reason not isolated (their images, and the
-    // plain march's, both improve: docs/ACCURACY.md, "Cascades").
+    // downsampled into volumes in the finest cascade's footprint (`footprint_planes` off,
+    // a stage parameter), as when it was measured. With those planes (every frame's)
+    // merged / plain read 1.106 in the row under the ceiling (all cells 1.003): the planes
+    // change the merged far field there more than the plain march, for a reason not
+    // isolated (decision 0013).
     let scene = long_room();
-    let same = Config { cascade_directions: [32, 32, 32, 0], cascade_planes: false, ..config(32, 3, Device::Cpu) };
-    let (merged, plain) = merged_and_plain(&scene, same);
+    let (merged, plain) = merged_and_plain(&scene, config(32, 3, Device::Cpu), |g| g.footprint_planes = false);
     // The finest cascade's top row of cells inside the room (the ceiling is at y = 4 m).
     let spec = merged.cascades()[0].spec;
     let row = (0..spec.dims[1] as usize).rev().find(|&y| spec.cell_centre(0, y, 0).y < 4.0).expect("a row under the ceiling");
@@ -459,17 +519,19 @@ fn the_merged_far_field_keeps_the_light_of_surfaces_at_the_switch_distance() {
 #[test]
 fn the_finest_footprints_planes_change_only_the_cascaded_grids() {
     // config::CASCADE_FOOTPRINT_PLANE_COS: a single grid has no footprint (the same bits
-    // on or off); with cascades the long room's coarser cells over the finest cascade keep
-    // the floor's and ceiling's planes, which changes the grids (and the twin still equals
-    // OpenCL bit for bit: the bit-exact tests above run with the default, on).
+    // with or without the footprint's planes); with cascades the long room's coarser cells
+    // over the finest cascade keep the floor's and ceiling's planes, which changes the
+    // grids (and the twin still equals OpenCL bit for bit, every cascade).
     let scene = long_room();
-    let single = |planes: bool| Lpv::new(Config { cascade_planes: planes, ..config(16, 1, Device::Cpu) }).unwrap().compute(&scene).unwrap();
-    assert_eq!(single(true).data, single(false).data, "a single grid");
-    let cfg = Config { cascade_directions: [32, 32, 32, 0], ..config(32, 3, Device::Cpu) };
+    let volumes = |g: &mut GatherParams| g.footprint_planes = false;
+    let one = config(16, 1, Device::Cpu);
+    let single = cascade::specs_for(&one, &scene).unwrap();
+    assert_eq!(frame_with(&scene, one, &single, |_| (), None), frame_with(&scene, one, &single, volumes, None), "a single grid");
+    let cfg = config(32, 3, Device::Cpu);
+    let specs = cascade::specs_for(&cfg, &scene).unwrap();
     let on = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
-    let off = Lpv::new(Config { cascade_planes: false, ..cfg }).unwrap().compute(&scene).unwrap();
+    let off = as_grid(&specs, frame_with(&scene, cfg, &specs, volumes, None));
     assert_ne!(on.data, off.data, "the finest cascade reads its footprint's planes");
-    // The kernel keeps the same planes as the twin: OpenCL = twin bit for bit, every cascade.
     let cl = Lpv::new(Config { device: Device::OpenCl, ..cfg }).unwrap().compute(&scene).unwrap();
     for (k, (x, y)) in cl.cascades().iter().zip(on.cascades()).enumerate() {
         let diff = common::differing_bits(&x.data, &y.data);

@@ -1,20 +1,20 @@
-//! The gather transport (`Formulation::Gather`, the default) against the oracle and its
+//! The gather transport (`Transport::Gather`, the default) against the oracle and its
 //! invariants. Twin vs OpenCL: tests/stages.rs.
 
 mod common;
 
-use lpv::{Config, Device, Formulation, GridPlacement, Lpv, Scene};
+use lpv::{Config, Device, GridPlacement, Lpv, Scene, Transport, Tuning};
 
-fn config(cells: u32, formulation: Formulation) -> Config {
-    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 256, formulation, device: Device::Cpu, ..Config::default() }
+fn config(cells: u32, transport: Transport) -> Config {
+    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 256, transport, device: Device::Cpu, ..Config::default() }
 }
 
 #[test]
 fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
     // Band 2 is only an extra projection of the same march: bands 0–1 are bit-identical.
     let scene = common::cornell();
-    let two = Lpv::new(config(12, Formulation::Gather)).unwrap().compute(&scene).unwrap();
-    let three = Lpv::new(Config { bands: 3, ..config(12, Formulation::Gather) }).unwrap().compute(&scene).unwrap();
+    let two = Lpv::new(config(12, Transport::Gather)).unwrap().compute(&scene).unwrap();
+    let three = Lpv::new(Config { bands: 3, ..config(12, Transport::Gather) }).unwrap().compute(&scene).unwrap();
     assert_eq!(two.data, three.data);
     assert!(two.band2.is_empty() && three.band2.len() == three.spec.cell_count() * 15);
     assert!(three.band2.iter().any(|&v| v != 0.0));
@@ -27,12 +27,12 @@ fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
 #[test]
 fn the_gathered_band_0_is_never_negative_and_no_light_gives_a_zero_grid() {
     for (name, scene) in [("cornell", common::cornell()), ("random", common::random_scene(5, 200))] {
-        let g = Lpv::new(config(12, Formulation::Gather)).unwrap().compute(&scene).unwrap();
+        let g = Lpv::new(config(12, Transport::Gather)).unwrap().compute(&scene).unwrap();
         assert!(g.data.chunks_exact(4).all(|c| c[0] >= 0.0), "{name}: a negative band 0");
         assert!(g.data.iter().any(|&v| v > 0.0), "{name}: no light gathered");
         assert!(g.stats.flux_per_step.is_empty(), "{name}: the gather has no steps");
         let dark = Scene::new(scene.triangles.clone(), vec![lpv::Light::Point { position: scene.bounds().1, intensity: glam::Vec3::ZERO }]).unwrap();
-        let z = Lpv::new(config(12, Formulation::Gather)).unwrap().compute(&dark).unwrap();
+        let z = Lpv::new(config(12, Transport::Gather)).unwrap().compute(&dark).unwrap();
         assert!(z.data.iter().all(|&v| v == 0.0), "{name}: light from a zero light");
     }
 }
@@ -40,18 +40,19 @@ fn the_gathered_band_0_is_never_negative_and_no_light_gives_a_zero_grid() {
 #[test]
 fn occlusion_and_levels_change_the_gather_and_the_settings_are_checked() {
     let scene = common::cornell();
-    let base = Lpv::new(config(12, Formulation::Gather)).unwrap().compute(&scene).unwrap();
-    let open = Lpv::new(Config { occlusion: false, ..config(12, Formulation::Gather) }).unwrap().compute(&scene).unwrap();
-    let flat = Lpv::new(Config { gather_levels: 1, ..config(12, Formulation::Gather) }).unwrap().compute(&scene).unwrap();
+    let base = Lpv::new(config(12, Transport::Gather)).unwrap().compute(&scene).unwrap();
+    let with = |t: Tuning| Lpv::with_tuning(config(12, Transport::Gather), t).unwrap().compute(&scene).unwrap();
+    let open = with(Tuning { occlusion: false, ..Tuning::default() });
+    let flat = with(Tuning { levels: 1, ..Tuning::default() });
     // Without opacity every ray sees through all geometry: more light everywhere.
     let sum = |g: &lpv::ShGrid| g.data.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
     assert!(sum(&open) > 1.2 * sum(&base), "no occlusion {} vs {}", sum(&open), sum(&base));
     assert_ne!(flat.data, base.data, "the pyramid levels must matter");
-    for bad in [Config { gather_directions: 12, ..Config::default() }, Config { gather_levels: 0, ..Config::default() }, Config { gather_switch_cells: 0, ..Config::default() }] {
-        let e = Lpv::new(bad).err().expect("invalid gather settings are refused").to_string();
-        assert!(e.contains("gather"), "{e}");
-    }
-    for (bad, words) in [(Config { bands: 4, ..Config::default() }, "bands 4"), (Config { bands: 3, formulation: Formulation::Directional, ..Config::default() }, "only the gather")] {
+    let e = Lpv::new(Config { directions: 12, ..Config::default() }).err().expect("12 directions are refused").to_string();
+    assert!(e.contains("gather directions 12"), "{e}");
+    let e = Lpv::with_tuning(Config::default(), Tuning { levels: 5, ..Tuning::default() }).err().expect("5 levels are refused").to_string();
+    assert!(e.contains("gather levels 5"), "{e}");
+    for (bad, words) in [(Config { bands: 4, ..Config::default() }, "bands 4"), (Config { bands: 3, transport: Transport::Directional, ..Config::default() }, "only the gather")] {
         let e = Lpv::new(bad).err().expect("invalid bands are refused").to_string();
         assert!(e.contains(words), "{e}");
     }
@@ -83,7 +84,7 @@ fn walls(ws: &[(f32, f32, Option<f32>)], planes: bool) -> (lpv::GridSpec, Vec<f3
     let rsm = RsmTexels { pos_area, nrm_flag, flux };
     let inj = lpv::cpu::inject::inject(&rsm, &spec, &lpv::propagate::Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
     let planar = if planes { lpv::sh::GATHER_PLANAR } else { 2.0 };
-    let g = lpv::gather::GatherParams { directions: 256, levels: 1, switch_cells: 6, occlusion: true, planar, scene_occluders: false, bands: 2, ..Default::default() };
+    let g = lpv::gather::GatherParams { directions: 256, levels: 1, occlusion: true, planar, bands: 2, ..Default::default() };
     let (out, _) = lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, None)], &g).unwrap().remove(0);
     (spec, out)
 }

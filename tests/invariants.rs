@@ -6,7 +6,7 @@ use glam::Vec3;
 use lpv::cpu::propagate::Propagated;
 use lpv::propagate::Padded;
 use lpv::rsm::RsmTexels;
-use lpv::{cpu, Config, Device, EnergyPolicy, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, Triangle};
+use lpv::{cpu, Config, Device, EnergyPolicy, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Propagation, Scene, Triangle};
 
 /// Flux (W, RGB) of each grid in `p.stats` (slot 0 = injected).
 fn flux_per_grid(p: &Propagated, pad: &Padded) -> Vec<[f64; 3]> {
@@ -23,7 +23,7 @@ fn one_vpl(n: Vec3) -> (GridSpec, RsmTexels) {
 }
 
 fn run_both(spec: &GridSpec, rsm: &RsmTexels, p: &PropagateParams) -> Vec<(&'static str, Propagated)> {
-    let inj = cpu::inject::inject(rsm, spec, &Padded::new(spec), lpv::inject::vpl_offset(p.formulation));
+    let inj = cpu::inject::inject(rsm, spec, &Padded::new(spec), lpv::inject::VPL_OFFSET_PROPAGATION);
     let mut out = vec![("cpu", cpu::propagate::run(spec, &inj, p))];
     if let Some(mut cl) = common::opencl() {
         out.push(("opencl", cl.propagate(spec, &inj, p).unwrap()));
@@ -36,21 +36,21 @@ fn flux_is_conserved_per_step_without_occlusion() {
     for n in [Vec3::Z, Vec3::new(1.0, -2.0, 0.5), Vec3::NEG_Y] {
         let (spec, rsm) = one_vpl(n);
         let pad = Padded::new(&spec);
-        // (Signed under the directional transport is refused by Config::validate.)
+        // (Signed under the directional transport grows band 1 without bound: not a case.)
         let cases = [
-            (EnergyPolicy::ClampRescale, lpv::Formulation::Directional),
-            (EnergyPolicy::ClampRescale, lpv::Formulation::Corrected),
-            (EnergyPolicy::Signed, lpv::Formulation::Corrected),
+            (EnergyPolicy::ClampRescale, Propagation::Directional),
+            (EnergyPolicy::ClampRescale, Propagation::Corrected),
+            (EnergyPolicy::Signed, Propagation::Corrected),
         ];
-        for (policy, formulation) in cases {
-            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation, limit_output: true, gather: Default::default() };
+        for (policy, propagation) in cases {
+            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy, propagation };
             for (dev, r) in run_both(&spec, &rsm, &p) {
                 let f = flux_per_grid(&r, &pad);
                 assert!((f[0][1] - 2.0).abs() < 1e-6, "{dev}: injected flux {:?}, expected (1, 2, 3)", f[0]);
                 for (k, w) in f.windows(2).enumerate().map(|(i, w)| (i + 1, w)) {
                     for (c, (before, after)) in w[0].iter().zip(&w[1]).enumerate() {
                         let gain = after / before;
-                        assert!((gain - 1.0).abs() <= 1e-6, "{dev} {policy:?} {formulation:?} n={n}: step {k} channel {c} gain {gain}");
+                        assert!((gain - 1.0).abs() <= 1e-6, "{dev} {policy:?} {propagation:?} n={n}: step {k} channel {c} gain {gain}");
                     }
                 }
             }
@@ -62,11 +62,17 @@ fn flux_is_conserved_per_step_without_occlusion() {
 fn clamping_alone_gains_13_8_percent_per_step_and_the_policy_does_not() {
     let (spec, rsm) = one_vpl(Vec3::Z);
     let pad = Padded::new(&spec);
-    let p = |policy: EnergyPolicy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: policy.id(), formulation: lpv::Formulation::Corrected, limit_output: true, gather: Default::default() };
+    let p = |policy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy, propagation: Propagation::Corrected };
+    // The closed form (tests/analytic.rs `clamping_face_fluxes_adds_energy`): only the −n
+    // faces go negative, the far face at −Φ/(4π), the four side faces at Φ(1/4 − 1/√5)/π,
+    // so clamping adds (Δω_far/4 + 4·Δω_side·(1/√5 − 1/4))/π of the flux.
+    let (far, side) = (lpv::sh::far_face_solid_angle_f64(), lpv::sh::side_face_solid_angle_f64());
+    let want = 1.0 + (0.25 * far + 4.0 * side * (1.0 / 5f64.sqrt() - 0.25)) / std::f64::consts::PI;
     for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::Clamp)) {
         let f = flux_per_grid(&r, &pad);
         let gain = f[1][0] / f[0][0];
-        assert!((gain - 1.1382).abs() < 1e-3, "{dev}: clamp-only gain {gain}, expected 1.1382");
+        // f32 face fluxes and partial sums: within 1e-5 of the closed form.
+        assert!((gain - want).abs() < 1e-5, "{dev}: clamp-only gain {gain}, closed form {want}");
     }
     for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::ClampRescale)) {
         let f = flux_per_grid(&r, &pad);
@@ -95,17 +101,8 @@ fn normals() -> Vec<Vec3> {
 
 /// The propagating transport (directional) on a small Cornell grid: these tests are about
 /// propagation steps, their energy policy and the output limiter.
-fn cornell_config(policy: EnergyPolicy, occlusion: bool) -> Config {
-    Config {
-        grid: GridPlacement::FitScene { cells: 16 },
-        rsm_resolution: 128,
-        steps: 12,
-        occlusion,
-        energy_policy: policy,
-        formulation: lpv::Formulation::Directional,
-        device: Device::Cpu,
-        ..Config::default()
-    }
+fn cornell_config() -> Config {
+    Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 12, transport: lpv::Transport::Directional, device: Device::Cpu, ..Config::default() }
 }
 
 #[test]
@@ -115,7 +112,7 @@ fn with_occlusion_no_step_gains_energy_and_irradiance_is_never_negative() {
         if device == Device::OpenCl && common::opencl().is_none() {
             continue;
         }
-        let mut lpv = Lpv::new(Config { device, ..cornell_config(EnergyPolicy::ClampRescale, true) }).unwrap();
+        let mut lpv = Lpv::new(Config { device, ..cornell_config() }).unwrap();
         let g = lpv.compute(&scene).unwrap();
         let mut prev = g.stats.injected_flux;
         for (k, f) in g.stats.flux_per_step.iter().enumerate() {
@@ -148,13 +145,15 @@ fn with_occlusion_no_step_gains_energy_and_irradiance_is_never_negative() {
 
 #[test]
 fn without_the_policy_irradiance_goes_negative() {
-    // The check above can fail: the raw 2-band grid does have negative irradiance.
+    // The check above can fail: the raw 2-band grid does have negative irradiance. Signed
+    // propagation (a stage-level policy: frames always clamp and rescale) of the Cornell
+    // box under the notes' transport, on the twin.
     let scene = common::cornell();
-    // Signed runs under the notes' transport only; the directional one refuses it.
-    let err = Lpv::new(cornell_config(EnergyPolicy::Signed, true)).and_then(|mut l| l.compute(&scene)).unwrap_err();
-    assert!(err.to_string().contains("Signed"), "{err}");
-    let signed = Config { formulation: lpv::Formulation::Corrected, ..cornell_config(EnergyPolicy::Signed, true) };
-    let g = Lpv::new(signed).unwrap().compute(&scene).unwrap();
+    let spec = cornell_config().grid_spec(scene.bounds().0, scene.bounds().1).unwrap();
+    let rsm = cpu::rsm::render(&scene.triangles, &lpv::rsm::views_for_lights(&scene.lights, scene.bounds()), 128);
+    let inj = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_PROPAGATION);
+    let p = PropagateParams { steps: 12, occlusion: true, occlusion_first_step: false, policy: EnergyPolicy::Signed, propagation: Propagation::Corrected };
+    let g = lpv::ShGrid { data: cpu::propagate::run(&spec, &inj, &p).out, ..lpv::ShGrid::zeros(spec) };
     let mut lowest = 0f32;
     for z in 0..g.spec.dims[2] as usize {
         for y in 0..g.spec.dims[1] as usize {
@@ -187,8 +186,8 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
         if device == Device::OpenCl && common::opencl().is_none() {
             continue;
         }
-        for (formulation, tolerance) in [(lpv::Formulation::Directional, 2e-5), (lpv::Formulation::Gather, 1.5e-4)] {
-        let cfg = Config { grid: GridPlacement::Fixed(spec), rsm_resolution: 256, steps: 8, formulation, device, ..Config::default() };
+        for (transport, tolerance) in [(lpv::Transport::Directional, 2e-5), (lpv::Transport::Gather, 1.5e-4)] {
+        let cfg = Config { grid: GridPlacement::Fixed(spec), rsm_resolution: 256, steps: 8, transport, device, ..Config::default() };
         let a = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
         let b = Lpv::new(cfg).unwrap().compute(&mirrored).unwrap();
         let peak = a.data.iter().fold(0f32, |m, v| m.max(v.abs()));
@@ -215,8 +214,8 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
         // coverage (`voxel::SCENE_OCCLUDER_COVERAGE_GAIN` = 4 amplifies a texel's rounding), so
         // its tolerance is 7.5× larger: measured 1.02e-4 of the peak with the RSM lattice
         // blend's widened spot frustum, 0.51e-4 without it.
-        assert!(worst <= tolerance * peak, "{device:?} {formulation:?}: mirrored grid differs by {worst} (peak {peak})");
-        eprintln!("{device:?} {formulation:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
+        assert!(worst <= tolerance * peak, "{device:?} {transport:?}: mirrored grid differs by {worst} (peak {peak})");
+        eprintln!("{device:?} {transport:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
         }
     }
 }
@@ -277,7 +276,7 @@ fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
     // Measured here: front 0.21, back 0.83 transmitted.
     for (normal, lo, hi) in [(Vec3::NEG_X, 0.0, 0.3), (Vec3::X, 0.75, 1.0 + 1e-6)] {
         let (spec, rsm) = vpl_and_wall(normal);
-        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale.id(), formulation: lpv::Formulation::Corrected, limit_output: true, gather: Default::default() };
+        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale, propagation: Propagation::Corrected };
         let open = run_both(&spec, &rsm, &p(false));
         let blocked = run_both(&spec, &rsm, &p(true));
         for ((dev, a), (_, b)) in open.iter().zip(&blocked) {
@@ -287,34 +286,6 @@ fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
                 "{dev}: wall normal {normal}: light behind the wall with/without occlusion = {ratio}, expected in [{lo}, {hi}]"
             );
             eprintln!("{dev}: wall normal {normal}: transmitted fraction {ratio:.3}");
-        }
-    }
-}
-
-#[test]
-fn the_crytek_2009_formulation_is_the_corrected_chain_scaled() {
-    // Crytek 2009: no 1/π at injection (output ×π) and Δω/(4π) per face. With clamping only
-    // and no occlusion, one step of it equals one corrected clamp step scaled by π/(4π).
-    let (spec, rsm) = one_vpl(Vec3::new(0.3, 1.0, -0.2));
-    let p = |steps, formulation| PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::Clamp.id(), formulation, limit_output: true, gather: Default::default() };
-    for (dev, (a, b)) in run_both(&spec, &rsm, &p(0, lpv::Formulation::Crytek2009))
-        .into_iter()
-        .zip(run_both(&spec, &rsm, &p(0, lpv::Formulation::Corrected)))
-        .map(|((d, a), (_, b))| (d, (a, b)))
-    {
-        for (x, y) in a.out.iter().zip(&b.out) {
-            assert!((x - std::f32::consts::PI * y).abs() <= 1e-6 * y.abs().max(1e-30), "{dev}: injected grid {x} vs π·{y}");
-        }
-    }
-    for (dev, (a, b)) in run_both(&spec, &rsm, &p(1, lpv::Formulation::Crytek2009))
-        .into_iter()
-        .zip(run_both(&spec, &rsm, &p(1, lpv::Formulation::Corrected)))
-        .map(|((d, a), (_, b))| (d, (a, b)))
-    {
-        // Step 1's grid alone: the Crytek grid is the corrected one × 1/(4π), and the output
-        // adds the injected grid, both × π.
-        for (x, y) in a.last.iter().zip(&b.last).take(Padded::new(&spec).pc * 12) {
-            assert!((x * 4.0 * std::f32::consts::PI - y).abs() <= 1e-5 * y.abs() + 1e-12, "{dev}: step grid {x}·4π vs {y}");
         }
     }
 }
@@ -343,10 +314,10 @@ fn the_directional_transport_carries_light_along_its_direction() {
     // transport, +0.70 with the notes' transport (4.6× further; still far from a beam: the
     // 2-band cells spread light sideways at every step).
     let (spec, rsm) = one_vpl(Vec3::X);
-    let p = |formulation| PropagateParams { steps: 12, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation, limit_output: true, gather: Default::default() };
-    for ((dev, d), (_, c)) in run_both(&spec, &rsm, &p(lpv::Formulation::Directional))
+    let p = |propagation| PropagateParams { steps: 12, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale, propagation };
+    for ((dev, d), (_, c)) in run_both(&spec, &rsm, &p(Propagation::Directional))
         .into_iter()
-        .zip(run_both(&spec, &rsm, &p(lpv::Formulation::Corrected)))
+        .zip(run_both(&spec, &rsm, &p(Propagation::Corrected)))
     {
         let (xd, xc) = (centroid_x(&d.last, &spec, 24), centroid_x(&c.last, &spec, 24));
         eprintln!("{dev}: centroid after 12 steps: directional {xd:.3}, corrected {xc:.3}");
@@ -379,12 +350,12 @@ fn the_directional_transport_sends_every_channel_the_same_way() {
         }
         v
     };
-    let p = |formulation| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale.id(), formulation, limit_output: true, gather: Default::default() };
-    for (dev, r) in run_both(&spec, &rsm, &p(lpv::Formulation::Directional)) {
+    let p = |propagation| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale, propagation };
+    for (dev, r) in run_both(&spec, &rsm, &p(Propagation::Directional)) {
         let v = ratios(&r);
         assert!(v.len() >= 4 && v.iter().all(|g| (g - 0.5).abs() < 1e-5), "{dev}: green share per neighbour {v:?}");
     }
-    for (dev, r) in run_both(&spec, &rsm, &p(lpv::Formulation::Corrected)) {
+    for (dev, r) in run_both(&spec, &rsm, &p(Propagation::Corrected)) {
         let v = ratios(&r);
         let spread = v.iter().cloned().fold(0f32, f32::max) - v.iter().cloned().fold(1f32, f32::min);
         assert!(spread > 0.3, "{dev}: the notes' transport should separate the colours: {v:?}");

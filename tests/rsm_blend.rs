@@ -1,4 +1,4 @@
-//! The RSM lattice blend (`Config::rsm_blend`, `rsm::blended_views`, issue 12): the nodes'
+//! The RSM lattice blend (`Tuning::rsm_blend`, `rsm::blended_views`, issue 12): the nodes'
 //! weights (per light, per cube face of a point light) are a partition of unity that
 //! reproduces the light (bilinear interpolation is exact for linear functions), a rotating
 //! spot keeps its view lattice, a view's weight scales its texels' flux and area and nothing
@@ -183,9 +183,9 @@ fn blending_changes_the_grid_by_no_more_than_the_light_moves_it() {
     if let Light::Spot { position, .. } = &mut scene.lights[0] {
         *position += Vec3::new(0.0123, 0.0, 0.0371);
     }
-    let cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: RES, device: Device::Cpu, rsm_blend: false, ..Config::default() };
-    let a = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
-    let b = Lpv::new(Config { rsm_blend: true, ..cfg }).unwrap().compute(&scene).unwrap();
+    let cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: RES, device: Device::Cpu, ..Config::default() };
+    let blend = |rsm_blend| Lpv::with_tuning(cfg, lpv::Tuning { rsm_blend, ..lpv::Tuning::default() }).unwrap().compute(&scene).unwrap();
+    let (a, b) = (blend(false), blend(true));
     assert!(b.stats.vpl_count > a.stats.vpl_count, "the blended frame must have more than one node");
     let band0 = |g: &lpv::ShGrid| g.data.chunks(4).step_by(1).map(|c| c[0] as f64).sum::<f64>();
     let (sa, sb) = (band0(&a), band0(&b));

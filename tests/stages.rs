@@ -7,7 +7,7 @@ use common::tolerances::{ulps, INJECT_ULPS, PROPAGATE_ABS, PROPAGATE_REL, RSM_UL
 use lpv::cpu;
 use lpv::propagate::Padded;
 use lpv::rsm::{views_for_lights, RsmTexels};
-use lpv::{EnergyPolicy, GridSpec, PropagateParams, Scene};
+use lpv::{EnergyPolicy, GridSpec, PropagateParams, Propagation, Scene};
 
 fn scenes() -> Vec<(&'static str, Scene, usize)> {
     vec![("cornell", common::cornell(), 256), ("random", common::random_scene(7, 300), 128)]
@@ -148,15 +148,15 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
         let spec = grid_for(&scene);
         let inj = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_PROPAGATION);
         let cases = [
-            (EnergyPolicy::ClampRescale, lpv::Formulation::Directional),
-            (EnergyPolicy::Clamp, lpv::Formulation::Directional),
-            (EnergyPolicy::ClampRescale, lpv::Formulation::Corrected),
-            (EnergyPolicy::Signed, lpv::Formulation::Corrected),
-            (EnergyPolicy::Clamp, lpv::Formulation::Crytek2009),
+            (EnergyPolicy::ClampRescale, Propagation::Directional),
+            (EnergyPolicy::Clamp, Propagation::Directional),
+            (EnergyPolicy::ClampRescale, Propagation::Corrected),
+            (EnergyPolicy::Signed, Propagation::Corrected),
+            (EnergyPolicy::Clamp, Propagation::Corrected),
         ];
-        for (policy, formulation) in cases {
+        for (policy, propagation) in cases {
             for steps in [1, 2, 8, 64] {
-                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy: policy.id(), formulation, limit_output: true, gather: Default::default() };
+                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy, propagation };
                 let a = cl.propagate(&spec, &inj, &p).unwrap();
                 let b = cpu::propagate::run(&spec, &inj, &p);
                 for (what, x, y) in [("last grid", &a.last, &b.last), ("output", &a.out, &b.out)] {
@@ -166,7 +166,7 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
                         worst = worst.max(d / (PROPAGATE_ABS + PROPAGATE_REL * v.abs()));
                         assert!(
                             d <= PROPAGATE_ABS + PROPAGATE_REL * v.abs(),
-                            "{name} {policy:?} {formulation:?} {steps} steps: {what}[{i}] OpenCL {u} vs CPU {v}"
+                            "{name} {policy:?} {propagation:?} {steps} steps: {what}[{i}] OpenCL {u} vs CPU {v}"
                         );
                     }
                     eprintln!("{name} {policy:?} {steps} steps {what}: worst {worst:.3} of the tolerance");
@@ -190,7 +190,7 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         assert_eq!(spec.dims[0] % 16, 4, "{name}: the test needs a partial row of lanes");
         let mut unrotated = Vec::new();
         for (levels, bands, rotation) in [(1, 2, false), (3, 2, false), (3, 3, false), (3, 2, true)] {
-            let g = lpv::gather::GatherParams { directions: 64, levels, switch_cells: 3, occlusion: true, planar: lpv::sh::GATHER_PLANAR, scene_occluders: true, bands, rotation, ..Default::default() };
+            let g = lpv::gather::GatherParams { directions: 64, levels, occlusion: true, planar: lpv::sh::GATHER_PLANAR, bands, rotation, ..Default::default() };
             let (b, b2) = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
             if (levels, bands) == (3, 2) && !rotation {
@@ -228,9 +228,10 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
 fn an_atomic_frame_is_the_twins_bit_for_bit() {
     let Some(_) = common::opencl() else { return };
     let scene = common::cornell();
-    let c = |device| lpv::Config { grid: lpv::GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, gather_directions: 32, injection: lpv::Injection::Atomic, device, ..lpv::Config::default() };
-    let a = lpv::Lpv::new(c(lpv::Device::OpenCl)).unwrap().compute(&scene).unwrap();
-    let b = lpv::Lpv::new(c(lpv::Device::Cpu)).unwrap().compute(&scene).unwrap();
+    let c = |device| lpv::Config { grid: lpv::GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, directions: 32, device, ..lpv::Config::default() };
+    let atomic = lpv::Tuning { injection: lpv::Injection::Atomic, ..lpv::Tuning::default() };
+    let a = lpv::Lpv::with_tuning(c(lpv::Device::OpenCl), atomic).unwrap().compute(&scene).unwrap();
+    let b = lpv::Lpv::with_tuning(c(lpv::Device::Cpu), atomic).unwrap().compute(&scene).unwrap();
     assert_bits("cornell", "atomic frame", &a.data, &b.data, 0);
     assert_eq!(a.stats.injected_flux, b.stats.injected_flux);
 }

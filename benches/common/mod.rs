@@ -5,7 +5,7 @@
 use criterion::Criterion;
 use lpv::propagate::Padded;
 use lpv::rsm::{views_for_lights, View};
-use lpv::{ClPipeline, Config, EnergyPolicy, GridSpec, PropagateParams, Scene};
+use lpv::{ClPipeline, Config, GridSpec, Scene, Transport, TransportParams, Tuning};
 use std::time::Duration;
 
 /// `(name, path)` of every benchmark scene, relative to the crate root.
@@ -45,11 +45,12 @@ pub fn criterion() -> Criterion {
     Criterion::default().sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2))
 }
 
-/// Grid, views and propagation parameters of `scene` for `cells` and `res`.
-pub fn setup(scene: &Scene, cells: u32, res: u32) -> (GridSpec, Vec<View>, PropagateParams, Padded) {
+/// Grid, views and the transport's parameters of `scene` for `cells`, `res` and
+/// `transport` (the default preset otherwise; 8 steps when propagating).
+pub fn setup(scene: &Scene, cells: u32, res: u32, transport: Transport) -> (GridSpec, Vec<View>, TransportParams, Padded) {
     let (lo, hi) = scene.bounds();
     let spec = GridSpec::fit(lo, hi, cells).unwrap();
     let views = views_for_lights(&scene.lights, (lo, hi));
-    let cfg = Config { rsm_resolution: res, steps: 8, occlusion: true, energy_policy: EnergyPolicy::ClampRescale, ..Config::default() };
-    (spec, views, PropagateParams::from_config(&cfg, &spec), Padded::new(&spec))
+    let cfg = Config { grid: lpv::GridPlacement::FitScene { cells }, rsm_resolution: res, steps: 8, transport, ..Config::default() };
+    (spec, views, TransportParams::from_config(&cfg, &Tuning::default(), &spec), Padded::new(&spec))
 }

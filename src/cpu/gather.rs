@@ -252,7 +252,7 @@ pub struct FarField<'a> {
     /// `t` goes to the far part with the weight `1 − clamp((switch − t)·ramp.1, 0, 1)`, to
     /// the near part with the rest.
     pub merged: bool,
-    /// The ramp `(start, 1 / length)` ([`crate::config::GatherParams::merge_ramp`]).
+    /// The ramp `(start, 1 / length)` ([`crate::gather::GatherParams::merge_ramp`]).
     pub ramp: (f32, f32),
     /// The next coarser cascade's far field at this cascade's cells and directions
     /// ([`far_in`], 3 floats per cell and direction, `[(cell·nd + d)·3 + ch]`): from the
@@ -594,29 +594,29 @@ fn far_probes(c: [i32; 3], coarse: [i32; 3], corner: [i32; 3]) -> ([u32; 8], [f3
 /// then every cascade's march ([`march_records`]; with the merged far field outermost
 /// first, [`far_in`] between them). Per cascade the radiance SH grid (12 per cell) and, with `g.bands` 3, its band 2 (15 per cell; empty
 /// otherwise).
-pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
+pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
     Ok(marches(specs, inputs, g)?.into_iter().map(|m| (m.out, m.out2)).collect())
 }
 
 /// The cells [`gather`] visits in all (every cascade, cell and direction; each visit reads
 /// one packed record, [`MARCH_WORDS`] words of which the plane's 4 only where the cell is
 /// planar): the work behind `lpv bench`'s byte and flop model of the gather.
-pub fn visits(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<u64> {
+pub fn visits(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams) -> crate::error::Result<u64> {
     Ok(marches(specs, inputs, g)?.iter().map(|m| m.visits).sum())
 }
 
 /// Every cascade's march ([`march_records`], finest first), each with
-/// [`crate::config::GatherParams::directions_of`] directions. With the merged far field
-/// ([`crate::config::GatherParams::merged`]) outermost first: each cascade but the
+/// [`crate::gather::GatherParams::directions_of`] directions. With the merged far field
+/// ([`crate::gather::GatherParams::merged`]) outermost first: each cascade but the
 /// outermost reads the next coarser one's far part ([`far_in`]), each but the finest
 /// returns its own.
-fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<Vec<March>> {
+fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams) -> crate::error::Result<Vec<March>> {
     crate::gather::check_far_field(specs, g)?;
     let (layout, rec) = records(specs, inputs, g)?;
     let words = pack(&rec);
     let n = specs.len();
     let merged = g.merged(n);
-    let dirs: Vec<Vec<f32>> = (0..n).map(|k| crate::gather::directions(g.directions_of(k))).collect();
+    let dirs: Vec<Vec<f32>> = (0..n).map(|k| crate::gather::directions(g.directions_of(k, n))).collect();
     // Per pair of neighbouring cascades (k, k + 1): how k + 1's far part maps onto k's
     // directions (k + 1 scatters into it, k divides by its group sizes).
     let pairs: Vec<_> = if merged { dirs.windows(2).map(|w| crate::gather::scatter_groups(&w[0], &w[1])).collect() } else { Vec::new() };
@@ -639,13 +639,13 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams
         });
         let ff = FarField { merged, ramp: g.merge_ramp(), input: input.as_deref(), output };
         let rot = g.rotation.then(|| crate::gather::rotations(specs[k].dims));
-        res[k] = Some(march_records(&lv, &words, g.switch_cells as f32, &dirs[k], g.bands, ff, rot.as_deref()));
+        res[k] = Some(march_records(&lv, &words, crate::config::GATHER_SWITCH_CELLS as f32, &dirs[k], g.bands, ff, rot.as_deref()));
     }
     Ok(res.into_iter().map(|m| m.expect("every cascade marched")).collect())
 }
 
 /// Every cascade's records and the outermost one's pyramid in one buffer ([`RecordLayout`]).
-fn records(specs: &[GridSpec], inputs: &[Input], g: &crate::config::GatherParams) -> crate::error::Result<(RecordLayout, Vec<f32>)> {
+fn records(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams) -> crate::error::Result<(RecordLayout, Vec<f32>)> {
     let layout = RecordLayout::new(specs, g.levels)?;
     let mut rec = vec![0f32; layout.total * RECORD_FLOATS];
     for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
@@ -739,7 +739,7 @@ mod tests {
         let spec = GridSpec::new([3, 4, 2], glam::Vec3::ZERO, 1.0).unwrap();
         let pad = Padded::new(&spec);
         let (cur, occ) = (vec![0f32; 15 * pad.pc], vec![0f32; spec.cell_count() * OCC_FLOATS]);
-        let g = crate::config::GatherParams { directions: 64, levels: 1, switch_cells: 6, occlusion: true, planar: GATHER_PLANAR_FOR_TESTS, scene_occluders: false, bands: 2, ..Default::default() };
+        let g = crate::gather::GatherParams { directions: 64, levels: 1, occlusion: true, planar: GATHER_PLANAR_FOR_TESTS, bands: 2, ..Default::default() };
         let n = visits(&[spec], &[(&cur, &occ, None)], &g).unwrap();
         // Independently: a ray from a cell centre visits its cell and one more per cell
         // boundary it crosses before it reaches the grid's edge (nothing stops it).
@@ -861,8 +861,7 @@ mod tests {
         // finer cascade's rays keep a2 of the same light at 2t (their cells): together 1, so
         // where a coarser cell centre is the finer ray's origin the merge is the plain march.
         for switch in [1u32, 2, 6, 12] {
-            let g = crate::config::GatherParams { switch_cells: switch, ..Default::default() };
-            let (start, ir) = g.merge_ramp();
+            let (start, ir) = crate::gather::merge_ramp(switch as f32);
             let sw = switch as f32;
             assert!(start >= 0.5 * sw && start < sw, "switch {switch}: ramp start {start}");
             assert_eq!(start, sw - crate::config::CASCADE_MERGE_RAMP.min(0.5 * sw));

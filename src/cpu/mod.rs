@@ -8,15 +8,16 @@ pub mod rsm;
 
 use crate::frame::FrameOutput;
 use crate::grid::GridSpec;
-use crate::propagate::{Padded, PropagateParams};
+use crate::frame::TransportParams;
+use crate::propagate::Padded;
 use crate::rsm::View;
 use crate::scene::Triangle;
 use std::time::Instant;
 
-/// One frame on the CPU twin, stage by stage like `ClPipeline::frame` (cascades `specs`,
-/// finest first; the atomic injection's twin with `atomic`), with wall-clock milliseconds
-/// per stage.
-pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[GridSpec], p: &PropagateParams, atomic: bool) -> crate::Result<FrameOutput> {
+/// One frame on the CPU twin, stage by stage like [`crate::ClPipeline::frame`] (cascades
+/// `specs`, finest first; the atomic injection's twin with `atomic`), with wall-clock
+/// milliseconds per stage.
+pub fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[GridSpec], p: &TransportParams, atomic: bool) -> crate::Result<FrameOutput> {
     let mut timings = Vec::new();
     let mut lap = Instant::now();
     let mut stage = |name: &str| {
@@ -25,10 +26,10 @@ pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[Grid
     };
     let texels = rsm::render(tris, views, res);
     stage("rsm");
+    let voff = p.vpl_offset();
     let inj: Vec<_> = specs
         .iter()
         .map(|spec| {
-            let voff = crate::inject::vpl_offset(p.formulation);
             if atomic {
                 inject::inject_atomic(&texels, spec, &Padded::new(spec), voff)
             } else {
@@ -36,21 +37,25 @@ pub(crate) fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[Grid
             }
         })
         .collect();
-    let scene_occ: Vec<Vec<f32>> =
-        if p.formulation == crate::Formulation::Gather && p.gather.scene_occluders { specs.iter().map(|s| crate::voxel::occluders(tris, s)).collect() } else { Vec::new() };
-    stage("inject");
-    if p.formulation == crate::Formulation::Gather {
-        let inputs: Vec<_> = inj.iter().enumerate().map(|(k, i)| (i.cur.as_slice(), i.occ.as_slice(), scene_occ.get(k).map(Vec::as_slice))).collect();
-        let (out, band2) = gather::gather(specs, &inputs, &p.gather)?.into_iter().unzip();
-        // The transport stage keeps grid.json's `propagate` timing key.
-        stage("propagate");
-        let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
-        return Ok(FrameOutput { out, band2, counts, stats, timings });
+    match p {
+        TransportParams::Gather(g) => {
+            let scene_occ: Vec<Vec<f32>> = specs.iter().map(|s| crate::voxel::occluders(tris, s)).collect();
+            stage("inject");
+            let inputs: Vec<_> = inj.iter().zip(&scene_occ).map(|(i, o)| (i.cur.as_slice(), i.occ.as_slice(), Some(o.as_slice()))).collect();
+            let (out, band2) = gather::gather(specs, &inputs, g)?.into_iter().unzip();
+            stage("gather");
+            let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
+            Ok(FrameOutput { out, band2, counts, stats, timings })
+        }
+        TransportParams::Propagate(pp) => {
+            stage("inject");
+            let ([spec], [inj]) = (specs, inj.as_slice()) else {
+                return Err(crate::Error::Config(format!("{} cascades with propagation", specs.len())));
+            };
+            let prop = propagate::run(spec, inj, pp);
+            // The twin's finalize is inside its propagation (OpenCL times it apart).
+            stage("propagate");
+            Ok(FrameOutput { out: vec![prop.out], band2: vec![Vec::new()], counts: vec![inj.counts.clone()], stats: vec![prop.stats], timings })
+        }
     }
-    let ([spec], [inj]) = (specs, inj.as_slice()) else {
-        return Err(crate::Error::Config(format!("{} cascades with a propagating formulation", specs.len())));
-    };
-    let prop = propagate::run(spec, inj, p);
-    stage("propagate");
-    Ok(FrameOutput { out: vec![prop.out], band2: vec![Vec::new()], counts: vec![inj.counts.clone()], stats: vec![prop.stats], timings })
 }

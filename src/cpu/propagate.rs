@@ -112,7 +112,7 @@ fn rescale_sources(a: &[f32; 12], directional: bool) -> impl Iterator<Item = (us
 /// Mirrors one lane of `propagate` (`propagate_dir` when `directional`): the new 12
 /// coefficients of cell at plane offset `c`.
 #[allow(clippy::too_many_arguments)]
-fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, policy: i32, face_scale: f32, directional: bool) -> [f32; 12] {
+fn propagate_cell(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, policy: i32, directional: bool) -> [f32; 12] {
     let t = tables();
     let (eval, repr) = transport(directional);
     let pc = pad.pc;
@@ -143,7 +143,7 @@ fn gather(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, polic
         }
         for fi in 0..5 {
             let idx = d * 5 + fi;
-            let (e, rp, w) = (eval[idx], repr[idx], t.weight[idx] * face_scale);
+            let (e, rp, w) = (eval[idx], repr[idx], t.weight[idx]);
             let mut trans = 1.0f32;
             if occlude {
                 let eo = t.eval_occ[idx];
@@ -187,7 +187,6 @@ pub fn propagate_step(
     pad: &Padded,
     occlude: bool,
     policy: i32,
-    face_scale: f32,
     directional: bool,
 ) -> Vec<f32> {
     // Each row (y, z) of work-items is independent: compute rows in parallel, then scatter.
@@ -195,7 +194,7 @@ pub fn propagate_step(
         .into_par_iter()
         .map(|row| {
             let (y, z) = (row % pad.ny, row / pad.ny);
-            let cells = (0..pad.nx).map(|x| gather(src, gvf, pad, pad.index(x, y, z), occlude, policy, face_scale, directional)).collect();
+            let cells = (0..pad.nx).map(|x| propagate_cell(src, gvf, pad, pad.index(x, y, z), occlude, policy, directional)).collect();
             (y, z, cells)
         })
         .collect();
@@ -230,7 +229,7 @@ pub fn propagate_step(
 
 /// Mirrors `finalize`: radiance SH (accumulated intensity / s²), 12 per cell, with the
 /// band-1 limiter under the rescale policy.
-pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, limit: bool, out_scale: f32) -> Vec<f32> {
+pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, limit: bool) -> Vec<f32> {
     let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
     let mut out = vec![0f32; spec.cell_count() * 12];
     for z in 0..pad.nz {
@@ -239,7 +238,7 @@ pub fn finalize(acc: &[f32], spec: &GridSpec, pad: &Padded, limit: bool, out_sca
                 let p = pad.index(x, y, z);
                 let o = spec.index(x, y, z) * 12;
                 for ch in 0..3 {
-                    let mut v: [f32; 4] = std::array::from_fn(|k| acc[(4 * ch + k) * pad.pc + p] * inv_s2 * out_scale);
+                    let mut v: [f32; 4] = std::array::from_fn(|k| acc[(4 * ch + k) * pad.pc + p] * inv_s2);
                     if limit {
                         let m = (v[1] * v[1] + v[2] * v[2] + v[3] * v[3]).sqrt();
                         let lim = IRRADIANCE_CONE * v[0].max(0.0);
@@ -264,8 +263,8 @@ pub fn run(spec: &GridSpec, inj: &super::inject::Injected, p: &crate::propagate:
     let pad = Padded::new(spec);
     let gvf = if p.occlusion { gv_faces(&inj.gv, &pad) } else { vec![0f32; pad.pc * 12] };
     let mut cur = inj.cur.clone();
-    let dir = p.formulation.directional();
-    if p.policy == POLICY_RESCALE {
+    let dir = p.propagation == crate::propagate::Propagation::Directional;
+    if p.policy == crate::propagate::EnergyPolicy::ClampRescale {
         rescale_init(&mut cur, &pad, dir);
     }
     let mut nxt = vec![0f32; pad.pc * 15];
@@ -273,9 +272,9 @@ pub fn run(spec: &GridSpec, inj: &super::inject::Injected, p: &crate::propagate:
     let mut stats = inj.stats.clone();
     for step in 1..=p.steps {
         let occ = crate::propagate::occludes(step, p.occlusion, p.occlusion_first_step);
-        stats.extend(propagate_step(&cur, &mut nxt, &mut acc, &gvf, &pad, occ, p.policy, p.formulation.face_scale(), dir));
+        stats.extend(propagate_step(&cur, &mut nxt, &mut acc, &gvf, &pad, occ, p.policy.id(), dir));
         std::mem::swap(&mut cur, &mut nxt);
     }
-    let out = finalize(&acc, spec, &pad, p.output_limited(), p.formulation.out_scale());
+    let out = finalize(&acc, spec, &pad, p.output_limited());
     Propagated { last: cur, acc, out, stats }
 }

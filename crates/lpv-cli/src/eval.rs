@@ -1,10 +1,10 @@
 //! `lpv reference`, `lpv render`, `lpv compare` and `lpv sweep`: accuracy against the path
 //! tracer.
 
-use crate::frame::{formulation, make_config, FormulationArg, FrameArgs, QualityArg};
+use crate::frame::{make_config, transport, FormulationArg, FrameArgs, QualityArg};
 use crate::DeviceArg;
 use clap::ValueEnum;
-use lpv::{Config, GridPlacement, Result, Scene};
+use lpv::{Config, GridPlacement, Result, Scene, Tuning};
 use std::path::PathBuf;
 
 #[derive(clap::Args)]
@@ -33,12 +33,12 @@ pub(crate) struct RenderArgs {
     pub(crate) out: PathBuf,
     #[command(flatten)]
     pub(crate) frame: FrameArgs,
-    /// Grid lookup offset along the normal, in cells [default: the formulation's measured
-    /// best: 1 for gather, 0.5 for the propagating transports].
+    /// Grid lookup offset along the normal, in cells [default: the transport's: 1 for the
+    /// gather, 0.5 for propagation].
     #[arg(long, value_name = "CELLS", allow_hyphen_values = true)]
     pub(crate) offset: Option<f32>,
-    /// Pick grid, steps, RSM, occlusion and formulation from this scene's measured
-    /// sweep.csv, overriding those options: by --max-error, else by --quality: fast
+    /// Pick grid, steps, RSM, transport, cascades, directions, occlusion and rotation from
+    /// this scene's measured sweep.csv, overriding those options: by --max-error, else by --quality: fast
     /// (fastest measured), balanced (fastest within 10 % of the best relative L2), accurate
     /// (lowest relative L2).
     #[arg(long, value_name = "SWEEP.csv")]
@@ -91,19 +91,19 @@ pub(crate) struct SweepArgs {
     /// Occlusion settings (on, off).
     #[arg(long, value_delimiter = ',', default_values = ["on", "off"])]
     pub(crate) occlusion: Vec<OnOff>,
-    /// Formulations: gather (the default transport), directional (the propagating one),
-    /// corrected (the notes' transport), crytek2009 (uncorrected, for comparison).
-    #[arg(long, value_delimiter = ',', default_values = ["gather", "directional", "corrected", "crytek2009"])]
+    /// Transports: gather (the default), directional (propagation with the directional
+    /// transport), corrected (propagation with the notes' transport).
+    #[arg(long, value_delimiter = ',', default_values = ["gather", "directional", "corrected"])]
     pub(crate) formulations: Vec<FormulationArg>,
     /// Cascade counts (`lpv grid --cascades`), swept with the gather only (column
-    /// `cascades`; the propagating formulations are swept with 1).
+    /// `cascades`; propagation is swept with 1).
     #[arg(long, value_delimiter = ',', default_values_t = [1])]
     pub(crate) cascades: Vec<u32>,
     /// Gather directions per cell (`lpv grid --directions`; 0 = each grid's automatic
     /// count), swept with the gather only (column `directions`).
     #[arg(long, value_delimiter = ',', default_values_t = [0])]
     pub(crate) directions: Vec<u32>,
-    /// Rotated gather directions (`lpv grid --rotate-directions`; on, off), swept with the
+    /// Rotated gather directions (`--tuning rotate-directions`; on, off), swept with the
     /// gather's single grids only (column `rotation`).
     #[arg(long, value_delimiter = ',', default_values = ["off"])]
     pub(crate) rotate_directions: Vec<OnOff>,
@@ -153,7 +153,7 @@ pub(crate) fn run_reference(a: &ReferenceArgs) -> Result<()> {
 
 pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
-    let mut config = make_config(&a.frame);
+    let (mut config, mut tuning) = make_config(&a.frame);
     if let Some(csv) = &a.sweep {
         use lpv_eval::sweep::Choice;
         let how = match (a.frame.placement.quality, a.max_error) {
@@ -169,24 +169,23 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         })?;
         println!(
             "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
-            csv.display(), r.formulation.name(), r.grid, r.cascades, r.directions, r.rotation, r.steps, r.rsm, r.occlusion, r.ms,
+            csv.display(), r.transport.name(), r.grid, r.cascades, r.directions, r.rotation, r.steps, r.rsm, r.occlusion, r.ms,
             r.metrics.relative_l2
         );
         config = Config {
             grid: GridPlacement::FitScene { cells: r.grid },
             rsm_resolution: r.rsm,
             steps: r.steps,
-            occlusion: r.occlusion,
-            formulation: r.formulation,
+            transport: r.transport,
             cascades: r.cascades,
-            // The row's count (0 in sweeps before the column, and for propagation: automatic).
-            gather_directions: r.directions,
-            gather_rotation: r.rotation,
+            // The row's count (0 for propagation: automatic).
+            directions: r.directions,
             ..config
         };
+        tuning = Tuning { occlusion: r.occlusion, rotate_directions: r.rotation, ..tuning };
     }
-    let offset_cells = a.offset.unwrap_or(config.formulation.default_offset_cells());
-    let settings = lpv_eval::render::RenderSettings { config, offset_cells };
+    let offset_cells = a.offset.unwrap_or(config.transport.default_offset_cells());
+    let settings = lpv_eval::render::RenderSettings { config, tuning, offset_cells };
     let r = match &a.from_grid {
         Some(dir) => lpv_eval::render::render_from_grid(&scene, &settings, dir)?,
         None => lpv_eval::render::render(&scene, &settings)?,
@@ -201,7 +200,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
     println!("{:<14} {:>10.3} ms", "total", r.total_ms);
     if let Some(v) = &r.view_depth {
         println!(
-            "view depth: median {:.4}, 90th percentile {:.4}; scene extent {:.4} = {:.1}× the 90th percentile (cascades paid off only above about 4: README \"Cascades\")",
+            "view depth: median {:.4}, 90th percentile {:.4}; scene extent {:.4} = {:.1}× the 90th percentile (cascades pay where the camera sees a small part of the scene: decision 0013)",
             v.p50, v.p90, v.extent, v.extent_over_p90
         );
     }
@@ -251,11 +250,7 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
         steps: a.steps.clone(),
         rsms: a.rsms.clone(),
         occlusion: a.occlusion.iter().map(|o| *o == OnOff::On).collect(),
-        formulations: a
-            .formulations
-            .iter()
-            .map(|&f| formulation(f))
-            .collect(),
+        transports: a.formulations.iter().map(|&f| transport(f)).collect(),
         cascades: a.cascades.clone(),
         directions: a.directions.clone(),
         rotation: a.rotate_directions.iter().map(|o| *o == OnOff::On).collect(),
@@ -275,7 +270,7 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
         let g = f.grid_relative_l2.map_or(String::new(), |x| format!("  grid L2 {x:.4}"));
         println!(
             "  {:<11} grid {:>3}{}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}{g}",
-            f.formulation.name(), f.grid, if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
+            f.transport.name(), f.grid, if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
             if f.directions > 0 { format!(" {} directions{}", f.directions, if f.rotation { " rotated" } else { "" }) } else { String::new() },
             f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2,
             f.metrics.energy_ratio

@@ -2,15 +2,16 @@
 
 use crate::DeviceArg;
 use clap::ValueEnum;
-use lpv::{output, Config, GridPlacement, Lpv, Result, Scene, ShGrid, Stats};
+use lpv::{output, Config, GridPlacement, Lpv, Result, Scene, ShGrid, Stats, Tuning};
 use std::path::PathBuf;
 
-/// The grid placement options: the preset and the grid size. Part of [`FrameArgs`], and
-/// all that `lpv oracle` takes (it must place its grid as `lpv grid` does).
+/// The grid placement options: the preset, the grid size and the cascades. Part of
+/// [`FrameArgs`], and all that `lpv oracle` takes (it must place its grid as `lpv grid`
+/// does).
 #[derive(clap::Args)]
 pub(crate) struct PlacementArgs {
-    /// Preset the other options start from: fast (grid 16, RSM 256, 2 gather levels),
-    /// balanced (grid 32, RSM 512, 3 levels), accurate (grid 32, RSM 1024, 3 levels, 256
+    /// Preset the other options start from: fast (grid 16, RSM 256, 64 directions),
+    /// balanced (grid 32, RSM 512, 128 directions), accurate (grid 32, RSM 1024, 256
     /// directions); all gather (steps 32 / 64 / 128 if propagating). With `lpv render
     /// --sweep`: chosen from that scene's measured front instead.
     #[arg(long, value_enum, default_value = "balanced")]
@@ -23,31 +24,18 @@ pub(crate) struct PlacementArgs {
     /// camera, cell size doubling outward, the outermost the fitted grid (gather only).
     #[arg(long, value_name = "K")]
     pub(crate) cascades: Option<u32>,
-    /// How far ahead of the camera (fraction of each cascade's extent, along the view
-    /// direction) the inner cascades are centred, in [-1, 1] (negative: behind the camera)
-    /// [default: 0.5].
-    #[arg(long, value_name = "F", allow_hyphen_values = true)]
-    pub(crate) cascade_push: Option<f32>,
 }
 
 impl PlacementArgs {
-    /// The preset `--quality` names, with `--grid` applied.
+    /// The preset `--quality` names, with `--grid` and `--cascades` applied.
     pub(crate) fn config(&self) -> Config {
         let p = Config::preset(match self.quality {
             QualityArg::Fast => lpv::Quality::Fast,
             QualityArg::Balanced => lpv::Quality::Balanced,
             QualityArg::Accurate => lpv::Quality::Accurate,
         });
-        let cells = match p.grid {
-            GridPlacement::FitScene { cells } => cells,
-            _ => unreachable!("presets fit the grid to the scene"),
-        };
-        Config {
-            grid: GridPlacement::FitScene { cells: self.cells.unwrap_or(cells) },
-            cascades: self.cascades.unwrap_or(p.cascades),
-            cascade_push: self.cascade_push.unwrap_or(p.cascade_push),
-            ..p
-        }
+        let cells = p.cells().expect("presets fit the grid to the scene");
+        Config { grid: GridPlacement::FitScene { cells: self.cells.unwrap_or(cells) }, cascades: self.cascades.unwrap_or(p.cascades), ..p }
     }
 }
 
@@ -60,47 +48,18 @@ pub(crate) struct FrameArgs {
     /// RSM resolution per light face, texels per side [default: the preset's, 512].
     #[arg(long = "rsm", value_name = "R")]
     pub(crate) rsm_resolution: Option<u32>,
-    /// Propagation steps of the propagating formulations [default: the preset's, 64].
+    /// Propagation steps of the propagating transports [default: the preset's, 64].
     #[arg(long, value_name = "K")]
     pub(crate) steps: Option<u32>,
-    /// Disable occlusion (the gather's rays and propagation see through geometry).
-    #[arg(long)]
-    pub(crate) no_occlusion: bool,
-    /// Radiometric chain and transport: gather (default: every cell gathers the light
-    /// arriving along --directions rays), directional (propagation with the directional
-    /// transport), corrected (the notes' transport), crytek2009 (uncorrected, for
-    /// comparison).
+    /// The transport: gather (default: every cell gathers the light arriving along
+    /// --directions rays), directional (propagation with the directional transport),
+    /// corrected (propagation with the notes' transport).
     #[arg(long, value_enum, default_value = "gather")]
     pub(crate) formulation: FormulationArg,
-    /// Directions per cell of the gather transport [default: the preset's, 128].
+    /// Directions per cell of the gather [default: the preset's, 4 per cell of the longest
+    /// axis: 128 at 32].
     #[arg(long, value_name = "D")]
     pub(crate) directions: Option<u32>,
-    /// Gather directions of each cascade, finest first, comma-separated (0 = automatic:
-    /// --directions for every cascade, 4× that for the outermost with the cascade merge)
-    /// [default: automatic].
-    #[arg(long, value_name = "D0,D1,..", value_parser = cascade_directions)]
-    pub(crate) cascade_directions: Option<[u32; 4]>,
-    /// Merged far field between cascades: each cascade's rays stop at twice the gather's
-    /// switch distance and read the next coarser cascade's far field along their direction
-    /// (so the outermost cascade's extra directions reach the finer ones) instead of
-    /// marching on to the scene's edge [default: on].
-    #[arg(long, value_enum, value_name = "on|off")]
-    pub(crate) cascade_merge: Option<OnOff>,
-    /// Planes in the finest cascade's footprint: where its records are downsampled into the
-    /// next cascade, a coarser cell keeps its own plane where the finer cells' planes agree
-    /// with it (off: a volume, as in the rest of the pyramid) [default: on].
-    #[arg(long, value_enum, value_name = "on|off")]
-    pub(crate) cascade_planes: Option<OnOff>,
-    /// Rotate the gather's direction table per 16 cells of a row (a fixed random rotation
-    /// each), so neighbouring cells sample different directions and the read averages their
-    /// sampling error: at 32–64 directions about the image of twice as many, at no
-    /// measurable cost. The plain march with 2 bands only (refused with merged cascades and
-    /// with --bands 3) [default: off].
-    #[arg(long, value_enum, value_name = "on|off")]
-    pub(crate) rotate_directions: Option<OnOff>,
-    /// Levels of the gather's cell pyramid (1 = the grid alone) [default: the preset's].
-    #[arg(long, value_name = "L")]
-    pub(crate) levels: Option<u32>,
     /// SH bands of the grid: 2, or 3 (gather only: band 2 in grid.exr layers sh4..sh8, read
     /// by `lpv render`) [default: 2].
     #[arg(long, value_name = "B", default_value_t = 2)]
@@ -112,46 +71,54 @@ pub(crate) struct FrameArgs {
     /// change (OpenCL; what `--repeat` of a static scene then times).
     #[arg(long)]
     pub(crate) reuse: bool,
-    /// Lattice blend of the RSM views (a spot's view direction and position, a directional
-    /// light's direction and a point light's cube-face origins snap to lattices in the
-    /// light's space, rendered from up to 4 nodes with weights summing to 1: slowly moving
-    /// lights change slowly) [default: on].
-    #[arg(long, value_enum, value_name = "on|off")]
-    pub(crate) rsm_blend: Option<OnOff>,
-    /// Work-item layout of the gather's march and the RSM binning: scalar (one cell or
-    /// triangle per work-item, for GPUs), lanes16 (16 per work-item in float16 lanes, for CPU
-    /// devices) or auto (by device type); the grid is the same bit for bit [default: auto].
-    #[arg(long, value_enum, value_name = "LAYOUT")]
-    pub(crate) kernel_layout: Option<KernelLayoutArg>,
+    /// The lab's settings (lpv::Tuning; their defaults are the product's), as
+    /// KEY=VALUE[,KEY=VALUE…]: occlusion=on|off, levels=1..4 (0: automatic),
+    /// rotate-directions=on|off, rsm-blend=on|off, occlusion-first-step=on|off,
+    /// kernel-layout=scalar|lanes16|auto, injection=privatised|atomic|auto.
+    #[arg(long, value_name = "KEY=VALUE,..", value_parser = parse_tuning)]
+    pub(crate) tuning: Option<Tuning>,
 }
 
-/// Parses `--cascade-directions`: up to [`lpv::cascade::MAX_CASCADES`] comma-separated
-/// counts, finest cascade first (the rest 0, automatic); `Config::validate` checks them.
-fn cascade_directions(s: &str) -> std::result::Result<[u32; 4], String> {
-    let v: Vec<&str> = s.split(',').map(str::trim).collect();
-    if v.len() > lpv::cascade::MAX_CASCADES as usize {
-        return Err(format!("{} counts: at most one per cascade, {}", v.len(), lpv::cascade::MAX_CASCADES));
+/// The keys `--tuning` takes, with their values.
+pub(crate) const TUNING_KEYS: &str = "occlusion=on|off, levels=0..4, rotate-directions=on|off, rsm-blend=on|off, \
+     occlusion-first-step=on|off, kernel-layout=scalar|lanes16|auto, injection=privatised|atomic|auto";
+
+/// Parses `--tuning`: comma-separated `KEY=VALUE` pairs over [`Tuning::default`].
+pub(crate) fn parse_tuning(s: &str) -> std::result::Result<Tuning, String> {
+    let mut t = Tuning::default();
+    for item in s.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+        let (k, v) = item.split_once('=').ok_or_else(|| format!("{item:?}: expected KEY=VALUE ({TUNING_KEYS})"))?;
+        let on = || match v {
+            "on" => Ok(true),
+            "off" => Ok(false),
+            _ => Err(format!("{k}={v}: must be on or off")),
+        };
+        match k {
+            "occlusion" => t.occlusion = on()?,
+            "levels" => t.levels = v.parse().map_err(|e| format!("levels={v}: {e}"))?,
+            "rotate-directions" => t.rotate_directions = on()?,
+            "rsm-blend" => t.rsm_blend = on()?,
+            "occlusion-first-step" => t.occlusion_first_step = on()?,
+            "kernel-layout" => {
+                t.kernel_layout = match v {
+                    "scalar" => lpv::KernelLayout::Scalar,
+                    "lanes16" => lpv::KernelLayout::Lanes16,
+                    "auto" => lpv::KernelLayout::Auto,
+                    _ => return Err(format!("kernel-layout={v}: must be scalar, lanes16 or auto")),
+                }
+            }
+            "injection" => {
+                t.injection = match v {
+                    "privatised" => lpv::Injection::Privatised,
+                    "atomic" => lpv::Injection::Atomic,
+                    "auto" => lpv::Injection::Auto,
+                    _ => return Err(format!("injection={v}: must be privatised, atomic or auto")),
+                }
+            }
+            _ => return Err(format!("unknown key {k:?}; the keys: {TUNING_KEYS}")),
+        }
     }
-    let mut d = [0u32; 4];
-    for (k, x) in v.iter().enumerate() {
-        d[k] = x.parse().map_err(|e| format!("entry {} ({x:?}): {e}", k + 1))?;
-    }
-    Ok(d)
-}
-
-/// `--kernel-layout` values ([`lpv::KernelLayout`]).
-#[derive(Clone, Copy, PartialEq, ValueEnum)]
-pub(crate) enum KernelLayoutArg {
-    Scalar,
-    Lanes16,
-    Auto,
-}
-
-/// A switch given as `on` or `off`.
-#[derive(Clone, Copy, PartialEq, ValueEnum)]
-pub(crate) enum OnOff {
-    On,
-    Off,
+    Ok(t)
 }
 
 #[derive(clap::Args)]
@@ -178,49 +145,36 @@ pub(crate) enum QualityArg {
 
 #[derive(Clone, Copy, PartialEq, ValueEnum)]
 pub(crate) enum FormulationArg {
+    Gather,
     Directional,
     Corrected,
-    Crytek2009,
-    Gather,
 }
 
-pub(crate) fn config(args: &GridArgs) -> Config {
+pub(crate) fn config(args: &GridArgs) -> (Config, Tuning) {
     make_config(&args.frame)
 }
 
-pub(crate) fn make_config(f: &FrameArgs) -> Config {
+/// The configuration and the lab's settings the frame options give.
+pub(crate) fn make_config(f: &FrameArgs) -> (Config, Tuning) {
     let p = f.placement.config();
-    Config {
+    let config = Config {
         rsm_resolution: f.rsm_resolution.unwrap_or(p.rsm_resolution),
         steps: f.steps.unwrap_or(p.steps),
-        occlusion: !f.no_occlusion,
-        formulation: formulation(f.formulation),
-        gather_directions: f.directions.unwrap_or(p.gather_directions),
-        gather_levels: f.levels.unwrap_or(p.gather_levels),
-        cascade_merge: f.cascade_merge.map_or(p.cascade_merge, |m| m == OnOff::On),
-        cascade_planes: f.cascade_planes.map_or(p.cascade_planes, |m| m == OnOff::On),
-        gather_rotation: f.rotate_directions.map_or(p.gather_rotation, |m| m == OnOff::On),
-        cascade_directions: f.cascade_directions.unwrap_or(p.cascade_directions),
+        transport: transport(f.formulation),
+        directions: f.directions.unwrap_or(p.directions),
         bands: f.bands,
         device: crate::device(f.device),
         reuse: f.reuse,
-        rsm_blend: f.rsm_blend.map_or(p.rsm_blend, |b| b == OnOff::On),
-        kernel_layout: match f.kernel_layout {
-            None => p.kernel_layout,
-            Some(KernelLayoutArg::Scalar) => lpv::KernelLayout::Scalar,
-            Some(KernelLayoutArg::Lanes16) => lpv::KernelLayout::Lanes16,
-            Some(KernelLayoutArg::Auto) => lpv::KernelLayout::Auto,
-        },
         ..p
-    }
+    };
+    (config, f.tuning.unwrap_or_default())
 }
 
-pub(crate) fn formulation(f: FormulationArg) -> lpv::Formulation {
+pub(crate) fn transport(f: FormulationArg) -> lpv::Transport {
     match f {
-        FormulationArg::Directional => lpv::Formulation::Directional,
-        FormulationArg::Corrected => lpv::Formulation::Corrected,
-        FormulationArg::Crytek2009 => lpv::Formulation::Crytek2009,
-        FormulationArg::Gather => lpv::Formulation::Gather,
+        FormulationArg::Gather => lpv::Transport::Gather,
+        FormulationArg::Directional => lpv::Transport::Directional,
+        FormulationArg::Corrected => lpv::Transport::Corrected,
     }
 }
 
@@ -229,7 +183,8 @@ pub(crate) fn run_grid(args: &GridArgs) -> Result<()> {
     if scene.report.degenerate_skipped > 0 {
         println!("skipped {} degenerate triangles", scene.report.degenerate_skipped);
     }
-    let mut lpv = Lpv::new(config(args))?;
+    let (c, t) = config(args);
+    let mut lpv = Lpv::with_tuning(c, t)?;
     println!("device: {}", lpv.device_name());
     let mut grid = lpv.compute(&scene)?;
     let cold = grid.stats.clone();
@@ -344,13 +299,12 @@ mod tests {
 
     #[test]
     fn defaults_and_flags_map_to_config() {
-        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o"]));
-        assert_eq!(c, Config::default());
-        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--grid", "16", "--rsm", "64", "--steps", "3"]));
+        assert_eq!(config(&parse(&["lpv", "grid", "s.json", "--out", "o"])), (Config::default(), Tuning::default()));
+        let (c, _) = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--grid", "16", "--rsm", "64", "--steps", "3"]));
         assert_eq!((c.grid, c.rsm_resolution, c.steps), (GridPlacement::FitScene { cells: 16 }, 64, 3));
-        let c = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--no-occlusion", "--device", "cpu"]));
-        assert_eq!((c.device, c.occlusion), (Device::Cpu, false));
-        assert_eq!(config(&parse(&["lpv", "grid", "s", "--out", "o", "--device", "opencl"])).device, Device::OpenCl);
+        let (c, t) = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--tuning", "occlusion=off,levels=2", "--device", "cpu"]));
+        assert_eq!((c.device, t.occlusion, t.levels), (Device::Cpu, false, 2));
+        assert_eq!(config(&parse(&["lpv", "grid", "s", "--out", "o", "--device", "opencl"])).0.device, Device::OpenCl);
         assert!(Cli::try_parse_from(["lpv", "grid", "s", "--out", "o", "--device", "gpu"]).is_err());
     }
 

@@ -15,8 +15,7 @@ pub(crate) struct OracleArgs {
     /// Output directory (created if missing): grid.exr and grid.json as `lpv grid` writes.
     #[arg(long, value_name = "DIR")]
     pub(crate) out: PathBuf,
-    /// `--quality`, `--grid`, `--cascades` and `--cascade-push`, exactly as `lpv grid`
-    /// takes them.
+    /// `--quality`, `--grid` and `--cascades`, exactly as `lpv grid` takes them.
     #[command(flatten)]
     pub(crate) placement: PlacementArgs,
     /// Stratified directions per cell.

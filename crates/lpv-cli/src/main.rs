@@ -73,6 +73,40 @@ enum DeviceArg {
     Cpu,
 }
 
+/// Frame options retired on 2026-12-23 (CHANGELOG), each with what replaced it: a script
+/// that still passes one stops with status 2 and this message instead of running with a
+/// different meaning.
+const RETIRED: &[(&str, &str)] = &[
+    ("--no-occlusion", "a lab setting now: use --tuning occlusion=off (decision 0011)"),
+    ("--levels", "the pyramid's levels follow the grid size (decision 0004); the lab overrides them with --tuning levels=L"),
+    ("--rotate-directions", "a lab setting now: use --tuning rotate-directions=on (decision 0012)"),
+    ("--rsm-blend", "a lab setting now: use --tuning rsm-blend=on|off (decision 0010)"),
+    ("--kernel-layout", "chosen by device type now (decision 0006); the lab overrides it with --tuning kernel-layout=L"),
+    ("--cascade-push", "removed: the inner cascades are centred half their extent ahead of the camera (decision 0013)"),
+    ("--cascade-merge", "removed: cascades always merge their far field (decision 0013)"),
+    ("--cascade-planes", "removed: the finest cascade's footprint always keeps its planes (decision 0013)"),
+    ("--cascade-directions", "removed: the outermost cascade gathers 4× --directions, the others --directions (decision 0013)"),
+];
+
+/// The retired option among `args` (the command line after the program name), as the
+/// message to print; `lpv sweep` keeps its own `--rotate-directions` list.
+fn retired(args: &[String]) -> Option<String> {
+    let sweep = args.first().is_some_and(|c| c == "sweep");
+    for (i, a) in args.iter().enumerate() {
+        let flag = a.split('=').next().unwrap_or(a);
+        if let Some((f, why)) = RETIRED.iter().find(|(f, _)| *f == flag) {
+            if !(sweep && *f == "--rotate-directions") {
+                return Some(format!("{f} was retired: {why}"));
+            }
+        }
+        let value = a.split_once('=').map(|(_, v)| v.to_string()).or_else(|| args.get(i + 1).cloned()).unwrap_or_default();
+        if (flag == "--formulation" || flag == "--formulations") && value.split(',').any(|v| v.trim() == "crytek2009") {
+            return Some(format!("{flag} crytek2009 was retired: the uncorrected chain was removed (decision 0009); use corrected"));
+        }
+    }
+    None
+}
+
 fn main() -> ExitCode {
     // Die quietly on a closed pipe (`lpv grid … | head`), as command-line tools do, rather
     // than panic in println!.
@@ -80,6 +114,11 @@ fn main() -> ExitCode {
     // SAFETY: restoring the default disposition of SIGPIPE before any thread starts.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    let args: Vec<String> = std::env::args_os().skip(1).map(|a| a.to_string_lossy().into_owned()).collect();
+    if let Some(msg) = retired(&args) {
+        eprintln!("error: {msg}");
+        return ExitCode::from(2);
     }
     let cli = Cli::parse();
     let result = match &cli.command {

@@ -47,7 +47,9 @@ fn cornell_grid_injects_the_independently_estimated_flux() {
     // Without options: the balanced preset (grid 32) with the gather transport, which has
     // no propagation steps (with `--formulation directional` its 64 steps are listed).
     assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 0);
-    for k in ["rsm", "inject", "propagate", "total"] {
+    // The transport is timed under its own name: `gather` (propagation: `propagate` and
+    // `finalize`).
+    for k in ["rsm", "inject", "gather", "total"] {
         assert!(st["timings_ms"][k].as_f64().is_some(), "timings_ms.{k} missing: {}", st["timings_ms"]);
     }
     let s = lpv::Scene::from_json(&scene()).unwrap();
@@ -93,7 +95,7 @@ fn errors_go_to_stderr_with_a_nonzero_exit() {
 }
 
 #[test]
-fn rsm_blend_is_a_frame_option_and_a_blended_frame_is_deterministic() {
+fn rsm_blend_is_a_lab_setting_and_a_blended_frame_is_deterministic() {
     // The Cornell spot moved off the lattice, so that the blend renders it from 4 nodes.
     let dir = scratch("blend-scene");
     let mesh = common::repo().join("scenes/cornell_box/CornellBox-Original.obj");
@@ -110,11 +112,11 @@ fn rsm_blend_is_a_frame_option_and_a_blended_frame_is_deterministic() {
             .arg(&scene)
             .arg("--out")
             .arg(&out)
-            .args(["--grid", "16", "--rsm", "128", "--device", "cpu", "--rsm-blend", blend])
+            .args(["--grid", "16", "--rsm", "128", "--device", "cpu", "--tuning", &format!("rsm-blend={blend}")])
             .env("RAYON_NUM_THREADS", threads)
             .output()
             .expect("lpv runs");
-        assert!(o.status.success(), "lpv grid --rsm-blend {blend} failed:\n{}", String::from_utf8_lossy(&o.stderr));
+        assert!(o.status.success(), "lpv grid --tuning rsm-blend={blend} failed:\n{}", String::from_utf8_lossy(&o.stderr));
         let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
         let data = lpv::output::read_grid_exr(&out.join("grid.exr"), [16, 16, 16]).unwrap();
         (data, json["stats"]["vpl_count"].as_u64().unwrap())
@@ -124,37 +126,39 @@ fn rsm_blend_is_a_frame_option_and_a_blended_frame_is_deterministic() {
     let (off, n_off) = run("blend-off", "off", "2");
     assert_eq!(bits(&on1), bits(&on2), "a blended frame differs between 1 and 2 rayon threads");
     assert!(n_on > 3 * n_off, "4 nodes render about 4× the VPLs: {n_on} against {n_off}");
-    assert_ne!(bits(&on1), bits(&off), "--rsm-blend off must change the frame");
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(&scene).arg("--out").arg(&*dir).args(["--rsm-blend", "maybe"]).output().unwrap();
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("rsm-blend"), "a bad --rsm-blend value is an error naming the flag");
+    assert_ne!(bits(&on1), bits(&off), "rsm-blend=off must change the frame");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(&scene).arg("--out").arg(&*dir).args(["--tuning", "rsm-blend=maybe"]).output().unwrap();
+    assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("rsm-blend=maybe"), "a bad value is a usage error naming the key");
 }
 
 #[test]
-fn kernel_layout_is_a_frame_option_and_changes_no_bit() {
+fn the_kernel_layout_changes_no_bit() {
     let Some(_) = common::opencl() else { return };
-    let run = |march: &str| grid(&format!("march-{march}"), &["--grid", "12", "--rsm", "128", "--device", "opencl", "--kernel-layout", march], &[]).0;
+    let run = |march: &str| grid(&format!("march-{march}"), &["--grid", "12", "--rsm", "128", "--device", "opencl", "--tuning", &format!("kernel-layout={march}")], &[]).0;
     let scalar = run("scalar");
     assert!(scalar.iter().any(|&v| v > 0.0), "the frame must hold light");
     for march in ["lanes16", "auto"] {
-        assert_eq!(bits(&run(march)), bits(&scalar), "--kernel-layout {march} changed the grid");
+        assert_eq!(bits(&run(march)), bits(&scalar), "kernel-layout={march} changed the grid");
     }
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("march-bad")).args(["--kernel-layout", "simd"]).output().unwrap();
-    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("kernel-layout"), "a bad --kernel-layout value is an error naming the flag");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("march-bad")).args(["--tuning", "kernel-layout=simd"]).output().unwrap();
+    assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("kernel-layout=simd"), "a bad value is a usage error naming the key");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("tuning-bad")).args(["--tuning", "march=scalar"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(2) && err.contains("unknown key \"march\"") && err.contains("kernel-layout="), "an unknown key lists the keys: {err}");
 }
 
 #[test]
-fn rotated_directions_are_a_frame_option_refused_with_merged_cascades() {
+fn rotated_directions_are_a_lab_setting_refused_with_cascades() {
     let base = ["--grid", "8", "--rsm", "64", "--directions", "16", "--device", "cpu"];
     let (plain, _) = grid("rot-default", &base, &[]);
-    let (off, _) = grid("rot-off", &[&base[..], &["--rotate-directions", "off"]].concat(), &[]);
-    assert_eq!(bits(&off), bits(&plain), "--rotate-directions off is the default");
-    let (on, _) = grid("rot-on", &[&base[..], &["--rotate-directions", "on"]].concat(), &[]);
-    assert_ne!(bits(&on), bits(&plain), "--rotate-directions on changed no bit");
+    let (off, _) = grid("rot-off", &[&base[..], &["--tuning", "rotate-directions=off"]].concat(), &[]);
+    assert_eq!(bits(&off), bits(&plain), "rotate-directions=off is the default");
+    let (on, _) = grid("rot-on", &[&base[..], &["--tuning", "rotate-directions=on"]].concat(), &[]);
+    assert_ne!(bits(&on), bits(&plain), "rotate-directions=on changed no bit");
     assert!(on.iter().any(|&v| v > 0.0), "the rotated frame must hold light");
-    grid("rot-plain-cascades", &[&base[..], &["--rotate-directions", "on", "--cascades", "2", "--cascade-merge", "off"]].concat(), &[]);
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("rot-merged")).args(base).args(["--rotate-directions", "on", "--cascades", "2"]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("rot-merged")).args(base).args(["--tuning", "rotate-directions=on", "--cascades", "2"]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("rotated directions with 2 merged cascades") && err.contains("--cascade-merge off"), "{err}");
+    assert!(o.status.code() == Some(1) && err.contains("rotated directions with 2 cascades"), "{err}");
 }
 
 #[test]
@@ -184,36 +188,46 @@ fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
 }
 
 #[test]
-fn a_negative_cascade_push_is_a_value_and_one_out_of_range_is_an_error_naming_it() {
-    // Behind the camera (in the documented [-1, 1]): accepted as a value, not as a flag.
-    let (data, json) = grid("push-neg", &["--grid", "8", "--cascades", "2", "--cascade-push", "-0.5", "--rsm", "64", "--directions", "16", "--device", "cpu"], &[]);
-    assert_eq!(json["cascades"].as_array().map(Vec::len), Some(2));
-    assert!(data.iter().any(|&v| v > 0.0), "the frame must hold light");
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("push-bad")).args(["--cascades", "2", "--cascade-push", "-2"]).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("cascade push -2"), "an out-of-range push is an error naming it: {err}");
+fn retired_flags_exit_2_naming_what_replaced_them() {
+    let out = scratch("retired");
+    let run = |cmd: &str, args: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_lpv"));
+        c.arg(cmd).arg(scene()).arg("--out").arg(&out).args(args);
+        c.output().unwrap()
+    };
+    for (args, names) in [
+        (&["--no-occlusion"][..], "--tuning occlusion=off"),
+        (&["--levels", "1"], "--tuning levels=L"),
+        (&["--levels=1"], "--tuning levels=L"),
+        (&["--rotate-directions", "on"], "--tuning rotate-directions=on"),
+        (&["--rsm-blend", "off"], "--tuning rsm-blend"),
+        (&["--kernel-layout", "scalar"], "--tuning kernel-layout"),
+        (&["--cascades", "2", "--cascade-push", "0.25"], "half their extent ahead"),
+        (&["--cascade-merge", "off"], "always merge"),
+        (&["--cascade-planes", "off"], "always keeps its planes"),
+        (&["--cascade-directions", "16,64"], "4× --directions"),
+        (&["--formulation", "crytek2009"], "use corrected"),
+    ] {
+        for cmd in ["grid", "render"] {
+            let o = run(cmd, args);
+            let err = String::from_utf8_lossy(&o.stderr);
+            assert_eq!(o.status.code(), Some(2), "lpv {cmd} {args:?}: {err}");
+            assert!(err.contains("was retired") && err.contains(names), "lpv {cmd} {args:?}: {err}");
+        }
+    }
+    let o = run("oracle", &["--cascade-push", "0.5"]);
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    // The sweep keeps its own --rotate-directions list; its crytek2009 transport is retired.
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("sweep").arg(scene()).arg("--out").arg(&out).args(["--formulations", "gather,crytek2009"]).output().unwrap();
+    assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("decision 0009"), "{}", String::from_utf8_lossy(&o.stderr));
 }
 
 #[test]
-fn cascade_directions_and_the_merge_are_flags_and_grid_json_lists_each_cascades_directions() {
+fn grid_json_lists_each_cascades_directions() {
     let base = ["--grid", "8", "--cascades", "2", "--rsm", "64", "--directions", "16", "--device", "cpu"];
     let dirs = |json: &serde_json::Value| -> Vec<u64> { json["cascades"].as_array().unwrap().iter().map(|c| c["directions"].as_u64().unwrap()).collect() };
-    // Automatic: --directions for the inner cascade, 4× for the outermost with the merge.
-    let (merged, json) = grid("cdirs-auto", &base, &[]);
+    // --directions for the inner cascade, 4× for the outermost (it feeds the merged far field).
+    let (data, json) = grid("cdirs-auto", &base, &[]);
     assert_eq!(dirs(&json), [16, 64]);
-    let (given, json) = grid("cdirs-given", &[&base[..], &["--cascade-directions", "16,64", "--cascade-merge", "on"]].concat(), &[]);
-    assert_eq!(dirs(&json), [16, 64]);
-    assert_eq!(bits(&merged), bits(&given), "the automatic counts are the ones given");
-    let (plain, json) = grid("cdirs-plain", &[&base[..], &["--cascade-merge", "off"]].concat(), &[]);
-    assert_eq!(dirs(&json), [16, 16], "without the merge every cascade takes --directions");
-    assert_ne!(bits(&plain), bits(&merged));
-    // The finest footprint's planes: on is the default, off runs (tests/cascades.rs measures it).
-    let (planes, _) = grid("cplanes-on", &[&base[..], &["--cascade-planes", "on"]].concat(), &[]);
-    assert_eq!(bits(&planes), bits(&merged), "--cascade-planes on is the default");
-    grid("cplanes-off", &[&base[..], &["--cascade-planes", "off"]].concat(), &[]);
-    for (bad, names) in [("8,16,24,32,40", "at most one per cascade"), ("16,x", "entry 2"), ("16,16,16", "cascade 2")] {
-        let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("cdirs-bad")).args(base).args(["--cascade-directions", bad]).output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success() && err.contains(names), "--cascade-directions {bad}: {err}");
-    }
+    assert!(data.iter().any(|&v| v > 0.0), "the frame must hold light");
 }

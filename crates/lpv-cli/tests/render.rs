@@ -32,7 +32,8 @@ fn render_reference_and_compare_clis() {
     assert_eq!(json["settings"]["formulation"], "gather");
     // The gather's measured best lookup offset is the default.
     assert_eq!(json["settings"]["offset_cells"], 1.0);
-    for k in ["rsm", "propagate", "gbuffer", "shade", "total"] {
+    assert_eq!(json["settings"]["tuning"]["levels"], 0, "the product's tuning: automatic levels");
+    for k in ["rsm", "gather", "gbuffer", "shade", "total"] {
         assert!(json["timings_ms"][k].is_number(), "timings_ms.{k}: {json}");
     }
     let o = lpv(&[s("reference"), scene.as_os_str(), s("--spp"), s("2"), s("--out"), f.as_os_str()]);

@@ -7,7 +7,7 @@
 //! not hardware counters.
 
 use lpv::error::Result;
-use lpv::{ClPipeline, Config, Device, GridPlacement, Lpv, Scene, ShGrid};
+use lpv::{ClPipeline, Config, Device, GridPlacement, Lpv, Scene, ShGrid, Tuning};
 use std::path::{Path, PathBuf};
 
 /// Flops per destination cell and step of `kernels/propagate.cl` with occlusion and the
@@ -71,13 +71,14 @@ fn time_frames(lpv: &mut Lpv, scene: &Scene, warm: usize) -> Result<FrameTimes> 
 /// Cell visits of the gather of `scene` on grid `spec` with configuration `c` (one view
 /// set, no cascades), from the CPU twin's stages: the work its byte and flop model counts.
 fn gather_visits(scene: &Scene, spec: &lpv::GridSpec, c: &Config) -> Result<u64> {
-    let views = lpv::rsm::frame_views(&scene.lights, scene.bounds(), c);
+    let t = Tuning::default();
+    let views = lpv::rsm::frame_views(&scene.lights, scene.bounds(), c.rsm_resolution, t.rsm_blend);
     let texels = lpv::cpu::rsm::render(&scene.triangles, &views, c.rsm_resolution as usize);
     let pad = lpv::propagate::Padded::new(spec);
-    let inj = lpv::cpu::inject::inject(&texels, spec, &pad, lpv::inject::vpl_offset(c.formulation));
-    let p = lpv::PropagateParams::from_config(c, spec);
-    let scene_occ = p.gather.scene_occluders.then(|| lpv::voxel::occluders(&scene.triangles, spec));
-    lpv::cpu::gather::visits(&[*spec], &[(&inj.cur, &inj.occ, scene_occ.as_deref())], &p.gather)
+    let inj = lpv::cpu::inject::inject(&texels, spec, &pad, lpv::inject::vpl_offset(true));
+    let g = lpv::GatherParams::from_config(c, &t, spec).ok_or_else(|| lpv::Error::Config("gather visits of a propagating configuration".into()))?;
+    let scene_occ = lpv::voxel::occluders(&scene.triangles, spec);
+    lpv::cpu::gather::visits(&[*spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g)
 }
 
 /// The configuration benchmarked: the default preset (what `lpv grid` computes without
@@ -97,7 +98,8 @@ pub struct StageRow {
     pub scene: String,
     /// Triangles of the scene.
     pub triangles: usize,
-    /// `rsm`, `inject`, `propagate` (incl. finalize) or `frame` (the whole frame).
+    /// `rsm`, `rsm_scalar`, `inject`, `inject_atomic`, the transport (`gather`, `gather_scalar`,
+    /// or `propagate` incl. finalize) or `frame` (the whole frame).
     pub stage: String,
     /// OpenCL milliseconds (median of the warm frames).
     pub cl_ms: f64,
@@ -217,8 +219,8 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         peak_gflops,
         peak_gather_gfloats,
         config: serde_json::json!({
-            "grid": 32, "rsm": base.rsm_resolution, "steps": base.steps, "occlusion": base.occlusion,
-            "formulation": base.formulation.name(),
+            "grid": 32, "rsm": base.rsm_resolution, "steps": base.steps, "occlusion": Tuning::default().occlusion,
+            "formulation": base.transport.name(),
         }),
         cl_frames: CL_FRAMES,
         cpu_frames: CPU_FRAMES,
@@ -231,7 +233,7 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
     };
     // Propagation's byte and flop models count cells × steps; the gather's count its cell
     // visits (GATHER_BYTES_PER_VISIT); it has no steps (its scaling rows are plain ms).
-    let gather = base.formulation == lpv::Formulation::Gather;
+    let gather = base.transport == lpv::Transport::Gather;
     let steps = if gather { 1.0 } else { base.steps as f64 };
     let mut loaded = Vec::new();
     for path in scenes {
@@ -247,7 +249,7 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         let mut lcpu = Lpv::new(config(Device::Cpu, 32, 512))?;
         let (_, sc, total_cpu) = time_frames(&mut lcpu, &scene, CPU_FRAMES)?;
         let cells = g.spec.cell_count() as f64;
-        let texels = lpv::rsm::frame_views(&scene.lights, scene.bounds(), lcl.config()).len() as f64 * 512.0 * 512.0;
+        let texels = lpv::rsm::frame_views(&scene.lights, scene.bounds(), 512, Tuning::default().rsm_blend).len() as f64 * 512.0 * 512.0;
         let vpls = g.stats.vpl_count as f64;
         let mut row = |stage: &str, cl_ms: f64, cpu_ms: f64, bytes: Option<f64>, flops: Option<f64>| {
             let gbs = bytes.map(|b| b / (cl_ms * 1e-3) / 1e9);
@@ -270,15 +272,15 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         row("rsm", ms_of(&st, "rsm"), ms_of(&sc, "rsm"), Some(texels * 56.0), None);
         // The GPU layout (KernelLayout::Scalar: one triangle, one cell per work-item) on the
         // same device, beside the default's (Lanes16 on CPU devices); same grid, same twin.
-        let scalar = Config { kernel_layout: lpv::KernelLayout::Scalar, ..config(Device::OpenCl, 32, 512) };
-        let (_, ss, _) = time_frames(&mut Lpv::new(scalar)?, &scene, CL_FRAMES)?;
+        let scalar = Tuning { kernel_layout: lpv::KernelLayout::Scalar, ..Tuning::default() };
+        let (_, ss, _) = time_frames(&mut Lpv::with_tuning(config(Device::OpenCl, 32, 512), scalar)?, &scene, CL_FRAMES)?;
         row("rsm_scalar", ms_of(&ss, "rsm"), ms_of(&sc, "rsm"), Some(texels * 56.0), None);
         let inject_bytes = texels * 48.0 + vpls * 96.0 + texels * 32.0 + 4.0 * cells * 48.0;
         row("inject", ms_of(&st, "inject"), ms_of(&sc, "inject"), Some(inject_bytes), None);
         // The atomic scatter (Injection::Atomic, the GPU path) on the same device and twin.
-        let atomic = |d| Config { injection: lpv::Injection::Atomic, ..config(d, 32, 512) };
-        let (_, sa, _) = time_frames(&mut Lpv::new(atomic(Device::OpenCl))?, &scene, CL_FRAMES)?;
-        let (_, sac, _) = time_frames(&mut Lpv::new(atomic(Device::Cpu))?, &scene, CPU_FRAMES)?;
+        let atomic = |d| Lpv::with_tuning(config(d, 32, 512), Tuning { injection: lpv::Injection::Atomic, ..Tuning::default() });
+        let (_, sa, _) = time_frames(&mut atomic(Device::OpenCl)?, &scene, CL_FRAMES)?;
+        let (_, sac, _) = time_frames(&mut atomic(Device::Cpu)?, &scene, CPU_FRAMES)?;
         row("inject_atomic", ms_of(&sa, "inject"), ms_of(&sac, "inject"), Some(inject_bytes), None);
         // The gather's model counts its cell visits (the twin's march on the twin's inputs).
         let visits = if gather { Some(gather_visits(&scene, &g.spec, lcl.config())? as f64) } else { None };
@@ -286,9 +288,13 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
             Some(v) => (v * GATHER_BYTES_PER_VISIT, v * GATHER_FLOPS_PER_VISIT),
             None => (cells * steps * PROPAGATE_BYTES_PER_CELL, cells * steps * PROPAGATE_FLOPS_PER_CELL),
         };
-        row("propagate", ms_of(&st, "propagate") + ms_of(&st, "finalize"), ms_of(&sc, "propagate"), Some(prop_bytes), Some(prop_flops));
+        // The transport's row: `gather` (and its GPU layout, `gather_scalar`), or
+        // `propagate` with its finalize.
+        let key = if gather { "gather" } else { "propagate" };
+        let transport_ms = |t: &[(String, f64)]| ms_of(t, key) + ms_of(t, "finalize");
+        row(key, transport_ms(&st), ms_of(&sc, key), Some(prop_bytes), Some(prop_flops));
         if gather {
-            row("propagate_scalar", ms_of(&ss, "propagate") + ms_of(&ss, "finalize"), ms_of(&sc, "propagate"), Some(prop_bytes), Some(prop_flops));
+            row("gather_scalar", transport_ms(&ss), ms_of(&sc, key), Some(prop_bytes), Some(prop_flops));
         }
         row("frame", total, total_cpu, None, None);
         loaded.push((path.clone(), scene));
@@ -308,13 +314,13 @@ fn scaling(scenes: &[(PathBuf, Scene)], steps: f64, report: &mut BenchReport) ->
     for res in [256u32, 512, 1024] {
         let mut l = Lpv::new(config(Device::OpenCl, 32, res))?;
         let (_, st, _) = time_frames(&mut l, scene, SCALING_FRAMES)?;
-        let texels = lpv::rsm::frame_views(&scene.lights, scene.bounds(), l.config()).len() as f64 * (res * res) as f64;
+        let texels = lpv::rsm::frame_views(&scene.lights, scene.bounds(), res, Tuning::default().rsm_blend).len() as f64 * (res * res) as f64;
         let (r, i) = (ms_of(&st, "rsm"), ms_of(&st, "inject"));
         report.rsm_scaling.push(RsmScaling { resolution: res, texels, rsm_ms: r, inject_ms: i, ns_per_texel: (r + i) * 1e6 / texels });
     }
     for n in [16u32, 32, 64] {
         let (g, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, n, 512))?, scene, SCALING_FRAMES)?;
-        let per_step = ms_of(&st, "propagate") / steps;
+        let per_step = (ms_of(&st, "gather") + ms_of(&st, "propagate")) / steps;
         let cells = g.spec.cell_count() as f64;
         report.grid_scaling.push(GridScaling { grid: n, cells, ms_per_step: per_step, ns_per_cell_step: per_step * 1e6 / cells });
     }

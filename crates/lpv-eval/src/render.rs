@@ -15,7 +15,7 @@
 //! [`lpv::config::MAX_RSM_RESOLUTION`], the primary hits are ray-cast with
 //! [`crate::bvh::Bvh`] instead ([`GbufferSource::RayCast`]).
 
-use lpv::config::{Config, MAX_RSM_RESOLUTION};
+use lpv::config::{Config, Tuning, MAX_RSM_RESOLUTION};
 use lpv::error::{Error, Result};
 use crate::reference::{camera_basis, camera_ray, Tracer};
 use lpv::rsm::View;
@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Normal offset of the grid lookup (cells) of the propagating transports (the usual half
-/// cell); each formulation's own default is [`lpv::Formulation::default_offset_cells`].
+/// cell); each formulation's own default is [`lpv::Transport::default_offset_cells`].
 pub const DEFAULT_OFFSET_CELLS: f32 = 0.5;
 
 /// How the G-buffer was produced.
@@ -155,8 +155,10 @@ pub fn shade(g: &Gbuffer, grid: &ShGrid, offset_cells: f32) -> Vec<[f32; 3]> {
 /// Settings of one render.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
-    /// The LPV configuration (grid, RSM, steps, occlusion, device).
+    /// The LPV configuration (grid, RSM, transport, device, ...).
     pub config: Config,
+    /// The lab's settings ([`Tuning::default`]: the product's).
+    pub tuning: Tuning,
     /// Normal offset of the grid lookup in cells.
     pub offset_cells: f32,
 }
@@ -164,7 +166,15 @@ pub struct RenderSettings {
 impl Default for RenderSettings {
     fn default() -> Self {
         let config = Config::default();
-        RenderSettings { config, offset_cells: config.formulation.default_offset_cells() }
+        RenderSettings::new(config)
+    }
+}
+
+impl RenderSettings {
+    /// `config` with the product's tuning, read at its transport's offset
+    /// ([`lpv::Transport::default_offset_cells`]).
+    pub fn new(config: Config) -> RenderSettings {
+        RenderSettings { config, tuning: Tuning::default(), offset_cells: config.transport.default_offset_cells() }
     }
 }
 
@@ -198,8 +208,7 @@ pub struct Rendered {
 }
 
 /// How far a camera sees, against the scene's size: the measure of the cascades' rule
-/// (README "Cascades": cascades paid only where `extent_over_p90` exceeded about 4,
-/// docs/ACCURACY.md "The preset rule").
+/// (decision 0013: cascades paid only where the camera sees a small part of the scene).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct ViewDepth {
     /// Median distance from the camera to the surfaces its pixels see (scene units).
@@ -246,7 +255,7 @@ fn render_with(scene: &Scene, s: &RenderSettings, from: Option<&Path>) -> Result
     if !(s.offset_cells.is_finite() && (-4.0..=4.0).contains(&s.offset_cells)) {
         return Err(Error::Config(format!("normal offset {} cells: must be in [-4, 4]", s.offset_cells)));
     }
-    let mut lpv = Lpv::new(s.config)?;
+    let mut lpv = Lpv::with_tuning(s.config, s.tuning)?;
     let device = lpv.device_name();
     let (grid, mut timings) = match from {
         None => {
@@ -322,13 +331,22 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
             "grid": cells,
             "rsm": c.rsm_resolution,
             "steps": c.steps,
-            "occlusion": c.occlusion,
-            "formulation": c.formulation.name(),
+            "occlusion": s.tuning.occlusion,
+            "formulation": c.transport.name(),
             "cascades": c.cascades,
             "directions": r.grid.stats.gather_directions,
-            "rotate_directions": c.gather_rotation,
+            "rotate_directions": s.tuning.rotate_directions,
             "device": format!("{:?}", c.device),
             "offset_cells": s.offset_cells,
+            "tuning": {
+                "occlusion": s.tuning.occlusion,
+                "levels": s.tuning.levels,
+                "rotate_directions": s.tuning.rotate_directions,
+                "rsm_blend": s.tuning.rsm_blend,
+                "occlusion_first_step": s.tuning.occlusion_first_step,
+                "kernel_layout": format!("{:?}", s.tuning.kernel_layout),
+                "injection": format!("{:?}", s.tuning.injection),
+            },
         },
         "device": r.device,
         "gbuffer": r.gbuffer,

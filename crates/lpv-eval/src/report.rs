@@ -99,7 +99,7 @@ fn headline_accuracy(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
 fn headline_speed(bench: &Value) -> String {
     let mut s = String::from("| scene | stage | OpenCL ms | CPU twin ms |\n|---|---|---|---|\n");
     for r in bench["rows"].as_array().into_iter().flatten() {
-        if r["stage"] == "frame" || (r["scene"] == "cornell_spot" && r["stage"] == "propagate") {
+        if r["stage"] == "frame" || (r["scene"] == "cornell_spot" && (r["stage"] == "gather" || r["stage"] == "propagate")) {
             s += &format!("| {} | {} | {} | {} |\n", r["scene"].as_str().unwrap_or("?"), r["stage"].as_str().unwrap_or("?"), num(&r["cl_ms"], 2), num(&r["cpu_ms"], 1));
         }
     }

@@ -27,10 +27,9 @@
 //!   wrong as (sorted by time, each with a lower relative L2 than every faster one), by the
 //!   image error.
 //!
-//! All three formulations are swept by default: the directional transport (the default of
-//! [`Config`]), the notes' corrected chain, and the uncorrected Crytek-2009 one
-//! ([`Formulation::Crytek2009`], for comparison only); the presets choose among the
-//! corrected ones (directional and corrected) only.
+//! All three transports are swept by default: the gather (the default of [`Config`]), the
+//! directional propagation and the notes' corrected one. Occlusion and the rotated
+//! directions are the lab's settings ([`Tuning`]) the sweep varies.
 //!
 //! Writes `DIR/sweep.csv` and, when a TrueType font is found (`LPV_FONT`, else DejaVu Sans /
 //! Liberation Sans in the usual system folders), `DIR/pareto.svg` and `DIR/pareto.png`:
@@ -41,7 +40,7 @@
 //! without an oracle removes stale ones.
 
 use crate::compare::{compare_pixels, Metrics};
-use lpv::config::{Config, Device, Formulation, GridPlacement};
+use lpv::config::{Config, Device, GridPlacement, Transport, Tuning};
 use lpv::error::{Error, Result};
 use crate::grid_compare::compare_grids;
 use crate::reference::{render_reference, write_reference};
@@ -62,21 +61,19 @@ pub struct SweepSpec {
     pub steps: Vec<u32>,
     /// RSM resolutions (texels per side).
     pub rsms: Vec<u32>,
-    /// Occlusion settings.
+    /// Occlusion settings ([`Tuning::occlusion`]).
     pub occlusion: Vec<bool>,
-    /// Formulations.
-    pub formulations: Vec<Formulation>,
+    /// Transports.
+    pub transports: Vec<Transport>,
     /// Cascade counts ([`lpv::Config::cascades`]); counts above 1 apply to the gather
-    /// only (the propagating formulations refuse cascades and are swept with one).
+    /// only (propagation refuses cascades and is swept with one).
     pub cascades: Vec<u32>,
-    /// Gather directions per cell ([`lpv::Config::gather_directions`]; 0 = each grid's
-    /// automatic count, the default); the propagating formulations ignore them and are
-    /// swept once.
+    /// Gather directions per cell ([`lpv::Config::directions`]; 0 = each grid's automatic
+    /// count, the default); propagation ignores them and is swept once.
     pub directions: Vec<u32>,
-    /// Rotated gather directions ([`lpv::Config::gather_rotation`], default off only);
-    /// on applies to the gather's plain march, here its single grids (the sweep's cascades
-    /// merge their far field, which refuses the rotation): every other configuration is
-    /// swept once, unrotated.
+    /// Rotated gather directions ([`Tuning::rotate_directions`], default off only); on
+    /// applies to the gather's single grids (cascades merge their far field, which
+    /// refuses the rotation): every other configuration is swept once, unrotated.
     pub rotation: Vec<bool>,
     /// Warm frames timed per configuration (median), at least 5.
     pub repeats: u32,
@@ -101,7 +98,7 @@ impl Default for SweepSpec {
             steps: vec![1, 2, 4, 8, 16, 32, 64],
             rsms: vec![64, 128, 256, 512, 1024],
             occlusion: vec![true, false],
-            formulations: vec![Formulation::Gather, Formulation::Directional, Formulation::Corrected, Formulation::Crytek2009],
+            transports: vec![Transport::Gather, Transport::Directional, Transport::Corrected],
             cascades: vec![1],
             directions: vec![0],
             rotation: vec![false],
@@ -126,14 +123,13 @@ pub struct SweepRow {
     pub rsm: u32,
     /// Occlusion on.
     pub occlusion: bool,
-    /// Formulation.
-    pub formulation: Formulation,
+    /// Transport.
+    pub transport: Transport,
     /// Cascades (1 = the single fitted grid).
     pub cascades: u32,
-    /// Gather directions per cell of the (finest) grid; 0 for the propagating formulations
-    /// (and in sweeps written before the column: the grid's automatic count).
+    /// Gather directions per cell of the (finest) grid; 0 for propagation.
     pub directions: u32,
-    /// Rotated gather directions ([`lpv::Config::gather_rotation`]).
+    /// Rotated gather directions ([`Tuning::rotate_directions`]).
     pub rotation: bool,
     /// Median warm frame time, ms.
     pub ms: f64,
@@ -271,8 +267,8 @@ pub fn mark_pareto(rows: &mut [SweepRow]) {
     }
 }
 
-/// Every configuration of `configs` with each of `values` set by `set`, `configs` outermost.
-fn expand<T: Copy>(configs: &[Config], values: &[T], set: impl Fn(&mut Config, T)) -> Vec<Config> {
+/// Every setting of `configs` with each of `values` set by `set`, `configs` outermost.
+fn expand<T: Copy>(configs: &[(Config, Tuning)], values: &[T], set: impl Fn(&mut (Config, Tuning), T)) -> Vec<(Config, Tuning)> {
     configs
         .iter()
         .flat_map(|c| {
@@ -296,7 +292,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         spec.steps.len(),
         spec.rsms.len(),
         spec.occlusion.len(),
-        spec.formulations.len(),
+        spec.transports.len(),
         spec.cascades.len(),
         spec.directions.len(),
         spec.rotation.len(),
@@ -315,34 +311,35 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     // values that do not apply fold into one configuration: the gather has no steps (the
     // first count), cascades and directions are the gather's (Config::validate refuses
     // cascades otherwise), the rotation its plain march of one grid.
-    let mut all = vec![Config { device: spec.device, ..Config::default() }];
-    all = expand(&all, &spec.grids, |c, cells| c.grid = GridPlacement::FitScene { cells });
-    all = expand(&all, &spec.steps, |c, k| c.steps = k);
-    all = expand(&all, &spec.rsms, |c, r| c.rsm_resolution = r);
-    all = expand(&all, &spec.occlusion, |c, o| c.occlusion = o);
-    all = expand(&all, &spec.formulations, |c, f| c.formulation = f);
-    all = expand(&all, &spec.cascades, |c, k| c.cascades = k);
-    all = expand(&all, &spec.directions, |c, d| c.gather_directions = d);
-    all = expand(&all, &spec.rotation, |c, r| c.gather_rotation = r);
-    let mut configs: Vec<Config> = Vec::new();
-    for mut c in all {
-        if c.formulation == Formulation::Gather {
+    let mut all = vec![(Config { device: spec.device, ..Config::default() }, Tuning::default())];
+    all = expand(&all, &spec.grids, |(c, _), cells| c.grid = GridPlacement::FitScene { cells });
+    all = expand(&all, &spec.steps, |(c, _), k| c.steps = k);
+    all = expand(&all, &spec.rsms, |(c, _), r| c.rsm_resolution = r);
+    all = expand(&all, &spec.occlusion, |(_, t), o| t.occlusion = o);
+    all = expand(&all, &spec.transports, |(c, _), f| c.transport = f);
+    all = expand(&all, &spec.cascades, |(c, _), k| c.cascades = k);
+    all = expand(&all, &spec.directions, |(c, _), d| c.directions = d);
+    all = expand(&all, &spec.rotation, |(_, t), r| t.rotate_directions = r);
+    let mut configs: Vec<(Config, Tuning)> = Vec::new();
+    for (mut c, mut t) in all {
+        if c.transport == Transport::Gather {
             c.steps = spec.steps[0];
         } else {
-            (c.cascades, c.gather_directions) = (1, 0);
+            (c.cascades, c.directions) = (1, 0);
         }
-        c.gather_rotation &= c.formulation == Formulation::Gather && c.cascades == 1;
-        if !configs.contains(&c) {
-            configs.push(c);
+        t.rotate_directions &= c.transport == Transport::Gather && c.cascades == 1;
+        if !configs.contains(&(c, t)) {
+            configs.push((c, t));
         }
     }
-    for c in &configs {
+    for (c, t) in &configs {
         c.validate()?;
+        t.validate(c)?;
     }
     // One oracle per (grid size, cascade count) that a configuration uses.
     let mut sizes: Vec<(u32, u32)> = configs
         .iter()
-        .map(|c| (c.cells().expect("sweep grids are fitted"), c.cascades))
+        .map(|(c, _)| (c.cells().expect("sweep grids are fitted"), c.cascades))
         .collect();
     sizes.sort_unstable();
     sizes.dedup();
@@ -373,10 +370,10 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     let mut device = String::new();
     let mut gb = None;
     let mut gbuffer_ms = 0.0;
-    for c in configs {
+    for (c, t) in configs {
         let GridPlacement::FitScene { cells } = c.grid else { unreachable!("sweep grids are fitted") };
-        bar.set_message(format!("grid {cells} steps {} rsm {} occl {}", c.steps, c.rsm_resolution, c.occlusion));
-        let mut lpv = Lpv::new(c)?;
+        bar.set_message(format!("grid {cells} steps {} rsm {} occl {}", c.steps, c.rsm_resolution, t.occlusion));
+        let mut lpv = Lpv::with_tuning(c, t)?;
         device = lpv.device_name();
         let mut grid = lpv.compute(scene)?;
         let mut ms = Vec::with_capacity(spec.repeats as usize);
@@ -391,7 +388,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             gbuffer_ms = t.elapsed().as_secs_f64() * 1e3;
         }
         drop(lpv);
-        let img = shade(gb.as_ref().expect("set above"), &grid, c.formulation.default_offset_cells());
+        let img = shade(gb.as_ref().expect("set above"), &grid, c.transport.default_offset_cells());
         let metrics = compare_pixels(&img, &reference)?;
         let gm = match sizes.iter().position(|&n| n == (cells, c.cascades)) {
             Some(k) => Some(compare_grids(&grid, &oracle_grids[k], None)?),
@@ -401,11 +398,11 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             grid: cells,
             steps: c.steps,
             rsm: c.rsm_resolution,
-            occlusion: c.occlusion,
-            formulation: c.formulation,
+            occlusion: t.occlusion,
+            transport: c.transport,
             cascades: c.cascades,
             directions: grid.stats.gather_directions,
-            rotation: c.gather_rotation,
+            rotation: t.rotate_directions,
             ms: median(ms),
             metrics,
             pareto: false,
@@ -469,24 +466,13 @@ pub const GRID_PNG_FILE: &str = "pareto_grid.png";
 
 /// Header of `sweep.csv`: one row per LPV configuration (`kind = lpv`) and per path-tracer
 /// point (`kind = path_tracer`); `ms` is the median warm frame (LPV) or wall-clock (path
-/// tracer) time; empty fields do not apply. The grid-space error against the oracle
-/// (`grid_relative_l2`, `grid_energy_ratio`) is empty without one and for the path tracer;
-/// those two columns were appended to [`CSV_HEADER_V1`] ([`CSV_HEADER_V2`]), then the
-/// cascade count (`cascades`, [`CSV_HEADER_V3`]), then the gather directions per cell of
-/// the (finest) grid (`directions`, 0 for the propagating formulations) and the rotated
-/// directions (`rotation`, on / off); the last three are empty for the path tracer.
-/// [`read_csv`] reads all four.
+/// tracer) time; empty fields do not apply. `formulation` is the transport's name
+/// ([`Transport::name`]); the grid-space error against the oracle (`grid_relative_l2`,
+/// `grid_energy_ratio`) is empty without one and for the path tracer; `directions` is the
+/// gather directions per cell of the (finest) grid (0 for propagation), `rotation` on or
+/// off; `cascades`, `directions` and `rotation` are empty for the path tracer.
 pub const CSV_HEADER: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
      pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation";
-/// The 17-column header of sweeps before the directions and rotation columns.
-pub const CSV_HEADER_V3: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
-     pareto,grid_relative_l2,grid_energy_ratio,cascades";
-/// The 16-column header of sweeps before the cascades column.
-pub const CSV_HEADER_V2: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
-     pareto,grid_relative_l2,grid_energy_ratio";
-/// The 14-column header of sweeps before the grid-space columns.
-pub const CSV_HEADER_V1: &str =
-    "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,pareto";
 
 fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let mut s = String::from(CSV_HEADER);
@@ -496,7 +482,7 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     for r in rows {
         s += &format!(
             "lpv,{},{},{},{},{},,{},{},{},{},{},{},{},{}\n",
-            r.formulation.name(),
+            r.transport.name(),
             r.grid,
             r.steps,
             r.rsm,
@@ -593,14 +579,12 @@ where
     let on = RGBColor(40, 90, 200);
     let off = RGBColor(230, 140, 30);
     let series = [
-        (Formulation::Gather, true, on, "LPV gather (default), occlusion on"),
-        (Formulation::Gather, false, off, "LPV gather (default), occlusion off"),
-        (Formulation::Directional, true, on, "LPV directional, occlusion on"),
-        (Formulation::Directional, false, off, "LPV directional, occlusion off"),
-        (Formulation::Corrected, true, on, "LPV corrected (notes' transport), occlusion on"),
-        (Formulation::Corrected, false, off, "LPV corrected (notes' transport), occlusion off"),
-        (Formulation::Crytek2009, true, on, "LPV Crytek 2009 (uncorrected), occlusion on"),
-        (Formulation::Crytek2009, false, off, "LPV Crytek 2009 (uncorrected), occlusion off"),
+        (Transport::Gather, true, on, "LPV gather (default), occlusion on"),
+        (Transport::Gather, false, off, "LPV gather (default), occlusion off"),
+        (Transport::Directional, true, on, "LPV directional, occlusion on"),
+        (Transport::Directional, false, off, "LPV directional, occlusion off"),
+        (Transport::Corrected, true, on, "LPV corrected (notes' transport), occlusion on"),
+        (Transport::Corrected, false, off, "LPV corrected (notes' transport), occlusion off"),
     ];
     // Cascaded gathers: filled triangles, one series and shade of green per cascade count.
     let mut counts: Vec<u32> = rows.iter().map(|r| r.cascades).filter(|&k| k > 1).collect();
@@ -633,34 +617,28 @@ where
     for (form, occl, colour, label) in series {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.occlusion == occl && r.formulation == form && r.cascades == 1 && !r.rotation)
+            .filter(|r| r.occlusion == occl && r.transport == form && r.cascades == 1 && !r.rotation)
             .filter_map(|r| Some((r.ms, panel.error(r)?)))
             .collect();
         if pts.is_empty() {
             continue;
         }
-        // Gather: filled triangles; directional: filled circles; corrected: open circles;
-        // uncorrected: crosses.
-        if form == Formulation::Gather {
+        // Gather: filled triangles; directional: filled circles; corrected: open circles.
+        if form == Transport::Gather {
             c.draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 4, colour.filled())))
                 .map_err(e)?
                 .label(label)
                 .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.filled()));
-        } else if form == Formulation::Directional {
+        } else if form == Transport::Directional {
             c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.filled())))
                 .map_err(e)?
                 .label(label)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.filled()));
-        } else if form == Formulation::Corrected {
+        } else {
             c.draw_series(pts.iter().map(|&p| Circle::new(p, 3, colour.stroke_width(1))))
                 .map_err(e)?
                 .label(label)
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.stroke_width(1)));
-        } else {
-            c.draw_series(pts.iter().map(|&p| Cross::new(p, 4, colour.stroke_width(1))))
-                .map_err(e)?
-                .label(label)
-                .legend(move |(x, y)| Cross::new((x + 10, y), 4, colour.stroke_width(1)));
         }
     }
     // The front of this panel's error: sorted by time, each below every faster one.
@@ -704,18 +682,19 @@ pub enum Choice {
     MaxError(f64),
 }
 
-/// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`]: [`CSV_HEADER`], or the
-/// older [`CSV_HEADER_V2`] without the cascades column (1 cascade) or [`CSV_HEADER_V1`]
-/// also without the grid-space columns (their fields then `None`).
+/// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`] ([`CSV_HEADER`]). The
+/// shorter headers of sweeps written before 2026-12-21 (14, 16 or 17 columns) are refused
+/// with a message to sweep again (CHANGELOG).
 pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let bad = |line: usize, msg: &str| Error::Parse { path: path.to_owned(), line, msg: msg.to_string() };
     let mut lines = text.lines().enumerate();
     let fields = match lines.next() {
         Some((_, h)) if h == CSV_HEADER => 19,
-        Some((_, h)) if h == CSV_HEADER_V3 => 17,
-        Some((_, h)) if h == CSV_HEADER_V2 => 16,
-        Some((_, h)) if h == CSV_HEADER_V1 => 14,
+        Some((_, h)) if CSV_HEADER.starts_with(h) && h.starts_with("kind,formulation,") => {
+            let n = h.split(',').count();
+            return Err(bad(1, &format!("a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 19-column file")));
+        }
         _ => return Err(bad(1, "not a sweep.csv: the header differs")),
     };
     let mut rows = Vec::new();
@@ -727,12 +706,10 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
         if f[0] != "lpv" {
             continue;
         }
-        let formulation = match f[1] {
-            "directional" => Formulation::Directional,
-            "corrected" => Formulation::Corrected,
-            "crytek2009" => Formulation::Crytek2009,
-            "gather" => Formulation::Gather,
-            _ => return Err(bad(i + 1, "field 2: formulation must be directional, corrected, crytek2009 or gather")),
+        let transport = match (f[1], Transport::from_name(f[1])) {
+            (_, Some(t)) => t,
+            ("crytek2009", None) => return Err(bad(i + 1, "field 2: the crytek2009 formulation was removed (decision 0009)")),
+            _ => return Err(bad(i + 1, "field 2: formulation must be gather, directional or corrected")),
         };
         let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad(i + 1, &format!("field {} is not a number", k + 1)));
         // An absent (old file) or empty grid-space field: no oracle.
@@ -754,19 +731,13 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
             steps: num(3)? as u32,
             rsm: num(4)? as u32,
             occlusion: f[5] == "on",
-            formulation,
-            cascades: match f.get(16) {
-                None => 1,
-                Some(v) => v.parse().map_err(|_| bad(i + 1, "field 17: cascades is not a whole number"))?,
-            },
-            directions: match f.get(17) {
-                None => 0,
-                Some(v) => v.parse().map_err(|_| bad(i + 1, "field 18: directions is not a whole number"))?,
-            },
-            rotation: match f.get(18) {
-                None | Some(&"off") => false,
-                Some(&"on") => true,
-                Some(_) => return Err(bad(i + 1, "field 19: rotation must be on or off")),
+            transport,
+            cascades: f[16].parse().map_err(|_| bad(i + 1, "field 17: cascades is not a whole number"))?,
+            directions: f[17].parse().map_err(|_| bad(i + 1, "field 18: directions is not a whole number"))?,
+            rotation: match f[18] {
+                "off" => false,
+                "on" => true,
+                _ => return Err(bad(i + 1, "field 19: rotation must be on or off")),
             },
             ms: num(7)?,
             metrics,
@@ -782,9 +753,7 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
 /// The cost of choosing is the sweep that measured the rows (minutes per scene; see the
 /// README), choosing itself is a scan.
 pub fn choose(rows: &[SweepRow], how: Choice) -> Option<&SweepRow> {
-    // The uncorrected formulation is measured for comparison, never chosen.
-    let rows: Vec<&SweepRow> = rows.iter().filter(|r| r.formulation != Formulation::Crytek2009).collect();
-    let rows = rows.into_iter();
+    let rows = rows.iter();
     let fastest = |limit: f64| {
         rows.clone().filter(|r| r.metrics.relative_l2 <= limit).min_by(|a, b| a.ms.total_cmp(&b.ms))
     };
@@ -809,7 +778,7 @@ mod tests {
             steps: 1,
             rsm: 64,
             occlusion: true,
-            formulation: Formulation::Corrected,
+            transport: Transport::Corrected,
             cascades: 1,
             directions: 0,
             rotation: false,
@@ -849,7 +818,6 @@ mod tests {
         write_csv(&r, &[pt], &p).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with(&format!("{CSV_HEADER}\n")));
-        assert!(CSV_HEADER.starts_with(CSV_HEADER_V1) && CSV_HEADER.starts_with(CSV_HEADER_V2) && CSV_HEADER.starts_with(CSV_HEADER_V3));
         assert!(CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation"));
         // The path tracer's grid-space fields, and those of a row without an oracle, are empty.
         assert!(text.lines().all(|l| l.split(',').count() == 19));
@@ -858,35 +826,16 @@ mod tests {
         let back = read_csv(&p).unwrap();
         assert_eq!(back, r.iter().map(|r| SweepRow { metrics: Metrics { masked_pixels: 0, pixels: 0, ..r.metrics }, ..r.clone() }).collect::<Vec<_>>());
         assert_eq!((back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto), (1.0, 0.9, false, true));
-        // A 16-column sweep (before the cascades column) reads as one cascade; a 17-column
-        // one (before the directions and rotation) as the automatic count, unrotated.
-        std::fs::write(&p, format!("{CSV_HEADER_V2}\nlpv,gather,8,1,64,on,,1,0.9,1,0,0,0,true,0.5,1\n")).unwrap();
-        assert_eq!(read_csv(&p).unwrap()[0].cascades, 1);
-        std::fs::write(&p, format!("{CSV_HEADER_V3}\nlpv,gather,8,1,64,on,,1,0.9,1,0,0,0,true,0.5,1,2\n")).unwrap();
-        let v3 = &read_csv(&p).unwrap()[0];
-        assert_eq!((v3.cascades, v3.directions, v3.rotation), (2, 0, false));
+        // The shorter headers of older sweeps are refused with a message naming them.
+        std::fs::write(&p, "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,pareto\n").unwrap();
+        let e = read_csv(&p).unwrap_err().to_string();
+        assert!(e.contains("14 columns") && e.contains("run lpv sweep again"), "{e}");
+        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,crytek2009,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off\n")).unwrap();
+        assert!(read_csv(&p).unwrap_err().to_string().contains("removed"));
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(matches!(read_csv(&p), Err(Error::Parse { line: 1, .. })));
         std::fs::write(&p, format!("{CSV_HEADER}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true\n")).unwrap();
         assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 19-column header");
-    }
-
-    #[test]
-    fn reads_the_old_14_column_csv() {
-        let tmp = tempfile::tempdir().unwrap();
-        let p = tmp.path().join("sweep.csv");
-        let old = format!(
-            "{CSV_HEADER_V1}\nlpv,directional,16,8,256,off,,2.5,0.4,0.9,0.1,0.2,0.3,true\npath_tracer,,,,,,1,30,0.8,1,0.5,0.9,1.2,\n"
-        );
-        std::fs::write(&p, old).unwrap();
-        let back = read_csv(&p).unwrap();
-        assert_eq!(back.len(), 1);
-        let r = &back[0];
-        assert_eq!((r.formulation, r.grid, r.steps, r.rsm, r.occlusion, r.ms), (Formulation::Directional, 16, 8, 256, false, 2.5));
-        assert_eq!((r.metrics.relative_l2, r.metrics.p99, r.pareto), (0.4, 0.3, true));
-        assert_eq!((r.grid_relative_l2, r.grid_energy_ratio), (None, None));
-        std::fs::write(&p, format!("{CSV_HEADER_V1}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true,0.5,1\n")).unwrap();
-        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "16 fields under the old header");
     }
 
     #[test]

@@ -5,11 +5,11 @@
 #[path = "../../../tests/common/mod.rs"]
 mod common;
 
-use lpv::{Config, Device, Formulation, GridPlacement, Lpv};
+use lpv::{Config, Device, GridPlacement, Lpv, Transport, Tuning};
 use lpv_eval::grid_compare::compare_grids;
 
-fn config(cells: u32, formulation: Formulation) -> Config {
-    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 256, formulation, device: Device::Cpu, ..Config::default() }
+fn config(cells: u32, transport: Transport) -> Config {
+    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 256, transport, device: Device::Cpu, ..Config::default() }
 }
 
 #[test]
@@ -18,10 +18,10 @@ fn the_gather_is_closer_to_the_oracle_than_propagation() {
     // 1024 rays, noise ≈ 0.06; RSM 256): gather 0.34, directional propagation 0.47.
     let scene = common::cornell();
     let (lo, hi) = scene.bounds();
-    let spec = config(16, Formulation::Gather).grid_spec(lo, hi).unwrap();
+    let spec = config(16, Transport::Gather).grid_spec(lo, hi).unwrap();
     let oracle = lpv_eval::oracle::grid(&scene, &spec, 1024, lpv_eval::oracle::DEFAULT_SEED).unwrap();
-    let gather = Lpv::new(config(16, Formulation::Gather)).unwrap().compute(&scene).unwrap();
-    let prop = Lpv::new(config(16, Formulation::Directional)).unwrap().compute(&scene).unwrap();
+    let gather = Lpv::new(config(16, Transport::Gather)).unwrap().compute(&scene).unwrap();
+    let prop = Lpv::new(config(16, Transport::Directional)).unwrap().compute(&scene).unwrap();
     assert_eq!(gather.spec, oracle.spec);
     let (g, p) = (compare_grids(&gather, &oracle, None).unwrap(), compare_grids(&prop, &oracle, None).unwrap());
     eprintln!("grid relative L2 against the oracle: gather {:.3} (energy {:.3}), directional {:.3} (energy {:.3})", g.relative_l2, g.energy_ratio, p.relative_l2, p.energy_ratio);
@@ -33,7 +33,7 @@ fn the_gather_is_closer_to_the_oracle_than_propagation() {
 
 #[test]
 fn rotated_directions_bring_few_directions_closer_to_the_converged_image() {
-    // Config::gather_rotation: each row segment samples its own rotation of the table, so
+    // Tuning::rotate_directions: each row segment samples its own rotation of the table, so
     // the read's interpolation between cells averages their sampling errors instead of
     // every cell sharing one. Cornell box, 16³ on the twin, camera image against the same
     // gather converged (1024 directions, unrotated); measured (2026-12-21), relative L2 /
@@ -41,8 +41,8 @@ fn rotated_directions_bring_few_directions_closer_to_the_converged_image() {
     // 0.423 / 0.966 against 0.324 / 1.003.
     let scene = common::cornell();
     let frame = |directions: u32, rotation: bool| {
-        let config = Config { gather_directions: directions, gather_rotation: rotation, ..config(16, Formulation::Gather) };
-        let s = lpv_eval::render::RenderSettings { config, ..Default::default() };
+        let config = Config { directions, ..config(16, Transport::Gather) };
+        let s = lpv_eval::render::RenderSettings { tuning: Tuning { rotate_directions: rotation, ..Tuning::default() }, ..lpv_eval::render::RenderSettings::new(config) };
         lpv_eval::render::render(&scene, &s).unwrap().rgb
     };
     let converged = frame(1024, false);

@@ -101,17 +101,16 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     };
     let dir = scratch("sweep");
     let r = lpv_eval::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
-    // 2 grids × 2 occlusion settings × 4 formulations (gather, directional, corrected,
-    // Crytek 2009).
-    assert_eq!((r.rows.len(), r.pt.len()), (16, 2));
-    for f in [lpv::Formulation::Gather, lpv::Formulation::Directional, lpv::Formulation::Corrected, lpv::Formulation::Crytek2009] {
-        assert_eq!(r.rows.iter().filter(|r| r.formulation == f).count(), 4, "{f:?} rows");
+    // 2 grids × 2 occlusion settings × 3 transports (gather, directional, corrected).
+    assert_eq!((r.rows.len(), r.pt.len()), (12, 2));
+    for f in [lpv::Transport::Gather, lpv::Transport::Directional, lpv::Transport::Corrected] {
+        assert_eq!(r.rows.iter().filter(|r| r.transport == f).count(), 4, "{f:?} rows");
     }
     assert!(r.rows.iter().any(|r| r.pareto));
     assert!(r.rows.iter().all(|r| r.ms > 0.0 && r.metrics.relative_l2 > 0.0));
     for row in &r.rows {
         let (l2, e) = (row.grid_relative_l2.unwrap(), row.grid_energy_ratio.unwrap());
-        assert!(l2.is_finite() && l2 > 0.0 && e.is_finite() && e > 0.0, "grid {} {:?}: {l2} {e}", row.grid, row.formulation);
+        assert!(l2.is_finite() && l2 > 0.0 && e.is_finite() && e > 0.0, "grid {} {:?}: {l2} {e}", row.grid, row.transport);
     }
     assert_eq!(r.oracles.iter().map(|o| (o.cells, o.rays, o.cached)).collect::<Vec<_>>(), [(8, 64, false), (16, 64, false)]);
     for n in [8, 16] {
@@ -123,16 +122,17 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     assert_eq!(csv.lines().next().unwrap(), lpv_eval::sweep::CSV_HEADER);
     // The cascades column was appended after the grid-space ones (an extension).
     assert!(csv.lines().next().unwrap().ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation"));
-    assert_eq!(csv.lines().count(), 1 + 16 + 2);
+    assert_eq!(csv.lines().count(), 1 + 12 + 2);
     assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.ends_with(",,,")), "{csv}");
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
-    assert_eq!(back.iter().map(|r| r.formulation).collect::<Vec<_>>(), r.rows.iter().map(|r| r.formulation).collect::<Vec<_>>());
+    assert_eq!(back.iter().map(|r| r.transport).collect::<Vec<_>>(), r.rows.iter().map(|r| r.transport).collect::<Vec<_>>());
     let grid_errs = |rows: &[lpv_eval::sweep::SweepRow]| {
         rows.iter().map(|r| (r.grid_relative_l2, r.grid_energy_ratio)).collect::<Vec<_>>()
     };
     assert_eq!(grid_errs(&back), grid_errs(&r.rows));
     let chosen = lpv_eval::sweep::choose(&back, lpv_eval::sweep::Choice::Accurate).unwrap();
-    assert_ne!(chosen.formulation, lpv::Formulation::Crytek2009, "presets never choose the uncorrected formulation");
+    let best = back.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
+    assert_eq!(chosen.metrics.relative_l2, best, "accurate chooses the lowest error");
     if r.charts {
         for f in ["pareto.svg", "pareto.png", "pareto_grid.svg", "pareto_grid.png"] {
             assert!(dir.join(f).is_file(), "{f} missing");
@@ -158,7 +158,7 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     assert!(r.oracles.is_empty() && r.rows.iter().all(|r| r.grid_relative_l2.is_none() && r.grid_energy_ratio.is_none()));
     assert!(!dir.join("pareto_grid.svg").exists() && !dir.join("pareto_grid.png").exists());
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
-    assert_eq!((back.len(), back[0].grid_relative_l2), (4, None));
+    assert_eq!((back.len(), back[0].grid_relative_l2), (3, None));
 }
 
 #[test]
@@ -169,7 +169,7 @@ fn the_sweep_sweeps_gather_directions_and_their_rotation_where_they_apply() {
         steps: vec![2],
         rsms: vec![64],
         occlusion: vec![true],
-        formulations: vec![lpv::Formulation::Gather, lpv::Formulation::Directional],
+        transports: vec![lpv::Transport::Gather, lpv::Transport::Directional],
         cascades: vec![1, 2],
         directions: vec![16, 32],
         rotation: vec![false, true],
@@ -184,25 +184,20 @@ fn the_sweep_sweeps_gather_directions_and_their_rotation_where_they_apply() {
     // The gather: one grid at 2 direction counts, rotated and not, then 2 merged cascades
     // at each count, not rotated (the merge refuses it); propagation once (directions and
     // rotation do not apply).
-    let keys: Vec<_> = r.rows.iter().map(|r| (r.formulation, r.cascades, r.directions, r.rotation)).collect();
-    let g = lpv::Formulation::Gather;
-    assert_eq!(keys, [(g, 1, 16, false), (g, 1, 16, true), (g, 1, 32, false), (g, 1, 32, true), (g, 2, 16, false), (g, 2, 32, false), (lpv::Formulation::Directional, 1, 0, false)]);
-    let m = |d, rot| r.rows.iter().find(|x| x.cascades == 1 && x.directions == d && x.rotation == rot && x.formulation == g).unwrap().metrics.relative_l2;
+    let keys: Vec<_> = r.rows.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation)).collect();
+    let g = lpv::Transport::Gather;
+    assert_eq!(keys, [(g, 1, 16, false), (g, 1, 16, true), (g, 1, 32, false), (g, 1, 32, true), (g, 2, 16, false), (g, 2, 32, false), (lpv::Transport::Directional, 1, 0, false)]);
+    let m = |d, rot| r.rows.iter().find(|x| x.cascades == 1 && x.directions == d && x.rotation == rot && x.transport == g).unwrap().metrics.relative_l2;
     assert_ne!(m(16, false), m(16, true), "the rotation must change the image");
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.ends_with(",1,16,on")), "{csv}");
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
-    assert_eq!(back.iter().map(|r| (r.formulation, r.cascades, r.directions, r.rotation)).collect::<Vec<_>>(), keys);
-    // A sweep written before the two columns reads as automatic directions, unrotated.
-    let old: String = csv
-        .lines()
-        .enumerate()
-        .map(|(i, l)| if i == 0 { lpv_eval::sweep::CSV_HEADER_V3.to_string() } else { l.rsplitn(3, ',').nth(2).unwrap().to_string() })
-        .map(|l| l + "\n")
-        .collect();
+    assert_eq!(back.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation)).collect::<Vec<_>>(), keys);
+    // A sweep written before the two columns is refused with a message naming its width.
+    let old: String = csv.lines().map(|l| l.rsplitn(3, ',').nth(2).unwrap().to_string() + "\n").collect();
     std::fs::write(dir.join("old.csv"), old).unwrap();
-    let back = lpv_eval::sweep::read_csv(&dir.join("old.csv")).unwrap();
-    assert!(back.iter().all(|r| r.directions == 0 && !r.rotation) && back.len() == keys.len());
+    let e = lpv_eval::sweep::read_csv(&dir.join("old.csv")).unwrap_err().to_string();
+    assert!(e.contains("17 columns") && e.contains("lpv sweep again"), "{e}");
     let bad = csv.replacen(",1,16,on", ",1,16,yes", 1);
     std::fs::write(dir.join("bad.csv"), bad).unwrap();
     let e = lpv_eval::sweep::read_csv(&dir.join("bad.csv")).unwrap_err().to_string();

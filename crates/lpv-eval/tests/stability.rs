@@ -6,7 +6,7 @@
 mod common;
 
 use lpv_eval::stability::{self, Leak, LeakScene, Lookup, LEAK_WALL};
-use lpv::{Config, Device, GridPlacement, Lpv, Scene};
+use lpv::{Config, Device, GridPlacement, Lpv, Scene, Tuning};
 
 /// The devices to test: the CPU twin, and OpenCL when a device exists.
 fn devices() -> Vec<Device> {
@@ -38,12 +38,11 @@ fn with_occlusion_no_step_gains_energy_in_random_scenes() {
                     grid: GridPlacement::FitScene { cells: 14 },
                     rsm_resolution: 64,
                     steps: 24,
-                    occlusion_first_step: first,
                     device,
-                    formulation: stability::PROPAGATION_FORMULATION,
+                    transport: stability::PROPAGATION_TRANSPORT,
                     ..Config::default()
                 };
-                let g = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+                let g = Lpv::with_tuning(cfg, Tuning { occlusion_first_step: first, ..Tuning::default() }).unwrap().compute(&scene).unwrap();
                 let gains = stability::frame_gains(&g);
                 assert!(gains.max <= 1.0 + 1e-6, "{device:?} seed {seed} first-step occlusion {first}: max gain {}", gains.max);
                 // Occlusion really removes light somewhere along the way.
@@ -67,8 +66,8 @@ fn a_thousand_steps_stay_finite_and_bounded() {
     }
 }
 
-fn leak(scene: &LeakScene, cfg: Config, lookup: Lookup) -> Leak {
-    let g = Lpv::new(cfg).unwrap().compute(&scene.scene).unwrap();
+fn leak(scene: &LeakScene, (cfg, tuning): (Config, Tuning), lookup: Lookup) -> Leak {
+    let g = Lpv::with_tuning(cfg, tuning).unwrap().compute(&scene.scene).unwrap();
     stability::measure_leak(&g, scene, lookup)
 }
 
@@ -91,14 +90,15 @@ fn the_leak_scene_has_a_lit_and_a_dark_room_and_a_sub_cell_wall() {
         }
     }
     assert!(lit > 1000, "{lit} VPLs");
-    let g = Lpv::new(cfg).unwrap().compute(&s.scene).unwrap();
+    let g = Lpv::with_tuning(cfg.0, cfg.1).unwrap().compute(&s.scene).unwrap();
     assert!(g.stats.vpls_outside == 0 && g.stats.injected_flux[0] > 0.0);
 }
 
 #[test]
 fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
     let s = LeakScene::new(LEAK_WALL, &[]).unwrap();
-    let g = Lpv::new(stability::leak_config(Device::Cpu, true, true).unwrap()).unwrap().compute(&s.scene).unwrap();
+    let (c, t) = stability::leak_config(Device::Cpu, true, true).unwrap();
+    let g = Lpv::with_tuning(c, t).unwrap().compute(&s.scene).unwrap();
     let h = 0.5 * g.spec.cell_size;
     for (p, n) in s.dark.surface_samples(3).into_iter().chain(s.lit.surface_samples(3)) {
         assert_eq!(stability::irradiance_lookup(&g, p, n, Lookup::default()), g.irradiance(p + h * n, n));
@@ -123,7 +123,7 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     // GV off 0.1075, on 0.0775, first-step occlusion 0.0762 (the notes' transport: 0.1215 /
     // 0.0762 / 0.0720).
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
-    let plain = Lookup::for_formulation(stability::measured_formulation());
+    let plain = Lookup::for_transport(stability::measured_transport());
     assert_eq!(plain.offset_cells, 1.0);
     let cfg = |occ| stability::leak_config(Device::Cpu, true, occ).unwrap();
     let off = leak(&base, cfg(false), plain).ratio();
@@ -134,7 +134,8 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let (face_off, face_on) = (face(false), face(true));
     assert!((0.15..=0.23).contains(&face_off) && (0.025..=0.045).contains(&face_on), "wall on a cell face: off {face_off} on {face_on}");
 
-    let g_on = Lpv::new(cfg(true)).unwrap().compute(&base.scene).unwrap();
+    let (c_on, t_on) = cfg(true);
+    let g_on = Lpv::with_tuning(c_on, t_on).unwrap().compute(&base.scene).unwrap();
     let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
     // The default lookup is 1 cell: the same figure.
     assert_eq!(at(1.0, false), on);
@@ -150,16 +151,17 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     assert!(lit_damped >= 0.95 * lit_plain, "damping darkened the lit room: {lit_damped} vs {lit_plain}");
 
     // First-step occlusion only exists for propagation: measured on the directional one.
-    let prop = stability::PROPAGATION_FORMULATION;
+    let prop = stability::PROPAGATION_TRANSPORT;
     let pcfg = |occ| stability::leak_config_with(Device::Cpu, true, occ, prop).unwrap();
-    let pplain = Lookup::for_formulation(prop);
+    let pplain = Lookup::for_transport(prop);
     let d_off = leak(&base, pcfg(false), pplain).ratio();
     let d_on = leak(&base, pcfg(true), pplain).ratio();
     assert!((0.08..=0.14).contains(&d_off) && (0.06..=0.10).contains(&d_on) && d_on < d_off, "directional: off {d_off} on {d_on}");
-    let first = leak(&base, Config { occlusion_first_step: true, ..pcfg(true) }, pplain).ratio();
+    let first_step = |(c, t): (Config, Tuning)| (c, Tuning { occlusion_first_step: true, ..t });
+    let first = leak(&base, first_step(pcfg(true)), pplain).ratio();
     assert!(first < d_on && first >= 0.9 * d_on, "first-step occlusion {first} vs {d_on}");
     // …and is a no-op for the gather.
-    assert_eq!(leak(&base, Config { occlusion_first_step: true, ..cfg(true) }, plain).ratio(), on);
+    assert_eq!(leak(&base, first_step(cfg(true)), plain).ratio(), on);
 
     let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
     let gv_pt = leak(&pt, cfg(true), plain).ratio();
@@ -171,7 +173,7 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let gv_dir = leak(&dir, cfg(true), plain).ratio();
     assert!(gv_dir < on && gv_dir >= 0.9 * on, "directional GV view {gv_dir} vs {on}");
 
-    let best = leak(&pt, Config { occlusion_first_step: true, ..cfg(true) }, Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
+    let best = leak(&pt, first_step(cfg(true)), Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
     assert!(best <= 0.6 * on && best <= 0.03, "combined mitigations {best} (GV on {on})");
     eprintln!(
         "leak: off {off:.4} on {on:.4} face {face_off:.4}/{face_on:.4} offset0.25 {:.4} offset1 {:.4} offset1.5 {:.4} damp {damped:.4} directional {d_off:.4}/{d_on:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}",
@@ -189,9 +191,9 @@ fn a_zero_power_light_adds_only_geometry_volume() {
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
     let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
     for device in devices() {
-        let cfg = stability::leak_config_with(device, true, true, stability::PROPAGATION_FORMULATION).unwrap();
-        let a = Lpv::new(cfg).unwrap().compute(&base.scene).unwrap();
-        let b = Lpv::new(cfg).unwrap().compute(&pt.scene).unwrap();
+        let (c, t) = stability::leak_config_with(device, true, true, stability::PROPAGATION_TRANSPORT).unwrap();
+        let a = Lpv::with_tuning(c, t).unwrap().compute(&base.scene).unwrap();
+        let b = Lpv::with_tuning(c, t).unwrap().compute(&pt.scene).unwrap();
         // Equal up to summation order: the zero texels shift the split between the 2 private grids.
         let close = |x: [f64; 3], y: [f64; 3]| (0..3).all(|c| (x[c] - y[c]).abs() <= 1e-6 * x[c].abs());
         assert!(close(a.stats.injected_flux, b.stats.injected_flux), "{device:?}: {:?} vs {:?}", a.stats.injected_flux, b.stats.injected_flux);
@@ -200,7 +202,7 @@ fn a_zero_power_light_adds_only_geometry_volume() {
         assert!(b.stats.vpl_count > a.stats.vpl_count, "{device:?}: the zero light's texels are counted as VPLs of zero flux");
         // Alone, a zero light gives a zero grid (tests/invariants.rs) — GV without light.
         let dark = Scene::new(pt.scene.triangles.clone(), vec![stability::gv_point_in_dark_room()]).unwrap();
-        let z = Lpv::new(cfg).unwrap().compute(&dark).unwrap();
+        let z = Lpv::with_tuning(c, t).unwrap().compute(&dark).unwrap();
         assert!(z.data.iter().all(|&v| v == 0.0));
     }
 }
@@ -271,7 +273,7 @@ fn flicker_of_a_slowly_moving_light() {
     assert_eq!(v.iter().map(|f| f.key.as_str()).collect::<Vec<_>>(), common::FLICKER_KEYS);
     for f in &v {
         assert!(f.reference_change > 1e-4 && f.lpv_change.is_finite(), "{f:?}");
-        assert_eq!(f.transport, lpv::Formulation::Gather);
+        assert_eq!(f.transport, lpv::Transport::Gather);
     }
     let mcr = |k: &str| stability::max_change_ratio(r(k));
     // Measured here (ratio / max-change ratio), with the RSM lattice blend (the default)

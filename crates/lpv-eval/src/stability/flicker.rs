@@ -131,7 +131,7 @@ pub struct FlickerVariant {
     /// The frames `k ≥ 1` whose grid placement differs from frame `k − 1`'s.
     pub grid_move_frames: Vec<usize>,
     /// The transport of the LPV frames.
-    pub transport: lpv::Formulation,
+    pub transport: lpv::Transport,
 }
 
 impl FlickerVariant {
@@ -206,10 +206,10 @@ pub fn flicker_directional() -> Vec3 {
 /// rotating by [`SPOT_ROTATION_DEG`] per frame; a point light ([`POINT_OFFSET`] from the
 /// spot, [`POINT_INTENSITY`]) moving along +x as the spot does, with and without the
 /// blend; the spot, directional and rotating
-/// sequences again with the RSM lattice blend off (`…_rsm_blend_off`, the default before
-/// [`lpv::Config::rsm_blend`]); then the camera-moving sequences
+/// sequences again with the RSM lattice blend off (`…_rsm_blend_off`,
+/// [`lpv::Tuning::rsm_blend`]); then the camera-moving sequences
 /// ([`flicker_camera_moving`]). Every LPV frame uses the default transport
-/// ([`super::measured_formulation`], the gather) read at its default offset, and, but for
+/// ([`super::measured_transport`], the gather) read at its default offset, and, but for
 /// the `…_rsm_blend_off` variants, the default RSM lattice blend (also for the quantised
 /// lights, which the blend then places between their nodes).
 /// Grids are computed on `device` (the twin is bit-identical to OpenCL, see [`determinism`]).
@@ -225,12 +225,12 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         rsm_resolution: s.rsm,
         steps: s.steps,
         device,
-        formulation: super::measured_formulation(),
+        transport: super::measured_transport(),
         ..Config::default()
     };
     let cell = cfg.grid_spec(lo, hi)?.cell_size;
     // The default's RSM lattice blend; the `…_rsm_blend_off` variants measure without it.
-    let on = cfg.rsm_blend;
+    let on = Tuning::default().rsm_blend;
     let dx = FLICKER_STEP_CELLS * cell;
     let depth = hi.z - lo.z;
     let g = crate::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
@@ -246,14 +246,14 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
                 if pipes.len() >= 4 {
                     pipes.remove(0);
                 }
-                pipes.push(((grid, blend), Lpv::new(Config { grid, rsm_blend: blend, ..cfg })?));
+                pipes.push(((grid, blend), Lpv::with_tuning(Config { grid, ..cfg }, Tuning { rsm_blend: blend, ..Tuning::default() })?));
                 pipes.len() - 1
             }
         };
         let grid = pipes[i].1.compute(&sc)?;
-        Ok(crate::render::shade(&g, &grid, cfg.formulation.default_offset_cells()))
+        Ok(crate::render::shade(&g, &grid, cfg.transport.default_offset_cells()))
     };
-    // A sequence of (light, grid) per frame (`blend`: Config::rsm_blend); an unchanged
+    // A sequence of (light, grid) per frame (`blend`: Tuning::rsm_blend); an unchanged
     // pair repeats the previous image.
     let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>, blend: bool| -> Result<LpvSeq> {
         let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
@@ -281,7 +281,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let ks: Vec<usize> = (0..s.frames).collect();
     let fitted = cfg.grid;
     let mut out = Vec::new();
-    let transport = cfg.formulation;
+    let transport = cfg.transport;
     let mut push = |key: &str, what: String, q: LpvSeq, (reference_change, reference_max_change): (f64, f64)| {
         out.push(FlickerVariant {
             key: key.into(),
@@ -438,7 +438,7 @@ pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> 
     let gbufs = scenes.iter().map(|sc| crate::render::gbuffer(sc, None)).collect::<Result<Vec<_>>>()?;
     let refs = scenes.iter().map(|sc| crate::reference::render_reference(sc, s.camera_spp, REFERENCE_SEED).map(|r| r.rgb)).collect::<Result<Vec<_>>>()?;
     let (reference_change, reference_max_change) = change_stats(&refs);
-    let offset = cfg.formulation.default_offset_cells();
+    let offset = cfg.transport.default_offset_cells();
     let mut out = Vec::new();
     for (key, what, cascades) in [
         (
@@ -500,7 +500,7 @@ pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> 
             lpv_max_change_at_grid_moves: max_change_at(&imgs, &moved),
             lpv_changes: relative_changes(&imgs),
             grid_move_frames: moved,
-            transport: c.formulation,
+            transport: c.transport,
         });
     }
     Ok(out)

@@ -154,30 +154,24 @@ pub fn measure_leak(grid: &ShGrid, rooms: &LeakScene, lookup: Lookup) -> Leak {
 }
 
 /// The leak experiment's frame settings: 256² RSM, 16 steps (two room widths; the gather
-/// has no steps), the default transport ([`super::measured_formulation`]).
-pub fn leak_config(device: Device, wall_mid_cell: bool, occlusion: bool) -> Result<Config> {
-    leak_config_with(device, wall_mid_cell, occlusion, super::measured_formulation())
+/// has no steps), the default transport ([`super::measured_transport`]), occlusion on or
+/// off ([`Tuning::occlusion`]).
+pub fn leak_config(device: Device, wall_mid_cell: bool, occlusion: bool) -> Result<(Config, Tuning)> {
+    leak_config_with(device, wall_mid_cell, occlusion, super::measured_transport())
 }
 
-/// [`leak_config`] with the transport `formulation`.
-pub fn leak_config_with(device: Device, wall_mid_cell: bool, occlusion: bool, formulation: lpv::Formulation) -> Result<Config> {
-    Ok(Config {
-        grid: GridPlacement::Fixed(leak_grid(wall_mid_cell)?),
-        rsm_resolution: 256,
-        steps: 16,
-        occlusion,
-        device,
-        formulation,
-        ..Config::default()
-    })
+/// [`leak_config`] with the transport `transport`.
+pub fn leak_config_with(device: Device, wall_mid_cell: bool, occlusion: bool, transport: lpv::Transport) -> Result<(Config, Tuning)> {
+    let config = Config { grid: GridPlacement::Fixed(leak_grid(wall_mid_cell)?), rsm_resolution: 256, steps: 16, device, transport, ..Config::default() };
+    Ok((config, Tuning { occlusion, ..Tuning::default() }))
 }
 
 impl Lookup {
-    /// The plain lookup `formulation`'s renderer uses: its default offset
-    /// ([`lpv::Formulation::default_offset_cells`]: 1 cell for the gather, 0.5 for the
-    /// propagating transports), no damping.
-    pub fn for_formulation(formulation: lpv::Formulation) -> Lookup {
-        Lookup { offset_cells: formulation.default_offset_cells(), derivative_damping: false }
+    /// The plain lookup `transport`'s renderer uses: its default offset
+    /// ([`lpv::Transport::default_offset_cells`]: 1 cell for the gather, 0.5 for
+    /// propagation), no damping.
+    pub fn for_transport(transport: lpv::Transport) -> Lookup {
+        Lookup { offset_cells: transport.default_offset_cells(), derivative_damping: false }
     }
 }
 
@@ -191,7 +185,7 @@ pub struct LeakVariant {
     /// The measurement.
     pub leak: Leak,
     /// The transport of the grid it was read from.
-    pub transport: lpv::Formulation,
+    pub transport: lpv::Transport,
     /// How the grid was read.
     pub lookup: Lookup,
 }
@@ -209,19 +203,20 @@ pub fn gv_directional_from_above() -> Light {
 
 /// Every leak variant on `device`: GV off/on for the wall mid-cell (the headline) and on a
 /// cell face, and the mitigations, with the default transport (the gather) read at its own
-/// default offset ([`Lookup::for_formulation`]); the first-step occlusion, which only
+/// default offset ([`Lookup::for_transport`]); the first-step occlusion, which only
 /// exists for propagation (the gather never occludes a ray's start cell anyway), on the
-/// directional propagation ([`super::PROPAGATION_FORMULATION`]) with its plain lookup,
+/// directional propagation ([`super::PROPAGATION_TRANSPORT`]) with its plain lookup,
 /// next to the directional GV off/on for comparison (`…_directional`). The combined
 /// variant is measured on the gather, where its first-step occlusion is a no-op.
 pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     let base = LeakScene::new(LEAK_WALL, &[])?;
-    let tr = super::measured_formulation();
-    let prop = super::PROPAGATION_FORMULATION;
+    let tr = super::measured_transport();
+    let prop = super::PROPAGATION_TRANSPORT;
     let mut out = Vec::new();
-    let mut push = |key: &str, what: &str, leak: Leak, transport: lpv::Formulation, lookup: Lookup| out.push(LeakVariant { key: key.into(), what: what.into(), leak, transport, lookup });
-    let plain = Lookup::for_formulation(tr);
-    let frame = |scene: &Scene, cfg: Config| -> Result<ShGrid> { Lpv::new(cfg)?.compute(scene) };
+    let mut push = |key: &str, what: &str, leak: Leak, transport: lpv::Transport, lookup: Lookup| out.push(LeakVariant { key: key.into(), what: what.into(), leak, transport, lookup });
+    let plain = Lookup::for_transport(tr);
+    let frame = |scene: &Scene, (c, t): (Config, Tuning)| -> Result<ShGrid> { Lpv::with_tuning(c, t)?.compute(scene) };
+    let first_step = |(c, t): (Config, Tuning)| (c, Tuning { occlusion_first_step: true, ..t });
 
     let off = frame(&base.scene, leak_config(device, true, false)?)?;
     push("leak_ratio_gv_off", "no occlusion, wall mid-cell", measure_leak(&off, &base, plain), tr, plain);
@@ -241,12 +236,12 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     push("leak_ratio_gv_off_derivative_damping", "GV off, directional-derivative damping at lookup", measure_leak(&off, &base, damp), tr, damp);
 
     // Propagation only: the directional transport, its own plain lookup (half a cell).
-    let pplain = Lookup::for_formulation(prop);
+    let pplain = Lookup::for_transport(prop);
     let d_off = frame(&base.scene, leak_config_with(device, true, false, prop)?)?;
     push("leak_ratio_gv_off_directional", "directional propagation, no occlusion, wall mid-cell", measure_leak(&d_off, &base, pplain), prop, pplain);
     let d_on = frame(&base.scene, leak_config_with(device, true, true, prop)?)?;
     push("leak_ratio_gv_on_directional", "directional propagation, GV occlusion, wall mid-cell", measure_leak(&d_on, &base, pplain), prop, pplain);
-    let first = frame(&base.scene, Config { occlusion_first_step: true, ..leak_config_with(device, true, true, prop)? })?;
+    let first = frame(&base.scene, first_step(leak_config_with(device, true, true, prop)?))?;
     push("leak_ratio_gv_on_occlusion_first_step", "directional propagation, GV on, occlusion on the first step too", measure_leak(&first, &base, pplain), prop, pplain);
 
     let pt = LeakScene::new(LEAK_WALL, &[gv_point_in_dark_room()])?;
@@ -256,9 +251,9 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     let gv_dir = frame(&dir.scene, leak_config(device, true, true)?)?;
     push("leak_ratio_gv_on_extra_gv_directional_view", "GV on, + zero-irradiance directional light from above (sees the roofs only)", measure_leak(&gv_dir, &dir, plain), tr, plain);
 
-    // First-step occlusion is a no-op for the gather; kept in the configuration so that the
+    // First-step occlusion is a no-op for the gather; kept in the settings so that the
     // variant is the same set of settings on every transport.
-    let both = frame(&pt.scene, Config { occlusion_first_step: true, ..leak_config(device, true, true)? })?;
+    let both = frame(&pt.scene, first_step(leak_config(device, true, true)?))?;
     let comb = Lookup { offset_cells: 1.0, derivative_damping: true };
     push(
         "leak_ratio_gv_on_combined",

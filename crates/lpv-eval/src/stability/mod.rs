@@ -12,9 +12,9 @@
 //! and the path tracer ([`crate::reference`]).
 //!
 //! Transports: leak, flicker and determinism are measured with the default transport
-//! ([`measured_formulation`], the gather); the propagation-only figures (gain per step,
+//! ([`measured_transport`], the gather); the propagation-only figures (gain per step,
 //! occluded gain, 1000-step runs, first-step occlusion) with the directional propagation
-//! ([`PROPAGATION_FORMULATION`]). `stability.json`'s `transport` object says which.
+//! ([`PROPAGATION_TRANSPORT`]). `stability.json`'s `transport` object says which.
 
 use lpv::cpu;
 use lpv::error::{Error, Result};
@@ -22,7 +22,7 @@ use lpv::propagate::Padded;
 use crate::reference::{SurfacePoint, Tracer};
 use lpv::scene::Camera;
 use lpv::rsm::RsmTexels;
-use lpv::{ClPipeline, Config, Device, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, ShGrid};
+use lpv::{ClPipeline, Config, Device, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, ShGrid, Tuning};
 use glam::Vec3;
 use rayon::prelude::*;
 use serde_json::{json, Value};
@@ -31,12 +31,12 @@ use serde_json::{json, Value};
 /// occluded gain, the 1000-step runs, and the first-step-occlusion leak variant): the
 /// propagating, directional one. They have no meaning for the default gather, which has no
 /// steps.
-pub const PROPAGATION_FORMULATION: lpv::Formulation = lpv::Formulation::Directional;
+pub const PROPAGATION_TRANSPORT: lpv::Transport = lpv::Transport::Directional;
 
 /// The transport of every other `lpv stability` figure (leak, flicker, determinism): the
 /// default one ([`Config::default`]'s formulation, the gather).
-pub fn measured_formulation() -> lpv::Formulation {
-    Config::default().formulation
+pub fn measured_transport() -> lpv::Transport {
+    Config::default().transport
 }
 
 /// The LPV image's largest per-frame change over the path-traced reference's largest in
@@ -105,7 +105,7 @@ fn opencl_for(device: Device) -> Result<Option<ClPipeline>> {
 
 /// Flux gain per step of one VPL (normal (1, −2, 0.5), flux (1, 2, 3) W) at the centre of a
 /// 48³ grid of unit cells, no occlusion, [`lpv::EnergyPolicy::ClampRescale`], the default
-/// propagating transport ([`PROPAGATION_FORMULATION`]), `steps` steps (the wavefront reaches the
+/// propagating transport ([`PROPAGATION_TRANSPORT`]), `steps` steps (the wavefront reaches the
 /// border after 23 steps; see [`FREE_STEPS`]).
 pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let spec = GridSpec::new([48, 48, 48], Vec3::splat(-24.0), 1.0)?;
@@ -113,7 +113,8 @@ pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let p = Vec3::new(0.3, -0.2, 0.1) - 0.5 * n;
     let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
     let pad = Padded::new(&spec);
-    let params = PropagateParams { steps, occlusion: false, occlusion_first_step: false, policy: lpv::EnergyPolicy::ClampRescale.id(), formulation: PROPAGATION_FORMULATION, limit_output: true, gather: Default::default() };
+    let params = PropagateParams::from_config(&Config { steps, transport: PROPAGATION_TRANSPORT, ..Config::default() }, &Tuning { occlusion: false, ..Tuning::default() })
+        .expect("a propagating transport");
     let inj = cpu::inject::inject(&rsm, &spec, &pad, lpv::inject::VPL_OFFSET_PROPAGATION);
     let prop = match opencl_for(device)? {
         Some(mut cl) => cl.propagate(&spec, &inj, &params)?,
@@ -149,8 +150,8 @@ impl LongRun {
 
 /// Runs `scene` for `steps` steps on `cells`³ (fitted) and checks the output.
 pub fn long_run(scene: &Scene, device: Device, cells: u32, rsm: u32, steps: u32, occlusion: bool) -> Result<LongRun> {
-    let cfg = Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: rsm, steps, occlusion, device, formulation: PROPAGATION_FORMULATION, ..Config::default() };
-    let g = Lpv::new(cfg)?.compute(scene)?;
+    let cfg = Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: rsm, steps, device, transport: PROPAGATION_TRANSPORT, ..Config::default() };
+    let g = Lpv::with_tuning(cfg, Tuning { occlusion, ..Tuning::default() })?.compute(scene)?;
     let inj = g.stats.injected_flux;
     let mut finite = g.data.iter().all(|v| v.is_finite());
     let mut worst = 0f64;
@@ -266,7 +267,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
         rsm_resolution: 128,
         steps: 24,
         device: main_device,
-        formulation: PROPAGATION_FORMULATION,
+        transport: PROPAGATION_TRANSPORT,
         ..Config::default()
     };
     let gain_occluded = frame_gains(&Lpv::new(occ_cfg)?.compute(cornell)?);
@@ -275,7 +276,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
         long_runs.push(("opencl".to_string(), long_run(cornell, Device::OpenCl, 12, 64, 1000, true)?));
     }
     let leaks = leak_variants(main_device)?;
-    let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, formulation: measured_formulation(), ..Config::default() };
+    let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, transport: measured_transport(), ..Config::default() };
     let determinism = determinism(cornell, det_cfg, if have_cl { Device::OpenCl } else { Device::Cpu })?;
     let leak_reference = measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
     let flicker = flicker(cornell, main_device, flicker_settings)?;
@@ -335,7 +336,7 @@ impl Report {
         m.insert("flicker_frames".into(), json!(f.frames));
         m.insert(
             "flicker_settings".into(),
-            json!({ "frames": f.frames, "image": [f.image, f.image], "cells": f.cells, "rsm": f.rsm, "steps": f.steps, "reference_spp": f.spp, "reference_seed": REFERENCE_SEED, "step_cells_per_frame": FLICKER_STEP_CELLS, "device": self.device, "target": FLICKER_TARGET, "max_change_target": FLICKER_MAX_CHANGE_TARGET, "transport": measured_formulation().name(), "camera_cascades": CAMERA_CASCADES, "camera_step_finest_cells_per_frame": f.camera_step_cells, "camera_reference_spp": f.camera_spp }),
+            json!({ "frames": f.frames, "image": [f.image, f.image], "cells": f.cells, "rsm": f.rsm, "steps": f.steps, "reference_spp": f.spp, "reference_seed": REFERENCE_SEED, "step_cells_per_frame": FLICKER_STEP_CELLS, "device": self.device, "target": FLICKER_TARGET, "max_change_target": FLICKER_MAX_CHANGE_TARGET, "transport": measured_transport().name(), "camera_cascades": CAMERA_CASCADES, "camera_step_finest_cells_per_frame": f.camera_step_cells, "camera_reference_spp": f.camera_spp }),
         );
         let mut fd = serde_json::Map::new();
         for v in &self.flicker {
@@ -362,12 +363,12 @@ impl Report {
             m.insert("flicker_max_change_ratio".into(), json!(max_change_ratio(h)));
         }
         // Which transport measured each group of figures.
-        let (prop, meas) = (PROPAGATION_FORMULATION.name(), measured_formulation().name());
+        let (prop, meas) = (PROPAGATION_TRANSPORT.name(), measured_transport().name());
         let leak_tr: serde_json::Map<String, Value> = self.leaks.iter().map(|v| (v.key.clone(), json!(v.transport.name()))).collect();
         m.insert(
             "transport".into(),
             json!({
-                "default": lpv::Config::default().formulation.name(),
+                "default": lpv::Config::default().transport.name(),
                 "flux_gain_per_step": prop,
                 "flux_gain_per_step_occluded_max": prop,
                 "finite_after_1000_steps": prop,
