@@ -6,16 +6,134 @@ use ocl::core::ArgVal;
 use ocl::enums::{ProfilingInfo, ProfilingInfoResult};
 use ocl::{Buffer, Context, Device, Event, OclPrm, Platform, Program, Queue};
 
-/// A kernel whose arguments are set at each launch.
+/// A kernel and the parameter list its arguments struct declares ([`KernelArgs`]), checked
+/// against the kernel's own when it was created ([`Cl::kernel`]).
 pub(crate) struct Kernel {
     k: ocl::core::Kernel,
     name: &'static str,
+    params: &'static [Param],
 }
+
+/// One kernel parameter as an arguments struct declares it: its name in the kernel source
+/// and the OpenCL C type names (`clGetKernelArgInfo`'s) the Rust field type may be passed as.
+pub(crate) type Param = (&'static str, &'static [&'static str]);
+
+/// The arguments of a kernel: a struct with one field per kernel parameter, named and
+/// ordered as in the kernel source ([`kernel_args!`]).
+pub(crate) trait KernelArgs {
+    /// Every parameter, in order.
+    const PARAMS: &'static [Param];
+    /// Sets every argument of `k`; the error names the failing argument's index.
+    fn set_all(&self, k: &ocl::core::Kernel) -> std::result::Result<(), (u32, ocl::core::Error)>;
+}
+
+/// A value that one kernel parameter takes: a device buffer (null for `None`), a scalar,
+/// a `bool` (an `int` flag) or a `__local` array ([`Local`]).
+pub(crate) trait KernelArg {
+    /// OpenCL C type names the parameter may have for this Rust type.
+    const CL_TYPES: &'static [&'static str];
+    /// Sets argument `i` of `k`.
+    fn set(&self, k: &ocl::core::Kernel, i: u32) -> ocl::core::Result<()>;
+}
+
+/// The element type of a device buffer and the pointer types a kernel may declare for it.
+pub(crate) trait BufferElem: OclPrm {
+    /// E.g. `float*`, `float4*` for `f32`.
+    const PTR_TYPES: &'static [&'static str];
+}
+impl BufferElem for f32 {
+    const PTR_TYPES: &'static [&'static str] = &["float*", "float4*", "float8*", "float16*"];
+}
+impl BufferElem for i32 {
+    const PTR_TYPES: &'static [&'static str] = &["int*", "int2*", "int4*"];
+}
+impl BufferElem for u32 {
+    const PTR_TYPES: &'static [&'static str] = &["uint*", "uint2*", "uint4*"];
+}
+impl BufferElem for u64 {
+    const PTR_TYPES: &'static [&'static str] = &["ulong*"];
+}
+
+impl<T: BufferElem> KernelArg for &Buffer<T> {
+    const CL_TYPES: &'static [&'static str] = T::PTR_TYPES;
+    fn set(&self, k: &ocl::core::Kernel, i: u32) -> ocl::core::Result<()> {
+        ocl::core::set_kernel_arg(k, i, ArgVal::mem(self.as_core()))
+    }
+}
+
+/// An optional buffer: the kernel receives a null pointer for `None` and tests for it.
+impl<T: BufferElem> KernelArg for Option<&Buffer<T>> {
+    const CL_TYPES: &'static [&'static str] = T::PTR_TYPES;
+    fn set(&self, k: &ocl::core::Kernel, i: u32) -> ocl::core::Result<()> {
+        match self {
+            Some(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
+            None => ocl::core::set_kernel_arg(k, i, ArgVal::mem_null()),
+        }
+    }
+}
+
+macro_rules! scalar_arg {
+    ($t:ty, $cl:literal) => {
+        impl KernelArg for $t {
+            const CL_TYPES: &'static [&'static str] = &[$cl];
+            fn set(&self, k: &ocl::core::Kernel, i: u32) -> ocl::core::Result<()> {
+                ocl::core::set_kernel_arg(k, i, ArgVal::scalar(self))
+            }
+        }
+    };
+}
+scalar_arg!(u32, "uint");
+scalar_arg!(i32, "int");
+scalar_arg!(f32, "float");
+
+/// A flag the kernel receives as an `int` (0 or 1).
+impl KernelArg for bool {
+    const CL_TYPES: &'static [&'static str] = &["int"];
+    fn set(&self, k: &ocl::core::Kernel, i: u32) -> ocl::core::Result<()> {
+        ocl::core::set_kernel_arg(k, i, ArgVal::scalar(&(*self as i32)))
+    }
+}
+
+/// A `__local uint` array of this many elements.
+pub(crate) struct Local(pub usize);
+
+impl KernelArg for Local {
+    const CL_TYPES: &'static [&'static str] = &["uint*"];
+    fn set(&self, k: &ocl::core::Kernel, i: u32) -> ocl::core::Result<()> {
+        ocl::core::set_kernel_arg(k, i, ArgVal::local::<u32>(&self.0))
+    }
+}
+
+/// Declares a kernel's arguments struct: one field per parameter, named and ordered as in
+/// the kernel source, each of a [`KernelArg`] type. [`Cl::kernel`] checks the declaration
+/// against the kernel (names, count and types); [`launch`] sets the fields in order.
+macro_rules! kernel_args {
+    ($(#[$meta:meta])* $vis:vis struct $name:ident $(<$lt:lifetime>)? { $($(#[$fmeta:meta])* $field:ident : $ty:ty),* $(,)? }) => {
+        $(#[$meta])*
+        $vis struct $name $(<$lt>)? {
+            $($(#[$fmeta])* pub $field: $ty,)*
+        }
+        impl $(<$lt>)? $crate::cl::KernelArgs for $name $(<$lt>)? {
+            const PARAMS: &'static [$crate::cl::Param] = &[$((stringify!($field), <$ty as $crate::cl::KernelArg>::CL_TYPES)),*];
+            fn set_all(&self, k: &ocl::core::Kernel) -> std::result::Result<(), (u32, ocl::core::Error)> {
+                let mut i = 0u32;
+                $(
+                    $crate::cl::KernelArg::set(&self.$field, k, i).map_err(|e| (i, e))?;
+                    i += 1;
+                )*
+                let _ = i;
+                Ok(())
+            }
+        }
+    };
+}
+pub(crate) use kernel_args;
 
 /// Compiler options for every program: correctly rounded `/` and `sqrt` so the kernels
 /// and the CPU twin agree to the last bit wherever the arithmetic is the same
 /// (`FP_CONTRACT OFF` comes from the generated header).
-const BUILD_OPTIONS: &str = "-cl-fp32-correctly-rounded-divide-sqrt -cl-std=CL1.2";
+/// `-cl-kernel-arg-info` lets [`Cl::kernel`] check every arguments struct against its kernel.
+const BUILD_OPTIONS: &str = "-cl-fp32-correctly-rounded-divide-sqrt -cl-std=CL1.2 -cl-kernel-arg-info";
 
 /// Embedded shared kernel helpers (SH evaluation, energy policy), prepended to each stage.
 const SH_CL: &str = include_str!("../kernels/sh.cl");
@@ -70,7 +188,8 @@ impl Cl {
         Ok(Cl { context, queue, device, name })
     }
 
-    /// Builds `kernels/<stem>.cl` (given as `src`) behind the generated header.
+    /// Builds `kernels/<stem>.cl` (given as `src`, with any defines of its own first)
+    /// behind the generated header.
     pub fn program(&self, stem: &str, src: &str) -> Result<Program> {
         let full = format!("{}\n{}\n{}", crate::sh::cl_header(), SH_CL, src);
         Program::builder()
@@ -81,11 +200,13 @@ impl Cl {
             .map_err(|e| Error::KernelBuild { kernel: stem.into(), log: e.to_string() })
     }
 
-    /// One kernel of a built program.
-    pub fn kernel(&self, program: &Program, name: &'static str) -> Result<Kernel> {
-        let k = ocl::core::create_kernel(program.as_core(), name)
-            .map_err(|e| Error::cl(format!("creating kernel {name}"), e))?;
-        Ok(Kernel { k, name })
+    /// Kernel `name` of a built program, taking arguments `A`: the kernel's parameters
+    /// must be `A`'s, by name, count and type (an [`Error::KernelBuild`] naming the first
+    /// mismatch otherwise; a device that keeps no argument information skips the check).
+    pub fn kernel<A: KernelArgs>(&self, program: &Program, name: &'static str) -> Result<Kernel> {
+        let k = ocl::core::create_kernel(program.as_core(), name).map_err(|e| Error::cl(format!("creating kernel {name}"), e))?;
+        check_params(&k, name, A::PARAMS)?;
+        Ok(Kernel { k, name, params: A::PARAMS })
     }
 
     /// A device buffer of `len` elements (at least 1), zero-filled.
@@ -152,17 +273,34 @@ fn platforms_exist() -> Result<()> {
     Err(Error::NoDevice("the OpenCL ICD loader found no platform".into()))
 }
 
-/// One kernel argument.
-pub(crate) enum Arg<'a> {
-    F(&'a Buffer<f32>),
-    U(&'a Buffer<u32>),
-    I(&'a Buffer<i32>),
-    /// `__local uint` array of this many elements.
-    LocalU32(usize),
-    L(&'a Buffer<u64>),
-    U32(u32),
-    I32(i32),
-    F32(f32),
+/// Checks the parameters of kernel `k` (`name`) against `params`, from the kernel's own
+/// argument information.
+fn check_params(k: &ocl::core::Kernel, name: &str, params: &[Param]) -> Result<()> {
+    use ocl::core::{KernelArgInfo, KernelArgInfoResult, KernelInfo, KernelInfoResult};
+    let bad = |why: String| Error::KernelBuild { kernel: name.to_string(), log: why };
+    let count = match ocl::core::get_kernel_info(k, KernelInfo::NumArgs) {
+        Ok(KernelInfoResult::NumArgs(n)) => n as usize,
+        _ => return Err(bad("the kernel's argument count cannot be read".into())),
+    };
+    if count != params.len() {
+        return Err(bad(format!("kernel {name} takes {count} arguments, its arguments struct declares {}", params.len())));
+    }
+    for (i, (field, types)) in params.iter().enumerate() {
+        let info = |what| ocl::core::get_kernel_arg_info(k, i as u32, what, None);
+        let (Ok(KernelArgInfoResult::Name(pname)), Ok(KernelArgInfoResult::TypeName(ptype))) =
+            (info(KernelArgInfo::Name), info(KernelArgInfo::TypeName))
+        else {
+            // No argument information kept (allowed by drivers that ignore -cl-kernel-arg-info).
+            return Ok(());
+        };
+        if pname != *field {
+            return Err(bad(format!("kernel {name} argument {i} is `{pname}`, its arguments struct has `{field}` there")));
+        }
+        if !types.contains(&ptype.as_str()) {
+            return Err(bad(format!("kernel {name} argument {i} (`{pname}`) is {ptype}, the struct field takes one of {types:?}")));
+        }
+    }
+    Ok(())
 }
 
 /// Kernel events per pipeline stage, turned into milliseconds after the queue finishes.
@@ -201,32 +339,22 @@ impl StageEvents {
     }
 }
 
-/// Enqueues `kernel` over `global` (1–3 dims) with optional `local` size, recording its
-/// event under `stage`.
-pub(crate) fn launch(
+/// Enqueues `kernel` over `global` (1–3 dims) with optional `local` size and the arguments
+/// `args` (the struct it was created with: checked), recording its event under `stage`.
+pub(crate) fn launch<A: KernelArgs>(
     cl: &Cl,
     kernel: &Kernel,
     global: &[usize],
     local: Option<&[usize]>,
-    args: &[Arg],
+    args: &A,
     stage: &'static str,
     events: &mut StageEvents,
 ) -> Result<()> {
     let (k, name) = (&kernel.k, kernel.name);
-    for (i, a) in args.iter().enumerate() {
-        let i = i as u32;
-        let r = match a {
-            Arg::F(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
-            Arg::U(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
-            Arg::I(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
-            Arg::LocalU32(n) => ocl::core::set_kernel_arg(k, i, ArgVal::local::<u32>(n)),
-            Arg::L(b) => ocl::core::set_kernel_arg(k, i, ArgVal::mem(b.as_core())),
-            Arg::U32(v) => ocl::core::set_kernel_arg(k, i, ArgVal::scalar(v)),
-            Arg::I32(v) => ocl::core::set_kernel_arg(k, i, ArgVal::scalar(v)),
-            Arg::F32(v) => ocl::core::set_kernel_arg(k, i, ArgVal::scalar(v)),
-        };
-        r.map_err(|e| Error::cl(format!("setting argument {i} of {name}"), e))?;
+    if kernel.params != A::PARAMS {
+        return Err(Error::Config(format!("kernel {name} launched with the arguments struct of another signature")));
     }
+    args.set_all(k).map_err(|(i, e)| Error::cl(format!("setting argument {i} (`{}`) of {name}", A::PARAMS[i as usize].0), e))?;
     let dims = global.len() as u32;
     let mut g = [1usize; 3];
     g[..global.len()].copy_from_slice(global);
@@ -236,8 +364,9 @@ pub(crate) fn launch(
         a
     });
     let mut ev = Event::empty();
-    // SAFETY: every argument was set above with the type the kernel declares; sizes are
-    // checked by the stage modules that own the buffers.
+    // SAFETY: every argument was set above with a type the kernel's parameters were
+    // checked to take (Cl::kernel); sizes are checked by the stage modules that own the
+    // buffers.
     unsafe {
         ocl::core::enqueue_kernel(cl.queue.as_core(), k, dims, None, &g, l, None::<Event>, Some(&mut ev))
             .map_err(|e| Error::cl(format!("enqueueing {name} over {global:?}"), e))?;
@@ -251,4 +380,57 @@ pub(crate) fn launch(
 /// thousands of work-items per group, whose private arrays then overflow its thread stack.
 pub(crate) fn local_size(n: usize, max: usize) -> usize {
     (1..=max.min(n).max(1)).rev().find(|d| n % d == 0).unwrap_or(1)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    kernel_args! {
+        struct Right<'a> { a: &'a Buffer<f32>, n: u32, flag: bool, out: Option<&'a Buffer<f32>> }
+    }
+    kernel_args! {
+        struct Renamed<'a> { a: &'a Buffer<f32>, count: u32, flag: bool, out: Option<&'a Buffer<f32>> }
+    }
+    kernel_args! {
+        struct Retyped<'a> { a: &'a Buffer<i32>, n: u32, flag: bool, out: Option<&'a Buffer<f32>> }
+    }
+    kernel_args! {
+        struct Short<'a> { a: &'a Buffer<f32>, n: u32 }
+    }
+
+    const SRC: &str = "__kernel void k(__global const float* a, uint n, int flag, __global float* out) {
+        size_t i = get_global_id(0);
+        if (out != 0 && i < n) out[i] = flag ? a[i] + 1.0f : a[i];
+    }";
+
+    #[test]
+    fn arguments_structs_are_checked_against_their_kernel_and_null_buffers_reach_it() {
+        let cl = match Cl::new() {
+            Ok(cl) => cl,
+            Err(Error::NoDevice(why)) => return eprintln!("SKIPPED: no OpenCL device ({why})"),
+            Err(e) => panic!("{e}"),
+        };
+        let p = cl.program("test", SRC).unwrap();
+        let k = cl.kernel::<Right>(&p, "k").unwrap();
+        for (e, words) in [
+            (cl.kernel::<Renamed>(&p, "k").err(), "argument 1 is `n`, its arguments struct has `count`"),
+            (cl.kernel::<Retyped>(&p, "k").err(), "argument 0 (`a`) is float*"),
+            (cl.kernel::<Short>(&p, "k").err(), "takes 4 arguments, its arguments struct declares 2"),
+        ] {
+            let e = e.expect("a mismatch is refused").to_string();
+            assert!(e.contains(words), "{e}");
+        }
+        let (a, out) = (cl.buffer::<f32>(4).unwrap(), cl.buffer::<f32>(4).unwrap());
+        cl.upload(&a, &[1.0, 2.0, 3.0, 4.0]).unwrap();
+        let mut ev = StageEvents::default();
+        launch(&cl, &k, &[4], None, &Right { a: &a, n: 4, flag: true, out: Some(&out) }, "t", &mut ev).unwrap();
+        // A null buffer: the kernel sees 0 and writes nothing.
+        launch(&cl, &k, &[4], None, &Right { a: &a, n: 4, flag: false, out: None }, "t", &mut ev).unwrap();
+        cl.finish().unwrap();
+        assert_eq!(cl.download(&out, 4).unwrap(), [2.0, 3.0, 4.0, 5.0]);
+        // Another signature's struct is refused at launch.
+        let e = launch(&cl, &k, &[4], None, &Short { a: &a, n: 4 }, "t", &mut ev).unwrap_err().to_string();
+        assert!(e.contains("arguments struct of another signature"), "{e}");
+    }
 }

@@ -2,7 +2,7 @@
 //! queue with every kernel of a frame enqueued back to back and results read once.
 //! Also runs single stages on given inputs (for tools and the CPU-vs-OpenCL tests).
 
-use crate::cl::{launch, Arg, Cl, StageEvents};
+use crate::cl::{kernel_args, launch, Cl, StageEvents};
 use crate::error::{Error, Result};
 use crate::gather::ClGather;
 use crate::grid::GridSpec;
@@ -12,6 +12,19 @@ use crate::propagate::{ClPropagate, Padded, PropagateBuffers, PropagateParams, P
 use crate::rsm::{triangle_table, ClRsm, RsmBuffers, RsmTexels, View, VIEW_FLOATS};
 use crate::scene::Triangle;
 use ocl::Buffer;
+
+kernel_args! {
+    /// `peak_triad` (kernels/peak.cl): `c = a + s·b` over float16 arrays.
+    struct TriadArgs<'a> { a: &'a Buffer<f32>, b: &'a Buffer<f32>, c: &'a Buffer<f32>, s: f32 }
+}
+kernel_args! {
+    /// `peak_fma`: chains of float16 FMAs.
+    struct FmaArgs<'a> { out: &'a Buffer<f32>, a: f32, b: f32, iters: i32 }
+}
+kernel_args! {
+    /// `peak_gather`: float16 gathers from a small table.
+    struct GatherPeakArgs<'a> { t: &'a Buffer<f32>, mask: u32, out: &'a Buffer<f32>, iters: i32 }
+}
 
 /// One cascade's (or the single grid's) injection and transport buffers.
 struct CascadeBuffers {
@@ -495,7 +508,8 @@ impl ClPipeline {
     pub fn peaks(&mut self) -> Result<(f64, f64, f64)> {
         let cl = &self.cl;
         let p = cl.program("peak", include_str!("../kernels/peak.cl"))?;
-        let (triad, fma, gather) = (cl.kernel(&p, "peak_triad")?, cl.kernel(&p, "peak_fma")?, cl.kernel(&p, "peak_gather")?);
+        let (triad, fma, gather) =
+            (cl.kernel::<TriadArgs>(&p, "peak_triad")?, cl.kernel::<FmaArgs>(&p, "peak_fma")?, cl.kernel::<GatherPeakArgs>(&p, "peak_gather")?);
         let n16 = 12 * 1024 * 1024 / 64; // float16 elements per 12 MiB array
         let (a, bb, c) = (cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?);
         let lanes = 8192usize;
@@ -506,9 +520,9 @@ impl ClPipeline {
         let (mut gbs, mut gflops, mut gfloats) = (0f64, 0f64, 0f64);
         for _ in 0..6 {
             let mut ev = StageEvents::default();
-            launch(cl, &triad, &[n16], Some(&[64]), &[Arg::F(&a), Arg::F(&bb), Arg::F(&c), Arg::F32(1.5)], "triad", &mut ev)?;
-            launch(cl, &fma, &[lanes], Some(&[4]), &[Arg::F(&out), Arg::F32(0.999), Arg::F32(1e-3), Arg::I32(iters)], "fma", &mut ev)?;
-            launch(cl, &gather, &[glanes], Some(&[4]), &[Arg::F(&table), Arg::U32(4095), Arg::F(&out), Arg::I32(giters)], "gather", &mut ev)?;
+            launch(cl, &triad, &[n16], Some(&[64]), &TriadArgs { a: &a, b: &bb, c: &c, s: 1.5 }, "triad", &mut ev)?;
+            launch(cl, &fma, &[lanes], Some(&[4]), &FmaArgs { out: &out, a: 0.999, b: 1e-3, iters }, "fma", &mut ev)?;
+            launch(cl, &gather, &[glanes], Some(&[4]), &GatherPeakArgs { t: &table, mask: 4095, out: &out, iters: giters }, "gather", &mut ev)?;
             cl.finish()?;
             let ms = ev.millis()?;
             let t = |k: &str| ms.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(f64::NAN);

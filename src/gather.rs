@@ -9,7 +9,7 @@
 //! the VPLs, which is what the oracle (`lpv oracle`) computes exactly from the geometry.
 //! Why it replaces propagation for the default, measured: docs/ACCURACY.md.
 
-use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
+use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, StageEvents};
 use crate::config::{CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS};
 use crate::error::Result;
 use crate::grid::GridSpec;
@@ -466,6 +466,118 @@ pub fn check_far_field(specs: &[GridSpec], g: &GatherParams) -> Result<()> {
     Ok(())
 }
 
+kernel_args! {
+    /// `gather_prep`: one record per cell from the injected grid and its occluders.
+    struct PrepArgs<'a> {
+        cur: &'a Buffer<f32>,
+        occ: &'a Buffer<f32>,
+        sop: Option<&'a Buffer<f32>>,
+        occlusion: bool,
+        planar: f32,
+        nx: i32,
+        ny: i32,
+        nz: i32,
+        px: i32,
+        py: i32,
+        pc: u32,
+        cell: f32,
+        roff: u32,
+        rec: &'a Buffer<f32>,
+    }
+}
+kernel_args! {
+    /// `gather_down`: a coarser level's (or a finer cascade's footprint's) records.
+    struct DownArgs<'a> {
+        rec: &'a Buffer<f32>,
+        foff: u32,
+        fdx: i32,
+        fdy: i32,
+        fdz: i32,
+        coff: u32,
+        cdx: i32,
+        cdy: i32,
+        cdz: i32,
+        cox: i32,
+        coy: i32,
+        coz: i32,
+        rdx: i32,
+        rdy: i32,
+        rdz: i32,
+        keep: f32,
+    }
+}
+kernel_args! {
+    /// `gather_pack`: the march's packed copies of the records.
+    struct PackArgs<'a> { rec: &'a Buffer<f32>, n: u32, moff: u32 }
+}
+kernel_args! {
+    /// `gather` / `gather16` (kernels/gather_march.cl): the march; optional buffers are
+    /// null without their feature (band 2, the coarser far field in, this one's out, the
+    /// rotations).
+    struct MarchArgs<'a> {
+        rec: &'a Buffer<f32>,
+        moff: u32,
+        lofs: &'a Buffer<u32>,
+        ldims: &'a Buffer<i32>,
+        lorg: &'a Buffer<i32>,
+        levels: u32,
+        dirs: &'a Buffer<f32>,
+        ndir: u32,
+        out: &'a Buffer<f32>,
+        out2: Option<&'a Buffer<f32>>,
+        fin: Option<&'a Buffer<f32>>,
+        fout: Option<&'a Buffer<f32>>,
+        soff: Option<&'a Buffer<u32>>,
+        sidx: Option<&'a Buffer<u32>>,
+        nslot: u32,
+        rot: Option<&'a Buffer<f32>>,
+    }
+}
+kernel_args! {
+    /// `gather_far`: the coarser cascade's far field at this cascade's cell centres.
+    struct FarArgs<'a> {
+        far: &'a Buffer<f32>,
+        cdx: i32,
+        cdy: i32,
+        cdz: i32,
+        ox: i32,
+        oy: i32,
+        oz: i32,
+        fdx: i32,
+        fdy: i32,
+        fdz: i32,
+        nf: u32,
+        gn3: &'a Buffer<f32>,
+        fin: &'a Buffer<f32>,
+    }
+}
+
+/// The `#define`s of the gather's own constants that its kernels read
+/// (`kernels/gather.cl`, `kernels/gather_march.cl`): the switch distance, the merged far
+/// field's ramp ([`merge_ramp`]) and the scene occluders' weight and coverage gain
+/// ([`crate::voxel`]), each the f32 the twin uses.
+pub fn cl_defines() -> String {
+    let (start, inv_len) = merge_ramp(GATHER_SWITCH_CELLS as f32);
+    [
+        ("GATHER_SWITCH", GATHER_SWITCH_CELLS as f32),
+        ("MERGE_START", start),
+        ("MERGE_INV_LENGTH", inv_len),
+        ("SCENE_OCC_WEIGHT", crate::voxel::SCENE_OCCLUDER_WEIGHT),
+        ("SCENE_OCC_GAIN", crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN),
+    ]
+    .iter()
+    .map(|(n, v)| format!("#define {n} {v:e}f\n"))
+    .collect()
+}
+
+/// The gather program's source: its defines, `kernels/gather.cl`, then the march of
+/// `kernels/gather_march.cl` twice, as `gather` (one cell per work-item) and `gather16` (16
+/// cells per work-item in float16 lanes).
+fn program_source() -> String {
+    let march = include_str!("../kernels/gather_march.cl");
+    format!("{}{}\n#define LANES 1\n{march}\n#undef LANES\n#define LANES 16\n{march}\n#undef LANES\n", cl_defines(), include_str!("../kernels/gather.cl"))
+}
+
 /// Device side of the gather stage.
 pub(crate) struct ClGather {
     prep: Kernel,
@@ -482,14 +594,14 @@ pub(crate) struct ClGather {
 
 impl ClGather {
     pub fn new(cl: &Cl) -> Result<ClGather> {
-        let p = cl.program("gather", include_str!("../kernels/gather.cl"))?;
+        let p = cl.program("gather", &program_source())?;
         Ok(ClGather {
-            prep: cl.kernel(&p, "gather_prep")?,
-            down: cl.kernel(&p, "gather_down")?,
-            pack: cl.kernel(&p, "gather_pack")?,
-            gather: cl.kernel(&p, "gather")?,
-            gather16: cl.kernel(&p, "gather16")?,
-            far: cl.kernel(&p, "gather_far")?,
+            prep: cl.kernel::<PrepArgs>(&p, "gather_prep")?,
+            down: cl.kernel::<DownArgs>(&p, "gather_down")?,
+            pack: cl.kernel::<PackArgs>(&p, "gather_pack")?,
+            gather: cl.kernel::<MarchArgs>(&p, "gather")?,
+            gather16: cl.kernel::<MarchArgs>(&p, "gather16")?,
+            far: cl.kernel::<FarArgs>(&p, "gather_far")?,
             lanes: false,
         })
     }
@@ -586,25 +698,22 @@ impl ClGather {
                 &self.prep,
                 &[nx, ny, nz],
                 Some(&[local_size(nx, 64), 1, 1]),
-                &[
-                    Arg::F(cur),
-                    Arg::F(occ),
-                    Arg::F(scene_occ.unwrap_or(occ)),
-                    Arg::I32(scene_occ.is_some() as i32),
-                    Arg::F32(crate::voxel::SCENE_OCCLUDER_WEIGHT),
-                    Arg::F32(crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN),
-                    Arg::I32(g.occlusion as i32),
-                    Arg::F32(g.planar),
-                    Arg::I32(nx as i32),
-                    Arg::I32(ny as i32),
-                    Arg::I32(nz as i32),
-                    Arg::I32(pad.px as i32),
-                    Arg::I32(pad.py as i32),
-                    Arg::U32(pad.pc as u32),
-                    Arg::F32(spec.cell_size),
-                    Arg::U32(layout.cascade_off[k] as u32),
-                    Arg::F(rec),
-                ],
+                &PrepArgs {
+                    cur,
+                    occ,
+                    sop: *scene_occ,
+                    occlusion: g.occlusion,
+                    planar: g.planar,
+                    nx: nx as i32,
+                    ny: ny as i32,
+                    nz: nz as i32,
+                    px: pad.px as i32,
+                    py: pad.py as i32,
+                    pc: pad.pc as u32,
+                    cell: spec.cell_size,
+                    roff: layout.cascade_off[k] as u32,
+                    rec,
+                },
                 "gather",
                 ev,
             )?;
@@ -616,40 +725,43 @@ impl ClGather {
                 &self.down,
                 &rd.map(|d| d as usize),
                 None,
-                &[
-                    Arg::F(rec),
-                    Arg::U32(f.off as u32),
-                    Arg::I32(f.dims[0]),
-                    Arg::I32(f.dims[1]),
-                    Arg::I32(f.dims[2]),
-                    Arg::U32(c.off as u32),
-                    Arg::I32(c.dims[0]),
-                    Arg::I32(c.dims[1]),
-                    Arg::I32(c.dims[2]),
-                    Arg::I32(co[0]),
-                    Arg::I32(co[1]),
-                    Arg::I32(co[2]),
-                    Arg::I32(rd[0]),
-                    Arg::I32(rd[1]),
-                    Arg::I32(rd[2]),
-                    Arg::F32(keep),
-                ],
+                &DownArgs {
+                    rec,
+                    foff: f.off as u32,
+                    fdx: f.dims[0],
+                    fdy: f.dims[1],
+                    fdz: f.dims[2],
+                    coff: c.off as u32,
+                    cdx: c.dims[0],
+                    cdy: c.dims[1],
+                    cdz: c.dims[2],
+                    cox: co[0],
+                    coy: co[1],
+                    coz: co[2],
+                    rdx: rd[0],
+                    rdy: rd[1],
+                    rdz: rd[2],
+                    keep,
+                },
                 "gather",
                 ev,
             )?;
         }
         // The march's packed copies of every record (after the pyramid is complete).
         let moff = layout.total * RECORD_FLOATS;
-        launch(cl, &self.pack, &[layout.total], None, &[Arg::F(rec), Arg::U32(layout.total as u32), Arg::U32(moff as u32)], "gather", ev)?;
+        launch(cl, &self.pack, &[layout.total], None, &PackArgs { rec, n: layout.total as u32, moff: moff as u32 }, "gather", ev)?;
         let n = specs.len();
         let merged = g.merged(n);
-        // gather16's record and far field indices are int lanes: a record buffer past i32
-        // floats (never within the grid and cascade limits) takes the scalar kernel.
-        let lanes = self.lanes && layout.total * (RECORD_FLOATS + MARCH_WORDS) <= i32::MAX as usize;
+        // The march indexes its packed records and far fields with ints (check_far_field
+        // bounds the far fields); past that (never within the grid and cascade limits) the
+        // frame is refused.
+        if layout.total * MARCH_WORDS > i32::MAX as usize {
+            return Err(crate::Error::Config(format!("{} gather records: too many for the march's 32-bit indices", layout.total)));
+        }
+        let lanes = self.lanes;
         let order: Vec<usize> = if merged { (0..n).rev().collect() } else { (0..n).collect() };
         for k in order {
             let (spec, t, (out, out2), (dirs, nd)) = (&specs[k], &b.tables[k], outs[k], &b.dirs[k]);
-            let bands = if g.bands == 3 && out2.is_some() { 3 } else { 2 };
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
             let far = b.far.get(k);
             if let (Some(FarBuffers { input: Some((fin, gn3)), .. }), Some(coarse)) = (far, b.far.get(k + 1)) {
@@ -660,28 +772,27 @@ impl ClGather {
                     &self.far,
                     &[nx, ny, nz],
                     Some(&[local_size(nx, 64), 1, 1]),
-                    &[
-                        Arg::F(cfar),
-                        Arg::I32(cd[0]),
-                        Arg::I32(cd[1]),
-                        Arg::I32(cd[2]),
-                        Arg::I32(co[0]),
-                        Arg::I32(co[1]),
-                        Arg::I32(co[2]),
-                        Arg::I32(nx as i32),
-                        Arg::I32(ny as i32),
-                        Arg::I32(nz as i32),
-                        Arg::U32(*nd * 3),
-                        Arg::F(gn3),
-                        Arg::F(fin),
-                    ],
+                    &FarArgs {
+                        far: cfar,
+                        cdx: cd[0],
+                        cdy: cd[1],
+                        cdz: cd[2],
+                        ox: co[0],
+                        oy: co[1],
+                        oz: co[2],
+                        fdx: nx as i32,
+                        fdy: ny as i32,
+                        fdz: nz as i32,
+                        nf: *nd * 3,
+                        gn3,
+                        fin,
+                    },
                     "gather",
                     ev,
                 )?;
             }
             let fin = far.and_then(|f| f.input.as_ref()).map(|(f, _)| f);
             let fout = far.and_then(|f| f.out.as_ref());
-            let ramp = g.merge_ramp();
             // gather16: one work-item per 16 cells of a row.
             let (kern, gx) = if lanes { (&self.gather16, nx.div_ceil(16)) } else { (&self.gather, nx) };
             // gather16 runs one work-item per work-group: left to PoCL, groups of up to
@@ -695,32 +806,24 @@ impl ClGather {
                 kern,
                 &[gx, ny, nz],
                 Some(&ls),
-                &[
-                    Arg::F(rec),
-                    Arg::U32(moff as u32),
-                    Arg::U(&t.offs),
-                    Arg::I(&t.dims),
-                    Arg::I(&t.orgs),
-                    Arg::U32(t.count),
-                    Arg::F32(GATHER_SWITCH_CELLS as f32),
-                    Arg::F32(ramp.0),
-                    Arg::F32(ramp.1),
-                    Arg::F(dirs),
-                    Arg::U32(*nd),
-                    Arg::F(out),
-                    Arg::I32(bands),
-                    Arg::F(out2.unwrap_or(out)),
-                    Arg::I32(merged as i32),
-                    Arg::F(fin.unwrap_or(out)),
-                    Arg::I32(fin.is_some() as i32),
-                    Arg::I32(fout.is_some() as i32),
-                    Arg::F(fout.map_or(out, |f| &f.far)),
-                    Arg::U(fout.map_or(&t.offs, |f| &f.off)),
-                    Arg::U(fout.map_or(&t.offs, |f| &f.idx)),
-                    Arg::U32(fout.map_or(0, |f| f.slots)),
-                    Arg::F(b.rot.get(k).unwrap_or(dirs)),
-                    Arg::I32(b.rot.get(k).is_some() as i32),
-                ],
+                &MarchArgs {
+                    rec,
+                    moff: moff as u32,
+                    lofs: &t.offs,
+                    ldims: &t.dims,
+                    lorg: &t.orgs,
+                    levels: t.count,
+                    dirs,
+                    ndir: *nd,
+                    out,
+                    out2: out2.filter(|_| g.bands == 3),
+                    fin,
+                    fout: fout.map(|f| &f.far),
+                    soff: fout.map(|f| &f.off),
+                    sidx: fout.map(|f| &f.idx),
+                    nslot: fout.map_or(0, |f| f.slots),
+                    rot: b.rot.get(k),
+                },
                 "gather",
                 ev,
             )?;
@@ -868,6 +971,29 @@ mod tests {
         }
         // 4 coarse per fine on average, each coarse direction read once.
         assert!(seen.iter().all(|&n| n == 1), "coarse directions read {:?} times", seen.iter().filter(|&&n| n != 1).count());
+    }
+
+    #[test]
+    fn the_gathers_defines_are_the_twins_f32_values() {
+        let (start, inv_len) = merge_ramp(GATHER_SWITCH_CELLS as f32);
+        let want = [
+            ("GATHER_SWITCH", GATHER_SWITCH_CELLS as f32),
+            ("MERGE_START", start),
+            ("MERGE_INV_LENGTH", inv_len),
+            ("SCENE_OCC_WEIGHT", crate::voxel::SCENE_OCCLUDER_WEIGHT),
+            ("SCENE_OCC_GAIN", crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN),
+        ];
+        let d = cl_defines();
+        assert_eq!(d.lines().count(), want.len(), "{d}");
+        for (line, (name, v)) in d.lines().zip(want) {
+            let lit = line.strip_prefix(&format!("#define {name} ")).unwrap_or_else(|| panic!("{line:?}"));
+            let got: f32 = lit.strip_suffix('f').expect("an f32 literal").parse().unwrap();
+            assert_eq!(got.to_bits(), v.to_bits(), "{line}");
+        }
+        // The march's source holds both layouts, each defining its kernel once.
+        let src = program_source();
+        assert_eq!(src.matches("#define LANES").count(), 2);
+        assert!(src.contains("__kernel void gather_prep(") && src.contains("__kernel void MARCH_KERNEL("));
     }
 
     #[test]

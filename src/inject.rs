@@ -19,7 +19,7 @@
 //! deterministic for any schedule; it differs from the privatised float sums by the
 //! rounding of each contribution to its scale ([`FIXED_POINT_BITS`]).
 
-use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
+use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, StageEvents};
 use crate::error::Result;
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
@@ -193,19 +193,118 @@ pub fn gv_cells(spec: &GridSpec) -> usize {
     spec.dims.iter().map(|&d| d as usize + 1).product()
 }
 
+kernel_args! {
+    /// `inject`: the privatised scatter, one work-item per private grid.
+    struct InjectArgs<'a> {
+        pos_area: &'a Buffer<f32>,
+        nrm_flag: &'a Buffer<f32>,
+        flux: &'a Buffer<f32>,
+        ntex: u32,
+        per: u32,
+        ox: f32,
+        oy: f32,
+        oz: f32,
+        cell: f32,
+        voff: f32,
+        nx: i32,
+        ny: i32,
+        nz: i32,
+        lgrids: &'a Buffer<f32>,
+        gvgrids: &'a Buffer<f32>,
+        occgrids: &'a Buffer<f32>,
+        counters: &'a Buffer<u32>,
+        sums: &'a Buffer<f32>,
+    }
+}
+kernel_args! {
+    /// `reduce_light`: the private light grids summed into the padded grid.
+    struct ReduceLightArgs<'a> {
+        lgrids: &'a Buffer<f32>,
+        ngrids: u32,
+        nx: i32,
+        ny: i32,
+        nz: i32,
+        px: i32,
+        py: i32,
+        pc: u32,
+        cur: &'a Buffer<f32>,
+        acc: &'a Buffer<f32>,
+        stats: &'a Buffer<f32>,
+    }
+}
+kernel_args! {
+    /// `reduce_private`: private grids summed in grid order.
+    struct ReducePrivateArgs<'a> { src: &'a Buffer<f32>, ngrids: u32, n: u32, dst: &'a Buffer<f32> }
+}
+kernel_args! {
+    /// `inject_bounds`: strided maxima of the contributions (atomic scatter).
+    struct BoundsArgs<'a> { pos_area: &'a Buffer<f32>, nrm_flag: &'a Buffer<f32>, flux: &'a Buffer<f32>, ntex: u32, inv_s2: f32, part: &'a Buffer<f32> }
+}
+kernel_args! {
+    /// `inject_scale`: the fixed-point scale of every quantity.
+    struct ScaleArgs<'a> { part: &'a Buffer<f32>, nparts: u32, ntex: u32, scales: &'a Buffer<f32>, counters: &'a Buffer<u32> }
+}
+kernel_args! {
+    /// `inject_atomic`: one work-item per texel, int64 `atom_add`.
+    struct AtomicArgs<'a> {
+        pos_area: &'a Buffer<f32>,
+        nrm_flag: &'a Buffer<f32>,
+        flux: &'a Buffer<f32>,
+        ntex: u32,
+        ox: f32,
+        oy: f32,
+        oz: f32,
+        cell: f32,
+        voff: f32,
+        nx: i32,
+        ny: i32,
+        nz: i32,
+        scales: &'a Buffer<f32>,
+        lfix: &'a Buffer<u64>,
+        gvfix: &'a Buffer<u64>,
+        occfix: &'a Buffer<u64>,
+        sumfix: &'a Buffer<u64>,
+        counters: &'a Buffer<u32>,
+    }
+}
+kernel_args! {
+    /// `resolve_light`: the fixed-point light grid to floats in the padded layout.
+    struct ResolveLightArgs<'a> {
+        lfix: &'a Buffer<u64>,
+        scales: &'a Buffer<f32>,
+        nx: i32,
+        ny: i32,
+        nz: i32,
+        px: i32,
+        py: i32,
+        pc: u32,
+        cur: &'a Buffer<f32>,
+        acc: &'a Buffer<f32>,
+        stats: &'a Buffer<f32>,
+    }
+}
+kernel_args! {
+    /// `resolve_fixed`: one fixed-point quantity (`which`: its scale) to floats.
+    struct ResolveFixedArgs<'a> { src: &'a Buffer<u64>, n: u32, scales: &'a Buffer<f32>, which: u32, dst: &'a Buffer<f32> }
+}
+kernel_args! {
+    /// `resolve_sums`: the flux sums to floats.
+    struct ResolveSumsArgs<'a> { sumfix: &'a Buffer<u64>, scales: &'a Buffer<f32>, sums: &'a Buffer<f32> }
+}
+
 impl ClInject {
     pub fn new(cl: &Cl) -> Result<ClInject> {
         let p = cl.program("inject", include_str!("../kernels/inject.cl"))?;
         Ok(ClInject {
-            inject: cl.kernel(&p, "inject")?,
-            reduce_light: cl.kernel(&p, "reduce_light")?,
-            reduce_private: cl.kernel(&p, "reduce_private")?,
-            bounds: cl.kernel(&p, "inject_bounds")?,
-            scale: cl.kernel(&p, "inject_scale")?,
-            atomic: cl.kernel(&p, "inject_atomic")?,
-            resolve_light: cl.kernel(&p, "resolve_light")?,
-            resolve_fixed: cl.kernel(&p, "resolve_fixed")?,
-            resolve_sums: cl.kernel(&p, "resolve_sums")?,
+            inject: cl.kernel::<InjectArgs>(&p, "inject")?,
+            reduce_light: cl.kernel::<ReduceLightArgs>(&p, "reduce_light")?,
+            reduce_private: cl.kernel::<ReducePrivateArgs>(&p, "reduce_private")?,
+            bounds: cl.kernel::<BoundsArgs>(&p, "inject_bounds")?,
+            scale: cl.kernel::<ScaleArgs>(&p, "inject_scale")?,
+            atomic: cl.kernel::<AtomicArgs>(&p, "inject_atomic")?,
+            resolve_light: cl.kernel::<ResolveLightArgs>(&p, "resolve_light")?,
+            resolve_fixed: cl.kernel::<ResolveFixedArgs>(&p, "resolve_fixed")?,
+            resolve_sums: cl.kernel::<ResolveSumsArgs>(&p, "resolve_sums")?,
         })
     }
 
@@ -236,26 +335,26 @@ impl ClInject {
             &self.inject,
             &[INJECT_GRIDS],
             Some(&[1]),
-            &[
-                Arg::F(&rsm.pos_area),
-                Arg::F(&rsm.nrm_flag),
-                Arg::F(&rsm.flux),
-                Arg::U32(rsm.texels as u32),
-                Arg::U32(texels_per_grid(rsm.texels) as u32),
-                Arg::F32(o.x),
-                Arg::F32(o.y),
-                Arg::F32(o.z),
-                Arg::F32(spec.cell_size),
-                Arg::F32(voff),
-                Arg::I32(nx),
-                Arg::I32(ny),
-                Arg::I32(nz),
-                Arg::F(&bufs.lgrids),
-                Arg::F(&bufs.gvgrids),
-                Arg::F(&bufs.occgrids),
-                Arg::U(&bufs.counters),
-                Arg::F(&bufs.sums),
-            ],
+            &InjectArgs {
+                pos_area: &rsm.pos_area,
+                nrm_flag: &rsm.nrm_flag,
+                flux: &rsm.flux,
+                ntex: rsm.texels as u32,
+                per: texels_per_grid(rsm.texels) as u32,
+                ox: o.x,
+                oy: o.y,
+                oz: o.z,
+                cell: spec.cell_size,
+                voff,
+                nx,
+                ny,
+                nz,
+                lgrids: &bufs.lgrids,
+                gvgrids: &bufs.gvgrids,
+                occgrids: &bufs.occgrids,
+                counters: &bufs.counters,
+                sums: &bufs.sums,
+            },
             "inject",
             ev,
         )?;
@@ -264,19 +363,19 @@ impl ClInject {
             &self.reduce_light,
             &[pad.nvx, pad.ny, pad.nz],
             Some(&[pad.nvx, local_size(pad.ny, 4), 1]),
-            &[
-                Arg::F(&bufs.lgrids),
-                Arg::U32(INJECT_GRIDS as u32),
-                Arg::I32(nx),
-                Arg::I32(ny),
-                Arg::I32(nz),
-                Arg::I32(pad.px as i32),
-                Arg::I32(pad.py as i32),
-                Arg::U32(pad.pc as u32),
-                Arg::F(cur),
-                Arg::F(acc),
-                Arg::F(stats),
-            ],
+            &ReduceLightArgs {
+                lgrids: &bufs.lgrids,
+                ngrids: INJECT_GRIDS as u32,
+                nx,
+                ny,
+                nz,
+                px: pad.px as i32,
+                py: pad.py as i32,
+                pc: pad.pc as u32,
+                cur,
+                acc,
+                stats,
+            },
             "inject",
             ev,
         )?;
@@ -286,7 +385,7 @@ impl ClInject {
                 &self.reduce_private,
                 &[n.div_ceil(64) * 64],
                 Some(&[64]),
-                &[Arg::F(src), Arg::U32(INJECT_GRIDS as u32), Arg::U32(n as u32), Arg::F(dst)],
+                &ReducePrivateArgs { src, ngrids: INJECT_GRIDS as u32, n: n as u32, dst },
                 "inject",
                 ev,
             )
@@ -323,33 +422,35 @@ impl ClInject {
         let o = spec.origin;
         let ntex = rsm.texels as u32;
         let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
-        launch(cl, &self.bounds, &[BOUND_PARTS], Some(&[1]), &[Arg::F(&rsm.pos_area), Arg::F(&rsm.nrm_flag), Arg::F(&rsm.flux), Arg::U32(ntex), Arg::F32(inv_s2), Arg::F(&fx.parts)], "inject", ev)?;
-        launch(cl, &self.scale, &[1], Some(&[1]), &[Arg::F(&fx.parts), Arg::U32(BOUND_PARTS as u32), Arg::U32(ntex), Arg::F(&fx.scales), Arg::U(&bufs.counters)], "inject", ev)?;
+        let bounds = BoundsArgs { pos_area: &rsm.pos_area, nrm_flag: &rsm.nrm_flag, flux: &rsm.flux, ntex, inv_s2, part: &fx.parts };
+        launch(cl, &self.bounds, &[BOUND_PARTS], Some(&[1]), &bounds, "inject", ev)?;
+        let scale = ScaleArgs { part: &fx.parts, nparts: BOUND_PARTS as u32, ntex, scales: &fx.scales, counters: &bufs.counters };
+        launch(cl, &self.scale, &[1], Some(&[1]), &scale, "inject", ev)?;
         launch(
             cl,
             &self.atomic,
             &[(rsm.texels.max(1)).div_ceil(64) * 64],
             Some(&[64]),
-            &[
-                Arg::F(&rsm.pos_area),
-                Arg::F(&rsm.nrm_flag),
-                Arg::F(&rsm.flux),
-                Arg::U32(ntex),
-                Arg::F32(o.x),
-                Arg::F32(o.y),
-                Arg::F32(o.z),
-                Arg::F32(spec.cell_size),
-                Arg::F32(voff),
-                Arg::I32(nx),
-                Arg::I32(ny),
-                Arg::I32(nz),
-                Arg::F(&fx.scales),
-                Arg::L(&fx.light),
-                Arg::L(&fx.gv),
-                Arg::L(&fx.occ),
-                Arg::L(&fx.sums),
-                Arg::U(&bufs.counters),
-            ],
+            &AtomicArgs {
+                pos_area: &rsm.pos_area,
+                nrm_flag: &rsm.nrm_flag,
+                flux: &rsm.flux,
+                ntex,
+                ox: o.x,
+                oy: o.y,
+                oz: o.z,
+                cell: spec.cell_size,
+                voff,
+                nx,
+                ny,
+                nz,
+                scales: &fx.scales,
+                lfix: &fx.light,
+                gvfix: &fx.gv,
+                occfix: &fx.occ,
+                sumfix: &fx.sums,
+                counters: &bufs.counters,
+            },
             "inject",
             ev,
         )?;
@@ -358,26 +459,28 @@ impl ClInject {
             &self.resolve_light,
             &[pad.nvx, pad.ny, pad.nz],
             Some(&[pad.nvx, local_size(pad.ny, 4), 1]),
-            &[
-                Arg::L(&fx.light),
-                Arg::F(&fx.scales),
-                Arg::I32(nx),
-                Arg::I32(ny),
-                Arg::I32(nz),
-                Arg::I32(pad.px as i32),
-                Arg::I32(pad.py as i32),
-                Arg::U32(pad.pc as u32),
-                Arg::F(cur),
-                Arg::F(acc),
-                Arg::F(stats),
-            ],
+            &ResolveLightArgs {
+                lfix: &fx.light,
+                scales: &fx.scales,
+                nx,
+                ny,
+                nz,
+                px: pad.px as i32,
+                py: pad.py as i32,
+                pc: pad.pc as u32,
+                cur,
+                acc,
+                stats,
+            },
             "inject",
             ev,
         )?;
         for (src, n, which, dst) in [(&fx.gv, ngv * 4, 1u32, &bufs.gv), (&fx.occ, cells * OCC_FLOATS, 2, &bufs.occ)] {
-            launch(cl, &self.resolve_fixed, &[n.div_ceil(64) * 64], Some(&[64]), &[Arg::L(src), Arg::U32(n as u32), Arg::F(&fx.scales), Arg::U32(which), Arg::F(dst)], "inject", ev)?;
+            let args = ResolveFixedArgs { src, n: n as u32, scales: &fx.scales, which, dst };
+            launch(cl, &self.resolve_fixed, &[n.div_ceil(64) * 64], Some(&[64]), &args, "inject", ev)?;
         }
-        launch(cl, &self.resolve_sums, &[1], Some(&[1]), &[Arg::L(&fx.sums), Arg::F(&fx.scales), Arg::F(&bufs.sums)], "inject", ev)
+        let sums = ResolveSumsArgs { sumfix: &fx.sums, scales: &fx.scales, sums: &bufs.sums };
+        launch(cl, &self.resolve_sums, &[1], Some(&[1]), &sums, "inject", ev)
     }
 }
 

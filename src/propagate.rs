@@ -8,7 +8,7 @@
 //! [`EnergyPolicy`]. Ping-pong buffers; the output accumulates the injected grid
 //! and every step.
 
-use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
+use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, StageEvents};
 use crate::error::Result;
 use crate::grid::GridSpec;
 use ocl::Buffer;
@@ -59,6 +59,36 @@ impl Padded {
 /// Whether step `step` (1-based) applies occlusion.
 pub fn occludes(step: u32, occlusion: bool, first_step: bool) -> bool {
     occlusion && (step > 1 || first_step)
+}
+
+kernel_args! {
+    /// `gv_faces`: the geometry volume averaged onto the light grid's faces.
+    struct GvFacesArgs<'a> { gv: &'a Buffer<f32>, nx: i32, ny: i32, nz: i32, px: i32, py: i32, pc: u32, gvf: &'a Buffer<f32> }
+}
+kernel_args! {
+    /// `rescale_init` / `rescale_init_dir`: the energy policy's factors of the injected grid.
+    struct RescaleInitArgs<'a> { g: &'a Buffer<f32>, nx: i32, px: i32, py: i32, pc: u32 }
+}
+kernel_args! {
+    /// `propagate` / `propagate_dir`: one step, `src` to `dst`, added to `acc`.
+    struct StepArgs<'a> {
+        src: &'a Buffer<f32>,
+        dst: &'a Buffer<f32>,
+        acc: &'a Buffer<f32>,
+        gvf: &'a Buffer<f32>,
+        nx: i32,
+        px: i32,
+        py: i32,
+        pc: u32,
+        occlude: bool,
+        policy: i32,
+        stats: &'a Buffer<f32>,
+        stat_off: u32,
+    }
+}
+kernel_args! {
+    /// `finalize`: radiance SH from the accumulation.
+    struct FinalizeArgs<'a> { acc: &'a Buffer<f32>, nx: i32, ny: i32, px: i32, py: i32, pc: u32, cell: f32, limit: bool, out: &'a Buffer<f32> }
 }
 
 /// Device side of the propagation stage.
@@ -187,10 +217,10 @@ impl ClPropagate {
     pub fn new(cl: &Cl) -> Result<ClPropagate> {
         let p = cl.program("propagate", include_str!("../kernels/propagate.cl"))?;
         Ok(ClPropagate {
-            gv_faces: cl.kernel(&p, "gv_faces")?,
-            rescale_init: [cl.kernel(&p, "rescale_init")?, cl.kernel(&p, "rescale_init_dir")?],
-            propagate: [cl.kernel(&p, "propagate")?, cl.kernel(&p, "propagate_dir")?],
-            finalize: cl.kernel(&p, "finalize")?,
+            gv_faces: cl.kernel::<GvFacesArgs>(&p, "gv_faces")?,
+            rescale_init: [cl.kernel::<RescaleInitArgs>(&p, "rescale_init")?, cl.kernel::<RescaleInitArgs>(&p, "rescale_init_dir")?],
+            propagate: [cl.kernel::<StepArgs>(&p, "propagate")?, cl.kernel::<StepArgs>(&p, "propagate_dir")?],
+            finalize: cl.kernel::<FinalizeArgs>(&p, "finalize")?,
         })
     }
 
@@ -214,7 +244,7 @@ impl ClPropagate {
                 &self.gv_faces,
                 &[pad.nx + 1, pad.ny + 1, pad.nz + 1],
                 Some(&[local_size(pad.nx + 1, 64), 1, 1]),
-                &[Arg::F(gv), Arg::I32(nx), Arg::I32(ny), Arg::I32(nz), Arg::I32(px), Arg::I32(py), Arg::U32(pc), Arg::F(&bufs.gvf)],
+                &GvFacesArgs { gv, nx, ny, nz, px, py, pc, gvf: &bufs.gvf },
                 "propagate",
                 ev,
             )?;
@@ -226,7 +256,7 @@ impl ClPropagate {
                 &self.rescale_init[dir],
                 &[pad.nvx, pad.ny, pad.nz],
                 Some(&[pad.nvx, local_size(pad.ny, 4), 1]),
-                &[Arg::F(&bufs.grids[0]), Arg::I32(nx), Arg::I32(px), Arg::I32(py), Arg::U32(pc)],
+                &RescaleInitArgs { g: &bufs.grids[0], nx, px, py, pc },
                 "propagate",
                 ev,
             )?;
@@ -239,20 +269,20 @@ impl ClPropagate {
                 &[pad.nvx, pad.ny, pad.nz],
                 // (N/16, 4, 1): the shape pocl-limits.md §7 measured fastest.
                 Some(&[pad.nvx, local_size(pad.ny, 4), 1]),
-                &[
-                    Arg::F(src),
-                    Arg::F(dst),
-                    Arg::F(&bufs.acc),
-                    Arg::F(&bufs.gvf),
-                    Arg::I32(nx),
-                    Arg::I32(px),
-                    Arg::I32(py),
-                    Arg::U32(pc),
-                    Arg::I32(occludes(step, p.occlusion, p.occlusion_first_step) as i32),
-                    Arg::I32(p.policy.id()),
-                    Arg::F(&bufs.stats),
-                    Arg::U32((step as usize * pad.work_items() * 3) as u32),
-                ],
+                &StepArgs {
+                    src,
+                    dst,
+                    acc: &bufs.acc,
+                    gvf: &bufs.gvf,
+                    nx,
+                    px,
+                    py,
+                    pc,
+                    occlude: occludes(step, p.occlusion, p.occlusion_first_step),
+                    policy: p.policy.id(),
+                    stats: &bufs.stats,
+                    stat_off: (step as usize * pad.work_items() * 3) as u32,
+                },
                 "propagate",
                 ev,
             )?;
@@ -262,17 +292,7 @@ impl ClPropagate {
             &self.finalize,
             &[pad.nx, pad.ny, pad.nz],
             Some(&[local_size(pad.nx, 64), 1, 1]),
-            &[
-                Arg::F(&bufs.acc),
-                Arg::I32(nx),
-                Arg::I32(ny),
-                Arg::I32(px),
-                Arg::I32(py),
-                Arg::U32(pc),
-                Arg::F32(spec.cell_size),
-                Arg::I32(p.output_limited() as i32),
-                Arg::F(&bufs.out),
-            ],
+            &FinalizeArgs { acc: &bufs.acc, nx, ny, px, py, pc, cell: spec.cell_size, limit: p.output_limited(), out: &bufs.out },
             "finalize",
             ev,
         )

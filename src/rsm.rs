@@ -7,7 +7,7 @@
 //! `Φ = albedo·I·ω_t` (exact texel solid angle; 0 outside a spot's cone) or
 //! `Φ = albedo·E⊥·A⊥` (orthographic), and true area `A` (notes §1).
 
-use crate::cl::{launch, local_size, Arg, Cl, Kernel, StageEvents};
+use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, Local, StageEvents};
 use crate::error::Result;
 use crate::scene::{Light, Triangle};
 use glam::Vec3;
@@ -471,18 +471,79 @@ impl RsmBuffers {
     }
 }
 
+kernel_args! {
+    /// `rsm_bin_count` / `rsm_bin_count16`: triangle setup and the bands each one touches.
+    struct BinCountArgs<'a> {
+        tris: &'a Buffer<f32>,
+        ntri: u32,
+        views: &'a Buffer<f32>,
+        view: u32,
+        res: i32,
+        ranges: &'a Buffer<u32>,
+        counts: &'a Buffer<u32>,
+        snapped: &'a Buffer<i32>,
+        clipped: &'a Buffer<i32>,
+        nclip: &'a Buffer<u32>,
+        clip_cap: u32,
+        nbands: u32,
+        hist: Local,
+    }
+}
+kernel_args! {
+    /// `rsm_bin_scan`: the bands' list offsets (the total past `capacity` into `overflow`).
+    struct BinScanArgs<'a> { counts: &'a Buffer<u32>, nbands: u32, capacity: u32, offsets: &'a Buffer<u32>, cursors: &'a Buffer<u32>, overflow: &'a Buffer<u32> }
+}
+kernel_args! {
+    /// `rsm_bin_fill`: every triangle appended to its bands' lists.
+    struct BinFillArgs<'a> { ranges: &'a Buffer<u32>, ntri: u32, capacity: u32, cursors: &'a Buffer<u32>, list: &'a Buffer<u32>, nbands: u32, lcount: Local, lbase: Local }
+}
+kernel_args! {
+    /// `rsm_raster`: one work-item per band of rows.
+    struct RasterArgs<'a> {
+        tris: &'a Buffer<f32>,
+        views: &'a Buffer<f32>,
+        view: u32,
+        res: i32,
+        offsets: &'a Buffer<u32>,
+        counts: &'a Buffer<u32>,
+        capacity: u32,
+        list: &'a Buffer<u32>,
+        snapped: &'a Buffer<i32>,
+        clipped: &'a Buffer<i32>,
+        depth: &'a Buffer<u64>,
+    }
+}
+kernel_args! {
+    /// `rsm_omega`: the exact solid angle of every texel.
+    struct OmegaArgs<'a> { res: i32, sx: f32, sy: f32, omega: &'a Buffer<f32> }
+}
+kernel_args! {
+    /// `rsm_resolve`: the winning triangle of every texel as a surfel.
+    struct ResolveArgs<'a> {
+        tris: &'a Buffer<f32>,
+        views: &'a Buffer<f32>,
+        view: u32,
+        res: i32,
+        depth: &'a Buffer<u64>,
+        omega_table: &'a Buffer<f32>,
+        pos_area: &'a Buffer<f32>,
+        nrm_flag: &'a Buffer<f32>,
+        flux: &'a Buffer<f32>,
+    }
+}
+
 impl ClRsm {
     pub fn new(cl: &Cl) -> Result<ClRsm> {
         let p = cl.program("rsm", include_str!("../kernels/rsm.cl"))?;
         Ok(ClRsm {
-            bin_count: cl.kernel(&p, "rsm_bin_count")?,
-            bin_count16: cl.kernel(&p, "rsm_bin_count16")?,
+            bin_count: cl.kernel::<BinCountArgs>(&p, "rsm_bin_count")?,
+            bin_count16: cl.kernel::<BinCountArgs>(&p, "rsm_bin_count16")?,
             lanes: false,
-            bin_scan: cl.kernel(&p, "rsm_bin_scan")?,
-            bin_fill: cl.kernel(&p, "rsm_bin_fill")?,
-            raster: cl.kernel(&p, "rsm_raster")?,
-            resolve: cl.kernel(&p, "rsm_resolve")?,
-            omega: cl.kernel(&p, "rsm_omega")?,
+            bin_scan: cl.kernel::<BinScanArgs>(&p, "rsm_bin_scan")?,
+            bin_fill: cl.kernel::<BinFillArgs>(&p, "rsm_bin_fill")?,
+            raster: cl.kernel::<RasterArgs>(&p, "rsm_raster")?,
+            resolve: cl.kernel::<ResolveArgs>(&p, "rsm_resolve")?,
+            omega: cl.kernel::<OmegaArgs>(&p, "rsm_omega")?,
             omega_tables: Vec::new(),
         })
     }
@@ -509,7 +570,7 @@ impl ClRsm {
             &self.omega,
             &[res, res],
             Some(&[local_size(res, 64), 1]),
-            &[Arg::I32(res as i32), Arg::F32(view.sx), Arg::F32(view.sy), Arg::F(&buf)],
+            &OmegaArgs { res: res as i32, sx: view.sx, sy: view.sy, omega: &buf },
             "rsm",
             ev,
         )?;
@@ -544,21 +605,21 @@ impl ClRsm {
                     count,
                     &[gcount],
                     Some(&[BIN_LOCAL]),
-                    &[
-                        Arg::F(tris),
-                        Arg::U32(ntri as u32),
-                        Arg::F(views),
-                        Arg::U32(v as u32),
-                        Arg::I32(res as i32),
-                        Arg::U(&out.ranges),
-                        Arg::U(&out.counts),
-                        Arg::I(&out.snapped),
-                        Arg::I(&out.clipped),
-                        Arg::U(&out.nclip),
-                        Arg::U32(out.clip_slots as u32),
-                        Arg::U32(nbands as u32),
-                        Arg::LocalU32(nbands),
-                    ],
+                    &BinCountArgs {
+                        tris,
+                        ntri: ntri as u32,
+                        views,
+                        view: v as u32,
+                        res: res as i32,
+                        ranges: &out.ranges,
+                        counts: &out.counts,
+                        snapped: &out.snapped,
+                        clipped: &out.clipped,
+                        nclip: &out.nclip,
+                        clip_cap: out.clip_slots as u32,
+                        nbands: nbands as u32,
+                        hist: Local(nbands),
+                    },
                     "rsm",
                     ev,
                 )?;
@@ -568,7 +629,7 @@ impl ClRsm {
                     &self.bin_scan,
                     &[1],
                     Some(&[1]),
-                    &[Arg::U(&out.counts), Arg::U32(nbands as u32), Arg::U32(cap), Arg::U(&out.offsets), Arg::U(&out.cursors), Arg::U(&out.overflow)],
+                    &BinScanArgs { counts: &out.counts, nbands: nbands as u32, capacity: cap, offsets: &out.offsets, cursors: &out.cursors, overflow: &out.overflow },
                     "rsm",
                     ev,
                 )?;
@@ -577,16 +638,16 @@ impl ClRsm {
                     &self.bin_fill,
                     &[ntri.div_ceil(FILL_LOCAL) * FILL_LOCAL],
                     Some(&[FILL_LOCAL]),
-                    &[
-                        Arg::U(&out.ranges),
-                        Arg::U32(ntri as u32),
-                        Arg::U32(cap),
-                        Arg::U(&out.cursors),
-                        Arg::U(&out.list),
-                        Arg::U32(nbands as u32),
-                        Arg::LocalU32(nbands),
-                        Arg::LocalU32(nbands),
-                    ],
+                    &BinFillArgs {
+                        ranges: &out.ranges,
+                        ntri: ntri as u32,
+                        capacity: cap,
+                        cursors: &out.cursors,
+                        list: &out.list,
+                        nbands: nbands as u32,
+                        lcount: Local(nbands),
+                        lbase: Local(nbands),
+                    },
                     "rsm",
                     ev,
                 )?;
@@ -595,19 +656,19 @@ impl ClRsm {
                     &self.raster,
                     &[nbands],
                     Some(&[1]),
-                    &[
-                        Arg::F(tris),
-                        Arg::F(views),
-                        Arg::U32(v as u32),
-                        Arg::I32(res as i32),
-                        Arg::U(&out.offsets),
-                        Arg::U(&out.counts),
-                        Arg::U32(cap),
-                        Arg::U(&out.list),
-                        Arg::I(&out.snapped),
-                        Arg::I(&out.clipped),
-                        Arg::L(&out.depth),
-                    ],
+                    &RasterArgs {
+                        tris,
+                        views,
+                        view: v as u32,
+                        res: res as i32,
+                        offsets: &out.offsets,
+                        counts: &out.counts,
+                        capacity: cap,
+                        list: &out.list,
+                        snapped: &out.snapped,
+                        clipped: &out.clipped,
+                        depth: &out.depth,
+                    },
                     "rsm",
                     ev,
                 )?;
@@ -617,17 +678,17 @@ impl ClRsm {
                 &self.resolve,
                 &[res, res],
                 Some(&[local_size(res, 16), 1]),
-                &[
-                    Arg::F(tris),
-                    Arg::F(views),
-                    Arg::U32(v as u32),
-                    Arg::I32(res as i32),
-                    Arg::L(&out.depth),
-                    Arg::F(&self.omega_tables[table].1),
-                    Arg::F(&out.pos_area),
-                    Arg::F(&out.nrm_flag),
-                    Arg::F(&out.flux),
-                ],
+                &ResolveArgs {
+                    tris,
+                    views,
+                    view: v as u32,
+                    res: res as i32,
+                    depth: &out.depth,
+                    omega_table: &self.omega_tables[table].1,
+                    pos_area: &out.pos_area,
+                    nrm_flag: &out.nrm_flag,
+                    flux: &out.flux,
+                },
                 "rsm",
                 ev,
             )?;
