@@ -28,7 +28,8 @@ fn frame(c: &mut Criterion) {
 
 /// The scenes of the cascades group: the bench scenes, then issue 11's long room and the
 /// yard (a small view in a large scene, where cascades win: docs/ACCURACY.md).
-const CASCADE_SCENES: [(&str, &str); 2] = [("long_room", "scenes/long_room_spot.json"), ("yard", "scenes/yard_spot.json")];
+const CASCADE_SCENES: [(&str, &str); 2] =
+    [("long_room", "scenes/long_room_spot.json"), ("yard", "scenes/yard_spot.json")];
 
 fn cascades(c: &mut Criterion) {
     for (name, path) in common::SCENES.into_iter().chain(CASCADE_SCENES) {

@@ -19,7 +19,9 @@ fn gather(c: &mut Criterion) {
             cl.prepare(&scene.triangles, &views, 512, &spec, &params).unwrap();
             group.bench_function("opencl", |b| b.iter(|| cl.run_stage(Stage::Gather).unwrap()));
         }
-        group.bench_function("cpu", |b| b.iter(|| lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&occ))], &g).unwrap()));
+        group.bench_function("cpu", |b| {
+            b.iter(|| lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&occ))], &g).unwrap())
+        });
         group.finish();
     }
 }

@@ -153,7 +153,7 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
 // and cd): emission summed over the (up to 8) children and divided by 4, the lobe direction
 // the children's b-weighted mean whose length rho keeps rho·b as lobe and moves
 // (1 − rho)·b/4 into the isotropic part, the opacity tensor summed / 4, no plane (coarse
-// cells occlude and emit as volumes: planes there measured worse, docs/ACCURACY.md). Writes the region
+// cells occlude and emit as volumes: decision 0003). Writes the region
 // of rd coarse cells from coarse cell co: a pyramid level (co 0, rd = cd) or the footprint
 // of a finer cascade inside the next coarser one (co its corner in coarse cells).
 __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int fdz, uint coff, int cdx,
@@ -216,8 +216,8 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
 // (lo) and the plane flag (hi: bf16 1.0 where the cell has a plane); words 11..14 the plane
 // offset and normal as f32. bf16 = the float's top 16 bits rounded to nearest even
 // (relative error <= 2^-8; same exponent range, so no overflow). A visit gathers 11 words
-// instead of 19 floats, the plane's 4 only where a cell is planar (docs/PERFORMANCE.md:
-// 8-14 % faster; the emission stays f32 because bf16 emission showed in the flicker).
+// instead of 19 floats, the plane's 4 only where a cell is planar (decision 0005; the
+// emission stays f32: bf16 emission showed in the flicker).
 inline uint bf16_bits(float x) {
   uint u = as_uint(x);
   return (u + 0x7FFFu + ((u >> 16) & 1u)) >> 16;

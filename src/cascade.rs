@@ -27,8 +27,7 @@ use crate::scene::Camera;
 use glam::Vec3;
 
 /// Width, in the inner cascade's cells, of the band inside an inner cascade's border over
-/// which reads blend linearly into the next coarser cascade (measured seam:
-/// docs/ACCURACY.md "Cascades").
+/// which reads blend linearly into the next coarser cascade (decision 0013).
 pub const BLEND_CELLS: f32 = 2.0;
 
 pub use crate::config::MAX_CASCADES;
@@ -68,7 +67,14 @@ pub struct Anchors {
 /// fitted grid `outer` with `cells` along the longest axis, centred per [`target`] with
 /// `push`. `anchors` holds the previous frame's placements: a cascade whose target moved
 /// by at most one of its cells (on every axis) since it last snapped keeps its corner.
-pub fn place(outer: &GridSpec, cells: u32, count: u32, camera: Option<&Camera>, push: f32, anchors: &mut Anchors) -> Result<Vec<GridSpec>> {
+pub fn place(
+    outer: &GridSpec,
+    cells: u32,
+    count: u32,
+    camera: Option<&Camera>,
+    push: f32,
+    anchors: &mut Anchors,
+) -> Result<Vec<GridSpec>> {
     if !(1..=MAX_CASCADES).contains(&count) {
         return Err(Error::Config(format!("cascades {count}: must be 1..={MAX_CASCADES}")));
     }
@@ -96,7 +102,8 @@ pub fn place(outer: &GridSpec, cells: u32, count: u32, camera: Option<&Camera>, 
             let q = 2.0 * cell;
             let want = ((t - 0.5 * size - outer.origin) / q).round();
             let lo = ((next.origin - outer.origin) / q).round();
-            let hi = lo + Vec3::new(next.dims[0] as f32, next.dims[1] as f32, next.dims[2] as f32) - Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) / 2.0;
+            let hi = lo + Vec3::new(next.dims[0] as f32, next.dims[1] as f32, next.dims[2] as f32)
+                - Vec3::new(dims[0] as f32, dims[1] as f32, dims[2] as f32) / 2.0;
             let o = outer.origin + want.clamp(lo, hi) * q;
             anchors.snapped[k as usize] = (t, o);
             o
@@ -109,10 +116,17 @@ pub fn place(outer: &GridSpec, cells: u32, count: u32, camera: Option<&Camera>, 
 /// The grids of a frame of `config` for a scene with bounds `[lo, hi]` and `camera`, finest
 /// first: the fitted grid alone, or [`crate::Config::cascades`] cascades around it
 /// ([`place`] with `anchors`, the previous frames' placements).
-pub fn specs(config: &crate::Config, (lo, hi): (Vec3, Vec3), camera: Option<&Camera>, anchors: &mut Anchors) -> Result<Vec<GridSpec>> {
+pub fn specs(
+    config: &crate::Config,
+    (lo, hi): (Vec3, Vec3),
+    camera: Option<&Camera>,
+    anchors: &mut Anchors,
+) -> Result<Vec<GridSpec>> {
     let outer = config.grid_spec(lo, hi)?;
     match config.cells() {
-        Some(cells) if config.cascades > 1 => place(&outer, cells, config.cascades, camera, crate::config::CASCADE_PUSH, anchors),
+        Some(cells) if config.cascades > 1 => {
+            place(&outer, cells, config.cascades, camera, crate::config::CASCADE_PUSH, anchors)
+        }
         _ => Ok(vec![outer]),
     }
 }

@@ -204,7 +204,8 @@ impl Cl {
     /// must be `A`'s, by name, count and type (an [`Error::KernelBuild`] naming the first
     /// mismatch otherwise; a device that keeps no argument information skips the check).
     pub fn kernel<A: KernelArgs>(&self, program: &Program, name: &'static str) -> Result<Kernel> {
-        let k = ocl::core::create_kernel(program.as_core(), name).map_err(|e| Error::cl(format!("creating kernel {name}"), e))?;
+        let k = ocl::core::create_kernel(program.as_core(), name)
+            .map_err(|e| Error::cl(format!("creating kernel {name}"), e))?;
         check_params(&k, name, A::PARAMS)?;
         Ok(Kernel { k, name, params: A::PARAMS })
     }
@@ -254,9 +255,9 @@ impl Cl {
 }
 
 /// [`Error::NoDevice`] at once when the ICD loader reports no platform. ocl's platform
-/// listing retries `CL_PLATFORM_NOT_FOUND_KHR` for 10 s (and `Platform::list` then
-/// panics): measured, falling back to the CPU twin took 10.2 s with no platform installed.
-/// This asks `clGetPlatformIDs` for the count directly, 5 times 100 ms apart.
+/// listing retries `CL_PLATFORM_NOT_FOUND_KHR` for seconds (and `Platform::list` then
+/// panics; decision 0018). This asks `clGetPlatformIDs` for the count directly, 5 times
+/// 100 ms apart.
 fn platforms_exist() -> Result<()> {
     use ocl::core::ffi::{clGetPlatformIDs, cl_uint, CL_PLATFORM_NOT_FOUND_KHR, CL_SUCCESS};
     for attempt in 0..5 {
@@ -283,7 +284,10 @@ fn check_params(k: &ocl::core::Kernel, name: &str, params: &[Param]) -> Result<(
         _ => return Err(bad("the kernel's argument count cannot be read".into())),
     };
     if count != params.len() {
-        return Err(bad(format!("kernel {name} takes {count} arguments, its arguments struct declares {}", params.len())));
+        return Err(bad(format!(
+            "kernel {name} takes {count} arguments, its arguments struct declares {}",
+            params.len()
+        )));
     }
     for (i, (field, types)) in params.iter().enumerate() {
         let info = |what| ocl::core::get_kernel_arg_info(k, i as u32, what, None);
@@ -294,10 +298,14 @@ fn check_params(k: &ocl::core::Kernel, name: &str, params: &[Param]) -> Result<(
             return Ok(());
         };
         if pname != *field {
-            return Err(bad(format!("kernel {name} argument {i} is `{pname}`, its arguments struct has `{field}` there")));
+            return Err(bad(format!(
+                "kernel {name} argument {i} is `{pname}`, its arguments struct has `{field}` there"
+            )));
         }
         if !types.contains(&ptype.as_str()) {
-            return Err(bad(format!("kernel {name} argument {i} (`{pname}`) is {ptype}, the struct field takes one of {types:?}")));
+            return Err(bad(format!(
+                "kernel {name} argument {i} (`{pname}`) is {ptype}, the struct field takes one of {types:?}"
+            )));
         }
     }
     Ok(())
@@ -354,7 +362,8 @@ pub(crate) fn launch<A: KernelArgs>(
     if kernel.params != A::PARAMS {
         return Err(Error::Config(format!("kernel {name} launched with the arguments struct of another signature")));
     }
-    args.set_all(k).map_err(|(i, e)| Error::cl(format!("setting argument {i} (`{}`) of {name}", A::PARAMS[i as usize].0), e))?;
+    args.set_all(k)
+        .map_err(|(i, e)| Error::cl(format!("setting argument {i} (`{}`) of {name}", A::PARAMS[i as usize].0), e))?;
     let dims = global.len() as u32;
     let mut g = [1usize; 3];
     g[..global.len()].copy_from_slice(global);

@@ -222,7 +222,7 @@ pub struct Tuning {
     /// The RSM lattice blend ([`crate::rsm::blended_views`], decision 0010): a light's
     /// view snaps to lattices fixed in the light's own space and is rendered from the (up
     /// to 4) lattice nodes around it with weights summing to 1, so that a moving light
-    /// re-weights fixed samplings of the scene. Up to 4× the RSM views and injection of a
+    /// re-weights fixed samplings of the scene, at up to 4 RSM views and injections of a
     /// light.
     pub rsm_blend: bool,
     /// Propagation applies occlusion on its first step too (decision 0011; off: the first
@@ -301,9 +301,13 @@ impl Config {
     /// (3 bands and cascades are the gather's).
     pub fn validate(&self) -> Result<()> {
         if !(1..=MAX_RSM_RESOLUTION).contains(&self.rsm_resolution) {
-            return Err(Error::Config(format!("RSM resolution {}: must be 1..={MAX_RSM_RESOLUTION}", self.rsm_resolution)));
+            return Err(Error::Config(format!(
+                "RSM resolution {}: must be 1..={MAX_RSM_RESOLUTION}",
+                self.rsm_resolution
+            )));
         }
-        if self.directions != 0 && (!(8..=MAX_GATHER_DIRECTIONS).contains(&self.directions) || self.directions % 8 != 0) {
+        if self.directions != 0 && (!(8..=MAX_GATHER_DIRECTIONS).contains(&self.directions) || self.directions % 8 != 0)
+        {
             return Err(Error::Config(format!(
                 "gather directions {}: must be 0 (automatic) or a multiple of 8 in 8..={MAX_GATHER_DIRECTIONS}",
                 self.directions
@@ -330,7 +334,9 @@ impl Config {
             )));
         }
         if matches!(self.grid, GridPlacement::Fixed(_)) && self.cascades > 1 {
-            return Err(Error::Config("cascades with a fixed grid placement: cascades are placed around a fitted grid".into()));
+            return Err(Error::Config(
+                "cascades with a fixed grid placement: cascades are placed around a fitted grid".into(),
+            ));
         }
         if self.steps > MAX_STEPS {
             return Err(Error::Config(format!("steps {}: must be 0..={MAX_STEPS}", self.steps)));
@@ -386,7 +392,10 @@ impl Tuning {
     /// Checks the lab's settings, alone and with `config`.
     pub fn validate(&self, config: &Config) -> Result<()> {
         if self.levels > MAX_GATHER_LEVELS {
-            return Err(Error::Config(format!("gather levels {}: must be 1..={MAX_GATHER_LEVELS} (0: automatic)", self.levels)));
+            return Err(Error::Config(format!(
+                "gather levels {}: must be 1..={MAX_GATHER_LEVELS} (0: automatic)",
+                self.levels
+            )));
         }
         if self.rotate_directions && config.cascades > 1 {
             return Err(Error::Config(format!(

@@ -5,9 +5,9 @@
 use crate::cl::{kernel_args, launch, Cl, StageEvents};
 use crate::error::{Error, Result};
 use crate::gather::ClGather;
+use crate::gather::GatherParams;
 use crate::grid::GridSpec;
 use crate::inject::{ClInject, InjectBuffers, Injected, INJECT_GRIDS};
-use crate::gather::GatherParams;
 use crate::propagate::{ClPropagate, Padded, PropagateBuffers, PropagateParams, Propagated};
 use crate::rsm::{triangle_table, ClRsm, RsmBuffers, RsmTexels, View, VIEW_FLOATS};
 use crate::scene::Triangle;
@@ -258,7 +258,15 @@ impl ClPipeline {
         &self.cl.name
     }
 
-    fn buffers(&mut self, ntri: usize, nviews: usize, res: usize, specs: &[GridSpec], steps: u32, bands: u32) -> Result<&FrameBuffers> {
+    fn buffers(
+        &mut self,
+        ntri: usize,
+        nviews: usize,
+        res: usize,
+        specs: &[GridSpec],
+        steps: u32,
+        bands: u32,
+    ) -> Result<&FrameBuffers> {
         let shape = (ntri, nviews, res, specs.iter().map(|s| s.dims).collect::<Vec<_>>(), steps, self.atomic, bands);
         let atomic = self.atomic;
         let capacity = self.bin_capacity.max(RsmBuffers::initial_capacity(ntri, res));
@@ -314,11 +322,14 @@ impl ClPipeline {
         // does); the gathered grids when nothing changed.
         let held = self.held.take().filter(|h| reuse && !new_triangles && h.views == views && h.res == res);
         let gather = p.gather().is_some();
-        let keep_inject: Vec<bool> = (0..specs.len()).map(|k| gather && held.as_ref().is_some_and(|h| h.specs.get(k) == Some(&specs[k]))).collect();
+        let keep_inject: Vec<bool> = (0..specs.len())
+            .map(|k| gather && held.as_ref().is_some_and(|h| h.specs.get(k) == Some(&specs[k])))
+            .collect();
         let keep_all = gather && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
         if let Some(g) = p.gather() {
             let n = specs.len();
-            let key = (specs.to_vec(), g.levels, (0..n).map(|k| g.directions_of(k, n)).collect(), g.merged(n), g.rotation);
+            let key =
+                (specs.to_vec(), g.levels, (0..n).map(|k| g.directions_of(k, n)).collect(), g.merged(n), g.rotation);
             let b = self.bufs.as_mut().expect("allocated above");
             for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {
                 if new_triangles || c.scene_occ_for != Some(*spec) {
@@ -362,7 +373,8 @@ impl ClPipeline {
                 timings.insert(i.min(timings.len()), (stage.to_string(), 0.0));
             }
         }
-        let mut out = FrameOutput { out: Vec::new(), band2: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings };
+        let mut out =
+            FrameOutput { out: Vec::new(), band2: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings };
         for (spec, c) in specs.iter().zip(&b.cascades) {
             out.out.push(cl.download(&c.prop.out, spec.cell_count() * 12)?);
             out.band2.push(match &c.band2 {
@@ -378,12 +390,41 @@ impl ClPipeline {
 
     /// Enqueues the injection (privatised or atomic, [`ClPipeline::set_injection`]) of the
     /// RSM texels into cascade buffers `c` of grid `spec`.
-    fn inject_into(&self, spec: &GridSpec, c: &CascadeBuffers, rsm: &RsmBuffers, voff: f32, ev: &mut StageEvents) -> Result<()> {
+    fn inject_into(
+        &self,
+        spec: &GridSpec,
+        c: &CascadeBuffers,
+        rsm: &RsmBuffers,
+        voff: f32,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
         let pad = Padded::new(spec);
         if self.atomic {
-            self.inject.enqueue_atomic(&self.cl, rsm, spec, &pad, voff, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, ev)
+            self.inject.enqueue_atomic(
+                &self.cl,
+                rsm,
+                spec,
+                &pad,
+                voff,
+                &c.inject,
+                &c.prop.grids[0],
+                &c.prop.acc,
+                &c.prop.stats,
+                ev,
+            )
         } else {
-            self.inject.enqueue(&self.cl, rsm, spec, &pad, voff, &c.inject, &c.prop.grids[0], &c.prop.acc, &c.prop.stats, ev)
+            self.inject.enqueue(
+                &self.cl,
+                rsm,
+                spec,
+                &pad,
+                voff,
+                &c.inject,
+                &c.prop.grids[0],
+                &c.prop.acc,
+                &c.prop.stats,
+                ev,
+            )
         }
     }
 
@@ -395,7 +436,8 @@ impl ClPipeline {
         match p {
             TransportParams::Gather(g) => {
                 let r = b.gather_rec.as_ref().ok_or_else(|| Error::Config("gather: no record buffer".into()))?;
-                let inputs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ, Some(&c.scene_occ))).collect();
+                let inputs: Vec<_> =
+                    b.cascades.iter().map(|c| (&c.prop.grids[0], &c.inject.occ, Some(&c.scene_occ))).collect();
                 let outs: Vec<_> = b.cascades.iter().map(|c| (&c.prop.out, c.band2.as_ref())).collect();
                 self.gather.enqueue(&self.cl, specs, &inputs, &r.bufs, g, &outs, ev)
             }
@@ -410,9 +452,8 @@ impl ClPipeline {
     }
 
     /// Uploads the triangle table unless the device already holds these triangles (a
-    /// comparison of the host copy costs far less than rebuilding and copying the table:
-    /// measured on the conference room's 331k triangles).
-    /// Whether they were uploaded (new or changed triangles).
+    /// comparison of the host copy costs far less than rebuilding and copying the table,
+    /// decision 0016). Whether they were uploaded (new or changed triangles).
     fn upload_triangles(&mut self, tris: &[Triangle]) -> Result<bool> {
         let b = self.bufs.as_mut().expect("buffers allocated");
         if b.uploaded.as_slice() != tris {
@@ -439,7 +480,14 @@ impl ClPipeline {
 
     /// Uploads a scene and computes one frame, keeping every intermediate buffer, so that
     /// [`ClPipeline::run_stage`] can time one stage on realistic inputs (benchmarks).
-    pub fn prepare(&mut self, tris: &[Triangle], views: &[View], res: usize, spec: &GridSpec, p: &TransportParams) -> Result<()> {
+    pub fn prepare(
+        &mut self,
+        tris: &[Triangle],
+        views: &[View],
+        res: usize,
+        spec: &GridSpec,
+        p: &TransportParams,
+    ) -> Result<()> {
         self.frame(tris, views, res, std::slice::from_ref(spec), p, false)?;
         let pad = Padded::new(spec);
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("a frame ran"));
@@ -451,7 +499,8 @@ impl ClPipeline {
         copy(&c.prop.grids[0], &injected.0)?;
         copy(&c.prop.acc, &injected.1)?;
         cl.finish()?;
-        self.prepared = Some(Prepared { injected, tris: tris.len(), views: views.to_vec(), res, spec: *spec, params: *p });
+        self.prepared =
+            Some(Prepared { injected, tris: tris.len(), views: views.to_vec(), res, spec: *spec, params: *p });
         self.held = None;
         Ok(())
     }
@@ -508,8 +557,11 @@ impl ClPipeline {
     pub fn peaks(&mut self) -> Result<(f64, f64, f64)> {
         let cl = &self.cl;
         let p = cl.program("peak", include_str!("../kernels/peak.cl"))?;
-        let (triad, fma, gather) =
-            (cl.kernel::<TriadArgs>(&p, "peak_triad")?, cl.kernel::<FmaArgs>(&p, "peak_fma")?, cl.kernel::<GatherPeakArgs>(&p, "peak_gather")?);
+        let (triad, fma, gather) = (
+            cl.kernel::<TriadArgs>(&p, "peak_triad")?,
+            cl.kernel::<FmaArgs>(&p, "peak_fma")?,
+            cl.kernel::<GatherPeakArgs>(&p, "peak_gather")?,
+        );
         let n16 = 12 * 1024 * 1024 / 64; // float16 elements per 12 MiB array
         let (a, bb, c) = (cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?);
         let lanes = 8192usize;
@@ -522,7 +574,15 @@ impl ClPipeline {
             let mut ev = StageEvents::default();
             launch(cl, &triad, &[n16], Some(&[64]), &TriadArgs { a: &a, b: &bb, c: &c, s: 1.5 }, "triad", &mut ev)?;
             launch(cl, &fma, &[lanes], Some(&[4]), &FmaArgs { out: &out, a: 0.999, b: 1e-3, iters }, "fma", &mut ev)?;
-            launch(cl, &gather, &[glanes], Some(&[4]), &GatherPeakArgs { t: &table, mask: 4095, out: &out, iters: giters }, "gather", &mut ev)?;
+            launch(
+                cl,
+                &gather,
+                &[glanes],
+                Some(&[4]),
+                &GatherPeakArgs { t: &table, mask: 4095, out: &out, iters: giters },
+                "gather",
+                &mut ev,
+            )?;
             cl.finish()?;
             let ms = ev.millis()?;
             let t = |k: &str| ms.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(f64::NAN);
@@ -613,7 +673,13 @@ impl ClPipeline {
     /// a non-empty `scene_occ`, the scene occluders, [`crate::voxel::occluders`])
     /// with settings `g`; returns the radiance SH (12 per cell) and, with `g.bands` 3, band 2
     /// (15 per cell; else empty).
-    pub fn gather(&mut self, spec: &GridSpec, inj: &Injected, scene_occ: &[f32], g: &crate::gather::GatherParams) -> Result<(Vec<f32>, Vec<f32>)> {
+    pub fn gather(
+        &mut self,
+        spec: &GridSpec,
+        inj: &Injected,
+        scene_occ: &[f32],
+        g: &crate::gather::GatherParams,
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
         self.bufs = None;
         let cl = &self.cl;
         let pad = Padded::new(spec);
@@ -650,7 +716,10 @@ fn copy(src: &Buffer<f32>, dst: &Buffer<f32>) -> Result<()> {
 fn check_sizes(ntri: usize, nviews: usize, res: usize, spec: &GridSpec) -> Result<()> {
     let texels = nviews * res * res;
     if ntri >= u32::MAX as usize {
-        return Err(Error::Config(format!("{ntri} triangles: at most {} fit the RSM's 32-bit triangle ids", u32::MAX - 1)));
+        return Err(Error::Config(format!(
+            "{ntri} triangles: at most {} fit the RSM's 32-bit triangle ids",
+            u32::MAX - 1
+        )));
     }
     if texels * 4 >= u32::MAX as usize {
         return Err(Error::Config(format!("{texels} RSM texels ({nviews} views of {res}²): too many for one frame")));

@@ -7,7 +7,7 @@
 //! radiance it brings is projected onto 2-band SH. The result is the grid directly
 //! (radiance SH, W/m²/sr, [`crate::ShGrid::data`] layout): the first-collision field of
 //! the VPLs, which is what the oracle (`lpv oracle`) computes exactly from the geometry.
-//! Why it replaces propagation for the default, measured: docs/ACCURACY.md.
+//! Why it replaces propagation as the default: decision 0001.
 
 use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, StageEvents};
 use crate::config::{CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS};
@@ -97,7 +97,6 @@ pub fn merge_ramp(switch: f32) -> (f32, f32) {
     (switch - len, 1.0 / len)
 }
 
-
 /// Floats per entry of the direction table: `u` (xyz, the way the ray looks), `c1·4π/D`
 /// (band 1's weight per unit of `u`, for [`rotated_direction`]), then `Y_k(−u)·4π/D` for
 /// k = 0..8 (the projection weights of light travelling `−u`; 4..8 are band 2, read by
@@ -183,7 +182,8 @@ impl RecordLayout {
             cascade_off.push(total);
             total += s.cell_count();
         }
-        let outer = Level { off: *cascade_off.last().expect("one cascade"), dims: outer.dims.map(|d| d as i32), org: [0; 3] };
+        let outer =
+            Level { off: *cascade_off.last().expect("one cascade"), dims: outer.dims.map(|d| d as i32), org: [0; 3] };
         let mut pyramid = Vec::new();
         for l in 1..levels {
             let dims = level_dims(outer.dims.map(|d| d as u32), l);
@@ -197,7 +197,11 @@ impl RecordLayout {
     pub fn march(&self, specs: &[GridSpec], k: usize) -> Vec<Level> {
         let base = &specs[k];
         let mut v: Vec<Level> = (k..specs.len())
-            .map(|j| Level { off: self.cascade_off[j], dims: specs[j].dims.map(|d| d as i32), org: corner_in(&specs[j], base) })
+            .map(|j| Level {
+                off: self.cascade_off[j],
+                dims: specs[j].dims.map(|d| d as i32),
+                org: corner_in(&specs[j], base),
+            })
             .collect();
         let outer_org = v.last().expect("k < specs.len()").org;
         v.extend(self.pyramid.iter().map(|l| Level { org: outer_org, ..*l }));
@@ -208,19 +212,17 @@ impl RecordLayout {
     /// coarser, corner)`: each cascade's records downsampled over its footprint in the
     /// next coarser cascade (corner: its minimum corner in that one's cells), finest first,
     /// so that far light is read from the same records a single fine grid's pyramid would
-    /// hold wherever a finer cascade saw it, consistent across cascades (against each
-    /// cascade's own injection there: a better field off the surfaces, a worse image on
-    /// Sponza; docs/ACCURACY.md, "Cascades"); then the outermost cascade's pyramid levels
-    /// (corner 0). The
-    /// fourth entry is the step's plane threshold: [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]
+    /// hold wherever a finer cascade saw it, consistent across cascades (decision 0013); then
+    /// the outermost cascade's pyramid levels (corner 0). The fourth entry is the step's plane threshold: [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]
     /// for the finest cascade's footprint with `footprint_planes`
     /// ([`GatherParams::footprint_planes`]: the coarser cells there keep their own plane
     /// where the children's planes agree with it), else 0 (no planes).
     pub fn down_steps(&self, specs: &[GridSpec], footprint_planes: bool) -> Vec<(Level, Level, [i32; 3], f32)> {
         let level = |k: usize| Level { off: self.cascade_off[k], dims: specs[k].dims.map(|d| d as i32), org: [0; 3] };
         let keep = |k: usize| if k == 0 && footprint_planes { crate::config::CASCADE_FOOTPRINT_PLANE_COS } else { 0.0 };
-        let mut steps: Vec<_> =
-            (0..specs.len() - 1).map(|k| (level(k), level(k + 1), corner_in(&specs[k], &specs[k + 1]), keep(k))).collect();
+        let mut steps: Vec<_> = (0..specs.len() - 1)
+            .map(|k| (level(k), level(k + 1), corner_in(&specs[k], &specs[k + 1]), keep(k)))
+            .collect();
         let mut prev = self.outer;
         for l in &self.pyramid {
             steps.push((prev, *l, [0; 3], 0.0));
@@ -250,7 +252,11 @@ pub fn directions(d: u32) -> Vec<f32> {
     let conj = (5f64.sqrt() - 1.0) / 2.0;
     let mut t = Vec::with_capacity(8 * k as usize * DIRECTION_FLOATS);
     for oct in 0..8 {
-        let s = [if oct & 1 == 0 { 1.0 } else { -1.0 }, if oct & 2 == 0 { 1.0 } else { -1.0 }, if oct & 4 == 0 { 1.0 } else { -1.0 }];
+        let s = [
+            if oct & 1 == 0 { 1.0 } else { -1.0 },
+            if oct & 2 == 0 { 1.0 } else { -1.0 },
+            if oct & 4 == 0 { 1.0 } else { -1.0 },
+        ];
         for i in 0..k {
             let z = 1.0 - (i as f64 + 0.5) / k as f64;
             let r = (1.0 - z * z).max(0.0).sqrt();
@@ -292,7 +298,8 @@ pub fn rotations(dims: [u32; 3]) -> Vec<f32> {
                 let key = ((z << 42) | (y << 21) | sx).wrapping_mul(3);
                 let (u1, u2, u3) = (uniform(key), uniform(key + 1), uniform(key + 2));
                 let (a, b) = ((1.0 - u1).sqrt(), u1.sqrt());
-                let (qx, qy, qz, qw) = (a * (tau * u2).sin(), a * (tau * u2).cos(), b * (tau * u3).sin(), b * (tau * u3).cos());
+                let (qx, qy, qz, qw) =
+                    (a * (tau * u2).sin(), a * (tau * u2).cos(), b * (tau * u3).sin(), b * (tau * u3).cos());
                 let m = [
                     1.0 - 2.0 * (qy * qy + qz * qz),
                     2.0 * (qx * qy - qz * qw),
@@ -347,7 +354,9 @@ pub fn direction_groups(fine: &[f32], coarse: &[f32]) -> (Vec<u32>, Vec<u32>) {
     let unit = |t: &[f32]| t.chunks_exact(DIRECTION_FLOATS).map(|d| [d[0], d[1], d[2]]).collect::<Vec<[f32; 3]>>();
     let (f, c) = (unit(fine), unit(coarse));
     let dot = |a: &[f32; 3], b: &[f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    let nearest = |v: &[f32; 3], among: &[[f32; 3]]| (0..among.len()).max_by(|&a, &b| dot(&among[a], v).total_cmp(&dot(&among[b], v)));
+    let nearest = |v: &[f32; 3], among: &[[f32; 3]]| {
+        (0..among.len()).max_by(|&a, &b| dot(&among[a], v).total_cmp(&dot(&among[b], v)))
+    };
     let mut groups = vec![Vec::new(); f.len()];
     for (j, cj) in c.iter().enumerate() {
         if let Some(i) = nearest(cj, &f) {
@@ -445,7 +454,8 @@ pub(crate) struct GatherBuffers {
 pub fn check_far_field(specs: &[GridSpec], g: &GatherParams) -> Result<()> {
     if g.rotation && (g.merged(specs.len()) || g.bands == 3) {
         return Err(crate::Error::Config(
-            "rotated gather directions: the plain march with 2 bands only (not the merged far field, not band 2)".into(),
+            "rotated gather directions: the plain march with 2 bands only (not the merged far field, not band 2)"
+                .into(),
         ));
     }
     if !g.merged(specs.len()) {
@@ -575,7 +585,11 @@ pub fn cl_defines() -> String {
 /// cells per work-item in float16 lanes).
 fn program_source() -> String {
     let march = include_str!("../kernels/gather_march.cl");
-    format!("{}{}\n#define LANES 1\n{march}\n#undef LANES\n#define LANES 16\n{march}\n#undef LANES\n", cl_defines(), include_str!("../kernels/gather.cl"))
+    format!(
+        "{}{}\n#define LANES 1\n{march}\n#undef LANES\n#define LANES 16\n{march}\n#undef LANES\n",
+        cl_defines(),
+        include_str!("../kernels/gather.cl")
+    )
 }
 
 /// Device side of the gather stage.
@@ -620,12 +634,20 @@ impl ClGather {
         let tables_d: Vec<Vec<f32>> = (0..n).map(|k| directions(g.directions_of(k, n))).collect();
         // Per pair of neighbouring cascades (k, k + 1): how k + 1's far part maps onto k's
         // directions, used by both (k + 1 scatters into it, k divides by its group sizes).
-        let pairs: Vec<_> = if g.merged(n) { tables_d.windows(2).map(|w| scatter_groups(&w[0], &w[1])).collect() } else { Vec::new() };
+        let pairs: Vec<_> =
+            if g.merged(n) { tables_d.windows(2).map(|w| scatter_groups(&w[0], &w[1])).collect() } else { Vec::new() };
         for k in 0..n {
             let lv = layout.march(specs, k);
             let offs = cl.buffer::<u32>(lv.len())?;
             cl.upload(&offs, &lv.iter().map(|l| l.off as u32).collect::<Vec<_>>())?;
-            let int4 = |f: &dyn Fn(&Level) -> [i32; 3]| lv.iter().flat_map(|l| { let v = f(l); [v[0], v[1], v[2], 0] }).collect::<Vec<i32>>();
+            let int4 = |f: &dyn Fn(&Level) -> [i32; 3]| {
+                lv.iter()
+                    .flat_map(|l| {
+                        let v = f(l);
+                        [v[0], v[1], v[2], 0]
+                    })
+                    .collect::<Vec<i32>>()
+            };
             let (d4, o4) = (int4(&|l| l.dims), int4(&|l| l.org));
             let (dims, orgs) = (cl.buffer::<i32>(d4.len())?, cl.buffer::<i32>(o4.len())?);
             cl.upload(&dims, &d4)?;
@@ -649,7 +671,12 @@ impl ClGather {
                     let (bo, bi) = (cl.buffer::<u32>(off.len())?, cl.buffer::<u32>(idx.len())?);
                     cl.upload(&bo, off)?;
                     cl.upload(&bi, idx)?;
-                    Some(FarOut { far: cl.buffer::<f32>(cells * gn3.len())?, off: bo, idx: bi, slots: (gn3.len() / 3) as u32 })
+                    Some(FarOut {
+                        far: cl.buffer::<f32>(cells * gn3.len())?,
+                        off: bo,
+                        idx: bi,
+                        slots: (gn3.len() / 3) as u32,
+                    })
                 } else {
                     None
                 };
@@ -749,14 +776,25 @@ impl ClGather {
         }
         // The march's packed copies of every record (after the pyramid is complete).
         let moff = layout.total * RECORD_FLOATS;
-        launch(cl, &self.pack, &[layout.total], None, &PackArgs { rec, n: layout.total as u32, moff: moff as u32 }, "gather", ev)?;
+        launch(
+            cl,
+            &self.pack,
+            &[layout.total],
+            None,
+            &PackArgs { rec, n: layout.total as u32, moff: moff as u32 },
+            "gather",
+            ev,
+        )?;
         let n = specs.len();
         let merged = g.merged(n);
         // The march indexes its packed records and far fields with ints (check_far_field
         // bounds the far fields); past that (never within the grid and cascade limits) the
         // frame is refused.
         if layout.total * MARCH_WORDS > i32::MAX as usize {
-            return Err(crate::Error::Config(format!("{} gather records: too many for the march's 32-bit indices", layout.total)));
+            return Err(crate::Error::Config(format!(
+                "{} gather records: too many for the march's 32-bit indices",
+                layout.total
+            )));
         }
         let lanes = self.lanes;
         let order: Vec<usize> = if merged { (0..n).rev().collect() } else { (0..n).collect() };
@@ -765,7 +803,10 @@ impl ClGather {
             let [nx, ny, nz] = spec.dims.map(|d| d as usize);
             let far = b.far.get(k);
             if let (Some(FarBuffers { input: Some((fin, gn3)), .. }), Some(coarse)) = (far, b.far.get(k + 1)) {
-                let FarOut { far: cfar, .. } = coarse.out.as_ref().ok_or_else(|| crate::Error::Config("gather: no far field of the coarser cascade".into()))?;
+                let FarOut { far: cfar, .. } = coarse
+                    .out
+                    .as_ref()
+                    .ok_or_else(|| crate::Error::Config("gather: no far field of the coarser cascade".into()))?;
                 let (cd, co) = (specs[k + 1].dims.map(|d| d as i32), corner_in(spec, &specs[k + 1]));
                 launch(
                     cl,
@@ -857,8 +898,9 @@ mod tests {
             // mirrors); 6 (3z² − 1) only the z midpoints' small error; 8 (x² − y²) carries
             // the golden-ratio azimuths' quadrature error (measured 0.40, −0.17, −0.23, 0.07 at
             // 64, 128, 256, 512 directions against Σ yw0 = 3.54), one reason 3-band grids need
-            // many directions (docs/ACCURACY.md).
-            let w2: Vec<f64> = (0..5).map(|j| t.chunks_exact(DIRECTION_FLOATS).map(|e| e[8 + j] as f64).sum()).collect();
+            // many directions (decision 0014).
+            let w2: Vec<f64> =
+                (0..5).map(|j| t.chunks_exact(DIRECTION_FLOATS).map(|e| e[8 + j] as f64).sum()).collect();
             assert!([0, 1, 3].iter().all(|&j| w2[j].abs() < 1e-5), "d {d}: band 2 cross terms {w2:?}");
             if d >= 64 {
                 assert!(w2[2].abs() < 0.02 && w2[4].abs() < 0.45, "d {d}: band 2 of a constant {w2:?}");
@@ -900,7 +942,8 @@ mod tests {
                     assert!((d - want).abs() < 1e-6, "rotation {i}: rows {a}·{b} = {d}");
                 }
             }
-            let det = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) + m[2] * (m[3] * m[7] - m[4] * m[6]);
+            let det = m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6])
+                + m[2] * (m[3] * m[7] - m[4] * m[6]);
             assert!((det - 1.0).abs() < 1e-5, "rotation {i}: det {det} (a rotation, not a reflection)");
             for (j, n) in mats.iter().enumerate().skip(i + 1) {
                 assert_ne!(m, n, "segments {i} and {j} share a rotation");
@@ -921,7 +964,12 @@ mod tests {
             let r = rotated_direction(e, &identity);
             assert_eq!(&r[..5], &e[..5], "entry {k}");
             for j in 5..8 {
-                assert!((r[j] - e[j]).abs() <= 1e-7 * e[3].abs().max(1e-30) * 2.0, "entry {k}, weight {j}: {} against {}", r[j], e[j]);
+                assert!(
+                    (r[j] - e[j]).abs() <= 1e-7 * e[3].abs().max(1e-30) * 2.0,
+                    "entry {k}, weight {j}: {} against {}",
+                    r[j],
+                    e[j]
+                );
             }
         }
         for m in rotations([48, 2, 1]).chunks_exact(ROTATION_FLOATS) {
@@ -956,7 +1004,8 @@ mod tests {
         let (fine, coarse) = (directions(128), directions(512));
         let (off, idx) = direction_groups(&fine, &coarse);
         assert_eq!(off.len(), 129);
-        let u = |t: &[f32], i: usize| [t[i * DIRECTION_FLOATS], t[i * DIRECTION_FLOATS + 1], t[i * DIRECTION_FLOATS + 2]];
+        let u =
+            |t: &[f32], i: usize| [t[i * DIRECTION_FLOATS], t[i * DIRECTION_FLOATS + 1], t[i * DIRECTION_FLOATS + 2]];
         let dot = |a: [f32; 3], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
         let mut seen = vec![0u32; 512];
         for d in 0..128 {
@@ -970,7 +1019,11 @@ mod tests {
             }
         }
         // 4 coarse per fine on average, each coarse direction read once.
-        assert!(seen.iter().all(|&n| n == 1), "coarse directions read {:?} times", seen.iter().filter(|&&n| n != 1).count());
+        assert!(
+            seen.iter().all(|&n| n == 1),
+            "coarse directions read {:?} times",
+            seen.iter().filter(|&&n| n != 1).count()
+        );
     }
 
     #[test]

@@ -8,8 +8,8 @@ use glam::Vec3;
 /// Largest grid dimension accepted (cells per axis).
 pub const MAX_GRID_DIM: u32 = 256;
 /// Largest |coordinate| of a grid corner (and, in [`crate::Lpv::compute`], of a vertex or
-/// light position). Measured: the Cornell box scaled by 1e18 computes correctly, by 1e19
-/// the RSM finds no texel at all (light silently lost), so the limit keeps 1000× margin.
+/// light position), scene units: a margin below the scale at which the RSM's f32 rasterizer
+/// loses every texel (decision 0018).
 pub const MAX_COORD: f32 = 1e15;
 /// Smallest cell edge accepted: radiance is intensity / s², and s² must stay a normal f32
 /// with room to spare (the Cornell box scaled by 1e-12, cell ≈ 1e-13, gave non-finite
@@ -122,7 +122,7 @@ pub struct Stats {
     /// Wall-clock milliseconds of the whole frame.
     pub total_ms: f64,
     /// Directions each cell of this grid gathered along ([`crate::Config::directions_for`],
-    /// per cascade [`crate::Config::cascade_directions_for`]); 0 for the propagating
+    /// per cascade [`crate::gather::GatherParams::directions_of`]); 0 for the propagating
     /// formulations.
     pub gather_directions: u32,
 }
@@ -158,7 +158,13 @@ pub struct ShGrid {
 impl ShGrid {
     /// A zero grid.
     pub fn zeros(spec: GridSpec) -> ShGrid {
-        ShGrid { spec, data: vec![0.0; spec.cell_count() * 12], band2: Vec::new(), stats: Stats::default(), coarser: Vec::new() }
+        ShGrid {
+            spec,
+            data: vec![0.0; spec.cell_count() * 12],
+            band2: Vec::new(),
+            stats: Stats::default(),
+            coarser: Vec::new(),
+        }
     }
 
     /// The cascades, finest first: this grid (its `spec`, `data`, `stats`), then
@@ -166,7 +172,6 @@ impl ShGrid {
     pub fn cascades(&self) -> Vec<&ShGrid> {
         std::iter::once(self).chain(self.coarser.iter()).collect()
     }
-
 
     /// Coefficients `[channel][k]` of cell `(x, y, z)`.
     pub fn coeffs(&self, x: usize, y: usize, z: usize) -> [[f32; 4]; 3] {
@@ -255,7 +260,9 @@ impl ShGrid {
             return Vec3::from_array(std::array::from_fn(|ch| crate::read::irradiance(&l[ch], n, read)));
         }
         let l2 = self.band2_at(p);
-        Vec3::from_array(std::array::from_fn(|ch| crate::read::irradiance_3(&l[ch], &l2[ch], n, read, crate::read::BAND2_READ_WEIGHT)))
+        Vec3::from_array(std::array::from_fn(|ch| {
+            crate::read::irradiance_3(&l[ch], &l2[ch], n, read, crate::read::BAND2_READ_WEIGHT)
+        }))
     }
 
     /// Total flux (W, RGB) carried by the grid's intensity, `Σ 2√π·c0·s²` over cells.

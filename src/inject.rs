@@ -8,8 +8,7 @@
 //! `(A/s²)·n nᵀ` with its offset moment `(A/s²)·h·n` to the light cell containing `p`
 //! (the gather's occluders, [`Injected::occ`]). Deterministic by privatisation: a fixed
 //! number [`INJECT_GRIDS`] of private grids, each filled sequentially from a fixed texel
-//! range, then summed in a fixed order — measured 1.45 ms per 262k VPLs on PoCL against
-//! 9–21 ms for any atomic scatter (`../shared/reference/pocl-limits.md` §3).
+//! range, then summed in a fixed order: the CPU devices' scatter (decision 0007).
 //!
 //! The other injection, [`crate::Injection::Atomic`] (for GPUs, where 2 work-items would
 //! carry every VPL): one work-item per texel adds every contribution with `atom_add` as
@@ -31,10 +30,7 @@ pub use crate::sh::OCC_FLOATS;
 pub const VPL_OFFSET_PROPAGATION: f32 = 0.5;
 /// How far along its normal a VPL is placed (cells) for the gather: its own surface's cell
 /// (the 0.02 keeps a surface on a cell face from landing behind itself by rounding), where
-/// the gather's plane of that cell emits it (`kernels/gather.cl`). Half a cell put a
-/// surface's light a cell in front of its occluder whenever the surface lay in the upper
-/// half of its cell, which grazing rays from behind then saw (docs/ACCURACY.md "Grid
-/// alignment").
+/// the gather's plane of that cell emits it (`kernels/gather.cl`; decision 0017).
 pub const VPL_OFFSET_GATHER: f32 = 0.02;
 
 /// The VPL offset (cells along the normal) that the gather (`gather`) or propagation
@@ -412,7 +408,10 @@ impl ClInject {
         ev: &mut StageEvents,
     ) -> Result<()> {
         let (cells, ngv) = (spec.cell_count(), gv_cells(spec));
-        let fx = bufs.fixed.as_ref().ok_or_else(|| crate::Error::Config("atomic injection: buffers allocated without it".into()))?;
+        let fx = bufs
+            .fixed
+            .as_ref()
+            .ok_or_else(|| crate::Error::Config("atomic injection: buffers allocated without it".into()))?;
         for b in [&fx.light, &fx.gv, &fx.occ, &fx.sums] {
             cl.zero(b)?;
         }
@@ -422,9 +421,22 @@ impl ClInject {
         let o = spec.origin;
         let ntex = rsm.texels as u32;
         let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
-        let bounds = BoundsArgs { pos_area: &rsm.pos_area, nrm_flag: &rsm.nrm_flag, flux: &rsm.flux, ntex, inv_s2, part: &fx.parts };
+        let bounds = BoundsArgs {
+            pos_area: &rsm.pos_area,
+            nrm_flag: &rsm.nrm_flag,
+            flux: &rsm.flux,
+            ntex,
+            inv_s2,
+            part: &fx.parts,
+        };
         launch(cl, &self.bounds, &[BOUND_PARTS], Some(&[1]), &bounds, "inject", ev)?;
-        let scale = ScaleArgs { part: &fx.parts, nparts: BOUND_PARTS as u32, ntex, scales: &fx.scales, counters: &bufs.counters };
+        let scale = ScaleArgs {
+            part: &fx.parts,
+            nparts: BOUND_PARTS as u32,
+            ntex,
+            scales: &fx.scales,
+            counters: &bufs.counters,
+        };
         launch(cl, &self.scale, &[1], Some(&[1]), &scale, "inject", ev)?;
         launch(
             cl,

@@ -159,11 +159,15 @@ impl Lpv {
             Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &specs, &params, c.reuse)?,
             // The twin mirrors the scatter the OpenCL pipeline would choose (`Auto`: the
             // privatised one, as on the CPU device it would run on).
-            Backend::Cpu => cpu::frame(&scene.triangles, &views, res, &specs, &params, t.injection == Injection::Atomic)?,
+            Backend::Cpu => {
+                cpu::frame(&scene.triangles, &views, res, &specs, &params, t.injection == Injection::Atomic)?
+            }
         };
         let mut grids = Vec::with_capacity(specs.len());
         let n = specs.len();
-        for (k, ((((spec, data), band2), counts), partials)) in specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats).enumerate() {
+        for (k, ((((spec, data), band2), counts), partials)) in
+            specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats).enumerate()
+        {
             if counts.overflowed() {
                 return Err(Error::Overflow(format!(
                     "the atomic injection's int64 fixed-point sums overflowed in grid {:?} (a non-finite VPL flux or surfel area)",
@@ -175,7 +179,15 @@ impl Lpv {
             limits::check_finite(&data, spec, &per_grid)?;
             limits::check_finite_band2(&band2, spec)?;
             let gather_directions = params.gather().map_or(0, |g| g.directions_of(k, n));
-            let stats = Stats { vpl_count, vpls_outside, rsm_flux, injected_flux, flux_per_step: per_grid[1..].to_vec(), gather_directions, ..Stats::default() };
+            let stats = Stats {
+                vpl_count,
+                vpls_outside,
+                rsm_flux,
+                injected_flux,
+                flux_per_step: per_grid[1..].to_vec(),
+                gather_directions,
+                ..Stats::default()
+            };
             grids.push(ShGrid { spec: *spec, data, band2, stats, coarser: Vec::new() });
         }
         let mut grid = grids.remove(0);

@@ -5,11 +5,10 @@ use crate::error::{Error, Result};
 use crate::grid::{self, GridSpec};
 use crate::{inject, propagate, rsm, Config, Light, Scene, Transport, Tuning};
 
-/// Largest value any grid coefficient may reach in a frame. Finalize computes
+/// Largest value any grid coefficient may reach in a frame (W/m²/sr). Finalize computes
 /// `|c₁|² = c₁² + c₂² + c₃²` of the accumulated radiance; above ~1e19 that square is
-/// `inf` and the band-1 coefficients silently become 0 (measured: a 1e30 W/sr spot on the
-/// Cornell box kept 5 019 of 20 019 non-zero coefficients, all finite). Checked before the
-/// frame from an upper bound on the lights' flux ([`flux_upper_bound`]).
+/// `inf` and the band-1 coefficients would silently become 0 (decision 0018). Checked
+/// before the frame from an upper bound on the lights' flux ([`flux_upper_bound`]).
 pub const MAX_GRID_VALUE: f64 = 1e18;
 
 /// Upper bound (W, largest colour channel) on the flux light `l` can put into a scene
@@ -47,7 +46,8 @@ pub fn memory_estimate(config: &Config, scene: &Scene, spec: &GridSpec) -> Memor
 
 /// [`memory_estimate`] of a frame with the lab's `tuning`.
 pub(crate) fn estimate(config: &Config, tuning: &Tuning, scene: &Scene, spec: &GridSpec) -> MemoryEstimate {
-    let views = crate::rsm::frame_views(&scene.lights, scene.bounds(), config.rsm_resolution, tuning.rsm_blend).len() as u64;
+    let views =
+        crate::rsm::frame_views(&scene.lights, scene.bounds(), config.rsm_resolution, tuning.rsm_blend).len() as u64;
     let gather = config.transport == Transport::Gather;
     let res = config.rsm_resolution as u64;
     let texels = views * res * res;
@@ -75,9 +75,9 @@ pub(crate) fn estimate(config: &Config, tuning: &Tuning, scene: &Scene, spec: &G
         pc * 12 * f, // acc
         pc * 12 * f, // gv faces
         (config.steps as u64 + 1) * wi * 3 * f,
-        cells * 12 * f, // out
+        cells * 12 * f,                                                      // out
         inject::INJECT_GRIDS as u64 * cells * inject::OCC_FLOATS as u64 * f, // private occluders
-        cells * inject::OCC_FLOATS as u64 * f,                              // occluders
+        cells * inject::OCC_FLOATS as u64 * f,                               // occluders
         // The scene triangles' occluders (the gather with them only).
         if gather { cells * inject::OCC_FLOATS as u64 * f } else { 0 },
         // Band 2 of a 3-band grid.
@@ -89,12 +89,18 @@ pub(crate) fn estimate(config: &Config, tuning: &Tuning, scene: &Scene, spec: &G
         far_field_floats(config, spec) * f,
         // The gather's record pyramid.
         if gather {
-            crate::gather::level_offsets(spec.dims, tuning.gather_levels()).1 as u64 * (crate::gather::RECORD_FLOATS + crate::gather::MARCH_WORDS) as u64 * f
+            crate::gather::level_offsets(spec.dims, tuning.gather_levels()).1 as u64
+                * (crate::gather::RECORD_FLOATS + crate::gather::MARCH_WORDS) as u64
+                * f
         } else {
             0
         },
     ];
-    MemoryEstimate { rsm_texels: texels, largest_buffer: bufs.iter().copied().max().unwrap_or(0), total: bufs.iter().sum() }
+    MemoryEstimate {
+        rsm_texels: texels,
+        largest_buffer: bufs.iter().copied().max().unwrap_or(0),
+        total: bufs.iter().sum(),
+    }
 }
 
 /// Floats of one merged far-field buffer of a cascade of `spec`'s cells (0 without the
@@ -103,7 +109,8 @@ fn far_field_floats(config: &Config, spec: &GridSpec) -> u64 {
     if config.transport != Transport::Gather || config.cascades < 2 {
         return 0;
     }
-    let d = (config.directions_for(spec) * crate::config::CASCADE_OUTER_DIRECTIONS).min(crate::config::MAX_GATHER_DIRECTIONS);
+    let d = (config.directions_for(spec) * crate::config::CASCADE_OUTER_DIRECTIONS)
+        .min(crate::config::MAX_GATHER_DIRECTIONS);
     spec.cell_count() as u64 * d as u64 * 3
 }
 
@@ -165,7 +172,10 @@ pub(crate) fn check_coords(scene: &Scene, bounds: (glam::Vec3, glam::Vec3)) -> R
             if !v.is_finite() || v.abs().max_element() > grid::MAX_COORD {
                 return Err(Error::InvalidTriangle {
                     index: i,
-                    msg: format!("vertex {k} {v} has a coordinate beyond ±{:e}, the pipeline's f32 range", grid::MAX_COORD),
+                    msg: format!(
+                        "vertex {k} {v} has a coordinate beyond ±{:e}, the pipeline's f32 range",
+                        grid::MAX_COORD
+                    ),
                 });
             }
         }
@@ -268,4 +278,3 @@ pub(crate) fn check_finite_band2(band2: &[f32], spec: &GridSpec) -> Result<()> {
     }
     Ok(())
 }
-

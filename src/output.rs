@@ -110,16 +110,12 @@ pub fn write_grid_exr(grid: &ShGrid, path: &Path) -> Result<()> {
     other.insert(Text::from(ATTR_DIMS), AttributeValue::IntVec3((nx as i32, ny as i32, nz as i32)));
     other.insert(Text::from(ATTR_ORIGIN), AttributeValue::FloatVec3((o.x, o.y, o.z)));
     other.insert(Text::from(ATTR_CELL_SIZE), AttributeValue::F32(grid.spec.cell_size));
-    let layer = Layer::new(
-        Vec2(width, height),
-        attributes,
-        Encoding::SMALL_LOSSLESS,
-        AnyChannels::sort(channels),
-    );
+    let layer = Layer::new(Vec2(width, height), attributes, Encoding::SMALL_LOSSLESS, AnyChannels::sort(channels));
     let mut bytes = std::io::Cursor::new(Vec::new());
     Image::from_layer(layer).write().to_buffered(&mut bytes).map_err(|e| exr_err(path, e))?;
     let mut bytes = bytes.into_inner();
-    sort_header_attributes(&mut bytes).map_err(|msg| Error::Exr { path: path.to_path_buf(), msg: format!("canonical header: {msg}") })?;
+    sort_header_attributes(&mut bytes)
+        .map_err(|msg| Error::Exr { path: path.to_path_buf(), msg: format!("canonical header: {msg}") })?;
     std::fs::write(path, bytes).map_err(|source| Error::Io { path: path.to_path_buf(), source })
 }
 
@@ -135,7 +131,12 @@ fn sort_header_attributes(bytes: &mut [u8]) -> std::result::Result<(), String> {
         return Err("a multi-part file".into());
     }
     // Attributes: name\0 type\0 size (i32, little endian) value[size]; an empty name ends them.
-    let nul = |b: &[u8], from: usize| b.get(from..).and_then(|t| t.iter().position(|&c| c == 0)).map(|i| from + i).ok_or("an unterminated attribute name or type");
+    let nul = |b: &[u8], from: usize| {
+        b.get(from..)
+            .and_then(|t| t.iter().position(|&c| c == 0))
+            .map(|i| from + i)
+            .ok_or("an unterminated attribute name or type")
+    };
     let (start, mut p) = (8, 8);
     let mut attrs: Vec<(Vec<u8>, std::ops::Range<usize>)> = Vec::new();
     loop {
@@ -145,7 +146,8 @@ fn sort_header_attributes(bytes: &mut [u8]) -> std::result::Result<(), String> {
         }
         let size_at = nul(bytes, name_end + 1)? + 1;
         let size = bytes.get(size_at..size_at + 4).ok_or("a truncated attribute size")?;
-        let size = usize::try_from(i32::from_le_bytes([size[0], size[1], size[2], size[3]])).map_err(|_| "a negative attribute size")?;
+        let size = usize::try_from(i32::from_le_bytes([size[0], size[1], size[2], size[3]]))
+            .map_err(|_| "a negative attribute size")?;
         let end = size_at + 4 + size;
         if end > bytes.len() {
             return Err("an attribute past the end of the file".into());
@@ -394,8 +396,8 @@ struct JsonPlacement {
 pub fn read_grid(dir: &Path) -> Result<ShGrid> {
     let (exr, json) = output_paths(dir);
     let text = std::fs::read_to_string(&json).map_err(|source| Error::Io { path: json.clone(), source })?;
-    let p: JsonPlacement =
-        serde_json::from_str(&text).map_err(|e| Error::Json { path: json.clone(), msg: format!("not a grid.json: {e}") })?;
+    let p: JsonPlacement = serde_json::from_str(&text)
+        .map_err(|e| Error::Json { path: json.clone(), msg: format!("not a grid.json: {e}") })?;
     let placement = |dims: [u32; 3], origin: [f32; 3], cell: f32| {
         crate::grid::GridSpec::new(dims, glam::Vec3::from_array(origin), cell)
             .map_err(|e| Error::Json { path: json.clone(), msg: format!("invalid placement: {e}") })

@@ -218,7 +218,10 @@ impl ClPropagate {
         let p = cl.program("propagate", include_str!("../kernels/propagate.cl"))?;
         Ok(ClPropagate {
             gv_faces: cl.kernel::<GvFacesArgs>(&p, "gv_faces")?,
-            rescale_init: [cl.kernel::<RescaleInitArgs>(&p, "rescale_init")?, cl.kernel::<RescaleInitArgs>(&p, "rescale_init_dir")?],
+            rescale_init: [
+                cl.kernel::<RescaleInitArgs>(&p, "rescale_init")?,
+                cl.kernel::<RescaleInitArgs>(&p, "rescale_init_dir")?,
+            ],
             propagate: [cl.kernel::<StepArgs>(&p, "propagate")?, cl.kernel::<StepArgs>(&p, "propagate_dir")?],
             finalize: cl.kernel::<FinalizeArgs>(&p, "finalize")?,
         })
@@ -292,7 +295,17 @@ impl ClPropagate {
             &self.finalize,
             &[pad.nx, pad.ny, pad.nz],
             Some(&[local_size(pad.nx, 64), 1, 1]),
-            &FinalizeArgs { acc: &bufs.acc, nx, ny, px, py, pc, cell: spec.cell_size, limit: p.output_limited(), out: &bufs.out },
+            &FinalizeArgs {
+                acc: &bufs.acc,
+                nx,
+                ny,
+                px,
+                py,
+                pc,
+                cell: spec.cell_size,
+                limit: p.output_limited(),
+                out: &bufs.out,
+            },
             "finalize",
             ev,
         )

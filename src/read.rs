@@ -25,9 +25,7 @@ use glam::Vec3;
 pub enum Read {
     /// `E0 + d·n`, unclamped (negative where the 2-band function is).
     Linear,
-    /// `max(0, E0 + d·n)`: the default, the most accurate of the three on the measured
-    /// LPV grids (Cornell box, 32³, 4096-spp reference: 0.415 relative L2 with the output
-    /// limiter, 0.448 without; Hazel 0.465 / 0.566; docs/ACCURACY.md).
+    /// `max(0, E0 + d·n)`: the default, the most accurate of the three (decision 0015).
     #[default]
     Clamped,
     /// The non-linear L1 reconstruction (module docs): non-negative, band 0 exact, band 1
@@ -92,10 +90,8 @@ pub fn irradiance(c: &[f32; 4], n: Vec3, read: Read) -> f32 {
 }
 
 /// The weight [`crate::ShGrid::irradiance_with`] reads band 2 of a 3-band grid with (a
-/// deringing window on the truncated series; the grid keeps the unmodified projection).
-/// Measured on the Cornell box (32³, 4096-spp reference, docs/ACCURACY.md): the 3-band
-/// oracle grid gives 0.141 / 0.124 / 0.125 relative L2 at weights 1 / 0.75 / 0.5, the
-/// gather's 3-band grid (512 directions) 0.150 / 0.134 / 0.133.
+/// deringing window on the truncated series; the grid keeps the unmodified projection;
+/// decision 0014).
 pub const BAND2_READ_WEIGHT: f32 = 0.75;
 
 /// [`irradiance`] of 3-band radiance: bands 0–1 `c` as [`irradiance`] reads them with
@@ -180,7 +176,13 @@ mod tests {
     #[test]
     fn hazel_keeps_band_0_and_band_1_exactly_up_to_its_contrast_limit() {
         let nodes = sphere(200_000);
-        for (rho, dir) in [(0.0, Vec3::X), (0.3, Vec3::new(1.0, 2.0, -0.5)), (1.0, Vec3::NEG_Y), (1.5, Vec3::Z), (1.8, Vec3::new(-1.0, 1.0, 1.0))] {
+        for (rho, dir) in [
+            (0.0, Vec3::X),
+            (0.3, Vec3::new(1.0, 2.0, -0.5)),
+            (1.0, Vec3::NEG_Y),
+            (1.5, Vec3::Z),
+            (1.8, Vec3::new(-1.0, 1.0, 1.0)),
+        ] {
             let c = coeffs(2.0, rho, dir);
             let (e0, d) = linear_irradiance(&c);
             let (mut mean, mut first) = (0f64, [0f64; 3]);
@@ -197,7 +199,11 @@ mod tests {
             for a in 0..3 {
                 // mean((E0 + d·n)·n) = d/3: the band-1 part of the linear read.
                 let want = d[a] as f64 / 3.0;
-                assert!((first[a] / m - want).abs() < 2e-4 * e0 as f64, "rho {rho}, axis {a}: band 1 {} vs {want}", first[a] / m);
+                assert!(
+                    (first[a] / m - want).abs() < 2e-4 * e0 as f64,
+                    "rho {rho}, axis {a}: band 1 {} vs {want}",
+                    first[a] / m
+                );
             }
         }
     }

@@ -251,7 +251,7 @@ fn image_plane_nodes(v: View, pitch_texels: f32, bounds: (Vec3, Vec3), fres: f32
     }
 }
 
-/// The lights' RSM views with the lattice blend ([`crate::Config::rsm_blend`], issue 12):
+/// The lights' RSM views with the lattice blend ([`crate::Tuning::rsm_blend`], issue 12):
 /// each light's view is replaced by the views of up to 4 nodes of a lattice fixed in the
 /// light's own space, with bilinear weights ([`View::weight`]) that sum to 1, so that a
 /// slowly moving light changes the weights slowly instead of re-sampling the scene (each
@@ -263,8 +263,8 @@ fn image_plane_nodes(v: View, pitch_texels: f32, bounds: (Vec3, Vec3), fres: f32
 ///   lattice; the position's coordinates along that view's `right` and `up` axes snap to a
 ///   lattice of pitch `q` = [`SPOT_PITCH_TEXELS`] × the texel footprint at the distance `D`
 ///   where the view axis leaves the scene bounds (the bounds' diagonal when it does not),
-///   rounded to a power of 2. Measured (docs/STABILITY.md): the bilinear position blend
-///   alone removes the spot's re-sampling flicker; the direction snap the rotating spot's.
+///   rounded to a power of 2 (decision 0010: the position blend removes the spot's
+///   re-sampling flicker, the direction snap the rotating spot's).
 /// * Directional: the direction's azimuth about +y and its elevation snap to a lattice of
 ///   pitch π/m ≈ [`DIRECTIONAL_PITCH_TEXELS`] × one texel of the fitted orthographic view
 ///   over the bounds' diagonal (radians; `m` even, so that the azimuth lattice closes
@@ -599,7 +599,11 @@ impl ClRsm {
             if ntri > 0 {
                 cl.zero(&out.counts)?;
                 cl.zero(&out.nclip)?;
-                let (count, gcount) = if self.lanes { (&self.bin_count16, ntri.div_ceil(16).div_ceil(BIN_LOCAL) * BIN_LOCAL) } else { (&self.bin_count, gtri) };
+                let (count, gcount) = if self.lanes {
+                    (&self.bin_count16, ntri.div_ceil(16).div_ceil(BIN_LOCAL) * BIN_LOCAL)
+                } else {
+                    (&self.bin_count, gtri)
+                };
                 launch(
                     cl,
                     count,
@@ -629,7 +633,14 @@ impl ClRsm {
                     &self.bin_scan,
                     &[1],
                     Some(&[1]),
-                    &BinScanArgs { counts: &out.counts, nbands: nbands as u32, capacity: cap, offsets: &out.offsets, cursors: &out.cursors, overflow: &out.overflow },
+                    &BinScanArgs {
+                        counts: &out.counts,
+                        nbands: nbands as u32,
+                        capacity: cap,
+                        offsets: &out.offsets,
+                        cursors: &out.cursors,
+                        overflow: &out.overflow,
+                    },
                     "rsm",
                     ev,
                 )?;

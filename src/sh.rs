@@ -44,8 +44,7 @@ pub const SIDE_FACE_SOLID_ANGLE: f32 = 0.423_431_354_4;
 /// instead of the 2-band lobe's broad tail (a third of its peak at 90°). The stored grid
 /// stays the exact SH projection; only this evaluation is sharpened, and the energy policy
 /// rescales the clamped face fluxes to the cell's flux as before. A power of two, so the
-/// scaling is exact. Chosen by measurement on the Cornell box (README "Accuracy"):
-/// relative L2 0.67 / 0.54 / 0.47 / 0.41 / 0.41 / 0.45 for `k` = 1 / 2 / 5 / 8 / 12 / 1000.
+/// scaling is exact (decision 0002).
 pub const TRANSPORT_SHARPENING: f32 = 8.0;
 
 /// `2/√π`: with `c0` the band 0 of a clamped-cosine intensity lobe, its peak is
@@ -92,16 +91,14 @@ pub const RSM_SUBPIX: f32 = 256.0;
 /// (band 2, read only by 3-band grids), 3 floats of padding.
 pub const DIRECTION_FLOATS: usize = 16;
 /// Cells of a row that share one rotation of the gather's direction table
-/// (`crate::gather::rotations`, [`crate::Config::gather_rotation`]): `gather16`'s cells per
+/// (`crate::gather::rotations`, [`crate::Tuning::rotate_directions`]): `gather16`'s cells per
 /// work-item.
 pub const ROTATION_ROW_CELLS: usize = 16;
 /// Floats per rotation of `crate::gather::rotations`: a row-major 3 × 3 matrix.
 pub const ROTATION_FLOATS: usize = 9;
 /// Planarity `λ_max / tr M` of a cell's opacity tensor from which the gather treats its
 /// occluders as one plane through their area-weighted mean offset (`kernels/gather.cl`,
-/// passed as the `planar` argument: [`crate::Config::gather_planes`]). Measured: 0.45, 0.6
-/// and 0.8 give the same Cornell grid (0.119 at full scene-occluder weight) and conference
-/// grids 0.172 / 0.176 / 0.180 (docs/ACCURACY.md).
+/// passed as the `planar` argument of [`crate::gather::GatherParams::planar`]; decision 0003).
 pub const GATHER_PLANAR: f32 = 0.6;
 
 /// Closed form of [`FAR_FACE_SOLID_ANGLE`] in f64.

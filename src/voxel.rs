@@ -15,10 +15,7 @@ use crate::scene::Triangle;
 use crate::sh::OCC_FLOATS;
 
 /// Weight of the scene triangles' occluders in cells without RSM surfels (their coverage of
-/// the cell, and so their opacity, is scaled by it). Measured (docs/ACCURACY.md): at 1 the
-/// grid is closest to the oracle (Cornell 0.119, conference 0.176) but the 2-band image
-/// loses energy (0.89–0.91 on the Cornell box, where the oracle's own image has 0.95–0.96);
-/// 0.25 keeps the grids within 0.15 / 0.21 and the image within 5 % of the path tracer.
+/// the cell, and so their opacity, is scaled by it; decision 0003).
 pub const SCENE_OCCLUDER_WEIGHT: f32 = 0.25;
 
 /// Coverage gain of the scene triangles' occluders: in a cell whose RSM surfels cover a
@@ -109,16 +106,25 @@ mod tests {
         // exactly: tensor zz = 1 (coverage 1), offset moment h·n = +0.25 along z (from the
         // centre 2.5), whichever way the triangles wind; neighbours untouched.
         let spec = GridSpec::new([3, 3, 4], Vec3::ZERO, 1.0).unwrap();
-        let (a, b, c, d) = (Vec3::new(1.0, 1.0, 2.75), Vec3::new(2.0, 1.0, 2.75), Vec3::new(2.0, 2.0, 2.75), Vec3::new(1.0, 2.0, 2.75));
+        let (a, b, c, d) = (
+            Vec3::new(1.0, 1.0, 2.75),
+            Vec3::new(2.0, 1.0, 2.75),
+            Vec3::new(2.0, 2.0, 2.75),
+            Vec3::new(1.0, 2.0, 2.75),
+        );
         let albedo = Vec3::splat(0.5);
-        for tris in [[Triangle { v: [a, b, c], albedo }, Triangle { v: [a, c, d], albedo }], [Triangle { v: [a, c, b], albedo }, Triangle { v: [a, d, c], albedo }]] {
+        for tris in [
+            [Triangle { v: [a, b, c], albedo }, Triangle { v: [a, c, d], albedo }],
+            [Triangle { v: [a, c, b], albedo }, Triangle { v: [a, d, c], albedo }],
+        ] {
             let o = occluders(&tris, &spec);
             let i = spec.index(1, 1, 2) * OCC_FLOATS;
             let want = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.25];
             for (k, w) in want.iter().enumerate() {
                 assert!((o[i + k] - w).abs() < 1e-6, "float {k}: {} vs {w}", o[i + k]);
             }
-            let others: f32 = o.iter().enumerate().filter(|(j, _)| j / OCC_FLOATS != i / OCC_FLOATS).map(|(_, v)| v.abs()).sum();
+            let others: f32 =
+                o.iter().enumerate().filter(|(j, _)| j / OCC_FLOATS != i / OCC_FLOATS).map(|(_, v)| v.abs()).sum();
             assert_eq!(others, 0.0, "other cells");
         }
     }

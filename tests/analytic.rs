@@ -253,7 +253,11 @@ fn faces_cover_the_sphere() {
         2.0 * PI / 3.0
     );
     let five = FAR_FACE_SOLID_ANGLE as f64 + 4.0 * SIDE_FACE_SOLID_ANGLE as f64;
-    assert!((five - 2.0 * PI / 3.0).abs() < 1e-6, "f32 constants: far + 4·side = {five}, expected 2π/3 = {}", 2.0 * PI / 3.0);
+    assert!(
+        (five - 2.0 * PI / 3.0).abs() < 1e-6,
+        "f32 constants: far + 4·side = {five}, expected 2π/3 = {}",
+        2.0 * PI / 3.0
+    );
     let f = faces();
     assert_eq!(f.len(), 30, "faces() has {} entries, expected 30", f.len());
     let total: f64 = f.iter().map(|f| f.solid_angle as f64).sum();
@@ -274,7 +278,11 @@ fn faces_name_the_right_geometry() {
         let mut side_normals: Vec<usize> = of_dir
             .iter()
             .filter(|x| dot(v64(x.normal), d).abs() < 1e-6)
-            .map(|x| axes.iter().position(|a| norm(add(*a, scale(v64(x.normal), -1.0))) < 1e-6).expect("side normal is an axis"))
+            .map(|x| {
+                axes.iter()
+                    .position(|a| norm(add(*a, scale(v64(x.normal), -1.0))) < 1e-6)
+                    .expect("side normal is an axis")
+            })
             .collect();
         side_normals.sort();
         let mut want: Vec<usize> = (0..6).filter(|&e| dot(axes[e], d).abs() < 0.5).collect();
@@ -310,7 +318,13 @@ fn faces_name_the_right_geometry() {
             face.dir
         );
         let want_const = if is_far { FAR_FACE_SOLID_ANGLE } else { SIDE_FACE_SOLID_ANGLE };
-        assert_eq!(face.solid_angle, want_const, "face {k}: solid_angle {} is not the {} constant", face.solid_angle, if is_far { "far" } else { "side" });
+        assert_eq!(
+            face.solid_angle,
+            want_const,
+            "face {k}: solid_angle {} is not the {} constant",
+            face.solid_angle,
+            if is_far { "far" } else { "side" }
+        );
     }
 }
 
@@ -375,10 +389,7 @@ fn vpl_flux_is_conserved_by_projection() {
             let b = basis(v32(w));
             (0..4).map(|k| c[k] as f64 * b[k] as f64).sum::<f64>()
         });
-        assert!(
-            (projected - phi).abs() < 1e-6 * phi,
-            "n = {n:?}: ∫ Σ c_k S_k dω = {projected}, expected Φ = {phi}"
-        );
+        assert!((projected - phi).abs() < 1e-6 * phi, "n = {n:?}: ∫ Σ c_k S_k dω = {projected}, expected Φ = {phi}");
         let via_c0 = FLUX_FROM_C0 as f64 * c[0] as f64;
         assert!((via_c0 - phi).abs() < 1e-6 * phi, "n = {n:?}: FLUX_FROM_C0·c0 = {via_c0}, expected Φ = {phi}");
         let eval_via_lib = sphere_quad(n, 32, 64, |w| eval(&c, v32(w)) as f64);
@@ -490,7 +501,13 @@ fn cl_header_round_trips() {
         let got = *parsed.get(name).unwrap_or_else(|| panic!("header lacks #define {name}\n{h}"));
         assert_eq!(got.to_bits(), want.to_bits(), "#define {name}: parses to {got:e}, the f32 used is {want:e}");
     }
-    assert_eq!(parsed.len(), defines.len(), "header defines {:?}, expected exactly {:?}", parsed.keys(), defines.map(|d| d.0));
+    assert_eq!(
+        parsed.len(),
+        defines.len(),
+        "header defines {:?}, expected exactly {:?}",
+        parsed.keys(),
+        defines.map(|d| d.0)
+    );
 
     let t = face_tables();
     for (decl, rows) in [
@@ -518,9 +535,17 @@ fn cl_header_round_trips() {
         let lobe = cosine_lobe(face.normal);
         for (i, &l) in lobe.iter().enumerate() {
             let want = l as f64 / PI;
-            assert!((t.repr[k][i] as f64 - want).abs() < 1e-7, "FACE_REPR[{k}][{i}] = {}, expected lobe/π = {want}", t.repr[k][i]);
+            assert!(
+                (t.repr[k][i] as f64 - want).abs() < 1e-7,
+                "FACE_REPR[{k}][{i}] = {}, expected lobe/π = {want}",
+                t.repr[k][i]
+            );
         }
-        assert_eq!(t.weight[k], face.solid_angle, "FACE_WEIGHT[{k}] = {}, solid_angle {}", t.weight[k], face.solid_angle);
+        assert_eq!(
+            t.weight[k], face.solid_angle,
+            "FACE_WEIGHT[{k}] = {}, solid_angle {}",
+            t.weight[k], face.solid_angle
+        );
     }
     // Every f32-looking literal anywhere in the header parses.
     for tok in h.split(|c: char| !(c.is_ascii_alphanumeric() || c == '.' || c == '-' || c == '+')) {

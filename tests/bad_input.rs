@@ -41,7 +41,10 @@ fn assert_sane(what: &str, g: &ShGrid) {
     assert!(g.data.iter().all(|v| v.is_finite()), "{what}: non-finite output");
     assert!(g.stats.vpls_outside <= g.stats.vpl_count, "{what}");
     for c in 0..3 {
-        assert!(g.stats.injected_flux[c] <= g.stats.rsm_flux[c] * (1.0 + 1e-6), "{what}: injected more than the RSM holds");
+        assert!(
+            g.stats.injected_flux[c] <= g.stats.rsm_flux[c] * (1.0 + 1e-6),
+            "{what}: injected more than the RSM holds"
+        );
         assert!(g.stats.injected_flux[c].is_finite() && g.stats.rsm_flux[c].is_finite(), "{what}");
     }
 }
@@ -53,7 +56,9 @@ fn scaled_cornell(scale: f32) -> lpv::Result<Scene> {
         .lights
         .iter()
         .map(|l| match *l {
-            Light::Spot { position, direction, cutoff_deg, intensity } => Light::Spot { position: position * scale, direction, cutoff_deg, intensity },
+            Light::Spot { position, direction, cutoff_deg, intensity } => {
+                Light::Spot { position: position * scale, direction, cutoff_deg, intensity }
+            }
             other => other,
         })
         .collect();
@@ -73,7 +78,10 @@ fn huge_coordinates_are_an_error_naming_the_triangle() {
     // A triangle at ±1e30 next to a normal scene: the error names it (before the check, its
     // size made every Cornell triangle count as degenerate: the threshold is relative).
     let mut tris = common::cornell().triangles;
-    tris.push(Triangle { v: [Vec3::splat(-1e30), Vec3::new(1e30, -1e30, 0.0), Vec3::new(0.0, 1e30, 1e30)], albedo: Vec3::splat(0.5) });
+    tris.push(Triangle {
+        v: [Vec3::splat(-1e30), Vec3::new(1e30, -1e30, 0.0), Vec3::new(0.0, 1e30, 1e30)],
+        albedo: Vec3::splat(0.5),
+    });
     let n = tris.len() - 1;
     assert!(matches!(Scene::new(tris, vec![]), Err(Error::InvalidTriangle { index, .. }) if index == n));
     // A light position beyond the range.
@@ -108,7 +116,12 @@ fn large_and_small_scenes_inside_the_range_give_the_same_flux() {
             assert_sane(&format!("scale {scale:e}"), &g);
             for c in 0..3 {
                 let rel = (g.stats.injected_flux[c] / base.stats.injected_flux[c] - 1.0).abs();
-                assert!(rel < 1e-3, "{device:?} scale {scale:e}: injected flux {:?} vs {:?}", g.stats.injected_flux, base.stats.injected_flux);
+                assert!(
+                    rel < 1e-3,
+                    "{device:?} scale {scale:e}: injected flux {:?} vs {:?}",
+                    g.stats.injected_flux,
+                    base.stats.injected_flux
+                );
             }
         }
     }
@@ -135,9 +148,13 @@ fn a_light_inside_geometry_lights_only_the_inside() {
     let (lo, hi) = (Vec3::new(-0.2, 0.2, -0.2), Vec3::new(0.2, 0.6, 0.2));
     let mut tris = common::closed_box(Vec3::splat(-1.0), Vec3::splat(1.0), Vec3::splat(0.8));
     tris.extend(common::closed_box(lo, hi, Vec3::splat(0.5)));
-    let inside = Scene::new(tris.clone(), vec![Light::Point { position: Vec3::new(0.0, 0.4, 0.0), intensity: Vec3::ONE }]).unwrap();
+    let inside =
+        Scene::new(tris.clone(), vec![Light::Point { position: Vec3::new(0.0, 0.4, 0.0), intensity: Vec3::ONE }])
+            .unwrap();
     // Exactly on the floor (a surface through the light).
-    let on_floor = Scene::new(common::cornell().triangles, vec![Light::Point { position: Vec3::ZERO, intensity: Vec3::ONE }]).unwrap();
+    let on_floor =
+        Scene::new(common::cornell().triangles, vec![Light::Point { position: Vec3::ZERO, intensity: Vec3::ONE }])
+            .unwrap();
     for device in devices() {
         let g = compute(&inside, small(device)).unwrap();
         assert_sane("light in a box", &g);
@@ -146,11 +163,18 @@ fn a_light_inside_geometry_lights_only_the_inside() {
         for (p, nf) in tex.pos_area.iter().zip(&tex.nrm_flag) {
             if nf[3] > 0.0 {
                 let q = Vec3::new(p[0], p[1], p[2]);
-                assert!(q.cmpge(lo - 1e-4).all() && q.cmple(hi + 1e-4).all(), "VPL at {q} outside the box around the light");
+                assert!(
+                    q.cmpge(lo - 1e-4).all() && q.cmple(hi + 1e-4).all(),
+                    "VPL at {q} outside the box around the light"
+                );
             }
         }
         // All light hits the box walls (albedo 0.5): 4π·0.5 W.
-        assert!((g.stats.rsm_flux[0] / (2.0 * std::f64::consts::PI) - 1.0).abs() < 0.01, "{device:?}: {:?}", g.stats.rsm_flux);
+        assert!(
+            (g.stats.rsm_flux[0] / (2.0 * std::f64::consts::PI) - 1.0).abs() < 0.01,
+            "{device:?}: {:?}",
+            g.stats.rsm_flux
+        );
         let f = compute(&on_floor, small(device)).unwrap();
         assert_sane("light on the floor", &f);
         assert!(f.stats.vpl_count > 0);
@@ -161,7 +185,8 @@ fn a_light_inside_geometry_lights_only_the_inside() {
 fn grid_sizes_0_1_and_256() {
     let scene = common::cornell();
     for cells in [0u32, 1, 2, MAX_GRID_DIM + 1] {
-        let e = Lpv::new(Config { grid: GridPlacement::FitScene { cells }, ..small(Device::Cpu) }).err().expect("rejected");
+        let e =
+            Lpv::new(Config { grid: GridPlacement::FitScene { cells }, ..small(Device::Cpu) }).err().expect("rejected");
         assert!(e.to_string().contains(&format!("grid size {cells}")), "{e}");
     }
     assert!(GridSpec::new([0, 4, 4], Vec3::ZERO, 1.0).unwrap_err().to_string().contains("dims"));
@@ -201,7 +226,12 @@ fn rsm_sizes_0_1_and_4096() {
     let g = compute(&scene, Config { rsm_resolution: MAX_RSM_RESOLUTION, ..small(device) }).unwrap();
     assert_sane("RSM 4096²", &g);
     let base = compute(&scene, Config { rsm_resolution: 256, ..small(device) }).unwrap();
-    assert!((g.stats.rsm_flux[0] / base.stats.rsm_flux[0] - 1.0).abs() < 0.01, "{:?} vs {:?}", g.stats.rsm_flux, base.stats.rsm_flux);
+    assert!(
+        (g.stats.rsm_flux[0] / base.stats.rsm_flux[0] - 1.0).abs() < 0.01,
+        "{:?} vs {:?}",
+        g.stats.rsm_flux,
+        base.stats.rsm_flux
+    );
 }
 
 #[test]
@@ -231,7 +261,11 @@ fn an_extremely_bright_light_is_an_overflow_error_not_a_wrong_grid() {
         }
         s
     };
-    let sun = Scene::new(cornell.triangles.clone(), vec![Light::Directional { direction: -Vec3::Y, irradiance: Vec3::splat(1e30) }]).unwrap();
+    let sun = Scene::new(
+        cornell.triangles.clone(),
+        vec![Light::Directional { direction: -Vec3::Y, irradiance: Vec3::splat(1e30) }],
+    )
+    .unwrap();
     for device in devices() {
         for (what, s) in [("spot 1e30", bright(1e30)), ("spot 1e20", bright(1e20)), ("directional 1e30", sun.clone())] {
             match compute(&s, small(device)) {
@@ -253,8 +287,19 @@ fn an_extremely_bright_light_is_an_overflow_error_not_a_wrong_grid() {
 fn a_frame_larger_than_memory_is_an_error_naming_the_sizes() {
     // The example of the issue: 256³, RSM 4096², one point light = 6·4096² texels · 48 B.
     let cornell = common::cornell();
-    let point = |n: usize| Scene::new(cornell.triangles.clone(), vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ONE }; n]).unwrap();
-    let cfg = |device| Config { grid: GridPlacement::FitScene { cells: 256 }, rsm_resolution: 4096, device, ..Config::default() };
+    let point = |n: usize| {
+        Scene::new(
+            cornell.triangles.clone(),
+            vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ONE }; n],
+        )
+        .unwrap()
+    };
+    let cfg = |device| Config {
+        grid: GridPlacement::FitScene { cells: 256 },
+        rsm_resolution: 4096,
+        device,
+        ..Config::default()
+    };
     let spec = cfg(Device::Cpu).grid_spec(cornell.bounds().0, cornell.bounds().1).unwrap();
     let one = lpv::memory_estimate(&cfg(Device::Cpu), &point(1), &spec);
     assert_eq!(one.rsm_texels, 6 * 4096 * 4096);
@@ -263,9 +308,9 @@ fn a_frame_larger_than_memory_is_an_error_naming_the_sizes() {
     let ten = point(10);
     let est = lpv::memory_estimate(&cfg(Device::Cpu), &ten, &spec);
     eprintln!("estimate: one point light {:.2} GB, ten {:.2} GB", one.total as f64 / 1e9, est.total as f64 / 1e9);
-    let host = std::fs::read_to_string("/proc/meminfo").ok().and_then(|t| {
-        t.lines().find(|l| l.starts_with("MemTotal:"))?.split_whitespace().nth(1)?.parse::<u64>().ok()
-    });
+    let host = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("MemTotal:"))?.split_whitespace().nth(1)?.parse::<u64>().ok());
     if host.map_or(true, |kb| kb * 1024 >= est.total) {
         eprintln!("SKIPPED: this host has {host:?} kB, the frame would fit and take minutes");
         return;
@@ -286,8 +331,10 @@ fn a_frame_larger_than_memory_is_an_error_naming_the_sizes() {
 fn a_kernel_build_error_carries_the_build_log() {
     // There is no public hook to build a broken kernel (kernels/*.cl are compiled in); this
     // pins what the error carries when ClPipeline::new meets one.
-    let e = Error::KernelBuild { kernel: "rsm".into(), log: "<source>:12:3: error: use of undeclared identifier 'x'".into() };
+    let e = Error::KernelBuild {
+        kernel: "rsm".into(),
+        log: "<source>:12:3: error: use of undeclared identifier 'x'".into(),
+    };
     let m = e.to_string();
     assert!(m.contains("kernels/rsm.cl") && m.contains("undeclared identifier 'x'"), "{m}");
 }
-

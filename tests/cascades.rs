@@ -6,7 +6,10 @@ mod common;
 use glam::Vec3;
 use lpv::cascade::{self, Anchors, BLEND_CELLS};
 use lpv::config::CASCADE_PUSH;
-use lpv::{output, ClPipeline, Config, Device, GatherParams, GridPlacement, GridSpec, KernelLayout, Lpv, Read, Scene, ShGrid, Transport, TransportParams, Tuning};
+use lpv::{
+    output, ClPipeline, Config, Device, GatherParams, GridPlacement, GridSpec, KernelLayout, Lpv, Read, Scene, ShGrid,
+    Transport, TransportParams, Tuning,
+};
 
 /// The Cornell box with the camera inside it, looking at the back wall: the inner cascades
 /// are centred ahead of it.
@@ -19,7 +22,14 @@ fn cornell_inside() -> Scene {
 }
 
 fn config(cells: u32, cascades: u32, device: Device) -> Config {
-    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 128, directions: 32, cascades, device, ..Config::default() }
+    Config {
+        grid: GridPlacement::FitScene { cells },
+        rsm_resolution: 128,
+        directions: 32,
+        cascades,
+        device,
+        ..Config::default()
+    }
 }
 
 /// `config` with the march's work-item layout `march` (a lab setting).
@@ -31,10 +41,18 @@ fn with_layout(config: Config, march: KernelLayout) -> Lpv {
 /// gather's stage parameters changed by `tweak` (what no configuration sets: the plain
 /// march of every cascade to the scene's edge, volumes in the finest footprint), on the
 /// CPU twin (`march` `None`) or on OpenCL with that work-item layout.
-fn frame_with(scene: &Scene, cfg: Config, specs: &[GridSpec], tweak: impl Fn(&mut GatherParams), march: Option<KernelLayout>) -> Vec<Vec<f32>> {
+fn frame_with(
+    scene: &Scene,
+    cfg: Config,
+    specs: &[GridSpec],
+    tweak: impl Fn(&mut GatherParams),
+    march: Option<KernelLayout>,
+) -> Vec<Vec<f32>> {
     let t = Tuning::default();
     let views = lpv::rsm::frame_views(&scene.lights, scene.bounds(), cfg.rsm_resolution, t.rsm_blend);
-    let TransportParams::Gather(mut g) = TransportParams::from_config(&cfg, &t, specs.last().unwrap()) else { panic!("the gather") };
+    let TransportParams::Gather(mut g) = TransportParams::from_config(&cfg, &t, specs.last().unwrap()) else {
+        panic!("the gather")
+    };
     tweak(&mut g);
     let (p, res) = (TransportParams::Gather(g), cfg.rsm_resolution as usize);
     let f = match march {
@@ -71,14 +89,21 @@ fn cascades_nest_with_doubling_cells_on_the_next_ones_lattice() {
         assert!(f.dims.iter().all(|&d| d % 2 == 0 && d <= 16), "cascade {k} dims {:?}", f.dims);
         let corner = (f.origin - c.origin) / c.cell_size;
         assert!((corner - corner.round()).abs().max_element() < 1e-4, "cascade {k} corner {corner} not on the lattice");
-        assert!(f.origin.cmpge(c.origin - 1e-5).all() && f.max_corner().cmple(c.max_corner() + 1e-5).all(), "cascade {k} outside {}", k + 1);
+        assert!(
+            f.origin.cmpge(c.origin - 1e-5).all() && f.max_corner().cmple(c.max_corner() + 1e-5).all(),
+            "cascade {k} outside {}",
+            k + 1
+        );
     }
     // The finest cascade is centred near the camera pushed ahead (within a cell pair).
     let ext = specs[0].max_corner() - specs[0].origin;
     let want = cascade::target(scene.camera.as_ref(), 0.25, ext.max_element(), Vec3::ZERO);
     let centre = specs[0].origin + 0.5 * ext;
     let clamped = (want - centre).abs().max_element() > 2.0 * specs[0].cell_size;
-    assert!(!clamped || !o.origin.cmplt(specs[0].origin).all(), "cascade 0 centre {centre} far from {want} without being clamped");
+    assert!(
+        !clamped || !o.origin.cmplt(specs[0].origin).all(),
+        "cascade 0 centre {centre} far from {want} without being clamped"
+    );
 }
 
 #[test]
@@ -103,7 +128,11 @@ fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
     let last = lpv.compute(&scene).unwrap();
     assert_eq!(last.spec, first.spec);
     for (a, b) in first.cascades().iter().zip(last.cascades()) {
-        assert!(a.data.iter().zip(&b.data).all(|(x, y)| x.to_bits() == y.to_bits()), "cascade at {} changed", a.spec.origin);
+        assert!(
+            a.data.iter().zip(&b.data).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "cascade at {} changed",
+            a.spec.origin
+        );
     }
     // Moving on past the hysteresis moves the finest cascade (by whole cells of the next).
     for _ in 0..400 {
@@ -152,7 +181,12 @@ fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
             let cl = frame_with(&scene, cfg, &specs, tweak, Some(march));
             for (k, (x, y)) in cl.iter().zip(&twin).enumerate() {
                 let diff = common::differing_bits(x, y);
-                assert_eq!(diff, 0, "{name}, {march:?}, cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.len());
+                assert_eq!(
+                    diff,
+                    0,
+                    "{name}, {march:?}, cascade {k}: {diff} of {} values differ between OpenCL and the twin",
+                    x.len()
+                );
                 assert!(x.iter().any(|&v| v > 0.0), "{name}, cascade {k} holds no light");
             }
         }
@@ -165,14 +199,24 @@ fn sixty_four_cell_cascades_run_on_opencl_and_match_the_twin() {
     // gather16 work-items and overflowed its thread stack ("stack smashing detected").
     let Some(_) = common::opencl() else { return };
     let scene = common::cornell();
-    let c = Config { grid: GridPlacement::FitScene { cells: 64 }, rsm_resolution: 64, directions: 8, cascades: 3, ..Config::default() };
+    let c = Config {
+        grid: GridPlacement::FitScene { cells: 64 },
+        rsm_resolution: 64,
+        directions: 8,
+        cascades: 3,
+        ..Config::default()
+    };
     let b = Lpv::new(Config { device: Device::Cpu, ..c }).unwrap().compute(&scene).unwrap();
     for march in [KernelLayout::Scalar, KernelLayout::Lanes16] {
         let a = with_layout(Config { device: Device::OpenCl, ..c }, march).compute(&scene).unwrap();
         for (k, (x, y)) in a.cascades().iter().zip(b.cascades()).enumerate() {
             assert_eq!(x.spec.dims, y.spec.dims);
             let diff = common::differing_bits(&x.data, &y.data);
-            assert_eq!(diff, 0, "{march:?} cascade {k} ({:?}): {diff} values differ between OpenCL and the twin", x.spec.dims);
+            assert_eq!(
+                diff, 0,
+                "{march:?} cascade {k} ({:?}): {diff} values differ between OpenCL and the twin",
+                x.spec.dims
+            );
         }
     }
 }
@@ -186,12 +230,18 @@ fn band0_sum(g: &ShGrid, k: usize) -> f64 {
 fn band0_sum_rows(g: &ShGrid, k: usize, keep: impl Fn(usize) -> bool) -> f64 {
     let c = g.cascades()[k];
     let [dx, dy, _] = c.spec.dims.map(|d| d as usize);
-    c.data.chunks_exact(12).enumerate().filter(|(i, _)| keep((i / dx) % dy)).map(|(_, v)| v[0] as f64 + v[4] as f64 + v[8] as f64).sum()
+    c.data
+        .chunks_exact(12)
+        .enumerate()
+        .filter(|(i, _)| keep((i / dx) % dy))
+        .map(|(_, v)| v[0] as f64 + v[4] as f64 + v[8] as f64)
+        .sum()
 }
 
 /// The cascades `specs` holding `outs` (finest first) as one grid with its coarser ones.
 fn as_grid(specs: &[GridSpec], outs: Vec<Vec<f32>>) -> ShGrid {
-    let mut all: Vec<ShGrid> = specs.iter().zip(outs).map(|(&spec, data)| ShGrid { data, ..ShGrid::zeros(spec) }).collect();
+    let mut all: Vec<ShGrid> =
+        specs.iter().zip(outs).map(|(&spec, data)| ShGrid { data, ..ShGrid::zeros(spec) }).collect();
     let mut g = all.remove(0);
     g.coarser = all;
     g
@@ -246,19 +296,28 @@ fn far_field_sizes_and_the_rotations_limits_are_checked() {
     let g = GatherParams { directions: 4096, merge: true, ..Default::default() };
     let e = lpv::gather::check_far_field(&[big, big], &g).expect_err("too large a far field").to_string();
     assert!(e.contains("cascade 0") && e.contains("4096 directions"), "{e}");
-    assert!(lpv::gather::check_far_field(&[big, big], &GatherParams { merge: false, ..g }).is_ok(), "no far field without the merge");
+    assert!(
+        lpv::gather::check_far_field(&[big, big], &GatherParams { merge: false, ..g }).is_ok(),
+        "no far field without the merge"
+    );
     // Rotated directions: the plain march with 2 bands only, refused by the lab's settings
     // and by the gather's own check.
     let rotated = Tuning { rotate_directions: true, ..Tuning::default() };
     let e = Lpv::with_tuning(config(12, 3, Device::Cpu), rotated).err().expect("rotation with cascades").to_string();
     assert!(e.contains("rotated directions with 3 cascades") && e.contains("merged far field"), "{e}");
-    let e = Lpv::with_tuning(Config { bands: 3, ..config(12, 1, Device::Cpu) }, rotated).err().expect("rotation with 3 bands").to_string();
+    let e = Lpv::with_tuning(Config { bands: 3, ..config(12, 1, Device::Cpu) }, rotated)
+        .err()
+        .expect("rotation with 3 bands")
+        .to_string();
     assert!(e.contains("rotated directions with 3 bands"), "{e}");
     assert!(Lpv::with_tuning(config(12, 1, Device::Cpu), rotated).is_ok(), "one grid: no far field to merge");
     let small = GridSpec::new([8, 8, 8], Vec3::ZERO, 1.0).unwrap();
     let r = GatherParams { directions: 32, merge: true, rotation: true, bands: 2, ..Default::default() };
     assert!(lpv::gather::check_far_field(&[small, small], &r).is_err(), "rotation with the merged far field");
-    assert!(lpv::gather::check_far_field(&[small, small], &GatherParams { merge: false, ..r }).is_ok(), "rotation with the plain march");
+    assert!(
+        lpv::gather::check_far_field(&[small, small], &GatherParams { merge: false, ..r }).is_ok(),
+        "rotation with the plain march"
+    );
     assert!(lpv::gather::check_far_field(&[small], &r).is_ok(), "one grid merges nothing");
     assert!(lpv::gather::check_far_field(&[small], &GatherParams { bands: 3, ..r }).is_err(), "rotation with band 2");
 }
@@ -285,7 +344,10 @@ fn every_cascade_sees_the_light_inside_it_and_the_far_field_reaches_the_finest()
     assert_eq!(all[2].stats.vpls_outside, 0);
     assert!(all[0].stats.vpls_outside > 0, "the finest cascade should not contain the whole box");
     for w in all.windows(2) {
-        assert!(w[0].stats.injected_flux[1] <= w[1].stats.injected_flux[1] * (1.0 + 1e-6), "finer cascade holds more flux");
+        assert!(
+            w[0].stats.injected_flux[1] <= w[1].stats.injected_flux[1] * (1.0 + 1e-6),
+            "finer cascade holds more flux"
+        );
     }
     // The far field: the finest cascade's mean radiance is within 2× the outer grid's read at
     // the same points (it would be a small fraction if light outside it were lost).
@@ -319,11 +381,18 @@ fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one()
     // The inner cascades pushed further ahead of the camera than frames place them (push
     // 0.75 of their extent, CASCADE_PUSH is 0.5): the stage runs on the given placement.
     let c = config(16, 3, Device::Cpu);
-    let specs = cascade::place(&outer(&scene, 16), 16, 3, scene.camera.as_ref(), 0.75, &mut Anchors::default()).unwrap();
+    let specs =
+        cascade::place(&outer(&scene, 16), 16, 3, scene.camera.as_ref(), 0.75, &mut Anchors::default()).unwrap();
     let g = as_grid(&specs, frame_with(&scene, c, &specs, |_| (), None));
     let all = g.cascades();
     let (f, m) = (&all[0].spec, &all[1].spec);
-    assert!((f.origin.x - m.origin.x).abs() < 1e-4 && m.origin.x > all[2].spec.origin.x + 1e-3, "the placement this test needs: cascades 0 and 1 share their min-x face inside cascade 2 ({} {} {})", f.origin, m.origin, all[2].spec.origin);
+    assert!(
+        (f.origin.x - m.origin.x).abs() < 1e-4 && m.origin.x > all[2].spec.origin.x + 1e-3,
+        "the placement this test needs: cascades 0 and 1 share their min-x face inside cascade 2 ({} {} {})",
+        f.origin,
+        m.origin,
+        all[2].spec.origin
+    );
     // Light from beyond the shared face reaches the finest cascade as it reaches the outer
     // one: the finest cascade's band 0 summed over its cells is close to the outer grid's
     // read at the same centres (0.56× when such rays stopped at the face, 0.76× since).
@@ -387,14 +456,21 @@ fn the_blended_read_is_continuous_across_a_cascade_border() {
     sorted.sort_by(f32::total_cmp);
     let (worst, typical) = (sorted[n - 1], sorted[n * 9 / 10]);
     let scale = e.iter().copied().fold(0f32, f32::max);
-    eprintln!("read along x across the border: largest step {worst:.3e}, 90th percentile {typical:.3e}, max {scale:.3e}");
+    eprintln!(
+        "read along x across the border: largest step {worst:.3e}, 90th percentile {typical:.3e}, max {scale:.3e}"
+    );
     // The seam criterion of the issue: no step more than 2× the walk's typical (90th
     // percentile) step. Measured: 1.1× blended; 3.4× with BLEND_CELLS = 0.01 (no blend).
     assert!(worst <= 2.0 * typical, "a jump of {worst} (typical step {typical}, max {scale}) at the cascade border");
     // Reading without blending would jump: the weight is 0 at the border, 1 inside.
-    let inside = if low_side { inner.origin.x + (BLEND_CELLS + 1.0) * inner.cell_size } else { inner.max_corner().x - (BLEND_CELLS + 1.0) * inner.cell_size };
+    let inside = if low_side {
+        inner.origin.x + (BLEND_CELLS + 1.0) * inner.cell_size
+    } else {
+        inner.max_corner().x - (BLEND_CELLS + 1.0) * inner.cell_size
+    };
     assert_eq!(cascade::blend_weight(inner, next, Vec3::new(inside, y, z)), 1.0);
-    let border = if low_side { inner.origin.x + 0.5 * inner.cell_size } else { inner.max_corner().x - 0.5 * inner.cell_size };
+    let border =
+        if low_side { inner.origin.x + 0.5 * inner.cell_size } else { inner.max_corner().x - 0.5 * inner.cell_size };
     assert_eq!(cascade::blend_weight(inner, next, Vec3::new(border, y, z)), 0.0);
 }
 
@@ -407,7 +483,8 @@ fn cascades_are_written_and_read_back_exactly() {
     for k in 0..3 {
         assert!(dir.path().join(output::cascade_exr_file(k)).exists(), "grid_c{k}.exr missing");
     }
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.path().join("grid.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("grid.json")).unwrap()).unwrap();
     let cs = json["cascades"].as_array().expect("grid.json has cascades");
     assert_eq!(cs.len(), 3);
     for (c, grid) in cs.iter().zip(g.cascades()) {
@@ -431,7 +508,8 @@ fn cascades_are_written_and_read_back_exactly() {
     let one = Lpv::new(config(10, 1, Device::Cpu)).unwrap().compute(&scene).unwrap();
     let d1 = tempfile::tempdir().unwrap();
     output::write_grid(&one, d1.path()).unwrap();
-    let j1: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d1.path().join("grid.json")).unwrap()).unwrap();
+    let j1: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d1.path().join("grid.json")).unwrap()).unwrap();
     assert_eq!(j1["cascades"][0]["exr"], "grid.exr");
     assert!(!d1.path().join("grid_c0.exr").exists());
 }
@@ -460,7 +538,10 @@ fn reusing_unchanged_stages_gives_the_full_frames_bits() {
     let mut lpv = Lpv::new(reuse).unwrap();
     let same = |a: &ShGrid, b: &ShGrid| {
         a.cascades().len() == b.cascades().len()
-            && a.cascades().iter().zip(b.cascades()).all(|(x, y)| x.spec == y.spec && x.data.iter().zip(&y.data).all(|(u, v)| u.to_bits() == v.to_bits()))
+            && a.cascades()
+                .iter()
+                .zip(b.cascades())
+                .all(|(x, y)| x.spec == y.spec && x.data.iter().zip(&y.data).all(|(u, v)| u.to_bits() == v.to_bits()))
     };
     let full = |s: &Scene| Lpv::new(config(12, 3, Device::OpenCl)).unwrap().compute(s).unwrap();
     let first = lpv.compute(&scene).unwrap();
@@ -468,7 +549,12 @@ fn reusing_unchanged_stages_gives_the_full_frames_bits() {
     let again = lpv.compute(&scene).unwrap();
     assert!(same(&again, &first));
     let t = |g: &ShGrid, k: &str| g.stats.timings_ms.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap();
-    assert_eq!((t(&again, "rsm"), t(&again, "inject"), t(&again, "gather")), (0.0, 0.0, 0.0), "{:?}", again.stats.timings_ms);
+    assert_eq!(
+        (t(&again, "rsm"), t(&again, "inject"), t(&again, "gather")),
+        (0.0, 0.0, 0.0),
+        "{:?}",
+        again.stats.timings_ms
+    );
     // The camera moves far enough to move the cascades: the RSM is reused, the cascades
     // re-injected; the grid is a fresh pipeline's.
     let cam = scene.camera.as_mut().unwrap();
@@ -507,7 +593,8 @@ fn the_merged_far_field_keeps_the_light_of_surfaces_at_the_switch_distance() {
     let (merged, plain) = merged_and_plain(&scene, config(32, 3, Device::Cpu), |g| g.footprint_planes = false);
     // The finest cascade's top row of cells inside the room (the ceiling is at y = 4 m).
     let spec = merged.cascades()[0].spec;
-    let row = (0..spec.dims[1] as usize).rev().find(|&y| spec.cell_centre(0, y, 0).y < 4.0).expect("a row under the ceiling");
+    let row =
+        (0..spec.dims[1] as usize).rev().find(|&y| spec.cell_centre(0, y, 0).y < 4.0).expect("a row under the ceiling");
     let all = band0_sum(&merged, 0) / band0_sum(&plain, 0);
     let top = band0_sum_rows(&merged, 0, |y| y == row) / band0_sum_rows(&plain, 0, |y| y == row);
     eprintln!("finest cascade, merged over plain band 0: all cells {all:.4}, row {row} under the ceiling {top:.4}");
@@ -526,7 +613,11 @@ fn the_finest_footprints_planes_change_only_the_cascaded_grids() {
     let volumes = |g: &mut GatherParams| g.footprint_planes = false;
     let one = config(16, 1, Device::Cpu);
     let single = cascade::specs_for(&one, &scene).unwrap();
-    assert_eq!(frame_with(&scene, one, &single, |_| (), None), frame_with(&scene, one, &single, volumes, None), "a single grid");
+    assert_eq!(
+        frame_with(&scene, one, &single, |_| (), None),
+        frame_with(&scene, one, &single, volumes, None),
+        "a single grid"
+    );
     let cfg = config(32, 3, Device::Cpu);
     let specs = cascade::specs_for(&cfg, &scene).unwrap();
     let on = Lpv::new(cfg).unwrap().compute(&scene).unwrap();

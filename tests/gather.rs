@@ -6,7 +6,13 @@ mod common;
 use lpv::{Config, Device, GridPlacement, Lpv, Scene, Transport, Tuning};
 
 fn config(cells: u32, transport: Transport) -> Config {
-    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 256, transport, device: Device::Cpu, ..Config::default() }
+    Config {
+        grid: GridPlacement::FitScene { cells },
+        rsm_resolution: 256,
+        transport,
+        device: Device::Cpu,
+        ..Config::default()
+    }
 }
 
 #[test]
@@ -31,7 +37,11 @@ fn the_gathered_band_0_is_never_negative_and_no_light_gives_a_zero_grid() {
         assert!(g.data.chunks_exact(4).all(|c| c[0] >= 0.0), "{name}: a negative band 0");
         assert!(g.data.iter().any(|&v| v > 0.0), "{name}: no light gathered");
         assert!(g.stats.flux_per_step.is_empty(), "{name}: the gather has no steps");
-        let dark = Scene::new(scene.triangles.clone(), vec![lpv::Light::Point { position: scene.bounds().1, intensity: glam::Vec3::ZERO }]).unwrap();
+        let dark = Scene::new(
+            scene.triangles.clone(),
+            vec![lpv::Light::Point { position: scene.bounds().1, intensity: glam::Vec3::ZERO }],
+        )
+        .unwrap();
         let z = Lpv::new(config(12, Transport::Gather)).unwrap().compute(&dark).unwrap();
         assert!(z.data.iter().all(|&v| v == 0.0), "{name}: light from a zero light");
     }
@@ -48,11 +58,18 @@ fn occlusion_and_levels_change_the_gather_and_the_settings_are_checked() {
     let sum = |g: &lpv::ShGrid| g.data.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
     assert!(sum(&open) > 1.2 * sum(&base), "no occlusion {} vs {}", sum(&open), sum(&base));
     assert_ne!(flat.data, base.data, "the pyramid levels must matter");
-    let e = Lpv::new(Config { directions: 12, ..Config::default() }).err().expect("12 directions are refused").to_string();
+    let e =
+        Lpv::new(Config { directions: 12, ..Config::default() }).err().expect("12 directions are refused").to_string();
     assert!(e.contains("gather directions 12"), "{e}");
-    let e = Lpv::with_tuning(Config::default(), Tuning { levels: 5, ..Tuning::default() }).err().expect("5 levels are refused").to_string();
+    let e = Lpv::with_tuning(Config::default(), Tuning { levels: 5, ..Tuning::default() })
+        .err()
+        .expect("5 levels are refused")
+        .to_string();
     assert!(e.contains("gather levels 5"), "{e}");
-    for (bad, words) in [(Config { bands: 4, ..Config::default() }, "bands 4"), (Config { bands: 3, transport: Transport::Directional, ..Config::default() }, "only the gather")] {
+    for (bad, words) in [
+        (Config { bands: 4, ..Config::default() }, "bands 4"),
+        (Config { bands: 3, transport: Transport::Directional, ..Config::default() }, "only the gather"),
+    ] {
         let e = Lpv::new(bad).err().expect("invalid bands are refused").to_string();
         assert!(e.contains(words), "{e}");
     }
@@ -82,9 +99,17 @@ fn walls(ws: &[(f32, f32, Option<f32>)], planes: bool) -> (lpv::GridSpec, Vec<f3
         }
     }
     let rsm = RsmTexels { pos_area, nrm_flag, flux };
-    let inj = lpv::cpu::inject::inject(&rsm, &spec, &lpv::propagate::Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
+    let inj =
+        lpv::cpu::inject::inject(&rsm, &spec, &lpv::propagate::Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
     let planar = if planes { lpv::sh::GATHER_PLANAR } else { 2.0 };
-    let g = lpv::gather::GatherParams { directions: 256, levels: 1, occlusion: true, planar, bands: 2, ..Default::default() };
+    let g = lpv::gather::GatherParams {
+        directions: 256,
+        levels: 1,
+        occlusion: true,
+        planar,
+        bands: 2,
+        ..Default::default()
+    };
     let (out, _) = lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, None)], &g).unwrap().remove(0);
     (spec, out)
 }
@@ -115,9 +140,17 @@ fn a_lit_wall_is_gathered_with_its_exact_radiance_in_front_and_nothing_behind() 
         let i = spec.index(x, 4, 4) * 12;
         for k in 0..4 {
             let tol = 1e-4 * want[0] + 1e-6;
-            assert!((out[i + k] as f64 - want[k]).abs() <= tol, "x = {x}, coefficient {k}: {} vs {}", out[i + k], want[k]);
+            assert!(
+                (out[i + k] as f64 - want[k]).abs() <= tol,
+                "x = {x}, coefficient {k}: {} vs {}",
+                out[i + k],
+                want[k]
+            );
         }
-        assert!(want[0] > 0.1 * (l * std::f32::consts::PI.sqrt()) as f64, "x = {x}: the wall must fill a good part of the hemisphere");
+        assert!(
+            want[0] > 0.1 * (l * std::f32::consts::PI.sqrt()) as f64,
+            "x = {x}: the wall must fill a good part of the hemisphere"
+        );
     }
     for x in 0..4 {
         let i = spec.index(x, 4, 4) * 12;
@@ -163,7 +196,12 @@ fn scene_occluders_fade_out_continuously_as_rsm_surfels_cover_a_cell() {
         assert_eq!(r.len(), RECORD_FLOATS);
         let want = t + w * (1.0 - g * t).max(0.0);
         for j in 0..6 {
-            assert!((r[9 + j] - want * s[j]).abs() <= 1e-6, "t = {t}: tensor[{j}] {} against {}", r[9 + j], want * s[j]);
+            assert!(
+                (r[9 + j] - want * s[j]).abs() <= 1e-6,
+                "t = {t}: tensor[{j}] {} against {}",
+                r[9 + j],
+                want * s[j]
+            );
         }
         let xx = r[9];
         if let Some(p) = prev {
@@ -178,4 +216,3 @@ fn scene_occluders_fade_out_continuously_as_rsm_surfels_cover_a_cell() {
         }
     }
 }
-

@@ -6,7 +6,10 @@ use glam::Vec3;
 use lpv::cpu::propagate::Propagated;
 use lpv::propagate::Padded;
 use lpv::rsm::RsmTexels;
-use lpv::{cpu, Config, Device, EnergyPolicy, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Propagation, Scene, Triangle};
+use lpv::{
+    cpu, Config, Device, EnergyPolicy, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Propagation, Scene,
+    Triangle,
+};
 
 /// Flux (W, RGB) of each grid in `p.stats` (slot 0 = injected).
 fn flux_per_grid(p: &Propagated, pad: &Padded) -> Vec<[f64; 3]> {
@@ -18,7 +21,11 @@ fn one_vpl(n: Vec3) -> (GridSpec, RsmTexels) {
     let spec = GridSpec::new([48, 48, 48], Vec3::splat(-24.0), 1.0).unwrap();
     let n = n.normalize();
     let p = Vec3::new(0.3, -0.2, 0.1) - 0.5 * n; // injected at p + n/2, in the centre cell
-    let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
+    let rsm = RsmTexels {
+        pos_area: vec![[p.x, p.y, p.z, 0.01]],
+        nrm_flag: vec![[n.x, n.y, n.z, 1.0]],
+        flux: vec![[1.0, 2.0, 3.0, 0.0]],
+    };
     (spec, rsm)
 }
 
@@ -50,7 +57,10 @@ fn flux_is_conserved_per_step_without_occlusion() {
                 for (k, w) in f.windows(2).enumerate().map(|(i, w)| (i + 1, w)) {
                     for (c, (before, after)) in w[0].iter().zip(&w[1]).enumerate() {
                         let gain = after / before;
-                        assert!((gain - 1.0).abs() <= 1e-6, "{dev} {policy:?} {propagation:?} n={n}: step {k} channel {c} gain {gain}");
+                        assert!(
+                            (gain - 1.0).abs() <= 1e-6,
+                            "{dev} {policy:?} {propagation:?} n={n}: step {k} channel {c} gain {gain}"
+                        );
                     }
                 }
             }
@@ -62,7 +72,13 @@ fn flux_is_conserved_per_step_without_occlusion() {
 fn clamping_alone_gains_13_8_percent_per_step_and_the_policy_does_not() {
     let (spec, rsm) = one_vpl(Vec3::Z);
     let pad = Padded::new(&spec);
-    let p = |policy| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy, propagation: Propagation::Corrected };
+    let p = |policy| PropagateParams {
+        steps: 1,
+        occlusion: false,
+        occlusion_first_step: false,
+        policy,
+        propagation: Propagation::Corrected,
+    };
     // The closed form (tests/analytic.rs `clamping_face_fluxes_adds_energy`): only the −n
     // faces go negative, the far face at −Φ/(4π), the four side faces at Φ(1/4 − 1/√5)/π,
     // so clamping adds (Δω_far/4 + 4·Δω_side·(1/√5 − 1/4))/π of the flux.
@@ -102,7 +118,14 @@ fn normals() -> Vec<Vec3> {
 /// The propagating transport (directional) on a small Cornell grid: these tests are about
 /// propagation steps, their energy policy and the output limiter.
 fn cornell_config() -> Config {
-    Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 12, transport: lpv::Transport::Directional, device: Device::Cpu, ..Config::default() }
+    Config {
+        grid: GridPlacement::FitScene { cells: 16 },
+        rsm_resolution: 128,
+        steps: 12,
+        transport: lpv::Transport::Directional,
+        device: Device::Cpu,
+        ..Config::default()
+    }
 }
 
 #[test]
@@ -117,7 +140,13 @@ fn with_occlusion_no_step_gains_energy_and_irradiance_is_never_negative() {
         let mut prev = g.stats.injected_flux;
         for (k, f) in g.stats.flux_per_step.iter().enumerate() {
             for c in 0..3 {
-                assert!(f[c] <= prev[c] * (1.0 + 1e-6), "{device:?}: step {} gained energy: {} → {}", k + 1, prev[c], f[c]);
+                assert!(
+                    f[c] <= prev[c] * (1.0 + 1e-6),
+                    "{device:?}: step {} gained energy: {} → {}",
+                    k + 1,
+                    prev[c],
+                    f[c]
+                );
             }
             prev = *f;
         }
@@ -152,7 +181,13 @@ fn without_the_policy_irradiance_goes_negative() {
     let spec = cornell_config().grid_spec(scene.bounds().0, scene.bounds().1).unwrap();
     let rsm = cpu::rsm::render(&scene.triangles, &lpv::rsm::views_for_lights(&scene.lights, scene.bounds()), 128);
     let inj = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_PROPAGATION);
-    let p = PropagateParams { steps: 12, occlusion: true, occlusion_first_step: false, policy: EnergyPolicy::Signed, propagation: Propagation::Corrected };
+    let p = PropagateParams {
+        steps: 12,
+        occlusion: true,
+        occlusion_first_step: false,
+        policy: EnergyPolicy::Signed,
+        propagation: Propagation::Corrected,
+    };
     let g = lpv::ShGrid { data: cpu::propagate::run(&spec, &inj, &p).out, ..lpv::ShGrid::zeros(spec) };
     let mut lowest = 0f32;
     for z in 0..g.spec.dims[2] as usize {
@@ -187,35 +222,45 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
             continue;
         }
         for (transport, tolerance) in [(lpv::Transport::Directional, 2e-5), (lpv::Transport::Gather, 1.5e-4)] {
-        let cfg = Config { grid: GridPlacement::Fixed(spec), rsm_resolution: 256, steps: 8, transport, device, ..Config::default() };
-        let a = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
-        let b = Lpv::new(cfg).unwrap().compute(&mirrored).unwrap();
-        let peak = a.data.iter().fold(0f32, |m, v| m.max(v.abs()));
-        let mut worst = 0f32;
-        for z in 0..20 {
-            for y in 0..20 {
-                for x in 0..20 {
-                    let (ca, cb) = (a.coeffs(x, y, z), b.coeffs(19 - x, y, z));
-                    for c in 0..3 {
-                        // Mirroring x flips the sign of the x basis function (S3).
-                        let want = [cb[c][0], cb[c][1], cb[c][2], -cb[c][3]];
-                        for k in 0..4 {
-                            worst = worst.max((ca[c][k] - want[k]).abs());
+            let cfg = Config {
+                grid: GridPlacement::Fixed(spec),
+                rsm_resolution: 256,
+                steps: 8,
+                transport,
+                device,
+                ..Config::default()
+            };
+            let a = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
+            let b = Lpv::new(cfg).unwrap().compute(&mirrored).unwrap();
+            let peak = a.data.iter().fold(0f32, |m, v| m.max(v.abs()));
+            let mut worst = 0f32;
+            for z in 0..20 {
+                for y in 0..20 {
+                    for x in 0..20 {
+                        let (ca, cb) = (a.coeffs(x, y, z), b.coeffs(19 - x, y, z));
+                        for c in 0..3 {
+                            // Mirroring x flips the sign of the x basis function (S3).
+                            let want = [cb[c][0], cb[c][1], cb[c][2], -cb[c][3]];
+                            for k in 0..4 {
+                                worst = worst.max((ca[c][k] - want[k]).abs());
+                            }
                         }
                     }
                 }
             }
-        }
-        // Not bit-exact: texel centres and fixed-point snapping are not mirror-symmetric in
-        // floating point, and the edge tie rule picks the other side of a mirrored edge.
-        // The gather's directions are mirrored into every octant, but a ray's cell-boundary
-        // crossings are rounded differently on the mirrored side (a ray grazing a cell
-        // corner may take the other cell), and the scene occluders fade with the surfels'
-        // coverage (`voxel::SCENE_OCCLUDER_COVERAGE_GAIN` = 4 amplifies a texel's rounding), so
-        // its tolerance is 7.5× larger: measured 1.02e-4 of the peak with the RSM lattice
-        // blend's widened spot frustum, 0.51e-4 without it.
-        assert!(worst <= tolerance * peak, "{device:?} {transport:?}: mirrored grid differs by {worst} (peak {peak})");
-        eprintln!("{device:?} {transport:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
+            // Not bit-exact: texel centres and fixed-point snapping are not mirror-symmetric in
+            // floating point, and the edge tie rule picks the other side of a mirrored edge.
+            // The gather's directions are mirrored into every octant, but a ray's cell-boundary
+            // crossings are rounded differently on the mirrored side (a ray grazing a cell
+            // corner may take the other cell), and the scene occluders fade with the surfels'
+            // coverage (`voxel::SCENE_OCCLUDER_COVERAGE_GAIN` = 4 amplifies a texel's rounding), so
+            // its tolerance is 7.5× larger: measured 1.02e-4 of the peak with the RSM lattice
+            // blend's widened spot frustum, 0.51e-4 without it.
+            assert!(
+                worst <= tolerance * peak,
+                "{device:?} {transport:?}: mirrored grid differs by {worst} (peak {peak})"
+            );
+            eprintln!("{device:?} {transport:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
         }
     }
 }
@@ -224,12 +269,22 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
 fn no_light_or_zero_light_gives_a_zero_grid() {
     let scene = common::cornell();
     let dark = Scene::new(scene.triangles.clone(), vec![]).unwrap();
-    let zero = Scene::new(scene.triangles.clone(), vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ZERO }]).unwrap();
+    let zero = Scene::new(
+        scene.triangles.clone(),
+        vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ZERO }],
+    )
+    .unwrap();
     for device in [Device::Cpu, Device::OpenCl] {
         if device == Device::OpenCl && common::opencl().is_none() {
             continue;
         }
-        let mut lpv = Lpv::new(Config { device, rsm_resolution: 64, grid: GridPlacement::FitScene { cells: 12 }, ..Config::default() }).unwrap();
+        let mut lpv = Lpv::new(Config {
+            device,
+            rsm_resolution: 64,
+            grid: GridPlacement::FitScene { cells: 12 },
+            ..Config::default()
+        })
+        .unwrap();
         for (what, s) in [("no light", &dark), ("zero intensity", &zero)] {
             let g = lpv.compute(s).unwrap();
             assert!(g.data.iter().all(|&v| v == 0.0), "{device:?} {what}: non-zero coefficient");
@@ -242,7 +297,11 @@ fn no_light_or_zero_light_gives_a_zero_grid() {
 /// light-grid face plane), with normal `wall_normal`.
 fn vpl_and_wall(wall_normal: Vec3) -> (GridSpec, RsmTexels) {
     let spec = GridSpec::new([24, 24, 24], Vec3::splat(-12.0), 1.0).unwrap();
-    let mut rsm = RsmTexels { pos_area: vec![[0.0, 0.3, 0.2, 0.0]], nrm_flag: vec![[1.0, 0.0, 0.0, 1.0]], flux: vec![[1.0, 1.0, 1.0, 0.0]] };
+    let mut rsm = RsmTexels {
+        pos_area: vec![[0.0, 0.3, 0.2, 0.0]],
+        nrm_flag: vec![[1.0, 0.0, 0.0, 1.0]],
+        flux: vec![[1.0, 1.0, 1.0, 0.0]],
+    };
     for y in -12..=12 {
         for z in -12..=12 {
             // One surfel of area s² per geometry-volume cell of the wall: k = A/s² = 1.
@@ -276,7 +335,13 @@ fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
     // Measured here: front 0.21, back 0.83 transmitted.
     for (normal, lo, hi) in [(Vec3::NEG_X, 0.0, 0.3), (Vec3::X, 0.75, 1.0 + 1e-6)] {
         let (spec, rsm) = vpl_and_wall(normal);
-        let p = |occlusion| PropagateParams { steps: 10, occlusion, occlusion_first_step: true, policy: EnergyPolicy::ClampRescale, propagation: Propagation::Corrected };
+        let p = |occlusion| PropagateParams {
+            steps: 10,
+            occlusion,
+            occlusion_first_step: true,
+            policy: EnergyPolicy::ClampRescale,
+            propagation: Propagation::Corrected,
+        };
         let open = run_both(&spec, &rsm, &p(false));
         let blocked = run_both(&spec, &rsm, &p(true));
         for ((dev, a), (_, b)) in open.iter().zip(&blocked) {
@@ -314,11 +379,18 @@ fn the_directional_transport_carries_light_along_its_direction() {
     // transport, +0.70 with the notes' transport (4.6× further; still far from a beam: the
     // 2-band cells spread light sideways at every step).
     let (spec, rsm) = one_vpl(Vec3::X);
-    let p = |propagation| PropagateParams { steps: 12, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale, propagation };
-    for ((dev, d), (_, c)) in run_both(&spec, &rsm, &p(Propagation::Directional))
-        .into_iter()
-        .zip(run_both(&spec, &rsm, &p(Propagation::Corrected)))
-    {
+    let p = |propagation| PropagateParams {
+        steps: 12,
+        occlusion: false,
+        occlusion_first_step: false,
+        policy: EnergyPolicy::ClampRescale,
+        propagation,
+    };
+    for ((dev, d), (_, c)) in run_both(&spec, &rsm, &p(Propagation::Directional)).into_iter().zip(run_both(
+        &spec,
+        &rsm,
+        &p(Propagation::Corrected),
+    )) {
         let (xd, xc) = (centroid_x(&d.last, &spec, 24), centroid_x(&c.last, &spec, 24));
         eprintln!("{dev}: centroid after 12 steps: directional {xd:.3}, corrected {xc:.3}");
         assert!(xd > 2.5 && xd > 3.0 * xc, "{dev}: directional {xd} vs corrected {xc} cells");
@@ -350,7 +422,13 @@ fn the_directional_transport_sends_every_channel_the_same_way() {
         }
         v
     };
-    let p = |propagation| PropagateParams { steps: 1, occlusion: false, occlusion_first_step: false, policy: EnergyPolicy::ClampRescale, propagation };
+    let p = |propagation| PropagateParams {
+        steps: 1,
+        occlusion: false,
+        occlusion_first_step: false,
+        policy: EnergyPolicy::ClampRescale,
+        propagation,
+    };
     for (dev, r) in run_both(&spec, &rsm, &p(Propagation::Directional)) {
         let v = ratios(&r);
         assert!(v.len() >= 4 && v.iter().all(|g| (g - 0.5).abs() < 1e-5), "{dev}: green share per neighbour {v:?}");

@@ -78,7 +78,10 @@ fn read_grid_restores_placement_and_data_and_names_a_bad_json() {
     write_grid(&grid, &dir).unwrap();
     let back = lpv::output::read_grid(&dir).unwrap();
     assert_eq!(back.spec, grid.spec);
-    assert_eq!(back.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), grid.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
+    assert_eq!(
+        back.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        grid.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
     std::fs::write(dir.join("grid.json"), r#"{"dims": [4, 3, 2], "origin": [0, 0, 0]}"#).unwrap();
     let e = lpv::output::read_grid(&dir).unwrap_err().to_string();
     assert!(e.contains("grid.json") && e.contains("cell_size"), "{e}");
@@ -201,10 +204,7 @@ fn json_keys_and_values() {
     assert_eq!(st["rsm_flux"], serde_json::json!([1.5, 2.25, 3.125]));
     assert_eq!(st["injected_flux"], serde_json::json!([1.25, 2.0, 3.0]));
     assert_eq!(st["flux_per_step"], serde_json::json!([[1.0, 2.0, 3.0], [0.5, 0.75, 0.875]]));
-    assert_eq!(
-        st["timings_ms"],
-        serde_json::json!({"rsm": 1.5, "inject": 0.25, "propagate": 3.0, "total": 5.5})
-    );
+    assert_eq!(st["timings_ms"], serde_json::json!({"rsm": 1.5, "inject": 0.25, "propagate": 3.0, "total": 5.5}));
     // Stage order in the file is pipeline order, `total` last.
     let pos = |k: &str| text.find(&format!("\"{k}\":")).unwrap();
     assert!(pos("rsm") < pos("inject") && pos("inject") < pos("propagate") && pos("propagate") < pos("total"));
@@ -285,9 +285,16 @@ fn a_3_band_grid_adds_layers_sh4_to_sh8_and_reads_back_exactly() {
     let (_guard, dir) = tmp_dir("bands3");
     write_grid(&grid, &dir).unwrap();
     let back = lpv::output::read_grid(&dir).unwrap();
-    assert_eq!(back.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), grid.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
-    assert_eq!(back.band2.iter().map(|v| v.to_bits()).collect::<Vec<_>>(), grid.band2.iter().map(|v| v.to_bits()).collect::<Vec<_>>());
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("grid.json")).unwrap()).unwrap();
+    assert_eq!(
+        back.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        grid.data.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    assert_eq!(
+        back.band2.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+        grid.band2.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("grid.json")).unwrap()).unwrap();
     assert_eq!(json["bands"], 3);
     assert!(json["band2"].as_str().unwrap().contains("sh4..sh8"));
     // The 2-band reader still reads its twelve channels from the 3-band file.

@@ -14,7 +14,12 @@ fn quad(p: [Vec3; 4], albedo: Vec3) -> [Triangle; 2] {
 fn check(got: [f64; 3], want: [f64; 3], rel: f64, what: &str) {
     for k in 0..3 {
         let e = (got[k] - want[k]).abs() / want[k].abs();
-        assert!(e <= rel, "{what}, channel {k}: reference {} W, expected {} W (rel. error {e:.2e} > {rel})", got[k], want[k]);
+        assert!(
+            e <= rel,
+            "{what}, channel {k}: reference {} W, expected {} W (rel. error {e:.2e} > {rel})",
+            got[k],
+            want[k]
+        );
     }
 }
 
@@ -23,12 +28,22 @@ const ALBEDO: Vec3 = Vec3::new(0.2, 0.5, 0.8);
 #[test]
 fn spot_onto_big_plane() {
     let tris = quad(
-        [Vec3::new(-20.0, 0.0, -20.0), Vec3::new(20.0, 0.0, -20.0), Vec3::new(20.0, 0.0, 20.0), Vec3::new(-20.0, 0.0, 20.0)],
+        [
+            Vec3::new(-20.0, 0.0, -20.0),
+            Vec3::new(20.0, 0.0, -20.0),
+            Vec3::new(20.0, 0.0, 20.0),
+            Vec3::new(-20.0, 0.0, 20.0),
+        ],
         ALBEDO,
     );
     let cutoff = 35.0f32;
     let i = Vec3::new(1.0, 2.0, 3.0);
-    let light = Light::Spot { position: Vec3::new(0.3, 2.0, -0.2), direction: Vec3::new(0.0, -3.0, 0.0), cutoff_deg: cutoff, intensity: i };
+    let light = Light::Spot {
+        position: Vec3::new(0.3, 2.0, -0.2),
+        direction: Vec3::new(0.0, -3.0, 0.0),
+        cutoff_deg: cutoff,
+        intensity: i,
+    };
     let got = reflected_flux(&tris, &light, 20_000);
     let omega = 2.0 * PI * (1.0 - (cutoff as f64).to_radians().cos());
     let want = [0, 1, 2].map(|k| ALBEDO[k] as f64 * i[k] as f64 * omega);
@@ -60,7 +75,8 @@ fn point_inside_closed_cube() {
 fn point_above_square_sees_its_solid_angle() {
     // Partial coverage: only the square's solid angle 4·atan(a²/(h√(2a²+h²))) is lit.
     let (a, h) = (1.0f32, 1.0f32);
-    let tris = quad([Vec3::new(-a, 0.0, -a), Vec3::new(a, 0.0, -a), Vec3::new(a, 0.0, a), Vec3::new(-a, 0.0, a)], ALBEDO);
+    let tris =
+        quad([Vec3::new(-a, 0.0, -a), Vec3::new(a, 0.0, -a), Vec3::new(a, 0.0, a), Vec3::new(-a, 0.0, a)], ALBEDO);
     let i = Vec3::splat(2.0);
     let light = Light::Point { position: Vec3::new(0.0, h, 0.0), intensity: i };
     let got = reflected_flux(&tris, &light, 200_000);
@@ -100,7 +116,12 @@ fn occluder_shadows_and_nearest_hit_wins() {
     // Spot onto a big plane with a small dark square in between: the square is hit first
     // and reflects with its own albedo; the plane loses exactly that solid angle.
     let floor = quad(
-        [Vec3::new(-20.0, 0.0, -20.0), Vec3::new(20.0, 0.0, -20.0), Vec3::new(20.0, 0.0, 20.0), Vec3::new(-20.0, 0.0, 20.0)],
+        [
+            Vec3::new(-20.0, 0.0, -20.0),
+            Vec3::new(20.0, 0.0, -20.0),
+            Vec3::new(20.0, 0.0, 20.0),
+            Vec3::new(-20.0, 0.0, 20.0),
+        ],
         Vec3::splat(0.5),
     );
     let (a, h) = (0.25f32, 1.0f32); // square at distance h below the light
@@ -110,7 +131,12 @@ fn occluder_shadows_and_nearest_hit_wins() {
     );
     let tris: Vec<Triangle> = floor.iter().chain(dark.iter()).copied().collect();
     let cutoff = 40.0f32;
-    let light = Light::Spot { position: Vec3::new(0.0, 2.0, 0.0), direction: -Vec3::Y, cutoff_deg: cutoff, intensity: Vec3::ONE };
+    let light = Light::Spot {
+        position: Vec3::new(0.0, 2.0, 0.0),
+        direction: -Vec3::Y,
+        cutoff_deg: cutoff,
+        intensity: Vec3::ONE,
+    };
     let got = reflected_flux(&tris, &light, 200_000);
     let cone = 2.0 * PI * (1.0 - (cutoff as f64).to_radians().cos());
     let (a, h) = (a as f64, h as f64);

@@ -14,7 +14,12 @@ use lpv::{cpu, Config, Device, GridPlacement, Light, Lpv};
 const RES: u32 = 128;
 
 fn spot(position: Vec3) -> Light {
-    Light::Spot { position, direction: Vec3::new(0.1, -1.0, 0.05), cutoff_deg: 40.0, intensity: Vec3::new(3.0, 2.0, 1.0) }
+    Light::Spot {
+        position,
+        direction: Vec3::new(0.1, -1.0, 0.05),
+        cutoff_deg: 40.0,
+        intensity: Vec3::new(3.0, 2.0, 1.0),
+    }
 }
 
 fn directional(yaw: f32, elevation: f32) -> Light {
@@ -41,12 +46,24 @@ fn spot_nodes_are_a_partition_of_unity_that_reproduces_the_position() {
             assert!(n.weight > 0.0, "step {k}: a weight-0 node is left out");
             assert!((n.origin - p).dot(n.forward).abs() < 1e-5, "step {k}: nodes lie in the view's image plane");
             assert!((n.origin - p).length() < 0.05, "step {k}: node {} far from the light {p}", n.origin);
-            assert_eq!((n.axis, n.cos_cutoff, n.radiometry), (base.forward, base.cos_cutoff, base.radiometry), "step {k}: the cone is the spot's");
+            assert_eq!(
+                (n.axis, n.cos_cutoff, n.radiometry),
+                (base.forward, base.cos_cutoff, base.radiometry),
+                "step {k}: the cone is the spot's"
+            );
             let tilt = n.forward.angle_between(base.forward);
             let e = 0.5 * 3f32.sqrt() / SPOT_VIEW_SNAP;
             assert!(tilt <= e / (1.0 - e), "step {k}: view {} tilted {tilt} rad from the spot's axis", n.forward);
-            assert!(n.sx.atan() >= 40f32.to_radians() + tilt && n.sy == n.sx, "step {k}: the frustum (tan {}) must hold the cone", n.sx);
-            assert_eq!((n.forward, n.right, n.up, n.sx), (v[0].forward, v[0].right, v[0].up, v[0].sx), "step {k}: one view orientation for all nodes");
+            assert!(
+                n.sx.atan() >= 40f32.to_radians() + tilt && n.sy == n.sx,
+                "step {k}: the frustum (tan {}) must hold the cone",
+                n.sx
+            );
+            assert_eq!(
+                (n.forward, n.right, n.up, n.sx),
+                (v[0].forward, v[0].right, v[0].up, v[0].sx),
+                "step {k}: one view orientation for all nodes"
+            );
         }
     }
 }
@@ -57,7 +74,12 @@ fn a_rotating_spot_keeps_its_view_lattice_within_a_snap_cell() {
     // snapped view (forward, right, up, frustum); only the cone axis turns.
     let bounds = common::cornell().bounds();
     let p = Vec3::new(0.3, 0.5, 0.25);
-    let dir = |a: f32| Light::Spot { position: p, direction: Vec3::new(a.sin(), -a.cos(), 0.0), cutoff_deg: 40.0, intensity: Vec3::ONE };
+    let dir = |a: f32| Light::Spot {
+        position: p,
+        direction: Vec3::new(a.sin(), -a.cos(), 0.0),
+        cutoff_deg: 40.0,
+        intensity: Vec3::ONE,
+    };
     let first = blended_views(&[dir(0.001)], bounds, RES);
     let mut changed = 0;
     let mut prev = first.clone();
@@ -69,7 +91,11 @@ fn a_rotating_spot_keeps_its_view_lattice_within_a_snap_cell() {
             changed += 1;
         } else {
             let origins = |w: &[View]| w.iter().map(|n| (n.origin, n.weight)).collect::<Vec<_>>();
-            assert_eq!(origins(&v), origins(&prev), "step {k}: a fixed position keeps its nodes while the view does not change");
+            assert_eq!(
+                origins(&v),
+                origins(&prev),
+                "step {k}: a fixed position keeps its nodes while the view does not change"
+            );
         }
         prev = v;
     }
@@ -91,9 +117,15 @@ fn directional_nodes_are_a_partition_of_unity_that_reproduces_the_direction() {
             ya += n.weight * n.forward.x.atan2(n.forward.z);
             ea += n.weight * n.forward.y.asin();
             // Pitch 8 texels of a 128² view over the diagonal: 1/16 rad, nodes within √2 of it.
-            assert!(n.forward.angle_between(directional(yaw, el).direction_or_zero()) < 0.09, "step {k}: node far from the light");
+            assert!(
+                n.forward.angle_between(directional(yaw, el).direction_or_zero()) < 0.09,
+                "step {k}: node far from the light"
+            );
         }
-        assert!((ya - yaw).abs() < 1e-4 && (ea - el).abs() < 1e-4, "step {k}: weighted node angles ({ya}, {ea}) against ({yaw}, {el})");
+        assert!(
+            (ya - yaw).abs() < 1e-4 && (ea - el).abs() < 1e-4,
+            "step {k}: weighted node angles ({ya}, {ea}) against ({yaw}, {el})"
+        );
     }
 }
 
@@ -126,8 +158,15 @@ fn point_light_faces_are_blended_each_in_its_own_image_plane() {
             let mean: Vec3 = nodes.iter().map(|n| n.origin * n.weight).sum();
             assert!((mean - p).length() < 1e-5, "step {k}: face {} weighted origin {mean} against {p}", face.forward);
             for n in nodes {
-                assert!((n.origin - p).dot(face.forward).abs() < 1e-6, "step {k}: a face's nodes lie in its image plane");
-                assert_eq!(View { origin: face.origin, weight: 1.0, ..*n }, *face, "step {k}: a node keeps its face's frustum");
+                assert!(
+                    (n.origin - p).dot(face.forward).abs() < 1e-6,
+                    "step {k}: a face's nodes lie in its image plane"
+                );
+                assert_eq!(
+                    View { origin: face.origin, weight: 1.0, ..*n },
+                    *face,
+                    "step {k}: a node keeps its face's frustum"
+                );
             }
         }
     }
@@ -183,8 +222,15 @@ fn blending_changes_the_grid_by_no_more_than_the_light_moves_it() {
     if let Light::Spot { position, .. } = &mut scene.lights[0] {
         *position += Vec3::new(0.0123, 0.0, 0.0371);
     }
-    let cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: RES, device: Device::Cpu, ..Config::default() };
-    let blend = |rsm_blend| Lpv::with_tuning(cfg, lpv::Tuning { rsm_blend, ..lpv::Tuning::default() }).unwrap().compute(&scene).unwrap();
+    let cfg = Config {
+        grid: GridPlacement::FitScene { cells: 16 },
+        rsm_resolution: RES,
+        device: Device::Cpu,
+        ..Config::default()
+    };
+    let blend = |rsm_blend| {
+        Lpv::with_tuning(cfg, lpv::Tuning { rsm_blend, ..lpv::Tuning::default() }).unwrap().compute(&scene).unwrap()
+    };
     let (a, b) = (blend(false), blend(true));
     assert!(b.stats.vpl_count > a.stats.vpl_count, "the blended frame must have more than one node");
     let band0 = |g: &lpv::ShGrid| g.data.chunks(4).step_by(1).map(|c| c[0] as f64).sum::<f64>();

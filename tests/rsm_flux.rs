@@ -45,7 +45,12 @@ fn spot_on_a_plane_reflects_albedo_i_2pi_1_minus_cos() {
     let tris = common::quad(1, 0.0, [-50.0, -50.0], [50.0, 50.0], albedo).to_vec();
     for cutoff in [10.0f32, 35.0, 60.0] {
         let i = Vec3::new(10.0, 20.0, 30.0);
-        let light = Light::Spot { position: Vec3::new(0.3, 2.0, -0.2), direction: Vec3::new(0.0, -1.0, 0.0), cutoff_deg: cutoff, intensity: i };
+        let light = Light::Spot {
+            position: Vec3::new(0.3, 2.0, -0.2),
+            direction: Vec3::new(0.0, -1.0, 0.0),
+            cutoff_deg: cutoff,
+            intensity: i,
+        };
         let scene = Scene::new(tris.clone(), vec![light]).unwrap();
         let cone = 2.0 * PI * (1.0 - (cutoff as f64).to_radians().cos());
         let want = [0, 1, 2].map(|c| albedo[c] as f64 * i[c] as f64 * cone);
@@ -71,7 +76,8 @@ fn point_light_in_a_closed_box_reflects_albedo_4pi_i() {
 fn directional_light_on_a_plane_reflects_albedo_e_a_perp() {
     let albedo = Vec3::new(0.9, 0.4, 0.2);
     // A 2×3 rectangle tilted about x; light coming down and sideways.
-    let (a, b, c, d) = (Vec3::new(0.0, 0.0, 0.0), Vec3::new(2.0, 0.0, 0.0), Vec3::new(2.0, 1.5, 2.598), Vec3::new(0.0, 1.5, 2.598));
+    let (a, b, c, d) =
+        (Vec3::new(0.0, 0.0, 0.0), Vec3::new(2.0, 0.0, 0.0), Vec3::new(2.0, 1.5, 2.598), Vec3::new(0.0, 1.5, 2.598));
     let tris = vec![Triangle { v: [a, b, c], albedo }, Triangle { v: [a, c, d], albedo }];
     let dir = Vec3::new(0.3, -1.0, 0.2).normalize();
     let e = Vec3::new(2.0, 3.0, 5.0);
@@ -138,7 +144,8 @@ fn tessellated_plane(n: usize, seed: u64) -> Vec<Triangle> {
     let mut tris = Vec::new();
     for j in 0..n {
         for i in 0..n {
-            let (a, b, c, d) = (v[j * (n + 1) + i], v[j * (n + 1) + i + 1], v[(j + 1) * (n + 1) + i + 1], v[(j + 1) * (n + 1) + i]);
+            let (a, b, c, d) =
+                (v[j * (n + 1) + i], v[j * (n + 1) + i + 1], v[(j + 1) * (n + 1) + i + 1], v[(j + 1) * (n + 1) + i]);
             // Alternate diagonals and windings.
             if (i + j) % 2 == 0 {
                 tris.push(Triangle { v: [a, b, c], albedo: Vec3::ONE });
@@ -159,12 +166,25 @@ fn rasterization_is_watertight() {
     // and a point light close to the plane so triangles are clipped by the near plane and
     // the guard band.
     let lights = [
-        Light::Spot { position: Vec3::new(0.05, 0.8, 0.02), direction: Vec3::new(0.1, -1.0, 0.0), cutoff_deg: 40.0, intensity: Vec3::ONE },
+        Light::Spot {
+            position: Vec3::new(0.05, 0.8, 0.02),
+            direction: Vec3::new(0.1, -1.0, 0.0),
+            cutoff_deg: 40.0,
+            intensity: Vec3::ONE,
+        },
         Light::Directional { direction: Vec3::new(0.2, -1.0, 0.3), irradiance: Vec3::ONE },
         Light::Point { position: Vec3::new(0.01, 0.05, -0.02), intensity: Vec3::ONE },
     ];
-    let whole = [Triangle { v: [Vec3::new(-0.5, 0.0, -0.5), Vec3::new(0.5, 0.0, -0.5), Vec3::new(0.5, 0.0, 0.5)], albedo: Vec3::ONE },
-                 Triangle { v: [Vec3::new(-0.5, 0.0, -0.5), Vec3::new(0.5, 0.0, 0.5), Vec3::new(-0.5, 0.0, 0.5)], albedo: Vec3::ONE }];
+    let whole = [
+        Triangle {
+            v: [Vec3::new(-0.5, 0.0, -0.5), Vec3::new(0.5, 0.0, -0.5), Vec3::new(0.5, 0.0, 0.5)],
+            albedo: Vec3::ONE,
+        },
+        Triangle {
+            v: [Vec3::new(-0.5, 0.0, -0.5), Vec3::new(0.5, 0.0, 0.5), Vec3::new(-0.5, 0.0, 0.5)],
+            albedo: Vec3::ONE,
+        },
+    ];
     let bounds = Scene::new(tris.clone(), vec![]).unwrap().bounds();
     for light in lights {
         for view in views_for_lights(&[light], bounds) {

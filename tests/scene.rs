@@ -206,8 +206,7 @@ fn short_kd_line_does_not_panic() {
 fn albedo_from_mtl_out_of_range_is_invalid_triangle() {
     let dir = tmp_dir("badkd");
     std::fs::write(dir.join("m.mtl"), "newmtl hot\nKd 1.5 0 0\n").unwrap();
-    std::fs::write(dir.join("b.obj"), format!("mtllib m.mtl\n{ONE_TRI}usemtl hot\nf 3 2 1\n"))
-        .unwrap();
+    std::fs::write(dir.join("b.obj"), format!("mtllib m.mtl\n{ONE_TRI}usemtl hot\nf 3 2 1\n")).unwrap();
     match Scene::from_obj(&dir.join("b.obj"), vec![]) {
         Err(e @ Error::InvalidTriangle { index: 1, .. }) => {
             assert!(e.to_string().contains("'hot'"), "{e}")
@@ -286,12 +285,7 @@ fn light_values_are_validated() {
         Light::Directional { direction: -Vec3::Y, irradiance: Vec3::new(0.0, -2.0, 0.0) },
         Light::Point { position: Vec3::new(f32::INFINITY, 0.0, 0.0), intensity: Vec3::ONE },
         Light::Point { position: Vec3::ZERO, intensity: Vec3::splat(f32::NAN) },
-        Light::Spot {
-            position: Vec3::ZERO,
-            direction: Vec3::ZERO,
-            cutoff_deg: 30.0,
-            intensity: Vec3::ONE,
-        },
+        Light::Spot { position: Vec3::ZERO, direction: Vec3::ZERO, cutoff_deg: 30.0, intensity: Vec3::ONE },
     ];
     for (i, l) in bad.iter().enumerate() {
         let mut lights = vec![Light::Point { position: Vec3::ZERO, intensity: Vec3::ONE }];
@@ -308,10 +302,9 @@ fn light_values_are_validated() {
 
 #[test]
 fn camera_is_validated() {
-    let cam = |fields: &str| {
-        format!(r#"{{"mesh": {:?}, "lights": [], "camera": {{{fields}}}}}"#, cornell_obj())
-    };
-    let good = r#""position": [0,1,3.9], "look_at": [0,1,0], "up": [0,1,0], "fov_y_deg": 40.0, "width": 64, "height": 32"#;
+    let cam = |fields: &str| format!(r#"{{"mesh": {:?}, "lights": [], "camera": {{{fields}}}}}"#, cornell_obj());
+    let good =
+        r#""position": [0,1,3.9], "look_at": [0,1,0], "up": [0,1,0], "fov_y_deg": 40.0, "width": 64, "height": 32"#;
     let (_dir, p) = write_tmp("camgood", "c.json", &cam(good));
     assert_eq!(Scene::from_json(&p).unwrap().camera.unwrap().height, 32);
     for (bad, word) in [
@@ -345,10 +338,7 @@ fn missing_mesh_is_io_error_naming_path() {
     }
     // An unreadable JSON or OBJ is an Io error too.
     assert!(matches!(Scene::from_json(Path::new("/nonexistent/s.json")), Err(Error::Io { .. })));
-    assert!(matches!(
-        Scene::from_obj(Path::new("/nonexistent/s.obj"), vec![]),
-        Err(Error::Io { .. })
-    ));
+    assert!(matches!(Scene::from_obj(Path::new("/nonexistent/s.obj"), vec![]), Err(Error::Io { .. })));
 }
 
 #[test]
@@ -389,16 +379,10 @@ fn programmatic_nan_is_invalid_triangle_with_index() {
     }
     tris[1].v[2].y = 1.0;
     tris[2].albedo = Vec3::new(0.5, f32::INFINITY, 0.5);
-    assert!(matches!(
-        Scene::new(tris.clone(), vec![]),
-        Err(Error::InvalidTriangle { index: 2, .. })
-    ));
+    assert!(matches!(Scene::new(tris.clone(), vec![]), Err(Error::InvalidTriangle { index: 2, .. })));
     for a in [Vec3::new(-0.1, 0.5, 0.5), Vec3::new(0.5, 1.01, 0.5)] {
         tris[2].albedo = a;
-        assert!(matches!(
-            Scene::new(tris.clone(), vec![]),
-            Err(Error::InvalidTriangle { index: 2, .. })
-        ));
+        assert!(matches!(Scene::new(tris.clone(), vec![]), Err(Error::InvalidTriangle { index: 2, .. })));
     }
     tris[2].albedo = Vec3::ONE;
     let s = Scene::new(tris, vec![]).unwrap();
@@ -460,11 +444,7 @@ fn mutate(rng: &mut Lcg, input: &[u8]) -> Vec<u8> {
             0 | 1 => {
                 if !b.is_empty() {
                     let i = rng.below(b.len());
-                    b[i] = if rng.below(4) == 0 {
-                        rng.next() as u8
-                    } else {
-                        BYTES[rng.below(BYTES.len())]
-                    };
+                    b[i] = if rng.below(4) == 0 { rng.next() as u8 } else { BYTES[rng.below(BYTES.len())] };
                 }
             }
             2 => {
@@ -567,10 +547,15 @@ fn fuzz_obj_mtl_and_json_never_panic() {
 fn small_well_shaped_triangles_in_a_large_scene_are_kept() {
     // The degenerate test is per triangle: a 1e-3-unit triangle next to a 3000-unit one
     // (the conference room's scale) is real geometry.
-    let big = Triangle { v: [Vec3::ZERO, Vec3::new(3000.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 3000.0)], albedo: Vec3::splat(0.5) };
+    let big = Triangle {
+        v: [Vec3::ZERO, Vec3::new(3000.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 3000.0)],
+        albedo: Vec3::splat(0.5),
+    };
     let p = Vec3::new(1619.0, 0.5, -1000.0);
-    let small = Triangle { v: [p, p + Vec3::new(1e-3, 0.0, 0.0), p + Vec3::new(0.0, 1e-3, 0.0)], albedo: Vec3::splat(0.5) };
-    let sliver = Triangle { v: [p, p + Vec3::new(1.0, 0.0, 0.0), p + Vec3::new(2.0, 0.0, 0.0)], albedo: Vec3::splat(0.5) };
+    let small =
+        Triangle { v: [p, p + Vec3::new(1e-3, 0.0, 0.0), p + Vec3::new(0.0, 1e-3, 0.0)], albedo: Vec3::splat(0.5) };
+    let sliver =
+        Triangle { v: [p, p + Vec3::new(1.0, 0.0, 0.0), p + Vec3::new(2.0, 0.0, 0.0)], albedo: Vec3::splat(0.5) };
     let s = Scene::new(vec![big, small, sliver], vec![]).unwrap();
     assert_eq!(s.triangles.len(), 2, "the small triangle is kept, the collinear one skipped");
     assert_eq!(s.report.degenerate_skipped, 1);

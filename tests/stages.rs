@@ -98,13 +98,21 @@ fn atomic_injection_matches_its_twin_bit_for_bit_and_the_privatised_one_within_i
         let spec = grid_for(&scene);
         let a = cl.inject(&rsm, &spec, lpv::inject::VPL_OFFSET_GATHER).unwrap();
         let b = cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
-        for (what, x, y) in [("light grid", &a.cur, &b.cur), ("geometry volume", &a.gv, &b.gv), ("opacity tensors", &a.occ, &b.occ), ("flux partials", &a.stats, &b.stats), ("flux sums", &a.counts.sums, &b.counts.sums)] {
+        for (what, x, y) in [
+            ("light grid", &a.cur, &b.cur),
+            ("geometry volume", &a.gv, &b.gv),
+            ("opacity tensors", &a.occ, &b.occ),
+            ("flux partials", &a.stats, &b.stats),
+            ("flux sums", &a.counts.sums, &b.counts.sums),
+        ] {
             assert_bits(name, &format!("atomic {what}"), x, y, INJECT_ATOMIC_ULPS);
         }
         assert_eq!(a.counts.counters, b.counts.counters, "{name}: counters");
         assert!(!a.counts.overflowed(), "{name}: overflow flagged");
         let p = cpu::inject::inject(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
-        for (what, x, y) in [("light grid", &a.cur, &p.cur), ("geometry volume", &a.gv, &p.gv), ("opacity tensors", &a.occ, &p.occ)] {
+        for (what, x, y) in
+            [("light grid", &a.cur, &p.cur), ("geometry volume", &a.gv, &p.gv), ("opacity tensors", &a.occ, &p.occ)]
+        {
             let max = y.iter().fold(0f32, |m, v| m.max(v.abs()));
             let worst = x.iter().zip(y.iter()).map(|(u, v)| (u - v).abs()).fold(0f32, f32::max);
             eprintln!("{name} {what}: atomic vs privatised worst |Δ| {worst:.3e} of max {max:.3e}");
@@ -129,8 +137,16 @@ fn the_atomic_injection_reports_overflow_instead_of_wrapping() {
     let t = rsm.nrm_flag.iter().position(|nf| nf[3] > 0.0).expect("a VPL");
     rsm.flux[t] = [f32::MAX, 1.0, 1.0, 0.0];
     let spec = grid_for(&scene);
-    assert!(cl.inject(&rsm, &spec, lpv::inject::VPL_OFFSET_GATHER).unwrap().counts.overflowed(), "OpenCL did not flag the overflow");
-    assert!(cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER).counts.overflowed(), "the twin did not flag it");
+    assert!(
+        cl.inject(&rsm, &spec, lpv::inject::VPL_OFFSET_GATHER).unwrap().counts.overflowed(),
+        "OpenCL did not flag the overflow"
+    );
+    assert!(
+        cpu::inject::inject_atomic(&rsm, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER)
+            .counts
+            .overflowed(),
+        "the twin did not flag it"
+    );
     // The fixed-point scale keeps n·bound·scale below 2^62 and above 2^61.
     for (n, b) in [(262_144f32, 3.7f32), (1.0, 1e-20), (5e6, 12345.0), (7.0, 0.5)] {
         let s = lpv::inject::fixed_scale(n, b) as f64;
@@ -190,8 +206,17 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         assert_eq!(spec.dims[0] % 16, 4, "{name}: the test needs a partial row of lanes");
         let mut unrotated = Vec::new();
         for (levels, bands, rotation) in [(1, 2, false), (3, 2, false), (3, 3, false), (3, 2, true)] {
-            let g = lpv::gather::GatherParams { directions: 64, levels, occlusion: true, planar: lpv::sh::GATHER_PLANAR, bands, rotation, ..Default::default() };
-            let (b, b2) = cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
+            let g = lpv::gather::GatherParams {
+                directions: 64,
+                levels,
+                occlusion: true,
+                planar: lpv::sh::GATHER_PLANAR,
+                bands,
+                rotation,
+                ..Default::default()
+            };
+            let (b, b2) =
+                cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
             if (levels, bands) == (3, 2) && !rotation {
                 unrotated = b.clone();
@@ -213,8 +238,17 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
                 cl.set_kernel_layout(march);
                 assert_eq!(cl.is_lanes16(), lanes);
                 let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
-                assert_bits(name, &format!("gather {march:?} (levels {levels}, rotation {rotation})"), &a, &b, GATHER_ULPS);
-                assert_eq!((a2.len(), b2.len()), if bands == 3 { (spec.cell_count() * 15, spec.cell_count() * 15) } else { (0, 0) });
+                assert_bits(
+                    name,
+                    &format!("gather {march:?} (levels {levels}, rotation {rotation})"),
+                    &a,
+                    &b,
+                    GATHER_ULPS,
+                );
+                assert_eq!(
+                    (a2.len(), b2.len()),
+                    if bands == 3 { (spec.cell_count() * 15, spec.cell_count() * 15) } else { (0, 0) }
+                );
                 if bands == 3 {
                     assert!(b2.iter().any(|&v| v != 0.0), "{name}: band 2 must see the light's direction");
                     assert_bits(name, &format!("gather {march:?} band 2"), &a2, &b2, GATHER_ULPS);
@@ -228,7 +262,13 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
 fn an_atomic_frame_is_the_twins_bit_for_bit() {
     let Some(_) = common::opencl() else { return };
     let scene = common::cornell();
-    let c = |device| lpv::Config { grid: lpv::GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, directions: 32, device, ..lpv::Config::default() };
+    let c = |device| lpv::Config {
+        grid: lpv::GridPlacement::FitScene { cells: 16 },
+        rsm_resolution: 128,
+        directions: 32,
+        device,
+        ..lpv::Config::default()
+    };
     let atomic = lpv::Tuning { injection: lpv::Injection::Atomic, ..lpv::Tuning::default() };
     let a = lpv::Lpv::with_tuning(c(lpv::Device::OpenCl), atomic).unwrap().compute(&scene).unwrap();
     let b = lpv::Lpv::with_tuning(c(lpv::Device::Cpu), atomic).unwrap().compute(&scene).unwrap();

@@ -42,15 +42,29 @@ pub fn opencl() -> Option<ClPipeline> {
 /// Short, few-sample settings: the machine has 2 cores and is shared, so benchmarks
 /// compare OpenCL and the CPU twin within one process rather than chase absolute times.
 pub fn criterion() -> Criterion {
-    Criterion::default().sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2))
+    Criterion::default()
+        .sample_size(10)
+        .warm_up_time(Duration::from_millis(500))
+        .measurement_time(Duration::from_secs(2))
 }
 
 /// Grid, views and the transport's parameters of `scene` for `cells`, `res` and
 /// `transport` (the default preset otherwise; 8 steps when propagating).
-pub fn setup(scene: &Scene, cells: u32, res: u32, transport: Transport) -> (GridSpec, Vec<View>, TransportParams, Padded) {
+pub fn setup(
+    scene: &Scene,
+    cells: u32,
+    res: u32,
+    transport: Transport,
+) -> (GridSpec, Vec<View>, TransportParams, Padded) {
     let (lo, hi) = scene.bounds();
     let spec = GridSpec::fit(lo, hi, cells).unwrap();
     let views = views_for_lights(&scene.lights, (lo, hi));
-    let cfg = Config { grid: lpv::GridPlacement::FitScene { cells }, rsm_resolution: res, steps: 8, transport, ..Config::default() };
+    let cfg = Config {
+        grid: lpv::GridPlacement::FitScene { cells },
+        rsm_resolution: res,
+        steps: 8,
+        transport,
+        ..Config::default()
+    };
     (spec, views, TransportParams::from_config(&cfg, &Tuning::default(), &spec), Padded::new(&spec))
 }

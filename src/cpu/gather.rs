@@ -11,7 +11,14 @@ use rayon::prelude::*;
 /// `b` per channel in radiance units, unit direction `d`, opacity tensor, plane offset and
 /// normal ([`plane`]), padding) from the injected grid `cur` (padded planes 0..11) and the
 /// occluders `occ` ([`OCC_FLOATS`] per cell).
-pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], scene_occ: Option<&[f32]>, occlusion: bool, planar: f32) -> Vec<f32> {
+pub fn prep(
+    spec: &GridSpec,
+    cur: &[f32],
+    occ: &[f32],
+    scene_occ: Option<&[f32]>,
+    occlusion: bool,
+    planar: f32,
+) -> Vec<f32> {
     let (sow, sog) = (crate::voxel::SCENE_OCCLUDER_WEIGHT, crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN);
     let pad = Padded::new(spec);
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
@@ -46,7 +53,8 @@ pub fn prep(spec: &GridSpec, cur: &[f32], occ: &[f32], scene_occ: Option<&[f32]>
         let o: [f32; OCC_FLOATS] = match sc {
             Some(sc) => {
                 let trs = sc[0] + sc[1] + sc[2];
-                let ks = if trs > 0.0 { sow * (1.0 - sog * ((orsm[0] + orsm[1] + orsm[2]) / trs)).max(0.0) } else { 0.0 };
+                let ks =
+                    if trs > 0.0 { sow * (1.0 - sog * ((orsm[0] + orsm[1] + orsm[2]) / trs)).max(0.0) } else { 0.0 };
                 std::array::from_fn(|j| orsm[j] + ks * sc[j])
             }
             None => std::array::from_fn(|j| orsm[j]),
@@ -243,7 +251,7 @@ pub fn gather_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32]
 }
 
 /// How one cascade's march takes part in the merged far field
-/// ([`crate::Config::cascade_merge`]; all off: the plain march of [`gather_records`]).
+/// ([`crate::gather::GatherParams::merge`]; all off: the plain march of [`gather_records`]).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct FarField<'a> {
     /// Split every ray where it enters a cell at `ramp.0` level-0 cells or more: the light
@@ -298,7 +306,15 @@ pub struct March {
 /// [`gather_records`] with the merged far field `ff`, the visit count and, with `rot`
 /// ([`crate::gather::rotations`] of level 0's dims), each row segment's rotation of `dirs`
 /// ([`crate::gather::rotated_direction`]).
-pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32], bands: u32, ff: FarField, rot: Option<&[f32]>) -> March {
+pub fn march_records(
+    levels: &[Level],
+    words: &[u32],
+    switch: f32,
+    dirs: &[f32],
+    bands: u32,
+    ff: FarField,
+    rot: Option<&[f32]>,
+) -> March {
     let nlev = levels.len();
     let d0 = levels[0].dims;
     let cells = (d0[0] * d0[1] * d0[2]) as usize;
@@ -308,198 +324,218 @@ pub fn march_records(levels: &[Level], words: &[u32], switch: f32, dirs: &[f32],
     let nslot = ff.output.map_or(0, |o| o.slots);
     let mut far = vec![0f32; cells * nslot * 3];
     // Empty chunks where a part is not computed: every cell gets a slice.
-    let chunks2: Vec<&mut [f32]> = if bands == 3 { out2.chunks_mut(15).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
-    let chunksf: Vec<&mut [f32]> = if nslot > 0 { far.chunks_mut(nslot * 3).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
-    let visits = out.par_chunks_mut(12).zip(chunks2.into_par_iter()).zip(chunksf.into_par_iter()).enumerate().map(|(i, ((o, o2), fo))| {
-        let cell0 = [(i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1])];
-        let origin = cell0.map(|c| c as f32 + 0.5);
-        let mut acc = [0f32; 12];
-        let mut acc2 = [0f32; 15];
-        let mut visits = 0u64;
-        let m = rot.map(|r| crate::gather::rotation_of(r, d0, cell0));
-        for (di, dt) in dirs.chunks_exact(DIRECTION_FLOATS).enumerate() {
-            let rotated = m.map(|m| crate::gather::rotated_direction(dt, m));
-            let dd: &[f32] = rotated.as_ref().map_or(dt, |e| &e[..]);
-            let (ux, uy, uz) = (dd[0], dd[1], dd[2]);
-            // Per axis (x, y, z), as the kernel's scalars: step sign, 1/|u|, cell, distance
-            // to the next boundary, distance between boundaries (level-0 cell units).
-            let step = [ux, uy, uz].map(|v| if v > 0.0 { 1 } else { -1 });
-            let inv = [ux, uy, uz].map(|v| 1.0 / v.abs().max(1e-12));
-            let mut c = cell0;
-            let mut tn = inv.map(|v| 0.5 * v);
-            let mut dt = inv;
-            let mut lvl = 0usize;
-            let mut reach = switch;
-            let mut t = 1f32;
-            // Near part (l), far part (f, with ff.merged) and the near transmittance where
-            // the far part starts (t1).
-            let mut l = [0f32; 3];
-            let mut f = [0f32; 3];
-            let (mut farm, mut t1) = (false, 0f32);
-            // In the coarser far field's ramp (ff.input), and the far transmittance there.
-            let (mut instop, mut ts) = (false, 0f32);
-            let mut first = true;
-            let mut tin = 0f32;
-            'ray: loop {
-                let dims = levels[lvl].dims;
-                let wo = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * MARCH_WORDS;
-                let w = &words[wo..wo + MARCH_WORDS];
-                let mut r = [0f32; 15];
-                for k in 0..6 {
-                    r[k] = f32::from_bits(w[k]);
-                }
-                for k in 0..4 {
-                    r[6 + 2 * k] = f32::from_bits(w[6 + k] << 16);
-                    r[7 + 2 * k] = f32::from_bits(w[6 + k] & 0xFFFF_0000);
-                }
-                r[14] = f32::from_bits(w[10] << 16);
-                visits += 1;
-                let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
-                let pc = (w[10] >> 16) != 0;
-                let (ph, pn) = if pc { (f32::from_bits(w[11]), [f32::from_bits(w[12]), f32::from_bits(w[13]), f32::from_bits(w[14])]) } else { (0.0, [0.0; 3]) };
-                let (farm_, instop_) = (farm, instop);
-                let weights = move |tw: f32| ramp_weights(farm_, instop_, switch, ff.ramp.1, tw);
-                let x: [f32; 3] = std::array::from_fn(|ch| t * if pc { r[ch] } else { r[ch] + r[3 + ch] * cosv });
-                add_light(&mut l, &mut f, x, farm, weights(tin), t1);
-                let q = ux * ux * r[9] + uy * uy * r[10] + uz * uz * r[11] + 2.0 * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
-                // A dead ray stops, unless it must march on to its far part.
-                let stop = |t: f32| t < GATHER_MIN_T && (farm || ff.output.is_none());
-                if pc {
-                    // A planar cell (the start cell too) occludes where the ray crosses its
-                    // plane between entering it (`tin`) and leaving it.
-                    let un = ux * pn[0] + uy * pn[1] + uz * pn[2];
-                    if un.abs() > 1e-6 {
-                        let og = levels[lvl].org;
-                        let size = (1u32 << lvl) as f32;
-                        let cc: [f32; 3] = std::array::from_fn(|ax| og[ax] as f32 + (c[ax] as f32 + 0.5) * size - origin[ax]);
-                        let tc = (ph * size + (cc[0] * pn[0] + cc[1] * pn[1] + cc[2] * pn[2])) / un;
-                        if tc >= tin - PLANE_SLACK && tc < tn[0].min(tn[1]).min(tn[2]) + PLANE_SLACK {
-                            if cosv > 0.0 {
-                                let x: [f32; 3] = std::array::from_fn(|ch| t * r[3 + ch]);
-                                add_light(&mut l, &mut f, x, farm, weights(tc.max(tin)), t1);
-                            }
-                            let alpha = (q.max(0.0).sqrt() / un.abs()).min(1.0);
-                            t *= 1.0 - alpha;
-                            if stop(t) {
-                                break;
+    let chunks2: Vec<&mut [f32]> =
+        if bands == 3 { out2.chunks_mut(15).collect() } else { (0..cells).map(|_| <&mut [f32]>::default()).collect() };
+    let chunksf: Vec<&mut [f32]> = if nslot > 0 {
+        far.chunks_mut(nslot * 3).collect()
+    } else {
+        (0..cells).map(|_| <&mut [f32]>::default()).collect()
+    };
+    let visits = out
+        .par_chunks_mut(12)
+        .zip(chunks2.into_par_iter())
+        .zip(chunksf.into_par_iter())
+        .enumerate()
+        .map(|(i, ((o, o2), fo))| {
+            let cell0 = [(i as i32) % d0[0], (i as i32 / d0[0]) % d0[1], i as i32 / (d0[0] * d0[1])];
+            let origin = cell0.map(|c| c as f32 + 0.5);
+            let mut acc = [0f32; 12];
+            let mut acc2 = [0f32; 15];
+            let mut visits = 0u64;
+            let m = rot.map(|r| crate::gather::rotation_of(r, d0, cell0));
+            for (di, dt) in dirs.chunks_exact(DIRECTION_FLOATS).enumerate() {
+                let rotated = m.map(|m| crate::gather::rotated_direction(dt, m));
+                let dd: &[f32] = rotated.as_ref().map_or(dt, |e| &e[..]);
+                let (ux, uy, uz) = (dd[0], dd[1], dd[2]);
+                // Per axis (x, y, z), as the kernel's scalars: step sign, 1/|u|, cell, distance
+                // to the next boundary, distance between boundaries (level-0 cell units).
+                let step = [ux, uy, uz].map(|v| if v > 0.0 { 1 } else { -1 });
+                let inv = [ux, uy, uz].map(|v| 1.0 / v.abs().max(1e-12));
+                let mut c = cell0;
+                let mut tn = inv.map(|v| 0.5 * v);
+                let mut dt = inv;
+                let mut lvl = 0usize;
+                let mut reach = switch;
+                let mut t = 1f32;
+                // Near part (l), far part (f, with ff.merged) and the near transmittance where
+                // the far part starts (t1).
+                let mut l = [0f32; 3];
+                let mut f = [0f32; 3];
+                let (mut farm, mut t1) = (false, 0f32);
+                // In the coarser far field's ramp (ff.input), and the far transmittance there.
+                let (mut instop, mut ts) = (false, 0f32);
+                let mut first = true;
+                let mut tin = 0f32;
+                'ray: loop {
+                    let dims = levels[lvl].dims;
+                    let wo = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * MARCH_WORDS;
+                    let w = &words[wo..wo + MARCH_WORDS];
+                    let mut r = [0f32; 15];
+                    for k in 0..6 {
+                        r[k] = f32::from_bits(w[k]);
+                    }
+                    for k in 0..4 {
+                        r[6 + 2 * k] = f32::from_bits(w[6 + k] << 16);
+                        r[7 + 2 * k] = f32::from_bits(w[6 + k] & 0xFFFF_0000);
+                    }
+                    r[14] = f32::from_bits(w[10] << 16);
+                    visits += 1;
+                    let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
+                    let pc = (w[10] >> 16) != 0;
+                    let (ph, pn) = if pc {
+                        (f32::from_bits(w[11]), [f32::from_bits(w[12]), f32::from_bits(w[13]), f32::from_bits(w[14])])
+                    } else {
+                        (0.0, [0.0; 3])
+                    };
+                    let (farm_, instop_) = (farm, instop);
+                    let weights = move |tw: f32| ramp_weights(farm_, instop_, switch, ff.ramp.1, tw);
+                    let x: [f32; 3] = std::array::from_fn(|ch| t * if pc { r[ch] } else { r[ch] + r[3 + ch] * cosv });
+                    add_light(&mut l, &mut f, x, farm, weights(tin), t1);
+                    let q = ux * ux * r[9]
+                        + uy * uy * r[10]
+                        + uz * uz * r[11]
+                        + 2.0 * (ux * uy * r[12] + ux * uz * r[13] + uy * uz * r[14]);
+                    // A dead ray stops, unless it must march on to its far part.
+                    let stop = |t: f32| t < GATHER_MIN_T && (farm || ff.output.is_none());
+                    if pc {
+                        // A planar cell (the start cell too) occludes where the ray crosses its
+                        // plane between entering it (`tin`) and leaving it.
+                        let un = ux * pn[0] + uy * pn[1] + uz * pn[2];
+                        if un.abs() > 1e-6 {
+                            let og = levels[lvl].org;
+                            let size = (1u32 << lvl) as f32;
+                            let cc: [f32; 3] =
+                                std::array::from_fn(|ax| og[ax] as f32 + (c[ax] as f32 + 0.5) * size - origin[ax]);
+                            let tc = (ph * size + (cc[0] * pn[0] + cc[1] * pn[1] + cc[2] * pn[2])) / un;
+                            if tc >= tin - PLANE_SLACK && tc < tn[0].min(tn[1]).min(tn[2]) + PLANE_SLACK {
+                                if cosv > 0.0 {
+                                    let x: [f32; 3] = std::array::from_fn(|ch| t * r[3 + ch]);
+                                    add_light(&mut l, &mut f, x, farm, weights(tc.max(tin)), t1);
+                                }
+                                let alpha = (q.max(0.0).sqrt() / un.abs()).min(1.0);
+                                t *= 1.0 - alpha;
+                                if stop(t) {
+                                    break;
+                                }
                             }
                         }
-                    }
-                } else if !first {
-                    let alpha = q.max(0.0).sqrt().min(1.0);
-                    t *= 1.0 - alpha;
-                    if stop(t) {
-                        break;
-                    }
-                }
-                first = false;
-                // Amanatides–Woo step, ties broken as the kernel breaks them; `te` = where
-                // the ray enters the next cell (level-0 cell units from the centre).
-                let a = if tn[0] < tn[1] {
-                    if tn[0] < tn[2] {
-                        0
-                    } else {
-                        2
-                    }
-                } else if tn[1] < tn[2] {
-                    1
-                } else {
-                    2
-                };
-                let te = tn[a];
-                tin = te;
-                if ff.merged && !farm && te >= ff.ramp.0 {
-                    farm = true;
-                    t1 = if t < GATHER_MIN_T { 0.0 } else { t };
-                    t = 1.0;
-                }
-                if ff.input.is_some() {
-                    if !instop && te >= 2.0 * ff.ramp.0 {
-                        instop = true;
-                        ts = t;
-                    }
-                    if te >= 2.0 * switch {
-                        break;
-                    }
-                }
-                c[a] += step[a];
-                tn[a] += dt[a];
-                // Crossed a boundary of the next level's cells: go coarser when far enough,
-                // or when leaving this level inside a coarser one.
-                let coarse_boundary = if step[a] > 0 { c[a] & 1 == 0 } else { (c[a] + 1) & 1 == 0 };
-                let coarser = lvl + 1 < nlev && coarse_boundary;
-                let outside = c[a] < 0 || c[a] >= dims[a];
-                if outside && !coarser {
-                    break;
-                }
-                if coarser && (outside || te >= reach) {
-                    // Up one level, or as many as the ray has left at once: nested cascades
-                    // may share a face inside a coarser one (a border of level l + 1 lies on
-                    // level l + 2's cell boundaries), where stopping would lose the light
-                    // beyond.
-                    loop {
-                        let (o0, o1) = (levels[lvl].org, levels[lvl + 1].org);
-                        c = std::array::from_fn(|ax| (c[ax] + ((o0[ax] - o1[ax]) >> lvl)) >> 1);
-                        lvl += 1;
-                        reach *= 2.0;
-                        let dims = levels[lvl].dims;
-                        if (0..3).all(|ax| c[ax] >= 0 && c[ax] < dims[ax]) {
+                    } else if !first {
+                        let alpha = q.max(0.0).sqrt().min(1.0);
+                        t *= 1.0 - alpha;
+                        if stop(t) {
                             break;
                         }
-                        let on_next = if step[a] > 0 { c[a] & 1 == 0 } else { (c[a] + 1) & 1 == 0 };
-                        if lvl + 1 >= nlev || !on_next {
-                            break 'ray;
+                    }
+                    first = false;
+                    // Amanatides–Woo step, ties broken as the kernel breaks them; `te` = where
+                    // the ray enters the next cell (level-0 cell units from the centre).
+                    let a = if tn[0] < tn[1] {
+                        if tn[0] < tn[2] {
+                            0
+                        } else {
+                            2
+                        }
+                    } else if tn[1] < tn[2] {
+                        1
+                    } else {
+                        2
+                    };
+                    let te = tn[a];
+                    tin = te;
+                    if ff.merged && !farm && te >= ff.ramp.0 {
+                        farm = true;
+                        t1 = if t < GATHER_MIN_T { 0.0 } else { t };
+                        t = 1.0;
+                    }
+                    if ff.input.is_some() {
+                        if !instop && te >= 2.0 * ff.ramp.0 {
+                            instop = true;
+                            ts = t;
+                        }
+                        if te >= 2.0 * switch {
+                            break;
                         }
                     }
-                    let o1 = levels[lvl].org;
-                    let size = (1u32 << lvl) as f32;
-                    for ax in 0..3 {
-                        let b = o1[ax] as f32 + if step[ax] > 0 { (c[ax] + 1) as f32 * size } else { c[ax] as f32 * size };
-                        tn[ax] = (b - origin[ax]).abs() * inv[ax];
-                        dt[ax] = size * inv[ax];
+                    c[a] += step[a];
+                    tn[a] += dt[a];
+                    // Crossed a boundary of the next level's cells: go coarser when far enough,
+                    // or when leaving this level inside a coarser one.
+                    let coarse_boundary = if step[a] > 0 { c[a] & 1 == 0 } else { (c[a] + 1) & 1 == 0 };
+                    let coarser = lvl + 1 < nlev && coarse_boundary;
+                    let outside = c[a] < 0 || c[a] >= dims[a];
+                    if outside && !coarser {
+                        break;
+                    }
+                    if coarser && (outside || te >= reach) {
+                        // Up one level, or as many as the ray has left at once: nested cascades
+                        // may share a face inside a coarser one (a border of level l + 1 lies on
+                        // level l + 2's cell boundaries), where stopping would lose the light
+                        // beyond.
+                        loop {
+                            let (o0, o1) = (levels[lvl].org, levels[lvl + 1].org);
+                            c = std::array::from_fn(|ax| (c[ax] + ((o0[ax] - o1[ax]) >> lvl)) >> 1);
+                            lvl += 1;
+                            reach *= 2.0;
+                            let dims = levels[lvl].dims;
+                            if (0..3).all(|ax| c[ax] >= 0 && c[ax] < dims[ax]) {
+                                break;
+                            }
+                            let on_next = if step[a] > 0 { c[a] & 1 == 0 } else { (c[a] + 1) & 1 == 0 };
+                            if lvl + 1 >= nlev || !on_next {
+                                break 'ray;
+                            }
+                        }
+                        let o1 = levels[lvl].org;
+                        let size = (1u32 << lvl) as f32;
+                        for ax in 0..3 {
+                            let b = o1[ax] as f32
+                                + if step[ax] > 0 { (c[ax] + 1) as f32 * size } else { c[ax] as f32 * size };
+                            tn[ax] = (b - origin[ax]).abs() * inv[ax];
+                            dt[ax] = size * inv[ax];
+                        }
                     }
                 }
-            }
-            if let (Some(fin), true) = (ff.input, instop) {
-                let fc = &fin[(i * nd + di) * 3..][..3];
-                for ch in 0..3 {
-                    f[ch] += ts * fc[ch];
-                }
-            }
-            if let Some(sc) = ff.output {
-                for &slot in &sc.idx[sc.off[di] as usize..sc.off[di + 1] as usize] {
+                if let (Some(fin), true) = (ff.input, instop) {
+                    let fc = &fin[(i * nd + di) * 3..][..3];
                     for ch in 0..3 {
-                        fo[3 * slot as usize + ch] += f[ch];
+                        f[ch] += ts * fc[ch];
+                    }
+                }
+                if let Some(sc) = ff.output {
+                    for &slot in &sc.idx[sc.off[di] as usize..sc.off[di + 1] as usize] {
+                        for ch in 0..3 {
+                            fo[3 * slot as usize + ch] += f[ch];
+                        }
+                    }
+                }
+                if farm {
+                    for ch in 0..3 {
+                        l[ch] += t1 * f[ch];
+                    }
+                }
+                let [l0, l1, l2] = l;
+                for k in 0..4 {
+                    let w = dd[4 + k];
+                    acc[k] += l0 * w;
+                    acc[4 + k] += l1 * w;
+                    acc[8 + k] += l2 * w;
+                }
+                if bands == 3 {
+                    for k in 0..5 {
+                        let w = dd[8 + k];
+                        acc2[k] += l0 * w;
+                        acc2[5 + k] += l1 * w;
+                        acc2[10 + k] += l2 * w;
                     }
                 }
             }
-            if farm {
-                for ch in 0..3 {
-                    l[ch] += t1 * f[ch];
-                }
-            }
-            let [l0, l1, l2] = l;
-            for k in 0..4 {
-                let w = dd[4 + k];
-                acc[k] += l0 * w;
-                acc[4 + k] += l1 * w;
-                acc[8 + k] += l2 * w;
-            }
+            o.copy_from_slice(&acc);
             if bands == 3 {
-                for k in 0..5 {
-                    let w = dd[8 + k];
-                    acc2[k] += l0 * w;
-                    acc2[5 + k] += l1 * w;
-                    acc2[10 + k] += l2 * w;
-                }
+                o2.copy_from_slice(&acc2);
             }
-        }
-        o.copy_from_slice(&acc);
-        if bands == 3 {
-            o2.copy_from_slice(&acc2);
-        }
-        visits
-    }).sum();
+            visits
+        })
+        .sum();
     March { out, out2, far, visits }
 }
 
@@ -594,7 +630,11 @@ fn far_probes(c: [i32; 3], coarse: [i32; 3], corner: [i32; 3]) -> ([u32; 8], [f3
 /// then every cascade's march ([`march_records`]; with the merged far field outermost
 /// first, [`far_in`] between them). Per cascade the radiance SH grid (12 per cell) and, with `g.bands` 3, its band 2 (15 per cell; empty
 /// otherwise).
-pub fn gather(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
+pub fn gather(
+    specs: &[GridSpec],
+    inputs: &[Input],
+    g: &crate::gather::GatherParams,
+) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
     Ok(marches(specs, inputs, g)?.into_iter().map(|m| (m.out, m.out2)).collect())
 }
 
@@ -619,7 +659,11 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams
     let dirs: Vec<Vec<f32>> = (0..n).map(|k| crate::gather::directions(g.directions_of(k, n))).collect();
     // Per pair of neighbouring cascades (k, k + 1): how k + 1's far part maps onto k's
     // directions (k + 1 scatters into it, k divides by its group sizes).
-    let pairs: Vec<_> = if merged { dirs.windows(2).map(|w| crate::gather::scatter_groups(&w[0], &w[1])).collect() } else { Vec::new() };
+    let pairs: Vec<_> = if merged {
+        dirs.windows(2).map(|w| crate::gather::scatter_groups(&w[0], &w[1])).collect()
+    } else {
+        Vec::new()
+    };
     let mut res: Vec<Option<March>> = (0..n).map(|_| None).collect();
     for k in (0..n).rev() {
         let lv = layout.march(specs, k);
@@ -639,13 +683,25 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams
         });
         let ff = FarField { merged, ramp: g.merge_ramp(), input: input.as_deref(), output };
         let rot = g.rotation.then(|| crate::gather::rotations(specs[k].dims));
-        res[k] = Some(march_records(&lv, &words, crate::config::GATHER_SWITCH_CELLS as f32, &dirs[k], g.bands, ff, rot.as_deref()));
+        res[k] = Some(march_records(
+            &lv,
+            &words,
+            crate::config::GATHER_SWITCH_CELLS as f32,
+            &dirs[k],
+            g.bands,
+            ff,
+            rot.as_deref(),
+        ));
     }
     Ok(res.into_iter().map(|m| m.expect("every cascade marched")).collect())
 }
 
 /// Every cascade's records and the outermost one's pyramid in one buffer ([`RecordLayout`]).
-fn records(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams) -> crate::error::Result<(RecordLayout, Vec<f32>)> {
+fn records(
+    specs: &[GridSpec],
+    inputs: &[Input],
+    g: &crate::gather::GatherParams,
+) -> crate::error::Result<(RecordLayout, Vec<f32>)> {
     let layout = RecordLayout::new(specs, g.levels)?;
     let mut rec = vec![0f32; layout.total * RECORD_FLOATS];
     for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
@@ -698,7 +754,8 @@ mod tests {
     fn the_finest_footprint_keeps_a_coarser_plane_only_where_the_finer_planes_agree() {
         // Fine level 2×2×2 (records 0..8), coarse level 1×1×1 (record 8) holding its own
         // plane (normal +y, offset 0.25): down over it with or without `keep`.
-        let (fine, coarse) = (Level { off: 0, dims: [2, 2, 2], org: [0; 3] }, Level { off: 8, dims: [1, 1, 1], org: [0; 3] });
+        let (fine, coarse) =
+            (Level { off: 0, dims: [2, 2, 2], org: [0; 3] }, Level { off: 8, dims: [1, 1, 1], org: [0; 3] });
         let run = |normals: &[Option<[f32; 3]>], keep: f32| {
             let mut rec = vec![0f32; 9 * RECORD_FLOATS];
             for (i, n) in normals.iter().enumerate() {
@@ -739,7 +796,14 @@ mod tests {
         let spec = GridSpec::new([3, 4, 2], glam::Vec3::ZERO, 1.0).unwrap();
         let pad = Padded::new(&spec);
         let (cur, occ) = (vec![0f32; 15 * pad.pc], vec![0f32; spec.cell_count() * OCC_FLOATS]);
-        let g = crate::gather::GatherParams { directions: 64, levels: 1, occlusion: true, planar: GATHER_PLANAR_FOR_TESTS, bands: 2, ..Default::default() };
+        let g = crate::gather::GatherParams {
+            directions: 64,
+            levels: 1,
+            occlusion: true,
+            planar: GATHER_PLANAR_FOR_TESTS,
+            bands: 2,
+            ..Default::default()
+        };
         let n = visits(&[spec], &[(&cur, &occ, None)], &g).unwrap();
         // Independently: a ray from a cell centre visits its cell and one more per cell
         // boundary it crosses before it reaches the grid's edge (nothing stops it).
@@ -751,9 +815,12 @@ mod tests {
                     let c = [x as f64 + 0.5, y as f64 + 0.5, z as f64 + 0.5];
                     for d in dirs.chunks_exact(DIRECTION_FLOATS) {
                         let u = [d[0] as f64, d[1] as f64, d[2] as f64];
-                        let edge = |a: usize| if u[a] > 0.0 { (spec.dims[a] as f64 - c[a]) / u[a] } else { c[a] / -u[a] };
+                        let edge =
+                            |a: usize| if u[a] > 0.0 { (spec.dims[a] as f64 - c[a]) / u[a] } else { c[a] / -u[a] };
                         let exit = edge(0).min(edge(1)).min(edge(2));
-                        let crossed = |a: usize| (0..).take_while(|&k| (0.5 + k as f64) / u[a].abs() < exit - 1e-9).count() as u64;
+                        let crossed = |a: usize| {
+                            (0..).take_while(|&k| (0.5 + k as f64) / u[a].abs() < exit - 1e-9).count() as u64
+                        };
                         expect += 1 + crossed(0) + crossed(1) + crossed(2);
                     }
                 }
@@ -795,7 +862,11 @@ mod tests {
         }
         assert_eq!(bf(m[10], false), 2.5);
         assert_eq!(bf(m[10], true), 1.0, "the plane flag");
-        assert_eq!(m[11..15].iter().map(|&w| f32::from_bits(w)).collect::<Vec<_>>(), vec![0.123_456_79, 0.6, 0.0, -0.8], "the plane, exact");
+        assert_eq!(
+            m[11..15].iter().map(|&w| f32::from_bits(w)).collect::<Vec<_>>(),
+            vec![0.123_456_79, 0.6, 0.0, -0.8],
+            "the plane, exact"
+        );
         // No plane: flag 0.
         r[16..19].fill(0.0);
         assert_eq!(pack(&r)[10] >> 16, 0);
@@ -809,13 +880,16 @@ mod tests {
         // the coarse march leaves their sums in the fine slots.
         let (coarse, fine, corner) = ([5, 4, 6], [6, 4, 8], [1, 1, 1]);
         let nd = 2usize;
-        let field = |p: [f32; 3], j: usize, ch: usize| 1.0 + 0.5 * p[0] - 0.25 * p[1] + 0.125 * p[2] + j as f32 + 10.0 * ch as f32;
+        let field = |p: [f32; 3], j: usize, ch: usize| {
+            1.0 + 0.5 * p[0] - 0.25 * p[1] + 0.125 * p[2] + j as f32 + 10.0 * ch as f32
+        };
         let groups: [&[usize]; 2] = [&[0, 2], &[3]];
         let gn3 = [2.0f32, 2.0, 2.0, 1.0, 1.0, 1.0];
         let cells = (coarse[0] * coarse[1] * coarse[2]) as usize;
         let mut far = vec![0f32; cells * nd * 3];
         for i in 0..cells {
-            let p = [i as i32 % coarse[0], (i as i32 / coarse[0]) % coarse[1], i as i32 / (coarse[0] * coarse[1])].map(|v| v as f32 + 0.5);
+            let p = [i as i32 % coarse[0], (i as i32 / coarse[0]) % coarse[1], i as i32 / (coarse[0] * coarse[1])]
+                .map(|v| v as f32 + 0.5);
             for (d, g) in groups.iter().enumerate() {
                 for ch in 0..3 {
                     far[(i * nd + d) * 3 + ch] = g.iter().map(|&j| field(p, j, ch)).sum();
@@ -841,7 +915,11 @@ mod tests {
                         let want = [0.5 * (field(p, 0, ch) + field(p, 2, ch)), field(p, 3, ch)];
                         for d in 0..nd {
                             let got = v[(i * nd + d) * 3 + ch];
-                            assert!((got - want[d]).abs() < 1e-5 * want[d].abs(), "cell {c:?} direction {d} channel {ch}: {got} vs {}", want[d]);
+                            assert!(
+                                (got - want[d]).abs() < 1e-5 * want[d].abs(),
+                                "cell {c:?} direction {d} channel {ch}: {got} vs {}",
+                                want[d]
+                            );
                         }
                     }
                 }
@@ -852,7 +930,11 @@ mod tests {
         // everywhere, the clamped border cells too.
         let constant: Vec<f32> = (0..cells * nd * 3).map(|m| 0.75 * gn3[m % (nd * 3)]).collect();
         let v = far_in(fine, coarse, corner, &constant, &gn3);
-        assert!(v.iter().all(|&x| (x - 0.75).abs() < 1e-6), "constant far field read as {:?}", v.iter().find(|&&x| (x - 0.75).abs() >= 1e-6));
+        assert!(
+            v.iter().all(|&x| (x - 0.75).abs() < 1e-6),
+            "constant far field read as {:?}",
+            v.iter().find(|&&x| (x - 0.75).abs() >= 1e-6)
+        );
     }
 
     #[test]

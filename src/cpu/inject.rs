@@ -98,7 +98,14 @@ enum Sink {
 /// Mirrors the per-texel body the two injection kernels share (`inject`, `inject_atomic`):
 /// calls `add(sink, index, value)` for every contribution of texel `t` in the kernels'
 /// order, and counts VPLs, VPLs outside and surfels outside the GV into `counters[0..3]`.
-fn texel(rsm: &RsmTexels, spec: &GridSpec, voff: f32, t: usize, counters: &mut [u32; 4], mut add: impl FnMut(Sink, usize, f32)) {
+fn texel(
+    rsm: &RsmTexels,
+    spec: &GridSpec,
+    voff: f32,
+    t: usize,
+    counters: &mut [u32; 4],
+    mut add: impl FnMut(Sink, usize, f32),
+) {
     let [nx, ny, nz] = spec.dims.map(|d| d as i32);
     let (ox, oy, oz) = (spec.origin.x, spec.origin.y, spec.origin.z);
     let cell = spec.cell_size;

@@ -7,8 +7,8 @@ pub mod propagate;
 pub mod rsm;
 
 use crate::frame::FrameOutput;
-use crate::grid::GridSpec;
 use crate::frame::TransportParams;
+use crate::grid::GridSpec;
 use crate::propagate::Padded;
 use crate::rsm::View;
 use crate::scene::Triangle;
@@ -17,7 +17,14 @@ use std::time::Instant;
 /// One frame on the CPU twin, stage by stage like [`crate::ClPipeline::frame`] (cascades
 /// `specs`, finest first; the atomic injection's twin with `atomic`), with wall-clock
 /// milliseconds per stage.
-pub fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[GridSpec], p: &TransportParams, atomic: bool) -> crate::Result<FrameOutput> {
+pub fn frame(
+    tris: &[Triangle],
+    views: &[View],
+    res: usize,
+    specs: &[GridSpec],
+    p: &TransportParams,
+    atomic: bool,
+) -> crate::Result<FrameOutput> {
     let mut timings = Vec::new();
     let mut lap = Instant::now();
     let mut stage = |name: &str| {
@@ -41,7 +48,11 @@ pub fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[GridSpec], 
         TransportParams::Gather(g) => {
             let scene_occ: Vec<Vec<f32>> = specs.iter().map(|s| crate::voxel::occluders(tris, s)).collect();
             stage("inject");
-            let inputs: Vec<_> = inj.iter().zip(&scene_occ).map(|(i, o)| (i.cur.as_slice(), i.occ.as_slice(), Some(o.as_slice()))).collect();
+            let inputs: Vec<_> = inj
+                .iter()
+                .zip(&scene_occ)
+                .map(|(i, o)| (i.cur.as_slice(), i.occ.as_slice(), Some(o.as_slice())))
+                .collect();
             let (out, band2) = gather::gather(specs, &inputs, g)?.into_iter().unzip();
             stage("gather");
             let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
@@ -55,7 +66,13 @@ pub fn frame(tris: &[Triangle], views: &[View], res: usize, specs: &[GridSpec], 
             let prop = propagate::run(spec, inj, pp);
             // The twin's finalize is inside its propagation (OpenCL times it apart).
             stage("propagate");
-            Ok(FrameOutput { out: vec![prop.out], band2: vec![Vec::new()], counts: vec![inj.counts.clone()], stats: vec![prop.stats], timings })
+            Ok(FrameOutput {
+                out: vec![prop.out],
+                band2: vec![Vec::new()],
+                counts: vec![inj.counts.clone()],
+                stats: vec![prop.stats],
+                timings,
+            })
         }
     }
 }

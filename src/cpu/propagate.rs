@@ -2,8 +2,8 @@
 //! tables and operation order, one cell at a time instead of 16 lanes.
 
 use crate::grid::GridSpec;
-pub use crate::propagate::Propagated;
 use crate::propagate::Padded;
+pub use crate::propagate::Propagated;
 use crate::sh::{face_tables, FaceTables, AXES, FLUX_FROM_C0, IRRADIANCE_CONE};
 use rayon::prelude::*;
 use std::sync::OnceLock;
@@ -105,14 +105,24 @@ pub fn rescale_init(grid: &mut [f32], pad: &Padded, directional: bool) {
 /// 12; planes 13..14 unused) under the directional transport, one per channel otherwise.
 fn rescale_sources(a: &[f32; 12], directional: bool) -> impl Iterator<Item = (usize, [f32; 4])> + '_ {
     let sum = directional.then(|| (12, channel_sum(a)));
-    let per_channel = (0..3).filter(move |_| !directional).map(move |ch| (12 + ch, [a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3]]));
+    let per_channel = (0..3)
+        .filter(move |_| !directional)
+        .map(move |ch| (12 + ch, [a[4 * ch], a[4 * ch + 1], a[4 * ch + 2], a[4 * ch + 3]]));
     sum.into_iter().chain(per_channel)
 }
 
 /// Mirrors one lane of `propagate` (`propagate_dir` when `directional`): the new 12
 /// coefficients of cell at plane offset `c`.
 #[allow(clippy::too_many_arguments)]
-fn propagate_cell(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: bool, policy: i32, directional: bool) -> [f32; 12] {
+fn propagate_cell(
+    src: &[f32],
+    gvf: &[f32],
+    pad: &Padded,
+    c: usize,
+    occlude: bool,
+    policy: i32,
+    directional: bool,
+) -> [f32; 12] {
     let t = tables();
     let (eval, repr) = transport(directional);
     let pc = pad.pc;
@@ -122,7 +132,8 @@ fn propagate_cell(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: boo
         let q = (c as isize - off) as usize;
         let s: [f32; 12] = std::array::from_fn(|k| src[k * pc + q]);
         let nr = if directional { 1 } else { 3 };
-        let r: [f32; 3] = std::array::from_fn(|ch| if policy == POLICY_RESCALE && ch < nr { src[(12 + ch) * pc + q] } else { 1.0 });
+        let r: [f32; 3] =
+            std::array::from_fn(|ch| if policy == POLICY_RESCALE && ch < nr { src[(12 + ch) * pc + q] } else { 1.0 });
         // Directional: the channel sum and each channel's share of its flux (only computed
         // for that transport, as in the kernel).
         let (sy, frac) = if directional {
@@ -160,12 +171,19 @@ fn propagate_cell(src: &[f32], gvf: &[f32], pad: &Padded, c: usize, occlude: boo
                 }
                 fl
             };
-            let fy = if directional { clamped(sy[0] * e[0] + sy[1] * e[1] + sy[2] * e[2] + sy[3] * e[3], r[0]) } else { 0.0 };
+            let fy = if directional {
+                clamped(sy[0] * e[0] + sy[1] * e[1] + sy[2] * e[2] + sy[3] * e[3], r[0])
+            } else {
+                0.0
+            };
             for ch in 0..3 {
                 let fl = if directional {
                     fy * frac[ch]
                 } else {
-                    clamped(s[4 * ch] * e[0] + s[4 * ch + 1] * e[1] + s[4 * ch + 2] * e[2] + s[4 * ch + 3] * e[3], r[ch])
+                    clamped(
+                        s[4 * ch] * e[0] + s[4 * ch + 1] * e[1] + s[4 * ch + 2] * e[2] + s[4 * ch + 3] * e[3],
+                        r[ch],
+                    )
                 };
                 for k in 0..4 {
                     a[4 * ch + k] += fl * rp[k];
@@ -194,7 +212,9 @@ pub fn propagate_step(
         .into_par_iter()
         .map(|row| {
             let (y, z) = (row % pad.ny, row / pad.ny);
-            let cells = (0..pad.nx).map(|x| propagate_cell(src, gvf, pad, pad.index(x, y, z), occlude, policy, directional)).collect();
+            let cells = (0..pad.nx)
+                .map(|x| propagate_cell(src, gvf, pad, pad.index(x, y, z), occlude, policy, directional))
+                .collect();
             (y, z, cells)
         })
         .collect();

@@ -91,7 +91,8 @@ fn raster_tri(p: [(i64, i64, f32); 3], ortho: bool, tri: u32, res: i32, write: &
         }
         let (lo, hi) = (lo.min(i1 as i64 + 1) as i32, hi as i32);
         // Depth is affine along the row: d(i) = da + db·(i − i0).
-        let da = ((e[0] - bias[0]) as f32 * d0 + (e[1] - bias[1]) as f32 * d1 + (e[2] - bias[2]) as f32 * d2) * inv_area;
+        let da =
+            ((e[0] - bias[0]) as f32 * d0 + (e[1] - bias[1]) as f32 * d1 + (e[2] - bias[2]) as f32 * d2) * inv_area;
         for i in lo..=hi {
             let d = da + db * (i - i0) as f32;
             let hi32 = if ortho { d.max(0.0).to_bits() } else { 0xFFFF_FFFFu32 - d.max(0.0).to_bits() };

@@ -125,9 +125,7 @@ impl Light {
             Light::Spot { position, direction, intensity, .. } => {
                 ("spot", Some(position), Some(direction), ("intensity", intensity))
             }
-            Light::Point { position, intensity } => {
-                ("point", Some(position), None, ("intensity", intensity))
-            }
+            Light::Point { position, intensity } => ("point", Some(position), None, ("intensity", intensity)),
             Light::Directional { direction, irradiance } => {
                 ("directional", None, Some(direction), ("irradiance", irradiance))
             }
@@ -149,10 +147,7 @@ impl Light {
                 return err(format!("{kind} light direction {} is not finite", fmt_v3(d)));
             }
             if d.normalize_or_zero() == Vec3::ZERO {
-                return err(format!(
-                    "{kind} light direction {} is zero (cannot be normalised)",
-                    fmt_v3(d)
-                ));
+                return err(format!("{kind} light direction {} is zero (cannot be normalised)", fmt_v3(d)));
             }
         }
         let (what, v) = power;
@@ -160,10 +155,7 @@ impl Light {
             return err(format!("{kind} light {what} {} is not finite", fmt_v3(v)));
         }
         if v.min_element() < 0.0 {
-            return err(format!(
-                "{kind} light {what} {} has a negative component (must be >= 0)",
-                fmt_v3(v)
-            ));
+            return err(format!("{kind} light {what} {} has a negative component (must be >= 0)", fmt_v3(v)));
         }
         if let Light::Spot { cutoff_deg, .. } = *self {
             if !(cutoff_deg > 0.0 && cutoff_deg < 90.0) {
@@ -187,10 +179,7 @@ impl Camera {
             }
         }
         if !(self.fov_y_deg > 0.0 && self.fov_y_deg < 180.0) {
-            return Err(format!(
-                "camera fov_y_deg {} must be in (0, 180) degrees exclusive",
-                self.fov_y_deg
-            ));
+            return Err(format!("camera fov_y_deg {} must be in (0, 180) degrees exclusive", self.fov_y_deg));
         }
         for (name, n) in [("width", self.width), ("height", self.height)] {
             if n == 0 || n > MAX_IMAGE_SIZE {
@@ -199,16 +188,10 @@ impl Camera {
         }
         let dir = (self.look_at - self.position).normalize_or_zero();
         if dir == Vec3::ZERO {
-            return Err(format!(
-                "camera position and look_at are the same point {}",
-                fmt_v3(self.position)
-            ));
+            return Err(format!("camera position and look_at are the same point {}", fmt_v3(self.position)));
         }
         if self.up.cross(dir).normalize_or_zero() == Vec3::ZERO {
-            return Err(format!(
-                "camera up {} is zero or parallel to the view direction",
-                fmt_v3(self.up)
-            ));
+            return Err(format!("camera up {} is zero or parallel to the view direction", fmt_v3(self.up)));
         }
         Ok(())
     }
@@ -270,8 +253,7 @@ impl Scene {
     /// view) → [`Error::SceneJson`]; bad lights → [`Error::InvalidLight`]; then
     /// everything [`Scene::from_obj`] reports for the mesh.
     pub fn from_json(path: &Path) -> Result<Scene> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| Error::Io { path: path.to_owned(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.to_owned(), source })?;
         let json_err = |msg: String| Error::SceneJson { path: path.to_owned(), msg };
         let file: SceneFile = serde_json::from_str(&text).map_err(|e| json_err(e.to_string()))?;
         if let Some(camera) = &file.camera {
@@ -309,16 +291,8 @@ impl Scene {
 /// Validates triangles and lights and builds the scene (shared by all constructors).
 /// `what` names the input in an [`Error::EmptyScene`]; `origin(i)` is appended to a
 /// triangle error (e.g. the material it came from).
-fn build(
-    triangles: Vec<Triangle>,
-    lights: Vec<Light>,
-    what: &str,
-    origin: &dyn Fn(usize) -> String,
-) -> Result<Scene> {
-    let tri_err = |index: usize, msg: String| Error::InvalidTriangle {
-        index,
-        msg: format!("{msg}{}", origin(index)),
-    };
+fn build(triangles: Vec<Triangle>, lights: Vec<Light>, what: &str, origin: &dyn Fn(usize) -> String) -> Result<Scene> {
+    let tri_err = |index: usize, msg: String| Error::InvalidTriangle { index, msg: format!("{msg}{}", origin(index)) };
     let mut lo = glam::DVec3::splat(f64::INFINITY);
     let mut hi = glam::DVec3::splat(f64::NEG_INFINITY);
     for (i, t) in triangles.iter().enumerate() {
@@ -345,10 +319,7 @@ fn build(
             return Err(tri_err(i, format!("albedo {} is not finite", fmt_v3(t.albedo))));
         }
         if t.albedo.min_element() < 0.0 || t.albedo.max_element() > 1.0 {
-            return Err(tri_err(
-                i,
-                format!("albedo {} is outside [0, 1] (Lambertian albedo)", fmt_v3(t.albedo)),
-            ));
+            return Err(tri_err(i, format!("albedo {} is outside [0, 1] (Lambertian albedo)", fmt_v3(t.albedo))));
         }
     }
     for (i, light) in lights.iter().enumerate() {

@@ -40,8 +40,7 @@ fn warn(warnings: &RefCell<Vec<String>>, msg: String) {
 
 /// Reads, pre-scans and loads the OBJ at `path` (and its MTL libraries).
 pub(super) fn load(path: &Path) -> Result<ObjMesh> {
-    let bytes =
-        std::fs::read(path).map_err(|source| Error::Io { path: path.to_owned(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| Error::Io { path: path.to_owned(), source })?;
     let usemtl = prescan_obj(path, &bytes)?;
 
     let warnings = RefCell::new(Vec::new());
@@ -49,9 +48,7 @@ pub(super) fn load(path: &Path) -> Result<ObjMesh> {
     let loader = |mtl: &Path| load_mtl(&dir.join(mtl), &warnings);
     let options = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
     let obj_err = |msg: String| Error::Obj { path: path.to_owned(), msg };
-    let loaded = std::panic::catch_unwind(AssertUnwindSafe(|| {
-        tobj::load_obj_buf(&mut &bytes[..], &options, loader)
-    }));
+    let loaded = std::panic::catch_unwind(AssertUnwindSafe(|| tobj::load_obj_buf(&mut &bytes[..], &options, loader)));
     let (models, materials) = match loaded {
         Ok(Ok(r)) => r,
         Ok(Err(e)) => return Err(obj_err(e.to_string())),
@@ -102,15 +99,15 @@ pub(super) fn load(path: &Path) -> Result<ObjMesh> {
     for model in &models {
         let mesh = &model.mesh;
         let mat = mesh.material_id.filter(|&id| id < materials.len());
-        let albedo =
-            mat.and_then(|id| materials[id].diffuse).map(Vec3::from).unwrap_or(DEFAULT_ALBEDO);
+        let albedo = mat.and_then(|id| materials[id].diffuse).map(Vec3::from).unwrap_or(DEFAULT_ALBEDO);
         for tri in mesh.indices.chunks_exact(3) {
             let mut v = [Vec3::ZERO; 3];
             for (k, &i) in tri.iter().enumerate() {
                 let i = i as usize * 3;
-                let p = mesh.positions.get(i..i + 3).ok_or_else(|| {
-                    obj_err(format!("tobj returned vertex index {} outside its positions", i / 3))
-                })?;
+                let p = mesh
+                    .positions
+                    .get(i..i + 3)
+                    .ok_or_else(|| obj_err(format!("tobj returned vertex index {} outside its positions", i / 3)))?;
                 v[k] = Vec3::new(p[0], p[1], p[2]);
             }
             triangles.push(Triangle { v, albedo });
@@ -131,9 +128,8 @@ fn prescan_obj(path: &Path, bytes: &[u8]) -> Result<Vec<(usize, String)>> {
     let err = |line: usize, msg: String| Error::Parse { path: path.to_owned(), line, msg };
     let mut lines = Vec::new();
     for (i, raw) in bytes.split(|&b| b == b'\n').enumerate() {
-        let line = std::str::from_utf8(raw).map_err(|e| {
-            err(i + 1, format!("not valid UTF-8 (bad byte at column {})", e.valid_up_to() + 1))
-        })?;
+        let line = std::str::from_utf8(raw)
+            .map_err(|e| err(i + 1, format!("not valid UTF-8 (bad byte at column {})", e.valid_up_to() + 1)))?;
         lines.push(line);
     }
     // Totals, so that positive (absolute) indices can be checked in the same pass.
@@ -182,11 +178,7 @@ fn check_vertex(vals: Vec<&str>) -> std::result::Result<(), String> {
         3 => &["x", "y", "z"],
         4 => &["x", "y", "z", "w"],
         6 => &["x", "y", "z", "r", "g", "b"],
-        n => {
-            return Err(format!(
-                "vertex line needs 3 coordinates (optionally w, or r g b), found {n} values"
-            ))
-        }
+        n => return Err(format!("vertex line needs 3 coordinates (optionally w, or r g b), found {n} values")),
     };
     let mut parsed = [0f32; 6];
     for ((name, text), out) in names.iter().zip(&vals).zip(&mut parsed) {
@@ -212,11 +204,7 @@ fn check_vertex(vals: Vec<&str>) -> std::result::Result<(), String> {
 /// not 0, and in range (positive: 1..=total in the file; negative: relative to the
 /// elements defined so far). Texcoord or normal indices are only range-checked when the
 /// file has texcoords or normals (tobj ignores them otherwise).
-fn check_corner(
-    corner: &str,
-    so_far: [usize; 3],
-    total: [usize; 3],
-) -> std::result::Result<(), String> {
+fn check_corner(corner: &str, so_far: [usize; 3], total: [usize; 3]) -> std::result::Result<(), String> {
     const KIND: [&str; 3] = ["vertex", "texcoord", "normal"];
     let parts: Vec<&str> = corner.split('/').collect();
     if parts.len() > 3 {
@@ -229,9 +217,9 @@ fn check_corner(
         if part.is_empty() {
             continue;
         }
-        let x: isize = part.parse().map_err(|_| {
-            format!("face corner '{corner}': {} index '{part}' is not an integer", KIND[k])
-        })?;
+        let x: isize = part
+            .parse()
+            .map_err(|_| format!("face corner '{corner}': {} index '{part}' is not an integer", KIND[k]))?;
         if k > 0 && total[k] == 0 {
             continue;
         }

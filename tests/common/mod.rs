@@ -24,7 +24,10 @@ pub fn opencl() -> Option<ClPipeline> {
 /// its packages' tests this is compiled into.
 pub fn repo() -> std::path::PathBuf {
     let here = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    here.ancestors().find(|a| a.join("kernels").is_dir() && a.join("scenes").is_dir()).expect("the workspace root").to_path_buf()
+    here.ancestors()
+        .find(|a| a.join("kernels").is_dir() && a.join("scenes").is_dir())
+        .expect("the workspace root")
+        .to_path_buf()
 }
 
 /// The repository's Cornell box scene (`scenes/cornell_spot.json`).

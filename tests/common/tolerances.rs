@@ -30,7 +30,11 @@ pub fn ulps(a: f32, b: f32) -> u32 {
     }
     let key = |x: f32| {
         let i = x.to_bits() as i32;
-        if i < 0 { i32::MIN.wrapping_sub(i) } else { i }
+        if i < 0 {
+            i32::MIN.wrapping_sub(i)
+        } else {
+            i
+        }
     };
     (key(a) as i64 - key(b) as i64).unsigned_abs().min(u32::MAX as u64) as u32
 }

@@ -121,8 +121,8 @@ pub(crate) struct SweepArgs {
     pub(crate) device: Option<DeviceArg>,
     /// Directions per cell of the oracle grid (`lpv oracle`) each configuration's grid is
     /// compared with (columns grid_relative_l2, grid_energy_ratio); 0: none. Computed once
-    /// per grid size and cached in DIR/oracle_CELLS/. At the default, 32³ takes ~25 s and
-    /// 64³ ~200 s on 2 cores; with 64 in --grids, 1024 (noise 0.057 instead of 0.018) may do.
+    /// per grid size and cached in DIR/oracle_CELLS/; cost rays × cells³ (with 64 in --grids,
+    /// 1024 rays may do: decision 0019).
     #[arg(long, value_name = "R", default_value_t = lpv_eval::oracle::DEFAULT_RAYS)]
     pub(crate) oracle_rays: u32,
     /// No progress bar.
@@ -144,8 +144,15 @@ pub(crate) fn run_reference(a: &ReferenceArgs) -> Result<()> {
     println!(
         "{}×{} at {} spp in {:.2} s ({} threads): mean {:.4e} W/m²/sr, std error per pixel {:.3e}, \
          of the image mean {:.3e}, relative L2 noise {:.4}",
-        r.width, r.height, r.spp, r.seconds, rayon::current_num_threads(), se.mean_value, se.mean_pixel,
-        se.image_mean, se.relative_l2
+        r.width,
+        r.height,
+        r.spp,
+        r.seconds,
+        rayon::current_num_threads(),
+        se.mean_value,
+        se.mean_pixel,
+        se.image_mean,
+        se.relative_l2
     );
     println!("wrote {}", a.out.join(lpv_eval::reference::EXR_FILE).display());
     Ok(())
@@ -165,7 +172,10 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         let rows = lpv_eval::sweep::read_csv(csv)?;
         let best = rows.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
         let r = lpv_eval::sweep::choose(&rows, how).ok_or_else(|| {
-            lpv::Error::Config(format!("no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}", csv.display()))
+            lpv::Error::Config(format!(
+                "no configuration in {} meets {how:?}; the best measured relative L2 is {best:.4}",
+                csv.display()
+            ))
         })?;
         println!(
             "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
@@ -206,10 +216,21 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
     }
     if let Some(refp) = &a.reference {
         let cmp = lpv_eval::render::against_reference(&r, &lpv_eval::image::read_rgb_exr(refp)?)?;
-        println!("against {}: relative L2 {:.5}, energy ratio {:.5}", refp.display(), cmp.metrics.relative_l2, cmp.metrics.energy_ratio);
+        println!(
+            "against {}: relative L2 {:.5}, energy ratio {:.5}",
+            refp.display(),
+            cmp.metrics.relative_l2,
+            cmp.metrics.energy_ratio
+        );
         let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
         for c in &cmp.by_cascade {
-            println!("  cascade {}: {:>6} pixels, relative L2 {}, energy ratio {}", c.label, c.pixels, f(c.relative_l2), f(c.energy_ratio));
+            println!(
+                "  cascade {}: {:>6} pixels, relative L2 {}, energy ratio {}",
+                c.label,
+                c.pixels,
+                f(c.relative_l2),
+                f(c.energy_ratio)
+            );
         }
         let sm = &cmp.seam;
         println!(
@@ -218,7 +239,8 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         );
         let path = a.out.join(lpv_eval::render::JSON_FILE);
         let io = |source| lpv::Error::Io { path: path.clone(), source };
-        let mut json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).map_err(io)?).expect("render.json was just written");
+        let mut json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).map_err(io)?).expect("render.json was just written");
         let mut v = serde_json::to_value(&cmp).expect("serializable");
         v["exr"] = refp.display().to_string().into();
         json["reference"] = v;
@@ -270,19 +292,39 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
         let g = f.grid_relative_l2.map_or(String::new(), |x| format!("  grid L2 {x:.4}"));
         println!(
             "  {:<11} grid {:>3}{}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}{g}",
-            f.transport.name(), f.grid, if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
-            if f.directions > 0 { format!(" {} directions{}", f.directions, if f.rotation { " rotated" } else { "" }) } else { String::new() },
-            f.steps, f.rsm, if f.occlusion { "on" } else { "off" }, f.ms, f.metrics.relative_l2,
+            f.transport.name(),
+            f.grid,
+            if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
+            if f.directions > 0 {
+                format!(" {} directions{}", f.directions, if f.rotation { " rotated" } else { "" })
+            } else {
+                String::new()
+            },
+            f.steps,
+            f.rsm,
+            if f.occlusion { "on" } else { "off" },
+            f.ms,
+            f.metrics.relative_l2,
             f.metrics.energy_ratio
         );
     }
     for o in &r.oracles {
         let k = if o.cascades > 1 { format!(" ×{} cascades", o.cascades) } else { String::new() };
-        println!("  oracle {}³{k}: {} rays, noise {:.3}{}", o.cells, o.rays, o.noise_relative_l2, if o.cached { " (cached)" } else { "" });
+        println!(
+            "  oracle {}³{k}: {} rays, noise {:.3}{}",
+            o.cells,
+            o.rays,
+            o.noise_relative_l2,
+            if o.cached { " (cached)" } else { "" }
+        );
     }
     for p in &r.pt {
         println!("  path tracer {:>5} spp {:>10.1} ms  rel L2 {:.4}", p.spp, p.ms, p.metrics.relative_l2);
     }
-    println!("wrote {}{}", a.out.join(lpv_eval::sweep::CSV_FILE).display(), if r.charts { " and the charts" } else { "" });
+    println!(
+        "wrote {}{}",
+        a.out.join(lpv_eval::sweep::CSV_FILE).display(),
+        if r.charts { " and the charts" } else { "" }
+    );
     Ok(())
 }

@@ -35,7 +35,11 @@ impl PlacementArgs {
             QualityArg::Accurate => lpv::Quality::Accurate,
         });
         let cells = p.cells().expect("presets fit the grid to the scene");
-        Config { grid: GridPlacement::FitScene { cells: self.cells.unwrap_or(cells) }, cascades: self.cascades.unwrap_or(p.cascades), ..p }
+        Config {
+            grid: GridPlacement::FitScene { cells: self.cells.unwrap_or(cells) },
+            cascades: self.cascades.unwrap_or(p.cascades),
+            ..p
+        }
     }
 }
 
@@ -300,9 +304,20 @@ mod tests {
     #[test]
     fn defaults_and_flags_map_to_config() {
         assert_eq!(config(&parse(&["lpv", "grid", "s.json", "--out", "o"])), (Config::default(), Tuning::default()));
-        let (c, _) = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--grid", "16", "--rsm", "64", "--steps", "3"]));
+        let (c, _) =
+            config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--grid", "16", "--rsm", "64", "--steps", "3"]));
         assert_eq!((c.grid, c.rsm_resolution, c.steps), (GridPlacement::FitScene { cells: 16 }, 64, 3));
-        let (c, t) = config(&parse(&["lpv", "grid", "s.json", "--out", "o", "--tuning", "occlusion=off,levels=2", "--device", "cpu"]));
+        let (c, t) = config(&parse(&[
+            "lpv",
+            "grid",
+            "s.json",
+            "--out",
+            "o",
+            "--tuning",
+            "occlusion=off,levels=2",
+            "--device",
+            "cpu",
+        ]));
         assert_eq!((c.device, t.occlusion, t.levels), (Device::Cpu, false, 2));
         assert_eq!(config(&parse(&["lpv", "grid", "s", "--out", "o", "--device", "opencl"])).0.device, Device::OpenCl);
         assert!(Cli::try_parse_from(["lpv", "grid", "s", "--out", "o", "--device", "gpu"]).is_err());

@@ -1,8 +1,8 @@
 //! `lpv oracle` (the ray-cast reference grid) and `lpv compare-grids` (grid-space error).
 
 use crate::frame::PlacementArgs;
-use lpv_eval::grid_compare::{self, GridMetrics};
 use lpv::{output, Error, Result, Scene};
+use lpv_eval::grid_compare::{self, GridMetrics};
 use lpv_eval::oracle;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -86,9 +86,14 @@ fn print_metrics(m: &GridMetrics) {
     let e = m.energy_ratio_rgb.map(opt);
     println!("energy ratio   Σa0/Σb0 {:.5}  (R {}  G {}  B {})", m.energy_ratio, e[0], e[1], e[2]);
     if m.cascade_relative_l2.len() > 1 {
-        let per: Vec<String> = m.cascade_relative_l2.iter().enumerate().map(|(k, v)| format!("c{k} {}", opt(*v))).collect();
+        let per: Vec<String> =
+            m.cascade_relative_l2.iter().enumerate().map(|(k, v)| format!("c{k} {}", opt(*v))).collect();
         println!("per cascade    relative L2 {}", per.join("  "));
-        println!("owned cells    relative L2 {}  energy ratio {}  (each cascade's cells outside the next finer one)", opt(m.owned_relative_l2), opt(m.owned_energy_ratio));
+        println!(
+            "owned cells    relative L2 {}  energy ratio {}  (each cascade's cells outside the next finer one)",
+            opt(m.owned_relative_l2),
+            opt(m.owned_energy_ratio)
+        );
     }
     println!("by distance to the {} (cells):", m.distance_to);
     println!("  {:>5} {:>8} {:>14} {:>14} {:>9}", "dist", "cells", "Σa0", "Σb0", "rel L2");

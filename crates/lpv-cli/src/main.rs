@@ -78,14 +78,23 @@ enum DeviceArg {
 /// different meaning.
 const RETIRED: &[(&str, &str)] = &[
     ("--no-occlusion", "a lab setting now: use --tuning occlusion=off (decision 0011)"),
-    ("--levels", "the pyramid's levels follow the grid size (decision 0004); the lab overrides them with --tuning levels=L"),
+    (
+        "--levels",
+        "the pyramid's levels follow the grid size (decision 0004); the lab overrides them with --tuning levels=L",
+    ),
     ("--rotate-directions", "a lab setting now: use --tuning rotate-directions=on (decision 0012)"),
     ("--rsm-blend", "a lab setting now: use --tuning rsm-blend=on|off (decision 0010)"),
-    ("--kernel-layout", "chosen by device type now (decision 0006); the lab overrides it with --tuning kernel-layout=L"),
+    (
+        "--kernel-layout",
+        "chosen by device type now (decision 0006); the lab overrides it with --tuning kernel-layout=L",
+    ),
     ("--cascade-push", "removed: the inner cascades are centred half their extent ahead of the camera (decision 0013)"),
     ("--cascade-merge", "removed: cascades always merge their far field (decision 0013)"),
     ("--cascade-planes", "removed: the finest cascade's footprint always keeps its planes (decision 0013)"),
-    ("--cascade-directions", "removed: the outermost cascade gathers 4× --directions, the others --directions (decision 0013)"),
+    (
+        "--cascade-directions",
+        "removed: the outermost cascade gathers 4× --directions, the others --directions (decision 0013)",
+    ),
 ];
 
 /// The retired option among `args` (the command line after the program name), as the
@@ -99,9 +108,12 @@ fn retired(args: &[String]) -> Option<String> {
                 return Some(format!("{f} was retired: {why}"));
             }
         }
-        let value = a.split_once('=').map(|(_, v)| v.to_string()).or_else(|| args.get(i + 1).cloned()).unwrap_or_default();
+        let value =
+            a.split_once('=').map(|(_, v)| v.to_string()).or_else(|| args.get(i + 1).cloned()).unwrap_or_default();
         if (flag == "--formulation" || flag == "--formulations") && value.split(',').any(|v| v.trim() == "crytek2009") {
-            return Some(format!("{flag} crytek2009 was retired: the uncorrected chain was removed (decision 0009); use corrected"));
+            return Some(format!(
+                "{flag} crytek2009 was retired: the uncorrected chain was removed (decision 0009); use corrected"
+            ));
         }
     }
     None

@@ -71,7 +71,11 @@ pub(crate) fn run_stability(args: &StabilityArgs) -> Result<()> {
     if args.flicker_frames < 2 {
         return Err(lpv::Error::Config(format!("--flicker-frames {}: at least 2", args.flicker_frames)));
     }
-    let flicker = lpv_eval::stability::FlickerSettings { frames: args.flicker_frames, cells: args.flicker_cells, ..Default::default() };
+    let flicker = lpv_eval::stability::FlickerSettings {
+        frames: args.flicker_frames,
+        cells: args.flicker_cells,
+        ..Default::default()
+    };
     let report = lpv_eval::stability::run(&scene, device(args.device), flicker)?;
     print!("{}", report.table());
     std::fs::create_dir_all(&args.out).map_err(|source| lpv::Error::Io { path: args.out.clone(), source })?;
@@ -99,7 +103,10 @@ mod tests {
             }
             _ => panic!("not a stability command"),
         }
-        match Cli::try_parse_from(["lpv", "stability", "--out", "o", "--device", "cpu", "--scene", "s.json"]).unwrap().command {
+        match Cli::try_parse_from(["lpv", "stability", "--out", "o", "--device", "cpu", "--scene", "s.json"])
+            .unwrap()
+            .command
+        {
             Command::Stability(a) => assert_eq!((device(a.device), a.scene), (Device::Cpu, PathBuf::from("s.json"))),
             _ => panic!("not a stability command"),
         }

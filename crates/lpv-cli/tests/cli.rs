@@ -26,7 +26,8 @@ fn grid(name: &str, args: &[&str], env: &[(&str, &str)]) -> (Vec<f32>, serde_jso
     }
     let o = cmd.output().expect("lpv runs");
     assert!(o.status.success(), "lpv grid {args:?} failed:\n{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
     let dims: Vec<u32> = json["dims"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap() as u32).collect();
     let data = lpv::output::read_grid_exr(&out.join("grid.exr"), [dims[0], dims[1], dims[2]]).unwrap();
     (data, json)
@@ -57,7 +58,11 @@ fn cornell_grid_injects_the_independently_estimated_flux() {
     for c in 0..3 {
         let got = st["injected_flux"][c].as_f64().unwrap();
         let rel = (got - want[c]).abs() / want[c];
-        assert!(rel < 5e-3, "channel {c}: injected {got} W, independent ray-cast estimate {} W (rel {rel:.2e})", want[c]);
+        assert!(
+            rel < 5e-3,
+            "channel {c}: injected {got} W, independent ray-cast estimate {} W (rel {rel:.2e})",
+            want[c]
+        );
     }
     assert!(data.iter().all(|v| v.is_finite()) && data.iter().any(|&v| v > 0.0));
 }
@@ -83,13 +88,27 @@ fn grids_are_bit_identical_across_runs_and_thread_counts() {
 
 #[test]
 fn errors_go_to_stderr_with_a_nonzero_exit() {
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "no/such/scene.json", "--out"]).arg(scratch("err").as_os_str()).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .args(["grid", "no/such/scene.json", "--out"])
+        .arg(scratch("err").as_os_str())
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(err.contains("error:") && err.contains("no/such/scene.json"), "stderr: {err}");
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).args(["grid", "x.json", "--out", "d", "--grid", "zero"]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .args(["grid", "x.json", "--out", "d", "--grid", "zero"])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2), "a usage error exits 2");
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("g1").as_os_str()).args(["--grid", "1"]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("grid")
+        .arg(scene())
+        .arg("--out")
+        .arg(scratch("g1").as_os_str())
+        .args(["--grid", "1"])
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("grid size 1"), "{}", String::from_utf8_lossy(&o.stderr));
 }
@@ -116,8 +135,13 @@ fn rsm_blend_is_a_lab_setting_and_a_blended_frame_is_deterministic() {
             .env("RAYON_NUM_THREADS", threads)
             .output()
             .expect("lpv runs");
-        assert!(o.status.success(), "lpv grid --tuning rsm-blend={blend} failed:\n{}", String::from_utf8_lossy(&o.stderr));
-        let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
+        assert!(
+            o.status.success(),
+            "lpv grid --tuning rsm-blend={blend} failed:\n{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("grid.json")).unwrap()).unwrap();
         let data = lpv::output::read_grid_exr(&out.join("grid.exr"), [16, 16, 16]).unwrap();
         (data, json["stats"]["vpl_count"].as_u64().unwrap())
     };
@@ -127,24 +151,61 @@ fn rsm_blend_is_a_lab_setting_and_a_blended_frame_is_deterministic() {
     assert_eq!(bits(&on1), bits(&on2), "a blended frame differs between 1 and 2 rayon threads");
     assert!(n_on > 3 * n_off, "4 nodes render about 4× the VPLs: {n_on} against {n_off}");
     assert_ne!(bits(&on1), bits(&off), "rsm-blend=off must change the frame");
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(&scene).arg("--out").arg(&*dir).args(["--tuning", "rsm-blend=maybe"]).output().unwrap();
-    assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("rsm-blend=maybe"), "a bad value is a usage error naming the key");
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("grid")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&*dir)
+        .args(["--tuning", "rsm-blend=maybe"])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("rsm-blend=maybe"),
+        "a bad value is a usage error naming the key"
+    );
 }
 
 #[test]
 fn the_kernel_layout_changes_no_bit() {
     let Some(_) = common::opencl() else { return };
-    let run = |march: &str| grid(&format!("march-{march}"), &["--grid", "12", "--rsm", "128", "--device", "opencl", "--tuning", &format!("kernel-layout={march}")], &[]).0;
+    let run = |march: &str| {
+        grid(
+            &format!("march-{march}"),
+            &["--grid", "12", "--rsm", "128", "--device", "opencl", "--tuning", &format!("kernel-layout={march}")],
+            &[],
+        )
+        .0
+    };
     let scalar = run("scalar");
     assert!(scalar.iter().any(|&v| v > 0.0), "the frame must hold light");
     for march in ["lanes16", "auto"] {
         assert_eq!(bits(&run(march)), bits(&scalar), "kernel-layout={march} changed the grid");
     }
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("march-bad")).args(["--tuning", "kernel-layout=simd"]).output().unwrap();
-    assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("kernel-layout=simd"), "a bad value is a usage error naming the key");
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("tuning-bad")).args(["--tuning", "march=scalar"]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("grid")
+        .arg(scene())
+        .arg("--out")
+        .arg(scratch("march-bad"))
+        .args(["--tuning", "kernel-layout=simd"])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("kernel-layout=simd"),
+        "a bad value is a usage error naming the key"
+    );
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("grid")
+        .arg(scene())
+        .arg("--out")
+        .arg(scratch("tuning-bad"))
+        .args(["--tuning", "march=scalar"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.code() == Some(2) && err.contains("unknown key \"march\"") && err.contains("kernel-layout="), "an unknown key lists the keys: {err}");
+    assert!(
+        o.status.code() == Some(2) && err.contains("unknown key \"march\"") && err.contains("kernel-layout="),
+        "an unknown key lists the keys: {err}"
+    );
 }
 
 #[test]
@@ -156,7 +217,15 @@ fn rotated_directions_are_a_lab_setting_refused_with_cascades() {
     let (on, _) = grid("rot-on", &[&base[..], &["--tuning", "rotate-directions=on"]].concat(), &[]);
     assert_ne!(bits(&on), bits(&plain), "rotate-directions=on changed no bit");
     assert!(on.iter().any(|&v| v > 0.0), "the rotated frame must hold light");
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("grid").arg(scene()).arg("--out").arg(scratch("rot-merged")).args(base).args(["--tuning", "rotate-directions=on", "--cascades", "2"]).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("grid")
+        .arg(scene())
+        .arg("--out")
+        .arg(scratch("rot-merged"))
+        .args(base)
+        .args(["--tuning", "rotate-directions=on", "--cascades", "2"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.code() == Some(1) && err.contains("rotated directions with 2 cascades"), "{err}");
 }
@@ -169,7 +238,11 @@ fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
     let row = |grid: u32, ms: f64, l2: f64, dirs: u32, rot: &str| {
         format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot}\n")
     };
-    std::fs::write(&csv, format!("{}\n{}{}", lpv_eval::sweep::CSV_HEADER, row(8, 5.0, 0.4, 16, "on"), row(6, 9.0, 0.5, 24, "off"))).unwrap();
+    std::fs::write(
+        &csv,
+        format!("{}\n{}{}", lpv_eval::sweep::CSV_HEADER, row(8, 5.0, 0.4, 16, "on"), row(6, 9.0, 0.5, 24, "off")),
+    )
+    .unwrap();
     let out = dir.join("render");
     let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
         .arg("render")
@@ -182,9 +255,13 @@ fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(stdout.contains("grid 8 cascades 1 directions 16 rotation true"), "{stdout}");
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("render.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("render.json")).unwrap()).unwrap();
     let s = &json["settings"];
-    assert_eq!((s["grid"].as_u64(), s["directions"].as_u64(), s["rotate_directions"].as_bool(), s["cascades"].as_u64()), (Some(8), Some(16), Some(true), Some(1)));
+    assert_eq!(
+        (s["grid"].as_u64(), s["directions"].as_u64(), s["rotate_directions"].as_bool(), s["cascades"].as_u64()),
+        (Some(8), Some(16), Some(true), Some(1))
+    );
 }
 
 #[test]
@@ -218,14 +295,27 @@ fn retired_flags_exit_2_naming_what_replaced_them() {
     let o = run("oracle", &["--cascade-push", "0.5"]);
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
     // The sweep keeps its own --rotate-directions list; its crytek2009 transport is retired.
-    let o = Command::new(env!("CARGO_BIN_EXE_lpv")).arg("sweep").arg(scene()).arg("--out").arg(&out).args(["--formulations", "gather,crytek2009"]).output().unwrap();
-    assert!(o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("decision 0009"), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("sweep")
+        .arg(scene())
+        .arg("--out")
+        .arg(&out)
+        .args(["--formulations", "gather,crytek2009"])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.code() == Some(2) && String::from_utf8_lossy(&o.stderr).contains("decision 0009"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 #[test]
 fn grid_json_lists_each_cascades_directions() {
     let base = ["--grid", "8", "--cascades", "2", "--rsm", "64", "--directions", "16", "--device", "cpu"];
-    let dirs = |json: &serde_json::Value| -> Vec<u64> { json["cascades"].as_array().unwrap().iter().map(|c| c["directions"].as_u64().unwrap()).collect() };
+    let dirs = |json: &serde_json::Value| -> Vec<u64> {
+        json["cascades"].as_array().unwrap().iter().map(|c| c["directions"].as_u64().unwrap()).collect()
+    };
     // --directions for the inner cascade, 4× for the outermost (it feeds the merged far field).
     let (data, json) = grid("cdirs-auto", &base, &[]);
     assert_eq!(dirs(&json), [16, 64]);

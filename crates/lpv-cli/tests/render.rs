@@ -19,12 +19,22 @@ fn render_reference_and_compare_clis() {
     let scene = common::repo().join("scenes/cornell_spot.json");
     let out = common::Scratch::new("render-cli");
     let (r, f) = (out.join("render"), out.join("ref"));
-    let o = lpv(&[s("render"), scene.as_os_str(), s("--out"), r.as_os_str(), s("--device"), s("cpu"), s("--rsm"), s("128")]);
+    let o = lpv(&[
+        s("render"),
+        scene.as_os_str(),
+        s("--out"),
+        r.as_os_str(),
+        s("--device"),
+        s("cpu"),
+        s("--rsm"),
+        s("128"),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for file in ["indirect.exr", "indirect.png", "render.json"] {
         assert!(r.join(file).is_file(), "{file} missing");
     }
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r.join("render.json")).unwrap()).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(r.join("render.json")).unwrap()).unwrap();
     assert_eq!(json["gbuffer"], "rsm_cpu_twin");
     assert_eq!(json["settings"]["rsm"], 128);
     // Unset options come from the balanced preset.
@@ -38,8 +48,12 @@ fn render_reference_and_compare_clis() {
     }
     let o = lpv(&[s("reference"), scene.as_os_str(), s("--spp"), s("2"), s("--out"), f.as_os_str()]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(f.join("reference.json")).unwrap()).unwrap();
-    assert_eq!((json["spp"].as_u64(), json["width"].as_u64(), json["height"].as_u64()), (Some(2), Some(256), Some(256)));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(f.join("reference.json")).unwrap()).unwrap();
+    assert_eq!(
+        (json["spp"].as_u64(), json["width"].as_u64(), json["height"].as_u64()),
+        (Some(2), Some(256), Some(256))
+    );
     assert!(json["std_error"]["mean_pixel"].as_f64().unwrap() > 0.0 && json["seconds"].is_number());
     let (ea, eb) = (r.join("indirect.exr"), f.join("reference.exr"));
     let o = lpv(&[s("compare"), ea.as_os_str(), eb.as_os_str(), s("--json")]);

@@ -32,17 +32,26 @@ pub const GATHER_FLOPS_PER_VISIT: f64 = 40.0;
 /// The default scenes: the repository's Cornell box and bunny, and `../shared`'s Sponza
 /// and conference room (skipped, with a note, where absent).
 pub fn default_scenes() -> Vec<PathBuf> {
-    ["scenes/cornell_spot.json", "scenes/bunny_spot.json", "../shared/scenes/dabrovic_sponza_spot.json", "../shared/scenes/conference_spot.json"]
-        .iter()
-        .map(PathBuf::from)
-        .collect()
+    [
+        "scenes/cornell_spot.json",
+        "scenes/bunny_spot.json",
+        "../shared/scenes/dabrovic_sponza_spot.json",
+        "../shared/scenes/conference_spot.json",
+    ]
+    .iter()
+    .map(PathBuf::from)
+    .collect()
 }
 
 /// Median of a non-empty list.
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// A frame's grid, its median stage milliseconds by stage name, and its median total.
@@ -76,7 +85,8 @@ fn gather_visits(scene: &Scene, spec: &lpv::GridSpec, c: &Config) -> Result<u64>
     let texels = lpv::cpu::rsm::render(&scene.triangles, &views, c.rsm_resolution as usize);
     let pad = lpv::propagate::Padded::new(spec);
     let inj = lpv::cpu::inject::inject(&texels, spec, &pad, lpv::inject::vpl_offset(true));
-    let g = lpv::GatherParams::from_config(c, &t, spec).ok_or_else(|| lpv::Error::Config("gather visits of a propagating configuration".into()))?;
+    let g = lpv::GatherParams::from_config(c, &t, spec)
+        .ok_or_else(|| lpv::Error::Config("gather visits of a propagating configuration".into()))?;
     let scene_occ = lpv::voxel::occluders(&scene.triangles, spec);
     lpv::cpu::gather::visits(&[*spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g)
 }
@@ -249,7 +259,10 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         let mut lcpu = Lpv::new(config(Device::Cpu, 32, 512))?;
         let (_, sc, total_cpu) = time_frames(&mut lcpu, &scene, CPU_FRAMES)?;
         let cells = g.spec.cell_count() as f64;
-        let texels = lpv::rsm::frame_views(&scene.lights, scene.bounds(), 512, Tuning::default().rsm_blend).len() as f64 * 512.0 * 512.0;
+        let texels = lpv::rsm::frame_views(&scene.lights, scene.bounds(), 512, Tuning::default().rsm_blend).len()
+            as f64
+            * 512.0
+            * 512.0;
         let vpls = g.stats.vpl_count as f64;
         let mut row = |stage: &str, cl_ms: f64, cpu_ms: f64, bytes: Option<f64>, flops: Option<f64>| {
             let gbs = bytes.map(|b| b / (cl_ms * 1e-3) / 1e9);
@@ -273,12 +286,14 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         // The GPU layout (KernelLayout::Scalar: one triangle, one cell per work-item) on the
         // same device, beside the default's (Lanes16 on CPU devices); same grid, same twin.
         let scalar = Tuning { kernel_layout: lpv::KernelLayout::Scalar, ..Tuning::default() };
-        let (_, ss, _) = time_frames(&mut Lpv::with_tuning(config(Device::OpenCl, 32, 512), scalar)?, &scene, CL_FRAMES)?;
+        let (_, ss, _) =
+            time_frames(&mut Lpv::with_tuning(config(Device::OpenCl, 32, 512), scalar)?, &scene, CL_FRAMES)?;
         row("rsm_scalar", ms_of(&ss, "rsm"), ms_of(&sc, "rsm"), Some(texels * 56.0), None);
         let inject_bytes = texels * 48.0 + vpls * 96.0 + texels * 32.0 + 4.0 * cells * 48.0;
         row("inject", ms_of(&st, "inject"), ms_of(&sc, "inject"), Some(inject_bytes), None);
         // The atomic scatter (Injection::Atomic, the GPU path) on the same device and twin.
-        let atomic = |d| Lpv::with_tuning(config(d, 32, 512), Tuning { injection: lpv::Injection::Atomic, ..Tuning::default() });
+        let atomic =
+            |d| Lpv::with_tuning(config(d, 32, 512), Tuning { injection: lpv::Injection::Atomic, ..Tuning::default() });
         let (_, sa, _) = time_frames(&mut atomic(Device::OpenCl)?, &scene, CL_FRAMES)?;
         let (_, sac, _) = time_frames(&mut atomic(Device::Cpu)?, &scene, CPU_FRAMES)?;
         row("inject_atomic", ms_of(&sa, "inject"), ms_of(&sac, "inject"), Some(inject_bytes), None);
@@ -314,21 +329,39 @@ fn scaling(scenes: &[(PathBuf, Scene)], steps: f64, report: &mut BenchReport) ->
     for res in [256u32, 512, 1024] {
         let mut l = Lpv::new(config(Device::OpenCl, 32, res))?;
         let (_, st, _) = time_frames(&mut l, scene, SCALING_FRAMES)?;
-        let texels = lpv::rsm::frame_views(&scene.lights, scene.bounds(), res, Tuning::default().rsm_blend).len() as f64 * (res * res) as f64;
+        let texels = lpv::rsm::frame_views(&scene.lights, scene.bounds(), res, Tuning::default().rsm_blend).len()
+            as f64
+            * (res * res) as f64;
         let (r, i) = (ms_of(&st, "rsm"), ms_of(&st, "inject"));
-        report.rsm_scaling.push(RsmScaling { resolution: res, texels, rsm_ms: r, inject_ms: i, ns_per_texel: (r + i) * 1e6 / texels });
+        report.rsm_scaling.push(RsmScaling {
+            resolution: res,
+            texels,
+            rsm_ms: r,
+            inject_ms: i,
+            ns_per_texel: (r + i) * 1e6 / texels,
+        });
     }
     for n in [16u32, 32, 64] {
         let (g, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, n, 512))?, scene, SCALING_FRAMES)?;
         let per_step = (ms_of(&st, "gather") + ms_of(&st, "propagate")) / steps;
         let cells = g.spec.cell_count() as f64;
-        report.grid_scaling.push(GridScaling { grid: n, cells, ms_per_step: per_step, ns_per_cell_step: per_step * 1e6 / cells });
+        report.grid_scaling.push(GridScaling {
+            grid: n,
+            cells,
+            ms_per_step: per_step,
+            ns_per_cell_step: per_step * 1e6 / cells,
+        });
     }
     for (path, scene) in scenes {
         let (_, st, _) = time_frames(&mut Lpv::new(config(Device::OpenCl, 32, 512))?, scene, SCALING_FRAMES)?;
         let r = ms_of(&st, "rsm");
         let triangles = scene.triangles.len();
-        report.triangle_scaling.push(TriangleScaling { scene: short(path), triangles, rsm_ms: r, ns_per_triangle: r * 1e6 / triangles as f64 });
+        report.triangle_scaling.push(TriangleScaling {
+            scene: short(path),
+            triangles,
+            rsm_ms: r,
+            ns_per_triangle: r * 1e6 / triangles as f64,
+        });
     }
     Ok(())
 }
@@ -336,14 +369,24 @@ fn scaling(scenes: &[(PathBuf, Scene)], steps: f64, report: &mut BenchReport) ->
 impl BenchReport {
     /// The per-stage table as Markdown (what `docs/PERFORMANCE.md` shows).
     pub fn stage_table_markdown(&self) -> String {
-        let mut s = String::from("| scene | tris | stage | OpenCL ms | CPU twin ms | CPU/CL | GB/s | % BW | GFLOP/s | % FLOP |\n");
+        let mut s = String::from(
+            "| scene | tris | stage | OpenCL ms | CPU twin ms | CPU/CL | GB/s | % BW | GFLOP/s | % FLOP |\n",
+        );
         s += "|---|---|---|---|---|---|---|---|---|---|\n";
         let f = |v: Option<f64>, p: usize| v.map_or("—".to_string(), |x| format!("{x:.p$}"));
         for r in &self.rows {
             s += &format!(
                 "| {} | {} | {} | {:.3} | {:.3} | {:.1} | {} | {} | {} | {} |\n",
-                r.scene, r.triangles, r.stage, r.cl_ms, r.cpu_ms, r.cpu_over_cl,
-                f(r.gbs, 1), f(r.pct_bandwidth, 0), f(r.gflops, 1), f(r.pct_flops, 0)
+                r.scene,
+                r.triangles,
+                r.stage,
+                r.cl_ms,
+                r.cpu_ms,
+                r.cpu_over_cl,
+                f(r.gbs, 1),
+                f(r.pct_bandwidth, 0),
+                f(r.gflops, 1),
+                f(r.pct_flops, 0)
             );
         }
         s
@@ -365,7 +408,11 @@ impl BenchReport {
             "config: the default preset — grid {} along the longest axis, RSM {}² per face, {} transport ({} steps if propagating), occlusion {}; OpenCL: median of {} warm frames, CPU twin: median of {}\n",
             c["grid"], c["rsm"], c["formulation"].as_str().unwrap_or("?"), c["steps"], c["occlusion"], self.cl_frames, self.cpu_frames
         );
-        let _ = writeln!(s, "{:<22} {:>7} {:<10} {:>9} {:>9} {:>7} {:>8} {:>6} {:>9} {:>6}", "scene", "tris", "stage", "CL ms", "CPU ms", "CPU/CL", "GB/s", "%BW", "GFLOP/s", "%FLOP");
+        let _ = writeln!(
+            s,
+            "{:<22} {:>7} {:<10} {:>9} {:>9} {:>7} {:>8} {:>6} {:>9} {:>6}",
+            "scene", "tris", "stage", "CL ms", "CPU ms", "CPU/CL", "GB/s", "%BW", "GFLOP/s", "%FLOP"
+        );
         for (scene, why) in &self.skipped {
             let _ = writeln!(s, "{scene:<22} skipped: {why}");
         }
@@ -374,24 +421,53 @@ impl BenchReport {
             let _ = writeln!(
                 s,
                 "{:<22} {:>7} {:<10} {:>9.3} {:>9.3} {:>7.1} {} {} {} {}",
-                r.scene, r.triangles, r.stage, r.cl_ms, r.cpu_ms, r.cpu_over_cl,
-                f(r.gbs, 8, 1), f(r.pct_bandwidth, 6, 0), f(r.gflops, 9, 1), f(r.pct_flops, 6, 0)
+                r.scene,
+                r.triangles,
+                r.stage,
+                r.cl_ms,
+                r.cpu_ms,
+                r.cpu_over_cl,
+                f(r.gbs, 8, 1),
+                f(r.pct_bandwidth, 6, 0),
+                f(r.gflops, 9, 1),
+                f(r.pct_flops, 6, 0)
             );
         }
         if let Some(scene) = &self.scaling_scene {
             let _ = writeln!(s, "\nscaling on {scene}; OpenCL median of {SCALING_FRAMES} warm frames");
-            let _ = writeln!(s, "{:<14} {:>10} {:>10} {:>10} {:>12}", "RSM per face", "texels", "rsm ms", "inject ms", "ns / texel");
+            let _ = writeln!(
+                s,
+                "{:<14} {:>10} {:>10} {:>10} {:>12}",
+                "RSM per face", "texels", "rsm ms", "inject ms", "ns / texel"
+            );
             for r in &self.rsm_scaling {
-                let _ = writeln!(s, "{:<14} {:>10} {:>10.3} {:>10.3} {:>12.2}", format!("{}²", r.resolution), r.texels, r.rsm_ms, r.inject_ms, r.ns_per_texel);
+                let _ = writeln!(
+                    s,
+                    "{:<14} {:>10} {:>10.3} {:>10.3} {:>12.2}",
+                    format!("{}²", r.resolution),
+                    r.texels,
+                    r.rsm_ms,
+                    r.inject_ms,
+                    r.ns_per_texel
+                );
             }
             let step = if c["formulation"] == "gather" { "transport" } else { "step" };
-            let _ = writeln!(s, "{:<14} {:>10} {:>14} {:>14}", "grid N", "cells", format!("ms / {step}"), format!("ns / cell·{step}"));
+            let _ = writeln!(
+                s,
+                "{:<14} {:>10} {:>14} {:>14}",
+                "grid N",
+                "cells",
+                format!("ms / {step}"),
+                format!("ns / cell·{step}")
+            );
             for r in &self.grid_scaling {
-                let _ = writeln!(s, "{:<14} {:>10} {:>14.4} {:>14.2}", r.grid, r.cells, r.ms_per_step, r.ns_per_cell_step);
+                let _ =
+                    writeln!(s, "{:<14} {:>10} {:>14.4} {:>14.2}", r.grid, r.cells, r.ms_per_step, r.ns_per_cell_step);
             }
             let _ = writeln!(s, "{:<22} {:>10} {:>10} {:>14}", "triangles (scene)", "tris", "rsm ms", "ns / triangle");
             for r in &self.triangle_scaling {
-                let _ = writeln!(s, "{:<22} {:>10} {:>10.3} {:>14.1}", r.scene, r.triangles, r.rsm_ms, r.ns_per_triangle);
+                let _ =
+                    writeln!(s, "{:<22} {:>10} {:>10.3} {:>14.1}", r.scene, r.triangles, r.rsm_ms, r.ns_per_triangle);
             }
         }
         s
@@ -402,7 +478,12 @@ impl BenchReport {
 pub fn host_cpu() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|m| m.trim().to_string()))
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|m| m.trim().to_string())
+        })
         .unwrap_or_else(|| "unknown".into())
 }
 

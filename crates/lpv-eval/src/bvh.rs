@@ -6,18 +6,10 @@
 //! with closest-hit pruning, shadow rays stop at the first hit. Triangles are two-sided
 //! (Möller–Trumbore without culling).
 //!
-//! Why hand-written rather than the `bvh` crate (measured, not assumed): on the conference
-//! room (262,562 triangles after dropping degenerate ones) with 81,920 rays (the camera's
-//! primary rays plus one cosine bounce from each hit), one thread, this BVH casts
-//! 1.66 M closest-hit rays/s; `bvh` 0.11 (`nearest_traverse_iterator`, stopping once a
-//! shape's box is entered beyond the best hit, same Möller–Trumbore test) casts 0.60 M/s;
-//! on the Cornell box 3.99 vs 2.16 M/s. Builds take about the same time (0.18 vs 0.17 s).
-//! `bvh` also works in nalgebra types and has no any-hit query. The scratch benchmark
-//! lived outside the repository (a crate depending on `lpv` and `bvh`), to keep `bvh`
-//! and nalgebra out of this crate's build.
+//! Why hand-written rather than the `bvh` crate: decision 0019.
 
-use lpv::scene::Triangle;
 use glam::Vec3;
+use lpv::scene::Triangle;
 
 /// Triangles per leaf at most.
 const LEAF_MAX: usize = 4;
@@ -182,7 +174,8 @@ impl Bvh {
         let hi: Vec<Vec3> = tris.iter().map(|t| tri_bounds(t).1).collect();
         let centre: Vec<Vec3> = lo.iter().zip(&hi).map(|(a, b)| 0.5 * (*a + *b)).collect();
         let mut idx: Vec<u32> = (0..tris.len() as u32).collect();
-        let mut b = Build { lo: &lo, hi: &hi, centre: &centre, nodes: Vec::with_capacity(2 * tris.len() / LEAF_MAX + 1) };
+        let mut b =
+            Build { lo: &lo, hi: &hi, centre: &centre, nodes: Vec::with_capacity(2 * tris.len() / LEAF_MAX + 1) };
         if !tris.is_empty() {
             b.build(&mut idx, 0);
         }

@@ -7,8 +7,8 @@
 //!   `‖a_p − b_p‖₂ / ‖b_p‖₂` (RGB norms) over the pixels whose reference channel mean
 //!   `(R+G+B)/3` exceeds 1 % of the reference's mean over all pixels and channels.
 
-use lpv::error::{Error, Result};
 use crate::image::RgbImage;
+use lpv::error::{Error, Result};
 
 /// Threshold of the per-pixel statistics, as a fraction of the reference image mean.
 pub const MASK_FRACTION: f64 = 0.01;
@@ -60,9 +60,7 @@ pub fn compare_pixels(a: &[[f32; 3]], b: &[[f32; 3]]) -> Result<Metrics> {
         }
     }
     if !(sb.is_finite() && sb != 0.0 && b2 > 0.0 && sa.is_finite() && d2.is_finite()) {
-        return Err(Error::Config(format!(
-            "reference sum {sb} (must be finite and non-zero), estimate sum {sa}"
-        )));
+        return Err(Error::Config(format!("reference sum {sb} (must be finite and non-zero), estimate sum {sa}")));
     }
     let mean = sb / (3 * b.len()) as f64;
     let mut rel: Vec<f32> = a

@@ -12,10 +12,10 @@
 //!   grid boundary ([`boundary_distance`]): rows 0, 1, …, 5 and ≥ 6;
 //! - [`write_slices_png`]: band-0 slices of A, B and A − B side by side.
 
+use glam::Vec3;
 use lpv::error::{Error, Result};
 use lpv::grid::{GridSpec, ShGrid};
 use lpv::scene::Triangle;
-use glam::Vec3;
 use std::collections::VecDeque;
 use std::path::Path;
 

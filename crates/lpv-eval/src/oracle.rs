@@ -25,11 +25,11 @@
 //! expectation, and far tighter than the plain sample variance, which ignores the
 //! stratification. [`Noise`] summarises it over the grid.
 
-use lpv::error::{Error, Result};
 use crate::reference::{uniforms, Tracer};
+use glam::{DVec3, Vec3};
+use lpv::error::{Error, Result};
 use lpv::grid::{GridSpec, ShGrid};
 use lpv::scene::Scene;
-use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use std::f64::consts::PI;
 use std::path::Path;
@@ -37,10 +37,7 @@ use std::time::Instant;
 
 /// Default seed of `lpv oracle`.
 pub const DEFAULT_SEED: u64 = 0x0AC1_E000_5EED;
-/// Default directions per cell of `lpv oracle` (72²), chosen by measurement: 32³ on the
-/// Cornell box takes about 25 s on two cores with a stated noise `relative_l2` of 0.018
-/// (4096: 0.021, 1024: 0.057; two seeds at 4096 differ by 0.019, i.e. a true noise of
-/// about 0.013 each — the stated noise is conservative).
+/// Default directions per cell of `lpv oracle` (72²; its cost and noise: decision 0019).
 pub const DEFAULT_RAYS: u32 = 5184;
 /// Most directions per cell accepted.
 pub const MAX_RAYS: u32 = 1 << 24;
@@ -174,20 +171,22 @@ pub fn compute_bands(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64, bands
     let mut se = vec![0f32; grid.data.len()];
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
     let mut band2 = vec![0f32; spec.cell_count() * 15];
-    grid.data.par_chunks_mut(12).zip(se.par_chunks_mut(12)).zip(band2.par_chunks_mut(15)).enumerate().for_each(|(i, ((out, err), b2))| {
-        let c = spec.cell_centre(i % nx, (i / nx) % ny, i / (nx * ny));
-        let p = project(rays, seed, i as u64, |u| match tracer.hit(c, u, u32::MAX) {
-            Some(y) => y.albedo / std::f32::consts::PI * tracer.direct_irradiance(&y),
-            None => Vec3::ZERO,
-        });
-        for j in 0..12 {
-            out[j] = p.mean[j] as f32;
-            err[j] = p.se[j] as f32;
-        }
-        for j in 0..15 {
-            b2[j] = p.band2[j] as f32;
-        }
-    });
+    grid.data.par_chunks_mut(12).zip(se.par_chunks_mut(12)).zip(band2.par_chunks_mut(15)).enumerate().for_each(
+        |(i, ((out, err), b2))| {
+            let c = spec.cell_centre(i % nx, (i / nx) % ny, i / (nx * ny));
+            let p = project(rays, seed, i as u64, |u| match tracer.hit(c, u, u32::MAX) {
+                Some(y) => y.albedo / std::f32::consts::PI * tracer.direct_irradiance(&y),
+                None => Vec3::ZERO,
+            });
+            for j in 0..12 {
+                out[j] = p.mean[j] as f32;
+                err[j] = p.se[j] as f32;
+            }
+            for (b, v) in b2.iter_mut().zip(&p.band2) {
+                *b = *v as f32;
+            }
+        },
+    );
     if bands == 3 {
         grid.band2 = band2;
     }

@@ -15,9 +15,9 @@
 //! not depend on the thread count. Accumulation is in f64.
 
 use crate::bvh::Bvh;
+use glam::Vec3;
 use lpv::error::{Error, Result};
 use lpv::scene::{Camera, Light, Scene};
-use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use std::path::Path;
@@ -100,11 +100,8 @@ impl<'a> Tracer<'a> {
     /// Builds the BVH over `scene`'s triangles.
     pub fn new(scene: &'a Scene) -> Tracer<'a> {
         let (lo, hi) = scene.bounds();
-        let normals = scene
-            .triangles
-            .iter()
-            .map(|t| (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]).normalize_or_zero())
-            .collect();
+        let normals =
+            scene.triangles.iter().map(|t| (t.v[1] - t.v[0]).cross(t.v[2] - t.v[0]).normalize_or_zero()).collect();
         Tracer { scene, bvh: Bvh::new(&scene.triangles), normals, eps: 1e-5 * (hi - lo).length() }
     }
 
@@ -230,9 +227,8 @@ pub struct Reference {
 /// Renders the reference of `scene` through its camera at `spp` samples per pixel.
 /// Errors: no camera ([`Error::SceneJson`]-like [`Error::Config`]), `spp == 0`.
 pub fn render_reference(scene: &Scene, spp: u32, seed: u64) -> Result<Reference> {
-    let cam = scene
-        .camera
-        .ok_or_else(|| Error::Config("the scene has no camera: the reference renders its view".into()))?;
+    let cam =
+        scene.camera.ok_or_else(|| Error::Config("the scene has no camera: the reference renders its view".into()))?;
     if spp == 0 {
         return Err(Error::Config("spp must be at least 1".into()));
     }
@@ -313,14 +309,7 @@ mod tests {
 
     #[test]
     fn camera_rows_and_columns() {
-        let cam = Camera {
-            position: Vec3::ZERO,
-            look_at: -Vec3::Z,
-            up: Vec3::Y,
-            fov_y_deg: 90.0,
-            width: 4,
-            height: 2,
-        };
+        let cam = Camera { position: Vec3::ZERO, look_at: -Vec3::Z, up: Vec3::Y, fov_y_deg: 90.0, width: 4, height: 2 };
         let top_left = camera_ray(&cam, 0, 0);
         assert!(top_left.y > 0.0 && top_left.x < 0.0 && top_left.z < 0.0);
         let bottom_right = camera_ray(&cam, 1, 3);

@@ -15,13 +15,13 @@
 //! [`lpv::config::MAX_RSM_RESOLUTION`], the primary hits are ray-cast with
 //! [`crate::bvh::Bvh`] instead ([`GbufferSource::RayCast`]).
 
+use crate::reference::{camera_basis, camera_ray, Tracer};
+use glam::Vec3;
 use lpv::config::{Config, Tuning, MAX_RSM_RESOLUTION};
 use lpv::error::{Error, Result};
-use crate::reference::{camera_basis, camera_ray, Tracer};
 use lpv::rsm::View;
 use lpv::scene::{Camera, Scene};
 use lpv::{ClPipeline, Lpv, ShGrid};
-use glam::Vec3;
 use rayon::prelude::*;
 use std::f32::consts::PI;
 use std::path::{Path, PathBuf};
@@ -146,7 +146,9 @@ pub fn gbuffer_raycast(scene: &Scene) -> Gbuffer {
 pub fn shade(g: &Gbuffer, grid: &ShGrid, offset_cells: f32) -> Vec<[f32; 3]> {
     g.px.par_iter()
         .map(|px| match px {
-            Some((p, n, a)) => (*a / PI * grid.irradiance_at_surface(*p, *n, offset_cells, lpv::Read::default())).to_array(),
+            Some((p, n, a)) => {
+                (*a / PI * grid.irradiance_at_surface(*p, *n, offset_cells, lpv::Read::default())).to_array()
+            }
             None => [0.0; 3],
         })
         .collect()
@@ -276,11 +278,10 @@ fn render_with(scene: &Scene, s: &RenderSettings, from: Option<&Path>) -> Result
     let lap = Instant::now();
     let rgb = shade(&g, &grid, s.offset_cells);
     timings.push(("shade".into(), lap.elapsed().as_secs_f64() * 1e3));
-    let cascade = g
-        .px
-        .iter()
-        .map(|px| px.map_or(crate::compare::NO_LABEL, |(p, n, _)| grid.cascade_at(p, n, s.offset_cells) as u8))
-        .collect();
+    let cascade =
+        g.px.iter()
+            .map(|px| px.map_or(crate::compare::NO_LABEL, |(p, n, _)| grid.cascade_at(p, n, s.offset_cells) as u8))
+            .collect();
     let (lo, hi) = scene.bounds();
     let eye = scene.camera.as_ref().expect("checked above").position;
     let view_depth = view_depth(&g, eye, (hi - lo).max_element());

@@ -10,8 +10,8 @@
 //! default configuration, the one the README's picture and caption show. A missing input leaves
 //! its tables as they are and says so; a missing marker is an error naming the file.
 
-use lpv::error::{Error, Result};
 use crate::image::{preview_exposure, read_rgb_exr, srgb, write_png_rgb8, RgbImage};
+use lpv::error::{Error, Result};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -54,7 +54,12 @@ fn rows(scene_dir: &Path) -> Vec<Row> {
     dirs.iter()
         .filter_map(|d| {
             let label = std::fs::read_to_string(d.join("label.txt")).ok()?.trim().to_string();
-            Some(Row { dir: d.clone(), label, render: read_json(&d.join("render.json"))?, compare: read_json(&d.join("compare.json"))? })
+            Some(Row {
+                dir: d.clone(),
+                label,
+                render: read_json(&d.join("render.json"))?,
+                compare: read_json(&d.join("compare.json"))?,
+            })
         })
         .collect()
 }
@@ -68,17 +73,27 @@ fn provenance(bench: Option<&Value>) -> String {
     let (cpu, threads) = bench.map_or(("this machine".to_string(), String::new()), |b| {
         (b["host_cpu"].as_str().unwrap_or("?").to_string(), format!(", {} threads", b["host_threads"]))
     });
-    format!("*Measured {} on {cpu}{threads} (OpenCL: PoCL CPU device) by `scripts/report.sh`.*", super::bench::utc_date())
+    format!(
+        "*Measured {} on {cpu}{threads} (OpenCL: PoCL CPU device) by `scripts/report.sh`.*",
+        super::bench::utc_date()
+    )
 }
 
 fn accuracy_table(rows: &[Row]) -> String {
     let mut s = String::from("| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | ms (`lpv render` total, cold) |\n|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let (c, st) = (&r.compare, &r.render["settings"]);
-        let dims = r.render["grid_dims"].as_array().map_or("—".into(), |d| d.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("×"));
+        let dims = r.render["grid_dims"]
+            .as_array()
+            .map_or("—".into(), |d| d.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("×"));
         s += &format!(
             "| {} | {dims} | {} | {} | {} | {} | {} | {} |\n",
-            r.label, if st["formulation"] == "gather" { "—".to_string() } else { st["steps"].to_string() }, num(&c["relative_l2"], 3), num(&c["energy_ratio"], 3), num(&c["p50"], 2), num(&c["p90"], 2),
+            r.label,
+            if st["formulation"] == "gather" { "—".to_string() } else { st["steps"].to_string() },
+            num(&c["relative_l2"], 3),
+            num(&c["energy_ratio"], 3),
+            num(&c["p50"], 2),
+            num(&c["p90"], 2),
             num(&r.render["timings_ms"]["total"], 1)
         );
     }
@@ -86,11 +101,20 @@ fn accuracy_table(rows: &[Row]) -> String {
 }
 
 fn headline_accuracy(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
-    let mut s = String::from("| scene | reference spp (noise floor) | configuration | relative L2 | energy ratio |\n|---|---|---|---|---|\n");
+    let mut s = String::from(
+        "| scene | reference spp (noise floor) | configuration | relative L2 | energy ratio |\n|---|---|---|---|---|\n",
+    );
     for (name, rows, reference) in scenes {
-        let refcol = reference.as_ref().map_or("—".into(), |r| format!("{} ({})", r["spp"], num(&r["std_error"]["relative_l2"], 3)));
+        let refcol = reference
+            .as_ref()
+            .map_or("—".into(), |r| format!("{} ({})", r["spp"], num(&r["std_error"]["relative_l2"], 3)));
         for r in rows.iter().take(2) {
-            s += &format!("| {name} | {refcol} | {} | {} | {} |\n", r.label, num(&r.compare["relative_l2"], 3), num(&r.compare["energy_ratio"], 3));
+            s += &format!(
+                "| {name} | {refcol} | {} | {} | {} |\n",
+                r.label,
+                num(&r.compare["relative_l2"], 3),
+                num(&r.compare["energy_ratio"], 3)
+            );
         }
     }
     s
@@ -99,8 +123,16 @@ fn headline_accuracy(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
 fn headline_speed(bench: &Value) -> String {
     let mut s = String::from("| scene | stage | OpenCL ms | CPU twin ms |\n|---|---|---|---|\n");
     for r in bench["rows"].as_array().into_iter().flatten() {
-        if r["stage"] == "frame" || (r["scene"] == "cornell_spot" && (r["stage"] == "gather" || r["stage"] == "propagate")) {
-            s += &format!("| {} | {} | {} | {} |\n", r["scene"].as_str().unwrap_or("?"), r["stage"].as_str().unwrap_or("?"), num(&r["cl_ms"], 2), num(&r["cpu_ms"], 1));
+        if r["stage"] == "frame"
+            || (r["scene"] == "cornell_spot" && (r["stage"] == "gather" || r["stage"] == "propagate"))
+        {
+            s += &format!(
+                "| {} | {} | {} | {} |\n",
+                r["scene"].as_str().unwrap_or("?"),
+                r["stage"].as_str().unwrap_or("?"),
+                num(&r["cl_ms"], 2),
+                num(&r["cpu_ms"], 1)
+            );
         }
     }
     s
@@ -113,10 +145,24 @@ fn stability_rows(st: &Value, headline: bool) -> String {
         ["leak_detail", "flicker_detail"].iter().find_map(|d| st[d][k]["what"].as_str()).unwrap_or("").to_string()
     };
     if let Some(g) = st.get("flux_gain_per_step") {
-        s += &format!("| `flux_gain_per_step` | [{}, {}] over {} steps | one VPL in an empty grid, no occlusion |\n", num(&g["min"], 9), num(&g["max"], 9), g["steps"]);
+        s += &format!(
+            "| `flux_gain_per_step` | [{}, {}] over {} steps | one VPL in an empty grid, no occlusion |\n",
+            num(&g["min"], 9),
+            num(&g["max"], 9),
+            g["steps"]
+        );
     }
     for (k, v) in st.as_object().into_iter().flatten() {
-        let keep = !headline || ["flux_gain_per_step_occluded_max", "leak_ratio_gv_on", "leak_ratio_reference", "flicker_ratio", "flicker_ratio_directional", "deterministic"].contains(&k.as_str());
+        let keep = !headline
+            || [
+                "flux_gain_per_step_occluded_max",
+                "leak_ratio_gv_on",
+                "leak_ratio_reference",
+                "flicker_ratio",
+                "flicker_ratio_directional",
+                "deterministic",
+            ]
+            .contains(&k.as_str());
         if keep && (v.is_number() || v.is_boolean()) && k != "flicker_frames" {
             let val = if v.is_boolean() { v.to_string() } else { num(v, 4) };
             s += &format!("| `{k}` | {val} | {} |\n", what(k));
@@ -128,7 +174,10 @@ fn stability_rows(st: &Value, headline: bool) -> String {
 /// Reference (left) | gap | LPV (right), both at the reference's preview exposure.
 fn side_by_side(a: &RgbImage, b: &RgbImage, path: &Path) -> Result<()> {
     if (a.width, a.height) != (b.width, b.height) {
-        return Err(Error::Config(format!("comparison picture: images differ in size ({}×{} vs {}×{})", a.width, a.height, b.width, b.height)));
+        return Err(Error::Config(format!(
+            "comparison picture: images differ in size ({}×{} vs {}×{})",
+            a.width, a.height, b.width, b.height
+        )));
     }
     let k = preview_exposure(&a.rgb);
     let w = 2 * a.width + GAP;
@@ -197,7 +246,8 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
     for (file, name, content) in blocks {
         let path = repo.join(file);
         let text = std::fs::read_to_string(&path).map_err(|source| Error::Io { path: path.clone(), source })?;
-        let new = replace_block(&text, name, &content).map_err(|m| Error::Config(format!("{}: {m}", path.display())))?;
+        let new =
+            replace_block(&text, name, &content).map_err(|m| Error::Config(format!("{}: {m}", path.display())))?;
         std::fs::write(&path, new).map_err(|source| Error::Io { path: path.clone(), source })?;
         log.push(format!("{file}: {name}"));
     }
@@ -219,7 +269,10 @@ mod tests {
     #[test]
     fn replaces_only_between_the_markers() {
         let t = "a\n<!-- report:begin x -->\nold\nold\n<!-- report:end x -->\nb\n";
-        assert_eq!(replace_block(t, "x", "new\n").unwrap(), "a\n<!-- report:begin x -->\nnew\n<!-- report:end x -->\nb\n");
+        assert_eq!(
+            replace_block(t, "x", "new\n").unwrap(),
+            "a\n<!-- report:begin x -->\nnew\n<!-- report:end x -->\nb\n"
+        );
         assert!(replace_block(t, "y", "new").unwrap_err().contains("report:begin y"));
         assert!(replace_block("<!-- report:begin x -->\n", "x", "new").unwrap_err().contains("report:end x"));
     }

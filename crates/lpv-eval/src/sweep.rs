@@ -19,10 +19,8 @@
 //!   (`grid.exr` + the `grid.json` of `lpv oracle`); reused when that JSON has the same
 //!   `rays_per_cell`, `seed` and placement. Each LPV grid is compared with it
 //!   ([`crate::grid_compare::compare_grids`], boundary distance): relative L2 over all
-//!   12 coefficients and the band-0 energy ratio. Cost: `rays · cells³` rays, about 25 s for
-//!   32³ and 200 s for 64³ on two cores at the default 5184 rays; 1024 rays cost a fifth
-//!   with a stated noise of 0.057 instead of 0.018. `oracle_rays = 0`: no oracle, the
-//!   columns are empty.
+//!   12 coefficients and the band-0 energy ratio. Cost: `rays · cells³` rays (decision
+//!   0019). `oracle_rays = 0`: no oracle, the columns are empty.
 //! - **Pareto front**: the LPV configurations no other is both faster than and at most as
 //!   wrong as (sorted by time, each with a lower relative L2 than every faster one), by the
 //!   image error.
@@ -40,11 +38,11 @@
 //! without an oracle removes stale ones.
 
 use crate::compare::{compare_pixels, Metrics};
-use lpv::config::{Config, Device, GridPlacement, Transport, Tuning};
-use lpv::error::{Error, Result};
 use crate::grid_compare::compare_grids;
 use crate::reference::{render_reference, write_reference};
 use crate::render::{gbuffer, shade};
+use lpv::config::{Config, Device, GridPlacement, Transport, Tuning};
+use lpv::error::{Error, Result};
 use lpv::grid::{GridSpec, ShGrid};
 use lpv::scene::Scene;
 use lpv::Lpv;
@@ -224,12 +222,15 @@ fn cached_oracle(scene: &Scene, specs: &[GridSpec], cells: u32, rays: u32, dir: 
     let odir = dir.join(name);
     let seed = oracle::DEFAULT_SEED;
     let json = lpv::output::output_paths(&odir).1;
-    if let Some(j) = std::fs::read_to_string(json).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok()) {
+    if let Some(j) = std::fs::read_to_string(json).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+    {
         if j["rays_per_cell"] == rays && j["seed"] == seed {
             if let Ok(g) = lpv::output::read_grid(&odir) {
                 let same = |a: &GridSpec, b: &GridSpec| {
                     let tol = 1e-6 * b.cell_size;
-                    a.dims == b.dims && (a.cell_size - b.cell_size).abs() <= tol && (a.origin - b.origin).abs().max_element() <= tol
+                    a.dims == b.dims
+                        && (a.cell_size - b.cell_size).abs() <= tol
+                        && (a.origin - b.origin).abs().max_element() <= tol
                 };
                 let all = g.cascades();
                 if all.len() == specs.len() && all.iter().zip(specs).all(|(a, b)| same(&a.spec, b)) {
@@ -242,7 +243,8 @@ fn cached_oracle(scene: &Scene, specs: &[GridSpec], cells: u32, rays: u32, dir: 
     }
     let o = oracle::compute_cascades(scene, specs, rays, seed, 2)?;
     oracle::write_oracle(&o, &odir)?;
-    let run = OracleRun { cells, cascades, rays, seconds: o.seconds, noise_relative_l2: o.noise.relative_l2, cached: false };
+    let run =
+        OracleRun { cells, cascades, rays, seconds: o.seconds, noise_relative_l2: o.noise.relative_l2, cached: false };
     Ok((o.grid, run))
 }
 
@@ -259,7 +261,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// Marks the Pareto front of `rows` (minimise ms and relative L2).
 pub fn mark_pareto(rows: &mut [SweepRow]) {
     let mut order: Vec<usize> = (0..rows.len()).collect();
-    order.sort_by(|&a, &b| rows[a].ms.total_cmp(&rows[b].ms).then(rows[a].metrics.relative_l2.total_cmp(&rows[b].metrics.relative_l2)));
+    order.sort_by(|&a, &b| {
+        rows[a].ms.total_cmp(&rows[b].ms).then(rows[a].metrics.relative_l2.total_cmp(&rows[b].metrics.relative_l2))
+    });
     let mut best = f64::INFINITY;
     for i in order {
         rows[i].pareto = rows[i].metrics.relative_l2 < best;
@@ -268,7 +272,11 @@ pub fn mark_pareto(rows: &mut [SweepRow]) {
 }
 
 /// Every setting of `configs` with each of `values` set by `set`, `configs` outermost.
-fn expand<T: Copy>(configs: &[(Config, Tuning)], values: &[T], set: impl Fn(&mut (Config, Tuning), T)) -> Vec<(Config, Tuning)> {
+fn expand<T: Copy>(
+    configs: &[(Config, Tuning)],
+    values: &[T],
+    set: impl Fn(&mut (Config, Tuning), T),
+) -> Vec<(Config, Tuning)> {
     configs
         .iter()
         .flat_map(|c| {
@@ -303,7 +311,10 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     }
     let max_rays = crate::oracle::MAX_RAYS;
     if spec.oracle_rays != 0 && !(2..=max_rays).contains(&spec.oracle_rays) {
-        return Err(Error::Config(format!("oracle rays {}: must be 0 (no oracle) or 2..={max_rays}", spec.oracle_rays)));
+        return Err(Error::Config(format!(
+            "oracle rays {}: must be 0 (no oracle) or 2..={max_rays}",
+            spec.oracle_rays
+        )));
     }
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let reference = cached_reference(scene, spec.ref_spp, spec.seed, dir)?;
@@ -337,10 +348,8 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         t.validate(c)?;
     }
     // One oracle per (grid size, cascade count) that a configuration uses.
-    let mut sizes: Vec<(u32, u32)> = configs
-        .iter()
-        .map(|(c, _)| (c.cells().expect("sweep grids are fitted"), c.cascades))
-        .collect();
+    let mut sizes: Vec<(u32, u32)> =
+        configs.iter().map(|(c, _)| (c.cells().expect("sweep grids are fitted"), c.cascades)).collect();
     sizes.sort_unstable();
     sizes.dedup();
     if spec.oracle_rays == 0 {
@@ -352,14 +361,19 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         indicatif::ProgressBar::hidden()
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} configurations, {elapsed} elapsed, ETA {eta} {msg}")
-            .expect("progress template"),
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} configurations, {elapsed} elapsed, ETA {eta} {msg}",
+        )
+        .expect("progress template"),
     );
     // The oracles first (all cores), so that they do not disturb the timings.
     let (mut oracle_grids, mut oracles) = (Vec::new(), Vec::new());
     for &(cells, cascades) in &sizes {
         bar.set_message(format!("oracle grid {cells}, {cascades} cascade(s) ({} rays per cell)", spec.oracle_rays));
-        let specs = lpv::cascade::specs_for(&Config { grid: GridPlacement::FitScene { cells }, cascades, ..Config::default() }, scene)?;
+        let specs = lpv::cascade::specs_for(
+            &Config { grid: GridPlacement::FitScene { cells }, cascades, ..Config::default() },
+            scene,
+        )?;
         let (g, run) = cached_oracle(scene, &specs, cells, spec.oracle_rays, dir)?;
         oracle_grids.push(g);
         oracles.push(run);
@@ -604,9 +618,15 @@ where
     }
     // Rotated gathers (single grids): triangles in purple shades.
     let (rot_on, rot_off) = (RGBColor(140, 50, 190), RGBColor(205, 130, 225));
-    for (occl, colour, label) in [(true, rot_on, "LPV gather, rotated directions, occlusion on"), (false, rot_off, "LPV gather, rotated directions, occlusion off")] {
-        let pts: Vec<(f64, f64)> =
-            rows.iter().filter(|r| r.rotation && r.occlusion == occl).filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
+    for (occl, colour, label) in [
+        (true, rot_on, "LPV gather, rotated directions, occlusion on"),
+        (false, rot_off, "LPV gather, rotated directions, occlusion off"),
+    ] {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.rotation && r.occlusion == occl)
+            .filter_map(|r| Some((r.ms, panel.error(r)?)))
+            .collect();
         if !pts.is_empty() {
             c.draw_series(pts.iter().map(|&p| TriangleMarker::new(p, 4, colour.filled())))
                 .map_err(e)?
@@ -693,7 +713,12 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
         Some((_, h)) if h == CSV_HEADER => 19,
         Some((_, h)) if CSV_HEADER.starts_with(h) && h.starts_with("kind,formulation,") => {
             let n = h.split(',').count();
-            return Err(bad(1, &format!("a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 19-column file")));
+            return Err(bad(
+                1,
+                &format!(
+                    "a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 19-column file"
+                ),
+            ));
         }
         _ => return Err(bad(1, "not a sweep.csv: the header differs")),
     };
@@ -708,7 +733,9 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
         }
         let transport = match (f[1], Transport::from_name(f[1])) {
             (_, Some(t)) => t,
-            ("crytek2009", None) => return Err(bad(i + 1, "field 2: the crytek2009 formulation was removed (decision 0009)")),
+            ("crytek2009", None) => {
+                return Err(bad(i + 1, "field 2: the crytek2009 formulation was removed (decision 0009)"))
+            }
             _ => return Err(bad(i + 1, "field 2: formulation must be gather, directional or corrected")),
         };
         let num = |k: usize| f[k].parse::<f64>().map_err(|_| bad(i + 1, &format!("field {} is not a number", k + 1)));
@@ -754,9 +781,8 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
 /// README), choosing itself is a scan.
 pub fn choose(rows: &[SweepRow], how: Choice) -> Option<&SweepRow> {
     let rows = rows.iter();
-    let fastest = |limit: f64| {
-        rows.clone().filter(|r| r.metrics.relative_l2 <= limit).min_by(|a, b| a.ms.total_cmp(&b.ms))
-    };
+    let fastest =
+        |limit: f64| rows.clone().filter(|r| r.metrics.relative_l2 <= limit).min_by(|a, b| a.ms.total_cmp(&b.ms));
     let best = rows.clone().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
     match how {
         Choice::Fast => fastest(f64::INFINITY),
@@ -822,12 +848,27 @@ mod tests {
         // The path tracer's grid-space fields, and those of a row without an oracle, are empty.
         assert!(text.lines().all(|l| l.split(',').count() == 19));
         assert!(text.lines().last().unwrap().ends_with(",,,,,,"));
-        assert!(text.lines().nth(1).unwrap().ends_with(",1,64,on") && text.lines().nth(2).unwrap().ends_with(",3,128,off"), "{text}");
+        assert!(
+            text.lines().nth(1).unwrap().ends_with(",1,64,on") && text.lines().nth(2).unwrap().ends_with(",3,128,off"),
+            "{text}"
+        );
         let back = read_csv(&p).unwrap();
-        assert_eq!(back, r.iter().map(|r| SweepRow { metrics: Metrics { masked_pixels: 0, pixels: 0, ..r.metrics }, ..r.clone() }).collect::<Vec<_>>());
-        assert_eq!((back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto), (1.0, 0.9, false, true));
+        assert_eq!(
+            back,
+            r.iter()
+                .map(|r| SweepRow { metrics: Metrics { masked_pixels: 0, pixels: 0, ..r.metrics }, ..r.clone() })
+                .collect::<Vec<_>>()
+        );
+        assert_eq!(
+            (back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto),
+            (1.0, 0.9, false, true)
+        );
         // The shorter headers of older sweeps are refused with a message naming them.
-        std::fs::write(&p, "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,pareto\n").unwrap();
+        std::fs::write(
+            &p,
+            "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,pareto\n",
+        )
+        .unwrap();
         let e = read_csv(&p).unwrap_err().to_string();
         assert!(e.contains("14 columns") && e.contains("run lpv sweep again"), "{e}");
         std::fs::write(&p, format!("{CSV_HEADER}\nlpv,crytek2009,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off\n")).unwrap();
@@ -841,7 +882,8 @@ mod tests {
     #[test]
     fn oracle_is_cached_and_recomputed_when_rays_differ() {
         let tmp = tempfile::tempdir().unwrap();
-        let scene = Scene::from_json(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/cornell_spot.json").as_ref()).unwrap();
+        let scene =
+            Scene::from_json(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/cornell_spot.json").as_ref()).unwrap();
         let (lo, hi) = scene.bounds();
         let spec = GridSpec::fit(lo, hi, 6).unwrap();
         let (a, ra) = cached_oracle(&scene, &[spec], 6, 8, tmp.path()).unwrap();
@@ -857,7 +899,11 @@ mod tests {
         // Cascades are cached under their own name and compared cascade by cascade.
         let mut scene = scene;
         scene.camera.as_mut().unwrap().position = glam::Vec3::new(0.0, 1.0, 0.5);
-        let specs = lpv::cascade::specs_for(&Config { grid: GridPlacement::FitScene { cells: 6 }, cascades: 2, ..Config::default() }, &scene).unwrap();
+        let specs = lpv::cascade::specs_for(
+            &Config { grid: GridPlacement::FitScene { cells: 6 }, cascades: 2, ..Config::default() },
+            &scene,
+        )
+        .unwrap();
         let (c, rc) = cached_oracle(&scene, &specs, 6, 8, tmp.path()).unwrap();
         assert!(!rc.cached && rc.cascades == 2 && tmp.path().join("oracle_6_c2/grid_c1.exr").is_file());
         assert_eq!(c.cascades().len(), 2);

@@ -9,7 +9,13 @@ use lpv::{Config, Device, GridPlacement, Lpv, Transport, Tuning};
 use lpv_eval::grid_compare::compare_grids;
 
 fn config(cells: u32, transport: Transport) -> Config {
-    Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: 256, transport, device: Device::Cpu, ..Config::default() }
+    Config {
+        grid: GridPlacement::FitScene { cells },
+        rsm_resolution: 256,
+        transport,
+        device: Device::Cpu,
+        ..Config::default()
+    }
 }
 
 #[test]
@@ -24,7 +30,10 @@ fn the_gather_is_closer_to_the_oracle_than_propagation() {
     let prop = Lpv::new(config(16, Transport::Directional)).unwrap().compute(&scene).unwrap();
     assert_eq!(gather.spec, oracle.spec);
     let (g, p) = (compare_grids(&gather, &oracle, None).unwrap(), compare_grids(&prop, &oracle, None).unwrap());
-    eprintln!("grid relative L2 against the oracle: gather {:.3} (energy {:.3}), directional {:.3} (energy {:.3})", g.relative_l2, g.energy_ratio, p.relative_l2, p.energy_ratio);
+    eprintln!(
+        "grid relative L2 against the oracle: gather {:.3} (energy {:.3}), directional {:.3} (energy {:.3})",
+        g.relative_l2, g.energy_ratio, p.relative_l2, p.energy_ratio
+    );
     assert!(g.relative_l2 <= 0.40, "gather {}", g.relative_l2);
     assert!(g.relative_l2 + 0.08 <= p.relative_l2, "gather {} vs directional {}", g.relative_l2, p.relative_l2);
     // Band-0 energy: propagation holds ~1.6× the oracle's, the gather within 25 %.
@@ -42,7 +51,10 @@ fn rotated_directions_bring_few_directions_closer_to_the_converged_image() {
     let scene = common::cornell();
     let frame = |directions: u32, rotation: bool| {
         let config = Config { directions, ..config(16, Transport::Gather) };
-        let s = lpv_eval::render::RenderSettings { tuning: Tuning { rotate_directions: rotation, ..Tuning::default() }, ..lpv_eval::render::RenderSettings::new(config) };
+        let s = lpv_eval::render::RenderSettings {
+            tuning: Tuning { rotate_directions: rotation, ..Tuning::default() },
+            ..lpv_eval::render::RenderSettings::new(config)
+        };
         lpv_eval::render::render(&scene, &s).unwrap().rgb
     };
     let converged = frame(1024, false);
@@ -50,8 +62,16 @@ fn rotated_directions_bring_few_directions_closer_to_the_converged_image() {
     for (d, gain) in [(16, 0.6), (32, 0.85)] {
         let e = |rotation| lpv_eval::compare::compare_pixels(&frame(d, rotation), &converged).unwrap();
         let (plain, rotated) = (e(false), e(true));
-        eprintln!("{d} directions against 1024: plain {:.3} / {:.3}, rotated {:.3} / {:.3}", plain.relative_l2, plain.energy_ratio, rotated.relative_l2, rotated.energy_ratio);
-        assert!(rotated.relative_l2 <= gain * plain.relative_l2, "{d} directions: rotated {} against plain {}", rotated.relative_l2, plain.relative_l2);
+        eprintln!(
+            "{d} directions against 1024: plain {:.3} / {:.3}, rotated {:.3} / {:.3}",
+            plain.relative_l2, plain.energy_ratio, rotated.relative_l2, rotated.energy_ratio
+        );
+        assert!(
+            rotated.relative_l2 <= gain * plain.relative_l2,
+            "{d} directions: rotated {} against plain {}",
+            rotated.relative_l2,
+            plain.relative_l2
+        );
         assert!((rotated.energy_ratio - 1.0).abs() < 0.1, "{d} directions: rotated energy {}", rotated.energy_ratio);
         assert!(rotated.relative_l2 < last, "{d} directions: the rotated error must fall with the directions");
         last = rotated.relative_l2;

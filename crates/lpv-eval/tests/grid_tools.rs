@@ -4,8 +4,8 @@
 mod common;
 
 use glam::Vec3;
-use lpv_eval::grid_compare::{boundary_distance, compare_grids, owned_cells, surface_distance};
 use lpv::{GridSpec, ShGrid};
+use lpv_eval::grid_compare::{boundary_distance, compare_grids, owned_cells, surface_distance};
 
 #[test]
 fn compare_grids_identity_scaling_and_placement() {
@@ -84,7 +84,8 @@ fn compare_grids_owned_cells_are_the_cells_a_reader_of_the_cascades_uses() {
     let expect = (changed / (changed + sq(&b.data))).sqrt();
     assert!((m.owned_relative_l2.unwrap() - expect).abs() < 1e-9, "{:?} against {expect}", m.owned_relative_l2);
     // A single grid: its cells are all owned, the owned figures the pooled ones.
-    let m = compare_grids(&common::scaled(&common::random_grid(fine, 3), 2.0), &common::random_grid(fine, 3), None).unwrap();
+    let m = compare_grids(&common::scaled(&common::random_grid(fine, 3), 2.0), &common::random_grid(fine, 3), None)
+        .unwrap();
     assert!((m.owned_relative_l2.unwrap() - m.relative_l2).abs() < 1e-12, "{m:?}");
     assert!((m.owned_energy_ratio.unwrap() - m.energy_ratio).abs() < 1e-12, "{m:?}");
 }
@@ -114,4 +115,3 @@ fn surface_distance_of_planes() {
         .all(|&v| v == u32::MAX));
     assert_eq!(boundary_distance(&spec)[spec.index(1, 3, 2)], 1);
 }
-

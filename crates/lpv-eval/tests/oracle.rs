@@ -148,4 +148,3 @@ fn cell_centres_inside_a_solid_box_are_exactly_black() {
     }
     assert_eq!(lit_outside, 125 - 27, "every centre outside the box sees lit surfaces");
 }
-

@@ -6,8 +6,8 @@
 mod common;
 
 use glam::Vec3;
-use lpv_eval::reference::{render_reference, Tracer};
 use lpv::{Camera, Light, Scene, Triangle};
+use lpv_eval::reference::{render_reference, Tracer};
 
 fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3, albedo: Vec3) -> [Triangle; 2] {
     [Triangle { v: [a, b, c], albedo }, Triangle { v: [a, c, d], albedo }]
@@ -19,20 +19,8 @@ fn quad(a: Vec3, b: Vec3, c: Vec3, d: Vec3, albedo: Vec3) -> [Triangle; 2] {
 fn floor_beside_a_lit_wall_matches_quadrature() {
     let (af, aw) = (Vec3::new(0.8, 0.6, 0.4), Vec3::new(0.7, 0.5, 0.3));
     let mut tris = Vec::new();
-    tris.extend(quad(
-        Vec3::new(0., 0., -1.),
-        Vec3::new(2., 0., -1.),
-        Vec3::new(2., 0., 1.),
-        Vec3::new(0., 0., 1.),
-        af,
-    ));
-    tris.extend(quad(
-        Vec3::new(0., 0., -1.),
-        Vec3::new(0., 2., -1.),
-        Vec3::new(0., 2., 1.),
-        Vec3::new(0., 0., 1.),
-        aw,
-    ));
+    tris.extend(quad(Vec3::new(0., 0., -1.), Vec3::new(2., 0., -1.), Vec3::new(2., 0., 1.), Vec3::new(0., 0., 1.), af));
+    tris.extend(quad(Vec3::new(0., 0., -1.), Vec3::new(0., 2., -1.), Vec3::new(0., 2., 1.), Vec3::new(0., 0., 1.), aw));
     let lp = Vec3::new(1.0, 1.0, 0.0);
     let i = 3.0f64;
     let scene = Scene::new(tris, vec![Light::Point { position: lp, intensity: Vec3::splat(i as f32) }]).unwrap();
@@ -85,7 +73,8 @@ fn rms(a: &[[f32; 3]], b: &[[f32; 3]]) -> f64 {
 fn error_falls_as_one_over_root_spp() {
     let scene = cornell();
     let truth = render_reference(&scene, 4096, 99).unwrap();
-    let errs: Vec<f64> = [4, 16, 64].iter().map(|&n| rms(&render_reference(&scene, n, 1).unwrap().rgb, &truth.rgb)).collect();
+    let errs: Vec<f64> =
+        [4, 16, 64].iter().map(|&n| rms(&render_reference(&scene, n, 1).unwrap().rgb, &truth.rgb)).collect();
     for k in 0..2 {
         let ratio = errs[k] / errs[k + 1];
         assert!((1.6..=2.5).contains(&ratio), "RMS errors {errs:?}: ×4 spp gave ratio {ratio}");
@@ -93,7 +82,9 @@ fn error_falls_as_one_over_root_spp() {
     // The reported standard error predicts the actual error of the 64-spp image.
     let r64 = render_reference(&scene, 64, 1).unwrap();
     let predicted = r64.std_error.relative_l2;
-    let norm = (truth.rgb.iter().flat_map(|p| p.map(|c| (c as f64).powi(2))).sum::<f64>() / (3 * truth.rgb.len()) as f64).sqrt();
+    let norm = (truth.rgb.iter().flat_map(|p| p.map(|c| (c as f64).powi(2))).sum::<f64>()
+        / (3 * truth.rgb.len()) as f64)
+        .sqrt();
     let actual = errs[2] / norm;
     assert!(actual / predicted > 0.8 && actual / predicted < 1.25, "actual rel L2 {actual} vs predicted {predicted}");
 }

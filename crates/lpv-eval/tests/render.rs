@@ -4,8 +4,8 @@
 #[path = "../../../tests/common/mod.rs"]
 mod common;
 
-use lpv_eval::render::{gbuffer, gbuffer_raycast, raster_size, GbufferSource};
 use lpv::{Camera, Scene};
+use lpv_eval::render::{gbuffer, gbuffer_raycast, raster_size, GbufferSource};
 
 fn cornell(w: u32, h: u32) -> Scene {
     let mut s = Scene::from_json(&common::repo().join("scenes/cornell_spot.json")).unwrap();
@@ -26,7 +26,9 @@ fn raster_gbuffer_matches_ray_cast() {
         for (a, b) in r.px.iter().zip(&c.px) {
             match (a, b) {
                 (Some((pa, na, aa)), Some((pb, nb, ab)))
-                    if (*pa - *pb).length() < 1e-3 && na.dot(*nb) > 0.9999 && (*aa - *ab).abs().max_element() < 1e-4 =>
+                    if (*pa - *pb).length() < 1e-3
+                        && na.dot(*nb) > 0.9999
+                        && (*aa - *ab).abs().max_element() < 1e-4 =>
                 {
                     agree += 1
                 }
@@ -110,9 +112,17 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     assert!(r.rows.iter().all(|r| r.ms > 0.0 && r.metrics.relative_l2 > 0.0));
     for row in &r.rows {
         let (l2, e) = (row.grid_relative_l2.unwrap(), row.grid_energy_ratio.unwrap());
-        assert!(l2.is_finite() && l2 > 0.0 && e.is_finite() && e > 0.0, "grid {} {:?}: {l2} {e}", row.grid, row.transport);
+        assert!(
+            l2.is_finite() && l2 > 0.0 && e.is_finite() && e > 0.0,
+            "grid {} {:?}: {l2} {e}",
+            row.grid,
+            row.transport
+        );
     }
-    assert_eq!(r.oracles.iter().map(|o| (o.cells, o.rays, o.cached)).collect::<Vec<_>>(), [(8, 64, false), (16, 64, false)]);
+    assert_eq!(
+        r.oracles.iter().map(|o| (o.cells, o.rays, o.cached)).collect::<Vec<_>>(),
+        [(8, 64, false), (16, 64, false)]
+    );
     for n in [8, 16] {
         let json: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join(format!("oracle_{n}/grid.json"))).unwrap()).unwrap();
@@ -121,11 +131,18 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), lpv_eval::sweep::CSV_HEADER);
     // The cascades column was appended after the grid-space ones (an extension).
-    assert!(csv.lines().next().unwrap().ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation"));
+    assert!(csv
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation"));
     assert_eq!(csv.lines().count(), 1 + 12 + 2);
     assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.ends_with(",,,")), "{csv}");
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
-    assert_eq!(back.iter().map(|r| r.transport).collect::<Vec<_>>(), r.rows.iter().map(|r| r.transport).collect::<Vec<_>>());
+    assert_eq!(
+        back.iter().map(|r| r.transport).collect::<Vec<_>>(),
+        r.rows.iter().map(|r| r.transport).collect::<Vec<_>>()
+    );
     let grid_errs = |rows: &[lpv_eval::sweep::SweepRow]| {
         rows.iter().map(|r| (r.grid_relative_l2, r.grid_energy_ratio)).collect::<Vec<_>>()
     };
@@ -141,7 +158,10 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     let modified = |f: &str| std::fs::metadata(dir.join(f)).unwrap().modified().unwrap();
     let cached = [modified("reference/reference.exr"), modified("oracle_8/grid.exr"), modified("oracle_16/grid.exr")];
     let again = lpv_eval::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
-    assert_eq!([modified("reference/reference.exr"), modified("oracle_8/grid.exr"), modified("oracle_16/grid.exr")], cached);
+    assert_eq!(
+        [modified("reference/reference.exr"), modified("oracle_8/grid.exr"), modified("oracle_16/grid.exr")],
+        cached
+    );
     assert!(again.oracles.iter().all(|o| o.cached));
     // The cached oracle gives the same grid-space error as the computed one.
     assert_eq!(grid_errs(&again.rows), grid_errs(&r.rows));
@@ -150,12 +170,26 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
         x.rows.iter().map(|r| r.metrics).chain(x.pt.iter().map(|p| p.metrics)).collect::<Vec<_>>()
     };
     assert_eq!(errs(&again), errs(&r));
-    assert!(lpv_eval::sweep::run_sweep(&scene, &lpv_eval::sweep::SweepSpec { repeats: 2, ..spec.clone() }, &dir, false).is_err());
-    assert!(lpv_eval::sweep::run_sweep(&scene, &lpv_eval::sweep::SweepSpec { oracle_rays: 1, ..spec.clone() }, &dir, false).is_err());
+    assert!(lpv_eval::sweep::run_sweep(
+        &scene,
+        &lpv_eval::sweep::SweepSpec { repeats: 2, ..spec.clone() },
+        &dir,
+        false
+    )
+    .is_err());
+    assert!(lpv_eval::sweep::run_sweep(
+        &scene,
+        &lpv_eval::sweep::SweepSpec { oracle_rays: 1, ..spec.clone() },
+        &dir,
+        false
+    )
+    .is_err());
     // Without an oracle the columns are empty and the grid-space chart is gone.
     let none = lpv_eval::sweep::SweepSpec { grids: vec![8], occlusion: vec![true], oracle_rays: 0, ..spec };
     let r = lpv_eval::sweep::run_sweep(&scene, &none, &dir, false).unwrap();
-    assert!(r.oracles.is_empty() && r.rows.iter().all(|r| r.grid_relative_l2.is_none() && r.grid_energy_ratio.is_none()));
+    assert!(
+        r.oracles.is_empty() && r.rows.iter().all(|r| r.grid_relative_l2.is_none() && r.grid_energy_ratio.is_none())
+    );
     assert!(!dir.join("pareto_grid.svg").exists() && !dir.join("pareto_grid.png").exists());
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
     assert_eq!((back.len(), back[0].grid_relative_l2), (3, None));
@@ -186,8 +220,26 @@ fn the_sweep_sweeps_gather_directions_and_their_rotation_where_they_apply() {
     // rotation do not apply).
     let keys: Vec<_> = r.rows.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation)).collect();
     let g = lpv::Transport::Gather;
-    assert_eq!(keys, [(g, 1, 16, false), (g, 1, 16, true), (g, 1, 32, false), (g, 1, 32, true), (g, 2, 16, false), (g, 2, 32, false), (lpv::Transport::Directional, 1, 0, false)]);
-    let m = |d, rot| r.rows.iter().find(|x| x.cascades == 1 && x.directions == d && x.rotation == rot && x.transport == g).unwrap().metrics.relative_l2;
+    assert_eq!(
+        keys,
+        [
+            (g, 1, 16, false),
+            (g, 1, 16, true),
+            (g, 1, 32, false),
+            (g, 1, 32, true),
+            (g, 2, 16, false),
+            (g, 2, 32, false),
+            (lpv::Transport::Directional, 1, 0, false)
+        ]
+    );
+    let m = |d, rot| {
+        r.rows
+            .iter()
+            .find(|x| x.cascades == 1 && x.directions == d && x.rotation == rot && x.transport == g)
+            .unwrap()
+            .metrics
+            .relative_l2
+    };
     assert_ne!(m(16, false), m(16, true), "the rotation must change the image");
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.ends_with(",1,16,on")), "{csv}");

@@ -5,8 +5,8 @@
 #[path = "../../../tests/common/mod.rs"]
 mod common;
 
-use lpv_eval::stability::{self, Leak, LeakScene, Lookup, LEAK_WALL};
 use lpv::{Config, Device, GridPlacement, Lpv, Scene, Tuning};
+use lpv_eval::stability::{self, Leak, LeakScene, Lookup, LEAK_WALL};
 
 /// The devices to test: the CPU twin, and OpenCL when a device exists.
 fn devices() -> Vec<Device> {
@@ -42,9 +42,16 @@ fn with_occlusion_no_step_gains_energy_in_random_scenes() {
                     transport: stability::PROPAGATION_TRANSPORT,
                     ..Config::default()
                 };
-                let g = Lpv::with_tuning(cfg, Tuning { occlusion_first_step: first, ..Tuning::default() }).unwrap().compute(&scene).unwrap();
+                let g = Lpv::with_tuning(cfg, Tuning { occlusion_first_step: first, ..Tuning::default() })
+                    .unwrap()
+                    .compute(&scene)
+                    .unwrap();
                 let gains = stability::frame_gains(&g);
-                assert!(gains.max <= 1.0 + 1e-6, "{device:?} seed {seed} first-step occlusion {first}: max gain {}", gains.max);
+                assert!(
+                    gains.max <= 1.0 + 1e-6,
+                    "{device:?} seed {seed} first-step occlusion {first}: max gain {}",
+                    gains.max
+                );
                 // Occlusion really removes light somewhere along the way.
                 assert!(gains.min < 0.999, "{device:?} seed {seed}: min gain {}", gains.min);
             }
@@ -57,7 +64,9 @@ fn a_thousand_steps_stay_finite_and_bounded() {
     let cornell = common::cornell();
     let random = common::random_scene(5, 60);
     for device in devices() {
-        for (name, scene, occlusion) in [("cornell", &cornell, true), ("cornell", &cornell, false), ("random", &random, true)] {
+        for (name, scene, occlusion) in
+            [("cornell", &cornell, true), ("cornell", &cornell, false), ("random", &random, true)]
+        {
             let r = stability::long_run(scene, device, 12, 64, 1000, occlusion).unwrap();
             assert!(r.finite, "{device:?} {name} occlusion {occlusion}: non-finite value after 1000 steps");
             assert!(r.bounded(), "{device:?} {name} occlusion {occlusion}: {r:?}");
@@ -81,7 +90,8 @@ fn the_leak_scene_has_a_lit_and_a_dark_room_and_a_sub_cell_wall() {
     assert!((u.fract() - 0.5).abs() < 1e-4, "wall at cell coordinate {u}");
     // No direct light reaches the dark room: every VPL is in the lit room.
     let cfg = stability::leak_config(Device::Cpu, true, true).unwrap();
-    let texels = lpv::cpu::rsm::render(&s.scene.triangles, &lpv::rsm::views_for_lights(&s.scene.lights, s.scene.bounds()), 256);
+    let texels =
+        lpv::cpu::rsm::render(&s.scene.triangles, &lpv::rsm::views_for_lights(&s.scene.lights, s.scene.bounds()), 256);
     let mut lit = 0;
     for (p, nf) in texels.pos_area.iter().zip(&texels.nrm_flag) {
         if nf[3] > 0.0 {
@@ -105,7 +115,10 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
         let damped = stability::irradiance_lookup(&g, p, n, Lookup { derivative_damping: true, ..Lookup::default() });
         let plain = g.irradiance(p + h * n, n);
         for c in 0..3 {
-            assert!(damped[c] <= plain[c] && damped[c] >= plain[c].min(0.0), "damping must only scale down: {damped} vs {plain}");
+            assert!(
+                damped[c] <= plain[c] && damped[c] >= plain[c].min(0.0),
+                "damping must only scale down: {damped} vs {plain}"
+            );
         }
     }
 }
@@ -132,17 +145,26 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     assert!((0.03..=0.05).contains(&on) && on <= 0.3 * off, "GV on {on} vs off {off}");
     let face = |occ| leak(&base, stability::leak_config(Device::Cpu, false, occ).unwrap(), plain).ratio();
     let (face_off, face_on) = (face(false), face(true));
-    assert!((0.15..=0.23).contains(&face_off) && (0.025..=0.045).contains(&face_on), "wall on a cell face: off {face_off} on {face_on}");
+    assert!(
+        (0.15..=0.23).contains(&face_off) && (0.025..=0.045).contains(&face_on),
+        "wall on a cell face: off {face_off} on {face_on}"
+    );
 
     let (c_on, t_on) = cfg(true);
     let g_on = Lpv::with_tuning(c_on, t_on).unwrap().compute(&base.scene).unwrap();
-    let at = |d: f32, damp: bool| stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio();
+    let at = |d: f32, damp: bool| {
+        stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio()
+    };
     // The default lookup is 1 cell: the same figure.
     assert_eq!(at(1.0, false), on);
     // Past a cell the offset hardly matters; closer, the read reaches the cells the wall's
     // planes split, and leaks far more.
     assert!((0.9 * on..=1.15 * on).contains(&at(1.5, false)), "lookup offset 1.5: {} vs {on}", at(1.5, false));
-    assert!(at(0.25, false) > 2.0 * on && at(0.25, false) <= 6.0 * on, "a smaller offset leaks more: {}", at(0.25, false));
+    assert!(
+        at(0.25, false) > 2.0 * on && at(0.25, false) <= 6.0 * on,
+        "a smaller offset leaks more: {}",
+        at(0.25, false)
+    );
     let damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).ratio();
     assert!(damped < on && damped >= 0.9 * on, "derivative damping {damped} vs {on}");
     // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
@@ -156,7 +178,10 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let pplain = Lookup::for_transport(prop);
     let d_off = leak(&base, pcfg(false), pplain).ratio();
     let d_on = leak(&base, pcfg(true), pplain).ratio();
-    assert!((0.08..=0.14).contains(&d_off) && (0.06..=0.10).contains(&d_on) && d_on < d_off, "directional: off {d_off} on {d_on}");
+    assert!(
+        (0.08..=0.14).contains(&d_off) && (0.06..=0.10).contains(&d_on) && d_on < d_off,
+        "directional: off {d_off} on {d_on}"
+    );
     let first_step = |(c, t): (Config, Tuning)| (c, Tuning { occlusion_first_step: true, ..t });
     let first = leak(&base, first_step(pcfg(true)), pplain).ratio();
     assert!(first < d_on && first >= 0.9 * d_on, "first-step occlusion {first} vs {d_on}");
@@ -196,10 +221,21 @@ fn a_zero_power_light_adds_only_geometry_volume() {
         let b = Lpv::with_tuning(c, t).unwrap().compute(&pt.scene).unwrap();
         // Equal up to summation order: the zero texels shift the split between the 2 private grids.
         let close = |x: [f64; 3], y: [f64; 3]| (0..3).all(|c| (x[c] - y[c]).abs() <= 1e-6 * x[c].abs());
-        assert!(close(a.stats.injected_flux, b.stats.injected_flux), "{device:?}: {:?} vs {:?}", a.stats.injected_flux, b.stats.injected_flux);
+        assert!(
+            close(a.stats.injected_flux, b.stats.injected_flux),
+            "{device:?}: {:?} vs {:?}",
+            a.stats.injected_flux,
+            b.stats.injected_flux
+        );
         assert!(close(a.stats.flux_per_step[0], b.stats.flux_per_step[0]), "{device:?}: step 1 is not occluded");
-        assert!(b.stats.flux_per_step.last().unwrap()[0] < a.stats.flux_per_step.last().unwrap()[0], "{device:?}: the extra GV blocks nothing");
-        assert!(b.stats.vpl_count > a.stats.vpl_count, "{device:?}: the zero light's texels are counted as VPLs of zero flux");
+        assert!(
+            b.stats.flux_per_step.last().unwrap()[0] < a.stats.flux_per_step.last().unwrap()[0],
+            "{device:?}: the extra GV blocks nothing"
+        );
+        assert!(
+            b.stats.vpl_count > a.stats.vpl_count,
+            "{device:?}: the zero light's texels are counted as VPLs of zero flux"
+        );
         // Alone, a zero light gives a zero grid (tests/invariants.rs) — GV without light.
         let dark = Scene::new(pt.scene.triangles.clone(), vec![stability::gv_point_in_dark_room()]).unwrap();
         let z = Lpv::with_tuning(c, t).unwrap().compute(&dark).unwrap();
@@ -220,7 +256,8 @@ fn leak_ratios_are_the_same_on_the_twin_and_opencl() {
 
 #[test]
 fn frames_are_deterministic_and_the_twin_equals_opencl() {
-    let cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() };
+    let cfg =
+        Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() };
     let d = stability::determinism(&common::cornell(), cfg, Device::Auto).unwrap();
     assert!(d.ok(), "{d:?}");
     assert!(d.cpu_runs_identical);
@@ -230,7 +267,6 @@ fn frames_are_deterministic_and_the_twin_equals_opencl() {
         assert!(d.cpu_vs_opencl_worst_ratio_to_tolerance.unwrap() <= 1.0);
     }
 }
-
 
 #[test]
 fn the_path_traced_leak_is_zero() {
@@ -252,7 +288,16 @@ fn flicker_of_a_slowly_moving_light() {
     // cell per frame (4 cells in all), its reference at 64 spp (the full one: 100 frames,
     // 64², 32 cells, 32 spp, 0.05 cell, 512 spp). CPU twin = OpenCL. The snapped grid makes
     // no whole-cell jump in 20 frames, so it equals the fitted grid. Figures below.
-    let s = stability::FlickerSettings { frames: 20, image: 32, cells: 16, rsm: 256, steps: 8, spp: 16, camera_step_cells: 0.2, camera_spp: 64 };
+    let s = stability::FlickerSettings {
+        frames: 20,
+        image: 32,
+        cells: 16,
+        rsm: 256,
+        steps: 8,
+        spp: 16,
+        camera_step_cells: 0.2,
+        camera_spp: 64,
+    };
     let v = stability::flicker(&common::cornell(), Device::Cpu, s).unwrap();
     for f in &v {
         eprintln!(
@@ -289,7 +334,11 @@ fn flicker_of_a_slowly_moving_light() {
     // docs/STABILITY.md. The directional propagation at 32 cells gave 8.04 / 8.43 / 1.23 /
     // 5.97 / 2.39 / 16.6 for the first six and the rotating spot.
     let fitted = r("flicker_ratio").ratio();
-    assert!((0.7..=1.4).contains(&fitted) && mcr("flicker_ratio") <= 2.0, "spot, fitted grid: {fitted} (max-change ratio {})", mcr("flicker_ratio"));
+    assert!(
+        (0.7..=1.4).contains(&fitted) && mcr("flicker_ratio") <= 2.0,
+        "spot, fitted grid: {fitted} (max-change ratio {})",
+        mcr("flicker_ratio")
+    );
     let off = r("flicker_ratio_rsm_blend_off").ratio();
     assert!((1.4..=2.2).contains(&off) && fitted <= 0.8 * off, "spot without the blend: {off} (with: {fitted})");
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
@@ -304,22 +353,49 @@ fn flicker_of_a_slowly_moving_light() {
     // …but it changes in jumps: the held light pops by more than the reference ever
     // changes in one frame, which the blend does not.
     assert!(texel.lpv_max_change > 2.0 * texel.reference_max_change, "{texel:?}");
-    assert!(mcr("flicker_ratio_spot_rsm_texel_snapped") > 2.0 * mcr("flicker_ratio"), "the quantised spot pops, the blended one does not");
+    assert!(
+        mcr("flicker_ratio_spot_rsm_texel_snapped") > 2.0 * mcr("flicker_ratio"),
+        "the quantised spot pops, the blended one does not"
+    );
     let dir = r("flicker_ratio_directional").ratio();
-    assert!((1.0..=1.8).contains(&dir) && (1.5..=3.0).contains(&mcr("flicker_ratio_directional")), "directional: {dir} (max-change ratio {})", mcr("flicker_ratio_directional"));
+    assert!(
+        (1.0..=1.8).contains(&dir) && (1.5..=3.0).contains(&mcr("flicker_ratio_directional")),
+        "directional: {dir} (max-change ratio {})",
+        mcr("flicker_ratio_directional")
+    );
     let dir_off = r("flicker_ratio_directional_rsm_blend_off").ratio();
-    assert!((3.0..=5.0).contains(&dir_off) && (4.0..=8.0).contains(&mcr("flicker_ratio_directional_rsm_blend_off")), "directional without the blend: {dir_off}");
+    assert!(
+        (3.0..=5.0).contains(&dir_off) && (4.0..=8.0).contains(&mcr("flicker_ratio_directional_rsm_blend_off")),
+        "directional without the blend: {dir_off}"
+    );
     let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
     assert!(dir_q > 1.0 && dir_q < dir_off, "directional quantised: {dir_q} vs {dir_off} unblended");
-    assert!(mcr("flicker_ratio_directional_rsm_texel_snapped") > mcr("flicker_ratio_directional"), "the quantised light pops");
+    assert!(
+        mcr("flicker_ratio_directional_rsm_texel_snapped") > mcr("flicker_ratio_directional"),
+        "the quantised light pops"
+    );
     let rot = r("flicker_ratio_spot_rotating").ratio();
-    assert!((1.0..=1.8).contains(&rot) && (1.5..=3.0).contains(&mcr("flicker_ratio_spot_rotating")), "rotating spot: {rot} (max-change ratio {})", mcr("flicker_ratio_spot_rotating"));
+    assert!(
+        (1.0..=1.8).contains(&rot) && (1.5..=3.0).contains(&mcr("flicker_ratio_spot_rotating")),
+        "rotating spot: {rot} (max-change ratio {})",
+        mcr("flicker_ratio_spot_rotating")
+    );
     let point = r("flicker_ratio_point").ratio();
     let point_off = r("flicker_ratio_point_rsm_blend_off").ratio();
-    assert!((0.6..=1.3).contains(&point) && mcr("flicker_ratio_point") <= 2.0, "point light: {point} (max-change ratio {})", mcr("flicker_ratio_point"));
-    assert!((1.5..=2.6).contains(&point_off) && point <= 0.6 * point_off, "point light without the blend: {point_off} (with: {point})");
+    assert!(
+        (0.6..=1.3).contains(&point) && mcr("flicker_ratio_point") <= 2.0,
+        "point light: {point} (max-change ratio {})",
+        mcr("flicker_ratio_point")
+    );
+    assert!(
+        (1.5..=2.6).contains(&point_off) && point <= 0.6 * point_off,
+        "point light without the blend: {point_off} (with: {point})"
+    );
     let rot_off = r("flicker_ratio_spot_rotating_rsm_blend_off").ratio();
-    assert!((4.0..=7.5).contains(&rot_off) && rot <= 0.5 * rot_off, "rotating spot without the blend: {rot_off} (with: {rot})");
+    assert!(
+        (4.0..=7.5).contains(&rot_off) && rot <= 0.5 * rot_off,
+        "rotating spot without the blend: {rot_off} (with: {rot})"
+    );
 
     // The camera moving: the fitted grid never moves (one grid for all frames), the
     // cascades move only after the camera moved more than one of their cells (hysteresis),
@@ -329,7 +405,11 @@ fn flicker_of_a_slowly_moving_light() {
     let cas = r("flicker_ratio_camera_moving");
     assert_eq!(cas.cascade_moves.len(), 3);
     assert_eq!(cas.distinct_lpv_frames, cas.grid_moves + 1);
-    assert!(cas.cascade_moves[0] >= 2 && cas.cascade_moves[0] <= 4, "finest cascade: {:?} over 4 of its cells", cas.cascade_moves);
+    assert!(
+        cas.cascade_moves[0] >= 2 && cas.cascade_moves[0] <= 4,
+        "finest cascade: {:?} over 4 of its cells",
+        cas.cascade_moves
+    );
     assert!(cas.cascade_moves[1] <= 2 && cas.cascade_moves[2] == 0, "{:?}", cas.cascade_moves);
     // Both see the same camera path, so the same reference.
     assert_eq!((cas.reference_change, cas.reference_max_change), (fit.reference_change, fit.reference_max_change));
@@ -358,7 +438,12 @@ fn the_fitted_grid_does_not_move_with_the_camera() {
     // Through Lpv::compute: the camera path of the camera-moving flicker, first and last frame.
     let sc = common::cornell();
     let (lo, hi) = sc.bounds();
-    let cfg = Config { grid: GridPlacement::FitScene { cells: 8 }, rsm_resolution: 32, device: Device::Cpu, ..Config::default() };
+    let cfg = Config {
+        grid: GridPlacement::FitScene { cells: 8 },
+        rsm_resolution: 32,
+        device: Device::Cpu,
+        ..Config::default()
+    };
     let c0 = stability::flicker_camera(lo, hi, sc.camera.unwrap(), 16);
     let mut lpv = Lpv::new(cfg).unwrap();
     let mut specs = Vec::new();
@@ -383,10 +468,18 @@ fn the_path_traced_change_is_not_monte_carlo_noise() {
     let b = lpv_eval::reference::render_reference(&sc, 8, stability::REFERENCE_SEED).unwrap();
     assert_eq!(stability::mean_relative_change(&[a.rgb.clone(), b.rgb]), 0.0);
     let c = |spp| {
-        let s = stability::FlickerSettings { frames: 6, image: 24, cells: 8, rsm: 64, steps: 4, spp, camera_step_cells: 0.05, camera_spp: spp };
+        let s = stability::FlickerSettings {
+            frames: 6,
+            image: 24,
+            cells: 8,
+            rsm: 64,
+            steps: 4,
+            spp,
+            camera_step_cells: 0.05,
+            camera_spp: spp,
+        };
         stability::flicker(&sc, Device::Cpu, s).unwrap()[0].reference_change
     };
     let (lo, hi) = (c(8), c(64));
     assert!(lo > 0.0 && (lo / hi - 1.0).abs() <= 0.35, "reference change {lo} at 8 spp vs {hi} at 64");
 }
-

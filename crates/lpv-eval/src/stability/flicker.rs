@@ -23,7 +23,7 @@ pub struct FlickerSettings {
     /// Path-traced samples per pixel of the camera-moving sequences' reference frames: more
     /// than `spp`, since a moving camera decorrelates the paths (each frame's primary hits
     /// move), so the reference's frame-to-frame change carries Monte Carlo noise that only
-    /// falls slowly with the samples (docs/STABILITY.md).
+    /// falls slowly with the samples.
     pub camera_spp: u32,
 }
 
@@ -32,7 +32,16 @@ impl Default for FlickerSettings {
     /// camera [`CAMERA_STEP_CELLS`] of the finest cascade's cell per frame, 512 spp for the
     /// camera-moving references.
     fn default() -> Self {
-        FlickerSettings { frames: 100, image: 64, cells: 32, rsm: 256, steps: 8, spp: 32, camera_step_cells: CAMERA_STEP_CELLS, camera_spp: 512 }
+        FlickerSettings {
+            frames: 100,
+            image: 64,
+            cells: 32,
+            rsm: 256,
+            steps: 8,
+            spp: 32,
+            camera_step_cells: CAMERA_STEP_CELLS,
+            camera_spp: 512,
+        }
     }
 }
 
@@ -56,7 +65,13 @@ pub fn flicker_camera_direction() -> Vec3 {
 /// the back wall, with `like`'s field of view and up vector on an `image²` raster.
 pub fn flicker_camera(lo: Vec3, hi: Vec3, like: Camera, image: u32) -> Camera {
     let c = 0.5 * (lo + hi);
-    Camera { position: Vec3::new(c.x, c.y, c.z + 0.45 * (hi.z - lo.z)), look_at: Vec3::new(c.x, c.y, lo.z), width: image, height: image, ..like }
+    Camera {
+        position: Vec3::new(c.x, c.y, c.z + 0.45 * (hi.z - lo.z)),
+        look_at: Vec3::new(c.x, c.y, lo.z),
+        width: image,
+        height: image,
+        ..like
+    }
 }
 
 /// Fraction of a cell the light moves per frame.
@@ -234,7 +249,8 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let dx = FLICKER_STEP_CELLS * cell;
     let depth = hi.z - lo.z;
     let g = crate::render::gbuffer(&with_light(scene, cam, scene.lights[0]), None)?;
-    let spot = |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
+    let spot =
+        |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
     let dir = |a: f32| Light::Directional { direction: yaw(flicker_directional(), a), irradiance: Vec3::splat(5.0) };
     // One pipeline per grid placement in use (OpenCL programs are built once per pipeline).
     let mut pipes: Vec<((GridPlacement, bool), Lpv)> = Vec::new();
@@ -246,7 +262,10 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
                 if pipes.len() >= 4 {
                     pipes.remove(0);
                 }
-                pipes.push(((grid, blend), Lpv::with_tuning(Config { grid, ..cfg }, Tuning { rsm_blend: blend, ..Tuning::default() })?));
+                pipes.push((
+                    (grid, blend),
+                    Lpv::with_tuning(Config { grid, ..cfg }, Tuning { rsm_blend: blend, ..Tuning::default() })?,
+                ));
                 pipes.len() - 1
             }
         };
@@ -274,7 +293,9 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let ref_seq = |lights: Vec<Light>| -> Result<(f64, f64)> {
         let imgs = lights
             .into_iter()
-            .map(|l| crate::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb))
+            .map(|l| {
+                crate::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb)
+            })
             .collect::<Result<Vec<_>>>()?;
         Ok(change_stats(&imgs))
     };
@@ -303,8 +324,14 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     // Spot.
     let xs: Vec<f32> = ks.iter().map(|&k| position.x + k as f32 * dx).collect();
     let spot_ref = ref_seq(xs.iter().map(|&x| spot(x)).collect())?;
-    push("flicker_ratio", "spot moving along x, fitted (static) grid".into(), lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), on)?, spot_ref);
-    let follow = |shift: f32| GridPlacement::FitBounds { min: lo + Vec3::X * shift, max: hi + Vec3::X * shift, cells: s.cells };
+    push(
+        "flicker_ratio",
+        "spot moving along x, fitted (static) grid".into(),
+        lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), on)?,
+        spot_ref,
+    );
+    let follow =
+        |shift: f32| GridPlacement::FitBounds { min: lo + Vec3::X * shift, max: hi + Vec3::X * shift, cells: s.cells };
     push(
         "flicker_ratio_spot_grid_follows_light_unsnapped",
         "spot; grid translated with the spot (unsnapped)".into(),
@@ -322,7 +349,10 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     push(
         "flicker_ratio_spot_rsm_texel_snapped",
         format!("spot; fitted grid; light x quantised to the RSM texel footprint on the floor ({texel:.5})"),
-        lpv_seq(xs.iter().map(|&x| (spot(position.x + ((x - position.x) / texel).round() * texel), fitted)).collect(), on)?,
+        lpv_seq(
+            xs.iter().map(|&x| (spot(position.x + ((x - position.x) / texel).round() * texel), fitted)).collect(),
+            on,
+        )?,
         spot_ref,
     );
 
@@ -330,7 +360,12 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let da = dx / depth;
     let angles: Vec<f32> = ks.iter().map(|&k| k as f32 * da).collect();
     let dir_ref = ref_seq(angles.iter().map(|&a| dir(a)).collect())?;
-    push("flicker_ratio_directional", "directional light rotating about y, fitted grid".into(), lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), on)?, dir_ref);
+    push(
+        "flicker_ratio_directional",
+        "directional light rotating about y, fitted grid".into(),
+        lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), on)?,
+        dir_ref,
+    );
     let view = lpv::rsm::views_for_lights(&[dir(0.0)], (lo, hi))[0];
     let tex_a = 2.0 * view.sx / s.rsm as f32 / depth;
     push(
@@ -356,9 +391,17 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     );
     // Point light (the Cornell point scene's: the spot's position + (0.3, −0.4, 0.2), 3 W/sr)
     // moving along +x like the spot, with and without the blend.
-    let pnt = |x: f32| Light::Point { position: Vec3::new(x + POINT_OFFSET.x, position.y + POINT_OFFSET.y, position.z + POINT_OFFSET.z), intensity: Vec3::splat(POINT_INTENSITY) };
+    let pnt = |x: f32| Light::Point {
+        position: Vec3::new(x + POINT_OFFSET.x, position.y + POINT_OFFSET.y, position.z + POINT_OFFSET.z),
+        intensity: Vec3::splat(POINT_INTENSITY),
+    };
     let point_ref = ref_seq(xs.iter().map(|&x| pnt(x)).collect())?;
-    push("flicker_ratio_point", "point light moving along x, fitted grid".into(), lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), on)?, point_ref);
+    push(
+        "flicker_ratio_point",
+        "point light moving along x, fitted grid".into(),
+        lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), on)?,
+        point_ref,
+    );
     push(
         "flicker_ratio_point_rsm_blend_off",
         "point light moving along x, fitted grid, RSM lattice blend off".into(),
@@ -436,7 +479,10 @@ pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> 
         })
         .collect();
     let gbufs = scenes.iter().map(|sc| crate::render::gbuffer(sc, None)).collect::<Result<Vec<_>>>()?;
-    let refs = scenes.iter().map(|sc| crate::reference::render_reference(sc, s.camera_spp, REFERENCE_SEED).map(|r| r.rgb)).collect::<Result<Vec<_>>>()?;
+    let refs = scenes
+        .iter()
+        .map(|sc| crate::reference::render_reference(sc, s.camera_spp, REFERENCE_SEED).map(|r| r.rgb))
+        .collect::<Result<Vec<_>>>()?;
     let (reference_change, reference_max_change) = change_stats(&refs);
     let offset = cfg.transport.default_offset_cells();
     let mut out = Vec::new();

@@ -147,7 +147,12 @@ pub const LEAK_SAMPLES: usize = 8;
 pub fn measure_leak(grid: &ShGrid, rooms: &LeakScene, lookup: Lookup) -> Leak {
     let mean = |room: &Room| {
         let pts = room.surface_samples(LEAK_SAMPLES);
-        let sum: f64 = pts.iter().map(|&(p, n)| irradiance_lookup(grid, p, n, lookup).to_array().iter().map(|&v| v as f64).sum::<f64>() / 3.0).sum();
+        let sum: f64 = pts
+            .iter()
+            .map(|&(p, n)| {
+                irradiance_lookup(grid, p, n, lookup).to_array().iter().map(|&v| v as f64).sum::<f64>() / 3.0
+            })
+            .sum();
         sum / pts.len() as f64
     };
     Leak { lit: mean(&rooms.lit), dark: mean(&rooms.dark) }
@@ -161,8 +166,20 @@ pub fn leak_config(device: Device, wall_mid_cell: bool, occlusion: bool) -> Resu
 }
 
 /// [`leak_config`] with the transport `transport`.
-pub fn leak_config_with(device: Device, wall_mid_cell: bool, occlusion: bool, transport: lpv::Transport) -> Result<(Config, Tuning)> {
-    let config = Config { grid: GridPlacement::Fixed(leak_grid(wall_mid_cell)?), rsm_resolution: 256, steps: 16, device, transport, ..Config::default() };
+pub fn leak_config_with(
+    device: Device,
+    wall_mid_cell: bool,
+    occlusion: bool,
+    transport: lpv::Transport,
+) -> Result<(Config, Tuning)> {
+    let config = Config {
+        grid: GridPlacement::Fixed(leak_grid(wall_mid_cell)?),
+        rsm_resolution: 256,
+        steps: 16,
+        device,
+        transport,
+        ..Config::default()
+    };
     Ok((config, Tuning { occlusion, ..Tuning::default() }))
 }
 
@@ -213,7 +230,9 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     let tr = super::measured_transport();
     let prop = super::PROPAGATION_TRANSPORT;
     let mut out = Vec::new();
-    let mut push = |key: &str, what: &str, leak: Leak, transport: lpv::Transport, lookup: Lookup| out.push(LeakVariant { key: key.into(), what: what.into(), leak, transport, lookup });
+    let mut push = |key: &str, what: &str, leak: Leak, transport: lpv::Transport, lookup: Lookup| {
+        out.push(LeakVariant { key: key.into(), what: what.into(), leak, transport, lookup })
+    };
     let plain = Lookup::for_transport(tr);
     let frame = |scene: &Scene, (c, t): (Config, Tuning)| -> Result<ShGrid> { Lpv::with_tuning(c, t)?.compute(scene) };
     let first_step = |(c, t): (Config, Tuning)| (c, Tuning { occlusion_first_step: true, ..t });
@@ -221,35 +240,99 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     let off = frame(&base.scene, leak_config(device, true, false)?)?;
     push("leak_ratio_gv_off", "no occlusion, wall mid-cell", measure_leak(&off, &base, plain), tr, plain);
     let on = frame(&base.scene, leak_config(device, true, true)?)?;
-    push("leak_ratio_gv_on", "GV occlusion (default config), wall mid-cell", measure_leak(&on, &base, plain), tr, plain);
+    push(
+        "leak_ratio_gv_on",
+        "GV occlusion (default config), wall mid-cell",
+        measure_leak(&on, &base, plain),
+        tr,
+        plain,
+    );
     let off_face = frame(&base.scene, leak_config(device, false, false)?)?;
-    push("leak_ratio_gv_off_wall_on_cell_face", "no occlusion, wall on a cell face", measure_leak(&off_face, &base, plain), tr, plain);
+    push(
+        "leak_ratio_gv_off_wall_on_cell_face",
+        "no occlusion, wall on a cell face",
+        measure_leak(&off_face, &base, plain),
+        tr,
+        plain,
+    );
     let on_face = frame(&base.scene, leak_config(device, false, true)?)?;
-    push("leak_ratio_gv_on_wall_on_cell_face", "GV occlusion, wall on a cell face", measure_leak(&on_face, &base, plain), tr, plain);
+    push(
+        "leak_ratio_gv_on_wall_on_cell_face",
+        "GV occlusion, wall on a cell face",
+        measure_leak(&on_face, &base, plain),
+        tr,
+        plain,
+    );
 
-    for (key, d) in [("leak_ratio_gv_on_lookup_offset_0_25_cell", 0.25), ("leak_ratio_gv_on_lookup_offset_1_cell", 1.0), ("leak_ratio_gv_on_lookup_offset_1_5_cell", 1.5)] {
+    for (key, d) in [
+        ("leak_ratio_gv_on_lookup_offset_0_25_cell", 0.25),
+        ("leak_ratio_gv_on_lookup_offset_1_cell", 1.0),
+        ("leak_ratio_gv_on_lookup_offset_1_5_cell", 1.5),
+    ] {
         let l = Lookup { offset_cells: d, derivative_damping: false };
         push(key, &format!("GV on, lookup at p + {d}·s·n"), measure_leak(&on, &base, l), tr, l);
     }
     let damp = Lookup { derivative_damping: true, ..plain };
-    push("leak_ratio_gv_on_derivative_damping", "GV on, directional-derivative damping at lookup", measure_leak(&on, &base, damp), tr, damp);
-    push("leak_ratio_gv_off_derivative_damping", "GV off, directional-derivative damping at lookup", measure_leak(&off, &base, damp), tr, damp);
+    push(
+        "leak_ratio_gv_on_derivative_damping",
+        "GV on, directional-derivative damping at lookup",
+        measure_leak(&on, &base, damp),
+        tr,
+        damp,
+    );
+    push(
+        "leak_ratio_gv_off_derivative_damping",
+        "GV off, directional-derivative damping at lookup",
+        measure_leak(&off, &base, damp),
+        tr,
+        damp,
+    );
 
     // Propagation only: the directional transport, its own plain lookup (half a cell).
     let pplain = Lookup::for_transport(prop);
     let d_off = frame(&base.scene, leak_config_with(device, true, false, prop)?)?;
-    push("leak_ratio_gv_off_directional", "directional propagation, no occlusion, wall mid-cell", measure_leak(&d_off, &base, pplain), prop, pplain);
+    push(
+        "leak_ratio_gv_off_directional",
+        "directional propagation, no occlusion, wall mid-cell",
+        measure_leak(&d_off, &base, pplain),
+        prop,
+        pplain,
+    );
     let d_on = frame(&base.scene, leak_config_with(device, true, true, prop)?)?;
-    push("leak_ratio_gv_on_directional", "directional propagation, GV occlusion, wall mid-cell", measure_leak(&d_on, &base, pplain), prop, pplain);
+    push(
+        "leak_ratio_gv_on_directional",
+        "directional propagation, GV occlusion, wall mid-cell",
+        measure_leak(&d_on, &base, pplain),
+        prop,
+        pplain,
+    );
     let first = frame(&base.scene, first_step(leak_config_with(device, true, true, prop)?))?;
-    push("leak_ratio_gv_on_occlusion_first_step", "directional propagation, GV on, occlusion on the first step too", measure_leak(&first, &base, pplain), prop, pplain);
+    push(
+        "leak_ratio_gv_on_occlusion_first_step",
+        "directional propagation, GV on, occlusion on the first step too",
+        measure_leak(&first, &base, pplain),
+        prop,
+        pplain,
+    );
 
     let pt = LeakScene::new(LEAK_WALL, &[gv_point_in_dark_room()])?;
     let gv_pt = frame(&pt.scene, leak_config(device, true, true)?)?;
-    push("leak_ratio_gv_on_extra_gv_point_view_dark_room", "GV on, + zero-intensity point light in the dark room (GV from its 6 faces)", measure_leak(&gv_pt, &pt, plain), tr, plain);
+    push(
+        "leak_ratio_gv_on_extra_gv_point_view_dark_room",
+        "GV on, + zero-intensity point light in the dark room (GV from its 6 faces)",
+        measure_leak(&gv_pt, &pt, plain),
+        tr,
+        plain,
+    );
     let dir = LeakScene::new(LEAK_WALL, &[gv_directional_from_above()])?;
     let gv_dir = frame(&dir.scene, leak_config(device, true, true)?)?;
-    push("leak_ratio_gv_on_extra_gv_directional_view", "GV on, + zero-irradiance directional light from above (sees the roofs only)", measure_leak(&gv_dir, &dir, plain), tr, plain);
+    push(
+        "leak_ratio_gv_on_extra_gv_directional_view",
+        "GV on, + zero-irradiance directional light from above (sees the roofs only)",
+        measure_leak(&gv_dir, &dir, plain),
+        tr,
+        plain,
+    );
 
     // First-step occlusion is a no-op for the gather; kept in the settings so that the
     // variant is the same set of settings on every transport.

@@ -4,7 +4,7 @@
 //! `DIR/stability.json` (see [`Report::to_json`]).
 //!
 //! Nothing here changes the pipeline: the mitigations are either configuration
-//! ([`Config::occlusion_first_step`], extra zero-power lights that only add geometry-volume
+//! ([`lpv::Tuning::occlusion_first_step`], extra zero-power lights that only add geometry-volume
 //! texels) or happen at lookup ([`irradiance_lookup`]).
 //!
 //! The path-traced leak ratio ([`measure_leak_reference`]) and the flicker of a slowly
@@ -16,14 +16,14 @@
 //! occluded gain, 1000-step runs, first-step occlusion) with the directional propagation
 //! ([`PROPAGATION_TRANSPORT`]). `stability.json`'s `transport` object says which.
 
+use crate::reference::{SurfacePoint, Tracer};
+use glam::Vec3;
 use lpv::cpu;
 use lpv::error::{Error, Result};
 use lpv::propagate::Padded;
-use crate::reference::{SurfacePoint, Tracer};
-use lpv::scene::Camera;
 use lpv::rsm::RsmTexels;
+use lpv::scene::Camera;
 use lpv::{ClPipeline, Config, Device, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, ShGrid, Tuning};
-use glam::Vec3;
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
@@ -71,13 +71,18 @@ pub struct GainRange {
 impl GainRange {
     /// The range of `flux[k][c] / flux[k−1][c]` over `k ≥ 1` and channels with non-zero flux.
     pub fn of(flux: &[[f64; 3]]) -> GainRange {
-        let mut g = GainRange { min: f64::INFINITY, max: f64::NEG_INFINITY, max_abs_deviation: 0.0, steps: flux.len().saturating_sub(1) };
-        for k in 1..flux.len() {
-            for c in 0..3 {
-                if flux[k - 1][c] == 0.0 {
+        let mut g = GainRange {
+            min: f64::INFINITY,
+            max: f64::NEG_INFINITY,
+            max_abs_deviation: 0.0,
+            steps: flux.len().saturating_sub(1),
+        };
+        for w in flux.windows(2) {
+            for (before, after) in w[0].iter().zip(&w[1]) {
+                if *before == 0.0 {
                     continue;
                 }
-                let gain = flux[k][c] / flux[k - 1][c];
+                let gain = after / before;
                 g.min = g.min.min(gain);
                 g.max = g.max.max(gain);
                 g.max_abs_deviation = g.max_abs_deviation.max((gain - 1.0).abs());
@@ -88,7 +93,6 @@ impl GainRange {
 }
 
 pub use lpv::propagate::flux_per_grid;
-
 
 /// The OpenCL pipeline if `device` allows it and one exists; `Ok(None)` for the CPU twin.
 fn opencl_for(device: Device) -> Result<Option<ClPipeline>> {
@@ -111,10 +115,17 @@ pub fn single_vpl_gain(device: Device, steps: u32) -> Result<GainRange> {
     let spec = GridSpec::new([48, 48, 48], Vec3::splat(-24.0), 1.0)?;
     let n = Vec3::new(1.0, -2.0, 0.5).normalize();
     let p = Vec3::new(0.3, -0.2, 0.1) - 0.5 * n;
-    let rsm = RsmTexels { pos_area: vec![[p.x, p.y, p.z, 0.01]], nrm_flag: vec![[n.x, n.y, n.z, 1.0]], flux: vec![[1.0, 2.0, 3.0, 0.0]] };
+    let rsm = RsmTexels {
+        pos_area: vec![[p.x, p.y, p.z, 0.01]],
+        nrm_flag: vec![[n.x, n.y, n.z, 1.0]],
+        flux: vec![[1.0, 2.0, 3.0, 0.0]],
+    };
     let pad = Padded::new(&spec);
-    let params = PropagateParams::from_config(&Config { steps, transport: PROPAGATION_TRANSPORT, ..Config::default() }, &Tuning { occlusion: false, ..Tuning::default() })
-        .expect("a propagating transport");
+    let params = PropagateParams::from_config(
+        &Config { steps, transport: PROPAGATION_TRANSPORT, ..Config::default() },
+        &Tuning { occlusion: false, ..Tuning::default() },
+    )
+    .expect("a propagating transport");
     let inj = cpu::inject::inject(&rsm, &spec, &pad, lpv::inject::VPL_OFFSET_PROPAGATION);
     let prop = match opencl_for(device)? {
         Some(mut cl) => cl.propagate(&spec, &inj, &params)?,
@@ -150,7 +161,14 @@ impl LongRun {
 
 /// Runs `scene` for `steps` steps on `cells`³ (fitted) and checks the output.
 pub fn long_run(scene: &Scene, device: Device, cells: u32, rsm: u32, steps: u32, occlusion: bool) -> Result<LongRun> {
-    let cfg = Config { grid: GridPlacement::FitScene { cells }, rsm_resolution: rsm, steps, device, transport: PROPAGATION_TRANSPORT, ..Config::default() };
+    let cfg = Config {
+        grid: GridPlacement::FitScene { cells },
+        rsm_resolution: rsm,
+        steps,
+        device,
+        transport: PROPAGATION_TRANSPORT,
+        ..Config::default()
+    };
     let g = Lpv::with_tuning(cfg, Tuning { occlusion, ..Tuning::default() })?.compute(scene)?;
     let inj = g.stats.injected_flux;
     let mut finite = g.data.iter().all(|v| v.is_finite());
@@ -204,7 +222,12 @@ impl Determinism {
 pub fn determinism(scene: &Scene, base: Config, device: Device) -> Result<Determinism> {
     let mut cpu = Lpv::new(Config { device: Device::Cpu, ..base })?;
     let (a, b) = (cpu.compute(scene)?, cpu.compute(scene)?);
-    let mut d = Determinism { cpu_runs_identical: bits(&a) == bits(&b), opencl_runs_identical: None, cpu_vs_opencl_identical: None, cpu_vs_opencl_worst_ratio_to_tolerance: None };
+    let mut d = Determinism {
+        cpu_runs_identical: bits(&a) == bits(&b),
+        opencl_runs_identical: None,
+        cpu_vs_opencl_identical: None,
+        cpu_vs_opencl_worst_ratio_to_tolerance: None,
+    };
     let cl = match device {
         Device::Cpu => None,
         Device::OpenCl => Some(Lpv::new(Config { device: Device::OpenCl, ..base })?),
@@ -218,7 +241,12 @@ pub fn determinism(scene: &Scene, base: Config, device: Device) -> Result<Determ
         let (c, e) = (cl.compute(scene)?, cl.compute(scene)?);
         d.opencl_runs_identical = Some(bits(&c) == bits(&e));
         d.cpu_vs_opencl_identical = Some(bits(&a) == bits(&c));
-        let worst = a.data.iter().zip(&c.data).map(|(&x, &y)| ((x - y).abs() / (1e-5 + 1e-4 * x.abs())) as f64).fold(0f64, f64::max);
+        let worst = a
+            .data
+            .iter()
+            .zip(&c.data)
+            .map(|(&x, &y)| ((x - y).abs() / (1e-5 + 1e-4 * x.abs())) as f64)
+            .fold(0f64, f64::max);
         d.cpu_vs_opencl_worst_ratio_to_tolerance = Some(worst);
     }
     Ok(d)
@@ -276,11 +304,28 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
         long_runs.push(("opencl".to_string(), long_run(cornell, Device::OpenCl, 12, 64, 1000, true)?));
     }
     let leaks = leak_variants(main_device)?;
-    let det_cfg = Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, transport: measured_transport(), ..Config::default() };
+    let det_cfg = Config {
+        grid: GridPlacement::FitScene { cells: 16 },
+        rsm_resolution: 128,
+        steps: 8,
+        transport: measured_transport(),
+        ..Config::default()
+    };
     let determinism = determinism(cornell, det_cfg, if have_cl { Device::OpenCl } else { Device::Cpu })?;
-    let leak_reference = measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
+    let leak_reference =
+        measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
     let flicker = flicker(cornell, main_device, flicker_settings)?;
-    Ok(Report { device: device_name, gain_free, gain_occluded, long_runs, leaks, determinism, leak_reference, flicker_settings, flicker })
+    Ok(Report {
+        device: device_name,
+        gain_free,
+        gain_occluded,
+        long_runs,
+        leaks,
+        determinism,
+        leak_reference,
+        flicker_settings,
+        flicker,
+    })
 }
 
 fn gain_json(g: &GainRange) -> Value {
@@ -349,7 +394,9 @@ impl Report {
         // The cascades' pops with the camera moving: the largest change of a frame where a
         // cascade moved over the fitted grid's change in that frame.
         let find = |k: &str| self.flicker.iter().find(|v| v.key == k);
-        if let (Some(c), Some(f)) = (find("flicker_ratio_camera_moving"), find("flicker_ratio_camera_moving_fitted_grid")) {
+        if let (Some(c), Some(f)) =
+            (find("flicker_ratio_camera_moving"), find("flicker_ratio_camera_moving_fitted_grid"))
+        {
             if let Some(Value::Object(d)) = fd.get_mut(&c.key) {
                 d.insert("grid_move_frames".into(), json!(c.grid_move_frames));
                 d.insert("max_change_over_fitted_grid_at_grid_moves".into(), json!(pop_over(c, f)));
@@ -364,7 +411,8 @@ impl Report {
         }
         // Which transport measured each group of figures.
         let (prop, meas) = (PROPAGATION_TRANSPORT.name(), measured_transport().name());
-        let leak_tr: serde_json::Map<String, Value> = self.leaks.iter().map(|v| (v.key.clone(), json!(v.transport.name()))).collect();
+        let leak_tr: serde_json::Map<String, Value> =
+            self.leaks.iter().map(|v| (v.key.clone(), json!(v.transport.name()))).collect();
         m.insert(
             "transport".into(),
             json!({
@@ -389,17 +437,43 @@ impl Report {
         let g = &self.gain_free;
         let _ = writeln!(s, "device: {}", self.device);
         let _ = writeln!(s, "{:<52} value", "figure");
-        let _ = writeln!(s, "{:<52} [{:.9}, {:.9}] (max |gain-1| {:.2e}, {} steps)", "flux_gain_per_step (single VPL, no occlusion)", g.min, g.max, g.max_abs_deviation, g.steps);
+        let _ = writeln!(
+            s,
+            "{:<52} [{:.9}, {:.9}] (max |gain-1| {:.2e}, {} steps)",
+            "flux_gain_per_step (single VPL, no occlusion)", g.min, g.max, g.max_abs_deviation, g.steps
+        );
         let _ = writeln!(s, "{:<52} {:.9}", "flux_gain_per_step_occluded_max (Cornell)", self.gain_occluded.max);
         for (d, r) in &self.long_runs {
-            let _ = writeln!(s, "{:<52} {} (max step/injected {:.6}, output/bound {:.6})", format!("finite_after_1000_steps [{d}]"), r.bounded(), r.max_step_flux_over_injected, r.output_flux_over_bound);
+            let _ = writeln!(
+                s,
+                "{:<52} {} (max step/injected {:.6}, output/bound {:.6})",
+                format!("finite_after_1000_steps [{d}]"),
+                r.bounded(),
+                r.max_step_flux_over_injected,
+                r.output_flux_over_bound
+            );
         }
         for v in &self.leaks {
-            let _ = writeln!(s, "{:<52} {:.4}  (lit {:.4e}, dark {:.4e} W/m²)", v.key, v.leak.ratio(), v.leak.lit, v.leak.dark);
+            let _ = writeln!(
+                s,
+                "{:<52} {:.4}  (lit {:.4e}, dark {:.4e} W/m²)",
+                v.key,
+                v.leak.ratio(),
+                v.leak.lit,
+                v.leak.dark
+            );
         }
         let _ = writeln!(s, "{:<52} {}", "deterministic", self.determinism.ok());
         let r = &self.leak_reference;
-        let _ = writeln!(s, "{:<52} {:.4e}  (lit {:.4e}, dark {:.4e} W/m², path-traced, {} spp)", "leak_ratio_reference", r.ratio(), r.lit, r.dark, LEAK_REFERENCE_SPP);
+        let _ = writeln!(
+            s,
+            "{:<52} {:.4e}  (lit {:.4e}, dark {:.4e} W/m², path-traced, {} spp)",
+            "leak_ratio_reference",
+            r.ratio(),
+            r.lit,
+            r.dark,
+            LEAK_REFERENCE_SPP
+        );
         for v in &self.flicker {
             let _ = writeln!(
                 s,
