@@ -414,12 +414,9 @@ mod tests {
     }";
 
     #[test]
+    #[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
     fn arguments_structs_are_checked_against_their_kernel_and_null_buffers_reach_it() {
-        let cl = match Cl::new() {
-            Ok(cl) => cl,
-            Err(Error::NoDevice(why)) => return eprintln!("SKIPPED: no OpenCL device ({why})"),
-            Err(e) => panic!("{e}"),
-        };
+        let cl = Cl::new().unwrap_or_else(|e| panic!("this test needs an OpenCL device: {e}"));
         let p = cl.program("test", SRC).unwrap();
         let k = cl.kernel::<Right>(&p, "k").unwrap();
         for (e, words) in [

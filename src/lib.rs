@@ -163,37 +163,97 @@ impl Lpv {
                 cpu::frame(&scene.triangles, &views, res, &specs, &params, t.injection == Injection::Atomic)?
             }
         };
-        let mut grids = Vec::with_capacity(specs.len());
-        let n = specs.len();
-        for (k, ((((spec, data), band2), counts), partials)) in
-            specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats).enumerate()
-        {
-            if counts.overflowed() {
-                return Err(Error::Overflow(format!(
-                    "the atomic injection's int64 fixed-point sums overflowed in grid {:?} (a non-finite VPL flux or surfel area)",
-                    spec.dims
-                )));
-            }
-            let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
-            let per_grid = propagate::flux_per_grid(partials, &propagate::Padded::new(spec));
-            limits::check_finite(&data, spec, &per_grid)?;
-            limits::check_finite_band2(&band2, spec)?;
-            let gather_directions = params.gather().map_or(0, |g| g.directions_of(k, n));
-            let stats = Stats {
-                vpl_count,
-                vpls_outside,
-                rsm_flux,
-                injected_flux,
-                flux_per_step: per_grid[1..].to_vec(),
-                gather_directions,
-                ..Stats::default()
-            };
-            grids.push(ShGrid { spec: *spec, data, band2, stats, coarser: Vec::new() });
-        }
-        let mut grid = grids.remove(0);
-        grid.coarser = grids;
-        grid.stats.timings_ms = f.timings;
+        let mut grid = grid_of_frame(&specs, &params, f)?;
         grid.stats.total_ms = t0.elapsed().as_secs_f64() * 1e3;
         Ok(grid)
+    }
+}
+
+/// The grid (cascade 0, holding the coarser ones) of a frame's raw results `f` on cascades
+/// `specs` with transport `params`, with its [`Stats`] but `total_ms`. Errors: the atomic
+/// injection's int64 overflow flag, and a non-finite coefficient or step flux, as
+/// [`Error::Overflow`] naming the grid or cell.
+fn grid_of_frame(specs: &[GridSpec], params: &TransportParams, f: FrameOutput) -> Result<ShGrid> {
+    let mut grids = Vec::with_capacity(specs.len());
+    let n = specs.len();
+    for (k, ((((spec, data), band2), counts), partials)) in
+        specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats).enumerate()
+    {
+        if counts.overflowed() {
+            return Err(Error::Overflow(format!(
+                "the atomic injection's int64 fixed-point sums overflowed in grid {:?} (a non-finite VPL flux or surfel area)",
+                spec.dims
+            )));
+        }
+        let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
+        let per_grid = propagate::flux_per_grid(partials, &propagate::Padded::new(spec));
+        limits::check_finite(&data, spec, &per_grid)?;
+        limits::check_finite_band2(&band2, spec)?;
+        let gather_directions = params.gather().map_or(0, |g| g.directions_of(k, n));
+        let stats = Stats {
+            vpl_count,
+            vpls_outside,
+            rsm_flux,
+            injected_flux,
+            flux_per_step: per_grid[1..].to_vec(),
+            gather_directions,
+            ..Stats::default()
+        };
+        grids.push(ShGrid { spec: *spec, data, band2, stats, coarser: Vec::new() });
+    }
+    let mut grid = grids.remove(0);
+    grid.coarser = grids;
+    grid.stats.timings_ms = f.timings;
+    Ok(grid)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A frame's raw results on a 2×2×2 grid with `data`, `band2` and injection counters
+    /// `counters` (4 per private grid: VPLs, outside, GV texels outside, overflow flag).
+    fn frame(data: Vec<f32>, band2: Vec<f32>, counters: Vec<u32>) -> (GridSpec, FrameOutput) {
+        let spec = GridSpec::new([2, 2, 2], glam::Vec3::ZERO, 1.0).unwrap();
+        let pad = propagate::Padded::new(&spec);
+        let counts = inject::InjectCounts { counters, sums: vec![0.0; inject::INJECT_GRIDS * 8] };
+        let f = FrameOutput {
+            out: vec![data],
+            band2: vec![band2],
+            counts: vec![counts],
+            stats: vec![vec![0.0; pad.work_items() * 3]],
+            timings: vec![("gather".into(), 1.0)],
+        };
+        (spec, f)
+    }
+
+    fn gather() -> TransportParams {
+        TransportParams::from_config(&Config::default(), &Tuning::default(), &GridSpec::new([2, 2, 2], glam::Vec3::ZERO, 1.0).unwrap())
+    }
+
+    #[test]
+    fn a_frame_becomes_a_grid_unless_it_overflowed_or_holds_a_non_finite_value() {
+        let ok = vec![0u32; inject::INJECT_GRIDS * 4];
+        let (spec, f) = frame(vec![0.5; 8 * 12], Vec::new(), ok.clone());
+        let g = grid_of_frame(&[spec], &gather(), f).unwrap();
+        assert_eq!((g.data.len(), g.stats.timings_ms.len()), (8 * 12, 1));
+        // The atomic injection's int64 overflow flag (counters[3] of private grid 0).
+        let mut flagged = ok.clone();
+        flagged[3] = 1;
+        let (spec, f) = frame(vec![0.5; 8 * 12], Vec::new(), flagged);
+        let e = grid_of_frame(&[spec], &gather(), f).unwrap_err();
+        assert!(matches!(e, Error::Overflow(_)) && e.to_string().contains("int64 fixed-point sums overflowed"), "{e}");
+        // A non-finite coefficient: cell (1, 0, 1), coefficient 5.
+        let mut data = vec![0.5; 8 * 12];
+        data[(4 + 1) * 12 + 5] = f32::INFINITY;
+        let (spec, f) = frame(data, Vec::new(), ok.clone());
+        let e = grid_of_frame(&[spec], &gather(), f).unwrap_err();
+        assert!(matches!(e, Error::Overflow(_)) && e.to_string().contains("cell (1, 0, 1), coefficient 5"), "{e}");
+        // …and in band 2 of a 3-band grid: cell (0, 1, 0), channel 1's coefficient 6.
+        let mut band2 = vec![0.0; 8 * 15];
+        band2[2 * 15 + 5 + 2] = f32::NAN;
+        let (spec, f) = frame(vec![0.5; 8 * 12], band2, ok);
+        let e = grid_of_frame(&[spec], &gather(), f).unwrap_err().to_string();
+        assert!(e.contains("band 2 at cell (0, 1, 0), coefficient 6 of channel 1"), "{e}");
     }
 }

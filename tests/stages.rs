@@ -45,8 +45,9 @@ fn assert_bits(name: &str, what: &str, a: &[f32], b: &[f32], max_ulps: u32) {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn rsm_cpu_matches_opencl() {
-    let Some(mut cl) = common::opencl() else { return };
+    let mut cl = common::opencl();
     for (name, scene, res) in scenes() {
         let views = views_for_lights(&scene.lights, scene.bounds());
         let b = cpu::rsm::render(&scene.triangles, &views, res);
@@ -64,8 +65,9 @@ fn rsm_cpu_matches_opencl() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn injection_cpu_matches_opencl_bit_for_bit() {
-    let Some(mut cl) = common::opencl() else { return };
+    let mut cl = common::opencl();
     for (name, scene, res) in scenes() {
         let views = views_for_lights(&scene.lights, scene.bounds());
         let rsm = cpu::rsm::render(&scene.triangles, &views, res);
@@ -87,9 +89,10 @@ fn injection_cpu_matches_opencl_bit_for_bit() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn atomic_injection_matches_its_twin_bit_for_bit_and_the_privatised_one_within_its_bound() {
     use common::tolerances::{INJECT_ATOMIC_REL_OF_MAX, INJECT_ATOMIC_ULPS};
-    let Some(mut cl) = common::opencl() else { return };
+    let mut cl = common::opencl();
     cl.set_injection(lpv::Injection::Atomic).unwrap();
     assert!(cl.injection_is_atomic());
     for (name, scene, res) in scenes() {
@@ -127,9 +130,10 @@ fn atomic_injection_matches_its_twin_bit_for_bit_and_the_privatised_one_within_i
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn the_atomic_injection_reports_overflow_instead_of_wrapping() {
     // A texel whose flux overflows the fixed-point bound (n·Φ not finite).
-    let Some(mut cl) = common::opencl() else { return };
+    let mut cl = common::opencl();
     cl.set_injection(lpv::Injection::Atomic).unwrap();
     let scene = common::cornell();
     let views = views_for_lights(&scene.lights, scene.bounds());
@@ -156,8 +160,9 @@ fn the_atomic_injection_reports_overflow_instead_of_wrapping() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
-    let Some(mut cl) = common::opencl() else { return };
+    let mut cl = common::opencl();
     for (name, scene, res) in scenes() {
         let views = views_for_lights(&scene.lights, scene.bounds());
         let rsm = cpu::rsm::render(&scene.triangles, &views, res);
@@ -193,9 +198,10 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn gather_cpu_matches_opencl_bit_for_bit() {
     use common::tolerances::GATHER_ULPS;
-    let Some(mut cl) = common::opencl() else { return };
+    let mut cl = common::opencl();
     for (name, scene, res) in scenes() {
         let spec = grid_for(&scene);
         let texels = cpu::rsm::render(&scene.triangles, &views_for_lights(&scene.lights, scene.bounds()), res);
@@ -259,8 +265,8 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn an_atomic_frame_is_the_twins_bit_for_bit() {
-    let Some(_) = common::opencl() else { return };
     let scene = common::cornell();
     let c = |device| lpv::Config {
         grid: lpv::GridPlacement::FitScene { cells: 16 },

@@ -5,19 +5,41 @@ pub mod reference_flux;
 pub mod tolerances;
 
 use glam::Vec3;
-use lpv::{ClPipeline, Error, Light, Scene, Triangle};
+use lpv::{ClPipeline, Light, Scene, Triangle};
 
-/// The OpenCL pipeline, or `None` (with a note) when this machine has no OpenCL device.
-/// With `CI` set a missing device fails the test: CI must run the OpenCL tests.
-pub fn opencl() -> Option<ClPipeline> {
-    match ClPipeline::new() {
-        Ok(p) => Some(p),
-        Err(Error::NoDevice(why)) if std::env::var_os("CI").is_none() => {
-            eprintln!("SKIPPED: no OpenCL device ({why}); install PoCL (scripts/setup.sh) to run this test");
-            None
+/// The OpenCL pipeline. Tests that call it need a device: they are declared
+/// `#[cfg_attr(lpv_no_opencl, ignore = "...")]` (the build found no OpenCL platform:
+/// build/opencl_probe.rs), so that a machine without one reports them as ignored; where they
+/// run, a missing device fails them.
+pub fn opencl() -> ClPipeline {
+    ClPipeline::new().unwrap_or_else(|e| panic!("this test needs an OpenCL device: {e}"))
+}
+
+/// Declares a test that runs on each implementation as two tests, `NAME::twin` (the CPU
+/// twin) and `NAME::opencl` (ignored, and reported so in the summary, where the build
+/// found no OpenCL platform): `on_each_device! { fn name(device: Device) { … } }`.
+#[macro_export]
+macro_rules! on_each_device {
+    ($(#[$meta:meta])* fn $name:ident($device:ident: Device) $body:block) => {
+        $(#[$meta])*
+        mod $name {
+            #[allow(unused_imports)]
+            use super::*;
+
+            fn run($device: lpv::Device) $body
+
+            #[test]
+            fn twin() {
+                run(lpv::Device::Cpu)
+            }
+
+            #[test]
+            #[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+            fn opencl() {
+                run(lpv::Device::OpenCl)
+            }
         }
-        Err(e) => panic!("OpenCL pipeline unavailable (CI is set or the error is not 'no device'): {e}"),
-    }
+    };
 }
 
 /// The workspace root (the directory holding `kernels/` and `scenes/`), from whichever of
