@@ -53,7 +53,10 @@ fn probe_opencl() {
     println!("cargo::rerun-if-env-changed=OCL_ICD_VENDORS");
     println!("cargo::rerun-if-env-changed=OPENCL_VENDOR_PATH");
     if let Err(why) = opencl_platforms() {
-        println!("cargo::warning={why}: the tests that need an OpenCL device are ignored (scripts/setup.sh installs PoCL)");
+        println!(
+            "cargo::warning={why}: the tests that need an OpenCL device are ignored \
+             (scripts/setup.sh installs PoCL)"
+        );
         println!("cargo::rustc-cfg=lpv_no_opencl");
     }
 }

@@ -1,4 +1,4 @@
-// Gather transport (Formulation::Gather): instead of propagating, every cell gathers the
+// Gather transport (Transport::Gather): instead of propagating, every cell gathers the
 // light arriving at its centre along a fixed set of directions (src/gather.rs).
 //
 // One work-item per cell. For direction u (the way the ray looks; light travels -u) the ray

@@ -195,7 +195,7 @@ __kernel void reduce_private(__global const float* src, uint ngrids, uint n, __g
   dst[j] = sum;
 }
 
-// ---- Atomic scatter injection (Config::injection = Atomic, src/inject.rs): one work-item per
+// ---- Atomic scatter injection (Injection::Atomic, src/inject.rs): one work-item per
 // texel, every contribution of `inject` added with atom_add as int64 fixed point. Integer
 // addition is associative, so the sums, and the grid, are the same bits for any schedule and
 // any device (and the twin's). Fixed-point scales: inject_bounds / inject_scale, per frame,

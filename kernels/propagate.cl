@@ -149,7 +149,7 @@ inline void propagate_body(__global const float* src, __global float* dst, __glo
 }
 
 // The notes' transport: evaluation at the central direction, cosine-lobe reprojection
-// towards the face normal (Formulation::Corrected, Crytek2009).
+// towards the face normal (Transport::Corrected).
 __kernel void propagate(__global const float* src, __global float* dst, __global float* acc,
                         __global const float* gvf, int nx, int px, int py, uint pc,
                         int occlude, int policy, __global float* stats, uint stat_off) {
@@ -157,7 +157,7 @@ __kernel void propagate(__global const float* src, __global float* dst, __global
                  FACE_EVAL, FACE_REPR, 0);
 }
 
-// Directional transport (Formulation::Directional): the channel sum's sharpened
+// Directional transport (Transport::Directional): the channel sum's sharpened
 // evaluation distributes every channel, reprojection along the central direction.
 __kernel void propagate_dir(__global const float* src, __global float* dst, __global float* acc,
                             __global const float* gvf, int nx, int px, int py, uint pc,

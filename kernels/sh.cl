@@ -1,7 +1,7 @@
 // Shared SH helpers, prepended (after the generated constant header) to every stage.
 // The CPU twin mirrors these in src/cpu/propagate.rs with the same operation order.
 
-// Energy policy (config::EnergyPolicy::id).
+// Energy policy (propagate::EnergyPolicy::id).
 #define POLICY_SIGNED 0
 #define POLICY_CLAMP 1
 #define POLICY_RESCALE 2

@@ -1,15 +1,10 @@
 #!/usr/bin/env bash
 # Regenerates the documentation's figures from the CLI: measures into out/report/ (not
 # committed), then `lpv report` writes docs/img/cornell_compare.png and the tables between
-# the report:begin/end markers of README.md and docs/*.md, and the sweep's chart is copied
-# to docs/img/pareto_cornell.svg. Every table says the machine and date it comes from.
-#
-# Run time on the 2-core development machine (PoCL), measured 2026-12-15: 6 min 8 s with
-# the conference room present in ../shared/scenes and its references cached (computing them
-# adds ~1 min); 10 min 32 s on 2026-12-20 on a fresh 2-core AMD EPYC machine with no
-# cached references and a cold PoCL kernel cache (the `ms` columns of the accuracy tables are
-# then cold: they include the kernel builds); REPORT_QUICK=1
-# cuts the reference samples and the sweep to a 1-minute smoke test (figures noisier).
+# the report:begin/end markers of README.md and docs/*.md, and the sweep's charts are copied
+# to docs/img/. Every table says the machine and date it comes from. It prints its own run
+# time (about ten minutes on a 2-core machine with the conference room present);
+# REPORT_QUICK=1 cuts the reference samples and the sweep to a smoke test (figures noisier).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
@@ -40,6 +35,8 @@ measure_scene() {
         mkdir -p "$rdir"
         "$LPV" render "$scene" --out "$rdir" $args > "$rdir/render.log"
         "$LPV" compare "$rdir/indirect.exr" "$dir/reference/reference.exr" --json > "$rdir/compare.json"
+        # The frame time: the median of 5 warm frames (render.json's total is one cold run).
+        "$LPV" grid "$scene" --out "$rdir/grid" --repeat 5 $args > "$rdir/grid.log"
         echo "$label" > "$rdir/label.txt"
         echo "report: $name / $label: $(tr -d '\n ' < "$rdir/compare.json" | cut -c1-80)"
         i=$((i + 1))

@@ -108,13 +108,17 @@ impl KernelArg for Local {
 /// the kernel source, each of a [`KernelArg`] type. [`Cl::kernel`] checks the declaration
 /// against the kernel (names, count and types); [`launch`] sets the fields in order.
 macro_rules! kernel_args {
-    ($(#[$meta:meta])* $vis:vis struct $name:ident $(<$lt:lifetime>)? { $($(#[$fmeta:meta])* $field:ident : $ty:ty),* $(,)? }) => {
+    (
+        $(#[$meta:meta])*
+        $vis:vis struct $name:ident $(<$lt:lifetime>)? { $($(#[$fmeta:meta])* $field:ident : $ty:ty),* $(,)? }
+    ) => {
         $(#[$meta])*
         $vis struct $name $(<$lt>)? {
             $($(#[$fmeta])* pub $field: $ty,)*
         }
         impl $(<$lt>)? $crate::cl::KernelArgs for $name $(<$lt>)? {
-            const PARAMS: &'static [$crate::cl::Param] = &[$((stringify!($field), <$ty as $crate::cl::KernelArg>::CL_TYPES)),*];
+            const PARAMS: &'static [$crate::cl::Param] =
+                &[$((stringify!($field), <$ty as $crate::cl::KernelArg>::CL_TYPES)),*];
             fn set_all(&self, k: &ocl::core::Kernel) -> std::result::Result<(), (u32, ocl::core::Error)> {
                 let mut i = 0u32;
                 $(
@@ -168,12 +172,16 @@ impl Cl {
 
     /// Whether the device is a CPU (`CL_DEVICE_TYPE_CPU`, e.g. PoCL).
     pub fn is_cpu(&self) -> bool {
-        matches!(self.device.info(ocl::enums::DeviceInfo::Type), Ok(ocl::enums::DeviceInfoResult::Type(t)) if t.contains(ocl::flags::DEVICE_TYPE_CPU))
+        use ocl::enums::{DeviceInfo, DeviceInfoResult};
+        let info = self.device.info(DeviceInfo::Type);
+        matches!(info, Ok(DeviceInfoResult::Type(t)) if t.contains(ocl::flags::DEVICE_TYPE_CPU))
     }
 
     /// Whether the device reports the extension `name`.
     pub fn has_extension(&self, name: &str) -> bool {
-        matches!(self.device.info(ocl::enums::DeviceInfo::Extensions), Ok(ocl::enums::DeviceInfoResult::Extensions(e)) if e.split_whitespace().any(|x| x == name))
+        use ocl::enums::{DeviceInfo, DeviceInfoResult};
+        let info = self.device.info(DeviceInfo::Extensions);
+        matches!(info, Ok(DeviceInfoResult::Extensions(e)) if e.split_whitespace().any(|x| x == name))
     }
 
     fn with_device(platform: Platform, device: Device) -> Result<Cl> {

@@ -406,7 +406,9 @@ impl Tuning {
         }
         if self.rotate_directions && config.bands == 3 {
             return Err(Error::Config(
-                "rotated directions with 3 bands: band 2's projection weights are not rotated; use 2 bands or no rotation".into(),
+                "rotated directions with 3 bands: band 2's projection weights are not rotated; \
+                 use 2 bands or no rotation"
+                    .into(),
             ));
         }
         Ok(())

@@ -189,7 +189,7 @@ pub struct FrameOutput {
 }
 
 impl ClPipeline {
-    /// Opens the first OpenCL device and builds the three stage programs.
+    /// Opens the first OpenCL device and builds the four stage programs.
     pub fn new() -> Result<ClPipeline> {
         let cl = Cl::new()?;
         let mut p = ClPipeline {

@@ -213,10 +213,11 @@ impl RecordLayout {
     /// next coarser cascade (corner: its minimum corner in that one's cells), finest first,
     /// so that far light is read from the same records a single fine grid's pyramid would
     /// hold wherever a finer cascade saw it, consistent across cascades (decision 0013); then
-    /// the outermost cascade's pyramid levels (corner 0). The fourth entry is the step's plane threshold: [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]
-    /// for the finest cascade's footprint with `footprint_planes`
-    /// ([`GatherParams::footprint_planes`]: the coarser cells there keep their own plane
-    /// where the children's planes agree with it), else 0 (no planes).
+    /// the outermost cascade's pyramid levels (corner 0). The fourth entry is the step's
+    /// plane threshold: [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`] for the finest
+    /// cascade's footprint with `footprint_planes` ([`GatherParams::footprint_planes`]: the
+    /// coarser cells there keep their own plane where the children's planes agree with it),
+    /// else 0 (no planes).
     pub fn down_steps(&self, specs: &[GridSpec], footprint_planes: bool) -> Vec<(Level, Level, [i32; 3], f32)> {
         let level = |k: usize| Level { off: self.cascade_off[k], dims: specs[k].dims.map(|d| d as i32), org: [0; 3] };
         let keep = |k: usize| if k == 0 && footprint_planes { crate::config::CASCADE_FOOTPRINT_PLANE_COS } else { 0.0 };

@@ -2,7 +2,7 @@
 //! `src/cpu/inject.rs`).
 //!
 //! Each RSM texel that holds a VPL adds `(Φ/π)·lobe(n)` per colour to the light-grid
-//! cell containing `p + s/2·n`; every texel that sees geometry adds the exact 2-band
+//! cell containing `p + o·s·n` ([`vpl_offset`]); every texel that sees geometry adds the exact 2-band
 //! projection of its blocking function `min(1, A⟨n,ω⟩₊/s²)` to the geometry-volume cell
 //! (offset by half a cell) containing `p`, and its two-sided opacity tensor
 //! `(A/s²)·n nᵀ` with its offset moment `(A/s²)·h·n` to the light cell containing `p`
@@ -234,11 +234,24 @@ kernel_args! {
 }
 kernel_args! {
     /// `inject_bounds`: strided maxima of the contributions (atomic scatter).
-    struct BoundsArgs<'a> { pos_area: &'a Buffer<f32>, nrm_flag: &'a Buffer<f32>, flux: &'a Buffer<f32>, ntex: u32, inv_s2: f32, part: &'a Buffer<f32> }
+    struct BoundsArgs<'a> {
+        pos_area: &'a Buffer<f32>,
+        nrm_flag: &'a Buffer<f32>,
+        flux: &'a Buffer<f32>,
+        ntex: u32,
+        inv_s2: f32,
+        part: &'a Buffer<f32>,
+    }
 }
 kernel_args! {
     /// `inject_scale`: the fixed-point scale of every quantity.
-    struct ScaleArgs<'a> { part: &'a Buffer<f32>, nparts: u32, ntex: u32, scales: &'a Buffer<f32>, counters: &'a Buffer<u32> }
+    struct ScaleArgs<'a> {
+        part: &'a Buffer<f32>,
+        nparts: u32,
+        ntex: u32,
+        scales: &'a Buffer<f32>,
+        counters: &'a Buffer<u32>,
+    }
 }
 kernel_args! {
     /// `inject_atomic`: one work-item per texel, int64 `atom_add`.
@@ -281,7 +294,13 @@ kernel_args! {
 }
 kernel_args! {
     /// `resolve_fixed`: one fixed-point quantity (`which`: its scale) to floats.
-    struct ResolveFixedArgs<'a> { src: &'a Buffer<u64>, n: u32, scales: &'a Buffer<f32>, which: u32, dst: &'a Buffer<f32> }
+    struct ResolveFixedArgs<'a> {
+        src: &'a Buffer<u64>,
+        n: u32,
+        scales: &'a Buffer<f32>,
+        which: u32,
+        dst: &'a Buffer<f32>,
+    }
 }
 kernel_args! {
     /// `resolve_sums`: the flux sums to floats.

@@ -181,7 +181,8 @@ fn grid_of_frame(specs: &[GridSpec], params: &TransportParams, f: FrameOutput) -
     {
         if counts.overflowed() {
             return Err(Error::Overflow(format!(
-                "the atomic injection's int64 fixed-point sums overflowed in grid {:?} (a non-finite VPL flux or surfel area)",
+                "the atomic injection's int64 fixed-point sums overflowed in grid {:?} \
+                 (a non-finite VPL flux or surfel area)",
                 spec.dims
             )));
         }
@@ -228,7 +229,11 @@ mod tests {
     }
 
     fn gather() -> TransportParams {
-        TransportParams::from_config(&Config::default(), &Tuning::default(), &GridSpec::new([2, 2, 2], glam::Vec3::ZERO, 1.0).unwrap())
+        TransportParams::from_config(
+            &Config::default(),
+            &Tuning::default(),
+            &GridSpec::new([2, 2, 2], glam::Vec3::ZERO, 1.0).unwrap(),
+        )
     }
 
     #[test]

@@ -243,17 +243,8 @@ pub(crate) fn check_frame(
 
 /// The first non-finite value of a frame's output, as an error.
 pub(crate) fn check_finite(data: &[f32], spec: &GridSpec, per_step: &[[f64; 3]]) -> Result<()> {
-    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-        let cell = i / 12;
-        let (nx, ny) = (spec.dims[0] as usize, spec.dims[1] as usize);
-        return Err(Error::Overflow(format!(
-            "non-finite value {} in the output grid at cell ({}, {}, {}), coefficient {}",
-            data[i],
-            cell % nx,
-            (cell / nx) % ny,
-            cell / (nx * ny),
-            i % 12
-        )));
+    if let Some(at) = first_non_finite(data, 12, spec) {
+        return Err(Error::Overflow(non_finite_message("the output grid", at)));
     }
     if let Some(k) = per_step.iter().position(|f| f.iter().any(|v| !v.is_finite())) {
         return Err(Error::Overflow(format!("non-finite flux after propagation step {}", k + 1)));
@@ -263,18 +254,32 @@ pub(crate) fn check_finite(data: &[f32], spec: &GridSpec, per_step: &[[f64; 3]])
 
 /// [`check_finite`] for a grid's band 2 (15 values per cell, [`crate::ShGrid::band2`]).
 pub(crate) fn check_finite_band2(band2: &[f32], spec: &GridSpec) -> Result<()> {
-    if let Some(i) = band2.iter().position(|v| !v.is_finite()) {
-        let cell = i / 15;
-        let (nx, ny) = (spec.dims[0] as usize, spec.dims[1] as usize);
-        return Err(Error::Overflow(format!(
-            "non-finite value {} in the output grid's band 2 at cell ({}, {}, {}), coefficient {} of channel {}",
-            band2[i],
-            cell % nx,
-            (cell / nx) % ny,
-            cell / (nx * ny),
-            4 + (i % 15) % 5,
-            (i % 15) / 5
-        )));
+    match first_non_finite(band2, 15, spec) {
+        Some(at) => Err(Error::Overflow(non_finite_band2_message("the output grid's band 2", at))),
+        None => Ok(()),
     }
-    Ok(())
+}
+
+/// A non-finite value of a grid: the value, its cell `[x, y, z]` and its index within the
+/// cell's values.
+pub(crate) type NonFinite = (f32, [usize; 3], usize);
+
+/// The first non-finite value of `values`, `per_cell` floats per cell of `spec` in the
+/// grid's cell order (x fastest).
+pub(crate) fn first_non_finite(values: &[f32], per_cell: usize, spec: &GridSpec) -> Option<NonFinite> {
+    let i = values.iter().position(|v| !v.is_finite())?;
+    let cell = i / per_cell;
+    let (nx, ny) = (spec.dims[0] as usize, spec.dims[1] as usize);
+    Some((values[i], [cell % nx, (cell / nx) % ny, cell / (nx * ny)], i % per_cell))
+}
+
+/// What a non-finite value `at` of bands 0–1 (12 per cell, [`first_non_finite`]) in `what`
+/// is called in errors: its value, cell and coefficient (the index within the cell).
+pub(crate) fn non_finite_message(what: &str, (v, [x, y, z], k): NonFinite) -> String {
+    format!("non-finite value {v} in {what} at cell ({x}, {y}, {z}), coefficient {k}")
+}
+
+/// [`non_finite_message`] for band 2 (15 per cell, `[ch·5 + k − 4]`): coefficient and channel.
+pub(crate) fn non_finite_band2_message(what: &str, (v, [x, y, z], j): NonFinite) -> String {
+    format!("non-finite value {v} in {what} at cell ({x}, {y}, {z}), coefficient {} of channel {}", 4 + j % 5, j / 5)
 }

@@ -7,8 +7,9 @@
 //! channels named `sh0.R sh0.G sh0.B … sh3.R sh3.G sh3.B` — the OpenEXR layer convention
 //! `layer.channel`, so layer `shk` holds SH coefficient `k` and its channels `R, G, B` the
 //! colours. Compression is ZIP (lossless). The header attributes [`ATTR_DIMS`] (`v3i`),
-//! [`ATTR_ORIGIN`] (`v3f`) and [`ATTR_CELL_SIZE`] (`float`) repeat the grid placement. Pixel `(x, z·ny + y)` of channel `shk.C` is
-//! `grid.data[12·i + 4·c + k]`, `i = (z·ny + y)·nx + x`, `c` = 0, 1, 2 for R, G, B.
+//! [`ATTR_ORIGIN`] (`v3f`) and [`ATTR_CELL_SIZE`] (`float`) repeat the grid placement.
+//! Pixel `(x, z·ny + y)` of channel `shk.C` is `grid.data[12·i + 4·c + k]`,
+//! `i = (z·ny + y)·nx + x`, `c` = 0, 1, 2 for R, G, B.
 
 use crate::error::{Error, Result};
 use crate::grid::{ShGrid, Stats};
@@ -52,7 +53,9 @@ lpvCellSize (float) repeat the grid placement";
 pub const BAND2_LAYERS: [&str; 5] = ["sh4", "sh5", "sh6", "sh7", "sh8"];
 
 /// `grid.json`'s `band2` string (3-band grids only).
-pub const BAND2: &str = "3 bands: grid.exr adds layers sh4..sh8 (channels R,G,B) holding band 2 of the radiance, basis S4=sqrt(15/pi)/2 xy, S5=-sqrt(15/pi)/2 yz, S6=sqrt(5/pi)/4 (3z^2-1), S7=-sqrt(15/pi)/2 xz, S8=sqrt(15/pi)/4 (x^2-y^2); irradiance adds (pi/4) sum_k L_k S_k(n)";
+pub const BAND2: &str = "3 bands: grid.exr adds layers sh4..sh8 (channels R,G,B) holding band 2 of the radiance, \
+                         basis S4=sqrt(15/pi)/2 xy, S5=-sqrt(15/pi)/2 yz, S6=sqrt(5/pi)/4 (3z^2-1), \
+                         S7=-sqrt(15/pi)/2 xz, S8=sqrt(15/pi)/4 (x^2-y^2); irradiance adds (pi/4) sum_k L_k S_k(n)";
 
 /// Full EXR channel name of coefficient `k` (0..=8), colour `c`: `"sh{k}.{R|G|B}"`.
 pub fn channel_name(k: usize, c: usize) -> String {
@@ -392,7 +395,8 @@ struct JsonPlacement {
 /// coefficients from `dir/grid.exr` ([`read_grid_exr`]); with more than one entry in
 /// `grid.json`'s `cascades`, every cascade from its own file into [`ShGrid::coarser`].
 /// The returned grid's [`Stats`] are empty: `grid.json`'s statistics describe the frame
-/// that wrote it, not a read.
+/// that wrote it, not a read. A missing file is an error naming it, and so is a non-finite
+/// coefficient (with its cell and coefficient, as for a frame's own output).
 pub fn read_grid(dir: &Path) -> Result<ShGrid> {
     let (exr, json) = output_paths(dir);
     let text = std::fs::read_to_string(&json).map_err(|source| Error::Io { path: json.clone(), source })?;
@@ -408,7 +412,9 @@ pub fn read_grid(dir: &Path) -> Result<ShGrid> {
             .iter()
             .map(|c| {
                 let spec = placement(c.dims, c.origin, c.cell_size)?;
-                let (data, band2) = read_grid_exr_bands(&dir.join(&c.exr), c.dims)?;
+                let path = dir.join(&c.exr);
+                let (data, band2) = read_grid_exr_bands(&path, c.dims)?;
+                check_read_finite(&path, &spec, &data, &band2)?;
                 Ok(ShGrid { spec, data, band2, stats: Stats::default(), coarser: Vec::new() })
             })
             .collect::<Result<Vec<_>>>()?;
@@ -418,7 +424,21 @@ pub fn read_grid(dir: &Path) -> Result<ShGrid> {
     }
     let spec = placement(p.dims, p.origin, p.cell_size)?;
     let (data, band2) = read_grid_exr_bands(&exr, p.dims)?;
+    check_read_finite(&exr, &spec, &data, &band2)?;
     Ok(ShGrid { spec, data, band2, stats: Stats::default(), coarser: Vec::new() })
+}
+
+/// [`read_grid`]'s check of a grid file's coefficients (bands 0–1 `data`, band 2 `band2`,
+/// empty for 2 bands): a non-finite value is an error naming the file, the cell and the
+/// coefficient, as a frame's own non-finite output is.
+fn check_read_finite(path: &Path, spec: &crate::grid::GridSpec, data: &[f32], band2: &[f32]) -> Result<()> {
+    use crate::limits::{first_non_finite, non_finite_band2_message, non_finite_message};
+    let msg = match (first_non_finite(data, 12, spec), first_non_finite(band2, 15, spec)) {
+        (Some(at), _) => non_finite_message("the grid", at),
+        (None, Some(at)) => non_finite_band2_message("the grid's band 2", at),
+        (None, None) => return Ok(()),
+    };
+    Err(Error::Exr { path: path.to_path_buf(), msg })
 }
 
 /// Paths of the two files [`write_grid`] writes into `dir`: `(grid.exr, grid.json)`.

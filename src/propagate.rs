@@ -63,7 +63,16 @@ pub fn occludes(step: u32, occlusion: bool, first_step: bool) -> bool {
 
 kernel_args! {
     /// `gv_faces`: the geometry volume averaged onto the light grid's faces.
-    struct GvFacesArgs<'a> { gv: &'a Buffer<f32>, nx: i32, ny: i32, nz: i32, px: i32, py: i32, pc: u32, gvf: &'a Buffer<f32> }
+    struct GvFacesArgs<'a> {
+        gv: &'a Buffer<f32>,
+        nx: i32,
+        ny: i32,
+        nz: i32,
+        px: i32,
+        py: i32,
+        pc: u32,
+        gvf: &'a Buffer<f32>,
+    }
 }
 kernel_args! {
     /// `rescale_init` / `rescale_init_dir`: the energy policy's factors of the injected grid.
@@ -88,7 +97,17 @@ kernel_args! {
 }
 kernel_args! {
     /// `finalize`: radiance SH from the accumulation.
-    struct FinalizeArgs<'a> { acc: &'a Buffer<f32>, nx: i32, ny: i32, px: i32, py: i32, pc: u32, cell: f32, limit: bool, out: &'a Buffer<f32> }
+    struct FinalizeArgs<'a> {
+        acc: &'a Buffer<f32>,
+        nx: i32,
+        ny: i32,
+        px: i32,
+        py: i32,
+        pc: u32,
+        cell: f32,
+        limit: bool,
+        out: &'a Buffer<f32>,
+    }
 }
 
 /// Device side of the propagation stage.

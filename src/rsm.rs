@@ -491,11 +491,27 @@ kernel_args! {
 }
 kernel_args! {
     /// `rsm_bin_scan`: the bands' list offsets (the total past `capacity` into `overflow`).
-    struct BinScanArgs<'a> { counts: &'a Buffer<u32>, nbands: u32, capacity: u32, offsets: &'a Buffer<u32>, cursors: &'a Buffer<u32>, overflow: &'a Buffer<u32> }
+    struct BinScanArgs<'a> {
+        counts: &'a Buffer<u32>,
+        nbands: u32,
+        capacity: u32,
+        offsets: &'a Buffer<u32>,
+        cursors: &'a Buffer<u32>,
+        overflow: &'a Buffer<u32>,
+    }
 }
 kernel_args! {
     /// `rsm_bin_fill`: every triangle appended to its bands' lists.
-    struct BinFillArgs<'a> { ranges: &'a Buffer<u32>, ntri: u32, capacity: u32, cursors: &'a Buffer<u32>, list: &'a Buffer<u32>, nbands: u32, lcount: Local, lbase: Local }
+    struct BinFillArgs<'a> {
+        ranges: &'a Buffer<u32>,
+        ntri: u32,
+        capacity: u32,
+        cursors: &'a Buffer<u32>,
+        list: &'a Buffer<u32>,
+        nbands: u32,
+        lcount: Local,
+        lbase: Local,
+    }
 }
 kernel_args! {
     /// `rsm_raster`: one work-item per band of rows.

@@ -383,13 +383,21 @@ fn vpl_flux_is_conserved_by_projection() {
     let phi = 2.5f64;
     for n in test_normals() {
         let exact = sphere_quad(n, 32, 64, |w| phi / PI * dot(n, w).max(0.0));
-        assert!((exact - phi).abs() < 1e-9 * phi, "n = {n:?}: ∫ (Φ/π)⟨n,ω⟩₊ dω = {exact}, expected Φ = {phi}");
+        assert!(
+            (exact - phi).abs() < 1e-9 * phi,
+            "n = {n:?}: ∫ (Φ/π)⟨n,ω⟩₊ dω = {exact}, \
+             expected Φ = {phi}"
+        );
         let c = cosine_lobe(v32(n)).map(|x| x * (phi / PI) as f32);
         let projected = sphere_quad(n, 32, 64, |w| {
             let b = basis(v32(w));
             (0..4).map(|k| c[k] as f64 * b[k] as f64).sum::<f64>()
         });
-        assert!((projected - phi).abs() < 1e-6 * phi, "n = {n:?}: ∫ Σ c_k S_k dω = {projected}, expected Φ = {phi}");
+        assert!(
+            (projected - phi).abs() < 1e-6 * phi,
+            "n = {n:?}: ∫ Σ c_k S_k dω = {projected}, \
+             expected Φ = {phi}"
+        );
         let via_c0 = FLUX_FROM_C0 as f64 * c[0] as f64;
         assert!((via_c0 - phi).abs() < 1e-6 * phi, "n = {n:?}: FLUX_FROM_C0·c0 = {via_c0}, expected Φ = {phi}");
         let eval_via_lib = sphere_quad(n, 32, 64, |w| eval(&c, v32(w)) as f64);

@@ -20,14 +20,6 @@ use lpv::config::MAX_RSM_RESOLUTION;
 use lpv::grid::{MAX_COORD, MAX_GRID_DIM};
 use lpv::{Config, Device, Error, GridPlacement, GridSpec, Light, Lpv, Scene, ShGrid, Triangle};
 
-fn devices() -> Vec<Device> {
-    let mut d = vec![Device::Cpu];
-    if common::opencl().is_some() {
-        d.push(Device::OpenCl);
-    }
-    d
-}
-
 fn small(device: Device) -> Config {
     Config { device, rsm_resolution: 64, grid: GridPlacement::FitScene { cells: 12 }, ..Config::default() }
 }
@@ -87,8 +79,19 @@ fn huge_coordinates_are_an_error_naming_the_triangle() {
     // A light position beyond the range.
     let far = Light::Point { position: Vec3::new(0.0, 1e20, 0.0), intensity: Vec3::ONE };
     assert!(matches!(Scene::new(common::cornell().triangles, vec![far]), Err(Error::InvalidLight { index: 0, .. })));
-    // A hand-built Scene (fields are public) skips validation: Lpv::compute checks again.
-    for device in devices() {
+    // A hand-built Scene (fields are public) skips validation: Lpv::compute checks again
+    // (the next test, on each device).
+    // GridSpec::fit of bounds whose extent overflows f32, and far or tiny fixed grids.
+    let e = GridSpec::fit(Vec3::splat(-3e38), Vec3::splat(3e38), 16).unwrap_err();
+    assert!(e.to_string().contains("overflows"), "{e}");
+    assert!(GridSpec::new([4, 4, 4], Vec3::splat(2.0 * MAX_COORD), 1.0).is_err());
+    assert!(GridSpec::new([4, 4, 4], Vec3::ZERO, 1e-12).unwrap_err().to_string().contains("cell size"));
+}
+
+on_each_device! {
+    fn a_hand_built_scene_with_huge_coordinates_is_checked_again_by_compute(device: Device) {
+        // A hand-built Scene (fields are public) skips validation: Lpv::compute checks again.
+        let far = Light::Point { position: Vec3::new(0.0, 1e20, 0.0), intensity: Vec3::ONE };
         let mut raw = common::cornell();
         raw.triangles[3].v[1].x = 1e30;
         match compute(&raw, small(device)) {
@@ -99,19 +102,13 @@ fn huge_coordinates_are_an_error_naming_the_triangle() {
         raw.lights.push(far);
         assert!(matches!(compute(&raw, small(device)), Err(Error::InvalidLight { index: 1, .. })));
     }
-    // GridSpec::fit of bounds whose extent overflows f32, and far or tiny fixed grids.
-    let e = GridSpec::fit(Vec3::splat(-3e38), Vec3::splat(3e38), 16).unwrap_err();
-    assert!(e.to_string().contains("overflows"), "{e}");
-    assert!(GridSpec::new([4, 4, 4], Vec3::splat(2.0 * MAX_COORD), 1.0).is_err());
-    assert!(GridSpec::new([4, 4, 4], Vec3::ZERO, 1e-12).unwrap_err().to_string().contains("cell size"));
 }
 
-#[test]
-fn large_and_small_scenes_inside_the_range_give_the_same_flux() {
-    // Spot flux is albedo·I·ω, independent of the scene's scale.
-    let base = compute(&scaled_cornell(1.0).unwrap(), small(Device::Cpu)).unwrap();
-    for scale in [1e-6f32, 1e12] {
-        for device in devices() {
+on_each_device! {
+    fn large_and_small_scenes_inside_the_range_give_the_same_flux(device: Device) {
+        // Spot flux is albedo·I·ω, independent of the scene's scale.
+        let base = compute(&scaled_cornell(1.0).unwrap(), small(Device::Cpu)).unwrap();
+        for scale in [1e-6f32, 1e12] {
             let g = compute(&scaled_cornell(scale).unwrap(), small(device)).unwrap();
             assert_sane(&format!("scale {scale:e}"), &g);
             for c in 0..3 {
@@ -124,11 +121,11 @@ fn large_and_small_scenes_inside_the_range_give_the_same_flux() {
                 );
             }
         }
+        // Below the smallest cell the fitted grid is an error, not non-finite radiance
+        // (measured before the check: scale 1e-12 gave non-finite output and lost every VPL).
+        let e = compute(&scaled_cornell(1e-12).unwrap(), small(Device::Cpu)).unwrap_err();
+        assert!(matches!(e, Error::Config(_)) && e.to_string().contains("cell size"), "{e}");
     }
-    // Below the smallest cell the fitted grid is an error, not non-finite radiance
-    // (measured before the check: scale 1e-12 gave non-finite output and lost every VPL).
-    let e = compute(&scaled_cornell(1e-12).unwrap(), small(Device::Cpu)).unwrap_err();
-    assert!(matches!(e, Error::Config(_)) && e.to_string().contains("cell size"), "{e}");
 }
 
 #[test]
@@ -142,20 +139,19 @@ fn an_empty_scene_is_an_error() {
     assert!(matches!(compute(&raw, small(Device::Cpu)), Err(Error::Config(_))));
 }
 
-#[test]
-fn a_light_inside_geometry_lights_only_the_inside() {
-    // A closed box (albedo 0.5) inside a closed room (albedo 0.8), the light in the box.
-    let (lo, hi) = (Vec3::new(-0.2, 0.2, -0.2), Vec3::new(0.2, 0.6, 0.2));
-    let mut tris = common::closed_box(Vec3::splat(-1.0), Vec3::splat(1.0), Vec3::splat(0.8));
-    tris.extend(common::closed_box(lo, hi, Vec3::splat(0.5)));
-    let inside =
-        Scene::new(tris.clone(), vec![Light::Point { position: Vec3::new(0.0, 0.4, 0.0), intensity: Vec3::ONE }])
-            .unwrap();
-    // Exactly on the floor (a surface through the light).
-    let on_floor =
-        Scene::new(common::cornell().triangles, vec![Light::Point { position: Vec3::ZERO, intensity: Vec3::ONE }])
-            .unwrap();
-    for device in devices() {
+on_each_device! {
+    fn a_light_inside_geometry_lights_only_the_inside(device: Device) {
+        // A closed box (albedo 0.5) inside a closed room (albedo 0.8), the light in the box.
+        let (lo, hi) = (Vec3::new(-0.2, 0.2, -0.2), Vec3::new(0.2, 0.6, 0.2));
+        let mut tris = common::closed_box(Vec3::splat(-1.0), Vec3::splat(1.0), Vec3::splat(0.8));
+        tris.extend(common::closed_box(lo, hi, Vec3::splat(0.5)));
+        let inside =
+            Scene::new(tris.clone(), vec![Light::Point { position: Vec3::new(0.0, 0.4, 0.0), intensity: Vec3::ONE }])
+                .unwrap();
+        // Exactly on the floor (a surface through the light).
+        let on_floor =
+            Scene::new(common::cornell().triangles, vec![Light::Point { position: Vec3::ZERO, intensity: Vec3::ONE }])
+                .unwrap();
         let g = compute(&inside, small(device)).unwrap();
         assert_sane("light in a box", &g);
         let view = lpv::rsm::views_for_lights(&inside.lights, inside.bounds());
@@ -181,17 +177,17 @@ fn a_light_inside_geometry_lights_only_the_inside() {
     }
 }
 
-#[test]
-fn grid_sizes_0_1_and_256() {
-    let scene = common::cornell();
-    for cells in [0u32, 1, 2, MAX_GRID_DIM + 1] {
-        let e =
-            Lpv::new(Config { grid: GridPlacement::FitScene { cells }, ..small(Device::Cpu) }).err().expect("rejected");
-        assert!(e.to_string().contains(&format!("grid size {cells}")), "{e}");
-    }
-    assert!(GridSpec::new([0, 4, 4], Vec3::ZERO, 1.0).unwrap_err().to_string().contains("dims"));
-    assert!(Config { grid: GridPlacement::FitScene { cells: 256 }, ..Config::default() }.validate().is_ok());
-    for device in devices() {
+on_each_device! {
+    fn grid_sizes_0_1_and_256(device: Device) {
+        let scene = common::cornell();
+        for cells in [0u32, 1, 2, MAX_GRID_DIM + 1] {
+            let e = Lpv::new(Config { grid: GridPlacement::FitScene { cells }, ..small(Device::Cpu) })
+                .err()
+                .expect("rejected");
+            assert!(e.to_string().contains(&format!("grid size {cells}")), "{e}");
+        }
+        assert!(GridSpec::new([0, 4, 4], Vec3::ZERO, 1.0).unwrap_err().to_string().contains("dims"));
+        assert!(Config { grid: GridPlacement::FitScene { cells: 256 }, ..Config::default() }.validate().is_ok());
         // 1³ covering the whole box: VPLs are injected at p + s/2·n, so those within half a
         // cell (1.5) of the cell's far side along their normal land outside and are counted.
         let one = GridSpec::new([1, 1, 1], Vec3::new(-1.5, -0.5, -1.5), 3.0).unwrap();
@@ -209,36 +205,33 @@ fn grid_sizes_0_1_and_256() {
     }
 }
 
-#[test]
-fn rsm_sizes_0_1_and_4096() {
-    let scene = common::cornell();
-    for r in [0u32, MAX_RSM_RESOLUTION + 1] {
-        let e = Lpv::new(Config { rsm_resolution: r, ..small(Device::Cpu) }).err().expect("rejected");
-        assert!(e.to_string().contains(&format!("RSM resolution {r}")), "{e}");
-    }
-    for device in devices() {
+on_each_device! {
+    fn rsm_sizes_0_1_and_4096(device: Device) {
+        let scene = common::cornell();
+        for r in [0u32, MAX_RSM_RESOLUTION + 1] {
+            let e = Lpv::new(Config { rsm_resolution: r, ..small(Device::Cpu) }).err().expect("rejected");
+            assert!(e.to_string().contains(&format!("RSM resolution {r}")), "{e}");
+        }
         let g = compute(&scene, Config { rsm_resolution: 1, ..small(device) }).unwrap();
         assert_sane("RSM 1²", &g);
         assert_eq!(g.stats.vpl_count, 1, "one texel, one VPL");
+        // 4096² (16.8 M texels, one spot): ≈2 s on OpenCL (PoCL), ≈6 s on the twin.
+        let g = compute(&scene, Config { rsm_resolution: MAX_RSM_RESOLUTION, ..small(device) }).unwrap();
+        assert_sane("RSM 4096²", &g);
+        let base = compute(&scene, Config { rsm_resolution: 256, ..small(device) }).unwrap();
+        assert!(
+            (g.stats.rsm_flux[0] / base.stats.rsm_flux[0] - 1.0).abs() < 0.01,
+            "{:?} vs {:?}",
+            g.stats.rsm_flux,
+            base.stats.rsm_flux
+        );
     }
-    // 4096² (16.8 M texels, one spot): on OpenCL when there is one (≈2 s on PoCL), else the twin (≈6 s).
-    let device = *devices().last().unwrap();
-    let g = compute(&scene, Config { rsm_resolution: MAX_RSM_RESOLUTION, ..small(device) }).unwrap();
-    assert_sane("RSM 4096²", &g);
-    let base = compute(&scene, Config { rsm_resolution: 256, ..small(device) }).unwrap();
-    assert!(
-        (g.stats.rsm_flux[0] / base.stats.rsm_flux[0] - 1.0).abs() < 0.01,
-        "{:?} vs {:?}",
-        g.stats.rsm_flux,
-        base.stats.rsm_flux
-    );
 }
 
-#[test]
-fn every_vpl_outside_the_grid_is_counted_and_gives_a_zero_grid() {
-    let scene = common::cornell();
-    let far = GridSpec::new([8, 8, 8], Vec3::splat(100.0), 0.5).unwrap();
-    for device in devices() {
+on_each_device! {
+    fn every_vpl_outside_the_grid_is_counted_and_gives_a_zero_grid(device: Device) {
+        let scene = common::cornell();
+        let far = GridSpec::new([8, 8, 8], Vec3::splat(100.0), 0.5).unwrap();
         let g = compute(&scene, Config { grid: GridPlacement::Fixed(far), ..small(device) }).unwrap();
         assert!(g.stats.vpl_count > 0);
         assert_eq!(g.stats.vpls_outside, g.stats.vpl_count, "{device:?}");
@@ -248,25 +241,24 @@ fn every_vpl_outside_the_grid_is_counted_and_gives_a_zero_grid() {
     }
 }
 
-#[test]
-fn an_extremely_bright_light_is_an_overflow_error_not_a_wrong_grid() {
-    // Injection sums f32 (no fixed point). Measured before the check: a 1e30 W/sr spot gave a
-    // finite grid whose band-1 coefficients had silently become 0 (|c₁|² overflowed in
-    // finalize) — 5 019 of 20 019 non-zero coefficients left. Now an error before any stage.
-    let cornell = common::cornell();
-    let bright = |i: f32| {
-        let mut s = cornell.clone();
-        if let Light::Spot { intensity, .. } = &mut s.lights[0] {
-            *intensity = Vec3::splat(i);
-        }
-        s
-    };
-    let sun = Scene::new(
-        cornell.triangles.clone(),
-        vec![Light::Directional { direction: -Vec3::Y, irradiance: Vec3::splat(1e30) }],
-    )
-    .unwrap();
-    for device in devices() {
+on_each_device! {
+    fn an_extremely_bright_light_is_an_overflow_error_not_a_wrong_grid(device: Device) {
+        // Injection sums f32 (no fixed point). Measured before the check: a 1e30 W/sr spot gave a
+        // finite grid whose band-1 coefficients had silently become 0 (|c₁|² overflowed in
+        // finalize) — 5 019 of 20 019 non-zero coefficients left. Now an error before any stage.
+        let cornell = common::cornell();
+        let bright = |i: f32| {
+            let mut s = cornell.clone();
+            if let Light::Spot { intensity, .. } = &mut s.lights[0] {
+                *intensity = Vec3::splat(i);
+            }
+            s
+        };
+        let sun = Scene::new(
+            cornell.triangles.clone(),
+            vec![Light::Directional { direction: -Vec3::Y, irradiance: Vec3::splat(1e30) }],
+        )
+        .unwrap();
         for (what, s) in [("spot 1e30", bright(1e30)), ("spot 1e20", bright(1e20)), ("directional 1e30", sun.clone())] {
             match compute(&s, small(device)) {
                 Err(e @ Error::Overflow(_)) => assert!(e.to_string().contains("light 0"), "{e}"),
@@ -283,40 +275,49 @@ fn an_extremely_bright_light_is_an_overflow_error_not_a_wrong_grid() {
     }
 }
 
-#[test]
-fn a_frame_larger_than_memory_is_an_error_naming_the_sizes() {
-    // The example of the issue: 256³, RSM 4096², one point light = 6·4096² texels · 48 B.
-    let cornell = common::cornell();
-    let point = |n: usize| {
-        Scene::new(
-            cornell.triangles.clone(),
-            vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ONE }; n],
-        )
-        .unwrap()
-    };
-    let cfg = |device| Config {
-        grid: GridPlacement::FitScene { cells: 256 },
-        rsm_resolution: 4096,
-        device,
-        ..Config::default()
-    };
-    let spec = cfg(Device::Cpu).grid_spec(cornell.bounds().0, cornell.bounds().1).unwrap();
-    let one = lpv::memory_estimate(&cfg(Device::Cpu), &point(1), &spec);
-    assert_eq!(one.rsm_texels, 6 * 4096 * 4096);
-    assert!(one.total >= 6 * 4096 * 4096 * 48, "{one:?}");
-    // Ten point lights: 60 faces, 1.0e9 texels, ≈ 55 GB — more than this machine's device or host.
-    let ten = point(10);
-    let est = lpv::memory_estimate(&cfg(Device::Cpu), &ten, &spec);
-    eprintln!("estimate: one point light {:.2} GB, ten {:.2} GB", one.total as f64 / 1e9, est.total as f64 / 1e9);
-    let host = std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|t| t.lines().find(|l| l.starts_with("MemTotal:"))?.split_whitespace().nth(1)?.parse::<u64>().ok());
-    if host.map_or(true, |kb| kb * 1024 >= est.total) {
-        eprintln!("SKIPPED: this host has {host:?} kB, the frame would fit and take minutes");
-        return;
-    }
-    for device in devices() {
-        match compute(&ten, cfg(device)) {
+on_each_device! {
+    fn a_frame_larger_than_memory_is_an_error_naming_the_sizes(device: Device) {
+        // The example of the issue: 256³, RSM 4096², one point light = 6·4096² texels · 48 B.
+        let cornell = common::cornell();
+        let point = |n: usize| {
+            Scene::new(
+                cornell.triangles.clone(),
+                vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ONE }; n],
+            )
+            .unwrap()
+        };
+        let cfg = |device| Config {
+            grid: GridPlacement::FitScene { cells: 256 },
+            rsm_resolution: 4096,
+            device,
+            ..Config::default()
+        };
+        let spec = cfg(Device::Cpu).grid_spec(cornell.bounds().0, cornell.bounds().1).unwrap();
+        let one = lpv::memory_estimate(&cfg(Device::Cpu), &point(1), &spec);
+        assert_eq!(one.rsm_texels, 6 * 4096 * 4096);
+        assert!(one.total >= 6 * 4096 * 4096 * 48, "{one:?}");
+        // Ten point lights: 60 faces, 1.0e9 texels, ≈ 55 GB; more lights (doubling) until the
+        // frame needs more than twice this host's memory and more than 1 TiB (beyond any
+        // device's), so that the frame never fits and the test never has to be skipped.
+        let host = std::fs::read_to_string("/proc/meminfo")
+            .ok()
+            .and_then(|t| {
+                t.lines().find(|l| l.starts_with("MemTotal:"))?.split_whitespace().nth(1)?.parse::<u64>().ok()
+            })
+            .expect("the host's MemTotal in /proc/meminfo (what the twin's memory check reads)");
+        let mut lights = 10;
+        while lpv::memory_estimate(&cfg(Device::Cpu), &point(lights), &spec).total <= (2 * host * 1024).max(1 << 40) {
+            lights *= 2;
+        }
+        let many = point(lights);
+        let est = lpv::memory_estimate(&cfg(Device::Cpu), &many, &spec);
+        eprintln!(
+            "estimate: one point light {:.2} GB, {lights} {:.2} GB (host {:.2} GB)",
+            one.total as f64 / 1e9,
+            est.total as f64 / 1e9,
+            (host * 1024) as f64 / 1e9
+        );
+        match compute(&many, cfg(device)) {
             Err(e @ Error::OutOfMemory(_)) => {
                 let m = e.to_string();
                 assert!(m.contains("GiB") && m.contains("256]") && m.contains("4096²"), "{m}");

@@ -7,8 +7,8 @@ use glam::Vec3;
 use lpv::cascade::{self, Anchors, BLEND_CELLS};
 use lpv::config::CASCADE_PUSH;
 use lpv::{
-    output, ClPipeline, Config, Device, GatherParams, GridPlacement, GridSpec, KernelLayout, Lpv, Read, Scene, ShGrid,
-    Transport, TransportParams, Tuning,
+    output, Config, Device, GatherParams, GridPlacement, GridSpec, KernelLayout, Lpv, Read, Scene, ShGrid, Transport,
+    TransportParams, Tuning,
 };
 
 /// The Cornell box with the camera inside it, looking at the back wall: the inner cascades
@@ -58,7 +58,7 @@ fn frame_with(
     let f = match march {
         None => lpv::cpu::frame(&scene.triangles, &views, res, specs, &p, false).unwrap(),
         Some(layout) => {
-            let mut cl = ClPipeline::new().unwrap();
+            let mut cl = common::opencl();
             cl.set_kernel_layout(layout);
             cl.frame(&scene.triangles, &views, res, specs, &p, false).unwrap()
         }
@@ -147,8 +147,8 @@ fn a_camera_creeping_a_hundredth_of_a_cell_per_frame_changes_no_grid_bit() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
-    let Some(_) = common::opencl() else { return };
     let scene = cornell_inside();
     // The frames' merged far field (32, 32 and 128 directions here), through Lpv::compute.
     let cfg = config(12, 3, Device::Cpu);
@@ -194,10 +194,10 @@ fn the_cascaded_gather_twin_matches_opencl_bit_for_bit() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn sixty_four_cell_cascades_run_on_opencl_and_match_the_twin() {
     // Regression: with 3 cascades of 64 cells PoCL chose work-groups of thousands of
     // gather16 work-items and overflowed its thread stack ("stack smashing detected").
-    let Some(_) = common::opencl() else { return };
     let scene = common::cornell();
     let c = Config {
         grid: GridPlacement::FitScene { cells: 64 },
@@ -279,6 +279,8 @@ fn the_merged_far_field_brings_the_light_the_rays_would_march_to() {
             // The outermost reads no far field: the same rays, split and summed as t1·far.
             assert!((r - 1.0).abs() < 1e-4, "cascade {k}: {r}");
         } else {
+            // Measured on this frame (3 cascades of 12 cells, RSM 128², 32 directions):
+            // 1.005 (cascade 0) and 1.014 (cascade 1).
             assert!((r - 1.0).abs() < 0.1, "cascade {k}: {r}");
         }
     }
@@ -350,7 +352,8 @@ fn every_cascade_sees_the_light_inside_it_and_the_far_field_reaches_the_finest()
         );
     }
     // The far field: the finest cascade's mean radiance is within 2× the outer grid's read at
-    // the same points (it would be a small fraction if light outside it were lost).
+    // the same points (it would be a small fraction if light outside it were lost). Measured
+    // 0.91 (Cornell box, camera inside, 3 cascades of 12 cells, RSM 128², 32 directions).
     let (mut fine, mut coarse) = (0f64, 0f64);
     let s = &all[0].spec;
     for z in 0..s.dims[2] as usize {
@@ -395,7 +398,8 @@ fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one()
     );
     // Light from beyond the shared face reaches the finest cascade as it reaches the outer
     // one: the finest cascade's band 0 summed over its cells is close to the outer grid's
-    // read at the same centres (0.56× when such rays stopped at the face, 0.76× since).
+    // read at the same centres (measured on this placement, 3 cascades of 16 cells, RSM 128²,
+    // 32 directions: 0.56× when such rays stopped at the face, 0.76× since).
     let (mut fine, mut coarse) = (0f64, 0f64);
     for z in 0..f.dims[2] as usize {
         for y in 0..f.dims[1] as usize {
@@ -419,13 +423,23 @@ fn a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one()
     assert_eq!(g.cascade_at(beyond, Vec3::Y, 0.0), 2);
     let inside = Vec3::new(f.origin.x + (BLEND_CELLS + 1.0) * f.cell_size, y, z);
     assert_eq!(g.cascade_at(inside, Vec3::Y, 0.0), 0);
-    if common::opencl().is_some() {
-        for march in [KernelLayout::Scalar, KernelLayout::Lanes16] {
-            let a = frame_with(&scene, c, &specs, |_| (), Some(march));
-            for (k, (x, y)) in a.iter().zip(all.iter()).enumerate() {
-                let diff = common::differing_bits(x, &y.data);
-                assert_eq!(diff, 0, "{march:?} cascade {k}: {diff} values differ between OpenCL and the twin");
-            }
+}
+
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn cascades_sharing_a_face_twin_matches_opencl_bit_for_bit() {
+    // The placement of `a_ray_leaving_two_cascades_through_a_shared_face_continues_in_the_outer_one`
+    // (inner cascades pushed 0.75 of their extent ahead), on OpenCL against the twin.
+    let scene = long_room();
+    let c = config(16, 3, Device::Cpu);
+    let specs =
+        cascade::place(&outer(&scene, 16), 16, 3, scene.camera.as_ref(), 0.75, &mut Anchors::default()).unwrap();
+    let twin = frame_with(&scene, c, &specs, |_| (), None);
+    for march in [KernelLayout::Scalar, KernelLayout::Lanes16] {
+        let a = frame_with(&scene, c, &specs, |_| (), Some(march));
+        for (k, (x, y)) in a.iter().zip(twin.iter()).enumerate() {
+            let diff = common::differing_bits(x, y);
+            assert_eq!(diff, 0, "{march:?} cascade {k}: {diff} values differ between OpenCL and the twin");
         }
     }
 }
@@ -531,8 +545,8 @@ fn cascades_that_do_not_nest_are_refused_by_the_gather() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn reusing_unchanged_stages_gives_the_full_frames_bits() {
-    let Some(_) = common::opencl() else { return };
     let mut scene = cornell_inside();
     let reuse = Config { reuse: true, ..config(12, 3, Device::OpenCl) };
     let mut lpv = Lpv::new(reuse).unwrap();
@@ -608,7 +622,7 @@ fn the_finest_footprints_planes_change_only_the_cascaded_grids() {
     // config::CASCADE_FOOTPRINT_PLANE_COS: a single grid has no footprint (the same bits
     // with or without the footprint's planes); with cascades the long room's coarser cells
     // over the finest cascade keep the floor's and ceiling's planes, which changes the
-    // grids (and the twin still equals OpenCL bit for bit, every cascade).
+    // grids (and the twin still equals OpenCL bit for bit, every cascade: the next test).
     let scene = long_room();
     let volumes = |g: &mut GatherParams| g.footprint_planes = false;
     let one = config(16, 1, Device::Cpu);
@@ -623,13 +637,24 @@ fn the_finest_footprints_planes_change_only_the_cascaded_grids() {
     let on = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
     let off = as_grid(&specs, frame_with(&scene, cfg, &specs, volumes, None));
     assert_ne!(on.data, off.data, "the finest cascade reads its footprint's planes");
+    // The light the finest cascade holds moves, but stays the same to a few per cent
+    // (measured 0.998 on the long room, 3 cascades of 32 cells, RSM 128², 32 directions).
+    let r = band0_sum(&on, 0) / band0_sum(&off, 0);
+    eprintln!("finest cascade band 0, footprint planes on over off: {r:.4}");
+    assert!((r - 1.0).abs() < 0.05, "{r}");
+}
+
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn with_the_finest_footprints_planes_the_cascades_twin_matches_opencl_bit_for_bit() {
+    // The frame of `the_finest_footprints_planes_change_only_the_cascaded_grids` (the long
+    // room, 3 cascades of 32 cells, the footprint's planes on), every cascade.
+    let scene = long_room();
+    let cfg = config(32, 3, Device::Cpu);
+    let on = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
     let cl = Lpv::new(Config { device: Device::OpenCl, ..cfg }).unwrap().compute(&scene).unwrap();
     for (k, (x, y)) in cl.cascades().iter().zip(on.cascades()).enumerate() {
         let diff = common::differing_bits(&x.data, &y.data);
         assert_eq!(diff, 0, "cascade {k}: {diff} of {} values differ between OpenCL and the twin", x.data.len());
     }
-    // The light the finest cascade holds moves, but stays the same to a few per cent.
-    let r = band0_sum(&on, 0) / band0_sum(&off, 0);
-    eprintln!("finest cascade band 0, footprint planes on over off: {r:.4}");
-    assert!((r - 1.0).abs() < 0.05, "{r}");
 }

@@ -54,7 +54,8 @@ fn occlusion_and_levels_change_the_gather_and_the_settings_are_checked() {
     let with = |t: Tuning| Lpv::with_tuning(config(12, Transport::Gather), t).unwrap().compute(&scene).unwrap();
     let open = with(Tuning { occlusion: false, ..Tuning::default() });
     let flat = with(Tuning { levels: 1, ..Tuning::default() });
-    // Without opacity every ray sees through all geometry: more light everywhere.
+    // Without opacity every ray sees through all geometry: more light everywhere (measured
+    // 2.0× the band-0 sum on the Cornell box at 12³, RSM 256²).
     let sum = |g: &lpv::ShGrid| g.data.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
     assert!(sum(&open) > 1.2 * sum(&base), "no occlusion {} vs {}", sum(&open), sum(&base));
     assert_ne!(flat.data, base.data, "the pyramid levels must matter");
@@ -81,8 +82,21 @@ fn occlusion_and_levels_change_the_gather_and_the_settings_are_checked() {
 /// (surfels without a VPL), otherwise a flux giving it a uniform radiance `l` W/m²/sr
 /// (Lambertian: Φ = π·l·A). Injected at the gather's VPL offset and gathered along 256
 /// directions on one level, so that every ray stays on the level-0 cells, whose planes are
-/// exact. Returns the grid and the gathered SH.
+/// exact. Returns the grid and the gathered SH (the twin's, 2 bands).
 fn walls(ws: &[(f32, f32, Option<f32>)], planes: bool) -> (lpv::GridSpec, Vec<f32>) {
+    let (spec, out, _) = walls_gathered(ws, planes, 2, Device::Cpu);
+    (spec, out)
+}
+
+/// [`walls`] gathered with `bands` bands on `device` (the twin or the OpenCL pipeline's
+/// gather stage): the grid, bands 0–1 (12 floats per cell) and band 2 (15 per cell,
+/// `[ch·5 + k − 4]`; empty with 2 bands).
+fn walls_gathered(
+    ws: &[(f32, f32, Option<f32>)],
+    planes: bool,
+    bands: u32,
+    device: Device,
+) -> (lpv::GridSpec, Vec<f32>, Vec<f32>) {
     use lpv::rsm::RsmTexels;
     let spec = lpv::GridSpec::new([12, 8, 8], glam::Vec3::ZERO, 1.0).unwrap();
     let (mut pos_area, mut nrm_flag, mut flux) = (Vec::new(), Vec::new(), Vec::new());
@@ -102,16 +116,13 @@ fn walls(ws: &[(f32, f32, Option<f32>)], planes: bool) -> (lpv::GridSpec, Vec<f3
     let inj =
         lpv::cpu::inject::inject(&rsm, &spec, &lpv::propagate::Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
     let planar = if planes { lpv::sh::GATHER_PLANAR } else { 2.0 };
-    let g = lpv::gather::GatherParams {
-        directions: 256,
-        levels: 1,
-        occlusion: true,
-        planar,
-        bands: 2,
-        ..Default::default()
+    let g =
+        lpv::gather::GatherParams { directions: 256, levels: 1, occlusion: true, planar, bands, ..Default::default() };
+    let (out, band2) = match device {
+        Device::OpenCl => common::opencl().gather(&spec, &inj, &[], &g).unwrap(),
+        _ => lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, None)], &g).unwrap().remove(0),
     };
-    let (out, _) = lpv::cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, None)], &g).unwrap().remove(0);
-    (spec, out)
+    (spec, out, band2)
 }
 
 #[test]
@@ -158,12 +169,107 @@ fn a_lit_wall_is_gathered_with_its_exact_radiance_in_front_and_nothing_behind() 
     }
 }
 
+/// The real spherical harmonic `Y_l^m` (l ≤ 2) at unit `w`, from its standard definition
+/// (written here, independently of `lpv::sh`): `K_l^m·P_l^|m|(cos θ)` times `√2·cos(mφ)`
+/// (m > 0), `√2·sin(|m|φ)` (m < 0) or 1 (m = 0), with `K_l^m = √((2l+1)/(4π)·(l−|m|)!/(l+|m|)!)`
+/// and the associated Legendre functions `P_l^m` carrying the Condon–Shortley phase
+/// `(−1)^m`; θ from +z, φ from +x towards +y. Coefficient `k = l² + l + m`: with this
+/// phase, band 1 is the library's `S1 = −c·y, S2 = c·z, S3 = −c·x` (checked against the
+/// gather's direction table in the test below) and band 2 its `S4..S8` (`m = −2..2`).
+fn real_sh(l: u32, m: i32, w: [f64; 3]) -> f64 {
+    use std::f64::consts::{PI, SQRT_2};
+    let [x, y, z] = w;
+    let (cos_t, sin_t, phi) = (z, (x * x + y * y).sqrt(), y.atan2(x));
+    let am = m.unsigned_abs();
+    let legendre = match (l, am) {
+        (0, 0) => 1.0,
+        (1, 0) => cos_t,
+        (1, 1) => -sin_t,
+        (2, 0) => 0.5 * (3.0 * cos_t * cos_t - 1.0),
+        (2, 1) => -3.0 * cos_t * sin_t,
+        (2, 2) => 3.0 * sin_t * sin_t,
+        _ => unreachable!("l ≤ 2, |m| ≤ l"),
+    };
+    let factorial = |n: u32| (1..=n).product::<u32>() as f64;
+    let k = ((2 * l + 1) as f64 / (4.0 * PI) * factorial(l - am) / factorial(l + am)).sqrt();
+    match m.cmp(&0) {
+        std::cmp::Ordering::Greater => SQRT_2 * k * (m as f64 * phi).cos() * legendre,
+        std::cmp::Ordering::Less => SQRT_2 * k * (am as f64 * phi).sin() * legendre,
+        std::cmp::Ordering::Equal => k * legendre,
+    }
+}
+
+/// `Y_k` (k = l² + l + m, 0..8) at unit `w`: [`real_sh`].
+fn sh_k(k: usize, w: [f64; 3]) -> f64 {
+    let l = (k as f64).sqrt() as u32;
+    real_sh(l, k as i32 - (l * l + l) as i32, w)
+}
+
+on_each_device! {
+    /// The 3-band gather's band 2 in front of the uniformly lit wall of
+    /// `a_lit_wall_is_gathered_with_its_exact_radiance_in_front_and_nothing_behind`: each cell
+    /// gathers `Σ l·Y_k(−u)·4π/D` (k = 4..8) over the directions `u` whose ray meets the wall
+    /// inside the grid, with `Y_k` the test's own band-2 basis ([`real_sh`]), in every channel.
+    fn a_lit_wall_is_gathered_with_its_exact_band_2_radiance_in_front(device: Device) {
+        let l = 2.0f64;
+        let (x0, dirs) = (4.3f32, lpv::gather::directions(256));
+        let w = 4.0 * std::f64::consts::PI / 256.0;
+        // The convention check: the table's weights of bands 0–1 are Y_k(−u)·4π/D of real_sh.
+        for d in dirs.chunks_exact(lpv::gather::DIRECTION_FLOATS) {
+            let minus_u = [-d[0] as f64, -d[1] as f64, -d[2] as f64];
+            for k in 0..4 {
+                let want = sh_k(k, minus_u) * w;
+                assert!(
+                    (d[4 + k] as f64 - want).abs() <= 1e-6 * w,
+                    "direction {:?}: Y_{k} {} vs {want}",
+                    &d[..3],
+                    d[4 + k]
+                );
+            }
+        }
+        let (spec, out, band2) = walls_gathered(&[(x0, 1.0, Some(l as f32))], true, 3, device);
+        assert_eq!(band2.len(), spec.cell_count() * 15);
+        for x in 4..11 {
+            let o = [x as f32 + 0.5, 4.5, 4.5];
+            let mut want = [0f64; 9];
+            for d in dirs.chunks_exact(lpv::gather::DIRECTION_FLOATS) {
+                let t = (x0 - o[0]) / d[0];
+                let (y, z) = (o[1] + t * d[1], o[2] + t * d[2]);
+                if d[0] < 0.0 && (0.0..=8.0).contains(&y) && (0.0..=8.0).contains(&z) {
+                    let minus_u = [-d[0] as f64, -d[1] as f64, -d[2] as f64];
+                    for (k, v) in want.iter_mut().enumerate() {
+                        *v += l * sh_k(k, minus_u) * w;
+                    }
+                }
+            }
+            let tol = 1e-4 * want[0] + 1e-6;
+            let cell = spec.index(x, 4, 4);
+            let c0 = out[cell * 12] as f64;
+            assert!((c0 - want[0]).abs() <= tol, "{device:?} x = {x}: band 0 {c0} vs {}", want[0]);
+            for ch in 0..3 {
+                for k in 4..9 {
+                    let got = band2[cell * 15 + ch * 5 + k - 4] as f64;
+                    assert!(
+                        (got - want[k]).abs() <= tol,
+                        "{device:?} x = {x}, channel {ch}, coefficient {k}: {got} vs {}",
+                        want[k]
+                    );
+                }
+            }
+            // Band 2 of a wall to one side is not small: coefficient 6 (3z² − 1, z along the
+            // wall) and 8 (x² − y²) carry the wall's shape.
+            assert!(want[6].abs() > 1e-3 * want[0] && want[8].abs() > 1e-3 * want[0], "x = {x}: {want:?}");
+        }
+    }
+}
+
 #[test]
 fn a_cell_centre_behind_a_wall_in_its_own_cell_sees_nothing_through_it() {
     // A lit wall at x = 8.3 facing −x and an unlit wall (occluder only) at x = 4.7: cell 4's
     // centre (4.5) lies behind the unlit wall, which crosses its own cell. With planes the
     // start cell blocks where the ray crosses that wall: nothing arrives. Without them (the
-    // volume model: the start cell never occludes) the light of the lit wall leaks in.
+    // volume model: the start cell never occludes) the light of the lit wall leaks in:
+    // measured 0.70 of the c0 between the walls (cell 5) in cell 4.
     let ws = [(8.3f32, -1.0, Some(2.0f32)), (4.7, 1.0, None)];
     let (spec, out) = walls(&ws, true);
     let (_, vol) = walls(&ws, false);

@@ -29,37 +29,41 @@ fn one_vpl(n: Vec3) -> (GridSpec, RsmTexels) {
     (spec, rsm)
 }
 
-fn run_both(spec: &GridSpec, rsm: &RsmTexels, p: &PropagateParams) -> Vec<(&'static str, Propagated)> {
+/// The propagation of `rsm` injected into `spec` (the twin's injection, so that both
+/// implementations propagate the same light grid) on `device`: the twin's
+/// `cpu::propagate::run` or the OpenCL pipeline's. (Not `run`: that is the name of the
+/// function `on_each_device!` declares.)
+fn run_on(spec: &GridSpec, rsm: &RsmTexels, p: &PropagateParams, device: Device) -> Propagated {
     let inj = cpu::inject::inject(rsm, spec, &Padded::new(spec), lpv::inject::VPL_OFFSET_PROPAGATION);
-    let mut out = vec![("cpu", cpu::propagate::run(spec, &inj, p))];
-    if let Some(mut cl) = common::opencl() {
-        out.push(("opencl", cl.propagate(spec, &inj, p).unwrap()));
+    match device {
+        Device::OpenCl => common::opencl().propagate(spec, &inj, p).unwrap(),
+        _ => cpu::propagate::run(spec, &inj, p),
     }
-    out
 }
 
-#[test]
-fn flux_is_conserved_per_step_without_occlusion() {
-    for n in [Vec3::Z, Vec3::new(1.0, -2.0, 0.5), Vec3::NEG_Y] {
-        let (spec, rsm) = one_vpl(n);
-        let pad = Padded::new(&spec);
-        // (Signed under the directional transport grows band 1 without bound: not a case.)
-        let cases = [
-            (EnergyPolicy::ClampRescale, Propagation::Directional),
-            (EnergyPolicy::ClampRescale, Propagation::Corrected),
-            (EnergyPolicy::Signed, Propagation::Corrected),
-        ];
-        for (policy, propagation) in cases {
-            let p = PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy, propagation };
-            for (dev, r) in run_both(&spec, &rsm, &p) {
+on_each_device! {
+    fn flux_is_conserved_per_step_without_occlusion(device: Device) {
+        for n in [Vec3::Z, Vec3::new(1.0, -2.0, 0.5), Vec3::NEG_Y] {
+            let (spec, rsm) = one_vpl(n);
+            let pad = Padded::new(&spec);
+            // (Signed under the directional transport grows band 1 without bound: not a case.)
+            let cases = [
+                (EnergyPolicy::ClampRescale, Propagation::Directional),
+                (EnergyPolicy::ClampRescale, Propagation::Corrected),
+                (EnergyPolicy::Signed, Propagation::Corrected),
+            ];
+            for (policy, propagation) in cases {
+                let p =
+                    PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy, propagation };
+                let r = run_on(&spec, &rsm, &p, device);
                 let f = flux_per_grid(&r, &pad);
-                assert!((f[0][1] - 2.0).abs() < 1e-6, "{dev}: injected flux {:?}, expected (1, 2, 3)", f[0]);
+                assert!((f[0][1] - 2.0).abs() < 1e-6, "{device:?}: injected flux {:?}, expected (1, 2, 3)", f[0]);
                 for (k, w) in f.windows(2).enumerate().map(|(i, w)| (i + 1, w)) {
                     for (c, (before, after)) in w[0].iter().zip(&w[1]).enumerate() {
                         let gain = after / before;
                         assert!(
                             (gain - 1.0).abs() <= 1e-6,
-                            "{dev} {policy:?} {propagation:?} n={n}: step {k} channel {c} gain {gain}"
+                            "{device:?} {policy:?} {propagation:?} n={n}: step {k} channel {c} gain {gain}"
                         );
                     }
                 }
@@ -68,35 +72,34 @@ fn flux_is_conserved_per_step_without_occlusion() {
     }
 }
 
-#[test]
-fn clamping_alone_gains_13_8_percent_per_step_and_the_policy_does_not() {
-    let (spec, rsm) = one_vpl(Vec3::Z);
-    let pad = Padded::new(&spec);
-    let p = |policy| PropagateParams {
-        steps: 1,
-        occlusion: false,
-        occlusion_first_step: false,
-        policy,
-        propagation: Propagation::Corrected,
-    };
-    // The closed form (tests/analytic.rs `clamping_face_fluxes_adds_energy`): only the −n
-    // faces go negative, the far face at −Φ/(4π), the four side faces at Φ(1/4 − 1/√5)/π,
-    // so clamping adds (Δω_far/4 + 4·Δω_side·(1/√5 − 1/4))/π of the flux.
-    let (far, side) = (lpv::sh::far_face_solid_angle_f64(), lpv::sh::side_face_solid_angle_f64());
-    let want = 1.0 + (0.25 * far + 4.0 * side * (1.0 / 5f64.sqrt() - 0.25)) / std::f64::consts::PI;
-    for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::Clamp)) {
+on_each_device! {
+    fn clamping_alone_gains_13_8_percent_per_step_and_the_policy_does_not(device: Device) {
+        let (spec, rsm) = one_vpl(Vec3::Z);
+        let pad = Padded::new(&spec);
+        let p = |policy| PropagateParams {
+            steps: 1,
+            occlusion: false,
+            occlusion_first_step: false,
+            policy,
+            propagation: Propagation::Corrected,
+        };
+        // The closed form (tests/analytic.rs `clamping_face_fluxes_adds_energy`): only the −n
+        // faces go negative, the far face at −Φ/(4π), the four side faces at Φ(1/4 − 1/√5)/π,
+        // so clamping adds (Δω_far/4 + 4·Δω_side·(1/√5 − 1/4))/π of the flux.
+        let (far, side) = (lpv::sh::far_face_solid_angle_f64(), lpv::sh::side_face_solid_angle_f64());
+        let want = 1.0 + (0.25 * far + 4.0 * side * (1.0 / 5f64.sqrt() - 0.25)) / std::f64::consts::PI;
+        let r = run_on(&spec, &rsm, &p(EnergyPolicy::Clamp), device);
         let f = flux_per_grid(&r, &pad);
         let gain = f[1][0] / f[0][0];
         // f32 face fluxes and partial sums: within 1e-5 of the closed form.
-        assert!((gain - want).abs() < 1e-5, "{dev}: clamp-only gain {gain}, closed form {want}");
-    }
-    for (dev, r) in run_both(&spec, &rsm, &p(EnergyPolicy::ClampRescale)) {
+        assert!((gain - want).abs() < 1e-5, "{device:?}: clamp-only gain {gain}, closed form {want}");
+        let r = run_on(&spec, &rsm, &p(EnergyPolicy::ClampRescale), device);
         let f = flux_per_grid(&r, &pad);
-        assert!((f[1][0] / f[0][0] - 1.0).abs() < 1e-6, "{dev}: policy gain {}", f[1][0] / f[0][0]);
+        assert!((f[1][0] / f[0][0] - 1.0).abs() < 1e-6, "{device:?}: policy gain {}", f[1][0] / f[0][0]);
         // Clamped and rescaled: no face carries negative flux, so no cell of the first
         // step holds a negative c0.
         let last = &r.last;
-        assert!(last[..pad.pc].iter().all(|&c0| c0 >= 0.0), "{dev}: negative c0 after one step");
+        assert!(last[..pad.pc].iter().all(|&c0| c0 >= 0.0), "{device:?}: negative c0 after one step");
     }
 }
 
@@ -128,13 +131,9 @@ fn cornell_config() -> Config {
     }
 }
 
-#[test]
-fn with_occlusion_no_step_gains_energy_and_irradiance_is_never_negative() {
-    let scene = common::cornell();
-    for device in [Device::Cpu, Device::OpenCl] {
-        if device == Device::OpenCl && common::opencl().is_none() {
-            continue;
-        }
+on_each_device! {
+    fn with_occlusion_no_step_gains_energy_and_irradiance_is_never_negative(device: Device) {
+        let scene = common::cornell();
         let mut lpv = Lpv::new(Config { device, ..cornell_config() }).unwrap();
         let g = lpv.compute(&scene).unwrap();
         let mut prev = g.stats.injected_flux;
@@ -210,17 +209,14 @@ fn mirror_x(t: Triangle) -> Triangle {
     Triangle { v: [m(t.v[0]), m(t.v[2]), m(t.v[1])], albedo: t.albedo }
 }
 
-#[test]
-fn a_mirrored_scene_gives_the_mirrored_grid() {
-    let scene = common::cornell();
-    let mirrored = Scene::new(scene.triangles.iter().copied().map(mirror_x).collect(), scene.lights.clone()).unwrap();
-    // The light sits at x = 0; a grid symmetric about x = 0.
-    let s = 2.2 / 20.0;
-    let spec = GridSpec::new([20, 20, 20], Vec3::new(-1.1, -0.1, -1.15), s).unwrap();
-    for device in [Device::Cpu, Device::OpenCl] {
-        if device == Device::OpenCl && common::opencl().is_none() {
-            continue;
-        }
+on_each_device! {
+    fn a_mirrored_scene_gives_the_mirrored_grid(device: Device) {
+        let scene = common::cornell();
+        let mirrored =
+            Scene::new(scene.triangles.iter().copied().map(mirror_x).collect(), scene.lights.clone()).unwrap();
+        // The light sits at x = 0; a grid symmetric about x = 0.
+        let s = 2.2 / 20.0;
+        let spec = GridSpec::new([20, 20, 20], Vec3::new(-1.1, -0.1, -1.15), s).unwrap();
         for (transport, tolerance) in [(lpv::Transport::Directional, 2e-5), (lpv::Transport::Gather, 1.5e-4)] {
             let cfg = Config {
                 grid: GridPlacement::Fixed(spec),
@@ -249,13 +245,16 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
                 }
             }
             // Not bit-exact: texel centres and fixed-point snapping are not mirror-symmetric in
-            // floating point, and the edge tie rule picks the other side of a mirrored edge.
+            // floating point, and the edge tie rule picks the other side of a mirrored edge
+            // (the directional transport: measured 1.24e-6 of the peak on this 20³ grid, RSM
+            // 256², 8 steps).
             // The gather's directions are mirrored into every octant, but a ray's cell-boundary
             // crossings are rounded differently on the mirrored side (a ray grazing a cell
             // corner may take the other cell), and the scene occluders fade with the surfels'
             // coverage (`voxel::SCENE_OCCLUDER_COVERAGE_GAIN` = 4 amplifies a texel's rounding), so
-            // its tolerance is 7.5× larger: measured 1.02e-4 of the peak with the RSM lattice
-            // blend's widened spot frustum, 0.51e-4 without it.
+            // its tolerance is 7.5× larger: measured 0.86e-4 of the peak (2026-12-23, with the
+            // RSM lattice blend's widened spot frustum; 0.51e-4 without it, before the packed
+            // records).
             assert!(
                 worst <= tolerance * peak,
                 "{device:?} {transport:?}: mirrored grid differs by {worst} (peak {peak})"
@@ -265,19 +264,15 @@ fn a_mirrored_scene_gives_the_mirrored_grid() {
     }
 }
 
-#[test]
-fn no_light_or_zero_light_gives_a_zero_grid() {
-    let scene = common::cornell();
-    let dark = Scene::new(scene.triangles.clone(), vec![]).unwrap();
-    let zero = Scene::new(
-        scene.triangles.clone(),
-        vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ZERO }],
-    )
-    .unwrap();
-    for device in [Device::Cpu, Device::OpenCl] {
-        if device == Device::OpenCl && common::opencl().is_none() {
-            continue;
-        }
+on_each_device! {
+    fn no_light_or_zero_light_gives_a_zero_grid(device: Device) {
+        let scene = common::cornell();
+        let dark = Scene::new(scene.triangles.clone(), vec![]).unwrap();
+        let zero = Scene::new(
+            scene.triangles.clone(),
+            vec![Light::Point { position: Vec3::new(0.0, 1.0, 0.0), intensity: Vec3::ZERO }],
+        )
+        .unwrap();
         let mut lpv = Lpv::new(Config {
             device,
             rsm_resolution: 64,
@@ -326,31 +321,31 @@ fn behind_the_wall(out: &[f32], spec: &GridSpec) -> f64 {
     f
 }
 
-#[test]
-fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back() {
-    // Front (normal towards the VPL): the far face sees B = 0.75 (the 2-band cosine peak).
-    // Back: B(−ω_c) < 0 → clamped, nothing blocked crossing the wall; what is lost is light
-    // running parallel to the wall through faces that touch its GV cells, which the
-    // band-0 term of the 2-band blocking lobe (0.25·k in every direction) attenuates.
-    // Measured here: front 0.21, back 0.83 transmitted.
-    for (normal, lo, hi) in [(Vec3::NEG_X, 0.0, 0.3), (Vec3::X, 0.75, 1.0 + 1e-6)] {
-        let (spec, rsm) = vpl_and_wall(normal);
-        let p = |occlusion| PropagateParams {
-            steps: 10,
-            occlusion,
-            occlusion_first_step: true,
-            policy: EnergyPolicy::ClampRescale,
-            propagation: Propagation::Corrected,
-        };
-        let open = run_both(&spec, &rsm, &p(false));
-        let blocked = run_both(&spec, &rsm, &p(true));
-        for ((dev, a), (_, b)) in open.iter().zip(&blocked) {
+on_each_device! {
+    fn the_geometry_volume_blocks_light_hitting_its_front_far_more_than_its_back(device: Device) {
+        // Front (normal towards the VPL): the far face sees B = 0.75 (the 2-band cosine peak).
+        // Back: B(−ω_c) < 0 → clamped, nothing blocked crossing the wall; what is lost is light
+        // running parallel to the wall through faces that touch its GV cells, which the
+        // band-0 term of the 2-band blocking lobe (0.25·k in every direction) attenuates.
+        // Measured here: front 0.21, back 0.83 transmitted.
+        for (normal, lo, hi) in [(Vec3::NEG_X, 0.0, 0.3), (Vec3::X, 0.75, 1.0 + 1e-6)] {
+            let (spec, rsm) = vpl_and_wall(normal);
+            let p = |occlusion| PropagateParams {
+                steps: 10,
+                occlusion,
+                occlusion_first_step: true,
+                policy: EnergyPolicy::ClampRescale,
+                propagation: Propagation::Corrected,
+            };
+            let a = run_on(&spec, &rsm, &p(false), device);
+            let b = run_on(&spec, &rsm, &p(true), device);
             let ratio = behind_the_wall(&b.out, &spec) / behind_the_wall(&a.out, &spec);
             assert!(
                 (lo..=hi).contains(&ratio),
-                "{dev}: wall normal {normal}: light behind the wall with/without occlusion = {ratio}, expected in [{lo}, {hi}]"
+                "{device:?}: wall normal {normal}: light behind the wall with/without occlusion = {ratio}, \
+                 expected in [{lo}, {hi}]"
             );
-            eprintln!("{dev}: wall normal {normal}: transmitted fraction {ratio:.3}");
+            eprintln!("{device:?}: wall normal {normal}: transmitted fraction {ratio:.3}");
         }
     }
 }
@@ -371,71 +366,68 @@ fn centroid_x(grid: &[f32], spec: &GridSpec, x0: usize) -> f64 {
     m / w
 }
 
-#[test]
-fn the_directional_transport_carries_light_along_its_direction() {
-    // One VPL facing +x: a beam would carry its light in transit 1 cell per step along +x;
-    // a diffusing transport leaves it near the VPL. Measured after 12 steps (twin =
-    // OpenCL): the centroid of the step's grid at +3.19 cells with the directional
-    // transport, +0.70 with the notes' transport (4.6× further; still far from a beam: the
-    // 2-band cells spread light sideways at every step).
-    let (spec, rsm) = one_vpl(Vec3::X);
-    let p = |propagation| PropagateParams {
-        steps: 12,
-        occlusion: false,
-        occlusion_first_step: false,
-        policy: EnergyPolicy::ClampRescale,
-        propagation,
-    };
-    for ((dev, d), (_, c)) in run_both(&spec, &rsm, &p(Propagation::Directional)).into_iter().zip(run_both(
-        &spec,
-        &rsm,
-        &p(Propagation::Corrected),
-    )) {
+on_each_device! {
+    fn the_directional_transport_carries_light_along_its_direction(device: Device) {
+        // One VPL facing +x: a beam would carry its light in transit 1 cell per step along +x;
+        // a diffusing transport leaves it near the VPL. Measured after 12 steps (twin =
+        // OpenCL): the centroid of the step's grid at +3.19 cells with the directional
+        // transport, +0.70 with the notes' transport (4.6× further; still far from a beam: the
+        // 2-band cells spread light sideways at every step).
+        let (spec, rsm) = one_vpl(Vec3::X);
+        let p = |propagation| PropagateParams {
+            steps: 12,
+            occlusion: false,
+            occlusion_first_step: false,
+            policy: EnergyPolicy::ClampRescale,
+            propagation,
+        };
+        let d = run_on(&spec, &rsm, &p(Propagation::Directional), device);
+        let c = run_on(&spec, &rsm, &p(Propagation::Corrected), device);
         let (xd, xc) = (centroid_x(&d.last, &spec, 24), centroid_x(&c.last, &spec, 24));
-        eprintln!("{dev}: centroid after 12 steps: directional {xd:.3}, corrected {xc:.3}");
-        assert!(xd > 2.5 && xd > 3.0 * xc, "{dev}: directional {xd} vs corrected {xc} cells");
+        eprintln!("{device:?}: centroid after 12 steps: directional {xd:.3}, corrected {xc:.3}");
+        assert!(xd > 2.5 && xd > 3.0 * xc, "{device:?}: directional {xd} vs corrected {xc} cells");
     }
 }
 
-#[test]
-fn the_directional_transport_sends_every_channel_the_same_way() {
-    // A red VPL facing +x and a green one facing +z in one cell. The directional transport
-    // distributes each cell's light by the channel sum, so after one step every neighbour
-    // holds red and green in the same ratio (no colour blotches); the notes' transport sends
-    // red along +x and green along +z.
-    let spec = GridSpec::new([9, 9, 9], Vec3::splat(-4.5), 1.0).unwrap();
-    let texel = |n: Vec3, f: [f32; 4]| {
-        let p = Vec3::splat(0.0) - 0.5 * n;
-        ([p.x, p.y, p.z, 0.01], [n.x, n.y, n.z, 1.0], f)
-    };
-    let (a, b) = (texel(Vec3::X, [1.0, 0.0, 0.0, 0.0]), texel(Vec3::Z, [0.0, 1.0, 0.0, 0.0]));
-    let rsm = RsmTexels { pos_area: vec![a.0, b.0], nrm_flag: vec![a.1, b.1], flux: vec![a.2, b.2] };
-    let pad = Padded::new(&spec);
-    let ratios = |r: &Propagated| -> Vec<f32> {
-        let mut v = Vec::new();
-        for (x, y, z) in [(5, 4, 4), (3, 4, 4), (4, 5, 4), (4, 3, 4), (4, 4, 5), (4, 4, 3)] {
-            let i = pad.index(x, y, z);
-            let (red, green) = (r.last[i], r.last[4 * pad.pc + i]);
-            if red + green > 0.0 {
-                v.push(green / (red + green));
+on_each_device! {
+    fn the_directional_transport_sends_every_channel_the_same_way(device: Device) {
+        // A red VPL facing +x and a green one facing +z in one cell. The directional transport
+        // distributes each cell's light by the channel sum, so after one step every neighbour
+        // holds red and green in the same ratio (no colour blotches); the notes' transport sends
+        // red along +x and green along +z.
+        let spec = GridSpec::new([9, 9, 9], Vec3::splat(-4.5), 1.0).unwrap();
+        let texel = |n: Vec3, f: [f32; 4]| {
+            let p = Vec3::splat(0.0) - 0.5 * n;
+            ([p.x, p.y, p.z, 0.01], [n.x, n.y, n.z, 1.0], f)
+        };
+        let (a, b) = (texel(Vec3::X, [1.0, 0.0, 0.0, 0.0]), texel(Vec3::Z, [0.0, 1.0, 0.0, 0.0]));
+        let rsm = RsmTexels { pos_area: vec![a.0, b.0], nrm_flag: vec![a.1, b.1], flux: vec![a.2, b.2] };
+        let pad = Padded::new(&spec);
+        let ratios = |r: &Propagated| -> Vec<f32> {
+            let mut v = Vec::new();
+            for (x, y, z) in [(5, 4, 4), (3, 4, 4), (4, 5, 4), (4, 3, 4), (4, 4, 5), (4, 4, 3)] {
+                let i = pad.index(x, y, z);
+                let (red, green) = (r.last[i], r.last[4 * pad.pc + i]);
+                if red + green > 0.0 {
+                    v.push(green / (red + green));
+                }
             }
-        }
-        v
-    };
-    let p = |propagation| PropagateParams {
-        steps: 1,
-        occlusion: false,
-        occlusion_first_step: false,
-        policy: EnergyPolicy::ClampRescale,
-        propagation,
-    };
-    for (dev, r) in run_both(&spec, &rsm, &p(Propagation::Directional)) {
-        let v = ratios(&r);
-        assert!(v.len() >= 4 && v.iter().all(|g| (g - 0.5).abs() < 1e-5), "{dev}: green share per neighbour {v:?}");
-    }
-    for (dev, r) in run_both(&spec, &rsm, &p(Propagation::Corrected)) {
-        let v = ratios(&r);
+            v
+        };
+        let p = |propagation| PropagateParams {
+            steps: 1,
+            occlusion: false,
+            occlusion_first_step: false,
+            policy: EnergyPolicy::ClampRescale,
+            propagation,
+        };
+        let v = ratios(&run_on(&spec, &rsm, &p(Propagation::Directional), device));
+        assert!(
+            v.len() >= 4 && v.iter().all(|g| (g - 0.5).abs() < 1e-5),
+            "{device:?}: green share per neighbour {v:?}"
+        );
+        let v = ratios(&run_on(&spec, &rsm, &p(Propagation::Corrected), device));
         let spread = v.iter().cloned().fold(0f32, f32::max) - v.iter().cloned().fold(1f32, f32::min);
-        assert!(spread > 0.3, "{dev}: the notes' transport should separate the colours: {v:?}");
+        assert!(spread > 0.3, "{device:?}: the notes' transport should separate the colours: {v:?}");
     }
 }

@@ -307,6 +307,38 @@ fn a_3_band_grid_adds_layers_sh4_to_sh8_and_reads_back_exactly() {
 }
 
 #[test]
+fn read_grid_refuses_a_non_finite_coefficient_naming_the_file_the_cell_and_the_coefficient() {
+    // Bands 0–1: +∞ in coefficient 9 (sh1.B) of cell (2, 1, 3); read_grid_exr reads it as it
+    // is (the file is lossless), read_grid refuses the grid.
+    let mut grid = test_grid();
+    let i = grid.spec.index(2, 1, 3) * 12 + 9;
+    grid.data[i] = f32::INFINITY;
+    let (_guard, dir) = tmp_dir("non-finite");
+    write_grid(&grid, &dir).unwrap();
+    assert_eq!(read_grid_exr(&dir.join("grid.exr"), DIMS).unwrap()[i], f32::INFINITY);
+    let e = lpv::output::read_grid(&dir).unwrap_err();
+    assert!(matches!(e, Error::Exr { .. }), "{e:?}");
+    let m = e.to_string();
+    assert!(
+        m.contains(&*dir.join("grid.exr").to_string_lossy())
+            && m.contains("non-finite value inf in the grid at cell (2, 1, 3), coefficient 9"),
+        "{m}"
+    );
+    // Band 2: NaN in coefficient 7 of channel 2 (index 2·5 + 7 − 4 of the cell's 15) of
+    // cell (0, 3, 4).
+    let mut grid = test_grid();
+    grid.band2 = vec![0.5; grid.spec.cell_count() * 15];
+    grid.band2[grid.spec.index(0, 3, 4) * 15 + 2 * 5 + 3] = f32::NAN;
+    write_grid(&grid, &dir).unwrap();
+    let m = lpv::output::read_grid(&dir).unwrap_err().to_string();
+    assert!(
+        m.contains("grid.exr")
+            && m.contains("non-finite value NaN in the grid's band 2 at cell (0, 3, 4), coefficient 7 of channel 2"),
+        "{m}"
+    );
+}
+
+#[test]
 fn the_same_grid_writes_the_same_bytes_every_time() {
     // Determinism of the files, not only of the grids: the exr crate writes the custom
     // header attributes (lpvDims, lpvOrigin, lpvCellSize) in its HashMap's order, which

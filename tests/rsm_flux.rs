@@ -5,7 +5,7 @@ mod common;
 
 use glam::Vec3;
 use lpv::rsm::{views_for_lights, RsmTexels};
-use lpv::{cpu, Light, Scene, Triangle};
+use lpv::{cpu, Device, Light, Scene, Triangle};
 use std::f64::consts::PI;
 
 const RES: usize = 512;
@@ -21,14 +21,13 @@ fn totals(t: &RsmTexels) -> ([f64; 3], usize) {
     (f, t.nrm_flag.iter().filter(|n| n[3] > 0.0).count())
 }
 
-/// RSM flux of `scene` on OpenCL (when present) and on the CPU twin.
-fn rsm_flux(scene: &Scene) -> Vec<(&'static str, [f64; 3])> {
+/// RSM flux of `scene` on `device` (the OpenCL kernels or the CPU twin).
+fn rsm_flux(scene: &Scene, device: Device) -> [f64; 3] {
     let views = views_for_lights(&scene.lights, scene.bounds());
-    let mut out = vec![("cpu", totals(&cpu::rsm::render(&scene.triangles, &views, RES)).0)];
-    if let Some(mut cl) = common::opencl() {
-        out.push(("opencl", totals(&cl.rsm(&scene.triangles, &views, RES).unwrap()).0));
+    match device {
+        Device::OpenCl => totals(&common::opencl().rsm(&scene.triangles, &views, RES).unwrap()).0,
+        _ => totals(&cpu::rsm::render(&scene.triangles, &views, RES)).0,
     }
-    out
 }
 
 fn assert_rel(what: &str, got: [f64; 3], want: [f64; 3], tol: f64) {
@@ -39,76 +38,80 @@ fn assert_rel(what: &str, got: [f64; 3], want: [f64; 3], tol: f64) {
     eprintln!("{what}: {got:?} W vs {want:?} W");
 }
 
-#[test]
-fn spot_on_a_plane_reflects_albedo_i_2pi_1_minus_cos() {
-    let albedo = Vec3::new(0.8, 0.5, 0.25);
-    let tris = common::quad(1, 0.0, [-50.0, -50.0], [50.0, 50.0], albedo).to_vec();
-    for cutoff in [10.0f32, 35.0, 60.0] {
-        let i = Vec3::new(10.0, 20.0, 30.0);
-        let light = Light::Spot {
-            position: Vec3::new(0.3, 2.0, -0.2),
-            direction: Vec3::new(0.0, -1.0, 0.0),
-            cutoff_deg: cutoff,
-            intensity: i,
-        };
-        let scene = Scene::new(tris.clone(), vec![light]).unwrap();
-        let cone = 2.0 * PI * (1.0 - (cutoff as f64).to_radians().cos());
-        let want = [0, 1, 2].map(|c| albedo[c] as f64 * i[c] as f64 * cone);
-        for (dev, got) in rsm_flux(&scene) {
-            assert_rel(&format!("{dev} spot {cutoff}°"), got, want, 5e-3);
+on_each_device! {
+    fn spot_on_a_plane_reflects_albedo_i_2pi_1_minus_cos(device: Device) {
+        let albedo = Vec3::new(0.8, 0.5, 0.25);
+        let tris = common::quad(1, 0.0, [-50.0, -50.0], [50.0, 50.0], albedo).to_vec();
+        for cutoff in [10.0f32, 35.0, 60.0] {
+            let i = Vec3::new(10.0, 20.0, 30.0);
+            let light = Light::Spot {
+                position: Vec3::new(0.3, 2.0, -0.2),
+                direction: Vec3::new(0.0, -1.0, 0.0),
+                cutoff_deg: cutoff,
+                intensity: i,
+            };
+            let scene = Scene::new(tris.clone(), vec![light]).unwrap();
+            let cone = 2.0 * PI * (1.0 - (cutoff as f64).to_radians().cos());
+            let want = [0, 1, 2].map(|c| albedo[c] as f64 * i[c] as f64 * cone);
+            let got = rsm_flux(&scene, device);
+            assert_rel(&format!("{device:?} spot {cutoff}°"), got, want, 5e-3);
         }
     }
 }
 
-#[test]
-fn point_light_in_a_closed_box_reflects_albedo_4pi_i() {
-    let albedo = Vec3::new(0.7, 0.6, 0.5);
-    let tris = common::closed_box(Vec3::new(-1.0, -0.5, -2.0), Vec3::new(3.0, 1.5, 1.0), albedo);
-    let i = Vec3::new(1.0, 2.0, 4.0);
-    let scene = Scene::new(tris, vec![Light::Point { position: Vec3::new(0.2, 0.1, -0.3), intensity: i }]).unwrap();
-    let want = [0, 1, 2].map(|c| albedo[c] as f64 * 4.0 * PI * i[c] as f64);
-    for (dev, got) in rsm_flux(&scene) {
-        assert_rel(&format!("{dev} point in box"), got, want, 1e-2);
+on_each_device! {
+    fn point_light_in_a_closed_box_reflects_albedo_4pi_i(device: Device) {
+        let albedo = Vec3::new(0.7, 0.6, 0.5);
+        let tris = common::closed_box(Vec3::new(-1.0, -0.5, -2.0), Vec3::new(3.0, 1.5, 1.0), albedo);
+        let i = Vec3::new(1.0, 2.0, 4.0);
+        let scene = Scene::new(tris, vec![Light::Point { position: Vec3::new(0.2, 0.1, -0.3), intensity: i }]).unwrap();
+        let want = [0, 1, 2].map(|c| albedo[c] as f64 * 4.0 * PI * i[c] as f64);
+        let got = rsm_flux(&scene, device);
+        assert_rel(&format!("{device:?} point in box"), got, want, 1e-2);
     }
 }
 
-#[test]
-fn directional_light_on_a_plane_reflects_albedo_e_a_perp() {
-    let albedo = Vec3::new(0.9, 0.4, 0.2);
-    // A 2×3 rectangle tilted about x; light coming down and sideways.
-    let (a, b, c, d) =
-        (Vec3::new(0.0, 0.0, 0.0), Vec3::new(2.0, 0.0, 0.0), Vec3::new(2.0, 1.5, 2.598), Vec3::new(0.0, 1.5, 2.598));
-    let tris = vec![Triangle { v: [a, b, c], albedo }, Triangle { v: [a, c, d], albedo }];
-    let dir = Vec3::new(0.3, -1.0, 0.2).normalize();
-    let e = Vec3::new(2.0, 3.0, 5.0);
-    let n = (b - a).cross(d - a);
-    let a_perp = (n.dot(dir).abs()) as f64; // |n| is the area, n·dir its projection
-    let scene = Scene::new(tris, vec![Light::Directional { direction: dir, irradiance: e }]).unwrap();
-    let want = [0, 1, 2].map(|k| albedo[k] as f64 * e[k] as f64 * a_perp);
-    for (dev, got) in rsm_flux(&scene) {
-        assert_rel(&format!("{dev} directional"), got, want, 5e-3);
+on_each_device! {
+    fn directional_light_on_a_plane_reflects_albedo_e_a_perp(device: Device) {
+        let albedo = Vec3::new(0.9, 0.4, 0.2);
+        // A 2×3 rectangle tilted about x; light coming down and sideways.
+        let (a, b, c, d) = (
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(2.0, 0.0, 0.0),
+            Vec3::new(2.0, 1.5, 2.598),
+            Vec3::new(0.0, 1.5, 2.598),
+        );
+        let tris = vec![Triangle { v: [a, b, c], albedo }, Triangle { v: [a, c, d], albedo }];
+        let dir = Vec3::new(0.3, -1.0, 0.2).normalize();
+        let e = Vec3::new(2.0, 3.0, 5.0);
+        let n = (b - a).cross(d - a);
+        let a_perp = (n.dot(dir).abs()) as f64; // |n| is the area, n·dir its projection
+        let scene = Scene::new(tris, vec![Light::Directional { direction: dir, irradiance: e }]).unwrap();
+        let want = [0, 1, 2].map(|k| albedo[k] as f64 * e[k] as f64 * a_perp);
+        let got = rsm_flux(&scene, device);
+        assert_rel(&format!("{device:?} directional"), got, want, 5e-3);
     }
 }
 
-#[test]
-fn cornell_rsm_flux_matches_an_independent_ray_cast() {
-    let scene = common::cornell();
-    let want = common::reference_flux::reflected_flux(&scene.triangles, &scene.lights[0], 400_000);
-    for (dev, got) in rsm_flux(&scene) {
-        assert_rel(&format!("{dev} Cornell spot"), got, want, 5e-3);
+on_each_device! {
+    fn cornell_rsm_flux_matches_an_independent_ray_cast(device: Device) {
+        let scene = common::cornell();
+        let want = common::reference_flux::reflected_flux(&scene.triangles, &scene.lights[0], 400_000);
+        let got = rsm_flux(&scene, device);
+        assert_rel(&format!("{device:?} Cornell spot"), got, want, 5e-3);
     }
 }
 
-#[test]
-fn several_lights_add_up() {
-    let albedo = Vec3::splat(0.5);
-    let tris = common::closed_box(Vec3::splat(-1.0), Vec3::splat(1.0), albedo);
-    let l1 = Light::Point { position: Vec3::new(0.1, 0.2, 0.3), intensity: Vec3::splat(1.0) };
-    let l2 = Light::Point { position: Vec3::new(-0.4, -0.2, 0.1), intensity: Vec3::splat(3.0) };
-    let scene = Scene::new(tris, vec![l1, l2]).unwrap();
-    let want = [0.5 * 4.0 * PI * 4.0; 3];
-    for (dev, got) in rsm_flux(&scene) {
-        assert_rel(&format!("{dev} two point lights"), got, want, 1e-2);
+on_each_device! {
+    fn several_lights_add_up(device: Device) {
+        let albedo = Vec3::splat(0.5);
+        let tris = common::closed_box(Vec3::splat(-1.0), Vec3::splat(1.0), albedo);
+        let l1 = Light::Point { position: Vec3::new(0.1, 0.2, 0.3), intensity: Vec3::splat(1.0) };
+        let l2 = Light::Point { position: Vec3::new(-0.4, -0.2, 0.1), intensity: Vec3::splat(3.0) };
+        let scene = Scene::new(tris, vec![l1, l2]).unwrap();
+        let want = [0.5 * 4.0 * PI * 4.0; 3];
+        let got = rsm_flux(&scene, device);
+        assert_rel(&format!("{device:?} two point lights"), got, want, 1e-2);
     }
 }
 

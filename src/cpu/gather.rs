@@ -129,12 +129,12 @@ pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
 /// Mirrors `gather_down`: the records of the coarser level `coarse` from those of `fine`
 /// (its next finer level, or the next finer cascade, whose footprint starts at coarse cell
 /// `corner`: [`RecordLayout::down_steps`]), in place in the record buffer `rec`, over
-/// the `ceil(fine.dims / 2)` coarse cells from coarse cell `corner`. Emission sums the 8 children (fewer at the grid's far edges) and
-/// divides by 4 (radiance of a cell whose face is 4 children's faces); the lobe
-/// direction is the children's b-weighted mean, its length ρ ∈ [0, 1] keeps `ρ·b` as the
-/// lobe and moves `(1−ρ)·b/4` into the isotropic part (band 0 kept); the opacity tensor
-/// sums and divides by 4 (projected area over the coarse face). The coarse cell has no
-/// plane, except with `keep > 0` (the finest cascade's footprint,
+/// the `ceil(fine.dims / 2)` coarse cells from coarse cell `corner`. Emission sums the 8
+/// children (fewer at the grid's far edges) and divides by 4 (radiance of a cell whose face
+/// is 4 children's faces); the lobe direction is the children's b-weighted mean, its length
+/// ρ ∈ [0, 1] keeps `ρ·b` as the lobe and moves `(1−ρ)·b/4` into the isotropic part (band 0
+/// kept); the opacity tensor sums and divides by 4 (projected area over the coarse face).
+/// The coarse cell has no plane, except with `keep > 0` (the finest cascade's footprint,
 /// [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]) where its own record (the coarser
 /// cascade's own, still in `rec`) has one and every child with a plane has a normal `n`
 /// with `|n·N| ≥ keep` against it (at least one child): then it keeps its own plane.
@@ -628,8 +628,8 @@ fn far_probes(c: [i32; 3], coarse: [i32; 3], corner: [i32; 3]) -> ([u32; 8], [f3
 /// every cascade into one record
 /// buffer ([`RecordLayout`]), [`down`] for the outermost cascade's pyramid levels past 0,
 /// then every cascade's march ([`march_records`]; with the merged far field outermost
-/// first, [`far_in`] between them). Per cascade the radiance SH grid (12 per cell) and, with `g.bands` 3, its band 2 (15 per cell; empty
-/// otherwise).
+/// first, [`far_in`] between them). Per cascade the radiance SH grid (12 per cell) and,
+/// with `g.bands` 3, its band 2 (15 per cell; empty otherwise).
 pub fn gather(
     specs: &[GridSpec],
     inputs: &[Input],

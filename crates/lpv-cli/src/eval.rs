@@ -178,8 +178,18 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             ))
         })?;
         println!(
-            "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} steps {} rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
-            csv.display(), r.transport.name(), r.grid, r.cascades, r.directions, r.rotation, r.steps, r.rsm, r.occlusion, r.ms,
+            "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} steps {} rsm {} \
+             occlusion {} (measured {:.2} ms, relative L2 {:.4})",
+            csv.display(),
+            r.transport.name(),
+            r.grid,
+            r.cascades,
+            r.directions,
+            r.rotation,
+            r.steps,
+            r.rsm,
+            r.occlusion,
+            r.ms,
             r.metrics.relative_l2
         );
         config = Config {
@@ -210,7 +220,8 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
     println!("{:<14} {:>10.3} ms", "total", r.total_ms);
     if let Some(v) = &r.view_depth {
         println!(
-            "view depth: median {:.4}, 90th percentile {:.4}; scene extent {:.4} = {:.1}× the 90th percentile (cascades pay where the camera sees a small part of the scene: decision 0013)",
+            "view depth: median {:.4}, 90th percentile {:.4}; scene extent {:.4} = {:.1}× the 90th percentile \
+             (cascades pay where the camera sees a small part of the scene: decision 0013)",
             v.p50, v.p90, v.extent, v.extent_over_p90
         );
     }
@@ -234,8 +245,12 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         }
         let sm = &cmp.seam;
         println!(
-            "  seam: {} pixel pairs across cascade boundaries, |Δ luminance| {:.4e} against the reference's {:.4e}: ratio {}",
-            sm.pairs, sm.estimate_gradient, sm.reference_gradient, f(sm.ratio)
+            "  seam: {} pixel pairs across cascade boundaries, |Δ luminance| {:.4e} \
+             against the reference's {:.4e}: ratio {}",
+            sm.pairs,
+            sm.estimate_gradient,
+            sm.reference_gradient,
+            f(sm.ratio)
         );
         let path = a.out.join(lpv_eval::render::JSON_FILE);
         let io = |source| lpv::Error::Io { path: path.clone(), source };

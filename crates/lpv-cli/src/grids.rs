@@ -64,8 +64,14 @@ pub(crate) fn run_oracle(a: &OracleArgs) -> Result<()> {
         println!("grid{c}: {}×{}×{} cells of {} (origin {})", s.dims[0], s.dims[1], s.dims[2], s.cell_size, s.origin);
     }
     println!(
-        "{} rays per cell in {:.2} s ({} threads); noise: relative L2 {:.5} (band 0 {:.5}), mean std error {:.3e} W/m²/sr",
-        o.rays_per_cell, o.seconds, rayon::current_num_threads(), n.relative_l2, n.relative_l2_band0, n.mean_se
+        "{} rays per cell in {:.2} s ({} threads); noise: relative L2 {:.5} (band 0 {:.5}), \
+         mean std error {:.3e} W/m²/sr",
+        o.rays_per_cell,
+        o.seconds,
+        rayon::current_num_threads(),
+        n.relative_l2,
+        n.relative_l2_band0,
+        n.mean_se
     );
     let (exr, json) = output::output_paths(&a.out);
     println!("wrote {} and {}", exr.display(), json.display());

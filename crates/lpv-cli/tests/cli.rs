@@ -37,50 +37,64 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
+/// The `--device` value naming `device`.
+fn device_arg(device: lpv::Device) -> &'static str {
+    match device {
+        lpv::Device::OpenCl => "opencl",
+        lpv::Device::Cpu => "cpu",
+        lpv::Device::Auto => "auto",
+    }
+}
+
+on_each_device! {
+    fn cornell_grid_injects_the_independently_estimated_flux(device: Device) {
+        let (data, json) = grid("cornell", &["--device", device_arg(device), "--repeat", "1"], &[]);
+        let st = &json["stats"];
+        assert_eq!(json["dims"], serde_json::json!([32, 32, 32]));
+        assert_eq!(st["vpls_outside"], 0);
+        assert!(st["vpl_count"].as_u64().unwrap() > 100_000);
+        // Without options: the balanced preset (grid 32) with the gather transport, which has
+        // no propagation steps (with `--formulation directional` its 64 steps are listed).
+        assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 0);
+        // The transport is timed under its own name: `gather` (propagation: `propagate` and
+        // `finalize`).
+        for k in ["rsm", "inject", "gather", "total"] {
+            assert!(st["timings_ms"][k].as_f64().is_some(), "timings_ms.{k} missing: {}", st["timings_ms"]);
+        }
+        let s = lpv::Scene::from_json(&scene()).unwrap();
+        let want = common::reference_flux::reflected_flux(&s.triangles, &s.lights[0], 400_000);
+        for c in 0..3 {
+            let got = st["injected_flux"][c].as_f64().unwrap();
+            let rel = (got - want[c]).abs() / want[c];
+            assert!(
+                rel < 5e-3,
+                "channel {c}: injected {got} W, independent ray-cast estimate {} W (rel {rel:.2e})",
+                want[c]
+            );
+        }
+        assert!(data.iter().all(|v| v.is_finite()) && data.iter().any(|&v| v > 0.0));
+    }
+}
+
+/// The frame of the determinism tests: `--grid 16 --rsm 128 --steps 6`.
+const SMALL: [&str; 6] = ["--grid", "16", "--rsm", "128", "--steps", "6"];
+
 #[test]
-fn cornell_grid_injects_the_independently_estimated_flux() {
-    let device = if common::opencl().is_some() { "opencl" } else { "cpu" };
-    let (data, json) = grid("cornell", &["--device", device, "--repeat", "1"], &[]);
-    let st = &json["stats"];
-    assert_eq!(json["dims"], serde_json::json!([32, 32, 32]));
-    assert_eq!(st["vpls_outside"], 0);
-    assert!(st["vpl_count"].as_u64().unwrap() > 100_000);
-    // Without options: the balanced preset (grid 32) with the gather transport, which has
-    // no propagation steps (with `--formulation directional` its 64 steps are listed).
-    assert_eq!(st["flux_per_step"].as_array().unwrap().len(), 0);
-    // The transport is timed under its own name: `gather` (propagation: `propagate` and
-    // `finalize`).
-    for k in ["rsm", "inject", "gather", "total"] {
-        assert!(st["timings_ms"][k].as_f64().is_some(), "timings_ms.{k} missing: {}", st["timings_ms"]);
-    }
-    let s = lpv::Scene::from_json(&scene()).unwrap();
-    let want = common::reference_flux::reflected_flux(&s.triangles, &s.lights[0], 400_000);
-    for c in 0..3 {
-        let got = st["injected_flux"][c].as_f64().unwrap();
-        let rel = (got - want[c]).abs() / want[c];
-        assert!(
-            rel < 5e-3,
-            "channel {c}: injected {got} W, independent ray-cast estimate {} W (rel {rel:.2e})",
-            want[c]
-        );
-    }
-    assert!(data.iter().all(|v| v.is_finite()) && data.iter().any(|&v| v > 0.0));
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn opencl_grids_are_bit_identical_across_runs_and_pocl_thread_counts() {
+    let run = |name: &str, env: &[(&str, &str)]| grid(name, &[&SMALL[..], &["--device", "opencl"]].concat(), env).0;
+    let a = run("cl-a", &[]);
+    let b = run("cl-b", &[]);
+    let one = run("cl-1", &[("POCL_MAX_PTHREAD_COUNT", "1")]);
+    let two = run("cl-2", &[("POCL_MAX_PTHREAD_COUNT", "2")]);
+    assert_eq!(bits(&a), bits(&b), "two OpenCL runs differ");
+    assert_eq!(bits(&one), bits(&two), "POCL_MAX_PTHREAD_COUNT=1 vs 2 differ");
+    assert_eq!(bits(&a), bits(&one), "default vs 1 PoCL thread differ");
 }
 
 #[test]
-fn grids_are_bit_identical_across_runs_and_thread_counts() {
-    let small = ["--grid", "16", "--rsm", "128", "--steps", "6"];
-    if common::opencl().is_some() {
-        let run = |name: &str, env: &[(&str, &str)]| grid(name, &[&small[..], &["--device", "opencl"]].concat(), env).0;
-        let a = run("cl-a", &[]);
-        let b = run("cl-b", &[]);
-        let one = run("cl-1", &[("POCL_MAX_PTHREAD_COUNT", "1")]);
-        let two = run("cl-2", &[("POCL_MAX_PTHREAD_COUNT", "2")]);
-        assert_eq!(bits(&a), bits(&b), "two OpenCL runs differ");
-        assert_eq!(bits(&one), bits(&two), "POCL_MAX_PTHREAD_COUNT=1 vs 2 differ");
-        assert_eq!(bits(&a), bits(&one), "default vs 1 PoCL thread differ");
-    }
-    let run = |name: &str, env: &[(&str, &str)]| grid(name, &[&small[..], &["--device", "cpu"]].concat(), env).0;
+fn twin_grids_are_bit_identical_across_rayon_thread_counts() {
+    let run = |name: &str, env: &[(&str, &str)]| grid(name, &[&SMALL[..], &["--device", "cpu"]].concat(), env).0;
     let one = run("cpu-1", &[("RAYON_NUM_THREADS", "1")]);
     let two = run("cpu-2", &[("RAYON_NUM_THREADS", "2")]);
     assert_eq!(bits(&one), bits(&two), "CPU twin: RAYON_NUM_THREADS=1 vs 2 differ");
@@ -119,7 +133,10 @@ fn rsm_blend_is_a_lab_setting_and_a_blended_frame_is_deterministic() {
     let dir = scratch("blend-scene");
     let mesh = common::repo().join("scenes/cornell_box/CornellBox-Original.obj");
     let json = format!(
-        r#"{{"mesh": {:?}, "lights": [{{"type": "spot", "position": [0.0123, 1.9, 0.0371], "direction": [0, -1, 0], "cutoff_deg": 40.0, "intensity": [10, 10, 10]}}]}}"#,
+        concat!(
+            r#"{{"mesh": {:?}, "lights": [{{"type": "spot", "position": [0.0123, 1.9, 0.0371], "#,
+            r#""direction": [0, -1, 0], "cutoff_deg": 40.0, "intensity": [10, 10, 10]}}]}}"#
+        ),
         mesh.to_str().unwrap()
     );
     let scene = dir.join("moved_spot.json");
@@ -166,8 +183,8 @@ fn rsm_blend_is_a_lab_setting_and_a_blended_frame_is_deterministic() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn the_kernel_layout_changes_no_bit() {
-    let Some(_) = common::opencl() else { return };
     let run = |march: &str| {
         grid(
             &format!("march-{march}"),
@@ -181,6 +198,10 @@ fn the_kernel_layout_changes_no_bit() {
     for march in ["lanes16", "auto"] {
         assert_eq!(bits(&run(march)), bits(&scalar), "kernel-layout={march} changed the grid");
     }
+}
+
+#[test]
+fn a_bad_kernel_layout_or_tuning_key_is_a_usage_error() {
     let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
         .arg("grid")
         .arg(scene())

@@ -1,4 +1,5 @@
-//! `lpv render --from-grid` and `lpv compare-grids` through the binary (the comparison itself: crates/lpv-eval/tests/grid_tools.rs).
+//! `lpv render --from-grid` and `lpv compare-grids` through the binary (the comparison
+//! itself: crates/lpv-eval/tests/grid_tools.rs).
 
 #[path = "../../../tests/common/mod.rs"]
 mod common;
@@ -56,6 +57,92 @@ fn render_from_a_written_grid_equals_render() {
         lpv(&[OsStr::new("render"), s.as_os_str(), "--out".as_ref(), r2.as_ref(), "--from-grid".as_ref(), r1.as_ref()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("grid.json"));
+}
+
+/// The indirect image's pixels as bits.
+fn image_bits(dir: &std::path::Path) -> Vec<u32> {
+    let i = lpv_eval::image::read_rgb_exr(&dir.join("indirect.exr")).unwrap();
+    assert!(i.rgb.iter().flatten().any(|&v| v > 0.0), "{}: a black image", dir.display());
+    i.rgb.iter().flatten().map(|v| v.to_bits()).collect()
+}
+
+#[test]
+fn render_from_a_written_cascaded_grid_equals_render_and_a_missing_cascade_is_named() {
+    let (g, r1, r2) = (common::Scratch::new("fc-grid"), common::Scratch::new("fc-r1"), common::Scratch::new("fc-r2"));
+    let s = cornell();
+    let opts =
+        ["--grid", "8", "--rsm", "64", "--directions", "16", "--device", "cpu", "--cascades", "2"].map(OsStr::new);
+    ok(&[&[OsStr::new("grid"), s.as_os_str(), "--out".as_ref(), g.as_ref()][..], &opts].concat());
+    for f in ["grid.exr", "grid.json", "grid_c0.exr", "grid_c1.exr"] {
+        assert!(g.join(f).exists(), "lpv grid --cascades 2 wrote no {f}");
+    }
+    ok(&[&[OsStr::new("render"), s.as_os_str(), "--out".as_ref(), r1.as_ref()][..], &opts].concat());
+    let from_grid = |out: &common::Scratch| {
+        lpv(&[
+            OsStr::new("render"),
+            s.as_os_str(),
+            "--out".as_ref(),
+            out.as_ref(),
+            "--from-grid".as_ref(),
+            g.as_ref(),
+            "--device".as_ref(),
+            "cpu".as_ref(),
+        ])
+    };
+    let o = from_grid(&r2);
+    assert!(o.status.success(), "lpv render --from-grid failed:\n{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(image_bits(&r1), image_bits(&r2), "--from-grid of 2 cascades differs from computing them");
+    let j: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(r2.join("render.json")).unwrap()).unwrap();
+    assert_eq!(j["grid_source"], "from_grid");
+    // Both cascades were read, and shade the same pixels as when computed.
+    let computed: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(r1.join("render.json")).unwrap()).unwrap();
+    assert_eq!((j["cascades"].as_u64(), computed["cascades"].as_u64()), (Some(2), Some(2)));
+    assert_eq!(j["cascade_pixels"], computed["cascade_pixels"]);
+    assert!(j["cascade_pixels"].as_array().unwrap().iter().all(|n| n.as_u64() > Some(0)), "{}", j["cascade_pixels"]);
+    // The outer cascade's file missing: an error naming it, from both readers.
+    std::fs::remove_file(g.join("grid_c1.exr")).unwrap();
+    let missing = g.join("grid_c1.exr").display().to_string();
+    let o = from_grid(&r2);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains(&missing) && !err.contains("panicked"), "{err}");
+    let o = lpv(&[OsStr::new("compare-grids"), g.as_ref(), g.as_ref()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains(&missing) && !err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn render_from_a_grid_holding_a_nan_refuses_naming_the_cell() {
+    let (g, r) = (common::Scratch::new("nan-grid"), common::Scratch::new("nan-r"));
+    let s = cornell();
+    let opts = ["--grid", "8", "--rsm", "64", "--directions", "16", "--device", "cpu"].map(OsStr::new);
+    ok(&[&[OsStr::new("grid"), s.as_os_str(), "--out".as_ref(), g.as_ref()][..], &opts].concat());
+    // Coefficient 6 (sh2.G) of cell (5, 2, 3) becomes NaN, written back as `lpv grid` writes.
+    let mut grid = lpv::output::read_grid(&g).unwrap();
+    let i = grid.spec.index(5, 2, 3) * 12 + 6;
+    assert!(grid.data[i].is_finite());
+    grid.data[i] = f32::NAN;
+    lpv::output::write_grid(&grid, &g).unwrap();
+    let o = lpv(&[
+        OsStr::new("render"),
+        s.as_os_str(),
+        "--out".as_ref(),
+        r.as_ref(),
+        "--from-grid".as_ref(),
+        g.as_ref(),
+        "--device".as_ref(),
+        "cpu".as_ref(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("non-finite value NaN") && err.contains("at cell (5, 2, 3), coefficient 6"),
+        "the error must name the cell and coefficient: {err}"
+    );
+    assert!(err.contains(&g.join("grid.exr").display().to_string()), "the error must name the file: {err}");
+    assert!(!r.join("indirect.exr").exists(), "no image from a grid holding a NaN");
 }
 
 #[test]

@@ -185,7 +185,7 @@ pub struct BenchReport {
     pub peak_gflops: f64,
     /// Peak gathered-load rate measured in the same run (G floats/s: float16 gathers from
     /// an L1-resident table), the ceiling of the gather march's record loads; its
-    /// `propagate` row's GB/s is 4 bytes per such load.
+    /// `gather` row's GB/s is 4 bytes per such load.
     pub peak_gather_gfloats: f64,
     /// Grid cells along the longest axis, RSM resolution, steps, occlusion, formulation.
     pub config: serde_json::Value,
@@ -399,14 +399,26 @@ impl BenchReport {
         let c = &self.config;
         let _ = writeln!(
             s,
-            "device: {} — peak measured now: {:.1} GB/s (float16 triad, 3×12 MiB), {:.0} GFLOP/s (float16 FMA), {:.1} G gathered floats/s ({:.1} GB/s; float16 gathers, L1)",
-            self.device, self.peak_gbs, self.peak_gflops, self.peak_gather_gfloats, 4.0 * self.peak_gather_gfloats
+            "device: {} — peak measured now: {:.1} GB/s (float16 triad, 3×12 MiB), {:.0} GFLOP/s (float16 FMA), \
+             {:.1} G gathered floats/s ({:.1} GB/s; float16 gathers, L1)",
+            self.device,
+            self.peak_gbs,
+            self.peak_gflops,
+            self.peak_gather_gfloats,
+            4.0 * self.peak_gather_gfloats
         );
         let _ = writeln!(s, "host: {} ({} threads), {}", self.host_cpu, self.host_threads, self.date);
         let _ = writeln!(
             s,
-            "config: the default preset — grid {} along the longest axis, RSM {}² per face, {} transport ({} steps if propagating), occlusion {}; OpenCL: median of {} warm frames, CPU twin: median of {}\n",
-            c["grid"], c["rsm"], c["formulation"].as_str().unwrap_or("?"), c["steps"], c["occlusion"], self.cl_frames, self.cpu_frames
+            "config: the default preset — grid {} along the longest axis, RSM {}² per face, {} transport \
+             ({} steps if propagating), occlusion {}; OpenCL: median of {} warm frames, CPU twin: median of {}\n",
+            c["grid"],
+            c["rsm"],
+            c["formulation"].as_str().unwrap_or("?"),
+            c["steps"],
+            c["occlusion"],
+            self.cl_frames,
+            self.cpu_frames
         );
         let _ = writeln!(
             s,

@@ -1,7 +1,8 @@
 //! The camera-view indirect image from the LPV grid (`lpv render`): the same quantity as
 //! [`crate::reference`], `albedo(x)/π · E(x + δ·n, n)` per pixel, `E` from
 //! [`ShGrid::irradiance`] (trilinear radiance SH · cosine lobe), `δ` = `offset_cells` ×
-//! cell size along the normal facing the camera (default half a cell).
+//! cell size along the normal facing the camera (default: the transport's
+//! [`lpv::Transport::default_offset_cells`]).
 //!
 //! **G-buffer.** Position, normal and albedo per pixel come from the RSM raster itself
 //! (`kernels/rsm.cl` on OpenCL, its CPU twin [`lpv::cpu::rsm::render`] otherwise): the
@@ -28,7 +29,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Normal offset of the grid lookup (cells) of the propagating transports (the usual half
-/// cell); each formulation's own default is [`lpv::Transport::default_offset_cells`].
+/// cell); each transport's own default is [`lpv::Transport::default_offset_cells`].
 pub const DEFAULT_OFFSET_CELLS: f32 = 0.5;
 
 /// How the G-buffer was produced.
@@ -327,6 +328,8 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
         lpv::GridPlacement::FitScene { cells } | lpv::GridPlacement::FitBounds { cells, .. } => Some(cells),
         lpv::GridPlacement::Fixed(_) => None,
     };
+    let cascade_pixels: Vec<usize> =
+        (0..r.grid.cascades().len()).map(|k| r.cascade.iter().filter(|&&c| c as usize == k).count()).collect();
     let json = serde_json::json!({
         "settings": {
             "grid": cells,
@@ -361,7 +364,7 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
         "exr": EXR_FILE,
         "grid_source": if r.from_grid.is_some() { "from_grid" } else { "computed" },
         "cascades": r.grid.cascades().len(),
-        "cascade_pixels": (0..r.grid.cascades().len()).map(|k| r.cascade.iter().filter(|&&c| c as usize == k).count()).collect::<Vec<_>>(),
+        "cascade_pixels": cascade_pixels,
         "from_grid": r.from_grid.as_ref().map(|p| p.display().to_string()),
         "view_depth": r.view_depth,
     });

@@ -3,12 +3,14 @@
 //! (`<!-- report:begin NAME -->` … `<!-- report:end NAME -->`) in `README.md` and `docs/`.
 //!
 //! It measures nothing itself: it reads, under `DIR`, `bench.json` (`lpv bench --json`),
-//! `stability/stability.json` (`lpv stability`) and, per scene `S` (`cornell`,
-//! `conference`), `S/reference/reference.json` and one directory per rendered
-//! configuration `S/renders/NN-NAME/` holding `indirect.exr` and `render.json` (`lpv render`), `compare.json`
-//! (`lpv compare --json`) and `label.txt` (the table's row label); the first row (`00-…`) is the
-//! default configuration, the one the README's picture and caption show. A missing input leaves
-//! its tables as they are and says so; a missing marker is an error naming the file.
+//! `stability/stability.json` (`lpv stability`), `sweep/sweep.csv` (`lpv sweep`) and, per
+//! scene `S` (`cornell`, `conference`), `S/reference/reference.json` and one directory per
+//! configuration `S/renders/NN-NAME/` holding `indirect.exr` and `render.json` (`lpv
+//! render`), `compare.json` (`lpv compare --json`), `label.txt` (the table's row label) and
+//! `grid/grid.json` (`lpv grid --repeat`: the median warm frame); the first row (`00-…`) is
+//! the default configuration, the one the README's picture and caption show. A missing
+//! input leaves its tables as they are and says so; a missing marker is an error naming the
+//! file. [`BLOCKS`] lists every block it writes.
 
 use crate::image::{preview_exposure, read_rgb_exr, srgb, write_png_rgb8, RgbImage};
 use lpv::error::{Error, Result};
@@ -17,6 +19,20 @@ use std::path::{Path, PathBuf};
 
 /// Width in pixels of the gap between the two images of the comparison picture.
 const GAP: u32 = 4;
+
+/// Every marker block `lpv report` writes, as `(file, block)`.
+pub const BLOCKS: [(&str, &str); 10] = [
+    ("README.md", "picture-caption"),
+    ("README.md", "headline"),
+    ("docs/ACCURACY.md", "accuracy-table"),
+    ("docs/ACCURACY.md", "sweep-front"),
+    ("docs/PERFORMANCE.md", "bench-device"),
+    ("docs/PERFORMANCE.md", "bench-table"),
+    ("docs/PERFORMANCE.md", "bench-scaling"),
+    ("docs/STABILITY.md", "stability-energy"),
+    ("docs/STABILITY.md", "stability-leak"),
+    ("docs/STABILITY.md", "stability-flicker"),
+];
 
 fn read_json(path: &Path) -> Option<Value> {
     let text = std::fs::read_to_string(path).ok()?;
@@ -44,6 +60,15 @@ struct Row {
     label: String,
     render: Value,
     compare: Value,
+    /// `grid.json` of `lpv grid --repeat` with the same options, when measured.
+    frame: Option<Value>,
+}
+
+impl Row {
+    /// The median warm frame (ms, `lpv grid --repeat`'s total).
+    fn frame_ms(&self) -> String {
+        self.frame.as_ref().map_or("—".into(), |g| num(&g["stats"]["timings_ms"]["total"], 1))
+    }
 }
 
 fn rows(scene_dir: &Path) -> Vec<Row> {
@@ -59,6 +84,7 @@ fn rows(scene_dir: &Path) -> Vec<Row> {
                 label,
                 render: read_json(&d.join("render.json"))?,
                 compare: read_json(&d.join("compare.json"))?,
+                frame: read_json(&d.join("grid/grid.json")),
             })
         })
         .collect()
@@ -80,7 +106,10 @@ fn provenance(bench: Option<&Value>) -> String {
 }
 
 fn accuracy_table(rows: &[Row]) -> String {
-    let mut s = String::from("| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | ms (`lpv render` total, cold) |\n|---|---|---|---|---|---|---|---|\n");
+    let mut s = String::from(
+        "| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | frame ms |\n\
+         |---|---|---|---|---|---|---|---|\n",
+    );
     for r in rows {
         let (c, st) = (&r.compare, &r.render["settings"]);
         let dims = r.render["grid_dims"]
@@ -94,76 +123,141 @@ fn accuracy_table(rows: &[Row]) -> String {
             num(&c["energy_ratio"], 3),
             num(&c["p50"], 2),
             num(&c["p90"], 2),
-            num(&r.render["timings_ms"]["total"], 1)
+            r.frame_ms()
         );
     }
     s
 }
 
-fn headline_accuracy(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
-    let mut s = String::from(
-        "| scene | reference spp (noise floor) | configuration | relative L2 | energy ratio |\n|---|---|---|---|---|\n",
-    );
-    for (name, rows, reference) in scenes {
-        let refcol = reference
-            .as_ref()
-            .map_or("—".into(), |r| format!("{} ({})", r["spp"], num(&r["std_error"]["relative_l2"], 3)));
+/// The README's one table: the default and the fast preset of every scene.
+fn headline(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
+    let mut s =
+        String::from("| scene | configuration | relative L2 | energy ratio | frame ms |\n|---|---|---|---|---|\n");
+    for (name, rows, _) in scenes {
         for r in rows.iter().take(2) {
             s += &format!(
-                "| {name} | {refcol} | {} | {} | {} |\n",
+                "| {name} | {} | {} | {} | {} |\n",
                 r.label,
                 num(&r.compare["relative_l2"], 3),
-                num(&r.compare["energy_ratio"], 3)
+                num(&r.compare["energy_ratio"], 3),
+                r.frame_ms()
             );
         }
     }
     s
 }
 
-fn headline_speed(bench: &Value) -> String {
-    let mut s = String::from("| scene | stage | OpenCL ms | CPU twin ms |\n|---|---|---|---|\n");
-    for r in bench["rows"].as_array().into_iter().flatten() {
-        if r["stage"] == "frame"
-            || (r["scene"] == "cornell_spot" && (r["stage"] == "gather" || r["stage"] == "propagate"))
-        {
+/// Every reference's samples and stated noise (its relative L2 standard error).
+fn references(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
+    let parts: Vec<String> = scenes
+        .iter()
+        .filter_map(|(name, _, r)| {
+            let r = r.as_ref()?;
+            Some(format!("{name} {} spp (noise {})", r["spp"], num(&r["std_error"]["relative_l2"], 3)))
+        })
+        .collect();
+    format!("References: {}.", parts.join(", "))
+}
+
+/// The sweep's Pareto front, fastest first.
+fn sweep_front(rows: &[crate::sweep::SweepRow]) -> String {
+    let mut s = String::from(
+        "| transport | grid | cascades | directions | steps | RSM | occlusion | frame ms | relative L2 | energy ratio \
+         | grid L2 |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let mut front: Vec<_> = rows.iter().filter(|r| r.pareto).collect();
+    front.sort_by(|a, b| a.ms.total_cmp(&b.ms));
+    for r in front {
+        let dirs = if r.directions > 0 {
+            format!("{}{}", r.directions, if r.rotation { " rotated" } else { "" })
+        } else {
+            "—".into()
+        };
+        let steps = if r.transport == lpv::Transport::Gather { "—".to_string() } else { r.steps.to_string() };
+        s += &format!(
+            "| {} | {} | {} | {dirs} | {steps} | {} | {} | {:.1} | {:.3} | {:.3} | {} |\n",
+            r.transport.name(),
+            r.grid,
+            r.cascades,
+            r.rsm,
+            if r.occlusion { "on" } else { "off" },
+            r.ms,
+            r.metrics.relative_l2,
+            r.metrics.energy_ratio,
+            r.grid_relative_l2.map_or("—".into(), |g| format!("{g:.3}"))
+        );
+    }
+    s
+}
+
+/// The benchmark's device, host, configuration and this machine's ceilings.
+fn bench_device(b: &super::bench::BenchReport) -> String {
+    format!(
+        "| device | host | OpenCL frames | CPU-twin frames | triad GB/s | FMA GFLOP/s | gathered G floats/s |\n\
+         |---|---|---|---|---|---|---|\n\
+         | {} | {} ({} threads) | median of {} | median of {} | {:.1} | {:.0} | {:.1} |\n",
+        b.device,
+        b.host_cpu,
+        b.host_threads,
+        b.cl_frames,
+        b.cpu_frames,
+        b.peak_gbs,
+        b.peak_gflops,
+        b.peak_gather_gfloats
+    )
+}
+
+/// How the OpenCL cost grows with texels, cells and triangles.
+fn bench_scaling(b: &super::bench::BenchReport) -> String {
+    let mut s = String::new();
+    if let Some(scene) = &b.scaling_scene {
+        s += &format!(
+            "**RSM resolution** ({scene}):\n\n| RSM | texels | rsm ms | inject ms | ns per texel |\n\
+             |---|---|---|---|---|\n"
+        );
+        for r in &b.rsm_scaling {
             s += &format!(
-                "| {} | {} | {} | {} |\n",
-                r["scene"].as_str().unwrap_or("?"),
-                r["stage"].as_str().unwrap_or("?"),
-                num(&r["cl_ms"], 2),
-                num(&r["cpu_ms"], 1)
+                "| {} | {:.0} | {:.2} | {:.2} | {:.2} |\n",
+                r.resolution, r.texels, r.rsm_ms, r.inject_ms, r.ns_per_texel
             );
+        }
+        s += &format!(
+            "\n**Grid size** ({scene}; the transport's ms per step, one step for the gather):\n\n\
+             | grid | cells | ms | ns per cell |\n|---|---|---|---|\n"
+        );
+        for g in &b.grid_scaling {
+            s += &format!("| {} | {:.0} | {:.2} | {:.1} |\n", g.grid, g.cells, g.ms_per_step, g.ns_per_cell_step);
+        }
+    }
+    if !b.triangle_scaling.is_empty() {
+        s += "\n**Triangles** (RSM at 512²):\n\n| scene | triangles | rsm ms | ns per triangle |\n|---|---|---|---|\n";
+        for t in &b.triangle_scaling {
+            s += &format!("| {} | {} | {:.2} | {:.1} |\n", t.scene, t.triangles, t.rsm_ms, t.ns_per_triangle);
         }
     }
     s
 }
 
-/// Every scalar figure of `stability.json`, with its explanation where the file has one.
-fn stability_rows(st: &Value, headline: bool) -> String {
+/// The scalar figures of `stability.json` whose keys `keep` selects, with their
+/// explanation where the file has one.
+fn stability_rows(st: &Value, keep: impl Fn(&str) -> bool) -> String {
     let mut s = String::from("| `stability.json` key | value | what |\n|---|---|---|\n");
     let what = |k: &str| {
         ["leak_detail", "flicker_detail"].iter().find_map(|d| st[d][k]["what"].as_str()).unwrap_or("").to_string()
     };
-    if let Some(g) = st.get("flux_gain_per_step") {
-        s += &format!(
-            "| `flux_gain_per_step` | [{}, {}] over {} steps | one VPL in an empty grid, no occlusion |\n",
-            num(&g["min"], 9),
-            num(&g["max"], 9),
-            g["steps"]
-        );
+    if keep("flux_gain_per_step") {
+        if let Some(g) = st.get("flux_gain_per_step") {
+            s += &format!(
+                "| `flux_gain_per_step` | [{}, {}] over {} steps | one VPL in an empty grid, no occlusion |\n",
+                num(&g["min"], 9),
+                num(&g["max"], 9),
+                g["steps"]
+            );
+        }
     }
     for (k, v) in st.as_object().into_iter().flatten() {
-        let keep = !headline
-            || [
-                "flux_gain_per_step_occluded_max",
-                "leak_ratio_gv_on",
-                "leak_ratio_reference",
-                "flicker_ratio",
-                "flicker_ratio_directional",
-                "deterministic",
-            ]
-            .contains(&k.as_str());
-        if keep && (v.is_number() || v.is_boolean()) && k != "flicker_frames" {
+        if keep(k) && (v.is_number() || v.is_boolean()) && k != "flicker_frames" {
             let val = if v.is_boolean() { v.to_string() } else { num(v, 4) };
             s += &format!("| `{k}` | {val} | {} |\n", what(k));
         }
@@ -210,7 +304,7 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
     let mut blocks: Vec<(&str, &str, String)> = Vec::new();
     let with_prov = |t: String| format!("{t}\n{prov}");
     if scenes.iter().any(|(_, r, _)| !r.is_empty()) {
-        blocks.push(("README.md", "accuracy-headline", with_prov(headline_accuracy(&scenes))));
+        blocks.push(("README.md", "headline", with_prov(format!("{}\n{}", headline(&scenes), references(&scenes)))));
         let mut t = String::new();
         for (name, rows, reference) in &scenes {
             if !rows.is_empty() {
@@ -218,28 +312,42 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
                 t += &format!("**{name}** (against a {spp}-spp `lpv reference`):\n\n{}\n", accuracy_table(rows));
             }
         }
-        blocks.push(("docs/ACCURACY.md", "accuracy-table", with_prov(t)));
+        blocks.push(("docs/ACCURACY.md", "accuracy-table", with_prov(format!("{t}{}", references(&scenes)))));
         if let Some(first) = scenes[0].1.first() {
             let caption = format!(
-                "*Cornell box (`scenes/cornell_spot.json`), one-bounce indirect radiance: path tracer (`lpv reference`, left) beside `lpv render` with the defaults (right), same exposure; relative L2 {}, energy ratio {}.*",
-                num(&first.compare["relative_l2"], 3), num(&first.compare["energy_ratio"], 3)
+                "*Cornell box (`scenes/cornell_spot.json`), one-bounce indirect radiance: path tracer (`lpv \
+                 reference`, left) beside `lpv render` with the defaults (right), same exposure; relative L2 {}, \
+                 energy ratio {}.*",
+                num(&first.compare["relative_l2"], 3),
+                num(&first.compare["energy_ratio"], 3)
             );
             blocks.push(("README.md", "picture-caption", caption));
         }
     } else {
         log.push(format!("no renders under {}: accuracy tables left as they are", dir.display()));
     }
+    match crate::sweep::read_csv(&dir.join("sweep").join(crate::sweep::CSV_FILE)) {
+        Ok(rows) if !rows.is_empty() => blocks.push(("docs/ACCURACY.md", "sweep-front", with_prov(sweep_front(&rows)))),
+        _ => log.push("no sweep/sweep.csv: the sweep's front left as it is".into()),
+    }
     if let Some(b) = &bench {
-        blocks.push(("README.md", "speed-headline", with_prov(headline_speed(b))));
         let report: super::bench::BenchReport = serde_json::from_value(b.clone())
             .map_err(|e| Error::Json { path: dir.join("bench.json"), msg: e.to_string() })?;
+        blocks.push(("docs/PERFORMANCE.md", "bench-device", with_prov(bench_device(&report))));
         blocks.push(("docs/PERFORMANCE.md", "bench-table", with_prov(report.stage_table_markdown())));
+        blocks.push(("docs/PERFORMANCE.md", "bench-scaling", with_prov(bench_scaling(&report))));
     } else {
         log.push("no bench.json: speed tables left as they are".into());
     }
     if let Some(st) = &stability {
-        blocks.push(("README.md", "stability-headline", with_prov(stability_rows(st, true))));
-        blocks.push(("docs/STABILITY.md", "stability-table", with_prov(stability_rows(st, false))));
+        let energy = |k: &str| k.starts_with("flux_gain") || k.starts_with("finite") || k == "deterministic";
+        blocks.push(("docs/STABILITY.md", "stability-energy", with_prov(stability_rows(st, energy))));
+        blocks.push(("docs/STABILITY.md", "stability-leak", with_prov(stability_rows(st, |k| k.starts_with("leak")))));
+        blocks.push((
+            "docs/STABILITY.md",
+            "stability-flicker",
+            with_prov(stability_rows(st, |k| k.starts_with("flicker"))),
+        ));
     } else {
         log.push("no stability/stability.json: stability tables left as they are".into());
     }

@@ -20,8 +20,9 @@ fn config(cells: u32, transport: Transport) -> Config {
 
 #[test]
 fn the_gather_is_closer_to_the_oracle_than_propagation() {
-    // Cornell box, 16³, grid space over all cells and coefficients. Measured (oracle of
-    // 1024 rays, noise ≈ 0.06; RSM 256): gather 0.34, directional propagation 0.47.
+    // Cornell box, 16³, grid space over all cells and coefficients. Measured 2026-12-23
+    // (oracle of 1024 rays, noise ≈ 0.06; RSM 256): gather 0.268 (energy 1.022), directional
+    // propagation 0.475 (energy 1.589).
     let scene = common::cornell();
     let (lo, hi) = scene.bounds();
     let spec = config(16, Transport::Gather).grid_spec(lo, hi).unwrap();
@@ -36,7 +37,8 @@ fn the_gather_is_closer_to_the_oracle_than_propagation() {
     );
     assert!(g.relative_l2 <= 0.40, "gather {}", g.relative_l2);
     assert!(g.relative_l2 + 0.08 <= p.relative_l2, "gather {} vs directional {}", g.relative_l2, p.relative_l2);
-    // Band-0 energy: propagation holds ~1.6× the oracle's, the gather within 25 %.
+    // Band-0 energy: propagation holds ~1.6× the oracle's, the gather within 25 % (measured
+    // on this set-up: gather 1.02, directional propagation 1.59).
     assert!((0.8..=1.25).contains(&g.energy_ratio), "gather energy {}", g.energy_ratio);
 }
 

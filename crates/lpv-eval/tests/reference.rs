@@ -52,7 +52,14 @@ fn floor_beside_a_lit_wall_matches_quadrature() {
     let (got, se) = tracer.indirect_irradiance(&s, 40_000, 7, 0);
     for c in 0..3 {
         let z = (got[c] as f64 - e_want[c]) / se[c] as f64;
-        assert!(z.abs() < 4.0, "channel {c}: path tracer {} ± {} vs quadrature {} (z = {z})", got[c], se[c], e_want[c]);
+        assert!(
+            z.abs() < 4.0,
+            "channel {c}: path tracer {} ± {} vs quadrature {} \
+             (z = {z})",
+            got[c],
+            se[c],
+            e_want[c]
+        );
         assert!(se[c] as f64 / e_want[c] < 0.01, "standard error too large: {} of {}", se[c], e_want[c]);
     }
 }

@@ -36,7 +36,8 @@ fn raster_gbuffer_matches_ray_cast() {
                 _ => {}
             }
         }
-        // Pixels on silhouettes may pick the other triangle; nearly all must agree.
+        // Pixels on silhouettes may pick the other triangle; nearly all must agree (measured
+        // on the Cornell box: 99.65 %, 99.73 % and 99.34 % at 48×48, 64×40 and 40×64).
         assert!(agree as f64 >= 0.97 * n as f64, "{w}×{h}: {agree} of {n} pixels agree");
     }
     // Width and height of different parity: no centred square window, ray-cast instead.
@@ -60,8 +61,9 @@ fn shading_is_albedo_over_pi_times_grid_irradiance() {
 
 /// The G-buffer from `kernels/rsm.cl` equals the CPU twin's, and so do the renders.
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn opencl_and_cpu_renders_are_identical() {
-    let Some(mut cl) = common::opencl() else { return };
+    let mut cl = common::opencl();
     let scene = cornell(64, 48);
     let a = gbuffer(&scene, Some(&mut cl)).unwrap();
     assert_eq!(a.source, GbufferSource::RsmKernel);

@@ -8,29 +8,18 @@ mod common;
 use lpv::{Config, Device, GridPlacement, Lpv, Scene, Tuning};
 use lpv_eval::stability::{self, Leak, LeakScene, Lookup, LEAK_WALL};
 
-/// The devices to test: the CPU twin, and OpenCL when a device exists.
-fn devices() -> Vec<Device> {
-    let mut d = vec![Device::Cpu];
-    if common::opencl().is_some() {
-        d.push(Device::OpenCl);
-    }
-    d
-}
-
-#[test]
-fn one_vpl_gains_1_within_1e_6_per_step_in_an_empty_grid() {
-    // The same single-VPL set-up as tests/invariants.rs, through the function `lpv stability` uses.
-    for device in devices() {
+on_each_device! {
+    fn one_vpl_gains_1_within_1e_6_per_step_in_an_empty_grid(device: Device) {
+        // The same single-VPL set-up as tests/invariants.rs, through the function `lpv stability` uses.
         let g = stability::single_vpl_gain(device, stability::FREE_STEPS).unwrap();
         assert_eq!(g.steps, stability::FREE_STEPS as usize);
         assert!(g.max_abs_deviation <= 1e-6, "{device:?}: gain range [{}, {}]", g.min, g.max);
     }
 }
 
-#[test]
-fn with_occlusion_no_step_gains_energy_in_random_scenes() {
-    // Cornell box: tests/invariants.rs. Here: seeded random scenes, occlusion from step 1 or 2.
-    for device in devices() {
+on_each_device! {
+    fn with_occlusion_no_step_gains_energy_in_random_scenes(device: Device) {
+        // Cornell box: tests/invariants.rs. Here: seeded random scenes, occlusion from step 1 or 2.
         for seed in [3u64, 17, 91] {
             let scene = common::random_scene(seed, 60);
             for first in [false, true] {
@@ -59,11 +48,10 @@ fn with_occlusion_no_step_gains_energy_in_random_scenes() {
     }
 }
 
-#[test]
-fn a_thousand_steps_stay_finite_and_bounded() {
-    let cornell = common::cornell();
-    let random = common::random_scene(5, 60);
-    for device in devices() {
+on_each_device! {
+    fn a_thousand_steps_stay_finite_and_bounded(device: Device) {
+        let cornell = common::cornell();
+        let random = common::random_scene(5, 60);
         for (name, scene, occlusion) in
             [("cornell", &cornell, true), ("cornell", &cornell, false), ("random", &random, true)]
         {
@@ -201,21 +189,22 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let best = leak(&pt, first_step(cfg(true)), Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
     assert!(best <= 0.6 * on && best <= 0.03, "combined mitigations {best} (GV on {on})");
     eprintln!(
-        "leak: off {off:.4} on {on:.4} face {face_off:.4}/{face_on:.4} offset0.25 {:.4} offset1 {:.4} offset1.5 {:.4} damp {damped:.4} directional {d_off:.4}/{d_on:.4} first {first:.4} gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}",
+        "leak: off {off:.4} on {on:.4} face {face_off:.4}/{face_on:.4} offset0.25 {:.4} offset1 {:.4} \
+         offset1.5 {:.4} damp {damped:.4} directional {d_off:.4}/{d_on:.4} first {first:.4} \
+         gv-point {gv_pt:.4} gv-dir {gv_dir:.4} best {best:.4}",
         at(0.25, false),
         at(1.0, false),
         at(1.5, false)
     );
 }
 
-#[test]
-fn a_zero_power_light_adds_only_geometry_volume() {
-    // Through Lpv::compute: the same injected flux, a different (more occluded) grid. On the
-    // directional propagation, whose per-step flux shows where the extra GV blocks light;
-    // with the gather the extra view lowers the dark room's leak (the test above).
-    let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
-    let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
-    for device in devices() {
+on_each_device! {
+    fn a_zero_power_light_adds_only_geometry_volume(device: Device) {
+        // Through Lpv::compute: the same injected flux, a different (more occluded) grid. On the
+        // directional propagation, whose per-step flux shows where the extra GV blocks light;
+        // with the gather the extra view lowers the dark room's leak (the test above).
+        let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
+        let pt = LeakScene::new(LEAK_WALL, &[stability::gv_point_in_dark_room()]).unwrap();
         let (c, t) = stability::leak_config_with(device, true, true, stability::PROPAGATION_TRANSPORT).unwrap();
         let a = Lpv::with_tuning(c, t).unwrap().compute(&base.scene).unwrap();
         let b = Lpv::with_tuning(c, t).unwrap().compute(&pt.scene).unwrap();
@@ -244,28 +233,35 @@ fn a_zero_power_light_adds_only_geometry_volume() {
 }
 
 #[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn leak_ratios_are_the_same_on_the_twin_and_opencl() {
-    if common::opencl().is_none() {
-        return;
-    }
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
     let cpu = leak(&base, stability::leak_config(Device::Cpu, true, true).unwrap(), Lookup::default());
     let cl = leak(&base, stability::leak_config(Device::OpenCl, true, true).unwrap(), Lookup::default());
     assert_eq!(cpu, cl);
 }
 
+/// The determinism check's frame (the Cornell box, 16 cells, RSM 128², 8 steps).
+fn determinism_config() -> Config {
+    Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() }
+}
+
 #[test]
-fn frames_are_deterministic_and_the_twin_equals_opencl() {
-    let cfg =
-        Config { grid: GridPlacement::FitScene { cells: 16 }, rsm_resolution: 128, steps: 8, ..Config::default() };
-    let d = stability::determinism(&common::cornell(), cfg, Device::Auto).unwrap();
+fn frames_are_deterministic_on_the_twin() {
+    let d = stability::determinism(&common::cornell(), determinism_config(), Device::Cpu).unwrap();
     assert!(d.ok(), "{d:?}");
     assert!(d.cpu_runs_identical);
-    if common::opencl().is_some() {
-        // Measured on PoCL 3.1: bit-identical (the README promises the propagation tolerance).
-        assert_eq!(d.opencl_runs_identical, Some(true));
-        assert!(d.cpu_vs_opencl_worst_ratio_to_tolerance.unwrap() <= 1.0);
-    }
+}
+
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn frames_are_deterministic_and_the_twin_equals_opencl() {
+    let d = stability::determinism(&common::cornell(), determinism_config(), Device::OpenCl).unwrap();
+    assert!(d.ok(), "{d:?}");
+    assert!(d.cpu_runs_identical);
+    // Measured on PoCL 3.1: bit-identical (the README promises the propagation tolerance).
+    assert_eq!(d.opencl_runs_identical, Some(true));
+    assert!(d.cpu_vs_opencl_worst_ratio_to_tolerance.unwrap() <= 1.0);
 }
 
 #[test]
@@ -301,7 +297,8 @@ fn flicker_of_a_slowly_moving_light() {
     let v = stability::flicker(&common::cornell(), Device::Cpu, s).unwrap();
     for f in &v {
         eprintln!(
-            "{:<50} ratio {:.3} max-change ratio {:.3} lpv {:.3e} ref {:.3e} distinct {} moves {} {:?} max at moves {:.3e} max {:.3e}",
+            "{:<50} ratio {:.3} max-change ratio {:.3} lpv {:.3e} ref {:.3e} distinct {} moves {} {:?} \
+             max at moves {:.3e} max {:.3e}",
             f.key,
             f.ratio(),
             stability::max_change_ratio(f),

@@ -490,12 +490,17 @@ pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> 
         (
             "flicker_ratio_camera_moving",
             format!(
-                "camera moving {} finest cell per frame, light fixed, {CAMERA_CASCADES} cascades around the camera (hysteresis)",
+                "camera moving {} finest cell per frame, light fixed, {CAMERA_CASCADES} cascades around the camera \
+                 (hysteresis)",
                 s.camera_step_cells
             ),
             CAMERA_CASCADES,
         ),
-        ("flicker_ratio_camera_moving_fitted_grid", format!("camera moving {} finest cell per frame, light fixed, the single fitted grid", s.camera_step_cells), 1),
+        (
+            "flicker_ratio_camera_moving_fitted_grid",
+            format!("camera moving {} finest cell per frame, light fixed, the single fitted grid", s.camera_step_cells),
+            1,
+        ),
     ] {
         let c = Config { cascades, ..cfg };
         let mut lpv = Lpv::new(c)?;
@@ -524,7 +529,10 @@ pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> 
                 let grid = lpv.compute(sc)?;
                 let got: Vec<GridSpec> = grid.cascades().iter().map(|g| g.spec).collect();
                 if got != specs {
-                    return Err(Error::Config(format!("camera-moving flicker: the frame's cascades {got:?} differ from the predicted placement {specs:?}")));
+                    return Err(Error::Config(format!(
+                        "camera-moving flicker: the frame's cascades {got:?} differ from the predicted \
+                         placement {specs:?}"
+                    )));
                 }
                 distinct += 1;
                 prev = Some((specs, grid));

@@ -340,7 +340,8 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     let comb = Lookup { offset_cells: 1.0, derivative_damping: true };
     push(
         "leak_ratio_gv_on_combined",
-        "GV on + dark-room GV view + first-step occlusion (no-op for the gather) + derivative damping + lookup at 1 cell",
+        "GV on + dark-room GV view + first-step occlusion (no-op for the gather) + derivative damping \
+         + lookup at 1 cell",
         measure_leak(&both, &pt, comb),
         tr,
         comb,

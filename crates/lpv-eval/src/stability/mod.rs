@@ -346,7 +346,12 @@ impl Report {
                 self.long_runs
                     .iter()
                     .map(|(d, r)| {
-                        (d.clone(), json!({ "finite": r.finite, "max_step_flux_over_injected": r.max_step_flux_over_injected, "output_flux_over_bound": r.output_flux_over_bound }))
+                        let run = json!({
+                            "finite": r.finite,
+                            "max_step_flux_over_injected": r.max_step_flux_over_injected,
+                            "output_flux_over_bound": r.output_flux_over_bound
+                        });
+                        (d.clone(), run)
                     })
                     .collect(),
             ),
@@ -356,7 +361,14 @@ impl Report {
             m.insert(v.key.clone(), json!(v.leak.ratio()));
             detail.insert(
                 v.key.clone(),
-                json!({ "what": v.what, "lit_mean_irradiance": v.leak.lit, "dark_mean_irradiance": v.leak.dark, "transport": v.transport.name(), "lookup_offset_cells": v.lookup.offset_cells, "derivative_damping": v.lookup.derivative_damping }),
+                json!({
+                    "what": v.what,
+                    "lit_mean_irradiance": v.leak.lit,
+                    "dark_mean_irradiance": v.leak.dark,
+                    "transport": v.transport.name(),
+                    "lookup_offset_cells": v.lookup.offset_cells,
+                    "derivative_damping": v.lookup.derivative_damping
+                }),
             );
         }
         m.insert("leak_detail".into(), Value::Object(detail));
@@ -375,20 +387,57 @@ impl Report {
         m.insert("leak_ratio_reference".into(), json!(r.ratio()));
         m.insert(
             "leak_reference_detail".into(),
-            json!({ "what": "path-traced one-bounce indirect irradiance (Tracer::indirect_irradiance) at the same surface samples as measure_leak; no grid", "samples_per_point": LEAK_REFERENCE_SPP, "seed": REFERENCE_SEED, "lit_mean_irradiance": r.lit, "dark_mean_irradiance": r.dark }),
+            json!({
+                "what": "path-traced one-bounce indirect irradiance (Tracer::indirect_irradiance) \
+                         at the same surface samples as measure_leak; no grid",
+                "samples_per_point": LEAK_REFERENCE_SPP,
+                "seed": REFERENCE_SEED,
+                "lit_mean_irradiance": r.lit,
+                "dark_mean_irradiance": r.dark
+            }),
         );
         let f = &self.flicker_settings;
         m.insert("flicker_frames".into(), json!(f.frames));
         m.insert(
             "flicker_settings".into(),
-            json!({ "frames": f.frames, "image": [f.image, f.image], "cells": f.cells, "rsm": f.rsm, "steps": f.steps, "reference_spp": f.spp, "reference_seed": REFERENCE_SEED, "step_cells_per_frame": FLICKER_STEP_CELLS, "device": self.device, "target": FLICKER_TARGET, "max_change_target": FLICKER_MAX_CHANGE_TARGET, "transport": measured_transport().name(), "camera_cascades": CAMERA_CASCADES, "camera_step_finest_cells_per_frame": f.camera_step_cells, "camera_reference_spp": f.camera_spp }),
+            json!({
+                "frames": f.frames,
+                "image": [f.image, f.image],
+                "cells": f.cells,
+                "rsm": f.rsm,
+                "steps": f.steps,
+                "reference_spp": f.spp,
+                "reference_seed": REFERENCE_SEED,
+                "step_cells_per_frame": FLICKER_STEP_CELLS,
+                "device": self.device,
+                "target": FLICKER_TARGET,
+                "max_change_target": FLICKER_MAX_CHANGE_TARGET,
+                "transport": measured_transport().name(),
+                "camera_cascades": CAMERA_CASCADES,
+                "camera_step_finest_cells_per_frame": f.camera_step_cells,
+                "camera_reference_spp": f.camera_spp
+            }),
         );
         let mut fd = serde_json::Map::new();
         for v in &self.flicker {
             m.insert(v.key.clone(), json!(v.ratio()));
             fd.insert(
                 v.key.clone(),
-                json!({ "what": v.what, "lpv_mean_relative_change": v.lpv_change, "reference_mean_relative_change": v.reference_change, "distinct_lpv_frames": v.distinct_lpv_frames, "lpv_max_relative_change": v.lpv_max_change, "reference_max_relative_change": v.reference_max_change, "max_change_ratio": max_change_ratio(v), "target_met": v.ratio() <= FLICKER_TARGET, "max_change_target_met": max_change_ratio(v) <= FLICKER_MAX_CHANGE_TARGET, "grid_moves": v.grid_moves, "cascade_moves": v.cascade_moves, "lpv_max_relative_change_at_grid_moves": v.lpv_max_change_at_grid_moves, "transport": v.transport.name() }),
+                json!({
+                    "what": v.what,
+                    "lpv_mean_relative_change": v.lpv_change,
+                    "reference_mean_relative_change": v.reference_change,
+                    "distinct_lpv_frames": v.distinct_lpv_frames,
+                    "lpv_max_relative_change": v.lpv_max_change,
+                    "reference_max_relative_change": v.reference_max_change,
+                    "max_change_ratio": max_change_ratio(v),
+                    "target_met": v.ratio() <= FLICKER_TARGET,
+                    "max_change_target_met": max_change_ratio(v) <= FLICKER_MAX_CHANGE_TARGET,
+                    "grid_moves": v.grid_moves,
+                    "cascade_moves": v.cascade_moves,
+                    "lpv_max_relative_change_at_grid_moves": v.lpv_max_change_at_grid_moves,
+                    "transport": v.transport.name()
+                }),
             );
         }
         // The cascades' pops with the camera moving: the largest change of a frame where a
@@ -477,7 +526,8 @@ impl Report {
         for v in &self.flicker {
             let _ = writeln!(
                 s,
-                "{:<52} {:.3}  (LPV {:.3e}, reference {:.3e} per frame, max {:.3e} / {:.3e} = {:.2}, {} frames, {} grids, {} moves {:?}, target ≤ {FLICKER_TARGET}: {})",
+                "{:<52} {:.3}  (LPV {:.3e}, reference {:.3e} per frame, max {:.3e} / {:.3e} = {:.2}, {} frames, \
+                 {} grids, {} moves {:?}, target ≤ {FLICKER_TARGET}: {})",
                 v.key,
                 v.ratio(),
                 v.lpv_change,
