@@ -2,9 +2,10 @@
 //! occlusion): OpenCL vs the CPU twin; then, per scene with a camera (the bench scenes and
 //! the cascades' own: the long room and the yard), frames per cascade count
 //! (`Config::cascades` 1, 2, 3 at 32 cells, 4 at 16) beside the single 64³ grid they are
-//! meant to replace (decision 0013); and the rotated gather directions
-//! (`Tuning::rotate_directions`) beside the unrotated ones at 64 and 128 directions, which
-//! cost the same by design (9 multiply-adds per ray).
+//! meant to replace (decision 0013); the rotated gather directions
+//! (`Tuning::rotate_directions`, the full march) beside the unrotated ones at 64 and 128
+//! directions, which cost the same by design (9 multiply-adds per ray); and the default
+//! probe hierarchy beside the full march and the yardstick (decision 0020).
 mod common;
 use criterion::{criterion_group, criterion_main, Criterion};
 use lpv::{Config, Device, GridPlacement, Lpv, Tuning};
@@ -70,7 +71,8 @@ fn rotation(c: &mut Criterion) {
             for (suffix, rotate_directions) in [("", false), ("_rotated", true)] {
                 let label = format!("32_d{directions}{suffix}");
                 let config = Config { directions, device: Device::OpenCl, ..Config::default() };
-                match Lpv::with_tuning(config, Tuning { rotate_directions, ..Tuning::default() }) {
+                // The rotation is the full march's (probes off).
+                match Lpv::with_tuning(config, Tuning { rotate_directions, probes: false, ..Tuning::default() }) {
                     Ok(mut lpv) => {
                         lpv.compute(&scene).unwrap();
                         g.bench_function(&label, |b| b.iter(|| lpv.compute(&scene).unwrap()));
@@ -83,5 +85,36 @@ fn rotation(c: &mut Criterion) {
     }
 }
 
-criterion_group! { name = benches; config = common::criterion(); targets = frame, cascades, rotation }
+/// The default frame (the probe hierarchy, decision 0020) beside the full march it
+/// replaced (`Tuning::probes` off, its 128 automatic directions) and the yardstick of
+/// issue 25 (classic LPV: the directional propagation at 16 cells and 16 steps).
+fn probes(c: &mut Criterion) {
+    for (name, path) in common::SCENES {
+        let Some(scene) = common::load(name, path) else { continue };
+        let mut g = c.benchmark_group(format!("frame_probes/{name}"));
+        let yardstick = Config {
+            transport: lpv::Transport::Directional,
+            grid: GridPlacement::FitScene { cells: 16 },
+            steps: 16,
+            device: Device::OpenCl,
+            ..Config::default()
+        };
+        for (label, config, probes) in [
+            ("probes", Config { device: Device::OpenCl, ..Config::default() }, true),
+            ("full_march", Config { device: Device::OpenCl, ..Config::default() }, false),
+            ("yardstick", yardstick, true),
+        ] {
+            match Lpv::with_tuning(config, Tuning { probes, ..Tuning::default() }) {
+                Ok(mut lpv) => {
+                    lpv.compute(&scene).unwrap();
+                    g.bench_function(label, |b| b.iter(|| lpv.compute(&scene).unwrap()));
+                }
+                Err(e) => eprintln!("SKIPPED frame_probes/{name}/{label}: {e}"),
+            }
+        }
+        g.finish();
+    }
+}
+
+criterion_group! { name = benches; config = common::criterion(); targets = frame, cascades, rotation, probes }
 criterion_main!(benches);

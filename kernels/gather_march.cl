@@ -41,35 +41,9 @@
 
 #if LANES == 16
 #define MARCH_KERNEL gather16
-#define REALV float16
-#define INTV int16
-#define UINTV uint16
-#define ANY(m) any(m)
-#define LOADW(p, i) gw16((p), (i))
-#define AS_REALV as_float16
-#define AS_INTV as_int16
-#define CONVERT_REALV convert_float16
-#define MTRUE ((int16)(-1))
-#define LANE_IDS ((int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
-#define STOREV(v, p) vstore16((v), 0, (p))
-#elif LANES == 1
-#define MARCH_KERNEL gather
-#define REALV float
-#define INTV int
-#define UINTV uint
-#define ANY(m) (m)
-#define LOADW(p, i) ((p)[i])
-#define AS_REALV as_float
-#define AS_INTV as_int
-#define CONVERT_REALV convert_float
-#define MTRUE 1
-#define LANE_IDS 0
-#define STOREV(v, p) ((p)[0] = (v))
 #else
-#error "LANES must be 1 or 16"
+#define MARCH_KERNEL gather
 #endif
-// A lane mask's complement: comparisons give -1 (vectors) or 1 (scalars) for true.
-#define NOT(m) ((m) == (INTV)(0))
 
 // Level tables at each lane's level lvl (the same values either way: per lane with
 // selects, or, one ray per work-item, indexed): LEVEL_ORIGIN the level's minimum corner
@@ -365,18 +339,6 @@ __kernel void MARCH_KERNEL(__global const float* rec, uint moff, __constant uint
 }
 
 #undef MARCH_KERNEL
-#undef REALV
-#undef INTV
-#undef UINTV
-#undef ANY
-#undef LOADW
-#undef AS_REALV
-#undef AS_INTV
-#undef CONVERT_REALV
-#undef MTRUE
-#undef LANE_IDS
-#undef STOREV
-#undef NOT
 #undef ADD3V
 #undef LEVEL_ORIGIN
 #undef NEXT_LEVEL

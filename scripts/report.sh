@@ -44,28 +44,33 @@ measure_scene() {
 }
 
 ROWS=(
-    "default (balanced: gather, 32³, RSM 512, 128 directions)|"
-    "\`--quality fast\` (gather, 16³, RSM 256, 64 directions)|--quality fast"
-    "\`--quality accurate\` (gather, 32³, RSM 1024, 256 directions)|--quality accurate"
-    "\`--grid 16\` (64 directions)|--grid 16"
-    "\`--grid 64\` (256 directions)|--grid 64"
-    "\`--tuning levels=1\` (no coarse levels)|--tuning levels=1"
+    "default (balanced: gather's probe hierarchy, 32³, RSM 512, 32 directions)|"
+    "\`--quality fast\` (probe hierarchy, 16³, RSM 256, 32 directions)|--quality fast"
+    "yardstick: classic LPV (\`--formulation directional --grid 16 --steps 16\`)|--formulation directional --grid 16 --steps 16"
+    "\`--quality accurate\` (probe hierarchy, 32³, RSM 1024, 128 directions)|--quality accurate"
+    "\`--tuning probes=off\` (the full march, 128 directions: the default before the probes)|--tuning probes=off"
+    "\`--quality fast --tuning probes=off\` (the full march, 16³, 64 directions)|--quality fast --tuning probes=off"
+    "\`--grid 16\` (RSM 512)|--grid 16"
+    "\`--grid 64\`|--grid 64"
     "\`--formulation directional\` (propagation, 64 steps: the default before the gather)|--formulation directional"
     "\`--formulation corrected\` (the notes' transport, 64 steps)|--formulation corrected"
     "\`--tuning occlusion=off\` (no occlusion)|--tuning occlusion=off"
 )
 measure_scene cornell scenes/cornell_spot.json "$CORNELL_SPP" "${ROWS[@]}"
-if [ -f ../shared/scenes/conference_spot.json ]; then
-    measure_scene conference ../shared/scenes/conference_spot.json "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}" "${ROWS[6]}"
-else
-    echo "report: ../shared/scenes/conference_spot.json absent: conference room skipped"
-fi
+for big in conference dabrovic_sponza; do
+    name=${big#dabrovic_}
+    if [ -f "../shared/scenes/${big}_spot.json" ]; then
+        measure_scene "$name" "../shared/scenes/${big}_spot.json" "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}" "${ROWS[2]}" "${ROWS[4]}"
+    else
+        echo "report: ../shared/scenes/${big}_spot.json absent: $name skipped"
+    fi
+done
 
 "$LPV" bench --json "$OUT/bench.json" > "$OUT/bench.txt"
 "$LPV" stability --out "$OUT/stability" > "$OUT/stability.txt"
 
-if [ "$QUICK" = 1 ]; then SWEEP=(--grids 8,16 --steps 8,32 --rsms 256 --repeats 5 --ref-spp "$CORNELL_SPP" --pt-spp 1,16 --oracle-rays 256);
-else SWEEP=(--grids 8,16,32 --steps 8,32,64 --rsms 256,512 --formulations gather,directional,corrected --ref-spp "$CORNELL_SPP" --oracle-rays 1024); fi
+if [ "$QUICK" = 1 ]; then SWEEP=(--grids 8,16 --steps 8,32 --rsms 256 --probes on,off --repeats 5 --ref-spp "$CORNELL_SPP" --pt-spp 1,16 --oracle-rays 256);
+else SWEEP=(--grids 8,16,32 --steps 8,32,64 --rsms 256,512 --formulations gather,directional,corrected --probes on,off --ref-spp "$CORNELL_SPP" --oracle-rays 1024); fi
 # The sweep caches its reference in DIR/reference: reuse the one measured above.
 mkdir -p "$OUT/sweep"
 rm -rf "$OUT/sweep/reference" && cp -r "$OUT/cornell/reference" "$OUT/sweep/reference"

@@ -27,6 +27,33 @@ pub const GATHER_SWITCH_CELLS: u32 = 6;
 /// Levels of the gather's record pyramid (the grid and two coarser levels; decision 0004);
 /// [`Tuning::levels`] overrides it for the lab.
 pub const GATHER_LEVELS: u32 = 3;
+/// Levels of the gather's probe hierarchy ([`Tuning::probes`], decision 0020): probes at
+/// the cell centres of the grid (level 0) and of the record pyramid's levels 1 and 2.
+pub const PROBE_LEVELS: u32 = 3;
+/// Where each probe level's rays hand over to the next coarser level's far field, in
+/// level-0 cells from the probe: level 0 marches `[0, 3)`, level 1 `[3, 8)`, level 2 from 8
+/// to the grid's edge (decision 0020).
+pub const PROBE_BOUNDS: [f32; PROBE_LEVELS as usize - 1] = [3.0, 8.0];
+/// The record level each probe level's rays read (cells `2^r` level-0 cells wide): level
+/// 0 the grid's own records, levels 1 and 2 the 2×-coarser ones (decision 0020).
+pub const PROBE_RECORD_LEVELS: [u32; PROBE_LEVELS as usize] = [0, 1, 1];
+/// How far before its own start a coarser probe level's rays already take occluders (not
+/// light), in that level's cell widths: the finer rays hand over from a probe up to a
+/// cell away, and a wall between the two hand-over points would otherwise be missed (the
+/// leak; decision 0020).
+pub const PROBE_OCCLUSION_OVERLAP: f32 = 0.5;
+/// The probe hierarchy's far field is the visibility-weighted mean of the coarser probes
+/// around a probe (each weighted by its trilinear weight, whether the finer probe sees it,
+/// and how far it sees along the direction); where that total weight is below this floor
+/// it is divided by the floor instead, so that the far field fades out continuously where
+/// no coarser probe sees, rather than taking the mean of almost hidden ones (decision 0020).
+pub const PROBE_VISIBILITY_FLOOR: f32 = 0.1;
+/// The direction counts of the probe hierarchy's finest level: its geodesic tables have
+/// 8·4^k directions (the octahedron's faces split k times in 4).
+pub const PROBE_TABLES: [u32; 4] = [8, 32, 128, 512];
+/// Directions of the probe hierarchy's finest level when [`Config::directions`] is 0: the
+/// geodesic table of 32 (each coarser level 4× its finer one's; decision 0020).
+pub const PROBE_DIRECTIONS: u32 = 32;
 /// How many times the inner cascades' directions the outermost of several cascades
 /// gathers along: it feeds their merged far field (decision 0013).
 pub const CASCADE_OUTER_DIRECTIONS: u32 = 4;
@@ -175,9 +202,13 @@ pub struct Config {
     pub rsm_resolution: u32,
     /// How light travels from the VPLs to the cells.
     pub transport: Transport,
-    /// Directions each cell gathers along ([`Transport::Gather`]): a multiple of 8 up to
-    /// [`MAX_GATHER_DIRECTIONS`], or 0 for [`DIRECTIONS_PER_CELL`] per cell of the grid's
-    /// longest axis ([`Config::directions_for`]). The gather's cost grows linearly with it.
+    /// Directions each cell gathers along ([`Transport::Gather`]; 0: automatic,
+    /// [`Config::directions_for`]). With the probe hierarchy (a single grid with 2 bands,
+    /// [`Config::probes`]) the cells' own directions near them, 8·4^k (8, 32, 128 or 512;
+    /// automatic [`PROBE_DIRECTIONS`]), the coarser probes 4× and 16× that; otherwise (the
+    /// full march: cascades, 3 bands) a multiple of 8 up to [`MAX_GATHER_DIRECTIONS`],
+    /// automatic [`DIRECTIONS_PER_CELL`] per cell of the grid's longest axis. The gather's
+    /// cost grows linearly with it.
     pub directions: u32,
     /// Propagation steps ([`Transport::Directional`], [`Transport::Corrected`]).
     pub steps: u32,
@@ -228,6 +259,12 @@ pub struct Tuning {
     /// Propagation applies occlusion on its first step too (decision 0011; off: the first
     /// step leaves the VPLs' own surfaces, which would otherwise shadow themselves).
     pub occlusion_first_step: bool,
+    /// The gather runs the probe hierarchy (decision 0020) where it can ([`Config::probes`]:
+    /// one grid, 2 bands): every cell marches its own directions only to
+    /// [`PROBE_BOUNDS`]`[0]` cells, and takes the light beyond from probes at the coarser
+    /// levels' cell centres, interpolated, with 4× the directions per level. Off: every
+    /// cell marches its rays to the grid's edge (the full march, the default before).
+    pub probes: bool,
     /// Work-item layout of the gather's march and the RSM binning.
     pub kernel_layout: KernelLayout,
     /// Scatter of the injection stage; the CPU twin mirrors the one chosen.
@@ -242,6 +279,7 @@ impl Default for Tuning {
             levels: 0,
             rotate_directions: false,
             rsm_blend: true,
+            probes: true,
             occlusion_first_step: false,
             kernel_layout: KernelLayout::Auto,
             injection: Injection::Auto,
@@ -249,17 +287,19 @@ impl Default for Tuning {
     }
 }
 
-/// Scene-independent quality presets (decision 0015). All three gather; the step counts
-/// apply when a propagating transport is chosen instead. With a scene's own `lpv sweep`,
-/// `lpv_eval::sweep::choose` picks from its measured front instead.
+/// Scene-independent quality presets (decisions 0015, 0020). All three gather with the
+/// probe hierarchy; the step counts apply when a propagating transport is chosen instead.
+/// With a scene's own `lpv sweep`, `lpv_eval::sweep::choose` picks from its measured front
+/// instead.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Quality {
-    /// 16 cells, RSM 256, automatic directions (64), 32 steps if propagating.
+    /// 16 cells, RSM 256, automatic directions (32 near each cell), 32 steps if
+    /// propagating.
     Fast,
-    /// 32 cells, RSM 512, automatic directions (128), 64 steps if propagating: the
-    /// default.
+    /// 32 cells, RSM 512, automatic directions (32 near each cell), 64 steps if
+    /// propagating: the default.
     Balanced,
-    /// 32 cells, RSM 1024, 256 directions, 128 steps if propagating.
+    /// 32 cells, RSM 1024, 128 directions near each cell, 128 steps if propagating.
     Accurate,
 }
 
@@ -270,7 +310,7 @@ impl Config {
         let (cells, rsm_resolution, directions, steps) = match q {
             Quality::Fast => (16, 256, 0, 32),
             Quality::Balanced => (32, 512, 0, 64),
-            Quality::Accurate => (32, 1024, 256, 128),
+            Quality::Accurate => (32, 1024, 128, 128),
         };
         Config {
             grid: GridPlacement::FitScene { cells },
@@ -285,11 +325,21 @@ impl Config {
         }
     }
 
+    /// Whether the gather of this configuration with `t` runs the probe hierarchy
+    /// ([`Tuning::probes`]): a single grid with 2 bands; cascades and 3-band grids run the
+    /// full march.
+    pub fn probes(&self, t: &Tuning) -> bool {
+        self.transport == Transport::Gather && t.probes && self.cascades == 1 && self.bands == 2
+    }
+
     /// The gather directions of a grid `spec` (one grid, or every cascade but the
-    /// outermost of several): [`Config::directions`], or [`DIRECTIONS_PER_CELL`] per cell
-    /// along its longest axis when that is 0 (clamped to `16..=`[`MAX_GATHER_DIRECTIONS`]).
-    pub fn directions_for(&self, spec: &GridSpec) -> u32 {
+    /// outermost of several): [`Config::directions`], or when that is 0, with the probe
+    /// hierarchy (`probes`, [`Config::probes`]) [`PROBE_DIRECTIONS`], else
+    /// [`DIRECTIONS_PER_CELL`] per cell along its longest axis (clamped to
+    /// `16..=`[`MAX_GATHER_DIRECTIONS`]).
+    pub fn directions_for(&self, spec: &GridSpec, probes: bool) -> u32 {
         match self.directions {
+            0 if probes => PROBE_DIRECTIONS,
             0 => (DIRECTIONS_PER_CELL * spec.dims.iter().copied().max().unwrap_or(1))
                 .clamp(16, MAX_GATHER_DIRECTIONS)
                 .next_multiple_of(8),
@@ -403,6 +453,22 @@ impl Tuning {
                  with the next one's by index, which per-row rotations break; use one grid or no rotation",
                 config.cascades
             )));
+        }
+        if config.probes(self) {
+            if self.rotate_directions {
+                return Err(Error::Config(
+                    "rotated directions with the probe hierarchy: its tables nest level by level and are not \
+                     rotated; use probes=off for the rotated full march"
+                        .into(),
+                ));
+            }
+            if config.directions != 0 && !PROBE_TABLES.contains(&config.directions) {
+                return Err(Error::Config(format!(
+                    "gather directions {}: the probe hierarchy's geodesic tables have {PROBE_TABLES:?} directions \
+                     (0: automatic, {PROBE_DIRECTIONS}); other counts need the full march (probes=off)",
+                    config.directions
+                )));
+            }
         }
         if self.rotate_directions && config.bands == 3 {
             return Err(Error::Config(

@@ -10,7 +10,10 @@
 //! Why it replaces propagation as the default: decision 0001.
 
 use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, StageEvents};
-use crate::config::{CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS};
+use crate::config::{
+    CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS, PROBE_BOUNDS,
+    PROBE_LEVELS, PROBE_OCCLUSION_OVERLAP, PROBE_RECORD_LEVELS,
+};
 use crate::error::Result;
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
@@ -43,21 +46,27 @@ pub struct GatherParams {
     /// in every frame (decision 0013); false downsamples it into volumes, as the rest of the
     /// pyramid (what the merged far field's ramp is tested on).
     pub footprint_planes: bool,
+    /// Run the probe hierarchy ([`crate::Config::probes`], `kernels/gather_probes.cl`,
+    /// decision 0020) instead of the full march: one grid, 2 bands, [`PROBE_LEVELS`]
+    /// pyramid levels, [`GatherParams::directions`] one of [`crate::config::PROBE_TABLES`].
+    pub probes: bool,
 }
 
 impl GatherParams {
     /// The parameters of a frame of `config` with `tuning` whose outermost grid is
     /// `outer` (`None` for the propagating transports).
     pub fn from_config(c: &crate::Config, t: &crate::Tuning, outer: &GridSpec) -> Option<GatherParams> {
+        let probes = c.probes(t);
         (c.transport == crate::Transport::Gather).then(|| GatherParams {
-            directions: c.directions_for(outer),
-            levels: t.gather_levels(),
+            directions: c.directions_for(outer, probes),
+            levels: if probes { PROBE_LEVELS } else { t.gather_levels() },
             occlusion: t.occlusion,
             planar: crate::sh::GATHER_PLANAR,
             bands: c.bands,
             rotation: t.rotate_directions,
             merge: true,
             footprint_planes: true,
+            probes,
         })
     }
 
@@ -275,6 +284,59 @@ pub fn directions(d: u32) -> Vec<f32> {
     t
 }
 
+/// The probe hierarchy's direction table of level `k` ([`GatherParams::probes`]): the
+/// `8·4^k` spherical triangles of the octahedron (one face per octant) split `k` times in
+/// 4 along great-circle arcs through the edges' midpoints, so entries `4i..4i + 3` of
+/// level `k + 1` partition entry `i` of level `k`; each entry looks along its triangle's
+/// normalised vertex mean, with the triangle's exact solid angle Ω (Van Oosterom and
+/// Strackee) as its weight: `c1·Ω`, then `Y_k(−u)·Ω` for k = 0..8, in [`directions`]'
+/// layout. Mirror-symmetric across the three axis planes, Σ Ω = 4π. Computed in f64 and
+/// rounded once; shared by the kernels and the twin.
+pub fn probe_directions(k: u32) -> Vec<f32> {
+    type V = [f64; 3];
+    let norm = |v: V| {
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        v.map(|x| x / l)
+    };
+    let dot = |a: V, b: V| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    let cross = |a: V, b: V| [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let mid = |a: V, b: V| norm([a[0] + b[0], a[1] + b[1], a[2] + b[2]]);
+    let mut tris: Vec<[V; 3]> = (0..8)
+        .map(|oct| {
+            let s = [oct & 1, oct & 2, oct & 4].map(|b| if b == 0 { 1.0 } else { -1.0 });
+            [[s[0], 0.0, 0.0], [0.0, s[1], 0.0], [0.0, 0.0, s[2]]]
+        })
+        .collect();
+    for _ in 0..k {
+        tris = tris
+            .into_iter()
+            .flat_map(|[a, b, c]| {
+                let (ab, bc, ca) = (mid(a, b), mid(b, c), mid(c, a));
+                [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]]
+            })
+            .collect();
+    }
+    let (c0, c1) = (0.5 / std::f64::consts::PI.sqrt(), 0.5 * (3.0 / std::f64::consts::PI).sqrt());
+    let mut t = Vec::with_capacity(tris.len() * DIRECTION_FLOATS);
+    for [a, b, c] in tris {
+        let w = 2.0 * dot(a, cross(b, c)).abs().atan2(1.0 + dot(a, b) + dot(b, c) + dot(c, a));
+        let u = norm([a[0] + b[0] + c[0], a[1] + b[1] + c[1], a[2] + b[2] + c[2]]);
+        // Basis of ω = −u (src/sh.rs signs), as in `directions`.
+        let o = u.map(|x| -x);
+        t.extend([u[0] as f32, u[1] as f32, u[2] as f32, (c1 * w) as f32]);
+        t.extend([c0 * w, -c1 * o[1] * w, c1 * o[2] * w, -c1 * o[0] * w].map(|v| v as f32));
+        t.extend(crate::sh::basis_band2(o).map(|v| (v * w) as f32));
+        t.extend([0.0; 3]);
+    }
+    t
+}
+
+/// `log4(d / 8)`: the level of [`probe_directions`] with `d` directions (one of
+/// [`crate::config::PROBE_TABLES`]; others round down).
+pub fn probe_table_level(d: u32) -> u32 {
+    (d / 8).max(1).ilog2() / 2
+}
+
 /// The direction table's rotations for a grid of `dims` cells
 /// ([`crate::Tuning::rotate_directions`]): one per [`ROTATION_ROW_CELLS`] cells of every row,
 /// cell (x, y, z)'s at `((z·dy + y)·⌈dx/16⌉ + x/16)·`[`ROTATION_FLOATS`]. Each is uniformly
@@ -446,6 +508,12 @@ pub(crate) struct GatherBuffers {
     far: Vec<FarBuffers>,
     /// Every cascade's direction rotations ([`rotations`]) with [`GatherParams::rotation`].
     rot: Vec<Buffer<f32>>,
+    /// With [`GatherParams::probes`], per probe level (finest first) its direction table
+    /// ([`probe_directions`]) with its length, and above level 0 its reduced far field
+    /// and visibility (4 floats per probe and direction of the next finer level).
+    probes: Vec<(Buffer<f32>, u32, Option<Buffer<f32>>)>,
+    /// The probe levels' dims (the record pyramid's levels 0..[`PROBE_LEVELS`]).
+    probe_dims: Vec<[usize; 3]>,
 }
 
 /// Checks that the merged far field of cascades `specs` with `g` fits the kernels' 32-bit
@@ -545,6 +613,26 @@ kernel_args! {
     }
 }
 kernel_args! {
+    /// `gather_probes` / `gather_probes16` (kernels/gather_probes.cl): one probe level;
+    /// `fin` is null at the top level, `rout` at level 0, `out` above it.
+    struct ProbeArgs<'a> {
+        rec: &'a Buffer<f32>,
+        moff: u32,
+        lofs: &'a Buffer<u32>,
+        ldims: &'a Buffer<i32>,
+        lvl: u32,
+        rl: u32,
+        dirs: &'a Buffer<f32>,
+        ndir: u32,
+        from: f32,
+        lo: f32,
+        hi: f32,
+        fin: Option<&'a Buffer<f32>>,
+        rout: Option<&'a Buffer<f32>>,
+        out: Option<&'a Buffer<f32>>,
+    }
+}
+kernel_args! {
     /// `gather_far`: the coarser cascade's far field at this cascade's cell centres.
     struct FarArgs<'a> {
         far: &'a Buffer<f32>,
@@ -575,23 +663,48 @@ pub fn cl_defines() -> String {
         ("MERGE_INV_LENGTH", inv_len),
         ("SCENE_OCC_WEIGHT", crate::voxel::SCENE_OCCLUDER_WEIGHT),
         ("SCENE_OCC_GAIN", crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN),
+        ("PROBE_VISIBILITY_FLOOR", crate::config::PROBE_VISIBILITY_FLOOR),
     ]
     .iter()
     .map(|(n, v)| format!("#define {n} {v:e}f\n"))
     .collect()
 }
 
-/// The gather program's source: its defines, `kernels/gather.cl`, then the march of
-/// `kernels/gather_march.cl` twice, as `gather` (one cell per work-item) and `gather16` (16
-/// cells per work-item in float16 lanes).
+/// The gather program's source: its defines, `kernels/gather.cl`, then the lane types
+/// (`kernels/lanes.cl`) with the full march (`kernels/gather_march.cl`) and the probe
+/// hierarchy (`kernels/gather_probes.cl`) twice: `gather` / `gather_probes` (one cell or
+/// probe per work-item) and `gather16` / `gather_probes16` (16 per work-item in float16
+/// lanes).
 fn program_source() -> String {
-    let march = include_str!("../kernels/gather_march.cl");
+    let segment = include_str!("../kernels/probe_segment.cl");
+    let lanes = format!(
+        "{}{}\n{}\n{segment}\n{}\n{segment}\n{}{}{}",
+        include_str!("../kernels/lanes.cl"),
+        include_str!("../kernels/gather_march.cl"),
+        SEGMENT_SHARED,
+        SEGMENT_PER_LANE,
+        SEGMENT_END,
+        include_str!("../kernels/gather_probes.cl"),
+        include_str!("../kernels/lanes_end.cl")
+    );
     format!(
-        "{}{}\n#define LANES 1\n{march}\n#undef LANES\n#define LANES 16\n{march}\n#undef LANES\n",
+        "{}{}\n#define LANES 1\n{lanes}\n#undef LANES\n#define LANES 16\n{lanes}\n#undef LANES\n",
         cl_defines(),
         include_str!("../kernels/gather.cl")
     )
 }
+
+/// `kernels/probe_segment.cl` with one direction for all lanes (`probe_segment[16]`).
+const SEGMENT_SHARED: &str = "#define DIRV float\n#define DIRI int\n#define DIR_STEP(u) ((u) > 0.0f ? 1 : -1)\n\
+     #define DIR_PICK(s, a, b) ((s) > 0 ? (a) : (b))\n#if LANES == 16\n#define SEGMENT_FN probe_segment16\n#else\n\
+     #define SEGMENT_FN probe_segment\n#endif\n";
+/// Then with a direction per lane (`probe_path[16]`).
+const SEGMENT_PER_LANE: &str = "#undef DIRV\n#undef DIRI\n#undef DIR_STEP\n#undef DIR_PICK\n#undef SEGMENT_FN\n\
+     #define DIRV REALV\n#define DIRI INTV\n#define DIR_STEP(u) select((INTV)(-1), (INTV)(1), (u) > 0.0f)\n\
+     #define DIR_PICK(s, a, b) select((b), (a), (s) > (INTV)(0))\n#if LANES == 16\n#define SEGMENT_FN probe_path16\n\
+     #else\n#define SEGMENT_FN probe_path\n#endif\n";
+/// Ends them.
+const SEGMENT_END: &str = "#undef DIRV\n#undef DIRI\n#undef DIR_STEP\n#undef DIR_PICK\n#undef SEGMENT_FN\n";
 
 /// Device side of the gather stage.
 pub(crate) struct ClGather {
@@ -600,6 +713,8 @@ pub(crate) struct ClGather {
     pack: Kernel,
     gather: Kernel,
     gather16: Kernel,
+    probes: Kernel,
+    probes16: Kernel,
     far: Kernel,
     /// March with `gather16` (16 cells of a row per work-item,
     /// [`crate::KernelLayout::Lanes16`]) instead of `gather` (one cell); same results. Set by
@@ -616,6 +731,8 @@ impl ClGather {
             pack: cl.kernel::<PackArgs>(&p, "gather_pack")?,
             gather: cl.kernel::<MarchArgs>(&p, "gather")?,
             gather16: cl.kernel::<MarchArgs>(&p, "gather16")?,
+            probes: cl.kernel::<ProbeArgs>(&p, "gather_probes")?,
+            probes16: cl.kernel::<ProbeArgs>(&p, "gather_probes16")?,
             far: cl.kernel::<FarArgs>(&p, "gather_far")?,
             lanes: false,
         })
@@ -692,7 +809,80 @@ impl ClGather {
                 far.push(FarBuffers { out, input });
             }
         }
-        Ok(GatherBuffers { rec, tables, dirs, far, rot })
+        let mut probes = Vec::new();
+        if g.probes {
+            let lv = layout.march(specs, 0);
+            let k0 = probe_table_level(g.directions);
+            for l in 0..PROBE_LEVELS as usize {
+                let t = probe_directions(k0 + l as u32);
+                let buf = cl.buffer::<f32>(t.len())?;
+                cl.upload(&buf, &t)?;
+                let nd = (t.len() / DIRECTION_FLOATS) as u32;
+                let far = if l > 0 {
+                    let probes = lv[l].dims.iter().map(|&d| d as usize).product::<usize>();
+                    Some(cl.buffer::<f32>(probes * nd as usize / 4 * 4)?)
+                } else {
+                    None
+                };
+                probes.push((buf, nd, far));
+            }
+        }
+        let probe_dims = if g.probes {
+            layout.march(specs, 0).iter().take(PROBE_LEVELS as usize).map(|l| l.dims.map(|d| d as usize)).collect()
+        } else {
+            Vec::new()
+        };
+        Ok(GatherBuffers { rec, tables, dirs, far, rot, probes, probe_dims })
+    }
+
+    /// Enqueues the probe hierarchy ([`GatherParams::probes`]) after the packed records,
+    /// coarsest level first, each level reading the next coarser one's far field; level 0
+    /// writes the radiance SH grid into `out`.
+    fn enqueue_probes(
+        &self,
+        cl: &Cl,
+        b: &GatherBuffers,
+        moff: u32,
+        out: &Buffer<f32>,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        let t = &b.tables[0];
+        let dims = |l: usize| -> Result<[usize; 3]> {
+            b.probe_dims.get(l).copied().ok_or_else(|| crate::Error::Config("gather: probe level missing".into()))
+        };
+        for l in (0..PROBE_LEVELS as usize).rev() {
+            let (dirs, nd, rout) = &b.probes[l];
+            let lo = if l == 0 { 0.0 } else { PROBE_BOUNDS[l - 1] };
+            let [nx, ny, nz] = dims(l)?;
+            let np = nx * ny * nz;
+            let (kern, gx, ls) =
+                if self.lanes { (&self.probes16, np.div_ceil(16), 1) } else { (&self.probes, np, local_size(np, 64)) };
+            launch(
+                cl,
+                kern,
+                &[gx],
+                Some(&[ls]),
+                &ProbeArgs {
+                    rec: &b.rec,
+                    moff,
+                    lofs: &t.offs,
+                    ldims: &t.dims,
+                    lvl: l as u32,
+                    rl: PROBE_RECORD_LEVELS[l],
+                    dirs,
+                    ndir: *nd,
+                    from: (lo - PROBE_OCCLUSION_OVERLAP * (1u32 << l) as f32).max(0.0),
+                    lo,
+                    hi: PROBE_BOUNDS.get(l).copied().unwrap_or(f32::INFINITY),
+                    fin: b.probes.get(l + 1).and_then(|p| p.2.as_ref()),
+                    rout: rout.as_ref(),
+                    out: (l == 0).then_some(out),
+                },
+                "gather",
+                ev,
+            )?;
+        }
+        Ok(())
     }
 
     /// Enqueues, for cascades `specs` (finest first; one grid is one cascade) with their
@@ -797,6 +987,12 @@ impl ClGather {
                 layout.total
             )));
         }
+        if g.probes {
+            let [(out, _)] = outs else {
+                return Err(crate::Error::Config("gather: the probe hierarchy computes one grid".into()));
+            };
+            return self.enqueue_probes(cl, b, moff as u32, out, ev);
+        }
         let lanes = self.lanes;
         let order: Vec<usize> = if merged { (0..n).rev().collect() } else { (0..n).collect() };
         for k in order {
@@ -877,6 +1073,63 @@ impl ClGather {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn probe_tables_nest_cover_the_sphere_and_project_a_constant_exactly() {
+        let c0 = 0.5 / std::f64::consts::PI.sqrt();
+        for k in 0..4u32 {
+            let t = probe_directions(k);
+            let n = 8 * 4usize.pow(k);
+            assert_eq!(t.len(), n * DIRECTION_FLOATS);
+            assert_eq!(probe_table_level(n as u32), k);
+            let e: Vec<&[f32]> = t.chunks_exact(DIRECTION_FLOATS).collect();
+            // Solid angles Ω = yw0 / c0: positive, summing to 4π; the direction inside its
+            // octant's face; a constant projects onto band 0 alone.
+            let omega: Vec<f64> = e.iter().map(|x| x[4] as f64 / c0).collect();
+            assert!(omega.iter().all(|&w| w > 0.0));
+            let total: f64 = omega.iter().sum();
+            assert!((total - 4.0 * std::f64::consts::PI).abs() < 1e-5, "k {k}: Σ Ω = {total}");
+            for (i, x) in e.iter().enumerate() {
+                let len = (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt();
+                assert!((len - 1.0).abs() < 1e-6, "k {k}: |u| = {len}");
+                let oct = i * 8 / n;
+                for (ax, bit) in [(0, 1), (1, 2), (2, 4)] {
+                    assert_eq!(x[ax] < 0.0, oct & bit != 0, "k {k}, entry {i}: outside its octant");
+                }
+            }
+            let w1: Vec<f64> = (0..3).map(|j| e.iter().map(|x| x[5 + j] as f64).sum()).collect();
+            assert!(w1.iter().all(|v| v.abs() < 1e-5), "k {k}: band 1 of a constant {w1:?}");
+            // Octant o holds the mirror images of octant 0, entry for entry (a mirrored scene
+            // gathers along mirrored directions at the same indices).
+            let per = n / 8;
+            for o in 1..8 {
+                for i in 0..per {
+                    for ax in 0..3 {
+                        assert_eq!(e[o * per + i][ax].abs(), e[i][ax].abs(), "k {k}, octant {o}, entry {i}");
+                    }
+                }
+            }
+            // Entries 4i..4i + 3 of the next level split entry i: their solid angles sum to
+            // its own and their directions lie nearer to it than to any other entry.
+            if k < 3 {
+                let next = probe_directions(k + 1);
+                let f: Vec<&[f32]> = next.chunks_exact(DIRECTION_FLOATS).collect();
+                let dot = |a: &[f32], b: &[f32]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+                for i in 0..n {
+                    let sum: f64 = (0..4).map(|c| f[4 * i + c][4] as f64 / c0).sum();
+                    assert!(
+                        (sum - omega[i]).abs() < 1e-6 * omega[i].max(1.0),
+                        "k {k}, entry {i}: {sum} vs {}",
+                        omega[i]
+                    );
+                    for c in 0..4 {
+                        let own = dot(f[4 * i + c], e[i]);
+                        assert!(e.iter().all(|o| dot(f[4 * i + c], o) <= own + 1e-6), "k {k}: child {c} of {i}");
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn directions_are_unit_mirrored_and_project_a_constant_exactly() {
@@ -1036,6 +1289,7 @@ mod tests {
             ("MERGE_INV_LENGTH", inv_len),
             ("SCENE_OCC_WEIGHT", crate::voxel::SCENE_OCCLUDER_WEIGHT),
             ("SCENE_OCC_GAIN", crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN),
+            ("PROBE_VISIBILITY_FLOOR", crate::config::PROBE_VISIBILITY_FLOOR),
         ];
         let d = cl_defines();
         assert_eq!(d.lines().count(), want.len(), "{d}");
@@ -1048,6 +1302,7 @@ mod tests {
         let src = program_source();
         assert_eq!(src.matches("#define LANES").count(), 2);
         assert!(src.contains("__kernel void gather_prep(") && src.contains("__kernel void MARCH_KERNEL("));
+        assert!(src.contains("__kernel void PROBE_KERNEL(") && src.matches("inline REALV SEGMENT_FN(").count() == 4);
     }
 
     #[test]

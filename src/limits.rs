@@ -109,7 +109,7 @@ fn far_field_floats(config: &Config, spec: &GridSpec) -> u64 {
     if config.transport != Transport::Gather || config.cascades < 2 {
         return 0;
     }
-    let d = (config.directions_for(spec) * crate::config::CASCADE_OUTER_DIRECTIONS)
+    let d = (config.directions_for(spec, false) * crate::config::CASCADE_OUTER_DIRECTIONS)
         .min(crate::config::MAX_GATHER_DIRECTIONS);
     spec.cell_count() as u64 * d as u64 * 3
 }

@@ -312,7 +312,12 @@ fn far_field_sizes_and_the_rotations_limits_are_checked() {
         .expect("rotation with 3 bands")
         .to_string();
     assert!(e.contains("rotated directions with 3 bands"), "{e}");
-    assert!(Lpv::with_tuning(config(12, 1, Device::Cpu), rotated).is_ok(), "one grid: no far field to merge");
+    // One grid: no far field to merge, but the probe hierarchy's nested tables are not
+    // rotated: the full march only.
+    let e = Lpv::with_tuning(config(12, 1, Device::Cpu), rotated).err().expect("rotation with probes").to_string();
+    assert!(e.contains("rotated directions with the probe hierarchy") && e.contains("probes=off"), "{e}");
+    let rotated_full = Tuning { probes: false, ..rotated };
+    assert!(Lpv::with_tuning(config(12, 1, Device::Cpu), rotated_full).is_ok(), "one grid: no far field to merge");
     let small = GridSpec::new([8, 8, 8], Vec3::ZERO, 1.0).unwrap();
     let r = GatherParams { directions: 32, merge: true, rotation: true, bands: 2, ..Default::default() };
     assert!(lpv::gather::check_far_field(&[small, small], &r).is_err(), "rotation with the merged far field");

@@ -17,9 +17,12 @@ fn config(cells: u32, transport: Transport) -> Config {
 
 #[test]
 fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
-    // Band 2 is only an extra projection of the same march: bands 0–1 are bit-identical.
+    // Band 2 is only an extra projection of the same march: bands 0–1 are bit-identical to
+    // the 2-band full march (a 2-band grid runs the probe hierarchy by default, a 3-band
+    // grid the full march: Config::probes).
     let scene = common::cornell();
-    let two = Lpv::new(config(12, Transport::Gather)).unwrap().compute(&scene).unwrap();
+    let full = Tuning { probes: false, ..Tuning::default() };
+    let two = Lpv::with_tuning(config(12, Transport::Gather), full).unwrap().compute(&scene).unwrap();
     let three = Lpv::new(Config { bands: 3, ..config(12, Transport::Gather) }).unwrap().compute(&scene).unwrap();
     assert_eq!(two.data, three.data);
     assert!(two.band2.is_empty() && three.band2.len() == three.spec.cell_count() * 15);
@@ -53,15 +56,26 @@ fn occlusion_and_levels_change_the_gather_and_the_settings_are_checked() {
     let base = Lpv::new(config(12, Transport::Gather)).unwrap().compute(&scene).unwrap();
     let with = |t: Tuning| Lpv::with_tuning(config(12, Transport::Gather), t).unwrap().compute(&scene).unwrap();
     let open = with(Tuning { occlusion: false, ..Tuning::default() });
-    let flat = with(Tuning { levels: 1, ..Tuning::default() });
+    let full = with(Tuning { probes: false, ..Tuning::default() });
+    let flat = with(Tuning { levels: 1, probes: false, ..Tuning::default() });
     // Without opacity every ray sees through all geometry: more light everywhere (measured
     // 2.0× the band-0 sum on the Cornell box at 12³, RSM 256²).
     let sum = |g: &lpv::ShGrid| g.data.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
     assert!(sum(&open) > 1.2 * sum(&base), "no occlusion {} vs {}", sum(&open), sum(&base));
-    assert_ne!(flat.data, base.data, "the pyramid levels must matter");
+    assert_ne!(flat.data, full.data, "the pyramid levels must matter to the full march");
+    assert_ne!(full.data, base.data, "the probe hierarchy is not the full march");
     let e =
         Lpv::new(Config { directions: 12, ..Config::default() }).err().expect("12 directions are refused").to_string();
     assert!(e.contains("gather directions 12"), "{e}");
+    // The probe hierarchy takes its geodesic tables' counts only; the full march any
+    // multiple of 8.
+    let e = Lpv::new(Config { directions: 64, ..Config::default() }).err().expect("64 probe directions").to_string();
+    assert!(e.contains("gather directions 64") && e.contains("[8, 32, 128, 512]") && e.contains("probes=off"), "{e}");
+    assert!(Lpv::with_tuning(
+        Config { directions: 64, ..Config::default() },
+        Tuning { probes: false, ..Tuning::default() }
+    )
+    .is_ok());
     let e = Lpv::with_tuning(Config::default(), Tuning { levels: 5, ..Tuning::default() })
         .err()
         .expect("5 levels are refused")

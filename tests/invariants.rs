@@ -204,6 +204,10 @@ fn without_the_policy_irradiance_goes_negative() {
     assert!(lowest < 0.0, "signed propagation should produce negative irradiance somewhere");
 }
 
+fn c_probes(c: &Config, t: &lpv::Tuning) -> bool {
+    c.probes(t)
+}
+
 fn mirror_x(t: Triangle) -> Triangle {
     let m = |v: Vec3| Vec3::new(-v.x, v.y, v.z);
     Triangle { v: [m(t.v[0]), m(t.v[2]), m(t.v[1])], albedo: t.albedo }
@@ -217,7 +221,12 @@ on_each_device! {
         // The light sits at x = 0; a grid symmetric about x = 0.
         let s = 2.2 / 20.0;
         let spec = GridSpec::new([20, 20, 20], Vec3::new(-1.1, -0.1, -1.15), s).unwrap();
-        for (transport, tolerance) in [(lpv::Transport::Directional, 2e-5), (lpv::Transport::Gather, 1.5e-4)] {
+        let full = lpv::Tuning { probes: false, ..lpv::Tuning::default() };
+        for (transport, tuning, tolerance) in [
+            (lpv::Transport::Directional, lpv::Tuning::default(), 2e-5),
+            (lpv::Transport::Gather, full, 1.5e-4),
+            (lpv::Transport::Gather, lpv::Tuning::default(), 6e-3),
+        ] {
             let cfg = Config {
                 grid: GridPlacement::Fixed(spec),
                 rsm_resolution: 256,
@@ -226,8 +235,8 @@ on_each_device! {
                 device,
                 ..Config::default()
             };
-            let a = Lpv::new(cfg).unwrap().compute(&scene).unwrap();
-            let b = Lpv::new(cfg).unwrap().compute(&mirrored).unwrap();
+            let a = Lpv::with_tuning(cfg, tuning).unwrap().compute(&scene).unwrap();
+            let b = Lpv::with_tuning(cfg, tuning).unwrap().compute(&mirrored).unwrap();
             let peak = a.data.iter().fold(0f32, |m, v| m.max(v.abs()));
             let mut worst = 0f32;
             for z in 0..20 {
@@ -255,11 +264,18 @@ on_each_device! {
             // its tolerance is 7.5× larger: measured 0.86e-4 of the peak (2026-12-23, with the
             // RSM lattice blend's widened spot frustum; 0.51e-4 without it, before the packed
             // records).
+            // The gather's probe hierarchy (the default) weights each coarser probe by
+            // transmittances (whether it sees the finer probe, how far it sees along the
+            // ray), whose cut-offs (a ray dying under GATHER_MIN_T, a cell's occluders
+            // turning planar) switch on these rounding differences, and the weighted mean
+            // amplifies them: measured 4.07e-3 of the peak (2026-12-24; 2.8e-3 before the
+            // visibility weights), twin = OpenCL.
+            let probes = c_probes(&cfg, &tuning);
             assert!(
                 worst <= tolerance * peak,
-                "{device:?} {transport:?}: mirrored grid differs by {worst} (peak {peak})"
+                "{device:?} {transport:?} (probes {probes}): mirrored grid differs by {worst} (peak {peak})"
             );
-            eprintln!("{device:?} {transport:?}: mirror difference {worst:.3e} of peak {peak:.3e}");
+            eprintln!("{device:?} {transport:?} (probes {probes}): mirror difference {worst:.3e} of peak {peak:.3e}");
         }
     }
 }

@@ -211,21 +211,47 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         // 20 cells along x: gather16 marches one full row of 16 lanes and one of 4.
         assert_eq!(spec.dims[0] % 16, 4, "{name}: the test needs a partial row of lanes");
         let mut unrotated = Vec::new();
-        for (levels, bands, rotation) in [(1, 2, false), (3, 2, false), (3, 3, false), (3, 2, true)] {
+        // The full march (64 directions; 1 or 3 levels, 2 or 3 bands, rotated), then the
+        // probe hierarchy (3 levels, 2 bands) at two table sizes.
+        for (levels, bands, rotation, probes, directions) in [
+            (1, 2, false, false, 64),
+            (3, 2, false, false, 64),
+            (3, 3, false, false, 64),
+            (3, 2, true, false, 64),
+            (3, 2, false, true, 8),
+            (3, 2, false, true, 32),
+        ] {
             let g = lpv::gather::GatherParams {
-                directions: 64,
+                directions,
                 levels,
                 occlusion: true,
                 planar: lpv::sh::GATHER_PLANAR,
                 bands,
                 rotation,
+                probes,
                 ..Default::default()
             };
             let (b, b2) =
                 cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
-            if (levels, bands) == (3, 2) && !rotation {
+            if (levels, bands, probes) == (3, 2, false) && !rotation {
                 unrotated = b.clone();
+            }
+            if probes {
+                // The hierarchy gathers the same light another way: most values differ from
+                // the full march, band 0 by a bounded amount (measured 2026-12-24, of the full
+                // march's: Cornell box 1.015 / 1.005 at 8 / 32 directions, the random
+                // triangles 0.874 / 0.869).
+                let differ = common::differing_bits(&b, &unrotated);
+                assert!(
+                    differ > b.len() / 2,
+                    "{name}: the probe hierarchy changed only {differ} of {} values",
+                    b.len()
+                );
+                let band0 = |v: &[f32]| v.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
+                let ratio = band0(&b) / band0(&unrotated);
+                eprintln!("{name}: probes ({directions}) band 0 {ratio:.4} of the full march");
+                assert!((ratio - 1.0).abs() < 0.25, "{name}: probe band 0 {ratio} of the full march");
             }
             if rotation {
                 // The rotated directions sample the same light differently (two rotations
@@ -246,7 +272,7 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
                 let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
                 assert_bits(
                     name,
-                    &format!("gather {march:?} (levels {levels}, rotation {rotation})"),
+                    &format!("gather {march:?} (levels {levels}, rotation {rotation}, probes {probes})"),
                     &a,
                     &b,
                     GATHER_ULPS,

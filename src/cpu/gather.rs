@@ -370,15 +370,7 @@ pub fn march_records(
                     let dims = levels[lvl].dims;
                     let wo = (levels[lvl].off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * MARCH_WORDS;
                     let w = &words[wo..wo + MARCH_WORDS];
-                    let mut r = [0f32; 15];
-                    for k in 0..6 {
-                        r[k] = f32::from_bits(w[k]);
-                    }
-                    for k in 0..4 {
-                        r[6 + 2 * k] = f32::from_bits(w[6 + k] << 16);
-                        r[7 + 2 * k] = f32::from_bits(w[6 + k] & 0xFFFF_0000);
-                    }
-                    r[14] = f32::from_bits(w[10] << 16);
+                    let r = unpack(w);
                     visits += 1;
                     let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
                     let pc = (w[10] >> 16) != 0;
@@ -539,6 +531,21 @@ pub fn march_records(
     March { out, out2, far, visits }
 }
 
+/// A packed record's 15 record floats as the march reads them ([`pack`]'s words 0..10):
+/// the emission, then the lobe direction and opacity tensor widened from bf16.
+pub(crate) fn unpack(w: &[u32]) -> [f32; 15] {
+    let mut r = [0f32; 15];
+    for k in 0..6 {
+        r[k] = f32::from_bits(w[k]);
+    }
+    for k in 0..4 {
+        r[6 + 2 * k] = f32::from_bits(w[6 + k] << 16);
+        r[7 + 2 * k] = f32::from_bits(w[6 + k] & 0xFFFF_0000);
+    }
+    r[14] = f32::from_bits(w[10] << 16);
+    r
+}
+
 /// The merged far field's weights of light met at distance `tw` (level-0 cells) of a ray
 /// ([`FarField`]): `(a1, a2)`, the near part's share in this cascade's own ramp (1 before
 /// the far part starts, `farm`) and the share the ray keeps from the coarser far field's
@@ -598,8 +605,9 @@ pub fn far_in(fine: [i32; 3], coarse: [i32; 3], corner: [i32; 3], far: &[f32], g
 }
 
 /// The 8 coarse cells around fine cell `c`'s centre (indices into the coarse grid) and
-/// their trilinear weights (product over x, y, z), as `gather_far` computes them.
-fn far_probes(c: [i32; 3], coarse: [i32; 3], corner: [i32; 3]) -> ([u32; 8], [f32; 8]) {
+/// their trilinear weights (product over x, y, z), as `gather_far` (and `gather_probes`,
+/// for the coarser probe level: [`super::probes`]) computes them.
+pub(crate) fn far_probes(c: [i32; 3], coarse: [i32; 3], corner: [i32; 3]) -> ([u32; 8], [f32; 8]) {
     let mut j0 = [0i32; 3];
     let mut fr = [0f32; 3];
     for a in 0..3 {
@@ -664,6 +672,16 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams
     } else {
         Vec::new()
     };
+    if g.probes {
+        let [_] = specs else {
+            return Err(crate::Error::Config("gather: the probe hierarchy computes one grid".into()));
+        };
+        let k0 = crate::gather::probe_table_level(g.directions);
+        let tables: Vec<Vec<f32>> =
+            (0..crate::config::PROBE_LEVELS).map(|l| crate::gather::probe_directions(k0 + l)).collect();
+        let (out, visits) = super::probes::gather_probes(&layout.march(specs, 0), &words, &tables);
+        return Ok(vec![March { out, out2: Vec::new(), far: Vec::new(), visits }]);
+    }
     let mut res: Vec<Option<March>> = (0..n).map(|_| None).collect();
     for k in (0..n).rev() {
         let lv = layout.march(specs, k);

@@ -3,6 +3,7 @@
 
 pub mod gather;
 pub mod inject;
+pub mod probes;
 pub mod propagate;
 pub mod rsm;
 

@@ -107,6 +107,10 @@ pub(crate) struct SweepArgs {
     /// gather's single grids only (column `rotation`).
     #[arg(long, value_delimiter = ',', default_values = ["off"])]
     pub(crate) rotate_directions: Vec<OnOff>,
+    /// The gather's probe hierarchy (`--tuning probes`; on, off), swept with the gather's
+    /// single 2-band grids only (column `probes`); off adds the full march's front.
+    #[arg(long, value_delimiter = ',', default_values = ["on"])]
+    pub(crate) probes: Vec<OnOff>,
     /// Warm frames timed per configuration (median; at least 5).
     #[arg(long, default_value_t = 5)]
     pub(crate) repeats: u32,
@@ -178,7 +182,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             ))
         })?;
         println!(
-            "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} steps {} rsm {} \
+            "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} probes {} steps {} rsm {} \
              occlusion {} (measured {:.2} ms, relative L2 {:.4})",
             csv.display(),
             r.transport.name(),
@@ -186,6 +190,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             r.cascades,
             r.directions,
             r.rotation,
+            r.probes,
             r.steps,
             r.rsm,
             r.occlusion,
@@ -202,7 +207,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             directions: r.directions,
             ..config
         };
-        tuning = Tuning { occlusion: r.occlusion, rotate_directions: r.rotation, ..tuning };
+        tuning = Tuning { occlusion: r.occlusion, rotate_directions: r.rotation, probes: r.probes, ..tuning };
     }
     let offset_cells = a.offset.unwrap_or(config.transport.default_offset_cells());
     let settings = lpv_eval::render::RenderSettings { config, tuning, offset_cells };
@@ -291,6 +296,7 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
         cascades: a.cascades.clone(),
         directions: a.directions.clone(),
         rotation: a.rotate_directions.iter().map(|o| *o == OnOff::On).collect(),
+        probes: a.probes.iter().map(|o| *o == OnOff::On).collect(),
         repeats: a.repeats,
         ref_spp: a.ref_spp,
         pt_spp: a.pt_spp.clone(),
@@ -311,7 +317,12 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
             f.grid,
             if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
             if f.directions > 0 {
-                format!(" {} directions{}", f.directions, if f.rotation { " rotated" } else { "" })
+                format!(
+                    " {} directions{}{}",
+                    f.directions,
+                    if f.rotation { " rotated" } else { "" },
+                    if f.probes { " probes" } else { "" }
+                )
             } else {
                 String::new()
             },

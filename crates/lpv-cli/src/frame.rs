@@ -10,10 +10,11 @@ use std::path::PathBuf;
 /// does).
 #[derive(clap::Args)]
 pub(crate) struct PlacementArgs {
-    /// Preset the other options start from: fast (grid 16, RSM 256, 64 directions),
-    /// balanced (grid 32, RSM 512, 128 directions), accurate (grid 32, RSM 1024, 256
-    /// directions); all gather (steps 32 / 64 / 128 if propagating). With `lpv render
-    /// --sweep`: chosen from that scene's measured front instead.
+    /// Preset the other options start from: fast (grid 16, RSM 256, 32 directions),
+    /// balanced (grid 32, RSM 512, 32 directions), accurate (grid 32, RSM 1024, 128
+    /// directions); all gather with the probe hierarchy (steps 32 / 64 / 128 if
+    /// propagating). With `lpv render --sweep`: chosen from that scene's measured front
+    /// instead.
     #[arg(long, value_enum, default_value = "balanced")]
     pub(crate) quality: QualityArg,
     /// Grid cells along the scene's longest axis (one padding cell each side)
@@ -60,8 +61,10 @@ pub(crate) struct FrameArgs {
     /// corrected (propagation with the notes' transport).
     #[arg(long, value_enum, default_value = "gather")]
     pub(crate) formulation: FormulationArg,
-    /// Directions per cell of the gather [default: the preset's, 4 per cell of the longest
-    /// axis: 128 at 32].
+    /// Directions per cell of the gather: with the probe hierarchy (one grid, 2 bands) the
+    /// cells' own near them, 8, 32, 128 or 512 (the coarser probes 4× and 16× that)
+    /// [default: the preset's, 32; accurate 128]; with the full march (cascades, 3 bands,
+    /// --tuning probes=off) a multiple of 8 [default: 4 per cell of the longest axis].
     #[arg(long, value_name = "D")]
     pub(crate) directions: Option<u32>,
     /// SH bands of the grid: 2, or 3 (gather only: band 2 in grid.exr layers sh4..sh8, read
@@ -76,7 +79,7 @@ pub(crate) struct FrameArgs {
     #[arg(long)]
     pub(crate) reuse: bool,
     /// The lab's settings (lpv::Tuning; their defaults are the product's), as
-    /// KEY=VALUE[,KEY=VALUE…]: occlusion=on|off, levels=1..4 (0: automatic),
+    /// KEY=VALUE[,KEY=VALUE…]: occlusion=on|off, probes=on|off, levels=1..4 (0: automatic),
     /// rotate-directions=on|off, rsm-blend=on|off, occlusion-first-step=on|off,
     /// kernel-layout=scalar|lanes16|auto, injection=privatised|atomic|auto.
     #[arg(long, value_name = "KEY=VALUE,..", value_parser = parse_tuning)]
@@ -84,7 +87,8 @@ pub(crate) struct FrameArgs {
 }
 
 /// The keys `--tuning` takes, with their values.
-pub(crate) const TUNING_KEYS: &str = "occlusion=on|off, levels=0..4, rotate-directions=on|off, rsm-blend=on|off, \
+pub(crate) const TUNING_KEYS: &str = "occlusion=on|off, probes=on|off, levels=0..4, rotate-directions=on|off, \
+     rsm-blend=on|off, \
      occlusion-first-step=on|off, kernel-layout=scalar|lanes16|auto, injection=privatised|atomic|auto";
 
 /// Parses `--tuning`: comma-separated `KEY=VALUE` pairs over [`Tuning::default`].
@@ -99,6 +103,7 @@ pub(crate) fn parse_tuning(s: &str) -> std::result::Result<Tuning, String> {
         };
         match k {
             "occlusion" => t.occlusion = on()?,
+            "probes" => t.probes = on()?,
             "levels" => t.levels = v.parse().map_err(|e| format!("levels={v}: {e}"))?,
             "rotate-directions" => t.rotate_directions = on()?,
             "rsm-blend" => t.rsm_blend = on()?,

@@ -231,11 +231,22 @@ fn a_bad_kernel_layout_or_tuning_key_is_a_usage_error() {
 
 #[test]
 fn rotated_directions_are_a_lab_setting_refused_with_cascades() {
+    // The rotation is the full march's: probes=off (the probe hierarchy refuses it).
+    let e = Command::new(env!("CARGO_BIN_EXE_lpv"))
+        .arg("grid")
+        .arg(scene())
+        .arg("--out")
+        .arg(scratch("rot-probes"))
+        .args(["--grid", "8", "--rsm", "64", "--device", "cpu", "--tuning", "rotate-directions=on"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&e.stderr);
+    assert!(e.status.code() == Some(1) && err.contains("rotated directions with the probe hierarchy"), "{err}");
     let base = ["--grid", "8", "--rsm", "64", "--directions", "16", "--device", "cpu"];
-    let (plain, _) = grid("rot-default", &base, &[]);
-    let (off, _) = grid("rot-off", &[&base[..], &["--tuning", "rotate-directions=off"]].concat(), &[]);
+    let (plain, _) = grid("rot-default", &[&base[..], &["--tuning", "probes=off"]].concat(), &[]);
+    let (off, _) = grid("rot-off", &[&base[..], &["--tuning", "probes=off,rotate-directions=off"]].concat(), &[]);
     assert_eq!(bits(&off), bits(&plain), "rotate-directions=off is the default");
-    let (on, _) = grid("rot-on", &[&base[..], &["--tuning", "rotate-directions=on"]].concat(), &[]);
+    let (on, _) = grid("rot-on", &[&base[..], &["--tuning", "probes=off,rotate-directions=on"]].concat(), &[]);
     assert_ne!(bits(&on), bits(&plain), "rotate-directions=on changed no bit");
     assert!(on.iter().any(|&v| v > 0.0), "the rotated frame must hold light");
     let o = Command::new(env!("CARGO_BIN_EXE_lpv"))
@@ -257,7 +268,7 @@ fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("sweep.csv");
     let row = |grid: u32, ms: f64, l2: f64, dirs: u32, rot: &str| {
-        format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot}\n")
+        format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot},off\n")
     };
     std::fs::write(
         &csv,
@@ -275,7 +286,7 @@ fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("grid 8 cascades 1 directions 16 rotation true"), "{stdout}");
+    assert!(stdout.contains("grid 8 cascades 1 directions 16 rotation true probes false"), "{stdout}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("render.json")).unwrap()).unwrap();
     let s = &json["settings"];

@@ -117,7 +117,7 @@ fn render_from_a_written_cascaded_grid_equals_render_and_a_missing_cascade_is_na
 fn render_from_a_grid_holding_a_nan_refuses_naming_the_cell() {
     let (g, r) = (common::Scratch::new("nan-grid"), common::Scratch::new("nan-r"));
     let s = cornell();
-    let opts = ["--grid", "8", "--rsm", "64", "--directions", "16", "--device", "cpu"].map(OsStr::new);
+    let opts = ["--grid", "8", "--rsm", "64", "--directions", "8", "--device", "cpu"].map(OsStr::new);
     ok(&[&[OsStr::new("grid"), s.as_os_str(), "--out".as_ref(), g.as_ref()][..], &opts].concat());
     // Coefficient 6 (sh2.G) of cell (5, 2, 3) becomes NaN, written back as `lpv grid` writes.
     let mut grid = lpv::output::read_grid(&g).unwrap();

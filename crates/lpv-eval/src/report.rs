@@ -4,7 +4,7 @@
 //!
 //! It measures nothing itself: it reads, under `DIR`, `bench.json` (`lpv bench --json`),
 //! `stability/stability.json` (`lpv stability`), `sweep/sweep.csv` (`lpv sweep`) and, per
-//! scene `S` (`cornell`, `conference`), `S/reference/reference.json` and one directory per
+//! scene `S` (`cornell`, `conference`, `sponza`), `S/reference/reference.json` and one directory per
 //! configuration `S/renders/NN-NAME/` holding `indirect.exr` and `render.json` (`lpv
 //! render`), `compare.json` (`lpv compare --json`), `label.txt` (the table's row label) and
 //! `grid/grid.json` (`lpv grid --repeat`: the median warm frame); the first row (`00-…`) is
@@ -69,6 +69,24 @@ impl Row {
     fn frame_ms(&self) -> String {
         self.frame.as_ref().map_or("—".into(), |g| num(&g["stats"]["timings_ms"]["total"], 1))
     }
+
+    /// The frame over the yardstick's `y` (ms, [`yardstick_ms`]) of the same run.
+    fn over(&self, y: Option<f64>) -> String {
+        let ms = self.frame.as_ref().and_then(|g| g["stats"]["timings_ms"]["total"].as_f64());
+        match (ms, y) {
+            (Some(ms), Some(y)) if y > 0.0 => format!("{:.1}×", ms / y),
+            _ => "—".into(),
+        }
+    }
+}
+
+/// The yardstick's median warm frame among a scene's rows (the row labelled "yardstick":
+/// classic LPV, the directional propagation at 16 cells and 16 steps, sharing the RSM and
+/// injection of the other rows).
+fn yardstick_ms(rows: &[Row]) -> Option<f64> {
+    rows.iter()
+        .find(|r| r.label.contains("yardstick"))
+        .and_then(|r| r.frame.as_ref()?["stats"]["timings_ms"]["total"].as_f64())
 }
 
 fn rows(scene_dir: &Path) -> Vec<Row> {
@@ -107,40 +125,46 @@ fn provenance(bench: Option<&Value>) -> String {
 
 fn accuracy_table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | frame ms |\n\
-         |---|---|---|---|---|---|---|---|\n",
+        "| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | frame ms | × yardstick |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
     );
+    let y = yardstick_ms(rows);
     for r in rows {
         let (c, st) = (&r.compare, &r.render["settings"]);
         let dims = r.render["grid_dims"]
             .as_array()
             .map_or("—".into(), |d| d.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("×"));
         s += &format!(
-            "| {} | {dims} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {dims} | {} | {} | {} | {} | {} | {} | {} |\n",
             r.label,
             if st["formulation"] == "gather" { "—".to_string() } else { st["steps"].to_string() },
             num(&c["relative_l2"], 3),
             num(&c["energy_ratio"], 3),
             num(&c["p50"], 2),
             num(&c["p90"], 2),
-            r.frame_ms()
+            r.frame_ms(),
+            r.over(y)
         );
     }
     s
 }
 
-/// The README's one table: the default and the fast preset of every scene.
+/// The README's one table: the default and the fast preset of every scene, with their
+/// frames over the scene's yardstick.
 fn headline(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
-    let mut s =
-        String::from("| scene | configuration | relative L2 | energy ratio | frame ms |\n|---|---|---|---|---|\n");
+    let mut s = String::from(
+        "| scene | configuration | relative L2 | energy ratio | frame ms | × yardstick |\n|---|---|---|---|---|---|\n",
+    );
     for (name, rows, _) in scenes {
+        let y = yardstick_ms(rows);
         for r in rows.iter().take(2) {
             s += &format!(
-                "| {name} | {} | {} | {} | {} |\n",
+                "| {name} | {} | {} | {} | {} | {} |\n",
                 r.label,
                 num(&r.compare["relative_l2"], 3),
                 num(&r.compare["energy_ratio"], 3),
-                r.frame_ms()
+                r.frame_ms(),
+                r.over(y)
             );
         }
     }
@@ -170,7 +194,14 @@ fn sweep_front(rows: &[crate::sweep::SweepRow]) -> String {
     front.sort_by(|a, b| a.ms.total_cmp(&b.ms));
     for r in front {
         let dirs = if r.directions > 0 {
-            format!("{}{}", r.directions, if r.rotation { " rotated" } else { "" })
+            let kind = if r.probes {
+                " probes"
+            } else if r.rotation {
+                " rotated"
+            } else {
+                " full march"
+            };
+            format!("{}{kind}", r.directions)
         } else {
             "—".into()
         };
@@ -296,7 +327,7 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
     let mut log = Vec::new();
     let bench = read_json(&dir.join("bench.json"));
     let stability = read_json(&dir.join("stability/stability.json"));
-    let scenes: Vec<(&str, Vec<Row>, Option<Value>)> = ["cornell", "conference"]
+    let scenes: Vec<(&str, Vec<Row>, Option<Value>)> = ["cornell", "conference", "sponza"]
         .iter()
         .map(|&s| (s, rows(&dir.join(s)), read_json(&dir.join(s).join("reference/reference.json"))))
         .collect();
@@ -328,7 +359,8 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
     }
     match crate::sweep::read_csv(&dir.join("sweep").join(crate::sweep::CSV_FILE)) {
         Ok(rows) if !rows.is_empty() => blocks.push(("docs/ACCURACY.md", "sweep-front", with_prov(sweep_front(&rows)))),
-        _ => log.push("no sweep/sweep.csv: the sweep's front left as it is".into()),
+        Ok(_) => log.push("sweep/sweep.csv has no LPV rows: the sweep's front left as it is".into()),
+        Err(e) => log.push(format!("sweep/sweep.csv not read ({e}): the sweep's front left as it is")),
     }
     if let Some(b) = &bench {
         let report: super::bench::BenchReport = serde_json::from_value(b.clone())

@@ -73,6 +73,10 @@ pub struct SweepSpec {
     /// applies to the gather's single grids (cascades merge their far field, which
     /// refuses the rotation): every other configuration is swept once, unrotated.
     pub rotation: Vec<bool>,
+    /// The gather's probe hierarchy ([`Tuning::probes`], default on only); off sweeps the
+    /// full march too. It applies to the gather's single 2-band grids: every other
+    /// configuration is swept once.
+    pub probes: Vec<bool>,
     /// Warm frames timed per configuration (median), at least 5.
     pub repeats: u32,
     /// Samples per pixel of the cached reference.
@@ -100,6 +104,7 @@ impl Default for SweepSpec {
             cascades: vec![1],
             directions: vec![0],
             rotation: vec![false],
+            probes: vec![true],
             repeats: 5,
             ref_spp: 4096,
             seed: crate::reference::DEFAULT_SEED,
@@ -129,6 +134,8 @@ pub struct SweepRow {
     pub directions: u32,
     /// Rotated gather directions ([`Tuning::rotate_directions`]).
     pub rotation: bool,
+    /// The gather ran the probe hierarchy ([`lpv::Config::probes`]).
+    pub probes: bool,
     /// Median warm frame time, ms.
     pub ms: f64,
     /// Error against the reference.
@@ -304,6 +311,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         spec.cascades.len(),
         spec.directions.len(),
         spec.rotation.len(),
+        spec.probes.len(),
     ]
     .contains(&0)
     {
@@ -321,7 +329,8 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     // Every combination of the lists, the first list outermost (one axis a line); then the
     // values that do not apply fold into one configuration: the gather has no steps (the
     // first count), cascades and directions are the gather's (Config::validate refuses
-    // cascades otherwise), the rotation its plain march of one grid.
+    // cascades otherwise), the probe hierarchy its single 2-band grids, the rotation the
+    // full march of one grid.
     let mut all = vec![(Config { device: spec.device, ..Config::default() }, Tuning::default())];
     all = expand(&all, &spec.grids, |(c, _), cells| c.grid = GridPlacement::FitScene { cells });
     all = expand(&all, &spec.steps, |(c, _), k| c.steps = k);
@@ -331,6 +340,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     all = expand(&all, &spec.cascades, |(c, _), k| c.cascades = k);
     all = expand(&all, &spec.directions, |(c, _), d| c.directions = d);
     all = expand(&all, &spec.rotation, |(_, t), r| t.rotate_directions = r);
+    all = expand(&all, &spec.probes, |(_, t), p| t.probes = p);
     let mut configs: Vec<(Config, Tuning)> = Vec::new();
     for (mut c, mut t) in all {
         if c.transport == Transport::Gather {
@@ -338,7 +348,10 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         } else {
             (c.cascades, c.directions) = (1, 0);
         }
-        t.rotate_directions &= c.transport == Transport::Gather && c.cascades == 1;
+        if !(Config { bands: 2, ..c }).probes(&Tuning { probes: true, ..t }) {
+            t.probes = true;
+        }
+        t.rotate_directions &= c.transport == Transport::Gather && c.cascades == 1 && !c.probes(&t);
         if !configs.contains(&(c, t)) {
             configs.push((c, t));
         }
@@ -417,6 +430,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             cascades: c.cascades,
             directions: grid.stats.gather_directions,
             rotation: t.rotate_directions,
+            probes: c.probes(&t),
             ms: median(ms),
             metrics,
             pareto: false,
@@ -484,9 +498,10 @@ pub const GRID_PNG_FILE: &str = "pareto_grid.png";
 /// ([`Transport::name`]); the grid-space error against the oracle (`grid_relative_l2`,
 /// `grid_energy_ratio`) is empty without one and for the path tracer; `directions` is the
 /// gather directions per cell of the (finest) grid (0 for propagation), `rotation` on or
-/// off; `cascades`, `directions` and `rotation` are empty for the path tracer.
+/// off, `probes` whether the gather ran the probe hierarchy (on or off); `cascades`,
+/// `directions`, `rotation` and `probes` are empty for the path tracer.
 pub const CSV_HEADER: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
-     pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation";
+     pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes";
 
 fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let mut s = String::from(CSV_HEADER);
@@ -495,7 +510,7 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
     for r in rows {
         s += &format!(
-            "lpv,{},{},{},{},{},,{},{},{},{},{},{},{},{}\n",
+            "lpv,{},{},{},{},{},,{},{},{},{},{},{},{},{},{}\n",
             r.transport.name(),
             r.grid,
             r.steps,
@@ -508,11 +523,12 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
             opt(r.grid_energy_ratio),
             r.cascades,
             r.directions,
-            if r.rotation { "on" } else { "off" }
+            if r.rotation { "on" } else { "off" },
+            if r.probes { "on" } else { "off" }
         );
     }
     for p in pt {
-        s += &format!("path_tracer,,,,,,{},{},{},,,,,,\n", p.spp, p.ms, m(&p.metrics));
+        s += &format!("path_tracer,,,,,,{},{},{},,,,,,,\n", p.spp, p.ms, m(&p.metrics));
     }
     let mut f = std::fs::File::create(path).map_err(io_err(path))?;
     f.write_all(s.as_bytes()).map_err(io_err(path))
@@ -634,10 +650,28 @@ where
                 .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.filled()));
         }
     }
+    // The probe hierarchy (single grids): crosses in orange shades.
+    let (pr_on, pr_off) = (RGBColor(230, 120, 0), RGBColor(245, 190, 110));
+    for (occl, colour, label) in [
+        (true, pr_on, "LPV gather, probe hierarchy, occlusion on"),
+        (false, pr_off, "LPV gather, probe hierarchy, occlusion off"),
+    ] {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.probes && r.occlusion == occl)
+            .filter_map(|r| Some((r.ms, panel.error(r)?)))
+            .collect();
+        if !pts.is_empty() {
+            c.draw_series(pts.iter().map(|&p| Cross::new(p, 4, colour.stroke_width(2))))
+                .map_err(e)?
+                .label(label)
+                .legend(move |(x, y)| Cross::new((x + 10, y), 4, colour.stroke_width(2)));
+        }
+    }
     for (form, occl, colour, label) in series {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.occlusion == occl && r.transport == form && r.cascades == 1 && !r.rotation)
+            .filter(|r| r.occlusion == occl && r.transport == form && r.cascades == 1 && !r.rotation && !r.probes)
             .filter_map(|r| Some((r.ms, panel.error(r)?)))
             .collect();
         if pts.is_empty() {
@@ -661,17 +695,30 @@ where
                 .legend(move |(x, y)| Circle::new((x + 10, y), 4, colour.stroke_width(1)));
         }
     }
-    // The front of this panel's error: sorted by time, each below every faster one.
-    let mut pts: Vec<(f64, f64)> = rows.iter().filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    let (mut front, mut best) = (Vec::new(), f64::INFINITY);
-    for p in pts {
-        if p.1 < best {
-            best = p.1;
-            front.push(p);
+    // The front of this panel's error: sorted by time, each below every faster one; beside
+    // it the front without the probe hierarchy (the full march's, before it), when the
+    // sweep has both.
+    let front_of = |keep: &dyn Fn(&SweepRow) -> bool| {
+        let mut pts: Vec<(f64, f64)> =
+            rows.iter().filter(|r| keep(r)).filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+        let (mut front, mut best) = (Vec::new(), f64::INFINITY);
+        for p in pts {
+            if p.1 < best {
+                best = p.1;
+                front.push(p);
+            }
         }
+        front
+    };
+    if rows.iter().any(|r| r.probes) && rows.iter().any(|r| r.transport == Transport::Gather && !r.probes) {
+        let grey = RGBColor(120, 120, 120);
+        c.draw_series(LineSeries::new(front_of(&|r: &SweepRow| !r.probes), grey.stroke_width(2)))
+            .map_err(e)?
+            .label("Pareto front without the probe hierarchy")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey.stroke_width(2)));
     }
-    c.draw_series(LineSeries::new(front, BLACK.stroke_width(2)))
+    c.draw_series(LineSeries::new(front_of(&|_: &SweepRow| true), BLACK.stroke_width(2)))
         .map_err(e)?
         .label(if panel == Panel::Image { "Pareto front (LPV)" } else { "Pareto front (LPV, grid-space error)" })
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
@@ -702,21 +749,23 @@ pub enum Choice {
     MaxError(f64),
 }
 
-/// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`] ([`CSV_HEADER`]). The
-/// shorter headers of sweeps written before 2026-12-21 (14, 16 or 17 columns) are refused
-/// with a message to sweep again (CHANGELOG).
+/// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`] ([`CSV_HEADER`]); the
+/// 19-column file of 2026-12-21 (no `probes` column: every gather row ran the full march)
+/// is read too. The shorter headers of sweeps written before 2026-12-21 (14, 16 or 17
+/// columns) are refused with a message to sweep again (CHANGELOG).
 pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let bad = |line: usize, msg: &str| Error::Parse { path: path.to_owned(), line, msg: msg.to_string() };
     let mut lines = text.lines().enumerate();
     let fields = match lines.next() {
-        Some((_, h)) if h == CSV_HEADER => 19,
+        Some((_, h)) if h == CSV_HEADER => 20,
+        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",probes") => 19,
         Some((_, h)) if CSV_HEADER.starts_with(h) && h.starts_with("kind,formulation,") => {
             let n = h.split(',').count();
             return Err(bad(
                 1,
                 &format!(
-                    "a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 19-column file"
+                    "a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 20-column file"
                 ),
             ));
         }
@@ -766,6 +815,11 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
                 "on" => true,
                 _ => return Err(bad(i + 1, "field 19: rotation must be on or off")),
             },
+            probes: match f.get(19) {
+                None | Some(&"off") => false,
+                Some(&"on") => true,
+                _ => return Err(bad(i + 1, "field 20: probes must be on or off")),
+            },
             ms: num(7)?,
             metrics,
             pareto: f[13] == "true",
@@ -808,6 +862,7 @@ mod tests {
             cascades: 1,
             directions: 0,
             rotation: false,
+            probes: false,
             ms,
             metrics,
             pareto: false,
@@ -836,7 +891,7 @@ mod tests {
         let mut r = vec![row(1.0, 0.9), row(0.5, 1.2)];
         r[1].occlusion = false;
         r[1].cascades = 3;
-        (r[0].directions, r[0].rotation, r[1].directions) = (64, true, 128);
+        (r[0].directions, r[0].rotation, r[1].directions, r[1].probes) = (64, true, 128, true);
         (r[0].grid_relative_l2, r[0].grid_energy_ratio) = (Some(0.123_456_789_012_345_6), Some(0.75));
         mark_pareto(&mut r);
         let p = dir.join("sweep.csv");
@@ -844,12 +899,13 @@ mod tests {
         write_csv(&r, &[pt], &p).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with(&format!("{CSV_HEADER}\n")));
-        assert!(CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation"));
+        assert!(CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes"));
         // The path tracer's grid-space fields, and those of a row without an oracle, are empty.
-        assert!(text.lines().all(|l| l.split(',').count() == 19));
-        assert!(text.lines().last().unwrap().ends_with(",,,,,,"));
+        assert!(text.lines().all(|l| l.split(',').count() == 20));
+        assert!(text.lines().last().unwrap().ends_with(",,,,,,,"));
         assert!(
-            text.lines().nth(1).unwrap().ends_with(",1,64,on") && text.lines().nth(2).unwrap().ends_with(",3,128,off"),
+            text.lines().nth(1).unwrap().ends_with(",1,64,on,off")
+                && text.lines().nth(2).unwrap().ends_with(",3,128,off,on"),
             "{text}"
         );
         let back = read_csv(&p).unwrap();
@@ -863,6 +919,15 @@ mod tests {
             (back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto),
             (1.0, 0.9, false, true)
         );
+        // The 19-column file of 2026-12-21 reads as the full march.
+        let old: String = text
+            .lines()
+            .map(|l| format!("{}\n", l.strip_suffix(",probes").or(l.rsplit_once(',').map(|x| x.0)).unwrap_or(l)))
+            .collect();
+        std::fs::write(&p, old).unwrap();
+        let back19 = read_csv(&p).unwrap();
+        assert_eq!(back19.iter().map(|r| r.probes).collect::<Vec<_>>(), vec![false, false]);
+        assert_eq!(back19.iter().map(|r| r.directions).collect::<Vec<_>>(), vec![64, 128]);
         // The shorter headers of older sweeps are refused with a message naming them.
         std::fs::write(
             &p,
@@ -871,12 +936,13 @@ mod tests {
         .unwrap();
         let e = read_csv(&p).unwrap_err().to_string();
         assert!(e.contains("14 columns") && e.contains("run lpv sweep again"), "{e}");
-        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,crytek2009,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off\n")).unwrap();
+        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,crytek2009,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off,off\n"))
+            .unwrap();
         assert!(read_csv(&p).unwrap_err().to_string().contains("removed"));
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(matches!(read_csv(&p), Err(Error::Parse { line: 1, .. })));
         std::fs::write(&p, format!("{CSV_HEADER}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true\n")).unwrap();
-        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 19-column header");
+        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 20-column header");
     }
 
     #[test]

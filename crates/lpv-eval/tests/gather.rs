@@ -54,7 +54,8 @@ fn rotated_directions_bring_few_directions_closer_to_the_converged_image() {
     let frame = |directions: u32, rotation: bool| {
         let config = Config { directions, ..config(16, Transport::Gather) };
         let s = lpv_eval::render::RenderSettings {
-            tuning: Tuning { rotate_directions: rotation, ..Tuning::default() },
+            // The rotation is the full march's (the probe hierarchy's tables are not rotated).
+            tuning: Tuning { rotate_directions: rotation, probes: false, ..Tuning::default() },
             ..lpv_eval::render::RenderSettings::new(config)
         };
         lpv_eval::render::render(&scene, &s).unwrap().rgb

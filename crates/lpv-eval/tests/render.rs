@@ -132,12 +132,13 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     }
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), lpv_eval::sweep::CSV_HEADER);
-    // The cascades column was appended after the grid-space ones (an extension).
+    // The cascades column was appended after the grid-space ones (an extension), then the
+    // directions, rotation and probes.
     assert!(csv
         .lines()
         .next()
         .unwrap()
-        .ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation"));
+        .ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes"));
     assert_eq!(csv.lines().count(), 1 + 12 + 2);
     assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.ends_with(",,,")), "{csv}");
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
@@ -207,8 +208,9 @@ fn the_sweep_sweeps_gather_directions_and_their_rotation_where_they_apply() {
         occlusion: vec![true],
         transports: vec![lpv::Transport::Gather, lpv::Transport::Directional],
         cascades: vec![1, 2],
-        directions: vec![16, 32],
+        directions: vec![8, 32],
         rotation: vec![false, true],
+        probes: vec![true, false],
         ref_spp: 16,
         pt_spp: vec![1],
         device: lpv::Device::Cpu,
@@ -217,42 +219,52 @@ fn the_sweep_sweeps_gather_directions_and_their_rotation_where_they_apply() {
     };
     let dir = scratch("sweep-directions");
     let r = lpv_eval::sweep::run_sweep(&scene, &spec, &dir, false).unwrap();
-    // The gather: one grid at 2 direction counts, rotated and not, then 2 merged cascades
-    // at each count, not rotated (the merge refuses it); propagation once (directions and
-    // rotation do not apply).
-    let keys: Vec<_> = r.rows.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation)).collect();
+    // The gather: one grid at 2 direction counts with the probe hierarchy (not rotated: its
+    // tables are not) and with the full march, rotated and not; then 2 merged cascades at
+    // each count (the full march, not rotated: the merge refuses it); propagation once
+    // (directions, rotation and probes do not apply).
+    let keys: Vec<_> = r.rows.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation, r.probes)).collect();
     let g = lpv::Transport::Gather;
     assert_eq!(
         keys,
         [
-            (g, 1, 16, false),
-            (g, 1, 16, true),
-            (g, 1, 32, false),
-            (g, 1, 32, true),
-            (g, 2, 16, false),
-            (g, 2, 32, false),
-            (lpv::Transport::Directional, 1, 0, false)
+            (g, 1, 8, false, true),
+            (g, 1, 8, false, false),
+            (g, 1, 8, true, false),
+            (g, 1, 32, false, true),
+            (g, 1, 32, false, false),
+            (g, 1, 32, true, false),
+            (g, 2, 8, false, false),
+            (g, 2, 32, false, false),
+            (lpv::Transport::Directional, 1, 0, false, false)
         ]
     );
-    let m = |d, rot| {
+    let m = |d, rot, probes| {
         r.rows
             .iter()
-            .find(|x| x.cascades == 1 && x.directions == d && x.rotation == rot && x.transport == g)
+            .find(|x| {
+                x.cascades == 1 && x.directions == d && x.rotation == rot && x.probes == probes && x.transport == g
+            })
             .unwrap()
             .metrics
             .relative_l2
     };
-    assert_ne!(m(16, false), m(16, true), "the rotation must change the image");
+    assert_ne!(m(8, false, false), m(8, true, false), "the rotation must change the image");
+    assert_ne!(m(32, false, false), m(32, false, true), "the probe hierarchy must change the image");
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
-    assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.ends_with(",1,16,on")), "{csv}");
+    assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.ends_with(",1,8,on,off")), "{csv}");
+    assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.ends_with(",1,32,off,on")), "{csv}");
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
-    assert_eq!(back.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation)).collect::<Vec<_>>(), keys);
-    // A sweep written before the two columns is refused with a message naming its width.
-    let old: String = csv.lines().map(|l| l.rsplitn(3, ',').nth(2).unwrap().to_string() + "\n").collect();
+    assert_eq!(
+        back.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation, r.probes)).collect::<Vec<_>>(),
+        keys
+    );
+    // A sweep written before the last three columns is refused with a message naming its width.
+    let old: String = csv.lines().map(|l| l.rsplitn(4, ',').nth(3).unwrap().to_string() + "\n").collect();
     std::fs::write(dir.join("old.csv"), old).unwrap();
     let e = lpv_eval::sweep::read_csv(&dir.join("old.csv")).unwrap_err().to_string();
     assert!(e.contains("17 columns") && e.contains("lpv sweep again"), "{e}");
-    let bad = csv.replacen(",1,16,on", ",1,16,yes", 1);
+    let bad = csv.replacen(",1,8,on,off", ",1,8,yes,off", 1);
     std::fs::write(dir.join("bad.csv"), bad).unwrap();
     let e = lpv_eval::sweep::read_csv(&dir.join("bad.csv")).unwrap_err().to_string();
     assert!(e.contains("rotation must be on or off"), "{e}");

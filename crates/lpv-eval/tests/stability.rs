@@ -113,12 +113,14 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 
 #[test]
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
-    // The default transport (the gather with surface planes, placed by the scene's
-    // triangles, and scene occluders), read at its default offset (1 cell), measured on
-    // PoCL and the twin (identical): GV off 0.1690, GV on 0.0467 (the target 0.05:
-    // met); wall on a cell face 0.1868 / 0.0343; lookup at 0.25 / 1.5 cells 0.2075 /
-    // 0.0478; derivative damping 0.0456 (GV off 0.1664); dark-room GV view 0.0238;
-    // directional GV view 0.0452; all combined 0.0226. (Planes from the RSM surfels alone:
+    // The default transport (the gather's probe hierarchy with surface planes, placed by
+    // the scene's triangles, and scene occluders), read at its default offset (1 cell),
+    // measured on PoCL and the twin (identical; 2026-12-24): GV off 0.1488, GV on 0.0429
+    // (the target 0.05: met); wall on a cell face 0.1463 / 0.0268; lookup at 0.25
+    // / 1.5 cells 0.2494 / 0.0453; derivative damping 0.0426; dark-room GV view 0.0251;
+    // directional GV view 0.0406; all combined 0.0249. The full march before it: GV off
+    // 0.1690, GV on 0.0467, face 0.1868 / 0.0343, 0.25 / 1.5 cells 0.2075 / 0.0478, damping
+    // 0.0456, dark-room view 0.0238, directional view 0.0452, combined 0.0226. (Planes from the RSM surfels alone:
     // GV on 0.0387, 0.25 cell 0.0690. The gather before the planes, at 0.75 cell: GV on
     // 0.0783, face 0.0901, dark-room view 0.0218, combined 0.0198.) Directional propagation (half-cell lookup):
     // GV off 0.1075, on 0.0775, first-step occlusion 0.0762 (the notes' transport: 0.1215 /
@@ -134,7 +136,7 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let face = |occ| leak(&base, stability::leak_config(Device::Cpu, false, occ).unwrap(), plain).ratio();
     let (face_off, face_on) = (face(false), face(true));
     assert!(
-        (0.15..=0.23).contains(&face_off) && (0.025..=0.045).contains(&face_on),
+        (0.13..=0.23).contains(&face_off) && (0.025..=0.045).contains(&face_on),
         "wall on a cell face: off {face_off} on {face_on}"
     );
 
@@ -318,7 +320,13 @@ fn flicker_of_a_slowly_moving_light() {
         assert_eq!(f.transport, lpv::Transport::Gather);
     }
     let mcr = |k: &str| stability::max_change_ratio(r(k));
-    // Measured here (ratio / max-change ratio), with the RSM lattice blend (the default)
+    // Measured here (ratio / max-change ratio) with the probe hierarchy (the default since
+    // 2026-12-24): spot 0.911 / 0.697, grid following the spot 2.066 / 1.864, texel-snapped
+    // 0.708 / 3.69, directional 1.293 / 2.02, directional snapped 1.333 / 5.10, rotating spot
+    // 1.196 / 2.01, point light 1.145 / 1.234; blend off 1.311 / 1.066, 3.764 / 5.34, 3.581 /
+    // 1.81, point 1.903 / 2.33 (its smoother far field flickers less without the blend, so
+    // the blend gains less); camera moving with cascades 0.585 / 0.747, with the fitted grid
+    // 0.472 / 0.610. The full march before it, with the RSM lattice blend (the default)
     // and the scene occluders fading out with the surfels' coverage: spot 1.084 / 1.143,
     // grid following the spot 2.652 / 1.935, spot texel-snapped 0.779 / 3.94, directional
     // 1.499 / 2.33, directional snapped 1.379 / 5.25, rotating spot 1.335 / 2.55, point light
@@ -337,7 +345,7 @@ fn flicker_of_a_slowly_moving_light() {
         mcr("flicker_ratio")
     );
     let off = r("flicker_ratio_rsm_blend_off").ratio();
-    assert!((1.4..=2.2).contains(&off) && fitted <= 0.8 * off, "spot without the blend: {off} (with: {fitted})");
+    assert!((1.2..=2.2).contains(&off) && fitted <= 0.8 * off, "spot without the blend: {off} (with: {fitted})");
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
     // Moving the grid does not help: it adds the grid's own resampling to the light's
     // motion (and moves the grid against the blend's lattice, which is fixed in space).
@@ -385,12 +393,12 @@ fn flicker_of_a_slowly_moving_light() {
         mcr("flicker_ratio_point")
     );
     assert!(
-        (1.5..=2.6).contains(&point_off) && point <= 0.6 * point_off,
+        (1.5..=2.6).contains(&point_off) && point <= 0.65 * point_off,
         "point light without the blend: {point_off} (with: {point})"
     );
     let rot_off = r("flicker_ratio_spot_rotating_rsm_blend_off").ratio();
     assert!(
-        (4.0..=7.5).contains(&rot_off) && rot <= 0.5 * rot_off,
+        (3.0..=7.5).contains(&rot_off) && rot <= 0.5 * rot_off,
         "rotating spot without the blend: {rot_off} (with: {rot})"
     );
 
@@ -418,15 +426,19 @@ fn flicker_of_a_slowly_moving_light() {
     for (f, lo, hi) in [(cas, 0.4, 0.9), (fit, 0.35, 0.85)] {
         assert!((lo..=hi).contains(&f.ratio()) && (0.5..=1.2).contains(&stability::max_change_ratio(f)), "{f:?}");
     }
+    // Since 2026-12-24 the fitted grid runs the probe hierarchy, whose image changes less
+    // (0.472 against 0.634), the cascades the full march: measured 1.240× (0.92× when both
+    // ran the full march).
     let extra = cas.lpv_change / fit.lpv_change;
-    assert!((0.8..=1.2).contains(&extra), "cascades vs fitted grid, camera moving: {extra}");
+    assert!((0.8..=1.4).contains(&extra), "cascades vs fitted grid, camera moving: {extra}");
     // A cascade move changes its frame by more than the fitted grid's frame changes.
     let pop = stability::pop_over(cas, fit);
     eprintln!("camera moving: cascades / fitted change {extra:.3}, at cascade moves up to {pop:.3}");
     // Measured 1.106 with every cascade marching to the edge, 1.406 with the merged far
     // field's hard switch (a moved cascade also re-reads the coarser cascade's far field at
-    // its new cell centres), 1.154 with its ramp (config::CASCADE_MERGE_RAMP, the default).
-    assert!(pop > 1.0 && pop <= 1.5, "pop {pop}");
+    // its new cell centres), 1.154 with its ramp (config::CASCADE_MERGE_RAMP, the default),
+    // 1.605 against the fitted grid's probe hierarchy (2026-12-24; its own changes smaller).
+    assert!(pop > 1.0 && pop <= 1.8, "pop {pop}");
     assert_eq!(stability::pop_over(fit, cas), 0.0);
 }
 

@@ -1,0 +1,169 @@
+// The gather's probe hierarchy (src/gather.rs, decision 0020), written once for both
+// work-item layouts like kernels/gather_march.cl (after kernels/lanes.cl: LANES 1 →
+// `gather_probes`, one probe per work-item; LANES 16 → `gather_probes16`, 16 consecutive
+// probes (row-major) in float16 lanes). Twin: src/cpu/probes.rs, bit for bit.
+//
+// Probe level l holds one probe at the centre of every cell of pyramid level l (cells 2^l
+// level-0 cells wide). Its rays, along the direction table of level l (src/gather.rs
+// probe_directions: 4× the directions of level l − 1, each cell of that table split in
+// 4), march the packed records of level rl over the distances lo..hi from the probe
+// (level-0 cells), visiting a cell as the full march does (emission T·(a + b·cos⁺),
+// planes, attenuation). A cell crossed only in part there (the one holding the point at
+// lo > 0, the one the ray leaves past hi) counts by the fraction w of its crossing inside:
+// its volume emission and a plane's isotropic emission times w, its volume opacity α as
+// α·w, and its plane only where the ray crosses it inside lo..hi. At lo = 0 the probe's
+// own cell emits but does not attenuate as a volume. A ray that dies or leaves the grid
+// (a box: it never comes back) has transmittance 0 at the end.
+//
+// Each ray's radiance is its own light plus its transmittance times the coarser level's
+// far field along it (fin, below): the 8 coarser probes around this one, trilinear as
+// gather_far, each weighted by how far it sees along this direction (its visibility v;
+// the plain trilinear mean where all 8 see nothing). Then either
+//   rout (levels > 0): per direction of the next finer level (pdirs: its table; each the
+//        parent of 4 consecutive directions of this level) the mean of its 4 children
+//        weighted by their band-0 weights (∝ solid angle), and this probe's visibility
+//        along it, the transmittance of its own ray there over 0..lo:
+//        [(probe·ndir/4 + d/4)·4 + (r, g, b, v)]; or
+//   out (level 0): projected onto 2-band SH with the table's weights (12 floats per cell).
+// Arguments as the march's (rec, moff, lofs, ldims: the record pyramid of a single grid,
+// corners 0), lvl (probe level), rl (record level), dirs and ndir (level lvl's table).
+
+#if LANES == 16
+#define PROBE_KERNEL gather_probes16
+#define PROBE_SEGMENT probe_segment16
+#define PROBE_PATH probe_path16
+#else
+#define PROBE_KERNEL gather_probes
+#define PROBE_SEGMENT probe_segment
+#define PROBE_PATH probe_path
+#endif
+
+__kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
+                           uint lvl, uint rl, __global const float* dirs, uint ndir, float from, float lo, float hi,
+                           __global const float* fin, __global float* rout, __global float* out) {
+  __global const uint* mw = (__global const uint*)(rec + moff);
+  int4 pd = ldims[lvl], rd = ldims[rl];
+  // LANES consecutive probes of the level in row-major order (rows shorter than LANES
+  // share a work-item).
+  int np = pd.x * pd.y * pd.z, p0 = get_global_id(0) * LANES;
+  if (p0 >= np) return;
+  INTV ps = (INTV)(p0) + LANE_IDS;
+  INTV valid = ps < (INTV)(np);
+  ps = select((INTV)(0), ps, valid);
+  int n = min(LANES, np - p0);
+  INTV xs = ps % pd.x, ys = (ps / pd.x) % pd.y, zs = ps / (pd.x * pd.y);
+  float psize = (float)(1u << lvl), rsize = (float)(1u << rl);
+  int roff = (int)lofs[rl];
+  // The probes' centres (level-0 cells).
+  REALV ox = (CONVERT_REALV(xs) + 0.5f) * psize, oy = (CONVERT_REALV(ys) + 0.5f) * psize,
+        oz = (CONVERT_REALV(zs) + 0.5f) * psize;
+  // The 8 coarser probes around this one and their trilinear weights (gather_far's).
+  int has_fin = fin != 0;
+  INTV fq[8];
+  REALV fw[8], fs[8];
+  if (has_fin) {
+    int4 cd = ldims[lvl + 1];
+    REALV px = clamp((CONVERT_REALV(xs) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.x - 1));
+    REALV py = clamp((CONVERT_REALV(ys) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.y - 1));
+    REALV pz = clamp((CONVERT_REALV(zs) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.z - 1));
+    INTV jx = max(min(CONVERT_INTV(floor(px)), (INTV)(cd.x - 2)), (INTV)(0));
+    INTV jy = max(min(CONVERT_INTV(floor(py)), (INTV)(cd.y - 2)), (INTV)(0));
+    INTV jz = max(min(CONVERT_INTV(floor(pz)), (INTV)(cd.z - 2)), (INTV)(0));
+    REALV frx = clamp(px - CONVERT_REALV(jx), 0.0f, 1.0f), fry = clamp(py - CONVERT_REALV(jy), 0.0f, 1.0f),
+          frz = clamp(pz - CONVERT_REALV(jz), 0.0f, 1.0f);
+    for (int k = 0; k < 8; k++) {
+      int kx = k & 1, ky = (k >> 1) & 1, kz = k >> 2;
+      REALV wx = kx == 1 ? frx : 1.0f - frx, wy = ky == 1 ? fry : 1.0f - fry, wz = kz == 1 ? frz : 1.0f - frz;
+      fw[k] = wx * wy * wz;
+      INTV qx = min(jx + kx, (INTV)(cd.x - 1)), qy = min(jy + ky, (INTV)(cd.y - 1)), qz = min(jz + kz, (INTV)(cd.z - 1));
+      fq[k] = select((INTV)(0), ((qz * cd.y + qy) * cd.x + qx) * (int)ndir, valid);
+      // Whether this probe sees that one: the transmittance of the straight path between
+      // them through the grid's own records (no light).
+      float cs = (float)(2u << lvl);
+      REALV dx = (CONVERT_REALV(qx) + 0.5f) * cs - ox, dy = (CONVERT_REALV(qy) + 0.5f) * cs - oy,
+            dz = (CONVERT_REALV(qz) + 0.5f) * cs - oz;
+      REALV dl = sqrt(dx * dx + dy * dy + dz * dz);
+      REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
+      fs[k] = PROBE_PATH(mw, (int)lofs[0], ldims[0], 1.0f, ox, oy, oz, valid & (fw[k] != 0.0f), dx / dl, dy / dl, dz / dl,
+                         0.0f, 0.0f, dl, lv);
+    }
+  }
+  REALV acc[12];
+  for (int k = 0; k < 12; k++) acc[k] = (REALV)(0.0f);
+  REALV ra0 = (REALV)(0.0f), ra1 = (REALV)(0.0f), ra2 = (REALV)(0.0f), rv = (REALV)(0.0f);
+  float ws = 0.0f;
+  __global const uint* fwd = (__global const uint*)fin;
+  for (uint d = 0; d < ndir; d++) {
+    float dd[DIRECTION_FLOATS];
+    for (int k = 0; k < DIRECTION_FLOATS; k++) dd[k] = dirs[d * DIRECTION_FLOATS + k];
+    REALV l[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
+    float ux = dd[0], uy = dd[1], uz = dd[2];
+    REALV t = PROBE_SEGMENT(mw, roff, rd, rsize, ox, oy, oz, valid, ux, uy, uz, from, lo, (REALV)(hi), l);
+    INTV tm = t != 0.0f;
+    if (has_fin && ANY(tm)) {
+      // The coarser level's far field along this direction: Σ w·seen·(v·F) / max(Σ
+      // w·seen·v, PROBE_VISIBILITY_FLOOR) over the 8 coarser probes (their slots hold v·F
+      // and v, each the mean over the 4 directions of the slot), times the transmittance.
+      REALV e0 = (REALV)(0.0f), e1 = (REALV)(0.0f), e2 = (REALV)(0.0f), wsum = (REALV)(0.0f);
+      for (int k = 0; k < 8; k++) {
+        INTV fi = (fq[k] + (int)d) * 4;
+        INTV wm = fw[k] != 0.0f;
+        REALV g0 = AS_REALV(LOADW(fwd, fi)), g1 = AS_REALV(LOADW(fwd, fi + 1)), g2 = AS_REALV(LOADW(fwd, fi + 2));
+        REALV wp = fw[k] * fs[k];
+        wsum = select(wsum, wsum + wp * AS_REALV(LOADW(fwd, fi + 3)), wm);
+        e0 = select(e0, e0 + wp * g0, wm);
+        e1 = select(e1, e1 + wp * g1, wm);
+        e2 = select(e2, e2 + wp * g2, wm);
+      }
+      REALV norm = fmax(wsum, PROBE_VISIBILITY_FLOOR);
+      l[0] = select(l[0], l[0] + t * (e0 / norm), tm);
+      l[1] = select(l[1], l[1] + t * (e1 / norm), tm);
+      l[2] = select(l[2], l[2] + t * (e2 / norm), tm);
+    }
+    if (out != 0) {
+      for (int k = 0; k < 4; k++) {
+        float w = dd[4 + k];
+        acc[k] += l[0] * w;
+        acc[4 + k] += l[1] * w;
+        acc[8 + k] += l[2] * w;
+      }
+    } else {
+      // This probe's visibility along the ray: its transmittance up to lo.
+      REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
+      REALV v = PROBE_SEGMENT(mw, roff, rd, rsize, ox, oy, oz, valid, ux, uy, uz, 0.0f, 0.0f, (REALV)(lo), lv);
+      float w = dd[4];
+      ra0 += (v * l[0]) * w;
+      ra1 += (v * l[1]) * w;
+      ra2 += (v * l[2]) * w;
+      rv += v * w;
+      ws += w;
+      if ((d & 3u) == 3u) {
+        float t0[LANES], t1[LANES], t2[LANES], t3[LANES];
+        STOREV(ra0 / ws, t0);
+        STOREV(ra1 / ws, t1);
+        STOREV(ra2 / ws, t2);
+        STOREV(rv / ws, t3);
+        for (int i = 0; i < n; i++) {
+          size_t o = ((size_t)(p0 + i) * (ndir / 4) + d / 4) * 4;
+          rout[o] = t0[i];
+          rout[o + 1] = t1[i];
+          rout[o + 2] = t2[i];
+          rout[o + 3] = t3[i];
+        }
+        ra0 = ra1 = ra2 = rv = (REALV)(0.0f);
+        ws = 0.0f;
+      }
+    }
+  }
+  if (out != 0) {
+    float tmp[LANES];
+    for (int k = 0; k < 12; k++) {
+      STOREV(acc[k], tmp);
+      for (int i = 0; i < n; i++) out[(size_t)(p0 + i) * 12 + k] = tmp[i];
+    }
+  }
+}
+
+#undef PROBE_KERNEL
+#undef PROBE_SEGMENT
+#undef PROBE_PATH

@@ -1,0 +1,14 @@
+// Ends a LANES section (kernels/lanes.cl).
+#undef REALV
+#undef INTV
+#undef UINTV
+#undef ANY
+#undef LOADW
+#undef AS_REALV
+#undef AS_INTV
+#undef CONVERT_REALV
+#undef CONVERT_INTV
+#undef MTRUE
+#undef LANE_IDS
+#undef STOREV
+#undef NOT

@@ -1,0 +1,107 @@
+// The probe hierarchy's segment march (kernels/gather_probes.cl), compiled after
+// kernels/lanes.cl for each LANES with two direction types: DIRV float (one direction
+// shared by the lanes: the probes' rays, as SEGMENT_FN probe_segment[16]) and DIRV REALV
+// (a direction per lane: the paths between probes, probe_path[16]); src/gather.rs
+// program_source. DIR_STEP: the step sign per axis; DIR_PICK(s, a, b): a where s > 0.
+// One ray per lane from (ox, oy, oz) along (ux, uy, uz) through the packed records at
+// mw + roff·MARCH_WORDS (dims rd, cells rsize level-0 cells wide): occluders over the
+// distances from..hi, light over lo..hi (from <= lo), a cell crossed in part counting by
+// the fraction of its crossing inside (volume opacity over from..hi, emission over
+// lo..hi; a plane where the ray crosses it there), from from = 0 the probe's own cell
+// emitting but not attenuating as a volume. Adds the light to l and returns the
+// transmittance at hi (0 where the ray died or left the grid). Twin: src/cpu/probes.rs
+// segment.
+inline REALV SEGMENT_FN(__global const uint* mw, int roff, int4 rd, float rsize, REALV ox, REALV oy, REALV oz, INTV valid,
+                        DIRV ux, DIRV uy, DIRV uz, float from, float lo, REALV hi, REALV* l) {
+  const UINTV hi_mask = (UINTV)(0xFFFF0000u);
+  DIRI sx = DIR_STEP(ux), sy = DIR_STEP(uy), sz = DIR_STEP(uz);
+  DIRV ix = 1.0f / fmax(fabs(ux), 1e-12f), iy = 1.0f / fmax(fabs(uy), 1e-12f), iz = 1.0f / fmax(fabs(uz), 1e-12f);
+  DIRV uxx = ux * ux, uyy = uy * uy, uzz = uz * uz, uxy = ux * uy, uxz = ux * uz, uyz = uy * uz;
+  // The cell holding the ray's point at from, and the distances to its next boundaries.
+  REALV qx = ox + from * ux, qy = oy + from * uy, qz = oz + from * uz;
+  INTV cx = CONVERT_INTV(floor(qx / rsize)), cy = CONVERT_INTV(floor(qy / rsize)), cz = CONVERT_INTV(floor(qz / rsize));
+  INTV act = valid & (cx >= (INTV)(0)) & (cx < (INTV)(rd.x)) & (cy >= (INTV)(0)) & (cy < (INTV)(rd.y)) &
+             (cz >= (INTV)(0)) & (cz < (INTV)(rd.z));
+  REALV bx = DIR_PICK(sx, CONVERT_REALV(cx + 1) * rsize, CONVERT_REALV(cx) * rsize);
+  REALV by = DIR_PICK(sy, CONVERT_REALV(cy + 1) * rsize, CONVERT_REALV(cy) * rsize);
+  REALV bz = DIR_PICK(sz, CONVERT_REALV(cz + 1) * rsize, CONVERT_REALV(cz) * rsize);
+  REALV tx = fabs(bx - ox) * ix, ty = fabs(by - oy) * iy, tz = fabs(bz - oz) * iz;
+  DIRV dtx = rsize * ix, dty = rsize * iy, dtz = rsize * iz;
+  REALV t = (REALV)(1.0f), tout = (REALV)(0.0f);
+  // Where the ray entered its cell: at from = 0 the probe's centre, else the last
+  // boundary behind the point at from.
+  REALV tin = from > 0.0f ? fmax(fmax(tx - dtx, ty - dty), tz - dtz) : (REALV)(0.0f);
+  int first = 1, own = from <= 0.0f;
+  while (ANY(act)) {
+    REALV te = fmin(fmin(tx, ty), tz);
+    int cut_from = first && from > 0.0f;
+    INTV cut_hi = te >= hi, before = tin < lo;
+    // The parts of a cell crossing inside from..hi (w) and lo..hi (we): 1 inside both.
+    INTV cut_w = cut_hi | (INTV)(cut_from ? -1 : 0), cut_we = cut_hi | before;
+    REALV w = (REALV)(1.0f), we = (REALV)(1.0f);
+    if (ANY(act & (cut_w | cut_we))) {
+      REALV len = te - tin;
+      INTV pos = len > 0.0f;
+      w = select(w, select((REALV)(0.0f), clamp((fmin(te, hi) - fmax(tin, from)) / len, 0.0f, 1.0f), pos), cut_w);
+      we = select(we, select((REALV)(0.0f), clamp((fmin(te, hi) - fmax(tin, lo)) / len, 0.0f, 1.0f), pos), cut_we);
+    }
+    INTV idx = select((INTV)(0), (roff + (cz * rd.y + cy) * rd.x + cx) * MARCH_WORDS, act);
+    REALV r0 = AS_REALV(LOADW(mw, idx)), r1 = AS_REALV(LOADW(mw, idx + 1)), r2 = AS_REALV(LOADW(mw, idx + 2));
+    REALV r3 = AS_REALV(LOADW(mw, idx + 3)), r4 = AS_REALV(LOADW(mw, idx + 4)), r5 = AS_REALV(LOADW(mw, idx + 5));
+    UINTV w3 = LOADW(mw, idx + 6), w4 = LOADW(mw, idx + 7), w5 = LOADW(mw, idx + 8), w6 = LOADW(mw, idx + 9);
+    UINTV w7 = LOADW(mw, idx + 10);
+    REALV r6 = AS_REALV(w3 << 16), r7 = AS_REALV(w3 & hi_mask), r8 = AS_REALV(w4 << 16);
+    REALV m0 = AS_REALV(w4 & hi_mask), m1 = AS_REALV(w5 << 16), m2 = AS_REALV(w5 & hi_mask);
+    REALV m3 = AS_REALV(w6 << 16), m4 = AS_REALV(w6 & hi_mask), m5 = AS_REALV(w7 << 16);
+    REALV cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);
+    INTV pc = AS_INTV(w7 >> 16) != (INTV)(0);
+    l[0] = select(l[0], l[0] + t * (we * select(r0 + r3 * cosv, r0, pc)), act);
+    l[1] = select(l[1], l[1] + t * (we * select(r1 + r4 * cosv, r1, pc)), act);
+    l[2] = select(l[2], l[2] + t * (we * select(r2 + r5 * cosv, r2, pc)), act);
+    REALV q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);
+    REALV sq = sqrt(fmax(q, 0.0f));
+    INTV att = (INTV)(0);
+    if (ANY(pc & act)) {
+      REALV pnx = AS_REALV(LOADW(mw, idx + 12)), pny = AS_REALV(LOADW(mw, idx + 13)), pnz = AS_REALV(LOADW(mw, idx + 14));
+      REALV un = ux * pnx + uy * pny + uz * pnz;
+      REALV ccx = (CONVERT_REALV(cx) + 0.5f) * rsize - ox, ccy = (CONVERT_REALV(cy) + 0.5f) * rsize - oy,
+            ccz = (CONVERT_REALV(cz) + 0.5f) * rsize - oz;
+      REALV tc = (AS_REALV(LOADW(mw, idx + 11)) * rsize + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
+      REALV lower = cut_from ? (REALV)(from) : tin - PLANE_SLACK;
+      REALV upper = select(te + PLANE_SLACK, (REALV)(hi), cut_hi);
+      INTV hit = act & pc & (fabs(un) > 1e-6f) & (tc >= lower) & (tc < upper);
+      INTV em = hit & (cosv > 0.0f) & (NOT(before) | (tc >= lo));
+      l[0] = select(l[0], l[0] + t * r3, em);
+      l[1] = select(l[1], l[1] + t * r4, em);
+      l[2] = select(l[2], l[2] + t * r5, em);
+      t = select(t, t * (1.0f - fmin(sq / fabs(un), 1.0f)), hit);
+      att = hit;
+    }
+    if (!own) {
+      INTV av = act & NOT(pc);
+      t = select(t, t * (1.0f - fmin(sq, 1.0f) * w), av);
+      att = att | av;
+    }
+    act = act & NOT(att & (t < GATHER_MIN_T));
+    // A ray leaving past hi ends here with its transmittance.
+    tout = select(tout, t, act & cut_hi);
+    act = act & NOT(cut_hi);
+    first = 0;
+    own = 0;
+    // The DDA step: the axis of the nearest boundary, x before y before z on ties; a ray
+    // leaving the grid ends with transmittance 0.
+    INTV xy = tx < ty, xz = tx < tz, yz = ty < tz;
+    INTV a0 = xy & xz, a1 = NOT(xy) & yz, a2 = NOT(a0) & NOT(a1);
+    tin = select(tin, te, act);
+    cx = select(cx, cx + sx, act & a0);
+    cy = select(cy, cy + sy, act & a1);
+    cz = select(cz, cz + sz, act & a2);
+    tx = select(tx, tx + dtx, act & a0);
+    ty = select(ty, ty + dty, act & a1);
+    tz = select(tz, tz + dtz, act & a2);
+    act = act & (cx >= (INTV)(0)) & (cx < (INTV)(rd.x)) & (cy >= (INTV)(0)) & (cy < (INTV)(rd.y)) & (cz >= (INTV)(0)) &
+          (cz < (INTV)(rd.z));
+  }
+  return tout;
+}
+
