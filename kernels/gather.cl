@@ -281,6 +281,16 @@ inline uint16 gw16(__global const uint* p, int16 i) {
                   p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
 }
 
+// The animated mode's grid (Config::temporal; src/gather.rs enqueue_probes): the sum of
+// its k partial grids of n floats each, in order (twin: src/cpu/probes.rs sum_parts).
+__kernel void gather_probe_sum(__global const float* parts, uint k, uint n, __global float* out) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  float s = 0.0f;
+  for (uint j = 0; j < k; j++) s += parts[(size_t)j * n + i];
+  out[i] = s;
+}
+
 // ---------------------------------------------------------------------------------------
 // gather_far (merged far field): the coarser cascade's far field at every cell centre of
 // this one, for `gather`'s fin (twin: src/cpu/gather.rs far_in). far: the coarser

@@ -26,7 +26,11 @@
 //        [(probe·ndir/4 + d/4)·4 + (r, g, b, v)]; or
 //   out (level 0): projected onto 2-band SH with the table's weights (12 floats per cell).
 // Arguments as the march's (rec, moff, lofs, ldims: the record pyramid of a single grid,
-// corners 0), lvl (probe level), rl (record level), dirs and ndir (level lvl's table).
+// corners 0), lvl (probe level), rl (record level), dirs and ndir (level lvl's table); the
+// rays of this launch are those of every stride-th group of directions from phase (the
+// animated mode, Config::temporal; 0 and 1 otherwise), and every pstride-th block of 16
+// probes from pphase recomputes its paths to the coarser probes into paths (pstride 0:
+// none, read them); level 0 writes its share of the grid from float ooff of out.
 
 #if LANES == 16
 #define PROBE_KERNEL gather_probes16
@@ -40,7 +44,9 @@
 
 __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
                            uint lvl, uint rl, __global const float* dirs, uint ndir, float from, float lo, float hi,
-                           __global const float* fin, __global float* rout, __global float* out) {
+                           uint phase, uint stride, __global const uint* order, uint pphase, uint pstride,
+                           __global float* paths,
+                           __global const float* fin, __global float* rout, __global float* out, uint ooff) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 pd = ldims[lvl], rd = ldims[rl];
   // LANES consecutive probes of the level in row-major order (rows shorter than LANES
@@ -59,6 +65,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
         oz = (CONVERT_REALV(zs) + 0.5f) * psize;
   // The 8 coarser probes around this one and their trilinear weights (gather_far's).
   int has_fin = fin != 0;
+  int refresh = pstride != 0 && (uint)(p0 / 16) % pstride == pphase;
   INTV fq[8];
   REALV fw[8], fs[8];
   if (has_fin) {
@@ -83,9 +90,23 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
       REALV dx = (CONVERT_REALV(qx) + 0.5f) * cs - ox, dy = (CONVERT_REALV(qy) + 0.5f) * cs - oy,
             dz = (CONVERT_REALV(qz) + 0.5f) * cs - oz;
       REALV dl = sqrt(dx * dx + dy * dy + dz * dz);
-      REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
-      fs[k] = PROBE_PATH(mw, (int)lofs[0], ldims[0], 1.0f, ox, oy, oz, valid & (fw[k] != 0.0f), dx / dl, dy / dl, dz / dl,
-                         0.0f, 0.0f, dl, lv);
+      if (refresh) {
+        REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
+        fs[k] = PROBE_PATH(mw, (int)lofs[0], ldims[0], 1.0f, ox, oy, oz, valid & (fw[k] != 0.0f), dx / dl, dy / dl,
+                           dz / dl, 0.0f, 0.0f, dl, lv);
+      }
+    }
+    // The paths' transmittances are kept per probe (paths: 8 floats per probe); the
+    // animated mode refreshes those of every pstride-th block of 16 probes per frame.
+    for (int k = 0; k < 8; k++) {
+      float tk[LANES];
+      if (refresh) {
+        STOREV(fs[k], tk);
+        for (int i = 0; i < n; i++) paths[(size_t)(p0 + i) * 8 + k] = tk[i];
+      } else {
+        for (int i = 0; i < LANES; i++) tk[i] = i < n ? paths[(size_t)(p0 + i) * 8 + k] : 0.0f;
+        fs[k] = LOADV(tk);
+      }
     }
   }
   REALV acc[12];
@@ -93,7 +114,14 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
   REALV ra0 = (REALV)(0.0f), ra1 = (REALV)(0.0f), ra2 = (REALV)(0.0f), rv = (REALV)(0.0f);
   float ws = 0.0f;
   __global const uint* fwd = (__global const uint*)fin;
-  for (uint d = 0; d < ndir; d++) {
+  // The directions of this frame: every stride-th group from phase, in order (a group: 1
+  // direction at level 0, the 4 children of one finer direction above; order: the groups
+  // spread over the sphere, src/gather.rs temporal_order; null: in index order).
+  uint per = out != 0 ? 1u : 4u;
+  for (uint gi = phase; gi < ndir / per; gi += stride)
+  for (uint c = 0; c < per; c++) {
+    uint grp = order != 0 ? order[gi] : gi;
+    uint d = grp * per + c;
     float dd[DIRECTION_FLOATS];
     for (int k = 0; k < DIRECTION_FLOATS; k++) dd[k] = dirs[d * DIRECTION_FLOATS + k];
     REALV l[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
@@ -159,7 +187,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
     float tmp[LANES];
     for (int k = 0; k < 12; k++) {
       STOREV(acc[k], tmp);
-      for (int i = 0; i < n; i++) out[(size_t)(p0 + i) * 12 + k] = tmp[i];
+      for (int i = 0; i < n; i++) out[ooff + (size_t)(p0 + i) * 12 + k] = tmp[i];
     }
   }
 }

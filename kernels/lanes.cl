@@ -16,6 +16,7 @@
 #define MTRUE ((int16)(-1))
 #define LANE_IDS ((int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15))
 #define STOREV(v, p) vstore16((v), 0, (p))
+#define LOADV(p) vload16(0, (p))
 #elif LANES == 1
 #define REALV float
 #define INTV int
@@ -29,6 +30,7 @@
 #define MTRUE 1
 #define LANE_IDS 0
 #define STOREV(v, p) ((p)[0] = (v))
+#define LOADV(p) ((p)[0])
 #else
 #error "LANES must be 1 or 16"
 #endif

@@ -11,4 +11,5 @@
 #undef MTRUE
 #undef LANE_IDS
 #undef STOREV
+#undef LOADV
 #undef NOT

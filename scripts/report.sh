@@ -55,12 +55,14 @@ ROWS=(
     "\`--formulation directional\` (propagation, 64 steps: the default before the gather)|--formulation directional"
     "\`--formulation corrected\` (the notes' transport, 64 steps)|--formulation corrected"
     "\`--tuning occlusion=off\` (no occlusion)|--tuning occlusion=off"
+    "\`--temporal 8\` (animated mode: frame ms of a frame that updates 1/8 of the rays; the image converged)|--temporal 8"
+    "\`--quality fast --temporal 4\` (animated mode, fast)|--quality fast --temporal 4"
 )
 measure_scene cornell scenes/cornell_spot.json "$CORNELL_SPP" "${ROWS[@]}"
 for big in conference dabrovic_sponza; do
     name=${big#dabrovic_}
     if [ -f "../shared/scenes/${big}_spot.json" ]; then
-        measure_scene "$name" "../shared/scenes/${big}_spot.json" "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}" "${ROWS[2]}" "${ROWS[4]}"
+        measure_scene "$name" "../shared/scenes/${big}_spot.json" "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}" "${ROWS[2]}" "${ROWS[4]}" "${ROWS[11]}" "${ROWS[12]}"
     else
         echo "report: ../shared/scenes/${big}_spot.json absent: $name skipped"
     fi

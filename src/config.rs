@@ -14,6 +14,8 @@ pub const MAX_RSM_RESOLUTION: u32 = 4096;
 pub const MAX_STEPS: u32 = 4096;
 /// Largest [`Config::directions`].
 pub const MAX_GATHER_DIRECTIONS: u32 = 4096;
+/// Largest [`Config::temporal`].
+pub const MAX_TEMPORAL_FRAMES: u32 = 32;
 /// Largest [`Config::cascades`].
 pub const MAX_CASCADES: u32 = 4;
 /// Largest [`Tuning::levels`].
@@ -231,6 +233,17 @@ pub struct Config {
     /// presets, so that repeated frames time the whole pipeline; the CPU twin always
     /// computes everything.
     pub reuse: bool,
+    /// The animated mode (decision 0021): the gather's probe hierarchy spread over this
+    /// many frames, 1..=[`MAX_TEMPORAL_FRAMES`] (1, the presets: every frame complete).
+    /// With `k` > 1 every frame gathers the `k`-th part of each probe's directions (the
+    /// parts in turn) and of the probes' visibility of each other, and the grid is the sum
+    /// of the last `k` parts: a fixed cost per frame of about 1/`k` of the gather, the full
+    /// grid again `k` frames after the light stops (bit-identical from then on), and after a
+    /// jump of the light the new light in full within about `2k` frames. The first frame of
+    /// an [`crate::Lpv`], and the first after its grid or settings change, gathers every
+    /// part. Deterministic for a given sequence of frames. The probe hierarchy only
+    /// ([`Config::probes`]).
+    pub temporal: u32,
 }
 
 /// The lab's settings: options that measurement settled (their defaults are the product;
@@ -322,6 +335,7 @@ impl Config {
             cascades: 1,
             device: Device::Auto,
             reuse: false,
+            temporal: 1,
         }
     }
 
@@ -387,6 +401,12 @@ impl Config {
             return Err(Error::Config(
                 "cascades with a fixed grid placement: cascades are placed around a fitted grid".into(),
             ));
+        }
+        if !(1..=MAX_TEMPORAL_FRAMES).contains(&self.temporal) {
+            return Err(Error::Config(format!(
+                "temporal {}: must be 1..={MAX_TEMPORAL_FRAMES} (1: every frame complete)",
+                self.temporal
+            )));
         }
         if self.steps > MAX_STEPS {
             return Err(Error::Config(format!("steps {}: must be 0..={MAX_STEPS}", self.steps)));
@@ -462,6 +482,13 @@ impl Tuning {
                         .into(),
                 ));
             }
+            let d0 = if config.directions == 0 { PROBE_DIRECTIONS } else { config.directions };
+            if config.temporal > d0 {
+                return Err(Error::Config(format!(
+                    "temporal {}: the animated mode spreads {d0} directions over at most as many frames",
+                    config.temporal
+                )));
+            }
             if config.directions != 0 && !PROBE_TABLES.contains(&config.directions) {
                 return Err(Error::Config(format!(
                     "gather directions {}: the probe hierarchy's geodesic tables have {PROBE_TABLES:?} directions \
@@ -469,6 +496,13 @@ impl Tuning {
                     config.directions
                 )));
             }
+        }
+        if config.temporal > 1 && !config.probes(self) {
+            return Err(Error::Config(format!(
+                "temporal {}: the animated mode spreads the gather's probe hierarchy over frames (the gather of one \
+                 grid with 2 bands, probes=on)",
+                config.temporal
+            )));
         }
         if self.rotate_directions && config.bands == 3 {
             return Err(Error::Config(

@@ -42,7 +42,9 @@ struct CascadeBuffers {
 /// set of cascade placements and gather parameters (the key: every parameter that sizes
 /// or fills a table).
 struct GatherRecords {
-    key: (Vec<GridSpec>, u32, Vec<u32>, bool, bool),
+    /// The grids and settings the buffers are for (the animated mode's state lives in
+    /// them: new buffers start its sequence again).
+    key: (Vec<GridSpec>, GatherParams),
     bufs: crate::gather::GatherBuffers,
 }
 
@@ -271,6 +273,9 @@ impl ClPipeline {
         let atomic = self.atomic;
         let capacity = self.bin_capacity.max(RsmBuffers::initial_capacity(ntri, res));
         if self.bufs.as_ref().map(|b| (&b.shape, b.rsm.capacity)) != Some((&shape, capacity)) {
+            // The gather's records keep their own key (and the animated mode's state): a
+            // new RSM view count or bin capacity does not start its sequence again.
+            let gather_rec = self.bufs.take().and_then(|b| b.gather_rec);
             let cl = &self.cl;
             let cascades = specs
                 .iter()
@@ -291,7 +296,7 @@ impl ClPipeline {
                 views: cl.buffer(nviews * VIEW_FLOATS)?,
                 rsm: RsmBuffers::new(cl, nviews * res * res, res, ntri, capacity)?,
                 cascades,
-                gather_rec: None,
+                gather_rec,
             });
         }
         Ok(self.bufs.as_ref().expect("buffers were just created"))
@@ -327,9 +332,7 @@ impl ClPipeline {
             .collect();
         let keep_all = gather && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
         if let Some(g) = p.gather() {
-            let n = specs.len();
-            let key =
-                (specs.to_vec(), g.levels, (0..n).map(|k| g.directions_of(k, n)).collect(), g.merged(n), g.rotation);
+            let key = (specs.to_vec(), *g);
             let b = self.bufs.as_mut().expect("allocated above");
             for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {
                 if new_triangles || c.scene_occ_for != Some(*spec) {

@@ -50,6 +50,9 @@ pub struct GatherParams {
     /// decision 0020) instead of the full march: one grid, 2 bands, [`PROBE_LEVELS`]
     /// pyramid levels, [`GatherParams::directions`] one of [`crate::config::PROBE_TABLES`].
     pub probes: bool,
+    /// With the probe hierarchy, the frames its rays are spread over
+    /// ([`crate::Config::temporal`]; 0 and 1: every frame complete).
+    pub temporal: u32,
 }
 
 impl GatherParams {
@@ -67,6 +70,7 @@ impl GatherParams {
             merge: true,
             footprint_planes: true,
             probes,
+            temporal: c.temporal,
         })
     }
 
@@ -331,6 +335,56 @@ pub fn probe_directions(k: u32) -> Vec<f32> {
     t
 }
 
+/// Which rays and paths one launch of a probe level computes (the animated mode spreads
+/// them over frames, [`crate::Config::temporal`]): the groups of directions `phase`,
+/// `phase + stride`, … (a group: one direction at level 0, the 4 children of one finer
+/// direction above), and the paths to the coarser probes of every `pstride`-th block of 16
+/// probes from `pphase` (`pstride` 0: none; the others keep theirs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ProbeSchedule {
+    /// First group of directions.
+    pub phase: u32,
+    /// Step between groups.
+    pub stride: u32,
+    /// First block of 16 probes whose paths are recomputed.
+    pub pphase: u32,
+    /// Step between those blocks; 0: none.
+    pub pstride: u32,
+}
+
+impl ProbeSchedule {
+    /// Every ray and path.
+    pub const ALL: ProbeSchedule = ProbeSchedule { phase: 0, stride: 1, pphase: 0, pstride: 1 };
+}
+
+/// The order in which the animated mode ([`crate::Config::temporal`]) spreads the groups
+/// of a probe level's directions over its frames (frame `j` of `k` takes the groups at
+/// positions `j, j + k, …`): the groups' directions `table` (a [`probe_directions`] table:
+/// level 0's own, or above it the finer level's, each the parent of a group of 4) in
+/// farthest-point order — entry 0, then each time the entry farthest (in angle) from all
+/// taken (the lowest index on ties) — so that every frame's share spreads over the sphere.
+/// In f64 from the table's f32 values.
+pub fn temporal_order(table: &[f32]) -> Vec<u32> {
+    let u: Vec<[f64; 3]> =
+        table.chunks_exact(DIRECTION_FLOATS).map(|e| [e[0] as f64, e[1] as f64, e[2] as f64]).collect();
+    let n = u.len();
+    let mut order = Vec::with_capacity(n);
+    let mut taken = vec![false; n];
+    // The largest dot product with any taken entry: the smaller, the farther.
+    let mut near = vec![f64::NEG_INFINITY; n];
+    let mut next = 0;
+    for _ in 0..n {
+        order.push(next as u32);
+        taken[next] = true;
+        let v = u[next];
+        for (i, w) in u.iter().enumerate() {
+            near[i] = near[i].max(v[0] * w[0] + v[1] * w[1] + v[2] * w[2]);
+        }
+        next = (0..n).filter(|&i| !taken[i]).min_by(|&a, &b| near[a].total_cmp(&near[b])).unwrap_or(0);
+    }
+    order
+}
+
 /// `log4(d / 8)`: the level of [`probe_directions`] with `d` directions (one of
 /// [`crate::config::PROBE_TABLES`]; others round down).
 pub fn probe_table_level(d: u32) -> u32 {
@@ -514,6 +568,16 @@ pub(crate) struct GatherBuffers {
     probes: Vec<(Buffer<f32>, u32, Option<Buffer<f32>>)>,
     /// The probe levels' dims (the record pyramid's levels 0..[`PROBE_LEVELS`]).
     probe_dims: Vec<[usize; 3]>,
+    /// Per probe level below the top, each probe's 8 path transmittances to the coarser
+    /// probes (kept between frames: the animated mode refreshes a part per frame).
+    probe_paths: Vec<Buffer<f32>>,
+    /// The animated mode's partial grids ([`GatherParams::temporal`] of them, 12 floats
+    /// per cell each) and the frames computed with these buffers (the first is complete).
+    probe_parts: Option<Buffer<f32>>,
+    probe_frame: std::cell::Cell<u64>,
+    /// With the animated mode, per probe level the order its groups of directions are
+    /// spread over the frames in ([`temporal_order`]); empty otherwise.
+    probe_order: Vec<Buffer<u32>>,
 }
 
 /// Checks that the merged far field of cascades `specs` with `g` fits the kernels' 32-bit
@@ -627,10 +691,21 @@ kernel_args! {
         from: f32,
         lo: f32,
         hi: f32,
+        phase: u32,
+        stride: u32,
+        order: Option<&'a Buffer<u32>>,
+        pphase: u32,
+        pstride: u32,
+        paths: Option<&'a Buffer<f32>>,
         fin: Option<&'a Buffer<f32>>,
         rout: Option<&'a Buffer<f32>>,
         out: Option<&'a Buffer<f32>>,
+        ooff: u32,
     }
+}
+kernel_args! {
+    /// `gather_probe_sum`: the animated mode's grid, the sum of its partial grids.
+    struct ProbeSumArgs<'a> { parts: &'a Buffer<f32>, k: u32, n: u32, out: &'a Buffer<f32> }
 }
 kernel_args! {
     /// `gather_far`: the coarser cascade's far field at this cascade's cell centres.
@@ -715,6 +790,7 @@ pub(crate) struct ClGather {
     gather16: Kernel,
     probes: Kernel,
     probes16: Kernel,
+    probe_sum: Kernel,
     far: Kernel,
     /// March with `gather16` (16 cells of a row per work-item,
     /// [`crate::KernelLayout::Lanes16`]) instead of `gather` (one cell); same results. Set by
@@ -733,6 +809,7 @@ impl ClGather {
             gather16: cl.kernel::<MarchArgs>(&p, "gather16")?,
             probes: cl.kernel::<ProbeArgs>(&p, "gather_probes")?,
             probes16: cl.kernel::<ProbeArgs>(&p, "gather_probes16")?,
+            probe_sum: cl.kernel::<ProbeSumArgs>(&p, "gather_probe_sum")?,
             far: cl.kernel::<FarArgs>(&p, "gather_far")?,
             lanes: false,
         })
@@ -832,29 +909,76 @@ impl ClGather {
         } else {
             Vec::new()
         };
-        Ok(GatherBuffers { rec, tables, dirs, far, rot, probes, probe_dims })
+        let mut probe_paths = Vec::new();
+        let mut probe_parts = None;
+        let mut probe_order = Vec::new();
+        if g.probes {
+            for d in probe_dims.iter().take(PROBE_LEVELS as usize - 1) {
+                probe_paths.push(cl.buffer::<f32>(d.iter().product::<usize>() * 8)?);
+            }
+            let k = g.temporal.max(1) as usize;
+            if k > 1 {
+                let n = k * probe_dims[0].iter().product::<usize>() * 12;
+                if n > u32::MAX as usize {
+                    return Err(crate::Error::Config(format!(
+                        "temporal {k}: {n} floats of partial grids do not fit the kernels' 32-bit offsets"
+                    )));
+                }
+                probe_parts = Some(cl.buffer::<f32>(n)?);
+                let k0 = probe_table_level(g.directions);
+                for l in 0..PROBE_LEVELS {
+                    let o = temporal_order(&probe_directions(k0 + l.saturating_sub(1)));
+                    let buf = cl.buffer::<u32>(o.len())?;
+                    cl.upload(&buf, &o)?;
+                    probe_order.push(buf);
+                }
+            }
+        }
+        Ok(GatherBuffers {
+            rec,
+            tables,
+            dirs,
+            far,
+            rot,
+            probes,
+            probe_dims,
+            probe_paths,
+            probe_parts,
+            probe_frame: std::cell::Cell::new(0),
+            probe_order,
+        })
     }
 
     /// Enqueues the probe hierarchy ([`GatherParams::probes`]) after the packed records,
     /// coarsest level first, each level reading the next coarser one's far field; level 0
-    /// writes the radiance SH grid into `out`.
+    /// writes the radiance SH grid into `out`. With `temporal` k > 1 (the animated mode)
+    /// every frame after the first computes the k-th part of the rays and paths
+    /// ([`ProbeSchedule`]), level 0 into its partial grid, and `out` is the sum of
+    /// the k partial grids; the twin: `cpu::probes::gather_probes`.
     fn enqueue_probes(
         &self,
         cl: &Cl,
         b: &GatherBuffers,
         moff: u32,
         out: &Buffer<f32>,
+        temporal: u32,
         ev: &mut StageEvents,
     ) -> Result<()> {
+        use ProbeSchedule as Schedule;
         let t = &b.tables[0];
         let dims = |l: usize| -> Result<[usize; 3]> {
             b.probe_dims.get(l).copied().ok_or_else(|| crate::Error::Config("gather: probe level missing".into()))
         };
-        for l in (0..PROBE_LEVELS as usize).rev() {
+        let k = temporal.max(1);
+        let frame = b.probe_frame.get();
+        let (full, phase) = (frame == 0 || k == 1, (frame % k as u64) as u32);
+        let part = if full { Schedule::ALL } else { Schedule { phase, stride: k, pphase: phase, pstride: k } };
+        let cells = dims(0)?.iter().product::<usize>();
+        let level = |l: usize, sched: Schedule, dst: &Buffer<f32>, ooff: u32, ev: &mut StageEvents| -> Result<()> {
             let (dirs, nd, rout) = &b.probes[l];
-            let lo = if l == 0 { 0.0 } else { PROBE_BOUNDS[l - 1] };
             let [nx, ny, nz] = dims(l)?;
             let np = nx * ny * nz;
+            let lo = if l == 0 { 0.0 } else { PROBE_BOUNDS[l - 1] };
             let (kern, gx, ls) =
                 if self.lanes { (&self.probes16, np.div_ceil(16), 1) } else { (&self.probes, np, local_size(np, 64)) };
             launch(
@@ -874,14 +998,43 @@ impl ClGather {
                     from: (lo - PROBE_OCCLUSION_OVERLAP * (1u32 << l) as f32).max(0.0),
                     lo,
                     hi: PROBE_BOUNDS.get(l).copied().unwrap_or(f32::INFINITY),
+                    phase: sched.phase,
+                    stride: sched.stride,
+                    order: b.probe_order.get(l),
+                    pphase: sched.pphase,
+                    pstride: sched.pstride,
+                    paths: b.probe_paths.get(l),
                     fin: b.probes.get(l + 1).and_then(|p| p.2.as_ref()),
                     rout: rout.as_ref(),
-                    out: (l == 0).then_some(out),
+                    out: (l == 0).then_some(dst),
+                    ooff,
                 },
                 "gather",
                 ev,
-            )?;
+            )
+        };
+        for l in (1..PROBE_LEVELS as usize).rev() {
+            level(l, part, out, 0, ev)?;
         }
+        match &b.probe_parts {
+            None => level(0, Schedule::ALL, out, 0, ev)?,
+            Some(parts) => {
+                // Level 0's share of each part: all k in a complete frame (the paths once),
+                // else this frame's; the grid is the sum of the k parts.
+                let todo: Vec<u32> = if full { (0..k).collect() } else { vec![phase] };
+                for (n, &j) in todo.iter().enumerate() {
+                    let sched = if full {
+                        Schedule { phase: j, stride: k, pphase: 0, pstride: u32::from(n == 0) }
+                    } else {
+                        Schedule { phase: j, stride: k, pphase: phase, pstride: k }
+                    };
+                    level(0, sched, parts, (j as usize * cells * 12) as u32, ev)?;
+                }
+                let n = cells * 12;
+                launch(cl, &self.probe_sum, &[n], None, &ProbeSumArgs { parts, k, n: n as u32, out }, "gather", ev)?;
+            }
+        }
+        b.probe_frame.set(frame + 1);
         Ok(())
     }
 
@@ -991,7 +1144,7 @@ impl ClGather {
             let [(out, _)] = outs else {
                 return Err(crate::Error::Config("gather: the probe hierarchy computes one grid".into()));
             };
-            return self.enqueue_probes(cl, b, moff as u32, out, ev);
+            return self.enqueue_probes(cl, b, moff as u32, out, g.temporal, ev);
         }
         let lanes = self.lanes;
         let order: Vec<usize> = if merged { (0..n).rev().collect() } else { (0..n).collect() };

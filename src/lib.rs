@@ -59,7 +59,8 @@ use std::time::Instant;
 
 enum Backend {
     OpenCl(Box<ClPipeline>),
-    Cpu,
+    /// The twin, with the probe hierarchy's state between frames (the animated mode).
+    Cpu(Option<cpu::gather::ProbeFrames>),
 }
 
 /// The pipeline: built once (OpenCL programs compiled, buffers reused), then
@@ -87,13 +88,13 @@ impl Lpv {
         config.validate()?;
         tuning.validate(&config)?;
         let mut backend = match config.device {
-            Device::Cpu => Backend::Cpu,
+            Device::Cpu => Backend::Cpu(None),
             Device::OpenCl => Backend::OpenCl(Box::new(ClPipeline::new()?)),
             Device::Auto => match ClPipeline::new() {
                 Ok(p) => Backend::OpenCl(Box::new(p)),
                 Err(Error::NoDevice(why)) => {
                     eprintln!("warning: no OpenCL device ({why}); computing on the CPU twin (rayon)");
-                    Backend::Cpu
+                    Backend::Cpu(None)
                 }
                 Err(e) => return Err(e),
             },
@@ -102,7 +103,7 @@ impl Lpv {
             p.set_injection(tuning.injection)?;
             p.set_kernel_layout(tuning.kernel_layout);
         }
-        let limits = limits::memory_limits(matches!(backend, Backend::Cpu));
+        let limits = limits::memory_limits(matches!(backend, Backend::Cpu(_)));
         Ok(Lpv { config, tuning, backend, limits, anchors: cascade::Anchors::default() })
     }
 
@@ -111,7 +112,7 @@ impl Lpv {
     pub fn opencl_pipeline(&mut self) -> Option<&mut ClPipeline> {
         match &mut self.backend {
             Backend::OpenCl(p) => Some(p),
-            Backend::Cpu => None,
+            Backend::Cpu(_) => None,
         }
     }
 
@@ -129,7 +130,7 @@ impl Lpv {
     pub fn device_name(&self) -> String {
         match &self.backend {
             Backend::OpenCl(p) => format!("OpenCL: {}", p.device_name()),
-            Backend::Cpu => format!("CPU twin (rayon, {} threads)", rayon::current_num_threads()),
+            Backend::Cpu(_) => format!("CPU twin (rayon, {} threads)", rayon::current_num_threads()),
         }
     }
 
@@ -159,8 +160,8 @@ impl Lpv {
             Backend::OpenCl(p) => p.frame(&scene.triangles, &views, res, &specs, &params, c.reuse)?,
             // The twin mirrors the scatter the OpenCL pipeline would choose (`Auto`: the
             // privatised one, as on the CPU device it would run on).
-            Backend::Cpu => {
-                cpu::frame(&scene.triangles, &views, res, &specs, &params, t.injection == Injection::Atomic)?
+            Backend::Cpu(state) => {
+                cpu::frame(&scene.triangles, &views, res, &specs, &params, t.injection == Injection::Atomic, state)?
             }
         };
         let mut grid = grid_of_frame(&specs, &params, f)?;

@@ -643,14 +643,31 @@ pub fn gather(
     inputs: &[Input],
     g: &crate::gather::GatherParams,
 ) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
-    Ok(marches(specs, inputs, g)?.into_iter().map(|m| (m.out, m.out2)).collect())
+    Ok(marches(specs, inputs, g, None)?.into_iter().map(|m| (m.out, m.out2)).collect())
+}
+
+/// The probe hierarchy's state between the frames of one grid `GridSpec` and settings
+/// (the animated mode, [`crate::Config::temporal`]): a frame of another grid or other
+/// settings starts a new sequence.
+pub type ProbeFrames = (GridSpec, crate::gather::GatherParams, super::probes::ProbeState);
+
+/// [`gather`] as one frame of a sequence: with the probe hierarchy, `state` carries the
+/// animated mode's parts from frame to frame (`ClGather`'s buffers do the same); `None`
+/// before the first frame.
+pub fn gather_frame(
+    specs: &[GridSpec],
+    inputs: &[Input],
+    g: &crate::gather::GatherParams,
+    state: &mut Option<ProbeFrames>,
+) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
+    Ok(marches(specs, inputs, g, Some(state))?.into_iter().map(|m| (m.out, m.out2)).collect())
 }
 
 /// The cells [`gather`] visits in all (every cascade, cell and direction; each visit reads
 /// one packed record, [`MARCH_WORDS`] words of which the plane's 4 only where the cell is
 /// planar): the work behind `lpv bench`'s byte and flop model of the gather.
 pub fn visits(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams) -> crate::error::Result<u64> {
-    Ok(marches(specs, inputs, g)?.iter().map(|m| m.visits).sum())
+    Ok(marches(specs, inputs, g, None)?.iter().map(|m| m.visits).sum())
 }
 
 /// Every cascade's march ([`march_records`], finest first), each with
@@ -658,7 +675,12 @@ pub fn visits(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherPar
 /// ([`crate::gather::GatherParams::merged`]) outermost first: each cascade but the
 /// outermost reads the next coarser one's far part ([`far_in`]), each but the finest
 /// returns its own.
-fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams) -> crate::error::Result<Vec<March>> {
+fn marches(
+    specs: &[GridSpec],
+    inputs: &[Input],
+    g: &crate::gather::GatherParams,
+    state: Option<&mut Option<ProbeFrames>>,
+) -> crate::error::Result<Vec<March>> {
     crate::gather::check_far_field(specs, g)?;
     let (layout, rec) = records(specs, inputs, g)?;
     let words = pack(&rec);
@@ -673,13 +695,20 @@ fn marches(specs: &[GridSpec], inputs: &[Input], g: &crate::gather::GatherParams
         Vec::new()
     };
     if g.probes {
-        let [_] = specs else {
+        let [spec] = specs else {
             return Err(crate::Error::Config("gather: the probe hierarchy computes one grid".into()));
         };
+        let fresh = &mut None;
+        let state = state.unwrap_or(fresh);
+        // A new grid or new settings start the animated mode's sequence again.
+        if !matches!(state, Some((s, p, _)) if s == spec && p == g) {
+            *state = Some((*spec, *g, super::probes::ProbeState::default()));
+        }
+        let st = &mut state.as_mut().expect("set above").2;
         let k0 = crate::gather::probe_table_level(g.directions);
         let tables: Vec<Vec<f32>> =
             (0..crate::config::PROBE_LEVELS).map(|l| crate::gather::probe_directions(k0 + l)).collect();
-        let (out, visits) = super::probes::gather_probes(&layout.march(specs, 0), &words, &tables);
+        let (out, visits) = super::probes::gather_probes(&layout.march(specs, 0), &words, &tables, g.temporal, st);
         return Ok(vec![March { out, out2: Vec::new(), far: Vec::new(), visits }]);
     }
     let mut res: Vec<Option<March>> = (0..n).map(|_| None).collect();

@@ -16,8 +16,10 @@ use crate::scene::Triangle;
 use std::time::Instant;
 
 /// One frame on the CPU twin, stage by stage like [`crate::ClPipeline::frame`] (cascades
-/// `specs`, finest first; the atomic injection's twin with `atomic`), with wall-clock
-/// milliseconds per stage.
+/// `specs`, finest first; the atomic injection's twin with `atomic`; `state`: the probe
+/// hierarchy's between frames, [`gather::gather_frame`]), with wall-clock milliseconds per
+/// stage.
+#[allow(clippy::too_many_arguments)]
 pub fn frame(
     tris: &[Triangle],
     views: &[View],
@@ -25,6 +27,7 @@ pub fn frame(
     specs: &[GridSpec],
     p: &TransportParams,
     atomic: bool,
+    state: &mut Option<gather::ProbeFrames>,
 ) -> crate::Result<FrameOutput> {
     let mut timings = Vec::new();
     let mut lap = Instant::now();
@@ -54,7 +57,7 @@ pub fn frame(
                 .zip(&scene_occ)
                 .map(|(i, o)| (i.cur.as_slice(), i.occ.as_slice(), Some(o.as_slice())))
                 .collect();
-            let (out, band2) = gather::gather(specs, &inputs, g)?.into_iter().unzip();
+            let (out, band2) = gather::gather_frame(specs, &inputs, g, state)?.into_iter().unzip();
             stage("gather");
             let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
             Ok(FrameOutput { out, band2, counts, stats, timings })

@@ -4,7 +4,7 @@
 //! merge and operation order, one rayon task per probe.
 
 use crate::config::{PROBE_BOUNDS, PROBE_LEVELS, PROBE_OCCLUSION_OVERLAP, PROBE_RECORD_LEVELS, PROBE_VISIBILITY_FLOOR};
-use crate::gather::{Level, DIRECTION_FLOATS, MARCH_WORDS};
+use crate::gather::{Level, ProbeSchedule as Schedule, DIRECTION_FLOATS, MARCH_WORDS};
 use crate::sh::GATHER_MIN_T;
 use rayon::prelude::*;
 
@@ -130,19 +130,26 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
     }
 }
 
-/// What one probe level returns ([`probe_level`]).
-struct LevelOut {
-    /// Level 0: radiance SH, 12 per cell; above: the far field for the next finer level,
-    /// `[(probe·nd/4 + d/4)·4 + (r, g, b, v)]`.
-    values: Vec<f32>,
-    visits: u64,
-}
-
-/// Mirrors one launch of `gather_probes`: every probe of level `l` ([`PROBE_LEVELS`]),
-/// its rays along `dirs`, merged with the coarser level's far field `fin` (none at the
-/// top); above level 0 each ray's light weighted by the probe's own visibility along it
-/// and reduced per group of 4 directions, at level 0 projected onto SH.
-fn probe_level(levels: &[Level], words: &[u32], l: usize, dirs: &[f32], fin: Option<&[f32]>) -> LevelOut {
+/// Mirrors one launch of `gather_probes`: the probes of level `l` ([`PROBE_LEVELS`]), the
+/// rays `sched` names along `dirs`, merged with the coarser level's far field `fin` (none
+/// at the top); above level 0 each ray's light weighted by the probe's own visibility
+/// along it and reduced per group of 4 directions into `values`' slots (the others kept),
+/// at level 0 projected onto SH (`values` rewritten: the rays' share of the grid). `paths`:
+/// each probe's 8 path transmittances to the coarser probes, recomputed where `sched`
+/// says, read elsewhere; `order`: the positions' groups ([`crate::gather::temporal_order`];
+/// `None`: in index order). Returns the cells visited.
+#[allow(clippy::too_many_arguments)]
+fn probe_level(
+    levels: &[Level],
+    words: &[u32],
+    l: usize,
+    dirs: &[f32],
+    fin: Option<&[f32]>,
+    sched: Schedule,
+    order: Option<&[u32]>,
+    paths: &mut [f32],
+    values: &mut [f32],
+) -> u64 {
     let pd = levels[l].dims;
     let rl = PROBE_RECORD_LEVELS[l] as usize;
     let (psize, rsize) = ((1u32 << l) as f32, (1u32 << rl) as f32);
@@ -150,43 +157,54 @@ fn probe_level(levels: &[Level], words: &[u32], l: usize, dirs: &[f32], fin: Opt
     let hi = PROBE_BOUNDS.get(l).copied().unwrap_or(f32::INFINITY);
     let from = (lo - PROBE_OCCLUSION_OVERLAP * psize).max(0.0);
     let nd = dirs.len() / DIRECTION_FLOATS;
-    let per = if l == 0 { 12 } else { nd / 4 * 4 };
+    let (per, group) = if l == 0 { (12, 1) } else { (nd / 4 * 4, 4) };
     let n = (pd[0] * pd[1] * pd[2]) as usize;
-    let mut values = vec![0f32; n * per];
-    let visits = values
+    let path_chunks: Vec<&mut [f32]> =
+        if fin.is_some() { paths.chunks_mut(8).collect() } else { (0..n).map(|_| <&mut [f32]>::default()).collect() };
+    values
         .par_chunks_mut(per)
+        .zip(path_chunks.into_par_iter())
         .enumerate()
-        .map(|(i, v)| {
+        .map(|(i, (v, seen))| {
             let c = [(i as i32) % pd[0], (i as i32 / pd[0]) % pd[1], i as i32 / (pd[0] * pd[1])];
             let o = c.map(|x| (x as f32 + 0.5) * psize);
             let mut visits = 0;
             // The coarser probes around this one, their trilinear weights and whether this
             // probe sees each: the transmittance of the straight path between them through
             // the grid's own records (no light), so that a probe behind a wall gives nothing.
+            let refresh = sched.pstride != 0 && (i as u32 / 16) % sched.pstride == sched.pphase;
             let near = fin.map(|_| {
                 let (probes, weights) = super::gather::far_probes(c, levels[l + 1].dims, [0; 3]);
-                let (cd, cs) = (levels[l + 1].dims, (2u32 << l) as f32);
-                let mut seen = [0f32; 8];
-                for k in 0..8 {
-                    if weights[k] != 0.0 {
-                        let pi = probes[k] as i32;
-                        let q = [pi % cd[0], (pi / cd[0]) % cd[1], pi / (cd[0] * cd[1])];
-                        let dv: [f32; 3] = std::array::from_fn(|a| (q[a] as f32 + 0.5) * cs - o[a]);
-                        let len = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
-                        let sg = segment(words, &levels[0], 1.0, o, dv.map(|x| x / len), 0.0, 0.0, len);
-                        visits += sg.visits;
-                        seen[k] = sg.t;
+                if refresh {
+                    let (cd, cs) = (levels[l + 1].dims, (2u32 << l) as f32);
+                    for k in 0..8 {
+                        seen[k] = 0.0;
+                        if weights[k] != 0.0 {
+                            let pi = probes[k] as i32;
+                            let q = [pi % cd[0], (pi / cd[0]) % cd[1], pi / (cd[0] * cd[1])];
+                            let dv: [f32; 3] = std::array::from_fn(|a| (q[a] as f32 + 0.5) * cs - o[a]);
+                            let len = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
+                            let sg = segment(words, &levels[0], 1.0, o, dv.map(|x| x / len), 0.0, 0.0, len);
+                            visits += sg.visits;
+                            seen[k] = sg.t;
+                        }
                     }
                 }
-                (probes, weights, seen)
+                (probes, weights)
             });
+            if l == 0 {
+                v.fill(0.0);
+            }
             let (mut ra, mut rv, mut ws) = ([0f32; 3], 0f32, 0f32);
-            for (d, dd) in dirs.chunks_exact(DIRECTION_FLOATS).enumerate() {
+            let groups = (sched.phase as usize..nd / group).step_by(sched.stride.max(1) as usize);
+            let groups = groups.map(|i| order.map_or(i, |o| o[i] as usize));
+            for d in groups.flat_map(|g| g * group..(g + 1) * group) {
+                let dd = &dirs[d * DIRECTION_FLOATS..][..DIRECTION_FLOATS];
                 let u = [dd[0], dd[1], dd[2]];
                 let s = segment(words, &levels[rl], rsize, o, u, from, lo, hi);
                 visits += s.visits;
                 let mut f = s.light;
-                if let (Some(fin), Some((probes, weights, seen))) = (fin, &near) {
+                if let (Some(fin), Some((probes, weights))) = (fin, &near) {
                     if s.t != 0.0 {
                         // Σ w·seen·(v·F) / max(Σ w·seen·v, floor) over the coarser probes (the
                         // slots hold v·F and v, each averaged over the slot's 4 directions).
@@ -235,21 +253,100 @@ fn probe_level(levels: &[Level], words: &[u32], l: usize, dirs: &[f32], fin: Opt
             }
             visits
         })
-        .sum();
-    LevelOut { values, visits }
+        .sum()
+}
+
+/// What the probe hierarchy keeps between the frames of one grid and settings (the
+/// animated mode, [`crate::Config::temporal`]; the kernels keep the same in their buffers).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ProbeState {
+    /// Frames computed so far; the first gathers every ray.
+    pub frame: u64,
+    /// Per level, the far field for the next finer level (empty at level 0).
+    far: Vec<Vec<f32>>,
+    /// Per level below the top, each probe's path transmittances to the coarser probes.
+    paths: Vec<Vec<f32>>,
+    /// The `k` partial grids (12 floats per cell each), `k` = [`crate::Config::temporal`].
+    parts: Vec<f32>,
+}
+
+/// The sum of `k` partial grids of `n` floats each, in order (mirrors `gather_probe_sum`).
+fn sum_parts(parts: &[f32], k: usize, n: usize) -> Vec<f32> {
+    (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut s = 0f32;
+            for j in 0..k {
+                s += parts[j * n + i];
+            }
+            s
+        })
+        .collect()
 }
 
 /// The probe hierarchy of a single grid (`levels`: its record pyramid, at least
 /// [`PROBE_LEVELS`] levels; `words`: the packed records; `tables`: each level's
-/// [`crate::gather::probe_directions`], finest first), coarsest level first as the
-/// kernels run: the radiance SH grid (12 per cell) and the cells visited in all.
-pub fn gather_probes(levels: &[Level], words: &[u32], tables: &[Vec<f32>]) -> (Vec<f32>, u64) {
-    let mut far: Option<Vec<f32>> = None;
-    let mut visits = 0;
-    for l in (0..PROBE_LEVELS as usize).rev() {
-        let out = probe_level(levels, words, l, &tables[l], far.as_deref());
-        visits += out.visits;
-        far = Some(out.values);
+/// [`crate::gather::probe_directions`], finest first) for one frame of a sequence spread
+/// over `temporal` frames (1: complete) from `state` (a fresh state: a complete frame),
+/// coarsest level first as the kernels run (`ClGather::enqueue_probes`): the radiance SH
+/// grid (12 per cell) and the cells visited.
+pub fn gather_probes(
+    levels: &[Level],
+    words: &[u32],
+    tables: &[Vec<f32>],
+    temporal: u32,
+    state: &mut ProbeState,
+) -> (Vec<f32>, u64) {
+    let k = temporal.max(1);
+    let nl = PROBE_LEVELS as usize;
+    let count = |l: usize| levels[l].dims.iter().map(|&d| d as usize).product::<usize>();
+    let cells = count(0);
+    if state.frame == 0 {
+        state.far = (0..nl)
+            .map(|l| vec![0f32; if l == 0 { 0 } else { count(l) * tables[l - 1].len() / DIRECTION_FLOATS * 4 }])
+            .collect();
+        state.paths = (0..nl).map(|l| vec![0f32; if l + 1 < nl { count(l) * 8 } else { 0 }]).collect();
+        state.parts = vec![0f32; if k > 1 { k as usize * cells * 12 } else { 0 }];
     }
-    (far.unwrap_or_default(), visits)
+    let (full, phase) = (state.frame == 0 || k == 1, (state.frame % k as u64) as u32);
+    // The order the groups are spread over the frames in (the animated mode only).
+    let k0 = crate::gather::probe_table_level((tables[0].len() / DIRECTION_FLOATS) as u32);
+    let orders: Vec<Vec<u32>> = if k > 1 {
+        (0..nl as u32)
+            .map(|l| crate::gather::temporal_order(&crate::gather::probe_directions(k0 + l.saturating_sub(1))))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    let order = |l: usize| orders.get(l).map(|o| &o[..]);
+    let part_sched = if full { Schedule::ALL } else { Schedule { phase, stride: k, pphase: phase, pstride: k } };
+    let mut visits = 0;
+    for l in (1..nl).rev() {
+        let (finer, coarser) = state.far.split_at_mut(l + 1);
+        let fin = coarser.first().map(|f| &f[..]);
+        visits +=
+            probe_level(levels, words, l, &tables[l], fin, part_sched, order(l), &mut state.paths[l], &mut finer[l]);
+    }
+    let fin = Some(&state.far[1][..]);
+    let out = if k == 1 {
+        let mut out = vec![0f32; cells * 12];
+        visits += probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], &mut out);
+        out
+    } else {
+        // Level 0's share of each part: all k in a complete frame (the paths once), else
+        // this frame's; the grid is the sum of the k parts.
+        let todo: Vec<u32> = if full { (0..k).collect() } else { vec![phase] };
+        for (n, &j) in todo.iter().enumerate() {
+            let paths = if full {
+                Schedule { phase: j, stride: k, pphase: 0, pstride: if n == 0 { 1 } else { 0 } }
+            } else {
+                Schedule { phase: j, stride: k, pphase: phase, pstride: k }
+            };
+            let part = &mut state.parts[j as usize * cells * 12..][..cells * 12];
+            visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], part);
+        }
+        sum_parts(&state.parts, k as usize, cells * 12)
+    };
+    state.frame += 1;
+    (out, visits)
 }

@@ -78,6 +78,11 @@ pub(crate) struct FrameArgs {
     /// change (OpenCL; what `--repeat` of a static scene then times).
     #[arg(long)]
     pub(crate) reuse: bool,
+    /// The animated mode: spread the gather's probe hierarchy over K frames, each frame
+    /// computing the K-th part of the rays (1: every frame complete) [default: 1]. With
+    /// `--repeat`, frames after the first time the animated frame.
+    #[arg(long, value_name = "K", default_value_t = 1)]
+    pub(crate) temporal: u32,
     /// The lab's settings (lpv::Tuning; their defaults are the product's), as
     /// KEY=VALUE[,KEY=VALUE…]: occlusion=on|off, probes=on|off, levels=1..4 (0: automatic),
     /// rotate-directions=on|off, rsm-blend=on|off, occlusion-first-step=on|off,
@@ -174,6 +179,7 @@ pub(crate) fn make_config(f: &FrameArgs) -> (Config, Tuning) {
         bands: f.bands,
         device: crate::device(f.device),
         reuse: f.reuse,
+        temporal: f.temporal,
         ..p
     };
     (config, f.tuning.unwrap_or_default())

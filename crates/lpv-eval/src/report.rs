@@ -378,7 +378,7 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
         blocks.push((
             "docs/STABILITY.md",
             "stability-flicker",
-            with_prov(stability_rows(st, |k| k.starts_with("flicker"))),
+            with_prov(stability_rows(st, |k| k.starts_with("flicker") || k.starts_with("animated"))),
         ));
     } else {
         log.push("no stability/stability.json: stability tables left as they are".into());

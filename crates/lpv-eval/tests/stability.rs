@@ -401,6 +401,32 @@ fn flicker_of_a_slowly_moving_light() {
         (3.0..=7.5).contains(&rot_off) && rot <= 0.5 * rot_off,
         "rotating spot without the blend: {rot_off} (with: {rot})"
     );
+    // The animated mode (temporal 8) on the three target sequences: the flicker targets
+    // hold (measured here 0.793 / 1.188, 1.292 / 1.634, 0.901 / 0.704; the full run: 1.091
+    // / 1.64, 1.375 / 1.91, 1.071 / 1.30), and once it has had 2k frames each image is
+    // within 0.03 of the complete frame's (the full run: 0.016, 0.013, 0.010).
+    for k in ["flicker_ratio_animated", "flicker_ratio_animated_directional", "flicker_ratio_animated_spot_rotating"] {
+        let f = r(k);
+        assert!(
+            f.ratio() <= stability::FLICKER_TARGET && mcr(k) <= stability::FLICKER_MAX_CHANGE_TARGET,
+            "{k}: {} (max-change ratio {})",
+            f.ratio(),
+            mcr(k)
+        );
+        assert_eq!(f.vs_complete.len(), s.frames, "{k}");
+        // The first frame is complete: the same rays as the full frame's, summed as k parts
+        // (so rounding only: measured 7e-8).
+        assert!(f.vs_complete[0] < 1e-5, "{k}: the first frame is complete ({})", f.vs_complete[0]);
+        // Within the target's 0.03 of the complete frames once converged, except the
+        // directional light here: this 20-frame sequence moves it 5× as far per frame as the
+        // run's 100 frames, and the complete image's own largest steps come at frames 15–17
+        // (its RSM blend's views change), which the animated mode follows over k frames
+        // (measured here 0.041 at frame 16, 0.028 by frame 19; the full run 0.013).
+        let bound = if k.ends_with("directional") { 0.05 } else { stability::ANIMATED_TOLERANCE };
+        let e = stability::converged_error(&f.vs_complete);
+        assert!(e > 0.0 && e <= bound, "{k}: {e} against the complete frames");
+    }
+    assert!(v.iter().filter(|f| !f.key.contains("animated")).all(|f| f.vs_complete.is_empty()));
 
     // The camera moving: the fitted grid never moves (one grid for all frames), the
     // cascades move only after the camera moved more than one of their cells (hysteresis),
@@ -491,4 +517,22 @@ fn the_path_traced_change_is_not_monte_carlo_noise() {
     };
     let (lo, hi) = (c(8), c(64));
     assert!(lo > 0.0 && (lo / hi - 1.0).abs() <= 0.35, "reference change {lo} at 8 spp vs {hi} at 64");
+}
+
+#[test]
+fn the_animated_mode_recovers_from_a_jump_within_30_frames() {
+    // The spot jumps by a quarter of the box; each frame's image against the complete
+    // frame's (measured here, 16 cells: within 0.03 after 12 frames, from frame 15 on
+    // 9.2e-8, the complete frame's summation order; the full run, 32 cells: 14 frames).
+    let s = stability::FlickerSettings { image: 32, cells: 16, rsm: 256, ..Default::default() };
+    let e = stability::animated_jump(&common::cornell(), Device::Cpu, s).unwrap();
+    eprintln!("after the jump: {:?}", e.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>());
+    assert_eq!(e.len(), stability::ANIMATED_JUMP.1);
+    assert!(e[0] > 0.1, "the jump must show: {}", e[0]);
+    let n = stability::frames_to_converge(&e).expect("converges");
+    assert!(n > 1 && n <= 30, "{n} frames to converge");
+    assert!(e[3 * stability::ANIMATED_TEMPORAL as usize..].iter().all(|&x| x < 1e-6), "{e:?}");
+    assert_eq!(stability::frames_to_converge(&[0.5, 0.2, 0.01, 0.04, 0.02]), Some(5));
+    assert_eq!(stability::frames_to_converge(&[0.5, 0.04]), None);
+    assert_eq!(stability::frames_to_converge(&[0.01]), Some(1));
 }

@@ -1,6 +1,7 @@
 //! Flicker of a slowly moving light: LPV frame-to-frame change against the path tracer's.
 
 use super::*;
+use crate::compare::compare_pixels;
 
 /// Settings of the flicker measurement.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -147,6 +148,9 @@ pub struct FlickerVariant {
     pub grid_move_frames: Vec<usize>,
     /// The transport of the LPV frames.
     pub transport: lpv::Transport,
+    /// The animated mode's variants ([`ANIMATED_TEMPORAL`]): every frame's image against
+    /// the complete frame's of the same light (relative L2); empty for the others.
+    pub vs_complete: Vec<f64>,
 }
 
 impl FlickerVariant {
@@ -165,6 +169,7 @@ struct LpvSeq {
     moved: Vec<usize>,
     at_moves: f64,
     changes: Vec<f64>,
+    vs_complete: Vec<f64>,
 }
 
 /// Position of the point light of the point flicker sequence relative to the scene's spot
@@ -182,6 +187,18 @@ pub const FLICKER_TARGET: f64 = 1.5;
 
 /// Target of the largest per-frame change over the reference's largest (issue 12).
 pub const FLICKER_MAX_CHANGE_TARGET: f64 = 3.0;
+
+/// The frames the animated mode spreads the gather over in `lpv stability`'s sequences
+/// ([`lpv::Config::temporal`]).
+pub const ANIMATED_TEMPORAL: u32 = 8;
+
+/// Relative L2 of an animated frame's image against the complete frame's within which the
+/// animated mode counts as converged (issue 25).
+pub const ANIMATED_TOLERANCE: f64 = 0.03;
+
+/// The animated mode's jump sequence: frames before the spot jumps, frames after, and the
+/// jump as a fraction of the scene's extent along x.
+pub const ANIMATED_JUMP: (usize, usize, f32) = (4, 40, 0.25);
 
 /// `scene` seen by `cam`, its lights replaced by `light`.
 fn with_light(scene: &Scene, cam: Camera, light: Light) -> Scene {
@@ -288,7 +305,31 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
             }
         }
         let at_moves = max_change_at(&imgs, &moved);
-        Ok(LpvSeq { change: change_stats(&imgs), distinct, moved, at_moves, changes: relative_changes(&imgs) })
+        Ok(LpvSeq {
+            change: change_stats(&imgs),
+            distinct,
+            moved,
+            at_moves,
+            changes: relative_changes(&imgs),
+            vs_complete: Vec::new(),
+        })
+    };
+    // The animated mode (Config::temporal = ANIMATED_TEMPORAL, its own pipeline from the
+    // first frame) on a sequence of lights: its images, and each against the complete
+    // frame's of the same light.
+    let animated_seq = |lights: &[Light]| -> Result<LpvSeq> {
+        let imgs = animated_images(scene, cam, &g, cfg, lights)?;
+        let (a, full): (Vec<_>, Vec<_>) = imgs.into_iter().unzip();
+        let vs_complete =
+            a.iter().zip(&full).map(|(x, y)| Ok(compare_pixels(x, y)?.relative_l2)).collect::<Result<_>>()?;
+        Ok(LpvSeq {
+            change: change_stats(&a),
+            distinct: a.len(),
+            moved: Vec::new(),
+            at_moves: 0.0,
+            changes: relative_changes(&a),
+            vs_complete,
+        })
     };
     let ref_seq = |lights: Vec<Light>| -> Result<(f64, f64)> {
         let imgs = lights
@@ -318,6 +359,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
             lpv_changes: q.changes,
             grid_move_frames: q.moved,
             transport,
+            vs_complete: q.vs_complete,
         })
     };
 
@@ -389,6 +431,26 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), on)?,
         rot_ref,
     );
+    // The animated mode on the three sequences the flicker targets name.
+    let animated_what = format!("the animated mode (temporal {ANIMATED_TEMPORAL})");
+    push(
+        "flicker_ratio_animated",
+        format!("spot moving along x, fitted grid, {animated_what}"),
+        animated_seq(&xs.iter().map(|&x| spot(x)).collect::<Vec<_>>())?,
+        spot_ref,
+    );
+    push(
+        "flicker_ratio_animated_directional",
+        format!("directional light rotating about y, fitted grid, {animated_what}"),
+        animated_seq(&angles.iter().map(|&a| dir(a)).collect::<Vec<_>>())?,
+        dir_ref,
+    );
+    push(
+        "flicker_ratio_animated_spot_rotating",
+        format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, {animated_what}"),
+        animated_seq(&tilts.iter().map(|&a| tilt(a)).collect::<Vec<_>>())?,
+        rot_ref,
+    );
     // Point light (the Cornell point scene's: the spot's position + (0.3, −0.4, 0.2), 3 W/sr)
     // moving along +x like the spot, with and without the blend.
     let pnt = |x: f32| Light::Point {
@@ -429,6 +491,82 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     );
     out.extend(flicker_camera_moving(scene, cfg, s)?);
     Ok(out)
+}
+
+/// A shaded camera image (one RGB per pixel).
+type Image = Vec<[f32; 3]>;
+
+/// The animated mode's images of `scene` seen by `cam` (G-buffer `g`) with each light of
+/// `lights` in turn (configuration `cfg` with [`ANIMATED_TEMPORAL`], one pipeline from the
+/// first frame), each beside the complete frame's of the same light (`cfg`, its own
+/// pipeline).
+fn animated_images(
+    scene: &Scene,
+    cam: Camera,
+    g: &crate::render::Gbuffer,
+    cfg: Config,
+    lights: &[Light],
+) -> Result<Vec<(Image, Image)>> {
+    let mut a = Lpv::with_tuning(Config { temporal: ANIMATED_TEMPORAL, ..cfg }, Tuning::default())?;
+    let mut full = Lpv::with_tuning(cfg, Tuning::default())?;
+    let off = cfg.transport.default_offset_cells();
+    lights
+        .iter()
+        .map(|&l| {
+            let sc = with_light(scene, cam, l);
+            Ok((crate::render::shade(g, &a.compute(&sc)?, off), crate::render::shade(g, &full.compute(&sc)?, off)))
+        })
+        .collect()
+}
+
+/// The animated mode after a jump of the light: the scene's spot held for
+/// [`ANIMATED_JUMP`]`.0` frames, then moved by `ANIMATED_JUMP.2` of the scene's extent along
+/// x and held for `ANIMATED_JUMP.1` frames; each frame's image against the complete frame's
+/// (relative L2), from the first frame after the jump.
+pub fn animated_jump(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<f64>> {
+    let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
+        return Err(Error::Config("the flicker scene's first light must be a spot".into()));
+    };
+    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
+    let cam = Camera { width: s.image, height: s.image, ..cam0 };
+    let (lo, hi) = scene.bounds();
+    let cfg = Config {
+        grid: GridPlacement::FitScene { cells: s.cells },
+        rsm_resolution: s.rsm,
+        steps: s.steps,
+        device,
+        transport: super::measured_transport(),
+        ..Config::default()
+    };
+    let (before, after, jump) = ANIMATED_JUMP;
+    let spot =
+        |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
+    let x1 = position.x + jump * (hi.x - lo.x);
+    let lights: Vec<Light> = (0..before + after).map(|k| spot(if k < before { position.x } else { x1 })).collect();
+    let g = crate::render::gbuffer(&with_light(scene, cam, lights[0]), None)?;
+    animated_images(scene, cam, &g, cfg, &lights)?
+        .iter()
+        .skip(before)
+        .map(|(a, f)| Ok(compare_pixels(a, f)?.relative_l2))
+        .collect()
+}
+
+/// The frames after a jump until the animated mode's image stays within
+/// [`ANIMATED_TOLERANCE`] of the complete frame's (`errors`: [`animated_jump`]'s; the
+/// first frame after the jump is 1), `None` if it never does.
+pub fn frames_to_converge(errors: &[f64]) -> Option<usize> {
+    let last_bad = errors.iter().rposition(|&e| e > ANIMATED_TOLERANCE);
+    match last_bad {
+        None => Some(1),
+        Some(i) if i + 1 < errors.len() => Some(i + 2),
+        Some(_) => None,
+    }
+}
+
+/// The largest of `errors` ([`FlickerVariant::vs_complete`]) once the animated mode has had
+/// `2·`[`ANIMATED_TEMPORAL`] frames.
+pub fn converged_error(errors: &[f64]) -> f64 {
+    errors.iter().skip(2 * ANIMATED_TEMPORAL as usize).copied().fold(0.0, f64::max)
 }
 
 /// The pops of a grid that moves against one that does not, over the same frames: the
@@ -555,6 +693,7 @@ pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> 
             lpv_changes: relative_changes(&imgs),
             grid_move_frames: moved,
             transport: c.transport,
+            vs_complete: Vec::new(),
         });
     }
     Ok(out)

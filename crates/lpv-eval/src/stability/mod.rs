@@ -274,6 +274,9 @@ pub struct Report {
     pub flicker_settings: FlickerSettings,
     /// Flicker variants (the first is the headline `flicker_ratio`).
     pub flicker: Vec<FlickerVariant>,
+    /// The animated mode after a jump of the light ([`animated_jump`]): each frame's image
+    /// against the complete frame's, from the first frame after the jump.
+    pub animated_jump: Vec<f64>,
 }
 
 /// Steps of the free single-VPL gain measurement: 20, so that no light reaches the 48³
@@ -315,6 +318,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
     let leak_reference =
         measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
     let flicker = flicker(cornell, main_device, flicker_settings)?;
+    let animated_jump = animated_jump(cornell, main_device, flicker_settings)?;
     Ok(Report {
         device: device_name,
         gain_free,
@@ -325,6 +329,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
         leak_reference,
         flicker_settings,
         flicker,
+        animated_jump,
     })
 }
 
@@ -439,7 +444,28 @@ impl Report {
                     "transport": v.transport.name()
                 }),
             );
+            if !v.vs_complete.is_empty() {
+                // The animated mode's image against the complete frame's, once converged.
+                m.insert(format!("{}_vs_complete", v.key), json!(converged_error(&v.vs_complete)));
+                if let Some(Value::Object(d)) = fd.get_mut(&v.key) {
+                    d.insert("vs_complete".into(), json!(v.vs_complete));
+                }
+            }
         }
+        m.insert(
+            "animated_frames_to_converge".into(),
+            frames_to_converge(&self.animated_jump).map_or(Value::Null, |n| json!(n)),
+        );
+        m.insert(
+            "animated".into(),
+            json!({
+                "temporal": ANIMATED_TEMPORAL,
+                "tolerance": ANIMATED_TOLERANCE,
+                "jump": {"frames_before": ANIMATED_JUMP.0, "frames_after": ANIMATED_JUMP.1,
+                         "fraction_of_extent": ANIMATED_JUMP.2},
+                "jump_vs_complete": self.animated_jump,
+            }),
+        );
         // The cascades' pops with the camera moving: the largest change of a frame where a
         // cascade moved over the fitted grid's change in that frame.
         let find = |k: &str| self.flicker.iter().find(|v| v.key == k);
