@@ -268,7 +268,7 @@ fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("sweep.csv");
     let row = |grid: u32, ms: f64, l2: f64, dirs: u32, rot: &str| {
-        format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot},off\n")
+        format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot},off,0.2\n")
     };
     std::fs::write(
         &csv,

@@ -397,7 +397,7 @@ pub fn against_reference(r: &Rendered, reference: &crate::image::RgbImage) -> Re
         )));
     }
     Ok(AgainstReference {
-        metrics: compare::compare_pixels(&r.rgb, &reference.rgb)?,
+        metrics: compare::compare_pixels(&r.rgb, &reference.rgb, r.width)?,
         by_cascade: compare::by_label(&r.cascade, &r.rgb, &reference.rgb),
         seam: compare::seam(&r.cascade, r.width as usize, &r.rgb, &reference.rgb),
     })

@@ -138,7 +138,8 @@ pub struct SweepRow {
     pub probes: bool,
     /// Median warm frame time, ms.
     pub ms: f64,
-    /// Error against the reference.
+    /// Error against the reference, with the share of blocks off
+    /// ([`Metrics::blocks_off`]; read from a `sweep.csv`: see [`read_csv`]).
     pub metrics: Metrics,
     /// On the Pareto front.
     pub pareto: bool,
@@ -326,6 +327,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     }
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
     let reference = cached_reference(scene, spec.ref_spp, spec.seed, dir)?;
+    let width = scene.camera.expect("cached_reference refuses a scene without a camera").width;
     // Every combination of the lists, the first list outermost (one axis a line); then the
     // values that do not apply fold into one configuration: the gather has no steps (the
     // first count), cascades and directions are the gather's (Config::validate refuses
@@ -416,7 +418,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         }
         drop(lpv);
         let img = shade(gb.as_ref().expect("set above"), &grid, c.transport.default_offset_cells());
-        let metrics = compare_pixels(&img, &reference)?;
+        let metrics = compare_pixels(&img, &reference, width)?;
         let gm = match sizes.iter().position(|&n| n == (cells, c.cascades)) {
             Some(k) => Some(compare_grids(&grid, &oracle_grids[k], None)?),
             None => None,
@@ -444,7 +446,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     for &spp in &spec.pt_spp {
         bar.set_message(format!("path tracer {spp} spp"));
         let r = render_reference(scene, spp, spec.seed ^ 0xA5A5_0000)?;
-        pt.push(PtRow { spp, ms: r.seconds * 1e3, metrics: compare_pixels(&r.rgb, &reference)? });
+        pt.push(PtRow { spp, ms: r.seconds * 1e3, metrics: compare_pixels(&r.rgb, &reference, width)? });
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -499,9 +501,11 @@ pub const GRID_PNG_FILE: &str = "pareto_grid.png";
 /// `grid_energy_ratio`) is empty without one and for the path tracer; `directions` is the
 /// gather directions per cell of the (finest) grid (0 for propagation), `rotation` on or
 /// off, `probes` whether the gather ran the probe hierarchy (on or off); `cascades`,
-/// `directions`, `rotation` and `probes` are empty for the path tracer.
+/// `directions`, `rotation` and `probes` are empty for the path tracer. `blocks_off`, the
+/// last column (appended 2026-12-25), is the share of 16-pixel blocks off by more than
+/// 30 % ([`Metrics::blocks_off`]), for both kinds of row.
 pub const CSV_HEADER: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
-     pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes";
+     pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off";
 
 fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let mut s = String::from(CSV_HEADER);
@@ -510,7 +514,7 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
     for r in rows {
         s += &format!(
-            "lpv,{},{},{},{},{},,{},{},{},{},{},{},{},{},{}\n",
+            "lpv,{},{},{},{},{},,{},{},{},{},{},{},{},{},{},{}\n",
             r.transport.name(),
             r.grid,
             r.steps,
@@ -524,11 +528,12 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
             r.cascades,
             r.directions,
             if r.rotation { "on" } else { "off" },
-            if r.probes { "on" } else { "off" }
+            if r.probes { "on" } else { "off" },
+            r.metrics.blocks_off
         );
     }
     for p in pt {
-        s += &format!("path_tracer,,,,,,{},{},{},,,,,,,\n", p.spp, p.ms, m(&p.metrics));
+        s += &format!("path_tracer,,,,,,{},{},{},,,,,,,,{}\n", p.spp, p.ms, m(&p.metrics), p.metrics.blocks_off);
     }
     let mut f = std::fs::File::create(path).map_err(io_err(path))?;
     f.write_all(s.as_bytes()).map_err(io_err(path))
@@ -750,22 +755,28 @@ pub enum Choice {
 }
 
 /// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`] ([`CSV_HEADER`]); the
-/// 19-column file of 2026-12-21 (no `probes` column: every gather row ran the full march)
-/// is read too. The shorter headers of sweeps written before 2026-12-21 (14, 16 or 17
-/// columns) are refused with a message to sweep again (CHANGELOG).
+/// 20-column file of 2026-12-24 (no `blocks_off` column) and the 19-column file of
+/// 2026-12-21 (no `probes` column either: every gather row ran the full march) are read
+/// too. The shorter headers of sweeps written before 2026-12-21 (14, 16 or 17 columns) are
+/// refused with a message to sweep again (CHANGELOG).
+///
+/// The file holds no pixel or block counts: the rows' `masked_pixels`, `pixels` and
+/// `blocks` are 0, and their `blocks_off` is NaN (not measured) from a file without the
+/// column.
 pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
     let text = std::fs::read_to_string(path).map_err(io_err(path))?;
     let bad = |line: usize, msg: &str| Error::Parse { path: path.to_owned(), line, msg: msg.to_string() };
     let mut lines = text.lines().enumerate();
     let fields = match lines.next() {
-        Some((_, h)) if h == CSV_HEADER => 20,
-        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",probes") => 19,
+        Some((_, h)) if h == CSV_HEADER => 21,
+        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",blocks_off") => 20,
+        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",probes,blocks_off") => 19,
         Some((_, h)) if CSV_HEADER.starts_with(h) && h.starts_with("kind,formulation,") => {
             let n = h.split(',').count();
             return Err(bad(
                 1,
                 &format!(
-                    "a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 20-column file"
+                    "a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 21-column file"
                 ),
             ));
         }
@@ -801,6 +812,9 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
             p99: num(12)?,
             masked_pixels: 0,
             pixels: 0,
+            // Absent from the older files: not measured.
+            blocks_off: opt(20)?.unwrap_or(f64::NAN),
+            blocks: 0,
         };
         rows.push(SweepRow {
             grid: num(2)? as u32,
@@ -851,8 +865,17 @@ mod tests {
     use super::*;
 
     fn row(ms: f64, err: f64) -> SweepRow {
-        let metrics =
-            Metrics { relative_l2: err, energy_ratio: 1.0, p50: 0.0, p90: 0.0, p99: 0.0, masked_pixels: 1, pixels: 1 };
+        let metrics = Metrics {
+            relative_l2: err,
+            energy_ratio: 1.0,
+            p50: 0.0,
+            p90: 0.0,
+            p99: 0.0,
+            masked_pixels: 1,
+            pixels: 1,
+            blocks_off: 0.25 * err,
+            blocks: 1,
+        };
         SweepRow {
             grid: 8,
             steps: 1,
@@ -899,35 +922,53 @@ mod tests {
         write_csv(&r, &[pt], &p).unwrap();
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with(&format!("{CSV_HEADER}\n")));
-        assert!(CSV_HEADER.ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes"));
-        // The path tracer's grid-space fields, and those of a row without an oracle, are empty.
-        assert!(text.lines().all(|l| l.split(',').count() == 20));
-        assert!(text.lines().last().unwrap().ends_with(",,,,,,,"));
+        assert!(CSV_HEADER
+            .ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off"));
+        // The path tracer's grid-space fields, and those of a row without an oracle, are
+        // empty; its share of blocks off is the last field, as the LPV rows'.
+        assert!(text.lines().all(|l| l.split(',').count() == 21));
+        assert!(text.lines().last().unwrap().ends_with(",,,,,,,0.225"), "{text}");
         assert!(
-            text.lines().nth(1).unwrap().ends_with(",1,64,on,off")
-                && text.lines().nth(2).unwrap().ends_with(",3,128,off,on"),
+            text.lines().nth(1).unwrap().ends_with(",1,64,on,off,0.225")
+                && text.lines().nth(2).unwrap().ends_with(",3,128,off,on,0.3"),
             "{text}"
         );
         let back = read_csv(&p).unwrap();
         assert_eq!(
             back,
             r.iter()
-                .map(|r| SweepRow { metrics: Metrics { masked_pixels: 0, pixels: 0, ..r.metrics }, ..r.clone() })
+                .map(|r| SweepRow {
+                    metrics: Metrics { masked_pixels: 0, pixels: 0, blocks: 0, ..r.metrics },
+                    ..r.clone()
+                })
                 .collect::<Vec<_>>()
         );
         assert_eq!(
-            (back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto),
-            (1.0, 0.9, false, true)
+            (back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto, back[1].metrics.blocks_off),
+            (1.0, 0.9, false, true, 0.3)
         );
+        // The 20-column file of 2026-12-24 (before blocks_off) reads as before, its share
+        // of blocks off not measured (NaN).
+        let drop_last = |text: &str, k: usize| -> String {
+            text.lines().map(|l| format!("{}\n", l.rsplitn(k + 1, ',').last().unwrap())).collect()
+        };
+        let old20 = drop_last(&text, 1);
+        assert!(old20.starts_with(&format!("{}\n", CSV_HEADER.strip_suffix(",blocks_off").unwrap())));
+        std::fs::write(&p, old20).unwrap();
+        let back20 = read_csv(&p).unwrap();
+        assert!(back20.iter().all(|r| r.metrics.blocks_off.is_nan()));
+        let known = |rows: &[SweepRow]| {
+            rows.iter()
+                .map(|r| (r.ms, r.metrics.relative_l2, r.metrics.p99, r.probes, r.directions, r.grid_relative_l2))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(known(&back20), known(&back));
         // The 19-column file of 2026-12-21 reads as the full march.
-        let old: String = text
-            .lines()
-            .map(|l| format!("{}\n", l.strip_suffix(",probes").or(l.rsplit_once(',').map(|x| x.0)).unwrap_or(l)))
-            .collect();
-        std::fs::write(&p, old).unwrap();
+        std::fs::write(&p, drop_last(&text, 2)).unwrap();
         let back19 = read_csv(&p).unwrap();
         assert_eq!(back19.iter().map(|r| r.probes).collect::<Vec<_>>(), vec![false, false]);
         assert_eq!(back19.iter().map(|r| r.directions).collect::<Vec<_>>(), vec![64, 128]);
+        assert!(back19.iter().all(|r| r.metrics.blocks_off.is_nan()));
         // The shorter headers of older sweeps are refused with a message naming them.
         std::fs::write(
             &p,
@@ -936,13 +977,13 @@ mod tests {
         .unwrap();
         let e = read_csv(&p).unwrap_err().to_string();
         assert!(e.contains("14 columns") && e.contains("run lpv sweep again"), "{e}");
-        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,crytek2009,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off,off\n"))
+        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,crytek2009,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off,off,0\n"))
             .unwrap();
         assert!(read_csv(&p).unwrap_err().to_string().contains("removed"));
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(matches!(read_csv(&p), Err(Error::Parse { line: 1, .. })));
         std::fs::write(&p, format!("{CSV_HEADER}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true\n")).unwrap();
-        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 20-column header");
+        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 21-column header");
     }
 
     #[test]

@@ -63,7 +63,8 @@ fn rotated_directions_bring_few_directions_closer_to_the_converged_image() {
     let converged = frame(1024, false);
     let mut last = f64::INFINITY;
     for (d, gain) in [(16, 0.6), (32, 0.85)] {
-        let e = |rotation| lpv_eval::compare::compare_pixels(&frame(d, rotation), &converged).unwrap();
+        let width = scene.camera.unwrap().width;
+        let e = |rotation| lpv_eval::compare::compare_pixels(&frame(d, rotation), &converged, width).unwrap();
         let (plain, rotated) = (e(false), e(true));
         eprintln!(
             "{d} directions against 1024: plain {:.3} / {:.3}, rotated {:.3} / {:.3}",

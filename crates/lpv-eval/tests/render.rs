@@ -133,14 +133,17 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), lpv_eval::sweep::CSV_HEADER);
     // The cascades column was appended after the grid-space ones (an extension), then the
-    // directions, rotation and probes.
+    // directions, rotation, probes and the share of blocks off.
     assert!(csv
         .lines()
         .next()
         .unwrap()
-        .ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes"));
+        .ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off"));
     assert_eq!(csv.lines().count(), 1 + 12 + 2);
-    assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.ends_with(",,,")), "{csv}");
+    assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.contains(",,,,,,,")), "{csv}");
+    let share = |r: &lpv_eval::sweep::SweepRow| r.metrics.blocks_off;
+    assert!(r.rows.iter().all(|r| (0.0..=1.0).contains(&share(r)) && r.metrics.blocks > 0));
+    assert!(r.rows.iter().any(|r| share(r) > 0.0), "some configuration is off somewhere");
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
     assert_eq!(
         back.iter().map(|r| r.transport).collect::<Vec<_>>(),
@@ -150,6 +153,7 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
         rows.iter().map(|r| (r.grid_relative_l2, r.grid_energy_ratio)).collect::<Vec<_>>()
     };
     assert_eq!(grid_errs(&back), grid_errs(&r.rows));
+    assert_eq!(back.iter().map(share).collect::<Vec<_>>(), r.rows.iter().map(share).collect::<Vec<_>>());
     let chosen = lpv_eval::sweep::choose(&back, lpv_eval::sweep::Choice::Accurate).unwrap();
     let best = back.iter().map(|r| r.metrics.relative_l2).fold(f64::INFINITY, f64::min);
     assert_eq!(chosen.metrics.relative_l2, best, "accurate chooses the lowest error");
@@ -252,19 +256,19 @@ fn the_sweep_sweeps_gather_directions_and_their_rotation_where_they_apply() {
     assert_ne!(m(8, false, false), m(8, true, false), "the rotation must change the image");
     assert_ne!(m(32, false, false), m(32, false, true), "the probe hierarchy must change the image");
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
-    assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.ends_with(",1,8,on,off")), "{csv}");
-    assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.ends_with(",1,32,off,on")), "{csv}");
+    assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.contains(",1,8,on,off,")), "{csv}");
+    assert!(csv.lines().any(|l| l.starts_with("lpv,gather,8,") && l.contains(",1,32,off,on,")), "{csv}");
     let back = lpv_eval::sweep::read_csv(&dir.join("sweep.csv")).unwrap();
     assert_eq!(
         back.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation, r.probes)).collect::<Vec<_>>(),
         keys
     );
-    // A sweep written before the last three columns is refused with a message naming its width.
-    let old: String = csv.lines().map(|l| l.rsplitn(4, ',').nth(3).unwrap().to_string() + "\n").collect();
+    // A sweep written before the last four columns is refused with a message naming its width.
+    let old: String = csv.lines().map(|l| l.rsplitn(5, ',').nth(4).unwrap().to_string() + "\n").collect();
     std::fs::write(dir.join("old.csv"), old).unwrap();
     let e = lpv_eval::sweep::read_csv(&dir.join("old.csv")).unwrap_err().to_string();
     assert!(e.contains("17 columns") && e.contains("lpv sweep again"), "{e}");
-    let bad = csv.replacen(",1,8,on,off", ",1,8,yes,off", 1);
+    let bad = csv.replacen(",1,8,on,off,", ",1,8,yes,off,", 1);
     std::fs::write(dir.join("bad.csv"), bad).unwrap();
     let e = lpv_eval::sweep::read_csv(&dir.join("bad.csv")).unwrap_err().to_string();
     assert!(e.contains("rotation must be on or off"), "{e}");

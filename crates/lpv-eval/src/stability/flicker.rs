@@ -320,8 +320,11 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let animated_seq = |lights: &[Light]| -> Result<LpvSeq> {
         let imgs = animated_images(scene, cam, &g, cfg, lights)?;
         let (a, full): (Vec<_>, Vec<_>) = imgs.into_iter().unzip();
-        let vs_complete =
-            a.iter().zip(&full).map(|(x, y)| Ok(compare_pixels(x, y)?.relative_l2)).collect::<Result<_>>()?;
+        let vs_complete = a
+            .iter()
+            .zip(&full)
+            .map(|(x, y)| Ok(compare_pixels(x, y, cam.width)?.relative_l2))
+            .collect::<Result<_>>()?;
         Ok(LpvSeq {
             change: change_stats(&a),
             distinct: a.len(),
@@ -547,7 +550,7 @@ pub fn animated_jump(scene: &Scene, device: Device, s: FlickerSettings) -> Resul
     animated_images(scene, cam, &g, cfg, &lights)?
         .iter()
         .skip(before)
-        .map(|(a, f)| Ok(compare_pixels(a, f)?.relative_l2))
+        .map(|(a, f)| Ok(compare_pixels(a, f, cam.width)?.relative_l2))
         .collect()
 }
 
