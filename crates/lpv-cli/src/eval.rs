@@ -66,7 +66,8 @@ pub(crate) struct CompareArgs {
     /// The reference (EXR with R, G, B).
     #[arg(value_name = "B.exr")]
     pub(crate) b: PathBuf,
-    /// Print the metrics as JSON.
+    /// Print the metrics as JSON (keys relative_l2, energy_ratio, p50, p90, p99,
+    /// masked_pixels, pixels, blocks_off, blocks).
     #[arg(long)]
     pub(crate) json: bool,
 }
@@ -233,10 +234,12 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
     if let Some(refp) = &a.reference {
         let cmp = lpv_eval::render::against_reference(&r, &lpv_eval::image::read_rgb_exr(refp)?)?;
         println!(
-            "against {}: relative L2 {:.5}, energy ratio {:.5}",
+            "against {}: relative L2 {:.5}, energy ratio {:.5}, blocks off by > 30 % {:.4} of {}",
             refp.display(),
             cmp.metrics.relative_l2,
-            cmp.metrics.energy_ratio
+            cmp.metrics.energy_ratio,
+            cmp.metrics.blocks_off,
+            cmp.metrics.blocks
         );
         let f = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.4}"));
         for c in &cmp.by_cascade {
@@ -281,6 +284,14 @@ pub(crate) fn run_compare(a: &CompareArgs) -> Result<()> {
             "per-pixel relative error (pixels > 1 % of the reference mean: {} of {}): p50 {:.4}  p90 {:.4}  p99 {:.4}",
             m.masked_pixels, m.pixels, m.p50, m.p90, m.p99
         );
+        println!(
+            "blocks off by > 30 % {:.4} ({} of {} blocks of {px}×{px} pixels whose reference mean luminance is at \
+             least 5 % of the image's)",
+            m.blocks_off,
+            (m.blocks_off * m.blocks as f64).round(),
+            m.blocks,
+            px = lpv_eval::compare::BLOCK_PIXELS
+        );
     }
     Ok(())
 }
@@ -306,13 +317,17 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
     };
     let r = lpv_eval::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
     println!("device: {}; camera G-buffer {:.1} ms (not in the frame times)", r.device, r.gbuffer_ms);
-    println!("Pareto front (median warm frame ms, relative L2, energy ratio, grid relative L2 vs oracle):");
+    println!(
+        "Pareto front (median warm frame ms, relative L2, energy ratio, share of blocks off by > 30 %, grid \
+         relative L2 vs oracle):"
+    );
     let mut front: Vec<_> = r.rows.iter().filter(|r| r.pareto).collect();
     front.sort_by(|x, y| x.ms.total_cmp(&y.ms));
     for f in front {
         let g = f.grid_relative_l2.map_or(String::new(), |x| format!("  grid L2 {x:.4}"));
         println!(
-            "  {:<11} grid {:>3}{}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}{g}",
+            "  {:<11} grid {:>3}{}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}  \
+             blocks off {:.3}{g}",
             f.transport.name(),
             f.grid,
             if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
@@ -331,7 +346,8 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
             if f.occlusion { "on" } else { "off" },
             f.ms,
             f.metrics.relative_l2,
-            f.metrics.energy_ratio
+            f.metrics.energy_ratio,
+            f.metrics.blocks_off
         );
     }
     for o in &r.oracles {

@@ -44,7 +44,8 @@ enum Command {
     /// DIR/indirect.exr (RGB f32, W/m²/sr), DIR/indirect.png (preview) and DIR/render.json.
     Render(RenderArgs),
     /// Compares estimate A with reference B: relative L2, energy ratio, percentiles of the
-    /// per-pixel relative error.
+    /// per-pixel relative error, and the share of 16×16-pixel blocks whose mean luminance
+    /// is off by more than 30 % (among the blocks at least 5 % as bright as the image).
     Compare(CompareArgs),
     /// Times every configuration of a grid × steps × RSM × occlusion sweep and compares its
     /// camera image with a cached path-traced reference: writes DIR/sweep.csv,

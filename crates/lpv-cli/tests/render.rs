@@ -60,8 +60,19 @@ fn render_reference_and_compare_clis() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(m["relative_l2"].as_f64().unwrap() > 0.0 && m["energy_ratio"].as_f64().unwrap() > 0.0);
+    let keys = ["relative_l2", "energy_ratio", "p50", "p90", "p99", "masked_pixels", "pixels", "blocks_off", "blocks"];
+    let mut got: Vec<&str> = m.as_object().unwrap().keys().map(String::as_str).collect();
+    got.sort_unstable();
+    let mut want = keys.to_vec();
+    want.sort_unstable();
+    assert_eq!(got, want, "{m}");
+    // 256 × 256 pixels: 16 × 16 blocks, some too dim to count; a 2-spp reference is off in some.
+    let blocks = m["blocks"].as_u64().unwrap();
+    assert!((1..=256).contains(&blocks) && (0.0..=1.0).contains(&m["blocks_off"].as_f64().unwrap()), "{m}");
     let o = lpv(&[s("compare"), ea.as_os_str(), ea.as_os_str()]);
-    assert!(String::from_utf8_lossy(&o.stdout).contains("relative L2    0.00000"));
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("relative L2    0.00000"), "{text}");
+    assert!(text.contains("blocks off by > 30 % 0.0000 (0 of "), "{text}");
     // Bad input: a missing file is a clear error naming it; so is a bad spp.
     let o = lpv(&[s("compare"), out.join("nope.exr").as_os_str(), eb.as_os_str()]);
     assert_eq!(o.status.code(), Some(1));
