@@ -8,8 +8,9 @@
 //! configuration `S/renders/NN-NAME/` holding `indirect.exr` and `render.json` (`lpv
 //! render`), `compare.json` (`lpv compare --json`), `label.txt` (the table's row label) and
 //! `grid/grid.json` (`lpv grid --repeat`: the median warm frame); the first row (`00-…`) is
-//! the default configuration, the one the README's picture and caption show. A missing
-//! input leaves its tables as they are and says so; a missing marker is an error naming the
+//! the default configuration, the one the README's picture and caption show. A
+//! `compare.json` without `blocks_off` (measured before that metric) shows "—" in its
+//! column. A missing input leaves its tables as they are and says so; a missing marker is an error naming the
 //! file. [`BLOCKS`] lists every block it writes.
 
 use crate::image::{preview_exposure, read_rgb_exr, srgb, write_png_rgb8, RgbImage};
@@ -112,6 +113,12 @@ fn num(v: &Value, digits: usize) -> String {
     v.as_f64().map_or("—".into(), |x| format!("{x:.digits$}"))
 }
 
+/// `compare.json`'s share of blocks off as a percentage; "—" where absent (measured before
+/// the metric) or not a number.
+fn blocks_off(compare: &Value) -> String {
+    compare["blocks_off"].as_f64().filter(|x| x.is_finite()).map_or("—".into(), |x| format!("{:.1} %", 100.0 * x))
+}
+
 /// "Measured on … by scripts/report.sh" line of every generated table.
 fn provenance(bench: Option<&Value>) -> String {
     let (cpu, threads) = bench.map_or(("this machine".to_string(), String::new()), |b| {
@@ -125,8 +132,9 @@ fn provenance(bench: Option<&Value>) -> String {
 
 fn accuracy_table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "| configuration | grid dims | steps | relative L2 | energy ratio | p50 | p90 | frame ms | × yardstick |\n\
-         |---|---|---|---|---|---|---|---|---|\n",
+        "| configuration | grid dims | steps | relative L2 | energy ratio | blocks off | p50 | p90 | frame ms | × yardstick \
+         |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
     );
     let y = yardstick_ms(rows);
     for r in rows {
@@ -135,11 +143,12 @@ fn accuracy_table(rows: &[Row]) -> String {
             .as_array()
             .map_or("—".into(), |d| d.iter().map(|v| v.to_string()).collect::<Vec<_>>().join("×"));
         s += &format!(
-            "| {} | {dims} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {dims} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             r.label,
             if st["formulation"] == "gather" { "—".to_string() } else { st["steps"].to_string() },
             num(&c["relative_l2"], 3),
             num(&c["energy_ratio"], 3),
+            blocks_off(c),
             num(&c["p50"], 2),
             num(&c["p90"], 2),
             r.frame_ms(),
