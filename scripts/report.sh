@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Regenerates the documentation's figures from the CLI: measures into out/report/ (not
-# committed), then `lpv report` writes docs/img/cornell_compare.png and the tables between
+# committed), then `lpv report` writes docs/img/cornell_compare.png,
+# docs/img/cornell_directional_compare.png and the tables between
 # the report:begin/end markers of README.md and docs/*.md, and the sweep's charts are copied
 # to docs/img/. Every table says the machine and date it comes from. It prints its own run
 # time (about ten minutes on a 2-core machine with the conference room present);
@@ -15,7 +16,7 @@ QUICK=${REPORT_QUICK:-0}
 mkdir -p "$OUT" docs/img
 start=$(date +%s)
 
-if [ "$QUICK" = 1 ]; then CORNELL_SPP=256; CONF_SPP=64; else CORNELL_SPP=4096; CONF_SPP=1024; fi
+if [ "$QUICK" = 1 ]; then CORNELL_SPP=256; CONF_SPP=64; ORACLE_RAYS=256; else CORNELL_SPP=4096; CONF_SPP=1024; ORACLE_RAYS=5184; fi
 
 # One scene: a cached reference, then one lpv render + lpv compare per configuration.
 # Arguments: NAME SCENE SPP, then "LABEL|ARGS" rows (the first is the default).
@@ -43,6 +44,23 @@ measure_scene() {
     done
 }
 
+# One more row of a measured scene: the exact 2-band grid (`lpv oracle`, the default's
+# placement) shaded by `lpv render --from-grid` as the default's grid is, then compared.
+# No frame time (no grid/): the report shows "—". Arguments: NAME SCENE RAYS.
+measure_oracle() {
+    local name=$1 scene=$2 rays=$3
+    local dir="$OUT/$name" i rdir label
+    "$LPV" oracle "$scene" --out "$dir/oracle" --rays "$rays" > "$dir/oracle.log"
+    i=$(find "$dir/renders" -mindepth 1 -maxdepth 1 -type d | wc -l)
+    label="exact 2-band grid (\`lpv oracle\`, $rays rays per cell) read the same way"
+    rdir=$(printf '%s/renders/%02d-oracle' "$dir" "$i")
+    mkdir -p "$rdir"
+    "$LPV" render "$scene" --out "$rdir" --from-grid "$dir/oracle" > "$rdir/render.log"
+    "$LPV" compare "$rdir/indirect.exr" "$dir/reference/reference.exr" --json > "$rdir/compare.json"
+    echo "$label" > "$rdir/label.txt"
+    echo "report: $name / $label: $(tr -d '\n ' < "$rdir/compare.json" | cut -c1-80)"
+}
+
 ROWS=(
     "default (balanced: gather's probe hierarchy, 32³, RSM 512, 32 directions)|"
     "\`--quality fast\` (probe hierarchy, 16³, RSM 256, 32 directions)|--quality fast"
@@ -59,6 +77,13 @@ ROWS=(
     "\`--quality fast --temporal 4\` (animated mode, fast)|--quality fast --temporal 4"
 )
 measure_scene cornell scenes/cornell_spot.json "$CORNELL_SPP" "${ROWS[@]}"
+# Surfaces by light type (issue 26): the same box lit by a point and a directional light,
+# the default and the yardstick; for all three lights the oracle's grid read the same way.
+measure_scene cornell_point scenes/cornell_point.json "$CORNELL_SPP" "${ROWS[0]}" "${ROWS[2]}"
+measure_scene cornell_directional scenes/cornell_directional.json "$CORNELL_SPP" "${ROWS[0]}" "${ROWS[2]}"
+measure_oracle cornell scenes/cornell_spot.json "$ORACLE_RAYS"
+measure_oracle cornell_point scenes/cornell_point.json "$ORACLE_RAYS"
+measure_oracle cornell_directional scenes/cornell_directional.json "$ORACLE_RAYS"
 for big in conference dabrovic_sponza; do
     name=${big#dabrovic_}
     if [ -f "../shared/scenes/${big}_spot.json" ]; then

@@ -1,17 +1,21 @@
 //! `lpv report DIR`: turns what `scripts/report.sh` measured into the documentation's
-//! figures — `docs/img/cornell_compare.png` and the tables between marker comments
-//! (`<!-- report:begin NAME -->` … `<!-- report:end NAME -->`) in `README.md` and `docs/`.
+//! figures — `docs/img/cornell_compare.png`, `docs/img/cornell_directional_compare.png` and
+//! the tables between marker comments (`<!-- report:begin NAME -->` …
+//! `<!-- report:end NAME -->`) in `README.md` and `docs/`.
 //!
 //! It measures nothing itself: it reads, under `DIR`, `bench.json` (`lpv bench --json`),
 //! `stability/stability.json` (`lpv stability`), `sweep/sweep.csv` (`lpv sweep`) and, per
-//! scene `S` (`cornell`, `conference`, `sponza`), `S/reference/reference.json` and one directory per
+//! scene `S` ([`SCENES`]: `cornell`, `conference`, `sponza` in the accuracy tables;
+//! [`SURFACE_SCENES`]: `cornell`, `cornell_point`, `cornell_directional` in the table of
+//! surfaces by light type), `S/reference/reference.json` and one directory per
 //! configuration `S/renders/NN-NAME/` holding `indirect.exr` and `render.json` (`lpv
 //! render`), `compare.json` (`lpv compare --json`), `label.txt` (the table's row label) and
-//! `grid/grid.json` (`lpv grid --repeat`: the median warm frame); the first row (`00-…`) is
-//! the default configuration, the one the README's picture and caption show. A
+//! `grid/grid.json` (`lpv grid --repeat`: the median warm frame; absent for a grid read
+//! with `--from-grid`, e.g. the oracle's, which has no frame time); the first row (`00-…`)
+//! is the default configuration, the one the pictures and the README's caption show. A
 //! `compare.json` without `blocks_off` (measured before that metric) shows "—" in its
-//! column. A missing input leaves its tables as they are and says so; a missing marker is an error naming the
-//! file. [`BLOCKS`] lists every block it writes.
+//! column. A missing input leaves its tables as they are and says so; a missing marker is
+//! an error naming the file. [`BLOCKS`] lists every block it writes.
 
 use crate::image::{preview_exposure, read_rgb_exr, srgb, write_png_rgb8, RgbImage};
 use lpv::error::{Error, Result};
@@ -21,12 +25,23 @@ use std::path::{Path, PathBuf};
 /// Width in pixels of the gap between the two images of the comparison picture.
 const GAP: u32 = 4;
 
+/// The scenes of the accuracy tables (and the README's headline), the directory names under
+/// `DIR`: the Cornell box with its spot light, the conference room, Dabrovic Sponza.
+pub const SCENES: [&str; 3] = ["cornell", "conference", "sponza"];
+
+/// The scenes of the table of surfaces by light type (issue 26), with their light: the
+/// Cornell box lit by its spot (`scenes/cornell_spot.json`), a point light
+/// (`cornell_point.json`) and a directional light (`cornell_directional.json`).
+pub const SURFACE_SCENES: [(&str, &str); 3] =
+    [("cornell", "spot"), ("cornell_point", "point"), ("cornell_directional", "directional")];
+
 /// Every marker block `lpv report` writes, as `(file, block)`.
-pub const BLOCKS: [(&str, &str); 10] = [
+pub const BLOCKS: [(&str, &str); 11] = [
     ("README.md", "picture-caption"),
     ("README.md", "headline"),
     ("docs/ACCURACY.md", "accuracy-table"),
     ("docs/ACCURACY.md", "sweep-front"),
+    ("docs/ACCURACY.md", "surfaces"),
     ("docs/PERFORMANCE.md", "bench-device"),
     ("docs/PERFORMANCE.md", "bench-table"),
     ("docs/PERFORMANCE.md", "bench-scaling"),
@@ -69,6 +84,12 @@ impl Row {
     /// The median warm frame (ms, `lpv grid --repeat`'s total).
     fn frame_ms(&self) -> String {
         self.frame.as_ref().map_or("—".into(), |g| num(&g["stats"]["timings_ms"]["total"], 1))
+    }
+
+    /// Whether the grid was read from a directory (`lpv render --from-grid`, e.g. the
+    /// oracle's) rather than computed: no frame time, no steps.
+    fn grid_read(&self) -> bool {
+        self.render["grid_source"] == "from_grid"
     }
 
     /// The frame over the yardstick's `y` (ms, [`yardstick_ms`]) of the same run.
@@ -145,7 +166,7 @@ fn accuracy_table(rows: &[Row]) -> String {
         s += &format!(
             "| {} | {dims} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             r.label,
-            if st["formulation"] == "gather" { "—".to_string() } else { st["steps"].to_string() },
+            if st["formulation"] == "gather" || r.grid_read() { "—".to_string() } else { st["steps"].to_string() },
             num(&c["relative_l2"], 3),
             num(&c["energy_ratio"], 3),
             blocks_off(c),
@@ -175,6 +196,30 @@ fn headline(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
                 r.frame_ms(),
                 r.over(y)
             );
+        }
+    }
+    s
+}
+
+/// The table of surfaces by light type (issue 26): per scene of [`SURFACE_SCENES`] with
+/// rows, its default (the first row), the yardstick and the grids read from a directory
+/// (the oracle's).
+fn surfaces(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
+    let mut s = String::from(
+        "| scene | light | configuration | relative L2 | energy ratio | blocks off |\n|---|---|---|---|---|---|\n",
+    );
+    for (name, rows, _) in scenes {
+        let light = SURFACE_SCENES.iter().find(|(n, _)| n == name).map_or("?", |(_, l)| l);
+        for (i, r) in rows.iter().enumerate() {
+            if i == 0 || r.label.contains("yardstick") || r.grid_read() {
+                s += &format!(
+                    "| {name} | {light} | {} | {} | {} | {} |\n",
+                    r.label,
+                    num(&r.compare["relative_l2"], 3),
+                    num(&r.compare["energy_ratio"], 3),
+                    blocks_off(&r.compare)
+                );
+            }
         }
     }
     s
@@ -336,10 +381,10 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
     let mut log = Vec::new();
     let bench = read_json(&dir.join("bench.json"));
     let stability = read_json(&dir.join("stability/stability.json"));
-    let scenes: Vec<(&str, Vec<Row>, Option<Value>)> = ["cornell", "conference", "sponza"]
-        .iter()
-        .map(|&s| (s, rows(&dir.join(s)), read_json(&dir.join(s).join("reference/reference.json"))))
-        .collect();
+    let measured = |s: &'static str| (s, rows(&dir.join(s)), read_json(&dir.join(s).join("reference/reference.json")));
+    let scenes: Vec<(&str, Vec<Row>, Option<Value>)> = SCENES.iter().map(|&s| measured(s)).collect();
+    let surface_scenes: Vec<(&str, Vec<Row>, Option<Value>)> =
+        SURFACE_SCENES.iter().map(|&(s, _)| measured(s)).filter(|(_, r, _)| !r.is_empty()).collect();
     let prov = provenance(bench.as_ref());
     let mut blocks: Vec<(&str, &str, String)> = Vec::new();
     let with_prov = |t: String| format!("{t}\n{prov}");
@@ -365,6 +410,12 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
         }
     } else {
         log.push(format!("no renders under {}: accuracy tables left as they are", dir.display()));
+    }
+    if surface_scenes.is_empty() {
+        log.push(format!("no Cornell renders under {}: the surfaces table left as it is", dir.display()));
+    } else {
+        let t = format!("{}\n{}", surfaces(&surface_scenes), references(&surface_scenes));
+        blocks.push(("docs/ACCURACY.md", "surfaces", with_prov(t)));
     }
     match crate::sweep::read_csv(&dir.join("sweep").join(crate::sweep::CSV_FILE)) {
         Ok(rows) if !rows.is_empty() => blocks.push(("docs/ACCURACY.md", "sweep-front", with_prov(sweep_front(&rows)))),
@@ -400,13 +451,16 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
         std::fs::write(&path, new).map_err(|source| Error::Io { path: path.clone(), source })?;
         log.push(format!("{file}: {name}"));
     }
-    let ref_exr = dir.join("cornell/reference/reference.exr");
-    if let (true, Some(first)) = (ref_exr.exists(), scenes[0].1.first()) {
-        let lpv_exr = first.dir.join("indirect.exr");
-        let img = repo.join("docs/img/cornell_compare.png");
-        std::fs::create_dir_all(img.parent().unwrap()).map_err(|source| Error::Io { path: img.clone(), source })?;
-        side_by_side(&read_rgb_exr(&ref_exr)?, &read_rgb_exr(&lpv_exr)?, &img)?;
-        log.push(format!("{}", img.display()));
+    // The pictures: each scene's path tracer beside its default render.
+    let directional = surface_scenes.iter().find(|(n, _, _)| *n == "cornell_directional");
+    for (name, rows) in [("cornell", Some(&scenes[0].1)), ("cornell_directional", directional.map(|s| &s.1))] {
+        let ref_exr = dir.join(name).join("reference/reference.exr");
+        if let (true, Some(first)) = (ref_exr.exists(), rows.and_then(|r| r.first())) {
+            let img = repo.join(format!("docs/img/{name}_compare.png"));
+            std::fs::create_dir_all(img.parent().unwrap()).map_err(|source| Error::Io { path: img.clone(), source })?;
+            side_by_side(&read_rgb_exr(&ref_exr)?, &read_rgb_exr(&first.dir.join("indirect.exr"))?, &img)?;
+            log.push(format!("{}", img.display()));
+        }
     }
     Ok(log)
 }

@@ -68,12 +68,103 @@ fn a_full_measurement_directory_fills_every_block() {
         lpv_eval::sweep::CSV_HEADER
     );
     write(&m.join("sweep/sweep.csv"), &csv);
+    measure_light_variants(&m);
     let log = run(&m, &repo).unwrap();
     for (file, block) in BLOCKS {
         assert!(log.contains(&format!("{file}: {block}")), "{file}: {block} not written: {log:?}");
-        let text = std::fs::read_to_string(repo.join(file)).unwrap();
-        let inside = text.split(&format!("<!-- report:begin {block} -->")).nth(1).unwrap();
-        let inside = inside.split(&format!("<!-- report:end {block} -->")).next().unwrap();
+        let inside = block_text(&repo, file, block);
         assert!(inside.trim().len() > 20, "{file}: {block} is empty: {inside:?}");
     }
+}
+
+fn block_text(repo: &Path, file: &str, block: &str) -> String {
+    let text = std::fs::read_to_string(repo.join(file)).unwrap();
+    let inside = text.split(&format!("<!-- report:begin {block} -->")).nth(1).unwrap();
+    inside.split(&format!("<!-- report:end {block} -->")).next().unwrap().to_string()
+}
+
+/// One row directory of a measured scene: `frame_ms` None for a grid read with
+/// `--from-grid` (no `grid/grid.json`).
+fn render_row(dir: &Path, label: &str, compare: serde_json::Value, frame_ms: Option<f64>) {
+    write(&dir.join("label.txt"), label);
+    let from_grid = frame_ms.is_none();
+    let render = json!({"settings": {"formulation": "gather", "steps": 64}, "grid_dims": [32, 32, 32],
+                        "grid_source": if from_grid { "from_grid" } else { "computed" }});
+    write(&dir.join("render.json"), &render.to_string());
+    write(&dir.join("compare.json"), &compare.to_string());
+    if let Some(ms) = frame_ms {
+        write(&dir.join("grid/grid.json"), &json!({"stats": {"timings_ms": {"total": ms}}}).to_string());
+    }
+}
+
+/// The Cornell box under a point and a directional light (default and yardstick) and the
+/// oracle rows of all three lights, with the directional scene's images.
+fn measure_light_variants(m: &Path) {
+    for scene in ["cornell_point", "cornell_directional"] {
+        write(&m.join(scene).join("reference/reference.json"), &json!({"spp": 4096}).to_string());
+        let c = json!({"relative_l2": 0.3, "energy_ratio": 0.9, "blocks_off": 0.25, "blocks": 200});
+        render_row(&m.join(scene).join("renders/00-default"), "default", c.clone(), Some(20.0));
+        render_row(&m.join(scene).join("renders/01-yardstick"), "yardstick: classic", c, Some(10.0));
+    }
+    let i = std::fs::read_dir(m.join("cornell/renders")).unwrap().count();
+    for scene in ["cornell", "cornell_point", "cornell_directional"] {
+        let n = if scene == "cornell" { i } else { 2 };
+        let c = json!({"relative_l2": 0.1, "energy_ratio": 1.0, "blocks_off": 0.125, "blocks": 200});
+        render_row(&m.join(scene).join(format!("renders/{n:02}-oracle")), "exact grid read the same way", c, None);
+    }
+    let img = |v: f32| vec![[v, v, v]; 32 * 16];
+    let d = m.join("cornell_directional");
+    lpv_eval::image::write_rgb_exr(&d.join("reference/reference.exr"), 32, 16, &img(1.0)).unwrap();
+    lpv_eval::image::write_rgb_exr(&d.join("renders/00-default/indirect.exr"), 32, 16, &img(0.5)).unwrap();
+}
+
+#[test]
+fn oracle_rows_and_old_compare_files_keep_the_tables_whole() {
+    let repo = common::Scratch::new("report-repo-surfaces");
+    for (file, _) in BLOCKS {
+        write(&repo.join(file), &std::fs::read_to_string(common::repo().join(file)).unwrap());
+    }
+    let m = common::Scratch::new("report-measured-surfaces");
+    write(&m.join("cornell/reference/reference.json"), &json!({"spp": 4096}).to_string());
+    // A compare.json of before the blocks metric, the yardstick, then the oracle's rows.
+    let old = json!({"relative_l2": 0.2, "energy_ratio": 0.95, "p50": 0.1, "p90": 0.4});
+    render_row(&m.join("cornell/renders/00-default"), "default", old, Some(12.0));
+    let c = json!({"relative_l2": 0.4, "energy_ratio": 0.9, "blocks_off": 0.5, "blocks": 100});
+    render_row(&m.join("cornell/renders/01-yardstick"), "yardstick: classic LPV", c, Some(6.0));
+    measure_light_variants(&m);
+    let log = run(&m, &repo).unwrap();
+    let table = block_text(&repo, "docs/ACCURACY.md", "accuracy-table");
+    let line = |t: &str, start: &str| t.lines().find(|l| l.starts_with(start)).unwrap_or("").to_string();
+    assert!(table.contains("| relative L2 | energy ratio | blocks off | p50 |"), "{table}");
+    // The old compare.json: "—"; the frames over the yardstick's are still found.
+    assert_eq!(
+        line(&table, "| default |"),
+        "| default | 32×32×32 | — | 0.200 | 0.950 | — | 0.10 | 0.40 | 12.0 | 2.0× |"
+    );
+    assert!(line(&table, "| yardstick").ends_with("| 50.0 % | — | — | 6.0 | 1.0× |"), "{table}");
+    // The oracle's row: no steps, no frame time, no ratio.
+    assert_eq!(
+        line(&table, "| exact grid"),
+        "| exact grid read the same way | 32×32×32 | — | 0.100 | 1.000 | 12.5 % | — | — | — | — |"
+    );
+    let surfaces = block_text(&repo, "docs/ACCURACY.md", "surfaces");
+    assert!(surfaces.contains("| scene | light | configuration | relative L2 | energy ratio | blocks off |"));
+    for scene in ["| cornell | spot |", "| cornell_point | point |", "| cornell_directional | directional |"] {
+        // The default, the yardstick and the oracle per light.
+        assert_eq!(surfaces.lines().filter(|l| l.starts_with(scene)).count(), 3, "{scene}: {surfaces}");
+    }
+    assert!(surfaces
+        .contains("| cornell_directional | directional | exact grid read the same way | 0.100 | 1.000 | 12.5 % |"));
+    assert!(surfaces.contains("*Measured "), "{surfaces}");
+    // The directional light's picture: the two 32 × 16 images side by side.
+    let png = repo.join("docs/img/cornell_directional_compare.png");
+    assert!(log.iter().any(|l| l.ends_with("cornell_directional_compare.png")), "{log:?}");
+    let (w, h) = png_size(&png);
+    assert_eq!((w, h), (2 * 32 + 4, 16));
+}
+
+fn png_size(path: &Path) -> (u32, u32) {
+    let d = png::Decoder::new(std::fs::File::open(path).unwrap());
+    let r = d.read_info().unwrap();
+    (r.info().width, r.info().height)
 }
