@@ -4,11 +4,8 @@
 # docs/img/cornell_directional_compare.png and the tables between
 # the report:begin/end markers of README.md and docs/*.md, and the sweep's charts are copied
 # to docs/img/. Every table says the machine and date it comes from. It prints its own run
-# time (about ten minutes on a 2-core machine with the conference room present, before the
-# Cornell light variants and oracles of issue 26, estimated to add two to three minutes: two
-# more 4096-spp references, cached, and three 5184-ray oracles of about 20 s each);
-# REPORT_QUICK=1 cuts the reference samples, the oracles' rays and the sweep to a smoke
-# test (figures noisier; 338 s on the 2-core machine, 2026-12-24).
+# time; REPORT_QUICK=1 cuts the reference samples, the oracles' rays and the sweep to a
+# smoke test (figures noisier).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
