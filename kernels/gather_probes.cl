@@ -24,7 +24,8 @@
 //        weighted by their band-0 weights (∝ solid angle), and this probe's visibility
 //        along it, the transmittance of its own ray there over 0..lo:
 //        [(probe·ndir/4 + d/4)·4 + (r, g, b, v)]; or
-//   out (level 0): projected onto 2-band SH with the table's weights (12 floats per cell).
+//   out (level 0): projected onto 2-band SH with the table's weights (12 floats per cell),
+//        and with out2 (a 3-band grid) band 2 into out2 (15 per cell, [ch·5 + k − 4]).
 // Arguments as the march's (rec, moff, lofs, ldims: the record pyramid of a single grid,
 // corners 0), lvl (probe level), rl (record level), dirs and ndir (level lvl's table); the
 // rays of this launch are those of every stride-th group of directions from phase (the
@@ -46,7 +47,8 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
                            uint lvl, uint rl, __global const float* dirs, uint ndir, float from, float lo, float hi,
                            uint phase, uint stride, __global const uint* order, uint pphase, uint pstride,
                            __global float* paths,
-                           __global const float* fin, __global float* rout, __global float* out, uint ooff) {
+                           __global const float* fin, __global float* rout, __global float* out, __global float* out2,
+                           uint ooff) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 pd = ldims[lvl], rd = ldims[rl];
   // LANES consecutive probes of the level in row-major order (rows shorter than LANES
@@ -109,8 +111,10 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
       }
     }
   }
-  REALV acc[12];
+  int band2 = out2 != 0;
+  REALV acc[12], acc2[15];
   for (int k = 0; k < 12; k++) acc[k] = (REALV)(0.0f);
+  for (int k = 0; k < 15; k++) acc2[k] = (REALV)(0.0f);
   REALV ra0 = (REALV)(0.0f), ra1 = (REALV)(0.0f), ra2 = (REALV)(0.0f), rv = (REALV)(0.0f);
   float ws = 0.0f;
   __global const uint* fwd = (__global const uint*)fin;
@@ -149,12 +153,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
       l[2] = select(l[2], l[2] + t * (e2 / norm), tm);
     }
     if (out != 0) {
-      for (int k = 0; k < 4; k++) {
-        float w = dd[4 + k];
-        acc[k] += l[0] * w;
-        acc[4 + k] += l[1] * w;
-        acc[8 + k] += l[2] * w;
-      }
+      PROJECT_RAY(acc, acc2, l[0], l[1], l[2], dd, band2);
     } else {
       // This probe's visibility along the ray: its transmittance up to lo.
       REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
@@ -188,6 +187,10 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
     for (int k = 0; k < 12; k++) {
       STOREV(acc[k], tmp);
       for (int i = 0; i < n; i++) out[ooff + (size_t)(p0 + i) * 12 + k] = tmp[i];
+    }
+    for (int k = 0; band2 && k < 15; k++) {
+      STOREV(acc2[k], tmp);
+      for (int i = 0; i < n; i++) out2[(size_t)(p0 + i) * 15 + k] = tmp[i];
     }
   }
 }

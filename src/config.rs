@@ -206,10 +206,10 @@ pub struct Config {
     /// How light travels from the VPLs to the cells.
     pub transport: Transport,
     /// Directions each cell gathers along ([`Transport::Gather`]; 0: automatic,
-    /// [`Config::directions_for`]). With the probe hierarchy (a single grid with 2 bands,
+    /// [`Config::directions_for`]). With the probe hierarchy (a single grid,
     /// [`Config::probes`]) the cells' own directions near them, 8·4^k (8, 32, 128 or 512;
     /// automatic [`PROBE_DIRECTIONS`]), the coarser probes 4× and 16× that; otherwise (the
-    /// full march: cascades, 3 bands) a multiple of 8 up to [`MAX_GATHER_DIRECTIONS`],
+    /// full march: cascades, probes=off) a multiple of 8 up to [`MAX_GATHER_DIRECTIONS`],
     /// automatic [`DIRECTIONS_PER_CELL`] per cell of the grid's longest axis. The gather's
     /// cost grows linearly with it.
     pub directions: u32,
@@ -274,7 +274,7 @@ pub struct Tuning {
     /// step leaves the VPLs' own surfaces, which would otherwise shadow themselves).
     pub occlusion_first_step: bool,
     /// The gather runs the probe hierarchy (decision 0020) where it can ([`Config::probes`]:
-    /// one grid, 2 bands): every cell marches its own directions only to
+    /// one grid): every cell marches its own directions only to
     /// [`PROBE_BOUNDS`]`[0]` cells, and takes the light beyond from probes at the coarser
     /// levels' cell centres, interpolated, with 4× the directions per level. Off: every
     /// cell marches its rays to the grid's edge (the full march, the default before).
@@ -341,10 +341,9 @@ impl Config {
     }
 
     /// Whether the gather of this configuration with `t` runs the probe hierarchy
-    /// ([`Tuning::probes`]): a single grid with 2 bands; cascades and 3-band grids run the
-    /// full march.
+    /// ([`Tuning::probes`]): a single grid (2 or 3 bands); cascades run the full march.
     pub fn probes(&self, t: &Tuning) -> bool {
-        self.transport == Transport::Gather && t.probes && self.cascades == 1 && self.bands == 2
+        self.transport == Transport::Gather && t.probes && self.cascades == 1
     }
 
     /// The gather directions of a grid `spec` (one grid, or every cascade but the
@@ -483,6 +482,12 @@ impl Tuning {
                         .into(),
                 ));
             }
+            if config.temporal > 1 && config.bands == 3 {
+                return Err(Error::Config(format!(
+                    "temporal {} with 3 bands: the animated mode computes 2 bands",
+                    config.temporal
+                )));
+            }
             let d0 = if config.directions == 0 { PROBE_DIRECTIONS } else { config.directions };
             if config.temporal > d0 {
                 return Err(Error::Config(format!(
@@ -501,7 +506,7 @@ impl Tuning {
         if config.temporal > 1 && !config.probes(self) {
             return Err(Error::Config(format!(
                 "temporal {}: the animated mode spreads the gather's probe hierarchy over frames (the gather of one \
-                 grid with 2 bands, probes=on)",
+                 grid, probes=on)",
                 config.temporal
             )));
         }

@@ -47,7 +47,7 @@ pub struct GatherParams {
     /// pyramid (what the merged far field's ramp is tested on).
     pub footprint_planes: bool,
     /// Run the probe hierarchy ([`crate::Config::probes`], `kernels/gather_probes.cl`,
-    /// decision 0020) instead of the full march: one grid, 2 bands, [`PROBE_LEVELS`]
+    /// decision 0020) instead of the full march: one grid (2 or 3 bands), [`PROBE_LEVELS`]
     /// pyramid levels, [`GatherParams::directions`] one of [`crate::config::PROBE_TABLES`].
     pub probes: bool,
     /// With the probe hierarchy, the frames its rays are spread over
@@ -700,6 +700,7 @@ kernel_args! {
         fin: Option<&'a Buffer<f32>>,
         rout: Option<&'a Buffer<f32>>,
         out: Option<&'a Buffer<f32>>,
+        out2: Option<&'a Buffer<f32>>,
         ooff: u32,
     }
 }
@@ -951,7 +952,8 @@ impl ClGather {
 
     /// Enqueues the probe hierarchy ([`GatherParams::probes`]) after the packed records,
     /// coarsest level first, each level reading the next coarser one's far field; level 0
-    /// writes the radiance SH grid into `out`. With `temporal` k > 1 (the animated mode)
+    /// writes the radiance SH grid into `out.0` (and band 2 into `out.1`, a 3-band grid;
+    /// complete frames only). With `temporal` k > 1 (the animated mode)
     /// every frame after the first computes the k-th part of the rays and paths
     /// ([`ProbeSchedule`]), level 0 into its partial grid, and `out` is the sum of
     /// the k partial grids; the twin: `cpu::probes::gather_probes`.
@@ -960,11 +962,14 @@ impl ClGather {
         cl: &Cl,
         b: &GatherBuffers,
         moff: u32,
-        out: &Buffer<f32>,
+        (out, out2): (&Buffer<f32>, Option<&Buffer<f32>>),
         temporal: u32,
         ev: &mut StageEvents,
     ) -> Result<()> {
         use ProbeSchedule as Schedule;
+        if out2.is_some() && temporal > 1 {
+            return Err(crate::Error::Config("gather: the animated mode computes 2 bands".into()));
+        }
         let t = &b.tables[0];
         let dims = |l: usize| -> Result<[usize; 3]> {
             b.probe_dims.get(l).copied().ok_or_else(|| crate::Error::Config("gather: probe level missing".into()))
@@ -974,7 +979,13 @@ impl ClGather {
         let (full, phase) = (frame == 0 || k == 1, (frame % k as u64) as u32);
         let part = if full { Schedule::ALL } else { Schedule { phase, stride: k, pphase: phase, pstride: k } };
         let cells = dims(0)?.iter().product::<usize>();
-        let level = |l: usize, sched: Schedule, dst: &Buffer<f32>, ooff: u32, ev: &mut StageEvents| -> Result<()> {
+        let level = |l: usize,
+                     sched: Schedule,
+                     dst: &Buffer<f32>,
+                     dst2: Option<&Buffer<f32>>,
+                     ooff: u32,
+                     ev: &mut StageEvents|
+         -> Result<()> {
             let (dirs, nd, rout) = &b.probes[l];
             let [nx, ny, nz] = dims(l)?;
             let np = nx * ny * nz;
@@ -1007,6 +1018,7 @@ impl ClGather {
                     fin: b.probes.get(l + 1).and_then(|p| p.2.as_ref()),
                     rout: rout.as_ref(),
                     out: (l == 0).then_some(dst),
+                    out2: dst2.filter(|_| l == 0),
                     ooff,
                 },
                 "gather",
@@ -1014,10 +1026,10 @@ impl ClGather {
             )
         };
         for l in (1..PROBE_LEVELS as usize).rev() {
-            level(l, part, out, 0, ev)?;
+            level(l, part, out, None, 0, ev)?;
         }
         match &b.probe_parts {
-            None => level(0, Schedule::ALL, out, 0, ev)?,
+            None => level(0, Schedule::ALL, out, out2, 0, ev)?,
             Some(parts) => {
                 // Level 0's share of each part: all k in a complete frame (the paths once),
                 // else this frame's; the grid is the sum of the k parts.
@@ -1028,7 +1040,7 @@ impl ClGather {
                     } else {
                         Schedule { phase: j, stride: k, pphase: phase, pstride: k }
                     };
-                    level(0, sched, parts, (j as usize * cells * 12) as u32, ev)?;
+                    level(0, sched, parts, None, (j as usize * cells * 12) as u32, ev)?;
                 }
                 let n = cells * 12;
                 launch(cl, &self.probe_sum, &[n], None, &ProbeSumArgs { parts, k, n: n as u32, out }, "gather", ev)?;
@@ -1141,10 +1153,11 @@ impl ClGather {
             )));
         }
         if g.probes {
-            let [(out, _)] = outs else {
+            let [(out, out2)] = outs else {
                 return Err(crate::Error::Config("gather: the probe hierarchy computes one grid".into()));
             };
-            return self.enqueue_probes(cl, b, moff as u32, out, g.temporal, ev);
+            let out2 = out2.filter(|_| g.bands == 3);
+            return self.enqueue_probes(cl, b, moff as u32, (out, out2), g.temporal, ev);
         }
         let lanes = self.lanes;
         let order: Vec<usize> = if merged { (0..n).rev().collect() } else { (0..n).collect() };

@@ -210,9 +210,9 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
         let scene_occ = lpv::voxel::occluders(&scene.triangles, &spec);
         // 20 cells along x: gather16 marches one full row of 16 lanes and one of 4.
         assert_eq!(spec.dims[0] % 16, 4, "{name}: the test needs a partial row of lanes");
-        let mut unrotated = Vec::new();
+        let (mut unrotated, mut probes_2_bands) = (Vec::new(), Vec::new());
         // The full march (64 directions; 1 or 3 levels, 2 or 3 bands, rotated), then the
-        // probe hierarchy (3 levels, 2 bands) at two table sizes.
+        // probe hierarchy (3 levels) at two table sizes, 2 bands, then 3 bands.
         for (levels, bands, rotation, probes, directions) in [
             (1, 2, false, false, 64),
             (3, 2, false, false, 64),
@@ -220,6 +220,7 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
             (3, 2, true, false, 64),
             (3, 2, false, true, 8),
             (3, 2, false, true, 32),
+            (3, 3, false, true, 32),
         ] {
             let g = lpv::gather::GatherParams {
                 directions,
@@ -237,11 +238,16 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
             if (levels, bands, probes) == (3, 2, false) && !rotation {
                 unrotated = b.clone();
             }
-            if probes {
+            if probes && bands == 3 {
+                // Band 2 is projected beside bands 0–1, which keep their bits.
+                assert_eq!(common::differing_bits(&b, &probes_2_bands), 0, "{name}: 3-band probes' bands 0-1");
+            } else if probes {
+                probes_2_bands = b.clone();
                 // The hierarchy gathers the same light another way: most values differ from
                 // the full march, band 0 by a bounded amount (measured 2026-12-24, of the full
-                // march's: Cornell box 1.015 / 1.005 at 8 / 32 directions, the random
-                // triangles 0.874 / 0.869).
+                // march's: Cornell box 1.048 / 1.040 at 8 / 32 directions, the random
+                // triangles 0.951 / 0.958; with decision 0020's occluder overlap 1.015 /
+                // 1.005 and 0.874 / 0.869).
                 let differ = common::differing_bits(&b, &unrotated);
                 assert!(
                     differ > b.len() / 2,

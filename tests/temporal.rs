@@ -109,11 +109,13 @@ fn the_animated_mode_is_refused_where_it_cannot_run() {
     // At most as many frames as level 0 has directions.
     let msg = e(Config { temporal: 16, directions: 8, ..c }, Tuning::default());
     assert!(msg.contains("spreads 8 directions over at most as many frames"), "{msg}");
-    // The probe hierarchy only: not the full march, cascades, 3 bands or propagation.
+    // 2 bands only.
+    let msg = e(Config { bands: 3, ..c }, Tuning::default());
+    assert!(msg.contains("temporal 4 with 3 bands: the animated mode computes 2 bands"), "{msg}");
+    // The probe hierarchy only: not the full march, cascades or propagation.
     for (bad, t) in [
         (c, Tuning { probes: false, ..Tuning::default() }),
         (Config { cascades: 2, ..c }, Tuning::default()),
-        (Config { bands: 3, ..c }, Tuning::default()),
         (Config { transport: lpv::Transport::Directional, ..c }, Tuning::default()),
     ] {
         let msg = e(bad, t);

@@ -708,8 +708,9 @@ fn marches(
         let k0 = crate::gather::probe_table_level(g.directions);
         let tables: Vec<Vec<f32>> =
             (0..crate::config::PROBE_LEVELS).map(|l| crate::gather::probe_directions(k0 + l)).collect();
-        let (out, visits) = super::probes::gather_probes(&layout.march(specs, 0), &words, &tables, g.temporal, st);
-        return Ok(vec![March { out, out2: Vec::new(), far: Vec::new(), visits }]);
+        let (out, out2, visits) =
+            super::probes::gather_probes(&layout.march(specs, 0), &words, &tables, g.temporal, g.bands, st);
+        return Ok(vec![March { out, out2, far: Vec::new(), visits }]);
     }
     let mut res: Vec<Option<March>> = (0..n).map(|_| None).collect();
     for k in (0..n).rev() {

@@ -148,6 +148,7 @@ fn probe_level(
     sched: Schedule,
     order: Option<&[u32]>,
     paths: &mut [f32],
+    bands: u32,
     values: &mut [f32],
 ) -> u64 {
     let pd = levels[l].dims;
@@ -157,7 +158,9 @@ fn probe_level(
     let hi = PROBE_BOUNDS.get(l).copied().unwrap_or(f32::INFINITY);
     let from = (lo - PROBE_OCCLUSION_OVERLAP * psize).max(0.0);
     let nd = dirs.len() / DIRECTION_FLOATS;
-    let (per, group) = if l == 0 { (12, 1) } else { (nd / 4 * 4, 4) };
+    // Level 0: 12 floats per cell, or with 3 bands 27 (the 12, then band 2's 15).
+    let band2 = l == 0 && bands == 3;
+    let (per, group) = if l == 0 { (if band2 { 27 } else { 12 }, 1) } else { (nd / 4 * 4, 4) };
     let n = (pd[0] * pd[1] * pd[2]) as usize;
     let path_chunks: Vec<&mut [f32]> =
         if fin.is_some() { paths.chunks_mut(8).collect() } else { (0..n).map(|_| <&mut [f32]>::default()).collect() };
@@ -232,6 +235,14 @@ fn probe_level(
                         v[4 + k] += f[1] * w;
                         v[8 + k] += f[2] * w;
                     }
+                    if band2 {
+                        for k in 0..5 {
+                            let w = dd[8 + k];
+                            v[12 + k] += f[0] * w;
+                            v[17 + k] += f[1] * w;
+                            v[22 + k] += f[2] * w;
+                        }
+                    }
                 } else {
                     // This probe's visibility along the ray: its transmittance up to `lo`.
                     let vis = segment(words, &levels[rl], rsize, o, u, 0.0, 0.0, lo);
@@ -289,14 +300,16 @@ fn sum_parts(parts: &[f32], k: usize, n: usize) -> Vec<f32> {
 /// [`crate::gather::probe_directions`], finest first) for one frame of a sequence spread
 /// over `temporal` frames (1: complete) from `state` (a fresh state: a complete frame),
 /// coarsest level first as the kernels run (`ClGather::enqueue_probes`): the radiance SH
-/// grid (12 per cell) and the cells visited.
+/// grid (12 per cell), with `bands` 3 its band 2 (15 per cell; else empty), and the cells
+/// visited. The animated mode (`temporal` > 1) computes 2 bands.
 pub fn gather_probes(
     levels: &[Level],
     words: &[u32],
     tables: &[Vec<f32>],
     temporal: u32,
+    bands: u32,
     state: &mut ProbeState,
-) -> (Vec<f32>, u64) {
+) -> (Vec<f32>, Vec<f32>, u64) {
     let k = temporal.max(1);
     let nl = PROBE_LEVELS as usize;
     let count = |l: usize| levels[l].dims.iter().map(|&d| d as usize).product::<usize>();
@@ -324,13 +337,20 @@ pub fn gather_probes(
     for l in (1..nl).rev() {
         let (finer, coarser) = state.far.split_at_mut(l + 1);
         let fin = coarser.first().map(|f| &f[..]);
-        visits +=
-            probe_level(levels, words, l, &tables[l], fin, part_sched, order(l), &mut state.paths[l], &mut finer[l]);
+        let (paths, far) = (&mut state.paths[l], &mut finer[l]);
+        visits += probe_level(levels, words, l, &tables[l], fin, part_sched, order(l), paths, 2, far);
     }
     let fin = Some(&state.far[1][..]);
-    let out = if k == 1 {
+    let mut band2 = Vec::new();
+    let out = if k == 1 && bands == 3 {
+        let mut both = vec![0f32; cells * 27];
+        visits +=
+            probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], 3, &mut both);
+        band2 = both.chunks_exact(27).flat_map(|c| c[12..].iter().copied()).collect();
+        both.chunks_exact(27).flat_map(|c| c[..12].iter().copied()).collect()
+    } else if k == 1 {
         let mut out = vec![0f32; cells * 12];
-        visits += probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], &mut out);
+        visits += probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], 2, &mut out);
         out
     } else {
         // Level 0's share of each part: all k in a complete frame (the paths once), else
@@ -343,10 +363,10 @@ pub fn gather_probes(
                 Schedule { phase: j, stride: k, pphase: phase, pstride: k }
             };
             let part = &mut state.parts[j as usize * cells * 12..][..cells * 12];
-            visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], part);
+            visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], 2, part);
         }
         sum_parts(&state.parts, k as usize, cells * 12)
     };
     state.frame += 1;
-    (out, visits)
+    (out, band2, visits)
 }

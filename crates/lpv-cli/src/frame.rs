@@ -61,9 +61,9 @@ pub(crate) struct FrameArgs {
     /// corrected (propagation with the notes' transport).
     #[arg(long, value_enum, default_value = "gather")]
     pub(crate) formulation: FormulationArg,
-    /// Directions per cell of the gather: with the probe hierarchy (one grid, 2 bands) the
+    /// Directions per cell of the gather: with the probe hierarchy (one grid) the
     /// cells' own near them, 8, 32, 128 or 512 (the coarser probes 4× and 16× that)
-    /// [default: the preset's, 32; accurate 128]; with the full march (cascades, 3 bands,
+    /// [default: the preset's, 32; accurate 128]; with the full march (cascades,
     /// --tuning probes=off) a multiple of 8 [default: 4 per cell of the longest axis].
     #[arg(long, value_name = "D")]
     pub(crate) directions: Option<u32>,
