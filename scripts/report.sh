@@ -44,18 +44,18 @@ measure_scene() {
     done
 }
 
-# One more row of a measured scene: the exact 2-band grid (`lpv oracle`, the default's
+# One more row of a measured scene: the exact grid of B bands (`lpv oracle`, the default's
 # placement) shaded by `lpv render --from-grid` as the default's grid is, then compared.
-# No frame time (no grid/): the report shows "—". Arguments: NAME SCENE RAYS.
+# No frame time (no grid/): the report shows "—". Arguments: NAME SCENE RAYS B.
 measure_oracle() {
-    local name=$1 scene=$2 rays=$3
+    local name=$1 scene=$2 rays=$3 bands=$4
     local dir="$OUT/$name" i rdir label
-    "$LPV" oracle "$scene" --out "$dir/oracle" --rays "$rays" > "$dir/oracle.log"
+    "$LPV" oracle "$scene" --out "$dir/oracle$bands" --rays "$rays" --bands "$bands" > "$dir/oracle$bands.log"
     i=$(find "$dir/renders" -mindepth 1 -maxdepth 1 -type d | wc -l)
-    label="exact 2-band grid (\`lpv oracle\`, $rays rays per cell) read the same way"
-    rdir=$(printf '%s/renders/%02d-oracle' "$dir" "$i")
+    label="exact $bands-band grid (\`lpv oracle --bands $bands\`, $rays rays per cell) read the same way"
+    rdir=$(printf '%s/renders/%02d-oracle%s' "$dir" "$i" "$bands")
     mkdir -p "$rdir"
-    "$LPV" render "$scene" --out "$rdir" --from-grid "$dir/oracle" > "$rdir/render.log"
+    "$LPV" render "$scene" --out "$rdir" --from-grid "$dir/oracle$bands" > "$rdir/render.log"
     "$LPV" compare "$rdir/indirect.exr" "$dir/reference/reference.exr" --json > "$rdir/compare.json"
     echo "$label" > "$rdir/label.txt"
     echo "report: $name / $label: $(tr -d '\n ' < "$rdir/compare.json" | cut -c1-80)"
@@ -81,9 +81,11 @@ measure_scene cornell scenes/cornell_spot.json "$CORNELL_SPP" "${ROWS[@]}"
 # the default and the yardstick; for all three lights the oracle's grid read the same way.
 measure_scene cornell_point scenes/cornell_point.json "$CORNELL_SPP" "${ROWS[0]}" "${ROWS[2]}"
 measure_scene cornell_directional scenes/cornell_directional.json "$CORNELL_SPP" "${ROWS[0]}" "${ROWS[2]}"
-measure_oracle cornell scenes/cornell_spot.json "$ORACLE_RAYS"
-measure_oracle cornell_point scenes/cornell_point.json "$ORACLE_RAYS"
-measure_oracle cornell_directional scenes/cornell_directional.json "$ORACLE_RAYS"
+for bands in 2 3; do
+    measure_oracle cornell scenes/cornell_spot.json "$ORACLE_RAYS" "$bands"
+    measure_oracle cornell_point scenes/cornell_point.json "$ORACLE_RAYS" "$bands"
+    measure_oracle cornell_directional scenes/cornell_directional.json "$ORACLE_RAYS" "$bands"
+done
 for big in conference dabrovic_sponza; do
     name=${big#dabrovic_}
     if [ -f "../shared/scenes/${big}_spot.json" ]; then

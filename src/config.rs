@@ -215,9 +215,10 @@ pub struct Config {
     pub directions: u32,
     /// Propagation steps ([`Transport::Directional`], [`Transport::Corrected`]).
     pub steps: u32,
-    /// SH bands of the grid: 2 ([`crate::ShGrid::data`] alone) or 3 (the gather only:
+    /// SH bands of the grid: 2 ([`crate::ShGrid::data`] alone), 3 (the gather only:
     /// [`crate::ShGrid::band2`] holds band 2 too, the read uses it and `grid.exr` gains the
-    /// layers `sh4`…`sh8`).
+    /// layers `sh4`…`sh8`), or 0: automatic ([`Config::bands_for`]: 3 with the probe
+    /// hierarchy's complete frames, else 2).
     pub bands: u32,
     /// Cascades ([`crate::cascade`]; the gather only): 1 = the single fitted grid; `K` > 1 =
     /// `K` nested grids of the placement's cell count around the scene's camera, cell size
@@ -318,7 +319,7 @@ pub enum Quality {
 }
 
 impl Config {
-    /// The preset `q` (the gather, 2 bands, one grid, [`Device::Auto`]).
+    /// The preset `q` (the gather, automatic bands, one grid, [`Device::Auto`]).
     pub fn preset(q: Quality) -> Config {
         // (cells, RSM, gather directions (0 = automatic), propagation steps).
         let (cells, rsm_resolution, directions, steps) = match q {
@@ -332,11 +333,24 @@ impl Config {
             transport: Transport::Gather,
             directions,
             steps,
-            bands: 2,
+            bands: 0,
             cascades: 1,
             device: Device::Auto,
             reuse: false,
             temporal: 1,
+        }
+    }
+
+    /// The SH bands a frame of this configuration with `t` computes: [`Config::bands`], or
+    /// when that is 0 (automatic) 3 where the gather runs the probe hierarchy
+    /// ([`Config::probes`]) in complete frames (`temporal` 1: band 2 costs a few percent
+    /// of its frame there and removes most of the 2-band read's patches, decision 0023),
+    /// else 2.
+    pub fn bands_for(&self, t: &Tuning) -> u32 {
+        match self.bands {
+            0 if self.probes(t) && self.temporal == 1 => 3,
+            0 => 2,
+            b => b,
         }
     }
 
@@ -377,8 +391,8 @@ impl Config {
                 self.directions
             )));
         }
-        if !(2..=3).contains(&self.bands) {
-            return Err(Error::Config(format!("bands {}: must be 2 or 3", self.bands)));
+        if ![0, 2, 3].contains(&self.bands) {
+            return Err(Error::Config(format!("bands {}: must be 0 (automatic), 2 or 3", self.bands)));
         }
         if self.bands == 3 && self.transport != Transport::Gather {
             return Err(Error::Config(format!(
@@ -510,7 +524,7 @@ impl Tuning {
                 config.temporal
             )));
         }
-        if self.rotate_directions && config.bands == 3 {
+        if self.rotate_directions && config.bands_for(self) == 3 {
             return Err(Error::Config(
                 "rotated directions with 3 bands: band 2's projection weights are not rotated; \
                  use 2 bands or no rotation"

@@ -65,7 +65,7 @@ impl GatherParams {
             levels: if probes { PROBE_LEVELS } else { t.gather_levels() },
             occlusion: t.occlusion,
             planar: crate::sh::GATHER_PLANAR,
-            bands: c.bands,
+            bands: c.bands_for(t),
             rotation: t.rotate_directions,
             merge: true,
             footprint_planes: true,

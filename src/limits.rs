@@ -81,7 +81,7 @@ pub(crate) fn estimate(config: &Config, tuning: &Tuning, scene: &Scene, spec: &G
         // The scene triangles' occluders (the gather with them only).
         if gather { cells * inject::OCC_FLOATS as u64 * f } else { 0 },
         // Band 2 of a 3-band grid.
-        if config.bands == 3 { cells * 15 * f } else { 0 },
+        if config.bands_for(tuning) == 3 { cells * 15 * f } else { 0 },
         // The merged far field of cascades: its own far part and
         // the coarser cascade's at its cells, 3 floats per cell and direction each (counted
         // at the most directions any cascade takes).

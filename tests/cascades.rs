@@ -307,7 +307,7 @@ fn far_field_sizes_and_the_rotations_limits_are_checked() {
     let rotated = Tuning { rotate_directions: true, ..Tuning::default() };
     let e = Lpv::with_tuning(config(12, 3, Device::Cpu), rotated).err().expect("rotation with cascades").to_string();
     assert!(e.contains("rotated directions with 3 cascades") && e.contains("merged far field"), "{e}");
-    let e = Lpv::with_tuning(Config { bands: 3, ..config(12, 1, Device::Cpu) }, rotated)
+    let e = Lpv::with_tuning(Config { bands: 3, ..config(12, 1, Device::Cpu) }, Tuning { probes: false, ..rotated })
         .err()
         .expect("rotation with 3 bands")
         .to_string();

@@ -16,15 +16,41 @@ fn config(cells: u32, transport: Transport) -> Config {
 }
 
 #[test]
+fn automatic_bands_are_3_where_the_probe_hierarchy_gathers_complete_frames_else_2() {
+    let (c, t) = (config(12, Transport::Gather), Tuning::default());
+    assert_eq!(c.bands, 0, "the presets' bands are automatic");
+    assert_eq!(c.bands_for(&t), 3);
+    let full = Tuning { probes: false, ..t };
+    for (c2, t2) in [
+        (c, full),
+        (Config { cascades: 2, ..c }, t),
+        (Config { temporal: 4, ..c }, t),
+        (config(12, Transport::Directional), t),
+    ] {
+        assert_eq!(c2.bands_for(&t2), 2, "{c2:?} {t2:?}");
+    }
+    // An explicit count is kept.
+    assert_eq!(Config { bands: 2, ..c }.bands_for(&t), 2);
+    assert_eq!(Config { bands: 3, ..c }.bands_for(&full), 3);
+    // The grid: band 2 by default.
+    let g = Lpv::new(c).unwrap().compute(&common::cornell()).unwrap();
+    assert_eq!(g.band2.len(), g.spec.cell_count() * 15);
+}
+
+#[test]
 fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
-    // Band 2 is only an extra projection of the same march: bands 0–1 are bit-identical to
-    // the 2-band full march (a 2-band grid runs the probe hierarchy by default, a 3-band
-    // grid the full march: Config::probes).
+    // Band 2 is only an extra projection of the same rays: bands 0–1 are bit-identical to
+    // the 2-band grid's, with the probe hierarchy and with the full march.
     let scene = common::cornell();
     let full = Tuning { probes: false, ..Tuning::default() };
-    let two = Lpv::with_tuning(config(12, Transport::Gather), full).unwrap().compute(&scene).unwrap();
-    let three = Lpv::new(Config { bands: 3, ..config(12, Transport::Gather) }).unwrap().compute(&scene).unwrap();
+    let bands = |b, t| Lpv::with_tuning(Config { bands: b, ..config(12, Transport::Gather) }, t).unwrap();
+    let (two_full, three_full) = (bands(2, full).compute(&scene).unwrap(), bands(3, full).compute(&scene).unwrap());
+    assert_eq!(two_full.data, three_full.data);
+    assert_eq!(three_full.band2.len(), three_full.spec.cell_count() * 15);
+    let two = bands(2, Tuning::default()).compute(&scene).unwrap();
+    let three = bands(3, Tuning::default()).compute(&scene).unwrap();
     assert_eq!(two.data, three.data);
+    assert_ne!(two.data, two_full.data, "the probe hierarchy by default");
     assert!(two.band2.is_empty() && three.band2.len() == three.spec.cell_count() * 15);
     assert!(three.band2.iter().any(|&v| v != 0.0));
     // …and the read adds band 2: the irradiance somewhere differs.

@@ -68,9 +68,9 @@ pub(crate) struct FrameArgs {
     #[arg(long, value_name = "D")]
     pub(crate) directions: Option<u32>,
     /// SH bands of the grid: 2, or 3 (gather only: band 2 in grid.exr layers sh4..sh8, read
-    /// by `lpv render`) [default: 2].
-    #[arg(long, value_name = "B", default_value_t = 2)]
-    pub(crate) bands: u32,
+    /// by `lpv render`) [default: 3 with the gather's probe hierarchy, complete frames; else 2].
+    #[arg(long, value_name = "B")]
+    pub(crate) bands: Option<u32>,
     /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].
     #[arg(long, value_enum, value_name = "DEVICE")]
     pub(crate) device: Option<DeviceArg>,
@@ -176,7 +176,7 @@ pub(crate) fn make_config(f: &FrameArgs) -> (Config, Tuning) {
         steps: f.steps.unwrap_or(p.steps),
         transport: transport(f.formulation),
         directions: f.directions.unwrap_or(p.directions),
-        bands: f.bands,
+        bands: f.bands.unwrap_or(p.bands),
         device: crate::device(f.device),
         reuse: f.reuse,
         temporal: f.temporal,

@@ -27,13 +27,12 @@ fn lpv_stability_writes_the_figures() {
     assert_eq!(j["deterministic"], serde_json::json!(true));
     let (off, on) = (j["leak_ratio_gv_off"].as_f64().unwrap(), j["leak_ratio_gv_on"].as_f64().unwrap());
     assert!(on < off, "{on} {off}");
-    for k in [
-        "leak_ratio_gv_on_derivative_damping",
-        "leak_ratio_gv_on_extra_gv_point_view_dark_room",
-        "leak_ratio_gv_on_combined",
-    ] {
+    for k in ["leak_ratio_gv_on_extra_gv_point_view_dark_room", "leak_ratio_gv_on_combined"] {
         assert!(j[k].as_f64().unwrap() < on, "{k}: {} vs {on}", j[k]);
     }
+    // Damping band 1 hardly changes the leak (with band 2 it no longer lowers it).
+    let damped = j["leak_ratio_gv_on_derivative_damping"].as_f64().unwrap();
+    assert!((damped / on - 1.0).abs() <= 0.05, "damping: {damped} vs {on}");
     // One cell is the default lookup offset: the same figure.
     assert_eq!(j["leak_ratio_gv_on_lookup_offset_1_cell"].as_f64(), Some(on));
     // Which transport measured what: propagation-only figures on the directional one, the

@@ -115,11 +115,12 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
     // The default transport (the gather's probe hierarchy with surface planes, placed by
     // the scene's triangles, and scene occluders), read at its default offset (1 cell),
-    // measured on the twin (2026-12-24, decision 0022): GV off 0.1488, GV on 0.0466 (the
-    // issue's target 0.05: met); wall on a cell face 0.1463 / 0.0299; lookup at 0.25 / 1.5
-    // cells 0.2457 / 0.0493; derivative damping 0.0463; dark-room GV view 0.0261;
-    // directional GV view 0.0437; all combined 0.0258 (with decision 0020's occluder overlap
-    // of the coarser probes: GV on 0.0429, face 0.0268, combined 0.0249). The full march: GV off
+    // measured on the twin (2026-12-24, 3 bands, decisions 0022, 0023): GV off 0.1454, GV on
+    // 0.0447 (the target 0.05: met); wall on a cell face 0.1447 / 0.0280; lookup at
+    // 0.25 / 1.5 cells 0.2417 / 0.0481; derivative damping 0.0450; dark-room GV view 0.0246;
+    // directional GV view 0.0418; all combined 0.0247 (2 bands: GV on 0.0466, damping
+    // 0.0463, combined 0.0258; with decision 0020's occluder overlap of the coarser probes:
+    // GV on 0.0429, face 0.0268, combined 0.0249). The full march: GV off
     // 0.1690, GV on 0.0467, face 0.1868 / 0.0343, 0.25 / 1.5 cells 0.2075 / 0.0478, damping
     // 0.0456, dark-room view 0.0238, directional view 0.0452, combined 0.0226. (Planes from the RSM surfels alone:
     // GV on 0.0387, 0.25 cell 0.0690. The gather before the planes, at 0.75 cell: GV on
@@ -156,8 +157,9 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
         "a smaller offset leaks more: {}",
         at(0.25, false)
     );
+    // Damping band 1 hardly changes the leak (with band 2 it no longer lowers it).
     let damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).ratio();
-    assert!(damped < on && damped >= 0.9 * on, "derivative damping {damped} vs {on}");
+    assert!((damped / on - 1.0).abs() <= 0.05, "derivative damping {damped} vs {on}");
     // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
     let lit_damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).lit;
     let lit_plain = stability::measure_leak(&g_on, &base, plain).lit;
@@ -321,13 +323,15 @@ fn flicker_of_a_slowly_moving_light() {
         assert_eq!(f.transport, lpv::Transport::Gather);
     }
     let mcr = |k: &str| stability::max_change_ratio(r(k));
-    // Measured here (ratio / max-change ratio) with the probe hierarchy (the default since
-    // 2026-12-24): spot 0.911 / 0.697, grid following the spot 2.066 / 1.864, texel-snapped
-    // 0.708 / 3.69, directional 1.293 / 2.02, directional snapped 1.333 / 5.10, rotating spot
-    // 1.196 / 2.01, point light 1.145 / 1.234; blend off 1.311 / 1.066, 3.764 / 5.34, 3.581 /
-    // 1.81, point 1.903 / 2.33 (its smoother far field flickers less without the blend, so
-    // the blend gains less); camera moving with cascades 0.585 / 0.747, with the fitted grid
-    // 0.472 / 0.610. The full march before it, with the RSM lattice blend (the default)
+    // Measured here (ratio / max-change ratio) with the probe hierarchy's 3 bands (the
+    // default since 2026-12-24, decision 0023): spot 0.854 / 0.637, grid following the spot
+    // 1.820 / 1.587, texel-snapped 0.694 / 3.61, directional 1.067 / 1.60, directional
+    // snapped 1.109 / 4.21, rotating spot 1.143 / 1.85, point light 1.078 / 1.163; blend off
+    // 1.182 / 0.907, 3.088 / 4.20, 3.085 / 1.43, point 1.827 / 2.36 (its smoother far field
+    // flickers less without the blend, so the blend gains less); camera moving with cascades
+    // 0.585 / 0.747, with the fitted grid 0.445 / 0.564. At 2 bands (overlap 0.5): spot 0.911
+    // / 0.697, following 2.066, directional 1.293 / 2.02, rotating 1.196 / 2.01, point 1.145
+    // / 1.234; blend off 1.311, 3.764, 3.581, 1.903. The full march before it, with the RSM lattice blend (the default)
     // and the scene occluders fading out with the surfels' coverage: spot 1.084 / 1.143,
     // grid following the spot 2.652 / 1.935, spot texel-snapped 0.779 / 3.94, directional
     // 1.499 / 2.33, directional snapped 1.379 / 5.25, rotating spot 1.335 / 2.55, point light
@@ -346,7 +350,7 @@ fn flicker_of_a_slowly_moving_light() {
         mcr("flicker_ratio")
     );
     let off = r("flicker_ratio_rsm_blend_off").ratio();
-    assert!((1.2..=2.2).contains(&off) && fitted <= 0.8 * off, "spot without the blend: {off} (with: {fitted})");
+    assert!((1.1..=2.2).contains(&off) && fitted <= 0.8 * off, "spot without the blend: {off} (with: {fitted})");
     let follow = r("flicker_ratio_spot_grid_follows_light_unsnapped").ratio();
     // Moving the grid does not help: it adds the grid's own resampling to the light's
     // motion (and moves the grid against the blend's lattice, which is fixed in space).
