@@ -32,6 +32,10 @@ pub const GATHER_LEVELS: u32 = 3;
 /// Levels of the gather's probe hierarchy ([`Tuning::probes`], decision 0020): probes at
 /// the cell centres of the grid (level 0) and of the record pyramid's levels 1 and 2.
 pub const PROBE_LEVELS: u32 = 3;
+/// The fewest cells along a grid's longest axis at which automatic bands
+/// ([`Config::bands_for`]) are 3: measured better from 24 cells on the five scenes, worse
+/// at 16 (the fast preset; decision 0023).
+pub const AUTO_BANDS_MIN_CELLS: u32 = 24;
 /// Where each probe level's rays hand over to the next coarser level's far field, in
 /// level-0 cells from the probe: level 0 marches `[0, 3)`, level 1 `[3, 8)`, level 2 from 8
 /// to the grid's edge (decision 0020).
@@ -343,12 +347,17 @@ impl Config {
 
     /// The SH bands a frame of this configuration with `t` computes: [`Config::bands`], or
     /// when that is 0 (automatic) 3 where the gather runs the probe hierarchy
-    /// ([`Config::probes`]) in complete frames (`temporal` 1: band 2 costs a few percent
-    /// of its frame there and removes most of the 2-band read's patches, decision 0023),
-    /// else 2.
+    /// ([`Config::probes`]) in complete frames (`temporal` 1) on a grid of at least
+    /// [`AUTO_BANDS_MIN_CELLS`] cells along its longest axis (band 2 costs a few percent of
+    /// the frame there and removes most of the 2-band read's patches; on coarser grids it
+    /// loses, decision 0023), else 2.
     pub fn bands_for(&self, t: &Tuning) -> u32 {
+        let cells = match self.grid {
+            GridPlacement::FitScene { cells } | GridPlacement::FitBounds { cells, .. } => cells,
+            GridPlacement::Fixed(spec) => spec.dims.iter().copied().max().unwrap_or(0),
+        };
         match self.bands {
-            0 if self.probes(t) && self.temporal == 1 => 3,
+            0 if self.probes(t) && self.temporal == 1 && cells >= AUTO_BANDS_MIN_CELLS => 3,
             0 => 2,
             b => b,
         }

@@ -168,6 +168,24 @@ pub struct TriangleScaling {
     pub ns_per_triangle: f64,
 }
 
+/// The read's cost: [`ShGrid::irradiance_at_surface`] on one thread at
+/// [`READ_POINTS`] points of a scene's default grid.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct ReadCost {
+    /// Scene file stem.
+    pub scene: String,
+    /// SH bands read (3: the default grid; 2: the same grid without its band 2).
+    pub bands: u32,
+    /// Nanoseconds per shaded point (median of [`READ_REPEATS`] passes).
+    pub ns_per_point: f64,
+}
+
+/// Points per pass of the read's benchmark: uniform in the grid's box, each with its own
+/// unit normal (a fixed hash sequence).
+pub const READ_POINTS: usize = 1 << 16;
+/// Passes over the points per median.
+pub const READ_REPEATS: usize = 5;
+
 /// Everything `lpv bench` measures (and `lpv bench --json FILE` writes).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct BenchReport {
@@ -205,6 +223,10 @@ pub struct BenchReport {
     pub triangle_scaling: Vec<TriangleScaling>,
     /// The scene of `rsm_scaling` and `grid_scaling`.
     pub scaling_scene: Option<String>,
+    /// The read's cost per shaded point, per scene at 3 and 2 bands (absent in the files of
+    /// before 2026-12-24).
+    #[serde(default)]
+    pub read: Vec<ReadCost>,
 }
 
 /// OpenCL warm frames per median.
@@ -240,6 +262,7 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         grid_scaling: Vec::new(),
         triangle_scaling: Vec::new(),
         scaling_scene: None,
+        read: Vec::new(),
     };
     // Propagation's byte and flop models count cells × steps; the gather's count its cell
     // visits (GATHER_BYTES_PER_VISIT); it has no steps (its scaling rows are plain ms).
@@ -312,10 +335,50 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
             row("gather_scalar", transport_ms(&ss), ms_of(&sc, key), Some(prop_bytes), Some(prop_flops));
         }
         row("frame", total, total_cpu, None, None);
+        let two = ShGrid { band2: Vec::new(), ..g.clone() };
+        for grid in [&g, &two] {
+            let bands = if grid.band2.is_empty() { 2 } else { 3 };
+            report.read.push(ReadCost { scene: short(path), bands, ns_per_point: read_ns(grid) });
+        }
         loaded.push((path.clone(), scene));
     }
     scaling(&loaded, steps, &mut report)?;
     Ok(report)
+}
+
+/// [`ReadCost::ns_per_point`] of `grid`: [`READ_POINTS`] reads at 1 cell along the normal
+/// (the gather's offset) with the default [`lpv::Read`], on this thread.
+fn read_ns(grid: &ShGrid) -> f64 {
+    let (lo, hi) = (grid.spec.origin, grid.spec.max_corner());
+    // splitmix64, three uniforms per point and two per normal.
+    let mut x = 0x9E37_79B9_7F4A_7C15u64;
+    let mut u = || {
+        x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = x;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
+    };
+    let pts: Vec<(glam::Vec3, glam::Vec3)> = (0..READ_POINTS)
+        .map(|_| {
+            let p = lo + (hi - lo) * glam::Vec3::new(u(), u(), u());
+            let (z, phi) = (2.0 * u() - 1.0, std::f32::consts::TAU * u());
+            let r = (1.0 - z * z).max(0.0).sqrt();
+            (p, glam::Vec3::new(r * phi.cos(), r * phi.sin(), z))
+        })
+        .collect();
+    let times = (0..READ_REPEATS)
+        .map(|_| {
+            let t = std::time::Instant::now();
+            let mut sum = glam::Vec3::ZERO;
+            for &(p, n) in &pts {
+                sum += grid.irradiance_at_surface(p, n, 1.0, lpv::Read::default());
+            }
+            std::hint::black_box(sum);
+            t.elapsed().as_secs_f64() * 1e9 / READ_POINTS as f64
+        })
+        .collect();
+    median(times)
 }
 
 fn short(p: &Path) -> String {
@@ -480,6 +543,13 @@ impl BenchReport {
             for r in &self.triangle_scaling {
                 let _ =
                     writeln!(s, "{:<22} {:>10} {:>10.3} {:>14.1}", r.scene, r.triangles, r.rsm_ms, r.ns_per_triangle);
+            }
+        }
+        if !self.read.is_empty() {
+            let _ = writeln!(s, "\nthe read (ShGrid::irradiance_at_surface, one thread, {READ_POINTS} points)");
+            let _ = writeln!(s, "{:<22} {:>6} {:>12}", "scene", "bands", "ns / point");
+            for r in &self.read {
+                let _ = writeln!(s, "{:<22} {:>6} {:>12.1}", r.scene, r.bands, r.ns_per_point);
             }
         }
         s

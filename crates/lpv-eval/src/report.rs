@@ -321,6 +321,17 @@ fn bench_scaling(b: &super::bench::BenchReport) -> String {
             s += &format!("| {} | {} | {:.2} | {:.1} |\n", t.scene, t.triangles, t.rsm_ms, t.ns_per_triangle);
         }
     }
+    if !b.read.is_empty() {
+        s += &format!(
+            "\n**The read** (`ShGrid::irradiance_at_surface` on the default grid, one thread, {} points uniform \
+             in the grid with random normals; 2 bands: the same grid without its band 2):\n\n\
+             | scene | bands | ns per shaded point |\n|---|---|---|\n",
+            super::bench::READ_POINTS
+        );
+        for r in &b.read {
+            s += &format!("| {} | {} | {:.1} |\n", r.scene, r.bands, r.ns_per_point);
+        }
+    }
     s
 }
 
