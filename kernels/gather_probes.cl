@@ -31,7 +31,8 @@
 // rays of this launch are those of every stride-th group of directions from phase (the
 // animated mode, Config::temporal; 0 and 1 otherwise), and every pstride-th block of 16
 // probes from pphase recomputes its paths to the coarser probes into paths (pstride 0:
-// none, read them); level 0 writes its share of the grid from float ooff of out.
+// none, read them); level 0 writes its share of the grid from float ooff of out (band 2
+// from float ooff2 of out2).
 
 #if LANES == 16
 #define PROBE_KERNEL gather_probes16
@@ -48,7 +49,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
                            uint phase, uint stride, __global const uint* order, uint pphase, uint pstride,
                            __global float* paths,
                            __global const float* fin, __global float* rout, __global float* out, __global float* out2,
-                           uint ooff) {
+                           uint ooff, uint ooff2) {
   __global const uint* mw = (__global const uint*)(rec + moff);
   int4 pd = ldims[lvl], rd = ldims[rl];
   // LANES consecutive probes of the level in row-major order (rows shorter than LANES
@@ -190,7 +191,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
     }
     for (int k = 0; band2 && k < 15; k++) {
       STOREV(acc2[k], tmp);
-      for (int i = 0; i < n; i++) out2[(size_t)(p0 + i) * 15 + k] = tmp[i];
+      for (int i = 0; i < n; i++) out2[ooff2 + (size_t)(p0 + i) * 15 + k] = tmp[i];
     }
   }
 }

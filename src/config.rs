@@ -222,7 +222,7 @@ pub struct Config {
     /// SH bands of the grid: 2 ([`crate::ShGrid::data`] alone), 3 (the gather only:
     /// [`crate::ShGrid::band2`] holds band 2 too, the read uses it and `grid.exr` gains the
     /// layers `sh4`…`sh8`), or 0: automatic ([`Config::bands_for`]: 3 with the probe
-    /// hierarchy's complete frames, else 2).
+    /// hierarchy on grids of at least [`AUTO_BANDS_MIN_CELLS`] cells, else 2).
     pub bands: u32,
     /// Cascades ([`crate::cascade`]; the gather only): 1 = the single fitted grid; `K` > 1 =
     /// `K` nested grids of the placement's cell count around the scene's camera, cell size
@@ -347,7 +347,7 @@ impl Config {
 
     /// The SH bands a frame of this configuration with `t` computes: [`Config::bands`], or
     /// when that is 0 (automatic) 3 where the gather runs the probe hierarchy
-    /// ([`Config::probes`]) in complete frames (`temporal` 1) on a grid of at least
+    /// ([`Config::probes`]) on a grid of at least
     /// [`AUTO_BANDS_MIN_CELLS`] cells along its longest axis (band 2 costs a few percent of
     /// the frame there and removes most of the 2-band read's patches; on coarser grids it
     /// loses, decision 0023), else 2.
@@ -357,7 +357,7 @@ impl Config {
             GridPlacement::Fixed(spec) => spec.dims.iter().copied().max().unwrap_or(0),
         };
         match self.bands {
-            0 if self.probes(t) && self.temporal == 1 && cells >= AUTO_BANDS_MIN_CELLS => 3,
+            0 if self.probes(t) && cells >= AUTO_BANDS_MIN_CELLS => 3,
             0 => 2,
             b => b,
         }
@@ -504,12 +504,6 @@ impl Tuning {
                      rotated; use probes=off for the rotated full march"
                         .into(),
                 ));
-            }
-            if config.temporal > 1 && config.bands == 3 {
-                return Err(Error::Config(format!(
-                    "temporal {} with 3 bands: the animated mode computes 2 bands",
-                    config.temporal
-                )));
             }
             let d0 = if config.directions == 0 { PROBE_DIRECTIONS } else { config.directions };
             if config.temporal > d0 {

@@ -572,8 +572,10 @@ pub(crate) struct GatherBuffers {
     /// probes (kept between frames: the animated mode refreshes a part per frame).
     probe_paths: Vec<Buffer<f32>>,
     /// The animated mode's partial grids ([`GatherParams::temporal`] of them, 12 floats
-    /// per cell each) and the frames computed with these buffers (the first is complete).
+    /// per cell each; with 3 bands band 2's too, 15 per cell) and the frames computed with
+    /// these buffers (the first is complete).
     probe_parts: Option<Buffer<f32>>,
+    probe_parts2: Option<Buffer<f32>>,
     probe_frame: std::cell::Cell<u64>,
     /// With the animated mode, per probe level the order its groups of directions are
     /// spread over the frames in ([`temporal_order`]); empty otherwise.
@@ -702,6 +704,7 @@ kernel_args! {
         out: Option<&'a Buffer<f32>>,
         out2: Option<&'a Buffer<f32>>,
         ooff: u32,
+        ooff2: u32,
     }
 }
 kernel_args! {
@@ -911,7 +914,7 @@ impl ClGather {
             Vec::new()
         };
         let mut probe_paths = Vec::new();
-        let mut probe_parts = None;
+        let (mut probe_parts, mut probe_parts2) = (None, None);
         let mut probe_order = Vec::new();
         if g.probes {
             for d in probe_dims.iter().take(PROBE_LEVELS as usize - 1) {
@@ -919,13 +922,17 @@ impl ClGather {
             }
             let k = g.temporal.max(1) as usize;
             if k > 1 {
-                let n = k * probe_dims[0].iter().product::<usize>() * 12;
+                let per = if g.bands == 3 { 15 } else { 12 };
+                let n = k * probe_dims[0].iter().product::<usize>() * per;
                 if n > u32::MAX as usize {
                     return Err(crate::Error::Config(format!(
                         "temporal {k}: {n} floats of partial grids do not fit the kernels' 32-bit offsets"
                     )));
                 }
-                probe_parts = Some(cl.buffer::<f32>(n)?);
+                probe_parts = Some(cl.buffer::<f32>(n / per * 12)?);
+                if g.bands == 3 {
+                    probe_parts2 = Some(cl.buffer::<f32>(n)?);
+                }
                 let k0 = probe_table_level(g.directions);
                 for l in 0..PROBE_LEVELS {
                     let o = temporal_order(&probe_directions(k0 + l.saturating_sub(1)));
@@ -945,6 +952,7 @@ impl ClGather {
             probe_dims,
             probe_paths,
             probe_parts,
+            probe_parts2,
             probe_frame: std::cell::Cell::new(0),
             probe_order,
         })
@@ -952,8 +960,8 @@ impl ClGather {
 
     /// Enqueues the probe hierarchy ([`GatherParams::probes`]) after the packed records,
     /// coarsest level first, each level reading the next coarser one's far field; level 0
-    /// writes the radiance SH grid into `out.0` (and band 2 into `out.1`, a 3-band grid;
-    /// complete frames only). With `temporal` k > 1 (the animated mode)
+    /// writes the radiance SH grid into `out.0` (and band 2 into `out.1`, a 3-band grid).
+    /// With `temporal` k > 1 (the animated mode)
     /// every frame after the first computes the k-th part of the rays and paths
     /// ([`ProbeSchedule`]), level 0 into its partial grid, and `out` is the sum of
     /// the k partial grids; the twin: `cpu::probes::gather_probes`.
@@ -967,8 +975,8 @@ impl ClGather {
         ev: &mut StageEvents,
     ) -> Result<()> {
         use ProbeSchedule as Schedule;
-        if out2.is_some() && temporal > 1 {
-            return Err(crate::Error::Config("gather: the animated mode computes 2 bands".into()));
+        if out2.is_some() != b.probe_parts2.is_some() && temporal > 1 {
+            return Err(crate::Error::Config("gather: the animated mode's buffers have other bands".into()));
         }
         let t = &b.tables[0];
         let dims = |l: usize| -> Result<[usize; 3]> {
@@ -983,7 +991,7 @@ impl ClGather {
                      sched: Schedule,
                      dst: &Buffer<f32>,
                      dst2: Option<&Buffer<f32>>,
-                     ooff: u32,
+                     (ooff, ooff2): (u32, u32),
                      ev: &mut StageEvents|
          -> Result<()> {
             let (dirs, nd, rout) = &b.probes[l];
@@ -1020,16 +1028,17 @@ impl ClGather {
                     out: (l == 0).then_some(dst),
                     out2: dst2.filter(|_| l == 0),
                     ooff,
+                    ooff2,
                 },
                 "gather",
                 ev,
             )
         };
         for l in (1..PROBE_LEVELS as usize).rev() {
-            level(l, part, out, None, 0, ev)?;
+            level(l, part, out, None, (0, 0), ev)?;
         }
         match &b.probe_parts {
-            None => level(0, Schedule::ALL, out, out2, 0, ev)?,
+            None => level(0, Schedule::ALL, out, out2, (0, 0), ev)?,
             Some(parts) => {
                 // Level 0's share of each part: all k in a complete frame (the paths once),
                 // else this frame's; the grid is the sum of the k parts.
@@ -1040,10 +1049,16 @@ impl ClGather {
                     } else {
                         Schedule { phase: j, stride: k, pphase: phase, pstride: k }
                     };
-                    level(0, sched, parts, None, (j as usize * cells * 12) as u32, ev)?;
+                    let offs = ((j as usize * cells * 12) as u32, (j as usize * cells * 15) as u32);
+                    level(0, sched, parts, b.probe_parts2.as_ref(), offs, ev)?;
                 }
                 let n = cells * 12;
                 launch(cl, &self.probe_sum, &[n], None, &ProbeSumArgs { parts, k, n: n as u32, out }, "gather", ev)?;
+                if let (Some(parts), Some(out)) = (&b.probe_parts2, out2) {
+                    let n = cells * 15;
+                    let args = ProbeSumArgs { parts, k, n: n as u32, out };
+                    launch(cl, &self.probe_sum, &[n], None, &args, "gather", ev)?;
+                }
             }
         }
         b.probe_frame.set(frame + 1);

@@ -16,17 +16,17 @@ fn config(cells: u32, transport: Transport) -> Config {
 }
 
 #[test]
-fn automatic_bands_are_3_where_the_probe_hierarchy_gathers_complete_frames_else_2() {
+fn automatic_bands_are_3_where_the_probe_hierarchy_gathers_24_cells_or_more_else_2() {
     let (c, t) =
         (Config { grid: GridPlacement::FitScene { cells: 32 }, ..config(12, Transport::Gather) }, Tuning::default());
     assert_eq!(c.bands, 0, "the presets' bands are automatic");
     assert_eq!(c.bands_for(&t), 3);
     let full = Tuning { probes: false, ..t };
     assert_eq!(Config { grid: GridPlacement::FitScene { cells: 24 }, ..c }.bands_for(&t), 3);
+    assert_eq!(Config { temporal: 4, ..c }.bands_for(&t), 3, "the animated mode too");
     for (c2, t2) in [
         (c, full),
         (Config { cascades: 2, ..c }, t),
-        (Config { temporal: 4, ..c }, t),
         (config(12, Transport::Directional), t),
         (Config { grid: GridPlacement::FitScene { cells: 23 }, ..c }, t),
         (lpv::Config::preset(lpv::Quality::Fast), t),

@@ -28,8 +28,9 @@ fn config(temporal: u32, device: Device) -> Config {
     Config { grid: GridPlacement::FitScene { cells: 12 }, rsm_resolution: 128, temporal, device, ..Config::default() }
 }
 
+/// Bands 0–1 and, in a 3-band grid, band 2, as bits.
 fn bits(g: &lpv::ShGrid) -> Vec<u32> {
-    g.data.iter().map(|v| v.to_bits()).collect()
+    g.data.iter().chain(&g.band2).map(|v| v.to_bits()).collect()
 }
 
 on_each_device! {
@@ -83,19 +84,24 @@ on_each_device! {
 #[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn a_moving_light_gives_the_twins_grids_bit_for_bit_in_both_layouts() {
     let scene = common::cornell();
-    let mut twin = Lpv::new(config(4, Device::Cpu)).unwrap();
-    let layouts = [KernelLayout::Lanes16, KernelLayout::Scalar];
-    let mut cl: Vec<Lpv> = layouts
-        .iter()
-        .map(|&kernel_layout| {
-            Lpv::with_tuning(config(4, Device::OpenCl), Tuning { kernel_layout, ..Tuning::default() }).unwrap()
-        })
-        .collect();
-    for f in 0..7 {
-        let sc = moved(&scene, 0.01 * f as f32);
-        let want = bits(&twin.compute(&sc).unwrap());
-        for (lpv, layout) in cl.iter_mut().zip(layouts) {
-            assert_eq!(bits(&lpv.compute(&sc).unwrap()), want, "frame {f}, {layout:?}");
+    for bands in [2, 3] {
+        let c = |device| Config { bands, ..config(4, device) };
+        let mut twin = Lpv::new(c(Device::Cpu)).unwrap();
+        let layouts = [KernelLayout::Lanes16, KernelLayout::Scalar];
+        let mut cl: Vec<Lpv> = layouts
+            .iter()
+            .map(|&kernel_layout| {
+                Lpv::with_tuning(c(Device::OpenCl), Tuning { kernel_layout, ..Tuning::default() }).unwrap()
+            })
+            .collect();
+        for f in 0..7 {
+            let sc = moved(&scene, 0.01 * f as f32);
+            let g = twin.compute(&sc).unwrap();
+            assert_eq!(g.band2.len(), if bands == 3 { g.spec.cell_count() * 15 } else { 0 });
+            let want = bits(&g);
+            for (lpv, layout) in cl.iter_mut().zip(layouts) {
+                assert_eq!(bits(&lpv.compute(&sc).unwrap()), want, "{bands} bands, frame {f}, {layout:?}");
+            }
         }
     }
 }
@@ -109,9 +115,6 @@ fn the_animated_mode_is_refused_where_it_cannot_run() {
     // At most as many frames as level 0 has directions.
     let msg = e(Config { temporal: 16, directions: 8, ..c }, Tuning::default());
     assert!(msg.contains("spreads 8 directions over at most as many frames"), "{msg}");
-    // 2 bands only.
-    let msg = e(Config { bands: 3, ..c }, Tuning::default());
-    assert!(msg.contains("temporal 4 with 3 bands: the animated mode computes 2 bands"), "{msg}");
     // The probe hierarchy only: not the full march, cascades or propagation.
     for (bad, t) in [
         (c, Tuning { probes: false, ..Tuning::default() }),

@@ -277,7 +277,8 @@ pub struct ProbeState {
     far: Vec<Vec<f32>>,
     /// Per level below the top, each probe's path transmittances to the coarser probes.
     paths: Vec<Vec<f32>>,
-    /// The `k` partial grids (12 floats per cell each), `k` = [`crate::Config::temporal`].
+    /// The `k` partial grids (12 floats per cell each, 27 with band 2), `k` =
+    /// [`crate::Config::temporal`].
     parts: Vec<f32>,
 }
 
@@ -301,7 +302,7 @@ fn sum_parts(parts: &[f32], k: usize, n: usize) -> Vec<f32> {
 /// over `temporal` frames (1: complete) from `state` (a fresh state: a complete frame),
 /// coarsest level first as the kernels run (`ClGather::enqueue_probes`): the radiance SH
 /// grid (12 per cell), with `bands` 3 its band 2 (15 per cell; else empty), and the cells
-/// visited. The animated mode (`temporal` > 1) computes 2 bands.
+/// visited.
 pub fn gather_probes(
     levels: &[Level],
     words: &[u32],
@@ -319,7 +320,7 @@ pub fn gather_probes(
             .map(|l| vec![0f32; if l == 0 { 0 } else { count(l) * tables[l - 1].len() / DIRECTION_FLOATS * 4 }])
             .collect();
         state.paths = (0..nl).map(|l| vec![0f32; if l + 1 < nl { count(l) * 8 } else { 0 }]).collect();
-        state.parts = vec![0f32; if k > 1 { k as usize * cells * 12 } else { 0 }];
+        state.parts = vec![0f32; if k > 1 { k as usize * cells * if bands == 3 { 27 } else { 12 } } else { 0 }];
     }
     let (full, phase) = (state.frame == 0 || k == 1, (state.frame % k as u64) as u32);
     // The order the groups are spread over the frames in (the animated mode only).
@@ -341,16 +342,12 @@ pub fn gather_probes(
         visits += probe_level(levels, words, l, &tables[l], fin, part_sched, order(l), paths, 2, far);
     }
     let fin = Some(&state.far[1][..]);
-    let mut band2 = Vec::new();
-    let out = if k == 1 && bands == 3 {
-        let mut both = vec![0f32; cells * 27];
+    // Level 0's floats per cell: bands 0–1, and with 3 bands band 2 after them.
+    let per = if bands == 3 { 27 } else { 12 };
+    let both = if k == 1 {
+        let mut out = vec![0f32; cells * per];
         visits +=
-            probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], 3, &mut both);
-        band2 = both.chunks_exact(27).flat_map(|c| c[12..].iter().copied()).collect();
-        both.chunks_exact(27).flat_map(|c| c[..12].iter().copied()).collect()
-    } else if k == 1 {
-        let mut out = vec![0f32; cells * 12];
-        visits += probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], 2, &mut out);
+            probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], bands, &mut out);
         out
     } else {
         // Level 0's share of each part: all k in a complete frame (the paths once), else
@@ -362,11 +359,18 @@ pub fn gather_probes(
             } else {
                 Schedule { phase: j, stride: k, pphase: phase, pstride: k }
             };
-            let part = &mut state.parts[j as usize * cells * 12..][..cells * 12];
-            visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], 2, part);
+            let part = &mut state.parts[j as usize * cells * per..][..cells * per];
+            visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], bands, part);
         }
-        sum_parts(&state.parts, k as usize, cells * 12)
+        // Per float the parts in order, as gather_probe_sum adds them (bands 0–1 and band 2
+        // in two launches there: the same sums).
+        sum_parts(&state.parts, k as usize, cells * per)
     };
     state.frame += 1;
-    (out, band2, visits)
+    if bands == 3 {
+        let band2 = both.chunks_exact(27).flat_map(|c| c[12..].iter().copied()).collect();
+        (both.chunks_exact(27).flat_map(|c| c[..12].iter().copied()).collect(), band2, visits)
+    } else {
+        (both, Vec::new(), visits)
+    }
 }

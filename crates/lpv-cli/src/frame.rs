@@ -68,8 +68,8 @@ pub(crate) struct FrameArgs {
     #[arg(long, value_name = "D")]
     pub(crate) directions: Option<u32>,
     /// SH bands of the grid: 2, or 3 (gather only: band 2 in grid.exr layers sh4..sh8, read
-    /// by `lpv render`) [default: 3 with the gather's probe hierarchy on ≥ 24 cells in
-    /// complete frames; else 2].
+    /// by `lpv render`) [default: 3 with the gather's probe hierarchy on ≥ 24 cells; else
+    /// 2].
     #[arg(long, value_name = "B")]
     pub(crate) bands: Option<u32>,
     /// Implementation [default: OpenCL, falling back to the CPU twin with a warning].

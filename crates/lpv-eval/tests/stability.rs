@@ -115,12 +115,13 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
     // The default transport (the gather's probe hierarchy with surface planes, placed by
     // the scene's triangles, and scene occluders), read at its default offset (1 cell),
-    // measured on the twin (2026-12-24, 3 bands, decisions 0022, 0023): GV off 0.1454, GV on
-    // 0.0447 (the target 0.05: met); wall on a cell face 0.1447 / 0.0280; lookup at
-    // 0.25 / 1.5 cells 0.2417 / 0.0481; derivative damping 0.0450; dark-room GV view 0.0246;
-    // directional GV view 0.0418; all combined 0.0247 (2 bands: GV on 0.0466, damping
-    // 0.0463, combined 0.0258; with decision 0020's occluder overlap of the coarser probes:
-    // GV on 0.0429, face 0.0268, combined 0.0249). The full march: GV off
+    // measured on the twin (2026-12-24, decision 0022; this grid is under
+    // AUTO_BANDS_MIN_CELLS: 2 bands): GV off 0.1488, GV on 0.0466 (the target 0.05:
+    // met); wall on a cell face 0.1463 / 0.0299; lookup at 0.25 / 1.5 cells 0.2457 /
+    // 0.0493; derivative damping 0.0463; dark-room GV view 0.0261; directional GV view
+    // 0.0437; all combined 0.0258. With 3 bands (checked below): GV on 0.0447, damping
+    // 0.0450, combined 0.0247. With decision 0020's occluder overlap of the coarser probes:
+    // GV on 0.0429, face 0.0268, combined 0.0249. The full march: GV off
     // 0.1690, GV on 0.0467, face 0.1868 / 0.0343, 0.25 / 1.5 cells 0.2075 / 0.0478, damping
     // 0.0456, dark-room view 0.0238, directional view 0.0452, combined 0.0226. (Planes from the RSM surfels alone:
     // GV on 0.0387, 0.25 cell 0.0690. The gather before the planes, at 0.75 cell: GV on
@@ -135,6 +136,10 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let on = leak(&base, cfg(true), plain).ratio();
     assert!((0.13..=0.20).contains(&off), "GV off leak {off}");
     assert!((0.03..=0.05).contains(&on) && on <= off / 3.0, "GV on {on} vs off {off}");
+    // The default's 3 bands (a finer grid's automatic bands) keep the target.
+    let (c3, t3) = cfg(true);
+    let on3 = leak(&base, (Config { bands: 3, ..c3 }, t3), plain).ratio();
+    assert!((0.03..=0.05).contains(&on3), "GV on, 3 bands: {on3}");
     let face = |occ| leak(&base, stability::leak_config(Device::Cpu, false, occ).unwrap(), plain).ratio();
     let (face_off, face_on) = (face(false), face(true));
     assert!(
@@ -157,7 +162,7 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
         "a smaller offset leaks more: {}",
         at(0.25, false)
     );
-    // Damping band 1 hardly changes the leak (with band 2 it no longer lowers it).
+    // Damping band 1 hardly changes the leak (and with band 2 it no longer lowers it).
     let damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).ratio();
     assert!((damped / on - 1.0).abs() <= 0.05, "derivative damping {damped} vs {on}");
     // Damping leaves the lit room's mean irradiance as it is (measured: unchanged to 4 digits).
@@ -323,15 +328,17 @@ fn flicker_of_a_slowly_moving_light() {
         assert_eq!(f.transport, lpv::Transport::Gather);
     }
     let mcr = |k: &str| stability::max_change_ratio(r(k));
-    // Measured here (ratio / max-change ratio) with the probe hierarchy's 3 bands (the
-    // default since 2026-12-24, decision 0023): spot 0.854 / 0.637, grid following the spot
-    // 1.820 / 1.587, texel-snapped 0.694 / 3.61, directional 1.067 / 1.60, directional
-    // snapped 1.109 / 4.21, rotating spot 1.143 / 1.85, point light 1.078 / 1.163; blend off
-    // 1.182 / 0.907, 3.088 / 4.20, 3.085 / 1.43, point 1.827 / 2.36 (its smoother far field
-    // flickers less without the blend, so the blend gains less); camera moving with cascades
-    // 0.585 / 0.747, with the fitted grid 0.445 / 0.564. At 2 bands (overlap 0.5): spot 0.911
-    // / 0.697, following 2.066, directional 1.293 / 2.02, rotating 1.196 / 2.01, point 1.145
-    // / 1.234; blend off 1.311, 3.764, 3.581, 1.903. The full march before it, with the RSM lattice blend (the default)
+    // Measured here (ratio / max-change ratio; 16 cells: 2 bands, decision 0023) with the
+    // probe hierarchy (the default since 2026-12-24, decision 0022): spot 0.887 / 0.665,
+    // grid following the spot 2.012 / 1.829, texel-snapped 0.695 / 3.60, directional 1.250 /
+    // 1.92, directional snapped 1.290 / 4.89, rotating spot 1.173 / 1.93, point light 1.113 /
+    // 1.200; blend off 1.258 / 1.009, 3.605 / 5.01, 3.378 / 1.71, point 1.858 / 2.33 (its
+    // smoother far field flickers less without the blend, so the blend gains less); camera
+    // moving with cascades 0.585 / 0.747, with the fitted grid 0.452 / 0.585. With 3 bands
+    // (the 32-cell default): spot 0.854, blend off 1.182, directional 1.067, rotating 1.143,
+    // point 1.078. With decision 0020's overlap: spot 0.911 / 0.697, following 2.066,
+    // directional 1.293 / 2.02, rotating 1.196 / 2.01, point 1.145 / 1.234; blend off 1.311,
+    // 3.764, 3.581, 1.903. The full march before it, with the RSM lattice blend (the default)
     // and the scene occluders fading out with the surfels' coverage: spot 1.084 / 1.143,
     // grid following the spot 2.652 / 1.935, spot texel-snapped 0.779 / 3.94, directional
     // 1.499 / 2.33, directional snapped 1.379 / 5.25, rotating spot 1.335 / 2.55, point light

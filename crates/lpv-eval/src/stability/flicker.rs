@@ -501,8 +501,8 @@ type Image = Vec<[f32; 3]>;
 
 /// The animated mode's images of `scene` seen by `cam` (G-buffer `g`) with each light of
 /// `lights` in turn (configuration `cfg` with [`ANIMATED_TEMPORAL`], one pipeline from the
-/// first frame), each beside the complete frame's of the same light (`cfg` at the animated
-/// mode's bands, its own pipeline).
+/// first frame), each beside the complete frame's of the same light (`cfg`, its own
+/// pipeline).
 fn animated_images(
     scene: &Scene,
     cam: Camera,
@@ -512,9 +512,7 @@ fn animated_images(
 ) -> Result<Vec<(Image, Image)>> {
     let animated = Config { temporal: ANIMATED_TEMPORAL, ..cfg };
     let mut a = Lpv::with_tuning(animated, Tuning::default())?;
-    // The complete frame of the same bands (the animated mode computes 2: Config::bands_for).
-    let bands = animated.bands_for(&Tuning::default());
-    let mut full = Lpv::with_tuning(Config { bands, ..cfg }, Tuning::default())?;
+    let mut full = Lpv::with_tuning(cfg, Tuning::default())?;
     let off = cfg.transport.default_offset_cells();
     lights
         .iter()
