@@ -40,6 +40,20 @@ pub const AUTO_BANDS_MIN_CELLS: u32 = 24;
 /// level-0 cells from the probe: level 0 marches `[0, 3)`, level 1 `[3, 8)`, level 2 from 8
 /// to the grid's edge (decision 0020).
 pub const PROBE_BOUNDS: [f32; PROBE_LEVELS as usize - 1] = [3.0, 8.0];
+/// [`PROBE_BOUNDS`] of 3-band grids: level 0 marches `[0, 4)`, level 1 `[4, 10)`. With band
+/// 2 the longer near field is better on every measured scene (over 24, 32 and 40 cells;
+/// the leak lower), at 2 bands worse (decision 0024).
+pub const PROBE_BOUNDS_3: [f32; PROBE_LEVELS as usize - 1] = [4.0, 10.0];
+
+/// The probe hierarchy's hand-over distances for a grid of `bands` SH bands:
+/// [`PROBE_BOUNDS_3`] with 3, else [`PROBE_BOUNDS`].
+pub fn probe_bounds(bands: u32) -> [f32; PROBE_LEVELS as usize - 1] {
+    if bands == 3 {
+        PROBE_BOUNDS_3
+    } else {
+        PROBE_BOUNDS
+    }
+}
 /// The record level each probe level's rays read (cells `2^r` level-0 cells wide): level
 /// 0 the grid's own records, levels 1 and 2 the 2×-coarser ones (decision 0020).
 pub const PROBE_RECORD_LEVELS: [u32; PROBE_LEVELS as usize] = [0, 1, 1];

@@ -11,8 +11,8 @@
 
 use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, StageEvents};
 use crate::config::{
-    CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS, PROBE_BOUNDS,
-    PROBE_LEVELS, PROBE_OCCLUSION_OVERLAP, PROBE_RECORD_LEVELS,
+    CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS, PROBE_LEVELS,
+    PROBE_OCCLUSION_OVERLAP, PROBE_RECORD_LEVELS,
 };
 use crate::error::Result;
 use crate::grid::GridSpec;
@@ -982,6 +982,7 @@ impl ClGather {
         let dims = |l: usize| -> Result<[usize; 3]> {
             b.probe_dims.get(l).copied().ok_or_else(|| crate::Error::Config("gather: probe level missing".into()))
         };
+        let bounds = crate::config::probe_bounds(if out2.is_some() { 3 } else { 2 });
         let k = temporal.max(1);
         let frame = b.probe_frame.get();
         let (full, phase) = (frame == 0 || k == 1, (frame % k as u64) as u32);
@@ -997,7 +998,7 @@ impl ClGather {
             let (dirs, nd, rout) = &b.probes[l];
             let [nx, ny, nz] = dims(l)?;
             let np = nx * ny * nz;
-            let lo = if l == 0 { 0.0 } else { PROBE_BOUNDS[l - 1] };
+            let lo = if l == 0 { 0.0 } else { bounds[l - 1] };
             let (kern, gx, ls) =
                 if self.lanes { (&self.probes16, np.div_ceil(16), 1) } else { (&self.probes, np, local_size(np, 64)) };
             launch(
@@ -1016,7 +1017,7 @@ impl ClGather {
                     ndir: *nd,
                     from: (lo - PROBE_OCCLUSION_OVERLAP * (1u32 << l) as f32).max(0.0),
                     lo,
-                    hi: PROBE_BOUNDS.get(l).copied().unwrap_or(f32::INFINITY),
+                    hi: bounds.get(l).copied().unwrap_or(f32::INFINITY),
                     phase: sched.phase,
                     stride: sched.stride,
                     order: b.probe_order.get(l),

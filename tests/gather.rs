@@ -43,8 +43,9 @@ fn automatic_bands_are_3_where_the_probe_hierarchy_gathers_24_cells_or_more_else
 
 #[test]
 fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
-    // Band 2 is only an extra projection of the same rays: bands 0–1 are bit-identical to
-    // the 2-band grid's, with the probe hierarchy and with the full march.
+    // Band 2 is only an extra projection of the same rays in the full march: bands 0–1 are
+    // bit-identical to the 2-band grid's. The probe hierarchy's 3-band grids hand over
+    // further out (config::probe_bounds, decision 0024): bands 0–1 differ a little.
     let scene = common::cornell();
     let full = Tuning { probes: false, ..Tuning::default() };
     let bands = |b, t| Lpv::with_tuning(Config { bands: b, ..config(12, Transport::Gather) }, t).unwrap();
@@ -53,8 +54,10 @@ fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
     assert_eq!(three_full.band2.len(), three_full.spec.cell_count() * 15);
     let two = bands(2, Tuning::default()).compute(&scene).unwrap();
     let three = bands(3, Tuning::default()).compute(&scene).unwrap();
-    assert_eq!(two.data, three.data);
     assert_ne!(two.data, two_full.data, "the probe hierarchy by default");
+    let band0 = |g: &lpv::ShGrid| g.data.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
+    let r = band0(&three) / band0(&two);
+    assert!(two.data != three.data && (r - 1.0).abs() < 0.1, "3-band probes' band 0: {r} of the 2-band");
     assert!(two.band2.is_empty() && three.band2.len() == three.spec.cell_count() * 15);
     assert!(three.band2.iter().any(|&v| v != 0.0));
     // …and the read adds band 2: the irradiance somewhere differs.

@@ -239,8 +239,9 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
                 unrotated = b.clone();
             }
             if probes && bands == 3 {
-                // Band 2 is projected beside bands 0–1, which keep their bits.
-                assert_eq!(common::differing_bits(&b, &probes_2_bands), 0, "{name}: 3-band probes' bands 0-1");
+                // 3-band grids hand over further out (config::probe_bounds, decision 0024):
+                // bands 0–1 differ from the 2-band hierarchy's.
+                assert!(common::differing_bits(&b, &probes_2_bands) > 0, "{name}: 3-band probes' bands 0-1");
             } else if probes {
                 probes_2_bands = b.clone();
                 // The hierarchy gathers the same light another way: most values differ from

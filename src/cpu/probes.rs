@@ -3,7 +3,7 @@
 //! ([`crate::gather::probe_directions`]), segment march, visibility-weighted far-field
 //! merge and operation order, one rayon task per probe.
 
-use crate::config::{PROBE_BOUNDS, PROBE_LEVELS, PROBE_OCCLUSION_OVERLAP, PROBE_RECORD_LEVELS, PROBE_VISIBILITY_FLOOR};
+use crate::config::{PROBE_LEVELS, PROBE_OCCLUSION_OVERLAP, PROBE_RECORD_LEVELS, PROBE_VISIBILITY_FLOOR};
 use crate::gather::{Level, ProbeSchedule as Schedule, DIRECTION_FLOATS, MARCH_WORDS};
 use crate::sh::GATHER_MIN_T;
 use rayon::prelude::*;
@@ -137,7 +137,9 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
 /// at level 0 projected onto SH (`values` rewritten: the rays' share of the grid). `paths`:
 /// each probe's 8 path transmittances to the coarser probes, recomputed where `sched`
 /// says, read elsewhere; `order`: the positions' groups ([`crate::gather::temporal_order`];
-/// `None`: in index order). Returns the cells visited.
+/// `None`: in index order); `grid_bands`: the grid's SH bands (its hand-over distances,
+/// [`crate::config::probe_bounds`], and with 3 level 0's band 2 after its 12 floats per
+/// cell). Returns the cells visited.
 #[allow(clippy::too_many_arguments)]
 fn probe_level(
     levels: &[Level],
@@ -148,18 +150,20 @@ fn probe_level(
     sched: Schedule,
     order: Option<&[u32]>,
     paths: &mut [f32],
-    bands: u32,
+    grid_bands: u32,
     values: &mut [f32],
 ) -> u64 {
     let pd = levels[l].dims;
     let rl = PROBE_RECORD_LEVELS[l] as usize;
     let (psize, rsize) = ((1u32 << l) as f32, (1u32 << rl) as f32);
-    let lo = if l == 0 { 0.0 } else { PROBE_BOUNDS[l - 1] };
-    let hi = PROBE_BOUNDS.get(l).copied().unwrap_or(f32::INFINITY);
+    // The hand-over distances follow the grid's bands (level 0's own projection is `bands`).
+    let bounds = crate::config::probe_bounds(grid_bands);
+    let lo = if l == 0 { 0.0 } else { bounds[l - 1] };
+    let hi = bounds.get(l).copied().unwrap_or(f32::INFINITY);
     let from = (lo - PROBE_OCCLUSION_OVERLAP * psize).max(0.0);
     let nd = dirs.len() / DIRECTION_FLOATS;
     // Level 0: 12 floats per cell, or with 3 bands 27 (the 12, then band 2's 15).
-    let band2 = l == 0 && bands == 3;
+    let band2 = l == 0 && grid_bands == 3;
     let (per, group) = if l == 0 { (if band2 { 27 } else { 12 }, 1) } else { (nd / 4 * 4, 4) };
     let n = (pd[0] * pd[1] * pd[2]) as usize;
     let path_chunks: Vec<&mut [f32]> =
@@ -339,7 +343,7 @@ pub fn gather_probes(
         let (finer, coarser) = state.far.split_at_mut(l + 1);
         let fin = coarser.first().map(|f| &f[..]);
         let (paths, far) = (&mut state.paths[l], &mut finer[l]);
-        visits += probe_level(levels, words, l, &tables[l], fin, part_sched, order(l), paths, 2, far);
+        visits += probe_level(levels, words, l, &tables[l], fin, part_sched, order(l), paths, bands, far);
     }
     let fin = Some(&state.far[1][..]);
     // Level 0's floats per cell: bands 0–1, and with 3 bands band 2 after them.

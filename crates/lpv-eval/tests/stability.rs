@@ -119,8 +119,8 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     // AUTO_BANDS_MIN_CELLS: 2 bands): GV off 0.1488, GV on 0.0466 (the target 0.05:
     // met); wall on a cell face 0.1463 / 0.0299; lookup at 0.25 / 1.5 cells 0.2457 /
     // 0.0493; derivative damping 0.0463; dark-room GV view 0.0261; directional GV view
-    // 0.0437; all combined 0.0258. With 3 bands (checked below): GV on 0.0447, damping
-    // 0.0450, combined 0.0247. With decision 0020's occluder overlap of the coarser probes:
+    // 0.0437; all combined 0.0258. With 3 bands (checked below, their bounds, 0024): GV on
+    // 0.0371. With decision 0020's occluder overlap of the coarser probes:
     // GV on 0.0429, face 0.0268, combined 0.0249. The full march: GV off
     // 0.1690, GV on 0.0467, face 0.1868 / 0.0343, 0.25 / 1.5 cells 0.2075 / 0.0478, damping
     // 0.0456, dark-room view 0.0238, directional view 0.0452, combined 0.0226. (Planes from the RSM surfels alone:
@@ -139,6 +139,7 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     // The default's 3 bands (a finer grid's automatic bands) keep the target.
     let (c3, t3) = cfg(true);
     let on3 = leak(&base, (Config { bands: 3, ..c3 }, t3), plain).ratio();
+    eprintln!("GV on, 3 bands: {on3}");
     assert!((0.03..=0.05).contains(&on3), "GV on, 3 bands: {on3}");
     let face = |occ| leak(&base, stability::leak_config(Device::Cpu, false, occ).unwrap(), plain).ratio();
     let (face_off, face_on) = (face(false), face(true));
@@ -335,8 +336,8 @@ fn flicker_of_a_slowly_moving_light() {
     // 1.200; blend off 1.258 / 1.009, 3.605 / 5.01, 3.378 / 1.71, point 1.858 / 2.33 (its
     // smoother far field flickers less without the blend, so the blend gains less); camera
     // moving with cascades 0.585 / 0.747, with the fitted grid 0.452 / 0.585. With 3 bands
-    // (the 32-cell default): spot 0.854, blend off 1.182, directional 1.067, rotating 1.143,
-    // point 1.078. With decision 0020's overlap: spot 0.911 / 0.697, following 2.066,
+    // (the 32-cell default; bounds 3, 8 then): spot 0.854, blend off 1.182, directional
+    // 1.067, rotating 1.143, point 1.078. With decision 0020's overlap: spot 0.911 / 0.697, following 2.066,
     // directional 1.293 / 2.02, rotating 1.196 / 2.01, point 1.145 / 1.234; blend off 1.311,
     // 3.764, 3.581, 1.903. The full march before it, with the RSM lattice blend (the default)
     // and the scene occluders fading out with the surfels' coverage: spot 1.084 / 1.143,
