@@ -109,7 +109,8 @@ pub struct StageRow {
     /// Triangles of the scene.
     pub triangles: usize,
     /// `rsm`, `rsm_scalar`, `inject`, `inject_atomic`, the transport (`gather`, `gather_scalar`,
-    /// or `propagate` incl. finalize) or `frame` (the whole frame).
+    /// `gather_fast` (the fast preset's), or `propagate` incl. finalize) or `frame` (the whole
+    /// frame).
     pub stage: String,
     /// OpenCL milliseconds (median of the warm frames).
     pub cl_ms: f64,
@@ -125,6 +126,13 @@ pub struct StageRow {
     pub gflops: Option<f64>,
     /// `gflops` as a percentage of the measured FMA peak.
     pub pct_flops: Option<f64>,
+    /// The gather's cell visits per frame (the twin's march count; gather rows only).
+    #[serde(default)]
+    pub visits: Option<f64>,
+    /// The gather's record loads (`MARCH_WORDS` per visit) as a percentage of the measured
+    /// gathered-load rate, its own ceiling (gather rows only).
+    #[serde(default)]
+    pub pct_gather: Option<f64>,
 }
 
 /// RSM and injection cost against RSM texels.
@@ -290,6 +298,10 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         let mut row = |stage: &str, cl_ms: f64, cpu_ms: f64, bytes: Option<f64>, flops: Option<f64>| {
             let gbs = bytes.map(|b| b / (cl_ms * 1e-3) / 1e9);
             let gflops = flops.map(|f| f / (cl_ms * 1e-3) / 1e9);
+            // Gather rows: their visits back out of the byte model, against the gathered-load rate.
+            let visits = stage.starts_with("gather").then(|| bytes.map(|b| b / GATHER_BYTES_PER_VISIT)).flatten();
+            let pct_gather =
+                visits.map(|v| 100.0 * v * lpv::sh::MARCH_WORDS as f64 / (cl_ms * 1e-3) / (peak_gather_gfloats * 1e9));
             report.rows.push(StageRow {
                 scene: short(path),
                 triangles: scene.triangles.len(),
@@ -301,6 +313,8 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
                 pct_bandwidth: gbs.map(|g| 100.0 * g / peak_gbs),
                 gflops,
                 pct_flops: gflops.map(|g| 100.0 * g / peak_gflops),
+                visits,
+                pct_gather,
             });
         };
         // Models: RSM resolve writes 48 B and reads 8 B per texel; injection reads 48 B per
@@ -333,6 +347,13 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         row(key, transport_ms(&st), ms_of(&sc, key), Some(prop_bytes), Some(prop_flops));
         if gather {
             row("gather_scalar", transport_ms(&ss), ms_of(&sc, key), Some(prop_bytes), Some(prop_flops));
+            // The fast preset's gather (16 cells, RSM 256) on the same scene.
+            let fast = |d| Config { device: d, ..Config::preset(lpv::Quality::Fast) };
+            let (gf, sf, _) = time_frames(&mut Lpv::new(fast(Device::OpenCl))?, &scene, CL_FRAMES)?;
+            let (_, sfc, _) = time_frames(&mut Lpv::new(fast(Device::Cpu))?, &scene, CPU_FRAMES)?;
+            let v = gather_visits(&scene, &gf.spec, &fast(Device::Cpu))? as f64;
+            let (b, f) = (v * GATHER_BYTES_PER_VISIT, v * GATHER_FLOPS_PER_VISIT);
+            row("gather_fast", transport_ms(&sf), ms_of(&sfc, key), Some(b), Some(f));
         }
         row("frame", total, total_cpu, None, None);
         let two = ShGrid { band2: Vec::new(), ..g.clone() };
@@ -433,13 +454,14 @@ impl BenchReport {
     /// The per-stage table as Markdown (what `docs/PERFORMANCE.md` shows).
     pub fn stage_table_markdown(&self) -> String {
         let mut s = String::from(
-            "| scene | tris | stage | OpenCL ms | CPU twin ms | CPU/CL | GB/s | % BW | GFLOP/s | % FLOP |\n",
+            "| scene | tris | stage | OpenCL ms | CPU twin ms | CPU/CL | GB/s | % BW | GFLOP/s | % FLOP | M visits \
+             | % gather ceiling |\n",
         );
-        s += "|---|---|---|---|---|---|---|---|---|---|\n";
+        s += "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
         let f = |v: Option<f64>, p: usize| v.map_or("—".to_string(), |x| format!("{x:.p$}"));
         for r in &self.rows {
             s += &format!(
-                "| {} | {} | {} | {:.3} | {:.3} | {:.1} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {:.3} | {:.3} | {:.1} | {} | {} | {} | {} | {} | {} |\n",
                 r.scene,
                 r.triangles,
                 r.stage,
@@ -449,7 +471,9 @@ impl BenchReport {
                 f(r.gbs, 1),
                 f(r.pct_bandwidth, 0),
                 f(r.gflops, 1),
-                f(r.pct_flops, 0)
+                f(r.pct_flops, 0),
+                f(r.visits.map(|v| v / 1e6), 2),
+                f(r.pct_gather, 0)
             );
         }
         s
