@@ -1,6 +1,7 @@
 //! # lpv — Light Propagation Volumes on OpenCL
 //!
-//! One-bounce diffuse indirect illumination stored as 2-band spherical-harmonics grids:
+//! One-bounce diffuse indirect illumination stored as spherical-harmonics grids (2 bands,
+//! and band 2 too on the default's finer grids, [`Config::bands_for`]):
 //! reflective shadow maps are rasterized for every light, their texels injected as
 //! virtual point lights (VPLs) and as occluders, and the light is transported to every
 //! cell: by default gathered along fixed directions through the injected grid
