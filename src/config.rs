@@ -294,7 +294,7 @@ pub struct Tuning {
     pub occlusion_first_step: bool,
     /// The gather runs the probe hierarchy (decision 0020) where it can ([`Config::probes`]:
     /// one grid): every cell marches its own directions only to
-    /// [`PROBE_BOUNDS`]`[0]` cells, and takes the light beyond from probes at the coarser
+    /// [`probe_bounds`]`(bands)[0]` cells, and takes the light beyond from probes at the coarser
     /// levels' cell centres, interpolated, with 4× the directions per level. Off: every
     /// cell marches its rays to the grid's edge (the full march, the default before).
     pub probes: bool,
