@@ -21,6 +21,10 @@ pub(crate) struct ReferenceArgs {
     /// Output directory (created if missing).
     #[arg(long, value_name = "DIR")]
     pub(crate) out: PathBuf,
+    /// The light's bounces in the indirect term: N ≥ 1, or all (Russian roulette,
+    /// unbiased); reference.json names it (absent: 1).
+    #[arg(long, value_name = "N|all", default_value = "1", value_parser = lpv_eval::reference::Bounces::parse)]
+    pub(crate) bounces: lpv_eval::reference::Bounces,
 }
 
 #[derive(clap::Args)]
@@ -143,15 +147,16 @@ pub(crate) enum OnOff {
 
 pub(crate) fn run_reference(a: &ReferenceArgs) -> Result<()> {
     let scene = Scene::from_json(&a.scene)?;
-    let r = lpv_eval::reference::render_reference(&scene, a.spp, a.seed)?;
+    let r = lpv_eval::reference::render_reference_bounces(&scene, a.spp, a.seed, a.bounces)?;
     lpv_eval::reference::write_reference(&r, a.seed, &a.out)?;
     let se = &r.std_error;
     println!(
-        "{}×{} at {} spp in {:.2} s ({} threads): mean {:.4e} W/m²/sr, std error per pixel {:.3e}, \
-         of the image mean {:.3e}, relative L2 noise {:.4}",
+        "{}×{} at {} spp, {} bounce(s), in {:.2} s ({} threads): mean {:.4e} W/m²/sr, std error per pixel \
+         {:.3e}, of the image mean {:.3e}, relative L2 noise {:.4}",
         r.width,
         r.height,
         r.spp,
+        r.bounces.name(),
         r.seconds,
         rayon::current_num_threads(),
         se.mean_value,

@@ -55,6 +55,33 @@ fn render_reference_and_compare_clis() {
         (Some(2), Some(256), Some(256))
     );
     assert!(json["std_error"]["mean_pixel"].as_f64().unwrap() > 0.0 && json["seconds"].is_number());
+    assert!(json.get("bounces").is_none(), "one bounce: the file of before");
+    // More bounces: named in reference.json; 0 is refused (a usage error).
+    let fb = out.join("ref_bounces");
+    for (b, want) in [("2", serde_json::json!(2)), ("all", serde_json::json!("all"))] {
+        let o = lpv(&[
+            s("reference"),
+            scene.as_os_str(),
+            s("--spp"),
+            s("1"),
+            s("--bounces"),
+            s(b),
+            s("--out"),
+            fb.as_os_str(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(fb.join("reference.json")).unwrap()).unwrap();
+        assert_eq!(j["bounces"], want, "{j}");
+        assert!(j["units"].as_str().unwrap().contains(&format!("of {b} bounces")), "{j}");
+    }
+    let o = lpv(&[s("reference"), scene.as_os_str(), s("--bounces"), s("0"), s("--out"), fb.as_os_str()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("at least 1, or all"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let (ea, eb) = (r.join("indirect.exr"), f.join("reference.exr"));
     let o = lpv(&[s("compare"), ea.as_os_str(), eb.as_os_str(), s("--json")]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

@@ -10,8 +10,15 @@
 //! cosine pdf `cos/π` the estimator of `E_ind(x) = ∫ L(y→x) cos θ dω` is `π·L(y→x)`, so a
 //! sample of the outgoing radiance is `albedo(x)·albedo(y)/π · E_direct(y)` (W/m²/sr).
 //!
+//! **Bounces** ([`Bounces`], `lpv reference --bounces N|all`, issue 27): with more than one,
+//! the sample continues from `y` as from `x`: `albedo(y)·(E_direct(y) + E_ind(y))` with
+//! `E_ind(y)` sampled the same way, to `N` surfaces after `x` or, with `all`, until Russian
+//! roulette ends the path (continuation probability the surface's largest albedo channel,
+//! clamped to [`RR_MIN`]..=[`RR_MAX`], the throughput divided by it: unbiased). One bounce
+//! is the estimator above, bit for bit.
+//!
 //! Determinism: sample `s` of pixel `p` uses random numbers hashed from `(seed, p, s)`
-//! only, rows are computed in parallel with rayon and written in place, so the image does
+//! (and the depth) only, rows are computed in parallel with rayon and written in place, so the image does
 //! not depend on the thread count. Accumulation is in f64.
 
 use crate::bvh::Bvh;
@@ -25,6 +32,43 @@ use std::time::Instant;
 
 /// Default seed of [`render_reference`] (`lpv reference`).
 pub const DEFAULT_SEED: u64 = 0x5EED_1B0C;
+
+/// How many surfaces after the shaded one a reference path visits: the light's bounces
+/// in the indirect term (`lpv reference --bounces`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Bounces {
+    /// Exactly this many (≥ 1; 1: the one-bounce reference of before).
+    N(u32),
+    /// All, with Russian roulette (unbiased).
+    All,
+}
+
+impl Bounces {
+    /// `"1"`, `"2"`, … or `"all"` (the CLI's and `reference.json`'s spelling).
+    pub fn name(self) -> String {
+        match self {
+            Bounces::N(n) => n.to_string(),
+            Bounces::All => "all".into(),
+        }
+    }
+
+    /// Parses [`Bounces::name`]'s spelling; 0 and other words are errors.
+    pub fn parse(s: &str) -> std::result::Result<Bounces, String> {
+        match s {
+            "all" => Ok(Bounces::All),
+            _ => match s.parse::<u32>() {
+                Ok(n) if n >= 1 => Ok(Bounces::N(n)),
+                _ => Err(format!("bounces {s:?}: a count of at least 1, or all")),
+            },
+        }
+    }
+}
+
+/// Smallest continuation probability of the Russian roulette of [`Bounces::All`] (a black
+/// surface still continues sometimes, so the estimator stays unbiased for any albedo).
+pub const RR_MIN: f32 = 0.05;
+/// Largest continuation probability of [`Bounces::All`] (paths end even in white rooms).
+pub const RR_MAX: f32 = 0.95;
 
 /// Unit direction of the primary ray through the centre of pixel (`row`, `col`) of `cam`
 /// (row 0 at the top, column 0 at the left). The ray starts at `cam.position`.
@@ -170,19 +214,72 @@ impl<'a> Tracer<'a> {
         }
     }
 
+    /// Sample `k` of stream `p` of the indirect irradiance at `s` with `bounces`: the first
+    /// surface `y` as [`Tracer::indirect_sample`] (the same uniforms), then each further one
+    /// from uniforms hashed with its depth (module docs).
+    pub fn indirect_sample_bounces(&self, s: &SurfacePoint, seed: u64, p: u64, k: u64, bounces: Bounces) -> Vec3 {
+        let (u1, u2) = uniforms(seed, p, k);
+        let d = cosine_direction(s.n, u1, u2);
+        let Some(mut cur) = self.hit(s.p + s.n * self.eps, d, s.tri) else {
+            return Vec3::ZERO;
+        };
+        let mut weight = cur.albedo;
+        let mut total = weight * self.direct_irradiance(&cur);
+        for depth in 1u64.. {
+            if let Bounces::N(n) = bounces {
+                if depth >= n as u64 {
+                    break;
+                }
+            }
+            let stream = seed ^ mix(depth);
+            if bounces == Bounces::All {
+                let q = cur.albedo.max_element().clamp(RR_MIN, RR_MAX);
+                if uniforms(stream ^ 0x52_52, p, k).0 >= q {
+                    break;
+                }
+                weight /= q;
+            }
+            let (v1, v2) = uniforms(stream, p, k);
+            let Some(next) = self.hit(cur.p + cur.n * self.eps, cosine_direction(cur.n, v1, v2), cur.tri) else {
+                break;
+            };
+            weight *= next.albedo;
+            total += weight * self.direct_irradiance(&next);
+            cur = next;
+        }
+        total
+    }
+
     /// Mean and standard error (W/m², RGB) of `spp` samples of `E_ind` at `s`, stream `p`.
     pub fn indirect_irradiance(&self, s: &SurfacePoint, spp: u32, seed: u64, p: u64) -> (Vec3, Vec3) {
-        let (m, v) = self.moments(s, spp, seed, p);
+        self.indirect_irradiance_bounces(s, spp, seed, p, Bounces::N(1))
+    }
+
+    /// [`Tracer::indirect_irradiance`] with `bounces`.
+    pub fn indirect_irradiance_bounces(
+        &self,
+        s: &SurfacePoint,
+        spp: u32,
+        seed: u64,
+        p: u64,
+        bounces: Bounces,
+    ) -> (Vec3, Vec3) {
+        let (m, v) = self.moments(s, spp, seed, p, bounces);
         (m, (v / spp as f64).map(f64::sqrt).as_vec3())
     }
 
     /// Mean (f32) and unbiased per-sample variance (f64) of `E_ind` samples.
-    fn moments(&self, s: &SurfacePoint, spp: u32, seed: u64, p: u64) -> (Vec3, glam::DVec3) {
+    fn moments(&self, s: &SurfacePoint, spp: u32, seed: u64, p: u64, bounces: Bounces) -> (Vec3, glam::DVec3) {
         let mut sum = glam::DVec3::ZERO;
         let mut sq = glam::DVec3::ZERO;
         for k in 0..spp {
-            let (u1, u2) = uniforms(seed, p, k as u64);
-            let e = self.indirect_sample(s, u1, u2).as_dvec3();
+            let e = if bounces == Bounces::N(1) {
+                let (u1, u2) = uniforms(seed, p, k as u64);
+                self.indirect_sample(s, u1, u2)
+            } else {
+                self.indirect_sample_bounces(s, seed, p, k as u64, bounces)
+            }
+            .as_dvec3();
             sum += e;
             sq += e * e;
         }
@@ -222,11 +319,18 @@ pub struct Reference {
     pub seconds: f64,
     /// Noise statistics.
     pub std_error: StdError,
+    /// The light's bounces in the indirect term.
+    pub bounces: Bounces,
 }
 
-/// Renders the reference of `scene` through its camera at `spp` samples per pixel.
-/// Errors: no camera ([`Error::SceneJson`]-like [`Error::Config`]), `spp == 0`.
+/// Renders the one-bounce reference of `scene` through its camera at `spp` samples per
+/// pixel. Errors: no camera ([`Error::SceneJson`]-like [`Error::Config`]), `spp == 0`.
 pub fn render_reference(scene: &Scene, spp: u32, seed: u64) -> Result<Reference> {
+    render_reference_bounces(scene, spp, seed, Bounces::N(1))
+}
+
+/// [`render_reference`] with the light's `bounces` in the indirect term (module docs).
+pub fn render_reference_bounces(scene: &Scene, spp: u32, seed: u64, bounces: Bounces) -> Result<Reference> {
     let cam =
         scene.camera.ok_or_else(|| Error::Config("the scene has no camera: the reference renders its view".into()))?;
     if spp == 0 {
@@ -244,7 +348,7 @@ pub fn render_reference(scene: &Scene, spp: u32, seed: u64) -> Result<Reference>
                     let Some(x) = tracer.hit(cam.position, d, u32::MAX) else {
                         return ([0.0; 3], [0.0; 3]);
                     };
-                    let (e, var) = tracer.moments(&x, spp, seed, (row * w + col) as u64);
+                    let (e, var) = tracer.moments(&x, spp, seed, (row * w + col) as u64, bounces);
                     let a = x.albedo / PI;
                     let ad = a.as_dvec3();
                     ((a * e).to_array(), (var * ad * ad / spp as f64).to_array())
@@ -270,7 +374,8 @@ pub fn render_reference(scene: &Scene, spp: u32, seed: u64) -> Result<Reference>
         relative_l2: if sq > 0.0 { (var_sum / sq).sqrt() } else { 0.0 },
         mean_value: sum / n,
     };
-    Ok(Reference { width: cam.width, height: cam.height, rgb, spp, seconds: t0.elapsed().as_secs_f64(), std_error })
+    let seconds = t0.elapsed().as_secs_f64();
+    Ok(Reference { width: cam.width, height: cam.height, rgb, spp, seconds, std_error, bounces })
 }
 
 /// File name of the reference image in an output directory.
@@ -281,12 +386,16 @@ pub const PNG_FILE: &str = "reference.png";
 pub const JSON_FILE: &str = "reference.json";
 
 /// Writes `DIR/reference.exr` (RGB f32, W/m²/sr), `DIR/reference.png` (preview) and `DIR/reference.json` (`spp`,
-/// `seconds`, `std_error`, `width`, `height`, `seed`, `units`).
+/// `seconds`, `std_error`, `width`, `height`, `seed`, `units`, and `bounces` where more than one).
 pub fn write_reference(r: &Reference, seed: u64, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_owned(), source })?;
     crate::image::write_rgb_exr(&dir.join(EXR_FILE), r.width, r.height, &r.rgb)?;
     crate::image::write_preview_png(&dir.join(PNG_FILE), r.width, r.height, &r.rgb)?;
-    let json = serde_json::json!({
+    let units = match r.bounces {
+        Bounces::N(1) => "one-bounce indirect outgoing radiance, W/m^2/sr, linear RGB".to_string(),
+        b => format!("indirect outgoing radiance of {} bounces, W/m^2/sr, linear RGB", b.name()),
+    };
+    let mut json = serde_json::json!({
         "spp": r.spp,
         "seconds": r.seconds,
         "std_error": r.std_error,
@@ -294,9 +403,16 @@ pub fn write_reference(r: &Reference, seed: u64, dir: &Path) -> Result<()> {
         "height": r.height,
         "seed": seed,
         "threads": rayon::current_num_threads(),
-        "units": "one-bounce indirect outgoing radiance, W/m^2/sr, linear RGB",
+        "units": units,
         "exr": EXR_FILE,
     });
+    // One bounce: the file of before (no key); more: "bounces": N or "all".
+    if r.bounces != Bounces::N(1) {
+        json["bounces"] = match r.bounces {
+            Bounces::N(n) => serde_json::json!(n),
+            Bounces::All => serde_json::json!("all"),
+        };
+    }
     let path = dir.join(JSON_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON"))
         .map_err(|source| Error::Io { path, source })

@@ -1,6 +1,6 @@
 //! The path-traced reference against answers computed independently in the test:
 //! a point light over a floor beside a perpendicular wall (one-bounce irradiance by 2D
-//! quadrature over the wall), and convergence as 1/√spp.
+//! quadrature over the wall), convergence as 1/√spp, and the bounces of a closed box.
 
 #[path = "../../../tests/common/mod.rs"]
 mod common;
@@ -108,4 +108,79 @@ fn deterministic_across_thread_counts() {
     no_cam.camera = None;
     assert!(render_reference(&no_cam, 8, 3).is_err());
     assert!(render_reference(&scene, 0, 3).is_err());
+}
+
+/// A closed box of albedo ρ (the library's 12 triangles) with a point light inside: every
+/// photon hits a wall, so the irradiance of bounce n integrated over the walls is
+/// `Φ·ρⁿ` (`Φ = 4π·I`), and the indirect term's with `N` bounces `Φ·(ρ + … + ρᴺ)`, with
+/// all of them `Φ·ρ/(1 − ρ)`. Estimated from area-uniform points on the walls (normals
+/// inward) with their standard errors (measured 2026-12-24: 15.39 ± 0.26, 24.52 ± 0.33,
+/// 29.97 ± 0.36, 38.10 ± 0.41 W against 15.08, 24.13, 29.56, 37.70; the same points for
+/// all four, so their deviations are correlated).
+#[test]
+fn bounces_in_a_closed_box_follow_the_geometric_series() {
+    use lpv_eval::reference::Bounces;
+    let rho = 0.6f64;
+    let (lo, hi) = (Vec3::ZERO, Vec3::new(2.0, 1.0, 1.5));
+    let tris = common::closed_box(lo, hi, Vec3::splat(rho as f32));
+    let i = 2.0f64;
+    let light = Light::Point { position: Vec3::new(0.7, 0.6, 0.5), intensity: Vec3::splat(i as f32) };
+    let scene = Scene::new(tris, vec![light]).unwrap();
+    let t = Tracer::new(&scene);
+    let ext = hi - lo;
+    let faces = [ext.y * ext.z, ext.x * ext.z, ext.x * ext.y];
+    let area = 2.0 * (faces[0] + faces[1] + faces[2]) as f64;
+    // Area-uniform points: a face pair by area, a side, a point on it, found by a ray from
+    // the box's centre (the normal then faces inward).
+    let mut r = common::Lcg(7);
+    let centre = (lo + hi) * 0.5;
+    let points: Vec<_> = (0..400)
+        .map(|_| {
+            let pick = r.next() * (faces[0] + faces[1] + faces[2]);
+            let axis = if pick < faces[0] {
+                0
+            } else if pick < faces[0] + faces[1] {
+                1
+            } else {
+                2
+            };
+            let mut p = lo + ext * Vec3::new(r.next(), r.next(), r.next());
+            p[axis] = if r.next() < 0.5 { lo[axis] } else { hi[axis] };
+            t.hit(centre, (p - centre).normalize(), u32::MAX).expect("the box is closed")
+        })
+        .collect();
+    let phi = 4.0 * std::f64::consts::PI * i;
+    // The integral over the walls and its standard error: the spread between the points
+    // (which dominates) and each point's own Monte Carlo error.
+    let integral = |b: Bounces| -> (f64, f64) {
+        let e: Vec<(f64, f64)> = points
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let (m, se) = t.indirect_irradiance_bounces(s, 256, 11, k as u64, b);
+                (m.x as f64, (se.x as f64).powi(2))
+            })
+            .collect();
+        let n = e.len() as f64;
+        let mean = e.iter().map(|v| v.0).sum::<f64>() / n;
+        let spread = e.iter().map(|v| (v.0 - mean).powi(2)).sum::<f64>() / (n * (n - 1.0));
+        let own = e.iter().map(|v| v.1).sum::<f64>() / (n * n);
+        (area * mean, area * (spread + own).sqrt())
+    };
+    for (b, want) in [
+        (Bounces::N(1), phi * rho),
+        (Bounces::N(2), phi * (rho + rho * rho)),
+        (Bounces::N(3), phi * (rho + rho * rho + rho.powi(3))),
+        (Bounces::All, phi * rho / (1.0 - rho)),
+    ] {
+        let (got, se) = integral(b);
+        eprintln!("{}: {got:.4} ± {se:.4} W against {want:.4}", b.name());
+        assert!((got - want).abs() <= 4.0 * se + 0.01 * want, "{}: {got} ± {se} against {want}", b.name());
+    }
+    // One bounce is the estimator of before, bit for bit.
+    let s = &points[0];
+    assert_eq!(t.indirect_irradiance_bounces(s, 64, 3, 0, Bounces::N(1)), t.indirect_irradiance(s, 64, 3, 0));
+    assert_eq!(Bounces::parse("all"), Ok(Bounces::All));
+    assert_eq!(Bounces::parse("2"), Ok(Bounces::N(2)));
+    assert!(Bounces::parse("0").is_err() && Bounces::parse("two").is_err());
 }
