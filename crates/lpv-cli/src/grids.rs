@@ -27,6 +27,11 @@ pub(crate) struct OracleArgs {
     /// Random seed of the directions.
     #[arg(long, value_name = "S", default_value_t = oracle::DEFAULT_SEED)]
     pub(crate) seed: u64,
+    /// The light's bounces in the radiance projected: N ≥ 1, or all (a path sample per
+    /// ray beyond its first surface, as `lpv reference --bounces`); grid.json names it
+    /// (absent: 1).
+    #[arg(long, value_name = "N|all", default_value = "1", value_parser = lpv_eval::reference::Bounces::parse)]
+    pub(crate) bounces: lpv_eval::reference::Bounces,
 }
 
 #[derive(clap::Args)]
@@ -56,7 +61,7 @@ pub(crate) fn run_oracle(a: &OracleArgs) -> Result<()> {
     if !(2..=3).contains(&a.bands) {
         return Err(lpv::Error::Config(format!("--bands {}: must be 2 or 3", a.bands)));
     }
-    let o = oracle::compute_cascades(&scene, &specs, a.rays, a.seed, a.bands)?;
+    let o = oracle::compute_cascades_bounces(&scene, &specs, a.rays, a.seed, a.bands, a.bounces)?;
     oracle::write_oracle(&o, &a.out)?;
     let n = &o.noise;
     for (k, s) in specs.iter().enumerate() {

@@ -58,6 +58,15 @@ fn the_oracle_cli_is_bit_identical_across_thread_counts_at_lpv_grid_placement() 
     for k in ["units", "exr", "layout", "stats"] {
         assert!(!j[k].is_null(), "grid.json lacks {k}");
     }
+    assert!(j.get("bounces").is_none(), "one bounce: the file of before");
+    // More bounces: named in grid.json, brighter.
+    let more = common::Scratch::new("oracle-b");
+    let args = ["oracle", "--out", "--grid", "8", "--rays", "64", "--bounces", "2"].map(std::ffi::OsStr::new);
+    run(&[args[0], s.as_os_str(), args[1], more.as_ref(), args[2], args[3], args[4], args[5], args[6], args[7]], &[]);
+    assert_eq!(json(&more)["bounces"], 2);
+    let m = lpv::output::read_grid_exr(&more.join("grid.exr"), dims).unwrap();
+    let band0 = |v: &[f32]| v.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
+    assert!(band0(&m) > band0(&a), "a second bounce adds light");
     // The placement of `lpv grid --grid 8` exactly.
     let args = ["grid".as_ref(), s.as_os_str(), "--out".as_ref(), lpv_grid.as_ref()];
     let small = ["--grid", "8", "--rsm", "64", "--steps", "1", "--device", "cpu"].map(std::ffi::OsStr::new);

@@ -6,7 +6,8 @@
 //! **Definition.** For a ray from the cell centre `c` along unit `u` whose first hit
 //! ([`Tracer::hit`], two-sided, normal flipped towards `c`) is `y`, the radiance arriving
 //! at `c` is `L = albedo(y)/π · E_direct(y)` ([`Tracer::direct_irradiance`], shadowed),
-//! travelling in direction `ω = −u`; a miss is 0. Coefficient `k` of channel `ch` is
+//! travelling in direction `ω = −u`; a miss is 0 (with more bounces, [`compute_bounces`],
+//! `E_direct(y)` plus one path sample of `y`'s indirect irradiance). Coefficient `k` of channel `ch` is
 //! `∫ L_ch(ω) S_k(ω) dω`, estimated as `(4π/R) Σ L_ch · S_k(−u)` over `R` directions, in
 //! W/m²/sr like [`ShGrid`]. A centre inside a closed solid is exactly 0: every hit is an
 //! inner face, whose flipped normal faces away from an outside light or whose shadow ray
@@ -25,7 +26,7 @@
 //! expectation, and far tighter than the plain sample variance, which ignores the
 //! stratification. [`Noise`] summarises it over the grid.
 
-use crate::reference::{uniforms, Tracer};
+use crate::reference::{uniforms, Bounces, Tracer};
 use glam::{DVec3, Vec3};
 use lpv::error::{Error, Result};
 use lpv::grid::{GridSpec, ShGrid};
@@ -69,7 +70,13 @@ pub struct Oracle {
     pub seconds: f64,
     /// Noise summary.
     pub noise: Noise,
+    /// The light's bounces in the radiance projected ([`Bounces::N`]`(1)`: one bounce).
+    pub bounces: Bounces,
 }
+
+/// Salt of the seed of the paths an oracle ray continues with beyond its first surface
+/// (more than one bounce), so that they do not reuse the directions' random numbers.
+pub const BOUNCE_SEED_SALT: u64 = 0xB0_0C_E5;
 
 /// The SH projection of one cell: mean and standard error of the 12 coefficients,
 /// `[4·ch + k]`, in the units of the radiance given.
@@ -162,6 +169,22 @@ pub fn compute(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64) -> Result<O
 /// [`compute`] with `bands` 2 or 3 (3: the grid's [`ShGrid::band2`] holds the exact
 /// projection's band 2 too; the noise figures stay those of bands 0–1).
 pub fn compute_bands(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64, bands: u32) -> Result<Oracle> {
+    compute_bounces(scene, spec, rays, seed, bands, Bounces::N(1))
+}
+
+/// [`compute_bands`] of the radiance with the light's `bounces`: where a ray meets a
+/// surface `y`, `albedo(y)/π · (E_direct(y) + E_ind(y))`, `E_ind` one path sample of the
+/// remaining bounces ([`Tracer::indirect_sample_bounces`], seed salted with
+/// [`BOUNCE_SEED_SALT`], stream the cell, sample the ray); one bounce bit for bit as
+/// [`compute_bands`] was. The noise figures include the paths'.
+pub fn compute_bounces(
+    scene: &Scene,
+    spec: &GridSpec,
+    rays: u32,
+    seed: u64,
+    bands: u32,
+    bounces: Bounces,
+) -> Result<Oracle> {
     if !(2..=MAX_RAYS).contains(&rays) {
         return Err(Error::Config(format!("oracle rays per cell {rays}: must be 2..={MAX_RAYS}")));
     }
@@ -174,9 +197,24 @@ pub fn compute_bands(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64, bands
     grid.data.par_chunks_mut(12).zip(se.par_chunks_mut(12)).zip(band2.par_chunks_mut(15)).enumerate().for_each(
         |(i, ((out, err), b2))| {
             let c = spec.cell_centre(i % nx, (i / nx) % ny, i / (nx * ny));
-            let p = project(rays, seed, i as u64, |u| match tracer.hit(c, u, u32::MAX) {
-                Some(y) => y.albedo / std::f32::consts::PI * tracer.direct_irradiance(&y),
-                None => Vec3::ZERO,
+            // The bounces after the first surface (none for one bounce).
+            let rest = match bounces {
+                Bounces::N(n) => (n > 1).then(|| Bounces::N(n - 1)),
+                Bounces::All => Some(Bounces::All),
+            };
+            let mut ray = 0u64;
+            let p = project(rays, seed, i as u64, |u| {
+                ray += 1;
+                match tracer.hit(c, u, u32::MAX) {
+                    Some(y) => {
+                        let mut e = tracer.direct_irradiance(&y);
+                        if let Some(rest) = rest {
+                            e += tracer.indirect_sample_bounces(&y, seed ^ BOUNCE_SEED_SALT, i as u64, ray - 1, rest);
+                        }
+                        y.albedo / std::f32::consts::PI * e
+                    }
+                    None => Vec3::ZERO,
+                }
             });
             for j in 0..12 {
                 out[j] = p.mean[j] as f32;
@@ -194,14 +232,27 @@ pub fn compute_bands(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64, bands
     grid.stats.timings_ms = vec![("oracle".into(), seconds * 1e3)];
     grid.stats.total_ms = seconds * 1e3;
     let noise = noise(&grid.data, &se);
-    Ok(Oracle { grid, se, rays_per_cell: rays, seed, seconds, noise })
+    Ok(Oracle { grid, se, rays_per_cell: rays, seed, seconds, noise, bounces })
 }
 
 /// [`compute`] for every cascade of `specs` (finest first, [`lpv::cascade`]): the
 /// oracle grid with the coarser cascades in [`ShGrid::coarser`], `se` concatenated in
 /// cascade order, the noise over all cascades' values.
 pub fn compute_cascades(scene: &Scene, specs: &[GridSpec], rays: u32, seed: u64, bands: u32) -> Result<Oracle> {
-    let mut all = specs.iter().map(|s| compute_bands(scene, s, rays, seed, bands)).collect::<Result<Vec<_>>>()?;
+    compute_cascades_bounces(scene, specs, rays, seed, bands, Bounces::N(1))
+}
+
+/// [`compute_cascades`] with the light's `bounces` ([`compute_bounces`]).
+pub fn compute_cascades_bounces(
+    scene: &Scene,
+    specs: &[GridSpec],
+    rays: u32,
+    seed: u64,
+    bands: u32,
+    bounces: Bounces,
+) -> Result<Oracle> {
+    let mut all =
+        specs.iter().map(|s| compute_bounces(scene, s, rays, seed, bands, bounces)).collect::<Result<Vec<_>>>()?;
     let mut first = all.remove(0);
     for o in all {
         first.seconds += o.seconds;
@@ -246,6 +297,13 @@ pub fn oracle_json(o: &Oracle) -> String {
         ("threads", rayon::current_num_threads().into()),
         ("noise", serde_json::to_value(o.noise).expect("noise serializes")),
     ];
+    // More than one bounce: named (absent: one, the file of before).
+    let bounces = match o.bounces {
+        Bounces::N(1) => None,
+        Bounces::N(n) => Some(("bounces", serde_json::json!(n))),
+        Bounces::All => Some(("bounces", serde_json::json!("all"))),
+    };
+    let extra = extra.into_iter().chain(bounces);
     let mut s = body.to_string();
     for (k, v) in extra {
         let v = serde_json::to_string_pretty(&v).expect("JSON").replace('\n', "\n  ");

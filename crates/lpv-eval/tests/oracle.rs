@@ -148,3 +148,33 @@ fn cell_centres_inside_a_solid_box_are_exactly_black() {
     }
     assert_eq!(lit_outside, 125 - 27, "every centre outside the box sees lit surfaces");
 }
+
+/// The oracle of more bounces in a closed box of albedo ρ with a point light: one bounce
+/// is the grid of before bit for bit; each further bounce adds light; with all of them the
+/// band 0 is about 1/(1 − ρ) times the one-bounce grid's (the surfaces' exitant power
+/// sums ρΦ + ρ²Φ + …, seen from inside; not exact per cell, so a band; measured
+/// 2026-12-24: 385.4, 604.7, 733.0, 925.2 for 1, 2, 3, all bounces, all / 1 = 2.40
+/// against 2.5).
+#[test]
+fn more_bounces_add_the_geometric_series_in_a_closed_box() {
+    use lpv_eval::reference::Bounces;
+    let rho = 0.6f32;
+    let (lo, hi) = (Vec3::ZERO, Vec3::new(2.0, 1.0, 1.5));
+    let scene = Scene::new(
+        common::closed_box(lo, hi, Vec3::splat(rho)),
+        vec![Light::Point { position: Vec3::new(0.7, 0.6, 0.5), intensity: Vec3::splat(2.0) }],
+    )
+    .unwrap();
+    let spec = lpv::GridSpec::new([6, 3, 5], Vec3::splat(0.05), 0.3).unwrap();
+    let band0 = |b: Bounces| -> f64 {
+        let g = oracle::compute_bounces(&scene, &spec, 512, 7, 2, b).unwrap().grid;
+        g.data.chunks_exact(4).map(|c| c[0] as f64).sum()
+    };
+    let one = oracle::compute(&scene, &spec, 512, 7).unwrap().grid;
+    assert_eq!(oracle::compute_bounces(&scene, &spec, 512, 7, 2, Bounces::N(1)).unwrap().grid.data, one.data);
+    let (b1, b2, b3, all) = (band0(Bounces::N(1)), band0(Bounces::N(2)), band0(Bounces::N(3)), band0(Bounces::All));
+    eprintln!("band 0 over the grid: 1 {b1:.4}, 2 {b2:.4}, 3 {b3:.4}, all {all:.4}; all / 1 = {:.3}", all / b1);
+    assert!(b1 < b2 && b2 < b3 && b3 < all, "{b1} {b2} {b3} {all}");
+    let series = 1.0 / (1.0 - rho as f64);
+    assert!((all / b1 / series - 1.0).abs() < 0.15, "all / one {} against {series}", all / b1);
+}
