@@ -200,6 +200,28 @@ pub const ANIMATED_TOLERANCE: f64 = 0.03;
 /// jump as a fraction of the scene's extent along x.
 pub const ANIMATED_JUMP: (usize, usize, f32) = (4, 40, 0.25);
 
+/// A spot light's position, direction, cutoff (degrees) and intensity.
+type SpotParts = (Vec3, Vec3, f32, Vec3);
+
+/// The spot sequences' set-up of `scene`: its first light, which must be a spot, its
+/// camera at `s.image`² pixels, and the configuration of their frames on `device`.
+fn spot_setup(scene: &Scene, device: Device, s: FlickerSettings) -> Result<(SpotParts, Camera, Config)> {
+    let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
+        return Err(Error::Config("the flicker scene's first light must be a spot".into()));
+    };
+    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
+    let cam = Camera { width: s.image, height: s.image, ..cam0 };
+    let cfg = Config {
+        grid: GridPlacement::FitScene { cells: s.cells },
+        rsm_resolution: s.rsm,
+        steps: s.steps,
+        device,
+        transport: super::measured_transport(),
+        ..Config::default()
+    };
+    Ok(((position, direction, cutoff_deg, intensity), cam, cfg))
+}
+
 /// `scene` seen by `cam`, its lights replaced by `light`.
 fn with_light(scene: &Scene, cam: Camera, light: Light) -> Scene {
     Scene { lights: vec![light], camera: Some(cam), ..scene.clone() }
@@ -246,20 +268,8 @@ pub fn flicker_directional() -> Vec3 {
 /// lights, which the blend then places between their nodes).
 /// Grids are computed on `device` (the twin is bit-identical to OpenCL, see [`determinism`]).
 pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<FlickerVariant>> {
-    let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
-        return Err(Error::Config("the flicker scene's first light must be a spot".into()));
-    };
-    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
-    let cam = Camera { width: s.image, height: s.image, ..cam0 };
+    let ((position, direction, cutoff_deg, intensity), cam, cfg) = spot_setup(scene, device, s)?;
     let (lo, hi) = scene.bounds();
-    let cfg = Config {
-        grid: GridPlacement::FitScene { cells: s.cells },
-        rsm_resolution: s.rsm,
-        steps: s.steps,
-        device,
-        transport: super::measured_transport(),
-        ..Config::default()
-    };
     let cell = cfg.grid_spec(lo, hi)?.cell_size;
     // The default's RSM lattice blend; the `…_rsm_blend_off` variants measure without it.
     let on = Tuning::default().rsm_blend;
@@ -528,20 +538,8 @@ fn animated_images(
 /// x and held for `ANIMATED_JUMP.1` frames; each frame's image against the complete frame's
 /// (relative L2), from the first frame after the jump.
 pub fn animated_jump(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<f64>> {
-    let Some(&Light::Spot { position, direction, cutoff_deg, intensity }) = scene.lights.first() else {
-        return Err(Error::Config("the flicker scene's first light must be a spot".into()));
-    };
-    let cam0 = scene.camera.ok_or_else(|| Error::Config("the flicker scene needs a camera".into()))?;
-    let cam = Camera { width: s.image, height: s.image, ..cam0 };
+    let ((position, direction, cutoff_deg, intensity), cam, cfg) = spot_setup(scene, device, s)?;
     let (lo, hi) = scene.bounds();
-    let cfg = Config {
-        grid: GridPlacement::FitScene { cells: s.cells },
-        rsm_resolution: s.rsm,
-        steps: s.steps,
-        device,
-        transport: super::measured_transport(),
-        ..Config::default()
-    };
     let (before, after, jump) = ANIMATED_JUMP;
     let spot =
         |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
