@@ -189,7 +189,7 @@ pub struct ReadCost {
 }
 
 /// Points per pass of the read's benchmark: uniform in the grid's box, each with its own
-/// unit normal (a fixed hash sequence).
+/// unit normal (the path tracer's hashed uniforms, a fixed sequence).
 pub const READ_POINTS: usize = 1 << 16;
 /// Passes over the points per median.
 pub const READ_REPEATS: usize = 5;
@@ -371,19 +371,13 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
 /// (the gather's offset) with the default [`lpv::Read`], on this thread.
 fn read_ns(grid: &ShGrid) -> f64 {
     let (lo, hi) = (grid.spec.origin, grid.spec.max_corner());
-    // splitmix64, three uniforms per point and two per normal.
-    let mut x = 0x9E37_79B9_7F4A_7C15u64;
-    let mut u = || {
-        x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = x;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        ((z ^ (z >> 31)) >> 40) as f32 / (1u64 << 24) as f32
-    };
-    let pts: Vec<(glam::Vec3, glam::Vec3)> = (0..READ_POINTS)
-        .map(|_| {
-            let p = lo + (hi - lo) * glam::Vec3::new(u(), u(), u());
-            let (z, phi) = (2.0 * u() - 1.0, std::f32::consts::TAU * u());
+    // Per point two draws of the path tracer's hashed uniforms: three for the position,
+    // two for the normal (uniform on the sphere).
+    let pts: Vec<(glam::Vec3, glam::Vec3)> = (0..READ_POINTS as u64)
+        .map(|i| {
+            let ((a, b), (c, d)) = (crate::reference::uniforms(1, i, 0), crate::reference::uniforms(1, i, 1));
+            let p = lo + (hi - lo) * glam::Vec3::new(a, b, c);
+            let (z, phi) = (2.0 * d - 1.0, std::f32::consts::TAU * crate::reference::uniforms(1, i, 2).0);
             let r = (1.0 - z * z).max(0.0).sqrt();
             (p, glam::Vec3::new(r * phi.cos(), r * phi.sin(), z))
         })
