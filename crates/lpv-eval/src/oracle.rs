@@ -194,14 +194,14 @@ pub fn compute_bounces(
     let mut se = vec![0f32; grid.data.len()];
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
     let mut band2 = vec![0f32; spec.cell_count() * 15];
+    // The bounces after a ray's first surface (none for one bounce).
+    let rest = match bounces {
+        Bounces::N(n) => (n > 1).then(|| Bounces::N(n - 1)),
+        Bounces::All => Some(Bounces::All),
+    };
     grid.data.par_chunks_mut(12).zip(se.par_chunks_mut(12)).zip(band2.par_chunks_mut(15)).enumerate().for_each(
         |(i, ((out, err), b2))| {
             let c = spec.cell_centre(i % nx, (i / nx) % ny, i / (nx * ny));
-            // The bounces after the first surface (none for one bounce).
-            let rest = match bounces {
-                Bounces::N(n) => (n > 1).then(|| Bounces::N(n - 1)),
-                Bounces::All => Some(Bounces::All),
-            };
             let mut ray = 0u64;
             let p = project(rays, seed, i as u64, |u| {
                 ray += 1;

@@ -215,8 +215,9 @@ impl<'a> Tracer<'a> {
     }
 
     /// Sample `k` of stream `p` of the indirect irradiance at `s` with `bounces`: the first
-    /// surface `y` as [`Tracer::indirect_sample`] (the same uniforms), then each further one
-    /// from uniforms hashed with its depth (module docs).
+    /// surface `y` as [`Tracer::indirect_sample`] from [`uniforms`]`(seed, p, k)` (with one
+    /// bounce the same bits), then each further one from uniforms hashed with its depth
+    /// (module docs).
     pub fn indirect_sample_bounces(&self, s: &SurfacePoint, seed: u64, p: u64, k: u64, bounces: Bounces) -> Vec3 {
         let (u1, u2) = uniforms(seed, p, k);
         let d = cosine_direction(s.n, u1, u2);
@@ -273,13 +274,7 @@ impl<'a> Tracer<'a> {
         let mut sum = glam::DVec3::ZERO;
         let mut sq = glam::DVec3::ZERO;
         for k in 0..spp {
-            let e = if bounces == Bounces::N(1) {
-                let (u1, u2) = uniforms(seed, p, k as u64);
-                self.indirect_sample(s, u1, u2)
-            } else {
-                self.indirect_sample_bounces(s, seed, p, k as u64, bounces)
-            }
-            .as_dvec3();
+            let e = self.indirect_sample_bounces(s, seed, p, k as u64, bounces).as_dvec3();
             sum += e;
             sq += e * e;
         }

@@ -177,9 +177,12 @@ fn bounces_in_a_closed_box_follow_the_geometric_series() {
         eprintln!("{}: {got:.4} ± {se:.4} W against {want:.4}", b.name());
         assert!((got - want).abs() <= 4.0 * se + 0.01 * want, "{}: {got} ± {se} against {want}", b.name());
     }
-    // One bounce is the estimator of before, bit for bit.
-    let s = &points[0];
-    assert_eq!(t.indirect_irradiance_bounces(s, 64, 3, 0, Bounces::N(1)), t.indirect_irradiance(s, 64, 3, 0));
+    // One bounce is the estimator of before, bit for bit: the single-surface sample from
+    // the same uniforms.
+    for (k, s) in points.iter().enumerate().take(50) {
+        let (u1, u2) = lpv_eval::reference::uniforms(3, k as u64, 5);
+        assert_eq!(t.indirect_sample_bounces(s, 3, k as u64, 5, Bounces::N(1)), t.indirect_sample(s, u1, u2));
+    }
     assert_eq!(Bounces::parse("all"), Ok(Bounces::All));
     assert_eq!(Bounces::parse("2"), Ok(Bounces::N(2)));
     assert!(Bounces::parse("0").is_err() && Bounces::parse("two").is_err());
