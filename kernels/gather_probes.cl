@@ -45,7 +45,7 @@
 #endif
 
 __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
-                           uint lvl, uint rl, __global const float* dirs, uint ndir, float from, float lo, float hi,
+                           uint lvl, uint rl, __global const float* dirs, uint ndir, float lo, float hi,
                            uint phase, uint stride, __global const uint* order, uint pphase, uint pstride,
                            __global float* paths,
                            __global const float* fin, __global float* rout, __global float* out, __global float* out2,
@@ -131,7 +131,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
     for (int k = 0; k < DIRECTION_FLOATS; k++) dd[k] = dirs[d * DIRECTION_FLOATS + k];
     REALV l[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
     float ux = dd[0], uy = dd[1], uz = dd[2];
-    REALV t = PROBE_SEGMENT(mw, roff, rd, rsize, ox, oy, oz, valid, ux, uy, uz, from, lo, (REALV)(hi), l);
+    REALV t = PROBE_SEGMENT(mw, roff, rd, rsize, ox, oy, oz, valid, ux, uy, uz, lo, lo, (REALV)(hi), l);
     INTV tm = t != 0.0f;
     if (has_fin && ANY(tm)) {
       // The coarser level's far field along this direction: Σ w·seen·(v·F) / max(Σ

@@ -57,12 +57,6 @@ pub fn probe_bounds(bands: u32) -> [f32; PROBE_LEVELS as usize - 1] {
 /// The record level each probe level's rays read (cells `2^r` level-0 cells wide): level
 /// 0 the grid's own records, levels 1 and 2 the 2×-coarser ones (decision 0020).
 pub const PROBE_RECORD_LEVELS: [u32; PROBE_LEVELS as usize] = [0, 1, 1];
-/// How far before its own start a coarser probe level's rays already take occluders (not
-/// light), in that level's cell widths (for a wall between the finer and the coarser
-/// probe's hand-over points). 0: with the visibility weights and
-/// [`PROBE_VISIBILITY_FLOOR`] the leak stays within its target without it, and the
-/// overlap's occluders darkened the light beside every surface (decision 0022).
-pub const PROBE_OCCLUSION_OVERLAP: f32 = 0.0;
 /// The probe hierarchy's far field is the visibility-weighted mean of the coarser probes
 /// around a probe (each weighted by its trilinear weight, whether the finer probe sees it,
 /// and how far it sees along the direction); where that total weight is below this floor

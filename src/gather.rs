@@ -12,7 +12,7 @@
 use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, StageEvents};
 use crate::config::{
     CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS, PROBE_LEVELS,
-    PROBE_OCCLUSION_OVERLAP, PROBE_RECORD_LEVELS,
+    PROBE_RECORD_LEVELS,
 };
 use crate::error::Result;
 use crate::grid::GridSpec;
@@ -690,7 +690,6 @@ kernel_args! {
         rl: u32,
         dirs: &'a Buffer<f32>,
         ndir: u32,
-        from: f32,
         lo: f32,
         hi: f32,
         phase: u32,
@@ -1015,7 +1014,6 @@ impl ClGather {
                     rl: PROBE_RECORD_LEVELS[l],
                     dirs,
                     ndir: *nd,
-                    from: (lo - PROBE_OCCLUSION_OVERLAP * (1u32 << l) as f32).max(0.0),
                     lo,
                     hi: bounds.get(l).copied().unwrap_or(f32::INFINITY),
                     phase: sched.phase,

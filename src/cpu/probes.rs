@@ -3,7 +3,7 @@
 //! ([`crate::gather::probe_directions`]), segment march, visibility-weighted far-field
 //! merge and operation order, one rayon task per probe.
 
-use crate::config::{PROBE_LEVELS, PROBE_OCCLUSION_OVERLAP, PROBE_RECORD_LEVELS, PROBE_VISIBILITY_FLOOR};
+use crate::config::{PROBE_LEVELS, PROBE_RECORD_LEVELS, PROBE_VISIBILITY_FLOOR};
 use crate::gather::{Level, ProbeSchedule as Schedule, DIRECTION_FLOATS, MARCH_WORDS};
 use crate::sh::GATHER_MIN_T;
 use rayon::prelude::*;
@@ -160,7 +160,6 @@ fn probe_level(
     let bounds = crate::config::probe_bounds(grid_bands);
     let lo = if l == 0 { 0.0 } else { bounds[l - 1] };
     let hi = bounds.get(l).copied().unwrap_or(f32::INFINITY);
-    let from = (lo - PROBE_OCCLUSION_OVERLAP * psize).max(0.0);
     let nd = dirs.len() / DIRECTION_FLOATS;
     // Level 0: 12 floats per cell, or with 3 bands 27 (the 12, then band 2's 15).
     let band2 = l == 0 && grid_bands == 3;
@@ -208,7 +207,7 @@ fn probe_level(
             for d in groups.flat_map(|g| g * group..(g + 1) * group) {
                 let dd = &dirs[d * DIRECTION_FLOATS..][..DIRECTION_FLOATS];
                 let u = [dd[0], dd[1], dd[2]];
-                let s = segment(words, &levels[rl], rsize, o, u, from, lo, hi);
+                let s = segment(words, &levels[rl], rsize, o, u, lo, lo, hi);
                 visits += s.visits;
                 let mut f = s.light;
                 if let (Some(fin), Some((probes, weights))) = (fin, &near) {
