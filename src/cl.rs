@@ -326,6 +326,18 @@ pub(crate) struct StageEvents {
 }
 
 impl StageEvents {
+    /// Events recorded so far (a mark for [`StageEvents::relabel_from`]).
+    pub fn len(&self) -> usize {
+        self.events.len()
+    }
+
+    /// Files the events recorded since mark `first` under `stage`.
+    pub fn relabel_from(&mut self, first: usize, stage: &'static str) {
+        for e in &mut self.events[first..] {
+            e.0 = stage;
+        }
+    }
+
     /// Sums device time per stage (ms), stages in first-seen order.
     pub fn millis(&self) -> Result<Vec<(String, f64)>> {
         self.sum_by(|stage, _| stage)

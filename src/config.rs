@@ -16,6 +16,8 @@ pub const MAX_STEPS: u32 = 4096;
 pub const MAX_GATHER_DIRECTIONS: u32 = 4096;
 /// Largest [`Config::temporal`].
 pub const MAX_TEMPORAL_FRAMES: u32 = 32;
+/// Largest [`Config::bounces`] count ([`Bounces::N`]).
+pub const MAX_BOUNCES: u32 = 16;
 /// Largest [`Config::cascades`].
 pub const MAX_CASCADES: u32 = 4;
 /// Largest [`Tuning::levels`].
@@ -196,6 +198,49 @@ pub enum KernelLayout {
     Auto,
 }
 
+/// How many times the light bounces off the scene's surfaces before the grid holds it
+/// ([`Config::bounces`]; the reference path tracer's `--bounces` too).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Bounces {
+    /// Exactly this many, 1..=[`MAX_BOUNCES`] (1: the one bounce of the RSM's VPLs).
+    N(u32),
+    /// All of them: the series summed to convergence ([`crate::bounce`]'s geometric tail).
+    All,
+}
+
+impl Default for Bounces {
+    /// One bounce.
+    fn default() -> Self {
+        Bounces::N(1)
+    }
+}
+
+impl Bounces {
+    /// `"1"`, `"2"`, … or `"all"` (the CLI's and the JSON files' spelling).
+    pub fn name(self) -> String {
+        match self {
+            Bounces::N(n) => n.to_string(),
+            Bounces::All => "all".into(),
+        }
+    }
+
+    /// Parses [`Bounces::name`]'s spelling; 0 and other words are errors.
+    pub fn parse(s: &str) -> std::result::Result<Bounces, String> {
+        match s {
+            "all" => Ok(Bounces::All),
+            _ => match s.parse::<u32>() {
+                Ok(n) if n >= 1 => Ok(Bounces::N(n)),
+                _ => Err(format!("bounces {s:?}: a count of at least 1, or all")),
+            },
+        }
+    }
+
+    /// Whether light bounces more than once.
+    pub fn more_than_one(self) -> bool {
+        self != Bounces::N(1)
+    }
+}
+
 /// Which implementation computes the frame.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Device {
@@ -258,6 +303,12 @@ pub struct Config {
     /// part. Deterministic for a given sequence of frames. The probe hierarchy only
     /// ([`Config::probes`]).
     pub temporal: u32,
+    /// How many times light bounces ([`Bounces`]; 1 in the presets): each bounce after the
+    /// first re-emits, from every surface of the scene (lit or not), its albedo times the
+    /// irradiance the previous bounce's grid gives there, and gathers that again
+    /// ([`crate::bounce`]); [`Bounces::All`] sums the series to convergence. The gather
+    /// of one grid, every frame complete (not the animated mode).
+    pub bounces: Bounces,
 }
 
 /// The lab's settings: options that measurement settled (their defaults are the product;
@@ -350,6 +401,7 @@ impl Config {
             device: Device::Auto,
             reuse: false,
             temporal: 1,
+            bounces: Bounces::N(1),
         }
     }
 
@@ -438,6 +490,29 @@ impl Config {
                 "temporal {}: must be 1..={MAX_TEMPORAL_FRAMES} (1: every frame complete)",
                 self.temporal
             )));
+        }
+        if let Bounces::N(n) = self.bounces {
+            if !(1..=MAX_BOUNCES).contains(&n) {
+                return Err(Error::Config(format!("bounces {n}: must be 1..={MAX_BOUNCES}, or all")));
+            }
+        }
+        if self.bounces.more_than_one() {
+            let why = if self.transport != Transport::Gather {
+                Some(format!("--formulation {}: the propagating transports carry one bounce", self.transport.name()))
+            } else if self.cascades > 1 {
+                Some(format!("{} cascades: bounces re-emit into one grid", self.cascades))
+            } else if self.temporal > 1 {
+                Some(format!("temporal {}: the animated mode's frames are partial", self.temporal))
+            } else {
+                None
+            };
+            if let Some(why) = why {
+                return Err(Error::Config(format!(
+                    "bounces {} with {why}; more than one bounce needs the gather of one grid, every frame \
+                     complete (--temporal 1)",
+                    self.bounces.name()
+                )));
+            }
         }
         if self.steps > MAX_STEPS {
             return Err(Error::Config(format!("steps {}: must be 0..={MAX_STEPS}", self.steps)));

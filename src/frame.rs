@@ -2,6 +2,7 @@
 //! queue with every kernel of a frame enqueued back to back and results read once.
 //! Also runs single stages on given inputs (for tools and the CPU-vs-OpenCL tests).
 
+use crate::bounce::ClBounce;
 use crate::cl::{kernel_args, launch, Cl, StageEvents};
 use crate::error::{Error, Result};
 use crate::gather::ClGather;
@@ -36,6 +37,9 @@ struct CascadeBuffers {
     scene_occ_for: Option<GridSpec>,
     /// The gather's band-2 output (15 per cell) when the frame has 3 bands.
     band2: Option<Buffer<f32>>,
+    /// The bounce stage's surfels and buffers ([`crate::bounce`]) when a frame has more
+    /// than one bounce (rebuilt for new triangles or another placement).
+    bounce: Option<crate::bounce::BounceBuffers>,
 }
 
 /// The gather's buffers (records, march and direction tables, merged far field) for one
@@ -61,6 +65,9 @@ struct FrameBuffers {
     /// The gather's records, allocated by the first gathering frame and rebuilt when the
     /// cascades move.
     gather_rec: Option<GatherRecords>,
+    /// The bounces' gather records when their parameters differ from the frame's
+    /// ([`crate::bounce::gather_params`]).
+    bounce_rec: Option<GatherRecords>,
 }
 
 /// What a frame's transport stage runs: the gather or the propagation, with its settings.
@@ -153,6 +160,7 @@ pub struct ClPipeline {
     inject: ClInject,
     prop: ClPropagate,
     gather: ClGather,
+    bounce: ClBounce,
     bufs: Option<FrameBuffers>,
     /// Bin-list capacity learned from earlier frames (grown when a frame overflows it).
     bin_capacity: usize,
@@ -163,6 +171,8 @@ pub struct ClPipeline {
     held: Option<Held>,
     /// The injection scatters atomically ([`crate::Injection::Atomic`]).
     atomic: bool,
+    /// The bounce statistics of the frame `held` describes (a reused frame repeats them).
+    held_bounces: crate::bounce::BounceStats,
 }
 
 /// The inputs of the frame the buffers hold.
@@ -188,6 +198,8 @@ pub struct FrameOutput {
     pub stats: Vec<Vec<f32>>,
     /// Milliseconds per stage.
     pub timings: Vec<(String, f64)>,
+    /// What the bounces after the first did (default: none ran).
+    pub bounces: crate::bounce::BounceStats,
 }
 
 impl ClPipeline {
@@ -199,12 +211,14 @@ impl ClPipeline {
             inject: ClInject::new(&cl)?,
             prop: ClPropagate::new(&cl)?,
             gather: ClGather::new(&cl)?,
+            bounce: ClBounce::new(&cl)?,
             cl,
             bufs: None,
             bin_capacity: 0,
             prepared: None,
             held: None,
             atomic: false,
+            held_bounces: Default::default(),
         };
         p.set_kernel_layout(crate::KernelLayout::Auto);
         Ok(p)
@@ -275,7 +289,7 @@ impl ClPipeline {
         if self.bufs.as_ref().map(|b| (&b.shape, b.rsm.capacity)) != Some((&shape, capacity)) {
             // The gather's records keep their own key (and the animated mode's state): a
             // new RSM view count or bin capacity does not start its sequence again.
-            let gather_rec = self.bufs.take().and_then(|b| b.gather_rec);
+            let (gather_rec, bounce_rec) = self.bufs.take().map_or((None, None), |b| (b.gather_rec, b.bounce_rec));
             let cl = &self.cl;
             let cascades = specs
                 .iter()
@@ -286,6 +300,7 @@ impl ClPipeline {
                         scene_occ: cl.buffer(spec.cell_count() * crate::sh::OCC_FLOATS)?,
                         scene_occ_for: None,
                         band2: if bands == 3 { Some(cl.buffer(spec.cell_count() * 15)?) } else { None },
+                        bounce: None,
                     })
                 })
                 .collect::<Result<Vec<_>>>()?;
@@ -297,6 +312,7 @@ impl ClPipeline {
                 rsm: RsmBuffers::new(cl, nviews * res * res, res, ntri, capacity)?,
                 cascades,
                 gather_rec,
+                bounce_rec,
             });
         }
         Ok(self.bufs.as_ref().expect("buffers were just created"))
@@ -340,6 +356,22 @@ impl ClPipeline {
                     c.scene_occ_for = Some(*spec);
                 }
             }
+            if g.bounces.more_than_one() {
+                let bg = crate::bounce::gather_params(g);
+                let ([spec], [c]) = (specs, b.cascades.as_mut_slice()) else {
+                    return Err(Error::Config(format!("bounces with {} cascades", specs.len())));
+                };
+                let key = (*spec, crate::bounce::seed_cells(views, spec));
+                if new_triangles || c.bounce.as_ref().map(|x| &x.key) != Some(&key) {
+                    let surf =
+                        crate::bounce::surfels(tris, views, spec, crate::Transport::Gather.default_offset_cells());
+                    c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, bg.bands)?);
+                }
+                let bkey = (specs.to_vec(), bg);
+                if bg != *g && b.bounce_rec.as_ref().map(|r| &r.key) != Some(&bkey) {
+                    b.bounce_rec = Some(GatherRecords { key: bkey, bufs: ClGather::buffers(&self.cl, specs, &bg)? });
+                }
+            }
             if b.gather_rec.as_ref().map(|r| &r.key) != Some(&key) {
                 b.gather_rec = Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, g)? });
             }
@@ -355,8 +387,13 @@ impl ClPipeline {
                 self.inject_into(spec, c, &b.rsm, p.vpl_offset(), &mut ev)?;
             }
         }
+        let mut bounces = self.held_bounces.clone();
         if !keep_all {
             self.transport(specs, p, &mut ev)?;
+            bounces = match p.gather() {
+                Some(g) if g.bounces.more_than_one() => self.bounces(specs, g, &mut ev)?,
+                _ => Default::default(),
+            };
         }
         cl.finish()?;
         if self.grow_bins()? {
@@ -371,13 +408,16 @@ impl ClPipeline {
         }
         // Stages skipped by reuse report 0 ms, so every frame has the same timing keys.
         let mut timings = ev.millis()?;
-        for (i, stage) in ["rsm", "inject", p.stage_name()].into_iter().enumerate() {
+        let bouncing = p.gather().is_some_and(|g| g.bounces.more_than_one());
+        let stages = ["rsm", "inject", p.stage_name(), "bounce"];
+        for (i, stage) in stages.into_iter().enumerate().take(if bouncing { 4 } else { 3 }) {
             if !timings.iter().any(|(k, _)| k == stage) {
                 timings.insert(i.min(timings.len()), (stage.to_string(), 0.0));
             }
         }
+        self.held_bounces = bounces.clone();
         let mut out =
-            FrameOutput { out: Vec::new(), band2: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings };
+            FrameOutput { out: Vec::new(), band2: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings, bounces };
         for (spec, c) in specs.iter().zip(&b.cascades) {
             out.out.push(cl.download(&c.prop.out, spec.cell_count() * 12)?);
             out.band2.push(match &c.band2 {
@@ -452,6 +492,70 @@ impl ClPipeline {
                 self.prop.enqueue(&self.cl, spec, &c.inject.gv, &c.prop, pp, ev)
             }
         }
+    }
+
+    /// Enqueues the bounces after the first ([`crate::bounce`]) of a one-grid gather frame
+    /// `g` on the frame buffers, after its transport: each re-emits the last bounce's grid
+    /// (the frame's own first) from the surfels, gathers it with the first bounce's
+    /// occluders and adds it into the frame's grid; the host reads each bounce's re-emitted
+    /// flux (a wait per bounce). Every kernel of it, its gathers too, is timed as the
+    /// stage `bounce`. The twin: `cpu::bounce_frame`.
+    fn bounces(
+        &self,
+        specs: &[GridSpec],
+        g: &GatherParams,
+        ev: &mut StageEvents,
+    ) -> Result<crate::bounce::BounceStats> {
+        let b = self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?;
+        let bg = crate::bounce::gather_params(g);
+        let r = if bg == *g { &b.gather_rec } else { &b.bounce_rec };
+        let r = r.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
+        let (c, spec) = (&b.cascades[0], &specs[0]);
+        let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
+        let (cl, n) = (&self.cl, spec.cell_count());
+        let (gathers, tail) = crate::bounce::plan(g.bounces);
+        let mut st = crate::bounce::BounceStats { surfels: bb.count(), ..Default::default() };
+        let first = ev.len();
+        let total = (&c.prop.out, c.band2.as_ref());
+        let bout = (&bb.out.0, bb.out.1.as_ref());
+        for i in 0..gathers {
+            self.bounce.enqueue_read(cl, bb, if i == 0 { total } else { bout }, ev)?;
+            st.flux.push(self.bounce.flux(cl, bb)?);
+            self.bounce.enqueue_emit(cl, bb, ev)?;
+            let inputs = [(&bb.light, &c.inject.occ, Some(&c.scene_occ))];
+            self.gather.enqueue(cl, std::slice::from_ref(spec), &inputs, &r.bufs, &bg, &[bout], ev)?;
+            st.gathered += 1;
+            if !(tail && i + 1 == gathers) {
+                self.add_bounce(total, bout, n, [1.0; 3], ev)?;
+            }
+        }
+        if tail && gathers > 0 {
+            self.bounce.enqueue_read(cl, bb, bout, ev)?;
+            let next = self.bounce.flux(cl, bb)?;
+            let scale = crate::bounce::tail_factor(*st.flux.last().expect("one bounce gathered"), next);
+            st.flux.push(next);
+            self.add_bounce(total, bout, n, scale, ev)?;
+            st.tail = Some(scale);
+        }
+        ev.relabel_from(first, "bounce");
+        (st.surfels_outside, st.surfels_enclosed) = bb.outside;
+        Ok(st)
+    }
+
+    /// Enqueues `total += add·scale` for a grid of `n` cells and its band 2 (if any).
+    fn add_bounce(
+        &self,
+        (t, t2): (&Buffer<f32>, Option<&Buffer<f32>>),
+        (a, a2): (&Buffer<f32>, Option<&Buffer<f32>>),
+        n: usize,
+        scale: [f32; 3],
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        self.bounce.enqueue_add(&self.cl, t, a, n * 12, 4, scale, ev)?;
+        if let (Some(t2), Some(a2)) = (t2, a2) {
+            self.bounce.enqueue_add(&self.cl, t2, a2, n * 15, 5, scale, ev)?;
+        }
+        Ok(())
     }
 
     /// Uploads the triangle table unless the device already holds these triangles (a
@@ -634,6 +738,7 @@ impl ClPipeline {
             scene_occ: cl.buffer(1)?,
             scene_occ_for: None,
             band2: None,
+            bounce: None,
         };
         let mut ev = StageEvents::default();
         self.inject_into(spec, &c, &rb, voff, &mut ev)?;

@@ -53,6 +53,9 @@ pub struct GatherParams {
     /// With the probe hierarchy, the frames its rays are spread over
     /// ([`crate::Config::temporal`]; 0 and 1: every frame complete).
     pub temporal: u32,
+    /// The light's bounces ([`crate::Config::bounces`]; [`crate::bounce`] gathers each
+    /// after the first with these same parameters).
+    pub bounces: crate::Bounces,
 }
 
 impl GatherParams {
@@ -71,6 +74,7 @@ impl GatherParams {
             footprint_planes: true,
             probes,
             temporal: c.temporal,
+            bounces: c.bounces,
         })
     }
 

@@ -125,6 +125,28 @@ pub struct Stats {
     /// per cascade [`crate::gather::GatherParams::directions_of`]); 0 for the propagating
     /// formulations.
     pub gather_directions: u32,
+    /// What the bounces after the first did ([`crate::Config::bounces`]; cascade 0 only).
+    pub bounces: BounceStats,
+}
+
+/// What a frame's bounces after the first did ([`crate::Stats::bounces`], [`crate::bounce`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BounceStats {
+    /// Flux (W per channel) re-emitted by each bounce after the first, in order (bounce 2
+    /// first); for [`crate::Bounces::All`] also the next bounce's, which sets the tail.
+    pub flux: Vec<[f64; 3]>,
+    /// Bounces after the first whose light was gathered.
+    pub gathered: u32,
+    /// The geometric tail's factor per channel ([`crate::bounce::tail_factor`]) that multiplied the last
+    /// gathered bounce ([`crate::Bounces::All`]); `None` for a fixed count.
+    pub tail: Option<[f32; 3]>,
+    /// Surfels re-emitting ([`crate::bounce::surfels`]), surfel sides whose emission point lies outside
+    /// the grid, and those facing an enclosed region ([`crate::bounce::Surfels::enclosed`]).
+    pub surfels: usize,
+    /// See `surfels`.
+    pub surfels_outside: usize,
+    /// See `surfels`.
+    pub surfels_enclosed: usize,
 }
 
 /// The output: SH of radiance (W/m²/sr) at cell centres, 4 coefficients × RGB per cell.

@@ -28,6 +28,7 @@
 // The CPU twin indexes arrays the way the kernels do, to stay mirror images of them.
 #![allow(clippy::needless_range_loop)]
 
+pub mod bounce;
 pub mod cascade;
 mod cl;
 pub mod config;
@@ -46,7 +47,7 @@ pub mod scene;
 pub mod sh;
 pub mod voxel;
 
-pub use config::{Config, Device, GridPlacement, Injection, KernelLayout, Quality, Transport, Tuning};
+pub use config::{Bounces, Config, Device, GridPlacement, Injection, KernelLayout, Quality, Transport, Tuning};
 pub use error::{Error, Result};
 pub use frame::{ClPipeline, FrameOutput, Stage, TransportParams};
 pub use gather::GatherParams;
@@ -207,6 +208,7 @@ fn grid_of_frame(specs: &[GridSpec], params: &TransportParams, f: FrameOutput) -
     let mut grid = grids.remove(0);
     grid.coarser = grids;
     grid.stats.timings_ms = f.timings;
+    grid.stats.bounces = f.bounces;
     Ok(grid)
 }
 
@@ -226,6 +228,7 @@ mod tests {
             counts: vec![counts],
             stats: vec![vec![0.0; pad.work_items() * 3]],
             timings: vec![("gather".into(), 1.0)],
+            bounces: Default::default(),
         };
         (spec, f)
     }

@@ -265,6 +265,24 @@ struct JsonStats<'a> {
     injected_flux: [f64; 3],
     flux_per_step: &'a [[f64; 3]],
     timings_ms: Timings<'a>,
+    /// More than one bounce ([`crate::Config::bounces`]): what the bounces did (absent for
+    /// one bounce, whose grid.json is as before).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    bounces: Option<JsonBounces<'a>>,
+}
+
+#[derive(serde::Serialize)]
+struct JsonBounces<'a> {
+    /// Bounces after the first whose light was gathered.
+    gathered: u32,
+    /// Flux (W) each bounce after the first re-emitted, bounce 2 first.
+    flux: &'a [[f64; 3]],
+    /// The geometric tail's factor on the last gathered bounce (`--bounces all`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tail: Option<[f32; 3]>,
+    surfels: usize,
+    surfels_outside: usize,
+    surfels_enclosed: usize,
 }
 
 /// One entry of `grid.json`'s `cascades`.
@@ -337,6 +355,14 @@ pub fn grid_json(grid: &ShGrid) -> String {
             injected_flux: st.injected_flux,
             flux_per_step: &st.flux_per_step,
             timings_ms: Timings(st),
+            bounces: (st.bounces.gathered > 0).then(|| JsonBounces {
+                gathered: st.bounces.gathered,
+                flux: &st.bounces.flux,
+                tail: st.bounces.tail,
+                surfels: st.bounces.surfels,
+                surfels_outside: st.bounces.surfels_outside,
+                surfels_enclosed: st.bounces.surfels_enclosed,
+            }),
         },
         cascades: grid
             .cascades()

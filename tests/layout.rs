@@ -118,7 +118,7 @@ fn the_library_depends_on_the_designs_crates_only() {
 
 #[test]
 fn every_stage_is_a_kernel_a_host_module_and_a_twin() {
-    for stage in ["rsm", "inject", "gather", "propagate"] {
+    for stage in ["rsm", "inject", "gather", "propagate", "bounce"] {
         for path in [format!("kernels/{stage}.cl"), format!("src/{stage}.rs"), format!("src/cpu/{stage}.rs")] {
             assert!(root().join(&path).is_file(), "stage {stage}: {path} missing");
         }

@@ -30,6 +30,7 @@ fn stats() -> Stats {
         timings_ms: vec![("rsm".into(), 1.5), ("inject".into(), 0.25), ("propagate".into(), 3.0)],
         total_ms: 5.5,
         gather_directions: 128,
+        bounces: Default::default(),
     }
 }
 

@@ -1,6 +1,7 @@
 //! The CPU twin: every kernel mirrored function for function with rayon. Backs the tests
 //! (CPU vs OpenCL per stage), `--device cpu`, and the fallback when no OpenCL device exists.
 
+pub mod bounce;
 pub mod gather;
 pub mod inject;
 pub mod probes;
@@ -57,10 +58,19 @@ pub fn frame(
                 .zip(&scene_occ)
                 .map(|(i, o)| (i.cur.as_slice(), i.occ.as_slice(), Some(o.as_slice())))
                 .collect();
-            let (out, band2) = gather::gather_frame(specs, &inputs, g, state)?.into_iter().unzip();
+            let (mut out, mut band2): (Vec<_>, Vec<_>) =
+                gather::gather_frame(specs, &inputs, g, state)?.into_iter().unzip();
             stage("gather");
+            let mut bounces = crate::bounce::BounceStats::default();
+            if g.bounces.more_than_one() {
+                let ([spec], [(_, occ, sop)]) = (specs, inputs.as_slice()) else {
+                    return Err(crate::Error::Config(format!("bounces with {} cascades", specs.len())));
+                };
+                bounces = bounce_frame(spec, (tris, views), (occ, *sop), g, (&mut out[0], &mut band2[0]))?;
+                stage("bounce");
+            }
             let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
-            Ok(FrameOutput { out, band2, counts, stats, timings })
+            Ok(FrameOutput { out, band2, counts, stats, timings, bounces })
         }
         TransportParams::Propagate(pp) => {
             stage("inject");
@@ -76,7 +86,55 @@ pub fn frame(
                 counts: vec![inj.counts.clone()],
                 stats: vec![prop.stats],
                 timings,
+                bounces: Default::default(),
             })
         }
     }
+}
+
+/// The bounces after the first ([`crate::bounce`]) of a one-grid gather frame `g` on grid
+/// `spec` (scene `tris` lit by `views`) with occluders `occ` and scene occluders `sop`, added into its grid `total`
+/// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step.
+fn bounce_frame(
+    spec: &GridSpec,
+    (tris, views): (&[Triangle], &[View]),
+    (occ, sop): (&[f32], Option<&[f32]>),
+    g: &crate::gather::GatherParams,
+    (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
+) -> crate::Result<crate::bounce::BounceStats> {
+    let surf = crate::bounce::surfels(tris, views, spec, crate::Transport::Gather.default_offset_cells());
+    let pad = Padded::new(spec);
+    let (gathers, tail) = crate::bounce::plan(g.bounces);
+    let bg = crate::bounce::gather_params(g);
+    let mut st = crate::bounce::BounceStats {
+        surfels: surf.len(),
+        surfels_outside: surf.outside,
+        surfels_enclosed: surf.enclosed,
+        ..Default::default()
+    };
+    let mut last: Option<(Vec<f32>, Vec<f32>)> = None;
+    for i in 0..gathers {
+        let phi = match &last {
+            None => bounce::read(total, total2, &surf),
+            Some((l, l2)) => bounce::read(l, l2, &surf),
+        };
+        st.flux.push(crate::bounce::flux_of(&phi));
+        let light = bounce::emit(&phi, &surf, &pad);
+        let (l, l2) = gather::gather(std::slice::from_ref(spec), &[(light.as_slice(), occ, sop)], &bg)?.remove(0);
+        st.gathered += 1;
+        if !(tail && i + 1 == gathers) {
+            bounce::add(total, &l, 4, [1.0; 3]);
+            bounce::add(total2, &l2, 5, [1.0; 3]);
+        }
+        last = Some((l, l2));
+    }
+    if let (true, Some((l, l2))) = (tail, &last) {
+        let next = crate::bounce::flux_of(&bounce::read(l, l2, &surf));
+        let scale = crate::bounce::tail_factor(*st.flux.last().expect("one bounce gathered"), next);
+        st.flux.push(next);
+        bounce::add(total, l, 4, scale);
+        bounce::add(total2, l2, 5, scale);
+        st.tail = Some(scale);
+    }
+    Ok(st)
 }

@@ -71,7 +71,8 @@ pub(crate) struct CompareArgs {
     #[arg(value_name = "B.exr")]
     pub(crate) b: PathBuf,
     /// Print the metrics as JSON (keys relative_l2, energy_ratio, p50, p90, p99,
-    /// masked_pixels, pixels, blocks_off, blocks).
+    /// masked_pixels, pixels, blocks_off, blocks; bounces {a, b} where render.json or
+    /// reference.json beside an image names them).
     #[arg(long)]
     pub(crate) json: bool,
 }
@@ -280,9 +281,24 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
 
 pub(crate) fn run_compare(a: &CompareArgs) -> Result<()> {
     let m = lpv_eval::compare::compare(&lpv_eval::image::read_rgb_exr(&a.a)?, &lpv_eval::image::read_rgb_exr(&a.b)?)?;
+    // The bounces each image holds, where its directory's render.json / reference.json says.
+    let bounces = [&a.a, &a.b].map(|p| lpv_eval::render::bounces_beside(p));
+    if let [Some(x), Some(y)] = bounces {
+        if x != y {
+            eprintln!("note: comparing an image of {} bounces with one of {}", x.name(), y.name());
+        }
+    }
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&m).expect("JSON"));
+        let mut v = serde_json::to_value(m).expect("serializable");
+        if bounces.iter().any(Option::is_some) {
+            let name = |b: Option<lpv::Bounces>| b.map(|b| b.name());
+            v["bounces"] = serde_json::json!({ "a": name(bounces[0]), "b": name(bounces[1]) });
+        }
+        println!("{}", serde_json::to_string_pretty(&v).expect("JSON"));
     } else {
+        if let [Some(x), Some(y)] = bounces {
+            println!("bounces        {} against {}", x.name(), y.name());
+        }
         println!("relative L2    {:.5}", m.relative_l2);
         println!("energy ratio   {:.5}", m.energy_ratio);
         println!(

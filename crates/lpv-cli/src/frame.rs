@@ -84,6 +84,11 @@ pub(crate) struct FrameArgs {
     /// `--repeat`, frames after the first time the animated frame.
     #[arg(long, value_name = "K", default_value_t = 1)]
     pub(crate) temporal: u32,
+    /// Bounces of the light: 1 (the RSM's VPLs), N (each after the first re-emitted from
+    /// every surface and gathered again), or all (the series to convergence: one more
+    /// bounce and its geometric tail) [default: 1]. The gather of one grid, --temporal 1.
+    #[arg(long, value_name = "N|all", default_value = "1", value_parser = lpv::Bounces::parse)]
+    pub(crate) bounces: lpv::Bounces,
     /// The lab's settings (lpv::Tuning; their defaults are the product's), as
     /// KEY=VALUE[,KEY=VALUE…]: occlusion=on|off, probes=on|off, levels=1..4 (0: automatic),
     /// rotate-directions=on|off, rsm-blend=on|off, occlusion-first-step=on|off,
@@ -181,6 +186,7 @@ pub(crate) fn make_config(f: &FrameArgs) -> (Config, Tuning) {
         device: crate::device(f.device),
         reuse: f.reuse,
         temporal: f.temporal,
+        bounces: f.bounces,
         ..p
     };
     (config, f.tuning.unwrap_or_default())
@@ -271,6 +277,20 @@ pub(crate) fn print_summary(grid: &ShGrid, cold: &Stats, repeat: u32) {
     println!("injected flux: {}", rgb(st.injected_flux));
     if let Some(last) = st.flux_per_step.last() {
         println!("flux after {} steps: {}", st.flux_per_step.len(), rgb(*last));
+    }
+    let b = &st.bounces;
+    for (j, f) in b.flux.iter().enumerate() {
+        let how = if j as u32 >= b.gathered { " (sets the tail)" } else { "" };
+        println!("bounce {} re-emitted: {}{how}", j + 2, rgb(*f));
+    }
+    if let Some(t) = b.tail {
+        println!("bounce {}: the geometric tail ×[{:.4}, {:.4}, {:.4}]", b.gathered + 1, t[0], t[1], t[2]);
+    }
+    if b.surfels > 0 {
+        println!(
+            "surfels re-emitting: {} ({} sides outside the grid, {} facing enclosed cells)",
+            b.surfels, b.surfels_outside, b.surfels_enclosed
+        );
     }
     print_timings(cold, (repeat > 0).then_some((st, repeat)));
 }

@@ -87,7 +87,20 @@ fn render_reference_and_compare_clis() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(m["relative_l2"].as_f64().unwrap() > 0.0 && m["energy_ratio"].as_f64().unwrap() > 0.0);
-    let keys = ["relative_l2", "energy_ratio", "p50", "p90", "p99", "masked_pixels", "pixels", "blocks_off", "blocks"];
+    // `bounces`: each image's, from the render.json / reference.json beside it (one each).
+    assert_eq!(m["bounces"], serde_json::json!({"a": "1", "b": "1"}), "{m}");
+    let keys = [
+        "relative_l2",
+        "energy_ratio",
+        "p50",
+        "p90",
+        "p99",
+        "masked_pixels",
+        "pixels",
+        "blocks_off",
+        "blocks",
+        "bounces",
+    ];
     let mut got: Vec<&str> = m.as_object().unwrap().keys().map(String::as_str).collect();
     got.sort_unstable();
     let mut want = keys.to_vec();

@@ -34,35 +34,9 @@ use std::time::Instant;
 pub const DEFAULT_SEED: u64 = 0x5EED_1B0C;
 
 /// How many surfaces after the shaded one a reference path visits: the light's bounces
-/// in the indirect term (`lpv reference --bounces`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Bounces {
-    /// Exactly this many (≥ 1; 1: the one-bounce reference of before).
-    N(u32),
-    /// All, with Russian roulette (unbiased).
-    All,
-}
-
-impl Bounces {
-    /// `"1"`, `"2"`, … or `"all"` (the CLI's and `reference.json`'s spelling).
-    pub fn name(self) -> String {
-        match self {
-            Bounces::N(n) => n.to_string(),
-            Bounces::All => "all".into(),
-        }
-    }
-
-    /// Parses [`Bounces::name`]'s spelling; 0 and other words are errors.
-    pub fn parse(s: &str) -> std::result::Result<Bounces, String> {
-        match s {
-            "all" => Ok(Bounces::All),
-            _ => match s.parse::<u32>() {
-                Ok(n) if n >= 1 => Ok(Bounces::N(n)),
-                _ => Err(format!("bounces {s:?}: a count of at least 1, or all")),
-            },
-        }
-    }
-}
+/// in the indirect term (`lpv reference --bounces`); the library's own type, so that a
+/// frame's and its reference's counts are one value.
+pub use lpv::Bounces;
 
 /// Smallest continuation probability of the Russian roulette of [`Bounces::All`] (a black
 /// surface still continues sometimes, so the estimator stays unbiased for any albedo).
@@ -377,6 +351,14 @@ pub fn render_reference_bounces(scene: &Scene, spp: u32, seed: u64, bounces: Bou
 pub const EXR_FILE: &str = "reference.exr";
 /// File name of the reference's tonemapped preview ([`crate::image`] exposure).
 pub const PNG_FILE: &str = "reference.png";
+/// The `units` string of `reference.json` and `render.json` for an image of `bounces`.
+pub fn units_of(bounces: Bounces) -> String {
+    match bounces {
+        Bounces::N(1) => "one-bounce indirect outgoing radiance, W/m^2/sr, linear RGB".to_string(),
+        b => format!("indirect outgoing radiance of {} bounces, W/m^2/sr, linear RGB", b.name()),
+    }
+}
+
 /// File name of the reference metadata in an output directory.
 pub const JSON_FILE: &str = "reference.json";
 
@@ -386,10 +368,7 @@ pub fn write_reference(r: &Reference, seed: u64, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).map_err(|source| Error::Io { path: dir.to_owned(), source })?;
     crate::image::write_rgb_exr(&dir.join(EXR_FILE), r.width, r.height, &r.rgb)?;
     crate::image::write_preview_png(&dir.join(PNG_FILE), r.width, r.height, &r.rgb)?;
-    let units = match r.bounces {
-        Bounces::N(1) => "one-bounce indirect outgoing radiance, W/m^2/sr, linear RGB".to_string(),
-        b => format!("indirect outgoing radiance of {} bounces, W/m^2/sr, linear RGB", b.name()),
-    };
+    let units = units_of(r.bounces);
     let mut json = serde_json::json!({
         "spp": r.spp,
         "seconds": r.seconds,

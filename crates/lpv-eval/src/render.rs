@@ -338,6 +338,7 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
             "occlusion": s.tuning.occlusion,
             "formulation": c.transport.name(),
             "cascades": c.cascades,
+            "bounces": c.bounces.name(),
             "directions": r.grid.stats.gather_directions,
             "rotate_directions": s.tuning.rotate_directions,
             "probes": c.probes(&s.tuning),
@@ -362,7 +363,7 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
         "cell_size": r.grid.spec.cell_size,
         "timings_ms": timings,
         "preview_exposure": exposure,
-        "units": "one-bounce indirect outgoing radiance, W/m^2/sr, linear RGB",
+        "units": crate::reference::units_of(c.bounces),
         "exr": EXR_FILE,
         "grid_source": if r.from_grid.is_some() { "from_grid" } else { "computed" },
         "cascades": r.grid.cascades().len(),
@@ -373,6 +374,28 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
     let path = dir.join(JSON_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON"))
         .map_err(|source| Error::Io { path, source })
+}
+
+/// The bounces an image's metadata names: `reference.json`'s `bounces` or `render.json`'s
+/// `settings.bounces` beside `exr` (absent from a file of before: 1); `None` without
+/// either file.
+pub fn bounces_beside(exr: &Path) -> Option<lpv::Bounces> {
+    use lpv::Bounces;
+    let dir = exr.parent()?;
+    for (file, key) in [(crate::reference::JSON_FILE, &["bounces"][..]), (JSON_FILE, &["settings", "bounces"][..])] {
+        let Ok(text) = std::fs::read_to_string(dir.join(file)) else { continue };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else { continue };
+        let mut at = &v;
+        for k in key {
+            at = &at[*k];
+        }
+        return Some(match at {
+            serde_json::Value::Null => Bounces::N(1),
+            serde_json::Value::Number(n) => Bounces::N(n.as_u64().unwrap_or(1) as u32),
+            other => Bounces::parse(other.as_str().unwrap_or("1")).unwrap_or(Bounces::N(1)),
+        });
+    }
+    None
 }
 
 /// How a render compares with a path-traced reference of the same camera: the image

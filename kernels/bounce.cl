@@ -1,0 +1,75 @@
+// Bounces after the first (src/bounce.rs; twin src/cpu/bounce.rs): the scene's surfels
+// (sampled from every triangle side on the host, lit or not, merged per cell and normal
+// class) read the previous bounce's grid as the product reads it and re-emit their albedo
+// times that irradiance as VPLs (Φ/π)·lobe(n) into a light grid the gather takes as it
+// takes the injected one. Per surfel, SURFEL_FLOATS floats (src/bounce.rs Surfels::table):
+//   [0..8)   the read's trilinear weights of its 8 cells (cells[s·8 + i], cell-major);
+//   [8..12)  lobe(−n), the read's cosine lobe (the emission's lobe(n) is it with band 1
+//            negated: exact);
+//   [12..17) band 2's read weights, (π/4)·BAND2_READ_WEIGHT·Y2(n);
+//   [17..20) albedo × area per channel (m²).
+// Float operations are written out in the order the twin repeats them (FP_CONTRACT off).
+
+// The flux (W per channel) each surfel re-emits: ρA·max(0, E), E the clamped read of grid
+// (12 floats per cell, cell-major) and, where band2 is not null, band 2 (15 per cell).
+__kernel void bounce_read(__global const float* grid, __global const float* band2,
+                          __global const uint* cells, __global const float* tab, uint n,
+                          __global float* phi) {
+  uint s = get_global_id(0);
+  if (s >= n) return;
+  __global const float* t = tab + (size_t)s * SURFEL_FLOATS;
+  __global const uint* c = cells + (size_t)s * 8;
+  for (int ch = 0; ch < 3; ch++) {
+    float l[4] = {0.0f, 0.0f, 0.0f, 0.0f};
+    float b[5] = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
+    for (int i = 0; i < 8; i++) {
+      float w = t[i];
+      __global const float* g = grid + (size_t)c[i] * 12 + 4 * ch;
+      for (int k = 0; k < 4; k++) l[k] += w * g[k];
+      if (band2) {
+        __global const float* g2 = band2 + (size_t)c[i] * 15 + 5 * ch;
+        for (int k = 0; k < 5; k++) b[k] += w * g2[k];
+      }
+    }
+    float e = l[0] * t[8] + l[1] * t[9] + l[2] * t[10] + l[3] * t[11];
+    if (band2) e = e + (b[0] * t[12] + b[1] * t[13] + b[2] * t[14] + b[3] * t[15] + b[4] * t[16]);
+    phi[(size_t)s * 3 + ch] = t[17 + ch] * (e > 0.0f ? e : 0.0f);
+  }
+}
+
+// Per cell, the surfels' re-emitted intensity: the sum, in list order, of phi·w·lobe(n)
+// over the cell's emission list (off[c]..off[c+1] of src, w = spread weight / π), into
+// planes 0..11 of the padded SoA light grid cur (halo untouched: zero).
+__kernel void bounce_emit(__global const float* phi, __global const float* tab,
+                          __global const uint* off, __global const uint* src,
+                          __global const float* ew, int nx, int ny, int px, int py, uint pc,
+                          __global float* cur) {
+  int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+  if (x >= nx) return;
+  size_t c = ((size_t)z * ny + y) * nx + x;
+  float acc[12];
+  for (int q = 0; q < 12; q++) acc[q] = 0.0f;
+  for (uint e = off[c]; e < off[c + 1]; e++) {
+    uint s = src[e];
+    float w = ew[e];
+    __global const float* t = tab + (size_t)s * SURFEL_FLOATS;
+    float lobe[4] = {t[8], -t[9], -t[10], -t[11]};
+    for (int ch = 0; ch < 3; ch++) {
+      float a = phi[(size_t)s * 3 + ch] * w;
+      for (int k = 0; k < 4; k++) acc[4 * ch + k] += a * lobe[k];
+    }
+  }
+  size_t p = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
+  for (int q = 0; q < 12; q++) cur[q * (size_t)pc + p] = acc[q];
+}
+
+// total[i] += add[i]·scale of i's channel, per floats per cell per channel (4: 2 bands,
+// 12 per cell; 5: band 2, 15 per cell).
+__kernel void bounce_add(__global float* total, __global const float* add, uint n, uint per,
+                         float sr, float sg, float sb) {
+  uint i = get_global_id(0);
+  if (i >= n) return;
+  uint ch = (i % (3 * per)) / per;
+  float sc = ch == 0 ? sr : (ch == 1 ? sg : sb);
+  total[i] = total[i] + add[i] * sc;
+}

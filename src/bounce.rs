@@ -1,0 +1,595 @@
+//! Stage 4 — the bounces after the first ([`crate::Config::bounces`], `kernels/bounce.cl`;
+//! CPU twin `src/cpu/bounce.rs`; decision 0025).
+//!
+//! The RSM's VPLs are the light's first bounce, and they only cover what the lights see.
+//! Every later bounce leaves every surface: bounce `j + 1` re-emits, from the scene's
+//! surfels ([`surfels`]: every side of every triangle, merged per cell and normal class),
+//! albedo × the irradiance that bounce `j`'s grid gives there, read exactly as the product
+//! reads a surface ([`crate::ShGrid::irradiance`] at [`crate::Transport::default_offset_cells`]
+//! along the normal, clamped, band 2 where the grid has it). The re-emitted light is
+//! injected as VPLs `(Φ/π)·lobe(n)` at [`crate::inject::VPL_OFFSET_GATHER`] (the same spread
+//! over up to 4 cells as `kernels/inject.cl`'s `vpl_spread`) into a light grid the gather
+//! transports with the first bounce's occluders; the frame's grid is the sum of the
+//! bounces. [`crate::Bounces::All`] gathers [`ALL_EXACT_BOUNCES`] bounces after the first and
+//! adds the rest of the series as the geometric tail of the last one: it multiplies it by
+//! `1/(1 − r)`, `r` per channel the ratio of the flux the next bounce would re-emit to the
+//! flux the last one did (at most [`MAX_TAIL_RATIO`]).
+//!
+//! Deterministic: the surfel table and every cell's emission list are built on the host in
+//! f64 in triangle order and rounded once; each surfel's read and each cell's sum run in a
+//! fixed order (no atomics).
+
+use crate::cl::{kernel_args, launch, Cl, Kernel, StageEvents};
+use crate::error::Result;
+use crate::grid::GridSpec;
+use crate::propagate::Padded;
+use crate::rsm::View;
+use crate::scene::Triangle;
+use ocl::Buffer;
+use std::collections::BTreeMap;
+
+/// Surfel sampling pitch (cells): each triangle is sampled at the centroids of its regular
+/// subdivision with pieces at most this long (then merged per cell and normal class).
+pub const SURFEL_PITCH_CELLS: f64 = 0.5;
+/// Normal classes of the merge: a sample's normal rounded per component to multiples of
+/// `1/SURFEL_NORMAL_STEPS` (flat walls merge into one surfel per cell).
+pub const SURFEL_NORMAL_STEPS: f64 = 2.0;
+/// Level-0 directions of the probe hierarchy's gathers of the bounces after the first
+/// ([`gather_params`]): a quarter of the first bounce's cost, within 0.01 of its accuracy
+/// (decision 0025).
+pub const BOUNCE_DIRECTIONS: u32 = 8;
+/// Floats per surfel in [`Surfels::table`] (`kernels/bounce.cl` has the layout).
+pub const SURFEL_FLOATS: usize = 20;
+/// Bounces after the first that [`crate::Bounces::All`] gathers before its geometric tail
+/// (decision 0025).
+pub const ALL_EXACT_BOUNCES: u32 = 2;
+/// Largest per-channel ratio between consecutive bounces the geometric tail of
+/// [`crate::Bounces::All`] assumes (a closed white room would otherwise sum to infinity).
+pub const MAX_TAIL_RATIO: f64 = 0.95;
+
+pub use crate::grid::BounceStats;
+
+/// The gather parameters of the bounces after the first in a frame gathering with `g`:
+/// at most [`BOUNCE_DIRECTIONS`] level-0 directions (the re-emitted light is smooth; the
+/// probe hierarchy's coarser levels 4× and 16× that), the rest the frame's.
+pub fn gather_params(g: &crate::gather::GatherParams) -> crate::gather::GatherParams {
+    let directions = if g.probes { BOUNCE_DIRECTIONS.min(g.directions) } else { g.directions };
+    crate::gather::GatherParams { directions, ..*g }
+}
+
+/// How a frame with `bounces` runs: the bounces after the first that it gathers, and
+/// whether the last of them takes the geometric tail.
+pub fn plan(bounces: crate::Bounces) -> (u32, bool) {
+    match bounces {
+        crate::Bounces::N(n) => (n.saturating_sub(1), false),
+        crate::Bounces::All => (ALL_EXACT_BOUNCES, true),
+    }
+}
+
+/// The scene's surfels for one grid: what [`crate::Config::bounces`] re-emits from.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Surfels {
+    /// [`SURFEL_FLOATS`] per surfel (layout in `kernels/bounce.cl`).
+    pub table: Vec<f32>,
+    /// The read's 8 cells per surfel (cell-major [`GridSpec::index`]).
+    pub cells: Vec<u32>,
+    /// Per cell (and one past the last), where its emission list starts in `src` / `weight`.
+    pub offsets: Vec<u32>,
+    /// The surfel of each emission entry.
+    pub src: Vec<u32>,
+    /// Each entry's spread weight / π.
+    pub weight: Vec<f32>,
+    /// Surfel sides whose emission point lies outside the grid (not re-emitted: counted).
+    pub outside: usize,
+    /// Surfel sides that face an enclosed region or the outside of the grid ([`air`]; not
+    /// re-emitted: counted).
+    pub enclosed: usize,
+}
+
+/// What a cell is to the bounces ([`air`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Air {
+    /// Holds part of a scene triangle ([`crate::voxel::occluders`]' coverage > 0).
+    Surface,
+    /// Empty, and joined face to face through empty cells to the grid's border or to a
+    /// light's cell: where light can be.
+    Open,
+    /// Empty and walled in by surface cells (inside a solid or a sealed cavity).
+    Enclosed,
+}
+
+/// The cells of `spec` holding the spot and point lights of `views` (their perspective
+/// views' origins, in order; may lie outside the grid): with the triangles and the grid,
+/// what [`surfels`] depends on.
+pub fn seed_cells(views: &[View], spec: &GridSpec) -> Vec<[i64; 3]> {
+    views
+        .iter()
+        .filter(|v| !v.ortho)
+        .map(|v| ((v.origin - spec.origin) / spec.cell_size).floor().to_array().map(|c| c as i64))
+        .collect()
+}
+
+/// The cells of `spec` as [`Air`]: surface cells from the scene triangles' coverage, then a
+/// flood fill through empty cells (6-connected) from the grid's border layer and from the
+/// cells of the spot and point lights (the origins of the perspective RSM `views`) and
+/// their 26 neighbours.
+pub fn air(tris: &[Triangle], views: &[View], spec: &GridSpec) -> Vec<Air> {
+    let occ = crate::voxel::occluders(tris, spec);
+    let mut cells: Vec<Air> = occ
+        .chunks_exact(crate::sh::OCC_FLOATS)
+        .map(|c| if c[0] + c[1] + c[2] > 0.0 { Air::Surface } else { Air::Enclosed })
+        .collect();
+    let d = spec.dims.map(|v| v as i64);
+    let index = |c: [i64; 3]| ((c[2] * d[1] + c[1]) * d[0] + c[0]) as usize;
+    let inside = |c: [i64; 3]| (0..3).all(|k| c[k] >= 0 && c[k] < d[k]);
+    let mut todo: Vec<[i64; 3]> = Vec::new();
+    for z in 0..d[2] {
+        for y in 0..d[1] {
+            for x in 0..d[0] {
+                if x == 0 || y == 0 || z == 0 || x == d[0] - 1 || y == d[1] - 1 || z == d[2] - 1 {
+                    todo.push([x, y, z]);
+                }
+            }
+        }
+    }
+    for c in seed_cells(views, spec) {
+        for k in 0..27i64 {
+            todo.push([c[0] + k % 3 - 1, c[1] + (k / 3) % 3 - 1, c[2] + k / 9 - 1]);
+        }
+    }
+    while let Some(c) = todo.pop() {
+        if !inside(c) || cells[index(c)] != Air::Enclosed {
+            continue;
+        }
+        cells[index(c)] = Air::Open;
+        for k in 0..3 {
+            for dk in [-1, 1] {
+                let mut n = c;
+                n[k] += dk;
+                todo.push(n);
+            }
+        }
+    }
+    cells
+}
+
+impl Surfels {
+    /// The number of surfels.
+    pub fn len(&self) -> usize {
+        self.table.len() / SURFEL_FLOATS
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.table.is_empty()
+    }
+}
+
+/// One merged surfel being summed: area, area-weighted position and normal, albedo × area.
+#[derive(Default)]
+struct Acc {
+    area: f64,
+    pos: [f64; 3],
+    nrm: [f64; 3],
+    rho_area: [f64; 3],
+}
+
+/// The surfels of `tris` for grid `spec`, read `offset_cells` along their normals (the
+/// product's [`crate::Transport::default_offset_cells`]): each triangle is sampled as
+/// [`crate::voxel::occluders`] does at [`SURFEL_PITCH_CELLS`], both sides (a side's normal
+/// is `±` the triangle's); samples in one cell whose normals round to the same class
+/// ([`SURFEL_NORMAL_STEPS`]) merge into one surfel of their total area, area-weighted mean
+/// position, normal and albedo. Samples outside the grid and degenerate triangles add
+/// nothing; a surfel whose read point lies outside the grid or in an [`Air::Enclosed`]
+/// cell (inside a solid: light reaches it only by the grid's leaks, which its
+/// re-emission would amplify bounce after bounce) is skipped and counted
+/// ([`Surfels::enclosed`]).
+pub fn surfels(tris: &[Triangle], views: &[View], spec: &GridSpec, offset_cells: f32) -> Surfels {
+    let s = spec.cell_size as f64;
+    let o = spec.origin.to_array().map(|v| v as f64);
+    let dims = spec.dims.map(|d| d as i64);
+    let len = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    let air = air(tris, views, spec);
+    let mut merged: BTreeMap<(u32, [i8; 3]), Acc> = BTreeMap::new();
+    for t in tris {
+        let v = t.v.map(|p| p.to_array().map(|c| c as f64));
+        let e1: [f64; 3] = std::array::from_fn(|k| v[1][k] - v[0][k]);
+        let e2: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[0][k]);
+        let e3: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[1][k]);
+        let cr = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+        let cl = len(cr);
+        if cl.is_nan() || cl <= 0.0 || !cl.is_finite() {
+            continue;
+        }
+        let n = cr.map(|c| c / cl);
+        let m = ((len(e1).max(len(e2)).max(len(e3)) / (SURFEL_PITCH_CELLS * s)).ceil() as usize).clamp(1, 1024);
+        let a = 0.5 * cl / (m * m) as f64;
+        let rho = t.albedo.to_array().map(|c| c as f64);
+        let mut sample = |u: f64, w: f64| {
+            let x: [f64; 3] = std::array::from_fn(|q| v[0][q] + u * e1[q] + w * e2[q]);
+            let c: [i64; 3] = std::array::from_fn(|q| ((x[q] - o[q]) / s).floor() as i64);
+            if (0..3).any(|q| c[q] < 0 || c[q] >= dims[q]) {
+                return;
+            }
+            let cell = ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as u32;
+            for side in [1.0, -1.0] {
+                let ns = n.map(|c| side * c);
+                let class = ns.map(|c| (c * SURFEL_NORMAL_STEPS).round() as i8);
+                let acc = merged.entry((cell, class)).or_default();
+                acc.area += a;
+                for q in 0..3 {
+                    acc.pos[q] += a * x[q];
+                    acc.nrm[q] += a * ns[q];
+                    acc.rho_area[q] += a * rho[q];
+                }
+            }
+        };
+        let mf = m as f64;
+        for i in 0..m {
+            for j in 0..m - i {
+                sample((i as f64 + 1.0 / 3.0) / mf, (j as f64 + 1.0 / 3.0) / mf);
+                if i + j + 1 < m {
+                    sample((i as f64 + 2.0 / 3.0) / mf, (j as f64 + 2.0 / 3.0) / mf);
+                }
+            }
+        }
+    }
+    let mut out = Surfels::default();
+    let mut lists: Vec<Vec<(u32, f32)>> = vec![Vec::new(); spec.cell_count()];
+    for acc in merged.values() {
+        let nl = len(acc.nrm);
+        if acc.area <= 0.0 || nl <= 1e-9 * acc.area {
+            continue;
+        }
+        let n = acc.nrm.map(|c| c / nl);
+        let p = acc.pos.map(|c| c / acc.area);
+        // The emission point, in cells, and its spread (kernels/inject.cl vpl_spread).
+        let f: [f64; 3] =
+            std::array::from_fn(|q| (p[q] + crate::inject::VPL_OFFSET_GATHER as f64 * s * n[q] - o[q]) / s);
+        if (0..3).any(|q| !(f[q] >= 0.0 && f[q] < dims[q] as f64)) {
+            out.outside += 1;
+            continue;
+        }
+        let q: [f64; 3] = std::array::from_fn(|k| p[k] + offset_cells as f64 * s * n[k]);
+        let cq: [i64; 3] = std::array::from_fn(|k| ((q[k] - o[k]) / s).floor() as i64);
+        let enclosed = (0..3).any(|k| cq[k] < 0 || cq[k] >= dims[k])
+            || air[((cq[2] * dims[1] + cq[1]) * dims[0] + cq[0]) as usize] == Air::Enclosed;
+        if enclosed {
+            out.enclosed += 1;
+            continue;
+        }
+        let id = out.len() as u32;
+        for (cell, w) in spread(f, n, spec.dims) {
+            lists[cell].push((id, (w / std::f64::consts::PI) as f32));
+        }
+        let (cells, weights) = trilinear(q, spec);
+        let nv = glam::Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32);
+        let y2 = crate::sh::basis_band2(n);
+        let w2 = crate::sh::COSINE_A2 as f64 * crate::read::BAND2_READ_WEIGHT as f64;
+        out.table.extend(weights.map(|w| w as f32));
+        out.table.extend(crate::sh::cosine_lobe(-nv));
+        out.table.extend(y2.map(|y| (y * w2) as f32));
+        out.table.extend(acc.rho_area.map(|r| r as f32));
+        out.cells.extend(cells);
+    }
+    out.offsets.push(0);
+    for l in lists {
+        for (id, w) in l {
+            out.src.push(id);
+            out.weight.push(w);
+        }
+        out.offsets.push(out.src.len() as u32);
+    }
+    out
+}
+
+/// `kernels/inject.cl`'s `vpl_spread` in f64: the cell along `n`'s dominant axis that
+/// contains `f` (cells), linear between the nearest centres along the other two (clamped
+/// to the grid); `(cell index, weight)` of the non-zero weights.
+fn spread(f: [f64; 3], n: [f64; 3], dims: [u32; 3]) -> Vec<(usize, f64)> {
+    let (ax, ay, az) = (n[0].abs(), n[1].abs(), n[2].abs());
+    let dom = if ax >= ay && ax >= az {
+        0
+    } else if ay >= az {
+        1
+    } else {
+        2
+    };
+    let (ia, ib) = (if dom == 0 { 1 } else { 0 }, if dom == 2 { 1 } else { 2 });
+    let d = dims.map(|v| v as i64);
+    let stride = [1, d[0], d[0] * d[1]];
+    let (ua, ub) = (f[ia] - 0.5, f[ib] - 0.5);
+    let (fa, fb) = (ua.floor(), ub.floor());
+    let (ta, tb) = (ua - fa, ub - fb);
+    let od = (f[dom] as i64) * stride[dom];
+    let oa = [(fa as i64).clamp(0, d[ia] - 1), (fa as i64 + 1).clamp(0, d[ia] - 1)].map(|c| c * stride[ia]);
+    let ob = [(fb as i64).clamp(0, d[ib] - 1), (fb as i64 + 1).clamp(0, d[ib] - 1)].map(|c| c * stride[ib]);
+    let (wa, wb) = ([1.0 - ta, ta], [1.0 - tb, tb]);
+    (0..4).map(|k| ((od + oa[k & 1] + ob[k >> 1]) as usize, wa[k & 1] * wb[k >> 1])).filter(|&(_, w)| w > 0.0).collect()
+}
+
+/// [`crate::ShGrid`]'s trilinear read at world point `q` in f64: the 8 corner cells
+/// (clamped to the outermost centres) and their weights.
+fn trilinear(q: [f64; 3], spec: &GridSpec) -> ([u32; 8], [f64; 8]) {
+    let (s, o) = (spec.cell_size as f64, spec.origin.to_array().map(|v| v as f64));
+    let (mut i0, mut f) = ([0usize; 3], [0f64; 3]);
+    for a in 0..3 {
+        let hi = (spec.dims[a] - 1) as f64;
+        let u = ((q[a] - o[a]) / s - 0.5).clamp(0.0, hi);
+        let fl = u.floor().min((spec.dims[a] as f64 - 2.0).max(0.0));
+        i0[a] = fl as usize;
+        f[a] = u - fl;
+    }
+    let (mut cells, mut weights) = ([0u32; 8], [0f64; 8]);
+    for corner in 0..8 {
+        let c = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
+        let mut w = 1.0;
+        let mut idx = [0usize; 3];
+        for a in 0..3 {
+            w *= if c[a] == 1 { f[a] } else { 1.0 - f[a] };
+            idx[a] = (i0[a] + c[a]).min(spec.dims[a] as usize - 1);
+        }
+        cells[corner] = spec.index(idx[0], idx[1], idx[2]) as u32;
+        weights[corner] = w;
+    }
+    (cells, weights)
+}
+
+/// The per-channel factor `1/(1 − r)` of [`crate::Bounces::All`]'s geometric tail, `r` the
+/// ratio `next / last` of re-emitted fluxes (W), at most [`MAX_TAIL_RATIO`]; 1 where the
+/// last bounce re-emitted nothing.
+pub fn tail_factor(last: [f64; 3], next: [f64; 3]) -> [f32; 3] {
+    std::array::from_fn(|ch| {
+        let r = if last[ch] > 0.0 { (next[ch] / last[ch]).clamp(0.0, MAX_TAIL_RATIO) } else { 0.0 };
+        (1.0 / (1.0 - r)) as f32
+    })
+}
+
+/// The `#define`s `kernels/bounce.cl` reads.
+fn program_source() -> String {
+    format!("#define SURFEL_FLOATS {SURFEL_FLOATS}\n{}", include_str!("../kernels/bounce.cl"))
+}
+
+kernel_args! {
+    /// `bounce_read`: every surfel's re-emitted flux from a grid.
+    pub(crate) struct ReadArgs<'a> {
+        grid: &'a Buffer<f32>,
+        band2: Option<&'a Buffer<f32>>,
+        cells: &'a Buffer<u32>,
+        tab: &'a Buffer<f32>,
+        n: u32,
+        phi: &'a Buffer<f32>,
+    }
+}
+
+kernel_args! {
+    /// `bounce_emit`: every cell's re-emitted intensity into a padded light grid.
+    pub(crate) struct EmitArgs<'a> {
+        phi: &'a Buffer<f32>,
+        tab: &'a Buffer<f32>,
+        off: &'a Buffer<u32>,
+        src: &'a Buffer<u32>,
+        ew: &'a Buffer<f32>,
+        nx: i32,
+        ny: i32,
+        px: i32,
+        py: i32,
+        pc: u32,
+        cur: &'a Buffer<f32>,
+    }
+}
+
+kernel_args! {
+    /// `bounce_add`: `total += add·scale` per channel.
+    pub(crate) struct AddArgs<'a> {
+        total: &'a Buffer<f32>,
+        add: &'a Buffer<f32>,
+        n: u32,
+        per: u32,
+        sr: f32,
+        sg: f32,
+        sb: f32,
+    }
+}
+
+/// The bounce stage's kernels.
+pub(crate) struct ClBounce {
+    read: Kernel,
+    emit: Kernel,
+    add: Kernel,
+}
+
+/// One grid's surfels on the device and the bounce stage's working buffers.
+pub(crate) struct BounceBuffers {
+    /// The grid and the light cells ([`seed_cells`]) the surfels were built for (rebuilt
+    /// when either or the triangles change).
+    pub key: (GridSpec, Vec<[i64; 3]>),
+    count: usize,
+    /// Surfel sides outside the grid and enclosed ([`Surfels::outside`], [`Surfels::enclosed`]).
+    pub outside: (usize, usize),
+    table: Buffer<f32>,
+    cells: Buffer<u32>,
+    off: Buffer<u32>,
+    src: Buffer<u32>,
+    weight: Buffer<f32>,
+    /// Each surfel's re-emitted flux (3 per surfel).
+    pub phi: Buffer<f32>,
+    /// The re-emitted light, padded SoA planes 0..11 (the gather's input).
+    pub light: Buffer<f32>,
+    /// One bounce's gathered grid (12 per cell) and band 2 (15 per cell, 3-band grids).
+    pub out: (Buffer<f32>, Option<Buffer<f32>>),
+}
+
+impl BounceBuffers {
+    /// The number of surfels.
+    pub fn count(&self) -> usize {
+        self.count
+    }
+}
+
+impl ClBounce {
+    /// Builds `kernels/bounce.cl`.
+    pub fn new(cl: &Cl) -> Result<ClBounce> {
+        let p = cl.program("bounce", &program_source())?;
+        Ok(ClBounce {
+            read: cl.kernel::<ReadArgs>(&p, "bounce_read")?,
+            emit: cl.kernel::<EmitArgs>(&p, "bounce_emit")?,
+            add: cl.kernel::<AddArgs>(&p, "bounce_add")?,
+        })
+    }
+
+    /// Uploads `surf` (of grid `spec`, `bands` 2 or 3) with the stage's working buffers.
+    pub fn buffers(cl: &Cl, key: (GridSpec, Vec<[i64; 3]>), surf: &Surfels, bands: u32) -> Result<BounceBuffers> {
+        let spec = &key.0.clone();
+        let up = |d: &[f32]| -> Result<Buffer<f32>> {
+            let b = cl.buffer(d.len())?;
+            cl.upload(&b, d)?;
+            Ok(b)
+        };
+        let upu = |d: &[u32]| -> Result<Buffer<u32>> {
+            let b = cl.buffer(d.len())?;
+            cl.upload(&b, d)?;
+            Ok(b)
+        };
+        let nc = spec.cell_count();
+        Ok(BounceBuffers {
+            key,
+            count: surf.len(),
+            outside: (surf.outside, surf.enclosed),
+            table: up(&surf.table)?,
+            cells: upu(&surf.cells)?,
+            off: upu(&surf.offsets)?,
+            src: upu(&surf.src)?,
+            weight: up(&surf.weight)?,
+            phi: cl.buffer(surf.len() * 3)?,
+            light: cl.buffer(12 * Padded::new(spec).pc)?,
+            out: (cl.buffer(nc * 12)?, if bands == 3 { Some(cl.buffer(nc * 15)?) } else { None }),
+        })
+    }
+
+    /// Enqueues every surfel's re-emitted flux from `grid` (and band 2) into `b.phi`.
+    pub fn enqueue_read(
+        &self,
+        cl: &Cl,
+        b: &BounceBuffers,
+        (grid, band2): (&Buffer<f32>, Option<&Buffer<f32>>),
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        if b.count == 0 {
+            return Ok(());
+        }
+        let args = ReadArgs { grid, band2, cells: &b.cells, tab: &b.table, n: b.count as u32, phi: &b.phi };
+        launch(cl, &self.read, &[b.count], None, &args, "bounce", ev)
+    }
+
+    /// Enqueues the re-emission of `b.phi` into `b.light`.
+    pub fn enqueue_emit(&self, cl: &Cl, b: &BounceBuffers, ev: &mut StageEvents) -> Result<()> {
+        let pad = Padded::new(&b.key.0);
+        let [nx, ny, nz] = b.key.0.dims.map(|d| d as usize);
+        let args = EmitArgs {
+            phi: &b.phi,
+            tab: &b.table,
+            off: &b.off,
+            src: &b.src,
+            ew: &b.weight,
+            nx: nx as i32,
+            ny: ny as i32,
+            px: pad.px as i32,
+            py: pad.py as i32,
+            pc: pad.pc as u32,
+            cur: &b.light,
+        };
+        launch(cl, &self.emit, &[nx, ny, nz], None, &args, "bounce", ev)
+    }
+
+    /// Enqueues `total += add·scale` (per channel) over `n` floats of `per` per channel.
+    #[allow(clippy::too_many_arguments)]
+    pub fn enqueue_add(
+        &self,
+        cl: &Cl,
+        total: &Buffer<f32>,
+        add: &Buffer<f32>,
+        n: usize,
+        per: u32,
+        scale: [f32; 3],
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        let args = AddArgs { total, add, n: n as u32, per, sr: scale[0], sg: scale[1], sb: scale[2] };
+        launch(cl, &self.add, &[n], None, &args, "bounce", ev)
+    }
+
+    /// The flux (W per channel, summed in surfel order in f64) of `b.phi` (waits for the queue).
+    pub fn flux(&self, cl: &Cl, b: &BounceBuffers) -> Result<[f64; 3]> {
+        Ok(flux_of(&cl.download(&b.phi, b.count * 3)?))
+    }
+}
+
+/// The total of per-surfel fluxes `phi` (3 per surfel), in order, in f64.
+pub fn flux_of(phi: &[f32]) -> [f64; 3] {
+    let mut f = [0f64; 3];
+    for p in phi.chunks_exact(3) {
+        for ch in 0..3 {
+            f[ch] += p[ch] as f64;
+        }
+    }
+    f
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glam::Vec3;
+
+    fn room() -> (Vec<Triangle>, GridSpec) {
+        // A closed room [0, 4]³ with a solid cube [1.3, 2.7]³ in it, on a 10-cell grid.
+        let mut tris = crate::scene::shapes::closed_box(Vec3::ZERO, Vec3::splat(4.0), Vec3::splat(0.5));
+        tris.extend(crate::scene::shapes::closed_box(Vec3::splat(1.3), Vec3::splat(2.7), Vec3::splat(0.8)));
+        (tris, GridSpec::new([10, 10, 10], Vec3::splat(-0.7), 0.5).unwrap())
+    }
+
+    #[test]
+    fn a_solids_inside_is_enclosed_and_its_inner_faces_do_not_re_emit() {
+        let (tris, spec) = room();
+        let light = crate::rsm::views_for_lights(
+            &[crate::Light::Point { position: Vec3::new(0.7, 3.1, 0.9), intensity: Vec3::ONE }],
+            (Vec3::ZERO, Vec3::splat(4.0)),
+        );
+        let air = air(&tris, &light, &spec);
+        let at = |p: Vec3| {
+            let c = ((p - spec.origin) / spec.cell_size).floor();
+            air[spec.index(c.x as usize, c.y as usize, c.z as usize)]
+        };
+        assert_eq!(at(Vec3::splat(2.0)), Air::Enclosed, "the cube's centre");
+        assert_eq!(at(Vec3::new(0.7, 3.1, 0.9)), Air::Open, "the room");
+        assert_eq!(at(Vec3::new(-0.5, 2.0, 2.0)), Air::Open, "the border layer outside the room");
+        // Without the light's seed the sealed room is enclosed too.
+        assert_eq!(super::air(&tris, &[], &spec)[spec.index(2, 7, 2)], Air::Enclosed);
+        let s = surfels(&tris, &light, &spec, 1.0);
+        assert!(s.enclosed > 0, "the cube's inner faces and the room's outer ones");
+        // What re-emits: all of the room's inner faces (albedo 0.5, 6·16 m²) and the cube's
+        // outer ones (0.8, 6·1.96 m²), those of the room's outer faces that read the grid's
+        // border layer (x, y, z = 0), not those reading beyond the grid (x, y, z = 4), nor
+        // the middle of the cube's inner faces (their read point is its enclosed centre;
+        // near their edges they read surface cells and stay).
+        let rho_area: f64 = s.table.chunks_exact(SURFEL_FLOATS).map(|t| t[17] as f64).sum();
+        let (open, far) = (0.5 * 96.0 + 0.8 * 11.76, 3.0 * 0.5 * 16.0);
+        assert!(rho_area >= open - 1e-3 && rho_area < open + far + 0.8 * 11.76 - 0.1, "ρA {rho_area}");
+        // Every surfel spreads its whole flux (weights / π summing to 1/π).
+        let mut per = vec![0f64; s.len()];
+        for (&src, &w) in s.src.iter().zip(&s.weight) {
+            per[src as usize] += w as f64;
+        }
+        for (i, w) in per.iter().enumerate() {
+            assert!((w * std::f64::consts::PI - 1.0).abs() < 1e-6, "surfel {i}: spread {w}");
+        }
+        assert_eq!(*s.offsets.last().unwrap() as usize, s.src.len());
+    }
+
+    #[test]
+    fn the_tail_sums_the_geometric_series_and_caps_its_ratio() {
+        let t = tail_factor([2.0, 1.0, 0.0], [1.0, 1.0, 3.0]);
+        assert_eq!(t[0], 2.0);
+        assert!((t[1] as f64 - 1.0 / (1.0 - MAX_TAIL_RATIO)).abs() < 1e-4, "capped: {}", t[1]);
+        assert_eq!(t[2], 1.0, "nothing re-emitted: no tail");
+    }
+}
