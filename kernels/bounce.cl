@@ -37,16 +37,17 @@ __kernel void bounce_read(__global const float* grid, __global const float* band
   }
 }
 
-// Per cell, the surfels' re-emitted intensity: the sum, in list order, of phi·w·lobe(n)
+// Per cell, the surfels' re-emitted intensity: the sum, in list order, of (phi·scale)·w·lobe(n)
 // over the cell's emission list (off[c]..off[c+1] of src, w = spread weight / π), into
 // planes 0..11 of the padded SoA light grid cur (halo untouched: zero).
 __kernel void bounce_emit(__global const float* phi, __global const float* tab,
                           __global const uint* off, __global const uint* src,
                           __global const float* ew, int nx, int ny, int px, int py, uint pc,
-                          __global float* cur) {
+                          float sr, float sg, float sb, __global float* cur) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= nx) return;
   size_t c = ((size_t)z * ny + y) * nx + x;
+  float sc[3] = {sr, sg, sb};
   float acc[12];
   for (int q = 0; q < 12; q++) acc[q] = 0.0f;
   for (uint e = off[c]; e < off[c + 1]; e++) {
@@ -55,7 +56,7 @@ __kernel void bounce_emit(__global const float* phi, __global const float* tab,
     __global const float* t = tab + (size_t)s * SURFEL_FLOATS;
     float lobe[4] = {t[8], -t[9], -t[10], -t[11]};
     for (int ch = 0; ch < 3; ch++) {
-      float a = phi[(size_t)s * 3 + ch] * w;
+      float a = (phi[(size_t)s * 3 + ch] * sc[ch]) * w;
       for (int k = 0; k < 4; k++) acc[4 * ch + k] += a * lobe[k];
     }
   }

@@ -79,6 +79,8 @@ pub struct Surfels {
     pub src: Vec<u32>,
     /// Each entry's spread weight / π.
     pub weight: Vec<f32>,
+    /// Each surfel's area (m²; host only: [`received_cap`]).
+    pub area: Vec<f32>,
     /// Surfel sides whose emission point lies outside the grid (not re-emitted: counted).
     pub outside: usize,
     /// Surfel sides that face an enclosed region or the outside of the grid ([`air`]; not
@@ -270,6 +272,7 @@ pub fn surfels(tris: &[Triangle], views: &[View], spec: &GridSpec, offset_cells:
         out.table.extend(crate::sh::cosine_lobe(-nv));
         out.table.extend(y2.map(|y| (y * w2) as f32));
         out.table.extend(acc.rho_area.map(|r| r as f32));
+        out.area.push(acc.area as f32);
         out.cells.extend(cells);
     }
     out.offsets.push(0);
@@ -375,6 +378,9 @@ kernel_args! {
         px: i32,
         py: i32,
         pc: u32,
+        sr: f32,
+        sg: f32,
+        sb: f32,
         cur: &'a Buffer<f32>,
     }
 }
@@ -418,6 +424,8 @@ pub(crate) struct BounceBuffers {
     pub light: Buffer<f32>,
     /// One bounce's gathered grid (12 per cell) and band 2 (15 per cell, 3-band grids).
     pub out: (Buffer<f32>, Option<Buffer<f32>>),
+    /// The host's copy of the surfels ([`received_cap`]).
+    pub surf: Surfels,
 }
 
 impl BounceBuffers {
@@ -464,6 +472,7 @@ impl ClBounce {
             phi: cl.buffer(surf.len() * 3)?,
             light: cl.buffer(12 * Padded::new(spec).pc)?,
             out: (cl.buffer(nc * 12)?, if bands == 3 { Some(cl.buffer(nc * 15)?) } else { None }),
+            surf: surf.clone(),
         })
     }
 
@@ -482,8 +491,8 @@ impl ClBounce {
         launch(cl, &self.read, &[b.count], None, &args, "bounce", ev)
     }
 
-    /// Enqueues the re-emission of `b.phi` into `b.light`.
-    pub fn enqueue_emit(&self, cl: &Cl, b: &BounceBuffers, ev: &mut StageEvents) -> Result<()> {
+    /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`.
+    pub fn enqueue_emit(&self, cl: &Cl, b: &BounceBuffers, scale: [f32; 3], ev: &mut StageEvents) -> Result<()> {
         let pad = Padded::new(&b.key.0);
         let [nx, ny, nz] = b.key.0.dims.map(|d| d as usize);
         let args = EmitArgs {
@@ -497,6 +506,9 @@ impl ClBounce {
             px: pad.px as i32,
             py: pad.py as i32,
             pc: pad.pc as u32,
+            sr: scale[0],
+            sg: scale[1],
+            sb: scale[2],
             cur: &b.light,
         };
         launch(cl, &self.emit, &[nx, ny, nz], None, &args, "bounce", ev)
@@ -518,10 +530,37 @@ impl ClBounce {
         launch(cl, &self.add, &[n], None, &args, "bounce", ev)
     }
 
-    /// The flux (W per channel, summed in surfel order in f64) of `b.phi` (waits for the queue).
-    pub fn flux(&self, cl: &Cl, b: &BounceBuffers) -> Result<[f64; 3]> {
-        Ok(flux_of(&cl.download(&b.phi, b.count * 3)?))
+    /// [`received_cap`] of `b.phi` against `emitted` (waits for the queue).
+    pub fn cap(&self, cl: &Cl, b: &BounceBuffers, emitted: [f64; 3]) -> Result<([f32; 3], [f64; 3])> {
+        Ok(received_cap(&cl.download(&b.phi, b.count * 3)?, &b.surf, emitted))
     }
+}
+
+/// A bounce's received flux may not exceed the flux the last bounce emitted (`emitted`, W
+/// per channel: every surface receives what others emit, once at most; the grid's read
+/// can give more, most in cluttered cells whose own re-emission it reads back). The
+/// per-channel factor on `phi` (3 per surfel, `kernels/bounce.cl`'s `bounce_read`) that keeps
+/// `Σ A·E = Σ phi·A/(ρA)` ≤ `emitted`, and the flux `phi` re-emits after it (f64, surfel
+/// order).
+pub fn received_cap(phi: &[f32], surf: &Surfels, emitted: [f64; 3]) -> ([f32; 3], [f64; 3]) {
+    let (mut received, mut out) = ([0f64; 3], [0f64; 3]);
+    for (s, p) in phi.chunks_exact(3).enumerate() {
+        for ch in 0..3 {
+            let ra = surf.table[s * SURFEL_FLOATS + 17 + ch] as f64;
+            if ra > 0.0 {
+                received[ch] += p[ch] as f64 * surf.area[s] as f64 / ra;
+            }
+            out[ch] += p[ch] as f64;
+        }
+    }
+    let scale: [f32; 3] = std::array::from_fn(|ch| {
+        if received[ch] > emitted[ch] && received[ch] > 0.0 {
+            (emitted[ch] / received[ch]) as f32
+        } else {
+            1.0
+        }
+    });
+    (scale, std::array::from_fn(|ch| out[ch] * scale[ch] as f64))
 }
 
 /// The total of per-surfel fluxes `phi` (3 per surfel), in order, in f64.

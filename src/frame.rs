@@ -518,10 +518,13 @@ impl ClPipeline {
         let first = ev.len();
         let total = (&c.prop.out, c.band2.as_ref());
         let bout = (&bb.out.0, bb.out.1.as_ref());
+        let mut emitted = c.inject.download_counts(cl)?.totals().3;
         for i in 0..gathers {
             self.bounce.enqueue_read(cl, bb, if i == 0 { total } else { bout }, ev)?;
-            st.flux.push(self.bounce.flux(cl, bb)?);
-            self.bounce.enqueue_emit(cl, bb, ev)?;
+            let (scale, flux) = self.bounce.cap(cl, bb, emitted)?;
+            st.flux.push(flux);
+            emitted = flux;
+            self.bounce.enqueue_emit(cl, bb, scale, ev)?;
             let inputs = [(&bb.light, &c.inject.occ, Some(&c.scene_occ))];
             self.gather.enqueue(cl, std::slice::from_ref(spec), &inputs, &r.bufs, &bg, &[bout], ev)?;
             st.gathered += 1;
@@ -531,7 +534,7 @@ impl ClPipeline {
         }
         if tail && gathers > 0 {
             self.bounce.enqueue_read(cl, bb, bout, ev)?;
-            let next = self.bounce.flux(cl, bb)?;
+            let (_, next) = self.bounce.cap(cl, bb, emitted)?;
             let scale = crate::bounce::tail_factor(*st.flux.last().expect("one bounce gathered"), next);
             st.flux.push(next);
             self.add_bounce(total, bout, n, scale, ev)?;

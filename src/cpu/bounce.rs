@@ -39,9 +39,9 @@ pub fn read(grid: &[f32], band2: &[f32], surf: &Surfels) -> Vec<f32> {
     phi
 }
 
-/// `bounce_emit`: the re-emitted intensity of fluxes `phi` as a padded SoA light grid
-/// (planes 0..11 of `pad`, halo zero).
-pub fn emit(phi: &[f32], surf: &Surfels, pad: &Padded) -> Vec<f32> {
+/// `bounce_emit`: the re-emitted intensity of fluxes `phi` × `scale` (per channel) as a
+/// padded SoA light grid (planes 0..11 of `pad`, halo zero).
+pub fn emit(phi: &[f32], scale: [f32; 3], surf: &Surfels, pad: &Padded) -> Vec<f32> {
     let mut cur = vec![0f32; 12 * pad.pc];
     let (nx, ny) = (pad.nx, pad.ny);
     let sums: Vec<[f32; 12]> = (0..nx * ny * pad.nz)
@@ -54,7 +54,7 @@ pub fn emit(phi: &[f32], surf: &Surfels, pad: &Padded) -> Vec<f32> {
                 let t = &surf.table[s * SURFEL_FLOATS..];
                 let lobe = [t[8], -t[9], -t[10], -t[11]];
                 for ch in 0..3 {
-                    let a = phi[s * 3 + ch] * w;
+                    let a = (phi[s * 3 + ch] * scale[ch]) * w;
                     for k in 0..4 {
                         acc[4 * ch + k] += a * lobe[k];
                     }

@@ -66,7 +66,8 @@ pub fn frame(
                 let ([spec], [(_, occ, sop)]) = (specs, inputs.as_slice()) else {
                     return Err(crate::Error::Config(format!("bounces with {} cascades", specs.len())));
                 };
-                bounces = bounce_frame(spec, (tris, views), (occ, *sop), g, (&mut out[0], &mut band2[0]))?;
+                let first = inj[0].counts.totals().3;
+                bounces = bounce_frame(spec, (tris, views), (occ, *sop), first, g, (&mut out[0], &mut band2[0]))?;
                 stage("bounce");
             }
             let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
@@ -93,12 +94,13 @@ pub fn frame(
 }
 
 /// The bounces after the first ([`crate::bounce`]) of a one-grid gather frame `g` on grid
-/// `spec` (scene `tris` lit by `views`) with occluders `occ` and scene occluders `sop`, added into its grid `total`
+/// `spec` (scene `tris` lit by `views`, `first_flux` W injected) with occluders `occ` and scene occluders `sop`, added into its grid `total`
 /// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step.
 fn bounce_frame(
     spec: &GridSpec,
     (tris, views): (&[Triangle], &[View]),
     (occ, sop): (&[f32], Option<&[f32]>),
+    first_flux: [f64; 3],
     g: &crate::gather::GatherParams,
     (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
@@ -113,13 +115,16 @@ fn bounce_frame(
         ..Default::default()
     };
     let mut last: Option<(Vec<f32>, Vec<f32>)> = None;
+    let mut emitted = first_flux;
     for i in 0..gathers {
         let phi = match &last {
             None => bounce::read(total, total2, &surf),
             Some((l, l2)) => bounce::read(l, l2, &surf),
         };
-        st.flux.push(crate::bounce::flux_of(&phi));
-        let light = bounce::emit(&phi, &surf, &pad);
+        let (scale, flux) = crate::bounce::received_cap(&phi, &surf, emitted);
+        st.flux.push(flux);
+        emitted = flux;
+        let light = bounce::emit(&phi, scale, &surf, &pad);
         let (l, l2) = gather::gather(std::slice::from_ref(spec), &[(light.as_slice(), occ, sop)], &bg)?.remove(0);
         st.gathered += 1;
         if !(tail && i + 1 == gathers) {
@@ -129,7 +134,7 @@ fn bounce_frame(
         last = Some((l, l2));
     }
     if let (true, Some((l, l2))) = (tail, &last) {
-        let next = crate::bounce::flux_of(&bounce::read(l, l2, &surf));
+        let (_, next) = crate::bounce::received_cap(&bounce::read(l, l2, &surf), &surf, emitted);
         let scale = crate::bounce::tail_factor(*st.flux.last().expect("one bounce gathered"), next);
         st.flux.push(next);
         bounce::add(total, l, 4, scale);
