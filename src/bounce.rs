@@ -194,21 +194,8 @@ pub fn surfels(tris: &[Triangle], views: &[View], spec: &GridSpec, offset_cells:
     let air = air(tris, views, spec);
     let mut merged: BTreeMap<(u32, [i8; 3]), Acc> = BTreeMap::new();
     for t in tris {
-        let v = t.v.map(|p| p.to_array().map(|c| c as f64));
-        let e1: [f64; 3] = std::array::from_fn(|k| v[1][k] - v[0][k]);
-        let e2: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[0][k]);
-        let e3: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[1][k]);
-        let cr = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
-        let cl = len(cr);
-        if cl.is_nan() || cl <= 0.0 || !cl.is_finite() {
-            continue;
-        }
-        let n = cr.map(|c| c / cl);
-        let m = ((len(e1).max(len(e2)).max(len(e3)) / (SURFEL_PITCH_CELLS * s)).ceil() as usize).clamp(1, 1024);
-        let a = 0.5 * cl / (m * m) as f64;
         let rho = t.albedo.to_array().map(|c| c as f64);
-        let mut sample = |u: f64, w: f64| {
-            let x: [f64; 3] = std::array::from_fn(|q| v[0][q] + u * e1[q] + w * e2[q]);
+        crate::voxel::pieces(t, SURFEL_PITCH_CELLS * s, |x, n, a| {
             let c: [i64; 3] = std::array::from_fn(|q| ((x[q] - o[q]) / s).floor() as i64);
             if (0..3).any(|q| c[q] < 0 || c[q] >= dims[q]) {
                 return;
@@ -225,16 +212,7 @@ pub fn surfels(tris: &[Triangle], views: &[View], spec: &GridSpec, offset_cells:
                     acc.rho_area[q] += a * rho[q];
                 }
             }
-        };
-        let mf = m as f64;
-        for i in 0..m {
-            for j in 0..m - i {
-                sample((i as f64 + 1.0 / 3.0) / mf, (j as f64 + 1.0 / 3.0) / mf);
-                if i + j + 1 < m {
-                    sample((i as f64 + 2.0 / 3.0) / mf, (j as f64 + 2.0 / 3.0) / mf);
-                }
-            }
-        }
+        });
     }
     let mut out = Surfels::default();
     let mut lists: Vec<Vec<(u32, f32)>> = vec![Vec::new(); spec.cell_count()];

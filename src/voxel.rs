@@ -37,23 +37,11 @@ pub fn occluders(tris: &[Triangle], spec: &GridSpec) -> Vec<f32> {
     let s = spec.cell_size as f64;
     let o = spec.origin.to_array().map(|v| v as f64);
     let dims = spec.dims.map(|d| d as i64);
-    let len = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
     for t in tris {
-        let v = t.v.map(|p| p.to_array().map(|c| c as f64));
-        let e1: [f64; 3] = std::array::from_fn(|k| v[1][k] - v[0][k]);
-        let e2: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[0][k]);
-        let e3: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[1][k]);
-        let cr = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
-        let cl = len(cr);
-        if cl.is_nan() || cl <= 0.0 || !cl.is_finite() {
-            continue;
-        }
-        let n = cr.map(|c| c / cl);
-        let m = ((len(e1).max(len(e2)).max(len(e3)) / (0.25 * s)).ceil() as usize).clamp(1, 1024);
-        let k = 0.5 * cl / (m * m) as f64 / (s * s);
-        let tv = [n[0] * n[0], n[1] * n[1], n[2] * n[2], n[0] * n[1], n[0] * n[2], n[1] * n[2]];
-        let mut sample = |a: f64, b: f64| {
-            let f: [f64; 3] = std::array::from_fn(|q| (v[0][q] + a * e1[q] + b * e2[q] - o[q]) / s);
+        pieces(t, 0.25 * s, |x, n, a| {
+            let k = a / (s * s);
+            let tv = [n[0] * n[0], n[1] * n[1], n[2] * n[2], n[0] * n[1], n[0] * n[2], n[1] * n[2]];
+            let f: [f64; 3] = std::array::from_fn(|q| (x[q] - o[q]) / s);
             let cells = f.map(|x| {
                 let r = x.round();
                 if (x - r).abs() < 1e-5 {
@@ -81,18 +69,40 @@ pub fn occluders(tris: &[Triangle], spec: &GridSpec) -> Vec<f32> {
                     }
                 }
             }
-        };
-        let mf = m as f64;
-        for i in 0..m {
-            for j in 0..m - i {
-                sample((i as f64 + 1.0 / 3.0) / mf, (j as f64 + 1.0 / 3.0) / mf);
-                if i + j + 1 < m {
-                    sample((i as f64 + 2.0 / 3.0) / mf, (j as f64 + 2.0 / 3.0) / mf);
-                }
+        });
+    }
+    acc.iter().map(|&x| x as f32).collect()
+}
+
+/// Samples triangle `t` at the centroids of its regular subdivision into `m²` pieces,
+/// `m = ⌈longest edge / pitch⌉` (1..=1024), in a fixed order, in f64: `f(x, n, a)` per
+/// piece with its centroid `x`, the triangle's unit normal `n` (by its winding) and the
+/// piece's area `a`. A degenerate triangle (zero, non-finite or NaN area) gives none.
+/// The sampling of [`occluders`] (at a quarter cell) and of [`crate::bounce::surfels`].
+pub fn pieces(t: &Triangle, pitch: f64, mut f: impl FnMut([f64; 3], [f64; 3], f64)) {
+    let len = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+    let v = t.v.map(|p| p.to_array().map(|c| c as f64));
+    let e1: [f64; 3] = std::array::from_fn(|k| v[1][k] - v[0][k]);
+    let e2: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[0][k]);
+    let e3: [f64; 3] = std::array::from_fn(|k| v[2][k] - v[1][k]);
+    let cr = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
+    let cl = len(cr);
+    if cl.is_nan() || cl <= 0.0 || !cl.is_finite() {
+        return;
+    }
+    let n = cr.map(|c| c / cl);
+    let m = ((len(e1).max(len(e2)).max(len(e3)) / pitch).ceil() as usize).clamp(1, 1024);
+    let a = 0.5 * cl / (m * m) as f64;
+    let mut sample = |u: f64, w: f64| f(std::array::from_fn(|q| v[0][q] + u * e1[q] + w * e2[q]), n, a);
+    let mf = m as f64;
+    for i in 0..m {
+        for j in 0..m - i {
+            sample((i as f64 + 1.0 / 3.0) / mf, (j as f64 + 1.0 / 3.0) / mf);
+            if i + j + 1 < m {
+                sample((i as f64 + 2.0 / 3.0) / mf, (j as f64 + 2.0 / 3.0) / mf);
             }
         }
     }
-    acc.iter().map(|&x| x as f32).collect()
 }
 
 #[cfg(test)]
