@@ -111,12 +111,12 @@ pub fn seed_cells(views: &[View], spec: &GridSpec) -> Vec<[i64; 3]> {
         .collect()
 }
 
-/// The cells of `spec` as [`Air`]: surface cells from the scene triangles' coverage, then a
+/// The cells of `spec` as [`Air`]: surface cells where the scene triangles' occluders `occ`
+/// ([`crate::voxel::occluders`] of `spec`) have coverage, then a
 /// flood fill through empty cells (6-connected) from the grid's border layer and from the
 /// cells of the spot and point lights (the origins of the perspective RSM `views`) and
 /// their 26 neighbours.
-pub fn air(tris: &[Triangle], views: &[View], spec: &GridSpec) -> Vec<Air> {
-    let occ = crate::voxel::occluders(tris, spec);
+pub fn air(occ: &[f32], views: &[View], spec: &GridSpec) -> Vec<Air> {
     let mut cells: Vec<Air> = occ
         .chunks_exact(crate::sh::OCC_FLOATS)
         .map(|c| if c[0] + c[1] + c[2] > 0.0 { Air::Surface } else { Air::Enclosed })
@@ -176,9 +176,10 @@ struct Acc {
     rho_area: [f64; 3],
 }
 
-/// The surfels of `tris` for grid `spec`, read `offset_cells` along their normals (the
-/// product's [`crate::Transport::default_offset_cells`]): each triangle is sampled as
-/// [`crate::voxel::occluders`] does at [`SURFEL_PITCH_CELLS`], both sides (a side's normal
+/// The surfels of `tris` for grid `spec` (their occluders `occ`, [`crate::voxel::occluders`],
+/// tell [`air`]'s surface cells), read `offset_cells` along their normals (the
+/// product's [`crate::Transport::default_offset_cells`]): each triangle is sampled by
+/// [`crate::voxel::pieces`] at [`SURFEL_PITCH_CELLS`], both sides (a side's normal
 /// is `±` the triangle's); samples in one cell whose normals round to the same class
 /// ([`SURFEL_NORMAL_STEPS`]) merge into one surfel of their total area, area-weighted mean
 /// position, normal and albedo. Samples outside the grid and degenerate triangles add
@@ -186,12 +187,12 @@ struct Acc {
 /// cell (inside a solid: light reaches it only by the grid's leaks, which its
 /// re-emission would amplify bounce after bounce) is skipped and counted
 /// ([`Surfels::enclosed`]).
-pub fn surfels(tris: &[Triangle], views: &[View], spec: &GridSpec, offset_cells: f32) -> Surfels {
+pub fn surfels(tris: &[Triangle], occ: &[f32], views: &[View], spec: &GridSpec, offset_cells: f32) -> Surfels {
     let s = spec.cell_size as f64;
     let o = spec.origin.to_array().map(|v| v as f64);
     let dims = spec.dims.map(|d| d as i64);
     let len = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
-    let air = air(tris, views, spec);
+    let air = air(occ, views, spec);
     let mut merged: BTreeMap<(u32, [i8; 3]), Acc> = BTreeMap::new();
     for t in tris {
         let rho = t.albedo.to_array().map(|c| c as f64);
@@ -571,7 +572,8 @@ mod tests {
             &[crate::Light::Point { position: Vec3::new(0.7, 3.1, 0.9), intensity: Vec3::ONE }],
             (Vec3::ZERO, Vec3::splat(4.0)),
         );
-        let air = air(&tris, &light, &spec);
+        let occ = crate::voxel::occluders(&tris, &spec);
+        let air = air(&occ, &light, &spec);
         let at = |p: Vec3| {
             let c = ((p - spec.origin) / spec.cell_size).floor();
             air[spec.index(c.x as usize, c.y as usize, c.z as usize)]
@@ -580,8 +582,8 @@ mod tests {
         assert_eq!(at(Vec3::new(0.7, 3.1, 0.9)), Air::Open, "the room");
         assert_eq!(at(Vec3::new(-0.5, 2.0, 2.0)), Air::Open, "the border layer outside the room");
         // Without the light's seed the sealed room is enclosed too.
-        assert_eq!(super::air(&tris, &[], &spec)[spec.index(2, 7, 2)], Air::Enclosed);
-        let s = surfels(&tris, &light, &spec, 1.0);
+        assert_eq!(super::air(&occ, &[], &spec)[spec.index(2, 7, 2)], Air::Enclosed);
+        let s = surfels(&tris, &occ, &light, &spec, 1.0);
         assert!(s.enclosed > 0, "the cube's inner faces and the room's outer ones");
         // What re-emits: all of the room's inner faces (albedo 0.5, 6·16 m²) and the cube's
         // outer ones (0.8, 6·1.96 m²), those of the room's outer faces that read the grid's

@@ -31,10 +31,11 @@ kernel_args! {
 struct CascadeBuffers {
     inject: InjectBuffers,
     prop: PropagateBuffers,
-    /// The scene triangles' occluders ([`crate::voxel::occluders`]) and the placement
-    /// they were computed for (none yet, or stale after new triangles).
+    /// The scene triangles' occluders ([`crate::voxel::occluders`]), and the placement
+    /// they were computed for with the host's copy (none yet, or stale after new
+    /// triangles; the bounces' surfels read the copy).
     scene_occ: Buffer<f32>,
-    scene_occ_for: Option<GridSpec>,
+    scene_occ_for: Option<(GridSpec, Vec<f32>)>,
     /// The gather's band-2 output (15 per cell) when the frame has 3 bands.
     band2: Option<Buffer<f32>>,
     /// The bounce stage's surfels and buffers ([`crate::bounce`]) when a frame has more
@@ -351,9 +352,10 @@ impl ClPipeline {
             let key = (specs.to_vec(), *g);
             let b = self.bufs.as_mut().expect("allocated above");
             for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {
-                if new_triangles || c.scene_occ_for != Some(*spec) {
-                    self.cl.upload(&c.scene_occ, &crate::voxel::occluders(tris, spec))?;
-                    c.scene_occ_for = Some(*spec);
+                if new_triangles || c.scene_occ_for.as_ref().map(|o| o.0) != Some(*spec) {
+                    let occ = crate::voxel::occluders(tris, spec);
+                    self.cl.upload(&c.scene_occ, &occ)?;
+                    c.scene_occ_for = Some((*spec, occ));
                 }
             }
             if g.bounces.more_than_one() {
@@ -363,8 +365,9 @@ impl ClPipeline {
                 };
                 let key = (*spec, crate::bounce::seed_cells(views, spec));
                 if new_triangles || c.bounce.as_ref().map(|x| &x.key) != Some(&key) {
-                    let surf =
-                        crate::bounce::surfels(tris, views, spec, crate::Transport::Gather.default_offset_cells());
+                    let occ = c.scene_occ_for.as_ref().map_or(&[][..], |o| &o.1);
+                    let offset = crate::Transport::Gather.default_offset_cells();
+                    let surf = crate::bounce::surfels(tris, occ, views, spec, offset);
                     c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, bg.bands)?);
                 }
                 let bkey = (specs.to_vec(), bg);

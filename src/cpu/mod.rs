@@ -63,7 +63,7 @@ pub fn frame(
             stage("gather");
             let mut bounces = crate::bounce::BounceStats::default();
             if g.bounces.more_than_one() {
-                let ([spec], [(_, occ, sop)]) = (specs, inputs.as_slice()) else {
+                let ([spec], [(_, occ, Some(sop))]) = (specs, inputs.as_slice()) else {
                     return Err(crate::Error::Config(format!("bounces with {} cascades", specs.len())));
                 };
                 let first = inj[0].counts.totals().3;
@@ -94,17 +94,18 @@ pub fn frame(
 }
 
 /// The bounces after the first ([`crate::bounce`]) of a one-grid gather frame `g` on grid
-/// `spec` (scene `tris` lit by `views`, `first_flux` W injected) with occluders `occ` and scene occluders `sop`, added into its grid `total`
+/// `spec` (scene `tris` lit by `views`, `first_flux` W injected) with occluders `occ`
+/// and scene occluders `sop`, added into its grid `total`
 /// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step.
 fn bounce_frame(
     spec: &GridSpec,
     (tris, views): (&[Triangle], &[View]),
-    (occ, sop): (&[f32], Option<&[f32]>),
+    (occ, sop): (&[f32], &[f32]),
     first_flux: [f64; 3],
     g: &crate::gather::GatherParams,
     (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
-    let surf = crate::bounce::surfels(tris, views, spec, crate::Transport::Gather.default_offset_cells());
+    let surf = crate::bounce::surfels(tris, sop, views, spec, crate::Transport::Gather.default_offset_cells());
     let pad = Padded::new(spec);
     let (gathers, tail) = crate::bounce::plan(g.bounces);
     let bg = crate::bounce::gather_params(g);
@@ -125,7 +126,7 @@ fn bounce_frame(
         st.flux.push(flux);
         emitted = flux;
         let light = bounce::emit(&phi, scale, &surf, &pad);
-        let (l, l2) = gather::gather(std::slice::from_ref(spec), &[(light.as_slice(), occ, sop)], &bg)?.remove(0);
+        let (l, l2) = gather::gather(std::slice::from_ref(spec), &[(light.as_slice(), occ, Some(sop))], &bg)?.remove(0);
         st.gathered += 1;
         if !(tail && i + 1 == gathers) {
             bounce::add(total, &l, 4, [1.0; 3]);
