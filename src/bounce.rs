@@ -165,6 +165,16 @@ impl Surfels {
     pub fn is_empty(&self) -> bool {
         self.table.is_empty()
     }
+
+    /// The statistics of a frame re-emitting from these surfels, before any bounce ran.
+    pub fn stats(&self) -> BounceStats {
+        BounceStats {
+            surfels: self.len(),
+            surfels_outside: self.outside,
+            surfels_enclosed: self.enclosed,
+            ..Default::default()
+        }
+    }
 }
 
 /// One merged surfel being summed: area, area-weighted position and normal, albedo × area.
@@ -389,9 +399,6 @@ pub(crate) struct BounceBuffers {
     /// The grid and the light cells ([`seed_cells`]) the surfels were built for (rebuilt
     /// when either or the triangles change).
     pub key: (GridSpec, Vec<[i64; 3]>),
-    count: usize,
-    /// Surfel sides outside the grid and enclosed ([`Surfels::outside`], [`Surfels::enclosed`]).
-    pub outside: (usize, usize),
     table: Buffer<f32>,
     cells: Buffer<u32>,
     off: Buffer<u32>,
@@ -405,13 +412,6 @@ pub(crate) struct BounceBuffers {
     pub out: (Buffer<f32>, Option<Buffer<f32>>),
     /// The host's copy of the surfels ([`received_cap`]).
     pub surf: Surfels,
-}
-
-impl BounceBuffers {
-    /// The number of surfels.
-    pub fn count(&self) -> usize {
-        self.count
-    }
 }
 
 impl ClBounce {
@@ -441,8 +441,6 @@ impl ClBounce {
         let nc = spec.cell_count();
         Ok(BounceBuffers {
             key,
-            count: surf.len(),
-            outside: (surf.outside, surf.enclosed),
             table: up(&surf.table)?,
             cells: upu(&surf.cells)?,
             off: upu(&surf.offsets)?,
@@ -463,11 +461,12 @@ impl ClBounce {
         (grid, band2): (&Buffer<f32>, Option<&Buffer<f32>>),
         ev: &mut StageEvents,
     ) -> Result<()> {
-        if b.count == 0 {
+        let count = b.surf.len();
+        if count == 0 {
             return Ok(());
         }
-        let args = ReadArgs { grid, band2, cells: &b.cells, tab: &b.table, n: b.count as u32, phi: &b.phi };
-        launch(cl, &self.read, &[b.count], None, &args, "bounce", ev)
+        let args = ReadArgs { grid, band2, cells: &b.cells, tab: &b.table, n: count as u32, phi: &b.phi };
+        launch(cl, &self.read, &[count], None, &args, "bounce", ev)
     }
 
     /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`.
@@ -511,7 +510,7 @@ impl ClBounce {
 
     /// [`received_cap`] of `b.phi` against `emitted` (waits for the queue).
     pub fn cap(&self, cl: &Cl, b: &BounceBuffers, emitted: [f64; 3]) -> Result<([f32; 3], [f64; 3])> {
-        Ok(received_cap(&cl.download(&b.phi, b.count * 3)?, &b.surf, emitted))
+        Ok(received_cap(&cl.download(&b.phi, b.surf.len() * 3)?, &b.surf, emitted))
     }
 }
 
@@ -540,17 +539,6 @@ pub fn received_cap(phi: &[f32], surf: &Surfels, emitted: [f64; 3]) -> ([f32; 3]
         }
     });
     (scale, std::array::from_fn(|ch| out[ch] * scale[ch] as f64))
-}
-
-/// The total of per-surfel fluxes `phi` (3 per surfel), in order, in f64.
-pub fn flux_of(phi: &[f32]) -> [f64; 3] {
-    let mut f = [0f64; 3];
-    for p in phi.chunks_exact(3) {
-        for ch in 0..3 {
-            f[ch] += p[ch] as f64;
-        }
-    }
-    f
 }
 
 #[cfg(test)]

@@ -517,7 +517,7 @@ impl ClPipeline {
         let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
         let (cl, n) = (&self.cl, spec.cell_count());
         let (gathers, tail) = crate::bounce::plan(g.bounces);
-        let mut st = crate::bounce::BounceStats { surfels: bb.count(), ..Default::default() };
+        let mut st = bb.surf.stats();
         let first = ev.len();
         let total = (&c.prop.out, c.band2.as_ref());
         let bout = (&bb.out.0, bb.out.1.as_ref());
@@ -544,7 +544,6 @@ impl ClPipeline {
             st.tail = Some(scale);
         }
         ev.relabel_from(first, "bounce");
-        (st.surfels_outside, st.surfels_enclosed) = bb.outside;
         Ok(st)
     }
 

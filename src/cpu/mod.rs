@@ -109,12 +109,7 @@ fn bounce_frame(
     let pad = Padded::new(spec);
     let (gathers, tail) = crate::bounce::plan(g.bounces);
     let bg = crate::bounce::gather_params(g);
-    let mut st = crate::bounce::BounceStats {
-        surfels: surf.len(),
-        surfels_outside: surf.outside,
-        surfels_enclosed: surf.enclosed,
-        ..Default::default()
-    };
+    let mut st = surf.stats();
     let mut last: Option<(Vec<f32>, Vec<f32>)> = None;
     let mut emitted = first_flux;
     for i in 0..gathers {
