@@ -253,16 +253,16 @@ pub fn surfels(tris: &[Triangle], occ: &[f32], views: &[View], spec: &GridSpec, 
         for (cell, w) in spread(f, n, spec.dims) {
             lists[cell].push((id, (w / std::f64::consts::PI) as f32));
         }
-        let (cells, weights) = trilinear(q, spec);
+        let corners = spec.trilinear(glam::Vec3::from_array(q.map(|c| c as f32)));
         let nv = glam::Vec3::new(n[0] as f32, n[1] as f32, n[2] as f32);
         let y2 = crate::sh::basis_band2(n);
         let w2 = crate::sh::COSINE_A2 as f64 * crate::read::BAND2_READ_WEIGHT as f64;
-        out.table.extend(weights.map(|w| w as f32));
+        out.table.extend(corners.map(|c| c.1));
         out.table.extend(crate::sh::cosine_lobe(-nv));
         out.table.extend(y2.map(|y| (y * w2) as f32));
         out.table.extend(acc.rho_area.map(|r| r as f32));
         out.area.push(acc.area as f32);
-        out.cells.extend(cells);
+        out.cells.extend(corners.map(|c| c.0 as u32));
     }
     out.offsets.push(0);
     for l in lists {
@@ -298,33 +298,6 @@ fn spread(f: [f64; 3], n: [f64; 3], dims: [u32; 3]) -> Vec<(usize, f64)> {
     let ob = [(fb as i64).clamp(0, d[ib] - 1), (fb as i64 + 1).clamp(0, d[ib] - 1)].map(|c| c * stride[ib]);
     let (wa, wb) = ([1.0 - ta, ta], [1.0 - tb, tb]);
     (0..4).map(|k| ((od + oa[k & 1] + ob[k >> 1]) as usize, wa[k & 1] * wb[k >> 1])).filter(|&(_, w)| w > 0.0).collect()
-}
-
-/// [`crate::ShGrid`]'s trilinear read at world point `q` in f64: the 8 corner cells
-/// (clamped to the outermost centres) and their weights.
-fn trilinear(q: [f64; 3], spec: &GridSpec) -> ([u32; 8], [f64; 8]) {
-    let (s, o) = (spec.cell_size as f64, spec.origin.to_array().map(|v| v as f64));
-    let (mut i0, mut f) = ([0usize; 3], [0f64; 3]);
-    for a in 0..3 {
-        let hi = (spec.dims[a] - 1) as f64;
-        let u = ((q[a] - o[a]) / s - 0.5).clamp(0.0, hi);
-        let fl = u.floor().min((spec.dims[a] as f64 - 2.0).max(0.0));
-        i0[a] = fl as usize;
-        f[a] = u - fl;
-    }
-    let (mut cells, mut weights) = ([0u32; 8], [0f64; 8]);
-    for corner in 0..8 {
-        let c = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-        let mut w = 1.0;
-        let mut idx = [0usize; 3];
-        for a in 0..3 {
-            w *= if c[a] == 1 { f[a] } else { 1.0 - f[a] };
-            idx[a] = (i0[a] + c[a]).min(spec.dims[a] as usize - 1);
-        }
-        cells[corner] = spec.index(idx[0], idx[1], idx[2]) as u32;
-        weights[corner] = w;
-    }
-    (cells, weights)
 }
 
 /// The per-channel factor `1/(1 − r)` of [`crate::Bounces::All`]'s geometric tail, `r` the

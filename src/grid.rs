@@ -28,6 +28,33 @@ pub struct GridSpec {
 }
 
 impl GridSpec {
+    /// The 8 cells whose centres surround world point `p` (corner `k`: `+1` along x, y, z
+    /// for bits 0, 1, 2 of `k`) as `(cell index, trilinear weight)`, clamped to the
+    /// outermost centres (weights sum to 1, some may be 0): the read of
+    /// [`ShGrid::radiance_at`] and of the bounces' surfels.
+    pub fn trilinear(&self, p: Vec3) -> [(usize, f32); 8] {
+        let u = (p - self.origin) / self.cell_size - 0.5;
+        let mut i0 = [0usize; 3];
+        let mut f = [0f32; 3];
+        for a in 0..3 {
+            let hi = (self.dims[a] - 1) as f32;
+            let ua = u[a].clamp(0.0, hi);
+            let fl = ua.floor().min((self.dims[a] as f32 - 2.0).max(0.0));
+            i0[a] = fl as usize;
+            f[a] = ua - fl;
+        }
+        std::array::from_fn(|corner| {
+            let o = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
+            let mut w = 1.0;
+            let mut idx = [0usize; 3];
+            for a in 0..3 {
+                w *= if o[a] == 1 { f[a] } else { 1.0 - f[a] };
+                idx[a] = (i0[a] + o[a]).min(self.dims[a] as usize - 1);
+            }
+            (self.index(idx[0], idx[1], idx[2]), w)
+        })
+    }
+
     /// Fits a grid to the box `[lo, hi]`: cubic cells, `n` cells along the longest
     /// axis of which one on each side is padding, the box centred on every axis.
     pub fn fit(lo: Vec3, hi: Vec3, n: u32) -> Result<GridSpec> {
@@ -236,31 +263,12 @@ impl ShGrid {
     }
 
     /// Calls `add(weight, cell index)` for the (up to 8) cells whose centres surround `p`,
-    /// trilinear weights, clamped to the outermost centres; zero weights skipped.
+    /// trilinear weights ([`GridSpec::trilinear`]); zero weights skipped.
     fn trilinear(&self, p: Vec3, mut add: impl FnMut(f32, usize)) {
-        let s = &self.spec;
-        let u = (p - s.origin) / s.cell_size - 0.5;
-        let mut i0 = [0usize; 3];
-        let mut f = [0f32; 3];
-        for a in 0..3 {
-            let hi = (s.dims[a] - 1) as f32;
-            let ua = u[a].clamp(0.0, hi);
-            let fl = ua.floor().min((s.dims[a] as f32 - 2.0).max(0.0));
-            i0[a] = fl as usize;
-            f[a] = ua - fl;
-        }
-        for corner in 0..8 {
-            let o = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-            let mut w = 1.0;
-            let mut idx = [0usize; 3];
-            for a in 0..3 {
-                w *= if o[a] == 1 { f[a] } else { 1.0 - f[a] };
-                idx[a] = (i0[a] + o[a]).min(s.dims[a] as usize - 1);
+        for (i, w) in self.spec.trilinear(p) {
+            if w != 0.0 {
+                add(w, i);
             }
-            if w == 0.0 {
-                continue;
-            }
-            add(w, s.index(idx[0], idx[1], idx[2]));
         }
     }
 
