@@ -50,6 +50,20 @@
 // mean offset of the surfels along N (H = Σ (A/s²)·h·n, occ floats 6..8): the march then
 // lets the cell occlude only where a ray crosses that plane (see gather).
 #define PLANE_ITERATIONS 4
+// The Amanatides–Woo step of the march (gather_march.cl) and the probe segments
+// (probe_segment.cl), over lanes with cells cx…, steps sx…, boundaries tx… and their
+// spacing dtx…: DDA_AXES declares a0, a1, a2, the axis of the nearest boundary (x before y
+// before z on ties; the twin's nearest_axis); DDA_STEP(m) moves the lanes m along it.
+#define DDA_AXES                                  \
+  INTV xy = tx < ty, xz = tx < tz, yz = ty < tz; \
+  INTV a0 = xy & xz, a1 = NOT(xy) & yz, a2 = NOT(a0) & NOT(a1)
+#define DDA_STEP(m)                     \
+  cx = select(cx, cx + sx, (m) & a0);   \
+  cy = select(cy, cy + sy, (m) & a1);   \
+  cz = select(cz, cz + sz, (m) & a2);   \
+  tx = select(tx, tx + dtx, (m) & a0);  \
+  ty = select(ty, ty + dty, (m) & a1);  \
+  tz = select(tz, tz + dtz, (m) & a2)
 // Distance (level-0 cells) by which a plane crossing may lie outside its cell and still count: a
 // wall on a cell face (common where the scene's bounds meet the grid's padding) counts in both
 // cells rather than, by rounding, in neither.

@@ -231,8 +231,7 @@ __kernel void MARCH_KERNEL(__global const float* rec, uint moff, __constant uint
       act = act & NOT(att & (t < GATHER_MIN_T) & (farm | dead_stops));
       first = (INTV)(0);
       // The DDA step: the axis of the nearest boundary, x before y before z on ties.
-      INTV xy = tx < ty, xz = tx < tz, yz = ty < tz;
-      INTV a0 = xy & xz, a1 = NOT(xy) & yz, a2 = NOT(a0) & NOT(a1);
+      DDA_AXES;
       REALV te = select(select(tz, ty, a1), tx, a0);
       tin = select(tin, te, act);
       if (merged) {
@@ -249,12 +248,7 @@ __kernel void MARCH_KERNEL(__global const float* rec, uint moff, __constant uint
           act = act & NOT(te >= 2.0f * GATHER_SWITCH);
         }
       }
-      cx = select(cx, cx + sx, act & a0);
-      cy = select(cy, cy + sy, act & a1);
-      cz = select(cz, cz + sz, act & a2);
-      tx = select(tx, tx + dtx, act & a0);
-      ty = select(ty, ty + dty, act & a1);
-      tz = select(tz, tz + dtz, act & a2);
+      DDA_STEP(act);
       INTV entered = select(select(cz, cy, a1), cx, a0);
       INTV sa = select(select((INTV)(sz), (INTV)(sy), a1), (INTV)(sx), a0);
       INTV bound = select(select(dz, dy, a1), dx, a0);

@@ -90,15 +90,9 @@ inline REALV SEGMENT_FN(__global const uint* mw, int roff, int4 rd, float rsize,
     own = 0;
     // The DDA step: the axis of the nearest boundary, x before y before z on ties; a ray
     // leaving the grid ends with transmittance 0.
-    INTV xy = tx < ty, xz = tx < tz, yz = ty < tz;
-    INTV a0 = xy & xz, a1 = NOT(xy) & yz, a2 = NOT(a0) & NOT(a1);
+    DDA_AXES;
     tin = select(tin, te, act);
-    cx = select(cx, cx + sx, act & a0);
-    cy = select(cy, cy + sy, act & a1);
-    cz = select(cz, cz + sz, act & a2);
-    tx = select(tx, tx + dtx, act & a0);
-    ty = select(ty, ty + dty, act & a1);
-    tz = select(tz, tz + dtz, act & a2);
+    DDA_STEP(act);
     act = act & (cx >= (INTV)(0)) & (cx < (INTV)(rd.x)) & (cy >= (INTV)(0)) & (cy < (INTV)(rd.y)) & (cz >= (INTV)(0)) &
           (cz < (INTV)(rd.z));
   }

@@ -421,17 +421,7 @@ pub fn march_records(
                     first = false;
                     // Amanatides–Woo step, ties broken as the kernel breaks them; `te` = where
                     // the ray enters the next cell (level-0 cell units from the centre).
-                    let a = if tn[0] < tn[1] {
-                        if tn[0] < tn[2] {
-                            0
-                        } else {
-                            2
-                        }
-                    } else if tn[1] < tn[2] {
-                        1
-                    } else {
-                        2
-                    };
+                    let a = nearest_axis(tn);
                     let te = tn[a];
                     tin = te;
                     if ff.merged && !farm && te >= ff.ramp.0 {
@@ -661,6 +651,22 @@ pub fn gather_frame(
     state: &mut Option<ProbeFrames>,
 ) -> crate::error::Result<Vec<(Vec<f32>, Vec<f32>)>> {
     Ok(marches(specs, inputs, g, Some(state))?.into_iter().map(|m| (m.out, m.out2)).collect())
+}
+
+/// The Amanatides–Woo step's axis: that of the nearest boundary `tn`, x before y before z
+/// on ties (`kernels/gather.cl`'s `DDA_AXES`).
+pub(crate) fn nearest_axis(tn: [f32; 3]) -> usize {
+    if tn[0] < tn[1] {
+        if tn[0] < tn[2] {
+            0
+        } else {
+            2
+        }
+    } else if tn[1] < tn[2] {
+        1
+    } else {
+        2
+    }
 }
 
 /// The cells [`gather`] visits in all (every cascade, cell and direction; each visit reads

@@ -110,17 +110,7 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
         }
         first = false;
         own = false;
-        let a = if tn[0] < tn[1] {
-            if tn[0] < tn[2] {
-                0
-            } else {
-                2
-            }
-        } else if tn[1] < tn[2] {
-            1
-        } else {
-            2
-        };
+        let a = super::gather::nearest_axis(tn);
         tin = te;
         c[a] += step[a];
         tn[a] += dt[a];
