@@ -16,8 +16,8 @@
 //! flux the last one did (at most [`MAX_TAIL_RATIO`]).
 //!
 //! Deterministic: the surfel table and every cell's emission list are built on the host in
-//! f64 in triangle order and rounded once; each surfel's read and each cell's sum run in a
-//! fixed order (no atomics).
+//! triangle order (the merge in f64, the read's weights as [`GridSpec::trilinear`] gives
+//! them); each surfel's read and each cell's sum run in a fixed order (no atomics).
 
 use crate::cl::{kernel_args, launch, Cl, Kernel, StageEvents};
 use crate::error::Result;
