@@ -117,6 +117,11 @@ pub(crate) struct SweepArgs {
     /// single 2-band grids only (column `probes`); off adds the full march's front.
     #[arg(long, value_delimiter = ',', default_values = ["on"])]
     pub(crate) probes: Vec<OnOff>,
+    /// Bounces (`lpv grid --bounces`; N or all), above one swept with the gather's single
+    /// grids only (column `bounces`). The reference and the oracles have the list's most
+    /// (all when listed), so that every row is measured against the same truth.
+    #[arg(long, value_delimiter = ',', default_values = ["1"], value_parser = lpv_eval::reference::Bounces::parse)]
+    pub(crate) bounces: Vec<lpv_eval::reference::Bounces>,
     /// Warm frames timed per configuration (median; at least 5).
     #[arg(long, default_value_t = 5)]
     pub(crate) repeats: u32,
@@ -189,8 +194,8 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             ))
         })?;
         println!(
-            "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} probes {} steps {} rsm {} \
-             occlusion {} (measured {:.2} ms, relative L2 {:.4})",
+            "chosen from {} ({how:?}): {} grid {} cascades {} directions {} rotation {} probes {} bounces {} steps {} \
+             rsm {} occlusion {} (measured {:.2} ms, relative L2 {:.4})",
             csv.display(),
             r.transport.name(),
             r.grid,
@@ -198,6 +203,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             r.directions,
             r.rotation,
             r.probes,
+            r.bounces.name(),
             r.steps,
             r.rsm,
             r.occlusion,
@@ -212,6 +218,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
             cascades: r.cascades,
             // The row's count (0 for propagation: automatic).
             directions: r.directions,
+            bounces: r.bounces,
             ..config
         };
         tuning = Tuning { occlusion: r.occlusion, rotate_directions: r.rotation, probes: r.probes, ..tuning };
@@ -329,6 +336,7 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
         directions: a.directions.clone(),
         rotation: a.rotate_directions.iter().map(|o| *o == OnOff::On).collect(),
         probes: a.probes.iter().map(|o| *o == OnOff::On).collect(),
+        bounces: a.bounces.clone(),
         repeats: a.repeats,
         ref_spp: a.ref_spp,
         pt_spp: a.pt_spp.clone(),
@@ -338,6 +346,10 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
     };
     let r = lpv_eval::sweep::run_sweep(&scene, &spec, &a.out, !a.quiet)?;
     println!("device: {}; camera G-buffer {:.1} ms (not in the frame times)", r.device, r.gbuffer_ms);
+    let truth = lpv_eval::sweep::truth(&spec.bounces);
+    if truth.more_than_one() {
+        println!("reference and oracles: {} bounces", truth.name());
+    }
     println!(
         "Pareto front (median warm frame ms, relative L2, energy ratio, share of blocks off by > 30 %, grid \
          relative L2 vs oracle):"
@@ -347,10 +359,11 @@ pub(crate) fn run_sweep(a: &SweepArgs) -> Result<()> {
     for f in front {
         let g = f.grid_relative_l2.map_or(String::new(), |x| format!("  grid L2 {x:.4}"));
         println!(
-            "  {:<11} grid {:>3}{}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}  \
+            "  {:<11} grid {:>3}{}{}{} steps {:>3} rsm {:>4} occlusion {:<3} {:>9.2} ms  rel L2 {:.4}  energy {:.4}  \
              blocks off {:.3}{g}",
             f.transport.name(),
             f.grid,
+            if f.bounces.more_than_one() { format!(" {} bounces", f.bounces.name()) } else { String::new() },
             if f.cascades > 1 { format!(" ×{} cascades", f.cascades) } else { String::new() },
             if f.directions > 0 {
                 format!(

@@ -25,6 +25,14 @@
 //!   wrong as (sorted by time, each with a lower relative L2 than every faster one), by the
 //!   image error.
 //!
+//! - **Bounces** (`bounces`, issue 27): every row is compared with the truth of the
+//!   sweep's most bounces (`All` when listed, else the largest count): the reference and
+//!   the oracles are computed with them (`DIR/reference_b{name}/`,
+//!   `DIR/oracle_{cells}_b{name}/`; one bounce keeps the folders of before), so that one
+//!   front weighs a one-bounce frame's missing light against a bouncing frame's cost.
+//!   Bounces above one apply to the gather's single grids; every other configuration is
+//!   swept once, with one bounce.
+//!
 //! All three transports are swept by default: the gather (the default of [`Config`]), the
 //! directional propagation and the notes' corrected one. Occlusion and the rotated
 //! directions are the lab's settings ([`Tuning`]) the sweep varies.
@@ -39,9 +47,9 @@
 
 use crate::compare::{compare_pixels, Metrics};
 use crate::grid_compare::compare_grids;
-use crate::reference::{render_reference, write_reference};
+use crate::reference::{render_reference, render_reference_bounces, write_reference};
 use crate::render::{gbuffer, shade};
-use lpv::config::{Config, Device, GridPlacement, Transport, Tuning};
+use lpv::config::{Bounces, Config, Device, GridPlacement, Transport, Tuning};
 use lpv::error::{Error, Result};
 use lpv::grid::{GridSpec, ShGrid};
 use lpv::scene::Scene;
@@ -77,6 +85,10 @@ pub struct SweepSpec {
     /// full march too. It applies to the gather's single 2-band grids: every other
     /// configuration is swept once.
     pub probes: Vec<bool>,
+    /// Bounces ([`lpv::Config::bounces`], default one only): above one they apply to the
+    /// gather's single grids (every other configuration is swept once, with one); the
+    /// reference and the oracles have the list's most ([`truth`]).
+    pub bounces: Vec<Bounces>,
     /// Warm frames timed per configuration (median), at least 5.
     pub repeats: u32,
     /// Samples per pixel of the cached reference.
@@ -105,6 +117,7 @@ impl Default for SweepSpec {
             directions: vec![0],
             rotation: vec![false],
             probes: vec![true],
+            bounces: vec![Bounces::N(1)],
             repeats: 5,
             ref_spp: 4096,
             seed: crate::reference::DEFAULT_SEED,
@@ -136,6 +149,8 @@ pub struct SweepRow {
     pub rotation: bool,
     /// The gather ran the probe hierarchy ([`lpv::Config::probes`]).
     pub probes: bool,
+    /// The frame's bounces ([`lpv::Config::bounces`]).
+    pub bounces: Bounces,
     /// Median warm frame time, ms.
     pub ms: f64,
     /// Error against the reference, with the share of blocks off
@@ -201,13 +216,47 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |source| Error::Io { path: path.to_owned(), source }
 }
 
-/// Loads the cached reference of `dir/reference` if it matches, else renders and caches it.
-fn cached_reference(scene: &Scene, spp: u32, seed: u64, dir: &Path) -> Result<Vec<[f32; 3]>> {
-    let rdir = dir.join("reference");
+/// The bounces a sweep of `list` compares with: `All` when listed, else the largest count.
+pub fn truth(list: &[Bounces]) -> Bounces {
+    let most = list.iter().map(|b| if let Bounces::N(n) = b { *n } else { u32::MAX }).max().unwrap_or(1);
+    if most == u32::MAX {
+        Bounces::All
+    } else {
+        Bounces::N(most)
+    }
+}
+
+/// The folder suffix of a sweep's cached results for `bounces`: none for one bounce (the
+/// folders of before), else `_b{name}`.
+fn bounce_suffix(bounces: Bounces) -> String {
+    if bounces.more_than_one() {
+        format!("_b{}", bounces.name())
+    } else {
+        String::new()
+    }
+}
+
+/// The `bounces` value of a reference or oracle JSON for `bounces` (absent for one).
+fn bounces_json(bounces: Bounces) -> serde_json::Value {
+    match bounces {
+        Bounces::N(1) => serde_json::Value::Null,
+        Bounces::N(n) => serde_json::json!(n),
+        Bounces::All => serde_json::json!("all"),
+    }
+}
+
+/// Loads the cached reference of `dir/reference` (`reference_b{name}` with more than one
+/// bounce) if it matches, else renders and caches it.
+fn cached_reference(scene: &Scene, spp: u32, seed: u64, bounces: Bounces, dir: &Path) -> Result<Vec<[f32; 3]>> {
+    let rdir = dir.join(format!("reference{}", bounce_suffix(bounces)));
     let cam = scene.camera.ok_or_else(|| Error::Config("the scene has no camera to sweep".into()))?;
     if let Ok(text) = std::fs::read_to_string(rdir.join(crate::reference::JSON_FILE)) {
         if let Ok(j) = serde_json::from_str::<serde_json::Value>(&text) {
-            let same = j["spp"] == spp && j["seed"] == seed && j["width"] == cam.width && j["height"] == cam.height;
+            let same = j["spp"] == spp
+                && j["seed"] == seed
+                && j["width"] == cam.width
+                && j["height"] == cam.height
+                && j["bounces"] == bounces_json(bounces);
             if same {
                 let img = crate::image::read_rgb_exr(&rdir.join(crate::reference::EXR_FILE))?;
                 if (img.width, img.height) == (cam.width, cam.height) {
@@ -216,23 +265,29 @@ fn cached_reference(scene: &Scene, spp: u32, seed: u64, dir: &Path) -> Result<Ve
             }
         }
     }
-    let r = render_reference(scene, spp, seed)?;
+    let r = render_reference_bounces(scene, spp, seed, bounces)?;
     write_reference(&r, seed, &rdir)?;
     Ok(r.rgb)
 }
 
-/// The oracle of `dir/oracle_{cells}` if its rays, seed and placement match `spec`, else
-/// computed and cached there.
-fn cached_oracle(scene: &Scene, specs: &[GridSpec], cells: u32, rays: u32, dir: &Path) -> Result<(ShGrid, OracleRun)> {
+/// The oracle of `dir/oracle_{cells}` (`_c{cascades}`, `_b{bounces}` appended where more
+/// than one) if its rays, seed, bounces and placement match `spec`, else computed and
+/// cached there.
+fn cached_oracle(
+    scene: &Scene,
+    specs: &[GridSpec],
+    (cells, rays, bounces): (u32, u32, Bounces),
+    dir: &Path,
+) -> Result<(ShGrid, OracleRun)> {
     use crate::oracle;
     let cascades = specs.len() as u32;
     let name = if cascades > 1 { format!("oracle_{cells}_c{cascades}") } else { format!("oracle_{cells}") };
-    let odir = dir.join(name);
+    let odir = dir.join(name + &bounce_suffix(bounces));
     let seed = oracle::DEFAULT_SEED;
     let json = lpv::output::output_paths(&odir).1;
     if let Some(j) = std::fs::read_to_string(json).ok().and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
     {
-        if j["rays_per_cell"] == rays && j["seed"] == seed {
+        if j["rays_per_cell"] == rays && j["seed"] == seed && j["bounces"] == bounces_json(bounces) {
             if let Ok(g) = lpv::output::read_grid(&odir) {
                 let same = |a: &GridSpec, b: &GridSpec| {
                     let tol = 1e-6 * b.cell_size;
@@ -249,7 +304,7 @@ fn cached_oracle(scene: &Scene, specs: &[GridSpec], cells: u32, rays: u32, dir: 
             }
         }
     }
-    let o = oracle::compute_cascades(scene, specs, rays, seed, 2)?;
+    let o = oracle::compute_cascades_bounces(scene, specs, rays, seed, 2, bounces)?;
     oracle::write_oracle(&o, &odir)?;
     let run =
         OracleRun { cells, cascades, rays, seconds: o.seconds, noise_relative_l2: o.noise.relative_l2, cached: false };
@@ -313,6 +368,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         spec.directions.len(),
         spec.rotation.len(),
         spec.probes.len(),
+        spec.bounces.len(),
     ]
     .contains(&0)
     {
@@ -326,13 +382,14 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
         )));
     }
     std::fs::create_dir_all(dir).map_err(io_err(dir))?;
-    let reference = cached_reference(scene, spec.ref_spp, spec.seed, dir)?;
+    let truth = truth(&spec.bounces);
+    let reference = cached_reference(scene, spec.ref_spp, spec.seed, truth, dir)?;
     let width = scene.camera.expect("cached_reference refuses a scene without a camera").width;
     // Every combination of the lists, the first list outermost (one axis a line); then the
     // values that do not apply fold into one configuration: the gather has no steps (the
     // first count), cascades and directions are the gather's (Config::validate refuses
     // cascades otherwise), the probe hierarchy its single 2-band grids, the rotation the
-    // full march of one grid.
+    // full march of one grid, the bounces the gather's single grids.
     let mut all = vec![(Config { device: spec.device, ..Config::default() }, Tuning::default())];
     all = expand(&all, &spec.grids, |(c, _), cells| c.grid = GridPlacement::FitScene { cells });
     all = expand(&all, &spec.steps, |(c, _), k| c.steps = k);
@@ -343,6 +400,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     all = expand(&all, &spec.directions, |(c, _), d| c.directions = d);
     all = expand(&all, &spec.rotation, |(_, t), r| t.rotate_directions = r);
     all = expand(&all, &spec.probes, |(_, t), p| t.probes = p);
+    all = expand(&all, &spec.bounces, |(c, _), b| c.bounces = b);
     let mut configs: Vec<(Config, Tuning)> = Vec::new();
     for (mut c, mut t) in all {
         if c.transport == Transport::Gather {
@@ -354,6 +412,9 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             t.probes = true;
         }
         t.rotate_directions &= c.transport == Transport::Gather && c.cascades == 1 && !c.probes(&t);
+        if c.transport != Transport::Gather || c.cascades > 1 {
+            c.bounces = Bounces::N(1);
+        }
         if !configs.contains(&(c, t)) {
             configs.push((c, t));
         }
@@ -389,7 +450,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             &Config { grid: GridPlacement::FitScene { cells }, cascades, ..Config::default() },
             scene,
         )?;
-        let (g, run) = cached_oracle(scene, &specs, cells, spec.oracle_rays, dir)?;
+        let (g, run) = cached_oracle(scene, &specs, (cells, spec.oracle_rays, truth), dir)?;
         oracle_grids.push(g);
         oracles.push(run);
         bar.inc(1);
@@ -433,6 +494,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             directions: grid.stats.gather_directions,
             rotation: t.rotate_directions,
             probes: c.probes(&t),
+            bounces: c.bounces,
             ms: median(ms),
             metrics,
             pareto: false,
@@ -503,9 +565,11 @@ pub const GRID_PNG_FILE: &str = "pareto_grid.png";
 /// off, `probes` whether the gather ran the probe hierarchy (on or off); `cascades`,
 /// `directions`, `rotation` and `probes` are empty for the path tracer. `blocks_off`, the
 /// last column (appended 2026-12-25), is the share of 16-pixel blocks off by more than
-/// 30 % ([`Metrics::blocks_off`]), for both kinds of row.
+/// 30 % ([`Metrics::blocks_off`]), for both kinds of row. `bounces` (appended after it, for
+/// issue 27) is the frame's [`Bounces::name`], empty for the path tracer (whose bounces
+/// are the reference's, [`truth`]).
 pub const CSV_HEADER: &str = "kind,formulation,grid,steps,rsm,occlusion,spp,ms,relative_l2,energy_ratio,p50,p90,p99,\
-     pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off";
+     pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off,bounces";
 
 fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let mut s = String::from(CSV_HEADER);
@@ -514,7 +578,7 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
     let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
     for r in rows {
         s += &format!(
-            "lpv,{},{},{},{},{},,{},{},{},{},{},{},{},{},{},{}\n",
+            "lpv,{},{},{},{},{},,{},{},{},{},{},{},{},{},{},{},{}\n",
             r.transport.name(),
             r.grid,
             r.steps,
@@ -529,11 +593,12 @@ fn write_csv(rows: &[SweepRow], pt: &[PtRow], path: &Path) -> Result<()> {
             r.directions,
             if r.rotation { "on" } else { "off" },
             if r.probes { "on" } else { "off" },
-            r.metrics.blocks_off
+            r.metrics.blocks_off,
+            r.bounces.name()
         );
     }
     for p in pt {
-        s += &format!("path_tracer,,,,,,{},{},{},,,,,,,,{}\n", p.spp, p.ms, m(&p.metrics), p.metrics.blocks_off);
+        s += &format!("path_tracer,,,,,,{},{},{},,,,,,,,{},\n", p.spp, p.ms, m(&p.metrics), p.metrics.blocks_off);
     }
     let mut f = std::fs::File::create(path).map_err(io_err(path))?;
     f.write_all(s.as_bytes()).map_err(io_err(path))
@@ -637,6 +702,25 @@ where
                 .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, colour.filled()));
         }
     }
+    // More than one bounce (single gathered grids): filled squares, a shade of red a count.
+    let mut many: Vec<Bounces> = rows.iter().map(|r| r.bounces).filter(|b| b.more_than_one()).collect();
+    many.sort_by_key(|b| if let Bounces::N(n) = b { *n } else { u32::MAX });
+    many.dedup();
+    for (i, b) in many.into_iter().enumerate() {
+        let shades = [RGBColor(170, 20, 60), RGBColor(230, 80, 110), RGBColor(110, 10, 30)];
+        let colour = shades[i % shades.len()];
+        let pts: Vec<(f64, f64)> =
+            rows.iter().filter(|r| r.bounces == b).filter_map(|r| Some((r.ms, panel.error(r)?))).collect();
+        let square = move |(x, y): (f64, f64)| {
+            EmptyElement::at((x, y)) + plotters::element::Rectangle::new([(-4, -4), (4, 4)], colour.filled())
+        };
+        c.draw_series(pts.into_iter().map(square))
+            .map_err(e)?
+            .label(format!("LPV gather, {} bounces", b.name()))
+            .legend(move |(x, y)| {
+                plotters::element::Rectangle::new([(x + 6, y - 4), (x + 14, y + 4)], colour.filled())
+            });
+    }
     // Rotated gathers (single grids): triangles in purple shades.
     let (rot_on, rot_off) = (RGBColor(140, 50, 190), RGBColor(205, 130, 225));
     for (occl, colour, label) in [
@@ -645,7 +729,7 @@ where
     ] {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.rotation && r.occlusion == occl)
+            .filter(|r| r.rotation && r.occlusion == occl && !r.bounces.more_than_one())
             .filter_map(|r| Some((r.ms, panel.error(r)?)))
             .collect();
         if !pts.is_empty() {
@@ -663,7 +747,7 @@ where
     ] {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.probes && r.occlusion == occl)
+            .filter(|r| r.probes && r.occlusion == occl && !r.bounces.more_than_one())
             .filter_map(|r| Some((r.ms, panel.error(r)?)))
             .collect();
         if !pts.is_empty() {
@@ -676,7 +760,14 @@ where
     for (form, occl, colour, label) in series {
         let pts: Vec<(f64, f64)> = rows
             .iter()
-            .filter(|r| r.occlusion == occl && r.transport == form && r.cascades == 1 && !r.rotation && !r.probes)
+            .filter(|r| {
+                r.occlusion == occl
+                    && r.transport == form
+                    && r.cascades == 1
+                    && !r.rotation
+                    && !r.probes
+                    && !r.bounces.more_than_one()
+            })
             .filter_map(|r| Some((r.ms, panel.error(r)?)))
             .collect();
         if pts.is_empty() {
@@ -755,7 +846,8 @@ pub enum Choice {
 }
 
 /// Reads the LPV rows of a `sweep.csv` written by [`run_sweep`] ([`CSV_HEADER`]); the
-/// 20-column file of 2026-12-24 (no `blocks_off` column) and the 19-column file of
+/// 21-column file before issue 27 (no `bounces` column: every row had one bounce), the
+/// 20-column file of 2026-12-24 (no `blocks_off` column either) and the 19-column file of
 /// 2026-12-21 (no `probes` column either: every gather row ran the full march) are read
 /// too. The shorter headers of sweeps written before 2026-12-21 (14, 16 or 17 columns) are
 /// refused with a message to sweep again (CHANGELOG).
@@ -768,15 +860,16 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
     let bad = |line: usize, msg: &str| Error::Parse { path: path.to_owned(), line, msg: msg.to_string() };
     let mut lines = text.lines().enumerate();
     let fields = match lines.next() {
-        Some((_, h)) if h == CSV_HEADER => 21,
-        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",blocks_off") => 20,
-        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",probes,blocks_off") => 19,
+        Some((_, h)) if h == CSV_HEADER => 22,
+        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",bounces") => 21,
+        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",blocks_off,bounces") => 20,
+        Some((_, h)) if Some(h) == CSV_HEADER.strip_suffix(",probes,blocks_off,bounces") => 19,
         Some((_, h)) if CSV_HEADER.starts_with(h) && h.starts_with("kind,formulation,") => {
             let n = h.split(',').count();
             return Err(bad(
                 1,
                 &format!(
-                    "a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 21-column file"
+                    "a sweep.csv of {n} columns, written before 2026-12-21; run lpv sweep again for the 22-column file"
                 ),
             ));
         }
@@ -834,6 +927,10 @@ pub fn read_csv(path: &Path) -> Result<Vec<SweepRow>> {
                 Some(&"on") => true,
                 _ => return Err(bad(i + 1, "field 20: probes must be on or off")),
             },
+            bounces: match f.get(21) {
+                None => Bounces::N(1),
+                Some(b) => Bounces::parse(b).map_err(|e| bad(i + 1, &format!("field 22: {e}")))?,
+            },
             ms: num(7)?,
             metrics,
             pareto: f[13] == "true",
@@ -886,6 +983,7 @@ mod tests {
             directions: 0,
             rotation: false,
             probes: false,
+            bounces: Bounces::N(1),
             ms,
             metrics,
             pareto: false,
@@ -915,6 +1013,7 @@ mod tests {
         r[1].occlusion = false;
         r[1].cascades = 3;
         (r[0].directions, r[0].rotation, r[1].directions, r[1].probes) = (64, true, 128, true);
+        r[1].bounces = Bounces::All;
         (r[0].grid_relative_l2, r[0].grid_energy_ratio) = (Some(0.123_456_789_012_345_6), Some(0.75));
         mark_pareto(&mut r);
         let p = dir.join("sweep.csv");
@@ -923,14 +1022,15 @@ mod tests {
         let text = std::fs::read_to_string(&p).unwrap();
         assert!(text.starts_with(&format!("{CSV_HEADER}\n")));
         assert!(CSV_HEADER
-            .ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off"));
-        // The path tracer's grid-space fields, and those of a row without an oracle, are
-        // empty; its share of blocks off is the last field, as the LPV rows'.
-        assert!(text.lines().all(|l| l.split(',').count() == 21));
-        assert!(text.lines().last().unwrap().ends_with(",,,,,,,0.225"), "{text}");
+            .ends_with(",grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off,bounces"));
+        // The path tracer's grid-space fields and bounces, and those of a row without an
+        // oracle, are empty; its share of blocks off is the one before last, as the LPV
+        // rows'.
+        assert!(text.lines().all(|l| l.split(',').count() == 22));
+        assert!(text.lines().last().unwrap().ends_with(",,,,,,,0.225,"), "{text}");
         assert!(
-            text.lines().nth(1).unwrap().ends_with(",1,64,on,off,0.225")
-                && text.lines().nth(2).unwrap().ends_with(",3,128,off,on,0.3"),
+            text.lines().nth(1).unwrap().ends_with(",1,64,on,off,0.225,1")
+                && text.lines().nth(2).unwrap().ends_with(",3,128,off,on,0.3,all"),
             "{text}"
         );
         let back = read_csv(&p).unwrap();
@@ -947,13 +1047,18 @@ mod tests {
             (back[0].ms, back[0].metrics.relative_l2, back[1].occlusion, back[1].pareto, back[1].metrics.blocks_off),
             (1.0, 0.9, false, true, 0.3)
         );
-        // The 20-column file of 2026-12-24 (before blocks_off) reads as before, its share
-        // of blocks off not measured (NaN).
         let drop_last = |text: &str, k: usize| -> String {
             text.lines().map(|l| format!("{}\n", l.rsplitn(k + 1, ',').last().unwrap())).collect()
         };
-        let old20 = drop_last(&text, 1);
-        assert!(old20.starts_with(&format!("{}\n", CSV_HEADER.strip_suffix(",blocks_off").unwrap())));
+        // The 21-column file before the bounces reads as one bounce.
+        std::fs::write(&p, drop_last(&text, 1)).unwrap();
+        let back21 = read_csv(&p).unwrap();
+        assert_eq!(back21.iter().map(|r| r.bounces).collect::<Vec<_>>(), vec![Bounces::N(1); 2]);
+        assert_eq!(back21[1].metrics.blocks_off, 0.3);
+        // The 20-column file of 2026-12-24 (before blocks_off) reads as before, its share
+        // of blocks off not measured (NaN).
+        let old20 = drop_last(&text, 2);
+        assert!(old20.starts_with(&format!("{}\n", CSV_HEADER.strip_suffix(",blocks_off,bounces").unwrap())));
         std::fs::write(&p, old20).unwrap();
         let back20 = read_csv(&p).unwrap();
         assert!(back20.iter().all(|r| r.metrics.blocks_off.is_nan()));
@@ -964,7 +1069,7 @@ mod tests {
         };
         assert_eq!(known(&back20), known(&back));
         // The 19-column file of 2026-12-21 reads as the full march.
-        std::fs::write(&p, drop_last(&text, 2)).unwrap();
+        std::fs::write(&p, drop_last(&text, 3)).unwrap();
         let back19 = read_csv(&p).unwrap();
         assert_eq!(back19.iter().map(|r| r.probes).collect::<Vec<_>>(), vec![false, false]);
         assert_eq!(back19.iter().map(|r| r.directions).collect::<Vec<_>>(), vec![64, 128]);
@@ -977,13 +1082,16 @@ mod tests {
         .unwrap();
         let e = read_csv(&p).unwrap_err().to_string();
         assert!(e.contains("14 columns") && e.contains("run lpv sweep again"), "{e}");
-        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,crytek2009,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off,off,0\n"))
+        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,crytek2009,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off,off,0,1\n"))
             .unwrap();
         assert!(read_csv(&p).unwrap_err().to_string().contains("removed"));
         std::fs::write(&p, "a,b\n").unwrap();
         assert!(matches!(read_csv(&p), Err(Error::Parse { line: 1, .. })));
         std::fs::write(&p, format!("{CSV_HEADER}\nlpv,corrected,8,1,64,on,,1,0.9,1,0,0,0,true\n")).unwrap();
-        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 21-column header");
+        assert!(matches!(read_csv(&p), Err(Error::Parse { line: 2, .. })), "14 fields under the 22-column header");
+        std::fs::write(&p, format!("{CSV_HEADER}\nlpv,gather,8,1,64,on,,1,0.9,1,0,0,0,true,,,1,0,off,off,0,0\n"))
+            .unwrap();
+        assert!(read_csv(&p).unwrap_err().to_string().contains("field 22"), "bounces 0 is refused");
     }
 
     #[test]
@@ -993,16 +1101,16 @@ mod tests {
             Scene::from_json(concat!(env!("CARGO_MANIFEST_DIR"), "/../../scenes/cornell_spot.json").as_ref()).unwrap();
         let (lo, hi) = scene.bounds();
         let spec = GridSpec::fit(lo, hi, 6).unwrap();
-        let (a, ra) = cached_oracle(&scene, &[spec], 6, 8, tmp.path()).unwrap();
+        let (a, ra) = cached_oracle(&scene, &[spec], (6, 8, Bounces::N(1)), tmp.path()).unwrap();
         assert!(!ra.cached && tmp.path().join("oracle_6/grid.exr").is_file());
-        let (b, rb) = cached_oracle(&scene, &[spec], 6, 8, tmp.path()).unwrap();
+        let (b, rb) = cached_oracle(&scene, &[spec], (6, 8, Bounces::N(1)), tmp.path()).unwrap();
         assert!(rb.cached && rb.noise_relative_l2 == ra.noise_relative_l2);
         assert_eq!((a.spec, &a.data), (b.spec, &b.data), "the cache is lossless");
-        let (_, rc) = cached_oracle(&scene, &[spec], 6, 16, tmp.path()).unwrap();
+        let (_, rc) = cached_oracle(&scene, &[spec], (6, 16, Bounces::N(1)), tmp.path()).unwrap();
         assert!(!rc.cached);
         // Another placement under the same name (e.g. another scene's bounds): recomputed.
         let moved = GridSpec::fit(lo, hi + glam::Vec3::X, 6).unwrap();
-        assert!(!cached_oracle(&scene, &[moved], 6, 16, tmp.path()).unwrap().1.cached);
+        assert!(!cached_oracle(&scene, &[moved], (6, 16, Bounces::N(1)), tmp.path()).unwrap().1.cached);
         // Cascades are cached under their own name and compared cascade by cascade.
         let mut scene = scene;
         scene.camera.as_mut().unwrap().position = glam::Vec3::new(0.0, 1.0, 0.5);
@@ -1011,9 +1119,21 @@ mod tests {
             &scene,
         )
         .unwrap();
-        let (c, rc) = cached_oracle(&scene, &specs, 6, 8, tmp.path()).unwrap();
+        let (c, rc) = cached_oracle(&scene, &specs, (6, 8, Bounces::N(1)), tmp.path()).unwrap();
         assert!(!rc.cached && rc.cascades == 2 && tmp.path().join("oracle_6_c2/grid_c1.exr").is_file());
         assert_eq!(c.cascades().len(), 2);
-        assert!(cached_oracle(&scene, &specs, 6, 8, tmp.path()).unwrap().1.cached);
+        assert!(cached_oracle(&scene, &specs, (6, 8, Bounces::N(1)), tmp.path()).unwrap().1.cached);
+        // Bounces are cached under their own name and never mistaken for one bounce's.
+        let (_, rb) = cached_oracle(&scene, &[spec], (6, 8, Bounces::N(2)), tmp.path()).unwrap();
+        assert!(!rb.cached && tmp.path().join("oracle_6_b2/grid.exr").is_file());
+        assert!(cached_oracle(&scene, &[spec], (6, 8, Bounces::N(2)), tmp.path()).unwrap().1.cached);
+    }
+
+    #[test]
+    fn truth_is_the_most_bounces() {
+        assert_eq!(truth(&[Bounces::N(1)]), Bounces::N(1));
+        assert_eq!(truth(&[Bounces::N(3), Bounces::N(1)]), Bounces::N(3));
+        assert_eq!(truth(&[Bounces::N(2), Bounces::All, Bounces::N(1)]), Bounces::All);
+        assert_eq!((bounce_suffix(Bounces::N(1)), bounce_suffix(Bounces::All)), (String::new(), "_ball".into()));
     }
 }
