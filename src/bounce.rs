@@ -52,9 +52,57 @@ pub use crate::grid::BounceStats;
 /// The gather parameters of the bounces after the first in a frame gathering with `g`:
 /// at most [`BOUNCE_DIRECTIONS`] level-0 directions (the re-emitted light is smooth; the
 /// probe hierarchy's coarser levels 4× and 16× that), the rest the frame's.
+/// Every such gather is complete (`temporal` at most 1: the animated mode's first frame
+/// gathers its bounces so, [`Feedback`]).
 pub fn gather_params(g: &crate::gather::GatherParams) -> crate::gather::GatherParams {
     let directions = if g.probes { BOUNCE_DIRECTIONS.min(g.directions) } else { g.directions };
-    crate::gather::GatherParams { directions, ..*g }
+    crate::gather::GatherParams { directions, temporal: g.temporal.min(1), ..*g }
+}
+
+/// Whether frames of `g` accumulate their bounces through the previous frame's grid
+/// ([`Feedback`]): the animated mode ([`crate::Config::temporal`] > 1) with more than one
+/// bounce.
+pub fn accumulates(g: &crate::gather::GatherParams) -> bool {
+    g.temporal > 1 && g.bounces.more_than_one()
+}
+
+/// What the animated mode's bounces keep from one frame to the next: after its gather,
+/// every surfel reads the frame's grid (all bounces so far), and the next frame re-emits
+/// that flux, capped by [`received_cap`], into its injected light before its gather: the
+/// bounces follow the light over the frames at the cost of a read and an emission, no
+/// gather of their own. The sequence's first frame, and one with new surfels (other
+/// triangles or lights), has no feedback: it first computes a complete frame's bounces
+/// on its injected light (the first bounce too gathered with [`gather_params`]) and
+/// re-emits their read, so that its own gather, whose parts later frames keep, starts
+/// from every bounce.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Feedback {
+    /// The table of the surfels it belongs to ([`Surfels::table`]).
+    pub table: Vec<f32>,
+    /// Per surfel and channel, its re-emitted flux ρ·A·E read from the last frame's grid (W).
+    pub phi: Vec<f32>,
+    /// The flux that grid was gathered from (W per channel): the injected VPLs and the
+    /// re-emission (the complete frame's: every bounce it gathered, the tail's share too).
+    pub emitted: [f64; 3],
+}
+
+/// The statistics of an animated frame whose surfels `surf` re-emitted `fed` W from the
+/// previous frame's grid ([`Feedback`]).
+pub fn fed_stats(surf: &Surfels, fed: [f64; 3]) -> BounceStats {
+    BounceStats { flux: vec![fed], from_previous_frame: true, ..surf.stats() }
+}
+
+/// The flux a complete frame's grid was gathered from: `injected` VPLs and the bounces of
+/// `st` (each gathered bounce's flux, the last one × the tail's factor).
+pub fn emitted_by(injected: [f64; 3], st: &BounceStats) -> [f64; 3] {
+    let mut e = injected;
+    for (i, f) in st.flux.iter().take(st.gathered as usize).enumerate() {
+        let last = i + 1 == st.gathered as usize;
+        for ch in 0..3 {
+            e[ch] += f[ch] * st.tail.filter(|_| last).map_or(1.0, |t| t[ch] as f64);
+        }
+    }
+    e
 }
 
 /// How a frame with `bounces` runs: the bounces after the first that it gathers, and
@@ -343,6 +391,7 @@ kernel_args! {
         sr: f32,
         sg: f32,
         sb: f32,
+        addto: i32,
         cur: &'a Buffer<f32>,
     }
 }
@@ -442,8 +491,17 @@ impl ClBounce {
         launch(cl, &self.read, &[count], None, &args, "bounce", ev)
     }
 
-    /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`.
-    pub fn enqueue_emit(&self, cl: &Cl, b: &BounceBuffers, scale: [f32; 3], ev: &mut StageEvents) -> Result<()> {
+    /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`, or
+    /// added into the padded light grid `into` (planes 0..11; the animated mode's
+    /// feedback, [`Feedback`]).
+    pub fn enqueue_emit(
+        &self,
+        cl: &Cl,
+        b: &BounceBuffers,
+        scale: [f32; 3],
+        into: Option<&Buffer<f32>>,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
         let pad = Padded::new(&b.key.0);
         let [nx, ny, nz] = b.key.0.dims.map(|d| d as usize);
         let args = EmitArgs {
@@ -460,7 +518,8 @@ impl ClBounce {
             sr: scale[0],
             sg: scale[1],
             sb: scale[2],
-            cur: &b.light,
+            addto: into.is_some() as i32,
+            cur: into.unwrap_or(&b.light),
         };
         launch(cl, &self.emit, &[nx, ny, nz], None, &args, "bounce", ev)
     }

@@ -307,7 +307,9 @@ pub struct Config {
     /// first re-emits, from every surface of the scene (lit or not), its albedo times the
     /// irradiance the previous bounce's grid gives there, and gathers that again
     /// ([`crate::bounce`]); [`Bounces::All`] sums the series to convergence. The gather
-    /// of one grid, every frame complete (not the animated mode).
+    /// of one grid; in the animated mode ([`Config::temporal`] > 1) only
+    /// [`Bounces::All`], accumulated through the previous frame's grid
+    /// ([`crate::bounce::Feedback`]).
     pub bounces: Bounces,
 }
 
@@ -501,16 +503,21 @@ impl Config {
                 Some(format!("--formulation {}: the propagating transports carry one bounce", self.transport.name()))
             } else if self.cascades > 1 {
                 Some(format!("{} cascades: bounces re-emit into one grid", self.cascades))
-            } else if self.temporal > 1 {
-                Some(format!("temporal {}: the animated mode's frames are partial", self.temporal))
             } else {
                 None
             };
             if let Some(why) = why {
                 return Err(Error::Config(format!(
-                    "bounces {} with {why}; more than one bounce needs the gather of one grid, every frame \
-                     complete (--temporal 1)",
+                    "bounces {} with {why}; more than one bounce needs the gather of one grid",
                     self.bounces.name()
+                )));
+            }
+            if self.temporal > 1 && self.bounces != Bounces::All {
+                return Err(Error::Config(format!(
+                    "bounces {} with temporal {}: the animated mode accumulates every bounce through the previous \
+                     frame's grid (use --bounces all, or 1)",
+                    self.bounces.name(),
+                    self.temporal
                 )));
             }
         }

@@ -51,6 +51,9 @@ struct GatherRecords {
     /// them: new buffers start its sequence again).
     key: (Vec<GridSpec>, GatherParams),
     bufs: crate::gather::GatherBuffers,
+    /// The animated mode's bounces, kept from the last frame of this sequence
+    /// ([`crate::bounce::Feedback`]; new buffers start without).
+    feedback: Option<crate::bounce::Feedback>,
 }
 
 /// Buffers sized for one (scene, grids, settings) shape; rebuilt when the shape changes.
@@ -343,7 +346,10 @@ impl ClPipeline {
         // placement did not (the gather does not write the injected grids; propagation
         // does); the gathered grids when nothing changed.
         let held = self.held.take().filter(|h| reuse && !new_triangles && h.views == views && h.res == res);
-        let gather = p.gather().is_some();
+        // The animated mode's bounces re-emit into the injected grid and change every frame:
+        // they keep neither.
+        let accumulate = p.gather().is_some_and(crate::bounce::accumulates);
+        let gather = p.gather().is_some() && !accumulate;
         let keep_inject: Vec<bool> = (0..specs.len())
             .map(|k| gather && held.as_ref().is_some_and(|h| h.specs.get(k) == Some(&specs[k])))
             .collect();
@@ -368,15 +374,24 @@ impl ClPipeline {
                     let occ = c.scene_occ_for.as_ref().map_or(&[][..], |o| &o.1);
                     let offset = crate::Transport::Gather.default_offset_cells();
                     let surf = crate::bounce::surfels(tris, occ, views, spec, offset);
+                    if let Some(r) = b.gather_rec.as_mut() {
+                        // The animated mode's feedback belongs to the surfels it was read at.
+                        r.feedback = r.feedback.take().filter(|f| f.table == surf.table);
+                    }
                     c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, bg.bands)?);
                 }
                 let bkey = (specs.to_vec(), bg);
                 if bg != *g && b.bounce_rec.as_ref().map(|r| &r.key) != Some(&bkey) {
-                    b.bounce_rec = Some(GatherRecords { key: bkey, bufs: ClGather::buffers(&self.cl, specs, &bg)? });
+                    b.bounce_rec = Some(GatherRecords {
+                        key: bkey,
+                        bufs: ClGather::buffers(&self.cl, specs, &bg)?,
+                        feedback: None,
+                    });
                 }
             }
             if b.gather_rec.as_ref().map(|r| &r.key) != Some(&key) {
-                b.gather_rec = Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, g)? });
+                b.gather_rec =
+                    Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, g)?, feedback: None });
             }
         }
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
@@ -392,13 +407,18 @@ impl ClPipeline {
         }
         let mut bounces = self.held_bounces.clone();
         if !keep_all {
+            let fed = match p.gather() {
+                Some(g) if accumulate => Some(self.feed_back(specs, g, &mut ev)?),
+                _ => None,
+            };
             self.transport(specs, p, &mut ev)?;
-            bounces = match p.gather() {
-                Some(g) if g.bounces.more_than_one() => self.bounces(specs, g, &mut ev)?,
+            bounces = match (p.gather(), fed) {
+                (_, Some(fed)) => self.accumulate_bounces(fed, &mut ev)?,
+                (Some(g), None) if g.bounces.more_than_one() => self.bounces(specs, g, &mut ev)?,
                 _ => Default::default(),
             };
         }
-        cl.finish()?;
+        self.cl.finish()?;
         if self.grow_bins()? {
             return self.frame(tris, views, res, specs, p, reuse);
         }
@@ -527,7 +547,7 @@ impl ClPipeline {
             let (scale, flux) = self.bounce.cap(cl, bb, emitted)?;
             st.flux.push(flux);
             emitted = flux;
-            self.bounce.enqueue_emit(cl, bb, scale, ev)?;
+            self.bounce.enqueue_emit(cl, bb, scale, None, ev)?;
             let inputs = [(&bb.light, &c.inject.occ, Some(&c.scene_occ))];
             self.gather.enqueue(cl, std::slice::from_ref(spec), &inputs, &r.bufs, &bg, &[bout], ev)?;
             st.gathered += 1;
@@ -544,6 +564,76 @@ impl ClPipeline {
             st.tail = Some(scale);
         }
         ev.relabel_from(first, "bounce");
+        Ok(st)
+    }
+
+    /// Before the gather of an animated frame with bounces ([`crate::bounce::Feedback`]):
+    /// re-emits into the injected grid the flux the surfels read from the last frame's
+    /// grid, capped by what that grid was gathered from. Without feedback (the sequence's
+    /// first frame, or new surfels) the flux comes from a complete frame's bounces computed
+    /// first, on the injected light, in the frame's grid buffers (which the gather then
+    /// overwrites): the first bounce and the bounces after it gathered with
+    /// [`crate::bounce::gather_params`], so that the frame's own gather starts from every
+    /// bounce. The flux re-emitted, with that seed's statistics when it ran.
+    fn feed_back(
+        &self,
+        specs: &[GridSpec],
+        g: &GatherParams,
+        ev: &mut StageEvents,
+    ) -> Result<([f64; 3], Option<crate::bounce::BounceStats>)> {
+        let (cl, b) = (&self.cl, self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?);
+        let c = &b.cascades[0];
+        let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
+        let fb = b.gather_rec.as_ref().filter(|r| r.bufs.sequence_frame() > 0).and_then(|r| r.feedback.as_ref());
+        let (scale, flux, seed) = match fb {
+            Some(fb) => {
+                if !bb.surf.is_empty() {
+                    cl.upload(&bb.phi, &fb.phi)?;
+                }
+                let (scale, flux) = crate::bounce::received_cap(&fb.phi, &bb.surf, fb.emitted);
+                (scale, flux, None)
+            }
+            None => {
+                let bg = crate::bounce::gather_params(g);
+                let r = b.bounce_rec.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
+                let total = (&c.prop.out, c.band2.as_ref());
+                let inputs = [(&c.prop.grids[0], &c.inject.occ, Some(&c.scene_occ))];
+                self.gather.enqueue(cl, specs, &inputs, &r.bufs, &bg, &[total], ev)?;
+                let st = self.bounces(specs, g, ev)?;
+                self.bounce.enqueue_read(cl, bb, total, ev)?;
+                let injected = c.inject.download_counts(cl)?.totals().3;
+                let (scale, flux) = self.bounce.cap(cl, bb, crate::bounce::emitted_by(injected, &st))?;
+                (scale, flux, Some(st))
+            }
+        };
+        self.bounce.enqueue_emit(cl, bb, scale, Some(&c.prop.grids[0]), ev)?;
+        Ok((flux, seed))
+    }
+
+    /// After the gather of an animated frame with bounces that re-emitted `fed` W before
+    /// it ([`ClPipeline::feed_back`], with its seed's statistics): the surfels' read of
+    /// the frame's grid, kept for the next frame. The twin: `cpu::frame`'s.
+    fn accumulate_bounces(
+        &mut self,
+        (fed, seed): ([f64; 3], Option<crate::bounce::BounceStats>),
+        ev: &mut StageEvents,
+    ) -> Result<crate::bounce::BounceStats> {
+        let (cl, b) = (&self.cl, self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?);
+        let c = &b.cascades[0];
+        let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
+        let injected = c.inject.download_counts(cl)?.totals().3;
+        let emitted = std::array::from_fn(|ch| injected[ch] + fed[ch]);
+        self.bounce.enqueue_read(cl, bb, (&c.prop.out, c.band2.as_ref()), ev)?;
+        let phi = if bb.surf.is_empty() { Vec::new() } else { cl.download(&bb.phi, bb.surf.len() * 3)? };
+        let st = seed.unwrap_or_else(|| crate::bounce::fed_stats(&bb.surf, fed));
+        let r = b.gather_rec.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
+        let table = if r.feedback.is_none() { Some(bb.surf.table.clone()) } else { None };
+        let r = self.bufs.as_mut().and_then(|b| b.gather_rec.as_mut()).expect("checked above");
+        match (&mut r.feedback, table) {
+            (Some(f), _) => (f.phi, f.emitted) = (phi, emitted),
+            (f, Some(table)) => *f = Some(crate::bounce::Feedback { table, phi, emitted }),
+            (None, None) => unreachable!("a table is cloned when there is no feedback"),
+        }
         Ok(st)
     }
 

@@ -586,6 +586,13 @@ pub(crate) struct GatherBuffers {
     probe_order: Vec<Buffer<u32>>,
 }
 
+impl GatherBuffers {
+    /// Frames the probe hierarchy computed with these buffers (0: the next is complete).
+    pub(crate) fn sequence_frame(&self) -> u64 {
+        self.probe_frame.get()
+    }
+}
+
 /// Checks that the merged far field of cascades `specs` with `g` fits the kernels' 32-bit
 /// (signed) indices: 3 floats per cell and direction of each cascade; and that rotated
 /// directions ([`GatherParams::rotation`]) come with neither the merged far field nor 3

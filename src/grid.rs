@@ -174,6 +174,10 @@ pub struct BounceStats {
     pub surfels_outside: usize,
     /// See `surfels`.
     pub surfels_enclosed: usize,
+    /// The animated mode's bounces ([`crate::bounce::Feedback`]): `flux` is what the
+    /// surfels re-emitted from the previous frame's grid into this frame's light, gathered
+    /// with it (no gather of its own: `gathered` 0).
+    pub from_previous_frame: bool,
 }
 
 /// The output: SH of radiance (W/m²/sr) at cell centres, 4 coefficients × RGB per cell.

@@ -61,8 +61,8 @@ use std::time::Instant;
 
 enum Backend {
     OpenCl(Box<ClPipeline>),
-    /// The twin, with the probe hierarchy's state between frames (the animated mode).
-    Cpu(Option<cpu::gather::ProbeFrames>),
+    /// The twin, with what it keeps between frames (the animated mode).
+    Cpu(Box<cpu::FrameState>),
 }
 
 /// The pipeline: built once (OpenCL programs compiled, buffers reused), then
@@ -90,13 +90,13 @@ impl Lpv {
         config.validate()?;
         tuning.validate(&config)?;
         let mut backend = match config.device {
-            Device::Cpu => Backend::Cpu(None),
+            Device::Cpu => Backend::Cpu(Default::default()),
             Device::OpenCl => Backend::OpenCl(Box::new(ClPipeline::new()?)),
             Device::Auto => match ClPipeline::new() {
                 Ok(p) => Backend::OpenCl(Box::new(p)),
                 Err(Error::NoDevice(why)) => {
                     eprintln!("warning: no OpenCL device ({why}); computing on the CPU twin (rayon)");
-                    Backend::Cpu(None)
+                    Backend::Cpu(Default::default())
                 }
                 Err(e) => return Err(e),
             },

@@ -273,6 +273,9 @@ struct JsonStats<'a> {
 
 #[derive(serde::Serialize)]
 struct JsonBounces<'a> {
+    /// The animated mode's bounces, re-emitted from the previous frame's grid
+    /// ([`crate::bounce::Feedback`]).
+    from_previous_frame: bool,
     /// Bounces after the first whose light was gathered.
     gathered: u32,
     /// Flux (W) each bounce after the first re-emitted, bounce 2 first.
@@ -355,7 +358,8 @@ pub fn grid_json(grid: &ShGrid) -> String {
             injected_flux: st.injected_flux,
             flux_per_step: &st.flux_per_step,
             timings_ms: Timings(st),
-            bounces: (st.bounces.gathered > 0).then(|| JsonBounces {
+            bounces: (!st.bounces.flux.is_empty()).then(|| JsonBounces {
+                from_previous_frame: st.bounces.from_previous_frame,
                 gathered: st.bounces.gathered,
                 flux: &st.bounces.flux,
                 tail: st.bounces.tail,

@@ -92,7 +92,7 @@ fn bounces_refuse_what_does_not_re_emit() {
     for (c, want) in [
         (Config { transport: Transport::Directional, ..base }, "propagating transports carry one bounce"),
         (Config { cascades: 2, ..base }, "bounces re-emit into one grid"),
-        (Config { temporal: 4, ..base }, "the animated mode"),
+        (Config { temporal: 4, ..base }, "the animated mode accumulates every bounce"),
         (Config { bounces: Bounces::N(0), ..base }, "bounces 0: must be 1..=16"),
         (Config { bounces: Bounces::N(17), ..base }, "bounces 17"),
     ] {
@@ -102,4 +102,76 @@ fn bounces_refuse_what_does_not_re_emit() {
     assert_eq!(Bounces::parse("all"), Ok(Bounces::All));
     assert_eq!(Bounces::parse("3"), Ok(Bounces::N(3)));
     assert!(Bounces::parse("0").is_err() && Bounces::parse("two").is_err());
+}
+
+/// The Cornell box with its spot moved by `dx` along x.
+fn moved(scene: &Scene, dx: f32) -> Scene {
+    let lights = scene
+        .lights
+        .iter()
+        .map(|l| match *l {
+            Light::Spot { position, direction, cutoff_deg, intensity } => {
+                Light::Spot { position: position + Vec3::X * dx, direction, cutoff_deg, intensity }
+            }
+            other => other,
+        })
+        .collect();
+    let mut s = Scene::new(scene.triangles.clone(), lights).unwrap();
+    s.camera = scene.camera;
+    s
+}
+
+/// The animated mode (`Config::temporal` k > 1) with all bounces, `bands` bands.
+fn animated(k: u32, bands: u32, device: Device) -> Config {
+    Config { temporal: k, ..config(Bounces::All, bands, device) }
+}
+
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn the_animated_modes_bounces_are_the_twins_bit_for_bit() {
+    // Still frames, a jump, still again: the complete first frame (its bounces spread over
+    // the partial grids), the feedback after it, and the feedback across the jump.
+    let scene = common::cornell();
+    let jumped = moved(&scene, 0.3);
+    for bands in [2, 3] {
+        let (mut cpu, mut cl) =
+            (Lpv::new(animated(4, bands, Device::Cpu)).unwrap(), Lpv::new(animated(4, bands, Device::OpenCl)).unwrap());
+        for f in 0..7 {
+            let s = if (2..5).contains(&f) { &jumped } else { &scene };
+            let (a, b) = (cpu.compute(s).unwrap(), cl.compute(s).unwrap());
+            assert_eq!(bits(&a), bits(&b), "bands {bands}, frame {f}");
+            assert_eq!(a.stats.bounces, b.stats.bounces, "bands {bands}, frame {f}");
+            assert_eq!(a.stats.bounces.from_previous_frame, f > 0, "bands {bands}, frame {f}");
+        }
+    }
+}
+
+on_each_device! {
+    fn the_animated_modes_bounces_hold_the_complete_frames_light_and_follow_a_jump(device: Device) {
+        // Frame 0 gathers its light with a complete frame's bounces re-emitted into it;
+        // later frames re-emit the last frame's grid. A still light stays within 5 % of the
+        // complete frame's band 0 (the feedback's fixed point holds every bounce, the
+        // complete frame 3 and a tail: measured −2.9 % to +3.8 %); after a jump the grid
+        // settles (within 1 % of its value 10k frames on) in at most 4k frames, within 6 %
+        // of the complete frame of the new light (measured +5.1 %).
+        let scene = common::cornell();
+        let jumped = moved(&scene, 0.3);
+        let k = 4;
+        let complete = |s: &Scene| Lpv::new(config(Bounces::All, 0, device)).unwrap().compute(s).unwrap();
+        let (still, after) = (band0(&complete(&scene)), band0(&complete(&jumped)));
+        let mut a = Lpv::new(animated(k, 0, device)).unwrap();
+        let mut seq = Vec::new();
+        for f in 0..12 * k as usize {
+            seq.push(band0(&a.compute(if f < 2 * k as usize { &scene } else { &jumped }).unwrap()));
+        }
+        eprintln!("{device:?}: complete {still:.3} / {after:.3}; animated {seq:.3?}");
+        for (f, &b) in seq.iter().enumerate().take(2 * k as usize) {
+            assert!((b / still - 1.0).abs() < 0.05, "{device:?}: still frame {f}: {b} against {still}");
+        }
+        let settled = *seq.last().unwrap();
+        assert!((settled / after - 1.0).abs() < 0.06, "{device:?}: settled {settled} against {after}");
+        let jump = 2 * k as usize;
+        let late = seq[jump + 4 * k as usize..].iter().all(|&b| (b / settled - 1.0).abs() < 0.01);
+        assert!(late, "{device:?}: not settled 4k frames after the jump: {:?}", &seq[jump..]);
+    }
 }

@@ -56,7 +56,7 @@ fn frame_with(
     tweak(&mut g);
     let (p, res) = (TransportParams::Gather(g), cfg.rsm_resolution as usize);
     let f = match march {
-        None => lpv::cpu::frame(&scene.triangles, &views, res, specs, &p, false, &mut None).unwrap(),
+        None => lpv::cpu::frame(&scene.triangles, &views, res, specs, &p, false, &mut Default::default()).unwrap(),
         Some(layout) => {
             let mut cl = common::opencl();
             cl.set_kernel_layout(layout);

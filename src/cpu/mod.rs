@@ -16,10 +16,20 @@ use crate::rsm::View;
 use crate::scene::Triangle;
 use std::time::Instant;
 
+/// What the twin keeps between frames (the kernels keep the same in their buffers): the
+/// probe hierarchy's state of the animated mode ([`gather::gather_frame`]) and its
+/// bounces' feedback ([`crate::bounce::Feedback`]).
+#[derive(Clone, Debug, Default)]
+pub struct FrameState {
+    /// The probe hierarchy's grid, settings and state.
+    pub probes: Option<gather::ProbeFrames>,
+    /// The animated mode's bounces, read from the last frame's grid.
+    pub feedback: Option<crate::bounce::Feedback>,
+}
+
 /// One frame on the CPU twin, stage by stage like [`crate::ClPipeline::frame`] (cascades
-/// `specs`, finest first; the atomic injection's twin with `atomic`; `state`: the probe
-/// hierarchy's between frames, [`gather::gather_frame`]), with wall-clock milliseconds per
-/// stage.
+/// `specs`, finest first; the atomic injection's twin with `atomic`; `state`: what frames
+/// keep, [`FrameState`]), with wall-clock milliseconds per stage.
 #[allow(clippy::too_many_arguments)]
 pub fn frame(
     tris: &[Triangle],
@@ -28,7 +38,7 @@ pub fn frame(
     specs: &[GridSpec],
     p: &TransportParams,
     atomic: bool,
-    state: &mut Option<gather::ProbeFrames>,
+    state: &mut FrameState,
 ) -> crate::Result<FrameOutput> {
     let mut timings = Vec::new();
     let mut lap = Instant::now();
@@ -39,7 +49,7 @@ pub fn frame(
     let texels = rsm::render(tris, views, res);
     stage("rsm");
     let voff = p.vpl_offset();
-    let inj: Vec<_> = specs
+    let mut inj: Vec<_> = specs
         .iter()
         .map(|spec| {
             if atomic {
@@ -52,6 +62,35 @@ pub fn frame(
     match p {
         TransportParams::Gather(g) => {
             let scene_occ: Vec<Vec<f32>> = specs.iter().map(|s| crate::voxel::occluders(tris, s)).collect();
+            let offset = crate::Transport::Gather.default_offset_cells();
+            let surf = match specs {
+                [spec] if g.bounces.more_than_one() => {
+                    Some(crate::bounce::surfels(tris, &scene_occ[0], views, spec, offset))
+                }
+                _ => None,
+            };
+            // The animated mode's bounces: the last frame's feedback (when its sequence goes
+            // on and its surfels are these), else a complete frame's bounces on the injected
+            // light, re-emitted into the injected grid (`ClPipeline::feed_back`).
+            let mut fed = None;
+            if let (true, Some(surf), [spec], [o]) = (crate::bounce::accumulates(g), &surf, specs, &scene_occ[..]) {
+                let goes_on = matches!(&state.probes, Some((s, p, st)) if s == spec && p == g && st.frame > 0);
+                state.feedback = state.feedback.take().filter(|f| goes_on && f.table == surf.table);
+                let first = inj[0].counts.totals().3;
+                let (phi, emitted, seed) = match &state.feedback {
+                    Some(fb) => (fb.phi.clone(), fb.emitted, None),
+                    None => {
+                        let bg = crate::bounce::gather_params(g);
+                        let input = [(inj[0].cur.as_slice(), inj[0].occ.as_slice(), Some(o.as_slice()))];
+                        let (mut t, mut t2) = gather::gather(specs, &input, &bg)?.remove(0);
+                        let st = bounce_frame(spec, surf, (&inj[0].occ, o), first, g, (&mut t, &mut t2))?;
+                        (bounce::read(&t, &t2, surf), crate::bounce::emitted_by(first, &st), Some(st))
+                    }
+                };
+                let (scale, flux) = crate::bounce::received_cap(&phi, surf, emitted);
+                bounce::emit_into(&phi, scale, surf, &Padded::new(spec), &mut inj[0].cur, true);
+                fed = Some((flux, seed));
+            }
             stage("inject");
             let inputs: Vec<_> = inj
                 .iter()
@@ -59,15 +98,27 @@ pub fn frame(
                 .map(|(i, o)| (i.cur.as_slice(), i.occ.as_slice(), Some(o.as_slice())))
                 .collect();
             let (mut out, mut band2): (Vec<_>, Vec<_>) =
-                gather::gather_frame(specs, &inputs, g, state)?.into_iter().unzip();
+                gather::gather_frame(specs, &inputs, g, &mut state.probes)?.into_iter().unzip();
             stage("gather");
             let mut bounces = crate::bounce::BounceStats::default();
-            if g.bounces.more_than_one() {
+            if let Some(surf) = &surf {
                 let ([spec], [(_, occ, Some(sop))]) = (specs, inputs.as_slice()) else {
                     return Err(crate::Error::Config(format!("bounces with {} cascades", specs.len())));
                 };
                 let first = inj[0].counts.totals().3;
-                bounces = bounce_frame(spec, (tris, views), (occ, *sop), first, g, (&mut out[0], &mut band2[0]))?;
+                let total = (&mut out[0], &mut band2[0]);
+                bounces = match fed {
+                    Some((flux, seed)) => {
+                        let emitted = std::array::from_fn(|ch| first[ch] + flux[ch]);
+                        let phi = bounce::read(total.0, total.1, surf);
+                        match &mut state.feedback {
+                            Some(f) => (f.phi, f.emitted) = (phi, emitted),
+                            f => *f = Some(crate::bounce::Feedback { table: surf.table.clone(), phi, emitted }),
+                        }
+                        seed.unwrap_or_else(|| crate::bounce::fed_stats(surf, flux))
+                    }
+                    None => bounce_frame(spec, surf, (occ, *sop), first, g, total)?,
+                };
                 stage("bounce");
             }
             let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
@@ -94,18 +145,23 @@ pub fn frame(
 }
 
 /// The bounces after the first ([`crate::bounce`]) of a one-grid gather frame `g` on grid
-/// `spec` (scene `tris` lit by `views`, `first_flux` W injected) with occluders `occ`
+/// `spec` (re-emitted from surfels `surf`, `first_flux` W injected) with occluders `occ`
 /// and scene occluders `sop`, added into its grid `total`
-/// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step.
+/// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step. The animated
+/// mode's feedback ([`crate::bounce::Feedback`]) is `frame`'s, as in `ClPipeline`'s
+/// `feed_back` and `accumulate_bounces`.
 fn bounce_frame(
     spec: &GridSpec,
-    (tris, views): (&[Triangle], &[View]),
+    surf: &crate::bounce::Surfels,
     (occ, sop): (&[f32], &[f32]),
     first_flux: [f64; 3],
     g: &crate::gather::GatherParams,
     (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
-    let surf = crate::bounce::surfels(tris, sop, views, spec, crate::Transport::Gather.default_offset_cells());
+    let add = |total: &mut Vec<f32>, total2: &mut Vec<f32>, l: &[f32], l2: &[f32], scale: [f32; 3]| {
+        bounce::add(total, l, 4, scale);
+        bounce::add(total2, l2, 5, scale);
+    };
     let pad = Padded::new(spec);
     let (gathers, tail) = crate::bounce::plan(g.bounces);
     let bg = crate::bounce::gather_params(g);
@@ -114,27 +170,25 @@ fn bounce_frame(
     let mut emitted = first_flux;
     for i in 0..gathers {
         let phi = match &last {
-            None => bounce::read(total, total2, &surf),
-            Some((l, l2)) => bounce::read(l, l2, &surf),
+            None => bounce::read(total, total2, surf),
+            Some((l, l2)) => bounce::read(l, l2, surf),
         };
-        let (scale, flux) = crate::bounce::received_cap(&phi, &surf, emitted);
+        let (scale, flux) = crate::bounce::received_cap(&phi, surf, emitted);
         st.flux.push(flux);
         emitted = flux;
-        let light = bounce::emit(&phi, scale, &surf, &pad);
+        let light = bounce::emit(&phi, scale, surf, &pad);
         let (l, l2) = gather::gather(std::slice::from_ref(spec), &[(light.as_slice(), occ, Some(sop))], &bg)?.remove(0);
         st.gathered += 1;
         if !(tail && i + 1 == gathers) {
-            bounce::add(total, &l, 4, [1.0; 3]);
-            bounce::add(total2, &l2, 5, [1.0; 3]);
+            add(total, total2, &l, &l2, [1.0; 3]);
         }
         last = Some((l, l2));
     }
     if let (true, Some((l, l2))) = (tail, &last) {
-        let (_, next) = crate::bounce::received_cap(&bounce::read(l, l2, &surf), &surf, emitted);
+        let (_, next) = crate::bounce::received_cap(&bounce::read(l, l2, surf), surf, emitted);
         let scale = crate::bounce::tail_factor(*st.flux.last().expect("one bounce gathered"), next);
         st.flux.push(next);
-        bounce::add(total, l, 4, scale);
-        bounce::add(total2, l2, 5, scale);
+        add(total, total2, l, l2, scale);
         st.tail = Some(scale);
     }
     Ok(st)

@@ -279,7 +279,10 @@ pub(crate) fn print_summary(grid: &ShGrid, cold: &Stats, repeat: u32) {
         println!("flux after {} steps: {}", st.flux_per_step.len(), rgb(*last));
     }
     let b = &st.bounces;
-    for (j, f) in b.flux.iter().enumerate() {
+    if b.from_previous_frame {
+        println!("bounces re-emitted from the previous frame's grid: {}", rgb(b.flux[0]));
+    }
+    for (j, f) in b.flux.iter().enumerate().filter(|_| !b.from_previous_frame) {
         let how = if j as u32 >= b.gathered { " (sets the tail)" } else { "" };
         println!("bounce {} re-emitted: {}{how}", j + 2, rgb(*f));
     }

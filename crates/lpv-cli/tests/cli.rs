@@ -268,7 +268,7 @@ fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
     std::fs::create_dir_all(&dir).unwrap();
     let csv = dir.join("sweep.csv");
     let row = |grid: u32, ms: f64, l2: f64, dirs: u32, rot: &str| {
-        format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot},off,0.2\n")
+        format!("lpv,gather,{grid},1,64,on,,{ms},{l2},1.0,0.1,0.2,0.3,true,,,1,{dirs},{rot},off,0.2,1\n")
     };
     std::fs::write(
         &csv,
@@ -286,7 +286,7 @@ fn render_from_a_sweep_takes_the_chosen_rows_directions_and_rotation() {
         .unwrap();
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(stdout.contains("grid 8 cascades 1 directions 16 rotation true probes false"), "{stdout}");
+    assert!(stdout.contains("grid 8 cascades 1 directions 16 rotation true probes false bounces 1"), "{stdout}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("render.json")).unwrap()).unwrap();
     let s = &json["settings"];

@@ -133,12 +133,12 @@ fn sweep_writes_csv_front_and_caches_the_reference() {
     let csv = std::fs::read_to_string(dir.join("sweep.csv")).unwrap();
     assert_eq!(csv.lines().next().unwrap(), lpv_eval::sweep::CSV_HEADER);
     // The cascades column was appended after the grid-space ones (an extension), then the
-    // directions, rotation, probes and the share of blocks off.
+    // directions, rotation, probes, the share of blocks off and the bounces.
     assert!(csv
         .lines()
         .next()
         .unwrap()
-        .ends_with(",pareto,grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off"));
+        .ends_with(",grid_relative_l2,grid_energy_ratio,cascades,directions,rotation,probes,blocks_off,bounces"));
     assert_eq!(csv.lines().count(), 1 + 12 + 2);
     assert!(csv.lines().filter(|l| l.starts_with("path_tracer")).all(|l| l.contains(",,,,,,,")), "{csv}");
     let share = |r: &lpv_eval::sweep::SweepRow| r.metrics.blocks_off;
@@ -263,8 +263,8 @@ fn the_sweep_sweeps_gather_directions_and_their_rotation_where_they_apply() {
         back.iter().map(|r| (r.transport, r.cascades, r.directions, r.rotation, r.probes)).collect::<Vec<_>>(),
         keys
     );
-    // A sweep written before the last four columns is refused with a message naming its width.
-    let old: String = csv.lines().map(|l| l.rsplitn(5, ',').nth(4).unwrap().to_string() + "\n").collect();
+    // A sweep written before the last five columns is refused with a message naming its width.
+    let old: String = csv.lines().map(|l| l.rsplitn(6, ',').nth(5).unwrap().to_string() + "\n").collect();
     std::fs::write(dir.join("old.csv"), old).unwrap();
     let e = lpv_eval::sweep::read_csv(&dir.join("old.csv")).unwrap_err().to_string();
     assert!(e.contains("17 columns") && e.contains("lpv sweep again"), "{e}");

@@ -64,7 +64,7 @@ fn a_full_measurement_directory_fills_every_block() {
                            "leak_ratio_gv_on": 0.04, "flicker_ratio": 1.1});
     write(&m.join("stability/stability.json"), &stability.to_string());
     let csv = format!(
-        "{}\nlpv,gather,16,1,256,on,,20.0,0.25,0.97,0.2,0.7,1.0,true,0.3,1.0,1,32,off,on,0.1\n",
+        "{}\nlpv,gather,16,1,256,on,,20.0,0.25,0.97,0.2,0.7,1.0,true,0.3,1.0,1,32,off,on,0.1,1\n",
         lpv_eval::sweep::CSV_HEADER
     );
     write(&m.join("sweep/sweep.csv"), &csv);
