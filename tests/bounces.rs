@@ -104,23 +104,6 @@ fn bounces_refuse_what_does_not_re_emit() {
     assert!(Bounces::parse("0").is_err() && Bounces::parse("two").is_err());
 }
 
-/// The Cornell box with its spot moved by `dx` along x.
-fn moved(scene: &Scene, dx: f32) -> Scene {
-    let lights = scene
-        .lights
-        .iter()
-        .map(|l| match *l {
-            Light::Spot { position, direction, cutoff_deg, intensity } => {
-                Light::Spot { position: position + Vec3::X * dx, direction, cutoff_deg, intensity }
-            }
-            other => other,
-        })
-        .collect();
-    let mut s = Scene::new(scene.triangles.clone(), lights).unwrap();
-    s.camera = scene.camera;
-    s
-}
-
 /// The animated mode (`Config::temporal` k > 1) with all bounces, `bands` bands.
 fn animated(k: u32, bands: u32, device: Device) -> Config {
     Config { temporal: k, ..config(Bounces::All, bands, device) }
@@ -132,7 +115,7 @@ fn the_animated_modes_bounces_are_the_twins_bit_for_bit() {
     // Still frames, a jump, still again: the complete first frame (its bounces spread over
     // the partial grids), the feedback after it, and the feedback across the jump.
     let scene = common::cornell();
-    let jumped = moved(&scene, 0.3);
+    let jumped = common::moved(&scene, 0.3);
     for bands in [2, 3] {
         let (mut cpu, mut cl) =
             (Lpv::new(animated(4, bands, Device::Cpu)).unwrap(), Lpv::new(animated(4, bands, Device::OpenCl)).unwrap());
@@ -155,7 +138,7 @@ on_each_device! {
         // settles (within 1 % of its value 10k frames on) in at most 4k frames, within 6 %
         // of the complete frame of the new light (measured +5.1 %).
         let scene = common::cornell();
-        let jumped = moved(&scene, 0.3);
+        let jumped = common::moved(&scene, 0.3);
         let k = 4;
         let complete = |s: &Scene| Lpv::new(config(Bounces::All, 0, device)).unwrap().compute(s).unwrap();
         let (still, after) = (band0(&complete(&scene)), band0(&complete(&jumped)));

@@ -4,25 +4,7 @@
 
 mod common;
 
-use glam::Vec3;
-use lpv::{Config, Device, GridPlacement, KernelLayout, Light, Lpv, Scene, Tuning};
-
-/// The Cornell box with its spot moved by `dx` along x.
-fn moved(scene: &Scene, dx: f32) -> Scene {
-    let lights = scene
-        .lights
-        .iter()
-        .map(|l| match *l {
-            Light::Spot { position, direction, cutoff_deg, intensity } => {
-                Light::Spot { position: position + Vec3::X * dx, direction, cutoff_deg, intensity }
-            }
-            other => other,
-        })
-        .collect();
-    let mut s = Scene::new(scene.triangles.clone(), lights).unwrap();
-    s.camera = scene.camera;
-    s
-}
+use lpv::{Config, Device, GridPlacement, KernelLayout, Lpv, Tuning};
 
 fn config(temporal: u32, device: Device) -> Config {
     Config { grid: GridPlacement::FitScene { cells: 12 }, rsm_resolution: 128, temporal, device, ..Config::default() }
@@ -61,7 +43,7 @@ on_each_device! {
         // final inputs: the grid is a fresh pipeline's first frame, bit for bit.
         let k = 4;
         let scene = common::cornell();
-        let jumped = moved(&scene, 0.4);
+        let jumped = common::moved(&scene, 0.4);
         let mut a = Lpv::new(config(k, device)).unwrap();
         a.compute(&scene).unwrap();
         a.compute(&scene).unwrap();
@@ -95,7 +77,7 @@ fn a_moving_light_gives_the_twins_grids_bit_for_bit_in_both_layouts() {
             })
             .collect();
         for f in 0..7 {
-            let sc = moved(&scene, 0.01 * f as f32);
+            let sc = common::moved(&scene, 0.01 * f as f32);
             let g = twin.compute(&sc).unwrap();
             assert_eq!(g.band2.len(), if bands == 3 { g.spec.cell_count() * 15 } else { 0 });
             let want = bits(&g);

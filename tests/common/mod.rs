@@ -177,3 +177,20 @@ pub fn random_grid(spec: lpv::GridSpec, seed: u64) -> lpv::ShGrid {
 pub fn scaled(g: &lpv::ShGrid, k: f32) -> lpv::ShGrid {
     lpv::ShGrid { data: g.data.iter().map(|v| v * k).collect(), ..g.clone() }
 }
+
+/// `scene` with its spot lights moved by `dx` along x (the other lights as they are).
+pub fn moved(scene: &Scene, dx: f32) -> Scene {
+    let lights = scene
+        .lights
+        .iter()
+        .map(|l| match *l {
+            Light::Spot { position, direction, cutoff_deg, intensity } => {
+                Light::Spot { position: position + Vec3::X * dx, direction, cutoff_deg, intensity }
+            }
+            other => other,
+        })
+        .collect();
+    let mut s = Scene::new(scene.triangles.clone(), lights).unwrap();
+    s.camera = scene.camera;
+    s
+}
