@@ -236,7 +236,8 @@ struct Acc {
 
 /// The surfels of `tris` for grid `spec` (their occluders `occ`, [`crate::voxel::occluders`],
 /// tell [`air`]'s surface cells), read `offset_cells` along their normals (the
-/// product's [`crate::Transport::default_offset_cells`]): each triangle is sampled by
+/// product's [`crate::Transport::default_offset_cells`]) and emitting `voff` cells along
+/// them (the transport's VPL offset, [`crate::inject::vpl_offset`]): each triangle is sampled by
 /// [`crate::voxel::pieces`] at [`SURFEL_PITCH_CELLS`], both sides (a side's normal
 /// is `±` the triangle's); samples in one cell whose normals round to the same class
 /// ([`SURFEL_NORMAL_STEPS`]) merge into one surfel of their total area, area-weighted mean
@@ -245,7 +246,13 @@ struct Acc {
 /// cell (inside a solid: light reaches it only by the grid's leaks, which its
 /// re-emission would amplify bounce after bounce) is skipped and counted
 /// ([`Surfels::enclosed`]).
-pub fn surfels(tris: &[Triangle], occ: &[f32], views: &[View], spec: &GridSpec, offset_cells: f32) -> Surfels {
+pub fn surfels(
+    tris: &[Triangle],
+    occ: &[f32],
+    views: &[View],
+    spec: &GridSpec,
+    (offset_cells, voff): (f32, f32),
+) -> Surfels {
     let s = spec.cell_size as f64;
     let o = spec.origin.to_array().map(|v| v as f64);
     let dims = spec.dims.map(|d| d as i64);
@@ -283,8 +290,7 @@ pub fn surfels(tris: &[Triangle], occ: &[f32], views: &[View], spec: &GridSpec, 
         let n = acc.nrm.map(|c| c / nl);
         let p = acc.pos.map(|c| c / acc.area);
         // The emission point, in cells, and its spread (kernels/inject.cl vpl_spread).
-        let f: [f64; 3] =
-            std::array::from_fn(|q| (p[q] + crate::inject::VPL_OFFSET_GATHER as f64 * s * n[q] - o[q]) / s);
+        let f: [f64; 3] = std::array::from_fn(|q| (p[q] + voff as f64 * s * n[q] - o[q]) / s);
         if (0..3).any(|q| !(f[q] >= 0.0 && f[q] < dims[q] as f64)) {
             out.outside += 1;
             continue;
@@ -432,6 +438,11 @@ pub(crate) struct BounceBuffers {
     pub light: Buffer<f32>,
     /// One bounce's gathered grid (12 per cell) and band 2 (15 per cell, 3-band grids).
     pub out: (Buffer<f32>, Option<Buffer<f32>>),
+    /// With propagation, which overwrites the frame's grid and step fluxes with each
+    /// bounce's: the bounces' sum (12 per cell) and the first bounce's step fluxes.
+    pub total: Buffer<f32>,
+    /// See `total`.
+    pub stats: Buffer<f32>,
     /// The host's copy of the surfels ([`received_cap`]).
     pub surf: Surfels,
 }
@@ -447,8 +458,15 @@ impl ClBounce {
         })
     }
 
-    /// Uploads `surf` (of grid `spec`, `bands` 2 or 3) with the stage's working buffers.
-    pub fn buffers(cl: &Cl, key: (GridSpec, Vec<[i64; 3]>), surf: &Surfels, bands: u32) -> Result<BounceBuffers> {
+    /// Uploads `surf` (of grid `spec`, `bands` 2 or 3) with the stage's working buffers
+    /// (`stats` floats of the frame's step fluxes).
+    pub fn buffers(
+        cl: &Cl,
+        key: (GridSpec, Vec<[i64; 3]>),
+        surf: &Surfels,
+        bands: u32,
+        stats: usize,
+    ) -> Result<BounceBuffers> {
         let spec = &key.0.clone();
         let up = |d: &[f32]| -> Result<Buffer<f32>> {
             let b = cl.buffer(d.len())?;
@@ -471,6 +489,8 @@ impl ClBounce {
             phi: cl.buffer(surf.len() * 3)?,
             light: cl.buffer(12 * Padded::new(spec).pc)?,
             out: (cl.buffer(nc * 12)?, if bands == 3 { Some(cl.buffer(nc * 15)?) } else { None }),
+            total: cl.buffer(nc * 12)?,
+            stats: cl.buffer(stats.max(1))?,
             surf: surf.clone(),
         })
     }
@@ -603,7 +623,7 @@ mod tests {
         assert_eq!(at(Vec3::new(-0.5, 2.0, 2.0)), Air::Open, "the border layer outside the room");
         // Without the light's seed the sealed room is enclosed too.
         assert_eq!(super::air(&occ, &[], &spec)[spec.index(2, 7, 2)], Air::Enclosed);
-        let s = surfels(&tris, &occ, &light, &spec, 1.0);
+        let s = surfels(&tris, &occ, &light, &spec, (1.0, crate::inject::VPL_OFFSET_GATHER));
         assert!(s.enclosed > 0, "the cube's inner faces and the room's outer ones");
         // What re-emits: all of the room's inner faces (albedo 0.5, 6·16 m²) and the cube's
         // outer ones (0.8, 6·1.96 m²), those of the room's outer faces that read the grid's

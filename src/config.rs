@@ -306,8 +306,8 @@ pub struct Config {
     /// How many times light bounces ([`Bounces`]; 1 in the presets): each bounce after the
     /// first re-emits, from every surface of the scene (lit or not), its albedo times the
     /// irradiance the previous bounce's grid gives there, and gathers that again
-    /// ([`crate::bounce`]); [`Bounces::All`] sums the series to convergence. The gather
-    /// of one grid; in the animated mode ([`Config::temporal`] > 1) only
+    /// ([`crate::bounce`]); [`Bounces::All`] sums the series to convergence. One grid, the
+    /// gather or the directional propagation (each bounce propagated again); in the animated mode ([`Config::temporal`] > 1) only
     /// [`Bounces::All`], accumulated through the previous frame's grid
     /// ([`crate::bounce::Feedback`]).
     pub bounces: Bounces,
@@ -499,8 +499,12 @@ impl Config {
             }
         }
         if self.bounces.more_than_one() {
-            let why = if self.transport != Transport::Gather {
-                Some(format!("--formulation {}: the propagating transports carry one bounce", self.transport.name()))
+            let why = if self.transport == Transport::Corrected {
+                Some(
+                    "--formulation corrected: its bounces gain energy (2.2–4.9× the path tracer's on the Cornell \
+                     box, decision 0025; the directional propagation and the gather re-emit)"
+                        .to_string(),
+                )
             } else if self.cascades > 1 {
                 Some(format!("{} cascades: bounces re-emit into one grid", self.cascades))
             } else {
@@ -508,7 +512,7 @@ impl Config {
             };
             if let Some(why) = why {
                 return Err(Error::Config(format!(
-                    "bounces {} with {why}; more than one bounce needs the gather of one grid",
+                    "bounces {} with {why}; more than one bounce needs one grid",
                     self.bounces.name()
                 )));
             }

@@ -113,6 +113,24 @@ impl TransportParams {
         }
     }
 
+    /// The bounce surfels' read and emission offsets, in cells along their normals
+    /// ([`crate::bounce::surfels`]): the transport's read and VPL offsets.
+    pub fn surfel_offsets(&self) -> (f32, f32) {
+        let t = match self {
+            TransportParams::Gather(_) => crate::Transport::Gather,
+            TransportParams::Propagate(_) => crate::Transport::Directional,
+        };
+        (t.default_offset_cells(), self.vpl_offset())
+    }
+
+    /// The light's bounces ([`crate::Config::bounces`]).
+    pub fn bounces(&self) -> crate::Bounces {
+        match self {
+            TransportParams::Gather(g) => g.bounces,
+            TransportParams::Propagate(p) => p.bounces,
+        }
+    }
+
     /// SH bands of the output.
     pub fn bands(&self) -> u32 {
         self.gather().map_or(2, |g| g.bands)
@@ -354,8 +372,8 @@ impl ClPipeline {
             .map(|k| gather && held.as_ref().is_some_and(|h| h.specs.get(k) == Some(&specs[k])))
             .collect();
         let keep_all = gather && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
-        if let Some(g) = p.gather() {
-            let key = (specs.to_vec(), *g);
+        let bouncing = p.bounces().more_than_one();
+        if p.gather().is_some() || bouncing {
             let b = self.bufs.as_mut().expect("allocated above");
             for (spec, c) in specs.iter().zip(b.cascades.iter_mut()) {
                 if new_triangles || c.scene_occ_for.as_ref().map(|o| o.0) != Some(*spec) {
@@ -364,22 +382,29 @@ impl ClPipeline {
                     c.scene_occ_for = Some((*spec, occ));
                 }
             }
+        }
+        if bouncing {
+            let b = self.bufs.as_mut().expect("allocated above");
+            let ([spec], [c]) = (specs, b.cascades.as_mut_slice()) else {
+                return Err(Error::Config(format!("bounces with {} cascades", specs.len())));
+            };
+            let key = (*spec, crate::bounce::seed_cells(views, spec));
+            if new_triangles || c.bounce.as_ref().map(|x| &x.key) != Some(&key) {
+                let occ = c.scene_occ_for.as_ref().map_or(&[][..], |o| &o.1);
+                let surf = crate::bounce::surfels(tris, occ, views, spec, p.surfel_offsets());
+                if let Some(r) = b.gather_rec.as_mut() {
+                    // The animated mode's feedback belongs to the surfels it was read at.
+                    r.feedback = r.feedback.take().filter(|f| f.table == surf.table);
+                }
+                let stats = (p.steps() as usize + 1) * Padded::new(spec).work_items() * 3;
+                c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, p.bands(), stats)?);
+            }
+        }
+        if let Some(g) = p.gather() {
+            let key = (specs.to_vec(), *g);
+            let b = self.bufs.as_mut().expect("allocated above");
             if g.bounces.more_than_one() {
                 let bg = crate::bounce::gather_params(g);
-                let ([spec], [c]) = (specs, b.cascades.as_mut_slice()) else {
-                    return Err(Error::Config(format!("bounces with {} cascades", specs.len())));
-                };
-                let key = (*spec, crate::bounce::seed_cells(views, spec));
-                if new_triangles || c.bounce.as_ref().map(|x| &x.key) != Some(&key) {
-                    let occ = c.scene_occ_for.as_ref().map_or(&[][..], |o| &o.1);
-                    let offset = crate::Transport::Gather.default_offset_cells();
-                    let surf = crate::bounce::surfels(tris, occ, views, spec, offset);
-                    if let Some(r) = b.gather_rec.as_mut() {
-                        // The animated mode's feedback belongs to the surfels it was read at.
-                        r.feedback = r.feedback.take().filter(|f| f.table == surf.table);
-                    }
-                    c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, bg.bands)?);
-                }
                 let bkey = (specs.to_vec(), bg);
                 if bg != *g && b.bounce_rec.as_ref().map(|r| &r.key) != Some(&bkey) {
                     b.bounce_rec = Some(GatherRecords {
@@ -412,10 +437,10 @@ impl ClPipeline {
                 _ => None,
             };
             self.transport(specs, p, &mut ev)?;
-            bounces = match (p.gather(), fed) {
-                (_, Some(fed)) => self.accumulate_bounces(fed, &mut ev)?,
-                (Some(g), None) if g.bounces.more_than_one() => self.bounces(specs, g, &mut ev)?,
-                _ => Default::default(),
+            bounces = match fed {
+                Some(fed) => self.accumulate_bounces(fed, &mut ev)?,
+                None if bouncing => self.bounces(specs, p, &mut ev)?,
+                None => Default::default(),
             };
         }
         self.cl.finish()?;
@@ -431,7 +456,6 @@ impl ClPipeline {
         }
         // Stages skipped by reuse report 0 ms, so every frame has the same timing keys.
         let mut timings = ev.millis()?;
-        let bouncing = p.gather().is_some_and(|g| g.bounces.more_than_one());
         let stages = ["rsm", "inject", p.stage_name(), "bounce"];
         for (i, stage) in stages.into_iter().enumerate().take(if bouncing { 4 } else { 3 }) {
             if !timings.iter().any(|(k, _)| k == stage) {
@@ -526,20 +550,25 @@ impl ClPipeline {
     fn bounces(
         &self,
         specs: &[GridSpec],
-        g: &GatherParams,
+        p: &TransportParams,
         ev: &mut StageEvents,
     ) -> Result<crate::bounce::BounceStats> {
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?;
-        let bg = crate::bounce::gather_params(g);
-        let r = if bg == *g { &b.gather_rec } else { &b.bounce_rec };
-        let r = r.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
         let (c, spec) = (&b.cascades[0], &specs[0]);
         let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
         let (cl, n) = (&self.cl, spec.cell_count());
-        let (gathers, tail) = crate::bounce::plan(g.bounces);
+        let (gathers, tail) = crate::bounce::plan(p.bounces());
         let mut st = bb.surf.stats();
         let first = ev.len();
-        let total = (&c.prop.out, c.band2.as_ref());
+        // Propagation writes the frame's grid and step fluxes: the sum is kept apart.
+        let total = match p {
+            TransportParams::Gather(_) => (&c.prop.out, c.band2.as_ref()),
+            TransportParams::Propagate(_) => {
+                copy(&c.prop.out, &bb.total)?;
+                copy(&c.prop.stats, &bb.stats)?;
+                (&bb.total, None)
+            }
+        };
         let bout = (&bb.out.0, bb.out.1.as_ref());
         let mut emitted = c.inject.download_counts(cl)?.totals().3;
         for i in 0..gathers {
@@ -548,8 +577,7 @@ impl ClPipeline {
             st.flux.push(flux);
             emitted = flux;
             self.bounce.enqueue_emit(cl, bb, scale, None, ev)?;
-            let inputs = [(&bb.light, &c.inject.occ, Some(&c.scene_occ))];
-            self.gather.enqueue(cl, std::slice::from_ref(spec), &inputs, &r.bufs, &bg, &[bout], ev)?;
+            self.bounce_transport(spec, p, ev)?;
             st.gathered += 1;
             if !(tail && i + 1 == gathers) {
                 self.add_bounce(total, bout, n, [1.0; 3], ev)?;
@@ -563,8 +591,40 @@ impl ClPipeline {
             self.add_bounce(total, bout, n, scale, ev)?;
             st.tail = Some(scale);
         }
+        if let TransportParams::Propagate(_) = p {
+            copy(&bb.total, &c.prop.out)?;
+            copy(&bb.stats, &c.prop.stats)?;
+        }
         ev.relabel_from(first, "bounce");
         Ok(st)
+    }
+
+    /// Enqueues the transport of one bounce: the surfels' re-emitted light (`bb.light`) to
+    /// its grid (`bb.out`), gathered with [`crate::bounce::gather_params`] and the first
+    /// bounce's occluders, or propagated with `p` (from the frame's injected grid and
+    /// accumulation buffers, which it overwrites, through the frame's geometry volume).
+    fn bounce_transport(&self, spec: &GridSpec, p: &TransportParams, ev: &mut StageEvents) -> Result<()> {
+        let b = self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?;
+        let c = &b.cascades[0];
+        let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
+        match p {
+            TransportParams::Gather(g) => {
+                let bg = crate::bounce::gather_params(g);
+                let r = if bg == *g { &b.gather_rec } else { &b.bounce_rec };
+                let r = r.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
+                let inputs = [(&bb.light, &c.inject.occ, Some(&c.scene_occ))];
+                let out = [(&bb.out.0, bb.out.1.as_ref())];
+                self.gather.enqueue(&self.cl, std::slice::from_ref(spec), &inputs, &r.bufs, &bg, &out, ev)
+            }
+            TransportParams::Propagate(pp) => {
+                // Planes 0..11 of the injected grid (rescale_init rewrites 12..14) and the
+                // accumulation start from the re-emitted light.
+                copy(&bb.light, &c.prop.grids[0])?;
+                copy(&bb.light, &c.prop.acc)?;
+                self.prop.enqueue(&self.cl, spec, &c.inject.gv, &c.prop, pp, ev)?;
+                copy(&c.prop.out, &bb.out.0)
+            }
+        }
     }
 
     /// Before the gather of an animated frame with bounces ([`crate::bounce::Feedback`]):
@@ -599,7 +659,7 @@ impl ClPipeline {
                 let total = (&c.prop.out, c.band2.as_ref());
                 let inputs = [(&c.prop.grids[0], &c.inject.occ, Some(&c.scene_occ))];
                 self.gather.enqueue(cl, specs, &inputs, &r.bufs, &bg, &[total], ev)?;
-                let st = self.bounces(specs, g, ev)?;
+                let st = self.bounces(specs, &TransportParams::Gather(*g), ev)?;
                 self.bounce.enqueue_read(cl, bb, total, ev)?;
                 let injected = c.inject.download_counts(cl)?.totals().3;
                 let (scale, flux) = self.bounce.cap(cl, bb, crate::bounce::emitted_by(injected, &st))?;

@@ -210,6 +210,9 @@ pub struct PropagateParams {
     pub policy: EnergyPolicy,
     /// The transport.
     pub propagation: Propagation,
+    /// The light's bounces ([`crate::Config::bounces`]): each after the first re-emitted
+    /// from the scene's surfels and propagated again ([`crate::bounce`]).
+    pub bounces: crate::Bounces,
 }
 
 impl PropagateParams {
@@ -228,6 +231,7 @@ impl PropagateParams {
             occlusion_first_step: t.occlusion_first_step,
             policy: EnergyPolicy::ClampRescale,
             propagation: Propagation::of(c.transport)?,
+            bounces: c.bounces,
         })
     }
 }

@@ -43,6 +43,39 @@ fn the_twins_bounces_are_the_kernels_bit_for_bit() {
     }
 }
 
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn the_twins_propagated_bounces_are_the_kernels_bit_for_bit() {
+    let scene = common::cornell();
+    for steps in [16, 64] {
+        for b in [Bounces::N(2), Bounces::All] {
+            let transport = Transport::Directional;
+            let c = |device| Config { transport, steps, ..config(b, 2, device) };
+            let cpu = Lpv::new(c(Device::Cpu)).unwrap().compute(&scene).unwrap();
+            let cl = Lpv::new(c(Device::OpenCl)).unwrap().compute(&scene).unwrap();
+            assert_eq!(bits(&cpu), bits(&cl), "{steps} steps, bounces {}", b.name());
+            assert_eq!(cpu.stats.bounces, cl.stats.bounces, "{steps} steps, bounces {}", b.name());
+            assert_eq!(cpu.stats.flux_per_step, cl.stats.flux_per_step, "{steps} steps: the first bounce's");
+        }
+    }
+}
+
+on_each_device! {
+    fn propagated_bounces_add_light_and_keep_the_first_bounces_steps(device: Device) {
+        let scene = common::cornell();
+        let run = |b| {
+            let c = Config { transport: Transport::Directional, steps: 16, ..config(b, 2, device) };
+            Lpv::new(c).unwrap().compute(&scene).unwrap()
+        };
+        let (one, two, all) = (run(Bounces::N(1)), run(Bounces::N(2)), run(Bounces::All));
+        let (b1, b2, ba) = (band0(&one), band0(&two), band0(&all));
+        eprintln!("{device:?}: propagation band 0 {b1:.3} {b2:.3} {ba:.3}; bounce 2 {:?}", two.stats.bounces.flux);
+        assert!(b1 < b2 && b2 < ba, "{device:?}: band 0 {b1} {b2} {ba}");
+        assert_eq!(two.stats.flux_per_step, one.stats.flux_per_step, "{device:?}: the frame's steps are the first bounce's");
+        assert_eq!(two.stats.bounces.gathered, 1);
+    }
+}
+
 on_each_device! {
     fn every_bounce_adds_light(device: Device) {
         let scene = common::cornell();
@@ -90,8 +123,8 @@ fn bounces_in_a_closed_box_follow_the_geometric_series() {
 fn bounces_refuse_what_does_not_re_emit() {
     let base = Config { bounces: Bounces::N(2), ..Config::default() };
     for (c, want) in [
-        (Config { transport: Transport::Directional, ..base }, "propagating transports carry one bounce"),
         (Config { cascades: 2, ..base }, "bounces re-emit into one grid"),
+        (Config { transport: Transport::Corrected, ..base }, "--formulation corrected: its bounces gain energy"),
         (Config { temporal: 4, ..base }, "the animated mode accumulates every bounce"),
         (Config { bounces: Bounces::N(0), ..base }, "bounces 0: must be 1..=16"),
         (Config { bounces: Bounces::N(17), ..base }, "bounces 17"),

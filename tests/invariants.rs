@@ -2,6 +2,8 @@
 
 mod common;
 
+/// One bounce, the propagation tests' (the bounces' are tests/bounces.rs).
+const ONE: lpv::Bounces = lpv::Bounces::N(1);
 use glam::Vec3;
 use lpv::cpu::propagate::Propagated;
 use lpv::propagate::Padded;
@@ -54,7 +56,7 @@ on_each_device! {
             ];
             for (policy, propagation) in cases {
                 let p =
-                    PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy, propagation };
+                    PropagateParams { steps: 20, occlusion: false, occlusion_first_step: false, policy, propagation, bounces: ONE };
                 let r = run_on(&spec, &rsm, &p, device);
                 let f = flux_per_grid(&r, &pad);
                 assert!((f[0][1] - 2.0).abs() < 1e-6, "{device:?}: injected flux {:?}, expected (1, 2, 3)", f[0]);
@@ -82,6 +84,7 @@ on_each_device! {
             occlusion_first_step: false,
             policy,
             propagation: Propagation::Corrected,
+            bounces: ONE,
         };
         // The closed form (tests/analytic.rs `clamping_face_fluxes_adds_energy`): only the −n
         // faces go negative, the far face at −Φ/(4π), the four side faces at Φ(1/4 − 1/√5)/π,
@@ -186,6 +189,7 @@ fn without_the_policy_irradiance_goes_negative() {
         occlusion_first_step: false,
         policy: EnergyPolicy::Signed,
         propagation: Propagation::Corrected,
+        bounces: ONE,
     };
     let g = lpv::ShGrid { data: cpu::propagate::run(&spec, &inj, &p).out, ..lpv::ShGrid::zeros(spec) };
     let mut lowest = 0f32;
@@ -352,6 +356,7 @@ on_each_device! {
                 occlusion_first_step: true,
                 policy: EnergyPolicy::ClampRescale,
                 propagation: Propagation::Corrected,
+                bounces: ONE,
             };
             let a = run_on(&spec, &rsm, &p(false), device);
             let b = run_on(&spec, &rsm, &p(true), device);
@@ -396,6 +401,7 @@ on_each_device! {
             occlusion_first_step: false,
             policy: EnergyPolicy::ClampRescale,
             propagation,
+            bounces: ONE,
         };
         let d = run_on(&spec, &rsm, &p(Propagation::Directional), device);
         let c = run_on(&spec, &rsm, &p(Propagation::Corrected), device);
@@ -436,6 +442,7 @@ on_each_device! {
             occlusion_first_step: false,
             policy: EnergyPolicy::ClampRescale,
             propagation,
+            bounces: ONE,
         };
         let v = ratios(&run_on(&spec, &rsm, &p(Propagation::Directional), device));
         assert!(

@@ -177,7 +177,14 @@ fn propagation_cpu_matches_opencl_after_1_2_8_64_steps() {
         ];
         for (policy, propagation) in cases {
             for steps in [1, 2, 8, 64] {
-                let p = PropagateParams { steps, occlusion: true, occlusion_first_step: false, policy, propagation };
+                let p = PropagateParams {
+                    steps,
+                    occlusion: true,
+                    occlusion_first_step: false,
+                    policy,
+                    propagation,
+                    bounces: lpv::Bounces::N(1),
+                };
                 let a = cl.propagate(&spec, &inj, &p).unwrap();
                 let b = cpu::propagate::run(&spec, &inj, &p);
                 for (what, x, y) in [("last grid", &a.last, &b.last), ("output", &a.out, &b.out)] {

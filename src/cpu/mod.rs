@@ -62,10 +62,9 @@ pub fn frame(
     match p {
         TransportParams::Gather(g) => {
             let scene_occ: Vec<Vec<f32>> = specs.iter().map(|s| crate::voxel::occluders(tris, s)).collect();
-            let offset = crate::Transport::Gather.default_offset_cells();
             let surf = match specs {
                 [spec] if g.bounces.more_than_one() => {
-                    Some(crate::bounce::surfels(tris, &scene_occ[0], views, spec, offset))
+                    Some(crate::bounce::surfels(tris, &scene_occ[0], views, spec, p.surfel_offsets()))
                 }
                 _ => None,
             };
@@ -132,13 +131,21 @@ pub fn frame(
             let prop = propagate::run(spec, inj, pp);
             // The twin's finalize is inside its propagation (OpenCL times it apart).
             stage("propagate");
+            let mut out = prop.out;
+            let mut bounces = crate::bounce::BounceStats::default();
+            if pp.bounces.more_than_one() {
+                let occ = crate::voxel::occluders(tris, spec);
+                let surf = crate::bounce::surfels(tris, &occ, views, spec, p.surfel_offsets());
+                bounces = propagated_bounces(spec, &surf, &inj.gv, inj.counts.totals().3, pp, &mut out)?;
+                stage("bounce");
+            }
             Ok(FrameOutput {
-                out: vec![prop.out],
+                out: vec![out],
                 band2: vec![Vec::new()],
                 counts: vec![inj.counts.clone()],
                 stats: vec![prop.stats],
                 timings,
-                bounces: Default::default(),
+                bounces,
             })
         }
     }
@@ -156,6 +163,49 @@ fn bounce_frame(
     (occ, sop): (&[f32], &[f32]),
     first_flux: [f64; 3],
     g: &crate::gather::GatherParams,
+    total: (&mut Vec<f32>, &mut Vec<f32>),
+) -> crate::Result<crate::bounce::BounceStats> {
+    let bg = crate::bounce::gather_params(g);
+    let mut transport = |light: &[f32]| -> crate::Result<(Vec<f32>, Vec<f32>)> {
+        Ok(gather::gather(std::slice::from_ref(spec), &[(light, occ, Some(sop))], &bg)?.remove(0))
+    };
+    bounce_series(spec, surf, first_flux, g.bounces, &mut transport, total)
+}
+
+/// The bounces after the first of a propagated frame `pp` on grid `spec` (re-emitted from
+/// surfels `surf`, `first_flux` W injected, geometry volume `gv`), added into its grid
+/// `total`: the twin of `ClPipeline`'s bounce loop with each bounce propagated.
+fn propagated_bounces(
+    spec: &GridSpec,
+    surf: &crate::bounce::Surfels,
+    gv: &[f32],
+    first_flux: [f64; 3],
+    pp: &crate::propagate::PropagateParams,
+    total: &mut Vec<f32>,
+) -> crate::Result<crate::bounce::BounceStats> {
+    let pc = Padded::new(spec).pc;
+    let mut transport = |light: &[f32]| -> crate::Result<(Vec<f32>, Vec<f32>)> {
+        let mut cur = light.to_vec();
+        cur.resize(15 * pc, 0.0);
+        let counts = Default::default();
+        let inj =
+            inject::Injected { cur, acc: light.to_vec(), gv: gv.to_vec(), occ: Vec::new(), stats: Vec::new(), counts };
+        Ok((propagate::run(spec, &inj, pp).out, Vec::new()))
+    };
+    bounce_series(spec, surf, first_flux, pp.bounces, &mut transport, (total, &mut Vec::new()))
+}
+
+/// One bounce's transport in the twin: a padded light grid to its grid and band 2.
+type BounceTransport<'a> = dyn FnMut(&[f32]) -> crate::Result<(Vec<f32>, Vec<f32>)> + 'a;
+
+/// The bounce series of [`bounce_frame`] and [`propagated_bounces`], each bounce's light
+/// taken from a padded light grid to a grid (and band 2) by `transport`.
+fn bounce_series(
+    spec: &GridSpec,
+    surf: &crate::bounce::Surfels,
+    first_flux: [f64; 3],
+    bounces: crate::Bounces,
+    transport: &mut BounceTransport,
     (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
     let add = |total: &mut Vec<f32>, total2: &mut Vec<f32>, l: &[f32], l2: &[f32], scale: [f32; 3]| {
@@ -163,8 +213,7 @@ fn bounce_frame(
         bounce::add(total2, l2, 5, scale);
     };
     let pad = Padded::new(spec);
-    let (gathers, tail) = crate::bounce::plan(g.bounces);
-    let bg = crate::bounce::gather_params(g);
+    let (gathers, tail) = crate::bounce::plan(bounces);
     let mut st = surf.stats();
     let mut last: Option<(Vec<f32>, Vec<f32>)> = None;
     let mut emitted = first_flux;
@@ -177,7 +226,7 @@ fn bounce_frame(
         st.flux.push(flux);
         emitted = flux;
         let light = bounce::emit(&phi, scale, surf, &pad);
-        let (l, l2) = gather::gather(std::slice::from_ref(spec), &[(light.as_slice(), occ, Some(sop))], &bg)?.remove(0);
+        let (l, l2) = transport(&light)?;
         st.gathered += 1;
         if !(tail && i + 1 == gathers) {
             add(total, total2, &l, &l2, [1.0; 3]);

@@ -86,7 +86,8 @@ pub(crate) struct FrameArgs {
     pub(crate) temporal: u32,
     /// Bounces of the light: 1 (the RSM's VPLs), N (each after the first re-emitted from
     /// every surface and gathered again), or all (the series to convergence: one more
-    /// bounce and its geometric tail) [default: 1]. The gather of one grid; with --temporal
+    /// bounce and its geometric tail) [default: 1]. One grid, the gather or the directional
+    /// propagation (each bounce propagated again); with --temporal
     /// K > 1 only all, each frame re-emitting the last frame's grid (no extra gather).
     #[arg(long, value_name = "N|all", default_value = "1", value_parser = lpv::Bounces::parse)]
     pub(crate) bounces: lpv::Bounces,

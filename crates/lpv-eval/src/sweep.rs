@@ -30,8 +30,8 @@
 //!   the oracles are computed with them (`DIR/reference_b{name}/`,
 //!   `DIR/oracle_{cells}_b{name}/`; one bounce keeps the folders of before), so that one
 //!   front weighs a one-bounce frame's missing light against a bouncing frame's cost.
-//!   Bounces above one apply to the gather's single grids; every other configuration is
-//!   swept once, with one bounce.
+//!   Bounces above one apply to single grids of the gather and the directional
+//!   propagation; every other configuration is swept once, with one bounce.
 //!
 //! All three transports are swept by default: the gather (the default of [`Config`]), the
 //! directional propagation and the notes' corrected one. Occlusion and the rotated
@@ -85,8 +85,9 @@ pub struct SweepSpec {
     /// full march too. It applies to the gather's single 2-band grids: every other
     /// configuration is swept once.
     pub probes: Vec<bool>,
-    /// Bounces ([`lpv::Config::bounces`], default one only): above one they apply to the
-    /// gather's single grids (every other configuration is swept once, with one); the
+    /// Bounces ([`lpv::Config::bounces`], default one only): above one they apply to
+    /// single grids of the gather and the directional propagation (every other
+    /// configuration is swept once, with one); the
     /// reference and the oracles have the list's most ([`truth`]).
     pub bounces: Vec<Bounces>,
     /// Warm frames timed per configuration (median), at least 5.
@@ -389,7 +390,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
     // values that do not apply fold into one configuration: the gather has no steps (the
     // first count), cascades and directions are the gather's (Config::validate refuses
     // cascades otherwise), the probe hierarchy its single 2-band grids, the rotation the
-    // full march of one grid, the bounces the gather's single grids.
+    // full march of one grid, the bounces single grids but the corrected transport's.
     let mut all = vec![(Config { device: spec.device, ..Config::default() }, Tuning::default())];
     all = expand(&all, &spec.grids, |(c, _), cells| c.grid = GridPlacement::FitScene { cells });
     all = expand(&all, &spec.steps, |(c, _), k| c.steps = k);
@@ -412,7 +413,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             t.probes = true;
         }
         t.rotate_directions &= c.transport == Transport::Gather && c.cascades == 1 && !c.probes(&t);
-        if c.transport != Transport::Gather || c.cascades > 1 {
+        if c.transport == Transport::Corrected || c.cascades > 1 {
             c.bounces = Bounces::N(1);
         }
         if !configs.contains(&(c, t)) {
