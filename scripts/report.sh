@@ -18,23 +18,36 @@ start=$(date +%s)
 
 if [ "$QUICK" = 1 ]; then CORNELL_SPP=256; CONF_SPP=64; ORACLE_RAYS=256; else CORNELL_SPP=4096; CONF_SPP=1024; ORACLE_RAYS=5184; fi
 
-# One scene: a cached reference, then one lpv render + lpv compare per configuration.
-# Arguments: NAME SCENE SPP, then "LABEL|ARGS" rows (the first is the default).
+# A cached reference of SCENE in DIR at SPP samples and BOUNCES bounces (reference.json
+# names the bounces where more than one), rendered when missing or different.
+# Arguments: DIR SCENE SPP BOUNCES.
+cached_reference() {
+    local dir=$1 scene=$2 spp=$3 bounces=$4 json="$1/reference.json" same
+    same=0
+    if grep -qs "\"spp\": $spp," "$json"; then
+        if [ "$bounces" = 1 ]; then ! grep -qs '"bounces"' "$json" && same=1;
+        else grep -qsE "\"bounces\": \"?$bounces\"?," "$json" && same=1; fi
+    fi
+    [ "$same" = 1 ] || "$LPV" reference "$scene" --spp "$spp" --bounces "$bounces" --out "$dir"
+}
+
+# One scene: a cached reference (REF_BOUNCES bounces, default 1), then one lpv render +
+# lpv compare per configuration. Arguments: NAME SCENE SPP, then "LABEL|ARGS" rows (the
+# first is the default); "LABEL|ARGS|RENDER_ARGS" adds options of lpv render alone.
 measure_scene() {
     local name=$1 scene=$2 spp=$3; shift 3
     local dir="$OUT/$name"
     mkdir -p "$dir"
-    if ! grep -qs "\"spp\": $spp," "$dir/reference/reference.json"; then
-        "$LPV" reference "$scene" --spp "$spp" --out "$dir/reference"
-    fi
+    cached_reference "$dir/reference" "$scene" "$spp" "${REF_BOUNCES:-1}"
     rm -rf "$dir/renders"
-    local i=0 row label args rdir
+    local i=0 row label args rdir extra
     for row in "$@"; do
-        label=${row%%|*}; args=${row#*|}
+        label=${row%%|*}; args=${row#*|}; extra=
+        if [ "$args" != "${args#*|}" ]; then extra=${args#*|}; args=${args%%|*}; fi
         rdir=$(printf '%s/renders/%02d-%s' "$dir" "$i" "$(echo "$label" | tr -c 'a-zA-Z0-9' '_' | cut -c1-40)")
         # shellcheck disable=SC2086
         mkdir -p "$rdir"
-        "$LPV" render "$scene" --out "$rdir" $args > "$rdir/render.log"
+        "$LPV" render "$scene" --out "$rdir" $args $extra > "$rdir/render.log"
         "$LPV" compare "$rdir/indirect.exr" "$dir/reference/reference.exr" --json > "$rdir/compare.json"
         # The frame time: the median of 5 warm frames (render.json's total is one cold run).
         "$LPV" grid "$scene" --out "$rdir/grid" --repeat 5 $args > "$rdir/grid.log"
@@ -92,6 +105,35 @@ for big in conference dabrovic_sponza; do
         measure_scene "$name" "../shared/scenes/${big}_spot.json" "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}" "${ROWS[2]}" "${ROWS[4]}" "${ROWS[11]}" "${ROWS[12]}"
     else
         echo "report: ../shared/scenes/${big}_spot.json absent: $name skipped"
+    fi
+done
+
+# Bounces (issue 27): every scene against its all-bounce reference, and the share of the
+# light the bounces add (the one-bounce reference against the two- and all-bounce ones).
+BOUNCE_ROWS=(
+    "one bounce (the default)|"
+    "\`--bounces 2\`|--bounces 2"
+    "\`--bounces all\`|--bounces all"
+    "\`--temporal 8\` (animated, one bounce)|--temporal 8"
+    "\`--temporal 8 --bounces all\` (animated; the image after 48 frames of a still light)|--temporal 8 --bounces all|--frames 48"
+)
+measure_bounces() {
+    local name=$1 scene=$2 spp=$3; shift 3
+    local dir="$OUT/${name}_bounces"
+    REF_BOUNCES=all measure_scene "${name}_bounces" "$scene" "$spp" "$@"
+    "$LPV" compare "$OUT/$name/reference/reference.exr" "$dir/reference/reference.exr" --json > "$dir/share_all.json"
+    if [ "${BOUNCE_SHARE_2:-0}" = 1 ]; then
+        cached_reference "$dir/reference_b2" "$scene" "$spp" 2
+        "$LPV" compare "$OUT/$name/reference/reference.exr" "$dir/reference_b2/reference.exr" --json > "$dir/share_2.json"
+    fi
+}
+BOUNCE_SHARE_2=1 measure_bounces cornell scenes/cornell_spot.json "$CORNELL_SPP" "${BOUNCE_ROWS[@]}"
+BOUNCE_SHARE_2=1 measure_bounces cornell_point scenes/cornell_point.json "$CORNELL_SPP" "${BOUNCE_ROWS[0]}" "${BOUNCE_ROWS[2]}"
+BOUNCE_SHARE_2=1 measure_bounces cornell_directional scenes/cornell_directional.json "$CORNELL_SPP" "${BOUNCE_ROWS[0]}" "${BOUNCE_ROWS[2]}"
+for big in conference dabrovic_sponza; do
+    name=${big#dabrovic_}
+    if [ -f "../shared/scenes/${big}_spot.json" ]; then
+        measure_bounces "$name" "../shared/scenes/${big}_spot.json" "$CONF_SPP" "${BOUNCE_ROWS[@]}"
     fi
 done
 

@@ -60,6 +60,11 @@ pub(crate) struct RenderArgs {
     /// `reference`.
     #[arg(long, value_name = "REF.exr")]
     pub(crate) reference: Option<PathBuf>,
+    /// Compute N frames of the (still) scene on one pipeline and shade the last: the
+    /// animated mode's image after N frames (--temporal K, whose bounces accumulate over
+    /// the frames); render.json's settings.frames. The timings are the last frame's.
+    #[arg(long, value_name = "N", default_value_t = 1, conflicts_with = "from_grid")]
+    pub(crate) frames: u32,
 }
 
 #[derive(clap::Args)]
@@ -117,8 +122,8 @@ pub(crate) struct SweepArgs {
     /// single 2-band grids only (column `probes`); off adds the full march's front.
     #[arg(long, value_delimiter = ',', default_values = ["on"])]
     pub(crate) probes: Vec<OnOff>,
-    /// Bounces (`lpv grid --bounces`; N or all), above one swept with the gather's single
-    /// grids only (column `bounces`). The reference and the oracles have the list's most
+    /// Bounces (`lpv grid --bounces`; N or all), above one swept with single grids of the
+    /// gather and the directional propagation only (column `bounces`). The reference and the oracles have the list's most
     /// (all when listed), so that every row is measured against the same truth.
     #[arg(long, value_delimiter = ',', default_values = ["1"], value_parser = lpv_eval::reference::Bounces::parse)]
     pub(crate) bounces: Vec<lpv_eval::reference::Bounces>,
@@ -224,7 +229,7 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         tuning = Tuning { occlusion: r.occlusion, rotate_directions: r.rotation, probes: r.probes, ..tuning };
     }
     let offset_cells = a.offset.unwrap_or(config.transport.default_offset_cells());
-    let settings = lpv_eval::render::RenderSettings { config, tuning, offset_cells };
+    let settings = lpv_eval::render::RenderSettings { config, tuning, offset_cells, frames: a.frames };
     let r = match &a.from_grid {
         Some(dir) => lpv_eval::render::render_from_grid(&scene, &settings, dir)?,
         None => lpv_eval::render::render(&scene, &settings)?,

@@ -155,6 +155,9 @@ pub fn shade(g: &Gbuffer, grid: &ShGrid, offset_cells: f32) -> Vec<[f32; 3]> {
         .collect()
 }
 
+/// Largest [`RenderSettings::frames`].
+pub const MAX_RENDER_FRAMES: u32 = 1024;
+
 /// Settings of one render.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderSettings {
@@ -164,6 +167,10 @@ pub struct RenderSettings {
     pub tuning: Tuning,
     /// Normal offset of the grid lookup in cells.
     pub offset_cells: f32,
+    /// Frames computed on one pipeline before the last is shaded (at least 1): with the
+    /// animated mode ([`Config::temporal`]) the image of a still light after that many
+    /// frames (its bounces accumulate over them, [`lpv::bounce::Feedback`]).
+    pub frames: u32,
 }
 
 impl Default for RenderSettings {
@@ -177,7 +184,12 @@ impl RenderSettings {
     /// `config` with the product's tuning, read at its transport's offset
     /// ([`lpv::Transport::default_offset_cells`]).
     pub fn new(config: Config) -> RenderSettings {
-        RenderSettings { config, tuning: Tuning::default(), offset_cells: config.transport.default_offset_cells() }
+        RenderSettings {
+            config,
+            tuning: Tuning::default(),
+            offset_cells: config.transport.default_offset_cells(),
+            frames: 1,
+        }
     }
 }
 
@@ -258,11 +270,17 @@ fn render_with(scene: &Scene, s: &RenderSettings, from: Option<&Path>) -> Result
     if !(s.offset_cells.is_finite() && (-4.0..=4.0).contains(&s.offset_cells)) {
         return Err(Error::Config(format!("normal offset {} cells: must be in [-4, 4]", s.offset_cells)));
     }
+    if !(1..=MAX_RENDER_FRAMES).contains(&s.frames) {
+        return Err(Error::Config(format!("frames {}: must be 1..={MAX_RENDER_FRAMES}", s.frames)));
+    }
     let mut lpv = Lpv::with_tuning(s.config, s.tuning)?;
     let device = lpv.device_name();
     let (grid, mut timings) = match from {
         None => {
-            let grid = lpv.compute(scene)?;
+            let mut grid = lpv.compute(scene)?;
+            for _ in 1..s.frames {
+                grid = lpv.compute(scene)?;
+            }
             let timings = grid.stats.timings_ms.clone();
             (grid, timings)
         }
@@ -344,6 +362,7 @@ pub fn write_render(r: &Rendered, s: &RenderSettings, dir: &Path) -> Result<()> 
             "probes": c.probes(&s.tuning),
             "device": format!("{:?}", c.device),
             "offset_cells": s.offset_cells,
+            "frames": s.frames,
             "tuning": {
                 "occlusion": s.tuning.occlusion,
                 "levels": s.tuning.levels,

@@ -35,13 +35,20 @@ pub const SCENES: [&str; 3] = ["cornell", "conference", "sponza"];
 pub const SURFACE_SCENES: [(&str, &str); 3] =
     [("cornell", "spot"), ("cornell_point", "point"), ("cornell_directional", "directional")];
 
+/// The scenes of the bounces table (issue 27): the directories `DIR/{name}_bounces`, each
+/// measured against its all-bounce reference (`lpv reference --bounces all`), with the
+/// shares `share_2.json` / `share_all.json` (`lpv compare` of the scene's one-bounce
+/// reference against its two- / all-bounce one).
+pub const BOUNCE_SCENES: [&str; 5] = ["cornell", "cornell_point", "cornell_directional", "conference", "sponza"];
+
 /// Every marker block `lpv report` writes, as `(file, block)`.
-pub const BLOCKS: [(&str, &str); 11] = [
+pub const BLOCKS: [(&str, &str); 12] = [
     ("README.md", "picture-caption"),
     ("README.md", "headline"),
     ("docs/ACCURACY.md", "accuracy-table"),
     ("docs/ACCURACY.md", "sweep-front"),
     ("docs/ACCURACY.md", "surfaces"),
+    ("docs/ACCURACY.md", "bounces"),
     ("docs/PERFORMANCE.md", "bench-device"),
     ("docs/PERFORMANCE.md", "bench-table"),
     ("docs/PERFORMANCE.md", "bench-scaling"),
@@ -225,6 +232,53 @@ fn surfaces(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
     s
 }
 
+/// The share of the light that `b` bounces add to one (`"2"` or `"all"`): from
+/// `DIR/{name}_bounces/share_{b}.json`, whose energy ratio `r` is the one-bounce reference's
+/// over the `b`-bounce one's: `1/r − 1`; "—" where not measured.
+fn bounce_share(dir: &Path, name: &str, b: &str) -> String {
+    read_json(&dir.join(format!("{name}_bounces/share_{b}.json")))
+        .and_then(|v| v["energy_ratio"].as_f64())
+        .filter(|r| *r > 0.0)
+        .map_or("—".into(), |r| format!("+{:.0} %", 100.0 * (1.0 / r - 1.0)))
+}
+
+/// The bounces table (issue 27): per scene of [`BOUNCE_SCENES`] with rows, every row
+/// against the all-bounce reference, its frame over the first row's (one bounce); then the
+/// share of the light the second and all bounces add, by scene.
+fn bounces(dir: &Path, scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
+    let mut s = String::from(
+        "| scene | configuration | relative L2 | energy ratio | blocks off | frame ms | × its one-bounce frame |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    let ms = |r: &Row| r.frame.as_ref().and_then(|g| g["stats"]["timings_ms"]["total"].as_f64());
+    for (name, rows, _) in scenes {
+        // Each row's one-bounce frame: the first row's, or the animated one-bounce row's
+        // for an animated row.
+        let one = |animated: bool| rows.iter().find(|r| r.label.contains("--temporal") == animated).and_then(ms);
+        for r in rows {
+            let animated = r.label.contains("--temporal");
+            let over = match (ms(r), one(animated)) {
+                (Some(a), Some(b)) if b > 0.0 => format!("{:.2}×", a / b),
+                _ => "—".into(),
+            };
+            s += &format!(
+                "| {name} | {} | {} | {} | {} | {} | {over} |\n",
+                r.label,
+                num(&r.compare["relative_l2"], 3),
+                num(&r.compare["energy_ratio"], 3),
+                blocks_off(&r.compare),
+                r.frame_ms(),
+            );
+        }
+    }
+    s += "\nThe share of the light the bounces add (the path tracer's energy, all bounces or two, over one \
+          bounce's):\n\n| scene | the second bounce adds | all bounces add |\n|---|---|---|\n";
+    for (name, _, _) in scenes {
+        s += &format!("| {name} | {} | {} |\n", bounce_share(dir, name, "2"), bounce_share(dir, name, "all"));
+    }
+    s
+}
+
 /// Every reference's samples and stated noise (its relative L2 standard error).
 fn references(scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
     let parts: Vec<String> = scenes
@@ -396,6 +450,14 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
     let scenes: Vec<(&str, Vec<Row>, Option<Value>)> = SCENES.iter().map(|&s| measured(s)).collect();
     let surface_scenes: Vec<(&str, Vec<Row>, Option<Value>)> =
         SURFACE_SCENES.iter().map(|&(s, _)| measured(s)).filter(|(_, r, _)| !r.is_empty()).collect();
+    let bounce_scenes: Vec<(&str, Vec<Row>, Option<Value>)> = BOUNCE_SCENES
+        .iter()
+        .map(|&s| {
+            let d = dir.join(format!("{s}_bounces"));
+            (s, rows(&d), read_json(&d.join("reference/reference.json")))
+        })
+        .filter(|(_, r, _)| !r.is_empty())
+        .collect();
     let prov = provenance(bench.as_ref());
     let mut blocks: Vec<(&str, &str, String)> = Vec::new();
     let with_prov = |t: String| format!("{t}\n{prov}");
@@ -427,6 +489,17 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
     } else {
         let t = format!("{}\n{}", surfaces(&surface_scenes), references(&surface_scenes));
         blocks.push(("docs/ACCURACY.md", "surfaces", with_prov(t)));
+    }
+    if bounce_scenes.is_empty() {
+        log.push(format!("no bounce renders under {}: the bounces table left as it is", dir.display()));
+    } else {
+        let t = format!(
+            "{}
+{}",
+            bounces(dir, &bounce_scenes),
+            references(&bounce_scenes)
+        );
+        blocks.push(("docs/ACCURACY.md", "bounces", with_prov(t.replace("References:", "All-bounce references:"))));
     }
     match crate::sweep::read_csv(&dir.join("sweep").join(crate::sweep::CSV_FILE)) {
         Ok(rows) if !rows.is_empty() => blocks.push(("docs/ACCURACY.md", "sweep-front", with_prov(sweep_front(&rows)))),

@@ -31,7 +31,7 @@ fn a_full_measurement_directory_fills_every_block() {
         write(&repo.join(file), &text);
     }
     let m = common::Scratch::new("report-measured");
-    for (scene, spp) in [("cornell", 4096), ("conference", 1024)] {
+    for (scene, spp) in [("cornell", 4096), ("conference", 1024), ("cornell_bounces", 4096)] {
         write(
             &m.join(scene).join("reference/reference.json"),
             &json!({"spp": spp, "std_error": {"relative_l2": 0.05}}).to_string(),
@@ -69,12 +69,16 @@ fn a_full_measurement_directory_fills_every_block() {
     );
     write(&m.join("sweep/sweep.csv"), &csv);
     measure_light_variants(&m);
+    write(&m.join("cornell_bounces/share_all.json"), &json!({"energy_ratio": 0.5}).to_string());
     let log = run(&m, &repo).unwrap();
     for (file, block) in BLOCKS {
         assert!(log.contains(&format!("{file}: {block}")), "{file}: {block} not written: {log:?}");
         let inside = block_text(&repo, file, block);
         assert!(inside.trim().len() > 20, "{file}: {block} is empty: {inside:?}");
     }
+    // The bounces' share: the one-bounce reference has half the all-bounce energy.
+    let b = block_text(&repo, "docs/ACCURACY.md", "bounces");
+    assert!(b.contains("| cornell | — | +100 % |"), "{b}");
 }
 
 fn block_text(repo: &Path, file: &str, block: &str) -> String {

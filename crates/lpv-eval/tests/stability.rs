@@ -440,6 +440,30 @@ fn flicker_of_a_slowly_moving_light() {
         assert!(e > 0.0 && e <= bound, "{k}: {e} against the complete frames");
     }
     assert!(v.iter().filter(|f| !f.key.contains("animated")).all(|f| f.vs_complete.is_empty()));
+    // All bounces (issue 27), against the path tracer's all-bounce frames. Complete frames
+    // keep the flicker targets (measured here 0.804 / 0.618, 1.068 / 1.635, 1.016 / 2.209;
+    // the full run 0.964 / 3.15, 0.718 / 1.19, 0.817 / 2.41). The animated mode with all
+    // bounces misses them (here 1.491 / 1.236, 8.246 / 9.54, 3.062 / 2.217; the full run
+    // 1.249 / 5.38, 2.731 / 17.8, 1.267 / 4.47): its feedback drifts toward a fixed point
+    // with bright concave corners while the light moves (decision 0025). Bounded here so
+    // that a change shows.
+    for k in ["flicker_ratio_bounces_spot", "flicker_ratio_bounces_directional", "flicker_ratio_bounces_spot_rotating"]
+    {
+        assert!(
+            r(k).ratio() <= stability::FLICKER_TARGET && mcr(k) <= stability::FLICKER_MAX_CHANGE_TARGET,
+            "{k}: {} (max-change ratio {})",
+            r(k).ratio(),
+            mcr(k)
+        );
+    }
+    for (k, bound) in [
+        ("flicker_ratio_animated_bounces_spot", 2.0),
+        ("flicker_ratio_animated_bounces_directional", 10.0),
+        ("flicker_ratio_animated_bounces_spot_rotating", 4.0),
+    ] {
+        let f = r(k);
+        assert!(f.ratio() <= bound && f.vs_complete.len() == s.frames, "{k}: {} against {bound}", f.ratio());
+    }
 
     // The camera moving: the fitted grid never moves (one grid for all frames), the
     // cascades move only after the camera moved more than one of their cells (hysteresis),
@@ -538,7 +562,7 @@ fn the_animated_mode_recovers_from_a_jump_within_30_frames() {
     // frame's (measured here, 16 cells: within 0.03 after 12 frames, from frame 15 on
     // 9.2e-8, the complete frame's summation order; the full run, 32 cells: 14 frames).
     let s = stability::FlickerSettings { image: 32, cells: 16, rsm: 256, ..Default::default() };
-    let e = stability::animated_jump(&common::cornell(), Device::Cpu, s).unwrap();
+    let e = stability::animated_jump(&common::cornell(), Device::Cpu, s, lpv::Bounces::N(1)).unwrap();
     eprintln!("after the jump: {:?}", e.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>());
     assert_eq!(e.len(), stability::ANIMATED_JUMP.1);
     assert!(e[0] > 0.1, "the jump must show: {}", e[0]);

@@ -279,19 +279,23 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     let spot =
         |x: f32| Light::Spot { position: Vec3::new(x, position.y, position.z), direction, cutoff_deg, intensity };
     let dir = |a: f32| Light::Directional { direction: yaw(flicker_directional(), a), irradiance: Vec3::splat(5.0) };
-    // One pipeline per grid placement in use (OpenCL programs are built once per pipeline).
-    let mut pipes: Vec<((GridPlacement, bool), Lpv)> = Vec::new();
-    let mut lpv_frame = |light: Light, grid: GridPlacement, blend: bool| -> Result<Vec<[f32; 3]>> {
+    // One pipeline per grid placement, blend and bounces in use (OpenCL programs are built
+    // once per pipeline).
+    let mut pipes: Vec<((GridPlacement, bool, Bounces), Lpv)> = Vec::new();
+    let mut lpv_frame = |light: Light, grid: GridPlacement, blend: bool, bounces: Bounces| -> Result<Vec<[f32; 3]>> {
         let sc = with_light(scene, cam, light);
-        let i = match pipes.iter().position(|(k, _)| *k == (grid, blend)) {
+        let i = match pipes.iter().position(|(k, _)| *k == (grid, blend, bounces)) {
             Some(i) => i,
             None => {
                 if pipes.len() >= 4 {
                     pipes.remove(0);
                 }
                 pipes.push((
-                    (grid, blend),
-                    Lpv::with_tuning(Config { grid, ..cfg }, Tuning { rsm_blend: blend, ..Tuning::default() })?,
+                    (grid, blend, bounces),
+                    Lpv::with_tuning(
+                        Config { grid, bounces, ..cfg },
+                        Tuning { rsm_blend: blend, ..Tuning::default() },
+                    )?,
                 ));
                 pipes.len() - 1
             }
@@ -299,9 +303,9 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         let grid = pipes[i].1.compute(&sc)?;
         Ok(crate::render::shade(&g, &grid, cfg.transport.default_offset_cells()))
     };
-    // A sequence of (light, grid) per frame (`blend`: Tuning::rsm_blend); an unchanged
-    // pair repeats the previous image.
-    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>, blend: bool| -> Result<LpvSeq> {
+    // A sequence of (light, grid) per frame (`blend`: Tuning::rsm_blend; `bounces`:
+    // Config::bounces); an unchanged pair repeats the previous image.
+    let mut lpv_seq = |pairs: Vec<(Light, GridPlacement)>, blend: bool, bounces: Bounces| -> Result<LpvSeq> {
         let mut imgs: Vec<Vec<[f32; 3]>> = Vec::with_capacity(pairs.len());
         let mut distinct = 0;
         let moved: Vec<usize> = (1..pairs.len()).filter(|&k| pairs[k].1 != pairs[k - 1].1).collect();
@@ -310,7 +314,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
                 let prev = imgs[k - 1].clone();
                 imgs.push(prev);
             } else {
-                imgs.push(lpv_frame(l, gp, blend)?);
+                imgs.push(lpv_frame(l, gp, blend, bounces)?);
                 distinct += 1;
             }
         }
@@ -325,10 +329,10 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         })
     };
     // The animated mode (Config::temporal = ANIMATED_TEMPORAL, its own pipeline from the
-    // first frame) on a sequence of lights: its images, and each against the complete
-    // frame's of the same light.
-    let animated_seq = |lights: &[Light]| -> Result<LpvSeq> {
-        let imgs = animated_images(scene, cam, &g, cfg, lights)?;
+    // first frame) on a sequence of lights with `bounces`: its images, and each against the
+    // complete frame's of the same light.
+    let animated_seq = |lights: &[Light], bounces: Bounces| -> Result<LpvSeq> {
+        let imgs = animated_images(scene, cam, &g, Config { bounces, ..cfg }, lights)?;
         let (a, full): (Vec<_>, Vec<_>) = imgs.into_iter().unzip();
         let vs_complete = a
             .iter()
@@ -344,16 +348,18 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
             vs_complete,
         })
     };
-    let ref_seq = |lights: Vec<Light>| -> Result<(f64, f64)> {
+    let ref_seq = |lights: Vec<Light>, bounces: Bounces| -> Result<(f64, f64)> {
         let imgs = lights
             .into_iter()
             .map(|l| {
-                crate::reference::render_reference(&with_light(scene, cam, l), s.spp, REFERENCE_SEED).map(|r| r.rgb)
+                let sc = with_light(scene, cam, l);
+                crate::reference::render_reference_bounces(&sc, s.spp, REFERENCE_SEED, bounces).map(|r| r.rgb)
             })
             .collect::<Result<Vec<_>>>()?;
         Ok(change_stats(&imgs))
     };
     let ks: Vec<usize> = (0..s.frames).collect();
+    let one = Bounces::N(1);
     let fitted = cfg.grid;
     let mut out = Vec::new();
     let transport = cfg.transport;
@@ -378,11 +384,11 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
 
     // Spot.
     let xs: Vec<f32> = ks.iter().map(|&k| position.x + k as f32 * dx).collect();
-    let spot_ref = ref_seq(xs.iter().map(|&x| spot(x)).collect())?;
+    let spot_ref = ref_seq(xs.iter().map(|&x| spot(x)).collect(), one)?;
     push(
         "flicker_ratio",
         "spot moving along x, fitted (static) grid".into(),
-        lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), on)?,
+        lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), on, one)?,
         spot_ref,
     );
     let follow =
@@ -390,13 +396,13 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     push(
         "flicker_ratio_spot_grid_follows_light_unsnapped",
         "spot; grid translated with the spot (unsnapped)".into(),
-        lpv_seq(xs.iter().map(|&x| (spot(x), follow(x - position.x))).collect(), on)?,
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(x - position.x))).collect(), on, one)?,
         spot_ref,
     );
     push(
         "flicker_ratio_spot_grid_follows_light_snapped",
         "spot; grid translated with the spot, snapped to whole cells".into(),
-        lpv_seq(xs.iter().map(|&x| (spot(x), follow(((x - position.x) / cell).round() * cell))).collect(), on)?,
+        lpv_seq(xs.iter().map(|&x| (spot(x), follow(((x - position.x) / cell).round() * cell))).collect(), on, one)?,
         spot_ref,
     );
     // Texel footprint on the floor (y = lo.y) of the spot's RSM.
@@ -407,6 +413,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         lpv_seq(
             xs.iter().map(|&x| (spot(position.x + ((x - position.x) / texel).round() * texel), fitted)).collect(),
             on,
+            one,
         )?,
         spot_ref,
     );
@@ -414,11 +421,11 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     // Directional.
     let da = dx / depth;
     let angles: Vec<f32> = ks.iter().map(|&k| k as f32 * da).collect();
-    let dir_ref = ref_seq(angles.iter().map(|&a| dir(a)).collect())?;
+    let dir_ref = ref_seq(angles.iter().map(|&a| dir(a)).collect(), one)?;
     push(
         "flicker_ratio_directional",
         "directional light rotating about y, fitted grid".into(),
-        lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), on)?,
+        lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), on, one)?,
         dir_ref,
     );
     let view = lpv::rsm::views_for_lights(&[dir(0.0)], (lo, hi))[0];
@@ -426,7 +433,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     push(
         "flicker_ratio_directional_rsm_texel_snapped",
         format!("directional; fitted grid; yaw quantised to one RSM texel over the depth ({tex_a:.6} rad)"),
-        lpv_seq(angles.iter().map(|&a| (dir((a / tex_a).round() * tex_a), fitted)).collect(), on)?,
+        lpv_seq(angles.iter().map(|&a| (dir((a / tex_a).round() * tex_a), fitted)).collect(), on, one)?,
         dir_ref,
     );
 
@@ -437,11 +444,11 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         let d = Vec3::new(cs * direction.x - sn * direction.y, sn * direction.x + cs * direction.y, direction.z);
         Light::Spot { position, direction: d, cutoff_deg, intensity }
     };
-    let rot_ref = ref_seq(tilts.iter().map(|&a| tilt(a)).collect())?;
+    let rot_ref = ref_seq(tilts.iter().map(|&a| tilt(a)).collect(), one)?;
     push(
         "flicker_ratio_spot_rotating",
         format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid"),
-        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), on)?,
+        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), on, one)?,
         rot_ref,
     );
     // The animated mode on the three sequences the flicker targets name.
@@ -449,57 +456,77 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     push(
         "flicker_ratio_animated",
         format!("spot moving along x, fitted grid, {animated_what}"),
-        animated_seq(&xs.iter().map(|&x| spot(x)).collect::<Vec<_>>())?,
+        animated_seq(&xs.iter().map(|&x| spot(x)).collect::<Vec<_>>(), one)?,
         spot_ref,
     );
     push(
         "flicker_ratio_animated_directional",
         format!("directional light rotating about y, fitted grid, {animated_what}"),
-        animated_seq(&angles.iter().map(|&a| dir(a)).collect::<Vec<_>>())?,
+        animated_seq(&angles.iter().map(|&a| dir(a)).collect::<Vec<_>>(), one)?,
         dir_ref,
     );
     push(
         "flicker_ratio_animated_spot_rotating",
         format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, {animated_what}"),
-        animated_seq(&tilts.iter().map(|&a| tilt(a)).collect::<Vec<_>>())?,
+        animated_seq(&tilts.iter().map(|&a| tilt(a)).collect::<Vec<_>>(), one)?,
         rot_ref,
     );
+    // All bounces (issue 27) on the three target sequences, complete frames and the
+    // animated mode, against the path tracer's all-bounce frames.
+    let all = Bounces::All;
+    let rotating = format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z");
+    for (key, what, seq) in [
+        ("spot", "spot moving along x", xs.iter().map(|&x| spot(x)).collect::<Vec<_>>()),
+        ("directional", "directional light rotating about y", angles.iter().map(|&a| dir(a)).collect()),
+        ("spot_rotating", rotating.as_str(), tilts.iter().map(|&a| tilt(a)).collect()),
+    ] {
+        let r = ref_seq(seq.clone(), all)?;
+        let pairs = seq.iter().map(|&l| (l, fitted)).collect();
+        let complete = lpv_seq(pairs, on, all)?;
+        push(&format!("flicker_ratio_bounces_{key}"), format!("{what}, fitted grid, all bounces"), complete, r);
+        push(
+            &format!("flicker_ratio_animated_bounces_{key}"),
+            format!("{what}, fitted grid, {animated_what}, all bounces"),
+            animated_seq(&seq, all)?,
+            r,
+        );
+    }
     // Point light (the Cornell point scene's: the spot's position + (0.3, −0.4, 0.2), 3 W/sr)
     // moving along +x like the spot, with and without the blend.
     let pnt = |x: f32| Light::Point {
         position: Vec3::new(x + POINT_OFFSET.x, position.y + POINT_OFFSET.y, position.z + POINT_OFFSET.z),
         intensity: Vec3::splat(POINT_INTENSITY),
     };
-    let point_ref = ref_seq(xs.iter().map(|&x| pnt(x)).collect())?;
+    let point_ref = ref_seq(xs.iter().map(|&x| pnt(x)).collect(), one)?;
     push(
         "flicker_ratio_point",
         "point light moving along x, fitted grid".into(),
-        lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), on)?,
+        lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), on, one)?,
         point_ref,
     );
     push(
         "flicker_ratio_point_rsm_blend_off",
         "point light moving along x, fitted grid, RSM lattice blend off".into(),
-        lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), false)?,
+        lpv_seq(xs.iter().map(|&x| (pnt(x), fitted)).collect(), false, one)?,
         point_ref,
     );
     // The three headline sequences without the RSM lattice blend (the default before it).
     push(
         "flicker_ratio_rsm_blend_off",
         "spot moving along x, fitted grid, RSM lattice blend off".into(),
-        lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), false)?,
+        lpv_seq(xs.iter().map(|&x| (spot(x), fitted)).collect(), false, one)?,
         spot_ref,
     );
     push(
         "flicker_ratio_directional_rsm_blend_off",
         "directional light rotating about y, fitted grid, RSM lattice blend off".into(),
-        lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), false)?,
+        lpv_seq(angles.iter().map(|&a| (dir(a), fitted)).collect(), false, one)?,
         dir_ref,
     );
     push(
         "flicker_ratio_spot_rotating_rsm_blend_off",
         format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, RSM lattice blend off"),
-        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), false)?,
+        lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), false, one)?,
         rot_ref,
     );
     out.extend(flicker_camera_moving(scene, cfg, s)?);
@@ -536,9 +563,10 @@ fn animated_images(
 /// The animated mode after a jump of the light: the scene's spot held for
 /// [`ANIMATED_JUMP`]`.0` frames, then moved by `ANIMATED_JUMP.2` of the scene's extent along
 /// x and held for `ANIMATED_JUMP.1` frames; each frame's image against the complete frame's
-/// (relative L2), from the first frame after the jump.
-pub fn animated_jump(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<f64>> {
+/// (relative L2), from the first frame after the jump; both with `bounces`.
+pub fn animated_jump(scene: &Scene, device: Device, s: FlickerSettings, bounces: Bounces) -> Result<Vec<f64>> {
     let ((position, direction, cutoff_deg, intensity), cam, cfg) = spot_setup(scene, device, s)?;
+    let cfg = Config { bounces, ..cfg };
     let (lo, hi) = scene.bounds();
     let (before, after, jump) = ANIMATED_JUMP;
     let spot =

@@ -247,6 +247,15 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
         tr,
         plain,
     );
+    let (c, t) = leak_config(device, true, true)?;
+    let bounced = frame(&base.scene, (Config { bounces: lpv::Bounces::All, ..c }, t))?;
+    push(
+        "leak_ratio_gv_on_bounces",
+        "GV occlusion (default config), wall mid-cell, all bounces",
+        measure_leak(&bounced, &base, plain),
+        tr,
+        plain,
+    );
     let off_face = frame(&base.scene, leak_config(device, false, false)?)?;
     push(
         "leak_ratio_gv_off_wall_on_cell_face",

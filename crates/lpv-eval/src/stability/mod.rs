@@ -23,7 +23,9 @@ use lpv::error::{Error, Result};
 use lpv::propagate::Padded;
 use lpv::rsm::RsmTexels;
 use lpv::scene::Camera;
-use lpv::{ClPipeline, Config, Device, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, ShGrid, Tuning};
+use lpv::{
+    Bounces, ClPipeline, Config, Device, GridPlacement, GridSpec, Light, Lpv, PropagateParams, Scene, ShGrid, Tuning,
+};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 
@@ -277,6 +279,9 @@ pub struct Report {
     /// The animated mode after a jump of the light ([`animated_jump`]): each frame's image
     /// against the complete frame's, from the first frame after the jump.
     pub animated_jump: Vec<f64>,
+    /// [`Report::animated_jump`] with all bounces, against the complete frame's all
+    /// bounces (issue 27).
+    pub animated_jump_bounces: Vec<f64>,
 }
 
 /// Steps of the free single-VPL gain measurement: 20, so that no light reaches the 48³
@@ -318,7 +323,8 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
     let leak_reference =
         measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
     let flicker = flicker(cornell, main_device, flicker_settings)?;
-    let animated_jump = animated_jump(cornell, main_device, flicker_settings)?;
+    let animated_jump_bounces = animated_jump(cornell, main_device, flicker_settings, Bounces::All)?;
+    let animated_jump = animated_jump(cornell, main_device, flicker_settings, Bounces::N(1))?;
     Ok(Report {
         device: device_name,
         gain_free,
@@ -330,6 +336,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
         flicker_settings,
         flicker,
         animated_jump,
+        animated_jump_bounces,
     })
 }
 
@@ -464,7 +471,12 @@ impl Report {
                 "jump": {"frames_before": ANIMATED_JUMP.0, "frames_after": ANIMATED_JUMP.1,
                          "fraction_of_extent": ANIMATED_JUMP.2},
                 "jump_vs_complete": self.animated_jump,
+                "jump_bounces_vs_complete": self.animated_jump_bounces,
             }),
+        );
+        m.insert(
+            "animated_bounces_frames_to_converge".into(),
+            frames_to_converge(&self.animated_jump_bounces).map_or(Value::Null, |n| json!(n)),
         );
         // The cascades' pops with the camera moving: the largest change of a frame where a
         // cascade moved over the fitted grid's change in that frame.
