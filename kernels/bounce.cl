@@ -39,12 +39,11 @@ __kernel void bounce_read(__global const float* grid, __global const float* band
 
 // Per cell, the surfels' re-emitted intensity: the sum, in list order, of (phi·scale)·w·lobe(n)
 // over the cell's emission list (off[c]..off[c+1] of src, w = spread weight / π), into
-// planes 0..11 of the padded SoA light grid cur (halo untouched: zero); with addto != 0
-// added to what cur holds (the animated mode's feedback into the injected grid).
+// planes 0..11 of the padded SoA light grid cur (halo untouched: zero).
 __kernel void bounce_emit(__global const float* phi, __global const float* tab,
                           __global const uint* off, __global const uint* src,
                           __global const float* ew, int nx, int ny, int px, int py, uint pc,
-                          float sr, float sg, float sb, int addto, __global float* cur) {
+                          float sr, float sg, float sb, __global float* cur) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= nx) return;
   size_t c = ((size_t)z * ny + y) * nx + x;
@@ -62,7 +61,7 @@ __kernel void bounce_emit(__global const float* phi, __global const float* tab,
     }
   }
   size_t p = ((size_t)(z + 1) * py + (y + 1)) * px + (x + 1);
-  for (int q = 0; q < 12; q++) cur[q * (size_t)pc + p] = addto ? cur[q * (size_t)pc + p] + acc[q] : acc[q];
+  for (int q = 0; q < 12; q++) cur[q * (size_t)pc + p] = acc[q];
 }
 
 // total[i] += add[i]·scale of i's channel, per floats per cell per channel (4: 2 bands,
@@ -75,4 +74,3 @@ __kernel void bounce_add(__global float* total, __global const float* add, uint 
   float sc = ch == 0 ? sr : (ch == 1 ? sg : sb);
   total[i] = total[i] + add[i] * sc;
 }
-

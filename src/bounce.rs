@@ -59,6 +59,17 @@ pub fn gather_params(g: &crate::gather::GatherParams) -> crate::gather::GatherPa
     crate::gather::GatherParams { directions, temporal: g.temporal.min(1), ..*g }
 }
 
+/// SH bands of the animated mode's feedback gather ([`feedback_params`]): the re-emitted
+/// light is smooth; 2 bands cost less than 3 and measured as close (decision 0025).
+pub const FEEDBACK_BANDS: u32 = 2;
+
+/// The animated mode's feedback gather ([`Feedback`]) in a frame gathering with `g`: the
+/// bounces' directions ([`gather_params`]) in [`FEEDBACK_BANDS`] bands, spread over the
+/// frames as `g`'s rays are.
+pub fn feedback_params(g: &crate::gather::GatherParams) -> crate::gather::GatherParams {
+    crate::gather::GatherParams { temporal: g.temporal, bands: FEEDBACK_BANDS, ..gather_params(g) }
+}
+
 /// Whether frames of `g` accumulate their bounces through the previous frame's grid
 /// ([`Feedback`]): the animated mode ([`crate::Config::temporal`] > 1) with more than one
 /// bounce.
@@ -66,15 +77,15 @@ pub fn accumulates(g: &crate::gather::GatherParams) -> bool {
     g.temporal > 1 && g.bounces.more_than_one()
 }
 
-/// What the animated mode's bounces keep from one frame to the next: after its gather,
-/// every surfel reads the frame's grid (all bounces so far), and the next frame re-emits
-/// that flux, capped by [`received_cap`], into its injected light before its gather: the
-/// bounces follow the light over the frames at the cost of a read and an emission, no
-/// gather of their own. The sequence's first frame, and one with new surfels (other
-/// triangles or lights), has no feedback: it first computes a complete frame's bounces
-/// on its injected light (the first bounce too gathered with [`gather_params`]) and
-/// re-emits their read, so that its own gather, whose parts later frames keep, starts
-/// from every bounce.
+/// What the animated mode's bounces keep from one frame to the next. After a frame's
+/// gather of its VPLs, the surfels' read of the last frame's grid (all bounces so far),
+/// capped by [`received_cap`], is re-emitted and gathered by the feedback gather
+/// ([`feedback_params`]: the bounces' 8 directions in 2 bands, a part of its rays a frame
+/// like the frame's own gather) and added; the surfels' read of that sum is kept for the
+/// next frame. The two gathers stay apart because the gather is not linear in its light
+/// (one record per cell of the summed light). The sequence's first frame, and one with
+/// new surfels (other triangles or lights), has no feedback: it reads a complete frame's
+/// bounces computed on its first bounce.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Feedback {
     /// The table of the surfels it belongs to ([`Surfels::table`]).
@@ -82,14 +93,14 @@ pub struct Feedback {
     /// Per surfel and channel, its re-emitted flux ρ·A·E read from the last frame's grid (W).
     pub phi: Vec<f32>,
     /// The flux that grid was gathered from (W per channel): the injected VPLs and the
-    /// re-emission (the complete frame's: every bounce it gathered, the tail's share too).
+    /// re-emission the feedback gather took.
     pub emitted: [f64; 3],
 }
 
 /// The statistics of an animated frame whose surfels `surf` re-emitted `fed` W from the
 /// previous frame's grid ([`Feedback`]).
 pub fn fed_stats(surf: &Surfels, fed: [f64; 3]) -> BounceStats {
-    BounceStats { flux: vec![fed], from_previous_frame: true, ..surf.stats() }
+    BounceStats { flux: vec![fed], gathered: 1, from_previous_frame: true, ..surf.stats() }
 }
 
 /// The flux a complete frame's grid was gathered from: `injected` VPLs and the bounces of
@@ -397,7 +408,6 @@ kernel_args! {
         sr: f32,
         sg: f32,
         sb: f32,
-        addto: i32,
         cur: &'a Buffer<f32>,
     }
 }
@@ -439,8 +449,11 @@ pub(crate) struct BounceBuffers {
     /// One bounce's gathered grid (12 per cell) and band 2 (15 per cell, 3-band grids).
     pub out: (Buffer<f32>, Option<Buffer<f32>>),
     /// With propagation, which overwrites the frame's grid and step fluxes with each
-    /// bounce's: the bounces' sum (12 per cell) and the first bounce's step fluxes.
+    /// bounce's: the bounces' sum (12 per cell) and the first bounce's step fluxes. The
+    /// animated mode's first frame keeps its first bounce there (and band 2 in `total2`).
     pub total: Buffer<f32>,
+    /// See `total`.
+    pub total2: Option<Buffer<f32>>,
     /// See `total`.
     pub stats: Buffer<f32>,
     /// The host's copy of the surfels ([`received_cap`]).
@@ -490,6 +503,7 @@ impl ClBounce {
             light: cl.buffer(12 * Padded::new(spec).pc)?,
             out: (cl.buffer(nc * 12)?, if bands == 3 { Some(cl.buffer(nc * 15)?) } else { None }),
             total: cl.buffer(nc * 12)?,
+            total2: if bands == 3 { Some(cl.buffer(nc * 15)?) } else { None },
             stats: cl.buffer(stats.max(1))?,
             surf: surf.clone(),
         })
@@ -511,17 +525,8 @@ impl ClBounce {
         launch(cl, &self.read, &[count], None, &args, "bounce", ev)
     }
 
-    /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`, or
-    /// added into the padded light grid `into` (planes 0..11; the animated mode's
-    /// feedback, [`Feedback`]).
-    pub fn enqueue_emit(
-        &self,
-        cl: &Cl,
-        b: &BounceBuffers,
-        scale: [f32; 3],
-        into: Option<&Buffer<f32>>,
-        ev: &mut StageEvents,
-    ) -> Result<()> {
+    /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`.
+    pub fn enqueue_emit(&self, cl: &Cl, b: &BounceBuffers, scale: [f32; 3], ev: &mut StageEvents) -> Result<()> {
         let pad = Padded::new(&b.key.0);
         let [nx, ny, nz] = b.key.0.dims.map(|d| d as usize);
         let args = EmitArgs {
@@ -538,8 +543,7 @@ impl ClBounce {
             sr: scale[0],
             sg: scale[1],
             sb: scale[2],
-            addto: into.is_some() as i32,
-            cur: into.unwrap_or(&b.light),
+            cur: &b.light,
         };
         launch(cl, &self.emit, &[nx, ny, nz], None, &args, "bounce", ev)
     }

@@ -72,6 +72,8 @@ struct FrameBuffers {
     /// The bounces' gather records when their parameters differ from the frame's
     /// ([`crate::bounce::gather_params`]).
     bounce_rec: Option<GatherRecords>,
+    /// The animated mode's feedback gather records ([`crate::bounce::feedback_params`]).
+    feedback_rec: Option<GatherRecords>,
 }
 
 /// What a frame's transport stage runs: the gather or the propagation, with its settings.
@@ -311,7 +313,8 @@ impl ClPipeline {
         if self.bufs.as_ref().map(|b| (&b.shape, b.rsm.capacity)) != Some((&shape, capacity)) {
             // The gather's records keep their own key (and the animated mode's state): a
             // new RSM view count or bin capacity does not start its sequence again.
-            let (gather_rec, bounce_rec) = self.bufs.take().map_or((None, None), |b| (b.gather_rec, b.bounce_rec));
+            let (gather_rec, bounce_rec, feedback_rec) =
+                self.bufs.take().map_or((None, None, None), |b| (b.gather_rec, b.bounce_rec, b.feedback_rec));
             let cl = &self.cl;
             let cascades = specs
                 .iter()
@@ -335,6 +338,7 @@ impl ClPipeline {
                 cascades,
                 gather_rec,
                 bounce_rec,
+                feedback_rec,
             });
         }
         Ok(self.bufs.as_ref().expect("buffers were just created"))
@@ -364,14 +368,13 @@ impl ClPipeline {
         // placement did not (the gather does not write the injected grids; propagation
         // does); the gathered grids when nothing changed.
         let held = self.held.take().filter(|h| reuse && !new_triangles && h.views == views && h.res == res);
-        // The animated mode's bounces re-emit into the injected grid and change every frame:
-        // they keep neither.
+        // The animated mode's bounces change every frame: it keeps the injection only.
         let accumulate = p.gather().is_some_and(crate::bounce::accumulates);
-        let gather = p.gather().is_some() && !accumulate;
+        let gather = p.gather().is_some();
         let keep_inject: Vec<bool> = (0..specs.len())
             .map(|k| gather && held.as_ref().is_some_and(|h| h.specs.get(k) == Some(&specs[k])))
             .collect();
-        let keep_all = gather && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
+        let keep_all = gather && !accumulate && held.as_ref().is_some_and(|h| h.specs == specs && h.params == *p);
         let bouncing = p.bounces().more_than_one();
         if p.gather().is_some() || bouncing {
             let b = self.bufs.as_mut().expect("allocated above");
@@ -414,6 +417,13 @@ impl ClPipeline {
                     });
                 }
             }
+            if crate::bounce::accumulates(g) {
+                let fkey = (specs.to_vec(), crate::bounce::feedback_params(g));
+                if b.feedback_rec.as_ref().map(|r| &r.key) != Some(&fkey) {
+                    let bufs = ClGather::buffers(&self.cl, specs, &fkey.1)?;
+                    b.feedback_rec = Some(GatherRecords { key: fkey, bufs, feedback: None });
+                }
+            }
             if b.gather_rec.as_ref().map(|r| &r.key) != Some(&key) {
                 b.gather_rec =
                     Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, g)?, feedback: None });
@@ -432,15 +442,14 @@ impl ClPipeline {
         }
         let mut bounces = self.held_bounces.clone();
         if !keep_all {
-            let fed = match p.gather() {
-                Some(g) if accumulate => Some(self.feed_back(specs, g, &mut ev)?),
-                _ => None,
-            };
+            // The animated mode's feedback holds while the gather's sequence goes on.
+            let goes_on =
+                self.bufs.as_ref().and_then(|b| b.gather_rec.as_ref()).is_some_and(|r| r.bufs.sequence_frame() > 0);
             self.transport(specs, p, &mut ev)?;
-            bounces = match fed {
-                Some(fed) => self.accumulate_bounces(fed, &mut ev)?,
-                None if bouncing => self.bounces(specs, p, &mut ev)?,
-                None => Default::default(),
+            bounces = match p.gather() {
+                Some(g) if accumulate => self.accumulate_bounces(specs, g, goes_on, &mut ev)?,
+                _ if bouncing => self.bounces(specs, p, &mut ev)?,
+                _ => Default::default(),
             };
         }
         self.cl.finish()?;
@@ -576,7 +585,7 @@ impl ClPipeline {
             let (scale, flux) = self.bounce.cap(cl, bb, emitted)?;
             st.flux.push(flux);
             emitted = flux;
-            self.bounce.enqueue_emit(cl, bb, scale, None, ev)?;
+            self.bounce.enqueue_emit(cl, bb, scale, ev)?;
             self.bounce_transport(spec, p, ev)?;
             st.gathered += 1;
             if !(tail && i + 1 == gathers) {
@@ -627,24 +636,29 @@ impl ClPipeline {
         }
     }
 
-    /// Before the gather of an animated frame with bounces ([`crate::bounce::Feedback`]):
-    /// re-emits into the injected grid the flux the surfels read from the last frame's
-    /// grid, capped by what that grid was gathered from. Without feedback (the sequence's
-    /// first frame, or new surfels) the flux comes from a complete frame's bounces computed
-    /// first, on the injected light, in the frame's grid buffers (which the gather then
-    /// overwrites): the first bounce and the bounces after it gathered with
-    /// [`crate::bounce::gather_params`], so that the frame's own gather starts from every
-    /// bounce. The flux re-emitted, with that seed's statistics when it ran.
-    fn feed_back(
-        &self,
+    /// The bounces of an animated frame ([`crate::bounce::Feedback`]), after its gather:
+    /// the surfels' read of the last frame's grid (while the gather's sequence `goes_on`
+    /// and its surfels are these), capped by what that grid was gathered from, re-emitted
+    /// and gathered by the animated feedback gather ([`crate::bounce::feedback_params`],
+    /// a part of its rays a frame), added into the frame's grid; then the surfels' read of
+    /// the sum, kept for the next frame. Without feedback the read is of a complete
+    /// frame's bounces on this frame's first bounce (the sequence's first frame, complete),
+    /// computed in the frame's grid and put back. The twin: `cpu::frame`'s.
+    fn accumulate_bounces(
+        &mut self,
         specs: &[GridSpec],
         g: &GatherParams,
+        goes_on: bool,
         ev: &mut StageEvents,
-    ) -> Result<([f64; 3], Option<crate::bounce::BounceStats>)> {
+    ) -> Result<crate::bounce::BounceStats> {
         let (cl, b) = (&self.cl, self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?);
-        let c = &b.cascades[0];
+        let (c, spec) = (&b.cascades[0], &specs[0]);
         let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
-        let fb = b.gather_rec.as_ref().filter(|r| r.bufs.sequence_frame() > 0).and_then(|r| r.feedback.as_ref());
+        let fr = b.feedback_rec.as_ref().ok_or_else(|| Error::Config("bounces: no feedback records".into()))?;
+        let n = spec.cell_count();
+        let total = (&c.prop.out, c.band2.as_ref());
+        let injected = c.inject.download_counts(cl)?.totals().3;
+        let fb = b.gather_rec.as_ref().filter(|_| goes_on).and_then(|r| r.feedback.as_ref());
         let (scale, flux, seed) = match fb {
             Some(fb) => {
                 if !bb.surf.is_empty() {
@@ -654,38 +668,26 @@ impl ClPipeline {
                 (scale, flux, None)
             }
             None => {
-                let bg = crate::bounce::gather_params(g);
-                let r = b.bounce_rec.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
-                let total = (&c.prop.out, c.band2.as_ref());
-                let inputs = [(&c.prop.grids[0], &c.inject.occ, Some(&c.scene_occ))];
-                self.gather.enqueue(cl, specs, &inputs, &r.bufs, &bg, &[total], ev)?;
+                let saved = (&bb.total, bb.total2.as_ref());
+                copy_grid(total, saved, n)?;
                 let st = self.bounces(specs, &TransportParams::Gather(*g), ev)?;
                 self.bounce.enqueue_read(cl, bb, total, ev)?;
-                let injected = c.inject.download_counts(cl)?.totals().3;
                 let (scale, flux) = self.bounce.cap(cl, bb, crate::bounce::emitted_by(injected, &st))?;
+                copy_grid(saved, total, n)?;
                 (scale, flux, Some(st))
             }
         };
-        self.bounce.enqueue_emit(cl, bb, scale, Some(&c.prop.grids[0]), ev)?;
-        Ok((flux, seed))
-    }
-
-    /// After the gather of an animated frame with bounces that re-emitted `fed` W before
-    /// it ([`ClPipeline::feed_back`], with its seed's statistics): the surfels' read of
-    /// the frame's grid, kept for the next frame. The twin: `cpu::frame`'s.
-    fn accumulate_bounces(
-        &mut self,
-        (fed, seed): ([f64; 3], Option<crate::bounce::BounceStats>),
-        ev: &mut StageEvents,
-    ) -> Result<crate::bounce::BounceStats> {
-        let (cl, b) = (&self.cl, self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?);
-        let c = &b.cascades[0];
-        let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
-        let injected = c.inject.download_counts(cl)?.totals().3;
-        let emitted = std::array::from_fn(|ch| injected[ch] + fed[ch]);
-        self.bounce.enqueue_read(cl, bb, (&c.prop.out, c.band2.as_ref()), ev)?;
+        let first = ev.len();
+        self.bounce.enqueue_emit(cl, bb, scale, ev)?;
+        let inputs = [(&bb.light, &c.inject.occ, Some(&c.scene_occ))];
+        let bout = (&bb.out.0, bb.out.1.as_ref().filter(|_| fr.key.1.bands == 3));
+        self.gather.enqueue(cl, std::slice::from_ref(spec), &inputs, &fr.bufs, &fr.key.1, &[bout], ev)?;
+        self.add_bounce(total, bout, n, [1.0; 3], ev)?;
+        self.bounce.enqueue_read(cl, bb, total, ev)?;
+        ev.relabel_from(first, "bounce");
         let phi = if bb.surf.is_empty() { Vec::new() } else { cl.download(&bb.phi, bb.surf.len() * 3)? };
-        let st = seed.unwrap_or_else(|| crate::bounce::fed_stats(&bb.surf, fed));
+        let emitted = std::array::from_fn(|ch| injected[ch] + flux[ch]);
+        let st = seed.unwrap_or_else(|| crate::bounce::fed_stats(&bb.surf, flux));
         let r = b.gather_rec.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
         let table = if r.feedback.is_none() { Some(bb.surf.table.clone()) } else { None };
         let r = self.bufs.as_mut().and_then(|b| b.gather_rec.as_mut()).expect("checked above");
@@ -971,6 +973,19 @@ impl ClPipeline {
 }
 
 /// Enqueues a device-side copy of all of `src` into `dst`.
+/// Enqueues a copy of a grid of `n` cells (and its band 2, where both have one).
+fn copy_grid(
+    (a, a2): (&Buffer<f32>, Option<&Buffer<f32>>),
+    (b, b2): (&Buffer<f32>, Option<&Buffer<f32>>),
+    n: usize,
+) -> Result<()> {
+    a.copy(b, None, Some(n * 12)).enq().map_err(|e| Error::cl("copying a grid", e))?;
+    if let (Some(a2), Some(b2)) = (a2, b2) {
+        a2.copy(b2, None, Some(n * 15)).enq().map_err(|e| Error::cl("copying a grid's band 2", e))?;
+    }
+    Ok(())
+}
+
 fn copy(src: &Buffer<f32>, dst: &Buffer<f32>) -> Result<()> {
     src.copy(dst, None, None).enq().map_err(|e| Error::cl("copying a buffer", e))
 }

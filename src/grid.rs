@@ -175,8 +175,8 @@ pub struct BounceStats {
     /// See `surfels`.
     pub surfels_enclosed: usize,
     /// The animated mode's bounces ([`crate::bounce::Feedback`]): `flux` is what the
-    /// surfels re-emitted from the previous frame's grid into this frame's light, gathered
-    /// with it (no gather of its own: `gathered` 0).
+    /// surfels re-emitted from the previous frame's grid, gathered by this frame's part of
+    /// the feedback gather (`gathered` 1).
     pub from_previous_frame: bool,
 }
 

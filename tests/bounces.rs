@@ -164,12 +164,12 @@ fn the_animated_modes_bounces_are_the_twins_bit_for_bit() {
 
 on_each_device! {
     fn the_animated_modes_bounces_hold_the_complete_frames_light_and_follow_a_jump(device: Device) {
-        // Frame 0 gathers its light with a complete frame's bounces re-emitted into it;
-        // later frames re-emit the last frame's grid. A still light stays within 5 % of the
-        // complete frame's band 0 (the feedback's fixed point holds every bounce, the
-        // complete frame 3 and a tail: measured −2.9 % to +3.8 %); after a jump the grid
-        // settles (within 1 % of its value 10k frames on) in at most 4k frames, within 6 %
-        // of the complete frame of the new light (measured +5.1 %).
+        // Frame 0 re-emits the read of a complete frame's bounces; later frames re-emit the
+        // last frame's grid, each through the feedback gather. A still light stays within
+        // 5 % of the complete frame's band 0 (the feedback's fixed point holds every bounce,
+        // the complete frame 3 and a tail: measured +0.7 % to +3.4 %); after a jump the
+        // grid settles (within 1 % of its value 10k frames on) in at most 4k frames, within
+        // 6 % of the complete frame of the new light (measured +1.8 %).
         let scene = common::cornell();
         let jumped = common::moved(&scene, 0.3);
         let k = 4;

@@ -43,13 +43,6 @@ pub fn read(grid: &[f32], band2: &[f32], surf: &Surfels) -> Vec<f32> {
 /// padded SoA light grid (planes 0..11 of `pad`, halo zero).
 pub fn emit(phi: &[f32], scale: [f32; 3], surf: &Surfels, pad: &Padded) -> Vec<f32> {
     let mut cur = vec![0f32; 12 * pad.pc];
-    emit_into(phi, scale, surf, pad, &mut cur, false);
-    cur
-}
-
-/// `bounce_emit` into the padded light grid `cur` (planes 0..11, halo untouched), added to
-/// what it holds with `addto` (the animated mode's feedback), else replacing it.
-pub fn emit_into(phi: &[f32], scale: [f32; 3], surf: &Surfels, pad: &Padded, cur: &mut [f32], addto: bool) {
     let (nx, ny) = (pad.nx, pad.ny);
     let sums: Vec<[f32; 12]> = (0..nx * ny * pad.nz)
         .into_par_iter()
@@ -74,10 +67,10 @@ pub fn emit_into(phi: &[f32], scale: [f32; 3], surf: &Surfels, pad: &Padded, cur
         let (x, y, z) = (c % nx, (c / nx) % ny, c / (nx * ny));
         let p = pad.index(x, y, z);
         for q in 0..12 {
-            let v = &mut cur[q * pad.pc + p];
-            *v = if addto { *v + acc[q] } else { acc[q] };
+            cur[q * pad.pc + p] = acc[q];
         }
     }
+    cur
 }
 
 /// `bounce_add`: `total += add·scale` of each float's channel (`per` floats per channel).

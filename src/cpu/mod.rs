@@ -23,8 +23,9 @@ use std::time::Instant;
 pub struct FrameState {
     /// The probe hierarchy's grid, settings and state.
     pub probes: Option<gather::ProbeFrames>,
-    /// The animated mode's bounces, read from the last frame's grid.
-    pub feedback: Option<crate::bounce::Feedback>,
+    /// The animated mode's bounces: the read of the last frame's grid and the feedback
+    /// gather's state ([`crate::bounce::feedback_params`]).
+    pub feedback: (Option<crate::bounce::Feedback>, Option<gather::ProbeFrames>),
 }
 
 /// One frame on the CPU twin, stage by stage like [`crate::ClPipeline::frame`] (cascades
@@ -49,7 +50,7 @@ pub fn frame(
     let texels = rsm::render(tris, views, res);
     stage("rsm");
     let voff = p.vpl_offset();
-    let mut inj: Vec<_> = specs
+    let inj: Vec<_> = specs
         .iter()
         .map(|spec| {
             if atomic {
@@ -68,28 +69,9 @@ pub fn frame(
                 }
                 _ => None,
             };
-            // The animated mode's bounces: the last frame's feedback (when its sequence goes
-            // on and its surfels are these), else a complete frame's bounces on the injected
-            // light, re-emitted into the injected grid (`ClPipeline::feed_back`).
-            let mut fed = None;
-            if let (true, Some(surf), [spec], [o]) = (crate::bounce::accumulates(g), &surf, specs, &scene_occ[..]) {
-                let goes_on = matches!(&state.probes, Some((s, p, st)) if s == spec && p == g && st.frame > 0);
-                state.feedback = state.feedback.take().filter(|f| goes_on && f.table == surf.table);
-                let first = inj[0].counts.totals().3;
-                let (phi, emitted, seed) = match &state.feedback {
-                    Some(fb) => (fb.phi.clone(), fb.emitted, None),
-                    None => {
-                        let bg = crate::bounce::gather_params(g);
-                        let input = [(inj[0].cur.as_slice(), inj[0].occ.as_slice(), Some(o.as_slice()))];
-                        let (mut t, mut t2) = gather::gather(specs, &input, &bg)?.remove(0);
-                        let st = bounce_frame(spec, surf, (&inj[0].occ, o), first, g, (&mut t, &mut t2))?;
-                        (bounce::read(&t, &t2, surf), crate::bounce::emitted_by(first, &st), Some(st))
-                    }
-                };
-                let (scale, flux) = crate::bounce::received_cap(&phi, surf, emitted);
-                bounce::emit_into(&phi, scale, surf, &Padded::new(spec), &mut inj[0].cur, true);
-                fed = Some((flux, seed));
-            }
+            // The animated mode's feedback holds while the gather's sequence goes on.
+            let goes_on =
+                matches!((&state.probes, specs), (Some((s, p, st)), [spec]) if s == spec && p == g && st.frame > 0);
             stage("inject");
             let inputs: Vec<_> = inj
                 .iter()
@@ -106,17 +88,10 @@ pub fn frame(
                 };
                 let first = inj[0].counts.totals().3;
                 let total = (&mut out[0], &mut band2[0]);
-                bounces = match fed {
-                    Some((flux, seed)) => {
-                        let emitted = std::array::from_fn(|ch| first[ch] + flux[ch]);
-                        let phi = bounce::read(total.0, total.1, surf);
-                        match &mut state.feedback {
-                            Some(f) => (f.phi, f.emitted) = (phi, emitted),
-                            f => *f = Some(crate::bounce::Feedback { table: surf.table.clone(), phi, emitted }),
-                        }
-                        seed.unwrap_or_else(|| crate::bounce::fed_stats(surf, flux))
-                    }
-                    None => bounce_frame(spec, surf, (occ, *sop), first, g, total)?,
+                bounces = if crate::bounce::accumulates(g) {
+                    accumulate_bounces(spec, surf, (occ, *sop), first, g, goes_on, &mut state.feedback, total)?
+                } else {
+                    bounce_frame(spec, surf, (occ, *sop), first, g, total)?
                 };
                 stage("bounce");
             }
@@ -170,6 +145,45 @@ fn bounce_frame(
         Ok(gather::gather(std::slice::from_ref(spec), &[(light, occ, Some(sop))], &bg)?.remove(0))
     };
     bounce_series(spec, surf, first_flux, g.bounces, &mut transport, total)
+}
+
+/// The bounces of an animated frame `g` on grid `spec` (surfels `surf`, `first_flux` W
+/// injected, occluders `occ` and `sop`) after its gather into `total`: `feedback`, the
+/// last frame's read (while the sequence `goes_on` and the surfels are these), else the
+/// read of a complete frame's bounces on `total`, re-emitted and gathered by the animated
+/// feedback gather (its state in `feedback.1`), added; then the read of the sum is kept.
+/// The twin of `ClPipeline::accumulate_bounces`.
+#[allow(clippy::too_many_arguments)]
+fn accumulate_bounces(
+    spec: &GridSpec,
+    surf: &crate::bounce::Surfels,
+    (occ, sop): (&[f32], &[f32]),
+    first_flux: [f64; 3],
+    g: &crate::gather::GatherParams,
+    goes_on: bool,
+    feedback: &mut (Option<crate::bounce::Feedback>, Option<gather::ProbeFrames>),
+    (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
+) -> crate::Result<crate::bounce::BounceStats> {
+    let fb = feedback.0.take().filter(|f| goes_on && f.table == surf.table);
+    let (phi, emitted, seed) = match &fb {
+        Some(f) => (f.phi.clone(), f.emitted, None),
+        None => {
+            let (mut t, mut t2) = (total.clone(), total2.clone());
+            let st = bounce_frame(spec, surf, (occ, sop), first_flux, g, (&mut t, &mut t2))?;
+            (bounce::read(&t, &t2, surf), crate::bounce::emitted_by(first_flux, &st), Some(st))
+        }
+    };
+    let (scale, flux) = crate::bounce::received_cap(&phi, surf, emitted);
+    let light = bounce::emit(&phi, scale, surf, &Padded::new(spec));
+    let input = [(light.as_slice(), occ, Some(sop))];
+    let fp = crate::bounce::feedback_params(g);
+    let (l, l2) = gather::gather_frame(std::slice::from_ref(spec), &input, &fp, &mut feedback.1)?.remove(0);
+    bounce::add(total, &l, 4, [1.0; 3]);
+    bounce::add(total2, &l2, 5, [1.0; 3]);
+    let phi = bounce::read(total, total2, surf);
+    let emitted = std::array::from_fn(|ch| first_flux[ch] + flux[ch]);
+    feedback.0 = Some(crate::bounce::Feedback { table: surf.table.clone(), phi, emitted });
+    Ok(seed.unwrap_or_else(|| crate::bounce::fed_stats(surf, flux)))
 }
 
 /// The bounces after the first of a propagated frame `pp` on grid `spec` (re-emitted from

@@ -88,7 +88,8 @@ pub(crate) struct FrameArgs {
     /// every surface and gathered again), or all (the series to convergence: one more
     /// bounce and its geometric tail) [default: 1]. One grid, the gather or the directional
     /// propagation (each bounce propagated again); with --temporal
-    /// K > 1 only all, each frame re-emitting the last frame's grid (no extra gather).
+    /// K > 1 only all, each frame re-emitting the last frame's grid (a feedback gather
+    /// spread over the frames).
     #[arg(long, value_name = "N|all", default_value = "1", value_parser = lpv::Bounces::parse)]
     pub(crate) bounces: lpv::Bounces,
     /// The lab's settings (lpv::Tuning; their defaults are the product's), as

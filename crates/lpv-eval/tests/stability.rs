@@ -443,10 +443,10 @@ fn flicker_of_a_slowly_moving_light() {
     // All bounces (issue 27), against the path tracer's all-bounce frames. Complete frames
     // keep the flicker targets (measured here 0.804 / 0.618, 1.068 / 1.635, 1.016 / 2.209;
     // the full run 0.964 / 3.15, 0.718 / 1.19, 0.817 / 2.41). The animated mode with all
-    // bounces misses them (here 1.491 / 1.236, 8.246 / 9.54, 3.062 / 2.217; the full run
-    // 1.249 / 5.38, 2.731 / 17.8, 1.267 / 4.47): its feedback drifts toward a fixed point
-    // with bright concave corners while the light moves (decision 0025). Bounded here so
-    // that a change shows.
+    // bounces keeps the ratio target in the full run (1.191 / 4.20, 1.310 / 4.23, 1.194 /
+    // 3.45) but not its max-change ratio; this 20-frame run, 5× the motion per frame, is
+    // mostly its first 2k frames (here 1.520 / 1.657, 1.711 / 1.274, 3.183 / 3.301;
+    // decision 0025). Bounded here so that a change shows.
     for k in ["flicker_ratio_bounces_spot", "flicker_ratio_bounces_directional", "flicker_ratio_bounces_spot_rotating"]
     {
         assert!(
@@ -458,7 +458,7 @@ fn flicker_of_a_slowly_moving_light() {
     }
     for (k, bound) in [
         ("flicker_ratio_animated_bounces_spot", 2.0),
-        ("flicker_ratio_animated_bounces_directional", 10.0),
+        ("flicker_ratio_animated_bounces_directional", 2.5),
         ("flicker_ratio_animated_bounces_spot_rotating", 4.0),
     ] {
         let f = r(k);
