@@ -130,8 +130,7 @@ pub fn frame(
 /// `spec` (re-emitted from surfels `surf`, `first_flux` W injected) with occluders `occ`
 /// and scene occluders `sop`, added into its grid `total`
 /// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step. The animated
-/// mode's feedback ([`crate::bounce::Feedback`]) is `frame`'s, as in `ClPipeline`'s
-/// `feed_back` and `accumulate_bounces`.
+/// mode's feedback ([`crate::bounce::Feedback`]) is [`accumulate_bounces`]'.
 fn bounce_frame(
     spec: &GridSpec,
     surf: &crate::bounce::Surfels,
