@@ -1,6 +1,7 @@
 //! The bounces after the first (`Config::bounces`, `src/bounce.rs`, decision 0025): the
-//! twin against the kernels bit for bit, the geometric series of a closed box, and what
-//! refuses them. Their accuracy against the path tracer's bounces is measured by
+//! twin against the kernels bit for bit (gathered, propagated, the animated mode), the
+//! geometric series of a closed box, the animated mode after a jump, and what refuses
+//! them. Their accuracy against the path tracer's bounces is measured by
 //! `lpv report` (docs/ACCURACY.md).
 
 mod common;
