@@ -502,19 +502,16 @@ impl Config {
             let why = if self.transport == Transport::Corrected {
                 Some(
                     "--formulation corrected: its bounces gain energy (2.2–4.9× the path tracer's on the Cornell \
-                     box, decision 0025; the directional propagation and the gather re-emit)"
+                     box, decision 0025); use --formulation directional or the gather"
                         .to_string(),
                 )
             } else if self.cascades > 1 {
-                Some(format!("{} cascades: bounces re-emit into one grid", self.cascades))
+                Some(format!("{} cascades: bounces re-emit into one grid (--cascades 1)", self.cascades))
             } else {
                 None
             };
             if let Some(why) = why {
-                return Err(Error::Config(format!(
-                    "bounces {} with {why}; more than one bounce needs one grid",
-                    self.bounces.name()
-                )));
+                return Err(Error::Config(format!("bounces {} with {why}", self.bounces.name())));
             }
             if self.temporal > 1 && self.bounces != Bounces::All {
                 return Err(Error::Config(format!(
