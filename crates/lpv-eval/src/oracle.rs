@@ -298,11 +298,7 @@ pub fn oracle_json(o: &Oracle) -> String {
         ("noise", serde_json::to_value(o.noise).expect("noise serializes")),
     ];
     // More than one bounce: named (absent: one, the file of before).
-    let bounces = match o.bounces {
-        Bounces::N(1) => None,
-        Bounces::N(n) => Some(("bounces", serde_json::json!(n))),
-        Bounces::All => Some(("bounces", serde_json::json!("all"))),
-    };
+    let bounces = crate::reference::bounces_json(o.bounces).map(|b| ("bounces", b));
     let extra = extra.into_iter().chain(bounces);
     let mut s = body.to_string();
     for (k, v) in extra {

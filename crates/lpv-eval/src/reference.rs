@@ -351,6 +351,16 @@ pub fn render_reference_bounces(scene: &Scene, spp: u32, seed: u64, bounces: Bou
 pub const EXR_FILE: &str = "reference.exr";
 /// File name of the reference's tonemapped preview ([`crate::image`] exposure).
 pub const PNG_FILE: &str = "reference.png";
+/// The `bounces` value of `reference.json` and the oracle's `grid.json`: `N` or `"all"`;
+/// `None` for one bounce (the files of before have no key).
+pub fn bounces_json(bounces: Bounces) -> Option<serde_json::Value> {
+    match bounces {
+        Bounces::N(1) => None,
+        Bounces::N(n) => Some(serde_json::json!(n)),
+        Bounces::All => Some(serde_json::json!("all")),
+    }
+}
+
 /// The `units` string of `reference.json` and `render.json` for an image of `bounces`.
 pub fn units_of(bounces: Bounces) -> String {
     match bounces {
@@ -380,12 +390,8 @@ pub fn write_reference(r: &Reference, seed: u64, dir: &Path) -> Result<()> {
         "units": units,
         "exr": EXR_FILE,
     });
-    // One bounce: the file of before (no key); more: "bounces": N or "all".
-    if r.bounces != Bounces::N(1) {
-        json["bounces"] = match r.bounces {
-            Bounces::N(n) => serde_json::json!(n),
-            Bounces::All => serde_json::json!("all"),
-        };
+    if let Some(b) = bounces_json(r.bounces) {
+        json["bounces"] = b;
     }
     let path = dir.join(JSON_FILE);
     std::fs::write(&path, serde_json::to_string_pretty(&json).expect("JSON"))

@@ -237,13 +237,9 @@ fn bounce_suffix(bounces: Bounces) -> String {
     }
 }
 
-/// The `bounces` value of a reference or oracle JSON for `bounces` (absent for one).
+/// The `bounces` value a cached reference or oracle JSON has for `bounces` (null: absent).
 fn bounces_json(bounces: Bounces) -> serde_json::Value {
-    match bounces {
-        Bounces::N(1) => serde_json::Value::Null,
-        Bounces::N(n) => serde_json::json!(n),
-        Bounces::All => serde_json::json!("all"),
-    }
+    crate::reference::bounces_json(bounces).unwrap_or(serde_json::Value::Null)
 }
 
 /// Loads the cached reference of `dir/reference` (`reference_b{name}` with more than one
