@@ -7,10 +7,12 @@
 //! albedo × the irradiance that bounce `j`'s grid gives there, read exactly as the product
 //! reads a surface ([`crate::ShGrid::irradiance`] at [`crate::Transport::default_offset_cells`]
 //! along the normal, clamped, band 2 where the grid has it). The re-emitted light is
-//! injected as VPLs `(Φ/π)·lobe(n)` at [`crate::inject::VPL_OFFSET_GATHER`] (the same spread
-//! over up to 4 cells as `kernels/inject.cl`'s `vpl_spread`) into a light grid the gather
-//! transports with the first bounce's occluders; the frame's grid is the sum of the
-//! bounces. [`crate::Bounces::All`] gathers [`ALL_EXACT_BOUNCES`] bounces after the first and
+//! injected as VPLs `(Φ/π)·lobe(n)` at the transport's VPL offset
+//! ([`crate::inject::vpl_offset`]; the same spread over up to 4 cells as
+//! `kernels/inject.cl`'s `vpl_spread`) into a light grid the gather transports with the
+//! first bounce's occluders (the directional propagation: through the frame's geometry
+//! volume); the frame's grid is the sum of the bounces. The animated mode accumulates
+//! them over the frames instead ([`Feedback`]). [`crate::Bounces::All`] gathers [`ALL_EXACT_BOUNCES`] bounces after the first and
 //! adds the rest of the series as the geometric tail of the last one: it multiplies it by
 //! `1/(1 − r)`, `r` per channel the ratio of the flux the next bounce would re-emit to the
 //! flux the last one did (at most [`MAX_TAIL_RATIO`]).
