@@ -289,6 +289,21 @@ inline void load_direction(__global const float* t, __global const float* m, int
     }                                                 \
   } while (0)
 
+// The probe rays' copy of one pyramid level's packed records (kernels/probe_ray.cl): word
+// k of cell (x, y, z) of the level (dims dx, dy, dz; its first cell loff of the packed
+// records at rec + moff) at rows[rbase + k·rplane + (z·dy + y)·rx + ROW_PAD + x]; the rows
+// are rx = dx + 2·ROW_PAD cells long, ROW_PAD zero cells on either side (src/gather.rs
+// RayRows), so that the 16 lanes of a row's work-item load a word with one vload16.
+__kernel void gather_rows(__global const float* rec, uint moff, uint loff, int dx, int dy, int dz, __global float* rows,
+                          uint rbase, uint rplane, uint rx) {
+  int i = get_global_id(0);
+  if (i >= dx * dy * dz) return;
+  int x = i % dx, y = (i / dx) % dy, z = i / (dx * dy);
+  __global const uint* m = (__global const uint*)(rec + moff) + ((size_t)loff + i) * MARCH_WORDS;
+  __global uint* r = (__global uint*)rows + rbase + (size_t)(z * dy + y) * rx + ROW_PAD + x;
+  for (int k = 0; k < MARCH_WORDS; k++) r[(size_t)k * rplane] = m[k];
+}
+
 // The 16 words p[i.s0] … p[i.sf] (gather16's per-lane record loads).
 inline uint16 gw16(__global const uint* p, int16 i) {
   return (uint16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],

@@ -6,8 +6,8 @@
 // Probe level l holds one probe at the centre of every cell of pyramid level l (cells 2^l
 // level-0 cells wide). Its rays, along the direction table of level l (src/gather.rs
 // probe_directions: 4× the directions of level l − 1, each cell of that table split in
-// 4), march the packed records of level rl over the distances lo..hi from the probe
-// (level-0 cells), visiting a cell as the full march does (emission T·(a + b·cos⁺),
+// 4), march the packed records of level rl (their row copy, gather_rows; the march:
+// kernels/probe_ray.cl) over the distances lo..hi from the probe (level-0 cells), visiting a cell as the full march does (emission T·(a + b·cos⁺),
 // planes, attenuation). A cell crossed only in part there (the one holding the point at
 // lo > 0, the one the ray leaves past hi) counts by the fraction w of its crossing inside:
 // its volume emission and a plane's isotropic emission times w, its volume opacity α as
@@ -31,23 +31,24 @@
 // rays of this launch are those of every stride-th group of directions from phase (the
 // animated mode, Config::temporal; 0 and 1 otherwise), and every pstride-th block of 16
 // probes from pphase recomputes its paths to the coarser probes into paths (pstride 0:
-// none, read them); level 0 writes its share of the grid from float ooff of out (band 2
-// from float ooff2 of out2).
+// none, read them); rows from word rbase holds record level rl's row copy (word planes of
+// rplane words, rows of rx cells: src/gather.rs RayRows); level 0 writes its share of the
+// grid from float ooff of out (band 2 from float ooff2 of out2).
 
 #if LANES == 16
 #define PROBE_KERNEL gather_probes16
-#define PROBE_SEGMENT probe_segment16
+#define PROBE_RAY probe_ray16
 #define PROBE_PATH probe_path16
 #else
 #define PROBE_KERNEL gather_probes
-#define PROBE_SEGMENT probe_segment
+#define PROBE_RAY probe_ray
 #define PROBE_PATH probe_path
 #endif
 
 __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
                            uint lvl, uint rl, __global const float* dirs, uint ndir, float lo, float hi,
                            uint phase, uint stride, __global const uint* order, uint pphase, uint pstride,
-                           __global float* paths,
+                           __global float* paths, __global const float* rows, uint rbase, uint rplane, uint rx,
                            __global const float* fin, __global float* rout, __global float* out, __global float* out2,
                            uint ooff, uint ooff2) {
   __global const uint* mw = (__global const uint*)(rec + moff);
@@ -62,10 +63,20 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
   int n = min(LANES, np - p0);
   INTV xs = ps % pd.x, ys = (ps / pd.x) % pd.y, zs = ps / (pd.x * pd.y);
   float psize = (float)(1u << lvl), rsize = (float)(1u << rl);
-  int roff = (int)lofs[rl];
-  // The probes' centres (level-0 cells).
+  // The probes' centres (level-0 cells), their record cells and their place in them (the
+  // same for every probe: psize is a multiple of rsize).
   REALV ox = (CONVERT_REALV(xs) + 0.5f) * psize, oy = (CONVERT_REALV(ys) + 0.5f) * psize,
         oz = (CONVERT_REALV(zs) + 0.5f) * psize;
+  INTV kx = CONVERT_INTV(floor(ox / rsize)), ky = CONVERT_INTV(floor(oy / rsize)), kz = CONVERT_INTV(floor(oz / rsize));
+  float fo = 0.5f * psize - floor(0.5f * psize / rsize) * rsize;
+  // The rays' records (gather_rows) and how the lanes' cells lie in their rows (probe_ray's
+  // RAY_WORD): 16 probes in one row, or two runs of 8 probes each in one row, at every
+  // record cell (probes and records of one level) or every other one (records one level
+  // finer).
+  __global const uint* rw = (__global const uint*)rows + rbase;
+  int whole = LANES == 16 && n == LANES && p0 % pd.x + 16 <= pd.x;
+  int halves = LANES == 16 && n == LANES && p0 % pd.x + 8 <= pd.x && (p0 + 8) % pd.x + 8 <= pd.x;
+  int run = lvl == rl ? (whole ? 1 : halves ? 2 : 0) : lvl == rl + 1 && halves ? 3 : 0;
   // The 8 coarser probes around this one and their trilinear weights (gather_far's).
   int has_fin = fin != 0;
   int refresh = pstride != 0 && (uint)(p0 / 16) % pstride == pphase;
@@ -131,7 +142,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
     for (int k = 0; k < DIRECTION_FLOATS; k++) dd[k] = dirs[d * DIRECTION_FLOATS + k];
     REALV l[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
     float ux = dd[0], uy = dd[1], uz = dd[2];
-    REALV t = PROBE_SEGMENT(mw, roff, rd, rsize, ox, oy, oz, valid, ux, uy, uz, lo, lo, (REALV)(hi), l);
+    REALV t = PROBE_RAY(rw, (int)rplane, (int)rx, rd, rsize, kx, ky, kz, run, fo, fo, fo, valid, ux, uy, uz, lo, lo, hi, l);
     INTV tm = t != 0.0f;
     if (has_fin && ANY(tm)) {
       // The coarser level's far field along this direction: Σ w·seen·(v·F) / max(Σ
@@ -158,7 +169,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
     } else {
       // This probe's visibility along the ray: its transmittance up to lo.
       REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
-      REALV v = PROBE_SEGMENT(mw, roff, rd, rsize, ox, oy, oz, valid, ux, uy, uz, 0.0f, 0.0f, (REALV)(lo), lv);
+      REALV v = PROBE_RAY(rw, (int)rplane, (int)rx, rd, rsize, kx, ky, kz, run, fo, fo, fo, valid, ux, uy, uz, 0.0f, 0.0f, lo, lv);
       float w = dd[4];
       ra0 += (v * l[0]) * w;
       ra1 += (v * l[1]) * w;
@@ -197,5 +208,5 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
 }
 
 #undef PROBE_KERNEL
-#undef PROBE_SEGMENT
+#undef PROBE_RAY
 #undef PROBE_PATH

@@ -1,32 +1,38 @@
-// The probe hierarchy's segment march (kernels/gather_probes.cl), compiled after
-// kernels/lanes.cl for each LANES with two direction types: DIRV float (one direction
-// shared by the lanes: the probes' rays, as SEGMENT_FN probe_segment[16]) and DIRV REALV
-// (a direction per lane: the paths between probes, probe_path[16]); src/gather.rs
-// program_source. DIR_STEP: the step sign per axis; DIR_PICK(s, a, b): a where s > 0.
+// The probe hierarchy's paths between probes (kernels/gather_probes.cl: whether a probe
+// sees each of the coarser probes around it), compiled after kernels/lanes.cl for each
+// LANES (probe_path, probe_path16; src/gather.rs program_source): a direction per lane.
 // One ray per lane from (ox, oy, oz) along (ux, uy, uz) through the packed records at
 // mw + roff·MARCH_WORDS (dims rd, cells rsize level-0 cells wide): occluders over the
 // distances from..hi, light over lo..hi (from <= lo), a cell crossed in part counting by
 // the fraction of its crossing inside (volume opacity over from..hi, emission over
 // lo..hi; a plane where the ray crosses it there), from from = 0 the probe's own cell
 // emitting but not attenuating as a volume. Adds the light to l and returns the
-// transmittance at hi (0 where the ray died or left the grid). Twin: src/cpu/probes.rs
+// transmittance at hi (0 where the ray died or left the grid). The probes' own rays, one
+// direction for all lanes, march as kernels/probe_ray.cl. Twin: src/cpu/probes.rs
 // segment.
+#if LANES == 16
+#define SEGMENT_FN probe_path16
+#else
+#define SEGMENT_FN probe_path
+#endif
+// a where the step s is positive, else b.
+#define RAY_PICK(s, a, b) select((b), (a), (s) > (INTV)(0))
 inline REALV SEGMENT_FN(__global const uint* mw, int roff, int4 rd, float rsize, REALV ox, REALV oy, REALV oz, INTV valid,
-                        DIRV ux, DIRV uy, DIRV uz, float from, float lo, REALV hi, REALV* l) {
+                        REALV ux, REALV uy, REALV uz, float from, float lo, REALV hi, REALV* l) {
   const UINTV hi_mask = (UINTV)(0xFFFF0000u);
-  DIRI sx = DIR_STEP(ux), sy = DIR_STEP(uy), sz = DIR_STEP(uz);
-  DIRV ix = 1.0f / fmax(fabs(ux), 1e-12f), iy = 1.0f / fmax(fabs(uy), 1e-12f), iz = 1.0f / fmax(fabs(uz), 1e-12f);
-  DIRV uxx = ux * ux, uyy = uy * uy, uzz = uz * uz, uxy = ux * uy, uxz = ux * uz, uyz = uy * uz;
+  INTV sx = select((INTV)(-1), (INTV)(1), ux > 0.0f), sy = select((INTV)(-1), (INTV)(1), uy > 0.0f), sz = select((INTV)(-1), (INTV)(1), uz > 0.0f);
+  REALV ix = 1.0f / fmax(fabs(ux), 1e-12f), iy = 1.0f / fmax(fabs(uy), 1e-12f), iz = 1.0f / fmax(fabs(uz), 1e-12f);
+  REALV uxx = ux * ux, uyy = uy * uy, uzz = uz * uz, uxy = ux * uy, uxz = ux * uz, uyz = uy * uz;
   // The cell holding the ray's point at from, and the distances to its next boundaries.
   REALV qx = ox + from * ux, qy = oy + from * uy, qz = oz + from * uz;
   INTV cx = CONVERT_INTV(floor(qx / rsize)), cy = CONVERT_INTV(floor(qy / rsize)), cz = CONVERT_INTV(floor(qz / rsize));
   INTV act = valid & (cx >= (INTV)(0)) & (cx < (INTV)(rd.x)) & (cy >= (INTV)(0)) & (cy < (INTV)(rd.y)) &
              (cz >= (INTV)(0)) & (cz < (INTV)(rd.z));
-  REALV bx = DIR_PICK(sx, CONVERT_REALV(cx + 1) * rsize, CONVERT_REALV(cx) * rsize);
-  REALV by = DIR_PICK(sy, CONVERT_REALV(cy + 1) * rsize, CONVERT_REALV(cy) * rsize);
-  REALV bz = DIR_PICK(sz, CONVERT_REALV(cz + 1) * rsize, CONVERT_REALV(cz) * rsize);
+  REALV bx = RAY_PICK(sx, CONVERT_REALV(cx + 1) * rsize, CONVERT_REALV(cx) * rsize);
+  REALV by = RAY_PICK(sy, CONVERT_REALV(cy + 1) * rsize, CONVERT_REALV(cy) * rsize);
+  REALV bz = RAY_PICK(sz, CONVERT_REALV(cz + 1) * rsize, CONVERT_REALV(cz) * rsize);
   REALV tx = fabs(bx - ox) * ix, ty = fabs(by - oy) * iy, tz = fabs(bz - oz) * iz;
-  DIRV dtx = rsize * ix, dty = rsize * iy, dtz = rsize * iz;
+  REALV dtx = rsize * ix, dty = rsize * iy, dtz = rsize * iz;
   REALV t = (REALV)(1.0f), tout = (REALV)(0.0f);
   // Where the ray entered its cell: at from = 0 the probe's centre, else the last
   // boundary behind the point at from.
@@ -99,3 +105,5 @@ inline REALV SEGMENT_FN(__global const uint* mw, int roff, int4 rd, float rsize,
   return tout;
 }
 
+#undef SEGMENT_FN
+#undef RAY_PICK

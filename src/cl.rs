@@ -348,6 +348,16 @@ impl StageEvents {
         self.sum_by(|_, kernel| kernel)
     }
 
+    /// Device ms of every launch in order, named by kernel (`LPV_PROFILE=launches`).
+    pub fn millis_by_launch(&self) -> Result<Vec<(String, f64)>> {
+        let mut out = Vec::new();
+        for (i, (_, kernel, _)) in self.events.iter().enumerate() {
+            let one = StageEvents { events: vec![self.events[i].clone()] };
+            out.push((kernel.to_string(), one.sum_by(|_, k| k)?[0].1));
+        }
+        Ok(out)
+    }
+
     fn sum_by(&self, key: impl Fn(&'static str, &'static str) -> &'static str) -> Result<Vec<(String, f64)>> {
         let mut out: Vec<(String, f64)> = Vec::new();
         for (stage, kernel, ev) in &self.events {

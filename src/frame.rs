@@ -459,7 +459,8 @@ impl ClPipeline {
         let b = self.bufs.as_ref().expect("allocated above");
         let cl = &self.cl;
         if std::env::var_os("LPV_PROFILE").is_some() {
-            for (k, ms) in ev.millis_by_kernel()? {
+            let per_launch = std::env::var("LPV_PROFILE").is_ok_and(|v| v == "launches");
+            for (k, ms) in if per_launch { ev.millis_by_launch()? } else { ev.millis_by_kernel()? } {
                 eprintln!("profile: {k:<14} {ms:8.3} ms");
             }
         }

@@ -553,6 +553,49 @@ struct FarOut {
     slots: u32,
 }
 
+/// Cells of zero padding on either side of every row of the probe rays' record copy
+/// ([`RayRows`]): a work-item's 16 lanes span 16 cells of a row, so while one of them is
+/// inside the grid the others are at most 15 cells outside it.
+pub const RAY_ROW_PAD: usize = 16;
+
+/// Where `gather_rows` (kernels/gather.cl) copies one record level's packed words for the
+/// probe rays (kernels/probe_ray.cl): word k of cell (x, y, z) at
+/// `base + k·plane + (z·dims[1] + y)·row + RAY_ROW_PAD + x`, rows `row = dims[0] + 2·`
+/// [`RAY_ROW_PAD`] words long (the padding zero), so that the lanes of a row load each word
+/// contiguously.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RayRows {
+    /// The level's first cell in the packed records.
+    pub cells_from: usize,
+    /// The level's cells per axis.
+    pub dims: [usize; 3],
+    /// The level's first word in the copy.
+    pub base: usize,
+    /// Words per word plane of the level.
+    pub plane: usize,
+    /// Words per row.
+    pub row: usize,
+}
+
+impl RayRows {
+    /// The copies of record levels `levels` (their first cells and dims), one after the
+    /// other, and the words they take together.
+    pub fn layout(levels: &[(usize, [usize; 3])]) -> (Vec<RayRows>, usize) {
+        let mut base = 0;
+        let rows = levels
+            .iter()
+            .map(|&(cells_from, dims)| {
+                let row = dims[0] + 2 * RAY_ROW_PAD;
+                let plane = row * dims[1] * dims[2];
+                let r = RayRows { cells_from, dims, base, plane, row };
+                base += plane * MARCH_WORDS;
+                r
+            })
+            .collect();
+        (rows, base)
+    }
+}
+
 /// The gather's device buffers for one set of cascades and [`GatherParams`]
 /// ([`ClGather::buffers`]).
 pub(crate) struct GatherBuffers {
@@ -584,6 +627,9 @@ pub(crate) struct GatherBuffers {
     /// With the animated mode, per probe level the order its groups of directions are
     /// spread over the frames in ([`temporal_order`]); empty otherwise.
     probe_order: Vec<Buffer<u32>>,
+    /// With [`GatherParams::probes`], the probe rays' copy of the record levels they march
+    /// ([`PROBE_RECORD_LEVELS`]) and where each level lies in it.
+    ray_rows: Option<(Buffer<f32>, Vec<RayRows>)>,
 }
 
 impl GatherBuffers {
@@ -709,12 +755,31 @@ kernel_args! {
         pphase: u32,
         pstride: u32,
         paths: Option<&'a Buffer<f32>>,
+        rows: &'a Buffer<f32>,
+        rbase: u32,
+        rplane: u32,
+        rx: u32,
         fin: Option<&'a Buffer<f32>>,
         rout: Option<&'a Buffer<f32>>,
         out: Option<&'a Buffer<f32>>,
         out2: Option<&'a Buffer<f32>>,
         ooff: u32,
         ooff2: u32,
+    }
+}
+kernel_args! {
+    /// `gather_rows`: one record level's copy for the probe rays ([`RayRows`]).
+    struct RowsArgs<'a> {
+        rec: &'a Buffer<f32>,
+        moff: u32,
+        loff: u32,
+        dx: i32,
+        dy: i32,
+        dz: i32,
+        rows: &'a Buffer<f32>,
+        rbase: u32,
+        rplane: u32,
+        rx: u32,
     }
 }
 kernel_args! {
@@ -743,7 +808,7 @@ kernel_args! {
 /// The `#define`s of the gather's own constants that its kernels read
 /// (`kernels/gather.cl`, `kernels/gather_march.cl`): the switch distance, the merged far
 /// field's ramp ([`merge_ramp`]) and the scene occluders' weight and coverage gain
-/// ([`crate::voxel`]), each the f32 the twin uses.
+/// ([`crate::voxel`]), each the f32 the twin uses; then the rows' padding [`RAY_ROW_PAD`].
 pub fn cl_defines() -> String {
     let (start, inv_len) = merge_ramp(GATHER_SWITCH_CELLS as f32);
     [
@@ -756,6 +821,7 @@ pub fn cl_defines() -> String {
     ]
     .iter()
     .map(|(n, v)| format!("#define {n} {v:e}f\n"))
+    .chain([format!("#define ROW_PAD {RAY_ROW_PAD}\n")])
     .collect()
 }
 
@@ -765,14 +831,12 @@ pub fn cl_defines() -> String {
 /// probe per work-item) and `gather16` / `gather_probes16` (16 per work-item in float16
 /// lanes).
 fn program_source() -> String {
-    let segment = include_str!("../kernels/probe_segment.cl");
     let lanes = format!(
-        "{}{}\n{}\n{segment}\n{}\n{segment}\n{}{}{}",
+        "{}{}\n{}\n{}\n{}{}",
         include_str!("../kernels/lanes.cl"),
         include_str!("../kernels/gather_march.cl"),
-        SEGMENT_SHARED,
-        SEGMENT_PER_LANE,
-        SEGMENT_END,
+        include_str!("../kernels/probe_ray.cl"),
+        include_str!("../kernels/probe_segment.cl"),
         include_str!("../kernels/gather_probes.cl"),
         include_str!("../kernels/lanes_end.cl")
     );
@@ -782,18 +846,6 @@ fn program_source() -> String {
         include_str!("../kernels/gather.cl")
     )
 }
-
-/// `kernels/probe_segment.cl` with one direction for all lanes (`probe_segment[16]`).
-const SEGMENT_SHARED: &str = "#define DIRV float\n#define DIRI int\n#define DIR_STEP(u) ((u) > 0.0f ? 1 : -1)\n\
-     #define DIR_PICK(s, a, b) ((s) > 0 ? (a) : (b))\n#if LANES == 16\n#define SEGMENT_FN probe_segment16\n#else\n\
-     #define SEGMENT_FN probe_segment\n#endif\n";
-/// Then with a direction per lane (`probe_path[16]`).
-const SEGMENT_PER_LANE: &str = "#undef DIRV\n#undef DIRI\n#undef DIR_STEP\n#undef DIR_PICK\n#undef SEGMENT_FN\n\
-     #define DIRV REALV\n#define DIRI INTV\n#define DIR_STEP(u) select((INTV)(-1), (INTV)(1), (u) > 0.0f)\n\
-     #define DIR_PICK(s, a, b) select((b), (a), (s) > (INTV)(0))\n#if LANES == 16\n#define SEGMENT_FN probe_path16\n\
-     #else\n#define SEGMENT_FN probe_path\n#endif\n";
-/// Ends them.
-const SEGMENT_END: &str = "#undef DIRV\n#undef DIRI\n#undef DIR_STEP\n#undef DIR_PICK\n#undef SEGMENT_FN\n";
 
 /// Device side of the gather stage.
 pub(crate) struct ClGather {
@@ -805,6 +857,7 @@ pub(crate) struct ClGather {
     probes: Kernel,
     probes16: Kernel,
     probe_sum: Kernel,
+    rows: Kernel,
     far: Kernel,
     /// March with `gather16` (16 cells of a row per work-item,
     /// [`crate::KernelLayout::Lanes16`]) instead of `gather` (one cell); same results. Set by
@@ -824,6 +877,7 @@ impl ClGather {
             probes: cl.kernel::<ProbeArgs>(&p, "gather_probes")?,
             probes16: cl.kernel::<ProbeArgs>(&p, "gather_probes16")?,
             probe_sum: cl.kernel::<ProbeSumArgs>(&p, "gather_probe_sum")?,
+            rows: cl.kernel::<RowsArgs>(&p, "gather_rows")?,
             far: cl.kernel::<FarArgs>(&p, "gather_far")?,
             lanes: false,
         })
@@ -952,7 +1006,22 @@ impl ClGather {
                 }
             }
         }
+        let ray_rows = if g.probes {
+            let lv = layout.march(specs, 0);
+            let top = *PROBE_RECORD_LEVELS.iter().max().expect("probe levels") as usize;
+            let levels: Vec<_> = lv[..=top].iter().map(|l| (l.off, l.dims.map(|d| d as usize))).collect();
+            let (rows, words) = RayRows::layout(&levels);
+            if words > i32::MAX as usize {
+                return Err(crate::Error::Config(format!(
+                    "gather: {words} words of the probe rays' records do not fit the kernels' 32-bit indices"
+                )));
+            }
+            Some((cl.buffer::<f32>(words)?, rows))
+        } else {
+            None
+        };
         Ok(GatherBuffers {
+            ray_rows,
             rec,
             tables,
             dirs,
@@ -998,6 +1067,27 @@ impl ClGather {
         let (full, phase) = (frame == 0 || k == 1, (frame % k as u64) as u32);
         let part = if full { Schedule::ALL } else { Schedule { phase, stride: k, pphase: phase, pstride: k } };
         let cells = dims(0)?.iter().product::<usize>();
+        let (rows, ray_rows) = b
+            .ray_rows
+            .as_ref()
+            .ok_or_else(|| crate::Error::Config("gather: the probe rays' records missing".into()))?;
+        for r in ray_rows {
+            let n = r.dims.iter().product::<usize>();
+            let [dx, dy, dz] = r.dims.map(|d| d as i32);
+            let args = RowsArgs {
+                rec: &b.rec,
+                moff,
+                loff: r.cells_from as u32,
+                dx,
+                dy,
+                dz,
+                rows,
+                rbase: r.base as u32,
+                rplane: r.plane as u32,
+                rx: r.row as u32,
+            };
+            launch(cl, &self.rows, &[n], None, &args, "gather", ev)?;
+        }
         let level = |l: usize,
                      sched: Schedule,
                      dst: &Buffer<f32>,
@@ -1009,6 +1099,9 @@ impl ClGather {
             let [nx, ny, nz] = dims(l)?;
             let np = nx * ny * nz;
             let lo = if l == 0 { 0.0 } else { bounds[l - 1] };
+            let rr = ray_rows
+                .get(PROBE_RECORD_LEVELS[l] as usize)
+                .ok_or_else(|| crate::Error::Config("gather: a probe record level missing".into()))?;
             let (kern, gx, ls) =
                 if self.lanes { (&self.probes16, np.div_ceil(16), 1) } else { (&self.probes, np, local_size(np, 64)) };
             launch(
@@ -1033,6 +1126,10 @@ impl ClGather {
                     pphase: sched.pphase,
                     pstride: sched.pstride,
                     paths: b.probe_paths.get(l),
+                    rows,
+                    rbase: rr.base as u32,
+                    rplane: rr.plane as u32,
+                    rx: rr.row as u32,
                     fin: b.probes.get(l + 1).and_then(|p| p.2.as_ref()),
                     rout: rout.as_ref(),
                     out: (l == 0).then_some(dst),
@@ -1483,7 +1580,8 @@ mod tests {
             ("PROBE_VISIBILITY_FLOOR", crate::config::PROBE_VISIBILITY_FLOOR),
         ];
         let d = cl_defines();
-        assert_eq!(d.lines().count(), want.len(), "{d}");
+        assert_eq!(d.lines().count(), want.len() + 1, "{d}");
+        assert_eq!(d.lines().last(), Some(format!("#define ROW_PAD {RAY_ROW_PAD}").as_str()));
         for (line, (name, v)) in d.lines().zip(want) {
             let lit = line.strip_prefix(&format!("#define {name} ")).unwrap_or_else(|| panic!("{line:?}"));
             let got: f32 = lit.strip_suffix('f').expect("an f32 literal").parse().unwrap();
@@ -1493,7 +1591,11 @@ mod tests {
         let src = program_source();
         assert_eq!(src.matches("#define LANES").count(), 2);
         assert!(src.contains("__kernel void gather_prep(") && src.contains("__kernel void MARCH_KERNEL("));
-        assert!(src.contains("__kernel void PROBE_KERNEL(") && src.matches("inline REALV SEGMENT_FN(").count() == 4);
+        assert!(
+            src.contains("__kernel void PROBE_KERNEL(")
+                && src.matches("inline REALV SEGMENT_FN(").count() == 2
+                && src.matches("inline REALV PROBE_RAY_FN(").count() == 2
+        );
     }
 
     #[test]

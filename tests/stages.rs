@@ -321,3 +321,48 @@ fn an_atomic_frame_is_the_twins_bit_for_bit() {
     assert_bits("cornell", "atomic frame", &a.data, &b.data, 0);
     assert_eq!(a.stats.injected_flux, b.stats.injected_flux);
 }
+
+/// The probe rays load their records by rows (`gather_rows`, kernels/probe_ray.cl
+/// `RAY_WORD`): 16 consecutive cells of a row, two runs of 8 (consecutive, or every other
+/// cell where level 2's probes march level 1's records), or one load a lane. Grids whose
+/// rows give each way (the 20-cell grid above gives only the first and the last):
+/// 32 × 8 × 4 (level 0 and 1 whole rows, level 2's 8 × 2 × 1 probes every other cell in
+/// two runs), 16 × 8 × 4 (level 1's rows of 8: two runs), 24 × 8 × 8 (level 0's second
+/// work-item of a row: 8 cells, then 8 of the next row; level 1's rows of 12: one load a
+/// lane). Twin = OpenCL bit for bit, both layouts, 2 and 3 bands.
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn probe_rays_read_every_row_layout_as_the_twin() {
+    let mut cl = common::opencl();
+    let scene = common::cornell();
+    let (lo, hi) = scene.bounds();
+    let texels = cpu::rsm::render(&scene.triangles, &views_for_lights(&scene.lights, scene.bounds()), 128);
+    for dims in [[32, 8, 4], [16, 8, 4], [24, 8, 8]] {
+        // Cells that cover the box along every axis.
+        let cell = (0..3).map(|a| (hi[a] - lo[a]) / (dims[a] as f32 - 2.0)).fold(0f32, f32::max);
+        let spec = GridSpec::new(dims, lo - glam::Vec3::splat(cell), cell).unwrap();
+        let inj = cpu::inject::inject(&texels, &spec, &Padded::new(&spec), lpv::inject::VPL_OFFSET_GATHER);
+        let scene_occ = lpv::voxel::occluders(&scene.triangles, &spec);
+        for bands in [2, 3] {
+            let g = lpv::gather::GatherParams {
+                directions: 8,
+                levels: 3,
+                occlusion: true,
+                planar: lpv::sh::GATHER_PLANAR,
+                bands,
+                probes: true,
+                ..Default::default()
+            };
+            let (b, b2) =
+                cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
+            assert!(b.iter().any(|&v| v > 0.0), "{dims:?}: the gather must find light");
+            for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
+                cl.set_kernel_layout(march);
+                let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();
+                let what = format!("{dims:?} {bands} bands {march:?}");
+                assert_bits("cornell", &what, &a, &b, 0);
+                assert_bits("cornell", &format!("{what} band 2"), &a2, &b2, 0);
+            }
+        }
+    }
+}

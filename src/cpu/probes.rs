@@ -29,9 +29,11 @@ fn inside_fraction(tin: f32, te: f32, a: f32, b: f32) -> f32 {
     }
 }
 
-/// Mirrors the kernel's `probe_segment` of one lane: from probe centre `o` (level-0 cells)
-/// along unit `u` through the packed records of level `rec` (cells `size` level-0 cells
-/// wide, corner 0). Occluders count over the distances `from..hi` from the probe, light
+/// Mirrors the kernel's `probe_ray` (and `probe_segment`, which it equals where `from` is
+/// 0) of one lane: from probe centre `o` (level-0 cells) along unit `u` through the packed
+/// records of level `rec` (cells `size` level-0 cells wide, corner 0), stepping in cells
+/// relative to the record cell holding `o`, from the place of `o` in it (as the kernel's
+/// lanes share their steps). Occluders count over the distances `from..hi` from the probe, light
 /// over `lo..hi` (`from` ≤ `lo`). A cell the ray crosses only in part there counts by the
 /// fraction of its crossing inside: its volume opacity `α` as `α·w` (`w`: the part in
 /// `from..hi`), its volume emission and a plane's isotropic emission times `we` (the part
@@ -43,15 +45,20 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
     let dims = rec.dims;
     let step = u.map(|v| if v > 0.0 { 1 } else { -1 });
     let inv = u.map(|v| 1.0 / v.abs().max(1e-12));
-    let mut c: [i32; 3] = std::array::from_fn(|a| ((o[a] + from * u[a]) / size).floor() as i32);
+    // The probe's record cell k and its place f in it, then the cell d (relative to k)
+    // holding the point at `from`: the march runs in d, the cell is k + d.
+    let k: [i32; 3] = std::array::from_fn(|a| (o[a] / size).floor() as i32);
+    let f: [f32; 3] = std::array::from_fn(|a| o[a] - k[a] as f32 * size);
+    let mut d: [i32; 3] = std::array::from_fn(|a| ((f[a] + from * u[a]) / size).floor() as i32);
+    let cell = |d: &[i32; 3]| -> [i32; 3] { std::array::from_fn(|a| k[a] + d[a]) };
     let inside = |c: &[i32; 3]| (0..3).all(|a| c[a] >= 0 && c[a] < dims[a]);
     let mut s = Segment { light: [0.0; 3], t: 0.0, visits: 0 };
-    if !inside(&c) {
+    if !inside(&cell(&d)) {
         return s;
     }
     let mut tn: [f32; 3] = std::array::from_fn(|a| {
-        let b = if step[a] > 0 { (c[a] + 1) as f32 * size } else { c[a] as f32 * size };
-        (b - o[a]).abs() * inv[a]
+        let b = if step[a] > 0 { (d[a] + 1) as f32 * size } else { d[a] as f32 * size };
+        (b - f[a]).abs() * inv[a]
     });
     let dt = inv.map(|v| size * v);
     let (ux, uy, uz) = (u[0], u[1], u[2]);
@@ -66,6 +73,7 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
         let w = if cut_from || cut_hi { inside_fraction(tin, te, from, hi) } else { 1.0 };
         let we = if before || cut_hi { inside_fraction(tin, te, lo, hi) } else { 1.0 };
         s.visits += 1;
+        let c = cell(&d);
         let wo = (rec.off + ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as usize) * MARCH_WORDS;
         let wd = &words[wo..wo + MARCH_WORDS];
         let r = super::gather::unpack(wd);
@@ -83,7 +91,7 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
         if pc {
             let pn = [f32::from_bits(wd[12]), f32::from_bits(wd[13]), f32::from_bits(wd[14])];
             let un = ux * pn[0] + uy * pn[1] + uz * pn[2];
-            let cc: [f32; 3] = std::array::from_fn(|a| (c[a] as f32 + 0.5) * size - o[a]);
+            let cc: [f32; 3] = std::array::from_fn(|a| (d[a] as f32 + 0.5) * size - f[a]);
             let tc = (f32::from_bits(wd[11]) * size + (cc[0] * pn[0] + cc[1] * pn[1] + cc[2] * pn[2])) / un;
             let lower = if cut_from { from } else { tin - PLANE_SLACK };
             let upper = if cut_hi { hi } else { te + PLANE_SLACK };
@@ -112,9 +120,9 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
         own = false;
         let a = super::gather::nearest_axis(tn);
         tin = te;
-        c[a] += step[a];
+        d[a] += step[a];
         tn[a] += dt[a];
-        if !inside(&c) {
+        if !inside(&cell(&d)) {
             return s;
         }
     }
