@@ -22,8 +22,9 @@
 //   rout (levels > 0): per direction of the next finer level (pdirs: its table; each the
 //        parent of 4 consecutive directions of this level) the mean of its 4 children
 //        weighted by their band-0 weights (∝ solid angle), and this probe's visibility
-//        along it, the transmittance of its own ray there over 0..lo:
-//        [(probe·ndir/4 + d/4)·4 + (r, g, b, v)]; or
+//        along it, the transmittance of its own ray there over 0..lo, in planes of the
+//        level's probes: [((d/4)·4 + (r, g, b, v))·probes + probe] (so that 16 probes of a
+//        row read and write each as one vector; 16 floats of padding after them); or
 //   out (level 0): projected onto 2-band SH with the table's weights (12 floats per cell),
 //        and with out2 (a 3-band grid) band 2 into out2 (15 per cell, [ch·5 + k − 4]).
 // Arguments as the march's (rec, moff, lofs, ldims: the record pyramid of a single grid,
@@ -35,10 +36,44 @@
 // rplane words, rows of rx cells: src/gather.rs RayRows); level 0 writes its share of the
 // grid from float ooff of out (band 2 from float ooff2 of out2).
 
+#ifndef FAR_PATTERN_1
+// The offsets of 16 probes' coarser probes (the first of their 2 along x) from the first
+// lane's, for 16 probes of a row: away from both of its ends, at its start, at its end, at
+// both (at an end the coarser probes clamp). Where a work-item's are another, it loads per
+// lane (FAR_LANES).
+#define FAR_PATTERN_1 ((uint16)(0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 8))
+#define FAR_PATTERN_2 ((uint16)(0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7))
+#define FAR_PATTERN_3 ((uint16)(0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 7))
+#define FAR_PATTERN_4 ((uint16)(0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 6))
+#endif
+// Float c of direction d's slot of corner k's coarser probes, one load a lane.
+#define FAR_LANES(k, c) AS_REALV(LOADW(fwd + (size_t)(d * 4 + (c)) * fnp, fq[k]))
+// The coarser level's far field along direction d: Σ w·seen·(v·F) and Σ w·seen·v over the
+// 8 coarser probes around each lane (their slots hold v·F and v, each the mean over the 4
+// directions of the slot), into e0..e2 and wsum, LOAD(k, c) reading the slots.
+#define FAR_SUM(LOAD)                                                  \
+  for (int k = 0; k < 8; k++) {                                        \
+    INTV wm = fw[k] != 0.0f;                                           \
+    REALV g0 = LOAD(k, 0), g1 = LOAD(k, 1), g2 = LOAD(k, 2);           \
+    REALV wp = fw[k] * fs[k];                                          \
+    wsum = select(wsum, wsum + wp * LOAD(k, 3), wm);                   \
+    e0 = select(e0, e0 + wp * g0, wm);                                 \
+    e1 = select(e1, e1 + wp * g1, wm);                                 \
+    e2 = select(e2, e2 + wp * g2, wm);                                 \
+  }
+
 #if LANES == 16
 #define PROBE_KERNEL gather_probes16
 #define PROBE_RAY probe_ray16
 #define PROBE_PATH probe_path16
+// Float c of direction d's slot of corner k's coarser probes (fin: [slot·4 + c][probe])
+// where the lanes' coarser probes are one row from frow[k] at the offsets of a far_pattern
+// p: one vload16 and a constant shuffle (much cheaper on PoCL than a variable one).
+#define FAR_ROW(p, k, c) shuffle(vload16(0, fin + (size_t)(d * 4 + (c)) * fnp + frow[k]), FAR_PATTERN_##p)
+#define FAR_ROW1(k, c) FAR_ROW(1, k, c)
+#define FAR_ROW2(k, c) FAR_ROW(2, k, c)
+#define FAR_ROW3(k, c) FAR_ROW(3, k, c)
+#define FAR_ROW4(k, c) FAR_ROW(4, k, c)
 #else
 #define PROBE_KERNEL gather_probes
 #define PROBE_RAY probe_ray
@@ -82,8 +117,12 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
   int refresh = pstride != 0 && (uint)(p0 / 16) % pstride == pphase;
   INTV fq[8];
   REALV fw[8], fs[8];
+  // frun: the lanes' coarser probes are one row from frow[k], at FAR_PATTERN_<frun>'s
+  // offsets; 0: loaded per lane.
+  int frow[8], fnp = 0, frun = 0;
   if (has_fin) {
     int4 cd = ldims[lvl + 1];
+    fnp = cd.x * cd.y * cd.z;
     REALV px = clamp((CONVERT_REALV(xs) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.x - 1));
     REALV py = clamp((CONVERT_REALV(ys) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.y - 1));
     REALV pz = clamp((CONVERT_REALV(zs) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.z - 1));
@@ -92,12 +131,25 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
     INTV jz = max(min(CONVERT_INTV(floor(pz)), (INTV)(cd.z - 2)), (INTV)(0));
     REALV frx = clamp(px - CONVERT_REALV(jx), 0.0f, 1.0f), fry = clamp(py - CONVERT_REALV(jy), 0.0f, 1.0f),
           frz = clamp(pz - CONVERT_REALV(jz), 0.0f, 1.0f);
+#if LANES == 16
+    if (whole) {
+      UINTV fmask = AS_UINTV(jx - (INTV)(LANE0(jx)));
+      frun = all(fmask == FAR_PATTERN_1)   ? 1
+             : all(fmask == FAR_PATTERN_2) ? 2
+             : all(fmask == FAR_PATTERN_3) ? 3
+             : all(fmask == FAR_PATTERN_4) ? 4
+                                           : 0;
+    }
+#endif
     for (int k = 0; k < 8; k++) {
       int kx = k & 1, ky = (k >> 1) & 1, kz = k >> 2;
       REALV wx = kx == 1 ? frx : 1.0f - frx, wy = ky == 1 ? fry : 1.0f - fry, wz = kz == 1 ? frz : 1.0f - frz;
       fw[k] = wx * wy * wz;
       INTV qx = min(jx + kx, (INTV)(cd.x - 1)), qy = min(jy + ky, (INTV)(cd.y - 1)), qz = min(jz + kz, (INTV)(cd.z - 1));
-      fq[k] = select((INTV)(0), ((qz * cd.y + qy) * cd.x + qx) * (int)ndir, valid);
+      fq[k] = select((INTV)(0), (qz * cd.y + qy) * cd.x + qx, valid);
+      // With the lanes in one row, their coarser probes are in one row too, from jx's first
+      // (plus kx: qx = jx + kx, since jx <= cd.x − 2).
+      frow[k] = (LANE0(qz) * cd.y + LANE0(qy)) * cd.x + LANE0(jx) + kx;
       // Whether this probe sees that one: the transmittance of the straight path between
       // them through the grid's own records (no light).
       float cs = (float)(2u << lvl);
@@ -149,16 +201,17 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
       // w·seen·v, PROBE_VISIBILITY_FLOOR) over the 8 coarser probes (their slots hold v·F
       // and v, each the mean over the 4 directions of the slot), times the transmittance.
       REALV e0 = (REALV)(0.0f), e1 = (REALV)(0.0f), e2 = (REALV)(0.0f), wsum = (REALV)(0.0f);
-      for (int k = 0; k < 8; k++) {
-        INTV fi = (fq[k] + (int)d) * 4;
-        INTV wm = fw[k] != 0.0f;
-        REALV g0 = AS_REALV(LOADW(fwd, fi)), g1 = AS_REALV(LOADW(fwd, fi + 1)), g2 = AS_REALV(LOADW(fwd, fi + 2));
-        REALV wp = fw[k] * fs[k];
-        wsum = select(wsum, wsum + wp * AS_REALV(LOADW(fwd, fi + 3)), wm);
-        e0 = select(e0, e0 + wp * g0, wm);
-        e1 = select(e1, e1 + wp * g1, wm);
-        e2 = select(e2, e2 + wp * g2, wm);
+#if LANES == 16
+      switch (frun) {
+        case 1: FAR_SUM(FAR_ROW1) break;
+        case 2: FAR_SUM(FAR_ROW2) break;
+        case 3: FAR_SUM(FAR_ROW3) break;
+        case 4: FAR_SUM(FAR_ROW4) break;
+        default: FAR_SUM(FAR_LANES)
       }
+#else
+      FAR_SUM(FAR_LANES)
+#endif
       REALV norm = fmax(wsum, PROBE_VISIBILITY_FLOOR);
       l[0] = select(l[0], l[0] + t * (e0 / norm), tm);
       l[1] = select(l[1], l[1] + t * (e1 / norm), tm);
@@ -177,17 +230,17 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
       rv += v * w;
       ws += w;
       if ((d & 3u) == 3u) {
-        float t0[LANES], t1[LANES], t2[LANES], t3[LANES];
-        STOREV(ra0 / ws, t0);
-        STOREV(ra1 / ws, t1);
-        STOREV(ra2 / ws, t2);
-        STOREV(rv / ws, t3);
-        for (int i = 0; i < n; i++) {
-          size_t o = ((size_t)(p0 + i) * (ndir / 4) + d / 4) * 4;
-          rout[o] = t0[i];
-          rout[o + 1] = t1[i];
-          rout[o + 2] = t2[i];
-          rout[o + 3] = t3[i];
+        // The slot of the parent direction d / 4: 4 planes of this level's probes.
+        REALV o4[4] = {ra0 / ws, ra1 / ws, ra2 / ws, rv / ws};
+        for (int c = 0; c < 4; c++) {
+          __global float* dst = rout + (size_t)((d / 4) * 4 + c) * np + p0;
+          if (n == LANES) {
+            STOREV(o4[c], dst);
+          } else {
+            float tc[LANES];
+            STOREV(o4[c], tc);
+            for (int i = 0; i < n; i++) dst[i] = tc[i];
+          }
         }
         ra0 = ra1 = ra2 = rv = (REALV)(0.0f);
         ws = 0.0f;
@@ -210,3 +263,10 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
 #undef PROBE_KERNEL
 #undef PROBE_RAY
 #undef PROBE_PATH
+#undef FAR_ROW
+#undef FAR_ROW1
+#undef FAR_ROW2
+#undef FAR_ROW3
+#undef FAR_ROW4
+#undef FAR_LANES
+#undef FAR_SUM

@@ -6,10 +6,12 @@
 #undef LOADW
 #undef AS_REALV
 #undef AS_INTV
+#undef AS_UINTV
 #undef CONVERT_REALV
 #undef CONVERT_INTV
 #undef MTRUE
 #undef LANE_IDS
 #undef STOREV
 #undef LOADV
+#undef LANE0
 #undef NOT

@@ -22,12 +22,10 @@
    : run == 2 ? (uint16)(vload8(0, rw + (k)*rplane + b0), vload8(0, rw + (k)*rplane + b8))                 \
    : run == 3 ? (uint16)(vload16(0, rw + (k)*rplane + b0).even, vload16(0, rw + (k)*rplane + b8).even) \
               : gw16(rw + (k)*rplane, idx))
-#define RAY_LANE0(v) ((v).s0)
 #define RAY_LANE8(v) ((v).s8)
 #else
 #define PROBE_RAY_FN probe_ray
 #define RAY_WORD(k) (rw[(k)*rplane + idx])
-#define RAY_LANE0(v) (v)
 #define RAY_LANE8(v) (v)
 #endif
 inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, float rsize, INTV kx, INTV ky, INTV kz,
@@ -55,7 +53,7 @@ inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, 
   int first = 1, own = from <= 0.0f;
   // Each lane's record cell in the rows (gather_rows); the step's cells add to it.
   INTV base = (kz * rd.y + ky) * rx + ROW_PAD + kx;
-  int base0 = RAY_LANE0(base), base8 = RAY_LANE8(base);
+  int base0 = LANE0(base), base8 = RAY_LANE8(base);
   while (ANY(act)) {
     float te = fmin(fmin(tx, ty), tz);
     int cut_from = first && from > 0.0f, cut_hi = te >= hi, before = tin < lo;
@@ -134,5 +132,4 @@ inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, 
 }
 #undef PROBE_RAY_FN
 #undef RAY_WORD
-#undef RAY_LANE0
 #undef RAY_LANE8

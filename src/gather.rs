@@ -964,8 +964,9 @@ impl ClGather {
                 cl.upload(&buf, &t)?;
                 let nd = (t.len() / DIRECTION_FLOATS) as u32;
                 let far = if l > 0 {
+                    // 16 floats past the end: a row's vload16 may reach past the last probe.
                     let probes = lv[l].dims.iter().map(|&d| d as usize).product::<usize>();
-                    Some(cl.buffer::<f32>(probes * nd as usize / 4 * 4)?)
+                    Some(cl.buffer::<f32>(probes * nd as usize / 4 * 4 + 16)?)
                 } else {
                     None
                 };
