@@ -33,7 +33,8 @@
 // animated mode, Config::temporal; 0 and 1 otherwise), and every pstride-th block of 16
 // probes from pphase recomputes its paths to the coarser probes into paths (pstride 0:
 // none, read them); rows from word rbase holds record level rl's row copy (word planes of
-// rplane words, rows of rx cells: src/gather.rs RayRows); level 0 writes its share of the
+// rplane words, rows of rx cells: src/gather.rs RayRows), from word rbase0 level 0's (rplane0,
+// rx0: the paths'); level 0 writes its share of the
 // grid from float ooff of out (band 2 from float ooff2 of out2).
 
 #ifndef FAR_PATTERN_1
@@ -84,6 +85,7 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
                            uint lvl, uint rl, __global const float* dirs, uint ndir, float lo, float hi,
                            uint phase, uint stride, __global const uint* order, uint pphase, uint pstride,
                            __global float* paths, __global const float* rows, uint rbase, uint rplane, uint rx,
+                           uint rbase0, uint rplane0, uint rx0,
                            __global const float* fin, __global float* rout, __global float* out, __global float* out2,
                            uint ooff, uint ooff2) {
   __global const uint* mw = (__global const uint*)(rec + moff);
@@ -112,6 +114,13 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
   int whole = LANES == 16 && n == LANES && p0 % pd.x + 16 <= pd.x;
   int halves = LANES == 16 && n == LANES && p0 % pd.x + 8 <= pd.x && (p0 + 8) % pd.x + 8 <= pd.x;
   int run = lvl == rl ? (whole ? 1 : halves ? 2 : 0) : lvl == rl + 1 && halves ? 3 : 0;
+  // The paths march level 0's records (rows from word rbase0): the probes' cells there and
+  // their place in them, how the lanes lie in the rows (level 0: as the rays; level 1:
+  // every other cell), with the lanes one row (for their two directions, below).
+  __global const uint* rw0 = (__global const uint*)rows + rbase0;
+  INTV px0 = CONVERT_INTV(floor(ox)), py0 = CONVERT_INTV(floor(oy)), pz0 = CONVERT_INTV(floor(oz));
+  float po = 0.5f * psize - floor(0.5f * psize);
+  int prun = whole && lvl == 0;
   // The 8 coarser probes around this one and their trilinear weights (gather_far's).
   int has_fin = fin != 0;
   int refresh = pstride != 0 && (uint)(p0 / 16) % pstride == pphase;
@@ -158,8 +167,40 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
       REALV dl = sqrt(dx * dx + dy * dy + dz * dz);
       if (refresh) {
         REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
-        fs[k] = PROBE_PATH(mw, (int)lofs[0], ldims[0], 1.0f, ox, oy, oz, valid & (fw[k] != 0.0f), dx / dl, dy / dl,
-                           dz / dl, 0.0f, 0.0f, dl, lv);
+        INTV pm = valid & (fw[k] != 0.0f);
+#if LANES == 16
+        if (prun) {
+          // Along a row the paths to a corner take two directions, the odd probes' and the
+          // even ones' (others at the row's ends, where the coarser probes clamp): each
+          // direction is marched once for its lanes as a probe ray (the same steps, bit for
+          // bit), any left per lane.
+          float ax[LANES], ay[LANES], az[LANES], al[LANES];
+          STOREV(dx, ax);
+          STOREV(dy, ay);
+          STOREV(dz, az);
+          STOREV(dl, al);
+          const int firsts[4] = {1, 2, 0, LANES - 1};
+          INTV left = pm;
+          REALV tk = (REALV)(0.0f);
+          for (int c = 0; c < 4 && ANY(left); c++) {
+            int i = firsts[c];
+            INTV m = left & (dx == ax[i]) & (dy == ay[i]) & (dz == az[i]);
+            if (!ANY(m)) continue;
+            REALV ti = PROBE_RAY(rw0, (int)rplane0, (int)rx0, ldims[0], 1.0f, px0, py0, pz0, prun, po, po, po, m,
+                                 ax[i] / al[i], ay[i] / al[i], az[i] / al[i], 0.0f, 0.0f, al[i], lv);
+            tk = select(tk, ti, m);
+            left = left & NOT(m);
+          }
+          if (ANY(left))
+            tk = select(tk,
+                        PROBE_PATH(mw, (int)lofs[0], ldims[0], 1.0f, ox, oy, oz, left, dx / dl, dy / dl, dz / dl, 0.0f,
+                                   0.0f, dl, lv),
+                        left);
+          fs[k] = tk;
+        } else
+#endif
+          fs[k] = PROBE_PATH(mw, (int)lofs[0], ldims[0], 1.0f, ox, oy, oz, pm, dx / dl, dy / dl, dz / dl, 0.0f, 0.0f,
+                             dl, lv);
       }
     }
     // The paths' transmittances are kept per probe (paths: 8 floats per probe); the

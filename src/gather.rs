@@ -759,6 +759,9 @@ kernel_args! {
         rbase: u32,
         rplane: u32,
         rx: u32,
+        rbase0: u32,
+        rplane0: u32,
+        rx0: u32,
         fin: Option<&'a Buffer<f32>>,
         rout: Option<&'a Buffer<f32>>,
         out: Option<&'a Buffer<f32>>,
@@ -1103,6 +1106,7 @@ impl ClGather {
             let rr = ray_rows
                 .get(PROBE_RECORD_LEVELS[l] as usize)
                 .ok_or_else(|| crate::Error::Config("gather: a probe record level missing".into()))?;
+            let rr0 = ray_rows.first().ok_or_else(|| crate::Error::Config("gather: record level 0 missing".into()))?;
             let (kern, gx, ls) =
                 if self.lanes { (&self.probes16, np.div_ceil(16), 1) } else { (&self.probes, np, local_size(np, 64)) };
             launch(
@@ -1131,6 +1135,9 @@ impl ClGather {
                     rbase: rr.base as u32,
                     rplane: rr.plane as u32,
                     rx: rr.row as u32,
+                    rbase0: rr0.base as u32,
+                    rplane0: rr0.plane as u32,
+                    rx0: rr0.row as u32,
                     fin: b.probes.get(l + 1).and_then(|p| p.2.as_ref()),
                     rout: rout.as_ref(),
                     out: (l == 0).then_some(dst),

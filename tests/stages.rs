@@ -327,7 +327,8 @@ fn an_atomic_frame_is_the_twins_bit_for_bit() {
 /// cell where level 2's probes march level 1's records), or one load a lane; and the
 /// coarser probes' far field by rows too where the lanes are a row (kernels/
 /// gather_probes.cl `FAR_PATTERN_1..4`: a row's inside, its start, its end, both), else
-/// per lane. Grids whose rows give each way (the 20-cell grid above gives only a whole
+/// per lane; level 0's paths to the coarser probes as probe rays, one per direction of a
+/// row's lanes. Grids whose rows give each way (the 20-cell grid above gives only a whole
 /// row at its start and per-lane loads): 32 × 8 × 4 (level 0 and 1 whole rows, level 2's
 /// 8 × 2 × 1 probes every other cell in two runs; level 0's far field at a row's start and
 /// end, level 1's at both), 16 × 8 × 4 (level 1's rows of 8: two runs), 24 × 8 × 8 (level
