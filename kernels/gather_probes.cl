@@ -113,7 +113,8 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
   __global const uint* rw = (__global const uint*)rows + rbase;
   int whole = LANES == 16 && n == LANES && p0 % pd.x + 16 <= pd.x;
   int halves = LANES == 16 && n == LANES && p0 % pd.x + 8 <= pd.x && (p0 + 8) % pd.x + 8 <= pd.x;
-  int run = lvl == rl ? (whole ? 1 : halves ? 2 : 0) : lvl == rl + 1 && halves ? 3 : 0;
+  int quarters = LANES == 16 && n == LANES && pd.x % 4 == 0;
+  int run = lvl == rl ? (whole ? 1 : halves ? 2 : 0) : lvl == rl + 1 ? (halves ? 3 : quarters ? 4 : 0) : 0;
   // The paths march level 0's records (rows from word rbase0): the probes' cells there and
   // their place in them, how the lanes lie in the rows (level 0: as the rays; level 1:
   // every other cell), with the lanes one row (for their two directions, below).

@@ -16,17 +16,24 @@
 #define PROBE_RAY_FN probe_ray16
 // Word k of the lanes' cells, by how the lanes lie in the rows (run, gather_probes.cl):
 // 1: 16 consecutive cells of a row, one vload16; 2: two runs of 8 consecutive cells (lanes
-// 0–7 from b0, 8–15 from b8); 3: two runs of 8 cells every other cell; 0: one load a lane.
+// 0–7 from b0, 8–15 from b8); 3: two runs of 8 cells every other cell; 4: four runs of 4
+// cells every other cell (from b0, b4, b8, b12); 0: one load a lane.
 #define RAY_WORD(k)                                                                                        \
   (run == 1   ? vload16(0, rw + (k)*rplane + b0)                                                           \
    : run == 2 ? (uint16)(vload8(0, rw + (k)*rplane + b0), vload8(0, rw + (k)*rplane + b8))                 \
    : run == 3 ? (uint16)(vload16(0, rw + (k)*rplane + b0).even, vload16(0, rw + (k)*rplane + b8).even) \
+   : run == 4 ? (uint16)(vload8(0, rw + (k)*rplane + b0).even, vload8(0, rw + (k)*rplane + b4).even,     \
+                         vload8(0, rw + (k)*rplane + b8).even, vload8(0, rw + (k)*rplane + b12).even)    \
               : gw16(rw + (k)*rplane, idx))
 #define RAY_LANE8(v) ((v).s8)
+#define RAY_LANE4(v) ((v).s4)
+#define RAY_LANE12(v) ((v).sc)
 #else
 #define PROBE_RAY_FN probe_ray
 #define RAY_WORD(k) (rw[(k)*rplane + idx])
 #define RAY_LANE8(v) (v)
+#define RAY_LANE4(v) (v)
+#define RAY_LANE12(v) (v)
 #endif
 inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, float rsize, INTV kx, INTV ky, INTV kz,
                           int run, float fx, float fy, float fz, INTV valid, float ux, float uy, float uz, float from,
@@ -53,7 +60,7 @@ inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, 
   int first = 1, own = from <= 0.0f;
   // Each lane's record cell in the rows (gather_rows); the step's cells add to it.
   INTV base = (kz * rd.y + ky) * rx + ROW_PAD + kx;
-  int base0 = LANE0(base), base8 = RAY_LANE8(base);
+  int base0 = LANE0(base), base4 = RAY_LANE4(base), base8 = RAY_LANE8(base), base12 = RAY_LANE12(base);
   while (ANY(act)) {
     float te = fmin(fmin(tx, ty), tz);
     int cut_from = first && from > 0.0f, cut_hi = te >= hi, before = tin < lo;
@@ -63,7 +70,7 @@ inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, 
     if (cut_hi || before) we = len > 0.0f ? clamp((fmin(te, hi) - fmax(tin, lo)) / len, 0.0f, 1.0f) : 0.0f;
     int delta = (dz * rd.y + dy) * rx + dx;
     INTV idx = select((INTV)(0), base + delta, act);
-    int b0 = base0 + delta, b8 = base8 + delta;
+    int b0 = base0 + delta, b4 = base4 + delta, b8 = base8 + delta, b12 = base12 + delta;
     REALV r0 = AS_REALV(RAY_WORD(0)), r1 = AS_REALV(RAY_WORD(1)), r2 = AS_REALV(RAY_WORD(2));
     REALV r3 = AS_REALV(RAY_WORD(3)), r4 = AS_REALV(RAY_WORD(4)), r5 = AS_REALV(RAY_WORD(5));
     UINTV w3 = RAY_WORD(6), w4 = RAY_WORD(7), w5 = RAY_WORD(8), w6 = RAY_WORD(9), w7 = RAY_WORD(10);
@@ -133,3 +140,5 @@ inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, 
 #undef PROBE_RAY_FN
 #undef RAY_WORD
 #undef RAY_LANE8
+#undef RAY_LANE4
+#undef RAY_LANE12

@@ -324,7 +324,8 @@ fn an_atomic_frame_is_the_twins_bit_for_bit() {
 
 /// The probe rays load their records by rows (`gather_rows`, kernels/probe_ray.cl
 /// `RAY_WORD`): 16 consecutive cells of a row, two runs of 8 (consecutive, or every other
-/// cell where level 2's probes march level 1's records), or one load a lane; and the
+/// cell where level 2's probes march level 1's records), four runs of 4 (every other
+/// cell), or one load a lane; and the
 /// coarser probes' far field by rows too where the lanes are a row (kernels/
 /// gather_probes.cl `FAR_PATTERN_1..4`: a row's inside, its start, its end, both), else
 /// per lane; level 0's paths to the coarser probes as probe rays, one per direction of a
@@ -333,8 +334,9 @@ fn an_atomic_frame_is_the_twins_bit_for_bit() {
 /// 8 × 2 × 1 probes every other cell in two runs; level 0's far field at a row's start and
 /// end, level 1's at both), 16 × 8 × 4 (level 1's rows of 8: two runs), 24 × 8 × 8 (level
 /// 0's second work-item of a row: 8 cells, then 8 of the next row; level 1's rows of 12:
-/// one load a lane), 48 × 4 × 4 (level 0's far field inside a row). Twin = OpenCL bit for
-/// bit, both layouts, 2 and 3 bands.
+/// one load a lane), 48 × 4 × 4 (level 0's far field inside a row), 16 × 8 × 8 (level 2's
+/// rows of 4 probes: four runs every other cell). Twin = OpenCL bit for bit, both
+/// layouts, 2 and 3 bands.
 #[test]
 #[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn probe_rays_read_every_row_layout_as_the_twin() {
@@ -342,7 +344,7 @@ fn probe_rays_read_every_row_layout_as_the_twin() {
     let scene = common::cornell();
     let (lo, hi) = scene.bounds();
     let texels = cpu::rsm::render(&scene.triangles, &views_for_lights(&scene.lights, scene.bounds()), 128);
-    for dims in [[32, 8, 4], [16, 8, 4], [24, 8, 8], [48, 4, 4]] {
+    for dims in [[32, 8, 4], [16, 8, 4], [24, 8, 8], [48, 4, 4], [16, 8, 8]] {
         // Cells that cover the box along every axis.
         let cell = (0..3).map(|a| (hi[a] - lo[a]) / (dims[a] as f32 - 2.0)).fold(0f32, f32::max);
         let spec = GridSpec::new(dims, lo - glam::Vec3::splat(cell), cell).unwrap();
