@@ -37,3 +37,19 @@ __kernel void peak_gather(__global const float* t, uint mask, __global float16* 
   }
   out[get_global_id(0)] = (a0 + a1) + (a2 + a3);
 }
+
+// Row loads: 4 independent float16 vload16s per iteration at unaligned offsets of an
+// L1-resident table (mask + 1 floats, a power of 2, and 16 more), the ceiling of the probe
+// rays' record loads from their rows (kernels/probe_ray.cl RAY_WORD).
+__kernel void peak_rows(__global const float* t, uint mask, __global float16* out, int iters) {
+  uint base = (uint)get_global_id(0) * 31u;
+  float16 a0 = (float16)(0.0f), a1 = a0, a2 = a0, a3 = a0;
+  for (int k = 0; k < iters; k++) {
+    uint o = base + (uint)k * 1031u;
+    a0 += vload16(0, t + (o & mask));
+    a1 += vload16(0, t + ((o + 211u) & mask));
+    a2 += vload16(0, t + ((o + 433u) & mask));
+    a3 += vload16(0, t + ((o + 659u) & mask));
+  }
+  out[get_global_id(0)] = (a0 + a1) + (a2 + a3);
+}

@@ -23,8 +23,21 @@ kernel_args! {
     struct FmaArgs<'a> { out: &'a Buffer<f32>, a: f32, b: f32, iters: i32 }
 }
 kernel_args! {
-    /// `peak_gather`: float16 gathers from a small table.
+    /// `peak_gather` and `peak_rows`: float16 gathers or vload16s from a small table.
     struct GatherPeakArgs<'a> { t: &'a Buffer<f32>, mask: u32, out: &'a Buffer<f32>, iters: i32 }
+}
+
+/// This device's ceilings ([`ClPipeline::peaks`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Peaks {
+    /// GB/s of a float16 triad over 3 × 12 MiB.
+    pub triad_gbs: f64,
+    /// GFLOP/s of float16 FMA chains.
+    pub fma_gflops: f64,
+    /// G floats/s of float16 gathers from an L1-resident table.
+    pub gather_gfloats: f64,
+    /// G floats/s of unaligned vload16s from the same table.
+    pub row_gfloats: f64,
 }
 
 /// One cascade's (or the single grid's) injection and transport buffers.
@@ -812,29 +825,32 @@ impl ClPipeline {
     /// This device's ceilings: `(GB/s of a float16 triad over 3 × 12 MiB, GFLOP/s of
     /// float16 FMA chains)`, each the best of 6 runs.
     pub fn peak(&mut self) -> Result<(f64, f64)> {
-        let (gbs, gflops, _) = self.peaks()?;
-        Ok((gbs, gflops))
+        let p = self.peaks()?;
+        Ok((p.triad_gbs, p.fma_gflops))
     }
 
-    /// [`ClPipeline::peak`] and the gathered-load ceiling: G floats per second that float16
-    /// gathers (16 scalar-indexed loads each) read from an L1-resident 16 KiB table, best of
-    /// 6 — the bound of the gather march's per-field record loads.
-    pub fn peaks(&mut self) -> Result<(f64, f64, f64)> {
+    /// [`ClPipeline::peak`] and two load ceilings, G floats per second read from an
+    /// L1-resident 16 KiB table, best of 6: by float16 gathers (16 scalar-indexed loads
+    /// each) — the bound of per-lane record loads (the full march, the probes' per-lane
+    /// paths) — and by unaligned vload16s, the bound of the probe rays' row loads.
+    pub fn peaks(&mut self) -> Result<Peaks> {
         let cl = &self.cl;
         let p = cl.program("peak", include_str!("../kernels/peak.cl"))?;
-        let (triad, fma, gather) = (
+        let (triad, fma, gather, rows) = (
             cl.kernel::<TriadArgs>(&p, "peak_triad")?,
             cl.kernel::<FmaArgs>(&p, "peak_fma")?,
             cl.kernel::<GatherPeakArgs>(&p, "peak_gather")?,
+            cl.kernel::<GatherPeakArgs>(&p, "peak_rows")?,
         );
         let n16 = 12 * 1024 * 1024 / 64; // float16 elements per 12 MiB array
         let (a, bb, c) = (cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?, cl.buffer::<f32>(n16 * 16)?);
         let lanes = 8192usize;
         let iters = 4000i32;
         let out = cl.buffer::<f32>(lanes * 16)?;
-        let table = cl.buffer::<f32>(4096)?;
+        // 16 floats past the mask: a row load at the last offset reads that far.
+        let table = cl.buffer::<f32>(4096 + 16)?;
         let (glanes, giters) = (256usize, 2000i32);
-        let (mut gbs, mut gflops, mut gfloats) = (0f64, 0f64, 0f64);
+        let (mut gbs, mut gflops, mut gfloats, mut rfloats) = (0f64, 0f64, 0f64, 0f64);
         for _ in 0..6 {
             let mut ev = StageEvents::default();
             launch(cl, &triad, &[n16], Some(&[64]), &TriadArgs { a: &a, b: &bb, c: &c, s: 1.5 }, "triad", &mut ev)?;
@@ -848,14 +864,17 @@ impl ClPipeline {
                 "gather",
                 &mut ev,
             )?;
+            let args = GatherPeakArgs { t: &table, mask: 4095, out: &out, iters: giters };
+            launch(cl, &rows, &[glanes], Some(&[4]), &args, "rows", &mut ev)?;
             cl.finish()?;
             let ms = ev.millis()?;
             let t = |k: &str| ms.iter().find(|(n, _)| n == k).map(|(_, v)| *v).unwrap_or(f64::NAN);
             gbs = gbs.max(3.0 * (n16 * 64) as f64 / (t("triad") * 1e-3) / 1e9);
             gflops = gflops.max(2.0 * 16.0 * 8.0 * iters as f64 * lanes as f64 / (t("fma") * 1e-3) / 1e9);
             gfloats = gfloats.max(4.0 * 16.0 * giters as f64 * glanes as f64 / (t("gather") * 1e-3) / 1e9);
+            rfloats = rfloats.max(4.0 * 16.0 * giters as f64 * glanes as f64 / (t("rows") * 1e-3) / 1e9);
         }
-        Ok((gbs, gflops, gfloats))
+        Ok(Peaks { triad_gbs: gbs, fma_gflops: gflops, gather_gfloats: gfloats, row_gfloats: rfloats })
     }
 
     /// Runs only the RSM stage and reads its texels back.

@@ -49,7 +49,7 @@ pub mod voxel;
 
 pub use config::{Bounces, Config, Device, GridPlacement, Injection, KernelLayout, Quality, Transport, Tuning};
 pub use error::{Error, Result};
-pub use frame::{ClPipeline, FrameOutput, Stage, TransportParams};
+pub use frame::{ClPipeline, FrameOutput, Peaks, Stage, TransportParams};
 pub use gather::GatherParams;
 pub use grid::{GridSpec, ShGrid, Stats};
 pub use limits::{memory_estimate, MemoryEstimate, MAX_GRID_VALUE};

@@ -130,9 +130,14 @@ pub struct StageRow {
     #[serde(default)]
     pub visits: Option<f64>,
     /// The gather's record loads (`MARCH_WORDS` per visit) as a percentage of the measured
-    /// gathered-load rate, its own ceiling (gather rows only).
+    /// gathered-load rate, the ceiling of per-lane loads (gather rows only; above 100 %
+    /// where the loads are rows).
     #[serde(default)]
     pub pct_gather: Option<f64>,
+    /// The same loads as a percentage of the measured row-load rate, the ceiling of the
+    /// probe rays' loads from their rows (gather rows only).
+    #[serde(default)]
+    pub pct_rows: Option<f64>,
 }
 
 /// RSM and injection cost against RSM texels.
@@ -213,6 +218,11 @@ pub struct BenchReport {
     /// an L1-resident table), the ceiling of the gather march's record loads; its
     /// `gather` row's GB/s is 4 bytes per such load.
     pub peak_gather_gfloats: f64,
+    /// Peak row-load rate measured in the same run (G floats/s: unaligned float16 vload16s
+    /// from the same table), the ceiling of the probe rays' record loads (0 in reports
+    /// written before it was measured).
+    #[serde(default)]
+    pub peak_row_gfloats: f64,
     /// Grid cells along the longest axis, RSM resolution, steps, occlusion, formulation.
     pub config: serde_json::Value,
     /// OpenCL warm frames per median.
@@ -248,7 +258,8 @@ const SCALING_FRAMES: usize = 3;
 /// [`BenchReport::skipped`]) and returns its figures; [`BenchReport::table`] prints them.
 pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
     let mut cl = ClPipeline::new()?;
-    let (peak_gbs, peak_gflops, peak_gather_gfloats) = cl.peaks()?;
+    let peaks = cl.peaks()?;
+    let (peak_gbs, peak_gflops, peak_gather_gfloats) = (peaks.triad_gbs, peaks.fma_gflops, peaks.gather_gfloats);
     let base = config(Device::OpenCl, 32, 512);
     let mut report = BenchReport {
         device: cl.device_name().to_string(),
@@ -258,6 +269,7 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
         peak_gbs,
         peak_gflops,
         peak_gather_gfloats,
+        peak_row_gfloats: peaks.row_gfloats,
         config: serde_json::json!({
             "grid": 32, "rsm": base.rsm_resolution, "steps": base.steps, "occlusion": Tuning::default().occlusion,
             "formulation": base.transport.name(),
@@ -300,8 +312,9 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
             let gflops = flops.map(|f| f / (cl_ms * 1e-3) / 1e9);
             // Gather rows: their visits back out of the byte model, against the gathered-load rate.
             let visits = stage.starts_with("gather").then(|| bytes.map(|b| b / GATHER_BYTES_PER_VISIT)).flatten();
-            let pct_gather =
-                visits.map(|v| 100.0 * v * lpv::sh::MARCH_WORDS as f64 / (cl_ms * 1e-3) / (peak_gather_gfloats * 1e9));
+            let share =
+                |peak: f64| visits.map(|v| 100.0 * v * lpv::sh::MARCH_WORDS as f64 / (cl_ms * 1e-3) / (peak * 1e9));
+            let (pct_gather, pct_rows) = (share(peak_gather_gfloats), share(peaks.row_gfloats));
             report.rows.push(StageRow {
                 scene: short(path),
                 triangles: scene.triangles.len(),
@@ -315,6 +328,7 @@ pub fn run(scenes: &[PathBuf]) -> Result<BenchReport> {
                 pct_flops: gflops.map(|g| 100.0 * g / peak_gflops),
                 visits,
                 pct_gather,
+                pct_rows,
             });
         };
         // Models: RSM resolve writes 48 B and reads 8 B per texel; injection reads 48 B per
@@ -449,13 +463,13 @@ impl BenchReport {
     pub fn stage_table_markdown(&self) -> String {
         let mut s = String::from(
             "| scene | tris | stage | OpenCL ms | CPU twin ms | CPU/CL | GB/s | % BW | GFLOP/s | % FLOP | M visits \
-             | % gather ceiling |\n",
+             | % gather ceiling | % row ceiling |\n",
         );
-        s += "|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+        s += "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
         let f = |v: Option<f64>, p: usize| v.map_or("—".to_string(), |x| format!("{x:.p$}"));
         for r in &self.rows {
             s += &format!(
-                "| {} | {} | {} | {:.3} | {:.3} | {:.1} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {:.3} | {:.3} | {:.1} | {} | {} | {} | {} | {} | {} | {} |\n",
                 r.scene,
                 r.triangles,
                 r.stage,
@@ -467,7 +481,8 @@ impl BenchReport {
                 f(r.gflops, 1),
                 f(r.pct_flops, 0),
                 f(r.visits.map(|v| v / 1e6), 2),
-                f(r.pct_gather, 0)
+                f(r.pct_gather, 0),
+                f(r.pct_rows, 0)
             );
         }
         s
@@ -481,12 +496,14 @@ impl BenchReport {
         let _ = writeln!(
             s,
             "device: {} — peak measured now: {:.1} GB/s (float16 triad, 3×12 MiB), {:.0} GFLOP/s (float16 FMA), \
-             {:.1} G gathered floats/s ({:.1} GB/s; float16 gathers, L1)",
+             {:.1} G gathered floats/s ({:.1} GB/s; float16 gathers, L1), {:.1} G row-loaded floats/s \
+             (vload16, L1)",
             self.device,
             self.peak_gbs,
             self.peak_gflops,
             self.peak_gather_gfloats,
-            4.0 * self.peak_gather_gfloats
+            4.0 * self.peak_gather_gfloats,
+            self.peak_row_gfloats
         );
         let _ = writeln!(s, "host: {} ({} threads), {}", self.host_cpu, self.host_threads, self.date);
         let _ = writeln!(

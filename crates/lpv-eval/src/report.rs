@@ -333,9 +333,10 @@ fn sweep_front(rows: &[crate::sweep::SweepRow]) -> String {
 /// The benchmark's device, host, configuration and this machine's ceilings.
 fn bench_device(b: &super::bench::BenchReport) -> String {
     format!(
-        "| device | host | OpenCL frames | CPU-twin frames | triad GB/s | FMA GFLOP/s | gathered G floats/s |\n\
-         |---|---|---|---|---|---|---|\n\
-         | {} | {} ({} threads) | median of {} | median of {} | {:.1} | {:.0} | {:.1} |\n",
+        "| device | host | OpenCL frames | CPU-twin frames | triad GB/s | FMA GFLOP/s | gathered G floats/s \
+         | row-loaded G floats/s |\n\
+         |---|---|---|---|---|---|---|---|\n\
+         | {} | {} ({} threads) | median of {} | median of {} | {:.1} | {:.0} | {:.1} | {:.1} |\n",
         b.device,
         b.host_cpu,
         b.host_threads,
@@ -343,7 +344,8 @@ fn bench_device(b: &super::bench::BenchReport) -> String {
         b.cpu_frames,
         b.peak_gbs,
         b.peak_gflops,
-        b.peak_gather_gfloats
+        b.peak_gather_gfloats,
+        b.peak_row_gfloats
     )
 }
 
