@@ -289,6 +289,12 @@ inline void load_direction(__global const float* t, __global const float* m, int
     }                                                 \
   } while (0)
 
+// The 16 words p[i.s0] … p[i.sf] (gather16's per-lane record loads).
+inline uint16 gw16(__global const uint* p, int16 i) {
+  return (uint16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
+                  p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
+}
+
 // The probe rays' copy of one pyramid level's packed records (kernels/probe_ray.cl): word
 // k of cell (x, y, z) of the level (dims dx, dy, dz; its first cell loff of the packed
 // records at rec + moff) at rows[rbase + k·rplane + (z·dy + y)·rx + ROW_PAD + x]; the rows
@@ -296,18 +302,23 @@ inline void load_direction(__global const float* t, __global const float* m, int
 // RayRows), so that the 16 lanes of a row's work-item load a word with one vload16.
 __kernel void gather_rows(__global const float* rec, uint moff, uint loff, int dx, int dy, int dz, __global float* rows,
                           uint rbase, uint rplane, uint rx) {
-  int i = get_global_id(0);
-  if (i >= dx * dy * dz) return;
-  int x = i % dx, y = (i / dx) % dy, z = i / (dx * dy);
-  __global const uint* m = (__global const uint*)(rec + moff) + ((size_t)loff + i) * MARCH_WORDS;
-  __global uint* r = (__global uint*)rows + rbase + (size_t)(z * dy + y) * rx + ROW_PAD + x;
-  for (int k = 0; k < MARCH_WORDS; k++) r[(size_t)k * rplane] = m[k];
-}
-
-// The 16 words p[i.s0] … p[i.sf] (gather16's per-lane record loads).
-inline uint16 gw16(__global const uint* p, int16 i) {
-  return (uint16)(p[i.s0], p[i.s1], p[i.s2], p[i.s3], p[i.s4], p[i.s5], p[i.s6], p[i.s7], p[i.s8], p[i.s9], p[i.sa],
-                  p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
+  int i0 = get_global_id(0) * 16;
+  int n = dx * dy * dz;
+  if (i0 >= n) return;
+  __global const uint* m = (__global const uint*)(rec + moff);
+  if (dx % 16 == 0) {
+    // 16 cells of one row: each word plane's 16 words stored at once.
+    int x = i0 % dx, y = (i0 / dx) % dy, z = i0 / (dx * dy);
+    __global uint* r = (__global uint*)rows + rbase + (size_t)(z * dy + y) * rx + ROW_PAD + x;
+    int16 idx = ((int16)(loff + i0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)) * MARCH_WORDS;
+    for (int k = 0; k < MARCH_WORDS; k++) vstore16(gw16(m + k, idx), 0, r + (size_t)k * rplane);
+    return;
+  }
+  for (int i = i0; i < min(i0 + 16, n); i++) {
+    int x = i % dx, y = (i / dx) % dy, z = i / (dx * dy);
+    __global uint* r = (__global uint*)rows + rbase + (size_t)(z * dy + y) * rx + ROW_PAD + x;
+    for (int k = 0; k < MARCH_WORDS; k++) r[(size_t)k * rplane] = m[((size_t)loff + i) * MARCH_WORDS + k];
+  }
 }
 
 // The animated mode's grid (Config::temporal; src/gather.rs enqueue_probes): the sum of

@@ -1090,7 +1090,7 @@ impl ClGather {
                 rplane: r.plane as u32,
                 rx: r.row as u32,
             };
-            launch(cl, &self.rows, &[n], None, &args, "gather", ev)?;
+            launch(cl, &self.rows, &[n.div_ceil(16)], None, &args, "gather", ev)?;
         }
         let level = |l: usize,
                      sched: Schedule,
