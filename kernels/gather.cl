@@ -322,13 +322,22 @@ __kernel void gather_rows(__global const float* rec, uint moff, uint loff, int d
 }
 
 // The animated mode's grid (Config::temporal; src/gather.rs enqueue_probes): the sum of
-// its k partial grids of n floats each, in order (twin: src/cpu/probes.rs sum_parts).
+// its k partial grids of n floats each, in order (twin: src/cpu/probes.rs sum_parts),
+// 16 floats per work-item (vload16; the last work-item's tail one at a time).
 __kernel void gather_probe_sum(__global const float* parts, uint k, uint n, __global float* out) {
-  uint i = get_global_id(0);
+  uint i = get_global_id(0) * 16;
   if (i >= n) return;
-  float s = 0.0f;
-  for (uint j = 0; j < k; j++) s += parts[(size_t)j * n + i];
-  out[i] = s;
+  if (i + 16 <= n) {
+    float16 s = (float16)(0.0f);
+    for (uint j = 0; j < k; j++) s += vload16(0, parts + (size_t)j * n + i);
+    vstore16(s, 0, out + i);
+    return;
+  }
+  for (; i < n; i++) {
+    float s = 0.0f;
+    for (uint j = 0; j < k; j++) s += parts[(size_t)j * n + i];
+    out[i] = s;
+  }
 }
 
 // ---------------------------------------------------------------------------------------

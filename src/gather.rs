@@ -1168,11 +1168,12 @@ impl ClGather {
                     level(0, sched, parts, b.probe_parts2.as_ref(), offs, ev)?;
                 }
                 let n = cells * 12;
-                launch(cl, &self.probe_sum, &[n], None, &ProbeSumArgs { parts, k, n: n as u32, out }, "gather", ev)?;
+                let args = ProbeSumArgs { parts, k, n: n as u32, out };
+                launch(cl, &self.probe_sum, &[n.div_ceil(16)], None, &args, "gather", ev)?;
                 if let (Some(parts), Some(out)) = (&b.probe_parts2, out2) {
                     let n = cells * 15;
                     let args = ProbeSumArgs { parts, k, n: n as u32, out };
-                    launch(cl, &self.probe_sum, &[n], None, &args, "gather", ev)?;
+                    launch(cl, &self.probe_sum, &[n.div_ceil(16)], None, &args, "gather", ev)?;
                 }
             }
         }
