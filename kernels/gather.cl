@@ -295,29 +295,59 @@ inline uint16 gw16(__global const uint* p, int16 i) {
                   p[i.sb], p[i.sc], p[i.sd], p[i.se], p[i.sf]);
 }
 
-// The probe rays' copy of one pyramid level's packed records (kernels/probe_ray.cl): word
-// k of cell (x, y, z) of the level (dims dx, dy, dz; its first cell loff of the packed
-// records at rec + moff) at rows[rbase + k·rplane + (z·dy + y)·rx + ROW_PAD + x]; the rows
-// are rx = dx + 2·ROW_PAD cells long, ROW_PAD zero cells on either side (src/gather.rs
-// RayRows), so that the 16 lanes of a row's work-item load a word with one vload16.
-__kernel void gather_rows(__global const float* rec, uint moff, uint loff, int dx, int dy, int dz, __global float* rows,
-                          uint rbase, uint rplane, uint rx) {
-  int i0 = get_global_id(0) * 16;
-  int n = dx * dy * dz;
+// The probe rays' copy of one pyramid level's packed records (kernels/probe_ray.cl) in the
+// lanes' frame of axis ax (src/gather.rs row_axis, record_to_lanes: the grid's axes turned
+// cyclically so that ax comes first; the lobe direction, opacity tensor and plane normal
+// turned with them, bit-exact): word k of the cell at (x, y, z) of that frame (dims ld, the
+// level's dims dx, dy, dz turned; its first cell loff of the packed records at rec + moff)
+// at rows[rbase + k·rplane + (z·ld.y + y)·rx + ROW_PAD + x]; the rows are rx = ld.x +
+// 2·ROW_PAD cells long, ROW_PAD zero cells on either side (src/gather.rs RayRows), so that
+// the 16 lanes of a row's work-item load a word with one vload16. 16 cells of the frame per
+// work-item, each word plane stored with one vstore16 where they are one row.
+__kernel void gather_rows(__global const float* rec, uint moff, uint loff, int dx, int dy, int dz, uint ax,
+                          __global float* rows, uint rbase, uint rplane, uint rx) {
+  int d3[3] = {dx, dy, dz};
+  int p[3] = {(int)ax, (int)(ax + 1) % 3, (int)(ax + 2) % 3};
+  int lx = d3[p[0]], ly = d3[p[1]], lz = d3[p[2]];
+  int i0 = get_global_id(0) * 16, n = dx * dy * dz;
   if (i0 >= n) return;
+  int16 li = (int16)(i0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  int16 valid = li < (int16)(n);
+  li = select((int16)(0), li, valid);
+  // Each lane's cell in the lanes' frame, then in the grid's.
+  int16 c[3] = {li % lx, (li / lx) % ly, li / (lx * ly)}, g[3];
+  for (int a = 0; a < 3; a++) g[p[a]] = c[a];
+  int16 idx = ((int16)(loff) + (g[2] * dy + g[1]) * dx + g[0]) * MARCH_WORDS;
   __global const uint* m = (__global const uint*)(rec + moff);
-  if (dx % 16 == 0) {
-    // 16 cells of one row: each word plane's 16 words stored at once.
-    int x = i0 % dx, y = (i0 / dx) % dy, z = i0 / (dx * dy);
-    __global uint* r = (__global uint*)rows + rbase + (size_t)(z * dy + y) * rx + ROW_PAD + x;
-    int16 idx = ((int16)(loff + i0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)) * MARCH_WORDS;
-    for (int k = 0; k < MARCH_WORDS; k++) vstore16(gw16(m + k, idx), 0, r + (size_t)k * rplane);
+  uint16 w[MARCH_WORDS], h[10], t[10];
+  for (int k = 0; k < MARCH_WORDS; k++) w[k] = gw16(m + k, idx);
+  // The halves of words 6..10 (d, M's diagonal, xy xz yz, the plane flag), turned.
+  for (int q = 0; q < 10; q++) h[q] = (w[6 + q / 2] >> (uint16)(16 * (q % 2))) & (uint16)(0xFFFFu);
+  for (int a = 0; a < 3; a++) {
+    t[a] = h[p[a]];
+    t[3 + a] = h[3 + p[a]];
+  }
+  t[6] = h[5 + p[0] + p[1]];
+  t[7] = h[5 + p[0] + p[2]];
+  t[8] = h[5 + p[1] + p[2]];
+  t[9] = h[9];
+  uint16 o[MARCH_WORDS];
+  for (int k = 0; k < 6; k++) o[k] = w[k];
+  for (int k = 0; k < 5; k++) o[6 + k] = t[2 * k] | (t[2 * k + 1] << (uint16)(16));
+  o[11] = w[11];
+  for (int a = 0; a < 3; a++) o[12 + a] = w[12 + p[a]];
+  __global uint* r = (__global uint*)rows + rbase;
+  int16 at = (c[2] * ly + c[1]) * (int)rx + ROW_PAD + c[0];
+  if (i0 + 16 <= n && i0 % lx + 16 <= lx) {
+    for (int k = 0; k < MARCH_WORDS; k++) vstore16(o[k], 0, r + (size_t)k * rplane + at.s0);
     return;
   }
-  for (int i = i0; i < min(i0 + 16, n); i++) {
-    int x = i % dx, y = (i / dx) % dy, z = i / (dx * dy);
-    __global uint* r = (__global uint*)rows + rbase + (size_t)(z * dy + y) * rx + ROW_PAD + x;
-    for (int k = 0; k < MARCH_WORDS; k++) r[(size_t)k * rplane] = m[((size_t)loff + i) * MARCH_WORDS + k];
+  int ats[16];
+  vstore16(at, 0, ats);
+  for (int k = 0; k < MARCH_WORDS; k++) {
+    uint ok[16];
+    vstore16(o[k], 0, ok);
+    for (int l = 0; l < 16 && i0 + l < n; l++) r[(size_t)k * rplane + ats[l]] = ok[l];
   }
 }
 

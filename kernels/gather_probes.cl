@@ -1,19 +1,24 @@
-// The gather's probe hierarchy (src/gather.rs, decision 0020), written once for both
-// work-item layouts like kernels/gather_march.cl (after kernels/lanes.cl: LANES 1 →
+// The gather's probe hierarchy (src/gather.rs, decisions 0020, 0026), written once for
+// both work-item layouts like kernels/gather_march.cl (after kernels/lanes.cl: LANES 1 →
 // `gather_probes`, one probe per work-item; LANES 16 → `gather_probes16`, 16 consecutive
 // probes (row-major) in float16 lanes). Twin: src/cpu/probes.rs, bit for bit.
 //
-// Probe level l holds one probe at the centre of every cell of pyramid level l (cells 2^l
-// level-0 cells wide). Its rays, along the direction table of level l (src/gather.rs
-// probe_directions: 4× the directions of level l − 1, each cell of that table split in
-// 4), march the packed records of level rl (their row copy, gather_rows; the march:
-// kernels/probe_ray.cl) over the distances lo..hi from the probe (level-0 cells), visiting a cell as the full march does (emission T·(a + b·cos⁺),
-// planes, attenuation). A cell crossed only in part there (the one holding the point at
-// lo > 0, the one the ray leaves past hi) counts by the fraction w of its crossing inside:
-// its volume emission and a plane's isotropic emission times w, its volume opacity α as
-// α·w, and its plane only where the ray crosses it inside lo..hi. At lo = 0 the probe's
-// own cell emits but does not attenuate as a volume. A ray that dies or leaves the grid
-// (a box: it never comes back) has transmittance 0 at the end.
+// The probes are computed in the lanes' frame of axis ax (src/gather.rs row_axis: the
+// grid's axes turned cyclically so that its longest comes first, and rows run along it;
+// ldims: the record pyramid's dims in that frame; the direction tables and the records'
+// row copy turned too), level 0 writing each probe to its cell of the grid (dims gdx, gdy,
+// gdz). Probe level l holds one probe at the centre of every cell of pyramid level l
+// (cells 2^l level-0 cells wide). Its rays, along the direction table of level l
+// (probe_directions: 4× the directions of level l − 1, each cell of that table split in
+// 4), march the row copy of record level rl (gather_rows; the march: kernels/probe_ray.cl)
+// over the distances lo..hi from the probe (level-0 cells), visiting a cell as the full
+// march does (emission T·(a + b·cos⁺), planes, attenuation). A cell crossed only in part
+// there (the one holding the point at lo > 0, the one the ray leaves past hi) counts by
+// the fraction w of its crossing inside: its volume emission and a plane's isotropic
+// emission times w, its volume opacity α as α·w, and its plane only where the ray crosses
+// it inside lo..hi. At lo = 0 the probe's own cell emits but does not attenuate as a
+// volume. A ray that dies or leaves the grid (a box: it never comes back) has
+// transmittance 0 at the end.
 //
 // Each ray's radiance is its own light plus its transmittance times the coarser level's
 // far field along it (fin, below): the 8 coarser probes around this one, trilinear as
@@ -27,15 +32,14 @@
 //        row read and write each as one vector; 16 floats of padding after them); or
 //   out (level 0): projected onto 2-band SH with the table's weights (12 floats per cell),
 //        and with out2 (a 3-band grid) band 2 into out2 (15 per cell, [ch·5 + k − 4]).
-// Arguments as the march's (rec, moff, lofs, ldims: the record pyramid of a single grid,
-// corners 0), lvl (probe level), rl (record level), dirs and ndir (level lvl's table); the
+// Arguments: lvl (probe level), rl (record level), dirs and ndir (level lvl's table); the
 // rays of this launch are those of every stride-th group of directions from phase (the
 // animated mode, Config::temporal; 0 and 1 otherwise), and every pstride-th block of 16
 // probes from pphase recomputes its paths to the coarser probes into paths (pstride 0:
 // none, read them); rows from word rbase holds record level rl's row copy (word planes of
-// rplane words, rows of rx cells: src/gather.rs RayRows), from word rbase0 level 0's (rplane0,
-// rx0: the paths'); level 0 writes its share of the
-// grid from float ooff of out (band 2 from float ooff2 of out2).
+// rplane words, rows of rx cells: src/gather.rs RayRows), from word rbase0 level 0's
+// (rplane0, rx0: the paths'); level 0 writes its share of the grid from float ooff of out
+// (band 2 from float ooff2 of out2).
 
 #ifndef FAR_PATTERN_1
 // The offsets of 16 probes' coarser probes (the first of their 2 along x) from the first
@@ -81,14 +85,12 @@
 #define PROBE_PATH probe_path
 #endif
 
-__kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint* lofs, __constant int4* ldims,
-                           uint lvl, uint rl, __global const float* dirs, uint ndir, float lo, float hi,
+__kernel void PROBE_KERNEL(__constant int4* ldims, uint ax, int gdx, int gdy, int gdz, uint lvl, uint rl, __global const float* dirs, uint ndir, float lo, float hi,
                            uint phase, uint stride, __global const uint* order, uint pphase, uint pstride,
                            __global float* paths, __global const float* rows, uint rbase, uint rplane, uint rx,
                            uint rbase0, uint rplane0, uint rx0,
                            __global const float* fin, __global float* rout, __global float* out, __global float* out2,
                            uint ooff, uint ooff2) {
-  __global const uint* mw = (__global const uint*)(rec + moff);
   int4 pd = ldims[lvl], rd = ldims[rl];
   // LANES consecutive probes of the level in row-major order (rows shorter than LANES
   // share a work-item).
@@ -194,13 +196,13 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
           }
           if (ANY(left))
             tk = select(tk,
-                        PROBE_PATH(mw, (int)lofs[0], ldims[0], 1.0f, ox, oy, oz, left, dx / dl, dy / dl, dz / dl, 0.0f,
+                        PROBE_PATH(rw0, (int)rplane0, (int)rx0, ldims[0], 1.0f, ox, oy, oz, left, dx / dl, dy / dl, dz / dl, 0.0f,
                                    0.0f, dl, lv),
                         left);
           fs[k] = tk;
         } else
 #endif
-          fs[k] = PROBE_PATH(mw, (int)lofs[0], ldims[0], 1.0f, ox, oy, oz, pm, dx / dl, dy / dl, dz / dl, 0.0f, 0.0f,
+          fs[k] = PROBE_PATH(rw0, (int)rplane0, (int)rx0, ldims[0], 1.0f, ox, oy, oz, pm, dx / dl, dy / dl, dz / dl, 0.0f, 0.0f,
                              dl, lv);
       }
     }
@@ -290,14 +292,19 @@ __kernel void PROBE_KERNEL(__global const float* rec, uint moff, __constant uint
     }
   }
   if (out != 0) {
+    // The grid's cells of the probes (the lanes' frame turned back: gdx, gdy, gdz its dims).
+    INTV g3[3], q3[3] = {xs, ys, zs};
+    for (int a = 0; a < 3; a++) g3[(ax + a) % 3] = q3[a];
+    int cell[LANES];
+    STOREV((g3[2] * gdy + g3[1]) * gdx + g3[0], cell);
     float tmp[LANES];
     for (int k = 0; k < 12; k++) {
       STOREV(acc[k], tmp);
-      for (int i = 0; i < n; i++) out[ooff + (size_t)(p0 + i) * 12 + k] = tmp[i];
+      for (int i = 0; i < n; i++) out[ooff + (size_t)cell[i] * 12 + k] = tmp[i];
     }
     for (int k = 0; band2 && k < 15; k++) {
       STOREV(acc2[k], tmp);
-      for (int i = 0; i < n; i++) out2[ooff2 + (size_t)(p0 + i) * 15 + k] = tmp[i];
+      for (int i = 0; i < n; i++) out2[ooff2 + (size_t)cell[i] * 15 + k] = tmp[i];
     }
   }
 }

@@ -1,15 +1,15 @@
 // The probe hierarchy's paths between probes (kernels/gather_probes.cl: whether a probe
 // sees each of the coarser probes around it), compiled after kernels/lanes.cl for each
 // LANES (probe_path, probe_path16; src/gather.rs program_source): a direction per lane.
-// One ray per lane from (ox, oy, oz) along (ux, uy, uz) through the packed records at
-// mw + roff·MARCH_WORDS (dims rd, cells rsize level-0 cells wide): occluders over the
-// distances from..hi, light over lo..hi (from <= lo), a cell crossed in part counting by
-// the fraction of its crossing inside (volume opacity over from..hi, emission over
-// lo..hi; a plane where the ray crosses it there), from from = 0 the probe's own cell
-// emitting but not attenuating as a volume. Adds the light to l and returns the
-// transmittance at hi (0 where the ray died or left the grid). The probes' own rays, one
-// direction for all lanes, march as kernels/probe_ray.cl. Twin: src/cpu/probes.rs
-// segment.
+// One ray per lane from (ox, oy, oz) along (ux, uy, uz) through the row copy of a record
+// level at rw (gather_rows: word planes of rplane words, rows of rx cells; dims rd, cells
+// rsize level-0 cells wide): occluders over the distances from..hi, light over lo..hi
+// (from <= lo), a cell crossed in part counting by the fraction of its crossing inside
+// (volume opacity over from..hi, emission over lo..hi; a plane where the ray crosses it
+// there), from from = 0 the probe's own cell emitting but not attenuating as a volume.
+// Adds the light to l and returns the transmittance at hi (0 where the ray died or left
+// the grid). The probes' own rays, one direction for all lanes, march as
+// kernels/probe_ray.cl. Twin: src/cpu/probes.rs segment.
 #if LANES == 16
 #define SEGMENT_FN probe_path16
 #else
@@ -17,7 +17,7 @@
 #endif
 // a where the step s is positive, else b.
 #define RAY_PICK(s, a, b) select((b), (a), (s) > (INTV)(0))
-inline REALV SEGMENT_FN(__global const uint* mw, int roff, int4 rd, float rsize, REALV ox, REALV oy, REALV oz, INTV valid,
+inline REALV SEGMENT_FN(__global const uint* rw, int rplane, int rx, int4 rd, float rsize, REALV ox, REALV oy, REALV oz, INTV valid,
                         REALV ux, REALV uy, REALV uz, float from, float lo, REALV hi, REALV* l) {
   const UINTV hi_mask = (UINTV)(0xFFFF0000u);
   INTV sx = select((INTV)(-1), (INTV)(1), ux > 0.0f), sy = select((INTV)(-1), (INTV)(1), uy > 0.0f), sz = select((INTV)(-1), (INTV)(1), uz > 0.0f);
@@ -51,11 +51,11 @@ inline REALV SEGMENT_FN(__global const uint* mw, int roff, int4 rd, float rsize,
       w = select(w, select((REALV)(0.0f), clamp((fmin(te, hi) - fmax(tin, from)) / len, 0.0f, 1.0f), pos), cut_w);
       we = select(we, select((REALV)(0.0f), clamp((fmin(te, hi) - fmax(tin, lo)) / len, 0.0f, 1.0f), pos), cut_we);
     }
-    INTV idx = select((INTV)(0), (roff + (cz * rd.y + cy) * rd.x + cx) * MARCH_WORDS, act);
-    REALV r0 = AS_REALV(LOADW(mw, idx)), r1 = AS_REALV(LOADW(mw, idx + 1)), r2 = AS_REALV(LOADW(mw, idx + 2));
-    REALV r3 = AS_REALV(LOADW(mw, idx + 3)), r4 = AS_REALV(LOADW(mw, idx + 4)), r5 = AS_REALV(LOADW(mw, idx + 5));
-    UINTV w3 = LOADW(mw, idx + 6), w4 = LOADW(mw, idx + 7), w5 = LOADW(mw, idx + 8), w6 = LOADW(mw, idx + 9);
-    UINTV w7 = LOADW(mw, idx + 10);
+    INTV idx = select((INTV)(0), (cz * rd.y + cy) * rx + ROW_PAD + cx, act);
+    REALV r0 = AS_REALV(LOADW(rw, idx)), r1 = AS_REALV(LOADW(rw + 1 * rplane, idx)), r2 = AS_REALV(LOADW(rw + 2 * rplane, idx));
+    REALV r3 = AS_REALV(LOADW(rw + 3 * rplane, idx)), r4 = AS_REALV(LOADW(rw + 4 * rplane, idx)), r5 = AS_REALV(LOADW(rw + 5 * rplane, idx));
+    UINTV w3 = LOADW(rw + 6 * rplane, idx), w4 = LOADW(rw + 7 * rplane, idx), w5 = LOADW(rw + 8 * rplane, idx), w6 = LOADW(rw + 9 * rplane, idx);
+    UINTV w7 = LOADW(rw + 10 * rplane, idx);
     REALV r6 = AS_REALV(w3 << 16), r7 = AS_REALV(w3 & hi_mask), r8 = AS_REALV(w4 << 16);
     REALV m0 = AS_REALV(w4 & hi_mask), m1 = AS_REALV(w5 << 16), m2 = AS_REALV(w5 & hi_mask);
     REALV m3 = AS_REALV(w6 << 16), m4 = AS_REALV(w6 & hi_mask), m5 = AS_REALV(w7 << 16);
@@ -68,11 +68,11 @@ inline REALV SEGMENT_FN(__global const uint* mw, int roff, int4 rd, float rsize,
     REALV sq = sqrt(fmax(q, 0.0f));
     INTV att = (INTV)(0);
     if (ANY(pc & act)) {
-      REALV pnx = AS_REALV(LOADW(mw, idx + 12)), pny = AS_REALV(LOADW(mw, idx + 13)), pnz = AS_REALV(LOADW(mw, idx + 14));
+      REALV pnx = AS_REALV(LOADW(rw + 12 * rplane, idx)), pny = AS_REALV(LOADW(rw + 13 * rplane, idx)), pnz = AS_REALV(LOADW(rw + 14 * rplane, idx));
       REALV un = ux * pnx + uy * pny + uz * pnz;
       REALV ccx = (CONVERT_REALV(cx) + 0.5f) * rsize - ox, ccy = (CONVERT_REALV(cy) + 0.5f) * rsize - oy,
             ccz = (CONVERT_REALV(cz) + 0.5f) * rsize - oz;
-      REALV tc = (AS_REALV(LOADW(mw, idx + 11)) * rsize + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
+      REALV tc = (AS_REALV(LOADW(rw + 11 * rplane, idx)) * rsize + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
       REALV lower = cut_from ? (REALV)(from) : tin - PLANE_SLACK;
       REALV upper = select(te + PLANE_SLACK, (REALV)(hi), cut_hi);
       INTV hit = act & pc & (fabs(un) > 1e-6f) & (tc >= lower) & (tc < upper);

@@ -553,13 +553,73 @@ struct FarOut {
     slots: u32,
 }
 
+/// The axis the probe hierarchy's lanes run along (0026): the grid's longest (x on ties),
+/// so that a work-item's 16 probes lie in one row of its record copy whatever the scene's
+/// orientation. The probes are computed in the lanes' frame, the grid's axes turned
+/// cyclically so that this axis comes first ([`to_lanes`]); with x, the frame is the grid's.
+pub fn row_axis(dims: [i32; 3]) -> usize {
+    (1..3).fold(0, |a, k| if dims[k] > dims[a] { k } else { a })
+}
+
+/// `v` in the lanes' frame of axis `a` ([`row_axis`]): `(v[a], v[a + 1], v[a + 2])`, the
+/// axes taken cyclically.
+pub fn to_lanes<T: Copy>(v: [T; 3], a: usize) -> [T; 3] {
+    [v[a % 3], v[(a + 1) % 3], v[(a + 2) % 3]]
+}
+
+/// `v` of the lanes' frame of axis `a` back in the grid's: the inverse of [`to_lanes`].
+pub fn from_lanes<T: Copy>(v: [T; 3], a: usize) -> [T; 3] {
+    to_lanes(v, (3 - a % 3) % 3)
+}
+
+/// A packed record ([`MARCH_WORDS`]) in the lanes' frame of axis `a`: the lobe direction,
+/// the opacity tensor and the plane normal turned; the emission, the plane offset and the
+/// plane flag as they are. Bit-exact: the bf16 halves only move (`gather_rows` does the same).
+pub fn record_to_lanes(w: &[u32], a: usize) -> [u32; MARCH_WORDS] {
+    let p = to_lanes([0, 1, 2], a);
+    // Halves of words 6..10: d (3), M's diagonal (3), xy xz yz, the plane flag.
+    let h: Vec<u32> = (0..10).map(|i| (w[6 + i / 2] >> (16 * (i % 2))) & 0xFFFF).collect();
+    let mut n = [0u32; 10];
+    for i in 0..3 {
+        n[i] = h[p[i]];
+        n[3 + i] = h[3 + p[i]];
+    }
+    // The off-diagonal entry of axes (i, j), i < j, is half 5 + i + j.
+    for (i, j) in [(0, 1), (0, 2), (1, 2)] {
+        n[5 + i + j] = h[5 + p[i] + p[j]];
+    }
+    n[9] = h[9];
+    let mut out = [0u32; MARCH_WORDS];
+    out[..6].copy_from_slice(&w[..6]);
+    for k in 0..5 {
+        out[6 + k] = n[2 * k] | (n[2 * k + 1] << 16);
+    }
+    out[11] = w[11];
+    for i in 0..3 {
+        out[12 + i] = w[12 + p[i]];
+    }
+    out
+}
+
+/// A probe direction table ([`probe_directions`]) in the lanes' frame of axis `a`: each
+/// entry's direction turned, its weights (of the grid's frame) as they are.
+pub fn table_to_lanes(t: &[f32], a: usize) -> Vec<f32> {
+    let mut out = t.to_vec();
+    for e in out.chunks_exact_mut(DIRECTION_FLOATS) {
+        let u = to_lanes([e[0], e[1], e[2]], a);
+        e[..3].copy_from_slice(&u);
+    }
+    out
+}
+
 /// Cells of zero padding on either side of every row of the probe rays' record copy
 /// ([`RayRows`]): a work-item's 16 lanes span 16 cells of a row, so while one of them is
 /// inside the grid the others are at most 15 cells outside it.
 pub const RAY_ROW_PAD: usize = 16;
 
 /// Where `gather_rows` (kernels/gather.cl) copies one record level's packed words for the
-/// probe rays (kernels/probe_ray.cl): word k of cell (x, y, z) at
+/// probe rays (kernels/probe_ray.cl), in the lanes' frame ([`row_axis`], [`record_to_lanes`]):
+/// word k of the frame's cell (x, y, z) at
 /// `base + k·plane + (z·dims[1] + y)·row + RAY_ROW_PAD + x`, rows `row = dims[0] + 2·`
 /// [`RAY_ROW_PAD`] words long (the padding zero), so that the lanes of a row load each word
 /// contiguously.
@@ -567,7 +627,7 @@ pub const RAY_ROW_PAD: usize = 16;
 pub struct RayRows {
     /// The level's first cell in the packed records.
     pub cells_from: usize,
-    /// The level's cells per axis.
+    /// The level's cells per axis (the grid's frame).
     pub dims: [usize; 3],
     /// The level's first word in the copy.
     pub base: usize,
@@ -579,14 +639,16 @@ pub struct RayRows {
 
 impl RayRows {
     /// The copies of record levels `levels` (their first cells and dims), one after the
-    /// other, and the words they take together.
-    pub fn layout(levels: &[(usize, [usize; 3])]) -> (Vec<RayRows>, usize) {
+    /// other, in the lanes' frame of axis `axis` ([`row_axis`]: rows along it), and the
+    /// words they take together.
+    pub fn layout(levels: &[(usize, [usize; 3])], axis: usize) -> (Vec<RayRows>, usize) {
         let mut base = 0;
         let rows = levels
             .iter()
             .map(|&(cells_from, dims)| {
-                let row = dims[0] + 2 * RAY_ROW_PAD;
-                let plane = row * dims[1] * dims[2];
+                let ld = to_lanes(dims, axis);
+                let row = ld[0] + 2 * RAY_ROW_PAD;
+                let plane = row * ld[1] * ld[2];
                 let r = RayRows { cells_from, dims, base, plane, row };
                 base += plane * MARCH_WORDS;
                 r
@@ -630,6 +692,9 @@ pub(crate) struct GatherBuffers {
     /// With [`GatherParams::probes`], the probe rays' copy of the record levels they march
     /// ([`PROBE_RECORD_LEVELS`]) and where each level lies in it.
     ray_rows: Option<(Buffer<f32>, Vec<RayRows>)>,
+    /// With [`GatherParams::probes`], the lanes' frame ([`row_axis`]): its axis, the record
+    /// pyramid's dims in it (4 ints per level) and the grid's dims.
+    lanes: Option<(usize, Buffer<i32>, [i32; 3])>,
 }
 
 impl GatherBuffers {
@@ -739,10 +804,11 @@ kernel_args! {
     /// `gather_probes` / `gather_probes16` (kernels/gather_probes.cl): one probe level;
     /// `fin` is null at the top level, `rout` at level 0, `out` above it.
     struct ProbeArgs<'a> {
-        rec: &'a Buffer<f32>,
-        moff: u32,
-        lofs: &'a Buffer<u32>,
         ldims: &'a Buffer<i32>,
+        ax: u32,
+        gdx: i32,
+        gdy: i32,
+        gdz: i32,
         lvl: u32,
         rl: u32,
         dirs: &'a Buffer<f32>,
@@ -779,6 +845,7 @@ kernel_args! {
         dx: i32,
         dy: i32,
         dz: i32,
+        ax: u32,
         rows: &'a Buffer<f32>,
         rbase: u32,
         rplane: u32,
@@ -958,11 +1025,12 @@ impl ClGather {
             }
         }
         let mut probes = Vec::new();
+        let axis = row_axis(specs[0].dims.map(|d| d as i32));
         if g.probes {
             let lv = layout.march(specs, 0);
             let k0 = probe_table_level(g.directions);
             for l in 0..PROBE_LEVELS as usize {
-                let t = probe_directions(k0 + l as u32);
+                let t = table_to_lanes(&probe_directions(k0 + l as u32), axis);
                 let buf = cl.buffer::<f32>(t.len())?;
                 cl.upload(&buf, &t)?;
                 let nd = (t.len() / DIRECTION_FLOATS) as u32;
@@ -1014,7 +1082,7 @@ impl ClGather {
             let lv = layout.march(specs, 0);
             let top = *PROBE_RECORD_LEVELS.iter().max().expect("probe levels") as usize;
             let levels: Vec<_> = lv[..=top].iter().map(|l| (l.off, l.dims.map(|d| d as usize))).collect();
-            let (rows, words) = RayRows::layout(&levels);
+            let (rows, words) = RayRows::layout(&levels, axis);
             if words > i32::MAX as usize {
                 return Err(crate::Error::Config(format!(
                     "gather: {words} words of the probe rays' records do not fit the kernels' 32-bit indices"
@@ -1024,7 +1092,23 @@ impl ClGather {
         } else {
             None
         };
+        let lanes = if g.probes {
+            let lv = layout.march(specs, 0);
+            let d4: Vec<i32> = lv
+                .iter()
+                .flat_map(|l| {
+                    let d = to_lanes(l.dims, axis);
+                    [d[0], d[1], d[2], 0]
+                })
+                .collect();
+            let buf = cl.buffer::<i32>(d4.len())?;
+            cl.upload(&buf, &d4)?;
+            Some((axis, buf, lv[0].dims))
+        } else {
+            None
+        };
         Ok(GatherBuffers {
+            lanes,
             ray_rows,
             rec,
             tables,
@@ -1061,7 +1145,6 @@ impl ClGather {
         if out2.is_some() != b.probe_parts2.is_some() && temporal > 1 {
             return Err(crate::Error::Config("gather: the animated mode's buffers have other bands".into()));
         }
-        let t = &b.tables[0];
         let dims = |l: usize| -> Result<[usize; 3]> {
             b.probe_dims.get(l).copied().ok_or_else(|| crate::Error::Config("gather: probe level missing".into()))
         };
@@ -1071,6 +1154,8 @@ impl ClGather {
         let (full, phase) = (frame == 0 || k == 1, (frame % k as u64) as u32);
         let part = if full { Schedule::ALL } else { Schedule { phase, stride: k, pphase: phase, pstride: k } };
         let cells = dims(0)?.iter().product::<usize>();
+        let (axis, lane_dims, grid_dims) =
+            b.lanes.as_ref().ok_or_else(|| crate::Error::Config("gather: the probes' frame missing".into()))?;
         let (rows, ray_rows) = b
             .ray_rows
             .as_ref()
@@ -1085,6 +1170,7 @@ impl ClGather {
                 dx,
                 dy,
                 dz,
+                ax: *axis as u32,
                 rows,
                 rbase: r.base as u32,
                 rplane: r.plane as u32,
@@ -1115,10 +1201,11 @@ impl ClGather {
                 &[gx],
                 Some(&[ls]),
                 &ProbeArgs {
-                    rec: &b.rec,
-                    moff,
-                    lofs: &t.offs,
-                    ldims: &t.dims,
+                    ldims: lane_dims,
+                    ax: *axis as u32,
+                    gdx: grid_dims[0],
+                    gdy: grid_dims[1],
+                    gdz: grid_dims[2],
                     lvl: l as u32,
                     rl: PROBE_RECORD_LEVELS[l],
                     dirs,

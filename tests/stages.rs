@@ -335,8 +335,9 @@ fn an_atomic_frame_is_the_twins_bit_for_bit() {
 /// end, level 1's at both), 16 × 8 × 4 (level 1's rows of 8: two runs), 24 × 8 × 8 (level
 /// 0's second work-item of a row: 8 cells, then 8 of the next row; level 1's rows of 12:
 /// one load a lane), 48 × 4 × 4 (level 0's far field inside a row), 16 × 8 × 8 (level 2's
-/// rows of 4 probes: four runs every other cell). Twin = OpenCL bit for bit, both
-/// layouts, 2 and 3 bands.
+/// rows of 4 probes: four runs every other cell); and grids longest along y or z, whose
+/// probes run in the lanes' frame turned to that axis (`gather::row_axis`): 8 × 32 × 4,
+/// 4 × 8 × 32, 5 × 7 × 20. Twin = OpenCL bit for bit, both layouts, 2 and 3 bands.
 #[test]
 #[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn probe_rays_read_every_row_layout_as_the_twin() {
@@ -344,7 +345,7 @@ fn probe_rays_read_every_row_layout_as_the_twin() {
     let scene = common::cornell();
     let (lo, hi) = scene.bounds();
     let texels = cpu::rsm::render(&scene.triangles, &views_for_lights(&scene.lights, scene.bounds()), 128);
-    for dims in [[32, 8, 4], [16, 8, 4], [24, 8, 8], [48, 4, 4], [16, 8, 8]] {
+    for dims in [[32, 8, 4], [16, 8, 4], [24, 8, 8], [48, 4, 4], [16, 8, 8], [8, 32, 4], [4, 8, 32], [5, 7, 20]] {
         // Cells that cover the box along every axis.
         let cell = (0..3).map(|a| (hi[a] - lo[a]) / (dims[a] as f32 - 2.0)).fold(0f32, f32::max);
         let spec = GridSpec::new(dims, lo - glam::Vec3::splat(cell), cell).unwrap();

@@ -66,8 +66,15 @@ on_each_device! {
 #[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
 fn a_moving_light_gives_the_twins_grids_bit_for_bit_in_both_layouts() {
     let scene = common::cornell();
-    for bands in [2, 3] {
-        let c = |device| Config { bands, ..config(4, device) };
+    // The fitted cube, and a box twice as deep along z (the probes then run in the lanes'
+    // frame turned to z, gather::row_axis; their paths' blocks refresh in that frame).
+    let (lo, hi) = scene.bounds();
+    let deep = GridPlacement::FitBounds { min: lo, max: hi + glam::Vec3::Z * (hi.z - lo.z), cells: 16 };
+    for (bands, grid) in [(2, None), (3, None), (3, Some(deep))] {
+        let c = |device| {
+            let base = Config { bands, ..config(4, device) };
+            Config { grid: grid.unwrap_or(base.grid), ..base }
+        };
         let mut twin = Lpv::new(c(Device::Cpu)).unwrap();
         let layouts = [KernelLayout::Lanes16, KernelLayout::Scalar];
         let mut cl: Vec<Lpv> = layouts
@@ -82,7 +89,7 @@ fn a_moving_light_gives_the_twins_grids_bit_for_bit_in_both_layouts() {
             assert_eq!(g.band2.len(), if bands == 3 { g.spec.cell_count() * 15 } else { 0 });
             let want = bits(&g);
             for (lpv, layout) in cl.iter_mut().zip(layouts) {
-                assert_eq!(bits(&lpv.compute(&sc).unwrap()), want, "{bands} bands, frame {f}, {layout:?}");
+                assert_eq!(bits(&lpv.compute(&sc).unwrap()), want, "{bands} bands, {grid:?}, frame {f}, {layout:?}");
             }
         }
     }

@@ -773,6 +773,42 @@ fn records(
 mod tests {
     use super::*;
 
+    #[test]
+    fn a_record_in_the_lanes_frame_reads_as_in_the_grids() {
+        // Distinct, bf16-exact lobe direction, opacity tensor and plane normal: for every
+        // axis, the turned record read along the turned direction gives what the record
+        // gives along the direction (lobe cosine, opacity quadratic form, plane normal),
+        // the emission, offset and plane flag untouched; from_lanes undoes to_lanes.
+        let mut rec = [0f32; crate::gather::RECORD_FLOATS];
+        rec[..6].copy_from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        rec[6..9].copy_from_slice(&[0.5, -0.25, 0.75]);
+        rec[9..15].copy_from_slice(&[0.5, 0.25, 0.125, 0.0625, -0.03125, 0.015625]);
+        rec[15] = 0.375;
+        rec[16..19].copy_from_slice(&[0.375, -0.5, 0.75]);
+        let w = pack(&rec);
+        let r = unpack(&w);
+        let form = |r: &[f32], u: [f32; 3]| {
+            let m = [[r[9], r[12], r[13]], [r[12], r[10], r[14]], [r[13], r[14], r[11]]];
+            (0..3).map(|i| (0..3).map(|j| u[i] * m[i][j] * u[j]).sum::<f32>()).sum::<f32>()
+        };
+        let dot = |a: &[f32], b: [f32; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        for a in 0..3 {
+            assert_eq!(crate::gather::from_lanes(crate::gather::to_lanes([1, 2, 3], a), a), [1, 2, 3]);
+            let l = crate::gather::record_to_lanes(&w, a);
+            let q = unpack(&l);
+            assert_eq!((&l[..6], l[11], l[10] >> 16), (&w[..6], w[11], w[10] >> 16), "axis {a}");
+            let (nw, nl) = ([w[12], w[13], w[14]].map(f32::from_bits), [l[12], l[13], l[14]].map(f32::from_bits));
+            for u in [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.48, -0.6, 0.64]] {
+                let lu = crate::gather::to_lanes(u, a);
+                assert!((dot(&r[6..9], u) - dot(&q[6..9], lu)).abs() < 1e-6, "axis {a}: lobe along {u:?}");
+                assert!((form(&r, u) - form(&q, lu)).abs() < 1e-6, "axis {a}: opacity along {u:?}");
+                assert!((dot(&nw, u) - dot(&nl, lu)).abs() < 1e-6, "axis {a}: normal along {u:?}");
+            }
+        }
+        // The longest axis, x on ties.
+        assert_eq!([[8, 8, 8], [4, 9, 9], [4, 5, 9], [9, 5, 9]].map(crate::gather::row_axis), [0, 1, 2, 0]);
+    }
+
     /// Occluders of area `k` (cells²) of planes with normals `ns` at offsets `hs` (cells).
     fn occ(ns: &[[f32; 3]], hs: &[f32], k: f32) -> [f32; OCC_FLOATS] {
         let mut o = [0f32; OCC_FLOATS];

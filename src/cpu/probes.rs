@@ -304,7 +304,63 @@ fn sum_parts(parts: &[f32], k: usize, n: usize) -> Vec<f32> {
 /// coarsest level first as the kernels run (`ClGather::enqueue_probes`): the radiance SH
 /// grid (12 per cell), with `bands` 3 its band 2 (15 per cell; else empty), and the cells
 /// visited.
+///
+/// The probes are computed in the lanes' frame ([`crate::gather::row_axis`]: the grid's
+/// axes turned so that its longest comes first), as the kernels do: the records and tables
+/// are turned into it ([`crate::gather::record_to_lanes`], [`crate::gather::table_to_lanes`])
+/// and the grids turned back (bit-exact moves; the march's order of operations and ties
+/// are the frame's).
 pub fn gather_probes(
+    levels: &[Level],
+    words: &[u32],
+    tables: &[Vec<f32>],
+    temporal: u32,
+    bands: u32,
+    state: &mut ProbeState,
+) -> (Vec<f32>, Vec<f32>, u64) {
+    use crate::gather::{from_lanes, record_to_lanes, row_axis, table_to_lanes, to_lanes};
+    let a = row_axis(levels[0].dims);
+    if a == 0 {
+        return gather_probes_in_frame(levels, words, tables, temporal, bands, state);
+    }
+    // Every level's records in the frame, one level after the other.
+    let mut lwords = Vec::with_capacity(words.len());
+    let mut llevels = Vec::with_capacity(levels.len());
+    for l in levels {
+        let ld = to_lanes(l.dims, a);
+        llevels.push(Level { off: lwords.len() / MARCH_WORDS, dims: ld, org: to_lanes(l.org, a) });
+        for z in 0..ld[2] {
+            for y in 0..ld[1] {
+                for x in 0..ld[0] {
+                    let g = from_lanes([x, y, z], a);
+                    let c = l.off + ((g[2] * l.dims[1] + g[1]) * l.dims[0] + g[0]) as usize;
+                    lwords.extend(record_to_lanes(&words[c * MARCH_WORDS..][..MARCH_WORDS], a));
+                }
+            }
+        }
+    }
+    let ltables: Vec<Vec<f32>> = tables.iter().map(|t| table_to_lanes(t, a)).collect();
+    let (o, o2, visits) = gather_probes_in_frame(&llevels, &lwords, &ltables, temporal, bands, state);
+    // The grids back in the grid's cell order.
+    let (gd, ld) = (levels[0].dims, llevels[0].dims);
+    let back = |v: Vec<f32>, per: usize| -> Vec<f32> {
+        let mut out = vec![0f32; v.len()];
+        for (i, c) in v.chunks_exact(per).enumerate() {
+            let i = i as i32;
+            let q = [i % ld[0], (i / ld[0]) % ld[1], i / (ld[0] * ld[1])];
+            let g = from_lanes(q, a);
+            let j = ((g[2] * gd[1] + g[1]) * gd[0] + g[0]) as usize;
+            out[j * per..][..per].copy_from_slice(c);
+        }
+        out
+    };
+    let o2 = if o2.is_empty() { o2 } else { back(o2, 15) };
+    (back(o, 12), o2, visits)
+}
+
+/// [`gather_probes`] in its lanes' frame (`levels`, `words` and `tables` already turned):
+/// the grids in the frame's cell order.
+fn gather_probes_in_frame(
     levels: &[Level],
     words: &[u32],
     tables: &[Vec<f32>],
