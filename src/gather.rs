@@ -578,7 +578,7 @@ pub fn from_lanes<T: Copy>(v: [T; 3], a: usize) -> [T; 3] {
 pub fn record_to_lanes(w: &[u32], a: usize) -> [u32; MARCH_WORDS] {
     let p = to_lanes([0, 1, 2], a);
     // Halves of words 6..10: d (3), M's diagonal (3), xy xz yz, the plane flag.
-    let h: Vec<u32> = (0..10).map(|i| (w[6 + i / 2] >> (16 * (i % 2))) & 0xFFFF).collect();
+    let h: [u32; 10] = std::array::from_fn(|i| (w[6 + i / 2] >> (16 * (i % 2))) & 0xFFFF);
     let mut n = [0u32; 10];
     for i in 0..3 {
         n[i] = h[p[i]];
@@ -620,9 +620,9 @@ pub const RAY_ROW_PAD: usize = 16;
 /// Where `gather_rows` (kernels/gather.cl) copies one record level's packed words for the
 /// probe rays (kernels/probe_ray.cl), in the lanes' frame ([`row_axis`], [`record_to_lanes`]):
 /// word k of the frame's cell (x, y, z) at
-/// `base + k·plane + (z·dims[1] + y)·row + RAY_ROW_PAD + x`, rows `row = dims[0] + 2·`
-/// [`RAY_ROW_PAD`] words long (the padding zero), so that the lanes of a row load each word
-/// contiguously.
+/// `base + k·plane + (z·ld[1] + y)·row + RAY_ROW_PAD + x` (`ld`: the level's dims in the
+/// frame, [`to_lanes`]), rows `row = ld[0] + 2·`[`RAY_ROW_PAD`] words long (the padding
+/// zero), so that the lanes of a row load each word contiguously.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct RayRows {
     /// The level's first cell in the packed records.
@@ -1176,7 +1176,10 @@ impl ClGather {
                 rplane: r.plane as u32,
                 rx: r.row as u32,
             };
-            launch(cl, &self.rows, &[n.div_ceil(16)], None, &args, "gather", ev)?;
+            // 16 cells a work-item; at most 16 work-items a group (its private words, ~3 KiB a
+            // work-item, overflowed PoCL's stack with the device's own group size).
+            let wi = n.div_ceil(16);
+            launch(cl, &self.rows, &[wi], Some(&[local_size(wi, 16)]), &args, "gather", ev)?;
         }
         let level = |l: usize,
                      sched: Schedule,

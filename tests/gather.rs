@@ -369,3 +369,23 @@ fn scene_occluders_fade_out_continuously_as_rsm_surfels_cover_a_cell() {
         }
     }
 }
+
+/// Large grids run on OpenCL in both work-item layouts (a regression: the probe rays' row
+/// copy once ran with the device's own work-group size and overflowed PoCL's stack at 48
+/// and 64 cells), and agree with each other bit for bit.
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn large_grids_compute_on_opencl_in_both_layouts() {
+    let scene = common::cornell();
+    for cells in [48, 64] {
+        let c = Config { device: Device::OpenCl, rsm_resolution: 128, ..config(cells, Transport::Gather) };
+        let grids: Vec<lpv::ShGrid> = [lpv::KernelLayout::Lanes16, lpv::KernelLayout::Scalar]
+            .into_iter()
+            .map(|kernel_layout| {
+                Lpv::with_tuning(c, Tuning { kernel_layout, ..Tuning::default() }).unwrap().compute(&scene).unwrap()
+            })
+            .collect();
+        assert!(grids[0].data.iter().any(|&v| v > 0.0), "{cells} cells: light gathered");
+        assert!(grids[0].data == grids[1].data && grids[0].band2 == grids[1].band2, "{cells} cells: layouts differ");
+    }
+}
