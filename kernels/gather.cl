@@ -64,6 +64,42 @@
   tx = select(tx, tx + dtx, (m) & a0);  \
   ty = select(ty, ty + dty, (m) & a1);  \
   tz = select(tz, tz + dtz, (m) & a2)
+// One visit of the probes' marches (kernels/probe_ray.cl, probe_segment.cl) to a cell's
+// record, its words read through WORD(k): the emission a, b (r0..r5), the lobe direction
+// (r6..r8) and opacity tensor (m0..m5) from their bf16 pairs, the plane flag pc; adds the
+// cell's light T·we·(a + b·cos⁺) along (ux, uy, uz) (a alone in a plane cell, whose b is
+// met at its plane) to l for the lanes act; sq: the opacity form's root √(uᵀMu). Needs
+// hi_mask and the direction's products uxx … uyz.
+#define RECORD_VISIT(WORD)                                                                \
+  REALV r0 = AS_REALV(WORD(0)), r1 = AS_REALV(WORD(1)), r2 = AS_REALV(WORD(2));           \
+  REALV r3 = AS_REALV(WORD(3)), r4 = AS_REALV(WORD(4)), r5 = AS_REALV(WORD(5));           \
+  UINTV w3 = WORD(6), w4 = WORD(7), w5 = WORD(8), w6 = WORD(9), w7 = WORD(10);            \
+  REALV r6 = AS_REALV(w3 << 16), r7 = AS_REALV(w3 & hi_mask), r8 = AS_REALV(w4 << 16);    \
+  REALV m0 = AS_REALV(w4 & hi_mask), m1 = AS_REALV(w5 << 16), m2 = AS_REALV(w5 & hi_mask); \
+  REALV m3 = AS_REALV(w6 << 16), m4 = AS_REALV(w6 & hi_mask), m5 = AS_REALV(w7 << 16);    \
+  REALV cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);                                \
+  INTV pc = AS_INTV(w7 >> 16) != (INTV)(0);                                               \
+  l[0] = select(l[0], l[0] + t * (we * select(r0 + r3 * cosv, r0, pc)), act);             \
+  l[1] = select(l[1], l[1] + t * (we * select(r1 + r4 * cosv, r1, pc)), act);             \
+  l[2] = select(l[2], l[2] + t * (we * select(r2 + r5 * cosv, r2, pc)), act);             \
+  REALV q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);     \
+  REALV sq = sqrt(fmax(q, 0.0f))
+// Then, where the lanes hit the cell's plane (hit; em: and see its lit side, inside the
+// light's range), its light T·b and its coverage of the plane; then the volume opacity of
+// the cells that are not planes (not in the probe's own cell), and the rays that died.
+#define PLANE_MEET(hit, em)                                         \
+  l[0] = select(l[0], l[0] + t * r3, em);                           \
+  l[1] = select(l[1], l[1] + t * r4, em);                           \
+  l[2] = select(l[2], l[2] + t * r5, em);                           \
+  t = select(t, t * (1.0f - fmin(sq / fabs(un), 1.0f)), hit);       \
+  att = hit
+#define VOLUME_OPACITY                                              \
+  if (!own) {                                                       \
+    INTV av = act & NOT(pc);                                        \
+    t = select(t, t * (1.0f - fmin(sq, 1.0f) * w), av);             \
+    att = att | av;                                                 \
+  }                                                                 \
+  act = act & NOT(att & (t < GATHER_MIN_T))
 // Distance (level-0 cells) by which a plane crossing may lie outside its cell and still count: a
 // wall on a cell face (common where the scene's bounds meet the grid's padding) counts in both
 // cells rather than, by rounding, in neither.

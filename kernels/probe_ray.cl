@@ -71,19 +71,7 @@ inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, 
     int delta = (dz * rd.y + dy) * rx + dx;
     INTV idx = select((INTV)(0), base + delta, act);
     int b0 = base0 + delta, b4 = base4 + delta, b8 = base8 + delta, b12 = base12 + delta;
-    REALV r0 = AS_REALV(RAY_WORD(0)), r1 = AS_REALV(RAY_WORD(1)), r2 = AS_REALV(RAY_WORD(2));
-    REALV r3 = AS_REALV(RAY_WORD(3)), r4 = AS_REALV(RAY_WORD(4)), r5 = AS_REALV(RAY_WORD(5));
-    UINTV w3 = RAY_WORD(6), w4 = RAY_WORD(7), w5 = RAY_WORD(8), w6 = RAY_WORD(9), w7 = RAY_WORD(10);
-    REALV r6 = AS_REALV(w3 << 16), r7 = AS_REALV(w3 & hi_mask), r8 = AS_REALV(w4 << 16);
-    REALV m0 = AS_REALV(w4 & hi_mask), m1 = AS_REALV(w5 << 16), m2 = AS_REALV(w5 & hi_mask);
-    REALV m3 = AS_REALV(w6 << 16), m4 = AS_REALV(w6 & hi_mask), m5 = AS_REALV(w7 << 16);
-    REALV cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);
-    INTV pc = AS_INTV(w7 >> 16) != (INTV)(0);
-    l[0] = select(l[0], l[0] + t * (we * select(r0 + r3 * cosv, r0, pc)), act);
-    l[1] = select(l[1], l[1] + t * (we * select(r1 + r4 * cosv, r1, pc)), act);
-    l[2] = select(l[2], l[2] + t * (we * select(r2 + r5 * cosv, r2, pc)), act);
-    REALV q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);
-    REALV sq = sqrt(fmax(q, 0.0f));
+    RECORD_VISIT(RAY_WORD);
     INTV att = (INTV)(0);
     if (ANY(pc & act)) {
       REALV pnx = AS_REALV(RAY_WORD(12)), pny = AS_REALV(RAY_WORD(13)), pnz = AS_REALV(RAY_WORD(14));
@@ -96,18 +84,9 @@ inline REALV PROBE_RAY_FN(__global const uint* rw, int rplane, int rx, int4 rd, 
       INTV hit = act & pc & (fabs(un) > 1e-6f) & (tc >= lower) & (tc < upper);
       INTV em = hit & (cosv > 0.0f);
       if (before) em = em & (tc >= lo);
-      l[0] = select(l[0], l[0] + t * r3, em);
-      l[1] = select(l[1], l[1] + t * r4, em);
-      l[2] = select(l[2], l[2] + t * r5, em);
-      t = select(t, t * (1.0f - fmin(sq / fabs(un), 1.0f)), hit);
-      att = hit;
+      PLANE_MEET(hit, em);
     }
-    if (!own) {
-      INTV av = act & NOT(pc);
-      t = select(t, t * (1.0f - fmin(sq, 1.0f) * w), av);
-      att = att | av;
-    }
-    act = act & NOT(att & (t < GATHER_MIN_T));
+    VOLUME_OPACITY;
     // A ray leaving past hi ends here with its transmittance (every lane at once).
     if (cut_hi) {
       tout = select(tout, t, act);

@@ -10,6 +10,8 @@
 // Adds the light to l and returns the transmittance at hi (0 where the ray died or left
 // the grid). The probes' own rays, one direction for all lanes, march as
 // kernels/probe_ray.cl. Twin: src/cpu/probes.rs segment.
+// Word k of the lanes' cells (idx), one load a lane.
+#define SEG_WORD(k) LOADW(rw + (k)*rplane, idx)
 #if LANES == 16
 #define SEGMENT_FN probe_path16
 #else
@@ -52,43 +54,21 @@ inline REALV SEGMENT_FN(__global const uint* rw, int rplane, int rx, int4 rd, fl
       we = select(we, select((REALV)(0.0f), clamp((fmin(te, hi) - fmax(tin, lo)) / len, 0.0f, 1.0f), pos), cut_we);
     }
     INTV idx = select((INTV)(0), (cz * rd.y + cy) * rx + ROW_PAD + cx, act);
-    REALV r0 = AS_REALV(LOADW(rw, idx)), r1 = AS_REALV(LOADW(rw + 1 * rplane, idx)), r2 = AS_REALV(LOADW(rw + 2 * rplane, idx));
-    REALV r3 = AS_REALV(LOADW(rw + 3 * rplane, idx)), r4 = AS_REALV(LOADW(rw + 4 * rplane, idx)), r5 = AS_REALV(LOADW(rw + 5 * rplane, idx));
-    UINTV w3 = LOADW(rw + 6 * rplane, idx), w4 = LOADW(rw + 7 * rplane, idx), w5 = LOADW(rw + 8 * rplane, idx), w6 = LOADW(rw + 9 * rplane, idx);
-    UINTV w7 = LOADW(rw + 10 * rplane, idx);
-    REALV r6 = AS_REALV(w3 << 16), r7 = AS_REALV(w3 & hi_mask), r8 = AS_REALV(w4 << 16);
-    REALV m0 = AS_REALV(w4 & hi_mask), m1 = AS_REALV(w5 << 16), m2 = AS_REALV(w5 & hi_mask);
-    REALV m3 = AS_REALV(w6 << 16), m4 = AS_REALV(w6 & hi_mask), m5 = AS_REALV(w7 << 16);
-    REALV cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);
-    INTV pc = AS_INTV(w7 >> 16) != (INTV)(0);
-    l[0] = select(l[0], l[0] + t * (we * select(r0 + r3 * cosv, r0, pc)), act);
-    l[1] = select(l[1], l[1] + t * (we * select(r1 + r4 * cosv, r1, pc)), act);
-    l[2] = select(l[2], l[2] + t * (we * select(r2 + r5 * cosv, r2, pc)), act);
-    REALV q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);
-    REALV sq = sqrt(fmax(q, 0.0f));
+    RECORD_VISIT(SEG_WORD);
     INTV att = (INTV)(0);
     if (ANY(pc & act)) {
-      REALV pnx = AS_REALV(LOADW(rw + 12 * rplane, idx)), pny = AS_REALV(LOADW(rw + 13 * rplane, idx)), pnz = AS_REALV(LOADW(rw + 14 * rplane, idx));
+      REALV pnx = AS_REALV(SEG_WORD(12)), pny = AS_REALV(SEG_WORD(13)), pnz = AS_REALV(SEG_WORD(14));
       REALV un = ux * pnx + uy * pny + uz * pnz;
       REALV ccx = (CONVERT_REALV(cx) + 0.5f) * rsize - ox, ccy = (CONVERT_REALV(cy) + 0.5f) * rsize - oy,
             ccz = (CONVERT_REALV(cz) + 0.5f) * rsize - oz;
-      REALV tc = (AS_REALV(LOADW(rw + 11 * rplane, idx)) * rsize + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
+      REALV tc = (AS_REALV(SEG_WORD(11)) * rsize + (ccx * pnx + ccy * pny + ccz * pnz)) / un;
       REALV lower = cut_from ? (REALV)(from) : tin - PLANE_SLACK;
       REALV upper = select(te + PLANE_SLACK, (REALV)(hi), cut_hi);
       INTV hit = act & pc & (fabs(un) > 1e-6f) & (tc >= lower) & (tc < upper);
       INTV em = hit & (cosv > 0.0f) & (NOT(before) | (tc >= lo));
-      l[0] = select(l[0], l[0] + t * r3, em);
-      l[1] = select(l[1], l[1] + t * r4, em);
-      l[2] = select(l[2], l[2] + t * r5, em);
-      t = select(t, t * (1.0f - fmin(sq / fabs(un), 1.0f)), hit);
-      att = hit;
+      PLANE_MEET(hit, em);
     }
-    if (!own) {
-      INTV av = act & NOT(pc);
-      t = select(t, t * (1.0f - fmin(sq, 1.0f) * w), av);
-      att = att | av;
-    }
-    act = act & NOT(att & (t < GATHER_MIN_T));
+    VOLUME_OPACITY;
     // A ray leaving past hi ends here with its transmittance.
     tout = select(tout, t, act & cut_hi);
     act = act & NOT(cut_hi);
@@ -107,3 +87,4 @@ inline REALV SEGMENT_FN(__global const uint* rw, int rplane, int rx, int4 rd, fl
 
 #undef SEGMENT_FN
 #undef RAY_PICK
+#undef SEG_WORD
