@@ -22,7 +22,8 @@
 // (volumes only; see gather); a finer cascade's records replace, downsampled, the next
 // coarser one's over its footprint. The radiance is projected with the direction table's
 // weights yw = Y(−u)·4π/D. Kernels: gather_prep (records) → gather_down (per level) →
-// gather_pack → gather_far (merged cascades) → the march, written once in
+// gather_pack → gather_far (merged cascades) → the march (or, by default, gather_rows →
+// the probe hierarchy, kernels/gather_probes.cl), the march written once in
 // kernels/gather_march.cl and compiled twice after this file (src/gather.rs): `gather`
 // (LANES 1, one cell per work-item: GPUs) and `gather16` (LANES 16, 16 cells of a row per
 // work-item in float16 lanes: CPU devices; src/config.rs KernelLayout).

@@ -9,7 +9,7 @@
 // light and transmittance they carry, and where they leave the grid.
 // Occluders over the distances from..hi, light over lo..hi (from <= lo), a cell crossed
 // in part counting by the fraction of its crossing inside, from from = 0 the probe's own
-// cell emitting but not attenuating as a volume, exactly as probe_segment: adds the light
+// cell emitting but not attenuating as a volume, exactly as probe_path (kernels/probe_segment.cl): adds the light
 // to l and returns the transmittance at hi (0 where the ray died or left the grid).
 // Twin: src/cpu/probes.rs segment.
 #if LANES == 16

@@ -1,7 +1,8 @@
-//! CPU twin of `kernels/gather_probes.cl` (the gather's probe hierarchy, decision 0020),
-//! bit-exact: the same packed records, geodesic direction tables
-//! ([`crate::gather::probe_directions`]), segment march, visibility-weighted far-field
-//! merge and operation order, one rayon task per probe.
+//! CPU twin of `kernels/gather_probes.cl` (the gather's probe hierarchy, decisions 0020,
+//! 0026), bit-exact: the same packed records, geodesic direction tables
+//! ([`crate::gather::probe_directions`]), lanes' frame, segment march, visibility-weighted
+//! far-field merge and operation order, one rayon task per probe (the kernels' row copies
+//! and lane layouts are layouts only: the twin reads the packed records).
 
 use crate::config::{PROBE_LEVELS, PROBE_RECORD_LEVELS, PROBE_VISIBILITY_FLOOR};
 use crate::gather::{Level, ProbeSchedule as Schedule, DIRECTION_FLOATS, MARCH_WORDS};
@@ -29,12 +30,12 @@ fn inside_fraction(tin: f32, te: f32, a: f32, b: f32) -> f32 {
     }
 }
 
-/// Mirrors the kernel's `probe_ray` (and `probe_segment`, which it equals where `from` is
-/// 0) of one lane: from probe centre `o` (level-0 cells) along unit `u` through the packed
+/// Mirrors the kernel's `probe_ray` (and `probe_path`, which it equals where `from` is 0)
+/// of one lane: from probe centre `o` (level-0 cells) along unit `u` through the packed
 /// records of level `rec` (cells `size` level-0 cells wide, corner 0), stepping in cells
 /// relative to the record cell holding `o`, from the place of `o` in it (as the kernel's
-/// lanes share their steps). Occluders count over the distances `from..hi` from the probe, light
-/// over `lo..hi` (`from` ≤ `lo`). A cell the ray crosses only in part there counts by the
+/// lanes share their steps). Occluders count over the distances `from..hi` from the probe,
+/// light over `lo..hi` (`from` ≤ `lo`). A cell the ray crosses only in part there counts by the
 /// fraction of its crossing inside: its volume opacity `α` as `α·w` (`w`: the part in
 /// `from..hi`), its volume emission and a plane's isotropic emission times `we` (the part
 /// in `lo..hi`); its plane attenuates where the ray crosses it in `from..hi` and emits
