@@ -1088,7 +1088,10 @@ impl ClGather {
                     "gather: {words} words of the probe rays' records do not fit the kernels' 32-bit indices"
                 )));
             }
-            Some((cl.buffer::<f32>(words)?, rows))
+            // Slack past the end: where a work-item's lanes lie in runs of two rows, a run
+            // can read up to about a row past its own while the other keeps the ray going.
+            let slack = 4 * rows.iter().map(|r| r.row).max().unwrap_or(0);
+            Some((cl.buffer::<f32>(words + slack)?, rows))
         } else {
             None
         };
