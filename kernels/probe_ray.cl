@@ -1,5 +1,5 @@
-// The probe hierarchy's rays (kernels/gather_probes.cl): the march of kernels/
-// probe_segment.cl for one direction (ux, uy, uz) shared by the lanes, compiled after
+// The probe hierarchy's rays (kernels/gather_probes.cl): the march of
+// kernels/probe_segment.cl for one direction (ux, uy, uz) shared by the lanes, compiled after
 // kernels/lanes.cl for each LANES (probe_ray, probe_ray16; src/gather.rs program_source).
 // Every probe of a level sits at the same place in its record cell (its centre, or a
 // corner where the probes are twice the records' cells), so the lanes' rays cross their
@@ -9,9 +9,9 @@
 // light and transmittance they carry, and where they leave the grid.
 // Occluders over the distances from..hi, light over lo..hi (from <= lo), a cell crossed
 // in part counting by the fraction of its crossing inside, from from = 0 the probe's own
-// cell emitting but not attenuating as a volume, exactly as probe_path (kernels/probe_segment.cl): adds the light
-// to l and returns the transmittance at hi (0 where the ray died or left the grid).
-// Twin: src/cpu/probes.rs segment.
+// cell emitting but not attenuating as a volume, exactly as probe_path
+// (kernels/probe_segment.cl): adds the light to l and returns the transmittance at hi (0
+// where the ray died or left the grid). Twin: src/cpu/probes.rs segment.
 #if LANES == 16
 #define PROBE_RAY_FN probe_ray16
 // Word k of the lanes' cells, by how the lanes lie in the rows (run, gather_probes.cl):
