@@ -52,9 +52,24 @@ measure_scene() {
         # The frame time: the median of 5 warm frames (render.json's total is one cold run).
         "$LPV" grid "$scene" --out "$rdir/grid" --repeat 5 $args > "$rdir/grid.log"
         echo "$label" > "$rdir/label.txt"
+        echo "$args" > "$rdir/args.txt"
         echo "report: $name / $label: $(tr -d '\n ' < "$rdir/compare.json" | cut -c1-80)"
         i=$((i + 1))
     done
+    # The default (first row) and the yardstick timed twice more, alternately: the machine is
+    # shared, so their ratio comes from interleaved runs (lpv report takes each row's
+    # median run).
+    local first yard r
+    first=$(find "$dir/renders" -maxdepth 1 -name '00-*' | head -1)
+    yard=$(grep -l yardstick "$dir"/renders/*/label.txt 2>/dev/null | head -1 | xargs -r dirname)
+    if [ -n "$yard" ]; then
+        for r in 2 3; do
+            for rdir in "$first" "$yard"; do
+                # shellcheck disable=SC2046
+                "$LPV" grid "$scene" --out "$rdir/grid_$r" --repeat 5 $(cat "$rdir/args.txt") > "$rdir/grid_$r.log"
+            done
+        done
+    fi
 }
 
 # One more row of a measured scene: the exact grid of B bands (`lpv oracle`, the default's

@@ -11,7 +11,9 @@
 //! configuration `S/renders/NN-NAME/` holding `indirect.exr` and `render.json` (`lpv
 //! render`), `compare.json` (`lpv compare --json`), `label.txt` (the table's row label) and
 //! `grid/grid.json` (`lpv grid --repeat`: the median warm frame; absent for a grid read
-//! with `--from-grid`, e.g. the oracle's, which has no frame time); the first row (`00-…`)
+//! with `--from-grid`, e.g. the oracle's, which has no frame time; `grid_2/`, `grid_3/`:
+//! more runs of the same, timed alternately with the yardstick's, the row's frame being
+//! its median run); the first row (`00-…`)
 //! is the default configuration, the one the pictures and the README's caption show. A
 //! `compare.json` without `blocks_off` (measured before that metric) shows "—" in its
 //! column. A missing input leaves its tables as they are and says so; a missing marker is
@@ -131,10 +133,23 @@ fn rows(scene_dir: &Path) -> Vec<Row> {
                 label,
                 render: read_json(&d.join("render.json"))?,
                 compare: read_json(&d.join("compare.json"))?,
-                frame: read_json(&d.join("grid/grid.json")),
+                frame: median_run(d),
             })
         })
         .collect()
+}
+
+/// The `grid.json` of a row's median run: `grid/`, and `grid_2/`, `grid_3/` where measured
+/// (the runs' totals sorted, the middle one; of two, the first).
+fn median_run(row: &Path) -> Option<Value> {
+    let mut runs: Vec<(f64, Value)> = ["grid", "grid_2", "grid_3"]
+        .iter()
+        .filter_map(|g| read_json(&row.join(g).join("grid.json")))
+        .filter_map(|v| Some((v["stats"]["timings_ms"]["total"].as_f64()?, v)))
+        .collect();
+    runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mid = runs.len().saturating_sub(1) / 2;
+    (!runs.is_empty()).then(|| runs.swap_remove(mid).1)
 }
 
 fn num(v: &Value, digits: usize) -> String {

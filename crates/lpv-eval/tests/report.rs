@@ -135,6 +135,14 @@ fn oracle_rows_and_old_compare_files_keep_the_tables_whole() {
     render_row(&m.join("cornell/renders/00-default"), "default", old, Some(12.0));
     let c = json!({"relative_l2": 0.4, "energy_ratio": 0.9, "blocks_off": 0.5, "blocks": 100});
     render_row(&m.join("cornell/renders/01-yardstick"), "yardstick: classic LPV", c, Some(6.0));
+    // The default and the yardstick timed twice more, alternately: each row's frame is its
+    // median run (default 12, 30, 14 → 14; yardstick 6, 7, 2 → 6).
+    for (row, runs) in [("00-default", [30.0, 14.0]), ("01-yardstick", [7.0, 2.0])] {
+        for (g, ms) in ["grid_2", "grid_3"].iter().zip(runs) {
+            let path = m.join("cornell/renders").join(row).join(g).join("grid.json");
+            write(&path, &json!({"stats": {"timings_ms": {"total": ms}}}).to_string());
+        }
+    }
     measure_light_variants(&m);
     let log = run(&m, &repo).unwrap();
     let table = block_text(&repo, "docs/ACCURACY.md", "accuracy-table");
@@ -143,7 +151,7 @@ fn oracle_rows_and_old_compare_files_keep_the_tables_whole() {
     // The old compare.json: "—"; the frames over the yardstick's are still found.
     assert_eq!(
         line(&table, "| default |"),
-        "| default | 32×32×32 | — | 0.200 | 0.950 | — | 0.10 | 0.40 | 12.0 | 2.0× |"
+        "| default | 32×32×32 | — | 0.200 | 0.950 | — | 0.10 | 0.40 | 14.0 | 2.3× |"
     );
     assert!(line(&table, "| yardstick").ends_with("| 50.0 % | — | — | 6.0 | 1.0× |"), "{table}");
     // The oracle's row: no steps, no frame time, no ratio.
