@@ -109,17 +109,17 @@ __kernel void PROBE_KERNEL(__constant int4* ldims, uint ax, int gdx, int gdy, in
   INTV kx = CONVERT_INTV(floor(ox / rsize)), ky = CONVERT_INTV(floor(oy / rsize)), kz = CONVERT_INTV(floor(oz / rsize));
   float fo = 0.5f * psize - floor(0.5f * psize / rsize) * rsize;
   // The rays' records (gather_rows) and how the lanes' cells lie in their rows (probe_ray's
-  // RAY_WORD): 16 probes in one row, or two runs of 8 probes each in one row, at every
-  // record cell (probes and records of one level) or every other one (records one level
-  // finer).
+  // RAY_WORD): 16 probes in one row or two runs of 8 at every record cell (probes and
+  // records of one level), two runs of 8 or four of 4 at every other one (records one
+  // level finer).
   __global const uint* rw = (__global const uint*)rows + rbase;
   int whole = LANES == 16 && n == LANES && p0 % pd.x + 16 <= pd.x;
   int halves = LANES == 16 && n == LANES && p0 % pd.x + 8 <= pd.x && (p0 + 8) % pd.x + 8 <= pd.x;
   int quarters = LANES == 16 && n == LANES && pd.x % 4 == 0;
   int run = lvl == rl ? (whole ? 1 : halves ? 2 : 0) : lvl == rl + 1 ? (halves ? 3 : quarters ? 4 : 0) : 0;
   // The paths march level 0's records (rows from word rbase0): the probes' cells there and
-  // their place in them, how the lanes lie in the rows (level 0: as the rays; level 1:
-  // every other cell), with the lanes one row (for their two directions, below).
+  // their place in them; level 0's probes of one row march them as probe rays (prun: two
+  // directions a corner, below), the others per lane.
   __global const uint* rw0 = (__global const uint*)rows + rbase0;
   INTV px0 = CONVERT_INTV(floor(ox)), py0 = CONVERT_INTV(floor(oy)), pz0 = CONVERT_INTV(floor(oz));
   float po = 0.5f * psize - floor(0.5f * psize);

@@ -61,7 +61,7 @@ measure_scene() {
     # median run).
     local first yard r
     first=$(find "$dir/renders" -maxdepth 1 -name '00-*' | head -1)
-    yard=$(grep -l yardstick "$dir"/renders/*/label.txt 2>/dev/null | head -1 | xargs -r dirname)
+    yard=$(grep -l yardstick "$dir"/renders/*/label.txt 2>/dev/null | head -1 | xargs -r dirname || true)
     if [ -n "$yard" ]; then
         for r in 2 3; do
             for rdir in "$first" "$yard"; do
