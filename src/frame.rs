@@ -703,12 +703,12 @@ impl ClPipeline {
         let emitted = std::array::from_fn(|ch| injected[ch] + flux[ch]);
         let st = seed.unwrap_or_else(|| crate::bounce::fed_stats(&bb.surf, flux));
         let r = b.gather_rec.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
-        let table = if r.feedback.is_none() { Some(bb.surf.table.clone()) } else { None };
+        // The surfels' table, copied only where the feedback starts (bb borrows the buffers).
+        let table = r.feedback.is_none().then(|| bb.surf.table.clone());
         let r = self.bufs.as_mut().and_then(|b| b.gather_rec.as_mut()).expect("checked above");
-        match (&mut r.feedback, table) {
-            (Some(f), _) => (f.phi, f.emitted) = (phi, emitted),
-            (f, Some(table)) => *f = Some(crate::bounce::Feedback { table, phi, emitted }),
-            (None, None) => unreachable!("a table is cloned when there is no feedback"),
+        match &mut r.feedback {
+            Some(f) => (f.phi, f.emitted) = (phi, emitted),
+            None => r.feedback = table.map(|table| crate::bounce::Feedback { table, phi, emitted }),
         }
         Ok(st)
     }

@@ -80,3 +80,10 @@ pub fn add(total: &mut [f32], add: &[f32], per: usize, scale: [f32; 3]) {
         *t += *a * scale[ch];
     }
 }
+
+/// [`add`] of a grid and its band 2 (empty for a 2-band grid), as `ClPipeline`'s
+/// `add_bounce` adds both: `total += l·scale`, `total2 += l2·scale`.
+pub fn add_grid(total: &mut [f32], total2: &mut [f32], (l, l2): (&[f32], &[f32]), scale: [f32; 3]) {
+    add(total, l, 4, scale);
+    add(total2, l2, 5, scale);
+}

@@ -177,8 +177,7 @@ fn accumulate_bounces(
     let input = [(light.as_slice(), occ, Some(sop))];
     let fp = crate::bounce::feedback_params(g);
     let (l, l2) = gather::gather_frame(std::slice::from_ref(spec), &input, &fp, &mut feedback.1)?.remove(0);
-    bounce::add(total, &l, 4, [1.0; 3]);
-    bounce::add(total2, &l2, 5, [1.0; 3]);
+    bounce::add_grid(total, total2, (&l, &l2), [1.0; 3]);
     let phi = bounce::read(total, total2, surf);
     let emitted = std::array::from_fn(|ch| first_flux[ch] + flux[ch]);
     feedback.0 = Some(crate::bounce::Feedback { table: surf.table.clone(), phi, emitted });
@@ -221,10 +220,6 @@ fn bounce_series(
     transport: &mut BounceTransport,
     (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
-    let add = |total: &mut Vec<f32>, total2: &mut Vec<f32>, l: &[f32], l2: &[f32], scale: [f32; 3]| {
-        bounce::add(total, l, 4, scale);
-        bounce::add(total2, l2, 5, scale);
-    };
     let pad = Padded::new(spec);
     let (gathers, tail) = crate::bounce::plan(bounces);
     let mut st = surf.stats();
@@ -242,7 +237,7 @@ fn bounce_series(
         let (l, l2) = transport(&light)?;
         st.gathered += 1;
         if !(tail && i + 1 == gathers) {
-            add(total, total2, &l, &l2, [1.0; 3]);
+            bounce::add_grid(total, total2, (&l, &l2), [1.0; 3]);
         }
         last = Some((l, l2));
     }
@@ -250,7 +245,7 @@ fn bounce_series(
         let (_, next) = crate::bounce::received_cap(&bounce::read(l, l2, surf), surf, emitted);
         let scale = crate::bounce::tail_factor(*st.flux.last().expect("one bounce gathered"), next);
         st.flux.push(next);
-        add(total, total2, l, l2, scale);
+        bounce::add_grid(total, total2, (l, l2), scale);
         st.tail = Some(scale);
     }
     Ok(st)
