@@ -90,9 +90,14 @@ struct Row {
 }
 
 impl Row {
-    /// The median warm frame (ms, `lpv grid --repeat`'s total).
+    /// The median warm frame (ms, `lpv grid --repeat`'s total), where measured.
+    fn total_ms(&self) -> Option<f64> {
+        self.frame.as_ref().and_then(total_ms)
+    }
+
+    /// [`Row::total_ms`] as the tables print it.
     fn frame_ms(&self) -> String {
-        self.frame.as_ref().map_or("—".into(), |g| num(&g["stats"]["timings_ms"]["total"], 1))
+        self.total_ms().map_or("—".into(), |ms| format!("{ms:.1}"))
     }
 
     /// Whether the grid was read from a directory (`lpv render --from-grid`, e.g. the
@@ -103,8 +108,7 @@ impl Row {
 
     /// The frame over the yardstick's `y` (ms, [`yardstick_ms`]) of the same run.
     fn over(&self, y: Option<f64>) -> String {
-        let ms = self.frame.as_ref().and_then(|g| g["stats"]["timings_ms"]["total"].as_f64());
-        match (ms, y) {
+        match (self.total_ms(), y) {
             (Some(ms), Some(y)) if y > 0.0 => format!("{:.1}×", ms / y),
             _ => "—".into(),
         }
@@ -115,9 +119,7 @@ impl Row {
 /// classic LPV, the directional propagation at 16 cells and 16 steps, sharing the RSM and
 /// injection of the other rows).
 fn yardstick_ms(rows: &[Row]) -> Option<f64> {
-    rows.iter()
-        .find(|r| r.label.contains("yardstick"))
-        .and_then(|r| r.frame.as_ref()?["stats"]["timings_ms"]["total"].as_f64())
+    rows.iter().find(|r| r.label.contains("yardstick")).and_then(Row::total_ms)
 }
 
 fn rows(scene_dir: &Path) -> Vec<Row> {
@@ -139,13 +141,18 @@ fn rows(scene_dir: &Path) -> Vec<Row> {
         .collect()
 }
 
+/// A `grid.json`'s frame (ms, `lpv grid --repeat`'s total).
+fn total_ms(grid: &Value) -> Option<f64> {
+    grid["stats"]["timings_ms"]["total"].as_f64()
+}
+
 /// The `grid.json` of a row's median run: `grid/`, and `grid_2/`, `grid_3/` where measured
 /// (the runs' totals sorted, the middle one; of two, the first).
 fn median_run(row: &Path) -> Option<Value> {
     let mut runs: Vec<(f64, Value)> = ["grid", "grid_2", "grid_3"]
         .iter()
         .filter_map(|g| read_json(&row.join(g).join("grid.json")))
-        .filter_map(|v| Some((v["stats"]["timings_ms"]["total"].as_f64()?, v)))
+        .filter_map(|v| Some((total_ms(&v)?, v)))
         .collect();
     runs.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mid = runs.len().saturating_sub(1) / 2;
@@ -265,14 +272,14 @@ fn bounces(dir: &Path, scenes: &[(&str, Vec<Row>, Option<Value>)]) -> String {
         "| scene | configuration | relative L2 | energy ratio | blocks off | frame ms | × its one-bounce frame |\n\
          |---|---|---|---|---|---|---|\n",
     );
-    let ms = |r: &Row| r.frame.as_ref().and_then(|g| g["stats"]["timings_ms"]["total"].as_f64());
     for (name, rows, _) in scenes {
         // Each row's one-bounce frame: the first row's, or the animated one-bounce row's
         // for an animated row.
-        let one = |animated: bool| rows.iter().find(|r| r.label.contains("--temporal") == animated).and_then(ms);
+        let one =
+            |animated: bool| rows.iter().find(|r| r.label.contains("--temporal") == animated).and_then(Row::total_ms);
         for r in rows {
             let animated = r.label.contains("--temporal");
-            let over = match (ms(r), one(animated)) {
+            let over = match (r.total_ms(), one(animated)) {
                 (Some(a), Some(b)) if b > 0.0 => format!("{:.2}×", a / b),
                 _ => "—".into(),
             };
@@ -510,12 +517,7 @@ pub fn run(dir: &Path, repo: &Path) -> Result<Vec<String>> {
     if bounce_scenes.is_empty() {
         log.push(format!("no bounce renders under {}: the bounces table left as it is", dir.display()));
     } else {
-        let t = format!(
-            "{}
-{}",
-            bounces(dir, &bounce_scenes),
-            references(&bounce_scenes)
-        );
+        let t = format!("{}\n{}", bounces(dir, &bounce_scenes), references(&bounce_scenes));
         blocks.push(("docs/ACCURACY.md", "bounces", with_prov(t.replace("References:", "All-bounce references:"))));
     }
     match crate::sweep::read_csv(&dir.join("sweep").join(crate::sweep::CSV_FILE)) {

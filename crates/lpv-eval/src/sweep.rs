@@ -217,14 +217,18 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |source| Error::Io { path: path.to_owned(), source }
 }
 
+/// Bounces in increasing order: the counts, then `All`.
+fn bounce_order(b: &Bounces) -> u32 {
+    if let Bounces::N(n) = b {
+        *n
+    } else {
+        u32::MAX
+    }
+}
+
 /// The bounces a sweep of `list` compares with: `All` when listed, else the largest count.
 pub fn truth(list: &[Bounces]) -> Bounces {
-    let most = list.iter().map(|b| if let Bounces::N(n) = b { *n } else { u32::MAX }).max().unwrap_or(1);
-    if most == u32::MAX {
-        Bounces::All
-    } else {
-        Bounces::N(most)
-    }
+    list.iter().copied().max_by_key(bounce_order).unwrap_or(Bounces::N(1))
 }
 
 /// The folder suffix of a sweep's cached results for `bounces`: none for one bounce (the
@@ -701,7 +705,7 @@ where
     }
     // More than one bounce (single gathered grids): filled squares, a shade of red a count.
     let mut many: Vec<Bounces> = rows.iter().map(|r| r.bounces).filter(|b| b.more_than_one()).collect();
-    many.sort_by_key(|b| if let Bounces::N(n) = b { *n } else { u32::MAX });
+    many.sort_by_key(bounce_order);
     many.dedup();
     for (i, b) in many.into_iter().enumerate() {
         let shades = [RGBColor(170, 20, 60), RGBColor(230, 80, 110), RGBColor(110, 10, 30)];
