@@ -12,8 +12,9 @@
 //! `kernels/inject.cl`'s `vpl_spread`) into a light grid the gather transports with the
 //! first bounce's occluders (the directional propagation: through the frame's geometry
 //! volume); the frame's grid is the sum of the bounces. The animated mode accumulates
-//! them over the frames instead ([`Feedback`]). [`crate::Bounces::All`] gathers [`ALL_EXACT_BOUNCES`] bounces after the first and
-//! adds the rest of the series as the geometric tail of the last one: it multiplies it by
+//! them over the frames instead ([`Feedback`]). [`crate::Bounces::All`] gathers
+//! [`ALL_EXACT_BOUNCES`] bounces after the first and adds the rest of the series as the
+//! geometric tail of the last one: it multiplies it by
 //! `1/(1 − r)`, `r` per channel the ratio of the flux the next bounce would re-emit to the
 //! flux the last one did (at most [`MAX_TAIL_RATIO`]).
 //!

@@ -307,9 +307,9 @@ pub struct Config {
     /// first re-emits, from every surface of the scene (lit or not), its albedo times the
     /// irradiance the previous bounce's grid gives there, and gathers that again
     /// ([`crate::bounce`]); [`Bounces::All`] sums the series to convergence. One grid, the
-    /// gather or the directional propagation (each bounce propagated again); in the animated mode ([`Config::temporal`] > 1) only
-    /// [`Bounces::All`], accumulated through the previous frame's grid
-    /// ([`crate::bounce::Feedback`]).
+    /// gather or the directional propagation (each bounce propagated again); in the
+    /// animated mode ([`Config::temporal`] > 1) only [`Bounces::All`], accumulated through
+    /// the previous frame's grid ([`crate::bounce::Feedback`]).
     pub bounces: Bounces,
 }
 

@@ -123,8 +123,9 @@ pub(crate) struct SweepArgs {
     #[arg(long, value_delimiter = ',', default_values = ["on"])]
     pub(crate) probes: Vec<OnOff>,
     /// Bounces (`lpv grid --bounces`; N or all), above one swept with single grids of the
-    /// gather and the directional propagation only (column `bounces`). The reference and the oracles have the list's most
-    /// (all when listed), so that every row is measured against the same truth.
+    /// gather and the directional propagation only (column `bounces`). The reference and
+    /// the oracles have the list's most (all when listed), so that every row is measured
+    /// against the same truth.
     #[arg(long, value_delimiter = ',', default_values = ["1"], value_parser = lpv_eval::reference::Bounces::parse)]
     pub(crate) bounces: Vec<lpv_eval::reference::Bounces>,
     /// Warm frames timed per configuration (median; at least 5).
