@@ -1026,8 +1026,9 @@ impl ClGather {
         }
         let mut probes = Vec::new();
         let axis = row_axis(specs[0].dims.map(|d| d as i32));
+        // The single grid's record pyramid (the probe hierarchy's levels).
+        let lv = layout.march(specs, 0);
         if g.probes {
-            let lv = layout.march(specs, 0);
             let k0 = probe_table_level(g.directions);
             for l in 0..PROBE_LEVELS as usize {
                 let t = table_to_lanes(&probe_directions(k0 + l as u32), axis);
@@ -1045,7 +1046,7 @@ impl ClGather {
             }
         }
         let probe_dims = if g.probes {
-            layout.march(specs, 0).iter().take(PROBE_LEVELS as usize).map(|l| l.dims.map(|d| d as usize)).collect()
+            lv.iter().take(PROBE_LEVELS as usize).map(|l| l.dims.map(|d| d as usize)).collect()
         } else {
             Vec::new()
         };
@@ -1079,7 +1080,6 @@ impl ClGather {
             }
         }
         let ray_rows = if g.probes {
-            let lv = layout.march(specs, 0);
             let top = *PROBE_RECORD_LEVELS.iter().max().expect("probe levels") as usize;
             let levels: Vec<_> = lv[..=top].iter().map(|l| (l.off, l.dims.map(|d| d as usize))).collect();
             let (rows, words) = RayRows::layout(&levels, axis);
@@ -1096,7 +1096,6 @@ impl ClGather {
             None
         };
         let lanes = if g.probes {
-            let lv = layout.march(specs, 0);
             let d4: Vec<i32> = lv
                 .iter()
                 .flat_map(|l| {
