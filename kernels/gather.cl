@@ -203,12 +203,18 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
 // Coarse records from fine ones (both inside `rec`, at cell offsets foff and coff; dims fd
 // and cd): emission summed over the (up to 8) children and divided by 4, the lobe direction
 // the children's b-weighted mean whose length rho keeps rho·b as lobe and moves
-// (1 − rho)·b/4 into the isotropic part, the opacity tensor summed / 4, no plane (coarse
-// cells occlude and emit as volumes: decision 0003). Writes the region
-// of rd coarse cells from coarse cell co: a pyramid level (co 0, rd = cd) or the footprint
-// of a finer cascade inside the next coarser one (co its corner in coarse cells).
+// (1 − rho)·b/4 into the isotropic part, the opacity tensor summed / 4. Planes (src/cpu/
+// gather.rs down): with fit > 0 (a pyramid level, decision 0027) the plane of the planar
+// children where their normals agree with the first's (|n.N| >= fit), N that normal, the
+// offset the mean of theirs moved into the coarse cell, the opacity the share of the
+// coarse face they cover along N; with keep > 0 (the finest
+// cascade's footprint) the coarser cell's own where they agree with it; else none (a
+// volume). Writes the region of rd coarse cells from coarse cell co: a pyramid level (co 0,
+// rd = cd) or the footprint of a finer cascade inside the next coarser one (co its corner
+// in coarse cells).
 __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int fdz, uint coff, int cdx,
-                          int cdy, int cdz, int cox, int coy, int coz, int rdx, int rdy, int rdz, float keep) {
+                          int cdy, int cdz, int cox, int coy, int coz, int rdx, int rdy, int rdz, float keep,
+                          float fit) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= rdx || y >= rdy || z >= rdz) return;
   float s[15];
@@ -219,6 +225,10 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
   // every child with a plane agrees with it (|n.N| >= keep), at least one child.
   float oh = r[15], on0 = r[16], on1 = r[17], on2 = r[18];
   int any = 0, agree = keep > 0.0f && (on0 != 0.0f || on1 != 0.0f || on2 != 0.0f);
+  // fit > 0: the first planar child's normal (f0, f1, f2), whether the others agree, and
+  // the sum of their offsets in coarse cells.
+  int nfit = 0, fits = fit > 0.0f;
+  float f0 = 0.0f, f1 = 0.0f, f2 = 0.0f, fh = 0.0f;
   for (int k = 0; k < 8; k++) {
     int fx = 2 * x + (k & 1), fy = 2 * y + ((k >> 1) & 1), fz = 2 * z + (k >> 2);
     if (fx >= fdx || fy >= fdy || fz >= fdz) continue;
@@ -232,6 +242,18 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
     if (c[16] != 0.0f || c[17] != 0.0f || c[18] != 0.0f) {
       any = 1;
       if (fabs(c[16] * on0 + c[17] * on1 + c[18] * on2) < keep) agree = 0;
+      if (nfit == 0) {
+        f0 = c[16];
+        f1 = c[17];
+        f2 = c[18];
+      }
+      float cn = c[16] * f0 + c[17] * f1 + c[18] * f2;
+      if (fabs(cn) < fit) fits = 0;
+      // The child's plane n·p = h (child cells, from its centre) as N·q = h' in coarse
+      // cells from the coarse centre: h' = (±h + (child centre − coarse centre)·N) / 2.
+      float dn = ((float)(k & 1) - 0.5f) * f0 + ((float)((k >> 1) & 1) - 0.5f) * f1 + ((float)(k >> 2) - 0.5f) * f2;
+      fh += 0.5f * ((cn >= 0.0f ? c[15] : -c[15]) + dn);
+      nfit++;
     }
   }
   float bsum = s[3] + s[4] + s[5];
@@ -253,6 +275,29 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
   }
   for (int j = 9; j < 15; j++) r[j] = s[j] * 0.25f;
   for (int j = 15; j < RECORD_FLOATS; j++) r[j] = 0.0f;
+  if (nfit > 0 && fits) {
+    r[15] = fh / (float)nfit;
+    r[16] = f0;
+    r[17] = f1;
+    r[18] = f2;
+    // Its opacity: the share of its face the children cover along N, each child at most
+    // all of its own face (a two-sided thin surface counts once), as the tensor c²·N Nᵀ.
+    float cov = 0.0f;
+    for (int k = 0; k < 8; k++) {
+      int fx = 2 * x + (k & 1), fy = 2 * y + ((k >> 1) & 1), fz = 2 * z + (k >> 2);
+      if (fx >= fdx || fy >= fdy || fz >= fdz) continue;
+      __global const float* c = rec + (foff + ((size_t)(fz * fdy + fy) * fdx + fx)) * RECORD_FLOATS;
+      float q = f0 * f0 * c[9] + f1 * f1 * c[10] + f2 * f2 * c[11] + 2.0f * (f0 * f1 * c[12] + f0 * f2 * c[13] + f1 * f2 * c[14]);
+      cov += fmin(sqrt(fmax(q, 0.0f)), 1.0f);
+    }
+    float c2 = (cov * 0.25f) * (cov * 0.25f);
+    r[9] = c2 * (f0 * f0);
+    r[10] = c2 * (f1 * f1);
+    r[11] = c2 * (f2 * f2);
+    r[12] = c2 * (f0 * f1);
+    r[13] = c2 * (f0 * f2);
+    r[14] = c2 * (f1 * f2);
+  }
   if (any && agree) {
     r[15] = oh;
     r[16] = on0;

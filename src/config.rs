@@ -59,6 +59,21 @@ pub fn probe_bounds(bands: u32) -> [f32; PROBE_LEVELS as usize - 1] {
 /// The record level each probe level's rays read (cells `2^r` level-0 cells wide): level
 /// 0 the grid's own records, levels 1 and 2 the 2×-coarser ones (decision 0020).
 pub const PROBE_RECORD_LEVELS: [u32; PROBE_LEVELS as usize] = [0, 1, 1];
+/// [`PROBE_RECORD_LEVELS`] of 3-band grids, whose pyramid has planes
+/// ([`PYRAMID_PLANE_COS`]): level 2 reads the 4×-coarser records. With the planes that
+/// costs what [0, 1, 1] without them did, where [0, 1, 1] with them is about 11 % slower
+/// for a little more accuracy (decision 0027).
+pub const PROBE_RECORD_LEVELS_3: [u32; PROBE_LEVELS as usize] = [0, 1, 2];
+
+/// The probe levels' record levels for a grid of `bands` SH bands:
+/// [`PROBE_RECORD_LEVELS_3`] with 3, else [`PROBE_RECORD_LEVELS`].
+pub fn probe_record_levels(bands: u32) -> [u32; PROBE_LEVELS as usize] {
+    if bands == 3 {
+        PROBE_RECORD_LEVELS_3
+    } else {
+        PROBE_RECORD_LEVELS
+    }
+}
 /// The probe hierarchy's far field is the visibility-weighted mean of the coarser probes
 /// around a probe (each weighted by its trilinear weight, whether the finer probe sees it,
 /// and how far it sees along the direction); where that total weight is below this floor
@@ -91,9 +106,27 @@ pub const CASCADE_MERGE_RAMP: f32 = 3.0;
 /// cascade ([`crate::gather::RecordLayout::down_steps`]), a coarser cell keeps the plane of
 /// its own records (its own injection and scene triangles) when every child cell with a
 /// plane has a normal within this |cos| of it (and at least one has): the finest cascade's
-/// rays read those cells from 6 to 12 of their own cells out. The further footprints and
-/// the outermost cascade's pyramid keep volumes (decision 0013).
+/// rays read those cells from 6 to 12 of their own cells out. The further footprints keep
+/// volumes (decision 0013); the pyramid's levels fit planes ([`PYRAMID_PLANE_COS`]).
 pub const CASCADE_FOOTPRINT_PLANE_COS: f32 = 0.99;
+/// Where a level of the record pyramid of a 3-band grid is downsampled from the next finer
+/// one ([`crate::gather::RecordLayout::down_steps`], [`pyramid_plane_cos`]), a coarser cell
+/// whose planar children's normals all lie within this |cos| of the first one's gets their
+/// plane (that normal, the mean of their offsets), so that the coarser probes' rays meet a
+/// wall as level 0's do, not as a volume that emits `b·cos` (decision 0027: most of the
+/// probes' energy deficit). The image moved by at most 0.0004 between 0.9 and 0.999.
+pub const PYRAMID_PLANE_COS: f32 = 0.99;
+
+/// The pyramid's plane threshold for a grid of `bands` SH bands: [`PYRAMID_PLANE_COS`] with
+/// 3; 0 (coarser cells stay volumes) with 2, where the planes did not pay on the fast
+/// preset's 16 cells and raised the leak past its target (decision 0027).
+pub fn pyramid_plane_cos(bands: u32) -> f32 {
+    if bands == 3 {
+        PYRAMID_PLANE_COS
+    } else {
+        0.0
+    }
+}
 
 /// Where the grid goes.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -12,7 +12,6 @@
 use crate::cl::{kernel_args, launch, local_size, Cl, Kernel, StageEvents};
 use crate::config::{
     CASCADE_MERGE_RAMP, CASCADE_OUTER_DIRECTIONS, GATHER_SWITCH_CELLS, MAX_GATHER_DIRECTIONS, PROBE_LEVELS,
-    PROBE_RECORD_LEVELS,
 };
 use crate::error::Result;
 use crate::grid::GridSpec;
@@ -231,19 +230,26 @@ impl RecordLayout {
     /// so that far light is read from the same records a single fine grid's pyramid would
     /// hold wherever a finer cascade saw it, consistent across cascades (decision 0013); then
     /// the outermost cascade's pyramid levels (corner 0). The fourth entry is the step's
-    /// plane threshold: [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`] for the finest
-    /// cascade's footprint with `footprint_planes` ([`GatherParams::footprint_planes`]: the
-    /// coarser cells there keep their own plane where the children's planes agree with it),
-    /// else 0 (no planes).
-    pub fn down_steps(&self, specs: &[GridSpec], footprint_planes: bool) -> Vec<(Level, Level, [i32; 3], f32)> {
+    /// plane thresholds `(keep, fit)`: `keep` [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]
+    /// for the finest cascade's footprint with `footprint_planes`
+    /// ([`GatherParams::footprint_planes`]: the coarser cells there keep their own plane
+    /// where the children's planes agree with it), `fit` `pyramid_fit` for the pyramid's
+    /// levels ([`crate::config::pyramid_plane_cos`]: a coarser cell takes its planar
+    /// children's plane where their normals agree), else 0 (no planes).
+    pub fn down_steps(
+        &self,
+        specs: &[GridSpec],
+        footprint_planes: bool,
+        pyramid_fit: f32,
+    ) -> Vec<(Level, Level, [i32; 3], f32, f32)> {
         let level = |k: usize| Level { off: self.cascade_off[k], dims: specs[k].dims.map(|d| d as i32), org: [0; 3] };
         let keep = |k: usize| if k == 0 && footprint_planes { crate::config::CASCADE_FOOTPRINT_PLANE_COS } else { 0.0 };
         let mut steps: Vec<_> = (0..specs.len() - 1)
-            .map(|k| (level(k), level(k + 1), corner_in(&specs[k], &specs[k + 1]), keep(k)))
+            .map(|k| (level(k), level(k + 1), corner_in(&specs[k], &specs[k + 1]), keep(k), 0.0))
             .collect();
         let mut prev = self.outer;
         for l in &self.pyramid {
-            steps.push((prev, *l, [0; 3], 0.0));
+            steps.push((prev, *l, [0; 3], 0.0, pyramid_fit));
             prev = *l;
         }
         steps
@@ -690,7 +696,7 @@ pub(crate) struct GatherBuffers {
     /// spread over the frames in ([`temporal_order`]); empty otherwise.
     probe_order: Vec<Buffer<u32>>,
     /// With [`GatherParams::probes`], the probe rays' copy of the record levels they march
-    /// ([`PROBE_RECORD_LEVELS`]) and where each level lies in it.
+    /// ([`crate::config::probe_record_levels`]) and where each level lies in it.
     ray_rows: Option<(Buffer<f32>, Vec<RayRows>)>,
     /// With [`GatherParams::probes`], the lanes' frame ([`row_axis`]): its axis, the record
     /// pyramid's dims in it (4 ints per level) and the grid's dims.
@@ -771,6 +777,7 @@ kernel_args! {
         rdy: i32,
         rdz: i32,
         keep: f32,
+        fit: f32,
     }
 }
 kernel_args! {
@@ -1080,7 +1087,7 @@ impl ClGather {
             }
         }
         let ray_rows = if g.probes {
-            let top = *PROBE_RECORD_LEVELS.iter().max().expect("probe levels") as usize;
+            let top = *crate::config::probe_record_levels(g.bands).iter().max().expect("probe levels") as usize;
             let levels: Vec<_> = lv[..=top].iter().map(|l| (l.off, l.dims.map(|d| d as usize))).collect();
             let (rows, words) = RayRows::layout(&levels, axis);
             if words > i32::MAX as usize {
@@ -1150,7 +1157,8 @@ impl ClGather {
         let dims = |l: usize| -> Result<[usize; 3]> {
             b.probe_dims.get(l).copied().ok_or_else(|| crate::Error::Config("gather: probe level missing".into()))
         };
-        let bounds = crate::config::probe_bounds(if out2.is_some() { 3 } else { 2 });
+        let bands = if out2.is_some() { 3 } else { 2 };
+        let (bounds, record_levels) = (crate::config::probe_bounds(bands), crate::config::probe_record_levels(bands));
         let k = temporal.max(1);
         let frame = b.probe_frame.get();
         let (full, phase) = (frame == 0 || k == 1, (frame % k as u64) as u32);
@@ -1195,7 +1203,7 @@ impl ClGather {
             let np = nx * ny * nz;
             let lo = if l == 0 { 0.0 } else { bounds[l - 1] };
             let rr = ray_rows
-                .get(PROBE_RECORD_LEVELS[l] as usize)
+                .get(record_levels[l] as usize)
                 .ok_or_else(|| crate::Error::Config("gather: a probe record level missing".into()))?;
             let rr0 = ray_rows.first().ok_or_else(|| crate::Error::Config("gather: record level 0 missing".into()))?;
             let (kern, gx, ls) =
@@ -1212,7 +1220,7 @@ impl ClGather {
                     gdy: grid_dims[1],
                     gdz: grid_dims[2],
                     lvl: l as u32,
-                    rl: PROBE_RECORD_LEVELS[l],
+                    rl: record_levels[l],
                     dirs,
                     ndir: *nd,
                     lo,
@@ -1324,7 +1332,8 @@ impl ClGather {
                 ev,
             )?;
         }
-        for (f, c, co, keep) in layout.down_steps(specs, g.footprint_planes) {
+        let pyramid_fit = crate::config::pyramid_plane_cos(g.bands);
+        for (f, c, co, keep, fit) in layout.down_steps(specs, g.footprint_planes, pyramid_fit) {
             let rd = f.dims.map(|d| (d + 1) / 2);
             launch(
                 cl,
@@ -1348,6 +1357,7 @@ impl ClGather {
                     rdy: rd[1],
                     rdz: rd[2],
                     keep,
+                    fit,
                 },
                 "gather",
                 ev,

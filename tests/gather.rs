@@ -43,19 +43,25 @@ fn automatic_bands_are_3_where_the_probe_hierarchy_gathers_24_cells_or_more_else
 
 #[test]
 fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
-    // Band 2 is only an extra projection of the same rays in the full march: bands 0–1 are
-    // bit-identical to the 2-band grid's. The probe hierarchy's 3-band grids hand over
-    // further out (config::probe_bounds, decision 0024): bands 0–1 differ a little.
+    // Band 2 is only an extra projection of the same rays in the full march: on the grid's
+    // own records (no pyramid) bands 0–1 are bit-identical to the 2-band grid's. A 3-band
+    // grid's pyramid has planes (config::pyramid_plane_cos, decision 0027), and the probe
+    // hierarchy's 3-band grids hand over further out (config::probe_bounds, decision
+    // 0024): there bands 0–1 differ a little.
     let scene = common::cornell();
     let full = Tuning { probes: false, ..Tuning::default() };
     let bands = |b, t| Lpv::with_tuning(Config { bands: b, ..config(12, Transport::Gather) }, t).unwrap();
+    let flat = Tuning { levels: 1, ..full };
+    let (two_flat, three_flat) = (bands(2, flat).compute(&scene).unwrap(), bands(3, flat).compute(&scene).unwrap());
+    assert_eq!(two_flat.data, three_flat.data);
+    assert_eq!(three_flat.band2.len(), three_flat.spec.cell_count() * 15);
     let (two_full, three_full) = (bands(2, full).compute(&scene).unwrap(), bands(3, full).compute(&scene).unwrap());
-    assert_eq!(two_full.data, three_full.data);
-    assert_eq!(three_full.band2.len(), three_full.spec.cell_count() * 15);
+    let band0 = |g: &lpv::ShGrid| g.data.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
+    let r = band0(&three_full) / band0(&two_full);
+    assert!(two_full.data != three_full.data && (r - 1.0).abs() < 0.05, "3-band full march's band 0: {r}");
     let two = bands(2, Tuning::default()).compute(&scene).unwrap();
     let three = bands(3, Tuning::default()).compute(&scene).unwrap();
     assert_ne!(two.data, two_full.data, "the probe hierarchy by default");
-    let band0 = |g: &lpv::ShGrid| g.data.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
     let r = band0(&three) / band0(&two);
     assert!(two.data != three.data && (r - 1.0).abs() < 0.1, "3-band probes' band 0: {r} of the 2-band");
     assert!(two.band2.is_empty() && three.band2.len() == three.spec.cell_count() * 15);

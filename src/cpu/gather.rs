@@ -134,11 +134,18 @@ pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
 /// is 4 children's faces); the lobe direction is the children's b-weighted mean, its length
 /// ρ ∈ [0, 1] keeps `ρ·b` as the lobe and moves `(1−ρ)·b/4` into the isotropic part (band 0
 /// kept); the opacity tensor sums and divides by 4 (projected area over the coarse face).
-/// The coarse cell has no plane, except with `keep > 0` (the finest cascade's footprint,
-/// [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]) where its own record (the coarser
-/// cascade's own, still in `rec`) has one and every child with a plane has a normal `n`
-/// with `|n·N| ≥ keep` against it (at least one child): then it keeps its own plane.
-pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, rec: &mut [f32]) {
+/// The coarse cell has no plane, except
+/// - with `fit > 0` (a pyramid level, [`crate::config::PYRAMID_PLANE_COS`]) where every
+///   child with a plane has a normal `n` with `|n·N| ≥ fit` against the first one's `N` (at
+///   least one child): then it gets `N` and the mean of the children's offsets, each moved
+///   into the coarse cell (`(±h + (child centre − coarse centre)·N) / 2`, coarse cells),
+///   and as its opacity tensor `c²·N Nᵀ`, `c` the share of its face the children cover
+///   along `N` (each `min(1, √(NᵀMN))`, summed, / 4);
+/// - with `keep > 0` (the finest cascade's footprint,
+///   [`crate::config::CASCADE_FOOTPRINT_PLANE_COS`]) where its own record (the coarser
+///   cascade's own, still in `rec`) has one and every child with a plane has a normal `n`
+///   with `|n·N| ≥ keep` against it (at least one child): then it keeps its own plane.
+pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, fit: f32, rec: &mut [f32]) {
     let (fd, cd) = (fine.dims, coarse.dims);
     let rd = fd.map(|d| (d + 1) / 2);
     let (fine_all, coarse_all) = rec.split_at_mut(coarse.off * RECORD_FLOATS);
@@ -156,6 +163,9 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, rec: &mut
         // The coarser cell's own plane, and whether the children's planes agree with it.
         let own = [r[15], r[16], r[17], r[18]];
         let (mut any, mut agree) = (false, keep > 0.0 && (own[1] != 0.0 || own[2] != 0.0 || own[3] != 0.0));
+        // With `fit`: the first planar child's normal, whether the others agree with it,
+        // and the sum of their offsets in coarse cells.
+        let (mut nfit, mut fits, mut fnrm, mut fh) = (0u32, fit > 0.0, [0f32; 3], 0f32);
         for k in 0..8 {
             let (fx, fy, fz) = (2 * x + (k & 1), 2 * y + ((k >> 1) & 1), 2 * z + (k >> 2));
             if fx >= fd[0] || fy >= fd[1] || fz >= fd[2] {
@@ -177,6 +187,18 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, rec: &mut
                 if (c[16] * own[1] + c[17] * own[2] + c[18] * own[3]).abs() < keep {
                     agree = false;
                 }
+                if nfit == 0 {
+                    fnrm = [c[16], c[17], c[18]];
+                }
+                let cn = c[16] * fnrm[0] + c[17] * fnrm[1] + c[18] * fnrm[2];
+                if cn.abs() < fit {
+                    fits = false;
+                }
+                let dn = ((k & 1) as f32 - 0.5) * fnrm[0]
+                    + (((k >> 1) & 1) as f32 - 0.5) * fnrm[1]
+                    + ((k >> 2) as f32 - 0.5) * fnrm[2];
+                fh += 0.5 * ((if cn >= 0.0 { c[15] } else { -c[15] }) + dn);
+                nfit += 1;
             }
         }
         let bsum = s[3] + s[4] + s[5];
@@ -200,6 +222,35 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, rec: &mut
             r[j] = s[j] * 0.25;
         }
         r[15..].fill(0.0);
+        if nfit > 0 && fits {
+            r[15] = fh / nfit as f32;
+            r[16..19].copy_from_slice(&fnrm);
+            // Its opacity: the share of its face the children cover along N, each child at
+            // most all of its own face (a two-sided thin surface counts once), as c²·N Nᵀ.
+            let [f0, f1, f2] = fnrm;
+            let mut cov = 0f32;
+            for k in 0..8 {
+                let (fx, fy, fz) = (2 * x + (k & 1), 2 * y + ((k >> 1) & 1), 2 * z + (k >> 2));
+                if fx >= fd[0] || fy >= fd[1] || fz >= fd[2] {
+                    continue;
+                }
+                let c = &fine[(((fz * fd[1] + fy) * fd[0] + fx) as usize) * RECORD_FLOATS..];
+                let q = f0 * f0 * c[9]
+                    + f1 * f1 * c[10]
+                    + f2 * f2 * c[11]
+                    + 2.0 * (f0 * f1 * c[12] + f0 * f2 * c[13] + f1 * f2 * c[14]);
+                cov += q.max(0.0).sqrt().min(1.0);
+            }
+            let c2 = (cov * 0.25) * (cov * 0.25);
+            r[9..15].copy_from_slice(&[
+                c2 * (f0 * f0),
+                c2 * (f1 * f1),
+                c2 * (f2 * f2),
+                c2 * (f0 * f1),
+                c2 * (f0 * f2),
+                c2 * (f1 * f2),
+            ]);
+        }
         if any && agree {
             r[15..19].copy_from_slice(&own);
         }
@@ -763,8 +814,9 @@ fn records(
         let o = layout.cascade_off[k] * RECORD_FLOATS;
         rec[o..o + r.len()].copy_from_slice(&r);
     }
-    for (fine, coarse, corner, keep) in layout.down_steps(specs, g.footprint_planes) {
-        down(&fine, &coarse, corner, keep, &mut rec);
+    let pyramid_fit = crate::config::pyramid_plane_cos(g.bands);
+    for (fine, coarse, corner, keep, fit) in layout.down_steps(specs, g.footprint_planes, pyramid_fit) {
+        down(&fine, &coarse, corner, keep, fit, &mut rec);
     }
     Ok((layout, rec))
 }
@@ -860,7 +912,7 @@ mod tests {
             let own = &mut rec[8 * RECORD_FLOATS..];
             own[15] = 0.25;
             own[16..19].copy_from_slice(&[0.0, 1.0, 0.0]);
-            down(&fine, &coarse, [0; 3], keep, &mut rec);
+            down(&fine, &coarse, [0; 3], keep, 0.0, &mut rec);
             let r = &rec[8 * RECORD_FLOATS..];
             assert_eq!(r[0], 8.0 * 0.25, "the emission is the children's, downsampled");
             [r[15], r[16], r[17], r[18]]
@@ -879,6 +931,50 @@ mod tests {
         assert_eq!(run(&ns, 0.0), [0.0; 4], "keep 0 (every other step): no plane");
         ns[7] = side;
         assert_eq!(run(&ns, k), [0.0; 4], "one child's wall across it: a volume");
+    }
+
+    #[test]
+    fn a_pyramid_cell_takes_its_childrens_plane_where_their_normals_agree() {
+        // Fine level 2×2×2 (records 0..8), coarse 1×1×1 (record 8): a wall at height y = 0.3
+        // of the fine cells' frame (the coarse cell spans 0..2, its centre at 1) held by the
+        // 4 children of the lower layer (centres at y = 0.5: offset −0.2 along +y), one of
+        // them with the opposite normal. The coarse plane must lie at the same place:
+        // (0.3 − 1) / 2 = −0.35 coarse cells along +y.
+        let (fine, coarse) =
+            (Level { off: 0, dims: [2, 2, 2], org: [0; 3] }, Level { off: 8, dims: [1, 1, 1], org: [0; 3] });
+        // Each child covers its face along y fully (tensor yy = 1), child 0 twice (a
+        // two-sided thin surface: yy = 4).
+        let tensor = |r: &[f32]| [r[9], r[10], r[11], r[12], r[13], r[14]];
+        let full = |r: &mut [f32], i: usize| r[10] = if i == 0 { 4.0 } else { 1.0 };
+        let down_tensor = |normals: &[(usize, [f32; 3], f32)], fit: f32| {
+            let mut rec = vec![0f32; 9 * RECORD_FLOATS];
+            for &(i, n, h) in normals {
+                let r = &mut rec[i * RECORD_FLOATS..(i + 1) * RECORD_FLOATS];
+                r[3] = 1.0; // lobe emission b of channel 0
+                full(r, i);
+                r[15] = h;
+                r[16..19].copy_from_slice(&n);
+            }
+            down(&fine, &coarse, [0; 3], 0.0, fit, &mut rec);
+            let r = &rec[8 * RECORD_FLOATS..];
+            ([r[15], r[16], r[17], r[18]], tensor(r))
+        };
+        let run = |normals: &[(usize, [f32; 3], f32)], fit: f32| down_tensor(normals, fit).0;
+        let fit = crate::config::PYRAMID_PLANE_COS;
+        let (up, down_n) = ([0.0, 1.0, 0.0], [0.0, -1.0, 0.0]);
+        // Children k = x + 2y + 4z; the lower layer is y = 0: k = 0, 1, 4, 5.
+        let wall = [(0, up, -0.2), (1, up, -0.2), (4, down_n, 0.2), (5, up, -0.2)];
+        let p = run(&wall, fit);
+        assert!((p[0] + 0.35).abs() < 1e-6 && p[1..] == up, "the wall's plane, moved into the coarse cell: {p:?}");
+        // Its opacity: the whole coarse face covered (child 0 once), along y only.
+        assert_eq!(down_tensor(&wall, fit).1, [0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(down_tensor(&wall[..2], fit).1, [0.0, 0.25, 0.0, 0.0, 0.0, 0.0], "half the face: coverage 0.5");
+        // A volume's tensor is the children's sum / 4 (the two-sided child's 4 in full).
+        assert_eq!(down_tensor(&wall, 0.0).1, [0.0, 7.0 / 4.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(run(&wall, 0.0), [0.0; 4], "fit 0 (a 2-band grid, a footprint): a volume");
+        let corner = [(0, up, -0.2), (1, [1.0, 0.0, 0.0], 0.0)];
+        assert_eq!(run(&corner, fit), [0.0; 4], "a floor and a wall: a volume");
+        assert_eq!(run(&[], fit), [0.0; 4], "no child has a plane: a volume");
     }
 
     #[test]

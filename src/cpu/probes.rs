@@ -4,7 +4,7 @@
 //! far-field merge and operation order, one rayon task per probe (the kernels' row copies
 //! and lane layouts are layouts only: the twin reads the packed records).
 
-use crate::config::{PROBE_LEVELS, PROBE_RECORD_LEVELS, PROBE_VISIBILITY_FLOOR};
+use crate::config::{PROBE_LEVELS, PROBE_VISIBILITY_FLOOR};
 use crate::gather::{Level, ProbeSchedule as Schedule, DIRECTION_FLOATS, MARCH_WORDS};
 use crate::sh::GATHER_MIN_T;
 use rayon::prelude::*;
@@ -153,7 +153,7 @@ fn probe_level(
     values: &mut [f32],
 ) -> u64 {
     let pd = levels[l].dims;
-    let rl = PROBE_RECORD_LEVELS[l] as usize;
+    let rl = crate::config::probe_record_levels(grid_bands)[l] as usize;
     let (psize, rsize) = ((1u32 << l) as f32, (1u32 << rl) as f32);
     // The hand-over distances follow the grid's bands (level 0's own projection is `bands`).
     let bounds = crate::config::probe_bounds(grid_bands);
