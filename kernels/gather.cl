@@ -186,13 +186,14 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
   for (int j = 0; j < 6; j++) r[9 + j] = occlusion ? o[j] : 0.0f;
   for (int j = 15; j < RECORD_FLOATS; j++) r[j] = 0.0f;
   // The plane: where the scene triangles give the cell one, theirs (static geometry, so a
-  // moving light's re-sampled surfels move only the coverage, not the surface), else the
-  // occluders' own.
+  // moving light's re-sampled surfels move only the coverage, not the surface; r[19] 1
+  // marks it static), else the occluders' own.
   if (occlusion) {
     if (use_sop) {
       float so[OCC_FLOATS];
       for (int j = 0; j < OCC_FLOATS; j++) so[j] = sc[j];
       set_plane(r, so, planar);
+      if (r[16] != 0.0f || r[17] != 0.0f || r[18] != 0.0f) r[19] = 1.0f;
       if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f) set_plane(r, o, planar);
     } else {
       set_plane(r, o, planar);
@@ -204,10 +205,12 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
 // and cd): emission summed over the (up to 8) children and divided by 4, the lobe direction
 // the children's b-weighted mean whose length rho keeps rho·b as lobe and moves
 // (1 − rho)·b/4 into the isotropic part, the opacity tensor summed / 4. Planes (src/cpu/
-// gather.rs down): with fit > 0 (a pyramid level, decision 0027) the plane of the planar
-// children where their normals agree with the first's (|n.N| >= fit), N that normal, the
-// offset the mean of theirs moved into the coarse cell, the opacity the share of the
-// coarse face they cover along N; with keep > 0 (the finest
+// gather.rs down): with fit > 0 (a pyramid level, decision 0027) the plane of the children
+// with static planes (r[19], the scene triangles': a moving light must not switch a
+// coarse cell between plane and volume) where their normals agree with the first's
+// (|n.N| >= fit), N that normal, the offset the mean of theirs moved into the coarse cell,
+// the opacity the share of the coarse face the children cover along N, static too; with
+// keep > 0 (the finest
 // cascade's footprint) the coarser cell's own where they agree with it; else none (a
 // volume). Writes the region of rd coarse cells from coarse cell co: a pyramid level (co 0,
 // rd = cd) or the footprint of a finer cascade inside the next coarser one (co its corner
@@ -242,6 +245,8 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
     if (c[16] != 0.0f || c[17] != 0.0f || c[18] != 0.0f) {
       any = 1;
       if (fabs(c[16] * on0 + c[17] * on1 + c[18] * on2) < keep) agree = 0;
+    }
+    if (c[19] != 0.0f) {
       if (nfit == 0) {
         f0 = c[16];
         f1 = c[17];
@@ -280,6 +285,7 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
     r[16] = f0;
     r[17] = f1;
     r[18] = f2;
+    r[19] = 1.0f;
     // Its opacity: the share of its face the children cover along N, each child at most
     // all of its own face (a two-sided thin surface counts once), as the tensor c²·N Nᵀ.
     float cov = 0.0f;

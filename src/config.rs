@@ -111,10 +111,11 @@ pub const CASCADE_MERGE_RAMP: f32 = 3.0;
 pub const CASCADE_FOOTPRINT_PLANE_COS: f32 = 0.99;
 /// Where a level of the record pyramid of a 3-band grid is downsampled from the next finer
 /// one ([`crate::gather::RecordLayout::down_steps`], [`pyramid_plane_cos`]), a coarser cell
-/// whose planar children's normals all lie within this |cos| of the first one's gets their
-/// plane (that normal, the mean of their offsets), so that the coarser probes' rays meet a
-/// wall as level 0's do, not as a volume that emits `b·cos` (decision 0027: most of the
-/// probes' energy deficit). The image moved by at most 0.0004 between 0.9 and 0.999.
+/// whose children's static planes (the scene triangles', not the surfels' that come and go
+/// with the light) all have normals within this |cos| of the first one's gets their plane
+/// (that normal, the mean of their offsets), so that the coarser probes' rays meet a wall
+/// as level 0's do, not as a volume that emits `b·cos` (decision 0027: most of the probes'
+/// energy deficit). The image moved by at most 0.001 between 0.9 and 0.999.
 pub const PYRAMID_PLANE_COS: f32 = 0.99;
 
 /// The pyramid's plane threshold for a grid of `bands` SH bands: [`PYRAMID_PLANE_COS`] with

@@ -73,6 +73,10 @@ pub fn prep(
                 r[15] = h;
                 r[16..19].copy_from_slice(&n);
             }
+            // Static (the scene triangles'): the pyramid fits planes from these alone.
+            if scene.is_some() {
+                r[19] = 1.0;
+            }
         }
     });
     rec
@@ -187,6 +191,8 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, fit: f32,
                 if (c[16] * own[1] + c[17] * own[2] + c[18] * own[3]).abs() < keep {
                     agree = false;
                 }
+            }
+            if c[19] != 0.0 {
                 if nfit == 0 {
                     fnrm = [c[16], c[17], c[18]];
                 }
@@ -225,6 +231,7 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, fit: f32,
         if nfit > 0 && fits {
             r[15] = fh / nfit as f32;
             r[16..19].copy_from_slice(&fnrm);
+            r[19] = 1.0;
             // Its opacity: the share of its face the children cover along N, each child at
             // most all of its own face (a two-sided thin surface counts once), as c²·N Nᵀ.
             let [f0, f1, f2] = fnrm;
@@ -954,6 +961,7 @@ mod tests {
                 full(r, i);
                 r[15] = h;
                 r[16..19].copy_from_slice(&n);
+                r[19] = 1.0; // the scene triangles' plane (static)
             }
             down(&fine, &coarse, [0; 3], 0.0, fit, &mut rec);
             let r = &rec[8 * RECORD_FLOATS..];
@@ -975,6 +983,24 @@ mod tests {
         let corner = [(0, up, -0.2), (1, [1.0, 0.0, 0.0], 0.0)];
         assert_eq!(run(&corner, fit), [0.0; 4], "a floor and a wall: a volume");
         assert_eq!(run(&[], fit), [0.0; 4], "no child has a plane: a volume");
+        // A child whose plane is the surfels' (it comes and goes with the light) takes no
+        // part: the others' plane stays, and alone it makes none.
+        let mut rec = vec![0f32; 9 * RECORD_FLOATS];
+        for &(i, n, h) in &wall {
+            let r = &mut rec[i * RECORD_FLOATS..(i + 1) * RECORD_FLOATS];
+            full(r, i);
+            r[15] = h;
+            r[16..19].copy_from_slice(&n);
+            r[19] = if i == 5 { 0.0 } else { 1.0 };
+        }
+        rec[3 * RECORD_FLOATS + 16..3 * RECORD_FLOATS + 20].copy_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+        down(&fine, &coarse, [0; 3], 0.0, fit, &mut rec);
+        let r = &rec[8 * RECORD_FLOATS..];
+        assert!((r[15] + 0.35).abs() < 1e-6 && r[16..20] == [0.0, 1.0, 0.0, 1.0], "{:?}", &r[15..20]);
+        let mut one = vec![0f32; 9 * RECORD_FLOATS];
+        one[16..19].copy_from_slice(&up);
+        down(&fine, &coarse, [0; 3], 0.0, fit, &mut one);
+        assert_eq!(one[8 * RECORD_FLOATS + 15..8 * RECORD_FLOATS + 20], [0.0; 5], "a surfels' plane alone: a volume");
     }
 
     #[test]
