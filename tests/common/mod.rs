@@ -143,7 +143,7 @@ pub fn differing_bits(a: &[f32], b: &[f32]) -> usize {
 
 /// Every flicker sequence of `stability.json`, in the order `lpv_eval::stability::flicker`
 /// returns them.
-pub const FLICKER_KEYS: [&str; 23] = [
+pub const FLICKER_KEYS: [&str; 26] = [
     "flicker_ratio",
     "flicker_ratio_spot_grid_follows_light_unsnapped",
     "flicker_ratio_spot_grid_follows_light_snapped",
@@ -154,6 +154,9 @@ pub const FLICKER_KEYS: [&str; 23] = [
     "flicker_ratio_animated",
     "flicker_ratio_animated_directional",
     "flicker_ratio_animated_spot_rotating",
+    "flicker_ratio_animated_fast",
+    "flicker_ratio_animated_fast_directional",
+    "flicker_ratio_animated_fast_spot_rotating",
     "flicker_ratio_bounces_spot",
     "flicker_ratio_animated_bounces_spot",
     "flicker_ratio_bounces_directional",

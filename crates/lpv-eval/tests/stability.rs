@@ -418,7 +418,16 @@ fn flicker_of_a_slowly_moving_light() {
     // hold (measured here 0.793 / 1.188, 1.292 / 1.634, 0.901 / 0.704; the full run: 1.091
     // / 1.64, 1.375 / 1.91, 1.071 / 1.30), and once it has had 2k frames each image is
     // within 0.03 of the complete frame's (the full run: 0.016, 0.013, 0.010).
-    for k in ["flicker_ratio_animated", "flicker_ratio_animated_directional", "flicker_ratio_animated_spot_rotating"] {
+    // The fast preset's animated mode (temporal 4) keeps the same bounds against its own
+    // complete frames (measured here 0.895 / 1.039, 1.363 / 1.450, 1.101 / 1.308).
+    for k in [
+        "flicker_ratio_animated",
+        "flicker_ratio_animated_directional",
+        "flicker_ratio_animated_spot_rotating",
+        "flicker_ratio_animated_fast",
+        "flicker_ratio_animated_fast_directional",
+        "flicker_ratio_animated_fast_spot_rotating",
+    ] {
         let f = r(k);
         assert!(
             f.ratio() <= stability::FLICKER_TARGET && mcr(k) <= stability::FLICKER_MAX_CHANGE_TARGET,
@@ -562,13 +571,23 @@ fn the_animated_mode_recovers_from_a_jump_within_30_frames() {
     // frame's (measured here, 16 cells: within 0.03 after 12 frames, from frame 15 on
     // 9.2e-8, the complete frame's summation order; the full run, 32 cells: 14 frames).
     let s = stability::FlickerSettings { image: 32, cells: 16, rsm: 256, ..Default::default() };
-    let e = stability::animated_jump(&common::cornell(), Device::Cpu, s, lpv::Bounces::N(1)).unwrap();
+    let e =
+        stability::animated_jump(&common::cornell(), Device::Cpu, s, lpv::Bounces::N(1), stability::Animated::Balanced)
+            .unwrap();
     eprintln!("after the jump: {:?}", e.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>());
     assert_eq!(e.len(), stability::ANIMATED_JUMP.1);
     assert!(e[0] > 0.1, "the jump must show: {}", e[0]);
     let n = stability::frames_to_converge(&e).expect("converges");
     assert!(n > 1 && n <= 30, "{n} frames to converge");
     assert!(e[3 * stability::ANIMATED_TEMPORAL as usize..].iter().all(|&x| x < 1e-6), "{e:?}");
+    // The fast preset's animated mode (temporal 4) against the fast preset's complete frames
+    // (measured here: 5 frames, exact from frame 7 on).
+    let f = stability::animated_jump(&common::cornell(), Device::Cpu, s, lpv::Bounces::N(1), stability::Animated::Fast)
+        .unwrap();
+    eprintln!("fast, after the jump: {:?}", f.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>());
+    let nf = stability::frames_to_converge(&f).expect("the fast mode converges");
+    assert!(f[0] > 0.1 && nf > 1 && nf <= n, "fast: {nf} frames to converge (temporal 8: {n})");
+    assert!(f[3 * stability::ANIMATED_FAST_TEMPORAL as usize..].iter().all(|&x| x < 1e-6), "{f:?}");
     assert_eq!(stability::frames_to_converge(&[0.5, 0.2, 0.01, 0.04, 0.02]), Some(5));
     assert_eq!(stability::frames_to_converge(&[0.5, 0.04]), None);
     assert_eq!(stability::frames_to_converge(&[0.01]), Some(1));

@@ -192,6 +192,41 @@ pub const FLICKER_MAX_CHANGE_TARGET: f64 = 3.0;
 /// ([`lpv::Config::temporal`]).
 pub const ANIMATED_TEMPORAL: u32 = 8;
 
+/// The frames of the fast preset's animated mode in `lpv stability`'s sequences (the
+/// report's `--quality fast --temporal 4`).
+pub const ANIMATED_FAST_TEMPORAL: u32 = 4;
+
+/// Which animated mode a sequence measures.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Animated {
+    /// The flicker settings' grid and RSM with [`ANIMATED_TEMPORAL`] frames.
+    Balanced,
+    /// The fast preset's grid, RSM, directions and bands ([`lpv::Quality::Fast`]) with
+    /// [`ANIMATED_FAST_TEMPORAL`] frames.
+    Fast,
+}
+
+impl Animated {
+    /// The complete frame's configuration of this mode from the flicker settings' `cfg`,
+    /// and the mode's frame count.
+    pub fn config(self, cfg: Config) -> (Config, u32) {
+        match self {
+            Animated::Balanced => (cfg, ANIMATED_TEMPORAL),
+            Animated::Fast => {
+                let f = Config::preset(lpv::Quality::Fast);
+                let c = Config {
+                    grid: f.grid,
+                    rsm_resolution: f.rsm_resolution,
+                    directions: f.directions,
+                    bands: f.bands,
+                    ..cfg
+                };
+                (c, ANIMATED_FAST_TEMPORAL)
+            }
+        }
+    }
+}
+
 /// Relative L2 of an animated frame's image against the complete frame's within which the
 /// animated mode counts as converged (issue 25).
 pub const ANIMATED_TOLERANCE: f64 = 0.03;
@@ -328,11 +363,11 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
             vs_complete: Vec::new(),
         })
     };
-    // The animated mode (Config::temporal = ANIMATED_TEMPORAL, its own pipeline from the
-    // first frame) on a sequence of lights with `bounces`: its images, and each against the
-    // complete frame's of the same light.
-    let animated_seq = |lights: &[Light], bounces: Bounces| -> Result<LpvSeq> {
-        let imgs = animated_images(scene, cam, &g, Config { bounces, ..cfg }, lights)?;
+    // The animated mode `mode` (its own pipeline from the first frame) on a sequence of
+    // lights with `bounces`: its images, and each against the complete frame's of the same
+    // light (the mode's configuration).
+    let animated_seq = |lights: &[Light], bounces: Bounces, mode: Animated| -> Result<LpvSeq> {
+        let imgs = animated_images(scene, cam, &g, mode.config(Config { bounces, ..cfg }), lights)?;
         let (a, full): (Vec<_>, Vec<_>) = imgs.into_iter().unzip();
         let vs_complete = a
             .iter()
@@ -456,19 +491,40 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
     push(
         "flicker_ratio_animated",
         format!("spot moving along x, fitted grid, {animated_what}"),
-        animated_seq(&xs.iter().map(|&x| spot(x)).collect::<Vec<_>>(), one)?,
+        animated_seq(&xs.iter().map(|&x| spot(x)).collect::<Vec<_>>(), one, Animated::Balanced)?,
         spot_ref,
     );
     push(
         "flicker_ratio_animated_directional",
         format!("directional light rotating about y, fitted grid, {animated_what}"),
-        animated_seq(&angles.iter().map(|&a| dir(a)).collect::<Vec<_>>(), one)?,
+        animated_seq(&angles.iter().map(|&a| dir(a)).collect::<Vec<_>>(), one, Animated::Balanced)?,
         dir_ref,
     );
     push(
         "flicker_ratio_animated_spot_rotating",
         format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, {animated_what}"),
-        animated_seq(&tilts.iter().map(|&a| tilt(a)).collect::<Vec<_>>(), one)?,
+        animated_seq(&tilts.iter().map(|&a| tilt(a)).collect::<Vec<_>>(), one, Animated::Balanced)?,
+        rot_ref,
+    );
+    // The fast preset's animated mode on the same sequences, against the fast preset's
+    // complete frames.
+    let fast_what = format!("the fast preset's animated mode (temporal {ANIMATED_FAST_TEMPORAL})");
+    push(
+        "flicker_ratio_animated_fast",
+        format!("spot moving along x, fitted grid, {fast_what}"),
+        animated_seq(&xs.iter().map(|&x| spot(x)).collect::<Vec<_>>(), one, Animated::Fast)?,
+        spot_ref,
+    );
+    push(
+        "flicker_ratio_animated_fast_directional",
+        format!("directional light rotating about y, fitted grid, {fast_what}"),
+        animated_seq(&angles.iter().map(|&a| dir(a)).collect::<Vec<_>>(), one, Animated::Fast)?,
+        dir_ref,
+    );
+    push(
+        "flicker_ratio_animated_fast_spot_rotating",
+        format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, {fast_what}"),
+        animated_seq(&tilts.iter().map(|&a| tilt(a)).collect::<Vec<_>>(), one, Animated::Fast)?,
         rot_ref,
     );
     // All bounces (issue 27) on the three target sequences, complete frames and the
@@ -487,7 +543,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         push(
             &format!("flicker_ratio_animated_bounces_{key}"),
             format!("{what}, fitted grid, {animated_what}, all bounces"),
-            animated_seq(&seq, all)?,
+            animated_seq(&seq, all, Animated::Balanced)?,
             r,
         );
     }
@@ -537,17 +593,17 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
 type Image = Vec<[f32; 3]>;
 
 /// The animated mode's images of `scene` seen by `cam` (G-buffer `g`) with each light of
-/// `lights` in turn (configuration `cfg` with [`ANIMATED_TEMPORAL`], one pipeline from the
+/// `lights` in turn (configuration `cfg` with `temporal` frames, one pipeline from the
 /// first frame), each beside the complete frame's of the same light (`cfg`, its own
 /// pipeline).
 fn animated_images(
     scene: &Scene,
     cam: Camera,
     g: &crate::render::Gbuffer,
-    cfg: Config,
+    (cfg, temporal): (Config, u32),
     lights: &[Light],
 ) -> Result<Vec<(Image, Image)>> {
-    let animated = Config { temporal: ANIMATED_TEMPORAL, ..cfg };
+    let animated = Config { temporal, ..cfg };
     let mut a = Lpv::with_tuning(animated, Tuning::default())?;
     let mut full = Lpv::with_tuning(cfg, Tuning::default())?;
     let off = cfg.transport.default_offset_cells();
@@ -563,8 +619,15 @@ fn animated_images(
 /// The animated mode after a jump of the light: the scene's spot held for
 /// [`ANIMATED_JUMP`]`.0` frames, then moved by `ANIMATED_JUMP.2` of the scene's extent along
 /// x and held for `ANIMATED_JUMP.1` frames; each frame's image against the complete frame's
-/// (relative L2), from the first frame after the jump; both with `bounces`.
-pub fn animated_jump(scene: &Scene, device: Device, s: FlickerSettings, bounces: Bounces) -> Result<Vec<f64>> {
+/// (relative L2), from the first frame after the jump; both with `bounces`, in the animated
+/// mode `mode`.
+pub fn animated_jump(
+    scene: &Scene,
+    device: Device,
+    s: FlickerSettings,
+    bounces: Bounces,
+    mode: Animated,
+) -> Result<Vec<f64>> {
     let ((position, direction, cutoff_deg, intensity), cam, cfg) = spot_setup(scene, device, s)?;
     let cfg = Config { bounces, ..cfg };
     let (lo, hi) = scene.bounds();
@@ -574,7 +637,7 @@ pub fn animated_jump(scene: &Scene, device: Device, s: FlickerSettings, bounces:
     let x1 = position.x + jump * (hi.x - lo.x);
     let lights: Vec<Light> = (0..before + after).map(|k| spot(if k < before { position.x } else { x1 })).collect();
     let g = crate::render::gbuffer(&with_light(scene, cam, lights[0]), None)?;
-    animated_images(scene, cam, &g, cfg, &lights)?
+    animated_images(scene, cam, &g, mode.config(cfg), &lights)?
         .iter()
         .skip(before)
         .map(|(a, f)| Ok(compare_pixels(a, f, cam.width)?.relative_l2))

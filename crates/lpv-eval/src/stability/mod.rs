@@ -282,6 +282,9 @@ pub struct Report {
     /// [`Report::animated_jump`] with all bounces, against the complete frame's all
     /// bounces (issue 27).
     pub animated_jump_bounces: Vec<f64>,
+    /// [`Report::animated_jump`] in the fast preset's animated mode ([`Animated::Fast`]),
+    /// against the fast preset's complete frames.
+    pub animated_fast_jump: Vec<f64>,
 }
 
 /// Steps of the free single-VPL gain measurement: 20, so that no light reaches the 48³
@@ -323,8 +326,10 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
     let leak_reference =
         measure_leak_reference(&LeakScene::new(LEAK_WALL, &[])?, LEAK_SAMPLES, LEAK_REFERENCE_SPP, REFERENCE_SEED);
     let flicker = flicker(cornell, main_device, flicker_settings)?;
-    let animated_jump_bounces = animated_jump(cornell, main_device, flicker_settings, Bounces::All)?;
-    let animated_jump = animated_jump(cornell, main_device, flicker_settings, Bounces::N(1))?;
+    let jump = |bounces, mode| animated_jump(cornell, main_device, flicker_settings, bounces, mode);
+    let animated_jump_bounces = jump(Bounces::All, Animated::Balanced)?;
+    let animated_fast_jump = jump(Bounces::N(1), Animated::Fast)?;
+    let animated_jump = jump(Bounces::N(1), Animated::Balanced)?;
     Ok(Report {
         device: device_name,
         gain_free,
@@ -337,6 +342,7 @@ pub fn run(cornell: &Scene, device: Device, flicker_settings: FlickerSettings) -
         flicker,
         animated_jump,
         animated_jump_bounces,
+        animated_fast_jump,
     })
 }
 
@@ -467,12 +473,18 @@ impl Report {
             "animated".into(),
             json!({
                 "temporal": ANIMATED_TEMPORAL,
+                "fast_temporal": ANIMATED_FAST_TEMPORAL,
                 "tolerance": ANIMATED_TOLERANCE,
                 "jump": {"frames_before": ANIMATED_JUMP.0, "frames_after": ANIMATED_JUMP.1,
                          "fraction_of_extent": ANIMATED_JUMP.2},
                 "jump_vs_complete": self.animated_jump,
                 "jump_bounces_vs_complete": self.animated_jump_bounces,
+                "fast_jump_vs_complete": self.animated_fast_jump,
             }),
+        );
+        m.insert(
+            "animated_fast_frames_to_converge".into(),
+            frames_to_converge(&self.animated_fast_jump).map_or(Value::Null, |n| json!(n)),
         );
         m.insert(
             "animated_bounces_frames_to_converge".into(),
