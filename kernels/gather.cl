@@ -210,11 +210,10 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
 // coarse cell between plane and volume) where their normals agree with the first's
 // (|n.N| >= fit), N that normal, the offset the mean of theirs moved into the coarse cell,
 // the opacity the share of the coarse face the children cover along N, static too; with
-// keep > 0 (the finest
-// cascade's footprint) the coarser cell's own where they agree with it; else none (a
-// volume). Writes the region of rd coarse cells from coarse cell co: a pyramid level (co 0,
-// rd = cd) or the footprint of a finer cascade inside the next coarser one (co its corner
-// in coarse cells).
+// keep > 0 (the finest cascade's footprint) the coarser cell's own where they agree with
+// it; else none (a volume). Writes the region of rd coarse cells from coarse cell co: a
+// pyramid level (co 0, rd = cd) or the footprint of a finer cascade inside the next coarser
+// one (co its corner in coarse cells).
 __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int fdz, uint coff, int cdx,
                           int cdy, int cdz, int cox, int coy, int coz, int rdx, int rdy, int rdz, float keep,
                           float fit) {
@@ -228,8 +227,8 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
   // every child with a plane agrees with it (|n.N| >= keep), at least one child.
   float oh = r[15], on0 = r[16], on1 = r[17], on2 = r[18];
   int any = 0, agree = keep > 0.0f && (on0 != 0.0f || on1 != 0.0f || on2 != 0.0f);
-  // fit > 0: the first planar child's normal (f0, f1, f2), whether the others agree, and
-  // the sum of their offsets in coarse cells.
+  // fit > 0: the first static planar child's normal (f0, f1, f2), whether the other static
+  // ones agree, and the sum of their offsets in coarse cells.
   int nfit = 0, fits = fit > 0.0f;
   float f0 = 0.0f, f1 = 0.0f, f2 = 0.0f, fh = 0.0f;
   for (int k = 0; k < 8; k++) {

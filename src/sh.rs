@@ -60,7 +60,8 @@ pub const GATHER_MIN_T: f32 = 1e-3;
 pub const OCC_FLOATS: usize = 9;
 /// Floats per cell of the gather's record (`kernels/gather.cl` `gather_prep`): emission `a`,
 /// `b` (RGB), lobe direction `d`, opacity tensor (6), plane offset, plane normal (3, zero
-/// where the cell occludes as a volume), padding.
+/// where the cell occludes as a volume), 1 where the plane is static (the scene
+/// triangles': the pyramid fits its planes from these, decision 0027), else 0.
 pub const RECORD_FLOATS: usize = 20;
 /// 32-bit words per cell of the gather march's packed records (`kernels/gather.cl`
 /// `gather_pack`, twin `cpu::gather::pack`): the emission as f32 (words 0..5), the lobe

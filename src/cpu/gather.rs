@@ -9,8 +9,9 @@ use rayon::prelude::*;
 
 /// Mirrors `gather_prep`: the per-cell records ([`RECORD_FLOATS`] floats: emission `a`,
 /// `b` per channel in radiance units, unit direction `d`, opacity tensor, plane offset and
-/// normal ([`plane`]), padding) from the injected grid `cur` (padded planes 0..11) and the
-/// occluders `occ` ([`OCC_FLOATS`] per cell).
+/// normal ([`plane`]), 1 where that plane is the scene triangles' (static), else 0) from the
+/// injected grid `cur` (padded planes 0..11) and the occluders `occ` ([`OCC_FLOATS`] per
+/// cell).
 pub fn prep(
     spec: &GridSpec,
     cur: &[f32],
@@ -140,8 +141,9 @@ pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
 /// kept); the opacity tensor sums and divides by 4 (projected area over the coarse face).
 /// The coarse cell has no plane, except
 /// - with `fit > 0` (a pyramid level, [`crate::config::PYRAMID_PLANE_COS`]) where every
-///   child with a plane has a normal `n` with `|n·N| ≥ fit` against the first one's `N` (at
-///   least one child): then it gets `N` and the mean of the children's offsets, each moved
+///   child with a static plane (record float 19: the scene triangles', set by [`prep`]) has
+///   a normal `n` with `|n·N| ≥ fit` against the first one's `N` (at least one child): then
+///   it gets `N` (static in turn) and the mean of those children's offsets, each moved
 ///   into the coarse cell (`(±h + (child centre − coarse centre)·N) / 2`, coarse cells),
 ///   and as its opacity tensor `c²·N Nᵀ`, `c` the share of its face the children cover
 ///   along `N` (each `min(1, √(NᵀMN))`, summed, / 4);
@@ -167,8 +169,8 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, fit: f32,
         // The coarser cell's own plane, and whether the children's planes agree with it.
         let own = [r[15], r[16], r[17], r[18]];
         let (mut any, mut agree) = (false, keep > 0.0 && (own[1] != 0.0 || own[2] != 0.0 || own[3] != 0.0));
-        // With `fit`: the first planar child's normal, whether the others agree with it,
-        // and the sum of their offsets in coarse cells.
+        // With `fit`: the first static planar child's normal, whether the other static ones
+        // agree with it, and the sum of their offsets in coarse cells.
         let (mut nfit, mut fits, mut fnrm, mut fh) = (0u32, fit > 0.0, [0f32; 3], 0f32);
         for k in 0..8 {
             let (fx, fy, fz) = (2 * x + (k & 1), 2 * y + ((k >> 1) & 1), 2 * z + (k >> 2));
