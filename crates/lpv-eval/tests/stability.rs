@@ -415,11 +415,13 @@ fn flicker_of_a_slowly_moving_light() {
         "rotating spot without the blend: {rot_off} (with: {rot})"
     );
     // The animated mode (temporal 8) on the three target sequences: the flicker targets
-    // hold (measured here 0.793 / 1.188, 1.292 / 1.634, 0.901 / 0.704; the full run: 1.091
-    // / 1.64, 1.375 / 1.91, 1.071 / 1.30), and once it has had 2k frames each image is
-    // within 0.03 of the complete frame's (the full run: 0.016, 0.013, 0.010).
-    // The fast preset's animated mode (temporal 4) keeps the same bounds against its own
-    // complete frames (measured here 0.895 / 1.039, 1.363 / 1.450, 1.101 / 1.308).
+    // hold (measured here 0.793 / 1.188, 1.292 / 1.634, 0.901 / 0.704; the full run of
+    // 2026-12-24, 32 cells, 3 bands: 0.914 / 1.59, 0.961 / 1.32, 0.883 / 1.11), and once it
+    // has had 16 frames each image is within 0.03 of the complete frame's (the full run:
+    // 0.014, 0.011, 0.008). The fast preset's animated mode (temporal 4) keeps the same
+    // bounds against its own complete frames (measured here 0.895 / 1.039, 1.363 / 1.450,
+    // 1.101 / 1.308; the full run 1.119 / 3.02, 1.229 / 2.41, 1.110 / 1.81, within 0.012,
+    // 0.012, 0.008).
     for k in [
         "flicker_ratio_animated",
         "flicker_ratio_animated_directional",
