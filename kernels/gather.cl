@@ -214,6 +214,14 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
 // it; else none (a volume). Writes the region of rd coarse cells from coarse cell co: a
 // pyramid level (co 0, rd = cd) or the footprint of a finer cascade inside the next coarser
 // one (co its corner in coarse cells).
+// gather_down's child k (k = x + 2y + 4z) of coarse cell (x, y, z) in the fine level (first
+// cell foff, dims fdx, fdy, fdz); null past the grid's far edges.
+inline __global const float* down_child(__global const float* rec, uint foff, int fdx, int fdy, int fdz, int x, int y,
+                                        int z, int k) {
+  int fx = 2 * x + (k & 1), fy = 2 * y + ((k >> 1) & 1), fz = 2 * z + (k >> 2);
+  if (fx >= fdx || fy >= fdy || fz >= fdz) return 0;
+  return rec + (foff + ((size_t)(fz * fdy + fy) * fdx + fx)) * RECORD_FLOATS;
+}
 __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int fdz, uint coff, int cdx,
                           int cdy, int cdz, int cox, int coy, int coz, int rdx, int rdy, int rdz, float keep,
                           float fit) {
@@ -232,9 +240,8 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
   int nfit = 0, fits = fit > 0.0f;
   float f0 = 0.0f, f1 = 0.0f, f2 = 0.0f, fh = 0.0f;
   for (int k = 0; k < 8; k++) {
-    int fx = 2 * x + (k & 1), fy = 2 * y + ((k >> 1) & 1), fz = 2 * z + (k >> 2);
-    if (fx >= fdx || fy >= fdy || fz >= fdz) continue;
-    __global const float* c = rec + (foff + ((size_t)(fz * fdy + fy) * fdx + fx)) * RECORD_FLOATS;
+    __global const float* c = down_child(rec, foff, fdx, fdy, fdz, x, y, z, k);
+    if (!c) continue;
     for (int j = 0; j < 6; j++) s[j] += c[j];
     for (int j = 9; j < 15; j++) s[j] += c[j];
     float b = c[3] + c[4] + c[5];
@@ -289,9 +296,8 @@ __kernel void gather_down(__global float* rec, uint foff, int fdx, int fdy, int 
     // all of its own face (a two-sided thin surface counts once), as the tensor c²·N Nᵀ.
     float cov = 0.0f;
     for (int k = 0; k < 8; k++) {
-      int fx = 2 * x + (k & 1), fy = 2 * y + ((k >> 1) & 1), fz = 2 * z + (k >> 2);
-      if (fx >= fdx || fy >= fdy || fz >= fdz) continue;
-      __global const float* c = rec + (foff + ((size_t)(fz * fdy + fy) * fdx + fx)) * RECORD_FLOATS;
+      __global const float* c = down_child(rec, foff, fdx, fdy, fdz, x, y, z, k);
+      if (!c) continue;
       float q = f0 * f0 * c[9] + f1 * f1 * c[10] + f2 * f2 * c[11] + 2.0f * (f0 * f1 * c[12] + f0 * f2 * c[13] + f1 * f2 * c[14]);
       cov += fmin(sqrt(fmax(q, 0.0f)), 1.0f);
     }

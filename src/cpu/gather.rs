@@ -164,6 +164,12 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, fit: f32,
         if x < 0 || y < 0 || z < 0 || x >= rd[0] || y >= rd[1] || z >= rd[2] {
             return;
         }
+        // Child k's record (k = x + 2y + 4z), none past the grid's far edges.
+        let child = |k: i32| -> Option<&[f32]> {
+            let (fx, fy, fz) = (2 * x + (k & 1), 2 * y + ((k >> 1) & 1), 2 * z + (k >> 2));
+            let inside = fx < fd[0] && fy < fd[1] && fz < fd[2];
+            inside.then(|| &fine[(((fz * fd[1] + fy) * fd[0] + fx) as usize) * RECORD_FLOATS..])
+        };
         let mut s = [0f32; 15];
         let (mut wx, mut wy, mut wz) = (0f32, 0f32, 0f32);
         // The coarser cell's own plane, and whether the children's planes agree with it.
@@ -172,12 +178,7 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, fit: f32,
         // With `fit`: the first static planar child's normal, whether the other static ones
         // agree with it, and the sum of their offsets in coarse cells.
         let (mut nfit, mut fits, mut fnrm, mut fh) = (0u32, fit > 0.0, [0f32; 3], 0f32);
-        for k in 0..8 {
-            let (fx, fy, fz) = (2 * x + (k & 1), 2 * y + ((k >> 1) & 1), 2 * z + (k >> 2));
-            if fx >= fd[0] || fy >= fd[1] || fz >= fd[2] {
-                continue;
-            }
-            let c = &fine[(((fz * fd[1] + fy) * fd[0] + fx) as usize) * RECORD_FLOATS..];
+        for (k, c) in (0..8).filter_map(|k| child(k).map(|c| (k, c))) {
             for j in 0..6 {
                 s[j] += c[j];
             }
@@ -238,12 +239,7 @@ pub fn down(fine: &Level, coarse: &Level, corner: [i32; 3], keep: f32, fit: f32,
             // most all of its own face (a two-sided thin surface counts once), as c²·N Nᵀ.
             let [f0, f1, f2] = fnrm;
             let mut cov = 0f32;
-            for k in 0..8 {
-                let (fx, fy, fz) = (2 * x + (k & 1), 2 * y + ((k >> 1) & 1), 2 * z + (k >> 2));
-                if fx >= fd[0] || fy >= fd[1] || fz >= fd[2] {
-                    continue;
-                }
-                let c = &fine[(((fz * fd[1] + fy) * fd[0] + fx) as usize) * RECORD_FLOATS..];
+            for c in (0..8).filter_map(child) {
                 let q = f0 * f0 * c[9]
                     + f1 * f1 * c[10]
                     + f2 * f2 * c[11]
