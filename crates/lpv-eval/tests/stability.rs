@@ -422,14 +422,12 @@ fn flicker_of_a_slowly_moving_light() {
     // bounds against its own complete frames (measured here 0.895 / 1.039, 1.363 / 1.450,
     // 1.101 / 1.308; the full run 1.119 / 3.02, 1.229 / 2.41, 1.110 / 1.81, within 0.012,
     // 0.012, 0.008).
-    for k in [
-        "flicker_ratio_animated",
-        "flicker_ratio_animated_directional",
-        "flicker_ratio_animated_spot_rotating",
-        "flicker_ratio_animated_fast",
-        "flicker_ratio_animated_fast_directional",
-        "flicker_ratio_animated_fast_spot_rotating",
-    ] {
+    let animated: Vec<&str> = common::FLICKER_KEYS
+        .into_iter()
+        .filter(|k| k.starts_with("flicker_ratio_animated") && !k.contains("bounces"))
+        .collect();
+    assert_eq!(animated.len(), 6, "{animated:?}");
+    for k in animated {
         let f = r(k);
         assert!(
             f.ratio() <= stability::FLICKER_TARGET && mcr(k) <= stability::FLICKER_MAX_CHANGE_TARGET,

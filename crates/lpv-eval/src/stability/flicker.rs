@@ -486,56 +486,39 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         lpv_seq(tilts.iter().map(|&a| (tilt(a), fitted)).collect(), on, one)?,
         rot_ref,
     );
-    // The animated mode on the three sequences the flicker targets name.
+    // The animated mode on the three sequences the flicker targets name; then the fast
+    // preset's animated mode on the same sequences, against the fast preset's complete
+    // frames.
     let animated_what = format!("the animated mode (temporal {ANIMATED_TEMPORAL})");
-    push(
-        "flicker_ratio_animated",
-        format!("spot moving along x, fitted grid, {animated_what}"),
-        animated_seq(&xs.iter().map(|&x| spot(x)).collect::<Vec<_>>(), one, Animated::Balanced)?,
-        spot_ref,
-    );
-    push(
-        "flicker_ratio_animated_directional",
-        format!("directional light rotating about y, fitted grid, {animated_what}"),
-        animated_seq(&angles.iter().map(|&a| dir(a)).collect::<Vec<_>>(), one, Animated::Balanced)?,
-        dir_ref,
-    );
-    push(
-        "flicker_ratio_animated_spot_rotating",
-        format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, {animated_what}"),
-        animated_seq(&tilts.iter().map(|&a| tilt(a)).collect::<Vec<_>>(), one, Animated::Balanced)?,
-        rot_ref,
-    );
-    // The fast preset's animated mode on the same sequences, against the fast preset's
-    // complete frames.
     let fast_what = format!("the fast preset's animated mode (temporal {ANIMATED_FAST_TEMPORAL})");
-    push(
-        "flicker_ratio_animated_fast",
-        format!("spot moving along x, fitted grid, {fast_what}"),
-        animated_seq(&xs.iter().map(|&x| spot(x)).collect::<Vec<_>>(), one, Animated::Fast)?,
-        spot_ref,
-    );
-    push(
-        "flicker_ratio_animated_fast_directional",
-        format!("directional light rotating about y, fitted grid, {fast_what}"),
-        animated_seq(&angles.iter().map(|&a| dir(a)).collect::<Vec<_>>(), one, Animated::Fast)?,
-        dir_ref,
-    );
-    push(
-        "flicker_ratio_animated_fast_spot_rotating",
-        format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z, fitted grid, {fast_what}"),
-        animated_seq(&tilts.iter().map(|&a| tilt(a)).collect::<Vec<_>>(), one, Animated::Fast)?,
-        rot_ref,
-    );
+    let rotating = format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z");
+    // The three target sequences: the animated keys' suffix, the bounce keys' name, what
+    // moves, the lights, the one-bounce reference's changes.
+    let sequences = [
+        ("", "spot", "spot moving along x", xs.iter().map(|&x| spot(x)).collect::<Vec<_>>(), spot_ref),
+        (
+            "_directional",
+            "directional",
+            "directional light rotating about y",
+            angles.iter().map(|&a| dir(a)).collect(),
+            dir_ref,
+        ),
+        ("_spot_rotating", "spot_rotating", rotating.as_str(), tilts.iter().map(|&a| tilt(a)).collect(), rot_ref),
+    ];
+    for (mode, name, what) in [(Animated::Balanced, "", &animated_what), (Animated::Fast, "_fast", &fast_what)] {
+        for (key, _, desc, seq, r) in &sequences {
+            push(
+                &format!("flicker_ratio_animated{name}{key}"),
+                format!("{desc}, fitted grid, {what}"),
+                animated_seq(seq, one, mode)?,
+                *r,
+            );
+        }
+    }
     // All bounces (issue 27) on the three target sequences, complete frames and the
     // animated mode, against the path tracer's all-bounce frames.
     let all = Bounces::All;
-    let rotating = format!("spot rotating by {SPOT_ROTATION_DEG}° per frame about z");
-    for (key, what, seq) in [
-        ("spot", "spot moving along x", xs.iter().map(|&x| spot(x)).collect::<Vec<_>>()),
-        ("directional", "directional light rotating about y", angles.iter().map(|&a| dir(a)).collect()),
-        ("spot_rotating", rotating.as_str(), tilts.iter().map(|&a| tilt(a)).collect()),
-    ] {
+    for (_, key, what, seq, _) in &sequences {
         let r = ref_seq(seq.clone(), all)?;
         let pairs = seq.iter().map(|&l| (l, fitted)).collect();
         let complete = lpv_seq(pairs, on, all)?;
@@ -543,7 +526,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
         push(
             &format!("flicker_ratio_animated_bounces_{key}"),
             format!("{what}, fitted grid, {animated_what}, all bounces"),
-            animated_seq(&seq, all, Animated::Balanced)?,
+            animated_seq(seq, all, Animated::Balanced)?,
             r,
         );
     }
