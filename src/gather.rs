@@ -234,8 +234,8 @@ impl RecordLayout {
     /// for the finest cascade's footprint with `footprint_planes`
     /// ([`GatherParams::footprint_planes`]: the coarser cells there keep their own plane
     /// where the children's planes agree with it), `fit` `pyramid_fit` for the pyramid's
-    /// levels ([`crate::config::pyramid_plane_cos`]: a coarser cell takes its planar
-    /// children's plane where their normals agree), else 0 (no planes).
+    /// levels ([`crate::config::pyramid_plane_cos`]: a coarser cell takes its children's
+    /// static plane where their normals agree), else 0 (no planes).
     pub fn down_steps(
         &self,
         specs: &[GridSpec],
