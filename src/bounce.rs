@@ -80,6 +80,31 @@ pub fn accumulates(g: &crate::gather::GatherParams) -> bool {
     g.temporal > 1 && g.bounces.more_than_one()
 }
 
+/// Bounces after the first that the animated mode's seed gathers before its geometric
+/// tail ([`series`]): with [`seed_params`] the seed lies near the feedback's own fixed
+/// point, so the sequence's first frames do not drift towards it (decision 0029).
+pub const FEEDBACK_SEED_BOUNCES: u32 = 4;
+
+/// The gather parameters of the animated mode's seed: the feedback gather's
+/// ([`feedback_params`]), complete (`temporal` 1).
+pub fn seed_params(g: &crate::gather::GatherParams) -> crate::gather::GatherParams {
+    crate::gather::GatherParams { temporal: 1, ..feedback_params(g) }
+}
+
+/// How a one-grid gather frame `g` gathers its bounces after the first: the gather's
+/// parameters, how many bounces it gathers and whether the last takes the geometric tail.
+/// A complete frame: [`gather_params`] and [`plan`] of `g.bounces`; with `seed`, the
+/// animated mode's seed of its [`Feedback`]: [`seed_params`], [`FEEDBACK_SEED_BOUNCES`]
+/// and the tail.
+pub fn series(g: &crate::gather::GatherParams, seed: bool) -> (crate::gather::GatherParams, u32, bool) {
+    if seed {
+        (seed_params(g), FEEDBACK_SEED_BOUNCES, true)
+    } else {
+        let (gathers, tail) = plan(g.bounces);
+        (gather_params(g), gathers, tail)
+    }
+}
+
 /// What the animated mode's bounces keep from one frame to the next. After a frame's
 /// gather of its VPLs, the surfels' read of the last frame's grid (all bounces so far),
 /// capped by [`received_cap`], is re-emitted and gathered by the feedback gather
@@ -87,8 +112,9 @@ pub fn accumulates(g: &crate::gather::GatherParams) -> bool {
 /// like the frame's own gather) and added; the surfels' read of that sum is kept for the
 /// next frame. The two gathers stay apart because the gather is not linear in its light
 /// (one record per cell of the summed light). The sequence's first frame, and one with
-/// new surfels (other triangles or lights), has no feedback: it reads a complete frame's
-/// bounces computed on its first bounce.
+/// new surfels (other triangles or lights), has no feedback: it reads its first bounce
+/// plus a seed of the bounces, the series of the feedback's own gather in complete frames
+/// ([`series`] with `seed`).
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Feedback {
     /// The table of the surfels it belongs to ([`Surfels::table`]).

@@ -420,7 +420,8 @@ impl ClPipeline {
             let key = (specs.to_vec(), *g);
             let b = self.bufs.as_mut().expect("allocated above");
             if g.bounces.more_than_one() {
-                let bg = crate::bounce::gather_params(g);
+                // The animated mode gathers its seed's bounces, a complete frame its own.
+                let (bg, _, _) = crate::bounce::series(g, crate::bounce::accumulates(g));
                 let bkey = (specs.to_vec(), bg);
                 if bg != *g && b.bounce_rec.as_ref().map(|r| &r.key) != Some(&bkey) {
                     b.bounce_rec = Some(GatherRecords {
@@ -461,7 +462,7 @@ impl ClPipeline {
             self.transport(specs, p, &mut ev)?;
             bounces = match p.gather() {
                 Some(g) if accumulate => self.accumulate_bounces(specs, g, goes_on, &mut ev)?,
-                _ if bouncing => self.bounces(specs, p, &mut ev)?,
+                _ if bouncing => self.bounces(specs, p, false, &mut ev)?,
                 _ => Default::default(),
             };
         }
@@ -569,18 +570,29 @@ impl ClPipeline {
     /// (the frame's own first) from the surfels, gathers it with the first bounce's
     /// occluders and adds it into the frame's grid; the host reads each bounce's re-emitted
     /// flux (a wait per bounce). Every kernel of it, its gathers too, is timed as the
-    /// stage `bounce`. The twin: `cpu::bounce_frame`.
+    /// stage `bounce`. With `seed` (a gather frame) the animated mode's seed of its
+    /// feedback ([`crate::bounce::series`]). The twin: `cpu::bounce_frame`.
     fn bounces(
         &self,
         specs: &[GridSpec],
         p: &TransportParams,
+        seed: bool,
         ev: &mut StageEvents,
     ) -> Result<crate::bounce::BounceStats> {
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?;
         let (c, spec) = (&b.cascades[0], &specs[0]);
         let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
         let (cl, n) = (&self.cl, spec.cell_count());
-        let (gathers, tail) = crate::bounce::plan(p.bounces());
+        let (bg, gathers, tail) = match p {
+            TransportParams::Gather(g) => {
+                let (bg, gathers, tail) = crate::bounce::series(g, seed);
+                (Some(bg), gathers, tail)
+            }
+            TransportParams::Propagate(_) => {
+                let (gathers, tail) = crate::bounce::plan(p.bounces());
+                (None, gathers, tail)
+            }
+        };
         let mut st = bb.surf.stats();
         let first = ev.len();
         // Propagation writes the frame's grid and step fluxes: the sum is kept apart.
@@ -592,7 +604,8 @@ impl ClPipeline {
                 (&bb.total, None)
             }
         };
-        let bout = (&bb.out.0, bb.out.1.as_ref());
+        // A bounce gathered in 2 bands leaves the bounce grid's band 2 unwritten.
+        let bout = (&bb.out.0, bb.out.1.as_ref().filter(|_| bg.is_some_and(|g| g.bands == 3)));
         let mut emitted = c.inject.download_counts(cl)?.totals().3;
         for i in 0..gathers {
             self.bounce.enqueue_read(cl, bb, if i == 0 { total } else { bout }, ev)?;
@@ -600,7 +613,7 @@ impl ClPipeline {
             st.flux.push(flux);
             emitted = flux;
             self.bounce.enqueue_emit(cl, bb, scale, ev)?;
-            self.bounce_transport(spec, p, ev)?;
+            self.bounce_transport(spec, p, bg.as_ref(), ev)?;
             st.gathered += 1;
             if !(tail && i + 1 == gathers) {
                 self.add_bounce(total, bout, n, [1.0; 3], ev)?;
@@ -623,21 +636,28 @@ impl ClPipeline {
     }
 
     /// Enqueues the transport of one bounce: the surfels' re-emitted light (`bb.light`) to
-    /// its grid (`bb.out`), gathered with [`crate::bounce::gather_params`] and the first
+    /// its grid (`bb.out`), gathered with `bg` ([`crate::bounce::series`]) and the first
     /// bounce's occluders, or propagated with `p` (from the frame's injected grid and
     /// accumulation buffers, which it overwrites, through the frame's geometry volume).
-    fn bounce_transport(&self, spec: &GridSpec, p: &TransportParams, ev: &mut StageEvents) -> Result<()> {
+    fn bounce_transport(
+        &self,
+        spec: &GridSpec,
+        p: &TransportParams,
+        bg: Option<&GatherParams>,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?;
         let c = &b.cascades[0];
         let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
         match p {
             TransportParams::Gather(g) => {
-                let bg = crate::bounce::gather_params(g);
-                let r = if bg == *g { &b.gather_rec } else { &b.bounce_rec };
-                let r = r.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
+                let bg = bg.ok_or_else(|| Error::Config("bounces: no gather parameters".into()))?;
+                let r = if bg == g { &b.gather_rec } else { &b.bounce_rec };
+                let r = r.as_ref().filter(|r| r.key.1 == *bg);
+                let r = r.ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
                 let inputs = [(&bb.light, &c.inject.occ, Some(&c.scene_occ))];
-                let out = [(&bb.out.0, bb.out.1.as_ref())];
-                self.gather.enqueue(&self.cl, std::slice::from_ref(spec), &inputs, &r.bufs, &bg, &out, ev)
+                let out = [(&bb.out.0, bb.out.1.as_ref().filter(|_| bg.bands == 3))];
+                self.gather.enqueue(&self.cl, std::slice::from_ref(spec), &inputs, &r.bufs, bg, &out, ev)
             }
             TransportParams::Propagate(pp) => {
                 // Planes 0..11 of the injected grid (rescale_init rewrites 12..14) and the
@@ -655,9 +675,10 @@ impl ClPipeline {
     /// and its surfels are these), capped by what that grid was gathered from, re-emitted
     /// and gathered by the animated feedback gather ([`crate::bounce::feedback_params`],
     /// a part of its rays a frame), added into the frame's grid; then the surfels' read of
-    /// the sum, kept for the next frame. Without feedback the read is of a complete
-    /// frame's bounces on this frame's first bounce (the sequence's first frame, complete),
-    /// computed in the frame's grid and put back. The twin: `cpu::frame`'s.
+    /// the sum, kept for the next frame. Without feedback the read is of the seed's
+    /// bounces ([`crate::bounce::series`]) on this frame's first bounce (the sequence's
+    /// first frame, complete), computed in the frame's grid and put back. The twin:
+    /// `cpu::frame`'s.
     fn accumulate_bounces(
         &mut self,
         specs: &[GridSpec],
@@ -684,7 +705,7 @@ impl ClPipeline {
             None => {
                 let saved = (&bb.total, bb.total2.as_ref());
                 copy_grid(total, saved, n)?;
-                let st = self.bounces(specs, &TransportParams::Gather(*g), ev)?;
+                let st = self.bounces(specs, &TransportParams::Gather(*g), true, ev)?;
                 self.bounce.enqueue_read(cl, bb, total, ev)?;
                 let (scale, flux) = self.bounce.cap(cl, bb, crate::bounce::emitted_by(injected, &st))?;
                 copy_grid(saved, total, n)?;

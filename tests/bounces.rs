@@ -165,12 +165,13 @@ fn the_animated_modes_bounces_are_the_twins_bit_for_bit() {
 
 on_each_device! {
     fn the_animated_modes_bounces_hold_the_complete_frames_light_and_follow_a_jump(device: Device) {
-        // Frame 0 re-emits the read of a complete frame's bounces; later frames re-emit the
-        // last frame's grid, each through the feedback gather. A still light stays within
-        // 5 % of the complete frame's band 0 (the feedback's fixed point holds every bounce,
-        // the complete frame 3 and a tail: measured +0.7 % to +3.4 %); after a jump the
-        // grid settles (within 1 % of its value 10k frames on) in at most 4k frames, within
-        // 6 % of the complete frame of the new light (measured +1.8 %).
+        // Frame 0 re-emits the read of the seed's bounces; later frames re-emit the last
+        // frame's grid, each through the feedback gather. A still light stays within 5 %
+        // of the complete frame's band 0 (the feedback's fixed point holds every bounce,
+        // the complete frame 3 and a tail: measured +1.2 % to +4.0 %); after a jump the
+        // grid settles (within 1 % of its value 10k frames on) in at most 5k frames
+        // (measured 1.0 % after 4k, 0.5 % after 5k: the feedback's own rate), within 6 % of
+        // the complete frame of the new light (measured +1.8 %).
         let scene = common::cornell();
         let jumped = common::moved(&scene, 0.3);
         let k = 4;
@@ -188,7 +189,26 @@ on_each_device! {
         let settled = *seq.last().unwrap();
         assert!((settled / after - 1.0).abs() < 0.06, "{device:?}: settled {settled} against {after}");
         let jump = 2 * k as usize;
-        let late = seq[jump + 4 * k as usize..].iter().all(|&b| (b / settled - 1.0).abs() < 0.01);
-        assert!(late, "{device:?}: not settled 4k frames after the jump: {:?}", &seq[jump..]);
+        let late = seq[jump + 5 * k as usize..].iter().all(|&b| (b / settled - 1.0).abs() < 0.01);
+        assert!(late, "{device:?}: not settled 5k frames after the jump: {:?}", &seq[jump..]);
+    }
+}
+
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn the_animated_modes_seed_starts_at_its_feedbacks_fixed_point() {
+    // A 3-band grid (24 cells) whose feedback gathers in 2 bands: the seed is the series of
+    // the feedback's own gather (bounce::series), so a still light's first frames hold
+    // the band 0 they settle at. Measured: within 0.07 % of frame 8k's over the first 2k
+    // frames; seeded with the complete frame's 3-band series they started 1.2–1.4 % low
+    // and drifted up over 6k frames (decision 0029).
+    let scene = common::cornell();
+    let c = Config { grid: GridPlacement::FitScene { cells: 24 }, ..config(Bounces::All, 0, Device::OpenCl) };
+    let k = 4;
+    let mut a = Lpv::new(Config { temporal: k, ..c }).unwrap();
+    let seq: Vec<f64> = (0..8 * k as usize).map(|_| band0(&a.compute(&scene).unwrap())).collect();
+    let settled = *seq.last().unwrap();
+    for (f, &b) in seq.iter().enumerate().take(2 * k as usize) {
+        assert!((b / settled - 1.0).abs() < 0.005, "frame {f}: band 0 {b} against {settled} at frame {}", 8 * k - 1);
     }
 }

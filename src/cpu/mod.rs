@@ -91,7 +91,7 @@ pub fn frame(
                 bounces = if crate::bounce::accumulates(g) {
                     accumulate_bounces(spec, surf, (occ, *sop), first, g, goes_on, &mut state.feedback, total)?
                 } else {
-                    bounce_frame(spec, surf, (occ, *sop), first, g, total)?
+                    bounce_frame(spec, surf, (occ, *sop), first, g, false, total)?
                 };
                 stage("bounce");
             }
@@ -129,28 +129,31 @@ pub fn frame(
 /// The bounces after the first ([`crate::bounce`]) of a one-grid gather frame `g` on grid
 /// `spec` (re-emitted from surfels `surf`, `first_flux` W injected) with occluders `occ`
 /// and scene occluders `sop`, added into its grid `total`
-/// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step. The animated
-/// mode's feedback ([`crate::bounce::Feedback`]) is [`accumulate_bounces`]'.
+/// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step; with `seed` the
+/// animated mode's seed ([`crate::bounce::series`]). The animated mode's feedback
+/// ([`crate::bounce::Feedback`]) is [`accumulate_bounces`]'.
 fn bounce_frame(
     spec: &GridSpec,
     surf: &crate::bounce::Surfels,
     (occ, sop): (&[f32], &[f32]),
     first_flux: [f64; 3],
     g: &crate::gather::GatherParams,
+    seed: bool,
     total: (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
-    let bg = crate::bounce::gather_params(g);
+    let (bg, gathers, tail) = crate::bounce::series(g, seed);
     let mut transport = |light: &[f32]| -> crate::Result<(Vec<f32>, Vec<f32>)> {
         Ok(gather::gather(std::slice::from_ref(spec), &[(light, occ, Some(sop))], &bg)?.remove(0))
     };
-    bounce_series(spec, surf, first_flux, g.bounces, &mut transport, total)
+    bounce_series(spec, surf, first_flux, (gathers, tail), &mut transport, total)
 }
 
 /// The bounces of an animated frame `g` on grid `spec` (surfels `surf`, `first_flux` W
 /// injected, occluders `occ` and `sop`) after its gather into `total`: `feedback`, the
 /// last frame's read (while the sequence `goes_on` and the surfels are these), else the
-/// read of a complete frame's bounces on `total`, re-emitted and gathered by the animated
-/// feedback gather (its state in `feedback.1`), added; then the read of the sum is kept.
+/// read of the seed's bounces on `total` ([`crate::bounce::series`]), re-emitted and
+/// gathered by the animated feedback gather (its state in `feedback.1`), added; then the
+/// read of the sum is kept.
 /// The twin of `ClPipeline::accumulate_bounces`.
 #[allow(clippy::too_many_arguments)]
 fn accumulate_bounces(
@@ -168,7 +171,7 @@ fn accumulate_bounces(
         Some(f) => (f.phi.clone(), f.emitted, None),
         None => {
             let (mut t, mut t2) = (total.clone(), total2.clone());
-            let st = bounce_frame(spec, surf, (occ, sop), first_flux, g, (&mut t, &mut t2))?;
+            let st = bounce_frame(spec, surf, (occ, sop), first_flux, g, true, (&mut t, &mut t2))?;
             (bounce::read(&t, &t2, surf), crate::bounce::emitted_by(first_flux, &st), Some(st))
         }
     };
@@ -204,7 +207,7 @@ fn propagated_bounces(
             inject::Injected { cur, acc: light.to_vec(), gv: gv.to_vec(), occ: Vec::new(), stats: Vec::new(), counts };
         Ok((propagate::run(spec, &inj, pp).out, Vec::new()))
     };
-    bounce_series(spec, surf, first_flux, pp.bounces, &mut transport, (total, &mut Vec::new()))
+    bounce_series(spec, surf, first_flux, crate::bounce::plan(pp.bounces), &mut transport, (total, &mut Vec::new()))
 }
 
 /// One bounce's transport in the twin: a padded light grid to its grid and band 2.
@@ -216,12 +219,11 @@ fn bounce_series(
     spec: &GridSpec,
     surf: &crate::bounce::Surfels,
     first_flux: [f64; 3],
-    bounces: crate::Bounces,
+    (gathers, tail): (u32, bool),
     transport: &mut BounceTransport,
     (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
     let pad = Padded::new(spec);
-    let (gathers, tail) = crate::bounce::plan(bounces);
     let mut st = surf.stats();
     let mut last: Option<(Vec<f32>, Vec<f32>)> = None;
     let mut emitted = first_flux;
