@@ -83,7 +83,7 @@ pub fn accumulates(g: &crate::gather::GatherParams) -> bool {
 /// Bounces after the first that the animated mode's seed gathers before its geometric
 /// tail ([`series`]): with [`seed_params`] the seed lies near the feedback's own fixed
 /// point, so the sequence's first frames do not drift towards it (decision 0029).
-pub const FEEDBACK_SEED_BOUNCES: u32 = 4;
+pub const FEEDBACK_SEED_BOUNCES: u32 = 5;
 
 /// The gather parameters of the animated mode's seed: the feedback gather's
 /// ([`feedback_params`]), complete (`temporal` 1).

@@ -199,7 +199,7 @@ on_each_device! {
 fn the_animated_modes_seed_starts_at_its_feedbacks_fixed_point() {
     // A 3-band grid (24 cells) whose feedback gathers in 2 bands: the seed is the series of
     // the feedback's own gather (bounce::series), so a still light's first frames hold
-    // the band 0 they settle at. Measured: within 0.07 % of frame 8k's over the first 2k
+    // the band 0 they settle at. Measured: within 0.05 % of frame 8k's over the first 2k
     // frames; seeded with the complete frame's 3-band series they started 1.2–1.4 % low
     // and drifted up over 6k frames (decision 0029).
     let scene = common::cornell();
