@@ -16,7 +16,7 @@ fn main() -> lpv::Result<()> {
     let grid = Lpv::new(Config::default())?.compute(&scene)?;
     let (lo, hi) = scene.bounds();
     let mid = 0.5 * (lo + hi);
-    let offset = Config::default().transport.default_offset_cells() * grid.spec.cell_size;
+    let offset = Config::default().surface_offset_cells(&lpv::Tuning::default()) * grid.spec.cell_size;
 
     // (what, point on the surface, normal facing into the room)
     let points = [

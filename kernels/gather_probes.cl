@@ -309,6 +309,122 @@ __kernel void PROBE_KERNEL(__constant int4* ldims, uint ax, int gdx, int gdy, in
   }
 }
 
+
+#if LANES == 16
+#define SIDES_KERNEL gather_sides16
+#else
+#define SIDES_KERNEL gather_sides
+#endif
+// Level 0's probes at the two-sided cells' sites (src/gather.rs side_sites; twin
+// src/cpu/probes.rs side_probes): a work-item takes LANES slots of groups (site numbers,
+// 0xFFFFFFFF padding; src/gather.rs side_groups: a group's sites lie at the same place in
+// their level-0 cells, so its lanes' rays share one traversal, probe_ray, and where they
+// are 16 consecutive cells of a row one load per word), each site (sites: 4 floats, level-0
+// cells in the lanes' frame) computed as a level-0 probe of gather_probes is but from its
+// own place: its rays along every stride-th group of dirs from phase (order as there)
+// march level 0's row copy (rows from word rbase0) over 0..hi, plus their transmittance
+// times level 1's far field fin at the 8 coarser probes around the site (trilinear at its
+// place), each weighted by the path transmittance from the site to it (recomputed every
+// launch), projected onto SH into out from float ooff, 12 floats a site (band 2 into out2
+// from ooff2, 15 a site).
+__kernel void SIDES_KERNEL(__constant int4* ldims, __global const float* sites, __global const uint* groups, uint nslots,
+                           __global const float* dirs, uint ndir, float hi, uint phase, uint stride,
+                           __global const uint* order, __global const float* rows, uint rbase0, uint rplane0, uint rx0,
+                           __global const float* fin, __global float* out, __global float* out2, uint ooff, uint ooff2) {
+  int p0 = get_global_id(0) * LANES;
+  if (p0 >= (int)nslots) return;
+  uint ids[LANES];
+  float sx[LANES], sy[LANES], sz[LANES];
+  int vl[LANES];
+  for (int i = 0; i < LANES; i++) {
+    ids[i] = groups[p0 + i];
+    vl[i] = ids[i] != 0xFFFFFFFFu;
+    uint q = vl[i] ? ids[i] : groups[p0];
+    sx[i] = sites[(size_t)q * 4];
+    sy[i] = sites[(size_t)q * 4 + 1];
+    sz[i] = sites[(size_t)q * 4 + 2];
+  }
+  if (!vl[0]) return;
+  INTV valid = LOADV(vl) != 0;
+  REALV ox = LOADV(sx), oy = LOADV(sy), oz = LOADV(sz);
+  // The sites' level-0 cells and their place in them: one traversal where every lane's
+  // place is the first's (side_groups makes it so).
+  INTV kx = CONVERT_INTV(floor(ox)), ky = CONVERT_INTV(floor(oy)), kz = CONVERT_INTV(floor(oz));
+  REALV fxv = ox - CONVERT_REALV(kx), fyv = oy - CONVERT_REALV(ky), fzv = oz - CONVERT_REALV(kz);
+  float fx = LANE0(fxv), fy = LANE0(fyv), fz = LANE0(fzv);
+  int shared = !ANY(valid & ((fxv != fx) | (fyv != fy) | (fzv != fz)));
+  int run = 0;
+#if LANES == 16
+  run = all(valid) && all(kx == (INTV)(LANE0(kx)) + LANE_IDS) && all(ky == (INTV)(LANE0(ky))) &&
+        all(kz == (INTV)(LANE0(kz)));
+#endif
+  __global const uint* rw0 = (__global const uint*)rows + rbase0;
+  int4 cd = ldims[1];
+  int fnp = cd.x * cd.y * cd.z;
+  // The 8 coarser probes around each site, their trilinear weights and the path
+  // transmittances to them.
+  REALV px = clamp(ox * 0.5f - 0.5f, 0.0f, (float)(cd.x - 1));
+  REALV py = clamp(oy * 0.5f - 0.5f, 0.0f, (float)(cd.y - 1));
+  REALV pz = clamp(oz * 0.5f - 0.5f, 0.0f, (float)(cd.z - 1));
+  INTV jx = max(min(CONVERT_INTV(floor(px)), (INTV)(cd.x - 2)), (INTV)(0));
+  INTV jy = max(min(CONVERT_INTV(floor(py)), (INTV)(cd.y - 2)), (INTV)(0));
+  INTV jz = max(min(CONVERT_INTV(floor(pz)), (INTV)(cd.z - 2)), (INTV)(0));
+  REALV frx = clamp(px - CONVERT_REALV(jx), 0.0f, 1.0f), fry = clamp(py - CONVERT_REALV(jy), 0.0f, 1.0f),
+        frz = clamp(pz - CONVERT_REALV(jz), 0.0f, 1.0f);
+  INTV fq[8];
+  REALV fw[8], fs[8];
+  for (int k = 0; k < 8; k++) {
+    int kx = k & 1, ky = (k >> 1) & 1, kz = k >> 2;
+    REALV wx = kx == 1 ? frx : 1.0f - frx, wy = ky == 1 ? fry : 1.0f - fry, wz = kz == 1 ? frz : 1.0f - frz;
+    fw[k] = wx * wy * wz;
+    INTV qx = min(jx + kx, (INTV)(cd.x - 1)), qy = min(jy + ky, (INTV)(cd.y - 1)), qz = min(jz + kz, (INTV)(cd.z - 1));
+    fq[k] = select((INTV)(0), (qz * cd.y + qy) * cd.x + qx, valid);
+    REALV dx = (CONVERT_REALV(qx) + 0.5f) * 2.0f - ox, dy = (CONVERT_REALV(qy) + 0.5f) * 2.0f - oy,
+          dz = (CONVERT_REALV(qz) + 0.5f) * 2.0f - oz;
+    REALV dl = sqrt(dx * dx + dy * dy + dz * dz);
+    REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
+    INTV pm = valid & (fw[k] != 0.0f);
+    fs[k] = PROBE_PATH(rw0, (int)rplane0, (int)rx0, ldims[0], 1.0f, ox, oy, oz, pm, dx / dl, dy / dl, dz / dl, 0.0f, 0.0f,
+                       dl, lv);
+  }
+  int band2 = out2 != 0;
+  REALV acc[12], acc2[15];
+  for (int k = 0; k < 12; k++) acc[k] = (REALV)(0.0f);
+  for (int k = 0; k < 15; k++) acc2[k] = (REALV)(0.0f);
+  __global const uint* fwd = (__global const uint*)fin;
+  for (uint gi = phase; gi < ndir; gi += stride) {
+    uint d = order != 0 ? order[gi] : gi;
+    float dd[DIRECTION_FLOATS];
+    for (int k = 0; k < DIRECTION_FLOATS; k++) dd[k] = dirs[d * DIRECTION_FLOATS + k];
+    REALV l[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
+    REALV t = shared ? PROBE_RAY(rw0, (int)rplane0, (int)rx0, ldims[0], 1.0f, kx, ky, kz, run, fx, fy, fz, valid, dd[0],
+                                 dd[1], dd[2], 0.0f, 0.0f, hi, l)
+                     : PROBE_PATH(rw0, (int)rplane0, (int)rx0, ldims[0], 1.0f, ox, oy, oz, valid, (REALV)(dd[0]),
+                                  (REALV)(dd[1]), (REALV)(dd[2]), 0.0f, 0.0f, (REALV)(hi), l);
+    INTV tm = t != 0.0f;
+    if (ANY(tm)) {
+      REALV e0 = (REALV)(0.0f), e1 = (REALV)(0.0f), e2 = (REALV)(0.0f), wsum = (REALV)(0.0f);
+      FAR_SUM(FAR_LANES)
+      REALV norm = fmax(wsum, PROBE_VISIBILITY_FLOOR);
+      l[0] = select(l[0], l[0] + t * (e0 / norm), tm);
+      l[1] = select(l[1], l[1] + t * (e1 / norm), tm);
+      l[2] = select(l[2], l[2] + t * (e2 / norm), tm);
+    }
+    PROJECT_RAY(acc, acc2, l[0], l[1], l[2], dd, band2);
+  }
+  float tmp[LANES];
+  for (int k = 0; k < 12; k++) {
+    STOREV(acc[k], tmp);
+    for (int i = 0; i < LANES; i++)
+      if (vl[i]) out[ooff + (size_t)ids[i] * 12 + k] = tmp[i];
+  }
+  for (int k = 0; band2 && k < 15; k++) {
+    STOREV(acc2[k], tmp);
+    for (int i = 0; i < LANES; i++)
+      if (vl[i]) out2[ooff2 + (size_t)ids[i] * 15 + k] = tmp[i];
+  }
+}
+#undef SIDES_KERNEL
 #undef PROBE_KERNEL
 #undef PROBE_RAY
 #undef PROBE_PATH

@@ -292,6 +292,7 @@ pub fn surfels(
     views: &[View],
     spec: &GridSpec,
     (offset_cells, voff): (f32, f32),
+    sides: &crate::Sides,
 ) -> Surfels {
     let s = spec.cell_size as f64;
     let o = spec.origin.to_array().map(|v| v as f64);
@@ -356,7 +357,9 @@ pub fn surfels(
         out.table.extend(y2.map(|y| (y * w2) as f32));
         out.table.extend(acc.rho_area.map(|r| r as f32));
         out.area.push(acc.area as f32);
-        out.cells.extend(corners.map(|c| c.0 as u32));
+        // A two-sided cell gives the read its side of the read point ([`crate::Sides::row`]).
+        let qv = glam::Vec3::from_array(q.map(|c| c as f32));
+        out.cells.extend(corners.map(|c| sides.row(spec, c.0, qv) as u32));
     }
     out.offsets.push(0);
     for l in lists {
@@ -501,13 +504,15 @@ impl ClBounce {
     }
 
     /// Uploads `surf` (of grid `spec`, `bands` 2 or 3) with the stage's working buffers
-    /// (`stats` floats of the frame's step fluxes).
+    /// (`stats` floats of the frame's step fluxes; grids of `rows` rows, the cells and the
+    /// two-sided cells' sites: [`crate::gather::side_rows`]).
     pub fn buffers(
         cl: &Cl,
         key: (GridSpec, Vec<[i64; 3]>),
         surf: &Surfels,
         bands: u32,
         stats: usize,
+        rows: usize,
     ) -> Result<BounceBuffers> {
         let spec = &key.0.clone();
         let up = |d: &[f32]| -> Result<Buffer<f32>> {
@@ -520,7 +525,7 @@ impl ClBounce {
             cl.upload(&b, d)?;
             Ok(b)
         };
-        let nc = spec.cell_count();
+        let nc = rows.max(spec.cell_count());
         Ok(BounceBuffers {
             key,
             table: up(&surf.table)?,
@@ -656,7 +661,7 @@ mod tests {
         assert_eq!(at(Vec3::new(-0.5, 2.0, 2.0)), Air::Open, "the border layer outside the room");
         // Without the light's seed the sealed room is enclosed too.
         assert_eq!(super::air(&occ, &[], &spec)[spec.index(2, 7, 2)], Air::Enclosed);
-        let s = surfels(&tris, &occ, &light, &spec, (1.0, crate::inject::VPL_OFFSET_GATHER));
+        let s = surfels(&tris, &occ, &light, &spec, (1.0, crate::inject::VPL_OFFSET_GATHER), &crate::Sides::default());
         assert!(s.enclosed > 0, "the cube's inner faces and the room's outer ones");
         // What re-emits: all of the room's inner faces (albedo 0.5, 6·16 m²) and the cube's
         // outer ones (0.8, 6·1.96 m²), those of the room's outer faces that read the grid's

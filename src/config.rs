@@ -74,6 +74,19 @@ pub fn probe_record_levels(bands: u32) -> [u32; PROBE_LEVELS as usize] {
         PROBE_RECORD_LEVELS
     }
 }
+/// The offset along the normal, in cells, at which surfaces read a grid with two-sided
+/// cells ([`Config::surface_offset_cells`]): nearer than a one-sided grid's cell, since a
+/// wall's cell no longer mixes in the light behind the wall; 3/4 favoured the large scenes
+/// more, and cost the Cornell box's directional light and the leak with bounces (decision
+/// 0030).
+pub const SIDED_READ_OFFSET_CELLS: f32 = 0.875;
+
+/// How far off its plane (cells, along the normal) a two-sided cell's side is gathered
+/// ([`crate::Sides`], [`crate::gather::side_sites`]), and from which the cell's centre
+/// stands for the side it lies on: nearer the plane the gather's records, a cell wide,
+/// model the surface too coarsely (decision 0030: 1/8 read best on the exact grid and
+/// worst gathered; 3/8 to 5/8 alike).
+pub const SIDE_PROBE_OFFSET: f32 = 0.375;
 /// The probe hierarchy's far field is the visibility-weighted mean of the coarser probes
 /// around a probe (each weighted by its trilinear weight, whether the finer probe sees it,
 /// and how far it sees along the direction); where that total weight is below this floor
@@ -188,7 +201,9 @@ impl Transport {
     }
 
     /// The offset along the normal, in cells, at which surfaces read this transport's grid
-    /// (decision 0017): 1 cell for the gather, 0.5 for propagation.
+    /// where it has no two-sided cells (decision 0017): 1 cell for the gather, 0.5 for
+    /// propagation. A grid with two-sided cells reads at [`SIDED_READ_OFFSET_CELLS`]
+    /// ([`Config::surface_offset_cells`]).
     pub fn default_offset_cells(self) -> f32 {
         match self {
             Transport::Gather => 1.0,
@@ -456,6 +471,23 @@ impl Config {
             0 if self.probes(t) && cells >= AUTO_BANDS_MIN_CELLS => 3,
             0 => 2,
             b => b,
+        }
+    }
+
+    /// Whether this configuration's grid with `t` has two-sided cells ([`crate::Sides`]):
+    /// the probe hierarchy's ([`Config::probes`]) where occluders count.
+    pub fn two_sided(&self, t: &Tuning) -> bool {
+        self.probes(t) && t.occlusion
+    }
+
+    /// The offset along the normal, in cells, at which surfaces read this configuration's
+    /// grid: [`SIDED_READ_OFFSET_CELLS`] for a grid with two-sided cells
+    /// ([`Config::two_sided`]), else its transport's ([`Transport::default_offset_cells`]).
+    pub fn surface_offset_cells(&self, t: &Tuning) -> f32 {
+        if self.two_sided(t) {
+            SIDED_READ_OFFSET_CELLS
+        } else {
+            self.transport.default_offset_cells()
         }
     }
 

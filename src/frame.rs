@@ -49,7 +49,11 @@ struct CascadeBuffers {
     /// triangles; the bounces' surfels read the copy).
     scene_occ: Buffer<f32>,
     scene_occ_for: Option<(GridSpec, Vec<f32>)>,
-    /// The gather's band-2 output (15 per cell) when the frame has 3 bands.
+    /// The two-sided cells of the grid ([`TransportParams::sides`]; planes only), computed
+    /// with `scene_occ_for`.
+    sides: crate::Sides,
+    /// The gather's band-2 output (15 per row, [`crate::gather::side_rows`]) when the frame
+    /// has 3 bands.
     band2: Option<Buffer<f32>>,
     /// The bounce stage's surfels and buffers ([`crate::bounce`]) when a frame has more
     /// than one bounce (rebuilt for new triangles or another placement).
@@ -71,7 +75,7 @@ struct GatherRecords {
 
 /// Buffers sized for one (scene, grids, settings) shape; rebuilt when the shape changes.
 struct FrameBuffers {
-    shape: (usize, usize, usize, Vec<[u32; 3]>, u32, bool, u32),
+    shape: (usize, usize, usize, Vec<[u32; 3]>, u32, bool, u32, bool),
     tris: Buffer<f32>,
     /// The triangles now in `tris`: a frame of the same scene skips the upload.
     uploaded: Vec<Triangle>,
@@ -131,11 +135,24 @@ impl TransportParams {
     /// The bounce surfels' read and emission offsets, in cells along their normals
     /// ([`crate::bounce::surfels`]): the transport's read and VPL offsets.
     pub fn surfel_offsets(&self) -> (f32, f32) {
+        // The surfels read a grid with two-sided cells at the one-sided offset, not at
+        // SIDED_READ_OFFSET_CELLS: nearer, a surfel reads more of its own cell's emission,
+        // and the bounces gained energy (decision 0030).
         let t = match self {
             TransportParams::Gather(_) => crate::Transport::Gather,
             TransportParams::Propagate(_) => crate::Transport::Directional,
         };
         (t.default_offset_cells(), self.vpl_offset())
+    }
+
+    /// The two-sided cells ([`crate::Sides`], planes only) of grid `spec`, one of
+    /// `cascades`, from its scene occluders `scene_occ`: a one-grid gather's where
+    /// [`GatherParams::two_sided`], else none.
+    pub fn sides(&self, cascades: usize, spec: &GridSpec, scene_occ: &[f32]) -> crate::Sides {
+        match self {
+            TransportParams::Gather(g) if g.two_sided() && cascades == 1 => crate::gather::side_planes(spec, scene_occ),
+            _ => crate::Sides::default(),
+        }
     }
 
     /// The light's bounces ([`crate::Config::bounces`]).
@@ -225,10 +242,14 @@ struct Held {
 /// (finest first; one for a single grid) the radiance SH, the injection counters and the
 /// per-work-item flux partials; the stage timings of the whole frame.
 pub struct FrameOutput {
-    /// Radiance SH per cascade (12 floats per cell, [`crate::ShGrid::data`]'s layout).
+    /// Radiance SH per cascade (12 floats per row: per cell in [`crate::ShGrid::data`]'s
+    /// layout, then per site of the two-sided cells, `sides`).
     pub out: Vec<Vec<f32>>,
-    /// Band 2 per cascade (15 per cell) with `bands` 3, else empty vectors.
+    /// Band 2 per cascade (15 per row) with `bands` 3, else empty vectors.
     pub band2: Vec<Vec<f32>>,
+    /// Per cascade its two-sided cells (planes only; [`crate::Sides`]): `out` and `band2`
+    /// hold their rows after the cells ([`crate::gather::side_rows`]).
+    pub sides: Vec<crate::Sides>,
     /// The injection's counters per cascade.
     pub counts: Vec<crate::inject::InjectCounts>,
     /// Flux partials per cascade, `(steps + 1) × work_items × 3` ([`crate::propagate::flux_per_grid`]).
@@ -311,6 +332,7 @@ impl ClPipeline {
         &self.cl.name
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn buffers(
         &mut self,
         ntri: usize,
@@ -319,8 +341,10 @@ impl ClPipeline {
         specs: &[GridSpec],
         steps: u32,
         bands: u32,
+        sided: bool,
     ) -> Result<&FrameBuffers> {
-        let shape = (ntri, nviews, res, specs.iter().map(|s| s.dims).collect::<Vec<_>>(), steps, self.atomic, bands);
+        let shape =
+            (ntri, nviews, res, specs.iter().map(|s| s.dims).collect::<Vec<_>>(), steps, self.atomic, bands, sided);
         let atomic = self.atomic;
         let capacity = self.bin_capacity.max(RsmBuffers::initial_capacity(ntri, res));
         if self.bufs.as_ref().map(|b| (&b.shape, b.rsm.capacity)) != Some((&shape, capacity)) {
@@ -332,12 +356,15 @@ impl ClPipeline {
             let cascades = specs
                 .iter()
                 .map(|spec| {
+                    // Two-sided cells add up to two rows per cell to the output.
+                    let rows = if sided { 3 * spec.cell_count() } else { spec.cell_count() };
                     Ok(CascadeBuffers {
                         inject: InjectBuffers::new(cl, spec, atomic)?,
-                        prop: PropagateBuffers::new(cl, spec, steps)?,
+                        prop: PropagateBuffers::new(cl, spec, steps, rows)?,
                         scene_occ: cl.buffer(spec.cell_count() * crate::sh::OCC_FLOATS)?,
                         scene_occ_for: None,
-                        band2: if bands == 3 { Some(cl.buffer(spec.cell_count() * 15)?) } else { None },
+                        sides: crate::Sides::default(),
+                        band2: if bands == 3 { Some(cl.buffer(rows * 15)?) } else { None },
                         bounce: None,
                     })
                 })
@@ -374,7 +401,8 @@ impl ClPipeline {
         for spec in specs {
             check_sizes(tris.len(), views.len(), res, spec)?;
         }
-        self.buffers(tris.len(), views.len(), res, specs, p.steps(), p.bands())?;
+        let sided = p.gather().is_some_and(|g| g.two_sided()) && specs.len() == 1;
+        self.buffers(tris.len(), views.len(), res, specs, p.steps(), p.bands(), sided)?;
         let new_triangles = self.upload_triangles(tris)?;
         // What the buffers already hold of this frame (with `reuse`): the RSM when neither
         // the triangles nor the views changed; a cascade's injection when, besides, its
@@ -395,6 +423,7 @@ impl ClPipeline {
                 if new_triangles || c.scene_occ_for.as_ref().map(|o| o.0) != Some(*spec) {
                     let occ = crate::voxel::occluders(tris, spec);
                     self.cl.upload(&c.scene_occ, &occ)?;
+                    c.sides = p.sides(specs.len(), spec, &occ);
                     c.scene_occ_for = Some((*spec, occ));
                 }
             }
@@ -407,13 +436,14 @@ impl ClPipeline {
             let key = (*spec, crate::bounce::seed_cells(views, spec));
             if new_triangles || c.bounce.as_ref().map(|x| &x.key) != Some(&key) {
                 let occ = c.scene_occ_for.as_ref().map_or(&[][..], |o| &o.1);
-                let surf = crate::bounce::surfels(tris, occ, views, spec, p.surfel_offsets());
+                let surf = crate::bounce::surfels(tris, occ, views, spec, p.surfel_offsets(), &c.sides);
                 if let Some(r) = b.gather_rec.as_mut() {
                     // The animated mode's feedback belongs to the surfels it was read at.
                     r.feedback = r.feedback.take().filter(|f| f.table == surf.table);
                 }
                 let stats = (p.steps() as usize + 1) * Padded::new(spec).work_items() * 3;
-                c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, p.bands(), stats)?);
+                let rows = crate::gather::side_rows(spec, &c.sides);
+                c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, p.bands(), stats, rows)?);
             }
         }
         if let Some(g) = p.gather() {
@@ -441,6 +471,18 @@ impl ClPipeline {
             if b.gather_rec.as_ref().map(|r| &r.key) != Some(&key) {
                 b.gather_rec =
                     Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, g)?, feedback: None });
+            }
+            // Every gather of the frame computes the two-sided cells' sites after its cells.
+            let sites = match (specs, b.cascades.as_slice()) {
+                ([spec], [c]) => {
+                    crate::gather::side_sites(spec, &c.sides, crate::gather::row_axis(spec.dims.map(|d| d as i32)))
+                }
+                _ => Vec::new(),
+            };
+            for r in [&mut b.gather_rec, &mut b.bounce_rec, &mut b.feedback_rec].into_iter().flatten() {
+                if r.key.0 == specs {
+                    r.bufs.set_sites(&self.cl, &sites)?;
+                }
             }
         }
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
@@ -487,14 +529,24 @@ impl ClPipeline {
             }
         }
         self.held_bounces = bounces.clone();
-        let mut out =
-            FrameOutput { out: Vec::new(), band2: Vec::new(), counts: Vec::new(), stats: Vec::new(), timings, bounces };
+        let mut out = FrameOutput {
+            out: Vec::new(),
+            band2: Vec::new(),
+            sides: Vec::new(),
+            counts: Vec::new(),
+            stats: Vec::new(),
+            timings,
+            bounces,
+        };
         for (spec, c) in specs.iter().zip(&b.cascades) {
-            out.out.push(cl.download(&c.prop.out, spec.cell_count() * 12)?);
+            let sides = if gather { c.sides.clone() } else { crate::Sides::default() };
+            let rows = crate::gather::side_rows(spec, &sides);
+            out.out.push(cl.download(&c.prop.out, rows * 12)?);
             out.band2.push(match &c.band2 {
-                Some(b2) => cl.download(b2, spec.cell_count() * 15)?,
+                Some(b2) => cl.download(b2, rows * 15)?,
                 None => Vec::new(),
             });
+            out.sides.push(sides);
             out.counts.push(c.inject.download_counts(cl)?);
             out.stats.push(cl.download(&c.prop.stats, (p.steps() as usize + 1) * Padded::new(spec).work_items() * 3)?);
         }
@@ -582,7 +634,8 @@ impl ClPipeline {
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?;
         let (c, spec) = (&b.cascades[0], &specs[0]);
         let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
-        let (cl, n) = (&self.cl, spec.cell_count());
+        // The rows of the grid: its cells, then its two-sided cells' sites.
+        let (cl, n) = (&self.cl, crate::gather::side_rows(spec, &c.sides));
         let (bg, gathers, tail) = match p {
             TransportParams::Gather(g) => {
                 let (bg, gathers, tail) = crate::bounce::series(g, seed);
@@ -690,7 +743,7 @@ impl ClPipeline {
         let (c, spec) = (&b.cascades[0], &specs[0]);
         let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
         let fr = b.feedback_rec.as_ref().ok_or_else(|| Error::Config("bounces: no feedback records".into()))?;
-        let n = spec.cell_count();
+        let n = crate::gather::side_rows(spec, &c.sides);
         let total = (&c.prop.out, c.band2.as_ref());
         let injected = c.inject.download_counts(cl)?.totals().3;
         let fb = b.gather_rec.as_ref().filter(|_| goes_on).and_then(|r| r.feedback.as_ref());
@@ -734,7 +787,7 @@ impl ClPipeline {
         Ok(st)
     }
 
-    /// Enqueues `total += add·scale` for a grid of `n` cells and its band 2 (if any).
+    /// Enqueues `total += add·scale` for a grid of `n` rows and its band 2 (if any).
     fn add_bounce(
         &self,
         (t, t2): (&Buffer<f32>, Option<&Buffer<f32>>),
@@ -904,7 +957,7 @@ impl ClPipeline {
         self.held = None;
         let spec = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0)?;
         check_sizes(tris.len(), views.len(), res, &spec)?;
-        self.buffers(tris.len(), views.len(), res, &[spec], 0, 2)?;
+        self.buffers(tris.len(), views.len(), res, &[spec], 0, 2, false)?;
         self.upload_triangles(tris)?;
         let (cl, b) = (&self.cl, self.bufs.as_ref().expect("allocated above"));
         cl.upload(&b.views, &views.iter().flat_map(|v| v.to_floats()).collect::<Vec<_>>())?;
@@ -932,9 +985,10 @@ impl ClPipeline {
         cl.upload(&rb.flux, &flat(&rsm.flux))?;
         let c = CascadeBuffers {
             inject: InjectBuffers::new(cl, spec, self.atomic)?,
-            prop: PropagateBuffers::new(cl, spec, 0)?,
+            prop: PropagateBuffers::new(cl, spec, 0, spec.cell_count())?,
             scene_occ: cl.buffer(1)?,
             scene_occ_for: None,
+            sides: crate::Sides::default(),
             band2: None,
             bounce: None,
         };
@@ -957,7 +1011,7 @@ impl ClPipeline {
         self.bufs = None;
         let cl = &self.cl;
         let pad = Padded::new(spec);
-        let pb = PropagateBuffers::new(cl, spec, p.steps)?;
+        let pb = PropagateBuffers::new(cl, spec, p.steps, spec.cell_count())?;
         let gv = cl.buffer::<f32>(inj.gv.len())?;
         cl.upload(&gv, &inj.gv)?;
         cl.upload(&pb.grids[0], &inj.cur)?;
@@ -977,8 +1031,10 @@ impl ClPipeline {
 
     /// Runs only the gather stage on a given injected grid (and, with
     /// a non-empty `scene_occ`, the scene occluders, [`crate::voxel::occluders`])
-    /// with settings `g`; returns the radiance SH (12 per cell) and, with `g.bands` 3, band 2
-    /// (15 per cell; else empty).
+    /// with settings `g`; returns the radiance SH (12 per row) and, with `g.bands` 3, band 2
+    /// (15 per row; else empty): a row per cell, then, with the scene occluders and
+    /// [`GatherParams::two_sided`], per site of the two-sided cells
+    /// ([`crate::gather::side_rows`]), as the twin's `cpu::gather::gather`.
     pub fn gather(
         &mut self,
         spec: &GridSpec,
@@ -997,19 +1053,28 @@ impl ClPipeline {
         if !scene_occ.is_empty() {
             cl.upload(&sop, scene_occ)?;
         }
-        let out = cl.buffer::<f32>(spec.cell_count() * 12)?;
+        let tp = TransportParams::Gather(*g);
+        let sides = if scene_occ.is_empty() { crate::Sides::default() } else { tp.sides(1, spec, scene_occ) };
+        let rows = crate::gather::side_rows(spec, &sides);
+        let out = cl.buffer::<f32>(rows * 12)?;
         let specs = std::slice::from_ref(spec);
-        let gb = ClGather::buffers(cl, specs, g)?;
+        let mut gb = ClGather::buffers(cl, specs, g)?;
+        if g.two_sided() {
+            gb.set_sites(
+                cl,
+                &crate::gather::side_sites(spec, &sides, crate::gather::row_axis(spec.dims.map(|d| d as i32))),
+            )?;
+        }
         let mut ev = StageEvents::default();
         let sop = (!scene_occ.is_empty()).then_some(&sop);
-        let out2 = if g.bands == 3 { Some(cl.buffer::<f32>(spec.cell_count() * 15)?) } else { None };
+        let out2 = if g.bands == 3 { Some(cl.buffer::<f32>(rows * 15)?) } else { None };
         self.gather.enqueue(cl, specs, &[(&cur, &occ, sop)], &gb, g, &[(&out, out2.as_ref())], &mut ev)?;
         cl.finish()?;
         let band2 = match &out2 {
-            Some(b) => cl.download(b, spec.cell_count() * 15)?,
+            Some(b) => cl.download(b, rows * 15)?,
             None => Vec::new(),
         };
-        Ok((cl.download(&out, spec.cell_count() * 12)?, band2))
+        Ok((cl.download(&out, rows * 12)?, band2))
     }
 }
 

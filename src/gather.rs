@@ -16,6 +16,7 @@ use crate::config::{
 use crate::error::Result;
 use crate::grid::GridSpec;
 use crate::propagate::Padded;
+use crate::sh::OCC_FLOATS;
 use ocl::Buffer;
 
 /// What the gather needs besides the grids.
@@ -58,6 +59,12 @@ pub struct GatherParams {
 }
 
 impl GatherParams {
+    /// Whether the grid has two-sided cells ([`crate::Sides`], decision 0030): with the
+    /// probe hierarchy where occluders count.
+    pub fn two_sided(&self) -> bool {
+        self.probes && self.occlusion
+    }
+
     /// The parameters of a frame of `config` with `tuning` whose outermost grid is
     /// `outer` (`None` for the propagating transports).
     pub fn from_config(c: &crate::Config, t: &crate::Tuning, outer: &GridSpec) -> Option<GatherParams> {
@@ -559,6 +566,148 @@ struct FarOut {
     slots: u32,
 }
 
+/// The two-sided cells of grid `spec` ([`crate::Sides`], decision 0030) from its scene
+/// triangles' occluders `scene_occ` ([`crate::voxel::occluders`], [`OCC_FLOATS`] per
+/// cell): every cell whose occluders form a plane at the gather's planarity
+/// ([`crate::voxel::plane`] at [`crate::sh::GATHER_PLANAR`]: the plane its record
+/// marks static), in cell order, with no values yet. Each side gets a site, numbered in
+/// order (front first), but where the cell's centre lies on it at least
+/// [`crate::config::SIDE_PROBE_OFFSET`] off the plane: the centre's value stands for it (a
+/// centre nearer the plane, as in a thin wall's cell, sees both rooms: decision 0030).
+/// Empty without occluders.
+pub fn side_planes(spec: &GridSpec, scene_occ: &[f32]) -> crate::Sides {
+    let n = spec.cell_count();
+    if scene_occ.len() != n * OCC_FLOATS {
+        return crate::Sides::default();
+    }
+    let d = crate::config::SIDE_PROBE_OFFSET;
+    let (mut slot, mut planes, mut sites) = (vec![crate::Sides::NONE; n], Vec::new(), Vec::new());
+    let mut next = 0u32;
+    for (i, o) in scene_occ.chunks_exact(OCC_FLOATS).enumerate() {
+        if let Some((h, nn)) = crate::voxel::plane(o, crate::sh::GATHER_PLANAR) {
+            slot[i] = planes.len() as u32;
+            planes.push([nn[0], nn[1], nn[2], h]);
+            // The centre is `-h` off the plane along N: at least d in front where h ≤ -d, at
+            // least d behind where h ≥ d; nearer, it stands for neither side.
+            let mut site = |centre: bool| {
+                if centre {
+                    crate::Sides::NONE
+                } else {
+                    next += 1;
+                    next - 1
+                }
+            };
+            sites.push([site(h <= -d), site(h >= d)]);
+        }
+    }
+    if planes.is_empty() {
+        return crate::Sides::default();
+    }
+    crate::Sides::new(slot, planes, sites)
+}
+
+/// The positions of the sites of two-sided cells `sides` of grid `spec` ([`side_planes`])
+/// in level-0 cells from the grid's corner, in site order: a front site at its cell's
+/// centre plus `N·(h + `[`crate::config::SIDE_PROBE_OFFSET`]`)`, a back one at
+/// `N·(h − …)`, rounded to the nearest centre of a lattice of [`SIDE_SITE_LATTICE`] steps
+/// per cell (so never on a cell's face), inside the grid. World position:
+/// `origin + cell_size·q`.
+pub fn side_positions(spec: &GridSpec, sides: &crate::Sides) -> Vec<[f32; 3]> {
+    let [nx, ny, _] = spec.dims.map(|d| d as usize);
+    let d = crate::config::SIDE_PROBE_OFFSET;
+    let mut out = Vec::with_capacity(sides.site_count());
+    for (i, &j) in sides.slot.iter().enumerate() {
+        if j == crate::Sides::NONE {
+            continue;
+        }
+        let [px, py, pz, h] = sides.planes[j as usize];
+        let c = [(i % nx) as f32, ((i / nx) % ny) as f32, (i / (nx * ny)) as f32];
+        for (site, off) in sides.sites[j as usize].into_iter().zip([h + d, h - d]) {
+            if site == crate::Sides::NONE {
+                continue;
+            }
+            let n = [px, py, pz];
+            // At the centres of a lattice of SIDE_SITE_LATTICE steps per cell, so that a
+            // wall's sites lie at the same place in their cells and march together
+            // (side_groups), and never on a cell's face (where a march starts on a boundary).
+            let l = SIDE_SITE_LATTICE;
+            out.push(std::array::from_fn(|k| {
+                let m = (((c[k] + 0.5) + n[k] * off) * l - 0.5).round().clamp(0.0, spec.dims[k] as f32 * l - 1.0);
+                (m + 0.5) / l
+            }));
+        }
+    }
+    out
+}
+
+/// [`side_positions`] in the lanes' frame of axis `a` ([`to_lanes`]), 4 floats a site (the
+/// 4th 0): the probe hierarchy's sites. The gather writes site `s`'s SH to row `cells + s`
+/// of its output ([`side_rows`]).
+pub fn side_sites(spec: &GridSpec, sides: &crate::Sides, a: usize) -> Vec<f32> {
+    side_positions(spec, sides)
+        .into_iter()
+        .flat_map(|q| {
+            let l = to_lanes(q, a);
+            [l[0], l[1], l[2], 0.0]
+        })
+        .collect()
+}
+
+/// The sites ([`side_sites`], 4 floats each) in groups of [`SIDE_GROUP`] that the
+/// `gather_sides16` lanes march together: sites at the same place in their level-0 cells
+/// (the same fractional position, bit for bit), rows of consecutive cells first, so that a
+/// group's rays share one traversal (kernels/probe_ray.cl) and, along a row, one load per
+/// record word. Site numbers, [`crate::Sides::NONE`] padding each group's tail.
+pub fn side_groups(sites: &[f32]) -> Vec<u32> {
+    let n = sites.len() / 4;
+    let key = |i: usize| {
+        let q = &sites[4 * i..4 * i + 3];
+        let k = q.iter().map(|v| v.floor() as i32).collect::<Vec<_>>();
+        let f: Vec<u32> = q.iter().zip(&k).map(|(v, &k)| (v - k as f32).to_bits()).collect();
+        (f[0], f[1], f[2], k[2], k[1], k[0])
+    };
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by_key(|&i| key(i));
+    let mut out = Vec::with_capacity(n + SIDE_GROUP);
+    let mut group: Vec<u32> = Vec::with_capacity(SIDE_GROUP);
+    let mut place = None;
+    for i in order {
+        let k = key(i);
+        let p = (k.0, k.1, k.2);
+        if group.len() == SIDE_GROUP || (place.is_some() && place != Some(p)) {
+            group.resize(SIDE_GROUP, crate::Sides::NONE);
+            out.append(&mut group);
+        }
+        place = Some(p);
+        group.push(i as u32);
+    }
+    if !group.is_empty() {
+        group.resize(SIDE_GROUP, crate::Sides::NONE);
+        out.append(&mut group);
+    }
+    out
+}
+
+/// The slots of the groups of sites `b` holds (a multiple of [`SIDE_GROUP`]; 0: none).
+fn side_groups_len(b: &Option<(Buffer<f32>, Buffer<u32>, Vec<f32>)>) -> usize {
+    b.as_ref().map_or(0, |s| if s.2.is_empty() { 0 } else { s.1.len() })
+}
+
+/// Sites lie on a lattice of this many points per cell and axis ([`side_positions`]): a
+/// wall's sites then share their place in their cells (its plane offsets differ by a few
+/// hundredths of a cell from cell to cell) and march together ([`side_groups`]).
+pub const SIDE_SITE_LATTICE: f32 = 8.0;
+
+/// Sites a `gather_sides16` work-item marches together ([`side_groups`]).
+pub const SIDE_GROUP: usize = 16;
+
+/// Rows of the gather's output for grid `spec` with two-sided cells `sides`: its cells,
+/// then the sides' sites ([`crate::Sides::row`]); the output holds 12 floats a row (band
+/// 2: 15).
+pub fn side_rows(spec: &GridSpec, sides: &crate::Sides) -> usize {
+    spec.cell_count() + sides.site_count()
+}
+
 /// The axis the probe hierarchy's lanes run along (0026): the grid's longest (x on ties),
 /// so that a work-item's 16 probes lie in one row of its record copy whatever the scene's
 /// orientation. The probes are computed in the lanes' frame, the grid's axes turned
@@ -701,12 +850,52 @@ pub(crate) struct GatherBuffers {
     /// With [`GatherParams::probes`], the lanes' frame ([`row_axis`]): its axis, the record
     /// pyramid's dims in it (4 ints per level) and the grid's dims.
     lanes: Option<(usize, Buffer<i32>, [i32; 3])>,
+    /// With [`GatherParams::two_sided`], the two-sided cells' sites ([`side_sites`]), their
+    /// groups ([`side_groups`]) and the host's copy of the sites uploaded
+    /// ([`GatherBuffers::set_sites`]); none before the first.
+    sites: Option<(Buffer<f32>, Buffer<u32>, Vec<f32>)>,
+    /// Whether these buffers are for a gather with two-sided cells.
+    two_sided: bool,
 }
 
 impl GatherBuffers {
     /// Frames the probe hierarchy computed with these buffers (0: the next is complete).
     pub(crate) fn sequence_frame(&self) -> u64 {
         self.probe_frame.get()
+    }
+
+    /// Sets the two-sided cells' sites ([`side_sites`] in the lanes' frame, 4 floats a site,
+    /// at most two per cell) the probe hierarchy computes after its cells: uploaded where
+    /// they changed, which starts the animated mode's sequence again. Without two-sided
+    /// cells ([`GatherParams::two_sided`]) only an empty list is taken.
+    pub(crate) fn set_sites(&mut self, cl: &Cl, sites: &[f32]) -> Result<()> {
+        if !self.two_sided {
+            return match sites.is_empty() {
+                true => Ok(()),
+                false => Err(crate::Error::Config("gather: two-sided sites for a one-sided gather".into())),
+            };
+        }
+        if self.sites.as_ref().map(|s| s.2.as_slice()) == Some(sites) {
+            return Ok(());
+        }
+        if sites.len() / 4 > 2 * self.probe_dims.first().map_or(0, |d| d.iter().product::<usize>()) {
+            return Err(crate::Error::Config(format!(
+                "gather: {} two-sided sites, two a cell at most",
+                sites.len() / 4
+            )));
+        }
+        let groups = side_groups(sites);
+        let (pos, gb) = (cl.buffer::<f32>(sites.len().max(4))?, cl.buffer::<u32>(groups.len().max(1))?);
+        cl.upload(&pos, sites)?;
+        cl.upload(&gb, &groups)?;
+        self.sites = Some((pos, gb, sites.to_vec()));
+        self.probe_frame.set(0);
+        Ok(())
+    }
+
+    /// The sites set ([`GatherBuffers::set_sites`]).
+    fn site_count(&self) -> usize {
+        self.sites.as_ref().map_or(0, |s| s.2.len() / 4)
     }
 }
 
@@ -844,6 +1033,31 @@ kernel_args! {
     }
 }
 kernel_args! {
+    /// `gather_sides` / `gather_sides16` (kernels/gather_probes.cl): level 0's probes at
+    /// the two-sided cells' sites.
+    struct SidesArgs<'a> {
+        ldims: &'a Buffer<i32>,
+        sites: &'a Buffer<f32>,
+        groups: &'a Buffer<u32>,
+        nslots: u32,
+        dirs: &'a Buffer<f32>,
+        ndir: u32,
+        hi: f32,
+        phase: u32,
+        stride: u32,
+        order: Option<&'a Buffer<u32>>,
+        rows: &'a Buffer<f32>,
+        rbase0: u32,
+        rplane0: u32,
+        rx0: u32,
+        fin: &'a Buffer<f32>,
+        out: &'a Buffer<f32>,
+        out2: Option<&'a Buffer<f32>>,
+        ooff: u32,
+        ooff2: u32,
+    }
+}
+kernel_args! {
     /// `gather_rows`: one record level's copy for the probe rays ([`RayRows`]).
     struct RowsArgs<'a> {
         rec: &'a Buffer<f32>,
@@ -933,6 +1147,8 @@ pub(crate) struct ClGather {
     gather16: Kernel,
     probes: Kernel,
     probes16: Kernel,
+    sides: Kernel,
+    sides16: Kernel,
     probe_sum: Kernel,
     rows: Kernel,
     far: Kernel,
@@ -953,6 +1169,8 @@ impl ClGather {
             gather16: cl.kernel::<MarchArgs>(&p, "gather16")?,
             probes: cl.kernel::<ProbeArgs>(&p, "gather_probes")?,
             probes16: cl.kernel::<ProbeArgs>(&p, "gather_probes16")?,
+            sides: cl.kernel::<SidesArgs>(&p, "gather_sides")?,
+            sides16: cl.kernel::<SidesArgs>(&p, "gather_sides16")?,
             probe_sum: cl.kernel::<ProbeSumArgs>(&p, "gather_probe_sum")?,
             rows: cl.kernel::<RowsArgs>(&p, "gather_rows")?,
             far: cl.kernel::<FarArgs>(&p, "gather_far")?,
@@ -1068,11 +1286,13 @@ impl ClGather {
             if k > 1 {
                 let per = if g.bands == 3 { 15 } else { 12 };
                 let n = k * probe_dims[0].iter().product::<usize>() * per;
-                if n > u32::MAX as usize {
+                if 3 * n > u32::MAX as usize {
                     return Err(crate::Error::Config(format!(
                         "temporal {k}: {n} floats of partial grids do not fit the kernels' 32-bit offsets"
                     )));
                 }
+                // Room for the two-sided cells' rows too: up to two per cell.
+                let n = if g.two_sided() { 3 * n } else { n };
                 probe_parts = Some(cl.buffer::<f32>(n / per * 12)?);
                 if g.bands == 3 {
                     probe_parts2 = Some(cl.buffer::<f32>(n)?);
@@ -1117,6 +1337,8 @@ impl ClGather {
             None
         };
         Ok(GatherBuffers {
+            sites: None,
+            two_sided: g.two_sided(),
             lanes,
             ray_rows,
             rec,
@@ -1136,7 +1358,9 @@ impl ClGather {
 
     /// Enqueues the probe hierarchy ([`GatherParams::probes`]) after the packed records,
     /// coarsest level first, each level reading the next coarser one's far field; level 0
-    /// writes the radiance SH grid into `out.0` (and band 2 into `out.1`, a 3-band grid).
+    /// writes the radiance SH grid into `out.0` (and band 2 into `out.1`, a 3-band grid),
+    /// then the two-sided cells' sites ([`GatherBuffers::set_sites`]) into its rows after
+    /// the cells ([`side_rows`]).
     /// With `temporal` k > 1 (the animated mode)
     /// every frame after the first computes the k-th part of the rays and paths
     /// ([`ProbeSchedule`]), level 0 into its partial grid, and `out` is the sum of
@@ -1164,6 +1388,9 @@ impl ClGather {
         let (full, phase) = (frame == 0 || k == 1, (frame % k as u64) as u32);
         let part = if full { Schedule::ALL } else { Schedule { phase, stride: k, pphase: phase, pstride: k } };
         let cells = dims(0)?.iter().product::<usize>();
+        // The output's rows: the cells, then the two-sided cells' sites.
+        let nsites = b.site_count();
+        let rows_n = cells + nsites;
         let (axis, lane_dims, grid_dims) =
             b.lanes.as_ref().ok_or_else(|| crate::Error::Config("gather: the probes' frame missing".into()))?;
         let (rows, ray_rows) = b
@@ -1249,11 +1476,56 @@ impl ClGather {
                 ev,
             )
         };
+        // Level 0's probes at the two-sided cells' sites, into rows `cells..` of the output
+        // from float offsets `offs` (as `level` 0 with `sched`'s rays).
+        let sides =
+            |sched: Schedule, dst: &Buffer<f32>, dst2: Option<&Buffer<f32>>, offs: (u32, u32), ev: &mut StageEvents| {
+                let Some((sites, groups, _)) = b.sites.as_ref().filter(|_| nsites > 0) else {
+                    return Ok(());
+                };
+                // Every group's 16 slots (padding included: the kernels skip it).
+                let nslots = side_groups_len(&b.sites);
+                let (dirs, nd, _) = &b.probes[0];
+                let rr0 =
+                    ray_rows.first().ok_or_else(|| crate::Error::Config("gather: record level 0 missing".into()))?;
+                let fin = b.probes.get(1).and_then(|p| p.2.as_ref());
+                let fin = fin.ok_or_else(|| crate::Error::Config("gather: probe level 1 missing".into()))?;
+                let (kern, gx, ls) = if self.lanes {
+                    (&self.sides16, nslots / SIDE_GROUP, 1)
+                } else {
+                    (&self.sides, nslots, local_size(nslots, 64))
+                };
+                let args = SidesArgs {
+                    ldims: lane_dims,
+                    sites,
+                    groups,
+                    nslots: nslots as u32,
+                    dirs,
+                    ndir: *nd,
+                    hi: bounds[0],
+                    phase: sched.phase,
+                    stride: sched.stride,
+                    order: b.probe_order.first(),
+                    rows,
+                    rbase0: rr0.base as u32,
+                    rplane0: rr0.plane as u32,
+                    rx0: rr0.row as u32,
+                    fin,
+                    out: dst,
+                    out2: dst2,
+                    ooff: offs.0 + (cells * 12) as u32,
+                    ooff2: offs.1 + (cells * 15) as u32,
+                };
+                launch(cl, kern, &[gx], Some(&[ls]), &args, "gather", ev)
+            };
         for l in (1..PROBE_LEVELS as usize).rev() {
             level(l, part, out, None, (0, 0), ev)?;
         }
         match &b.probe_parts {
-            None => level(0, Schedule::ALL, out, out2, (0, 0), ev)?,
+            None => {
+                level(0, Schedule::ALL, out, out2, (0, 0), ev)?;
+                sides(Schedule::ALL, out, out2, (0, 0), ev)?;
+            }
             Some(parts) => {
                 // Level 0's share of each part: all k in a complete frame (the paths once),
                 // else this frame's; the grid is the sum of the k parts.
@@ -1264,14 +1536,15 @@ impl ClGather {
                     } else {
                         Schedule { phase: j, stride: k, pphase: phase, pstride: k }
                     };
-                    let offs = ((j as usize * cells * 12) as u32, (j as usize * cells * 15) as u32);
+                    let offs = ((j as usize * rows_n * 12) as u32, (j as usize * rows_n * 15) as u32);
                     level(0, sched, parts, b.probe_parts2.as_ref(), offs, ev)?;
+                    sides(sched, parts, b.probe_parts2.as_ref(), offs, ev)?;
                 }
-                let n = cells * 12;
+                let n = rows_n * 12;
                 let args = ProbeSumArgs { parts, k, n: n as u32, out };
                 launch(cl, &self.probe_sum, &[n.div_ceil(16)], None, &args, "gather", ev)?;
                 if let (Some(parts), Some(out)) = (&b.probe_parts2, out2) {
-                    let n = cells * 15;
+                    let n = rows_n * 15;
                     let args = ProbeSumArgs { parts, k, n: n as u32, out };
                     launch(cl, &self.probe_sum, &[n.div_ceil(16)], None, &args, "gather", ev)?;
                 }
@@ -1288,8 +1561,9 @@ impl ClGather {
     /// [`RecordLayout`]), the outermost cascade's coarser pyramid levels, then every
     /// cascade's gather (with the merged far field outermost first, each but the outermost
     /// after `gather_far` of the next coarser one's far part), which writes radiance SH
-    /// into its `outs` buffer (12 floats per cell; with `g.bands` 3 band 2 into the second
-    /// buffer, 15 per cell). `b` is [`ClGather::buffers`]'s for the same `specs` and `g`.
+    /// into its `outs` buffer (12 floats per cell, and with two-sided cells per site after
+    /// them, [`side_rows`]; with `g.bands` 3 band 2 into the second buffer, 15 per row).
+    /// `b` is [`ClGather::buffers`]'s for the same `specs` and `g`.
     /// All on the one in-order queue, no host round trip.
     #[allow(clippy::too_many_arguments)]
     pub fn enqueue(

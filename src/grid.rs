@@ -206,6 +206,99 @@ pub struct ShGrid {
     /// The coarser cascades, from the next one out to the fitted grid, each with its own
     /// flux statistics; empty for a single grid.
     pub coarser: Vec<ShGrid>,
+    /// Two-sided cells ([`Sides`]): the radiance on either side of the cells that a scene
+    /// surface crosses, which reads replace the cell's centre value with; empty (every cell
+    /// one-sided) for the propagating transports, cascades and the full march.
+    pub sides: Sides,
+}
+
+/// The two-sided cells of a grid (decision 0030): in every cell whose scene triangles form
+/// a plane ([`crate::gather::side_planes`]), the radiance SH on each side of that plane:
+/// gathered by a probe [`crate::config::SIDE_PROBE_OFFSET`] cells off the plane (a
+/// *site*), or the cell's centre value where the centre lies on that side at least as far
+/// off. A read at point `p` ([`ShGrid::radiance_at`]) takes, for each such cell among its
+/// 8, the side `p` lies on ([`Sides::side_of`]), so that a wall's cell gives the room in
+/// front of it the light in front of the wall and the room behind it the light behind,
+/// rather than what its centre sees.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Sides {
+    /// Per cell ([`GridSpec::index`]) its two-sided cell number `j`, or [`Sides::NONE`];
+    /// empty: no cell is two-sided.
+    pub slot: Vec<u32>,
+    /// Per two-sided cell its plane: the unit normal `N` and the offset `h` of the plane
+    /// from the cell's centre along `N` (cells), `[N.x, N.y, N.z, h]`.
+    pub planes: Vec<[f32; 4]>,
+    /// Per two-sided cell the sites of its front (where `N` points) and back, or
+    /// [`Sides::NONE`] where the cell's own value stands for that side.
+    pub sites: Vec<[u32; 2]>,
+    /// Per site the radiance SH (W/m²/sr), 12 floats as [`ShGrid::data`]:
+    /// `data[12·site + 4·c + k]`.
+    pub data: Vec<f32>,
+    /// Band 2 of a 3-band grid's sites, `band2[15·site + 5·c + (k − 4)]`; empty for 2
+    /// bands.
+    pub band2: Vec<f32>,
+}
+
+impl Sides {
+    /// [`Sides::slot`] of a one-sided cell, [`Sides::sites`] of a side the centre gives.
+    pub const NONE: u32 = u32::MAX;
+
+    /// Two-sided cells with these planes and sites ([`Sides::slot`], [`Sides::planes`],
+    /// [`Sides::sites`]) and no values yet.
+    pub fn new(slot: Vec<u32>, planes: Vec<[f32; 4]>, sites: Vec<[u32; 2]>) -> Sides {
+        Sides { slot, planes, sites, data: Vec::new(), band2: Vec::new() }
+    }
+
+    /// Two-sided cells in all.
+    pub fn len(&self) -> usize {
+        self.planes.len()
+    }
+
+    /// Whether no cell is two-sided.
+    pub fn is_empty(&self) -> bool {
+        self.planes.is_empty()
+    }
+
+    /// Sites in all (the gathered sides).
+    pub fn site_count(&self) -> usize {
+        self.sites.iter().flatten().filter(|&&s| s != Sides::NONE).count()
+    }
+
+    /// The two-sided cell number of cell `i`, if it is one.
+    pub fn of(&self, i: usize) -> Option<usize> {
+        self.slot.get(i).copied().filter(|&j| j != Sides::NONE).map(|j| j as usize)
+    }
+
+    /// Which side of two-sided cell `j` (cell `i` of `spec`) world point `p` lies on: 0 in
+    /// front of its plane (on it too), 1 behind.
+    pub fn side_of(&self, spec: &GridSpec, i: usize, j: usize, p: Vec3) -> usize {
+        let [nx, ny, _] = spec.dims.map(|d| d as usize);
+        let c = Vec3::new((i % nx) as f32, ((i / nx) % ny) as f32, (i / (nx * ny)) as f32) + 0.5;
+        let q = (p - spec.origin) / spec.cell_size - c;
+        let [a, b, cz, h] = self.planes[j];
+        if a * q.x + b * q.y + cz * q.z - h >= 0.0 {
+            0
+        } else {
+            1
+        }
+    }
+
+    /// The site a read at `p` takes for cell `i` of `spec`: `None` where it reads the
+    /// cell's own value (a one-sided cell, or the side its centre gives).
+    pub fn site(&self, spec: &GridSpec, i: usize, p: Vec3) -> Option<usize> {
+        let j = self.of(i)?;
+        let s = self.sites[j][self.side_of(spec, i, j, p)];
+        (s != Sides::NONE).then_some(s as usize)
+    }
+
+    /// The row of the gather's output (its cells, then the sites:
+    /// [`crate::gather::side_rows`]) that a read at `p` takes for cell `i` of `spec`.
+    pub fn row(&self, spec: &GridSpec, i: usize, p: Vec3) -> usize {
+        match self.site(spec, i, p) {
+            Some(s) => spec.cell_count() + s,
+            None => i,
+        }
+    }
 }
 
 impl ShGrid {
@@ -217,6 +310,7 @@ impl ShGrid {
             band2: Vec::new(),
             stats: Stats::default(),
             coarser: Vec::new(),
+            sides: Sides::default(),
         }
     }
 
@@ -234,11 +328,12 @@ impl ShGrid {
     }
 
     /// Radiance SH `[channel][k]` at world point `p`, trilinearly interpolated between cell
-    /// centres (clamped to the outermost centres).
+    /// centres (clamped to the outermost centres), a two-sided cell ([`ShGrid::sides`])
+    /// giving the side `p` lies on.
     pub fn radiance_at(&self, p: Vec3) -> [[f32; 4]; 3] {
         let mut out = [[0f32; 4]; 3];
         self.trilinear(p, |w, i| {
-            let c = &self.data[i * 12..i * 12 + 12];
+            let c = self.cell_values(i, p);
             for ch in 0..3 {
                 for k in 0..4 {
                     out[ch][k] += w * c[4 * ch + k];
@@ -256,7 +351,7 @@ impl ShGrid {
             return out;
         }
         self.trilinear(p, |w, i| {
-            let c = &self.band2[i * 15..i * 15 + 15];
+            let c = self.cell_band2(i, p);
             for ch in 0..3 {
                 for k in 0..5 {
                     out[ch][k] += w * c[5 * ch + k];
@@ -264,6 +359,23 @@ impl ShGrid {
             }
         });
         out
+    }
+
+    /// The 12 coefficients cell `i` gives a read at `p`: its side of `p` where it is
+    /// two-sided ([`Sides::site`]), else its own.
+    fn cell_values(&self, i: usize, p: Vec3) -> &[f32] {
+        match self.sides.site(&self.spec, i, p) {
+            Some(s) => &self.sides.data[s * 12..][..12],
+            None => &self.data[i * 12..i * 12 + 12],
+        }
+    }
+
+    /// Band 2 (15 floats) of cell `i` for a read at `p`, as [`ShGrid::cell_values`].
+    fn cell_band2(&self, i: usize, p: Vec3) -> &[f32] {
+        match self.sides.site(&self.spec, i, p) {
+            Some(s) => &self.sides.band2[s * 15..][..15],
+            None => &self.band2[i * 15..i * 15 + 15],
+        }
     }
 
     /// Calls `add(weight, cell index)` for the (up to 8) cells whose centres surround `p`,

@@ -51,7 +51,7 @@ pub use config::{Bounces, Config, Device, GridPlacement, Injection, KernelLayout
 pub use error::{Error, Result};
 pub use frame::{ClPipeline, FrameOutput, Peaks, Stage, TransportParams};
 pub use gather::GatherParams;
-pub use grid::{GridSpec, ShGrid, Stats};
+pub use grid::{GridSpec, ShGrid, Sides, Stats};
 pub use limits::{memory_estimate, MemoryEstimate, MAX_GRID_VALUE};
 pub use propagate::{EnergyPolicy, PropagateParams, Propagation};
 pub use read::Read;
@@ -179,8 +179,9 @@ impl Lpv {
 fn grid_of_frame(specs: &[GridSpec], params: &TransportParams, f: FrameOutput) -> Result<ShGrid> {
     let mut grids = Vec::with_capacity(specs.len());
     let n = specs.len();
-    for (k, ((((spec, data), band2), counts), partials)) in
-        specs.iter().zip(f.out).zip(f.band2).zip(&f.counts).zip(&f.stats).enumerate()
+    let sides = f.sides.into_iter().chain(std::iter::repeat_with(Sides::default));
+    for (k, (((((spec, mut data), mut band2), mut sides), counts), partials)) in
+        specs.iter().zip(f.out).zip(f.band2).zip(sides).zip(&f.counts).zip(&f.stats).enumerate()
     {
         if counts.overflowed() {
             return Err(Error::Overflow(format!(
@@ -191,8 +192,17 @@ fn grid_of_frame(specs: &[GridSpec], params: &TransportParams, f: FrameOutput) -
         }
         let (vpl_count, vpls_outside, rsm_flux, injected_flux) = counts.totals();
         let per_grid = propagate::flux_per_grid(partials, &propagate::Padded::new(spec));
+        // The two-sided cells' rows follow the cells' ([`gather::side_rows`]).
+        let cells = spec.cell_count();
+        if !sides.is_empty() {
+            sides.data = data.split_off(cells * 12);
+            if !band2.is_empty() {
+                sides.band2 = band2.split_off(cells * 15);
+            }
+        }
         limits::check_finite(&data, spec, &per_grid)?;
         limits::check_finite_band2(&band2, spec)?;
+        limits::check_finite_sides(&sides, spec)?;
         let gather_directions = params.gather().map_or(0, |g| g.directions_of(k, n));
         let stats = Stats {
             vpl_count,
@@ -203,7 +213,7 @@ fn grid_of_frame(specs: &[GridSpec], params: &TransportParams, f: FrameOutput) -
             gather_directions,
             ..Stats::default()
         };
-        grids.push(ShGrid { spec: *spec, data, band2, stats, coarser: Vec::new() });
+        grids.push(ShGrid { spec: *spec, data, band2, stats, coarser: Vec::new(), sides });
     }
     let mut grid = grids.remove(0);
     grid.coarser = grids;
@@ -225,6 +235,7 @@ mod tests {
         let f = FrameOutput {
             out: vec![data],
             band2: vec![band2],
+            sides: Vec::new(),
             counts: vec![counts],
             stats: vec![vec![0.0; pad.work_items() * 3]],
             timings: vec![("gather".into(), 1.0)],

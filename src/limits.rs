@@ -57,6 +57,8 @@ pub(crate) fn estimate(config: &Config, tuning: &Tuning, scene: &Scene, spec: &G
     let pc = pad.pc as u64;
     let wi = pad.work_items() as u64;
     let f = 4u64;
+    // The output's rows: the cells, and with two-sided cells up to two sites per cell.
+    let rows = if config.two_sided(tuning) { 3 * cells } else { cells };
     let bufs = [
         scene.triangles.len().max(1) as u64 * rsm::TRI_FLOATS as u64 * f,
         texels * 4 * f, // pos_area
@@ -75,13 +77,13 @@ pub(crate) fn estimate(config: &Config, tuning: &Tuning, scene: &Scene, spec: &G
         pc * 12 * f, // acc
         pc * 12 * f, // gv faces
         (config.steps as u64 + 1) * wi * 3 * f,
-        cells * 12 * f,                                                      // out
+        rows * 12 * f,                                                       // out
         inject::INJECT_GRIDS as u64 * cells * inject::OCC_FLOATS as u64 * f, // private occluders
         cells * inject::OCC_FLOATS as u64 * f,                               // occluders
         // The scene triangles' occluders (the gather with them only).
         if gather { cells * inject::OCC_FLOATS as u64 * f } else { 0 },
         // Band 2 of a 3-band grid.
-        if config.bands_for(tuning) == 3 { cells * 15 * f } else { 0 },
+        if config.bands_for(tuning) == 3 { rows * 15 * f } else { 0 },
         // The merged far field of cascades: its own far part and
         // the coarser cascade's at its cells, 3 floats per cell and direction each (counted
         // at the most directions any cascade takes).
@@ -258,6 +260,33 @@ pub(crate) fn check_finite_band2(band2: &[f32], spec: &GridSpec) -> Result<()> {
         Some(at) => Err(Error::Overflow(non_finite_band2_message("the output grid's band 2", at))),
         None => Ok(()),
     }
+}
+
+/// [`check_finite`] for a grid's two-sided cells ([`crate::Sides`]): names the cell and
+/// side of the first non-finite value.
+pub(crate) fn check_finite_sides(sides: &crate::Sides, spec: &GridSpec) -> Result<()> {
+    for (values, per) in [(&sides.data, 12), (&sides.band2, 15)] {
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            let site = (i / per) as u32;
+            // The two-sided cell and side the site belongs to.
+            let (j, side) = (0..sides.len())
+                .flat_map(|j| (0..2).map(move |k| (j, k)))
+                .find(|&(j, k)| sides.sites[j][k] == site)
+                .unwrap_or((0, 0));
+            let cell = sides.slot.iter().position(|&s| s as usize == j).unwrap_or(0);
+            let (nx, ny) = (spec.dims[0] as usize, spec.dims[1] as usize);
+            return Err(Error::Overflow(format!(
+                "non-finite value {} in the output grid's {} side of two-sided cell ({}, {}, {}), value {}",
+                values[i],
+                ["front", "back"][side],
+                cell % nx,
+                (cell / nx) % ny,
+                cell / (nx * ny),
+                i % per
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// A non-finite value of a grid: the value, its cell `[x, y, z]` and its index within the

@@ -9,10 +9,20 @@
 //! colours. Compression is ZIP (lossless). The header attributes [`ATTR_DIMS`] (`v3i`),
 //! [`ATTR_ORIGIN`] (`v3f`) and [`ATTR_CELL_SIZE`] (`float`) repeat the grid placement.
 //! Pixel `(x, z·ny + y)` of channel `shk.C` is `grid.data[12·i + 4·c + k]`,
-//! `i = (z·ny + y)·nx + x`, `c` = 0, 1, 2 for R, G, B.
+//! `i = (z·ny + y)·nx + x`, `c` = 0, 1, 2 for R, G, B. A 3-band grid adds the layers
+//! `sh4` … `sh8` ([`BAND2`]).
+//!
+//! **Two-sided cells** ([`crate::Sides`], [`SIDES`]). A grid with two-sided cells adds, per
+//! cell (same pixels), the plane channels [`SIDE_CHANNELS`] `side.Nx side.Ny side.Nz side.h`
+//! (unit normal `N`, offset `h` of the plane from the cell centre along `N` in cells; all
+//! zero for a one-sided cell) and the layers `front.shk` and `back.shk` (`k` = 0…3, and
+//! 4…8 for 3 bands; channels `R, G, B` as `shk`): the radiance SH of the cell's front (the
+//! side `N` points to) and back, the cell's own coefficients where its centre stands for
+//! that side, zero for a one-sided cell. [`read_grid`] makes both sides of every cell with a
+//! non-zero normal a site. Grids without two-sided cells have none of these channels.
 
 use crate::error::{Error, Result};
-use crate::grid::{ShGrid, Stats};
+use crate::grid::{ShGrid, Sides, Stats};
 use exr::prelude::{
     AnyChannel, AnyChannels, AttributeValue, Encoding, FlatSamples, Image, Layer, LayerAttributes, ReadChannels,
     ReadLayers, SmallVec, Text, Vec2, WritableImage,
@@ -62,6 +72,78 @@ pub fn channel_name(k: usize, c: usize) -> String {
     format!("sh{k}.{}", CHANNELS[c])
 }
 
+/// The plane channels of a grid with two-sided cells ([`crate::Sides::planes`]), per cell:
+/// the unit normal `N` (x, y, z) and the offset `h` of the plane from the cell centre along
+/// `N` (cells); all zero for a one-sided cell.
+pub const SIDE_CHANNELS: [&str; 4] = ["side.Nx", "side.Ny", "side.Nz", "side.h"];
+
+/// The layer prefixes of a two-sided cell's front (the side its normal points to) and back.
+pub const SIDE_LAYERS: [&str; 2] = ["front", "back"];
+
+/// Full EXR channel name of side `side` (0 front, 1 back), coefficient `k` (0..=8), colour
+/// `c`: `"front.sh{k}.{R|G|B}"` or `"back.sh{k}.{R|G|B}"`.
+pub fn side_channel_name(side: usize, k: usize, c: usize) -> String {
+    format!("{}.{}", SIDE_LAYERS[side], channel_name(k, c))
+}
+
+/// `grid.json`'s `sides.layout` string (grids with two-sided cells only).
+pub const SIDES: &str = "two-sided cells: grid.exr adds per cell (pixel as for shk) the f32 channels \
+side.Nx side.Ny side.Nz (unit plane normal N, zero for a one-sided cell) and side.h (offset of the plane from \
+the cell centre along N, cells), and the layers front.sh0..front.sh3 and back.sh0..back.sh3 (and sh4..sh8 for \
+3 bands; channels R,G,B, layout of shk), the radiance SH of the cell's front (the side N points to) and back, \
+the cell's own coefficients where its centre stands for that side, zero for a one-sided cell; a read at p \
+takes, for each two-sided cell among its 8, the front where N.(q - c) - h >= 0 (q, c: p and the cell centre in \
+cells from the grid corner), else the back, instead of the cell's sh values";
+
+/// The side channels a grid with two-sided cells holds: [`SIDE_CHANNELS`], then the front
+/// and back layers of coefficients `0..coeffs` (4 for 2 bands, 9 for 3).
+fn side_channel_names(coeffs: usize) -> Vec<String> {
+    let mut names: Vec<String> = SIDE_CHANNELS.iter().map(|s| s.to_string()).collect();
+    for side in 0..2 {
+        for k in 0..coeffs {
+            for c in 0..3 {
+                names.push(side_channel_name(side, k, c));
+            }
+        }
+    }
+    names
+}
+
+/// Why `grid`'s two-sided cells cannot be written, if they cannot: lengths that do not
+/// match the grid or each other, a cell or site number out of range, a normal that is not
+/// unit (within 1e-3) or a non-finite plane.
+fn sides_problem(grid: &ShGrid) -> Option<String> {
+    let s = &grid.sides;
+    let cells = grid.spec.cell_count();
+    if s.slot.len() != cells {
+        return Some(format!("sides have {} cell slots, expected one per cell ({cells})", s.slot.len()));
+    }
+    if s.sites.len() != s.planes.len() {
+        return Some(format!("sides have {} planes but {} site pairs", s.planes.len(), s.sites.len()));
+    }
+    if let Some(j) = s.slot.iter().find(|&&j| j != Sides::NONE && j as usize >= s.planes.len()) {
+        return Some(format!("a cell's two-sided number {j} is past the {} planes", s.planes.len()));
+    }
+    let sites = s.site_count();
+    if s.data.len() != sites * 12 {
+        return Some(format!("sides have {} values, expected 12 × {sites} sites", s.data.len()));
+    }
+    let band2 = if grid.band2.is_empty() { 0 } else { sites * 15 };
+    if s.band2.len() != band2 {
+        return Some(format!("sides have {} band-2 values, expected {band2} (15 × {sites} sites)", s.band2.len()));
+    }
+    if let Some(site) = s.sites.iter().flatten().find(|&&v| v != Sides::NONE && v as usize >= sites) {
+        return Some(format!("site number {site} is past the {sites} sites"));
+    }
+    for (j, p) in s.planes.iter().enumerate() {
+        let len = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        if !((len - 1.0).abs() <= 1e-3 && p[3].is_finite()) {
+            return Some(format!("two-sided cell {j}'s plane {p:?} has no unit normal or a non-finite offset"));
+        }
+    }
+    None
+}
+
 fn exr_err(path: &Path, e: exr::error::Error) -> Error {
     match e {
         exr::error::Error::Io(source) => Error::Io { path: path.to_path_buf(), source },
@@ -73,7 +155,11 @@ fn image_size(dims: [u32; 3]) -> (usize, usize) {
     (dims[0] as usize, dims[1] as usize * dims[2] as usize)
 }
 
-/// Writes the coefficients of `grid` as an EXR (see the module docs for the layout).
+/// Writes the coefficients of `grid` as an EXR (see the module docs for the layout), with
+/// the side channels where `grid` has two-sided cells ([`ShGrid::sides`]). Errors
+/// ([`Error::Exr`]): coefficients, band 2 or sides whose lengths do not match the grid
+/// (or, for the sides, a cell or site number out of range or a plane without a unit
+/// normal).
 pub fn write_grid_exr(grid: &ShGrid, path: &Path) -> Result<()> {
     let cells = grid.spec.cell_count();
     if grid.data.len() != cells * 12 {
@@ -106,6 +192,12 @@ pub fn write_grid_exr(grid: &ShGrid, path: &Path) -> Result<()> {
             }
         }
     }
+    if !grid.sides.is_empty() {
+        if let Some(msg) = sides_problem(grid) {
+            return Err(Error::Exr { path: path.to_path_buf(), msg: format!("inconsistent two-sided cells: {msg}") });
+        }
+        side_channels(grid, &mut channels);
+    }
     let mut attributes = LayerAttributes::default();
     let [nx, ny, nz] = grid.spec.dims;
     let o = grid.spec.origin;
@@ -120,6 +212,44 @@ pub fn write_grid_exr(grid: &ShGrid, path: &Path) -> Result<()> {
     sort_header_attributes(&mut bytes)
         .map_err(|msg| Error::Exr { path: path.to_path_buf(), msg: format!("canonical header: {msg}") })?;
     std::fs::write(path, bytes).map_err(|source| Error::Io { path: path.to_path_buf(), source })
+}
+
+/// Appends the side channels of `grid` (two-sided, consistent: [`sides_problem`]) to
+/// `channels`: per cell the plane ([`SIDE_CHANNELS`]) and both sides' coefficients, a side
+/// without a site the cell's own, all zero for a one-sided cell.
+fn side_channels(grid: &ShGrid, channels: &mut SmallVec<[AnyChannel<FlatSamples>; 4]>) {
+    let s = &grid.sides;
+    let cells = grid.spec.cell_count();
+    for (a, name) in SIDE_CHANNELS.iter().enumerate() {
+        let samples: Vec<f32> = (0..cells).map(|i| s.of(i).map_or(0.0, |j| s.planes[j][a])).collect();
+        channels.push(AnyChannel::new(*name, FlatSamples::F32(samples)));
+    }
+    // (values per cell, the grid's, the sites', first coefficient)
+    let mut sets = vec![(12, &grid.data, &s.data, 0)];
+    if !grid.band2.is_empty() {
+        sets.push((15, &grid.band2, &s.band2, 4));
+    }
+    for (per, own, sites, k0) in sets {
+        let n = per / 3;
+        for side in 0..2 {
+            for k in 0..n {
+                for c in 0..3 {
+                    let at = n * c + k;
+                    let samples: Vec<f32> = (0..cells)
+                        .map(|i| match s.of(i) {
+                            None => 0.0,
+                            Some(j) => match s.sites[j][side] {
+                                Sides::NONE => own[per * i + at],
+                                site => sites[per * site as usize + at],
+                            },
+                        })
+                        .collect();
+                    let name = side_channel_name(side, k0 + k, c);
+                    channels.push(AnyChannel::new(name.as_str(), FlatSamples::F32(samples)));
+                }
+            }
+        }
+    }
 }
 
 /// Sorts the attributes of a single-part EXR file's header by name, each attribute's bytes
@@ -174,6 +304,26 @@ pub fn read_grid_exr(path: &Path, dims: [u32; 3]) -> Result<Vec<f32>> {
 /// [`read_grid_exr`] and, where the file holds the layers `sh4`…`sh8` (a 3-band grid),
 /// band 2 in [`ShGrid::band2`]'s layout (else empty).
 pub fn read_grid_exr_bands(path: &Path, dims: [u32; 3]) -> Result<(Vec<f32>, Vec<f32>)> {
+    let (data, band2, _) = read_exr(path, dims, false)?;
+    Ok((data, band2))
+}
+
+/// [`read_grid_exr_bands`] and the grid's two-sided cells ([`ShGrid::sides`]; empty where
+/// the file has no side channels, module docs): every cell with a non-zero normal in
+/// [`SIDE_CHANNELS`] is two-sided (numbered in cell order, `j`), and both its sides are
+/// sites (front `2j`, back `2j + 1`) holding the file's `front.shk` / `back.shk` values, so
+/// that a side the written grid took from the cell's centre reads the same. Values are
+/// returned as they are (lossless, non-finite ones too: [`read_grid`] checks them). Errors
+/// ([`Error::Exr`], naming the file): a file with some but not all of the side channels
+/// (naming a missing one), and a cell whose normal is not unit (|N| more than 1e-3 off 1)
+/// or whose plane is not finite (naming the cell).
+pub fn read_grid_exr_sides(path: &Path, dims: [u32; 3]) -> Result<(Vec<f32>, Vec<f32>, Sides)> {
+    read_exr(path, dims, true)
+}
+
+/// [`read_grid_exr_sides`], the side channels ignored unless `with_sides` (as the readers
+/// of one-sided grids did before them).
+fn read_exr(path: &Path, dims: [u32; 3], with_sides: bool) -> Result<(Vec<f32>, Vec<f32>, Sides)> {
     let fail = |msg: String| Error::Exr { path: path.to_path_buf(), msg };
     let image = exr::prelude::read()
         .no_deep_data()
@@ -200,47 +350,97 @@ pub fn read_grid_exr_bands(path: &Path, dims: [u32; 3]) -> Result<(Vec<f32>, Vec
             layer.size.0, layer.size.1
         )));
     }
+    let find = |name: &str| layer.channel_data.list.iter().find(|ch| ch.name.to_string() == name);
+    // The samples of channel `name`, `why` saying what holds it where it is missing.
+    let samples = |name: &str, why: &str| -> Result<&[f32]> {
+        let channel = find(name).ok_or_else(|| fail(format!("channel {name} missing{why}")))?;
+        match &channel.sample_data {
+            FlatSamples::F32(v) => Ok(v.as_slice()),
+            _ => Err(fail(format!("channel {name} is not f32"))),
+        }
+    };
     let mut data = vec![0f32; width * height * 12];
     for k in 0..4 {
         for c in 0..3 {
-            let name = channel_name(k, c);
-            let channel = layer
-                .channel_data
-                .list
-                .iter()
-                .find(|ch| ch.name.to_string() == name)
-                .ok_or_else(|| fail(format!("channel {name} missing")))?;
-            let FlatSamples::F32(samples) = &channel.sample_data else {
-                return Err(fail(format!("channel {name} is not f32")));
-            };
-            for (cell, &v) in data.chunks_exact_mut(12).zip(samples) {
+            for (cell, &v) in data.chunks_exact_mut(12).zip(samples(&channel_name(k, c), "")?) {
                 cell[4 * c + k] = v;
             }
         }
     }
-    let has = |name: &str| layer.channel_data.list.iter().any(|ch| ch.name.to_string() == name);
-    if !has(&channel_name(4, 0)) {
-        return Ok((data, Vec::new()));
-    }
-    let mut band2 = vec![0f32; width * height * 15];
-    for k in 0..5 {
-        for c in 0..3 {
-            let name = channel_name(4 + k, c);
-            let channel = layer
-                .channel_data
-                .list
-                .iter()
-                .find(|ch| ch.name.to_string() == name)
-                .ok_or_else(|| fail(format!("channel {name} missing (a 3-band grid holds sh4..sh8)")))?;
-            let FlatSamples::F32(samples) = &channel.sample_data else {
-                return Err(fail(format!("channel {name} is not f32")));
-            };
-            for (cell, &v) in band2.chunks_exact_mut(15).zip(samples) {
-                cell[5 * c + k] = v;
+    let mut band2 = Vec::new();
+    if find(&channel_name(4, 0)).is_some() {
+        band2 = vec![0f32; width * height * 15];
+        for k in 0..5 {
+            for c in 0..3 {
+                let why = " (a 3-band grid holds sh4..sh8)";
+                for (cell, &v) in band2.chunks_exact_mut(15).zip(samples(&channel_name(4 + k, c), why)?) {
+                    cell[5 * c + k] = v;
+                }
             }
         }
     }
-    Ok((data, band2))
+    let coeffs = if band2.is_empty() { 4 } else { 9 };
+    let names = side_channel_names(coeffs);
+    if !with_sides || names.iter().all(|n| find(n).is_none()) {
+        return Ok((data, band2, Sides::default()));
+    }
+    let why = " (a grid with two-sided cells holds side.Nx, side.Ny, side.Nz, side.h and the layers front.shk, \
+               back.shk of every coefficient k)";
+    let plane: Vec<&[f32]> = SIDE_CHANNELS.iter().map(|n| samples(n, why)).collect::<Result<_>>()?;
+    // values[side][3·k + c]: the samples of channel `side`.shk.c, k = 0..coeffs.
+    let side_samples = |side: usize, k: usize, c: usize| samples(&side_channel_name(side, k, c), why);
+    let mut values: Vec<Vec<&[f32]>> = Vec::new();
+    for side in 0..2 {
+        let mut v = Vec::new();
+        for k in 0..coeffs {
+            for c in 0..3 {
+                v.push(side_samples(side, k, c)?);
+            }
+        }
+        values.push(v);
+    }
+    let cells = width * height;
+    let (nx, ny) = (dims[0] as usize, dims[1] as usize);
+    let (mut slot, mut planes, mut sites) = (vec![Sides::NONE; cells], Vec::new(), Vec::new());
+    let (mut sdata, mut sband2) = (Vec::new(), Vec::new());
+    for (i, slot) in slot.iter_mut().enumerate() {
+        let p: [f32; 4] = std::array::from_fn(|a| plane[a][i]);
+        let at = || format!("cell ({}, {}, {})", i % nx, (i / nx) % ny, i / (nx * ny));
+        if let Some(a) = p.iter().position(|v| !v.is_finite()) {
+            return Err(fail(format!("non-finite value {} in {} at {}", p[a], SIDE_CHANNELS[a], at())));
+        }
+        let len = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        if len == 0.0 {
+            continue;
+        }
+        if (len - 1.0).abs() > 1e-3 {
+            return Err(fail(format!(
+                "{}: side normal ({}, {}, {}) is not unit (|N| = {len}; a one-sided cell has a zero normal)",
+                at(),
+                p[0],
+                p[1],
+                p[2]
+            )));
+        }
+        let j = planes.len() as u32;
+        *slot = j;
+        planes.push(p);
+        sites.push([2 * j, 2 * j + 1]);
+        for v in &values {
+            let at = |k: usize, c: usize| v[3 * k + c][i];
+            sdata.extend((0..12).map(|x| at(x % 4, x / 4)));
+            if !band2.is_empty() {
+                sband2.extend((0..15).map(|x| at(4 + x % 5, x / 5)));
+            }
+        }
+    }
+    if planes.is_empty() {
+        return Ok((data, band2, Sides::default()));
+    }
+    let mut sides = Sides::new(slot, planes, sites);
+    sides.data = sdata;
+    sides.band2 = sband2;
+    Ok((data, band2, sides))
 }
 
 /// Per-stage timings serialized as a JSON object in pipeline order, `total` last.
@@ -322,6 +522,24 @@ struct JsonGrid<'a> {
     bands: Option<u32>,
     #[serde(skip_serializing_if = "Option::is_none")]
     band2: Option<&'static str>,
+    /// The two-sided cells (absent for a one-sided grid, whose grid.json is as before).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sides: Option<JsonSides>,
+}
+
+/// `grid.json`'s `sides` ([`crate::Sides`]).
+#[derive(serde::Serialize)]
+struct JsonSides {
+    /// Two-sided cells.
+    cells: usize,
+    /// Sides gathered at a site of their own (the others are the cell's centre value).
+    sites: usize,
+    /// [`crate::config::SIDE_PROBE_OFFSET`] (cells).
+    probe_offset_cells: f32,
+    /// [`crate::config::SIDED_READ_OFFSET_CELLS`] (cells).
+    read_offset_cells: f32,
+    /// [`SIDES`].
+    layout: &'static str,
 }
 
 /// File name of cascade `k`'s coefficients when a grid has more than one cascade
@@ -341,7 +559,10 @@ fn cascade_files(grid: &ShGrid) -> Vec<String> {
     }
 }
 
-/// The `grid.json` text of `grid` (pretty-printed).
+/// The `grid.json` text of `grid` (pretty-printed); with two-sided cells it has the key
+/// `sides`: `{"cells", "sites", "probe_offset_cells", "read_offset_cells", "layout"}`
+/// (counts of [`crate::Sides::len`] and [`crate::Sides::site_count`], the offsets in
+/// cells, [`SIDES`]).
 pub fn grid_json(grid: &ShGrid) -> String {
     let st = &grid.stats;
     let doc = JsonGrid {
@@ -385,6 +606,13 @@ pub fn grid_json(grid: &ShGrid) -> String {
             .collect(),
         bands: (!grid.band2.is_empty()).then_some(3),
         band2: (!grid.band2.is_empty()).then_some(BAND2),
+        sides: (!grid.sides.is_empty()).then(|| JsonSides {
+            cells: grid.sides.len(),
+            sites: grid.sides.site_count(),
+            probe_offset_cells: crate::config::SIDE_PROBE_OFFSET,
+            read_offset_cells: crate::config::SIDED_READ_OFFSET_CELLS,
+            layout: SIDES,
+        }),
     };
     // Serializing plain numbers, strings and arrays into a String cannot fail.
     serde_json::to_string_pretty(&doc).expect("grid.json serialization") + "\n"
@@ -424,9 +652,12 @@ struct JsonPlacement {
 /// `dir`: the placement (`dims`, `origin`, `cell_size`) from `dir/grid.json`, the
 /// coefficients from `dir/grid.exr` ([`read_grid_exr`]); with more than one entry in
 /// `grid.json`'s `cascades`, every cascade from its own file into [`ShGrid::coarser`].
+/// A single grid's two-sided cells come from `grid.exr`'s side channels
+/// ([`read_grid_exr_sides`]; cascades have none).
 /// The returned grid's [`Stats`] are empty: `grid.json`'s statistics describe the frame
 /// that wrote it, not a read. A missing file is an error naming it, and so is a non-finite
-/// coefficient (with its cell and coefficient, as for a frame's own output).
+/// coefficient (with its cell and coefficient, as for a frame's own output; a side's with
+/// its side and channel too).
 pub fn read_grid(dir: &Path) -> Result<ShGrid> {
     let (exr, json) = output_paths(dir);
     let text = std::fs::read_to_string(&json).map_err(|source| Error::Io { path: json.clone(), source })?;
@@ -445,7 +676,7 @@ pub fn read_grid(dir: &Path) -> Result<ShGrid> {
                 let path = dir.join(&c.exr);
                 let (data, band2) = read_grid_exr_bands(&path, c.dims)?;
                 check_read_finite(&path, &spec, &data, &band2)?;
-                Ok(ShGrid { spec, data, band2, stats: Stats::default(), coarser: Vec::new() })
+                Ok(ShGrid { spec, data, band2, stats: Stats::default(), coarser: Vec::new(), sides: Sides::default() })
             })
             .collect::<Result<Vec<_>>>()?;
         let mut grid = grids.remove(0);
@@ -453,9 +684,10 @@ pub fn read_grid(dir: &Path) -> Result<ShGrid> {
         return Ok(grid);
     }
     let spec = placement(p.dims, p.origin, p.cell_size)?;
-    let (data, band2) = read_grid_exr_bands(&exr, p.dims)?;
+    let (data, band2, sides) = read_grid_exr_sides(&exr, p.dims)?;
     check_read_finite(&exr, &spec, &data, &band2)?;
-    Ok(ShGrid { spec, data, band2, stats: Stats::default(), coarser: Vec::new() })
+    check_read_finite_sides(&exr, &spec, &sides)?;
+    Ok(ShGrid { spec, data, band2, stats: Stats::default(), coarser: Vec::new(), sides })
 }
 
 /// [`read_grid`]'s check of a grid file's coefficients (bands 0–1 `data`, band 2 `band2`,
@@ -469,6 +701,35 @@ fn check_read_finite(path: &Path, spec: &crate::grid::GridSpec, data: &[f32], ba
         (None, None) => return Ok(()),
     };
     Err(Error::Exr { path: path.to_path_buf(), msg })
+}
+
+/// [`check_read_finite`] for the two-sided cells a grid file holds
+/// ([`read_grid_exr_sides`]): a non-finite side value is an error naming the file, the
+/// cell, the side, the channel and the coefficient.
+fn check_read_finite_sides(path: &Path, spec: &crate::grid::GridSpec, sides: &Sides) -> Result<()> {
+    for (values, per) in [(&sides.data, 12), (&sides.band2, 15)] {
+        let Some(at) = values.iter().position(|v| !v.is_finite()) else { continue };
+        let site = (at / per) as u32;
+        let (j, side) =
+            (0..sides.len()).flat_map(|j| [(j, 0), (j, 1)]).find(|&(j, k)| sides.sites[j][k] == site).unwrap_or((0, 0));
+        let cell = sides.slot.iter().position(|&s| s as usize == j).unwrap_or(0);
+        let (nx, ny) = (spec.dims[0] as usize, spec.dims[1] as usize);
+        let x = at % per;
+        let (k, c) = if per == 12 { (x % 4, x / 4) } else { (4 + x % 5, x / 5) };
+        let coefficient =
+            if per == 12 { format!("coefficient {x}") } else { format!("coefficient {k} of channel {c}") };
+        let msg = format!(
+            "non-finite value {} in the grid's {} side at cell ({}, {}, {}), {coefficient} ({})",
+            values[at],
+            SIDE_LAYERS[side],
+            cell % nx,
+            (cell / nx) % ny,
+            cell / (nx * ny),
+            side_channel_name(side, k, c)
+        );
+        return Err(Error::Exr { path: path.to_path_buf(), msg });
+    }
+    Ok(())
 }
 
 /// Paths of the two files [`write_grid`] writes into `dir`: `(grid.exr, grid.json)`.

@@ -136,14 +136,17 @@ pub(crate) struct PropagateBuffers {
 }
 
 impl PropagateBuffers {
-    pub fn new(cl: &Cl, spec: &GridSpec, steps: u32) -> Result<PropagateBuffers> {
+    /// The buffers of grid `spec` for `steps` steps, the output with room for `rows` rows
+    /// of 12 floats (its cells, and a gather's two-sided cells' sites:
+    /// [`crate::gather::side_rows`]).
+    pub fn new(cl: &Cl, spec: &GridSpec, steps: u32, rows: usize) -> Result<PropagateBuffers> {
         let pad = Padded::new(spec);
         Ok(PropagateBuffers {
             grids: [cl.buffer(pad.pc * 15)?, cl.buffer(pad.pc * 15)?],
             acc: cl.buffer(pad.pc * 12)?,
             gvf: cl.buffer(pad.pc * 12)?,
             stats: cl.buffer((steps as usize + 1) * pad.work_items() * 3)?,
-            out: cl.buffer(spec.cell_count() * 12)?,
+            out: cl.buffer(rows.max(spec.cell_count()) * 12)?,
         })
     }
 }

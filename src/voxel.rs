@@ -105,6 +105,45 @@ pub fn pieces(t: &Triangle, pitch: f64, mut f: impl FnMut([f64; 3], [f64; 3], f6
     }
 }
 
+/// Power-iteration steps of [`plane`] (`PLANE_ITERATIONS` in the kernel).
+const PLANE_ITERATIONS: usize = 4;
+/// Mirrors `gather_prep`'s plane: for a cell's occluders `o` ([`OCC_FLOATS`]) whose tensor
+/// `M` is planar, `λ_max ≥ planar·tr M` (`planar > 1`: never), the offset `h = H·N / tr M`
+/// (cells) and the unit normal `N`, `M`'s principal eigenvector by power iteration from
+/// its longest column (the first on ties).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // as the kernel: NaN never makes a plane
+pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
+    let tr = o[0] + o[1] + o[2];
+    if !(tr > 0.0) || planar > 1.0 {
+        return None;
+    }
+    let m = [[o[0], o[3], o[4]], [o[3], o[1], o[5]], [o[4], o[5], o[2]]];
+    let (mut best, mut bl) = (0usize, -1f32);
+    for (c, col) in m.iter().enumerate() {
+        let l = col[0] * col[0] + col[1] * col[1] + col[2] * col[2];
+        if l > bl {
+            bl = l;
+            best = c;
+        }
+    }
+    let mul = |e: [f32; 3]| m.map(|row| row[0] * e[0] + row[1] * e[1] + row[2] * e[2]);
+    let mut e = m[best];
+    for _ in 0..PLANE_ITERATIONS {
+        let w = mul(e);
+        let l = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+        if !(l > 0.0) {
+            return None;
+        }
+        e = w.map(|v| v / l);
+    }
+    let me = mul(e);
+    let lam = e[0] * me[0] + e[1] * me[1] + e[2] * me[2];
+    if !(lam >= planar * tr) {
+        return None;
+    }
+    Some(((o[6] * e[0] + o[7] * e[1] + o[8] * e[2]) / tr, e))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

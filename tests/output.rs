@@ -1,9 +1,11 @@
 //! `grid.exr` / `grid.json`: layout, lossless round trip, independent read with the exr
-//! crate's generic reader, JSON keys and values, error paths.
+//! crate's generic reader, JSON keys and values, error paths; two-sided cells' channels.
+
+mod common;
 
 use glam::Vec3;
 use lpv::output::{self, read_grid_exr, write_grid, write_grid_exr, write_grid_json};
-use lpv::{Error, GridSpec, ShGrid, Stats};
+use lpv::{Error, GridSpec, ShGrid, Sides, Stats};
 use serde_json::Value;
 use std::path::PathBuf;
 
@@ -358,4 +360,306 @@ fn the_same_grid_writes_the_same_bytes_every_time() {
         }
         assert_eq!(read_grid_exr(&path, DIMS).unwrap(), g.data, "write {k} reads back");
     }
+}
+
+/// A grid of `bands` (2 or 3) with seven two-sided cells (two of them neighbours, so that a
+/// read sees several): random unit normals and offsets, random side values; the sites of
+/// cells 1, 4 (front) and 2, 5 (back) in order are `NONE` (the centre stands for them).
+fn sided_grid(bands: u32, seed: u64) -> ShGrid {
+    let spec = GridSpec::new([5, 4, 3], Vec3::new(-0.5, 1.0, 0.25), 0.5).unwrap();
+    let cells = spec.cell_count();
+    let mut g = common::random_grid(spec, seed);
+    let mut r = common::Lcg(seed ^ 0x51de5);
+    if bands == 3 {
+        g.band2 = (0..cells * 15).map(|_| r.range(-0.3, 0.3)).collect();
+    }
+    let mut slot = vec![Sides::NONE; cells];
+    let (mut planes, mut sites, mut next) = (Vec::new(), Vec::new(), 0u32);
+    for (n, &i) in [3usize, 7, 8, 17, 30, 42, 59].iter().enumerate() {
+        slot[i] = planes.len() as u32;
+        let nrm = Vec3::new(r.range(-1.0, 1.0), r.range(-1.0, 1.0), r.range(-1.0, 1.0)).normalize();
+        planes.push([nrm.x, nrm.y, nrm.z, r.range(-0.6, 0.6)]);
+        let mut site = |centre: bool| {
+            if centre {
+                Sides::NONE
+            } else {
+                next += 1;
+                next - 1
+            }
+        };
+        sites.push([site(n % 3 == 1), site(n % 3 == 2)]);
+    }
+    let mut sides = Sides::new(slot, planes, sites);
+    sides.data =
+        (0..sides.site_count() * 12).map(|j| if j % 4 == 0 { r.range(0.5, 4.0) } else { r.range(-1.0, 1.0) }).collect();
+    if bands == 3 {
+        sides.band2 = (0..sides.site_count() * 15).map(|_| r.range(-0.5, 0.5)).collect();
+    }
+    g.sides = sides;
+    g
+}
+
+fn bits(v: &[f32]) -> Vec<u32> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Rewrites the EXR at `path` with the exr crate's generic writer after `edit` changed its
+/// channels (a file another tool might have written).
+fn edit_exr(path: &std::path::Path, edit: impl FnOnce(&mut Vec<exr::prelude::AnyChannel<exr::prelude::FlatSamples>>)) {
+    use exr::prelude::*;
+    let mut image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(path)
+        .unwrap();
+    let list = &mut image.layer_data[0].channel_data.list;
+    let mut v: Vec<_> = list.drain(..).collect();
+    edit(&mut v);
+    list.extend(v);
+    image.write().to_file(path).unwrap();
+}
+
+#[test]
+fn a_grid_with_two_sided_cells_reads_back_exactly_and_reads_the_same_everywhere() {
+    for bands in [2u32, 3] {
+        let grid = sided_grid(bands, 11 + bands as u64);
+        assert!(grid.sides.sites.iter().flatten().any(|&s| s == Sides::NONE), "some sides are the centre's");
+        let (_guard, dir) = tmp_dir(&format!("sided-{bands}"));
+        write_grid(&grid, &dir).unwrap();
+        let back = output::read_grid(&dir).unwrap();
+        assert_eq!(back.spec, grid.spec);
+        assert_eq!(bits(&back.data), bits(&grid.data), "bands {bands}: data");
+        assert_eq!(bits(&back.band2), bits(&grid.band2), "bands {bands}: band 2");
+        assert_eq!(back.sides.slot, grid.sides.slot, "bands {bands}: slots");
+        assert_eq!(back.sides.planes, grid.sides.planes, "bands {bands}: planes");
+        // Every side is a site of the read grid, front 2j and back 2j + 1.
+        let n = grid.sides.len() as u32;
+        assert_eq!(back.sides.sites, (0..n).map(|j| [2 * j, 2 * j + 1]).collect::<Vec<_>>());
+        assert_eq!(back.sides.site_count(), 2 * grid.sides.len());
+        assert_eq!(back.sides.band2.len(), if bands == 3 { 30 * grid.sides.len() } else { 0 });
+        // The read is the same bit for bit at points all over the grid (and a little outside).
+        let one_sided = ShGrid { sides: Sides::default(), ..grid.clone() };
+        let mut r = common::Lcg(bands as u64);
+        let ext = grid.spec.max_corner() - grid.spec.origin;
+        let mut sided_reads = 0;
+        for _ in 0..4000 {
+            let p = grid.spec.origin + ext * Vec3::new(r.range(-0.1, 1.1), r.range(-0.1, 1.1), r.range(-0.1, 1.1));
+            let nrm = Vec3::new(r.range(-1.0, 1.0), r.range(-1.0, 1.0), r.range(-1.0, 1.0)).normalize();
+            let (a, b) = (grid.irradiance(p, nrm), back.irradiance(p, nrm));
+            assert_eq!(
+                a.to_array().map(f32::to_bits),
+                b.to_array().map(f32::to_bits),
+                "bands {bands}: at {p}, n {nrm}"
+            );
+            let (a, b) = (grid.radiance_at(p), back.radiance_at(p));
+            assert_eq!(a, b, "bands {bands}: radiance at {p}");
+            let (a, b) = (
+                grid.irradiance_at_surface(p, nrm, lpv::config::SIDED_READ_OFFSET_CELLS, lpv::Read::default()),
+                back.irradiance_at_surface(p, nrm, lpv::config::SIDED_READ_OFFSET_CELLS, lpv::Read::default()),
+            );
+            assert_eq!(a.to_array().map(f32::to_bits), b.to_array().map(f32::to_bits), "bands {bands}: surface at {p}");
+            sided_reads += usize::from(one_sided.irradiance(p, nrm) != grid.irradiance(p, nrm));
+        }
+        assert!(sided_reads > 100, "bands {bands}: only {sided_reads} reads met a two-sided cell's side");
+        // Writing the same grid twice, and the read grid again, gives the same bytes.
+        let exr = dir.join("grid.exr");
+        let first = std::fs::read(&exr).unwrap();
+        write_grid_exr(&grid, &exr).unwrap();
+        assert!(std::fs::read(&exr).unwrap() == first, "bands {bands}: a second write differs");
+        write_grid_exr(&back, &exr).unwrap();
+        assert!(std::fs::read(&exr).unwrap() == first, "bands {bands}: the read grid writes other bytes");
+    }
+}
+
+#[test]
+fn the_side_channels_hold_the_planes_and_both_sides_per_cell() {
+    use exr::prelude::*;
+    let grid = sided_grid(2, 5);
+    let (_guard, dir) = tmp_dir("side-channels");
+    write_grid(&grid, &dir).unwrap();
+    let image = read()
+        .no_deep_data()
+        .largest_resolution_level()
+        .all_channels()
+        .all_layers()
+        .all_attributes()
+        .from_file(dir.join("grid.exr"))
+        .unwrap();
+    let layer = &image.layer_data[0];
+    let names: Vec<String> = layer.channel_data.list.iter().map(|c| c.name.to_string()).collect();
+    let mut want: Vec<String> = output::SIDE_CHANNELS.iter().map(|s| s.to_string()).collect();
+    for k in 0..4 {
+        for c in 0..3 {
+            want.extend([
+                output::channel_name(k, c),
+                output::side_channel_name(0, k, c),
+                output::side_channel_name(1, k, c),
+            ]);
+        }
+    }
+    want.sort();
+    assert_eq!(names, want, "the channels, sorted by name");
+    let ch = |name: &str| {
+        let c = layer.channel_data.list.iter().find(|c| c.name.to_string() == name).unwrap();
+        let FlatSamples::F32(v) = &c.sample_data else { panic!("{name} is not f32") };
+        v.clone()
+    };
+    let (nz, h) = (ch("side.Nz"), ch("side.h"));
+    let (front, back) = (ch("front.sh0.G"), ch("back.sh2.B"));
+    let s = &grid.sides;
+    for i in 0..grid.spec.cell_count() {
+        match s.of(i) {
+            None => assert_eq!([nz[i], h[i], front[i], back[i]], [0.0; 4], "one-sided cell {i}"),
+            Some(j) => {
+                assert_eq!([nz[i], h[i]], [s.planes[j][2], s.planes[j][3]]);
+                let value = |side: usize, at: usize| match s.sites[j][side] {
+                    Sides::NONE => grid.data[12 * i + at],
+                    site => s.data[12 * site as usize + at],
+                };
+                assert_eq!(front[i], value(0, 4), "cell {i} front sh0.G");
+                assert_eq!(back[i], value(1, 4 * 2 + 2), "cell {i} back sh2.B");
+            }
+        }
+    }
+}
+
+#[test]
+fn read_grid_refuses_a_non_finite_side_value_naming_the_cell_and_the_side() {
+    // Bands 0–1: NaN in coefficient 5 (sh1.G) of the site of two-sided cell 3's back
+    // (cell 17 = (2, 3, 0) of 5 × 4 × 3; n = 3: both sides sites).
+    let mut grid = sided_grid(2, 3);
+    assert_eq!(grid.sides.of(17), Some(3));
+    let site = grid.sides.sites[3][1] as usize;
+    grid.sides.data[12 * site + 5] = f32::NAN;
+    let (_guard, dir) = tmp_dir("side-nan");
+    write_grid(&grid, &dir).unwrap();
+    let e = output::read_grid(&dir).unwrap_err();
+    assert!(matches!(e, Error::Exr { .. }), "{e:?}");
+    let m = e.to_string();
+    assert!(
+        m.contains(&*dir.join("grid.exr").to_string_lossy())
+            && m.contains("non-finite value NaN in the grid's back side at cell (2, 3, 0), coefficient 5 (back.sh1.G)"),
+        "{m}"
+    );
+    // The low-level reader gives the value as it is.
+    let (_, _, sides) = output::read_grid_exr_sides(&dir.join("grid.exr"), grid.spec.dims).unwrap();
+    assert!(sides.data[12 * 7 + 5].is_nan());
+    // Band 2: +∞ in coefficient 6 of channel 1 of cell 30 = (0, 2, 1)'s back (n = 4: its
+    // front is the centre's).
+    let mut grid = sided_grid(3, 3);
+    assert_eq!(grid.sides.of(30), Some(4));
+    let site = grid.sides.sites[4][1] as usize;
+    assert_eq!(grid.sides.sites[4][0], Sides::NONE);
+    grid.sides.band2[15 * site + 5 + 2] = f32::INFINITY;
+    write_grid(&grid, &dir).unwrap();
+    let m = output::read_grid(&dir).unwrap_err().to_string();
+    assert!(
+        m.contains(
+            "non-finite value inf in the grid's back side at cell (0, 2, 1), coefficient 6 of channel 1 (back.sh6.G)"
+        ),
+        "{m}"
+    );
+    // A NaN in the centre's coefficients of a side without a site is the cell's own: named as the grid's.
+    let mut grid = sided_grid(2, 3);
+    grid.data[12 * 30 + 1] = f32::NAN;
+    write_grid(&grid, &dir).unwrap();
+    let m = output::read_grid(&dir).unwrap_err().to_string();
+    assert!(m.contains("non-finite value NaN in the grid at cell (0, 2, 1), coefficient 1"), "{m}");
+}
+
+#[test]
+fn a_file_with_some_side_channels_or_a_non_unit_normal_is_refused() {
+    let grid = sided_grid(3, 9);
+    let (_guard, dir) = tmp_dir("side-missing");
+    write_grid(&grid, &dir).unwrap();
+    let exr = dir.join("grid.exr");
+    // A 3-band grid's sides hold band 2 too.
+    edit_exr(&exr, |chs| chs.retain(|c| c.name.to_string() != "back.sh7.G"));
+    let m = output::read_grid(&dir).unwrap_err().to_string();
+    assert!(m.contains("grid.exr") && m.contains("channel back.sh7.G missing"), "{m}");
+    // The readers of one-sided grids read the cells as before, whatever the side channels.
+    assert_eq!(bits(&read_grid_exr(&exr, grid.spec.dims).unwrap()), bits(&grid.data));
+    let (_, band2) = output::read_grid_exr_bands(&exr, grid.spec.dims).unwrap();
+    assert_eq!(bits(&band2), bits(&grid.band2));
+    write_grid(&grid, &dir).unwrap();
+    edit_exr(&exr, |chs| chs.retain(|c| c.name.to_string() != "side.h"));
+    let m = output::read_grid(&dir).unwrap_err().to_string();
+    assert!(m.contains("grid.exr") && m.contains("channel side.h missing"), "{m}");
+    // Without any side channel the grid is one-sided, as before.
+    edit_exr(&exr, |chs| {
+        chs.retain(|c| {
+            !c.name.to_string().starts_with("side.")
+                && !c.name.to_string().starts_with("front.")
+                && !c.name.to_string().starts_with("back.")
+        })
+    });
+    let back = output::read_grid(&dir).unwrap();
+    assert!(back.sides.is_empty());
+    assert_eq!(bits(&back.data), bits(&grid.data));
+    // A normal of length 2 at cell 42 = (2, 0, 2).
+    write_grid(&grid, &dir).unwrap();
+    edit_exr(&exr, |chs| {
+        for c in chs.iter_mut().filter(|c| c.name.to_string().starts_with("side.N")) {
+            if let exr::prelude::FlatSamples::F32(v) = &mut c.sample_data {
+                v[42] *= 2.0;
+            }
+        }
+    });
+    let m = output::read_grid(&dir).unwrap_err().to_string();
+    assert!(m.contains("grid.exr") && m.contains("cell (2, 0, 2)") && m.contains("not unit"), "{m}");
+}
+
+#[test]
+fn write_refuses_inconsistent_sides() {
+    let (_guard, path) = tmp_dir("side-bad.exr");
+    let check = |g: &ShGrid, what: &str| {
+        let e = write_grid_exr(g, &path).unwrap_err();
+        assert!(matches!(e, Error::Exr { .. }), "{e:?}");
+        let m = e.to_string();
+        assert!(m.contains("side-bad.exr") && m.contains("inconsistent two-sided cells") && m.contains(what), "{m}");
+    };
+    let grid = sided_grid(3, 2);
+    let mut g = grid.clone();
+    g.sides.data.pop();
+    check(&g, "values, expected 12 ×");
+    let mut g = grid.clone();
+    g.sides.band2.truncate(15);
+    check(&g, "band-2 values");
+    let mut g = grid.clone();
+    g.sides.slot.pop();
+    check(&g, "cell slots");
+    let mut g = grid.clone();
+    g.sides.planes[2][0] += 0.5;
+    check(&g, "unit normal");
+    let mut g = sided_grid(2, 2);
+    g.sides.band2 = vec![0.0; 15 * g.sides.site_count()];
+    check(&g, "band-2 values");
+}
+
+#[test]
+fn grid_json_counts_the_two_sided_cells_and_sites() {
+    let grid = sided_grid(2, 4);
+    let v: Value = serde_json::from_str(&output::grid_json(&grid)).unwrap();
+    let sides = v["sides"].as_object().expect("a sided grid's grid.json has sides");
+    let mut keys: Vec<&str> = sides.keys().map(|k| k.as_str()).collect();
+    keys.sort();
+    assert_eq!(keys, ["cells", "layout", "probe_offset_cells", "read_offset_cells", "sites"]);
+    assert_eq!(v["sides"]["cells"], 7);
+    // Cells 1, 4 have no front site, 2, 5 no back site: 14 − 4.
+    assert_eq!(v["sides"]["sites"], 10);
+    assert_eq!(v["sides"]["sites"], grid.sides.site_count());
+    assert_eq!(v["sides"]["probe_offset_cells"], lpv::config::SIDE_PROBE_OFFSET);
+    assert_eq!(v["sides"]["read_offset_cells"], lpv::config::SIDED_READ_OFFSET_CELLS);
+    assert_eq!(v["sides"]["layout"], output::SIDES);
+    assert!(output::SIDES.contains("side.Nx") && output::SIDES.contains("front.sh0"));
+    // Every other key as for a one-sided grid; the one-sided grid has no `sides`.
+    let one = ShGrid { sides: Sides::default(), ..grid };
+    let w: Value = serde_json::from_str(&output::grid_json(&one)).unwrap();
+    assert!(w.get("sides").is_none());
+    let mut without = v.as_object().unwrap().clone();
+    without.remove("sides");
+    assert_eq!(Value::Object(without), w);
 }

@@ -242,6 +242,15 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
             let (b, b2) =
                 cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{name}: the gather must find light");
+            // The probe hierarchy's rows: the cells, then the two-sided cells' sites.
+            let rows = if probes {
+                lpv::gather::side_rows(&spec, &lpv::gather::side_planes(&spec, &scene_occ))
+            } else {
+                spec.cell_count()
+            };
+            assert!(rows > spec.cell_count() || !probes, "{name}: the test must see two-sided cells");
+            assert_eq!(b.len(), rows * 12, "{name}: rows");
+            let (b_rows, b) = (b.clone(), b[..spec.cell_count() * 12].to_vec());
             if (levels, bands, probes) == (3, 2, false) && !rotation {
                 unrotated = b.clone();
             }
@@ -288,13 +297,10 @@ fn gather_cpu_matches_opencl_bit_for_bit() {
                     name,
                     &format!("gather {march:?} (levels {levels}, rotation {rotation}, probes {probes})"),
                     &a,
-                    &b,
+                    &b_rows,
                     GATHER_ULPS,
                 );
-                assert_eq!(
-                    (a2.len(), b2.len()),
-                    if bands == 3 { (spec.cell_count() * 15, spec.cell_count() * 15) } else { (0, 0) }
-                );
+                assert_eq!((a2.len(), b2.len()), if bands == 3 { (rows * 15, rows * 15) } else { (0, 0) });
                 if bands == 3 {
                     assert!(b2.iter().any(|&v| v != 0.0), "{name}: band 2 must see the light's direction");
                     assert_bits(name, &format!("gather {march:?} band 2"), &a2, &b2, GATHER_ULPS);
@@ -364,6 +370,11 @@ fn probe_rays_read_every_row_layout_as_the_twin() {
             let (b, b2) =
                 cpu::gather::gather(&[spec], &[(&inj.cur, &inj.occ, Some(&scene_occ))], &g).unwrap().remove(0);
             assert!(b.iter().any(|&v| v > 0.0), "{dims:?}: the gather must find light");
+            // The two-sided cells' rows follow the cells' (the walls give some in every grid).
+            let sides = lpv::gather::side_planes(&spec, &scene_occ);
+            let n = sides.site_count();
+            assert!(n > 0 && b.len() == lpv::gather::side_rows(&spec, &sides) * 12, "{dims:?}: {n} sites");
+            assert!(b[spec.cell_count() * 12..].iter().any(|&v| v > 0.0), "{dims:?}: the sides must find light");
             for march in [lpv::KernelLayout::Scalar, lpv::KernelLayout::Lanes16] {
                 cl.set_kernel_layout(march);
                 let (a, a2) = cl.gather(&spec, &inj, &scene_occ, &g).unwrap();

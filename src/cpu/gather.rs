@@ -88,48 +88,11 @@ pub fn prep(
 /// ([`crate::voxel::occluders`]).
 pub type Input<'a> = (&'a [f32], &'a [f32], Option<&'a [f32]>);
 
-/// Power-iteration steps of [`plane`] (`PLANE_ITERATIONS` in the kernel).
-const PLANE_ITERATIONS: usize = 4;
 /// Mirrors `PLANE_SLACK`: how far (level-0 cells) a plane crossing may lie outside its cell
 /// and still count (a wall on a cell face counts in both cells, not by rounding in neither).
 const PLANE_SLACK: f32 = 1e-3;
 
-/// Mirrors `gather_prep`'s plane: for a cell's occluders `o` ([`OCC_FLOATS`]) whose tensor
-/// `M` is planar, `λ_max ≥ planar·tr M` (`planar > 1`: never), the offset `h = H·N / tr M`
-/// (cells) and the unit normal `N`, `M`'s principal eigenvector by power iteration from
-/// its longest column (the first on ties).
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // as the kernel: NaN never makes a plane
-pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
-    let tr = o[0] + o[1] + o[2];
-    if !(tr > 0.0) || planar > 1.0 {
-        return None;
-    }
-    let m = [[o[0], o[3], o[4]], [o[3], o[1], o[5]], [o[4], o[5], o[2]]];
-    let (mut best, mut bl) = (0usize, -1f32);
-    for (c, col) in m.iter().enumerate() {
-        let l = col[0] * col[0] + col[1] * col[1] + col[2] * col[2];
-        if l > bl {
-            bl = l;
-            best = c;
-        }
-    }
-    let mul = |e: [f32; 3]| m.map(|row| row[0] * e[0] + row[1] * e[1] + row[2] * e[2]);
-    let mut e = m[best];
-    for _ in 0..PLANE_ITERATIONS {
-        let w = mul(e);
-        let l = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
-        if !(l > 0.0) {
-            return None;
-        }
-        e = w.map(|v| v / l);
-    }
-    let me = mul(e);
-    let lam = e[0] * me[0] + e[1] * me[1] + e[2] * me[2];
-    if !(lam >= planar * tr) {
-        return None;
-    }
-    Some(((o[6] * e[0] + o[7] * e[1] + o[8] * e[2]) / tr, e))
-}
+pub use crate::voxel::plane;
 
 /// Mirrors `gather_down`: the records of the coarser level `coarse` from those of `fine`
 /// (its next finer level, or the next finer cascade, whose footprint starts at coarse cell
@@ -654,11 +617,17 @@ pub fn far_in(fine: [i32; 3], coarse: [i32; 3], corner: [i32; 3], far: &[f32], g
 /// their trilinear weights (product over x, y, z), as `gather_far` (and `gather_probes`,
 /// for the coarser probe level: [`super::probes`]) computes them.
 pub(crate) fn far_probes(c: [i32; 3], coarse: [i32; 3], corner: [i32; 3]) -> ([u32; 8], [f32; 8]) {
+    // The fine centre in coarse cell-centre units.
+    corner_weights(std::array::from_fn(|a| corner[a] as f32 + (c[a] as f32 + 0.5) * 0.5 - 0.5), coarse)
+}
+
+/// The 8 coarse cells around point `x` (coarse cell-centre units) and their trilinear
+/// weights, clamped to the outermost centres ([`far_probes`], [`far_probes_at`]).
+fn corner_weights(x: [f32; 3], coarse: [i32; 3]) -> ([u32; 8], [f32; 8]) {
     let mut j0 = [0i32; 3];
     let mut fr = [0f32; 3];
     for a in 0..3 {
-        // The fine centre in coarse cell-centre units.
-        let x = (corner[a] as f32 + (c[a] as f32 + 0.5) * 0.5 - 0.5).clamp(0.0, (coarse[a] - 1) as f32);
+        let x = x[a].clamp(0.0, (coarse[a] - 1) as f32);
         j0[a] = (x.floor() as i32).min(coarse[a] - 2).max(0);
         fr[a] = (x - j0[a] as f32).clamp(0.0, 1.0);
     }
@@ -677,13 +646,21 @@ pub(crate) fn far_probes(c: [i32; 3], coarse: [i32; 3], corner: [i32; 3]) -> ([u
     (p, w)
 }
 
+/// [`far_probes`] of a point `o` (level-0 cells from the grid's corner) rather than a
+/// cell centre: the coarser probes around a two-sided cell's site (`gather_sides`).
+pub(crate) fn far_probes_at(o: [f32; 3], coarse: [i32; 3]) -> ([u32; 8], [f32; 8]) {
+    corner_weights(o.map(|v| v * 0.5 - 0.5), coarse)
+}
+
 /// The twin of the whole gather stage (`ClGather::enqueue`) for the cascades `specs`
 /// (finest first; one grid is one cascade) with their inputs ([`Input`]): [`prep`] of
 /// every cascade into one record
 /// buffer ([`RecordLayout`]), [`down`] for the outermost cascade's pyramid levels past 0,
 /// then every cascade's march ([`march_records`]; with the merged far field outermost
 /// first, [`far_in`] between them). Per cascade the radiance SH grid (12 per cell) and,
-/// with `g.bands` 3, its band 2 (15 per cell; empty otherwise).
+/// with `g.bands` 3, its band 2 (15 per cell; empty otherwise); with the probe hierarchy
+/// where [`crate::gather::GatherParams::two_sided`] and the scene occluders are given, a
+/// row per site of the two-sided cells after the cells' ([`crate::gather::side_rows`]).
 pub fn gather(
     specs: &[GridSpec],
     inputs: &[Input],
@@ -770,8 +747,15 @@ fn marches(
         let k0 = crate::gather::probe_table_level(g.directions);
         let tables: Vec<Vec<f32>> =
             (0..crate::config::PROBE_LEVELS).map(|l| crate::gather::probe_directions(k0 + l)).collect();
+        // The two-sided cells' sites ([`crate::gather::side_planes`]) where occluders count.
+        let sides = match inputs[0].2 {
+            Some(so) if g.occlusion => crate::gather::side_planes(spec, so),
+            _ => crate::Sides::default(),
+        };
+        let axis = crate::gather::row_axis(spec.dims.map(|d| d as i32));
+        let sites = crate::gather::side_sites(spec, &sides, axis);
         let (out, out2, visits) =
-            super::probes::gather_probes(&layout.march(specs, 0), &words, &tables, g.temporal, g.bands, st);
+            super::probes::gather_probes(&layout.march(specs, 0), &words, &tables, g.temporal, g.bands, &sites, st);
         return Ok(vec![March { out, out2, far: Vec::new(), visits }]);
     }
     let mut res: Vec<Option<March>> = (0..n).map(|_| None).collect();

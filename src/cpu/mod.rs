@@ -63,9 +63,11 @@ pub fn frame(
     match p {
         TransportParams::Gather(g) => {
             let scene_occ: Vec<Vec<f32>> = specs.iter().map(|s| crate::voxel::occluders(tris, s)).collect();
+            let sides: Vec<crate::Sides> =
+                specs.iter().zip(&scene_occ).map(|(s, o)| p.sides(specs.len(), s, o)).collect();
             let surf = match specs {
                 [spec] if g.bounces.more_than_one() => {
-                    Some(crate::bounce::surfels(tris, &scene_occ[0], views, spec, p.surfel_offsets()))
+                    Some(crate::bounce::surfels(tris, &scene_occ[0], views, spec, p.surfel_offsets(), &sides[0]))
                 }
                 _ => None,
             };
@@ -96,7 +98,7 @@ pub fn frame(
                 stage("bounce");
             }
             let (counts, stats) = inj.into_iter().map(|i| (i.counts, i.stats)).unzip();
-            Ok(FrameOutput { out, band2, counts, stats, timings, bounces })
+            Ok(FrameOutput { out, band2, sides, counts, stats, timings, bounces })
         }
         TransportParams::Propagate(pp) => {
             stage("inject");
@@ -110,13 +112,15 @@ pub fn frame(
             let mut bounces = crate::bounce::BounceStats::default();
             if pp.bounces.more_than_one() {
                 let occ = crate::voxel::occluders(tris, spec);
-                let surf = crate::bounce::surfels(tris, &occ, views, spec, p.surfel_offsets());
+                let surf =
+                    crate::bounce::surfels(tris, &occ, views, spec, p.surfel_offsets(), &crate::Sides::default());
                 bounces = propagated_bounces(spec, &surf, &inj.gv, inj.counts.totals().3, pp, &mut out)?;
                 stage("bounce");
             }
             Ok(FrameOutput {
                 out: vec![out],
                 band2: vec![Vec::new()],
+                sides: vec![crate::Sides::default()],
                 counts: vec![inj.counts.clone()],
                 stats: vec![prop.stats],
                 timings,

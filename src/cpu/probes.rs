@@ -269,6 +269,95 @@ fn probe_level(
         .sum()
 }
 
+/// Mirrors one launch of `gather_sides`: level 0's probes at the two-sided cells' sites
+/// (`sites`, 4 floats each, [`crate::gather::side_sites`]; level-0 cells in the lanes'
+/// frame) as [`probe_level`] computes a level-0 probe, but each from its own place: rays
+/// along the groups of `dirs` that `sched` names (its paths ignored), the far field `fin`
+/// of level 1 at the 8 coarser probes around the site, each weighted by the path
+/// transmittance from the site (recomputed every launch). Rewrites `values` (12 floats a
+/// site, with 3 `grid_bands` 27: the 12, then band 2's 15); returns the cells visited.
+#[allow(clippy::too_many_arguments)]
+fn side_probes(
+    levels: &[Level],
+    words: &[u32],
+    dirs: &[f32],
+    fin: &[f32],
+    sched: Schedule,
+    order: Option<&[u32]>,
+    sites: &[f32],
+    grid_bands: u32,
+    values: &mut [f32],
+) -> u64 {
+    let rl = crate::config::probe_record_levels(grid_bands)[0] as usize;
+    let rsize = (1u32 << rl) as f32;
+    let hi = crate::config::probe_bounds(grid_bands)[0];
+    let nd = dirs.len() / DIRECTION_FLOATS;
+    let band2 = grid_bands == 3;
+    let per = if band2 { 27 } else { 12 };
+    let cd = levels[1].dims;
+    values
+        .par_chunks_mut(per)
+        .zip(sites.par_chunks(4))
+        .map(|(v, site)| {
+            let o = [site[0], site[1], site[2]];
+            let mut visits = 0;
+            let (probes, weights) = super::gather::far_probes_at(o, cd);
+            let mut seen = [0f32; 8];
+            for k in 0..8 {
+                if weights[k] != 0.0 {
+                    let pi = probes[k] as i32;
+                    let q = [pi % cd[0], (pi / cd[0]) % cd[1], pi / (cd[0] * cd[1])];
+                    let dv: [f32; 3] = std::array::from_fn(|a| (q[a] as f32 + 0.5) * 2.0 - o[a]);
+                    let len = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
+                    let sg = segment(words, &levels[0], 1.0, o, dv.map(|x| x / len), 0.0, 0.0, len);
+                    visits += sg.visits;
+                    seen[k] = sg.t;
+                }
+            }
+            v.fill(0.0);
+            let groups = (sched.phase as usize..nd).step_by(sched.stride.max(1) as usize);
+            for d in groups.map(|i| order.map_or(i, |o| o[i] as usize)) {
+                let dd = &dirs[d * DIRECTION_FLOATS..][..DIRECTION_FLOATS];
+                let s = segment(words, &levels[rl], rsize, o, [dd[0], dd[1], dd[2]], 0.0, 0.0, hi);
+                visits += s.visits;
+                let mut f = s.light;
+                if s.t != 0.0 {
+                    let (mut e, mut wsum) = ([0f32; 3], 0f32);
+                    for k in 0..8 {
+                        if weights[k] != 0.0 {
+                            let slot = &fin[(probes[k] as usize * nd + d) * 4..][..4];
+                            let wp = weights[k] * seen[k];
+                            wsum += wp * slot[3];
+                            for ch in 0..3 {
+                                e[ch] += wp * slot[ch];
+                            }
+                        }
+                    }
+                    let norm = wsum.max(PROBE_VISIBILITY_FLOOR);
+                    for ch in 0..3 {
+                        f[ch] += s.t * (e[ch] / norm);
+                    }
+                }
+                for k in 0..4 {
+                    let w = dd[4 + k];
+                    v[k] += f[0] * w;
+                    v[4 + k] += f[1] * w;
+                    v[8 + k] += f[2] * w;
+                }
+                if band2 {
+                    for k in 0..5 {
+                        let w = dd[8 + k];
+                        v[12 + k] += f[0] * w;
+                        v[17 + k] += f[1] * w;
+                        v[22 + k] += f[2] * w;
+                    }
+                }
+            }
+            visits
+        })
+        .sum()
+}
+
 /// What the probe hierarchy keeps between the frames of one grid and settings (the
 /// animated mode, [`crate::Config::temporal`]; the kernels keep the same in their buffers).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -279,8 +368,8 @@ pub struct ProbeState {
     far: Vec<Vec<f32>>,
     /// Per level below the top, each probe's path transmittances to the coarser probes.
     paths: Vec<Vec<f32>>,
-    /// The `k` partial grids (12 floats per cell each, 27 with band 2), `k` =
-    /// [`crate::Config::temporal`].
+    /// The `k` partial grids (12 floats per row each, 27 with band 2: the cells, then the
+    /// two-sided cells' sites), `k` = [`crate::Config::temporal`].
     parts: Vec<f32>,
 }
 
@@ -302,27 +391,30 @@ fn sum_parts(parts: &[f32], k: usize, n: usize) -> Vec<f32> {
 /// [`PROBE_LEVELS`] levels; `words`: the packed records; `tables`: each level's
 /// [`crate::gather::probe_directions`], finest first) for one frame of a sequence spread
 /// over `temporal` frames (1: complete) from `state` (a fresh state: a complete frame),
-/// coarsest level first as the kernels run (`ClGather::enqueue_probes`): the radiance SH
-/// grid (12 per cell), with `bands` 3 its band 2 (15 per cell; else empty), and the cells
-/// visited.
+/// coarsest level first as the kernels run (`ClGather::enqueue_probes`), with level 0's
+/// probes at the two-sided cells' `sites` too ([`crate::gather::side_sites`], in the
+/// lanes' frame): the radiance SH (12 per row: the cells, then the sites), with `bands` 3
+/// its band 2 (15 per row; else empty), and the cells visited.
 ///
 /// The probes are computed in the lanes' frame ([`crate::gather::row_axis`]: the grid's
 /// axes turned so that its longest comes first), as the kernels do: the records and tables
 /// are turned into it ([`crate::gather::record_to_lanes`], [`crate::gather::table_to_lanes`])
 /// and the grids turned back (bit-exact moves; the march's order of operations and ties
 /// are the frame's).
+#[allow(clippy::too_many_arguments)]
 pub fn gather_probes(
     levels: &[Level],
     words: &[u32],
     tables: &[Vec<f32>],
     temporal: u32,
     bands: u32,
+    sites: &[f32],
     state: &mut ProbeState,
 ) -> (Vec<f32>, Vec<f32>, u64) {
     use crate::gather::{from_lanes, record_to_lanes, row_axis, table_to_lanes, to_lanes};
     let a = row_axis(levels[0].dims);
     if a == 0 {
-        return gather_probes_in_frame(levels, words, tables, temporal, bands, state);
+        return gather_probes_in_frame(levels, words, tables, temporal, bands, sites, state);
     }
     // Every level's records in the frame, one level after the other.
     let mut lwords = Vec::with_capacity(words.len());
@@ -341,12 +433,13 @@ pub fn gather_probes(
         }
     }
     let ltables: Vec<Vec<f32>> = tables.iter().map(|t| table_to_lanes(t, a)).collect();
-    let (o, o2, visits) = gather_probes_in_frame(&llevels, &lwords, &ltables, temporal, bands, state);
-    // The grids back in the grid's cell order.
+    let (o, o2, visits) = gather_probes_in_frame(&llevels, &lwords, &ltables, temporal, bands, sites, state);
+    // The grids back in the grid's cell order (the sites' rows after the cells as they are).
     let (gd, ld) = (levels[0].dims, llevels[0].dims);
+    let cells = (gd[0] * gd[1] * gd[2]) as usize;
     let back = |v: Vec<f32>, per: usize| -> Vec<f32> {
-        let mut out = vec![0f32; v.len()];
-        for (i, c) in v.chunks_exact(per).enumerate() {
+        let mut out = v.clone();
+        for (i, c) in v[..cells * per].chunks_exact(per).enumerate() {
             let i = i as i32;
             let q = [i % ld[0], (i / ld[0]) % ld[1], i / (ld[0] * ld[1])];
             let g = from_lanes(q, a);
@@ -359,26 +452,29 @@ pub fn gather_probes(
     (back(o, 12), o2, visits)
 }
 
-/// [`gather_probes`] in its lanes' frame (`levels`, `words` and `tables` already turned):
-/// the grids in the frame's cell order.
+/// [`gather_probes`] in its lanes' frame (`levels`, `words`, `tables` and `sites`
+/// already turned): the grids in the frame's cell order, each site's row after them.
 fn gather_probes_in_frame(
     levels: &[Level],
     words: &[u32],
     tables: &[Vec<f32>],
     temporal: u32,
     bands: u32,
+    sites: &[f32],
     state: &mut ProbeState,
 ) -> (Vec<f32>, Vec<f32>, u64) {
     let k = temporal.max(1);
     let nl = PROBE_LEVELS as usize;
     let count = |l: usize| levels[l].dims.iter().map(|&d| d as usize).product::<usize>();
     let cells = count(0);
+    // The output's rows: the cells, then the two-sided cells' sites.
+    let rows = cells + sites.len() / 4;
     if state.frame == 0 {
         state.far = (0..nl)
             .map(|l| vec![0f32; if l == 0 { 0 } else { count(l) * tables[l - 1].len() / DIRECTION_FLOATS * 4 }])
             .collect();
         state.paths = (0..nl).map(|l| vec![0f32; if l + 1 < nl { count(l) * 8 } else { 0 }]).collect();
-        state.parts = vec![0f32; if k > 1 { k as usize * cells * if bands == 3 { 27 } else { 12 } } else { 0 }];
+        state.parts = vec![0f32; if k > 1 { k as usize * rows * if bands == 3 { 27 } else { 12 } } else { 0 }];
     }
     let (full, phase) = (state.frame == 0 || k == 1, (state.frame % k as u64) as u32);
     // The order the groups are spread over the frames in (the animated mode only).
@@ -402,10 +498,12 @@ fn gather_probes_in_frame(
     let fin = Some(&state.far[1][..]);
     // Level 0's floats per cell: bands 0–1, and with 3 bands band 2 after them.
     let per = if bands == 3 { 27 } else { 12 };
+    let fin0 = &state.far[1][..];
     let both = if k == 1 {
-        let mut out = vec![0f32; cells * per];
-        visits +=
-            probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], bands, &mut out);
+        let mut out = vec![0f32; rows * per];
+        let (grid, side) = out.split_at_mut(cells * per);
+        visits += probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], bands, grid);
+        visits += side_probes(levels, words, &tables[0], fin0, Schedule::ALL, None, sites, bands, side);
         out
     } else {
         // Level 0's share of each part: all k in a complete frame (the paths once), else
@@ -417,12 +515,14 @@ fn gather_probes_in_frame(
             } else {
                 Schedule { phase: j, stride: k, pphase: phase, pstride: k }
             };
-            let part = &mut state.parts[j as usize * cells * per..][..cells * per];
-            visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], bands, part);
+            let part = &mut state.parts[j as usize * rows * per..][..rows * per];
+            let (grid, side) = part.split_at_mut(cells * per);
+            visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], bands, grid);
+            visits += side_probes(levels, words, &tables[0], fin0, paths, order(0), sites, bands, side);
         }
         // Per float the parts in order, as gather_probe_sum adds them (bands 0–1 and band 2
         // in two launches there: the same sums).
-        sum_parts(&state.parts, k as usize, cells * per)
+        sum_parts(&state.parts, k as usize, rows * per)
     };
     state.frame += 1;
     if bands == 3 {

@@ -229,7 +229,24 @@ pub(crate) fn run_render(a: &RenderArgs) -> Result<()> {
         };
         tuning = Tuning { occlusion: r.occlusion, rotate_directions: r.rotation, probes: r.probes, ..tuning };
     }
-    let offset_cells = a.offset.unwrap_or(config.transport.default_offset_cells());
+    // The product's offset for this configuration; a grid read from a file is read at
+    // the offset of what it holds (two-sided cells or not: its grid.json's `sides`).
+    let offset_cells = match (a.offset, &a.from_grid) {
+        (Some(o), _) => o,
+        (None, Some(dir)) => {
+            let path = dir.join(lpv::output::JSON_FILE);
+            let text =
+                std::fs::read_to_string(&path).map_err(|source| lpv::Error::Io { path: path.clone(), source })?;
+            let j: serde_json::Value = serde_json::from_str(&text)
+                .map_err(|e| lpv::Error::Json { path: path.clone(), msg: format!("not a grid.json: {e}") })?;
+            if j.get("sides").is_some() {
+                lpv::config::SIDED_READ_OFFSET_CELLS
+            } else {
+                config.transport.default_offset_cells()
+            }
+        }
+        (None, None) => config.surface_offset_cells(&tuning),
+    };
     let settings = lpv_eval::render::RenderSettings { config, tuning, offset_cells, frames: a.frames };
     let r = match &a.from_grid {
         Some(dir) => lpv_eval::render::render_from_grid(&scene, &settings, dir)?,

@@ -40,8 +40,8 @@ fn render_reference_and_compare_clis() {
     // Unset options come from the balanced preset.
     assert_eq!((json["settings"]["grid"].clone(), json["settings"]["steps"].clone()), (32.into(), 64.into()), "{json}");
     assert_eq!(json["settings"]["formulation"], "gather");
-    // The gather's measured best lookup offset is the default.
-    assert_eq!(json["settings"]["offset_cells"], 1.0);
+    // The measured best lookup offset of a grid with two-sided cells is the default.
+    assert_eq!(json["settings"]["offset_cells"], lpv::config::SIDED_READ_OFFSET_CELLS as f64);
     assert_eq!(json["settings"]["tuning"]["levels"], 0, "the product's tuning: automatic levels");
     for k in ["rsm", "gather", "gbuffer", "shade", "total"] {
         assert!(json["timings_ms"][k].is_number(), "timings_ms.{k}: {json}");

@@ -33,8 +33,10 @@ fn lpv_stability_writes_the_figures() {
     // Damping band 1 hardly changes the leak (with band 2 it no longer lowers it).
     let damped = j["leak_ratio_gv_on_derivative_damping"].as_f64().unwrap();
     assert!((damped / on - 1.0).abs() <= 0.05, "damping: {damped} vs {on}");
-    // One cell is the default lookup offset: the same figure.
-    assert_eq!(j["leak_ratio_gv_on_lookup_offset_1_cell"].as_f64(), Some(on));
+    // At a cell (the default of one-sided grids) the two-sided grid leaks about as much as at
+    // its own default (measured 0.0332 against 0.0335).
+    let one = j["leak_ratio_gv_on_lookup_offset_1_cell"].as_f64().unwrap();
+    assert!((one / on - 1.0).abs() <= 0.1, "lookup at 1 cell: {one} vs {on}");
     // Which transport measured what: propagation-only figures on the directional one, the
     // rest on the default gather (the first-step occlusion against its own GV-on figure).
     let t = &j["transport"];
@@ -47,7 +49,10 @@ fn lpv_stability_writes_the_figures() {
         assert_eq!(t[k].as_str(), Some("directional"), "{k}: {t}");
     }
     assert_eq!(t["leak_variants"]["leak_ratio_gv_on"].as_str(), Some("gather"));
-    assert_eq!(j["leak_detail"]["leak_ratio_gv_on"]["lookup_offset_cells"].as_f64(), Some(1.0));
+    assert_eq!(
+        j["leak_detail"]["leak_ratio_gv_on"]["lookup_offset_cells"].as_f64(),
+        Some(lpv::config::SIDED_READ_OFFSET_CELLS as f64)
+    );
     for k in ["leak_ratio_gv_on_occlusion_first_step", "leak_ratio_gv_on_directional", "leak_ratio_gv_off_directional"]
     {
         assert_eq!(t["leak_variants"][k].as_str(), Some("directional"), "{k}: {t}");

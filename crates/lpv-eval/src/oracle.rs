@@ -25,6 +25,12 @@
 //! for per-sample values `v`): conservative, i.e. never below the true variance in
 //! expectation, and far tighter than the plain sample variance, which ignores the
 //! stratification. [`Noise`] summarises it over the grid.
+//!
+//! **Two-sided cells.** A single grid of [`compute_cascades_bounces`] (`lpv oracle`) has
+//! the product's two-sided cells ([`lpv::Sides`], [`compute_sides`]): the same planes and
+//! sites, each site projected exactly as a cell centre is, with its own stream (cell count
+//! plus site number), so that a read of the oracle takes the same sides as a read of the
+//! product's grid.
 
 use crate::reference::{uniforms, Bounces, Tracer};
 use glam::{DVec3, Vec3};
@@ -172,7 +178,8 @@ pub fn compute_bands(scene: &Scene, spec: &GridSpec, rays: u32, seed: u64, bands
     compute_bounces(scene, spec, rays, seed, bands, Bounces::N(1))
 }
 
-/// [`compute_bands`] of the radiance with the light's `bounces`: where a ray meets a
+/// [`compute_bands`] of the radiance with the light's `bounces` (cells only, no two-sided
+/// cells: [`compute_cascades_bounces`] adds them): where a ray meets a
 /// surface `y`, `albedo(y)/π · (E_direct(y) + E_ind(y))`, `E_ind` one path sample of the
 /// remaining bounces ([`Tracer::indirect_sample_bounces`], seed salted with
 /// [`BOUNCE_SEED_SALT`], stream the cell, sample the ray); one bounce bit for bit as
@@ -185,6 +192,49 @@ pub fn compute_bounces(
     bands: u32,
     bounces: Bounces,
 ) -> Result<Oracle> {
+    compute_grid(scene, spec, rays, seed, bands, bounces, false)
+}
+
+/// The projection of the radiance arriving at world point `c` (the light's `bounces`) with
+/// `rays` stratified directions of stream `stream` ([`project`]), as the oracle does at a
+/// cell centre (stream: the cell index) and at a two-sided cell's site (stream: the cell
+/// count plus the site number): for a ray along `u` whose first hit is `y`,
+/// `albedo(y)/π · (E_direct(y) + E_ind(y))` (W/m²/sr), `E_ind` one path sample of the
+/// bounces after the first ([`Tracer::indirect_sample_bounces`], seed salted with
+/// [`BOUNCE_SEED_SALT`], stream `stream`, sample the ray); 0 for a miss.
+pub fn project_at(tracer: &Tracer, c: Vec3, rays: u32, seed: u64, stream: u64, bounces: Bounces) -> Projection {
+    // The bounces after a ray's first surface (none for one bounce).
+    let rest = match bounces {
+        Bounces::N(n) => (n > 1).then(|| Bounces::N(n - 1)),
+        Bounces::All => Some(Bounces::All),
+    };
+    let mut ray = 0u64;
+    project(rays, seed, stream, |u| {
+        ray += 1;
+        match tracer.hit(c, u, u32::MAX) {
+            Some(y) => {
+                let mut e = tracer.direct_irradiance(&y);
+                if let Some(rest) = rest {
+                    e += tracer.indirect_sample_bounces(&y, seed ^ BOUNCE_SEED_SALT, stream, ray - 1, rest);
+                }
+                y.albedo / std::f32::consts::PI * e
+            }
+            None => Vec3::ZERO,
+        }
+    })
+}
+
+/// [`compute_bounces`], with `with_sides` also the grid's two-sided cells ([`ShGrid::sides`],
+/// [`compute_sides`]).
+fn compute_grid(
+    scene: &Scene,
+    spec: &GridSpec,
+    rays: u32,
+    seed: u64,
+    bands: u32,
+    bounces: Bounces,
+    with_sides: bool,
+) -> Result<Oracle> {
     if !(2..=MAX_RAYS).contains(&rays) {
         return Err(Error::Config(format!("oracle rays per cell {rays}: must be 2..={MAX_RAYS}")));
     }
@@ -194,28 +244,10 @@ pub fn compute_bounces(
     let mut se = vec![0f32; grid.data.len()];
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
     let mut band2 = vec![0f32; spec.cell_count() * 15];
-    // The bounces after a ray's first surface (none for one bounce).
-    let rest = match bounces {
-        Bounces::N(n) => (n > 1).then(|| Bounces::N(n - 1)),
-        Bounces::All => Some(Bounces::All),
-    };
     grid.data.par_chunks_mut(12).zip(se.par_chunks_mut(12)).zip(band2.par_chunks_mut(15)).enumerate().for_each(
         |(i, ((out, err), b2))| {
             let c = spec.cell_centre(i % nx, (i / nx) % ny, i / (nx * ny));
-            let mut ray = 0u64;
-            let p = project(rays, seed, i as u64, |u| {
-                ray += 1;
-                match tracer.hit(c, u, u32::MAX) {
-                    Some(y) => {
-                        let mut e = tracer.direct_irradiance(&y);
-                        if let Some(rest) = rest {
-                            e += tracer.indirect_sample_bounces(&y, seed ^ BOUNCE_SEED_SALT, i as u64, ray - 1, rest);
-                        }
-                        y.albedo / std::f32::consts::PI * e
-                    }
-                    None => Vec3::ZERO,
-                }
-            });
+            let p = project_at(&tracer, c, rays, seed, i as u64, bounces);
             for j in 0..12 {
                 out[j] = p.mean[j] as f32;
                 err[j] = p.se[j] as f32;
@@ -228,11 +260,49 @@ pub fn compute_bounces(
     if bands == 3 {
         grid.band2 = band2;
     }
+    if with_sides {
+        grid.sides = compute_sides(&tracer, scene, spec, rays, seed, bands, bounces);
+    }
     let seconds = t0.elapsed().as_secs_f64();
     grid.stats.timings_ms = vec![("oracle".into(), seconds * 1e3)];
     grid.stats.total_ms = seconds * 1e3;
     let noise = noise(&grid.data, &se);
     Ok(Oracle { grid, se, rays_per_cell: rays, seed, seconds, noise, bounces })
+}
+
+/// The two-sided cells of the oracle grid of `scene` at `spec` ([`ShGrid::sides`]): the
+/// planes and sites of [`lpv::gather::side_planes`] from the scene's occluders
+/// ([`lpv::voxel::occluders`]), the product's, and at every site
+/// ([`lpv::gather::side_positions`]) the radiance projected exactly as at a cell centre
+/// ([`project_at`], stream `cells + site`, so that the sites' directions are independent
+/// of every cell's): 12 values a site in [`lpv::Sides::data`] and, with `bands` 3, 15 in
+/// [`lpv::Sides::band2`] (W/m²/sr). Parallel over the sites, each accumulated alone: the
+/// same for any thread count. Empty where no cell is two-sided.
+pub fn compute_sides(
+    tracer: &Tracer,
+    scene: &Scene,
+    spec: &GridSpec,
+    rays: u32,
+    seed: u64,
+    bands: u32,
+    bounces: Bounces,
+) -> lpv::Sides {
+    let mut sides = lpv::gather::side_planes(spec, &lpv::voxel::occluders(&scene.triangles, spec));
+    let at = lpv::gather::side_positions(spec, &sides);
+    let cells = spec.cell_count() as u64;
+    let projections: Vec<Projection> = at
+        .par_iter()
+        .enumerate()
+        .map(|(site, q)| {
+            let c = spec.origin + spec.cell_size * Vec3::from_array(*q);
+            project_at(tracer, c, rays, seed, cells + site as u64, bounces)
+        })
+        .collect();
+    sides.data = projections.iter().flat_map(|p| p.mean.map(|v| v as f32)).collect();
+    if bands == 3 {
+        sides.band2 = projections.iter().flat_map(|p| p.band2.map(|v| v as f32)).collect();
+    }
+    sides
 }
 
 /// [`compute`] for every cascade of `specs` (finest first, [`lpv::cascade`]): the
@@ -242,7 +312,12 @@ pub fn compute_cascades(scene: &Scene, specs: &[GridSpec], rays: u32, seed: u64,
     compute_cascades_bounces(scene, specs, rays, seed, bands, Bounces::N(1))
 }
 
-/// [`compute_cascades`] with the light's `bounces` ([`compute_bounces`]).
+/// [`compute_cascades`] with the light's `bounces` ([`compute_bounces`]). A single grid
+/// (`specs` of one) has two-sided cells ([`ShGrid::sides`], [`compute_sides`]) as the product's
+/// default gather grid has, so that a read of it ([`ShGrid::irradiance`], `lpv render
+/// --from-grid`) takes each two-sided cell's side of the read point; with several cascades
+/// none (the product's cascades have none). Its cells are [`compute_bounces`]'s bit for bit;
+/// `se` and the noise figures are the cells' only.
 pub fn compute_cascades_bounces(
     scene: &Scene,
     specs: &[GridSpec],
@@ -251,8 +326,11 @@ pub fn compute_cascades_bounces(
     bands: u32,
     bounces: Bounces,
 ) -> Result<Oracle> {
-    let mut all =
-        specs.iter().map(|s| compute_bounces(scene, s, rays, seed, bands, bounces)).collect::<Result<Vec<_>>>()?;
+    let with_sides = specs.len() == 1;
+    let mut all = specs
+        .iter()
+        .map(|s| compute_grid(scene, s, rays, seed, bands, bounces, with_sides))
+        .collect::<Result<Vec<_>>>()?;
     let mut first = all.remove(0);
     for o in all {
         first.seconds += o.seconds;

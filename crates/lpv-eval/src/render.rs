@@ -181,13 +181,13 @@ impl Default for RenderSettings {
 }
 
 impl RenderSettings {
-    /// `config` with the product's tuning, read at its transport's offset
-    /// ([`lpv::Transport::default_offset_cells`]).
+    /// `config` with the product's tuning, read at its offset
+    /// ([`lpv::Config::surface_offset_cells`]).
     pub fn new(config: Config) -> RenderSettings {
         RenderSettings {
             config,
             tuning: Tuning::default(),
-            offset_cells: config.transport.default_offset_cells(),
+            offset_cells: config.surface_offset_cells(&Tuning::default()),
             frames: 1,
         }
     }

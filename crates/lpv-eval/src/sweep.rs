@@ -479,7 +479,7 @@ pub fn run_sweep(scene: &Scene, spec: &SweepSpec, dir: &Path, progress: bool) ->
             gbuffer_ms = t.elapsed().as_secs_f64() * 1e3;
         }
         drop(lpv);
-        let img = shade(gb.as_ref().expect("set above"), &grid, c.transport.default_offset_cells());
+        let img = shade(gb.as_ref().expect("set above"), &grid, c.surface_offset_cells(&t));
         let metrics = compare_pixels(&img, &reference, width)?;
         let gm = match sizes.iter().position(|&n| n == (cells, c.cascades)) {
             Some(k) => Some(compare_grids(&grid, &oracle_grids[k], None)?),

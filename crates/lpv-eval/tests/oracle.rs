@@ -1,5 +1,5 @@
 //! The oracle grid (`lpv::oracle`, `lpv oracle`) against closed forms, its black interior
-//! of solids, and its determinism across thread counts.
+//! of solids, its determinism across thread counts, and its two-sided cells.
 
 #[path = "../../../tests/common/mod.rs"]
 mod common;
@@ -177,4 +177,76 @@ fn more_bounces_add_the_geometric_series_in_a_closed_box() {
     assert!(b1 < b2 && b2 < b3 && b3 < all, "{b1} {b2} {b3} {all}");
     let series = 1.0 / (1.0 - rho as f64);
     assert!((all / b1 / series - 1.0).abs() < 0.15, "all / one {} against {series}", all / b1);
+}
+
+/// A single oracle grid of the Cornell box has the product's two-sided cells (the planes
+/// and sites of `lpv::gather::side_planes`), each site the projection at its position
+/// exactly as at a cell centre (stream: cell count + site), finite; its cells are
+/// `compute_bounces`'s bit for bit; with several cascades it has none.
+#[test]
+fn a_single_oracle_grid_has_the_products_two_sided_cells() {
+    let scene = common::cornell();
+    let cfg = lpv::Config { grid: lpv::GridPlacement::FitScene { cells: 8 }, ..Default::default() };
+    let specs = lpv::cascade::specs_for(&cfg, &scene).unwrap();
+    assert_eq!(specs.len(), 1);
+    let spec = specs[0];
+    let (rays, seed) = (32, 3);
+    for bands in [2u32, 3] {
+        let o = oracle::compute_cascades_bounces(&scene, &specs, rays, seed, bands, lpv_eval::reference::Bounces::N(1))
+            .unwrap();
+        let s = &o.grid.sides;
+        let want = lpv::gather::side_planes(&spec, &lpv::voxel::occluders(&scene.triangles, &spec));
+        assert!(!s.is_empty() && s.site_count() > 0, "the box's walls cross cells");
+        assert_eq!((&s.slot, &s.planes, &s.sites), (&want.slot, &want.planes, &want.sites));
+        assert_eq!(s.data.len(), 12 * s.site_count());
+        assert_eq!(s.band2.len(), if bands == 3 { 15 * s.site_count() } else { 0 });
+        assert!(s.data.iter().chain(&s.band2).all(|v| v.is_finite()));
+        assert!(s.data.chunks_exact(4).any(|c| c[0] > 0.0), "some site sees lit walls");
+        let cells =
+            oracle::compute_bounces(&scene, &spec, rays, seed, bands, lpv_eval::reference::Bounces::N(1)).unwrap();
+        assert!(cells.grid.sides.is_empty());
+        assert_eq!(cells.grid.data, o.grid.data, "the cells as before");
+        assert_eq!(cells.grid.band2, o.grid.band2);
+        // Sites against `project` at their positions, directly.
+        let tracer = lpv_eval::reference::Tracer::new(&scene);
+        let at = lpv::gather::side_positions(&spec, s);
+        let n = spec.cell_count() as u64;
+        for site in [0, at.len() / 2, at.len() - 1] {
+            let c = spec.origin + spec.cell_size * Vec3::from_array(at[site]);
+            let p = oracle::project(rays, seed, n + site as u64, |u| match tracer.hit(c, u, u32::MAX) {
+                Some(y) => y.albedo / std::f32::consts::PI * tracer.direct_irradiance(&y),
+                None => Vec3::ZERO,
+            });
+            assert_eq!(&s.data[12 * site..][..12], &p.mean.map(|v| v as f32)[..], "site {site}");
+            if bands == 3 {
+                assert_eq!(&s.band2[15 * site..][..15], &p.band2.map(|v| v as f32)[..], "site {site} band 2");
+            }
+        }
+    }
+    // Written as `lpv oracle` writes it and read back: the same sides, the same reads; the
+    // same sides on one thread.
+    let o = oracle::compute_cascades(&scene, &specs, rays, seed, 2).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+    let one = pool.install(|| oracle::compute_cascades(&scene, &specs, rays, seed, 2)).unwrap();
+    assert_eq!(one.grid.sides, o.grid.sides, "the sides on one thread");
+    let dir = common::Scratch::new("oracle-sides");
+    oracle::write_oracle(&o, &dir).unwrap();
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("grid.json")).unwrap()).unwrap();
+    assert_eq!(json["sides"]["cells"], o.grid.sides.len());
+    assert_eq!(json["sides"]["sites"], o.grid.sides.site_count());
+    let back = lpv::output::read_grid(&dir).unwrap();
+    assert_eq!(back.sides.planes, o.grid.sides.planes);
+    for q in lpv::gather::side_positions(&spec, &o.grid.sides) {
+        let p = spec.origin + spec.cell_size * Vec3::from_array(q);
+        for n in [Vec3::X, -Vec3::Y, Vec3::Z, Vec3::new(0.6, -0.8, 0.0)] {
+            assert_eq!(back.irradiance(p, n), o.grid.irradiance(p, n), "at {p}, n {n}");
+        }
+    }
+    // Several cascades: none.
+    let cfg = lpv::Config { grid: lpv::GridPlacement::FitScene { cells: 8 }, cascades: 2, ..Default::default() };
+    let specs = lpv::cascade::specs_for(&cfg, &scene).unwrap();
+    assert_eq!(specs.len(), 2);
+    let o = oracle::compute_cascades(&scene, &specs, 8, seed, 2).unwrap();
+    assert!(o.grid.cascades().iter().all(|g| g.sides.is_empty()));
 }

@@ -114,8 +114,12 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 #[test]
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
     // The default transport (the gather's probe hierarchy with surface planes, placed by
-    // the scene's triangles, and scene occluders), read at its default offset (1 cell),
-    // measured on the twin (2026-12-24, decision 0022; this grid is under
+    // the scene's triangles, scene occluders and two-sided cells), read at its default
+    // offset (0.875 cells), measured (2026-12-24, decision 0030): GV off 0.1488, GV on
+    // 0.0335, 3 bands 0.0328, wall on a cell face 0.1466 / 0.0296, lookup at 0.25 / 1 / 1.5
+    // cells 0.0381 / 0.0332 / 0.0321, damping 0.0330, dark-room GV view 0.0135, directional
+    // GV view 0.0300, all combined 0.0123. Before the two-sided cells, at 1 cell
+    // (decision 0022; this grid is under
     // AUTO_BANDS_MIN_CELLS: 2 bands): GV off 0.1488, GV on 0.0466 (the target 0.05:
     // met); wall on a cell face 0.1463 / 0.0299; lookup at 0.25 / 1.5 cells 0.2457 /
     // 0.0493; derivative damping 0.0463; dark-room GV view 0.0261; directional GV view
@@ -129,8 +133,8 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     // GV off 0.1075, on 0.0775, first-step occlusion 0.0762 (the notes' transport: 0.1215 /
     // 0.0762 / 0.0720).
     let base = LeakScene::new(LEAK_WALL, &[]).unwrap();
-    let plain = Lookup::for_transport(stability::measured_transport());
-    assert_eq!(plain.offset_cells, 1.0);
+    let plain = Lookup::for_config(stability::leak_config(Device::Cpu, true, true).unwrap());
+    assert_eq!(plain.offset_cells, lpv::config::SIDED_READ_OFFSET_CELLS);
     let cfg = |occ| stability::leak_config(Device::Cpu, true, occ).unwrap();
     let off = leak(&base, cfg(false), plain).ratio();
     let on = leak(&base, cfg(true), plain).ratio();
@@ -153,16 +157,13 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let at = |d: f32, damp: bool| {
         stability::measure_leak(&g_on, &base, Lookup { offset_cells: d, derivative_damping: damp }).ratio()
     };
-    // The default lookup is 1 cell: the same figure.
-    assert_eq!(at(1.0, false), on);
+    // The default lookup: the same figure.
+    assert_eq!(at(lpv::config::SIDED_READ_OFFSET_CELLS, false), on);
     // Past a cell the offset hardly matters; closer, the read reaches the cells the wall's
-    // planes split, and leaks far more.
+    // planes split, where the two-sided cells give it the dark room's side (one-sided, a
+    // quarter cell leaked 5× more).
     assert!((0.9 * on..=1.15 * on).contains(&at(1.5, false)), "lookup offset 1.5: {} vs {on}", at(1.5, false));
-    assert!(
-        at(0.25, false) > 2.0 * on && at(0.25, false) <= 6.0 * on,
-        "a smaller offset leaks more: {}",
-        at(0.25, false)
-    );
+    assert!(at(0.25, false) <= 1.5 * on, "a quarter-cell lookup leaks {} against {on}", at(0.25, false));
     // Damping band 1 hardly changes the leak (and with band 2 it no longer lowers it).
     let damped = stability::measure_leak(&g_on, &base, Lookup { derivative_damping: true, ..plain }).ratio();
     assert!((damped / on - 1.0).abs() <= 0.05, "derivative damping {damped} vs {on}");
@@ -174,7 +175,7 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     // First-step occlusion only exists for propagation: measured on the directional one.
     let prop = stability::PROPAGATION_TRANSPORT;
     let pcfg = |occ| stability::leak_config_with(Device::Cpu, true, occ, prop).unwrap();
-    let pplain = Lookup::for_transport(prop);
+    let pplain = Lookup::for_config(stability::leak_config_with(Device::Cpu, true, true, prop).unwrap());
     let d_off = leak(&base, pcfg(false), pplain).ratio();
     let d_on = leak(&base, pcfg(true), pplain).ratio();
     assert!(
@@ -195,7 +196,7 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     // A directional view of closed rooms sees only their roofs: little help.
     let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
     let gv_dir = leak(&dir, cfg(true), plain).ratio();
-    assert!(gv_dir < on && gv_dir >= 0.9 * on, "directional GV view {gv_dir} vs {on}");
+    assert!(gv_dir < on && gv_dir >= 0.85 * on, "directional GV view {gv_dir} vs {on}");
 
     let best = leak(&pt, first_step(cfg(true)), Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
     assert!(best <= 0.6 * on && best <= 0.03, "combined mitigations {best} (GV on {on})");

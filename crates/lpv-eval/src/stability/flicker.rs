@@ -336,7 +336,7 @@ pub fn flicker(scene: &Scene, device: Device, s: FlickerSettings) -> Result<Vec<
             }
         };
         let grid = pipes[i].1.compute(&sc)?;
-        Ok(crate::render::shade(&g, &grid, cfg.transport.default_offset_cells()))
+        Ok(crate::render::shade(&g, &grid, cfg.surface_offset_cells(&Tuning::default())))
     };
     // A sequence of (light, grid) per frame (`blend`: Tuning::rsm_blend; `bounces`:
     // Config::bounces); an unchanged pair repeats the previous image.
@@ -589,7 +589,7 @@ fn animated_images(
     let animated = Config { temporal, ..cfg };
     let mut a = Lpv::with_tuning(animated, Tuning::default())?;
     let mut full = Lpv::with_tuning(cfg, Tuning::default())?;
-    let off = cfg.transport.default_offset_cells();
+    let off = cfg.surface_offset_cells(&Tuning::default());
     lights
         .iter()
         .map(|&l| {
@@ -698,7 +698,7 @@ pub fn flicker_camera_moving(scene: &Scene, cfg: Config, s: FlickerSettings) -> 
         .map(|sc| crate::reference::render_reference(sc, s.camera_spp, REFERENCE_SEED).map(|r| r.rgb))
         .collect::<Result<Vec<_>>>()?;
     let (reference_change, reference_max_change) = change_stats(&refs);
-    let offset = cfg.transport.default_offset_cells();
+    let offset = cfg.surface_offset_cells(&Tuning::default());
     let mut out = Vec::new();
     for (key, what, cascades) in [
         (

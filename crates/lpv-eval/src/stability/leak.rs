@@ -184,11 +184,11 @@ pub fn leak_config_with(
 }
 
 impl Lookup {
-    /// The plain lookup `transport`'s renderer uses: its default offset
-    /// ([`lpv::Transport::default_offset_cells`]: 1 cell for the gather, 0.5 for
-    /// propagation), no damping.
-    pub fn for_transport(transport: lpv::Transport) -> Lookup {
-        Lookup { offset_cells: transport.default_offset_cells(), derivative_damping: false }
+    /// The plain lookup the renderer uses for a frame of `config` with `tuning`: its offset
+    /// ([`lpv::Config::surface_offset_cells`]: 0.75 cells for a grid with two-sided cells,
+    /// else 1 for the gather, 0.5 for propagation), no damping.
+    pub fn for_config((config, tuning): (Config, Tuning)) -> Lookup {
+        Lookup { offset_cells: config.surface_offset_cells(&tuning), derivative_damping: false }
     }
 }
 
@@ -220,7 +220,7 @@ pub fn gv_directional_from_above() -> Light {
 
 /// Every leak variant on `device`: GV off/on for the wall mid-cell (the headline) and on a
 /// cell face, and the mitigations, with the default transport (the gather) read at its own
-/// default offset ([`Lookup::for_transport`]); the first-step occlusion, which only
+/// default offset ([`Lookup::for_config`]); the first-step occlusion, which only
 /// exists for propagation (the gather never occludes a ray's start cell anyway), on the
 /// directional propagation ([`super::PROPAGATION_TRANSPORT`]) with its plain lookup,
 /// next to the directional GV off/on for comparison (`…_directional`). The combined
@@ -233,7 +233,7 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     let mut push = |key: &str, what: &str, leak: Leak, transport: lpv::Transport, lookup: Lookup| {
         out.push(LeakVariant { key: key.into(), what: what.into(), leak, transport, lookup })
     };
-    let plain = Lookup::for_transport(tr);
+    let plain = Lookup::for_config(leak_config(device, true, true)?);
     let frame = |scene: &Scene, (c, t): (Config, Tuning)| -> Result<ShGrid> { Lpv::with_tuning(c, t)?.compute(scene) };
     let first_step = |(c, t): (Config, Tuning)| (c, Tuning { occlusion_first_step: true, ..t });
 
@@ -298,7 +298,7 @@ pub fn leak_variants(device: Device) -> Result<Vec<LeakVariant>> {
     );
 
     // Propagation only: the directional transport, its own plain lookup (half a cell).
-    let pplain = Lookup::for_transport(prop);
+    let pplain = Lookup::for_config(leak_config_with(device, true, true, prop)?);
     let d_off = frame(&base.scene, leak_config_with(device, true, false, prop)?)?;
     push(
         "leak_ratio_gv_off_directional",
