@@ -324,13 +324,15 @@ __kernel void PROBE_KERNEL(__constant int4* ldims, uint ax, int gdx, int gdy, in
 // own place: its rays along every stride-th group of dirs from phase (order as there)
 // march level 0's row copy (rows from word rbase0) over 0..hi, plus their transmittance
 // times level 1's far field fin at the 8 coarser probes around the site (trilinear at its
-// place), each weighted by the path transmittance from the site to it (recomputed every
-// launch), projected onto SH into out from float ooff, 12 floats a site (band 2 into out2
-// from ooff2, 15 a site).
+// place), each weighted by the path transmittance from the site to it (kept in paths,
+// recomputed by every pstride-th group of slots from pphase as gather_probes does),
+// projected onto SH into out from float ooff, 12 floats a site (band 2 into out2 from
+// ooff2, 15 a site).
 __kernel void SIDES_KERNEL(__constant int4* ldims, __global const float* sites, __global const uint* groups, uint nslots,
                            __global const float* dirs, uint ndir, float hi, uint phase, uint stride,
-                           __global const uint* order, __global const float* rows, uint rbase0, uint rplane0, uint rx0,
-                           __global const float* fin, __global float* out, __global float* out2, uint ooff, uint ooff2) {
+                           __global const uint* order, uint pphase, uint pstride, __global float* paths,
+                           __global const float* rows, uint rbase0, uint rplane0, uint rx0, __global const float* fin,
+                           __global float* out, __global float* out2, uint ooff, uint ooff2) {
   int p0 = get_global_id(0) * LANES;
   if (p0 >= (int)nslots) return;
   uint ids[LANES];
@@ -373,6 +375,9 @@ __kernel void SIDES_KERNEL(__constant int4* ldims, __global const float* sites, 
         frz = clamp(pz - CONVERT_REALV(jz), 0.0f, 1.0f);
   INTV fq[8];
   REALV fw[8], fs[8];
+  // The paths' transmittances are kept per site (paths: 8 floats a site); every pstride-th
+  // group of 16 slots from pphase recomputes them (pstride 0: none).
+  int refresh = pstride != 0 && (uint)(p0 / 16) % pstride == pphase;
   for (int k = 0; k < 8; k++) {
     int kx = k & 1, ky = (k >> 1) & 1, kz = k >> 2;
     REALV wx = kx == 1 ? frx : 1.0f - frx, wy = ky == 1 ? fry : 1.0f - fry, wz = kz == 1 ? frz : 1.0f - frz;
@@ -384,8 +389,17 @@ __kernel void SIDES_KERNEL(__constant int4* ldims, __global const float* sites, 
     REALV dl = sqrt(dx * dx + dy * dy + dz * dz);
     REALV lv[3] = {(REALV)(0.0f), (REALV)(0.0f), (REALV)(0.0f)};
     INTV pm = valid & (fw[k] != 0.0f);
-    fs[k] = PROBE_PATH(rw0, (int)rplane0, (int)rx0, ldims[0], 1.0f, ox, oy, oz, pm, dx / dl, dy / dl, dz / dl, 0.0f, 0.0f,
-                       dl, lv);
+    float tk[LANES];
+    if (refresh) {
+      fs[k] = PROBE_PATH(rw0, (int)rplane0, (int)rx0, ldims[0], 1.0f, ox, oy, oz, pm, dx / dl, dy / dl, dz / dl, 0.0f, 0.0f,
+                         dl, lv);
+      STOREV(fs[k], tk);
+      for (int i = 0; i < LANES; i++)
+        if (vl[i]) paths[(size_t)ids[i] * 8 + k] = tk[i];
+    } else {
+      for (int i = 0; i < LANES; i++) tk[i] = vl[i] ? paths[(size_t)ids[i] * 8 + k] : 0.0f;
+      fs[k] = LOADV(tk);
+    }
   }
   int band2 = out2 != 0;
   REALV acc[12], acc2[15];

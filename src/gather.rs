@@ -854,6 +854,9 @@ pub(crate) struct GatherBuffers {
     /// groups ([`side_groups`]) and the host's copy of the sites uploaded
     /// ([`GatherBuffers::set_sites`]); none before the first.
     sites: Option<(Buffer<f32>, Buffer<u32>, Vec<f32>)>,
+    /// Each site's 8 path transmittances to the coarser probes (kept between frames, as
+    /// `probe_paths`).
+    site_paths: Option<Buffer<f32>>,
     /// Whether these buffers are for a gather with two-sided cells.
     two_sided: bool,
 }
@@ -888,6 +891,7 @@ impl GatherBuffers {
         let (pos, gb) = (cl.buffer::<f32>(sites.len().max(4))?, cl.buffer::<u32>(groups.len().max(1))?);
         cl.upload(&pos, sites)?;
         cl.upload(&gb, &groups)?;
+        self.site_paths = Some(cl.buffer::<f32>((sites.len() / 4 * 8).max(1))?);
         self.sites = Some((pos, gb, sites.to_vec()));
         self.probe_frame.set(0);
         Ok(())
@@ -1046,6 +1050,9 @@ kernel_args! {
         phase: u32,
         stride: u32,
         order: Option<&'a Buffer<u32>>,
+        pphase: u32,
+        pstride: u32,
+        paths: &'a Buffer<f32>,
         rows: &'a Buffer<f32>,
         rbase0: u32,
         rplane0: u32,
@@ -1338,6 +1345,7 @@ impl ClGather {
         };
         Ok(GatherBuffers {
             sites: None,
+            site_paths: None,
             two_sided: g.two_sided(),
             lanes,
             ray_rows,
@@ -1490,6 +1498,8 @@ impl ClGather {
                     ray_rows.first().ok_or_else(|| crate::Error::Config("gather: record level 0 missing".into()))?;
                 let fin = b.probes.get(1).and_then(|p| p.2.as_ref());
                 let fin = fin.ok_or_else(|| crate::Error::Config("gather: probe level 1 missing".into()))?;
+                let paths =
+                    b.site_paths.as_ref().ok_or_else(|| crate::Error::Config("gather: site paths missing".into()))?;
                 let (kern, gx, ls) = if self.lanes {
                     (&self.sides16, nslots / SIDE_GROUP, 1)
                 } else {
@@ -1506,6 +1516,9 @@ impl ClGather {
                     phase: sched.phase,
                     stride: sched.stride,
                     order: b.probe_order.first(),
+                    pphase: sched.pphase,
+                    pstride: sched.pstride,
+                    paths,
                     rows,
                     rbase0: rr0.base as u32,
                     rplane0: rr0.plane as u32,

@@ -272,10 +272,12 @@ fn probe_level(
 /// Mirrors one launch of `gather_sides`: level 0's probes at the two-sided cells' sites
 /// (`sites`, 4 floats each, [`crate::gather::side_sites`]; level-0 cells in the lanes'
 /// frame) as [`probe_level`] computes a level-0 probe, but each from its own place: rays
-/// along the groups of `dirs` that `sched` names (its paths ignored), the far field `fin`
-/// of level 1 at the 8 coarser probes around the site, each weighted by the path
-/// transmittance from the site (recomputed every launch). Rewrites `values` (12 floats a
-/// site, with 3 `grid_bands` 27: the 12, then band 2's 15); returns the cells visited.
+/// along the groups of `dirs` that `sched` names, the far field `fin` of level 1 at the 8
+/// coarser probes around the site, each weighted by the path transmittance from the site:
+/// `paths` (8 a site), recomputed where `sched` says for the group of 16 slots the site's
+/// slot (`slots`, [`crate::gather::side_groups`]) lies in, read elsewhere. Rewrites
+/// `values` (12 floats a site, with 3 `grid_bands` 27: the 12, then band 2's 15); returns
+/// the cells visited.
 #[allow(clippy::too_many_arguments)]
 fn side_probes(
     levels: &[Level],
@@ -284,7 +286,8 @@ fn side_probes(
     fin: &[f32],
     sched: Schedule,
     order: Option<&[u32]>,
-    sites: &[f32],
+    (sites, slots): (&[f32], &[usize]),
+    paths: &mut [f32],
     grid_bands: u32,
     values: &mut [f32],
 ) -> u64 {
@@ -298,12 +301,18 @@ fn side_probes(
     values
         .par_chunks_mut(per)
         .zip(sites.par_chunks(4))
-        .map(|(v, site)| {
+        .zip(paths.par_chunks_mut(8))
+        .zip(slots.par_iter())
+        .map(|(((v, site), seen), &slot)| {
             let o = [site[0], site[1], site[2]];
             let mut visits = 0;
             let (probes, weights) = super::gather::far_probes_at(o, cd);
-            let mut seen = [0f32; 8];
+            let refresh = sched.pstride != 0 && (slot as u32 / 16) % sched.pstride == sched.pphase;
             for k in 0..8 {
+                if !refresh {
+                    continue;
+                }
+                seen[k] = 0.0;
                 if weights[k] != 0.0 {
                     let pi = probes[k] as i32;
                     let q = [pi % cd[0], (pi / cd[0]) % cd[1], pi / (cd[0] * cd[1])];
@@ -371,6 +380,10 @@ pub struct ProbeState {
     /// The `k` partial grids (12 floats per row each, 27 with band 2: the cells, then the
     /// two-sided cells' sites), `k` = [`crate::Config::temporal`].
     parts: Vec<f32>,
+    /// The sites these parts are of (new sites start the sequence again, as the kernels'
+    /// `GatherBuffers::set_sites` does) and each site's 8 path transmittances.
+    sites: Vec<f32>,
+    side_paths: Vec<f32>,
 }
 
 /// The sum of `k` partial grids of `n` floats each, in order (mirrors `gather_probe_sum`).
@@ -469,7 +482,12 @@ fn gather_probes_in_frame(
     let cells = count(0);
     // The output's rows: the cells, then the two-sided cells' sites.
     let rows = cells + sites.len() / 4;
+    if state.sites != sites {
+        state.sites = sites.to_vec();
+        state.frame = 0;
+    }
     if state.frame == 0 {
+        state.side_paths = vec![0f32; sites.len() / 4 * 8];
         state.far = (0..nl)
             .map(|l| vec![0f32; if l == 0 { 0 } else { count(l) * tables[l - 1].len() / DIRECTION_FLOATS * 4 }])
             .collect();
@@ -499,11 +517,19 @@ fn gather_probes_in_frame(
     // Level 0's floats per cell: bands 0–1, and with 3 bands band 2 after them.
     let per = if bands == 3 { 27 } else { 12 };
     let fin0 = &state.far[1][..];
+    // Each site's slot among the kernels' groups (their paths refresh by groups of 16).
+    let mut slots = vec![0usize; sites.len() / 4];
+    for (slot, &s) in crate::gather::side_groups(sites).iter().enumerate() {
+        if s != crate::Sides::NONE {
+            slots[s as usize] = slot;
+        }
+    }
     let both = if k == 1 {
         let mut out = vec![0f32; rows * per];
         let (grid, side) = out.split_at_mut(cells * per);
         visits += probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], bands, grid);
-        visits += side_probes(levels, words, &tables[0], fin0, Schedule::ALL, None, sites, bands, side);
+        let sp = &mut state.side_paths;
+        visits += side_probes(levels, words, &tables[0], fin0, Schedule::ALL, None, (sites, &slots), sp, bands, side);
         out
     } else {
         // Level 0's share of each part: all k in a complete frame (the paths once), else
@@ -518,7 +544,8 @@ fn gather_probes_in_frame(
             let part = &mut state.parts[j as usize * rows * per..][..rows * per];
             let (grid, side) = part.split_at_mut(cells * per);
             visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], bands, grid);
-            visits += side_probes(levels, words, &tables[0], fin0, paths, order(0), sites, bands, side);
+            let sp = &mut state.side_paths;
+            visits += side_probes(levels, words, &tables[0], fin0, paths, order(0), (sites, &slots), sp, bands, side);
         }
         // Per float the parts in order, as gather_probe_sum adds them (bands 0–1 and band 2
         // in two launches there: the same sums).
