@@ -285,7 +285,9 @@ struct Acc {
 /// nothing; a surfel whose read point lies outside the grid or in an [`Air::Enclosed`]
 /// cell (inside a solid: light reaches it only by the grid's leaks, which its
 /// re-emission would amplify bounce after bounce) is skipped and counted
-/// ([`Surfels::enclosed`]).
+/// ([`Surfels::enclosed`]). The read's 8 cells are rows of the grid: a two-sided cell of
+/// `sides` gives the site of the read point's side ([`crate::Sides::row`]; no sides: the
+/// cells).
 pub fn surfels(
     tris: &[Triangle],
     occ: &[f32],
