@@ -51,6 +51,23 @@
 #define FAR_PATTERN_3 ((uint16)(0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 7, 7, 7))
 #define FAR_PATTERN_4 ((uint16)(0, 0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 5, 5, 6, 6, 6))
 #endif
+// The coarser probes around points (px, py, pz) (coarse cell-centre units, clamped to the
+// centres of dims cd) as gather_far: their first corner jx, jy, jz and the fractions frx,
+// fry, frz (twin: src/cpu/gather.rs corner_weights).
+#define FAR_CORNERS(px, py, pz)                                                                   \
+  INTV jx = max(min(CONVERT_INTV(floor(px)), (INTV)(cd.x - 2)), (INTV)(0));                     \
+  INTV jy = max(min(CONVERT_INTV(floor(py)), (INTV)(cd.y - 2)), (INTV)(0));                     \
+  INTV jz = max(min(CONVERT_INTV(floor(pz)), (INTV)(cd.z - 2)), (INTV)(0));                     \
+  REALV frx = clamp(px - CONVERT_REALV(jx), 0.0f, 1.0f), fry = clamp(py - CONVERT_REALV(jy), 0.0f, 1.0f), \
+        frz = clamp(pz - CONVERT_REALV(jz), 0.0f, 1.0f)
+// Corner k of them (FAR_CORNERS): its trilinear weight into fw[k] and its probe (qx, qy,
+// qz, declared; kx, ky, kz its offsets) into fq[k], 0 for invalid lanes.
+#define FAR_CORNER(k)                                                                                          \
+  int kx = (k) & 1, ky = ((k) >> 1) & 1, kz = (k) >> 2;                                                       \
+  REALV wx = kx == 1 ? frx : 1.0f - frx, wy = ky == 1 ? fry : 1.0f - fry, wz = kz == 1 ? frz : 1.0f - frz;    \
+  fw[k] = wx * wy * wz;                                                                                        \
+  INTV qx = min(jx + kx, (INTV)(cd.x - 1)), qy = min(jy + ky, (INTV)(cd.y - 1)), qz = min(jz + kz, (INTV)(cd.z - 1)); \
+  fq[k] = select((INTV)(0), (qz * cd.y + qy) * cd.x + qx, valid)
 // Float c of direction d's slot of corner k's coarser probes, one load a lane.
 #define FAR_LANES(k, c) AS_REALV(LOADW(fwd + (size_t)(d * 4 + (c)) * fnp, fq[k]))
 // The coarser level's far field along direction d: Σ w·seen·(v·F) and Σ w·seen·v over the
@@ -138,11 +155,7 @@ __kernel void PROBE_KERNEL(__constant int4* ldims, uint ax, int gdx, int gdy, in
     REALV px = clamp((CONVERT_REALV(xs) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.x - 1));
     REALV py = clamp((CONVERT_REALV(ys) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.y - 1));
     REALV pz = clamp((CONVERT_REALV(zs) + 0.5f) * 0.5f - 0.5f, 0.0f, (float)(cd.z - 1));
-    INTV jx = max(min(CONVERT_INTV(floor(px)), (INTV)(cd.x - 2)), (INTV)(0));
-    INTV jy = max(min(CONVERT_INTV(floor(py)), (INTV)(cd.y - 2)), (INTV)(0));
-    INTV jz = max(min(CONVERT_INTV(floor(pz)), (INTV)(cd.z - 2)), (INTV)(0));
-    REALV frx = clamp(px - CONVERT_REALV(jx), 0.0f, 1.0f), fry = clamp(py - CONVERT_REALV(jy), 0.0f, 1.0f),
-          frz = clamp(pz - CONVERT_REALV(jz), 0.0f, 1.0f);
+    FAR_CORNERS(px, py, pz);
 #if LANES == 16
     if (whole) {
       UINTV fmask = AS_UINTV(jx - (INTV)(LANE0(jx)));
@@ -154,11 +167,7 @@ __kernel void PROBE_KERNEL(__constant int4* ldims, uint ax, int gdx, int gdy, in
     }
 #endif
     for (int k = 0; k < 8; k++) {
-      int kx = k & 1, ky = (k >> 1) & 1, kz = k >> 2;
-      REALV wx = kx == 1 ? frx : 1.0f - frx, wy = ky == 1 ? fry : 1.0f - fry, wz = kz == 1 ? frz : 1.0f - frz;
-      fw[k] = wx * wy * wz;
-      INTV qx = min(jx + kx, (INTV)(cd.x - 1)), qy = min(jy + ky, (INTV)(cd.y - 1)), qz = min(jz + kz, (INTV)(cd.z - 1));
-      fq[k] = select((INTV)(0), (qz * cd.y + qy) * cd.x + qx, valid);
+      FAR_CORNER(k);
       // With the lanes in one row, their coarser probes are in one row too, from jx's first
       // (plus kx: qx = jx + kx, since jx <= cd.x − 2).
       frow[k] = (LANE0(qz) * cd.y + LANE0(qy)) * cd.x + LANE0(jx) + kx;
@@ -368,22 +377,14 @@ __kernel void SIDES_KERNEL(__constant int4* ldims, __global const float* sites, 
   REALV px = clamp(ox * 0.5f - 0.5f, 0.0f, (float)(cd.x - 1));
   REALV py = clamp(oy * 0.5f - 0.5f, 0.0f, (float)(cd.y - 1));
   REALV pz = clamp(oz * 0.5f - 0.5f, 0.0f, (float)(cd.z - 1));
-  INTV jx = max(min(CONVERT_INTV(floor(px)), (INTV)(cd.x - 2)), (INTV)(0));
-  INTV jy = max(min(CONVERT_INTV(floor(py)), (INTV)(cd.y - 2)), (INTV)(0));
-  INTV jz = max(min(CONVERT_INTV(floor(pz)), (INTV)(cd.z - 2)), (INTV)(0));
-  REALV frx = clamp(px - CONVERT_REALV(jx), 0.0f, 1.0f), fry = clamp(py - CONVERT_REALV(jy), 0.0f, 1.0f),
-        frz = clamp(pz - CONVERT_REALV(jz), 0.0f, 1.0f);
+  FAR_CORNERS(px, py, pz);
   INTV fq[8];
   REALV fw[8], fs[8];
   // The paths' transmittances are kept per site (paths: 8 floats a site); every pstride-th
   // group of 16 slots from pphase recomputes them (pstride 0: none).
   int refresh = pstride != 0 && (uint)(p0 / 16) % pstride == pphase;
   for (int k = 0; k < 8; k++) {
-    int kx = k & 1, ky = (k >> 1) & 1, kz = k >> 2;
-    REALV wx = kx == 1 ? frx : 1.0f - frx, wy = ky == 1 ? fry : 1.0f - fry, wz = kz == 1 ? frz : 1.0f - frz;
-    fw[k] = wx * wy * wz;
-    INTV qx = min(jx + kx, (INTV)(cd.x - 1)), qy = min(jy + ky, (INTV)(cd.y - 1)), qz = min(jz + kz, (INTV)(cd.z - 1));
-    fq[k] = select((INTV)(0), (qz * cd.y + qy) * cd.x + qx, valid);
+    FAR_CORNER(k);
     REALV dx = (CONVERT_REALV(qx) + 0.5f) * 2.0f - ox, dy = (CONVERT_REALV(qy) + 0.5f) * 2.0f - oy,
           dz = (CONVERT_REALV(qz) + 0.5f) * 2.0f - oz;
     REALV dl = sqrt(dx * dx + dy * dy + dz * dz);
@@ -449,3 +450,5 @@ __kernel void SIDES_KERNEL(__constant int4* ldims, __global const float* sites, 
 #undef FAR_ROW4
 #undef FAR_LANES
 #undef FAR_SUM
+#undef FAR_CORNERS
+#undef FAR_CORNER

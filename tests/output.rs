@@ -118,14 +118,7 @@ fn exr_layout_with_generic_reader() {
     let grid = test_grid();
     let (_guard, dir) = tmp_dir("generic");
     write_grid(&grid, &dir).unwrap();
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .all_layers()
-        .all_attributes()
-        .from_file(dir.join("grid.exr"))
-        .unwrap();
+    let image = read_generic(&dir.join("grid.exr"));
     assert_eq!(image.layer_data.len(), 1, "one part");
     let layer = &image.layer_data[0];
     assert_eq!(layer.size, Vec2(3, 20));
@@ -403,18 +396,25 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-/// Rewrites the EXR at `path` with the exr crate's generic writer after `edit` changed its
-/// channels (a file another tool might have written).
-fn edit_exr(path: &std::path::Path, edit: impl FnOnce(&mut Vec<exr::prelude::AnyChannel<exr::prelude::FlatSamples>>)) {
+/// The EXR at `path` read with the exr crate's generic reader (every channel, layer and
+/// attribute), independently of `read_grid_exr`.
+fn read_generic(path: &std::path::Path) -> exr::prelude::FlatImage {
     use exr::prelude::*;
-    let mut image = read()
+    read()
         .no_deep_data()
         .largest_resolution_level()
         .all_channels()
         .all_layers()
         .all_attributes()
         .from_file(path)
-        .unwrap();
+        .unwrap()
+}
+
+/// Rewrites the EXR at `path` with the exr crate's generic writer after `edit` changed its
+/// channels (a file another tool might have written).
+fn edit_exr(path: &std::path::Path, edit: impl FnOnce(&mut Vec<exr::prelude::AnyChannel<exr::prelude::FlatSamples>>)) {
+    use exr::prelude::*;
+    let mut image = read_generic(path);
     let list = &mut image.layer_data[0].channel_data.list;
     let mut v: Vec<_> = list.drain(..).collect();
     edit(&mut v);
@@ -480,14 +480,7 @@ fn the_side_channels_hold_the_planes_and_both_sides_per_cell() {
     let grid = sided_grid(2, 5);
     let (_guard, dir) = tmp_dir("side-channels");
     write_grid(&grid, &dir).unwrap();
-    let image = read()
-        .no_deep_data()
-        .largest_resolution_level()
-        .all_channels()
-        .all_layers()
-        .all_attributes()
-        .from_file(dir.join("grid.exr"))
-        .unwrap();
+    let image = read_generic(&dir.join("grid.exr"));
     let layer = &image.layer_data[0];
     let names: Vec<String> = layer.channel_data.list.iter().map(|c| c.name.to_string()).collect();
     let mut want: Vec<String> = output::SIDE_CHANNELS.iter().map(|s| s.to_string()).collect();

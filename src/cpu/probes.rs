@@ -129,6 +129,72 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
     }
 }
 
+/// The transmittances (into `seen`, 8) of the straight paths from `o` (level-0 cells) to the
+/// coarser probes `probes` of dims `cd`, `cs` level-0 cells apart, whose trilinear weight
+/// is non-zero (the others 0), through the grid's own records `level0` (no light): whether
+/// a probe sees each coarser one. Returns the cells visited.
+fn paths_to(
+    words: &[u32],
+    level0: &Level,
+    o: [f32; 3],
+    (probes, weights): (&[u32; 8], &[f32; 8]),
+    (cd, cs): ([i32; 3], f32),
+    seen: &mut [f32],
+) -> u64 {
+    let mut visits = 0;
+    for k in 0..8 {
+        seen[k] = 0.0;
+        if weights[k] != 0.0 {
+            let pi = probes[k] as i32;
+            let q = [pi % cd[0], (pi / cd[0]) % cd[1], pi / (cd[0] * cd[1])];
+            let dv: [f32; 3] = std::array::from_fn(|a| (q[a] as f32 + 0.5) * cs - o[a]);
+            let len = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
+            let sg = segment(words, level0, 1.0, o, dv.map(|x| x / len), 0.0, 0.0, len);
+            visits += sg.visits;
+            seen[k] = sg.t;
+        }
+    }
+    visits
+}
+
+/// The coarser level's far field along direction `d` (of `nd`) per channel:
+/// Σ w·seen·(v·F) / max(Σ w·seen·v, floor) over the coarser probes (`fin`'s slots hold v·F
+/// and v, each averaged over the slot's 4 directions).
+fn far_field(fin: &[f32], nd: usize, d: usize, (probes, weights): (&[u32; 8], &[f32; 8]), seen: &[f32]) -> [f32; 3] {
+    let (mut e, mut wsum) = ([0f32; 3], 0f32);
+    for k in 0..8 {
+        if weights[k] != 0.0 {
+            let slot = &fin[(probes[k] as usize * nd + d) * 4..][..4];
+            let wp = weights[k] * seen[k];
+            wsum += wp * slot[3];
+            for ch in 0..3 {
+                e[ch] += wp * slot[ch];
+            }
+        }
+    }
+    let norm = wsum.max(PROBE_VISIBILITY_FLOOR);
+    e.map(|x| x / norm)
+}
+
+/// Adds one level-0 ray's radiance `f` (per channel), projected with its direction's
+/// weights `dd`, to a probe's SH `v` (12 floats, with `band2` 27: band 2's 15 after them).
+fn project(v: &mut [f32], f: [f32; 3], dd: &[f32], band2: bool) {
+    for k in 0..4 {
+        let w = dd[4 + k];
+        v[k] += f[0] * w;
+        v[4 + k] += f[1] * w;
+        v[8 + k] += f[2] * w;
+    }
+    if band2 {
+        for k in 0..5 {
+            let w = dd[8 + k];
+            v[12 + k] += f[0] * w;
+            v[17 + k] += f[1] * w;
+            v[22 + k] += f[2] * w;
+        }
+    }
+}
+
 /// Mirrors one launch of `gather_probes`: the probes of level `l` ([`PROBE_LEVELS`]), the
 /// rays `sched` names along `dirs`, merged with the coarser level's far field `fin` (none
 /// at the top); above level 0 each ray's light weighted by the probe's own visibility
@@ -182,18 +248,7 @@ fn probe_level(
                 let (probes, weights) = super::gather::far_probes(c, levels[l + 1].dims, [0; 3]);
                 if refresh {
                     let (cd, cs) = (levels[l + 1].dims, (2u32 << l) as f32);
-                    for k in 0..8 {
-                        seen[k] = 0.0;
-                        if weights[k] != 0.0 {
-                            let pi = probes[k] as i32;
-                            let q = [pi % cd[0], (pi / cd[0]) % cd[1], pi / (cd[0] * cd[1])];
-                            let dv: [f32; 3] = std::array::from_fn(|a| (q[a] as f32 + 0.5) * cs - o[a]);
-                            let len = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
-                            let sg = segment(words, &levels[0], 1.0, o, dv.map(|x| x / len), 0.0, 0.0, len);
-                            visits += sg.visits;
-                            seen[k] = sg.t;
-                        }
-                    }
+                    visits += paths_to(words, &levels[0], o, (&probes, &weights), (cd, cs), seen);
                 }
                 (probes, weights)
             });
@@ -211,40 +266,14 @@ fn probe_level(
                 let mut f = s.light;
                 if let (Some(fin), Some((probes, weights))) = (fin, &near) {
                     if s.t != 0.0 {
-                        // Σ w·seen·(v·F) / max(Σ w·seen·v, floor) over the coarser probes (the
-                        // slots hold v·F and v, each averaged over the slot's 4 directions).
-                        let (mut e, mut wsum) = ([0f32; 3], 0f32);
-                        for k in 0..8 {
-                            if weights[k] != 0.0 {
-                                let slot = &fin[(probes[k] as usize * nd + d) * 4..][..4];
-                                let wp = weights[k] * seen[k];
-                                wsum += wp * slot[3];
-                                for ch in 0..3 {
-                                    e[ch] += wp * slot[ch];
-                                }
-                            }
-                        }
-                        let norm = wsum.max(PROBE_VISIBILITY_FLOOR);
+                        let e = far_field(fin, nd, d, (probes, weights), seen);
                         for ch in 0..3 {
-                            f[ch] += s.t * (e[ch] / norm);
+                            f[ch] += s.t * e[ch];
                         }
                     }
                 }
                 if l == 0 {
-                    for k in 0..4 {
-                        let w = dd[4 + k];
-                        v[k] += f[0] * w;
-                        v[4 + k] += f[1] * w;
-                        v[8 + k] += f[2] * w;
-                    }
-                    if band2 {
-                        for k in 0..5 {
-                            let w = dd[8 + k];
-                            v[12 + k] += f[0] * w;
-                            v[17 + k] += f[1] * w;
-                            v[22 + k] += f[2] * w;
-                        }
-                    }
+                    project(v, f, dd, band2);
                 } else {
                     // This probe's visibility along the ray: its transmittance up to `lo`.
                     let vis = segment(words, &levels[rl], rsize, o, u, 0.0, 0.0, lo);
@@ -308,20 +337,8 @@ fn side_probes(
             let mut visits = 0;
             let (probes, weights) = super::gather::far_probes_at(o, cd);
             let refresh = sched.pstride != 0 && (slot as u32 / 16) % sched.pstride == sched.pphase;
-            for k in 0..8 {
-                if !refresh {
-                    continue;
-                }
-                seen[k] = 0.0;
-                if weights[k] != 0.0 {
-                    let pi = probes[k] as i32;
-                    let q = [pi % cd[0], (pi / cd[0]) % cd[1], pi / (cd[0] * cd[1])];
-                    let dv: [f32; 3] = std::array::from_fn(|a| (q[a] as f32 + 0.5) * 2.0 - o[a]);
-                    let len = (dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]).sqrt();
-                    let sg = segment(words, &levels[0], 1.0, o, dv.map(|x| x / len), 0.0, 0.0, len);
-                    visits += sg.visits;
-                    seen[k] = sg.t;
-                }
+            if refresh {
+                visits += paths_to(words, &levels[0], o, (&probes, &weights), (cd, 2.0), seen);
             }
             v.fill(0.0);
             let groups = (sched.phase as usize..nd).step_by(sched.stride.max(1) as usize);
@@ -331,36 +348,12 @@ fn side_probes(
                 visits += s.visits;
                 let mut f = s.light;
                 if s.t != 0.0 {
-                    let (mut e, mut wsum) = ([0f32; 3], 0f32);
-                    for k in 0..8 {
-                        if weights[k] != 0.0 {
-                            let slot = &fin[(probes[k] as usize * nd + d) * 4..][..4];
-                            let wp = weights[k] * seen[k];
-                            wsum += wp * slot[3];
-                            for ch in 0..3 {
-                                e[ch] += wp * slot[ch];
-                            }
-                        }
-                    }
-                    let norm = wsum.max(PROBE_VISIBILITY_FLOOR);
+                    let e = far_field(fin, nd, d, (&probes, &weights), seen);
                     for ch in 0..3 {
-                        f[ch] += s.t * (e[ch] / norm);
+                        f[ch] += s.t * e[ch];
                     }
                 }
-                for k in 0..4 {
-                    let w = dd[4 + k];
-                    v[k] += f[0] * w;
-                    v[4 + k] += f[1] * w;
-                    v[8 + k] += f[2] * w;
-                }
-                if band2 {
-                    for k in 0..5 {
-                        let w = dd[8 + k];
-                        v[12 + k] += f[0] * w;
-                        v[17 + k] += f[1] * w;
-                        v[22 + k] += f[2] * w;
-                    }
-                }
+                project(v, f, dd, band2);
             }
             visits
         })
