@@ -49,9 +49,11 @@ struct CascadeBuffers {
     /// triangles; the bounces' surfels read the copy).
     scene_occ: Buffer<f32>,
     scene_occ_for: Option<(GridSpec, Vec<f32>)>,
-    /// The two-sided cells of the grid ([`TransportParams::sides`]; planes only), computed
-    /// with `scene_occ_for`.
+    /// The two-sided cells of the grid ([`TransportParams::sides`]; planes only) and their
+    /// sites in the lanes' frame ([`crate::gather::side_sites`]), computed with
+    /// `scene_occ_for`.
     sides: crate::Sides,
+    sites: Vec<f32>,
     /// The gather's band-2 output (15 per row, [`crate::gather::side_rows`]) when the frame
     /// has 3 bands.
     band2: Option<Buffer<f32>>,
@@ -364,6 +366,7 @@ impl ClPipeline {
                         scene_occ: cl.buffer(spec.cell_count() * crate::sh::OCC_FLOATS)?,
                         scene_occ_for: None,
                         sides: crate::Sides::default(),
+                        sites: Vec::new(),
                         band2: if bands == 3 { Some(cl.buffer(rows * 15)?) } else { None },
                         bounce: None,
                     })
@@ -424,6 +427,8 @@ impl ClPipeline {
                     let occ = crate::voxel::occluders(tris, spec);
                     self.cl.upload(&c.scene_occ, &occ)?;
                     c.sides = p.sides(specs.len(), spec, &occ);
+                    let axis = crate::gather::row_axis(spec.dims.map(|d| d as i32));
+                    c.sites = crate::gather::side_sites(spec, &c.sides, axis);
                     c.scene_occ_for = Some((*spec, occ));
                 }
             }
@@ -473,15 +478,13 @@ impl ClPipeline {
                     Some(GatherRecords { key, bufs: ClGather::buffers(&self.cl, specs, g)?, feedback: None });
             }
             // Every gather of the frame computes the two-sided cells' sites after its cells.
-            let sites = match (specs, b.cascades.as_slice()) {
-                ([spec], [c]) => {
-                    crate::gather::side_sites(spec, &c.sides, crate::gather::row_axis(spec.dims.map(|d| d as i32)))
-                }
-                _ => Vec::new(),
+            let sites = match b.cascades.as_slice() {
+                [c] => &c.sites[..],
+                _ => &[],
             };
             for r in [&mut b.gather_rec, &mut b.bounce_rec, &mut b.feedback_rec].into_iter().flatten() {
                 if r.key.0 == specs {
-                    r.bufs.set_sites(&self.cl, &sites)?;
+                    r.bufs.set_sites(&self.cl, sites)?;
                 }
             }
         }
@@ -989,6 +992,7 @@ impl ClPipeline {
             scene_occ: cl.buffer(1)?,
             scene_occ_for: None,
             sides: crate::Sides::default(),
+            sites: Vec::new(),
             band2: None,
             bounce: None,
         };

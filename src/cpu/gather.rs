@@ -747,11 +747,9 @@ fn marches(
         let k0 = crate::gather::probe_table_level(g.directions);
         let tables: Vec<Vec<f32>> =
             (0..crate::config::PROBE_LEVELS).map(|l| crate::gather::probe_directions(k0 + l)).collect();
-        // The two-sided cells' sites ([`crate::gather::side_planes`]) where occluders count.
-        let sides = match inputs[0].2 {
-            Some(so) if g.occlusion => crate::gather::side_planes(spec, so),
-            _ => crate::Sides::default(),
-        };
+        // The two-sided cells' sites, as the kernels' frame sets them.
+        let tp = crate::frame::TransportParams::Gather(*g);
+        let sides = inputs[0].2.map_or_else(crate::Sides::default, |so| tp.sides(1, spec, so));
         let axis = crate::gather::row_axis(spec.dims.map(|d| d as i32));
         let sites = crate::gather::side_sites(spec, &sides, axis);
         let (out, out2, visits) =
