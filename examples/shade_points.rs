@@ -1,8 +1,9 @@
 //! Computes a grid and shades a few surface points from it: the irradiance `E` (W/m²) a
 //! surface with normal `n` receives at `p`, and the outgoing one-bounce radiance
 //! `albedo/π · E` (W/m²/sr) a Lambertian surface of that albedo sends to a camera — what
-//! `lpv render` does per pixel, with the lookup pushed along the normal by the default
-//! transport's offset (0.75 cell for the gather).
+//! `lpv render` does per pixel, with the lookup pushed along the normal by
+//! `Config::surface_offset_cells` (0.875 cell for the default's two-sided grid) and the
+//! default read (the radiance clamped per direction, `lpv::Read::ClampedRadiance`).
 //!
 //! `cargo run --release --example shade_points [SCENE.json]` (default the Cornell box).
 

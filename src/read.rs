@@ -6,8 +6,15 @@
 //! does a lot (a cell beside a lit wall sees light from one side only). How a read turns
 //! the coefficients into a non-negative `E` is a [`Read`]:
 //!
+//! - [`Read::ClampedRadiance`] (the default): the radiance the coefficients give clamped
+//!   at zero in every direction, `E = ∫ max(0, L(ω)) ⟨−n, ω⟩₊ dω`, by a fixed quadrature
+//!   ([`READ_DIRECTIONS`] directions). Radiance is never negative, but a truncated series
+//!   rings: beside a bright surface (light travelling away from it) the series goes
+//!   negative in the directions the surface faces, and its irradiance there, the dot
+//!   product, drops below zero although the other directions bring light. Clamping the
+//!   radiance keeps that light; clamping the irradiance loses it (decision 0031);
 //! - [`Read::Linear`]: `E0 + d·n` as is (can be negative; for comparison);
-//! - [`Read::Clamped`]: `max(0, E0 + d·n)`;
+//! - [`Read::Clamped`]: `max(0, E0 + d·n)` (the default before 0031);
 //! - [`Read::Hazel`]: the non-linear L1 reconstruction of Geomerics/Enlighten (G. Hazel):
 //!   `E = E0·(a + (1−a)(p+1)·q^p)`, `q = (1 + n·d̂)/2`, with `p = 1 + 2r`,
 //!   `a = (1−r)/(1+r)`. For every `r ∈ [0, 1]` it is non-negative and its mean over the
@@ -25,12 +32,16 @@ use glam::Vec3;
 pub enum Read {
     /// `E0 + d·n`, unclamped (negative where the 2-band function is).
     Linear,
-    /// `max(0, E0 + d·n)`: the default, the most accurate of the three (decision 0015).
-    #[default]
+    /// `max(0, E0 + d·n)`: the irradiance of the series, clamped (decision 0015's choice
+    /// among these three).
     Clamped,
     /// The non-linear L1 reconstruction (module docs): non-negative, band 0 exact, band 1
     /// exact while `|d|/E0 ≤ 9/5`.
     Hazel,
+    /// The series' radiance clamped at zero in every direction and integrated against the
+    /// cosine ([`clamped_radiance`]): the default, the most accurate (decision 0031).
+    #[default]
+    ClampedRadiance,
 }
 
 impl Read {
@@ -40,6 +51,7 @@ impl Read {
             Read::Linear => "linear",
             Read::Clamped => "clamped",
             Read::Hazel => "hazel",
+            Read::ClampedRadiance => "clamped-radiance",
         }
     }
 }
@@ -66,11 +78,69 @@ pub fn hazel_r(rho: f64) -> f64 {
     ((-b + (b * b - 4.0 * a * c).sqrt()) / (2.0 * a)).clamp(0.0, 1.0)
 }
 
+/// Directions of [`Read::ClampedRadiance`]'s quadrature: points of a Fibonacci sphere, the
+/// same for every normal (no frame to turn, so the read is continuous in the normal).
+/// About half lie in a normal's hemisphere; 128 give the five accuracy scenes' images within
+/// 0.002 relative L2 of 256 or 400 (decision 0031).
+pub const READ_DIRECTIONS: usize = 128;
+
+/// The quadrature of [`Read::ClampedRadiance`], [`READ_DIRECTIONS`] entries (for a renderer
+/// that reads the grid on its own): the unit direction light travels along (3 floats), its
+/// 2-band basis values ([`crate::sh::basis`], 4) and band 2's ([`crate::sh::basis_band2`],
+/// 5); each stands for `4π/`[`READ_DIRECTIONS`] sr.
+pub fn read_table() -> &'static [[f32; 12]] {
+    static TABLE: std::sync::OnceLock<Vec<[f32; 12]>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        (0..READ_DIRECTIONS)
+            .map(|i| {
+                let z = 1.0 - (2.0 * i as f64 + 1.0) / READ_DIRECTIONS as f64;
+                let r = (1.0 - z * z).sqrt();
+                let phi = golden * i as f64;
+                let w = [r * phi.cos(), r * phi.sin(), z];
+                let y = crate::sh::basis(Vec3::new(w[0] as f32, w[1] as f32, w[2] as f32));
+                let y2 = crate::sh::basis_band2(w);
+                let mut e = [0f32; 12];
+                e[..3].copy_from_slice(&w.map(|v| v as f32));
+                e[3..7].copy_from_slice(&y);
+                e[7..].copy_from_slice(&y2.map(|v| v as f32));
+                e
+            })
+            .collect()
+    })
+}
+
+/// [`Read::ClampedRadiance`] of radiance SH `l` (per channel bands 0–1) and, for a 3-band
+/// grid, band 2 `l2` weighted by `w2`, towards unit normal `n`:
+/// `(4π/M)·Σ max(0, L(ω)) ⟨−n, ω⟩₊` over the `M` = [`READ_DIRECTIONS`] directions `ω` of
+/// [`read_table`] (W/m² per channel; never negative).
+pub fn clamped_radiance(l: &[[f32; 4]; 3], l2: Option<(&[[f32; 5]; 3], f32)>, n: Vec3) -> [f32; 3] {
+    let mut e = [0f32; 3];
+    for t in read_table() {
+        let cosv = -(t[0] * n.x + t[1] * n.y + t[2] * n.z);
+        if cosv <= 0.0 {
+            continue;
+        }
+        for (ch, ec) in e.iter_mut().enumerate() {
+            let mut v = l[ch][0] * t[3] + l[ch][1] * t[4] + l[ch][2] * t[5] + l[ch][3] * t[6];
+            if let Some((b, w2)) = l2 {
+                v += w2 * (b[ch][0] * t[7] + b[ch][1] * t[8] + b[ch][2] * t[9] + b[ch][3] * t[10] + b[ch][4] * t[11]);
+            }
+            if v > 0.0 {
+                *ec += v * cosv;
+            }
+        }
+    }
+    let dw = 4.0 * std::f32::consts::PI / READ_DIRECTIONS as f32;
+    e.map(|v| v * dw)
+}
+
 /// Irradiance (W/m²) towards unit normal `n` of one channel's radiance coefficients `c`,
 /// read as `read` says.
 pub fn irradiance(c: &[f32; 4], n: Vec3, read: Read) -> f32 {
     let (e0, d) = linear_irradiance(c);
     match read {
+        Read::ClampedRadiance => clamped_radiance(&[*c, [0.0; 4], [0.0; 4]], None, n)[0],
         Read::Linear => e0 + d.dot(n),
         Read::Clamped => (e0 + d.dot(n)).max(0.0),
         Read::Hazel => {
@@ -107,6 +177,9 @@ pub fn irradiance_3(c: &[f32; 4], b: &[f32; 5], n: Vec3, read: Read, w: f32) -> 
         Read::Linear => irradiance(c, n, Read::Linear) + e2,
         Read::Clamped => (irradiance(c, n, Read::Linear) + e2).max(0.0),
         Read::Hazel => (irradiance(c, n, Read::Hazel) + e2).max(0.0),
+        Read::ClampedRadiance => {
+            clamped_radiance(&[*c, [0.0; 4], [0.0; 4]], Some((&[*b, [0.0; 5], [0.0; 5]], w)), n)[0]
+        }
     }
 }
 
@@ -140,6 +213,77 @@ mod tests {
             let got = irradiance_3(&c, &b, n, Read::Linear, 1.0) as f64;
             assert!((got - exact).abs() <= 2e-3 * exact, "n {n}: 3-band read {got} vs {exact}");
             assert_eq!(irradiance_3(&c, &b, n, Read::Clamped, 0.0), irradiance(&c, n, Read::Clamped));
+        }
+    }
+
+    /// The 3-band projection (bands 0–1, band 2) of radiance `l` (a function of the
+    /// direction light travels), by quadrature on `pts`.
+    fn project(pts: &[Vec3], l: impl Fn(Vec3) -> f64) -> ([f32; 4], [f32; 5]) {
+        let w4 = 4.0 * std::f64::consts::PI / pts.len() as f64;
+        let (mut c, mut b) = ([0f64; 4], [0f64; 5]);
+        for &w in pts {
+            let (y1, y2) = (crate::sh::basis(w), crate::sh::basis_band2([w.x as f64, w.y as f64, w.z as f64]));
+            for k in 0..4 {
+                c[k] += w4 * l(w) * y1[k] as f64;
+            }
+            for k in 0..5 {
+                b[k] += w4 * l(w) * y2[k];
+            }
+        }
+        (c.map(|v| v as f32), b.map(|v| v as f32))
+    }
+
+    fn read_one(c: [f32; 4], b: Option<[f32; 5]>, n: Vec3) -> f32 {
+        let l2 = b.map(|b| [b, [0.0; 5], [0.0; 5]]);
+        clamped_radiance(&[c, [0.0; 4], [0.0; 4]], l2.as_ref().map(|b| (b, 1.0)), n)[0]
+    }
+
+    #[test]
+    fn clamped_radiance_is_the_linear_read_where_the_series_is_positive() {
+        // L(ω) = 1 + 0.6 ω·a (+ 0.3 (ω·a')² for 3 bands): positive everywhere, so the
+        // clamp never acts and the read is the quadrature of the exact irradiance.
+        let pts = sphere(20000);
+        let (a, a2) = (Vec3::new(0.3, -0.5, 0.8).normalize(), Vec3::new(-0.7, 0.2, 0.4).normalize());
+        let (c, _) = project(&pts, |w| 1.0 + 0.6 * w.dot(a) as f64);
+        let (c3, b3) = project(&pts, |w| 1.0 + 0.6 * w.dot(a) as f64 + 0.3 * (w.dot(a2) as f64).powi(2));
+        let mut worst = 0f32;
+        for n in sphere(300) {
+            let exact = irradiance(&c, n, Read::Linear);
+            worst = worst.max((read_one(c, None, n) - exact).abs() / exact);
+            let exact3 = irradiance_3(&c3, &b3, n, Read::Linear, 1.0);
+            worst = worst.max((read_one(c3, Some(b3), n) - exact3).abs() / exact3);
+            assert_eq!(irradiance(&c, n, Read::ClampedRadiance), read_one(c, None, n));
+        }
+        // The quadrature's error, READ_DIRECTIONS points cut by the hemisphere: measured
+        // 0.8 % at most over these normals.
+        assert!(worst < 0.015, "quadrature error {worst}");
+    }
+
+    #[test]
+    fn clamped_radiance_keeps_the_light_that_a_bright_surface_rings_away() {
+        // Beside a bright Lambertian surface (its light travels along +n, radiance
+        // k·⟨n, ω⟩₊) under a dim uniform sky (radiance 1), a surface facing n receives the
+        // sky alone: E = π. The truncated series rings negative towards −n, the more so the
+        // brighter the surface and the fewer the bands: its irradiance, clamped, loses the
+        // sky; its radiance, clamped, keeps much of it, and never more than the truth.
+        let pts = sphere(20000);
+        let n = Vec3::new(0.2, 0.9, -0.3).normalize();
+        let exact = std::f32::consts::PI;
+        let read = |k: f64, w: f32| {
+            let (c, b) = project(&pts, |v| 1.0 + k * (v.dot(n) as f64).max(0.0));
+            (irradiance_3(&c, &b, n, Read::Clamped, w), irradiance_3(&c, &b, n, Read::ClampedRadiance, w))
+        };
+        // 2 bands (w 0), k = 10: measured 0.52 against 1.78.
+        let (clamped, kept) = read(10.0, 0.0);
+        assert!(clamped < 0.2 * exact && kept > 0.5 * exact, "2 bands: {clamped} / {kept} against {exact}");
+        // 3 bands read with the product's band-2 weight, k = 30: measured 0.81 against 1.19.
+        let (clamped, kept) = read(30.0, BAND2_READ_WEIGHT);
+        assert!(kept > 1.4 * clamped, "3 bands: {clamped} / {kept}");
+        for k in [2.0, 5.0, 10.0, 30.0] {
+            for w in [0.0, BAND2_READ_WEIGHT, 1.0] {
+                let (_, kept) = read(k, w);
+                assert!(kept <= 1.0 * exact, "k {k}, w {w}: {kept} over {exact}");
+            }
         }
     }
 
@@ -214,7 +358,7 @@ mod tests {
         for (e0, rho) in [(1.0, 0.5), (1.0, 2.5), (1.0, 100.0), (-1.0, 0.5), (0.0, 0.0)] {
             let c = coeffs(e0, rho, Vec3::new(0.3, -1.0, 0.2));
             for &n in &nodes {
-                for read in [Read::Clamped, Read::Hazel] {
+                for read in [Read::Clamped, Read::Hazel, Read::ClampedRadiance] {
                     let e = irradiance(&c, n, read);
                     assert!(e >= 0.0 && e.is_finite(), "{read:?} gives {e} at e0 {e0}, rho {rho}, n {n}");
                 }

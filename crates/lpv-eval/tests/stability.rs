@@ -351,7 +351,11 @@ fn flicker_of_a_slowly_moving_light() {
     // texel-snapped 0.707 / 3.58, directional 3.923 / 5.12, directional snapped 2.138 /
     // 11.6, rotating 4.618 / 2.191. The full `lpv stability` (32 cells, 100 frames):
     // docs/STABILITY.md. The directional propagation at 32 cells gave 8.04 / 8.43 / 1.23 /
-    // 5.97 / 2.39 / 16.6 for the first six and the rotating spot.
+    // 5.97 / 2.39 / 16.6 for the first six and the rotating spot. The clamped-radiance read
+    // (decision 0031) lowered every ratio here: spot 0.887 / 0.704 → 0.853 / 0.658,
+    // directional 1.198 / 1.793 → 0.964 / 1.552, its texel-snapped 1.222 → 0.984, without
+    // the blend 3.665 / 4.94 → 3.006 / 4.11, rotating spot 1.152 → 1.106, point light
+    // 1.144 → 1.069 (the bounds' lower ends moved with them).
     let fitted = r("flicker_ratio").ratio();
     assert!(
         (0.7..=1.4).contains(&fitted) && mcr("flicker_ratio") <= 2.0,
@@ -378,17 +382,17 @@ fn flicker_of_a_slowly_moving_light() {
     );
     let dir = r("flicker_ratio_directional").ratio();
     assert!(
-        (1.0..=1.8).contains(&dir) && (1.5..=3.0).contains(&mcr("flicker_ratio_directional")),
+        (0.8..=1.8).contains(&dir) && (1.3..=3.0).contains(&mcr("flicker_ratio_directional")),
         "directional: {dir} (max-change ratio {})",
         mcr("flicker_ratio_directional")
     );
     let dir_off = r("flicker_ratio_directional_rsm_blend_off").ratio();
     assert!(
-        (3.0..=5.0).contains(&dir_off) && (4.0..=8.0).contains(&mcr("flicker_ratio_directional_rsm_blend_off")),
+        (2.5..=5.0).contains(&dir_off) && (3.5..=8.0).contains(&mcr("flicker_ratio_directional_rsm_blend_off")),
         "directional without the blend: {dir_off}"
     );
     let dir_q = r("flicker_ratio_directional_rsm_texel_snapped").ratio();
-    assert!(dir_q > 1.0 && dir_q < dir_off, "directional quantised: {dir_q} vs {dir_off} unblended");
+    assert!(dir_q > dir && dir_q < dir_off, "directional quantised: {dir_q} vs {dir} blended, {dir_off} unblended");
     assert!(
         mcr("flicker_ratio_directional_rsm_texel_snapped") > mcr("flicker_ratio_directional"),
         "the quantised light pops"

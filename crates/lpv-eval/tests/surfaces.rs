@@ -33,7 +33,8 @@ fn grid(scene: &Scene, bands: u32) -> ShGrid {
     Lpv::new(c).unwrap().compute(scene).unwrap()
 }
 
-/// The grid's irradiance at `s` as every renderer reads it (1 cell along the normal).
+/// The grid's irradiance at `s` as every renderer reads it (the default read, 1 cell along
+/// the normal).
 fn read(g: &ShGrid, s: &SurfacePoint) -> f64 {
     mean(g.irradiance_at_surface(s.p, s.n, 1.0, Read::default()))
 }
@@ -92,8 +93,10 @@ fn an_oblique_thin_box_lit_from_the_front_reads_without_stripes_and_dark_behind(
         );
         (m(&f) / m(&tf), stripes(&f), m(&b) / m(&tb))
     };
-    // Measured (2026-12-24): the default (3 bands) front 0.75 of the truth, stripes 0.028,
-    // back 0.95; 2 bands: front 0.58, stripes 0.106 (a period of the lattice), back 1.07.
+    // Measured (2026-12-24, the clamped-radiance read of decision 0031): the default (3
+    // bands) front 0.90 of the truth, stripes 0.020, back 1.07; 2 bands: front 0.67,
+    // stripes 0.065 (a period of the lattice), back 1.09. With the irradiance clamp before
+    // it: 0.75 / 0.028 / 0.95 and 0.58 / 0.106 / 1.07.
     let (front3, stripes3, back3) = measure(0);
     let (front2, stripes2, _) = measure(2);
     assert!(stripes3 <= 0.05, "the default's front face is striped: {stripes3}");
@@ -122,17 +125,27 @@ fn a_point_light_under_the_ceiling_leaves_no_dark_blob() {
     let pts: Vec<SurfacePoint> = [0.05, 0.15, 0.3, 0.5].iter().flat_map(|&r| ring(r, 12)).collect();
     let truth: Vec<f64> =
         pts.iter().enumerate().map(|(i, s)| mean(t.indirect_irradiance(s, SPP, 3, i as u64).0)).collect();
-    let ratios = |bands| -> Vec<f64> {
+    let ratios = |bands, how| -> Vec<f64> {
         let g = grid(&scene, bands);
-        pts.iter().zip(&truth).map(|(s, b)| read(&g, s) / b).collect()
+        pts.iter().zip(&truth).map(|(s, b)| mean(g.irradiance_at_surface(s.p, s.n, 1.0, how)) / b).collect()
     };
     let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
-    // Measured (2026-12-24): the default (3 bands) 0.55–0.87 of the truth (lowest by the
-    // light's foot: the transport's deficit there), 2 bands 0.00–0.05 within 0.05 of the
-    // foot: the black blob, the clamped read of a cell dominated by the ceiling's own light.
-    let (three, two) = (ratios(0), ratios(2));
-    eprintln!("min ratio: default {:.3}, 2 bands {:.3}", min(&three), min(&two));
-    assert!(min(&three) >= 0.45, "a dark blob: {three:?}");
-    assert!(min(&two) < 0.1, "2 bands must show the blob this test looks for: {two:?}");
-    assert!(three.iter().all(|&r| r <= 1.2), "{three:?}");
+    // Measured (2026-12-24): the default (3 bands, the clamped-radiance read of decision
+    // 0031) 0.58–0.96 of the truth (lowest by the light's foot: the transport's deficit
+    // there); 2 bands 0.63–0.83 with it, but 0.00–0.05 within 0.05 of the foot with the
+    // irradiance clamp: the black blob, the clamped read of a cell dominated by the
+    // ceiling's own light (before 0031 the default read 0.55–0.87).
+    let (three, two, two_clamped) = (ratios(0, Read::default()), ratios(2, Read::default()), ratios(2, Read::Clamped));
+    let max = |v: &[f64]| v.iter().copied().fold(0f64, f64::max);
+    eprintln!(
+        "ratio: default {:.3}–{:.3}, 2 bands {:.3}–{:.3}, clamped {:.3}",
+        min(&three),
+        max(&three),
+        min(&two),
+        max(&two),
+        min(&two_clamped)
+    );
+    assert!(min(&three) >= 0.45 && min(&two) >= 0.45, "a dark blob: {three:?} {two:?}");
+    assert!(min(&two_clamped) < 0.1, "the irradiance clamp must show the blob this test looks for: {two_clamped:?}");
+    assert!(three.iter().chain(&two).all(|&r| r <= 1.2), "{three:?} {two:?}");
 }
