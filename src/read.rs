@@ -89,10 +89,17 @@ pub const READ_DIRECTIONS: usize = 128;
 /// 2-band basis values ([`crate::sh::basis`], 4) and band 2's ([`crate::sh::basis_band2`],
 /// 5); each stands for `4π/`[`READ_DIRECTIONS`] sr.
 pub fn read_table() -> &'static [[f32; 12]] {
-    static TABLE: std::sync::OnceLock<Vec<[f32; 12]>> = std::sync::OnceLock::new();
+    &read_quadrature().0
+}
+
+/// [`read_table`], and the same by component (`[k][i]`: component `k` of direction `i`),
+/// the layout [`clamped_radiance`] loops over.
+#[allow(clippy::type_complexity)]
+fn read_quadrature() -> &'static (Vec<[f32; 12]>, [[f32; READ_DIRECTIONS]; 12]) {
+    static TABLE: std::sync::OnceLock<(Vec<[f32; 12]>, [[f32; READ_DIRECTIONS]; 12])> = std::sync::OnceLock::new();
     TABLE.get_or_init(|| {
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-        (0..READ_DIRECTIONS)
+        let rows: Vec<[f32; 12]> = (0..READ_DIRECTIONS)
             .map(|i| {
                 let z = 1.0 - (2.0 * i as f64 + 1.0) / READ_DIRECTIONS as f64;
                 let r = (1.0 - z * z).sqrt();
@@ -106,33 +113,41 @@ pub fn read_table() -> &'static [[f32; 12]] {
                 e[7..].copy_from_slice(&y2.map(|v| v as f32));
                 e
             })
-            .collect()
+            .collect();
+        let cols = std::array::from_fn(|k| std::array::from_fn(|i| rows[i][k]));
+        (rows, cols)
     })
 }
 
+/// Directions [`clamped_radiance`] sums in parallel, each into its own partial sum (added in
+/// order at the end), so that the compiler can vectorise the loop and the sum stays the same
+/// whatever it does.
+const READ_LANES: usize = 8;
+
 /// [`Read::ClampedRadiance`] of radiance SH `l` (per channel bands 0–1) and, for a 3-band
 /// grid, band 2 `l2` weighted by `w2`, towards unit normal `n`:
-/// `(4π/M)·Σ max(0, L(ω)) ⟨−n, ω⟩₊` over the `M` = [`READ_DIRECTIONS`] directions `ω` of
-/// [`read_table`] (W/m² per channel; never negative).
+/// `(4π/M)·Σ max(0, L(ω))·max(0, −n·ω)` over the `M` = [`READ_DIRECTIONS`] directions `ω`
+/// of [`read_table`] (W/m² per channel; never negative), summed in [`READ_LANES`] partial
+/// sums.
 pub fn clamped_radiance(l: &[[f32; 4]; 3], l2: Option<(&[[f32; 5]; 3], f32)>, n: Vec3) -> [f32; 3] {
-    let mut e = [0f32; 3];
-    for t in read_table() {
-        let cosv = -(t[0] * n.x + t[1] * n.y + t[2] * n.z);
-        if cosv <= 0.0 {
-            continue;
-        }
-        for (ch, ec) in e.iter_mut().enumerate() {
-            let mut v = l[ch][0] * t[3] + l[ch][1] * t[4] + l[ch][2] * t[5] + l[ch][3] * t[6];
-            if let Some((b, w2)) = l2 {
-                v += w2 * (b[ch][0] * t[7] + b[ch][1] * t[8] + b[ch][2] * t[9] + b[ch][3] * t[10] + b[ch][4] * t[11]);
-            }
-            if v > 0.0 {
-                *ec += v * cosv;
+    let t = &read_quadrature().1;
+    // A 2-band grid: band 2 zero (each of its terms adds exactly 0).
+    let (b, w2) = l2.map_or(([[0f32; 5]; 3], 0.0), |(b, w)| (*b, w));
+    let mut acc = [[0f32; READ_LANES]; 3];
+    for c in 0..READ_DIRECTIONS / READ_LANES {
+        for j in 0..READ_LANES {
+            let i = c * READ_LANES + j;
+            let cosv = (-(t[0][i] * n.x + t[1][i] * n.y + t[2][i] * n.z)).max(0.0);
+            for ch in 0..3 {
+                let (c1, c2) = (&l[ch], &b[ch]);
+                let v1 = c1[0] * t[3][i] + c1[1] * t[4][i] + c1[2] * t[5][i] + c1[3] * t[6][i];
+                let v2 = c2[0] * t[7][i] + c2[1] * t[8][i] + c2[2] * t[9][i] + c2[3] * t[10][i] + c2[4] * t[11][i];
+                acc[ch][j] += (v1 + w2 * v2).max(0.0) * cosv;
             }
         }
     }
     let dw = 4.0 * std::f32::consts::PI / READ_DIRECTIONS as f32;
-    e.map(|v| v * dw)
+    acc.map(|a| a.iter().sum::<f32>() * dw)
 }
 
 /// Irradiance (W/m²) towards unit normal `n` of one channel's radiance coefficients `c`,
