@@ -80,8 +80,8 @@ pub fn hazel_r(rho: f64) -> f64 {
 
 /// Directions of [`Read::ClampedRadiance`]'s quadrature: points of a Fibonacci sphere, the
 /// same for every normal (no frame to turn, so the read is continuous in the normal).
-/// About half lie in a normal's hemisphere; 128 give the five accuracy scenes' images within
-/// 0.002 relative L2 of 256 or 400 (decision 0031).
+/// About half lie in a normal's hemisphere; 128 read the accuracy scenes as 256 or 400 do
+/// (decision 0031).
 pub const READ_DIRECTIONS: usize = 128;
 
 /// The quadrature of [`Read::ClampedRadiance`], [`READ_DIRECTIONS`] entries (for a renderer
