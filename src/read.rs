@@ -127,7 +127,7 @@ const READ_LANES: usize = 8;
 /// [`Read::ClampedRadiance`] of radiance SH `l` (per channel bands 0–1) and, for a 3-band
 /// grid, band 2 `l2` weighted by `w2`, towards unit normal `n`:
 /// `(4π/M)·Σ max(0, L(ω))·max(0, −n·ω)` over the `M` = [`READ_DIRECTIONS`] directions `ω`
-/// of [`read_table`] (W/m² per channel; never negative), summed in [`READ_LANES`] partial
+/// of [`read_table`] (W/m² per channel; never negative), summed in `READ_LANES` (8) partial
 /// sums.
 pub fn clamped_radiance(l: &[[f32; 4]; 3], l2: Option<(&[[f32; 5]; 3], f32)>, n: Vec3) -> [f32; 3] {
     let t = &read_quadrature().1;
