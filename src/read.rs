@@ -302,6 +302,27 @@ mod tests {
         }
     }
 
+    #[test]
+    fn clamped_radiance_is_continuous_in_the_normal() {
+        // The quadrature's directions do not turn with the normal, so the read moves
+        // smoothly as the normal does (a set turned to the normal jumps where its frame
+        // does): over a full turn of the normal in 0.25° steps, through both poles, no
+        // step changes the read of a one-sided field by more than 1 % of its largest
+        // (measured: 0.25 %).
+        let pts = sphere(20000);
+        let m = Vec3::new(0.3, 0.2, 0.9).normalize();
+        let (c, b) = project(&pts, |v| 0.2 + 3.0 * (v.dot(m) as f64).max(0.0));
+        let reads: Vec<f32> = (0..=1440)
+            .map(|i| {
+                let a = (i as f32 * 0.25).to_radians();
+                irradiance_3(&c, &b, Vec3::new(a.sin(), 0.0, a.cos()), Read::ClampedRadiance, BAND2_READ_WEIGHT)
+            })
+            .collect();
+        let top = reads.iter().copied().fold(0f32, f32::max);
+        let step = reads.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0f32, f32::max);
+        assert!(top > 0.0 && step <= 0.01 * top, "largest step {step} of {top}");
+    }
+
     /// `n` quasi-uniform unit vectors (Fibonacci sphere): equal-weight quadrature nodes.
     fn sphere(n: usize) -> Vec<Vec3> {
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
