@@ -92,19 +92,25 @@ pub fn read_table() -> &'static [[f32; 12]] {
     &read_quadrature().0
 }
 
+/// Point `i` of a Fibonacci sphere of `n` points (z evenly spaced, azimuth by the golden
+/// angle): equal-weight quadrature nodes, [`read_table`]'s directions.
+fn fibonacci_point(i: usize, n: usize) -> [f64; 3] {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let z = 1.0 - (2.0 * i as f64 + 1.0) / n as f64;
+    let r = (1.0 - z * z).sqrt();
+    let phi = golden * i as f64;
+    [r * phi.cos(), r * phi.sin(), z]
+}
+
 /// [`read_table`], and the same by component (`[k][i]`: component `k` of direction `i`),
 /// the layout [`clamped_radiance`] loops over.
 #[allow(clippy::type_complexity)]
 fn read_quadrature() -> &'static (Vec<[f32; 12]>, [[f32; READ_DIRECTIONS]; 12]) {
     static TABLE: std::sync::OnceLock<(Vec<[f32; 12]>, [[f32; READ_DIRECTIONS]; 12])> = std::sync::OnceLock::new();
     TABLE.get_or_init(|| {
-        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
         let rows: Vec<[f32; 12]> = (0..READ_DIRECTIONS)
             .map(|i| {
-                let z = 1.0 - (2.0 * i as f64 + 1.0) / READ_DIRECTIONS as f64;
-                let r = (1.0 - z * z).sqrt();
-                let phi = golden * i as f64;
-                let w = [r * phi.cos(), r * phi.sin(), z];
+                let w = fibonacci_point(i, READ_DIRECTIONS);
                 let y = crate::sh::basis(Vec3::new(w[0] as f32, w[1] as f32, w[2] as f32));
                 let y2 = crate::sh::basis_band2(w);
                 let mut e = [0f32; 12];
@@ -325,15 +331,7 @@ mod tests {
 
     /// `n` quasi-uniform unit vectors (Fibonacci sphere): equal-weight quadrature nodes.
     fn sphere(n: usize) -> Vec<Vec3> {
-        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-        (0..n)
-            .map(|i| {
-                let z = 1.0 - (2.0 * i as f64 + 1.0) / n as f64;
-                let r = (1.0 - z * z).sqrt();
-                let phi = golden * i as f64;
-                Vec3::new((r * phi.cos()) as f32, (r * phi.sin()) as f32, z as f32)
-            })
-            .collect()
+        (0..n).map(|i| Vec3::from_array(fibonacci_point(i, n).map(|v| v as f32))).collect()
     }
 
     /// Coefficients whose linear irradiance is `E0 = e0`, `d = rho·e0·dir`.
