@@ -3,7 +3,8 @@
 //! `albedo/π · E` (W/m²/sr) a Lambertian surface of that albedo sends to a camera — what
 //! `lpv render` does per pixel, with the lookup pushed along the normal by
 //! `Config::surface_offset_cells` (0.875 cell for the default's two-sided grid) and the
-//! default read (the radiance clamped per direction, `lpv::Read::ClampedRadiance`).
+//! default read (the light leaving the surface taken out, then the radiance clamped per
+//! direction, `lpv::Read::ClampedIncoming`).
 //!
 //! `cargo run --release --example shade_points [SCENE.json]` (default the Cornell box).
 

@@ -118,6 +118,8 @@ for big in conference dabrovic_sponza; do
     name=${big#dabrovic_}
     if [ -f "../shared/scenes/${big}_spot.json" ]; then
         measure_scene "$name" "../shared/scenes/${big}_spot.json" "$CONF_SPP" "${ROWS[0]}" "${ROWS[1]}" "${ROWS[2]}" "${ROWS[4]}" "${ROWS[11]}" "${ROWS[12]}"
+        # The exact grids read the same way: the floor of the default's read here too.
+        for bands in 2 3; do measure_oracle "$name" "../shared/scenes/${big}_spot.json" "$ORACLE_RAYS" "$bands"; done
     else
         echo "report: ../shared/scenes/${big}_spot.json absent: $name skipped"
     fi

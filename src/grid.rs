@@ -396,17 +396,22 @@ impl ShGrid {
         self.irradiance_with(p, n, Read::default())
     }
 
-    /// [`ShGrid::irradiance`] with the reconstruction `read` ([`Read::ClampedRadiance`], the
-    /// default, clamps the radiance per direction, [`crate::read::clamped_radiance`];
-    /// [`Read::Linear`] is the plain dot product with the cosine lobe around `−n`, which can
-    /// be negative). A 3-band grid adds its band 2, weighted by
-    /// [`crate::read::BAND2_READ_WEIGHT`] ([`crate::read::irradiance_3`] for the others).
+    /// [`ShGrid::irradiance`] with the reconstruction `read` ([`Read::ClampedIncoming`], the
+    /// default, takes out the light leaving the surface and clamps the radiance per
+    /// direction, [`crate::read::clamped_incoming`]; [`Read::Linear`] is the plain dot
+    /// product with the cosine lobe around `−n`, which can be negative). A 3-band grid adds
+    /// its band 2, weighted by [`crate::read::BAND2_READ_WEIGHT`]
+    /// ([`crate::read::irradiance_3`] for the others).
     pub fn irradiance_with(&self, p: Vec3, n: Vec3, read: Read) -> Vec3 {
         let l = self.radiance_at(p);
-        if read == Read::ClampedRadiance {
+        if matches!(read, Read::ClampedRadiance | Read::ClampedIncoming) {
             let l2 = (!self.band2.is_empty()).then(|| self.band2_at(p));
-            let w2 = crate::read::BAND2_READ_WEIGHT;
-            return Vec3::from_array(crate::read::clamped_radiance(&l, l2.as_ref().map(|b| (b, w2)), n));
+            let l2 = l2.as_ref().map(|b| (b, crate::read::BAND2_READ_WEIGHT));
+            return Vec3::from_array(if read == Read::ClampedIncoming {
+                crate::read::clamped_incoming(&l, l2, n)
+            } else {
+                crate::read::clamped_radiance(&l, l2, n)
+            });
         }
         if self.band2.is_empty() {
             return Vec3::from_array(std::array::from_fn(|ch| crate::read::irradiance(&l[ch], n, read)));

@@ -6,13 +6,23 @@
 //! does a lot (a cell beside a lit wall sees light from one side only). How a read turns
 //! the coefficients into a non-negative `E` is a [`Read`]:
 //!
-//! - [`Read::ClampedRadiance`] (the default): the radiance the coefficients give clamped
-//!   at zero in every direction, `E = ∫ max(0, L(ω)) ⟨−n, ω⟩₊ dω`, by a fixed quadrature
+//! - [`Read::ClampedIncoming`] (the default): [`Read::ClampedRadiance`] of the series less
+//!   its estimate of the light leaving the surface. Light travelling away from a surface
+//!   (`n·ω > 0`) never reaches it, yet beside a bright surface it is most of what a cell
+//!   holds, and its truncated series rings into the directions the read integrates:
+//!   positive near the horizon, negative towards `−n`, where the clamp drops it, so the
+//!   surface lights itself. The read takes out a uniform lobe over that hemisphere of the
+//!   radiance [`outgoing_radiance`] estimates, then clamps (decision 0032). A 2-band series
+//!   reads as [`Read::ClampedRadiance`]: its two bands cannot tell the light leaving from
+//!   the light arriving well enough (measured worse, 0032);
+//! - [`Read::ClampedRadiance`]: the radiance the coefficients give clamped at zero in
+//!   every direction, `E = ∫ max(0, L(ω)) ⟨−n, ω⟩₊ dω`, by a fixed quadrature
 //!   ([`READ_DIRECTIONS`] directions). Radiance is never negative, but a truncated series
 //!   rings: beside a bright surface (light travelling away from it) the series goes
 //!   negative in the directions the surface faces, and its irradiance there, the dot
 //!   product, drops below zero although the other directions bring light. Clamping the
-//!   radiance keeps that light; clamping the irradiance loses it (decision 0031);
+//!   radiance keeps that light; clamping the irradiance loses it (decision 0031; the
+//!   default before 0032);
 //! - [`Read::Linear`]: `E0 + d·n` as is (can be negative; for comparison);
 //! - [`Read::Clamped`]: `max(0, E0 + d·n)` (the default before 0031);
 //! - [`Read::Hazel`]: the non-linear L1 reconstruction of Geomerics/Enlighten (G. Hazel):
@@ -39,9 +49,13 @@ pub enum Read {
     /// exact while `|d|/E0 ≤ 9/5`.
     Hazel,
     /// The series' radiance clamped at zero in every direction and integrated against the
-    /// cosine ([`clamped_radiance`]): the default, the most accurate (decision 0031).
-    #[default]
+    /// cosine ([`clamped_radiance`]; the default before decision 0032).
     ClampedRadiance,
+    /// [`Read::ClampedRadiance`] of the series less its estimate of the light leaving the
+    /// surface ([`clamped_incoming`]): the default, the most accurate (decision 0032). A
+    /// 2-band series reads as [`Read::ClampedRadiance`].
+    #[default]
+    ClampedIncoming,
 }
 
 impl Read {
@@ -52,6 +66,7 @@ impl Read {
             Read::Clamped => "clamped",
             Read::Hazel => "hazel",
             Read::ClampedRadiance => "clamped-radiance",
+            Read::ClampedIncoming => "clamped-incoming",
         }
     }
 }
@@ -156,12 +171,53 @@ pub fn clamped_radiance(l: &[[f32; 4]; 3], l2: Option<(&[[f32; 5]; 3], f32)>, n:
     acc.map(|a| a.iter().sum::<f32>() * dw)
 }
 
+/// The weights [`outgoing_radiance`] puts on the band values at the normal (bands 0, 1, 2):
+/// the zonal function `(1 + x)(1 + 3x)`, `x = n·ω`, in bands, normalised. They give `L` for
+/// a uniform lobe of radiance `L` over the hemisphere light leaves the surface in (band
+/// values `(½, ¾, 0)·L` at `n`) and 0 for uniform light arriving from the other one
+/// (`(½, −¾, 0)·L`).
+pub const OUTGOING_WEIGHTS: [f32; 3] = [1.0, 2.0 / 3.0, 0.2];
+
+/// [`Read::ClampedIncoming`]'s estimate of the radiance leaving a surface of unit normal `n`
+/// (W/m²/sr per channel, never negative) from radiance SH `l` (per channel bands 0–1) and
+/// band 2 `l2` (unweighted): the light travelling along directions `ω` with `n·ω > 0`,
+/// which cannot reach the surface. [`OUTGOING_WEIGHTS`] on the band values at `n`.
+pub fn outgoing_radiance(l: &[[f32; 4]; 3], l2: &[[f32; 5]; 3], n: Vec3) -> [f32; 3] {
+    let y = crate::sh::basis(n);
+    let y2 = crate::sh::basis_band2([n.x as f64, n.y as f64, n.z as f64]);
+    let [g0, g1, g2] = OUTGOING_WEIGHTS;
+    std::array::from_fn(|ch| {
+        let (c, b) = (&l[ch], &l2[ch]);
+        let v1 = c[1] * y[1] + c[2] * y[2] + c[3] * y[3];
+        let v2: f32 = (0..5).map(|k| b[k] * y2[k] as f32).sum();
+        (g0 * c[0] * y[0] + g1 * v1 + g2 * v2).max(0.0)
+    })
+}
+
+/// [`Read::ClampedIncoming`] of radiance SH `l` (per channel bands 0–1) and band 2 `l2`
+/// weighted by `w2` (`None`: a 2-band grid, read as [`clamped_radiance`]) towards unit
+/// normal `n` (W/m² per channel; never negative): [`clamped_radiance`] of the series less a
+/// uniform lobe of radiance [`outgoing_radiance`] over the hemisphere `n·ω > 0`, whose
+/// projection is `2π·S0(n)` in band 0, `π·Sk(n)` in band 1 ([`crate::sh::basis`]) and 0 in
+/// band 2.
+pub fn clamped_incoming(l: &[[f32; 4]; 3], l2: Option<(&[[f32; 5]; 3], f32)>, n: Vec3) -> [f32; 3] {
+    let Some((b, w2)) = l2 else {
+        return clamped_radiance(l, None, n);
+    };
+    let out = outgoing_radiance(l, b, n);
+    let y = crate::sh::basis(n);
+    let pi = std::f32::consts::PI;
+    let lobe = [2.0 * pi * y[0], pi * y[1], pi * y[2], pi * y[3]];
+    let rest: [[f32; 4]; 3] = std::array::from_fn(|ch| std::array::from_fn(|k| l[ch][k] - out[ch] * lobe[k]));
+    clamped_radiance(&rest, Some((b, w2)), n)
+}
+
 /// Irradiance (W/m²) towards unit normal `n` of one channel's radiance coefficients `c`,
 /// read as `read` says.
 pub fn irradiance(c: &[f32; 4], n: Vec3, read: Read) -> f32 {
     let (e0, d) = linear_irradiance(c);
     match read {
-        Read::ClampedRadiance => clamped_radiance(&[*c, [0.0; 4], [0.0; 4]], None, n)[0],
+        Read::ClampedRadiance | Read::ClampedIncoming => clamped_radiance(&[*c, [0.0; 4], [0.0; 4]], None, n)[0],
         Read::Linear => e0 + d.dot(n),
         Read::Clamped => (e0 + d.dot(n)).max(0.0),
         Read::Hazel => {
@@ -200,6 +256,9 @@ pub fn irradiance_3(c: &[f32; 4], b: &[f32; 5], n: Vec3, read: Read, w: f32) -> 
         Read::Hazel => (irradiance(c, n, Read::Hazel) + e2).max(0.0),
         Read::ClampedRadiance => {
             clamped_radiance(&[*c, [0.0; 4], [0.0; 4]], Some((&[*b, [0.0; 5], [0.0; 5]], w)), n)[0]
+        }
+        Read::ClampedIncoming => {
+            clamped_incoming(&[*c, [0.0; 4], [0.0; 4]], Some((&[*b, [0.0; 5], [0.0; 5]], w)), n)[0]
         }
     }
 }
@@ -305,7 +364,43 @@ mod tests {
                 let (_, kept) = read(k, w);
                 assert!(kept <= 1.0 * exact, "k {k}, w {w}: {kept} over {exact}");
             }
+            // The incoming read takes out a uniform lobe; this one leans towards n, so part
+            // of it stays, and its band 2 (even) reads as light arriving from −n: measured
+            // 2.98, 2.82, 2.99 and 4.63 (k 2, 5, 10, 30) against the clamped radiance's
+            // 2.98, 2.75, 2.36 and 1.19 — nearer the truth each time, over it at k = 30.
+            let (c, b) = project(&pts, |v| 1.0 + k * (v.dot(n) as f64).max(0.0));
+            let incoming = irradiance_3(&c, &b, n, Read::ClampedIncoming, BAND2_READ_WEIGHT);
+            let (_, kept) = read(k, BAND2_READ_WEIGHT);
+            assert!((incoming - exact).abs() <= (kept - exact).abs(), "k {k}: {incoming} against {kept}");
         }
+    }
+
+    #[test]
+    fn clamped_incoming_does_not_let_a_lit_surface_light_itself() {
+        // A surface facing n under uniform light of radiance r arriving from the hemisphere
+        // in front of it, itself leaving radiance le (a Lambertian surface: uniform over the
+        // other hemisphere), receives E = π·r whatever le. The clamped radiance keeps the
+        // positive ringing of le near the horizon and drops the negative towards −n, so the
+        // surface lights itself; the incoming read takes le out first (its estimate is exact
+        // for this field), leaving the quadrature's error.
+        let pts = sphere(20000);
+        let n = Vec3::new(-0.4, 0.3, 0.85).normalize();
+        let exact = std::f32::consts::PI;
+        for le in [0.0, 1.0, 10.0, 100.0] {
+            let (c, b) = project(&pts, |v| if v.dot(n) < 0.0 { 1.0 } else { le });
+            let incoming = irradiance_3(&c, &b, n, Read::ClampedIncoming, BAND2_READ_WEIGHT);
+            let radiance = irradiance_3(&c, &b, n, Read::ClampedRadiance, BAND2_READ_WEIGHT);
+            assert!((incoming - exact).abs() <= 0.015 * exact, "le {le}: {incoming} against {exact}");
+            // The clamped radiance, measured: 1.00π, 1.00π, 1.22π and 7.7π (its self-light);
+            // the incoming read 0.999π–1.002π.
+            if le >= 10.0 {
+                assert!(radiance > 1.15 * exact, "le {le}: the clamped radiance {radiance}");
+            }
+        }
+        // A 2-band series is read as the clamped radiance.
+        let (c, _) = project(&pts, |v| 0.3 + (v.dot(n) as f64).max(0.0));
+        let l = [c, [0.0; 4], [0.0; 4]];
+        assert_eq!(clamped_incoming(&l, None, n), clamped_radiance(&l, None, n));
     }
 
     #[test]
@@ -318,15 +413,17 @@ mod tests {
         let pts = sphere(20000);
         let m = Vec3::new(0.3, 0.2, 0.9).normalize();
         let (c, b) = project(&pts, |v| 0.2 + 3.0 * (v.dot(m) as f64).max(0.0));
-        let reads: Vec<f32> = (0..=1440)
-            .map(|i| {
-                let a = (i as f32 * 0.25).to_radians();
-                irradiance_3(&c, &b, Vec3::new(a.sin(), 0.0, a.cos()), Read::ClampedRadiance, BAND2_READ_WEIGHT)
-            })
-            .collect();
-        let top = reads.iter().copied().fold(0f32, f32::max);
-        let step = reads.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0f32, f32::max);
-        assert!(top > 0.0 && step <= 0.01 * top, "largest step {step} of {top}");
+        for read in [Read::ClampedRadiance, Read::ClampedIncoming] {
+            let reads: Vec<f32> = (0..=1440)
+                .map(|i| {
+                    let a = (i as f32 * 0.25).to_radians();
+                    irradiance_3(&c, &b, Vec3::new(a.sin(), 0.0, a.cos()), read, BAND2_READ_WEIGHT)
+                })
+                .collect();
+            let top = reads.iter().copied().fold(0f32, f32::max);
+            let step = reads.windows(2).map(|w| (w[1] - w[0]).abs()).fold(0f32, f32::max);
+            assert!(top > 0.0 && step <= 0.01 * top, "{read:?}: largest step {step} of {top}");
+        }
     }
 
     /// `n` quasi-uniform unit vectors (Fibonacci sphere): equal-weight quadrature nodes.
@@ -392,9 +489,15 @@ mod tests {
         for (e0, rho) in [(1.0, 0.5), (1.0, 2.5), (1.0, 100.0), (-1.0, 0.5), (0.0, 0.0)] {
             let c = coeffs(e0, rho, Vec3::new(0.3, -1.0, 0.2));
             for &n in &nodes {
-                for read in [Read::Clamped, Read::Hazel, Read::ClampedRadiance] {
+                for read in [Read::Clamped, Read::Hazel, Read::ClampedRadiance, Read::ClampedIncoming] {
                     let e = irradiance(&c, n, read);
                     assert!(e >= 0.0 && e.is_finite(), "{read:?} gives {e} at e0 {e0}, rho {rho}, n {n}");
+                    // With a band 2 as strong as band 1, of either sign.
+                    for s in [-1.0, 1.0] {
+                        let b = [0.4, -0.7, 0.9, 0.2, -0.5].map(|v: f32| s * v * c[1].abs().max(c[0].abs()));
+                        let e = irradiance_3(&c, &b, n, read, BAND2_READ_WEIGHT);
+                        assert!(e >= 0.0 && e.is_finite(), "{read:?} (3 bands) gives {e} at e0 {e0}, rho {rho}, n {n}");
+                    }
                 }
             }
         }

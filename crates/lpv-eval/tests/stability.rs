@@ -355,7 +355,8 @@ fn flicker_of_a_slowly_moving_light() {
     // (decision 0031) lowered every ratio here: spot 0.887 / 0.704 → 0.853 / 0.658,
     // directional 1.198 / 1.793 → 0.964 / 1.552, its texel-snapped 1.222 → 0.984, without
     // the blend 3.665 / 4.94 → 3.006 / 4.11, rotating spot 1.152 → 1.106, point light
-    // 1.144 → 1.069 (the bounds' lower ends moved with them).
+    // 1.144 → 1.069 (the bounds' lower ends moved with them). The clamped-incoming read
+    // (decision 0032) moved the full run's ratios by 2 % or less (spot 0.908 → 0.891).
     let fitted = r("flicker_ratio").ratio();
     assert!(
         (0.7..=1.4).contains(&fitted) && mcr("flicker_ratio") <= 2.0,

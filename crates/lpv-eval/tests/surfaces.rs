@@ -93,10 +93,11 @@ fn an_oblique_thin_box_lit_from_the_front_reads_without_stripes_and_dark_behind(
         );
         (m(&f) / m(&tf), stripes(&f), m(&b) / m(&tb))
     };
-    // Measured (2026-12-24, the clamped-radiance read of decision 0031): the default (3
-    // bands) front 0.90 of the truth, stripes 0.020, back 1.07; 2 bands: front 0.67,
-    // stripes 0.065 (a period of the lattice), back 1.09. With the irradiance clamp before
-    // it: 0.75 / 0.028 / 0.95 and 0.58 / 0.106 / 1.07.
+    // Measured (2026-12-24, the clamped-incoming read of decision 0032): the default (3
+    // bands) front 0.95 of the truth, stripes 0.025, back 1.08; 2 bands (read as the
+    // clamped radiance): front 0.67, stripes 0.065 (a period of the lattice), back 1.09.
+    // With the clamped radiance (0031) the default read 0.90 / 0.020 / 1.07, with the
+    // irradiance clamp before it 0.75 / 0.028 / 0.95 and 0.58 / 0.106 / 1.07.
     let (front3, stripes3, back3) = measure(0);
     let (front2, stripes2, _) = measure(2);
     assert!(stripes3 <= 0.05, "the default's front face is striped: {stripes3}");
@@ -130,11 +131,12 @@ fn a_point_light_under_the_ceiling_leaves_no_dark_blob() {
         pts.iter().zip(&truth).map(|(s, b)| mean(g.irradiance_at_surface(s.p, s.n, 1.0, how)) / b).collect()
     };
     let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
-    // Measured (2026-12-24): the default (3 bands, the clamped-radiance read of decision
-    // 0031) 0.58–0.96 of the truth (lowest by the light's foot: the transport's deficit
-    // there); 2 bands 0.63–0.83 with it, but 0.00–0.05 within 0.05 of the foot with the
-    // irradiance clamp: the black blob, the clamped read of a cell dominated by the
-    // ceiling's own light (before 0031 the default read 0.55–0.87).
+    // Measured (2026-12-24): the default (3 bands, the clamped-incoming read of decision
+    // 0032) 0.85–0.98 of the truth; 2 bands 0.63–0.83 (the clamped radiance, 0031), but
+    // 0.00–0.05 within 0.05 of the foot with the irradiance clamp: the black blob, the
+    // clamped read of a cell dominated by the ceiling's own light. The clamped radiance
+    // read 0.58–0.96 with 3 bands (lowest by the light's foot), the default before 0031
+    // 0.55–0.87.
     let (three, two, two_clamped) = (ratios(0, Read::default()), ratios(2, Read::default()), ratios(2, Read::Clamped));
     let max = |v: &[f64]| v.iter().copied().fold(0f64, f64::max);
     eprintln!(
@@ -145,7 +147,7 @@ fn a_point_light_under_the_ceiling_leaves_no_dark_blob() {
         max(&two),
         min(&two_clamped)
     );
-    assert!(min(&three) >= 0.45 && min(&two) >= 0.45, "a dark blob: {three:?} {two:?}");
+    assert!(min(&three) >= 0.7 && min(&two) >= 0.45, "a dark blob: {three:?} {two:?}");
     assert!(min(&two_clamped) < 0.1, "the irradiance clamp must show the blob this test looks for: {two_clamped:?}");
     assert!(three.iter().chain(&two).all(|&r| r <= 1.2), "{three:?} {two:?}");
 }
