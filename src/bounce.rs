@@ -54,12 +54,13 @@ pub use crate::grid::BounceStats;
 
 /// The gather parameters of the bounces after the first in a frame gathering with `g`:
 /// at most [`BOUNCE_DIRECTIONS`] level-0 directions (the re-emitted light is smooth; the
-/// probe hierarchy's coarser levels 4× and 16× that), the rest the frame's.
+/// probe hierarchy's coarser levels 4× and 16× that), `reemitted` (its coarsest level on
+/// coarser records), the rest the frame's.
 /// Every such gather is complete (`temporal` at most 1: the animated mode's first frame
 /// gathers its bounces so, [`Feedback`]).
 pub fn gather_params(g: &crate::gather::GatherParams) -> crate::gather::GatherParams {
     let directions = if g.probes { BOUNCE_DIRECTIONS.min(g.directions) } else { g.directions };
-    crate::gather::GatherParams { directions, temporal: g.temporal.min(1), ..*g }
+    crate::gather::GatherParams { directions, temporal: g.temporal.min(1), reemitted: true, ..*g }
 }
 
 /// SH bands of the animated mode's feedback gather ([`feedback_params`]): the re-emitted
@@ -682,6 +683,23 @@ mod tests {
             assert!((w * std::f64::consts::PI - 1.0).abs() < 1e-6, "surfel {i}: spread {w}");
         }
         assert_eq!(*s.offsets.last().unwrap() as usize, s.src.len());
+    }
+
+    #[test]
+    fn only_the_bounces_after_the_first_gather_re_emitted_light() {
+        let c = crate::Config { bands: 3, bounces: crate::Bounces::All, temporal: 8, ..Default::default() };
+        let spec = GridSpec::new([32, 32, 32], Vec3::ZERO, 0.1).unwrap();
+        let g = crate::gather::GatherParams::from_config(&c, &crate::Tuning::default(), &spec).unwrap();
+        assert!(!g.reemitted, "the first bounce");
+        for (name, b) in [("bounces", gather_params(&g)), ("feedback", feedback_params(&g)), ("seed", seed_params(&g))]
+        {
+            assert!(b.reemitted, "{name}");
+        }
+        // With 3 bands the first bounce's coarsest probes read the 2×-coarser records, the
+        // re-emitted light's the 4×-coarser ones (decision 0033); 2 bands read the former.
+        let levels = crate::config::probe_record_levels;
+        assert_eq!((levels(3, false), levels(3, true)), ([0, 1, 1], [0, 1, 2]));
+        assert_eq!(levels(2, true), [0, 1, 1]);
     }
 
     #[test]

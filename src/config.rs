@@ -57,19 +57,23 @@ pub fn probe_bounds(bands: u32) -> [f32; PROBE_LEVELS as usize - 1] {
     }
 }
 /// The record level each probe level's rays read (cells `2^r` level-0 cells wide): level
-/// 0 the grid's own records, levels 1 and 2 the 2×-coarser ones (decision 0020).
+/// 0 the grid's own records, levels 1 and 2 the 2×-coarser ones (decision 0020). The
+/// first bounce's far field holds the direct light's sharp shadows: with 3 bands too
+/// (decision 0033).
 pub const PROBE_RECORD_LEVELS: [u32; PROBE_LEVELS as usize] = [0, 1, 1];
-/// [`PROBE_RECORD_LEVELS`] of 3-band grids, whose pyramid has planes
-/// ([`PYRAMID_PLANE_COS`]): level 2 reads the 4×-coarser records. With the planes that
-/// costs what [0, 1, 1] without them did, where [0, 1, 1] with them is about 11 % slower
-/// for a little more accuracy (decision 0027).
-pub const PROBE_RECORD_LEVELS_3: [u32; PROBE_LEVELS as usize] = [0, 1, 2];
+/// [`PROBE_RECORD_LEVELS`] of 3-band gathers of re-emitted light (the bounces after the
+/// first, [`crate::gather::GatherParams::reemitted`]), whose pyramid has planes
+/// ([`PYRAMID_PLANE_COS`]): level 2 reads the 4×-coarser records. The re-emitted light is
+/// smooth; [`PROBE_RECORD_LEVELS`] there lost the point and directional lights' bounces
+/// (decisions 0027, 0033).
+pub const PROBE_RECORD_LEVELS_REEMITTED: [u32; PROBE_LEVELS as usize] = [0, 1, 2];
 
-/// The probe levels' record levels for a grid of `bands` SH bands:
-/// [`PROBE_RECORD_LEVELS_3`] with 3, else [`PROBE_RECORD_LEVELS`].
-pub fn probe_record_levels(bands: u32) -> [u32; PROBE_LEVELS as usize] {
-    if bands == 3 {
-        PROBE_RECORD_LEVELS_3
+/// The probe levels' record levels of a gather of `bands` SH bands:
+/// [`PROBE_RECORD_LEVELS_REEMITTED`] with 3 where the light is `reemitted`, else
+/// [`PROBE_RECORD_LEVELS`].
+pub fn probe_record_levels(bands: u32, reemitted: bool) -> [u32; PROBE_LEVELS as usize] {
+    if bands == 3 && reemitted {
+        PROBE_RECORD_LEVELS_REEMITTED
     } else {
         PROBE_RECORD_LEVELS
     }

@@ -56,6 +56,11 @@ pub struct GatherParams {
     /// The light's bounces ([`crate::Config::bounces`]; [`crate::bounce`] gathers each
     /// after the first with these same parameters).
     pub bounces: crate::Bounces,
+    /// The gathered light is re-emitted by the surfaces (a bounce after the first,
+    /// [`crate::bounce::gather_params`]): smooth, so the probe hierarchy's coarsest level
+    /// reads coarser records ([`crate::config::probe_record_levels`]); false for the
+    /// first bounce (decision 0033).
+    pub reemitted: bool,
 }
 
 impl GatherParams {
@@ -81,6 +86,7 @@ impl GatherParams {
             probes,
             temporal: c.temporal,
             bounces: c.bounces,
+            reemitted: false,
         })
     }
 
@@ -1314,7 +1320,8 @@ impl ClGather {
             }
         }
         let ray_rows = if g.probes {
-            let top = *crate::config::probe_record_levels(g.bands).iter().max().expect("probe levels") as usize;
+            let top =
+                *crate::config::probe_record_levels(g.bands, g.reemitted).iter().max().expect("probe levels") as usize;
             let levels: Vec<_> = lv[..=top].iter().map(|l| (l.off, l.dims.map(|d| d as usize))).collect();
             let (rows, words) = RayRows::layout(&levels, axis);
             if words > i32::MAX as usize {
@@ -1379,7 +1386,7 @@ impl ClGather {
         b: &GatherBuffers,
         moff: u32,
         (out, out2): (&Buffer<f32>, Option<&Buffer<f32>>),
-        temporal: u32,
+        (temporal, reemitted): (u32, bool),
         ev: &mut StageEvents,
     ) -> Result<()> {
         use ProbeSchedule as Schedule;
@@ -1390,7 +1397,8 @@ impl ClGather {
             b.probe_dims.get(l).copied().ok_or_else(|| crate::Error::Config("gather: probe level missing".into()))
         };
         let bands = if out2.is_some() { 3 } else { 2 };
-        let (bounds, record_levels) = (crate::config::probe_bounds(bands), crate::config::probe_record_levels(bands));
+        let (bounds, record_levels) =
+            (crate::config::probe_bounds(bands), crate::config::probe_record_levels(bands, reemitted));
         let k = temporal.max(1);
         let frame = b.probe_frame.get();
         let (full, phase) = (frame == 0 || k == 1, (frame % k as u64) as u32);
@@ -1677,7 +1685,7 @@ impl ClGather {
                 return Err(crate::Error::Config("gather: the probe hierarchy computes one grid".into()));
             };
             let out2 = out2.filter(|_| g.bands == 3);
-            return self.enqueue_probes(cl, b, moff as u32, (out, out2), g.temporal, ev);
+            return self.enqueue_probes(cl, b, moff as u32, (out, out2), (g.temporal, g.reemitted), ev);
         }
         let lanes = self.lanes;
         let order: Vec<usize> = if merged { (0..n).rev().collect() } else { (0..n).collect() };

@@ -752,8 +752,15 @@ fn marches(
         let sides = inputs[0].2.map_or_else(crate::Sides::default, |so| tp.sides(1, spec, so));
         let axis = crate::gather::row_axis(spec.dims.map(|d| d as i32));
         let sites = crate::gather::side_sites(spec, &sides, axis);
-        let (out, out2, visits) =
-            super::probes::gather_probes(&layout.march(specs, 0), &words, &tables, g.temporal, g.bands, &sites, st);
+        let (out, out2, visits) = super::probes::gather_probes(
+            &layout.march(specs, 0),
+            &words,
+            &tables,
+            g.temporal,
+            (g.bands, g.reemitted),
+            &sites,
+            st,
+        );
         return Ok(vec![March { out, out2, far: Vec::new(), visits }]);
     }
     let mut res: Vec<Option<March>> = (0..n).map(|_| None).collect();

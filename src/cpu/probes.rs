@@ -204,7 +204,8 @@ fn project(v: &mut [f32], f: [f32; 3], dd: &[f32], band2: bool) {
 /// says, read elsewhere; `order`: the positions' groups ([`crate::gather::temporal_order`];
 /// `None`: in index order); `grid_bands`: the grid's SH bands (its hand-over distances,
 /// [`crate::config::probe_bounds`], and with 3 level 0's band 2 after its 12 floats per
-/// cell). Returns the cells visited.
+/// cell) and whether the light is re-emitted (with the bands, the record levels,
+/// [`crate::config::probe_record_levels`]). Returns the cells visited.
 #[allow(clippy::too_many_arguments)]
 fn probe_level(
     levels: &[Level],
@@ -215,11 +216,11 @@ fn probe_level(
     sched: Schedule,
     order: Option<&[u32]>,
     paths: &mut [f32],
-    grid_bands: u32,
+    (grid_bands, reemitted): (u32, bool),
     values: &mut [f32],
 ) -> u64 {
     let pd = levels[l].dims;
-    let rl = crate::config::probe_record_levels(grid_bands)[l] as usize;
+    let rl = crate::config::probe_record_levels(grid_bands, reemitted)[l] as usize;
     let (psize, rsize) = ((1u32 << l) as f32, (1u32 << rl) as f32);
     // The hand-over distances follow the grid's bands (level 0's own projection is `bands`).
     let bounds = crate::config::probe_bounds(grid_bands);
@@ -320,7 +321,8 @@ fn side_probes(
     grid_bands: u32,
     values: &mut [f32],
 ) -> u64 {
-    let rl = crate::config::probe_record_levels(grid_bands)[0] as usize;
+    // Level 0 reads the grid's own records whatever the light.
+    let rl = crate::config::probe_record_levels(grid_bands, false)[0] as usize;
     let rsize = (1u32 << rl) as f32;
     let hi = crate::config::probe_bounds(grid_bands)[0];
     let nd = dirs.len() / DIRECTION_FLOATS;
@@ -400,7 +402,8 @@ fn sum_parts(parts: &[f32], k: usize, n: usize) -> Vec<f32> {
 /// coarsest level first as the kernels run (`ClGather::enqueue_probes`), with level 0's
 /// probes at the two-sided cells' `sites` too ([`crate::gather::side_sites`], in the
 /// lanes' frame): the radiance SH (12 per row: the cells, then the sites), with `bands` 3
-/// its band 2 (15 per row; else empty), and the cells visited.
+/// its band 2 (15 per row; else empty), and the cells visited. `reemitted`: the gather's
+/// [`crate::gather::GatherParams::reemitted`] (with the bands, its record levels).
 ///
 /// The probes are computed in the lanes' frame ([`crate::gather::row_axis`]: the grid's
 /// axes turned so that its longest comes first), as the kernels do: the records and tables
@@ -413,14 +416,14 @@ pub fn gather_probes(
     words: &[u32],
     tables: &[Vec<f32>],
     temporal: u32,
-    bands: u32,
+    (bands, reemitted): (u32, bool),
     sites: &[f32],
     state: &mut ProbeState,
 ) -> (Vec<f32>, Vec<f32>, u64) {
     use crate::gather::{from_lanes, record_to_lanes, row_axis, table_to_lanes, to_lanes};
     let a = row_axis(levels[0].dims);
     if a == 0 {
-        return gather_probes_in_frame(levels, words, tables, temporal, bands, sites, state);
+        return gather_probes_in_frame(levels, words, tables, temporal, (bands, reemitted), sites, state);
     }
     // Every level's records in the frame, one level after the other.
     let mut lwords = Vec::with_capacity(words.len());
@@ -439,7 +442,8 @@ pub fn gather_probes(
         }
     }
     let ltables: Vec<Vec<f32>> = tables.iter().map(|t| table_to_lanes(t, a)).collect();
-    let (o, o2, visits) = gather_probes_in_frame(&llevels, &lwords, &ltables, temporal, bands, sites, state);
+    let (o, o2, visits) =
+        gather_probes_in_frame(&llevels, &lwords, &ltables, temporal, (bands, reemitted), sites, state);
     // The grids back in the grid's cell order (the sites' rows after the cells as they are).
     let (gd, ld) = (levels[0].dims, llevels[0].dims);
     let cells = (gd[0] * gd[1] * gd[2]) as usize;
@@ -465,7 +469,7 @@ fn gather_probes_in_frame(
     words: &[u32],
     tables: &[Vec<f32>],
     temporal: u32,
-    bands: u32,
+    (bands, reemitted): (u32, bool),
     sites: &[f32],
     state: &mut ProbeState,
 ) -> (Vec<f32>, Vec<f32>, u64) {
@@ -504,7 +508,7 @@ fn gather_probes_in_frame(
         let (finer, coarser) = state.far.split_at_mut(l + 1);
         let fin = coarser.first().map(|f| &f[..]);
         let (paths, far) = (&mut state.paths[l], &mut finer[l]);
-        visits += probe_level(levels, words, l, &tables[l], fin, part_sched, order(l), paths, bands, far);
+        visits += probe_level(levels, words, l, &tables[l], fin, part_sched, order(l), paths, (bands, reemitted), far);
     }
     let fin = Some(&state.far[1][..]);
     // Level 0's floats per cell: bands 0–1, and with 3 bands band 2 after them.
@@ -520,7 +524,18 @@ fn gather_probes_in_frame(
     let both = if k == 1 {
         let mut out = vec![0f32; rows * per];
         let (grid, side) = out.split_at_mut(cells * per);
-        visits += probe_level(levels, words, 0, &tables[0], fin, Schedule::ALL, None, &mut state.paths[0], bands, grid);
+        visits += probe_level(
+            levels,
+            words,
+            0,
+            &tables[0],
+            fin,
+            Schedule::ALL,
+            None,
+            &mut state.paths[0],
+            (bands, reemitted),
+            grid,
+        );
         let sp = &mut state.side_paths;
         visits += side_probes(levels, words, &tables[0], fin0, Schedule::ALL, None, (sites, &slots), sp, bands, side);
         out
@@ -536,7 +551,18 @@ fn gather_probes_in_frame(
             };
             let part = &mut state.parts[j as usize * rows * per..][..rows * per];
             let (grid, side) = part.split_at_mut(cells * per);
-            visits += probe_level(levels, words, 0, &tables[0], fin, paths, order(0), &mut state.paths[0], bands, grid);
+            visits += probe_level(
+                levels,
+                words,
+                0,
+                &tables[0],
+                fin,
+                paths,
+                order(0),
+                &mut state.paths[0],
+                (bands, reemitted),
+                grid,
+            );
             let sp = &mut state.side_paths;
             visits += side_probes(levels, words, &tables[0], fin0, paths, order(0), (sites, &slots), sp, bands, side);
         }
