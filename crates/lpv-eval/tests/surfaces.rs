@@ -36,7 +36,12 @@ fn grid(scene: &Scene, bands: u32) -> ShGrid {
 /// The grid's irradiance at `s` as every renderer reads it (the default read, 1 cell along
 /// the normal).
 fn read(g: &ShGrid, s: &SurfacePoint) -> f64 {
-    mean(g.irradiance_at_surface(s.p, s.n, 1.0, Read::default()))
+    read_with(g, s, Read::default())
+}
+
+/// [`read`] with the reconstruction `how`.
+fn read_with(g: &ShGrid, s: &SurfacePoint, how: Read) -> f64 {
+    mean(g.irradiance_at_surface(s.p, s.n, 1.0, how))
 }
 
 /// A floor and a thin box turned 20° about y, lit by a directional light from the front:
@@ -128,7 +133,7 @@ fn a_point_light_under_the_ceiling_leaves_no_dark_blob() {
         pts.iter().enumerate().map(|(i, s)| mean(t.indirect_irradiance(s, SPP, 3, i as u64).0)).collect();
     let ratios = |bands, how| -> Vec<f64> {
         let g = grid(&scene, bands);
-        pts.iter().zip(&truth).map(|(s, b)| mean(g.irradiance_at_surface(s.p, s.n, 1.0, how)) / b).collect()
+        pts.iter().zip(&truth).map(|(s, b)| read_with(&g, s, how) / b).collect()
     };
     let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
     // Measured (2026-12-24): the default (3 bands, the clamped-incoming read of decision
