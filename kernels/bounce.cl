@@ -65,12 +65,25 @@ __kernel void bounce_emit(__global const float* phi, __global const float* tab,
 }
 
 // total[i] += add[i]·scale of i's channel, per floats per cell per channel (4: 2 bands,
-// 12 per cell; 5: band 2, 15 per cell).
+// 12 per cell; 5: band 2, 15 per cell). A work-item per 16 floats (float16: the scalar
+// form ran at a tenth of the bandwidth), the same product and sum per float.
 __kernel void bounce_add(__global float* total, __global const float* add, uint n, uint per,
                          float sr, float sg, float sb) {
-  uint i = get_global_id(0);
+  uint i = get_global_id(0) * 16;
   if (i >= n) return;
-  uint ch = (i % (3 * per)) / per;
-  float sc = ch == 0 ? sr : (ch == 1 ? sg : sb);
-  total[i] = total[i] + add[i] * sc;
+  if (i + 16 <= n) {
+    // Each lane's place in its row, without a vector division: i's, then up to two wraps.
+    int p3 = (int)(3 * per);
+    int16 q = (int16)((int)(i % (3 * per))) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+    q = select(q, q - p3, q >= p3);
+    q = select(q, q - p3, q >= p3);
+    float16 sc = select(select((float16)(sr), (float16)(sg), q >= (int)per), (float16)(sb), q >= (int)(2 * per));
+    vstore16(vload16(0, total + i) + vload16(0, add + i) * sc, 0, total + i);
+    return;
+  }
+  for (; i < n; i++) {
+    uint ch = (i % (3 * per)) / per;
+    float sc = ch == 0 ? sr : (ch == 1 ? sg : sb);
+    total[i] = total[i] + add[i] * sc;
+  }
 }

@@ -585,7 +585,8 @@ impl ClBounce {
         launch(cl, &self.emit, &[nx, ny, nz], None, &args, "bounce", ev)
     }
 
-    /// Enqueues `total += add·scale` (per channel) over `n` floats of `per` per channel.
+    /// Enqueues `total += add·scale` (per channel) over `n` floats of `per` per channel (a
+    /// work-item per 16 floats).
     #[allow(clippy::too_many_arguments)]
     pub fn enqueue_add(
         &self,
@@ -598,7 +599,7 @@ impl ClBounce {
         ev: &mut StageEvents,
     ) -> Result<()> {
         let args = AddArgs { total, add, n: n as u32, per, sr: scale[0], sg: scale[1], sb: scale[2] };
-        launch(cl, &self.add, &[n], None, &args, "bounce", ev)
+        launch(cl, &self.add, &[n.div_ceil(16)], None, &args, "bounce", ev)
     }
 
     /// [`received_cap`] of `b.phi` against `emitted` (waits for the queue).
