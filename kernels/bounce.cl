@@ -87,3 +87,29 @@ __kernel void bounce_add(__global float* total, __global const float* add, uint 
     total[i] = total[i] + add[i] * sc;
   }
 }
+
+// The animated mode's feedback grid read at every row of the frame's grid (src/bounce.rs
+// FeedbackGrid): row r takes the sum over k = 0..8, in order, of w[8r + k] times row
+// rows[8r + k] of coarse (12 floats a row), added into out where acc, else written.
+__kernel void bounce_upsample(__global const float* coarse, __global const uint* rows, __global const float* w,
+                              uint n, int acc, __global float* out) {
+  uint r = get_global_id(0);
+  if (r >= n) return;
+  float4 s0 = (float4)(0.0f), s1 = (float4)(0.0f), s2 = (float4)(0.0f);
+  for (int k = 0; k < 8; k++) {
+    float wk = w[(size_t)r * 8 + k];
+    __global const float* c = coarse + (size_t)rows[(size_t)r * 8 + k] * 12;
+    s0 += wk * vload4(0, c);
+    s1 += wk * vload4(1, c);
+    s2 += wk * vload4(2, c);
+  }
+  __global float* o = out + (size_t)r * 12;
+  if (acc) {
+    s0 = vload4(0, o) + s0;
+    s1 = vload4(1, o) + s1;
+    s2 = vload4(2, o) + s2;
+  }
+  vstore4(s0, 0, o);
+  vstore4(s1, 1, o);
+  vstore4(s2, 2, o);
+}

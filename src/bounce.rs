@@ -12,7 +12,8 @@
 //! `kernels/inject.cl`'s `vpl_spread`) into a light grid the gather transports with the
 //! first bounce's occluders (the directional propagation: through the frame's geometry
 //! volume); the frame's grid is the sum of the bounces. The animated mode accumulates
-//! them over the frames instead ([`Feedback`]). [`crate::Bounces::All`] gathers
+//! them over the frames instead ([`Feedback`]), on a coarser grid ([`FeedbackGrid`],
+//! decision 0035). [`crate::Bounces::All`] gathers
 //! [`ALL_EXACT_BOUNCES`] bounces after the first and adds the rest of the series as the
 //! geometric tail of the last one: it multiplies it by
 //! `1/(1 − r)`, `r` per channel the ratio of the flux the next bounce would re-emit to the
@@ -67,11 +68,19 @@ pub fn gather_params(g: &crate::gather::GatherParams) -> crate::gather::GatherPa
 /// light is smooth; 2 bands cost less than 3 and measured as close (decision 0025).
 pub const FEEDBACK_BANDS: u32 = 2;
 
-/// The animated mode's feedback gather ([`Feedback`]) in a frame gathering with `g`: the
-/// bounces' directions ([`gather_params`]) in [`FEEDBACK_BANDS`] bands, spread over the
-/// frames as `g`'s rays are.
-pub fn feedback_params(g: &crate::gather::GatherParams) -> crate::gather::GatherParams {
-    crate::gather::GatherParams { temporal: g.temporal, bands: FEEDBACK_BANDS, ..gather_params(g) }
+/// Level-0 directions of the animated mode's feedback gather on a coarsened grid
+/// ([`feedback_spec`]): 8 lost 0.01–0.05 of relative L2 there (decision 0035).
+pub const FEEDBACK_COARSE_DIRECTIONS: u32 = 32;
+
+/// The animated mode's feedback gather ([`Feedback`]) in a frame gathering with `g` on
+/// grid `spec`: the bounces' parameters ([`gather_params`]) in [`FEEDBACK_BANDS`] bands,
+/// spread over the frames as `g`'s rays are, with [`FEEDBACK_COARSE_DIRECTIONS`] (at most
+/// `g`'s) where [`feedback_spec`] coarsens the grid.
+pub fn feedback_params(g: &crate::gather::GatherParams, spec: &GridSpec) -> crate::gather::GatherParams {
+    let b = gather_params(g);
+    let coarse = FEEDBACK_COARSE_DIRECTIONS.min(g.directions);
+    let directions = if g.probes && feedback_coarsening(spec) > 1 { coarse } else { b.directions };
+    crate::gather::GatherParams { temporal: g.temporal, bands: FEEDBACK_BANDS, directions, ..b }
 }
 
 /// Whether frames of `g` accumulate their bounces through the previous frame's grid
@@ -86,20 +95,148 @@ pub fn accumulates(g: &crate::gather::GatherParams) -> bool {
 /// point, so the sequence's first frames do not drift towards it (decision 0029).
 pub const FEEDBACK_SEED_BOUNCES: u32 = 5;
 
-/// The gather parameters of the animated mode's seed: the feedback gather's
-/// ([`feedback_params`]), complete (`temporal` 1).
-pub fn seed_params(g: &crate::gather::GatherParams) -> crate::gather::GatherParams {
-    crate::gather::GatherParams { temporal: 1, ..feedback_params(g) }
+/// The gather parameters of the animated mode's seed on grid `spec`: the feedback
+/// gather's ([`feedback_params`]), complete (`temporal` 1).
+pub fn seed_params(g: &crate::gather::GatherParams, spec: &GridSpec) -> crate::gather::GatherParams {
+    crate::gather::GatherParams { temporal: 1, ..feedback_params(g, spec) }
 }
 
-/// How a one-grid gather frame `g` gathers its bounces after the first: the gather's
-/// parameters, how many bounces it gathers and whether the last takes the geometric tail.
-/// A complete frame: [`gather_params`] and [`plan`] of `g.bounces`; with `seed`, the
-/// animated mode's seed of its [`Feedback`]: [`seed_params`], [`FEEDBACK_SEED_BOUNCES`]
-/// and the tail.
-pub fn series(g: &crate::gather::GatherParams, seed: bool) -> (crate::gather::GatherParams, u32, bool) {
+/// How many times the frame's cell edge the animated mode's feedback grid's cells are
+/// where it keeps [`FEEDBACK_MIN_CELLS`] ([`feedback_spec`]): its light has bounced at
+/// least once and is smooth, and 8× fewer cells divide the feedback's records, rays and
+/// sums by about 8 (decision 0035).
+pub const FEEDBACK_COARSENING: u32 = 2;
+
+/// Cells along its longest axis a coarsened feedback grid keeps at least: the fast preset's
+/// 16-cell frames lost 0.04 on an 8-cell one (decision 0035).
+pub const FEEDBACK_MIN_CELLS: u32 = 16;
+
+/// The weight of the scene triangles' occluders ([`crate::voxel::occluders`]) in the
+/// animated mode's feedback grid, which has no RSM surfels' occluders: the bounces' light
+/// meets lit and unlit surfaces alike (0.25, the unlit cells' weight of the frame's
+/// gather, [`crate::voxel::SCENE_OCCLUDER_WEIGHT`], leaked; 1 over-occluded: decision 0035).
+pub const FEEDBACK_OCCLUDER_WEIGHT: f32 = 0.5;
+
+/// The factor [`feedback_spec`] coarsens a frame grid `spec` by: [`FEEDBACK_COARSENING`]
+/// where that leaves [`FEEDBACK_MIN_CELLS`] along its longest axis, else 1.
+pub fn feedback_coarsening(spec: &GridSpec) -> u32 {
+    let longest = spec.dims.into_iter().max().unwrap_or(0);
+    if longest.div_ceil(FEEDBACK_COARSENING) >= FEEDBACK_MIN_CELLS {
+        FEEDBACK_COARSENING
+    } else {
+        1
+    }
+}
+
+/// The animated mode's feedback grid for a frame on `spec` ([`FeedbackGrid`]): the same
+/// corner, cells [`feedback_coarsening`]× as wide, as many as cover `spec`.
+pub fn feedback_spec(spec: &GridSpec) -> GridSpec {
+    let k = feedback_coarsening(spec);
+    GridSpec { dims: spec.dims.map(|d| d.div_ceil(k)), origin: spec.origin, cell_size: spec.cell_size * k as f32 }
+}
+
+/// Where the animated mode's feedback and its seed gather (decision 0035): the surfels of
+/// the frame's grid re-emit into this grid ([`feedback_spec`]), which is gathered with its
+/// scene occluders as its own (`sop`) and, weighted by [`FEEDBACK_OCCLUDER_WEIGHT`], as its
+/// surfels' (`occ`: the gather's RSM occluders, none here), and with its own two-sided
+/// cells; each row of the frame's grid then reads it trilinearly (through its two-sided
+/// cells' sites, as a surface reads a grid).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FeedbackGrid {
+    /// Its grid.
+    pub spec: GridSpec,
+    /// Its scene occluders ([`crate::voxel::occluders`]).
+    pub sop: Vec<f32>,
+    /// `sop` × [`FEEDBACK_OCCLUDER_WEIGHT`]: the gather's occluders.
+    pub occ: Vec<f32>,
+    /// Its two-sided cells ([`crate::gather::side_planes`] where the feedback gather is
+    /// two-sided, as the frame's).
+    pub sides: crate::Sides,
+    /// Per cell (and one past the last), where its emission list starts in `src` /
+    /// `weight`, as [`Surfels::offsets`].
+    pub offsets: Vec<u32>,
+    /// The surfel of each emission entry.
+    pub src: Vec<u32>,
+    /// Each entry's spread weight / π.
+    pub weight: Vec<f32>,
+    /// Per row of the frame's grid (its cells, then its sites), the 8 rows of this grid's
+    /// output it reads ([`crate::gather::side_rows`]).
+    pub rows: Vec<u32>,
+    /// Their trilinear weights (8 a row; [`GridSpec::trilinear`] at the row's place).
+    pub weights: Vec<f32>,
+    /// Surfels whose emission point lies outside this grid (not re-emitted into it: counted).
+    pub outside: usize,
+}
+
+/// The [`FeedbackGrid`] of the surfels `surf` of `tris` on a frame grid `spec` with
+/// two-sided cells `sides`, for the feedback gather `fg` ([`feedback_params`]); `voff` the
+/// VPL offset in its cells, as the frame's ([`crate::inject::vpl_offset`]).
+pub fn feedback_grid(
+    tris: &[Triangle],
+    surf: &Surfels,
+    (spec, sides): (&GridSpec, &crate::Sides),
+    fg: &crate::gather::GatherParams,
+    voff: f32,
+) -> FeedbackGrid {
+    let cs = feedback_spec(spec);
+    let occ = crate::voxel::occluders(tris, &cs);
+    // As the frame's gather takes its sides (`TransportParams::sides` of one grid).
+    let csides = if fg.two_sided() { crate::gather::side_planes(&cs, &occ) } else { crate::Sides::default() };
+    let (s, o) = (cs.cell_size as f64, cs.origin.to_array().map(|v| v as f64));
+    let mut lists: Vec<Vec<(u32, f32)>> = vec![Vec::new(); cs.cell_count()];
+    let mut outside = 0;
+    for (id, e) in surf.emitters.chunks_exact(6).enumerate() {
+        let (p, n) = ([e[0], e[1], e[2]].map(|v| v as f64), [e[3], e[4], e[5]].map(|v| v as f64));
+        let f: [f64; 3] = std::array::from_fn(|q| (p[q] + voff as f64 * s * n[q] - o[q]) / s);
+        if (0..3).any(|q| !(f[q] >= 0.0 && f[q] < cs.dims[q] as f64)) {
+            outside += 1;
+            continue;
+        }
+        for (cell, w) in spread(f, n, cs.dims) {
+            lists[cell].push((id as u32, (w / std::f64::consts::PI) as f32));
+        }
+    }
+    let mut out = FeedbackGrid {
+        spec: cs,
+        sop: Vec::new(),
+        occ: Vec::new(),
+        sides: crate::Sides::default(),
+        offsets: Vec::new(),
+        src: Vec::new(),
+        weight: Vec::new(),
+        rows: Vec::new(),
+        weights: Vec::new(),
+        outside,
+    };
+    (out.offsets, out.src, out.weight) = flatten(lists);
+    let [nx, ny, _] = spec.dims.map(|d| d as usize);
+    let cells = (0..spec.cell_count())
+        .map(|i| [(i % nx) as f32, ((i / nx) % ny) as f32, (i / (nx * ny)) as f32].map(|c| c + 0.5));
+    for q in cells.chain(crate::gather::side_positions(spec, sides)) {
+        let w = spec.origin + spec.cell_size * glam::Vec3::from_array(q);
+        for (c, wt) in cs.trilinear(w) {
+            out.rows.push(csides.row(&cs, c, w) as u32);
+            out.weights.push(wt);
+        }
+    }
+    out.sides = csides;
+    out.occ = occ.iter().map(|v| v * FEEDBACK_OCCLUDER_WEIGHT).collect();
+    out.sop = occ;
+    out
+}
+
+/// How a one-grid gather frame `g` on grid `spec` gathers its bounces after the first:
+/// the gather's parameters, how many bounces it gathers and whether the last takes the
+/// geometric tail. A complete frame: [`gather_params`] and [`plan`] of `g.bounces`; with
+/// `seed`, the animated mode's seed of its [`Feedback`] (on its [`FeedbackGrid`]):
+/// [`seed_params`], [`FEEDBACK_SEED_BOUNCES`] and the tail.
+pub fn series(
+    g: &crate::gather::GatherParams,
+    seed: bool,
+    spec: &GridSpec,
+) -> (crate::gather::GatherParams, u32, bool) {
     if seed {
-        (seed_params(g), FEEDBACK_SEED_BOUNCES, true)
+        (seed_params(g, spec), FEEDBACK_SEED_BOUNCES, true)
     } else {
         let (gathers, tail) = plan(g.bounces);
         (gather_params(g), gathers, tail)
@@ -108,9 +245,9 @@ pub fn series(g: &crate::gather::GatherParams, seed: bool) -> (crate::gather::Ga
 
 /// What the animated mode's bounces keep from one frame to the next. After a frame's
 /// gather of its VPLs, the surfels' read of the last frame's grid (all bounces so far),
-/// capped by [`received_cap`], is re-emitted and gathered by the feedback gather
-/// ([`feedback_params`]: the bounces' 8 directions in 2 bands, a part of its rays a frame
-/// like the frame's own gather) and added; the surfels' read of that sum is kept for the
+/// capped by [`received_cap`], is re-emitted into the [`FeedbackGrid`] and gathered there
+/// by the feedback gather ([`feedback_params`]: 2 bands, a part of its rays a frame like
+/// the frame's own gather), read back and added; the surfels' read of that sum is kept for the
 /// next frame. The two gathers stay apart because the gather is not linear in its light
 /// (one record per cell of the summed light). The sequence's first frame, and one with
 /// new surfels (other triangles or lights), has no feedback: it reads its first bounce
@@ -170,6 +307,9 @@ pub struct Surfels {
     pub weight: Vec<f32>,
     /// Each surfel's area (m²; host only: [`received_cap`]).
     pub area: Vec<f32>,
+    /// Each surfel's position (world) and unit normal, 6 floats (host only:
+    /// [`feedback_grid`]'s emission).
+    pub emitters: Vec<f32>,
     /// Surfel sides whose emission point lies outside the grid (not re-emitted: counted).
     pub outside: usize,
     /// Surfel sides that face an enclosed region or the outside of the grid ([`air`]; not
@@ -360,19 +500,27 @@ pub fn surfels(
         out.table.extend(y2.map(|y| (y * w2) as f32));
         out.table.extend(acc.rho_area.map(|r| r as f32));
         out.area.push(acc.area as f32);
+        out.emitters.extend(p.iter().chain(&n).map(|&v| v as f32));
         // A two-sided cell gives the read its side of the read point ([`crate::Sides::row`]).
         let qv = glam::Vec3::from_array(q.map(|c| c as f32));
         out.cells.extend(corners.map(|c| sides.row(spec, c.0, qv) as u32));
     }
-    out.offsets.push(0);
+    (out.offsets, out.src, out.weight) = flatten(lists);
+    out
+}
+
+/// Per-cell emission lists `(surfel, weight / π)` as the kernels take them: each cell's
+/// start (and one past the last), then the entries' surfels and weights, in cell order.
+fn flatten(lists: Vec<Vec<(u32, f32)>>) -> (Vec<u32>, Vec<u32>, Vec<f32>) {
+    let (mut offsets, mut src, mut weight) = (vec![0], Vec::new(), Vec::new());
     for l in lists {
         for (id, w) in l {
-            out.src.push(id);
-            out.weight.push(w);
+            src.push(id);
+            weight.push(w);
         }
-        out.offsets.push(out.src.len() as u32);
+        offsets.push(src.len() as u32);
     }
-    out
+    (offsets, src, weight)
 }
 
 /// `kernels/inject.cl`'s `vpl_spread` in f64: the cell along `n`'s dominant axis that
@@ -460,18 +608,54 @@ kernel_args! {
     }
 }
 
+kernel_args! {
+    /// `bounce_upsample`: the feedback grid read at every row of the frame's grid.
+    pub(crate) struct UpsampleArgs<'a> {
+        coarse: &'a Buffer<f32>,
+        rows: &'a Buffer<u32>,
+        w: &'a Buffer<f32>,
+        n: u32,
+        acc: i32,
+        out: &'a Buffer<f32>,
+    }
+}
+
 /// The bounce stage's kernels.
 pub(crate) struct ClBounce {
     read: Kernel,
     emit: Kernel,
     add: Kernel,
+    upsample: Kernel,
 }
+
+/// A [`FeedbackGrid`] on the device: its emission lists, light, occluders, gathered grid
+/// and the frame rows' reads of it.
+pub(crate) struct FeedbackBuffers {
+    /// The host's copy.
+    pub grid: FeedbackGrid,
+    off: Buffer<u32>,
+    src: Buffer<u32>,
+    weight: Buffer<f32>,
+    /// The re-emitted light, padded SoA planes 0..11 (the feedback gather's input).
+    pub light: Buffer<f32>,
+    /// Its scene occluders ([`FeedbackGrid::sop`]).
+    pub sop: Buffer<f32>,
+    /// Its occluders ([`FeedbackGrid::occ`]).
+    pub occ: Buffer<f32>,
+    /// The feedback gather's output (12 floats a row: its cells, then its sites).
+    pub out: Buffer<f32>,
+    rows: Buffer<u32>,
+    weights: Buffer<f32>,
+}
+
+/// What a grid's [`BounceBuffers`] are built for: the grid, its light cells ([`seed_cells`])
+/// and whether the frame accumulates its bounces ([`accumulates`]: a [`FeedbackGrid`]).
+pub(crate) type BounceKey = (GridSpec, Vec<[i64; 3]>, bool);
 
 /// One grid's surfels on the device and the bounce stage's working buffers.
 pub(crate) struct BounceBuffers {
-    /// The grid and the light cells ([`seed_cells`]) the surfels were built for (rebuilt
-    /// when either or the triangles change).
-    pub key: (GridSpec, Vec<[i64; 3]>),
+    /// What the surfels were built for (rebuilt when it or the triangles change).
+    pub key: BounceKey,
     table: Buffer<f32>,
     cells: Buffer<u32>,
     off: Buffer<u32>,
@@ -493,6 +677,8 @@ pub(crate) struct BounceBuffers {
     pub stats: Buffer<f32>,
     /// The host's copy of the surfels ([`received_cap`]).
     pub surf: Surfels,
+    /// The animated mode's feedback grid, where the frame accumulates its bounces.
+    pub feedback: Option<FeedbackBuffers>,
 }
 
 impl ClBounce {
@@ -503,19 +689,20 @@ impl ClBounce {
             read: cl.kernel::<ReadArgs>(&p, "bounce_read")?,
             emit: cl.kernel::<EmitArgs>(&p, "bounce_emit")?,
             add: cl.kernel::<AddArgs>(&p, "bounce_add")?,
+            upsample: cl.kernel::<UpsampleArgs>(&p, "bounce_upsample")?,
         })
     }
 
     /// Uploads `surf` (of grid `spec`, `bands` 2 or 3) with the stage's working buffers
     /// (`stats` floats of the frame's step fluxes; grids of `rows` rows, the cells and the
-    /// two-sided cells' sites: [`crate::gather::side_rows`]).
+    /// two-sided cells' sites: [`crate::gather::side_rows`]) and the animated mode's
+    /// `feedback` grid.
     pub fn buffers(
         cl: &Cl,
-        key: (GridSpec, Vec<[i64; 3]>),
+        key: BounceKey,
         surf: &Surfels,
-        bands: u32,
-        stats: usize,
-        rows: usize,
+        (bands, stats, rows): (u32, usize, usize),
+        feedback: Option<FeedbackGrid>,
     ) -> Result<BounceBuffers> {
         let spec = &key.0.clone();
         let up = |d: &[f32]| -> Result<Buffer<f32>> {
@@ -529,6 +716,21 @@ impl ClBounce {
             Ok(b)
         };
         let nc = rows.max(spec.cell_count());
+        let feedback = match feedback {
+            Some(grid) => Some(FeedbackBuffers {
+                off: upu(&grid.offsets)?,
+                src: upu(&grid.src.iter().copied().chain([0]).collect::<Vec<_>>())?,
+                weight: up(&grid.weight.iter().copied().chain([0.0]).collect::<Vec<_>>())?,
+                light: cl.buffer(12 * Padded::new(&grid.spec).pc)?,
+                sop: up(&grid.sop)?,
+                occ: up(&grid.occ)?,
+                out: cl.buffer(12 * crate::gather::side_rows(&grid.spec, &grid.sides))?,
+                rows: upu(&grid.rows)?,
+                weights: up(&grid.weights)?,
+                grid,
+            }),
+            None => None,
+        };
         Ok(BounceBuffers {
             key,
             table: up(&surf.table)?,
@@ -543,6 +745,7 @@ impl ClBounce {
             total2: if bands == 3 { Some(cl.buffer(nc * 15)?) } else { None },
             stats: cl.buffer(stats.max(1))?,
             surf: surf.clone(),
+            feedback,
         })
     }
 
@@ -562,16 +765,29 @@ impl ClBounce {
         launch(cl, &self.read, &[count], None, &args, "bounce", ev)
     }
 
-    /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`.
-    pub fn enqueue_emit(&self, cl: &Cl, b: &BounceBuffers, scale: [f32; 3], ev: &mut StageEvents) -> Result<()> {
-        let pad = Padded::new(&b.key.0);
-        let [nx, ny, nz] = b.key.0.dims.map(|d| d as usize);
+    /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`, or with
+    /// `feedback` into the feedback grid's.
+    pub fn enqueue_emit(
+        &self,
+        cl: &Cl,
+        b: &BounceBuffers,
+        scale: [f32; 3],
+        feedback: bool,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        let (spec, off, src, ew, cur) = match (&b.feedback, feedback) {
+            (Some(f), true) => (&f.grid.spec, &f.off, &f.src, &f.weight, &f.light),
+            (None, true) => return Err(crate::Error::Config("bounces: no feedback grid".into())),
+            _ => (&b.key.0, &b.off, &b.src, &b.weight, &b.light),
+        };
+        let pad = Padded::new(spec);
+        let [nx, ny, nz] = spec.dims.map(|d| d as usize);
         let args = EmitArgs {
             phi: &b.phi,
             tab: &b.table,
-            off: &b.off,
-            src: &b.src,
-            ew: &b.weight,
+            off,
+            src,
+            ew,
             nx: nx as i32,
             ny: ny as i32,
             px: pad.px as i32,
@@ -580,9 +796,24 @@ impl ClBounce {
             sr: scale[0],
             sg: scale[1],
             sb: scale[2],
-            cur: &b.light,
+            cur,
         };
         launch(cl, &self.emit, &[nx, ny, nz], None, &args, "bounce", ev)
+    }
+
+    /// Enqueues the feedback grid's gathered light read at each of the frame grid's `n`
+    /// rows into `out` (12 floats a row): added with `acc`, else written.
+    pub fn enqueue_upsample(
+        &self,
+        cl: &Cl,
+        f: &FeedbackBuffers,
+        out: &Buffer<f32>,
+        acc: bool,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        let n = f.grid.rows.len() / 8;
+        let args = UpsampleArgs { coarse: &f.out, rows: &f.rows, w: &f.weights, n: n as u32, acc: acc as i32, out };
+        launch(cl, &self.upsample, &[n], None, &args, "bounce", ev)
     }
 
     /// Enqueues `total += add·scale` (per channel) over `n` floats of `per` per channel (a
@@ -692,8 +923,8 @@ mod tests {
         let spec = GridSpec::new([32, 32, 32], Vec3::ZERO, 0.1).unwrap();
         let g = crate::gather::GatherParams::from_config(&c, &crate::Tuning::default(), &spec).unwrap();
         assert!(!g.reemitted, "the first bounce");
-        for (name, b) in [("bounces", gather_params(&g)), ("feedback", feedback_params(&g)), ("seed", seed_params(&g))]
-        {
+        let (fp, sp) = (feedback_params(&g, &spec), seed_params(&g, &spec));
+        for (name, b) in [("bounces", gather_params(&g)), ("feedback", fp), ("seed", sp)] {
             assert!(b.reemitted, "{name}");
         }
         // With 3 bands the first bounce's coarsest probes read the 2×-coarser records, the
@@ -701,6 +932,49 @@ mod tests {
         let levels = crate::config::probe_record_levels;
         assert_eq!((levels(3, false), levels(3, true)), ([0, 1, 1], [0, 1, 2]));
         assert_eq!(levels(2, true), [0, 1, 1]);
+    }
+
+    #[test]
+    fn the_feedback_grid_halves_the_frames_and_reads_back_what_it_holds() {
+        let (tris, spec) = room();
+        // 10 cells: the feedback keeps the frame's (5 would be under FEEDBACK_MIN_CELLS).
+        assert_eq!(feedback_spec(&spec), spec);
+        let big = GridSpec::new([32, 20, 9], Vec3::splat(-0.7), 0.2).unwrap();
+        let half = feedback_spec(&big);
+        assert_eq!((half.dims, half.origin, half.cell_size), ([16, 10, 5], big.origin, 0.4));
+        assert_eq!(feedback_spec(&GridSpec::new([30, 8, 8], Vec3::ZERO, 0.2).unwrap()).dims, [30, 8, 8]);
+        assert_eq!(feedback_spec(&GridSpec::new([31, 8, 8], Vec3::ZERO, 0.2).unwrap()).dims, [16, 4, 4]);
+        let spec = GridSpec::new([32, 32, 32], Vec3::splat(-0.7), 0.17).unwrap();
+        let occ = crate::voxel::occluders(&tris, &spec);
+        let c = crate::Config { bounces: crate::Bounces::All, temporal: 4, ..Default::default() };
+        let g = crate::gather::GatherParams::from_config(&c, &crate::Tuning::default(), &spec).unwrap();
+        let fp = feedback_params(&g, &spec);
+        assert_eq!((fp.directions, fp.bands, fp.temporal), (FEEDBACK_COARSE_DIRECTIONS, FEEDBACK_BANDS, 4));
+        let sides = crate::gather::side_planes(&spec, &occ);
+        let offsets = (crate::Transport::Gather.default_offset_cells(), crate::inject::vpl_offset(true));
+        let surf = surfels(&tris, &occ, &[], &spec, offsets, &sides);
+        let f = feedback_grid(&tris, &surf, (&spec, &sides), &fp, offsets.1);
+        assert_eq!(f.spec.dims, [16, 16, 16]);
+        // Every surfel inside it spreads its whole flux there, as into the frame's grid.
+        let mut per = vec![0f64; surf.len()];
+        for (&src, &w) in f.src.iter().zip(&f.weight) {
+            per[src as usize] += w as f64;
+        }
+        let spread = per.iter().filter(|w| (*w * std::f64::consts::PI - 1.0).abs() < 1e-6).count();
+        assert_eq!(spread + f.outside, surf.len(), "each spreads 1/π or lies outside");
+        // Every row of the frame's grid (cells and sites) reads 8 of its rows (cells and
+        // sites too), weights summing to 1.
+        let rows = crate::gather::side_rows(&spec, &sides);
+        assert!(sides.site_count() > 0 && f.sides.site_count() > 0);
+        assert!(f.rows.len() == 8 * rows && f.weights.len() == 8 * rows);
+        assert!(f.rows.iter().all(|&r| (r as usize) < crate::gather::side_rows(&f.spec, &f.sides)));
+        for (r, w) in f.weights.chunks_exact(8).enumerate() {
+            assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-5, "row {r}: weights {w:?}");
+        }
+        assert!(f.rows.iter().any(|&r| r as usize >= f.spec.cell_count()), "some rows read its sites");
+        // Its occluders: the scene's, and those weighted as its surfels'.
+        assert_eq!(f.sop, crate::voxel::occluders(&tris, &f.spec));
+        assert!(f.occ.iter().zip(&f.sop).all(|(o, s)| *o == s * FEEDBACK_OCCLUDER_WEIGHT));
     }
 
     #[test]

@@ -438,7 +438,8 @@ impl ClPipeline {
             let ([spec], [c]) = (specs, b.cascades.as_mut_slice()) else {
                 return Err(Error::Config(format!("bounces with {} cascades", specs.len())));
             };
-            let key = (*spec, crate::bounce::seed_cells(views, spec));
+            let acc = p.gather().filter(|g| crate::bounce::accumulates(g));
+            let key = (*spec, crate::bounce::seed_cells(views, spec), acc.is_some());
             if new_triangles || c.bounce.as_ref().map(|x| &x.key) != Some(&key) {
                 let occ = c.scene_occ_for.as_ref().map_or(&[][..], |o| &o.1);
                 let surf = crate::bounce::surfels(tris, occ, views, spec, p.surfel_offsets(), &c.sides);
@@ -448,28 +449,37 @@ impl ClPipeline {
                 }
                 let stats = (p.steps() as usize + 1) * Padded::new(spec).work_items() * 3;
                 let rows = crate::gather::side_rows(spec, &c.sides);
-                c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, p.bands(), stats, rows)?);
+                let fg = acc.map(|g| {
+                    let fp = crate::bounce::feedback_params(g, spec);
+                    crate::bounce::feedback_grid(tris, &surf, (spec, &c.sides), &fp, p.surfel_offsets().1)
+                });
+                c.bounce = Some(ClBounce::buffers(&self.cl, key, &surf, (p.bands(), stats, rows), fg)?);
             }
         }
         if let Some(g) = p.gather() {
             let key = (specs.to_vec(), *g);
             let b = self.bufs.as_mut().expect("allocated above");
+            // The animated mode gathers its seed and its feedback on the feedback grid.
+            let fspecs = match crate::bounce::accumulates(g) {
+                true => vec![crate::bounce::feedback_spec(&specs[0])],
+                false => specs.to_vec(),
+            };
             if g.bounces.more_than_one() {
                 // The animated mode gathers its seed's bounces, a complete frame its own.
-                let (bg, _, _) = crate::bounce::series(g, crate::bounce::accumulates(g));
-                let bkey = (specs.to_vec(), bg);
+                let (bg, _, _) = crate::bounce::series(g, crate::bounce::accumulates(g), &specs[0]);
+                let bkey = (fspecs.clone(), bg);
                 if bg != *g && b.bounce_rec.as_ref().map(|r| &r.key) != Some(&bkey) {
                     b.bounce_rec = Some(GatherRecords {
                         key: bkey,
-                        bufs: ClGather::buffers(&self.cl, specs, &bg)?,
+                        bufs: ClGather::buffers(&self.cl, &fspecs, &bg)?,
                         feedback: None,
                     });
                 }
             }
             if crate::bounce::accumulates(g) {
-                let fkey = (specs.to_vec(), crate::bounce::feedback_params(g));
+                let fkey = (fspecs.clone(), crate::bounce::feedback_params(g, &specs[0]));
                 if b.feedback_rec.as_ref().map(|r| &r.key) != Some(&fkey) {
-                    let bufs = ClGather::buffers(&self.cl, specs, &fkey.1)?;
+                    let bufs = ClGather::buffers(&self.cl, &fspecs, &fkey.1)?;
                     b.feedback_rec = Some(GatherRecords { key: fkey, bufs, feedback: None });
                 }
             }
@@ -485,6 +495,16 @@ impl ClPipeline {
             for r in [&mut b.gather_rec, &mut b.bounce_rec, &mut b.feedback_rec].into_iter().flatten() {
                 if r.key.0 == specs {
                     r.bufs.set_sites(&self.cl, sites)?;
+                }
+            }
+            // The feedback grid's gathers, its own.
+            if let Some(f) = b.cascades.first().and_then(|c| c.bounce.as_ref()).and_then(|bb| bb.feedback.as_ref()) {
+                let axis = crate::gather::row_axis(f.grid.spec.dims.map(|d| d as i32));
+                let fsites = crate::gather::side_sites(&f.grid.spec, &f.grid.sides, axis);
+                for r in [&mut b.bounce_rec, &mut b.feedback_rec].into_iter().flatten() {
+                    if r.key.0 == [f.grid.spec] {
+                        r.bufs.set_sites(&self.cl, &fsites)?;
+                    }
                 }
             }
         }
@@ -641,7 +661,7 @@ impl ClPipeline {
         let (cl, n) = (&self.cl, crate::gather::side_rows(spec, &c.sides));
         let (bg, gathers, tail) = match p {
             TransportParams::Gather(g) => {
-                let (bg, gathers, tail) = crate::bounce::series(g, seed);
+                let (bg, gathers, tail) = crate::bounce::series(g, seed, spec);
                 (Some(bg), gathers, tail)
             }
             TransportParams::Propagate(_) => {
@@ -668,8 +688,8 @@ impl ClPipeline {
             let (scale, flux) = self.bounce.cap(cl, bb, emitted)?;
             st.flux.push(flux);
             emitted = flux;
-            self.bounce.enqueue_emit(cl, bb, scale, ev)?;
-            self.bounce_transport(spec, p, bg.as_ref(), ev)?;
+            self.bounce.enqueue_emit(cl, bb, scale, seed, ev)?;
+            self.bounce_transport(spec, p, bg.as_ref(), seed, ev)?;
             st.gathered += 1;
             if !(tail && i + 1 == gathers) {
                 self.add_bounce(total, bout, n, [1.0; 3], ev)?;
@@ -693,19 +713,26 @@ impl ClPipeline {
 
     /// Enqueues the transport of one bounce: the surfels' re-emitted light (`bb.light`) to
     /// its grid (`bb.out`), gathered with `bg` ([`crate::bounce::series`]) and the first
-    /// bounce's occluders, or propagated with `p` (from the frame's injected grid and
-    /// accumulation buffers, which it overwrites, through the frame's geometry volume).
+    /// bounce's occluders (with `seed`, the animated mode's, on its feedback grid: from its
+    /// light, [`ClPipeline::feedback_gather`]), or propagated with `p` (from the frame's
+    /// injected grid and accumulation buffers, which it overwrites, through the frame's
+    /// geometry volume).
     fn bounce_transport(
         &self,
         spec: &GridSpec,
         p: &TransportParams,
         bg: Option<&GatherParams>,
+        seed: bool,
         ev: &mut StageEvents,
     ) -> Result<()> {
         let b = self.bufs.as_ref().ok_or_else(|| Error::Config("bounces: no frame buffers".into()))?;
         let c = &b.cascades[0];
         let bb = c.bounce.as_ref().ok_or_else(|| Error::Config("bounces: no surfel buffers".into()))?;
         match p {
+            TransportParams::Gather(_) if seed => {
+                let r = b.bounce_rec.as_ref().ok_or_else(|| Error::Config("bounces: no seed records".into()))?;
+                self.feedback_gather(bb, r, &bb.out.0, false, ev)
+            }
             TransportParams::Gather(g) => {
                 let bg = bg.ok_or_else(|| Error::Config("bounces: no gather parameters".into()))?;
                 let r = if bg == g { &b.gather_rec } else { &b.bounce_rec };
@@ -724,6 +751,27 @@ impl ClPipeline {
                 copy(&c.prop.out, &bb.out.0)
             }
         }
+    }
+
+    /// Enqueues the gather of the feedback grid's re-emitted light with records `r` (the
+    /// seed's or the feedback's) and its read at every row of the frame's grid into `out`
+    /// (12 floats a row: added with `acc`, else written).
+    fn feedback_gather(
+        &self,
+        bb: &crate::bounce::BounceBuffers,
+        r: &GatherRecords,
+        out: &Buffer<f32>,
+        acc: bool,
+        ev: &mut StageEvents,
+    ) -> Result<()> {
+        let f = bb.feedback.as_ref().ok_or_else(|| Error::Config("bounces: no feedback grid".into()))?;
+        if r.key.0 != [f.grid.spec] {
+            return Err(Error::Config("bounces: records of another grid than the feedback's".into()));
+        }
+        let inputs = [(&f.light, &f.occ, Some(&f.sop))];
+        let spec = std::slice::from_ref(&f.grid.spec);
+        self.gather.enqueue(&self.cl, spec, &inputs, &r.bufs, &r.key.1, &[(&f.out, None)], ev)?;
+        self.bounce.enqueue_upsample(&self.cl, f, out, acc, ev)
     }
 
     /// The bounces of an animated frame ([`crate::bounce::Feedback`]), after its gather:
@@ -769,16 +817,14 @@ impl ClPipeline {
             }
         };
         let first = ev.len();
-        self.bounce.enqueue_emit(cl, bb, scale, ev)?;
-        let inputs = [(&bb.light, &c.inject.occ, Some(&c.scene_occ))];
-        let bout = (&bb.out.0, bb.out.1.as_ref().filter(|_| fr.key.1.bands == 3));
-        self.gather.enqueue(cl, std::slice::from_ref(spec), &inputs, &fr.bufs, &fr.key.1, &[bout], ev)?;
-        self.add_bounce(total, bout, n, [1.0; 3], ev)?;
+        self.bounce.enqueue_emit(cl, bb, scale, true, ev)?;
+        self.feedback_gather(bb, fr, total.0, true, ev)?;
         self.bounce.enqueue_read(cl, bb, total, ev)?;
         ev.relabel_from(first, "bounce");
         let phi = if bb.surf.is_empty() { Vec::new() } else { cl.download(&bb.phi, bb.surf.len() * 3)? };
         let emitted = std::array::from_fn(|ch| injected[ch] + flux[ch]);
-        let st = seed.unwrap_or_else(|| crate::bounce::fed_stats(&bb.surf, flux));
+        let mut st = seed.unwrap_or_else(|| crate::bounce::fed_stats(&bb.surf, flux));
+        st.feedback_outside = bb.feedback.as_ref().map_or(0, |f| f.grid.outside);
         let r = b.gather_rec.as_ref().ok_or_else(|| Error::Config("bounces: no record buffer".into()))?;
         // The surfels' table, copied only where the feedback starts (bb borrows the buffers).
         let table = r.feedback.is_none().then(|| bb.surf.table.clone());

@@ -174,6 +174,9 @@ pub struct BounceStats {
     pub surfels_outside: usize,
     /// See `surfels`.
     pub surfels_enclosed: usize,
+    /// The animated mode's: surfels whose emission point lies outside its feedback grid
+    /// ([`crate::bounce::FeedbackGrid::outside`]; they re-emit nothing into it).
+    pub feedback_outside: usize,
     /// The animated mode's bounces ([`crate::bounce::Feedback`]): `flux` is what the
     /// surfels re-emitted from the previous frame's grid, gathered by this frame's part of
     /// the feedback gather (`gathered` 1).

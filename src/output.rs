@@ -486,6 +486,7 @@ struct JsonBounces<'a> {
     surfels: usize,
     surfels_outside: usize,
     surfels_enclosed: usize,
+    feedback_outside: usize,
 }
 
 /// One entry of `grid.json`'s `cascades`.
@@ -587,6 +588,7 @@ pub fn grid_json(grid: &ShGrid) -> String {
                 surfels: st.bounces.surfels,
                 surfels_outside: st.bounces.surfels_outside,
                 surfels_enclosed: st.bounces.surfels_enclosed,
+                feedback_outside: st.bounces.feedback_outside,
             }),
         },
         cascades: grid

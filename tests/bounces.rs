@@ -163,6 +163,22 @@ fn the_animated_modes_bounces_are_the_twins_bit_for_bit() {
     }
 }
 
+#[test]
+#[cfg_attr(lpv_no_opencl, ignore = "no OpenCL platform found when this test was built")]
+fn the_animated_modes_coarsened_feedback_is_the_twins_bit_for_bit() {
+    // A 32-cell frame, whose feedback gathers on a 16-cell grid (bounce::feedback_spec):
+    // the seed and the feedback there, each read back at every row of the frame's grid.
+    let scene = common::cornell();
+    let c = |device| Config { grid: GridPlacement::FitScene { cells: 32 }, ..animated(4, 3, device) };
+    let (mut cpu, mut cl) = (Lpv::new(c(Device::Cpu)).unwrap(), Lpv::new(c(Device::OpenCl)).unwrap());
+    for f in 0..3 {
+        let (a, b) = (cpu.compute(&scene).unwrap(), cl.compute(&scene).unwrap());
+        assert_eq!(a.spec.dims.into_iter().max(), Some(32), "frame {f}");
+        assert_eq!(bits(&a), bits(&b), "frame {f}");
+        assert_eq!(a.stats.bounces, b.stats.bounces, "frame {f}");
+    }
+}
+
 on_each_device! {
     fn the_animated_modes_bounces_hold_the_complete_frames_light_and_follow_a_jump(device: Device) {
         // Frame 0 re-emits the read of the seed's bounces; later frames re-emit the last

@@ -1,7 +1,7 @@
 //! CPU twin of `kernels/bounce.cl` ([`crate::bounce`]): the same float operations in the
 //! same order, so the twin's bounces are the kernels' bit for bit.
 
-use crate::bounce::{Surfels, SURFEL_FLOATS};
+use crate::bounce::{FeedbackGrid, Surfels, SURFEL_FLOATS};
 use crate::propagate::Padded;
 use rayon::prelude::*;
 
@@ -42,15 +42,31 @@ pub fn read(grid: &[f32], band2: &[f32], surf: &Surfels) -> Vec<f32> {
 /// `bounce_emit`: the re-emitted intensity of fluxes `phi` × `scale` (per channel) as a
 /// padded SoA light grid (planes 0..11 of `pad`, halo zero).
 pub fn emit(phi: &[f32], scale: [f32; 3], surf: &Surfels, pad: &Padded) -> Vec<f32> {
+    emit_lists(phi, scale, surf, (&surf.offsets, &surf.src, &surf.weight), pad)
+}
+
+/// [`emit`] into the animated mode's feedback grid `f` (its emission lists and cells).
+pub fn emit_feedback(phi: &[f32], scale: [f32; 3], surf: &Surfels, f: &FeedbackGrid) -> Vec<f32> {
+    emit_lists(phi, scale, surf, (&f.offsets, &f.src, &f.weight), &Padded::new(&f.spec))
+}
+
+/// [`emit`] along emission lists `(offsets, src, weight)` of `pad`'s cells.
+fn emit_lists(
+    phi: &[f32],
+    scale: [f32; 3],
+    surf: &Surfels,
+    (offsets, src, weight): (&[u32], &[u32], &[f32]),
+    pad: &Padded,
+) -> Vec<f32> {
     let mut cur = vec![0f32; 12 * pad.pc];
     let (nx, ny) = (pad.nx, pad.ny);
     let sums: Vec<[f32; 12]> = (0..nx * ny * pad.nz)
         .into_par_iter()
         .map(|c| {
             let mut acc = [0f32; 12];
-            for e in surf.offsets[c] as usize..surf.offsets[c + 1] as usize {
-                let s = surf.src[e] as usize;
-                let w = surf.weight[e];
+            for e in offsets[c] as usize..offsets[c + 1] as usize {
+                let s = src[e] as usize;
+                let w = weight[e];
                 let t = &surf.table[s * SURFEL_FLOATS..];
                 let lobe = [t[8], -t[9], -t[10], -t[11]];
                 for ch in 0..3 {
@@ -86,4 +102,58 @@ pub fn add(total: &mut [f32], add: &[f32], per: usize, scale: [f32; 3]) {
 pub fn add_grid(total: &mut [f32], total2: &mut [f32], (l, l2): (&[f32], &[f32]), scale: [f32; 3]) {
     add(total, l, 4, scale);
     add(total2, l2, 5, scale);
+}
+
+/// `bounce_upsample`: the feedback grid `f`'s gathered light `coarse` (12 floats a row)
+/// read at every row of the frame's grid into `out` (12 floats a row): added with `acc`,
+/// else written.
+pub fn upsample(coarse: &[f32], f: &FeedbackGrid, out: &mut [f32], acc: bool) {
+    out.par_chunks_mut(12).enumerate().for_each(|(r, o)| {
+        let mut s = [0f32; 12];
+        for k in 0..8 {
+            let wk = f.weights[r * 8 + k];
+            let c = &coarse[f.rows[r * 8 + k] as usize * 12..][..12];
+            for j in 0..12 {
+                s[j] += wk * c[j];
+            }
+        }
+        for j in 0..12 {
+            o[j] = if acc { o[j] + s[j] } else { s[j] };
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::grid::GridSpec;
+    use glam::Vec3;
+
+    #[test]
+    fn the_upsample_reads_the_weighted_rows_and_adds_or_writes() {
+        // Two frame rows reading a 2-row coarse grid: one half and half, one wholly row 1.
+        let spec = GridSpec::new([2, 1, 1], Vec3::ZERO, 1.0).unwrap();
+        let mut rows = vec![0u32, 1, 0, 1, 0, 1, 0, 1];
+        rows.extend([1u32; 8]);
+        let mut weights = vec![0.125f32; 8];
+        weights.extend([1.0f32, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let f = FeedbackGrid {
+            spec,
+            sop: Vec::new(),
+            occ: Vec::new(),
+            sides: crate::Sides::default(),
+            offsets: vec![0, 0, 0],
+            src: Vec::new(),
+            weight: Vec::new(),
+            rows,
+            weights,
+            outside: 0,
+        };
+        let coarse: Vec<f32> = (0..24).map(|i| if i < 12 { 2.0 } else { 4.0 }).collect();
+        let mut out = vec![1f32; 24];
+        upsample(&coarse, &f, &mut out, true);
+        assert!(out[..12].iter().all(|&v| v == 4.0) && out[12..].iter().all(|&v| v == 5.0), "{out:?}");
+        upsample(&coarse, &f, &mut out, false);
+        assert!(out[..12].iter().all(|&v| v == 3.0) && out[12..].iter().all(|&v| v == 4.0), "{out:?}");
+    }
 }

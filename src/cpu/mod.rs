@@ -91,9 +91,11 @@ pub fn frame(
                 let first = inj[0].counts.totals().3;
                 let total = (&mut out[0], &mut band2[0]);
                 bounces = if crate::bounce::accumulates(g) {
-                    accumulate_bounces(spec, surf, (occ, *sop), first, g, goes_on, &mut state.feedback, total)?
+                    let fp = crate::bounce::feedback_params(g, spec);
+                    let f = crate::bounce::feedback_grid(tris, surf, (spec, &sides[0]), &fp, p.surfel_offsets().1);
+                    accumulate_bounces(spec, (surf, &f), first, g, goes_on, &mut state.feedback, total)?
                 } else {
-                    bounce_frame(spec, surf, (occ, *sop), first, g, false, total)?
+                    bounce_frame(spec, (surf, None), (occ, *sop), first, g, total)?
                 };
                 stage("bounce");
             }
@@ -133,62 +135,93 @@ pub fn frame(
 /// The bounces after the first ([`crate::bounce`]) of a one-grid gather frame `g` on grid
 /// `spec` (re-emitted from surfels `surf`, `first_flux` W injected) with occluders `occ`
 /// and scene occluders `sop`, added into its grid `total`
-/// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step; with `seed` the
-/// animated mode's seed ([`crate::bounce::series`]). The animated mode's feedback
-/// ([`crate::bounce::Feedback`]) is [`accumulate_bounces`]'.
+/// (and band 2): the twin of `ClPipeline`'s bounce loop, step for step; with a feedback
+/// grid the animated mode's seed on it ([`crate::bounce::series`]). The animated mode's
+/// feedback ([`crate::bounce::Feedback`]) is [`accumulate_bounces`]'.
 fn bounce_frame(
     spec: &GridSpec,
-    surf: &crate::bounce::Surfels,
+    (surf, seed): (&crate::bounce::Surfels, Option<&crate::bounce::FeedbackGrid>),
     (occ, sop): (&[f32], &[f32]),
     first_flux: [f64; 3],
     g: &crate::gather::GatherParams,
-    seed: bool,
     total: (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
-    let (bg, gathers, tail) = crate::bounce::series(g, seed);
-    let mut transport = |light: &[f32]| -> crate::Result<(Vec<f32>, Vec<f32>)> {
-        Ok(gather::gather(std::slice::from_ref(spec), &[(light, occ, Some(sop))], &bg)?.remove(0))
+    let (bg, gathers, tail) = crate::bounce::series(g, seed.is_some(), spec);
+    let pad = Padded::new(spec);
+    let mut transport = |phi: &[f32], scale: [f32; 3]| -> crate::Result<(Vec<f32>, Vec<f32>)> {
+        match seed {
+            Some(f) => Ok((feedback_gather(spec, surf, f, (phi, scale), &bg, None, None)?, Vec::new())),
+            None => {
+                let light = bounce::emit(phi, scale, surf, &pad);
+                Ok(gather::gather(std::slice::from_ref(spec), &[(&light, occ, Some(sop))], &bg)?.remove(0))
+            }
+        }
     };
-    bounce_series(spec, surf, first_flux, (gathers, tail), &mut transport, total)
+    bounce_series(surf, first_flux, (gathers, tail), &mut transport, total)
 }
 
-/// The bounces of an animated frame `g` on grid `spec` (surfels `surf`, `first_flux` W
-/// injected, occluders `occ` and `sop`) after its gather into `total`: `feedback`, the
-/// last frame's read (while the sequence `goes_on` and the surfels are these), else the
-/// read of the seed's bounces on `total` ([`crate::bounce::series`]), re-emitted and
-/// gathered by the animated feedback gather (its state in `feedback.1`), added; then the
-/// read of the sum is kept.
-/// The twin of `ClPipeline::accumulate_bounces`.
-#[allow(clippy::too_many_arguments)]
-fn accumulate_bounces(
+/// The twin of `ClPipeline::feedback_gather`: fluxes `phi` × `scale` re-emitted into the
+/// feedback grid `f` of the frame grid `spec` and gathered there with `fp` (the animated
+/// mode's probe state `state`, or a complete gather), then read at every row of the frame's
+/// grid: added into `acc` where given (returned), else a new grid.
+fn feedback_gather(
     spec: &GridSpec,
     surf: &crate::bounce::Surfels,
-    (occ, sop): (&[f32], &[f32]),
+    f: &crate::bounce::FeedbackGrid,
+    (phi, scale): (&[f32], [f32; 3]),
+    fp: &crate::gather::GatherParams,
+    state: Option<&mut Option<gather::ProbeFrames>>,
+    acc: Option<Vec<f32>>,
+) -> crate::Result<Vec<f32>> {
+    let light = bounce::emit_feedback(phi, scale, surf, f);
+    let input = [(light.as_slice(), f.occ.as_slice(), Some(f.sop.as_slice()))];
+    let fs = std::slice::from_ref(&f.spec);
+    let (l, _) = match state {
+        Some(st) => gather::gather_frame(fs, &input, fp, st)?.remove(0),
+        None => gather::gather(fs, &input, fp)?.remove(0),
+    };
+    let rows = f.rows.len() / 8;
+    debug_assert!(rows >= spec.cell_count());
+    let adding = acc.is_some();
+    let mut out = acc.unwrap_or_else(|| vec![0f32; rows * 12]);
+    bounce::upsample(&l, f, &mut out, adding);
+    Ok(out)
+}
+
+/// The bounces of an animated frame `g` on grid `spec` (surfels `surf` and their feedback
+/// grid `f`, `first_flux` W injected) after its gather into `total`: `feedback`, the
+/// last frame's read (while the sequence `goes_on` and the surfels are these), else the
+/// read of the seed's bounces on `total` ([`crate::bounce::series`]), re-emitted and
+/// gathered by the animated feedback gather on `f` (its state in `feedback.1`), added;
+/// then the read of the sum is kept.
+/// The twin of `ClPipeline::accumulate_bounces`.
+fn accumulate_bounces(
+    spec: &GridSpec,
+    (surf, f): (&crate::bounce::Surfels, &crate::bounce::FeedbackGrid),
     first_flux: [f64; 3],
     g: &crate::gather::GatherParams,
     goes_on: bool,
     feedback: &mut (Option<crate::bounce::Feedback>, Option<gather::ProbeFrames>),
     (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
-    let fb = feedback.0.take().filter(|f| goes_on && f.table == surf.table);
+    let fb = feedback.0.take().filter(|x| goes_on && x.table == surf.table);
     let (phi, emitted, seed) = match &fb {
-        Some(f) => (f.phi.clone(), f.emitted, None),
+        Some(x) => (x.phi.clone(), x.emitted, None),
         None => {
             let (mut t, mut t2) = (total.clone(), total2.clone());
-            let st = bounce_frame(spec, surf, (occ, sop), first_flux, g, true, (&mut t, &mut t2))?;
+            let st = bounce_frame(spec, (surf, Some(f)), (&[], &[]), first_flux, g, (&mut t, &mut t2))?;
             (bounce::read(&t, &t2, surf), crate::bounce::emitted_by(first_flux, &st), Some(st))
         }
     };
     let (scale, flux) = crate::bounce::received_cap(&phi, surf, emitted);
-    let light = bounce::emit(&phi, scale, surf, &Padded::new(spec));
-    let input = [(light.as_slice(), occ, Some(sop))];
-    let fp = crate::bounce::feedback_params(g);
-    let (l, l2) = gather::gather_frame(std::slice::from_ref(spec), &input, &fp, &mut feedback.1)?.remove(0);
-    bounce::add_grid(total, total2, (&l, &l2), [1.0; 3]);
+    let fp = crate::bounce::feedback_params(g, spec);
+    *total = feedback_gather(spec, surf, f, (&phi, scale), &fp, Some(&mut feedback.1), Some(std::mem::take(total)))?;
     let phi = bounce::read(total, total2, surf);
     let emitted = std::array::from_fn(|ch| first_flux[ch] + flux[ch]);
     feedback.0 = Some(crate::bounce::Feedback { table: surf.table.clone(), phi, emitted });
-    Ok(seed.unwrap_or_else(|| crate::bounce::fed_stats(surf, flux)))
+    let mut st = seed.unwrap_or_else(|| crate::bounce::fed_stats(surf, flux));
+    st.feedback_outside = f.outside;
+    Ok(st)
 }
 
 /// The bounces after the first of a propagated frame `pp` on grid `spec` (re-emitted from
@@ -202,8 +235,10 @@ fn propagated_bounces(
     pp: &crate::propagate::PropagateParams,
     total: &mut Vec<f32>,
 ) -> crate::Result<crate::bounce::BounceStats> {
-    let pc = Padded::new(spec).pc;
-    let mut transport = |light: &[f32]| -> crate::Result<(Vec<f32>, Vec<f32>)> {
+    let pad = Padded::new(spec);
+    let pc = pad.pc;
+    let mut transport = |phi: &[f32], scale: [f32; 3]| -> crate::Result<(Vec<f32>, Vec<f32>)> {
+        let light = bounce::emit(phi, scale, surf, &pad);
         let mut cur = light.to_vec();
         cur.resize(15 * pc, 0.0);
         let counts = Default::default();
@@ -211,23 +246,22 @@ fn propagated_bounces(
             inject::Injected { cur, acc: light.to_vec(), gv: gv.to_vec(), occ: Vec::new(), stats: Vec::new(), counts };
         Ok((propagate::run(spec, &inj, pp).out, Vec::new()))
     };
-    bounce_series(spec, surf, first_flux, crate::bounce::plan(pp.bounces), &mut transport, (total, &mut Vec::new()))
+    bounce_series(surf, first_flux, crate::bounce::plan(pp.bounces), &mut transport, (total, &mut Vec::new()))
 }
 
-/// One bounce's transport in the twin: a padded light grid to its grid and band 2.
-type BounceTransport<'a> = dyn FnMut(&[f32]) -> crate::Result<(Vec<f32>, Vec<f32>)> + 'a;
+/// One bounce's transport in the twin: the surfels' fluxes and their cap's scale,
+/// re-emitted, to a grid and band 2.
+type BounceTransport<'a> = dyn FnMut(&[f32], [f32; 3]) -> crate::Result<(Vec<f32>, Vec<f32>)> + 'a;
 
-/// The bounce series of [`bounce_frame`] and [`propagated_bounces`], each bounce's light
-/// taken from a padded light grid to a grid (and band 2) by `transport`.
+/// The bounce series of [`bounce_frame`] and [`propagated_bounces`], each bounce's fluxes
+/// taken to a grid (and band 2) by `transport`.
 fn bounce_series(
-    spec: &GridSpec,
     surf: &crate::bounce::Surfels,
     first_flux: [f64; 3],
     (gathers, tail): (u32, bool),
     transport: &mut BounceTransport,
     (total, total2): (&mut Vec<f32>, &mut Vec<f32>),
 ) -> crate::Result<crate::bounce::BounceStats> {
-    let pad = Padded::new(spec);
     let mut st = surf.stats();
     let mut last: Option<(Vec<f32>, Vec<f32>)> = None;
     let mut emitted = first_flux;
@@ -239,8 +273,7 @@ fn bounce_series(
         let (scale, flux) = crate::bounce::received_cap(&phi, surf, emitted);
         st.flux.push(flux);
         emitted = flux;
-        let light = bounce::emit(&phi, scale, surf, &pad);
-        let (l, l2) = transport(&light)?;
+        let (l, l2) = transport(&phi, scale)?;
         st.gathered += 1;
         if !(tail && i + 1 == gathers) {
             bounce::add_grid(total, total2, (&l, &l2), [1.0; 3]);

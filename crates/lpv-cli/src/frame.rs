@@ -294,8 +294,15 @@ pub(crate) fn print_summary(grid: &ShGrid, cold: &Stats, repeat: u32) {
     }
     if b.surfels > 0 {
         println!(
-            "surfels re-emitting: {} ({} sides outside the grid, {} facing enclosed cells)",
-            b.surfels, b.surfels_outside, b.surfels_enclosed
+            "surfels re-emitting: {} ({} sides outside the grid, {} facing enclosed cells{})",
+            b.surfels,
+            b.surfels_outside,
+            b.surfels_enclosed,
+            if b.feedback_outside > 0 {
+                format!(", {} outside the feedback grid", b.feedback_outside)
+            } else {
+                String::new()
+            }
         );
     }
     print_timings(cold, (repeat > 0).then_some((st, repeat)));
