@@ -56,6 +56,16 @@ measure_scene() {
         echo "report: $name / $label: $(tr -d '\n ' < "$rdir/compare.json" | cut -c1-80)"
         i=$((i + 1))
     done
+    # With RETIME=1 every row timed twice more, in turn (the bounce tables' ratios to their
+    # one-bounce rows, on a shared machine; lpv report takes each row's median run).
+    if [ "${RETIME:-0}" = 1 ]; then
+        for r in 2 3; do
+            for rdir in "$dir"/renders/*/; do
+                # shellcheck disable=SC2046
+                "$LPV" grid "$scene" --out "$rdir/grid_$r" --repeat 5 $(cat "$rdir/args.txt") > "$rdir/grid_$r.log"
+            done
+        done
+    fi
     # The default (first row) and the yardstick timed twice more, alternately: the machine is
     # shared, so their ratio comes from interleaved runs (lpv report takes each row's
     # median run).
@@ -137,7 +147,7 @@ BOUNCE_ROWS=(
 measure_bounces() {
     local name=$1 scene=$2 spp=$3; shift 3
     local dir="$OUT/${name}_bounces"
-    REF_BOUNCES=all measure_scene "${name}_bounces" "$scene" "$spp" "$@"
+    REF_BOUNCES=all RETIME=1 measure_scene "${name}_bounces" "$scene" "$spp" "$@"
     "$LPV" compare "$OUT/$name/reference/reference.exr" "$dir/reference/reference.exr" --json > "$dir/share_all.json"
     if [ "${BOUNCE_SHARE_2:-0}" = 1 ]; then
         cached_reference "$dir/reference_b2" "$scene" "$spp" 2
