@@ -923,6 +923,12 @@ mod tests {
         let spec = GridSpec::new([32, 32, 32], Vec3::ZERO, 0.1).unwrap();
         let g = crate::gather::GatherParams::from_config(&c, &crate::Tuning::default(), &spec).unwrap();
         assert!(!g.reemitted, "the first bounce");
+        // The bounces gather with BOUNCE_DIRECTIONS, the animated feedback with its own
+        // where its grid is coarsened (decision 0035).
+        assert_eq!((g.directions, gather_params(&g).directions), (32, BOUNCE_DIRECTIONS));
+        assert_eq!(feedback_params(&g, &spec).directions, FEEDBACK_COARSE_DIRECTIONS);
+        let small = GridSpec::new([16, 16, 16], Vec3::ZERO, 0.2).unwrap();
+        assert_eq!(feedback_params(&g, &small).directions, BOUNCE_DIRECTIONS);
         let (fp, sp) = (feedback_params(&g, &spec), seed_params(&g, &spec));
         for (name, b) in [("bounces", gather_params(&g)), ("feedback", fp), ("seed", sp)] {
             assert!(b.reemitted, "{name}");
