@@ -69,7 +69,8 @@ pub fn gather_params(g: &crate::gather::GatherParams) -> crate::gather::GatherPa
 pub const FEEDBACK_BANDS: u32 = 2;
 
 /// Level-0 directions of the animated mode's feedback gather on a coarsened grid
-/// ([`feedback_spec`]): 8 lost 0.01–0.05 of relative L2 there (decision 0035).
+/// ([`feedback_spec`]): the bounces' 8 scored worse there on every measured scene
+/// (decision 0035).
 pub const FEEDBACK_COARSE_DIRECTIONS: u32 = 32;
 
 /// The animated mode's feedback gather ([`Feedback`]) in a frame gathering with `g` on
@@ -108,7 +109,7 @@ pub fn seed_params(g: &crate::gather::GatherParams, spec: &GridSpec) -> crate::g
 pub const FEEDBACK_COARSENING: u32 = 2;
 
 /// Cells along its longest axis a coarsened feedback grid keeps at least: the fast preset's
-/// 16-cell frames lost 0.04 on an 8-cell one (decision 0035).
+/// 16-cell frames lost accuracy on an 8-cell one (decision 0035).
 pub const FEEDBACK_MIN_CELLS: u32 = 16;
 
 /// The weight of the scene triangles' occluders ([`crate::voxel::occluders`]) in the
