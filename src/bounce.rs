@@ -197,33 +197,20 @@ pub fn feedback_grid(
             lists[cell].push((id as u32, (w / std::f64::consts::PI) as f32));
         }
     }
-    let mut out = FeedbackGrid {
-        spec: cs,
-        sop: Vec::new(),
-        occ: Vec::new(),
-        sides: crate::Sides::default(),
-        offsets: Vec::new(),
-        src: Vec::new(),
-        weight: Vec::new(),
-        rows: Vec::new(),
-        weights: Vec::new(),
-        outside,
-    };
-    (out.offsets, out.src, out.weight) = flatten(lists);
+    let (offsets, src, weight) = flatten(lists);
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
     let cells = (0..spec.cell_count())
         .map(|i| [(i % nx) as f32, ((i / nx) % ny) as f32, (i / (nx * ny)) as f32].map(|c| c + 0.5));
+    let (mut rows, mut weights) = (Vec::new(), Vec::new());
     for q in cells.chain(crate::gather::side_positions(spec, sides)) {
         let w = spec.origin + spec.cell_size * glam::Vec3::from_array(q);
         for (c, wt) in cs.trilinear(w) {
-            out.rows.push(csides.row(&cs, c, w) as u32);
-            out.weights.push(wt);
+            rows.push(csides.row(&cs, c, w) as u32);
+            weights.push(wt);
         }
     }
-    out.sides = csides;
-    out.occ = occ.iter().map(|v| v * FEEDBACK_OCCLUDER_WEIGHT).collect();
-    out.sop = occ;
-    out
+    let weighted = occ.iter().map(|v| v * FEEDBACK_OCCLUDER_WEIGHT).collect();
+    FeedbackGrid { spec: cs, sop: occ, occ: weighted, sides: csides, offsets, src, weight, rows, weights, outside }
 }
 
 /// How a one-grid gather frame `g` on grid `spec` gathers its bounces after the first:
@@ -647,6 +634,8 @@ pub(crate) struct FeedbackBuffers {
     pub out: Buffer<f32>,
     rows: Buffer<u32>,
     weights: Buffer<f32>,
+    /// Its two-sided cells' sites as the gather takes them ([`crate::gather::side_sites`]).
+    pub sites: Vec<f32>,
 }
 
 /// What a grid's [`BounceBuffers`] are built for: the grid, its light cells ([`seed_cells`])
@@ -720,14 +709,18 @@ impl ClBounce {
         let feedback = match feedback {
             Some(grid) => Some(FeedbackBuffers {
                 off: upu(&grid.offsets)?,
-                src: upu(&grid.src.iter().copied().chain([0]).collect::<Vec<_>>())?,
-                weight: up(&grid.weight.iter().copied().chain([0.0]).collect::<Vec<_>>())?,
+                src: upu(&grid.src)?,
+                weight: up(&grid.weight)?,
                 light: cl.buffer(12 * Padded::new(&grid.spec).pc)?,
                 sop: up(&grid.sop)?,
                 occ: up(&grid.occ)?,
                 out: cl.buffer(12 * crate::gather::side_rows(&grid.spec, &grid.sides))?,
                 rows: upu(&grid.rows)?,
                 weights: up(&grid.weights)?,
+                sites: {
+                    let axis = crate::gather::row_axis(grid.spec.dims.map(|d| d as i32));
+                    crate::gather::side_sites(&grid.spec, &grid.sides, axis)
+                },
                 grid,
             }),
             None => None,

@@ -499,11 +499,9 @@ impl ClPipeline {
             }
             // The feedback grid's gathers, its own.
             if let Some(f) = b.cascades.first().and_then(|c| c.bounce.as_ref()).and_then(|bb| bb.feedback.as_ref()) {
-                let axis = crate::gather::row_axis(f.grid.spec.dims.map(|d| d as i32));
-                let fsites = crate::gather::side_sites(&f.grid.spec, &f.grid.sides, axis);
                 for r in [&mut b.bounce_rec, &mut b.feedback_rec].into_iter().flatten() {
                     if r.key.0 == [f.grid.spec] {
-                        r.bufs.set_sites(&self.cl, &fsites)?;
+                        r.bufs.set_sites(&self.cl, &f.sites)?;
                     }
                 }
             }

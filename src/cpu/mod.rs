@@ -150,7 +150,7 @@ fn bounce_frame(
     let pad = Padded::new(spec);
     let mut transport = |phi: &[f32], scale: [f32; 3]| -> crate::Result<(Vec<f32>, Vec<f32>)> {
         match seed {
-            Some(f) => Ok((feedback_gather(spec, surf, f, (phi, scale), &bg, None, None)?, Vec::new())),
+            Some(f) => Ok((feedback_gather(surf, f, (phi, scale), &bg, None, None)?, Vec::new())),
             None => {
                 let light = bounce::emit(phi, scale, surf, &pad);
                 Ok(gather::gather(std::slice::from_ref(spec), &[(&light, occ, Some(sop))], &bg)?.remove(0))
@@ -161,11 +161,10 @@ fn bounce_frame(
 }
 
 /// The twin of `ClPipeline::feedback_gather`: fluxes `phi` × `scale` re-emitted into the
-/// feedback grid `f` of the frame grid `spec` and gathered there with `fp` (the animated
+/// feedback grid `f` and gathered there with `fp` (the animated
 /// mode's probe state `state`, or a complete gather), then read at every row of the frame's
 /// grid: added into `acc` where given (returned), else a new grid.
 fn feedback_gather(
-    spec: &GridSpec,
     surf: &crate::bounce::Surfels,
     f: &crate::bounce::FeedbackGrid,
     (phi, scale): (&[f32], [f32; 3]),
@@ -180,10 +179,8 @@ fn feedback_gather(
         Some(st) => gather::gather_frame(fs, &input, fp, st)?.remove(0),
         None => gather::gather(fs, &input, fp)?.remove(0),
     };
-    let rows = f.rows.len() / 8;
-    debug_assert!(rows >= spec.cell_count());
     let adding = acc.is_some();
-    let mut out = acc.unwrap_or_else(|| vec![0f32; rows * 12]);
+    let mut out = acc.unwrap_or_else(|| vec![0f32; f.rows.len() / 8 * 12]);
     bounce::upsample(&l, f, &mut out, adding);
     Ok(out)
 }
@@ -215,7 +212,7 @@ fn accumulate_bounces(
     };
     let (scale, flux) = crate::bounce::received_cap(&phi, surf, emitted);
     let fp = crate::bounce::feedback_params(g, spec);
-    *total = feedback_gather(spec, surf, f, (&phi, scale), &fp, Some(&mut feedback.1), Some(std::mem::take(total)))?;
+    *total = feedback_gather(surf, f, (&phi, scale), &fp, Some(&mut feedback.1), Some(std::mem::take(total)))?;
     let phi = bounce::read(total, total2, surf);
     let emitted = std::array::from_fn(|ch| first_flux[ch] + flux[ch]);
     feedback.0 = Some(crate::bounce::Feedback { table: surf.table.clone(), phi, emitted });
