@@ -73,15 +73,23 @@ pub const FEEDBACK_BANDS: u32 = 2;
 /// (decision 0035).
 pub const FEEDBACK_COARSE_DIRECTIONS: u32 = 32;
 
+/// How many times the frames of `g`'s rays the animated mode's feedback gather spreads its
+/// rays over ([`feedback_params`]): its light changes only as fast as the bounces
+/// accumulate, and half the rays a frame kept its accuracy and stability (decision 0036).
+pub const FEEDBACK_TEMPORAL_FACTOR: u32 = 2;
+
 /// The animated mode's feedback gather ([`Feedback`]) in a frame gathering with `g` on
 /// grid `spec`: the bounces' parameters ([`gather_params`]) in [`FEEDBACK_BANDS`] bands,
-/// spread over the frames as `g`'s rays are, with [`FEEDBACK_COARSE_DIRECTIONS`] (at most
-/// `g`'s) where [`feedback_spec`] coarsens the grid.
+/// with [`FEEDBACK_COARSE_DIRECTIONS`] (at most `g`'s) where [`feedback_spec`] coarsens the
+/// grid, spread over [`FEEDBACK_TEMPORAL_FACTOR`]× `g`'s frames (at most one direction a
+/// frame; never fewer frames than `g`'s).
 pub fn feedback_params(g: &crate::gather::GatherParams, spec: &GridSpec) -> crate::gather::GatherParams {
     let b = gather_params(g);
     let coarse = FEEDBACK_COARSE_DIRECTIONS.min(g.directions);
     let directions = if g.probes && feedback_coarsening(spec) > 1 { coarse } else { b.directions };
-    crate::gather::GatherParams { temporal: g.temporal, bands: FEEDBACK_BANDS, directions, ..b }
+    let spread = (g.temporal * FEEDBACK_TEMPORAL_FACTOR).min(directions);
+    let temporal = if g.temporal > 1 { g.temporal.max(spread) } else { g.temporal };
+    crate::gather::GatherParams { temporal, bands: FEEDBACK_BANDS, directions, ..b }
 }
 
 /// Whether frames of `g` accumulate their bounces through the previous frame's grid
@@ -124,6 +132,18 @@ pub fn feedback_coarsening(spec: &GridSpec) -> u32 {
     let longest = spec.dims.into_iter().max().unwrap_or(0);
     if longest.div_ceil(FEEDBACK_COARSENING) >= FEEDBACK_MIN_CELLS {
         FEEDBACK_COARSENING
+    } else {
+        1
+    }
+}
+
+/// The cells of grid `spec` along each axis whose samples [`surfels`] merges (with their
+/// normal class) in a frame gathering with `g`: the animated mode's, whose surfels
+/// re-emit into its feedback grid, merge per cell of it ([`feedback_coarsening`]: a
+/// quarter of the surfels to read and emit, decision 0036); else 1.
+pub fn surfel_merge(g: &crate::gather::GatherParams, spec: &GridSpec) -> u32 {
+    if accumulates(g) {
+        feedback_coarsening(spec)
     } else {
         1
     }
@@ -408,7 +428,8 @@ struct Acc {
 /// product's [`crate::Transport::default_offset_cells`]) and emitting `voff` cells along
 /// them (the transport's VPL offset, [`crate::inject::vpl_offset`]): each triangle is sampled by
 /// [`crate::voxel::pieces`] at [`SURFEL_PITCH_CELLS`], both sides (a side's normal
-/// is `±` the triangle's); samples in one cell whose normals round to the same class
+/// is `±` the triangle's); samples in one block of `merge`³ cells ([`surfel_merge`]; the
+/// blocks start at the grid's corner) whose normals round to the same class
 /// ([`SURFEL_NORMAL_STEPS`]) merge into one surfel of their total area, area-weighted mean
 /// position, normal and albedo. Samples outside the grid and degenerate triangles add
 /// nothing; a surfel whose read point lies outside the grid or in an [`Air::Enclosed`]
@@ -424,8 +445,10 @@ pub fn surfels(
     spec: &GridSpec,
     (offset_cells, voff): (f32, f32),
     sides: &crate::Sides,
+    merge: u32,
 ) -> Surfels {
     let s = spec.cell_size as f64;
+    let (m, md) = (merge.max(1) as i64, spec.dims.map(|d| d.div_ceil(merge.max(1)) as i64));
     let o = spec.origin.to_array().map(|v| v as f64);
     let dims = spec.dims.map(|d| d as i64);
     let len = |a: [f64; 3]| (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
@@ -438,7 +461,7 @@ pub fn surfels(
             if (0..3).any(|q| c[q] < 0 || c[q] >= dims[q]) {
                 return;
             }
-            let cell = ((c[2] * dims[1] + c[1]) * dims[0] + c[0]) as u32;
+            let cell = (((c[2] / m) * md[1] + c[1] / m) * md[0] + c[0] / m) as u32;
             for side in [1.0, -1.0] {
                 let ns = n.map(|c| side * c);
                 let class = ns.map(|c| (c * SURFEL_NORMAL_STEPS).round() as i8);
@@ -671,6 +694,11 @@ pub(crate) struct BounceBuffers {
     pub feedback: Option<FeedbackBuffers>,
 }
 
+/// The work-group size of the stage's 1-D kernels (their global sizes padded to it; the
+/// kernels skip the padding): PoCL's own choice ran the surfels' read at about half the
+/// speed (decision 0036).
+const LOCAL: usize = 64;
+
 impl ClBounce {
     /// Builds `kernels/bounce.cl`.
     pub fn new(cl: &Cl) -> Result<ClBounce> {
@@ -756,7 +784,7 @@ impl ClBounce {
             return Ok(());
         }
         let args = ReadArgs { grid, band2, cells: &b.cells, tab: &b.table, n: count as u32, phi: &b.phi };
-        launch(cl, &self.read, &[count], None, &args, "bounce", ev)
+        launch(cl, &self.read, &[count.div_ceil(LOCAL) * LOCAL], Some(&[LOCAL]), &args, "bounce", ev)
     }
 
     /// Enqueues the re-emission of `b.phi` × `scale` (per channel) into `b.light`, or with
@@ -792,7 +820,8 @@ impl ClBounce {
             sb: scale[2],
             cur,
         };
-        launch(cl, &self.emit, &[nx, ny, nz], None, &args, "bounce", ev)
+        let local = [crate::cl::local_size(nx, 16), 1, 1];
+        launch(cl, &self.emit, &[nx, ny, nz], Some(&local), &args, "bounce", ev)
     }
 
     /// Enqueues the feedback grid's gathered light read at each of the frame grid's `n`
@@ -807,7 +836,7 @@ impl ClBounce {
     ) -> Result<()> {
         let n = f.grid.rows.len() / 8;
         let args = UpsampleArgs { coarse: &f.out, rows: &f.rows, w: &f.weights, n: n as u32, acc: acc as i32, out };
-        launch(cl, &self.upsample, &[n], None, &args, "bounce", ev)
+        launch(cl, &self.upsample, &[n.div_ceil(LOCAL) * LOCAL], Some(&[LOCAL]), &args, "bounce", ev)
     }
 
     /// Enqueues `total += add·scale` (per channel) over `n` floats of `per` per channel (a
@@ -824,7 +853,7 @@ impl ClBounce {
         ev: &mut StageEvents,
     ) -> Result<()> {
         let args = AddArgs { total, add, n: n as u32, per, sr: scale[0], sg: scale[1], sb: scale[2] };
-        launch(cl, &self.add, &[n.div_ceil(16)], None, &args, "bounce", ev)
+        launch(cl, &self.add, &[n.div_ceil(16 * LOCAL) * LOCAL], Some(&[LOCAL]), &args, "bounce", ev)
     }
 
     /// [`received_cap`] of `b.phi` against `emitted` (waits for the queue).
@@ -890,7 +919,8 @@ mod tests {
         assert_eq!(at(Vec3::new(-0.5, 2.0, 2.0)), Air::Open, "the border layer outside the room");
         // Without the light's seed the sealed room is enclosed too.
         assert_eq!(super::air(&occ, &[], &spec)[spec.index(2, 7, 2)], Air::Enclosed);
-        let s = surfels(&tris, &occ, &light, &spec, (1.0, crate::inject::VPL_OFFSET_GATHER), &crate::Sides::default());
+        let s =
+            surfels(&tris, &occ, &light, &spec, (1.0, crate::inject::VPL_OFFSET_GATHER), &crate::Sides::default(), 1);
         assert!(s.enclosed > 0, "the cube's inner faces and the room's outer ones");
         // What re-emits: all of the room's inner faces (albedo 0.5, 6·16 m²) and the cube's
         // outer ones (0.8, 6·1.96 m²), those of the room's outer faces that read the grid's
@@ -923,6 +953,14 @@ mod tests {
         assert_eq!(feedback_params(&g, &spec).directions, FEEDBACK_COARSE_DIRECTIONS);
         let small = GridSpec::new([16, 16, 16], Vec3::ZERO, 0.2).unwrap();
         assert_eq!(feedback_params(&g, &small).directions, BOUNCE_DIRECTIONS);
+        // Its rays spread over FEEDBACK_TEMPORAL_FACTOR× the frame's frames, at most one
+        // direction a frame, never over fewer frames than the frame's (decision 0036).
+        assert_eq!(feedback_params(&g, &spec).temporal, 8 * FEEDBACK_TEMPORAL_FACTOR);
+        assert_eq!(feedback_params(&g, &small).temporal, 8);
+        let g16 = crate::gather::GatherParams { temporal: 16, ..g };
+        assert_eq!(feedback_params(&g16, &small).temporal, 16);
+        let g1 = crate::gather::GatherParams { temporal: 1, ..g };
+        assert_eq!(feedback_params(&g1, &spec).temporal, 1);
         let (fp, sp) = (feedback_params(&g, &spec), seed_params(&g, &spec));
         for (name, b) in [("bounces", gather_params(&g)), ("feedback", fp), ("seed", sp)] {
             assert!(b.reemitted, "{name}");
@@ -949,10 +987,11 @@ mod tests {
         let c = crate::Config { bounces: crate::Bounces::All, temporal: 4, ..Default::default() };
         let g = crate::gather::GatherParams::from_config(&c, &crate::Tuning::default(), &spec).unwrap();
         let fp = feedback_params(&g, &spec);
-        assert_eq!((fp.directions, fp.bands, fp.temporal), (FEEDBACK_COARSE_DIRECTIONS, FEEDBACK_BANDS, 4));
+        let spread = 4 * FEEDBACK_TEMPORAL_FACTOR;
+        assert_eq!((fp.directions, fp.bands, fp.temporal), (FEEDBACK_COARSE_DIRECTIONS, FEEDBACK_BANDS, spread));
         let sides = crate::gather::side_planes(&spec, &occ);
         let offsets = (crate::Transport::Gather.default_offset_cells(), crate::inject::vpl_offset(true));
-        let surf = surfels(&tris, &occ, &[], &spec, offsets, &sides);
+        let surf = surfels(&tris, &occ, &[], &spec, offsets, &sides, 1);
         let f = feedback_grid(&tris, &surf, (&spec, &sides), &fp, offsets.1);
         assert_eq!(f.spec.dims, [16, 16, 16]);
         // Every surfel inside it spreads its whole flux there, as into the frame's grid.
@@ -975,6 +1014,50 @@ mod tests {
         // Its occluders: the scene's, and those weighted as its surfels'.
         assert_eq!(f.sop, crate::voxel::occluders(&tris, &f.spec));
         assert!(f.occ.iter().zip(&f.sop).all(|(o, s)| *o == s * FEEDBACK_OCCLUDER_WEIGHT));
+    }
+
+    #[test]
+    fn the_animated_modes_surfels_merge_per_feedback_cell() {
+        let (tris, _) = room();
+        let spec = GridSpec::new([32, 32, 32], Vec3::splat(-0.7), 0.17).unwrap();
+        let occ = crate::voxel::occluders(&tris, &spec);
+        let c = crate::Config { bounces: crate::Bounces::All, temporal: 8, ..Default::default() };
+        let g = crate::gather::GatherParams::from_config(&c, &crate::Tuning::default(), &spec).unwrap();
+        let complete = crate::gather::GatherParams { temporal: 1, ..g };
+        assert_eq!((surfel_merge(&g, &spec), surfel_merge(&complete, &spec)), (feedback_coarsening(&spec), 1));
+        let small = GridSpec::new([16, 16, 16], Vec3::splat(-0.7), 0.34).unwrap();
+        assert_eq!(surfel_merge(&g, &small), 1, "a feedback grid that is not coarsened");
+        let offsets = (crate::Transport::Gather.default_offset_cells(), crate::inject::vpl_offset(true));
+        let sides = crate::Sides::default();
+        let light = crate::rsm::views_for_lights(
+            &[crate::Light::Point { position: Vec3::new(0.7, 3.1, 0.9), intensity: Vec3::ONE }],
+            (Vec3::ZERO, Vec3::splat(4.0)),
+        );
+        let (one, two) = (
+            surfels(&tris, &occ, &light, &spec, offsets, &sides, 1),
+            surfels(&tris, &occ, &light, &spec, offsets, &sides, 2),
+        );
+        assert!(4 * two.len() < 2 * one.len(), "{} surfels merged from {}", two.len(), one.len());
+        // One surfel per block of 2³ cells and normal class: its area-weighted mean position
+        // lies in the block (a convex box), its mean normal in the class of its samples (the
+        // room's faces are axis-aligned: each is the class).
+        let (s, o) = (spec.cell_size, spec.origin);
+        let mut keys = std::collections::BTreeSet::new();
+        for e in two.emitters.chunks_exact(6) {
+            let b = ((Vec3::new(e[0], e[1], e[2]) - o) / (2.0 * s)).floor().to_array().map(|v| v as i32);
+            let class = [e[3], e[4], e[5]].map(|v| (v * SURFEL_NORMAL_STEPS as f32).round() as i32);
+            assert!(keys.insert((b, class)), "two surfels of block {b:?}, class {class:?}");
+        }
+        // What they re-emit from, merged or not: all of the room's faces, inner and outer
+        // (this grid holds the border layers they read: 0.5 · 12 · 16 m²), and the cube's
+        // outer faces (0.8 · 6 · 1.96 m²); of the cube's inner faces those whose read
+        // point is not enclosed (near their edges: which, differs with the merge).
+        let rho_area = |s: &Surfels| s.table.chunks_exact(SURFEL_FLOATS).map(|t| t[17] as f64).sum::<f64>();
+        let (open, inner) = (0.5 * 192.0 + 0.8 * 11.76, 0.8 * 11.76);
+        for (m, s) in [(1, &one), (2, &two)] {
+            let r = rho_area(s);
+            assert!(r >= open - 1e-3 && r < open + inner - 0.1, "merge {m}: ρA {r}");
+        }
     }
 
     #[test]

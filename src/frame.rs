@@ -442,7 +442,8 @@ impl ClPipeline {
             let key = (*spec, crate::bounce::seed_cells(views, spec), acc.is_some());
             if new_triangles || c.bounce.as_ref().map(|x| &x.key) != Some(&key) {
                 let occ = c.scene_occ_for.as_ref().map_or(&[][..], |o| &o.1);
-                let surf = crate::bounce::surfels(tris, occ, views, spec, p.surfel_offsets(), &c.sides);
+                let merge = p.gather().map_or(1, |g| crate::bounce::surfel_merge(g, spec));
+                let surf = crate::bounce::surfels(tris, occ, views, spec, p.surfel_offsets(), &c.sides, merge);
                 if let Some(r) = b.gather_rec.as_mut() {
                     // The animated mode's feedback belongs to the surfels it was read at.
                     r.feedback = r.feedback.take().filter(|f| f.table == surf.table);

@@ -67,7 +67,8 @@ pub fn frame(
                 specs.iter().zip(&scene_occ).map(|(s, o)| p.sides(specs.len(), s, o)).collect();
             let surf = match specs {
                 [spec] if g.bounces.more_than_one() => {
-                    Some(crate::bounce::surfels(tris, &scene_occ[0], views, spec, p.surfel_offsets(), &sides[0]))
+                    let (offsets, merge) = (p.surfel_offsets(), crate::bounce::surfel_merge(g, spec));
+                    Some(crate::bounce::surfels(tris, &scene_occ[0], views, spec, offsets, &sides[0], merge))
                 }
                 _ => None,
             };
@@ -115,7 +116,7 @@ pub fn frame(
             if pp.bounces.more_than_one() {
                 let occ = crate::voxel::occluders(tris, spec);
                 let surf =
-                    crate::bounce::surfels(tris, &occ, views, spec, p.surfel_offsets(), &crate::Sides::default());
+                    crate::bounce::surfels(tris, &occ, views, spec, p.surfel_offsets(), &crate::Sides::default(), 1);
                 bounces = propagated_bounces(spec, &surf, &inj.gv, inj.counts.totals().3, pp, &mut out)?;
                 stage("bounce");
             }
