@@ -362,7 +362,9 @@ pub struct Config {
     /// ([`crate::bounce`]); [`Bounces::All`] sums the series to convergence. One grid, the
     /// gather or the directional propagation (each bounce propagated again); in the
     /// animated mode ([`Config::temporal`] > 1) only [`Bounces::All`], accumulated through
-    /// the previous frame's grid ([`crate::bounce::Feedback`]).
+    /// the previous frame's grid ([`crate::bounce::Feedback`], whose own gather spreads its
+    /// rays over [`crate::bounce::FEEDBACK_TEMPORAL_FACTOR`]× the frames: after a jump of the
+    /// light the bounces follow more slowly than the first bounce).
     pub bounces: Bounces,
 }
 
