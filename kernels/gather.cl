@@ -79,10 +79,11 @@
   REALV m0 = AS_REALV(w4 & hi_mask), m1 = AS_REALV(w5 << 16), m2 = AS_REALV(w5 & hi_mask); \
   REALV m3 = AS_REALV(w6 << 16), m4 = AS_REALV(w6 & hi_mask), m5 = AS_REALV(w7 << 16);    \
   REALV cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);                                \
-  INTV pc = AS_INTV(w7 >> 16) != (INTV)(0);                                               \
-  l[0] = select(l[0], l[0] + t * (we * select(r0 + r3 * cosv, r0, pc)), act);             \
-  l[1] = select(l[1], l[1] + t * (we * select(r1 + r4 * cosv, r1, pc)), act);             \
-  l[2] = select(l[2], l[2] + t * (we * select(r2 + r5 * cosv, r2, pc)), act);             \
+  INTV pc = AS_INTV(w7 >> 16) == (INTV)(0x3F80);                                          \
+  INTV iso = pc | ((AS_INTV(w7 >> 16) == (INTV)(0x4000)) & (INTV)(own ? -1 : 0));         \
+  l[0] = select(l[0], l[0] + t * (we * select(r0 + r3 * cosv, r0, iso)), act);            \
+  l[1] = select(l[1], l[1] + t * (we * select(r1 + r4 * cosv, r1, iso)), act);            \
+  l[2] = select(l[2], l[2] + t * (we * select(r2 + r5 * cosv, r2, iso)), act);            \
   REALV q = uxx * m0 + uyy * m1 + uzz * m2 + 2.0f * (uxy * m3 + uxz * m4 + uyz * m5);     \
   REALV sq = sqrt(fmax(q, 0.0f))
 // Then, where the lanes hit the cell's plane (hit; em: and see its lit side, inside the
@@ -105,11 +106,11 @@
 // wall on a cell face (common where the scene's bounds meet the grid's padding) counts in both
 // cells rather than, by rounding, in neither.
 #define PLANE_SLACK 1e-3f
-// The plane of a record r from its occluders o (OCC_FLOATS: tensor, offset moment), see
-// gather_prep; leaves r[15..18] as they are (zero) where o is not planar.
-inline void set_plane(__global float* r, const float* o, float planar) {
+// The plane (offset, normal) of occluders o at planarity planar into out, where they are
+// planar (see gather_prep); 0 where not.
+inline int fit_plane(const float* o, float planar, float* out) {
   float tr = o[0] + o[1] + o[2];
-  if (!(tr > 0.0f) || planar > 1.0f) return;
+  if (!(tr > 0.0f) || planar > 1.0f) return 0;
   // M's columns (xx xy xz), (xy yy yz), (xz yz zz); start from the longest (first on ties).
   float m[3][3] = {{o[0], o[3], o[4]}, {o[3], o[1], o[5]}, {o[4], o[5], o[2]}};
   int best = 0;
@@ -124,18 +125,26 @@ inline void set_plane(__global float* r, const float* o, float planar) {
     float w1 = m[1][0] * e0 + m[1][1] * e1 + m[1][2] * e2;
     float w2 = m[2][0] * e0 + m[2][1] * e1 + m[2][2] * e2;
     float l = sqrt(w0 * w0 + w1 * w1 + w2 * w2);
-    if (!(l > 0.0f)) return;
+    if (!(l > 0.0f)) return 0;
     e0 = w0 / l;
     e1 = w1 / l;
     e2 = w2 / l;
   }
   float lam = e0 * (m[0][0] * e0 + m[0][1] * e1 + m[0][2] * e2) + e1 * (m[1][0] * e0 + m[1][1] * e1 + m[1][2] * e2) +
               e2 * (m[2][0] * e0 + m[2][1] * e1 + m[2][2] * e2);
-  if (!(lam >= planar * tr)) return;
-  r[15] = (o[6] * e0 + o[7] * e1 + o[8] * e2) / tr;
-  r[16] = e0;
-  r[17] = e1;
-  r[18] = e2;
+  if (!(lam >= planar * tr)) return 0;
+  out[0] = (o[6] * e0 + o[7] * e1 + o[8] * e2) / tr;
+  out[1] = e0;
+  out[2] = e1;
+  out[3] = e2;
+  return 1;
+}
+// The plane of a record r from its occluders o (fit_plane); leaves r[15..18] as they are
+// (zero) where o is not planar.
+inline void set_plane(__global float* r, const float* o, float planar) {
+  float p[4];
+  if (!fit_plane(o, planar, p)) return;
+  for (int k = 0; k < 4; k++) r[15 + k] = p[k];
 }
 
 // sop: the scene triangles' occluders (src/voxel.rs), or null without them.
@@ -197,6 +206,13 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
       if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f) set_plane(r, o, planar);
     } else {
       set_plane(r, o, planar);
+    }
+    // A volume whose lobe d emits away from its centre's side of its principal plane: the
+    // probe at its centre cannot see the lobe (r[15] 1, the march's hide flag; decision 0038).
+    float p[4];
+    if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f && fit_plane(o, 0.0f, p)) {
+      float dn = dx * p[1] + dy * p[2] + dz * p[3];
+      if ((dn > 0.0f && p[0] > 0.0f) || (dn < 0.0f && p[0] < 0.0f)) r[15] = 1.0f;
     }
   }
 }
@@ -338,7 +354,7 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
   int planar = r[16] != 0.0f || r[17] != 0.0f || r[18] != 0.0f;
   for (int k = 0; k < 6; k++) m[k] = as_uint(r[k]);
   for (int k = 0; k < 4; k++) m[6 + k] = pack2(r[6 + 2 * k], r[7 + 2 * k]);
-  m[10] = bf16_bits(r[14]) | (planar ? 0x3F800000u : 0u);
+  m[10] = bf16_bits(r[14]) | (planar ? 0x3F800000u : (r[15] != 0.0f ? 0x40000000u : 0u));
   for (int k = 0; k < 4; k++) m[11 + k] = as_uint(r[15 + k]);
 }
 

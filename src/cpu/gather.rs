@@ -78,6 +78,16 @@ pub fn prep(
             if scene.is_some() {
                 r[19] = 1.0;
             }
+            // A volume whose lobe emits away from its centre's side of its principal plane:
+            // the probe at its centre cannot see the lobe (the march's hide flag).
+            if r[16] == 0.0 && r[17] == 0.0 && r[18] == 0.0 {
+                if let Some((h, n)) = plane(&o, 0.0) {
+                    let dn = dx * n[0] + dy * n[1] + dz * n[2];
+                    if (dn > 0.0 && h > 0.0) || (dn < 0.0 && h < 0.0) {
+                        r[15] = 1.0;
+                    }
+                }
+            }
         }
     });
     rec
@@ -246,7 +256,15 @@ pub fn pack(rec: &[f32]) -> Vec<u32> {
         for k in 0..4 {
             m[6 + k] = bf16_bits(r[6 + 2 * k]) | (bf16_bits(r[7 + 2 * k]) << 16);
         }
-        m[10] = bf16_bits(r[14]) | if planar { 0x3F80_0000 } else { 0 };
+        let hide = !planar && r[15] != 0.0;
+        m[10] = bf16_bits(r[14])
+            | if planar {
+                0x3F80_0000
+            } else if hide {
+                0x4000_0000
+            } else {
+                0
+            };
         for k in 0..4 {
             m[11 + k] = r[15 + k].to_bits();
         }
@@ -392,7 +410,7 @@ pub fn march_records(
                     let r = unpack(w);
                     visits += 1;
                     let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
-                    let pc = (w[10] >> 16) != 0;
+                    let pc = (w[10] >> 16) == 0x3F80;
                     let (ph, pn) = if pc {
                         (f32::from_bits(w[11]), [f32::from_bits(w[12]), f32::from_bits(w[13]), f32::from_bits(w[14])])
                     } else {
@@ -1066,9 +1084,38 @@ mod tests {
             vec![0.123_456_79, 0.6, 0.0, -0.8],
             "the plane, exact"
         );
-        // No plane: flag 0.
+        // No plane: a volume, flag 0, or with prep's hide mark (r[15] ≠ 0) bf16 2.0.
         r[16..19].fill(0.0);
+        assert_eq!(bf(pack(&r)[10], true), 2.0, "the hide flag");
+        r[15] = 0.0;
         assert_eq!(pack(&r)[10] >> 16, 0);
+    }
+
+    #[test]
+    fn a_volume_hides_its_lobe_from_its_centre_where_the_lobe_leaves_the_centres_side() {
+        // One cell: two walls (x: area 0.5, y: 0.4; both 0.3 cells below the centre along
+        // their normals), a volume at the product's planarity. Its principal plane is the x
+        // wall with the centre on its +x side: a lobe towards −x, −y leaves that side (hidden:
+        // r[15] 1, packed as the hide flag), one towards +x, +y does not.
+        let spec = GridSpec::new([1, 1, 1], glam::Vec3::ZERO, 1.0).unwrap();
+        let pad = Padded::new(&spec);
+        let mut o = occ(&[[1.0, 0.0, 0.0]], &[-0.3], 0.5);
+        let y = occ(&[[0.0, 1.0, 0.0]], &[-0.3], 0.4);
+        o.iter_mut().zip(&y).for_each(|(a, b)| *a += b);
+        let rec = |sign: f32| {
+            let mut cur = vec![0f32; 15 * pad.pc];
+            let p = pad.index(0, 0, 0);
+            // Channel 0: band 0 and a band-1 lobe along sign·(1, 1, 0) (d = (−c3, −c1, c2)).
+            cur[p] = 2.0;
+            cur[pad.pc + p] = -sign;
+            cur[3 * pad.pc + p] = -sign;
+            prep(&spec, &cur, &o, None, true, GATHER_PLANAR_FOR_TESTS)
+        };
+        let (away, towards) = (rec(-1.0), rec(1.0));
+        assert!(away[16..19].iter().chain(&towards[16..19]).all(|&v| v == 0.0), "a volume");
+        assert_eq!((away[15], towards[15]), (1.0, 0.0));
+        assert_eq!(pack(&away)[10] >> 16, 0x4000, "the hide flag");
+        assert_eq!(pack(&towards)[10] >> 16, 0);
     }
 
     #[test]

@@ -79,9 +79,12 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
         let wd = &words[wo..wo + MARCH_WORDS];
         let r = super::gather::unpack(wd);
         let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
-        let pc = (wd[10] >> 16) != 0;
+        let pc = (wd[10] >> 16) == 0x3F80;
+        let hide = (wd[10] >> 16) == 0x4000;
+        // The probe's own cell, a volume whose lobe it cannot see, gives only its isotropic part.
+        let iso = pc || (own && hide);
         for ch in 0..3 {
-            s.light[ch] += t * (we * if pc { r[ch] } else { r[ch] + r[3 + ch] * cosv });
+            s.light[ch] += t * (we * if iso { r[ch] } else { r[ch] + r[3 + ch] * cosv });
         }
         let q = ux * ux * r[9]
             + uy * uy * r[10]

@@ -356,7 +356,9 @@ fn flicker_of_a_slowly_moving_light() {
     // directional 1.198 / 1.793 → 0.964 / 1.552, its texel-snapped 1.222 → 0.984, without
     // the blend 3.665 / 4.94 → 3.006 / 4.11, rotating spot 1.152 → 1.106, point light
     // 1.144 → 1.069 (the bounds' lower ends moved with them). The clamped-incoming read
-    // (decision 0032) moved the full run's ratios by 2 % or less (spot 0.908 → 0.891).
+    // (decision 0032) moved the full run's ratios by 2 % or less (spot 0.908 → 0.891). The
+    // own cell's hidden lobe (decision 0038) took the directional light's 0.964 / 1.552 to
+    // 0.923 / 1.110: its corner cells' outside light had popped as the light turned.
     let fitted = r("flicker_ratio").ratio();
     assert!(
         (0.7..=1.4).contains(&fitted) && mcr("flicker_ratio") <= 2.0,
@@ -383,7 +385,7 @@ fn flicker_of_a_slowly_moving_light() {
     );
     let dir = r("flicker_ratio_directional").ratio();
     assert!(
-        (0.8..=1.8).contains(&dir) && (1.3..=3.0).contains(&mcr("flicker_ratio_directional")),
+        (0.8..=1.8).contains(&dir) && (1.0..=3.0).contains(&mcr("flicker_ratio_directional")),
         "directional: {dir} (max-change ratio {})",
         mcr("flicker_ratio_directional")
     );
