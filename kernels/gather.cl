@@ -79,8 +79,8 @@
   REALV m0 = AS_REALV(w4 & hi_mask), m1 = AS_REALV(w5 << 16), m2 = AS_REALV(w5 & hi_mask); \
   REALV m3 = AS_REALV(w6 << 16), m4 = AS_REALV(w6 & hi_mask), m5 = AS_REALV(w7 << 16);    \
   REALV cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);                                \
-  INTV pc = AS_INTV(w7 >> 16) == (INTV)(0x3F80);                                          \
-  INTV iso = pc | ((AS_INTV(w7 >> 16) == (INTV)(0x4000)) & (INTV)(own ? -1 : 0));         \
+  INTV pc = AS_INTV(w7 >> 16) == (INTV)(MARCH_PLANE_FLAG);                                \
+  INTV iso = pc | ((AS_INTV(w7 >> 16) == (INTV)(MARCH_HIDE_FLAG)) & (INTV)(own ? -1 : 0)); \
   l[0] = select(l[0], l[0] + t * (we * select(r0 + r3 * cosv, r0, iso)), act);            \
   l[1] = select(l[1], l[1] + t * (we * select(r1 + r4 * cosv, r1, iso)), act);            \
   l[2] = select(l[2], l[2] + t * (we * select(r2 + r5 * cosv, r2, iso)), act);            \
@@ -354,7 +354,8 @@ __kernel void gather_pack(__global float* rec, uint n, uint moff) {
   int planar = r[16] != 0.0f || r[17] != 0.0f || r[18] != 0.0f;
   for (int k = 0; k < 6; k++) m[k] = as_uint(r[k]);
   for (int k = 0; k < 4; k++) m[6 + k] = pack2(r[6 + 2 * k], r[7 + 2 * k]);
-  m[10] = bf16_bits(r[14]) | (planar ? 0x3F800000u : (r[15] != 0.0f ? 0x40000000u : 0u));
+  uint flag = planar ? MARCH_PLANE_FLAG : (r[15] != 0.0f ? MARCH_HIDE_FLAG : 0u);
+  m[10] = bf16_bits(r[14]) | (flag << 16);
   for (int k = 0; k < 4; k++) m[11 + k] = as_uint(r[15 + k]);
 }
 

@@ -197,7 +197,7 @@ __kernel void MARCH_KERNEL(__global const float* rec, uint moff, __constant uint
       REALV m3 = AS_REALV(w6 << 16), m4 = AS_REALV(w6 & hi_mask), m5 = AS_REALV(w7 << 16);
       // Light travels om = −u: cos = d·om = −(d·u).
       REALV cosv = fmax(-(r6 * ux + r7 * uy + r8 * uz), 0.0f);
-      INTV pc = AS_INTV(w7 >> 16) == (INTV)(0x3F80);
+      INTV pc = AS_INTV(w7 >> 16) == (INTV)(MARCH_PLANE_FLAG);
       REALV c0 = t * select(r0 + r3 * cosv, r0, pc), c1 = t * select(r1 + r4 * cosv, r1, pc),
             c2 = t * select(r2 + r5 * cosv, r2, pc);
       ADD3V(act, tin, c0, c1, c2);

@@ -68,6 +68,12 @@ pub const RECORD_FLOATS: usize = 20;
 /// direction and opacity tensor as bf16 pairs (words 6..9, and word 10 with the plane flag in
 /// its high half), the plane offset and normal as f32 (words 11..14).
 pub const MARCH_WORDS: usize = 15;
+/// The high half of a packed record's word 10 ([`MARCH_WORDS`]) where the cell is a plane:
+/// bf16 1.0.
+pub const MARCH_PLANE_FLAG: u32 = 0x3F80;
+/// The same where the cell is a volume whose lobe leaves its centre's side of its principal
+/// plane (the probe at its centre takes its isotropic part alone; decision 0038): bf16 2.0.
+pub const MARCH_HIDE_FLAG: u32 = 0x4000;
 /// Floats per view in the RSM kernels' view table (`crate::rsm::View::to_floats`).
 pub const VIEW_FLOATS: usize = 24;
 /// Floats per triangle in the RSM kernels' triangle table (3 vertices, albedo).
@@ -275,6 +281,8 @@ pub fn cl_header() -> String {
         ("SNAP_INTS", SNAP_INTS),
         ("CLIP_INTS", CLIP_INTS),
         ("BAND_ROWS", BAND_ROWS),
+        ("MARCH_PLANE_FLAG", MARCH_PLANE_FLAG as usize),
+        ("MARCH_HIDE_FLAG", MARCH_HIDE_FLAG as usize),
     ] {
         s.push_str(&format!("#define {n} {v}\n"));
     }

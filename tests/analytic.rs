@@ -489,6 +489,8 @@ fn cl_header_round_trips() {
         ("SNAP_INTS", lpv::sh::SNAP_INTS),
         ("CLIP_INTS", lpv::sh::CLIP_INTS),
         ("BAND_ROWS", lpv::sh::BAND_ROWS),
+        ("MARCH_PLANE_FLAG", lpv::sh::MARCH_PLANE_FLAG as usize),
+        ("MARCH_HIDE_FLAG", lpv::sh::MARCH_HIDE_FLAG as usize),
     ];
     let mut parsed = std::collections::HashMap::new();
     for line in h.lines().filter(|l| l.starts_with("#define ")) {

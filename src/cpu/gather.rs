@@ -256,15 +256,14 @@ pub fn pack(rec: &[f32]) -> Vec<u32> {
         for k in 0..4 {
             m[6 + k] = bf16_bits(r[6 + 2 * k]) | (bf16_bits(r[7 + 2 * k]) << 16);
         }
-        let hide = !planar && r[15] != 0.0;
-        m[10] = bf16_bits(r[14])
-            | if planar {
-                0x3F80_0000
-            } else if hide {
-                0x4000_0000
-            } else {
-                0
-            };
+        let flag = if planar {
+            crate::sh::MARCH_PLANE_FLAG
+        } else if r[15] != 0.0 {
+            crate::sh::MARCH_HIDE_FLAG
+        } else {
+            0
+        };
+        m[10] = bf16_bits(r[14]) | (flag << 16);
         for k in 0..4 {
             m[11 + k] = r[15 + k].to_bits();
         }
@@ -410,7 +409,7 @@ pub fn march_records(
                     let r = unpack(w);
                     visits += 1;
                     let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
-                    let pc = (w[10] >> 16) == 0x3F80;
+                    let pc = (w[10] >> 16) == crate::sh::MARCH_PLANE_FLAG;
                     let (ph, pn) = if pc {
                         (f32::from_bits(w[11]), [f32::from_bits(w[12]), f32::from_bits(w[13]), f32::from_bits(w[14])])
                     } else {

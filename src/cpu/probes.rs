@@ -79,8 +79,8 @@ fn segment(words: &[u32], rec: &Level, size: f32, o: [f32; 3], u: [f32; 3], from
         let wd = &words[wo..wo + MARCH_WORDS];
         let r = super::gather::unpack(wd);
         let cosv = (-(r[6] * ux + r[7] * uy + r[8] * uz)).max(0.0);
-        let pc = (wd[10] >> 16) == 0x3F80;
-        let hide = (wd[10] >> 16) == 0x4000;
+        let pc = (wd[10] >> 16) == crate::sh::MARCH_PLANE_FLAG;
+        let hide = (wd[10] >> 16) == crate::sh::MARCH_HIDE_FLAG;
         // The probe's own cell, a volume whose lobe it cannot see, gives only its isotropic part.
         let iso = pc || (own && hide);
         for ch in 0..3 {
