@@ -16,7 +16,7 @@
 //        read as the mixture a + b·cos⁺ of an isotropic and a clamped-cosine lobe that has
 //        the cell's two bands (exact for the VPLs of one surface; never negative);
 //   M_j: from the RSM surfels (occ), or where the cell has none, from the scene's
-//        triangles (sop, src/voxel.rs) times SCENE_OCC_WEIGHT.
+//        triangles (sop, src/voxel.rs) times sow (src/voxel.rs scene_occluder_weight).
 // The march stops when T < GATHER_MIN_T (generated header, src/sh.rs) or the ray leaves the
 // grid; far from the centre it continues on the coarser levels that gather_down builds
 // (volumes only; see gather); a finer cascade's records replace, downsampled, the next
@@ -30,7 +30,7 @@
 //
 // Float operations are written out in the order src/cpu/gather.rs repeats them
 // (FP_CONTRACT off), so the twin is bit-identical. Constants of the gather alone
-// (GATHER_SWITCH, MERGE_START, MERGE_INV_LENGTH, SCENE_OCC_WEIGHT, SCENE_OCC_GAIN) come
+// (GATHER_SWITCH, MERGE_START, MERGE_INV_LENGTH, SCENE_OCC_GAIN) come
 // from src/gather.rs cl_defines, the shared ones from src/sh.rs cl_header.
 
 // One record per cell, RECORD_FLOATS floats: the cell's emission towards a travel
@@ -147,9 +147,9 @@ inline void set_plane(__global float* r, const float* o, float planar) {
   for (int k = 0; k < 4; k++) r[15 + k] = p[k];
 }
 
-// sop: the scene triangles' occluders (src/voxel.rs), or null without them.
+// sop: the scene triangles' occluders (src/voxel.rs), or null without them; sow their weight.
 __kernel void gather_prep(__global const float* cur, __global const float* occ, __global const float* sop, int occlusion,
-                          float planar, int nx, int ny, int nz, int px, int py, uint pc, float cell, uint roff,
+                          float planar, float sow, int nx, int ny, int nz, int px, int py, uint pc, float cell, uint roff,
                           __global float* rec) {
   int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
   if (x >= nx || y >= ny || z >= nz) return;
@@ -178,7 +178,7 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
   r[7] = dy;
   r[8] = dz;
   // The RSM surfels' occluders plus (sop) the scene triangles' (src/voxel.rs) times
-  // SCENE_OCC_WEIGHT·max(0, 1 − SCENE_OCC_GAIN·c), c the share of the triangles' area the
+  // sow·max(0, 1 − SCENE_OCC_GAIN·c), c the share of the triangles' area the
   // surfels cover (area-weighted traces): all the scene's where no surfel is, the surfels'
   // alone where they cover 1/SCENE_OCC_GAIN of it, continuous in between (a moving light's
   // surfels entering a cell must not switch its occluders).
@@ -188,7 +188,7 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
   float ks = 0.0f;
   if (use_sop) {
     float trs = sc[0] + sc[1] + sc[2];
-    if (trs > 0.0f) ks = SCENE_OCC_WEIGHT * fmax(0.0f, 1.0f - SCENE_OCC_GAIN * ((orsm[0] + orsm[1] + orsm[2]) / trs));
+    if (trs > 0.0f) ks = sow * fmax(0.0f, 1.0f - SCENE_OCC_GAIN * ((orsm[0] + orsm[1] + orsm[2]) / trs));
   }
   float o[OCC_FLOATS];
   for (int j = 0; j < OCC_FLOATS; j++) o[j] = use_sop ? orsm[j] + ks * sc[j] : orsm[j];

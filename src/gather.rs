@@ -946,6 +946,7 @@ kernel_args! {
         sop: Option<&'a Buffer<f32>>,
         occlusion: bool,
         planar: f32,
+        sow: f32,
         nx: i32,
         ny: i32,
         nz: i32,
@@ -1111,15 +1112,15 @@ kernel_args! {
 
 /// The `#define`s of the gather's own constants that its kernels read
 /// (`kernels/gather.cl`, `kernels/gather_march.cl`): the switch distance, the merged far
-/// field's ramp ([`merge_ramp`]) and the scene occluders' weight and coverage gain
-/// ([`crate::voxel`]), each the f32 the twin uses; then the rows' padding [`RAY_ROW_PAD`].
+/// field's ramp ([`merge_ramp`]) and the scene occluders' coverage gain ([`crate::voxel`];
+/// their weight is `gather_prep`'s argument), each the f32 the twin uses; then the rows'
+/// padding [`RAY_ROW_PAD`].
 pub fn cl_defines() -> String {
     let (start, inv_len) = merge_ramp(GATHER_SWITCH_CELLS as f32);
     [
         ("GATHER_SWITCH", GATHER_SWITCH_CELLS as f32),
         ("MERGE_START", start),
         ("MERGE_INV_LENGTH", inv_len),
-        ("SCENE_OCC_WEIGHT", crate::voxel::SCENE_OCCLUDER_WEIGHT),
         ("SCENE_OCC_GAIN", crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN),
         ("PROBE_VISIBILITY_FLOOR", crate::config::PROBE_VISIBILITY_FLOOR),
     ]
@@ -1613,6 +1614,7 @@ impl ClGather {
                     sop: *scene_occ,
                     occlusion: g.occlusion,
                     planar: g.planar,
+                    sow: crate::voxel::scene_occluder_weight(g.reemitted),
                     nx: nx as i32,
                     ny: ny as i32,
                     nz: nz as i32,
@@ -1981,7 +1983,6 @@ mod tests {
             ("GATHER_SWITCH", GATHER_SWITCH_CELLS as f32),
             ("MERGE_START", start),
             ("MERGE_INV_LENGTH", inv_len),
-            ("SCENE_OCC_WEIGHT", crate::voxel::SCENE_OCCLUDER_WEIGHT),
             ("SCENE_OCC_GAIN", crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN),
             ("PROBE_VISIBILITY_FLOOR", crate::config::PROBE_VISIBILITY_FLOOR),
         ];

@@ -2,7 +2,7 @@
 //! ([`crate::Transport::Gather`]): the RSM surfels ([`crate::inject::Injected::occ`]) only
 //! hold the geometry the lights see, so unlit walls, the unlit sides of objects and the
 //! backs of lit ones would not stop light. The gather adds these to the surfels' own
-//! (`kernels/gather.cl` `gather_prep`), weighted by [`SCENE_OCCLUDER_WEIGHT`] where a cell
+//! (`kernels/gather.cl` `gather_prep`), weighted by [`scene_occluder_weight`] where a cell
 //! holds no surfel and fading out as the surfels cover its triangles
 //! ([`SCENE_OCCLUDER_COVERAGE_GAIN`]).
 //!
@@ -15,12 +15,30 @@ use crate::scene::Triangle;
 use crate::sh::OCC_FLOATS;
 
 /// Weight of the scene triangles' occluders in cells without RSM surfels (their coverage of
-/// the cell, and so their opacity, is scaled by it; decision 0003).
-pub const SCENE_OCCLUDER_WEIGHT: f32 = 0.25;
+/// the cell, and so their opacity, is scaled by it) in the gather of the lights' own VPLs,
+/// the first bounce: an unlit box's two faces let through `(1 − w)²` of the light behind
+/// them. Decision 0039 (0.25 since decision 0003, which a 2-band transport's energy deficit
+/// capped; 1 loses light in the large scenes).
+pub const SCENE_OCCLUDER_WEIGHT: f32 = 0.6;
+
+/// [`SCENE_OCCLUDER_WEIGHT`] of the gathers of re-emitted light (the bounces after the
+/// first, [`crate::gather::GatherParams::reemitted`]): their light leaves every surface, and
+/// more opaque occluders there lose it (decision 0039).
+pub const REEMITTED_OCCLUDER_WEIGHT: f32 = 0.25;
+
+/// The scene occluders' weight of a gather ([`SCENE_OCCLUDER_WEIGHT`], or where its light
+/// is `reemitted` [`REEMITTED_OCCLUDER_WEIGHT`]): `gather_prep`'s `sow`.
+pub fn scene_occluder_weight(reemitted: bool) -> f32 {
+    if reemitted {
+        REEMITTED_OCCLUDER_WEIGHT
+    } else {
+        SCENE_OCCLUDER_WEIGHT
+    }
+}
 
 /// Coverage gain of the scene triangles' occluders: in a cell whose RSM surfels cover a
 /// share `c` of its triangles' area, the scene's occluders are added with weight
-/// [`SCENE_OCCLUDER_WEIGHT`]`·max(0, 1 − gain·c)`, so that they fade out continuously as
+/// [`scene_occluder_weight`]`·max(0, 1 − gain·c)`, so that they fade out continuously as
 /// the lit surfels come in.
 pub const SCENE_OCCLUDER_COVERAGE_GAIN: f32 = 4.0;
 

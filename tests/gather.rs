@@ -351,7 +351,7 @@ fn scene_occluders_fade_out_continuously_as_rsm_surfels_cover_a_cell() {
     for k in 0..=400 {
         let t = k as f32 / 400.0;
         let occ: Vec<f32> = s.iter().map(|v| v * t).collect();
-        let r = lpv::cpu::gather::prep(&spec, &cur, &occ, Some(&s), true, 2.0);
+        let r = lpv::cpu::gather::prep(&spec, &cur, &occ, Some(&s), true, 2.0, w);
         assert_eq!(r.len(), RECORD_FLOATS);
         let want = t + w * (1.0 - g * t).max(0.0);
         for j in 0..6 {
@@ -393,5 +393,60 @@ fn large_grids_compute_on_opencl_in_both_layouts() {
             .collect();
         assert!(grids[0].data.iter().any(|&v| v > 0.0), "{cells} cells: light gathered");
         assert!(grids[0].data == grids[1].data && grids[0].band2 == grids[1].band2, "{cells} cells: layouts differ");
+    }
+}
+
+/// A floor lit by a spot light (x from 0.2 to 1), and, `with_box`, a thick unlit box that
+/// spans the floor's depth beside the lit patch (x from −0.15 to 0.15, 1.2 tall): the box
+/// hides the lit floor from the space on its −x side, whose cells (below its top, which
+/// emits upwards only) see no lit surface.
+fn wall_box(with_box: bool) -> Scene {
+    use lpv::scene::shapes::{closed_box, quad};
+    let albedo = glam::Vec3::splat(0.7);
+    let mut triangles = quad(1, 0.0, [-1.0, -1.0], [1.0, 1.0], albedo).to_vec();
+    if with_box {
+        triangles.extend(closed_box(glam::Vec3::new(-0.15, 0.0, -1.0), glam::Vec3::new(0.15, 1.2, 1.0), albedo));
+    }
+    let lights = vec![lpv::Light::Spot {
+        position: glam::Vec3::new(0.6, 1.5, 0.0),
+        direction: glam::Vec3::NEG_Y,
+        cutoff_deg: 15.0,
+        intensity: glam::Vec3::splat(10.0),
+    }];
+    Scene { triangles, lights, camera: None, report: Default::default() }
+}
+
+on_each_device! {
+    fn an_unlit_box_stops_the_light_behind_it(device: Device) {
+        // On the box's −x side the exact radiance is 0: each cell's band 0 there is light that
+        // came through the box's unlit faces, whose occluders are the scene triangles' alone
+        // (weighted by voxel::SCENE_OCCLUDER_WEIGHT). Its share of what the same cells
+        // gather without the box: measured 0.280 at the weight 0.25 of decision 0003, 0.072
+        // at decision 0039's 0.6 (0.004 at 1).
+        let band0 = |with_box: bool| -> f64 {
+            // The same grid for both scenes: fitted to the scene with the box.
+            let (lo, hi) = (glam::Vec3::new(-1.0, 0.0, -1.0), glam::Vec3::new(1.0, 1.2, 1.0));
+            let grid = GridPlacement::FitBounds { min: lo, max: hi, cells: 24 };
+            let c = Config { grid, device, ..Config::default() };
+            let g = Lpv::new(c).unwrap().compute(&wall_box(with_box)).unwrap();
+            let s = g.spec;
+            let [nx, ny, nz] = s.dims.map(|d| d as usize);
+            let mut sum = 0f64;
+            for z in 0..nz {
+                for y in 0..ny {
+                    for x in 0..nx {
+                        let p = s.cell_centre(x, y, z);
+                        if p.x < -0.3 && (0.1..1.0).contains(&p.y) && p.z.abs() < 0.7 {
+                            sum += (0..3).map(|ch| g.data[s.index(x, y, z) * 12 + 4 * ch] as f64).sum::<f64>();
+                        }
+                    }
+                }
+            }
+            sum
+        };
+        let (open, behind) = (band0(false), band0(true));
+        let ratio = behind / open;
+        eprintln!("{device:?}: band 0 behind the box over the same cells without it {ratio:.4}");
+        assert!(open > 0.0 && ratio <= 0.1, "behind the box over without it: {ratio}");
     }
 }

@@ -11,7 +11,8 @@ use rayon::prelude::*;
 /// `b` per channel in radiance units, unit direction `d`, opacity tensor, plane offset and
 /// normal ([`plane`]), 1 where that plane is the scene triangles' (static), else 0) from the
 /// injected grid `cur` (padded planes 0..11) and the occluders `occ` ([`OCC_FLOATS`] per
-/// cell).
+/// cell), with the scene triangles' `scene_occ` weighted by `sow`
+/// ([`crate::voxel::scene_occluder_weight`]).
 pub fn prep(
     spec: &GridSpec,
     cur: &[f32],
@@ -19,8 +20,9 @@ pub fn prep(
     scene_occ: Option<&[f32]>,
     occlusion: bool,
     planar: f32,
+    sow: f32,
 ) -> Vec<f32> {
-    let (sow, sog) = (crate::voxel::SCENE_OCCLUDER_WEIGHT, crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN);
+    let sog = crate::voxel::SCENE_OCCLUDER_COVERAGE_GAIN;
     let pad = Padded::new(spec);
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
     let inv_s2 = 1.0 / (spec.cell_size * spec.cell_size);
@@ -821,7 +823,8 @@ fn records(
     let layout = RecordLayout::new(specs, g.levels)?;
     let mut rec = vec![0f32; layout.total * RECORD_FLOATS];
     for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
-        let r = prep(spec, cur, occ, *scene_occ, g.occlusion, g.planar);
+        let sow = crate::voxel::scene_occluder_weight(g.reemitted);
+        let r = prep(spec, cur, occ, *scene_occ, g.occlusion, g.planar, sow);
         let o = layout.cascade_off[k] * RECORD_FLOATS;
         rec[o..o + r.len()].copy_from_slice(&r);
     }
@@ -1108,7 +1111,7 @@ mod tests {
             cur[p] = 2.0;
             cur[pad.pc + p] = -sign;
             cur[3 * pad.pc + p] = -sign;
-            prep(&spec, &cur, &o, None, true, GATHER_PLANAR_FOR_TESTS)
+            prep(&spec, &cur, &o, None, true, GATHER_PLANAR_FOR_TESTS, crate::voxel::SCENE_OCCLUDER_WEIGHT)
         };
         let (away, towards) = (rec(-1.0), rec(1.0));
         assert!(away[16..19].iter().chain(&towards[16..19]).all(|&v| v == 0.0), "a volume");
