@@ -123,7 +123,7 @@ pub const FEEDBACK_MIN_CELLS: u32 = 16;
 /// The weight of the scene triangles' occluders ([`crate::voxel::occluders`]) in the
 /// animated mode's feedback grid, which has no RSM surfels' occluders: the bounces' light
 /// meets lit and unlit surfaces alike (0.25, the unlit cells' weight of the bounces'
-/// gathers, [`crate::voxel::REEMITTED_OCCLUDER_WEIGHT`], leaked; 1 over-occluded: decision
+/// gathers, [`crate::voxel::SCENE_OCCLUDER_WEIGHT`], leaked; 1 over-occluded: decision
 /// 0035).
 pub const FEEDBACK_OCCLUDER_WEIGHT: f32 = 0.5;
 

@@ -1614,7 +1614,7 @@ impl ClGather {
                     sop: *scene_occ,
                     occlusion: g.occlusion,
                     planar: g.planar,
-                    sow: crate::voxel::scene_occluder_weight(g.reemitted),
+                    sow: crate::voxel::scene_occluder_weight(g.bands, g.reemitted),
                     nx: nx as i32,
                     ny: ny as i32,
                     nz: nz as i32,

@@ -15,22 +15,25 @@ use crate::scene::Triangle;
 use crate::sh::OCC_FLOATS;
 
 /// Weight of the scene triangles' occluders in cells without RSM surfels (their coverage of
-/// the cell, and so their opacity, is scaled by it) in the gather of the lights' own VPLs,
-/// the first bounce: an unlit box's two faces let through `(1 − w)²` of the light behind
-/// them. Decision 0039 (0.25 since decision 0003, which a 2-band transport's energy deficit
-/// capped; 1 loses light in the large scenes).
-pub const SCENE_OCCLUDER_WEIGHT: f32 = 0.6;
+/// the cell, and so their opacity, is scaled by it; decision 0003): an unlit box's two
+/// faces let through `(1 − w)²` of the light behind them. The 2-band gathers' and those of
+/// re-emitted light (the bounces after the first,
+/// [`crate::gather::GatherParams::reemitted`], whose light leaves every surface); 3-band
+/// first bounces take [`SCENE_OCCLUDER_WEIGHT_3`].
+pub const SCENE_OCCLUDER_WEIGHT: f32 = 0.25;
 
-/// [`SCENE_OCCLUDER_WEIGHT`] of the gathers of re-emitted light (the bounces after the
-/// first, [`crate::gather::GatherParams::reemitted`]): their light leaves every surface, and
-/// more opaque occluders there lose it (decision 0039).
-pub const REEMITTED_OCCLUDER_WEIGHT: f32 = 0.25;
+/// [`SCENE_OCCLUDER_WEIGHT`] of a 3-band grid's first bounce (decision 0039): a 2-band
+/// transport's energy deficit capped the weight at 0.25 (decision 0003; the fast preset's
+/// 2-band grid still loses at more), band 2 lifts it. More opaque occluders for the re-emitted
+/// light lose the bounces' light.
+pub const SCENE_OCCLUDER_WEIGHT_3: f32 = 0.6;
 
-/// The scene occluders' weight of a gather ([`SCENE_OCCLUDER_WEIGHT`], or where its light
-/// is `reemitted` [`REEMITTED_OCCLUDER_WEIGHT`]): `gather_prep`'s `sow`.
-pub fn scene_occluder_weight(reemitted: bool) -> f32 {
-    if reemitted {
-        REEMITTED_OCCLUDER_WEIGHT
+/// The scene occluders' weight of a gather of `bands` SH bands whose light is `reemitted`
+/// or not: [`SCENE_OCCLUDER_WEIGHT_3`] for a 3-band first bounce, else
+/// [`SCENE_OCCLUDER_WEIGHT`] (`gather_prep`'s `sow`).
+pub fn scene_occluder_weight(bands: u32, reemitted: bool) -> f32 {
+    if bands == 3 && !reemitted {
+        SCENE_OCCLUDER_WEIGHT_3
     } else {
         SCENE_OCCLUDER_WEIGHT
     }

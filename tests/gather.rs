@@ -44,26 +44,30 @@ fn automatic_bands_are_3_where_the_probe_hierarchy_gathers_24_cells_or_more_else
 #[test]
 fn a_3_band_grid_has_the_2_band_grid_as_its_bands_0_and_1() {
     // Band 2 is only an extra projection of the same rays in the full march: on the grid's
-    // own records (no pyramid) bands 0–1 are bit-identical to the 2-band grid's. A 3-band
-    // grid's pyramid has planes (config::pyramid_plane_cos, decision 0027), and the probe
-    // hierarchy's 3-band grids hand over further out (config::probe_bounds, decision
-    // 0024): there bands 0–1 differ a little.
+    // own records (no pyramid) and without occluders bands 0–1 are bit-identical to the
+    // 2-band grid's (with them a 3-band first bounce weights the unlit surfaces' occluders
+    // more, voxel::SCENE_OCCLUDER_WEIGHT_3, decision 0039). A 3-band grid's pyramid has
+    // planes (config::pyramid_plane_cos, decision 0027), and the probe hierarchy's 3-band
+    // grids hand over further out (config::probe_bounds, decision 0024): there bands 0–1
+    // differ a little.
     let scene = common::cornell();
     let full = Tuning { probes: false, ..Tuning::default() };
     let bands = |b, t| Lpv::with_tuning(Config { bands: b, ..config(12, Transport::Gather) }, t).unwrap();
-    let flat = Tuning { levels: 1, ..full };
+    let flat = Tuning { levels: 1, occlusion: false, ..full };
     let (two_flat, three_flat) = (bands(2, flat).compute(&scene).unwrap(), bands(3, flat).compute(&scene).unwrap());
     assert_eq!(two_flat.data, three_flat.data);
     assert_eq!(three_flat.band2.len(), three_flat.spec.cell_count() * 15);
     let (two_full, three_full) = (bands(2, full).compute(&scene).unwrap(), bands(3, full).compute(&scene).unwrap());
     let band0 = |g: &lpv::ShGrid| g.data.chunks_exact(4).map(|c| c[0] as f64).sum::<f64>();
     let r = band0(&three_full) / band0(&two_full);
-    assert!(two_full.data != three_full.data && (r - 1.0).abs() < 0.05, "3-band full march's band 0: {r}");
+    // Measured 0.938 (the more opaque unlit surfaces of decision 0039; within 5 % before).
+    assert!(two_full.data != three_full.data && (r - 1.0).abs() < 0.1, "3-band full march's band 0: {r}");
     let two = bands(2, Tuning::default()).compute(&scene).unwrap();
     let three = bands(3, Tuning::default()).compute(&scene).unwrap();
     assert_ne!(two.data, two_full.data, "the probe hierarchy by default");
     let r = band0(&three) / band0(&two);
-    assert!(two.data != three.data && (r - 1.0).abs() < 0.1, "3-band probes' band 0: {r} of the 2-band");
+    // Measured 0.886 (within 10 % before decision 0039's occluder weight).
+    assert!(two.data != three.data && (r - 1.0).abs() < 0.15, "3-band probes' band 0: {r} of the 2-band");
     assert!(two.band2.is_empty() && three.band2.len() == three.spec.cell_count() * 15);
     assert!(three.band2.iter().any(|&v| v != 0.0));
     // …and the read adds band 2: the irradiance somewhere differs.
@@ -420,15 +424,16 @@ on_each_device! {
     fn an_unlit_box_stops_the_light_behind_it(device: Device) {
         // On the box's −x side the exact radiance is 0: each cell's band 0 there is light that
         // came through the box's unlit faces, whose occluders are the scene triangles' alone
-        // (weighted by voxel::SCENE_OCCLUDER_WEIGHT). Its share of what the same cells
-        // gather without the box: measured 0.280 at the weight 0.25 of decision 0003, 0.072
-        // at decision 0039's 0.6 (0.004 at 1).
+        // (weighted by voxel::SCENE_OCCLUDER_WEIGHT_3: a 24-cell grid has 3 bands). Its share
+        // of what the same cells gather without the box: measured 0.280 at the weight 0.25
+        // of decision 0003, 0.072 at decision 0039's 0.6 (0.004 at 1).
         let band0 = |with_box: bool| -> f64 {
             // The same grid for both scenes: fitted to the scene with the box.
             let (lo, hi) = (glam::Vec3::new(-1.0, 0.0, -1.0), glam::Vec3::new(1.0, 1.2, 1.0));
             let grid = GridPlacement::FitBounds { min: lo, max: hi, cells: 24 };
             let c = Config { grid, device, ..Config::default() };
             let g = Lpv::new(c).unwrap().compute(&wall_box(with_box)).unwrap();
+            assert!(!g.band2.is_empty(), "a 24-cell grid of the probe hierarchy has 3 bands");
             let s = g.spec;
             let [nx, ny, nz] = s.dims.map(|d| d as usize);
             let mut sum = 0f64;

@@ -229,7 +229,7 @@ on_each_device! {
         for (transport, tuning, tolerance) in [
             (lpv::Transport::Directional, lpv::Tuning::default(), 2e-5),
             (lpv::Transport::Gather, full, 1.5e-4),
-            (lpv::Transport::Gather, lpv::Tuning::default(), 2e-2),
+            (lpv::Transport::Gather, lpv::Tuning::default(), 6e-3),
         ] {
             let cfg = Config {
                 grid: GridPlacement::Fixed(spec),
@@ -273,11 +273,7 @@ on_each_device! {
             // ray), whose cut-offs (a ray dying under GATHER_MIN_T, a cell's occluders
             // turning planar) switch on these rounding differences, and the weighted mean
             // amplifies them: measured 4.07e-3 of the peak (2026-12-24; 2.8e-3 before the
-            // visibility weights), twin = OpenCL. More opaque unlit surfaces leave more coarser
-            // probes seeing almost nothing, where that mean divides small weights: 1.53e-2 at
-            // decision 0039's scene occluder weight 0.6 (4.4e-3 at 0.25, 8.4e-3 at 0.4; the
-            // largest differences in cells under the ceiling by the back wall). A mirroring
-            // bug (a sign, an axis) differs by the order of the peak.
+            // visibility weights), twin = OpenCL.
             let probes = c_probes(&cfg, &tuning);
             assert!(
                 worst <= tolerance * peak,

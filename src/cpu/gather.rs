@@ -823,7 +823,7 @@ fn records(
     let layout = RecordLayout::new(specs, g.levels)?;
     let mut rec = vec![0f32; layout.total * RECORD_FLOATS];
     for (k, (spec, (cur, occ, scene_occ))) in specs.iter().zip(inputs).enumerate() {
-        let sow = crate::voxel::scene_occluder_weight(g.reemitted);
+        let sow = crate::voxel::scene_occluder_weight(g.bands, g.reemitted);
         let r = prep(spec, cur, occ, *scene_occ, g.occlusion, g.planar, sow);
         let o = layout.cascade_off[k] * RECORD_FLOATS;
         rec[o..o + r.len()].copy_from_slice(&r);

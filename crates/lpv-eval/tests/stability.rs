@@ -115,11 +115,7 @@ fn the_default_lookup_is_the_plain_irradiance_half_a_cell_out() {
 fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_than_that() {
     // The default transport (the gather's probe hierarchy with surface planes, placed by
     // the scene's triangles, scene occluders and two-sided cells), read at its default
-    // offset (0.875 cells), measured (2026-12-25, decision 0039's scene occluder weight 0.6):
-    // GV off 0.1669, GV on 0.0254, 3 bands 0.0235, wall on a cell face 0.1663 / 0.0178,
-    // lookup at 0.25 / 1 / 1.5 cells 0.0289 / 0.0252 / 0.0248, damping 0.0244, dark-room GV
-    // view 0.0146, directional GV view 0.0256, all combined 0.0131. Before 0039 (weight
-    // 0.25; 2026-12-24, decision 0030): GV off 0.1488, GV on
+    // offset (0.875 cells), measured (2026-12-24, decision 0030): GV off 0.1488, GV on
     // 0.0335, 3 bands 0.0328, wall on a cell face 0.1466 / 0.0296, lookup at 0.25 / 1 / 1.5
     // cells 0.0381 / 0.0332 / 0.0321, damping 0.0330, dark-room GV view 0.0135, directional
     // GV view 0.0300, all combined 0.0123. Before the two-sided cells, at 1 cell
@@ -143,16 +139,17 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     let off = leak(&base, cfg(false), plain).ratio();
     let on = leak(&base, cfg(true), plain).ratio();
     assert!((0.13..=0.20).contains(&off), "GV off leak {off}");
-    assert!((0.015..=0.05).contains(&on) && on <= off / 3.0, "GV on {on} vs off {off}");
+    assert!((0.03..=0.05).contains(&on) && on <= off / 3.0, "GV on {on} vs off {off}");
     // The default's 3 bands (a finer grid's automatic bands) keep the target.
     let (c3, t3) = cfg(true);
     let on3 = leak(&base, (Config { bands: 3, ..c3 }, t3), plain).ratio();
     eprintln!("GV on, 3 bands: {on3}");
+    // Measured 0.0235: a 3-band first bounce's unlit surfaces are more opaque (decision 0039).
     assert!((0.015..=0.05).contains(&on3), "GV on, 3 bands: {on3}");
     let face = |occ| leak(&base, stability::leak_config(Device::Cpu, false, occ).unwrap(), plain).ratio();
     let (face_off, face_on) = (face(false), face(true));
     assert!(
-        (0.13..=0.23).contains(&face_off) && (0.01..=0.045).contains(&face_on),
+        (0.13..=0.23).contains(&face_off) && (0.025..=0.045).contains(&face_on),
         "wall on a cell face: off {face_off} on {face_on}"
     );
 
@@ -197,13 +194,10 @@ fn the_geometry_volume_leaks_less_than_no_occlusion_and_every_mitigation_less_th
     eprintln!("GV on {on}, dark-room GV view {gv_pt}");
     // The extra view's surfels cover the wall's dark side: they halve the leak.
     assert!(gv_pt <= 0.6 * on, "dark-room GV view {gv_pt} vs {on}");
-    // A directional view of closed rooms sees only their roofs: little help (since the scene
-    // occluders' weight 0.6 of decision 0039, none: its roof surfels fade the roof's scene
-    // occluders).
+    // A directional view of closed rooms sees only their roofs: little help.
     let dir = LeakScene::new(LEAK_WALL, &[stability::gv_directional_from_above()]).unwrap();
     let gv_dir = leak(&dir, cfg(true), plain).ratio();
-    eprintln!("directional GV view {gv_dir}");
-    assert!(gv_dir <= 1.05 * on && gv_dir >= 0.85 * on, "directional GV view {gv_dir} vs {on}");
+    assert!(gv_dir < on && gv_dir >= 0.85 * on, "directional GV view {gv_dir} vs {on}");
 
     let best = leak(&pt, first_step(cfg(true)), Lookup { offset_cells: 1.0, derivative_damping: true }).ratio();
     assert!(best <= 0.6 * on && best <= 0.03, "combined mitigations {best} (GV on {on})");
