@@ -16,16 +16,16 @@ use crate::sh::OCC_FLOATS;
 
 /// Weight of the scene triangles' occluders in cells without RSM surfels (their coverage of
 /// the cell, and so their opacity, is scaled by it; decision 0003): an unlit box's two
-/// faces let through `(1 − w)²` of the light behind them. The 2-band gathers' and those of
-/// re-emitted light (the bounces after the first,
-/// [`crate::gather::GatherParams::reemitted`], whose light leaves every surface); 3-band
-/// first bounces take [`SCENE_OCCLUDER_WEIGHT_3`].
+/// faces let through `(1 − w)²` of the light behind them. It is the weight of a 2-band
+/// grid's gathers and of every gather of re-emitted light (the bounces after the first,
+/// [`crate::gather::GatherParams::reemitted`], whose light leaves every surface); a 3-band
+/// grid's first bounce takes [`SCENE_OCCLUDER_WEIGHT_3`].
 pub const SCENE_OCCLUDER_WEIGHT: f32 = 0.25;
 
-/// [`SCENE_OCCLUDER_WEIGHT`] of a 3-band grid's first bounce (decision 0039): a 2-band
+/// [`SCENE_OCCLUDER_WEIGHT`] of a 3-band grid's first bounce (decision 0039). A 2-band
 /// transport's energy deficit capped the weight at 0.25 (decision 0003; the fast preset's
-/// 2-band grid still loses at more), band 2 lifts it. More opaque occluders for the re-emitted
-/// light lose the bounces' light.
+/// 2-band grid still loses with more); band 2 lifts it. For the re-emitted light, more
+/// opaque occluders lose the bounces' light.
 pub const SCENE_OCCLUDER_WEIGHT_3: f32 = 0.6;
 
 /// The scene occluders' weight of a gather of `bands` SH bands whose light is `reemitted`
