@@ -174,13 +174,8 @@ pub struct FeedbackGrid {
     /// Its two-sided cells ([`crate::gather::side_planes`] where the feedback gather is
     /// two-sided, as the frame's).
     pub sides: crate::Sides,
-    /// Per cell (and one past the last), where its emission list starts in `src` /
-    /// `weight`, as [`Surfels::offsets`].
-    pub offsets: Vec<u32>,
-    /// The surfel of each emission entry.
-    pub src: Vec<u32>,
-    /// Each entry's spread weight / π.
-    pub weight: Vec<f32>,
+    /// The surfels' emission lists into this grid's cells.
+    pub emission: Emission,
     /// Per row of the frame's grid (its cells, then its sites), the 8 rows of this grid's
     /// output it reads ([`crate::gather::side_rows`]).
     pub rows: Vec<u32>,
@@ -218,7 +213,7 @@ pub fn feedback_grid(
             lists[cell].push((id as u32, (w / std::f64::consts::PI) as f32));
         }
     }
-    let (offsets, src, weight) = flatten(lists);
+    let emission = flatten(lists);
     let [nx, ny, _] = spec.dims.map(|d| d as usize);
     let cells = (0..spec.cell_count())
         .map(|i| [(i % nx) as f32, ((i / nx) % ny) as f32, (i / (nx * ny)) as f32].map(|c| c + 0.5));
@@ -231,7 +226,7 @@ pub fn feedback_grid(
         }
     }
     let weighted = occ.iter().map(|v| v * FEEDBACK_OCCLUDER_WEIGHT).collect();
-    FeedbackGrid { spec: cs, sop: occ, occ: weighted, sides: csides, offsets, src, weight, rows, weights, outside }
+    FeedbackGrid { spec: cs, sop: occ, occ: weighted, sides: csides, emission, rows, weights, outside }
 }
 
 /// How a one-grid gather frame `g` on grid `spec` gathers its bounces after the first:
@@ -301,6 +296,18 @@ pub fn plan(bounces: crate::Bounces) -> (u32, bool) {
     }
 }
 
+/// Per-cell emission lists `(surfel, weight / π)` as the kernels take them, in cell order:
+/// cell `c`'s entries are `offsets[c]..offsets[c + 1]` of `src` and `weight`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Emission {
+    /// Per cell (and one past the last), where its list starts in `src` / `weight`.
+    pub offsets: Vec<u32>,
+    /// The surfel of each entry.
+    pub src: Vec<u32>,
+    /// Each entry's spread weight / π.
+    pub weight: Vec<f32>,
+}
+
 /// The scene's surfels for one grid: what [`crate::Config::bounces`] re-emits from.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Surfels {
@@ -308,12 +315,8 @@ pub struct Surfels {
     pub table: Vec<f32>,
     /// The read's 8 cells per surfel (cell-major [`GridSpec::index`]).
     pub cells: Vec<u32>,
-    /// Per cell (and one past the last), where its emission list starts in `src` / `weight`.
-    pub offsets: Vec<u32>,
-    /// The surfel of each emission entry.
-    pub src: Vec<u32>,
-    /// Each entry's spread weight / π.
-    pub weight: Vec<f32>,
+    /// The surfels' emission lists into the grid's cells.
+    pub emission: Emission,
     /// Each surfel's area (m²; host only: [`received_cap`]).
     pub area: Vec<f32>,
     /// Each surfel's position (world) and unit normal, 6 floats (host only:
@@ -517,22 +520,21 @@ pub fn surfels(
         let qv = glam::Vec3::from_array(q.map(|c| c as f32));
         out.cells.extend(corners.map(|c| sides.row(spec, c.0, qv) as u32));
     }
-    (out.offsets, out.src, out.weight) = flatten(lists);
+    out.emission = flatten(lists);
     out
 }
 
-/// Per-cell emission lists `(surfel, weight / π)` as the kernels take them: each cell's
-/// start (and one past the last), then the entries' surfels and weights, in cell order.
-fn flatten(lists: Vec<Vec<(u32, f32)>>) -> (Vec<u32>, Vec<u32>, Vec<f32>) {
-    let (mut offsets, mut src, mut weight) = (vec![0], Vec::new(), Vec::new());
+/// Per-cell emission lists `(surfel, weight / π)`, in cell order, as one [`Emission`].
+fn flatten(lists: Vec<Vec<(u32, f32)>>) -> Emission {
+    let mut e = Emission { offsets: vec![0], ..Emission::default() };
     for l in lists {
         for (id, w) in l {
-            src.push(id);
-            weight.push(w);
+            e.src.push(id);
+            e.weight.push(w);
         }
-        offsets.push(src.len() as u32);
+        e.offsets.push(e.src.len() as u32);
     }
-    (offsets, src, weight)
+    e
 }
 
 /// `kernels/inject.cl`'s `vpl_spread` in f64: the cell along `n`'s dominant axis that
@@ -645,9 +647,7 @@ pub(crate) struct ClBounce {
 pub(crate) struct FeedbackBuffers {
     /// The host's copy.
     pub grid: FeedbackGrid,
-    off: Buffer<u32>,
-    src: Buffer<u32>,
-    weight: Buffer<f32>,
+    emission: EmissionBuffers,
     /// The re-emitted light, padded SoA planes 0..11 (the feedback gather's input).
     pub light: Buffer<f32>,
     /// Its scene occluders ([`FeedbackGrid::sop`]).
@@ -662,6 +662,23 @@ pub(crate) struct FeedbackBuffers {
     pub sites: Vec<f32>,
 }
 
+/// An [`Emission`] on the device.
+struct EmissionBuffers {
+    off: Buffer<u32>,
+    src: Buffer<u32>,
+    weight: Buffer<f32>,
+}
+
+impl EmissionBuffers {
+    fn upload(cl: &Cl, e: &Emission) -> Result<EmissionBuffers> {
+        let (off, src, weight) = (cl.buffer(e.offsets.len())?, cl.buffer(e.src.len())?, cl.buffer(e.weight.len())?);
+        cl.upload(&off, &e.offsets)?;
+        cl.upload(&src, &e.src)?;
+        cl.upload(&weight, &e.weight)?;
+        Ok(EmissionBuffers { off, src, weight })
+    }
+}
+
 /// What a grid's [`BounceBuffers`] are built for: the grid, its light cells ([`seed_cells`])
 /// and whether the frame accumulates its bounces ([`accumulates`]: a [`FeedbackGrid`]).
 pub(crate) type BounceKey = (GridSpec, Vec<[i64; 3]>, bool);
@@ -672,9 +689,7 @@ pub(crate) struct BounceBuffers {
     pub key: BounceKey,
     table: Buffer<f32>,
     cells: Buffer<u32>,
-    off: Buffer<u32>,
-    src: Buffer<u32>,
-    weight: Buffer<f32>,
+    emission: EmissionBuffers,
     /// Each surfel's re-emitted flux (3 per surfel).
     pub phi: Buffer<f32>,
     /// The re-emitted light, padded SoA planes 0..11 (the gather's input).
@@ -737,9 +752,7 @@ impl ClBounce {
         let nc = rows.max(spec.cell_count());
         let feedback = match feedback {
             Some(grid) => Some(FeedbackBuffers {
-                off: upu(&grid.offsets)?,
-                src: upu(&grid.src)?,
-                weight: up(&grid.weight)?,
+                emission: EmissionBuffers::upload(cl, &grid.emission)?,
                 light: cl.buffer(12 * Padded::new(&grid.spec).pc)?,
                 sop: up(&grid.sop)?,
                 occ: up(&grid.occ)?,
@@ -758,9 +771,7 @@ impl ClBounce {
             key,
             table: up(&surf.table)?,
             cells: upu(&surf.cells)?,
-            off: upu(&surf.offsets)?,
-            src: upu(&surf.src)?,
-            weight: up(&surf.weight)?,
+            emission: EmissionBuffers::upload(cl, &surf.emission)?,
             phi: cl.buffer(surf.len() * 3)?,
             light: cl.buffer(12 * Padded::new(spec).pc)?,
             out: (cl.buffer(nc * 12)?, if bands == 3 { Some(cl.buffer(nc * 15)?) } else { None }),
@@ -798,19 +809,19 @@ impl ClBounce {
         feedback: bool,
         ev: &mut StageEvents,
     ) -> Result<()> {
-        let (spec, off, src, ew, cur) = match (&b.feedback, feedback) {
-            (Some(f), true) => (&f.grid.spec, &f.off, &f.src, &f.weight, &f.light),
+        let (spec, e, cur) = match (&b.feedback, feedback) {
+            (Some(f), true) => (&f.grid.spec, &f.emission, &f.light),
             (None, true) => return Err(crate::Error::Config("bounces: no feedback grid".into())),
-            _ => (&b.key.0, &b.off, &b.src, &b.weight, &b.light),
+            _ => (&b.key.0, &b.emission, &b.light),
         };
         let pad = Padded::new(spec);
         let [nx, ny, nz] = spec.dims.map(|d| d as usize);
         let args = EmitArgs {
             phi: &b.phi,
             tab: &b.table,
-            off,
-            src,
-            ew,
+            off: &e.off,
+            src: &e.src,
+            ew: &e.weight,
             nx: nx as i32,
             ny: ny as i32,
             px: pad.px as i32,
@@ -933,13 +944,13 @@ mod tests {
         assert!(rho_area >= open - 1e-3 && rho_area < open + far + 0.8 * 11.76 - 0.1, "ρA {rho_area}");
         // Every surfel spreads its whole flux (weights / π summing to 1/π).
         let mut per = vec![0f64; s.len()];
-        for (&src, &w) in s.src.iter().zip(&s.weight) {
+        for (&src, &w) in s.emission.src.iter().zip(&s.emission.weight) {
             per[src as usize] += w as f64;
         }
         for (i, w) in per.iter().enumerate() {
             assert!((w * std::f64::consts::PI - 1.0).abs() < 1e-6, "surfel {i}: spread {w}");
         }
-        assert_eq!(*s.offsets.last().unwrap() as usize, s.src.len());
+        assert_eq!(*s.emission.offsets.last().unwrap() as usize, s.emission.src.len());
     }
 
     #[test]
@@ -997,7 +1008,7 @@ mod tests {
         assert_eq!(f.spec.dims, [16, 16, 16]);
         // Every surfel inside it spreads its whole flux there, as into the frame's grid.
         let mut per = vec![0f64; surf.len()];
-        for (&src, &w) in f.src.iter().zip(&f.weight) {
+        for (&src, &w) in f.emission.src.iter().zip(&f.emission.weight) {
             per[src as usize] += w as f64;
         }
         let spread = per.iter().filter(|w| (*w * std::f64::consts::PI - 1.0).abs() < 1e-6).count();

@@ -42,22 +42,17 @@ pub fn read(grid: &[f32], band2: &[f32], surf: &Surfels) -> Vec<f32> {
 /// `bounce_emit`: the re-emitted intensity of fluxes `phi` × `scale` (per channel) as a
 /// padded SoA light grid (planes 0..11 of `pad`, halo zero).
 pub fn emit(phi: &[f32], scale: [f32; 3], surf: &Surfels, pad: &Padded) -> Vec<f32> {
-    emit_lists(phi, scale, surf, (&surf.offsets, &surf.src, &surf.weight), pad)
+    emit_lists(phi, scale, surf, &surf.emission, pad)
 }
 
 /// [`emit`] into the animated mode's feedback grid `f` (its emission lists and cells).
 pub fn emit_feedback(phi: &[f32], scale: [f32; 3], surf: &Surfels, f: &FeedbackGrid) -> Vec<f32> {
-    emit_lists(phi, scale, surf, (&f.offsets, &f.src, &f.weight), &Padded::new(&f.spec))
+    emit_lists(phi, scale, surf, &f.emission, &Padded::new(&f.spec))
 }
 
-/// [`emit`] along emission lists `(offsets, src, weight)` of `pad`'s cells.
-fn emit_lists(
-    phi: &[f32],
-    scale: [f32; 3],
-    surf: &Surfels,
-    (offsets, src, weight): (&[u32], &[u32], &[f32]),
-    pad: &Padded,
-) -> Vec<f32> {
+/// [`emit`] along the emission lists `e` of `pad`'s cells.
+fn emit_lists(phi: &[f32], scale: [f32; 3], surf: &Surfels, e: &crate::bounce::Emission, pad: &Padded) -> Vec<f32> {
+    let (offsets, src, weight) = (&e.offsets, &e.src, &e.weight);
     let mut cur = vec![0f32; 12 * pad.pc];
     let (nx, ny) = (pad.nx, pad.ny);
     let sums: Vec<[f32; 12]> = (0..nx * ny * pad.nz)
@@ -142,9 +137,7 @@ mod tests {
             sop: Vec::new(),
             occ: Vec::new(),
             sides: crate::Sides::default(),
-            offsets: vec![0, 0, 0],
-            src: Vec::new(),
-            weight: Vec::new(),
+            emission: crate::bounce::Emission { offsets: vec![0, 0, 0], ..Default::default() },
             rows,
             weights,
             outside: 0,
