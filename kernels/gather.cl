@@ -106,11 +106,12 @@
 // wall on a cell face (common where the scene's bounds meet the grid's padding) counts in both
 // cells rather than, by rounding, in neither.
 #define PLANE_SLACK 1e-3f
-// The plane (offset, normal) of occluders o at planarity planar into out, where they are
-// planar (see gather_prep); 0 where not.
-inline int fit_plane(const float* o, float planar, float* out) {
+// The principal plane (offset, normal) of occluders o into out[0..4], with lam = λ_max
+// into out[4] and tr M into out[5] (see gather_prep); 0 where tr M or the iteration
+// vanishes. planar_fit tests it at a planarity.
+inline int fit_plane(const float* o, float* out) {
   float tr = o[0] + o[1] + o[2];
-  if (!(tr > 0.0f) || planar > 1.0f) return 0;
+  if (!(tr > 0.0f)) return 0;
   // M's columns (xx xy xz), (xy yy yz), (xz yz zz); start from the longest (first on ties).
   float m[3][3] = {{o[0], o[3], o[4]}, {o[3], o[1], o[5]}, {o[4], o[5], o[2]}};
   int best = 0;
@@ -132,18 +133,21 @@ inline int fit_plane(const float* o, float planar, float* out) {
   }
   float lam = e0 * (m[0][0] * e0 + m[0][1] * e1 + m[0][2] * e2) + e1 * (m[1][0] * e0 + m[1][1] * e1 + m[1][2] * e2) +
               e2 * (m[2][0] * e0 + m[2][1] * e1 + m[2][2] * e2);
-  if (!(lam >= planar * tr)) return 0;
   out[0] = (o[6] * e0 + o[7] * e1 + o[8] * e2) / tr;
   out[1] = e0;
   out[2] = e1;
   out[3] = e2;
+  out[4] = lam;
+  out[5] = tr;
   return 1;
 }
+// Whether a fit p (fit_plane, returned fit) is planar at planarity planar (> 1: never).
+inline int planar_fit(int fit, const float* p, float planar) { return fit && planar <= 1.0f && p[4] >= planar * p[5]; }
 // The plane of a record r from its occluders o (fit_plane); leaves r[15..18] as they are
 // (zero) where o is not planar.
 inline void set_plane(__global float* r, const float* o, float planar) {
-  float p[4];
-  if (!fit_plane(o, planar, p)) return;
+  float p[6];
+  if (!planar_fit(fit_plane(o, p), p, planar)) return;
   for (int k = 0; k < 4; k++) r[15 + k] = p[k];
 }
 
@@ -198,19 +202,21 @@ __kernel void gather_prep(__global const float* cur, __global const float* occ, 
   // moving light's re-sampled surfels move only the coverage, not the surface; r[19] 1
   // marks it static), else the occluders' own.
   if (occlusion) {
+    // One fit of the occluders' principal plane: their plane where it is planar, and the
+    // hide test below.
+    float p[6];
+    int fit = fit_plane(o, p);
     if (use_sop) {
       float so[OCC_FLOATS];
       for (int j = 0; j < OCC_FLOATS; j++) so[j] = sc[j];
       set_plane(r, so, planar);
       if (r[16] != 0.0f || r[17] != 0.0f || r[18] != 0.0f) r[19] = 1.0f;
-      if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f) set_plane(r, o, planar);
-    } else {
-      set_plane(r, o, planar);
     }
+    if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f && planar_fit(fit, p, planar))
+      for (int k = 0; k < 4; k++) r[15 + k] = p[k];
     // A volume whose lobe d emits away from its centre's side of its principal plane: the
     // probe at its centre cannot see the lobe (r[15] 1, the march's hide flag; decision 0038).
-    float p[4];
-    if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f && fit_plane(o, 0.0f, p)) {
+    if (r[16] == 0.0f && r[17] == 0.0f && r[18] == 0.0f && planar_fit(fit, p, 0.0f)) {
       float dn = dx * p[1] + dy * p[2] + dz * p[3];
       if ((dn > 0.0f && p[0] > 0.0f) || (dn < 0.0f && p[0] < 0.0f)) r[15] = 1.0f;
     }

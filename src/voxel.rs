@@ -134,8 +134,19 @@ const PLANE_ITERATIONS: usize = 4;
 /// its longest column (the first on ties).
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // as the kernel: NaN never makes a plane
 pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
+    if planar > 1.0 {
+        return None;
+    }
+    principal_plane(o).filter(|p| p.2 >= planar * p.3).map(|p| (p.0, p.1))
+}
+
+/// [`plane`]'s fit at any planarity: the offset `h`, the unit normal `N`, `λ_max` and `tr M`
+/// of occluders `o` (`None` where `tr M` or the iteration vanishes), so that one fit serves
+/// several planarity tests (`λ_max ≥ planar·tr M`, written as [`plane`] writes it).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // as the kernel: NaN never makes a plane
+pub fn principal_plane(o: &[f32]) -> Option<(f32, [f32; 3], f32, f32)> {
     let tr = o[0] + o[1] + o[2];
-    if !(tr > 0.0) || planar > 1.0 {
+    if !(tr > 0.0) {
         return None;
     }
     let m = [[o[0], o[3], o[4]], [o[3], o[1], o[5]], [o[4], o[5], o[2]]];
@@ -159,10 +170,7 @@ pub fn plane(o: &[f32], planar: f32) -> Option<(f32, [f32; 3])> {
     }
     let me = mul(e);
     let lam = e[0] * me[0] + e[1] * me[1] + e[2] * me[2];
-    if !(lam >= planar * tr) {
-        return None;
-    }
-    Some(((o[6] * e[0] + o[7] * e[1] + o[8] * e[2]) / tr, e))
+    Some(((o[6] * e[0] + o[7] * e[1] + o[8] * e[2]) / tr, e, lam, tr))
 }
 
 #[cfg(test)]

@@ -72,7 +72,11 @@ pub fn prep(
             // The scene triangles' plane where they give one (static geometry: a moving
             // light's re-sampled surfels then move only the coverage), else the occluders'.
             let scene = sc.and_then(|sc| plane(sc, planar));
-            if let Some((h, n)) = scene.or_else(|| plane(&o, planar)) {
+            // One fit of the occluders' principal plane: their plane where it is planar, and
+            // the hide test below.
+            let fit = crate::voxel::principal_plane(&o);
+            let own = fit.filter(|p| planar <= 1.0 && p.2 >= planar * p.3).map(|p| (p.0, p.1));
+            if let Some((h, n)) = scene.or(own) {
                 r[15] = h;
                 r[16..19].copy_from_slice(&n);
             }
@@ -83,7 +87,7 @@ pub fn prep(
             // A volume whose lobe emits away from its centre's side of its principal plane:
             // the probe at its centre cannot see the lobe (the march's hide flag).
             if r[16] == 0.0 && r[17] == 0.0 && r[18] == 0.0 {
-                if let Some((h, n)) = plane(&o, 0.0) {
+                if let Some((h, n, _, _)) = fit.filter(|p| p.2 >= 0.0 * p.3) {
                     let dn = dx * n[0] + dy * n[1] + dz * n[2];
                     if (dn > 0.0 && h > 0.0) || (dn < 0.0 && h < 0.0) {
                         r[15] = 1.0;
